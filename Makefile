@@ -1,0 +1,30 @@
+# Set-up and checks. `make demo` and `make test` are the README's quick start.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+# The CPU build of torch that pip takes from this machine's disk; any other request downloads CUDA.
+TORCH := torch==2.13.0
+
+.PHONY: setup demo test lint
+
+$(BIN)/racearena: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q $(TORCH)
+	$(BIN)/pip install -q -e '.[dev]'
+	touch $@
+
+setup: $(BIN)/racearena
+
+demo: setup
+	$(BIN)/racearena tournament --quick --out runs/demo
+
+test: setup
+	$(BIN)/ruff check .
+	$(BIN)/mypy
+	$(BIN)/pytest
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy

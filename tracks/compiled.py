@@ -1,0 +1,458 @@
+"""A track compiled into the arrays the simulation reads on every step.
+
+Built once per track by :func:`compile_track` and cached on the :class:`tracks.Track`
+(``track.compiled``). Every array is read-only. Grids are indexed ``[iy, ix]`` with cell
+``(ix, iy)`` covering ``[ix * cell, (ix + 1) * cell) x [iy * cell, (iy + 1) * cell)`` in track
+units (screen convention: x right, y down); a grid value describes the cell's centre.
+
+Two progress measures are compiled, one per scoring mode of ``rules.md``:
+
+* ``paper``: the aim points themselves (``aim_points``, ``checkpoint_radius``); the simulation
+  measures straight-line distances to them, exactly as the paper did (glitch included).
+* ``gates``: ``track_position``, the arc length along the reference line (the race line through
+  every checkpoint, in race direction, starting at the finish = the last checkpoint) of the
+  point of that line that is nearest *through the drivable area* (a geodesic Voronoi label).
+  Because distance is measured around walls, progress cannot be earned from the wrong side of a
+  wall. ``checkpoint_arc[i]`` is where checkpoint ``i`` lies on that line, so the last one is at
+  ``lap_length``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from scipy import ndimage
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+from shapely.geometry.base import BaseGeometry
+
+FloatArray = NDArray[np.float64]
+
+#: Grid resolution in track units per cell.
+GRID_CELL = 1.0
+#: How strongly the reference line keeps away from walls (units): an edge of the grid graph
+#: costs ``length * (1 + WALL_AVERSION / clearance)``, so the line runs near the corridors' middle.
+WALL_AVERSION = 20.0
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledTrack:
+    """The arrays of one track. Shapes: H = ceil(height / cell), W = ceil(width / cell),
+    S wall segments, C checkpoints, P reference-line points, K start slots."""
+
+    name: str
+    """The track's name."""
+    width: float
+    """Track width in units (x extent)."""
+    height: float
+    """Track height in units (y extent)."""
+    cell: float
+    """Grid cell size in units."""
+    wall_mask: NDArray[np.bool_]
+    """(H, W) True where the cell centre is not drivable (inside a wall or outside the boundary)."""
+    sdf: NDArray[np.float32]
+    """(H, W) signed distance in units from the cell centre to the nearest wall surface: positive
+    in the drivable area, negative inside walls. Exact within 3 cells of a wall, grid-accurate
+    farther away."""
+    segments: FloatArray
+    """(S, 4) every wall edge as x0, y0, x1, y1 (boundary and obstacles)."""
+    aim_points: FloatArray
+    """(C, 2) checkpoint positions in race order: the aim point, or the midpoint of a gate."""
+    checkpoint_radius: float
+    """Aim points count as reached within this distance (``paper`` scoring), units."""
+    gates: FloatArray
+    """(C, 2, 2) each checkpoint as a segment across the track (given gates as written; aim
+    points get the cross-section of the corridor through them, perpendicular to the line)."""
+    reference_line: FloatArray
+    """(P, 2) closed race line in race direction; point 0 is the finish (last checkpoint); the
+    closing segment back to point 0 is implied."""
+    reference_arc: FloatArray
+    """(P,) arc length of each reference-line point from point 0, units."""
+    lap_length: float
+    """Length of the closed reference line, units."""
+    checkpoint_arc: FloatArray
+    """(C,) arc length of each checkpoint along the reference line; increasing, the last one
+    (the finish) equals ``lap_length``."""
+    track_position: NDArray[np.float32]
+    """(H, W) arc length in [0, lap_length) of the geodesically nearest reference-line point;
+    NaN in walls."""
+    start_poses: FloatArray
+    """(K, 3) start grid, pole first: x, y (units), heading (radians, 0 = +x, pi/2 = +y)."""
+    start_arc: FloatArray
+    """(K,) ``track_position`` of each start slot, unwrapped into (checkpoint_arc[-2] - lap_length,
+    checkpoint_arc[0]) so that checkpoint 0 is the first one ahead."""
+    randomize: FloatArray
+    """(3, 2) low, high offsets for x, y (units) and heading (radians) of randomised starts."""
+
+    def cell_of(
+        self, x: NDArray[Any], y: NDArray[Any]
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """Grid indices (iy, ix) of positions, clipped into the grid. x, y: (N,) units."""
+        ix = np.clip((np.asarray(x) / self.cell).astype(np.intp), 0, self.wall_mask.shape[1] - 1)
+        iy = np.clip((np.asarray(y) / self.cell).astype(np.intp), 0, self.wall_mask.shape[0] - 1)
+        return iy, ix
+
+
+class CompileError(ValueError):
+    """A track that cannot be compiled; ``field`` is the format-1 field path to blame."""
+
+    def __init__(self, field: str, reason: str) -> None:
+        super().__init__(f"{field}: {reason}")
+        self.field = field
+        self.reason = reason
+
+
+Point2 = tuple[float, float]
+CheckpointSpec = Point2 | tuple[Point2, Point2]
+
+#: Cell size of the graph on which race lines and track positions are computed, units.
+GRAPH_CELL = 2.0
+#: Distances below this many cells of a wall are computed exactly rather than from the grid.
+EXACT_BAND_CELLS = 3.0
+
+
+def compile_track(
+    *,
+    name: str,
+    size: tuple[float, float],
+    drivable: BaseGeometry,
+    checkpoints: Any,
+    checkpoint_radius: float,
+    start: Any,
+    randomize: Any = ((0.0, 0.0), (0.0, 0.0), (0.0, 0.0)),
+    reference_line: Any = None,
+) -> CompiledTrack:
+    """Compile a track's geometry into the simulation's arrays.
+
+    Args:
+        name: the track's name.
+        size: (width, height) in units.
+        drivable: the drivable area (shapely Polygon or MultiPolygon), walls everywhere else.
+        checkpoints: C >= 2 checkpoints in race order, each an aim point ``(x, y)`` or a gate
+            ``((x0, y0), (x1, y1))``; the last one is the finish line.
+        checkpoint_radius: aim points count as reached within this distance, units.
+        start: K start slots ``(x, y, heading_degrees)``, pole first.
+        randomize: ``((x_lo, x_hi), (y_lo, y_hi), (heading_lo_deg, heading_hi_deg))`` offsets.
+        reference_line: a closed race line in race direction (e.g. a smoothed centre line), or
+            None to compute one through the checkpoints that keeps away from walls.
+
+    Raises:
+        CompileError: a checkpoint or start slot is off the drivable area or unreachable, or the
+            checkpoints are not in order along the given reference line.
+    """
+    width, height = float(size[0]), float(size[1])
+    cell = GRID_CELL
+    wall_mask, sdf = _distance_grids(drivable, width, height, cell)
+    segments = _wall_segments(drivable)
+    aims, given_gates = _parse_checkpoints(checkpoints)
+    if len(aims) < 2:
+        raise CompileError("checkpoints", "a track needs at least 2 checkpoints")
+    for i, (x, y) in enumerate(aims):
+        if _lookup(sdf, cell, x, y) <= 0.0:
+            raise CompileError(f"checkpoints[{i}]", f"({x:g}, {y:g}) is not in the drivable area")
+    graph = _CoarseGraph(sdf, cell)
+    if reference_line is None:
+        line, checkpoint_vertex = graph.race_line(aims)
+        arc = _arc_lengths(line)
+        lap_length = float(arc[-1] + np.hypot(*(line[0] - line[-1])))
+        checkpoint_arc = np.append(arc, lap_length)[checkpoint_vertex[1:]]
+    else:
+        given = np.asarray(reference_line, dtype=float)
+        line, arc, lap_length, checkpoint_arc = _orient_line(given, aims)
+    position = graph.track_position(line, arc, lap_length, wall_mask.shape)
+    start_poses = np.array([[s[0], s[1], np.deg2rad(s[2])] for s in start], dtype=float)
+    start_poses = start_poses.reshape(-1, 3)
+    start_arc = np.empty(len(start_poses))
+    for k, (x, y, _) in enumerate(start_poses):
+        s = float(position[_cell(y, cell, position.shape[0]), _cell(x, cell, position.shape[1])])
+        if not np.isfinite(s):
+            raise CompileError(f"start[{k}]", f"({x:g}, {y:g}) is not in the drivable area")
+        if s < checkpoint_arc[0]:
+            start_arc[k] = s
+        elif s > checkpoint_arc[-2]:
+            start_arc[k] = s - lap_length
+        else:
+            raise CompileError(
+                f"start[{k}]",
+                "checkpoint 0 must be the first checkpoint ahead of every start slot",
+            )
+    gates = _gates(aims, given_gates, line, sdf, cell, width, height)
+    rand = np.asarray(randomize, dtype=float).reshape(3, 2).copy()
+    rand[2] = np.deg2rad(rand[2])
+    arrays = [wall_mask, sdf, segments, aims, gates, line, arc, checkpoint_arc, position]
+    arrays += [start_poses, start_arc, rand]
+    for a in arrays:
+        a.setflags(write=False)
+    return CompiledTrack(
+        name=name,
+        width=width,
+        height=height,
+        cell=cell,
+        wall_mask=wall_mask,
+        sdf=sdf,
+        segments=segments,
+        aim_points=aims,
+        checkpoint_radius=float(checkpoint_radius),
+        gates=gates,
+        reference_line=line,
+        reference_arc=arc,
+        lap_length=lap_length,
+        checkpoint_arc=checkpoint_arc,
+        track_position=position,
+        start_poses=start_poses,
+        start_arc=start_arc,
+        randomize=rand,
+    )
+
+
+def _cell(v: float, cell: float, n: int) -> int:
+    return int(min(max(v / cell, 0), n - 1))
+
+
+def _lookup(grid: NDArray[Any], cell: float, x: float, y: float) -> float:
+    return float(grid[_cell(y, cell, grid.shape[0]), _cell(x, cell, grid.shape[1])])
+
+
+def _distance_grids(
+    drivable: BaseGeometry, width: float, height: float, cell: float
+) -> tuple[NDArray[np.bool_], NDArray[np.float32]]:
+    """Wall mask and signed distance field of a drivable area on the grid."""
+    n_x, n_y = int(np.ceil(width / cell)), int(np.ceil(height / cell))
+    xs = (np.arange(n_x) + 0.5) * cell
+    ys = (np.arange(n_y) + 0.5) * cell
+    gx, gy = np.meshgrid(xs, ys)
+    inside = shapely.contains_xy(drivable, gx.ravel(), gy.ravel()).reshape(n_y, n_x)
+    approx = np.where(
+        inside,
+        ndimage.distance_transform_edt(inside) - 0.5,
+        -(ndimage.distance_transform_edt(~inside) - 0.5),
+    ) * cell
+    near = np.abs(approx) < EXACT_BAND_CELLS * cell
+    boundary = drivable.boundary
+    shapely.prepare(boundary)
+    exact = shapely.distance(boundary, shapely.points(gx[near], gy[near]))
+    approx[near] = np.where(inside[near], exact, -exact)
+    return ~inside, approx.astype(np.float32)
+
+
+def _wall_segments(drivable: BaseGeometry) -> FloatArray:
+    rings = shapely.get_rings(shapely.get_parts(drivable))
+    segs = []
+    for ring in rings:
+        xy = np.asarray(ring.coords, dtype=float)
+        segs.append(np.hstack([xy[:-1], xy[1:]]))
+    return np.vstack(segs) if segs else np.zeros((0, 4))
+
+
+def _parse_checkpoints(checkpoints: Any) -> tuple[FloatArray, list[FloatArray | None]]:
+    aims: list[FloatArray] = []
+    gates: list[FloatArray | None] = []
+    for cp in checkpoints:
+        a = np.asarray(cp, dtype=float)
+        if a.shape == (2,):
+            aims.append(a)
+            gates.append(None)
+        elif a.shape == (2, 2):
+            aims.append(a.mean(axis=0))
+            gates.append(a)
+        else:
+            raise CompileError("checkpoints", "each checkpoint is a point or a gate of two points")
+    return np.array(aims, dtype=float).reshape(-1, 2), gates
+
+
+def _arc_lengths(line: FloatArray) -> FloatArray:
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))])
+
+
+def _orient_line(
+    line: FloatArray, aims: FloatArray
+) -> tuple[FloatArray, FloatArray, float, FloatArray]:
+    """Start a given closed race line at the finish and place the checkpoints on it."""
+    if len(line) > 1 and np.allclose(line[0], line[-1]):
+        line = line[:-1]
+    closed = np.vstack([line, line[:1]])
+    ring = shapely.LineString(closed)
+    lap = float(ring.length)
+    finish = float(ring.project(shapely.Point(aims[-1])))
+    # Re-sample so that the finish becomes vertex 0 exactly.
+    arc = _arc_lengths(closed)
+    rel = (arc[:-1] - finish) % lap
+    order = np.argsort(rel, kind="stable")
+    new_line = np.vstack([np.asarray(ring.interpolate(finish).coords)[0], line[order]])
+    new_arc = np.concatenate([[0.0], rel[order]])
+    keep = np.concatenate([[True], new_arc[1:] > 1e-9])
+    new_line, new_arc = new_line[keep], new_arc[keep]
+    cp_arc = np.array([(float(ring.project(shapely.Point(p))) - finish) % lap for p in aims])
+    cp_arc[-1] = lap
+    if np.any(np.diff(cp_arc) <= 0):
+        bad = int(np.argmax(np.diff(cp_arc) <= 0)) + 1
+        raise CompileError(
+            f"checkpoints[{bad}]", "checkpoints must follow the race direction along the track"
+        )
+    return new_line, new_arc, lap, cp_arc
+
+
+class _CoarseGraph:
+    """8-connected graph over the drivable cells of a coarser grid (GRAPH_CELL units)."""
+
+    def __init__(self, sdf: NDArray[np.float32], cell: float) -> None:
+        k = max(1, round(GRAPH_CELL / cell))
+        self.k, self.cell = k, cell * k
+        n_y, n_x = sdf.shape[0] // k, sdf.shape[1] // k
+        blocks = sdf[: n_y * k, : n_x * k].reshape(n_y, k, n_x, k)
+        clearance = blocks.min(axis=(1, 3))
+        self.clearance = clearance
+        free = clearance > 0
+        self.free = free
+        self.index = -np.ones(free.shape, dtype=np.intp)
+        self.n = int(free.sum())
+        self.index[free] = np.arange(self.n)
+        iy, ix = np.nonzero(free)
+        self.iy, self.ix = iy, ix
+        rows, cols, lengths, clear = [], [], [], []
+        for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            ny, nx = iy + dy, ix + dx
+            ok = (ny < n_y) & (nx >= 0) & (nx < n_x)
+            ok[ok] &= free[ny[ok], nx[ok]]
+            if dy and dx:  # no diagonal step that squeezes past a wall corner
+                ok[ok] &= free[iy[ok] + dy, ix[ok]] & free[iy[ok], ix[ok] + dx]
+            a, b = self.index[iy[ok], ix[ok]], self.index[ny[ok], nx[ok]]
+            rows.append(a)
+            cols.append(b)
+            lengths.append(np.full(len(a), np.hypot(dy, dx) * self.cell))
+            clear.append(np.minimum(clearance[iy[ok], ix[ok]], clearance[ny[ok], nx[ok]]))
+        self.rows = np.concatenate(rows)
+        self.cols = np.concatenate(cols)
+        self.lengths = np.concatenate(lengths)
+        self.edge_clearance = np.concatenate(clear)
+
+    def _matrix(self, weights: FloatArray) -> csr_matrix:
+        return csr_matrix((weights, (self.rows, self.cols)), shape=(self.n, self.n))
+
+    def node_of(self, x: float, y: float) -> int:
+        """Nearest free node to a point (the point's own cell when it is free)."""
+        cy = _cell(y, self.cell, self.free.shape[0])
+        cx = _cell(x, self.cell, self.free.shape[1])
+        if self.free[cy, cx]:
+            return int(self.index[cy, cx])
+        d = (self.iy - y / self.cell + 0.5) ** 2 + (self.ix - x / self.cell + 0.5) ** 2
+        j = int(np.argmin(d))
+        if d[j] > 4.0:
+            return -1
+        return j
+
+    def centre(self, nodes: NDArray[np.intp]) -> FloatArray:
+        return np.stack([(self.ix[nodes] + 0.5) * self.cell, (self.iy[nodes] + 0.5) * self.cell], 1)
+
+    def race_line(self, aims: FloatArray) -> tuple[FloatArray, NDArray[np.intp]]:
+        """A closed line through the checkpoints, starting at the last one, keeping off walls.
+
+        Returns the line (P, 2) and, for each of the C + 1 visits (last, 0, 1, ..., C-2, back to
+        last), the index of its vertex in the line (the closing visit is index P).
+        """
+        cost = self.lengths * (1.0 + WALL_AVERSION / np.maximum(self.edge_clearance, 0.5))
+        graph = self._matrix(cost)
+        order = [len(aims) - 1, *range(len(aims))]
+        nodes = [self.node_of(*aims[i]) for i in order]
+        for i, nd in zip(order, nodes, strict=True):
+            if nd < 0:
+                raise CompileError(f"checkpoints[{i}]", "is too close to a wall to be driven to")
+        pieces: list[FloatArray] = []
+        vertex = [0]
+        for leg in range(len(aims)):
+            src, dst = nodes[leg], nodes[leg + 1]
+            _, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True)
+            if dst != src and pred[dst] < 0:
+                i = order[leg + 1]
+                raise CompileError(
+                    f"checkpoints[{i}]",
+                    f"cannot be reached from checkpoint {order[leg]} through the drivable area",
+                )
+            path = [dst]
+            while path[-1] != src:
+                path.append(int(pred[path[-1]]))
+            xy = self.centre(np.array(path[::-1]))
+            xy[0], xy[-1] = aims[order[leg]], aims[order[leg + 1]]
+            simple = np.asarray(shapely.LineString(xy).simplify(self.cell * 0.75).coords)
+            if len(simple) < 2:
+                simple = xy[[0, -1]]
+            pieces.append(simple[:-1])
+            vertex.append(vertex[-1] + len(simple) - 1)
+        line = np.vstack(pieces)
+        return line, np.array(vertex, dtype=np.intp)
+
+    def track_position(
+        self, line: FloatArray, arc: FloatArray, lap: float, shape: tuple[int, ...]
+    ) -> NDArray[np.float32]:
+        """Arc of the geodesically nearest line point for every fine cell; NaN off the graph."""
+        closed = np.vstack([line, line[:1]])
+        closed_arc = np.append(arc, lap)
+        samples = np.arange(0.0, lap, self.cell * 0.5)
+        xs = np.interp(samples, closed_arc, closed[:, 0])
+        ys = np.interp(samples, closed_arc, closed[:, 1])
+        cy = np.clip((ys / self.cell).astype(np.intp), 0, self.free.shape[0] - 1)
+        cx = np.clip((xs / self.cell).astype(np.intp), 0, self.free.shape[1] - 1)
+        ok = self.free[cy, cx]
+        src_nodes, first = np.unique(self.index[cy[ok], cx[ok]], return_index=True)
+        src_arc = samples[ok][first]
+        coarse = np.full(self.free.shape, np.nan, dtype=np.float32)
+        if len(src_nodes):
+            _, _, sources = dijkstra(
+                self._matrix(self.lengths), directed=False, indices=src_nodes, min_only=True,
+                return_predecessors=True,
+            )
+            label = np.full(self.n, np.nan)
+            reached = sources >= 0
+            lookup = np.full(self.n, np.nan)
+            lookup[src_nodes] = src_arc
+            label[reached] = lookup[sources[reached]]
+            coarse[self.free] = label
+        fine = np.repeat(np.repeat(coarse, self.k, axis=0), self.k, axis=1)
+        out = np.full(shape, np.nan, dtype=np.float32)
+        h, w = min(shape[0], fine.shape[0]), min(shape[1], fine.shape[1])
+        out[:h, :w] = fine[:h, :w]
+        # Edge rows/columns that the coarse grid does not cover copy their neighbours.
+        if h < shape[0]:
+            out[h:, :] = out[h - 1 : h, :]
+        if w < shape[1]:
+            out[:, w:] = out[:, w - 1 : w]
+        return out
+
+
+def _gates(
+    aims: FloatArray,
+    given: list[FloatArray | None],
+    line: FloatArray,
+    sdf: NDArray[np.float32],
+    cell: float,
+    width: float,
+    height: float,
+) -> FloatArray:
+    """Gate segments: as given, or the corridor cross-section through each aim point."""
+    ring = shapely.LineString(np.vstack([line, line[:1]]))
+    out = np.zeros((len(aims), 2, 2))
+    reach = np.arange(0.0, max(width, height), cell * 0.5)
+    for i, p in enumerate(aims):
+        if given[i] is not None:
+            out[i] = given[i]
+            continue
+        s = ring.project(shapely.Point(p))
+        a = np.asarray(ring.interpolate(s - 2.0).coords)[0]
+        b = np.asarray(ring.interpolate(s + 2.0).coords)[0]
+        t = b - a
+        t = t / max(float(np.hypot(*t)), 1e-9)
+        normal = np.array([-t[1], t[0]])
+        half = reach <= 1.05 * max(_lookup(sdf, cell, *p), 1.0) + 2.0 * cell
+        for side, sign in ((0, -1.0), (1, 1.0)):
+            pts = p[None, :] + sign * reach[:, None] * normal[None, :]
+            iy = np.clip((pts[:, 1] / cell).astype(np.intp), 0, sdf.shape[0] - 1)
+            ix = np.clip((pts[:, 0] / cell).astype(np.intp), 0, sdf.shape[1] - 1)
+            inside = (sdf[iy, ix] > 0) & (pts[:, 0] >= 0) & (pts[:, 1] >= 0)
+            inside &= (pts[:, 0] < width) & (pts[:, 1] < height) & half
+            stop = int(np.argmin(inside)) if not inside.all() else len(reach)
+            out[i, side] = pts[max(stop - 1, 0)]
+    return out
