@@ -226,11 +226,11 @@ def _distance_grids(
     ys = (np.arange(n_y) + 0.5) * cell
     gx, gy = np.meshgrid(xs, ys)
     inside = shapely.contains_xy(drivable, gx.ravel(), gy.ravel()).reshape(n_y, n_x)
-    approx = np.where(
-        inside,
-        ndimage.distance_transform_edt(inside) - 0.5,
-        -(ndimage.distance_transform_edt(~inside) - 0.5),
-    ) * cell
+    # Pad with a ring of wall: everything outside the grid is wall.
+    padded = np.pad(inside, 1, constant_values=False)
+    to_wall = ndimage.distance_transform_edt(padded)[1:-1, 1:-1]
+    to_free = ndimage.distance_transform_edt(~padded)[1:-1, 1:-1]
+    approx = np.where(inside, to_wall - 0.5, -(to_free - 0.5)) * cell
     near = np.abs(approx) < EXACT_BAND_CELLS * cell
     boundary = drivable.boundary
     shapely.prepare(boundary)

@@ -1,0 +1,176 @@
+"""The compiled arrays of a track against geometry computed by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import box
+
+from tracks.compiled import CompileError, compile_track
+
+CLASSIC_AIMS = [(50, 250), (200, 250), (350, 150), (200, 75), (50, 50)]
+
+
+def classic_area() -> shapely.Polygon:
+    walls = [
+        box(100, 100, 300, 105),
+        box(100, 195, 300, 200),
+        box(100, 100, 105, 200),
+        box(295, 100, 300, 130),
+        box(295, 170, 300, 200),
+        box(195, 0, 205, 60),
+    ]
+    return box(0, 0, 400, 300).difference(shapely.union_all(walls))
+
+
+@pytest.fixture(scope="module")
+def classic():
+    return compile_track(
+        name="classic",
+        size=(400, 300),
+        drivable=classic_area(),
+        checkpoints=CLASSIC_AIMS,
+        checkpoint_radius=30,
+        start=[(50, 150, 90)],
+        randomize=((-10, 10), (-30, 30), (-30, 30)),
+    )
+
+
+def test_grid_shapes_and_read_only(classic):
+    assert classic.wall_mask.shape == (300, 400) == classic.sdf.shape
+    assert classic.track_position.shape == (300, 400)
+    with pytest.raises(ValueError):
+        classic.sdf[0, 0] = 1.0
+
+
+def test_signed_distance_is_exact_near_walls(classic):
+    # Cell (ix, iy) has its centre at (ix + 0.5, iy + 0.5).
+    assert classic.sdf[150, 50] == pytest.approx(49.5, abs=0.6)  # 50.5 from the left wall
+    assert classic.sdf[150, 2] == pytest.approx(2.5, abs=1e-5)  # 2.5 from the left border
+    assert classic.sdf[102, 200] == pytest.approx(-2.5, abs=1e-5)  # inside the box's top wall
+    assert classic.wall_mask[102, 200] and not classic.wall_mask[150, 50]
+    # Inside the top protrusion (x 195..205, y 0..60): 4.5 from its nearer side.
+    assert classic.sdf[30, 199] == pytest.approx(-4.5, abs=1e-5)
+
+
+def test_wall_segments_cover_every_edge(classic):
+    assert classic.segments.shape[1] == 4
+    lengths = np.hypot(
+        classic.segments[:, 2] - classic.segments[:, 0],
+        classic.segments[:, 3] - classic.segments[:, 1],
+    )
+    drivable = classic_area()
+    assert lengths.sum() == pytest.approx(drivable.length)
+
+
+def test_checkpoints_lie_along_the_line_in_order(classic):
+    arc = classic.checkpoint_arc
+    assert np.all(np.diff(arc) > 0)
+    assert arc[-1] == classic.lap_length
+    # A lap through the corridors' middle is about 1000 units (track-format.md).
+    assert 850 < classic.lap_length < 1100
+    # The leg from the finish (50, 50) to the first aim point (50, 250) is straight: 200 units.
+    assert arc[0] == pytest.approx(200, abs=8)
+
+
+def test_track_position_grows_along_the_race_direction(classic):
+    down_left_corridor = [classic.track_position[y, 50] for y in range(60, 240, 20)]
+    assert np.all(np.diff(down_left_corridor) > 0)
+    along_bottom = [classic.track_position[250, x] for x in range(60, 340, 20)]
+    assert np.all(np.diff(along_bottom) > 0)
+    assert np.isnan(classic.track_position[102, 200])  # in a wall
+
+
+def test_track_position_is_measured_around_walls_not_through_them(classic):
+    # Inside the dead-end box, right behind its left wall: straight-line distance says the left
+    # corridor (position about 100), but the only way there is through the gap on the right.
+    behind_left_wall = classic.track_position[150, 110]
+    at_gap = classic.track_position[150, 310]
+    left_corridor = classic.track_position[150, 90]
+    assert abs(behind_left_wall - at_gap) < 5
+    assert abs(behind_left_wall - left_corridor) > 300
+
+
+def test_start_arc_and_randomize(classic):
+    assert classic.start_poses[0] == pytest.approx([50, 150, np.pi / 2])
+    assert 0 < classic.start_arc[0] < classic.checkpoint_arc[0]
+    assert classic.randomize[2] == pytest.approx(np.deg2rad([-30, 30]))
+
+
+def test_gates_cross_the_corridor(classic):
+    gate = classic.gates[1]  # through (200, 250): the bottom corridor is y 200..300
+    ys = sorted(gate[:, 1])
+    assert ys[0] == pytest.approx(200, abs=3) and ys[1] == pytest.approx(300, abs=3)
+
+
+def test_unreachable_checkpoint_names_it():
+    area = box(0, 0, 400, 300).difference(box(195, 0, 205, 300))  # two separate halves
+    with pytest.raises(CompileError) as err:
+        compile_track(
+            name="split",
+            size=(400, 300),
+            drivable=area,
+            checkpoints=[(50, 250), (300, 250), (50, 50)],
+            checkpoint_radius=30,
+            start=[(50, 150, 90)],
+        )
+    assert err.value.field == "checkpoints[1]"
+
+
+def test_checkpoint_in_a_wall_names_it():
+    with pytest.raises(CompileError) as err:
+        compile_track(
+            name="x",
+            size=(400, 300),
+            drivable=classic_area(),
+            checkpoints=[(50, 250), (200, 150 - 48), (50, 50)],
+            checkpoint_radius=30,
+            start=[(50, 150, 90)],
+        )
+    assert err.value.field == "checkpoints[1]"
+
+
+def test_start_beyond_the_first_checkpoint_is_refused():
+    with pytest.raises(CompileError) as err:
+        compile_track(
+            name="x",
+            size=(400, 300),
+            drivable=classic_area(),
+            checkpoints=CLASSIC_AIMS,
+            checkpoint_radius=30,
+            start=[(50, 150, 90), (250, 250, 0)],
+        )
+    assert err.value.field == "start[1]"
+
+
+def test_given_reference_line_of_a_circle():
+    theta = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    line = np.stack([300 + 200 * np.cos(theta), 225 + 150 * np.sin(theta)], axis=1)
+    area = shapely.LineString(np.vstack([line, line[:1]])).buffer(30)
+    aims = [tuple(line[i]) for i in (100, 200, 300, 399)]
+    ct = compile_track(
+        name="ellipse",
+        size=(600, 450),
+        drivable=area,
+        checkpoints=aims,
+        checkpoint_radius=20,
+        start=[(*line[20], 90)],
+        reference_line=line,
+    )
+    perimeter = shapely.LineString(np.vstack([line, line[:1]])).length
+    assert ct.lap_length == pytest.approx(perimeter)
+    # The finish is the last aim point: vertex 0 of the line.
+    assert ct.reference_line[0] == pytest.approx(line[399])
+    quarter = shapely.LineString(np.vstack([line[399:], line[:101]])).length
+    assert ct.checkpoint_arc[0] == pytest.approx(quarter, rel=1e-6)
+    with pytest.raises(CompileError):
+        compile_track(
+            name="ellipse",
+            size=(600, 450),
+            drivable=area,
+            checkpoints=aims[::-1],
+            checkpoint_radius=20,
+            start=[(*line[20], 90)],
+            reference_line=line,
+        )
