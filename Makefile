@@ -17,7 +17,7 @@ $(BIN)/racearena: pyproject.toml
 setup: $(BIN)/racearena
 
 demo: setup
-	$(BIN)/racearena tournament --quick --out runs/demo
+	$(BIN)/racearena tracks render --all runs/demo/tracks
 
 test: setup
 	$(BIN)/ruff check .

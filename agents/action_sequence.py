@@ -1,0 +1,96 @@
+"""The action-sequence controller (section 4.1): one action per time step, no inputs.
+
+A genome is ``length`` (the paper: 500) actions in 0..8, stored as exact float64 integers;
+gene t is the action of step t. Past the end of the sequence the car coasts (action 4, neutral
+and centre). The population starts as sequences of zeros (backward and left).
+
+Mutation (section 4.1): each individual draws a number k uniformly from 0..max_changes (the
+paper: 100), picks k distinct positions uniformly and gives each a new action, uniformly one of
+the eight actions other than the one it held, so exactly k positions change.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.base import (
+    N_ACTIONS,
+    NEUTRAL_ACTION,
+    Controller,
+    FloatArray,
+    Genomes,
+    IntArray,
+    Observation,
+    as_numpy,
+)
+
+
+@dataclass(frozen=True)
+class ActionSequenceParams:
+    """Parameters of the action-sequence controller."""
+
+    length: int = 500
+    """Actions in a sequence, one per step (the paper: 500)."""
+    max_changes: int = 100
+    """Mutation changes a uniform number 0..max_changes of positions (the paper: 100)."""
+
+    def __post_init__(self) -> None:
+        if self.length < 1 or not 0 <= self.max_changes <= self.length:
+            raise ValueError("action-sequence: length >= 1 and 0 <= max_changes <= length")
+
+
+class ActionSequenceController(Controller):
+    """A population of fixed action sequences."""
+
+    kind = "action-sequence"
+    integer_genome = True
+
+    def __init__(self, params: ActionSequenceParams | None = None) -> None:
+        self.params = params or ActionSequenceParams()
+
+    @property
+    def genome_size(self) -> int:
+        return self.params.length
+
+    def gene_scale(self) -> FloatArray:
+        # No gaussian step applies to integer genes; 1 action is the natural unit.
+        return np.ones(self.genome_size, dtype=np.float64)
+
+    def clip(self, genomes: Genomes) -> FloatArray:
+        return np.clip(np.rint(as_numpy(genomes)), 0.0, N_ACTIONS - 1.0)
+
+    def mutate(self, genomes: Genomes, rng: np.random.Generator) -> FloatArray:
+        g = self.clip(genomes)
+        n, length = g.shape
+        changes = rng.integers(0, self.params.max_changes + 1, size=n)
+        order = np.argsort(rng.random((n, length)), axis=1)
+        chosen = np.zeros((n, length), dtype=bool)
+        np.put_along_axis(chosen, order, np.arange(length)[None, :] < changes[:, None], axis=1)
+        shift = rng.integers(1, N_ACTIONS, size=(n, length))
+        changed = (g + shift) % N_ACTIONS
+        return np.where(chosen, changed, g)
+
+    def bind(self, genomes: Genomes, individual: NDArray[Any]) -> _SequencePolicy:
+        _, ind = self._check(genomes, individual)
+        actions = self.clip(genomes).astype(np.int64)[ind]
+        return _SequencePolicy(actions)
+
+
+class _SequencePolicy:
+    """Each car's action sequence ``(N, length)``."""
+
+    def __init__(self, actions: IntArray) -> None:
+        self._actions = actions
+
+    def act(self, obs: Observation) -> IntArray:
+        step = np.asarray(obs.step, dtype=np.int64)
+        n, length = self._actions.shape
+        if step.shape != (n,):
+            raise ValueError(f"observation has {step.shape} steps, the policy was bound to {n}")
+        inside = (step >= 0) & (step < length)
+        picked = self._actions[np.arange(n), np.clip(step, 0, length - 1)]
+        return np.where(inside, picked, NEUTRAL_ACTION).astype(np.int64)

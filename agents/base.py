@@ -1,0 +1,317 @@
+"""The batched controller interface (a population axis) and :class:`Driver`, one saved individual.
+
+A :class:`Controller` describes one kind of driver for a whole population at once. Its genomes
+are a float64 array ``(n, G)``, one row per individual (integer-valued genes, such as action
+sequences, are stored as exact float64 integers). Evaluation maps every car of a batch to the
+individual that drives it: ``individual (N,)`` holds a row index into the genomes for each of
+the N cars, so one call drives all trials of all individuals (``N = n * trials``).
+
+Observations follow the arena's contract (:class:`Observation`): arrays over the N cars of the
+batch. Actions are ``(N,)`` int64 in 0..8, ``drive * 3 + steer`` with drive 0 backward,
+1 neutral, 2 forward and steer 0 left, 1 centre, 2 right (``rules.md``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+#: Genomes as a numpy array or a torch tensor, ``(n, G)``.
+Genomes = FloatArray | torch.Tensor
+
+#: Number of discrete actions, ``drive * 3 + steer``.
+N_ACTIONS = 9
+#: The action "neutral drive, steer centre".
+NEUTRAL_ACTION = 4
+
+
+class Observation(Protocol):
+    """What the arena's sensors return for N cars (read-only attributes, numpy arrays)."""
+
+    @property
+    def speed(self) -> NDArray[Any]:
+        """(N,) speed |v|, units per step."""
+
+    @property
+    def wall(self) -> NDArray[Any]:
+        """(N, S) wall sensor values, each 0 or 1/k for k = 1..11."""
+
+    @property
+    def aim(self) -> NDArray[Any]:
+        """(N,) signed angle heading -> next checkpoint, radians, negative = to the left."""
+
+    @property
+    def newtonian(self) -> NDArray[Any]:
+        """(N, 7) bias, x, y, vx, vy, speed, heading, each scaled to [-10, 10]."""
+
+    @property
+    def opponents(self) -> NDArray[Any]:
+        """(N, M, 3) opponent sensor values (zeros in time trials)."""
+
+    @property
+    def step(self) -> NDArray[Any]:
+        """(N,) integer steps since reset."""
+
+    @property
+    def x(self) -> NDArray[Any]:
+        """(N,) position x, units."""
+
+    @property
+    def y(self) -> NDArray[Any]:
+        """(N,) position y, units (screen convention: y grows down)."""
+
+    @property
+    def heading(self) -> NDArray[Any]:
+        """(N,) heading, radians, 0 = +x, pi/2 = +y (down the screen)."""
+
+    @property
+    def vx(self) -> NDArray[Any]:
+        """(N,) velocity x, units per step."""
+
+    @property
+    def vy(self) -> NDArray[Any]:
+        """(N,) velocity y, units per step."""
+
+
+class Policy(Protocol):
+    """A population bound to the cars of one batch: call :meth:`act` once per step."""
+
+    def act(self, obs: Observation) -> IntArray:
+        """Actions ``(N,)`` int64 in 0..8 for the N cars of ``obs``."""
+
+
+def as_numpy(genomes: Genomes) -> FloatArray:
+    """Genomes as a float64 numpy array (a view where possible)."""
+    if isinstance(genomes, torch.Tensor):
+        return genomes.detach().cpu().to(torch.float64).numpy()
+    return np.asarray(genomes, dtype=np.float64)
+
+
+def as_torch(genomes: Genomes) -> torch.Tensor:
+    """Genomes as a float64 torch tensor (sharing memory with a numpy input where possible)."""
+    if isinstance(genomes, torch.Tensor):
+        return genomes.detach().to(torch.float64)
+    array = np.ascontiguousarray(genomes, dtype=np.float64)
+    if not array.flags.writeable:
+        array = array.copy()  # torch cannot share read-only memory
+    return torch.from_numpy(array)
+
+
+def wrap_angle(angle: NDArray[Any]) -> FloatArray:
+    """Angles wrapped into [-pi, pi), radians."""
+    return np.asarray((np.asarray(angle, dtype=np.float64) + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+def encode_actions(drive: NDArray[Any], steer: NDArray[Any]) -> IntArray:
+    """Actions ``drive * 3 + steer`` (int64) from drive and steer in {0, 1, 2}, any shape."""
+    return np.asarray(drive, dtype=np.int64) * 3 + np.asarray(steer, dtype=np.int64)
+
+
+class Controller(ABC):
+    """One kind of controller over a population of flat float64 genomes ``(n, G)``.
+
+    Subclasses set :attr:`kind` (the registry name) and keep their frozen parameter dataclass in
+    :attr:`params`; ``type(c)(c.params)`` rebuilds an equal controller.
+    """
+
+    kind: ClassVar[str]
+    """Registry and command-line name of the kind."""
+    integer_genome: ClassVar[bool] = False
+    """True when the genes are integers (real-valued optimisers such as CMA-ES do not apply)."""
+    params: Any
+    """The kind's frozen parameter dataclass."""
+
+    @property
+    @abstractmethod
+    def genome_size(self) -> int:
+        """G, the number of genes of one individual."""
+
+    @property
+    def n_wall_sensors(self) -> int:
+        """S, the number of wall sensors each individual carries (0 for kinds without)."""
+        return 0
+
+    def options(self) -> dict[str, Any]:
+        """The parameters as a JSON-ready dict (field name -> value)."""
+        return dataclasses.asdict(self.params)
+
+    def initial_population(self, n: int, rng: np.random.Generator) -> FloatArray:
+        """The generation-0 population ``(n, G)``; the paper's kinds start from zeros.
+
+        Args:
+            n: number of individuals.
+            rng: unused by the paper's kinds (all individuals start equal); kept for kinds
+                with random initialisation.
+        """
+        del rng
+        return np.zeros((n, self.genome_size), dtype=np.float64)
+
+    @abstractmethod
+    def mutate(self, genomes: Genomes, rng: np.random.Generator) -> FloatArray:
+        """The kind's mutation operator applied to every row; returns new genomes ``(n, G)``."""
+
+    @abstractmethod
+    def gene_scale(self) -> FloatArray:
+        """(G,) typical step of each gene: the gaussian mutation's standard deviation, 0 for a
+        frozen gene. Real-valued optimisers search in these units."""
+
+    def clip(self, genomes: Genomes) -> FloatArray:
+        """Genomes ``(n, G)`` moved into their legal ranges (a copy)."""
+        return as_numpy(genomes).copy()
+
+    def sensor_spec(self, genomes: Genomes) -> tuple[FloatArray, FloatArray]:
+        """Wall sensors of each individual, for the simulation to compute ``obs.wall``.
+
+        Returns:
+            angles ``(n, S)`` radians from the heading in [-pi/2, pi/2], negative = left, and
+            reaches ``(n, S)`` in units; S = 0 for kinds without wall sensors.
+        """
+        n = as_numpy(genomes).shape[0]
+        empty = np.zeros((n, 0), dtype=np.float64)
+        return empty, empty.copy()
+
+    @abstractmethod
+    def bind(self, genomes: Genomes, individual: NDArray[Any]) -> Policy:
+        """Bind genomes ``(n, G)`` to cars: car i is driven by row ``individual[i]``.
+
+        Work that does not change from step to step (gathering each car's parameters) is done
+        here once; the returned policy's ``act`` then runs once per step.
+        """
+
+    def act(self, genomes: Genomes, individual: NDArray[Any], obs: Observation) -> IntArray:
+        """Actions ``(N,)`` int64 for N cars; car i is driven by genome row ``individual[i]``."""
+        return self.bind(genomes, individual).act(obs)
+
+    def _check(self, genomes: Genomes, individual: NDArray[Any]) -> tuple[int, IntArray]:
+        """Validate shapes; returns (n, individual as int64)."""
+        shape = tuple(genomes.shape)
+        if len(shape) != 2 or shape[1] != self.genome_size:
+            raise ValueError(
+                f"{self.kind}: genomes must have shape (n, {self.genome_size}), got {shape}"
+            )
+        ind = np.asarray(individual, dtype=np.int64).reshape(-1)
+        if ind.size and (ind.min() < 0 or ind.max() >= shape[0]):
+            raise ValueError(f"{self.kind}: individual indices must lie in 0..{shape[0] - 1}")
+        return shape[0], ind
+
+
+#: Expected number of dimensions of each observation field for a batch of cars.
+_FIELD_NDIM = {
+    "speed": 1,
+    "wall": 2,
+    "aim": 1,
+    "newtonian": 2,
+    "opponents": 3,
+    "step": 1,
+    "x": 1,
+    "y": 1,
+    "heading": 1,
+    "vx": 1,
+    "vy": 1,
+}
+
+
+class _OneCar:
+    """A one-car observation (attributes or a mapping, with or without the car axis) seen as a
+    batch of one."""
+
+    def __init__(self, source: Any) -> None:
+        self._source = source
+
+    def __getattr__(self, name: str) -> NDArray[Any]:
+        if name not in _FIELD_NDIM:
+            raise AttributeError(name)
+        src = self._source
+        value = src[name] if isinstance(src, Mapping) else getattr(src, name)
+        arr = np.asarray(value)
+        if arr.ndim == _FIELD_NDIM[name] - 1:
+            arr = arr[None]
+        if arr.ndim != _FIELD_NDIM[name] or arr.shape[0] != 1:
+            raise ValueError(f"observation field {name!r} has shape {arr.shape}: not one car")
+        return arr
+
+
+class Driver:
+    """One saved individual driving one car (or every car of a batch) on its own.
+
+    Args:
+        controller: the kind and its parameters.
+        genome: ``(G,)`` the individual's genes.
+        meta: where and how it was trained (for example track, regime, fitness, seed).
+    """
+
+    def __init__(
+        self,
+        controller: Controller,
+        genome: NDArray[Any],
+        meta: Mapping[str, Any] | None = None,
+    ) -> None:
+        flat = np.array(genome, dtype=np.float64).reshape(-1)
+        if flat.size != controller.genome_size:
+            raise ValueError(
+                f"{controller.kind}: genome has {flat.size} genes, expected "
+                f"{controller.genome_size}"
+            )
+        flat.setflags(write=False)
+        self.controller = controller
+        self.genome = flat
+        self.meta: dict[str, Any] = dict(meta or {})
+        angles, reaches = controller.sensor_spec(flat[None])
+        self._angles = angles[0]
+        self._reaches = reaches[0]
+
+    @property
+    def kind(self) -> str:
+        """The controller kind's registry name."""
+        return self.controller.kind
+
+    @property
+    def sensor_angles(self) -> FloatArray:
+        """(S,) wall sensor angles, radians from the heading, negative = left."""
+        return self._angles.copy()
+
+    @property
+    def sensor_reaches(self) -> FloatArray:
+        """(S,) wall sensor reaches, units."""
+        return self._reaches.copy()
+
+    def act_batch(self, obs: Observation) -> IntArray:
+        """Actions ``(N,)`` int64 for N cars all driven by this driver."""
+        n_cars = np.asarray(obs.speed).shape[0]
+        individual = np.zeros(n_cars, dtype=np.int64)
+        return self.controller.act(self.genome[None], individual, obs)
+
+    def act(self, obs: Any) -> int:
+        """The action (0..8) for one car.
+
+        Args:
+            obs: one car's observation: an object with the :class:`Observation` attributes or a
+                mapping with those keys, each with or without the leading car axis of length 1.
+        """
+        if isinstance(obs, np.ndarray | torch.Tensor):
+            raise TypeError(
+                "Driver.act takes an observation with named fields (an object or a mapping), "
+                "not a flat vector"
+            )
+        return int(self.act_batch(_OneCar(obs))[0])
+
+    def to_torch(self) -> torch.nn.Module:
+        """The network as a plain ``torch.nn.Module`` from the input vector ``(..., I)`` to the
+        two tanh outputs ``(..., 2)`` (drive, steer), for neural kinds.
+
+        Raises:
+            TypeError: the kind is not a neural network.
+        """
+        to_module = getattr(self.controller, "to_module", None)
+        if to_module is None:
+            raise TypeError(f"{self.kind} drivers are not neural networks")
+        module: torch.nn.Module = to_module(self.genome)
+        return module

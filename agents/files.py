@@ -1,0 +1,228 @@
+"""Driver files: JSON that carries a driver's kind, sensors, genes and origin, and runs no code.
+
+A driver file is one UTF-8 JSON object (format ``racearena-driver``, version 1)::
+
+    {
+      "format": "racearena-driver",
+      "version": 1,
+      "kind": "sensor",                         # a name of agents.registry
+      "options": {"hidden": 5, ...},            # the kind's parameters (every field)
+      "sensors": {"angles": [...], "reaches": [...]},   # radians from the heading, units
+      "genome": {"encoding": "float64-le-base64", "size": 46, "data": "..."},
+      "meta": {"tracks": ["classic"], "regime": "fixed", "fitness": 14.2, "seed": 0, ...}
+    }
+
+The genes are the little-endian float64 bytes of the genome, base64-encoded, so a round trip is
+exact. ``sensors`` repeats what the genome says, for people and other programs to read; the
+loader checks that the two agree. Loading parses JSON only (no pickle, no YAML tags, no torch
+archive), so a file can never run code; anything else is refused with a one-line
+:class:`DriverFileError` naming the file, the field and the reason.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.base import Driver
+from agents.registry import controller_from_options, names
+
+#: The ``format`` value of a driver file.
+FORMAT = "racearena-driver"
+#: The format version this build writes and reads.
+VERSION = 1
+#: The ``genome.encoding`` value: base64 of the little-endian float64 bytes.
+ENCODING = "float64-le-base64"
+#: Larger files are refused before parsing, bytes.
+MAX_FILE_BYTES = 64 * 1024 * 1024
+#: Tolerance when checking ``sensors`` against the genome (radians, units).
+SENSOR_TOLERANCE = 1e-9
+
+_KEYS = ("format", "version", "kind", "options", "sensors", "genome", "meta")
+
+
+class DriverFileError(ValueError):
+    """A driver file that cannot be saved or loaded; ``str(e)`` is ``file: field: reason``."""
+
+    def __init__(self, path: str | os.PathLike[str], field: str, reason: str) -> None:
+        super().__init__(f"{os.fspath(path)}: {field}: {reason}")
+        self.path = os.fspath(path)
+        self.field = field
+        self.reason = reason
+
+
+def _document(driver: Driver) -> dict[str, Any]:
+    angles, reaches = driver.sensor_angles, driver.sensor_reaches
+    data = np.ascontiguousarray(driver.genome, dtype="<f8").tobytes()
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "kind": driver.kind,
+        "options": driver.controller.options(),
+        "sensors": {"angles": angles.tolist(), "reaches": reaches.tolist()},
+        "genome": {
+            "encoding": ENCODING,
+            "size": int(driver.genome.size),
+            "data": base64.b64encode(data).decode("ascii"),
+        },
+        "meta": driver.meta,
+    }
+
+
+def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
+    """Write ``driver`` to ``path`` atomically (a reader never sees half a file).
+
+    Raises:
+        DriverFileError: ``driver.meta`` is not plain JSON (strings, finite numbers, booleans,
+            None, lists and string-keyed dicts).
+    """
+    target = Path(path)
+    try:
+        text = json.dumps(_document(driver), indent=1, allow_nan=False)
+    except (TypeError, ValueError) as err:
+        raise DriverFileError(target, "meta", f"not plain JSON ({err})") from None
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text + "\n")
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number JSON allows")
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"duplicate key {key!r}")
+        out[key] = value
+    return out
+
+
+def _parse(path: Path) -> dict[str, Any]:
+    """The file's top-level JSON object."""
+    try:
+        size = path.stat().st_size
+    except OSError as err:
+        raise DriverFileError(path, "file", err.strerror or str(err)) from None
+    if size > MAX_FILE_BYTES:
+        raise DriverFileError(path, "file", f"{size} bytes, larger than {MAX_FILE_BYTES}")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise DriverFileError(
+            path, "file", "not a driver file: binary data, not UTF-8 JSON (pickle or torch file?)"
+        ) from None
+    try:
+        doc = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
+    except ValueError as err:
+        first = str(err).splitlines()[0] if str(err) else "invalid JSON"
+        raise DriverFileError(path, "file", f"not a driver file: {first}") from None
+    if not isinstance(doc, dict):
+        raise DriverFileError(path, "file", "not a driver file: the top level is not an object")
+    if doc.get("format") != FORMAT:
+        raise DriverFileError(path, "format", f"must be {FORMAT!r}, got {doc.get('format')!r}")
+    return doc
+
+
+def _numbers(path: Path, field: str, value: Any, length: int) -> np.ndarray:
+    ok = isinstance(value, list) and all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in value
+    )
+    if not ok or len(value) != length:
+        raise DriverFileError(path, field, f"must be a list of {length} numbers")
+    return np.asarray(value, dtype=np.float64)
+
+
+def _genome(path: Path, value: Any, expected: int) -> np.ndarray:
+    if not isinstance(value, dict) or set(value) != {"encoding", "size", "data"}:
+        raise DriverFileError(path, "genome", "must be an object with encoding, size and data")
+    if value["encoding"] != ENCODING:
+        raise DriverFileError(
+            path, "genome.encoding", f"must be {ENCODING!r}, got {value['encoding']!r}"
+        )
+    size = value["size"]
+    if not isinstance(size, int) or isinstance(size, bool) or size != expected:
+        raise DriverFileError(
+            path, "genome.size", f"must be {expected} for this kind and options, got {size!r}"
+        )
+    data = value["data"]
+    if not isinstance(data, str):
+        raise DriverFileError(path, "genome.data", "must be a base64 string")
+    try:
+        raw = base64.b64decode(data.encode("ascii"), validate=True)
+    except (binascii.Error, UnicodeEncodeError):
+        raise DriverFileError(path, "genome.data", "is not valid base64") from None
+    if len(raw) != 8 * expected:
+        raise DriverFileError(
+            path, "genome.data", f"holds {len(raw)} bytes, expected {8 * expected}"
+        )
+    genome = np.frombuffer(raw, dtype="<f8").astype(np.float64)
+    if not np.all(np.isfinite(genome)):
+        raise DriverFileError(path, "genome.data", "holds a NaN or infinite gene")
+    return genome
+
+
+def load_driver(path: str | os.PathLike[str]) -> Driver:
+    """Read a driver file written by :func:`save_driver`; never runs code from the file.
+
+    Raises:
+        DriverFileError: the file is missing, not a driver file, of another version, of an
+            unknown kind, or inconsistent; the message names the file and the field.
+    """
+    source = Path(path)
+    doc = _parse(source)
+    unknown = sorted(set(doc) - set(_KEYS))
+    if unknown:
+        raise DriverFileError(source, unknown[0], "unknown key")
+    missing = [k for k in _KEYS if k not in doc]
+    if missing:
+        raise DriverFileError(source, missing[0], "missing")
+    version = doc["version"]
+    if not isinstance(version, int) or isinstance(version, bool) or version != VERSION:
+        raise DriverFileError(
+            source, "version", f"unsupported version {version!r} (this build reads {VERSION})"
+        )
+    kind = doc["kind"]
+    if not isinstance(kind, str) or kind not in names():
+        raise DriverFileError(
+            source, "kind", f"unknown kind {kind!r} (known: {', '.join(names())})"
+        )
+    options = doc["options"]
+    if not isinstance(options, Mapping):
+        raise DriverFileError(source, "options", "must be an object")
+    try:
+        controller = controller_from_options(kind, options)
+    except (ValueError, TypeError) as err:
+        raise DriverFileError(source, "options", str(err)) from None
+    genome = _genome(source, doc["genome"], controller.genome_size)
+    if not np.array_equal(controller.clip(genome[None])[0], genome):
+        raise DriverFileError(source, "genome.data", "a gene lies outside its legal range")
+    meta = doc["meta"]
+    if not isinstance(meta, dict):
+        raise DriverFileError(source, "meta", "must be an object")
+    driver = Driver(controller, genome, meta)
+    sensors = doc["sensors"]
+    if not isinstance(sensors, dict) or set(sensors) != {"angles", "reaches"}:
+        raise DriverFileError(source, "sensors", "must be an object with angles and reaches")
+    s = controller.n_wall_sensors
+    for field, actual in (("angles", driver.sensor_angles), ("reaches", driver.sensor_reaches)):
+        given = _numbers(source, f"sensors.{field}", sensors[field], s)
+        if not np.allclose(given, actual, rtol=0.0, atol=SENSOR_TOLERANCE):
+            raise DriverFileError(source, f"sensors.{field}", "does not match the genome")
+    return driver

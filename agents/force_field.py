@@ -1,0 +1,117 @@
+"""The force-field controller (section 6.1): a preferred speed and heading per track cell.
+
+The track's ``width x height`` units are tiled by square cells of ``cell`` units (the paper:
+20), ``nx = ceil(width / cell)`` by ``ny = ceil(height / cell)``; a car is in the cell holding
+its centre (positions outside the track are clipped to the border cells). Genome layout: cell
+(ix, iy) owns genes ``2 * (iy * nx + ix)`` (preferred speed, units per step) and
+``2 * (iy * nx + ix) + 1`` (preferred heading, radians in the arena's convention: 0 = +x,
+pi/2 = +y, down the screen). All genes start at 0 and mutate by gaussian noise of ``sigma``
+(the paper: 0.1).
+
+Decision rule (section 6.1): forward when the car is slower than its cell's preferred speed,
+backward otherwise; steer right when the car's heading is left of the preferred heading (the
+wrapped difference ``preferred - heading`` is positive), left otherwise. Steering is never
+centre and the motor never neutral.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.base import (
+    Controller,
+    FloatArray,
+    Genomes,
+    IntArray,
+    Observation,
+    as_numpy,
+    encode_actions,
+    wrap_angle,
+)
+
+
+@dataclass(frozen=True)
+class ForceFieldParams:
+    """Parameters of the force-field controller."""
+
+    width: float = 400.0
+    """Track width (x extent), units (``classic``: 400)."""
+    height: float = 300.0
+    """Track height (y extent), units (``classic``: 300)."""
+    cell: float = 20.0
+    """Side of a square cell, units (the paper: 20)."""
+    sigma: float = 0.1
+    """Standard deviation of the gaussian mutation of every gene (the paper: 0.1)."""
+
+    def __post_init__(self) -> None:
+        if not (self.width > 0.0 and self.height > 0.0 and self.cell > 0.0):
+            raise ValueError("force-field: width, height and cell must be > 0")
+        if not self.sigma >= 0.0:
+            raise ValueError("force-field: sigma must be >= 0")
+
+    @property
+    def nx(self) -> int:
+        """Cells along x."""
+        return math.ceil(self.width / self.cell)
+
+    @property
+    def ny(self) -> int:
+        """Cells along y."""
+        return math.ceil(self.height / self.cell)
+
+
+class ForceFieldController(Controller):
+    """A population of force fields over one track's extent."""
+
+    kind = "force-field"
+
+    def __init__(self, params: ForceFieldParams | None = None) -> None:
+        self.params = params or ForceFieldParams()
+
+    @property
+    def genome_size(self) -> int:
+        return 2 * self.params.nx * self.params.ny
+
+    def gene_scale(self) -> FloatArray:
+        return np.full(self.genome_size, self.params.sigma, dtype=np.float64)
+
+    def mutate(self, genomes: Genomes, rng: np.random.Generator) -> FloatArray:
+        g = as_numpy(genomes)
+        return g + rng.standard_normal(g.shape) * self.params.sigma
+
+    def cell_index(self, x: NDArray[Any], y: NDArray[Any]) -> IntArray:
+        """Flat cell index ``iy * nx + ix`` (N,) of positions x, y (N,) in units."""
+        p = self.params
+        ix = np.clip(np.floor(np.asarray(x, dtype=np.float64) / p.cell), 0, p.nx - 1)
+        iy = np.clip(np.floor(np.asarray(y, dtype=np.float64) / p.cell), 0, p.ny - 1)
+        return (iy * p.nx + ix).astype(np.int64)
+
+    def bind(self, genomes: Genomes, individual: NDArray[Any]) -> _FieldPolicy:
+        _, ind = self._check(genomes, individual)
+        fields = as_numpy(genomes).reshape(-1, self.params.nx * self.params.ny, 2)
+        return _FieldPolicy(self, np.ascontiguousarray(fields[ind]))
+
+
+class _FieldPolicy:
+    """Each car's field ``(N, cells, 2)``."""
+
+    def __init__(self, controller: ForceFieldController, fields: FloatArray) -> None:
+        self._controller = controller
+        self._fields = fields
+
+    def act(self, obs: Observation) -> IntArray:
+        n = self._fields.shape[0]
+        cell = self._controller.cell_index(obs.x, obs.y)
+        if cell.shape != (n,):
+            raise ValueError(f"observation has {cell.shape} cars, the policy was bound to {n}")
+        preferred = self._fields[np.arange(n), cell]
+        speed = np.asarray(obs.speed, dtype=np.float64)
+        drive = np.where(speed < preferred[:, 0], 2, 0)
+        turn = wrap_angle(preferred[:, 1] - np.asarray(obs.heading, dtype=np.float64))
+        steer = np.where(turn > 0.0, 2, 0)
+        return encode_actions(drive, steer)

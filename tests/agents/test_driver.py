@@ -1,0 +1,59 @@
+"""A saved individual acting alone: one car, a batch, plain torch export."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents import Driver, make_controller
+
+
+def _driver(kind: str = "sensor") -> Driver:
+    c = make_controller(kind)
+    rng = np.random.default_rng(0)
+    g = c.clip(rng.normal(scale=2.0, size=(1, c.genome_size)))[0]
+    return Driver(c, g, {"seed": 0})
+
+
+def test_act_batch_equals_the_population_call(make_obs) -> None:
+    d = _driver()
+    obs = make_obs(20)
+    expected = d.controller.act(d.genome[None], np.zeros(20, dtype=int), obs)
+    np.testing.assert_array_equal(d.act_batch(obs), expected)
+
+
+def test_act_takes_one_car_as_batch_scalars_or_mapping(make_obs) -> None:
+    d = _driver()
+    obs = make_obs(6, seed=3)
+    batch = d.act_batch(obs)
+    for i in range(6):
+        one = {f: getattr(obs, f)[i] for f in obs.__dataclass_fields__}
+        with_axis = {f: getattr(obs, f)[i : i + 1] for f in obs.__dataclass_fields__}
+        action = d.act(one)
+        assert isinstance(action, int)
+        assert action == batch[i] == d.act(with_axis)
+    with pytest.raises(ValueError, match="not one car"):
+        d.act(obs)
+    with pytest.raises(TypeError, match="not a flat vector"):
+        d.act(np.zeros(6))
+
+
+def test_sensor_spec_and_meta() -> None:
+    d = _driver()
+    assert d.kind == "sensor"
+    assert d.sensor_angles.shape == d.sensor_reaches.shape == (3,)
+    assert np.all(np.abs(d.sensor_angles) <= np.pi / 2)
+    assert d.meta == {"seed": 0}
+    assert _driver("newtonian").sensor_angles.shape == (0,)
+
+
+def test_wrong_genome_length_is_refused() -> None:
+    c = make_controller("open-loop")
+    with pytest.raises(ValueError, match="expected 20"):
+        Driver(c, np.zeros(19))
+
+
+@pytest.mark.parametrize("kind", ["action-sequence", "force-field"])
+def test_non_neural_kinds_have_no_torch_module(kind: str) -> None:
+    with pytest.raises(TypeError, match="not neural"):
+        _driver(kind).to_torch()

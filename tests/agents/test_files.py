@@ -1,0 +1,195 @@
+"""Driver files: exact round trips for every kind; anything else is refused, running nothing."""
+
+from __future__ import annotations
+
+import base64
+import json
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from agents import Driver, DriverFileError, load_driver, make_controller, save_driver
+from agents.sensor_driver import RACE_PARAMS, SensorDriver
+
+KINDS = [
+    ("sensor", {}),
+    ("sensor", {"wall_sensors": False}),
+    ("sensor", {"aim_sensor": False}),
+    ("sensor", {"evolve_sensors": False, "biases": True}),
+    ("newtonian", {}),
+    ("open-loop", {"hidden": 3}),
+    ("action-sequence", {}),
+    ("force-field", {"width": 500.0, "height": 260.0}),
+]
+
+
+def _trained(kind: str, options: dict, seed: int = 0) -> Driver:
+    c = make_controller(kind, **options)
+    rng = np.random.default_rng(seed)
+    g = c.initial_population(1, rng)
+    for _ in range(20):
+        g = c.mutate(g, rng)
+    meta = {"tracks": ["classic"], "regime": "fixed", "fitness": 12.5, "seed": seed}
+    return Driver(c, g[0], meta)
+
+
+@pytest.mark.parametrize(("kind", "options"), KINDS)
+def test_round_trip_is_exact(tmp_path: Path, make_obs, kind: str, options: dict) -> None:
+    driver = _trained(kind, options)
+    path = save_driver(driver, tmp_path / "d.json")
+    loaded = load_driver(path)
+    assert loaded.kind == kind
+    assert loaded.controller.options() == driver.controller.options()
+    np.testing.assert_array_equal(loaded.genome, driver.genome)
+    np.testing.assert_array_equal(loaded.sensor_angles, driver.sensor_angles)
+    np.testing.assert_array_equal(loaded.sensor_reaches, driver.sensor_reaches)
+    assert loaded.meta == driver.meta
+    obs = make_obs(30, n_wall=driver.controller.n_wall_sensors)
+    np.testing.assert_array_equal(loaded.act_batch(obs), driver.act_batch(obs))
+    doc = json.loads(path.read_text())
+    assert doc["format"] == "racearena-driver" and doc["version"] == 1
+    assert len(doc["sensors"]["angles"]) == driver.controller.n_wall_sensors
+
+
+def test_race_variant_round_trips(tmp_path: Path) -> None:
+    c = SensorDriver(RACE_PARAMS)
+    d = Driver(
+        c, c.mutate(c.initial_population(1, np.random.default_rng(0)), np.random.default_rng(1))[0]
+    )
+    loaded = load_driver(save_driver(d, tmp_path / "race.json"))
+    assert loaded.controller.n_wall_sensors == 7
+    np.testing.assert_array_equal(loaded.genome, d.genome)
+
+
+class _Touch:
+    """Unpickling this runs Path.touch on the marker: what a malicious file would do."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):  # type: ignore[no-untyped-def]
+        return (Path.touch, (self.marker,))
+
+
+def _assert_refused(path: Path, marker: Path) -> DriverFileError:
+    with pytest.raises(DriverFileError) as err:
+        load_driver(path)
+    assert not marker.exists()
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+    return err.value
+
+
+def test_pickle_is_refused_and_runs_nothing(tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    path = tmp_path / "evil.pkl"
+    path.write_bytes(pickle.dumps(_Touch(marker)))
+    assert pickle.loads(path.read_bytes()) is None and marker.exists()  # the payload is live
+    marker.unlink()
+    assert _assert_refused(path, marker).field == "file"
+
+
+def test_python_tagged_yaml_is_refused_and_runs_nothing(tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    path = tmp_path / "evil.yaml"
+    path.write_text(f"!!python/object/apply:os.makedirs ['{marker}']\n")
+    yaml.unsafe_load(path.read_text())  # the payload is live
+    assert marker.exists()
+    marker.rmdir()
+    assert _assert_refused(path, marker).field == "file"
+
+
+def test_torch_save_file_is_refused_and_runs_nothing(tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    path = tmp_path / "evil.pt"
+    torch.save({"weights": torch.zeros(3), "payload": _Touch(marker)}, path)
+    torch.load(path, weights_only=False)  # the payload is live
+    assert marker.exists()
+    marker.unlink()
+    _assert_refused(path, marker)
+
+
+def _doc(tmp_path: Path) -> dict:
+    path = save_driver(_trained("sensor", {}), tmp_path / "good.json")
+    return json.loads(path.read_text())
+
+
+def _write(tmp_path: Path, doc: object) -> Path:
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("edit", "field", "reason"),
+    [
+        (lambda d: d.update(format="other"), "format", "must be 'racearena-driver'"),
+        (lambda d: d.update(version=2), "version", "unsupported version 2"),
+        (lambda d: d.update(version=True), "version", "unsupported version"),
+        (lambda d: d.update(kind="rocket"), "kind", "unknown kind 'rocket'"),
+        (lambda d: d.pop("meta"), "meta", "missing"),
+        (lambda d: d.update(extra=1), "extra", "unknown key"),
+        (lambda d: d["options"].update(hidden=6), "genome.size", "must be 54"),
+        (lambda d: d["options"].update(hiden=6), "options", "unknown option 'hiden'"),
+        (lambda d: d["options"].update(hidden="5"), "options", "must be int"),
+        (lambda d: d["genome"].update(encoding="pickle"), "genome.encoding", "must be"),
+        (lambda d: d["genome"].update(data="!!!"), "genome.data", "not valid base64"),
+        (
+            lambda d: d["genome"].update(data=base64.b64encode(b"abc").decode()),
+            "genome.data",
+            "holds 3 bytes",
+        ),
+        (lambda d: d["sensors"].update(angles=[0, 0]), "sensors.angles", "list of 3 numbers"),
+        (
+            lambda d: d["sensors"]["reaches"].__setitem__(0, 99.0),
+            "sensors.reaches",
+            "does not match",
+        ),
+        (lambda d: d.update(meta=[1]), "meta", "must be an object"),
+    ],
+)
+def test_malformed_files_name_the_field(tmp_path: Path, edit, field: str, reason: str) -> None:
+    doc = _doc(tmp_path)
+    edit(doc)
+    path = _write(tmp_path, doc)
+    with pytest.raises(DriverFileError, match=reason) as err:
+        load_driver(path)
+    assert err.value.field == field
+    assert str(err.value).startswith(f"{path}: {field}: ")
+
+
+def test_bad_genes_are_refused(tmp_path: Path) -> None:
+    doc = _doc(tmp_path)
+    g = np.frombuffer(base64.b64decode(doc["genome"]["data"]), dtype="<f8").copy()
+    for value, reason in ((np.nan, "NaN"), (5.0, "outside its legal range")):
+        bad = g.copy()
+        bad[-1] = value  # the last reach gene must lie in [0, 1]
+        doc["genome"]["data"] = base64.b64encode(bad.astype("<f8").tobytes()).decode()
+        with pytest.raises(DriverFileError, match=reason):
+            load_driver(_write(tmp_path, doc))
+
+
+def test_not_json_and_missing_files(tmp_path: Path) -> None:
+    for text in (
+        "{",
+        "[1, 2]",
+        '{"format": "racearena-driver", "version": NaN}',
+        '{"a": 1, "a": 2}',
+    ):
+        (tmp_path / "x.json").write_text(text)
+        with pytest.raises(DriverFileError) as err:
+            load_driver(tmp_path / "x.json")
+        assert err.value.field == "file"
+    with pytest.raises(DriverFileError, match="file: "):
+        load_driver(tmp_path / "missing.json")
+
+
+def test_unserialisable_meta_is_a_save_error(tmp_path: Path) -> None:
+    d = _trained("open-loop", {})
+    d.meta["when"] = object()
+    with pytest.raises(DriverFileError, match="meta: not plain JSON"):
+        save_driver(d, tmp_path / "d.json")
+    assert list(tmp_path.iterdir()) == []

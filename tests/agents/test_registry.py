@@ -1,0 +1,47 @@
+"""Kind names and options as the command line gives them."""
+
+from __future__ import annotations
+
+import pytest
+
+from agents import SensorDriver, cli_controller, make_controller, names
+
+
+def test_names_are_the_command_line_kinds() -> None:
+    assert names() == ["action-sequence", "force-field", "newtonian", "open-loop", "sensor"]
+    for kind in names():
+        c = make_controller(kind)
+        assert c.kind == kind
+        assert type(c)(c.params).options() == c.options()
+
+
+def test_lesion_flags_map_to_sensor_options() -> None:
+    c = cli_controller("sensor", no_wall_sensors=True)
+    assert isinstance(c, SensorDriver) and not c.params.wall_sensors and c.params.aim_sensor
+    c = cli_controller("sensor", no_aim_sensor=True)
+    assert isinstance(c, SensorDriver) and c.params.wall_sensors and not c.params.aim_sensor
+    with pytest.raises(ValueError, match="apply to 'sensor'"):
+        cli_controller("newtonian", no_aim_sensor=True)
+
+
+def test_force_field_takes_the_track_size() -> None:
+    c = make_controller("force-field", width=600, height=400)
+    assert c.genome_size == 2 * 30 * 20
+    assert isinstance(c.options()["width"], float)
+
+
+@pytest.mark.parametrize(
+    ("kind", "options", "message"),
+    [
+        ("rocket", {}, "unknown controller kind 'rocket'"),
+        ("sensor", {"hiden": 4}, "unknown option 'hiden'"),
+        ("sensor", {"hidden": 4.5}, "option hidden must be int"),
+        ("sensor", {"wall_sensors": 1}, "option wall_sensors must be bool"),
+        ("sensor", {"hidden": 0}, "hidden must be >= 1"),
+        ("open-loop", {"sigma": "0.1"}, "option sigma must be float"),
+    ],
+)
+def test_bad_options_are_one_line_errors(kind: str, options: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message) as err:
+        make_controller(kind, **options)
+    assert "\n" not in str(err.value)

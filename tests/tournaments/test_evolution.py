@@ -1,0 +1,219 @@
+"""The paper's truncation ES and CMA-ES: operators, determinism, resume, progress."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents import make_controller
+from agents.base import Controller
+from tournaments.evolution import (
+    CMAES,
+    PAPER_FITNESS_NOISE,
+    TruncationES,
+    load_state,
+    save_state,
+    strategy_from_state,
+)
+
+
+def _random_population(c: Controller, n: int, seed: int) -> np.ndarray:
+    return c.clip(np.random.default_rng(seed).normal(size=(n, c.genome_size)))
+
+
+def test_elites_untouched_and_the_rest_mutated() -> None:
+    c = make_controller("newtonian")
+    pop = _random_population(c, 10, 0)
+    es = TruncationES(c, population=10, elite=2, rng=np.random.default_rng(1), initial=pop)
+    fitness = np.array([3.0, 9.0, 1.0, 7.0, 5.0, 0.0, 8.0, 2.0, 6.0, 4.0])
+    es.tell(fitness)
+    nxt = es.ask()
+    np.testing.assert_array_equal(nxt[0], pop[1])
+    np.testing.assert_array_equal(nxt[1], pop[6])
+    assert np.all(nxt[2:] != np.concatenate([pop[[3, 8, 4]], pop[[1, 6, 3, 8, 4]]]))
+    assert es.best_fitness == 9.0 and es.generation == 1
+    np.testing.assert_array_equal(es.best_genome, pop[1])
+    np.testing.assert_allclose(es.history, [[9.0, 4.5]])
+
+
+def test_truncation_replaces_the_worse_half_with_clones_of_the_better_half() -> None:
+    c = make_controller("newtonian", sigma=0.0)  # mutation is the identity: see the selection
+    pop = _random_population(c, 7, 2)
+    es = TruncationES(c, population=7, elite=2, rng=np.random.default_rng(3), initial=pop)
+    fitness = np.array([0.5, 0.1, 0.9, 0.3, 0.7, 0.2, 0.8])
+    es.tell(fitness)
+    ranked = [2, 6, 4, 0]  # ceil(7 / 2) = 4 survive, the best 3 are cloned
+    np.testing.assert_array_equal(es.ask(), pop[ranked + ranked[:3]])
+
+
+def test_mutation_of_clones_is_the_controllers_operator() -> None:
+    c = make_controller("action-sequence")
+    es = TruncationES(c, population=100, rng=np.random.default_rng(4))
+    es.tell(np.arange(100.0))
+    changed = (es.ask() != 0.0).sum(axis=1)
+    assert changed[:2].tolist() == [0, 0]
+    assert changed[2:].max() <= 100 and changed[2:].mean() > 25
+
+
+def test_fitness_noise_breaks_ties_at_random_and_is_not_recorded() -> None:
+    c = make_controller("open-loop", sigma=0.0)
+    pop = _random_population(c, 10, 5)
+    flat = np.ones(10)
+    es = TruncationES(c, population=10, rng=np.random.default_rng(6), initial=pop)
+    es.tell(flat)
+    np.testing.assert_array_equal(es.ask()[:2], pop[:2])  # no noise: ties keep their order
+    leaders = set()
+    for seed in range(8):
+        noisy = TruncationES(
+            c,
+            population=10,
+            rng=np.random.default_rng(seed),
+            initial=pop,
+            fitness_noise=PAPER_FITNESS_NOISE,
+        )
+        noisy.tell(flat)
+        leaders.add(int(np.flatnonzero((pop == noisy.ask()[0]).all(axis=1))[0]))
+        assert noisy.best_fitness == 1.0
+    assert len(leaders) > 3
+    # Noise of 1e-6 never reorders fitness that differs by more than that.
+    es = TruncationES(
+        c,
+        population=10,
+        rng=np.random.default_rng(7),
+        initial=pop,
+        fitness_noise=PAPER_FITNESS_NOISE,
+    )
+    es.tell(np.arange(10.0) * 1e-3)
+    np.testing.assert_array_equal(es.ask()[:2], pop[[9, 8]])
+
+
+def _sphere(target: np.ndarray, genomes: np.ndarray) -> np.ndarray:
+    return -np.sum((genomes - target) ** 2, axis=1)
+
+
+def _run(es: TruncationES | CMAES, target: np.ndarray, generations: int) -> TruncationES | CMAES:
+    for _ in range(generations):
+        es.tell(_sphere(target, es.ask()))
+    return es
+
+
+@pytest.mark.parametrize("algorithm", ["truncation", "cma-es", "cma-es-pending"])
+def test_resume_equals_an_uninterrupted_run_bit_for_bit(tmp_path: Path, algorithm: str) -> None:
+    c = make_controller("sensor")
+    target = np.random.default_rng(8).uniform(-0.5, 0.5, c.genome_size)
+
+    def fresh() -> TruncationES | CMAES:
+        rng = np.random.default_rng(9)
+        if algorithm == "truncation":
+            return TruncationES(c, population=12, rng=rng, fitness_noise=PAPER_FITNESS_NOISE)
+        return CMAES(c, population=12, rng=rng, fitness_noise=PAPER_FITNESS_NOISE)
+
+    whole = _run(fresh(), target, 9)
+    first = _run(fresh(), target, 4)
+    if algorithm == "cma-es-pending":
+        first.ask()  # interrupted between ask and tell
+    save_state(first.state_dict(), tmp_path / "checkpoint.npz")
+    state = load_state(tmp_path / "checkpoint.npz")
+    resumed = _run(strategy_from_state(c, state), target, 5)
+    np.testing.assert_array_equal(resumed.ask(), whole.ask())
+    np.testing.assert_array_equal(resumed.history, whole.history)
+    np.testing.assert_array_equal(resumed.best_ever_genome, whole.best_ever_genome)
+    assert resumed.rng.bit_generator.state == whole.rng.bit_generator.state
+    assert resumed.generation == 9
+
+
+def test_saved_state_keeps_any_bit_generator(tmp_path: Path) -> None:
+    c = make_controller("open-loop")
+    rng = np.random.Generator(np.random.MT19937(5))  # its state holds an array
+    es = TruncationES(c, population=4, rng=rng)
+    es.tell(np.arange(4.0))
+    save_state(es.state_dict(), tmp_path / "s.npz")
+    resumed = TruncationES.from_state_dict(c, load_state(tmp_path / "s.npz"))
+    assert resumed.rng.random() == es.rng.random()
+    assert resumed.rng.bit_generator.__class__ is np.random.MT19937
+
+
+def test_same_seed_same_run_other_seed_other_run() -> None:
+    c = make_controller("newtonian")
+    target = np.full(c.genome_size, 0.3)
+    runs = [
+        _run(TruncationES(c, population=10, rng=np.random.default_rng(s)), target, 5).ask()
+        for s in (1, 1, 2)
+    ]
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert not np.array_equal(runs[0], runs[2])
+
+
+@pytest.mark.parametrize("diagonal", [False, True])
+def test_cma_es_solves_a_sphere(diagonal: bool) -> None:
+    c = make_controller("open-loop")  # 20 real genes
+    target = np.random.default_rng(10).uniform(-1.0, 1.0, c.genome_size)
+    es = CMAES(c, population=12, rng=np.random.default_rng(11), sigma0=3.0, diagonal=diagonal)
+    _run(es, target, 250)
+    assert es.best_ever_fitness > -1e-8
+    np.testing.assert_allclose(es.mean_genome, target, atol=1e-4)
+    assert es.diagonal == diagonal
+
+
+def test_cma_es_keeps_frozen_genes_and_legal_ranges() -> None:
+    c = make_controller("sensor", evolve_sensors=False)
+    es = CMAES(c, population=10, rng=np.random.default_rng(12), sigma0=5.0)
+    start = c.initial_population(1, np.random.default_rng(0))[0]
+    g = es.ask()
+    np.testing.assert_array_equal(g[:, c.mlp.size :], np.tile(start[c.mlp.size :], (10, 1)))
+    free = make_controller("sensor")
+    es = CMAES(free, population=10, rng=np.random.default_rng(13), sigma0=30.0)
+    g = es.ask()
+    assert np.array_equal(free.clip(g), g) and not np.array_equal(g[:, -6:], g[:1, -6:])
+
+
+def test_cma_es_refuses_integer_genomes_and_a_wrong_state() -> None:
+    with pytest.raises(ValueError, match="integers"):
+        CMAES(make_controller("action-sequence"), rng=np.random.default_rng(0))
+    state = TruncationES(make_controller("newtonian"), rng=np.random.default_rng(0)).state_dict()
+    with pytest.raises(ValueError, match="not open-loop"):
+        strategy_from_state(make_controller("open-loop"), state)
+    with pytest.raises(ValueError, match="shape"):
+        TruncationES(make_controller("newtonian"), rng=np.random.default_rng(0)).tell(np.ones(3))
+
+
+@dataclass(frozen=True)
+class _Obs:
+    speed: np.ndarray
+    wall: np.ndarray
+    aim: np.ndarray
+
+
+def _steering_fitness(c: Controller, genomes: np.ndarray, obs: _Obs) -> np.ndarray:
+    """Share of synthetic situations in which the network drives forward towards the aim
+    point (action 6 when it is left, 8 when right, 7 when nearly straight ahead)."""
+    n, cases = genomes.shape[0], obs.aim.shape[0] // genomes.shape[0]
+    wanted = np.where(obs.aim < -0.2, 6, np.where(obs.aim > 0.2, 8, 7))
+    actions = c.act(genomes, np.repeat(np.arange(n), cases), obs)
+    return (actions == wanted).reshape(n, cases).mean(axis=1)
+
+
+def test_evolution_improves_a_sensor_driver_on_a_toy_task() -> None:
+    c = make_controller("sensor")
+    population, cases = 20, 60
+    rng = np.random.default_rng(14)
+    base = _Obs(
+        speed=rng.uniform(0, 7, cases),
+        wall=rng.choice([0.0, 0.5, 0.2, 1.0], size=(cases, 3)),
+        aim=rng.uniform(-1.5, 1.5, cases),
+    )
+    obs = _Obs(
+        *(
+            np.tile(a, (population,) + (1,) * (a.ndim - 1))
+            for a in (base.speed, base.wall, base.aim)
+        )
+    )
+    es = TruncationES(c, population=population, rng=np.random.default_rng(15))
+    for _ in range(40):
+        es.tell(_steering_fitness(c, es.ask(), obs))
+    assert es.history[0, 0] == 0.0  # zero weights coast: never the wanted action
+    assert es.best_ever_fitness > 0.8
+    assert np.all(np.diff(es.history[:, 0]) >= 0.0)  # elitism on a noise-free fitness

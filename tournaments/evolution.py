@@ -1,0 +1,500 @@
+"""Evolution strategies over a controller's genomes: the paper's algorithm and CMA-ES.
+
+Both strategies have the same ask/tell interface and are pure given their numpy Generator::
+
+    es = TruncationES(controller, population=100, elite=2, rng=np.random.default_rng(seed))
+    for _ in range(generations):
+        genomes = es.ask()                    # (population, G)
+        es.tell(evaluate(genomes))            # fitness (population,), higher is better
+
+``state_dict()`` returns plain arrays, scalars and the bit generator's state;
+``from_state_dict`` rebuilds the strategy so that a resumed run equals an uninterrupted one bit
+for bit. :func:`save_state` / :func:`load_state` write and read such a state as one ``.npz``
+file atomically, without pickle.
+
+Fitness noise (the paper's fixed-start regime, section 2.2): with ``fitness_noise = e > 0``
+every individual's fitness is raised by a uniform draw from [0, e) for ranking only, so
+individuals of equal fitness are ranked at random and neutral mutations can spread. Recorded
+fitness (``best_fitness``, ``history``) is always the fitness as told. The paper says "very
+small" without a figure; :data:`PAPER_FITNESS_NOISE` is 1e-6, far below the 0.01 precision
+fitness is reported with.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.base import Controller, FloatArray, Genomes, as_numpy
+
+#: Magnitude of the fitness noise of the paper's fixed regime (uniform in [0, 1e-6)).
+PAPER_FITNESS_NOISE = 1e-6
+#: CMA-ES keeps a full covariance matrix up to this many free genes, a diagonal one beyond.
+FULL_COVARIANCE_MAX_GENES = 200
+
+State = dict[str, Any]
+
+
+def rng_state(rng: np.random.Generator) -> dict[str, Any]:
+    """The generator's bit generator state (a plain dict: name, integers, arrays)."""
+    return dict(rng.bit_generator.state)
+
+
+def rng_from_state(state: dict[str, Any]) -> np.random.Generator:
+    """A Generator that continues exactly where the one with this state stood."""
+    name = state["bit_generator"]
+    bit_generator_cls = getattr(np.random, name, None)
+    if not isinstance(bit_generator_cls, type) or not issubclass(
+        bit_generator_cls, np.random.BitGenerator
+    ):
+        raise ValueError(f"unknown bit generator {name!r}")
+    bit_generator = bit_generator_cls()
+    bit_generator.state = state
+    return np.random.Generator(bit_generator)
+
+
+def _scalar(value: Any) -> Any:
+    """A Python scalar from a scalar or a 0-d array (as read back from a file)."""
+    return value.item() if isinstance(value, np.ndarray) else value
+
+
+class _Strategy:
+    """What both strategies share: bookkeeping of fitness, noise and the generator."""
+
+    algorithm = ""
+
+    def __init__(
+        self, controller: Controller, population: int, rng: np.random.Generator, noise: float
+    ) -> None:
+        if population < 2:
+            raise ValueError("population must be at least 2")
+        if not noise >= 0.0:
+            raise ValueError("fitness_noise must be >= 0")
+        self.controller = controller
+        self.population = int(population)
+        self.rng = rng
+        self.fitness_noise = float(noise)
+        self.generation = 0
+        """Generations told so far."""
+        g = controller.genome_size
+        self.best_fitness = -math.inf
+        """Best fitness of the last generation told (-inf before the first)."""
+        self.best_genome = np.zeros(g)
+        """(G,) the individual with :attr:`best_fitness`."""
+        self.best_ever_fitness = -math.inf
+        """Best fitness told in any generation."""
+        self.best_ever_genome = np.zeros(g)
+        """(G,) the individual with :attr:`best_ever_fitness`."""
+        self.history = np.zeros((0, 2))
+        """(generations, 2) best and mean fitness of each generation told."""
+
+    def _fitness(self, fitness: NDArray[Any]) -> FloatArray:
+        f = np.asarray(fitness, dtype=np.float64)
+        if f.shape != (self.population,):
+            raise ValueError(f"fitness must have shape ({self.population},), got {f.shape}")
+        if not np.all(np.isfinite(f)):
+            raise ValueError("fitness must be finite")
+        return f
+
+    def _ranking(self, fitness: FloatArray) -> NDArray[np.intp]:
+        """Indices from best to worst (noise added for ranking; ties keep index order)."""
+        ranked = fitness
+        if self.fitness_noise > 0.0:
+            ranked = fitness + self.fitness_noise * self.rng.random(fitness.shape[0])
+        order: NDArray[np.intp] = np.argsort(-ranked, kind="stable")
+        return order
+
+    def _record(self, genomes: FloatArray, fitness: FloatArray) -> None:
+        i = int(np.argmax(fitness))
+        self.best_fitness = float(fitness[i])
+        self.best_genome = genomes[i].copy()
+        if self.best_fitness > self.best_ever_fitness:
+            self.best_ever_fitness = self.best_fitness
+            self.best_ever_genome = self.best_genome.copy()
+        row = np.array([[self.best_fitness, float(fitness.mean())]])
+        self.history = np.concatenate([self.history, row])
+        self.generation += 1
+
+    def _common_state(self) -> State:
+        return {
+            "algorithm": self.algorithm,
+            "kind": self.controller.kind,
+            "genome_size": self.controller.genome_size,
+            "population_size": self.population,
+            "fitness_noise": self.fitness_noise,
+            "generation": self.generation,
+            "best_fitness": self.best_fitness,
+            "best_genome": self.best_genome.copy(),
+            "best_ever_fitness": self.best_ever_fitness,
+            "best_ever_genome": self.best_ever_genome.copy(),
+            "history": self.history.copy(),
+            "rng": rng_state(self.rng),
+        }
+
+    def _load_common(self, state: State) -> None:
+        self.generation = int(_scalar(state["generation"]))
+        self.best_fitness = float(_scalar(state["best_fitness"]))
+        self.best_genome = np.array(state["best_genome"], dtype=np.float64)
+        self.best_ever_fitness = float(_scalar(state["best_ever_fitness"]))
+        self.best_ever_genome = np.array(state["best_ever_genome"], dtype=np.float64)
+        self.history = np.array(state["history"], dtype=np.float64).reshape(-1, 2)
+        self.rng = rng_from_state(state["rng"])
+
+    @staticmethod
+    def _check_state(controller: Controller, state: State, algorithm: str) -> None:
+        if _scalar(state.get("algorithm")) != algorithm:
+            raise ValueError(f"state is of algorithm {state.get('algorithm')!r}, not {algorithm}")
+        if (_scalar(state["kind"]), int(_scalar(state["genome_size"]))) != (
+            controller.kind,
+            controller.genome_size,
+        ):
+            raise ValueError(
+                f"state is for {state['kind']} genomes of size {state['genome_size']}, not "
+                f"{controller.kind} of size {controller.genome_size}"
+            )
+
+
+class TruncationES(_Strategy):
+    """The paper's algorithm (section 2.3): truncation selection with elitism.
+
+    Each generation the population is sorted by fitness; the worse half is replaced by clones of
+    the better half (the i-th best individual is cloned into place ``keep + i``, where
+    ``keep = ceil(population / 2)``), and every individual except the ``elite`` best is then
+    mutated by the controller's operator. The elites stay in places 0..elite-1, unchanged.
+
+    Args:
+        controller: the kind, whose ``initial_population`` and ``mutate`` are used.
+        population: individuals per generation (the paper: 100).
+        elite: best individuals kept unmutated (the paper: 2).
+        rng: the only source of randomness (mutation and fitness noise).
+        fitness_noise: ranking noise magnitude (see the module docstring); 0 turns it off.
+        initial: optional starting population ``(population, G)`` (default: the controller's).
+    """
+
+    algorithm = "truncation"
+
+    def __init__(
+        self,
+        controller: Controller,
+        *,
+        population: int = 100,
+        elite: int = 2,
+        rng: np.random.Generator,
+        fitness_noise: float = 0.0,
+        initial: Genomes | None = None,
+    ) -> None:
+        super().__init__(controller, population, rng, fitness_noise)
+        if not 0 <= elite <= (population + 1) // 2:
+            raise ValueError("elite must lie in 0..ceil(population / 2)")
+        self.elite = int(elite)
+        if initial is None:
+            pop = controller.initial_population(population, rng)
+        else:
+            pop = as_numpy(initial).copy()
+            if pop.shape != (population, controller.genome_size):
+                raise ValueError(
+                    f"initial population must be ({population}, {controller.genome_size})"
+                )
+        self._population = pop
+
+    def ask(self) -> FloatArray:
+        """The current population ``(population, G)`` to evaluate (a copy)."""
+        return self._population.copy()
+
+    def tell(self, fitness: NDArray[Any]) -> None:
+        """Fitness ``(population,)`` of the population :meth:`ask` returned; breeds the next."""
+        f = self._fitness(fitness)
+        self._record(self._population, f)
+        ranked = self._population[self._ranking(f)]
+        keep = (self.population + 1) // 2
+        nxt = np.concatenate([ranked[:keep], ranked[: self.population - keep]])
+        nxt[self.elite :] = self.controller.mutate(nxt[self.elite :], self.rng)
+        self._population = nxt
+
+    def state_dict(self) -> State:
+        """Everything needed to continue: plain arrays, scalars and the generator state."""
+        state = self._common_state()
+        state.update(elite=self.elite, population=self._population.copy())
+        return state
+
+    @classmethod
+    def from_state_dict(cls, controller: Controller, state: State) -> TruncationES:
+        """The strategy as :meth:`state_dict` left it (``controller`` must be the same kind)."""
+        cls._check_state(controller, state, cls.algorithm)
+        es = cls(
+            controller,
+            population=int(_scalar(state["population_size"])),
+            elite=int(_scalar(state["elite"])),
+            rng=rng_from_state(state["rng"]),
+            fitness_noise=float(_scalar(state["fitness_noise"])),
+            initial=np.asarray(state["population"], dtype=np.float64),
+        )
+        es._load_common(state)
+        return es
+
+
+class CMAES(_Strategy):
+    """(mu/mu_w, lambda) CMA-ES (Hansen's tutorial, 2016) for real-valued genomes, maximising.
+
+    The search runs in gene units of the controller's :meth:`~Controller.gene_scale` (genes of
+    scale 0 are frozen at the initial mean), with cumulative step-size adaptation. Up to
+    :data:`FULL_COVARIANCE_MAX_GENES` free genes it adapts a full covariance matrix; beyond, the
+    separable (diagonal) variant of Ros & Hansen (2008) with its faster learning rates.
+    Sampled genomes are clipped into the controller's legal ranges and the update uses the
+    clipped points.
+
+    Args:
+        controller: a kind with real-valued genes (not action sequences).
+        population: lambda, samples per generation; mu = population // 2 parents.
+        rng: the only source of randomness.
+        sigma0: initial step size in gene-scale units (1: about one paper mutation).
+        mean: initial mean genome ``(G,)`` (default: the controller's initial individual).
+        diagonal: force the separable variant (True) or the full one (False); None chooses by
+            the number of free genes.
+        fitness_noise: ranking noise magnitude, as for :class:`TruncationES`.
+    """
+
+    algorithm = "cma-es"
+
+    def __init__(
+        self,
+        controller: Controller,
+        *,
+        population: int = 100,
+        rng: np.random.Generator,
+        sigma0: float = 1.0,
+        mean: NDArray[Any] | None = None,
+        diagonal: bool | None = None,
+        fitness_noise: float = 0.0,
+    ) -> None:
+        super().__init__(controller, population, rng, fitness_noise)
+        if controller.integer_genome:
+            raise ValueError(f"CMA-ES needs real genes; {controller.kind} genes are integers")
+        if not sigma0 > 0.0:
+            raise ValueError("sigma0 must be > 0")
+        scale = np.asarray(controller.gene_scale(), dtype=np.float64)
+        self._free = scale > 0.0
+        n = int(self._free.sum())
+        if n == 0:
+            raise ValueError(f"{controller.kind}: every gene is frozen; nothing to optimise")
+        self._scale = scale[self._free]
+        if mean is None:
+            template = controller.initial_population(1, rng)[0]
+        else:
+            template = np.array(mean, dtype=np.float64).reshape(-1)
+        self._template = controller.clip(template[None])[0]
+        self.diagonal = bool(n > FULL_COVARIANCE_MAX_GENES if diagonal is None else diagonal)
+        self.sigma0 = float(sigma0)
+        self._set_constants(n)
+        self.mean = self._template[self._free] / self._scale
+        self.sigma = float(sigma0)
+        self.cov = np.ones(n) if self.diagonal else np.eye(n)
+        self.eig_vectors = np.eye(n)
+        self.eig_values = np.ones(n)
+        """Square roots of the covariance's eigenvalues (the axis lengths D)."""
+        self.path_sigma = np.zeros(n)
+        self.path_cov = np.zeros(n)
+        self._pending = np.zeros((0, controller.genome_size))
+
+    def _set_constants(self, n: int) -> None:
+        lam = self.population
+        mu = lam // 2
+        w = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
+        self.weights = w / w.sum()
+        mueff = 1.0 / float(np.sum(self.weights**2))
+        self.mu, self.n, self.mueff = mu, n, mueff
+        self.cc = (4.0 + mueff / n) / (n + 4.0 + 2.0 * mueff / n)
+        self.cs = (mueff + 2.0) / (n + mueff + 5.0)
+        c1 = 2.0 / ((n + 1.3) ** 2 + mueff)
+        cmu = min(1.0 - c1, 2.0 * (mueff - 2.0 + 1.0 / mueff) / ((n + 2.0) ** 2 + mueff))
+        if self.diagonal:
+            c1 = min(1.0, c1 * (n + 2.0) / 3.0)
+            cmu = min(1.0 - c1, cmu * (n + 2.0) / 3.0)
+        self.c1, self.cmu = c1, cmu
+        self.damps = 1.0 + 2.0 * max(0.0, math.sqrt((mueff - 1.0) / (n + 1.0)) - 1.0) + self.cs
+        self.chi_n = math.sqrt(n) * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n))
+
+    def ask(self) -> FloatArray:
+        """Sample (once per generation) and return the genomes ``(population, G)`` to evaluate."""
+        if self._pending.shape[0] == 0:
+            z = self.rng.standard_normal((self.population, self.n))
+            if self.diagonal:
+                y = z * self.eig_values
+            else:
+                y = z @ (self.eig_vectors * self.eig_values).T
+            x = self.mean + self.sigma * y
+            genomes = np.tile(self._template, (self.population, 1))
+            genomes[:, self._free] = x * self._scale
+            self._pending = self.controller.clip(genomes)
+        return self._pending.copy()
+
+    def tell(self, fitness: NDArray[Any]) -> None:
+        """Fitness ``(population,)`` of the genomes :meth:`ask` returned; updates the search."""
+        if self._pending.shape[0] == 0:
+            raise ValueError("tell() without a pending ask()")
+        f = self._fitness(fitness)
+        genomes = self._pending
+        self._record(genomes, f)
+        order = self._ranking(f)[: self.mu]
+        x = genomes[order][:, self._free] / self._scale
+        y = (x - self.mean) / self.sigma
+        y_w = self.weights @ y
+        self.mean = self.mean + self.sigma * y_w
+        cs, cc, c1, cmu = self.cs, self.cc, self.c1, self.cmu
+        if self.diagonal:
+            inv_sqrt_y = y_w / self.eig_values
+        else:
+            inv_sqrt_y = self.eig_vectors @ ((self.eig_vectors.T @ y_w) / self.eig_values)
+        self.path_sigma = (1.0 - cs) * self.path_sigma + math.sqrt(
+            cs * (2.0 - cs) * self.mueff
+        ) * inv_sqrt_y
+        norm_ps = float(np.linalg.norm(self.path_sigma))
+        g = self.generation
+        threshold = (1.4 + 2.0 / (self.n + 1.0)) * self.chi_n
+        hsig = float(norm_ps / math.sqrt(1.0 - (1.0 - cs) ** (2 * g)) < threshold)
+        self.path_cov = (1.0 - cc) * self.path_cov + hsig * math.sqrt(
+            cc * (2.0 - cc) * self.mueff
+        ) * y_w
+        keep = 1.0 - c1 - cmu + c1 * (1.0 - hsig) * cc * (2.0 - cc)
+        if self.diagonal:
+            rank_mu = self.weights @ (y * y)
+            self.cov = keep * self.cov + c1 * self.path_cov**2 + cmu * rank_mu
+            self.eig_values = np.sqrt(np.maximum(self.cov, 1e-300))
+        else:
+            rank_mu = (y * self.weights[:, None]).T @ y
+            cov = keep * self.cov + c1 * np.outer(self.path_cov, self.path_cov) + cmu * rank_mu
+            self.cov = (cov + cov.T) / 2.0
+            values, vectors = np.linalg.eigh(self.cov)
+            self.eig_values = np.sqrt(np.maximum(values, 1e-300))
+            self.eig_vectors = vectors
+        self.sigma *= math.exp(min(1.0, (cs / self.damps) * (norm_ps / self.chi_n - 1.0)))
+        self._pending = np.zeros((0, self.controller.genome_size))
+
+    @property
+    def mean_genome(self) -> FloatArray:
+        """(G,) the distribution's mean as a genome (clipped into legal ranges)."""
+        genome = self._template.copy()
+        genome[self._free] = self.mean * self._scale
+        return self.controller.clip(genome[None])[0]
+
+    def state_dict(self) -> State:
+        """Everything needed to continue: plain arrays, scalars and the generator state."""
+        state = self._common_state()
+        state.update(
+            sigma0=self.sigma0,
+            diagonal=self.diagonal,
+            template=self._template.copy(),
+            mean=self.mean.copy(),
+            sigma=self.sigma,
+            cov=self.cov.copy(),
+            eig_vectors=self.eig_vectors.copy(),
+            eig_values=self.eig_values.copy(),
+            path_sigma=self.path_sigma.copy(),
+            path_cov=self.path_cov.copy(),
+            pending=self._pending.copy(),
+        )
+        return state
+
+    @classmethod
+    def from_state_dict(cls, controller: Controller, state: State) -> CMAES:
+        """The strategy as :meth:`state_dict` left it (``controller`` must be the same kind)."""
+        cls._check_state(controller, state, cls.algorithm)
+        es = cls(
+            controller,
+            population=int(_scalar(state["population_size"])),
+            rng=rng_from_state(state["rng"]),
+            sigma0=float(_scalar(state["sigma0"])),
+            mean=np.asarray(state["template"], dtype=np.float64),
+            diagonal=bool(_scalar(state["diagonal"])),
+            fitness_noise=float(_scalar(state["fitness_noise"])),
+        )
+        es._load_common(state)
+        es.mean = np.array(state["mean"], dtype=np.float64)
+        es.sigma = float(_scalar(state["sigma"]))
+        es.cov = np.array(state["cov"], dtype=np.float64)
+        es.eig_vectors = np.array(state["eig_vectors"], dtype=np.float64)
+        es.eig_values = np.array(state["eig_values"], dtype=np.float64)
+        es.path_sigma = np.array(state["path_sigma"], dtype=np.float64)
+        es.path_cov = np.array(state["path_cov"], dtype=np.float64)
+        es._pending = np.array(state["pending"], dtype=np.float64).reshape(
+            -1, controller.genome_size
+        )
+        return es
+
+
+#: Strategies by the name in their state's ``algorithm``.
+STRATEGIES: dict[str, type[TruncationES] | type[CMAES]] = {
+    TruncationES.algorithm: TruncationES,
+    CMAES.algorithm: CMAES,
+}
+
+
+def strategy_from_state(controller: Controller, state: State) -> TruncationES | CMAES:
+    """Rebuild whichever strategy wrote ``state``."""
+    algorithm = _scalar(state.get("algorithm"))
+    if algorithm not in STRATEGIES:
+        raise ValueError(f"unknown algorithm {algorithm!r} in state")
+    return STRATEGIES[algorithm].from_state_dict(controller, state)
+
+
+def _to_json(value: Any) -> Any:
+    """Generator states hold ints, strings and small arrays; arrays become tagged lists."""
+    if isinstance(value, dict):
+        return {k: _to_json(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return {"__array__": value.tolist(), "dtype": value.dtype.str}
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def _from_json(value: Any) -> Any:
+    if isinstance(value, dict):
+        if set(value) == {"__array__", "dtype"}:
+            return np.asarray(value["__array__"], dtype=np.dtype(value["dtype"]))
+        return {k: _from_json(v) for k, v in value.items()}
+    return value
+
+
+def save_state(state: State, path: str | os.PathLike[str]) -> Path:
+    """Write a strategy state to ``path`` (an ``.npz`` file) atomically.
+
+    Arrays and scalars become npz entries; nested dicts (the generator state) are stored as
+    one JSON string. Nothing needs pickle to be read back.
+    """
+    target = Path(path)
+    arrays: dict[str, NDArray[Any]] = {}
+    nested: dict[str, Any] = {}
+    for key, value in state.items():
+        if isinstance(value, dict):
+            nested[key] = _to_json(value)
+        else:
+            arrays[key] = np.asarray(value)
+    arrays["__json__"] = np.asarray(json.dumps(nested))
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)  # type: ignore[arg-type]
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target
+
+
+def load_state(path: str | os.PathLike[str]) -> State:
+    """Read a state written by :func:`save_state` (no pickle)."""
+    with np.load(Path(path), allow_pickle=False) as data:
+        state: State = {key: data[key] for key in data.files if key != "__json__"}
+        nested = json.loads(str(data["__json__"]))
+    for key in ("algorithm", "kind"):
+        state[key] = str(state[key])
+    state.update({k: _from_json(v) for k, v in nested.items()})
+    return state
