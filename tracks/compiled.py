@@ -232,9 +232,13 @@ def _distance_grids(
     to_free = ndimage.distance_transform_edt(~padded)[1:-1, 1:-1]
     approx = np.where(inside, to_wall - 0.5, -(to_free - 0.5)) * cell
     near = np.abs(approx) < EXACT_BAND_CELLS * cell
-    boundary = drivable.boundary
-    shapely.prepare(boundary)
-    exact = shapely.distance(boundary, shapely.points(gx[near], gy[near]))
+    edges = _wall_segments(drivable)
+    tree = shapely.STRtree(shapely.linestrings(edges.reshape(-1, 2, 2)))
+    pairs, dist = tree.query_nearest(
+        shapely.points(gx[near], gy[near]), return_distance=True, all_matches=False
+    )
+    exact = np.empty(int(near.sum()))
+    exact[pairs[0]] = dist
     approx[near] = np.where(inside[near], exact, -exact)
     return ~inside, approx.astype(np.float32)
 
@@ -377,6 +381,8 @@ class _CoarseGraph:
                 path.append(int(pred[path[-1]]))
             xy = self.centre(np.array(path[::-1]))
             xy[0], xy[-1] = aims[order[leg]], aims[order[leg + 1]]
+            if len(xy) < 2:  # both checkpoints in one cell of the graph
+                xy = np.vstack([aims[order[leg]], aims[order[leg + 1]]])
             simple = np.asarray(shapely.LineString(xy).simplify(self.cell * 0.75).coords)
             if len(simple) < 2:
                 simple = xy[[0, -1]]

@@ -1,0 +1,54 @@
+"""docs/track-format.md stays true: its examples load, its messages are the loader's, and the
+gallery shows every bundled track."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+import tracks
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+PAGE = (DOCS / "track-format.md").read_text(encoding="utf-8")
+
+
+def test_worked_examples_are_valid_tracks():
+    examples = [b for b in re.findall(r"```yaml\n(.*?)```", PAGE, re.S) if "format: 1" in b]
+    assert len(examples) >= 2
+    styles = {tracks.parse(b, source="docs").style for b in examples}
+    assert styles == {"walls", "centerline"}
+
+
+def test_every_bundled_track_is_in_the_gallery_and_the_table():
+    for name in tracks.names():
+        assert f"![{name}](img/tracks/{name}.png)" in PAGE
+        picture = DOCS / "img" / "tracks" / f"{name}.png"
+        assert picture.is_file() and picture.stat().st_size < 60_000
+        row = re.search(rf"^\| `{re.escape(name)}` \| ([^|]+) \| ([^|]+) \| (\d+) \|", PAGE, re.M)
+        assert row, name
+        t = tracks.load(name)
+        assert row[1].strip().replace("centre line", "centerline") == t.style
+        assert row[2].strip() == f"{t.size[0]:g} x {t.size[1]:g}"
+        assert int(row[3]) == pytest.approx(t.lap_length, rel=0.05)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("name: box\nsize: [400, 300\n", "line 3: expected ',' or ']', but got '<stream end>'"),
+        ("name: a\nname: b\n", "line 2: the key 'name' appears twice"),
+        (
+            "name: !!python/object/apply:os.system [ls]\n",
+            "line 1: the tag '!!python/object/apply:os.system' is not allowed: track files hold "
+            "plain values only",
+        ),
+        ("name: a\nsise: [1, 2]\n", "sise: unknown key; did you mean 'size'?"),
+    ],
+)
+def test_documented_messages_are_the_loaders(text, message):
+    with pytest.raises(tracks.TrackError) as info:
+        tracks.parse(text, source="mytrack.yaml")
+    assert str(info.value) == f"mytrack.yaml: {message}"
+    assert f"mytrack.yaml: {message}" in PAGE

@@ -1,0 +1,68 @@
+"""Procedural tracks: valid for many seeds, the same seed giving the same track."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import tracks
+from tracks import TrackError
+
+SEEDS = range(200)
+
+
+@pytest.mark.slow
+def test_two_hundred_seeds_give_valid_tracks():
+    lengths, widths, points = [], [], []
+    for seed in SEEDS:
+        t = tracks.generate(seed=seed)  # validated (and compiled) on the way out
+        assert t.style == "centerline" and t.name == f"generated-{seed}"
+        assert t.size == (600.0, 450.0)
+        assert len(t.checkpoints) == 12 and len(t.start) == 8
+        line = t.centerline
+        assert line is not None and 8 <= len(line.points) <= 14
+        lengths.append(t.lap_length)
+        widths.extend(line.widths())
+        points.append(len(line.points))
+    assert min(widths) >= 40 and max(widths) <= 80
+    assert np.std(lengths) > 50, "tracks vary in length"
+    assert len(set(points)) >= 5, "and in their number of control points"
+
+
+def test_same_seed_same_track_bit_for_bit():
+    a, b = tracks.generate(seed=11), tracks.generate(seed=11)
+    assert a == b
+    assert a.to_yaml() == b.to_yaml()
+    assert np.array_equal(a.compiled.reference_line, b.compiled.reference_line)
+    assert tracks.generate(seed=12) != a
+
+
+def test_generated_track_round_trips():
+    t = tracks.generate(seed=3)
+    again = tracks.parse(t.to_yaml())
+    assert again == t
+    assert "checkpoints: {count: 12}" in t.to_yaml() and "start: {slots: 8}" in t.to_yaml()
+
+
+def test_options_are_respected():
+    t = tracks.generate(seed=5, size=(800, 600), n_points=(6, 6), width=(50, 60), name="mine")
+    assert t.name == "mine" and t.size == (800.0, 600.0)
+    assert t.centerline is not None and len(t.centerline.points) == 6
+    assert all(50 <= w <= 60 for w in t.centerline.widths())
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"seed": -1}, "seed"),
+        ({"seed": 1.5}, "seed"),
+        ({"seed": 1, "size": (100, 100)}, "size"),
+        ({"seed": 1, "width": (0, 10)}, "width"),
+        ({"seed": 1, "n_points": (3, 5)}, "n_points"),
+        ({"seed": 1, "name": "Bad Name"}, "name"),
+    ],
+)
+def test_bad_options_are_track_errors(kwargs, field):
+    with pytest.raises(TrackError) as info:
+        tracks.generate(**kwargs)
+    assert info.value.field == field

@@ -1,0 +1,130 @@
+"""Geometry against analytic values: smoothed circles, ribbons, car footprints, grids, gates."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import tracks
+from tracks import geometry
+from tracks.schema import CAR_LENGTH, CAR_WIDTH, Centerline, StartSlot
+
+
+def circle(r: float = 100.0, n: int = 16, c: tuple[float, float] = (200.0, 200.0)):
+    # Clockwise on screen (angles grow towards +y), point 0 at the bottom.
+    return tuple(
+        (
+            c[0] + r * math.cos(math.pi / 2 + 2 * math.pi * k / n),
+            c[1] + r * math.sin(math.pi / 2 + 2 * math.pi * k / n),
+        )
+        for k in range(n)
+    )
+
+
+def test_smoothed_circle_has_the_circle_length_and_radius():
+    curve = geometry.sample_centerline(Centerline(circle(), 40.0))
+    assert curve.length == pytest.approx(2 * math.pi * 100, rel=2e-3)
+    radius = np.hypot(*(curve.points - (200, 200)).T)
+    assert radius.min() > 99.0 and radius.max() < 100.5
+    spacing = np.diff(curve.arc)
+    assert spacing.max() <= geometry.SAMPLE_SPACING + 1e-9
+    assert np.allclose(curve.points[0], (200, 300))
+    assert np.allclose(curve.control_arc, np.arange(16) * curve.length / 16, atol=1.0)
+
+
+def test_ribbon_of_a_circle_is_an_annulus_of_the_width():
+    curve = geometry.sample_centerline(Centerline(circle(), 40.0))
+    band = geometry.ribbon(curve, (400, 400))
+    assert len(band.interiors) == 1
+    assert band.area == pytest.approx(math.pi * (120**2 - 80**2), rel=5e-3)
+    inner = np.hypot(*(np.asarray(band.interiors[0].coords) - (200, 200)).T)
+    assert inner.min() > 79.0 and inner.max() < 80.6
+
+
+def test_left_edge_is_on_the_left_of_the_race_direction():
+    # Clockwise on screen: going from the bottom towards the left, the car's left is outwards.
+    curve = geometry.sample_centerline(Centerline(circle(), 40.0))
+    left = np.hypot(*(curve.left - (200, 200)).T)
+    assert np.all(left > 110)
+
+
+def test_per_point_widths_are_interpolated_along_the_line():
+    widths = tuple(40.0 if k % 2 == 0 else 60.0 for k in range(16))
+    curve = geometry.sample_centerline(Centerline(circle(), widths))
+    assert np.allclose(
+        curve.widths[[0, *np.flatnonzero(np.isin(curve.arc, curve.control_arc))]],
+        [40.0, *np.array(widths)],
+    )
+    mid = int(np.argmin(np.abs(curve.arc - curve.control_arc[1] / 2)))
+    assert curve.widths[mid] == pytest.approx(50.0, abs=0.5)
+
+
+def test_unsmoothed_square_keeps_its_corners_and_mitres_the_edges():
+    square = ((100.0, 100.0), (300.0, 100.0), (300.0, 300.0), (100.0, 300.0))
+    curve = geometry.sample_centerline(Centerline(square, 40.0, smooth=False))
+    assert curve.length == pytest.approx(800.0)
+    band = geometry.ribbon(curve, (400, 400))
+    assert band.area == pytest.approx(240**2 - 160**2)
+
+
+def test_car_footprint_along_its_heading():
+    car = geometry.car_footprint(StartSlot(50, 150, 90))
+    assert car.area == pytest.approx(CAR_LENGTH * CAR_WIDTH)
+    assert car.bounds == pytest.approx((45, 140, 55, 160))
+    car = geometry.car_footprint(StartSlot(50, 150, 0))
+    assert car.bounds == pytest.approx((40, 145, 60, 155))
+
+
+def test_grid_stands_behind_the_finish_facing_along_the_line():
+    curve = geometry.sample_centerline(Centerline(circle(), 60.0))
+    slots = geometry.grid_slots(curve, 4)
+    # The finish is at the bottom (200, 300); the race goes clockwise on screen, so along the
+    # bottom it heads towards -x and the grid stands at larger x.
+    pole = slots[0]
+    assert pole.x > 200
+    centre_dist = [math.hypot(s.x - 200, s.y - 200) for s in slots]
+    assert centre_dist[0] == pytest.approx(100 + 15, abs=0.5), "pole on the left half: outside"
+    assert centre_dist[1] == pytest.approx(100 - 15, abs=0.5)
+    for s in slots:
+        tangent_heading = math.degrees(math.atan2(s.x - 200, -(s.y - 200))) % 360
+        assert abs((s.heading - tangent_heading + 180) % 360 - 180) < 1.0
+    arc = [(math.atan2(s.y - 200, s.x - 200) - math.pi / 2) * 100 for s in slots]
+    assert -arc[0] == pytest.approx(geometry.GRID_POLE_BEHIND, abs=1.0)
+    assert arc[0] - arc[1] == pytest.approx(geometry.GRID_STEP, abs=1.0)
+
+
+def test_even_gates_span_the_track_and_end_at_the_finish():
+    curve = geometry.sample_centerline(Centerline(circle(150, c=(200, 200)), 40.0))
+    gates = geometry.even_gates(curve, 8, [])
+    for g in gates:
+        assert g.is_gate
+        assert math.dist(g.point, g.end) == pytest.approx(40.0, abs=0.1)
+        assert math.dist(g.center, (200, 200)) == pytest.approx(150, abs=1.0)
+    assert gates[-1].center == pytest.approx((200, 350), abs=0.5)
+    angles = [math.atan2(g.center[1] - 200, g.center[0] - 200) for g in gates]
+    steps = np.diff(np.unwrap(angles))
+    assert np.allclose(steps, 2 * math.pi / 8, atol=0.02)
+
+
+def test_even_gates_make_room_for_a_long_grid():
+    curve = geometry.sample_centerline(Centerline(circle(), 40.0))
+    grid = geometry.grid_slots(curve, 8)
+    gates = geometry.even_gates(curve, 12, grid)
+    # 12 even gates would be 52 apart; the grid reaches 124 back, so the second-to-last gate
+    # stands in front of it.
+    last_slot_back = geometry.GRID_POLE_BEHIND + 7 * geometry.GRID_STEP
+    s = [
+        (math.atan2(g.center[1] - 200, g.center[0] - 200) - math.pi / 2) % (2 * math.pi) * 100
+        for g in gates
+    ]
+    assert s[-2] == pytest.approx(curve.length - last_slot_back - geometry.GRID_MARGIN, abs=1.0)
+
+
+def test_walls_area_of_classic():
+    t = tracks.load("classic")
+    area = geometry.walls_area(t.walls)
+    assert area.area == pytest.approx(116700)
+    assert len(area.interiors) == 1, "the box is an island; the protrusion is part of the border"
+    assert area.exterior.length == pytest.approx(2 * (400 + 300) + 2 * 60)

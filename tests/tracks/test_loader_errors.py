@@ -1,0 +1,449 @@
+"""Every check of the loader: a failing example each, naming the file, the field and the reason
+in one line."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import pytest
+from track_docs import LINE_DOC, WALLS_DOC, doc, text
+
+import tracks
+from tracks import TrackError
+
+
+def error_of(document: Any, source: str = "t.yaml") -> TrackError:
+    raw = document if isinstance(document, str) else text(document)
+    with pytest.raises(TrackError) as info:
+        tracks.parse(raw, source=source)
+    e = info.value
+    message = str(e)
+    assert "\n" not in message
+    assert message.startswith(f"{source}: ")
+    assert message == ": ".join(p for p in (e.file, e.field, e.reason) if p)
+    return e
+
+
+def walls(**changes: Any) -> dict[str, Any]:
+    d = copy.deepcopy(WALLS_DOC)
+    d["walls"].update(changes)
+    return d
+
+
+def line(**changes: Any) -> dict[str, Any]:
+    d = copy.deepcopy(LINE_DOC)
+    d["centerline"].update(changes)
+    return d
+
+
+def test_valid_examples_parse():
+    assert tracks.parse(text(WALLS_DOC)).style == "walls"
+    t = tracks.parse(text(LINE_DOC))
+    assert t.style == "centerline"
+    assert len(t.checkpoints) == 12 and len(t.start) == 8
+
+
+# (document, field path that must be named, words the reason must contain)
+CASES: list[tuple[str, Any, str, str]] = [
+    ("yaml syntax", "name: box\nsize: [400, 300\n", "line 3", "expected ','"),
+    ("yaml bad indent", "name: box\n size: 3\n", "line 2", "mapping values"),
+    ("duplicate key", "name: a\nname: b\n", "line 2", "appears twice"),
+    ("empty file", "", "", "empty"),
+    ("not a mapping", "- 1\n- 2\n", "", "a track file is a mapping (key: value lines), got a list"),
+    ("missing name", doc(WALLS_DOC, name=...), "name", "missing"),
+    ("missing size", doc(WALLS_DOC, size=...), "size", "missing"),
+    ("missing geometry", doc(WALLS_DOC, walls=...), "", "exactly one of 'walls' or 'centerline'"),
+    ("both geometries", doc(WALLS_DOC, centerline=LINE_DOC["centerline"]), "walls", "not both"),
+    ("walls need checkpoints", doc(WALLS_DOC, checkpoints=...), "checkpoints", "missing"),
+    ("walls need start", doc(WALLS_DOC, start=...), "start", "missing"),
+    ("unknown key", doc(WALLS_DOC, sise=[1, 2]), "sise", "did you mean 'size'"),
+    ("unknown far key", doc(WALLS_DOC, colour="red"), "colour", "unknown key"),
+    ("unknown nested key", walls(obstacels=[]), "walls.obstacels", "did you mean 'obstacles'"),
+    ("unknown line key", line(widht=3), "centerline.widht", "did you mean 'width'"),
+    ("unknown randomize key", doc(WALLS_DOC, randomize={"z": [0, 1]}), "randomize.z", "unknown"),
+    ("format 2", doc(WALLS_DOC, format=2), "format", "format 2"),
+    ("format text", doc(WALLS_DOC, format="1"), "format", "expected the whole number 1"),
+    ("bad name", doc(WALLS_DOC, name="My Track"), "name", "not a track name"),
+    ("name not text", doc(WALLS_DOC, name=12), "name", "expected text"),
+    ("two-line description", doc(WALLS_DOC, description="a\nb"), "description", "one line"),
+    ("size text", doc(WALLS_DOC, size="big"), "size", "expected [width, height]"),
+    (
+        "size length",
+        doc(WALLS_DOC, size=[400]),
+        "size",
+        "expected [width, height] (2 numbers), got 1",
+    ),
+    ("size bool", doc(WALLS_DOC, size=[True, 300]), "size[0]", "expected a number, got true"),
+    ("size null", doc(WALLS_DOC, size=[400, None]), "size[1]", "got nothing"),
+    ("size zero", doc(WALLS_DOC, size=[0, 300]), "size[0]", "greater than 0"),
+    ("size huge", doc(WALLS_DOC, size=[5000, 300]), "size[0]", "larger than the limit"),
+    ("size nan", "name: a\nsize: [.nan, 300]\n", "size[0]", "finite"),
+    ("size inf", "name: a\nsize: [400, -.inf]\n", "size[1]", "finite"),
+    ("number as text", doc(WALLS_DOC, size=["400", 300]), "size[0]", 'got the text "400"'),
+    (
+        "point length",
+        walls(
+            obstacles=[
+                WALLS_DOC["walls"]["obstacles"][0],
+                [[195, 0], [205, 0], [205, 40], [195, 40, 7]],
+            ]
+        ),
+        "walls.obstacles[1][3]",
+        "expected 2 numbers, got 3",
+    ),
+    (
+        "point not a list",
+        walls(boundary=[[0, 0], 5, [400, 300]]),
+        "walls.boundary[1]",
+        "expected a point [x, y]",
+    ),
+    (
+        "point coordinate",
+        walls(boundary=[[0, 0], [400, "x"], [400, 300]]),
+        "walls.boundary[1][1]",
+        "expected a number",
+    ),
+    (
+        "polygon too short",
+        walls(boundary=[[0, 0], [400, 0]]),
+        "walls.boundary",
+        "at least 3 points, got 2",
+    ),
+    ("obstacles not a list", walls(obstacles={"a": 1}), "walls.obstacles", "expected a list"),
+    (
+        "polygon crosses itself",
+        walls(obstacles=[[[100, 100], [300, 200], [300, 100], [100, 200]]]),
+        "walls.obstacles[0]",
+        "crosses itself near (200, 150)",
+    ),
+    (
+        "polygon repeats a point",
+        walls(obstacles=[[[100, 100], [100, 100], [300, 100], [300, 200]]]),
+        "walls.obstacles[0]",
+        "the same point",
+    ),
+    (
+        "polygon flat",
+        walls(obstacles=[[[100, 100], [200, 100], [300, 100]]]),
+        "walls.obstacles[0]",
+        "no area",
+    ),
+    (
+        "boundary outside size",
+        walls(boundary=[[0, 0], [400, 0], [450, 300], [0, 300]]),
+        "walls.boundary[2]",
+        "outside the size area [0, 400] x [0, 300]",
+    ),
+    (
+        "obstacle outside boundary",
+        walls(
+            boundary=[[0, 0], [400, 0], [400, 300], [0, 300]],
+            obstacles=[[[390, 100], [420, 100], [400, 120]]],
+        ),
+        "walls.obstacles[0]",
+        "outside the size area",
+    ),
+    (
+        "obstacle crossing the boundary",
+        walls(
+            boundary=[[0, 0], [400, 0], [400, 200], [0, 300]],
+            obstacles=[[[300, 200], [350, 200], [350, 260], [300, 260]]],
+        ),
+        "walls.obstacles[0][2]",
+        "not inside walls.boundary",
+    ),
+    (
+        "obstacles fill the area",
+        walls(obstacles=[[[0, 0], [400, 0], [400, 300], [0, 300]]]),
+        "walls.obstacles",
+        "nothing to drive on",
+    ),
+    (
+        "line too short",
+        line(points=[[100, 100], [200, 100], [200, 200]]),
+        "centerline.points",
+        "at least 4 points, got 3",
+    ),
+    (
+        "width missing",
+        {
+            "name": "a",
+            "size": [400, 300],
+            "centerline": {"points": LINE_DOC["centerline"]["points"]},
+        },
+        "centerline.width",
+        "missing",
+    ),
+    ("width negative", line(width=-5), "centerline.width", "greater than 0, got -5"),
+    ("width text", line(width="wide"), "centerline.width", "a number or a list"),
+    ("widths count", line(width=[50, 50]), "centerline.width", "one width per point (8), got 2"),
+    (
+        "width zero",
+        line(width=[50, 50, 0, 50, 50, 50, 50, 50]),
+        "centerline.width[2]",
+        "greater than 0",
+    ),
+    ("smooth not bool", line(smooth="yes please"), "centerline.smooth", "true or false"),
+    (
+        "line repeats a point",
+        line(points=[[200, 250], [200, 250], [340, 150], [200, 50], [60, 150]]),
+        "centerline.points[1]",
+        "same point as point 0",
+    ),
+    (
+        "line point outside",
+        line(points=[[200, 250], [420, 150], [200, 50], [60, 150]]),
+        "centerline.points[1]",
+        "outside the size area",
+    ),
+    (
+        "track leaves the area",
+        line(points=[[200, 280], *LINE_DOC["centerline"]["points"][1:]]),
+        "centerline.points[0]",
+        "edge near (200, 305) lies outside the size area",
+    ),
+    ("track too wide for a corner", line(width=130), "centerline.points", "overlaps itself"),
+    (
+        "track closer than its width",
+        line(
+            points=[[60, 250], [340, 250], [340, 200], [80, 175], [340, 150], [340, 50], [60, 50]],
+            width=30,
+        ),
+        "centerline.points",
+        "overlaps itself",
+    ),
+    (
+        "line turns back",
+        line(
+            points=[[100, 100], [300, 100], [150, 105], [200, 250], [50, 200]],
+            smooth=False,
+            width=[40, 40, 40, 40, 40],
+        ),
+        "centerline.points[1]",
+        "turns back",
+    ),
+    (
+        "too few checkpoints",
+        doc(WALLS_DOC, checkpoints=[[50, 250]]),
+        "checkpoints",
+        "2 to 1000 checkpoints, got 1",
+    ),
+    (
+        "checkpoints not a list",
+        doc(WALLS_DOC, checkpoints="all"),
+        "checkpoints",
+        "a list of checkpoints",
+    ),
+    (
+        "checkpoint in a wall",
+        doc(WALLS_DOC, checkpoints=[[50, 250], [200, 150], [50, 50]]),
+        "checkpoints[1]",
+        "(200, 150) is not in the drivable area",
+    ),
+    (
+        "checkpoint outside",
+        doc(WALLS_DOC, checkpoints=[[50, 250], [500, 150], [50, 50]]),
+        "checkpoints[1]",
+        "not in the drivable area",
+    ),
+    (
+        "checkpoint shape",
+        doc(WALLS_DOC, checkpoints=[[50, 250], [1, 2, 3], [50, 50]]),
+        "checkpoints[1]",
+        "expected 2 numbers, got 3",
+    ),
+    (
+        "gate shape",
+        doc(WALLS_DOC, checkpoints=[[50, 250], [[300, 150], 400], [50, 50]]),
+        "checkpoints[1]",
+        "a gate is two points",
+    ),
+    (
+        "gate point shape",
+        doc(WALLS_DOC, checkpoints=[[50, 250], [[300, 150], [400]], [50, 50]]),
+        "checkpoints[1][1]",
+        "expected 2 numbers, got 1",
+    ),
+    (
+        "gate of one point",
+        doc(WALLS_DOC, checkpoints=[[50, 250], [[350, 150], [350, 150]], [50, 50]]),
+        "checkpoints[1]",
+        "two ends are the same point",
+    ),
+    (
+        "gate middle in a wall",
+        doc(WALLS_DOC, checkpoints=[[50, 250], [[150, 150], [250, 150]], [50, 50]]),
+        "checkpoints[1]",
+        "middle of the gate (200, 150) is not in the drivable area",
+    ),
+    (
+        "gate end outside",
+        doc(WALLS_DOC, checkpoints=[[50, 250], [[350, 150], [450, 150]], [50, 50]]),
+        "checkpoints[1][1]",
+        "outside the size area",
+    ),
+    (
+        "checkpoint repeated",
+        doc(WALLS_DOC, checkpoints=[[50, 250], [52, 251], [350, 250], [50, 50]]),
+        "checkpoints[1]",
+        "is within 5 units of checkpoints[0]",
+    ),
+    (
+        "checkpoint at the finish",
+        doc(WALLS_DOC, checkpoints=[[50, 250], [350, 250], [50, 252]]),
+        "checkpoints[0]",
+        "within 5 units of the last checkpoint",
+    ),
+    (
+        "count on walls",
+        doc(WALLS_DOC, checkpoints={"count": 5}),
+        "checkpoints",
+        "for centerline tracks",
+    ),
+    (
+        "count too small",
+        doc(LINE_DOC, checkpoints={"count": 1}),
+        "checkpoints.count",
+        "from 2 to 1000",
+    ),
+    ("count key", doc(LINE_DOC, checkpoints={"n": 4}), "checkpoints.n", "unknown key"),
+    (
+        "checkpoint unreachable",
+        walls(obstacles=[[[195, 0], [205, 0], [205, 300], [195, 300]]])
+        | {"checkpoints": [[50, 250], [300, 150], [50, 50]]},
+        "checkpoints[1]",
+        "cannot be reached from checkpoint 0",
+    ),
+    (
+        "checkpoints out of order on a line",
+        doc(
+            LINE_DOC,
+            checkpoints=[[200, 250], [60, 150], [340, 150], [200, 50]],
+            start=[[200, 50, 180]],
+        ),
+        "checkpoints",
+        "race direction",
+    ),
+    ("start not a list", doc(WALLS_DOC, start=[50, 150, 90]), "start[0]", "a start slot"),
+    ("start empty", doc(WALLS_DOC, start=[]), "start", "1 to 256 start slots, got 0"),
+    (
+        "start slot length",
+        doc(WALLS_DOC, start=[[50, 150]]),
+        "start[0]",
+        "expected 3 numbers, got 2",
+    ),
+    (
+        "start heading text",
+        doc(WALLS_DOC, start=[[50, 150, "down"]]),
+        "start[0][2]",
+        "expected a number",
+    ),
+    (
+        "start in a wall",
+        doc(WALLS_DOC, start=[[50, 150, 90], [200, 150, 90]]),
+        "start[1]",
+        "(200, 150) is not in the drivable area",
+    ),
+    (
+        "start car touches a wall",
+        doc(WALLS_DOC, start=[[50, 150, 90], [96, 150, 90]]),
+        "start[1]",
+        "touches a wall",
+    ),
+    (
+        "start car touches the border",
+        doc(WALLS_DOC, start=[[5, 150, 90]]),
+        "start[0]",
+        "touches a wall",
+    ),
+    (
+        "start cars overlap",
+        doc(WALLS_DOC, start=[[50, 150, 90], [55, 135, 90]]),
+        "start[1]",
+        "touches the car on start[0]",
+    ),
+    (
+        "start past checkpoint 0",
+        doc(WALLS_DOC, start=[[50, 150, 90], [150, 250, 0]]),
+        "start[1]",
+        "checkpoint 0 must be the first checkpoint ahead",
+    ),
+    ("slots on walls", doc(WALLS_DOC, start={"slots": 4}), "start", "for centerline tracks"),
+    ("slots zero", doc(LINE_DOC, start={"slots": 0}), "start.slots", "from 1 to 256"),
+    (
+        "slots float",
+        doc(LINE_DOC, start={"slots": 4.0}),
+        "start.slots",
+        "a whole number, got the number 4.0",
+    ),
+    ("generated grid does not fit", line(width=20), "start", "of the generated grid"),
+    ("radius zero", doc(WALLS_DOC, checkpoint_radius=0), "checkpoint_radius", "greater than 0"),
+    ("radius bool", doc(WALLS_DOC, checkpoint_radius=False), "checkpoint_radius", "got false"),
+    (
+        "randomize order",
+        doc(WALLS_DOC, randomize={"x": [10, -10]}),
+        "randomize.x",
+        "low 10 is greater than high -10",
+    ),
+    (
+        "randomize length",
+        doc(WALLS_DOC, randomize={"y": [1, 2, 3]}),
+        "randomize.y",
+        "expected 2 numbers, got 3",
+    ),
+    ("randomize not a mapping", doc(WALLS_DOC, randomize=[1, 2]), "randomize", "a mapping"),
+    ("laps zero", doc(WALLS_DOC, laps=0), "laps", "from 1 to 1000, got 0"),
+    ("laps float", doc(WALLS_DOC, laps=2.5), "laps", "a whole number, got the number 2.5"),
+    ("laps bool", doc(WALLS_DOC, laps=True), "laps", "got true"),
+]
+
+
+@pytest.mark.parametrize(
+    ("document", "field", "words"), [c[1:] for c in CASES], ids=[c[0] for c in CASES]
+)
+def test_each_check_names_field_and_reason(document, field, words):
+    e = error_of(document)
+    assert e.file == "t.yaml"
+    if field:
+        assert e.field == field or e.field.startswith(field), (str(e), field)
+    assert words in e.reason, str(e)
+
+
+def test_mapping_values_indicate_the_first_problem_line():
+    e = error_of("name: box\nsize: [400, 300]\nwalls:\n  boundary: [[0, 0], [400, 0]\n")
+    assert e.field.startswith("line ")
+
+
+def test_field_path_names_the_exact_point_in_a_file(tmp_path):
+    path = tmp_path / "bad.yaml"
+    d = copy.deepcopy(WALLS_DOC)
+    d["walls"]["obstacles"][1][3] = [195, True]
+    path.write_text(text(d), encoding="utf-8")
+    with pytest.raises(TrackError) as info:
+        tracks.load(str(path))
+    assert str(info.value) == (
+        f"{path}: walls.obstacles[1][3][1]: expected a number, got true (a boolean)"
+    )
+
+
+def test_files_that_cannot_be_read(tmp_path):
+    with pytest.raises(TrackError, match="no such file"):
+        tracks.load(str(tmp_path / "missing.yaml"))
+    with pytest.raises(TrackError, match="is a directory"):
+        tracks.load(str(tmp_path) + "/")
+    bad = tmp_path / "latin1.yaml"
+    bad.write_bytes(b"name: caf\xe9\n")
+    with pytest.raises(TrackError, match=r"line 1: the file is not UTF-8 text"):
+        tracks.load(str(bad))
+
+
+def test_numbers_may_be_ints_floats_or_exponents():
+    t = tracks.parse(
+        text(WALLS_DOC)
+        .replace("laps: 3", "laps: 3")
+        .replace("checkpoint_radius: 30", "checkpoint_radius: 3.0e1")
+    )
+    assert t.checkpoint_radius == 30.0
+    t = tracks.parse(text(WALLS_DOC).replace("checkpoint_radius: 30", "checkpoint_radius: 3e1"))
+    assert t.checkpoint_radius == 30.0

@@ -1,0 +1,76 @@
+"""Pictures: size, colours where walls and road are, and the helpers a car renderer reuses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import tracks
+from tracks import render
+
+
+def close(a, b, tol=30):
+    return all(abs(x - y) <= tol for x, y in zip(a, b, strict=True))
+
+
+def test_background_colours_follow_the_geometry():
+    t = tracks.load("classic")
+    img = render.draw_background(t, scale=2.0)
+    assert img.size == (800, 600)
+    assert close(img.getpixel((2 * 150, 2 * 280)), render.ROAD)  # bottom corridor
+    assert close(img.getpixel((2 * 200, 2 * 30)), render.WALL)  # the protrusion
+    assert close(img.getpixel((2 * 200 + 1, 2 * 197)), render.WALL)  # the box's bottom wall
+    assert close(img.getpixel((2 * 200, 2 * 150)), render.ROAD)  # inside the box
+
+
+def test_centerline_track_is_road_inside_the_ribbon_only():
+    t = tracks.load("oval")
+    img = render.draw_background(t, scale=1.0)
+    assert close(img.getpixel((300, 200)), render.WALL)  # the infield
+    # Half-way between two gates, 20 units inwards of the centre line (clear of its arrows),
+    # then 60 units outwards (beyond the edge of the 70-wide track).
+    for k in range(len(t.checkpoints) - 1):
+        a, b = t.checkpoints[k].center, t.checkpoints[k + 1].center
+        m = np.array([(a[0] + b[0]) / 2, (a[1] + b[1]) / 2])
+        inwards = (np.array([300.0, 200.0]) - m) / np.hypot(*(np.array([300.0, 200.0]) - m))
+        road, wall = m + 20 * inwards, m - 60 * inwards
+        assert close(img.getpixel((int(road[0]), int(road[1]))), render.ROAD), k
+        if 0 <= wall[0] < 600 and 0 <= wall[1] < 400:
+            assert close(img.getpixel((int(wall[0]), int(wall[1]))), render.WALL), k
+
+
+def test_start_grid_and_pole_are_drawn():
+    t = tracks.load("classic")
+    img = render.draw_background(t, scale=4.0)
+    pole_nose = render.to_pixels([(50, 156)], 4.0)[0]
+    assert close(img.getpixel(tuple(map(int, pole_nose))), render.FINISH, tol=60)
+    tail = render.to_pixels([(50, 143)], 4.0)[0]
+    assert close(img.getpixel(tuple(map(int, tail))), render.CAR)
+
+
+def test_render_track_writes_the_picture(tmp_path):
+    out = tmp_path / "t.png"
+    img = tracks.render_track(tracks.load("twisty"), out, scale=1.5)
+    assert img.size == (600, 450)
+    assert out.stat().st_size > 1000
+
+
+def test_to_pixels_scales_positions():
+    assert render.to_pixels([(1.5, 2.0), (0, 0)], 2.0) == [(3.0, 4.0), (0.0, 0.0)]
+    assert render.picture_size(tracks.load("classic"), 0.5) == (200, 150)
+
+
+@pytest.mark.parametrize("name", ["slalom", "esses"])
+def test_every_checkpoint_is_marked(name):
+    t = tracks.load(name)
+    img = render.draw_background(t, scale=2.0)
+    for k, cp in enumerate(t.checkpoints[:-1]):
+        colour = render.GATE if cp.is_gate else render.AIM
+        # A point a quarter along the gate (the label sits at its middle).
+        x = cp.point[0] + 0.25 * (cp.end[0] - cp.point[0])
+        y = cp.point[1] + 0.25 * (cp.end[1] - cp.point[1])
+        px, py = render.to_pixels([(x, y)], 2.0)[0]
+        near = [
+            img.getpixel((int(px) + dx, int(py) + dy)) for dx in (-1, 0, 1) for dy in (-1, 0, 1)
+        ]
+        assert any(close(c, colour, tol=70) for c in near), (name, k)

@@ -1,0 +1,80 @@
+"""Only plain YAML: no object tags, no aliases (so no alias bombs), bounded size and depth."""
+
+from __future__ import annotations
+
+import pytest
+from track_docs import WALLS_DOC, text
+
+import tracks
+from tracks import TrackError
+from tracks.io import MAX_DEPTH, MAX_FILE_BYTES
+
+
+def test_python_tags_are_refused_not_run(tmp_path):
+    marker = tmp_path / "ran"
+    doc = f"name: !!python/object/apply:os.system ['touch {marker}']\nsize: [400, 300]\n"
+    with pytest.raises(TrackError) as info:
+        tracks.parse(doc, source="evil.yaml")
+    assert not marker.exists()
+    assert str(info.value).startswith("evil.yaml: line 1: the tag")
+    assert "python/object/apply:os.system" in str(info.value)
+    assert "not allowed" in str(info.value)
+
+
+@pytest.mark.parametrize("tag", ["!!python/name:os.system", "!!python/tuple", "!custom"])
+def test_other_constructing_tags_are_refused(tag):
+    with pytest.raises(TrackError, match="not allowed"):
+        tracks.parse(f"name: {tag} [1, 2]\nsize: [400, 300]\n")
+
+
+def test_billion_laughs_is_refused_at_the_first_alias():
+    # Nine levels of nine aliases: 9**9 (387 million) strings if it were ever expanded.
+    lines = ['a0: &a0 "lol"']
+    for level in range(1, 10):
+        refs = ", ".join(f"*a{level - 1}" for _ in range(9))
+        lines.append(f"a{level}: &a{level} [{refs}]")
+    bomb = "\n".join(lines) + "\nname: bomb\nsize: *a9\n"
+    with pytest.raises(TrackError) as info:
+        tracks.parse(bomb, source="bomb.yaml")
+    assert str(info.value) == (
+        "bomb.yaml: line 2: aliases (*name) are not allowed in track files; write the value out"
+    )
+
+
+def test_a_single_alias_is_refused_too():
+    doc = text(WALLS_DOC) + "extra: &p [1, 2]\nmore: *p\n"
+    with pytest.raises(TrackError, match="aliases"):
+        tracks.parse(doc)
+
+
+def test_huge_text_and_huge_file_are_refused_unread(tmp_path):
+    huge = "name: big\n" + "#" * MAX_FILE_BYTES
+    with pytest.raises(TrackError, match="larger than 1000000 bytes"):
+        tracks.parse(huge)
+    path = tmp_path / "big.yaml"
+    path.write_text(huge, encoding="utf-8")
+    with pytest.raises(TrackError, match=r"big\.yaml: the file is larger"):
+        tracks.load(str(path))
+
+
+def test_deep_nesting_is_refused():
+    deep = "name: " + "[" * (MAX_DEPTH + 5) + "]" * (MAX_DEPTH + 5) + "\n"
+    with pytest.raises(TrackError, match="nested deeper than"):
+        tracks.parse(deep)
+    very_deep = "name: " + "[" * 100_000 + "]" * 100_000 + "\n"
+    with pytest.raises(TrackError):
+        tracks.parse(very_deep)
+
+
+def test_control_characters_and_huge_integers_are_errors():
+    with pytest.raises(TrackError, match=r"line 2: character #x0007 is not allowed"):
+        tracks.parse("name: a\nsize: [1\x07, 2]\n")
+    with pytest.raises(TrackError, match="a value cannot be read"):
+        tracks.parse("name: a\nsize: [" + "9" * 5000 + ", 2]\n")
+    with pytest.raises(TrackError, match=r"size\[0\]: the number is too large"):
+        tracks.parse("name: a\nsize: [" + "9" * 30 + ", 2]\n")
+
+
+def test_non_text_input_is_an_error():
+    with pytest.raises(TrackError, match="expected the text of a YAML document"):
+        tracks.parse(b"name: a")  # type: ignore[arg-type]

@@ -1,0 +1,125 @@
+"""`racearena tracks ...`: smoke tests through `tournaments.cli.main` and the real command."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from PIL import Image
+from track_docs import WALLS_DOC, doc, text
+
+import tracks
+from tournaments.cli import main
+
+BAD = text(doc(WALLS_DOC, start=[[50, 150, 90], [200, 150, 90]]))
+
+
+def test_list_prints_every_track(capsys):
+    assert main(["tracks", "list"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split() == ["name", "style", "size", "lap", "checkpoints", "description"]
+    assert [line.split()[0] for line in out[1:]] == list(tracks.names())
+    classic = next(line for line in out if line.startswith("classic "))
+    assert "walls" in classic and "400 x 300" in classic
+    assert str(round(tracks.load("classic").lap_length)) in classic
+
+
+def test_list_json(capsys):
+    assert main(["tracks", "list", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["name"] for r in rows] == list(tracks.names())
+    oval = next(r for r in rows if r["name"] == "oval")
+    assert oval["style"] == "centerline" and oval["size"] == [600, 400]
+    assert oval["checkpoints"] == 12 and oval["start_slots"] == 8
+    assert oval["lap_length"] == pytest.approx(tracks.load("oval").lap_length, abs=0.1)
+
+
+def test_validate_good_and_bad(tmp_path, capsys):
+    good, bad = tmp_path / "good.yaml", tmp_path / "bad.yaml"
+    good.write_text(text(WALLS_DOC), encoding="utf-8")
+    bad.write_text(BAD, encoding="utf-8")
+    assert main(["tracks", "validate", str(good)]) == 0
+    assert capsys.readouterr().out == f"ok {good}\n"
+    assert main(["tracks", "validate", str(good), str(bad), "classic"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out.splitlines() == [f"ok {good}", "ok classic"]
+    assert captured.err == f"{bad}: start[1]: (200, 150) is not in the drivable area\n"
+
+
+def test_render_one_and_all(tmp_path, capsys):
+    out = tmp_path / "classic.png"
+    assert main(["tracks", "render", "classic", "--out", str(out), "--scale", "1"]) == 0
+    assert Image.open(out).size == (400, 300)
+    folder = tmp_path / "all"
+    assert main(["tracks", "render", "--all", str(folder), "--scale", "0.5"]) == 0
+    assert sorted(p.stem for p in folder.glob("*.png")) == list(tracks.names())
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_render_needs_a_track_and_a_picture(tmp_path, capsys):
+    assert main(["tracks", "render", "classic"]) == 2
+    assert (
+        main(["tracks", "render", "classic", "--out", str(tmp_path / "x.png"), "--scale", "-1"])
+        == 2
+    )
+    assert main(["tracks", "render", "classic", "--out", str(tmp_path / "x.nope")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3
+    assert "--out" in err[0] and "--scale" in err[1] and "x.nope" in err[2]
+
+
+def test_generate_writes_the_generated_track(tmp_path, capsys):
+    out = tmp_path / "g.yaml"
+    assert main(["tracks", "generate", "--seed", "4", "--out", str(out)]) == 0
+    assert tracks.load(str(out)) == tracks.generate(seed=4)
+    assert "wrote" in capsys.readouterr().out
+    assert main(["tracks", "generate", "--seed", "4", "--size", "800", "600", "--name", "g"]) == 0
+    printed = capsys.readouterr().out
+    assert tracks.parse(printed) == tracks.generate(seed=4, size=(800, 600), name="g")
+
+
+def test_bad_input_is_one_line_and_status_2(capsys):
+    assert main(["tracks", "generate", "--seed", "-3"]) == 2
+    assert main(["tracks", "validate"]) == 2
+    assert main(["tracks", "frobnicate"]) == 2
+    assert main(["tracks", "render", "no-such-track", "--out", "x.png"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 4
+    assert "no-such-track: no bundled track" in err[3]
+
+
+def test_help_exits_0(capsys):
+    assert main(["--help"]) == 0
+    assert main(["tracks", "--help"]) == 0
+    assert "validate" in capsys.readouterr().out
+
+
+def _racearena() -> list[str]:
+    script = Path(sys.executable).with_name("racearena")
+    if script.exists():
+        return [str(script)]
+    found = shutil.which("racearena")
+    return [found] if found else [sys.executable, "-m", "tournaments.cli"]
+
+
+def test_real_command_line_error_is_one_line_without_traceback(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(BAD, encoding="utf-8")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
+    result = subprocess.run(
+        [*_racearena(), "tracks", "validate", str(bad)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    assert result.stdout == ""
+    assert result.stderr.count("\n") == 1
+    assert "Traceback" not in result.stderr
+    assert result.stderr.startswith(f"{bad}: start[1]: ")

@@ -1,0 +1,1 @@
+"""What people run: evolution, races, tournaments and the ``racearena`` command line."""

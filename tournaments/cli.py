@@ -1,0 +1,83 @@
+"""The ``racearena`` command: parses arguments and hands over to the library.
+
+Every subcommand lives in a module of :mod:`tournaments.commands` that exposes
+``register(subparsers)``; adding a command is adding its module name to :data:`COMMANDS`.
+Problems the user can fix (:class:`tournaments.errors.UserError`, :class:`tracks.TrackError`)
+are printed as one line on stderr with exit status 2, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from tournaments.errors import UserError
+
+COMMANDS = (
+    "tracks",
+    "evolve",
+    "reproduce",
+    "race",
+    "play",
+)
+"""Modules of :mod:`tournaments.commands`, in the order ``--help`` lists them."""
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+"""Bad arguments or bad input files."""
+EXIT_INTERRUPTED = 130
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse, reporting a usage error as one line (``prog: error: message``), status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser() -> ArgumentParser:
+    """The parser of ``racearena`` with every command of :data:`COMMANDS` registered."""
+    parser = ArgumentParser(
+        prog="racearena",
+        description="Simulated car racing on many tracks, and the evolution of its drivers.",
+    )
+    sub = parser.add_subparsers(
+        dest="command", metavar="COMMAND", required=True, parser_class=ArgumentParser
+    )
+    for name in COMMANDS:
+        importlib.import_module(f"tournaments.commands.{name}").register(sub)
+    return parser
+
+
+def _user_errors() -> tuple[type[Exception], ...]:
+    from tracks import TrackError
+
+    return (UserError, TrackError)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``racearena`` with ``argv`` (default: the process's arguments); returns the exit
+    status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, or a usage error already printed
+        return e.code if isinstance(e.code, int) else EXIT_USAGE
+    try:
+        status: int = args.func(args)
+    except _user_errors() as e:
+        print(" ".join(str(e).splitlines()) or type(e).__name__, file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("racearena: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # e.g. `racearena tracks list | head`
+        return EXIT_OK
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

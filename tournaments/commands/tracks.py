@@ -1,0 +1,170 @@
+"""``racearena tracks``: list, validate, render and generate tracks."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from tournaments.errors import UserError
+
+DEFAULT_SCALE = 2.0
+"""Pixels per track unit of ``tracks render``."""
+
+
+def register(subparsers: Any) -> None:
+    """Add ``tracks`` and its subcommands to the ``racearena`` parser."""
+    parser = subparsers.add_parser(
+        "tracks",
+        help="list, check, draw and generate tracks",
+        description="Track tools: the bundled library, checking track files, pictures, "
+        "procedural tracks. Track files are described in docs/track-format.md.",
+    )
+    sub = parser.add_subparsers(dest="tracks_command", metavar="ACTION", required=True)
+
+    p = sub.add_parser("list", help="the bundled tracks as a table")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=list_tracks)
+
+    p = sub.add_parser("validate", help="check track files; prints 'ok FILE' or the problem")
+    p.add_argument("files", nargs="+", metavar="FILE", help="track files (or bundled names)")
+    p.set_defaults(func=validate)
+
+    p = sub.add_parser("render", help="draw a track as a picture (PNG)")
+    p.add_argument("track", nargs="?", metavar="NAME|FILE", help="a bundled name or a track file")
+    p.add_argument("--out", type=Path, help="the picture to write (e.g. track.png)")
+    p.add_argument("--all", type=Path, metavar="DIR", help="draw every bundled track into DIR")
+    p.add_argument("--scale", type=float, default=DEFAULT_SCALE, help="pixels per track unit")
+    p.set_defaults(func=render)
+
+    p = sub.add_parser("generate", help="write a procedural track file")
+    p.add_argument("--seed", type=int, required=True, help="non-negative integer seed")
+    p.add_argument("--out", type=Path, help="the YAML file to write (default: print it)")
+    p.add_argument(
+        "--size",
+        type=float,
+        nargs=2,
+        metavar=("W", "H"),
+        default=(600.0, 450.0),
+        help="width and height in units (default 600 450)",
+    )
+    p.add_argument("--name", help="track name (default generated-SEED)")
+    p.set_defaults(func=generate)
+
+
+def _row(track: Any) -> dict[str, Any]:
+    return {
+        "name": track.name,
+        "style": track.style,
+        "size": [track.size[0], track.size[1]],
+        "lap_length": round(track.lap_length, 1),
+        "checkpoints": len(track.checkpoints),
+        "start_slots": len(track.start),
+        "description": track.description,
+    }
+
+
+def list_tracks(args: argparse.Namespace) -> int:
+    """``tracks list``: name, style, size, lap length, checkpoints, description."""
+    import tracks
+
+    rows = [_row(tracks.load(name)) for name in tracks.names()]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    header = ["name", "style", "size", "lap", "checkpoints", "description"]
+    table = [
+        [
+            r["name"],
+            r["style"],
+            f"{r['size'][0]:g} x {r['size'][1]:g}",
+            f"{r['lap_length']:.0f}",
+            str(r["checkpoints"]),
+            r["description"],
+        ]
+        for r in rows
+    ]
+    widths = [max(len(h), *(len(t[i]) for t in table)) for i, h in enumerate(header)]
+    right = {3, 4}  # numbers line up on the right
+    for line in [header, *table]:
+        cells = [
+            c.rjust(w) if i in right else c.ljust(w)
+            for i, (c, w) in enumerate(zip(line, widths, strict=True))
+        ]
+        print("  ".join(cells).rstrip())
+    return 0
+
+
+def validate(args: argparse.Namespace) -> int:
+    """``tracks validate FILE...``: ``ok FILE`` per good file, the error line per bad one."""
+    import tracks
+
+    failed = 0
+    for name in args.files:
+        try:
+            tracks.load(name)
+        except tracks.TrackError as e:
+            failed += 1
+            print(e, file=sys.stderr)
+        else:
+            print(f"ok {name}")
+    return 2 if failed else 0
+
+
+def render(args: argparse.Namespace) -> int:
+    """``tracks render NAME|FILE --out PNG`` or ``tracks render --all DIR``."""
+    import tracks
+
+    if args.scale <= 0 or args.scale > 8:
+        raise UserError(f"racearena tracks render: --scale must be in (0, 8], got {args.scale:g}")
+    if args.all is not None:
+        if args.track is not None or args.out is not None:
+            raise UserError("racearena tracks render: --all DIR takes no track and no --out")
+        args.all.mkdir(parents=True, exist_ok=True)
+        for name in tracks.names():
+            path = args.all / f"{name}.png"
+            _save(tracks.render_track(tracks.load(name), scale=args.scale), path)
+            print(f"wrote {path}")
+        return 0
+    if args.track is None or args.out is None:
+        raise UserError(
+            "racearena tracks render: give NAME|FILE and --out PICTURE.png (or --all DIR)"
+        )
+    _save(tracks.render_track(tracks.load(args.track), scale=args.scale), args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _save(image: Any, path: Path) -> None:
+    from tracks.render import save_picture
+
+    try:
+        save_picture(image, path)
+    except ValueError as e:  # Pillow: unknown picture format
+        raise UserError(f"{path}: cannot write this kind of picture ({e}); use .png") from None
+    except OSError as e:
+        raise UserError(f"{path}: cannot write the picture ({e.strerror or e})") from None
+
+
+def generate(args: argparse.Namespace) -> int:
+    """``tracks generate --seed N [--out FILE] [--size W H] [--name NAME]``."""
+    import tracks
+
+    if args.seed < 0:
+        raise UserError(f"racearena tracks generate: --seed must be >= 0, got {args.seed}")
+    track = tracks.generate(seed=args.seed, size=tuple(args.size), name=args.name)
+    text = track.to_yaml()
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    try:
+        args.out.write_text(text, encoding="utf-8")
+    except OSError as e:
+        raise UserError(f"{args.out}: cannot write the track ({e.strerror or e})") from None
+    print(
+        f"wrote {args.out}: {track.name}, lap {track.lap_length:.0f}, "
+        f"{len(track.checkpoints)} checkpoints, {len(track.start)} start slots"
+    )
+    return 0

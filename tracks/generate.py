@@ -1,0 +1,107 @@
+"""Procedural tracks: closed centre lines around a centre, valid by construction.
+
+Control points are placed by angle around the middle of the area (so the loop never crosses
+itself) at random distances, with random widths; the smooth curve through them gives corners of
+varied radius. A candidate that fails validation (a corner too tight for its width, a track
+too close to itself) is replaced by the next candidate from a generator derived from the same
+seed, so the same seed always gives the same track.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from tracks import io
+from tracks.schema import DEFAULT_CHECKPOINT_COUNT, DEFAULT_START_SLOTS, Track, TrackError
+
+MAX_ATTEMPTS = 200
+"""Candidates tried before giving up (in practice a handful suffice)."""
+
+
+def _candidate(
+    rng: np.random.Generator,
+    size: tuple[float, float],
+    n_points: tuple[int, int],
+    width: tuple[float, float],
+) -> dict[str, Any]:
+    """One candidate centre line (points rounded to 0.1 unit, widths to 0.5)."""
+    n = int(rng.integers(n_points[0], n_points[1] + 1))
+    w, h = size
+    margin = width[1] / 2 + 8.0
+    semi = np.array([w / 2 - margin, h / 2 - margin]) * 1.08
+    # Angles evenly spread with jitter; distances as a fraction of the ellipse that fits.
+    angles = (np.arange(n) + rng.uniform(-0.3, 0.3, n)) * 2 * math.pi / n
+    fraction = rng.uniform(0.3, 1.0, n)
+    # Neighbours not too different: a smoother loop has fewer impossible corners.
+    fraction = 0.6 * fraction + 0.2 * (np.roll(fraction, 1) + np.roll(fraction, -1))
+    xy = np.stack([np.cos(angles), np.sin(angles)], 1) * semi * fraction[:, None]
+    xy = np.round(xy + np.array([w / 2, h / 2]), 1)
+    widths = np.round(rng.uniform(width[0], width[1], n) * 2) / 2
+    if rng.random() < 0.5:  # half the tracks run the other way round
+        xy, widths = xy[::-1], widths[::-1]
+    shift = int(rng.integers(n))  # the finish line at a random control point
+    xy, widths = np.roll(xy, shift, axis=0), np.roll(widths, shift)
+    return {
+        "points": [[float(x), float(y)] for x, y in xy],
+        "width": [float(v) for v in widths],
+    }
+
+
+def generate(
+    seed: int,
+    *,
+    size: tuple[float, float] = (600.0, 450.0),
+    n_points: tuple[int, int] = (8, 14),
+    width: tuple[float, float] = (40.0, 80.0),
+    name: str | None = None,
+) -> Track:
+    """A procedural closed centre-line track; the same arguments always give the same track.
+
+    Args:
+        seed: non-negative integer seed.
+        size: (width, height) of the area, units.
+        n_points: inclusive range of the number of control points.
+        width: range of the track width at each control point, units.
+        name: the track's name; default ``generated-{seed}``.
+
+    Raises:
+        TrackError: the arguments cannot give a track (e.g. an area too small for the widths).
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise TrackError("generate", "seed", f"expected a non-negative whole number, got {seed!r}")
+    if not (4 <= n_points[0] <= n_points[1]):
+        raise TrackError("generate", "n_points", f"expected 4 <= low <= high, got {n_points}")
+    if not (0 < width[0] <= width[1]):
+        raise TrackError("generate", "width", f"expected 0 < low <= high, got {width}")
+    if min(size) < 4 * width[1] + 40:
+        raise TrackError(
+            "generate",
+            "size",
+            f"{size[0]:g} x {size[1]:g} is too small for widths up to "
+            f"{width[1]:g} (each side at least {4 * width[1] + 40:g})",
+        )
+    track_name = f"generated-{seed}" if name is None else name
+    last: TrackError | None = None
+    for attempt in range(MAX_ATTEMPTS):
+        rng = np.random.default_rng([int(seed), attempt])
+        doc = {
+            "format": 1,
+            "name": track_name,
+            "description": f"procedural track, seed {seed}",
+            "size": [float(size[0]), float(size[1])],
+            "centerline": _candidate(rng, (float(size[0]), float(size[1])), n_points, width),
+            "checkpoints": {"count": DEFAULT_CHECKPOINT_COUNT},
+            "start": {"slots": DEFAULT_START_SLOTS},
+        }
+        try:
+            return io.from_data(doc, source="generated")
+        except TrackError as e:
+            if e.field in ("name", "size", "size[0]", "size[1]"):
+                raise
+            last = e
+    raise TrackError(
+        "generate", "", f"no valid track in {MAX_ATTEMPTS} attempts for seed {seed} ({last})"
+    )

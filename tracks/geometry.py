@@ -1,0 +1,470 @@
+"""Track geometry: centre-line curves and ribbons, drivable areas, and the geometric checks.
+
+Everything here works on plain numbers and shapely geometries; problems are raised as
+:class:`tracks.schema.TrackError` naming the field (the file is filled in by :mod:`tracks.io`).
+Units are track units, screen convention (x right, y down); headings in degrees.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from shapely.geometry import LinearRing, MultiPolygon, Polygon
+from shapely.geometry import Point as ShapelyPoint
+from shapely.validation import explain_validity
+
+from tracks.schema import (
+    CAR_LENGTH,
+    CAR_WIDTH,
+    Centerline,
+    Checkpoint,
+    Point,
+    StartSlot,
+    Track,
+    TrackError,
+    Walls,
+)
+
+FloatArray = NDArray[np.float64]
+
+SAMPLE_SPACING = 2.0
+"""Units between samples of a centre-line curve."""
+CATMULL_ROM_ALPHA = 0.5
+"""Centripetal Catmull-Rom: no cusps or self-loops within a segment."""
+MIN_CHECKPOINT_GAP = 5.0
+"""Units that consecutive checkpoints (their centres) must be apart."""
+EDGE_TOLERANCE = 0.05
+"""Units the drawn edges of a centre-line track may deviate from the exact offset curves."""
+GRID_POLE_BEHIND = 12.0
+"""Units from the finish line back to the pole car's centre (its nose 2 units behind the line)."""
+GRID_STEP = 16.0
+"""Units along the line between consecutive slots of the staggered grid (32 per side)."""
+GRID_MARGIN = 20.0
+"""Units kept free of generated checkpoints behind the last start slot."""
+_NEAR = 1e-9
+
+
+def _where(p: Sequence[float] | FloatArray) -> str:
+    return f"({p[0]:.4g}, {p[1]:.4g})"
+
+
+# ---------------------------------------------------------------------------------------------
+# Polygons (walls tracks)
+
+
+def ring_problem(points: Sequence[Point]) -> str | None:
+    """Why ``points`` is not a usable simple polygon, or None when it is."""
+    xy = np.asarray(points, dtype=float)
+    if len(xy) < 3:
+        return f"a polygon needs at least 3 points, got {len(xy)}"
+    closed = np.vstack([xy, xy[:1]])
+    step = np.hypot(*np.diff(closed, axis=0).T)
+    if np.any(step <= _NEAR):
+        i = int(np.argmax(step <= _NEAR))
+        return f"points {i} and {(i + 1) % len(xy)} are the same point {_where(xy[i])}"
+    centred = xy - xy.mean(axis=0)
+    if np.linalg.matrix_rank(centred, tol=1e-9 * max(1.0, float(np.abs(centred).max()))) < 2:
+        return "the polygon has no area (its points lie on a line)"
+    ring = LinearRing(xy)
+    if not ring.is_simple:
+        return f"the polygon crosses itself{_near_self_intersection(Polygon(ring))}"
+    return None
+
+
+def _near_self_intersection(polygon: Polygon) -> str:
+    m = re.search(r"\[([-0-9.e+]+) ([-0-9.e+]+)\]", explain_validity(polygon))
+    return f" near ({float(m[1]):.4g}, {float(m[2]):.4g})" if m else ""
+
+
+def outside_box(points: Sequence[Point], size: tuple[float, float]) -> int | None:
+    """Index of the first point outside ``[0, w] x [0, h]``, or None."""
+    for i, (x, y) in enumerate(points):
+        if not (0.0 <= x <= size[0] and 0.0 <= y <= size[1]):
+            return i
+    return None
+
+
+def check_walls(walls: Walls, size: tuple[float, float]) -> None:
+    """Check the polygons of a walls track (simple, inside ``size``, obstacles inside the boundary).
+
+    Raises:
+        TrackError: naming ``walls.boundary`` or ``walls.obstacles[i]`` (and the point).
+    """
+    w, h = size
+    box = f"the size area [0, {w:g}] x [0, {h:g}]"
+    for path, pts in [("walls.boundary", walls.boundary)] + [
+        (f"walls.obstacles[{i}]", o) for i, o in enumerate(walls.obstacles)
+    ]:
+        problem = ring_problem(pts)
+        if problem:
+            raise TrackError("", path, problem)
+        j = outside_box(pts, size)
+        if j is not None:
+            raise TrackError("", f"{path}[{j}]", f"{_where(pts[j])} lies outside {box}")
+    boundary = Polygon(walls.boundary)
+    for i, obstacle in enumerate(walls.obstacles):
+        if not boundary.covers(Polygon(obstacle)):
+            j = next(
+                (k for k, p in enumerate(obstacle) if not boundary.covers(ShapelyPoint(p))), None
+            )
+            where = f"walls.obstacles[{i}]" + (f"[{j}]" if j is not None else "")
+            raise TrackError("", where, "the obstacle is not inside walls.boundary")
+
+
+def walls_area(walls: Walls) -> Polygon | MultiPolygon:
+    """The drivable area of a walls track: inside the boundary, outside every obstacle."""
+    area = Polygon(walls.boundary)
+    if walls.obstacles:
+        area = area.difference(shapely.union_all([Polygon(o) for o in walls.obstacles]))
+    return _polygonal(area)
+
+
+def _polygonal(geom: shapely.Geometry) -> Polygon | MultiPolygon:
+    parts = [g for g in shapely.get_parts(geom) if isinstance(g, Polygon) and not g.is_empty]
+    if not parts:
+        return Polygon()
+    return parts[0] if len(parts) == 1 else MultiPolygon(parts)
+
+
+# ---------------------------------------------------------------------------------------------
+# Centre lines
+
+
+@dataclass(frozen=True, eq=False)
+class Curve:
+    """A sampled closed centre line with its ribbon edges. N samples, closing segment implied."""
+
+    points: FloatArray
+    """(N, 2) samples in race direction; sample 0 is control point 0 (the finish line)."""
+    widths: FloatArray
+    """(N,) full track width at each sample, units."""
+    arc: FloatArray
+    """(N,) arc length from sample 0, units."""
+    length: float
+    """Length of the closed line, units."""
+    control_arc: FloatArray
+    """(P,) arc length of each control point."""
+    left: FloatArray
+    """(E, 2) the left edge in race direction, a closed ring (E = N for a smooth line; for
+    straight segments, one mitred corner per control point)."""
+    right: FloatArray
+    """(E, 2) the right edge, likewise."""
+
+    def at(self, s: float) -> tuple[FloatArray, FloatArray, float]:
+        """Point (2,), unit left normal (2,) and width at arc ``s`` (taken modulo the length)."""
+        s = s % self.length
+        arc = np.append(self.arc, self.length)
+        closed = np.vstack([self.points, self.points[:1]])
+        i = int(np.clip(np.searchsorted(arc, s, side="right") - 1, 0, len(self.arc) - 1))
+        f = (s - arc[i]) / max(arc[i + 1] - arc[i], _NEAR)
+        p = closed[i] + f * (closed[i + 1] - closed[i])
+        t = closed[i + 1] - closed[i]
+        t = t / max(float(np.hypot(*t)), _NEAR)
+        widths = np.append(self.widths, self.widths[:1])
+        return p, np.array([t[1], -t[0]]), float(widths[i] + f * (widths[i + 1] - widths[i]))
+
+    def control_of(self, s: float) -> int:
+        """The control point nearest along the line to arc ``s``."""
+        d = np.abs((self.control_arc - s + self.length / 2) % self.length - self.length / 2)
+        return int(np.argmin(d))
+
+    def nearest_control(self, xy: Sequence[float] | FloatArray) -> int:
+        """The control point nearest along the line to the sample nearest ``xy``."""
+        i = int(np.argmin(np.hypot(*(self.points - np.asarray(xy, dtype=float)).T)))
+        return self.control_of(float(self.arc[i]))
+
+
+def _catmull_rom(p: FloatArray, n_per: NDArray[np.intp]) -> tuple[FloatArray, NDArray[np.intp]]:
+    """Dense samples of the closed centripetal Catmull-Rom spline through ``p`` (P, 2).
+
+    Returns the samples (M, 2) and the sample index at which each control point lies.
+    """
+    n = len(p)
+    pieces, starts, count = [], [], 0
+    for i in range(n):
+        p0, p1, p2, p3 = p[(i - 1) % n], p[i], p[(i + 1) % n], p[(i + 2) % n]
+        t1 = float(np.hypot(*(p1 - p0))) ** CATMULL_ROM_ALPHA
+        t2 = t1 + float(np.hypot(*(p2 - p1))) ** CATMULL_ROM_ALPHA
+        t3 = t2 + float(np.hypot(*(p3 - p2))) ** CATMULL_ROM_ALPHA
+        t = np.linspace(t1, t2, int(n_per[i]), endpoint=False)[:, None]
+        a1 = ((t1 - t) * p0 + t * p1) / t1
+        a2 = ((t2 - t) * p1 + (t - t1) * p2) / (t2 - t1)
+        a3 = ((t3 - t) * p2 + (t - t2) * p3) / (t3 - t2)
+        b1 = ((t2 - t) * a1 + t * a2) / t2
+        b2 = ((t3 - t) * a2 + (t - t1) * a3) / (t3 - t1)
+        seg = ((t2 - t) * b1 + (t - t1) * b2) / (t2 - t1)
+        seg[0] = p1
+        pieces.append(seg)
+        starts.append(count)
+        count += len(seg)
+    return np.vstack(pieces), np.array(starts, dtype=np.intp)
+
+
+def _resample(dense: FloatArray, starts: NDArray[np.intp]) -> tuple[FloatArray, NDArray[np.intp]]:
+    """Re-sample each control-to-control stretch of a dense closed polyline evenly (about
+    SAMPLE_SPACING apart), keeping the control points as samples."""
+    closed = np.vstack([dense, dense[:1]])
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(closed, axis=0).T))])
+    ends = np.append(starts[1:], len(dense))
+    out, idx, count = [], [], 0
+    for a, b in zip(starts, ends, strict=True):
+        lo, hi = arc[a], arc[b]
+        m = max(1, math.ceil((hi - lo) / SAMPLE_SPACING))
+        s = lo + (hi - lo) * np.arange(m) / m
+        out.append(np.stack([np.interp(s, arc, closed[:, 0]), np.interp(s, arc, closed[:, 1])], 1))
+        idx.append(count)
+        count += m
+    return np.vstack(out), np.array(idx, dtype=np.intp)
+
+
+def sample_centerline(line: Centerline) -> Curve:
+    """Sample a centre line as a closed curve about :data:`SAMPLE_SPACING` apart.
+
+    Raises:
+        TrackError: two consecutive control points coincide, or a sharp corner turns back.
+    """
+    p = np.asarray(line.points, dtype=float)
+    n = len(p)
+    chord = np.hypot(*(np.roll(p, -1, axis=0) - p).T)
+    if np.any(chord <= _NEAR):
+        i = int(np.argmax(chord <= _NEAR))
+        raise TrackError("", f"centerline.points[{(i + 1) % n}]", f"is the same point as point {i}")
+    if line.smooth:
+        # Dense first (about 4 samples a unit of chord), then even spacing along the curve.
+        dense, starts = _catmull_rom(p, np.maximum(8, np.ceil(chord * 4)).astype(np.intp))
+    else:
+        dense, starts = p, np.arange(n, dtype=np.intp)
+    pts, control = _resample(dense, starts)
+    closed = np.vstack([pts, pts[:1]])
+    step = np.diff(closed, axis=0)
+    seg_len = np.hypot(*step.T)
+    arc = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
+    length = float(seg_len.sum())
+    tangent = step / np.maximum(seg_len, _NEAR)[:, None]
+    seg_normal = np.stack([tangent[:, 1], -tangent[:, 0]], 1)  # left of the direction of travel
+    before = np.roll(seg_normal, 1, axis=0)
+    cos_turn = np.sum(before * seg_normal, axis=1)
+    if np.any(cos_turn < -0.8):
+        k = int(np.argmax(cos_turn < -0.8))
+        cp = int(np.argmin(np.abs(control - k)))
+        raise TrackError(
+            "",
+            f"centerline.points[{cp}]",
+            "the line turns back on itself here (a corner sharper than about 145 degrees)",
+        )
+    # Offsets that keep the edges parallel to the line: the mitre of the two segment normals.
+    normals = (before + seg_normal) / (1.0 + cos_turn)[:, None]
+    widths_at_control = np.asarray(line.widths(), dtype=float)
+    control_arc = arc[control]
+    widths = np.interp(
+        arc,
+        np.append(control_arc, length),
+        np.append(widths_at_control, widths_at_control[0]),
+    )
+    # A smooth line offsets every sample; straight segments offset only their corners (samples
+    # inside a segment would fold back near a sharp corner's inside).
+    edge = slice(None) if line.smooth else control
+    half = (widths[edge] / 2)[:, None]
+    left, right = pts[edge] + normals[edge] * half, pts[edge] - normals[edge] * half
+    return Curve(pts, widths, arc, length, control_arc, left, right)
+
+
+def ribbon(curve: Curve, size: tuple[float, float]) -> Polygon:
+    """The drivable ribbon of a centre line: the band between its left and right edges.
+
+    Raises:
+        TrackError: the band overlaps itself (a corner tighter than half the width, or two
+            parts of the track closer than their widths) or leaves the ``size`` area.
+    """
+    left, right = LinearRing(curve.left), LinearRing(curve.right)
+    overlap = (
+        "the track overlaps itself here: a corner tighter than half the track width, or two "
+        "parts of the track closer than their widths"
+    )
+    for ring in (left, right):
+        if not ring.is_simple:
+            where = _self_crossing(ring)
+            raise TrackError(
+                "",
+                f"centerline.points[{curve.nearest_control(where)}]",
+                f"near {_where(where)}: {overlap}",
+            )
+    if left.intersects(right):
+        where = np.asarray(shapely.get_coordinates(left.intersection(right))[0])
+        raise TrackError(
+            "",
+            f"centerline.points[{curve.nearest_control(where)}]",
+            f"near {_where(where)}: {overlap}",
+        )
+    outer, inner = (left, right) if Polygon(left).area > Polygon(right).area else (right, left)
+    if not Polygon(outer).contains(inner):
+        raise TrackError("", "centerline", f"the track overlaps itself: {overlap}")
+    band = Polygon(outer, [inner])
+    edges = np.vstack([curve.left, curve.right])
+    bad = (edges[:, 0] < 0) | (edges[:, 1] < 0) | (edges[:, 0] > size[0]) | (edges[:, 1] > size[1])
+    if bad.any():
+        k = int(np.argmax(bad))
+        where = edges[k]
+        raise TrackError(
+            "",
+            f"centerline.points[{curve.nearest_control(where)}]",
+            f"the track edge near {_where(where)} lies outside the size area "
+            f"[0, {size[0]:g}] x [0, {size[1]:g}]",
+        )
+    # Fewer vertices where the edges are nearly straight: the compiled distance field costs
+    # time in proportion to them, and the edges move by at most EDGE_TOLERANCE.
+    simple = band.simplify(EDGE_TOLERANCE, preserve_topology=True)
+    if isinstance(simple, Polygon) and simple.is_valid and len(simple.interiors) == 1:
+        return simple
+    return band  # pragma: no cover - simplification keeps the topology
+
+
+def _self_crossing(ring: LinearRing) -> FloatArray:
+    m = re.search(r"\[([-0-9.e+]+) ([-0-9.e+]+)\]", explain_validity(Polygon(ring)))
+    if m:
+        return np.array([float(m[1]), float(m[2])])
+    return np.asarray(ring.coords[0], dtype=float)  # pragma: no cover - GEOS always says where
+
+
+def grid_slots(curve: Curve, n: int) -> tuple[StartSlot, ...]:
+    """A staggered two-wide grid of ``n`` slots behind the finish line (control point 0).
+
+    The pole stands :data:`GRID_POLE_BEHIND` behind the line on the left half, the next car
+    :data:`GRID_STEP` further back on the right half, and so on; every car faces along the line.
+    """
+    slots = []
+    for k in range(n):
+        p, normal, width = curve.at(curve.length - GRID_POLE_BEHIND - GRID_STEP * k)
+        side = 1.0 if k % 2 == 0 else -1.0
+        x, y = p + normal * side * width / 4
+        heading = math.degrees(math.atan2(normal[0], -normal[1]))
+        slots.append(StartSlot(float(x), float(y), float(heading) % 360.0))
+    return tuple(slots)
+
+
+def even_gates(curve: Curve, n: int, start: Sequence[StartSlot]) -> tuple[Checkpoint, ...]:
+    """``n`` gates across the ribbon, evenly along the line, the last at the finish line.
+
+    When the start grid reaches further back than the even spacing, the first ``n - 1`` gates
+    share the line in front of the grid (so checkpoint 0 is the first one ahead of every car).
+    """
+    behind = 0.0
+    for slot in start:
+        s = float(curve.arc[int(np.argmin(np.hypot(*(curve.points - (slot.x, slot.y)).T)))])
+        back = (curve.length - s) % curve.length
+        if back < curve.length / 2:
+            behind = max(behind, back)
+    reserved = behind + GRID_MARGIN if start else 0.0
+    even = curve.length / n
+    if even >= reserved:
+        arcs = [even * (i + 1) for i in range(n)]
+    else:
+        ahead = curve.length - reserved
+        arcs = [ahead * (i + 1) / (n - 1) for i in range(n - 1)] + [curve.length]
+    gates = []
+    for s in arcs:
+        p, normal, width = curve.at(s)
+        a, b = p + normal * width / 2, p - normal * width / 2
+        gates.append(Checkpoint((float(a[0]), float(a[1])), (float(b[0]), float(b[1]))))
+    return tuple(gates)
+
+
+# ---------------------------------------------------------------------------------------------
+# Checks shared by both styles
+
+
+def car_footprint(slot: StartSlot) -> Polygon:
+    """The car's rectangle (CAR_LENGTH x CAR_WIDTH, centred on the slot, along its heading)."""
+    h = math.radians(slot.heading)
+    c, s = math.cos(h), math.sin(h)
+    half_l, half_w = CAR_LENGTH / 2, CAR_WIDTH / 2
+    corners = [(half_l, half_w), (half_l, -half_w), (-half_l, -half_w), (-half_l, half_w)]
+    return Polygon([(slot.x + c * u - s * v, slot.y + s * u + c * v) for u, v in corners])
+
+
+def check_placements(
+    area: Polygon | MultiPolygon,
+    checkpoints: Sequence[Checkpoint],
+    start: Sequence[StartSlot],
+    size: tuple[float, float],
+) -> None:
+    """Every checkpoint in the drivable area; every start car clear of walls and of each other.
+
+    Raises:
+        TrackError: naming ``checkpoints[i]`` or ``start[k]``.
+    """
+    shapely.prepare(area)
+    for i, cp in enumerate(checkpoints):
+        if cp.end is not None:
+            if math.dist(cp.point, cp.end) <= _NEAR:
+                raise TrackError("", f"checkpoints[{i}]", "the gate's two ends are the same point")
+            for j, p in enumerate((cp.point, cp.end)):
+                if outside_box([p], size) is not None:
+                    raise TrackError(
+                        "",
+                        f"checkpoints[{i}][{j}]",
+                        f"{_where(p)} lies outside the size area [0, {size[0]:g}] x "
+                        f"[0, {size[1]:g}]",
+                    )
+            if not area.contains(ShapelyPoint(cp.center)):
+                raise TrackError(
+                    "",
+                    f"checkpoints[{i}]",
+                    f"the middle of the gate {_where(cp.center)} is not in the drivable area",
+                )
+        elif not area.contains(ShapelyPoint(cp.point)):
+            raise TrackError(
+                "", f"checkpoints[{i}]", f"{_where(cp.point)} is not in the drivable area"
+            )
+    for i, cp in enumerate(checkpoints):
+        before = checkpoints[i - 1]
+        if i > 0 and math.dist(cp.center, before.center) < MIN_CHECKPOINT_GAP:
+            raise TrackError(
+                "",
+                f"checkpoints[{i}]",
+                f"is within {MIN_CHECKPOINT_GAP:g} units of checkpoints[{i - 1}]; consecutive "
+                "checkpoints must be apart",
+            )
+    if len(checkpoints) > 1 and math.dist(checkpoints[0].center, checkpoints[-1].center) < (
+        MIN_CHECKPOINT_GAP
+    ):
+        raise TrackError(
+            "",
+            "checkpoints[0]",
+            f"is within {MIN_CHECKPOINT_GAP:g} units of the last checkpoint (the finish line)",
+        )
+    cars = [car_footprint(slot) for slot in start]
+    for k, (slot, car) in enumerate(zip(start, cars, strict=True)):
+        if not area.contains(ShapelyPoint(slot.x, slot.y)):
+            raise TrackError(
+                "", f"start[{k}]", f"{_where((slot.x, slot.y))} is not in the drivable area"
+            )
+        if not area.contains_properly(car):
+            raise TrackError(
+                "",
+                f"start[{k}]",
+                f"a car ({CAR_LENGTH:g} x {CAR_WIDTH:g}) standing at {_where((slot.x, slot.y))} "
+                f"heading {slot.heading:.4g} touches a wall",
+            )
+        for j in range(k):
+            if car.intersects(cars[j]):
+                raise TrackError(
+                    "",
+                    f"start[{k}]",
+                    f"a car standing here touches the car on start[{j}] "
+                    f"(cars are {CAR_LENGTH:g} x {CAR_WIDTH:g})",
+                )
+
+
+def drivable_area(track: Track) -> Polygon | MultiPolygon:
+    """The drivable area of a (valid) track."""
+    if track.walls is not None:
+        return walls_area(track.walls)
+    assert track.centerline is not None
+    return ribbon(sample_centerline(track.centerline), track.size)

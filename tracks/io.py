@@ -1,0 +1,673 @@
+"""Reading and writing track files (format 1), and every check the loader makes.
+
+This is the only module that reads or writes YAML. Loading is safe: no tag constructs an
+object, aliases are refused (so an alias bomb ends at once), documents are capped in size and
+depth. Every problem is a :class:`tracks.TrackError` whose one-line message names the file, the
+field path (``walls.obstacles[1][3]``) and the reason.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import re
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+from yaml.composer import ComposerError
+from yaml.constructor import ConstructorError
+from yaml.nodes import MappingNode, Node, ScalarNode
+
+from tracks import geometry
+from tracks.compiled import CompiledTrack, CompileError, compile_track
+from tracks.schema import (
+    DEFAULT_CHECKPOINT_COUNT,
+    DEFAULT_CHECKPOINT_RADIUS,
+    DEFAULT_LAPS,
+    DEFAULT_START_SLOTS,
+    FORMAT_VERSION,
+    Centerline,
+    Checkpoint,
+    Point,
+    Randomize,
+    Range,
+    StartSlot,
+    Track,
+    TrackError,
+    Walls,
+)
+
+MAX_FILE_BYTES = 1_000_000
+"""Track files larger than this are refused unread."""
+MAX_DEPTH = 16
+"""Deepest nesting of lists and mappings a track file may use (format 1 needs 4)."""
+MAX_SIDE = 2000.0
+"""Largest width or height, units (the compiled grid has one cell per unit)."""
+MAX_COORDINATE = 1e9
+"""Numbers larger than this in magnitude are refused before any arithmetic."""
+MAX_CHECKPOINTS = 1000
+"""Most checkpoints a track may have."""
+MAX_SLOTS = 256
+"""Most start slots a track may have."""
+MAX_LAPS = 1000
+"""Longest default race."""
+NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*")
+"""What a track name looks like."""
+
+TOP_KEYS = (
+    "format",
+    "name",
+    "description",
+    "size",
+    "walls",
+    "centerline",
+    "checkpoints",
+    "checkpoint_radius",
+    "start",
+    "randomize",
+    "laps",
+)
+WALLS_KEYS = ("boundary", "obstacles")
+CENTERLINE_KEYS = ("points", "width", "smooth")
+RANDOMIZE_KEYS = ("x", "y", "heading")
+
+
+# ---------------------------------------------------------------------------------------------
+# Safe YAML
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader without aliases, without duplicate keys, with a depth limit, and reading
+    ``1e5`` as a number (as YAML 1.2 does)."""
+
+    _depth = 0
+
+    def compose_node(self, parent: Node | None, index: Any) -> Node | None:
+        if self.check_event(yaml.AliasEvent):
+            mark = self.peek_event().start_mark
+            raise ComposerError(
+                None,
+                None,
+                "aliases (*name) are not allowed in track files; write the value out",
+                mark,
+            )
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                mark = self.peek_event().start_mark
+                raise ComposerError(None, None, f"nested deeper than {MAX_DEPTH} levels", mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node: MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[tuple[str, str]] = set()
+        for key_node, _ in node.value:
+            if isinstance(key_node, ScalarNode):
+                key = (key_node.tag, key_node.value)
+                if key in seen:
+                    raise ConstructorError(
+                        None,
+                        None,
+                        f"the key {key_node.value!r} appears twice",
+                        key_node.start_mark,
+                    )
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def _load_yaml(text: str, source: str) -> Any:
+    if len(text) > MAX_FILE_BYTES:
+        raise TrackError(source, "", f"the file is larger than {MAX_FILE_BYTES} bytes")
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        reason = e.problem or e.context or "not valid YAML"
+        if "could not determine a constructor" in reason:
+            tag = e.problem.split("tag", 1)[-1].strip(" '") if e.problem else ""
+            tag = tag.replace("tag:yaml.org,2002:", "!!")
+            reason = f"the tag {tag!r} is not allowed: track files hold plain values only"
+        line = f"line {mark.line + 1}" if mark is not None else ""
+        raise TrackError(source, line, reason) from None
+    except yaml.reader.ReaderError as e:
+        at = text[: e.position].count("\n") + 1 if isinstance(e.position, int) else 0
+        if isinstance(e.character, int):
+            reason = f"character #x{e.character:04x} is not allowed in YAML"
+        else:
+            reason = "the file is not valid text"
+        raise TrackError(source, f"line {at}" if at else "", reason) from None
+    except yaml.YAMLError as e:
+        raise TrackError(source, "", f"not valid YAML ({type(e).__name__})") from None
+    except (ValueError, OverflowError) as e:  # a scalar YAML resolves but Python cannot build
+        raise TrackError(source, "", f"a value cannot be read: {str(e)[:100]}") from None
+
+
+# ---------------------------------------------------------------------------------------------
+# Field checks. Each takes the value and its field path and returns a checked Python value.
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, bool):
+        return f"{str(value).lower()} (a boolean)"
+    if isinstance(value, float):
+        return f"the number {value!r}"
+    if isinstance(value, int):
+        return f"the number {value}" if abs(value) < 10**15 else "a very large number"
+    if isinstance(value, str):
+        shown = value if len(value) <= 30 else value[:27] + "..."
+        return f"the text {json.dumps(shown)}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a mapping"
+    return f"a {type(value).__name__}"
+
+
+def _wrong(path: str, expected: str, value: Any) -> TrackError:
+    return TrackError("", path, f"expected {expected}, got {_kind(value)}")
+
+
+def _number(value: Any, path: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _wrong(path, "a number", value)
+    if isinstance(value, int):
+        if abs(value) > MAX_COORDINATE:
+            raise TrackError("", path, f"the number is too large (at most {MAX_COORDINATE:g})")
+        return float(value)
+    if not math.isfinite(value):
+        raise TrackError("", path, f"expected a finite number, got {value}")
+    if abs(value) > MAX_COORDINATE:
+        raise TrackError("", path, f"{value:g} is too large (at most {MAX_COORDINATE:g})")
+    return float(value)
+
+
+def _positive(value: Any, path: str) -> float:
+    x = _number(value, path)
+    if x <= 0:
+        raise TrackError("", path, f"must be greater than 0, got {x:g}")
+    return x
+
+
+def _whole(value: Any, path: str, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _wrong(path, "a whole number", value)
+    if not low <= value <= high:
+        raise TrackError("", path, f"must be from {low} to {high}, got {value}")
+    return value
+
+
+def _list(value: Any, path: str, what: str = "a list") -> list[Any]:
+    if not isinstance(value, list):
+        raise _wrong(path, what, value)
+    return value
+
+
+def _mapping(
+    value: Any, path: str, keys: Sequence[str], required: Sequence[str] = ()
+) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        if not path:
+            raise TrackError(
+                "", "", f"a track file is a mapping (key: value lines), got {_kind(value)}"
+            )
+        raise _wrong(path, "a mapping (key: value lines)", value)
+    prefix = f"{path}." if path else ""
+    for key in value:
+        if key not in keys:
+            shown = key if isinstance(key, str) else repr(key)
+            close = difflib.get_close_matches(str(key), keys, n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; allowed: {', '.join(keys)}"
+            raise TrackError("", f"{prefix}{shown}", f"unknown key{hint}")
+    for key in required:
+        if key not in value:
+            raise TrackError("", f"{prefix}{key}", "required key is missing")
+    return value
+
+
+def _point(value: Any, path: str) -> Point:
+    items = _list(value, path, "a point [x, y]")
+    if len(items) != 2:
+        raise TrackError("", path, f"a point is [x, y]: expected 2 numbers, got {len(items)}")
+    return (_number(items[0], f"{path}[0]"), _number(items[1], f"{path}[1]"))
+
+
+def _points(value: Any, path: str, at_least: int, what: str) -> tuple[Point, ...]:
+    items = _list(value, path, f"a list of points [[x, y], ...] ({what})")
+    if len(items) < at_least:
+        raise TrackError("", path, f"{what} needs at least {at_least} points, got {len(items)}")
+    return tuple(_point(p, f"{path}[{i}]") for i, p in enumerate(items))
+
+
+def _range(value: Any, path: str) -> Range:
+    items = _list(value, path, "a range [low, high]")
+    if len(items) != 2:
+        raise TrackError("", path, f"a range is [low, high]: expected 2 numbers, got {len(items)}")
+    low, high = _number(items[0], f"{path}[0]"), _number(items[1], f"{path}[1]")
+    if low > high:
+        raise TrackError("", path, f"low {low:g} is greater than high {high:g}")
+    return (low, high)
+
+
+def _size(value: Any) -> tuple[float, float]:
+    items = _list(value, "size", "[width, height]")
+    if len(items) != 2:
+        raise TrackError("", "size", f"expected [width, height] (2 numbers), got {len(items)}")
+    w, h = _positive(items[0], "size[0]"), _positive(items[1], "size[1]")
+    for i, side in enumerate((w, h)):
+        if side > MAX_SIDE:
+            raise TrackError("", f"size[{i}]", f"{side:g} is larger than the limit {MAX_SIDE:g}")
+    return (w, h)
+
+
+def _walls(value: Any) -> Walls:
+    doc = _mapping(value, "walls", WALLS_KEYS, required=("boundary",))
+    boundary = _points(doc["boundary"], "walls.boundary", 3, "a polygon")
+    obstacles = tuple(
+        _points(o, f"walls.obstacles[{i}]", 3, "a polygon")
+        for i, o in enumerate(_list(doc.get("obstacles", []), "walls.obstacles"))
+    )
+    return Walls(boundary, obstacles)
+
+
+def _centerline(value: Any) -> Centerline:
+    doc = _mapping(value, "centerline", CENTERLINE_KEYS, required=("points", "width"))
+    points = _points(doc["points"], "centerline.points", 4, "a centre line")
+    raw = doc["width"]
+    width: float | tuple[float, ...]
+    if isinstance(raw, list):
+        if len(raw) != len(points):
+            raise TrackError(
+                "",
+                "centerline.width",
+                f"expected one width per point ({len(points)}), got {len(raw)}",
+            )
+        width = tuple(_positive(w, f"centerline.width[{i}]") for i, w in enumerate(raw))
+    elif isinstance(raw, bool) or not isinstance(raw, int | float):
+        raise _wrong("centerline.width", "a number or a list of numbers", raw)
+    else:
+        width = _positive(raw, "centerline.width")
+    smooth = doc.get("smooth", True)
+    if not isinstance(smooth, bool):
+        raise _wrong("centerline.smooth", "true or false", smooth)
+    return Centerline(points, width, smooth)
+
+
+def _checkpoint(value: Any, path: str) -> Checkpoint:
+    items = _list(value, path, "an aim point [x, y] or a gate [[x0, y0], [x1, y1]]")
+    if len(items) == 2 and all(isinstance(v, list) for v in items):
+        return Checkpoint(_point(items[0], f"{path}[0]"), _point(items[1], f"{path}[1]"))
+    if any(isinstance(v, list) for v in items):
+        raise TrackError("", path, "a gate is two points [[x0, y0], [x1, y1]]")
+    return Checkpoint(_point(items, path))
+
+
+def _count_spec(value: dict[str, Any], path: str, key: str, high: int, style: str) -> int:
+    if style != "centerline":
+        raise TrackError(
+            "", path, f"{{{key}: N}} is for centerline tracks; a walls track lists them"
+        )
+    doc = _mapping(value, path, (key,), required=(key,))
+    return _whole(doc[key], f"{path}.{key}", 1 if key == "slots" else 2, high)
+
+
+def _checkpoints(value: Any, style: str) -> tuple[tuple[Checkpoint, ...], int | None]:
+    if isinstance(value, dict):
+        return (), _count_spec(value, "checkpoints", "count", MAX_CHECKPOINTS, style)
+    items = _list(value, "checkpoints", "a list of checkpoints")
+    if not 2 <= len(items) <= MAX_CHECKPOINTS:
+        raise TrackError(
+            "", "checkpoints", f"a track needs 2 to {MAX_CHECKPOINTS} checkpoints, got {len(items)}"
+        )
+    return tuple(_checkpoint(v, f"checkpoints[{i}]") for i, v in enumerate(items)), None
+
+
+def _slot(value: Any, path: str) -> StartSlot:
+    items = _list(value, path, "a start slot [x, y, heading]")
+    if len(items) != 3:
+        raise TrackError(
+            "", path, f"a start slot is [x, y, heading]: expected 3 numbers, got {len(items)}"
+        )
+    x, y, heading = (_number(v, f"{path}[{i}]") for i, v in enumerate(items))
+    return StartSlot(x, y, heading)
+
+
+def _start(value: Any, style: str) -> tuple[tuple[StartSlot, ...], int | None]:
+    if isinstance(value, dict):
+        return (), _count_spec(value, "start", "slots", MAX_SLOTS, style)
+    items = _list(value, "start", "a list of start slots")
+    if not 1 <= len(items) <= MAX_SLOTS:
+        raise TrackError(
+            "", "start", f"a track needs 1 to {MAX_SLOTS} start slots, got {len(items)}"
+        )
+    return tuple(_slot(v, f"start[{i}]") for i, v in enumerate(items)), None
+
+
+def _randomize(value: Any) -> Randomize:
+    doc = _mapping(value, "randomize", RANDOMIZE_KEYS)
+    ranges = {k: _range(doc[k], f"randomize.{k}") for k in RANDOMIZE_KEYS if k in doc}
+    return Randomize(**ranges)
+
+
+def _text(value: Any, path: str) -> str:
+    if not isinstance(value, str):
+        raise _wrong(path, "text", value)
+    return value
+
+
+def _fields(doc: Any) -> dict[str, Any]:
+    """Check the document's structure and types; return the Track fields it gives."""
+    if doc is None:
+        raise TrackError(
+            "", "", "the file is empty; a track needs at least name, size, and walls or centerline"
+        )
+    doc = _mapping(doc, "", TOP_KEYS, required=("name", "size"))
+    if "format" in doc:
+        version = doc["format"]
+        if isinstance(version, bool) or not isinstance(version, int):
+            raise _wrong("format", "the whole number 1", version)
+        if version != FORMAT_VERSION:
+            raise TrackError(
+                "",
+                "format",
+                f"this file is track format {version}; this version reads format "
+                f"{FORMAT_VERSION} only",
+            )
+    name = _text(doc["name"], "name")
+    if not NAME_PATTERN.fullmatch(name) or len(name) > 64:
+        raise TrackError(
+            "",
+            "name",
+            f"{json.dumps(name[:40])} is not a track name: use lower-case letters, "
+            "digits, '-' and '_', starting with a letter or digit (at most 64)",
+        )
+    description = _text(doc.get("description", ""), "description")
+    if not description.isprintable() or len(description) > 300:
+        raise TrackError("", "description", "must be one line of at most 300 printable characters")
+    size = _size(doc["size"])
+    has_walls, has_line = "walls" in doc, "centerline" in doc
+    if has_walls == has_line:
+        raise TrackError(
+            "",
+            "walls" if has_walls else "",
+            "give exactly one of 'walls' or 'centerline'" + (", not both" if has_walls else ""),
+        )
+    style = "walls" if has_walls else "centerline"
+    walls = _walls(doc["walls"]) if has_walls else None
+    centerline = _centerline(doc["centerline"]) if has_line else None
+    if style == "walls":
+        for key in ("checkpoints", "start"):
+            if key not in doc:
+                raise TrackError("", key, "required key is missing (a walls track lists them)")
+    checkpoints, count = _checkpoints(
+        doc.get("checkpoints", {"count": DEFAULT_CHECKPOINT_COUNT}), style
+    )
+    start, slots = _start(doc.get("start", {"slots": DEFAULT_START_SLOTS}), style)
+    radius = (
+        _positive(doc["checkpoint_radius"], "checkpoint_radius")
+        if "checkpoint_radius" in doc
+        else DEFAULT_CHECKPOINT_RADIUS
+    )
+    randomize = _randomize(doc["randomize"]) if "randomize" in doc else Randomize()
+    laps = _whole(doc["laps"], "laps", 1, MAX_LAPS) if "laps" in doc else DEFAULT_LAPS
+    return dict(
+        name=name,
+        size=size,
+        walls=walls,
+        centerline=centerline,
+        checkpoints=checkpoints,
+        start=start,
+        description=description,
+        checkpoint_radius=radius,
+        randomize=randomize,
+        laps=laps,
+        checkpoint_count=count,
+        start_slots=slots,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry, materialisation and compilation
+
+
+def _generated(path: str, what: str) -> Callable[[TrackError], TrackError]:
+    """Re-word an error on a generated element so it names the key the file actually has."""
+
+    def reword(e: TrackError) -> TrackError:
+        m = re.fullmatch(rf"{path}\[(\d+)\](.*)", e.field)
+        if m is None:
+            return e
+        return TrackError(e.file, path, f"{what.format(m[1])}: {e.reason}")
+
+    return reword
+
+
+def _build(fields: dict[str, Any], source: str) -> Track:
+    """Materialise, check and compile a track from checked fields."""
+    size = fields["size"]
+    cache: dict[str, Any] = {}
+    if fields["walls"] is not None:
+        geometry.check_walls(fields["walls"], size)
+        area = geometry.walls_area(fields["walls"])
+        if area.is_empty:
+            raise TrackError("", "walls.obstacles", "the obstacles leave nothing to drive on")
+    else:
+        points = fields["centerline"].points
+        j = geometry.outside_box(points, size)
+        if j is not None:
+            raise TrackError(
+                "",
+                f"centerline.points[{j}]",
+                f"({points[j][0]:g}, {points[j][1]:g}) lies outside the size area "
+                f"[0, {size[0]:g}] x [0, {size[1]:g}]",
+            )
+        curve = geometry.sample_centerline(fields["centerline"])
+        area = geometry.ribbon(curve, size)
+        cache["curve"] = curve
+        if fields["start_slots"] is not None:
+            fields["start"] = geometry.grid_slots(curve, fields["start_slots"])
+        if fields["checkpoint_count"] is not None:
+            fields["checkpoints"] = geometry.even_gates(
+                curve, fields["checkpoint_count"], fields["start"]
+            )
+    rewords = []
+    if fields["start_slots"] is not None:
+        rewords.append(_generated("start", "slot {} of the generated grid"))
+    if fields["checkpoint_count"] is not None:
+        rewords.append(_generated("checkpoints", "gate {} of the generated gates"))
+    track = Track(**fields, source=source)
+    cache["drivable"] = area
+    try:
+        geometry.check_placements(area, track.checkpoints, track.start, size)
+        cache["compiled"] = _compile(track, cache)
+    except TrackError as e:
+        for reword in rewords:
+            e = reword(e)
+        raise e from None
+    track._cache.update(cache)
+    return track
+
+
+def _compile(track: Track, cache: dict[str, Any]) -> CompiledTrack:
+    curve = cache.get("curve")
+    try:
+        return compile_track(
+            name=track.name,
+            size=track.size,
+            drivable=cache["drivable"],
+            checkpoints=[cp.as_compile_input() for cp in track.checkpoints],
+            checkpoint_radius=track.checkpoint_radius,
+            start=[(s.x, s.y, s.heading) for s in track.start],
+            randomize=(track.randomize.x, track.randomize.y, track.randomize.heading),
+            reference_line=None if curve is None else curve.points,
+        )
+    except CompileError as e:
+        raise TrackError("", e.field, e.reason) from None
+
+
+def compile_checked(track: Track) -> CompiledTrack:
+    """Compile a track (what ``track.compiled`` calls when its cache is empty).
+
+    Raises:
+        TrackError: naming the track's source and the field to blame.
+    """
+    cache: dict[str, Any] = {"drivable": track.drivable_area()}
+    if track.centerline is not None:
+        cache["curve"] = geometry.sample_centerline(track.centerline)
+    try:
+        return _compile(track, cache)
+    except TrackError as e:
+        raise e.in_file(track.source) from None
+
+
+def from_data(doc: Any, source: str = "<data>") -> Track:
+    """A validated track from already-loaded YAML data (mappings, lists, numbers, text).
+
+    Raises:
+        TrackError: naming ``source``, the field and the reason.
+    """
+    try:
+        return _build(_fields(doc), source)
+    except TrackError as e:
+        raise e.in_file(source) from None
+
+
+def parse(text: str, source: str = "<string>") -> Track:
+    """A validated track from the text of a format-1 document.
+
+    Args:
+        text: the YAML document.
+        source: what error messages call the file.
+
+    Raises:
+        TrackError: the first problem found, as one line naming ``source``, field and reason.
+    """
+    if not isinstance(text, str):
+        raise TrackError(source, "", f"expected the text of a YAML document, got {_kind(text)}")
+    return from_data(_load_yaml(text, source), source)
+
+
+def read_file(path: str | Path) -> Track:
+    """A validated track from a YAML file.
+
+    Raises:
+        TrackError: the file cannot be read or is not a valid track.
+    """
+    source = str(path)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise TrackError(source, "", "no such file") from None
+    except IsADirectoryError:
+        raise TrackError(source, "", "is a directory, not a track file") from None
+    except OSError as e:
+        raise TrackError(source, "", f"cannot read the file ({e.strerror or e})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise TrackError(source, "", f"the file is larger than {MAX_FILE_BYTES} bytes")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise TrackError(source, f"line {line}", "the file is not UTF-8 text") from None
+    return parse(text, source)
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing
+
+
+def _num(x: float) -> str:
+    if x == int(x) and abs(x) < 1e15:
+        return str(int(x))
+    text = repr(float(x))
+    if "e" in text and "." not in text:  # YAML 1.1 readers want 1.0e+20, not 1e+20
+        mantissa, exponent = text.split("e")
+        text = f"{mantissa}.0e{exponent}"
+    return text
+
+
+def _pt(p: Sequence[float]) -> str:
+    return "[" + ", ".join(_num(v) for v in p) + "]"
+
+
+def _flow(items: Sequence[str], indent: int, width: int = 100) -> str:
+    """A flow list ``[a, b, ...]`` wrapped to ``width``; continuation lines indented."""
+    lines, line = [], "["
+    for i, item in enumerate(items):
+        piece = item + ("," if i < len(items) - 1 else "]")
+        if len(line) > 1 and indent + len(line) + 1 + len(piece) > width:
+            lines.append(line)
+            line = " " * (indent + 1) + piece
+        else:
+            line += ("" if line.endswith("[") else " ") + piece
+    lines.append(line)
+    return "\n".join(lines)
+
+
+def _text_scalar(text: str) -> str:
+    if (
+        text
+        and yaml.load(text, Loader=_Loader) == text
+        and text.strip() == text
+        and (not any(c in text for c in ":#{}[],&*!|>'\"%@`"))
+    ):
+        return text
+    return json.dumps(text, ensure_ascii=False)
+
+
+def dump(track: Track) -> str:
+    """A track as a format-1 document (what :meth:`Track.to_yaml` returns)."""
+    out = [f"format: {FORMAT_VERSION}", f"name: {_text_scalar(track.name)}"]
+    if track.description:
+        out.append(f"description: {json.dumps(track.description, ensure_ascii=False)}")
+    out.append(f"size: {_pt(track.size)}")
+    if track.walls is not None:
+        out.append("walls:")
+        out.append("  boundary: " + _flow([_pt(p) for p in track.walls.boundary], 12))
+        if track.walls.obstacles:
+            out.append("  obstacles:")
+            for o in track.walls.obstacles:
+                out.append("    - " + _flow([_pt(p) for p in o], 6))
+    else:
+        line = track.centerline
+        assert line is not None
+        out.append("centerline:")
+        out.append("  points: " + _flow([_pt(p) for p in line.points], 10))
+        if isinstance(line.width, tuple):
+            out.append("  width: " + _flow([_num(w) for w in line.width], 9))
+        else:
+            out.append(f"  width: {_num(line.width)}")
+        out.append(f"  smooth: {'true' if line.smooth else 'false'}")
+    if track.checkpoint_count is not None:
+        out.append(f"checkpoints: {{count: {track.checkpoint_count}}}")
+    else:
+        out.append("checkpoints:")
+        for cp in track.checkpoints:
+            shown = _pt(cp.point) if cp.end is None else f"[{_pt(cp.point)}, {_pt(cp.end)}]"
+            out.append(f"  - {shown}")
+    out.append(f"checkpoint_radius: {_num(track.checkpoint_radius)}")
+    if track.start_slots is not None:
+        out.append(f"start: {{slots: {track.start_slots}}}")
+    else:
+        out.append("start:")
+        for s in track.start:
+            out.append(f"  - {_pt((s.x, s.y, s.heading))}")
+    r = track.randomize
+    if r != Randomize():
+        out.append("randomize:")
+        out += [f"  {k}: {_pt(getattr(r, k))}" for k in RANDOMIZE_KEYS]
+    out.append(f"laps: {track.laps}")
+    return "\n".join(out) + "\n"

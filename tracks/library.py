@@ -1,0 +1,67 @@
+"""The bundled tracks (``tracks/data/*.yaml``), by name, and loading by name or path."""
+
+from __future__ import annotations
+
+import difflib
+import functools
+from importlib import resources
+from pathlib import Path
+
+from tracks import io
+from tracks.schema import Track, TrackError
+
+_SUFFIX = ".yaml"
+
+
+def _data() -> resources.abc.Traversable:
+    return resources.files("tracks") / "data"
+
+
+@functools.cache
+def names() -> tuple[str, ...]:
+    """Names of the bundled tracks, sorted."""
+    return tuple(
+        sorted(
+            f.name[: -len(_SUFFIX)]
+            for f in _data().iterdir()
+            if f.is_file() and f.name.endswith(_SUFFIX)
+        )
+    )
+
+
+@functools.cache
+def bundled(name: str) -> Track:
+    """A bundled track by name (parsed and compiled once per process; tracks are immutable).
+
+    Raises:
+        TrackError: no bundled track has that name.
+    """
+    if name not in names():
+        close = difflib.get_close_matches(name, names(), n=1, cutoff=0.5)
+        hint = f"did you mean {close[0]!r}?" if close else "see `racearena tracks list`"
+        raise TrackError(name, "", f"no bundled track or track file of that name; {hint}")
+    text = (_data() / f"{name}{_SUFFIX}").read_text(encoding="utf-8")
+    return io.parse(text, source=f"{name}{_SUFFIX}")
+
+
+def load(name_or_path: str | Path) -> Track:
+    """A bundled track by name, or a track file by path.
+
+    A string that names an existing file, contains a path separator or ends in ``.yaml`` /
+    ``.yml`` is read as a path; anything else is a bundled name.
+
+    Raises:
+        TrackError: the track cannot be found or is not valid.
+    """
+    if isinstance(name_or_path, Path):
+        return io.read_file(name_or_path)
+    if not isinstance(name_or_path, str):
+        raise TrackError(
+            repr(name_or_path), "", "expected a bundled track name or the path of a track file"
+        )
+    text = name_or_path
+    if any(sep in text for sep in ("/", "\\")) or text.endswith((".yaml", ".yml")):
+        return io.read_file(text)
+    if text in names() or not Path(text).is_file():
+        return bundled(text)
+    return io.read_file(text)

@@ -1,0 +1,204 @@
+"""Pictures of tracks (Pillow): drivable area, walls, numbered checkpoints, start grid and
+race-direction arrows.
+
+:func:`draw_background` gives the picture without title, for renderers that draw cars on top;
+:func:`to_pixels` maps track units to its pixels. Pixel (0, 0) is the track's (0, 0); both
+grow right and down, so the picture is the track as seen on screen.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike
+from PIL import Image, ImageDraw, ImageFont
+from shapely.geometry import MultiPolygon, Polygon
+
+from tracks.geometry import car_footprint
+from tracks.schema import CAR_LENGTH, CAR_WIDTH, Track
+
+WALL = (62, 64, 70)
+"""Colour of walls and of everything outside the boundary."""
+ROAD = (226, 224, 214)
+"""Colour of the drivable area."""
+EDGE = (30, 30, 34)
+"""Colour of wall outlines."""
+ARROW = (160, 158, 150)
+"""Colour of the race-direction arrows."""
+AIM = (40, 110, 200)
+"""Colour of aim points and their radius."""
+GATE = (220, 110, 20)
+"""Colour of gates."""
+FINISH = (200, 30, 60)
+"""Colour of the last checkpoint (the finish line)."""
+CAR = (250, 250, 250)
+"""Fill of the start-grid cars."""
+ARROW_SPACING = 70.0
+"""Units along the reference line between race-direction arrows."""
+PNG_COLOURS = 64
+"""Palette size of saved PNG pictures."""
+SUPERSAMPLE = 2
+"""Pictures are drawn this many times larger, then reduced (smooth edges)."""
+
+
+def to_pixels(xy: ArrayLike, scale: float) -> list[tuple[float, float]]:
+    """Track positions (..., 2) in units -> pixel positions in a picture drawn at ``scale``."""
+    a = np.asarray(xy, dtype=float).reshape(-1, 2) * scale
+    return [(float(x), float(y)) for x, y in a]
+
+
+def picture_size(track: Track, scale: float) -> tuple[int, int]:
+    """(width, height) in pixels of a picture of ``track`` at ``scale`` pixels per unit."""
+    return (max(1, math.ceil(track.size[0] * scale)), max(1, math.ceil(track.size[1] * scale)))
+
+
+def _font(pixels: float) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
+    return ImageFont.load_default(size=max(6, round(pixels)))
+
+
+def _polygons(area: Polygon | MultiPolygon) -> Sequence[Polygon]:
+    return list(area.geoms) if isinstance(area, MultiPolygon) else [area]
+
+
+def _draw_area(draw: ImageDraw.ImageDraw, track: Track, s: float) -> None:
+    line = max(1, round(s))
+    for poly in _polygons(track.drivable_area()):
+        if poly.is_empty:
+            continue
+        draw.polygon(to_pixels(poly.exterior.coords, s), fill=ROAD, outline=EDGE, width=line)
+        for hole in poly.interiors:
+            draw.polygon(to_pixels(hole.coords, s), fill=WALL, outline=EDGE, width=line)
+
+
+def _draw_arrows(draw: ImageDraw.ImageDraw, track: Track, s: float) -> None:
+    line = np.asarray(track.compiled.reference_line, dtype=float)
+    closed = np.vstack([line, line[:1]])
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(closed, axis=0).T))])
+    lap = float(arc[-1])
+    n = max(3, int(lap // ARROW_SPACING))
+    size = 6.0
+    for k in range(n):
+        at = (k + 0.5) * lap / n
+        p = np.array([np.interp(at, arc, closed[:, 0]), np.interp(at, arc, closed[:, 1])])
+        q = np.array([np.interp(at + 3, arc, closed[:, 0]), np.interp(at + 3, arc, closed[:, 1])])
+        d = q - p
+        d = d / max(float(np.hypot(*d)), 1e-9)
+        n_ = np.array([-d[1], d[0]])
+        tip, back = p + d * size, p - d * size
+        chevron = [back + n_ * size, tip, back - n_ * size]
+        draw.line(to_pixels(chevron, s), fill=ARROW, width=max(1, round(1.5 * s)), joint="curve")
+
+
+def _draw_grid(draw: ImageDraw.ImageDraw, track: Track, s: float) -> None:
+    """Each start slot as the car's rectangle, its front shaded; the pole's front in red."""
+    for k, slot in enumerate(track.start):
+        car = car_footprint(slot)
+        draw.polygon(
+            to_pixels(car.exterior.coords, s), fill=CAR, outline=EDGE, width=max(1, round(s))
+        )
+        h = math.radians(slot.heading)
+        c, n = (math.cos(h), math.sin(h)), (-math.sin(h), math.cos(h))
+        half_l, half_w = CAR_LENGTH / 2, CAR_WIDTH / 2
+        front = [
+            (slot.x + c[0] * half_l, slot.y + c[1] * half_l),
+            (slot.x + n[0] * half_w * 0.8, slot.y + n[1] * half_w * 0.8),
+            (slot.x - n[0] * half_w * 0.8, slot.y - n[1] * half_w * 0.8),
+        ]
+        draw.polygon(to_pixels(front, s), fill=FINISH if k == 0 else EDGE)
+
+
+def _draw_checkpoints(
+    draw: ImageDraw.ImageDraw,
+    track: Track,
+    s: float,
+    font: ImageFont.ImageFont | ImageFont.FreeTypeFont,
+) -> None:
+    last = len(track.checkpoints) - 1
+    for i, cp in enumerate(track.checkpoints):
+        colour = FINISH if i == last else (GATE if cp.is_gate else AIM)
+        label = f"{i} finish" if i == last else str(i)
+        if cp.end is None:
+            (x, y), r = cp.point, track.checkpoint_radius
+            box = to_pixels([(x - r, y - r), (x + r, y + r)], s)
+            draw.ellipse([box[0], box[1]], outline=colour, width=max(1, round(s)))
+            dot = to_pixels([(x - 2.5, y - 2.5), (x + 2.5, y + 2.5)], s)
+            draw.ellipse([dot[0], dot[1]], fill=colour)
+            at = (x, y - 8)
+        else:
+            draw.line(to_pixels([cp.point, cp.end], s), fill=colour, width=max(2, round(2 * s)))
+            at = cp.center
+        draw.text(
+            to_pixels([at], s)[0],
+            label,
+            fill=colour,
+            font=font,
+            anchor="mb",
+            stroke_width=max(1, round(s)),
+            stroke_fill=ROAD,
+        )
+
+
+def draw_background(track: Track, scale: float = 2.0) -> Image.Image:
+    """The track without title: walls, drivable area, arrows, checkpoints and start grid.
+
+    Args:
+        track: the track.
+        scale: pixels per track unit.
+
+    Returns:
+        An RGB picture of :func:`picture_size` pixels.
+    """
+    big = scale * SUPERSAMPLE
+    size = picture_size(track, scale)
+    img = Image.new("RGB", (size[0] * SUPERSAMPLE, size[1] * SUPERSAMPLE), WALL)
+    draw = ImageDraw.Draw(img)
+    font = _font(11 * big)
+    _draw_area(draw, track, big)
+    _draw_arrows(draw, track, big)
+    _draw_checkpoints(draw, track, big, font)
+    _draw_grid(draw, track, big)
+    return img.resize(size, Image.Resampling.LANCZOS)
+
+
+def render_track(track: Track, out: str | Path | None = None, *, scale: float = 2.0) -> Image.Image:
+    """A picture of ``track`` with its name, size and lap length as a title.
+
+    Args:
+        track: the track.
+        out: where to save the picture (the format follows the suffix, e.g. ``.png``), or None.
+        scale: pixels per track unit.
+
+    Returns:
+        The RGB picture, :func:`picture_size` pixels.
+    """
+    img = draw_background(track, scale)
+    draw = ImageDraw.Draw(img)
+    font = _font(max(9.0, 11 * scale))
+    title = f"{track.name}  {track.size[0]:g} x {track.size[1]:g}  lap {track.lap_length:.0f}"
+    pad = max(2, round(2 * scale))
+    box = draw.textbbox((pad, pad), title, font=font)
+    draw.rectangle((box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad), fill=WALL)
+    draw.text((pad, pad), title, fill=CAR, font=font)
+    if out is not None:
+        save_picture(img, out)
+    return img
+
+
+def save_picture(img: Image.Image, out: str | Path) -> None:
+    """Save a picture; PNGs get a 64-colour palette (a third of the size, the same look).
+
+    Raises:
+        ValueError: the suffix names no picture format Pillow writes.
+        OSError: the file cannot be written.
+    """
+    if Path(out).suffix.lower() == ".png":
+        img = img.quantize(colors=PNG_COLOURS, method=Image.Quantize.MEDIANCUT)
+        img.save(out, optimize=True)
+    else:
+        img.save(out)
+
+
+__all__ = ["draw_background", "picture_size", "render_track", "save_picture", "to_pixels"]
