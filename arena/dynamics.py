@@ -1,0 +1,104 @@
+"""The paper's car (section 2.1): controls -> forces -> new velocities, over the batch.
+
+One step of length 1, semi-implicit Euler: velocities change by force / mass, then the move
+(:func:`arena.walls.move`) advances positions by the new velocity and the heading by the new
+yaw rate. In the car's frame (forward ``(cos h, sin h)``, right ``(-sin h, cos h)``):
+
+* motor: ``drive * motor_forward`` forward (``drive * motor_backward`` when drive < 0);
+* rolling resistance: ``-drag * v`` (so coasting decays as ``v_n = v_0 (1 - drag / mass)^n``
+  and top speed is ``motor_forward / drag``);
+* steering: the yaw rate moves towards ``steer * v_forward / turning_radius`` by at most
+  ``max_yaw_change`` a step, so a car standing still does not turn and a reversing car turns
+  the other way, as a real one does;
+* tyres: below the slip threshold the tyres roll and remove all sideways velocity; above it
+  the car slides and they remove at most ``grip / mass`` a step (under-steer at speed).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from arena.params import CarParams
+
+FloatArray = NDArray[np.float64]
+
+#: Discrete actions (rules.md): ``action = drive * 3 + steer``; drive 0 = backward,
+#: 1 = neutral, 2 = forward; steer 0 = left, 1 = centre, 2 = right.
+N_ACTIONS = 9
+
+
+def controls(actions: NDArray[np.generic]) -> tuple[FloatArray, FloatArray]:
+    """Drive and steer commands in [-1, 1] from actions.
+
+    Args:
+        actions: (N,) ints 0..8 (``drive * 3 + steer``), or (N, 2) floats (drive, steer) in
+            [-1, 1], clipped. Steer -1 turns the car to its own left.
+
+    Returns:
+        drive (N,), steer (N,), float64.
+
+    Raises:
+        ValueError: a discrete action out of 0..8 or an array of another shape.
+    """
+    a = np.asarray(actions)
+    if a.ndim == 2 and a.shape[1] == 2:
+        c = np.clip(a.astype(np.float64, copy=False), -1.0, 1.0)
+        return c[:, 0], c[:, 1]
+    if a.ndim != 1:
+        raise ValueError(f"actions: expected shape (N,) or (N, 2), got {a.shape}")
+    if a.dtype.kind == "f":
+        if not np.array_equal(a, np.round(a)):
+            raise ValueError("actions: discrete actions must be whole numbers 0..8")
+    elif a.dtype.kind not in "iub":
+        raise ValueError(f"actions: expected integers 0..8, got dtype {a.dtype}")
+    ai = a.astype(np.int64, copy=False)
+    if ai.size and (ai.min() < 0 or ai.max() >= N_ACTIONS):
+        raise ValueError("actions: discrete actions must be in 0..8")
+    drive = (ai // 3 - 1).astype(np.float64)
+    steer = (ai % 3 - 1).astype(np.float64)
+    return drive, steer
+
+
+def accelerate(
+    car: CarParams,
+    vx: FloatArray,
+    vy: FloatArray,
+    heading: FloatArray,
+    omega: FloatArray,
+    drive: FloatArray,
+    steer: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """New velocities and yaw rates after one step of motor, drag, steering and tyres.
+
+    Args:
+        car: the car model.
+        vx, vy: (N,) velocity, units / step.
+        heading: (N,) rad.
+        omega: (N,) yaw rate, rad / step.
+        drive: (N,) in [-1, 1]; positive drives forward.
+        steer: (N,) in [-1, 1]; negative turns to the car's left.
+
+    Returns:
+        vx, vy, omega (N,) after the step (positions are not moved here).
+    """
+    c = np.cos(heading)
+    s = np.sin(heading)
+    v_fwd = vx * c + vy * s
+    v_lat = vy * c - vx * s
+
+    target = steer * v_fwd * (1.0 / car.turning_radius)
+    new_omega = omega + np.clip(target - omega, -car.max_yaw_change, car.max_yaw_change)
+
+    force = drive * np.where(drive > 0.0, car.motor_forward, car.motor_backward)
+    inv_m = 1.0 / car.mass
+    v_fwd = v_fwd + (force - car.drag * v_fwd) * inv_m
+    v_lat = v_lat - car.drag * v_lat * inv_m
+
+    # Rolling tyres (small slip) remove all sideways velocity; sliding ones only grip / mass.
+    abs_lat = np.abs(v_lat)
+    rolling = abs_lat <= np.abs(v_fwd) * np.tan(car.slip_threshold)
+    kept = np.where(rolling, 0.0, np.maximum(abs_lat - car.grip * inv_m, 0.0))
+    v_lat = np.copysign(kept, v_lat)
+
+    return v_fwd * c - v_lat * s, v_fwd * s + v_lat * c, new_omega

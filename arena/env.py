@@ -1,0 +1,652 @@
+"""The PettingZoo environment: a thin adapter from agent names and dicts to the batched core.
+
+``arena.parallel_env(track="classic", n_cars=4)`` returns a :class:`RacingEnv`, a
+``pettingzoo.ParallelEnv`` whose agents ``car_0`` .. ``car_{n-1}`` race one another on one
+track (``docs/env.md`` has the full reference). Each step maps the action dict to one ``(N,)``
+(or ``(N, 2)``) array, advances the core once (:func:`arena.sim.step`), senses once
+(:func:`arena.sensors.observe`) and slices the arrays back into dicts; nothing else runs per
+agent. ``arena.env(...)`` is the same environment in PettingZoo's AEC form.
+
+Conventions:
+
+* rewards are the progress gained in the step (checkpoints passed plus the fraction of the way
+  to the next one, in the env's scoring mode), so an episode's return is the car's progress;
+* a car that completes the race's laps is terminated and, by default, leaves ``agents``; from
+  then on it coasts (neutral drive, centre steering) and stays on the track as an obstacle;
+* every live car is truncated when ``max_steps`` steps have run.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import gymnasium
+import numpy as np
+import pettingzoo
+from gymnasium.utils import seeding
+from numpy.typing import NDArray
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import tracks as tracks_lib
+from arena.params import CarParams, ScoringParams, SimParams
+from arena.render import Frame, Renderer, Window, standings
+from arena.scoring import ranks
+from arena.sensors import WALL_SAMPLES, Observation, observe
+from arena.sim import reset as sim_reset
+from arena.sim import step as sim_step
+from arena.state import CarState, World, make_world
+
+ObservationSet = Literal["paper", "newtonian", "rangefinder"]
+"""Which sensors make the observation vector (see :class:`RacingEnv`)."""
+ActionKind = Literal["discrete", "continuous"]
+"""``discrete``: the paper's 9 actions; ``continuous``: (drive, steer) in [-1, 1]."""
+
+ENV_ID = "racearena/Racing-v0"
+"""The id of the environment in PettingZoo's registry (``pettingzoo.make``)."""
+DEFAULT_WALL_ANGLES = (-math.pi / 4, 0.0, math.pi / 4)
+"""Wall sensors of the ``paper`` set unless given: -45, 0 and 45 degrees, rad."""
+DEFAULT_WALL_REACH = 50.0
+"""Reach of the default wall sensors, units (the sensor driver's initial reach)."""
+RANGEFINDER_RAYS = 19
+"""Rays of the ``rangefinder`` fan: every 10 degrees from -90 to 90."""
+RANGEFINDER_REACH = 100.0
+"""Reach of every rangefinder ray, units."""
+DEFAULT_OPPONENTS = 2
+"""Nearest opponents sensed when a race has more than one car."""
+NEUTRAL_DISCRETE = 4
+"""The action of a car without an action (neutral drive, centre steering)."""
+INFO_FIELDS = (
+    "pos", "vel", "heading", "speed", "progress", "lap", "checkpoint", "checkpoints_passed",
+    "rank", "wall_hits", "car_hits", "finished", "finish_step", "step",
+)
+"""Keys of every agent's info dict (``docs/env.md``)."""
+
+
+def _resolve_track(track: str | Path | tracks_lib.Track) -> tracks_lib.Track:
+    if isinstance(track, tracks_lib.Track):
+        return track
+    return tracks_lib.load(track)
+
+
+def _sensor_arrays(spec: Any, n: int, where: str) -> tuple[NDArray[np.float64], ...]:
+    """(angles (S,), reaches (S,)) from ``{"angles": [...], "reaches": [...]}``."""
+    if not isinstance(spec, Mapping) or set(spec) != {"angles", "reaches"}:
+        raise ValueError(f"{where}: must be a mapping with 'angles' and 'reaches'")
+    angles = np.asarray(spec["angles"], dtype=np.float64).reshape(-1)
+    reaches = np.asarray(spec["reaches"], dtype=np.float64).reshape(-1)
+    if angles.shape != (n,) or reaches.shape != (n,):
+        raise ValueError(f"{where}: this env's observation has {n} wall sensors; got "
+                         f"{angles.size} angles and {reaches.size} reaches")
+    if not (np.all(np.isfinite(angles)) and np.all(np.abs(angles) <= math.pi / 2 + 1e-9)):
+        raise ValueError(f"{where}.angles: must be radians in [-pi/2, pi/2]")
+    if not (np.all(np.isfinite(reaches)) and np.all(reaches >= 0)):
+        raise ValueError(f"{where}.reaches: must be finite and not negative (units)")
+    return angles, reaches
+
+
+class RacingEnv(pettingzoo.ParallelEnv):
+    """Cars racing on one track, as a PettingZoo ``ParallelEnv``.
+
+    Observation sets (float32 vectors, ``M`` opponents of 3 values each appended to every set;
+    ``M = n_opponents``, by default 2 when there are several cars and 0 for one):
+
+    * ``"paper"``: ``[1, speed, wall_0 .. wall_{S-1}, aim, opp_0 .. opp_{M-1}]``, exactly the
+      input vector of the paper's sensor driver (:class:`agents.SensorDriver`); wall values
+      are 0 or 1 / k (k = 1..11, the first of 11 points inside a wall), aim in rad, speed in
+      units a step, an opponent is (distance units, bearing rad, closing speed units a step).
+      S = 3 by default (-45, 0, 45 degrees, reach 50).
+    * ``"newtonian"``: the 7 Newtonian inputs (bias, x, y, vx, vy, speed, heading), each in
+      [-10, 10], then the opponents.
+    * ``"rangefinder"``: ``[1, speed, aim, ray_0 .. ray_18]`` then the opponents; ray j looks
+      at ``-90 + 10 j`` degrees and reads the free fraction of its 100-unit reach (0 = a wall
+      within 1/11 of it, 1 = nothing in reach).
+
+    Args:
+        track: a bundled track name, the path of a track file, or a :class:`tracks.Track`.
+        n_cars: number of cars; at most the track's start slots.
+        max_steps: steps after which every live car is truncated.
+        render_mode: None, ``"rgb_array"`` or ``"human"`` (a pygame window).
+        laps: race length; a car that completes it terminates. Default: the track's laps;
+            0: no finish.
+        observations: the observation set.
+        actions: ``"discrete"`` (``Discrete(9)``, ``drive * 3 + steer``) or ``"continuous"``
+            (``Box(-1, 1, (2,))``: drive, steer; steer < 0 turns left).
+        scoring: ``"gates"`` (progress along the track, the default) or ``"paper"``.
+        collisions: cars are solid to each other (on by default, as in races).
+        start: default start of :meth:`reset`: ``"fixed"`` (the grid slots) or ``"random"``
+            (each slot moved within the track's randomize ranges).
+        sensors: wall sensors of every car ``{"angles": [...], "reaches": [...]}`` (radians
+            from the heading, negative = left; units), or ``{agent: {...}}`` per car; the
+            number of sensors fixes the observation's size.
+        n_opponents: M, opponents in the observation (default as above).
+        keep_finished_agents: keep finished cars in ``agents`` (with ``terminations`` True and
+            reward 0) until the episode ends, for SuperSuit and Stable-Baselines3, which
+            need every agent every step.
+        car: the car model; default :class:`arena.CarParams()`.
+        max_cycles: PettingZoo's name for ``max_steps`` (overrides it when given).
+        render_scale: pixels per track unit of rendered frames.
+        trail_length: steps of trail drawn behind each car.
+        names: who drives each car, for the standings panel; default the agent names.
+    """
+
+    metadata: dict[str, Any] = {  # noqa: RUF012 - PettingZoo reads it as a class attribute
+        "render_modes": ["human", "rgb_array"],
+        "name": "racing_v0",
+        "render_fps": 30,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        track: str | Path | tracks_lib.Track = "classic",
+        n_cars: int = 4,
+        max_steps: int = 500,
+        render_mode: str | None = None,
+        *,
+        laps: int | None = None,
+        observations: ObservationSet = "paper",
+        actions: ActionKind = "discrete",
+        scoring: Literal["paper", "gates"] = "gates",
+        collisions: bool = True,
+        start: Literal["fixed", "random"] = "fixed",
+        sensors: Mapping[str, Any] | None = None,
+        n_opponents: int | None = None,
+        keep_finished_agents: bool = False,
+        car: CarParams | None = None,
+        max_cycles: int | None = None,
+        render_scale: float = 2.0,
+        trail_length: int = 40,
+        names: Sequence[str] | None = None,
+    ) -> None:
+        self.track = _resolve_track(track)
+        n_slots = len(self.track.start)
+        if not isinstance(n_cars, int | np.integer) or n_cars < 1:
+            raise ValueError(f"n_cars: must be a positive integer, got {n_cars!r}")
+        if n_cars > n_slots:
+            raise ValueError(f"n_cars: {n_cars} cars, but track {self.track.name!r} has only "
+                             f"{n_slots} start slots")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: must be None, 'human' or 'rgb_array', not "
+                             f"{render_mode!r}")
+        if observations not in ("paper", "newtonian", "rangefinder"):
+            raise ValueError(f"observations: must be 'paper', 'newtonian' or 'rangefinder', "
+                             f"not {observations!r}")
+        if actions not in ("discrete", "continuous"):
+            raise ValueError(f"actions: must be 'discrete' or 'continuous', not {actions!r}")
+        if start not in ("fixed", "random"):
+            raise ValueError(f"start: must be 'fixed' or 'random', not {start!r}")
+        self.n_cars = int(n_cars)
+        self.max_steps = int(max_cycles if max_cycles is not None else max_steps)
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps: must be >= 1, got {self.max_steps}")
+        self.render_mode = render_mode
+        self.laps = self.track.laps if laps is None else int(laps)
+        self.observations: ObservationSet = observations
+        self.actions: ActionKind = actions
+        self.start: Literal["fixed", "random"] = start
+        self.keep_finished_agents = bool(keep_finished_agents)
+        self.n_opponents = (
+            (DEFAULT_OPPONENTS if self.n_cars > 1 else 0) if n_opponents is None
+            else int(n_opponents)
+        )
+        if self.n_opponents < 0:
+            raise ValueError(f"n_opponents: must not be negative, got {n_opponents}")
+        params = SimParams(
+            car=car if car is not None else CarParams(),
+            scoring=ScoringParams(mode=scoring),
+            collisions=bool(collisions),
+        )
+        self.world: World = make_world(
+            self.track.compiled, self.n_cars, race_id=np.zeros(self.n_cars, np.int64),
+            laps=self.laps, params=params,
+        )
+        self.possible_agents: list[str] = [f"car_{i}" for i in range(self.n_cars)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.names = list(names) if names is not None else list(self.possible_agents)
+        if len(self.names) != self.n_cars:
+            raise ValueError(f"names: expected {self.n_cars} names, got {len(self.names)}")
+
+        if observations == "rangefinder":
+            fan = np.radians(np.linspace(-90.0, 90.0, RANGEFINDER_RAYS))
+            base = (fan, np.full(RANGEFINDER_RAYS, RANGEFINDER_REACH))
+        elif observations == "paper":
+            base = (np.array(DEFAULT_WALL_ANGLES), np.full(3, DEFAULT_WALL_REACH))
+        else:
+            base = (np.zeros(0), np.zeros(0))
+        self._angles, self._reaches = self._sensor_table(
+            sensors, np.tile(base[0], (self.n_cars, 1)), np.tile(base[1], (self.n_cars, 1)),
+            "sensors", fixed_count=False,
+        )
+        self.n_wall_sensors = int(self._angles.shape[1])
+        self._layout()
+
+        self.observation_spaces = {a: self._make_obs_space() for a in self.possible_agents}
+        self.action_spaces = {a: self._make_action_space() for a in self.possible_agents}
+        self.np_random, self._np_random_seed = seeding.np_random(None)
+        self.render_scale = float(render_scale)
+        self.trail_length = int(trail_length)
+        self._renderer: Renderer | None = None
+        self._window: Window | None = None
+        self._state: CarState | None = None
+        self._obs: Observation | None = None
+        self._trail: NDArray[np.float64] | None = None
+        self._done = np.zeros(self.n_cars, dtype=bool)
+        self._car_angles = self._angles
+        self._car_reaches = self._reaches
+
+    # --- construction helpers ---------------------------------------------------------------
+
+    def _sensor_table(
+        self,
+        spec: Any,
+        angles: NDArray[np.float64],
+        reaches: NDArray[np.float64],
+        where: str,
+        fixed_count: bool,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(N, S) angles and reaches: ``spec`` (all cars, or per agent) over the given tables.
+
+        With ``fixed_count`` the number of sensors S must stay that of the tables; otherwise
+        the spec sets it (and a per-agent spec that changes it must name every agent).
+        """
+        angles, reaches = angles.copy(), reaches.copy()
+        if spec is None:
+            return angles, reaches
+        if not isinstance(spec, Mapping) or not spec:
+            raise ValueError(f"{where}: must be a non-empty mapping")
+        if self.observations == "newtonian":
+            raise ValueError(f"{where}: the 'newtonian' observation set has no wall sensors")
+        s = angles.shape[1]
+        if set(spec) == {"angles", "reaches"}:
+            count = s if fixed_count else np.asarray(spec["angles"]).size
+            a, r = _sensor_arrays(spec, count, where)
+            return np.tile(a, (self.n_cars, 1)), np.tile(r, (self.n_cars, 1))
+        unknown = [a for a in spec if a not in self._index]
+        if unknown:
+            raise ValueError(f"{where}: unknown agent {unknown[0]!r} (agents are car_0 .. "
+                             f"car_{self.n_cars - 1})")
+        if not fixed_count:
+            first = next(iter(spec.values()))
+            count = np.asarray(first["angles"]).size if isinstance(first, Mapping) else s
+            if count != s:
+                if len(spec) != self.n_cars:
+                    raise ValueError(f"{where}: sensors of {count} rays differ from the "
+                                     f"default {s}: give every agent's sensors")
+                s = count
+                angles = np.zeros((self.n_cars, s))
+                reaches = np.zeros((self.n_cars, s))
+        for agent, one in spec.items():
+            a, r = _sensor_arrays(one, s, f"{where}[{agent!r}]")
+            angles[self._index[agent]] = a
+            reaches[self._index[agent]] = r
+        return angles, reaches
+
+    def _layout(self) -> None:
+        """Column offsets of the observation vector."""
+        s, m = self._angles.shape[1], self.n_opponents
+        if self.observations == "paper":
+            self._dim = 3 + s + 3 * m
+        elif self.observations == "newtonian":
+            self._dim = 7 + 3 * m
+        else:
+            self._dim = 3 + s + 3 * m
+        self._opp_at = self._dim - 3 * m
+
+    def _make_obs_space(self) -> gymnasium.spaces.Box:
+        s, m, inf, pi = self._angles.shape[1], self.n_opponents, np.inf, math.pi
+        if self.observations == "paper":
+            low = [1.0, 0.0] + [0.0] * s + [-pi]
+            high = [1.0, inf] + [1.0] * s + [pi]
+        elif self.observations == "newtonian":
+            low, high = [1.0] + [-10.0] * 6, [1.0] + [10.0] * 6
+        else:
+            low = [1.0, 0.0, -pi] + [0.0] * s
+            high = [1.0, inf, pi] + [1.0] * s
+        low += [0.0, -pi, -inf] * m
+        high += [inf, pi, inf] * m
+        return gymnasium.spaces.Box(
+            np.array(low, np.float32), np.array(high, np.float32), dtype=np.float32
+        )
+
+    def _make_action_space(self) -> gymnasium.spaces.Space[Any]:
+        if self.actions == "discrete":
+            return gymnasium.spaces.Discrete(9)
+        return gymnasium.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+
+    # --- PettingZoo API ---------------------------------------------------------------------
+
+    @property
+    def max_cycles(self) -> int:
+        """PettingZoo's name for :attr:`max_steps`."""
+        return self.max_steps
+
+    @max_cycles.setter
+    def max_cycles(self, value: int) -> None:
+        self.max_steps = int(value)
+
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The observation space of ``agent`` (the same object every call)."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Space[Any]:
+        """The action space of ``agent`` (the same object every call)."""
+        return self.action_spaces[agent]
+
+    def reset(
+        self, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict[str, Any]]]:
+        """Start an episode: every car on its start slot (or given pose), nothing scored.
+
+        Args:
+            seed: seeds the env's own generator (``self.np_random``), used by random starts;
+                None keeps the generator's state.
+            options: for this episode only: ``"start"``: ``"fixed"`` or ``"random"``;
+                ``"poses"``: ``[[x, y, heading_degrees], ...]``, one per car, instead of the
+                grid; ``"sensors"``: ``{agent: {"angles": [...], "reaches": [...]}}`` (radians,
+                units), keeping the number of sensors. Other keys are ignored with a warning.
+
+        Returns:
+            observations and infos of every agent.
+        """
+        if seed is not None:
+            self.np_random, self._np_random_seed = seeding.np_random(seed)
+        opts = dict(options or {})
+        unknown = sorted(set(opts) - {"start", "poses", "sensors"})
+        if unknown:
+            warnings.warn(f"reset options: ignored unknown keys {unknown}", stacklevel=2)
+        start = opts.get("start", self.start)
+        if start not in ("fixed", "random"):
+            raise ValueError(f"options['start']: must be 'fixed' or 'random', not {start!r}")
+        poses = None
+        if opts.get("poses") is not None:
+            poses = np.array(opts["poses"], dtype=np.float64)
+            if poses.shape != (self.n_cars, 3):
+                raise ValueError(f"options['poses']: expected {self.n_cars} poses "
+                                 f"[x, y, heading_degrees], got shape {poses.shape}")
+            poses[:, 2] = np.radians(poses[:, 2])
+        if opts.get("sensors") is not None:
+            self._car_angles, self._car_reaches = self._sensor_table(
+                opts["sensors"], self._angles, self._reaches, "options['sensors']",
+                fixed_count=True,
+            )
+        else:
+            self._car_angles, self._car_reaches = self._angles, self._reaches
+        self._state = sim_reset(
+            self.world, self.np_random, start=start,
+            slots=np.arange(self.n_cars) if poses is None else None, poses=poses,
+        )
+        self.agents = self.possible_agents[:]
+        self._done = np.zeros(self.n_cars, dtype=bool)
+        live = np.arange(self.n_cars)
+        obs = self._observations(live)
+        infos = self._infos(live)
+        self._trail = None
+        if self.render_mode is not None:
+            self._trail = np.full((self.trail_length, self.n_cars, 2), np.nan)
+            self._record_trail()
+            if self.render_mode == "human":
+                self.render()
+        return obs, infos
+
+    def step(self, actions: Mapping[str, Any]) -> tuple[
+        dict[str, NDArray[np.float32]],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """Advance every car one step.
+
+        Args:
+            actions: an action for each live agent; cars without one (finished cars, or a
+                live agent left out) coast with neutral drive and centre steering.
+
+        Returns:
+            observations, rewards (progress gained this step), terminations (the car completed
+            its laps), truncations (``max_steps`` reached) and infos, keyed by the agents live
+            before the step.
+
+        Raises:
+            RuntimeError: :meth:`reset` has not been called.
+            ValueError: an unknown agent or an action outside the action space.
+        """
+        if self._state is None:
+            raise RuntimeError("step: call reset() before step()")
+        if not self.agents:
+            return {}, {}, {}, {}, {}
+        before = self._state
+        act = self._action_array(actions)
+        state = sim_step(self.world, before, act)
+        self._state = state
+        live = np.fromiter((self._index[a] for a in self.agents), np.intp, len(self.agents))
+        gained = state.progress[live] - before.progress[live]
+        gained[self._done[live]] = 0.0
+        newly = state.finished & ~self._done
+        self._done |= state.finished
+        truncated = state.step >= self.max_steps
+        names = self.agents
+        obs = self._observations(live)
+        infos = self._infos(live)
+        rewards = dict(zip(names, gained.tolist(), strict=True))
+        terms = dict(zip(names, self._done[live].tolist(), strict=True))
+        truncs = dict.fromkeys(names, bool(truncated))
+        if truncated or self._done.all():
+            self.agents = []
+        elif not self.keep_finished_agents and newly.any():
+            self.agents = [a for a in self.agents if not self._done[self._index[a]]]
+        if self.render_mode is not None:
+            self._record_trail()
+            if self.render_mode == "human":
+                self.render()
+        return obs, rewards, terms, truncs, infos
+
+    def _action_array(self, actions: Mapping[str, Any]) -> NDArray[Any]:
+        index = self._index
+        if self.actions == "discrete":
+            act = np.full(self.n_cars, NEUTRAL_DISCRETE, dtype=np.int64)
+        else:
+            act = np.zeros((self.n_cars, 2), dtype=np.float64)
+        try:
+            for agent, a in actions.items():
+                act[index[agent]] = a
+        except KeyError as err:
+            raise ValueError(f"actions: unknown agent {err.args[0]!r}") from None
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"actions: {err}") from None
+        if self.actions == "discrete":
+            if act.min() < 0 or act.max() > 8:
+                raise ValueError("actions: discrete actions must be in 0..8")
+        act[self._done] = NEUTRAL_DISCRETE if self.actions == "discrete" else 0.0
+        return act
+
+    def _observations(self, live: NDArray[np.intp]) -> dict[str, NDArray[np.float32]]:
+        assert self._state is not None
+        o = observe(self.world, self._state, self._car_angles, self._car_reaches,
+                    self.n_opponents)
+        self._obs = o
+        n, s = self.n_cars, self._car_angles.shape[1]
+        buf = np.empty((n, self._dim), dtype=np.float32)
+        if self.observations == "newtonian":
+            buf[:, :7] = o.newtonian
+        else:
+            buf[:, 0] = 1.0
+            buf[:, 1] = o.speed
+            if self.observations == "paper":
+                buf[:, 2 : 2 + s] = o.wall
+                buf[:, 2 + s] = o.aim
+            else:
+                buf[:, 2] = o.aim
+                free = np.where(o.wall > 0, (1.0 / np.maximum(o.wall, 1e-12) - 1.0), 11.0)
+                buf[:, 3 : 3 + s] = free * (1.0 / WALL_SAMPLES)
+        if self.n_opponents:
+            buf[:, self._opp_at :] = o.opponents.reshape(n, -1)
+        return {self.possible_agents[i]: buf[i] for i in live.tolist()}
+
+    def _infos(self, live: NDArray[np.intp]) -> dict[str, dict[str, Any]]:
+        st = self._state
+        assert st is not None
+        rank = ranks(st)
+        cols = {
+            "x": st.x, "y": st.y, "vx": st.vx, "vy": st.vy,
+            "heading": np.degrees(np.pi - np.mod(np.pi - st.heading, 2 * np.pi)),
+            "speed": np.hypot(st.vx, st.vy), "progress": st.progress, "lap": st.laps,
+            "checkpoint": st.next_checkpoint, "checkpoints_passed": st.checkpoints_passed,
+            "rank": rank, "wall_hits": st.wall_hits, "car_hits": st.car_hits,
+            "finished": st.finished, "finish_step": st.finish_step,
+        }
+        v = {k: a[live].tolist() for k, a in cols.items()}
+        step = int(st.step)
+        return {
+            self.possible_agents[i]: {
+                "pos": (v["x"][j], v["y"][j]),
+                "vel": (v["vx"][j], v["vy"][j]),
+                "heading": v["heading"][j],
+                "speed": v["speed"][j],
+                "progress": v["progress"][j],
+                "lap": v["lap"][j],
+                "checkpoint": v["checkpoint"][j],
+                "checkpoints_passed": v["checkpoints_passed"][j],
+                "rank": v["rank"][j],
+                "wall_hits": v["wall_hits"][j],
+                "car_hits": v["car_hits"][j],
+                "finished": v["finished"][j],
+                "finish_step": v["finish_step"][j],
+                "step": step,
+            }
+            for j, i in enumerate(live.tolist())
+        }
+
+    # --- beyond the PettingZoo API ----------------------------------------------------------
+
+    @property
+    def car_state(self) -> CarState:
+        """The batched state of every car (:class:`arena.CarState`) after the last step.
+
+        Raises:
+            RuntimeError: before the first :meth:`reset`.
+        """
+        if self._state is None:
+            raise RuntimeError("car_state: call reset() first")
+        return self._state
+
+    @property
+    def sensor_angles(self) -> NDArray[np.float64]:
+        """(N, S) wall sensor angles of the episode, rad from the heading (negative = left)."""
+        return self._car_angles.copy()
+
+    @property
+    def sensor_reaches(self) -> NDArray[np.float64]:
+        """(N, S) wall sensor reaches of the episode, units."""
+        return self._car_reaches.copy()
+
+    def observation_for(self, agent: str) -> dict[str, NDArray[np.float64]]:
+        """``agent``'s sensor readings after the last step, with names, for saved drivers.
+
+        ``agents.load_driver(path).act(env.observation_for(agent))`` drives the car when the
+        episode was reset with the driver's sensors
+        (``options={"sensors": {agent: {"angles": d.sensor_angles, "reaches":
+        d.sensor_reaches}}}``).
+
+        Returns:
+            speed, forward_speed, aim, step, x, y, heading, vx, vy as () arrays, wall (S,),
+            newtonian (7,), opponents (M, 3), float64 (as :class:`arena.Observation`).
+        """
+        if self._obs is None:
+            raise RuntimeError("observation_for: call reset() first")
+        i = self._index[agent]
+        o = self._obs
+        return {
+            name: np.asarray(getattr(o, name)[i])
+            for name in ("speed", "forward_speed", "wall", "aim", "newtonian", "opponents",
+                         "step", "x", "y", "heading", "vx", "vy")
+        }
+
+    def _record_trail(self) -> None:
+        if self._trail is None or self._state is None or self.trail_length < 1:
+            return
+        self._trail = np.roll(self._trail, -1, axis=0)
+        self._trail[-1, :, 0] = self._state.x
+        self._trail[-1, :, 1] = self._state.y
+
+    def render(self, *args: Any, **kwargs: Any) -> Frame | None:
+        """A frame of the race (``rgb_array``), or show it in the window (``human``).
+
+        Extra arguments (RLlib passes the render mode) are accepted and ignored.
+
+        Returns:
+            ``(H, W, 3)`` uint8 in ``rgb_array`` mode, else None.
+        """
+        del args, kwargs
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass "
+                                  "render_mode='rgb_array' or 'human' to the env")
+            return None
+        if self._state is None:
+            raise RuntimeError("render: call reset() first")
+        if self._renderer is None:
+            car = self.world.params.car
+            self._renderer = Renderer(self.track, self.n_cars, names=self.names,
+                                      scale=self.render_scale, car_length=car.length,
+                                      car_width=car.width)
+        st = self._state
+        panel = standings(ranks(st), st.laps, st.progress, st.finished, self.names)
+        frame = self._renderer.frame(
+            st.x, st.y, st.heading, panel, trails=self._trail,
+            next_checkpoint=st.next_checkpoint, caption=f"step {st.step}/{self.max_steps}",
+        )
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            self._window = Window(f"racearena: {self.track.name}",
+                                  fps=float(self.metadata["render_fps"]))
+        self._window.show(frame)
+        return None
+
+    def close(self) -> None:
+        """Close the window, if one is open."""
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        state["_window"] = None
+        return state
+
+
+def parallel_env(
+    track: str | Path | tracks_lib.Track = "classic",
+    n_cars: int = 4,
+    max_steps: int = 500,
+    render_mode: str | None = None,
+    **options: Any,
+) -> RacingEnv:
+    """A :class:`RacingEnv` (PettingZoo ``ParallelEnv``); keyword options as its arguments."""
+    return RacingEnv(track, n_cars, max_steps, render_mode, **options)
+
+
+def env(**kwargs: Any) -> Any:
+    """The same environment in PettingZoo's AEC form (``parallel_to_aec(parallel_env(...))``)."""
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+def _register() -> None:
+    """Register :data:`ENV_ID` with PettingZoo's registry, where the installed version has one."""
+    register = getattr(pettingzoo, "register", None)
+    if register is None:
+        return
+    for kind, entry in (("parallel", "arena.env:parallel_env"), ("aec", "arena.env:env")):
+        registry = getattr(pettingzoo, f"{kind}_registry", {})
+        if ENV_ID not in registry:
+            register(kind, ENV_ID, entry)
+
+
+_register()
+
+__all__ = ["ENV_ID", "INFO_FIELDS", "RacingEnv", "env", "parallel_env"]

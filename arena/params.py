@@ -1,0 +1,134 @@
+"""Frozen, documented parameters of the simulation: the car, scoring and the bundle of both.
+
+Units: lengths in track units (one pixel of the paper's 400 x 300 arena), time in steps, mass in
+car masses of the paper's model (10). Forces are in mass * units / step^2, so a force F changes
+a car's velocity by F / mass units a step. Derived constants (top speed, moment of inertia) are
+properties computed from these fields, never stored beside them. ``docs/rules.md`` explains
+each value and how it was calibrated.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+ScoringMode = Literal["paper", "gates"]
+"""``paper``: the paper's aim points and fitness (glitch included); ``gates``: progress along
+the track's reference line, measured through the drivable area."""
+
+
+def _require(ok: bool, name: str, reason: str) -> None:
+    if not ok:
+        raise ValueError(f"{name}: {reason}")
+
+
+@dataclass(frozen=True)
+class CarParams:
+    """The car: body, motor, steering, tyres and contacts (``rules.md``, "The car")."""
+
+    length: float = 20.0
+    """Body length along the heading, units."""
+    width: float = 10.0
+    """Body width across the heading, units."""
+    mass: float = 10.0
+    """Mass; a force F changes the velocity by F / mass a step."""
+    drag: float = 0.7
+    """Rolling resistance: the force is ``-drag * velocity`` (proportional to velocity)."""
+    motor_forward: float = 4.9
+    """Motor force when driving forward; top speed is ``motor_forward / drag``."""
+    motor_backward: float = 2.45
+    """Motor force when driving backward; top reverse speed is ``motor_backward / drag``."""
+    turning_radius: float = 25.0
+    """Full steering turns at yaw rate ``forward speed / turning_radius`` rad a step, so a car
+    standing still does not turn; units."""
+    max_yaw_change: float = 0.1
+    """The most the yaw rate moves towards the steering's target in one step, rad / step^2."""
+    grip: float = 2.0
+    """Sliding tyre traction: once the car slides, the tyres remove at most ``grip / mass``
+    units a step of its sideways velocity (a force)."""
+    slip_threshold: float = math.pi / 16
+    """Slip angle (between heading and velocity) up to which the tyres roll without sliding
+    and remove all sideways velocity; above it the car slides, held only by ``grip``, rad."""
+    wall_restitution: float = 0.5
+    """Fraction of the velocity into a wall (at the contact point) that is returned, 0..1."""
+    wall_friction: float = 0.5
+    """Coulomb friction of a wall contact: the tangential impulse is at most this times the
+    normal impulse, so scraping a wall costs speed."""
+    car_restitution: float = 0.5
+    """Fraction of the closing velocity returned by a car-to-car contact, 0..1 (energy never
+    grows)."""
+    max_substep_travel: float = 1.25
+    """Wall contact is checked in sub-steps in which no point of the car moves farther than
+    this, units; it must stay well below half the thinnest wall (2.5 on ``classic``)."""
+    perimeter_spacing: float = 2.5
+    """Largest gap between the points of the car's outline tested against the walls, units
+    (the corners of walls are tested against the car's rectangle as well)."""
+    contact_iterations: int = 6
+    """Most passes of car-to-car and wall resolution per step (crowded races need several)."""
+
+    def __post_init__(self) -> None:
+        for name in ("length", "width", "mass", "turning_radius", "max_substep_travel"):
+            _require(getattr(self, name) > 0, f"CarParams.{name}", "must be positive")
+        _require(self.perimeter_spacing > 0, "CarParams.perimeter_spacing", "must be positive")
+        for name in ("drag", "motor_forward", "motor_backward", "grip", "max_yaw_change"):
+            _require(getattr(self, name) >= 0, f"CarParams.{name}", "must not be negative")
+        _require(self.drag > 0, "CarParams.drag", "must be positive (it sets the top speed)")
+        _require(
+            0 <= self.slip_threshold < math.pi / 2,
+            "CarParams.slip_threshold",
+            "must be in [0, pi/2)",
+        )
+        for name in ("wall_restitution", "car_restitution"):
+            _require(0 <= getattr(self, name) <= 1, f"CarParams.{name}", "must be in [0, 1]")
+        _require(self.wall_friction >= 0, "CarParams.wall_friction", "must not be negative")
+        _require(self.contact_iterations >= 1, "CarParams.contact_iterations", "must be >= 1")
+
+    @property
+    def top_speed(self) -> float:
+        """Terminal forward speed under full motor, units / step (``motor_forward / drag``)."""
+        return self.motor_forward / self.drag
+
+    @property
+    def reverse_top_speed(self) -> float:
+        """Terminal backward speed, units / step (``motor_backward / drag``)."""
+        return self.motor_backward / self.drag
+
+    @property
+    def inertia(self) -> float:
+        """Moment of inertia of the rectangle about its centre, ``m (l^2 + w^2) / 12``."""
+        return self.mass * (self.length**2 + self.width**2) / 12.0
+
+    @property
+    def half_diagonal(self) -> float:
+        """Distance from the centre to a corner, units (the reach of the body)."""
+        return 0.5 * math.hypot(self.length, self.width)
+
+
+@dataclass(frozen=True)
+class ScoringParams:
+    """How progress is measured (``rules.md``, "Scoring")."""
+
+    mode: ScoringMode = "gates"
+    """``gates`` (default: along the track, cannot be earned through a wall, reversing takes it
+    back) or ``paper`` (the paper's aim points, glitch included)."""
+
+    def __post_init__(self) -> None:
+        _require(
+            self.mode in ("paper", "gates"),
+            "ScoringParams.mode",
+            f"must be 'paper' or 'gates', not {self.mode!r}",
+        )
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Everything a simulation step depends on besides the tracks and the cars."""
+
+    car: CarParams = field(default_factory=CarParams)
+    """The car model (every car of a simulation is the same car)."""
+    scoring: ScoringParams = field(default_factory=ScoringParams)
+    """The scoring mode."""
+    collisions: bool = False
+    """Cars of the same race are solid to each other (races); False for time trials, where
+    every car drives as if alone."""

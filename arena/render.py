@@ -1,0 +1,332 @@
+"""Frames of a race: the track, the cars, their trails, checkpoints and a standings panel.
+
+A :class:`Renderer` draws one track for a fixed number of cars. The track picture
+(:func:`tracks.render.draw_background`) is drawn once per track and scale and cached; each
+frame copies it, draws the cars' recent trails, a ring in each car's colour round the
+checkpoint it is due at, the cars as rotated rectangles with a dark nose (so the heading is
+visible), and a panel of standings to the right of the track. Frames are ``(H, W, 3)`` uint8
+arrays. Nothing here runs unless a frame is asked for.
+
+:class:`Window` shows frames in a pygame window (the ``human`` render mode); pygame is imported
+only when a window opens.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from PIL import Image, ImageDraw, ImageFont
+
+from tracks.render import draw_background, picture_size
+from tracks.schema import Track
+
+Frame = NDArray[np.uint8]
+"""An RGB picture, ``(H, W, 3)`` uint8."""
+
+PALETTE: tuple[tuple[int, int, int], ...] = (
+    (214, 39, 40),
+    (31, 119, 180),
+    (44, 160, 44),
+    (255, 127, 14),
+    (148, 103, 189),
+    (23, 190, 207),
+    (227, 119, 194),
+    (188, 189, 34),
+    (140, 86, 75),
+    (127, 127, 127),
+)
+"""Car colours, by car index (repeating after ten cars)."""
+PANEL_BACKGROUND = (36, 38, 44)
+"""Colour of the standings panel."""
+PANEL_TEXT = (236, 236, 230)
+"""Colour of the panel's text."""
+NOSE = (25, 25, 28)
+"""Colour of the front of each car."""
+PANEL_WIDTH = 120.0
+"""Width of the standings panel in pixels at scale 1 (it grows with the scale)."""
+
+
+def car_colour(index: int) -> tuple[int, int, int]:
+    """The colour of car ``index`` (:data:`PALETTE`, repeating)."""
+    return PALETTE[index % len(PALETTE)]
+
+
+@functools.lru_cache(maxsize=16)
+def _background(track: Track, scale: float) -> Image.Image:
+    return draw_background(track, scale)
+
+
+@dataclass(frozen=True)
+class Standing:
+    """One line of the standings panel."""
+
+    car: int
+    """Car index (its colour)."""
+    name: str
+    """Who drives it."""
+    rank: int
+    """1 = leading."""
+    laps: int
+    """Completed laps."""
+    progress: float
+    """Checkpoints passed plus the fraction to the next one."""
+    finished: bool
+    """The car has completed the race's laps."""
+
+
+def car_corners(
+    x: ArrayLike, y: ArrayLike, heading: ArrayLike, length: float, width: float
+) -> NDArray[np.float64]:
+    """Corners of every car's rectangle.
+
+    Args:
+        x, y: (N,) centres, units.
+        heading: (N,) rad (0 = +x, pi / 2 = +y).
+        length, width: body size, units.
+
+    Returns:
+        (N, 4, 2) corners in order front-left, front-right, rear-right, rear-left (screen
+        convention, the car's left is ``heading - pi / 2``), units.
+    """
+    h = np.asarray(heading, dtype=np.float64)
+    c, s = np.cos(h), np.sin(h)
+    fwd = np.stack([c, s], axis=-1) * (length / 2)
+    right = np.stack([-s, c], axis=-1) * (width / 2)
+    centre = np.stack([np.asarray(x, np.float64), np.asarray(y, np.float64)], axis=-1)
+    return np.stack(
+        [centre + fwd - right, centre + fwd + right, centre - fwd + right, centre - fwd - right],
+        axis=1,
+    )
+
+
+class Renderer:
+    """Draws frames of one track with ``n_cars`` cars.
+
+    Args:
+        track: the track.
+        n_cars: N, the number of cars drawn.
+        names: (N,) who drives each car (the panel); default ``car_0`` ...
+        scale: pixels per track unit.
+        car_length, car_width: body size, units.
+    """
+
+    def __init__(
+        self,
+        track: Track,
+        n_cars: int,
+        *,
+        names: Sequence[str] | None = None,
+        scale: float = 2.0,
+        car_length: float = 20.0,
+        car_width: float = 10.0,
+    ) -> None:
+        if not scale > 0:
+            raise ValueError(f"scale: must be positive, got {scale}")
+        self.track = track
+        self.n_cars = n_cars
+        self.names = list(names) if names is not None else [f"car_{i}" for i in range(n_cars)]
+        if len(self.names) != n_cars:
+            raise ValueError(f"names: expected {n_cars} names, got {len(self.names)}")
+        self.scale = float(scale)
+        self.car_length = car_length
+        self.car_width = car_width
+        self._track_size = picture_size(track, self.scale)
+        self._panel = max(90, round(PANEL_WIDTH * self.scale))
+        self._font = ImageFont.load_default(size=max(9, round(6 * self.scale)))
+        self._line = max(12, round(8 * self.scale))
+        centres = [cp.center for cp in track.checkpoints]
+        self._checkpoints = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+        self._background = _background(track, self.scale)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) of a frame in pixels."""
+        return (self._track_size[0] + self._panel, self._track_size[1])
+
+    def frame(
+        self,
+        x: ArrayLike,
+        y: ArrayLike,
+        heading: ArrayLike,
+        standings: Sequence[Standing] = (),
+        *,
+        trails: ArrayLike | None = None,
+        next_checkpoint: ArrayLike | None = None,
+        caption: str = "",
+    ) -> Frame:
+        """One frame.
+
+        Args:
+            x, y: (N,) car centres, units.
+            heading: (N,) headings, rad.
+            standings: panel lines, drawn in the given order (best first).
+            trails: (L, N, 2) recent centres, oldest first, units; NaN rows are skipped.
+            next_checkpoint: (N,) index of the checkpoint each car is due at.
+            caption: a line at the top of the panel (e.g. the step).
+
+        Returns:
+            ``(H, W, 3)`` uint8, :attr:`size` pixels.
+        """
+        img = Image.new("RGB", self.size, PANEL_BACKGROUND)
+        img.paste(self._background, (0, 0))
+        draw = ImageDraw.Draw(img)
+        s = self.scale
+        if trails is not None:
+            self._draw_trails(draw, np.asarray(trails, dtype=np.float64))
+        if next_checkpoint is not None and len(self._checkpoints):
+            self._draw_due(draw, np.asarray(next_checkpoint, dtype=np.int64))
+        corners = car_corners(x, y, heading, self.car_length, self.car_width) * s
+        outline = max(1, round(s / 2))
+        for i in range(corners.shape[0]):
+            # Drawing is one call per car; the simulation itself never loops over cars.
+            quad = [tuple(p) for p in corners[i]]
+            draw.polygon(quad, fill=car_colour(i), outline=NOSE, width=outline)
+            fl, fr = corners[i, 0], corners[i, 1]
+            mid_l = (corners[i, 0] + corners[i, 3]) / 2
+            mid_r = (corners[i, 1] + corners[i, 2]) / 2
+            nose = [tuple(fl), tuple(fr), tuple(0.6 * fr + 0.4 * mid_r),
+                    tuple(0.6 * fl + 0.4 * mid_l)]
+            draw.polygon(nose, fill=NOSE)
+        self._draw_panel(draw, standings, caption)
+        return np.asarray(img, dtype=np.uint8)
+
+    def _draw_trails(self, draw: ImageDraw.ImageDraw, trails: NDArray[np.float64]) -> None:
+        s = self.scale
+        width = max(1, round(s))
+        for i in range(min(trails.shape[1], self.n_cars)):
+            pts = trails[:, i]
+            pts = pts[np.isfinite(pts).all(axis=1)] * s
+            if len(pts) >= 2:
+                draw.line([tuple(p) for p in pts], fill=car_colour(i), width=width)
+
+    def _draw_due(self, draw: ImageDraw.ImageDraw, due: NDArray[np.int64]) -> None:
+        s = self.scale
+        for i, k in enumerate(due[: self.n_cars]):
+            cx, cy = self._checkpoints[int(k) % len(self._checkpoints)] * s
+            r = (5.0 + 2.5 * (i % 8)) * s
+            draw.ellipse((cx - r, cy - r, cx + r, cy + r), outline=car_colour(i),
+                         width=max(1, round(s / 2)))
+
+    def _draw_panel(
+        self, draw: ImageDraw.ImageDraw, standings: Sequence[Standing], caption: str
+    ) -> None:
+        x0 = self._track_size[0] + max(4, round(3 * self.scale))
+        y = max(4, round(3 * self.scale))
+        if caption:
+            draw.text((x0, y), caption, fill=PANEL_TEXT, font=self._font)
+            y += self._line
+        box = max(6, round(4 * self.scale))
+        for row in standings:
+            draw.rectangle((x0, y + 2, x0 + box, y + 2 + box), fill=car_colour(row.car))
+            flag = "*" if row.finished else " "
+            text = f"{row.rank}{flag} {row.name[:12]}  L{row.laps} {row.progress:.2f}"
+            draw.text((x0 + box + 4, y), text, fill=PANEL_TEXT, font=self._font)
+            y += self._line
+
+
+def standings(
+    ranks: ArrayLike,
+    laps: ArrayLike,
+    progress: ArrayLike,
+    finished: ArrayLike,
+    names: Sequence[str],
+) -> list[Standing]:
+    """Panel lines of every car, best first (ties in car order).
+
+    Args:
+        ranks, laps, progress, finished: (N,) as :func:`arena.ranks` and :class:`CarState`.
+        names: (N,) who drives each car.
+    """
+    r = np.asarray(ranks)
+    order = np.lexsort((np.arange(r.shape[0]), r))
+    lp, pr, fi = np.asarray(laps), np.asarray(progress), np.asarray(finished)
+    return [
+        Standing(int(i), names[i], int(r[i]), int(lp[i]), float(pr[i]), bool(fi[i]))
+        for i in order
+    ]
+
+
+class Window:
+    """A pygame window that shows frames (the ``human`` render mode).
+
+    Without a display (and no ``SDL_VIDEODRIVER`` set), opening the window fails once with a
+    warning and :meth:`show` does nothing from then on, so a program meant for a screen still
+    runs on a headless machine.
+
+    Args:
+        title: the window's caption.
+        fps: frames a second :meth:`show` waits for (0: no waiting).
+    """
+
+    def __init__(self, title: str = "racearena", fps: float = 30.0) -> None:
+        self.title = title
+        self.fps = fps
+        self._screen: Any = None
+        self._clock: Any = None
+        self._failed = False
+
+    def _open(self, size: tuple[int, int]) -> bool:
+        if self._screen is not None:
+            return True
+        if self._failed:
+            return False
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        try:
+            import pygame
+        except ImportError:
+            warnings.warn("render_mode 'human' needs pygame (pip install racearena[play]); "
+                          "no window is shown", RuntimeWarning, stacklevel=3)
+            self._failed = True
+            return False
+        try:
+            pygame.display.init()
+            self._screen = pygame.display.set_mode(size)
+            pygame.display.set_caption(self.title)
+        except pygame.error as err:
+            warnings.warn(f"no window can be opened ({err}); set SDL_VIDEODRIVER=dummy to run "
+                          "headless", RuntimeWarning, stacklevel=3)
+            self._failed = True
+            return False
+        self._clock = pygame.time.Clock()
+        return True
+
+    def show(self, frame: Frame) -> None:
+        """Show ``frame`` ``(H, W, 3)`` and handle the window's events."""
+        h, w = frame.shape[:2]
+        if not self._open((w, h)):
+            return
+        import pygame
+
+        pygame.event.pump()
+        surface = pygame.surfarray.make_surface(np.ascontiguousarray(frame.transpose(1, 0, 2)))
+        self._screen.blit(surface, (0, 0))
+        pygame.display.flip()
+        if self.fps > 0:
+            self._clock.tick(self.fps)
+
+    def close(self) -> None:
+        """Close the window (if one is open)."""
+        if self._screen is not None:
+            import pygame
+
+            pygame.display.quit()
+            self._screen = None
+
+
+__all__ = [
+    "PALETTE",
+    "Frame",
+    "Renderer",
+    "Standing",
+    "Window",
+    "car_colour",
+    "car_corners",
+    "standings",
+]

@@ -1,0 +1,303 @@
+"""Recorded races: a compact file of per-step states that plays back without re-simulating.
+
+A replay file is a NumPy ``.npz`` archive (loadable with ``allow_pickle=False``) of two
+arrays:
+
+* ``header``: uint8, the UTF-8 bytes of a JSON object: ``format`` (``"racearena-replay"``),
+  ``version`` (1), ``track`` (name), ``track_yaml`` (the whole track, format 1), ``drivers``
+  (one name per car), ``laps``, ``fields`` (the names of the state columns), ``steps`` and
+  free-form ``meta``;
+* ``states``: float32 ``(T + 1, N, F)``: for every step from the start (row 0) and every car,
+  the columns named in ``fields``: :data:`FIELDS` (x, y, heading in rad, speed, progress,
+  laps, finished 0/1, finish step (-1 before), wall hits, car hits, rank, next checkpoint).
+
+:class:`ReplayRecorder` collects states as a race runs; :class:`Replay` reads a file and turns
+it into frames (:class:`arena.render.Renderer`), a GIF (Pillow) or an MP4 (only where
+``imageio`` with ``imageio-ffmpeg`` is installed).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import io
+import json
+import os
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from PIL import Image
+
+import tracks as tracks_lib
+from arena.render import Frame, Renderer, standings
+from arena.scoring import ranks
+from arena.state import CarState
+
+FORMAT = "racearena-replay"
+"""The ``format`` value of a replay header."""
+VERSION = 1
+"""The replay format version written and read."""
+FIELDS = (
+    "x", "y", "heading", "speed", "progress", "laps", "finished", "finish_step",
+    "wall_hits", "car_hits", "rank", "next_checkpoint",
+)
+"""State columns recorded per car and step."""
+GIF_COLOURS = 128
+"""Palette size of GIFs."""
+
+
+class ReplayError(ValueError):
+    """A replay file that cannot be read or written; ``str(e)`` is ``file: field: reason``."""
+
+    def __init__(self, path: str | os.PathLike[str], field: str, reason: str) -> None:
+        super().__init__(f"{os.fspath(path)}: {field}: {reason}")
+
+
+def state_row(state: CarState, rank: NDArray[np.integer] | None = None) -> NDArray[np.float32]:
+    """(N, F) the :data:`FIELDS` of every car of ``state`` (rank computed when not given)."""
+    r = ranks(state) if rank is None else rank
+    cols = (
+        state.x, state.y, state.heading, np.hypot(state.vx, state.vy), state.progress,
+        state.laps, state.finished, state.finish_step, state.wall_hits, state.car_hits, r,
+        state.next_checkpoint,
+    )
+    return np.stack([np.asarray(c, dtype=np.float32) for c in cols], axis=1)
+
+
+class ReplayRecorder:
+    """Collects the states of a race, step by step.
+
+    Args:
+        track: the track raced on.
+        drivers: (N,) who drives each car.
+        laps: the race's laps.
+        meta: anything JSON-ready to keep with the replay (scoring, seed, ...).
+    """
+
+    def __init__(
+        self,
+        track: tracks_lib.Track,
+        drivers: Sequence[str],
+        laps: int,
+        meta: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.track = track
+        self.drivers = list(drivers)
+        self.laps = int(laps)
+        self.meta = dict(meta or {})
+        self._rows: list[NDArray[np.float32]] = []
+
+    def add(self, state: CarState, rank: NDArray[np.integer] | None = None) -> None:
+        """Record one step's state (the first call records the start)."""
+        if state.n_cars != len(self.drivers):
+            raise ValueError(f"state: {state.n_cars} cars, recorder has {len(self.drivers)}")
+        self._rows.append(state_row(state, rank))
+
+    def replay(self) -> Replay:
+        """The recorded race as a :class:`Replay` (no file written)."""
+        if not self._rows:
+            raise ValueError("replay: no state recorded")
+        header = {
+            "format": FORMAT,
+            "version": VERSION,
+            "track": self.track.name,
+            "track_yaml": self.track.to_yaml(),
+            "drivers": self.drivers,
+            "laps": self.laps,
+            "fields": list(FIELDS),
+            "steps": len(self._rows) - 1,
+            "meta": self.meta,
+        }
+        return Replay(header, np.stack(self._rows), self.track)
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the replay to ``path`` (``.npz``); returns the path."""
+        return self.replay().save(path)
+
+
+@dataclass(frozen=True, eq=False)
+class Replay:
+    """A recorded race."""
+
+    header: dict[str, Any]
+    """The JSON header (see the module docstring)."""
+    states: NDArray[np.float32]
+    """(T + 1, N, F) recorded states, columns named by ``header["fields"]``."""
+    track: tracks_lib.Track
+    """The track, rebuilt from ``header["track_yaml"]``."""
+
+    @property
+    def drivers(self) -> list[str]:
+        """(N,) who drove each car."""
+        return list(self.header["drivers"])
+
+    @property
+    def steps(self) -> int:
+        """T, the steps recorded after the start."""
+        return int(self.states.shape[0]) - 1
+
+    def column(self, name: str) -> NDArray[np.float32]:
+        """(T + 1, N) one recorded field, e.g. ``replay.column("progress")``."""
+        fields = list(self.header["fields"])
+        if name not in fields:
+            raise KeyError(f"replay has no field {name!r} (fields: {', '.join(fields)})")
+        return self.states[:, :, fields.index(name)]
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the replay as a compressed ``.npz`` archive; returns the path."""
+        target = Path(path)
+        text = json.dumps(self.header, allow_nan=False).encode("utf-8")
+        buf = io.BytesIO()
+        np.savez_compressed(
+            buf, header=np.frombuffer(text, dtype=np.uint8),
+            states=np.ascontiguousarray(self.states, dtype=np.float32),
+        )
+        target.write_bytes(buf.getvalue())
+        return target
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Replay:
+        """Read a replay file (never unpickles anything).
+
+        Raises:
+            ReplayError: the file is missing, not a replay, or of another version.
+        """
+        source = Path(path)
+        try:
+            with np.load(source, allow_pickle=False) as data:
+                if set(data.files) != {"header", "states"}:
+                    raise ReplayError(source, "file", "not a replay: expected the arrays "
+                                      "'header' and 'states'")
+                raw = data["header"]
+                states = data["states"]
+        except ReplayError:
+            raise
+        except (OSError, ValueError) as err:
+            reason = getattr(err, "strerror", None) or str(err).splitlines()[0]
+            raise ReplayError(source, "file", f"not a replay file ({reason})") from None
+        try:
+            header = json.loads(raw.astype(np.uint8).tobytes().decode("utf-8"))
+        except (UnicodeDecodeError, ValueError):
+            raise ReplayError(source, "header", "is not UTF-8 JSON") from None
+        if not isinstance(header, dict) or header.get("format") != FORMAT:
+            raise ReplayError(source, "header.format", f"must be {FORMAT!r}")
+        if header.get("version") != VERSION:
+            raise ReplayError(source, "header.version",
+                              f"unsupported version {header.get('version')!r}")
+        fields = header.get("fields")
+        drivers = header.get("drivers")
+        if (states.ndim != 3 or states.dtype != np.float32 or not isinstance(fields, list)
+                or not isinstance(drivers, list) or states.shape[1:] != (len(drivers),
+                                                                         len(fields))):
+            raise ReplayError(source, "states", "shape does not match the header")
+        try:
+            track = tracks_lib.parse(str(header["track_yaml"]), source=f"{source}:track_yaml")
+        except (KeyError, ValueError) as err:
+            raise ReplayError(source, "header.track_yaml", str(err)) from None
+        return cls(header, states, track)
+
+    def frames(
+        self, *, scale: float = 2.0, every: int = 1, trail: int = 40
+    ) -> Iterator[Frame]:
+        """The race as frames, from the recorded states only.
+
+        Args:
+            scale: pixels per track unit.
+            every: draw every ``every``-th step (the last step is always drawn).
+            trail: steps of trail behind each car.
+
+        Yields:
+            ``(H, W, 3)`` uint8 frames.
+        """
+        if every < 1:
+            raise ValueError(f"every: must be >= 1, got {every}")
+        renderer = Renderer(self.track, len(self.drivers), names=self.drivers, scale=scale)
+        x, y = self.column("x"), self.column("y")
+        heading = self.column("heading")
+        cols = {k: self.column(k) for k in ("rank", "laps", "progress", "finished",
+                                             "next_checkpoint")}
+        steps = list(range(0, self.steps + 1, every))
+        if steps[-1] != self.steps:
+            steps.append(self.steps)
+        xy = np.stack([x, y], axis=2)
+        for t in steps:
+            panel = standings(cols["rank"][t].astype(np.int64), cols["laps"][t],
+                              cols["progress"][t], cols["finished"][t] > 0.5, self.drivers)
+            yield renderer.frame(
+                x[t], y[t], heading[t], panel, trails=xy[max(0, t - trail) : t + 1],
+                next_checkpoint=cols["next_checkpoint"][t].astype(np.int64),
+                caption=f"{self.track.name}  step {t}/{self.steps}",
+            )
+
+    def save_gif(
+        self, path: str | os.PathLike[str], *, fps: float = 30.0, every: int = 2,
+        scale: float = 1.5,
+    ) -> Path:
+        """Write the race as an animated GIF (Pillow); returns the path.
+
+        Args:
+            path: the GIF to write.
+            fps: frames a second of the animation (of the drawn steps).
+            every: draw every ``every``-th step.
+            scale: pixels per track unit.
+        """
+        rgb = [Image.fromarray(f) for f in self.frames(scale=scale, every=every)]
+        # One palette from the first frame (every car, the track and the panel are in it)
+        # for all frames: several times faster than quantising each frame on its own.
+        palette = rgb[0].quantize(colors=GIF_COLOURS, method=Image.Quantize.MEDIANCUT)
+        frames = [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in rgb]
+        target = Path(path)
+        frames[0].save(
+            target, save_all=True, append_images=frames[1:], duration=round(1000 / fps),
+            loop=0, optimize=False,
+        )
+        return target
+
+    def save_mp4(
+        self, path: str | os.PathLike[str], *, fps: float = 30.0, every: int = 1,
+        scale: float = 2.0,
+    ) -> Path:
+        """Write the race as an MP4 video (needs ``imageio`` and ``imageio-ffmpeg``).
+
+        Raises:
+            RuntimeError: ``imageio-ffmpeg`` is not installed.
+        """
+        if not mp4_available():
+            raise RuntimeError("MP4 output needs imageio and imageio-ffmpeg "
+                               "(pip install imageio imageio-ffmpeg); write a .gif instead")
+        import imageio.v2 as imageio
+
+        target = Path(path)
+        with imageio.get_writer(target, fps=fps, macro_block_size=1) as writer:
+            for f in self.frames(scale=scale, every=every):
+                writer.append_data(f)  # type: ignore[attr-defined]
+        return target
+
+    def save_video(self, path: str | os.PathLike[str], **kwargs: Any) -> Path:
+        """Write a ``.gif`` (:meth:`save_gif`) or ``.mp4`` (:meth:`save_mp4`) by suffix."""
+        suffix = Path(path).suffix.lower()
+        if suffix == ".gif":
+            return self.save_gif(path, **kwargs)
+        if suffix == ".mp4":
+            return self.save_mp4(path, **kwargs)
+        raise ValueError(f"{os.fspath(path)}: video must end in .gif or .mp4")
+
+
+def mp4_available() -> bool:
+    """``imageio`` and ``imageio-ffmpeg`` are installed (MP4 output works)."""
+    return all(importlib.util.find_spec(m) is not None for m in ("imageio", "imageio_ffmpeg"))
+
+
+__all__ = [
+    "FIELDS",
+    "FORMAT",
+    "VERSION",
+    "Replay",
+    "ReplayError",
+    "ReplayRecorder",
+    "mp4_available",
+    "state_row",
+]

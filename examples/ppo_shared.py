@@ -1,0 +1,249 @@
+"""PPO with one policy shared by every car, trained through the PettingZoo API (torch).
+
+Every car of the env is one sample of the same policy each step (parameter sharing), so 8
+cars give 8 samples a step. The observation is the ``rangefinder`` set (bias, speed, aim, 19
+rays), the actions the paper's 9, the reward the progress gained each step. Cars do not
+collide during training (``collisions=False``), never finish (``laps=0``) and every episode
+is truncated after ``--episode-steps``; the value of the last observation is bootstrapped
+there.
+
+Run ``python examples/ppo_shared.py --minutes 4`` (``docs/examples.md`` lists what it
+reaches). All randomness comes from one ``torch.Generator`` and the env's seed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+
+import gymnasium
+import numpy as np
+import torch
+from torch import nn
+
+import arena
+
+
+@dataclass(frozen=True)
+class Config:
+    """Training settings."""
+
+    track: str = "oval"
+    """Track to learn on."""
+    cars: int = 8
+    """Cars in the env (samples per step)."""
+    episode_steps: int = 500
+    """Steps of an episode (truncation)."""
+    horizon: int = 128
+    """Env steps collected per update (``horizon * cars`` samples)."""
+    updates: int = 10_000
+    """Most updates (``minutes`` usually stops training first)."""
+    minutes: float = 4.0
+    """Wall-clock budget of training."""
+    epochs: int = 4
+    """Passes over each batch."""
+    minibatches: int = 4
+    """Minibatches per pass."""
+    gamma: float = 0.99
+    """Discount."""
+    lam: float = 0.95
+    """GAE lambda."""
+    clip: float = 0.2
+    """PPO ratio clip."""
+    lr: float = 3e-4
+    """Adam learning rate."""
+    entropy: float = 0.01
+    """Entropy bonus weight."""
+    value_coef: float = 0.5
+    """Value loss weight."""
+    reward_scale: float = 10.0
+    """Rewards (progress, about 0.05 a step) are multiplied by this."""
+    hidden: int = 64
+    """Hidden units of the two layers."""
+    seed: int = 0
+    """Seed of the env and the torch generator."""
+
+
+class Policy(nn.Module):
+    """Actor and critic MLPs over the observation vector."""
+
+    def __init__(self, n_obs: int, n_actions: int, hidden: int, gen: torch.Generator) -> None:
+        super().__init__()
+
+        def mlp(out: int, gain: float) -> nn.Sequential:
+            net = nn.Sequential(nn.Linear(n_obs, hidden), nn.Tanh(),
+                                nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, out))
+            for layer in net:
+                if isinstance(layer, nn.Linear):
+                    nn.init.orthogonal_(layer.weight, gain=2**0.5, generator=gen)
+                    nn.init.zeros_(layer.bias)
+            last = net[-1]
+            assert isinstance(last, nn.Linear)
+            nn.init.orthogonal_(last.weight, gain=gain, generator=gen)
+            return net
+
+        self.actor = mlp(n_actions, 0.01)
+        self.critic = mlp(1, 1.0)
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Action logits (B, A) and values (B,)."""
+        return self.actor(obs), self.critic(obs).squeeze(-1)
+
+
+def _stack(obs: dict[str, np.ndarray], agents: Sequence[str]) -> torch.Tensor:
+    return torch.from_numpy(np.stack([obs[a] for a in agents]))
+
+
+def make_env(cfg: Config) -> arena.RacingEnv:
+    """The training env: every car present every step, no collisions, no finish."""
+    return arena.parallel_env(
+        track=cfg.track, n_cars=cfg.cars, max_steps=cfg.episode_steps,
+        observations="rangefinder", collisions=False, laps=0, n_opponents=0,
+        keep_finished_agents=True,
+    )
+
+
+def evaluate(policy: Policy, cfg: Config, seed: int = 1000) -> float:
+    """Mean progress of the cars over one greedy episode (argmax actions)."""
+    env = make_env(cfg)
+    obs, _ = env.reset(seed=seed)
+    agents = env.possible_agents
+    total = np.zeros(len(agents))
+    while env.agents:
+        with torch.no_grad():
+            logits, _ = policy(_stack(obs, agents))
+        actions = logits.argmax(-1).tolist()
+        obs, rewards, *_ = env.step(dict(zip(agents, actions, strict=True)))
+        total += [rewards[a] for a in agents]
+    return float(total.mean())
+
+
+def train(cfg: Config, log: bool = True) -> tuple[Policy, list[dict[str, float]]]:
+    """Train a shared policy; returns it and one log row per update."""
+    gen = torch.Generator().manual_seed(cfg.seed)
+    env = make_env(cfg)
+    agents = env.possible_agents
+    n_obs = env.observation_space(agents[0]).shape[0]
+    space = env.action_space(agents[0])
+    assert isinstance(space, gymnasium.spaces.Discrete)
+    n_act = int(space.n)
+    policy = Policy(n_obs, n_act, cfg.hidden, gen)
+    optim = torch.optim.Adam(policy.parameters(), lr=cfg.lr, eps=1e-5)
+    n, horizon = len(agents), cfg.horizon
+    buf_obs = torch.zeros(horizon, n, n_obs)
+    buf_act = torch.zeros(horizon, n, dtype=torch.long)
+    buf_logp = torch.zeros(horizon, n)
+    buf_val = torch.zeros(horizon, n)
+    buf_rew = torch.zeros(horizon, n)
+    buf_done = torch.zeros(horizon, n)
+    obs_dict, _ = env.reset(seed=cfg.seed)
+    obs = _stack(obs_dict, agents)
+    episode_return = np.zeros(n)
+    finished_returns: list[float] = []
+    history: list[dict[str, float]] = []
+    start = time.perf_counter()
+    env_steps = 0
+    for update in range(cfg.updates):
+        for t in range(horizon):
+            with torch.no_grad():
+                logits, value = policy(obs)
+                probs = torch.softmax(logits, -1)
+                action = torch.multinomial(probs, 1, generator=gen).squeeze(-1)
+                logp = torch.log(probs.gather(1, action[:, None]).squeeze(1))
+            obs_dict, rewards, _, truncs, _ = env.step(
+                dict(zip(agents, action.tolist(), strict=True)))
+            env_steps += 1
+            reward = np.array([rewards[a] for a in agents])
+            episode_return += reward
+            next_obs = _stack(obs_dict, agents)
+            scaled = torch.as_tensor(reward * cfg.reward_scale, dtype=torch.float32)
+            done = bool(truncs[agents[0]])
+            if done:  # truncation, not failure: bootstrap the value of the last state
+                with torch.no_grad():
+                    scaled += cfg.gamma * policy(next_obs)[1]
+                finished_returns.extend(episode_return.tolist())
+                episode_return[:] = 0.0
+                obs_dict, _ = env.reset()
+                next_obs = _stack(obs_dict, agents)
+            buf_obs[t], buf_act[t], buf_logp[t], buf_val[t] = obs, action, logp, value
+            buf_rew[t], buf_done[t] = scaled, float(done)
+            obs = next_obs
+
+        with torch.no_grad():
+            next_value = policy(obs)[1]
+        adv = torch.zeros(horizon, n)
+        gae = torch.zeros(n)
+        for t in reversed(range(horizon)):
+            nv = next_value if t == horizon - 1 else buf_val[t + 1]
+            live = 1.0 - buf_done[t]
+            delta = buf_rew[t] + cfg.gamma * nv * live - buf_val[t]
+            gae = delta + cfg.gamma * cfg.lam * live * gae
+            adv[t] = gae
+        ret = adv + buf_val
+
+        b_obs, b_act = buf_obs.reshape(-1, n_obs), buf_act.reshape(-1)
+        b_logp, b_adv, b_ret = buf_logp.reshape(-1), adv.reshape(-1), ret.reshape(-1)
+        size = b_obs.shape[0]
+        mb = size // cfg.minibatches
+        for _ in range(cfg.epochs):
+            perm = torch.randperm(size, generator=gen)
+            for k in range(cfg.minibatches):
+                idx = perm[k * mb : (k + 1) * mb]
+                logits, value = policy(b_obs[idx])
+                logp_all = torch.log_softmax(logits, -1)
+                new_logp = logp_all.gather(1, b_act[idx][:, None]).squeeze(1)
+                entropy = -(logp_all.exp() * logp_all).sum(-1).mean()
+                a = b_adv[idx]
+                a = (a - a.mean()) / (a.std() + 1e-8)
+                ratio = (new_logp - b_logp[idx]).exp()
+                pg = -torch.min(ratio * a, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * a).mean()
+                v_loss = 0.5 * (value - b_ret[idx]).pow(2).mean()
+                loss = pg + cfg.value_coef * v_loss - cfg.entropy * entropy
+                optim.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
+                optim.step()
+
+        elapsed = time.perf_counter() - start
+        recent = finished_returns[-4 * n :]
+        row = {
+            "update": float(update + 1),
+            "env_steps": float(env_steps),
+            "seconds": elapsed,
+            "episode_progress": float(np.mean(recent)) if recent else float("nan"),
+        }
+        history.append(row)
+        if log and (update + 1) % 10 == 0:
+            print(f"update {update + 1:4d}  env steps {env_steps:7d}  {elapsed:6.0f} s  "
+                  f"mean episode progress {row['episode_progress']:.2f}", flush=True)
+        if elapsed > cfg.minutes * 60:
+            break
+    return policy, history
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: every :class:`Config` field is an option (``--episode-steps`` ...)."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for f in fields(Config):
+        p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
+    p.add_argument("--out", help="save the trained policy's state_dict here (torch.save)")
+    args = p.parse_args(argv)
+    cfg = Config(**{f.name: getattr(args, f.name) for f in fields(Config)})
+    torch.set_num_threads(1)
+    policy, history = train(cfg)
+    checkpoints = len(arena.parallel_env(track=cfg.track, n_cars=1).track.checkpoints)
+    greedy = evaluate(policy, cfg)
+    print(f"trained {len(history)} updates, {int(history[-1]['env_steps'])} env steps "
+          f"({int(history[-1]['env_steps']) * cfg.cars} car steps) in "
+          f"{history[-1]['seconds']:.0f} s")
+    print(f"greedy episode: mean progress {greedy:.2f} = {greedy / checkpoints:.2f} laps "
+          f"in {cfg.episode_steps} steps on {cfg.track}")
+    if args.out:
+        torch.save(policy.state_dict(), args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,175 @@
+"""Car-to-car contact: separating axes against shapely, momentum, energy, spin, no overlap."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from arena_support import car_polygons, kinetic_energy, state_polygons, wall_depth
+
+from arena import CarParams, SimParams, make_world, reset, step
+from arena.contacts import box_contact, resolve
+
+CAR = CarParams()
+
+
+def _resolve(world, x, y, h, vx, vy, om):
+    n = len(x)
+    arrays = [np.asarray(a, dtype=float) for a in (x, y, h, vx, vy, om)]
+    x, y, h, vx, vy, om = arrays
+    far = (x + 1e4, y, h)  # a start pose far away: never used unless a jam is left over
+    zero = np.zeros(n)
+    return resolve(world, far, x, y, h, vx, vy, om, zero, zero)
+
+
+def _momentum(vx, vy):
+    return CAR.mass * np.array([np.sum(vx), np.sum(vy)])
+
+
+def test_separating_axis_depth_is_the_minimum_translation():
+    rng = np.random.default_rng(0)
+    n = 400
+    xa, ya, ha = np.zeros(n), np.zeros(n), rng.uniform(-np.pi, np.pi, n)
+    xb, yb = rng.uniform(-22, 22, n), rng.uniform(-22, 22, n)
+    hb = rng.uniform(-np.pi, np.pi, n)
+    depth, nx, ny, px, py = box_contact(CAR, xa, ya, ha, xb, yb, hb)
+    a = car_polygons(xa, ya, ha)
+    b = car_polygons(xb, yb, hb)
+    area = shapely.area(shapely.intersection(a, b))
+    np.testing.assert_array_equal(area > 1e-9, depth > 0)
+    hit = depth > 0
+    assert hit.sum() > 100
+    # Moving B by the depth along the normal separates the pair; 95% of it does not.
+    apart = car_polygons(xb + nx * (depth + 1e-7), yb + ny * (depth + 1e-7), hb)
+    assert shapely.area(shapely.intersection(a, apart))[hit].max() < 1e-6
+    short = car_polygons(xb + nx * depth * 0.95, yb + ny * depth * 0.95, hb)
+    assert shapely.area(shapely.intersection(a, short))[hit].min() > 0
+    # The contact point lies in the overlap.
+    overlap = shapely.intersection(a, b)[hit]
+    dist = shapely.distance(overlap, shapely.points(px[hit], py[hit]))
+    assert dist.max() < 1e-6
+
+
+def test_race_pairs_come_from_race_ids(open_box):
+    world = make_world(open_box, race_id=[0, 0, 1, 1, 1, 2], params=SimParams(collisions=True))
+    assert world.pairs.tolist() == [[0, 1], [2, 3], [2, 4], [3, 4]]
+    alone = make_world(open_box, race_id=[0, 0, 1], params=SimParams(collisions=False))
+    assert alone.pairs.shape == (0, 2)
+
+
+def _pair_world(open_box, restitution=CAR.car_restitution):
+    car = CarParams(car_restitution=restitution)
+    return make_world(open_box, race_id=[0, 0], params=SimParams(car=car, collisions=True))
+
+
+@pytest.mark.parametrize("restitution", [0.0, 0.5, 1.0])
+def test_head_on_contact(open_box, restitution):
+    # Nose to nose, overlapping 0.5, closing at 10: momentum kept, the closing speed comes
+    # back times the restitution, no spin (the contact is on the centre line).
+    world = _pair_world(open_box, restitution)
+    out = _resolve(world, [500, 519.5], [500, 500], [0, np.pi], [5, -5], [0, 0], [0, 0])
+    x, _y, _h, vx, vy, om, touched, _ = out
+    assert touched.all()
+    np.testing.assert_allclose(_momentum(vx, vy), [0, 0], atol=1e-9)
+    np.testing.assert_allclose(vx, [-5 * restitution, 5 * restitution], atol=1e-9)
+    np.testing.assert_allclose(om, 0, atol=1e-12)
+    assert x[1] - x[0] >= 20.0  # no overlap left
+
+
+def test_glancing_contact_keeps_momentum_and_loses_energy(open_box):
+    world = _pair_world(open_box)
+    args = ([500, 514], [500, 508], [0.2, 2.6], [4, -3], [1, 2.5], [0.05, -0.1])
+    before_p = _momentum(np.array(args[3]), np.array(args[4]))
+    before_e = kinetic_energy(
+        np.array(args[3]), np.array(args[4]), np.array(args[5]), CAR.mass, CAR.inertia
+    )
+    assert (
+        box_contact(
+            CAR, *(np.array([a[0]]) for a in args[:3]), *(np.array([a[1]]) for a in args[:3])
+        )[0][0]
+        > 0
+    )
+    x, y, h, vx, vy, om, touched, _ = _resolve(world, *args)
+    assert touched.all()
+    np.testing.assert_allclose(_momentum(vx, vy), before_p, atol=1e-9)
+    assert kinetic_energy(vx, vy, om, CAR.mass, CAR.inertia) <= before_e + 1e-9
+    assert box_contact(CAR, x[:1], y[:1], h[:1], x[1:], y[1:], h[1:])[0][0] <= 0
+
+
+def test_elastic_contact_keeps_energy(open_box):
+    world = _pair_world(open_box, restitution=1.0)
+    args = ([500, 512], [500, 509], [0.3, -1.2], [3, -4], [0.5, 1.0], [0.0, 0.02])
+    e0 = kinetic_energy(
+        np.array(args[3]), np.array(args[4]), np.array(args[5]), CAR.mass, CAR.inertia
+    )
+    _, _, _, vx, vy, om, touched, _ = _resolve(world, *args)
+    assert touched.all()
+    assert kinetic_energy(vx, vy, om, CAR.mass, CAR.inertia) == pytest.approx(e0, rel=1e-9)
+
+
+def test_off_centre_contact_spins_both_cars(open_box):
+    # Car B drives up (-y) into the right side of A (heading +x) near A's nose: A's nose is
+    # pushed up the screen, so A turns anticlockwise (omega < 0); A is pushed, B stopped.
+    world = _pair_world(open_box)
+    _x, _y, _h, vx, vy, om, touched, _ = _resolve(
+        world, [500, 508], [500, 514.6], [0, np.pi / 2], [0, 0], [0, -4], [0, 0]
+    )
+    assert touched.all()
+    assert om[0] < -1e-3
+    assert abs(om[1]) > 1e-3
+    assert vy[0] < 0 and vy[1] > -4
+    np.testing.assert_allclose(_momentum(vx, vy), [0, -40], atol=1e-9)
+
+
+def test_crowded_contacts_keep_momentum_and_never_gain_energy(open_box):
+    # Twelve cars dropped on top of each other, far from walls, with random velocities.
+    rng = np.random.default_rng(5)
+    n = 12
+    world = make_world(open_box, race_id=np.zeros(n, int), params=SimParams(collisions=True))
+    x, y = 500 + rng.uniform(-15, 15, n), 500 + rng.uniform(-15, 15, n)
+    h, om = rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.2, 0.2, n)
+    vx, vy = rng.uniform(-5, 5, n), rng.uniform(-5, 5, n)
+    _, _, _, vx2, vy2, om2, touched, _ = _resolve(world, x, y, h, vx, vy, om)
+    assert touched.sum() >= 10
+    np.testing.assert_allclose(_momentum(vx2, vy2), _momentum(vx, vy), atol=1e-9)
+    e0 = kinetic_energy(vx, vy, om, CAR.mass, CAR.inertia)
+    assert kinetic_energy(vx2, vy2, om2, CAR.mass, CAR.inertia) <= e0 + 1e-9
+
+
+def _overlaps(state, pairs):
+    polys = state_polygons(state)
+    return shapely.area(shapely.intersection(polys[pairs[:, 0]], polys[pairs[:, 1]]))
+
+
+def test_no_overlap_after_any_step_of_a_crowded_random_race(classic, classic_drivable):
+    # Two races of twelve cars packed into the same corridor, driven at random (mostly flat
+    # out, so they pile into the corner): cars of a race never overlap after a step, nor reach
+    # into a wall. Cars of the two races drive through each other.
+    g = 12
+    world = make_world(classic, race_id=np.repeat([0, 1], g), params=SimParams(collisions=True))
+    cols, rows = np.arange(g) % 6, np.arange(g) // 6
+    grid = np.stack([60 + 25.0 * cols, 235 + 30.0 * rows, np.zeros(g)], axis=1)
+    rng = np.random.default_rng(11)
+    state = reset(world, rng, poses=np.vstack([grid, grid]))
+    other = np.array([[i, j] for i in range(g) for j in range(g, 2 * g)])
+    crossed = False
+    for _ in range(150):
+        actions = np.where(rng.random(2 * g) < 0.7, 7, rng.integers(0, 9, 2 * g))
+        state = step(world, state, actions)
+        assert _overlaps(state, world.pairs).max() < 1e-9
+        assert wall_depth(state_polygons(state), classic_drivable).max() <= 1e-3
+        crossed |= bool(_overlaps(state, other).max() > 1.0)
+    assert state.car_hits.sum() > 20
+    assert crossed
+
+
+def test_cars_of_other_races_never_interact(open_box):
+    # The same two overlapping cars: in one race they push apart, in two races they do not.
+    together = _pair_world(open_box)
+    apart = make_world(open_box, race_id=[0, 1], params=SimParams(collisions=True))
+    args = ([500, 515], [500, 500], [0, 0], [2, 0], [0, 0], [0, 0])
+    moved = _resolve(together, *args)
+    still = _resolve(apart, *args)
+    assert moved[6].all() and not still[6].any()
+    np.testing.assert_array_equal(still[0], args[0])
+    np.testing.assert_array_equal(still[3], args[3])

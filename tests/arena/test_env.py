@@ -1,0 +1,311 @@
+"""Behaviour of the racing env: observations, rewards, flags, options, saved drivers."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import agents
+import arena
+import tracks
+from agents import Driver, SensorDriver, SensorDriverParams
+from agents.scripted import PurePursuitDriver
+from arena import ScoringParams, SimParams
+from arena.env import INFO_FIELDS, RacingEnv
+
+
+def aim_follower(params: SensorDriverParams | None = None) -> Driver:
+    """A sensor driver with hand-set weights: full throttle, steers towards the aim point."""
+    c = SensorDriver(params)
+    p = c.params
+    n_in, h = c.mlp.n_inputs, p.hidden
+    aim_col = 2 + p.active_wall_sensors
+    w1 = np.zeros((h, n_in))
+    w1[0, 0] = 1.0  # bias -> hidden 0
+    w1[1, aim_col] = 2.0  # aim -> hidden 1
+    w1[2, 1] = 0.3  # speed -> hidden 2
+    w2 = np.zeros((2, h))
+    w2[0, 0], w2[0, 2], w2[1, 1] = 2.0, -1.0, 3.0
+    g = c.initial_population(1, np.random.default_rng(0))[0]
+    g[: c.mlp.size] = np.concatenate([w1.ravel(), w2.ravel()])
+    return Driver(c, g, {"note": "test driver"})
+
+
+def sensors_of(d: Driver) -> dict:
+    return {"angles": d.sensor_angles, "reaches": d.sensor_reaches}
+
+
+def test_spaces_and_agents() -> None:
+    env = arena.parallel_env(track="classic", n_cars=4)
+    assert env.possible_agents == ["car_0", "car_1", "car_2", "car_3"]
+    assert env.action_space("car_1").n == 9
+    box = env.observation_space("car_0")
+    # [1, speed, 3 walls, aim] + 2 opponents x 3
+    assert box.shape == (12,) and box.dtype == np.float32
+    assert env.observation_space("car_0") is env.observation_space("car_0")
+    assert env.observation_space("car_0") is not env.observation_space("car_1")
+    obs, infos = env.reset(seed=0)
+    assert set(obs) == set(infos) == set(env.agents) == set(env.possible_agents)
+    for a, o in obs.items():
+        assert o.dtype == np.float32 and box.contains(o)
+        assert o[0] == 1.0 and o[1] == 0.0  # bias, at rest
+        assert set(INFO_FIELDS) <= set(infos[a])
+    assert arena.parallel_env(n_cars=1).observation_space("car_0").shape == (6,)
+    cont = arena.parallel_env(actions="continuous")
+    assert cont.action_space("car_0").shape == (2,)
+    assert arena.parallel_env(observations="newtonian").observation_space("car_0").shape == (13,)
+    rf = arena.parallel_env(observations="rangefinder", n_cars=1)
+    assert rf.observation_space("car_0").shape == (3 + 19,)
+
+
+def test_too_many_cars_is_a_clear_error() -> None:
+    with pytest.raises(ValueError, match="n_cars: 5 cars, but track 'classic' has only 4"):
+        arena.parallel_env(track="classic", n_cars=5)
+
+
+def test_bad_options_are_one_line_errors() -> None:
+    with pytest.raises(ValueError, match="observations"):
+        arena.parallel_env(observations="lidar")
+    env = arena.parallel_env(n_cars=2)
+    with pytest.raises(ValueError, match="unknown agent 'car_7'"):
+        env.reset(options={"sensors": {"car_7": {"angles": [0, 0, 0], "reaches": [1, 1, 1]}}})
+    with pytest.raises(ValueError, match="3 wall sensors"):
+        env.reset(options={"sensors": {"car_0": {"angles": [0.0], "reaches": [10.0]}}})
+    with pytest.raises(ValueError, match="poses"):
+        env.reset(options={"poses": [[50, 150, 90]]})
+    with pytest.raises(RuntimeError, match="reset"):
+        arena.parallel_env().step({})
+    env.reset()
+    with pytest.raises(ValueError, match="unknown agent"):
+        env.step({"car_9": 7})
+    with pytest.raises(ValueError, match=r"0\.\.8"):
+        env.step({"car_0": 9})
+
+
+def test_infos_describe_the_cars() -> None:
+    track = tracks.load("classic")
+    env = arena.parallel_env(track=track, n_cars=2)
+    _, infos = env.reset()
+    for k, slot in enumerate(track.start[:2]):
+        info = infos[f"car_{k}"]
+        assert info["pos"] == pytest.approx((slot.x, slot.y))
+        assert info["heading"] == pytest.approx(slot.heading)
+        assert info["vel"] == (0.0, 0.0) and info["speed"] == 0.0
+        assert info["lap"] == 0 and info["checkpoint"] == 0 and info["finished"] is False
+    _, _, _, _, infos = env.step({"car_0": 7, "car_1": 4})
+    i0 = infos["car_0"]
+    assert i0["speed"] == pytest.approx(math.hypot(*i0["vel"]))
+    assert i0["speed"] == pytest.approx(0.49)  # motor 4.9 / mass 10 from rest
+    for _ in range(10):
+        _, _, _, _, infos = env.step({"car_0": 7, "car_1": 4})
+    assert infos["car_0"]["progress"] > infos["car_1"]["progress"] == 0.0
+    assert infos["car_0"]["rank"] == 1 and infos["car_1"]["rank"] == 2
+    assert type(i0["finished"]) is bool and type(i0["rank"]) is int
+
+
+def test_rewards_are_progress_gained_and_sum_to_progress() -> None:
+    env = arena.parallel_env(track="oval", n_cars=3, max_steps=150)
+    env.reset(seed=1)
+    pursuit = PurePursuitDriver(env.world)
+    total = dict.fromkeys(env.possible_agents, 0.0)
+    while env.agents:
+        act = pursuit.act(env.car_state)
+        _, rewards, _, _, infos = env.step({a: int(act[env.possible_agents.index(a)])
+                                            for a in env.agents})
+        for a, r in rewards.items():
+            total[a] += r
+    for a in env.possible_agents:
+        assert total[a] == pytest.approx(infos[a]["progress"], abs=1e-9)
+        assert total[a] > 3.0  # the scripted driver gets round the oval
+
+
+def test_truncation_at_max_steps() -> None:
+    env = arena.parallel_env(n_cars=2, max_steps=5)
+    env.reset()
+    for t in range(1, 6):
+        _, _, terms, truncs, _ = env.step({a: 7 for a in env.agents})
+        assert all(type(v) is bool for v in (*terms.values(), *truncs.values()))
+        assert truncs == dict.fromkeys(["car_0", "car_1"], t == 5)
+        assert not any(terms.values())
+    assert env.agents == []
+    assert env.step({}) == ({}, {}, {}, {}, {})
+
+
+def _race_to_finish(env: RacingEnv) -> list:
+    env.reset()
+    pursuit = PurePursuitDriver(env.world)
+    history = []
+    while env.agents:
+        act = pursuit.act(env.car_state)
+        out = env.step({a: int(act[env.possible_agents.index(a)]) for a in env.agents})
+        history.append((list(env.agents), out))
+    return history
+
+
+def test_finished_cars_terminate_and_leave() -> None:
+    env = arena.parallel_env(track="oval", n_cars=2, laps=1, max_steps=600)
+    history = _race_to_finish(env)
+    finished_at = {}
+    for t, (agents_after, (_, _, terms, _, infos)) in enumerate(history):
+        for a, done in terms.items():
+            if done:
+                finished_at[a] = t
+                assert a not in agents_after and infos[a]["finished"] and infos[a]["lap"] == 1
+    assert set(finished_at) == {"car_0", "car_1"}
+    assert env.car_state.finish_step.tolist() == [finished_at["car_0"] + 1,
+                                                  finished_at["car_1"] + 1]
+
+
+def test_keep_finished_agents_keeps_every_agent_every_step() -> None:
+    env = arena.parallel_env(track="oval", n_cars=2, laps=1, max_steps=600,
+                             keep_finished_agents=True)
+    history = _race_to_finish(env)
+    done_before: set[str] = set()
+    for _, (obs, rewards, terms, _, _) in history:
+        assert set(obs) == set(rewards) == set(terms) == {"car_0", "car_1"}
+        assert all(terms[a] for a in done_before)  # stays terminated
+        assert all(rewards[a] == 0.0 for a in done_before)
+        done_before |= {a for a, t in terms.items() if t}
+    assert done_before == {"car_0", "car_1"}
+    assert history[-2][0] == ["car_0", "car_1"]
+    assert history[-1][0] == []  # the episode ends when every car is done
+
+
+def test_a_finished_car_coasts() -> None:
+    env = arena.parallel_env(track="oval", n_cars=2, laps=1, max_steps=600)
+    env.reset()
+    pursuit = PurePursuitDriver(env.world)
+    while not env.car_state.finished[0]:
+        act = pursuit.act(env.car_state)
+        env.step({a: int(act[env.possible_agents.index(a)]) for a in env.agents})
+    assert env.agents == ["car_1"]
+    speed = float(np.hypot(env.car_state.vx, env.car_state.vy)[0])
+    assert speed > 3.0
+    # car_0 gets no action now and coasts: neutral drive decays speed by 1 - drag / mass.
+    env.step({"car_1": 7})
+    after = float(np.hypot(env.car_state.vx, env.car_state.vy)[0])
+    assert after == pytest.approx(speed * (1 - 0.7 / 10), rel=0.02)
+
+
+def test_observations_are_fresh_arrays() -> None:
+    env = arena.parallel_env(n_cars=2)
+    obs, _ = env.reset()
+    kept = {a: o.copy() for a, o in obs.items()}
+    env.step({a: 7 for a in env.agents})
+    for a in obs:
+        assert np.array_equal(obs[a], kept[a])
+
+
+def test_paper_observation_is_the_sensor_drivers_input_vector() -> None:
+    d = aim_follower(agents.RACE_PARAMS)  # 7 wall sensors, 2 opponents
+    env = arena.parallel_env(track="oval", n_cars=3, sensors=sensors_of(d))
+    obs, _ = env.reset()
+    for _ in range(25):
+        obs, *_ = env.step({a: 7 for a in env.agents})
+    for a in env.agents:
+        expected = d.controller.inputs(arena_obs_one(env, a))
+        np.testing.assert_allclose(obs[a], expected[0].astype(np.float32), rtol=1e-6)
+
+
+def arena_obs_one(env: RacingEnv, agent: str):
+    from agents.base import _OneCar
+
+    return _OneCar(env.observation_for(agent))
+
+
+def test_opponent_sensors_see_the_other_car() -> None:
+    env = arena.parallel_env(track="oval", n_cars=2, n_opponents=1)
+    obs, infos = env.reset()
+    (x0, y0), (x1, y1) = infos["car_0"]["pos"], infos["car_1"]["pos"]
+    assert obs["car_0"][-3] == pytest.approx(math.hypot(x1 - x0, y1 - y0), rel=1e-6)
+    off = arena.parallel_env(track="oval", n_cars=2, n_opponents=1, collisions=False)
+    assert np.all(off.reset()[0]["car_0"][-3:] == 0.0)  # time trials sense no opponents
+
+
+def test_saved_driver_scores_as_in_the_batched_core(tmp_path: Path) -> None:
+    path = agents.save_driver(aim_follower(), tmp_path / "d.json")
+    d = agents.load_driver(path)
+    track = tracks.load("oval")
+    env = arena.parallel_env(track=track, n_cars=1, max_steps=300, laps=0, collisions=False)
+    env.reset(options={"sensors": {"car_0": sensors_of(d)}})
+    while env.agents:
+        _, _, _, _, infos = env.step({"car_0": d.act(env.observation_for("car_0"))})
+    env_progress = infos["car_0"]["progress"]
+
+    world = arena.make_world(track.compiled, 1, params=SimParams(scoring=ScoringParams("gates")))
+    state = arena.reset(world, np.random.default_rng(0))
+    angles, reaches = d.sensor_angles[None], d.sensor_reaches[None]
+    for _ in range(300):
+        state = arena.step(world, state, d.act_batch(arena.observe(world, state, angles, reaches)))
+    assert env_progress == float(state.progress[0])
+    assert env_progress > 5.0
+
+
+def test_reset_options_poses_start_and_sensors() -> None:
+    env = arena.parallel_env(track="oval", n_cars=2)
+    fixed, _ = env.reset(seed=0)
+    _, infos = env.reset(options={"poses": [[300, 50, 0], [330, 50, 180]]})
+    assert infos["car_0"]["pos"] == pytest.approx((300, 50))
+    assert infos["car_1"]["heading"] == pytest.approx(180.0)
+    rand, rinfo = env.reset(seed=0, options={"start": "random"})
+    assert not np.array_equal(rand["car_0"], fixed["car_0"]) or rinfo["car_0"]["heading"] != 0
+    # Per-agent sensors for one episode; the next reset goes back to the constructor's.
+    blind = {"car_1": {"angles": [0.0, 0.0, 0.0], "reaches": [0.0, 0.0, 0.0]}}
+    env.reset(options={"sensors": blind})
+    assert np.all(env.sensor_reaches[1] == 0) and np.all(env.sensor_reaches[0] == 50)
+    env.reset()
+    assert np.all(env.sensor_reaches == 50)
+
+
+def test_rangefinder_reads_free_distance() -> None:
+    env = arena.parallel_env(track="oval", n_cars=1, observations="rangefinder")
+    obs, _ = env.reset()
+    rays = obs["car_0"][3:]
+    assert rays.shape == (19,) and np.all((rays >= 0) & (rays <= 1))
+    o = env.observation_for("car_0")
+    expected = np.where(o["wall"] > 0, (1 / np.maximum(o["wall"], 1e-12) - 1) / 11, 1.0)
+    np.testing.assert_allclose(rays, expected.astype(np.float32))
+    assert rays.min() < 1.0 < rays.max() + 1e-6  # walls on some sides, open road ahead
+
+
+def test_continuous_full_throttle_equals_discrete_forward() -> None:
+    a = arena.parallel_env(n_cars=2, actions="continuous")
+    b = arena.parallel_env(n_cars=2)
+    a.reset(seed=0)
+    b.reset(seed=0)
+    for _ in range(20):
+        oa, *_ = a.step({"car_0": np.array([1.0, 1.0], np.float32), "car_1": [0.0, 0.0]})
+        ob, *_ = b.step({"car_0": 8, "car_1": 4})
+    for k in oa:
+        np.testing.assert_array_equal(oa[k], ob[k])
+
+
+def test_collisions_are_on_by_default() -> None:
+    head_on = {"poses": [[300, 50, 0], [340, 50, 180]]}
+    for collisions, expect_hit in ((True, True), (False, False)):
+        env = arena.parallel_env(track="oval", n_cars=2, collisions=collisions)
+        env.reset(options=head_on)
+        for _ in range(15):
+            _, _, _, _, infos = env.step({"car_0": 7, "car_1": 7})
+        assert (infos["car_0"]["car_hits"] > 0) is expect_hit
+
+
+def test_paper_scoring_mode() -> None:
+    env = arena.parallel_env(n_cars=1, scoring="paper")
+    assert env.world.params.scoring.mode == "paper"
+
+
+def test_constructor_sensors_per_agent_set_the_observation_size() -> None:
+    fan = {"angles": [-0.5, 0.0, 0.5, 1.0, -1.0], "reaches": [30.0] * 5}
+    env = arena.parallel_env(n_cars=2, n_opponents=0, sensors={"car_0": fan, "car_1": fan})
+    assert env.observation_space("car_1").shape == (3 + 5,)
+    assert env.reset()[0]["car_0"].shape == (8,)
+    with pytest.raises(ValueError, match="give every agent's sensors"):
+        arena.parallel_env(n_cars=2, sensors={"car_0": fan})
+    with pytest.raises(ValueError, match=r"radians in \[-pi/2, pi/2\]"):
+        arena.parallel_env(sensors={"angles": [3.0], "reaches": [10.0]})
+    with pytest.raises(ValueError, match="no wall sensors"):
+        arena.parallel_env(observations="newtonian", sensors=fan)

@@ -1,0 +1,158 @@
+"""PettingZoo conformance of the racing env: PettingZoo's own tests, seeding, pickling."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import warnings
+
+import cloudpickle
+import numpy as np
+import pettingzoo
+import pytest
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    render_test,
+)
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import arena
+import tracks
+from arena.env import ENV_ID, RacingEnv
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+
+def _quiet(fn, *args, **kwargs):
+    """Run a PettingZoo test, ignoring the warning about the options it passes to reset."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="reset options: ignored unknown keys")
+        return fn(*args, **kwargs)
+
+
+@pytest.mark.parametrize("n_cars", [1, 4])
+@pytest.mark.parametrize("track", tracks.names())
+def test_parallel_api_on_every_bundled_track(track: str, n_cars: int) -> None:
+    env = arena.parallel_env(track=track, n_cars=n_cars)
+    _quiet(parallel_api_test, env, num_cycles=120)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"observations": "newtonian"},
+        {"observations": "rangefinder", "actions": "continuous"},
+        {"scoring": "paper", "collisions": False, "start": "random"},
+        {"laps": 1, "max_steps": 400},  # cars finish and leave `agents`
+    ],
+)
+def test_parallel_api_in_every_configuration(options: dict) -> None:
+    env = arena.parallel_env(track="oval", n_cars=3, **options)
+    _quiet(parallel_api_test, env, num_cycles=options.get("max_steps", 100))
+
+
+def test_aec_api() -> None:
+    _quiet(api_test, parallel_to_aec(arena.parallel_env(track="classic", n_cars=4)),
+           num_cycles=100)
+
+
+def test_render_headless() -> None:
+    def make(render_mode=None):
+        return parallel_to_aec(arena.parallel_env(n_cars=2, render_mode=render_mode))
+
+    render_test(make)
+
+
+def test_pettingzoo_seed_test() -> None:
+    # (PettingZoo 1.27's version compares only one step; ours below compares hundreds.)
+    parallel_seed_test(lambda: arena.parallel_env(n_cars=4, start="random"), num_cycles=50)
+
+
+def test_max_cycles() -> None:
+    max_cycles_test(arena)  # the package has module-level `env` and `parallel_env`
+
+
+def test_max_cycles_alias() -> None:
+    env = arena.parallel_env(max_cycles=7)
+    assert env.max_steps == 7
+    env.max_cycles = 9
+    assert env.max_steps == 9
+
+
+def test_registered_with_pettingzoo() -> None:
+    assert hasattr(pettingzoo, "make")
+    par = pettingzoo.make("parallel", ENV_ID, track="oval", n_cars=2)
+    assert isinstance(par, RacingEnv) and par.max_steps == 500
+    aec = pettingzoo.make("aec", ENV_ID, max_cycles=11)
+    assert aec.unwrapped.max_steps == 11
+
+
+def _random_episode(env: RacingEnv, seed: int, steps: int) -> list:
+    """Every returned value of ``steps`` steps with actions from a seeded generator."""
+    rng = np.random.default_rng(seed)
+    out = [env.reset(seed=seed, options={"start": "random"})]
+    for _ in range(steps):
+        if not env.agents:
+            break
+        actions = {a: int(rng.integers(9)) for a in env.agents}
+        out.append(env.step(actions))
+    return out
+
+
+def _assert_same(a, b) -> None:
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            _assert_same(a[k], b[k])
+    elif isinstance(a, tuple | list):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            _assert_same(x, y)
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    else:
+        assert a == b and type(a) is type(b)
+
+
+def test_same_seed_same_episode_over_hundreds_of_steps() -> None:
+    a = arena.parallel_env(track="classic", n_cars=4)
+    b = arena.parallel_env(track="classic", n_cars=4)
+    ep_a, ep_b = _random_episode(a, 3, 300), _random_episode(b, 3, 300)
+    assert len(ep_a) == 301
+    _assert_same(ep_a, ep_b)
+    # The random starts came from the env's generator: another seed starts elsewhere.
+    other = arena.parallel_env(track="classic", n_cars=4).reset(seed=4, options={"start": "random"})
+    assert not np.array_equal(other[0]["car_0"], ep_a[0][0]["car_0"])
+    # Something happened: cars moved and scored.
+    assert ep_a[-1][4]["car_0"]["pos"] != ep_a[0][1]["car_0"]["pos"]
+
+
+def test_seeding_never_touches_global_random_state() -> None:
+    # The legacy global generator is used here only to check that the env leaves it alone.
+    np.random.seed(123)  # noqa: NPY002
+    before = np.random.get_state()[1].copy()  # noqa: NPY002
+    _random_episode(arena.parallel_env(n_cars=2), 0, 20)
+    assert np.array_equal(np.random.get_state()[1], before)  # noqa: NPY002
+
+
+@pytest.mark.parametrize("dumps", [pickle.dumps, cloudpickle.dumps])
+def test_pickle_round_trip_steps_the_same(dumps) -> None:
+    env = arena.parallel_env(track="classic", n_cars=4, render_mode="rgb_array")
+    env.reset(seed=5, options={"start": "random"})
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        env.step({a: int(rng.integers(9)) for a in env.agents})
+    env.render()  # the renderer is not part of the pickled state
+    copy = pickle.loads(dumps(env))
+    actions = [{a: int(rng.integers(9)) for a in env.possible_agents} for _ in range(40)]
+    _assert_same([env.step(act) for act in actions], [copy.step(act) for act in actions])
+    assert copy.render().shape == env.render().shape
+
+
+def test_fresh_pickled_env_resets_like_the_original() -> None:
+    env = arena.parallel_env(track="oval", n_cars=2)
+    copy = cloudpickle.loads(cloudpickle.dumps(env))
+    _assert_same(_random_episode(env, 9, 50), _random_episode(copy, 9, 50))

@@ -1,0 +1,95 @@
+"""Replays: compact files of recorded states, played back without re-simulating."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import arena.sim
+import tracks
+from arena.replay import FIELDS, Replay, ReplayError, ReplayRecorder, mp4_available
+from tournaments.race import Race, run_race
+
+
+@pytest.fixture(scope="module")
+def recorded() -> tuple[ReplayRecorder, list]:
+    track = tracks.load("classic")
+    race = Race(track, ["scripted", "scripted"], ["a", "b"], steps=60,
+                rng=np.random.default_rng(0))
+    rec = ReplayRecorder(track, race.names, race.laps, meta={"seed": 0})
+    states: list = []
+
+    def on_step(r: Race) -> None:
+        rec.add(r.state, r.ranks())
+        states.append(r.state)
+
+    run_race(race, on_step)
+    return rec, states
+
+
+def test_round_trip_without_pickle(tmp_path: Path, recorded) -> None:
+    rec, states = recorded
+    path = rec.save(tmp_path / "race.npz")
+    with np.load(path, allow_pickle=False) as data:
+        assert set(data.files) == {"header", "states"}
+        header = json.loads(data["header"].tobytes())
+    assert header["format"] == "racearena-replay" and header["drivers"] == ["a", "b"]
+    assert header["track"] == "classic" and header["steps"] == 60
+    replay = Replay.load(path)
+    assert replay.states.shape == (61, 2, len(FIELDS)) and replay.states.dtype == np.float32
+    assert replay.track == tracks.load("classic")
+    for t in (0, 30, 60):
+        np.testing.assert_array_equal(replay.column("x")[t], states[t].x.astype(np.float32))
+        np.testing.assert_array_equal(replay.column("progress")[t],
+                                      states[t].progress.astype(np.float32))
+    assert replay.header["meta"] == {"seed": 0}
+    assert path.stat().st_size < 20_000  # compact: a few kB for 61 steps of 2 cars
+
+
+def test_playback_does_not_simulate(monkeypatch: pytest.MonkeyPatch, recorded) -> None:
+    replay = recorded[0].replay()
+    monkeypatch.setattr(arena.sim, "step", lambda *a, **k: pytest.fail("re-simulated"))
+    frames = list(replay.frames(scale=1.0, every=25))
+    assert len(frames) == 4  # steps 0, 25, 50 and the last, 60
+    assert all(f.dtype == np.uint8 and f.ndim == 3 for f in frames)
+    assert not np.array_equal(frames[0], frames[-1])
+
+
+def test_gif(tmp_path: Path, recorded) -> None:
+    out = recorded[0].replay().save_video(tmp_path / "race.gif", every=10, scale=1.0)
+    with Image.open(out) as gif:
+        assert gif.n_frames == 7
+        assert gif.size[1] == 300
+
+
+def test_mp4_needs_imageio_ffmpeg(tmp_path: Path, recorded) -> None:
+    replay = recorded[0].replay()
+    if mp4_available():
+        assert replay.save_video(tmp_path / "r.mp4", every=20, scale=1.0).stat().st_size > 0
+    else:
+        with pytest.raises(RuntimeError, match="imageio-ffmpeg"):
+            replay.save_video(tmp_path / "r.mp4")
+    with pytest.raises(ValueError, match=r"\.gif or \.mp4"):
+        replay.save_video(tmp_path / "r.avi")
+
+
+def test_bad_files_are_refused(tmp_path: Path) -> None:
+    text = tmp_path / "notes.npz"
+    text.write_text("hello")
+    with pytest.raises(ReplayError, match="not a replay"):
+        Replay.load(text)
+    with pytest.raises(ReplayError, match="not a replay"):
+        Replay.load(tmp_path / "missing.npz")
+    pickled = tmp_path / "pickled.npz"
+    np.savez(pickled, header=np.array([{"format": "racearena-replay"}], dtype=object),
+             states=np.zeros((1, 1, 1), np.float32))
+    with pytest.raises(ReplayError):
+        Replay.load(pickled)
+    other = tmp_path / "other.npz"
+    np.savez(other, header=np.frombuffer(b'{"format": "x"}', np.uint8), states=np.zeros(1))
+    with pytest.raises(ReplayError, match="format"):
+        Replay.load(other)

@@ -1,0 +1,185 @@
+"""Scoring: order of checkpoints, fractions, the paper's glitch, reversing, laps, ranks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from arena_support import CLASSIC_AIMS
+
+from agents.scripted import PurePursuitDriver
+from arena import ScoringParams, SimParams, make_world, ranks, reset, step
+from arena.scoring import advance_arc, gates_progress, paper_progress, track_position
+
+
+def _world(track, mode, n=1, laps=0):
+    return make_world(track, n_cars=n, laps=laps, params=SimParams(scoring=ScoringParams(mode)))
+
+
+def _paper_visit(world, points, start=(50.0, 150.0)):
+    nxt, passed = np.zeros(1, np.int64), np.zeros(1, np.int64)
+    trail = []
+    for px, py in points:
+        nxt, passed, progress = paper_progress(
+            world,
+            np.array([px], float),
+            np.array([py], float),
+            nxt,
+            passed,
+            np.array([start[0]]),
+            np.array([start[1]]),
+        )
+        trail.append((int(nxt[0]), int(passed[0]), float(progress[0])))
+    return trail
+
+
+def test_paper_checkpoints_out_of_order_score_nothing(classic):
+    world = _world(classic, "paper")
+    # Aim points 1, 2 and 3 before 0: nothing; then 0 counts, then 2 (skipping 1) does not.
+    trail = _paper_visit(
+        world, [CLASSIC_AIMS[1], CLASSIC_AIMS[2], CLASSIC_AIMS[3], CLASSIC_AIMS[0], CLASSIC_AIMS[2]]
+    )
+    assert [t[1] for t in trail] == [0, 0, 0, 1, 1]
+    assert [t[0] for t in trail] == [0, 0, 0, 1, 1]
+
+
+def test_paper_progress_is_the_fraction_of_the_straight_line(classic):
+    world = _world(classic, "paper")
+    # Halfway from the start (50, 150) to aim point 0 (50, 250): 0.5; within the radius of
+    # aim point 0: one passed, and the fraction towards aim point 1 from aim point 0.
+    ((_, _, half),) = _paper_visit(world, [(50.0, 200.0)])
+    assert half == pytest.approx(0.5)
+    trail = _paper_visit(world, [(50.0, 230.0), (125.0, 250.0)])
+    assert trail[0][:2] == (1, 1)
+    assert trail[1][2] == pytest.approx(1.5)
+
+
+def test_paper_laps_count_at_the_last_checkpoint(classic):
+    world = _world(classic, "paper")
+    trail = _paper_visit(world, CLASSIC_AIMS * 2 + CLASSIC_AIMS[:1])
+    assert [t[1] for t in trail] == list(range(1, 12))
+    assert trail[4][0] == 0  # after the last aim point, aim point 0 is due again
+
+
+def test_gates_progress_knots(classic):
+    world = _world(classic, "gates")
+    cp, lap = classic.checkpoint_arc, classic.lap_length
+    a0 = np.array([classic.start_arc[0]])
+    at = lambda arc: float(gates_progress(world, np.array([arc], float), a0)[0])  # noqa: E731
+    assert at(a0[0]) == 0.0
+    for i, c in enumerate(cp):
+        assert at(c) == pytest.approx(i + 1)
+        assert at(c + lap) == pytest.approx(i + 1 + len(cp))
+    assert at(0.5 * (cp[0] + cp[1])) == pytest.approx(1.5)
+    assert at(0.5 * (a0[0] + cp[0])) == pytest.approx(0.5)
+    # Behind the start, legs count back: the finish line is half the first leg behind.
+    assert at(0.0) == pytest.approx(-a0[0] / cp[0])
+    assert at(cp[-2] - lap) == pytest.approx(at(0.0) - 1.0)
+
+
+def test_track_position_unwraps_across_the_finish(classic):
+    world = _world(classic, "gates")
+    arc = np.array([classic.lap_length - 3.0])
+    x, y = np.array([50.0]), np.array([45.0])  # just past the finish (aim point (50, 50))
+    s = track_position(world, x, y)[0]
+    new = advance_arc(world, arc, x, y)[0]
+    assert s < 50 and new == pytest.approx(classic.lap_length + s)
+
+
+def _drive(world, state, driver, steps, action=None):
+    out = []
+    for _ in range(steps):
+        a = driver.act(state) if action is None else np.full(state.n_cars, action)
+        state = step(world, state, a)
+        out.append(state)
+    return out
+
+
+def test_reversing_loses_progress_in_gates_mode(classic):
+    world = _world(classic, "gates")
+    state = reset(world, np.random.default_rng(0))
+    driver = PurePursuitDriver(world)
+    forward = _drive(world, state, driver, 60)
+    ahead = forward[-1]
+    assert ahead.checkpoints_passed[0] >= 1
+    back = _drive(world, ahead.replace(vx=ahead.vx * 0, vy=ahead.vy * 0), driver, 80, action=1)
+    progress = np.array([s.progress[0] for s in back])
+    assert progress[-1] < ahead.progress[0] - 1.0
+    assert np.all(np.diff(progress) <= 1e-9)  # straight back, never forward
+    assert back[-1].checkpoints_passed[0] < ahead.checkpoints_passed[0]
+
+
+@pytest.mark.parametrize("mode", ["paper", "gates"])
+def test_the_box_glitch_scores_only_in_paper_mode(classic, mode):
+    # Section 7.2: a car inside the box, driving towards the aim points on the left, gets
+    # closer to them in a straight line without driving round the box's left wall.
+    world = _world(classic, mode)
+    state = reset(world, np.random.default_rng(0), poses=np.array([[280.0, 150.0, math.pi]]))
+    trail = _drive(world, state, None, 40, action=7)
+    assert trail[-1].x[0] < 160.0 and 105 < trail[-1].y[0] < 195  # still in the box
+    gain = trail[-1].progress[0] - trail[0].progress[0]
+    if mode == "paper":
+        assert gain > 0.3
+    else:
+        assert abs(gain) < 0.02
+
+
+def test_the_glitch_towards_the_last_aim_point(classic):
+    # The paper's case: aim point 3 reached, aim point 4 (50, 50) due, car in the box.
+    world = _world(classic, "paper")
+    nxt, passed = np.array([4]), np.array([4])
+    xs = np.array([280.0, 200.0, 120.0])
+    _, _, progress = paper_progress(
+        world, xs, np.full(3, 150.0), nxt.repeat(3), passed.repeat(3), np.zeros(3), np.zeros(3)
+    )
+    ref = np.hypot(200 - 50, 75 - 50)
+    expected = 4 + np.clip(1 - np.hypot(xs - 50, 150 - 50) / ref, 0, 1)
+    np.testing.assert_allclose(progress, expected)
+    assert progress[2] > progress[0] + 0.15
+
+
+@pytest.mark.parametrize("mode", ["paper", "gates"])
+def test_a_race_finishes_at_the_last_checkpoint_of_the_last_lap(classic, mode):
+    world = _world(classic, mode, n=1, laps=1)
+    state = reset(world, np.random.default_rng(0))
+    trail = _drive(world, state, PurePursuitDriver(world), 260)
+    done = [s.finished[0] for s in trail]
+    k = done.index(True)
+    assert trail[k].finish_step[0] == k + 1 == trail[k].step
+    assert trail[k].checkpoints_passed[0] == 5 and trail[k].laps[0] == 1
+    assert trail[k - 1].checkpoints_passed[0] == 4 and not trail[k - 1].finished[0]
+    assert all(done[k:])
+    assert {s.finish_step[0] for s in trail[k:]} == {k + 1}
+
+
+def test_time_trials_never_finish(classic):
+    world = _world(classic, "gates", n=1, laps=0)
+    trail = _drive(world, reset(world, np.random.default_rng(0)), PurePursuitDriver(world), 260)
+    assert trail[-1].laps[0] >= 1 and not trail[-1].finished[0]
+    assert trail[-1].finish_step[0] == -1
+
+
+def test_ranks_finishers_first_then_progress_with_ties(classic):
+    world = _world(classic, "gates", n=9)
+    state = reset(world, np.random.default_rng(0)).replace(
+        finished=np.array([1, 1, 0, 0, 0, 0, 1, 0, 0], bool),
+        finish_step=np.array([120, 100, -1, -1, -1, -1, 100, -1, -1]),
+        progress=np.array([15.0, 15.2, 7.5, 7.5, 3.0, 9.0, 15.0, 2.0, 2.0]),
+    )
+    race = np.array([0, 0, 0, 0, 0, 0, 1, 1, 1])
+    assert ranks(state, race).tolist() == [2, 1, 4, 4, 6, 3, 1, 2, 2]
+    assert ranks(state).tolist() == [3, 1, 5, 5, 7, 4, 1, 8, 8]
+
+
+def test_random_starts_stay_within_the_ranges(classic):
+    world = _world(classic, "gates", n=500)
+    rng = np.random.default_rng(4)
+    state = reset(world, rng, start="random")
+    assert np.all(np.abs(state.x - 50) <= 10) and np.all(np.abs(state.y - 150) <= 30)
+    assert np.all(np.abs(state.heading - math.pi / 2) <= math.radians(30) + 1e-12)
+    assert state.x.std() > 4 and state.y.std() > 12
+    fixed = reset(world, rng)
+    np.testing.assert_array_equal(fixed.x, 50.0)
+    np.testing.assert_array_equal(fixed.progress, 0.0)
+    np.testing.assert_array_equal(fixed.arc, classic.start_arc[0])

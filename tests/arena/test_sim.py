@@ -1,0 +1,135 @@
+"""The batch against itself: N cars in one batch are N batches of one, bit for bit; seeds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from arena import CarState, ScoringParams, SimParams, make_world, reset, step
+from arena.state import array_fields
+
+# (track, race) of each car: a race of three and one of two on classic (colliding), a time
+# trial on classic and one on the open box, in an order that interleaves races and tracks.
+TRACK = np.array([0, 1, 0, 0, 0, 0, 0])
+RACE = np.array([0, 1, 2, 0, 3, 2, 0])
+
+
+def _poses(classic, open_box, rng):
+    down, up = np.pi / 2, -np.pi / 2
+    base = np.array(
+        [
+            [50, 150, down],
+            [*open_box.start_poses[0]],
+            [30, 110, down],
+            [55, 190, up],
+            [70, 130, down],
+            [33, 140, up],
+            [45, 240, up],
+        ]
+    )
+    base[:, :2] += rng.uniform(-3, 3, (len(TRACK), 2))  # head-on meetings in both races
+    return base
+
+
+def _actions(rng, steps, n):
+    forward = rng.random((steps, n)) < 0.75
+    return np.where(forward, 7, rng.integers(0, 9, (steps, n)))
+
+
+def _run(world, poses, actions):
+    state = reset(world, np.random.default_rng(0), poses=poses)
+    trail = [state]
+    for a in actions:
+        state = step(world, state, a)
+        trail.append(state)
+    return trail
+
+
+@pytest.mark.parametrize("mode", ["gates", "paper"])
+def test_a_batch_of_n_equals_n_batches_of_one(classic, open_box, mode):
+    rng = np.random.default_rng(1)
+    poses = _poses(classic, open_box, rng)
+    actions = _actions(rng, 250, len(TRACK))
+    params = SimParams(scoring=ScoringParams(mode), collisions=True)
+    big = make_world([classic, open_box], track_id=TRACK, race_id=RACE, laps=2, params=params)
+    together = _run(big, poses, actions)
+    assert together[-1].car_hits[RACE == 0].sum() > 0  # the races did collide
+    assert together[-1].car_hits[RACE == 2].sum() > 0
+    assert together[-1].wall_hits.sum() > 0
+    for race in np.unique(RACE):
+        cars = np.flatnonzero(RACE == race)
+        track = [classic, open_box][TRACK[cars[0]]]
+        alone = make_world(track, race_id=np.zeros(len(cars), int), laps=2, params=params)
+        single = _run(alone, poses[cars], actions[:, cars])
+        for t, (s_big, s_one) in enumerate(zip(together, single, strict=True)):
+            for name in array_fields():
+                a, b = getattr(s_big, name)[cars], getattr(s_one, name)
+                assert np.array_equal(a, b), f"race {race}, step {t}, field {name}"
+
+
+def test_cars_in_other_races_drive_through_each_other(classic):
+    # Two cars on the same spot in different races move exactly as each alone.
+    params = SimParams(collisions=True)
+    both = make_world(classic, race_id=[0, 1], params=params)
+    one = make_world(classic, race_id=[0], params=params)
+    poses = np.array([[50.0, 150.0, np.pi / 2], [50.0, 150.0, np.pi / 2]])
+    actions = np.tile([[7, 8]], (60, 1))
+    a = _run(both, poses, actions)[-1]
+    b = _run(one, poses[1:], actions[:, 1:])[-1]
+    assert a.x[1] == b.x[0] and a.y[1] == b.y[0] and a.car_hits.sum() == 0
+
+
+def _seeded_run(classic, seed, steps=1000):
+    rng = np.random.default_rng(seed)
+    params = SimParams(collisions=True)
+    world = make_world(classic, race_id=[0, 0, 0, 0, 1, 2], params=params, laps=3)
+    state = reset(world, rng, start="random", slots=np.array([0, 1, 2, 3, 0, 0]))
+    for _ in range(steps):
+        state = step(world, state, rng.integers(0, 9, world.n_cars))
+    return state
+
+
+def test_determinism_over_a_thousand_steps(classic):
+    a = _seeded_run(classic, 123)
+    b = _seeded_run(classic, 123)
+    c = _seeded_run(classic, 124, steps=50)
+    for name in array_fields():
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.step == b.step == 1000
+    assert not np.array_equal(a.x[:3], c.x[:3])
+
+
+def test_step_is_pure(classic):
+    world = make_world(classic, n_cars=3)
+    state = reset(world, np.random.default_rng(0))
+    copies = {name: getattr(state, name).copy() for name in array_fields()}
+    new = step(world, state, np.array([7, 8, 6]))
+    for name, value in copies.items():
+        assert np.array_equal(getattr(state, name), value), name
+    assert new.step == 1 and state.step == 0
+    assert isinstance(new, CarState)
+
+
+def test_continuous_actions_match_the_discrete_ones(classic):
+    world = make_world(classic, n_cars=9)
+    state = reset(world, np.random.default_rng(0))
+    discrete = np.arange(9)
+    continuous = np.stack([discrete // 3 - 1, discrete % 3 - 1], axis=1).astype(float)
+    a, b = state, state
+    for _ in range(30):
+        a, b = step(world, a, discrete), step(world, b, continuous)
+    for name in array_fields():
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_bad_inputs_are_clear_errors(classic):
+    world = make_world(classic, n_cars=2)
+    state = reset(world, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="actions"):
+        step(world, state, np.array([7]))
+    with pytest.raises(ValueError, match="slots"):
+        reset(world, np.random.default_rng(0), slots=np.array([0, 9]))
+    with pytest.raises(ValueError, match="poses"):
+        reset(world, np.random.default_rng(0), poses=np.array([[200.0, 102.0, 0.0]] * 2))
+    with pytest.raises(ValueError, match="track_id"):
+        make_world(classic, track_id=[0, 1])

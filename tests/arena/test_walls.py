@@ -1,0 +1,194 @@
+"""Wall contact: no tunnelling at any speed, bounce with restitution, spin from off-centre hits.
+
+Positions are checked with shapely against the track's drivable polygon, independently of the
+arena's distance field.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from arena_support import car_polygons, kinetic_energy, state_polygons, wall_depth
+
+import tracks
+from arena import CarParams, SimParams, make_world, reset, step
+from arena.walls import CONTACT_SKIN, move, sdf_bilinear, wall_corners
+
+CAR = CarParams()
+#: How far a car may reach into a wall (units): nothing but rounding.
+TOLERANCE = 1e-3
+
+
+def test_classic_wall_corners_are_the_convex_ones(classic):
+    corners = {tuple(p) for p in wall_corners(classic).round(6)}
+    expected = {
+        (195, 60),
+        (205, 60),
+        (100, 100),
+        (300, 100),
+        (300, 130),
+        (295, 130),
+        (295, 170),
+        (300, 170),
+        (300, 200),
+        (100, 200),
+    }
+    assert corners == expected
+
+
+def test_distance_field_is_exact_along_straight_walls(classic):
+    world = make_world(classic, n_cars=1)
+    px = np.array([[2.3, 50.0, 102.0, -0.7, 150.0]])
+    py = np.array([[150.0, 297.2, 150.0, 150.0, 40.0]])
+    dist, gx, gy = sdf_bilinear(world, np.array([0]), px, py)
+    # Left border, bottom border, inside the box's left wall, beyond the left border, and
+    # between the border and the top protrusion's left face (x = 195).
+    np.testing.assert_allclose(dist[0], [2.3, 2.8, -2.0, -0.7, 40.0], atol=1e-5)
+    np.testing.assert_allclose(gx[0, :2], [1.0, 0.0], atol=1e-5)
+    np.testing.assert_allclose(gy[0, :2], [0.0, -1.0], atol=1e-5)
+
+
+def _fire(world, poses, speed, omega=0.0, steps=12, action=7):
+    """Cars from poses, moving at ``speed`` along their heading; the states after each step."""
+    state = reset(world, np.random.default_rng(0), poses=poses)
+    h = state.heading
+    state = state.replace(vx=speed * np.cos(h), vy=speed * np.sin(h), omega=np.full(len(h), omega))
+    out = []
+    for _ in range(steps):
+        state = step(world, state, np.full(len(h), action))
+        out.append(state)
+    return out
+
+
+@pytest.mark.parametrize(("speed", "omega"), [(7.0, 0.0), (14.0, 0.3), (40.0, 0.0)])
+def test_no_tunnelling_through_the_thinnest_wall(classic, classic_drivable, speed, omega):
+    # The top wall of classic's box (y 100..105) is 5 units thick. Cars above it are fired at
+    # it at (and beyond) top speed over a sweep of angles from 10 to 170 degrees.
+    angles = np.radians(np.arange(10, 171, 4))
+    xs = np.linspace(150, 250, len(angles))
+    poses = np.stack([xs, np.full(len(xs), 80.0), angles], axis=1)
+    world = make_world(classic, n_cars=len(xs))
+    box_inside = shapely.box(105, 105, 295, 195)
+    for state in _fire(world, poses, speed, omega):
+        assert wall_depth(state_polygons(state), classic_drivable).max() <= TOLERANCE
+        assert not shapely.intersects_xy(box_inside, state.x, state.y).any()
+    assert (state.wall_hits >= 1).mean() > 0.9  # they did reach the wall
+
+
+@pytest.mark.parametrize("name", tracks.names())
+def test_no_tunnelling_on_any_bundled_track(name):
+    # From every start slot, cars fired at twice top speed in 16 directions, spinning, with
+    # random controls: no car ever reaches into a wall, and no centre crosses one.
+    track = tracks.load(name)
+    drivable = track.drivable_area()
+    walls = shapely.box(-50, -50, track.size[0] + 50, track.size[1] + 50).difference(drivable)
+    solid = walls.buffer(-1.0)
+    compiled = track.compiled
+    k = len(compiled.start_poses)
+    directions = np.radians(np.arange(0, 360, 22.5))
+    poses = np.repeat(compiled.start_poses, len(directions), axis=0)
+    poses[:, 2] = np.tile(directions, k)
+    n = len(poses)
+    world = make_world(compiled, n_cars=n)
+    rng = np.random.default_rng(7)
+    state = reset(world, rng, poses=poses)
+    speed = 2.0 * CAR.top_speed
+    state = state.replace(
+        vx=speed * np.cos(state.heading),
+        vy=speed * np.sin(state.heading),
+        omega=rng.uniform(-0.4, 0.4, n),
+    )
+    for _ in range(40):
+        before = state
+        state = step(world, state, np.where(rng.random(n) < 0.7, 7, rng.integers(0, 9, n)))
+        assert wall_depth(state_polygons(state), drivable).max() <= TOLERANCE
+        paths = shapely.linestrings(
+            np.stack([np.stack([before.x, state.x], 1), np.stack([before.y, state.y], 1)], axis=2)
+        )
+        assert not shapely.intersects(paths, solid).any()
+
+
+def _square_hit(world, x0, heading, speed):
+    n = len(x0)
+    x, y = np.asarray(x0, float), np.full(n, 500.0)
+    h = np.asarray(heading, float)
+    vx, vy = speed * np.cos(h), speed * np.sin(h)
+    return move(world, x, y, h, vx, vy, np.zeros(n))
+
+
+def test_square_hit_reverses_normal_velocity_with_restitution_and_no_spin(open_box):
+    world = make_world(open_box, n_cars=1)
+    # Heading +x, 3 units short of touching the wall at x = 1000, at 6 units a step.
+    x0 = 1000.0 - CAR.length / 2 - CONTACT_SKIN - 3.0
+    x, _y, _h, vx, vy, om, touched, nx, ny = _square_hit(world, [x0], [0.0], 6.0)
+    assert touched[0]
+    assert vx[0] == pytest.approx(-CAR.wall_restitution * 6.0, rel=1e-9)
+    assert abs(vy[0]) < 1e-12
+    assert abs(om[0]) < 1e-12
+    assert (nx[0], ny[0]) == pytest.approx((-1.0, 0.0), abs=1e-9)
+    assert x[0] + CAR.length / 2 <= 1000.0
+
+
+def test_off_centre_hit_spins_by_the_impulse_law(open_box):
+    # Without friction the impulse is J = -(1 + e) v_n / (1/m + (r x n)^2 / I) along the
+    # normal n, applied at the corner that hits first (r from the centre).
+    car = CarParams(wall_friction=0.0)
+    world = make_world(open_box, n_cars=1, params=SimParams(car=car))
+    heading, speed = math.radians(40.0), 5.0
+    c, s = math.cos(heading), math.sin(heading)
+    r = np.array([10 * c + 5 * s, 10 * s - 5 * c])  # the front corner on the car's left
+    x0 = 1000.0 - r[0] - CONTACT_SKIN - 2.0
+    _, _, _, vx, vy, om, touched, _, _ = _square_hit(world, [x0], [heading], speed)
+    assert touched[0]
+    v = speed * np.array([c, s])
+    n = np.array([-1.0, 0.0])
+    rn = r[0] * n[1] - r[1] * n[0]
+    j = -(1 + car.wall_restitution) * (v @ n) / (1 / car.mass + rn**2 / car.inertia)
+    assert vx[0] == pytest.approx(v[0] + j * n[0] / car.mass, rel=1e-9)
+    assert vy[0] == pytest.approx(v[1] + j * n[1] / car.mass, rel=1e-9)
+    assert om[0] == pytest.approx(rn * j / car.inertia, rel=1e-9)
+    # Hit on the left front corner, the nose is pushed back: the car turns right (clockwise).
+    assert om[0] > 0.01
+
+
+def test_wall_contacts_cost_speed(open_box):
+    # Hits at 15 (glancing), 30 and 60 degrees to the wall at top speed: restitution and
+    # wall friction take speed and energy (a car must not slide along walls for free).
+    world = make_world(open_box, n_cars=3)
+    heading = np.radians(90.0 - np.array([15.0, 30.0, 60.0]))
+    reach = 10 * np.cos(heading) + 5 * np.sin(heading)  # the body's extent along +x
+    x0 = 1000.0 - reach - CONTACT_SKIN - 0.5 * CAR.top_speed * np.cos(heading)
+    _, _, _, vx, vy, om, touched, _, _ = _square_hit(world, x0, heading, CAR.top_speed)
+    assert touched.all()
+    energy_before = kinetic_energy(CAR.top_speed, 0.0, 0.0, CAR.mass, CAR.inertia)
+    for i, loss in enumerate([0.08, 0.25, 0.4]):
+        assert np.hypot(vx[i], vy[i]) < (1.0 - loss) * CAR.top_speed
+        energy = kinetic_energy(vx[i], vy[i], om[i], CAR.mass, CAR.inertia)
+        assert energy < (1.0 - loss) * energy_before
+
+
+def test_a_bounce_counts_as_one_wall_hit(open_box):
+    world = make_world(open_box, n_cars=1)
+    state = reset(world, np.random.default_rng(0), poses=np.array([[970.0, 500.0, 0.0]]))
+    state = state.replace(vx=np.array([5.0]))
+    hits = []
+    for _ in range(30):
+        state = step(world, state, np.array([4]))  # coast
+        hits.append(int(state.wall_hits[0]))
+    assert hits[-1] == 1
+    assert not state.wall_contact[0]
+    assert state.vx[0] < 0
+
+
+def test_cars_that_start_apart_from_walls_stay_apart(classic, classic_drivable):
+    # Random drivers from random starts on classic for 200 steps never reach into a wall.
+    world = make_world(classic, n_cars=64)
+    rng = np.random.default_rng(3)
+    state = reset(world, rng, start="random", slots=rng.integers(0, 4, 64))
+    for _ in range(200):
+        state = step(world, state, rng.integers(0, 9, 64))
+    polygons = car_polygons(state.x, state.y, state.heading)
+    assert wall_depth(polygons, classic_drivable).max() <= TOLERANCE

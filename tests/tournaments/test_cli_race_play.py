@@ -1,0 +1,126 @@
+"""``racearena race`` and ``racearena play`` (headless, with synthetic key events)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import agents
+import tracks
+from arena.replay import Replay
+from tournaments import cli
+from tournaments.race import SCRIPTED, Race, run_race
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+
+def _driver(path: Path) -> Path:
+    """A saved sensor driver that follows the aim sensor at full throttle."""
+    c = agents.SensorDriver()
+    g = c.initial_population(1, np.random.default_rng(0))[0]
+    w1, w2 = np.zeros((5, 6)), np.zeros((2, 5))
+    w1[0, 0], w1[1, 5], w1[2, 1] = 1.0, 2.0, 0.3
+    w2[0, 0], w2[0, 2], w2[1, 1] = 2.0, -1.0, 3.0
+    g[: c.mlp.size] = np.concatenate([w1.ravel(), w2.ravel()])
+    return agents.save_driver(agents.Driver(c, g), path)
+
+
+def test_race_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    d = _driver(tmp_path / "follower.json")
+    rc = cli.main(["race", "--track", "oval", "--drivers", "scripted", str(d), "--laps", "1",
+                   "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["track"] == "oval" and 0 < out["steps"] <= 600
+    assert [r["driver"] for r in out["results"]] in (["scripted", "follower"],
+                                                     ["follower", "scripted"])
+    for r in out["results"]:
+        assert set(r) == {"driver", "rank", "laps", "progress", "finish_step", "wall_hits",
+                          "car_hits"}
+    assert sorted(r["rank"] for r in out["results"]) == [1, 2]
+    winner = out["results"][0]
+    assert winner["laps"] == 1 and isinstance(winner["finish_step"], int)
+
+
+def test_race_record_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    replay, gif = tmp_path / "r.npz", tmp_path / "r.gif"
+    rc = cli.main(["race", "--track", "classic", "--drivers", "scripted", "scripted",
+                   "--steps", "40", "--record", str(replay), "--gif", str(gif),
+                   "--gif-every", "10", "--gif-scale", "1"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "classic: 40 steps" in text and f"wrote {gif}" in text
+    loaded = Replay.load(replay)
+    assert loaded.drivers == ["scripted", "scripted#2"] and loaded.steps == 40
+    assert gif.read_bytes()[:6] == b"GIF89a"
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--drivers", "missing.json"], "missing.json: file:"),
+        (["--drivers", "BAD"], "BAD: file:"),
+        (["--drivers", "scripted", "scripted", "scripted", "scripted", "scripted"],
+         "start slots"),
+        (["--drivers", "scripted", "--steps", "0"], "--steps"),
+    ],
+)
+def test_race_bad_input_is_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], needle: str,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "BAD").write_bytes(b"\x80\x04pickle")
+    rc = cli.main(["race", "--track", "classic", *argv])
+    err = capsys.readouterr().err
+    assert rc == 2 and needle in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_race_grid_order_and_finished_cars_coast() -> None:
+    track = tracks.load("oval")
+    race = Race(track, [SCRIPTED, SCRIPTED], laps=1, rng=np.random.default_rng(0))
+    start = race.state
+    np.testing.assert_allclose(start.x, [s.x for s in track.start[:2]])
+    result = run_race(race)
+    assert result.results[0].finish_step is not None
+    assert race.done and bool(race.state.finished.all())
+    assert race.actions().tolist() == [4, 4]
+
+
+def test_play_headless_with_synthetic_keys() -> None:
+    pygame = pytest.importorskip("pygame")
+    from tournaments.commands.play import play_game
+
+    track = tracks.load("oval")
+
+    def press(keys_at: dict[int, list[tuple[int, int]]]):
+        def on_frame(i: int) -> None:
+            for kind, key in keys_at.get(i, []):
+                pygame.event.post(pygame.event.Event(kind, key=key))
+        return on_frame
+
+    idle = play_game(track, ["scripted"], steps=500, frames=20, fps=0, scale=1.0,
+                     on_frame=press({}))
+    assert idle.frames == 20 and idle.steps == 20 and idle.fitness == 0.0
+    up = play_game(track, ["scripted"], steps=500, frames=40, fps=0, scale=1.0,
+                   on_frame=press({0: [(pygame.KEYDOWN, pygame.K_UP)]}))
+    assert up.fitness > 0.5
+    # Released after 10 frames: less progress than holding the key all along.
+    tap = play_game(track, [], steps=500, frames=40, fps=0, scale=1.0,
+                    on_frame=press({0: [(pygame.KEYDOWN, pygame.K_UP)],
+                                    10: [(pygame.KEYUP, pygame.K_UP)]}))
+    assert 0.0 < tap.fitness < up.fitness
+    quit_early = play_game(track, [], steps=500, frames=50, fps=0, scale=1.0,
+                           on_frame=press({5: [(pygame.KEYDOWN, pygame.K_ESCAPE)]}))
+    assert quit_early.frames == 6 and quit_early.steps == 5
+
+
+def test_play_bad_opponent_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    rc = cli.main(["play", "--track", "classic", "--against", "nobody.json"])
+    assert rc == 2 and "nobody.json" in capsys.readouterr().err

@@ -1,0 +1,188 @@
+"""``racearena evolve``: one evolution run into a folder, resumable (``docs/evolution.md``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from tournaments.errors import UserError
+
+CONTROLLERS = ("sensor", "newtonian", "open-loop", "action-sequence", "force-field")
+"""Controller kinds the command evolves."""
+
+_RESUMABLE = ("controller", "tracks", "regime", "population", "seed", "algorithm", "scoring")
+"""Settings a resumed run keeps from its checkpoint (given again, they must agree)."""
+
+
+def register(subparsers: Any) -> None:
+    """Add ``evolve`` to the ``racearena`` parser."""
+    p = subparsers.add_parser(
+        "evolve",
+        help="evolve a driver (the paper's algorithm or CMA-ES)",
+        description="Evolve a population of drivers on one or more tracks and write "
+        "summary.json, history.csv, best.json, checkpoint.npz, fitness.png and trace.png "
+        "into --out DIR. Defaults follow the paper: population 100, 100 generations, "
+        "500 steps, 1 trial with fixed starts or the mean of 3 with random ones.",
+    )
+    p.add_argument("--controller", choices=CONTROLLERS, help="controller kind")
+    p.add_argument(
+        "--no-wall-sensors", action="store_true", help="sensor kind without wall sensors"
+    )
+    p.add_argument("--no-aim-sensor", action="store_true", help="sensor kind without aim sensor")
+    p.add_argument(
+        "--tracks", help="comma-separated bundled names or track files (default classic)"
+    )
+    p.add_argument("--regime", choices=("fixed", "random"), help="start regime (default fixed)")
+    p.add_argument("--generations", type=int, help="generations (default 100)")
+    p.add_argument("--population", type=int, help="individuals per generation (default 100)")
+    p.add_argument("--seed", type=int, help="random seed (default 0)")
+    p.add_argument("--algorithm", choices=("paper", "cmaes"), help="default: paper")
+    p.add_argument(
+        "--scoring",
+        choices=("paper", "gates"),
+        help="default: paper when the only track is classic, gates otherwise",
+    )
+    p.add_argument("--steps", type=int, help="steps of a fitness trial (default 500)")
+    p.add_argument("--out", type=Path, help="the run's folder")
+    p.add_argument(
+        "--resume",
+        type=Path,
+        metavar="DIR",
+        help="continue the interrupted run in DIR (--generations may extend it)",
+    )
+    p.add_argument("--json", action="store_true", help="print summary.json on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _track_names(text: str) -> tuple[str, ...]:
+    names = tuple(part.strip() for part in text.split(","))
+    if not names or any(not n for n in names):
+        raise UserError(f"racearena evolve: --tracks: empty track name in {text!r}")
+    return names
+
+
+def _given(args: argparse.Namespace) -> dict[str, Any]:
+    """The settings given on the command line, in :class:`RunConfig` terms."""
+    given: dict[str, Any] = {}
+    if args.controller is not None:
+        given["controller"] = args.controller
+    if args.tracks is not None:
+        given["tracks"] = _track_names(args.tracks)
+    for name in ("regime", "population", "seed", "algorithm", "scoring"):
+        if getattr(args, name) is not None:
+            given[name] = getattr(args, name)
+    return given
+
+
+def _check_counts(args: argparse.Namespace) -> None:
+    checks = (
+        ("generations", 1),
+        ("population", 3),
+        ("seed", 0),
+        ("steps", 1),
+    )
+    for name, low in checks:
+        value = getattr(args, name)
+        if value is not None and value < low:
+            raise UserError(f"racearena evolve: --{name} must be >= {low}, got {value}")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``racearena evolve ...``: parse, validate, run, report."""
+    import tracks
+    from agents.registry import cli_controller
+    from tournaments.run import CHECKPOINT, RunConfig, evolve, load_checkpoint
+
+    _check_counts(args)
+    given = _given(args)
+    if args.resume is not None:
+        folder = args.resume
+        if args.out is not None and args.out.resolve() != folder.resolve():
+            raise UserError("racearena evolve: --resume DIR writes into DIR; leave out --out")
+        if args.no_wall_sensors or args.no_aim_sensor or args.steps is not None:
+            raise UserError(
+                "racearena evolve: --resume keeps the run's controller and steps; "
+                "give only --generations to extend it"
+            )
+        try:
+            stored, _ = load_checkpoint(folder)
+        except FileNotFoundError:
+            raise UserError(
+                f"{folder}: no run to resume ({CHECKPOINT} missing; is the folder right?)"
+            ) from None
+        except ValueError as err:
+            raise UserError(str(err)) from None
+        for name in _RESUMABLE:
+            have = stored.kind if name == "controller" else getattr(stored, name)
+            if name in given and given[name] != have:
+                raise UserError(
+                    f"{folder / CHECKPOINT}: {name}: the run was made with {have!r}, "
+                    f"not {given[name]!r}"
+                )
+        generations = args.generations or stored.generations
+        if generations < stored.generations:
+            raise UserError(
+                f"racearena evolve: --generations {generations} is fewer than the run's "
+                f"{stored.generations}"
+            )
+        config = RunConfig(kind=stored.kind, tracks=stored.tracks, generations=generations)
+    else:
+        if args.controller is None or args.out is None:
+            raise UserError("racearena evolve: give --controller and --out (or --resume DIR)")
+        folder = args.out
+        if (folder / CHECKPOINT).exists():
+            raise UserError(
+                f"{folder}: already holds a run; continue it with --resume {folder} "
+                "or choose another --out"
+            )
+        names = given.get("tracks", ("classic",))
+        for name in names:
+            tracks.load(name)  # a bad track file is one TrackError line
+        try:
+            controller = cli_controller(
+                args.controller,
+                no_wall_sensors=args.no_wall_sensors,
+                no_aim_sensor=args.no_aim_sensor,
+            )
+            config = RunConfig(
+                kind=args.controller,
+                options={
+                    k: v
+                    for k, v in (
+                        ("wall_sensors", False if args.no_wall_sensors else None),
+                        ("aim_sensor", False if args.no_aim_sensor else None),
+                    )
+                    if v is not None
+                },
+                tracks=names,
+                regime=given.get("regime", "fixed"),
+                generations=args.generations or 100,
+                population=given.get("population", 100),
+                seed=given.get("seed", 0),
+                algorithm=given.get("algorithm", "paper"),
+                scoring=given.get("scoring"),
+                steps=args.steps or 500,
+            )
+        except ValueError as err:
+            raise UserError(f"racearena evolve: {err}") from None
+        if config.algorithm == "cmaes" and controller.integer_genome:
+            raise UserError(
+                f"racearena evolve: --algorithm cmaes needs real-valued genes; "
+                f"{args.controller} genes are integers (use --algorithm paper)"
+            )
+    try:
+        summary = evolve(config, folder, resume=args.resume is not None, progress=not args.quiet)
+    except OSError as err:
+        raise UserError(f"{folder}: cannot write the run ({err.strerror or err})") from None
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(
+            f"{folder}: best fitness {summary['best_fitness']:.2f} after "
+            f"{summary['generations']} generations ({summary['wall_seconds']:.1f} s, "
+            f"{summary['car_steps_per_second']:.0f} car-steps/s); driver {summary['best_driver']}"
+        )
+    return 0

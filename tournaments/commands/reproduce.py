@@ -1,0 +1,100 @@
+"""``racearena reproduce table1``: the paper's Table 1, ours beside the paper's."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from tournaments.errors import UserError
+
+
+def _names(text: str, known: tuple[str, ...], what: str) -> tuple[str, ...]:
+    names = tuple(part.strip() for part in text.split(","))
+    bad = [n for n in names if n not in known]
+    if bad:
+        raise UserError(
+            f"racearena reproduce: --{what}: unknown {what[:-1]} {bad[0]!r} "
+            f"(known: {', '.join(known)})"
+        )
+    return names
+
+
+def register(subparsers: Any) -> None:
+    """Add ``reproduce`` and its ``table1`` to the ``racearena`` parser."""
+    from tournaments.reproduce import ROW_IDS
+
+    parser = subparsers.add_parser(
+        "reproduce",
+        help="reproduce the paper's results",
+        description="Reproduce the results of Togelius & Lucas (2005). See docs/reproduction.md.",
+    )
+    sub = parser.add_subparsers(
+        dest="reproduce_command", metavar="WHAT", required=True, parser_class=type(parser)
+    )
+    p = sub.add_parser(
+        "table1",
+        help="Table 1: every controller under fixed and random starts",
+        description="Evolve every row of the paper's Table 1 under both start regimes and "
+        "write OUT/table1.md, OUT/table1.json, the fitness curves and trace pictures. "
+        "Runs are kept in OUT/runs/; --resume skips finished runs and continues the others.",
+    )
+    p.add_argument("--runs", type=int, default=10, help="runs per cell (default 10)")
+    p.add_argument("--generations", type=int, default=100, help="generations (default 100)")
+    p.add_argument("--population", type=int, default=100, help="population (default 100)")
+    p.add_argument(
+        "--rows",
+        help=f"comma-separated rows (default all: {','.join(ROW_IDS)})",
+    )
+    p.add_argument("--regimes", default="fixed,random", help="comma-separated regimes")
+    p.add_argument(
+        "--algorithm",
+        choices=("paper", "cmaes"),
+        default="paper",
+        help="paper (default) or cmaes; action sequences always use the paper's algorithm",
+    )
+    p.add_argument("--seed", type=int, default=0, help="run k has seed SEED + k (default 0)")
+    p.add_argument("--steps", type=int, default=500, help="steps of a trial (default 500)")
+    p.add_argument(
+        "--jobs", type=int, default=1, help="runs at a time in worker processes (default 1)"
+    )
+    p.add_argument("--out", type=Path, required=True, help="the output folder")
+    p.add_argument("--resume", action="store_true", help="continue the runs already in --out")
+    p.set_defaults(func=table1)
+
+
+def table1(args: argparse.Namespace) -> int:
+    """``racearena reproduce table1 ...``."""
+    from tournaments.reproduce import ROW_IDS, TableConfig, reproduce_table1
+
+    rows = _names(args.rows, ROW_IDS, "rows") if args.rows else ROW_IDS
+    regimes = _names(args.regimes, ("fixed", "random"), "regimes")
+    cpus = os.cpu_count() or 1
+    if args.jobs > cpus:
+        raise UserError(f"racearena reproduce: --jobs {args.jobs} is more than the {cpus} CPUs")
+    try:
+        config = TableConfig(
+            runs=args.runs,
+            generations=args.generations,
+            population=args.population,
+            rows=rows,
+            regimes=regimes,
+            algorithm=args.algorithm,
+            seed=args.seed,
+            steps=args.steps,
+            jobs=args.jobs,
+        )
+    except ValueError as err:
+        raise UserError(f"racearena reproduce: {err}") from None
+    try:
+        reproduce_table1(
+            config, args.out, resume=args.resume, log=lambda line: print(line, file=sys.stderr)
+        )
+    except FileExistsError as err:
+        raise UserError(str(err)) from None
+    except OSError as err:
+        raise UserError(f"{args.out}: cannot write ({err.strerror or err})") from None
+    print((args.out / "table1.md").read_text(encoding="utf-8"), end="")
+    return 0

@@ -1,0 +1,325 @@
+"""Fitness of a whole population on one or more tracks, in one batch on the arena's core.
+
+Every evaluation is a set of time trials: ``n`` individuals x ``trials`` starts x ``T`` tracks
+cars, all in one :class:`arena.World` with collisions off, so every car drives its own race.
+Car ``c`` of the batch is individual ``c // (trials * T)``, trial ``(c // T) % trials`` and
+track ``c % T``. Each car carries its individual's wall sensors; the controller is bound once
+(:meth:`agents.Controller.bind`) and asked for the actions of all cars once per step.
+
+Fitness is progress (checkpoints passed plus the fraction of the way to the next one) after
+``steps`` steps, the mean over trials and tracks. :attr:`Fitness.per_track` keeps the mean over
+trials per track, and :attr:`Fitness.per_track_laps` the same divided by the track's
+checkpoints per lap (laps), so that long tracks with many checkpoints do not dominate a
+multi-track fitness.
+
+Random starts are common random numbers: trial ``k`` on track ``t`` starts every individual
+from the same pose (the track's pole slot moved by offsets drawn uniformly within the track's
+``randomize`` ranges), drawn from the ``rng`` passed in. Individuals are ranked on equal
+terms, and a batch of N individuals equals N batches of one given the same ``rng`` state.
+
+For other backends (process pools, clusters) evaluations are described as plain data
+(:class:`EvalTask`: controller kind and options, genomes, track names, seeds) and run by an
+:class:`Evaluator`; :class:`SerialEvaluator` runs them one after another in this process.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+import tracks as tracks_lib
+from agents.base import Controller, FloatArray, Genomes, as_numpy
+from agents.registry import controller_from_options
+from arena import ScoringParams, SimParams, make_world, observe, reset, step
+from arena.state import CarState, World
+
+StartRegime = Literal["fixed", "random"]
+ScoringName = Literal["paper", "gates"]
+
+#: Steps of a fitness trial (the paper: 500).
+DEFAULT_STEPS = 500
+
+
+@dataclass(frozen=True, eq=False)
+class Fitness:
+    """Fitness of n individuals on T tracks over K trials each."""
+
+    fitness: FloatArray
+    """(n,) mean progress over trials and tracks, checkpoints."""
+    per_track: FloatArray
+    """(n, T) mean progress over trials on each track, checkpoints."""
+    per_track_laps: FloatArray
+    """(n, T) ``per_track`` divided by each track's checkpoints per lap: laps."""
+    per_trial: FloatArray
+    """(n, K, T) progress of every trial, checkpoints."""
+    car_steps: int
+    """Car-steps simulated (cars x steps)."""
+
+    @property
+    def laps(self) -> FloatArray:
+        """(n,) mean laps over tracks: each track weighs the same whatever its checkpoints."""
+        result: FloatArray = self.per_track_laps.mean(axis=1)
+        return result
+
+
+@dataclass(frozen=True, eq=False)
+class Trace:
+    """Per-step positions of K cars driven by one individual (for trace pictures)."""
+
+    xy: FloatArray
+    """(steps + 1, K, 2) car centres from the start to the last step, units."""
+    heading: FloatArray
+    """(steps + 1, K) headings, rad."""
+    progress: FloatArray
+    """(K,) progress at the end, checkpoints."""
+    wall_hits: NDArray[np.int64]
+    """(K,) wall contacts begun during the trial."""
+
+
+def sim_params(scoring: ScoringName) -> SimParams:
+    """Time-trial simulation parameters: the default car, collisions off, ``scoring``."""
+    return SimParams(scoring=ScoringParams(mode=scoring), collisions=False)
+
+
+def start_poses(
+    world: World, track_of_car: NDArray[np.int64], offsets: FloatArray | None
+) -> FloatArray:
+    """(N, 3) start poses x, y (units), heading (rad): the pole slot of each car's track, moved
+    by ``offsets (N, 3)`` in [0, 1) scaled into the track's ``randomize`` ranges (None: fixed).
+    """
+    base = world.start_poses[track_of_car, 0].copy()
+    if offsets is not None:
+        lo = world.randomize[track_of_car, :, 0]
+        hi = world.randomize[track_of_car, :, 1]
+        base += lo + offsets * (hi - lo)
+    return base
+
+
+def _check_options(trials: int, start: str, steps: int, scoring: str) -> None:
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    if start not in ("fixed", "random"):
+        raise ValueError(f"start must be 'fixed' or 'random', not {start!r}")
+    if steps < 0:
+        raise ValueError(f"steps must be >= 0, got {steps}")
+    if scoring not in ("paper", "gates"):
+        raise ValueError(f"scoring must be 'paper' or 'gates', not {scoring!r}")
+
+
+def _genomes(controller: Controller, genomes: Genomes) -> FloatArray:
+    """Genomes as a contiguous float64 array, checked to be ``(n, G)``."""
+    g = np.ascontiguousarray(as_numpy(genomes))
+    if g.ndim != 2 or g.shape[1] != controller.genome_size:
+        raise ValueError(
+            f"{controller.kind}: genomes must have shape (n, {controller.genome_size}), "
+            f"got {g.shape}"
+        )
+    return g
+
+
+def _drive(
+    controller: Controller,
+    genomes: FloatArray,
+    individual: NDArray[np.int64],
+    world: World,
+    state: CarState,
+    steps: int,
+    record: list[CarState] | None = None,
+) -> CarState:
+    """Run ``steps`` steps of every car; car i is driven by genome row ``individual[i]``."""
+    angles, reaches = controller.sensor_spec(genomes)
+    car_angles = np.ascontiguousarray(angles[individual])
+    car_reaches = np.ascontiguousarray(reaches[individual])
+    policy = controller.bind(genomes, individual)
+    for _ in range(steps):
+        obs = observe(world, state, car_angles, car_reaches)
+        state = step(world, state, policy.act(obs))
+        if record is not None:
+            record.append(state)
+    return state
+
+
+def evaluate(
+    controller: Controller,
+    genomes: Genomes,
+    tracks: Sequence[tracks_lib.Track],
+    *,
+    trials: int = 1,
+    start: StartRegime = "fixed",
+    steps: int = DEFAULT_STEPS,
+    scoring: ScoringName = "paper",
+    rng: np.random.Generator,
+) -> Fitness:
+    """Fitness of every individual of ``genomes`` in one batch of time trials.
+
+    Args:
+        controller: the kind of every individual.
+        genomes: (n, G) the population.
+        tracks: the T tracks every individual drives on.
+        trials: K starts per individual and track (the paper: 1 fixed, 3 random).
+        start: ``"fixed"``: the track's pole slot; ``"random"``: the pole slot moved within the
+            track's ``randomize`` ranges, the same K poses for every individual.
+        steps: steps of each trial (the paper: 500).
+        scoring: ``"paper"`` (aim points, the reproduction) or ``"gates"`` (along the track).
+        rng: the source of the random starts (one draw of (K, T, 3) offsets; unused when
+            ``start="fixed"``).
+
+    Returns:
+        The :class:`Fitness` of the n individuals.
+
+    Raises:
+        ValueError: bad shapes or options.
+    """
+    _check_options(trials, start, steps, scoring)
+    if not tracks:
+        raise ValueError("at least one track is needed")
+    g = _genomes(controller, genomes)
+    n = g.shape[0]
+    n_tracks = len(tracks)
+    per_individual = trials * n_tracks
+    individual = np.repeat(np.arange(n, dtype=np.int64), per_individual)
+    track_of_car = np.tile(np.arange(n_tracks, dtype=np.int64), n * trials)
+    world = make_world(
+        [t.compiled for t in tracks], track_id=track_of_car, params=sim_params(scoring)
+    )
+    offsets = None
+    if start == "random":
+        drawn = rng.random((trials, n_tracks, 3))
+        offsets = np.tile(drawn.reshape(per_individual, 3), (n, 1))
+    poses = start_poses(world, track_of_car, offsets)
+    state = reset(world, rng, start="fixed", poses=poses)
+    state = _drive(controller, g, individual, world, state, steps)
+    progress = state.progress.reshape(n, trials, n_tracks)
+    per_track = progress.mean(axis=1)
+    checkpoints = np.array([len(t.compiled.aim_points) for t in tracks], dtype=np.float64)
+    return Fitness(
+        fitness=per_track.mean(axis=1),
+        per_track=per_track,
+        per_track_laps=per_track / checkpoints,
+        per_trial=progress,
+        car_steps=int(world.n_cars * steps),
+    )
+
+
+def trace(
+    controller: Controller,
+    genome: NDArray[Any],
+    track: tracks_lib.Track,
+    *,
+    trials: int = 1,
+    start: StartRegime = "fixed",
+    steps: int = DEFAULT_STEPS,
+    scoring: ScoringName = "paper",
+    rng: np.random.Generator,
+) -> Trace:
+    """Where one individual drives on ``track``: the positions of ``trials`` cars every step.
+
+    The starts are drawn exactly as :func:`evaluate` draws them (one track), so a trace with
+    the same ``rng`` state shows the trials that fitness was measured on.
+    """
+    _check_options(trials, start, steps, scoring)
+    g = _genomes(controller, np.asarray(genome, dtype=np.float64).reshape(1, -1))
+    individual = np.zeros(trials, dtype=np.int64)
+    track_of_car = np.zeros(trials, dtype=np.int64)
+    world = make_world(track.compiled, track_id=track_of_car, params=sim_params(scoring))
+    offsets = rng.random((trials, 3)) if start == "random" else None
+    state = reset(world, rng, poses=start_poses(world, track_of_car, offsets))
+    states = [state]
+    final = _drive(controller, g, individual, world, state, steps, record=states)
+    return Trace(
+        xy=np.stack([np.stack([s.x, s.y], axis=1) for s in states]),
+        heading=np.stack([s.heading for s in states]),
+        progress=final.progress.copy(),
+        wall_hits=final.wall_hits.copy(),
+    )
+
+
+# --- plain-data tasks and backends -----------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class EvalTask:
+    """One population evaluation as plain data, so any backend can ship it to a worker."""
+
+    kind: str
+    """Controller kind (a name of :mod:`agents.registry`)."""
+    options: Mapping[str, Any]
+    """The kind's options (fields of its parameter dataclass), JSON-ready."""
+    genomes: FloatArray
+    """(n, G) the population."""
+    tracks: tuple[str, ...]
+    """Bundled track names or paths to track files."""
+    seed: tuple[int, ...]
+    """Entropy of the random starts' generator (for example (run seed, tag, generation))."""
+    trials: int = 1
+    """Starts per individual and track."""
+    start: StartRegime = "fixed"
+    """``fixed`` or ``random`` starts."""
+    steps: int = DEFAULT_STEPS
+    """Steps of each trial."""
+    scoring: ScoringName = "paper"
+    """``paper`` or ``gates``."""
+
+
+def task_rng(seed: Sequence[int]) -> np.random.Generator:
+    """The generator of a task's random starts: a SeedSequence of the seed's integers."""
+    return np.random.default_rng(np.random.SeedSequence([int(s) for s in seed]))
+
+
+@functools.lru_cache(maxsize=64)
+def _load_track(name: str) -> tracks_lib.Track:
+    return tracks_lib.load(name)
+
+
+def _controller(kind: str, options: Mapping[str, Any]) -> Controller:
+    return controller_from_options(kind, dict(options))
+
+
+def run_task(task: EvalTask) -> Fitness:
+    """Evaluate one task in this process (tracks are loaded once per process and cached)."""
+    return evaluate(
+        _controller(task.kind, task.options),
+        task.genomes,
+        [_load_track(name) for name in task.tracks],
+        trials=task.trials,
+        start=task.start,
+        steps=task.steps,
+        scoring=task.scoring,
+        rng=task_rng(task.seed),
+    )
+
+
+class Evaluator(Protocol):
+    """A backend that evaluates tasks; results come back in the order of the tasks."""
+
+    def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
+        """The fitness of each task, in order."""
+
+
+class SerialEvaluator:
+    """Runs every task in this process, one after another."""
+
+    def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
+        """The fitness of each task, in order."""
+        return [run_task(task) for task in tasks]
+
+
+__all__ = [
+    "DEFAULT_STEPS",
+    "EvalTask",
+    "Evaluator",
+    "Fitness",
+    "SerialEvaluator",
+    "Trace",
+    "evaluate",
+    "run_task",
+    "sim_params",
+    "start_poses",
+    "task_rng",
+    "trace",
+]

@@ -1,0 +1,72 @@
+"""A small progress bar on stderr for long work: done / total, a bar, and named figures.
+
+On a terminal the bar is redrawn in place (carriage return); elsewhere (logs, pipes, tests) it
+prints one line at most every ``log_interval`` seconds, and always the last one, so logs stay
+short. No dependency beyond the standard library.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import TextIO
+
+
+class ProgressBar:
+    """Progress of ``total`` units of work (generations, runs).
+
+    Args:
+        total: units of work in all.
+        label: printed before the bar (for example the run's name).
+        stream: where to draw (default: ``sys.stderr``).
+        width: characters of the bar itself.
+        log_interval: seconds between lines when ``stream`` is not a terminal.
+    """
+
+    def __init__(
+        self,
+        total: int,
+        *,
+        label: str = "",
+        stream: TextIO | None = None,
+        width: int = 24,
+        log_interval: float = 5.0,
+    ) -> None:
+        self.total = max(int(total), 1)
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.width = width
+        self.log_interval = log_interval
+        self._tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last_log = -float("inf")
+        self._open = False
+        self._started = time.perf_counter()
+
+    def line(self, done: int, **figures: float) -> str:
+        """The text of the bar after ``done`` units, with ``figures`` as ``name value``."""
+        fraction = min(max(done / self.total, 0.0), 1.0)
+        filled = round(fraction * self.width)
+        bar = "#" * filled + "-" * (self.width - filled)
+        parts = [f"{self.label} " if self.label else "", f"[{bar}] {done}/{self.total}"]
+        parts += [f"  {name} {value:.2f}" for name, value in figures.items()]
+        parts.append(f"  {time.perf_counter() - self._started:.0f}s")
+        return "".join(parts)
+
+    def update(self, done: int, **figures: float) -> None:
+        """Show that ``done`` units are finished, with figures such as ``best=`` and ``mean=``."""
+        text = self.line(done, **figures)
+        now = time.perf_counter()
+        if self._tty:
+            self.stream.write("\r" + text + "\x1b[K")
+            self._open = True
+        elif done >= self.total or now - self._last_log >= self.log_interval:
+            self.stream.write(text + "\n")
+            self._last_log = now
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End the bar's line (on a terminal)."""
+        if self._open:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._open = False

@@ -1,0 +1,305 @@
+"""Races of drivers against each other on the arena's batched core, with collisions.
+
+A race puts one car per entrant on a track's start grid in the given order (the first entrant
+on pole), runs every car in one :class:`arena.World` (one race, collisions on by default) and
+stops when every car has completed the laps or the step limit is reached. A car that has
+finished coasts (neutral drive, centre steering) and stays on the track.
+
+Entrants are saved drivers (:class:`agents.Driver`), the built-in scripted baseline (the name
+``"scripted"``: :class:`agents.scripted.PurePursuitDriver`), or :data:`EXTERNAL` for a car whose
+actions the caller supplies each step (a person at the keyboard). Drivers may carry different
+wall sensors: the cars are sensed once per step with the widest sensor table (padded with
+zero-reach sensors) and each driver reads its own columns.
+
+Results rank cars as :func:`arena.ranks` does: finished cars by finish step, then the others by
+progress; equal values tie.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+import tracks as tracks_lib
+from agents.base import Driver
+from agents.files import load_driver
+from agents.scripted import PurePursuitDriver
+from arena import CarState, ScoringParams, SimParams, make_world, observe, ranks, reset, step
+from arena.sensors import Observation
+from arena.state import World
+from tournaments.errors import UserError
+
+SCRIPTED = "scripted"
+"""Entrant name of the built-in scripted baseline."""
+EXTERNAL = "external"
+"""Entrant whose actions the caller passes to :meth:`Race.step` (e.g. a person)."""
+NEUTRAL = 4
+"""The action of a finished car: neutral drive, centre steering."""
+DEFAULT_STEPS_PER_LAP = 600
+"""Default step limit per lap of a race (a good driver needs about 170 on ``classic``)."""
+
+Entrant = Driver | str
+"""A saved driver, :data:`SCRIPTED` or :data:`EXTERNAL`."""
+
+
+def load_entrant(spec: str | Path) -> Entrant:
+    """An entrant from the command line: ``"scripted"`` or the path of a driver file.
+
+    Raises:
+        UserError: the file is missing or not a valid driver file (one line, naming it).
+    """
+    if str(spec) == SCRIPTED:
+        return SCRIPTED
+    try:
+        return load_driver(spec)
+    except ValueError as err:
+        raise UserError(" ".join(str(err).splitlines())) from None
+
+
+def entrant_name(spec: str | Path) -> str:
+    """The name a result shows for an entrant given as ``spec``: the file's stem, or the name."""
+    text = str(spec)
+    return text if text in (SCRIPTED, EXTERNAL) else Path(text).stem
+
+
+@dataclass(frozen=True)
+class CarResult:
+    """One car's result."""
+
+    driver: str
+    """Who drove it."""
+    grid: int
+    """Start position, 0 = pole (the entrant's position in the list)."""
+    rank: int
+    """1 = winner; equal results share a rank."""
+    laps: int
+    """Completed laps."""
+    progress: float
+    """Checkpoints passed plus the fraction of the way to the next one."""
+    finish_step: int | None
+    """Step on which the car completed the laps; None when it did not."""
+    wall_hits: int
+    """Wall contacts begun."""
+    car_hits: int
+    """Car-to-car contacts begun."""
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields of ``racearena race --json`` (``driver``, ``rank``, ``laps``, ...)."""
+        return {
+            "driver": self.driver,
+            "rank": self.rank,
+            "laps": self.laps,
+            "progress": self.progress,
+            "finish_step": self.finish_step,
+            "wall_hits": self.wall_hits,
+            "car_hits": self.car_hits,
+        }
+
+
+@dataclass(frozen=True)
+class RaceResult:
+    """A race's outcome: results best first (ties in grid order)."""
+
+    track: str
+    """The track's name."""
+    steps: int
+    """Steps run."""
+    results: tuple[CarResult, ...]
+    """One per car, by rank."""
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"track", "steps", "results": [...]}`` as ``racearena race --json`` prints."""
+        return {
+            "track": self.track,
+            "steps": self.steps,
+            "results": [r.to_json() for r in self.results],
+        }
+
+
+def _sub_observation(obs: Observation, cars: NDArray[np.intp], n_wall: int) -> Observation:
+    """The observation of some cars with the first ``n_wall`` wall sensors."""
+    return Observation(
+        speed=obs.speed[cars],
+        forward_speed=obs.forward_speed[cars],
+        wall=obs.wall[cars, :n_wall],
+        aim=obs.aim[cars],
+        newtonian=obs.newtonian[cars],
+        opponents=obs.opponents[cars],
+        step=obs.step[cars],
+        x=obs.x[cars],
+        y=obs.y[cars],
+        heading=obs.heading[cars],
+        vx=obs.vx[cars],
+        vy=obs.vy[cars],
+    )
+
+
+class Race:
+    """A race in progress; :meth:`step` advances it, :meth:`result` reads the standings.
+
+    Args:
+        track: the track.
+        entrants: one per car, in grid order.
+        names: who drives each car (results and pictures); default ``car_0`` ...
+        laps: race length; default the track's laps.
+        steps: step limit; default :data:`DEFAULT_STEPS_PER_LAP` per lap.
+        rng: source of random starts.
+        start: ``"fixed"`` (on the grid slots) or ``"random"`` (moved within the track's
+            randomize ranges).
+        scoring: ``"gates"`` or ``"paper"``.
+        collisions: cars are solid to each other.
+
+    Raises:
+        UserError: more entrants than the track has start slots, or none.
+    """
+
+    def __init__(
+        self,
+        track: tracks_lib.Track,
+        entrants: Sequence[Entrant],
+        names: Sequence[str] | None = None,
+        *,
+        laps: int | None = None,
+        steps: int | None = None,
+        rng: np.random.Generator,
+        start: Literal["fixed", "random"] = "fixed",
+        scoring: Literal["paper", "gates"] = "gates",
+        collisions: bool = True,
+    ) -> None:
+        n = len(entrants)
+        if n == 0:
+            raise UserError("race: at least one driver is needed")
+        if n > len(track.start):
+            raise UserError(f"race: {n} drivers, but track {track.name!r} has only "
+                            f"{len(track.start)} start slots")
+        for e in entrants:
+            if isinstance(e, str) and e not in (SCRIPTED, EXTERNAL):
+                raise UserError(f"race: unknown entrant {e!r} (a driver, {SCRIPTED!r} or "
+                                f"{EXTERNAL!r})")
+        self.track = track
+        self.entrants = list(entrants)
+        self.names = list(names) if names is not None else [f"car_{i}" for i in range(n)]
+        if len(self.names) != n:
+            raise UserError(f"race: {len(self.names)} names for {n} drivers")
+        self.laps = track.laps if laps is None else int(laps)
+        if self.laps < 0:
+            raise UserError(f"race: laps must not be negative, got {self.laps}")
+        self.max_steps = (
+            DEFAULT_STEPS_PER_LAP * max(self.laps, 1) if steps is None else int(steps)
+        )
+        if self.max_steps < 0:
+            raise UserError(f"race: steps must not be negative, got {self.max_steps}")
+        params = SimParams(scoring=ScoringParams(mode=scoring), collisions=collisions)
+        self.world: World = make_world(
+            track.compiled, n, race_id=np.zeros(n, np.int64), laps=self.laps, params=params
+        )
+        self._bind()
+        self.state: CarState = reset(self.world, rng, start=start, slots=np.arange(n))
+
+    def _bind(self) -> None:
+        """Sensor tables and per-driver car groups, built once."""
+        n = len(self.entrants)
+        drivers = [(i, e) for i, e in enumerate(self.entrants) if isinstance(e, Driver)]
+        s_max = max((d.controller.n_wall_sensors for _, d in drivers), default=0)
+        self._angles = np.zeros((n, s_max))
+        self._reaches = np.zeros((n, s_max))
+        self._opponents = max(
+            (int(getattr(d.controller.params, "n_opponents", 0)) for _, d in drivers), default=0
+        )
+        self._groups: list[tuple[Driver, NDArray[np.intp], int]] = []
+        for i, d in drivers:
+            s = d.controller.n_wall_sensors
+            self._angles[i, :s] = d.sensor_angles
+            self._reaches[i, :s] = d.sensor_reaches
+            self._groups.append((d, np.array([i], dtype=np.intp), s))
+        scripted = [i for i, e in enumerate(self.entrants) if e == SCRIPTED]
+        self._scripted = np.array(scripted, dtype=np.intp)
+        self._pursuit = PurePursuitDriver(self.world) if scripted else None
+        self._external = np.array(
+            [i for i, e in enumerate(self.entrants) if e == EXTERNAL], dtype=np.intp
+        )
+
+    @property
+    def done(self) -> bool:
+        """Every car has finished, or the step limit is reached."""
+        st = self.state
+        return st.step >= self.max_steps or (self.laps > 0 and bool(st.finished.all()))
+
+    def actions(self, external: NDArray[np.integer] | Sequence[int] | None = None) -> NDArray[
+        np.int64
+    ]:
+        """(N,) the actions every car takes now.
+
+        Args:
+            external: actions of the :data:`EXTERNAL` cars, in car order; default neutral.
+        """
+        st = self.state
+        act = np.full(st.n_cars, NEUTRAL, dtype=np.int64)
+        if self._groups:
+            obs = observe(self.world, st, self._angles, self._reaches, self._opponents)
+            for driver, cars, s in self._groups:
+                act[cars] = driver.act_batch(_sub_observation(obs, cars, s))
+        if self._pursuit is not None:
+            act[self._scripted] = self._pursuit.act(st)[self._scripted]
+        if external is not None and self._external.size:
+            act[self._external] = np.asarray(external, dtype=np.int64)
+        act[st.finished] = NEUTRAL
+        return act
+
+    def step(self, external: NDArray[np.integer] | Sequence[int] | None = None) -> CarState:
+        """Advance the race one step (see :meth:`actions`); returns the new state."""
+        self.state = step(self.world, self.state, self.actions(external))
+        return self.state
+
+    def ranks(self) -> NDArray[np.int64]:
+        """(N,) current rank of every car."""
+        return ranks(self.state)
+
+    def result(self) -> RaceResult:
+        """The standings now, best first (ties in grid order)."""
+        st = self.state
+        r = self.ranks()
+        order = np.lexsort((np.arange(st.n_cars), r))
+        results = tuple(
+            CarResult(
+                driver=self.names[i],
+                grid=int(i),
+                rank=int(r[i]),
+                laps=int(st.laps[i]),
+                progress=float(st.progress[i]),
+                finish_step=int(st.finish_step[i]) if st.finished[i] else None,
+                wall_hits=int(st.wall_hits[i]),
+                car_hits=int(st.car_hits[i]),
+            )
+            for i in order.tolist()
+        )
+        return RaceResult(track=self.track.name, steps=int(st.step), results=results)
+
+
+def run_race(race: Race, on_step: Any = None) -> RaceResult:
+    """Run ``race`` to its end; ``on_step(race)`` is called after the reset and every step."""
+    if on_step is not None:
+        on_step(race)
+    while not race.done:
+        race.step()
+        if on_step is not None:
+            on_step(race)
+    return race.result()
+
+
+__all__ = [
+    "EXTERNAL",
+    "SCRIPTED",
+    "CarResult",
+    "Entrant",
+    "Race",
+    "RaceResult",
+    "entrant_name",
+    "load_entrant",
+    "run_race",
+]

@@ -1,0 +1,443 @@
+"""The paper's Table 1, reproduced: every controller row under both start regimes.
+
+Each cell of the table is ``runs`` independent evolution runs (:func:`tournaments.run.evolve`)
+of ``generations`` x ``population`` on ``classic`` with ``paper`` scoring; run k of every cell
+has seed ``seed + k``. A run lives in ``OUT/runs/ROW/REGIME/seed-K/`` with its own checkpoint,
+so an interrupted reproduction resumes run by run: finished runs are skipped, interrupted ones
+continue from their last generation. Runs are independent, so ``jobs > 1`` spreads them over a
+process pool (spawn context; each worker runs whole runs, deterministically).
+
+Outputs in ``OUT``: ``table1.md`` (ours beside the paper's, per cell: mean ± standard
+deviation over runs and the best run), ``table1.json`` (``{"rows": [{"controller",
+"fixed", "randomized", "paper_fixed", "paper_randomized", "runs", ...}]}``), one curve picture
+per row (mean over runs of the best fitness per generation, both regimes: the paper's Figures
+2, 3, 4, 6, 9, 11, 12) and trace pictures of the best fixed-start driver of each row (Figures
+5, 7 and 10 for force field, Newtonian and sensor-based).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tournaments.run import (
+    CHECKPOINT,
+    HISTORY,
+    SUMMARY,
+    Algorithm,
+    RunConfig,
+    evolve,
+    read_history,
+)
+
+#: The regimes of the table: command-line name -> column name.
+REGIMES: dict[str, str] = {"fixed": "fixed", "random": "randomized"}
+
+
+@dataclass(frozen=True)
+class Row:
+    """One row of Table 1."""
+
+    id: str
+    """The row's name in ``table1.json`` and in folder names."""
+    label: str
+    """The row's name in the paper's table."""
+    kind: str
+    """Controller kind."""
+    options: dict[str, Any]
+    """Controller options (the lesions)."""
+    paper_fixed: float
+    """The paper's mean best fitness with fixed starts (Table 1)."""
+    paper_randomized: float
+    """The paper's mean best fitness with randomised starts (Table 1)."""
+    figure: int
+    """The paper's figure of this row's fitness curves."""
+    trace_figure: int | None = None
+    """The paper's figure of a movement trace of this row, if any."""
+
+
+#: Table 1 of the paper, in its order, with its numbers.
+ROWS: tuple[Row, ...] = (
+    Row("action-sequence", "Action sequence", "action-sequence", {}, 2.23, 1.36, 2),
+    Row("open-loop", "Open loop neural", "open-loop", {}, 2.72, 0.17, 3),
+    Row("force-field", "Force field", "force-field", {}, 1.16, 0.16, 4, 5),
+    Row("newtonian", "Newtonian neural", "newtonian", {}, 2.94, 1.84, 6, 7),
+    Row("sensor-based", "Sensor-based", "sensor", {}, 13.59, 12.4, 9, 10),
+    Row("no-wall-sensors", "No wall sensors", "sensor", {"wall_sensors": False}, 11.76, 7.02, 11),
+    Row("no-aim-sensor", "No aim point sensor", "sensor", {"aim_sensor": False}, 10.97, 11.33, 12),
+)
+ROW_IDS = tuple(r.id for r in ROWS)
+
+
+def row(row_id: str) -> Row:
+    """The row named ``row_id``.
+
+    Raises:
+        ValueError: no such row.
+    """
+    for r in ROWS:
+        if r.id == row_id:
+            return r
+    raise ValueError(f"unknown row {row_id!r} (rows: {', '.join(ROW_IDS)})")
+
+
+@dataclass(frozen=True)
+class TableConfig:
+    """What a reproduction runs."""
+
+    runs: int = 10
+    """Runs per cell (the paper: 10)."""
+    generations: int = 100
+    """Generations per run (the paper: 100)."""
+    population: int = 100
+    """Individuals per generation (the paper: 100)."""
+    rows: tuple[str, ...] = ROW_IDS
+    """Rows to run, by id."""
+    regimes: tuple[str, ...] = ("fixed", "random")
+    """Regimes to run."""
+    algorithm: Algorithm = "paper"
+    """``paper`` or ``cmaes`` (rows with integer genes then fall back to ``paper``)."""
+    seed: int = 0
+    """Run k of every cell has seed ``seed + k``."""
+    steps: int = 500
+    """Steps of a fitness trial (the paper: 500)."""
+    jobs: int = 1
+    """Runs at a time (processes)."""
+    track: str = "classic"
+    """The track (the paper's arena)."""
+
+    def __post_init__(self) -> None:
+        if self.runs < 1 or self.generations < 1 or self.population < 3 or self.steps < 1:
+            raise ValueError("runs and generations must be >= 1, population >= 3, steps >= 1")
+        if self.jobs < 1:
+            raise ValueError(f"jobs must be >= 1, got {self.jobs}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        for r in self.rows:
+            row(r)
+        if not self.rows or len(set(self.rows)) != len(self.rows):
+            raise ValueError("rows: give each row once")
+        bad = [r for r in self.regimes if r not in REGIMES]
+        if bad or not self.regimes or len(set(self.regimes)) != len(self.regimes):
+            raise ValueError(f"regimes: each of {', '.join(REGIMES)} at most once")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of the reproduction (plain data, sent to worker processes)."""
+
+    row: str
+    """Row id."""
+    regime: str
+    """``fixed`` or ``random``."""
+    index: int
+    """Run number within its cell, 0..runs-1."""
+    config: RunConfig
+    """The run."""
+    folder: str
+    """The run's folder."""
+
+
+def cell_algorithm(r: Row, algorithm: Algorithm) -> Algorithm:
+    """The algorithm a row runs with: CMA-ES does not apply to integer genes."""
+    return "paper" if r.kind == "action-sequence" else algorithm
+
+
+def run_specs(config: TableConfig, out: str | os.PathLike[str]) -> list[RunSpec]:
+    """Every run of the reproduction, slowest rows first (so a pool finishes evenly)."""
+    specs = []
+    for row_id in config.rows:
+        r = row(row_id)
+        for regime in config.regimes:
+            for k in range(config.runs):
+                run = RunConfig(
+                    kind=r.kind,
+                    options=dict(r.options),
+                    tracks=(config.track,),
+                    regime="random" if regime == "random" else "fixed",
+                    generations=config.generations,
+                    population=config.population,
+                    seed=config.seed + k,
+                    algorithm=cell_algorithm(r, config.algorithm),
+                    scoring="paper",
+                    steps=config.steps,
+                )
+                folder = Path(out) / "runs" / row_id / regime / f"seed-{config.seed + k}"
+                specs.append(RunSpec(row_id, regime, k, run, str(folder)))
+    order = {row_id: i for i, row_id in enumerate(ROW_IDS)}
+    # Random starts cost three trials and sensor rows drive longest: start those first.
+    specs.sort(key=lambda s: (s.regime != "random", -order[s.row], s.index))
+    return specs
+
+
+def _finished(spec: RunSpec) -> dict[str, Any] | None:
+    """The run's summary if it has run all its generations with these settings, else None."""
+    path = Path(spec.folder) / SUMMARY
+    if not path.is_file():
+        return None
+    summary: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    want = spec.config
+    same = (
+        summary.get("generations") == want.generations
+        and summary.get("population") == want.population
+        and summary.get("seed") == want.seed
+        and summary.get("regime") == want.regime
+        and summary.get("algorithm") == want.algorithm
+        and summary.get("steps") == want.steps
+    )
+    return summary if same else None
+
+
+def run_one(spec: RunSpec) -> dict[str, Any]:
+    """Run (or finish, or skip) one run; returns its summary (picklable, for worker processes)."""
+    done = _finished(spec)
+    if done is not None:
+        return done
+    resume = (Path(spec.folder) / CHECKPOINT).is_file()
+    return evolve(spec.config, spec.folder, resume=resume, progress=False)
+
+
+def _run_indexed(item: tuple[int, RunSpec]) -> tuple[int, dict[str, Any]]:
+    return item[0], run_one(item[1])
+
+
+def _worker_init() -> None:
+    import torch
+
+    torch.set_num_threads(1)  # runs are the parallel unit; more threads would compete
+
+
+def _execute(
+    specs: Sequence[RunSpec], jobs: int, log: Callable[[str], None]
+) -> dict[tuple[str, str, int], dict[str, Any]]:
+    results: dict[tuple[str, str, int], dict[str, Any]] = {}
+    todo = []
+    for spec in specs:
+        done = _finished(spec)
+        if done is not None:
+            results[(spec.row, spec.regime, spec.index)] = done
+        else:
+            todo.append(spec)
+    if results:
+        log(f"{len(results)} of {len(specs)} runs already finished; {len(todo)} to go")
+    started = time.perf_counter()
+
+    def report(spec: RunSpec, summary: dict[str, Any]) -> None:
+        results[(spec.row, spec.regime, spec.index)] = summary
+        count = len(results)
+        log(
+            f"[{count}/{len(specs)}] {spec.row} {spec.regime} seed {spec.config.seed}: "
+            f"best {summary['best_fitness']:.2f} ({summary['wall_seconds']:.0f} s; "
+            f"{time.perf_counter() - started:.0f} s so far)"
+        )
+
+    if jobs <= 1 or len(todo) <= 1:
+        for spec in todo:
+            report(spec, run_one(spec))
+        return results
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(min(jobs, len(todo)), initializer=_worker_init) as pool:
+        for i, summary in pool.imap_unordered(_run_indexed, list(enumerate(todo))):
+            report(todo[i], summary)
+    return results
+
+
+def _stats(values: Sequence[float]) -> dict[str, float]:
+    a = np.asarray(values, dtype=np.float64)
+    return {
+        "mean": float(a.mean()),
+        "std": float(a.std(ddof=1)) if a.size > 1 else 0.0,
+        "best": float(a.max()),
+        "worst": float(a.min()),
+    }
+
+
+def table(
+    config: TableConfig, results: dict[tuple[str, str, int], dict[str, Any]]
+) -> dict[str, Any]:
+    """``table1.json``'s content from the runs' summaries."""
+    rows = []
+    for row_id in config.rows:
+        r = row(row_id)
+        entry: dict[str, Any] = {
+            "controller": r.id,
+            "label": r.label,
+            "kind": r.kind,
+            "options": dict(r.options),
+            "algorithm": cell_algorithm(r, config.algorithm),
+        }
+        for regime in config.regimes:
+            column = REGIMES[regime]
+            best = [results[(r.id, regime, k)]["best_fitness"] for k in range(config.runs)]
+            test = [results[(r.id, regime, k)]["test_fitness"] for k in range(config.runs)]
+            stats = _stats(best)
+            entry[column] = stats["mean"]
+            entry[f"{column}_std"] = stats["std"]
+            entry[f"{column}_best"] = stats["best"]
+            entry[f"{column}_worst"] = stats["worst"]
+            entry[f"{column}_test"] = _stats(test)["mean"]
+            entry[f"{column}_runs"] = best
+        entry["paper_fixed"] = r.paper_fixed
+        entry["paper_randomized"] = r.paper_randomized
+        entry["runs"] = config.runs
+        rows.append(entry)
+    return {
+        "rows": rows,
+        "runs": config.runs,
+        "generations": config.generations,
+        "population": config.population,
+        "steps": config.steps,
+        "algorithm": config.algorithm,
+        "seeds": [config.seed + k for k in range(config.runs)],
+        "track": config.track,
+        "scoring": "paper",
+    }
+
+
+def markdown(data: dict[str, Any]) -> str:
+    """``table1.md``: ours (mean ± std over runs, best run in brackets) beside the paper's."""
+    regimes = [c for c in ("fixed", "randomized") if any(c in r for r in data["rows"])]
+    header = ["Controller"]
+    for column in regimes:
+        header += [f"{column.capitalize()}: ours", f"{column.capitalize()}: paper"]
+    lines = [
+        f"Table 1 reproduced: mean best fitness of {data['runs']} runs of "
+        f"{data['generations']} generations x {data['population']} individuals on "
+        f"{data['track']} ({data['steps']} steps, {data['scoring']} scoring, algorithm "
+        f"{data['algorithm']}). Ours: mean ± standard deviation over runs [best run].",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|",
+    ]
+    for r in data["rows"]:
+        label = r["label"] + (" (paper algorithm)" if r["algorithm"] != data["algorithm"] else "")
+        cells = [label]
+        for column in regimes:
+            ours = f"{r[column]:.2f} ± {r[column + '_std']:.2f} [{r[column + '_best']:.2f}]"
+            cells += [ours, f"{r['paper_' + column]:.2f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _pictures(
+    config: TableConfig,
+    specs: Sequence[RunSpec],
+    results: dict[tuple[str, str, int], dict[str, Any]],
+    out: Path,
+) -> list[Path]:
+    import agents
+    import tracks
+    from tournaments import plots
+    from tournaments.evaluate import trace
+
+    track = tracks.load(config.track)
+    written = []
+    folders = {(s.row, s.regime, s.index): Path(s.folder) for s in specs}
+    for row_id in config.rows:
+        r = row(row_id)
+        curves = {}
+        reference = {}
+        for regime in config.regimes:
+            histories = [
+                read_history(folders[(r.id, regime, k)] / HISTORY)[:, 1] for k in range(config.runs)
+            ]
+            name = "fixed starts" if regime == "fixed" else "random starts"
+            curves[name] = np.stack(histories)
+            reference[name] = r.paper_fixed if regime == "fixed" else r.paper_randomized
+        path = out / f"figure{r.figure}-{r.id}.png"
+        title = f"{r.label}: best fitness, mean of {config.runs} runs (dashed: the paper)"
+        written.append(plots.curves_plot(curves, path, title=title, reference=reference))
+        regime = "fixed" if "fixed" in config.regimes else config.regimes[0]
+        scores = [results[(r.id, regime, k)]["best_fitness"] for k in range(config.runs)]
+        k_best = int(np.argmax(scores))
+        driver = agents.load_driver(folders[(r.id, regime, k_best)] / "best.json")
+        run_config = next(
+            s.config for s in specs if (s.row, s.regime, s.index) == (r.id, regime, k_best)
+        )
+        shown = trace(
+            driver.controller,
+            driver.genome,
+            track,
+            trials=1,
+            start=run_config.regime,
+            steps=config.steps,
+            scoring="paper",
+            rng=np.random.default_rng(config.seed),
+        )
+        stem = f"figure{r.trace_figure}-trace-{r.id}" if r.trace_figure else f"trace-{r.id}"
+        written.append(
+            plots.trace_picture(
+                track,
+                shown.xy,
+                out / f"{stem}.png",
+                title=f"{r.label}, {regime} starts, seed {run_config.seed}: "
+                f"progress {float(shown.progress[0]):.2f}",
+            )
+        )
+    return written
+
+
+def reproduce_table1(
+    config: TableConfig,
+    out: str | os.PathLike[str],
+    *,
+    resume: bool = False,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Run every cell of Table 1 and write the table, curves and traces into ``out``.
+
+    Args:
+        config: what to run.
+        out: the output folder.
+        resume: reuse the runs already in ``out`` (finished ones are skipped, interrupted
+            ones continue); without it, ``out`` must not hold runs yet.
+        log: where progress lines go.
+
+    Returns:
+        The content of ``table1.json``.
+
+    Raises:
+        FileExistsError: ``out`` holds runs and ``resume`` is off.
+    """
+    folder = Path(out)
+    if not resume and (folder / "runs").exists():
+        raise FileExistsError(f"{folder}: already holds runs; add --resume to continue them")
+    folder.mkdir(parents=True, exist_ok=True)
+    specs = run_specs(config, folder)
+    log(
+        f"Table 1: {len(config.rows)} rows x {len(config.regimes)} regimes x {config.runs} runs "
+        f"= {len(specs)} runs of {config.generations} x {config.population}, {config.jobs} at a "
+        "time"
+    )
+    results = _execute(specs, config.jobs, log)
+    data = table(config, results)
+    (folder / "table1.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    (folder / "table1.md").write_text(markdown(data), encoding="utf-8")
+    for path in _pictures(config, specs, results, folder):
+        log(f"wrote {path}")
+    log(f"wrote {folder / 'table1.md'} and {folder / 'table1.json'}")
+    return data
+
+
+__all__ = [
+    "REGIMES",
+    "ROWS",
+    "ROW_IDS",
+    "Row",
+    "RunSpec",
+    "TableConfig",
+    "markdown",
+    "reproduce_table1",
+    "row",
+    "run_one",
+    "run_specs",
+    "table",
+]

@@ -1,0 +1,505 @@
+"""One evolution run: the paper's protocol (or CMA-ES) with outputs, checkpoints and resume.
+
+:func:`evolve` runs a :class:`RunConfig` into a folder and writes there
+
+* ``checkpoint.npz`` after every generation, atomically (a temporary file, then
+  ``os.replace``): the strategy's state (population, generator) and the run's history;
+* ``history.csv``: generation, best, mean, median, worst, seconds;
+* ``best.json``: the best individual of the last generation as a driver file
+  (:func:`agents.save_driver`), with where and how it was trained in its ``meta``;
+* ``summary.json``: the settings, the best fitness, wall time and car-steps;
+* ``fitness.png`` (best and mean per generation) and ``trace.png`` (the best driver's path).
+
+Randomness: the strategy's generator is seeded from ``SeedSequence([seed, 0, 0])`` and
+generation g's random starts from ``SeedSequence([seed, 1, g])``, so that a resumed run draws
+exactly what an uninterrupted one would and the two agree bit for bit.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+import tracks as tracks_lib
+from agents.base import Controller, Driver
+from agents.files import save_driver
+from agents.registry import controller_from_options
+from tournaments.evaluate import (
+    EvalTask,
+    Evaluator,
+    Fitness,
+    ScoringName,
+    SerialEvaluator,
+    StartRegime,
+    evaluate,
+    task_rng,
+    trace,
+)
+from tournaments.evolution import (
+    CMAES,
+    PAPER_FITNESS_NOISE,
+    TruncationES,
+    load_state,
+    save_state,
+    strategy_from_state,
+)
+from tournaments.progress import ProgressBar
+
+Algorithm = Literal["paper", "cmaes"]
+
+#: File names inside a run's folder.
+CHECKPOINT = "checkpoint.npz"
+HISTORY = "history.csv"
+SUMMARY = "summary.json"
+BEST = "best.json"
+FITNESS_PLOT = "fitness.png"
+TRACE_PLOT = "trace.png"
+#: Columns of ``history.csv``.
+HISTORY_COLUMNS = ("generation", "best", "mean", "median", "worst", "seconds")
+#: Starts per individual and track under each regime (the paper: 1 fixed, mean of 3 random).
+REGIME_TRIALS: dict[str, int] = {"fixed": 1, "random": 3}
+#: Tags of the generators' seed sequences ``[seed, tag, generation]``.
+_TAG_STRATEGY, _TAG_STARTS, _TAG_TEST, _TAG_TRACE = 0, 1, 2, 3
+
+
+def default_scoring(track_names: Sequence[str]) -> ScoringName:
+    """``paper`` when the only track is ``classic`` (the reproduction), ``gates`` otherwise."""
+    return "paper" if tuple(track_names) == ("classic",) else "gates"
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that decides an evolution run (same config, same result, bit for bit)."""
+
+    kind: str
+    """Controller kind (a name of :mod:`agents.registry`)."""
+    options: Mapping[str, Any] = field(default_factory=dict)
+    """The kind's options (fields of its parameter dataclass); see :func:`resolve_options`."""
+    tracks: tuple[str, ...] = ("classic",)
+    """Bundled track names or track files; fitness is the mean over them."""
+    regime: StartRegime = "fixed"
+    """``fixed`` starts (plus the tiny fitness noise) or ``random`` starts."""
+    generations: int = 100
+    """Generations to evolve (the paper: 100)."""
+    population: int = 100
+    """Individuals per generation (the paper: 100)."""
+    seed: int = 0
+    """Seed of every random draw of the run."""
+    algorithm: Algorithm = "paper"
+    """``paper``: truncation selection with elitism (section 2.3); ``cmaes``: CMA-ES."""
+    scoring: ScoringName | None = None
+    """``paper`` or ``gates``; None chooses :func:`default_scoring` of the tracks."""
+    steps: int = 500
+    """Steps of a fitness trial (the paper: 500)."""
+    elite: int = 2
+    """Individuals kept unmutated by the paper's algorithm (the paper: 2)."""
+    trials: int | None = None
+    """Starts per individual and track; None: 1 fixed, 3 random (the paper)."""
+    fitness_noise: float | None = None
+    """Ranking noise; None: :data:`PAPER_FITNESS_NOISE` under the fixed regime, 0 random."""
+    test_trials: int = 100
+    """Random starts the final best driver is tested on under the random regime."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, str) or not self.kind:
+            raise ValueError("controller kind must be a name")
+        if not self.tracks:
+            raise ValueError("tracks: at least one track is needed")
+        if self.regime not in REGIME_TRIALS:
+            raise ValueError(f"regime must be 'fixed' or 'random', not {self.regime!r}")
+        if self.algorithm not in ("paper", "cmaes"):
+            raise ValueError(f"algorithm must be 'paper' or 'cmaes', not {self.algorithm!r}")
+        if self.generations < 1:
+            raise ValueError(f"generations must be >= 1, got {self.generations}")
+        if self.population < 3:
+            raise ValueError(f"population must be >= 3, got {self.population}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if self.steps < 1:
+            raise ValueError(f"steps must be >= 1, got {self.steps}")
+        if not 0 <= self.elite <= (self.population + 1) // 2:
+            raise ValueError("elite must lie in 0..ceil(population / 2)")
+        if self.trials is not None and self.trials < 1:
+            raise ValueError(f"trials must be >= 1, got {self.trials}")
+        if self.fitness_noise is not None and not self.fitness_noise >= 0.0:
+            raise ValueError("fitness noise must be >= 0")
+        if self.test_trials < 1:
+            raise ValueError(f"test trials must be >= 1, got {self.test_trials}")
+        if self.scoring is None:
+            object.__setattr__(self, "scoring", default_scoring(self.tracks))
+        elif self.scoring not in ("paper", "gates"):
+            raise ValueError(f"scoring must be 'paper' or 'gates', not {self.scoring!r}")
+        object.__setattr__(self, "tracks", tuple(self.tracks))
+        object.__setattr__(self, "options", dict(self.options))
+
+    @property
+    def scoring_mode(self) -> ScoringName:
+        """The scoring mode (resolved)."""
+        return "paper" if self.scoring == "paper" else "gates"
+
+    @property
+    def n_trials(self) -> int:
+        """Starts per individual and track."""
+        return self.trials if self.trials is not None else REGIME_TRIALS[self.regime]
+
+    @property
+    def noise(self) -> float:
+        """The ranking noise magnitude."""
+        if self.fitness_noise is not None:
+            return self.fitness_noise
+        return PAPER_FITNESS_NOISE if self.regime == "fixed" else 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready dict (field name -> value)."""
+        data = dataclasses.asdict(self)
+        data["tracks"] = list(self.tracks)
+        data["options"] = dict(self.options)
+        return data
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> RunConfig:
+        """The config :meth:`to_json` wrote."""
+        values = dict(data)
+        values["tracks"] = tuple(values["tracks"])
+        return cls(**values)
+
+
+def resolve_options(config: RunConfig, loaded: Sequence[tracks_lib.Track]) -> RunConfig:
+    """The config with the options that follow from the tracks and steps filled in.
+
+    A force field covers the first track's extent (``width``, ``height``); an action sequence
+    is as long as a trial (``length``) and the open-loop network's time input runs over a
+    trial (``horizon``). Options given explicitly are kept.
+    """
+    options = dict(config.options)
+    if config.kind == "force-field":
+        options.setdefault("width", float(loaded[0].size[0]))
+        options.setdefault("height", float(loaded[0].size[1]))
+    elif config.kind == "action-sequence":
+        options.setdefault("length", config.steps)
+        if "max_changes" not in options:
+            options["max_changes"] = min(100, int(options["length"]))
+    elif config.kind == "open-loop":
+        options.setdefault("horizon", config.steps)
+    return dataclasses.replace(config, options=options)
+
+
+def make_controller(config: RunConfig) -> Controller:
+    """The run's controller."""
+    return controller_from_options(config.kind, dict(config.options))
+
+
+def make_strategy(config: RunConfig, controller: Controller) -> TruncationES | CMAES:
+    """A fresh strategy of the run's algorithm, seeded from the run's seed."""
+    rng = task_rng((config.seed, _TAG_STRATEGY, 0))
+    if config.algorithm == "cmaes":
+        return CMAES(controller, population=config.population, rng=rng, fitness_noise=config.noise)
+    return TruncationES(
+        controller,
+        population=config.population,
+        elite=config.elite,
+        rng=rng,
+        fitness_noise=config.noise,
+    )
+
+
+def generation_task(config: RunConfig, genomes: np.ndarray, generation: int) -> EvalTask:
+    """The evaluation of generation ``generation``'s population as plain data."""
+    return EvalTask(
+        kind=config.kind,
+        options=dict(config.options),
+        genomes=genomes,
+        tracks=config.tracks,
+        seed=(config.seed, _TAG_STARTS, generation),
+        trials=config.n_trials,
+        start=config.regime,
+        steps=config.steps,
+        scoring=config.scoring_mode,
+    )
+
+
+@dataclass
+class _Run:
+    """The mutable bookkeeping of a run in progress (all of it goes into the checkpoint)."""
+
+    history: list[list[float]]
+    car_steps: int
+    wall_seconds: float
+    best_per_track: list[float]
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _history_csv(rows: Sequence[Sequence[float]]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(HISTORY_COLUMNS)
+    for row in rows:
+        writer.writerow([int(row[0]), *(repr(float(v)) for v in row[1:])])
+    return buf.getvalue()
+
+
+def read_history(path: str | os.PathLike[str]) -> np.ndarray:
+    """``history.csv`` as an array ``(generations, 6)`` in :data:`HISTORY_COLUMNS` order."""
+    with open(path, encoding="utf-8", newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or tuple(rows[0]) != HISTORY_COLUMNS:
+        raise ValueError(f"{path}: not a history file (columns {', '.join(HISTORY_COLUMNS)})")
+    return np.array([[float(v) for v in row] for row in rows[1:]], dtype=np.float64).reshape(
+        -1, len(HISTORY_COLUMNS)
+    )
+
+
+def _save_checkpoint(out: Path, config: RunConfig, es: TruncationES | CMAES, run: _Run) -> None:
+    state = es.state_dict()
+    state["run_config"] = config.to_json()
+    state["run_history"] = np.asarray(run.history, dtype=np.float64).reshape(
+        -1, len(HISTORY_COLUMNS)
+    )
+    state["run_car_steps"] = run.car_steps
+    state["run_wall_seconds"] = run.wall_seconds
+    state["run_best_per_track"] = np.asarray(run.best_per_track, dtype=np.float64)
+    save_state(state, out / CHECKPOINT)
+
+
+def load_checkpoint(out: str | os.PathLike[str]) -> tuple[RunConfig, dict[str, Any]]:
+    """The config and the raw state of the checkpoint in run folder ``out``.
+
+    Raises:
+        FileNotFoundError: there is no checkpoint.
+        ValueError: the checkpoint cannot be read (the message names the file).
+    """
+    path = Path(out) / CHECKPOINT
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no checkpoint to resume from")
+    try:
+        state = load_state(path)
+        config = RunConfig.from_json(state["run_config"])
+    except (OSError, KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
+    return config, state
+
+
+def _row(generation: int, fitness: np.ndarray, seconds: float) -> list[float]:
+    return [
+        float(generation),
+        float(fitness.max()),
+        float(fitness.mean()),
+        float(np.median(fitness)),
+        float(fitness.min()),
+        seconds,
+    ]
+
+
+def evolve(
+    config: RunConfig,
+    out: str | os.PathLike[str],
+    *,
+    resume: bool = False,
+    evaluator: Evaluator | None = None,
+    progress: bool = True,
+    on_generation: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Run (or continue) an evolution into folder ``out``; returns the summary.
+
+    Args:
+        config: the run. With ``resume``, the checkpoint's config is used instead, with
+            ``config.generations`` if that is larger (a run can be extended).
+        out: the run's folder (created if needed).
+        resume: continue from ``out/checkpoint.npz`` (an interrupted run finishes exactly as
+            an uninterrupted one would have).
+        evaluator: the backend (default :class:`SerialEvaluator`).
+        progress: draw a progress bar on stderr.
+        on_generation: called with the number of generations done after each checkpoint.
+
+    Raises:
+        FileNotFoundError: ``resume`` without a checkpoint.
+        ValueError: bad settings or an unreadable checkpoint; tracks.TrackError for a bad
+            track file.
+    """
+    folder = Path(out)
+    evaluator = evaluator or SerialEvaluator()
+    if resume:
+        stored, state = load_checkpoint(folder)
+        if config.generations > stored.generations:
+            stored = dataclasses.replace(stored, generations=config.generations)
+        config = stored
+        loaded = [tracks_lib.load(name) for name in config.tracks]
+        controller = make_controller(config)
+        es = strategy_from_state(controller, state)
+        run = _Run(
+            history=np.asarray(state["run_history"]).reshape(-1, len(HISTORY_COLUMNS)).tolist(),
+            car_steps=int(state["run_car_steps"]),
+            wall_seconds=float(state["run_wall_seconds"]),
+            best_per_track=np.asarray(state["run_best_per_track"]).reshape(-1).tolist(),
+        )
+    else:
+        loaded = [tracks_lib.load(name) for name in config.tracks]
+        config = resolve_options(config, loaded)
+        controller = make_controller(config)
+        es = make_strategy(config, controller)
+        run = _Run(history=[], car_steps=0, wall_seconds=0.0, best_per_track=[])
+    folder.mkdir(parents=True, exist_ok=True)
+
+    bar = None
+    if progress:
+        label = f"{config.kind} {'+'.join(config.tracks)} {config.regime} seed {config.seed}"
+        bar = ProgressBar(config.generations, label=label)
+    try:
+        while es.generation < config.generations:
+            started = time.perf_counter()
+            generation = es.generation
+            genomes = es.ask()
+            fitness: Fitness = evaluator.evaluate([generation_task(config, genomes, generation)])[0]
+            es.tell(fitness.fitness)
+            best = int(np.argmax(fitness.fitness))
+            run.best_per_track = fitness.per_track[best].tolist()
+            run.car_steps += fitness.car_steps
+            seconds = time.perf_counter() - started
+            run.wall_seconds += seconds
+            run.history.append(_row(generation, fitness.fitness, seconds))
+            _save_checkpoint(folder, config, es, run)
+            if bar is not None:
+                bar.update(es.generation, best=es.best_fitness, mean=run.history[-1][2])
+            if on_generation is not None:
+                on_generation(es.generation)
+    finally:
+        if bar is not None:
+            bar.close()
+    return _finish(folder, config, controller, es, run, loaded)
+
+
+def _finish(
+    folder: Path,
+    config: RunConfig,
+    controller: Controller,
+    es: TruncationES | CMAES,
+    run: _Run,
+    loaded: Sequence[tracks_lib.Track],
+) -> dict[str, Any]:
+    """Write history, best driver, pictures and summary of a finished run."""
+    history = np.asarray(run.history, dtype=np.float64).reshape(-1, len(HISTORY_COLUMNS))
+    _write_atomic(folder / HISTORY, _history_csv(run.history))
+    genome = es.best_genome
+    test = _test_fitness(config, controller, genome, loaded)
+    meta = {
+        "tracks": list(config.tracks),
+        "regime": config.regime,
+        "scoring": config.scoring_mode,
+        "fitness": es.best_fitness,
+        "test_fitness": test,
+        "seed": config.seed,
+        "generation": es.generation - 1,
+        "algorithm": config.algorithm,
+        "population": config.population,
+        "steps": config.steps,
+    }
+    driver = Driver(controller, genome, meta)
+    save_driver(driver, folder / BEST)
+
+    from tournaments import plots  # matplotlib is only needed once a run is done
+
+    title = f"{config.kind} on {'+'.join(config.tracks)}, {config.regime} starts"
+    plots.fitness_plot(history[:, 1], history[:, 2], folder / FITNESS_PLOT, title=title)
+    shown = trace(
+        controller,
+        genome,
+        loaded[0],
+        trials=config.n_trials,
+        start=config.regime,
+        steps=config.steps,
+        scoring=config.scoring_mode,
+        rng=task_rng((config.seed, _TAG_TRACE, 0)),
+    )
+    plots.trace_picture(
+        loaded[0],
+        shown.xy,
+        folder / TRACE_PLOT,
+        title=f"{title}: progress {', '.join(f'{p:.2f}' for p in shown.progress)}",
+    )
+    wall = run.wall_seconds
+    summary = {
+        "controller": config.kind,
+        "options": dict(config.options),
+        "tracks": list(config.tracks),
+        "regime": config.regime,
+        "generations": config.generations,
+        "population": config.population,
+        "seed": config.seed,
+        "algorithm": config.algorithm,
+        "scoring": config.scoring_mode,
+        "steps": config.steps,
+        "trials": config.n_trials,
+        "best_fitness": es.best_fitness,
+        "best_per_track": dict(zip(config.tracks, run.best_per_track, strict=True)),
+        "best_ever_fitness": es.best_ever_fitness,
+        "final_mean_fitness": float(history[-1, 2]),
+        "test_fitness": test,
+        "test_trials": config.test_trials if config.regime == "random" else 1,
+        "wall_seconds": wall,
+        "car_steps": run.car_steps,
+        "car_steps_per_second": run.car_steps / wall if wall > 0 else math.inf,
+        "best_driver": str(folder / BEST),
+        "history": str(folder / HISTORY),
+    }
+    _write_atomic(folder / SUMMARY, json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _test_fitness(
+    config: RunConfig,
+    controller: Controller,
+    genome: np.ndarray,
+    loaded: Sequence[tracks_lib.Track],
+) -> float:
+    """Fitness of the final best driver without ranking noise: the fixed start, or the mean
+    over :attr:`RunConfig.test_trials` fresh random starts."""
+    random = config.regime == "random"
+    result = evaluate(
+        controller,
+        genome[None],
+        loaded,
+        trials=config.test_trials if random else 1,
+        start=config.regime,
+        steps=config.steps,
+        scoring=config.scoring_mode,
+        rng=task_rng((config.seed, _TAG_TEST, 0)),
+    )
+    return float(result.fitness[0])
+
+
+__all__ = [
+    "CHECKPOINT",
+    "HISTORY_COLUMNS",
+    "REGIME_TRIALS",
+    "RunConfig",
+    "default_scoring",
+    "evolve",
+    "generation_task",
+    "load_checkpoint",
+    "make_controller",
+    "make_strategy",
+    "read_history",
+    "resolve_options",
+]
