@@ -127,8 +127,9 @@ class World:
     ``SDF_PAD`` cells around it (cell (ix, iy) of the track is at (ix + SDF_PAD, iy + SDF_PAD))
     extended beyond the grid by ``d(nearest cell) - distance to it``, a lower bound of the true
     distance that is exact along a straight border wall; flattened."""
-    track_position: FloatArray
-    """(T * Hmax * Wmax,) every track's ``track_position`` (NaN in walls), flattened."""
+    track_position: NDArray[np.float32]
+    """(T * Hmax * Wmax,) every track's ``track_position`` (NaN in walls), float32 as
+    compiled, flattened."""
     wall_mask: NDArray[np.bool_]
     """(T * (Hmax + 2) * (Wmax + 2),) wall masks with a ring of wall around each grid and wall
     wherever a track is smaller than the padded size, flattened."""
@@ -227,7 +228,7 @@ def make_world(
     h_max = max(t.sdf.shape[0] for t in track_tuple)
     w_max = max(t.sdf.shape[1] for t in track_tuple)
     sdf = np.empty((t_count, h_max + 2 * SDF_PAD, w_max + 2 * SDF_PAD))
-    tpos = np.full((t_count, h_max, w_max), np.nan)
+    tpos = np.full((t_count, h_max, w_max), np.nan, dtype=np.float32)
     mask = np.ones((t_count, h_max + 2, w_max + 2), dtype=bool)
     c_max = max(len(t.aim_points) for t in track_tuple)
     aims = np.full((t_count, c_max, 2), FAR)

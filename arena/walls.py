@@ -135,12 +135,12 @@ def _sdf_bilinear_one(track: CompiledTrack, x: float, y: float) -> float:
     ix = min(max(math.floor(fx), 0), w - 2)
     iy = min(max(math.floor(fy), 0), h - 2)
     tx, ty = fx - ix, fy - iy
-    g = track.sdf.astype(float)
+    g = track.sdf[iy : iy + 2, ix : ix + 2].astype(float)
     return float(
-        (1 - tx) * (1 - ty) * g[iy, ix]
-        + tx * (1 - ty) * g[iy, ix + 1]
-        + (1 - tx) * ty * g[iy + 1, ix]
-        + tx * ty * g[iy + 1, ix + 1]
+        (1 - tx) * (1 - ty) * g[0, 0]
+        + tx * (1 - ty) * g[0, 1]
+        + (1 - tx) * ty * g[1, 0]
+        + tx * ty * g[1, 1]
     )
 
 
@@ -337,7 +337,14 @@ def settle(
     *,
     impulse: bool = True,
 ) -> tuple[
-    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, BoolArray, FloatArray, FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    BoolArray,
+    FloatArray,
+    FloatArray,
     BoolArray,
 ]:
     """Repeat :func:`push_out` (with bounce) on the cars still touching, up to ``passes`` times.
