@@ -22,6 +22,8 @@ COMMANDS = (
     "reproduce",
     "race",
     "play",
+    "bench",
+    "tournament",
 )
 """Modules of :mod:`tournaments.commands`, in the order ``--help`` lists them."""
 

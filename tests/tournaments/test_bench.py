@@ -1,0 +1,203 @@
+"""``racearena bench``: every code path at tiny sizes, the JSON keys, positive finite figures.
+
+Wall-clock figures are never compared with limits here; only their presence and sign.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import tracks
+from agents.registry import make_controller
+from tournaments.bench import (
+    TRANSCENDENTAL_FLOPS,
+    BenchConfig,
+    bench_genomes,
+    format_table,
+    sample_trials,
+    tile_batch,
+    work_per_car_step,
+)
+from tournaments.cli import main
+
+#: Keys of the JSON object the issue asks for.
+REQUIRED = (
+    "time_trial_car_steps_per_second",
+    "time_trial_car_steps_per_second_by_batch",
+    "time_trial_car_steps_per_second_by_tracks",
+    "race_car_steps_per_second",
+    "env_steps_per_second",
+    "paper_protocol_seconds",
+    "paper_protocol_paper_seconds",
+    "naive_car_steps_per_second",
+    "ratio_to_naive",
+    "peak_memory_bytes_per_car",
+    "machine",
+    "process_backend",
+    "limit",
+    "targets",
+)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], str, Path]:
+    """One ``racearena bench --quick --json --profile --out FILE`` for the whole module."""
+    out = tmp_path_factory.mktemp("bench") / "bench.json"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        status = main(["bench", "--quick", "--json", "--profile", "--quiet", "--out", str(out)])
+    assert status == 0
+    return json.loads(buf.getvalue()), buf.getvalue(), out
+
+
+def _positive_finite(value: Any, where: str) -> None:
+    assert isinstance(value, int | float) and not isinstance(value, bool), where
+    assert math.isfinite(value) and value > 0, f"{where} = {value}"
+
+
+def test_json_has_every_key_and_positive_figures(quick_run: tuple[dict[str, Any], str, Path]
+                                                 ) -> None:
+    result, _, _ = quick_run
+    for key in REQUIRED:
+        assert key in result, key
+    for key in ("time_trial_car_steps_per_second", "race_car_steps_per_second",
+                "env_steps_per_second", "paper_protocol_seconds", "naive_car_steps_per_second",
+                "peak_memory_bytes_per_car", "paper_protocol_speedup"):
+        _positive_finite(result[key], key)
+    assert result["paper_protocol_paper_seconds"] == 262
+    config = BenchConfig.quick()
+    by_batch = result["time_trial_car_steps_per_second_by_batch"]
+    assert {str(n) for n in config.batch_sizes} <= set(by_batch)
+    assert set(by_batch) == set(result["time_trial_car_steps_per_second_by_batch_torch_1_thread"])
+    assert set(result["time_trial_car_steps_per_second_by_tracks"]) == {
+        str(n) for n in config.track_counts
+    }
+    for series in ("time_trial_car_steps_per_second_by_batch",
+                   "time_trial_car_steps_per_second_by_batch_torch_1_thread",
+                   "time_trial_car_steps_per_second_by_tracks"):
+        for k, v in result[series].items():
+            _positive_finite(v, f"{series}[{k}]")
+    for k, row in result["time_trials_by_batch"].items():
+        _positive_finite(row["core_car_steps_per_second"], f"core alone, {k} cars")
+        _positive_finite(row["policy_car_steps_per_second"], f"network alone, {k} cars")
+        # The loop's time is the core's plus the network's (plus the loop itself).
+        loop_time = 1 / row["car_steps_per_second"]
+        assert loop_time >= 1 / row["core_car_steps_per_second"], k
+        assert loop_time >= 1 / row["policy_car_steps_per_second"], k
+    _positive_finite(result["time_trial_car_steps_per_second_torch_1_thread"], "1 thread")
+    ratios = result["ratio_to_naive"]
+    _positive_finite(ratios["time_trial_car_steps_per_second"], "ratio")
+    for k, v in ratios["time_trial_car_steps_per_second_by_batch"].items():
+        assert math.isclose(v, by_batch[k] / result["naive_car_steps_per_second"]), k
+    for key in ("race_car_steps_per_second", "env_car_steps_per_second",
+                "paper_protocol_seconds"):
+        _positive_finite(ratios[key], f"ratio {key}")
+    machine = result["machine"]
+    assert machine["cpu"] and machine["usable_cores"] >= 1
+    assert machine["numpy"] == np.__version__ and machine["torch"]
+    limit = result["limit"]
+    for key in ("memory_bandwidth_bytes_per_second", "blas_flops_per_second",
+                "numpy_elementwise_flops_per_second", "numpy_call_seconds",
+                "limit_car_steps_per_second", "compute_bound_car_steps_per_second",
+                "memory_bound_car_steps_per_second", "fraction_of_limit"):
+        _positive_finite(limit[key], f"limit {key}")
+    assert 0 <= limit["near_wall_fraction"] <= 1
+    assert set(result["targets"]) == {"time_trial_car_steps_per_second",
+                                      "race_car_steps_per_second", "env_steps_per_second",
+                                      "paper_protocol_speedup"}
+    pool = result["process_backend"]
+    if pool["available"]:
+        _positive_finite(pool["process_car_steps_per_second"], "process pool")
+        _positive_finite(pool["serial_car_steps_per_second"], "serial backend")
+    else:
+        assert pool["note"]
+
+
+def test_out_file_holds_the_printed_object(quick_run: tuple[dict[str, Any], str, Path]) -> None:
+    result, _, out = quick_run
+    assert json.loads(out.read_text()) == result
+
+
+def test_the_table_names_every_figure(quick_run: tuple[dict[str, Any], str, Path]) -> None:
+    result, _, _ = quick_run
+    table = format_table(result)
+    for text in ("time trials", "races", "env", "paper protocol", "hand-written baseline",
+                 "peak memory", "machine limit", "cProfile"):
+        assert text in table
+    assert table.count("missed") + table.count("met") >= 4
+
+
+def test_profiles_name_the_arena(quick_run: tuple[dict[str, Any], str, Path]) -> None:
+    result, _, _ = quick_run
+    assert len(result["profile"]) == 3
+    assert all("tottime" in text for text in result["profile"].values())
+    assert any("arena/" in text for text in result["profile"].values())
+
+
+def test_a_missing_output_folder_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    status = main(["bench", "--quick", "--out", str(tmp_path / "no" / "bench.json")])
+    err = capsys.readouterr().err
+    assert status == 2
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "does not exist" in err
+
+
+def test_gpu_script_is_valid_bash() -> None:
+    import subprocess
+
+    script = Path(__file__).resolve().parents[2] / "scripts" / "gpu_bench.sh"
+    assert subprocess.run(["bash", "-n", str(script)], check=False).returncode == 0
+    assert "installs nothing" in script.read_text()
+
+
+def test_work_per_car_step_counts_as_documented() -> None:
+    t = TRANSCENDENTAL_FLOPS
+    far = work_per_car_step(3, 5, 24, 10, near_wall_fraction=0.0, substeps_per_near_car=3.0)
+    # The network of the paper's driver: 5 x 6 and 2 x 5 multiply-adds, 7 tanh, decoding.
+    assert far["flops"]["network"] == 2 * 5 * 6 + 2 * 2 * 5 + 7 * t + 10
+    # 33 ray samples of 13 operations, and per ray the angle, step and its cos and sin.
+    assert far["flops"]["wall sensors"] == 3 * (8 + 2 * t) + 33 * 13
+    assert far["flops"]["walls, near (mean over all car-steps)"] == 0.0
+    # State read and written, 40 weights, 6 sensor genes, 10 world entries, 8 bytes each.
+    assert far["bytes_streamed"] == 2 * 21 * 8 + 40 * 8 + 6 * 8 + 10 * 8
+    assert far["flops_total"] == pytest.approx(sum(far["flops"].values()))
+    near = work_per_car_step(3, 5, 24, 10, near_wall_fraction=0.5, substeps_per_near_car=2.0)
+    push_out = 24 * 42 + 10 * 14 + 60 + 2 * t
+    assert near["flops_total"] - far["flops_total"] == pytest.approx(1.0 * (20 + t + push_out))
+
+
+def test_bench_genomes_are_seeded_and_in_range() -> None:
+    controller = make_controller("sensor")
+    a = bench_genomes(controller, 8, np.random.default_rng(5))  # type: ignore[arg-type]
+    b = bench_genomes(controller, 8, np.random.default_rng(5))  # type: ignore[arg-type]
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == (8, controller.genome_size)
+    np.testing.assert_array_equal(controller.clip(a), a)
+    with pytest.raises(ValueError, match="aim sensor"):
+        bench_genomes(make_controller("sensor", aim_sensor=False), 2,  # type: ignore[arg-type]
+                      np.random.default_rng(0))
+
+
+def test_tiled_batches_copy_the_sampled_cars() -> None:
+    config = BenchConfig.quick()
+    loaded = [tracks.load("classic"), tracks.load("oval")]
+    sample = sample_trials(loaded, 2, 1, config, "gates")
+    assert len(sample.states) == len(config.snapshot_steps)
+    assert [s.step for s in sample.states] == list(config.snapshot_steps)
+    batch = tile_batch(sample, 5, n_tracks=1)
+    pool = np.flatnonzero(sample.track_id < 1)
+    idx = pool[np.arange(5) % pool.size]
+    np.testing.assert_array_equal(batch.world.track_id, np.zeros(5))
+    for state, source in zip(batch.states, sample.states, strict=True):
+        np.testing.assert_array_equal(state.x, source.x[idx])
+        np.testing.assert_array_equal(state.progress, source.progress[idx])

@@ -1,0 +1,1235 @@
+"""``racearena bench``: throughput of the simulator, beside a hand-written baseline and the limit.
+
+Every figure is measured in this process (and, for the process pool, its workers), on this
+machine, with wall-clock time (``time.perf_counter``), the figure a user sees; beside it, each
+carries the same rate per CPU second of this process (``time.process_time``, all threads), which
+a busy shared machine disturbs less. ``docs/performance.md`` says what each figure measures and
+records them.
+
+* time trials: one fitness evaluation (:func:`tournaments.evaluate.evaluate`) of a paper-style
+  generation, 100 sensor-based drivers x 3 random starts, 500 steps: the batched core, the
+  sensors and the tanh network in the loop, world building included;
+* the series by batch size and by the number of tracks in one batch: the same loop timed on
+  cars in the middle of their trials (:func:`sample_trials` runs whole trials once and keeps
+  snapshots; every batch is tiled from them, so each size sees the same mix of straights,
+  corners and walls);
+* the same evaluations through the process-pool backend on every core
+  (:class:`tournaments.backends.ProcessBackend`), beside the serial backend;
+* races: many 8-car races in one batch, collisions and opponent sensors on, the race variant of
+  the sensor driver in the loop;
+* the PettingZoo environment with 4 cars and random actions;
+* the paper's protocol: one 100 x 100 evolution of the sensor driver on ``classic`` with fixed
+  starts, through :func:`tournaments.run.evolve`, beside the paper's 262 seconds;
+* the hand-written baseline (:mod:`tournaments.naive`): the same time trials, one car at a
+  time in plain Python, so every figure has its ratio to it;
+* memory per car at 10,000 cars (tracemalloc peak of one step);
+* the machine's limit: memory bandwidth, floating-point rates and numpy's cost per call,
+  measured here, over the work of one car-step counted from the code
+  (:func:`work_per_car_step`).
+
+Drivers: :func:`bench_genomes` builds a population like one in the middle of an evolution run
+(a hand-set network that drives towards the next checkpoint and brakes before walls, plus one
+gaussian mutation of 0.2 per gene): they drive, corner and touch walls, as evolved drivers do.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import cProfile
+import io
+import math
+import os
+import platform
+import pstats
+import tempfile
+import threading
+import time
+import tracemalloc
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+import tracks as tracks_lib
+from agents.base import FloatArray
+from agents.registry import make_controller
+from agents.sensor_driver import SensorDriver
+from arena import SimParams, make_world, observe, reset, step
+from arena.env import parallel_env
+from arena.state import CarState, World
+from arena.walls import BROAD_MARGIN_CELLS, CONTACT_SKIN, car_outline, sdf_nearest, wall_corners
+from tournaments.evaluate import EvalTask, ScoringName, evaluate, sim_params, start_poses
+from tournaments.naive import Car, NaiveSim, NaiveTrack, drivers_from_genomes
+
+#: The paper's time for one 100 x 100 evolution of sensor-based drivers (4 min 22 s, Java 1.4.2
+#: on a 933 MHz iBook G4; its discussion section), seconds.
+PAPER_PROTOCOL_SECONDS = 262.0
+#: Targets on the 2-core reference machine (issue 7).
+TARGETS = {
+    "time_trial_car_steps_per_second": 3.0e6,
+    "race_car_steps_per_second": 1.0e6,
+    "env_steps_per_second": 1.0e4,
+    "paper_protocol_speedup": 100.0,
+}
+#: Floating-point operations charged for one transcendental function (sin, cos, atan2, tanh,
+#: the square root of hypot), the usual cost of a vectorised polynomial evaluation.
+TRANSCENDENTAL_FLOPS = 20
+#: Fields of :class:`arena.CarState` (each (N,), 8 bytes a car).
+STATE_FIELDS = 21
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """Sizes of every measurement (the defaults take a few minutes on 2 cores, most of it the
+    paper's protocol)."""
+
+    batch_sizes: tuple[int, ...] = (1, 10, 100, 300, 1000, 3000, 10000)
+    """Cars per batch of the time-trial series."""
+    headline_batch: int = 300
+    """Cars of ``time_trial_car_steps_per_second``: a paper-style generation of
+    ``n_drivers`` drivers x 3 random starts."""
+    n_drivers: int = 100
+    """Individuals of the population."""
+    trial_steps: int = 500
+    """Steps of a trial (the paper: 500): the headline evaluation and the sampled trials."""
+    snapshot_steps: tuple[int, ...] = (50, 150, 250, 350, 450)
+    """Steps of the sampled trials at which snapshots are kept (each batch of the series is
+    timed from every snapshot)."""
+    window_car_steps: int = 100_000
+    """Car-steps timed per batch of the series, spread over the snapshots."""
+    max_window: int = 20
+    """Most steps timed from one snapshot."""
+    track_counts: tuple[int, ...] = (1, 4, 12)
+    """Tracks in one batch for the series by tracks (``classic`` first, then by name)."""
+    track_series_cars: int = 1200
+    """Cars of every batch of the series by tracks."""
+    track_sample_drivers: int = 25
+    """Drivers of the sampled trials on every track (one start each)."""
+    process_tasks_per_worker: int = 2
+    """Evaluations per worker of the process-pool measurement (each a headline generation)."""
+    process_steps: int = 200
+    """Steps of each evaluation of the process-pool measurement."""
+    race_track: str = "grand-prix"
+    """Track of the races (it has 8 start slots)."""
+    race_size: int = 8
+    """Cars per race."""
+    n_races: int = 125
+    """Races in one batch."""
+    race_steps: int = 200
+    """Steps of the race measurement (from the grid)."""
+    env_cars: int = 4
+    """Cars of the PettingZoo environment."""
+    env_steps: int = 3000
+    """Calls of ``env.step`` timed (episodes of 500 steps, reset when they end)."""
+    protocol_generations: int = 100
+    """Generations of the paper's protocol."""
+    protocol_population: int = 100
+    """Population of the paper's protocol."""
+    protocol_steps: int = 500
+    """Steps of a fitness trial of the paper's protocol."""
+    naive_cars: int = 30
+    """Cars of the hand-written baseline's time trials."""
+    naive_steps: int = 200
+    """Steps of the hand-written baseline's time trials (from the start)."""
+    memory_cars: int = 10_000
+    """Cars of the memory measurement."""
+    bandwidth_bytes: int = 64 * 2**20
+    """Size of each array copied to measure memory bandwidth, bytes (well beyond the caches)."""
+    matmul_size: int = 1024
+    """Side of the matrices multiplied to measure the BLAS floating-point rate."""
+    elementwise_repeats: int = 500
+    """Repetitions of the numpy operations that measure the elementwise rate and call cost."""
+    seed: int = 0
+    """Seed of every random draw (drivers, starts, random actions)."""
+
+    @classmethod
+    def quick(cls) -> BenchConfig:
+        """Tiny sizes: every code path in seconds (the tests; the figures mean little)."""
+        return cls(
+            batch_sizes=(1, 7),
+            headline_batch=6,
+            n_drivers=3,
+            trial_steps=8,
+            snapshot_steps=(2, 6),
+            window_car_steps=40,
+            max_window=3,
+            track_counts=(1, 2),
+            track_series_cars=4,
+            track_sample_drivers=1,
+            process_tasks_per_worker=1,
+            process_steps=3,
+            n_races=2,
+            race_steps=3,
+            env_steps=20,
+            protocol_generations=2,
+            protocol_population=4,
+            protocol_steps=5,
+            naive_cars=2,
+            naive_steps=5,
+            memory_cars=50,
+            bandwidth_bytes=2**20,
+            matmul_size=64,
+            elementwise_repeats=20,
+        )
+
+
+Progress = Callable[[str], None]
+
+
+class Clock:
+    """Wall-clock and CPU time (this process, every thread) of the blocks it times."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self.cpu_seconds = 0.0
+
+    @contextlib.contextmanager
+    def timing(self) -> Iterator[None]:
+        """Add the wall-clock and CPU time of the block."""
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            yield
+        finally:
+            self.seconds += time.perf_counter() - wall
+            self.cpu_seconds += time.process_time() - cpu
+
+    def rates(self, work: float, name: str = "car_steps") -> dict[str, float]:
+        """``{"seconds", "cpu_seconds", NAME_per_second, NAME_per_cpu_second}`` of ``work``."""
+        return {
+            "seconds": self.seconds,
+            "cpu_seconds": self.cpu_seconds,
+            f"{name}_per_second": work / max(self.seconds, 1e-12),
+            f"{name}_per_cpu_second": work / max(self.cpu_seconds, 1e-12),
+        }
+
+
+@contextlib.contextmanager
+def _stage(progress: Progress | None, name: str) -> Iterator[None]:
+    if progress is not None:
+        progress(name)
+    yield
+
+
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run torch on ``n`` intra-op threads inside the block, then restore the setting.
+
+    Restoring does not restore the speed: once changed, torch's small operations on several
+    threads run several times slower than before in the same process (measured), so the
+    bench runs its one-thread figures last.
+    """
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+# --- drivers -------------------------------------------------------------------------------
+
+
+def bench_genomes(controller: SensorDriver, n: int, rng: np.random.Generator) -> FloatArray:
+    """A population of n sensor-based drivers that drive like a population mid-evolution.
+
+    A hand-set network (hidden 0: the constant input; hidden 1: 3 x aim; hidden 2: 2 x the
+    middle wall sensor - 0.2 x speed; drive = 2 h0 - 1.5 h2, steer = 2 h1) plus one gaussian
+    mutation of 0.2 on every gene (weights and sensor genes), clipped into range.
+
+    Args:
+        controller: a sensor-based controller without biases, with at least 3 hidden neurons
+            and the aim sensor.
+        n: number of drivers.
+        rng: the source of the mutations.
+
+    Returns:
+        (n, G) genomes.
+
+    Raises:
+        ValueError: a controller the hand-set network does not fit.
+    """
+    p = controller.params
+    if p.biases or p.hidden < 3 or not p.aim_sensor:
+        raise ValueError("bench drivers need a sensor controller without biases, with 3 or "
+                         "more hidden neurons and the aim sensor")
+    n_in, n_hidden = controller.n_inputs, controller.mlp.n_hidden
+    s = controller.n_wall_sensors
+    w1 = np.zeros((n_hidden, n_in))
+    w1[0, 0] = 1.0
+    w1[1, 2 + s] = 3.0
+    w1[2, 1] = -0.2
+    if s:
+        w1[2, 2 + s // 2] = 2.0
+    w2 = np.zeros((2, n_hidden))
+    w2[0, 0], w2[0, 2], w2[1, 1] = 2.0, -1.5, 2.0
+    base = controller.initial_population(1, rng)
+    base[0, : w1.size] = w1.ravel()
+    base[0, w1.size : w1.size + w2.size] = w2.ravel()
+    genomes: FloatArray = controller.clip(base + rng.normal(0.0, 0.2, (n, controller.genome_size)))
+    return genomes
+
+
+def _sensor_controller(**options: Any) -> SensorDriver:
+    controller = make_controller("sensor", **options)
+    assert isinstance(controller, SensorDriver)
+    return controller
+
+
+def _warm_up() -> None:
+    """One tiny evaluation, so that first-call costs (imports, caches) are not timed."""
+    controller = _sensor_controller()
+    rng = np.random.default_rng(0)
+    evaluate(controller, bench_genomes(controller, 2, rng), [tracks_lib.load("classic")],
+             steps=3, rng=rng)
+
+
+# --- time trials ---------------------------------------------------------------------------
+
+
+def time_trial(config: BenchConfig) -> dict[str, Any]:
+    """Car-steps per second of one fitness evaluation of a paper-style generation.
+
+    ``n_drivers`` bench drivers x ``headline_batch / n_drivers`` random starts on ``classic``,
+    ``trial_steps`` steps, paper scoring, through :func:`tournaments.evaluate.evaluate` (world
+    building and reset included).
+
+    Returns:
+        ``{"cars", "drivers", "starts", "steps", "seconds", "car_steps_per_second",
+        "mean_progress"}``.
+    """
+    controller = _sensor_controller()
+    rng = np.random.default_rng(config.seed)
+    drivers = min(config.n_drivers, config.headline_batch)
+    starts = max(1, config.headline_batch // drivers)
+    genomes = bench_genomes(controller, drivers, rng)
+    track = tracks_lib.load("classic")
+    clock = Clock()
+    with clock.timing():
+        fit = evaluate(controller, genomes, [track], trials=starts, start="random",
+                       steps=config.trial_steps, scoring="paper", rng=rng)
+    return {
+        "cars": drivers * starts,
+        "drivers": drivers,
+        "starts": starts,
+        "steps": config.trial_steps,
+        **clock.rates(fit.car_steps),
+        "mean_progress": float(fit.fitness.mean()),
+    }
+
+
+@dataclass(frozen=True, eq=False)
+class TrialSample:
+    """Snapshots of time trials, from which batches of any size are tiled. M sampled cars."""
+
+    tracks: tuple[tracks_lib.Track, ...]
+    """The tracks of the sampled trials (cars cycle through them: car c is on c % T)."""
+    track_id: NDArray[np.int64]
+    """(M,) track of each sampled car."""
+    controller: SensorDriver
+    """The drivers' controller."""
+    genomes: FloatArray
+    """(n, G) the drivers."""
+    individual: NDArray[np.int64]
+    """(M,) the driver of each sampled car."""
+    scoring: ScoringName
+    """Scoring of the trials."""
+    states: tuple[CarState, ...]
+    """The cars at each of the snapshot steps."""
+    near_wall_fraction: float
+    """Fraction of car-steps of the trials within reach of a wall (the broad phase of
+    :func:`arena.walls.move` sends them down the sub-stepped contact path)."""
+    substeps_per_near_car: float
+    """Mean sub-steps of such a car, ``ceil(point speed / max_substep_travel)``."""
+
+
+def sample_trials(
+    track_list: Sequence[tracks_lib.Track],
+    drivers: int,
+    starts: int,
+    config: BenchConfig,
+    scoring: ScoringName,
+) -> TrialSample:
+    """Run whole time trials once (laid out as :func:`tournaments.evaluate.evaluate` lays them
+    out: car c is driver ``c // (starts * T)`` on track ``c % T``, random starts shared by all
+    drivers) and keep the cars at ``config.snapshot_steps``; count the broad-phase wall work.
+    """
+    controller = _sensor_controller()
+    rng = np.random.default_rng(config.seed)
+    genomes = bench_genomes(controller, drivers, rng)
+    n_tracks = len(track_list)
+    individual = np.repeat(np.arange(drivers, dtype=np.int64), starts * n_tracks)
+    track_id = np.tile(np.arange(n_tracks, dtype=np.int64), drivers * starts)
+    world = make_world([t.compiled for t in track_list], track_id=track_id,
+                       params=sim_params(scoring))
+    offsets = np.tile(rng.random((starts * n_tracks, 3)), (drivers, 1))
+    state = reset(world, rng, poses=start_poses(world, track_id, offsets))
+    angles, reaches = controller.sensor_spec(genomes)
+    car_angles, car_reaches = angles[individual], reaches[individual]
+    policy = controller.bind(genomes, individual)
+    car = world.params.car
+    reach = car.half_diagonal
+    margin = reach + CONTACT_SKIN + BROAD_MARGIN_CELLS / world.car_inv_cell
+    wanted = set(config.snapshot_steps)
+    kept: list[CarState] = []
+    near_total = 0
+    substeps = 0.0
+    for k in range(1, max(config.snapshot_steps) + 1):
+        state = step(world, state, policy.act(observe(world, state, car_angles, car_reaches)))
+        speed = np.hypot(state.vx, state.vy) + np.abs(state.omega) * reach
+        near = sdf_nearest(world, slice(None), state.x, state.y) < margin + speed
+        near_total += int(near.sum())
+        substeps += float(np.ceil(speed[near] / car.max_substep_travel).sum())
+        if k in wanted:
+            kept.append(state)
+    steps_run = max(config.snapshot_steps)
+    return TrialSample(
+        tracks=tuple(track_list),
+        track_id=track_id,
+        controller=controller,
+        genomes=genomes,
+        individual=individual,
+        scoring=scoring,
+        states=tuple(kept),
+        near_wall_fraction=near_total / (world.n_cars * steps_run),
+        substeps_per_near_car=substeps / max(near_total, 1),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Batch:
+    """A batch of n cars tiled from a :class:`TrialSample`, ready to step."""
+
+    world: World
+    """The batch's world (time trials)."""
+    states: tuple[CarState, ...]
+    """The batch at each snapshot."""
+    angles: FloatArray
+    """(n, S) each car's wall sensor angles."""
+    reaches: FloatArray
+    """(n, S) each car's wall sensor reaches."""
+    policy: Any
+    """The drivers bound to the cars."""
+
+
+def tile_batch(sample: TrialSample, n_cars: int, n_tracks: int | None = None) -> Batch:
+    """``n_cars`` cars drawn in turn from the sampled cars on the first ``n_tracks`` tracks."""
+    n_tracks = len(sample.tracks) if n_tracks is None else n_tracks
+    pool = np.flatnonzero(sample.track_id < n_tracks)
+    idx = pool[np.arange(n_cars) % pool.size]
+    world = make_world([t.compiled for t in sample.tracks[:n_tracks]],
+                       track_id=sample.track_id[idx], params=sim_params(sample.scoring))
+    individual = sample.individual[idx]
+    angles, reaches = sample.controller.sensor_spec(sample.genomes)
+    return Batch(
+        world=world,
+        states=tuple(s.select(idx) for s in sample.states),
+        angles=np.ascontiguousarray(angles[individual]),
+        reaches=np.ascontiguousarray(reaches[individual]),
+        policy=sample.controller.bind(sample.genomes, individual),
+    )
+
+
+def batch_rate(batch: Batch, config: BenchConfig) -> dict[str, Any]:
+    """Car-steps per second of a batch: observe + act + step, timed from every snapshot for
+    ``window_car_steps / (cars x snapshots)`` steps (1 to ``max_window``), after one untimed
+    step (first-call costs, such as torch starting its threads).
+
+    Returns:
+        ``{"cars", "steps", "seconds", "cpu_seconds", "car_steps_per_second",
+        "car_steps_per_cpu_second", "core_car_steps_per_second"`` (observe + step alone, wall
+        clock), ``"policy_car_steps_per_second"`` (the network alone)``}``.
+    """
+    n = batch.world.n_cars
+    first = batch.states[0]
+    step(batch.world, first, batch.policy.act(observe(batch.world, first, batch.angles,
+                                                      batch.reaches)))
+    window = int(np.clip(config.window_car_steps // (n * len(batch.states)), 1,
+                         config.max_window))
+    clock = Clock()
+    core = policy = 0.0  # wall clock only: a CPU clock read costs as much as a small step
+    now = time.perf_counter
+    for state in batch.states:
+        with clock.timing():
+            for _ in range(window):
+                t0 = now()
+                obs = observe(batch.world, state, batch.angles, batch.reaches)
+                t1 = now()
+                actions = batch.policy.act(obs)
+                t2 = now()
+                state = step(batch.world, state, actions)
+                core += (t1 - t0) + (now() - t2)
+                policy += t2 - t1
+    work = n * window * len(batch.states)
+    return {
+        "cars": n,
+        "steps": window * len(batch.states),
+        **clock.rates(work),
+        "core_car_steps_per_second": work / max(core, 1e-12),
+        "policy_car_steps_per_second": work / max(policy, 1e-12),
+    }
+
+
+def batch_series(
+    sample: TrialSample, sizes: Sequence[int], config: BenchConfig
+) -> dict[str, dict[str, Any]]:
+    """:func:`batch_rate` at every batch size, keyed by the size as text."""
+    return {str(n): batch_rate(tile_batch(sample, n), config) for n in sizes}
+
+
+def _track_series(
+    sample: TrialSample, counts: Sequence[int], config: BenchConfig
+) -> dict[str, dict[str, Any]]:
+    """:func:`batch_rate` of ``track_series_cars`` cars on the first c tracks, for each c."""
+    return {str(c): batch_rate(tile_batch(sample, config.track_series_cars, c), config)
+            for c in counts}
+
+
+# --- the process pool -------------------------------------------------------------------------
+
+
+def process_pool(config: BenchConfig, jobs: int) -> dict[str, Any]:
+    """Evaluations of headline generations through the serial backend and through the
+    process pool on ``jobs`` workers (``process_tasks_per_worker`` tasks a worker; the pool is
+    started and warmed before timing).
+
+    Returns:
+        ``{"available", "jobs", "tasks", "cars_per_task", "steps", "serial_car_steps_per_second",
+        "process_car_steps_per_second", "speedup"}``; ``{"available": False, "note"}`` without
+        ``tournaments.backends``.
+    """
+    try:
+        from tournaments.backends import ProcessBackend, SerialBackend
+    except ImportError:
+        return {"available": False, "note": "no process-pool backend (tournaments.backends)"}
+    controller = _sensor_controller()
+    rng = np.random.default_rng(config.seed)
+    drivers = min(config.n_drivers, config.headline_batch)
+    starts = max(1, config.headline_batch // drivers)
+    genomes = bench_genomes(controller, drivers, rng)
+    n_tasks = jobs * config.process_tasks_per_worker
+
+    def task(k: int, steps: int) -> EvalTask:
+        return EvalTask(kind="sensor", options={}, genomes=genomes, tracks=("classic",),
+                        seed=(config.seed, k), trials=starts, start="random", steps=steps,
+                        scoring="paper")
+
+    tasks = [task(k, config.process_steps) for k in range(n_tasks)]
+    car_steps = n_tasks * drivers * starts * config.process_steps
+    started = time.perf_counter()
+    SerialBackend().evaluate(tasks)
+    serial = car_steps / (time.perf_counter() - started)
+    with ProcessBackend(jobs) as pool:
+        pool.evaluate([task(k, 2) for k in range(jobs)])  # start and warm the workers
+        started = time.perf_counter()
+        pool.evaluate(tasks)
+        parallel = car_steps / (time.perf_counter() - started)
+    return {
+        "available": True,
+        "jobs": jobs,
+        "tasks": n_tasks,
+        "cars_per_task": drivers * starts,
+        "steps": config.process_steps,
+        "serial_car_steps_per_second": serial,
+        "process_car_steps_per_second": parallel,
+        "speedup": parallel / serial,
+    }
+
+
+# --- races ----------------------------------------------------------------------------------
+
+
+def races(config: BenchConfig) -> dict[str, Any]:
+    """Car-steps per second of many races in one batch, collisions and opponent sensors on,
+    the race variant of the sensor driver (7 wall sensors, 2 opponents, 8 hidden) driving,
+    from the grid for ``race_steps`` steps.
+
+    Returns:
+        ``{"cars", "races", "race_size", "track", "steps", "seconds", "car_steps_per_second",
+        "car_hits_per_car", "wall_hits_per_car"}``.
+    """
+    track = tracks_lib.load(config.race_track)
+    controller = _sensor_controller(hidden=8, n_wall_sensors=7, n_opponents=2)
+    rng = np.random.default_rng(config.seed)
+    n = config.n_races * config.race_size
+    world = make_world(track.compiled, n, race_id=np.arange(n) // config.race_size,
+                       params=SimParams(collisions=True))
+    state = reset(world, rng, slots=np.arange(n) % config.race_size)
+    genomes = bench_genomes(controller, n, rng)
+    angles, reaches = controller.sensor_spec(genomes)
+    policy = controller.bind(genomes, np.arange(n))
+    m = controller.params.n_opponents
+    clock = Clock()
+    with clock.timing():
+        for _ in range(config.race_steps):
+            obs = observe(world, state, angles, reaches, m)
+            state = step(world, state, policy.act(obs))
+    return {
+        "cars": n,
+        "races": config.n_races,
+        "race_size": config.race_size,
+        "track": track.name,
+        "steps": config.race_steps,
+        **clock.rates(n * config.race_steps),
+        "car_hits_per_car": float(state.car_hits.mean()),
+        "wall_hits_per_car": float(state.wall_hits.mean()),
+    }
+
+
+# --- the environment ------------------------------------------------------------------------
+
+
+def _env_loop(env: Any, rng: np.random.Generator, steps: int) -> int:
+    """``steps`` calls of ``env.step`` with random actions; returns the resets done."""
+    resets = 0
+    for _ in range(steps):
+        if not env.agents:
+            env.reset()
+            resets += 1
+        draws = rng.integers(0, 9, len(env.agents)).tolist()
+        env.step(dict(zip(env.agents, draws, strict=True)))
+    return resets
+
+
+def env_steps(config: BenchConfig) -> dict[str, Any]:
+    """Calls of ``env.step`` per second: the PettingZoo API, ``env_cars`` cars on ``classic``
+    (collisions on), random actions; an episode of 500 steps is reset when it ends, and the
+    resets are timed too."""
+    env = parallel_env(track="classic", n_cars=config.env_cars)
+    rng = np.random.default_rng(config.seed)
+    env.reset(seed=config.seed)
+    clock = Clock()
+    with clock.timing():
+        resets = _env_loop(env, rng, config.env_steps)
+    env.close()
+    return {
+        "cars": config.env_cars,
+        "steps": config.env_steps,
+        "resets": resets,
+        **clock.rates(config.env_steps, "env_steps"),
+        "car_steps_per_second": config.env_steps * config.env_cars / clock.seconds,
+    }
+
+
+# --- the paper's protocol -------------------------------------------------------------------
+
+
+def paper_protocol(config: BenchConfig) -> dict[str, Any]:
+    """One evolution of the sensor driver on ``classic``, fixed starts, through
+    :func:`tournaments.run.evolve` (outputs written to a temporary folder).
+
+    Returns:
+        ``{"seconds"`` (the whole call: generations, best driver, pictures, summary),
+        ``"evolution_seconds"`` (the generations alone, as the run records them),
+        ``"generations", "population", "steps", "car_steps", "best_fitness"}``.
+    """
+    from tournaments.run import RunConfig, evolve
+
+    run = RunConfig(kind="sensor", tracks=("classic",), regime="fixed",
+                    generations=config.protocol_generations,
+                    population=config.protocol_population, steps=config.protocol_steps,
+                    seed=config.seed)
+    with tempfile.TemporaryDirectory(prefix="racearena-bench-") as folder:
+        clock = Clock()
+        with clock.timing():
+            summary = evolve(run, folder, progress=False)
+    return {
+        "seconds": clock.seconds,
+        "cpu_seconds": clock.cpu_seconds,
+        "evolution_seconds": float(summary["wall_seconds"]),
+        "generations": run.generations,
+        "population": run.population,
+        "steps": run.steps,
+        "car_steps": int(summary["car_steps"]),
+        "best_fitness": float(summary["best_fitness"]),
+    }
+
+
+# --- the hand-written baseline ----------------------------------------------------------------
+
+
+def naive(config: BenchConfig) -> dict[str, Any]:
+    """Car-steps per second of the hand-written baseline: time trials of the bench drivers on
+    ``classic`` from random starts, paper scoring, one car at a time (:mod:`tournaments.naive`),
+    sensing and deciding in plain Python too."""
+    track = tracks_lib.load("classic")
+    controller = _sensor_controller()
+    rng = np.random.default_rng(config.seed)
+    genomes = bench_genomes(controller, config.naive_cars, rng)
+    angles, reaches = controller.sensor_spec(genomes)
+    drivers = drivers_from_genomes(genomes, controller.n_inputs, controller.mlp.n_hidden,
+                                   angles, reaches)
+    naive_track = NaiveTrack(track.compiled)
+    sim = NaiveSim(naive_track, scoring="paper")
+    lo, hi = track.compiled.randomize[:, 0], track.compiled.randomize[:, 1]
+    poses = track.compiled.start_poses[0] + lo + rng.random((config.naive_cars, 3)) * (hi - lo)
+    cars = [Car(naive_track, *(float(v) for v in pose)) for pose in poses]
+    clock = Clock()
+    with clock.timing():
+        sim.run(cars, drivers, config.naive_steps)
+    return {
+        "cars": config.naive_cars,
+        "steps": config.naive_steps,
+        **clock.rates(config.naive_cars * config.naive_steps),
+        "mean_progress": float(np.mean([c.progress for c in cars])),
+    }
+
+
+# --- memory -----------------------------------------------------------------------------------
+
+
+def memory(sample: TrialSample, config: BenchConfig) -> dict[str, Any]:
+    """Peak memory of one step per car at ``memory_cars`` cars in the middle of their trials:
+    ``tracemalloc``'s peak during observe + act + step, above what was allocated before.
+
+    Torch's buffers of the network are allocated once, at binding, and are not traced; the
+    live state and the world's per-car arrays are reported beside the peak.
+    """
+    batch = tile_batch(sample, config.memory_cars)
+    state = batch.states[len(batch.states) // 2]
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        tracemalloc.reset_peak()
+        obs = observe(batch.world, state, batch.angles, batch.reaches)
+        new = step(batch.world, state, batch.policy.act(obs))
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    n = config.memory_cars
+    world_bytes = sum(v.nbytes for v in vars(batch.world).values()
+                      if isinstance(v, np.ndarray) and v.shape[:1] == (n,))
+    state_bytes = sum(v.nbytes for v in vars(new).values() if isinstance(v, np.ndarray))
+    return {
+        "cars": n,
+        "method": "tracemalloc peak of one observe + act + step above the memory before it",
+        "peak_bytes_per_car": peak / n,
+        "state_bytes_per_car": state_bytes / n,
+        "world_bytes_per_car": world_bytes / n,
+    }
+
+
+# --- the machine ------------------------------------------------------------------------------
+
+
+def _cpu_model() -> str:
+    with contextlib.suppress(OSError), open("/proc/cpuinfo", encoding="utf-8") as f:
+        for line in f:
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or platform.machine()
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, cores, load, and the versions of Python, numpy and torch."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    usable = len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    return {
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "usable_cores": usable,
+        "load_average_1min": load,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "torch": torch.__version__,
+        "torch_threads": torch.get_num_threads(),
+    }
+
+
+def _best_time(fn: Callable[[], Any], repeats: int) -> float:
+    best = math.inf
+    for _ in range(repeats):
+        started = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - started)
+    return best
+
+
+def memory_bandwidth(n_bytes: int, threads: int) -> float:
+    """Bytes per second read plus written by ``threads`` threads each copying an array of
+    ``n_bytes`` (numpy releases the GIL for the copy), best of 5."""
+    pairs = [(np.ones(n_bytes // 8), np.empty(n_bytes // 8)) for _ in range(threads)]
+
+    def copy_all() -> None:
+        workers = [threading.Thread(target=np.copyto, args=(b, a)) for a, b in pairs]
+        for w in workers:
+            w.start()
+        for w in workers:
+            w.join()
+
+    copy_all()
+    return 2.0 * threads * (n_bytes // 8) * 8 / _best_time(copy_all, 5)
+
+
+def elementwise_pass(n: int, repeats: int) -> float:
+    """Seconds of one numpy ``multiply`` of two float64 arrays of n into a third (best)."""
+    x, y = np.random.default_rng(0).random((2, n))
+    z = np.empty(n)
+
+    def many() -> None:
+        for _ in range(repeats):
+            np.multiply(x, y, out=z)
+
+    return _best_time(many, 3) / repeats
+
+
+def flop_rates(config: BenchConfig) -> dict[str, float]:
+    """Floating-point rates of this machine as numpy reaches them.
+
+    Returns:
+        ``blas_flops_per_second``: a float64 matrix product (all cores, vector FMA: near the
+        machine's peak); ``numpy_elementwise_flops_per_second``: ``multiply`` of two float64
+        arrays of 10,000 (in cache) into a third, one core; ``numpy_call_seconds``: one
+        ufunc call on a single element (numpy's fixed cost per operation).
+    """
+    rng = np.random.default_rng(0)
+    k = config.matmul_size
+    a, b = rng.random((k, k)), rng.random((k, k))
+    blas = 2.0 * k**3 / _best_time(lambda: a @ b, 3)
+    n = 10_000
+    return {
+        "blas_flops_per_second": blas,
+        "numpy_elementwise_flops_per_second": n / elementwise_pass(n, config.elementwise_repeats),
+        "numpy_call_seconds": elementwise_pass(1, config.elementwise_repeats),
+    }
+
+
+# --- the work of a car-step -----------------------------------------------------------------------
+
+
+def work_per_car_step(
+    n_sensors: int,
+    n_hidden: int,
+    outline_points: int,
+    wall_corners: int,
+    near_wall_fraction: float,
+    substeps_per_near_car: float,
+) -> dict[str, Any]:
+    """Floating-point operations and bytes of one time-trial car-step, counted from the code
+    (``docs/performance.md`` shows the arithmetic); a transcendental counts
+    :data:`TRANSCENDENTAL_FLOPS`.
+
+    ``bytes_streamed`` is the least a fused implementation must move through memory: the
+    car's state read and written, its network's weights and sensor table, its per-car world
+    entries. ``bytes_gathered`` counts the cache lines of grid cells it touches (sensor
+    samples, distance field, track position, aim points, and the outline's distance lookups
+    near walls); the grids of a track (under 2 MB) stay in cache, so these cost latency, not
+    bandwidth. A numpy implementation moves far more: every temporary array.
+
+    Args:
+        n_sensors: S wall sensors per car.
+        n_hidden: H hidden neurons (inputs I = S + 3).
+        outline_points: P points of the car's outline tested against the distance field.
+        wall_corners: V convex wall corners of the track tested against the car.
+        near_wall_fraction: fraction of car-steps that take the sub-stepped wall path.
+        substeps_per_near_car: sub-steps (each with a contact test) of such a car.
+
+    Returns:
+        ``{"flops": {part: flops}, "bytes": {part: bytes}, "flops_total", "bytes_streamed",
+        "bytes_gathered"}``.
+    """
+    t = TRANSCENDENTAL_FLOPS
+    n_in = n_sensors + 3
+    samples = 11 * n_sensors
+    # One contact test (push_out): per outline point, rotation 6, bilinear distance and
+    # gradient 30, weights and sums 6; per wall corner 14; the impulse 60; cos and sin.
+    push_out = outline_points * 42 + wall_corners * 14 + 60 + 2 * t
+    near = near_wall_fraction * substeps_per_near_car
+    flops = {
+        "dynamics": 40 + 2 * t,
+        "move, broad phase": 20 + t,
+        "walls, near (mean over all car-steps)": near * (20 + t + push_out),
+        "scoring (paper) and arc": 60 + 3 * t,
+        "wall sensors": n_sensors * (8 + 2 * t) + samples * 13,
+        "aim, speed and newtonian inputs": 35 + 4 * t,
+        "network": 2 * n_hidden * n_in + 2 * 2 * n_hidden + (n_hidden + 2) * t + 10,
+    }
+    line = 64  # bytes of a cache line
+    streamed = {
+        "state read and written": 2 * STATE_FIELDS * 8,
+        "network weights": (n_hidden * n_in + 2 * n_hidden) * 8,
+        "sensor table": 2 * n_sensors * 8,
+        "per-car world entries": 10 * 8,
+    }
+    gathered = {
+        "sensor samples, distance, track position, aim points": (samples + 1 + 1 + 3) * line,
+        "walls, near (mean over all car-steps)": near * outline_points * 2 * line,
+    }
+    return {
+        "flops": flops,
+        "bytes": {**streamed, **gathered},
+        "flops_total": float(sum(flops.values())),
+        "bytes_streamed": float(sum(streamed.values())),
+        "bytes_gathered": float(sum(gathered.values())),
+    }
+
+
+def machine_limit(config: BenchConfig, sample: TrialSample, cores: int) -> dict[str, Any]:
+    """What this machine could do at best, from measured rates over counted work.
+
+    The compute bound divides the BLAS rate (all cores) by the flops of a car-step; the memory
+    bound divides the memory bandwidth (all cores) by the bytes a car-step must stream. The
+    limit is the smaller. The numpy bound divides the elementwise rate of one core, times the
+    cores, by the same flops: numpy at its best, every operation over a whole batch in cache.
+    """
+    rates = flop_rates(config)
+    bandwidth = memory_bandwidth(config.bandwidth_bytes, cores)
+    track = tracks_lib.load("classic")
+    work = work_per_car_step(
+        n_sensors=sample.controller.n_wall_sensors,
+        n_hidden=sample.controller.mlp.n_hidden,
+        outline_points=int(car_outline(make_world(track.compiled, 1)).shape[0]),
+        wall_corners=int(wall_corners(track.compiled).shape[0]),
+        near_wall_fraction=sample.near_wall_fraction,
+        substeps_per_near_car=sample.substeps_per_near_car,
+    )
+    compute = rates["blas_flops_per_second"] / work["flops_total"]
+    memory_bound = bandwidth / work["bytes_streamed"]
+    return {
+        **rates,
+        "memory_bandwidth_bytes_per_second": bandwidth,
+        "bandwidth_threads": cores,
+        "near_wall_fraction": sample.near_wall_fraction,
+        "substeps_per_near_car": sample.substeps_per_near_car,
+        "work": work,
+        "compute_bound_car_steps_per_second": compute,
+        "memory_bound_car_steps_per_second": memory_bound,
+        "limit_car_steps_per_second": min(compute, memory_bound),
+        "numpy_bound_car_steps_per_second": rates["numpy_elementwise_flops_per_second"] * cores
+        / work["flops_total"],
+    }
+
+
+# --- profiles ---------------------------------------------------------------------------------
+
+
+def _profile(run: Callable[[], Any], top: int) -> str:
+    profiler = cProfile.Profile()
+    profiler.enable()
+    run()
+    profiler.disable()
+    out = io.StringIO()
+    pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(top)
+    lines = [ln.replace(os.getcwd() + os.sep, "") for ln in out.getvalue().splitlines()]
+    return "\n".join(ln for ln in lines if ln.strip())
+
+
+def profile_batch(sample: TrialSample, n_cars: int, config: BenchConfig, top: int = 15) -> str:
+    """cProfile of the steps of :func:`batch_rate` at ``n_cars``: the ``top`` functions by
+    their own time (``tottime``), as pstats prints them."""
+    batch = tile_batch(sample, n_cars)
+    return _profile(lambda: batch_rate(batch, config), top)
+
+
+def profile_env(config: BenchConfig, top: int = 15) -> str:
+    """cProfile of the environment measurement's loop (``env_steps`` random steps)."""
+    env = parallel_env(track="classic", n_cars=config.env_cars)
+    env.reset(seed=config.seed)
+    rng = np.random.default_rng(config.seed)
+    return _profile(lambda: _env_loop(env, rng, config.env_steps), top)
+
+
+# --- everything -------------------------------------------------------------------------------
+
+
+def _rates(rows: dict[str, dict[str, Any]]) -> dict[str, float]:
+    return {k: float(v["car_steps_per_second"]) for k, v in rows.items()}
+
+
+def _ratios(result: dict[str, Any], naive_rate: float) -> dict[str, Any]:
+    """Every throughput divided by the hand-written baseline's (car-steps per car-step); the
+    protocol's: the time the baseline would need for its car-steps over the time it took."""
+    protocol = result["paper_protocol"]
+    out: dict[str, Any] = {
+        "time_trial_car_steps_per_second": result["time_trial_car_steps_per_second"] / naive_rate,
+        "time_trial_car_steps_per_second_torch_1_thread":
+            result["time_trial_car_steps_per_second_torch_1_thread"] / naive_rate,
+    }
+    for key in ("time_trial_car_steps_per_second_by_batch",
+                "time_trial_car_steps_per_second_by_batch_torch_1_thread",
+                "time_trial_car_steps_per_second_by_tracks"):
+        out[key] = {k: v / naive_rate for k, v in result[key].items()}
+    out["race_car_steps_per_second"] = result["race_car_steps_per_second"] / naive_rate
+    out["race_car_steps_per_second_torch_1_thread"] = (
+        result["race_car_steps_per_second_torch_1_thread"] / naive_rate
+    )
+    out["env_car_steps_per_second"] = result["env"]["car_steps_per_second"] / naive_rate
+    out["paper_protocol_seconds"] = (protocol["car_steps"] / naive_rate) / protocol["seconds"]
+    pool = result["process_backend"]
+    if pool.get("available"):
+        out["process_car_steps_per_second"] = pool["process_car_steps_per_second"] / naive_rate
+    return out
+
+
+def _targets(result: dict[str, Any]) -> dict[str, Any]:
+    out = {}
+    for key, target in TARGETS.items():
+        value = float(result[key])
+        out[key] = {"target": target, "measured": value, "met": bool(value >= target)}
+    return out
+
+
+def run_bench(
+    config: BenchConfig | None = None,
+    *,
+    progress: Progress | None = None,
+    profile: bool = False,
+) -> dict[str, Any]:
+    """Every measurement of the benchmark; the object ``racearena bench --json`` prints.
+
+    Args:
+        config: sizes (default :class:`BenchConfig`; :meth:`BenchConfig.quick` for tests).
+        progress: called with the name of each stage as it starts.
+        profile: add cProfile tables of the time trials at the headline batch and at
+            ``memory_cars`` cars, and of the environment.
+
+    Returns:
+        A JSON-ready dict (``docs/performance.md`` lists its keys).
+    """
+    config = config or BenchConfig()
+    started = time.perf_counter()
+    info = machine_info()
+    cores = int(info["usable_cores"])
+    result: dict[str, Any] = {"quick": config != BenchConfig(), "machine": info}
+
+    with _stage(progress, "hand-written baseline"):
+        _warm_up()
+        naive_result = naive(config)
+    result["naive_car_steps_per_second"] = naive_result["car_steps_per_second"]
+    result["naive"] = naive_result
+
+    with _stage(progress, f"time trials, one evaluation of {config.headline_batch} cars"):
+        headline = time_trial(config)
+    result["time_trial_car_steps_per_second"] = headline["car_steps_per_second"]
+    result["time_trial"] = headline
+
+    classic = tracks_lib.load("classic")
+    drivers = min(config.n_drivers, config.headline_batch)
+    with _stage(progress, "time trials, sampling whole trials"):
+        sample = sample_trials([classic], drivers, max(1, config.headline_batch // drivers),
+                               config, "paper")
+    sizes = sorted({*config.batch_sizes, config.headline_batch, config.memory_cars})
+    with _stage(progress, f"time trials by batch size, {sizes[0]} to {sizes[-1]} cars"):
+        by_batch = batch_series(sample, sizes, config)
+    result["time_trial_car_steps_per_second_by_batch"] = _rates(by_batch)
+    result["time_trials_by_batch"] = by_batch
+
+    names = ["classic", *(n for n in tracks_lib.names() if n != "classic")]
+    counts = [c for c in config.track_counts if c <= len(names)]
+    with _stage(progress, f"time trials by tracks in one batch, {counts}"):
+        loaded = [tracks_lib.load(n) for n in names[: max(counts)]]
+        multi = sample_trials(loaded, config.track_sample_drivers, 1, config, "gates")
+        by_tracks = _track_series(multi, counts, config)
+    result["time_trial_car_steps_per_second_by_tracks"] = _rates(by_tracks)
+    result["time_trials_by_tracks"] = by_tracks
+
+    with _stage(progress, f"time trials through the process pool, {cores} workers"):
+        result["process_backend"] = process_pool(config, cores)
+
+    with _stage(progress, "races"):
+        race_result = races(config)
+    result["race_car_steps_per_second"] = race_result["car_steps_per_second"]
+    result["race"] = race_result
+
+    with _stage(progress, "environment"):
+        env_result = env_steps(config)
+    result["env_steps_per_second"] = env_result["env_steps_per_second"]
+    result["env"] = env_result
+
+    with _stage(progress, "paper protocol"):
+        protocol = paper_protocol(config)
+    result["paper_protocol_seconds"] = protocol["seconds"]
+    result["paper_protocol_paper_seconds"] = PAPER_PROTOCOL_SECONDS
+    result["paper_protocol_speedup"] = PAPER_PROTOCOL_SECONDS / protocol["seconds"]
+    result["paper_protocol"] = protocol
+
+    with _stage(progress, "memory"):
+        mem = memory(sample, config)
+    result["peak_memory_bytes_per_car"] = mem["peak_bytes_per_car"]
+    result["memory"] = mem
+
+    with _stage(progress, "machine limit"):
+        limit = machine_limit(config, sample, cores)
+        best = max(by_batch.values(), key=lambda row: row["core_car_steps_per_second"])
+        limit["fraction_of_limit"] = (
+            result["time_trial_car_steps_per_second"] / limit["limit_car_steps_per_second"]
+        )
+        limit["best_core_car_steps_per_second"] = best["core_car_steps_per_second"]
+        limit["best_core_cars"] = best["cars"]
+        limit["core_fraction_of_limit"] = (
+            best["core_car_steps_per_second"] / limit["limit_car_steps_per_second"]
+        )
+    result["limit"] = limit
+
+    if profile:
+        with _stage(progress, "profiles"):
+            result["profile"] = {
+                f"time trials, {n} cars": profile_batch(sample, n, config)
+                for n in (config.headline_batch, config.memory_cars)
+            }
+            result["profile"][f"environment, {config.env_cars} cars"] = profile_env(config)
+
+    # Last: torch cannot go back to its first thread pool once its threads are changed, and
+    # what runs after runs slower (measured), so nothing else is timed after this.
+    with _stage(progress, "time trials, races and protocol with torch on 1 thread"), \
+            torch_threads(1):
+        headline_1 = time_trial(config)
+        by_batch_1 = batch_series(sample, sizes, config)
+        by_tracks_1 = _track_series(multi, counts, config)
+        race_1 = races(config)
+        protocol_1 = paper_protocol(config)
+    result["time_trial_car_steps_per_second_torch_1_thread"] = headline_1["car_steps_per_second"]
+    result["time_trial_torch_1_thread"] = headline_1
+    result["time_trial_car_steps_per_second_by_batch_torch_1_thread"] = _rates(by_batch_1)
+    result["time_trials_by_batch_torch_1_thread"] = by_batch_1
+    result["time_trial_car_steps_per_second_by_tracks_torch_1_thread"] = _rates(by_tracks_1)
+    result["time_trials_by_tracks_torch_1_thread"] = by_tracks_1
+    result["race_car_steps_per_second_torch_1_thread"] = race_1["car_steps_per_second"]
+    result["race_torch_1_thread"] = race_1
+    result["paper_protocol_seconds_torch_1_thread"] = protocol_1["seconds"]
+    result["paper_protocol_torch_1_thread"] = protocol_1
+
+    result["ratio_to_naive"] = _ratios(result, result["naive_car_steps_per_second"])
+    result["targets"] = _targets(result)
+    result["machine"]["load_average_1min_end"] = machine_info()["load_average_1min"]
+    result["seconds"] = time.perf_counter() - started
+    return result
+
+
+# --- the table --------------------------------------------------------------------------------
+
+
+def _rate(v: float) -> str:
+    if v >= 1e6:
+        return f"{v / 1e6:.2f} M"
+    if v >= 1e3:
+        return f"{v / 1e3:.1f} k"
+    return f"{v:.1f}"
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The human-readable table of a :func:`run_bench` result: every figure per wall-clock
+    second and per CPU second, its ratio to the hand-written baseline and its target."""
+    ratio = result["ratio_to_naive"]
+    targets = result["targets"]
+    m = result["machine"]
+    lines = [
+        f"machine: {m['cpu']}, {m['usable_cores']} cores, load {m['load_average_1min']:.1f} "
+        f"-> {m['load_average_1min_end']:.1f}; python {m['python']}, numpy {m['numpy']}, "
+        f"torch {m['torch']} ({m['torch_threads']} threads)",
+        "",
+        f"{'figure':<44}{'per s':>10}{'per CPU s':>11}{'x naive':>9}  target",
+    ]
+
+    def row(name: str, value: str, cpu: str = "", x: float | None = None,
+            key: str | None = None) -> None:
+        x_text = f"{x:.1f}" if x is not None else ""
+        t_text = ""
+        if key is not None:
+            t = targets[key]
+            t_text = f"{_rate(t['target'])} {'met' if t['met'] else 'missed'}"
+        lines.append(f"{name:<44}{value:>10}{cpu:>11}{x_text:>9}  {t_text}".rstrip())
+
+    def rates(d: dict[str, Any], name: str = "car_steps") -> tuple[str, str]:
+        return _rate(d[f"{name}_per_second"]), _rate(d[f"{name}_per_cpu_second"])
+
+    tt = result["time_trial"]
+    row(f"time trials, {tt['drivers']} x {tt['starts']} cars (car-steps)", *rates(tt),
+        ratio["time_trial_car_steps_per_second"], "time_trial_car_steps_per_second")
+    row("  the same, torch on 1 thread", *rates(result["time_trial_torch_1_thread"]),
+        ratio["time_trial_car_steps_per_second_torch_1_thread"])
+    for k, d in result["time_trials_by_batch"].items():
+        row(f"  batch of {k} cars", *rates(d), ratio["time_trial_car_steps_per_second_by_batch"][k])
+    for k, d in result["time_trials_by_tracks"].items():
+        row(f"  {k} track(s) in one batch, {d['cars']} cars", *rates(d),
+            ratio["time_trial_car_steps_per_second_by_tracks"][k])
+    pool = result["process_backend"]
+    if pool.get("available"):
+        serial = _rate(pool["serial_car_steps_per_second"])
+        row(f"  process pool, {pool['jobs']} workers (serial {serial})",
+            _rate(pool["process_car_steps_per_second"]), "",
+            ratio["process_car_steps_per_second"])
+    else:
+        lines.append(f"  process pool: {pool['note']}")
+    race = result["race"]
+    row(f"races, {race['races']} x {race['race_size']} cars (car-steps)", *rates(race),
+        ratio["race_car_steps_per_second"], "race_car_steps_per_second")
+    row("  the same, torch on 1 thread", *rates(result["race_torch_1_thread"]),
+        ratio["race_car_steps_per_second_torch_1_thread"])
+    env = result["env"]
+    row(f"env, {env['cars']} cars (env steps)", *rates(env, "env_steps"),
+        ratio["env_car_steps_per_second"], "env_steps_per_second")
+    p = result["paper_protocol"]
+    row(f"paper protocol {p['population']} x {p['generations']} (seconds)",
+        f"{p['seconds']:.1f}", f"{p['cpu_seconds']:.1f}", ratio["paper_protocol_seconds"])
+    t = targets["paper_protocol_speedup"]
+    row("  speed-up over the paper's 262 s", f"{t['measured']:.1f}x",
+        f"{PAPER_PROTOCOL_SECONDS / p['cpu_seconds']:.1f}x", None, "paper_protocol_speedup")
+    p1 = result["paper_protocol_torch_1_thread"]
+    row("  the same, torch on 1 thread (seconds)", f"{p1['seconds']:.1f}",
+        f"{p1['cpu_seconds']:.1f}")
+    row("hand-written baseline (car-steps)", *rates(result["naive"]), 1.0)
+    row(f"peak memory a car at {result['memory']['cars']} cars (bytes)",
+        f"{result['peak_memory_bytes_per_car']:.0f}")
+    for title, key in (("batch size", "time_trials_by_batch"),
+                       ("tracks in one batch", "time_trials_by_tracks")):
+        one = result[f"{key}_torch_1_thread"]
+        lines += ["", f"time trials by {title}, car-steps per second (wall clock):",
+                  f"{'':>8}{'loop':>11}{'core alone':>12}{'network':>11}"
+                  f"{'loop, torch 1 thread':>22}{'network':>11}"]
+        for k, d in result[key].items():
+            lines.append(f"{k:>8}{_rate(d['car_steps_per_second']):>11}"
+                         f"{_rate(d['core_car_steps_per_second']):>12}"
+                         f"{_rate(d['policy_car_steps_per_second']):>11}"
+                         f"{_rate(one[k]['car_steps_per_second']):>22}"
+                         f"{_rate(one[k]['policy_car_steps_per_second']):>11}")
+    lim = result["limit"]
+    work = lim["work"]
+    lines += [
+        "",
+        f"machine limit {_rate(lim['limit_car_steps_per_second'])} car-steps/s (compute "
+        f"{_rate(lim['compute_bound_car_steps_per_second'])}, memory "
+        f"{_rate(lim['memory_bound_car_steps_per_second'])}; {work['flops_total']:.0f} flops "
+        f"and {work['bytes_streamed']:.0f} bytes a car-step);",
+        f"numpy at best {_rate(lim['numpy_bound_car_steps_per_second'])}; the time trials "
+        f"reach {100 * lim['fraction_of_limit']:.2f} % of the limit",
+        f"bench took {result['seconds']:.0f} s",
+    ]
+    for name, text in result.get("profile", {}).items():
+        lines += ["", f"cProfile, {name}:", text]
+    return "\n".join(lines)
+
+__all__ = [
+    "PAPER_PROTOCOL_SECONDS",
+    "TARGETS",
+    "Batch",
+    "BenchConfig",
+    "Clock",
+    "TrialSample",
+    "batch_rate",
+    "batch_series",
+    "bench_genomes",
+    "env_steps",
+    "flop_rates",
+    "format_table",
+    "machine_info",
+    "machine_limit",
+    "memory",
+    "memory_bandwidth",
+    "naive",
+    "paper_protocol",
+    "process_pool",
+    "profile_batch",
+    "profile_env",
+    "races",
+    "run_bench",
+    "sample_trials",
+    "tile_batch",
+    "time_trial",
+    "torch_threads",
+    "work_per_car_step",
+]

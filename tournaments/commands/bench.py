@@ -1,0 +1,55 @@
+"""``racearena bench``: throughput figures beside the paper, a hand-written baseline and the
+machine's limit (``docs/performance.md``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from tournaments.errors import UserError
+
+
+def register(subparsers: Any) -> None:
+    """Add ``bench`` to the ``racearena`` parser."""
+    p = subparsers.add_parser(
+        "bench",
+        help="measure the simulator's throughput",
+        description="Measure time trials (by batch size and by tracks in one batch), races, "
+        "the PettingZoo environment, the paper's 100 x 100 protocol, a hand-written "
+        "one-car-at-a-time baseline, memory per car and this machine's limit, and print a "
+        "table (a minute or two; --quick: seconds, tiny sizes whose figures mean little).",
+    )
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument("--quick", action="store_true", help="tiny sizes (checks the code paths)")
+    p.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON object to FILE")
+    p.add_argument("--profile", action="store_true",
+                   help="add cProfile tables of the time trials at 300 and 10,000 cars and of "
+                   "the environment")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(func=bench)
+
+
+def bench(args: argparse.Namespace) -> int:
+    """``racearena bench [--json] [--quick] [--out FILE]``."""
+    from tournaments.bench import BenchConfig, format_table, run_bench
+
+    if args.out is not None and not args.out.parent.is_dir():
+        raise UserError(f"{args.out}: cannot write (folder {args.out.parent} does not exist)")
+    config = BenchConfig.quick() if args.quick else BenchConfig()
+
+    def progress(stage: str) -> None:
+        if not args.quiet:
+            print(f"bench: {stage}", file=sys.stderr, flush=True)
+
+    result = run_bench(config, progress=progress, profile=args.profile)
+    text = json.dumps(result, indent=2)
+    if args.out is not None:
+        try:
+            args.out.write_text(text + "\n", encoding="utf-8")
+        except OSError as err:
+            raise UserError(f"{args.out}: cannot write ({err.strerror or err})") from None
+    print(text if args.json else format_table(result))
+    return 0
