@@ -17,7 +17,7 @@ $(BIN)/racearena: pyproject.toml
 setup: $(BIN)/racearena
 
 demo: setup
-	$(BIN)/racearena tracks render --all runs/demo/tracks
+	$(BIN)/racearena tournament --quick --out runs/demo
 
 test: setup
 	$(BIN)/ruff check .

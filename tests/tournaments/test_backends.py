@@ -1,0 +1,140 @@
+"""Backends: in order, one interface, and the same tournament bit for bit on each of them."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tracks
+from agents.registry import make_controller
+from tournaments import config as C
+from tournaments.backends import ProcessBackend, SerialBackend, make_backend
+from tournaments.batch import Group, GroupTask, evaluate_groups, merge, run_groups, split
+from tournaments.errors import UserError
+from tournaments.evaluate import EvalTask, evaluate, task_rng
+from tournaments.pipeline import run_tournament
+
+TINY = """
+name: tiny
+tracks: {training: [classic, oval], heldout: [twisty]}
+generalist: {population: 5, generations: 2, trials: 1, steps: 40, finalists: 2,
+             selection_trials: 1}
+specialists: {population: 4, generations: 2, trials: 1, steps: 40, finalists: 1,
+              selection_trials: 1}
+evaluation: {trials: 2, steps: 40}
+races: {laps: 1, steps_per_lap: 60, qualifying_steps: 60, heat_size: 3, tracks: [oval]}
+standings: {bootstrap: 5}
+report: {replays: false}
+"""
+#: Outputs that must agree bit for bit between backends.
+COMPARED = ("evaluation.json", "drivers/generalist.json", "drivers/specialist-oval.json",
+            "drivers/scratch-classic.json", "races/oval.json")
+
+
+def _genomes(n: int, seed: int) -> np.ndarray:
+    c = make_controller("sensor")
+    return np.random.default_rng(seed).normal(0.0, 0.7, (n, c.genome_size))
+
+
+def _groups() -> list[Group]:
+    return [
+        Group("sensor", {}, _genomes(5, 1), ("classic", "oval"), (7, 1), trials=2),
+        Group("sensor", {"evolve_sensors": False}, _genomes(3, 2), ("twisty",), (7, 2)),
+        Group("sensor", {}, _genomes(4, 3), ("oval",), (7, 3), trials=3),
+    ]
+
+
+def test_a_group_in_a_shared_batch_equals_evaluate_alone():
+    groups = _groups()
+    together = run_groups(GroupTask(tuple(groups), steps=60))
+    for g, fit in zip(groups, together, strict=True):
+        alone = evaluate(make_controller("sensor", **g.options), g.genomes,
+                         [tracks.load(t) for t in g.tracks], trials=g.trials, start="random",
+                         steps=60, scoring="gates", rng=task_rng(g.seed))
+        np.testing.assert_array_equal(fit.per_trial, alone.per_trial)
+        np.testing.assert_array_equal(fit.per_track_laps, alone.per_track_laps)
+        assert fit.car_steps == alone.car_steps
+
+
+def test_splitting_work_never_changes_the_result():
+    groups = _groups()
+    whole = run_groups(GroupTask(tuple(groups), steps=30))
+    for k in (2, 3, 5):
+        plan = split(groups, k, min_cars=1)
+        assert 1 < len(plan) <= k
+        pieces: list[list] = [[] for _ in groups]
+        for part in plan:
+            task = GroupTask(tuple(groups[gi].piece(a, b) for gi, a, b in part), steps=30)
+            for (gi, _, _), fit in zip(part, run_groups(task), strict=True):
+                pieces[gi].append(fit)
+        for w, p in zip(whole, pieces, strict=True):
+            np.testing.assert_array_equal(merge(p).per_trial, w.per_trial)
+    cars = sum(g.cars for g in groups)
+    assert sum(b - a for part in split(groups, 4, min_cars=cars) for _, a, b in part) == 12
+    assert len(split(groups, 4, min_cars=cars)) == 1
+
+
+def test_backends_keep_the_order_and_speak_evaluator():
+    task = EvalTask(kind="sensor", options={}, genomes=_genomes(2, 0), tracks=("oval",),
+                    seed=(1,), start="random", steps=20, scoring="gates")
+    with SerialBackend() as serial, ProcessBackend(jobs=2) as pool:
+        assert pool.workers == 2 and serial.workers == 1
+        items = [-5, 3, -1, 0, 7]
+        assert pool.map(abs, items) == serial.map(abs, items) == [5, 3, 1, 0, 7]
+        a, b = serial.evaluate([task])[0], pool.evaluate([task])[0]
+        np.testing.assert_array_equal(a.per_trial, b.per_trial)
+        ga = evaluate_groups(serial, _groups(), steps=20)
+        gb = evaluate_groups(pool, _groups(), steps=20)
+        for x, y in zip(ga, gb, strict=True):
+            np.testing.assert_array_equal(x.per_trial, y.per_trial)
+
+
+def test_bad_backend_arguments_are_one_line_errors():
+    with pytest.raises(UserError, match="--backend: must be one of"):
+        make_backend("gpu")
+    with pytest.raises(UserError, match="--jobs: must be >= 1"):
+        make_backend("process", jobs=0)
+    with pytest.raises(UserError, match="--address: only with --backend ray"):
+        make_backend("process", address="auto")
+
+
+def _tournament(tmp: Path, backend) -> Path:
+    out = tmp / backend.name
+    with backend:
+        run_tournament(C.parse(TINY, "tiny.yaml"), out, backend=backend, progress=False,
+                       stop_after="races")
+    return out
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _tournament(tmp_path_factory.mktemp("serial"), SerialBackend())
+
+
+def _same(a: Path, b: Path) -> None:
+    for name in COMPARED:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+def test_process_pool_gives_the_serial_tournament(serial_run: Path, tmp_path: Path):
+    _same(serial_run, _tournament(tmp_path, ProcessBackend(jobs=2)))
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed")
+def test_ray_gives_the_serial_tournament(serial_run: Path, tmp_path: Path):
+    import ray
+
+    from tournaments.backends import RayBackend
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        backend = RayBackend()
+        assert backend.workers == 2
+        _same(serial_run, _tournament(tmp_path, backend))
+        assert ray.is_initialized()  # a connection made before is left to its owner
+    finally:
+        ray.shutdown()

@@ -1,0 +1,105 @@
+"""Tournament files: defaults, round trips, one-line errors, the quick transform, the docs."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+
+import pytest
+
+from tournaments import config as C
+
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "tournaments.md"
+
+
+def test_the_bundled_default_states_every_default_and_is_big_enough():
+    default = C.default()
+    assert default == C.TournamentConfig()
+    assert len(default.tracks.training) >= 6 and len(default.tracks.heldout) >= 2
+    assert default.specialists.scratch and default.races.baseline
+    text = C.default_text()
+    for cls in C.SECTIONS:
+        for f in dataclasses.fields(cls):
+            assert re.search(rf"^\s*{f.name}:", text, re.M), f"{cls.__name__}.{f.name}"
+
+
+def test_a_config_round_trips_through_json():
+    cfg = C.parse(
+        "name: t\nseed: 3\ndriver: {hidden: 4}\ntracks: {training: [oval], heldout: []}\n"
+        "generalist: {scheme: all, population: 5}\nraces: {grids: [rotate], tracks: [oval]}\n",
+        "t.yaml",
+    )
+    assert cfg.seed == 3 and cfg.generalist.scheme == "all" and cfg.race_tracks == ("oval",)
+    assert C.from_data(cfg.to_json()) == cfg
+    assert C.differences(cfg, C.TournamentConfig()) == sorted(C.differences(
+        cfg, C.TournamentConfig()))
+    assert "generalist.population" in C.differences(cfg, C.TournamentConfig())
+
+
+def test_an_empty_file_is_the_default_and_ints_are_numbers():
+    assert C.parse("", "e.yaml") == C.TournamentConfig()
+    assert C.parse("generalist: {threshold: 2}", "e.yaml").generalist.threshold == 2.0
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("generalist: {population: 1}", "t.yaml: generalist.population: must be >= 3, got 1"),
+        ("generalist: {populaton: 3}",
+         "t.yaml: generalist.populaton: unknown key; did you mean 'population'?"),
+        ("races: {grids: [foo]}",
+         "t.yaml: races.grids[0]: must be one of qualifying, reversed, rotate, got 'foo'"),
+        ("driver: {hidden: x}", "t.yaml: driver.hidden: must be int, got 'x'"),
+        ("driver: {evolve_sensors: true}", "t.yaml: driver.evolve_sensors: is set by each stage"),
+        ("tracks: {training: [a, a]}", "t.yaml: tracks.training: 'a' appears twice"),
+        ("tracks: {training: [a], heldout: [a]}",
+         "t.yaml: tracks.heldout: 'a' is also a training track"),
+        ("seed: 1.5", "t.yaml: seed: expected a whole number, got the number 1.5"),
+        ("races: {collisions: 1}", "t.yaml: races.collisions: expected true or false"),
+        ("- 1", "t.yaml: a tournament file is a mapping"),
+        ("a: *b", "t.yaml: line 1: aliases (*name) are not allowed in tournament files"),
+        ("name: !!python/object/apply:os.system [ls]", "t.yaml: line 1: the tag"),
+        ("seed: 1\nseed: 2", "t.yaml: line 2: the key 'seed' appears twice"),
+        ("standings: {confidence: 1.5}", "t.yaml: standings.confidence: must lie in (0, 1)"),
+    ],
+)
+def test_errors_are_one_line_naming_file_and_field(text: str, message: str):
+    with pytest.raises(C.ConfigError) as info:
+        C.parse(text, "t.yaml")
+    assert str(info.value).startswith(message)
+    assert "\n" not in str(info.value)
+
+
+def test_files_load_with_paths_relative_to_them(tmp_path: Path):
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "t.yaml").write_text("races: {drivers: [old.json, /abs/d.json]}\n")
+    cfg = C.load(sub / "t.yaml")
+    assert cfg.races.drivers == (str(sub / "old.json"), "/abs/d.json")
+    with pytest.raises(C.ConfigError, match="no such file"):
+        C.load(tmp_path / "missing.yaml")
+    (tmp_path / "bin.yaml").write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(C.ConfigError, match="not UTF-8"):
+        C.load(tmp_path / "bin.yaml")
+
+
+def test_quick_caps_budgets_and_keeps_the_rest():
+    big = C.parse("generalist: {population: 100, generations: 500}\nseed: 4", "b.yaml")
+    q = C.quick(big)
+    assert q.generalist.population == C.QUICK_CAPS["generalist.population"]
+    assert q.generalist.generations == C.QUICK_CAPS["generalist.generations"]
+    assert q.seed == 4 and q.tracks == big.tracks and q.races.grids == big.races.grids[:1]
+    small = C.parse("generalist: {population: 4, generations: 2}", "s.yaml")
+    assert C.quick(small).generalist.population == 4  # caps never raise a budget
+    assert C.quick(q) == q
+    assert C.with_seed(q, 9).seed == 9
+    with pytest.raises(C.ConfigError, match="must be >= 0"):
+        C.with_seed(q, -1)
+
+
+def test_every_field_is_documented():
+    page = DOCS.read_text(encoding="utf-8")
+    for cls in C.SECTIONS:
+        for f in dataclasses.fields(cls):
+            assert f"`{f.name}`" in page, f"{cls.__name__}.{f.name} missing in the docs"

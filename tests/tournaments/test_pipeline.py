@@ -1,0 +1,213 @@
+"""The tournament pipeline on a tiny config: the outputs' schema, resume after an interruption
+at any point, the command line."""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+from typing import TypeVar
+
+import numpy as np
+import pytest
+
+from agents.base import Driver
+from agents.files import load_driver, save_driver
+from agents.registry import make_controller
+from tournaments import config as C
+from tournaments.backends import SerialBackend
+from tournaments.cli import main
+from tournaments.config import ConfigError
+from tournaments.errors import UserError
+from tournaments.pipeline import STAGES, prepare, run_tournament
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+TINY = """
+name: tiny
+tracks: {training: [classic, oval], heldout: [twisty]}
+generalist: {population: 5, generations: 3, trials: 1, steps: 40, finalists: 2,
+             selection_trials: 1, threshold: 0.1}
+specialists: {population: 4, generations: 2, trials: 1, steps: 40, finalists: 1,
+              selection_trials: 1}
+evaluation: {trials: 2, steps: 50}
+races: {laps: 1, steps_per_lap: 50, qualifying_steps: 50, heat_size: 3,
+        tracks: [oval, twisty], drivers: [old.json]}
+standings: {bootstrap: 10}
+report: {gif_every: 10, gif_scale: 0.3}
+"""
+#: Outputs of a finished tournament that must not depend on interruptions.
+RESULTS = ("evaluation.json", "standings.json", "standings.md", "races/oval.json",
+           "races/twisty.json", "drivers/generalist.json", "drivers/specialist-classic.json",
+           "drivers/scratch-oval.json", "generalist/history.csv")
+
+
+def _config(folder: Path) -> C.TournamentConfig:
+    folder.mkdir(parents=True, exist_ok=True)
+    c = make_controller("sensor")
+    genome = c.clip(np.random.default_rng(0).normal(0.0, 0.5, (1, c.genome_size)))[0]
+    old = Driver(c, genome, {"note": "old"})
+    save_driver(old, folder / "old.json")
+    (folder / "t.yaml").write_text(TINY)
+    return C.load(folder / "t.yaml")
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("tiny")
+    out = root / "out"
+    run_tournament(_config(root), out, progress=False)
+    return out
+
+
+def _strip(text: str) -> list[list[str]]:
+    """history.csv without its wall-time column."""
+    return [row.split(",")[:-1] for row in text.splitlines()]
+
+
+def _same(a: Path, b: Path) -> None:
+    for name in RESULTS:
+        x, y = (a / name).read_text(), (b / name).read_text()
+        if name.endswith(".csv"):
+            assert _strip(x) == _strip(y), name
+        else:
+            assert x == y, name
+
+
+def test_outputs_and_their_schema(finished: Path):
+    ev = json.loads((finished / "evaluation.json").read_text())
+    assert set(ev["tracks"]) == {"classic", "oval"} and set(ev["heldout"]) == {"twisty"}
+    for row in ev["tracks"].values():
+        assert set(row) == {"generalist", "specialist", "scratch"}
+    assert {"generalist", "specialist", "scratch"} <= set(ev["heldout"]["twisty"])
+    for value in [*ev["tracks"]["oval"].values(), ev["heldout"]["twisty"]["scratch"]]:
+        assert set(value) == {"mean", "std", "sem", "min", "max", "n", "completed"}
+        assert value["min"] <= value["mean"] <= value["max"]
+    assert ev["heldout"]["twisty"]["scratch"]["n"] == 2 * ev["trials"]  # two controls pooled
+    assert "laps" in ev["unit"] and set(ev["claims"]) == {
+        "specialist_beats_generalist", "generalist_beats_scratch_on_heldout",
+        "generalist_laps_on_heldout"}
+    names = {p.stem for p in (finished / "drivers").glob("*.json")}
+    assert names == {"generalist", "specialist-classic", "specialist-oval", "scratch-classic",
+                     "scratch-oval"}
+    generalist = load_driver(finished / "drivers" / "generalist.json")
+    assert generalist.meta["role"] == "generalist" and not generalist.controller.params \
+        .evolve_sensors
+    special = load_driver(finished / "drivers" / "specialist-oval.json")
+    assert special.controller.params.evolve_sensors and special.meta["tracks"] == ["oval"]
+    # the generalist's sensors stayed frozen at their initial values
+    np.testing.assert_array_equal(generalist.sensor_angles, np.radians([-45.0, 0.0, 45.0]))
+    st = json.loads((finished / "standings.json").read_text())
+    entrants = {row["name"] for row in st["entrants"]}
+    assert entrants == {"generalist", "specialist-classic", "specialist-oval", "old",
+                        "scripted"}
+    assert st["model"] == "openskill PlackettLuce" and st["races"] > 0
+    assert all({"mu", "sigma", "points", "wins", "podiums", "mean_progress", "wall_hits_per_race",
+                "car_hits_per_race", "ci"} <= set(row) for row in st["entrants"])
+    races = json.loads((finished / "races" / "oval.json").read_text())
+    assert races["schedule"]["fewest_meetings"] >= 1
+    assert len(races["qualifying"]["order"]) == 5
+    assert (finished / "standings.md").read_text().startswith("# Standings: tiny")
+    assert (finished / "report.html").is_file() and (finished / "replays" / "oval.gif").is_file()
+    summary = json.loads((finished / "summary.json").read_text())
+    assert set(summary["stage_seconds"]) == set(STAGES)
+    assert summary["car_steps"]["evolution"] > 0 and summary["car_steps"]["races"] > 0
+
+
+class _Interrupted(Exception):
+    pass
+
+
+class _Flaky(SerialBackend):
+    """Serial, but interrupted after ``budget`` tasks (as by Ctrl-C or a lost machine)."""
+
+    def __init__(self, budget: int) -> None:
+        self.budget = budget
+
+    def imap(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+        for task in tasks:
+            if self.budget <= 0:
+                raise _Interrupted
+            self.budget -= 1
+            yield fn(task)
+
+
+@pytest.mark.parametrize("budget", [1, 5, 7, 9])
+def test_an_interrupted_tournament_resumes_to_the_same_result(finished: Path, tmp_path: Path,
+                                                              budget: int):
+    # Serial tasks: 3 generations and the selection of the generalist, 2 rounds and the
+    # selection of the specialists, the evaluation, one per raced track. Interrupted after
+    # 1: in the generalist; 5: in the specialists; 7: before the evaluation; 9: between
+    # the raced tracks.
+    cfg = _config(tmp_path)
+    out = tmp_path / "out"
+    with pytest.raises(_Interrupted):
+        run_tournament(cfg, out, backend=_Flaky(budget), progress=False)
+    assert not (out / "report.html").exists()
+    run_tournament(cfg, out, resume=True, progress=False)
+    _same(finished, out)
+
+
+def test_stop_after_and_resume(finished: Path, tmp_path: Path):
+    cfg = _config(tmp_path)
+    out = tmp_path / "out"
+    run_tournament(cfg, out, progress=False, stop_after="specialists")
+    assert (out / "drivers" / "specialist-oval.json").is_file()
+    assert not (out / "evaluation.json").exists()
+    run_tournament(cfg, out, resume=True, progress=False)
+    _same(finished, out)
+
+
+def test_folders_are_guarded(tmp_path: Path, finished: Path):
+    with pytest.raises(UserError, match="already holds a tournament"):
+        prepare(C.TournamentConfig(), finished)
+    with pytest.raises(UserError, match="no tournament to resume"):
+        prepare(C.TournamentConfig(), tmp_path / "none", resume=True)
+
+
+def test_heats_must_fit_the_grid(tmp_path: Path):
+    cfg = _config(tmp_path)
+    cfg = C.from_data({**cfg.to_json(), "races": {**cfg.to_json()["races"], "heat_size": 6}})
+    with pytest.raises(ConfigError, match=re.escape(
+            "races.heat_size: 5 cars, but track 'twisty' has only 4 start slots")):
+        run_tournament(cfg, tmp_path / "out", progress=False, stop_after="races",
+                       source="t.yaml")
+    assert not (tmp_path / "out").exists()  # checked before anything is written
+
+
+def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    code = main(argv)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    _config(tmp_path)
+    out = tmp_path / "cli"
+    code, stdout, err = _cli(["tournament", str(tmp_path / "t.yaml"), "--out", str(out),
+                              "--backend", "serial", "--stop-after", "generalist", "--json"],
+                             capsys)
+    assert code == 0, err
+    assert json.loads(stdout)["backend"] == "serial"
+    assert "stage 1/6: generalist" in err and "generalist [" in err
+    code, _, err = _cli(["tournament", "--resume", str(out), "--seed", "5", "--quiet"], capsys)
+    assert code == 2 and err.strip().count("\n") == 0
+    assert "seed: the tournament was made with another value" in err
+    code, stdout, err = _cli(["tournament", "--resume", str(out), "--backend", "serial",
+                              "--stop-after", "specialists", "--quiet"], capsys)
+    assert code == 0 and "stopped after specialists" in stdout
+    (tmp_path / "bad.yaml").write_text("generalist: {population: 1}\n")
+    code, _, err = _cli(["tournament", str(tmp_path / "bad.yaml"), "--out",
+                         str(tmp_path / "b")], capsys)
+    assert code == 2 and err.strip() == (f"{tmp_path / 'bad.yaml'}: generalist.population: "
+                                         "must be >= 3, got 1")
+    (tmp_path / "track.yaml").write_text("tracks: {training: [nowhere]}\n")
+    code, _, err = _cli(["tournament", str(tmp_path / "track.yaml"), "--out",
+                         str(tmp_path / "c"), "--backend", "serial"], capsys)
+    assert code == 2 and err.startswith(f"{tmp_path / 'track.yaml'}: tracks.training[0]: "
+                                        "nowhere: no bundled track")
+    assert err.count("\n") == 1 and not (tmp_path / "c").exists()
+    code, _, err = _cli(["tournament", "--quick"], capsys)
+    assert code == 2 and "give --out DIR" in err

@@ -1,0 +1,90 @@
+"""Standings: Plackett-Luce ratings, F1 points, counts and bootstrap intervals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from openskill.models import PlackettLuce
+
+from tournaments.ratings import Placing, RaceRecord, markdown, plackett_luce, standings
+
+
+def _race(order: list[str], ranks: list[int] | None = None, track: str = "oval",
+          progress: float = 2.0, hits: int = 0) -> RaceRecord:
+    ranks = ranks or list(range(1, len(order) + 1))
+    return RaceRecord(track, tuple(
+        Placing(driver=n, rank=r, progress=progress - 0.5 * (r - 1), finished=r == 1,
+                wall_hits=hits, car_hits=r)
+        for n, r in zip(order, ranks, strict=True)))
+
+
+def test_ratings_are_openskill_plackett_luce_in_race_order():
+    races = [_race(["a", "b", "c"]), _race(["b", "a", "c"]), _race(["a", "c", "b"], [1, 2, 2])]
+    model = PlackettLuce()
+    r = {n: model.rating(name=n) for n in "abc"}
+    for race in races:
+        teams = [[r[p.driver]] for p in race.placings]
+        new = model.rate(teams, ranks=[p.rank for p in race.placings])
+        for p, t in zip(race.placings, new, strict=True):
+            r[p.driver] = t[0]
+    got = plackett_luce(races, ["a", "b", "c"])
+    for n in "abc":
+        assert got[n] == pytest.approx((r[n].mu, r[n].sigma), rel=1e-12)
+    assert got["a"][0] > got["b"][0] > got["c"][0]
+
+
+def test_points_wins_podiums_progress_and_hits():
+    races = [_race(["a", "b", "c", "d"], hits=2), _race(["b", "a", "c", "d"]),
+             _race(["a", "b", "c", "d"], [1, 2, 2, 4])]
+    data = standings(races, ["a", "b", "c", "d", "e"], bootstrap=0,
+                     rng=np.random.default_rng(0))
+    rows = {row["name"]: row for row in data["entrants"]}
+    assert rows["a"]["points"] == 25 + 18 + 25
+    assert rows["b"]["points"] == 18 + 25 + 18  # a tie shares the place: both score 18
+    assert rows["c"]["points"] == 15 + 15 + 18
+    assert rows["d"]["points"] == 12 * 3
+    assert (rows["a"]["wins"], rows["a"]["podiums"], rows["d"]["podiums"]) == (2, 3, 0)
+    assert rows["a"]["mean_progress"] == pytest.approx((2.0 + 1.5 + 2.0) / 3)
+    assert rows["a"]["wall_hits_per_race"] == pytest.approx(2 / 3)
+    assert rows["d"]["car_hits_per_race"] == pytest.approx(4.0)
+    assert rows["e"]["races"] == 0 and rows["e"]["points_per_race"] is None
+    assert data["entrants"][0]["name"] == "a" and data["entrants"][0]["place"] == 1
+    assert rows["a"]["ci"] == {}
+    assert data["races"] == 3 and data["points"][:3] == [25, 18, 15]
+
+
+def test_custom_points_and_places_beyond_the_list():
+    races = [_race(["a", "b", "c"])]
+    rows = {r["name"]: r for r in standings(races, ["a", "b", "c"], points=(3, 1), bootstrap=0,
+                                            rng=np.random.default_rng(0))["entrants"]}
+    assert (rows["a"]["points"], rows["b"]["points"], rows["c"]["points"]) == (3, 1, 0)
+
+
+def test_bootstrap_intervals():
+    races = [_race(["a", "b", "c"]) if k % 3 else _race(["b", "c", "a"]) for k in range(12)]
+    one = standings(races, ["a", "b", "c"], bootstrap=100, rng=np.random.default_rng(4))
+    again = standings(races, ["a", "b", "c"], bootstrap=100, rng=np.random.default_rng(4))
+    assert one == again
+    rows = {r["name"]: r for r in one["entrants"]}
+    for row in rows.values():
+        for key, (lo, hi) in row["ci"].items():
+            assert lo <= hi, key
+        lo, hi = row["ci"]["points_per_race"]
+        assert lo <= row["points_per_race"] <= hi
+    # b is never worse than second: its points per race lie in [18, 25].
+    lo, hi = rows["b"]["ci"]["points_per_race"]
+    assert 18.0 <= lo <= hi <= 25.0
+    always = standings([_race(["a", "b"])] * 5, ["a", "b"], bootstrap=50,
+                       rng=np.random.default_rng(0))
+    top = always["entrants"][0]
+    assert top["name"] == "a" and top["ci"]["win_rate"] == [1.0, 1.0]
+
+
+def test_unknown_entrants_are_refused_and_markdown_lists_everyone():
+    with pytest.raises(ValueError, match="unknown entrant 'x'"):
+        standings([_race(["a", "x"])], ["a"], rng=np.random.default_rng(0))
+    data = standings([_race(["a", "b"])], ["a", "b"], bootstrap=10,
+                     rng=np.random.default_rng(0))
+    text = markdown(data, "T")
+    assert text.startswith("# T\n")
+    assert "| 1 | a |" in text and "| 2 | b |" in text

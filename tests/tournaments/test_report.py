@@ -1,0 +1,103 @@
+"""report.html: self-contained (inline CSS, base64 pictures and animated replays), complete."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+from PIL import Image
+
+from tournaments import config as C
+from tournaments.pipeline import run_tournament
+from tournaments.report import write_report
+
+TINY = """
+name: report-test
+tracks: {training: [oval], heldout: [classic]}
+generalist: {population: 4, generations: 2, trials: 1, steps: 40, finalists: 1,
+             selection_trials: 1}
+specialists: {population: 4, generations: 1, trials: 1, steps: 40, finalists: 1,
+              selection_trials: 1}
+evaluation: {trials: 2, steps: 40}
+races: {laps: 1, steps_per_lap: 40, qualifying_steps: 40, heat_size: 3}
+standings: {bootstrap: 5}
+report: {gif_every: 8, gif_scale: 0.3}
+"""
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("report") / "t"
+    run_tournament(C.parse(TINY, "t.yaml"), out, progress=False)
+    return out
+
+
+class _Tags(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.stack: list[str] = []
+        self.sources: list[str] = []
+        self.links: list[str] = []
+        self.errors: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = dict(attrs)
+        if tag == "img":
+            self.sources.append(a.get("src") or "")
+            return
+        if tag in ("meta", "br"):
+            return
+        if tag in ("link", "script", "iframe") or "href" in a:
+            self.links.append(tag)
+        self.stack.append(tag)
+
+    def handle_endtag(self, tag: str) -> None:
+        if not self.stack or self.stack[-1] != tag:
+            self.errors.append(tag)
+        else:
+            self.stack.pop()
+
+
+def test_the_report_is_one_self_contained_file(folder: Path):
+    page = (folder / "report.html").read_text(encoding="utf-8")
+    tags = _Tags()
+    tags.feed(page)
+    assert tags.errors == [] and tags.stack == []
+    assert tags.links == []  # nothing fetched from elsewhere: no links, scripts, stylesheets
+    assert "<style>" in page and "http://" not in page and "https://" not in page
+    kinds = []
+    for src in tags.sources:
+        m = re.fullmatch(r"data:image/(png|gif);base64,([A-Za-z0-9+/=]+)", src)
+        assert m, src[:60]
+        picture = Image.open(io.BytesIO(base64.b64decode(m[2])))
+        kinds.append((m[1], getattr(picture, "n_frames", 1)))
+    assert ("png", 1) in kinds
+    gifs = [frames for kind, frames in kinds if kind == "gif"]
+    assert len(gifs) == 2 and min(gifs) > 1  # one animated replay per raced track
+
+
+def test_the_report_shows_standings_evaluation_and_tracks(folder: Path):
+    page = (folder / "report.html").read_text(encoding="utf-8")
+    standings = json.loads((folder / "standings.json").read_text())
+    for row in standings["entrants"]:
+        assert f">{row['name']}</td>" in page
+    for heading in ("What it shows", "Standings", "Generalist versus specialists", "Fitness",
+                    "Tracks and races"):
+        assert f"<h2>{heading}</h2>" in page
+    assert "<h3>oval</h3>" in page and "<h3>classic</h3>" in page
+    assert "classic (held out)" in page
+    assert "generalist fitness" in page and "specialist fitness" in page
+
+
+def test_the_report_can_be_rebuilt_and_copes_with_missing_stages(folder: Path, tmp_path: Path):
+    before = write_report(folder).read_bytes()
+    assert write_report(folder).read_bytes() == before
+    partial = tmp_path / "partial"
+    run_tournament(C.parse(TINY, "t.yaml"), partial, progress=False, stop_after="evaluation")
+    page = write_report(partial).read_text(encoding="utf-8")
+    assert "No standings yet." in page and "Generalist versus specialists" in page

@@ -1,0 +1,255 @@
+"""Where the work of a tournament runs: in this process, a local process pool, or Ray.
+
+Every backend is an :class:`tournaments.evaluate.Evaluator` (``evaluate(tasks)`` -> fitness in
+order) and maps any module-level function over plain-data tasks (:meth:`Backend.map`,
+:meth:`Backend.imap`), which is how races and qualifying go through the same backends. Tasks
+carry their own seeds and results come back in the order of the tasks, so a tournament gives
+the same result, bit for bit, on every backend and with any number of workers.
+
+* :class:`SerialBackend`: one task after another in this process.
+* :class:`ProcessBackend`: a pool of ``jobs`` worker processes (default: every core), started
+  with ``spawn`` (safe with torch and on every platform); each worker runs torch on one thread.
+* :class:`RayBackend`: tasks as Ray remote calls, on a local instance or a cluster
+  (``address="auto"`` or ``HOST:PORT``); Ray is the optional extra ``racearena[ray]``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
+from typing import Any, Literal, TypeVar
+
+from tournaments.errors import UserError
+from tournaments.evaluate import EvalTask, Fitness, SerialEvaluator, run_task
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+BackendName = Literal["serial", "process", "ray"]
+#: The backends by command-line name.
+BACKENDS: tuple[BackendName, ...] = ("serial", "process", "ray")
+
+
+def _single_thread() -> None:
+    """Workers are the parallel unit: torch threads inside them would compete for cores."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
+class Backend:
+    """Maps plain-data tasks to results in order; subclasses say where the work runs.
+
+    A backend is a context manager: ``with make_backend("process") as b: ...`` closes its
+    workers at the end.
+    """
+
+    name: str = ""
+    """The backend's command-line name."""
+
+    @property
+    def workers(self) -> int:
+        """How many tasks can run at once."""
+        return 1
+
+    def imap(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+        """``fn(task)`` for every task, yielded in the order of the tasks as they complete.
+
+        ``fn`` must be a module-level function and the tasks plain data (both are pickled for
+        the process and Ray backends).
+        """
+        raise NotImplementedError
+
+    def map(self, fn: Callable[[T], R], tasks: Iterable[T]) -> list[R]:
+        """``[fn(task) for task in tasks]``, computed by the backend."""
+        return list(self.imap(fn, tasks))
+
+    def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
+        """The fitness of each task, in order (the :class:`Evaluator` interface)."""
+        return self.map(run_task, tasks)
+
+    def close(self) -> None:
+        """Release the workers (a closed backend cannot be used again)."""
+
+    def __enter__(self) -> Backend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class SerialBackend(Backend, SerialEvaluator):
+    """Every task in this process, one after another (the reference for the others).
+
+    Torch runs each task on one thread, as in the workers of the other backends: its
+    intra-op threads only slow the small per-car products of a batch down (6 times at 768
+    cars on 2 busy cores), and results do not depend on threads. The caller's setting is put
+    back after each task.
+    """
+
+    name = "serial"
+
+    def imap(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+        import torch
+
+        for task in tasks:
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)
+            try:
+                result = fn(task)
+            finally:
+                torch.set_num_threads(threads)
+            yield result
+
+    def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
+        return SerialEvaluator.evaluate(self, tasks)
+
+
+class ProcessBackend(Backend):
+    """A local pool of worker processes (``spawn`` start method).
+
+    Args:
+        jobs: worker processes; default every core of this machine (``os.cpu_count()``).
+    """
+
+    name = "process"
+
+    def __init__(self, jobs: int | None = None) -> None:
+        n = jobs if jobs is not None else (os.cpu_count() or 1)
+        if n < 1:
+            raise ValueError(f"jobs must be >= 1, got {n}")
+        self._jobs = int(n)
+        self._pool: ProcessPoolExecutor | None = None
+
+    @property
+    def workers(self) -> int:
+        return self._jobs
+
+    def _executor(self) -> ProcessPoolExecutor:
+        if self._pool is None:  # started on first use, so an idle backend costs nothing
+            self._pool = ProcessPoolExecutor(
+                max_workers=self._jobs,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_single_thread,
+            )
+        return self._pool
+
+    def imap(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+        pool = self._executor()
+        futures: list[Future[R]] = [pool.submit(fn, task) for task in tasks]
+        try:
+            for future in futures:
+                yield future.result()
+        finally:
+            for future in futures:  # a no-op for the finished; frees the pool when left early
+                future.cancel()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+def _ray_call(fn: Callable[[T], R], task: T) -> R:
+    """Run one task on a Ray worker (torch on one thread there, as in the process pool)."""
+    _single_thread()
+    return fn(task)
+
+
+class RayBackend(Backend):
+    """Tasks as Ray remote calls, one CPU each.
+
+    Args:
+        address: ``None`` starts a local Ray instance with ``jobs`` CPUs (or every core);
+            ``"auto"`` joins the cluster this machine belongs to; ``"HOST:PORT"`` joins that
+            cluster's head. Already connected (``ray.init`` called before): that connection.
+        jobs: CPUs of a local instance (ignored when joining a cluster).
+
+    Raises:
+        UserError: Ray is not installed, or the cluster cannot be reached.
+    """
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, jobs: int | None = None) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise UserError(
+                "--backend ray: Ray is not installed (pip install 'racearena[ray]')"
+            ) from None
+        self._ray = ray
+        self._owned = False
+        if not ray.is_initialized():
+            try:
+                if address is None:
+                    ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+                else:
+                    ray.init(address=address, log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError) as err:
+                where = address or "a local instance"
+                first = str(err).splitlines()[0] if str(err) else type(err).__name__
+                raise UserError(f"--address {where}: cannot start or join Ray ({first})"
+                                ) from None
+            self._owned = True
+        self._remote: Any = ray.remote(num_cpus=1)(_ray_call)
+
+    @property
+    def workers(self) -> int:
+        return max(1, int(self._ray.cluster_resources().get("CPU", 1)))
+
+    def imap(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+        fn_ref = self._ray.put(fn)
+        refs = [self._remote.remote(fn_ref, task) for task in tasks]
+        done = 0
+        try:
+            for ref in refs:
+                yield self._ray.get(ref)
+                done += 1
+        finally:
+            for ref in refs[done + 1 :]:  # left early (an error or an interrupt)
+                self._ray.cancel(ref)
+
+    def close(self) -> None:
+        if self._owned and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._owned = False
+
+
+def make_backend(
+    name: str, *, jobs: int | None = None, address: str | None = None
+) -> Backend:
+    """The backend called ``name`` (``serial``, ``process`` or ``ray``).
+
+    Args:
+        name: which backend.
+        jobs: workers of the process pool, or CPUs of a local Ray instance (default: every
+            core).
+        address: the Ray cluster to join (``auto`` or ``HOST:PORT``); only with ``ray``.
+
+    Raises:
+        UserError: an unknown name, ``jobs`` below 1, an address without Ray, or Ray missing.
+    """
+    if name not in BACKENDS:
+        raise UserError(f"--backend: must be one of {', '.join(BACKENDS)}, got {name!r}")
+    if jobs is not None and jobs < 1:
+        raise UserError(f"--jobs: must be >= 1, got {jobs}")
+    if address is not None and name != "ray":
+        raise UserError("--address: only with --backend ray")
+    if name == "serial":
+        return SerialBackend()
+    if name == "process":
+        return ProcessBackend(jobs)
+    return RayBackend(address, jobs)
+
+
+__all__ = [
+    "BACKENDS",
+    "Backend",
+    "ProcessBackend",
+    "RayBackend",
+    "SerialBackend",
+    "make_backend",
+]

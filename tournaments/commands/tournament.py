@@ -1,0 +1,105 @@
+"""``racearena tournament``: generalist, specialists, evaluation, races, standings and report
+(``docs/tournaments.md``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from tournaments.errors import UserError
+
+STAGES = ("generalist", "specialists", "evaluation", "races", "standings", "report")
+"""The pipeline's stages (as :data:`tournaments.pipeline.STAGES`)."""
+
+
+def register(subparsers: Any) -> None:
+    """Add ``tournament`` to the ``racearena`` parser."""
+    p = subparsers.add_parser(
+        "tournament",
+        help="evolve a generalist and specialists, race them, rate them, report",
+        description="Run a tournament: a generalist evolved over the training tracks, a "
+        "specialist per track evolved from it (and from-scratch controls), every driver "
+        "tested on every track, races with collisions against saved drivers and the scripted "
+        "baseline, ratings and a self-contained report.html, all in --out DIR. Without "
+        "CONFIG, the bundled default tournament.",
+    )
+    p.add_argument("config", nargs="?", type=Path, metavar="CONFIG.yaml",
+                   help="the tournament file (default: the bundled default)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="the tournament's folder")
+    p.add_argument("--resume", type=Path, metavar="DIR",
+                   help="continue the interrupted tournament in DIR")
+    p.add_argument("--quick", action="store_true",
+                   help="the same tournament on a small budget (about a minute by default)")
+    p.add_argument("--backend", choices=("serial", "process", "ray"), default="process",
+                   help="where the work runs (default: process, every core)")
+    p.add_argument("--address", metavar="HOST:PORT|auto",
+                   help="the Ray cluster to join (with --backend ray)")
+    p.add_argument("--jobs", type=int, metavar="N",
+                   help="worker processes or local Ray CPUs (default: every core)")
+    p.add_argument("--seed", type=int, metavar="N", help="seed (default: the file's, or 0)")
+    p.add_argument("--stop-after", choices=STAGES, metavar="STAGE",
+                   help=f"end after this stage ({', '.join(STAGES)})")
+    p.add_argument("--json", action="store_true", help="print summary.json on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=run)
+
+
+def _config(args: argparse.Namespace) -> Any:
+    from tournaments import config as config_lib
+
+    cfg = config_lib.load(args.config) if args.config is not None else config_lib.default()
+    if args.quick:
+        cfg = config_lib.quick(cfg)
+    if args.seed is not None:
+        cfg = config_lib.with_seed(cfg, args.seed)
+    return cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    """``racearena tournament ...``: parse, validate, run, report."""
+    from tournaments import config as config_lib
+    from tournaments.backends import make_backend
+    from tournaments.pipeline import CONFIG_FILE, prepare, run_tournament
+
+    if args.resume is not None:
+        folder = args.resume
+        if args.out is not None and args.out.resolve() != folder.resolve():
+            raise UserError("racearena tournament: --resume DIR writes into DIR; leave out --out")
+        stored = prepare(config_lib.TournamentConfig(), folder, resume=True)
+        differ: list[str] = []
+        if args.config is not None or args.quick:
+            differ = config_lib.differences(_config(args), stored)
+        elif args.seed is not None and args.seed != stored.seed:
+            differ = ["seed"]
+        if differ:
+            raise UserError(
+                f"{folder / CONFIG_FILE}: {differ[0]}: the tournament was made with "
+                "another value; resume without CONFIG, --quick and --seed, or with the "
+                "same ones"
+            )
+        cfg = stored
+    else:
+        if args.out is None:
+            raise UserError("racearena tournament: give --out DIR (or --resume DIR)")
+        folder = args.out
+        cfg = _config(args)
+    source = str(args.config) if args.config is not None and args.resume is None else None
+    backend = make_backend(args.backend, jobs=args.jobs, address=args.address)
+    try:
+        with backend:
+            summary = run_tournament(cfg, folder, resume=args.resume is not None,
+                                     backend=backend, progress=not args.quiet,
+                                     stop_after=args.stop_after, source=source)
+    except OSError as err:
+        raise UserError(f"{folder}: cannot write the tournament ({err.strerror or err})"
+                        ) from None
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{folder}: tournament done in {summary['wall_seconds']:.0f} s "
+              f"({summary['backend']}, {summary['workers']} workers); see "
+              f"{folder / 'report.html'}" if args.stop_after is None else
+              f"{folder}: stopped after {args.stop_after}")
+    return 0

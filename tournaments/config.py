@@ -1,0 +1,643 @@
+"""A tournament's configuration: frozen dataclasses per stage, loaded from YAML.
+
+A tournament file is one YAML mapping whose sections mirror the dataclasses below
+(``docs/tournaments.md`` documents every field)::
+
+    name: my-tournament
+    seed: 0
+    tracks: {training: [classic, oval], heldout: [twisty]}
+    generalist: {generations: 20, population: 24}
+    races: {laps: 2, drivers: [runs/old/best.json]}
+
+Every field has a default (the bundled ``tournaments/data/default.yaml`` states them all), so a
+file gives only what it changes. Loading is safe YAML through the tracks loader
+(:func:`tracks.io._load_yaml`: no tags, no aliases, no duplicate keys) and every problem is one
+:class:`ConfigError` line ``file: field: reason``, for example
+``t.yaml: generalist.population: must be >= 3, got 1``.
+
+Budget knobs (generations, population, trials, steps of each stage, the races' laps and grids,
+the bootstrap resamples) are plain fields, so a bigger tournament is the same file with larger
+numbers. :func:`quick` caps them for a run of about a minute.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import os
+import re
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+from tournaments.errors import UserError
+
+#: F1 points for places 1 to 10 (since 2010).
+F1_POINTS = (25, 18, 15, 12, 10, 8, 6, 4, 2, 1)
+#: Grid orders a heat can be raced with (see :mod:`tournaments.schedule`).
+GRID_ORDERS = ("qualifying", "reversed", "rotate")
+#: Tournament files larger than this are refused unread, bytes.
+MAX_FILE_BYTES = 1_000_000
+#: Controller options the pipeline sets itself, per stage.
+MANAGED_OPTIONS = ("evolve_sensors",)
+
+Algorithm = Literal["paper", "cmaes"]
+Scheme = Literal["incremental", "all"]
+Start = Literal["fixed", "random"]
+
+
+class ConfigError(UserError, ValueError):
+    """A tournament configuration that cannot be used; ``str(e)`` is ``file: field: reason``."""
+
+    def __init__(self, file: str, field: str, reason: str) -> None:
+        self.file = file
+        """The file (or ``<data>``)."""
+        self.field = field
+        """The field path, such as ``generalist.population`` (empty: the whole file)."""
+        self.reason = " ".join(reason.split())
+        """What is wrong, on one line."""
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        parts = [p for p in (self.file, self.field) if p]
+        return ": ".join([*parts, self.reason])
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.file, self.field, self.reason))
+
+
+class _FieldError(ValueError):
+    """A bad value of one field, raised by a dataclass's checks (the loader adds the path)."""
+
+    def __init__(self, field: str, reason: str) -> None:
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")
+
+
+def _at_least(owner: Any, name: str, low: float) -> None:
+    value = getattr(owner, name)
+    if value < low:
+        raise _FieldError(name, f"must be >= {low:g}, got {value!r}")
+
+
+def _unique(owner: Any, name: str) -> None:
+    values = list(getattr(owner, name))
+    for v in values:
+        if values.count(v) > 1:
+            raise _FieldError(name, f"{v!r} appears twice")
+
+
+@dataclass(frozen=True)
+class TracksConfig:
+    """Which tracks the drivers are trained on and which are kept for testing."""
+
+    training: tuple[str, ...] = (
+        "classic",
+        "oval",
+        "chicane",
+        "speedway",
+        "esses",
+        "twisty",
+    )
+    """Tracks of the generalist's fitness, in the order the incremental scheme adds them; one
+    specialist (and one from-scratch specialist) is evolved for each. Bundled names or track
+    files."""
+    heldout: tuple[str, ...] = ("oval-reverse", "slalom")
+    """Tracks no driver is trained on: the test of generality (evaluation and races)."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "training", tuple(self.training))
+        object.__setattr__(self, "heldout", tuple(self.heldout))
+        if not self.training:
+            raise _FieldError("training", "at least one training track is needed")
+        _unique(self, "training")
+        _unique(self, "heldout")
+        both = [t for t in self.heldout if t in self.training]
+        if both:
+            raise _FieldError("heldout", f"{both[0]!r} is also a training track")
+
+    @property
+    def all(self) -> tuple[str, ...]:
+        """Training then held-out tracks."""
+        return self.training + self.heldout
+
+
+@dataclass(frozen=True)
+class GeneralistConfig:
+    """Stage 1: one driver evolved on all training tracks, its wall sensors frozen."""
+
+    scheme: Scheme = "incremental"
+    """``incremental``: start on the first training track and add the next one each time the
+    best individual's fitness reaches ``threshold`` (Togelius & Lucas 2006); ``all``: every
+    training track from the first generation."""
+    threshold: float = 1.5
+    """Fitness (mean laps over the tracks in use) at which the incremental scheme adds the next
+    track."""
+    algorithm: Algorithm = "cmaes"
+    """``cmaes`` (CMA-ES) or ``paper`` (truncation selection with elitism, section 2.3)."""
+    population: int = 64
+    """Individuals per generation."""
+    generations: int = 80
+    """Generations to evolve (the budget knob of this stage)."""
+    trials: int = 1
+    """Random starts per individual and track each generation (common to the population)."""
+    steps: int = 400
+    """Steps of each fitness trial."""
+    sigma0: float = 3.0
+    """CMA-ES initial step size in mutation units (0.1 per gene each); unused by ``paper``.
+    All-zero genomes stand still, so a step of one mutation barely moves the first
+    generations."""
+    finalists: int = 4
+    """Best individuals of the last generation (plus the best ever) that compete in a final
+    selection on fresh starts; the winner is the stage's driver."""
+    selection_trials: int = 6
+    """Random starts per track of the final selection."""
+
+    def __post_init__(self) -> None:
+        _check_evolution(self)
+        if not self.threshold > 0.0:
+            raise _FieldError("threshold", f"must be > 0, got {self.threshold!r}")
+
+
+@dataclass(frozen=True)
+class SpecialistsConfig:
+    """Stage 2: per training track, a specialist evolved from the generalist on that track
+    alone with its sensors evolving, and a from-scratch specialist as the control."""
+
+    scratch: bool = True
+    """Also evolve a from-scratch specialist per track, with the same budget."""
+    algorithm: Algorithm = "cmaes"
+    """``cmaes`` or ``paper``, for both kinds of specialist."""
+    population: int = 32
+    """Individuals per generation."""
+    generations: int = 40
+    """Generations to evolve (the budget knob of this stage)."""
+    trials: int = 2
+    """Random starts per individual each generation."""
+    steps: int = 400
+    """Steps of each fitness trial."""
+    sigma0: float = 1.0
+    """CMA-ES initial step size around the generalist, in mutation units (0.1 per gene)."""
+    scratch_sigma0: float = 3.0
+    """CMA-ES initial step size of the from-scratch specialists, in mutation units."""
+    finalists: int = 4
+    """Best individuals of the last generation (plus the best ever and, for specialists, the
+    generalist itself) in the final selection."""
+    selection_trials: int = 20
+    """Random starts of the final selection."""
+
+    def __post_init__(self) -> None:
+        _check_evolution(self)
+        if not self.scratch_sigma0 > 0.0:
+            raise _FieldError("scratch_sigma0", f"must be > 0, got {self.scratch_sigma0!r}")
+
+
+def _check_evolution(c: GeneralistConfig | SpecialistsConfig) -> None:
+    _at_least(c, "population", 3)
+    _at_least(c, "generations", 1)
+    _at_least(c, "trials", 1)
+    _at_least(c, "steps", 1)
+    _at_least(c, "finalists", 1)
+    _at_least(c, "selection_trials", 1)
+    if not c.sigma0 > 0.0:
+        raise _FieldError("sigma0", f"must be > 0, got {c.sigma0!r}")
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """Stage 3: every driver on every track in time trials."""
+
+    trials: int = 20
+    """Random starts per driver and track (the same starts for every driver)."""
+    steps: int = 500
+    """Steps of each time trial."""
+
+    def __post_init__(self) -> None:
+        _at_least(self, "trials", 1)
+        _at_least(self, "steps", 1)
+
+
+@dataclass(frozen=True)
+class RacesConfig:
+    """Stage 4: qualifying and races with collisions."""
+
+    tracks: tuple[str, ...] = ()
+    """Tracks raced on; empty: every training and held-out track."""
+    laps: int = 2
+    """Laps of a race."""
+    steps_per_lap: int = 600
+    """Step limit of a race per lap (a race ends when every car has finished, or then)."""
+    heat_size: int = 4
+    """Cars per race; the schedule covers every pair of entrants on every track with heats
+    of this size. At most the start slots of the smallest raced track."""
+    grids: tuple[str, ...] = ("qualifying", "reversed")
+    """Grid orders each heat is raced with: ``qualifying`` (fastest qualifier on pole),
+    ``reversed`` (slowest on pole), ``rotate`` (once from every grid position)."""
+    qualifying_steps: int = 600
+    """Step limit of the solo qualifying lap."""
+    collisions: bool = True
+    """Cars are solid to each other."""
+    baseline: bool = True
+    """The scripted baseline (pure pursuit along the reference line) races too."""
+    scratch: bool = False
+    """The from-scratch specialists race too."""
+    drivers: tuple[str, ...] = ()
+    """Saved driver files that race too (paths, relative to the tournament file)."""
+
+    def __post_init__(self) -> None:
+        for name in ("tracks", "grids", "drivers"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        _at_least(self, "laps", 1)
+        _at_least(self, "steps_per_lap", 1)
+        _at_least(self, "heat_size", 2)
+        _at_least(self, "qualifying_steps", 1)
+        _unique(self, "tracks")
+        if not self.grids:
+            raise _FieldError("grids", "at least one grid order is needed")
+        _unique(self, "grids")
+        for i, g in enumerate(self.grids):
+            if g not in GRID_ORDERS:
+                raise _FieldError(f"grids[{i}]", f"must be one of {', '.join(GRID_ORDERS)}, "
+                                  f"got {g!r}")
+
+
+@dataclass(frozen=True)
+class StandingsConfig:
+    """Stage 5: ratings, points and their confidence intervals."""
+
+    points: tuple[int, ...] = F1_POINTS
+    """Points for places 1, 2, ...; places beyond the list score 0."""
+    bootstrap: int = 200
+    """Resamples of the races for the confidence intervals (0: none)."""
+    confidence: float = 0.95
+    """Coverage of the confidence intervals."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "points", tuple(self.points))
+        _at_least(self, "bootstrap", 0)
+        if not 0.0 < self.confidence < 1.0:
+            raise _FieldError("confidence", f"must lie in (0, 1), got {self.confidence!r}")
+        if any(p < 0 for p in self.points):
+            raise _FieldError("points", "must not be negative")
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    """Stage 6: the self-contained ``report.html``."""
+
+    replays: bool = True
+    """An animated replay (GIF) of one race per track."""
+    gif_every: int = 6
+    """Draw every k-th step of a replay."""
+    gif_scale: float = 0.6
+    """Pixels per track unit of a replay."""
+    gif_fps: float = 25.0
+    """Frames a second of a replay."""
+
+    def __post_init__(self) -> None:
+        _at_least(self, "gif_every", 1)
+        if not 0.0 < self.gif_scale <= 4.0:
+            raise _FieldError("gif_scale", f"must lie in (0, 4], got {self.gif_scale!r}")
+        if not self.gif_fps > 0.0:
+            raise _FieldError("gif_fps", f"must be > 0, got {self.gif_fps!r}")
+
+
+@dataclass(frozen=True)
+class TournamentConfig:
+    """A whole tournament: generalist -> specialists -> evaluation -> races -> standings."""
+
+    name: str = "default"
+    """Shown in the report."""
+    seed: int = 0
+    """Seed of every random draw: same config and seed, same tournament, bit for bit."""
+    scoring: Literal["gates", "paper"] = "gates"
+    """Progress along the track (``gates``) or the paper's aim points."""
+    driver: Mapping[str, Any] = field(default_factory=dict)
+    """Options of the sensor controller (``hidden``, ``n_wall_sensors``, ``max_reach``,
+    ``sigma``, ...; see :class:`agents.SensorDriverParams`); ``evolve_sensors`` is set by
+    each stage."""
+    tracks: TracksConfig = field(default_factory=TracksConfig)
+    """Training and held-out tracks."""
+    generalist: GeneralistConfig = field(default_factory=GeneralistConfig)
+    """Stage 1."""
+    specialists: SpecialistsConfig = field(default_factory=SpecialistsConfig)
+    """Stage 2."""
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    """Stage 3."""
+    races: RacesConfig = field(default_factory=RacesConfig)
+    """Stage 4."""
+    standings: StandingsConfig = field(default_factory=StandingsConfig)
+    """Stage 5."""
+    report: ReportConfig = field(default_factory=ReportConfig)
+    """Stage 6."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "driver", dict(self.driver))
+        if not self.name or not isinstance(self.name, str):
+            raise _FieldError("name", "must be a non-empty text")
+        _at_least(self, "seed", 0)
+        for key in self.driver:
+            if key in MANAGED_OPTIONS:
+                raise _FieldError(f"driver.{key}", "is set by each stage (frozen in the "
+                                  "generalist, evolving in the specialists)")
+        from agents.registry import controller_from_options
+
+        try:
+            controller_from_options("sensor", self.driver)
+        except ValueError as err:
+            reason = str(err).removeprefix("sensor: ")
+            named = re.match(r"option (\w+) (.*)", reason)
+            if named:
+                raise _FieldError(f"driver.{named[1]}", named[2]) from None
+            raise _FieldError("driver", reason) from None
+
+    @property
+    def race_tracks(self) -> tuple[str, ...]:
+        """The tracks raced on."""
+        return self.races.tracks or self.tracks.all
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready dict that :func:`from_data` reads back to an equal config."""
+        data = dataclasses.asdict(self)
+        data["driver"] = dict(self.driver)
+        return _lists(data)
+
+
+def _lists(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _lists(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_lists(v) for v in value]
+    return value
+
+
+# --- loading ---------------------------------------------------------------------------------
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, bool):
+        return f"{str(value).lower()} (a boolean)"
+    if isinstance(value, int | float):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the text {value[:30]!r}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a mapping"
+    return f"a {type(value).__name__}"
+
+
+def _value(hint: Any, value: Any, path: str) -> Any:
+    """``value`` checked against a field's type hint (no conversion beyond int -> float)."""
+    origin = typing.get_origin(hint)
+    if dataclasses.is_dataclass(hint) and isinstance(hint, type):
+        return _section(hint, value, path)
+    if origin is Literal:
+        choices = typing.get_args(hint)
+        if value not in choices or isinstance(value, bool):
+            raise ConfigError("", path, f"must be one of {', '.join(map(str, choices))}, "
+                              f"got {_kind(value)}")
+        return value
+    if origin is tuple:
+        (item, _) = typing.get_args(hint)
+        if not isinstance(value, list):
+            raise ConfigError("", path, f"expected a list, got {_kind(value)}")
+        return tuple(_value(item, v, f"{path}[{i}]") for i, v in enumerate(value))
+    if origin in (Mapping, dict) or hint is Mapping:
+        if not isinstance(value, dict):
+            raise ConfigError("", path, f"expected a mapping, got {_kind(value)}")
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise ConfigError("", path, f"keys must be text, got {_kind(k)}")
+            if not isinstance(v, bool | int | float | str):
+                raise ConfigError("", f"{path}.{k}", f"expected a plain value, got {_kind(v)}")
+        return dict(value)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError("", path, f"expected true or false, got {_kind(value)}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError("", path, f"expected a whole number, got {_kind(value)}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError("", path, f"expected a number, got {_kind(value)}")
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ConfigError("", path, f"expected a finite number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError("", path, f"expected a text, got {_kind(value)}")
+        return value
+    raise TypeError(f"{path}: unsupported field type {hint!r}")  # pragma: no cover
+
+
+def _section(cls: type[Any], data: Any, path: str) -> Any:
+    """An instance of dataclass ``cls`` from a mapping, every problem a ConfigError."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        what = "a tournament file" if not path else path
+        raise ConfigError("", path, f"{what} is a mapping (key: value lines), got {_kind(data)}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    prefix = f"{path}." if path else ""
+    values: dict[str, Any] = {}
+    for key, value in data.items():
+        if key not in names:
+            close = difflib.get_close_matches(str(key), names, n=1, cutoff=0.6)
+            hint = f"did you mean {close[0]!r}?" if close else f"allowed: {', '.join(names)}"
+            raise ConfigError("", f"{prefix}{key}", f"unknown key; {hint}")
+        values[key] = _value(hints[key], value, f"{prefix}{key}")
+    try:
+        return cls(**values)
+    except _FieldError as err:
+        raise ConfigError("", f"{prefix}{err.field}", err.reason) from None
+
+
+def from_data(data: Any, source: str = "<data>") -> TournamentConfig:
+    """A checked config from loaded YAML or JSON data (None: every default).
+
+    Raises:
+        ConfigError: one line naming ``source``, the field and the reason.
+    """
+    try:
+        config: TournamentConfig = _section(TournamentConfig, data, "")
+    except ConfigError as err:
+        raise ConfigError(source, err.field, err.reason) from None
+    return config
+
+
+def parse(text: str, source: str = "<string>", base: str | os.PathLike[str] | None = None
+          ) -> TournamentConfig:
+    """A checked config from the text of a tournament file.
+
+    Args:
+        text: the YAML document.
+        source: what error messages call the file.
+        base: folder that relative paths of ``races.drivers`` are relative to (None: as given).
+
+    Raises:
+        ConfigError: the first problem, as one line ``source: field: reason``.
+    """
+    from tracks.io import _load_yaml  # the project's one safe YAML loader
+    from tracks.schema import TrackError
+
+    if len(text) > MAX_FILE_BYTES:
+        raise ConfigError(source, "", f"the file is larger than {MAX_FILE_BYTES} bytes")
+    try:
+        data = _load_yaml(text, source)
+    except TrackError as err:
+        raise ConfigError(source, err.field, err.reason.replace("track files",
+                                                               "tournament files")) from None
+    config = from_data(data, source)
+    if base is not None and config.races.drivers:
+        folder = Path(base)
+        drivers = tuple(str(p if Path(p).is_absolute() else folder / p)
+                        for p in config.races.drivers)
+        config = dataclasses.replace(
+            config, races=dataclasses.replace(config.races, drivers=drivers)
+        )
+    return config
+
+
+def load(path: str | os.PathLike[str]) -> TournamentConfig:
+    """The config of a tournament file; driver paths become relative to the file's folder.
+
+    Raises:
+        ConfigError: the file cannot be read or is not a valid tournament.
+    """
+    source = os.fspath(path)
+    try:
+        raw = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(source, "", "no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(source, "", "is a directory, not a tournament file") from None
+    except OSError as err:
+        raise ConfigError(source, "", f"cannot read the file ({err.strerror or err})") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ConfigError(source, "", "the file is not UTF-8 text") from None
+    return parse(text, source, base=Path(path).parent)
+
+
+def default_text() -> str:
+    """The text of the bundled default tournament (``tournaments/data/default.yaml``)."""
+    return (resources.files("tournaments") / "data" / "default.yaml").read_text(encoding="utf-8")
+
+
+def default() -> TournamentConfig:
+    """The bundled default tournament."""
+    return parse(default_text(), "default.yaml")
+
+
+#: Caps of :func:`quick`: field path -> largest value kept.
+QUICK_CAPS: dict[str, int] = {
+    "generalist.population": 24,
+    "generalist.generations": 24,
+    "generalist.trials": 1,
+    "generalist.steps": 300,
+    "generalist.finalists": 2,
+    "generalist.selection_trials": 2,
+    "specialists.population": 12,
+    "specialists.generations": 10,
+    "specialists.trials": 1,
+    "specialists.steps": 300,
+    "specialists.finalists": 2,
+    "specialists.selection_trials": 3,
+    "evaluation.trials": 5,
+    "evaluation.steps": 400,
+    "races.laps": 1,
+    "standings.bootstrap": 50,
+}
+
+
+def quick(config: TournamentConfig) -> TournamentConfig:
+    """The same tournament on a small budget (``--quick``): every stage, tracks and entrant
+    kept, the knobs of :data:`QUICK_CAPS` capped, each heat raced on its qualifying grid only.
+    """
+    sections: dict[str, dict[str, Any]] = {}
+    for key, cap in QUICK_CAPS.items():
+        section, name = key.split(".")
+        current = getattr(getattr(config, section), name)
+        sections.setdefault(section, {})[name] = min(current, cap)
+    sections.setdefault("races", {})["grids"] = config.races.grids[:1]
+    sections.setdefault("report", {})["gif_every"] = max(config.report.gif_every, 8)
+    changed = {
+        section: dataclasses.replace(getattr(config, section), **values)
+        for section, values in sections.items()
+    }
+    return dataclasses.replace(config, **changed)
+
+
+def with_seed(config: TournamentConfig, seed: int) -> TournamentConfig:
+    """The config with another seed.
+
+    Raises:
+        ConfigError: a negative seed.
+    """
+    if seed < 0:
+        raise ConfigError("--seed", "", f"must be >= 0, got {seed}")
+    return dataclasses.replace(config, seed=seed)
+
+
+def differences(a: TournamentConfig, b: TournamentConfig) -> list[str]:
+    """Field paths where two configs differ (``generalist.population``, ...), sorted."""
+    out: list[str] = []
+
+    def walk(x: Any, y: Any, path: str) -> None:
+        if isinstance(x, dict) and isinstance(y, dict):
+            for k in sorted(set(x) | set(y)):
+                walk(x.get(k), y.get(k), f"{path}.{k}" if path else k)
+        elif x != y:
+            out.append(path)
+
+    walk(a.to_json(), b.to_json(), "")
+    return out
+
+
+SECTIONS: tuple[type[Any], ...] = (
+    TournamentConfig,
+    TracksConfig,
+    GeneralistConfig,
+    SpecialistsConfig,
+    EvaluationConfig,
+    RacesConfig,
+    StandingsConfig,
+    ReportConfig,
+)
+"""Every dataclass of a tournament file (for documentation checks)."""
+
+__all__ = [
+    "F1_POINTS",
+    "GRID_ORDERS",
+    "QUICK_CAPS",
+    "SECTIONS",
+    "ConfigError",
+    "EvaluationConfig",
+    "GeneralistConfig",
+    "RacesConfig",
+    "ReportConfig",
+    "SpecialistsConfig",
+    "StandingsConfig",
+    "TournamentConfig",
+    "TracksConfig",
+    "default",
+    "default_text",
+    "differences",
+    "from_data",
+    "load",
+    "parse",
+    "quick",
+    "with_seed",
+]

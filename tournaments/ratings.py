@@ -1,0 +1,245 @@
+"""Standings of a tournament's races: ratings, points, wins, podiums, progress, hits, with
+bootstrap confidence intervals.
+
+* Rating: openskill's Plackett-Luce model of multi-car finishing orders (ties allowed),
+  updated race by race in schedule order from mu 25, sigma 25/3; ``ordinal`` is the
+  conservative mu - 3 sigma that orders the standings.
+* Points: ``points[rank - 1]`` per race (F1's 25-18-15-12-10-8-6-4-2-1 by default); cars that
+  tie share the place and each scores its points.
+* Wins (rank 1), podiums (rank <= 3), mean progress in laps (checkpoints passed divided by the
+  track's checkpoints per lap, so tracks weigh the same), finishes, wall and car hits per race.
+* Confidence intervals: percentile intervals of a bootstrap over races: the schedule's races
+  are resampled with replacement (kept in schedule order) and every figure recomputed,
+  the rating included; an entrant absent from a resample does not count for it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tournaments.config import F1_POINTS
+
+#: Initial rating of every entrant (openskill's defaults).
+MU0 = 25.0
+SIGMA0 = 25.0 / 3.0
+
+
+@dataclass(frozen=True)
+class Placing:
+    """One car's result in a race."""
+
+    driver: str
+    """Who drove it."""
+    rank: int
+    """1 = winner; ties share a rank."""
+    progress: float
+    """Progress at the end, laps (checkpoints passed / checkpoints per lap)."""
+    finished: bool
+    """Completed the race's laps."""
+    wall_hits: int
+    """Wall contacts begun."""
+    car_hits: int
+    """Car-to-car contacts begun."""
+
+
+@dataclass(frozen=True)
+class RaceRecord:
+    """A race: its track and every car's placing."""
+
+    track: str
+    """Where it was raced."""
+    placings: tuple[Placing, ...]
+    """One per car."""
+
+
+def plackett_luce(races: Sequence[RaceRecord], names: Sequence[str]) -> dict[str, tuple[float,
+                                                                                       float]]:
+    """Openskill Plackett-Luce ratings after the races in order: name -> (mu, sigma)."""
+    from openskill.models import PlackettLuce
+
+    model = PlackettLuce()
+    ratings = {n: model.rating(name=n) for n in names}
+    for race in races:
+        if len(race.placings) < 2:
+            continue
+        teams = [[ratings[p.driver]] for p in race.placings]
+        updated = model.rate(teams, ranks=[float(p.rank) for p in race.placings])
+        for p, team in zip(race.placings, updated, strict=True):
+            ratings[p.driver] = team[0]
+    return {n: (float(r.mu), float(r.sigma)) for n, r in ratings.items()}
+
+
+def _figures(
+    races: Sequence[RaceRecord], names: Sequence[str], points: Sequence[int]
+) -> dict[str, NDArray[np.float64]]:
+    """Per-entrant figures (arrays over ``names``) of a list of races."""
+    index = {n: i for i, n in enumerate(names)}
+    n = len(names)
+    acc = {k: np.zeros(n) for k in ("races", "wins", "podiums", "points", "progress",
+                                     "finishes", "wall_hits", "car_hits", "rank")}
+    for race in races:
+        for p in race.placings:
+            i = index[p.driver]
+            acc["races"][i] += 1
+            acc["wins"][i] += p.rank == 1
+            acc["podiums"][i] += p.rank <= 3
+            acc["points"][i] += points[p.rank - 1] if p.rank <= len(points) else 0
+            acc["progress"][i] += p.progress
+            acc["finishes"][i] += p.finished
+            acc["wall_hits"][i] += p.wall_hits
+            acc["car_hits"][i] += p.car_hits
+            acc["rank"][i] += p.rank
+    count = acc["races"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        per = {k: np.where(count > 0, acc[k] / count, np.nan)
+               for k in ("points", "progress", "wall_hits", "car_hits", "rank", "wins",
+                         "podiums", "finishes")}
+    rating = plackett_luce(races, names)
+    mu = np.array([rating[nm][0] for nm in names])
+    sigma = np.array([rating[nm][1] for nm in names])
+    return {
+        **{k: acc[k] for k in ("races", "wins", "podiums", "points", "finishes")},
+        "points_per_race": per["points"],
+        "win_rate": per["wins"],
+        "podium_rate": per["podiums"],
+        "finish_rate": per["finishes"],
+        "mean_progress": per["progress"],
+        "mean_rank": per["rank"],
+        "wall_hits_per_race": per["wall_hits"],
+        "car_hits_per_race": per["car_hits"],
+        "mu": mu,
+        "sigma": sigma,
+        "ordinal": mu - 3.0 * sigma,
+    }
+
+
+#: Figures that get a bootstrap confidence interval.
+CI_FIGURES = ("mu", "ordinal", "points_per_race", "win_rate", "podium_rate", "mean_progress",
+              "mean_rank", "wall_hits_per_race", "car_hits_per_race")
+
+
+def standings(
+    races: Sequence[RaceRecord],
+    names: Sequence[str],
+    *,
+    points: Sequence[int] = F1_POINTS,
+    bootstrap: int = 200,
+    confidence: float = 0.95,
+    rng: np.random.Generator,
+) -> dict[str, Any]:
+    """The standings as JSON-ready data, best first by rating ordinal.
+
+    Args:
+        races: the races in schedule order.
+        names: every entrant (also those who never raced).
+        points: points for places 1, 2, ...
+        bootstrap: resamples of the races for the intervals (0: no intervals).
+        confidence: coverage of the intervals.
+        rng: the resampling's source.
+
+    Returns:
+        ``{"model", "races", "bootstrap", "confidence", "points", "entrants": [...]}``; each
+        entrant has its figures and ``ci`` (figure -> [low, high]) for :data:`CI_FIGURES`.
+    """
+    for race in races:
+        for p in race.placings:
+            if p.driver not in names:
+                raise ValueError(f"race on {race.track}: unknown entrant {p.driver!r}")
+    figures = _figures(races, names, points)
+    low_q, high_q = (1.0 - confidence) / 2.0, 1.0 - (1.0 - confidence) / 2.0
+    ci: dict[str, NDArray[np.float64]] = {}
+    if bootstrap > 0 and races:
+        draws = {k: np.empty((bootstrap, len(names))) for k in CI_FIGURES}
+        for b in range(bootstrap):
+            pick = np.sort(rng.integers(0, len(races), len(races)))
+            sample = [races[i] for i in pick.tolist()]
+            f = _figures(sample, names, points)
+            absent = f["races"] == 0
+            for k in CI_FIGURES:
+                draws[k][b] = np.where(absent, np.nan, f[k])
+        for k in CI_FIGURES:
+            col = draws[k]
+            ok = ~np.all(np.isnan(col), axis=0)
+            band = np.full((2, len(names)), np.nan)
+            if ok.any():
+                band[:, ok] = np.nanquantile(col[:, ok], [low_q, high_q], axis=0)
+            ci[k] = band
+    order = sorted(range(len(names)),
+                   key=lambda i: (-figures["ordinal"][i], -figures["points"][i], names[i]))
+    entrants = []
+    for place, i in enumerate(order, start=1):
+        row: dict[str, Any] = {"place": place, "name": names[i]}
+        for k, v in figures.items():
+            value = float(v[i])
+            row[k] = None if np.isnan(value) else (int(value) if k in
+                                                   ("races", "wins", "podiums", "finishes")
+                                                   else value)
+        row["points"] = int(figures["points"][i])
+        row["ci"] = {k: [_num(ci[k][0, i]), _num(ci[k][1, i])] for k in ci}
+        entrants.append(row)
+    return {
+        "model": "openskill PlackettLuce",
+        "races": len(races),
+        "bootstrap": bootstrap,
+        "confidence": confidence,
+        "points": list(points),
+        "entrants": entrants,
+    }
+
+
+def _num(x: float) -> float | None:
+    return None if np.isnan(x) else float(x)
+
+
+def _ci(row: Mapping[str, Any], key: str, digits: int) -> str:
+    band = row.get("ci", {}).get(key)
+    if not band or band[0] is None:
+        return ""
+    return f" [{band[0]:.{digits}f}, {band[1]:.{digits}f}]"
+
+
+def _fmt(value: Any, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def markdown(data: Mapping[str, Any], title: str = "Standings") -> str:
+    """``standings.md``: the standings of :func:`standings` as a Markdown table."""
+    pct = round(100 * float(data["confidence"]))
+    lines = [
+        f"# {title}",
+        "",
+        f"{data['races']} races; rating: {data['model']} (ordered by mu - 3 sigma); points "
+        f"{'-'.join(str(p) for p in data['points'])}; brackets: {pct}% bootstrap intervals "
+        f"over {data['bootstrap']} resamples of the races.",
+        "",
+        "| # | entrant | rating mu | ordinal | points | points/race | wins | podiums | races "
+        "| mean progress (laps) | wall hits/race | car hits/race |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in data["entrants"]:
+        lines.append(
+            f"| {row['place']} | {row['name']} | {row['mu']:.2f}{_ci(row, 'mu', 1)} "
+            f"| {row['ordinal']:.2f} | {row['points']} "
+            f"| {_fmt(row['points_per_race'], 2)}{_ci(row, 'points_per_race', 1)} "
+            f"| {row['wins']} | {row['podiums']} | {row['races']} "
+            f"| {_fmt(row['mean_progress'], 2)}{_ci(row, 'mean_progress', 2)} "
+            f"| {_fmt(row['wall_hits_per_race'], 1)} | {_fmt(row['car_hits_per_race'], 1)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+__all__ = [
+    "CI_FIGURES",
+    "MU0",
+    "SIGMA0",
+    "Placing",
+    "RaceRecord",
+    "markdown",
+    "plackett_luce",
+    "standings",
+]

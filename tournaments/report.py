@@ -1,0 +1,349 @@
+"""``report.html``: one self-contained page of a tournament that opens offline.
+
+Everything is inside the file: the CSS inline, pictures as base64 PNG, the replays as base64
+GIF (:meth:`arena.replay.Replay.save_gif`). It shows what the tournament showed: the claims
+checked against the evaluation, the standings with their intervals, the generalist versus the
+specialists and the controls per track, the fitness curves, and per track its picture, the
+qualifying order and an animated race.
+
+The page is built from the tournament's folder alone (``config.json``, ``evaluation.json``,
+``standings.json``, ``races/``, ``replays/``, the evolution histories), so it can be rebuilt
+at any time with :func:`write_report`. Pictures are cached next to it in ``plots/`` and
+``replays/``.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import json
+import os
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import tracks as tracks_lib
+
+#: The report's file name.
+REPORT_FILE = "report.html"
+
+_CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2em auto;
+       max-width: 1100px; color: #222; padding: 0 1em; }
+h1 { font-size: 1.6em; } h2 { border-bottom: 2px solid #c81e3c; padding-bottom: .2em;
+                             margin-top: 2em; }
+table { border-collapse: collapse; margin: .8em 0; font-size: .9em; }
+th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: right; }
+th { background: #f2f2f2; } td.name, th.name { text-align: left; }
+tr.best td { font-weight: 600; }
+.ok { color: #14864a; font-weight: 600; } .no { color: #c81e3c; font-weight: 600; }
+.muted { color: #777; font-size: .85em; }
+.track { display: flex; flex-wrap: wrap; gap: 1em; align-items: flex-start;
+         margin-bottom: 1.5em; }
+img { max-width: 100%; border: 1px solid #ddd; }
+figure { margin: 0; } figcaption { font-size: .8em; color: #555; }
+"""
+
+
+def _esc(value: Any) -> str:
+    return html.escape(str(value))
+
+
+def _b64(data: bytes, mime: str) -> str:
+    return f"data:{mime};base64,{base64.b64encode(data).decode('ascii')}"
+
+
+def _img(path: Path, alt: str, mime: str = "image/png") -> str:
+    return f'<img alt="{_esc(alt)}" src="{_b64(path.read_bytes(), mime)}">'
+
+
+def _read(path: Path) -> Any:
+    return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+
+
+def _stat(s: Mapping[str, Any] | None) -> str:
+    if not s:
+        return "-"
+    return f"{s['mean']:.2f} &plusmn; {s['sem']:.2f}"
+
+
+def _history(path: Path) -> np.ndarray:
+    """(generations, columns) of an evolution's ``history.csv`` (empty when missing)."""
+    if not path.is_file():
+        return np.zeros((0, 7))
+    with open(path, encoding="utf-8", newline="") as f:
+        rows = list(csv.reader(f))[1:]
+    return np.array([[float(v) for v in r] for r in rows], dtype=np.float64).reshape(-1, 7)
+
+
+def _claims(evaluation: Mapping[str, Any] | None) -> str:
+    if not evaluation:
+        return "<p class='muted'>No evaluation yet.</p>"
+    c = evaluation["claims"]
+
+    def mark(ok: bool) -> str:
+        return "<span class='ok'>holds</span>" if ok else "<span class='no'>does not hold</span>"
+
+    s = c["specialist_beats_generalist"]
+    g = c["generalist_beats_scratch_on_heldout"]
+    laps = c["generalist_laps_on_heldout"]
+    frac = "-" if s["fraction"] is None else f"{100 * s['fraction']:.0f}%"
+    items = [
+        f"Each specialist beats the generalist on its own track on at least 75% of the tracks: "
+        f"{len(s['tracks'])} of {s['of']} ({frac}) &mdash; {mark(s['holds'])}",
+        "The generalist beats the from-scratch specialists on the held-out tracks: "
+        + ", ".join(f"{_esc(t)} {'yes' if v else 'no'}" for t, v in g["tracks"].items())
+        + f" &mdash; {mark(g['holds'])}",
+        "The generalist drives laps on tracks it never saw: "
+        + ", ".join(f"{_esc(t)} {v:.2f} laps (a full lap in "
+                    f"{100 * laps.get('completed', {}).get(t, 0.0):.0f}% of the starts)"
+                    for t, v in laps["laps"].items())
+        + f" &mdash; {mark(laps['holds'])}",
+    ]
+    return "<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul>"
+
+
+def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
+    if not evaluation:
+        return ""
+    rows = ["<tr><th class='name'>track</th><th>generalist</th><th>specialist</th>"
+            "<th>from scratch</th></tr>"]
+    for t, r in evaluation["tracks"].items():
+        rows.append(f"<tr><td class='name'>{_esc(t)}</td><td>{_stat(r['generalist'])}</td>"
+                    f"<td>{_stat(r.get('specialist'))}</td><td>{_stat(r.get('scratch'))}</td>"
+                    "</tr>")
+    for t, r in evaluation["heldout"].items():
+        rows.append(f"<tr><td class='name'>{_esc(t)} (held out)</td>"
+                    f"<td>{_stat(r['generalist'])}</td><td>{_stat(r.get('specialist'))}"
+                    f" <span class='muted'>all</span></td><td>{_stat(r.get('scratch'))}"
+                    " <span class='muted'>all</span></td></tr>")
+    note = (f"<p class='muted'>Mean laps &plusmn; standard error over {evaluation['trials']} "
+            f"random starts of {evaluation['steps']} steps (the same starts for every driver). "
+            "On a training track: that track's specialist and from-scratch specialist; on a "
+            "held-out track: every specialist and every from-scratch specialist pooled.</p>")
+    return "<table>" + "".join(rows) + "</table>" + note
+
+
+def _band(row: Mapping[str, Any], key: str, digits: int) -> str:
+    band = row.get("ci", {}).get(key)
+    if not band or band[0] is None:
+        return ""
+    return f" <span class='muted'>[{band[0]:.{digits}f}, {band[1]:.{digits}f}]</span>"
+
+
+def _num(value: Any, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def _standings_table(data: Mapping[str, Any] | None) -> str:
+    if not data:
+        return "<p class='muted'>No standings yet.</p>"
+    head = ("<tr><th>#</th><th class='name'>entrant</th><th>rating mu</th><th>ordinal</th>"
+            "<th>points</th><th>points/race</th><th>wins</th><th>podiums</th><th>races</th>"
+            "<th>progress (laps)</th><th>wall hits/race</th><th>car hits/race</th></tr>")
+    rows = [head]
+    for r in data["entrants"]:
+        cls = " class='best'" if r["place"] == 1 else ""
+        rows.append(
+            f"<tr{cls}><td>{r['place']}</td><td class='name'>{_esc(r['name'])}</td>"
+            f"<td>{r['mu']:.2f}{_band(r, 'mu', 1)}</td><td>{r['ordinal']:.2f}</td>"
+            f"<td>{r['points']}</td>"
+            f"<td>{_num(r['points_per_race'], 2)}{_band(r, 'points_per_race', 1)}</td>"
+            f"<td>{r['wins']}</td><td>{r['podiums']}</td><td>{r['races']}</td>"
+            f"<td>{_num(r['mean_progress'], 2)}{_band(r, 'mean_progress', 2)}</td>"
+            f"<td>{_num(r['wall_hits_per_race'], 1)}</td><td>{_num(r['car_hits_per_race'], 1)}"
+            "</td></tr>")
+    pct = round(100 * float(data["confidence"]))
+    note = (f"<p class='muted'>{data['races']} races on {len(data.get('tracks', []))} tracks. "
+            f"Rating: {_esc(data['model'])}, ordered by mu &minus; 3 sigma. Points "
+            f"{'-'.join(str(p) for p in data['points'])}. Brackets: {pct}% bootstrap intervals "
+            f"over {data['bootstrap']} resamples of the races.</p>")
+    return "<table>" + "".join(rows) + "</table>" + note
+
+
+def _figure_png(fig: Any, path: Path) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def _generalist_plot(history: np.ndarray, path: Path) -> Path:
+    """Best and mean laps per generation, a dashed line where a track was added."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 3.4))
+    ax = fig.subplots()
+    ax.plot(history[:, 0], history[:, 2], color="#c81e3c", label="best")
+    ax.plot(history[:, 0], history[:, 3], color="#1e6ec8", label="mean")
+    for g, now, before in zip(history[1:, 0], history[1:, 1], history[:-1, 1], strict=True):
+        if now != before:
+            ax.axvline(g, color="#888", linestyle="--", linewidth=0.8)
+            ax.text(g, ax.get_ylim()[1], f" {int(now)}", va="top", fontsize=7, color="#555")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("laps (mean over tracks in use)")
+    ax.set_title("generalist; dashed: a track added (tracks in use)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    return _figure_png(fig, path)
+
+
+def _specialists_plot(curves: Mapping[str, np.ndarray], path: Path) -> Path:
+    """Best laps per generation on the own track: mean over tracks, shaded range."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 3.4))
+    ax = fig.subplots()
+    for (label, runs), colour in zip(curves.items(), ("#c81e3c", "#1e6ec8"), strict=False):
+        gens = np.arange(runs.shape[1])
+        ax.plot(gens, runs.mean(axis=0), color=colour, label=f"{label} (mean of {len(runs)})")
+        ax.fill_between(gens, runs.min(axis=0), runs.max(axis=0), color=colour, alpha=0.15)
+    ax.set_xlabel("generation")
+    ax.set_ylabel("best laps on the own track")
+    ax.set_title("specialists from the generalist vs from scratch", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    return _figure_png(fig, path)
+
+
+def _curves(folder: Path, cache: Path) -> str:
+    """Fitness curves: the generalist's run, and the specialists against the controls."""
+    parts = []
+    gen = _history(folder / "generalist" / "history.csv")
+    if gen.shape[0]:
+        path = _generalist_plot(gen, cache / "generalist-fitness.png")
+        parts.append(f"<figure>{_img(path, 'generalist fitness')}<figcaption>Generalist: "
+                     "fitness is the mean laps over the training tracks in use.</figcaption>"
+                     "</figure>")
+    curves: dict[str, list[np.ndarray]] = {"specialist": [], "from scratch": []}
+    spec_dir = folder / "specialists"
+    if spec_dir.is_dir():
+        for sub in sorted(spec_dir.iterdir()):
+            h = _history(sub / "history.csv")
+            if h.shape[0]:
+                key = "specialist" if sub.name.startswith("specialist-") else "from scratch"
+                curves[key].append(h[:, 2])
+    data = {}
+    for k, v in curves.items():
+        if v:
+            n = min(len(x) for x in v)
+            data[k] = np.stack([x[:n] for x in v])
+    if data:
+        path = _specialists_plot(data, cache / "specialists-fitness.png")
+        parts.append(f"<figure>{_img(path, 'specialist fitness')}<figcaption>Specialists and "
+                     "from-scratch controls: best laps per generation on their own track."
+                     "</figcaption></figure>")
+    return "".join(parts)
+
+
+def _track_section(folder: Path, name: str, entry: str, cache: Path, gif: Mapping[str, Any]
+                   ) -> str:
+    track = tracks_lib.load(entry)
+    picture = cache / f"track-{name}.png"
+    if not picture.is_file():
+        tracks_lib.render_track(track, picture, scale=0.6)
+    parts = [f"<figure>{_img(picture, name)}<figcaption>{_esc(name)}</figcaption></figure>"]
+    replay_path = folder / "replays" / f"{name}.npz"
+    gif_path = folder / "replays" / f"{name}.gif"
+    if gif.get("replays", True) and replay_path.is_file():
+        if not gif_path.is_file():
+            from arena.replay import Replay
+
+            tmp = gif_path.with_name(f".{gif_path.name}.tmp.gif")
+            Replay.load(replay_path).save_gif(tmp, every=int(gif.get("gif_every", 4)),
+                                              scale=float(gif.get("gif_scale", 0.8)),
+                                              fps=float(gif.get("gif_fps", 25.0)))
+            os.replace(tmp, gif_path)
+        parts.append(f"<figure>{_img(gif_path, f'race on {name}', 'image/gif')}"
+                     f"<figcaption>a race on {_esc(name)}</figcaption></figure>")
+    races = _read(folder / "races" / f"{name}.json")
+    side = ""
+    if races:
+        q = races["qualifying"]
+        laps = {row["driver"]: row for row in q["laps"]}
+        rows = ["<tr><th>grid</th><th class='name'>qualifier</th><th>lap (steps)</th></tr>"]
+        for pos, driver in enumerate(q["order"], start=1):
+            step = laps[driver]["finish_step"]
+            rows.append(f"<tr><td>{pos}</td><td class='name'>{_esc(driver)}</td>"
+                        f"<td>{step if step is not None else 'no lap'}</td></tr>")
+        sched = races["schedule"]
+        side = (f"<div><table>{''.join(rows)}</table><p class='muted'>{sched['races']} races; "
+                f"every pair of entrants meets at least {sched['fewest_meetings']} times."
+                "</p></div>")
+    return (f"<h3>{_esc(name)}</h3><div class='track'>{''.join(parts)}{side}</div>")
+
+
+def write_report(folder: str | os.PathLike[str], *,
+                 log: Callable[[str], None] | None = None) -> Path:
+    """Build ``report.html`` from the tournament in ``folder``; returns its path."""
+    root = Path(folder)
+    config = _read(root / "config.json") or {}
+    evaluation = _read(root / "evaluation.json")
+    standings = _read(root / "standings.json")
+    summary = _read(root / "summary.json")
+    cache = root / "plots"
+    cache.mkdir(parents=True, exist_ok=True)
+    training = list(config.get("tracks", {}).get("training", []))
+    heldout = list(config.get("tracks", {}).get("heldout", []))
+    raced = list(config.get("races", {}).get("tracks", [])) or training + heldout
+    names: dict[str, str] = {}
+    for entry in [*training, *heldout, *raced]:
+        names.setdefault(entry, tracks_lib.load(entry).name)
+    gif = dict(config.get("report", {}))
+    sections = []
+    for entry in raced:
+        if log is not None:
+            log(f"report: {names[entry]}")
+        sections.append(_track_section(root, names[entry], entry, cache, gif))
+    title = f"racearena tournament: {config.get('name', root.name)}"
+    facts = _facts(config, summary)
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{_esc(title)}</title>
+<style>{_CSS}</style></head><body>
+<h1>{_esc(title)}</h1>
+{facts}
+<h2>What it shows</h2>
+{_claims(evaluation)}
+<h2>Standings</h2>
+{_standings_table(standings)}
+<h2>Generalist versus specialists</h2>
+{_evaluation_table(evaluation)}
+<h2>Fitness</h2>
+{_curves(root, cache)}
+<h2>Tracks and races</h2>
+{''.join(sections)}
+</body></html>
+"""
+    target = root / REPORT_FILE
+    tmp = target.with_name(f".{REPORT_FILE}.tmp")
+    tmp.write_text(page, encoding="utf-8")
+    os.replace(tmp, target)
+    return target
+
+
+def _facts(config: Mapping[str, Any], summary: Mapping[str, Any] | None) -> str:
+    tr = config.get("tracks", {})
+    g, s = config.get("generalist", {}), config.get("specialists", {})
+    lines = [
+        f"seed {config.get('seed')}, scoring {_esc(config.get('scoring'))}",
+        "training tracks: " + ", ".join(map(_esc, tr.get("training", []))),
+        "held-out tracks: " + ", ".join(map(_esc, tr.get("heldout", []))),
+        f"generalist: {_esc(g.get('algorithm'))}, {_esc(g.get('scheme'))} scheme, population "
+        f"{g.get('population')} x {g.get('generations')} generations, random starts "
+        f"{g.get('trials')} per track, trials of {g.get('steps')} steps",
+        f"specialists: {_esc(s.get('algorithm'))}, population {s.get('population')} x "
+        f"{s.get('generations')} generations, random starts {s.get('trials')}, trials of "
+        f"{s.get('steps')} steps",
+    ]
+    if summary:
+        lines.append(f"wall time {summary['wall_seconds']:.0f} s on the {summary['backend']} "
+                     f"backend ({summary['workers']} workers)")
+    return "<p class='muted'>" + "<br>".join(lines) + "</p>"
+
+
+__all__ = ["REPORT_FILE", "write_report"]
