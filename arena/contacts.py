@@ -7,20 +7,22 @@ edge clipped to the reference face gives the contact point (the middle of the to
 stretch, so a square head-on hit does not spin and an off-centre one does). :func:`apply`
 then applies an impulse along the normal at that point, equal and opposite on the two cars,
 with restitution ``car_restitution`` <= 1 (momentum is conserved, kinetic energy never grows),
-and moves each car half the depth apart. :func:`resolve` repeats this over all pairs in rounds
-of pairs that share no car (so each impulse sees the velocities the previous ones left), then
-pushes the moved cars out of walls, for up to ``contact_iterations`` passes.
+and moves each car half the depth apart. :func:`resolve` repeats this over the overlapping
+pairs one after the other (so each impulse sees the velocities the previous ones left), then
+pushes the moved cars out of walls, for up to ``contact_iterations`` passes. The pair loop is
+the compiled :func:`arena.kernels.resolve_cars` (a serial loop: races are small).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from arena import kernels
 from arena.params import CarParams
-from arena.walls import settle
+from arena.walls import wall_args
 
 if TYPE_CHECKING:
     from arena.state import World
@@ -58,6 +60,10 @@ class CarContacts(NamedTuple):
     """True for cars that another car pushed into a wall."""
 
 
+def _floats(a: NDArray[Any] | float) -> FloatArray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
 def box_contact(
     car: CarParams,
     xa: FloatArray,
@@ -79,75 +85,10 @@ def box_contact(
         best separating axis), normal x, y (p,) unit, pointing from the first car to the
         second, and the contact point x, y (p,) in world coordinates.
     """
-    hl, hw = 0.5 * car.length, 0.5 * car.width
-    ca, sa, cb, sb = np.cos(ha), np.sin(ha), np.cos(hb), np.sin(hb)
-    dx, dy = xb - xa, yb - ya
-    cos_d = np.abs(ca * cb + sa * sb)
-    sin_d = np.abs(sa * cb - ca * sb)
-    along = hl + hl * cos_d + hw * sin_d  # both half-extents on a forward axis
-    across = hw + hl * sin_d + hw * cos_d  # on a sideways axis
-    # Axes: A forward, A right, B forward, B right; projections of the centre offset.
-    proj = np.stack(
-        [dx * ca + dy * sa, dy * ca - dx * sa, dx * cb + dy * sb, dy * cb - dx * sb], axis=1
-    )
-    overlap = np.stack([along, across, along, across], axis=1) - np.abs(proj)
-    k = np.argmin(overlap, axis=1)
-    rows = np.arange(len(k))
-    depth = overlap[rows, k]
-    axis_x = np.choose(k, [ca, -sa, cb, -sb])
-    axis_y = np.choose(k, [sa, ca, sb, cb])
-    sgn = np.where(proj[rows, k] >= 0.0, 1.0, -1.0)
-    nx, ny = axis_x * sgn, axis_y * sgn  # from A to B
-
-    # Reference box R owns the axis; the incident box I is the other one. n_r points from R
-    # towards I.
-    ref_is_a = k < 2
-    rx_c, ry_c = np.where(ref_is_a, xa, xb), np.where(ref_is_a, ya, yb)
-    ix_c, iy_c = np.where(ref_is_a, xb, xa), np.where(ref_is_a, yb, ya)
-    nrx, nry = np.where(ref_is_a, nx, -nx), np.where(ref_is_a, ny, -ny)
-    tx, ty = -nry, nrx
-    ref_half_n = np.where(k % 2 == 0, hl, hw)
-    ref_half_t = np.where(k % 2 == 0, hw, hl)
-    face = rx_c * nrx + ry_c * nry + ref_half_n
-    ref_t = rx_c * tx + ry_c * ty
-    # Incident edge: the edge of I whose outward normal points most against n_r.
-    ci, si = np.where(ref_is_a, cb, ca), np.where(ref_is_a, sb, sa)
-    f_dot, r_dot = ci * nrx + si * nry, -si * nrx + ci * nry
-    use_f = np.abs(f_dot) >= np.abs(r_dot)
-    against = np.where(np.where(use_f, f_dot, r_dot) >= 0.0, -1.0, 1.0)
-    fn_x = np.where(use_f, ci, -si) * against
-    fn_y = np.where(use_f, si, ci) * against
-    half_n = np.where(use_f, hl, hw)
-    half_e = np.where(use_f, hw, hl)
-    ex, ey = -fn_y, fn_x  # edge direction
-    mx, my = ix_c + fn_x * half_n, iy_c + fn_y * half_n
-    # Clip the edge [m - half_e e, m + half_e e] to the reference face's extent along t.
-    m_t = mx * tx + my * ty
-    e_t = ex * tx + ey * ty  # |e_t| >= 1/sqrt(2) by the choice of edge
-    lam_a = (ref_t - ref_half_t - m_t) / e_t
-    lam_b = (ref_t + ref_half_t - m_t) / e_t
-    lo = np.maximum(np.minimum(lam_a, lam_b), -half_e)
-    hi = np.minimum(np.maximum(lam_a, lam_b), half_e)
-    empty = lo > hi
-    lo = np.where(empty, np.clip(lo, -half_e, half_e), lo)
-    hi = np.where(empty, lo, hi)
-    p1x, p1y = mx + lo * ex, my + lo * ey
-    p2x, p2y = mx + hi * ex, my + hi * ey
-    sep1 = face - (p1x * nrx + p1y * nry)  # > 0: this end is inside R
-    sep2 = face - (p2x * nrx + p2y * nry)
-    keep1 = sep1 > 0.0
-    keep2 = sep2 > 0.0
-    both = keep1 & keep2
-    only1 = keep1 & ~keep2
-    only2 = keep2 & ~keep1
-    # With no end inside (touching or apart), the deeper end stands for the contact.
-    deeper1 = sep1 >= sep2
-    w1 = np.where(both, 0.5, np.where(only1, 1.0, np.where(only2, 0.0, deeper1 * 1.0)))
-    w2 = 1.0 - w1
-    sep = w1 * sep1 + w2 * sep2
-    px = w1 * p1x + w2 * p2x + nrx * (0.5 * sep)
-    py = w1 * p1y + w2 * p2y + nry * (0.5 * sep)
-    return depth, nx, ny, px, py
+    arrays = [_floats(a) for a in (xa, ya, ha, xb, yb, hb)]
+    out = np.empty((5, arrays[0].shape[0]))
+    kernels.box_contact_kernel(0.5 * car.length, 0.5 * car.width, *arrays, out)
+    return out[0], out[1], out[2], out[3], out[4]
 
 
 def apply(
@@ -171,41 +112,11 @@ def apply(
         The new (x, y, vx, vy, omega) of the first and of the second cars. Pairs with depth
         <= 0 are unchanged; an impulse acts only while the cars close along the normal.
     """
-    xa, ya, vxa, vya, wa = a
-    xb, yb, vxb, vyb, wb = b
-    depth, nx, ny, px, py = contact
-    inv_m, inv_i = 1.0 / car.mass, 1.0 / car.inertia
-    rax, ray = px - xa, py - ya
-    rbx, rby = px - xb, py - yb
-    # Relative velocity of the contact point (B's minus A's), v + omega x r.
-    rvx = (vxb - wb * rby) - (vxa - wa * ray)
-    rvy = (vyb + wb * rbx) - (vya + wa * rax)
-    vn = rvx * nx + rvy * ny
-    ran = rax * ny - ray * nx
-    rbn = rbx * ny - rby * nx
-    touching = depth > 0.0
-    closing = touching & (vn < 0.0)
-    j = np.where(closing, -(1.0 + car.car_restitution) * vn, 0.0)
-    j = j / (2.0 * inv_m + (ran * ran + rbn * rbn) * inv_i)
-    jx, jy = j * nx, j * ny
-    shift = np.where(touching, depth + 2.0 * SEPARATION_SLOP, 0.0)
-    shift_a = shift * share_a
-    shift_b = shift - shift_a
-    new_a = (
-        xa - nx * shift_a,
-        ya - ny * shift_a,
-        vxa - jx * inv_m,
-        vya - jy * inv_m,
-        wa - ran * j * inv_i,
-    )
-    new_b = (
-        xb + nx * shift_b,
-        yb + ny * shift_b,
-        vxb + jx * inv_m,
-        vyb + jy * inv_m,
-        wb + rbn * j * inv_i,
-    )
-    return new_a, new_b
+    sa, sb, sc = (np.stack([_floats(v) for v in part]) for part in (a, b, contact))
+    share = np.ascontiguousarray(np.broadcast_to(_floats(share_a), sa.shape[1:]))
+    out = np.empty((10, sa.shape[1]))
+    kernels.apply_kernel(kernels.car_constants(car), sa, sb, sc, share, out)
+    return tuple(out[:5]), tuple(out[5:])
 
 
 def resolve(
@@ -222,15 +133,16 @@ def resolve(
 ) -> CarContacts:
     """Resolve every car-to-car contact of the step (and the wall contacts that this causes).
 
-    Each pass finds the overlapping pairs (separating axis test) and resolves them in rounds
-    of pairs that share no car (each pair in the first round where neither of its cars is
-    taken by an earlier pair), so each impulse sees the velocities the previous rounds left;
-    then it pushes the moved cars out of walls. A car held against a wall (its wall normal
-    opposes the push) does not yield: the other car makes the whole separation. Passes stop
-    when nothing overlaps, at most ``contact_iterations``. Cars that still overlap then (a jam
-    of many cars pushing into a corner) go back to where they were at the start of the step,
-    keeping their new velocities, and so do the cars that this makes them overlap, until
-    nothing does: a step never ends with two cars overlapping when it began with none.
+    Each pass finds the overlapping pairs (separating axis test) and resolves them one after
+    the other in the order of :attr:`World.pairs`, so each impulse sees the velocities the
+    previous ones left (pairs that share no car do not affect each other, so this is the same
+    as resolving rounds of pairs that share no car); then it pushes the moved cars out of
+    walls. A car held against a wall (its wall normal opposes the push) does not yield: the
+    other car makes the whole separation. Passes stop when nothing overlaps, at most
+    ``contact_iterations``. Cars that still overlap then (a jam of many cars pushing into a
+    corner) go back to where they were at the start of the step, keeping their new
+    velocities, and so do the cars that this makes them overlap, until nothing does: a step
+    never ends with two cars overlapping when it began with none.
 
     Args:
         world: the world (its pairs of cars that can touch, the car parameters).
@@ -241,95 +153,29 @@ def resolve(
     Returns:
         The cars after the contacts, which touched another car, which were pushed into a wall.
     """
-    n = x.shape[0]
+    n = world.n_cars
     touched = np.zeros(n, dtype=bool)
     walled = np.zeros(n, dtype=bool)
-    pairs = world.pairs
-    if pairs.shape[0] == 0:
+    if world.pairs.shape[0] == 0:
         return CarContacts(x, y, heading, vx, vy, omega, touched, walled)
-    car = world.params.car
-    reach2 = (2.0 * car.half_diagonal) ** 2
-    ia, ib = pairs[:, 0], pairs[:, 1]
-    near = np.flatnonzero((x[ib] - x[ia]) ** 2 + (y[ib] - y[ia]) ** 2 < reach2)
-    if not near.size:
-        return CarContacts(x, y, heading, vx, vy, omega, touched, walled)
-    x, y, heading = x.copy(), y.copy(), heading.copy()
-    vx, vy, omega = vx.copy(), vy.copy(), omega.copy()
-    wall_nx, wall_ny = wall_nx.copy(), wall_ny.copy()
-    state = (x, y, vx, vy, omega)
-    first = np.empty(n, dtype=np.intp)
-    over = _overlapping(car, pairs, near, x, y, heading)
-    for _ in range(car.contact_iterations):
-        if not over.size:
-            break
-        touched[ia[over]] = True
-        touched[ib[over]] = True
-        todo = over
-        while todo.size:
-            # A round: the pairs that come first for both of their cars (they share no car).
-            pos = np.arange(todo.size)
-            first[ia[todo]] = todo.size
-            first[ib[todo]] = todo.size
-            np.minimum.at(first, ia[todo], pos)
-            np.minimum.at(first, ib[todo], pos)
-            pick = (first[ia[todo]] == pos) & (first[ib[todo]] == pos)
-            sel = todo[pick]
-            todo = todo[~pick]
-            a, b = ia[sel], ib[sel]
-            contact = box_contact(car, x[a], y[a], heading[a], x[b], y[b], heading[b])
-            _, nx, ny, _, _ = contact
-            held_a = wall_nx[a] * nx + wall_ny[a] * ny > HELD_COSINE
-            held_b = wall_nx[b] * nx + wall_ny[b] * ny < -HELD_COSINE
-            share_a = np.where(held_a & ~held_b, 0.0, np.where(held_b & ~held_a, 1.0, 0.5))
-            new_a, new_b = apply(
-                car, tuple(v[a] for v in state), tuple(v[b] for v in state), contact, share_a
-            )
-            for arr, va, vb in zip(state, new_a, new_b, strict=True):
-                arr[a] = va
-                arr[b] = vb
-        # Cars pushed by other cars must not end in a wall.
-        moved = np.unique(pairs[over])
-        x[moved], y[moved], vx[moved], vy[moved], omega[moved], hit, wnx, wny, _ = settle(
-            world,
-            moved,
-            x[moved],
-            y[moved],
-            heading[moved],
-            vx[moved],
-            vy[moved],
-            omega[moved],
-            car.contact_iterations,
-        )
-        walled[moved] |= hit
-        wall_nx[moved[hit]], wall_ny[moved[hit]] = wnx[hit], wny[hit]
-        near = np.flatnonzero((x[ib] - x[ia]) ** 2 + (y[ib] - y[ia]) ** 2 < reach2)
-        over = _overlapping(car, pairs, near, x, y, heading)
-    # Last resort: what still overlaps stays where it was (an overlap-free, wall-free pose).
-    x0, y0, h0 = start
-    back = np.zeros(n, dtype=bool)
-    while over.size:
-        cars = np.unique(pairs[over])
-        fresh = cars[~back[cars]]
-        if not fresh.size:
-            break  # the start poses overlapped already (a pile-up placed by hand)
-        back[fresh] = True
-        x[fresh], y[fresh], heading[fresh] = x0[fresh], y0[fresh], h0[fresh]
-        near = np.flatnonzero((x[ib] - x[ia]) ** 2 + (y[ib] - y[ia]) ** 2 < reach2)
-        over = _overlapping(car, pairs, near, x, y, heading)
-    return CarContacts(x, y, heading, vx, vy, omega, touched, walled)
+    xs, ys, hs, vxs, vys, oms, nxs, nys = (
+        _floats(a).copy() for a in (x, y, heading, vx, vy, omega, wall_nx, wall_ny)
+    )
+    kernels.resolve_kernel(
+        *wall_args(world), pair_args(world), *(_floats(a) for a in start), xs, ys, hs, vxs, vys,
+        oms, nxs, nys, touched, walled,
+    )
+    return CarContacts(xs, ys, hs, vxs, vys, oms, touched, walled)
 
 
-def _overlapping(
-    car: CarParams,
-    pairs: NDArray[np.intp],
-    near: NDArray[np.intp],
-    x: FloatArray,
-    y: FloatArray,
-    heading: FloatArray,
-) -> NDArray[np.intp]:
-    """Indices (into ``pairs``) of the pairs among ``near`` whose rectangles overlap."""
-    a, b = pairs[near, 0], pairs[near, 1]
-    return near[box_depth(car, x[a], y[a], heading[a], x[b], y[b], heading[b]) > 0.0]
+def pair_args(world: World) -> NDArray[np.int64]:
+    """The world's pairs as int64, read-only, built once per world."""
+    cached = world._cache.get("pairs")
+    if cached is None:
+        cached = np.ascontiguousarray(world.pairs, dtype=np.int64).view()
+        cached.setflags(write=False)
+        world._cache["pairs"] = cached
+    return cached
 
 
 def box_depth(
@@ -342,15 +188,7 @@ def box_depth(
     hb: FloatArray,
 ) -> FloatArray:
     """(p,) the overlap depth of :func:`box_contact` alone (> 0: the rectangles overlap)."""
-    hl, hw = 0.5 * car.length, 0.5 * car.width
-    ca, sa, cb, sb = np.cos(ha), np.sin(ha), np.cos(hb), np.sin(hb)
-    dx, dy = xb - xa, yb - ya
-    cos_d = np.abs(ca * cb + sa * sb)
-    sin_d = np.abs(sa * cb - ca * sb)
-    along = hl + hl * cos_d + hw * sin_d
-    across = hw + hl * sin_d + hw * cos_d
-    o1 = along - np.abs(dx * ca + dy * sa)
-    o2 = across - np.abs(dy * ca - dx * sa)
-    o3 = along - np.abs(dx * cb + dy * sb)
-    o4 = across - np.abs(dy * cb - dx * sb)
-    return np.minimum(np.minimum(o1, o2), np.minimum(o3, o4))
+    arrays = [_floats(a) for a in (xa, ya, ha, xb, yb, hb)]
+    out = np.empty(arrays[0].shape[0])
+    kernels.box_depth_kernel(0.5 * car.length, 0.5 * car.width, *arrays, out)
+    return out

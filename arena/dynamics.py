@@ -12,6 +12,9 @@ yaw rate. In the car's frame (forward ``(cos h, sin h)``, right ``(-sin h, cos h
   the other way, as a real one does;
 * tyres: below the slip threshold the tyres roll and remove all sideways velocity; above it
   the car slides and they remove at most ``grip / mass`` a step (under-steer at speed).
+
+The per-car arithmetic is :func:`arena.kernels.accelerate_car` (compiled), which
+:func:`arena.sim.step` calls directly.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from arena import kernels
 from arena.params import CarParams
 
 FloatArray = NDArray[np.float64]
@@ -52,11 +56,11 @@ def controls(actions: NDArray[np.generic]) -> tuple[FloatArray, FloatArray]:
             raise ValueError("actions: discrete actions must be whole numbers 0..8")
     elif a.dtype.kind not in "iub":
         raise ValueError(f"actions: expected integers 0..8, got dtype {a.dtype}")
-    ai = a.astype(np.int64, copy=False)
-    if ai.size and (ai.min() < 0 or ai.max() >= N_ACTIONS):
-        raise ValueError("actions: discrete actions must be in 0..8")
-    drive = (ai // 3 - 1).astype(np.float64)
-    steer = (ai % 3 - 1).astype(np.float64)
+    ai = np.ascontiguousarray(a, dtype=np.int64)
+    drive = np.empty(ai.shape[0])
+    steer = np.empty(ai.shape[0])
+    if kernels.controls_kernel(ai, drive, steer) >= 0:
+        raise ValueError(f"actions: discrete actions must be in 0..{N_ACTIONS - 1}")
     return drive, steer
 
 
@@ -82,23 +86,9 @@ def accelerate(
     Returns:
         vx, vy, omega (N,) after the step (positions are not moved here).
     """
-    c = np.cos(heading)
-    s = np.sin(heading)
-    v_fwd = vx * c + vy * s
-    v_lat = vy * c - vx * s
-
-    target = steer * v_fwd * (1.0 / car.turning_radius)
-    new_omega = omega + np.clip(target - omega, -car.max_yaw_change, car.max_yaw_change)
-
-    force = drive * np.where(drive > 0.0, car.motor_forward, car.motor_backward)
-    inv_m = 1.0 / car.mass
-    v_fwd = v_fwd + (force - car.drag * v_fwd) * inv_m
-    v_lat = v_lat - car.drag * v_lat * inv_m
-
-    # Rolling tyres (small slip) remove all sideways velocity; sliding ones only grip / mass.
-    abs_lat = np.abs(v_lat)
-    rolling = abs_lat <= np.abs(v_fwd) * np.tan(car.slip_threshold)
-    kept = np.where(rolling, 0.0, np.maximum(abs_lat - car.grip * inv_m, 0.0))
-    v_lat = np.copysign(kept, v_lat)
-
-    return v_fwd * c - v_lat * s, v_fwd * s + v_lat * c, new_omega
+    inputs = np.broadcast_arrays(vx, vy, heading, omega, drive, steer)
+    shape = inputs[0].shape
+    arrays = [np.ascontiguousarray(a, dtype=np.float64).reshape(-1) for a in inputs]
+    out = np.empty((3, arrays[0].shape[0]))
+    kernels.accelerate_kernel(kernels.car_constants(car), *arrays, out)
+    return out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape)

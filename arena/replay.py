@@ -271,9 +271,10 @@ class Replay:
         import imageio.v2 as imageio
 
         target = Path(path)
+        writer: Any
         with imageio.get_writer(target, fps=fps, macro_block_size=1) as writer:
             for f in self.frames(scale=scale, every=every):
-                writer.append_data(f)  # type: ignore[attr-defined]
+                writer.append_data(f)
         return target
 
     def save_video(self, path: str | os.PathLike[str], **kwargs: Any) -> Path:

@@ -1,6 +1,7 @@
 """Progress, laps, finishing and ranks, in both scoring modes (``rules.md``, "Scoring").
 
-Computed from the new positions after the physics of a step.
+Computed from the new positions after the physics of a step, per car, by the compiled helpers
+of :mod:`arena.kernels` (which :func:`arena.sim.step` calls directly).
 
 ``paper`` (the paper's aim points, section 2.2): the next aim point counts as reached when the
 car's centre is within ``checkpoint_radius`` of it; then ``checkpoints_passed`` grows by one and
@@ -20,10 +21,12 @@ Both: ``laps = checkpoints_passed // C``; a car finishes when ``laps`` reaches i
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from arena import kernels
 
 if TYPE_CHECKING:
     from arena.state import CarState, World
@@ -37,6 +40,98 @@ def aim_point(world: World, next_checkpoint: IntArray) -> tuple[FloatArray, Floa
     """(N,) x and (N,) y of each car's due aim point, units."""
     at = world.car_cp_base + next_checkpoint
     return world.aim_x[at], world.aim_y[at]
+
+
+def _frozen(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
+    out = np.ascontiguousarray(a, dtype=dtype).view()
+    out.setflags(write=False)
+    return out
+
+
+def score_args(world: World) -> tuple[Any, ...]:
+    """The world's scoring arrays as the scoring kernels take them, built once per world.
+
+    ``(track_position, grid_w, car_grid_base, car_grid_max, car_inv_cell, aim_x, aim_y,
+    checkpoint_arc, Cmax, car_cp_base, car_radius, car_n_checkpoints, car_lap_length,
+    car_inv_lap)``: a car's knots (:attr:`World.car_knots`) are 0 and its track's
+    ``checkpoint_arc``, read from the latter.
+    """
+    cached = world._cache.get("score_args")
+    if cached is None:
+        cached = (
+            _frozen(world.track_position, np.float32),
+            int(world.grid_shape[1]),
+            _frozen(world.car_grid_base, np.int64),
+            _frozen(world.car_grid_max, np.int64),
+            _frozen(world.car_inv_cell, np.float64),
+            _frozen(world.aim_x, np.float64),
+            _frozen(world.aim_y, np.float64),
+            _frozen(world.checkpoint_arc, np.float64),
+            int(world.car_knots.shape[0] - 1),
+            _frozen(world.car_cp_base, np.int64),
+            _frozen(world.car_radius, np.float64),
+            _frozen(world.car_n_checkpoints, np.int64),
+            _frozen(world.car_lap_length, np.float64),
+            _frozen(world.car_inv_lap, np.float64),
+        )
+        world._cache["score_args"] = cached
+    return cached
+
+
+#: Entries of :func:`score_args` that hold one value (a row for car_grid_max) per car.
+_PER_CAR = (2, 3, 4, 9, 10, 11, 12, 13)
+#: The entry holding car_n_checkpoints.
+_N_CHECKPOINTS = 11
+
+
+def _score_args_for(world: World, n: int) -> tuple[Any, ...]:
+    """:func:`score_args` for n cars: a world of one car stands for each of n (broadcast)."""
+    args = score_args(world)
+    if n == world.n_cars:
+        return args
+    if world.n_cars != 1:
+        raise ValueError(f"arrays of {n} cars do not fit a world of {world.n_cars}")
+    out = list(args)
+    for i in _PER_CAR:
+        out[i] = _frozen(np.repeat(args[i], n, axis=0), args[i].dtype)
+    return tuple(out)
+
+
+_NO_FLOATS = np.zeros(0)
+_NO_INTS = np.zeros(0, dtype=np.int64)
+
+
+def _score(
+    world: World,
+    what: int,
+    *,
+    x: FloatArray = _NO_FLOATS,
+    y: FloatArray = _NO_FLOATS,
+    arc: FloatArray = _NO_FLOATS,
+    start_arc: FloatArray = _NO_FLOATS,
+    next_checkpoint: IntArray = _NO_INTS,
+    passed: IntArray = _NO_INTS,
+    start_x: FloatArray = _NO_FLOATS,
+    start_y: FloatArray = _NO_FLOATS,
+) -> tuple[FloatArray, IntArray]:
+    """Run one stage of :func:`arena.kernels.scoring_kernel` over every car."""
+    floats = [np.ascontiguousarray(a, dtype=np.float64)
+              for a in (x, y, arc, start_arc, start_x, start_y)]
+    ints = [np.ascontiguousarray(a, dtype=np.int64) for a in (next_checkpoint, passed)]
+    n = max(a.shape[0] for a in (*floats, *ints))
+    # Inputs of one car stand for every car, as numpy would broadcast them.
+    floats = [_widen(a, n) for a in floats]
+    ints = [_widen(a, n) for a in ints]
+    out_f = np.empty((2, n))
+    out_i = np.empty((2, n), dtype=np.int64)
+    kernels.scoring_kernel(*_score_args_for(world, n), what, *floats[:4], *ints, *floats[4:],
+                           out_f, out_i)
+    return out_f, out_i
+
+
+def _widen(a: NDArray[Any], n: int) -> NDArray[Any]:
+    """``a`` (1,) repeated to (n,); other arrays as they are."""
+    return np.ascontiguousarray(np.broadcast_to(a, (n,))) if 0 < a.shape[0] < n else a
 
 
 def paper_progress(
@@ -59,31 +154,17 @@ def paper_progress(
     Returns:
         next_checkpoint, checkpoints_passed, progress (N,) after the move.
     """
-    ax, ay = aim_point(world, next_checkpoint)
-    reached = np.hypot(ax - x, ay - y) < world.car_radius
-    passed = checkpoints_passed + reached
-    nxt = np.where(reached, next_checkpoint + 1, next_checkpoint)
-    nxt = np.where(nxt >= world.car_n_checkpoints, 0, nxt)
-    ax, ay = aim_point(world, nxt)
-    prev = nxt - 1
-    prev = np.where(prev < 0, world.car_n_checkpoints - 1, prev)
-    px, py = aim_point(world, prev)
-    first = passed == 0
-    rx = np.where(first, start_x, px)
-    ry = np.where(first, start_y, py)
-    d_car = np.hypot(ax - x, ay - y)
-    d_ref = np.maximum(np.hypot(ax - rx, ay - ry), 1e-9)
-    fraction = np.clip(1.0 - d_car / d_ref, 0.0, 1.0)
-    return nxt, passed, passed + fraction
+    out_f, out_i = _score(world, 3, x=x, y=y, next_checkpoint=next_checkpoint,
+                          passed=checkpoints_passed, start_x=start_x, start_y=start_y)
+    return out_i[0], out_i[1], out_f[1]
 
 
 def track_position(world: World, x: FloatArray, y: FloatArray) -> FloatArray:
     """(N,) ``track_position`` of the grid cell containing each car centre (NaN in a wall)."""
-    inv = world.car_inv_cell
-    gmax = world.car_grid_max
-    ix = np.clip((x * inv).astype(np.intp), 0, gmax[:, 0])
-    iy = np.clip((y * inv).astype(np.intp), 0, gmax[:, 1])
-    return world.track_position[world.car_grid_base + iy * world.grid_shape[1] + ix]
+    x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
+    out = np.empty(x.shape[0])
+    kernels.track_position_kernel(*_score_args_for(world, x.shape[0])[:5], x, y, out)
+    return out
 
 
 def unwrap_start(world: World, s: FloatArray) -> FloatArray:
@@ -104,28 +185,7 @@ def advance_arc(world: World, arc: FloatArray, x: FloatArray, y: FloatArray) -> 
         arc: (N,) unwrapped position before the move, units.
         x, y: (N,) car centres after the move.
     """
-    lap = world.car_lap_length
-    inv = world.car_inv_lap
-    old = arc - np.floor(arc * inv) * lap
-    s = track_position(world, x, y)
-    delta = np.where(np.isnan(s), 0.0, s - old)
-    return arc + (delta - np.rint(delta * inv) * lap)
-
-
-def _raw_progress(world: World, u: FloatArray, cars: NDArray[np.intp] | slice) -> FloatArray:
-    """Checkpoint count of arc ``u`` of ``cars``, with the finish line (arc 0) as progress 0."""
-    lap = world.car_lap_length[cars]
-    m = np.floor(u * world.car_inv_lap[cars])
-    r = u - m * lap
-    r = np.where(r >= lap, 0.0, r)  # rounding of a value just below a whole lap
-    knots = world.car_knots[:, cars]  # (Cmax + 1, n): 0, checkpoint_arc, padding past the lap
-    j = np.zeros(r.shape, dtype=np.intp)  # checkpoints at or behind r, 0..C-1
-    for row in knots[1:]:
-        j += row <= r
-    flat = knots.reshape(-1)
-    at = j * r.shape[0] + np.arange(r.shape[0])
-    lo, hi = flat[at], flat[at + r.shape[0]]
-    return m * world.car_n_checkpoints[cars] + j + (r - lo) / (hi - lo)
+    return _score(world, 0, x=x, y=y, arc=arc)[0][0]
 
 
 def gates_progress(world: World, arc: FloatArray, start_arc: FloatArray) -> FloatArray:
@@ -134,14 +194,7 @@ def gates_progress(world: World, arc: FloatArray, start_arc: FloatArray) -> Floa
     The first leg runs linearly from the start (0) to checkpoint 0 (1); past it, every leg
     between two checkpoints counts 1; behind the start, legs count back from 0.
     """
-    cp0 = world.car_knots[1]
-    progress = _raw_progress(world, arc, slice(None))
-    first = (arc < cp0) & (arc >= start_arc)
-    progress = np.where(first, (arc - start_arc) / (cp0 - start_arc), progress)
-    behind = np.flatnonzero(arc < start_arc)
-    if behind.size:
-        progress[behind] -= _raw_progress(world, start_arc[behind], behind)
-    return progress
+    return _score(world, 1, arc=arc, start_arc=start_arc)[0][1]
 
 
 def gates_update(
@@ -152,10 +205,8 @@ def gates_update(
     Returns:
         next_checkpoint, checkpoints_passed, arc, progress (N,).
     """
-    new_arc = advance_arc(world, arc, x, y)
-    progress = gates_progress(world, new_arc, start_arc)
-    passed = np.maximum(np.floor(progress), 0.0).astype(np.int64)
-    return passed % world.car_n_checkpoints, passed, new_arc, progress
+    out_f, out_i = _score(world, 2, x=x, y=y, arc=arc, start_arc=start_arc)
+    return out_i[0], out_i[1], out_f[0], out_f[1]
 
 
 def finish(
@@ -173,9 +224,17 @@ def finish(
     Returns:
         laps, finished, finish_step (N,).
     """
-    laps = checkpoints_passed // world.car_n_checkpoints
-    now = ~finished & (world.laps > 0) & (laps >= world.laps)
-    return laps, finished | now, np.where(now, step, finish_step)
+    n = world.n_cars
+    laps = np.empty(n, dtype=np.int64)
+    done = np.empty(n, dtype=bool)
+    at = np.empty(n, dtype=np.int64)
+    kernels.finish_kernel(
+        score_args(world)[_N_CHECKPOINTS], _frozen(world.laps, np.int64),
+        np.ascontiguousarray(checkpoints_passed, dtype=np.int64),
+        np.ascontiguousarray(finished, dtype=np.bool_),
+        np.ascontiguousarray(finish_step, dtype=np.int64), int(step), laps, done, at,
+    )
+    return laps, done, at
 
 
 def ranks(state: CarState, race_id: NDArray[np.integer] | None = None) -> IntArray:
@@ -188,20 +247,13 @@ def ranks(state: CarState, race_id: NDArray[np.integer] | None = None) -> IntArr
         state: the cars (``finished``, ``finish_step``, ``progress`` are read).
         race_id: (N,) race of each car; default: all in one race.
     """
-    finished, finish_step, progress = state.finished, state.finish_step, state.progress
-    n = progress.shape[0]
-    race_id = np.zeros(n, np.int64) if race_id is None else np.asarray(race_id)
-    if n == 0:
-        return np.zeros(0, dtype=np.int64)
-    key = np.where(finished, finish_step.astype(np.float64), -progress)
-    cls = (~finished).astype(np.int64)
-    order = np.lexsort((key, cls, race_id))
-    r, c, k = race_id[order], cls[order], key[order]
-    pos = np.arange(n)
-    new_race = np.concatenate([[True], r[1:] != r[:-1]])
-    new_value = new_race | np.concatenate([[True], (c[1:] != c[:-1]) | (k[1:] != k[:-1])])
-    race_start = np.maximum.accumulate(np.where(new_race, pos, 0))
-    value_start = np.maximum.accumulate(np.where(new_value, pos, 0))
+    n = state.progress.shape[0]
+    rid = np.zeros(n, np.int64) if race_id is None else np.asarray(race_id, dtype=np.int64)
     out = np.empty(n, dtype=np.int64)
-    out[order] = value_start - race_start + 1
+    kernels.ranks_kernel(
+        np.ascontiguousarray(state.finished, dtype=np.bool_),
+        np.ascontiguousarray(state.finish_step, dtype=np.int64),
+        np.ascontiguousarray(state.progress, dtype=np.float64),
+        np.ascontiguousarray(rid), out,
+    )
     return out

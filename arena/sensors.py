@@ -14,30 +14,28 @@
   collisions on): distance (units), bearing (rad, signed like ``aim``) and closing speed
   (units / step, positive when approaching); zeros where there are fewer, and in time trials.
 
-The wall sensors are the usual bottleneck: the 11 points of every ray are computed in
-fixed-point grid coordinates (1/4096 of a cell) over (11, N * S) at once, gathered from one flat
-mask of all tracks padded with a ring of wall, and the first hit is read from a table of the
-11-bit hit patterns.
+Every sensor is computed per car by the compiled kernels of :mod:`arena.kernels` (one
+implementation of each; :func:`observe` runs them all in one call): a wall sensor steps along
+its 11 points in float64 grid coordinates of one flat mask of all tracks, padded with a ring of
+wall, and stops at the first point inside a wall.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from arena.scoring import aim_point
+from arena import kernels
 from arena.state import CarState, World
 
 FloatArray = NDArray[np.float64]
 
 #: Points along each wall sensor's ray (the paper's 11).
 WALL_SAMPLES = 11
-#: Fractional bits of the fixed-point sample coordinates of the wall sensors.
-FIXED_BITS = 12
-FIXED_ONE = 1 << FIXED_BITS
 #: Wall sensor reaches are capped here (units); beyond the grid every point is wall anyway.
 MAX_REACH = 10_000.0
 #: Scale of the Newtonian inputs (the paper: range -10 to 10).
@@ -79,6 +77,42 @@ def wrap_angle(a: NDArray[np.floating]) -> FloatArray:
     return math.pi - np.mod(math.pi - a, 2.0 * math.pi)
 
 
+def _frozen(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
+    out = np.ascontiguousarray(a, dtype=dtype).view()
+    out.setflags(write=False)
+    return out
+
+
+def sensor_args(world: World) -> tuple[Any, ...]:
+    """The world's sensor arrays as :func:`arena.kernels.observe_kernel` takes them.
+
+    ``(constants, wall_mask, mask_h, mask_w, car_mask_base, car_inv_cell, aim_x, aim_y,
+    car_cp_base, car_size, race_groups, car_group)``, built once per world.
+    """
+    cached = world._cache.get("sensor_args")
+    if cached is None:
+        cached = (
+            kernels.world_constants(world),
+            _frozen(world.wall_mask, np.bool_),
+            int(world.grid_shape[0] + 2),
+            int(world.grid_shape[1] + 2),
+            _frozen(world.car_mask_base, np.int64),
+            _frozen(world.car_inv_cell, np.float64),
+            _frozen(world.aim_x, np.float64),
+            _frozen(world.aim_y, np.float64),
+            _frozen(world.car_cp_base, np.int64),
+            _frozen(world.car_size, np.float64),
+            _frozen(world.race_groups, np.int64),
+            _frozen(world.car_group, np.int64),
+        )
+        world._cache["sensor_args"] = cached
+    return cached
+
+
+def _floats(a: NDArray[Any]) -> FloatArray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
 def wall_sensors(
     world: World,
     x: FloatArray,
@@ -98,110 +132,49 @@ def wall_sensors(
     Returns:
         (N, S) ``1 / k`` for the first of the 11 points inside a wall, 0 where none is.
     """
-    n, s_count = wall_angles.shape
-    if s_count == 0 or n == 0:
-        return np.zeros((n, s_count))
-    h_pad, w_pad = world.grid_shape[0] + 2, world.grid_shape[1] + 2
-    inv = world.car_inv_cell
-    # Fixed-point grid coordinates (FIXED_BITS fractional bits), shifted by the ring of
-    # padding; layout (sample, car * sensor) for long inner loops.
-    theta = (heading[:, None] + wall_angles).astype(np.float32)
-    reach = np.minimum(wall_reaches, MAX_REACH) * (inv * (FIXED_ONE / WALL_SAMPLES))[:, None]
-    reach32 = reach.astype(np.float32)
-    dx = np.rint(np.cos(theta) * reach32).astype(np.int32).ravel()
-    dy = np.rint(np.sin(theta) * reach32).astype(np.int32).ravel()
-    ox = np.repeat(np.rint((x * inv + 1.0) * FIXED_ONE).astype(np.int32), s_count)
-    oy = np.repeat(np.rint((y * inv + 1.0) * FIXED_ONE).astype(np.int32), s_count)
-    k = np.arange(1, WALL_SAMPLES + 1, dtype=np.int32)[:, None]
-    gx = k * dx
-    gx += ox
-    np.clip(gx, 0, w_pad * FIXED_ONE - 1, out=gx)
-    gx >>= FIXED_BITS
-    gy = k * dy
-    gy += oy
-    np.clip(gy, 0, h_pad * FIXED_ONE - 1, out=gy)
-    gy >>= FIXED_BITS
-    gy *= w_pad
-    gy += gx
-    gy += np.repeat(world.car_mask_base.astype(np.int32), s_count)
-    hit = world.wall_mask[gy.astype(np.intp)].view(np.uint8)  # (11, N * S)
-    code = hit[0].astype(np.uint16)  # bit k - 1 set: point k is in a wall
-    for i in range(1, WALL_SAMPLES):
-        code |= hit[i].astype(np.uint16) << i
-    return _FIRST_HIT[code].reshape(n, s_count)
-
-
-def _first_hit_table() -> FloatArray:
-    """1 / k of the lowest set bit k (1-based) of every 11-bit pattern, 0 for none."""
-    codes = np.arange(1 << WALL_SAMPLES)
-    lowest = np.zeros(codes.shape, dtype=np.int64)
-    for k in range(WALL_SAMPLES, 0, -1):
-        lowest = np.where(codes & (1 << (k - 1)), k, lowest)
-    table = np.where(lowest > 0, 1.0 / np.maximum(lowest, 1), 0.0)
-    table.setflags(write=False)
-    return table
-
-
-_FIRST_HIT = _first_hit_table()
+    angles, reaches = _floats(wall_angles), _floats(wall_reaches)
+    out = np.zeros(angles.shape)
+    args = sensor_args(world)
+    kernels.wall_sensors_kernel(
+        *args[:6], _floats(x), _floats(y), _floats(heading), angles, reaches, out
+    )
+    return out
 
 
 def aim_sensor(world: World, state: CarState) -> FloatArray:
     """(N,) signed angle from the heading to the due checkpoint, rad in (-pi, pi]."""
-    ax, ay = aim_point(world, state.next_checkpoint)
-    return wrap_angle(np.arctan2(ay - state.y, ax - state.x) - state.heading)
+    args = sensor_args(world)
+    out = np.empty(state.n_cars)
+    kernels.aim_kernel(
+        *args[6:9], np.ascontiguousarray(state.next_checkpoint, dtype=np.int64),
+        _floats(state.x), _floats(state.y), _floats(state.heading), out,
+    )
+    return out
 
 
 def newtonian_inputs(world: World, state: CarState) -> FloatArray:
     """(N, 7) the Newtonian inputs of section 7.1, each scaled into [-10, 10]."""
-    top = world.params.car.top_speed
-    size = world.car_size
-    speed = np.hypot(state.vx, state.vy)
-    cols = [
-        np.ones_like(state.x),
-        state.x / size[:, 0] * 20.0 - 10.0,
-        state.y / size[:, 1] * 20.0 - 10.0,
-        state.vx * (NEWTONIAN_SCALE / top),
-        state.vy * (NEWTONIAN_SCALE / top),
-        speed * (NEWTONIAN_SCALE / top),
-        wrap_angle(state.heading) * (NEWTONIAN_SCALE / math.pi),
-    ]
-    return np.clip(np.stack(cols, axis=1), -NEWTONIAN_SCALE, NEWTONIAN_SCALE)
+    args = sensor_args(world)
+    out = np.empty((state.n_cars, 7))
+    kernels.newtonian_kernel(
+        args[0], args[9], *(_floats(a) for a in (state.x, state.y, state.vx, state.vy,
+                                                 state.heading)), out,
+    )
+    return out
 
 
 def opponent_sensors(world: World, state: CarState, n_opponents: int) -> FloatArray:
     """(N, M, 3) distance, bearing and closing speed of the M nearest cars of the same race.
 
     Only races whose cars can touch (collisions on, more than one car) have opponents;
-    missing ones read zeros.
+    missing ones read zeros. Ties in distance go to the car that comes first in the race.
     """
-    n = state.n_cars
-    out = np.zeros((n, n_opponents, 3))
-    groups = world.race_groups
-    if n_opponents == 0 or groups.shape[0] == 0:
-        return out
-    valid = groups >= 0
-    g = np.where(valid, groups, 0)
-    px, py, vx, vy = state.x[g], state.y[g], state.vx[g], state.vy[g]  # (R, G)
-    dx = px[:, None, :] - px[:, :, None]  # (R, G, G): from car i (axis 1) to car j (axis 2)
-    dy = py[:, None, :] - py[:, :, None]
-    dist = np.hypot(dx, dy)
-    g_size = groups.shape[1]
-    usable = valid[:, None, :] & valid[:, :, None] & ~np.eye(g_size, dtype=bool)[None]
-    key = np.where(usable, dist, np.inf)
-    m = min(n_opponents, g_size - 1)
-    order = np.argsort(key, axis=2, kind="stable")[:, :, :m]
-    d = np.take_along_axis(dist, order, axis=2)
-    ok = np.take_along_axis(usable, order, axis=2)
-    ddx = np.take_along_axis(dx, order, axis=2)
-    ddy = np.take_along_axis(dy, order, axis=2)
-    dvx = np.take_along_axis(vx[:, None, :] - vx[:, :, None], order, axis=2)
-    dvy = np.take_along_axis(vy[:, None, :] - vy[:, :, None], order, axis=2)
-    heading = state.heading[g][:, :, None]
-    bearing = wrap_angle(np.arctan2(ddy, ddx) - heading)
-    closing = -(ddx * dvx + ddy * dvy) / np.maximum(d, 1e-9)
-    vals = np.stack([d, bearing, closing], axis=3) * ok[..., None]  # (R, G, m, 3)
-    rows = groups[valid]
-    out[rows, :m] = vals[valid]
+    args = sensor_args(world)
+    out = np.empty((state.n_cars, int(n_opponents), 3))
+    kernels.opponents_kernel(
+        args[10], args[11], *(_floats(a) for a in (state.x, state.y, state.heading, state.vx,
+                                                   state.vy)), out,
+    )
     return out
 
 
@@ -225,22 +198,30 @@ def observe(
     Raises:
         ValueError: the sensor arrays do not have shape (N, S).
     """
-    angles = np.asarray(wall_angles, dtype=np.float64)
-    reaches = np.asarray(wall_reaches, dtype=np.float64)
+    angles = np.ascontiguousarray(wall_angles, dtype=np.float64)
+    reaches = np.ascontiguousarray(wall_reaches, dtype=np.float64)
     n = state.n_cars
     if angles.ndim != 2 or angles.shape[0] != n or angles.shape != reaches.shape:
         raise ValueError(
             f"wall_angles, wall_reaches: expected equal shapes (N={n}, S), got "
             f"{angles.shape} and {reaches.shape}"
         )
-    forward = state.vx * np.cos(state.heading) + state.vy * np.sin(state.heading)
+    block = np.empty((3, n))  # speed, forward speed, aim
+    wall = np.empty((n, angles.shape[1]))
+    newtonian = np.empty((n, 7))
+    opponents = np.empty((n, int(n_opponents), 3))
+    kernels.observe_kernel(
+        *sensor_args(world), state.x, state.y, state.heading, state.vx, state.vy,
+        state.next_checkpoint, angles, reaches, block[0], block[1], wall, block[2], newtonian,
+        opponents,
+    )
     return Observation(
-        speed=np.hypot(state.vx, state.vy),
-        forward_speed=forward,
-        wall=wall_sensors(world, state.x, state.y, state.heading, angles, reaches),
-        aim=aim_sensor(world, state),
-        newtonian=newtonian_inputs(world, state),
-        opponents=opponent_sensors(world, state, n_opponents),
+        speed=block[0],
+        forward_speed=block[1],
+        wall=wall,
+        aim=block[2],
+        newtonian=newtonian,
+        opponents=opponents,
         step=np.full(n, state.step, dtype=np.int64),
         x=state.x,
         y=state.y,

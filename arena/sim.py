@@ -4,16 +4,20 @@
 (:func:`arena.dynamics.accelerate`) -> wall contact, sub-stepped (:func:`arena.walls.move`)
 -> car-to-car contact within races (:func:`arena.contacts.resolve`, when any race can touch)
 -> scoring (:mod:`arena.scoring`). It returns a new :class:`CarState`; the old one is unchanged.
+
+The whole step is one call of the compiled :func:`arena.kernels.step_kernel`, built from the same
+per-car helpers as the stage functions (so each rule has one implementation); the new state's
+arrays are rows of three blocks (float, int, bool) that the kernel fills.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from arena import contacts, dynamics, scoring, walls
+from arena import contacts, dynamics, kernels, scoring, walls
 from arena.state import CarState, World
 
 StartMode = Literal["fixed", "random"]
@@ -101,6 +105,29 @@ def reset(
     )
 
 
+_NO_ACTIONS = np.zeros(0, dtype=np.int64)
+_NO_FLOATS = np.zeros(0)
+
+
+def _step_args(world: World) -> tuple[Any, ...]:
+    """The world's arrays in the order :func:`arena.kernels.step_kernel` takes them."""
+    cached = world._cache.get("step_args")
+    if cached is None:
+        score = scoring.score_args(world)
+        laps = np.ascontiguousarray(world.laps, dtype=np.int64).view()
+        laps.setflags(write=False)
+        cached = (
+            *walls.wall_args(world),
+            *score[:4],  # without car_inv_cell, which comes with the walls
+            *score[5:],
+            laps,
+            contacts.pair_args(world),
+            world.params.scoring.mode == "paper",
+        )
+        world._cache["step_args"] = cached
+    return cached
+
+
 def step(world: World, state: CarState, actions: NDArray[np.generic]) -> CarState:
     """Advance every car by one step.
 
@@ -120,66 +147,43 @@ def step(world: World, state: CarState, actions: NDArray[np.generic]) -> CarStat
     a = np.asarray(actions)
     if a.shape[:1] != (n,):
         raise ValueError(f"actions: expected {n} actions, got shape {a.shape}")
-    drive, steer = dynamics.controls(a)
-    car = world.params.car
-    vx, vy, omega = dynamics.accelerate(
-        car, state.vx, state.vy, state.heading, state.omega, drive, steer
-    )
-    x, y, heading, vx, vy, omega, wall_touch, wall_nx, wall_ny = walls.move(
-        world, state.x, state.y, state.heading, vx, vy, omega
-    )
-    if world.pairs.shape[0]:
-        x, y, heading, vx, vy, omega, car_touch, walled = contacts.resolve(
-            world,
-            (state.x, state.y, state.heading),
-            x,
-            y,
-            heading,
-            vx,
-            vy,
-            omega,
-            wall_nx,
-            wall_ny,
-        )
-        wall_touch = wall_touch | walled
+    if a.ndim == 1 and a.dtype == np.int64:
+        discrete, drive, steer = np.ascontiguousarray(a), _NO_FLOATS, _NO_FLOATS
     else:
-        car_touch = np.zeros(n, dtype=bool)
-
+        drive, steer = (np.ascontiguousarray(v) for v in dynamics.controls(a))
+        discrete = _NO_ACTIONS
+    out_f = np.empty((8, n))
+    out_i = np.empty((6, n), dtype=np.int64)
+    out_b = np.empty((3, n), dtype=np.bool_)
     new_step = state.step + 1
-    if world.params.scoring.mode == "paper":
-        nxt, passed, progress = scoring.paper_progress(
-            world,
-            x,
-            y,
-            state.next_checkpoint,
-            state.checkpoints_passed,
-            state.start_x,
-            state.start_y,
-        )
-        arc = scoring.advance_arc(world, state.arc, x, y)
-    else:
-        nxt, passed, arc, progress = scoring.gates_update(world, x, y, state.arc, state.start_arc)
-    laps, finished, finish_step = scoring.finish(
-        world, passed, state.finished, state.finish_step, new_step
+    bad = kernels.step_kernel(
+        *_step_args(world), discrete, drive, steer,
+        state.x, state.y, state.vx, state.vy, state.heading, state.omega,
+        state.next_checkpoint, state.checkpoints_passed, state.arc, state.finished,
+        state.finish_step, state.wall_hits, state.car_hits, state.wall_contact,
+        state.car_contact, state.start_x, state.start_y, state.start_arc, new_step,
+        out_f, out_i, out_b,
     )
+    if bad >= 0:
+        raise ValueError(f"actions: discrete actions must be in 0..{dynamics.N_ACTIONS - 1}")
     return CarState(
-        x=x,
-        y=y,
-        vx=vx,
-        vy=vy,
-        heading=heading,
-        omega=omega,
-        next_checkpoint=nxt,
-        checkpoints_passed=passed,
-        arc=arc,
-        progress=progress,
-        laps=laps,
-        finished=finished,
-        finish_step=finish_step,
-        wall_hits=state.wall_hits + (wall_touch & ~state.wall_contact),
-        car_hits=state.car_hits + (car_touch & ~state.car_contact),
-        wall_contact=wall_touch,
-        car_contact=car_touch,
+        x=out_f[kernels.F_X],
+        y=out_f[kernels.F_Y],
+        vx=out_f[kernels.F_VX],
+        vy=out_f[kernels.F_VY],
+        heading=out_f[kernels.F_HEADING],
+        omega=out_f[kernels.F_OMEGA],
+        next_checkpoint=out_i[kernels.I_NEXT],
+        checkpoints_passed=out_i[kernels.I_PASSED],
+        arc=out_f[kernels.F_ARC],
+        progress=out_f[kernels.F_PROGRESS],
+        laps=out_i[kernels.I_LAPS],
+        finished=out_b[kernels.B_FINISHED],
+        finish_step=out_i[kernels.I_FINISH_STEP],
+        wall_hits=out_i[kernels.I_WALL_HITS],
+        car_hits=out_i[kernels.I_CAR_HITS],
+        wall_contact=out_b[kernels.B_WALL_CONTACT],
+        car_contact=out_b[kernels.B_CAR_CONTACT],
         start_x=state.start_x,
         start_y=state.start_y,
         start_arc=state.start_arc,

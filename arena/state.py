@@ -184,6 +184,13 @@ class World:
         """Number of cars N."""
         return int(self.track_id.shape[0])
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without ``_cache``: its derived arrays are rebuilt on first use (read-only,
+        as the compiled kernels are specialised for; unpickled arrays would be writable)."""
+        state = dict(self.__dict__)
+        state["_cache"] = {}
+        return state
+
 
 def make_world(
     tracks: CompiledTrack | Sequence[CompiledTrack],

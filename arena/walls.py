@@ -18,18 +18,22 @@ and pushes the car out along the contact normal. With ``impulse=True`` the veloc
 wall at the contact point is reflected with ``wall_restitution`` and Coulomb friction
 (``wall_friction``) acts along the wall, both applied at the contact point, so an off-centre hit
 spins the car (angular impulse ``r x J`` over the rectangle's moment of inertia).
+
+The functions here take and return arrays over cars; the per-car work is done by the compiled
+helpers of :mod:`arena.kernels` (``push_out_car``, ``settle_car``, ``substeps_car``), which
+:func:`arena.sim.step` calls directly.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from arena import kernels
 from arena.params import CarParams
-from arena.state import SDF_PAD
 from tracks.compiled import CompiledTrack
 
 if TYPE_CHECKING:
@@ -154,6 +158,48 @@ def car_outline(world: World) -> FloatArray:
     return cached
 
 
+def _frozen(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
+    """A read-only C-contiguous view (or copy) of ``a``: kernels see one array type."""
+    out = np.ascontiguousarray(a, dtype=dtype).view()
+    out.setflags(write=False)
+    return out
+
+
+def wall_args(world: World) -> tuple[Any, ...]:
+    """The wall geometry as the wall kernels take it, built once per world.
+
+    ``(constants, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell)``:
+    the constant vector (:func:`arena.kernels.world_constants`), the outline points (P,) in
+    the car's frame, and the world's arrays.
+    """
+    cached = world._cache.get("wall_args")
+    if cached is None:
+        pts = car_outline(world)
+        h, w = world.sdf_shape
+        cached = (
+            kernels.world_constants(world),
+            _frozen(pts[:, 0], np.float64),
+            _frozen(pts[:, 1], np.float64),
+            _frozen(world.sdf, np.float64),
+            int(h),
+            int(w),
+            _frozen(world.corners, np.float64),
+            _frozen(world.track_id, np.int64),
+            _frozen(world.car_sdf_base, np.int64),
+            _frozen(world.car_inv_cell, np.float64),
+        )
+        world._cache["wall_args"] = cached
+    return cached
+
+
+def _floats(a: NDArray[Any]) -> FloatArray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _index(world: World, cars: IntpArray | slice) -> NDArray[np.int64]:
+    return np.ascontiguousarray(np.arange(world.n_cars)[cars], dtype=np.int64)
+
+
 def sdf_nearest(world: World, cars: IntpArray | slice, x: FloatArray, y: FloatArray) -> FloatArray:
     """Signed distance at the grid cell containing each point (no interpolation), units.
 
@@ -162,11 +208,14 @@ def sdf_nearest(world: World, cars: IntpArray | slice, x: FloatArray, y: FloatAr
         cars: which cars the points belong to (index or slice into the world's cars).
         x, y: (n,) positions, units.
     """
-    inv = world.car_inv_cell[cars]
     h, w = world.sdf_shape
-    ix = np.clip(x * inv + SDF_PAD, 0.0, w - 1).astype(np.intp)
-    iy = np.clip(y * inv + SDF_PAD, 0.0, h - 1).astype(np.intp)
-    return world.sdf[world.car_sdf_base[cars] + iy * w + ix]
+    x, y = _floats(x), _floats(y)
+    out = np.empty(x.shape[0])
+    kernels.sdf_nearest_kernel(
+        wall_args(world)[3], h, w, _frozen(world.car_sdf_base[cars], np.int64),
+        _floats(world.car_inv_cell[cars]), x, y, out,
+    )
+    return out
 
 
 def sdf_bilinear(
@@ -182,26 +231,15 @@ def sdf_bilinear(
     Returns:
         distance (n, P) units (negative inside walls), gradient x and y (n, P) per unit.
     """
-    inv = world.car_inv_cell[cars][:, None]
-    h, stride = world.sdf_shape
-    fx = px * inv + (SDF_PAD - 0.5)
-    fy = py * inv + (SDF_PAD - 0.5)
-    ix = np.clip(np.floor(fx), 0, stride - 2).astype(np.intp)
-    iy = np.clip(np.floor(fy), 0, h - 2).astype(np.intp)
-    tx = fx - ix
-    ty = fy - iy
-    i00 = world.car_sdf_base[cars][:, None] + iy * stride + ix
-    g = world.sdf
-    d00 = g[i00]
-    d10 = g[i00 + 1]
-    d01 = g[i00 + stride]
-    d11 = g[i00 + (stride + 1)]
-    top = d00 + tx * (d10 - d00)
-    bottom = d01 + tx * (d11 - d01)
-    dist = top + ty * (bottom - top)
-    grad_x = ((d10 - d00) + ty * ((d11 - d01) - (d10 - d00))) * inv
-    grad_y = (bottom - top) * inv
-    return dist, grad_x, grad_y
+    h, w = world.sdf_shape
+    px = np.ascontiguousarray(px, dtype=np.float64)
+    py = np.ascontiguousarray(py, dtype=np.float64)
+    out = np.empty((3, *px.shape))
+    kernels.sdf_bilinear_kernel(
+        wall_args(world)[3], h, w, _frozen(world.car_sdf_base[cars], np.int64),
+        _floats(world.car_inv_cell[cars]), px, py, out,
+    )
+    return out[0], out[1], out[2]
 
 
 def push_out(
@@ -231,97 +269,14 @@ def push_out(
         contact normal x, y (n,) (out of the wall; 0 without contact). Cars without contact are
         returned bit for bit unchanged.
     """
-    car = world.params.car
-    pts = car_outline(world)
-    c = np.cos(heading)[:, None]
-    s = np.sin(heading)[:, None]
-    ox, oy = pts[:, 0], pts[:, 1]
-    rx = c * ox - s * oy  # outline points relative to the centre, world frame (n, P)
-    ry = s * ox + c * oy
-    dist, gx, gy = sdf_bilinear(world, cars, x[:, None] + rx, y[:, None] + ry)
-    k = np.argmin(dist, axis=1)
-    rows = np.arange(len(cars))
-    depth_p = CONTACT_SKIN - dist[rows, k]
-    nx_p, ny_p = gx[rows, k], gy[rows, k]
-    norm = np.hypot(nx_p, ny_p)
-    # A vanishing gradient (never seen in practice) falls back to pushing towards the centre.
-    bad = norm < 1e-9
-    nx_p = np.where(bad, -rx[rows, k], nx_p)
-    ny_p = np.where(bad, -ry[rows, k], ny_p)
-    norm = np.hypot(nx_p, ny_p)
-    nx_p, ny_p = nx_p / norm, ny_p / norm
-    # The contact point is the penetration-weighted centre of the points in the skin: a
-    # square hit acts through the middle of the face (no spin), a corner hit at the corner.
-    weight = np.maximum(CONTACT_SKIN - dist, 0.0)
-    total = np.maximum(weight.sum(axis=1), 1e-300)
-    cx_p = (weight * rx).sum(axis=1) / total
-    cy_p = (weight * ry).sum(axis=1) / total
-
-    # Wall corners inside the rectangle: depth to the nearest face, normal = that face's.
-    corners = world.corners[world.track_id[cars]]  # (n, V, 2)
-    dx = corners[:, :, 0] - x[:, None]
-    dy = corners[:, :, 1] - y[:, None]
-    lf = dx * c + dy * s
-    lr = dy * c - dx * s
-    pen_f = (0.5 * car.length + CONTACT_SKIN) - np.abs(lf)
-    pen_r = (0.5 * car.width + CONTACT_SKIN) - np.abs(lr)
-    depth_v = np.where((pen_f > 0) & (pen_r > 0), np.minimum(pen_f, pen_r), -np.inf)
-    j = np.argmax(depth_v, axis=1)
-    depth_c = depth_v[rows, j]
-    along_f = pen_f[rows, j] <= pen_r[rows, j]
-    c1, s1 = c[:, 0], s[:, 0]
-    sign = np.where(along_f, np.sign(lf[rows, j]), np.sign(lr[rows, j]))
-    # The car moves away from the corner: against the face normal the corner entered through.
-    nx_c = -sign * np.where(along_f, c1, -s1)
-    ny_c = -sign * np.where(along_f, s1, c1)
-
-    use_c = depth_c > depth_p
-    depth = np.where(use_c, depth_c, depth_p)
-    contact = depth > CONTACT_TOLERANCE
-    if not contact.any():
-        zero = np.zeros_like(x)
-        return x, y, vx, vy, omega, contact, zero, zero
-    nx = np.where(contact, np.where(use_c, nx_c, nx_p), 0.0)
-    ny = np.where(contact, np.where(use_c, ny_c, ny_p), 0.0)
-    px = np.where(use_c, dx[rows, j], cx_p)
-    py = np.where(use_c, dy[rows, j], cy_p)
-
-    push = np.where(contact, depth, 0.0)
-    new_x = x + nx * push
-    new_y = y + ny * push
-    if not impulse:
-        return new_x, new_y, vx, vy, omega, contact, nx, ny
-
-    inv_m, inv_i = 1.0 / car.mass, 1.0 / car.inertia
-    vpx = vx - omega * py  # velocity of the contact point: v + omega x r
-    vpy = vy + omega * px
-    vn = vpx * nx + vpy * ny
-    rn = px * ny - py * nx
-    jn = np.where(contact & (vn < 0.0), -(1.0 + car.wall_restitution) * vn, 0.0)
-    jn = jn / (inv_m + rn * rn * inv_i)
-    vx1 = vx + jn * nx * inv_m
-    vy1 = vy + jn * ny * inv_m
-    om1 = omega + rn * jn * inv_i
-    # Coulomb friction along the wall, from the velocity after the normal impulse.
-    tx, ty = -ny, nx
-    vt = (vx1 - om1 * py) * tx + (vy1 + om1 * px) * ty
-    rt = px * ty - py * tx
-    jt = -vt / (inv_m + rt * rt * inv_i)
-    limit = car.wall_friction * jn
-    jt = np.clip(jt, -limit, limit)
-    vx2 = vx1 + jt * tx * inv_m
-    vy2 = vy1 + jt * ty * inv_m
-    om2 = om1 + rt * jt * inv_i
-    return (
-        new_x,
-        new_y,
-        np.where(contact, vx2, vx),
-        np.where(contact, vy2, vy),
-        np.where(contact, om2, omega),
-        contact,
-        nx,
-        ny,
+    idx = _index(world, cars)
+    out = np.empty((7, idx.shape[0]))
+    hit = np.empty(idx.shape[0], dtype=bool)
+    kernels.push_out_kernel(
+        *wall_args(world), idx, *(_floats(a) for a in (x, y, heading, vx, vy, omega)),
+        bool(impulse), out, hit,
     )
+    return out[0], out[1], out[2], out[3], out[4], hit, out[5], out[6]
 
 
 def settle(
@@ -353,30 +308,14 @@ def settle(
         Like :func:`push_out`: x, y, vx, vy, omega, touched at all, and the last contact normal;
         and (n,) True for cars that still touched in the last pass (not checked again).
     """
-    x, y, vx, vy, omega = (a.copy() for a in (x, y, vx, vy, omega))
-    touched = np.zeros(x.shape, dtype=bool)
-    wnx, wny = np.zeros_like(x), np.zeros_like(x)
-    close = np.arange(x.shape[0])
-    for _ in range(passes):
-        if not close.size:
-            break
-        x[close], y[close], vx[close], vy[close], omega[close], hit, nx, ny = push_out(
-            world,
-            cars[close],
-            x[close],
-            y[close],
-            heading[close],
-            vx[close],
-            vy[close],
-            omega[close],
-            impulse=impulse,
-        )
-        close = close[hit]
-        touched[close] = True
-        wnx[close], wny[close] = nx[hit], ny[hit]
-    unsettled = np.zeros(x.shape, dtype=bool)
-    unsettled[close] = True
-    return x, y, vx, vy, omega, touched, wnx, wny, unsettled
+    idx = _index(world, cars)
+    out = np.empty((7, idx.shape[0]))
+    flags = np.empty((2, idx.shape[0]), dtype=bool)
+    kernels.settle_kernel(
+        *wall_args(world), idx, *(_floats(a) for a in (x, y, heading, vx, vy, omega)),
+        int(passes), bool(impulse), out, flags,
+    )
+    return out[0], out[1], out[2], out[3], out[4], flags[0], out[5], out[6], flags[1]
 
 
 def move(
@@ -397,90 +336,10 @@ def move(
     Returns:
         The cars at the end of the step, which of them touched a wall, and the normals.
     """
-    car = world.params.car
-    reach = car.half_diagonal
-    point_speed = np.hypot(vx, vy) + np.abs(omega) * reach
-    d_c = sdf_nearest(world, slice(None), x, y)
-    margin = reach + CONTACT_SKIN + BROAD_MARGIN_CELLS / world.car_inv_cell
-    near = d_c < margin + point_speed
-    out_x = x + vx
-    out_y = y + vy
-    out_h = heading + omega
-    touched = np.zeros(x.shape, dtype=bool)
-    wnx, wny = np.zeros_like(x), np.zeros_like(x)
-    if not near.any():
-        return Motion(out_x, out_y, out_h, vx, vy, omega, touched, wnx, wny)
-    idx = np.flatnonzero(near)
-    sub = _substeps(world, idx, x[idx], y[idx], heading[idx], vx[idx], vy[idx], omega[idx])
-    out_vx, out_vy, out_om = vx.copy(), vy.copy(), omega.copy()
-    outs = Motion(out_x, out_y, out_h, out_vx, out_vy, out_om, touched, wnx, wny)
-    for out, val in zip(outs, sub, strict=True):
-        out[idx] = val
-    return outs
-
-
-def _substeps(
-    world: World,
-    cars: IntpArray,
-    x: FloatArray,
-    y: FloatArray,
-    h: FloatArray,
-    vx: FloatArray,
-    vy: FloatArray,
-    om: FloatArray,
-) -> Motion:
-    """Sub-stepped motion of the cars near walls; each car's sub-steps follow its own speed."""
-    car = world.params.car
-    reach = car.half_diagonal
-    limit = car.max_substep_travel
-    x, y, h, vx, vy, om = (a.copy() for a in (x, y, h, vx, vy, om))
-    margin = reach + CONTACT_SKIN + BROAD_MARGIN_CELLS / world.car_inv_cell[cars]
-    remaining = np.ones(len(cars))
-    touched = np.zeros(len(cars), dtype=bool)
-    unsettled = np.zeros(len(cars), dtype=bool)
-    wnx, wny = np.zeros(len(cars)), np.zeros(len(cars))
-    active = np.arange(len(cars))
-    while active.size:
-        a = active
-        speed = np.hypot(vx[a], vy[a]) + np.abs(om[a]) * reach
-        dt = np.minimum(remaining[a], limit / np.maximum(speed, 1e-12))
-        x[a] += vx[a] * dt
-        y[a] += vy[a] * dt
-        h[a] += om[a] * dt
-        left = remaining[a] - dt
-        remaining[a] = np.where(dt >= remaining[a], 0.0, left)
-        # Only cars whose centre is within reach of a wall can touch one.
-        close = a[sdf_nearest(world, cars[a], x[a], y[a]) < margin[a]]
-        unsettled[a] = False
-        if close.size:
-            x[close], y[close], vx[close], vy[close], om[close], hit, nx, ny, still = settle(
-                world,
-                cars[close],
-                x[close],
-                y[close],
-                h[close],
-                vx[close],
-                vy[close],
-                om[close],
-                PASSES_PER_SUBSTEP,
-            )
-            touched[close] |= hit
-            unsettled[close] = still
-            wnx[close[hit]], wny[close[hit]] = nx[hit], ny[hit]
-        active = a[remaining[a] > 0.0]
-    # A car wedged between walls may still touch one: settle it before the step ends.
-    close = np.flatnonzero(unsettled)
-    if close.size:
-        x[close], y[close], vx[close], vy[close], om[close], hit, nx, ny, _ = settle(
-            world,
-            cars[close],
-            x[close],
-            y[close],
-            h[close],
-            vx[close],
-            vy[close],
-            om[close],
-            car.contact_iterations,
-        )
-        wnx[close[hit]], wny[close[hit]] = nx[hit], ny[hit]
-    return Motion(x, y, h, vx, vy, om, touched, wnx, wny)
+    n = world.n_cars
+    out = np.empty((8, n))
+    touched = np.empty(n, dtype=bool)
+    kernels.move_kernel(
+        *wall_args(world), *(_floats(a) for a in (x, y, heading, vx, vy, omega)), out, touched
+    )
+    return Motion(out[0], out[1], out[2], out[3], out[4], out[5], touched, out[6], out[7])

@@ -1,0 +1,1289 @@
+"""Compiled kernels of the core: every rule of a step written once, per car, in numba.
+
+The stage modules (:mod:`arena.dynamics`, :mod:`arena.walls`, :mod:`arena.contacts`,
+:mod:`arena.sensors`, :mod:`arena.scoring`) keep their array functions and call the entry
+kernels here (``*_kernel``); :func:`step_kernel` and :func:`observe_kernel` run a whole step,
+or every sensor, in one call through the same per-car helpers (``*_car``, ``*_pair``,
+``*_point``), so each rule has one implementation. A car's result depends only on its own
+inputs (and, in a race with collisions on, on the cars of its race): loops run over cars one
+at a time, in order, with no reduction across cars, so a batch of N gives bit for bit the
+results of N batches of one, and the same inputs always give the same outputs. Arithmetic is
+float64 throughout and never reassociated (no fast-math).
+
+Parameters reach the kernels at run time as one float64 vector (:func:`car_constants`,
+indexed by the constants below), never as compiled-in globals: a cached kernel
+(``cache=True``) does not notice a changed constant in another module, a run-time vector
+always holds the current values. Inside a kernel the vector becomes a tuple of floats
+(:func:`unpack`), and helpers take arrays one by one, never in tuples: numba counts
+references of every array handed to a function that is not inlined, and a tuple of arrays
+made each such call cost tens of atomic operations.
+
+Threads: every kernel is serial, so ``NUMBA_NUM_THREADS`` changes nothing here; to use
+several cores, run several processes (the process-pool backends put one on each core). A
+``prange`` version of the per-car loops was measured and dropped: on the shared 2-core build
+machine it ran 4 to 90 times slower than the serial loops, the second thread waiting for a core
+at every parallel region (``docs/performance.md``).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import TYPE_CHECKING
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from arena.params import CarParams
+from arena.state import SDF_PAD
+
+if TYPE_CHECKING:
+    from arena.state import World
+
+FloatArray = NDArray[np.float64]
+
+# --- the constant vector ------------------------------------------------------------------
+
+HALF_LENGTH = 0
+HALF_WIDTH = 1
+INV_MASS = 2
+INV_INERTIA = 3
+DRAG = 4
+MOTOR_FORWARD = 5
+MOTOR_BACKWARD = 6
+INV_TURNING_RADIUS = 7
+MAX_YAW_CHANGE = 8
+GRIP = 9
+TAN_SLIP = 10
+WALL_RESTITUTION = 11
+WALL_FRICTION = 12
+CAR_RESTITUTION = 13
+MAX_SUBSTEP_TRAVEL = 14
+REACH = 15
+CONTACT_ITERATIONS = 16
+CONTACT_SKIN = 17
+CONTACT_TOLERANCE = 18
+BROAD_MARGIN_CELLS = 19
+PASSES_PER_SUBSTEP = 20
+SEPARATION_SLOP = 21
+HELD_COSINE = 22
+PAIR_REACH2 = 23
+WALL_SAMPLES = 24
+MAX_REACH = 25
+SPEED_SCALE = 26
+HEADING_SCALE = 27
+NEWTONIAN_SCALE = 28
+N_CONSTANTS = 29
+
+#: Rows of the float output block of :func:`step_kernel`.
+F_X, F_Y, F_VX, F_VY, F_HEADING, F_OMEGA, F_ARC, F_PROGRESS = range(8)
+#: Rows of its int output block.
+I_NEXT, I_PASSED, I_LAPS, I_FINISH_STEP, I_WALL_HITS, I_CAR_HITS = range(6)
+#: Rows of its bool output block.
+B_FINISHED, B_WALL_CONTACT, B_CAR_CONTACT = range(3)
+
+
+@functools.lru_cache(maxsize=64)
+def car_constants(car: CarParams) -> FloatArray:
+    """(N_CONSTANTS,) the car's parameters and the stages' constants, as the kernels read them.
+
+    Derived values are computed here exactly as the stages define them (``1 / mass``,
+    ``tan(slip_threshold)``, ...), so a kernel does the same arithmetic.
+    """
+    from arena import contacts, sensors, walls
+
+    k = np.zeros(N_CONSTANTS)
+    k[HALF_LENGTH] = 0.5 * car.length
+    k[HALF_WIDTH] = 0.5 * car.width
+    k[INV_MASS] = 1.0 / car.mass
+    k[INV_INERTIA] = 1.0 / car.inertia
+    k[DRAG] = car.drag
+    k[MOTOR_FORWARD] = car.motor_forward
+    k[MOTOR_BACKWARD] = car.motor_backward
+    k[INV_TURNING_RADIUS] = 1.0 / car.turning_radius
+    k[MAX_YAW_CHANGE] = car.max_yaw_change
+    k[GRIP] = car.grip
+    k[TAN_SLIP] = np.tan(car.slip_threshold)
+    k[WALL_RESTITUTION] = car.wall_restitution
+    k[WALL_FRICTION] = car.wall_friction
+    k[CAR_RESTITUTION] = car.car_restitution
+    k[MAX_SUBSTEP_TRAVEL] = car.max_substep_travel
+    k[REACH] = car.half_diagonal
+    k[CONTACT_ITERATIONS] = car.contact_iterations
+    k[CONTACT_SKIN] = walls.CONTACT_SKIN
+    k[CONTACT_TOLERANCE] = walls.CONTACT_TOLERANCE
+    k[BROAD_MARGIN_CELLS] = walls.BROAD_MARGIN_CELLS
+    k[PASSES_PER_SUBSTEP] = walls.PASSES_PER_SUBSTEP
+    k[SEPARATION_SLOP] = contacts.SEPARATION_SLOP
+    k[HELD_COSINE] = contacts.HELD_COSINE
+    k[PAIR_REACH2] = (2.0 * car.half_diagonal) ** 2
+    k[WALL_SAMPLES] = sensors.WALL_SAMPLES
+    k[MAX_REACH] = sensors.MAX_REACH
+    k[SPEED_SCALE] = sensors.NEWTONIAN_SCALE / car.top_speed
+    k[HEADING_SCALE] = sensors.NEWTONIAN_SCALE / math.pi
+    k[NEWTONIAN_SCALE] = sensors.NEWTONIAN_SCALE
+    k.setflags(write=False)
+    return k
+
+
+def world_constants(world: World) -> FloatArray:
+    """:func:`car_constants` of the world's car, cached in the world."""
+    cached = world._cache.get("constants")
+    if cached is None:
+        cached = car_constants(world.params.car)
+        world._cache["constants"] = cached
+    return cached
+
+
+@numba.njit(cache=True)
+def unpack(k):
+    """The constant vector as a tuple of N_CONSTANTS floats (passed to helpers by value)."""
+    return (
+        k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9],
+        k[10], k[11], k[12], k[13], k[14], k[15], k[16], k[17], k[18], k[19],
+        k[20], k[21], k[22], k[23], k[24], k[25], k[26], k[27], k[28],
+    )
+
+
+# --- shared helpers -------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def wrap(a):
+    """An angle wrapped into (-pi, pi]: ``pi - (pi - a) mod 2 pi``, the formula of
+    :func:`arena.sensors.wrap_angle`, bit for bit (the modulo is skipped where it returns its
+    argument)."""
+    t = math.pi - a
+    if not (0.0 <= t < 2.0 * math.pi):
+        t = t % (2.0 * math.pi)
+    return math.pi - t
+
+
+@numba.njit(cache=True)
+def grid_index(v, top):
+    """The cell of grid coordinate ``v`` (|v| < 2**63) clipped into [0, top].
+
+    Truncation towards zero, then clipping the integer, gives the cell of the coordinate
+    clipped into [0, top] without float comparisons (on x86 a NaN reads cell 0).
+    """
+    return min(max(int(v), 0), top)
+
+
+# --- dynamics -------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def decode_action(a):
+    """Drive and steer in {-1, 0, 1} of a discrete action ``drive * 3 + steer``."""
+    return float(a // 3 - 1), float(a % 3 - 1)
+
+
+@numba.njit(cache=True)
+def accelerate_car(kt, vx, vy, heading, omega, drive, steer):
+    """One car's velocity and yaw rate after motor, drag, steering and tyres (see dynamics)."""
+    c = math.cos(heading)
+    s = math.sin(heading)
+    v_fwd = vx * c + vy * s
+    v_lat = vy * c - vx * s
+    target = steer * v_fwd * kt[INV_TURNING_RADIUS]
+    limit = kt[MAX_YAW_CHANGE]
+    new_omega = omega + min(max(target - omega, -limit), limit)
+    force = drive * (kt[MOTOR_FORWARD] if drive > 0.0 else kt[MOTOR_BACKWARD])
+    inv_m = kt[INV_MASS]
+    v_fwd = v_fwd + (force - kt[DRAG] * v_fwd) * inv_m
+    v_lat = v_lat - kt[DRAG] * v_lat * inv_m
+    abs_lat = abs(v_lat)
+    if abs_lat <= abs(v_fwd) * kt[TAN_SLIP]:
+        kept = 0.0  # rolling tyres remove all sideways velocity
+    else:
+        kept = max(abs_lat - kt[GRIP] * inv_m, 0.0)
+    v_lat = math.copysign(kept, v_lat)
+    return v_fwd * c - v_lat * s, v_fwd * s + v_lat * c, new_omega
+
+
+@numba.njit(cache=True)
+def controls_kernel(actions, drive, steer):
+    """Decode (n,) int64 actions into drive, steer (n,); returns the first bad index or -1."""
+    for i in range(actions.shape[0]):
+        if actions[i] < 0 or actions[i] > 8:
+            return i
+    for i in range(actions.shape[0]):
+        drive[i], steer[i] = decode_action(actions[i])
+    return -1
+
+
+@numba.njit(cache=True)
+def accelerate_kernel(k, vx, vy, heading, omega, drive, steer, out):
+    """:func:`accelerate_car` over (n,) arrays into ``out`` (3, n): vx, vy, omega."""
+    kt = unpack(k)
+    for i in range(vx.shape[0]):
+        out[0, i], out[1, i], out[2, i] = accelerate_car(
+            kt, vx[i], vy[i], heading[i], omega[i], drive[i], steer[i]
+        )
+
+
+# --- walls ----------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def sdf_nearest_point(sdf, base, inv, h, w, x, y):
+    """Signed distance of the padded-grid cell containing (x, y) (no interpolation)."""
+    ix = grid_index(x * inv + SDF_PAD, w - 1)
+    iy = grid_index(y * inv + SDF_PAD, h - 1)
+    return sdf[np.uint64(base + iy * w + ix)]  # unsigned: no negative-index wraparound
+
+
+@numba.njit(cache=True)
+def bilinear_cell(sdf, base, inv, h, stride, px, py):
+    """The cell of (px, py) for bilinear interpolation: its corner values d00, d10, d01,
+    d11 and the fractions tx, ty of the point across it."""
+    fx = px * inv + (SDF_PAD - 0.5)
+    fy = py * inv + (SDF_PAD - 0.5)
+    ix = min(max(np.floor(fx), 0.0), stride - 2.0)
+    iy = min(max(np.floor(fy), 0.0), h - 2.0)
+    i00 = np.uint64(base + int(iy) * stride + int(ix))  # unsigned: no wraparound test
+    d00 = sdf[i00]
+    d10 = sdf[i00 + np.uint64(1)]
+    d01 = sdf[i00 + np.uint64(stride)]
+    d11 = sdf[i00 + np.uint64(stride + 1)]
+    return d00, d10, d01, d11, fx - ix, fy - iy
+
+
+@numba.njit(cache=True)
+def sdf_distance_point(sdf, base, inv, h, stride, px, py):
+    """Bilinear signed distance at (px, py), the value of :func:`sdf_bilinear_point`."""
+    d00, d10, d01, d11, tx, ty = bilinear_cell(sdf, base, inv, h, stride, px, py)
+    top = d00 + tx * (d10 - d00)
+    bottom = d01 + tx * (d11 - d01)
+    return top + ty * (bottom - top)
+
+
+@numba.njit(cache=True)
+def sdf_bilinear_point(sdf, base, inv, h, stride, px, py):
+    """Bilinear signed distance at (px, py) and its gradient x, y."""
+    d00, d10, d01, d11, tx, ty = bilinear_cell(sdf, base, inv, h, stride, px, py)
+    top = d00 + tx * (d10 - d00)
+    bottom = d01 + tx * (d11 - d01)
+    dist = top + ty * (bottom - top)
+    grad_x = ((d10 - d00) + ty * ((d11 - d01) - (d10 - d00))) * inv
+    grad_y = (bottom - top) * inv
+    return dist, grad_x, grad_y
+
+
+@numba.njit(cache=True)
+def push_out_car(
+    kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, c, s, vx, vy, omega, impulse
+):
+    """One car's deepest wall contact, resolved once (see :func:`arena.walls.push_out`).
+
+    Args:
+        kt: the constants tuple.
+        ox, oy: (P,) the outline points in the car's frame.
+        sdf, sdf_h, sdf_w: the padded distance fields and their shape.
+        base, inv: the car's offset in ``sdf`` and 1 / cell of its track.
+        corners, t: (T, V, 2) the walls' convex corners, and the car's track.
+        x, y: centre; c, s: cosine and sine of the heading; vx, vy, omega: velocities.
+        impulse: bounce as well as push out.
+
+    Returns:
+        x, y, vx, vy, omega, contact found, normal x, y (0 without contact).
+    """
+    skin = kt[CONTACT_SKIN]
+    # Outline points against the distance field: the deepest one, and the penetration-
+    # weighted centre of the points in the skin (a square hit acts through the middle).
+    best = 0.0
+    deepest = 0
+    w_sum = w_rx = w_ry = 0.0
+    for p in range(ox.shape[0]):
+        rx = c * ox[p] - s * oy[p]
+        ry = s * ox[p] + c * oy[p]
+        d = sdf_distance_point(sdf, base, inv, sdf_h, sdf_w, x + rx, y + ry)
+        if p == 0 or d < best:
+            best = d
+            deepest = p
+        w = max(skin - d, 0.0)
+        w_sum += w
+        w_rx += w * rx
+        w_ry += w * ry
+    depth_p = skin - best
+
+    # Wall corners inside the rectangle: depth to the nearest face, normal = that face's.
+    # A corner farther from the centre than the rectangle's (skin-grown) corners cannot be
+    # inside it; the margin covers the rounding of the rotation.
+    hl_skin = kt[HALF_LENGTH] + skin
+    hw_skin = kt[HALF_WIDTH] + skin
+    reach2 = (hl_skin * hl_skin + hw_skin * hw_skin) * (1.0 + 1e-9)
+    depth_c = -np.inf
+    pf_j = pr_j = lf_j = lr_j = dx_j = dy_j = 0.0
+    for v in range(corners.shape[1]):
+        dx = corners[t, v, 0] - x
+        dy = corners[t, v, 1] - y
+        if dx * dx + dy * dy >= reach2:
+            continue
+        lf = dx * c + dy * s
+        lr = dy * c - dx * s
+        pen_f = hl_skin - abs(lf)
+        pen_r = hw_skin - abs(lr)
+        if pen_f > 0.0 and pen_r > 0.0:
+            dv = min(pen_f, pen_r)
+            if dv > depth_c:  # the first of the deepest
+                depth_c, pf_j, pr_j, lf_j, lr_j, dx_j, dy_j = dv, pen_f, pen_r, lf, lr, dx, dy
+
+    use_c = depth_c > depth_p
+    depth = depth_c if use_c else depth_p
+    if not depth > kt[CONTACT_TOLERANCE]:
+        return x, y, vx, vy, omega, False, 0.0, 0.0
+    if use_c:
+        # The car moves away from the corner: against the normal of the face it entered.
+        along_f = pf_j <= pr_j
+        sign = np.sign(lf_j) if along_f else np.sign(lr_j)
+        nx = -sign * (c if along_f else -s)
+        ny = -sign * (s if along_f else c)
+        px, py = dx_j, dy_j
+    else:
+        # The field's gradient at the deepest point is the wall normal.
+        rx = c * ox[deepest] - s * oy[deepest]
+        ry = s * ox[deepest] + c * oy[deepest]
+        _, nx, ny = sdf_bilinear_point(sdf, base, inv, sdf_h, sdf_w, x + rx, y + ry)
+        norm = math.hypot(nx, ny)
+        if norm < 1e-9:  # a vanishing gradient (never seen in practice): towards the centre
+            nx, ny = -rx, -ry
+            norm = math.hypot(nx, ny)
+        nx = nx / norm
+        ny = ny / norm
+        total = max(w_sum, 1e-300)
+        px = w_rx / total
+        py = w_ry / total
+    new_x = x + nx * depth
+    new_y = y + ny * depth
+    if not impulse:
+        return new_x, new_y, vx, vy, omega, True, nx, ny
+
+    inv_m = kt[INV_MASS]
+    inv_i = kt[INV_INERTIA]
+    vpx = vx - omega * py  # velocity of the contact point: v + omega x r
+    vpy = vy + omega * px
+    vn = vpx * nx + vpy * ny
+    rn = px * ny - py * nx
+    jn = -(1.0 + kt[WALL_RESTITUTION]) * vn if vn < 0.0 else 0.0
+    jn = jn / (inv_m + rn * rn * inv_i)
+    vx1 = vx + jn * nx * inv_m
+    vy1 = vy + jn * ny * inv_m
+    om1 = omega + rn * jn * inv_i
+    # Coulomb friction along the wall, from the velocity after the normal impulse.
+    tx, ty = -ny, nx
+    vt = (vx1 - om1 * py) * tx + (vy1 + om1 * px) * ty
+    rt = px * ty - py * tx
+    jt = -vt / (inv_m + rt * rt * inv_i)
+    limit = kt[WALL_FRICTION] * jn
+    jt = min(max(jt, -limit), limit)
+    vx2 = vx1 + jt * tx * inv_m
+    vy2 = vy1 + jt * ty * inv_m
+    om2 = om1 + rt * jt * inv_i
+    return new_x, new_y, vx2, vy2, om2, True, nx, ny
+
+
+@numba.njit(cache=True)
+def settle_car(
+    kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
+    passes, impulse,
+):
+    """:func:`push_out_car` repeated while the car touches, at most ``passes`` times.
+
+    Returns:
+        x, y, vx, vy, omega, touched at all, the last contact normal x, y, and whether the
+        car still touched in the last pass.
+    """
+    c = math.cos(heading)
+    s = math.sin(heading)
+    touched = False
+    wnx = wny = 0.0
+    close = True
+    for _ in range(passes):
+        if not close:
+            break
+        x, y, vx, vy, omega, hit, nx, ny = push_out_car(
+            kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, c, s, vx, vy, omega,
+            impulse,
+        )
+        close = hit
+        if hit:
+            touched = True
+            wnx, wny = nx, ny
+    return x, y, vx, vy, omega, touched, wnx, wny, close
+
+
+@numba.njit(cache=True)
+def substeps_car(
+    kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega
+):
+    """The sub-stepped move of one car near a wall; each sub-step follows its own speed.
+
+    Returns:
+        x, y, heading, vx, vy, omega, touched a wall, the last contact normal x, y.
+    """
+    reach = kt[REACH]
+    limit = kt[MAX_SUBSTEP_TRAVEL]
+    margin = reach + kt[CONTACT_SKIN] + kt[BROAD_MARGIN_CELLS] / inv
+    passes = int(kt[PASSES_PER_SUBSTEP])
+    remaining = 1.0
+    touched = False
+    unsettled = False
+    wnx = wny = 0.0
+    while remaining > 0.0:
+        speed = math.hypot(vx, vy) + abs(omega) * reach
+        dt = min(remaining, limit / max(speed, 1e-12))
+        x += vx * dt
+        y += vy * dt
+        heading += omega * dt
+        remaining = 0.0 if dt >= remaining else remaining - dt
+        unsettled = False
+        # Only a car whose centre is within reach of a wall can touch one.
+        if sdf_nearest_point(sdf, base, inv, sdf_h, sdf_w, x, y) < margin:
+            x, y, vx, vy, omega, hit, nx, ny, still = settle_car(
+                kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy,
+                omega, passes, True,
+            )
+            touched = touched or hit
+            unsettled = still
+            if hit:
+                wnx, wny = nx, ny
+    if unsettled:  # wedged between walls: settle it before the step ends
+        x, y, vx, vy, omega, hit, nx, ny, _ = settle_car(
+            kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
+            int(kt[CONTACT_ITERATIONS]), True,
+        )
+        if hit:
+            wnx, wny = nx, ny
+    return x, y, heading, vx, vy, omega, touched, wnx, wny
+
+
+@numba.njit(cache=True)
+def near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x, y, vx, vy, omega):
+    """The broad phase: can the car touch a wall during the step? (The field is 1-Lipschitz,
+    so a car farther from every wall than the step carries its outline cannot.)"""
+    reach = kt[REACH]
+    margin = reach + kt[CONTACT_SKIN] + kt[BROAD_MARGIN_CELLS] / inv
+    point_speed = math.hypot(vx, vy) + abs(omega) * reach
+    return sdf_nearest_point(sdf, base, inv, sdf_h, sdf_w, x, y) < margin + point_speed
+
+
+@numba.njit(cache=True)
+def sdf_nearest_kernel(sdf, h, w, base, inv, x, y, out):
+    """:func:`sdf_nearest_point` over (n,) points with their (n,) bases and 1 / cell."""
+    for j in range(x.shape[0]):
+        out[j] = sdf_nearest_point(sdf, base[j], inv[j], h, w, x[j], y[j])
+
+
+@numba.njit(cache=True)
+def sdf_bilinear_kernel(sdf, h, w, base, inv, px, py, out):
+    """:func:`sdf_bilinear_point` over (n, P) points into ``out`` (3, n, P)."""
+    for j in range(px.shape[0]):
+        for p in range(px.shape[1]):
+            out[0, j, p], out[1, j, p], out[2, j, p] = sdf_bilinear_point(
+                sdf, base[j], inv[j], h, w, px[j, p], py[j, p]
+            )
+
+
+@numba.njit(cache=True)
+def push_out_kernel(
+    k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    cars, x, y, heading, vx, vy, omega, impulse, out, hit,
+):
+    """:func:`push_out_car` over (n,) cars; ``out`` (7, n): x, y, vx, vy, omega, nx, ny."""
+    kt = unpack(k)
+    for j in range(cars.shape[0]):
+        i = cars[j]
+        r = push_out_car(
+            kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[i], car_inv_cell[i], corners,
+            track_id[i], x[j], y[j], math.cos(heading[j]), math.sin(heading[j]), vx[j], vy[j],
+            omega[j], impulse,
+        )
+        out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = r[0], r[1], r[2], r[3], r[4]
+        hit[j] = r[5]
+        out[5, j], out[6, j] = r[6], r[7]
+
+
+@numba.njit(cache=True)
+def settle_kernel(
+    k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    cars, x, y, heading, vx, vy, omega, passes, impulse, out, flags,
+):
+    """:func:`settle_car` over (n,) cars; ``out`` (7, n): x, y, vx, vy, omega, nx, ny;
+    ``flags`` (2, n): touched, still touching."""
+    kt = unpack(k)
+    for j in range(cars.shape[0]):
+        i = cars[j]
+        r = settle_car(
+            kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[i], car_inv_cell[i], corners,
+            track_id[i], x[j], y[j], heading[j], vx[j], vy[j], omega[j], passes, impulse,
+        )
+        out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = r[0], r[1], r[2], r[3], r[4]
+        flags[0, j] = r[5]
+        out[5, j], out[6, j] = r[6], r[7]
+        flags[1, j] = r[8]
+
+
+@numba.njit(cache=True)
+def move_kernel(
+    k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    x, y, heading, vx, vy, omega, out, touched,
+):
+    """The move of every car (see :func:`arena.walls.move`); ``out`` (8, N): x, y, heading,
+    vx, vy, omega, nx, ny."""
+    kt = unpack(k)
+    for i in range(x.shape[0]):
+        base, inv = car_sdf_base[i], car_inv_cell[i]
+        if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x[i], y[i], vx[i], vy[i], omega[i]):
+            r = substeps_car(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, track_id[i],
+                             x[i], y[i], heading[i], vx[i], vy[i], omega[i])
+            out[0, i], out[1, i], out[2, i], out[3, i], out[4, i], out[5, i] = r[:6]
+            touched[i] = r[6]
+            out[6, i], out[7, i] = r[7], r[8]
+        else:
+            out[0, i], out[1, i], out[2, i] = x[i] + vx[i], y[i] + vy[i], heading[i] + omega[i]
+            out[3, i], out[4, i], out[5, i] = vx[i], vy[i], omega[i]
+            touched[i] = False
+            out[6, i], out[7, i] = 0.0, 0.0
+
+
+# --- car to car -----------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def box_depth_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb):
+    """Overlap depth of two car rectangles on the best separating axis (> 0: overlapping).
+
+    Args:
+        hl, hw: half length and half width; xa, ya, ca, sa: centre, cosine and sine of the
+            heading of car A; xb, yb, cb, sb: of car B.
+    """
+    dx, dy = xb - xa, yb - ya
+    cos_d = abs(ca * cb + sa * sb)
+    sin_d = abs(sa * cb - ca * sb)
+    along = hl + hl * cos_d + hw * sin_d
+    across = hw + hl * sin_d + hw * cos_d
+    o1 = along - abs(dx * ca + dy * sa)
+    o2 = across - abs(dy * ca - dx * sa)
+    o3 = along - abs(dx * cb + dy * sb)
+    o4 = across - abs(dy * cb - dx * sb)
+    return min(min(o1, o2), min(o3, o4))
+
+
+@numba.njit(cache=True)
+def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb):
+    """Separating-axis contact of two car rectangles (see :func:`arena.contacts.box_contact`);
+    arguments as for :func:`box_depth_pair`.
+
+    Returns:
+        depth, normal x, y (unit, from A to B), contact point x, y.
+    """
+    dx, dy = xb - xa, yb - ya
+    cos_d = abs(ca * cb + sa * sb)
+    sin_d = abs(sa * cb - ca * sb)
+    along = hl + hl * cos_d + hw * sin_d  # both half-extents on a forward axis
+    across = hw + hl * sin_d + hw * cos_d  # on a sideways axis
+    # Axes: A forward, A right, B forward, B right; the least overlap gives the normal.
+    kk = 0
+    proj = dx * ca + dy * sa
+    depth = along - abs(proj)
+    axis_x, axis_y = ca, sa
+    p = dy * ca - dx * sa
+    o = across - abs(p)
+    if o < depth:
+        kk, proj, depth, axis_x, axis_y = 1, p, o, -sa, ca
+    p = dx * cb + dy * sb
+    o = along - abs(p)
+    if o < depth:
+        kk, proj, depth, axis_x, axis_y = 2, p, o, cb, sb
+    p = dy * cb - dx * sb
+    o = across - abs(p)
+    if o < depth:
+        kk, proj, depth, axis_x, axis_y = 3, p, o, -sb, cb
+    sgn = 1.0 if proj >= 0.0 else -1.0
+    nx, ny = axis_x * sgn, axis_y * sgn  # from A to B
+
+    # Reference box R owns the axis; the incident box I is the other one; n_r: R towards I.
+    if kk < 2:
+        rx_c, ry_c, ix_c, iy_c, nrx, nry, ci, si = xa, ya, xb, yb, nx, ny, cb, sb
+    else:
+        rx_c, ry_c, ix_c, iy_c, nrx, nry, ci, si = xb, yb, xa, ya, -nx, -ny, ca, sa
+    tx, ty = -nry, nrx
+    if kk % 2 == 0:
+        ref_half_n, ref_half_t = hl, hw
+    else:
+        ref_half_n, ref_half_t = hw, hl
+    face = rx_c * nrx + ry_c * nry + ref_half_n
+    ref_t = rx_c * tx + ry_c * ty
+    # Incident edge: the edge of I whose outward normal points most against n_r.
+    f_dot = ci * nrx + si * nry
+    r_dot = -si * nrx + ci * nry
+    use_f = abs(f_dot) >= abs(r_dot)
+    against = -1.0 if (f_dot if use_f else r_dot) >= 0.0 else 1.0
+    if use_f:
+        fn_x, fn_y, half_n, half_e = ci * against, si * against, hl, hw
+    else:
+        fn_x, fn_y, half_n, half_e = -si * against, ci * against, hw, hl
+    ex, ey = -fn_y, fn_x  # edge direction
+    mx, my = ix_c + fn_x * half_n, iy_c + fn_y * half_n
+    # Clip the edge [m - half_e e, m + half_e e] to the reference face's extent along t.
+    m_t = mx * tx + my * ty
+    e_t = ex * tx + ey * ty  # |e_t| >= 1/sqrt(2) by the choice of edge
+    lam_a = (ref_t - ref_half_t - m_t) / e_t
+    lam_b = (ref_t + ref_half_t - m_t) / e_t
+    lo = max(min(lam_a, lam_b), -half_e)
+    hi = min(max(lam_a, lam_b), half_e)
+    if lo > hi:
+        lo = min(max(lo, -half_e), half_e)
+        hi = lo
+    p1x, p1y = mx + lo * ex, my + lo * ey
+    p2x, p2y = mx + hi * ex, my + hi * ey
+    sep1 = face - (p1x * nrx + p1y * nry)  # > 0: this end is inside R
+    sep2 = face - (p2x * nrx + p2y * nry)
+    if sep1 > 0.0 and sep2 > 0.0:
+        w1 = 0.5
+    elif sep1 > 0.0:
+        w1 = 1.0
+    elif sep2 > 0.0:
+        w1 = 0.0
+    else:  # touching or apart: the deeper end stands for the contact
+        w1 = 1.0 if sep1 >= sep2 else 0.0
+    w2 = 1.0 - w1
+    sep = w1 * sep1 + w2 * sep2
+    px = w1 * p1x + w2 * p2x + nrx * (0.5 * sep)
+    py = w1 * p1y + w2 * p2y + nry * (0.5 * sep)
+    return depth, nx, ny, px, py
+
+
+@numba.njit(cache=True)
+def apply_pair(kt, xa, ya, vxa, vya, wa, xb, yb, vxb, vyb, wb, contact, share_a):
+    """Impulse and separation of one pair in contact (see :func:`arena.contacts.apply`).
+
+    Returns:
+        x, y, vx, vy, omega of A, then of B.
+    """
+    depth, nx, ny, px, py = contact
+    inv_m = kt[INV_MASS]
+    inv_i = kt[INV_INERTIA]
+    rax, ray = px - xa, py - ya
+    rbx, rby = px - xb, py - yb
+    # Relative velocity of the contact point (B's minus A's), v + omega x r.
+    rvx = (vxb - wb * rby) - (vxa - wa * ray)
+    rvy = (vyb + wb * rbx) - (vya + wa * rax)
+    vn = rvx * nx + rvy * ny
+    ran = rax * ny - ray * nx
+    rbn = rbx * ny - rby * nx
+    touching = depth > 0.0
+    j = -(1.0 + kt[CAR_RESTITUTION]) * vn if (touching and vn < 0.0) else 0.0
+    j = j / (2.0 * inv_m + (ran * ran + rbn * rbn) * inv_i)
+    jx, jy = j * nx, j * ny
+    shift = depth + 2.0 * kt[SEPARATION_SLOP] if touching else 0.0
+    shift_a = shift * share_a
+    shift_b = shift - shift_a
+    return (
+        xa - nx * shift_a,
+        ya - ny * shift_a,
+        vxa - jx * inv_m,
+        vya - jy * inv_m,
+        wa - ran * j * inv_i,
+        xb + nx * shift_b,
+        yb + ny * shift_b,
+        vxb + jx * inv_m,
+        vyb + jy * inv_m,
+        wb + rbn * j * inv_i,
+    )
+
+
+@numba.njit(cache=True)
+def find_overlaps(kt, pairs, x, y, c, s, over):
+    """Write the indices of the overlapping pairs into ``over`` in order; returns their count.
+
+    Only pairs whose centres are within two half-diagonals are tested; ``c``, ``s`` (N,) are
+    the cosines and sines of the headings.
+    """
+    hl, hw, reach2 = kt[HALF_LENGTH], kt[HALF_WIDTH], kt[PAIR_REACH2]
+    count = 0
+    for q in range(pairs.shape[0]):
+        a, b = pairs[q, 0], pairs[q, 1]
+        dx = x[b] - x[a]
+        dy = y[b] - y[a]
+        if dx * dx + dy * dy < reach2:
+            if box_depth_pair(hl, hw, x[a], y[a], c[a], s[a], x[b], y[b], c[b], s[b]) > 0.0:
+                over[count] = q
+                count += 1
+    return count
+
+
+@numba.njit(cache=True)
+def resolve_cars(
+    kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    pairs, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, touched, walled,
+):
+    """Every car-to-car contact of a step, in place (see :func:`arena.contacts.resolve`).
+
+    Each pass resolves the overlapping pairs one after the other in the order of ``pairs``
+    (each sees the velocities the ones before it left; pairs that share no car commute, so
+    this is the order of rounds of pairs that share no car), then settles the moved cars
+    against walls. What still overlaps after ``contact_iterations`` passes goes back to its
+    pose at the start of the step, and so do the cars that this makes overlap, until nothing
+    does.
+
+    Args:
+        kt: the constants tuple; ox ... car_inv_cell: the wall geometry; pairs: (P, 2).
+        x0, y0, h0: (N,) poses at the start of the step.
+        x, y, h, vx, vy, om, wnx, wny: (N,) after the wall stage, updated in place.
+        touched, walled: (N,) flags set in place (touched a car, pushed into a wall).
+    """
+    n_pairs = pairs.shape[0]
+    if n_pairs == 0:
+        return
+    n = x.shape[0]
+    cos_h = np.empty(n)  # the headings' cosines and sines, for every box test
+    sin_h = np.empty(n)
+    for i in range(n):
+        cos_h[i] = math.cos(h[i])
+        sin_h[i] = math.sin(h[i])
+    over = np.empty(n_pairs, np.int64)
+    n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
+    if n_over == 0:
+        return
+    hl, hw, held = kt[HALF_LENGTH], kt[HALF_WIDTH], kt[HELD_COSINE]
+    iterations = int(kt[CONTACT_ITERATIONS])
+    mark = np.zeros(n, np.bool_)
+    moved = np.empty(n, np.int64)
+    for _ in range(iterations):
+        if n_over == 0:
+            break
+        for q in range(n_over):
+            touched[pairs[over[q], 0]] = True
+            touched[pairs[over[q], 1]] = True
+        for q in range(n_over):
+            a, b = pairs[over[q], 0], pairs[over[q], 1]
+            contact = box_contact_pair(
+                hl, hw, x[a], y[a], cos_h[a], sin_h[a], x[b], y[b], cos_h[b], sin_h[b]
+            )
+            nx, ny = contact[1], contact[2]
+            held_a = wnx[a] * nx + wny[a] * ny > held
+            held_b = wnx[b] * nx + wny[b] * ny < -held
+            share_a = 0.5
+            if held_a and not held_b:
+                share_a = 0.0  # A is held by a wall: B makes the whole separation
+            elif held_b and not held_a:
+                share_a = 1.0
+            (x[a], y[a], vx[a], vy[a], om[a], x[b], y[b], vx[b], vy[b], om[b]) = apply_pair(
+                kt, x[a], y[a], vx[a], vy[a], om[a], x[b], y[b], vx[b], vy[b], om[b],
+                contact, share_a,
+            )
+        # Cars pushed by other cars must not end in a wall.
+        n_moved = 0
+        for q in range(n_over):
+            for e in range(2):
+                c = pairs[over[q], e]
+                if not mark[c]:
+                    mark[c] = True
+                    moved[n_moved] = c
+                    n_moved += 1
+        for m in range(n_moved):
+            c = moved[m]
+            mark[c] = False
+            x[c], y[c], vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car(
+                kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], corners,
+                track_id[c], x[c], y[c], h[c], vx[c], vy[c], om[c], iterations, True,
+            )
+            if hit:
+                walled[c] = True
+                wnx[c], wny[c] = nx, ny
+        n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
+    # Last resort: what still overlaps stays where it was (an overlap-free, wall-free pose).
+    back = mark  # all False again
+    while n_over > 0:
+        fresh = 0
+        for q in range(n_over):
+            for e in range(2):
+                c = pairs[over[q], e]
+                if not back[c]:
+                    back[c] = True
+                    x[c], y[c], h[c] = x0[c], y0[c], h0[c]
+                    cos_h[c], sin_h[c] = math.cos(h0[c]), math.sin(h0[c])
+                    fresh += 1
+        if fresh == 0:
+            break  # the start poses overlapped already (a pile-up placed by hand)
+        n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
+
+
+@numba.njit(cache=True)
+def box_contact_kernel(hl, hw, xa, ya, ha, xb, yb, hb, out):
+    """:func:`box_contact_pair` over (p,) pairs into ``out`` (5, p)."""
+    for q in range(xa.shape[0]):
+        r = box_contact_pair(hl, hw, xa[q], ya[q], math.cos(ha[q]), math.sin(ha[q]), xb[q],
+                             yb[q], math.cos(hb[q]), math.sin(hb[q]))
+        out[0, q], out[1, q], out[2, q], out[3, q], out[4, q] = r
+
+
+@numba.njit(cache=True)
+def box_depth_kernel(hl, hw, xa, ya, ha, xb, yb, hb, out):
+    """:func:`box_depth_pair` over (p,) pairs into ``out`` (p,)."""
+    for q in range(xa.shape[0]):
+        out[q] = box_depth_pair(hl, hw, xa[q], ya[q], math.cos(ha[q]), math.sin(ha[q]), xb[q],
+                                yb[q], math.cos(hb[q]), math.sin(hb[q]))
+
+
+@numba.njit(cache=True)
+def apply_kernel(k, a, b, contact, share_a, out):
+    """:func:`apply_pair` over (p,) pairs: ``a``, ``b`` (5, p) x, y, vx, vy, omega;
+    ``contact`` (5, p); ``share_a`` (p,); ``out`` (10, p): new A then new B."""
+    kt = unpack(k)
+    for q in range(a.shape[1]):
+        c = (contact[0, q], contact[1, q], contact[2, q], contact[3, q], contact[4, q])
+        r = apply_pair(kt, a[0, q], a[1, q], a[2, q], a[3, q], a[4, q],
+                       b[0, q], b[1, q], b[2, q], b[3, q], b[4, q], c, share_a[q])
+        for f in range(10):
+            out[f, q] = r[f]
+
+
+@numba.njit(cache=True)
+def resolve_kernel(
+    k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    pairs, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, touched, walled,
+):
+    """:func:`resolve_cars` from the constant vector."""
+    resolve_cars(unpack(k), ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+                 car_inv_cell, pairs, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, touched,
+                 walled)
+
+
+# --- sensors --------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def wall_ray(kt, mask, base, inv, mask_h, mask_w, x, y, theta, reach):
+    """``1 / k`` for the first of the samples along one ray (direction ``theta``, rad)
+    inside a wall, 0 for none.
+
+    The padded masks have a ring of wall, so a point off the grid, clipped onto the ring,
+    reads wall.
+    """
+    samples = int(kt[WALL_SAMPLES])
+    step = min(reach, kt[MAX_REACH]) * (inv / samples)
+    dx = math.cos(theta) * step
+    dy = math.sin(theta) * step
+    gx0 = x * inv + 1.0
+    gy0 = y * inv + 1.0
+    for j in range(1, samples + 1):
+        gx = grid_index(dx * j + gx0, mask_w - 1)
+        gy = grid_index(dy * j + gy0, mask_h - 1)
+        if mask[np.uint64(base + gy * mask_w + gx)]:
+            return 1.0 / j
+    return 0.0
+
+
+@numba.njit(cache=True)
+def aim_car(ax, ay, x, y, heading):
+    """Signed angle from the heading to the point (ax, ay), rad in (-pi, pi]."""
+    return wrap(math.atan2(ay - y, ax - x) - heading)
+
+
+@numba.njit(cache=True)
+def newtonian_car(kt, width, height, x, y, vx, vy, heading, out, i):
+    """The 7 Newtonian inputs of one car into row i of ``out`` (N, 7), clipped to +-10."""
+    top = kt[NEWTONIAN_SCALE]
+    speed_scale = kt[SPEED_SCALE]
+    out[i, 0] = 1.0
+    out[i, 1] = x / width * 20.0 - 10.0
+    out[i, 2] = y / height * 20.0 - 10.0
+    out[i, 3] = vx * speed_scale
+    out[i, 4] = vy * speed_scale
+    out[i, 5] = math.hypot(vx, vy) * speed_scale
+    out[i, 6] = wrap(heading) * kt[HEADING_SCALE]
+    for f in range(7):
+        out[i, f] = min(max(out[i, f], -top), top)
+
+
+@numba.njit(cache=True)
+def wall_sensors_kernel(
+    k, mask, mask_h, mask_w, car_mask_base, car_inv_cell, x, y, heading, angles, reaches, out
+):
+    """:func:`wall_ray` for every (car, sensor) into ``out`` (N, S)."""
+    kt = unpack(k)
+    for i in range(angles.shape[0]):
+        base, inv = car_mask_base[i], car_inv_cell[i]
+        for j in range(angles.shape[1]):
+            out[i, j] = wall_ray(kt, mask, base, inv, mask_h, mask_w, x[i], y[i],
+                                 heading[i] + angles[i, j], reaches[i, j])
+
+
+@numba.njit(cache=True)
+def aim_kernel(aim_x, aim_y, car_cp_base, next_checkpoint, x, y, heading, out):
+    """:func:`aim_car` of every car's due checkpoint into ``out`` (N,)."""
+    for i in range(x.shape[0]):
+        at = car_cp_base[i] + next_checkpoint[i]
+        out[i] = aim_car(aim_x[at], aim_y[at], x[i], y[i], heading[i])
+
+
+@numba.njit(cache=True)
+def newtonian_kernel(k, car_size, x, y, vx, vy, heading, out):
+    """:func:`newtonian_car` of every car into ``out`` (N, 7)."""
+    kt = unpack(k)
+    for i in range(x.shape[0]):
+        newtonian_car(kt, car_size[i, 0], car_size[i, 1], x[i], y[i], vx[i], vy[i],
+                      heading[i], out, i)
+
+
+@numba.njit(cache=True)
+def opponents_kernel(groups, car_group, x, y, heading, vx, vy, out):
+    """Distance, bearing and closing speed of the M nearest cars of each car's race into
+    ``out`` (N, M, 3), nearest first (equal distances: in the race's order); zeros where
+    there are fewer, and for cars alone in their race."""
+    out[:] = 0.0
+    members = groups.shape[1]
+    taken = np.zeros(members, np.bool_)
+    dist2 = np.zeros(members)  # squared distances: the order of the distances
+    for i in range(x.shape[0]):
+        g = car_group[i]
+        if g < 0:
+            continue
+        for m in range(members):
+            j = groups[g, m]
+            taken[m] = j < 0 or j == i
+            if not taken[m]:
+                dist2[m] = (x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2
+        for slot in range(out.shape[1]):
+            best = -1
+            for m in range(members):
+                if not taken[m] and (best < 0 or dist2[m] < dist2[best]):
+                    best = m
+            if best < 0:
+                break
+            taken[best] = True
+            j = groups[g, best]
+            ddx, ddy = x[j] - x[i], y[j] - y[i]
+            dvx, dvy = vx[j] - vx[i], vy[j] - vy[i]
+            best_d = math.hypot(ddx, ddy)
+            out[i, slot, 0] = best_d
+            out[i, slot, 1] = wrap(math.atan2(ddy, ddx) - heading[i])
+            out[i, slot, 2] = -(ddx * dvx + ddy * dvy) / max(best_d, 1e-9)
+
+
+@numba.njit(cache=True)
+def observe_kernel(
+    k, mask, mask_h, mask_w, car_mask_base, car_inv_cell, aim_x, aim_y, car_cp_base, car_size,
+    groups, car_group, x, y, heading, vx, vy, next_checkpoint, angles, reaches,
+    speed, forward, wall, aim, newtonian, opponents,
+):
+    """Every sensor of every car in one call (see :func:`arena.sensors.observe`).
+
+    Outputs: speed, forward speed, aim (N,), wall (N, S), newtonian (N, 7), opponents
+    (N, M, 3).
+    """
+    kt = unpack(k)
+    for i in range(x.shape[0]):
+        h = heading[i]
+        speed[i] = math.hypot(vx[i], vy[i])
+        forward[i] = vx[i] * math.cos(h) + vy[i] * math.sin(h)
+        base, inv = car_mask_base[i], car_inv_cell[i]
+        for j in range(angles.shape[1]):
+            wall[i, j] = wall_ray(kt, mask, base, inv, mask_h, mask_w, x[i], y[i],
+                                  h + angles[i, j], reaches[i, j])
+        at = car_cp_base[i] + next_checkpoint[i]
+        aim[i] = aim_car(aim_x[at], aim_y[at], x[i], y[i], h)
+        newtonian_car(kt, car_size[i, 0], car_size[i, 1], x[i], y[i], vx[i], vy[i], h,
+                      newtonian, i)
+    if opponents.shape[1] > 0 and groups.shape[0] > 0:
+        opponents_kernel(groups, car_group, x, y, heading, vx, vy, opponents)
+    else:
+        opponents[:] = 0.0
+
+
+# --- scoring --------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def cell_position(tpos, grid_w, base, inv, gmax_x, gmax_y, x, y):
+    """``track_position`` of the grid cell containing (x, y) on a car's track (NaN in walls)."""
+    ix = min(max(int(x * inv), 0), gmax_x)
+    iy = min(max(int(y * inv), 0), gmax_y)
+    return float(tpos[base + iy * grid_w + ix])
+
+
+@numba.njit(cache=True)
+def advance_arc_car(arc, s, lap, inv_lap):
+    """Unwrapped reference-line position after a move to track position ``s`` (NaN: a wall
+    cell, no change); a step moves far less than half a lap."""
+    old = arc - np.floor(arc * inv_lap) * lap
+    delta = 0.0 if math.isnan(s) else s - old
+    return arc + (delta - np.rint(delta * inv_lap) * lap)
+
+
+@numba.njit(cache=True)
+def knot(cp_arc, cp_base, j):
+    """Knot j of a car's ``gates`` progress: 0 (the finish line), then its checkpoint arcs."""
+    return 0.0 if j == 0 else cp_arc[cp_base + j - 1]
+
+
+@numba.njit(cache=True)
+def raw_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, u):
+    """Checkpoint count of arc ``u``, with the finish line (arc 0) as progress 0."""
+    m = np.floor(u * inv_lap)
+    r = u - m * lap
+    if r >= lap:
+        r = 0.0  # rounding of a value just below a whole lap
+    j = 0  # checkpoints at or behind r, 0..C-1 (the padding lies past the lap)
+    for c in range(c_max):
+        if cp_arc[cp_base + c] <= r:
+            j += 1
+    lo = knot(cp_arc, cp_base, j)
+    hi = knot(cp_arc, cp_base, j + 1)
+    return m * n_cp + j + (r - lo) / (hi - lo)
+
+
+@numba.njit(cache=True)
+def gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, arc, start_arc):
+    """Progress of an unwrapped arc, with the car's start arc as progress 0."""
+    cp0 = cp_arc[cp_base]
+    if arc < cp0 and arc >= start_arc:  # the first leg, start (0) to checkpoint 0 (1)
+        return (arc - start_arc) / (cp0 - start_arc)
+    progress = raw_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, arc)
+    if arc < start_arc:  # behind the start, legs count back from 0
+        progress -= raw_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, start_arc)
+    return progress
+
+
+@numba.njit(cache=True)
+def paper_car(aim_x, aim_y, cp_base, n_cp, radius, x, y, next_checkpoint, passed,
+              start_x, start_y):
+    """The paper's aim-point scoring of one car after a move: next checkpoint, passed,
+    progress."""
+    at = cp_base + next_checkpoint
+    if math.hypot(aim_x[at] - x, aim_y[at] - y) < radius:
+        passed += 1
+        next_checkpoint += 1
+    if next_checkpoint >= n_cp:
+        next_checkpoint = 0
+    prev = next_checkpoint - 1
+    if prev < 0:
+        prev = n_cp - 1
+    ax, ay = aim_x[cp_base + next_checkpoint], aim_y[cp_base + next_checkpoint]
+    if passed == 0:
+        rx, ry = start_x, start_y  # the first leg runs from the start
+    else:
+        rx, ry = aim_x[cp_base + prev], aim_y[cp_base + prev]
+    d_car = math.hypot(ax - x, ay - y)
+    d_ref = max(math.hypot(ax - rx, ay - ry), 1e-9)
+    fraction = min(max(1.0 - d_car / d_ref, 0.0), 1.0)
+    return next_checkpoint, passed, passed + fraction
+
+
+@numba.njit(cache=True)
+def finish_car(n_cp, race_laps, passed, finished, finish_step, step):
+    """Laps, finished flag and finish step of one car after step number ``step``."""
+    laps = passed // n_cp
+    if not finished and race_laps > 0 and laps >= race_laps:
+        return laps, True, step
+    return laps, finished, finish_step
+
+
+@numba.njit(cache=True)
+def track_position_kernel(tpos, grid_w, car_grid_base, car_grid_max, car_inv_cell, x, y, out):
+    """:func:`cell_position` of every car's centre into ``out`` (N,)."""
+    for i in range(x.shape[0]):
+        out[i] = cell_position(tpos, grid_w, car_grid_base[i], car_inv_cell[i],
+                               car_grid_max[i, 0], car_grid_max[i, 1], x[i], y[i])
+
+
+@numba.njit(cache=True)
+def scoring_kernel(
+    tpos, grid_w, car_grid_base, car_grid_max, car_inv_cell, aim_x, aim_y, cp_arc, c_max,
+    car_cp_base, car_radius, car_n_cp, car_lap, car_inv_lap,
+    what, x, y, arc, start_arc, next_checkpoint, passed, start_x, start_y, out_f, out_i,
+):
+    """One scoring stage over every car, into ``out_f`` (2, N) and ``out_i`` (2, N).
+
+    ``what``: 0 :func:`advance_arc_car` (out_f[0]: arc); 1 :func:`gates_progress_car` of
+    ``arc`` (out_f[1]: progress); 2 both and the checkpoints (out_i: next checkpoint, passed;
+    out_f: arc, progress); 3 :func:`paper_car` (out_i: next checkpoint, passed; out_f[1]:
+    progress). Inputs a stage does not read may be empty.
+    """
+    for i in range(out_f.shape[1]):
+        cp_base, n_cp, lap, inv_lap = car_cp_base[i], car_n_cp[i], car_lap[i], car_inv_lap[i]
+        if what == 3:
+            out_i[0, i], out_i[1, i], out_f[1, i] = paper_car(
+                aim_x, aim_y, cp_base, n_cp, car_radius[i], x[i], y[i], next_checkpoint[i],
+                passed[i], start_x[i], start_y[i],
+            )
+            continue
+        a = arc[i]
+        if what != 1:
+            s = cell_position(tpos, grid_w, car_grid_base[i], car_inv_cell[i],
+                              car_grid_max[i, 0], car_grid_max[i, 1], x[i], y[i])
+            a = advance_arc_car(a, s, lap, inv_lap)
+            out_f[0, i] = a
+        if what != 0:
+            progress = gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, a,
+                                          start_arc[i])
+            out_f[1, i] = progress
+            if what == 2:
+                done = int(max(np.floor(progress), 0.0))
+                out_i[0, i], out_i[1, i] = done % n_cp, done
+
+
+@numba.njit(cache=True)
+def finish_kernel(car_n_cp, race_laps, passed, finished, finish_step, step, laps, out_fin,
+                  out_step):
+    """:func:`finish_car` of every car into laps, finished, finish step (N,)."""
+    for i in range(passed.shape[0]):
+        laps[i], out_fin[i], out_step[i] = finish_car(
+            car_n_cp[i], race_laps[i], passed[i], finished[i], finish_step[i], step
+        )
+
+
+@numba.njit(cache=True)
+def before(race_id, cls, key, i, j):
+    """Car i sorts strictly before car j: by race, then class, then key (NaN last, as numpy
+    sorts)."""
+    if race_id[i] != race_id[j]:
+        return race_id[i] < race_id[j]
+    if cls[i] != cls[j]:
+        return cls[i] < cls[j]
+    return key[i] < key[j] or (math.isnan(key[j]) and not math.isnan(key[i]))
+
+
+@numba.njit(cache=True)
+def ranks_kernel(finished, finish_step, progress, race_id, out):
+    """Competition ranks (1, 1, 3) within races: finishers by finish step, then by progress.
+
+    A stable bottom-up merge sort orders the cars by (race, class, key), class 0 for the
+    finishers (key: finish step) and 1 for the others (key: -progress); equal (race, class,
+    key) tie.
+    """
+    n = progress.shape[0]
+    if n == 0:
+        return
+    key = np.empty(n)
+    cls = np.empty(n, np.int64)
+    for i in range(n):
+        key[i] = float(finish_step[i]) if finished[i] else -progress[i]
+        cls[i] = 0 if finished[i] else 1
+    order = np.arange(n)
+    spare = np.empty(n, np.int64)
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            a, b = lo, mid
+            for o in range(lo, hi):
+                # Take from the right run only when strictly before: equal keys keep order.
+                if b < hi and (a >= mid or before(race_id, cls, key, order[b], order[a])):
+                    spare[o] = order[b]
+                    b += 1
+                else:
+                    spare[o] = order[a]
+                    a += 1
+        order, spare = spare, order
+        width *= 2
+    race_start = 0
+    value_start = 0
+    for p in range(n):
+        i = order[p]
+        if p == 0 or race_id[i] != race_id[order[p - 1]]:
+            race_start = p
+            value_start = p
+        elif cls[i] != cls[order[p - 1]] or key[i] != key[order[p - 1]]:
+            value_start = p
+        out[i] = value_start - race_start + 1
+
+
+# --- the whole step -------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def step_kernel(
+    k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    tpos, grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
+    car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, pairs, paper,
+    actions, drive, steer,
+    x, y, vx, vy, heading, omega, next_checkpoint, passed, arc, finished, finish_step,
+    wall_hits, car_hits, wall_contact, car_contact, start_x, start_y, start_arc, step,
+    out_f, out_i, out_b,
+):
+    """One whole step of every car (see :func:`arena.sim.step`): per car the dynamics and the
+    move with its wall contacts; in races the car-to-car contacts over ``pairs``; then per car
+    the scoring, the laps and the hit counts.
+
+    Args:
+        actions: (N,) int64 discrete actions, or (0,) when ``drive`` and ``steer`` (N,) are
+            given instead (continuous, already clipped).
+        step: the number of the step being taken (the state's step + 1).
+        out_f: (8, N) float output rows ``F_*``; out_i (6, N) int rows ``I_*``; out_b (3, N)
+            bool rows ``B_*``.
+
+    Returns:
+        -1, or the index of the first discrete action outside 0..8 (nothing is computed).
+    """
+    kt = unpack(k)
+    n = x.shape[0]
+    discrete = actions.shape[0] == n and n > 0
+    if discrete:
+        for i in range(n):
+            if actions[i] < 0 or actions[i] > 8:
+                return i
+    race = pairs.shape[0] > 0
+    wnx = np.zeros(n if race else 0)
+    wny = np.zeros(n if race else 0)
+    for i in range(n):
+        if discrete:
+            d, s = decode_action(actions[i])
+        else:
+            d, s = drive[i], steer[i]
+        nvx, nvy, nom = accelerate_car(kt, vx[i], vy[i], heading[i], omega[i], d, s)
+        base, inv = car_sdf_base[i], car_inv_cell[i]
+        touched = False
+        if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x[i], y[i], nvx, nvy, nom):
+            nx_, ny_, nh, nvx, nvy, nom, touched, wx, wy = substeps_car(
+                kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, track_id[i], x[i], y[i],
+                heading[i], nvx, nvy, nom,
+            )
+            if race:
+                wnx[i], wny[i] = wx, wy
+        else:
+            nx_, ny_, nh = x[i] + nvx, y[i] + nvy, heading[i] + nom
+        out_f[F_X, i], out_f[F_Y, i], out_f[F_HEADING, i] = nx_, ny_, nh
+        out_f[F_VX, i], out_f[F_VY, i], out_f[F_OMEGA, i] = nvx, nvy, nom
+        out_b[B_WALL_CONTACT, i] = touched
+        out_b[B_CAR_CONTACT, i] = False
+    if race:
+        walled = np.zeros(n, np.bool_)
+        resolve_cars(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+                     car_inv_cell, pairs, x, y, heading, out_f[F_X], out_f[F_Y],
+                     out_f[F_HEADING], out_f[F_VX], out_f[F_VY], out_f[F_OMEGA], wnx, wny,
+                     out_b[B_CAR_CONTACT], walled)
+        for i in range(n):
+            out_b[B_WALL_CONTACT, i] = out_b[B_WALL_CONTACT, i] or walled[i]
+    for i in range(n):
+        px, py = out_f[F_X, i], out_f[F_Y, i]
+        cp_base, n_cp, lap, inv_lap = car_cp_base[i], car_n_cp[i], car_lap[i], car_inv_lap[i]
+        s = cell_position(tpos, grid_w, car_grid_base[i], car_inv_cell[i], car_grid_max[i, 0],
+                          car_grid_max[i, 1], px, py)
+        new_arc = advance_arc_car(arc[i], s, lap, inv_lap)
+        if paper:
+            nxt, done, progress = paper_car(aim_x, aim_y, cp_base, n_cp, car_radius[i], px, py,
+                                            next_checkpoint[i], passed[i], start_x[i],
+                                            start_y[i])
+        else:
+            progress = gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, new_arc,
+                                          start_arc[i])
+            done = int(max(np.floor(progress), 0.0))
+            nxt = done % n_cp
+        laps, fin, fin_step = finish_car(n_cp, race_laps[i], done, finished[i], finish_step[i],
+                                         step)
+        out_f[F_ARC, i] = new_arc
+        out_f[F_PROGRESS, i] = progress
+        out_i[I_NEXT, i] = nxt
+        out_i[I_PASSED, i] = done
+        out_i[I_LAPS, i] = laps
+        out_i[I_FINISH_STEP, i] = fin_step
+        out_b[B_FINISHED, i] = fin
+        out_i[I_WALL_HITS, i] = wall_hits[i] + (out_b[B_WALL_CONTACT, i] and not wall_contact[i])
+        out_i[I_CAR_HITS, i] = car_hits[i] + (out_b[B_CAR_CONTACT, i] and not car_contact[i])
+    return -1

@@ -1,0 +1,70 @@
+"""The compiled kernels against their definitions: wrap, ranks, and any input layout."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from arena import make_world, observe, ranks, reset, step, walls
+from arena.kernels import wrap
+from arena.sensors import wrap_angle
+
+
+def test_compiled_wrap_is_the_formula_bit_for_bit():
+    rng = np.random.default_rng(0)
+    edges = [0.0, -0.0, math.pi, -math.pi, 2 * math.pi, -2 * math.pi, 3 * math.pi, 1e-300]
+    angles = np.concatenate([edges, np.nextafter(edges, np.inf), np.nextafter(edges, -np.inf),
+                             rng.uniform(-50.0, 50.0, 2000)])
+    got = np.array([wrap(float(a)) for a in angles])
+    expected = wrap_angle(angles)
+    np.testing.assert_array_equal(got, expected)
+    assert np.all(np.abs(got) <= math.pi)  # (-pi, pi] up to the rounding of the formula
+
+
+def _ahead(finished, finish_step, progress, i, j):
+    """Car j is strictly ahead of car i: finishers by finish step, then by progress."""
+    if finished[j] != finished[i]:
+        return bool(finished[j])
+    if finished[i]:
+        return bool(finish_step[j] < finish_step[i])
+    return bool(progress[j] > progress[i])
+
+
+def test_ranks_are_one_plus_the_cars_strictly_ahead_in_the_race():
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        n = int(rng.integers(1, 30))
+        finished = rng.random(n) < 0.3
+        finish_step = np.where(finished, rng.integers(10, 14, n), -1)
+        progress = rng.integers(0, 5, n) * 0.5
+        race = rng.integers(0, 3, n)
+        cars = type("Cars", (), {"finished": finished, "finish_step": finish_step,
+                                 "progress": progress})()
+        expected = [
+            1 + sum(_ahead(finished, finish_step, progress, i, j)
+                    for j in range(n) if race[j] == race[i])
+            for i in range(n)
+        ]
+        np.testing.assert_array_equal(ranks(cars, race), expected)
+
+
+def test_strided_and_read_only_inputs_give_the_same_results(classic):
+    # The stage functions hand views with strides and frozen arrays to the kernels as
+    # contiguous copies: the same results as fresh arrays.
+    world = make_world(classic, n_cars=4)
+    state = reset(world, np.random.default_rng(2), start="random")
+    state = step(world, state, np.array([7, 8, 6, 7]))
+    args = [state.x, state.y, state.heading, 3.0 * np.cos(state.heading),
+            3.0 * np.sin(state.heading), np.full(4, 0.1)]
+    views = [np.repeat(a, 2)[::2] for a in args]
+    for v in views:
+        v.setflags(write=False)
+    for got, expected in zip(walls.move(world, *views), walls.move(world, *args), strict=True):
+        np.testing.assert_array_equal(got, expected)
+    angles = np.tile(np.radians([-30.0, 0.0, 30.0]), (4, 1))
+    reaches = np.full((4, 3), 80.0)
+    a = observe(world, state, angles, reaches)
+    b = observe(world, state, np.asfortranarray(angles), np.repeat(reaches, 2, axis=1)[:, ::2])
+    for name in ("wall", "aim", "newtonian", "speed", "forward_speed"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
