@@ -1,0 +1,129 @@
+"""``racearena evolve`` from the command line: outputs, resume, one-line errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tournaments.cli import main
+from tournaments.run import read_history
+
+TINY = ["--population", "6", "--steps", "40", "--seed", "1", "--quiet"]
+
+
+def _one_line_error(capsys: pytest.CaptureFixture[str], argv: list[str], match: str) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err and match in err
+
+
+def test_evolve_writes_the_run_and_resumes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    argv = ["evolve", "--controller", "sensor", "--tracks", "classic", "--regime", "random"]
+    assert main([*argv, "--generations", "2", *TINY, "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary == json.loads((out / "summary.json").read_text())
+    assert summary["generations"] == 2 and summary["regime"] == "random"
+    assert summary["trials"] == 3 and summary["scoring"] == "paper"
+    assert main(["evolve", "--resume", str(out), "--generations", "4", "--quiet"]) == 0
+    assert "best fitness" in capsys.readouterr().out
+    whole = tmp_path / "whole"
+    assert main([*argv, "--generations", "4", *TINY, "--out", str(whole)]) == 0
+    np.testing.assert_array_equal(
+        read_history(out / "history.csv")[:, :5], read_history(whole / "history.csv")[:, :5]
+    )
+
+
+def test_evolve_lesion_and_other_tracks(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    argv = [
+        "evolve",
+        "--controller",
+        "sensor",
+        "--no-wall-sensors",
+        "--tracks",
+        "oval,classic",
+        "--generations",
+        "1",
+        *TINY,
+        "--out",
+        str(out),
+        "--json",
+    ]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["options"] == {"wall_sensors": False}
+    assert summary["tracks"] == ["oval", "classic"] and summary["scoring"] == "gates"
+    assert set(summary["best_per_track"]) == {"oval", "classic"}
+
+
+def test_progress_bar_on_stderr(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = [
+        "evolve",
+        "--controller",
+        "open-loop",
+        "--generations",
+        "2",
+        "--population",
+        "4",
+        "--steps",
+        "20",
+        "--out",
+        str(tmp_path / "run"),
+    ]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "2/2" in err and "best" in err and "mean" in err
+
+
+def test_bad_controller(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    _one_line_error(
+        capsys, ["evolve", "--controller", "telepathy", "--out", str(tmp_path)], "--controller"
+    )
+
+
+def test_bad_track_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("format: 1\nname: bad\n")
+    argv = ["evolve", "--controller", "sensor", "--tracks", str(bad), "--out", str(tmp_path / "r")]
+    _one_line_error(capsys, argv, str(bad))
+    assert not (tmp_path / "r").exists()
+
+
+def test_missing_resume_folder(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    _one_line_error(capsys, ["evolve", "--resume", str(tmp_path / "nowhere")], "nowhere")
+
+
+def test_resume_with_other_settings(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    argv = ["evolve", "--controller", "newtonian", "--generations", "1", *TINY, "--out", str(out)]
+    assert main(argv) == 0
+    capsys.readouterr()
+    _one_line_error(capsys, ["evolve", "--resume", str(out), "--seed", "9"], "seed")
+    _one_line_error(capsys, argv, "--resume")  # the folder already holds a run
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["evolve", "--controller", "sensor"], "--out"),
+        (["evolve", "--controller", "newtonian", "--no-aim-sensor"], "sensor"),
+        (["evolve", "--controller", "action-sequence", "--algorithm", "cmaes"], "integers"),
+        (["evolve", "--controller", "sensor", "--population", "1"], "--population"),
+        (["evolve", "--controller", "sensor", "--generations", "0"], "--generations"),
+        (["evolve", "--controller", "sensor", "--tracks", "nowhere-track"], "nowhere-track"),
+        (["evolve", "--controller", "sensor", "--regime", "sometimes"], "--regime"),
+    ],
+)
+def test_bad_arguments(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, argv: list[str], match: str
+) -> None:
+    if "--out" not in " ".join(argv) and match != "--out":
+        argv = [*argv, "--out", str(tmp_path / "run")]
+    _one_line_error(capsys, argv, match)

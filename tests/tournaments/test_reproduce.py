@@ -1,0 +1,122 @@
+"""``racearena reproduce table1`` on a tiny configuration: schema, resume, pool, paper values."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tournaments.cli import main
+from tournaments.reproduce import ROWS, TableConfig, markdown, reproduce_table1
+
+TINY = {"runs": 2, "generations": 2, "population": 4, "steps": 20}
+
+
+def test_the_papers_numbers_are_table_1() -> None:
+    assert [(r.label, r.paper_fixed, r.paper_randomized) for r in ROWS] == [
+        ("Action sequence", 2.23, 1.36),
+        ("Open loop neural", 2.72, 0.17),
+        ("Force field", 1.16, 0.16),
+        ("Newtonian neural", 2.94, 1.84),
+        ("Sensor-based", 13.59, 12.4),
+        ("No wall sensors", 11.76, 7.02),
+        ("No aim point sensor", 10.97, 11.33),
+    ]
+    assert [r.figure for r in ROWS] == [2, 3, 4, 6, 9, 11, 12]
+    assert [r.trace_figure for r in ROWS if r.trace_figure] == [5, 7, 10]
+
+
+def test_tiny_table_schema_and_resume(tmp_path: Path) -> None:
+    config = TableConfig(rows=("sensor-based", "force-field"), **TINY)  # type: ignore[arg-type]
+    lines: list[str] = []
+    data = reproduce_table1(config, tmp_path, log=lines.append)
+    assert data == json.loads((tmp_path / "table1.json").read_text())
+    assert [r["controller"] for r in data["rows"]] == ["sensor-based", "force-field"]
+    sensor = data["rows"][0]
+    assert sensor["paper_fixed"] == 13.59 and sensor["paper_randomized"] == 12.4
+    assert sensor["runs"] == 2 and len(sensor["fixed_runs"]) == 2
+    for column in ("fixed", "randomized"):
+        assert sensor[f"{column}_worst"] <= sensor[column] <= sensor[f"{column}_best"]
+        assert sensor[f"{column}_std"] >= 0.0
+    summaries = [
+        json.loads(
+            (
+                tmp_path / "runs" / "sensor-based" / "fixed" / f"seed-{k}" / "summary.json"
+            ).read_text()
+        )["best_fitness"]
+        for k in (0, 1)
+    ]
+    assert sensor["fixed"] == pytest.approx(sum(summaries) / 2)
+    text = (tmp_path / "table1.md").read_text()
+    assert text == markdown(data) and "| Sensor-based |" in text and "13.59" in text
+    for name in (
+        "figure9-sensor-based.png",
+        "figure4-force-field.png",
+        "figure10-trace-sensor-based.png",
+        "figure5-trace-force-field.png",
+    ):
+        assert (tmp_path / name).stat().st_size > 0, name
+
+    with pytest.raises(FileExistsError, match="--resume"):
+        reproduce_table1(config, tmp_path, log=lines.append)
+    lines.clear()
+    again = reproduce_table1(config, tmp_path, resume=True, log=lines.append)
+    assert again == data
+    assert any("8 of 8 runs already finished" in line for line in lines)
+
+
+def test_a_process_pool_gives_the_same_table(tmp_path: Path) -> None:
+    config = TableConfig(rows=("no-aim-sensor",), regimes=("random",), **TINY)  # type: ignore[arg-type]
+    serial = reproduce_table1(config, tmp_path / "serial", log=lambda _: None)
+    pooled = reproduce_table1(
+        TableConfig(rows=("no-aim-sensor",), regimes=("random",), jobs=2, **TINY),  # type: ignore[arg-type]
+        tmp_path / "pool",
+        log=lambda _: None,
+    )
+    assert pooled["rows"] == serial["rows"]
+    assert "fixed" not in serial["rows"][0]
+
+
+def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = [
+        "reproduce",
+        "table1",
+        "--rows",
+        "action-sequence",
+        "--regimes",
+        "fixed",
+        "--runs",
+        "1",
+        "--generations",
+        "2",
+        "--population",
+        "4",
+        "--steps",
+        "20",
+        "--algorithm",
+        "cmaes",
+        "--out",
+        str(tmp_path),
+    ]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "| Action sequence (paper algorithm) |" in out and "2.23" in out
+    row = json.loads((tmp_path / "table1.json").read_text())["rows"][0]
+    assert row["algorithm"] == "paper" and row["controller"] == "action-sequence"
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (["--rows", "steering-wheel"], "steering-wheel"),
+        (["--regimes", "wet"], "wet"),
+        (["--runs", "0"], "runs"),
+    ],
+)
+def test_cli_bad_arguments(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], match: str
+) -> None:
+    assert main(["reproduce", "table1", "--out", str(tmp_path), *extra]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and match in err

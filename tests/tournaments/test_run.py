@@ -1,0 +1,183 @@
+"""One evolution run: outputs, checkpoints, resume bit for bit, improvement."""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import agents
+import tracks
+from tournaments.evolution import PAPER_FITNESS_NOISE, load_state
+from tournaments.run import (
+    HISTORY_COLUMNS,
+    RunConfig,
+    default_scoring,
+    evolve,
+    read_history,
+    resolve_options,
+)
+
+
+class Interrupt(Exception):
+    """Stands for a kill after some generations."""
+
+
+def _stop_after(generations: int) -> Callable[[int], None]:
+    def hook(done: int) -> None:
+        if done == generations:
+            raise Interrupt
+
+    return hook
+
+
+def _tiny(**changes: object) -> RunConfig:
+    values: dict[str, object] = {
+        "kind": "sensor",
+        "generations": 6,
+        "population": 8,
+        "steps": 60,
+        "seed": 3,
+        "test_trials": 4,
+    }
+    values.update(changes)
+    return RunConfig(**values)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [{"regime": "random"}, {"regime": "fixed", "algorithm": "cmaes"}],
+    ids=["paper-random", "cmaes-fixed"],
+)
+def test_resume_equals_an_uninterrupted_run(tmp_path: Path, changes: dict[str, object]) -> None:
+    config = _tiny(**changes)
+    whole = evolve(config, tmp_path / "whole", progress=False)
+    with pytest.raises(Interrupt):
+        evolve(config, tmp_path / "cut", progress=False, on_generation=_stop_after(3))
+    assert not (tmp_path / "cut" / "summary.json").exists()
+    assert int(load_state(tmp_path / "cut" / "checkpoint.npz")["generation"]) == 3
+    resumed = evolve(config, tmp_path / "cut", resume=True, progress=False)
+
+    a = read_history(tmp_path / "whole" / "history.csv")
+    b = read_history(tmp_path / "cut" / "history.csv")
+    assert a.shape == b.shape == (6, len(HISTORY_COLUMNS))
+    np.testing.assert_array_equal(a[:, :5], b[:, :5])  # all but the seconds
+    da = agents.load_driver(tmp_path / "whole" / "best.json")
+    db = agents.load_driver(tmp_path / "cut" / "best.json")
+    np.testing.assert_array_equal(da.genome, db.genome)
+    sa = load_state(tmp_path / "whole" / "checkpoint.npz")
+    sb = load_state(tmp_path / "cut" / "checkpoint.npz")
+    key = "population" if config.algorithm == "paper" else "mean"
+    np.testing.assert_array_equal(sa[key], sb[key])
+    for name in ("best_fitness", "test_fitness", "car_steps"):
+        assert whole[name] == resumed[name]
+
+
+def test_extending_a_finished_run_equals_a_longer_run(tmp_path: Path) -> None:
+    evolve(_tiny(generations=3), tmp_path / "short", progress=False)
+    evolve(_tiny(generations=5), tmp_path / "short", resume=True, progress=False)
+    evolve(_tiny(generations=5), tmp_path / "long", progress=False)
+    np.testing.assert_array_equal(
+        read_history(tmp_path / "short" / "history.csv")[:, :5],
+        read_history(tmp_path / "long" / "history.csv")[:, :5],
+    )
+
+
+def test_tiny_evolve_improves_and_writes_every_output(tmp_path: Path) -> None:
+    config = RunConfig(kind="sensor", generations=8, population=20, steps=200, seed=0)
+    summary = evolve(config, tmp_path, progress=False)
+    history = read_history(tmp_path / "history.csv")
+    assert history[0, 1] == 0.0  # generation 0: every weight 0, the car never moves
+    assert summary["best_fitness"] == history[-1, 1] > 1.0
+    assert np.all(np.diff(history[:, 1]) >= -2 * PAPER_FITNESS_NOISE)  # elitism, fixed starts
+    assert np.all(history[:, 4] <= history[:, 3]) and np.all(history[:, 3] <= history[:, 1])
+
+    for name in (
+        "summary.json",
+        "history.csv",
+        "best.json",
+        "checkpoint.npz",
+        "fitness.png",
+        "trace.png",
+    ):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave no temporary files
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk == summary
+    for key in (
+        "controller",
+        "tracks",
+        "regime",
+        "generations",
+        "population",
+        "seed",
+        "best_fitness",
+        "wall_seconds",
+        "car_steps",
+        "algorithm",
+        "scoring",
+        "car_steps_per_second",
+        "best_driver",
+    ):
+        assert key in summary, key
+    assert summary["controller"] == "sensor" and summary["tracks"] == ["classic"]
+    assert summary["scoring"] == "paper" and summary["algorithm"] == "paper"
+    assert summary["car_steps"] == 8 * 20 * 1 * 200
+    # Fixed starts: the best driver scores its fitness again, without the ranking noise.
+    assert summary["test_fitness"] == summary["best_fitness"]
+    with open(tmp_path / "history.csv", newline="") as f:
+        assert tuple(next(csv.reader(f))) == HISTORY_COLUMNS
+
+    driver = agents.load_driver(tmp_path / "best.json")
+    assert driver.kind == "sensor"
+    assert driver.meta["tracks"] == ["classic"] and driver.meta["regime"] == "fixed"
+    assert driver.meta["fitness"] == summary["best_fitness"]
+    assert driver.meta["seed"] == 0 and driver.meta["generation"] == 7
+
+
+def test_defaults_follow_the_paper_and_the_tracks() -> None:
+    assert default_scoring(["classic"]) == "paper"
+    assert default_scoring(["oval"]) == "gates"
+    assert default_scoring(["classic", "oval"]) == "gates"
+    fixed = RunConfig(kind="sensor")
+    random = RunConfig(kind="sensor", regime="random", tracks=("oval",))
+    assert (fixed.n_trials, fixed.noise, fixed.scoring) == (1, PAPER_FITNESS_NOISE, "paper")
+    assert (random.n_trials, random.noise, random.scoring) == (3, 0.0, "gates")
+    assert RunConfig.from_json(random.to_json()) == random
+
+
+def test_options_follow_the_track_and_the_trial_length() -> None:
+    oval = tracks.load("oval")
+    ff = resolve_options(RunConfig(kind="force-field", tracks=("oval",)), [oval])
+    assert ff.options == {"width": oval.size[0], "height": oval.size[1]}
+    seq = resolve_options(RunConfig(kind="action-sequence", steps=60), [oval])
+    assert seq.options == {"length": 60, "max_changes": 60}
+    loop = resolve_options(RunConfig(kind="open-loop", steps=300), [oval])
+    assert loop.options == {"horizon": 300}
+    kept = resolve_options(RunConfig(kind="open-loop", options={"horizon": 10}), [oval])
+    assert kept.options == {"horizon": 10}
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"generations": 0}, "generations"),
+        ({"population": 2}, "population"),
+        ({"regime": "moving"}, "regime"),
+        ({"algorithm": "sgd"}, "algorithm"),
+        ({"scoring": "laps"}, "scoring"),
+        ({"tracks": ()}, "track"),
+    ],
+)
+def test_bad_settings(changes: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        _tiny(**changes)
+
+
+def test_resume_without_a_checkpoint(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="checkpoint"):
+        evolve(_tiny(), tmp_path, resume=True, progress=False)
