@@ -25,13 +25,13 @@ import base64
 import binascii
 import json
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from agents.atomic import write_text_atomic
 from agents.base import Driver
 from agents.registry import controller_from_options, names
 
@@ -89,15 +89,7 @@ def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
         text = json.dumps(_document(driver), indent=1, allow_nan=False)
     except (TypeError, ValueError) as err:
         raise DriverFileError(target, "meta", f"not plain JSON ({err})") from None
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text + "\n")
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+    return write_text_atomic(target, text + "\n")
 
 
 def _reject_constant(name: str) -> Any:

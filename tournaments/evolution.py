@@ -25,13 +25,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.atomic import write_atomic
 from agents.base import Controller, FloatArray, Genomes, as_numpy
 
 #: Magnitude of the fitness noise of the paper's fixed regime (uniform in [0, 1e-6)).
@@ -478,15 +478,9 @@ def save_state(state: State, path: str | os.PathLike[str]) -> Path:
         else:
             arrays[key] = np.asarray(value)
     arrays["__json__"] = np.asarray(json.dumps(nested))
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)  # type: ignore[arg-type]
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+    return write_atomic(
+        target, lambda f: np.savez(f, **arrays), binary=True  # type: ignore[arg-type]
+    )
 
 
 def load_state(path: str | os.PathLike[str]) -> State:

@@ -29,7 +29,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -40,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import tracks as tracks_lib
+from agents.atomic import write_text_atomic
 from agents.base import Controller, Driver
 from agents.files import DriverFileError, load_driver, save_driver
 from agents.registry import controller_from_options
@@ -89,15 +89,7 @@ TAG_STRATEGY, TAG_STARTS, TAG_SELECT, TAG_EVAL, TAG_SCHEDULE, TAG_BOOTSTRAP = ra
 
 def _write_text(path: Path, text: str) -> None:
     """Write a file atomically (a temporary file, then ``os.replace``)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text_atomic(path, text)
 
 
 def _write_json(path: Path, data: Any) -> None:

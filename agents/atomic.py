@@ -1,0 +1,38 @@
+"""Atomic file writes: a reader (or an interrupted run) never sees half a file."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, Any
+
+
+def write_atomic(path: str | os.PathLike[str], write: Callable[[IO[Any]], object], *,
+                 binary: bool = False) -> Path:
+    """Call ``write(file)`` on a temporary file beside ``path``, then move it onto ``path``.
+
+    The folder is created if needed; on any failure the temporary file is removed and
+    ``path`` is left as it was.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        if binary:
+            with os.fdopen(fd, "wb") as fb:
+                write(fb)
+        else:
+            with os.fdopen(fd, "w", encoding="utf-8") as ft:
+                write(ft)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    return write_atomic(path, lambda f: f.write(text))
