@@ -9,8 +9,9 @@ from pathlib import Path
 from typing import IO, Any
 
 
-def write_atomic(path: str | os.PathLike[str], write: Callable[[IO[Any]], object], *,
-                 binary: bool = False) -> Path:
+def write_atomic(
+    path: str | os.PathLike[str], write: Callable[[IO[Any]], object], *, binary: bool = False
+) -> Path:
     """Call ``write(file)`` on a temporary file beside ``path``, then move it onto ``path``.
 
     The folder is created if needed; on any failure the temporary file is removed and

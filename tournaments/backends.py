@@ -22,7 +22,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Literal, TypeVar
 
 from tournaments.errors import UserError
-from tournaments.evaluate import EvalTask, Fitness, SerialEvaluator, run_task
+from tournaments.evaluate import EvalTask, Fitness, SerialEvaluator, one_torch_thread, run_task
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -92,15 +92,9 @@ class SerialBackend(Backend, SerialEvaluator):
     name = "serial"
 
     def imap(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
-        import torch
-
         for task in tasks:
-            threads = torch.get_num_threads()
-            torch.set_num_threads(1)
-            try:
+            with one_torch_thread():
                 result = fn(task)
-            finally:
-                torch.set_num_threads(threads)
             yield result
 
     def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
@@ -191,8 +185,7 @@ class RayBackend(Backend):
             except (ConnectionError, RuntimeError, ValueError) as err:
                 where = address or "a local instance"
                 first = str(err).splitlines()[0] if str(err) else type(err).__name__
-                raise UserError(f"--address {where}: cannot start or join Ray ({first})"
-                                ) from None
+                raise UserError(f"--address {where}: cannot start or join Ray ({first})") from None
             self._owned = True
         self._remote: Any = ray.remote(num_cpus=1)(_ray_call)
 
@@ -218,9 +211,7 @@ class RayBackend(Backend):
         self._owned = False
 
 
-def make_backend(
-    name: str, *, jobs: int | None = None, address: str | None = None
-) -> Backend:
+def make_backend(name: str, *, jobs: int | None = None, address: str | None = None) -> Backend:
     """The backend called ``name`` (``serial``, ``process`` or ``ray``).
 
     Args:
