@@ -113,6 +113,8 @@ class TableConfig:
     """Runs at a time (processes)."""
     track: str = "classic"
     """The track (the paper's arena)."""
+    sigma0: float = 3.0
+    """CMA-ES initial step size in mutation units (see :attr:`RunConfig.sigma0`)."""
 
     def __post_init__(self) -> None:
         if self.runs < 1 or self.generations < 1 or self.population < 3 or self.steps < 1:
@@ -121,6 +123,8 @@ class TableConfig:
             raise ValueError(f"jobs must be >= 1, got {self.jobs}")
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if not self.sigma0 > 0.0:
+            raise ValueError(f"sigma0 must be > 0, got {self.sigma0}")
         for r in self.rows:
             row(r)
         if not self.rows or len(set(self.rows)) != len(self.rows):
@@ -169,6 +173,7 @@ def run_specs(config: TableConfig, out: str | os.PathLike[str]) -> list[RunSpec]
                     algorithm=cell_algorithm(r, config.algorithm),
                     scoring="paper",
                     steps=config.steps,
+                    sigma0=config.sigma0,
                 )
                 folder = Path(out) / "runs" / row_id / regime / f"seed-{config.seed + k}"
                 specs.append(RunSpec(row_id, regime, k, run, str(folder)))
@@ -192,6 +197,7 @@ def _finished(spec: RunSpec) -> dict[str, Any] | None:
         and summary.get("regime") == want.regime
         and summary.get("algorithm") == want.algorithm
         and summary.get("steps") == want.steps
+        and summary.get("sigma0") == (want.sigma0 if want.algorithm == "cmaes" else None)
     )
     return summary if same else None
 
@@ -299,6 +305,7 @@ def table(
         "seeds": [config.seed + k for k in range(config.runs)],
         "track": config.track,
         "scoring": "paper",
+        **({"sigma0": config.sigma0} if config.algorithm == "cmaes" else {}),
     }
 
 
@@ -312,7 +319,9 @@ def markdown(data: dict[str, Any]) -> str:
         f"Table 1 reproduced: mean best fitness of {data['runs']} runs of "
         f"{data['generations']} generations x {data['population']} individuals on "
         f"{data['track']} ({data['steps']} steps, {data['scoring']} scoring, algorithm "
-        f"{data['algorithm']}). Ours: mean ± standard deviation over runs [best run].",
+        f"{data['algorithm']}"
+        + (f", initial step {data['sigma0']:g} mutations" if "sigma0" in data else "")
+        + "). Ours: mean ± standard deviation over runs [best run].",
         "",
         "| " + " | ".join(header) + " |",
         "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|",

@@ -111,6 +111,10 @@ class RunConfig:
     """Ranking noise; None: :data:`PAPER_FITNESS_NOISE` under the fixed regime, 0 random."""
     test_trials: int = 100
     """Random starts the final best driver is tested on under the random regime."""
+    sigma0: float = 3.0
+    """CMA-ES only: initial step size in units of the kind's mutation (0.1 per weight), so 3
+    is 0.3 a weight. A network of zero weights outputs "neutral, centre" until its outputs pass
+    +-0.3; from 1 (one paper mutation) most CMA-ES runs never leave that plateau."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.kind, str) or not self.kind:
@@ -135,6 +139,8 @@ class RunConfig:
             raise ValueError(f"trials must be >= 1, got {self.trials}")
         if self.fitness_noise is not None and not self.fitness_noise >= 0.0:
             raise ValueError("fitness noise must be >= 0")
+        if not self.sigma0 > 0.0:
+            raise ValueError(f"sigma0 must be > 0, got {self.sigma0}")
         if self.test_trials < 1:
             raise ValueError(f"test trials must be >= 1, got {self.test_trials}")
         if self.scoring is None:
@@ -205,7 +211,13 @@ def make_strategy(config: RunConfig, controller: Controller) -> TruncationES | C
     """A fresh strategy of the run's algorithm, seeded from the run's seed."""
     rng = task_rng((config.seed, _TAG_STRATEGY, 0))
     if config.algorithm == "cmaes":
-        return CMAES(controller, population=config.population, rng=rng, fitness_noise=config.noise)
+        return CMAES(
+            controller,
+            population=config.population,
+            rng=rng,
+            sigma0=config.sigma0,
+            fitness_noise=config.noise,
+        )
     return TruncationES(
         controller,
         population=config.population,
@@ -456,6 +468,8 @@ def _finish(
         "best_driver": str(folder / BEST),
         "history": str(folder / HISTORY),
     }
+    if config.algorithm == "cmaes":
+        summary["sigma0"] = config.sigma0
     _write_atomic(folder / SUMMARY, json.dumps(summary, indent=2) + "\n")
     return summary
 

@@ -119,6 +119,7 @@ def test_resume_with_other_settings(capsys: pytest.CaptureFixture[str], tmp_path
         (["evolve", "--controller", "sensor", "--generations", "0"], "--generations"),
         (["evolve", "--controller", "sensor", "--tracks", "nowhere-track"], "nowhere-track"),
         (["evolve", "--controller", "sensor", "--regime", "sometimes"], "--regime"),
+        (["evolve", "--controller", "sensor", "--sigma0", "2"], "--sigma0"),
     ],
 )
 def test_bad_arguments(

@@ -88,11 +88,16 @@ def test_extending_a_finished_run_equals_a_longer_run(tmp_path: Path) -> None:
 
 
 def test_tiny_evolve_improves_and_writes_every_output(tmp_path: Path) -> None:
-    config = RunConfig(kind="sensor", generations=8, population=20, steps=200, seed=0)
+    # Mutation 0.3 instead of the paper's 0.1: with 20 individuals, 0.1 needs more than 8
+    # generations to leave the plateau of the all-zero networks (outputs within +-0.3 decode to
+    # "neutral, centre", fitness 0) in most seeds.
+    config = RunConfig(
+        kind="sensor", options={"sigma": 0.3}, generations=8, population=20, steps=200, seed=2
+    )
     summary = evolve(config, tmp_path, progress=False)
     history = read_history(tmp_path / "history.csv")
     assert history[0, 1] == 0.0  # generation 0: every weight 0, the car never moves
-    assert summary["best_fitness"] == history[-1, 1] > 1.0
+    assert summary["best_fitness"] == history[-1, 1] > 3.0 > history[3, 1]
     assert np.all(np.diff(history[:, 1]) >= -2 * PAPER_FITNESS_NOISE)  # elitism, fixed starts
     assert np.all(history[:, 4] <= history[:, 3]) and np.all(history[:, 3] <= history[:, 1])
 
@@ -136,7 +141,7 @@ def test_tiny_evolve_improves_and_writes_every_output(tmp_path: Path) -> None:
     assert driver.kind == "sensor"
     assert driver.meta["tracks"] == ["classic"] and driver.meta["regime"] == "fixed"
     assert driver.meta["fitness"] == summary["best_fitness"]
-    assert driver.meta["seed"] == 0 and driver.meta["generation"] == 7
+    assert driver.meta["seed"] == 2 and driver.meta["generation"] == 7
 
 
 def test_defaults_follow_the_paper_and_the_tracks() -> None:

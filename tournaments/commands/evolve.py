@@ -45,6 +45,11 @@ def register(subparsers: Any) -> None:
         help="default: paper when the only track is classic, gates otherwise",
     )
     p.add_argument("--steps", type=int, help="steps of a fitness trial (default 500)")
+    p.add_argument(
+        "--sigma0",
+        type=float,
+        help="CMA-ES initial step size in units of the paper's mutation (default 3)",
+    )
     p.add_argument("--out", type=Path, help="the run's folder")
     p.add_argument(
         "--resume",
@@ -102,9 +107,10 @@ def run(args: argparse.Namespace) -> int:
         folder = args.resume
         if args.out is not None and args.out.resolve() != folder.resolve():
             raise UserError("racearena evolve: --resume DIR writes into DIR; leave out --out")
-        if args.no_wall_sensors or args.no_aim_sensor or args.steps is not None:
+        fixed = (args.steps, args.sigma0)
+        if args.no_wall_sensors or args.no_aim_sensor or any(v is not None for v in fixed):
             raise UserError(
-                "racearena evolve: --resume keeps the run's controller and steps; "
+                "racearena evolve: --resume keeps the run's controller, steps and sigma0; "
                 "give only --generations to extend it"
             )
         try:
@@ -165,9 +171,12 @@ def run(args: argparse.Namespace) -> int:
                 algorithm=given.get("algorithm", "paper"),
                 scoring=given.get("scoring"),
                 steps=args.steps or 500,
+                sigma0=3.0 if args.sigma0 is None else args.sigma0,
             )
         except ValueError as err:
             raise UserError(f"racearena evolve: {err}") from None
+        if args.sigma0 is not None and config.algorithm != "cmaes":
+            raise UserError("racearena evolve: --sigma0 applies to --algorithm cmaes only")
         if config.algorithm == "cmaes" and controller.integer_genome:
             raise UserError(
                 f"racearena evolve: --algorithm cmaes needs real-valued genes; "

@@ -55,6 +55,12 @@ def register(subparsers: Any) -> None:
         default="paper",
         help="paper (default) or cmaes; action sequences always use the paper's algorithm",
     )
+    p.add_argument(
+        "--sigma0",
+        type=float,
+        default=3.0,
+        help="CMA-ES initial step size in units of the paper's mutation (default 3)",
+    )
     p.add_argument("--seed", type=int, default=0, help="run k has seed SEED + k (default 0)")
     p.add_argument("--steps", type=int, default=500, help="steps of a trial (default 500)")
     p.add_argument(
@@ -85,6 +91,7 @@ def table1(args: argparse.Namespace) -> int:
             seed=args.seed,
             steps=args.steps,
             jobs=args.jobs,
+            sigma0=args.sigma0,
         )
     except ValueError as err:
         raise UserError(f"racearena reproduce: {err}") from None
