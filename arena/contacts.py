@@ -15,7 +15,7 @@ the compiled :func:`arena.kernels.resolve_cars` (a serial loop: races are small)
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,10 +60,6 @@ class CarContacts(NamedTuple):
     """True for cars that another car pushed into a wall."""
 
 
-def _floats(a: NDArray[Any] | float) -> FloatArray:
-    return np.ascontiguousarray(a, dtype=np.float64)
-
-
 def box_contact(
     car: CarParams,
     xa: FloatArray,
@@ -85,7 +81,7 @@ def box_contact(
         best separating axis), normal x, y (p,) unit, pointing from the first car to the
         second, and the contact point x, y (p,) in world coordinates.
     """
-    arrays = [_floats(a) for a in (xa, ya, ha, xb, yb, hb)]
+    arrays = [kernels.floats(a) for a in (xa, ya, ha, xb, yb, hb)]
     out = np.empty((5, arrays[0].shape[0]))
     kernels.box_contact_kernel(0.5 * car.length, 0.5 * car.width, *arrays, out)
     return out[0], out[1], out[2], out[3], out[4]
@@ -112,8 +108,8 @@ def apply(
         The new (x, y, vx, vy, omega) of the first and of the second cars. Pairs with depth
         <= 0 are unchanged; an impulse acts only while the cars close along the normal.
     """
-    sa, sb, sc = (np.stack([_floats(v) for v in part]) for part in (a, b, contact))
-    share = np.ascontiguousarray(np.broadcast_to(_floats(share_a), sa.shape[1:]))
+    sa, sb, sc = (np.stack([kernels.floats(v) for v in part]) for part in (a, b, contact))
+    share = np.ascontiguousarray(np.broadcast_to(kernels.floats(share_a), sa.shape[1:]))
     out = np.empty((10, sa.shape[1]))
     kernels.apply_kernel(kernels.car_constants(car), sa, sb, sc, share, out)
     return tuple(out[:5]), tuple(out[5:])
@@ -159,11 +155,22 @@ def resolve(
     if world.pairs.shape[0] == 0:
         return CarContacts(x, y, heading, vx, vy, omega, touched, walled)
     xs, ys, hs, vxs, vys, oms, nxs, nys = (
-        _floats(a).copy() for a in (x, y, heading, vx, vy, omega, wall_nx, wall_ny)
+        kernels.floats(a).copy() for a in (x, y, heading, vx, vy, omega, wall_nx, wall_ny)
     )
     kernels.resolve_kernel(
-        *wall_args(world), pair_args(world), *(_floats(a) for a in start), xs, ys, hs, vxs, vys,
-        oms, nxs, nys, touched, walled,
+        *wall_args(world),
+        pair_args(world),
+        *(kernels.floats(a) for a in start),
+        xs,
+        ys,
+        hs,
+        vxs,
+        vys,
+        oms,
+        nxs,
+        nys,
+        touched,
+        walled,
     )
     return CarContacts(xs, ys, hs, vxs, vys, oms, touched, walled)
 
@@ -188,7 +195,7 @@ def box_depth(
     hb: FloatArray,
 ) -> FloatArray:
     """(p,) the overlap depth of :func:`box_contact` alone (> 0: the rectangles overlap)."""
-    arrays = [_floats(a) for a in (xa, ya, ha, xb, yb, hb)]
+    arrays = [kernels.floats(a) for a in (xa, ya, ha, xb, yb, hb)]
     out = np.empty(arrays[0].shape[0])
     kernels.box_depth_kernel(0.5 * car.length, 0.5 * car.width, *arrays, out)
     return out

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
@@ -42,6 +42,18 @@ if TYPE_CHECKING:
     from arena.state import World
 
 FloatArray = NDArray[np.float64]
+
+
+def frozen(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
+    """A read-only C-contiguous view (or copy) of ``a``: kernels see one array type."""
+    out = np.ascontiguousarray(a, dtype=dtype).view()
+    out.setflags(write=False)
+    return out
+
+
+def floats(a: NDArray[Any] | float) -> FloatArray:
+    """``a`` as a C-contiguous float64 array (no copy when it already is one)."""
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 # --- the constant vector ------------------------------------------------------------------
 

@@ -42,12 +42,6 @@ def aim_point(world: World, next_checkpoint: IntArray) -> tuple[FloatArray, Floa
     return world.aim_x[at], world.aim_y[at]
 
 
-def _frozen(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
-    out = np.ascontiguousarray(a, dtype=dtype).view()
-    out.setflags(write=False)
-    return out
-
-
 def score_args(world: World) -> tuple[Any, ...]:
     """The world's scoring arrays as the scoring kernels take them, built once per world.
 
@@ -59,20 +53,20 @@ def score_args(world: World) -> tuple[Any, ...]:
     cached = world._cache.get("score_args")
     if cached is None:
         cached = (
-            _frozen(world.track_position, np.float32),
+            kernels.frozen(world.track_position, np.float32),
             int(world.grid_shape[1]),
-            _frozen(world.car_grid_base, np.int64),
-            _frozen(world.car_grid_max, np.int64),
-            _frozen(world.car_inv_cell, np.float64),
-            _frozen(world.aim_x, np.float64),
-            _frozen(world.aim_y, np.float64),
-            _frozen(world.checkpoint_arc, np.float64),
+            kernels.frozen(world.car_grid_base, np.int64),
+            kernels.frozen(world.car_grid_max, np.int64),
+            kernels.frozen(world.car_inv_cell, np.float64),
+            kernels.frozen(world.aim_x, np.float64),
+            kernels.frozen(world.aim_y, np.float64),
+            kernels.frozen(world.checkpoint_arc, np.float64),
             int(world.car_knots.shape[0] - 1),
-            _frozen(world.car_cp_base, np.int64),
-            _frozen(world.car_radius, np.float64),
-            _frozen(world.car_n_checkpoints, np.int64),
-            _frozen(world.car_lap_length, np.float64),
-            _frozen(world.car_inv_lap, np.float64),
+            kernels.frozen(world.car_cp_base, np.int64),
+            kernels.frozen(world.car_radius, np.float64),
+            kernels.frozen(world.car_n_checkpoints, np.int64),
+            kernels.frozen(world.car_lap_length, np.float64),
+            kernels.frozen(world.car_inv_lap, np.float64),
         )
         world._cache["score_args"] = cached
     return cached
@@ -93,7 +87,7 @@ def _score_args_for(world: World, n: int) -> tuple[Any, ...]:
         raise ValueError(f"arrays of {n} cars do not fit a world of {world.n_cars}")
     out = list(args)
     for i in _PER_CAR:
-        out[i] = _frozen(np.repeat(args[i], n, axis=0), args[i].dtype)
+        out[i] = kernels.frozen(np.repeat(args[i], n, axis=0), args[i].dtype)
     return tuple(out)
 
 
@@ -115,8 +109,9 @@ def _score(
     start_y: FloatArray = _NO_FLOATS,
 ) -> tuple[FloatArray, IntArray]:
     """Run one stage of :func:`arena.kernels.scoring_kernel` over every car."""
-    floats = [np.ascontiguousarray(a, dtype=np.float64)
-              for a in (x, y, arc, start_arc, start_x, start_y)]
+    floats = [
+        np.ascontiguousarray(a, dtype=np.float64) for a in (x, y, arc, start_arc, start_x, start_y)
+    ]
     ints = [np.ascontiguousarray(a, dtype=np.int64) for a in (next_checkpoint, passed)]
     n = max(a.shape[0] for a in (*floats, *ints))
     # Inputs of one car stand for every car, as numpy would broadcast them.
@@ -124,8 +119,9 @@ def _score(
     ints = [_widen(a, n) for a in ints]
     out_f = np.empty((2, n))
     out_i = np.empty((2, n), dtype=np.int64)
-    kernels.scoring_kernel(*_score_args_for(world, n), what, *floats[:4], *ints, *floats[4:],
-                           out_f, out_i)
+    kernels.scoring_kernel(
+        *_score_args_for(world, n), what, *floats[:4], *ints, *floats[4:], out_f, out_i
+    )
     return out_f, out_i
 
 
@@ -154,8 +150,16 @@ def paper_progress(
     Returns:
         next_checkpoint, checkpoints_passed, progress (N,) after the move.
     """
-    out_f, out_i = _score(world, 3, x=x, y=y, next_checkpoint=next_checkpoint,
-                          passed=checkpoints_passed, start_x=start_x, start_y=start_y)
+    out_f, out_i = _score(
+        world,
+        3,
+        x=x,
+        y=y,
+        next_checkpoint=next_checkpoint,
+        passed=checkpoints_passed,
+        start_x=start_x,
+        start_y=start_y,
+    )
     return out_i[0], out_i[1], out_f[1]
 
 
@@ -229,10 +233,15 @@ def finish(
     done = np.empty(n, dtype=bool)
     at = np.empty(n, dtype=np.int64)
     kernels.finish_kernel(
-        score_args(world)[_N_CHECKPOINTS], _frozen(world.laps, np.int64),
+        score_args(world)[_N_CHECKPOINTS],
+        kernels.frozen(world.laps, np.int64),
         np.ascontiguousarray(checkpoints_passed, dtype=np.int64),
         np.ascontiguousarray(finished, dtype=np.bool_),
-        np.ascontiguousarray(finish_step, dtype=np.int64), int(step), laps, done, at,
+        np.ascontiguousarray(finish_step, dtype=np.int64),
+        int(step),
+        laps,
+        done,
+        at,
     )
     return laps, done, at
 
@@ -254,6 +263,7 @@ def ranks(state: CarState, race_id: NDArray[np.integer] | None = None) -> IntArr
         np.ascontiguousarray(state.finished, dtype=np.bool_),
         np.ascontiguousarray(state.finish_step, dtype=np.int64),
         np.ascontiguousarray(state.progress, dtype=np.float64),
-        np.ascontiguousarray(rid), out,
+        np.ascontiguousarray(rid),
+        out,
     )
     return out

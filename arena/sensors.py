@@ -77,12 +77,6 @@ def wrap_angle(a: NDArray[np.floating]) -> FloatArray:
     return math.pi - np.mod(math.pi - a, 2.0 * math.pi)
 
 
-def _frozen(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
-    out = np.ascontiguousarray(a, dtype=dtype).view()
-    out.setflags(write=False)
-    return out
-
-
 def sensor_args(world: World) -> tuple[Any, ...]:
     """The world's sensor arrays as :func:`arena.kernels.observe_kernel` takes them.
 
@@ -93,24 +87,20 @@ def sensor_args(world: World) -> tuple[Any, ...]:
     if cached is None:
         cached = (
             kernels.world_constants(world),
-            _frozen(world.wall_mask, np.bool_),
+            kernels.frozen(world.wall_mask, np.bool_),
             int(world.grid_shape[0] + 2),
             int(world.grid_shape[1] + 2),
-            _frozen(world.car_mask_base, np.int64),
-            _frozen(world.car_inv_cell, np.float64),
-            _frozen(world.aim_x, np.float64),
-            _frozen(world.aim_y, np.float64),
-            _frozen(world.car_cp_base, np.int64),
-            _frozen(world.car_size, np.float64),
-            _frozen(world.race_groups, np.int64),
-            _frozen(world.car_group, np.int64),
+            kernels.frozen(world.car_mask_base, np.int64),
+            kernels.frozen(world.car_inv_cell, np.float64),
+            kernels.frozen(world.aim_x, np.float64),
+            kernels.frozen(world.aim_y, np.float64),
+            kernels.frozen(world.car_cp_base, np.int64),
+            kernels.frozen(world.car_size, np.float64),
+            kernels.frozen(world.race_groups, np.int64),
+            kernels.frozen(world.car_group, np.int64),
         )
         world._cache["sensor_args"] = cached
     return cached
-
-
-def _floats(a: NDArray[Any]) -> FloatArray:
-    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def wall_sensors(
@@ -132,11 +122,17 @@ def wall_sensors(
     Returns:
         (N, S) ``1 / k`` for the first of the 11 points inside a wall, 0 where none is.
     """
-    angles, reaches = _floats(wall_angles), _floats(wall_reaches)
+    angles, reaches = kernels.floats(wall_angles), kernels.floats(wall_reaches)
     out = np.zeros(angles.shape)
     args = sensor_args(world)
     kernels.wall_sensors_kernel(
-        *args[:6], _floats(x), _floats(y), _floats(heading), angles, reaches, out
+        *args[:6],
+        kernels.floats(x),
+        kernels.floats(y),
+        kernels.floats(heading),
+        angles,
+        reaches,
+        out,
     )
     return out
 
@@ -146,8 +142,12 @@ def aim_sensor(world: World, state: CarState) -> FloatArray:
     args = sensor_args(world)
     out = np.empty(state.n_cars)
     kernels.aim_kernel(
-        *args[6:9], np.ascontiguousarray(state.next_checkpoint, dtype=np.int64),
-        _floats(state.x), _floats(state.y), _floats(state.heading), out,
+        *args[6:9],
+        np.ascontiguousarray(state.next_checkpoint, dtype=np.int64),
+        kernels.floats(state.x),
+        kernels.floats(state.y),
+        kernels.floats(state.heading),
+        out,
     )
     return out
 
@@ -157,8 +157,10 @@ def newtonian_inputs(world: World, state: CarState) -> FloatArray:
     args = sensor_args(world)
     out = np.empty((state.n_cars, 7))
     kernels.newtonian_kernel(
-        args[0], args[9], *(_floats(a) for a in (state.x, state.y, state.vx, state.vy,
-                                                 state.heading)), out,
+        args[0],
+        args[9],
+        *(kernels.floats(a) for a in (state.x, state.y, state.vx, state.vy, state.heading)),
+        out,
     )
     return out
 
@@ -172,8 +174,10 @@ def opponent_sensors(world: World, state: CarState, n_opponents: int) -> FloatAr
     args = sensor_args(world)
     out = np.empty((state.n_cars, int(n_opponents), 3))
     kernels.opponents_kernel(
-        args[10], args[11], *(_floats(a) for a in (state.x, state.y, state.heading, state.vx,
-                                                   state.vy)), out,
+        args[10],
+        args[11],
+        *(kernels.floats(a) for a in (state.x, state.y, state.heading, state.vx, state.vy)),
+        out,
     )
     return out
 
@@ -211,8 +215,20 @@ def observe(
     newtonian = np.empty((n, 7))
     opponents = np.empty((n, int(n_opponents), 3))
     kernels.observe_kernel(
-        *sensor_args(world), state.x, state.y, state.heading, state.vx, state.vy,
-        state.next_checkpoint, angles, reaches, block[0], block[1], wall, block[2], newtonian,
+        *sensor_args(world),
+        state.x,
+        state.y,
+        state.heading,
+        state.vx,
+        state.vy,
+        state.next_checkpoint,
+        angles,
+        reaches,
+        block[0],
+        block[1],
+        wall,
+        block[2],
+        newtonian,
         opponents,
     )
     return Observation(

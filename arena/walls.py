@@ -158,13 +158,6 @@ def car_outline(world: World) -> FloatArray:
     return cached
 
 
-def _frozen(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
-    """A read-only C-contiguous view (or copy) of ``a``: kernels see one array type."""
-    out = np.ascontiguousarray(a, dtype=dtype).view()
-    out.setflags(write=False)
-    return out
-
-
 def wall_args(world: World) -> tuple[Any, ...]:
     """The wall geometry as the wall kernels take it, built once per world.
 
@@ -178,22 +171,18 @@ def wall_args(world: World) -> tuple[Any, ...]:
         h, w = world.sdf_shape
         cached = (
             kernels.world_constants(world),
-            _frozen(pts[:, 0], np.float64),
-            _frozen(pts[:, 1], np.float64),
-            _frozen(world.sdf, np.float64),
+            kernels.frozen(pts[:, 0], np.float64),
+            kernels.frozen(pts[:, 1], np.float64),
+            kernels.frozen(world.sdf, np.float64),
             int(h),
             int(w),
-            _frozen(world.corners, np.float64),
-            _frozen(world.track_id, np.int64),
-            _frozen(world.car_sdf_base, np.int64),
-            _frozen(world.car_inv_cell, np.float64),
+            kernels.frozen(world.corners, np.float64),
+            kernels.frozen(world.track_id, np.int64),
+            kernels.frozen(world.car_sdf_base, np.int64),
+            kernels.frozen(world.car_inv_cell, np.float64),
         )
         world._cache["wall_args"] = cached
     return cached
-
-
-def _floats(a: NDArray[Any]) -> FloatArray:
-    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _index(world: World, cars: IntpArray | slice) -> NDArray[np.int64]:
@@ -209,11 +198,17 @@ def sdf_nearest(world: World, cars: IntpArray | slice, x: FloatArray, y: FloatAr
         x, y: (n,) positions, units.
     """
     h, w = world.sdf_shape
-    x, y = _floats(x), _floats(y)
+    x, y = kernels.floats(x), kernels.floats(y)
     out = np.empty(x.shape[0])
     kernels.sdf_nearest_kernel(
-        wall_args(world)[3], h, w, _frozen(world.car_sdf_base[cars], np.int64),
-        _floats(world.car_inv_cell[cars]), x, y, out,
+        wall_args(world)[3],
+        h,
+        w,
+        kernels.frozen(world.car_sdf_base[cars], np.int64),
+        kernels.floats(world.car_inv_cell[cars]),
+        x,
+        y,
+        out,
     )
     return out
 
@@ -236,8 +231,14 @@ def sdf_bilinear(
     py = np.ascontiguousarray(py, dtype=np.float64)
     out = np.empty((3, *px.shape))
     kernels.sdf_bilinear_kernel(
-        wall_args(world)[3], h, w, _frozen(world.car_sdf_base[cars], np.int64),
-        _floats(world.car_inv_cell[cars]), px, py, out,
+        wall_args(world)[3],
+        h,
+        w,
+        kernels.frozen(world.car_sdf_base[cars], np.int64),
+        kernels.floats(world.car_inv_cell[cars]),
+        px,
+        py,
+        out,
     )
     return out[0], out[1], out[2]
 
@@ -273,8 +274,12 @@ def push_out(
     out = np.empty((7, idx.shape[0]))
     hit = np.empty(idx.shape[0], dtype=bool)
     kernels.push_out_kernel(
-        *wall_args(world), idx, *(_floats(a) for a in (x, y, heading, vx, vy, omega)),
-        bool(impulse), out, hit,
+        *wall_args(world),
+        idx,
+        *(kernels.floats(a) for a in (x, y, heading, vx, vy, omega)),
+        bool(impulse),
+        out,
+        hit,
     )
     return out[0], out[1], out[2], out[3], out[4], hit, out[5], out[6]
 
@@ -312,8 +317,13 @@ def settle(
     out = np.empty((7, idx.shape[0]))
     flags = np.empty((2, idx.shape[0]), dtype=bool)
     kernels.settle_kernel(
-        *wall_args(world), idx, *(_floats(a) for a in (x, y, heading, vx, vy, omega)),
-        int(passes), bool(impulse), out, flags,
+        *wall_args(world),
+        idx,
+        *(kernels.floats(a) for a in (x, y, heading, vx, vy, omega)),
+        int(passes),
+        bool(impulse),
+        out,
+        flags,
     )
     return out[0], out[1], out[2], out[3], out[4], flags[0], out[5], out[6], flags[1]
 
@@ -340,6 +350,9 @@ def move(
     out = np.empty((8, n))
     touched = np.empty(n, dtype=bool)
     kernels.move_kernel(
-        *wall_args(world), *(_floats(a) for a in (x, y, heading, vx, vy, omega)), out, touched
+        *wall_args(world),
+        *(kernels.floats(a) for a in (x, y, heading, vx, vy, omega)),
+        out,
+        touched,
     )
     return Motion(out[0], out[1], out[2], out[3], out[4], out[5], touched, out[6], out[7])
