@@ -12,21 +12,18 @@ the eight actions other than the one it held, so exactly k positions change.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from agents.base import (
     N_ACTIONS,
-    NEUTRAL_ACTION,
     Controller,
     FloatArray,
     Genomes,
-    IntArray,
-    Observation,
+    PolicyProgram,
     as_numpy,
 )
+from arena.programs import sequence_program
 
 
 @dataclass(frozen=True)
@@ -74,23 +71,5 @@ class ActionSequenceController(Controller):
         changed = (g + shift) % N_ACTIONS
         return np.where(chosen, changed, g)
 
-    def bind(self, genomes: Genomes, individual: NDArray[Any]) -> _SequencePolicy:
-        _, ind = self._check(genomes, individual)
-        actions = self.clip(genomes).astype(np.int64)[ind]
-        return _SequencePolicy(actions)
-
-
-class _SequencePolicy:
-    """Each car's action sequence ``(N, length)``."""
-
-    def __init__(self, actions: IntArray) -> None:
-        self._actions = actions
-
-    def act(self, obs: Observation) -> IntArray:
-        step = np.asarray(obs.step, dtype=np.int64)
-        n, length = self._actions.shape
-        if step.shape != (n,):
-            raise ValueError(f"observation has {step.shape} steps, the policy was bound to {n}")
-        inside = (step >= 0) & (step < length)
-        picked = self._actions[np.arange(n), np.clip(step, 0, length - 1)]
-        return np.where(inside, picked, NEUTRAL_ACTION).astype(np.int64)
+    def program(self, genomes: Genomes) -> PolicyProgram:
+        return sequence_program(self.clip(genomes).astype(np.int64))

@@ -22,6 +22,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from arena.programs import PolicyProgram, program_actions
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 #: Genomes as a numpy array or a torch tensor, ``(n, G)``.
@@ -179,12 +181,18 @@ class Controller(ABC):
         return empty, empty.copy()
 
     @abstractmethod
+    def program(self, genomes: Genomes) -> PolicyProgram:
+        """The population ``(n, G)`` as a driver program that the compiled core runs itself
+        (:mod:`arena.programs`): row k of its tables is individual k."""
+
     def bind(self, genomes: Genomes, individual: NDArray[Any]) -> Policy:
         """Bind genomes ``(n, G)`` to cars: car i is driven by row ``individual[i]``.
 
-        Work that does not change from step to step (gathering each car's parameters) is done
-        here once; the returned policy's ``act`` then runs once per step.
+        Work that does not change from step to step (the program's tables) is done here once;
+        the returned policy's ``act`` then runs once per step.
         """
+        _, ind = self._check(genomes, individual)
+        return ProgramPolicy(self.program(genomes), ind)
 
     def act(self, genomes: Genomes, individual: NDArray[Any], obs: Observation) -> IntArray:
         """Actions ``(N,)`` int64 for N cars; car i is driven by genome row ``individual[i]``."""
@@ -201,6 +209,19 @@ class Controller(ABC):
         if ind.size and (ind.min() < 0 or ind.max() >= shape[0]):
             raise ValueError(f"{self.kind}: individual indices must lie in 0..{shape[0] - 1}")
         return shape[0], ind
+
+
+class ProgramPolicy:
+    """A driver program bound to the cars of a batch: car i is driven by row
+    ``individual[i]`` (:func:`arena.programs.program_actions` once per step)."""
+
+    def __init__(self, program: PolicyProgram, individual: IntArray) -> None:
+        self.program = program
+        self.individual = np.ascontiguousarray(individual, dtype=np.int64)
+
+    def act(self, obs: Observation) -> IntArray:
+        """Actions ``(N,)`` int64 for the N cars of ``obs``."""
+        return program_actions(self.program, self.individual, obs)
 
 
 #: Expected number of dimensions of each observation field for a batch of cars.

@@ -28,11 +28,10 @@ from agents.base import (
     FloatArray,
     Genomes,
     IntArray,
-    Observation,
+    PolicyProgram,
     as_numpy,
-    encode_actions,
-    wrap_angle,
 )
+from arena.programs import field_program
 
 
 @dataclass(frozen=True)
@@ -91,27 +90,6 @@ class ForceFieldController(Controller):
         iy = np.clip(np.floor(np.asarray(y, dtype=np.float64) / p.cell), 0, p.ny - 1)
         return (iy * p.nx + ix).astype(np.int64)
 
-    def bind(self, genomes: Genomes, individual: NDArray[Any]) -> _FieldPolicy:
-        _, ind = self._check(genomes, individual)
-        fields = as_numpy(genomes).reshape(-1, self.params.nx * self.params.ny, 2)
-        return _FieldPolicy(self, np.ascontiguousarray(fields[ind]))
-
-
-class _FieldPolicy:
-    """Each car's field ``(N, cells, 2)``."""
-
-    def __init__(self, controller: ForceFieldController, fields: FloatArray) -> None:
-        self._controller = controller
-        self._fields = fields
-
-    def act(self, obs: Observation) -> IntArray:
-        n = self._fields.shape[0]
-        cell = self._controller.cell_index(obs.x, obs.y)
-        if cell.shape != (n,):
-            raise ValueError(f"observation has {cell.shape} cars, the policy was bound to {n}")
-        preferred = self._fields[np.arange(n), cell]
-        speed = np.asarray(obs.speed, dtype=np.float64)
-        drive = np.where(speed < preferred[:, 0], 2, 0)
-        turn = wrap_angle(preferred[:, 1] - np.asarray(obs.heading, dtype=np.float64))
-        steer = np.where(turn > 0.0, 2, 0)
-        return encode_actions(drive, steer)
+    def program(self, genomes: Genomes) -> PolicyProgram:
+        p = self.params
+        return field_program(as_numpy(genomes), p.nx, p.ny, p.cell)

@@ -26,9 +26,11 @@ from agents.base import (
     Genomes,
     IntArray,
     Observation,
+    PolicyProgram,
     as_numpy,
     as_torch,
 )
+from arena.programs import mlp_program
 
 #: Output activations beyond +-this threshold mean forward/backward (output 0) and
 #: right/left (output 1); section 3.
@@ -184,11 +186,26 @@ class NeuralController(Controller):
         noise = rng.standard_normal(g.shape) * self.gene_scale()
         return self.clip(g + noise)
 
-    def bind(self, genomes: Genomes, individual: NDArray[Any]) -> _NeuralPolicy:
-        _, ind = self._check(genomes, individual)
-        # Observations and actions live in host memory, so the per-car weights do too.
-        layers = self.mlp.unpack(as_torch(genomes).cpu()).select(torch.from_numpy(ind))
-        return _NeuralPolicy(self, layers)
+    @abstractmethod
+    def input_sources(self) -> NDArray[np.int64]:
+        """(I, 2) what each network input is, as :func:`arena.programs.mlp_program` reads it
+        (``arena.kernels.SOURCE_*`` and argument), in the order of :meth:`inputs`."""
+
+    def program(self, genomes: Genomes) -> PolicyProgram:
+        m = self.mlp
+        return mlp_program(
+            as_numpy(genomes)[:, : m.size],
+            m.n_inputs,
+            m.n_hidden,
+            self.input_sources(),
+            biases=m.biases,
+            step_scale=self.step_scale,
+        )
+
+    @property
+    def step_scale(self) -> float:
+        """The divisor of a step input, steps (only the open-loop kind reads the step)."""
+        return 1.0
 
     def to_module(self, genome: NDArray[Any]) -> torch.nn.Module:
         """One individual's network as a plain ``torch.nn.Module`` (see :meth:`MLP.to_module`)."""
@@ -201,36 +218,3 @@ def decode_outputs_numpy(outputs: FloatArray) -> IntArray:
     level += outputs >= -ACTION_THRESHOLD
     actions: IntArray = level[:, 0] * 3 + level[:, 1]
     return actions
-
-
-class _NeuralPolicy:
-    """Networks gathered per car (a batch of N networks of one input each) with preallocated
-    input, hidden and output buffers, so a step costs a handful of array operations."""
-
-    def __init__(self, controller: NeuralController, layers: Layers) -> None:
-        n, h, i = layers.w1.shape
-        o = layers.w2.shape[1]
-        self._controller = controller
-        self._w1t = layers.w1.transpose(1, 2).contiguous()
-        self._w2t = layers.w2.transpose(1, 2).contiguous()
-        self._b1 = None if layers.b1 is None else layers.b1[:, None, :].contiguous()
-        self._b2 = None if layers.b2 is None else layers.b2[:, None, :].contiguous()
-        self._x = np.zeros((n, i), dtype=np.float64)
-        self._x_t = torch.from_numpy(self._x).view(n, 1, i)
-        self._hidden = torch.empty((n, 1, h), dtype=torch.float64)
-        self._out = np.zeros((n, o), dtype=np.float64)
-        self._out_t = torch.from_numpy(self._out).view(n, 1, o)
-
-    def act(self, obs: Observation) -> IntArray:
-        self._controller.inputs(obs, out=self._x)
-        if self._b1 is None:
-            torch.bmm(self._x_t, self._w1t, out=self._hidden)
-        else:
-            torch.baddbmm(self._b1, self._x_t, self._w1t, out=self._hidden)
-        torch.tanh(self._hidden, out=self._hidden)
-        if self._b2 is None:
-            torch.bmm(self._hidden, self._w2t, out=self._out_t)
-        else:
-            torch.baddbmm(self._b2, self._hidden, self._w2t, out=self._out_t)
-        torch.tanh(self._out_t, out=self._out_t)
-        return decode_outputs_numpy(self._out)

@@ -9,9 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from agents.base import FloatArray, Observation
 from agents.mlp import MLP, NeuralController
+from arena.kernels import SOURCE_NEWTONIAN
 
 #: Length of the Newtonian input vector (bias, x, y, vx, vy, speed, heading).
 N_NEWTONIAN_INPUTS = 7
@@ -42,6 +44,9 @@ class NewtonianController(NeuralController):
         self.params = params or NewtonianParams()
         self.mlp = MLP(N_NEWTONIAN_INPUTS, self.params.hidden, biases=self.params.biases)
         self.sigma = self.params.sigma
+
+    def input_sources(self) -> NDArray[np.int64]:
+        return np.array([[SOURCE_NEWTONIAN, f] for f in range(N_NEWTONIAN_INPUTS)], np.int64)
 
     def inputs(self, obs: Observation, out: FloatArray | None = None) -> FloatArray:
         state = np.asarray(obs.newtonian)

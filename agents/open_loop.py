@@ -9,9 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from agents.base import FloatArray, Observation
 from agents.mlp import MLP, NeuralController
+from arena.kernels import SOURCE_ONE, SOURCE_STEP
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,13 @@ class OpenLoopController(NeuralController):
         self.params = params or OpenLoopParams()
         self.mlp = MLP(2, self.params.hidden, biases=self.params.biases)
         self.sigma = self.params.sigma
+
+    @property
+    def step_scale(self) -> float:
+        return float(self.params.horizon)
+
+    def input_sources(self) -> NDArray[np.int64]:
+        return np.array([[SOURCE_ONE, 0], [SOURCE_STEP, 0]], np.int64)
 
     def inputs(self, obs: Observation, out: FloatArray | None = None) -> FloatArray:
         step = np.asarray(obs.step)

@@ -30,9 +30,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from agents.base import FloatArray, Genomes, Observation, as_numpy
 from agents.mlp import MLP, NeuralController
+from arena.kernels import (
+    SOURCE_AIM,
+    SOURCE_ONE,
+    SOURCE_OPPONENT,
+    SOURCE_SPEED,
+    SOURCE_WALL,
+)
 
 
 @dataclass(frozen=True)
@@ -131,6 +139,14 @@ class SensorDriver(NeuralController):
         angles = np.clip(g[:, w : w + s], -1.0, 1.0) * (np.pi / 2.0)
         reaches = np.clip(g[:, w + s :], 0.0, 1.0) * self.params.max_reach
         return angles, reaches
+
+    def input_sources(self) -> NDArray[np.int64]:
+        sources = [(SOURCE_ONE, 0), (SOURCE_SPEED, 0)]
+        sources += [(SOURCE_WALL, j) for j in range(self._s)]
+        if self.params.aim_sensor:
+            sources.append((SOURCE_AIM, 0))
+        sources += [(SOURCE_OPPONENT, v) for v in range(3 * self.params.n_opponents)]
+        return np.array(sources, np.int64).reshape(-1, 2)
 
     def inputs(self, obs: Observation, out: FloatArray | None = None) -> FloatArray:
         speed = np.asarray(obs.speed)

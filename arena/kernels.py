@@ -18,11 +18,13 @@ always holds the current values. Inside a kernel the vector becomes a tuple of f
 references of every array handed to a function that is not inlined, and a tuple of arrays
 made each such call cost tens of atomic operations.
 
-Threads: every kernel is serial, so ``NUMBA_NUM_THREADS`` changes nothing here; to use
-several cores, run several processes (the process-pool backends put one on each core). A
-``prange`` version of the per-car loops was measured and dropped: on the shared 2-core build
-machine it ran 4 to 90 times slower than the serial loops, the second thread waiting for a core
-at every parallel region (``docs/performance.md``).
+Threads: every kernel but one is serial, so ``NUMBA_NUM_THREADS`` changes nothing there. The
+exception is :func:`trials_kernel`, which runs whole time trials: it opens one parallel region
+per call (not per step) and spreads the cars over numba's threads; cars are independent there,
+so the result does not depend on the number of threads. A ``prange`` over the cars of every
+step was measured and dropped: on the shared 2-core build machine the second thread waited
+for a core at every parallel region (``docs/performance.md``). Process-pool backends set one
+numba thread per worker.
 """
 
 from __future__ import annotations
@@ -86,7 +88,8 @@ MAX_REACH = 25
 SPEED_SCALE = 26
 HEADING_SCALE = 27
 NEWTONIAN_SCALE = 28
-N_CONSTANTS = 29
+SDF_SLOPE = 29
+N_CONSTANTS = 30
 
 #: Rows of the float output block of :func:`step_kernel`.
 F_X, F_Y, F_VX, F_VY, F_HEADING, F_OMEGA, F_ARC, F_PROGRESS = range(8)
@@ -140,12 +143,32 @@ def car_constants(car: CarParams) -> FloatArray:
 
 
 def world_constants(world: World) -> FloatArray:
-    """:func:`car_constants` of the world's car, cached in the world."""
+    """:func:`car_constants` of the world's car with the world's :func:`sdf_slope`, cached in
+    the world."""
     cached = world._cache.get("constants")
     if cached is None:
-        cached = car_constants(world.params.car)
+        cached = car_constants(world.params.car).copy()
+        cached[SDF_SLOPE] = sdf_slope(world)
+        cached.setflags(write=False)
         world._cache["constants"] = cached
     return cached
+
+
+def sdf_slope(world: World) -> float:
+    """The steepest slope of the world's distance fields along x or y: the largest difference
+    of two neighbouring grid values over the cell side, over every track (units per unit).
+
+    The bilinear field changes between two points by at most this times ``|dx| + |dy|``
+    (inside the grid, where it interpolates), which :func:`substeps_car` uses to skip outline
+    tests that cannot find a contact.
+    """
+    h, w = world.sdf_shape
+    slope = 0.0
+    for track, grid in zip(world.tracks, world.sdf.reshape(-1, h, w), strict=True):
+        steepest = max(float(np.abs(np.diff(grid, axis=0)).max(initial=0.0)),
+                       float(np.abs(np.diff(grid, axis=1)).max(initial=0.0)))
+        slope = max(slope, steepest / track.cell)
+    return slope
 
 
 @numba.njit(cache=True)
@@ -154,7 +177,7 @@ def unpack(k):
     return (
         k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9],
         k[10], k[11], k[12], k[13], k[14], k[15], k[16], k[17], k[18], k[19],
-        k[20], k[21], k[22], k[23], k[24], k[25], k[26], k[27], k[28],
+        k[20], k[21], k[22], k[23], k[24], k[25], k[26], k[27], k[28], k[29],
     )
 
 
@@ -170,6 +193,13 @@ def wrap(a):
     if not (0.0 <= t < 2.0 * math.pi):
         t = t % (2.0 * math.pi)
     return math.pi - t
+
+
+@numba.njit(cache=True)
+def length(x, y):
+    """|(x, y)| as ``sqrt(x * x + y * y)`` (a quarter of the cost of ``math.hypot``; the
+    values here are far from overflow)."""
+    return math.sqrt(x * x + y * y)
 
 
 @numba.njit(cache=True)
@@ -272,6 +302,34 @@ def sdf_distance_point(sdf, base, inv, h, stride, px, py):
 
 
 @numba.njit(cache=True)
+def sdf_distance_bounded(sdf, base, inv, h, stride, px, py, climb, floor_value):
+    """:func:`sdf_distance_point` at (px, py), or a lower bound of it above ``floor_value``.
+
+    Where the point's value interpolates its cell's four corner values (``0 <= tx, ty <=
+    1``), it is at least the lowest of them, hence at least the first corner's value less
+    ``climb`` (how much the field can change from one corner to the opposite one: 2 cells of
+    :func:`sdf_slope`). When that bound lies above ``floor_value`` it is returned without
+    reading the other three corners.
+    """
+    fx = px * inv + (SDF_PAD - 0.5)
+    fy = py * inv + (SDF_PAD - 0.5)
+    ix = min(max(np.floor(fx), 0.0), stride - 2.0)
+    iy = min(max(np.floor(fy), 0.0), h - 2.0)
+    tx, ty = fx - ix, fy - iy
+    i00 = np.uint64(base + int(iy) * stride + int(ix))  # unsigned: no wraparound test
+    d00 = sdf[i00]
+    lower = d00 - climb
+    if lower > floor_value + 1e-9 and 0.0 <= tx <= 1.0 and 0.0 <= ty <= 1.0:
+        return lower
+    d10 = sdf[i00 + np.uint64(1)]
+    d01 = sdf[i00 + np.uint64(stride)]
+    d11 = sdf[i00 + np.uint64(stride + 1)]
+    top = d00 + tx * (d10 - d00)
+    bottom = d01 + tx * (d11 - d01)
+    return top + ty * (bottom - top)
+
+
+@numba.njit(cache=True)
 def sdf_bilinear_point(sdf, base, inv, h, stride, px, py):
     """Bilinear signed distance at (px, py) and its gradient x, y."""
     d00, d10, d01, d11, tx, ty = bilinear_cell(sdf, base, inv, h, stride, px, py)
@@ -304,13 +362,17 @@ def push_out_car(
     skin = kt[CONTACT_SKIN]
     # Outline points against the distance field: the deepest one, and the penetration-
     # weighted centre of the points in the skin (a square hit acts through the middle).
+    # A point whose value is bounded away above the skin cannot touch: its lower bound
+    # stands in for its value, with the same result (only points in the skin count, and the
+    # deepest point matters only when it is in the skin).
+    climb = 2.0 * kt[SDF_SLOPE] / inv
     best = 0.0
     deepest = 0
     w_sum = w_rx = w_ry = 0.0
     for p in range(ox.shape[0]):
         rx = c * ox[p] - s * oy[p]
         ry = s * ox[p] + c * oy[p]
-        d = sdf_distance_point(sdf, base, inv, sdf_h, sdf_w, x + rx, y + ry)
+        d = sdf_distance_bounded(sdf, base, inv, sdf_h, sdf_w, x + rx, y + ry, climb, skin)
         if p == 0 or d < best:
             best = d
             deepest = p
@@ -358,10 +420,10 @@ def push_out_car(
         rx = c * ox[deepest] - s * oy[deepest]
         ry = s * ox[deepest] + c * oy[deepest]
         _, nx, ny = sdf_bilinear_point(sdf, base, inv, sdf_h, sdf_w, x + rx, y + ry)
-        norm = math.hypot(nx, ny)
+        norm = length(nx, ny)
         if norm < 1e-9:  # a vanishing gradient (never seen in practice): towards the centre
             nx, ny = -rx, -ry
-            norm = math.hypot(nx, ny)
+            norm = length(nx, ny)
         nx = nx / norm
         ny = ny / norm
         total = max(w_sum, 1e-300)
@@ -444,7 +506,7 @@ def substeps_car(
     unsettled = False
     wnx = wny = 0.0
     while remaining > 0.0:
-        speed = math.hypot(vx, vy) + abs(omega) * reach
+        speed = length(vx, vy) + abs(omega) * reach
         dt = min(remaining, limit / max(speed, 1e-12))
         x += vx * dt
         y += vy * dt
@@ -477,7 +539,7 @@ def near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x, y, vx, vy, omega):
     so a car farther from every wall than the step carries its outline cannot.)"""
     reach = kt[REACH]
     margin = reach + kt[CONTACT_SKIN] + kt[BROAD_MARGIN_CELLS] / inv
-    point_speed = math.hypot(vx, vy) + abs(omega) * reach
+    point_speed = length(vx, vy) + abs(omega) * reach
     return sdf_nearest_point(sdf, base, inv, sdf_h, sdf_w, x, y) < margin + point_speed
 
 
@@ -869,8 +931,8 @@ def resolve_kernel(
 
 
 @numba.njit(cache=True)
-def wall_ray(kt, mask, base, inv, mask_h, mask_w, x, y, theta, reach):
-    """``1 / k`` for the first of the samples along one ray (direction ``theta``, rad)
+def wall_ray(kt, mask, base, inv, mask_h, mask_w, x, y, ux, uy, reach):
+    """``1 / k`` for the first of the samples along one ray (unit direction ``(ux, uy)``)
     inside a wall, 0 for none.
 
     The padded masks have a ring of wall, so a point off the grid, clipped onto the ring,
@@ -878,8 +940,8 @@ def wall_ray(kt, mask, base, inv, mask_h, mask_w, x, y, theta, reach):
     """
     samples = int(kt[WALL_SAMPLES])
     step = min(reach, kt[MAX_REACH]) * (inv / samples)
-    dx = math.cos(theta) * step
-    dy = math.sin(theta) * step
+    dx = ux * step
+    dy = uy * step
     gx0 = x * inv + 1.0
     gy0 = y * inv + 1.0
     for j in range(1, samples + 1):
@@ -888,6 +950,13 @@ def wall_ray(kt, mask, base, inv, mask_h, mask_w, x, y, theta, reach):
         if mask[np.uint64(base + gy * mask_w + gx)]:
             return 1.0 / j
     return 0.0
+
+
+@numba.njit(cache=True)
+def ray_direction(cos_h, sin_h, cos_a, sin_a):
+    """The unit direction of a sensor at angle a from a heading h, from their cosines and
+    sines: the heading's direction turned by a."""
+    return cos_h * cos_a - sin_h * sin_a, sin_h * cos_a + cos_h * sin_a
 
 
 @numba.njit(cache=True)
@@ -906,7 +975,7 @@ def newtonian_car(kt, width, height, x, y, vx, vy, heading, out, i):
     out[i, 2] = y / height * 20.0 - 10.0
     out[i, 3] = vx * speed_scale
     out[i, 4] = vy * speed_scale
-    out[i, 5] = math.hypot(vx, vy) * speed_scale
+    out[i, 5] = length(vx, vy) * speed_scale
     out[i, 6] = wrap(heading) * kt[HEADING_SCALE]
     for f in range(7):
         out[i, f] = min(max(out[i, f], -top), top)
@@ -920,9 +989,11 @@ def wall_sensors_kernel(
     kt = unpack(k)
     for i in range(angles.shape[0]):
         base, inv = car_mask_base[i], car_inv_cell[i]
+        ch, sh = math.cos(heading[i]), math.sin(heading[i])
         for j in range(angles.shape[1]):
-            out[i, j] = wall_ray(kt, mask, base, inv, mask_h, mask_w, x[i], y[i],
-                                 heading[i] + angles[i, j], reaches[i, j])
+            ux, uy = ray_direction(ch, sh, math.cos(angles[i, j]), math.sin(angles[i, j]))
+            out[i, j] = wall_ray(kt, mask, base, inv, mask_h, mask_w, x[i], y[i], ux, uy,
+                                 reaches[i, j])
 
 
 @numba.njit(cache=True)
@@ -971,7 +1042,7 @@ def opponents_kernel(groups, car_group, x, y, heading, vx, vy, out):
             j = groups[g, best]
             ddx, ddy = x[j] - x[i], y[j] - y[i]
             dvx, dvy = vx[j] - vx[i], vy[j] - vy[i]
-            best_d = math.hypot(ddx, ddy)
+            best_d = length(ddx, ddy)
             out[i, slot, 0] = best_d
             out[i, slot, 1] = wrap(math.atan2(ddy, ddx) - heading[i])
             out[i, slot, 2] = -(ddx * dvx + ddy * dvy) / max(best_d, 1e-9)
@@ -991,12 +1062,14 @@ def observe_kernel(
     kt = unpack(k)
     for i in range(x.shape[0]):
         h = heading[i]
-        speed[i] = math.hypot(vx[i], vy[i])
-        forward[i] = vx[i] * math.cos(h) + vy[i] * math.sin(h)
+        ch, sh = math.cos(h), math.sin(h)
+        speed[i] = length(vx[i], vy[i])
+        forward[i] = vx[i] * ch + vy[i] * sh
         base, inv = car_mask_base[i], car_inv_cell[i]
         for j in range(angles.shape[1]):
-            wall[i, j] = wall_ray(kt, mask, base, inv, mask_h, mask_w, x[i], y[i],
-                                  h + angles[i, j], reaches[i, j])
+            ux, uy = ray_direction(ch, sh, math.cos(angles[i, j]), math.sin(angles[i, j]))
+            wall[i, j] = wall_ray(kt, mask, base, inv, mask_h, mask_w, x[i], y[i], ux, uy,
+                                  reaches[i, j])
         at = car_cp_base[i] + next_checkpoint[i]
         aim[i] = aim_car(aim_x[at], aim_y[at], x[i], y[i], h)
         newtonian_car(kt, car_size[i, 0], car_size[i, 1], x[i], y[i], vx[i], vy[i], h,
@@ -1067,7 +1140,7 @@ def paper_car(aim_x, aim_y, cp_base, n_cp, radius, x, y, next_checkpoint, passed
     """The paper's aim-point scoring of one car after a move: next checkpoint, passed,
     progress."""
     at = cp_base + next_checkpoint
-    if math.hypot(aim_x[at] - x, aim_y[at] - y) < radius:
+    if length(aim_x[at] - x, aim_y[at] - y) < radius:
         passed += 1
         next_checkpoint += 1
     if next_checkpoint >= n_cp:
@@ -1080,8 +1153,8 @@ def paper_car(aim_x, aim_y, cp_base, n_cp, radius, x, y, next_checkpoint, passed
         rx, ry = start_x, start_y  # the first leg runs from the start
     else:
         rx, ry = aim_x[cp_base + prev], aim_y[cp_base + prev]
-    d_car = math.hypot(ax - x, ay - y)
-    d_ref = max(math.hypot(ax - rx, ay - ry), 1e-9)
+    d_car = length(ax - x, ay - y)
+    d_ref = max(length(ax - rx, ay - ry), 1e-9)
     fraction = min(max(1.0 - d_car / d_ref, 0.0), 1.0)
     return next_checkpoint, passed, passed + fraction
 
@@ -1210,6 +1283,46 @@ def ranks_kernel(finished, finish_step, progress, race_id, out):
 
 
 @numba.njit(cache=True)
+def move_car(kt, ox, oy, sdf, sdf_h, sdf_w, corners, t, base, inv, x, y, heading, vx, vy,
+             omega, drive, steer):
+    """The dynamics and the move of one car with its wall contacts (sub-stepped near a wall).
+
+    Returns:
+        x, y, heading, vx, vy, omega after the move, touched a wall, the last contact normal
+        x, y (0, 0 without contact).
+    """
+    nvx, nvy, nom = accelerate_car(kt, vx, vy, heading, omega, drive, steer)
+    if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x, y, nvx, nvy, nom):
+        return substeps_car(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y,
+                            heading, nvx, nvy, nom)
+    return x + nvx, y + nvy, heading + nom, nvx, nvy, nom, False, 0.0, 0.0
+
+
+@numba.njit(cache=True)
+def score_car(tpos, grid_w, grid_base, grid_max_x, grid_max_y, inv, aim_x, aim_y, cp_arc,
+              c_max, cp_base, radius, n_cp, lap, inv_lap, race_laps, paper, x, y, arc,
+              next_checkpoint, passed, start_x, start_y, start_arc, finished, finish_step,
+              step):
+    """The scoring of one car at (x, y) after step number ``step``.
+
+    Returns:
+        arc, progress, next checkpoint, checkpoints passed, laps, finished, finish step.
+    """
+    s = cell_position(tpos, grid_w, grid_base, inv, grid_max_x, grid_max_y, x, y)
+    new_arc = advance_arc_car(arc, s, lap, inv_lap)
+    if paper:
+        nxt, done, progress = paper_car(aim_x, aim_y, cp_base, n_cp, radius, x, y,
+                                        next_checkpoint, passed, start_x, start_y)
+    else:
+        progress = gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, new_arc,
+                                      start_arc)
+        done = int(max(np.floor(progress), 0.0))
+        nxt = done % n_cp
+    laps, fin, fin_step = finish_car(n_cp, race_laps, done, finished, finish_step, step)
+    return new_arc, progress, nxt, done, laps, fin, fin_step
+
+
+@numba.njit(cache=True)
 def step_kernel(
     k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
     tpos, grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
@@ -1248,18 +1361,12 @@ def step_kernel(
             d, s = decode_action(actions[i])
         else:
             d, s = drive[i], steer[i]
-        nvx, nvy, nom = accelerate_car(kt, vx[i], vy[i], heading[i], omega[i], d, s)
-        base, inv = car_sdf_base[i], car_inv_cell[i]
-        touched = False
-        if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x[i], y[i], nvx, nvy, nom):
-            nx_, ny_, nh, nvx, nvy, nom, touched, wx, wy = substeps_car(
-                kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, track_id[i], x[i], y[i],
-                heading[i], nvx, nvy, nom,
-            )
-            if race:
-                wnx[i], wny[i] = wx, wy
-        else:
-            nx_, ny_, nh = x[i] + nvx, y[i] + nvy, heading[i] + nom
+        nx_, ny_, nh, nvx, nvy, nom, touched, wx, wy = move_car(
+            kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id[i], car_sdf_base[i],
+            car_inv_cell[i], x[i], y[i], heading[i], vx[i], vy[i], omega[i], d, s,
+        )
+        if race:
+            wnx[i], wny[i] = wx, wy
         out_f[F_X, i], out_f[F_Y, i], out_f[F_HEADING, i] = nx_, ny_, nh
         out_f[F_VX, i], out_f[F_VY, i], out_f[F_OMEGA, i] = nvx, nvy, nom
         out_b[B_WALL_CONTACT, i] = touched
@@ -1273,22 +1380,13 @@ def step_kernel(
         for i in range(n):
             out_b[B_WALL_CONTACT, i] = out_b[B_WALL_CONTACT, i] or walled[i]
     for i in range(n):
-        px, py = out_f[F_X, i], out_f[F_Y, i]
-        cp_base, n_cp, lap, inv_lap = car_cp_base[i], car_n_cp[i], car_lap[i], car_inv_lap[i]
-        s = cell_position(tpos, grid_w, car_grid_base[i], car_inv_cell[i], car_grid_max[i, 0],
-                          car_grid_max[i, 1], px, py)
-        new_arc = advance_arc_car(arc[i], s, lap, inv_lap)
-        if paper:
-            nxt, done, progress = paper_car(aim_x, aim_y, cp_base, n_cp, car_radius[i], px, py,
-                                            next_checkpoint[i], passed[i], start_x[i],
-                                            start_y[i])
-        else:
-            progress = gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, new_arc,
-                                          start_arc[i])
-            done = int(max(np.floor(progress), 0.0))
-            nxt = done % n_cp
-        laps, fin, fin_step = finish_car(n_cp, race_laps[i], done, finished[i], finish_step[i],
-                                         step)
+        new_arc, progress, nxt, done, laps, fin, fin_step = score_car(
+            tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1],
+            car_inv_cell[i], aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i],
+            car_n_cp[i], car_lap[i], car_inv_lap[i], race_laps[i], paper,
+            out_f[F_X, i], out_f[F_Y, i], arc[i], next_checkpoint[i], passed[i], start_x[i],
+            start_y[i], start_arc[i], finished[i], finish_step[i], step,
+        )
         out_f[F_ARC, i] = new_arc
         out_f[F_PROGRESS, i] = progress
         out_i[I_NEXT, i] = nxt
@@ -1299,3 +1397,253 @@ def step_kernel(
         out_i[I_WALL_HITS, i] = wall_hits[i] + (out_b[B_WALL_CONTACT, i] and not wall_contact[i])
         out_i[I_CAR_HITS, i] = car_hits[i] + (out_b[B_CAR_CONTACT, i] and not car_contact[i])
     return -1
+
+
+# --- driver programs ------------------------------------------------------------------------
+#
+# A driver program (see :class:`arena.programs.PolicyProgram`) is plain data: a kind, a small
+# integer header, the inputs of a network, and per-individual float and integer tables. The
+# helpers below turn one car's inputs into its action, and :func:`trials_kernel` drives every
+# car of a time trial for many steps in one call, with the same per-car rules as
+# :func:`step_kernel` and :func:`observe_kernel` (so a compiled trial gives, bit for bit, what a
+# loop of ``observe``, the policy and ``step`` gives). They live in this file because numba's
+# cache is invalidated by an edit of the file a kernel is defined in, not of the files of the
+# helpers it calls.
+#
+# Kinds (``KIND_*``) and the header each reads:
+#
+# * ``KIND_MLP``: ``header = [I, H, O, biases]``, a tanh network with one hidden layer over the
+#   flat weights of ``weights[row]`` (layout of :mod:`agents.mlp`); ``sources (I, 2)`` says what
+#   each input is (``SOURCE_*``, argument). Outputs 0 and 1 are decoded by the +-0.3
+#   thresholds into drive and steer.
+# * ``KIND_SEQUENCE``: ``header = [L]``, action ``table[row, step]`` for steps 0..L-1, neutral
+#   after.
+# * ``KIND_FIELD``: ``header = [nx, ny]``, ``scale`` = cell side (units): forward below the
+#   cell's preferred speed ``weights[row, 2 c]``, backward otherwise; right when the preferred
+#   heading ``weights[row, 2 c + 1]`` is to the right of the heading, left otherwise.
+
+KIND_MLP = 0
+KIND_SEQUENCE = 1
+KIND_FIELD = 2
+
+SOURCE_ONE = 0
+"""The constant input 1."""
+SOURCE_SPEED = 1
+"""|v|, units per step."""
+SOURCE_WALL = 2
+"""Wall sensor number ``argument`` (0 or 1/k)."""
+SOURCE_AIM = 3
+"""Signed angle heading -> next checkpoint, rad."""
+SOURCE_NEWTONIAN = 4
+"""Newtonian input number ``argument`` (0..6, scaled to +-10)."""
+SOURCE_STEP = 5
+"""Steps since reset divided by the program's ``scale``."""
+SOURCE_OPPONENT = 6
+"""Opponent value ``argument`` (= 3 m + f: opponent m, value f); 0 where there is none."""
+
+ACTION_THRESHOLD = 0.3
+"""Network outputs beyond +-this mean forward/backward (output 0), right/left (output 1)."""
+
+NEUTRAL = 4
+"""The action of an exhausted action sequence: neutral drive, steer centre."""
+
+
+@numba.njit(cache=True)
+def level(out):
+    """0, 1 or 2 for a network output below -0.3, in between, above 0.3."""
+    return (1 if out > ACTION_THRESHOLD else 0) + (1 if out >= -ACTION_THRESHOLD else 0)
+
+
+@numba.njit(cache=True)
+def mlp_action(header, weights, row, x, hidden):
+    """The action of network ``weights[row]`` for inputs ``x (I,)``; ``hidden (H,)`` is
+    scratch. Sums run in input order, each bias added after its sum."""
+    n_in, n_hid, n_out, biases = header[0], header[1], header[2], header[3]
+    at = 0
+    for h in range(n_hid):
+        acc = 0.0
+        for i in range(n_in):
+            acc += weights[row, at + i] * x[i]
+        hidden[h] = acc
+        at += n_in
+    if biases:
+        for h in range(n_hid):
+            hidden[h] += weights[row, at + h]
+        at += n_hid
+    for h in range(n_hid):
+        hidden[h] = math.tanh(hidden[h])
+    bias_at = at + n_out * n_hid
+    drive = steer = 1
+    for o in range(min(n_out, 2)):
+        acc = 0.0
+        for h in range(n_hid):
+            acc += weights[row, at + o * n_hid + h] * hidden[h]
+        if biases:
+            acc += weights[row, bias_at + o]
+        if o == 0:
+            drive = level(math.tanh(acc))
+        else:
+            steer = level(math.tanh(acc))
+    return drive * 3 + steer
+
+
+@numba.njit(cache=True)
+def wrap_below(a):
+    """An angle wrapped into [-pi, pi): ``(a + pi) mod 2 pi - pi``, the formula of
+    :func:`agents.base.wrap_angle`."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@numba.njit(cache=True)
+def field_action(header, scale, weights, row, x, y, speed, heading):
+    """The force-field action of field ``weights[row]`` for a car at (x, y) with its speed
+    and heading."""
+    nx, ny = header[0], header[1]
+    ix = int(min(max(np.floor(x / scale), 0.0), nx - 1.0))
+    iy = int(min(max(np.floor(y / scale), 0.0), ny - 1.0))
+    cell = iy * nx + ix
+    drive = 2 if speed < weights[row, 2 * cell] else 0
+    steer = 2 if wrap_below(weights[row, 2 * cell + 1] - heading) > 0.0 else 0
+    return drive * 3 + steer
+
+
+@numba.njit(cache=True)
+def sequence_action(header, table, row, step):
+    """Action ``table[row, step]``, neutral outside the sequence."""
+    if 0 <= step < header[0]:
+        return table[row, step]
+    return NEUTRAL
+
+
+@numba.njit(cache=True)
+def actions_kernel(kind, header, sources, scale, weights, table, individual, speed, wall,
+                   aim, newtonian, opponents, step, x, y, heading, out):
+    """The action of every car (N,) into ``out`` from observation arrays (arrays a program
+    does not read may be empty): car i is driven by row ``individual[i]``."""
+    x_in = np.empty(sources.shape[0])
+    hidden = np.empty(header[1] if kind == KIND_MLP else 0)
+    for i in range(out.shape[0]):
+        row = individual[i]
+        if kind == KIND_SEQUENCE:
+            out[i] = sequence_action(header, table, row, step[i])
+        elif kind == KIND_FIELD:
+            out[i] = field_action(header, scale, weights, row, x[i], y[i], speed[i],
+                                  heading[i])
+        else:
+            for c in range(sources.shape[0]):
+                src, arg = sources[c, 0], sources[c, 1]
+                if src == SOURCE_ONE:
+                    v = 1.0
+                elif src == SOURCE_SPEED:
+                    v = speed[i]
+                elif src == SOURCE_WALL:
+                    v = wall[i, arg]
+                elif src == SOURCE_AIM:
+                    v = aim[i]
+                elif src == SOURCE_NEWTONIAN:
+                    v = newtonian[i, arg]
+                elif src == SOURCE_STEP:
+                    v = step[i] / scale
+                else:
+                    m = arg // 3
+                    v = opponents[i, m, arg % 3] if m < opponents.shape[1] else 0.0
+                x_in[c] = v
+            out[i] = mlp_action(header, weights, row, x_in, hidden)
+
+
+@numba.njit(cache=True, parallel=True)
+def trials_kernel(
+    k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    tpos, grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
+    car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper,
+    mask, mask_h, mask_w, car_mask_base, car_size,
+    kind, header, sources, scale, weights, table, individual, angles, reaches, steps,
+    x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0, finished0,
+    finish_step0, wall_hits0, car_hits0, wall_contact0, start_x, start_y, start_arc, step0,
+    out_f, out_i, out_b,
+):
+    """``steps`` whole steps of every car of a time trial (no car-to-car contact), each car
+    driven by its program row: per step its sensors as :func:`arena.kernels.observe_kernel`
+    reads them, its action, then the step of :func:`arena.kernels.step_kernel`.
+
+    Cars are independent, so the loop over cars runs on numba's threads and the result does
+    not depend on their number. The state arrays ``*0`` (N,) are read, the outputs ``out_f``
+    (8, N), ``out_i`` (6, N) and ``out_b`` (3, N) (rows ``F_*``, ``I_*``, ``B_*``) written.
+    """
+    kt = unpack(k)
+    n = x0.shape[0]
+    n_src = sources.shape[0]
+    need_newtonian = False
+    for c in range(n_src):
+        if sources[c, 0] == SOURCE_NEWTONIAN:
+            need_newtonian = True
+    n_rays = angles.shape[1]
+    for i in numba.prange(n):
+        x_in = np.empty(n_src)
+        hidden = np.empty(header[1] if kind == KIND_MLP else 0)
+        newt = np.empty((1, 7))
+        cos_a = np.empty(n_rays)
+        sin_a = np.empty(n_rays)
+        for j in range(n_rays):
+            cos_a[j], sin_a[j] = math.cos(angles[i, j]), math.sin(angles[i, j])
+        row = individual[i]
+        t_id, base, inv = track_id[i], car_sdf_base[i], car_inv_cell[i]
+        m_base = car_mask_base[i]
+        x, y, vx, vy, h, om = x0[i], y0[i], vx0[i], vy0[i], heading0[i], omega0[i]
+        nxt, done, arc, fin, fin_step = next0[i], passed0[i], arc0[i], finished0[i], \
+            finish_step0[i]
+        progress, laps = progress0[i], laps0[i]
+        hits, contact = wall_hits0[i], wall_contact0[i]
+        for t in range(steps):
+            step = step0 + t
+            if kind == KIND_SEQUENCE:
+                a = sequence_action(header, table, row, step)
+            elif kind == KIND_FIELD:
+                a = field_action(header, scale, weights, row, x, y, length(vx, vy), h)
+            else:
+                if need_newtonian:
+                    newtonian_car(kt, car_size[i, 0], car_size[i, 1], x, y, vx, vy, h, newt,
+                                  0)
+                ch, sh = math.cos(h), math.sin(h)
+                for c in range(n_src):
+                    src, arg = sources[c, 0], sources[c, 1]
+                    if src == SOURCE_ONE:
+                        v = 1.0
+                    elif src == SOURCE_SPEED:
+                        v = length(vx, vy)
+                    elif src == SOURCE_WALL:
+                        ux, uy = ray_direction(ch, sh, cos_a[arg], sin_a[arg])
+                        v = wall_ray(kt, mask, m_base, inv, mask_h, mask_w, x, y, ux, uy,
+                                     reaches[i, arg])
+                    elif src == SOURCE_AIM:
+                        at = car_cp_base[i] + nxt
+                        v = aim_car(aim_x[at], aim_y[at], x, y, h)
+                    elif src == SOURCE_NEWTONIAN:
+                        v = newt[0, arg]
+                    elif src == SOURCE_STEP:
+                        v = step / scale
+                    else:
+                        v = 0.0  # no opponents in a time trial
+                    x_in[c] = v
+                a = mlp_action(header, weights, row, x_in, hidden)
+            d, s = decode_action(a)
+            x, y, h, vx, vy, om, touched, _, _ = move_car(
+                kt, ox, oy, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, vx, vy, om,
+                d, s,
+            )
+            arc, progress, nxt, done, laps, fin, fin_step = score_car(
+                tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1], inv,
+                aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i], car_n_cp[i],
+                car_lap[i], car_inv_lap[i], race_laps[i], paper, x, y, arc, nxt, done,
+                start_x[i], start_y[i], start_arc[i], fin, fin_step, step + 1,
+            )
+            hits += touched and not contact
+            contact = touched
+        out_f[F_X, i], out_f[F_Y, i], out_f[F_HEADING, i] = x, y, h
+        out_f[F_VX, i], out_f[F_VY, i], out_f[F_OMEGA, i] = vx, vy, om
+        out_f[F_ARC, i], out_f[F_PROGRESS, i] = arc, progress
+        out_i[I_NEXT, i], out_i[I_PASSED, i], out_i[I_LAPS, i] = nxt, done, laps
+        out_i[I_FINISH_STEP, i], out_i[I_WALL_HITS, i] = fin_step, hits
+        out_i[I_CAR_HITS, i] = car_hits0[i]
+        out_b[B_FINISHED, i], out_b[B_WALL_CONTACT, i] = fin, contact
+        out_b[B_CAR_CONTACT, i] = False

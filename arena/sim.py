@@ -109,7 +109,7 @@ _NO_ACTIONS = np.zeros(0, dtype=np.int64)
 _NO_FLOATS = np.zeros(0)
 
 
-def _step_args(world: World) -> tuple[Any, ...]:
+def step_args(world: World) -> tuple[Any, ...]:
     """The world's arrays in the order :func:`arena.kernels.step_kernel` takes them."""
     cached = world._cache.get("step_args")
     if cached is None:
@@ -157,7 +157,7 @@ def step(world: World, state: CarState, actions: NDArray[np.generic]) -> CarStat
     out_b = np.empty((3, n), dtype=np.bool_)
     new_step = state.step + 1
     bad = kernels.step_kernel(
-        *_step_args(world), discrete, drive, steer,
+        *step_args(world), discrete, drive, steer,
         state.x, state.y, state.vx, state.vy, state.heading, state.omega,
         state.next_checkpoint, state.checkpoints_passed, state.arc, state.finished,
         state.finish_step, state.wall_hits, state.car_hits, state.wall_contact,
@@ -166,6 +166,18 @@ def step(world: World, state: CarState, actions: NDArray[np.generic]) -> CarStat
     )
     if bad >= 0:
         raise ValueError(f"actions: discrete actions must be in 0..{dynamics.N_ACTIONS - 1}")
+    return state_from_rows(state, out_f, out_i, out_b, new_step)
+
+
+def state_from_rows(
+    state: CarState,
+    out_f: NDArray[np.float64],
+    out_i: NDArray[np.int64],
+    out_b: NDArray[np.bool_],
+    new_step: int,
+) -> CarState:
+    """The state a kernel wrote into its output rows (``arena.kernels.F_*``, ``I_*``,
+    ``B_*``: (8, N) floats, (6, N) ints, (3, N) bools), with the starts of ``state``."""
     return CarState(
         x=out_f[kernels.F_X],
         y=out_f[kernels.F_Y],

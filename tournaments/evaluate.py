@@ -1,10 +1,12 @@
 """Fitness of a whole population on one or more tracks, in one batch on the arena's core.
 
 Every evaluation is a set of time trials: ``n`` individuals x ``trials`` starts x ``T`` tracks
-cars, all in one :class:`arena.World` with collisions off, so every car drives its own race.
+cars, all in one :class:`arena.World` with collisions off, so every car drives its own race,
+and the whole trial runs in one compiled call (:func:`arena.programs.run_trials`, the cars
+spread over numba's threads).
 Car ``c`` of the batch is individual ``c // (trials * T)``, trial ``(c // T) % trials`` and
-track ``c % T``. Each car carries its individual's wall sensors; the controller is bound once
-(:meth:`agents.Controller.bind`) and asked for the actions of all cars once per step.
+track ``c % T``. Each car carries its individual's wall sensors; the controller's driver program
+(:meth:`agents.Controller.program`) chooses every car's action at every step.
 
 Fitness is progress (checkpoints passed plus the fraction of the way to the next one) after
 ``steps`` steps, the mean over trials and tracks. :attr:`Fitness.per_track` keeps the mean over
@@ -37,6 +39,7 @@ import tracks as tracks_lib
 from agents.base import Controller, FloatArray, Genomes, as_numpy
 from agents.registry import controller_from_options
 from arena import ScoringParams, SimParams, make_world, observe, reset, step
+from arena.programs import run_trials
 from arena.state import CarState, World
 
 StartRegime = Literal["fixed", "random"]
@@ -132,10 +135,18 @@ def _drive(
     steps: int,
     record: list[CarState] | None = None,
 ) -> CarState:
-    """Run ``steps`` steps of every car; car i is driven by genome row ``individual[i]``."""
+    """Run ``steps`` steps of every car; car i is driven by genome row ``individual[i]``.
+
+    Without ``record``, the whole trial runs in one compiled call
+    (:func:`arena.programs.run_trials`); with it, one step at a time, appending each state.
+    Both give the same states bit for bit.
+    """
     angles, reaches = controller.sensor_spec(genomes)
     car_angles = np.ascontiguousarray(angles[individual])
     car_reaches = np.ascontiguousarray(reaches[individual])
+    if record is None:
+        program = controller.program(genomes)
+        return run_trials(world, state, program, individual, car_angles, car_reaches, steps)
     policy = controller.bind(genomes, individual)
     for _ in range(steps):
         obs = observe(world, state, car_angles, car_reaches)
@@ -143,6 +154,29 @@ def _drive(
         if record is not None:
             record.append(state)
     return state
+
+
+_WORLDS: dict[tuple[Any, ...], tuple[tuple[tracks_lib.Track, ...], World]] = {}
+_MAX_WORLDS = 8
+
+
+def _time_trial_world(
+    tracks: tuple[tracks_lib.Track, ...], copies: int, scoring: ScoringName
+) -> World:
+    """The world of ``copies`` cars on each of ``tracks`` (car c on track ``c % T``), built
+    once and kept (a world is read-only; an evolution asks for the same one every
+    generation). The key holds the tracks by identity, and the entry keeps them alive."""
+    key = (tuple(id(t) for t in tracks), copies, scoring)
+    entry = _WORLDS.get(key)
+    if entry is None:
+        if len(_WORLDS) >= _MAX_WORLDS:
+            _WORLDS.pop(next(iter(_WORLDS)))
+        track_of_car = np.tile(np.arange(len(tracks), dtype=np.int64), copies)
+        world = make_world(
+            [t.compiled for t in tracks], track_id=track_of_car, params=sim_params(scoring)
+        )
+        entry = _WORLDS[key] = (tracks, world)
+    return entry[1]
 
 
 def evaluate(
@@ -185,9 +219,7 @@ def evaluate(
     per_individual = trials * n_tracks
     individual = np.repeat(np.arange(n, dtype=np.int64), per_individual)
     track_of_car = np.tile(np.arange(n_tracks, dtype=np.int64), n * trials)
-    world = make_world(
-        [t.compiled for t in tracks], track_id=track_of_car, params=sim_params(scoring)
-    )
+    world = _time_trial_world(tuple(tracks), n * trials, scoring)
     offsets = None
     if start == "random":
         drawn = rng.random((trials, n_tracks, 3))

@@ -1,0 +1,334 @@
+"""Driver programs: controllers as plain data that the compiled core runs itself.
+
+A :class:`PolicyProgram` describes how n individuals choose their actions (a tanh network over
+named sensor inputs, an action sequence, or a force field; see "driver programs" in
+:mod:`arena.kernels`) with nothing but arrays, so the core runs it without calling back into
+Python:
+
+* :func:`program_actions` gives the actions of N cars from an observation, one step at a time
+  (the policies of :mod:`agents` use it);
+* :func:`run_trials` drives every car of a time trial for many steps in one compiled call,
+  the cars spread over numba's threads. It gives, bit for bit, the state that a loop of
+  :func:`arena.observe`, :func:`program_actions` and :func:`arena.step` gives.
+
+Car ``i`` of a batch is driven by row ``individual[i]`` of the program's tables.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from arena import kernels
+from arena.kernels import (
+    KIND_FIELD,
+    KIND_MLP,
+    KIND_SEQUENCE,
+    SOURCE_NEWTONIAN,
+    SOURCE_OPPONENT,
+    SOURCE_STEP,
+    SOURCE_WALL,
+)
+from arena.sensors import sensor_args
+from arena.sim import state_from_rows, step_args
+from arena.state import CarState, World
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+_EMPTY_F = np.zeros(0)
+_EMPTY_F2 = np.zeros((0, 0))
+_EMPTY_F3 = np.zeros((0, 0, 3))
+_EMPTY_I = np.zeros(0, np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class PolicyProgram:
+    """How n individuals drive, as arrays (each kind: "driver programs" in :mod:`arena.kernels`).
+
+    Build one with :func:`mlp_program`, :func:`sequence_program` or :func:`field_program`.
+    """
+
+    kind: int
+    """``KIND_MLP``, ``KIND_SEQUENCE`` or ``KIND_FIELD``."""
+    header: IntArray
+    """The kind's integers: ``[I, H, O, biases]``, ``[L]`` or ``[nx, ny]``."""
+    sources: IntArray
+    """(I, 2) the source (``SOURCE_*``) and argument of each network input; (0, 2) else."""
+    scale: float
+    """Steps per unit of the step input (networks), or the cell side in units (fields)."""
+    weights: FloatArray
+    """(n, G) float genes of each individual (network weights, field cells)."""
+    table: IntArray
+    """(n, L) actions of each individual (sequences); (n, 0) else."""
+
+    @property
+    def n_individuals(self) -> int:
+        """n, the rows of the tables."""
+        return int(self.weights.shape[0])
+
+    @property
+    def n_wall_sensors(self) -> int:
+        """Wall sensors the program reads (one more than the highest wall argument)."""
+        walls = self.sources[self.sources[:, 0] == SOURCE_WALL, 1]
+        return int(walls.max()) + 1 if walls.size else 0
+
+
+def _frozen(a: NDArray[Any], dtype: Any, ndim: int, what: str) -> NDArray[Any]:
+    array = np.ascontiguousarray(a, dtype=dtype)
+    if array.ndim != ndim:
+        raise ValueError(f"program: {what} must have {ndim} dimensions, got {array.shape}")
+    return array
+
+
+def mlp_program(
+    weights: NDArray[Any],
+    n_inputs: int,
+    n_hidden: int,
+    sources: NDArray[Any],
+    *,
+    biases: bool = False,
+    step_scale: float = 1.0,
+) -> PolicyProgram:
+    """A tanh MLP (one hidden layer, 2 outputs) over the inputs ``sources (I, 2)``.
+
+    Args:
+        weights: (n, >= size) flat weights in :mod:`agents.mlp`'s layout (extra genes
+            ignored).
+        n_inputs: I.
+        n_hidden: H.
+        sources: (I, 2) ``(SOURCE_*, argument)`` of each input.
+        biases: whether the layout has bias genes.
+        step_scale: the divisor of a ``SOURCE_STEP`` input (steps).
+    """
+    w = _frozen(weights, np.float64, 2, "weights")
+    src = _frozen(sources, np.int64, 2, "sources")
+    size = n_hidden * n_inputs + 2 * n_hidden + ((n_hidden + 2) if biases else 0)
+    if src.shape != (n_inputs, 2) or w.shape[1] < size:
+        raise ValueError(
+            f"program: an MLP of {n_inputs} inputs and {n_hidden} hidden needs sources "
+            f"({n_inputs}, 2) and >= {size} weights, got {src.shape} and {w.shape[1]}"
+        )
+    if np.any((src[:, 0] < 0) | (src[:, 0] > SOURCE_OPPONENT)) or np.any(src[:, 1] < 0):
+        raise ValueError("program: unknown input source")
+    newt = src[src[:, 0] == SOURCE_NEWTONIAN, 1]
+    if newt.size and newt.max() > 6:
+        raise ValueError("program: newtonian inputs are numbered 0..6")
+    if np.any(src[:, 0] == SOURCE_STEP) and not step_scale > 0.0:
+        raise ValueError("program: step_scale must be > 0")
+    header = np.array([n_inputs, n_hidden, 2, int(biases)], np.int64)
+    return PolicyProgram(
+        KIND_MLP, header, src, float(step_scale), w, np.zeros((w.shape[0], 0), np.int64)
+    )
+
+
+def sequence_program(actions: NDArray[Any]) -> PolicyProgram:
+    """Action sequences ``actions (n, L)`` (ints 0..8): action ``actions[row, step]`` at each
+    step, neutral after the last."""
+    table = _frozen(actions, np.int64, 2, "actions")
+    if table.size and (table.min() < 0 or table.max() > 8):
+        raise ValueError("program: actions must be in 0..8")
+    header = np.array([table.shape[1]], np.int64)
+    return PolicyProgram(
+        KIND_SEQUENCE, header, np.zeros((0, 2), np.int64), 1.0, np.zeros((table.shape[0], 0)), table
+    )
+
+
+def field_program(fields: NDArray[Any], nx: int, ny: int, cell: float) -> PolicyProgram:
+    """Force fields ``fields (n, 2 nx ny)``: (preferred speed, preferred heading) of each
+    square cell of side ``cell`` units, cell (ix, iy) at ``2 (iy nx + ix)``."""
+    w = _frozen(fields, np.float64, 2, "fields")
+    if nx < 1 or ny < 1 or not cell > 0.0 or w.shape[1] != 2 * nx * ny:
+        raise ValueError(
+            f"program: a field of {nx} x {ny} cells needs {2 * nx * ny} genes and a cell > 0, "
+            f"got {w.shape[1]} and {cell}"
+        )
+    header = np.array([nx, ny], np.int64)
+    return PolicyProgram(
+        KIND_FIELD,
+        header,
+        np.zeros((0, 2), np.int64),
+        float(cell),
+        w,
+        np.zeros((w.shape[0], 0), np.int64),
+    )
+
+
+def _individual(program: PolicyProgram, individual: NDArray[Any], n_cars: int) -> IntArray:
+    ind = np.ascontiguousarray(individual, dtype=np.int64)
+    if ind.shape != (n_cars,):
+        raise ValueError(f"individual: expected shape ({n_cars},), got {ind.shape}")
+    if n_cars and (ind.min() < 0 or ind.max() >= program.n_individuals):
+        raise ValueError(
+            f"individual: rows must be in 0..{program.n_individuals - 1}, got "
+            f"{int(ind.min())}..{int(ind.max())}"
+        )
+    return ind
+
+
+def _observed(obs: Any, name: str, shape: tuple[int, ...]) -> FloatArray:
+    """``obs.<name>`` as float64, checked against ``shape`` (-1: any length)."""
+    a = np.ascontiguousarray(getattr(obs, name), dtype=np.float64)
+    if a.ndim != len(shape) or any(s not in (-1, d) for s, d in zip(shape, a.shape, strict=True)):
+        want = ", ".join("M" if s == -1 else str(s) for s in shape)
+        raise ValueError(f"observation: {name} must be ({want}), got {a.shape}")
+    return a
+
+
+def program_actions(program: PolicyProgram, individual: NDArray[Any], obs: Any) -> IntArray:
+    """Actions ``(N,)`` int64 of the N cars of ``obs``, car i driven by row ``individual[i]``.
+
+    ``obs`` is any object with the attributes of :class:`arena.Observation` (numpy arrays
+    over the cars); only the fields the program needs are read.
+
+    Raises:
+        ValueError: an observation field of the wrong shape, or bad rows.
+    """
+    speed = _observed(obs, "speed", (-1,))
+    n = speed.shape[0]
+    ind = _individual(program, individual, n)
+    src = program.sources[:, 0]
+    aim = step = x = y = heading = _EMPTY_F
+    wall2, newt, opp = _EMPTY_F2, _EMPTY_F2, _EMPTY_F3
+    if program.kind == KIND_MLP:
+        if program.n_wall_sensors:
+            wall2 = _observed(obs, "wall", (n, -1))
+            if wall2.shape[1] < program.n_wall_sensors:
+                raise ValueError(
+                    f"observation: wall must be (N, {program.n_wall_sensors}), got {wall2.shape}"
+                )
+        if np.any(src == kernels.SOURCE_AIM):
+            aim = _observed(obs, "aim", (n,))
+        if np.any(src == SOURCE_NEWTONIAN):
+            newt = _observed(obs, "newtonian", (n, 7))
+        if np.any(src == SOURCE_OPPONENT):
+            opp = _observed(obs, "opponents", (n, -1, 3))
+    if program.kind == KIND_SEQUENCE or np.any(src == SOURCE_STEP):
+        step = _observed(obs, "step", (n,))
+    if program.kind == KIND_FIELD:
+        x, y, heading = (_observed(obs, f, (n,)) for f in ("x", "y", "heading"))
+    out = np.empty(n, np.int64)
+    kernels.actions_kernel(
+        program.kind,
+        program.header,
+        program.sources,
+        program.scale,
+        program.weights,
+        program.table,
+        ind,
+        speed,
+        wall2,
+        aim,
+        newt,
+        opp,
+        step.astype(np.int64) if step.size else _EMPTY_I,
+        x,
+        y,
+        heading,
+        out,
+    )
+    return out
+
+
+def run_trials(
+    world: World,
+    state: CarState,
+    program: PolicyProgram,
+    individual: NDArray[Any],
+    wall_angles: NDArray[Any],
+    wall_reaches: NDArray[Any],
+    steps: int,
+) -> CarState:
+    """``steps`` steps of every car of a time trial, driven by ``program``, in one call.
+
+    Args:
+        world: a world without car-to-car contact (collisions off, or one car per race).
+        state: the cars before the first step.
+        program: the drivers.
+        individual: (N,) the program row driving each car.
+        wall_angles: (N, S) each car's wall sensor angles from the heading, rad.
+        wall_reaches: (N, S) their reaches, units.
+        steps: steps to run (>= 0).
+
+    Returns:
+        The cars after the last step (a new state), equal bit for bit to stepping
+        :func:`arena.observe`, :func:`program_actions` and :func:`arena.step` ``steps`` times.
+
+    Raises:
+        ValueError: a world whose cars can touch, bad shapes or rows.
+    """
+    n = state.n_cars
+    if world.pairs.shape[0]:
+        raise ValueError("run_trials: the cars of this world can touch each other; use step")
+    if steps < 0:
+        raise ValueError(f"run_trials: steps must be >= 0, got {steps}")
+    ind = _individual(program, individual, n)
+    angles = np.ascontiguousarray(wall_angles, dtype=np.float64)
+    reaches = np.ascontiguousarray(wall_reaches, dtype=np.float64)
+    if angles.ndim != 2 or angles.shape[0] != n or angles.shape != reaches.shape:
+        raise ValueError(
+            f"wall_angles, wall_reaches: expected equal shapes (N={n}, S), got "
+            f"{angles.shape} and {reaches.shape}"
+        )
+    if angles.shape[1] < program.n_wall_sensors:
+        raise ValueError(
+            f"wall_angles: the program reads {program.n_wall_sensors} wall sensors, the cars "
+            f"carry {angles.shape[1]}"
+        )
+    out_f = np.empty((8, n))
+    out_i = np.empty((6, n), dtype=np.int64)
+    out_b = np.empty((3, n), dtype=np.bool_)
+    core, sensors = step_args(world), sensor_args(world)
+    kernels.trials_kernel(
+        *core[:-2],
+        core[-1],
+        *sensors[1:5],
+        sensors[9],
+        program.kind,
+        program.header,
+        program.sources,
+        program.scale,
+        program.weights,
+        program.table,
+        ind,
+        angles,
+        reaches,
+        int(steps),
+        state.x,
+        state.y,
+        state.vx,
+        state.vy,
+        state.heading,
+        state.omega,
+        state.next_checkpoint,
+        state.checkpoints_passed,
+        state.arc,
+        state.progress,
+        state.laps,
+        state.finished,
+        state.finish_step,
+        state.wall_hits,
+        state.car_hits,
+        state.wall_contact,
+        state.start_x,
+        state.start_y,
+        state.start_arc,
+        int(state.step),
+        out_f,
+        out_i,
+        out_b,
+    )
+    return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
+
+
+__all__ = [
+    "PolicyProgram",
+    "field_program",
+    "mlp_program",
+    "program_actions",
+    "run_trials",
+    "sequence_program",
+]

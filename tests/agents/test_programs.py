@@ -1,0 +1,253 @@
+"""Driver programs: the compiled trial equals the step-by-step loop, and each kind's actions
+follow its rule (checked against references written here in numpy and torch)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numba
+import numpy as np
+import pytest
+import torch
+
+import tracks
+from agents import SensorDriverParams, make_controller
+from agents.base import Controller
+from agents.mlp import decode_outputs
+from arena import SimParams, make_world, observe, reset, step
+from arena import kernels as k
+from arena.programs import (
+    field_program,
+    mlp_program,
+    program_actions,
+    run_trials,
+    sequence_program,
+)
+from arena.state import CarState, World
+
+STATE_FIELDS = [f.name for f in dataclasses.fields(CarState)]
+
+#: (kind, options) of every controller the paper's Table 1 evolves, and the race variant.
+KINDS = [
+    ("action-sequence", {}),
+    ("open-loop", {"biases": True}),
+    ("force-field", {}),
+    ("newtonian", {}),
+    ("sensor", {}),
+    ("sensor", {"wall_sensors": False}),
+    ("sensor", {"aim_sensor": False}),
+    ("sensor", {"n_wall_sensors": 7, "hidden": 8, "n_opponents": 2}),
+]
+
+
+def _population(controller: Controller, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n random individuals that drive: several mutations of the initial population, the
+    network weights scaled up so that the cars move and meet the walls."""
+    g = controller.initial_population(n, rng)
+    for _ in range(6):
+        g = controller.mutate(g, rng)
+    if controller.kind in ("open-loop", "newtonian", "sensor"):
+        size = controller.mlp.size  # type: ignore[attr-defined]
+        g[:, :size] *= 8.0
+    if controller.kind == "force-field":
+        g[:, 0::2] += 4.0  # preferred speeds: go
+    return g
+
+
+def _batch(names: list[str], per_track: int, scoring: str, seed: int) -> tuple[World, CarState]:
+    """``per_track`` cars on each track, car c on track c % T, random starts."""
+    ts = [tracks.load(n).compiled for n in names]
+    track_id = np.tile(np.arange(len(ts)), per_track)
+    world = make_world(
+        ts,
+        track_id=track_id,
+        params=SimParams(scoring=dataclasses.replace(SimParams().scoring, mode=scoring)),
+    )
+    return world, reset(world, np.random.default_rng(seed), start="random")
+
+
+def _stepwise(world, state, program, individual, angles, reaches, steps, n_opponents=0):
+    for _ in range(steps):
+        obs = observe(world, state, angles, reaches, n_opponents)
+        state = step(world, state, program_actions(program, individual, obs))
+    return state
+
+
+def _assert_same_state(a: CarState, b: CarState) -> None:
+    for name in STATE_FIELDS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+@pytest.mark.parametrize(("kind", "options"), KINDS)
+def test_compiled_trial_equals_the_step_loop_bit_for_bit(kind, options) -> None:
+    controller = make_controller(kind, **options)
+    rng = np.random.default_rng(3)
+    genomes = _population(controller, 5, rng)
+    world, state = _batch(["classic", "grand-prix"], 10, "gates", seed=4)
+    individual = np.arange(world.n_cars) % 5
+    angles, reaches = controller.sensor_spec(genomes)
+    a, r = angles[individual], reaches[individual]
+    program = controller.program(genomes)
+    fast = run_trials(world, state, program, individual, a, r, 120)
+    slow = _stepwise(world, state, program, individual, a, r, 120)
+    _assert_same_state(fast, slow)
+    assert fast.step == 120
+    assert np.any(fast.progress != 0.0)  # the cars drove
+    if kind == "sensor" and options.get("wall_sensors", True):
+        assert fast.wall_hits.sum() > 0  # and met the walls
+
+
+def test_compiled_trial_with_paper_scoring_and_in_two_calls() -> None:
+    controller = make_controller("sensor")
+    genomes = _population(controller, 4, np.random.default_rng(5))
+    world, state = _batch(["classic"], 12, "paper", seed=6)
+    individual = np.arange(12) % 4
+    angles, reaches = controller.sensor_spec(genomes)
+    a, r = angles[individual], reaches[individual]
+    program = controller.program(genomes)
+    whole = run_trials(world, state, program, individual, a, r, 90)
+    halves = run_trials(
+        world,
+        run_trials(world, state, program, individual, a, r, 40),
+        program,
+        individual,
+        a,
+        r,
+        50,
+    )
+    _assert_same_state(whole, halves)
+    _assert_same_state(whole, _stepwise(world, state, program, individual, a, r, 90))
+    _assert_same_state(run_trials(world, state, program, individual, a, r, 0), state)
+
+
+def test_compiled_trial_does_not_depend_on_the_number_of_threads() -> None:
+    controller = make_controller("sensor")
+    genomes = _population(controller, 8, np.random.default_rng(7))
+    world, state = _batch(["classic", "narrows"], 40, "gates", seed=8)
+    individual = np.arange(world.n_cars) % 8
+    angles, reaches = controller.sensor_spec(genomes)
+    args = (controller.program(genomes), individual, angles[individual], reaches[individual])
+    threads = numba.get_num_threads()
+    results = []
+    try:
+        for n in sorted({1, numba.config.NUMBA_NUM_THREADS}):
+            numba.set_num_threads(n)
+            results.append(run_trials(world, state, *args, 100))
+    finally:
+        numba.set_num_threads(threads)
+    for other in results[1:]:
+        _assert_same_state(results[0], other)
+
+
+def test_network_actions_equal_the_torch_network_on_the_documented_inputs(make_obs) -> None:
+    rng = np.random.default_rng(9)
+    for kind, options in [
+        ("open-loop", {}),
+        ("newtonian", {"biases": True}),
+        ("sensor", {}),
+        ("sensor", {"aim_sensor": False}),
+        ("sensor", {"n_wall_sensors": 7, "hidden": 8, "n_opponents": 2}),
+    ]:
+        controller = make_controller(kind, **options)
+        n_opp = controller.params.n_opponents if kind == "sensor" else 0
+        n_wall = controller.n_wall_sensors or 3
+        obs = make_obs(64, n_wall=n_wall, n_opp=n_opp)
+        genomes = rng.normal(0.0, 1.5, (64, controller.genome_size))
+        x = torch.from_numpy(controller.inputs(obs))[:, None, :]  # (n, 1, I)
+        reference = decode_outputs(controller.mlp.forward(genomes, x))[:, 0]
+        got = controller.act(genomes, np.arange(64), obs)
+        np.testing.assert_array_equal(got, reference.numpy(), err_msg=kind)
+        assert len(set(got.tolist())) > 3
+
+
+def test_force_field_actions_follow_section_6(make_obs) -> None:
+    controller = make_controller("force-field")
+    p = controller.params
+    rng = np.random.default_rng(10)
+    fields = rng.normal(0.0, 3.0, (6, controller.genome_size))
+    obs = make_obs(200)
+    individual = rng.integers(0, 6, 200)
+    got = controller.act(fields, individual, obs)
+    ix = np.clip(np.floor(obs.x / p.cell), 0, p.nx - 1).astype(int)
+    iy = np.clip(np.floor(obs.y / p.cell), 0, p.ny - 1).astype(int)
+    cell = iy * p.nx + ix
+    speed_pref = fields[individual, 2 * cell]
+    heading_pref = fields[individual, 2 * cell + 1]
+    turn = (heading_pref - obs.heading + np.pi) % (2 * np.pi) - np.pi
+    expected = np.where(obs.speed < speed_pref, 2, 0) * 3 + np.where(turn > 0, 2, 0)
+    np.testing.assert_array_equal(got, expected)
+
+
+def test_action_sequence_plays_its_table_then_stays_neutral() -> None:
+    table = np.array([[0, 1, 2], [8, 7, 6]])
+    program = sequence_program(table)
+
+    class Steps:
+        speed = np.zeros(4)
+        step = np.array([0, 2, 3, 1])
+
+    got = program_actions(program, np.array([0, 0, 1, 1]), Steps())
+    assert got.tolist() == [0, 2, 4, 7]
+
+
+def test_programs_refuse_bad_input(make_obs) -> None:
+    with pytest.raises(ValueError, match="sources"):
+        mlp_program(np.zeros((2, 40)), 6, 5, np.zeros((5, 2)))
+    with pytest.raises(ValueError, match="unknown input source"):
+        mlp_program(np.zeros((2, 40)), 2, 5, np.array([[0, 0], [99, 0]]))
+    with pytest.raises(ValueError, match=r"0\.\.8"):
+        sequence_program(np.array([[0, 9]]))
+    with pytest.raises(ValueError, match="genes"):
+        field_program(np.zeros((1, 7)), 2, 2, 20.0)
+    controller = make_controller("sensor")
+    program = controller.program(np.zeros((2, controller.genome_size)))
+    with pytest.raises(ValueError, match="individual"):
+        program_actions(program, np.array([0, 2]), make_obs(2))
+    with pytest.raises(ValueError, match=r"wall must be \(N, 3\)"):
+        program_actions(program, np.zeros(2, np.int64), make_obs(2, n_wall=2))
+    world = make_world(
+        tracks.load("classic").compiled,
+        n_cars=4,
+        race_id=[0, 0, 1, 1],
+        params=SimParams(collisions=True),
+    )
+    state = reset(world, np.random.default_rng(0), slots=[0, 1, 0, 1])
+    with pytest.raises(ValueError, match="touch"):
+        run_trials(
+            world, state, program, np.zeros(4, np.int64), np.zeros((4, 3)), np.zeros((4, 3)), 5
+        )
+
+
+def test_wider_sensor_programs_read_their_opponent_inputs_as_zero_in_time_trials() -> None:
+    params = SensorDriverParams(n_wall_sensors=5, n_opponents=1)
+    controller = make_controller("sensor", **dataclasses.asdict(params))
+    sources = controller.input_sources()
+    assert sources[:, 0].tolist() == (
+        [k.SOURCE_ONE, k.SOURCE_SPEED]
+        + [k.SOURCE_WALL] * 5
+        + [k.SOURCE_AIM]
+        + [k.SOURCE_OPPONENT] * 3
+    )
+    assert sources[2:7, 1].tolist() == [0, 1, 2, 3, 4]
+
+
+def test_bounded_field_reads_never_overstate_and_are_exact_near_walls() -> None:
+    world = make_world(
+        [tracks.load(n).compiled for n in ("classic", "grand-prix")], track_id=[0, 1]
+    )
+    h, w = world.sdf_shape
+    climb = 2.0 * k.sdf_slope(world)
+    rng = np.random.default_rng(11)
+    checked = exact = 0
+    for car in range(2):
+        base, inv = int(world.car_sdf_base[car]), float(world.car_inv_cell[car])
+        size = world.car_size[car]
+        for px, py in rng.uniform(0.0, 1.0, (4000, 2)) * size:
+            value = k.sdf_distance_point(world.sdf, base, inv, h, w, px, py)
+            bound = k.sdf_distance_bounded(world.sdf, base, inv, h, w, px, py, climb, 0.3)
+            assert bound <= value + 1e-12
+            checked += 1
+            if value < 0.3:
+                assert bound == value
+                exact += 1
+    assert checked == 8000 and exact > 100
