@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from bisect import bisect_right
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -236,8 +237,16 @@ class RacingEnv(pettingzoo.ParallelEnv):
         self._obs: Observation | None = None
         self._trail: NDArray[np.float64] | None = None
         self._done = np.zeros(self.n_cars, dtype=bool)
+        self._any_done = False
         self._car_angles = self._angles
         self._car_reaches = self._reaches
+        # Per-step constants: every car's index in order, and the action array of a step in
+        # which no car acts (copied, then filled, every step).
+        self._all_cars = list(range(self.n_cars))
+        self._neutral: NDArray[Any] = (
+            np.full(self.n_cars, NEUTRAL_DISCRETE, dtype=np.int64) if actions == "discrete"
+            else np.zeros((self.n_cars, 2), dtype=np.float64)
+        )
 
     # --- construction helpers ---------------------------------------------------------------
 
@@ -287,15 +296,29 @@ class RacingEnv(pettingzoo.ParallelEnv):
         return angles, reaches
 
     def _layout(self) -> None:
-        """Column offsets of the observation vector."""
-        s, m = self._angles.shape[1], self.n_opponents
-        if self.observations == "paper":
-            self._dim = 3 + s + 3 * m
-        elif self.observations == "newtonian":
+        """Columns of the observation vector: its size D, where each sensor goes, a template.
+
+        ``_at_*`` are index tuples of an (N, D) array (``(slice(None), column)``: every car's
+        column or columns), made once so that a step fills its array without building them;
+        ``_obs_template`` is (N, D) float32 with the bias column of 1 (the newtonian inputs
+        bring their own) and zeros where the sensors go.
+        """
+        s, m, n = self._angles.shape[1], self.n_opponents, self.n_cars
+        every = slice(None)
+        if self.observations == "newtonian":
             self._dim = 7 + 3 * m
+            self._at_newtonian = (every, slice(0, 7))
         else:
             self._dim = 3 + s + 3 * m
-        self._opp_at = self._dim - 3 * m
+            self._at_speed = (every, 1)
+            if self.observations == "paper":
+                self._at_wall, self._at_aim = (every, slice(2, 2 + s)), (every, 2 + s)
+            else:
+                self._at_aim, self._at_wall = (every, 2), (every, slice(3, 3 + s))
+        self._at_opponents = (every, slice(self._dim - 3 * m, self._dim))
+        self._obs_template = np.zeros((n, self._dim), dtype=np.float32)
+        if self.observations != "newtonian":
+            self._obs_template[:, 0] = 1.0
 
     def _make_obs_space(self) -> gymnasium.spaces.Box:
         s, m, inf, pi = self._angles.shape[1], self.n_opponents, np.inf, math.pi
@@ -382,9 +405,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
         )
         self.agents = self.possible_agents[:]
         self._done = np.zeros(self.n_cars, dtype=bool)
-        live = np.arange(self.n_cars)
-        obs = self._observations(live)
-        infos = self._infos(live)
+        self._any_done = False
+        obs = self._observations(self.agents, self._all_cars)
+        infos = self._infos(self.agents, self._all_cars)
         self._trail = None
         if self.render_mode is not None:
             self._trail = np.full((self.trail_length, self.n_cars, 2), np.nan)
@@ -417,28 +440,40 @@ class RacingEnv(pettingzoo.ParallelEnv):
         """
         if self._state is None:
             raise RuntimeError("step: call reset() before step()")
-        if not self.agents:
+        names = self.agents
+        if not names:
             return {}, {}, {}, {}, {}
         before = self._state
         act = self._action_array(actions)
         state = sim_step(self.world, before, act)
         self._state = state
-        live = np.fromiter((self._index[a] for a in self.agents), np.intp, len(self.agents))
-        gained = state.progress[live] - before.progress[live]
-        gained[self._done[live]] = 0.0
-        newly = state.finished & ~self._done
-        self._done |= state.finished
-        truncated = state.step >= self.max_steps
-        names = self.agents
-        obs = self._observations(live)
-        infos = self._infos(live)
-        rewards = dict(zip(names, gained.tolist(), strict=True))
-        terms = dict(zip(names, self._done[live].tolist(), strict=True))
-        truncs = dict.fromkeys(names, bool(truncated))
-        if truncated or self._done.all():
-            self.agents = []
-        elif not self.keep_finished_agents and newly.any():
-            self.agents = [a for a in self.agents if not self._done[self._index[a]]]
+        index = self._index
+        live = [index[a] for a in names]
+        obs = self._observations(names, live)
+        infos = self._infos(names, live)
+        after, prior = state.progress.tolist(), before.progress.tolist()
+        finished = state.finished.tolist()
+        truncated = bool(state.step >= self.max_steps)
+        if not self._any_done and True not in finished:
+            # No car has finished (the usual step): every live car scores its gain.
+            rewards = {a: after[i] - prior[i] for a, i in zip(names, live, strict=True)}
+            terms = dict.fromkeys(names, False)
+            if truncated:
+                self.agents = []
+        else:
+            was = self._done.tolist()
+            done = [d or f for d, f in zip(was, finished, strict=True)]
+            rewards = {a: 0.0 if was[i] else after[i] - prior[i]
+                       for a, i in zip(names, live, strict=True)}
+            terms = {a: done[i] for a, i in zip(names, live, strict=True)}
+            newly = done != was
+            self._done = np.array(done, dtype=bool)
+            self._any_done = True
+            if truncated or all(done):
+                self.agents = []
+            elif newly and not self.keep_finished_agents:
+                self.agents = [a for a, i in zip(names, live, strict=True) if not done[i]]
+        truncs = dict.fromkeys(names, truncated)
         if self.render_mode is not None:
             self._record_trail()
             if self.render_mode == "human":
@@ -446,11 +481,17 @@ class RacingEnv(pettingzoo.ParallelEnv):
         return obs, rewards, terms, truncs, infos
 
     def _action_array(self, actions: Mapping[str, Any]) -> NDArray[Any]:
+        """(N,) int64 discrete or (N, 2) float64 continuous actions of every car.
+
+        Cars without an action, and finished cars whatever they are given, coast (neutral
+        drive, centre steering).
+
+        Raises:
+            ValueError: an unknown agent, an action that does not fit one car's entry, or a
+                discrete action outside 0..8.
+        """
         index = self._index
-        if self.actions == "discrete":
-            act = np.full(self.n_cars, NEUTRAL_DISCRETE, dtype=np.int64)
-        else:
-            act = np.zeros((self.n_cars, 2), dtype=np.float64)
+        act = self._neutral.copy()
         try:
             for agent, a in actions.items():
                 act[index[agent]] = a
@@ -458,68 +499,94 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise ValueError(f"actions: unknown agent {err.args[0]!r}") from None
         except (TypeError, ValueError) as err:
             raise ValueError(f"actions: {err}") from None
-        if self.actions == "discrete":
-            if act.min() < 0 or act.max() > 8:
+        if act.ndim == 1:
+            values = act.tolist()
+            if min(values) < 0 or max(values) > 8:
                 raise ValueError("actions: discrete actions must be in 0..8")
-        act[self._done] = NEUTRAL_DISCRETE if self.actions == "discrete" else 0.0
+        if self._any_done:
+            act[self._done] = self._neutral[self._done]
         return act
 
-    def _observations(self, live: NDArray[np.intp]) -> dict[str, NDArray[np.float32]]:
+    def _observations(
+        self, names: Sequence[str], live: Sequence[int]
+    ) -> dict[str, NDArray[np.float32]]:
+        """Sense every car once; observations of the agents ``names`` (car indices ``live``).
+
+        Every call fills a new (N, D) float32 array (a copy of the template, then one
+        assignment per sensor, each cast from float64 once) and hands out its rows as views:
+        the rows of one step are never written again, and no two steps share memory.
+
+        Returns:
+            ``{agent: (D,) float32}`` in the env's observation set.
+        """
         assert self._state is not None
         o = observe(self.world, self._state, self._car_angles, self._car_reaches,
                     self.n_opponents)
         self._obs = o
-        n, s = self.n_cars, self._car_angles.shape[1]
-        buf = np.empty((n, self._dim), dtype=np.float32)
+        buf = self._obs_template.copy()
         if self.observations == "newtonian":
-            buf[:, :7] = o.newtonian
+            buf[self._at_newtonian] = o.newtonian
         else:
-            buf[:, 0] = 1.0
-            buf[:, 1] = o.speed
+            buf[self._at_speed] = o.speed
+            buf[self._at_aim] = o.aim
             if self.observations == "paper":
-                buf[:, 2 : 2 + s] = o.wall
-                buf[:, 2 + s] = o.aim
+                buf[self._at_wall] = o.wall
             else:
-                buf[:, 2] = o.aim
                 free = np.where(o.wall > 0, (1.0 / np.maximum(o.wall, 1e-12) - 1.0), 11.0)
-                buf[:, 3 : 3 + s] = free * (1.0 / WALL_SAMPLES)
+                buf[self._at_wall] = free * (1.0 / WALL_SAMPLES)
         if self.n_opponents:
-            buf[:, self._opp_at :] = o.opponents.reshape(n, -1)
-        return {self.possible_agents[i]: buf[i] for i in live.tolist()}
+            buf[self._at_opponents] = o.opponents.reshape(self.n_cars, -1)
+        if live == self._all_cars:
+            return dict(zip(names, buf, strict=True))
+        rows = list(buf)
+        return {a: rows[i] for a, i in zip(names, live, strict=True)}
 
-    def _infos(self, live: NDArray[np.intp]) -> dict[str, dict[str, Any]]:
+    def _infos(self, names: Sequence[str], live: Sequence[int]) -> dict[str, dict[str, Any]]:
+        """Info dicts (the keys of :data:`INFO_FIELDS`) of the agents ``names`` (cars ``live``).
+
+        Each state column becomes a Python list once (``tolist``: floats, ints and bools);
+        the dicts pick from them. ``heading`` is wrapped into (-pi, pi] and turned into
+        degrees with Python floats, the same IEEE operations, bit for bit, as
+        ``np.degrees(np.pi - np.mod(np.pi - heading, 2 * np.pi))``; ``rank`` is
+        :func:`arena.ranks` (counted in Python while no car has finished).
+        """
         st = self._state
         assert st is not None
-        rank = ranks(st)
-        cols = {
-            "x": st.x, "y": st.y, "vx": st.vx, "vy": st.vy,
-            "heading": np.degrees(np.pi - np.mod(np.pi - st.heading, 2 * np.pi)),
-            "speed": np.hypot(st.vx, st.vy), "progress": st.progress, "lap": st.laps,
-            "checkpoint": st.next_checkpoint, "checkpoints_passed": st.checkpoints_passed,
-            "rank": rank, "wall_hits": st.wall_hits, "car_hits": st.car_hits,
-            "finished": st.finished, "finish_step": st.finish_step,
-        }
-        v = {k: a[live].tolist() for k, a in cols.items()}
+        x, y, vx, vy = st.x.tolist(), st.y.tolist(), st.vx.tolist(), st.vy.tolist()
+        heading, speed = st.heading.tolist(), np.hypot(st.vx, st.vy).tolist()
+        progress, lap = st.progress.tolist(), st.laps.tolist()
+        checkpoint, passed = st.next_checkpoint.tolist(), st.checkpoints_passed.tolist()
+        wall_hits, car_hits = st.wall_hits.tolist(), st.car_hits.tolist()
+        finished, finish_step = st.finished.tolist(), st.finish_step.tolist()
+        if True in finished:
+            rank = ranks(st).tolist()
+        else:
+            # No finishers: arena.ranks's rule reduces to 1 + the cars with more progress
+            # (ties share a rank), counted here on the list without a kernel call.
+            ordered = sorted(progress)
+            top = len(ordered) + 1
+            rank = [top - bisect_right(ordered, p) for p in progress]
         step = int(st.step)
-        return {
-            self.possible_agents[i]: {
-                "pos": (v["x"][j], v["y"][j]),
-                "vel": (v["vx"][j], v["vy"][j]),
-                "heading": v["heading"][j],
-                "speed": v["speed"][j],
-                "progress": v["progress"][j],
-                "lap": v["lap"][j],
-                "checkpoint": v["checkpoint"][j],
-                "checkpoints_passed": v["checkpoints_passed"][j],
-                "rank": v["rank"][j],
-                "wall_hits": v["wall_hits"][j],
-                "car_hits": v["car_hits"][j],
-                "finished": v["finished"][j],
-                "finish_step": v["finish_step"][j],
+        pi, tau, degrees = math.pi, 2.0 * math.pi, math.degrees
+        infos: dict[str, dict[str, Any]] = {}
+        for a, i in zip(names, live, strict=True):
+            infos[a] = {
+                "pos": (x[i], y[i]),
+                "vel": (vx[i], vy[i]),
+                "heading": degrees(pi - (pi - heading[i]) % tau),
+                "speed": speed[i],
+                "progress": progress[i],
+                "lap": lap[i],
+                "checkpoint": checkpoint[i],
+                "checkpoints_passed": passed[i],
+                "rank": rank[i],
+                "wall_hits": wall_hits[i],
+                "car_hits": car_hits[i],
+                "finished": finished[i],
+                "finish_step": finish_step[i],
                 "step": step,
             }
-            for j, i in enumerate(live.tolist())
-        }
+        return infos
 
     # --- beyond the PettingZoo API ----------------------------------------------------------
 
