@@ -792,7 +792,8 @@ def find_overlaps(kt, pairs, x, y, c, s, over):
 @numba.njit(cache=True)
 def resolve_cars(
     kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
-    pairs, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, touched, walled,
+    pairs, cars, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, touched, walled,
+    cos_h, sin_h, over, mark, moved,
 ):
     """Every car-to-car contact of a step, in place (see :func:`arena.contacts.resolve`).
 
@@ -804,28 +805,27 @@ def resolve_cars(
     does.
 
     Args:
-        kt: the constants tuple; ox ... car_inv_cell: the wall geometry; pairs: (P, 2).
+        kt: the constants tuple; ox ... car_inv_cell: the wall geometry; pairs: (P, 2), the
+            pairs of cars that can touch; cars: (K,) every car of those pairs.
         x0, y0, h0: (N,) poses at the start of the step.
         x, y, h, vx, vy, om, wnx, wny: (N,) after the wall stage, updated in place.
         touched, walled: (N,) flags set in place (touched a car, pushed into a wall).
+        cos_h, sin_h: (N,) scratch (the headings' cosines and sines); over: (>= P,) scratch;
+            mark: (N,) all False, left so; moved: (>= K,) scratch.
     """
     n_pairs = pairs.shape[0]
     if n_pairs == 0:
         return
-    n = x.shape[0]
-    cos_h = np.empty(n)  # the headings' cosines and sines, for every box test
-    sin_h = np.empty(n)
-    for i in range(n):
+    for j in range(cars.shape[0]):
+        i = cars[j]
         cos_h[i] = math.cos(h[i])
         sin_h[i] = math.sin(h[i])
-    over = np.empty(n_pairs, np.int64)
     n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
     if n_over == 0:
         return
     hl, hw, held = kt[HALF_LENGTH], kt[HALF_WIDTH], kt[HELD_COSINE]
     iterations = int(kt[CONTACT_ITERATIONS])
-    mark = np.zeros(n, np.bool_)
-    moved = np.empty(n, np.int64)
+    reach_margin = kt[REACH] + kt[CONTACT_SKIN]
     for _ in range(iterations):
         if n_over == 0:
             break
@@ -861,6 +861,10 @@ def resolve_cars(
         for m in range(n_moved):
             c = moved[m]
             mark[c] = False
+            # The broad phase of the sub-steps: a car this far from every wall cannot touch.
+            if sdf_nearest_point(sdf, car_sdf_base[c], car_inv_cell[c], sdf_h, sdf_w, x[c],
+                                 y[c]) >= reach_margin + kt[BROAD_MARGIN_CELLS] / car_inv_cell[c]:
+                continue
             x[c], y[c], vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car(
                 kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], corners,
                 track_id[c], x[c], y[c], h[c], vx[c], vy[c], om[c], iterations, True,
@@ -871,6 +875,7 @@ def resolve_cars(
         n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
     # Last resort: what still overlaps stays where it was (an overlap-free, wall-free pose).
     back = mark  # all False again
+    n_back = 0
     while n_over > 0:
         fresh = 0
         for q in range(n_over):
@@ -878,12 +883,16 @@ def resolve_cars(
                 c = pairs[over[q], e]
                 if not back[c]:
                     back[c] = True
+                    moved[n_back] = c
+                    n_back += 1
                     x[c], y[c], h[c] = x0[c], y0[c], h0[c]
                     cos_h[c], sin_h[c] = math.cos(h0[c]), math.sin(h0[c])
                     fresh += 1
         if fresh == 0:
             break  # the start poses overlapped already (a pile-up placed by hand)
         n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
+    for m in range(n_back):
+        back[moved[m]] = False
 
 
 @numba.njit(cache=True)
@@ -922,9 +931,11 @@ def resolve_kernel(
     pairs, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, touched, walled,
 ):
     """:func:`resolve_cars` from the constant vector."""
+    n = x.shape[0]
     resolve_cars(unpack(k), ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
-                 car_inv_cell, pairs, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, touched,
-                 walled)
+                 car_inv_cell, pairs, np.arange(n), x0, y0, h0, x, y, h, vx, vy, om, wnx,
+                 wny, touched, walled, np.empty(n), np.empty(n), np.empty(pairs.shape[0],
+                 np.int64), np.zeros(n, np.bool_), np.empty(n, np.int64))
 
 
 # --- sensors --------------------------------------------------------------------------------
@@ -1014,38 +1025,48 @@ def newtonian_kernel(k, car_size, x, y, vx, vy, heading, out):
 
 
 @numba.njit(cache=True)
+def opponents_car(groups, g, i, x, y, heading, vx, vy, taken, dist2, out, row):
+    """The opponent sensors of car i in race row g into ``out[row]`` (M, 3): distance,
+    bearing and closing speed of the M nearest cars of the race, nearest first (equal
+    distances: in the race's order), zeros where there are fewer. ``taken``, ``dist2``
+    (members,) are scratch."""
+    members = groups.shape[1]
+    for slot in range(out.shape[1]):
+        out[row, slot, 0] = out[row, slot, 1] = out[row, slot, 2] = 0.0
+    for m in range(members):
+        j = groups[g, m]
+        taken[m] = j < 0 or j == i
+        if not taken[m]:
+            dist2[m] = (x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2  # the order of the distances
+    for slot in range(out.shape[1]):
+        best = -1
+        for m in range(members):
+            if not taken[m] and (best < 0 or dist2[m] < dist2[best]):
+                best = m
+        if best < 0:
+            break
+        taken[best] = True
+        j = groups[g, best]
+        ddx, ddy = x[j] - x[i], y[j] - y[i]
+        dvx, dvy = vx[j] - vx[i], vy[j] - vy[i]
+        best_d = length(ddx, ddy)
+        out[row, slot, 0] = best_d
+        out[row, slot, 1] = wrap(math.atan2(ddy, ddx) - heading[i])
+        out[row, slot, 2] = -(ddx * dvx + ddy * dvy) / max(best_d, 1e-9)
+
+
+@numba.njit(cache=True)
 def opponents_kernel(groups, car_group, x, y, heading, vx, vy, out):
-    """Distance, bearing and closing speed of the M nearest cars of each car's race into
-    ``out`` (N, M, 3), nearest first (equal distances: in the race's order); zeros where
-    there are fewer, and for cars alone in their race."""
+    """:func:`opponents_car` of every car into ``out`` (N, M, 3); zeros for cars alone in
+    their race."""
     out[:] = 0.0
     members = groups.shape[1]
     taken = np.zeros(members, np.bool_)
-    dist2 = np.zeros(members)  # squared distances: the order of the distances
+    dist2 = np.zeros(members)
     for i in range(x.shape[0]):
         g = car_group[i]
-        if g < 0:
-            continue
-        for m in range(members):
-            j = groups[g, m]
-            taken[m] = j < 0 or j == i
-            if not taken[m]:
-                dist2[m] = (x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2
-        for slot in range(out.shape[1]):
-            best = -1
-            for m in range(members):
-                if not taken[m] and (best < 0 or dist2[m] < dist2[best]):
-                    best = m
-            if best < 0:
-                break
-            taken[best] = True
-            j = groups[g, best]
-            ddx, ddy = x[j] - x[i], y[j] - y[i]
-            dvx, dvy = vx[j] - vx[i], vy[j] - vy[i]
-            best_d = length(ddx, ddy)
-            out[i, slot, 0] = best_d
-            out[i, slot, 1] = wrap(math.atan2(ddy, ddx) - heading[i])
-            out[i, slot, 2] = -(ddx * dvx + ddy * dvy) / max(best_d, 1e-9)
+        if g >= 0:
+            opponents_car(groups, g, i, x, y, heading, vx, vy, taken, dist2, out, i)
 
 
 @numba.njit(cache=True)
@@ -1374,9 +1395,11 @@ def step_kernel(
     if race:
         walled = np.zeros(n, np.bool_)
         resolve_cars(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
-                     car_inv_cell, pairs, x, y, heading, out_f[F_X], out_f[F_Y],
+                     car_inv_cell, pairs, np.arange(n), x, y, heading, out_f[F_X], out_f[F_Y],
                      out_f[F_HEADING], out_f[F_VX], out_f[F_VY], out_f[F_OMEGA], wnx, wny,
-                     out_b[B_CAR_CONTACT], walled)
+                     out_b[B_CAR_CONTACT], walled, np.empty(n), np.empty(n),
+                     np.empty(pairs.shape[0], np.int64), np.zeros(n, np.bool_),
+                     np.empty(n, np.int64))
         for i in range(n):
             out_b[B_WALL_CONTACT, i] = out_b[B_WALL_CONTACT, i] or walled[i]
     for i in range(n):
@@ -1455,6 +1478,19 @@ def level(out):
 
 
 @numba.njit(cache=True)
+def tanh(x):
+    """``tanh(x)`` as ``(e - 1) / (e + 1)`` with ``e = exp(2 x)``: within 3e-16 of the exact
+    value everywhere (absolute error; measured against ``math.tanh`` in the tests), in half
+    the time of the library's, and exactly 0 at 0 and +-1 beyond +-20."""
+    if x > 20.0:
+        return 1.0
+    if x < -20.0:
+        return -1.0
+    e = math.exp(2.0 * x)
+    return (e - 1.0) / (e + 1.0)
+
+
+@numba.njit(cache=True)
 def mlp_action(header, weights, row, x, hidden):
     """The action of network ``weights[row]`` for inputs ``x (I,)``; ``hidden (H,)`` is
     scratch. Sums run in input order, each bias added after its sum."""
@@ -1471,7 +1507,7 @@ def mlp_action(header, weights, row, x, hidden):
             hidden[h] += weights[row, at + h]
         at += n_hid
     for h in range(n_hid):
-        hidden[h] = math.tanh(hidden[h])
+        hidden[h] = tanh(hidden[h])
     bias_at = at + n_out * n_hid
     drive = steer = 1
     for o in range(min(n_out, 2)):
@@ -1481,9 +1517,9 @@ def mlp_action(header, weights, row, x, hidden):
         if biases:
             acc += weights[row, bias_at + o]
         if o == 0:
-            drive = level(math.tanh(acc))
+            drive = level(tanh(acc))
         else:
-            steer = level(math.tanh(acc))
+            steer = level(tanh(acc))
     return drive * 3 + steer
 
 
@@ -1551,6 +1587,67 @@ def actions_kernel(kind, header, sources, scale, weights, table, individual, spe
             out[i] = mlp_action(header, weights, row, x_in, hidden)
 
 
+@numba.njit(cache=True)
+def program_action_car(
+    kt, kind, header, sources, scale, weights, table, row, step, x, y, vx, vy, h, aim_x, aim_y,
+    at, mask, m_base, inv, mask_h, mask_w, cos_a, sin_a, reaches, width, height, need_newtonian,
+    opp, x_in, hidden, newt,
+):
+    """The action of one car driven by program row ``row`` at step number ``step`` (its
+    sensors read as :func:`observe_kernel` reads them).
+
+    ``at``: the index of its due checkpoint in ``aim_x``, ``aim_y``; ``cos_a``, ``sin_a``,
+    ``reaches`` (S,): its wall sensors; ``opp`` (1, M, 3): its opponent sensors; ``x_in``
+    (I,), ``hidden`` (H,), ``newt`` (1, 7): scratch.
+    """
+    if kind == KIND_SEQUENCE:
+        return sequence_action(header, table, row, step)
+    if kind == KIND_FIELD:
+        return field_action(header, scale, weights, row, x, y, length(vx, vy), h)
+    if need_newtonian:
+        newtonian_car(kt, width, height, x, y, vx, vy, h, newt, 0)
+    ch, sh = math.cos(h), math.sin(h)
+    for c in range(sources.shape[0]):
+        src, arg = sources[c, 0], sources[c, 1]
+        if src == SOURCE_ONE:
+            v = 1.0
+        elif src == SOURCE_SPEED:
+            v = length(vx, vy)
+        elif src == SOURCE_WALL:
+            ux, uy = ray_direction(ch, sh, cos_a[arg], sin_a[arg])
+            v = wall_ray(kt, mask, m_base, inv, mask_h, mask_w, x, y, ux, uy, reaches[arg])
+        elif src == SOURCE_AIM:
+            v = aim_car(aim_x[at], aim_y[at], x, y, h)
+        elif src == SOURCE_NEWTONIAN:
+            v = newt[0, arg]
+        elif src == SOURCE_STEP:
+            v = step / scale
+        else:
+            m = arg // 3
+            v = opp[0, m, arg % 3] if m < opp.shape[1] else 0.0
+        x_in[c] = v
+    return mlp_action(header, weights, row, x_in, hidden)
+
+
+@numba.njit(cache=True)
+def needs_newtonian(sources):
+    """Whether any input of a network is a Newtonian one."""
+    for c in range(sources.shape[0]):
+        if sources[c, 0] == SOURCE_NEWTONIAN:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
+def opponent_slots(sources):
+    """M, the opponent sensors a network reads (one more than the highest opponent)."""
+    m = 0
+    for c in range(sources.shape[0]):
+        if sources[c, 0] == SOURCE_OPPONENT:
+            m = max(m, sources[c, 1] // 3 + 1)
+    return m
+
+
 @numba.njit(cache=True, parallel=True)
 def trials_kernel(
     k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
@@ -1572,23 +1669,19 @@ def trials_kernel(
     """
     kt = unpack(k)
     n = x0.shape[0]
-    n_src = sources.shape[0]
-    need_newtonian = False
-    for c in range(n_src):
-        if sources[c, 0] == SOURCE_NEWTONIAN:
-            need_newtonian = True
+    need_newtonian = needs_newtonian(sources)
     n_rays = angles.shape[1]
     for i in numba.prange(n):
-        x_in = np.empty(n_src)
+        x_in = np.empty(sources.shape[0])
         hidden = np.empty(header[1] if kind == KIND_MLP else 0)
         newt = np.empty((1, 7))
+        opp = np.zeros((1, 0, 3))  # no opponents in a time trial
         cos_a = np.empty(n_rays)
         sin_a = np.empty(n_rays)
         for j in range(n_rays):
             cos_a[j], sin_a[j] = math.cos(angles[i, j]), math.sin(angles[i, j])
         row = individual[i]
         t_id, base, inv = track_id[i], car_sdf_base[i], car_inv_cell[i]
-        m_base = car_mask_base[i]
         x, y, vx, vy, h, om = x0[i], y0[i], vx0[i], vy0[i], heading0[i], omega0[i]
         nxt, done, arc, fin, fin_step = next0[i], passed0[i], arc0[i], finished0[i], \
             finish_step0[i]
@@ -1596,36 +1689,12 @@ def trials_kernel(
         hits, contact = wall_hits0[i], wall_contact0[i]
         for t in range(steps):
             step = step0 + t
-            if kind == KIND_SEQUENCE:
-                a = sequence_action(header, table, row, step)
-            elif kind == KIND_FIELD:
-                a = field_action(header, scale, weights, row, x, y, length(vx, vy), h)
-            else:
-                if need_newtonian:
-                    newtonian_car(kt, car_size[i, 0], car_size[i, 1], x, y, vx, vy, h, newt,
-                                  0)
-                ch, sh = math.cos(h), math.sin(h)
-                for c in range(n_src):
-                    src, arg = sources[c, 0], sources[c, 1]
-                    if src == SOURCE_ONE:
-                        v = 1.0
-                    elif src == SOURCE_SPEED:
-                        v = length(vx, vy)
-                    elif src == SOURCE_WALL:
-                        ux, uy = ray_direction(ch, sh, cos_a[arg], sin_a[arg])
-                        v = wall_ray(kt, mask, m_base, inv, mask_h, mask_w, x, y, ux, uy,
-                                     reaches[i, arg])
-                    elif src == SOURCE_AIM:
-                        at = car_cp_base[i] + nxt
-                        v = aim_car(aim_x[at], aim_y[at], x, y, h)
-                    elif src == SOURCE_NEWTONIAN:
-                        v = newt[0, arg]
-                    elif src == SOURCE_STEP:
-                        v = step / scale
-                    else:
-                        v = 0.0  # no opponents in a time trial
-                    x_in[c] = v
-                a = mlp_action(header, weights, row, x_in, hidden)
+            a = program_action_car(
+                kt, kind, header, sources, scale, weights, table, row, step, x, y, vx, vy, h,
+                aim_x, aim_y, car_cp_base[i] + nxt, mask, car_mask_base[i], inv, mask_h,
+                mask_w, cos_a, sin_a, reaches[i], car_size[i, 0], car_size[i, 1],
+                need_newtonian, opp, x_in, hidden, newt,
+            )
             d, s = decode_action(a)
             x, y, h, vx, vy, om, touched, _, _ = move_car(
                 kt, ox, oy, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, vx, vy, om,
@@ -1647,3 +1716,125 @@ def trials_kernel(
         out_i[I_CAR_HITS, i] = car_hits0[i]
         out_b[B_FINISHED, i], out_b[B_WALL_CONTACT, i] = fin, contact
         out_b[B_CAR_CONTACT, i] = False
+
+
+@numba.njit(cache=True, parallel=True)
+def races_kernel(
+    k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    tpos, grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
+    car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper,
+    mask, mask_h, mask_w, car_mask_base, car_size, units, unit_pairs, pair_start,
+    kind, header, sources, scale, weights, table, individual, angles, reaches, steps,
+    x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0, finished0,
+    finish_step0, wall_hits0, car_hits0, wall_contact0, car_contact0, start_x, start_y,
+    start_arc, step0, out_f, out_i, out_b,
+):
+    """``steps`` whole steps of every race, each car driven by its program row, as a loop of
+    :func:`observe_kernel` (with the opponents the program reads), the actions and
+    :func:`step_kernel` would run them: per step every car of a race chooses its action from
+    the state at the start of the step, then each moves with its wall contacts, then the
+    race's car-to-car contacts are resolved (:func:`resolve_cars`), then each is scored.
+
+    ``units`` (U, members): the cars of each race (rows of ``World.race_groups``, then one
+    row for each car alone), -1 beyond; ``unit_pairs`` (P, 2): the pairs of the races in
+    order, those of unit u at ``pair_start[u]:pair_start[u + 1]``. Races are independent, so
+    the loop over them runs on numba's threads, with the same result for any number.
+    Inputs and outputs as :func:`trials_kernel`.
+    """
+    kt = unpack(k)
+    n = x0.shape[0]
+    need_newtonian = needs_newtonian(sources)
+    n_opp = opponent_slots(sources)
+    n_rays = angles.shape[1]
+    x, y, vx, vy, h, om = x0.copy(), y0.copy(), vx0.copy(), vy0.copy(), heading0.copy(), \
+        omega0.copy()
+    # Per car, shared by the races (each writes only its own cars).
+    xs, ys, hs = np.empty(n), np.empty(n), np.empty(n)
+    wnx, wny = np.zeros(n), np.zeros(n)
+    car_c, walled = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
+    cos_h, sin_h, mark = np.empty(n), np.empty(n), np.zeros(n, np.bool_)
+    members_max = units.shape[1]
+    for u in numba.prange(units.shape[0]):
+        count = 0
+        for m in range(members_max):
+            if units[u, m] >= 0:
+                count += 1
+        cars = units[u, :count]
+        pairs = unit_pairs[pair_start[u]:pair_start[u + 1]]
+        over = np.empty(pairs.shape[0], np.int64)
+        moved = np.empty(count, np.int64)
+        acts = np.empty(count, np.int64)
+        taken = np.zeros(members_max, np.bool_)
+        dist2 = np.zeros(members_max)
+        x_in = np.empty(sources.shape[0])
+        hidden = np.empty(header[1] if kind == KIND_MLP else 0)
+        newt = np.empty((1, 7))
+        opp = np.zeros((1, n_opp, 3))
+        cos_a = np.empty((count, n_rays))
+        sin_a = np.empty((count, n_rays))
+        nxt = next0[cars].copy()
+        done = passed0[cars].copy()
+        arc = arc0[cars].copy()
+        progress = progress0[cars].copy()
+        laps = laps0[cars].copy()
+        fin = finished0[cars].copy()
+        fin_step = finish_step0[cars].copy()
+        w_hits = wall_hits0[cars].copy()
+        c_hits = car_hits0[cars].copy()
+        w_contact = wall_contact0[cars].copy()
+        c_contact = car_contact0[cars].copy()
+        touched = np.zeros(count, np.bool_)
+        for m in range(count):
+            i = cars[m]
+            for j in range(n_rays):
+                cos_a[m, j], sin_a[m, j] = math.cos(angles[i, j]), math.sin(angles[i, j])
+        for t in range(steps):
+            step = step0 + t
+            for m in range(count):
+                i = cars[m]
+                if n_opp > 0:
+                    opponents_car(units, u, i, x, y, h, vx, vy, taken, dist2, opp, 0)
+                acts[m] = program_action_car(
+                    kt, kind, header, sources, scale, weights, table, individual[i], step,
+                    x[i], y[i], vx[i], vy[i], h[i], aim_x, aim_y, car_cp_base[i] + nxt[m],
+                    mask, car_mask_base[i], car_inv_cell[i], mask_h, mask_w, cos_a[m],
+                    sin_a[m], reaches[i], car_size[i, 0], car_size[i, 1], need_newtonian,
+                    opp, x_in, hidden, newt,
+                )
+            for m in range(count):
+                i = cars[m]
+                d, s = decode_action(acts[m])
+                xs[i], ys[i], hs[i] = x[i], y[i], h[i]
+                x[i], y[i], h[i], vx[i], vy[i], om[i], touched[m], wnx[i], wny[i] = move_car(
+                    kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id[i], car_sdf_base[i],
+                    car_inv_cell[i], x[i], y[i], h[i], vx[i], vy[i], om[i], d, s,
+                )
+                car_c[i] = False
+                walled[i] = False
+            resolve_cars(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+                         car_inv_cell, pairs, cars, xs, ys, hs, x, y, h, vx, vy, om, wnx, wny,
+                         car_c, walled, cos_h, sin_h, over, mark, moved)
+            for m in range(count):
+                i = cars[m]
+                wall_now = touched[m] or walled[i]
+                arc[m], progress[m], nxt[m], done[m], laps[m], fin[m], fin_step[m] = score_car(
+                    tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1],
+                    car_inv_cell[i], aim_x, aim_y, cp_arc, c_max, car_cp_base[i],
+                    car_radius[i], car_n_cp[i], car_lap[i], car_inv_lap[i], race_laps[i],
+                    paper, x[i], y[i], arc[m], nxt[m], done[m], start_x[i], start_y[i],
+                    start_arc[i], fin[m], fin_step[m], step + 1,
+                )
+                w_hits[m] += wall_now and not w_contact[m]
+                c_hits[m] += car_c[i] and not c_contact[m]
+                w_contact[m] = wall_now
+                c_contact[m] = car_c[i]
+        for m in range(count):
+            i = cars[m]
+            out_f[F_X, i], out_f[F_Y, i], out_f[F_HEADING, i] = x[i], y[i], h[i]
+            out_f[F_VX, i], out_f[F_VY, i], out_f[F_OMEGA, i] = vx[i], vy[i], om[i]
+            out_f[F_ARC, i], out_f[F_PROGRESS, i] = arc[m], progress[m]
+            out_i[I_NEXT, i], out_i[I_PASSED, i], out_i[I_LAPS, i] = nxt[m], done[m], laps[m]
+            out_i[I_FINISH_STEP, i] = fin_step[m]
+            out_i[I_WALL_HITS, i], out_i[I_CAR_HITS, i] = w_hits[m], c_hits[m]
+            out_b[B_FINISHED, i] = fin[m]
+            out_b[B_WALL_CONTACT, i], out_b[B_CAR_CONTACT, i] = w_contact[m], c_contact[m]

@@ -7,9 +7,9 @@ Python:
 
 * :func:`program_actions` gives the actions of N cars from an observation, one step at a time
   (the policies of :mod:`agents` use it);
-* :func:`run_trials` drives every car of a time trial for many steps in one compiled call,
-  the cars spread over numba's threads. It gives, bit for bit, the state that a loop of
-  :func:`arena.observe`, :func:`program_actions` and :func:`arena.step` gives.
+* :func:`drive` drives every car for many steps in one compiled call, the cars of a time
+  trial, or the races, spread over numba's threads. It gives, bit for bit, the state that a
+  loop of :func:`arena.observe`, :func:`program_actions` and :func:`arena.step` gives.
 
 Car ``i`` of a batch is driven by row ``individual[i]`` of the program's tables.
 """
@@ -233,7 +233,33 @@ def program_actions(program: PolicyProgram, individual: NDArray[Any], obs: Any) 
     return out
 
 
-def run_trials(
+def race_units(world: World) -> tuple[IntArray, IntArray, IntArray]:
+    """The races of a world as :func:`arena.kernels.races_kernel` takes them, built once.
+
+    Returns:
+        ``units (U, members)``: the cars of each race (the rows of ``World.race_groups``), then
+        one row for each car alone, -1 beyond; ``pairs (P, 2)``: the world's pairs grouped
+        by race, in their order within each race; ``pair_start (U + 1,)``: where each unit's
+        pairs begin.
+    """
+    cached = world._cache.get("race_units")
+    if cached is None:
+        groups = np.asarray(world.race_groups, dtype=np.int64)
+        alone = np.flatnonzero(np.asarray(world.car_group) < 0)
+        width = max(groups.shape[1] if groups.shape[0] else 1, 1)
+        singles = np.full((alone.size, width), -1, np.int64)
+        singles[:, 0] = alone
+        units = np.ascontiguousarray(np.concatenate([groups.reshape(-1, width), singles]))
+        pairs = np.asarray(world.pairs, dtype=np.int64).reshape(-1, 2)
+        race = np.asarray(world.car_group, dtype=np.int64)[pairs[:, 0]]
+        order = np.argsort(race, kind="stable")
+        start = np.searchsorted(race[order], np.arange(units.shape[0] + 1))
+        cached = tuple(kernels.frozen(a, np.int64) for a in (units, pairs[order], start))
+        world._cache["race_units"] = cached
+    return cached
+
+
+def drive(
     world: World,
     state: CarState,
     program: PolicyProgram,
@@ -242,10 +268,14 @@ def run_trials(
     wall_reaches: NDArray[Any],
     steps: int,
 ) -> CarState:
-    """``steps`` steps of every car of a time trial, driven by ``program``, in one call.
+    """``steps`` steps of every car, driven by ``program``, in one compiled call.
+
+    Time trials (no pairs of cars that can touch) spread the cars over numba's threads
+    (:func:`arena.kernels.trials_kernel`); races spread the races
+    (:func:`arena.kernels.races_kernel`), each car seeing the opponents its program reads.
 
     Args:
-        world: a world without car-to-car contact (collisions off, or one car per race).
+        world: the world.
         state: the cars before the first step.
         program: the drivers.
         individual: (N,) the program row driving each car.
@@ -255,16 +285,15 @@ def run_trials(
 
     Returns:
         The cars after the last step (a new state), equal bit for bit to stepping
-        :func:`arena.observe`, :func:`program_actions` and :func:`arena.step` ``steps`` times.
+        :func:`arena.observe` (with the opponents the program reads),
+        :func:`program_actions` and :func:`arena.step` ``steps`` times.
 
     Raises:
-        ValueError: a world whose cars can touch, bad shapes or rows.
+        ValueError: bad shapes, rows or steps.
     """
     n = state.n_cars
-    if world.pairs.shape[0]:
-        raise ValueError("run_trials: the cars of this world can touch each other; use step")
     if steps < 0:
-        raise ValueError(f"run_trials: steps must be >= 0, got {steps}")
+        raise ValueError(f"drive: steps must be >= 0, got {steps}")
     ind = _individual(program, individual, n)
     angles = np.ascontiguousarray(wall_angles, dtype=np.float64)
     reaches = np.ascontiguousarray(wall_reaches, dtype=np.float64)
@@ -282,11 +311,8 @@ def run_trials(
     out_i = np.empty((6, n), dtype=np.int64)
     out_b = np.empty((3, n), dtype=np.bool_)
     core, sensors = step_args(world), sensor_args(world)
-    kernels.trials_kernel(
-        *core[:-2],
-        core[-1],
-        *sensors[1:5],
-        sensors[9],
+    common = (*core[:-2], core[-1], *sensors[1:5], sensors[9])
+    drivers = (
         program.kind,
         program.header,
         program.sources,
@@ -297,6 +323,8 @@ def run_trials(
         angles,
         reaches,
         int(steps),
+    )
+    cars = (
         state.x,
         state.y,
         state.vx,
@@ -313,22 +341,31 @@ def run_trials(
         state.wall_hits,
         state.car_hits,
         state.wall_contact,
-        state.start_x,
-        state.start_y,
-        state.start_arc,
-        int(state.step),
-        out_f,
-        out_i,
-        out_b,
     )
+    starts = (state.start_x, state.start_y, state.start_arc, int(state.step))
+    if world.pairs.shape[0]:
+        kernels.races_kernel(
+            *common,
+            *race_units(world),
+            *drivers,
+            *cars,
+            state.car_contact,
+            *starts,
+            out_f,
+            out_i,
+            out_b,
+        )
+    else:
+        kernels.trials_kernel(*common, *drivers, *cars, *starts, out_f, out_i, out_b)
     return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
 
 
 __all__ = [
     "PolicyProgram",
+    "drive",
     "field_program",
     "mlp_program",
     "program_actions",
-    "run_trials",
+    "race_units",
     "sequence_program",
 ]

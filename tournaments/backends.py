@@ -33,10 +33,13 @@ BACKENDS: tuple[BackendName, ...] = ("serial", "process", "ray")
 
 
 def _single_thread() -> None:
-    """Workers are the parallel unit: torch threads inside them would compete for cores."""
+    """Workers are the parallel unit: torch or numba threads inside them (the compiled time
+    trials spread their cars over numba's threads) would compete for cores."""
+    import numba
     import torch
 
     torch.set_num_threads(1)
+    numba.set_num_threads(1)
 
 
 class Backend:

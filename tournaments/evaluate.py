@@ -2,7 +2,7 @@
 
 Every evaluation is a set of time trials: ``n`` individuals x ``trials`` starts x ``T`` tracks
 cars, all in one :class:`arena.World` with collisions off, so every car drives its own race,
-and the whole trial runs in one compiled call (:func:`arena.programs.run_trials`, the cars
+and the whole trial runs in one compiled call (:func:`arena.programs.drive`, the cars
 spread over numba's threads).
 Car ``c`` of the batch is individual ``c // (trials * T)``, trial ``(c // T) % trials`` and
 track ``c % T``. Each car carries its individual's wall sensors; the controller's driver program
@@ -39,7 +39,7 @@ import tracks as tracks_lib
 from agents.base import Controller, FloatArray, Genomes, as_numpy
 from agents.registry import controller_from_options
 from arena import ScoringParams, SimParams, make_world, observe, reset, step
-from arena.programs import run_trials
+from arena.programs import drive
 from arena.state import CarState, World
 
 StartRegime = Literal["fixed", "random"]
@@ -138,7 +138,7 @@ def _drive(
     """Run ``steps`` steps of every car; car i is driven by genome row ``individual[i]``.
 
     Without ``record``, the whole trial runs in one compiled call
-    (:func:`arena.programs.run_trials`); with it, one step at a time, appending each state.
+    (:func:`arena.programs.drive`); with it, one step at a time, appending each state.
     Both give the same states bit for bit.
     """
     angles, reaches = controller.sensor_spec(genomes)
@@ -146,7 +146,7 @@ def _drive(
     car_reaches = np.ascontiguousarray(reaches[individual])
     if record is None:
         program = controller.program(genomes)
-        return run_trials(world, state, program, individual, car_angles, car_reaches, steps)
+        return drive(world, state, program, individual, car_angles, car_reaches, steps)
     policy = controller.bind(genomes, individual)
     for _ in range(steps):
         obs = observe(world, state, car_angles, car_reaches)

@@ -17,10 +17,10 @@ from agents.mlp import decode_outputs
 from arena import SimParams, make_world, observe, reset, step
 from arena import kernels as k
 from arena.programs import (
+    drive,
     field_program,
     mlp_program,
     program_actions,
-    run_trials,
     sequence_program,
 )
 from arena.state import CarState, World
@@ -88,7 +88,7 @@ def test_compiled_trial_equals_the_step_loop_bit_for_bit(kind, options) -> None:
     angles, reaches = controller.sensor_spec(genomes)
     a, r = angles[individual], reaches[individual]
     program = controller.program(genomes)
-    fast = run_trials(world, state, program, individual, a, r, 120)
+    fast = drive(world, state, program, individual, a, r, 120)
     slow = _stepwise(world, state, program, individual, a, r, 120)
     _assert_same_state(fast, slow)
     assert fast.step == 120
@@ -105,10 +105,10 @@ def test_compiled_trial_with_paper_scoring_and_in_two_calls() -> None:
     angles, reaches = controller.sensor_spec(genomes)
     a, r = angles[individual], reaches[individual]
     program = controller.program(genomes)
-    whole = run_trials(world, state, program, individual, a, r, 90)
-    halves = run_trials(
+    whole = drive(world, state, program, individual, a, r, 90)
+    halves = drive(
         world,
-        run_trials(world, state, program, individual, a, r, 40),
+        drive(world, state, program, individual, a, r, 40),
         program,
         individual,
         a,
@@ -117,7 +117,7 @@ def test_compiled_trial_with_paper_scoring_and_in_two_calls() -> None:
     )
     _assert_same_state(whole, halves)
     _assert_same_state(whole, _stepwise(world, state, program, individual, a, r, 90))
-    _assert_same_state(run_trials(world, state, program, individual, a, r, 0), state)
+    _assert_same_state(drive(world, state, program, individual, a, r, 0), state)
 
 
 def test_compiled_trial_does_not_depend_on_the_number_of_threads() -> None:
@@ -132,7 +132,7 @@ def test_compiled_trial_does_not_depend_on_the_number_of_threads() -> None:
     try:
         for n in sorted({1, numba.config.NUMBA_NUM_THREADS}):
             numba.set_num_threads(n)
-            results.append(run_trials(world, state, *args, 100))
+            results.append(drive(world, state, *args, 100))
     finally:
         numba.set_num_threads(threads)
     for other in results[1:]:
@@ -205,17 +205,44 @@ def test_programs_refuse_bad_input(make_obs) -> None:
         program_actions(program, np.array([0, 2]), make_obs(2))
     with pytest.raises(ValueError, match=r"wall must be \(N, 3\)"):
         program_actions(program, np.zeros(2, np.int64), make_obs(2, n_wall=2))
+    with pytest.raises(ValueError, match="steps"):
+        world, state = _batch(["classic"], 2, "gates", seed=0)
+        drive(world, state, program, np.zeros(2, np.int64), np.zeros((2, 3)), np.zeros((2, 3)), -1)
+
+
+@pytest.mark.parametrize(
+    ("kind", "options"),
+    [("sensor", {"n_wall_sensors": 7, "hidden": 8, "n_opponents": 2}), ("force-field", {})],
+)
+def test_compiled_races_equal_the_step_loop_bit_for_bit(kind, options) -> None:
+    """Races of 4 on grand-prix from the grid, interleaved car order, collisions on, and cars
+    alone in their race too: contacts, opponents and scoring as the step loop gives them."""
+    controller = make_controller(kind, **options)
+    genomes = _population(controller, 6, np.random.default_rng(12))
+    n = 26
+    race_id = np.arange(n) % 6  # races interleave in the car order
+    race_id[-2:] = [40, 41]  # two cars alone
+    slot = np.zeros(n, np.int64)
+    for r in np.unique(race_id):
+        cars = np.flatnonzero(race_id == r)
+        slot[cars] = np.arange(cars.size)
     world = make_world(
-        tracks.load("classic").compiled,
-        n_cars=4,
-        race_id=[0, 0, 1, 1],
+        tracks.load("grand-prix").compiled,
+        n,
+        race_id=race_id,
         params=SimParams(collisions=True),
     )
-    state = reset(world, np.random.default_rng(0), slots=[0, 1, 0, 1])
-    with pytest.raises(ValueError, match="touch"):
-        run_trials(
-            world, state, program, np.zeros(4, np.int64), np.zeros((4, 3)), np.zeros((4, 3)), 5
-        )
+    state = reset(world, np.random.default_rng(13), slots=slot)
+    individual = np.arange(n) % 6
+    angles, reaches = controller.sensor_spec(genomes)
+    a, r = angles[individual], reaches[individual]
+    program = controller.program(genomes)
+    m = controller.params.n_opponents if kind == "sensor" else 0
+    fast = drive(world, state, program, individual, a, r, 150)
+    slow = _stepwise(world, state, program, individual, a, r, 150, n_opponents=m)
+    _assert_same_state(fast, slow)
+    assert fast.car_hits.sum() > 0 and fast.wall_hits.sum() > 0
+    _assert_same_state(drive(world, state, program, individual, a, r, 0), state)
 
 
 def test_wider_sensor_programs_read_their_opponent_inputs_as_zero_in_time_trials() -> None:
