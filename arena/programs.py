@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -343,20 +344,20 @@ def drive(
         state.wall_contact,
     )
     starts = (state.start_x, state.start_y, state.start_arc, int(state.step))
-    if world.pairs.shape[0]:
-        kernels.races_kernel(
-            *common,
-            *race_units(world),
-            *drivers,
-            *cars,
-            state.car_contact,
-            *starts,
-            out_f,
-            out_i,
-            out_b,
-        )
-    else:
-        kernels.trials_kernel(*common, *drivers, *cars, *starts, out_f, out_i, out_b)
+    units = race_units(world) if world.pairs.shape[0] else None
+    # Threads take chunks of a few cars (or races) at a time, so that costly and cheap
+    # drivers spread evenly (a static split gives one thread the costlier half of a
+    # population whose rows are in order of fitness).
+    tasks = n if units is None else units[0].shape[0]
+    previous = numba.set_parallel_chunksize(max(1, tasks // (8 * numba.get_num_threads())))
+    try:
+        if units is not None:
+            kernels.races_kernel(*common, *units, *drivers, *cars, state.car_contact, *starts,
+                                 out_f, out_i, out_b)
+        else:
+            kernels.trials_kernel(*common, *drivers, *cars, *starts, out_f, out_i, out_b)
+    finally:
+        numba.set_parallel_chunksize(previous)
     return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
 
 

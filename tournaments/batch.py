@@ -3,14 +3,11 @@
 * :class:`CarPolicies`: every car's driver bound once; cars whose drivers share a controller
   (kind and options) are driven by one bound policy over their stacked genomes, so a step
   costs one policy call per controller, not one per driver.
-* :class:`Group` and :func:`run_groups`: time trials of several populations at once, each on
-  its own tracks with its own trials and seed, in one world. A group's fitness is exactly what
-  :func:`tournaments.evaluate.evaluate` gives for it alone (the same layout of cars and the same
-  draw of starts; cars of other groups never interact): this is what lets the specialists of
-  every track, or every driver of the evaluation, share a batch.
-* :func:`evaluate_groups`: groups split over a backend's workers (cut between individuals,
-  every piece keeping its group's seed, hence its starts) and put back together in order. The
-  split changes only where the work runs, never the result.
+* :func:`evaluate_groups`: the time trials of several populations (groups, each an
+  :class:`tournaments.evaluate.EvalTask`: its own controller, tracks, trials and seed), split
+  over a backend's workers (cut between individuals, every piece keeping its group's seed,
+  hence its starts) and put back together in order. The split changes only where the work
+  runs, never the result: a piece's fitness is rows of its group's.
 """
 
 from __future__ import annotations
@@ -18,20 +15,17 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-import tracks as tracks_lib
-from agents.base import Controller, FloatArray, IntArray
-from agents.registry import controller_from_options
-from arena import make_world, observe, reset, step
+from agents.base import Controller, IntArray
+from arena import observe
 from arena.sensors import Observation
 from arena.state import World
-from tournaments.evaluate import Fitness, sim_params, start_poses, task_rng
+from tournaments.evaluate import EvalTask, Fitness, run_task
 
 #: The action of a car no policy drives: neutral drive, centre steering.
 NEUTRAL = 4
@@ -109,98 +103,13 @@ class CarPolicies:
         return actions
 
 
-@dataclass(frozen=True, eq=False)
-class Group:
-    """A population's time trials: every individual on every one of its tracks."""
-
-    kind: str
-    """Controller kind."""
-    options: Mapping[str, Any]
-    """The kind's options."""
-    genomes: FloatArray
-    """(n, G) the individuals."""
-    tracks: tuple[str, ...]
-    """Bundled names or track files."""
-    seed: tuple[int, ...]
-    """Entropy of the starts (drawn as :func:`tournaments.evaluate.evaluate` draws them)."""
-    trials: int = 1
-    """Random starts per individual and track."""
-    individuals: int = field(init=False)
-    """n."""
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "individuals", int(np.asarray(self.genomes).shape[0]))
-
-    @property
-    def cars(self) -> int:
-        """Cars of the group's trials."""
-        return self.individuals * self.trials * len(self.tracks)
-
-    def piece(self, a: int, b: int) -> Group:
-        """Individuals ``a:b`` with the same tracks, trials and starts."""
-        return dataclasses.replace(self, genomes=self.genomes[a:b])
+def run_groups(tasks: Sequence[EvalTask]) -> list[Fitness]:
+    """The fitness of every task, one after another in this process (each in one compiled
+    call, :func:`tournaments.evaluate.run_task`)."""
+    return [run_task(t) for t in tasks]
 
 
-@dataclass(frozen=True, eq=False)
-class GroupTask:
-    """Groups that run in one world."""
-
-    groups: tuple[Group, ...]
-    """The populations."""
-    steps: int
-    """Steps of every trial."""
-    scoring: Literal["paper", "gates"] = "gates"
-    """Progress along the track, or the paper's aim points."""
-    start: Literal["fixed", "random"] = "random"
-    """The tracks' pole slots, or moved within their randomize ranges."""
-
-
-def run_groups(task: GroupTask) -> list[Fitness]:
-    """The fitness of every group of ``task``, all simulated in one batch."""
-    names: list[str] = []
-    for g in task.groups:
-        names.extend(t for t in g.tracks if t not in names)
-    loaded = [tracks_lib.load(t) for t in names]
-    controllers: list[Controller] = []
-    genomes: list[FloatArray] = []
-    car_driver, track_of_car, offsets = [], [], []
-    for g in task.groups:
-        controller = controller_from_options(g.kind, dict(g.options))
-        n, n_tracks = g.individuals, len(g.tracks)
-        base = len(controllers)
-        controllers.extend([controller] * n)
-        genomes.extend(np.asarray(g.genomes, dtype=np.float64))
-        car_driver.append(base + np.repeat(np.arange(n, dtype=np.int64), g.trials * n_tracks))
-        ids = np.array([names.index(t) for t in g.tracks], dtype=np.int64)
-        track_of_car.append(np.tile(ids, n * g.trials))
-        if task.start == "random":
-            drawn = task_rng(g.seed).random((g.trials, n_tracks, 3))
-            offsets.append(np.tile(drawn.reshape(g.trials * n_tracks, 3), (n, 1)))
-    tid = np.concatenate(track_of_car) if track_of_car else np.zeros(0, np.int64)
-    world = make_world([t.compiled for t in loaded], track_id=tid,
-                       params=sim_params(task.scoring))
-    off = np.concatenate(offsets) if offsets else None
-    state = reset(world, np.random.default_rng(0), start="fixed",
-                  poses=start_poses(world, tid, off))
-    policies = CarPolicies(controllers, genomes, np.concatenate(car_driver))
-    for _ in range(task.steps):
-        state = step(world, state, policies.act(world, state))
-    out: list[Fitness] = []
-    at = 0
-    for g in task.groups:
-        progress = state.progress[at : at + g.cars].reshape(g.individuals, g.trials,
-                                                            len(g.tracks))
-        at += g.cars
-        per_track = progress.mean(axis=1)
-        checkpoints = np.array([len(loaded[names.index(t)].compiled.aim_points)
-                                for t in g.tracks], dtype=np.float64)
-        out.append(Fitness(fitness=per_track.mean(axis=1), per_track=per_track,
-                           per_track_laps=per_track / checkpoints, per_trial=progress,
-                           car_steps=g.cars * task.steps))
-    return out
-
-
-def split(groups: Sequence[Group], tasks: int, min_cars: int = MIN_CARS_PER_TASK
+def split(groups: Sequence[EvalTask], tasks: int, min_cars: int = MIN_CARS_PER_TASK
           ) -> list[list[tuple[int, int, int]]]:
     """Cut groups into about ``tasks`` pieces of equal cars: per task, ``(group, a, b)``
     slices of individuals, in group order."""
@@ -237,30 +146,26 @@ def merge(parts: Sequence[Fitness]) -> Fitness:
     )
 
 
-def evaluate_groups(backend: Any, groups: Sequence[Group], *, steps: int,
-                    scoring: Literal["paper", "gates"] = "gates",
-                    start: Literal["fixed", "random"] = "random",
+def evaluate_groups(backend: Any, groups: Sequence[EvalTask], *,
                     on_task: Callable[[int, int], None] | None = None) -> list[Fitness]:
-    """The fitness of every group, computed by ``backend`` (a :class:`Backend`) in about one
-    task per worker; the result does not depend on the backend or its workers.
+    """The fitness of every group (an evaluation task: a population on its tracks), computed
+    by ``backend`` (a :class:`Backend`) in about one batch of work per worker; the result does
+    not depend on the backend or its workers.
 
     Args:
-        backend: where the tasks run.
-        groups: the populations.
-        steps: steps of every trial.
-        scoring: ``gates`` or ``paper``.
-        start: ``random`` or ``fixed`` starts.
-        on_task: called with (tasks done, tasks) as each task's result arrives.
+        backend: where the work runs.
+        groups: the populations' evaluations.
+        on_task: called with (batches done, batches) as each batch's result arrives.
     """
     plan = split(groups, int(getattr(backend, "workers", 1)))
-    tasks = [GroupTask(tuple(groups[gi].piece(a, b) for gi, a, b in t), steps, scoring, start)
-             for t in plan]
+    batches = [tuple(groups[gi].piece(a, b) for gi, a, b in t) for t in plan]
     pieces: list[list[Fitness]] = [[] for _ in groups]
-    for k, (t, results) in enumerate(zip(plan, backend.imap(run_groups, tasks), strict=True)):
+    for k, (t, results) in enumerate(zip(plan, backend.imap(run_groups, batches),
+                                         strict=True)):
         for (gi, _, _), fit in zip(t, results, strict=True):
             pieces[gi].append(fit)
         if on_task is not None:
-            on_task(k + 1, len(tasks))
+            on_task(k + 1, len(batches))
     return [merge(p) for p in pieces]
 
 
@@ -268,8 +173,6 @@ __all__ = [
     "MIN_CARS_PER_TASK",
     "NEUTRAL",
     "CarPolicies",
-    "Group",
-    "GroupTask",
     "controller_key",
     "evaluate_groups",
     "merge",

@@ -27,6 +27,7 @@ For other backends (process pools, clusters) evaluations are described as plain 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -297,6 +298,21 @@ class EvalTask:
     """Steps of each trial."""
     scoring: ScoringName = "paper"
     """``paper`` or ``gates``."""
+
+    @property
+    def individuals(self) -> int:
+        """n, the rows of :attr:`genomes`."""
+        return int(np.asarray(self.genomes).shape[0])
+
+    @property
+    def cars(self) -> int:
+        """Cars of the task's trials: individuals x trials x tracks."""
+        return self.individuals * self.trials * len(self.tracks)
+
+    def piece(self, a: int, b: int) -> EvalTask:
+        """Individuals ``a:b`` with the same tracks, trials and starts (the same seed), so
+        their fitness is rows ``a:b`` of the whole task's."""
+        return dataclasses.replace(self, genomes=self.genomes[a:b])
 
 
 def task_rng(seed: Sequence[int]) -> np.random.Generator:

@@ -45,10 +45,10 @@ from agents.files import DriverFileError, load_driver, save_driver
 from agents.registry import controller_from_options
 from tournaments import config as config_lib
 from tournaments.backends import Backend, SerialBackend
-from tournaments.batch import Group, evaluate_groups
+from tournaments.batch import evaluate_groups
 from tournaments.config import ConfigError, TournamentConfig
 from tournaments.errors import UserError
-from tournaments.evaluate import Fitness, task_rng
+from tournaments.evaluate import EvalTask, Fitness, task_rng
 from tournaments.evolution import CMAES, TruncationES, load_state, save_state, strategy_from_state
 from tournaments.progress import ProgressBar
 from tournaments.qualifying import (
@@ -263,12 +263,14 @@ class Evolution:
         """Every generation has been evaluated."""
         return self.es.generation >= self.spec.generations
 
-    def group(self) -> Group:
+    def group(self) -> EvalTask:
         """The current generation's time trials (common random starts for all individuals)."""
         s = self.spec
-        return Group(kind="sensor", options=dict(s.options), genomes=self.es.ask(),
-                     tracks=s.tracks[: self.active],
-                     seed=(s.seed, TAG_STARTS, s.index, self.es.generation), trials=s.trials)
+        return EvalTask(kind="sensor", options=dict(s.options), genomes=self.es.ask(),
+                        tracks=s.tracks[: self.active],
+                        seed=(s.seed, TAG_STARTS, s.index, self.es.generation),
+                        trials=s.trials, start="random", steps=s.steps,
+                        scoring=_scoring(s.scoring))
 
     def tell(self, result: Fitness, seconds: float) -> None:
         """The fitness of the :meth:`group`; breeds the next generation and checkpoints."""
@@ -315,26 +317,17 @@ class Evolution:
                 unique.append(np.asarray(r, dtype=np.float64))
         return np.stack(unique)
 
-    def selection(self) -> Group:
+    def selection(self) -> EvalTask:
         """The final selection: every candidate on every track of the run, fresh starts."""
         s = self.spec
-        return Group(kind="sensor", options=dict(s.options), genomes=self.candidates(),
-                     tracks=s.tracks, seed=(s.seed, TAG_SELECT, s.index),
-                     trials=s.selection_trials)
+        return EvalTask(kind="sensor", options=dict(s.options), genomes=self.candidates(),
+                        tracks=s.tracks, seed=(s.seed, TAG_SELECT, s.index),
+                        trials=s.selection_trials, start="random", steps=s.steps,
+                        scoring=_scoring(s.scoring))
 
 
 def _scoring(name: str) -> Any:
     return "paper" if name == "paper" else "gates"
-
-
-def _evaluate(backend: Backend, groups: Sequence[Group], runs: Sequence[Evolution]
-              ) -> list[Fitness]:
-    """Groups of runs that share steps and scoring, evaluated together."""
-    steps = {r.spec.steps for r in runs}
-    scoring = {r.spec.scoring for r in runs}
-    if len(steps) != 1 or len(scoring) != 1:  # pragma: no cover - the stages never mix them
-        raise ValueError("runs evaluated together must share steps and scoring")
-    return evaluate_groups(backend, groups, steps=steps.pop(), scoring=_scoring(scoring.pop()))
 
 
 def _evolve(
@@ -347,7 +340,7 @@ def _evolve(
         if not active:
             return
         started = time.perf_counter()
-        results = _evaluate(backend, [r.group() for r in active], active)
+        results = evaluate_groups(backend, [r.group() for r in active])
         seconds = (time.perf_counter() - started) / len(active)
         for r, fit in zip(active, results, strict=True):
             r.tell(fit, seconds)
@@ -361,7 +354,7 @@ def _finish(runs: Sequence[Evolution], backend: Backend, out: Path,
             meta: Callable[[Evolution], dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """The final selection of every run, and its driver file ``drivers/<label>.json``."""
     todo = [r for r in runs if not (out / DRIVERS_DIR / f"{r.spec.label}.json").is_file()]
-    results = _evaluate(backend, [r.selection() for r in todo], todo)
+    results = evaluate_groups(backend, [r.selection() for r in todo])
     for r, fit in zip(todo, results, strict=True):
         laps = fit.laps
         winner = int(np.argmax(laps))
@@ -470,9 +463,10 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
     names = list(drivers)
     todo = [n for n in names if not (folder / f"{n}.json").is_file()]
     groups = [
-        Group(kind=drivers[n].kind, options=drivers[n].controller.options(),
-              genomes=drivers[n].genome[None], tracks=ts.entries,
-              seed=(config.seed, TAG_EVAL), trials=e.trials)
+        EvalTask(kind=drivers[n].kind, options=drivers[n].controller.options(),
+                 genomes=drivers[n].genome[None], tracks=ts.entries,
+                 seed=(config.seed, TAG_EVAL), trials=e.trials, start="random",
+                 steps=e.steps, scoring=_scoring(config.scoring))
         for n in todo
     ]
     log(f"evaluation: {len(names)} drivers x {len(ts.names)} tracks x {e.trials} starts")
@@ -484,8 +478,7 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
             bar.update(done)
 
     try:
-        results = evaluate_groups(backend, groups, steps=e.steps,
-                                  scoring=_scoring(config.scoring), on_task=tick)
+        results = evaluate_groups(backend, groups, on_task=tick)
     finally:
         if bar is not None:
             bar.close()

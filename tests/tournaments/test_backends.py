@@ -12,7 +12,7 @@ import tracks
 from agents.registry import make_controller
 from tournaments import config as C
 from tournaments.backends import ProcessBackend, SerialBackend, make_backend
-from tournaments.batch import Group, GroupTask, evaluate_groups, merge, run_groups, split
+from tournaments.batch import evaluate_groups, merge, run_groups, split
 from tournaments.errors import UserError
 from tournaments.evaluate import EvalTask, evaluate, task_rng
 from tournaments.pipeline import run_tournament
@@ -39,17 +39,19 @@ def _genomes(n: int, seed: int) -> np.ndarray:
     return np.random.default_rng(seed).normal(0.0, 0.7, (n, c.genome_size))
 
 
-def _groups() -> list[Group]:
+def _groups(steps: int = 60) -> list[EvalTask]:
+    common = {"start": "random", "steps": steps, "scoring": "gates"}
     return [
-        Group("sensor", {}, _genomes(5, 1), ("classic", "oval"), (7, 1), trials=2),
-        Group("sensor", {"evolve_sensors": False}, _genomes(3, 2), ("twisty",), (7, 2)),
-        Group("sensor", {}, _genomes(4, 3), ("oval",), (7, 3), trials=3),
+        EvalTask("sensor", {}, _genomes(5, 1), ("classic", "oval"), (7, 1), trials=2, **common),
+        EvalTask("sensor", {"evolve_sensors": False}, _genomes(3, 2), ("twisty",), (7, 2),
+                 **common),
+        EvalTask("sensor", {}, _genomes(4, 3), ("oval",), (7, 3), trials=3, **common),
     ]
 
 
 def test_a_group_in_a_shared_batch_equals_evaluate_alone():
     groups = _groups()
-    together = run_groups(GroupTask(tuple(groups), steps=60))
+    together = run_groups(groups)
     for g, fit in zip(groups, together, strict=True):
         alone = evaluate(make_controller("sensor", **g.options), g.genomes,
                          [tracks.load(t) for t in g.tracks], trials=g.trials, start="random",
@@ -60,15 +62,15 @@ def test_a_group_in_a_shared_batch_equals_evaluate_alone():
 
 
 def test_splitting_work_never_changes_the_result():
-    groups = _groups()
-    whole = run_groups(GroupTask(tuple(groups), steps=30))
+    groups = _groups(30)
+    whole = run_groups(groups)
     for k in (2, 3, 5):
         plan = split(groups, k, min_cars=1)
         assert 1 < len(plan) <= k
         pieces: list[list] = [[] for _ in groups]
         for part in plan:
-            task = GroupTask(tuple(groups[gi].piece(a, b) for gi, a, b in part), steps=30)
-            for (gi, _, _), fit in zip(part, run_groups(task), strict=True):
+            batch = [groups[gi].piece(a, b) for gi, a, b in part]
+            for (gi, _, _), fit in zip(part, run_groups(batch), strict=True):
                 pieces[gi].append(fit)
         for w, p in zip(whole, pieces, strict=True):
             np.testing.assert_array_equal(merge(p).per_trial, w.per_trial)
@@ -86,8 +88,8 @@ def test_backends_keep_the_order_and_speak_evaluator():
         assert pool.map(abs, items) == serial.map(abs, items) == [5, 3, 1, 0, 7]
         a, b = serial.evaluate([task])[0], pool.evaluate([task])[0]
         np.testing.assert_array_equal(a.per_trial, b.per_trial)
-        ga = evaluate_groups(serial, _groups(), steps=20)
-        gb = evaluate_groups(pool, _groups(), steps=20)
+        ga = evaluate_groups(serial, _groups(20))
+        gb = evaluate_groups(pool, _groups(20))
         for x, y in zip(ga, gb, strict=True):
             np.testing.assert_array_equal(x.per_trial, y.per_trial)
 
