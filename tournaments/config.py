@@ -11,7 +11,7 @@ A tournament file is one YAML mapping whose sections mirror the dataclasses belo
 
 Every field has a default (the bundled ``tournaments/data/default.yaml`` states them all), so a
 file gives only what it changes. Loading is safe YAML through the tracks loader
-(:func:`tracks.io._load_yaml`: no tags, no aliases, no duplicate keys) and every problem is one
+(:func:`tracks.io.load_yaml`: no tags, no aliases, no duplicate keys) and every problem is one
 :class:`ConfigError` line ``file: field: reason``, for example
 ``t.yaml: generalist.population: must be >= 3, got 1``.
 
@@ -488,13 +488,13 @@ def parse(text: str, source: str = "<string>", base: str | os.PathLike[str] | No
     Raises:
         ConfigError: the first problem, as one line ``source: field: reason``.
     """
-    from tracks.io import _load_yaml  # the project's one safe YAML loader
+    from tracks.io import load_yaml  # the project's one safe YAML loader
     from tracks.schema import TrackError
 
     if len(text) > MAX_FILE_BYTES:
         raise ConfigError(source, "", f"the file is larger than {MAX_FILE_BYTES} bytes")
     try:
-        data = _load_yaml(text, source)
+        data = load_yaml(text, source)
     except TrackError as err:
         raise ConfigError(source, err.field, err.reason.replace("track files",
                                                                "tournament files")) from None

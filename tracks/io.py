@@ -126,7 +126,14 @@ _Loader.add_implicit_resolver(
 )
 
 
-def _load_yaml(text: str, source: str) -> Any:
+def load_yaml(text: str, source: str) -> Any:
+    """Plain data from YAML text, safely: no tags (so nothing runs), no aliases, no duplicate
+    keys, at most ``MAX_FILE_BYTES``; the project's one YAML loader (track files and
+    tournament configs).
+
+    Raises:
+        TrackError: the text is not such YAML (naming ``source`` and where).
+    """
     if len(text) > MAX_FILE_BYTES:
         raise TrackError(source, "", f"the file is larger than {MAX_FILE_BYTES} bytes")
     try:
@@ -556,7 +563,7 @@ def parse(text: str, source: str = "<string>") -> Track:
     """
     if not isinstance(text, str):
         raise TrackError(source, "", f"expected the text of a YAML document, got {_kind(text)}")
-    return from_data(_load_yaml(text, source), source)
+    return from_data(load_yaml(text, source), source)
 
 
 def read_file(path: str | Path) -> Track:
