@@ -72,6 +72,11 @@ class PolicyProgram:
         return int(self.weights.shape[0])
 
     @property
+    def fields(self) -> tuple[Any, ...]:
+        """``(kind, header, sources, scale, weights, table)``, as the kernels take them."""
+        return (self.kind, self.header, self.sources, self.scale, self.weights, self.table)
+
+    @property
     def n_wall_sensors(self) -> int:
         """Wall sensors the program reads (one more than the highest wall argument)."""
         walls = self.sources[self.sources[:, 0] == SOURCE_WALL, 1]
@@ -213,12 +218,7 @@ def program_actions(program: PolicyProgram, individual: NDArray[Any], obs: Any) 
         x, y, heading = (_observed(obs, f, (n,)) for f in ("x", "y", "heading"))
     out = np.empty(n, np.int64)
     kernels.actions_kernel(
-        program.kind,
-        program.header,
-        program.sources,
-        program.scale,
-        program.weights,
-        program.table,
+        *program.fields,
         ind,
         speed,
         wall2,
@@ -313,18 +313,7 @@ def drive(
     out_b = np.empty((3, n), dtype=np.bool_)
     core, sensors = step_args(world), sensor_args(world)
     common = (*core[:-2], core[-1], *sensors[1:5], sensors[9])
-    drivers = (
-        program.kind,
-        program.header,
-        program.sources,
-        program.scale,
-        program.weights,
-        program.table,
-        ind,
-        angles,
-        reaches,
-        int(steps),
-    )
+    drivers = (*program.fields, ind, angles, reaches, int(steps))
     cars = (
         state.x,
         state.y,
