@@ -1601,32 +1601,34 @@ def program_action_car(
     (I,), ``hidden`` (H,), ``newt`` (1, 7): scratch.
     """
     if kind == KIND_SEQUENCE:
-        return sequence_action(header, table, row, step)
-    if kind == KIND_FIELD:
-        return field_action(header, scale, weights, row, x, y, length(vx, vy), h)
-    if need_newtonian:
-        newtonian_car(kt, width, height, x, y, vx, vy, h, newt, 0)
-    ch, sh = math.cos(h), math.sin(h)
-    for c in range(sources.shape[0]):
-        src, arg = sources[c, 0], sources[c, 1]
-        if src == SOURCE_ONE:
-            v = 1.0
-        elif src == SOURCE_SPEED:
-            v = length(vx, vy)
-        elif src == SOURCE_WALL:
-            ux, uy = ray_direction(ch, sh, cos_a[arg], sin_a[arg])
-            v = wall_ray(kt, mask, m_base, inv, mask_h, mask_w, x, y, ux, uy, reaches[arg])
-        elif src == SOURCE_AIM:
-            v = aim_car(aim_x[at], aim_y[at], x, y, h)
-        elif src == SOURCE_NEWTONIAN:
-            v = newt[0, arg]
-        elif src == SOURCE_STEP:
-            v = step / scale
-        else:
-            m = arg // 3
-            v = opp[0, m, arg % 3] if m < opp.shape[1] else 0.0
-        x_in[c] = v
-    return mlp_action(header, weights, row, x_in, hidden)
+        action = sequence_action(header, table, row, step)
+    elif kind == KIND_FIELD:
+        action = field_action(header, scale, weights, row, x, y, length(vx, vy), h)
+    else:
+        if need_newtonian:
+            newtonian_car(kt, width, height, x, y, vx, vy, h, newt, 0)
+        ch, sh = math.cos(h), math.sin(h)
+        for c in range(sources.shape[0]):
+            src, arg = sources[c, 0], sources[c, 1]
+            if src == SOURCE_ONE:
+                v = 1.0
+            elif src == SOURCE_SPEED:
+                v = length(vx, vy)
+            elif src == SOURCE_WALL:
+                ux, uy = ray_direction(ch, sh, cos_a[arg], sin_a[arg])
+                v = wall_ray(kt, mask, m_base, inv, mask_h, mask_w, x, y, ux, uy, reaches[arg])
+            elif src == SOURCE_AIM:
+                v = aim_car(aim_x[at], aim_y[at], x, y, h)
+            elif src == SOURCE_NEWTONIAN:
+                v = newt[0, arg]
+            elif src == SOURCE_STEP:
+                v = step / scale
+            else:
+                m = arg // 3
+                v = opp[0, m, arg % 3] if m < opp.shape[1] else 0.0
+            x_in[c] = v
+        action = mlp_action(header, weights, row, x_in, hidden)
+    return action
 
 
 @numba.njit(cache=True)
