@@ -4,9 +4,10 @@
 #
 # The batched core (arena/) is numpy and numba on the CPU and has no torch/CUDA path yet, so
 # there is nothing to run on the GPU: the script says so, records whether torch sees a CUDA
-# device, and measures the CPU time-trial series (racearena bench's loop, tiled from sampled
-# trials) at 10^3 to 10^5 cars, with torch on its default threads and on one, so a GPU figure
-# has its CPU baseline on the same machine once the core has a GPU path.
+# device, and measures the CPU time-trial series (racearena bench's batches, tiled from sampled
+# trials: the compiled driver programs, and the step loop beside them) at 10^3 to 10^5 cars,
+# with numba on its default threads and on one, so a GPU figure has its CPU baseline on the
+# same machine once the core has a GPU path.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-}"
@@ -26,14 +27,14 @@ import time
 import torch
 
 import tracks
-from tournaments.bench import BenchConfig, batch_series, machine_info, sample_trials, torch_threads
+from tournaments.bench import BenchConfig, batch_series, machine_info, numba_threads, sample_trials
 
 started = time.perf_counter()
 config = BenchConfig()
 sample = sample_trials([tracks.load("classic")], 100, 3, config, "paper")
 sizes = (1_000, 10_000, 100_000)
 series = batch_series(sample, sizes, config)
-with torch_threads(1):  # last: torch runs slower after its threads are changed
+with numba_threads(1):
     series_1 = batch_series(sample, sizes, config)
 result = {
     "note": "the batched core runs on the CPU (numpy, numba) and has no torch/CUDA path yet: "
@@ -45,7 +46,10 @@ result = {
         k: v["car_steps_per_second"] for k, v in series.items()
     },
     "cpu_time_trials_by_batch": series,
-    "cpu_time_trial_car_steps_per_second_by_batch_torch_1_thread": {
+    "cpu_time_trial_step_loop_car_steps_per_second_by_batch": {
+        k: v["step_loop_car_steps_per_second"] for k, v in series.items()
+    },
+    "cpu_time_trial_car_steps_per_second_by_batch_1_thread": {
         k: v["car_steps_per_second"] for k, v in series_1.items()
     },
     "gpu_time_trial_car_steps_per_second_by_batch": None,
@@ -54,8 +58,8 @@ result = {
 with open(sys.argv[1], "w", encoding="utf-8") as f:
     json.dump(result, f, indent=2)
     f.write("\n")
-one = result["cpu_time_trial_car_steps_per_second_by_batch_torch_1_thread"]
+one = result["cpu_time_trial_car_steps_per_second_by_batch_1_thread"]
 for k, v in result["cpu_time_trial_car_steps_per_second_by_batch"].items():
-    print(f"cpu, {k:>7} cars: {v / 1e3:9.1f} k car-steps/s ({one[k] / 1e3:.1f} k, torch 1 thread)")
+    print(f"cpu, {k:>7} cars: {v / 1e3:9.1f} k car-steps/s ({one[k] / 1e3:.1f} k on 1 numba thread)")
 print(f"wrote {sys.argv[1]} in {result['seconds']:.0f} s")
 PY

@@ -6,23 +6,32 @@ carries the same rate per CPU second of this process (``time.process_time``, all
 a busy shared machine disturbs less. ``docs/performance.md`` says what each figure measures and
 records them.
 
+The headline figures time the compiled path: a controller's driver program
+(:meth:`agents.Controller.program`) run for many steps in one call of
+:func:`arena.programs.drive` (time trials: the cars spread over numba's threads; races: the
+races spread). Beside them, the step loop (:func:`arena.observe`, the bound policy's ``act``,
+:func:`arena.step`, one call each a step) is timed on the same cars, and both must end in the
+same state bit for bit (``matches_step_loop``).
+
 * time trials: one fitness evaluation (:func:`tournaments.evaluate.evaluate`) of a paper-style
-  generation, 100 sensor-based drivers x 3 random starts, 500 steps: the batched core, the
-  sensors and the tanh network in the loop, world building included;
-* the series by batch size and by the number of tracks in one batch: the same loop timed on
+  generation, 100 sensor-based drivers x 3 random starts, 500 steps, world building included;
+* the series by batch size and by the number of tracks in one batch: the same drivers timed on
   cars in the middle of their trials (:func:`sample_trials` runs whole trials once and keeps
   snapshots; every batch is tiled from them, so each size sees the same mix of straights,
-  corners and walls);
+  corners and walls), compiled and step loop;
 * the same evaluations through the process-pool backend on every core
-  (:class:`tournaments.backends.ProcessBackend`), beside the serial backend;
+  (:class:`tournaments.backends.ProcessBackend`, one numba thread a worker), beside the serial
+  backend;
 * races: many 8-car races in one batch, collisions and opponent sensors on, the race variant of
-  the sensor driver in the loop;
+  the sensor driver driving, compiled and step loop;
 * the PettingZoo environment with 4 cars and random actions;
 * the paper's protocol: one 100 x 100 evolution of the sensor driver on ``classic`` with fixed
   starts, through :func:`tournaments.run.evolve`, beside the paper's 262 seconds;
+* the time trials, races and protocol again on one numba thread (keys ``*_1_thread``);
 * the hand-written baseline (:mod:`tournaments.naive`): the same time trials, one car at a
   time in plain Python, so every figure has its ratio to it;
-* memory per car at 10,000 cars (tracemalloc peak of one step);
+* memory per car at 10,000 cars (tracemalloc peak of one compiled step, and of one step of the
+  loop);
 * the machine's limit: memory bandwidth, floating-point rates and numpy's cost per call,
   measured here, over the work of one car-step counted from the code
   (:func:`work_per_car_step`).
@@ -35,7 +44,9 @@ gaussian mutation of 0.2 per gene): they drive, corner and touch walls, as evolv
 from __future__ import annotations
 
 import contextlib
+import copy
 import cProfile
+import importlib.metadata
 import io
 import math
 import os
@@ -46,11 +57,11 @@ import threading
 import time
 import tracemalloc
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
+import numba
 import numpy as np
-import torch
 from numpy.typing import NDArray
 
 import tracks as tracks_lib
@@ -59,6 +70,7 @@ from agents.registry import make_controller
 from agents.sensor_driver import SensorDriver
 from arena import SimParams, make_world, observe, reset, step
 from arena.env import parallel_env
+from arena.programs import PolicyProgram, drive
 from arena.state import CarState, World
 from arena.walls import BROAD_MARGIN_CELLS, CONTACT_SKIN, car_outline, sdf_nearest, wall_corners
 from tournaments.evaluate import EvalTask, ScoringName, evaluate, sim_params, start_poses
@@ -95,11 +107,18 @@ class BenchConfig:
     """Individuals of the population."""
     trial_steps: int = 500
     """Steps of a trial (the paper: 500): the headline evaluation and the sampled trials."""
+    headline_repeats: int = 10
+    """Headline evaluations timed (each about 0.1 s on 2 cores); the figure is their total
+    car-steps over their total time."""
     snapshot_steps: tuple[int, ...] = (50, 150, 250, 350, 450)
     """Steps of the sampled trials at which snapshots are kept (each batch of the series is
     timed from every snapshot)."""
     window_car_steps: int = 100_000
-    """Car-steps timed per batch of the series, spread over the snapshots."""
+    """Car-steps timed per batch of the series by the step loop (one pass over the snapshots);
+    sets the steps timed from each snapshot."""
+    compiled_car_steps: int = 1_000_000
+    """Least car-steps timed per batch of the series by the compiled path (it repeats its pass
+    over the snapshots until it has timed this many)."""
     max_window: int = 20
     """Most steps timed from one snapshot."""
     track_counts: tuple[int, ...] = (1, 4, 12)
@@ -120,6 +139,8 @@ class BenchConfig:
     """Races in one batch."""
     race_steps: int = 200
     """Steps of the race measurement (from the grid)."""
+    race_repeats: int = 5
+    """Compiled race calls timed (each from the grid); the step loop runs once."""
     env_cars: int = 4
     """Cars of the PettingZoo environment."""
     env_steps: int = 3000
@@ -153,8 +174,10 @@ class BenchConfig:
             headline_batch=6,
             n_drivers=3,
             trial_steps=8,
+            headline_repeats=2,
             snapshot_steps=(2, 6),
             window_car_steps=40,
+            compiled_car_steps=40,
             max_window=3,
             track_counts=(1, 2),
             track_series_cars=4,
@@ -162,7 +185,8 @@ class BenchConfig:
             process_tasks_per_worker=1,
             process_steps=3,
             n_races=2,
-            race_steps=3,
+            race_steps=40,  # enough for car-to-car contacts (the compiled races' hard part)
+            race_repeats=2,
             env_steps=20,
             protocol_generations=2,
             protocol_population=4,
@@ -214,19 +238,26 @@ def _stage(progress: Progress | None, name: str) -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    """Run torch on ``n`` intra-op threads inside the block, then restore the setting.
+def numba_threads(n: int) -> Iterator[None]:
+    """Run numba's parallel kernels on ``n`` threads inside the block, then restore the count.
 
-    Restoring does not restore the speed: once changed, torch's small operations on several
-    threads run several times slower than before in the same process (measured), so the
-    bench runs its one-thread figures last.
+    The compiled time trials and races (:func:`arena.programs.drive`) spread their cars or races
+    over these threads; the step loop's kernels are serial and do not use them.
     """
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
+    before = numba.get_num_threads()
+    numba.set_num_threads(n)
     try:
         yield
     finally:
-        torch.set_num_threads(before)
+        numba.set_num_threads(before)
+
+
+def same_state(a: CarState, b: CarState) -> bool:
+    """Whether two states are equal bit for bit: every (N,) array field and the step."""
+    return a.step == b.step and all(
+        np.array_equal(getattr(a, f.name), getattr(b, f.name))
+        for f in fields(CarState) if f.name != "step"
+    )
 
 
 # --- drivers -------------------------------------------------------------------------------
@@ -290,15 +321,19 @@ def _warm_up() -> None:
 
 
 def time_trial(config: BenchConfig) -> dict[str, Any]:
-    """Car-steps per second of one fitness evaluation of a paper-style generation.
+    """Car-steps per second of a fitness evaluation of a paper-style generation.
 
     ``n_drivers`` bench drivers x ``headline_batch / n_drivers`` random starts on ``classic``,
     ``trial_steps`` steps, paper scoring, through :func:`tournaments.evaluate.evaluate` (world
-    building and reset included).
+    building, the driver program, reset, and the whole trial in one
+    :func:`arena.programs.drive` call on numba's threads), timed ``headline_repeats`` times
+    from the same starts.
 
     Returns:
-        ``{"cars", "drivers", "starts", "steps", "seconds", "car_steps_per_second",
-        "mean_progress"}``.
+        ``{"cars", "drivers", "starts", "steps", "repeats", "seconds", "cpu_seconds",
+        "car_steps_per_second", "car_steps_per_cpu_second"`` (over every repeat),
+        ``"car_steps_per_second_min", "car_steps_per_second_max"`` (single repeats),
+        ``"mean_progress"}``.
     """
     controller = _sensor_controller()
     rng = np.random.default_rng(config.seed)
@@ -307,16 +342,29 @@ def time_trial(config: BenchConfig) -> dict[str, Any]:
     genomes = bench_genomes(controller, drivers, rng)
     track = tracks_lib.load("classic")
     clock = Clock()
-    with clock.timing():
-        fit = evaluate(controller, genomes, [track], trials=starts, start="random",
-                       steps=config.trial_steps, scoring="paper", rng=rng)
+    singles: list[float] = []
+    car_steps = 0
+    progress = math.nan
+    for _ in range(max(1, config.headline_repeats)):
+        one = Clock()
+        with one.timing():
+            fit = evaluate(controller, genomes, [track], trials=starts, start="random",
+                           steps=config.trial_steps, scoring="paper", rng=copy.deepcopy(rng))
+        clock.seconds += one.seconds
+        clock.cpu_seconds += one.cpu_seconds
+        singles.append(fit.car_steps / max(one.seconds, 1e-12))
+        car_steps += fit.car_steps
+        progress = float(fit.fitness.mean())
     return {
         "cars": drivers * starts,
         "drivers": drivers,
         "starts": starts,
         "steps": config.trial_steps,
-        **clock.rates(fit.car_steps),
-        "mean_progress": float(fit.fitness.mean()),
+        "repeats": len(singles),
+        **clock.rates(car_steps),
+        "car_steps_per_second_min": min(singles),
+        "car_steps_per_second_max": max(singles),
+        "mean_progress": progress,
     }
 
 
@@ -400,18 +448,22 @@ def sample_trials(
 
 @dataclass(frozen=True, eq=False)
 class Batch:
-    """A batch of n cars tiled from a :class:`TrialSample`, ready to step."""
+    """A batch of n cars tiled from a :class:`TrialSample`, ready to drive."""
 
     world: World
     """The batch's world (time trials)."""
     states: tuple[CarState, ...]
     """The batch at each snapshot."""
     angles: FloatArray
-    """(n, S) each car's wall sensor angles."""
+    """(n, S) each car's wall sensor angles, rad from the heading."""
     reaches: FloatArray
-    """(n, S) each car's wall sensor reaches."""
+    """(n, S) each car's wall sensor reaches, units."""
+    individual: NDArray[np.int64]
+    """(n,) the driver (program row) of each car."""
+    program: PolicyProgram
+    """The drivers' program, built once per batch (the compiled path)."""
     policy: Any
-    """The drivers bound to the cars."""
+    """The drivers bound to the cars (the step loop's ``act``)."""
 
 
 def tile_batch(sample: TrialSample, n_cars: int, n_tracks: int | None = None) -> Batch:
@@ -421,54 +473,95 @@ def tile_batch(sample: TrialSample, n_cars: int, n_tracks: int | None = None) ->
     idx = pool[np.arange(n_cars) % pool.size]
     world = make_world([t.compiled for t in sample.tracks[:n_tracks]],
                        track_id=sample.track_id[idx], params=sim_params(sample.scoring))
-    individual = sample.individual[idx]
+    individual = np.ascontiguousarray(sample.individual[idx])
     angles, reaches = sample.controller.sensor_spec(sample.genomes)
     return Batch(
         world=world,
         states=tuple(s.select(idx) for s in sample.states),
         angles=np.ascontiguousarray(angles[individual]),
         reaches=np.ascontiguousarray(reaches[individual]),
+        individual=individual,
+        program=sample.controller.program(sample.genomes),
         policy=sample.controller.bind(sample.genomes, individual),
     )
 
 
-def batch_rate(batch: Batch, config: BenchConfig) -> dict[str, Any]:
-    """Car-steps per second of a batch: observe + act + step, timed from every snapshot for
-    ``window_car_steps / (cars x snapshots)`` steps (1 to ``max_window``), after one untimed
-    step (first-call costs, such as torch starting its threads).
+def _drive(batch: Batch, state: CarState, steps: int) -> CarState:
+    """``steps`` steps of the batch from ``state`` in one compiled call."""
+    return drive(batch.world, state, batch.program, batch.individual, batch.angles,
+                 batch.reaches, steps)
+
+
+def _step_loop(batch: Batch, state: CarState, steps: int) -> tuple[CarState, float, float]:
+    """``steps`` steps of observe + act + step from ``state``.
 
     Returns:
-        ``{"cars", "steps", "seconds", "cpu_seconds", "car_steps_per_second",
-        "car_steps_per_cpu_second", "core_car_steps_per_second"`` (observe + step alone, wall
-        clock), ``"policy_car_steps_per_second"`` (the network alone)``}``.
+        The state after the last step, then the wall-clock seconds of observe + step (the
+        core) and of ``act`` (the driver program on one step's observation).
+    """
+    core = policy = 0.0  # wall clock only: a CPU clock read costs as much as a small step
+    now = time.perf_counter
+    for _ in range(steps):
+        t0 = now()
+        obs = observe(batch.world, state, batch.angles, batch.reaches)
+        t1 = now()
+        actions = batch.policy.act(obs)
+        t2 = now()
+        state = step(batch.world, state, actions)
+        core += (t1 - t0) + (now() - t2)
+        policy += t2 - t1
+    return state, core, policy
+
+
+def batch_rate(batch: Batch, config: BenchConfig) -> dict[str, Any]:
+    """Car-steps per second of a batch, compiled and through the step loop.
+
+    From every snapshot the batch runs ``window = window_car_steps / (cars x snapshots)`` steps
+    (1 to ``max_window``): in one :func:`arena.programs.drive` call (the pass over the
+    snapshots repeated until ``compiled_car_steps`` car-steps are timed), and as a loop of
+    observe + act + step (one pass). One untimed step of each comes first (first-call
+    costs: loading the cached kernels, starting numba's threads).
+
+    Returns:
+        ``{"cars", "steps"`` (timed steps of one pass), ``"repeats"`` (compiled passes),
+        ``"seconds", "cpu_seconds", "car_steps_per_second", "car_steps_per_cpu_second"``
+        (compiled), ``"step_loop_seconds", "step_loop_cpu_seconds",
+        "step_loop_car_steps_per_second", "step_loop_car_steps_per_cpu_second"``,
+        ``"core_car_steps_per_second"`` (the loop's observe + step alone, wall clock),
+        ``"policy_car_steps_per_second"`` (the loop's ``act`` alone), ``"matches_step_loop"``
+        (both end every window in the same state, bit for bit)``}``.
     """
     n = batch.world.n_cars
     first = batch.states[0]
-    step(batch.world, first, batch.policy.act(observe(batch.world, first, batch.angles,
-                                                      batch.reaches)))
+    _drive(batch, first, 1)
+    _step_loop(batch, first, 1)
     window = int(np.clip(config.window_car_steps // (n * len(batch.states)), 1,
                          config.max_window))
-    clock = Clock()
-    core = policy = 0.0  # wall clock only: a CPU clock read costs as much as a small step
-    now = time.perf_counter
-    for state in batch.states:
-        with clock.timing():
-            for _ in range(window):
-                t0 = now()
-                obs = observe(batch.world, state, batch.angles, batch.reaches)
-                t1 = now()
-                actions = batch.policy.act(obs)
-                t2 = now()
-                state = step(batch.world, state, actions)
-                core += (t1 - t0) + (now() - t2)
-                policy += t2 - t1
     work = n * window * len(batch.states)
+    repeats = max(1, -(-config.compiled_car_steps // work))
+    compiled = Clock()
+    ends: list[CarState] = []
+    with compiled.timing():
+        for _ in range(repeats):
+            ends = [_drive(batch, state, window) for state in batch.states]
+    loop = Clock()
+    core = policy = 0.0
+    matches = True
+    for state, end in zip(batch.states, ends, strict=True):
+        with loop.timing():
+            looped, core_s, policy_s = _step_loop(batch, state, window)
+        core, policy = core + core_s, policy + policy_s
+        matches = matches and same_state(looped, end)
+    loop_rates = loop.rates(work)
     return {
         "cars": n,
         "steps": window * len(batch.states),
-        **clock.rates(work),
+        "repeats": repeats,
+        **compiled.rates(work * repeats),
+        **{f"step_loop_{k}": v for k, v in loop_rates.items()},
         "core_car_steps_per_second": work / max(core, 1e-12),
         "policy_car_steps_per_second": work / max(policy, 1e-12),
+        "matches_step_loop": matches,
     }
 
 
@@ -544,11 +637,17 @@ def process_pool(config: BenchConfig, jobs: int) -> dict[str, Any]:
 def races(config: BenchConfig) -> dict[str, Any]:
     """Car-steps per second of many races in one batch, collisions and opponent sensors on,
     the race variant of the sensor driver (7 wall sensors, 2 opponents, 8 hidden) driving,
-    from the grid for ``race_steps`` steps.
+    from the grid for ``race_steps`` steps: in one :func:`arena.programs.drive` call (the
+    races spread over numba's threads), then as a loop of observe (with the opponents) + act +
+    step from the same grid. The compiled call is timed ``race_repeats`` times (each from the
+    grid), the loop once; one untimed step of each comes first.
 
     Returns:
-        ``{"cars", "races", "race_size", "track", "steps", "seconds", "car_steps_per_second",
-        "car_hits_per_car", "wall_hits_per_car"}``.
+        ``{"cars", "races", "race_size", "track", "steps", "repeats", "seconds", "cpu_seconds",
+        "car_steps_per_second", "car_steps_per_cpu_second"`` (compiled),
+        ``"step_loop_seconds", "step_loop_cpu_seconds", "step_loop_car_steps_per_second",
+        "step_loop_car_steps_per_cpu_second", "matches_step_loop"`` (both end in the same
+        state, bit for bit), ``"car_hits_per_car", "wall_hits_per_car"`` (at the end)``}``.
     """
     track = tracks_lib.load(config.race_track)
     controller = _sensor_controller(hidden=8, n_wall_sensors=7, n_opponents=2)
@@ -556,23 +655,41 @@ def races(config: BenchConfig) -> dict[str, Any]:
     n = config.n_races * config.race_size
     world = make_world(track.compiled, n, race_id=np.arange(n) // config.race_size,
                        params=SimParams(collisions=True))
-    state = reset(world, rng, slots=np.arange(n) % config.race_size)
+    grid = reset(world, rng, slots=np.arange(n) % config.race_size)
     genomes = bench_genomes(controller, n, rng)
     angles, reaches = controller.sensor_spec(genomes)
-    policy = controller.bind(genomes, np.arange(n))
+    individual = np.arange(n, dtype=np.int64)
+    program = controller.program(genomes)
+    policy = controller.bind(genomes, individual)
     m = controller.params.n_opponents
-    clock = Clock()
-    with clock.timing():
-        for _ in range(config.race_steps):
+
+    def loop(state: CarState, steps: int) -> CarState:
+        for _ in range(steps):
             obs = observe(world, state, angles, reaches, m)
             state = step(world, state, policy.act(obs))
+        return state
+
+    drive(world, grid, program, individual, angles, reaches, 1)
+    loop(grid, 1)
+    compiled = Clock()
+    repeats = max(1, config.race_repeats)
+    with compiled.timing():
+        for _ in range(repeats):
+            state = drive(world, grid, program, individual, angles, reaches, config.race_steps)
+    stepped = Clock()
+    with stepped.timing():
+        looped = loop(grid, config.race_steps)
+    work = n * config.race_steps
     return {
         "cars": n,
         "races": config.n_races,
         "race_size": config.race_size,
         "track": track.name,
         "steps": config.race_steps,
-        **clock.rates(n * config.race_steps),
+        "repeats": repeats,
+        **compiled.rates(work * repeats),
+        **{f"step_loop_{k}": v for k, v in stepped.rates(work).items()},
+        "matches_step_loop": same_state(state, looped),
         "car_hits_per_car": float(state.car_hits.mean()),
         "wall_hits_per_car": float(state.wall_hits.mean()),
     }
@@ -680,32 +797,49 @@ def naive(config: BenchConfig) -> dict[str, Any]:
 # --- memory -----------------------------------------------------------------------------------
 
 
-def memory(sample: TrialSample, config: BenchConfig) -> dict[str, Any]:
-    """Peak memory of one step per car at ``memory_cars`` cars in the middle of their trials:
-    ``tracemalloc``'s peak during observe + act + step, above what was allocated before.
-
-    Torch's buffers of the network are allocated once, at binding, and are not traced; the
-    live state and the world's per-car arrays are reported beside the peak.
-    """
-    batch = tile_batch(sample, config.memory_cars)
-    state = batch.states[len(batch.states) // 2]
+def _traced_peak(run: Callable[[], CarState]) -> tuple[int, CarState]:
+    """``tracemalloc``'s peak during ``run()`` above what was allocated before, bytes, and the
+    state it returns."""
     tracemalloc.start()
     try:
         base = tracemalloc.get_traced_memory()[0]
         tracemalloc.reset_peak()
-        obs = observe(batch.world, state, batch.angles, batch.reaches)
-        new = step(batch.world, state, batch.policy.act(obs))
+        new = run()
         peak = tracemalloc.get_traced_memory()[1] - base
     finally:
         tracemalloc.stop()
+    return peak, new
+
+
+def memory(sample: TrialSample, config: BenchConfig) -> dict[str, Any]:
+    """Peak memory of one step per car at ``memory_cars`` cars in the middle of their trials:
+    ``tracemalloc``'s peak during one compiled step (:func:`arena.programs.drive`), and during
+    one observe + act + step of the loop, above what was allocated before.
+
+    ``tracemalloc`` sees numpy's allocations (the outputs, the new state, the observation),
+    not those numba makes inside a kernel: the time-trial kernel's per-car scratch (a few
+    arrays of the sensors' and network's sizes) lives only while its car is driven, one car
+    per thread at a time. The live state and the world's per-car arrays are reported beside.
+
+    Returns:
+        ``{"cars", "method", "peak_bytes_per_car"`` (compiled),
+        ``"step_loop_peak_bytes_per_car", "state_bytes_per_car", "world_bytes_per_car"}``.
+    """
+    batch = tile_batch(sample, config.memory_cars)
+    state = batch.states[len(batch.states) // 2]
+    _drive(batch, state, 1)  # first-call allocations (kernel loading) are not the step's
+    peak, new = _traced_peak(lambda: _drive(batch, state, 1))
+    loop_peak, _ = _traced_peak(lambda: _step_loop(batch, state, 1)[0])
     n = config.memory_cars
     world_bytes = sum(v.nbytes for v in vars(batch.world).values()
                       if isinstance(v, np.ndarray) and v.shape[:1] == (n,))
     state_bytes = sum(v.nbytes for v in vars(new).values() if isinstance(v, np.ndarray))
     return {
         "cars": n,
-        "method": "tracemalloc peak of one observe + act + step above the memory before it",
+        "method": "tracemalloc peak of one compiled step (drive), and of one observe + act + "
+        "step, above the memory before it",
         "peak_bytes_per_car": peak / n,
+        "step_loop_peak_bytes_per_car": loop_peak / n,
         "state_bytes_per_car": state_bytes / n,
         "world_bytes_per_car": world_bytes / n,
     }
@@ -722,8 +856,23 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def _version(package: str) -> str:
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _threading_layer() -> str:
+    try:
+        return str(numba.threading_layer())
+    except ValueError:  # no parallel kernel has run yet
+        return "not started"
+
+
 def machine_info() -> dict[str, Any]:
-    """CPU model, cores, load, and the versions of Python, numpy and torch."""
+    """CPU model, cores, load, the versions of Python, numpy, numba and torch, and numba's
+    threads (the compiled time trials and races run on them) and threading layer."""
     affinity = getattr(os, "sched_getaffinity", None)
     usable = len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
@@ -735,8 +884,10 @@ def machine_info() -> dict[str, Any]:
         "platform": platform.platform(),
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "torch": torch.__version__,
-        "torch_threads": torch.get_num_threads(),
+        "numba": numba.__version__,
+        "numba_threads": numba.get_num_threads(),
+        "numba_threading_layer": _threading_layer(),
+        "torch": _version("torch"),
     }
 
 
@@ -919,10 +1070,19 @@ def _profile(run: Callable[[], Any], top: int) -> str:
 
 
 def profile_batch(sample: TrialSample, n_cars: int, config: BenchConfig, top: int = 15) -> str:
-    """cProfile of the steps of :func:`batch_rate` at ``n_cars``: the ``top`` functions by
-    their own time (``tottime``), as pstats prints them."""
+    """cProfile of the step loop of :func:`batch_rate` at ``n_cars`` (observe + act + step
+    from every snapshot; a compiled call is one opaque entry to a profiler): the ``top``
+    functions by their own time (``tottime``), as pstats prints them."""
     batch = tile_batch(sample, n_cars)
-    return _profile(lambda: batch_rate(batch, config), top)
+    window = int(np.clip(config.window_car_steps // (n_cars * len(batch.states)), 1,
+                         config.max_window))
+    _step_loop(batch, batch.states[0], 1)
+
+    def run() -> None:
+        for state in batch.states:
+            _step_loop(batch, state, window)
+
+    return _profile(run, top)
 
 
 def profile_env(config: BenchConfig, top: int = 15) -> str:
@@ -936,29 +1096,29 @@ def profile_env(config: BenchConfig, top: int = 15) -> str:
 # --- everything -------------------------------------------------------------------------------
 
 
-def _rates(rows: dict[str, dict[str, Any]]) -> dict[str, float]:
-    return {k: float(v["car_steps_per_second"]) for k, v in rows.items()}
+def _rates(rows: dict[str, dict[str, Any]], key: str = "car_steps_per_second"
+           ) -> dict[str, float]:
+    return {k: float(v[key]) for k, v in rows.items()}
 
 
 def _ratios(result: dict[str, Any], naive_rate: float) -> dict[str, Any]:
     """Every throughput divided by the hand-written baseline's (car-steps per car-step); the
     protocol's: the time the baseline would need for its car-steps over the time it took."""
-    protocol = result["paper_protocol"]
-    out: dict[str, Any] = {
-        "time_trial_car_steps_per_second": result["time_trial_car_steps_per_second"] / naive_rate,
-        "time_trial_car_steps_per_second_torch_1_thread":
-            result["time_trial_car_steps_per_second_torch_1_thread"] / naive_rate,
-    }
+    out: dict[str, Any] = {}
+    for key in ("time_trial_car_steps_per_second", "time_trial_car_steps_per_second_1_thread",
+                "race_car_steps_per_second", "race_car_steps_per_second_1_thread",
+                "race_step_loop_car_steps_per_second"):
+        out[key] = result[key] / naive_rate
     for key in ("time_trial_car_steps_per_second_by_batch",
-                "time_trial_car_steps_per_second_by_batch_torch_1_thread",
-                "time_trial_car_steps_per_second_by_tracks"):
+                "time_trial_car_steps_per_second_by_batch_1_thread",
+                "time_trial_step_loop_car_steps_per_second_by_batch",
+                "time_trial_car_steps_per_second_by_tracks",
+                "time_trial_car_steps_per_second_by_tracks_1_thread"):
         out[key] = {k: v / naive_rate for k, v in result[key].items()}
-    out["race_car_steps_per_second"] = result["race_car_steps_per_second"] / naive_rate
-    out["race_car_steps_per_second_torch_1_thread"] = (
-        result["race_car_steps_per_second_torch_1_thread"] / naive_rate
-    )
     out["env_car_steps_per_second"] = result["env"]["car_steps_per_second"] / naive_rate
-    out["paper_protocol_seconds"] = (protocol["car_steps"] / naive_rate) / protocol["seconds"]
+    for key in ("paper_protocol", "paper_protocol_1_thread"):
+        protocol = result[key]
+        out[f"{key}_seconds"] = (protocol["car_steps"] / naive_rate) / protocol["seconds"]
     pool = result["process_backend"]
     if pool.get("available"):
         out["process_car_steps_per_second"] = pool["process_car_steps_per_second"] / naive_rate
@@ -984,8 +1144,8 @@ def run_bench(
     Args:
         config: sizes (default :class:`BenchConfig`; :meth:`BenchConfig.quick` for tests).
         progress: called with the name of each stage as it starts.
-        profile: add cProfile tables of the time trials at the headline batch and at
-            ``memory_cars`` cars, and of the environment.
+        profile: add cProfile tables of the time trials' step loop at the headline batch
+            and at ``memory_cars`` cars, and of the environment.
 
     Returns:
         A JSON-ready dict (``docs/performance.md`` lists its keys).
@@ -1016,6 +1176,8 @@ def run_bench(
     with _stage(progress, f"time trials by batch size, {sizes[0]} to {sizes[-1]} cars"):
         by_batch = batch_series(sample, sizes, config)
     result["time_trial_car_steps_per_second_by_batch"] = _rates(by_batch)
+    result["time_trial_step_loop_car_steps_per_second_by_batch"] = _rates(
+        by_batch, "step_loop_car_steps_per_second")
     result["time_trials_by_batch"] = by_batch
 
     names = ["classic", *(n for n in tracks_lib.names() if n != "classic")]
@@ -1033,6 +1195,7 @@ def run_bench(
     with _stage(progress, "races"):
         race_result = races(config)
     result["race_car_steps_per_second"] = race_result["car_steps_per_second"]
+    result["race_step_loop_car_steps_per_second"] = race_result["step_loop_car_steps_per_second"]
     result["race"] = race_result
 
     with _stage(progress, "environment"):
@@ -1046,6 +1209,27 @@ def run_bench(
     result["paper_protocol_paper_seconds"] = PAPER_PROTOCOL_SECONDS
     result["paper_protocol_speedup"] = PAPER_PROTOCOL_SECONDS / protocol["seconds"]
     result["paper_protocol"] = protocol
+
+    with _stage(progress, "time trials, races and protocol on 1 numba thread"), \
+            numba_threads(1):
+        headline_1 = time_trial(config)
+        by_batch_1 = batch_series(sample, sizes, config)
+        by_tracks_1 = _track_series(multi, counts, config)
+        race_1 = races(config)
+        protocol_1 = paper_protocol(config)
+    result["time_trial_car_steps_per_second_1_thread"] = headline_1["car_steps_per_second"]
+    result["time_trial_1_thread"] = headline_1
+    result["time_trial_car_steps_per_second_by_batch_1_thread"] = _rates(by_batch_1)
+    result["time_trials_by_batch_1_thread"] = by_batch_1
+    result["time_trial_car_steps_per_second_by_tracks_1_thread"] = _rates(by_tracks_1)
+    result["time_trials_by_tracks_1_thread"] = by_tracks_1
+    result["race_car_steps_per_second_1_thread"] = race_1["car_steps_per_second"]
+    result["race_1_thread"] = race_1
+    result["paper_protocol_seconds_1_thread"] = protocol_1["seconds"]
+    result["paper_protocol_1_thread"] = protocol_1
+    rows = [*by_batch.values(), *by_tracks.values(), race_result, *by_batch_1.values(),
+            *by_tracks_1.values(), race_1]
+    result["compiled_matches_step_loop"] = all(bool(r["matches_step_loop"]) for r in rows)
 
     with _stage(progress, "memory"):
         mem = memory(sample, config)
@@ -1063,39 +1247,27 @@ def run_bench(
         limit["core_fraction_of_limit"] = (
             best["core_car_steps_per_second"] / limit["limit_car_steps_per_second"]
         )
+        fastest = max(by_batch.values(), key=lambda row: row["car_steps_per_second"])
+        limit["best_car_steps_per_second"] = fastest["car_steps_per_second"]
+        limit["best_cars"] = fastest["cars"]
+        limit["best_fraction_of_limit"] = (
+            fastest["car_steps_per_second"] / limit["limit_car_steps_per_second"]
+        )
     result["limit"] = limit
 
     if profile:
         with _stage(progress, "profiles"):
             result["profile"] = {
-                f"time trials, {n} cars": profile_batch(sample, n, config)
+                f"time trials, step loop, {n} cars": profile_batch(sample, n, config)
                 for n in (config.headline_batch, config.memory_cars)
             }
             result["profile"][f"environment, {config.env_cars} cars"] = profile_env(config)
 
-    # Last: torch cannot go back to its first thread pool once its threads are changed, and
-    # what runs after runs slower (measured), so nothing else is timed after this.
-    with _stage(progress, "time trials, races and protocol with torch on 1 thread"), \
-            torch_threads(1):
-        headline_1 = time_trial(config)
-        by_batch_1 = batch_series(sample, sizes, config)
-        by_tracks_1 = _track_series(multi, counts, config)
-        race_1 = races(config)
-        protocol_1 = paper_protocol(config)
-    result["time_trial_car_steps_per_second_torch_1_thread"] = headline_1["car_steps_per_second"]
-    result["time_trial_torch_1_thread"] = headline_1
-    result["time_trial_car_steps_per_second_by_batch_torch_1_thread"] = _rates(by_batch_1)
-    result["time_trials_by_batch_torch_1_thread"] = by_batch_1
-    result["time_trial_car_steps_per_second_by_tracks_torch_1_thread"] = _rates(by_tracks_1)
-    result["time_trials_by_tracks_torch_1_thread"] = by_tracks_1
-    result["race_car_steps_per_second_torch_1_thread"] = race_1["car_steps_per_second"]
-    result["race_torch_1_thread"] = race_1
-    result["paper_protocol_seconds_torch_1_thread"] = protocol_1["seconds"]
-    result["paper_protocol_torch_1_thread"] = protocol_1
-
     result["ratio_to_naive"] = _ratios(result, result["naive_car_steps_per_second"])
     result["targets"] = _targets(result)
-    result["machine"]["load_average_1min_end"] = machine_info()["load_average_1min"]
+    end = machine_info()
+    result["machine"]["load_average_1min_end"] = end["load_average_1min"]
+    result["machine"]["numba_threading_layer"] = end["numba_threading_layer"]
     result["seconds"] = time.perf_counter() - started
     return result
 
@@ -1120,7 +1292,7 @@ def format_table(result: dict[str, Any]) -> str:
     lines = [
         f"machine: {m['cpu']}, {m['usable_cores']} cores, load {m['load_average_1min']:.1f} "
         f"-> {m['load_average_1min_end']:.1f}; python {m['python']}, numpy {m['numpy']}, "
-        f"torch {m['torch']} ({m['torch_threads']} threads)",
+        f"numba {m['numba']} ({m['numba_threads']} threads, {m['numba_threading_layer']})",
         "",
         f"{'figure':<44}{'per s':>10}{'per CPU s':>11}{'x naive':>9}  target",
     ]
@@ -1140,13 +1312,8 @@ def format_table(result: dict[str, Any]) -> str:
     tt = result["time_trial"]
     row(f"time trials, {tt['drivers']} x {tt['starts']} cars (car-steps)", *rates(tt),
         ratio["time_trial_car_steps_per_second"], "time_trial_car_steps_per_second")
-    row("  the same, torch on 1 thread", *rates(result["time_trial_torch_1_thread"]),
-        ratio["time_trial_car_steps_per_second_torch_1_thread"])
-    for k, d in result["time_trials_by_batch"].items():
-        row(f"  batch of {k} cars", *rates(d), ratio["time_trial_car_steps_per_second_by_batch"][k])
-    for k, d in result["time_trials_by_tracks"].items():
-        row(f"  {k} track(s) in one batch, {d['cars']} cars", *rates(d),
-            ratio["time_trial_car_steps_per_second_by_tracks"][k])
+    row("  the same, 1 numba thread", *rates(result["time_trial_1_thread"]),
+        ratio["time_trial_car_steps_per_second_1_thread"])
     pool = result["process_backend"]
     if pool.get("available"):
         serial = _rate(pool["serial_car_steps_per_second"])
@@ -1158,8 +1325,10 @@ def format_table(result: dict[str, Any]) -> str:
     race = result["race"]
     row(f"races, {race['races']} x {race['race_size']} cars (car-steps)", *rates(race),
         ratio["race_car_steps_per_second"], "race_car_steps_per_second")
-    row("  the same, torch on 1 thread", *rates(result["race_torch_1_thread"]),
-        ratio["race_car_steps_per_second_torch_1_thread"])
+    row("  the same, 1 numba thread", *rates(result["race_1_thread"]),
+        ratio["race_car_steps_per_second_1_thread"])
+    row("  the step loop", *rates(race, "step_loop_car_steps"),
+        ratio["race_step_loop_car_steps_per_second"])
     env = result["env"]
     row(f"env, {env['cars']} cars (env steps)", *rates(env, "env_steps"),
         ratio["env_car_steps_per_second"], "env_steps_per_second")
@@ -1169,39 +1338,46 @@ def format_table(result: dict[str, Any]) -> str:
     t = targets["paper_protocol_speedup"]
     row("  speed-up over the paper's 262 s", f"{t['measured']:.1f}x",
         f"{PAPER_PROTOCOL_SECONDS / p['cpu_seconds']:.1f}x", None, "paper_protocol_speedup")
-    p1 = result["paper_protocol_torch_1_thread"]
-    row("  the same, torch on 1 thread (seconds)", f"{p1['seconds']:.1f}",
-        f"{p1['cpu_seconds']:.1f}")
+    p1 = result["paper_protocol_1_thread"]
+    row("  the same, 1 numba thread (seconds)", f"{p1['seconds']:.1f}",
+        f"{p1['cpu_seconds']:.1f}", ratio["paper_protocol_1_thread_seconds"])
     row("hand-written baseline (car-steps)", *rates(result["naive"]), 1.0)
-    row(f"peak memory a car at {result['memory']['cars']} cars (bytes)",
+    mem = result["memory"]
+    row(f"peak memory a car at {mem['cars']} cars (bytes)",
         f"{result['peak_memory_bytes_per_car']:.0f}")
+    row("  the step loop (bytes)", f"{mem['step_loop_peak_bytes_per_car']:.0f}")
     for title, key in (("batch size", "time_trials_by_batch"),
                        ("tracks in one batch", "time_trials_by_tracks")):
-        one = result[f"{key}_torch_1_thread"]
+        one = result[f"{key}_1_thread"]
         lines += ["", f"time trials by {title}, car-steps per second (wall clock):",
-                  f"{'':>8}{'loop':>11}{'core alone':>12}{'network':>11}"
-                  f"{'loop, torch 1 thread':>22}{'network':>11}"]
+                  f"{'':>8}{'compiled':>11}{'1 thread':>11}{'step loop':>12}"
+                  f"{'core alone':>12}{'act alone':>11}"]
         for k, d in result[key].items():
             lines.append(f"{k:>8}{_rate(d['car_steps_per_second']):>11}"
+                         f"{_rate(one[k]['car_steps_per_second']):>11}"
+                         f"{_rate(d['step_loop_car_steps_per_second']):>12}"
                          f"{_rate(d['core_car_steps_per_second']):>12}"
-                         f"{_rate(d['policy_car_steps_per_second']):>11}"
-                         f"{_rate(one[k]['car_steps_per_second']):>22}"
-                         f"{_rate(one[k]['policy_car_steps_per_second']):>11}")
+                         f"{_rate(d['policy_car_steps_per_second']):>11}")
+    same = "yes" if result["compiled_matches_step_loop"] else "NO (a bug: see the rows)"
     lim = result["limit"]
     work = lim["work"]
     lines += [
+        "",
+        f"compiled path equals the step loop, bit for bit: {same}",
         "",
         f"machine limit {_rate(lim['limit_car_steps_per_second'])} car-steps/s (compute "
         f"{_rate(lim['compute_bound_car_steps_per_second'])}, memory "
         f"{_rate(lim['memory_bound_car_steps_per_second'])}; {work['flops_total']:.0f} flops "
         f"and {work['bytes_streamed']:.0f} bytes a car-step);",
         f"numpy at best {_rate(lim['numpy_bound_car_steps_per_second'])}; the time trials "
-        f"reach {100 * lim['fraction_of_limit']:.2f} % of the limit",
+        f"reach {100 * lim['fraction_of_limit']:.1f} % of the limit, the best batch "
+        f"({lim['best_cars']} cars) {100 * lim['best_fraction_of_limit']:.1f} %",
         f"bench took {result['seconds']:.0f} s",
     ]
     for name, text in result.get("profile", {}).items():
         lines += ["", f"cProfile, {name}:", text]
     return "\n".join(lines)
+
 
 __all__ = [
     "PAPER_PROTOCOL_SECONDS",
@@ -1221,15 +1397,16 @@ __all__ = [
     "memory",
     "memory_bandwidth",
     "naive",
+    "numba_threads",
     "paper_protocol",
     "process_pool",
     "profile_batch",
     "profile_env",
     "races",
     "run_bench",
+    "same_state",
     "sample_trials",
     "tile_batch",
     "time_trial",
-    "torch_threads",
     "work_per_car_step",
 ]

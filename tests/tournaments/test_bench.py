@@ -20,8 +20,11 @@ from agents.registry import make_controller
 from tournaments.bench import (
     TRANSCENDENTAL_FLOPS,
     BenchConfig,
+    batch_rate,
     bench_genomes,
     format_table,
+    numba_threads,
+    same_state,
     sample_trials,
     tile_batch,
     work_per_car_step,
@@ -34,6 +37,7 @@ REQUIRED = (
     "time_trial_car_steps_per_second_by_batch",
     "time_trial_car_steps_per_second_by_tracks",
     "race_car_steps_per_second",
+    "race_step_loop_car_steps_per_second",
     "env_steps_per_second",
     "paper_protocol_seconds",
     "paper_protocol_paper_seconds",
@@ -44,6 +48,15 @@ REQUIRED = (
     "process_backend",
     "limit",
     "targets",
+    "compiled_matches_step_loop",
+)
+#: The figures measured again on one numba thread.
+ONE_THREAD = (
+    "time_trial_car_steps_per_second_1_thread",
+    "time_trial_car_steps_per_second_by_batch_1_thread",
+    "time_trial_car_steps_per_second_by_tracks_1_thread",
+    "race_car_steps_per_second_1_thread",
+    "paper_protocol_seconds_1_thread",
 )
 
 
@@ -66,48 +79,74 @@ def _positive_finite(value: Any, where: str) -> None:
 def test_json_has_every_key_and_positive_figures(quick_run: tuple[dict[str, Any], str, Path]
                                                  ) -> None:
     result, _, _ = quick_run
-    for key in REQUIRED:
+    for key in (*REQUIRED, *ONE_THREAD):
         assert key in result, key
+    assert not any("torch" in key for key in result), "no torch thread figures any more"
     for key in ("time_trial_car_steps_per_second", "race_car_steps_per_second",
-                "env_steps_per_second", "paper_protocol_seconds", "naive_car_steps_per_second",
-                "peak_memory_bytes_per_car", "paper_protocol_speedup"):
+                "race_step_loop_car_steps_per_second", "env_steps_per_second",
+                "paper_protocol_seconds", "naive_car_steps_per_second",
+                "peak_memory_bytes_per_car", "paper_protocol_speedup",
+                "time_trial_car_steps_per_second_1_thread", "race_car_steps_per_second_1_thread",
+                "paper_protocol_seconds_1_thread"):
         _positive_finite(result[key], key)
     assert result["paper_protocol_paper_seconds"] == 262
     config = BenchConfig.quick()
     by_batch = result["time_trial_car_steps_per_second_by_batch"]
     assert {str(n) for n in config.batch_sizes} <= set(by_batch)
-    assert set(by_batch) == set(result["time_trial_car_steps_per_second_by_batch_torch_1_thread"])
+    assert set(by_batch) == set(result["time_trial_car_steps_per_second_by_batch_1_thread"])
+    assert set(by_batch) == set(result["time_trial_step_loop_car_steps_per_second_by_batch"])
     assert set(result["time_trial_car_steps_per_second_by_tracks"]) == {
         str(n) for n in config.track_counts
-    }
+    } == set(result["time_trial_car_steps_per_second_by_tracks_1_thread"])
     for series in ("time_trial_car_steps_per_second_by_batch",
-                   "time_trial_car_steps_per_second_by_batch_torch_1_thread",
-                   "time_trial_car_steps_per_second_by_tracks"):
+                   "time_trial_car_steps_per_second_by_batch_1_thread",
+                   "time_trial_step_loop_car_steps_per_second_by_batch",
+                   "time_trial_car_steps_per_second_by_tracks",
+                   "time_trial_car_steps_per_second_by_tracks_1_thread"):
         for k, v in result[series].items():
             _positive_finite(v, f"{series}[{k}]")
-    for k, row in result["time_trials_by_batch"].items():
-        _positive_finite(row["core_car_steps_per_second"], f"core alone, {k} cars")
-        _positive_finite(row["policy_car_steps_per_second"], f"network alone, {k} cars")
-        # The loop's time is the core's plus the network's (plus the loop itself).
-        loop_time = 1 / row["car_steps_per_second"]
-        assert loop_time >= 1 / row["core_car_steps_per_second"], k
-        assert loop_time >= 1 / row["policy_car_steps_per_second"], k
-    _positive_finite(result["time_trial_car_steps_per_second_torch_1_thread"], "1 thread")
+    for key in ("time_trials_by_batch", "time_trials_by_batch_1_thread", "time_trials_by_tracks",
+                "time_trials_by_tracks_1_thread"):
+        for k, row in result[key].items():
+            for figure in ("car_steps_per_second", "car_steps_per_cpu_second",
+                           "step_loop_car_steps_per_second",
+                           "step_loop_car_steps_per_cpu_second", "core_car_steps_per_second",
+                           "policy_car_steps_per_second"):
+                _positive_finite(row[figure], f"{key}[{k}] {figure}")
+            assert row["repeats"] >= 1 and row["steps"] >= len(config.snapshot_steps)
+            assert row["matches_step_loop"] is True, f"{key}[{k}]"
+            # The loop's time is the core's plus act's (plus the loop itself).
+            loop_time = 1 / row["step_loop_car_steps_per_second"]
+            assert loop_time >= 1 / row["core_car_steps_per_second"], k
+            assert loop_time >= 1 / row["policy_car_steps_per_second"], k
+    for key in ("race", "race_1_thread"):
+        race = result[key]
+        _positive_finite(race["step_loop_car_steps_per_second"], f"{key} step loop")
+        assert race["matches_step_loop"] is True, key
+        assert race["car_hits_per_car"] > 0, "the quick races must reach car contacts"
+    assert result["compiled_matches_step_loop"] is True
     ratios = result["ratio_to_naive"]
     _positive_finite(ratios["time_trial_car_steps_per_second"], "ratio")
     for k, v in ratios["time_trial_car_steps_per_second_by_batch"].items():
         assert math.isclose(v, by_batch[k] / result["naive_car_steps_per_second"]), k
-    for key in ("race_car_steps_per_second", "env_car_steps_per_second",
-                "paper_protocol_seconds"):
+    for key in ("time_trial_car_steps_per_second_1_thread", "race_car_steps_per_second",
+                "race_car_steps_per_second_1_thread", "race_step_loop_car_steps_per_second",
+                "env_car_steps_per_second", "paper_protocol_seconds",
+                "paper_protocol_1_thread_seconds"):
         _positive_finite(ratios[key], f"ratio {key}")
     machine = result["machine"]
     assert machine["cpu"] and machine["usable_cores"] >= 1
-    assert machine["numpy"] == np.__version__ and machine["torch"]
+    assert machine["numpy"] == np.__version__ and machine["numba"] and machine["torch"]
+    assert machine["numba_threads"] >= 1 and machine["numba_threading_layer"]
+    memory = result["memory"]
+    _positive_finite(memory["step_loop_peak_bytes_per_car"], "step loop memory")
     limit = result["limit"]
     for key in ("memory_bandwidth_bytes_per_second", "blas_flops_per_second",
                 "numpy_elementwise_flops_per_second", "numpy_call_seconds",
                 "limit_car_steps_per_second", "compute_bound_car_steps_per_second",
-                "memory_bound_car_steps_per_second", "fraction_of_limit"):
+                "memory_bound_car_steps_per_second", "fraction_of_limit",
+                "best_car_steps_per_second", "best_fraction_of_limit",
+                "best_core_car_steps_per_second", "core_fraction_of_limit"):
         _positive_finite(limit[key], f"limit {key}")
     assert 0 <= limit["near_wall_fraction"] <= 1
     assert set(result["targets"]) == {"time_trial_car_steps_per_second",
@@ -130,8 +169,10 @@ def test_the_table_names_every_figure(quick_run: tuple[dict[str, Any], str, Path
     result, _, _ = quick_run
     table = format_table(result)
     for text in ("time trials", "races", "env", "paper protocol", "hand-written baseline",
-                 "peak memory", "machine limit", "cProfile"):
-        assert text in table
+                 "peak memory", "machine limit", "cProfile", "1 numba thread", "step loop",
+                 "bit for bit: yes"):
+        assert text in table, text
+    assert "torch" not in table
     assert table.count("missed") + table.count("met") >= 4
 
 
@@ -140,6 +181,9 @@ def test_profiles_name_the_arena(quick_run: tuple[dict[str, Any], str, Path]) ->
     assert len(result["profile"]) == 3
     assert all("tottime" in text for text in result["profile"].values())
     assert any("arena/" in text for text in result["profile"].values())
+    # The time trials' profiles are of the step loop: its kernels appear by name.
+    loops = [text for name, text in result["profile"].items() if "step loop" in name]
+    assert len(loops) == 2 and all("step_kernel" in text for text in loops)
 
 
 def test_a_missing_output_folder_is_one_line_and_exit_2(
@@ -201,3 +245,33 @@ def test_tiled_batches_copy_the_sampled_cars() -> None:
     for state, source in zip(batch.states, sample.states, strict=True):
         np.testing.assert_array_equal(state.x, source.x[idx])
         np.testing.assert_array_equal(state.progress, source.progress[idx])
+
+
+def test_one_numba_thread_is_restored_and_changes_no_result() -> None:
+    import numba
+
+    config = BenchConfig.quick()
+    sample = sample_trials([tracks.load("classic")], 2, 1, config, "paper")
+    batch = tile_batch(sample, 9)
+    before = numba.get_num_threads()
+    row = batch_rate(batch, config)
+    with numba_threads(1):
+        assert numba.get_num_threads() == 1
+        one = batch_rate(batch, config)
+    assert numba.get_num_threads() == before
+    assert row["matches_step_loop"] is True and one["matches_step_loop"] is True
+    assert row["repeats"] >= 1 and row["steps"] == one["steps"]
+
+
+def test_same_state_sees_every_field() -> None:
+    config = BenchConfig.quick()
+    sample = sample_trials([tracks.load("classic")], 2, 1, config, "paper")
+    a = sample.states[0]
+    assert same_state(a, a.select(np.arange(a.n_cars)))
+    assert not same_state(a, a.replace(step=a.step + 1))
+    bumped = a.wall_hits.copy()
+    bumped[0] += 1
+    assert not same_state(a, a.replace(wall_hits=bumped))
+    moved = a.x.copy()
+    moved[-1] = np.nextafter(moved[-1], np.inf)
+    assert not same_state(a, a.replace(x=moved))
