@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from arena.programs import PolicyProgram, program_actions
+from arena.programs import BoundProgram, PolicyProgram
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -192,7 +192,7 @@ class Controller(ABC):
         the returned policy's ``act`` then runs once per step.
         """
         _, ind = self._check(genomes, individual)
-        return ProgramPolicy(self.program(genomes), ind)
+        return BoundProgram(self.program(genomes), ind)
 
     def act(self, genomes: Genomes, individual: NDArray[Any], obs: Observation) -> IntArray:
         """Actions ``(N,)`` int64 for N cars; car i is driven by genome row ``individual[i]``."""
@@ -209,19 +209,6 @@ class Controller(ABC):
         if ind.size and (ind.min() < 0 or ind.max() >= shape[0]):
             raise ValueError(f"{self.kind}: individual indices must lie in 0..{shape[0] - 1}")
         return shape[0], ind
-
-
-class ProgramPolicy:
-    """A driver program bound to the cars of a batch: car i is driven by row
-    ``individual[i]`` (:func:`arena.programs.program_actions` once per step)."""
-
-    def __init__(self, program: PolicyProgram, individual: IntArray) -> None:
-        self.program = program
-        self.individual = np.ascontiguousarray(individual, dtype=np.int64)
-
-    def act(self, obs: Observation) -> IntArray:
-        """Actions ``(N,)`` int64 for the N cars of ``obs``."""
-        return program_actions(self.program, self.individual, obs)
 
 
 #: Expected number of dimensions of each observation field for a batch of cars.

@@ -18,13 +18,14 @@ always holds the current values. Inside a kernel the vector becomes a tuple of f
 references of every array handed to a function that is not inlined, and a tuple of arrays
 made each such call cost tens of atomic operations.
 
-Threads: every kernel but one is serial, so ``NUMBA_NUM_THREADS`` changes nothing there. The
-exception is :func:`trials_kernel`, which runs whole time trials: it opens one parallel region
-per call (not per step) and spreads the cars over numba's threads; cars are independent there,
-so the result does not depend on the number of threads. A ``prange`` over the cars of every
-step was measured and dropped: on the shared 2-core build machine the second thread waited
-for a core at every parallel region (``docs/performance.md``). Process-pool backends set one
-numba thread per worker.
+Threads: the kernels of a step and of the stages are serial, so ``NUMBA_NUM_THREADS`` changes
+nothing there. The exceptions are :func:`trials_kernel` and :func:`races_kernel`, which run many
+whole steps: each opens one parallel region per call (not per step) and spreads the cars (time
+trials) or the races over numba's threads; those are independent, so the result does not
+depend on the number of threads. A ``prange`` over the cars of every step was measured and
+dropped: on the shared 2-core build machine the second thread waited for a core at every
+parallel region (``docs/performance.md``). Process-pool backends set one numba thread per
+worker.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ Car ``i`` of a batch is driven by row ``individual[i]`` of the program's tables.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numba
@@ -65,6 +65,19 @@ class PolicyProgram:
     """(n, G) float genes of each individual (network weights, field cells)."""
     table: IntArray
     """(n, L) actions of each individual (sequences); (n, 0) else."""
+    reads: frozenset[str] = field(init=False, repr=False)
+    """The observation fields :func:`program_actions` reads besides ``speed``."""
+
+    def __post_init__(self) -> None:
+        src = set(self.sources[:, 0].tolist())
+        names = {SOURCE_WALL: "wall", kernels.SOURCE_AIM: "aim", SOURCE_NEWTONIAN: "newtonian",
+                 SOURCE_OPPONENT: "opponents"}
+        reads = {names[k] for k in src if k in names} if self.kind == KIND_MLP else set()
+        if self.kind == KIND_SEQUENCE or SOURCE_STEP in src:
+            reads.add("step")
+        if self.kind == KIND_FIELD:
+            reads.update(("x", "y", "heading"))
+        object.__setattr__(self, "reads", frozenset(reads))
 
     @property
     def n_individuals(self) -> int:
@@ -194,27 +207,50 @@ def program_actions(program: PolicyProgram, individual: NDArray[Any], obs: Any) 
         ValueError: an observation field of the wrong shape, or bad rows.
     """
     speed = _observed(obs, "speed", (-1,))
+    return _actions(program, _individual(program, individual, speed.shape[0]), speed, obs)
+
+
+class BoundProgram:
+    """A program bound to the cars of a batch, rows checked once: car i is driven by row
+    ``individual[i]``; :meth:`act` once per step."""
+
+    def __init__(self, program: PolicyProgram, individual: NDArray[Any]) -> None:
+        ind = np.asarray(individual, dtype=np.int64).reshape(-1)
+        self.program = program
+        self.individual = _individual(program, ind, ind.shape[0])
+
+    def act(self, obs: Any) -> IntArray:
+        """Actions ``(N,)`` int64 for the N cars of ``obs`` (see :func:`program_actions`)."""
+        speed = _observed(obs, "speed", (-1,))
+        if speed.shape[0] != self.individual.shape[0]:
+            raise ValueError(
+                f"observation of {speed.shape[0]} cars for a program bound to "
+                f"{self.individual.shape[0]}"
+            )
+        return _actions(self.program, self.individual, speed, obs)
+
+
+def _actions(program: PolicyProgram, ind: IntArray, speed: FloatArray, obs: Any) -> IntArray:
+    """:func:`program_actions` with checked rows ``ind`` and the cars' speeds."""
     n = speed.shape[0]
-    ind = _individual(program, individual, n)
-    src = program.sources[:, 0]
+    reads = program.reads
     aim = step = x = y = heading = _EMPTY_F
     wall2, newt, opp = _EMPTY_F2, _EMPTY_F2, _EMPTY_F3
-    if program.kind == KIND_MLP:
-        if program.n_wall_sensors:
-            wall2 = _observed(obs, "wall", (n, -1))
-            if wall2.shape[1] < program.n_wall_sensors:
-                raise ValueError(
-                    f"observation: wall must be (N, {program.n_wall_sensors}), got {wall2.shape}"
-                )
-        if np.any(src == kernels.SOURCE_AIM):
-            aim = _observed(obs, "aim", (n,))
-        if np.any(src == SOURCE_NEWTONIAN):
-            newt = _observed(obs, "newtonian", (n, 7))
-        if np.any(src == SOURCE_OPPONENT):
-            opp = _observed(obs, "opponents", (n, -1, 3))
-    if program.kind == KIND_SEQUENCE or np.any(src == SOURCE_STEP):
+    if "wall" in reads:
+        wall2 = _observed(obs, "wall", (n, -1))
+        if wall2.shape[1] < program.n_wall_sensors:
+            raise ValueError(
+                f"observation: wall must be (N, {program.n_wall_sensors}), got {wall2.shape}"
+            )
+    if "aim" in reads:
+        aim = _observed(obs, "aim", (n,))
+    if "newtonian" in reads:
+        newt = _observed(obs, "newtonian", (n, 7))
+    if "opponents" in reads:
+        opp = _observed(obs, "opponents", (n, -1, 3))
+    if "step" in reads:
         step = _observed(obs, "step", (n,))
-    if program.kind == KIND_FIELD:
+    if "x" in reads:
         x, y, heading = (_observed(obs, f, (n,)) for f in ("x", "y", "heading"))
     out = np.empty(n, np.int64)
     kernels.actions_kernel(
@@ -351,6 +387,7 @@ def drive(
 
 
 __all__ = [
+    "BoundProgram",
     "PolicyProgram",
     "drive",
     "field_program",

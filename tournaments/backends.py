@@ -8,7 +8,7 @@ the same result, bit for bit, on every backend and with any number of workers.
 
 * :class:`SerialBackend`: one task after another in this process.
 * :class:`ProcessBackend`: a pool of ``jobs`` worker processes (default: every core), started
-  with ``spawn`` (safe with torch and on every platform); each worker runs torch on one thread.
+  with ``spawn`` (safe with torch and on every platform); each worker runs numba on one thread.
 * :class:`RayBackend`: tasks as Ray remote calls, on a local instance or a cluster
   (``address="auto"`` or ``HOST:PORT``); Ray is the optional extra ``racearena[ray]``.
 """
@@ -22,7 +22,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Literal, TypeVar
 
 from tournaments.errors import UserError
-from tournaments.evaluate import EvalTask, Fitness, SerialEvaluator, one_torch_thread, run_task
+from tournaments.evaluate import EvalTask, Fitness, SerialEvaluator, run_task
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -33,12 +33,10 @@ BACKENDS: tuple[BackendName, ...] = ("serial", "process", "ray")
 
 
 def _single_thread() -> None:
-    """Workers are the parallel unit: torch or numba threads inside them (the compiled time
-    trials spread their cars over numba's threads) would compete for cores."""
+    """Workers are the parallel unit: numba threads inside them (the compiled trials spread
+    their cars over numba's threads) would compete for cores."""
     import numba
-    import torch
 
-    torch.set_num_threads(1)
     numba.set_num_threads(1)
 
 
@@ -84,21 +82,14 @@ class Backend:
 
 
 class SerialBackend(Backend, SerialEvaluator):
-    """Every task in this process, one after another (the reference for the others).
-
-    Torch runs each task on one thread, as in the workers of the other backends: its
-    intra-op threads only slow the small per-car products of a batch down (6 times at 768
-    cars on 2 busy cores), and results do not depend on threads. The caller's setting is put
-    back after each task.
-    """
+    """Every task in this process, one after another (the reference for the others); the
+    compiled trials use this process's numba threads (results do not depend on them)."""
 
     name = "serial"
 
     def imap(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
         for task in tasks:
-            with one_torch_thread():
-                result = fn(task)
-            yield result
+            yield fn(task)
 
     def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
         return SerialEvaluator.evaluate(self, tasks)
@@ -150,7 +141,7 @@ class ProcessBackend(Backend):
 
 
 def _ray_call(fn: Callable[[T], R], task: T) -> R:
-    """Run one task on a Ray worker (torch on one thread there, as in the process pool)."""
+    """Run one task on a Ray worker (numba on one thread there, as in the process pool)."""
     _single_thread()
     return fn(task)
 

@@ -26,10 +26,9 @@ For other backends (process pools, clusters) evaluations are described as plain 
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
@@ -350,30 +349,12 @@ class Evaluator(Protocol):
         """The fitness of each task, in order."""
 
 
-@contextlib.contextmanager
-def one_torch_thread() -> Iterator[None]:
-    """Run torch on one intra-op thread inside the block, then put the caller's setting back.
-
-    The per-car networks are small: on 2 busy cores, torch's default of one thread per core
-    made them several times slower (measured), and results do not depend on threads.
-    """
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
-
-
 class SerialEvaluator:
     """Runs every task in this process, one after another."""
 
     def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
         """The fitness of each task, in order."""
-        with one_torch_thread():
-            return [run_task(task) for task in tasks]
+        return [run_task(task) for task in tasks]
 
 
 __all__ = [
@@ -384,7 +365,6 @@ __all__ = [
     "SerialEvaluator",
     "Trace",
     "evaluate",
-    "one_torch_thread",
     "run_task",
     "sim_params",
     "start_poses",
