@@ -31,9 +31,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--resume", type=Path, metavar="DIR",
                    help="continue the interrupted tournament in DIR")
     p.add_argument("--quick", action="store_true",
-                   help="the same tournament on a small budget (about a minute by default)")
-    p.add_argument("--backend", choices=("serial", "process", "ray"), default="process",
-                   help="where the work runs (default: process, every core)")
+                   help="the same tournament on a small budget (seconds)")
+    p.add_argument("--backend", choices=("serial", "process", "ray"), default="serial",
+                   help="where the work runs (default: serial, this process, whose compiled "
+                        "trials use every core through threads)")
     p.add_argument("--address", metavar="HOST:PORT|auto",
                    help="the Ray cluster to join (with --backend ray)")
     p.add_argument("--jobs", type=int, metavar="N",
