@@ -40,6 +40,9 @@ from arena.state import CarState, World
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
+#: Fewest cars (time trials) or races a thread of :func:`drive` is given.
+MIN_TASKS_PER_THREAD = 8
+
 _EMPTY_F = np.zeros(0)
 _EMPTY_F2 = np.zeros((0, 0))
 _EMPTY_F3 = np.zeros((0, 0, 3))
@@ -373,7 +376,10 @@ def drive(
     # Threads take chunks of a few cars (or races) at a time, so that costly and cheap
     # drivers spread evenly (a static split gives one thread the costlier half of a
     # population whose rows are in order of fitness).
+    # A batch of a few cars (or races) runs on one thread: waking the others costs more.
     tasks = n if units is None else units[0].shape[0]
+    threads = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(threads, tasks // MIN_TASKS_PER_THREAD)))
     previous = numba.set_parallel_chunksize(max(1, tasks // (8 * numba.get_num_threads())))
     try:
         if units is not None:
@@ -383,6 +389,7 @@ def drive(
             kernels.trials_kernel(*common, *drivers, *cars, *starts, out_f, out_i, out_b)
     finally:
         numba.set_parallel_chunksize(previous)
+        numba.set_num_threads(threads)
     return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
 
 

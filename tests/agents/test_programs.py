@@ -120,23 +120,39 @@ def test_compiled_trial_with_paper_scoring_and_in_two_calls() -> None:
     _assert_same_state(drive(world, state, program, individual, a, r, 0), state)
 
 
-def test_compiled_trial_does_not_depend_on_the_number_of_threads() -> None:
-    controller = make_controller("sensor")
+@pytest.mark.parametrize("races", [False, True])
+def test_compiled_runs_do_not_depend_on_the_number_of_threads(races) -> None:
+    """Time trials (cars over threads) and races (races over threads), batches big enough to
+    use every thread: the same states on 1 thread and on all."""
+    controller = make_controller("sensor", n_wall_sensors=5, n_opponents=1)
     genomes = _population(controller, 8, np.random.default_rng(7))
-    world, state = _batch(["classic", "narrows"], 40, "gates", seed=8)
+    if races:
+        n = 60  # 20 races of 3 on grand-prix
+        world = make_world(
+            tracks.load("grand-prix").compiled,
+            n,
+            race_id=np.arange(n) // 3,
+            params=SimParams(collisions=True),
+        )
+        state = reset(world, np.random.default_rng(8), slots=np.arange(n) % 3)
+    else:
+        world, state = _batch(["classic", "narrows"], 40, "gates", seed=8)
     individual = np.arange(world.n_cars) % 8
     angles, reaches = controller.sensor_spec(genomes)
     args = (controller.program(genomes), individual, angles[individual], reaches[individual])
     threads = numba.get_num_threads()
     results = []
     try:
-        for n in sorted({1, numba.config.NUMBA_NUM_THREADS}):
-            numba.set_num_threads(n)
+        for count in sorted({1, numba.config.NUMBA_NUM_THREADS}):
+            numba.set_num_threads(count)
             results.append(drive(world, state, *args, 100))
+            assert numba.get_num_threads() == count  # drive puts the count back
     finally:
         numba.set_num_threads(threads)
     for other in results[1:]:
         _assert_same_state(results[0], other)
+    if races:
+        assert results[0].car_hits.sum() > 0
 
 
 def test_network_actions_equal_the_torch_network_on_the_documented_inputs(make_obs) -> None:
