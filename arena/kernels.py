@@ -1642,6 +1642,15 @@ def needs_newtonian(sources):
 
 
 @numba.njit(cache=True)
+def reads_step(sources):
+    """Whether any input of a network is the step number."""
+    for c in range(sources.shape[0]):
+        if sources[c, 0] == SOURCE_STEP:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
 def opponent_slots(sources):
     """M, the opponent sensors a network reads (one more than the highest opponent)."""
     m = 0
@@ -1669,11 +1678,16 @@ def trials_kernel(
     Cars are independent, so the loop over cars runs on numba's threads and the result does
     not depend on their number. The state arrays ``*0`` (N,) are read, the outputs ``out_f``
     (8, N), ``out_i`` (6, N) and ``out_b`` (3, N) (rows ``F_*``, ``I_*``, ``B_*``) written.
+
+    A car whose step left its whole state as it was (at rest, no new contact), driven by a
+    program whose action depends on the state alone (not on the step number), would repeat
+    that step to the end: its trial stops there, with the same result.
     """
     kt = unpack(k)
     n = x0.shape[0]
     need_newtonian = needs_newtonian(sources)
     n_rays = angles.shape[1]
+    timeless = kind == KIND_FIELD or (kind == KIND_MLP and not reads_step(sources))
     for i in numba.prange(n):
         x_in = np.empty(sources.shape[0])
         hidden = np.empty(header[1] if kind == KIND_MLP else 0)
@@ -1699,6 +1713,9 @@ def trials_kernel(
                 need_newtonian, opp, x_in, hidden, newt,
             )
             d, s = decode_action(a)
+            px, py, ph, pvx, pvy, pom = x, y, h, vx, vy, om
+            pnxt, pdone, parc, pprog, plaps, pfin, pfin_step = (nxt, done, arc, progress, laps,
+                                                                fin, fin_step)
             x, y, h, vx, vy, om, touched, _, _ = move_car(
                 kt, ox, oy, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, vx, vy, om,
                 d, s,
@@ -1709,8 +1726,14 @@ def trials_kernel(
                 car_lap[i], car_inv_lap[i], race_laps[i], paper, x, y, arc, nxt, done,
                 start_x[i], start_y[i], start_arc[i], fin, fin_step, step + 1,
             )
+            still = (x == px and y == py and h == ph and vx == pvx and vy == pvy and om == pom
+                     and nxt == pnxt and done == pdone and arc == parc and progress == pprog
+                     and laps == plaps and fin == pfin and fin_step == pfin_step
+                     and touched == contact)
             hits += touched and not contact
             contact = touched
+            if still and (timeless or (kind == KIND_SEQUENCE and step >= header[0])):
+                break  # a fixed point: every later step is this one again
         out_f[F_X, i], out_f[F_Y, i], out_f[F_HEADING, i] = x, y, h
         out_f[F_VX, i], out_f[F_VY, i], out_f[F_OMEGA, i] = vx, vy, om
         out_f[F_ARC, i], out_f[F_PROGRESS, i] = arc, progress

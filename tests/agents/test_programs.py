@@ -97,6 +97,34 @@ def test_compiled_trial_equals_the_step_loop_bit_for_bit(kind, options) -> None:
         assert fast.wall_hits.sum() > 0  # and met the walls
 
 
+@pytest.mark.parametrize(
+    ("kind", "options"),
+    [
+        ("sensor", {}),
+        ("newtonian", {}),
+        ("force-field", {}),
+        ("action-sequence", {"length": 40, "max_changes": 40}),
+    ],
+)
+def test_cars_that_come_to_rest_end_as_the_step_loop_ends_them(kind, options) -> None:
+    """Individuals at rest (zero networks) stop their trial early in the compiled kernel, and
+    fields and sequences that run out may; the states equal the step loop's all the same."""
+    controller = make_controller(kind, **options)
+    rng = np.random.default_rng(14)
+    genomes = _population(controller, 6, rng)
+    genomes[::2] = controller.initial_population(3, rng)  # every other one at rest
+    world, state = _batch(["classic"], 12, "gates", seed=15)
+    individual = np.arange(12) % 6
+    angles, reaches = controller.sensor_spec(genomes)
+    a, r = angles[individual], reaches[individual]
+    program = controller.program(genomes)
+    fast = drive(world, state, program, individual, a, r, 150)
+    _assert_same_state(fast, _stepwise(world, state, program, individual, a, r, 150))
+    assert np.any(fast.progress[1::2] != 0.0)
+    if kind in ("sensor", "newtonian"):  # zero networks: neutral and centre, at rest
+        np.testing.assert_array_equal(fast.progress[::2], 0.0)
+
+
 def test_compiled_trial_with_paper_scoring_and_in_two_calls() -> None:
     controller = make_controller("sensor")
     genomes = _population(controller, 4, np.random.default_rng(5))
