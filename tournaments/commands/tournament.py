@@ -99,8 +99,11 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
+        workers = summary["workers"]
+        where = (f"{workers} worker{'s' if workers != 1 else ''}" if summary["backend"] != "serial"
+                 else "this process")
         print(f"{folder}: tournament done in {summary['wall_seconds']:.0f} s "
-              f"({summary['backend']}, {summary['workers']} workers); see "
+              f"({summary['backend']}, {where}); see "
               f"{folder / 'report.html'}" if args.stop_after is None else
               f"{folder}: stopped after {args.stop_after}")
     return 0
