@@ -1633,19 +1633,10 @@ def program_action_car(
 
 
 @numba.njit(cache=True)
-def needs_newtonian(sources):
-    """Whether any input of a network is a Newtonian one."""
+def reads_source(sources, source):
+    """Whether any input of a network is of kind ``source`` (a ``SOURCE_*``)."""
     for c in range(sources.shape[0]):
-        if sources[c, 0] == SOURCE_NEWTONIAN:
-            return True
-    return False
-
-
-@numba.njit(cache=True)
-def reads_step(sources):
-    """Whether any input of a network is the step number."""
-    for c in range(sources.shape[0]):
-        if sources[c, 0] == SOURCE_STEP:
+        if sources[c, 0] == source:
             return True
     return False
 
@@ -1685,9 +1676,9 @@ def trials_kernel(
     """
     kt = unpack(k)
     n = x0.shape[0]
-    need_newtonian = needs_newtonian(sources)
+    need_newtonian = reads_source(sources, SOURCE_NEWTONIAN)
     n_rays = angles.shape[1]
-    timeless = kind == KIND_FIELD or (kind == KIND_MLP and not reads_step(sources))
+    timeless = kind == KIND_FIELD or (kind == KIND_MLP and not reads_source(sources, SOURCE_STEP))
     for i in numba.prange(n):
         x_in = np.empty(sources.shape[0])
         hidden = np.empty(header[1] if kind == KIND_MLP else 0)
@@ -1769,7 +1760,7 @@ def races_kernel(
     """
     kt = unpack(k)
     n = x0.shape[0]
-    need_newtonian = needs_newtonian(sources)
+    need_newtonian = reads_source(sources, SOURCE_NEWTONIAN)
     n_opp = opponent_slots(sources)
     n_rays = angles.shape[1]
     x, y, vx, vy, h, om = x0.copy(), y0.copy(), vx0.copy(), vy0.copy(), heading0.copy(), \

@@ -49,7 +49,7 @@ def _groups(steps: int = 60) -> list[EvalTask]:
     ]
 
 
-def test_a_group_in_a_shared_batch_equals_evaluate_alone():
+def test_each_group_gets_what_evaluate_gives_it_from_its_own_seed():
     groups = _groups()
     together = run_groups(groups)
     for g, fit in zip(groups, together, strict=True):
