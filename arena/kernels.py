@@ -18,6 +18,14 @@ always holds the current values. Inside a kernel the vector becomes a tuple of f
 references of every array handed to a function that is not inlined, and a tuple of arrays
 made each such call cost tens of atomic operations.
 
+For the same reason the helpers of a car's step (its program's action, its move with the wall
+contacts, its scoring) are inlined into their callers by numba (``inline="always"``): as calls
+they took a sixth of a time trial's time in reference counting alone, and inlined the trial
+runs about 1.5 times as fast, with the same results. numba inlines only calls of at most 30
+arguments (CPython passes more in a tuple, which its inliner refuses), so
+:func:`program_action_car` takes the car's pose and sizes as tuples. Inlining lengthens the
+cold compile (the cached kernels load as fast as before).
+
 Threads: the kernels of a step and of the stages are serial, so ``NUMBA_NUM_THREADS`` changes
 nothing there. The exceptions are :func:`trials_kernel` and :func:`races_kernel`, which run many
 whole steps: each opens one parallel region per call (not per step) and spreads the cars (time
@@ -342,7 +350,7 @@ def sdf_bilinear_point(sdf, base, inv, h, stride, px, py):
     return dist, grad_x, grad_y
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def push_out_car(
     kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, c, s, vx, vy, omega, impulse
 ):
@@ -459,7 +467,7 @@ def push_out_car(
     return new_x, new_y, vx2, vy2, om2, True, nx, ny
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def settle_car(
     kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
     passes, impulse,
@@ -489,7 +497,7 @@ def settle_car(
     return x, y, vx, vy, omega, touched, wnx, wny, close
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def substeps_car(
     kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega
 ):
@@ -1304,7 +1312,7 @@ def ranks_kernel(finished, finish_step, progress, race_id, out):
 # --- the whole step -------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def move_car(kt, ox, oy, sdf, sdf_h, sdf_w, corners, t, base, inv, x, y, heading, vx, vy,
              omega, drive, steer):
     """The dynamics and the move of one car with its wall contacts (sub-stepped near a wall).
@@ -1320,7 +1328,7 @@ def move_car(kt, ox, oy, sdf, sdf_h, sdf_w, corners, t, base, inv, x, y, heading
     return x + nvx, y + nvy, heading + nom, nvx, nvy, nom, False, 0.0, 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def score_car(tpos, grid_w, grid_base, grid_max_x, grid_max_y, inv, aim_x, aim_y, cp_arc,
               c_max, cp_base, radius, n_cp, lap, inv_lap, race_laps, paper, x, y, arc,
               next_checkpoint, passed, start_x, start_y, start_arc, finished, finish_step,
@@ -1491,7 +1499,7 @@ def tanh(x):
     return (e - 1.0) / (e + 1.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def mlp_action(header, weights, row, x, hidden):
     """The action of network ``weights[row]`` for inputs ``x (I,)``; ``hidden (H,)`` is
     scratch. Sums run in input order, each bias added after its sum."""
@@ -1588,19 +1596,24 @@ def actions_kernel(kind, header, sources, scale, weights, table, individual, spe
             out[i] = mlp_action(header, weights, row, x_in, hidden)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def program_action_car(
-    kt, kind, header, sources, scale, weights, table, row, step, x, y, vx, vy, h, aim_x, aim_y,
-    at, mask, m_base, inv, mask_h, mask_w, cos_a, sin_a, reaches, width, height, need_newtonian,
+    kt, kind, header, sources, scale, weights, table, row, step, pose, aim_x, aim_y,
+    at, mask, m_base, inv, mask_shape, cos_a, sin_a, reaches, size, need_newtonian,
     opp, x_in, hidden, newt,
 ):
     """The action of one car driven by program row ``row`` at step number ``step`` (its
     sensors read as :func:`observe_kernel` reads them).
 
-    ``at``: the index of its due checkpoint in ``aim_x``, ``aim_y``; ``cos_a``, ``sin_a``,
-    ``reaches`` (S,): its wall sensors; ``opp`` (1, M, 3): its opponent sensors; ``x_in``
-    (I,), ``hidden`` (H,), ``newt`` (1, 7): scratch.
+    ``pose``: its x, y, vx, vy, heading; ``at``: the index of its due checkpoint in
+    ``aim_x``, ``aim_y``; ``mask_shape``: the padded masks' height and width; ``cos_a``,
+    ``sin_a``, ``reaches`` (S,): its wall sensors; ``size``: its track's width and height;
+    ``opp`` (1, M, 3): its opponent sensors; ``x_in`` (I,), ``hidden`` (H,), ``newt`` (1, 7):
+    scratch.
     """
+    x, y, vx, vy, h = pose
+    mask_h, mask_w = mask_shape
+    width, height = size
     if kind == KIND_SEQUENCE:
         action = sequence_action(header, table, row, step)
     elif kind == KIND_FIELD:
@@ -1698,9 +1711,9 @@ def trials_kernel(
         for t in range(steps):
             step = step0 + t
             a = program_action_car(
-                kt, kind, header, sources, scale, weights, table, row, step, x, y, vx, vy, h,
-                aim_x, aim_y, car_cp_base[i] + nxt, mask, car_mask_base[i], inv, mask_h,
-                mask_w, cos_a, sin_a, reaches[i], car_size[i, 0], car_size[i, 1],
+                kt, kind, header, sources, scale, weights, table, row, step, (x, y, vx, vy, h),
+                aim_x, aim_y, car_cp_base[i] + nxt, mask, car_mask_base[i], inv, (mask_h,
+                mask_w), cos_a, sin_a, reaches[i], (car_size[i, 0], car_size[i, 1]),
                 need_newtonian, opp, x_in, hidden, newt,
             )
             d, s = decode_action(a)
@@ -1813,9 +1826,9 @@ def races_kernel(
                     opponents_car(units, u, i, x, y, h, vx, vy, taken, dist2, opp, 0)
                 acts[m] = program_action_car(
                     kt, kind, header, sources, scale, weights, table, individual[i], step,
-                    x[i], y[i], vx[i], vy[i], h[i], aim_x, aim_y, car_cp_base[i] + nxt[m],
-                    mask, car_mask_base[i], car_inv_cell[i], mask_h, mask_w, cos_a[m],
-                    sin_a[m], reaches[i], car_size[i, 0], car_size[i, 1], need_newtonian,
+                    (x[i], y[i], vx[i], vy[i], h[i]), aim_x, aim_y, car_cp_base[i] + nxt[m],
+                    mask, car_mask_base[i], car_inv_cell[i], (mask_h, mask_w), cos_a[m],
+                    sin_a[m], reaches[i], (car_size[i, 0], car_size[i, 1]), need_newtonian,
                     opp, x_in, hidden, newt,
                 )
             for m in range(count):
