@@ -231,10 +231,9 @@ def decode_action(a):
 
 
 @numba.njit(cache=True)
-def accelerate_car(kt, vx, vy, heading, omega, drive, steer):
-    """One car's velocity and yaw rate after motor, drag, steering and tyres (see dynamics)."""
-    c = math.cos(heading)
-    s = math.sin(heading)
+def accelerate_car(kt, vx, vy, c, s, omega, drive, steer):
+    """One car's velocity and yaw rate after motor, drag, steering and tyres (see dynamics);
+    ``c``, ``s``: the cosine and sine of its heading."""
     v_fwd = vx * c + vy * s
     v_lat = vy * c - vx * s
     target = steer * v_fwd * kt[INV_TURNING_RADIUS]
@@ -270,7 +269,8 @@ def accelerate_kernel(k, vx, vy, heading, omega, drive, steer, out):
     kt = unpack(k)
     for i in range(vx.shape[0]):
         out[0, i], out[1, i], out[2, i] = accelerate_car(
-            kt, vx[i], vy[i], heading[i], omega[i], drive[i], steer[i]
+            kt, vx[i], vy[i], math.cos(heading[i]), math.sin(heading[i]), omega[i], drive[i],
+            steer[i],
         )
 
 
@@ -1152,7 +1152,7 @@ def raw_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, u):
     return m * n_cp + j + (r - lo) / (hi - lo)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, arc, start_arc):
     """Progress of an unwrapped arc, with the car's start arc as progress 0."""
     cp0 = cp_arc[cp_base]
@@ -1164,7 +1164,7 @@ def gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, arc, start_ar
     return progress
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def paper_car(aim_x, aim_y, cp_base, n_cp, radius, x, y, next_checkpoint, passed,
               start_x, start_y):
     """The paper's aim-point scoring of one car after a move: next checkpoint, passed,
@@ -1313,15 +1313,16 @@ def ranks_kernel(finished, finish_step, progress, race_id, out):
 
 
 @numba.njit(cache=True, inline="always")
-def move_car(kt, ox, oy, sdf, sdf_h, sdf_w, corners, t, base, inv, x, y, heading, vx, vy,
-             omega, drive, steer):
-    """The dynamics and the move of one car with its wall contacts (sub-stepped near a wall).
+def move_car(kt, ox, oy, sdf, sdf_h, sdf_w, corners, t, base, inv, x, y, heading, c, s, vx,
+             vy, omega, drive, steer):
+    """The dynamics and the move of one car with its wall contacts (sub-stepped near a wall);
+    ``c``, ``s``: the cosine and sine of its heading.
 
     Returns:
         x, y, heading, vx, vy, omega after the move, touched a wall, the last contact normal
         x, y (0, 0 without contact).
     """
-    nvx, nvy, nom = accelerate_car(kt, vx, vy, heading, omega, drive, steer)
+    nvx, nvy, nom = accelerate_car(kt, vx, vy, c, s, omega, drive, steer)
     if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x, y, nvx, nvy, nom):
         return substeps_car(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y,
                             heading, nvx, nvy, nom)
@@ -1393,7 +1394,8 @@ def step_kernel(
             d, s = drive[i], steer[i]
         nx_, ny_, nh, nvx, nvy, nom, touched, wx, wy = move_car(
             kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id[i], car_sdf_base[i],
-            car_inv_cell[i], x[i], y[i], heading[i], vx[i], vy[i], omega[i], d, s,
+            car_inv_cell[i], x[i], y[i], heading[i], math.cos(heading[i]),
+            math.sin(heading[i]), vx[i], vy[i], omega[i], d, s,
         )
         if race:
             wnx[i], wny[i] = wx, wy
@@ -1499,6 +1501,23 @@ def tanh(x):
     return (e - 1.0) / (e + 1.0)
 
 
+#: ``tanh(x)`` lies above ``ACTION_THRESHOLD`` exactly when ``x`` lies above its atanh. Farther
+#: than ``OUTPUT_GUARD`` from it (where tanh's slope is 0.91, so tanh is farther than 9e-10 from
+#: the threshold, far beyond :func:`tanh`'s error) the comparison of ``x`` decides the level.
+OUTPUT_EDGE = math.atanh(ACTION_THRESHOLD)
+OUTPUT_GUARD = 1e-9
+
+
+@numba.njit(cache=True)
+def output_level(x):
+    """``level(tanh(x))`` of a network output's sum ``x``, without tanh unless ``|x|`` is
+    within ``OUTPUT_GUARD`` of ``OUTPUT_EDGE`` (or NaN)."""
+    a = abs(x)
+    if a - OUTPUT_EDGE > OUTPUT_GUARD or OUTPUT_EDGE - a > OUTPUT_GUARD:
+        return 2 if x > OUTPUT_EDGE else (0 if x < -OUTPUT_EDGE else 1)
+    return level(tanh(x))
+
+
 @numba.njit(cache=True, inline="always")
 def mlp_action(header, weights, row, x, hidden):
     """The action of network ``weights[row]`` for inputs ``x (I,)``; ``hidden (H,)`` is
@@ -1526,9 +1545,9 @@ def mlp_action(header, weights, row, x, hidden):
         if biases:
             acc += weights[row, bias_at + o]
         if o == 0:
-            drive = level(tanh(acc))
+            drive = output_level(acc)
         else:
-            steer = level(tanh(acc))
+            steer = output_level(acc)
     return drive * 3 + steer
 
 
@@ -1605,13 +1624,13 @@ def program_action_car(
     """The action of one car driven by program row ``row`` at step number ``step`` (its
     sensors read as :func:`observe_kernel` reads them).
 
-    ``pose``: its x, y, vx, vy, heading; ``at``: the index of its due checkpoint in
-    ``aim_x``, ``aim_y``; ``mask_shape``: the padded masks' height and width; ``cos_a``,
-    ``sin_a``, ``reaches`` (S,): its wall sensors; ``size``: its track's width and height;
-    ``opp`` (1, M, 3): its opponent sensors; ``x_in`` (I,), ``hidden`` (H,), ``newt`` (1, 7):
-    scratch.
+    ``pose``: its x, y, vx, vy, heading and the heading's cosine and sine; ``at``: the index
+    of its due checkpoint in ``aim_x``, ``aim_y``; ``mask_shape``: the padded masks' height
+    and width; ``cos_a``, ``sin_a``, ``reaches`` (S,): its wall sensors; ``size``: its
+    track's width and height; ``opp`` (1, M, 3): its opponent sensors; ``x_in`` (I,),
+    ``hidden`` (H,), ``newt`` (1, 7): scratch.
     """
-    x, y, vx, vy, h = pose
+    x, y, vx, vy, h, ch, sh = pose
     mask_h, mask_w = mask_shape
     width, height = size
     if kind == KIND_SEQUENCE:
@@ -1621,7 +1640,6 @@ def program_action_car(
     else:
         if need_newtonian:
             newtonian_car(kt, width, height, x, y, vx, vy, h, newt, 0)
-        ch, sh = math.cos(h), math.sin(h)
         for c in range(sources.shape[0]):
             src, arg = sources[c, 0], sources[c, 1]
             if src == SOURCE_ONE:
@@ -1710,8 +1728,10 @@ def trials_kernel(
         hits, contact = wall_hits0[i], wall_contact0[i]
         for t in range(steps):
             step = step0 + t
+            ch, sh = math.cos(h), math.sin(h)
             a = program_action_car(
-                kt, kind, header, sources, scale, weights, table, row, step, (x, y, vx, vy, h),
+                kt, kind, header, sources, scale, weights, table, row, step,
+                (x, y, vx, vy, h, ch, sh),
                 aim_x, aim_y, car_cp_base[i] + nxt, mask, car_mask_base[i], inv, (mask_h,
                 mask_w), cos_a, sin_a, reaches[i], (car_size[i, 0], car_size[i, 1]),
                 need_newtonian, opp, x_in, hidden, newt,
@@ -1721,8 +1741,8 @@ def trials_kernel(
             pnxt, pdone, parc, pprog, plaps, pfin, pfin_step = (nxt, done, arc, progress, laps,
                                                                 fin, fin_step)
             x, y, h, vx, vy, om, touched, _, _ = move_car(
-                kt, ox, oy, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, vx, vy, om,
-                d, s,
+                kt, ox, oy, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, ch, sh, vx, vy,
+                om, d, s,
             )
             arc, progress, nxt, done, laps, fin, fin_step = score_car(
                 tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1], inv,
@@ -1826,7 +1846,8 @@ def races_kernel(
                     opponents_car(units, u, i, x, y, h, vx, vy, taken, dist2, opp, 0)
                 acts[m] = program_action_car(
                     kt, kind, header, sources, scale, weights, table, individual[i], step,
-                    (x[i], y[i], vx[i], vy[i], h[i]), aim_x, aim_y, car_cp_base[i] + nxt[m],
+                    (x[i], y[i], vx[i], vy[i], h[i], math.cos(h[i]), math.sin(h[i])), aim_x,
+                    aim_y, car_cp_base[i] + nxt[m],
                     mask, car_mask_base[i], car_inv_cell[i], (mask_h, mask_w), cos_a[m],
                     sin_a[m], reaches[i], (car_size[i, 0], car_size[i, 1]), need_newtonian,
                     opp, x_in, hidden, newt,
@@ -1837,7 +1858,8 @@ def races_kernel(
                 xs[i], ys[i], hs[i] = x[i], y[i], h[i]
                 x[i], y[i], h[i], vx[i], vy[i], om[i], touched[m], wnx[i], wny[i] = move_car(
                     kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id[i], car_sdf_base[i],
-                    car_inv_cell[i], x[i], y[i], h[i], vx[i], vy[i], om[i], d, s,
+                    car_inv_cell[i], x[i], y[i], h[i], math.cos(h[i]), math.sin(h[i]), vx[i],
+                    vy[i], om[i], d, s,
                 )
                 car_c[i] = False
                 walled[i] = False

@@ -1,4 +1,5 @@
-"""The compiled kernels against their definitions: wrap, ranks, and any input layout."""
+"""The compiled kernels against their definitions: wrap, tanh and the output levels, ranks,
+and any input layout."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import math
 import numpy as np
 
 from arena import make_world, observe, ranks, reset, step, walls
-from arena.kernels import wrap
+from arena.kernels import ACTION_THRESHOLD, OUTPUT_EDGE, level, output_level, tanh, wrap
 from arena.sensors import wrap_angle
 
 
@@ -20,6 +21,34 @@ def test_compiled_wrap_is_the_formula_bit_for_bit():
     expected = wrap_angle(angles)
     np.testing.assert_array_equal(got, expected)
     assert np.all(np.abs(got) <= math.pi)  # (-pi, pi] up to the rounding of the formula
+
+
+def test_compiled_tanh_is_within_3e_16_of_the_library_one():
+    rng = np.random.default_rng(1)
+    xs = np.concatenate([[0.0, -0.0, 20.0, -20.0, 20.5, -25.0, 1e-12, -1e-300],
+                         rng.normal(0.0, 2.0, 20_000), rng.uniform(-25.0, 25.0, 5000)])
+    errors = [abs(tanh(float(x)) - math.tanh(x)) for x in xs]
+    assert max(errors) <= 3e-16
+    assert tanh(0.0) == 0.0 and tanh(21.0) == 1.0 and tanh(-21.0) == -1.0
+
+
+def test_output_level_is_the_level_of_tanh_everywhere_also_at_the_edges():
+    rng = np.random.default_rng(2)
+    edge = math.atanh(ACTION_THRESHOLD)
+    assert OUTPUT_EDGE == edge
+    near = []
+    for e in (edge, -edge):
+        x = e
+        for _ in range(40):  # the 40 doubles on either side of each edge
+            near += [x, 2 * e - x]
+            x = float(np.nextafter(x, math.inf))
+        near += list(e + rng.uniform(-1e-8, 1e-8, 500))
+    xs = np.concatenate([near, rng.normal(0.0, 1.0, 20_000),
+                         [0.0, -0.0, math.inf, -math.inf, math.nan, 1e300, -1e300]])
+    got = [output_level(float(x)) for x in xs]
+    expected = [level(tanh(float(x))) for x in xs]
+    assert got == expected
+    assert set(got) == {0, 1, 2}
 
 
 def _ahead(finished, finish_step, progress, i, j):
