@@ -322,10 +322,10 @@ def sdf_distance_bounded(sdf, base, inv, h, stride, px, py, climb, floor_value):
     """
     fx = px * inv + (SDF_PAD - 0.5)
     fy = py * inv + (SDF_PAD - 0.5)
-    ix = min(max(np.floor(fx), 0.0), stride - 2.0)
-    iy = min(max(np.floor(fy), 0.0), h - 2.0)
+    ix = grid_index(fx, stride - 2)
+    iy = grid_index(fy, h - 2)
     tx, ty = fx - ix, fy - iy
-    i00 = np.uint64(base + int(iy) * stride + int(ix))  # unsigned: no wraparound test
+    i00 = np.uint64(base + iy * stride + ix)  # unsigned: no wraparound test
     d00 = sdf[i00]
     lower = d00 - climb
     if lower > floor_value + 1e-9 and 0.0 <= tx <= 1.0 and 0.0 <= ty <= 1.0:
@@ -375,13 +375,32 @@ def push_out_car(
     # stands in for its value, with the same result (only points in the skin count, and the
     # deepest point matters only when it is in the skin).
     climb = 2.0 * kt[SDF_SLOPE] / inv
+    # Along the outline, the field at a point is at least the previous point's (bound of its)
+    # value less the slope times how far apart they are in x plus y (at most sqrt 2 times
+    # their distance in x plus y in the car's frame), while both lie where the field
+    # interpolates: a point bounded that way above the skin is not read.
+    chain = math.sqrt(2.0) * kt[SDF_SLOPE] * (1.0 + 1e-9)
+    x_top = (sdf_w - 1.0) / inv - (SDF_PAD - 0.5) / inv
+    y_top = (sdf_h - 1.0) / inv - (SDF_PAD - 0.5) / inv
+    x_low = -(SDF_PAD - 0.5) / inv
     best = 0.0
     deepest = 0
     w_sum = w_rx = w_ry = 0.0
+    d = -np.inf
+    was_inside = False
     for p in range(ox.shape[0]):
         rx = c * ox[p] - s * oy[p]
         ry = s * ox[p] + c * oy[p]
-        d = sdf_distance_bounded(sdf, base, inv, sdf_h, sdf_w, x + rx, y + ry, climb, skin)
+        px, py = x + rx, y + ry
+        inside = x_low + 1e-9 <= px <= x_top - 1e-9 and x_low + 1e-9 <= py <= y_top - 1e-9
+        bound = -np.inf
+        if p > 0 and was_inside and inside:
+            bound = d - chain * (abs(ox[p] - ox[p - 1]) + abs(oy[p] - oy[p - 1]))
+        if bound > skin + 1e-9:
+            d = bound
+        else:
+            d = sdf_distance_bounded(sdf, base, inv, sdf_h, sdf_w, px, py, climb, skin)
+        was_inside = inside
         if p == 0 or d < best:
             best = d
             deepest = p
