@@ -404,10 +404,11 @@ def push_out_car(
         if p == 0 or d < best:
             best = d
             deepest = p
-        w = max(skin - d, 0.0)
-        w_sum += w
-        w_rx += w * rx
-        w_ry += w * ry
+        if not d >= skin:  # a point out of the skin adds weight 0 (NaN adds as it would)
+            w = max(skin - d, 0.0)
+            w_sum += w
+            w_rx += w * rx
+            w_ry += w * ry
     depth_p = skin - best
 
     # Wall corners inside the rectangle: depth to the nearest face, normal = that face's.
