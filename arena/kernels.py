@@ -517,6 +517,18 @@ def settle_car(
     return x, y, vx, vy, omega, touched, wnx, wny, close
 
 
+@numba.njit(cache=True)
+def settle_car_call(
+    kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
+    passes, impulse,
+):
+    """:func:`settle_car` as a call, for the rarer settlings (a car wedged between walls, a
+    car another pushed towards a wall): one compiled copy shared by every kernel instead of
+    one inlined in each, which would only lengthen the compile."""
+    return settle_car(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx,
+                      vy, omega, passes, impulse)
+
+
 @numba.njit(cache=True, inline="always")
 def substeps_car(
     kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega
@@ -553,7 +565,7 @@ def substeps_car(
             if hit:
                 wnx, wny = nx, ny
     if unsettled:  # wedged between walls: settle it before the step ends
-        x, y, vx, vy, omega, hit, nx, ny, _ = settle_car(
+        x, y, vx, vy, omega, hit, nx, ny, _ = settle_car_call(
             kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
             int(kt[CONTACT_ITERATIONS]), True,
         )
@@ -894,7 +906,7 @@ def resolve_cars(
             if sdf_nearest_point(sdf, car_sdf_base[c], car_inv_cell[c], sdf_h, sdf_w, x[c],
                                  y[c]) >= reach_margin + kt[BROAD_MARGIN_CELLS] / car_inv_cell[c]:
                 continue
-            x[c], y[c], vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car(
+            x[c], y[c], vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car_call(
                 kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], corners,
                 track_id[c], x[c], y[c], h[c], vx[c], vy[c], om[c], iterations, True,
             )
