@@ -1763,10 +1763,9 @@ def trials_kernel(
             ch, sh = math.cos(h), math.sin(h)
             a = program_action_car(
                 kt, kind, header, sources, scale, weights, table, row, step,
-                (x, y, vx, vy, h, ch, sh),
-                aim_x, aim_y, car_cp_base[i] + nxt, mask, car_mask_base[i], inv, (mask_h,
-                mask_w), cos_a, sin_a, reaches[i], (car_size[i, 0], car_size[i, 1]),
-                need_newtonian, opp, x_in, hidden, newt,
+                (x, y, vx, vy, h, ch, sh), aim_x, aim_y, car_cp_base[i] + nxt, mask,
+                car_mask_base[i], inv, (mask_h, mask_w), cos_a, sin_a, reaches[i],
+                (car_size[i, 0], car_size[i, 1]), need_newtonian, opp, x_in, hidden, newt,
             )
             d, s = decode_action(a)
             px, py, ph, pvx, pvy, pom = x, y, h, vx, vy, om
@@ -1879,10 +1878,9 @@ def races_kernel(
                 acts[m] = program_action_car(
                     kt, kind, header, sources, scale, weights, table, individual[i], step,
                     (x[i], y[i], vx[i], vy[i], h[i], math.cos(h[i]), math.sin(h[i])), aim_x,
-                    aim_y, car_cp_base[i] + nxt[m],
-                    mask, car_mask_base[i], car_inv_cell[i], (mask_h, mask_w), cos_a[m],
-                    sin_a[m], reaches[i], (car_size[i, 0], car_size[i, 1]), need_newtonian,
-                    opp, x_in, hidden, newt,
+                    aim_y, car_cp_base[i] + nxt[m], mask, car_mask_base[i], car_inv_cell[i],
+                    (mask_h, mask_w), cos_a[m], sin_a[m], reaches[i],
+                    (car_size[i, 0], car_size[i, 1]), need_newtonian, opp, x_in, hidden, newt,
                 )
             for m in range(count):
                 i = cars[m]
