@@ -177,12 +177,7 @@ def resolve(
 
 def pair_args(world: World) -> NDArray[np.int64]:
     """The world's pairs as int64, read-only, built once per world."""
-    cached = world._cache.get("pairs")
-    if cached is None:
-        cached = np.ascontiguousarray(world.pairs, dtype=np.int64).view()
-        cached.setflags(write=False)
-        world._cache["pairs"] = cached
-    return cached
+    return world.derived("pairs", lambda: kernels.frozen(world.pairs, np.int64))
 
 
 def box_depth(

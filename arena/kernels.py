@@ -154,13 +154,13 @@ def car_constants(car: CarParams) -> FloatArray:
 def world_constants(world: World) -> FloatArray:
     """:func:`car_constants` of the world's car with the world's :func:`sdf_slope`, cached in
     the world."""
-    cached = world._cache.get("constants")
-    if cached is None:
-        cached = car_constants(world.params.car).copy()
-        cached[SDF_SLOPE] = sdf_slope(world)
-        cached.setflags(write=False)
-        world._cache["constants"] = cached
-    return cached
+    def build() -> FloatArray:
+        k = car_constants(world.params.car).copy()
+        k[SDF_SLOPE] = sdf_slope(world)
+        k.setflags(write=False)
+        return k
+
+    return world.derived("constants", build)
 
 
 def sdf_slope(world: World) -> float:

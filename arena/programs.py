@@ -282,8 +282,7 @@ def race_units(world: World) -> tuple[IntArray, IntArray, IntArray]:
         by race, in their order within each race; ``pair_start (U + 1,)``: where each unit's
         pairs begin.
     """
-    cached = world._cache.get("race_units")
-    if cached is None:
+    def build() -> tuple[IntArray, IntArray, IntArray]:
         groups = np.asarray(world.race_groups, dtype=np.int64)
         alone = np.flatnonzero(np.asarray(world.car_group) < 0)
         width = max(groups.shape[1] if groups.shape[0] else 1, 1)
@@ -294,9 +293,10 @@ def race_units(world: World) -> tuple[IntArray, IntArray, IntArray]:
         race = np.asarray(world.car_group, dtype=np.int64)[pairs[:, 0]]
         order = np.argsort(race, kind="stable")
         start = np.searchsorted(race[order], np.arange(units.shape[0] + 1))
-        cached = tuple(kernels.frozen(a, np.int64) for a in (units, pairs[order], start))
-        world._cache["race_units"] = cached
-    return cached
+        return (kernels.frozen(units, np.int64), kernels.frozen(pairs[order], np.int64),
+                kernels.frozen(start, np.int64))
+
+    return world.derived("race_units", build)
 
 
 def drive(

@@ -50,26 +50,22 @@ def score_args(world: World) -> tuple[Any, ...]:
     car_inv_lap)``: a car's knots (:attr:`World.car_knots`) are 0 and its track's
     ``checkpoint_arc``, read from the latter.
     """
-    cached = world._cache.get("score_args")
-    if cached is None:
-        cached = (
-            kernels.frozen(world.track_position, np.float32),
-            int(world.grid_shape[1]),
-            kernels.frozen(world.car_grid_base, np.int64),
-            kernels.frozen(world.car_grid_max, np.int64),
-            kernels.frozen(world.car_inv_cell, np.float64),
-            kernels.frozen(world.aim_x, np.float64),
-            kernels.frozen(world.aim_y, np.float64),
-            kernels.frozen(world.checkpoint_arc, np.float64),
-            int(world.car_knots.shape[0] - 1),
-            kernels.frozen(world.car_cp_base, np.int64),
-            kernels.frozen(world.car_radius, np.float64),
-            kernels.frozen(world.car_n_checkpoints, np.int64),
-            kernels.frozen(world.car_lap_length, np.float64),
-            kernels.frozen(world.car_inv_lap, np.float64),
-        )
-        world._cache["score_args"] = cached
-    return cached
+    return world.derived("score_args", lambda: (
+        kernels.frozen(world.track_position, np.float32),
+        int(world.grid_shape[1]),
+        kernels.frozen(world.car_grid_base, np.int64),
+        kernels.frozen(world.car_grid_max, np.int64),
+        kernels.frozen(world.car_inv_cell, np.float64),
+        kernels.frozen(world.aim_x, np.float64),
+        kernels.frozen(world.aim_y, np.float64),
+        kernels.frozen(world.checkpoint_arc, np.float64),
+        int(world.car_knots.shape[0] - 1),
+        kernels.frozen(world.car_cp_base, np.int64),
+        kernels.frozen(world.car_radius, np.float64),
+        kernels.frozen(world.car_n_checkpoints, np.int64),
+        kernels.frozen(world.car_lap_length, np.float64),
+        kernels.frozen(world.car_inv_lap, np.float64),
+    ))
 
 
 #: Entries of :func:`score_args` that hold one value (a row for car_grid_max) per car.

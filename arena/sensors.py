@@ -83,24 +83,20 @@ def sensor_args(world: World) -> tuple[Any, ...]:
     ``(constants, wall_mask, mask_h, mask_w, car_mask_base, car_inv_cell, aim_x, aim_y,
     car_cp_base, car_size, race_groups, car_group)``, built once per world.
     """
-    cached = world._cache.get("sensor_args")
-    if cached is None:
-        cached = (
-            kernels.world_constants(world),
-            kernels.frozen(world.wall_mask, np.bool_),
-            int(world.grid_shape[0] + 2),
-            int(world.grid_shape[1] + 2),
-            kernels.frozen(world.car_mask_base, np.int64),
-            kernels.frozen(world.car_inv_cell, np.float64),
-            kernels.frozen(world.aim_x, np.float64),
-            kernels.frozen(world.aim_y, np.float64),
-            kernels.frozen(world.car_cp_base, np.int64),
-            kernels.frozen(world.car_size, np.float64),
-            kernels.frozen(world.race_groups, np.int64),
-            kernels.frozen(world.car_group, np.int64),
-        )
-        world._cache["sensor_args"] = cached
-    return cached
+    return world.derived("sensor_args", lambda: (
+        kernels.world_constants(world),
+        kernels.frozen(world.wall_mask, np.bool_),
+        int(world.grid_shape[0] + 2),
+        int(world.grid_shape[1] + 2),
+        kernels.frozen(world.car_mask_base, np.int64),
+        kernels.frozen(world.car_inv_cell, np.float64),
+        kernels.frozen(world.aim_x, np.float64),
+        kernels.frozen(world.aim_y, np.float64),
+        kernels.frozen(world.car_cp_base, np.int64),
+        kernels.frozen(world.car_size, np.float64),
+        kernels.frozen(world.race_groups, np.int64),
+        kernels.frozen(world.car_group, np.int64),
+    ))
 
 
 def wall_sensors(

@@ -111,21 +111,18 @@ _NO_FLOATS = np.zeros(0)
 
 def step_args(world: World) -> tuple[Any, ...]:
     """The world's arrays in the order :func:`arena.kernels.step_kernel` takes them."""
-    cached = world._cache.get("step_args")
-    if cached is None:
+    def build() -> tuple[Any, ...]:
         score = scoring.score_args(world)
-        laps = np.ascontiguousarray(world.laps, dtype=np.int64).view()
-        laps.setflags(write=False)
-        cached = (
+        return (
             *walls.wall_args(world),
             *score[:4],  # without car_inv_cell, which comes with the walls
             *score[5:],
-            laps,
+            kernels.frozen(world.laps, np.int64),
             contacts.pair_args(world),
             world.params.scoring.mode == "paper",
         )
-        world._cache["step_args"] = cached
-    return cached
+
+    return world.derived("step_args", build)
 
 
 def step(world: World, state: CarState, actions: NDArray[np.generic]) -> CarState:

@@ -12,15 +12,17 @@ pi / 2 = +y, so a growing heading turns the car clockwise on screen and the car'
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from arena.params import SimParams
 from tracks.compiled import CompiledTrack
+
+T = TypeVar("T")
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -183,6 +185,14 @@ class World:
     def n_cars(self) -> int:
         """Number of cars N."""
         return int(self.track_id.shape[0])
+
+    def derived(self, key: str, build: Callable[[], T]) -> T:
+        """The value stored under ``key`` in the world's cache, built by ``build()`` on first
+        use (the arguments the kernels take, the outline, ...)."""
+        if key not in self._cache:
+            self._cache[key] = build()
+        value: T = self._cache[key]
+        return value
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickled without ``_cache``: its derived arrays are rebuilt on first use (read-only,

@@ -150,12 +150,7 @@ def _sdf_bilinear_one(track: CompiledTrack, x: float, y: float) -> float:
 
 def car_outline(world: World) -> FloatArray:
     """The world's car outline (:func:`outline`), computed once per world."""
-    cached = world._cache.get("outline")
-    if cached is None:
-        cached = outline(world.params.car)
-        cached.setflags(write=False)
-        world._cache["outline"] = cached
-    return cached
+    return world.derived("outline", lambda: kernels.frozen(outline(world.params.car), np.float64))
 
 
 def wall_args(world: World) -> tuple[Any, ...]:
@@ -165,11 +160,10 @@ def wall_args(world: World) -> tuple[Any, ...]:
     the constant vector (:func:`arena.kernels.world_constants`), the outline points (P,) in
     the car's frame, and the world's arrays.
     """
-    cached = world._cache.get("wall_args")
-    if cached is None:
+    def build() -> tuple[Any, ...]:
         pts = car_outline(world)
         h, w = world.sdf_shape
-        cached = (
+        return (
             kernels.world_constants(world),
             kernels.frozen(pts[:, 0], np.float64),
             kernels.frozen(pts[:, 1], np.float64),
@@ -181,8 +175,8 @@ def wall_args(world: World) -> tuple[Any, ...]:
             kernels.frozen(world.car_sdf_base, np.int64),
             kernels.frozen(world.car_inv_cell, np.float64),
         )
-        world._cache["wall_args"] = cached
-    return cached
+
+    return world.derived("wall_args", build)
 
 
 def _index(world: World, cars: IntpArray | slice) -> NDArray[np.int64]:
