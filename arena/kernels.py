@@ -387,12 +387,18 @@ def push_out_car(
     deepest = 0
     w_sum = w_rx = w_ry = 0.0
     d = -np.inf
+    # Every outline point lies within reach of the centre (the half diagonal, with a margin
+    # for the rounding of the rotation): a centre that far inside the region puts them all in.
+    r_in = kt[REACH] * (1.0 + 1e-9) + 1e-6
+    all_inside = (x_low + 1e-9 + r_in <= x <= x_top - 1e-9 - r_in
+                  and x_low + 1e-9 + r_in <= y <= y_top - 1e-9 - r_in)
     was_inside = False
     for p in range(ox.shape[0]):
         rx = c * ox[p] - s * oy[p]
         ry = s * ox[p] + c * oy[p]
         px, py = x + rx, y + ry
-        inside = x_low + 1e-9 <= px <= x_top - 1e-9 and x_low + 1e-9 <= py <= y_top - 1e-9
+        inside = all_inside or (x_low + 1e-9 <= px <= x_top - 1e-9
+                                and x_low + 1e-9 <= py <= y_top - 1e-9)
         bound = -np.inf
         if p > 0 and was_inside and inside:
             bound = d - chain * (abs(ox[p] - ox[p - 1]) + abs(oy[p] - oy[p - 1]))

@@ -15,7 +15,15 @@ from arena_support import car_polygons, kinetic_energy, state_polygons, wall_dep
 
 import tracks
 from arena import CarParams, SimParams, make_world, reset, step
-from arena.walls import CONTACT_SKIN, move, sdf_bilinear, wall_corners
+from arena.walls import (
+    CONTACT_SKIN,
+    CONTACT_TOLERANCE,
+    move,
+    outline,
+    push_out,
+    sdf_bilinear,
+    wall_corners,
+)
 
 CAR = CarParams()
 #: How far a car may reach into a wall (units): nothing but rounding.
@@ -192,3 +200,53 @@ def test_cars_that_start_apart_from_walls_stay_apart(classic, classic_drivable):
         state = step(world, state, rng.integers(0, 9, 64))
     polygons = car_polygons(state.x, state.y, state.heading)
     assert wall_depth(polygons, classic_drivable).max() <= TOLERANCE
+
+
+def test_push_out_finds_the_contact_of_every_outline_point_read(classic):
+    # The compiled push-out skips outline points it can bound above the skin. Against reading
+    # every point (and every wall corner) in numpy, over cars anywhere on and around the grid,
+    # it finds the same contacts, the same depths and normals.
+    n = 6000
+    rng = np.random.default_rng(11)
+    x = rng.uniform(-25.0, classic.width + 25.0, n)
+    y = rng.uniform(-25.0, classic.height + 25.0, n)
+    heading = rng.uniform(-math.pi, math.pi, n)
+    zeros = np.zeros(n)
+    world = make_world(classic, n_cars=n)
+    cars = np.arange(n)
+    new_x, new_y, _, _, _, hit, nx, ny = push_out(
+        world, cars, x, y, heading, zeros, zeros, zeros, impulse=False
+    )
+
+    pts = outline(CAR)
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    rx = c * pts[:, 0] - s * pts[:, 1]
+    ry = s * pts[:, 0] + c * pts[:, 1]
+    dist, gx, gy = sdf_bilinear(world, cars, x[:, None] + rx, y[:, None] + ry)
+    deepest = np.argmin(dist, axis=1)
+    depth_points = CONTACT_SKIN - dist[cars, deepest]
+    corners = wall_corners(classic)
+    dx = corners[None, :, 0] - x[:, None]
+    dy = corners[None, :, 1] - y[:, None]
+    pen_f = 0.5 * CAR.length + CONTACT_SKIN - np.abs(dx * c + dy * s)
+    pen_r = 0.5 * CAR.width + CONTACT_SKIN - np.abs(dy * c - dx * s)
+    depth_corners = np.where((pen_f > 0) & (pen_r > 0), np.minimum(pen_f, pen_r), -np.inf).max(1)
+    depth = np.maximum(depth_points, depth_corners)
+    expected_hit = depth > CONTACT_TOLERANCE
+    np.testing.assert_array_equal(hit, expected_hit)
+
+    by_points = expected_hit & (depth_points >= depth_corners)
+    normal = np.stack([gx[cars, deepest], gy[cars, deepest]])
+    flat = np.hypot(*normal) < 1e-9  # deep in a wall: towards the centre
+    normal[:, flat] = -np.stack([rx[cars, deepest], ry[cars, deepest]])[:, flat]
+    normal /= np.hypot(*normal)
+    np.testing.assert_allclose(np.stack([nx, ny])[:, by_points], normal[:, by_points], atol=1e-12)
+    np.testing.assert_allclose(new_x[by_points], (x + normal[0] * depth)[by_points], atol=1e-9)
+    np.testing.assert_allclose(new_y[by_points], (y + normal[1] * depth)[by_points], atol=1e-9)
+    unmoved = ~hit
+    assert np.array_equal(new_x[unmoved], x[unmoved]) and np.array_equal(new_y[unmoved], y[unmoved])
+    # The draw covers contacts by points and by corners, cars clear of every wall, and cars
+    # whose outline reaches off the grid.
+    assert by_points.sum() > 500 and (expected_hit & ~by_points).sum() > 5
+    assert (~hit).sum() > 500
+    assert ((x < CAR.length) | (x > classic.width - CAR.length)).sum() > 300
