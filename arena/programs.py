@@ -100,7 +100,9 @@ class PolicyProgram:
 
 
 def _frozen(a: NDArray[Any], dtype: Any, ndim: int, what: str) -> NDArray[Any]:
-    array = np.ascontiguousarray(a, dtype=dtype)
+    """``a`` as a read-only C-contiguous array (:func:`arena.kernels.frozen`): whether a
+    caller's array is writable must not compile the kernels once more."""
+    array = kernels.frozen(a, dtype)
     if array.ndim != ndim:
         raise ValueError(f"program: {what} must have {ndim} dimensions, got {array.shape}")
     return array
@@ -180,7 +182,7 @@ def field_program(fields: NDArray[Any], nx: int, ny: int, cell: float) -> Policy
 
 
 def _individual(program: PolicyProgram, individual: NDArray[Any], n_cars: int) -> IntArray:
-    ind = np.ascontiguousarray(individual, dtype=np.int64)
+    ind = kernels.frozen(individual, np.int64)
     if ind.shape != (n_cars,):
         raise ValueError(f"individual: expected shape ({n_cars},), got {ind.shape}")
     if n_cars and (ind.min() < 0 or ind.max() >= program.n_individuals):
@@ -335,8 +337,8 @@ def drive(
     if steps < 0:
         raise ValueError(f"drive: steps must be >= 0, got {steps}")
     ind = _individual(program, individual, n)
-    angles = np.ascontiguousarray(wall_angles, dtype=np.float64)
-    reaches = np.ascontiguousarray(wall_reaches, dtype=np.float64)
+    angles = kernels.frozen(wall_angles, np.float64)
+    reaches = kernels.frozen(wall_reaches, np.float64)
     if angles.ndim != 2 or angles.shape[0] != n or angles.shape != reaches.shape:
         raise ValueError(
             f"wall_angles, wall_reaches: expected equal shapes (N={n}, S), got "

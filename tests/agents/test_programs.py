@@ -148,6 +148,28 @@ def test_compiled_trial_with_paper_scoring_and_in_two_calls() -> None:
     _assert_same_state(drive(world, state, program, individual, a, r, 0), state)
 
 
+def test_read_only_or_writable_genes_and_sensors_compile_the_trial_once() -> None:
+    # Genes loaded from a driver file are read-only, a fresh population's are writable: the
+    # programs hand the kernels one array type, so a second kind does not compile the trial
+    # kernel again (about 25 s on first use).
+    controller = make_controller("sensor")
+    genomes = _population(controller, 4, np.random.default_rng(5))
+    world, state = _batch(["classic"], 8, "paper", seed=6)
+    individual = np.arange(8) % 4
+    angles, reaches = controller.sensor_spec(genomes)
+    results = []
+    for writable in (True, False):
+        g, a, r, ind = (x.copy() for x in (genomes, angles[individual], reaches[individual],
+                                           individual))
+        for x in (g, a, r, ind):
+            x.setflags(write=writable)
+        results.append(drive(world, state, controller.program(g), ind, a, r, 30))
+        if writable:
+            compiled = len(k.trials_kernel.signatures)
+    assert len(k.trials_kernel.signatures) == compiled
+    _assert_same_state(*results)
+
+
 @pytest.mark.parametrize("races", [False, True])
 def test_compiled_runs_do_not_depend_on_the_number_of_threads(races) -> None:
     """Time trials (cars over threads) and races (races over threads), batches big enough to
