@@ -277,14 +277,36 @@ class Replay:
                 writer.append_data(f)
         return target
 
+    def save_html(
+        self, path: str | os.PathLike[str], *, fps: float = 30.0, every: int = 1,
+        scale: float = 1.5,
+    ) -> Path:
+        """Write the race as a web page that plays it (:func:`arena.replay_html.page`: a canvas
+        with play, pause, a step slider and speeds; offline, one file); returns the path.
+
+        Args:
+            path: the page to write.
+            fps: frames a second at normal speed.
+            every: show every ``every``-th step.
+            scale: pixels per track unit.
+        """
+        from arena.replay_html import page
+
+        target = Path(path)
+        target.write_text(page(self, scale=scale, every=every, fps=fps), encoding="utf-8")
+        return target
+
     def save_video(self, path: str | os.PathLike[str], **kwargs: Any) -> Path:
-        """Write a ``.gif`` (:meth:`save_gif`) or ``.mp4`` (:meth:`save_mp4`) by suffix."""
+        """Write a ``.gif`` (:meth:`save_gif`), ``.mp4`` (:meth:`save_mp4`) or ``.html`` page
+        (:meth:`save_html`) by suffix."""
         suffix = Path(path).suffix.lower()
         if suffix == ".gif":
             return self.save_gif(path, **kwargs)
         if suffix == ".mp4":
             return self.save_mp4(path, **kwargs)
-        raise ValueError(f"{os.fspath(path)}: video must end in .gif or .mp4")
+        if suffix in (".html", ".htm"):
+            return self.save_html(path, **kwargs)
+        raise ValueError(f"{os.fspath(path)}: video must end in .gif, .mp4 or .html")
 
 
 def mp4_available() -> bool:

@@ -290,20 +290,28 @@ class ReportConfig:
     """Stage 6: the self-contained ``report.html``."""
 
     replays: bool = True
-    """An animated replay (GIF) of one race per track."""
-    gif_every: int = 6
-    """Draw every k-th step of a replay."""
-    gif_scale: float = 0.6
+    """A replay of one race per track, played in the page (:mod:`arena.replay_html`)."""
+    replay_every: int = 2
+    """Show every k-th step of a replay."""
+    replay_scale: float = 0.8
     """Pixels per track unit of a replay."""
-    gif_fps: float = 25.0
-    """Frames a second of a replay."""
+    replay_fps: float = 30.0
+    """Frames a second of a replay at normal speed."""
 
     def __post_init__(self) -> None:
-        _at_least(self, "gif_every", 1)
-        if not 0.0 < self.gif_scale <= 4.0:
-            raise _FieldError("gif_scale", f"must lie in (0, 4], got {self.gif_scale!r}")
-        if not self.gif_fps > 0.0:
-            raise _FieldError("gif_fps", f"must be > 0, got {self.gif_fps!r}")
+        _at_least(self, "replay_every", 1)
+        if not 0.0 < self.replay_scale <= 4.0:
+            raise _FieldError("replay_scale", f"must lie in (0, 4], got {self.replay_scale!r}")
+        if not self.replay_fps > 0.0:
+            raise _FieldError("replay_fps", f"must be > 0, got {self.replay_fps!r}")
+
+
+#: Keys read under their earlier names too: (section, earlier name) -> name.
+RENAMED = {
+    ("report", "gif_every"): "replay_every",
+    ("report", "gif_scale"): "replay_scale",
+    ("report", "gif_fps"): "replay_fps",
+}
 
 
 @dataclass(frozen=True)
@@ -470,10 +478,25 @@ def from_data(data: Any, source: str = "<data>") -> TournamentConfig:
         ConfigError: one line naming ``source``, the field and the reason.
     """
     try:
-        config: TournamentConfig = _section(TournamentConfig, data, "")
+        config: TournamentConfig = _section(TournamentConfig, _current_names(data), "")
     except ConfigError as err:
         raise ConfigError(source, err.field, err.reason) from None
     return config
+
+
+def _current_names(data: Any) -> Any:
+    """``data`` with the keys of :data:`RENAMED` under their current names."""
+    if not isinstance(data, dict):
+        return data
+    out = dict(data)
+    for (section, earlier), name in RENAMED.items():
+        part = out.get(section)
+        if isinstance(part, dict) and earlier in part:
+            if name in part:
+                raise ConfigError("", f"{section}.{earlier}",
+                                  f"the earlier name of {section}.{name}: give one of the two")
+            out[section] = {(name if k == earlier else k): v for k, v in part.items()}
+    return out
 
 
 def parse(text: str, source: str = "<string>", base: str | os.PathLike[str] | None = None
@@ -572,7 +595,7 @@ def quick(config: TournamentConfig) -> TournamentConfig:
         current = getattr(getattr(config, section), name)
         sections.setdefault(section, {})[name] = min(current, cap)
     sections.setdefault("races", {})["grids"] = config.races.grids[:1]
-    sections.setdefault("report", {})["gif_every"] = max(config.report.gif_every, 8)
+    sections.setdefault("report", {})["replay_every"] = max(config.report.replay_every, 4)
     changed = {
         section: dataclasses.replace(getattr(config, section), **values)
         for section, values in sections.items()

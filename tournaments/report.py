@@ -1,15 +1,15 @@
 """``report.html``: one self-contained page of a tournament that opens offline.
 
-Everything is inside the file: the CSS inline, pictures as base64 PNG, the replays as base64
-GIF (:meth:`arena.replay.Replay.save_gif`). It shows what the tournament showed: the claims
-checked against the evaluation, the standings with their intervals, the generalist versus the
-specialists and the controls per track, the fitness curves, and per track its picture, the
-qualifying order and an animated race.
+Everything is inside the file: the CSS inline, pictures as base64 PNG, and per track a player
+of a recorded race (:mod:`arena.replay_html`: the recorded states and the track's picture, drawn
+on a canvas with play, pause, a step slider and speeds). It shows what the tournament showed:
+the claims checked against the evaluation, the standings with their intervals, the generalist
+versus the specialists and the controls per track, the fitness curves, and per track its
+picture, the qualifying order and a race.
 
 The page is built from the tournament's folder alone (``config.json``, ``evaluation.json``,
 ``standings.json``, ``races/``, ``replays/``, the evolution histories), so it can be rebuilt
-at any time with :func:`write_report`. Pictures are cached next to it in ``plots/`` and
-``replays/``.
+at any time with :func:`write_report`. Pictures are cached next to it in ``plots/``.
 """
 
 from __future__ import annotations
@@ -26,6 +26,10 @@ from typing import Any
 import numpy as np
 
 import tracks as tracks_lib
+from arena.replay import Replay
+from arena.replay_html import PLAYER_CSS, PLAYER_SCRIPT, player
+from tournaments import config as config_lib
+from tournaments.config import ReportConfig
 
 #: The report's file name.
 REPORT_FILE = "report.html"
@@ -241,7 +245,7 @@ def _curves(folder: Path, cache: Path) -> str:
     return "".join(parts)
 
 
-def _track_section(folder: Path, name: str, entry: str, cache: Path, gif: Mapping[str, Any]
+def _track_section(folder: Path, name: str, entry: str, cache: Path, report: ReportConfig
                    ) -> str:
     track = tracks_lib.load(entry)
     picture = cache / f"track-{name}.png"
@@ -249,18 +253,11 @@ def _track_section(folder: Path, name: str, entry: str, cache: Path, gif: Mappin
         tracks_lib.render_track(track, picture, scale=0.6)
     parts = [f"<figure>{_img(picture, name)}<figcaption>{_esc(name)}</figcaption></figure>"]
     replay_path = folder / "replays" / f"{name}.npz"
-    gif_path = folder / "replays" / f"{name}.gif"
-    if gif.get("replays", True) and replay_path.is_file():
-        if not gif_path.is_file():
-            from arena.replay import Replay
-
-            tmp = gif_path.with_name(f".{gif_path.name}.tmp.gif")
-            Replay.load(replay_path).save_gif(tmp, every=int(gif.get("gif_every", 4)),
-                                              scale=float(gif.get("gif_scale", 0.8)),
-                                              fps=float(gif.get("gif_fps", 25.0)))
-            os.replace(tmp, gif_path)
-        parts.append(f"<figure>{_img(gif_path, f'race on {name}', 'image/gif')}"
-                     f"<figcaption>a race on {_esc(name)}</figcaption></figure>")
+    if report.replays and replay_path.is_file():
+        replay = Replay.load(replay_path)
+        shown = player(replay, scale=report.replay_scale, every=report.replay_every,
+                       fps=report.replay_fps)
+        parts.append(f"<figure>{shown}<figcaption>a race on {_esc(name)}</figcaption></figure>")
     races = _read(folder / "races" / f"{name}.json")
     side = ""
     if races:
@@ -294,17 +291,18 @@ def write_report(folder: str | os.PathLike[str], *,
     names: dict[str, str] = {}
     for entry in [*training, *heldout, *raced]:
         names.setdefault(entry, tracks_lib.load(entry).name)
-    gif = dict(config.get("report", {}))
+    report = config_lib.from_data({"report": config.get("report", {})},
+                                  str(root / "config.json")).report
     sections = []
     for entry in raced:
         if log is not None:
             log(f"report: {names[entry]}")
-        sections.append(_track_section(root, names[entry], entry, cache, gif))
+        sections.append(_track_section(root, names[entry], entry, cache, report))
     title = f"racearena tournament: {config.get('name', root.name)}"
     facts = _facts(config, summary)
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{_esc(title)}</title>
-<style>{_CSS}</style></head><body>
+<style>{_CSS}{PLAYER_CSS}</style></head><body>
 <h1>{_esc(title)}</h1>
 {facts}
 <h2>What it shows</h2>
@@ -317,6 +315,7 @@ def write_report(folder: str | os.PathLike[str], *,
 {_curves(root, cache)}
 <h2>Tracks and races</h2>
 {''.join(sections)}
+<script>{PLAYER_SCRIPT}</script>
 </body></html>
 """
     target = root / REPORT_FILE

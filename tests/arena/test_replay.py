@@ -11,24 +11,7 @@ from PIL import Image
 
 import arena.sim
 import tracks
-from arena.replay import FIELDS, Replay, ReplayError, ReplayRecorder, mp4_available
-from tournaments.race import Race, run_race
-
-
-@pytest.fixture(scope="module")
-def recorded() -> tuple[ReplayRecorder, list]:
-    track = tracks.load("classic")
-    race = Race(track, ["scripted", "scripted"], ["a", "b"], steps=60,
-                rng=np.random.default_rng(0))
-    rec = ReplayRecorder(track, race.names, race.laps, meta={"seed": 0})
-    states: list = []
-
-    def on_step(r: Race) -> None:
-        rec.add(r.state, r.ranks())
-        states.append(r.state)
-
-    run_race(race, on_step)
-    return rec, states
+from arena.replay import FIELDS, Replay, ReplayError, mp4_available
 
 
 def test_round_trip_without_pickle(tmp_path: Path, recorded) -> None:
@@ -73,7 +56,7 @@ def test_mp4_needs_imageio_ffmpeg(tmp_path: Path, recorded) -> None:
     else:
         with pytest.raises(RuntimeError, match="imageio-ffmpeg"):
             replay.save_video(tmp_path / "r.mp4")
-    with pytest.raises(ValueError, match=r"\.gif or \.mp4"):
+    with pytest.raises(ValueError, match=r"\.gif, \.mp4 or \.html"):
         replay.save_video(tmp_path / "r.avi")
 
 

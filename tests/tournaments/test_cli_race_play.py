@@ -58,6 +58,11 @@ def test_race_record_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     loaded = Replay.load(replay)
     assert loaded.drivers == ["scripted", "scripted#2"] and loaded.steps == 40
     assert gif.read_bytes()[:6] == b"GIF89a"
+    page = tmp_path / "r.html"
+    assert cli.main(["race", "--track", "classic", "--drivers", "scripted", "--steps", "20",
+                     "--gif", str(page), "--gif-every", "5", "--gif-scale", "1"]) == 0
+    text = page.read_text(encoding="utf-8")
+    assert text.startswith("<!DOCTYPE html>") and text.count('class="racearena-replay"') == 1
 
 
 @pytest.mark.parametrize(

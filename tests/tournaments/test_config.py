@@ -62,6 +62,8 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
         ("name: !!python/object/apply:os.system [ls]", "t.yaml: line 1: the tag"),
         ("seed: 1\nseed: 2", "t.yaml: line 2: the key 'seed' appears twice"),
         ("standings: {confidence: 1.5}", "t.yaml: standings.confidence: must lie in (0, 1)"),
+        ("report: {gif_every: 2, replay_every: 3}",
+         "t.yaml: report.gif_every: the earlier name of report.replay_every: give one of the two"),
     ],
 )
 def test_errors_are_one_line_naming_file_and_field(text: str, message: str):
@@ -69,6 +71,12 @@ def test_errors_are_one_line_naming_file_and_field(text: str, message: str):
         C.parse(text, "t.yaml")
     assert str(info.value).startswith(message)
     assert "\n" not in str(info.value)
+
+
+def test_earlier_names_of_keys_are_read_as_the_current_ones():
+    old = C.parse("report: {gif_every: 5, gif_scale: 0.5, gif_fps: 12}", "o.yaml").report
+    assert old == C.ReportConfig(replay_every=5, replay_scale=0.5, replay_fps=12.0)
+    assert C.from_data(C.TournamentConfig().to_json()) == C.TournamentConfig()
 
 
 def test_files_load_with_paths_relative_to_them(tmp_path: Path):

@@ -36,7 +36,7 @@ evaluation: {trials: 2, steps: 50}
 races: {laps: 1, steps_per_lap: 50, qualifying_steps: 50, heat_size: 3,
         tracks: [oval, twisty], drivers: [old.json]}
 standings: {bootstrap: 10}
-report: {gif_every: 10, gif_scale: 0.3}
+report: {replay_every: 10, replay_scale: 0.3}
 """
 #: Outputs of a finished tournament that must not depend on interruptions.
 RESULTS = ("evaluation.json", "standings.json", "standings.md", "races/oval.json",
@@ -110,7 +110,7 @@ def test_outputs_and_their_schema(finished: Path):
     assert races["schedule"]["fewest_meetings"] >= 1
     assert len(races["qualifying"]["order"]) == 5
     assert (finished / "standings.md").read_text().startswith("# Standings: tiny")
-    assert (finished / "report.html").is_file() and (finished / "replays" / "oval.gif").is_file()
+    assert (finished / "report.html").is_file() and (finished / "replays" / "oval.npz").is_file()
     summary = json.loads((finished / "summary.json").read_text())
     assert set(summary["stage_seconds"]) == set(STAGES)
     assert summary["car_steps"]["evolution"] > 0 and summary["car_steps"]["races"] > 0

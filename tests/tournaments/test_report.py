@@ -1,4 +1,5 @@
-"""report.html: self-contained (inline CSS, base64 pictures and animated replays), complete."""
+"""report.html: self-contained (inline CSS, base64 pictures, replay players with their data
+inline), complete."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from pathlib import Path
 import pytest
 from PIL import Image
 
+from arena.replay import Replay
+from arena.replay_html import PLAYER_SCRIPT
 from tournaments import config as C
 from tournaments.pipeline import run_tournament
 from tournaments.report import write_report
@@ -26,7 +29,7 @@ specialists: {population: 4, generations: 1, trials: 1, steps: 40, finalists: 1,
 evaluation: {trials: 2, steps: 40}
 races: {laps: 1, steps_per_lap: 40, qualifying_steps: 40, heat_size: 3}
 standings: {bootstrap: 5}
-report: {gif_every: 8, gif_scale: 0.3}
+report: {replay_every: 8, replay_scale: 0.3}
 """
 
 
@@ -50,9 +53,9 @@ class _Tags(HTMLParser):
         if tag == "img":
             self.sources.append(a.get("src") or "")
             return
-        if tag in ("meta", "br"):
+        if tag in ("meta", "br", "input"):
             return
-        if tag in ("link", "script", "iframe") or "href" in a:
+        if tag in ("link", "iframe") or "href" in a or (tag == "script" and "src" in a):
             self.links.append(tag)
         self.stack.append(tag)
 
@@ -72,13 +75,21 @@ def test_the_report_is_one_self_contained_file(folder: Path):
     assert "<style>" in page and "http://" not in page and "https://" not in page
     kinds = []
     for src in tags.sources:
-        m = re.fullmatch(r"data:image/(png|gif);base64,([A-Za-z0-9+/=]+)", src)
+        m = re.fullmatch(r"data:image/(png);base64,([A-Za-z0-9+/=]+)", src)
         assert m, src[:60]
         picture = Image.open(io.BytesIO(base64.b64decode(m[2])))
         kinds.append((m[1], getattr(picture, "n_frames", 1)))
     assert ("png", 1) in kinds
-    gifs = [frames for kind, frames in kinds if kind == "gif"]
-    assert len(gifs) == 2 and min(gifs) > 1  # one animated replay per raced track
+    # One replay player per raced track, its data inline, and the players' script once.
+    players = re.findall(r'<script type="application/json">(.*?)</script>', page, re.S)
+    assert len(players) == 2 and page.count('<div class="racearena-replay">') == 2
+    for text, track in zip(players, ("oval", "classic"), strict=True):
+        data = json.loads(text)
+        replay = Replay.load(folder / "replays" / f"{track}.npz")
+        assert data["track"] == track and data["drivers"] == replay.drivers
+        assert data["steps"][-1] == replay.steps and data["steps"][1] == 8
+        assert data["picture"].startswith("data:image/png;base64,")
+    assert page.count(PLAYER_SCRIPT) == 1
 
 
 def test_the_report_shows_standings_evaluation_and_tracks(folder: Path):

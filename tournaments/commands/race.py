@@ -36,7 +36,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--record", type=Path, metavar="REPLAY",
                    help="write a replay file (.npz) of the race")
     p.add_argument("--gif", type=Path, metavar="OUT",
-                   help="write an animation of the race (.gif; .mp4 with imageio-ffmpeg)")
+                   help="write an animation of the race (.gif; .html, a page that plays it; "
+                        ".mp4 with imageio-ffmpeg)")
     p.add_argument("--gif-every", type=int, default=2, metavar="K",
                    help="draw every K-th step in the animation (default 2)")
     p.add_argument("--gif-scale", type=float, default=1.5, metavar="S",
@@ -71,8 +72,8 @@ def race(args: argparse.Namespace) -> int:
         raise UserError(f"racearena race: --steps must be >= 1, got {args.steps}")
     if args.gif_every < 1 or not 0 < args.gif_scale <= 8:
         raise UserError("racearena race: --gif-every must be >= 1 and --gif-scale in (0, 8]")
-    if args.gif is not None and args.gif.suffix.lower() not in (".gif", ".mp4"):
-        raise UserError(f"{args.gif}: the animation must end in .gif or .mp4")
+    if args.gif is not None and args.gif.suffix.lower() not in (".gif", ".mp4", ".html", ".htm"):
+        raise UserError(f"{args.gif}: the animation must end in .gif, .html or .mp4")
     track = tracks.load(args.track)
     entrants = [load_entrant(spec) for spec in args.drivers]
     names = _names(list(args.drivers))

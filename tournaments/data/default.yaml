@@ -60,6 +60,6 @@ standings:
 
 report:
   replays: true
-  gif_every: 6
-  gif_scale: 0.6
-  gif_fps: 25.0
+  replay_every: 2
+  replay_scale: 0.8
+  replay_fps: 30.0
