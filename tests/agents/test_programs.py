@@ -125,11 +125,17 @@ def test_cars_that_come_to_rest_end_as_the_step_loop_ends_them(kind, options) ->
         np.testing.assert_array_equal(fast.progress[::2], 0.0)
 
 
-def test_compiled_trial_with_paper_scoring_and_in_two_calls() -> None:
+def _sensor_trial(n_cars: int) -> tuple[Controller, np.ndarray, World, CarState, np.ndarray]:
+    """Four sensor drivers on ``n_cars`` cars of classic (paper scoring): the controller, the
+    genomes, the world, the cars and the driver of each car."""
     controller = make_controller("sensor")
     genomes = _population(controller, 4, np.random.default_rng(5))
-    world, state = _batch(["classic"], 12, "paper", seed=6)
-    individual = np.arange(12) % 4
+    world, state = _batch(["classic"], n_cars, "paper", seed=6)
+    return controller, genomes, world, state, np.arange(n_cars) % 4
+
+
+def test_compiled_trial_with_paper_scoring_and_in_two_calls() -> None:
+    controller, genomes, world, state, individual = _sensor_trial(12)
     angles, reaches = controller.sensor_spec(genomes)
     a, r = angles[individual], reaches[individual]
     program = controller.program(genomes)
@@ -152,10 +158,7 @@ def test_read_only_or_writable_genes_and_sensors_compile_the_trial_once() -> Non
     # Genes loaded from a driver file are read-only, a fresh population's are writable: the
     # programs hand the kernels one array type, so a second kind does not compile the trial
     # kernel again (about 25 s on first use).
-    controller = make_controller("sensor")
-    genomes = _population(controller, 4, np.random.default_rng(5))
-    world, state = _batch(["classic"], 8, "paper", seed=6)
-    individual = np.arange(8) % 4
+    controller, genomes, world, state, individual = _sensor_trial(8)
     angles, reaches = controller.sensor_spec(genomes)
     results = []
     for writable in (True, False):

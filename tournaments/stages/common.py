@@ -1,0 +1,164 @@
+"""What the stages share: the tournament folder's file names, the tags of the seed sequences,
+atomic JSON files, the stage log, and the tournament's tracks (:class:`TrackSet`)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import tracks as tracks_lib
+from agents.atomic import write_text_atomic
+from tournaments.config import ConfigError, TournamentConfig
+from tournaments.progress import ProgressBar
+from tournaments.race import SCRIPTED
+
+FloatArray = NDArray[np.float64]
+
+#: File names in the tournament's folder.
+CONFIG_FILE = "config.json"
+EVALUATION_FILE = "evaluation.json"
+STANDINGS_FILE = "standings.json"
+STANDINGS_MD = "standings.md"
+REPORT_FILE = "report.html"
+SUMMARY_FILE = "summary.json"
+DRIVERS_DIR = "drivers"
+RACES_DIR = "races"
+REPLAYS_DIR = "replays"
+CHECKPOINT = "checkpoint.npz"
+HISTORY = "history.csv"
+#: Columns of an evolution's ``history.csv``.
+HISTORY_COLUMNS = ("generation", "tracks", "best", "mean", "median", "worst", "seconds")
+#: The name of the evolved generalist and the baseline in standings.
+GENERALIST = "generalist"
+BASELINE = SCRIPTED
+#: Tags of the seed sequences ``[seed, tag, ...]``, one per kind of random draw.
+TAG_STRATEGY, TAG_STARTS, TAG_SELECT, TAG_EVAL, TAG_SCHEDULE, TAG_BOOTSTRAP = range(6)
+
+
+def write_text(path: Path, text: str) -> None:
+    """Write a file atomically (a temporary file, then ``os.replace``)."""
+    write_text_atomic(path, text)
+
+
+def write_json(path: Path, data: Any) -> None:
+    write_text(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
+
+
+def read_json(path: Path) -> Any:
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+class Log:
+    """Stage messages on stderr (or nowhere)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+
+    def __call__(self, text: str) -> None:
+        if self.enabled:
+            print(f"tournament: {text}", file=sys.stderr, flush=True)
+
+    def bar(self, total: int, label: str) -> ProgressBar | None:
+        return ProgressBar(total, label=label) if self.enabled else None
+
+
+def scoring_mode(name: str) -> Any:
+    """The simulation's scoring mode of a config's ``scoring``."""
+    return "paper" if name == "paper" else "gates"
+
+
+@dataclass(frozen=True)
+class TrackSet:
+    """The tournament's tracks, loaded once: config entry -> track, by name."""
+
+    entries: tuple[str, ...]
+    """Config entries (bundled names or files) of training then held-out tracks."""
+    names: tuple[str, ...]
+    """The tracks' own names, the keys of every output."""
+    training: tuple[str, ...]
+    """Names of the training tracks."""
+    heldout: tuple[str, ...]
+    """Names of the held-out tracks."""
+    raced: tuple[str, ...]
+    """Names of the tracks raced on."""
+    checkpoints: Mapping[str, int]
+    """Checkpoints per lap of each track."""
+    start_slots: Mapping[str, int]
+    """Start slots of each track."""
+
+    def entry(self, name: str) -> str:
+        """The config entry (name or file) of a track."""
+        return self.entries[self.names.index(name)]
+
+
+def load_tracks(config: TournamentConfig, source: str = "") -> TrackSet:
+    """Load and check every track of ``config``.
+
+    Raises:
+        ConfigError: a track cannot be loaded, two entries are the same track, or races name a
+            track that is neither training nor held-out and cannot be loaded.
+    """
+    entries: list[str] = []
+    names: list[str] = []
+    checkpoints: dict[str, int] = {}
+    slots: dict[str, int] = {}
+
+    def add(entry: str, where: str) -> str:
+        try:
+            t = tracks_lib.load(entry)
+        except tracks_lib.TrackError as err:
+            raise ConfigError(source, where, str(err)) from None
+        if t.name in names:
+            if entries[names.index(t.name)] != entry:
+                raise ConfigError(source, where, f"a second track named {t.name!r}")
+            return t.name
+        entries.append(entry)
+        names.append(t.name)
+        checkpoints[t.name] = len(t.compiled.aim_points)
+        slots[t.name] = len(t.start)
+        return t.name
+
+    training = [add(e, f"tracks.training[{i}]") for i, e in enumerate(config.tracks.training)]
+    heldout = [add(e, f"tracks.heldout[{i}]") for i, e in enumerate(config.tracks.heldout)]
+    raced = [add(e, f"races.tracks[{i}]") for i, e in enumerate(config.race_tracks)]
+    return TrackSet(tuple(entries), tuple(names), tuple(training), tuple(heldout),
+                    tuple(raced), checkpoints, slots)
+
+
+__all__ = [
+    "BASELINE",
+    "CHECKPOINT",
+    "CONFIG_FILE",
+    "DRIVERS_DIR",
+    "EVALUATION_FILE",
+    "GENERALIST",
+    "HISTORY",
+    "HISTORY_COLUMNS",
+    "RACES_DIR",
+    "REPLAYS_DIR",
+    "REPORT_FILE",
+    "STANDINGS_FILE",
+    "STANDINGS_MD",
+    "SUMMARY_FILE",
+    "TAG_BOOTSTRAP",
+    "TAG_EVAL",
+    "TAG_SCHEDULE",
+    "TAG_SELECT",
+    "TAG_STARTS",
+    "TAG_STRATEGY",
+    "FloatArray",
+    "Log",
+    "TrackSet",
+    "load_tracks",
+    "read_json",
+    "scoring_mode",
+    "write_json",
+    "write_text",
+]

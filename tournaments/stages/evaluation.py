@@ -1,0 +1,141 @@
+"""Stage 3: every driver on every track from common random starts -> ``evaluation.json``, and
+the claims checked against it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.base import Driver
+from tournaments.backends import Backend
+from tournaments.batch import evaluate_groups
+from tournaments.config import TournamentConfig
+from tournaments.evaluate import EvalTask
+from tournaments.stages.common import (
+    EVALUATION_FILE,
+    GENERALIST,
+    TAG_EVAL,
+    FloatArray,
+    Log,
+    TrackSet,
+    read_json,
+    scoring_mode,
+    write_json,
+)
+
+def _stats(values: FloatArray) -> dict[str, float | int]:
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    n = int(v.size)
+    std = float(v.std(ddof=1)) if n > 1 else 0.0
+    return {"mean": float(v.mean()), "std": std, "sem": std / math.sqrt(n) if n else 0.0,
+            "min": float(v.min()), "max": float(v.max()), "n": n,
+            "completed": float(np.mean(v >= 1.0)) if n else 0.0}
+
+
+def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend: Backend,
+                     log: Log, drivers: Mapping[str, Driver]) -> dict[str, Any]:
+    """Stage 3: every driver on every track -> ``evaluation.json``."""
+    e = config.evaluation
+    folder = out / "evaluation"
+    names = list(drivers)
+    todo = [n for n in names if not (folder / f"{n}.json").is_file()]
+    groups = [
+        EvalTask(kind=drivers[n].kind, options=drivers[n].controller.options(),
+                 genomes=drivers[n].genome[None], tracks=ts.entries,
+                 seed=(config.seed, TAG_EVAL), trials=e.trials, start="random",
+                 steps=e.steps, scoring=scoring_mode(config.scoring))
+        for n in todo
+    ]
+    log(f"evaluation: {len(names)} drivers x {len(ts.names)} tracks x {e.trials} starts")
+    bar = log.bar(1, "evaluation") if todo else None
+
+    def tick(done: int, total: int) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.update(done)
+
+    try:
+        results = evaluate_groups(backend, groups, on_task=tick)
+    finally:
+        if bar is not None:
+            bar.close()
+    checkpoints = np.array([ts.checkpoints[t] for t in ts.names], dtype=np.float64)
+    for n, fit in zip(todo, results, strict=True):
+        per_trial = fit.per_trial[0] / checkpoints
+        write_json(folder / f"{n}.json", {
+            "laps": {t: per_trial[:, j].tolist() for j, t in enumerate(ts.names)},
+            "car_steps": fit.car_steps,
+        })
+    laps = {n: read_json(folder / f"{n}.json")["laps"] for n in names}
+    car_steps = sum(int(read_json(folder / f"{n}.json")["car_steps"]) for n in names)
+    table = {n: {t: _stats(np.asarray(laps[n][t])) for t in ts.names} for n in names}
+    specialists = [n for n in names if n.startswith("specialist-")]
+    scratch = [n for n in names if n.startswith("scratch-")]
+
+    def pooled(group: Sequence[str], track: str) -> dict[str, float | int] | None:
+        if not group:
+            return None
+        return _stats(np.concatenate([np.asarray(laps[n][track]) for n in group]))
+
+    training = {}
+    for t in ts.training:
+        row: dict[str, Any] = {"generalist": table[GENERALIST][t]}
+        if f"specialist-{t}" in table:
+            row["specialist"] = table[f"specialist-{t}"][t]
+        if f"scratch-{t}" in table:
+            row["scratch"] = table[f"scratch-{t}"][t]
+        training[t] = row
+    heldout = {}
+    for t in ts.heldout:
+        row = {"generalist": table[GENERALIST][t]}
+        for key, group in (("specialist", specialists), ("scratch", scratch)):
+            p = pooled(group, t)
+            if p is not None:
+                row[key] = p
+                row[f"{key}_best"] = max((table[n][t] for n in group), key=lambda s: s["mean"])
+        heldout[t] = row
+    data = {
+        "unit": "laps: progress (checkpoints passed plus the fraction of the way to the next) "
+                "divided by the track's checkpoints per lap, after `steps` steps",
+        "steps": e.steps,
+        "trials": e.trials,
+        "start": "random (the same starts for every driver)",
+        "tracks": training,
+        "heldout": heldout,
+        "drivers": table,
+        "claims": claims(training, heldout),
+        "car_steps": car_steps,
+    }
+    write_json(out / EVALUATION_FILE, data)
+    return data
+
+
+def claims(training: Mapping[str, Any], heldout: Mapping[str, Any]) -> dict[str, Any]:
+    """What the tournament is meant to show, checked against the evaluation's means."""
+    wins = [t for t, r in training.items()
+            if "specialist" in r and r["specialist"]["mean"] > r["generalist"]["mean"]]
+    compared = [t for t, r in training.items() if "specialist" in r]
+    beats = {t: r["generalist"]["mean"] > r["scratch"]["mean"]
+             for t, r in heldout.items() if "scratch" in r}
+    laps = {t: r["generalist"]["mean"] for t, r in heldout.items()}
+    completed = {t: r["generalist"]["completed"] for t, r in heldout.items()}
+    fraction = len(wins) / len(compared) if compared else None
+    return {
+        "specialist_beats_generalist": {
+            "tracks": wins, "of": len(compared), "fraction": fraction,
+            "holds": fraction is not None and fraction >= 0.75,
+        },
+        "generalist_beats_scratch_on_heldout": {
+            "tracks": beats, "holds": bool(beats) and all(beats.values()),
+        },
+        "generalist_laps_on_heldout": {
+            "laps": laps, "completed": completed,
+            "holds": bool(laps) and all(v >= 1.0 for v in laps.values()),
+        },
+    }
+
+

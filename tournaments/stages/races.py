@@ -1,0 +1,240 @@
+"""Stages 4 and 5: per track a solo qualifying lap sets the grid, then the heats of the
+schedule with collisions (one task per track, a replay of the first heat); the standings of
+all races."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import tracks as tracks_lib
+from agents.base import Driver
+from agents.files import DriverFileError, load_driver
+from tournaments.backends import Backend
+from tournaments.config import ConfigError, TournamentConfig
+from tournaments.errors import UserError
+from tournaments.evaluate import task_rng
+from tournaments.qualifying import (
+    EntrantSpec,
+    HeatsTask,
+    QualifyingTask,
+    qualify,
+    run_heats,
+)
+from tournaments.ratings import Placing, RaceRecord, markdown, standings
+from tournaments.schedule import summary, track_schedule
+from tournaments.stages.common import (
+    BASELINE,
+    CONFIG_FILE,
+    RACES_DIR,
+    REPLAYS_DIR,
+    STANDINGS_FILE,
+    STANDINGS_MD,
+    TAG_BOOTSTRAP,
+    TAG_SCHEDULE,
+    Log,
+    TrackSet,
+    read_json,
+    scoring_mode,
+    write_json,
+    write_text,
+)
+
+@dataclass(frozen=True, eq=False)
+class TrackRacesTask:
+    """Qualifying, schedule and races of one track, as plain data for a backend."""
+
+    track: str
+    """The track's entry (bundled name or file)."""
+    entrants: tuple[EntrantSpec, ...]
+    """Everyone racing."""
+    heat_size: int
+    """Most cars per race."""
+    grids: tuple[str, ...]
+    """Grid orders of each heat."""
+    laps: int
+    """Laps of a race."""
+    steps: int
+    """Step limit of a race."""
+    qualifying_steps: int
+    """Step limit of the qualifying lap."""
+    collisions: bool
+    """Cars are solid to each other."""
+    scoring: str
+    """``gates`` or ``paper``."""
+    seed: tuple[int, ...]
+    """Entropy of the track's schedule shuffle."""
+    record: bool = True
+    """Record one race (the first with entrant 0 in it) for a replay."""
+
+
+def race_track(task: TrackRacesTask) -> dict[str, Any]:
+    """Qualify, schedule and race one track; JSON-ready results plus the replay's states."""
+    q = qualify(QualifyingTask(task.track, task.entrants, steps=task.qualifying_steps,
+                               scoring=scoring_mode(task.scoring)))
+    names = [e.name for e in task.entrants]
+    schedule = track_schedule(q.track, q.order, task.heat_size, task.grids, task_rng(task.seed))
+    record = next((k for k, r in enumerate(schedule) if 0 in r.grid), 0) if task.record else None
+    heats = run_heats(HeatsTask(
+        track=task.track, entrants=task.entrants, grids=tuple(r.grid for r in schedule),
+        laps=task.laps, steps=task.steps, scoring=scoring_mode(task.scoring),
+        collisions=task.collisions, record=record,
+    ))
+    races = [
+        {**sr.to_json(names), **res.to_json(),
+         "results": [{**c.to_json(), "grid": c.grid} for c in res.results]}
+        for sr, res in zip(schedule, heats.races, strict=True)
+    ]
+    car_steps = sum(len(sr.grid) * res.steps for sr, res in zip(schedule, heats.races,
+                                                                 strict=True))
+    return {
+        "track": q.track,
+        "qualifying": q.to_json(),
+        "schedule": dict(summary(schedule, names)),
+        "races": races,
+        "recorded": record,
+        "replay": heats.replay,
+        "car_steps": car_steps,
+    }
+
+
+def entrants(config: TournamentConfig, drivers: Mapping[str, Driver]) -> list[EntrantSpec]:
+    """Everyone racing: the generalist, the specialists, (the controls,) saved drivers, the
+    baseline.
+
+    Raises:
+        UserError: a saved driver file cannot be read (one line naming the file).
+    """
+    out = [EntrantSpec.from_driver(n, d) for n, d in drivers.items()
+           if not n.startswith("scratch-") or config.races.scratch]
+    taken = {e.name for e in out} | {BASELINE}
+    for path in config.races.drivers:
+        try:
+            d = load_driver(path)
+        except DriverFileError as err:
+            raise UserError(" ".join(str(err).splitlines())) from None
+        base = Path(path).stem
+        name, k = base, 2
+        while name in taken:
+            name, k = f"{base}#{k}", k + 1
+        taken.add(name)
+        out.append(EntrantSpec.from_driver(name, d))
+    if config.races.baseline:
+        out.append(EntrantSpec(BASELINE))
+    return out
+
+
+def check_races(config: TournamentConfig, ts: TrackSet, source: str = CONFIG_FILE) -> int:
+    """Check before any work that the races can be run; returns the number of entrants.
+
+    Raises:
+        ConfigError: fewer than 2 entrants, or heats larger than a raced track's grid.
+        UserError: a saved driver file cannot be read.
+    """
+    for path in config.races.drivers:
+        try:
+            load_driver(path)
+        except DriverFileError as err:
+            raise UserError(" ".join(str(err).splitlines())) from None
+    r = config.races
+    n = (1 + len(ts.training) * (2 if r.scratch and config.specialists.scratch else 1)
+         + len(r.drivers) + int(r.baseline))
+    if n < 2:
+        raise ConfigError(source, "races", f"{n} entrant; races need at least 2")
+    size = min(r.heat_size, n)
+    for t in ts.raced:
+        if size > ts.start_slots[t]:
+            raise ConfigError(source, "races.heat_size",
+                              f"{size} cars, but track {t!r} has only {ts.start_slots[t]} "
+                              "start slots")
+    return n
+
+
+def races_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend: Backend, log: Log,
+                field: Sequence[EntrantSpec]) -> list[dict[str, Any]]:
+    """Stage 4: qualifying and races per track -> ``races/<track>.json``, replays."""
+    r = config.races
+    if len(field) != check_races(config, ts):  # pragma: no cover - the two counts agree
+        raise ValueError("the entrants differ from the configuration's")
+    folder = out / RACES_DIR
+    todo = [t for t in ts.raced if not (folder / f"{t}.json").is_file()]
+    tasks = [
+        TrackRacesTask(
+            track=ts.entry(t), entrants=tuple(field), heat_size=r.heat_size, grids=r.grids,
+            laps=r.laps, steps=r.laps * r.steps_per_lap, qualifying_steps=r.qualifying_steps,
+            collisions=r.collisions, scoring=config.scoring,
+            seed=(config.seed, TAG_SCHEDULE, ts.names.index(t)), record=config.report.replays,
+        )
+        for t in todo
+    ]
+    bar = log.bar(len(ts.raced), "races")
+    done = len(ts.raced) - len(todo)
+    try:
+        for t, result in zip(todo, backend.imap(race_track, tasks), strict=True):
+            replay = result.pop("replay")
+            if replay is not None:
+                _save_replay(out / REPLAYS_DIR / f"{t}.npz", ts.entry(t), result, replay, r.laps)
+            write_json(folder / f"{t}.json", result)
+            done += 1
+            if bar is not None:
+                bar.update(done)
+    finally:
+        if bar is not None:
+            bar.close()
+    return [read_json(folder / f"{t}.json") for t in ts.raced]
+
+
+def _save_replay(path: Path, entry: str, result: Mapping[str, Any], states: NDArray[Any],
+                 laps: int) -> None:
+    from arena.replay import FIELDS, FORMAT, VERSION, Replay
+
+    track = tracks_lib.load(entry)
+    race = result["races"][result["recorded"]]
+    header = {
+        "format": FORMAT, "version": VERSION, "track": track.name,
+        "track_yaml": track.to_yaml(), "drivers": list(race["grid"]), "laps": laps,
+        "fields": list(FIELDS), "steps": int(states.shape[0]) - 1,
+        "meta": {"heat": race["heat"], "grid_mode": race["grid_mode"]},
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.npz")
+    Replay(header, np.asarray(states, dtype=np.float32), track).save(tmp)
+    os.replace(tmp, path)
+
+
+def race_records(track_results: Sequence[Mapping[str, Any]], ts: TrackSet) -> list[RaceRecord]:
+    """The races of every track, in schedule order, as rating input (progress in laps)."""
+    records = []
+    for tr in track_results:
+        cp = ts.checkpoints[tr["track"]]
+        for race in tr["races"]:
+            records.append(RaceRecord(tr["track"], tuple(
+                Placing(driver=c["driver"], rank=int(c["rank"]), progress=c["progress"] / cp,
+                        finished=c["finish_step"] is not None, wall_hits=int(c["wall_hits"]),
+                        car_hits=int(c["car_hits"]))
+                for c in race["results"])))
+    return records
+
+
+def standings_stage(config: TournamentConfig, ts: TrackSet, out: Path, log: Log,
+                    names: Sequence[str], track_results: Sequence[Mapping[str, Any]]
+                    ) -> dict[str, Any]:
+    """Stage 5: ``standings.json`` and ``standings.md``."""
+    s = config.standings
+    log(f"standings of {sum(len(t['races']) for t in track_results)} races "
+        f"({s.bootstrap} bootstrap resamples)")
+    data = standings(race_records(track_results, ts), names, points=s.points,
+                     bootstrap=s.bootstrap, confidence=s.confidence,
+                     rng=task_rng((config.seed, TAG_BOOTSTRAP)))
+    data["tracks"] = list(ts.raced)
+    write_json(out / STANDINGS_FILE, data)
+    write_text(out / STANDINGS_MD, markdown(data, f"Standings: {config.name}"))
+    return data
+
+
