@@ -163,10 +163,11 @@ def player_data(replay: Replay, *, scale: float = 1.0, every: int = 1, fps: floa
         fps: frames a second at normal speed.
 
     Returns:
-        ``{"track", "drivers", "colours", "nose", "scale", "car", "trail", "every", "fps",
-        "steps", "columns", "states", "picture"}``: ``steps`` (K,) the shown step numbers,
-        ``states`` the base64 float32 block (K, N, len(columns)), ``picture`` the track as a
-        PNG data URL of the canvas's size, ``car`` the body's length and width in units.
+        ``{"track", "drivers", "colours", "nose", "scale", "width", "height", "car", "trail",
+        "every", "fps", "steps", "columns", "states", "picture"}``: ``steps`` (K,) the shown
+        step numbers, ``states`` the base64 float32 block (K, N, len(columns)), ``picture``
+        the track as a PNG data URL of ``width`` x ``height`` pixels (the canvas), ``car`` the
+        body's length and width in units.
 
     Raises:
         ValueError: ``every`` below 1, ``scale`` or ``fps`` not positive.
@@ -178,8 +179,9 @@ def player_data(replay: Replay, *, scale: float = 1.0, every: int = 1, fps: floa
     if steps[-1] != replay.steps:
         steps.append(replay.steps)
     block = np.stack([replay.column(name)[steps] for name in COLUMNS], axis=-1)
+    picture = draw_background(replay.track, scale)
     png = io.BytesIO()
-    draw_background(replay.track, scale).save(png, format="PNG", optimize=True)
+    picture.save(png, format="PNG", optimize=True)
     car = CarParams()  # the body :meth:`Replay.frames` draws
     return {
         "track": replay.track.name,
@@ -187,6 +189,8 @@ def player_data(replay: Replay, *, scale: float = 1.0, every: int = 1, fps: floa
         "colours": [_hex(car_colour(i)) for i in range(len(replay.drivers))],
         "nose": _hex(NOSE),
         "scale": float(scale),
+        "width": picture.size[0],
+        "height": picture.size[1],
         "car": [car.length, car.width],
         "trail": TRAIL,
         "every": int(every),
@@ -202,25 +206,19 @@ def player(replay: Replay, *, scale: float = 1.0, every: int = 1, fps: float = 3
     """The HTML of one player of ``replay`` (see :func:`player_data` for the arguments); the
     page needs :data:`PLAYER_CSS` and, after its players, :data:`PLAYER_SCRIPT`."""
     data = player_data(replay, scale=scale, every=every, fps=fps)
-    width, height = _canvas_size(data["picture"])
     # "</" cannot end the script element early: JSON allows "\\/" for "/".
     text = json.dumps(data, allow_nan=False).replace("</", "<\\/")
     speeds = "".join(f'<option value="{v}"{" selected" if v == 1 else ""}>{v}x</option>'
                      for v in (0.25, 0.5, 1, 2, 4))
     return (
-        f'<div class="racearena-replay"><div><canvas width="{width}" height="{height}" '
+        f'<div class="racearena-replay"><div><canvas width="{data["width"]}" '
+        f'height="{data["height"]}" '
         f'aria-label="race on {html.escape(replay.track.name)}"></canvas>'
         f'<div class="controls"><button type="button">pause</button>'
         f'<input type="range" min="0" max="0" value="0" aria-label="step">'
         f'<select aria-label="speed">{speeds}</select><span class="step"></span></div></div>'
         f'<ol></ol><script type="application/json">{text}</script></div>'
     )
-
-
-def _canvas_size(data_url: str) -> tuple[int, int]:
-    """(width, height) of a PNG data URL, from its header."""
-    raw = base64.b64decode(data_url.split(",", 1)[1][:64])
-    return int.from_bytes(raw[16:20], "big"), int.from_bytes(raw[20:24], "big")
 
 
 def page(replay: Replay, *, scale: float = 1.5, every: int = 1, fps: float = 30.0) -> str:

@@ -39,6 +39,7 @@ def test_player_data_holds_the_replays_own_values(recorded) -> None:
         np.testing.assert_array_equal(block[:, :, j], replay.column(name)[steps], err_msg=name)
     picture = Image.open(io.BytesIO(base64.b64decode(data["picture"].split(",", 1)[1])))
     assert picture.format == "PNG" and picture.size == picture_size(replay.track, 0.5)
+    assert (data["width"], data["height"]) == picture.size
     assert data["colours"][0] == "#d62728" and data["fps"] == 20.0
     with pytest.raises(ValueError, match="every must be >= 1"):
         player_data(replay, every=0)
@@ -53,7 +54,9 @@ def test_names_reach_the_page_as_text(recorded, tmp_path: Path) -> None:
     assert inline is not None and "</" not in inline[1]
     assert json.loads(inline[1])["drivers"] == header["drivers"]
     path = odd.save_video(tmp_path / "race.html", every=3, scale=0.5)
-    assert path.read_text(encoding="utf-8").count("<canvas") == 1
+    text = path.read_text(encoding="utf-8")
+    width, height = picture_size(replay.track, 0.5)
+    assert text.count(f'<canvas width="{width}" height="{height}"') == 1
 
 
 @pytest.mark.skipif(shutil.which("node") is None, reason="needs node to run the player")
