@@ -29,7 +29,6 @@ import tracks as tracks_lib
 from arena.replay import Replay
 from arena.replay_html import PLAYER_CSS, PLAYER_SCRIPT, player
 from tournaments import config as config_lib
-from tournaments.config import ReportConfig
 
 #: The report's file name.
 REPORT_FILE = "report.html"
@@ -245,7 +244,8 @@ def _curves(folder: Path, cache: Path) -> str:
     return "".join(parts)
 
 
-def _track_section(folder: Path, name: str, entry: str, cache: Path, report: ReportConfig
+def _track_section(folder: Path, name: str, entry: str, cache: Path,
+                   report: config_lib.ReportConfig
                    ) -> str:
     track = tracks_lib.load(entry)
     picture = cache / f"track-{name}.png"

@@ -27,6 +27,7 @@ from tournaments.stages.common import (
     write_json,
 )
 
+
 def _stats(values: FloatArray) -> dict[str, float | int]:
     v = np.asarray(values, dtype=np.float64).reshape(-1)
     n = int(v.size)

@@ -40,6 +40,7 @@ from tournaments.stages.common import (
     write_text,
 )
 
+
 @dataclass(frozen=True)
 class EvolutionSpec:
     """One evolution run of the tournament (the generalist, a specialist or a control)."""

@@ -46,6 +46,7 @@ from tournaments.stages.common import (
     write_text,
 )
 
+
 @dataclass(frozen=True, eq=False)
 class TrackRacesTask:
     """Qualifying, schedule and races of one track, as plain data for a backend."""
