@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Time-trial throughput for a GPU machine, as issue 7 asks: installs nothing, takes minutes,
+# Time-trial throughput for a GPU machine: installs nothing, takes minutes,
 # writes JSON to $OUT/gpu_bench.json (or ./gpu_bench.json without $OUT).
 #
 # The batched core (arena/) is numpy and numba on the CPU and has no torch/CUDA path yet, so

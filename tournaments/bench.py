@@ -79,7 +79,7 @@ from tournaments.naive import Car, NaiveSim, NaiveTrack, drivers_from_genomes
 #: The paper's time for one 100 x 100 evolution of sensor-based drivers (4 min 22 s, Java 1.4.2
 #: on a 933 MHz iBook G4; its discussion section), seconds.
 PAPER_PROTOCOL_SECONDS = 262.0
-#: Targets on the 2-core reference machine (issue 7).
+#: Targets on the 2-core reference machine.
 TARGETS = {
     "time_trial_car_steps_per_second": 3.0e6,
     "race_car_steps_per_second": 1.0e6,
