@@ -177,6 +177,8 @@ class Replay:
             raise
         except (OSError, ValueError) as err:
             reason = getattr(err, "strerror", None) or str(err).splitlines()[0]
+            if isinstance(err, ValueError) and "pickle" in reason:  # numpy's guess for any
+                reason = "not an .npz archive"  # file that is not .npy or .npz
             raise ReplayError(source, "file", f"not a replay file ({reason})") from None
         try:
             header = json.loads(raw.astype(np.uint8).tobytes().decode("utf-8"))

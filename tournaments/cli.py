@@ -21,6 +21,7 @@ COMMANDS = (
     "evolve",
     "reproduce",
     "race",
+    "replay",
     "play",
     "bench",
     "tournament",

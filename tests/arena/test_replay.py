@@ -63,7 +63,7 @@ def test_mp4_needs_imageio_ffmpeg(tmp_path: Path, recorded) -> None:
 def test_bad_files_are_refused(tmp_path: Path) -> None:
     text = tmp_path / "notes.npz"
     text.write_text("hello")
-    with pytest.raises(ReplayError, match="not a replay"):
+    with pytest.raises(ReplayError, match=r"notes.npz: file: not a replay file \(not an \.npz"):
         Replay.load(text)
     with pytest.raises(ReplayError, match="not a replay"):
         Replay.load(tmp_path / "missing.npz")

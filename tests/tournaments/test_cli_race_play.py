@@ -1,4 +1,5 @@
-"""``racearena race`` and ``racearena play`` (headless, with synthetic key events)."""
+"""``racearena race``, ``racearena replay`` and ``racearena play`` (headless, with synthetic key
+events)."""
 
 from __future__ import annotations
 
@@ -63,6 +64,32 @@ def test_race_record_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str])
                      "--gif", str(page), "--gif-every", "5", "--gif-scale", "1"]) == 0
     text = page.read_text(encoding="utf-8")
     assert text.startswith("<!DOCTYPE html>") and text.count('class="racearena-replay"') == 1
+
+
+def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    recorded = tmp_path / "r.npz"
+    assert cli.main(["race", "--track", "oval", "--drivers", "scripted", "scripted",
+                     "--steps", "30", "--record", str(recorded)]) == 0
+    capsys.readouterr()
+    assert cli.main(["replay", str(recorded)]) == 0
+    assert capsys.readouterr().out.strip() == (
+        f"{recorded}: oval, 30 steps, {Replay.load(recorded).header['laps']} laps, drivers: "
+        "scripted, scripted#2")
+    gif, page = tmp_path / "r.gif", tmp_path / "r.html"
+    assert cli.main(["replay", str(recorded), "--out", str(gif), "--every", "10"]) == 0
+    assert cli.main(["replay", str(recorded), "--out", str(page), "--scale", "0.5"]) == 0
+    assert f"wrote {page}" in capsys.readouterr().out
+    assert gif.read_bytes()[:6] == b"GIF89a"
+    assert page.read_text(encoding="utf-8").count('class="racearena-replay"') == 1
+    for argv, needle in (
+        ([str(recorded), "--out", str(tmp_path / "r.avi")], "r.avi: the animation must end in"),
+        ([str(tmp_path / "none.npz")], "none.npz: file: not a replay file"),
+        ([str(recorded), "--every", "0"], "--every must be >= 1"),
+    ):
+        assert cli.main(["replay", *argv]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and err.count("\n") == 1 and "Traceback" not in err
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,9 @@ from typing import Any
 
 from tournaments.errors import UserError
 
+#: Suffixes of the animations :meth:`arena.replay.Replay.save_video` writes.
+ANIMATION_SUFFIXES = (".gif", ".html", ".htm", ".mp4")
+
 
 def register(subparsers: Any) -> None:
     """Add ``race`` to the ``racearena`` parser."""
@@ -72,7 +75,7 @@ def race(args: argparse.Namespace) -> int:
         raise UserError(f"racearena race: --steps must be >= 1, got {args.steps}")
     if args.gif_every < 1 or not 0 < args.gif_scale <= 8:
         raise UserError("racearena race: --gif-every must be >= 1 and --gif-scale in (0, 8]")
-    if args.gif is not None and args.gif.suffix.lower() not in (".gif", ".mp4", ".html", ".htm"):
+    if args.gif is not None and args.gif.suffix.lower() not in ANIMATION_SUFFIXES:
         raise UserError(f"{args.gif}: the animation must end in .gif, .html or .mp4")
     track = tracks.load(args.track)
     entrants = [load_entrant(spec) for spec in args.drivers]
@@ -93,9 +96,9 @@ def race(args: argparse.Namespace) -> int:
     if recorder is not None:
         replay = recorder.replay()
         if args.record is not None:
-            _write(lambda: replay.save(args.record), args.record)
+            write_output(lambda: replay.save(args.record), args.record)
         if args.gif is not None:
-            _write(lambda: replay.save_video(args.gif, every=args.gif_every,
+            write_output(lambda: replay.save_video(args.gif, every=args.gif_every,
                                              scale=args.gif_scale), args.gif)
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
@@ -111,7 +114,8 @@ def race(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write(save: Any, path: Path) -> None:
+def write_output(save: Any, path: Path) -> None:
+    """Run ``save()``, which writes ``path``; a failure is a one-line :class:`UserError`."""
     try:
         save()
     except (OSError, RuntimeError) as e:
