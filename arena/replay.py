@@ -47,6 +47,8 @@ FIELDS = (
 """State columns recorded per car and step."""
 GIF_COLOURS = 128
 """Palette size of GIFs."""
+TRAIL = 40
+"""Steps of trail drawn behind each car."""
 
 
 class ReplayError(ValueError):
@@ -202,7 +204,7 @@ class Replay:
         return cls(header, states, track)
 
     def frames(
-        self, *, scale: float = 2.0, every: int = 1, trail: int = 40
+        self, *, scale: float = 2.0, every: int = 1, trail: int = TRAIL
     ) -> Iterator[Frame]:
         """The race as frames, from the recorded states only.
 
@@ -319,6 +321,7 @@ def mp4_available() -> bool:
 __all__ = [
     "FIELDS",
     "FORMAT",
+    "TRAIL",
     "VERSION",
     "Replay",
     "ReplayError",

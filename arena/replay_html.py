@@ -26,6 +26,7 @@ import numpy as np
 
 from arena.params import CarParams
 from arena.render import NOSE, PANEL_BACKGROUND, PANEL_TEXT, car_colour
+from arena.replay import TRAIL
 from tracks.render import draw_background
 
 if TYPE_CHECKING:
@@ -33,8 +34,6 @@ if TYPE_CHECKING:
 
 COLUMNS = ("x", "y", "heading", "rank", "laps", "progress", "finished")
 """The recorded columns a player draws, in the order of its data block."""
-TRAIL = 40
-"""Steps of trail behind each car (as :meth:`arena.replay.Replay.frames`)."""
 
 PLAYER_CSS = """
 .racearena-replay { display: inline-flex; flex-wrap: wrap; gap: .6em; align-items: flex-start;
@@ -233,4 +232,4 @@ def page(replay: Replay, *, scale: float = 1.5, every: int = 1, fps: float = 30.
     )
 
 
-__all__ = ["COLUMNS", "PLAYER_CSS", "PLAYER_SCRIPT", "TRAIL", "page", "player", "player_data"]
+__all__ = ["COLUMNS", "PLAYER_CSS", "PLAYER_SCRIPT", "page", "player", "player_data"]
