@@ -24,7 +24,9 @@ from __future__ import annotations
 import base64
 import binascii
 import json
+import math
 import os
+import stat
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -89,7 +91,12 @@ def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
         text = json.dumps(_document(driver), indent=1, allow_nan=False)
     except (TypeError, ValueError) as err:
         raise DriverFileError(target, "meta", f"not plain JSON ({err})") from None
-    return write_text_atomic(target, text + "\n")
+    if target.is_dir():
+        raise DriverFileError(target, "file", "is a directory; give a file name")
+    try:
+        return write_text_atomic(target, text + "\n")
+    except OSError as err:
+        raise DriverFileError(target, "file", f"cannot write: {err.strerror or err}") from None
 
 
 def _reject_constant(name: str) -> Any:
@@ -105,15 +112,30 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"{text} is beyond float64's range")
+    return value
+
+
 def _parse(path: Path) -> dict[str, Any]:
     """The file's top-level JSON object."""
     try:
-        size = path.stat().st_size
+        info = path.stat()
     except OSError as err:
         raise DriverFileError(path, "file", err.strerror or str(err)) from None
-    if size > MAX_FILE_BYTES:
-        raise DriverFileError(path, "file", f"{size} bytes, larger than {MAX_FILE_BYTES}")
-    raw = path.read_bytes()
+    if stat.S_ISDIR(info.st_mode):
+        raise DriverFileError(path, "file", "is a directory, not a driver file")
+    if not stat.S_ISREG(info.st_mode):  # a pipe or a device: may never end
+        raise DriverFileError(path, "file", "not a regular file")
+    if info.st_size > MAX_FILE_BYTES:
+        raise DriverFileError(path, "file",
+                              f"{info.st_size} bytes, larger than {MAX_FILE_BYTES}")
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise DriverFileError(path, "file", err.strerror or str(err)) from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
@@ -121,7 +143,10 @@ def _parse(path: Path) -> dict[str, Any]:
             path, "file", "not a driver file: binary data, not UTF-8 JSON (pickle or torch file?)"
         ) from None
     try:
-        doc = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
+        doc = json.loads(text, parse_constant=_reject_constant, parse_float=_finite_float,
+                         object_pairs_hook=_unique_keys)
+    except RecursionError:
+        raise DriverFileError(path, "file", "not a driver file: nested too deeply") from None
     except ValueError as err:
         first = str(err).splitlines()[0] if str(err) else "invalid JSON"
         raise DriverFileError(path, "file", f"not a driver file: {first}") from None

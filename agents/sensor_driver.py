@@ -27,6 +27,7 @@ reaching 50 units. Initial weights are 0, as in section 3.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,10 +72,14 @@ class SensorDriverParams:
     """Bias genes on hidden and output neurons (the paper: none besides the constant input)."""
 
     def __post_init__(self) -> None:
-        if self.hidden < 1 or self.n_wall_sensors < 0 or self.n_opponents < 0:
-            raise ValueError("sensor: hidden must be >= 1, sensor counts >= 0")
-        if not self.max_reach > 0.0 or not self.sigma >= 0.0:
-            raise ValueError("sensor: max_reach must be > 0 and sigma >= 0")
+        for name, low in (("hidden", 1), ("n_wall_sensors", 0), ("n_opponents", 0)):
+            if getattr(self, name) < low:
+                raise ValueError(f"sensor: {name} must be >= {low}, got {getattr(self, name)}")
+        if not 0.0 < self.max_reach < math.inf:
+            raise ValueError(f"sensor: max_reach must be a finite number > 0, got "
+                             f"{self.max_reach}")
+        if not 0.0 <= self.sigma < math.inf:
+            raise ValueError(f"sensor: sigma must be a finite number >= 0, got {self.sigma}")
         if not 0.0 <= self.initial_half_angle_deg <= 90.0:
             raise ValueError("sensor: initial_half_angle_deg must lie in [0, 90]")
         if not 0.0 <= self.initial_reach_fraction <= 1.0:

@@ -67,6 +67,20 @@ INFO_FIELDS = (
 """Keys of every agent's info dict (``docs/env.md``)."""
 
 
+def _check_count(value: Any, name: str, low: int) -> None:
+    """Raise ``ValueError`` naming ``name`` unless ``value`` is an integer >= ``low``."""
+    if type(value) is bool or not isinstance(value, int | np.integer) or value < low:
+        raise ValueError(f"{name}: must be an integer >= {low}, got {value!r}")
+
+
+def _integer(a: Any) -> bool:
+    """Whether ``a`` is an integer as ``Discrete`` spaces take them: a numpy integer, or a
+    0-d integer array (Python ints, but not bools, pass the caller's faster test)."""
+    if isinstance(a, np.integer):
+        return True
+    return isinstance(a, np.ndarray) and a.shape == () and np.issubdtype(a.dtype, np.integer)
+
+
 def _resolve_track(track: str | Path | tracks_lib.Track) -> tracks_lib.Track:
     if isinstance(track, tracks_lib.Track):
         return track
@@ -165,8 +179,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
     ) -> None:
         self.track = _resolve_track(track)
         n_slots = len(self.track.start)
-        if not isinstance(n_cars, int | np.integer) or n_cars < 1:
-            raise ValueError(f"n_cars: must be a positive integer, got {n_cars!r}")
+        _check_count(n_cars, "n_cars", 1)
         if n_cars > n_slots:
             raise ValueError(f"n_cars: {n_cars} cars, but track {self.track.name!r} has only "
                              f"{n_slots} start slots")
@@ -180,10 +193,21 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise ValueError(f"actions: must be 'discrete' or 'continuous', not {actions!r}")
         if start not in ("fixed", "random"):
             raise ValueError(f"start: must be 'fixed' or 'random', not {start!r}")
+        for value, name, low in ((max_steps, "max_steps", 1), (max_cycles, "max_cycles", 1),
+                                 (laps, "laps", 0), (n_opponents, "n_opponents", 0),
+                                 (trail_length, "trail_length", 0)):
+            if value is not None:
+                _check_count(value, name, low)
+        for flag, name in ((collisions, "collisions"),
+                           (keep_finished_agents, "keep_finished_agents")):
+            if not isinstance(flag, bool | np.bool_):
+                raise ValueError(f"{name}: must be True or False, got {flag!r}")
+        if not (isinstance(render_scale, int | float | np.number)
+                and math.isfinite(render_scale) and render_scale > 0):
+            raise ValueError(f"render_scale: must be a positive number of pixels a unit, got "
+                             f"{render_scale!r}")
         self.n_cars = int(n_cars)
         self.max_steps = int(max_cycles if max_cycles is not None else max_steps)
-        if self.max_steps < 1:
-            raise ValueError(f"max_steps: must be >= 1, got {self.max_steps}")
         self.render_mode = render_mode
         self.laps = self.track.laps if laps is None else int(laps)
         self.observations: ObservationSet = observations
@@ -194,8 +218,6 @@ class RacingEnv(pettingzoo.ParallelEnv):
             (DEFAULT_OPPONENTS if self.n_cars > 1 else 0) if n_opponents is None
             else int(n_opponents)
         )
-        if self.n_opponents < 0:
-            raise ValueError(f"n_opponents: must not be negative, got {n_opponents}")
         params = SimParams(
             car=car if car is not None else CarParams(),
             scoring=ScoringParams(mode=scoring),
@@ -492,17 +514,27 @@ class RacingEnv(pettingzoo.ParallelEnv):
         """
         index = self._index
         act = self._neutral.copy()
+        discrete = act.ndim == 1
+        agent: Any = None
         try:
             for agent, a in actions.items():
-                act[index[agent]] = a
-        except KeyError as err:
-            raise ValueError(f"actions: unknown agent {err.args[0]!r}") from None
+                i = index[agent]
+                if discrete:
+                    if type(a) is not int and not _integer(a):
+                        raise ValueError(f"a discrete action is an integer 0..8, not {a!r}")
+                elif np.shape(a) != (2,):
+                    raise ValueError(f"a continuous action is (drive, steer), not {a!r}")
+                act[i] = a
+        except KeyError:
+            raise ValueError(f"actions: unknown agent {agent!r}") from None
         except (TypeError, ValueError) as err:
-            raise ValueError(f"actions: {err}") from None
-        if act.ndim == 1:
+            raise ValueError(f"actions[{agent!r}]: {err}") from None
+        if discrete:
             values = act.tolist()
             if min(values) < 0 or max(values) > 8:
                 raise ValueError("actions: discrete actions must be in 0..8")
+        elif np.isnan(act).any():
+            raise ValueError("actions: a continuous action is NaN")
         if self._any_done:
             act[self._done] = self._neutral[self._done]
         return act
@@ -699,7 +731,16 @@ def parallel_env(
 
 
 def env(**kwargs: Any) -> Any:
-    """The same environment in PettingZoo's AEC form (``parallel_to_aec(parallel_env(...))``)."""
+    """The same environment in PettingZoo's AEC form (``parallel_to_aec(parallel_env(...))``).
+
+    Raises:
+        ValueError: ``keep_finished_agents=True``: the AEC form removes a finished agent at
+            its next turn, which that option forbids (it is for vector wrappers of the
+            parallel form).
+    """
+    if kwargs.get("keep_finished_agents"):
+        raise ValueError("keep_finished_agents: only the parallel form keeps finished cars "
+                         "(the AEC form removes an agent when it finishes); use parallel_env")
     return parallel_to_aec(parallel_env(**kwargs))
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -172,7 +173,7 @@ class Renderer:
             caption: a line at the top of the panel (e.g. the step).
 
         Returns:
-            ``(H, W, 3)`` uint8, :attr:`size` pixels.
+            ``(H, W, 3)`` uint8, :attr:`size` pixels, a new writable array.
         """
         img = Image.new("RGB", self.size, PANEL_BACKGROUND)
         img.paste(self._background, (0, 0))
@@ -195,7 +196,7 @@ class Renderer:
                     tuple(0.6 * fl + 0.4 * mid_l)]
             draw.polygon(nose, fill=NOSE)
         self._draw_panel(draw, standings, caption)
-        return np.asarray(img, dtype=np.uint8)
+        return np.array(img, dtype=np.uint8)  # a copy: numpy's view of the image is read-only
 
     def _draw_trails(self, draw: ImageDraw.ImageDraw, trails: NDArray[np.float64]) -> None:
         s = self.scale
@@ -253,6 +254,35 @@ def standings(
     ]
 
 
+#: pygame's video drivers that show nothing: without a display it falls back to one of them.
+HEADLESS_DRIVERS = ("offscreen", "dummy")
+
+
+def open_window(pygame: Any, size: tuple[int, int], title: str) -> Any:
+    """Open pygame's window of ``size`` (width, height) pixels with ``title``; its surface.
+
+    Without a display, pygame opens an invisible window on its ``offscreen`` driver rather
+    than failing. Unless ``SDL_VIDEODRIVER`` asks for that driver (tests, recordings), that
+    counts as no display; so does a Linux session with neither ``DISPLAY`` nor
+    ``WAYLAND_DISPLAY`` set, found before pygame starts (and prints its own complaints).
+
+    Raises:
+        pygame.error: no window can be shown.
+    """
+    env = os.environ
+    if (sys.platform.startswith("linux") and not env.get("SDL_VIDEODRIVER")
+            and not env.get("DISPLAY") and not env.get("WAYLAND_DISPLAY")):
+        raise pygame.error("no display: neither DISPLAY nor WAYLAND_DISPLAY is set")
+    pygame.display.init()
+    driver = pygame.display.get_driver()
+    if driver in HEADLESS_DRIVERS and env.get("SDL_VIDEODRIVER") != driver:
+        pygame.display.quit()
+        raise pygame.error(f"no display (pygame fell back to its {driver!r} video driver)")
+    screen = pygame.display.set_mode(size)
+    pygame.display.set_caption(title)
+    return screen
+
+
 class Window:
     """A pygame window that shows frames (the ``human`` render mode).
 
@@ -286,9 +316,7 @@ class Window:
             self._failed = True
             return False
         try:
-            pygame.display.init()
-            self._screen = pygame.display.set_mode(size)
-            pygame.display.set_caption(self.title)
+            self._screen = open_window(pygame, size, self.title)
         except pygame.error as err:
             warnings.warn(f"no window can be opened ({err}); set SDL_VIDEODRIVER=dummy to run "
                           "headless", RuntimeWarning, stacklevel=3)
@@ -328,5 +356,6 @@ __all__ = [
     "Window",
     "car_colour",
     "car_corners",
+    "open_window",
     "standings",
 ]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import pickle
 from pathlib import Path
 
@@ -185,6 +186,43 @@ def test_not_json_and_missing_files(tmp_path: Path) -> None:
         assert err.value.field == "file"
     with pytest.raises(DriverFileError, match="file: "):
         load_driver(tmp_path / "missing.json")
+
+
+def _file_error(path: Path, reason: str) -> None:
+    with pytest.raises(DriverFileError, match=reason) as err:
+        load_driver(path)
+    assert err.value.field == "file" and "\n" not in str(err.value)
+
+
+def test_what_is_not_a_driver_file_is_refused_in_one_line(tmp_path: Path) -> None:
+    (tmp_path / "dir.json").mkdir()
+    _file_error(tmp_path / "dir.json", "is a directory")
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 200_000 + "]" * 200_000)
+    _file_error(deep, "nested too deeply")
+    huge = tmp_path / "huge.json"
+    huge.write_text('{"format": "racearena-driver", "version": 1e400}')
+    _file_error(huge, "1e400 is beyond float64's range")
+    if Path("/dev/zero").exists():  # a device reports size 0 and never ends
+        _file_error(Path("/dev/zero"), "not a regular file")
+    if hasattr(os, "mkfifo"):
+        os.mkfifo(tmp_path / "pipe.json")
+        _file_error(tmp_path / "pipe.json", "not a regular file")
+
+
+def test_an_overflowing_number_in_a_field_is_refused(tmp_path: Path) -> None:
+    doc = _doc(tmp_path)
+    path = tmp_path / "inf.json"
+    text = json.dumps(doc).replace('"fitness": 12.5', '"fitness": 1e999')
+    assert "1e999" in text
+    path.write_text(text)
+    _file_error(path, "beyond float64's range")
+
+
+def test_saving_onto_a_directory_is_a_driver_file_error(tmp_path: Path) -> None:
+    (tmp_path / "d.json").mkdir()
+    with pytest.raises(DriverFileError, match=r"d\.json: file: is a directory"):
+        save_driver(_trained("open-loop", {}), tmp_path / "d.json")
 
 
 def test_unserialisable_meta_is_a_save_error(tmp_path: Path) -> None:

@@ -38,6 +38,9 @@ def test_force_field_takes_the_track_size() -> None:
         ("sensor", {"hidden": 4.5}, "option hidden must be int"),
         ("sensor", {"wall_sensors": 1}, "option wall_sensors must be bool"),
         ("sensor", {"hidden": 0}, "hidden must be >= 1"),
+        ("sensor", {"n_opponents": -3}, "n_opponents must be >= 0, got -3"),
+        ("sensor", {"n_wall_sensors": -1}, "n_wall_sensors must be >= 0"),
+        ("sensor", {"max_reach": float("inf")}, "max_reach must be a finite number > 0"),
         ("open-loop", {"sigma": "0.1"}, "option sigma must be float"),
     ],
 )

@@ -83,6 +83,32 @@ def test_bad_options_are_one_line_errors() -> None:
         env.step({"car_9": 7})
     with pytest.raises(ValueError, match=r"0\.\.8"):
         env.step({"car_0": 9})
+    for loose in (7.9, "7", True, np.array([7])):
+        with pytest.raises(ValueError, match=r"actions\['car_0'\]: a discrete action is an int"):
+            env.step({"car_0": loose})
+    assert set(env.step({"car_0": np.int64(7), "car_1": np.array(4)})[0]) == {"car_0", "car_1"}
+
+
+@pytest.mark.parametrize(("option", "value"), [
+    ("n_cars", True), ("n_cars", 0), ("max_steps", 2.7), ("max_cycles", 0), ("laps", 2.5),
+    ("laps", -1), ("n_opponents", -3), ("trail_length", -1), ("collisions", "no"),
+    ("keep_finished_agents", 1), ("render_scale", 0.0), ("render_scale", float("nan")),
+])
+def test_bad_constructor_arguments_name_the_argument(option: str, value: object) -> None:
+    with pytest.raises(ValueError, match=f"^{option}: must be"):
+        arena.parallel_env(**{"n_cars": 2, option: value})
+
+
+def test_bad_continuous_actions_are_errors_naming_the_agent() -> None:
+    env = arena.parallel_env(n_cars=2, actions="continuous")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="NaN"):
+        env.step({"car_0": np.array([1.0, np.nan], np.float32)})
+    with pytest.raises(ValueError, match=r"actions\['car_1'\]: a continuous action is"):
+        env.step({"car_1": 1.0})
+    # A refused step leaves the episode as it was: the next good step is the first.
+    _, _, _, _, infos = env.step({"car_0": np.array([1.0, 0.0]), "car_1": [1.0, 0.0]})
+    assert infos["car_0"]["step"] == 1 and np.isfinite(infos["car_0"]["pos"]).all()
 
 
 def test_infos_describe_the_cars() -> None:

@@ -59,6 +59,12 @@ def test_aec_api() -> None:
            num_cycles=100)
 
 
+def test_aec_form_refuses_to_keep_finished_agents() -> None:
+    with pytest.raises(ValueError, match=r"^keep_finished_agents: only the parallel form"):
+        arena.env(track="oval", n_cars=2, keep_finished_agents=True)
+    assert arena.env(track="oval", n_cars=2, keep_finished_agents=False) is not None
+
+
 def test_render_headless() -> None:
     def make(render_mode=None):
         return parallel_to_aec(arena.parallel_env(n_cars=2, render_mode=render_mode))

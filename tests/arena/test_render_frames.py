@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -11,7 +12,15 @@ import pytest
 import arena
 import arena.render as render
 import tracks
-from arena.render import NOSE, PALETTE, Renderer, car_colour, car_corners, standings
+from arena.render import (
+    NOSE,
+    PALETTE,
+    Renderer,
+    car_colour,
+    car_corners,
+    open_window,
+    standings,
+)
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
@@ -100,6 +109,9 @@ def test_render_accepts_rllibs_extra_argument() -> None:
     env = arena.parallel_env(n_cars=1, render_mode="rgb_array")
     env.reset()
     assert env.render("rgb_array").shape == env.render().shape
+    frame = env.render()
+    frame[0, 0] = 7  # a frame is the caller's to draw on
+    assert frame.flags.writeable and (env.render()[0, 0] != 7).any()
 
 
 def test_human_mode_headless() -> None:
@@ -108,3 +120,67 @@ def test_human_mode_headless() -> None:
     env.step({a: 7 for a in env.agents})
     assert env.render() is None
     env.close()
+
+
+def _no_display(monkeypatch: pytest.MonkeyPatch) -> None:
+    for name in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"):
+        monkeypatch.delenv(name, raising=False)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="DISPLAY is Linux's")
+def test_human_mode_without_a_display_warns_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    _no_display(monkeypatch)
+    env = arena.parallel_env(n_cars=2, render_mode="human")
+    with pytest.warns(RuntimeWarning, match="no display") as caught:
+        env.reset()
+        for _ in range(3):
+            env.step({a: 7 for a in env.agents})
+    assert len(caught) == 1
+    env.close()
+
+
+class _FakeDisplay:
+    """pygame.display with a chosen video driver; records whether it was shut again."""
+
+    def __init__(self, driver: str) -> None:
+        self.driver, self.opened, self.closed = driver, False, False
+
+    def init(self) -> None:
+        pass
+
+    def get_driver(self) -> str:
+        return self.driver
+
+    def quit(self) -> None:
+        self.closed = True
+
+    def set_mode(self, size: tuple[int, int]) -> str:
+        self.opened = True
+        return f"screen {size}"
+
+    def set_caption(self, title: str) -> None:
+        pass
+
+
+class _FakePygame:
+    class error(RuntimeError):
+        pass
+
+    def __init__(self, driver: str) -> None:
+        self.display = _FakeDisplay(driver)
+
+
+def test_open_window_treats_pygames_silent_fallback_as_no_display(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setenv("DISPLAY", ":0")
+    monkeypatch.delenv("SDL_VIDEODRIVER", raising=False)
+    fake = _FakePygame("offscreen")
+    with pytest.raises(fake.error, match="offscreen"):
+        open_window(fake, (40, 30), "t")
+    assert fake.display.closed and not fake.display.opened
+    # Asked for by name, the headless driver is what the caller wants.
+    monkeypatch.setenv("SDL_VIDEODRIVER", "offscreen")
+    assert open_window(_FakePygame("offscreen"), (40, 30), "t") == "screen (40, 30)"
+    monkeypatch.delenv("SDL_VIDEODRIVER")
+    assert open_window(_FakePygame("x11"), (40, 30), "t") == "screen (40, 30)"

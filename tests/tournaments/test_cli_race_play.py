@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -156,3 +157,14 @@ def test_play_headless_with_synthetic_keys() -> None:
 def test_play_bad_opponent_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     rc = cli.main(["play", "--track", "classic", "--against", "nobody.json"])
     assert rc == 2 and "nobody.json" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="DISPLAY is Linux's")
+def test_play_without_a_display_is_exit_2(monkeypatch: pytest.MonkeyPatch,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    for name in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"):
+        monkeypatch.delenv(name, raising=False)
+    rc = cli.main(["play", "--track", "classic"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.strip().count("\n") == 0 and "no display" in err

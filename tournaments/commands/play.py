@@ -109,7 +109,7 @@ def play_game(
     Raises:
         UserError: pygame is missing or no window can be opened.
     """
-    from arena.render import Renderer, standings
+    from arena.render import Renderer, open_window, standings
     from tournaments.race import EXTERNAL, Race
 
     pg = _pygame()
@@ -120,12 +120,10 @@ def play_game(
                 rng=np.random.default_rng(seed), scoring=scoring)
     renderer = Renderer(track, len(all_names), names=all_names, scale=scale)
     try:
-        pg.display.init()
-        screen = pg.display.set_mode(renderer.size)
-        pg.display.set_caption(f"racearena: {track.name} (arrows drive, Esc quits)")
+        screen = open_window(pg, renderer.size,
+                             f"racearena: {track.name} (arrows drive, Esc quits)")
     except pg.error as err:
-        raise UserError(f"racearena play: cannot open a window ({err}); a display is needed"
-                        ) from None
+        raise UserError(f"racearena play: cannot open a window: {err}") from None
     clock = pg.time.Clock()
     held: set[int] = set()
     trail = np.full((40, len(all_names), 2), np.nan)
