@@ -2,8 +2,9 @@
 
 Every subcommand lives in a module of :mod:`tournaments.commands` that exposes
 ``register(subparsers)``; adding a command is adding its module name to :data:`COMMANDS`.
-Problems the user can fix (:class:`tournaments.errors.UserError`, :class:`tracks.TrackError`)
-are printed as one line on stderr with exit status 2, never as a traceback.
+Problems the user can fix (:class:`tournaments.errors.UserError`, :class:`tracks.TrackError`,
+and file-system errors on the paths they gave, :class:`OSError`) are printed as one line on
+stderr with exit status 2, never as a traceback.
 """
 
 from __future__ import annotations
@@ -55,6 +56,13 @@ def build_parser() -> ArgumentParser:
     return parser
 
 
+def _os_error(e: OSError) -> str:
+    """One line for a file-system error: the file(s), then the reason."""
+    reason = e.strerror or str(e) or type(e).__name__
+    files = [str(f) for f in (e.filename, e.filename2) if f is not None]
+    return f"racearena: {' -> '.join(files)}: {reason}" if files else f"racearena: {reason}"
+
+
 def _user_errors() -> tuple[type[Exception], ...]:
     from tracks import TrackError
 
@@ -73,6 +81,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         status: int = args.func(args)
     except _user_errors() as e:
         print(" ".join(str(e).splitlines()) or type(e).__name__, file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as e:  # a path the user gave: unwritable, not a folder, exists, disk full
+        print(_os_error(e), file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("racearena: interrupted", file=sys.stderr)

@@ -30,6 +30,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry.base import BaseGeometry
 
+from tracks.schema import CAR_WIDTH
+
 FloatArray = NDArray[np.float64]
 
 #: Grid resolution in track units per cell.
@@ -113,6 +115,12 @@ CheckpointSpec = Point2 | tuple[Point2, Point2]
 GRAPH_CELL = 2.0
 #: Distances below this many cells of a wall are computed exactly rather than from the grid.
 EXACT_BAND_CELLS = 3.0
+#: A car's centre stays half its width from every wall, so the race line (and with it the test
+#: that each checkpoint can be driven to from the one before) runs only through graph cells
+#: whose clearance (the least over the cell's grid points) is at least this, units: half the
+#: car's width less the slack of measuring at grid points. A gap narrower than about 8 units
+#: blocks the line; a gap as wide as the car (10) never does.
+PASS_CLEARANCE = CAR_WIDTH / 2 - 1.5
 
 
 def compile_track(
@@ -333,17 +341,24 @@ class _CoarseGraph:
         self.cols = np.concatenate(cols)
         self.lengths = np.concatenate(lengths)
         self.edge_clearance = np.concatenate(clear)
+        # A car fits through an edge when both its cells are passable (so is the cell passed by
+        # a diagonal step: its clearance is at least the lesser of theirs on a 1-Lipschitz field,
+        # within the slack of PASS_CLEARANCE).
+        self.passable = free & (clearance >= PASS_CLEARANCE)
+        self.edge_passable = self.edge_clearance >= PASS_CLEARANCE
 
     def _matrix(self, weights: FloatArray) -> csr_matrix:
         return csr_matrix((weights, (self.rows, self.cols)), shape=(self.n, self.n))
 
     def node_of(self, x: float, y: float) -> int:
-        """Nearest free node to a point (the point's own cell when it is free)."""
+        """Nearest passable node to a point (the point's own cell when it is passable), within
+        2 cells; -1 for none."""
         cy = _cell(y, self.cell, self.free.shape[0])
         cx = _cell(x, self.cell, self.free.shape[1])
-        if self.free[cy, cx]:
+        if self.passable[cy, cx]:
             return int(self.index[cy, cx])
         d = (self.iy - y / self.cell + 0.5) ** 2 + (self.ix - x / self.cell + 0.5) ** 2
+        d[~self.passable[self.iy, self.ix]] = np.inf
         j = int(np.argmin(d))
         if d[j] > 4.0:
             return -1
@@ -359,12 +374,14 @@ class _CoarseGraph:
         last), the index of its vertex in the line (the closing visit is index P).
         """
         cost = self.lengths * (1.0 + WALL_AVERSION / np.maximum(self.edge_clearance, 0.5))
-        graph = self._matrix(cost)
+        m = self.edge_passable  # an edge too narrow for a car is no edge
+        graph = csr_matrix((cost[m], (self.rows[m], self.cols[m])), shape=(self.n, self.n))
         order = [len(aims) - 1, *range(len(aims))]
         nodes = [self.node_of(*aims[i]) for i in order]
         for i, nd in zip(order, nodes, strict=True):
             if nd < 0:
-                raise CompileError(f"checkpoints[{i}]", "is too close to a wall to be driven to")
+                raise CompileError(f"checkpoints[{i}]", f"is too close to a wall to be driven "
+                                   f"to (a car is {CAR_WIDTH:g} wide)")
         pieces: list[FloatArray] = []
         vertex = [0]
         for leg in range(len(aims)):
@@ -374,7 +391,8 @@ class _CoarseGraph:
                 i = order[leg + 1]
                 raise CompileError(
                     f"checkpoints[{i}]",
-                    f"cannot be reached from checkpoint {order[leg]} through the drivable area",
+                    f"cannot be reached from checkpoint {order[leg]} through the drivable area "
+                    f"(gaps narrower than a car, {CAR_WIDTH:g} units, do not count)",
                 )
             path = [dst]
             while path[-1] != src:

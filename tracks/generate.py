@@ -21,6 +21,46 @@ MAX_ATTEMPTS = 200
 """Candidates tried before giving up (in practice a handful suffice)."""
 
 
+ELONGATED = 2.0
+"""Areas whose loop would be longer than this many times its breadth get a stadium (two
+straights and two round ends) instead of an ellipse, whose ends would be too tight to drive."""
+
+
+def _stadium_points(rng: np.random.Generator, n: int, semi: np.ndarray) -> np.ndarray:
+    """Control points round a stadium of half-sizes ``semi``, relative to its middle.
+
+    The stadium's ends are half circles as wide as the area is broad. A round track of that
+    breadth would get ``n`` points; the stadium gets as many per unit of length, evenly spread
+    with jitter, each moved in towards the middle of its straight or end by up to 0.3 of the
+    end's radius (neighbours' depths averaged, so the loop stays smooth).
+    """
+    long_axis = int(np.argmax(semi))
+    r = float(min(semi))
+    half = float(max(semi)) - r  # half the length of a straight
+    cap = math.pi * r
+    perimeter = 4 * half + 2 * cap
+    count = max(n, round(n * perimeter / (2 * cap)))
+    s = ((np.arange(count) + rng.uniform(-0.3, 0.3, count)) / count % 1.0) * perimeter
+    depth = rng.uniform(0.0, 0.3 * r, count)
+    for _ in range(2):
+        depth = 0.5 * depth + 0.25 * (np.roll(depth, 1) + np.roll(depth, -1))
+    out = np.empty((count, 2))
+    for k, (arc, d) in enumerate(zip(s, depth, strict=True)):
+        # From the middle of the first end, anticlockwise: end, top straight, end, bottom.
+        if arc < cap / 2 or arc >= perimeter - cap / 2:
+            a = (arc if arc < cap / 2 else arc - perimeter) / r
+            u, v = half + (r - d) * math.cos(a), (r - d) * math.sin(a)
+        elif arc < cap / 2 + 2 * half:
+            u, v = half - (arc - cap / 2), r - d
+        elif arc < 1.5 * cap + 2 * half:
+            a = math.pi / 2 + (arc - cap / 2 - 2 * half) / r
+            u, v = -half + (r - d) * math.cos(a), (r - d) * math.sin(a)
+        else:
+            u, v = -half + (arc - 1.5 * cap - 2 * half), -(r - d)
+        out[k] = (u, v) if long_axis == 0 else (v, u)
+    return out
+
+
 def _candidate(
     rng: np.random.Generator,
     size: tuple[float, float],
@@ -37,9 +77,12 @@ def _candidate(
     fraction = rng.uniform(0.3, 1.0, n)
     # Neighbours not too different: a smoother loop has fewer impossible corners.
     fraction = 0.6 * fraction + 0.2 * (np.roll(fraction, 1) + np.roll(fraction, -1))
-    xy = np.stack([np.cos(angles), np.sin(angles)], 1) * semi * fraction[:, None]
+    if max(semi) > ELONGATED * min(semi):
+        xy = _stadium_points(rng, n, semi / 1.08)
+    else:
+        xy = np.stack([np.cos(angles), np.sin(angles)], 1) * semi * fraction[:, None]
     xy = np.round(xy + np.array([w / 2, h / 2]), 1)
-    widths = np.round(rng.uniform(width[0], width[1], n) * 2) / 2
+    widths = np.round(rng.uniform(width[0], width[1], len(xy)) * 2) / 2
     if rng.random() < 0.5:  # half the tracks run the other way round
         xy, widths = xy[::-1], widths[::-1]
     shift = int(rng.integers(n))  # the finish line at a random control point

@@ -11,7 +11,9 @@ from __future__ import annotations
 import difflib
 import json
 import math
+import os
 import re
+import stat
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -119,11 +121,39 @@ class _Loader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+# Numbers as YAML 1.2 reads them, not 1.1: ``040`` is 40 (not octal 32), and ``0x10``, ``0b1``,
+# ``1_000`` and ``1:30`` (base 60) are text, which the field checks refuse; ``1e5`` is a number.
+_NUMBER_TAGS = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in resolvers if tag not in _NUMBER_TAGS]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:int", re.compile(r"^[-+]?[0-9]+$"), list("-+0123456789")
+)
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    re.compile(r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+               r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"),
     list("-+0123456789."),
 )
+#: Integers with more digits are read as 10 ** this (far beyond every limit of the format), so
+#: the field's own check refuses them by name instead of Python's digit limit failing.
+_MAX_INT_DIGITS = 300
+
+
+def _construct_int(loader: yaml.SafeLoader, node: Node) -> int:
+    text = str(loader.construct_scalar(node)).replace("_", "")  # type: ignore[arg-type]
+    digits = text.lstrip("+-")
+    if not digits.isdigit():  # an explicit !!int tag on other text
+        raise ConstructorError(None, None, f"{text!r} is not a decimal integer",
+                               node.start_mark)
+    if len(digits) > _MAX_INT_DIGITS:
+        return (-1 if text.startswith("-") else 1) * 10**_MAX_INT_DIGITS
+    return int(text, 10)
+
+
+_Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 
 
 def load_yaml(text: str, source: str) -> Any:
@@ -574,6 +604,8 @@ def read_file(path: str | Path) -> Track:
     """
     source = str(path)
     try:
+        if stat.S_ISFIFO(os.stat(path).st_mode):  # opening one waits for a writer, for ever
+            raise TrackError(source, "", "is a named pipe, not a track file")
         with open(path, "rb") as f:
             raw = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:

@@ -174,3 +174,25 @@ def test_given_reference_line_of_a_circle():
             start=[(*line[20], 90)],
             reference_line=line,
         )
+
+
+def _ring_with_a_gap(gap: float):
+    """A 400 x 300 ring whose right-hand corridor a wall closes but for a gap of ``gap``."""
+    half = gap / 2
+    area = box(0, 0, 400, 300).difference(box(100, 100, 300, 200))
+    area = area.difference(box(300, 140, 350 - half, 160))
+    area = area.difference(box(350 + half, 140, 400, 160))
+    return compile_track(
+        name="gap", size=(400, 300), drivable=area, checkpoints=[(200, 50), (350, 100),
+                                                                  (350, 200), (200, 250)],
+        checkpoint_radius=30.0, start=[(50, 175, 270.0)],
+    )
+
+
+def test_race_line_never_squeezes_through_a_gap_narrower_than_a_car():
+    wide, slit = _ring_with_a_gap(40.0), _ring_with_a_gap(6.0)
+    line = np.vstack([slit.reference_line, slit.reference_line[:1]])
+    samples = shapely.LineString(line).segmentize(1.0).coords
+    assert min(abs(y - 150) + (0 if 340 <= x <= 360 else 100) for x, y in samples) > 10
+    # Through the wide gap the lap is the ring; past the slit it runs back the long way.
+    assert wide.lap_length < 900 < 1.5 * wide.lap_length < slit.lap_length

@@ -66,3 +66,16 @@ def test_bad_options_are_track_errors(kwargs, field):
     with pytest.raises(TrackError) as info:
         tracks.generate(**kwargs)
     assert info.value.field == field
+
+
+@pytest.mark.parametrize("size", [(2000, 360), (360, 2000), (900, 360)])
+def test_elongated_areas_give_valid_tracks_that_fill_them(size):
+    """An ellipse as long as these areas would have ends too tight to drive round; the
+    generator lays such loops round a stadium, valid for every seed tried."""
+    long_axis = int(np.argmax(size))
+    for seed in range(3):
+        t = tracks.generate(seed=seed, size=size)  # validated on the way out
+        assert t.size == (float(size[0]), float(size[1]))
+        assert t.centerline is not None
+        along = np.array(t.centerline.points)[:, long_axis]
+        assert np.ptp(along) > 0.75 * max(size)

@@ -4,6 +4,7 @@ in one line."""
 from __future__ import annotations
 
 import copy
+import os
 from typing import Any
 
 import pytest
@@ -316,6 +317,14 @@ CASES: list[tuple[str, Any, str, str]] = [
         "cannot be reached from checkpoint 0",
     ),
     (
+        "checkpoint beyond a gap narrower than a car",  # a 6-unit slit in the dividing wall
+        walls(obstacles=[[[195, 0], [205, 0], [205, 147], [195, 147]],
+                         [[195, 153], [205, 153], [205, 300], [195, 300]]])
+        | {"checkpoints": [[50, 250], [300, 150], [50, 50]]},
+        "checkpoints[1]",
+        "gaps narrower than a car, 10 units, do not count",
+    ),
+    (
         "checkpoints out of order on a line",
         doc(
             LINE_DOC,
@@ -436,6 +445,10 @@ def test_files_that_cannot_be_read(tmp_path):
     bad.write_bytes(b"name: caf\xe9\n")
     with pytest.raises(TrackError, match=r"line 1: the file is not UTF-8 text"):
         tracks.load(str(bad))
+    if hasattr(os, "mkfifo"):  # reading a pipe nobody writes to would wait for ever
+        os.mkfifo(tmp_path / "pipe.yaml")
+        with pytest.raises(TrackError, match=r"pipe\.yaml: is a named pipe, not a track file"):
+            tracks.load(str(tmp_path / "pipe.yaml"))
 
 
 def test_numbers_may_be_ints_floats_or_exponents():

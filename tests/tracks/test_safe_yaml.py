@@ -7,7 +7,7 @@ from track_docs import WALLS_DOC, text
 
 import tracks
 from tracks import TrackError
-from tracks.io import MAX_DEPTH, MAX_FILE_BYTES
+from tracks.io import MAX_DEPTH, MAX_FILE_BYTES, load_yaml
 
 
 def test_python_tags_are_refused_not_run(tmp_path):
@@ -69,7 +69,7 @@ def test_deep_nesting_is_refused():
 def test_control_characters_and_huge_integers_are_errors():
     with pytest.raises(TrackError, match=r"line 2: character #x0007 is not allowed"):
         tracks.parse("name: a\nsize: [1\x07, 2]\n")
-    with pytest.raises(TrackError, match="a value cannot be read"):
+    with pytest.raises(TrackError, match=r"size\[0\]: the number is too large"):
         tracks.parse("name: a\nsize: [" + "9" * 5000 + ", 2]\n")
     with pytest.raises(TrackError, match=r"size\[0\]: the number is too large"):
         tracks.parse("name: a\nsize: [" + "9" * 30 + ", 2]\n")
@@ -78,3 +78,20 @@ def test_control_characters_and_huge_integers_are_errors():
 def test_non_text_input_is_an_error():
     with pytest.raises(TrackError, match="expected the text of a YAML document"):
         tracks.parse(b"name: a")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("written", "read"), [
+    ("040", 40), ("-007", -7), ("+3", 3), ("1e5", 1e5), ("3E1", 30.0), (".5", 0.5), ("5.", 5.0),
+    ("-1.5e-3", -1.5e-3), ("0x10", "0x10"), ("0o17", "0o17"), ("0b101", "0b101"),
+    ("1:30", "1:30"), ("1_000", "1_000"), ("12.5.3", "12.5.3"),
+])
+def test_numbers_are_read_as_yaml_1_2_reads_them(written: str, read: object) -> None:
+    """Leading zeros are decimal, not octal; hex, octal, binary, base-60 and digit groups are
+    text (which every numeric field refuses), never a number the writer did not mean."""
+    value = load_yaml(f"a: {written}\n", "t.yaml")["a"]
+    assert value == read and type(value) is type(read)
+
+
+def test_a_number_in_another_base_is_refused_by_its_field():
+    with pytest.raises(TrackError, match=r'size\[0\]: expected a number, got the text "0x190"'):
+        tracks.parse("name: a\nsize: [0x190, 300]\n")

@@ -73,6 +73,20 @@ def test_render_needs_a_track_and_a_picture(tmp_path, capsys):
     assert "--out" in err[0] and "--scale" in err[1] and "x.nope" in err[2]
 
 
+def test_render_to_paths_that_cannot_be_folders_is_one_line(tmp_path, capsys):
+    file = tmp_path / "c.png"
+    file.write_bytes(b"")
+    out = str(tmp_path / "x.png")
+    assert main(["tracks", "render", "classic", "--out", out, "--scale", "nan"]) == 2
+    assert main(["tracks", "render", "--all", str(file)]) == 2
+    assert main(["tracks", "render", "--all", str(file / "sub")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3
+    assert "--scale must be in (0, 8], got nan" in err[0]
+    assert err[1] == f"racearena: {file}: File exists"
+    assert err[2] == f"racearena: {file / 'sub'}: Not a directory"
+
+
 def test_generate_writes_the_generated_track(tmp_path, capsys):
     out = tmp_path / "g.yaml"
     assert main(["tracks", "generate", "--seed", "4", "--out", str(out)]) == 0

@@ -117,7 +117,7 @@ def render(args: argparse.Namespace) -> int:
     """``tracks render NAME|FILE --out PNG`` or ``tracks render --all DIR``."""
     import tracks
 
-    if args.scale <= 0 or args.scale > 8:
+    if not 0 < args.scale <= 8:  # NaN too
         raise UserError(f"racearena tracks render: --scale must be in (0, 8], got {args.scale:g}")
     if args.all is not None:
         if args.track is not None or args.out is not None:
