@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Literal, TypeVar
@@ -32,12 +34,31 @@ BackendName = Literal["serial", "process", "ray"]
 BACKENDS: tuple[BackendName, ...] = ("serial", "process", "ray")
 
 
+#: Seconds between a worker's checks that the process that started it is still there.
+ORPHAN_CHECK_SECONDS = 1.0
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    """Leave (status 1) once ``parent`` is no longer this process's parent: a main process
+    killed outright (SIGKILL) cannot stop its pool, whose workers would compute on for ever."""
+    while os.getppid() == parent:
+        time.sleep(ORPHAN_CHECK_SECONDS)
+    os._exit(1)
+
+
 def _single_thread() -> None:
     """Workers are the parallel unit: numba threads inside them (the compiled trials spread
     their cars over numba's threads) would compete for cores."""
     import numba
 
     numba.set_num_threads(1)
+
+
+def _start_worker(parent: int) -> None:
+    """A pool worker's set-up: one numba thread, and a watch on the parent process."""
+    _single_thread()
+    threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True,
+                     name="racearena-orphan-watch").start()
 
 
 class Backend:
@@ -120,7 +141,8 @@ class ProcessBackend(Backend):
             self._pool = ProcessPoolExecutor(
                 max_workers=self._jobs,
                 mp_context=multiprocessing.get_context("spawn"),
-                initializer=_single_thread,
+                initializer=_start_worker,
+                initargs=(os.getpid(),),
             )
         return self._pool
 

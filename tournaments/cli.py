@@ -3,14 +3,15 @@
 Every subcommand lives in a module of :mod:`tournaments.commands` that exposes
 ``register(subparsers)``; adding a command is adding its module name to :data:`COMMANDS`.
 Problems the user can fix (:class:`tournaments.errors.UserError`, :class:`tracks.TrackError`,
-and file-system errors on the paths they gave, :class:`OSError`) are printed as one line on
-stderr with exit status 2, never as a traceback.
+:class:`agents.DriverFileError`, and file-system errors on the paths they gave,
+:class:`OSError`) are printed as one line on stderr with exit status 2, never as a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
@@ -64,9 +65,10 @@ def _os_error(e: OSError) -> str:
 
 
 def _user_errors() -> tuple[type[Exception], ...]:
+    from agents.files import DriverFileError
     from tracks import TrackError
 
-    return (UserError, TrackError)
+    return (UserError, TrackError, DriverFileError)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -82,15 +84,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     except _user_errors() as e:
         print(" ".join(str(e).splitlines()) or type(e).__name__, file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:  # e.g. `racearena tracks list | head`
+        _silence_closed_streams()
+        return EXIT_OK
     except OSError as e:  # a path the user gave: unwritable, not a folder, exists, disk full
         print(_os_error(e), file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("racearena: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except BrokenPipeError:  # e.g. `racearena tracks list | head`
-        return EXIT_OK
     return status
+
+
+def _silence_closed_streams() -> None:
+    """Point stdout and stderr at the null device where their reader has gone, so that
+    Python's flush at exit does not fail on them (and turn the exit status to 120)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (BrokenPipeError, ValueError):
+            try:
+                os.dup2(os.open(os.devnull, os.O_WRONLY), stream.fileno())
+            except (OSError, ValueError):
+                pass
 
 
 if __name__ == "__main__":

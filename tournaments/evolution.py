@@ -25,6 +25,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -484,10 +486,25 @@ def save_state(state: State, path: str | os.PathLike[str]) -> Path:
 
 
 def load_state(path: str | os.PathLike[str]) -> State:
-    """Read a state written by :func:`save_state` (no pickle)."""
-    with np.load(Path(path), allow_pickle=False) as data:
-        state: State = {key: data[key] for key in data.files if key != "__json__"}
-        nested = json.loads(str(data["__json__"]))
+    """Read a state written by :func:`save_state` (no pickle).
+
+    Raises:
+        OSError: the file cannot be read.
+        ValueError: it is not such a state (damaged, or another kind of file).
+        KeyError: a field is missing.
+    """
+    try:
+        data = np.load(Path(path), allow_pickle=False)
+    except (zipfile.BadZipFile, EOFError, ValueError):
+        raise ValueError("not an .npz archive (damaged, or another kind of file)") from None
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise ValueError("a single array, not an .npz archive of a state")
+    try:
+        with data:
+            state: State = {key: data[key] for key in data.files if key != "__json__"}
+            nested = json.loads(str(data["__json__"]))
+    except (zipfile.BadZipFile, EOFError, zlib.error):
+        raise ValueError("a damaged .npz archive") from None
     for key in ("algorithm", "kind"):
         state[key] = str(state[key])
     state.update({k: _from_json(v) for k, v in nested.items()})

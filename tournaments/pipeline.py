@@ -200,10 +200,10 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
         if path.is_file():
             car_steps["evolution"] += int(load_state(path)["job_car_steps"])
         if (folder / sub / "selection.json").is_file():
-            car_steps["evolution"] += int(read_json(folder / sub / "selection.json")
-                                          ["car_steps"])
+            car_steps["evolution"] += int(read_json(folder / sub / "selection.json",
+                                                    "car_steps")["car_steps"])
     if (folder / EVALUATION_FILE).is_file():
-        evaluation = read_json(folder / EVALUATION_FILE)
+        evaluation = read_json(folder / EVALUATION_FILE, "car_steps", "claims")
         car_steps["evaluation"] = int(evaluation["car_steps"])
         claims_data = evaluation["claims"]
     else:
@@ -211,7 +211,7 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
     for t in ts.raced:
         path = folder / RACES_DIR / f"{t}.json"
         if path.is_file():
-            car_steps["races"] += int(read_json(path)["car_steps"])
+            car_steps["races"] += int(read_json(path, "car_steps")["car_steps"])
     total = float(sum(seconds.values()))
     return {
         "name": config.name,

@@ -12,6 +12,17 @@ import time
 from typing import TextIO
 
 
+def write(stream: TextIO, text: str) -> bool:
+    """Write ``text`` to ``stream`` and flush; False where no one reads it any more (a closed
+    pipe, as under ``| head``): the work goes on without its progress."""
+    try:
+        stream.write(text)
+        stream.flush()
+    except (BrokenPipeError, ValueError):  # ValueError: the stream was closed
+        return False
+    return True
+
+
 class ProgressBar:
     """Progress of ``total`` units of work (generations, runs).
 
@@ -40,6 +51,7 @@ class ProgressBar:
         self._tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self._last_log = -float("inf")
         self._open = False
+        self._gone = False  # the reader left: draw nothing more
         self._started = time.perf_counter()
 
     def line(self, done: int, **figures: float) -> str:
@@ -54,19 +66,19 @@ class ProgressBar:
 
     def update(self, done: int, **figures: float) -> None:
         """Show that ``done`` units are finished, with figures such as ``best=`` and ``mean=``."""
+        if self._gone:
+            return
         text = self.line(done, **figures)
         now = time.perf_counter()
         if self._tty:
-            self.stream.write("\r" + text + "\x1b[K")
+            self._gone = not write(self.stream, "\r" + text + "\x1b[K")
             self._open = True
         elif done >= self.total or now - self._last_log >= self.log_interval:
-            self.stream.write(text + "\n")
+            self._gone = not write(self.stream, text + "\n")
             self._last_log = now
-        self.stream.flush()
 
     def close(self) -> None:
         """End the bar's line (on a terminal)."""
-        if self._open:
-            self.stream.write("\n")
-            self.stream.flush()
-            self._open = False
+        if self._open and not self._gone:
+            write(self.stream, "\n")
+        self._open = False

@@ -340,8 +340,9 @@ def _facts(config: Mapping[str, Any], summary: Mapping[str, Any] | None) -> str:
         f"{s.get('steps')} steps",
     ]
     if summary:
+        workers = int(summary["workers"])
         lines.append(f"wall time {summary['wall_seconds']:.0f} s on the {summary['backend']} "
-                     f"backend ({summary['workers']} workers)")
+                     f"backend ({workers} worker{'' if workers == 1 else 's'})")
     return "<p class='muted'>" + "<br>".join(lines) + "</p>"
 
 

@@ -400,7 +400,11 @@ def _randomize(value: Any) -> Randomize:
 
 def _text(value: Any, path: str) -> str:
     if not isinstance(value, str):
-        raise _wrong(path, "text", value)
+        error = _wrong(path, "text", value)
+        if isinstance(value, bool | int | float) or value is None:  # YAML read a bare word
+            error = TrackError("", path, f"{error.reason}; put text that YAML reads as a "
+                                         "value in quotes, such as \"2024\" or \"on\"")
+        raise error
     return value
 
 

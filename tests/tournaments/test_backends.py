@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import importlib.util
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -140,3 +143,42 @@ def test_ray_gives_the_serial_tournament(serial_run: Path, tmp_path: Path):
         assert ray.is_initialized()  # a connection made before is left to its owner
     finally:
         ray.shutdown()
+
+
+_ORPHANS = """
+import multiprocessing, time
+from tournaments.backends import ProcessBackend
+backend = ProcessBackend(jobs=2)
+pool = backend._executor()
+futures = [pool.submit(time.sleep, 120) for _ in range(2)]
+while len(multiprocessing.active_children()) < 2:
+    time.sleep(0.05)
+print(" ".join(str(p.pid) for p in multiprocessing.active_children()), flush=True)
+time.sleep(120)
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "\nState:\tZ" not in status  # a zombie has exited
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc")
+def test_workers_leave_when_the_main_process_is_killed_outright():
+    main = subprocess.Popen([sys.executable, "-c", _ORPHANS], stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        assert main.stdout is not None
+        workers = [int(p) for p in main.stdout.readline().split()]
+        assert len(workers) == 2 and all(_alive(p) for p in workers)
+        main.kill()  # SIGKILL: no clean-up runs in the main process
+        main.wait()
+        deadline = time.monotonic() + 60.0  # a liveness bound, not a speed claim
+        while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(p) for p in workers)
+    finally:
+        main.kill()

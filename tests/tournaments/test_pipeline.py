@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import TypeVar
@@ -12,6 +13,7 @@ from typing import TypeVar
 import numpy as np
 import pytest
 
+import tracks as tracks_lib
 from agents.base import Driver
 from agents.files import load_driver, save_driver
 from agents.registry import make_controller
@@ -21,6 +23,7 @@ from tournaments.cli import main
 from tournaments.config import ConfigError
 from tournaments.errors import UserError
 from tournaments.pipeline import STAGES, prepare, run_tournament
+from tournaments.stages.common import load_tracks
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -211,3 +214,58 @@ def test_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     assert err.count("\n") == 1 and not (tmp_path / "c").exists()
     code, _, err = _cli(["tournament", "--quick"], capsys)
     assert code == 2 and "give --out DIR" in err
+
+
+def test_tracks_without_randomize_ranges_are_named(tmp_path: Path):
+    """Random starts on such a track all stand on the pole: the evaluation says which."""
+    generated = tmp_path / "g.yaml"
+    generated.write_text(tracks_lib.generate(seed=1).to_yaml())
+    cfg = C.from_data({"tracks": {"training": ["classic", str(generated)],
+                                  "heldout": ["oval"]}})
+    assert load_tracks(cfg).fixed_starts == ("generated-1",)
+    assert load_tracks(C.TournamentConfig()).fixed_starts == ()
+
+
+def _truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[:100])
+
+
+@pytest.mark.parametrize(("damage", "message"), [
+    (lambda d: _truncate(d / "generalist" / "checkpoint.npz"),
+     "generalist/checkpoint.npz: not a readable checkpoint (not an .npz archive"),
+    (lambda d: (d / "drivers" / "generalist.json").write_text("garbage"),
+     "drivers/generalist.json: file: not a driver file"),
+    (lambda d: (d / "races" / "oval.json").write_text("garbage"),
+     "races/oval.json: not readable JSON (Expecting value, line 1)"),
+    (lambda d: (d / "evaluation" / "generalist.json").write_text("{}"),
+     "evaluation/generalist.json: laps: missing; a damaged tournament file"),
+    (lambda d: (d / "config.json").write_text('{"name": "x",'),
+     "config.json: not readable JSON"),
+])
+def test_resuming_a_damaged_folder_names_the_file(
+    finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    damage: Callable[[Path], object], message: str,
+):
+    out = tmp_path / "copy"
+    shutil.copytree(finished, out)
+    # Remove what comes after the damaged file, so that resuming reads it.
+    for name in ("evaluation.json", "standings.json", "summary.json", "report.html"):
+        (out / name).unlink(missing_ok=True)
+    if "checkpoint" in message or "drivers" in message:
+        (out / "drivers" / "generalist.json").unlink()
+        shutil.rmtree(out / "evaluation")
+    damage(out)
+    code, _, err = _cli(["tournament", "--resume", str(out), "--quiet"], capsys)
+    assert code == 2 and err.strip().count("\n") == 0, err
+    assert err.startswith(f"{out}/") and message in err
+
+
+def test_a_missing_saved_driver_names_the_config_and_field(tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]):
+    (tmp_path / "t.yaml").write_text("races: {drivers: [nosuch.json]}\n")
+    code, _, err = _cli(["tournament", str(tmp_path / "t.yaml"), "--quick", "--out",
+                         str(tmp_path / "x")], capsys)
+    assert code == 2 and err.strip().count("\n") == 0
+    assert err.startswith(f"{tmp_path / 't.yaml'}: races.drivers[0]: "
+                          f"{tmp_path / 'nosuch.json'}: file: ")  # resolved from the config
+    assert not (tmp_path / "x").exists()

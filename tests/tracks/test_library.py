@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -9,7 +10,9 @@ import shapely
 from shapely.geometry import Point
 
 import tracks
+from tracks.geometry import car_footprint, drivable_area
 from tracks.render import picture_size
+from tracks.schema import StartSlot
 
 NAMES = tracks.names()
 
@@ -122,3 +125,18 @@ def test_load_by_path_and_by_name(tmp_path):
 def test_unknown_name_suggests_one():
     with pytest.raises(tracks.TrackError, match="did you mean 'classic'"):
         tracks.load("clasic")
+
+
+@pytest.mark.parametrize("name", tracks.names())
+def test_random_starts_vary_and_keep_every_car_clear_of_the_walls(name):
+    """Every bundled track has randomize ranges (so random starts are random), and a car on
+    any slot moved by any corner of them (world x, y and heading, as a reset moves it) stands
+    clear of the walls."""
+    t = tracks.load(name)
+    r = t.randomize
+    assert all(hi > lo for lo, hi in (r.x, r.y, r.heading))
+    area = drivable_area(t)
+    for slot in t.start:
+        for dx, dy, dh in itertools.product(r.x, r.y, r.heading):
+            moved = StartSlot(x=slot.x + dx, y=slot.y + dy, heading=slot.heading + dh)
+            assert area.contains_properly(car_footprint(moved)), (slot, dx, dy, dh)

@@ -53,6 +53,8 @@ CASES: list[tuple[str, Any, str, str]] = [
     ("empty file", "", "", "empty"),
     ("not a mapping", "- 1\n- 2\n", "", "a track file is a mapping (key: value lines), got a list"),
     ("missing name", doc(WALLS_DOC, name=...), "name", "missing"),
+    ("bare number as name", doc(WALLS_DOC, name=2024), "name",
+     'got the number 2024; put text that YAML reads as a value in quotes, such as "2024"'),
     ("missing size", doc(WALLS_DOC, size=...), "size", "missing"),
     ("missing geometry", doc(WALLS_DOC, walls=...), "", "exactly one of 'walls' or 'centerline'"),
     ("both geometries", doc(WALLS_DOC, centerline=LINE_DOC["centerline"]), "walls", "not both"),

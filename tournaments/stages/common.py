@@ -16,7 +16,8 @@ from numpy.typing import NDArray
 import tracks as tracks_lib
 from agents.atomic import write_text_atomic
 from tournaments.config import ConfigError, TournamentConfig
-from tournaments.progress import ProgressBar
+from tournaments.errors import UserError
+from tournaments.progress import ProgressBar, write
 from tournaments.race import SCRIPTED
 
 FloatArray = NDArray[np.float64]
@@ -51,8 +52,25 @@ def write_json(path: Path, data: Any) -> None:
     write_text(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
 
 
-def read_json(path: Path) -> Any:
-    return json.loads(path.read_text(encoding="utf-8"))
+def read_json(path: Path, *keys: str) -> Any:
+    """The JSON document of one of the tournament's files; with ``keys``, an object that holds
+    them.
+
+    Raises:
+        UserError: the file cannot be read, is not JSON, or lacks a key (damaged), naming it.
+    """
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as err:
+        raise UserError(f"{path}: not readable JSON ({err.msg}, line {err.lineno}); a damaged "
+                        "tournament file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        raise UserError(f"{path}: cannot be read ({reason})") from None
+    for key in keys:
+        if not isinstance(doc, dict) or key not in doc:
+            raise UserError(f"{path}: {key}: missing; a damaged tournament file")
+    return doc
 
 
 class Log:
@@ -63,7 +81,7 @@ class Log:
 
     def __call__(self, text: str) -> None:
         if self.enabled:
-            print(f"tournament: {text}", file=sys.stderr, flush=True)
+            self.enabled = write(sys.stderr, f"tournament: {text}\n")
 
     def bar(self, total: int, label: str) -> ProgressBar | None:
         return ProgressBar(total, label=label) if self.enabled else None
@@ -92,6 +110,8 @@ class TrackSet:
     """Checkpoints per lap of each track."""
     start_slots: Mapping[str, int]
     """Start slots of each track."""
+    fixed_starts: tuple[str, ...] = ()
+    """Names of the tracks without ``randomize`` ranges, whose random starts are all the pole."""
 
     def entry(self, name: str) -> str:
         """The config entry (name or file) of a track."""
@@ -109,6 +129,7 @@ def load_tracks(config: TournamentConfig, source: str = "") -> TrackSet:
     names: list[str] = []
     checkpoints: dict[str, int] = {}
     slots: dict[str, int] = {}
+    fixed: list[str] = []
 
     def add(entry: str, where: str) -> str:
         try:
@@ -123,13 +144,16 @@ def load_tracks(config: TournamentConfig, source: str = "") -> TrackSet:
         names.append(t.name)
         checkpoints[t.name] = len(t.compiled.aim_points)
         slots[t.name] = len(t.start)
+        r = t.randomize
+        if r.x[0] == r.x[1] and r.y[0] == r.y[1] and r.heading[0] == r.heading[1]:
+            fixed.append(t.name)
         return t.name
 
     training = [add(e, f"tracks.training[{i}]") for i, e in enumerate(config.tracks.training)]
     heldout = [add(e, f"tracks.heldout[{i}]") for i, e in enumerate(config.tracks.heldout)]
     raced = [add(e, f"races.tracks[{i}]") for i, e in enumerate(config.race_tracks)]
     return TrackSet(tuple(entries), tuple(names), tuple(training), tuple(heldout),
-                    tuple(raced), checkpoints, slots)
+                    tuple(raced), checkpoints, slots, tuple(fixed))
 
 
 __all__ = [

@@ -52,6 +52,9 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
         for n in todo
     ]
     log(f"evaluation: {len(names)} drivers x {len(ts.names)} tracks x {e.trials} starts")
+    if ts.fixed_starts:
+        log(f"evaluation: {', '.join(ts.fixed_starts)} give no randomize ranges: every start "
+            "there is the pole, so its trials repeat one start")
     bar = log.bar(1, "evaluation") if todo else None
 
     def tick(done: int, total: int) -> None:
@@ -71,8 +74,9 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
             "laps": {t: per_trial[:, j].tolist() for j, t in enumerate(ts.names)},
             "car_steps": fit.car_steps,
         })
-    laps = {n: read_json(folder / f"{n}.json")["laps"] for n in names}
-    car_steps = sum(int(read_json(folder / f"{n}.json")["car_steps"]) for n in names)
+    stored = {n: read_json(folder / f"{n}.json", "laps", "car_steps") for n in names}
+    laps = {n: stored[n]["laps"] for n in names}
+    car_steps = sum(int(stored[n]["car_steps"]) for n in names)
     table = {n: {t: _stats(np.asarray(laps[n][t])) for t in ts.names} for n in names}
     specialists = [n for n in names if n.startswith("specialist-")]
     scratch = [n for n in names if n.startswith("scratch-")]
@@ -105,6 +109,7 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
         "steps": e.steps,
         "trials": e.trials,
         "start": "random (the same starts for every driver)",
+        "fixed_start_tracks": list(ts.fixed_starts),
         "tracks": training,
         "heldout": heldout,
         "drivers": table,

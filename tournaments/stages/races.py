@@ -135,14 +135,14 @@ def check_races(config: TournamentConfig, ts: TrackSet, source: str = CONFIG_FIL
     """Check before any work that the races can be run; returns the number of entrants.
 
     Raises:
-        ConfigError: fewer than 2 entrants, or heats larger than a raced track's grid.
-        UserError: a saved driver file cannot be read.
+        ConfigError: a saved driver file cannot be read (naming it and the field), fewer
+            than 2 entrants, or heats larger than a raced track's grid.
     """
-    for path in config.races.drivers:
+    for i, path in enumerate(config.races.drivers):
         try:
             load_driver(path)
         except DriverFileError as err:
-            raise UserError(" ".join(str(err).splitlines())) from None
+            raise ConfigError(source, f"races.drivers[{i}]", str(err)) from None
     r = config.races
     n = (1 + len(ts.training) * (2 if r.scratch and config.specialists.scratch else 1)
          + len(r.drivers) + int(r.baseline))
@@ -188,7 +188,7 @@ def races_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend: Back
     finally:
         if bar is not None:
             bar.close()
-    return [read_json(folder / f"{t}.json") for t in ts.raced]
+    return [read_json(folder / f"{t}.json", "track", "races", "car_steps") for t in ts.raced]
 
 
 def _save_replay(path: Path, entry: str, result: Mapping[str, Any], states: NDArray[Any],

@@ -31,4 +31,8 @@ centerline:
   width: [60, 50, 50, 50, 50, 60, 70, 70, 70, 60, 50, 50, 50, 50, 60, 70, 70, 70, 70, 70]
 checkpoints: {count: 12}
 start: {slots: 8}
+randomize:                     # random starts: every car clear of the walls at the extremes
+  x: [-5, 5]
+  y: [-5, 5]
+  heading: [-10, 10]
 laps: 3

@@ -50,4 +50,8 @@ centerline:
   width: 50
 checkpoints: {count: 14}
 start: {slots: 8}
+randomize:                     # random starts: every car clear of the walls at the extremes
+  x: [-5, 5]
+  y: [-5, 5]
+  heading: [-10, 10]
 laps: 3

@@ -28,4 +28,8 @@ centerline:
   width: 70
 checkpoints: {count: 12}
 start: {slots: 8}
+randomize:                     # random starts: every car clear of the walls at the extremes
+  x: [-10, 10]
+  y: [-8, 8]
+  heading: [-20, 20]
 laps: 3

@@ -37,4 +37,8 @@ centerline:
   width: 36
 checkpoints: {count: 12}
 start: {slots: 4}
+randomize:                     # random starts: every car clear of the walls at the extremes
+  x: [-2, 2]
+  y: [-2, 2]
+  heading: [-5, 5]
 laps: 3

@@ -1,0 +1,48 @@
+"""Progress output: drawn on stderr, and never the reason a run stops."""
+
+from __future__ import annotations
+
+import io
+import sys
+
+import pytest
+
+from tournaments.cli import main
+from tournaments.progress import ProgressBar
+from tournaments.stages.common import Log
+
+
+class _ClosedPipe(io.StringIO):
+    """A stream whose reader has gone (``| head`` after its lines)."""
+
+    def write(self, text: str) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self) -> None:
+        raise BrokenPipeError(32, "Broken pipe")
+
+
+def test_a_bar_draws_lines_then_stops_quietly_when_its_reader_goes() -> None:
+    out = io.StringIO()
+    bar = ProgressBar(4, label="run", stream=out, log_interval=0.0)
+    bar.update(2, best=1.5)
+    assert out.getvalue().startswith("run [############------------] 2/4  best 1.50")
+    gone = ProgressBar(4, stream=_ClosedPipe(), log_interval=0.0)
+    for done in range(1, 5):
+        gone.update(done)  # no BrokenPipeError: the work goes on
+    gone.close()
+
+
+def test_the_log_falls_silent_when_stderr_closes(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sys, "stderr", _ClosedPipe())
+    log = Log(enabled=True)
+    log("stage 1/6")
+    assert log.enabled is False
+    log("stage 2/6")  # nothing raised
+
+
+def test_a_command_whose_output_closes_ends_with_status_0(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(sys, "stdout", _ClosedPipe())
+    assert main(["tracks", "list"]) == 0
