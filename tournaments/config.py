@@ -141,9 +141,9 @@ class GeneralistConfig:
     """``cmaes`` (CMA-ES) or ``paper`` (truncation selection with elitism, section 2.3)."""
     population: int = 64
     """Individuals per generation."""
-    generations: int = 80
+    generations: int = 120
     """Generations to evolve (the budget knob of this stage)."""
-    trials: int = 1
+    trials: int = 2
     """Random starts per individual and track each generation (common to the population)."""
     steps: int = 400
     """Steps of each fitness trial."""

@@ -18,8 +18,8 @@ generalist:
   threshold: 1.5          # laps
   algorithm: cmaes
   population: 64
-  generations: 80
-  trials: 1
+  generations: 120
+  trials: 2
   steps: 400
   sigma0: 3.0
   finalists: 4
