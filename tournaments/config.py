@@ -587,7 +587,7 @@ QUICK_CAPS: dict[str, int] = {
 
 def quick(config: TournamentConfig) -> TournamentConfig:
     """The same tournament on a small budget (``--quick``): every stage, tracks and entrant
-    kept, the knobs of :data:`QUICK_CAPS` capped, each heat raced on its qualifying grid only.
+    kept, the knobs of :data:`QUICK_CAPS` capped, each heat raced on the first of its grids only.
     """
     sections: dict[str, dict[str, Any]] = {}
     for key, cap in QUICK_CAPS.items():
