@@ -188,6 +188,7 @@ def compile_track(
                 f"start[{k}]",
                 "checkpoint 0 must be the first checkpoint ahead of every start slot",
             )
+    _check_start_headings(line, start_poses)
     gates = _gates(aims, given_gates, line, sdf, cell, width, height)
     rand = np.asarray(randomize, dtype=float).reshape(3, 2).copy()
     rand[2] = np.deg2rad(rand[2])
@@ -445,6 +446,34 @@ class _CoarseGraph:
         if w < shape[1]:
             out[:, w:] = out[:, w - 1 : w]
         return out
+
+
+#: The most a start slot's heading may differ from the race line's direction at the line's
+#: nearest point, degrees: a slot before a corner may face across the line's next leg (90),
+#: a grid turned round faces against it (180).
+FACING_LIMIT = 135.0
+
+
+def _check_start_headings(line: FloatArray, start_poses: FloatArray) -> None:
+    """Every slot faces along the race: within :data:`FACING_LIMIT` degrees of the race
+    line's direction at the point of the line nearest to it.
+
+    Raises:
+        CompileError: naming the first slot that faces against the race.
+    """
+    ring = shapely.LineString(np.vstack([line, line[:1]]))
+    for k, (x, y, heading) in enumerate(start_poses):
+        at = ring.project(shapely.Point(x, y))
+        a = np.asarray(ring.interpolate(at - 2.0).coords)[0]
+        b = np.asarray(ring.interpolate(at + 2.0).coords)[0]
+        along = np.degrees(np.arctan2(b[1] - a[1], b[0] - a[0]))
+        turn = (np.degrees(heading) - along + 180.0) % 360.0 - 180.0
+        if abs(turn) > FACING_LIMIT:
+            raise CompileError(
+                f"start[{k}]",
+                f"heading {np.degrees(heading) % 360:.4g} faces against the race, which runs "
+                f"towards heading {along % 360:.4g} here (degrees, 0 = +x, 90 = down)",
+            )
 
 
 def _gates(

@@ -380,6 +380,12 @@ CASES: list[tuple[str, Any, str, str]] = [
         "start[1]",
         "checkpoint 0 must be the first checkpoint ahead",
     ),
+    (
+        "start facing against the race",
+        doc(WALLS_DOC, start=[[50, 150, 90], [75, 125, 270]]),
+        "start[1]",
+        "heading 270 faces against the race, which runs towards heading 90 here",
+    ),
     ("slots on walls", doc(WALLS_DOC, start={"slots": 4}), "start", "for centerline tracks"),
     ("slots zero", doc(LINE_DOC, start={"slots": 0}), "start.slots", "from 1 to 256"),
     (
