@@ -143,19 +143,25 @@ def run_tournament(
     timings: dict[str, float] = {}
     previous = read_json(folder / SUMMARY_FILE) if (folder / SUMMARY_FILE).is_file() else {}
 
+    drivers: dict[str, Driver] = {}
+    started = time.perf_counter()
+
     def timed(name: str, fn: Callable[[], Any]) -> Any:
         log(f"stage {STAGES.index(name) + 1}/{len(STAGES)}: {name}")
         begun = time.perf_counter()
         value = fn()
         timings[name] = time.perf_counter() - begun
+        # After every stage, so that a session interrupted later still counts its time.
+        write_json(folder / SUMMARY_FILE, _summary(config, folder, ts, backend, timings,
+                                                   previous, time.perf_counter() - started,
+                                                   drivers))
         return value
 
     def stop(name: str) -> bool:
         return stop_after == name
 
-    started = time.perf_counter()
     generalist = timed("generalist", lambda: generalist_stage(config, ts, folder, backend, log))
-    drivers: dict[str, Driver] = {GENERALIST: generalist}
+    drivers[GENERALIST] = generalist
     result: dict[str, Any] = {}
     if not stop("generalist"):
         drivers.update(timed("specialists", lambda: specialist_stage(
@@ -174,10 +180,8 @@ def run_tournament(
         if stop_after not in ("races", "standings"):
             from tournaments.report import write_report
 
-            # The report shows the summary, which then gains the report's own time.
-            write_json(folder / SUMMARY_FILE, _summary(
-                config, folder, ts, backend, timings, previous,
-                time.perf_counter() - started, drivers))
+            # The report shows the summary written after the standings, which then gains
+            # the report's own time.
             timed("report", lambda: write_report(folder, log=log))
     wall = time.perf_counter() - started
     summary_data = _summary(config, folder, ts, backend, timings, previous, wall, drivers)

@@ -149,8 +149,13 @@ def test_an_interrupted_tournament_resumes_to_the_same_result(finished: Path, tm
     with pytest.raises(_Interrupted):
         run_tournament(cfg, out, backend=_Flaky(budget), progress=False)
     assert not (out / "report.html").exists()
-    run_tournament(cfg, out, resume=True, progress=False)
+    before = json.loads((out / "summary.json").read_text()) if budget > 4 else {}
+    summary = run_tournament(cfg, out, resume=True, progress=False)
     _same(finished, out)
+    if before:  # interrupted after the generalist: its session's time still counts
+        assert before["stage_seconds"]["generalist"] > 0
+        assert summary["wall_seconds"] > before["wall_seconds"]
+        assert summary["stage_seconds"]["generalist"] > before["stage_seconds"]["generalist"]
 
 
 def test_stop_after_and_resume(finished: Path, tmp_path: Path):
