@@ -41,7 +41,7 @@ PLAYER_CSS = """
 .racearena-replay canvas { max-width: 100%; border: 1px solid #ddd; display: block; }
 .racearena-replay .controls { display: flex; gap: .4em; align-items: center; margin-top: .3em; }
 .racearena-replay .controls input { flex: 1; min-width: 8em; }
-.racearena-replay ol { margin: 0; padding: .4em .6em .4em 2.2em; min-width: 12em;
+.racearena-replay ol { margin: 0; padding: .4em .6em; min-width: 12em; list-style: none;
   background: PANEL_BACKGROUND; color: PANEL_TEXT; border-radius: 4px; }
 .racearena-replay li span { display: inline-block; width: .8em; height: .8em;
   margin-right: .4em; vertical-align: -.05em; }
@@ -115,7 +115,8 @@ PLAYER_SCRIPT = """
       }).forEach(function (item) {
         var done = at(k, item.car, "finished") > 0.5 ? " (finished)" : "";
         item.text.textContent = at(k, item.car, "rank") + ". " + data.drivers[item.car] +
-          "  lap " + at(k, item.car, "laps") + "  " + at(k, item.car, "progress").toFixed(2) + done;
+          "  lap " + at(k, item.car, "laps") + " (" + at(k, item.car, "progress").toFixed(2) +
+          " checkpoints)" + done;
         list.appendChild(item.li);
       });
       slider.value = String(k);

@@ -118,15 +118,20 @@ def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
         rows.append(f"<tr><td class='name'>{_esc(t)}</td><td>{_stat(r['generalist'])}</td>"
                     f"<td>{_stat(r.get('specialist'))}</td><td>{_stat(r.get('scratch'))}</td>"
                     "</tr>")
+    def pooled(r: Mapping[str, Any], key: str) -> str:
+        best = r.get(f"{key}_best")
+        tail = f", best {best['mean']:.2f}" if best else ""
+        return f"{_stat(r.get(key))} <span class='muted'>all{tail}</span>"
+
     for t, r in evaluation["heldout"].items():
         rows.append(f"<tr><td class='name'>{_esc(t)} (held out)</td>"
-                    f"<td>{_stat(r['generalist'])}</td><td>{_stat(r.get('specialist'))}"
-                    f" <span class='muted'>all</span></td><td>{_stat(r.get('scratch'))}"
-                    " <span class='muted'>all</span></td></tr>")
+                    f"<td>{_stat(r['generalist'])}</td><td>{pooled(r, 'specialist')}</td>"
+                    f"<td>{pooled(r, 'scratch')}</td></tr>")
     note = (f"<p class='muted'>Mean laps &plusmn; standard error over {evaluation['trials']} "
             f"random starts of {evaluation['steps']} steps (the same starts for every driver). "
             "On a training track: that track's specialist and from-scratch specialist; on a "
-            "held-out track: every specialist and every from-scratch specialist pooled.</p>")
+            "held-out track: every specialist and every from-scratch specialist pooled, and "
+            "the best single one's mean.</p>")
     return "<table>" + "".join(rows) + "</table>" + note
 
 

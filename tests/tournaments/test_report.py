@@ -102,6 +102,8 @@ def test_the_report_shows_standings_evaluation_and_tracks(folder: Path):
         assert f"<h2>{heading}</h2>" in page
     assert "<h3>oval</h3>" in page and "<h3>classic</h3>" in page
     assert "classic (held out)" in page
+    held = json.loads((folder / "evaluation.json").read_text())["heldout"]["classic"]
+    assert f"all, best {held['specialist_best']['mean']:.2f}</span>" in page
     assert "generalist fitness" in page and "specialist fitness" in page
 
 
