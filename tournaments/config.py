@@ -202,6 +202,9 @@ def _check_evolution(c: GeneralistConfig | SpecialistsConfig) -> None:
     _at_least(c, "trials", 1)
     _at_least(c, "steps", 1)
     _at_least(c, "finalists", 1)
+    if c.finalists > c.population:
+        raise _FieldError("finalists", f"must be at most the population ({c.population}), got "
+                                       f"{c.finalists}")
     _at_least(c, "selection_trials", 1)
     if not c.sigma0 > 0.0:
         raise _FieldError("sigma0", f"must be > 0, got {c.sigma0!r}")
@@ -283,6 +286,8 @@ class StandingsConfig:
             raise _FieldError("confidence", f"must lie in (0, 1), got {self.confidence!r}")
         if any(p < 0 for p in self.points):
             raise _FieldError("points", "must not be negative")
+        if not self.points:
+            raise _FieldError("points", "must give the points of at least the winner")
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,10 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
     ("text", "message"),
     [
         ("generalist: {population: 1}", "t.yaml: generalist.population: must be >= 3, got 1"),
+        ("generalist: {population: 8, finalists: 9}",
+         "t.yaml: generalist.finalists: must be at most the population (8), got 9"),
+        ("standings: {points: []}",
+         "t.yaml: standings.points: must give the points of at least the winner"),
         ("generalist: {populaton: 3}",
          "t.yaml: generalist.populaton: unknown key; did you mean 'population'?"),
         ("races: {grids: [foo]}",

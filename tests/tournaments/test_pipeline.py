@@ -179,7 +179,8 @@ def test_heats_must_fit_the_grid(tmp_path: Path):
     cfg = _config(tmp_path)
     cfg = C.from_data({**cfg.to_json(), "races": {**cfg.to_json()["races"], "heat_size": 6}})
     with pytest.raises(ConfigError, match=re.escape(
-            "races.heat_size: 5 cars, but track 'twisty' has only 4 start slots")):
+            "races.heat_size: 6: heats of all 5 entrants, but track 'twisty' has only 4 start "
+            "slots")):
         run_tournament(cfg, tmp_path / "out", progress=False, stop_after="races",
                        source="t.yaml")
     assert not (tmp_path / "out").exists()  # checked before anything is written

@@ -151,8 +151,10 @@ def check_races(config: TournamentConfig, ts: TrackSet, source: str = CONFIG_FIL
     size = min(r.heat_size, n)
     for t in ts.raced:
         if size > ts.start_slots[t]:
+            heats = (f"{size} cars" if size == r.heat_size
+                     else f"{r.heat_size}: heats of all {size} entrants")
             raise ConfigError(source, "races.heat_size",
-                              f"{size} cars, but track {t!r} has only {ts.start_slots[t]} "
+                              f"{heats}, but track {t!r} has only {ts.start_slots[t]} "
                               "start slots")
     return n
 
