@@ -22,6 +22,47 @@ from arena.state import CarState, World
 
 StartMode = Literal["fixed", "random"]
 
+#: Rounds in which the cars of a race that random offsets moved onto another car of it draw new
+#: offsets; cars still touching one after them start unmoved.
+START_REDRAWS = 20
+
+
+def _apart(world: World, unmoved: NDArray[np.float64], moved: NDArray[np.float64],
+           lo: NDArray[np.float64], hi: NDArray[np.float64],
+           rng: np.random.Generator) -> NDArray[np.float64]:
+    """(N, 3) random start poses in which no two cars of a race overlap.
+
+    ``moved`` is ``unmoved`` plus offsets drawn in ``[lo, hi)`` (N, 3). While a pair of cars
+    that can touch overlaps, the later car of each such pair draws new offsets, at most
+    :data:`START_REDRAWS` times; then the cars of pairs that still overlap stand on their
+    unmoved poses (start slots never overlap), until none does. Without such pairs (time
+    trials, collisions off) ``moved`` is returned as it is and no more numbers are drawn.
+    """
+    pairs = world.pairs
+    if not len(pairs):
+        return moved
+    a, b = pairs[:, 0], pairs[:, 1]
+    car = world.params.car
+
+    def clashing() -> NDArray[np.intp]:
+        depth = contacts.box_depth(car, moved[a, 0], moved[a, 1], moved[a, 2], moved[b, 0],
+                                   moved[b, 1], moved[b, 2])
+        return np.flatnonzero(depth > 0.0)
+
+    for _ in range(START_REDRAWS):
+        hit = clashing()
+        if not hit.size:
+            return moved
+        later = np.unique(b[hit])
+        moved[later] = unmoved[later] + lo[later] + rng.random((later.size, 3)) * (
+            hi[later] - lo[later])
+    hit = clashing()
+    while hit.size:
+        both = np.unique(np.concatenate([a[hit], b[hit]]))
+        moved[both] = unmoved[both]
+        hit = clashing()
+    return moved
+
 
 def reset(
     world: World,
@@ -70,7 +111,7 @@ def reset(
     if start == "random":
         lo = world.randomize[tid, :, 0]
         hi = world.randomize[tid, :, 1]
-        base += lo + rng.random((n, 3)) * (hi - lo)
+        base = _apart(world, base, base + lo + rng.random((n, 3)) * (hi - lo), lo, hi, rng)
     elif start != "fixed":
         raise ValueError(f"start: must be 'fixed' or 'random', not {start!r}")
     x, y, heading = base[:, 0], base[:, 1], base[:, 2]

@@ -133,3 +133,36 @@ def test_bad_inputs_are_clear_errors(classic):
         reset(world, np.random.default_rng(0), poses=np.array([[200.0, 102.0, 0.0]] * 2))
     with pytest.raises(ValueError, match="track_id"):
         make_world(classic, track_id=[0, 1])
+
+
+def test_random_starts_never_put_two_cars_of_a_race_on_each_other():
+    """Offsets drawn for every car alone would often overlap neighbours on the grid (half the
+    resets of 8 cars on `oval`); a car moved onto another draws again."""
+    import tracks
+    from arena.contacts import box_depth
+
+    track = tracks.load("oval").compiled
+    world = make_world(track, race_id=np.zeros(8, np.int64), params=SimParams(collisions=True))
+    a, b = np.triu_indices(8, 1)
+    car = world.params.car
+    slots = world.start_poses[0, :8]
+    for seed in range(30):
+        s = reset(world, np.random.default_rng(seed), start="random", slots=np.arange(8))
+        depth = box_depth(car, s.x[a], s.y[a], s.heading[a], s.x[b], s.y[b], s.heading[b])
+        assert (depth <= 0.0).all(), seed
+        assert (s.x != slots[:, 0]).all()  # every car still moved off its slot
+        again = reset(world, np.random.default_rng(seed), start="random", slots=np.arange(8))
+        assert np.array_equal(s.x, again.x) and np.array_equal(s.heading, again.heading)
+
+
+def test_random_starts_of_time_trials_draw_one_offset_per_car():
+    """Cars that cannot touch keep their first offsets: the draws of a time trial are one
+    (N, 3) call, as evaluations (and their seeds) rely on."""
+    import tracks
+
+    track = tracks.load("oval").compiled
+    world = make_world(track, n_cars=8)
+    s = reset(world, np.random.default_rng(3), start="random")
+    lo, hi = world.randomize[0, :, 0], world.randomize[0, :, 1]
+    expected = world.start_poses[0, 0] + lo + np.random.default_rng(3).random((8, 3)) * (hi - lo)
+    assert np.array_equal(np.stack([s.x, s.y, s.heading], 1), expected)
