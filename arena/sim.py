@@ -54,8 +54,8 @@ def _apart(world: World, unmoved: NDArray[np.float64], moved: NDArray[np.float64
         if not hit.size:
             return moved
         later = np.unique(b[hit])
-        moved[later] = unmoved[later] + lo[later] + rng.random((later.size, 3)) * (
-            hi[later] - lo[later])
+        moved[later] = unmoved[later] + (lo[later] + rng.random((later.size, 3)) * (
+            hi[later] - lo[later]))
     hit = clashing()
     while hit.size:
         both = np.unique(np.concatenate([a[hit], b[hit]]))
@@ -111,7 +111,7 @@ def reset(
     if start == "random":
         lo = world.randomize[tid, :, 0]
         hi = world.randomize[tid, :, 1]
-        base = _apart(world, base, base + lo + rng.random((n, 3)) * (hi - lo), lo, hi, rng)
+        base = _apart(world, base, base + (lo + rng.random((n, 3)) * (hi - lo)), lo, hi, rng)
     elif start != "fixed":
         raise ValueError(f"start: must be 'fixed' or 'random', not {start!r}")
     x, y, heading = base[:, 0], base[:, 1], base[:, 2]

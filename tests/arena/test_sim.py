@@ -164,5 +164,6 @@ def test_random_starts_of_time_trials_draw_one_offset_per_car():
     world = make_world(track, n_cars=8)
     s = reset(world, np.random.default_rng(3), start="random")
     lo, hi = world.randomize[0, :, 0], world.randomize[0, :, 1]
-    expected = world.start_poses[0, 0] + lo + np.random.default_rng(3).random((8, 3)) * (hi - lo)
+    offsets = lo + np.random.default_rng(3).random((8, 3)) * (hi - lo)
+    expected = world.start_poses[0, 0] + offsets  # the order of the sums, bit for bit
     assert np.array_equal(np.stack([s.x, s.y, s.heading], 1), expected)
