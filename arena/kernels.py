@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
+from numba.core.extending import overload
 from numpy.typing import NDArray
 
 from arena.params import CarParams
@@ -211,6 +212,39 @@ def length(x, y):
     return math.sqrt(x * x + y * y)
 
 
+def floor(x):
+    """``np.floor`` of a float as the kernels call it: ``np.floor`` itself on the CPU; numba's
+    CUDA target has no ``np.floor``, and :mod:`arena.gpu` gives it the device's own floor
+    (the same IEEE operation, bit for bit)."""
+    return np.floor(x)
+
+
+def rint(x):
+    """``np.rint`` of a float as the kernels call it (see :func:`floor`)."""
+    return np.rint(x)
+
+
+def sign(x):
+    """``np.sign`` of a float as the kernels call it (see :func:`floor`): -1, 1, or ``x``
+    itself for a zero or NaN."""
+    return np.sign(x)
+
+
+@overload(floor, target="cpu")
+def _floor_cpu(x):
+    return lambda x: np.floor(x)
+
+
+@overload(rint, target="cpu")
+def _rint_cpu(x):
+    return lambda x: np.rint(x)
+
+
+@overload(sign, target="cpu")
+def _sign_cpu(x):
+    return lambda x: np.sign(x)
+
+
 @numba.njit(cache=True)
 def grid_index(v, top):
     """The cell of grid coordinate ``v`` (|v| < 2**63) clipped into [0, top].
@@ -291,8 +325,8 @@ def bilinear_cell(sdf, base, inv, h, stride, px, py):
     d11 and the fractions tx, ty of the point across it."""
     fx = px * inv + (SDF_PAD - 0.5)
     fy = py * inv + (SDF_PAD - 0.5)
-    ix = min(max(np.floor(fx), 0.0), stride - 2.0)
-    iy = min(max(np.floor(fy), 0.0), h - 2.0)
+    ix = min(max(floor(fx), 0.0), stride - 2.0)
+    iy = min(max(floor(fy), 0.0), h - 2.0)
     i00 = np.uint64(base + int(iy) * stride + int(ix))  # unsigned: no wraparound test
     d00 = sdf[i00]
     d10 = sdf[i00 + np.uint64(1)]
@@ -446,9 +480,9 @@ def push_out_car(
     if use_c:
         # The car moves away from the corner: against the normal of the face it entered.
         along_f = pf_j <= pr_j
-        sign = np.sign(lf_j) if along_f else np.sign(lr_j)
-        nx = -sign * (c if along_f else -s)
-        ny = -sign * (s if along_f else c)
+        side = sign(lf_j) if along_f else sign(lr_j)
+        nx = -side * (c if along_f else -s)
+        ny = -side * (s if along_f else c)
         px, py = dx_j, dy_j
     else:
         # The field's gradient at the deepest point is the wall normal.
@@ -1163,9 +1197,9 @@ def cell_position(tpos, grid_w, base, inv, gmax_x, gmax_y, x, y):
 def advance_arc_car(arc, s, lap, inv_lap):
     """Unwrapped reference-line position after a move to track position ``s`` (NaN: a wall
     cell, no change); a step moves far less than half a lap."""
-    old = arc - np.floor(arc * inv_lap) * lap
+    old = arc - floor(arc * inv_lap) * lap
     delta = 0.0 if math.isnan(s) else s - old
-    return arc + (delta - np.rint(delta * inv_lap) * lap)
+    return arc + (delta - rint(delta * inv_lap) * lap)
 
 
 @numba.njit(cache=True)
@@ -1177,7 +1211,7 @@ def knot(cp_arc, cp_base, j):
 @numba.njit(cache=True)
 def raw_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, u):
     """Checkpoint count of arc ``u``, with the finish line (arc 0) as progress 0."""
-    m = np.floor(u * inv_lap)
+    m = floor(u * inv_lap)
     r = u - m * lap
     if r >= lap:
         r = 0.0  # rounding of a value just below a whole lap
@@ -1276,7 +1310,7 @@ def scoring_kernel(
                                           start_arc[i])
             out_f[1, i] = progress
             if what == 2:
-                done = int(max(np.floor(progress), 0.0))
+                done = int(max(floor(progress), 0.0))
                 out_i[0, i], out_i[1, i] = done % n_cp, done
 
 
@@ -1385,7 +1419,7 @@ def score_car(tpos, grid_w, grid_base, grid_max_x, grid_max_y, inv, aim_x, aim_y
     else:
         progress = gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, new_arc,
                                       start_arc)
-        done = int(max(np.floor(progress), 0.0))
+        done = int(max(floor(progress), 0.0))
         nxt = done % n_cp
     laps, fin, fin_step = finish_car(n_cp, race_laps, done, finished, finish_step, step)
     return new_arc, progress, nxt, done, laps, fin, fin_step
@@ -1601,8 +1635,8 @@ def field_action(header, scale, weights, row, x, y, speed, heading):
     """The force-field action of field ``weights[row]`` for a car at (x, y) with its speed
     and heading."""
     nx, ny = header[0], header[1]
-    ix = int(min(max(np.floor(x / scale), 0.0), nx - 1.0))
-    iy = int(min(max(np.floor(y / scale), 0.0), ny - 1.0))
+    ix = int(min(max(floor(x / scale), 0.0), nx - 1.0))
+    iy = int(min(max(floor(y / scale), 0.0), ny - 1.0))
     cell = iy * nx + ix
     drive = 2 if speed < weights[row, 2 * cell] else 0
     steer = 2 if wrap_below(weights[row, 2 * cell + 1] - heading) > 0.0 else 0

@@ -301,6 +301,74 @@ def race_units(world: World) -> tuple[IntArray, IntArray, IntArray]:
     return world.derived("race_units", build)
 
 
+def trial_args(
+    world: World,
+    state: CarState,
+    program: PolicyProgram,
+    individual: NDArray[Any],
+    wall_angles: NDArray[Any],
+    wall_reaches: NDArray[Any],
+    steps: int,
+) -> tuple[tuple[Any, ...], tuple[Any, ...], tuple[Any, ...], tuple[Any, ...]]:
+    """The arguments of the compiled trials and races (:func:`drive`), checked.
+
+    Returns:
+        ``common`` (the world's arrays and constants), ``drivers`` (the program's fields,
+        each car's row, sensor angles and reaches, the steps), ``cars`` (the state's 16
+        arrays of :func:`arena.kernels.trials_kernel`) and ``starts`` (start x, y, arc and
+        the step number), in the kernels' order.
+
+    Raises:
+        ValueError: bad shapes, rows or steps.
+    """
+    n = state.n_cars
+    if steps < 0:
+        raise ValueError(f"drive: steps must be >= 0, got {steps}")
+    ind = _individual(program, individual, n)
+    angles = kernels.frozen(wall_angles, np.float64)
+    reaches = kernels.frozen(wall_reaches, np.float64)
+    if angles.ndim != 2 or angles.shape[0] != n or angles.shape != reaches.shape:
+        raise ValueError(
+            f"wall_angles, wall_reaches: expected equal shapes (N={n}, S), got "
+            f"{angles.shape} and {reaches.shape}"
+        )
+    if angles.shape[1] < program.n_wall_sensors:
+        raise ValueError(
+            f"wall_angles: the program reads {program.n_wall_sensors} wall sensors, the cars "
+            f"carry {angles.shape[1]}"
+        )
+    core, sensors = step_args(world), sensor_args(world)
+    common = (*core[:-2], core[-1], *sensors[1:5], sensors[9])
+    drivers = (*program.fields, ind, angles, reaches, int(steps))
+    cars = (
+        state.x,
+        state.y,
+        state.vx,
+        state.vy,
+        state.heading,
+        state.omega,
+        state.next_checkpoint,
+        state.checkpoints_passed,
+        state.arc,
+        state.progress,
+        state.laps,
+        state.finished,
+        state.finish_step,
+        state.wall_hits,
+        state.car_hits,
+        state.wall_contact,
+    )
+    starts = (state.start_x, state.start_y, state.start_arc, int(state.step))
+    return common, drivers, cars, starts
+
+
+def output_rows(n: int) -> tuple[FloatArray, IntArray, NDArray[np.bool_]]:
+    """The compiled trials' and races' output blocks for n cars: float (8, n), int (6, n)
+    and bool (3, n), rows ``arena.kernels.F_*``, ``I_*`` and ``B_*``."""
+    return (np.empty((8, n)), np.empty((6, n), dtype=np.int64),
+            np.empty((3, n), dtype=np.bool_))
+
+
 def drive(
     world: World,
     state: CarState,
@@ -333,47 +401,10 @@ def drive(
     Raises:
         ValueError: bad shapes, rows or steps.
     """
+    common, drivers, cars, starts = trial_args(world, state, program, individual,
+                                               wall_angles, wall_reaches, steps)
     n = state.n_cars
-    if steps < 0:
-        raise ValueError(f"drive: steps must be >= 0, got {steps}")
-    ind = _individual(program, individual, n)
-    angles = kernels.frozen(wall_angles, np.float64)
-    reaches = kernels.frozen(wall_reaches, np.float64)
-    if angles.ndim != 2 or angles.shape[0] != n or angles.shape != reaches.shape:
-        raise ValueError(
-            f"wall_angles, wall_reaches: expected equal shapes (N={n}, S), got "
-            f"{angles.shape} and {reaches.shape}"
-        )
-    if angles.shape[1] < program.n_wall_sensors:
-        raise ValueError(
-            f"wall_angles: the program reads {program.n_wall_sensors} wall sensors, the cars "
-            f"carry {angles.shape[1]}"
-        )
-    out_f = np.empty((8, n))
-    out_i = np.empty((6, n), dtype=np.int64)
-    out_b = np.empty((3, n), dtype=np.bool_)
-    core, sensors = step_args(world), sensor_args(world)
-    common = (*core[:-2], core[-1], *sensors[1:5], sensors[9])
-    drivers = (*program.fields, ind, angles, reaches, int(steps))
-    cars = (
-        state.x,
-        state.y,
-        state.vx,
-        state.vy,
-        state.heading,
-        state.omega,
-        state.next_checkpoint,
-        state.checkpoints_passed,
-        state.arc,
-        state.progress,
-        state.laps,
-        state.finished,
-        state.finish_step,
-        state.wall_hits,
-        state.car_hits,
-        state.wall_contact,
-    )
-    starts = (state.start_x, state.start_y, state.start_arc, int(state.step))
+    out_f, out_i, out_b = output_rows(n)
     units = race_units(world) if world.pairs.shape[0] else None
     # Threads take chunks of a few cars (or races) at a time, so that costly and cheap
     # drivers spread evenly (a static split gives one thread the costlier half of a
@@ -401,7 +432,9 @@ __all__ = [
     "drive",
     "field_program",
     "mlp_program",
+    "output_rows",
     "program_actions",
     "race_units",
     "sequence_program",
+    "trial_args",
 ]

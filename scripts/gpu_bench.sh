@@ -1,65 +1,29 @@
 #!/usr/bin/env bash
-# Time-trial throughput for a GPU machine: installs nothing, takes minutes,
-# writes JSON to $OUT/gpu_bench.json (or ./gpu_bench.json without $OUT).
+# Time trials on a CUDA device beside the same on its CPU. It takes a few minutes on one
+# H100, installs nothing, and writes JSON to $OUT/gpu_bench.json (./gpu_bench.json without
+# $OUT).
 #
-# The batched core (arena/) is numpy and numba on the CPU and has no torch/CUDA path yet, so
-# there is nothing to run on the GPU: the script says so, records whether torch sees a CUDA
-# device, and measures the CPU time-trial series (racearena bench's batches, tiled from sampled
-# trials: the compiled driver programs, and the step loop beside them) at 10^3 to 10^5 cars,
-# with numba on its default threads and on one, so a GPU figure has its CPU baseline on the
-# same machine once the core has a GPU path.
-set -euo pipefail
+# 1. The device check: tests/arena/test_gpu.py, the GPU's trial against the CPU core's (cars on
+#    classic and twisty) beside the kernel's own source run on the host against the core.
+# 2. The measurement: python -m tournaments.bench_gpu, the GPU at 10^4 to 10^6 cars and the
+#    CPU's compiled trials at 10^4 and 10^5 cars, on racearena bench's sampled cars.
+#
+# It needs the project's dependencies importable, numba with its CUDA target among them;
+# where some are missing, put them on PYTHONPATH first (docs/performance.md, "A GPU").
+# QUICK=1 runs both parts at tiny sizes.
+set -uo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-}"
 if [[ -z "$PY" ]]; then
   if [[ -x .venv/bin/python ]]; then PY=.venv/bin/python; else PY=python3; fi
 fi
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
 mkdir -p "${OUT:-.}"
 DEST="${OUT:-.}/gpu_bench.json"
-echo "gpu_bench: the batched core runs on the CPU (numpy, numba); it has no torch/CUDA path" \
-  "yet, so there are no GPU figures." >&2
-echo "gpu_bench: measuring the CPU time-trial series instead -> $DEST" >&2
-"$PY" - "$DEST" <<'PY'
-import json
-import sys
-import time
-
-import torch
-
-import tracks
-from tournaments.bench import BenchConfig, batch_series, machine_info, numba_threads, sample_trials
-
-started = time.perf_counter()
-config = BenchConfig()
-sample = sample_trials([tracks.load("classic")], 100, 3, config, "paper")
-sizes = (1_000, 10_000, 100_000)
-series = batch_series(sample, sizes, config)
-with numba_threads(1):
-    series_1 = batch_series(sample, sizes, config)
-result = {
-    "note": "the batched core runs on the CPU (numpy, numba) and has no torch/CUDA path yet: "
-    "CPU figures only",
-    "cuda_available": torch.cuda.is_available(),
-    "cuda_device": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-    "machine": machine_info(),
-    "cpu_time_trial_car_steps_per_second_by_batch": {
-        k: v["car_steps_per_second"] for k, v in series.items()
-    },
-    "cpu_time_trials_by_batch": series,
-    "cpu_time_trial_step_loop_car_steps_per_second_by_batch": {
-        k: v["step_loop_car_steps_per_second"] for k, v in series.items()
-    },
-    "cpu_time_trial_car_steps_per_second_by_batch_1_thread": {
-        k: v["car_steps_per_second"] for k, v in series_1.items()
-    },
-    "gpu_time_trial_car_steps_per_second_by_batch": None,
-    "seconds": time.perf_counter() - started,
-}
-with open(sys.argv[1], "w", encoding="utf-8") as f:
-    json.dump(result, f, indent=2)
-    f.write("\n")
-one = result["cpu_time_trial_car_steps_per_second_by_batch_1_thread"]
-for k, v in result["cpu_time_trial_car_steps_per_second_by_batch"].items():
-    print(f"cpu, {k:>7} cars: {v / 1e3:9.1f} k car-steps/s ({one[k] / 1e3:.1f} k on 1 numba thread)")
-print(f"wrote {sys.argv[1]} in {result['seconds']:.0f} s")
-PY
+status=0
+echo "gpu_bench: the device check" >&2
+"$PY" -m pytest -q -p no:cacheprovider tests/arena/test_gpu.py \
+  || { status=1; echo "gpu_bench: the device check FAILED" >&2; }
+echo "gpu_bench: measuring -> $DEST" >&2
+"$PY" -m tournaments.bench_gpu "$DEST" ${QUICK:+--quick} || status=1
+exit "$status"

@@ -275,3 +275,41 @@ def test_same_state_sees_every_field() -> None:
     moved = a.x.copy()
     moved[-1] = np.nextafter(moved[-1], np.inf)
     assert not same_state(a, a.replace(x=moved))
+
+
+def test_gpu_bench_code_paths_run_on_the_host() -> None:
+    from tournaments import bench_gpu
+
+    config = bench_gpu.GpuBenchConfig.quick()
+    result = bench_gpu.run(config, BenchConfig.quick(), bench_gpu.host_runner())
+    rates = result["gpu_time_trial_car_steps_per_second_by_batch"]
+    assert set(rates) == {str(n) for n in config.sizes}
+    for cars, row in result["gpu_time_trials_by_batch"].items():
+        assert row["cars"] == int(cars) and row["repeats"] >= 1
+        for key in ("car_steps_per_second", "end_to_end_car_steps_per_second"):
+            assert math.isfinite(row[key]) and row[key] > 0
+        # The kernel's source on the host is the CPU core, bit for bit.
+        assert row["checked_cars"] == min(int(cars), config.check_cars)
+        assert row["progress_max_abs_difference"] == 0.0
+        assert row["same_checkpoints_fraction"] == 1.0
+    cpu = result["cpu_time_trial_car_steps_per_second_by_batch"]
+    assert set(cpu) == {str(n) for n in config.cpu_sizes}
+    assert all(v > 0 for v in cpu.values())
+    assert all(v > 0 for v in
+               result["cpu_time_trial_car_steps_per_second_by_batch_1_thread"].values())
+
+
+def test_gpu_bench_without_a_device_writes_cpu_figures(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from arena import gpu
+    from tournaments import bench_gpu
+
+    monkeypatch.setattr(gpu, "available", lambda: False)
+    out = tmp_path / "gpu.json"
+    assert bench_gpu.main([str(out), "--quick"]) == 0
+    result = json.loads(out.read_text())
+    assert result["cuda_available"] is False and result["cuda_device"] is None
+    assert result["gpu_time_trial_car_steps_per_second_by_batch"] is None
+    assert "no CUDA device" in result["note"]
+    assert all(v > 0 for v in result["cpu_time_trial_car_steps_per_second_by_batch"].values())

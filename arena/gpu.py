@@ -1,0 +1,309 @@
+"""Time trials on a CUDA device: the core's per-car rules, compiled for the GPU by numba.
+
+One GPU thread drives one car through a whole time trial, in the loop of
+:func:`arena.kernels.trials_kernel`: per step its sensors and its program's action
+(:func:`arena.kernels.program_action_car`), its move with the wall contacts
+(:func:`arena.kernels.move_car`) and its scoring (:func:`arena.kernels.score_car`). Those helpers
+are the CPU core's own: numba compiles them for the CUDA target from the same Python source,
+so every rule still has one implementation. Only the loop around them is written again here,
+with the car's scratch in the thread's local memory (at most :data:`MAX_INPUTS` network
+inputs, :data:`MAX_HIDDEN` hidden neurons and :data:`MAX_RAYS` wall sensors).
+
+Without a GPU, :func:`run_on_host` runs the kernel's own source on the CPU, one thread after
+another, with the CPU-compiled helpers: it equals :func:`arena.programs.drive` bit for bit,
+which the tests check, so the kernel's loop is tested where CI runs.
+
+Rounding: the GPU computes sin, cos, atan2 and exp with its own library (libdevice) and fuses
+multiply-adds, so its results differ from the CPU core's in the last bits, and a car's
+trajectory drifts from its CPU twin where small differences grow (wall contacts).
+
+Races (cars that can touch) stay on the CPU: :func:`drive` refuses a world with pairs.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import types
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+try:  # numba's CUDA target
+    from numba import cuda
+    from numba import float64 as _f8
+except ImportError:  # a numba built without it
+    cuda = None
+
+from arena import kernels as K
+from arena.programs import PolicyProgram, output_rows, trial_args
+from arena.sim import state_from_rows
+from arena.state import CarState, World
+
+MAX_INPUTS = 32
+"""Network inputs a GPU car can read (its local scratch)."""
+MAX_HIDDEN = 64
+"""Hidden neurons of a GPU car's network."""
+MAX_RAYS = 16
+"""Wall sensors a GPU car carries."""
+THREADS_PER_BLOCK = 128
+"""Cars (threads) per block of the launch."""
+
+
+def _register_device_math() -> None:
+    """Give the CUDA target the kernels' :func:`arena.kernels.floor`, ``rint`` and ``sign``
+    (it has no ``np.floor``, ``np.rint`` or ``np.sign``): the device's floor and rint (exact
+    IEEE operations, as on the CPU) and the same comparisons as numba's ``np.sign``."""
+    from numba.cuda import libdevice
+
+    try:  # the NVIDIA-maintained target (numba-cuda)
+        from numba.cuda.extending import overload
+    except ImportError:  # the target built into older numba
+        from numba.core.extending import overload
+
+    def device_sign(x):
+        if x > 0.0:
+            return 1.0
+        if x < 0.0:
+            return -1.0
+        return x
+
+    overload(K.floor, target="cuda")(lambda x: lambda x: libdevice.floor(x))
+    overload(K.rint, target="cuda")(lambda x: lambda x: libdevice.rint(x))
+    overload(K.sign, target="cuda")(lambda x: device_sign)
+
+
+if cuda is not None:
+    try:
+        _register_device_math()
+    except ImportError:  # a CUDA target without libdevice bindings: available() decides
+        cuda = None
+
+
+class GpuUnavailable(RuntimeError):
+    """No CUDA device (or no numba CUDA target) on this machine."""
+
+
+def available() -> bool:
+    """Whether numba sees a CUDA device (or runs its CUDA simulator)."""
+    if cuda is None:
+        return False
+    try:
+        return bool(cuda.is_available())
+    except Exception:  # a broken driver install reads as no device
+        return False
+
+
+def device_name() -> str | None:
+    """The CUDA device's name, or None without one."""
+    if not available():
+        return None
+    name = getattr(cuda.current_context().device, "name", None) or "numba's CUDA simulator"
+    return name.decode() if isinstance(name, bytes) else str(name)
+
+
+def trials_gpu(
+    k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    tpos, grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
+    car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper,
+    mask, mask_h, mask_w, car_mask_base, car_size,
+    kind, header, sources, scale, weights, table, individual, angles, reaches, steps,
+    x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0, finished0,
+    finish_step0, wall_hits0, car_hits0, wall_contact0, start_x, start_y, start_arc, step0,
+    out_f, out_i, out_b,
+):
+    """The CUDA kernel: thread i runs car i's whole trial; arguments and outputs as
+    :func:`arena.kernels.trials_kernel` (compiled by :func:`_kernel`)."""
+    i = cuda.grid(1)
+    if i >= x0.shape[0]:
+        return
+    kt = K.unpack(k)
+    need_newtonian = K.reads_source(sources, K.SOURCE_NEWTONIAN)
+    n_rays = angles.shape[1]
+    timeless = kind == K.KIND_FIELD or (
+        kind == K.KIND_MLP and not K.reads_source(sources, K.SOURCE_STEP))
+    x_in = cuda.local.array(MAX_INPUTS, _f8)
+    hidden = cuda.local.array(MAX_HIDDEN, _f8)
+    newt = cuda.local.array((1, 7), _f8)
+    # One opponent slot of zeros reads as no opponent: every opponent input is 0.
+    opp = cuda.local.array((1, 1, 3), _f8)
+    for f in range(3):
+        opp[0, 0, f] = 0.0
+    cos_a = cuda.local.array(MAX_RAYS, _f8)
+    sin_a = cuda.local.array(MAX_RAYS, _f8)
+    for j in range(n_rays):
+        cos_a[j], sin_a[j] = math.cos(angles[i, j]), math.sin(angles[i, j])
+    row = individual[i]
+    t_id, base, inv = track_id[i], car_sdf_base[i], car_inv_cell[i]
+    x, y, vx, vy, h, om = x0[i], y0[i], vx0[i], vy0[i], heading0[i], omega0[i]
+    nxt, done, arc, fin, fin_step = next0[i], passed0[i], arc0[i], finished0[i], \
+        finish_step0[i]
+    progress, laps = progress0[i], laps0[i]
+    hits, contact = wall_hits0[i], wall_contact0[i]
+    for t in range(steps):
+        step = step0 + t
+        ch, sh = math.cos(h), math.sin(h)
+        a = K.program_action_car(
+            kt, kind, header, sources, scale, weights, table, row, step,
+            (x, y, vx, vy, h, ch, sh), aim_x, aim_y, car_cp_base[i] + nxt, mask,
+            car_mask_base[i], inv, (mask_h, mask_w), cos_a, sin_a, reaches[i],
+            (car_size[i, 0], car_size[i, 1]), need_newtonian, opp, x_in, hidden, newt,
+        )
+        d, s = K.decode_action(a)
+        px, py, ph, pvx, pvy, pom = x, y, h, vx, vy, om
+        pnxt, pdone, parc, pprog, plaps, pfin, pfin_step = (nxt, done, arc, progress, laps,
+                                                            fin, fin_step)
+        x, y, h, vx, vy, om, touched, _, _ = K.move_car(
+            kt, ox, oy, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, ch, sh, vx, vy,
+            om, d, s,
+        )
+        arc, progress, nxt, done, laps, fin, fin_step = K.score_car(
+            tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1], inv,
+            aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i], car_n_cp[i],
+            car_lap[i], car_inv_lap[i], race_laps[i], paper, x, y, arc, nxt, done,
+            start_x[i], start_y[i], start_arc[i], fin, fin_step, step + 1,
+        )
+        still = (x == px and y == py and h == ph and vx == pvx and vy == pvy and om == pom
+                 and nxt == pnxt and done == pdone and arc == parc and progress == pprog
+                 and laps == plaps and fin == pfin and fin_step == pfin_step
+                 and touched == contact)
+        hits += touched and not contact
+        contact = touched
+        if still and (timeless or (kind == K.KIND_SEQUENCE and step >= header[0])):
+            break  # a fixed point: every later step is this one again
+    out_f[K.F_X, i], out_f[K.F_Y, i], out_f[K.F_HEADING, i] = x, y, h
+    out_f[K.F_VX, i], out_f[K.F_VY, i], out_f[K.F_OMEGA, i] = vx, vy, om
+    out_f[K.F_ARC, i], out_f[K.F_PROGRESS, i] = arc, progress
+    out_i[K.I_NEXT, i], out_i[K.I_PASSED, i], out_i[K.I_LAPS, i] = nxt, done, laps
+    out_i[K.I_FINISH_STEP, i], out_i[K.I_WALL_HITS, i] = fin_step, hits
+    out_i[K.I_CAR_HITS, i] = car_hits0[i]
+    out_b[K.B_FINISHED, i], out_b[K.B_WALL_CONTACT, i] = fin, contact
+    out_b[K.B_CAR_CONTACT, i] = False
+
+
+@functools.cache
+def _kernel() -> Any:
+    """:func:`trials_gpu` compiled by ``numba.cuda.jit`` (once per argument types, on first
+    launch)."""
+    return cuda.jit(trials_gpu)
+
+
+class _HostThread:
+    """The part of ``numba.cuda`` the kernel uses, for one thread run on the host."""
+
+    def __init__(self, index: int) -> None:
+        self.index = index
+        self.local = self
+
+    def grid(self, ndim: int) -> int:
+        return self.index
+
+    def array(self, shape: Any, dtype: Any) -> NDArray[Any]:
+        return np.full(shape, np.nan)  # uninitialised scratch, as on the device
+
+
+def run_on_host(args: tuple[Any, ...], n_cars: int) -> tuple[Any, Any, Any]:
+    """The kernel's own source run on the CPU for each of ``n_cars`` threads in turn, with
+    the CPU-compiled helpers, on host arrays (``trial_args``' order): the output blocks as
+    :func:`launch` returns them. Slow (interpreted); for tests where there is no GPU."""
+    out = output_rows(n_cars)
+    for i in range(n_cars):
+        thread = types.FunctionType(trials_gpu.__code__,
+                                    {**trials_gpu.__globals__, "cuda": _HostThread(i)})
+        thread(*args, *out)
+    return out
+
+
+def _to_device(value: Any) -> Any:
+    """An array copied to the device; anything else as it is."""
+    return cuda.to_device(np.ascontiguousarray(value)) if isinstance(value, np.ndarray) \
+        else value
+
+
+def _check(world: World, program: PolicyProgram, wall_angles: NDArray[Any]) -> None:
+    if not available():
+        raise GpuUnavailable("no CUDA device: numba.cuda.is_available() is False")
+    if world.pairs.shape[0]:
+        raise ValueError("arena.gpu runs time trials only: this world has cars that can "
+                         "touch (races run on the CPU, arena.drive)")
+    header = np.asarray(program.header)
+    n_inputs = int(np.asarray(program.sources).shape[0])
+    if program.kind == K.KIND_MLP and (n_inputs > MAX_INPUTS or int(header[1]) > MAX_HIDDEN):
+        raise ValueError(f"arena.gpu: networks of at most {MAX_INPUTS} inputs and "
+                         f"{MAX_HIDDEN} hidden neurons, got {n_inputs} and {int(header[1])}")
+    rays = np.asarray(wall_angles).shape[-1]
+    if rays > MAX_RAYS:
+        raise ValueError(f"arena.gpu: at most {MAX_RAYS} wall sensors a car, got {rays}")
+
+
+def device_args(
+    world: World,
+    state: CarState,
+    program: PolicyProgram,
+    individual: NDArray[Any],
+    wall_angles: NDArray[Any],
+    wall_reaches: NDArray[Any],
+    steps: int,
+) -> tuple[Any, ...]:
+    """The kernel's inputs on the device (the world's arrays copied once per world).
+
+    Raises:
+        GpuUnavailable: no CUDA device.
+        ValueError: bad shapes, rows or steps; a race; a driver beyond the scratch sizes.
+    """
+    _check(world, program, wall_angles)
+    common, drivers, cars, starts = trial_args(world, state, program, individual,
+                                               wall_angles, wall_reaches, steps)
+    on_device = world.derived("gpu_common", lambda: tuple(_to_device(a) for a in common))
+    return (*on_device, *(_to_device(a) for a in (*drivers, *cars, *starts)))
+
+
+def launch(args: tuple[Any, ...], n_cars: int) -> tuple[Any, Any, Any]:
+    """Run the kernel on :func:`device_args` for ``n_cars`` cars; returns the device output
+    blocks float (8, n), int (6, n), bool (3, n) (the launch is asynchronous)."""
+    out = tuple(cuda.device_array(a.shape, a.dtype) for a in output_rows(n_cars))
+    blocks = max(1, -(-n_cars // THREADS_PER_BLOCK))
+    _kernel()[blocks, THREADS_PER_BLOCK](*args, *out)
+    return out[0], out[1], out[2]
+
+
+def drive(
+    world: World,
+    state: CarState,
+    program: PolicyProgram,
+    individual: NDArray[Any],
+    wall_angles: NDArray[Any],
+    wall_reaches: NDArray[Any],
+    steps: int,
+) -> CarState:
+    """:func:`arena.programs.drive` of a time trial on the CUDA device.
+
+    Args and returns as :func:`arena.programs.drive`; the result equals it to the GPU's
+    rounding (module docstring).
+
+    Raises:
+        GpuUnavailable: no CUDA device.
+        ValueError: bad shapes, rows or steps; a race; a driver beyond the scratch sizes.
+    """
+    n = state.n_cars
+    if n == 0:  # nothing to launch: the arguments checked, the state as it is
+        _check(world, program, wall_angles)
+        trial_args(world, state, program, individual, wall_angles, wall_reaches, steps)
+        out_f, out_i, out_b = output_rows(0)
+    else:
+        args = device_args(world, state, program, individual, wall_angles, wall_reaches,
+                           steps)
+        out_f, out_i, out_b = (a.copy_to_host() for a in launch(args, n))
+    return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
+
+
+__all__ = [
+    "GpuUnavailable",
+    "available",
+    "device_args",
+    "device_name",
+    "drive",
+    "launch",
+    "run_on_host",
+]

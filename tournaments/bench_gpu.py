@@ -1,0 +1,230 @@
+"""Time trials on a CUDA device (:mod:`arena.gpu`) beside the same on the CPU.
+
+``python -m tournaments.bench_gpu [OUT.json] [--quick]`` (what ``scripts/gpu_bench.sh`` runs)
+measures the GPU at 10^4 to 10^6 cars (:attr:`GpuBenchConfig.sizes`) and the compiled CPU
+trials (:func:`tournaments.bench.batch_series`) at the same sizes, on the cars of
+``racearena bench``'s sampled trials (sensor-based drivers on ``classic``, paper scoring),
+and writes one JSON object. Without a CUDA device it says so and measures the CPU alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import tracks as tracks_lib
+from arena import gpu, make_world
+from arena.programs import drive, trial_args
+from arena.sim import state_from_rows
+from arena.state import CarState, World
+from tournaments.bench import (
+    Batch,
+    BenchConfig,
+    TrialSample,
+    batch_series,
+    machine_info,
+    numba_threads,
+    sample_trials,
+    tile_batch,
+)
+
+
+@dataclass(frozen=True)
+class GpuBenchConfig:
+    """Sizes of the GPU measurement (the defaults take a few minutes on one H100)."""
+
+    sizes: tuple[int, ...] = (10_000, 100_000, 1_000_000)
+    """Cars per batch."""
+    steps: int = 100
+    """Steps timed from every snapshot of the sampled trials."""
+    min_seconds: float = 2.0
+    """Least kernel time timed per batch (the pass over the snapshots is repeated)."""
+    check_cars: int = 1000
+    """Cars of each batch compared with the CPU core after the same steps."""
+    cpu_sizes: tuple[int, ...] = (10_000, 100_000)
+    """Cars per batch of the CPU series beside it (the CPU at 10^6 cars takes minutes)."""
+
+    @classmethod
+    def quick(cls) -> GpuBenchConfig:
+        """Tiny sizes: every code path in seconds (the tests)."""
+        return cls(sizes=(3, 5), steps=4, min_seconds=0.0, check_cars=2, cpu_sizes=(3,))
+
+
+@dataclass(frozen=True)
+class Runner:
+    """How a batch runs: its inputs placed, the kernel launched, its end awaited."""
+
+    place: Callable[[Batch, CarState, int], tuple[Any, ...]]
+    launch: Callable[[tuple[Any, ...], int], tuple[Any, Any, Any]]
+    wait: Callable[[], None]
+    fetch: Callable[[Any], np.ndarray]
+
+
+def device_runner() -> Runner:
+    """The CUDA device through :mod:`arena.gpu`."""
+    from numba import cuda
+
+    def place(batch: Batch, state: CarState, steps: int) -> tuple[Any, ...]:
+        return gpu.device_args(batch.world, state, batch.program, batch.individual,
+                               batch.angles, batch.reaches, steps)
+
+    return Runner(place=place, launch=gpu.launch, wait=cuda.synchronize,
+                  fetch=lambda a: a.copy_to_host())
+
+
+def host_runner() -> Runner:
+    """The kernel's source run on the host (:func:`arena.gpu.run_on_host`): the benchmark's
+    code paths without a device, for the tests."""
+
+    def place(batch: Batch, state: CarState, steps: int) -> tuple[Any, ...]:
+        common, drivers, cars, starts = trial_args(batch.world, state, batch.program,
+                                                   batch.individual, batch.angles,
+                                                   batch.reaches, steps)
+        return (*common, *drivers, *cars, *starts)
+
+    return Runner(place=place, launch=gpu.run_on_host, wait=lambda: None,
+                  fetch=np.asarray)
+
+
+def gpu_rate(batch: Batch, config: GpuBenchConfig, runner: Runner) -> dict[str, Any]:
+    """Car-steps per second of a batch on the device, and its agreement with the CPU core.
+
+    From every snapshot the batch runs ``config.steps`` steps. Timed: the kernel alone (its
+    inputs already on the device, to the end of the last car), the pass over the snapshots
+    repeated until ``min_seconds``; and one pass end to end (inputs copied to the device and
+    the results back, the first launch's compile excluded).
+
+    Returns:
+        ``{"cars", "steps", "repeats", "kernel_seconds", "car_steps_per_second"`` (kernel),
+        ``"end_to_end_seconds", "end_to_end_car_steps_per_second", "checked_cars",
+        "progress_max_abs_difference", "progress_median_abs_difference",
+        "same_checkpoints_fraction"`` (the first ``check_cars`` cars after ``steps`` steps
+        from the first snapshot, against :func:`arena.programs.drive`)``}``.
+    """
+    n = batch.world.n_cars
+    steps = config.steps
+    runner.wait()
+    runner.launch(runner.place(batch, batch.states[0], 1), n)  # compile, first-call costs
+    runner.wait()
+    placed = [runner.place(batch, state, steps) for state in batch.states]
+    runner.wait()
+    repeats = 0
+    kernel = 0.0
+    while repeats == 0 or kernel < config.min_seconds:
+        start = time.perf_counter()
+        for args in placed:
+            runner.launch(args, n)
+        runner.wait()
+        kernel += time.perf_counter() - start
+        repeats += 1
+    start = time.perf_counter()
+    ends = []
+    for state in batch.states:
+        out = runner.launch(runner.place(batch, state, steps), n)
+        rows = [runner.fetch(a) for a in out]
+        ends.append(state_from_rows(state, rows[0], rows[1], rows[2], state.step + steps))
+    end_to_end = time.perf_counter() - start
+    work = n * steps * len(batch.states)
+    checked = min(n, config.check_cars)
+    pick = np.arange(checked)
+    first = batch.states[0].select(pick)
+    cpu = drive(_world_of(batch, checked), first, batch.program, batch.individual[:checked],
+                batch.angles[:checked], batch.reaches[:checked], steps)
+    on_device = ends[0].select(pick)
+    diff = np.abs(on_device.progress - cpu.progress)
+    return {
+        "cars": n,
+        "steps": steps * len(batch.states),
+        "repeats": repeats,
+        "kernel_seconds": kernel,
+        "car_steps_per_second": work * repeats / max(kernel, 1e-12),
+        "end_to_end_seconds": end_to_end,
+        "end_to_end_car_steps_per_second": work / max(end_to_end, 1e-12),
+        "checked_cars": checked,
+        "progress_max_abs_difference": float(diff.max()),
+        "progress_median_abs_difference": float(np.median(diff)),
+        "same_checkpoints_fraction": float(np.mean(
+            on_device.checkpoints_passed == cpu.checkpoints_passed)),
+    }
+
+
+def _world_of(batch: Batch, n_cars: int) -> World:
+    """The world of the batch's first ``n_cars`` cars (the same tracks and parameters)."""
+    return make_world(list(batch.world.tracks), track_id=batch.world.track_id[:n_cars],
+                      params=batch.world.params)
+
+
+def gpu_series(sample: TrialSample, config: GpuBenchConfig, runner: Runner
+               ) -> dict[str, dict[str, Any]]:
+    """:func:`gpu_rate` at every size of ``config.sizes``, keyed by the size as text."""
+    return {str(n): gpu_rate(tile_batch(sample, n), config, runner) for n in config.sizes}
+
+
+def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None
+        ) -> dict[str, Any]:
+    """The GPU series (when a device is there, or ``runner`` is given) and the CPU series
+    beside it, as one JSON-ready dict."""
+    started = time.perf_counter()
+    sample = sample_trials([tracks_lib.load("classic")], bench.n_drivers,
+                           max(1, bench.headline_batch // bench.n_drivers), bench, "paper")
+    if runner is None and gpu.available():
+        runner = device_runner()
+    result: dict[str, Any] = {
+        "machine": machine_info(),
+        "cuda_available": gpu.available(),
+        "cuda_device": gpu.device_name(),
+        "config": {"sizes": list(config.sizes), "steps": config.steps,
+                   "check_cars": config.check_cars, "cpu_sizes": list(config.cpu_sizes)},
+    }
+    if runner is not None:
+        series = gpu_series(sample, config, runner)
+        result["gpu_time_trial_car_steps_per_second_by_batch"] = {
+            k: v["car_steps_per_second"] for k, v in series.items()}
+        result["gpu_time_trials_by_batch"] = series
+    else:
+        result["gpu_time_trial_car_steps_per_second_by_batch"] = None
+        result["note"] = "no CUDA device: CPU figures only"
+    cpu = batch_series(sample, config.cpu_sizes, bench)
+    with numba_threads(1):
+        cpu_1 = batch_series(sample, config.cpu_sizes, bench)
+    result["cpu_time_trial_car_steps_per_second_by_batch"] = {
+        k: v["car_steps_per_second"] for k, v in cpu.items()}
+    result["cpu_time_trial_car_steps_per_second_by_batch_1_thread"] = {
+        k: v["car_steps_per_second"] for k, v in cpu_1.items()}
+    result["cpu_time_trials_by_batch"] = cpu
+    result["seconds"] = time.perf_counter() - started
+    return result
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Write :func:`run`'s JSON to the given path (default ``gpu_bench.json``)."""
+    parser = argparse.ArgumentParser(prog="python -m tournaments.bench_gpu",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("out", nargs="?", default="gpu_bench.json")
+    parser.add_argument("--quick", action="store_true", help="tiny sizes (seconds)")
+    args = parser.parse_args(argv)
+    config = GpuBenchConfig.quick() if args.quick else GpuBenchConfig()
+    bench = BenchConfig.quick() if args.quick else BenchConfig()
+    print(f"bench_gpu: CUDA device: {gpu.device_name() or 'none'}", file=sys.stderr)
+    result = run(config, bench)
+    with open(args.out, "w", encoding="utf-8") as f:
+        json.dump(result, f, indent=2)
+        f.write("\n")
+    rates = result["gpu_time_trial_car_steps_per_second_by_batch"] or {}
+    for cars, rate in rates.items():
+        print(f"bench_gpu: GPU {cars} cars: {rate / 1e6:.1f} M car-steps/s", file=sys.stderr)
+    for cars, rate in result["cpu_time_trial_car_steps_per_second_by_batch"].items():
+        print(f"bench_gpu: CPU {cars} cars: {rate / 1e6:.2f} M car-steps/s", file=sys.stderr)
+    print(f"bench_gpu: wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
