@@ -25,6 +25,7 @@ from tracks.schema import (
     Centerline,
     Checkpoint,
     Point,
+    Randomize,
     StartSlot,
     Track,
     TrackError,
@@ -48,6 +49,8 @@ GRID_STEP = 16.0
 GRID_MARGIN = 20.0
 """Units kept free of generated checkpoints behind the last start slot."""
 _NEAR = 1e-9
+RANDOMIZE_HEADING_STEP = 2.0
+"""Degrees between the headings at which the randomised starts' sweep is checked."""
 
 
 def _where(p: Sequence[float] | FloatArray) -> str:
@@ -388,16 +391,77 @@ def car_footprint(slot: StartSlot) -> Polygon:
     return Polygon([(slot.x + c * u - s * v, slot.y + s * u + c * v) for u, v in corners])
 
 
+def _signed(v: float) -> str:
+    return f"{v:+g}"
+
+
+def swept_start(
+    slot: StartSlot, randomize: Randomize
+) -> list[tuple[float, float, Polygon]]:
+    """Polygons covering every car a random start can put on ``slot``, one for each step of
+    the heading range: ``(the step's first and last heading offsets, polygon)``.
+
+    At one heading the cars moved over the x, y ranges (a box) cover exactly the convex hull
+    of the four cars at its corners (the Minkowski sum of the car and the box). Between two
+    headings ``RANDOMIZE_HEADING_STEP`` apart a car's corners stay within ``r (1 - cos(step /
+    2))`` of the chords between their end positions (r: half the car's diagonal), so the hull
+    of both ends' eight cars, grown by that, covers every car in between.
+    """
+    lo, hi = randomize.heading
+    steps = max(1, math.ceil((hi - lo) / RANDOMIZE_HEADING_STEP))
+    step = (hi - lo) / steps
+    bulge = 0.5 * math.hypot(CAR_LENGTH, CAR_WIDTH) * (1.0 - math.cos(math.radians(step) / 2))
+    out = []
+    for j in range(steps):
+        cars = [
+            car_footprint(StartSlot(x=slot.x + dx, y=slot.y + dy, heading=slot.heading + h))
+            for h in (lo + j * step, lo + (j + 1) * step)
+            for dx in randomize.x
+            for dy in randomize.y
+        ]
+        hull = shapely.MultiPolygon(cars).convex_hull
+        grown = hull.buffer(bulge + 1e-9) if bulge > 0 else hull
+        out.append((lo + j * step, lo + (j + 1) * step, grown))
+    return out
+
+
+def check_random_starts(
+    area: Polygon | MultiPolygon, start: Sequence[StartSlot], randomize: Randomize
+) -> None:
+    """Every car a random start can put on any slot stands clear of the walls.
+
+    Raises:
+        TrackError: naming ``randomize`` and the slot.
+    """
+    if randomize == Randomize():
+        return
+    shapely.prepare(area)
+    for k, slot in enumerate(start):
+        for h_lo, h_hi, swept in swept_start(slot, randomize):
+            if not area.contains_properly(swept):
+                x_lo, x_hi = randomize.x
+                y_lo, y_hi = randomize.y
+                raise TrackError(
+                    "",
+                    "randomize",
+                    f"a car on start[{k}] moved within x {_signed(x_lo)}..{_signed(x_hi)}, "
+                    f"y {_signed(y_lo)}..{_signed(y_hi)}, heading {_signed(round(h_lo, 2))}.."
+                    f"{_signed(round(h_hi, 2))} degrees touches a wall; narrow the ranges",
+                )
+
+
 def check_placements(
     area: Polygon | MultiPolygon,
     checkpoints: Sequence[Checkpoint],
     start: Sequence[StartSlot],
     size: tuple[float, float],
+    randomize: Randomize | None = None,
 ) -> None:
-    """Every checkpoint in the drivable area; every start car clear of walls and of each other.
+    """Every checkpoint in the drivable area; every start car clear of walls and of each other,
+    also when a random start moves it (:func:`check_random_starts`).
 
     Raises:
-        TrackError: naming ``checkpoints[i]`` or ``start[k]``.
+        TrackError: naming ``checkpoints[i]``, ``start[k]`` or ``randomize``.
     """
     shapely.prepare(area)
     for i, cp in enumerate(checkpoints):
@@ -460,6 +524,8 @@ def check_placements(
                     f"a car standing here touches the car on start[{j}] "
                     f"(cars are {CAR_LENGTH:g} x {CAR_WIDTH:g})",
                 )
+    if randomize is not None:
+        check_random_starts(area, start, randomize)
 
 
 def drivable_area(track: Track) -> Polygon | MultiPolygon:

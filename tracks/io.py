@@ -531,7 +531,8 @@ def _build(fields: dict[str, Any], source: str) -> Track:
     track = Track(**fields, source=source)
     cache["drivable"] = area
     try:
-        geometry.check_placements(area, track.checkpoints, track.start, size)
+        geometry.check_placements(area, track.checkpoints, track.start, size,
+                                   track.randomize)
         cache["compiled"] = _compile(track, cache)
     except TrackError as e:
         for reword in rewords:

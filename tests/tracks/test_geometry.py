@@ -9,7 +9,7 @@ import pytest
 
 import tracks
 from tracks import geometry
-from tracks.schema import CAR_LENGTH, CAR_WIDTH, Centerline, StartSlot
+from tracks.schema import CAR_LENGTH, CAR_WIDTH, Centerline, Randomize, StartSlot
 
 
 def circle(r: float = 100.0, n: int = 16, c: tuple[float, float] = (200.0, 200.0)):
@@ -128,3 +128,26 @@ def test_walls_area_of_classic():
     assert area.area == pytest.approx(116700)
     assert len(area.interiors) == 1, "the box is an island; the protrusion is part of the border"
     assert area.exterior.length == pytest.approx(2 * (400 + 300) + 2 * 60)
+
+
+def test_swept_start_at_one_heading_is_the_car_grown_by_the_box():
+    swept = geometry.swept_start(StartSlot(x=100, y=50, heading=0),
+                        Randomize(x=(-4, 6), y=(-3, 1), heading=(0, 0)))
+    assert len(swept) == 1
+    h_lo, h_hi, polygon = swept[0]
+    assert (h_lo, h_hi) == (0, 0)
+    assert polygon.area == pytest.approx((CAR_LENGTH + 10) * (CAR_WIDTH + 4))
+    assert polygon.bounds == pytest.approx((100 - 10 - 4, 50 - 5 - 3, 100 + 10 + 6, 50 + 5 + 1))
+
+
+def test_swept_start_covers_every_car_a_random_start_can_place():
+    slot = StartSlot(x=60, y=80, heading=35)
+    r = Randomize(x=(-10, 10), y=(-30, 30), heading=(-30, 30))
+    swept = geometry.swept_start(slot, r)
+    assert len(swept) == 30  # 2-degree steps
+    rng = np.random.default_rng(1)
+    for dx, dy, dh in rng.uniform([-10, -30, -30], [10, 30, 30], (300, 3)):
+        moved = StartSlot(x=slot.x + dx, y=slot.y + dy, heading=slot.heading + dh)
+        car = geometry.car_footprint(moved)
+        polygon = next(p for lo, hi, p in swept if lo <= dh <= hi)
+        assert polygon.contains(car)

@@ -410,6 +410,19 @@ CASES: list[tuple[str, Any, str, str]] = [
         "expected 2 numbers, got 3",
     ),
     ("randomize not a mapping", doc(WALLS_DOC, randomize=[1, 2]), "randomize", "a mapping"),
+    (
+        "randomize moves a car into a wall",
+        doc(WALLS_DOC, randomize={"x": [-30, 30]}),
+        "randomize",
+        "a car on start[1] moved within x -30..+30, y +0..+0, heading +0..+0 degrees touches "
+        "a wall; narrow the ranges",
+    ),
+    (
+        "randomize turns a car into a wall",
+        doc(WALLS_DOC, start=[[50, 150, 90], [92, 150, 90]], randomize={"heading": [-60, 60]}),
+        "randomize",
+        "a car on start[1] moved within x +0..+0, y +0..+0, heading",
+    ),
     ("laps zero", doc(WALLS_DOC, laps=0), "laps", "from 1 to 1000, got 0"),
     ("laps float", doc(WALLS_DOC, laps=2.5), "laps", "a whole number, got the number 2.5"),
     ("laps bool", doc(WALLS_DOC, laps=True), "laps", "got true"),
