@@ -14,10 +14,25 @@ from typing import Any
 
 import numpy as np
 
-from tracks import io
-from tracks.schema import DEFAULT_CHECKPOINT_COUNT, DEFAULT_START_SLOTS, Track, TrackError
+from tracks import geometry, io
+from tracks.schema import (
+    DEFAULT_CHECKPOINT_COUNT,
+    DEFAULT_START_SLOTS,
+    Randomize,
+    Track,
+    TrackError,
+)
 
 MAX_ATTEMPTS = 200
+RANDOMIZE_CHOICES = (
+    Randomize(x=(-10.0, 10.0), y=(-10.0, 10.0), heading=(-30.0, 30.0)),
+    Randomize(x=(-5.0, 5.0), y=(-5.0, 5.0), heading=(-15.0, 15.0)),
+    Randomize(x=(-5.0, 5.0), y=(-5.0, 5.0), heading=(-5.0, 5.0)),
+    Randomize(x=(-3.0, 3.0), y=(-3.0, 3.0), heading=(-10.0, 10.0)),
+    Randomize(x=(-2.0, 2.0), y=(-2.0, 2.0), heading=(-5.0, 5.0)),
+)
+"""Randomised-start ranges a generated track gets: the widest that keeps every car a random
+start can place clear of the walls (none if even the last does not)."""
 """Candidates tried before giving up (in practice a handful suffice)."""
 
 
@@ -140,11 +155,26 @@ def generate(
             "start": {"slots": DEFAULT_START_SLOTS},
         }
         try:
-            return io.from_data(doc, source="generated")
+            track = io.from_data(doc, source="generated")
         except TrackError as e:
             if e.field in ("name", "size", "size[0]", "size[1]"):
                 raise
             last = e
+            continue
+        return _with_random_starts(track, doc)
     raise TrackError(
         "generate", "", f"no valid track in {MAX_ATTEMPTS} attempts for seed {seed} ({last})"
     )
+
+
+def _with_random_starts(track: Track, doc: dict[str, Any]) -> Track:
+    """The track with the first of :data:`RANDOMIZE_CHOICES` its slots allow (or as it is)."""
+    area = geometry.drivable_area(track)
+    for choice in RANDOMIZE_CHOICES:
+        try:
+            geometry.check_random_starts(area, track.start, choice)
+        except TrackError:
+            continue
+        ranges = {"x": list(choice.x), "y": list(choice.y), "heading": list(choice.heading)}
+        return io.from_data({**doc, "randomize": ranges}, source="generated")
+    return track

@@ -42,6 +42,24 @@ def test_generated_track_round_trips():
     again = tracks.parse(t.to_yaml())
     assert again == t
     assert "checkpoints: {count: 12}" in t.to_yaml() and "start: {slots: 8}" in t.to_yaml()
+    assert "randomize:" in t.to_yaml()
+
+
+def test_generated_tracks_get_the_widest_random_starts_their_grid_allows():
+    from tracks import geometry
+    from tracks.generate import RANDOMIZE_CHOICES
+
+    seen = set()
+    for seed in range(12):
+        t = tracks.generate(seed=seed)
+        assert t.randomize in RANDOMIZE_CHOICES, seed
+        area = geometry.drivable_area(t)
+        k = RANDOMIZE_CHOICES.index(t.randomize)
+        for wider in RANDOMIZE_CHOICES[:k]:  # every wider choice puts a car into a wall
+            with pytest.raises(tracks.TrackError, match="touches a wall"):
+                geometry.check_random_starts(area, t.start, wider)
+        seen.add(k)
+    assert len(seen) >= 2, "the choice depends on the track"
 
 
 def test_options_are_respected():
