@@ -368,8 +368,13 @@ class _CoarseGraph:
     def centre(self, nodes: NDArray[np.intp]) -> FloatArray:
         return np.stack([(self.ix[nodes] + 0.5) * self.cell, (self.iy[nodes] + 0.5) * self.cell], 1)
 
-    def race_line(self, aims: FloatArray) -> tuple[FloatArray, NDArray[np.intp]]:
+    def race_line(
+        self, aims: FloatArray, stop_early: bool = True
+    ) -> tuple[FloatArray, NDArray[np.intp]]:
         """A closed line through the checkpoints, starting at the last one, keeping off walls.
+
+        ``stop_early``: each leg's search stops at a bound on its path's cost first (the same
+        line, found sooner on long tracks with many checkpoints).
 
         Returns the line (P, 2) and, for each of the C + 1 visits (last, 0, 1, ..., C-2, back to
         last), the index of its vertex in the line (the closing visit is index P).
@@ -385,9 +390,19 @@ class _CoarseGraph:
                                    f"to (a car is {CAR_WIDTH:g} wide)")
         pieces: list[FloatArray] = []
         vertex = [0]
+        # Each leg's search first stops at a cost that a path up to three times the straight
+        # distance (plus 4 cells) cannot exceed; it runs on to the whole graph only when that
+        # found no path. Within its limit a stopped search settles the same nodes in the same
+        # order as a full one, so the path is the same.
+        longest = 1.0 + WALL_AVERSION / 0.5  # the most an edge costs per unit of length
         for leg in range(len(aims)):
             src, dst = nodes[leg], nodes[leg + 1]
-            _, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True)
+            apart = aims[order[leg + 1]] - aims[order[leg]]
+            reach = 3.0 * float(np.hypot(apart[0], apart[1])) + 4.0 * self.cell
+            _, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True,
+                               limit=longest * reach if stop_early else np.inf)
+            if stop_early and dst != src and pred[dst] < 0:
+                _, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True)
             if dst != src and pred[dst] < 0:
                 i = order[leg + 1]
                 raise CompileError(

@@ -196,3 +196,26 @@ def test_race_line_never_squeezes_through_a_gap_narrower_than_a_car():
     assert min(abs(y - 150) + (0 if 340 <= x <= 360 else 100) for x, y in samples) > 10
     # Through the wide gap the lap is the ring; past the slit it runs back the long way.
     assert wide.lap_length < 900 < 1.5 * wide.lap_length < slit.lap_length
+
+
+def test_race_line_search_stopped_early_finds_the_same_line():
+    """Each leg's search first stops at a bound on its cost; where the path is far longer than
+    the straight distance (round a long wall) it runs on, and the line is the full search's."""
+    from tracks.compiled import GRID_CELL, _CoarseGraph, _distance_grids
+
+    round_a_wall = box(0, 0, 400, 300).difference(box(40, 140, 360, 160))
+    cases = [(round_a_wall, [(200.0, 130.0), (200.0, 170.0), (20.0, 150.0)]),
+             (classic_area(), CLASSIC_AIMS)]
+    lines = []
+    for area, aims in cases:
+        _, sdf = _distance_grids(area, 400.0, 300.0, GRID_CELL)
+        graph = _CoarseGraph(sdf, GRID_CELL)
+        early, early_vertex = graph.race_line(np.array(aims, dtype=float))
+        full, full_vertex = graph.race_line(np.array(aims, dtype=float), stop_early=False)
+        np.testing.assert_array_equal(early, full)
+        np.testing.assert_array_equal(early_vertex, full_vertex)
+        lines.append((early, early_vertex))
+    # The leg between the first two aims, 40 units apart, runs round an end of the wall.
+    line, vertex = lines[0]
+    leg = line[vertex[1]: vertex[2] + 1]
+    assert np.abs(leg[:, 0] - 200).max() > 160
