@@ -9,18 +9,27 @@ from pathlib import Path
 from typing import IO, Any
 
 
+def _new_file_mode() -> int:
+    """The mode ``open`` gives a new file: 0o666 less the process's umask (a temporary file
+    is created 0o600)."""
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 def write_atomic(
     path: str | os.PathLike[str], write: Callable[[IO[Any]], object], *, binary: bool = False
 ) -> Path:
     """Call ``write(file)`` on a temporary file beside ``path``, then move it onto ``path``.
 
-    The folder is created if needed; on any failure the temporary file is removed and
-    ``path`` is left as it was.
+    The folder is created if needed; the file gets the mode a plain ``open`` would give it;
+    on any failure the temporary file is removed and ``path`` is left as it was.
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
+        os.fchmod(fd, _new_file_mode())  # as any other file the run writes
         if binary:
             with os.fdopen(fd, "wb") as fb:
                 write(fb)

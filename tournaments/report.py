@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 import tracks as tracks_lib
+from agents.atomic import write_text_atomic
 from arena.replay import Replay
 from arena.replay_html import PLAYER_CSS, PLAYER_SCRIPT, player
 from tournaments import config as config_lib
@@ -323,11 +324,7 @@ def write_report(folder: str | os.PathLike[str], *,
 <script>{PLAYER_SCRIPT}</script>
 </body></html>
 """
-    target = root / REPORT_FILE
-    tmp = target.with_name(f".{REPORT_FILE}.tmp")
-    tmp.write_text(page, encoding="utf-8")
-    os.replace(tmp, target)
-    return target
+    return write_text_atomic(root / REPORT_FILE, page)
 
 
 def _facts(config: Mapping[str, Any], summary: Mapping[str, Any] | None) -> str:

@@ -231,3 +231,26 @@ def test_unserialisable_meta_is_a_save_error(tmp_path: Path) -> None:
     with pytest.raises(DriverFileError, match="meta: not plain JSON"):
         save_driver(d, tmp_path / "d.json")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_saved_files_get_the_mode_a_plain_open_gives(tmp_path: Path) -> None:
+    """Atomic writes go through a private temporary file (mode 0600); the file they leave has
+    the mode of any other file the process writes (0666 less the umask)."""
+    import stat
+
+    from agents.atomic import write_text_atomic
+
+    previous = os.umask(0o027)
+    try:
+        controller = make_controller("sensor")
+        driver = Driver(controller, np.zeros(controller.genome_size))
+        path = save_driver(driver, tmp_path / "d.json")
+        text = write_text_atomic(tmp_path / "t.txt", "x")
+        plain = tmp_path / "plain.txt"
+        plain.write_text("x")
+    finally:
+        os.umask(previous)
+    expected = stat.S_IMODE(plain.stat().st_mode)
+    assert expected == 0o640
+    assert stat.S_IMODE(Path(path).stat().st_mode) == expected
+    assert stat.S_IMODE(text.stat().st_mode) == expected
