@@ -215,6 +215,24 @@ def run_on_host(args: tuple[Any, ...], n_cars: int) -> tuple[Any, Any, Any]:
     return out
 
 
+def drive_on_host(
+    world: World,
+    state: CarState,
+    program: PolicyProgram,
+    individual: NDArray[Any],
+    wall_angles: NDArray[Any],
+    wall_reaches: NDArray[Any],
+    steps: int,
+) -> CarState:
+    """:func:`drive` with the kernel run on the host (:func:`run_on_host`): the same checks,
+    no device; bit for bit :func:`arena.programs.drive`. Slow; for tests."""
+    _check_trial(world, program, wall_angles)
+    common, drivers, cars, starts = trial_args(world, state, program, individual,
+                                               wall_angles, wall_reaches, steps)
+    out_f, out_i, out_b = run_on_host((*common, *drivers, *cars, *starts), state.n_cars)
+    return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
+
+
 def _to_device(value: Any) -> Any:
     """An array copied to the device; anything else as it is."""
     return cuda.to_device(np.ascontiguousarray(value)) if isinstance(value, np.ndarray) \
@@ -224,6 +242,11 @@ def _to_device(value: Any) -> Any:
 def _check(world: World, program: PolicyProgram, wall_angles: NDArray[Any]) -> None:
     if not available():
         raise GpuUnavailable("no CUDA device: numba.cuda.is_available() is False")
+    _check_trial(world, program, wall_angles)
+
+
+def _check_trial(world: World, program: PolicyProgram, wall_angles: NDArray[Any]) -> None:
+    """A time trial whose drivers fit the kernel's scratch, or ValueError."""
     if world.pairs.shape[0]:
         raise ValueError("arena.gpu runs time trials only: this world has cars that can "
                          "touch (races run on the CPU, arena.drive)")
@@ -304,6 +327,7 @@ __all__ = [
     "device_args",
     "device_name",
     "drive",
+    "drive_on_host",
     "launch",
     "run_on_host",
 ]

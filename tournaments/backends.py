@@ -11,10 +11,15 @@ the same result, bit for bit, on every backend and with any number of workers.
   with ``spawn`` (safe with torch and on every platform); each worker runs numba on one thread.
 * :class:`RayBackend`: tasks as Ray remote calls, on a local instance or a cluster
   (``address="auto"`` or ``HOST:PORT``); Ray is the optional extra ``racearena[ray]``.
+* :class:`CudaBackend`: as the serial backend, with every evaluation's time trials on the
+  CUDA device (:mod:`arena.gpu`); its results are the device's (the same rules, rounded by
+  the device: deterministic there, not bit for bit the CPU backends'), and races stay on
+  the CPU.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import os
 import threading
@@ -24,14 +29,14 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Literal, TypeVar
 
 from tournaments.errors import UserError
-from tournaments.evaluate import EvalTask, Fitness, SerialEvaluator, run_task
+from tournaments.evaluate import Device, EvalTask, Fitness, SerialEvaluator, run_task
 
 T = TypeVar("T")
 R = TypeVar("R")
 
-BackendName = Literal["serial", "process", "ray"]
+BackendName = Literal["serial", "process", "ray", "cuda"]
 #: The backends by command-line name.
-BACKENDS: tuple[BackendName, ...] = ("serial", "process", "ray")
+BACKENDS: tuple[BackendName, ...] = ("serial", "process", "ray", "cuda")
 
 
 #: Seconds between a worker's checks that the process that started it is still there.
@@ -70,6 +75,8 @@ class Backend:
 
     name: str = ""
     """The backend's command-line name."""
+    device: Device = "cpu"
+    """Where the evaluations' time trials run (:attr:`EvalTask.device`)."""
 
     @property
     def workers(self) -> int:
@@ -114,6 +121,27 @@ class SerialBackend(Backend, SerialEvaluator):
 
     def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
         return SerialEvaluator.evaluate(self, tasks)
+
+
+class CudaBackend(SerialBackend):
+    """The serial backend with every evaluation on the CUDA device (:mod:`arena.gpu`).
+
+    Raises:
+        UserError: there is no CUDA device.
+    """
+
+    name = "cuda"
+    device: Device = "cuda"
+
+    def __init__(self) -> None:
+        from arena import gpu  # numba's CUDA target, loaded only when asked for
+
+        if not gpu.available():
+            raise UserError("--backend cuda: no CUDA device here "
+                            "(numba.cuda.is_available() is False)")
+
+    def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
+        return [run_task(dataclasses.replace(task, device=self.device)) for task in tasks]
 
 
 class ProcessBackend(Backend):
@@ -228,7 +256,7 @@ class RayBackend(Backend):
 
 
 def make_backend(name: str, *, jobs: int | None = None, address: str | None = None) -> Backend:
-    """The backend called ``name`` (``serial``, ``process`` or ``ray``).
+    """The backend called ``name`` (``serial``, ``process``, ``ray`` or ``cuda``).
 
     Args:
         name: which backend.
@@ -237,7 +265,8 @@ def make_backend(name: str, *, jobs: int | None = None, address: str | None = No
         address: the Ray cluster to join (``auto`` or ``HOST:PORT``); only with ``ray``.
 
     Raises:
-        UserError: an unknown name, ``jobs`` below 1, an address without Ray, or Ray missing.
+        UserError: an unknown name, ``jobs`` below 1, an address without Ray, Ray missing, or
+            ``cuda`` without a CUDA device.
     """
     if name not in BACKENDS:
         raise UserError(f"--backend: must be one of {', '.join(BACKENDS)}, got {name!r}")
@@ -249,12 +278,15 @@ def make_backend(name: str, *, jobs: int | None = None, address: str | None = No
         return SerialBackend()
     if name == "process":
         return ProcessBackend(jobs)
+    if name == "cuda":
+        return CudaBackend()
     return RayBackend(address, jobs)
 
 
 __all__ = [
     "BACKENDS",
     "Backend",
+    "CudaBackend",
     "ProcessBackend",
     "RayBackend",
     "SerialBackend",

@@ -25,7 +25,7 @@ from agents.base import Controller, IntArray
 from arena import observe
 from arena.sensors import Observation
 from arena.state import World
-from tournaments.evaluate import EvalTask, Fitness, run_task
+from tournaments.evaluate import Device, EvalTask, Fitness, run_task
 
 #: The action of a car no policy drives: neutral drive, centre steering.
 NEUTRAL = 4
@@ -149,8 +149,9 @@ def merge(parts: Sequence[Fitness]) -> Fitness:
 def evaluate_groups(backend: Any, groups: Sequence[EvalTask], *,
                     on_task: Callable[[int, int], None] | None = None) -> list[Fitness]:
     """The fitness of every group (an evaluation task: a population on its tracks), computed
-    by ``backend`` (a :class:`Backend`) in about one batch of work per worker; the result does
-    not depend on the backend or its workers.
+    by ``backend`` (a :class:`Backend`) in about one batch of work per worker, on the
+    backend's ``device``; the result does not depend on the backend or its workers (on the
+    CPU).
 
     Args:
         backend: where the work runs.
@@ -158,7 +159,9 @@ def evaluate_groups(backend: Any, groups: Sequence[EvalTask], *,
         on_task: called with (batches done, batches) as each batch's result arrives.
     """
     plan = split(groups, int(getattr(backend, "workers", 1)))
-    batches = [tuple(groups[gi].piece(a, b) for gi, a, b in t) for t in plan]
+    device: Device = getattr(backend, "device", "cpu")  # where the backend runs the trials
+    batches = [tuple(dataclasses.replace(groups[gi].piece(a, b), device=device)
+                     for gi, a, b in t) for t in plan]
     pieces: list[list[Fitness]] = [[] for _ in groups]
     for k, (t, results) in enumerate(zip(plan, backend.imap(run_groups, batches),
                                          strict=True)):

@@ -44,6 +44,7 @@ from arena.state import CarState, World
 
 StartRegime = Literal["fixed", "random"]
 ScoringName = Literal["paper", "gates"]
+Device = Literal["cpu", "cuda"]
 
 #: Steps of a fitness trial (the paper: 500).
 DEFAULT_STEPS = 500
@@ -134,18 +135,23 @@ def _drive(
     state: CarState,
     steps: int,
     record: list[CarState] | None = None,
+    device: Device = "cpu",
 ) -> CarState:
     """Run ``steps`` steps of every car; car i is driven by genome row ``individual[i]``.
 
     Without ``record``, the whole trial runs in one compiled call
-    (:func:`arena.programs.drive`); with it, one step at a time, appending each state.
-    Both give the same states bit for bit.
+    (:func:`arena.programs.drive`, or :func:`arena.gpu.drive` on ``device="cuda"``); with it,
+    one step at a time, appending each state. Both give the same states bit for bit on the CPU.
     """
     angles, reaches = controller.sensor_spec(genomes)
     car_angles = np.ascontiguousarray(angles[individual])
     car_reaches = np.ascontiguousarray(reaches[individual])
     if record is None:
         program = controller.program(genomes)
+        if device == "cuda":
+            from arena import gpu  # numba's CUDA target, loaded only when asked for
+
+            return gpu.drive(world, state, program, individual, car_angles, car_reaches, steps)
         return drive(world, state, program, individual, car_angles, car_reaches, steps)
     policy = controller.bind(genomes, individual)
     for _ in range(steps):
@@ -189,6 +195,7 @@ def evaluate(
     steps: int = DEFAULT_STEPS,
     scoring: ScoringName = "paper",
     rng: np.random.Generator,
+    device: Device = "cpu",
 ) -> Fitness:
     """Fitness of every individual of ``genomes`` in one batch of time trials.
 
@@ -203,6 +210,8 @@ def evaluate(
         scoring: ``"paper"`` (aim points, the reproduction) or ``"gates"`` (along the track).
         rng: the source of the random starts (one draw of (K, T, 3) offsets; unused when
             ``start="fixed"``).
+        device: ``"cuda"``: the trials run on the CUDA device (:mod:`arena.gpu`; the same
+            rules, rounded by the device).
 
     Returns:
         The :class:`Fitness` of the n individuals.
@@ -226,7 +235,7 @@ def evaluate(
         offsets = np.tile(drawn.reshape(per_individual, 3), (n, 1))
     poses = start_poses(world, track_of_car, offsets)
     state = reset(world, rng, start="fixed", poses=poses)
-    state = _drive(controller, g, individual, world, state, steps)
+    state = _drive(controller, g, individual, world, state, steps, device=device)
     progress = state.progress.reshape(n, trials, n_tracks)
     per_track = progress.mean(axis=1)
     checkpoints = np.array([len(t.compiled.aim_points) for t in tracks], dtype=np.float64)
@@ -297,6 +306,8 @@ class EvalTask:
     """Steps of each trial."""
     scoring: ScoringName = "paper"
     """``paper`` or ``gates``."""
+    device: Device = "cpu"
+    """Where the trials run: ``cpu`` (the compiled core) or ``cuda`` (:mod:`arena.gpu`)."""
 
     @property
     def individuals(self) -> int:
@@ -339,6 +350,7 @@ def run_task(task: EvalTask) -> Fitness:
         steps=task.steps,
         scoring=task.scoring,
         rng=task_rng(task.seed),
+        device=task.device,
     )
 
 
@@ -359,6 +371,7 @@ class SerialEvaluator:
 
 __all__ = [
     "DEFAULT_STEPS",
+    "Device",
     "EvalTask",
     "Evaluator",
     "Fitness",

@@ -12,8 +12,7 @@ from agents.registry import make_controller
 from agents.sensor_driver import SensorDriver
 from arena import SimParams, gpu, make_world, reset
 from arena.params import ScoringParams
-from arena.programs import drive, trial_args
-from arena.sim import state_from_rows
+from arena.programs import drive
 from arena.state import CarState
 from tournaments.bench import bench_genomes
 
@@ -49,20 +48,13 @@ def _trial(kind: str, scoring: str, n_cars: int = 6, seed: int = 3):
         reaches[individual]
 
 
-def _on_host(world, state, program, individual, angles, reaches, steps) -> CarState:
-    common, drivers, cars, starts = trial_args(world, state, program, individual, angles,
-                                               reaches, steps)
-    f, i, b = gpu.run_on_host((*common, *drivers, *cars, *starts), state.n_cars)
-    return state_from_rows(state, f, i, b, state.step + steps)
-
-
 @pytest.mark.parametrize("kind", ["sensor", "newtonian", "open-loop", "action-sequence",
                                   "force-field"])
 @pytest.mark.parametrize("scoring", ["paper", "gates"])
 def test_kernel_source_on_host_equals_the_core(kind, scoring):
     world, state, program, individual, angles, reaches = _trial(kind, scoring)
     core = drive(world, state, program, individual, angles, reaches, STEPS)
-    host = _on_host(world, state, program, individual, angles, reaches, STEPS)
+    host = gpu.drive_on_host(world, state, program, individual, angles, reaches, STEPS)
     assert _same(host, core)
     assert core.step == host.step == STEPS
     # The cars went somewhere: the comparison is not of standing cars alone.
@@ -73,7 +65,7 @@ def test_kernel_source_continues_a_trial():
     world, state, program, individual, angles, reaches = _trial("sensor", "paper", seed=5)
     half = drive(world, state, program, individual, angles, reaches, 30)
     core = drive(world, half, program, individual, angles, reaches, 40)
-    host = _on_host(world, half, program, individual, angles, reaches, 40)
+    host = gpu.drive_on_host(world, half, program, individual, angles, reaches, 40)
     assert _same(host, core)
 
 

@@ -182,3 +182,35 @@ def test_workers_leave_when_the_main_process_is_killed_outright():
         assert not any(_alive(p) for p in workers)
     finally:
         main.kill()
+
+
+def test_cuda_backend_without_a_device_is_one_line(monkeypatch: pytest.MonkeyPatch):
+    from arena import gpu
+
+    monkeypatch.setattr(gpu, "available", lambda: False)
+    with pytest.raises(UserError, match="--backend cuda: no CUDA device"):
+        make_backend("cuda")
+
+
+def test_cuda_backend_sends_every_evaluation_to_the_gpu_path(
+    serial_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    """With the kernel run on the host in place of the device (bit for bit the CPU core), the
+    cuda backend's tournament is the serial one, and every evaluation went through
+    arena.gpu.drive."""
+    from arena import gpu
+
+    calls: list[int] = []
+
+    def on_host(world, state, *args):  # type: ignore[no-untyped-def]
+        calls.append(state.n_cars)
+        return gpu.drive_on_host(world, state, *args)
+
+    monkeypatch.setattr(gpu, "available", lambda: True)
+    monkeypatch.setattr(gpu, "drive", on_host)
+    backend = make_backend("cuda")
+    assert backend.name == "cuda"
+    _same(serial_run, _tournament(tmp_path, backend))
+    # Generations of the generalist (2) and the specialists (2 on each of 2 tracks), the
+    # finalists' selection and the evaluation, at the least.
+    assert len(calls) >= 2 + 2 * 2 + 2

@@ -32,9 +32,10 @@ def register(subparsers: Any) -> None:
                    help="continue the interrupted tournament in DIR")
     p.add_argument("--quick", action="store_true",
                    help="the same tournament on a small budget (seconds)")
-    p.add_argument("--backend", choices=("serial", "process", "ray"), default="serial",
+    p.add_argument("--backend", choices=("serial", "process", "ray", "cuda"), default="serial",
                    help="where the work runs (default: serial, this process, whose compiled "
-                        "trials use every core through threads)")
+                        "trials use every core through threads; cuda: the evaluations' trials "
+                        "on the CUDA device)")
     p.add_argument("--address", metavar="HOST:PORT|auto",
                    help="the Ray cluster to join (with --backend ray)")
     p.add_argument("--jobs", type=int, metavar="N",
