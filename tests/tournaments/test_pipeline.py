@@ -224,8 +224,12 @@ def test_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
 
 def test_tracks_without_randomize_ranges_are_named(tmp_path: Path):
     """Random starts on such a track all stand on the pole: the evaluation says which."""
+    import yaml
+
+    doc = yaml.safe_load(tracks_lib.generate(seed=1).to_yaml())
+    del doc["randomize"]
     generated = tmp_path / "g.yaml"
-    generated.write_text(tracks_lib.generate(seed=1).to_yaml())
+    generated.write_text(yaml.safe_dump(doc))
     cfg = C.from_data({"tracks": {"training": ["classic", str(generated)],
                                   "heldout": ["oval"]}})
     assert load_tracks(cfg).fixed_starts == ("generated-1",)
