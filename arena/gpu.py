@@ -1,17 +1,15 @@
 """Time trials on a CUDA device: the core's per-car rules, compiled for the GPU by numba.
 
-One GPU thread drives one car through a whole time trial, in the loop of
-:func:`arena.kernels.trials_kernel`: per step its sensors and its program's action
-(:func:`arena.kernels.program_action_car`), its move with the wall contacts
-(:func:`arena.kernels.move_car`) and its scoring (:func:`arena.kernels.score_car`). Those helpers
-are the CPU core's own: numba compiles them for the CUDA target from the same Python source,
-so every rule still has one implementation. Only the loop around them is written again here,
-with the car's scratch in the thread's local memory (at most :data:`MAX_INPUTS` network
-inputs, :data:`MAX_HIDDEN` hidden neurons and :data:`MAX_RAYS` wall sensors).
+One GPU thread drives one car through a whole time trial: :func:`arena.kernels.trial_car`, the
+CPU core's own per-car trial (its sensors and its program's action, its move with the wall
+contacts and its scoring, step after step), which numba compiles for the CUDA target from the
+same Python source, so every rule has one implementation. The kernel only gives each thread
+its car's scratch in local memory (at most :data:`MAX_INPUTS` network inputs,
+:data:`MAX_HIDDEN` hidden neurons and :data:`MAX_RAYS` wall sensors).
 
 Without a GPU, :func:`run_on_host` runs the kernel's own source on the CPU, one thread after
 another, with the CPU-compiled helpers: it equals :func:`arena.programs.drive` bit for bit,
-which the tests check, so the kernel's loop is tested where CI runs.
+which the tests check, so the kernel is tested where CI runs.
 
 Rounding: the GPU computes sin, cos, atan2 and exp with its own library (libdevice) and fuses
 multiply-adds, so its results differ from the CPU core's in the last bits, and a car's
@@ -23,7 +21,6 @@ Races (cars that can touch) stay on the CPU: :func:`drive` refuses a world with 
 from __future__ import annotations
 
 import functools
-import math
 import types
 from typing import Any
 
@@ -113,73 +110,28 @@ def trials_gpu(
     finish_step0, wall_hits0, car_hits0, wall_contact0, start_x, start_y, start_arc, step0,
     out_f, out_i, out_b,
 ):
-    """The CUDA kernel: thread i runs car i's whole trial; arguments and outputs as
-    :func:`arena.kernels.trials_kernel` (compiled by :func:`_kernel`)."""
+    """The CUDA kernel: thread i runs car i's whole trial (:func:`arena.kernels.trial_car`);
+    arguments and outputs as :func:`arena.kernels.trials_kernel` (compiled by
+    :func:`_kernel`)."""
     i = cuda.grid(1)
     if i >= x0.shape[0]:
         return
-    kt = K.unpack(k)
-    need_newtonian = K.reads_source(sources, K.SOURCE_NEWTONIAN)
-    n_rays = angles.shape[1]
-    timeless = kind == K.KIND_FIELD or (
-        kind == K.KIND_MLP and not K.reads_source(sources, K.SOURCE_STEP))
-    x_in = cuda.local.array(MAX_INPUTS, _f8)
-    hidden = cuda.local.array(MAX_HIDDEN, _f8)
-    newt = cuda.local.array((1, 7), _f8)
+    world = (ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell, tpos,
+             grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
+             car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper, mask, mask_h, mask_w,
+             car_mask_base, car_size)
+    drivers = (kind, header, sources, scale, weights, table, individual, angles, reaches, steps)
+    cars = (x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0,
+            finished0, finish_step0, wall_hits0, car_hits0, wall_contact0, start_x, start_y,
+            start_arc, step0)
     # One opponent slot of zeros reads as no opponent: every opponent input is 0.
     opp = cuda.local.array((1, 1, 3), _f8)
     for f in range(3):
         opp[0, 0, f] = 0.0
-    cos_a = cuda.local.array(MAX_RAYS, _f8)
-    sin_a = cuda.local.array(MAX_RAYS, _f8)
-    for j in range(n_rays):
-        cos_a[j], sin_a[j] = math.cos(angles[i, j]), math.sin(angles[i, j])
-    row = individual[i]
-    t_id, base, inv = track_id[i], car_sdf_base[i], car_inv_cell[i]
-    x, y, vx, vy, h, om = x0[i], y0[i], vx0[i], vy0[i], heading0[i], omega0[i]
-    nxt, done, arc, fin, fin_step = next0[i], passed0[i], arc0[i], finished0[i], \
-        finish_step0[i]
-    progress, laps = progress0[i], laps0[i]
-    hits, contact = wall_hits0[i], wall_contact0[i]
-    for t in range(steps):
-        step = step0 + t
-        ch, sh = math.cos(h), math.sin(h)
-        a = K.program_action_car(
-            kt, kind, header, sources, scale, weights, table, row, step,
-            (x, y, vx, vy, h, ch, sh), aim_x, aim_y, car_cp_base[i] + nxt, mask,
-            car_mask_base[i], inv, (mask_h, mask_w), cos_a, sin_a, reaches[i],
-            (car_size[i, 0], car_size[i, 1]), need_newtonian, opp, x_in, hidden, newt,
-        )
-        d, s = K.decode_action(a)
-        px, py, ph, pvx, pvy, pom = x, y, h, vx, vy, om
-        pnxt, pdone, parc, pprog, plaps, pfin, pfin_step = (nxt, done, arc, progress, laps,
-                                                            fin, fin_step)
-        x, y, h, vx, vy, om, touched, _, _ = K.move_car(
-            kt, ox, oy, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, ch, sh, vx, vy,
-            om, d, s,
-        )
-        arc, progress, nxt, done, laps, fin, fin_step = K.score_car(
-            tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1], inv,
-            aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i], car_n_cp[i],
-            car_lap[i], car_inv_lap[i], race_laps[i], paper, x, y, arc, nxt, done,
-            start_x[i], start_y[i], start_arc[i], fin, fin_step, step + 1,
-        )
-        still = (x == px and y == py and h == ph and vx == pvx and vy == pvy and om == pom
-                 and nxt == pnxt and done == pdone and arc == parc and progress == pprog
-                 and laps == plaps and fin == pfin and fin_step == pfin_step
-                 and touched == contact)
-        hits += touched and not contact
-        contact = touched
-        if still and (timeless or (kind == K.KIND_SEQUENCE and step >= header[0])):
-            break  # a fixed point: every later step is this one again
-    out_f[K.F_X, i], out_f[K.F_Y, i], out_f[K.F_HEADING, i] = x, y, h
-    out_f[K.F_VX, i], out_f[K.F_VY, i], out_f[K.F_OMEGA, i] = vx, vy, om
-    out_f[K.F_ARC, i], out_f[K.F_PROGRESS, i] = arc, progress
-    out_i[K.I_NEXT, i], out_i[K.I_PASSED, i], out_i[K.I_LAPS, i] = nxt, done, laps
-    out_i[K.I_FINISH_STEP, i], out_i[K.I_WALL_HITS, i] = fin_step, hits
-    out_i[K.I_CAR_HITS, i] = car_hits0[i]
-    out_b[K.B_FINISHED, i], out_b[K.B_WALL_CONTACT, i] = fin, contact
-    out_b[K.B_CAR_CONTACT, i] = False
+    scratch = (cuda.local.array(MAX_INPUTS, _f8), cuda.local.array(MAX_HIDDEN, _f8),
+               cuda.local.array((1, 7), _f8), opp, cuda.local.array(MAX_RAYS, _f8),
+               cuda.local.array(MAX_RAYS, _f8))
+    K.trial_car(K.unpack(k), world, drivers, cars, i, scratch, out_f, out_i, out_b)
 
 
 @functools.cache

@@ -1778,65 +1778,96 @@ def trials_kernel(
     that step to the end: its trial stops there, with the same result.
     """
     kt = unpack(k)
-    n = x0.shape[0]
-    need_newtonian = reads_source(sources, SOURCE_NEWTONIAN)
+    world = (ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell, tpos,
+             grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
+             car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper, mask, mask_h, mask_w,
+             car_mask_base, car_size)
+    drivers = (kind, header, sources, scale, weights, table, individual, angles, reaches, steps)
+    cars = (x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0,
+            finished0, finish_step0, wall_hits0, car_hits0, wall_contact0, start_x, start_y,
+            start_arc, step0)
     n_rays = angles.shape[1]
-    timeless = kind == KIND_FIELD or (kind == KIND_MLP and not reads_source(sources, SOURCE_STEP))
-    for i in numba.prange(n):
+    for i in numba.prange(x0.shape[0]):
         x_in = np.empty(sources.shape[0])
         hidden = np.empty(header[1] if kind == KIND_MLP else 0)
         newt = np.empty((1, 7))
         opp = np.zeros((1, 0, 3))  # no opponents in a time trial
         cos_a = np.empty(n_rays)
         sin_a = np.empty(n_rays)
-        for j in range(n_rays):
-            cos_a[j], sin_a[j] = math.cos(angles[i, j]), math.sin(angles[i, j])
-        row = individual[i]
-        t_id, base, inv = track_id[i], car_sdf_base[i], car_inv_cell[i]
-        x, y, vx, vy, h, om = x0[i], y0[i], vx0[i], vy0[i], heading0[i], omega0[i]
-        nxt, done, arc, fin, fin_step = next0[i], passed0[i], arc0[i], finished0[i], \
-            finish_step0[i]
-        progress, laps = progress0[i], laps0[i]
-        hits, contact = wall_hits0[i], wall_contact0[i]
-        for t in range(steps):
-            step = step0 + t
-            ch, sh = math.cos(h), math.sin(h)
-            a = program_action_car(
-                kt, kind, header, sources, scale, weights, table, row, step,
-                (x, y, vx, vy, h, ch, sh), aim_x, aim_y, car_cp_base[i] + nxt, mask,
-                car_mask_base[i], inv, (mask_h, mask_w), cos_a, sin_a, reaches[i],
-                (car_size[i, 0], car_size[i, 1]), need_newtonian, opp, x_in, hidden, newt,
-            )
-            d, s = decode_action(a)
-            px, py, ph, pvx, pvy, pom = x, y, h, vx, vy, om
-            pnxt, pdone, parc, pprog, plaps, pfin, pfin_step = (nxt, done, arc, progress, laps,
-                                                                fin, fin_step)
-            x, y, h, vx, vy, om, touched, _, _ = move_car(
-                kt, ox, oy, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, ch, sh, vx, vy,
-                om, d, s,
-            )
-            arc, progress, nxt, done, laps, fin, fin_step = score_car(
-                tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1], inv,
-                aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i], car_n_cp[i],
-                car_lap[i], car_inv_lap[i], race_laps[i], paper, x, y, arc, nxt, done,
-                start_x[i], start_y[i], start_arc[i], fin, fin_step, step + 1,
-            )
-            still = (x == px and y == py and h == ph and vx == pvx and vy == pvy and om == pom
-                     and nxt == pnxt and done == pdone and arc == parc and progress == pprog
-                     and laps == plaps and fin == pfin and fin_step == pfin_step
-                     and touched == contact)
-            hits += touched and not contact
-            contact = touched
-            if still and (timeless or (kind == KIND_SEQUENCE and step >= header[0])):
-                break  # a fixed point: every later step is this one again
-        out_f[F_X, i], out_f[F_Y, i], out_f[F_HEADING, i] = x, y, h
-        out_f[F_VX, i], out_f[F_VY, i], out_f[F_OMEGA, i] = vx, vy, om
-        out_f[F_ARC, i], out_f[F_PROGRESS, i] = arc, progress
-        out_i[I_NEXT, i], out_i[I_PASSED, i], out_i[I_LAPS, i] = nxt, done, laps
-        out_i[I_FINISH_STEP, i], out_i[I_WALL_HITS, i] = fin_step, hits
-        out_i[I_CAR_HITS, i] = car_hits0[i]
-        out_b[B_FINISHED, i], out_b[B_WALL_CONTACT, i] = fin, contact
-        out_b[B_CAR_CONTACT, i] = False
+        trial_car(kt, world, drivers, cars, i, (x_in, hidden, newt, opp, cos_a, sin_a), out_f,
+                  out_i, out_b)
+
+
+@numba.njit(cache=True, inline="always")
+def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
+    """Car i's whole time trial (:func:`trials_kernel`, and the GPU's kernel in
+    :mod:`arena.gpu`), into column i of the output blocks.
+
+    ``world``, ``drivers`` and ``cars``: :func:`trials_kernel`'s arguments in its order, in
+    three tuples (the world's arrays and constants; the program, rows, sensors and steps; the
+    cars' state, starts and first step number); ``scratch``: the car's network inputs (I,),
+    hidden neurons (H,), Newtonian inputs (1, 7), opponents (1, M, 3, zeros) and its sensors'
+    cosines and sines (S,) (any contents: each is written before it is read).
+    """
+    (ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell, tpos, grid_w,
+     car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base, car_radius,
+     car_n_cp, car_lap, car_inv_lap, race_laps, paper, mask, mask_h, mask_w, car_mask_base,
+     car_size) = world
+    kind, header, sources, scale, weights, table, individual, angles, reaches, steps = drivers
+    (x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0, finished0,
+     finish_step0, wall_hits0, car_hits0, wall_contact0, start_x, start_y, start_arc,
+     step0) = cars
+    x_in, hidden, newt, opp, cos_a, sin_a = scratch
+    need_newtonian = reads_source(sources, SOURCE_NEWTONIAN)
+    timeless = kind == KIND_FIELD or (kind == KIND_MLP and not reads_source(sources, SOURCE_STEP))
+    for j in range(angles.shape[1]):
+        cos_a[j], sin_a[j] = math.cos(angles[i, j]), math.sin(angles[i, j])
+    row = individual[i]
+    t_id, base, inv = track_id[i], car_sdf_base[i], car_inv_cell[i]
+    x, y, vx, vy, h, om = x0[i], y0[i], vx0[i], vy0[i], heading0[i], omega0[i]
+    nxt, done, arc, fin, fin_step = next0[i], passed0[i], arc0[i], finished0[i], \
+        finish_step0[i]
+    progress, laps = progress0[i], laps0[i]
+    hits, contact = wall_hits0[i], wall_contact0[i]
+    for t in range(steps):
+        step = step0 + t
+        ch, sh = math.cos(h), math.sin(h)
+        a = program_action_car(
+            kt, kind, header, sources, scale, weights, table, row, step,
+            (x, y, vx, vy, h, ch, sh), aim_x, aim_y, car_cp_base[i] + nxt, mask,
+            car_mask_base[i], inv, (mask_h, mask_w), cos_a, sin_a, reaches[i],
+            (car_size[i, 0], car_size[i, 1]), need_newtonian, opp, x_in, hidden, newt,
+        )
+        d, s = decode_action(a)
+        px, py, ph, pvx, pvy, pom = x, y, h, vx, vy, om
+        pnxt, pdone, parc, pprog, plaps, pfin, pfin_step = (nxt, done, arc, progress, laps,
+                                                            fin, fin_step)
+        x, y, h, vx, vy, om, touched, _, _ = move_car(
+            kt, ox, oy, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, ch, sh, vx, vy,
+            om, d, s,
+        )
+        arc, progress, nxt, done, laps, fin, fin_step = score_car(
+            tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1], inv,
+            aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i], car_n_cp[i],
+            car_lap[i], car_inv_lap[i], race_laps[i], paper, x, y, arc, nxt, done,
+            start_x[i], start_y[i], start_arc[i], fin, fin_step, step + 1,
+        )
+        still = (x == px and y == py and h == ph and vx == pvx and vy == pvy and om == pom
+                 and nxt == pnxt and done == pdone and arc == parc and progress == pprog
+                 and laps == plaps and fin == pfin and fin_step == pfin_step
+                 and touched == contact)
+        hits += touched and not contact
+        contact = touched
+        if still and (timeless or (kind == KIND_SEQUENCE and step >= header[0])):
+            break  # a fixed point: every later step is this one again
+    out_f[F_X, i], out_f[F_Y, i], out_f[F_HEADING, i] = x, y, h
+    out_f[F_VX, i], out_f[F_VY, i], out_f[F_OMEGA, i] = vx, vy, om
+    out_f[F_ARC, i], out_f[F_PROGRESS, i] = arc, progress
+    out_i[I_NEXT, i], out_i[I_PASSED, i], out_i[I_LAPS, i] = nxt, done, laps
+    out_i[I_FINISH_STEP, i], out_i[I_WALL_HITS, i] = fin_step, hits
+    out_i[I_CAR_HITS, i] = car_hits0[i]
+    out_b[B_FINISHED, i], out_b[B_WALL_CONTACT, i] = fin, contact
+    out_b[B_CAR_CONTACT, i] = False
 
 
 @numba.njit(cache=True, parallel=True)
