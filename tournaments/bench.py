@@ -73,7 +73,14 @@ from arena.env import parallel_env
 from arena.programs import PolicyProgram, drive
 from arena.state import CarState, World
 from arena.walls import BROAD_MARGIN_CELLS, CONTACT_SKIN, car_outline, sdf_nearest, wall_corners
-from tournaments.evaluate import EvalTask, ScoringName, evaluate, sim_params, start_poses
+from tournaments.evaluate import (
+    Device,
+    EvalTask,
+    ScoringName,
+    evaluate,
+    sim_params,
+    start_poses,
+)
 from tournaments.naive import Car, NaiveSim, NaiveTrack, drivers_from_genomes
 
 #: The paper's time for one 100 x 100 evolution of sensor-based drivers (4 min 22 s, Java 1.4.2
@@ -320,14 +327,14 @@ def _warm_up() -> None:
 # --- time trials ---------------------------------------------------------------------------
 
 
-def time_trial(config: BenchConfig) -> dict[str, Any]:
+def time_trial(config: BenchConfig, device: Device = "cpu") -> dict[str, Any]:
     """Car-steps per second of a fitness evaluation of a paper-style generation.
 
     ``n_drivers`` bench drivers x ``headline_batch / n_drivers`` random starts on ``classic``,
     ``trial_steps`` steps, paper scoring, through :func:`tournaments.evaluate.evaluate` (world
     building, the driver program, reset, and the whole trial in one
-    :func:`arena.programs.drive` call on numba's threads), timed ``headline_repeats`` times
-    from the same starts.
+    :func:`arena.programs.drive` call on numba's threads, or :func:`arena.gpu.drive` with
+    ``device="cuda"``), timed ``headline_repeats`` times from the same starts.
 
     Returns:
         ``{"cars", "drivers", "starts", "steps", "repeats", "seconds", "cpu_seconds",
@@ -349,7 +356,8 @@ def time_trial(config: BenchConfig) -> dict[str, Any]:
         one = Clock()
         with one.timing():
             fit = evaluate(controller, genomes, [track], trials=starts, start="random",
-                           steps=config.trial_steps, scoring="paper", rng=copy.deepcopy(rng))
+                           steps=config.trial_steps, scoring="paper", rng=copy.deepcopy(rng),
+                           device=device)
         clock.seconds += one.seconds
         clock.cpu_seconds += one.cpu_seconds
         singles.append(fit.car_steps / max(one.seconds, 1e-12))

@@ -10,6 +10,7 @@ and writes one JSON object. Without a CUDA device it says so and measures the CP
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -33,7 +34,9 @@ from tournaments.bench import (
     numba_threads,
     sample_trials,
     tile_batch,
+    time_trial,
 )
+from tournaments.evaluate import Device
 
 
 @dataclass(frozen=True)
@@ -50,11 +53,17 @@ class GpuBenchConfig:
     """Cars of each batch compared with the CPU core after the same steps."""
     cpu_sizes: tuple[int, ...] = (10_000, 100_000)
     """Cars per batch of the CPU series beside it (the CPU at 10^6 cars takes minutes)."""
+    evaluation_drivers: tuple[int, ...] = (100, 10_000)
+    """Drivers of the whole evaluations timed (``racearena bench``'s headline, 3 random
+    starts of 500 steps each, at these populations), on the device and on the CPU."""
+    evaluation_repeats: int = 3
+    """Evaluations timed at each population."""
 
     @classmethod
     def quick(cls) -> GpuBenchConfig:
         """Tiny sizes: every code path in seconds (the tests)."""
-        return cls(sizes=(3, 5), steps=4, min_seconds=0.0, check_cars=2, cpu_sizes=(3,))
+        return cls(sizes=(3, 5), steps=4, min_seconds=0.0, check_cars=2, cpu_sizes=(3,),
+                   evaluation_drivers=(2,), evaluation_repeats=1)
 
 
 @dataclass(frozen=True)
@@ -65,6 +74,8 @@ class Runner:
     launch: Callable[[tuple[Any, ...], int], tuple[Any, Any, Any]]
     wait: Callable[[], None]
     fetch: Callable[[Any], np.ndarray]
+    device: Device
+    """``cuda`` for the device (whole evaluations are timed there too), ``cpu`` for the host."""
 
 
 def device_runner() -> Runner:
@@ -76,7 +87,7 @@ def device_runner() -> Runner:
                                batch.angles, batch.reaches, steps)
 
     return Runner(place=place, launch=gpu.launch, wait=cuda.synchronize,
-                  fetch=lambda a: a.copy_to_host())
+                  fetch=lambda a: a.copy_to_host(), device="cuda")
 
 
 def host_runner() -> Runner:
@@ -90,7 +101,7 @@ def host_runner() -> Runner:
         return (*common, *drivers, *cars, *starts)
 
     return Runner(place=place, launch=gpu.run_on_host, wait=lambda: None,
-                  fetch=np.asarray)
+                  fetch=np.asarray, device="cpu")
 
 
 def gpu_rate(batch: Batch, config: GpuBenchConfig, runner: Runner) -> dict[str, Any]:
@@ -167,6 +178,21 @@ def gpu_series(sample: TrialSample, config: GpuBenchConfig, runner: Runner
     return {str(n): gpu_rate(tile_batch(sample, n), config, runner) for n in config.sizes}
 
 
+def evaluations(config: GpuBenchConfig, bench: BenchConfig, device: Device
+                ) -> dict[str, dict[str, Any]]:
+    """:func:`tournaments.bench.time_trial` (a whole evaluation through
+    :func:`tournaments.evaluate.evaluate`) at each of ``config.evaluation_drivers`` drivers
+    on ``device``, keyed by the drivers as text (the first evaluation's compile untimed)."""
+    out = {}
+    for drivers in config.evaluation_drivers:
+        sized = dataclasses.replace(bench, n_drivers=drivers, headline_batch=3 * drivers,
+                                    headline_repeats=1)
+        time_trial(sized, device)  # compile, first-call costs
+        out[str(drivers)] = time_trial(
+            dataclasses.replace(sized, headline_repeats=config.evaluation_repeats), device)
+    return out
+
+
 def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None
         ) -> dict[str, Any]:
     """The GPU series (when a device is there, or ``runner`` is given) and the CPU series
@@ -188,6 +214,11 @@ def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None
         result["gpu_time_trial_car_steps_per_second_by_batch"] = {
             k: v["car_steps_per_second"] for k, v in series.items()}
         result["gpu_time_trials_by_batch"] = series
+        if runner.device == "cuda":
+            gpu_eval = evaluations(config, bench, "cuda")
+            result["gpu_evaluation_car_steps_per_second_by_drivers"] = {
+                k: v["car_steps_per_second"] for k, v in gpu_eval.items()}
+            result["gpu_evaluations"] = gpu_eval
     else:
         result["gpu_time_trial_car_steps_per_second_by_batch"] = None
         result["note"] = "no CUDA device: CPU figures only"
@@ -199,6 +230,10 @@ def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None
     result["cpu_time_trial_car_steps_per_second_by_batch_1_thread"] = {
         k: v["car_steps_per_second"] for k, v in cpu_1.items()}
     result["cpu_time_trials_by_batch"] = cpu
+    cpu_eval = evaluations(config, bench, "cpu")
+    result["cpu_evaluation_car_steps_per_second_by_drivers"] = {
+        k: v["car_steps_per_second"] for k, v in cpu_eval.items()}
+    result["cpu_evaluations"] = cpu_eval
     result["seconds"] = time.perf_counter() - started
     return result
 
@@ -222,6 +257,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"bench_gpu: GPU {cars} cars: {rate / 1e6:.1f} M car-steps/s", file=sys.stderr)
     for cars, rate in result["cpu_time_trial_car_steps_per_second_by_batch"].items():
         print(f"bench_gpu: CPU {cars} cars: {rate / 1e6:.2f} M car-steps/s", file=sys.stderr)
+    for key in ("gpu_evaluation_car_steps_per_second_by_drivers",
+                "cpu_evaluation_car_steps_per_second_by_drivers"):
+        for drivers, rate in (result.get(key) or {}).items():
+            print(f"bench_gpu: {key[:3].upper()} evaluation of {drivers} drivers x 3 starts: "
+                  f"{rate / 1e6:.2f} M car-steps/s", file=sys.stderr)
     print(f"bench_gpu: wrote {args.out}", file=sys.stderr)
     return 0
 

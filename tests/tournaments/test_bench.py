@@ -297,6 +297,30 @@ def test_gpu_bench_code_paths_run_on_the_host() -> None:
     assert all(v > 0 for v in cpu.values())
     assert all(v > 0 for v in
                result["cpu_time_trial_car_steps_per_second_by_batch_1_thread"].values())
+    evals = result["cpu_evaluation_car_steps_per_second_by_drivers"]
+    assert set(evals) == {str(n) for n in config.evaluation_drivers}
+    assert all(v > 0 for v in evals.values())
+    assert "gpu_evaluations" not in result  # whole evaluations are timed on a device only
+
+
+def test_the_headline_evaluation_runs_on_the_gpu_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    """time_trial(device="cuda") sends the evaluation's trial through arena.gpu.drive (here
+    its host twin, bit for bit the core): the same drivers, the same mean progress."""
+    from arena import gpu
+    from tournaments.bench import time_trial
+
+    calls: list[int] = []
+
+    def on_host(world, state, *args):  # type: ignore[no-untyped-def]
+        calls.append(state.n_cars)
+        return gpu.drive_on_host(world, state, *args)
+
+    monkeypatch.setattr(gpu, "drive", on_host)
+    config = BenchConfig.quick()
+    on_gpu = time_trial(config, device="cuda")
+    assert calls == [config.headline_batch] * config.headline_repeats
+    assert on_gpu["mean_progress"] == time_trial(config)["mean_progress"]
+    assert on_gpu["car_steps_per_second"] > 0
 
 
 def test_gpu_bench_without_a_device_writes_cpu_figures(
