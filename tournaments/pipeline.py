@@ -27,12 +27,14 @@ whether it was interrupted or not and on whatever backend.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+import tracks as tracks_lib
 from agents.base import Driver
 from tournaments import config as config_lib
 from tournaments.backends import Backend, SerialBackend
@@ -48,6 +50,7 @@ from tournaments.stages.common import (
     EVALUATION_FILE,
     GENERALIST,
     HISTORY_COLUMNS,
+    INPUTS_FILE,
     RACES_DIR,
     REPORT_FILE,
     STANDINGS_FILE,
@@ -75,14 +78,56 @@ from tournaments.stages.races import (
 STAGES = ("generalist", "specialists", "evaluation", "races", "standings", "report")
 
 
+def input_files(config: TournamentConfig) -> list[tuple[str, str]]:
+    """The files a tournament reads besides its folder: ``(field, path)`` of every track given
+    as a file (not a bundled name) and every saved driver of ``races.drivers``."""
+    fields = [(f"tracks.training[{i}]", t) for i, t in enumerate(config.tracks.training)]
+    fields += [(f"tracks.heldout[{i}]", t) for i, t in enumerate(config.tracks.heldout)]
+    fields += [(f"races.tracks[{i}]", t) for i, t in enumerate(config.races.tracks)]
+    fields = [(f, t) for f, t in fields if tracks_lib.names_a_file(t)]
+    return fields + [(f"races.drivers[{i}]", d) for i, d in enumerate(config.races.drivers)]
+
+
+def _fingerprints(config: TournamentConfig) -> dict[str, str]:
+    """SHA-256 of each of :func:`input_files`, by path (a file that cannot be read: empty)."""
+    out = {}
+    for _, path in input_files(config):
+        try:
+            out[path] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        except OSError:
+            out[path] = ""
+    return out
+
+
+def _check_inputs(config: TournamentConfig, folder: Path) -> None:
+    """A resumed tournament reads the files it started with, or it says which changed.
+
+    Raises:
+        UserError: a track or driver file differs from the one the tournament started with.
+    """
+    path = folder / INPUTS_FILE
+    if not path.is_file():  # a tournament started before the files were recorded
+        return
+    started = read_json(path, "sha256")["sha256"]
+    now = _fingerprints(config)
+    for field, file in input_files(config):
+        if file in started and started[file] != now.get(file):
+            what = "is gone or unreadable" if not now.get(file) else "has changed"
+            raise UserError(f"{folder / CONFIG_FILE}: {field}: {file} {what} since the "
+                            "tournament started; a resumed tournament must read the same "
+                            "files (restore it, or start a new tournament)")
+
+
 def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bool = False
             ) -> TournamentConfig:
     """The config to run in folder ``out``: written there for a new tournament; for a resumed
-    one read from there (and ``config``, when given, must agree with it).
+    one read from there (and ``config``, when given, must agree with it). A new tournament
+    records the SHA-256 of the track and driver files it reads (``inputs.json``); a resumed
+    one checks them.
 
     Raises:
-        UserError: a new tournament in a folder that holds one, a resumed one without it, or a
-            resumed one with a different configuration.
+        UserError: a new tournament in a folder that holds one, a resumed one without it, a
+            resumed one with a different configuration, or one whose input files changed.
     """
     folder = Path(out)
     path = folder / CONFIG_FILE
@@ -93,11 +138,13 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
             stored = config_lib.from_data(read_json(path), str(path))
         except ValueError as err:
             raise UserError(" ".join(str(err).splitlines())) from None
+        _check_inputs(stored, folder)
         return stored
     if path.exists():
         raise UserError(f"{folder}: already holds a tournament; continue it with --resume "
                         f"{folder} or choose another --out")
     folder.mkdir(parents=True, exist_ok=True)
+    write_json(folder / INPUTS_FILE, {"sha256": _fingerprints(config)})
     write_json(path, config.to_json())
     return config
 

@@ -8,7 +8,7 @@
 
 from tracks.generate import generate
 from tracks.io import parse
-from tracks.library import load, names
+from tracks.library import load, names, names_a_file
 from tracks.render import render_track
 from tracks.schema import Checkpoint, Randomize, StartSlot, Track, TrackError
 
@@ -21,6 +21,7 @@ __all__ = [
     "generate",
     "load",
     "names",
+    "names_a_file",
     "parse",
     "render_track",
 ]

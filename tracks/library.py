@@ -59,9 +59,15 @@ def load(name_or_path: str | Path) -> Track:
         raise TrackError(
             repr(name_or_path), "", "expected a bundled track name or the path of a track file"
         )
-    text = name_or_path
+    if names_a_file(name_or_path):
+        return io.read_file(name_or_path)
+    return bundled(name_or_path)
+
+
+def names_a_file(text: str) -> bool:
+    """Whether :func:`load` reads ``text`` as the path of a track file (not a bundled name):
+    it contains a path separator, ends in ``.yaml`` / ``.yml``, or names an existing file
+    that is not a bundled name."""
     if any(sep in text for sep in ("/", "\\")) or text.endswith((".yaml", ".yml")):
-        return io.read_file(text)
-    if text in names() or not Path(text).is_file():
-        return bundled(text)
-    return io.read_file(text)
+        return True
+    return text not in names() and Path(text).is_file()

@@ -3,6 +3,7 @@ at any point, the command line."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import shutil
@@ -279,3 +280,31 @@ def test_a_missing_saved_driver_names_the_config_and_field(tmp_path: Path,
     assert err.startswith(f"{tmp_path / 't.yaml'}: races.drivers[0]: "
                           f"{tmp_path / 'nosuch.json'}: file: ")  # resolved from the config
     assert not (tmp_path / "x").exists()
+
+
+def test_a_resumed_tournament_reads_the_files_it_started_with(tmp_path: Path):
+    """The SHA-256 of every track file and saved driver is kept in inputs.json; a resumed
+    tournament whose files changed or went says which, and runs once they are back."""
+    cfg = _config(tmp_path)
+    track = tmp_path / "loop.yaml"
+    track.write_text(tracks_lib.load("oval").to_yaml().replace("name: oval", "name: loop"))
+    cfg = dataclasses.replace(cfg, tracks=dataclasses.replace(
+        cfg.tracks, heldout=(str(track),)), races=dataclasses.replace(cfg.races, tracks=()))
+    out = tmp_path / "out"
+    run_tournament(cfg, out, progress=False, stop_after="generalist")
+    recorded = json.loads((out / "inputs.json").read_text())["sha256"]
+    assert set(recorded) == {str(track), str(tmp_path / "old.json")}
+    driver = tmp_path / "old.json"
+    original = driver.read_bytes()
+    driver.write_bytes(original.replace(b'"old"', b'"new"'))
+    with pytest.raises(UserError, match=r"races.drivers\[0\]: .*old.json has changed since "
+                                        r"the tournament started"):
+        run_tournament(cfg, out, resume=True, progress=False, stop_after="specialists")
+    driver.write_bytes(original)
+    track_text = track.read_bytes()
+    track.unlink()
+    with pytest.raises(UserError, match=r"tracks.heldout\[0\]: .*loop.yaml is gone"):
+        run_tournament(cfg, out, resume=True, progress=False, stop_after="specialists")
+    track.write_bytes(track_text)
+    run_tournament(cfg, out, resume=True, progress=False, stop_after="specialists")
+    assert (out / "drivers" / "specialist-oval.json").is_file()
