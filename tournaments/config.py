@@ -511,12 +511,14 @@ def parse(text: str, source: str = "<string>", base: str | os.PathLike[str] | No
     Args:
         text: the YAML document.
         source: what error messages call the file.
-        base: folder that relative paths of ``races.drivers`` are relative to (None: as given).
+        base: folder that relative paths of track files and of ``races.drivers`` are
+            relative to (None: as given).
 
     Raises:
         ConfigError: the first problem, as one line ``source: field: reason``.
     """
     from tracks.io import load_yaml  # the project's one safe YAML loader
+    from tracks.library import names_a_file
     from tracks.schema import TrackError
 
     if len(text) > MAX_FILE_BYTES:
@@ -527,18 +529,30 @@ def parse(text: str, source: str = "<string>", base: str | os.PathLike[str] | No
         raise ConfigError(source, err.field, err.reason.replace("track files",
                                                                "tournament files")) from None
     config = from_data(data, source)
-    if base is not None and config.races.drivers:
+    if base is not None:
         folder = Path(base)
-        drivers = tuple(str(p if Path(p).is_absolute() else folder / p)
-                        for p in config.races.drivers)
+
+        def under(path: str) -> str:
+            return path if Path(path).is_absolute() else str(folder / path)
+
+        def track(entry: str) -> str:  # a bundled name stays a name
+            return under(entry) if names_a_file(entry) else entry
+
         config = dataclasses.replace(
-            config, races=dataclasses.replace(config.races, drivers=drivers)
+            config,
+            tracks=dataclasses.replace(
+                config.tracks, training=tuple(track(t) for t in config.tracks.training),
+                heldout=tuple(track(t) for t in config.tracks.heldout)),
+            races=dataclasses.replace(
+                config.races, tracks=tuple(track(t) for t in config.races.tracks),
+                drivers=tuple(under(p) for p in config.races.drivers)),
         )
     return config
 
 
 def load(path: str | os.PathLike[str]) -> TournamentConfig:
-    """The config of a tournament file; driver paths become relative to the file's folder.
+    """The config of a tournament file; relative paths of track files and saved drivers are
+    taken from the file's folder.
 
     Raises:
         ConfigError: the file cannot be read or is not a valid tournament.

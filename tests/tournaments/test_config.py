@@ -86,9 +86,15 @@ def test_earlier_names_of_keys_are_read_as_the_current_ones():
 def test_files_load_with_paths_relative_to_them(tmp_path: Path):
     sub = tmp_path / "sub"
     sub.mkdir()
-    (sub / "t.yaml").write_text("races: {drivers: [old.json, /abs/d.json]}\n")
+    (sub / "t.yaml").write_text(
+        "tracks: {training: [classic, mine/loop.yaml], heldout: [/abs/far.yaml]}\n"
+        "races: {drivers: [old.json, /abs/d.json], tracks: [mine/loop.yaml, oval]}\n")
     cfg = C.load(sub / "t.yaml")
     assert cfg.races.drivers == (str(sub / "old.json"), "/abs/d.json")
+    # Track files too; bundled names stay names.
+    assert cfg.tracks.training == ("classic", str(sub / "mine" / "loop.yaml"))
+    assert cfg.tracks.heldout == ("/abs/far.yaml",)
+    assert cfg.races.tracks == (str(sub / "mine" / "loop.yaml"), "oval")
     with pytest.raises(C.ConfigError, match="no such file"):
         C.load(tmp_path / "missing.yaml")
     (tmp_path / "bin.yaml").write_bytes(b"\xff\xfe\x00")
