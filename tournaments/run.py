@@ -392,7 +392,8 @@ def evolve(
     finally:
         if bar is not None:
             bar.close()
-    return _finish(folder, config, controller, es, run, loaded)
+    return _finish(folder, config, controller, es, run, loaded,
+                   getattr(evaluator, "device", "cpu"))
 
 
 def _finish(
@@ -402,8 +403,10 @@ def _finish(
     es: TruncationES | CMAES,
     run: _Run,
     loaded: Sequence[tracks_lib.Track],
+    device: str = "cpu",
 ) -> dict[str, Any]:
-    """Write history, best driver, pictures and summary of a finished run."""
+    """Write history, best driver, pictures and summary of a finished run (``device``: where
+    the generations' trials ran; the final test runs on the CPU)."""
     history = np.asarray(run.history, dtype=np.float64).reshape(-1, len(HISTORY_COLUMNS))
     _write_atomic(folder / HISTORY, _history_csv(run.history))
     genome = es.best_genome
@@ -465,6 +468,7 @@ def _finish(
         "wall_seconds": wall,
         "car_steps": run.car_steps,
         "car_steps_per_second": run.car_steps / wall if wall > 0 else math.inf,
+        "device": device,
         "best_driver": str(folder / BEST),
         "history": str(folder / HISTORY),
     }

@@ -128,3 +128,41 @@ def test_bad_arguments(
     if "--out" not in " ".join(argv) and match != "--out":
         argv = [*argv, "--out", str(tmp_path / "run")]
     _one_line_error(capsys, argv, match)
+
+
+def test_cuda_backend_without_a_device(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from arena import gpu
+
+    monkeypatch.setattr(gpu, "available", lambda: False)
+    out = tmp_path / "run"
+    _one_line_error(capsys, ["evolve", "--controller", "sensor", *TINY, "--backend", "cuda",
+                             "--out", str(out)], "--backend cuda: no CUDA device")
+    assert not out.exists()
+
+
+def test_cuda_backend_runs_the_generations_through_the_gpu_path(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the device's kernel run on the host (bit for bit the core), --backend cuda
+    evolves the serial run's generations, each through arena.gpu.drive."""
+    from arena import gpu
+
+    calls: list[int] = []
+
+    def on_host(world, state, *args):  # type: ignore[no-untyped-def]
+        calls.append(state.n_cars)
+        return gpu.drive_on_host(world, state, *args)
+
+    argv = ["evolve", "--controller", "sensor", "--generations", "2", *TINY]
+    assert main([*argv, "--out", str(tmp_path / "cpu")]) == 0
+    monkeypatch.setattr(gpu, "available", lambda: True)
+    monkeypatch.setattr(gpu, "drive", on_host)
+    assert main([*argv, "--backend", "cuda", "--out", str(tmp_path / "gpu")]) == 0
+    assert calls == [6, 6]  # one trial of each of 6 individuals, every generation
+    np.testing.assert_array_equal(read_history(tmp_path / "cpu" / "history.csv")[:, :5],
+                                  read_history(tmp_path / "gpu" / "history.csv")[:, :5])
+    summary = json.loads((tmp_path / "gpu" / "summary.json").read_text())
+    assert summary["device"] == "cuda"
+    assert json.loads((tmp_path / "cpu" / "summary.json").read_text())["device"] == "cpu"

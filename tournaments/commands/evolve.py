@@ -57,6 +57,9 @@ def register(subparsers: Any) -> None:
         metavar="DIR",
         help="continue the interrupted run in DIR (--generations may extend it)",
     )
+    p.add_argument("--backend", choices=("serial", "cuda"), default="serial",
+                   help="where the fitness trials run: serial (this process, every core) or "
+                        "cuda (the CUDA device; its rounding, not bit for bit the CPU's)")
     p.add_argument("--json", action="store_true", help="print summary.json on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -99,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
     """``racearena evolve ...``: parse, validate, run, report."""
     import tracks
     from agents.registry import cli_controller
+    from tournaments.backends import make_backend
     from tournaments.run import CHECKPOINT, RunConfig, evolve, load_checkpoint
 
     _check_counts(args)
@@ -182,8 +186,10 @@ def run(args: argparse.Namespace) -> int:
                 f"racearena evolve: --algorithm cmaes needs real-valued genes; "
                 f"{args.controller} genes are integers (use --algorithm paper)"
             )
+    backend = make_backend(args.backend)
     try:
-        summary = evolve(config, folder, resume=args.resume is not None, progress=not args.quiet)
+        summary = evolve(config, folder, resume=args.resume is not None, evaluator=backend,
+                         progress=not args.quiet)
     except OSError as err:
         raise UserError(f"{folder}: cannot write the run ({err.strerror or err})") from None
     if args.json:
