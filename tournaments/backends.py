@@ -29,7 +29,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Literal, TypeVar
 
 from tournaments.errors import UserError
-from tournaments.evaluate import Device, EvalTask, Fitness, SerialEvaluator, run_task
+from tournaments.evaluate import Device, EvalTask, Fitness, run_task
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -96,8 +96,9 @@ class Backend:
         return list(self.imap(fn, tasks))
 
     def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
-        """The fitness of each task, in order (the :class:`Evaluator` interface)."""
-        return self.map(run_task, tasks)
+        """The fitness of each task, in order, on the backend's :attr:`device` (the
+        :class:`Evaluator` interface)."""
+        return self.map(run_task, [dataclasses.replace(t, device=self.device) for t in tasks])
 
     def close(self) -> None:
         """Release the workers (a closed backend cannot be used again)."""
@@ -109,7 +110,7 @@ class Backend:
         self.close()
 
 
-class SerialBackend(Backend, SerialEvaluator):
+class SerialBackend(Backend):
     """Every task in this process, one after another (the reference for the others); the
     compiled trials use this process's numba threads (results do not depend on them)."""
 
@@ -118,9 +119,6 @@ class SerialBackend(Backend, SerialEvaluator):
     def imap(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
         for task in tasks:
             yield fn(task)
-
-    def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
-        return SerialEvaluator.evaluate(self, tasks)
 
 
 class CudaBackend(SerialBackend):
@@ -139,9 +137,6 @@ class CudaBackend(SerialBackend):
         if not gpu.available():
             raise UserError("--backend cuda: no CUDA device here "
                             "(numba.cuda.is_available() is False)")
-
-    def evaluate(self, tasks: Sequence[EvalTask]) -> list[Fitness]:
-        return [run_task(dataclasses.replace(task, device=self.device)) for task in tasks]
 
 
 class ProcessBackend(Backend):
