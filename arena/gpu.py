@@ -261,15 +261,12 @@ def drive(
         GpuUnavailable: no CUDA device.
         ValueError: bad shapes, rows or steps; a race; a driver beyond the scratch sizes.
     """
-    n = state.n_cars
-    if n == 0:  # nothing to launch: the arguments checked, the state as it is
+    if state.n_cars == 0:  # nothing to launch: the same checks, no thread to run
         _check(world, program, wall_angles)
-        trial_args(world, state, program, individual, wall_angles, wall_reaches, steps)
-        out_f, out_i, out_b = output_rows(0)
-    else:
-        args = device_args(world, state, program, individual, wall_angles, wall_reaches,
-                           steps)
-        out_f, out_i, out_b = (a.copy_to_host() for a in launch(args, n))
+        return drive_on_host(world, state, program, individual, wall_angles, wall_reaches,
+                             steps)
+    args = device_args(world, state, program, individual, wall_angles, wall_reaches, steps)
+    out_f, out_i, out_b = (a.copy_to_host() for a in launch(args, state.n_cars))
     return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
 
 

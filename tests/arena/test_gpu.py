@@ -13,15 +13,9 @@ from agents.sensor_driver import SensorDriver
 from arena import SimParams, gpu, make_world, reset
 from arena.params import ScoringParams
 from arena.programs import drive
-from arena.state import CarState
-from tournaments.bench import bench_genomes
+from tournaments.bench import bench_genomes, same_state
 
 STEPS = 70
-
-
-def _same(a: CarState, b: CarState) -> bool:
-    return all(np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True)
-               for f in a.__dataclass_fields__)
 
 
 def _trial(kind: str, scoring: str, n_cars: int = 6, seed: int = 3):
@@ -55,7 +49,7 @@ def test_kernel_source_on_host_equals_the_core(kind, scoring):
     world, state, program, individual, angles, reaches = _trial(kind, scoring)
     core = drive(world, state, program, individual, angles, reaches, STEPS)
     host = gpu.drive_on_host(world, state, program, individual, angles, reaches, STEPS)
-    assert _same(host, core)
+    assert same_state(host, core)
     assert core.step == host.step == STEPS
     # The cars went somewhere: the comparison is not of standing cars alone.
     assert np.abs(core.x - state.x).max() > 1.0
@@ -66,7 +60,7 @@ def test_kernel_source_continues_a_trial():
     half = drive(world, state, program, individual, angles, reaches, 30)
     core = drive(world, half, program, individual, angles, reaches, 40)
     host = gpu.drive_on_host(world, half, program, individual, angles, reaches, 40)
-    assert _same(host, core)
+    assert same_state(host, core)
 
 
 def test_without_a_device_drive_says_so(monkeypatch):

@@ -193,21 +193,12 @@ def test_cuda_backend_without_a_device_is_one_line(monkeypatch: pytest.MonkeyPat
 
 
 def test_cuda_backend_sends_every_evaluation_to_the_gpu_path(
-    serial_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    serial_run: Path, tmp_path: Path, gpu_on_host: list[int]
 ):
     """With the kernel run on the host in place of the device (bit for bit the CPU core), the
     cuda backend's tournament is the serial one, and every evaluation went through
     arena.gpu.drive."""
-    from arena import gpu
-
-    calls: list[int] = []
-
-    def on_host(world, state, *args):  # type: ignore[no-untyped-def]
-        calls.append(state.n_cars)
-        return gpu.drive_on_host(world, state, *args)
-
-    monkeypatch.setattr(gpu, "available", lambda: True)
-    monkeypatch.setattr(gpu, "drive", on_host)
+    calls = gpu_on_host
     backend = make_backend("cuda")
     assert backend.name == "cuda"
     _same(serial_run, _tournament(tmp_path, backend))

@@ -303,19 +303,12 @@ def test_gpu_bench_code_paths_run_on_the_host() -> None:
     assert "gpu_evaluations" not in result  # whole evaluations are timed on a device only
 
 
-def test_the_headline_evaluation_runs_on_the_gpu_path(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_headline_evaluation_runs_on_the_gpu_path(gpu_on_host: list[int]) -> None:
     """time_trial(device="cuda") sends the evaluation's trial through arena.gpu.drive (here
     its host twin, bit for bit the core): the same drivers, the same mean progress."""
-    from arena import gpu
     from tournaments.bench import time_trial
 
-    calls: list[int] = []
-
-    def on_host(world, state, *args):  # type: ignore[no-untyped-def]
-        calls.append(state.n_cars)
-        return gpu.drive_on_host(world, state, *args)
-
-    monkeypatch.setattr(gpu, "drive", on_host)
+    calls = gpu_on_host
     config = BenchConfig.quick()
     on_gpu = time_trial(config, device="cuda")
     assert calls == [config.headline_batch] * config.headline_repeats

@@ -143,22 +143,13 @@ def test_cuda_backend_without_a_device(
 
 
 def test_cuda_backend_runs_the_generations_through_the_gpu_path(
-    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, gpu_on_host: list[int]
 ) -> None:
     """With the device's kernel run on the host (bit for bit the core), --backend cuda
     evolves the serial run's generations, each through arena.gpu.drive."""
-    from arena import gpu
-
-    calls: list[int] = []
-
-    def on_host(world, state, *args):  # type: ignore[no-untyped-def]
-        calls.append(state.n_cars)
-        return gpu.drive_on_host(world, state, *args)
-
+    calls = gpu_on_host
     argv = ["evolve", "--controller", "sensor", "--generations", "2", *TINY]
     assert main([*argv, "--out", str(tmp_path / "cpu")]) == 0
-    monkeypatch.setattr(gpu, "available", lambda: True)
-    monkeypatch.setattr(gpu, "drive", on_host)
     assert main([*argv, "--backend", "cuda", "--out", str(tmp_path / "gpu")]) == 0
     assert calls == [6, 6]  # one trial of each of 6 individuals, every generation
     np.testing.assert_array_equal(read_history(tmp_path / "cpu" / "history.csv")[:, :5],

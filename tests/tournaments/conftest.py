@@ -1,0 +1,23 @@
+"""Fixtures of the tournament tests."""
+
+from __future__ import annotations
+
+import pytest
+
+
+@pytest.fixture
+def gpu_on_host(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """The CUDA device stood in for by its kernel run on the host (``arena.gpu.drive_on_host``,
+    bit for bit the CPU core): ``arena.gpu`` reports a device, and every ``arena.gpu.drive``
+    call appends its number of cars to the returned list."""
+    from arena import gpu
+
+    calls: list[int] = []
+
+    def on_host(world, state, *args):  # type: ignore[no-untyped-def]
+        calls.append(state.n_cars)
+        return gpu.drive_on_host(world, state, *args)
+
+    monkeypatch.setattr(gpu, "available", lambda: True)
+    monkeypatch.setattr(gpu, "drive", on_host)
+    return calls
