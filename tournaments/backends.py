@@ -260,13 +260,16 @@ def make_backend(name: str, *, jobs: int | None = None, address: str | None = No
         address: the Ray cluster to join (``auto`` or ``HOST:PORT``); only with ``ray``.
 
     Raises:
-        UserError: an unknown name, ``jobs`` below 1, an address without Ray, Ray missing, or
-            ``cuda`` without a CUDA device.
+        UserError: an unknown name, ``jobs`` below 1 or with a backend that has no workers
+            (``serial``, ``cuda``), an address without Ray, Ray missing, or ``cuda`` without a
+            CUDA device.
     """
     if name not in BACKENDS:
         raise UserError(f"--backend: must be one of {', '.join(BACKENDS)}, got {name!r}")
     if jobs is not None and jobs < 1:
         raise UserError(f"--jobs: must be >= 1, got {jobs}")
+    if jobs is not None and name in ("serial", "cuda"):
+        raise UserError(f"--jobs: only with --backend process or ray ({name} has no workers)")
     if address is not None and name != "ray":
         raise UserError("--address: only with --backend ray")
     if name == "serial":

@@ -104,6 +104,10 @@ def test_bad_backend_arguments_are_one_line_errors():
         make_backend("process", jobs=0)
     with pytest.raises(UserError, match="--address: only with --backend ray"):
         make_backend("process", address="auto")
+    for name in ("serial", "cuda"):  # no workers to count: refused, not ignored
+        refused = f"--jobs: only with --backend process or ray \\({name}"
+        with pytest.raises(UserError, match=refused):
+            make_backend(name, jobs=2)
 
 
 def _tournament(tmp: Path, backend) -> Path:
