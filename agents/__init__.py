@@ -12,6 +12,7 @@ from agents.mlp import MLP, NeuralController
 from agents.newtonian import NewtonianController, NewtonianParams
 from agents.open_loop import OpenLoopController, OpenLoopParams
 from agents.registry import cli_controller, make_controller, names
+from agents.scripted import PurePursuitDriver
 from agents.sensor_driver import RACE_PARAMS, SensorDriver, SensorDriverParams
 
 __all__ = [
@@ -31,6 +32,7 @@ __all__ = [
     "OpenLoopController",
     "OpenLoopParams",
     "Policy",
+    "PurePursuitDriver",
     "SensorDriver",
     "SensorDriverParams",
     "cli_controller",

@@ -37,6 +37,7 @@ from arena.params import CarParams, ScoringParams, SimParams
 from arena.render import Frame, Renderer, Window, standings
 from arena.scoring import ranks
 from arena.sensors import WALL_SAMPLES, Observation, observe
+from arena.sim import check_clear
 from arena.sim import reset as sim_reset
 from arena.sim import step as sim_step
 from arena.state import CarState, World, make_world
@@ -392,7 +393,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
                 None keeps the generator's state.
             options: for this episode only: ``"start"``: ``"fixed"`` or ``"random"``;
                 ``"poses"``: ``[[x, y, heading_degrees], ...]``, one per car, instead of the
-                grid; ``"sensors"``: ``{agent: {"angles": [...], "reaches": [...]}}`` (radians,
+                grid, each car clear of the walls and (with collisions) of the other cars;
+                ``"sensors"``: ``{agent: {"angles": [...], "reaches": [...]}}`` (radians,
                 units), keeping the number of sensors. Other keys are ignored with a warning.
 
         Returns:
@@ -409,11 +411,16 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise ValueError(f"options['start']: must be 'fixed' or 'random', not {start!r}")
         poses = None
         if opts.get("poses") is not None:
-            poses = np.array(opts["poses"], dtype=np.float64)
+            try:
+                poses = np.array(opts["poses"], dtype=np.float64)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"options['poses']: poses are [[x, y, heading_degrees], ...] "
+                                 f"numbers ({e})") from None
             if poses.shape != (self.n_cars, 3):
                 raise ValueError(f"options['poses']: expected {self.n_cars} poses "
                                  f"[x, y, heading_degrees], got shape {poses.shape}")
             poses[:, 2] = np.radians(poses[:, 2])
+            check_clear(self.world, poses, "options['poses']")
         if opts.get("sensors") is not None:
             self._car_angles, self._car_reaches = self._sensor_table(
                 opts["sensors"], self._angles, self._reaches, "options['sensors']",
@@ -730,8 +737,9 @@ def parallel_env(
     return RacingEnv(track, n_cars, max_steps, render_mode, **options)
 
 
-def env(**kwargs: Any) -> Any:
-    """The same environment in PettingZoo's AEC form (``parallel_to_aec(parallel_env(...))``).
+def env(*args: Any, **kwargs: Any) -> Any:
+    """The same environment in PettingZoo's AEC form (``parallel_to_aec(parallel_env(...))``),
+    taking :func:`parallel_env`'s arguments.
 
     Raises:
         ValueError: ``keep_finished_agents=True``: the AEC form removes a finished agent at
@@ -741,7 +749,7 @@ def env(**kwargs: Any) -> Any:
     if kwargs.get("keep_finished_agents"):
         raise ValueError("keep_finished_agents: only the parallel form keeps finished cars "
                          "(the AEC form removes an agent when it finishes); use parallel_env")
-    return parallel_to_aec(parallel_env(**kwargs))
+    return parallel_to_aec(parallel_env(*args, **kwargs))
 
 
 def _register() -> None:

@@ -12,12 +12,13 @@ arrays are rows of three blocks (float, int, bool) that the kernel fills.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from arena import contacts, dynamics, kernels, scoring, walls
+from arena import contacts, dynamics, kernels, render, scoring, walls
 from arena.state import CarState, World
 
 StartMode = Literal["fixed", "random"]
@@ -64,6 +65,73 @@ def _apart(world: World, unmoved: NDArray[np.float64], moved: NDArray[np.float64
     return moved
 
 
+def _pose_text(pose: NDArray[np.float64]) -> str:
+    return f"({pose[0]:g}, {pose[1]:g}) heading {math.degrees(pose[2]):.4g} degrees"
+
+
+def _check_on_tracks(world: World, poses: NDArray[np.float64], field: str) -> None:
+    """Refuse a pose that is not finite or whose centre lies off its track's area (where the
+    grids would read their edge cells). ``poses``: (N, 3) x, y (units), heading (rad)."""
+    bad = np.flatnonzero(~np.isfinite(poses).all(axis=1))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"{field}: car {i} has a pose that is not finite: "
+                         f"{_pose_text(poses[i])}")
+    size = np.array([(t.width, t.height) for t in world.tracks])[world.track_id]
+    x, y = poses[:, 0], poses[:, 1]
+    off = np.flatnonzero((x < 0) | (y < 0) | (x > size[:, 0]) | (y > size[:, 1]))
+    if off.size:
+        i = int(off[0])
+        t = world.tracks[int(world.track_id[i])]
+        raise ValueError(f"{field}: car {i} at ({x[i]:g}, {y[i]:g}) is off track {t.name!r}, "
+                         f"which spans [0, {t.width:g}] x [0, {t.height:g}]")
+
+
+def check_clear(world: World, poses: NDArray[np.floating], field: str = "poses") -> None:
+    """Refuse poses where a car would not stand clear: not finite, off its track, its body
+    (``world.params.car``'s rectangle) touching or crossing a wall, or overlapping another car
+    it can collide with (``world.pairs``). :func:`reset` itself accepts cars against walls
+    and on each other (the tests of contacts place them so); a user's poses go through this
+    first (``arena.parallel_env``'s ``options["poses"]``).
+
+    Args:
+        world: the world.
+        poses: (N, 3) x, y (units), heading (rad).
+        field: the name the message gives the poses.
+
+    Raises:
+        ValueError: one line naming ``field``, the car and its pose.
+    """
+    import shapely  # the tracks' geometry library; only needed here, off the hot path
+
+    base = np.asarray(poses, dtype=np.float64)
+    if base.shape != (world.n_cars, 3):
+        raise ValueError(f"{field}: expected shape ({world.n_cars}, 3), got {base.shape}")
+    _check_on_tracks(world, base, field)
+    car = world.params.car
+    bodies = shapely.polygons(render.car_corners(base[:, 0], base[:, 1], base[:, 2],
+                                                 car.length, car.width))
+    stuck = np.isnan(scoring.track_position(world, base[:, 0], base[:, 1]))  # centre in a wall
+    for t, track in enumerate(world.tracks):
+        cars = np.flatnonzero(world.track_id == t)
+        walls = shapely.multilinestrings(track.segments.reshape(-1, 2, 2))
+        stuck[cars] |= shapely.intersects(bodies[cars], walls)
+    if stuck.any():
+        i = int(np.flatnonzero(stuck)[0])
+        raise ValueError(f"{field}: car {i} at {_pose_text(base[i])} touches a wall "
+                         f"(the car is {car.length:g} x {car.width:g})")
+    pairs = world.pairs
+    if len(pairs):
+        a, b = pairs[:, 0], pairs[:, 1]
+        depth = contacts.box_depth(car, base[a, 0], base[a, 1], base[a, 2], base[b, 0],
+                                   base[b, 1], base[b, 2])
+        hit = np.flatnonzero(depth > 0.0)
+        if hit.size:
+            i, j = sorted((int(a[hit[0]]), int(b[hit[0]])))
+            raise ValueError(f"{field}: car {j} at {_pose_text(base[j])} overlaps car {i} "
+                             f"at {_pose_text(base[i])}")
+
+
 def reset(
     world: World,
     rng: np.random.Generator,
@@ -83,7 +151,8 @@ def reset(
         poses: (N, 3) x, y (units), heading (rad) instead of slots; random offsets still apply.
 
     Raises:
-        ValueError: a slot beyond its track's grid, a pose in a wall, or a wrong shape.
+        ValueError: a slot beyond its track's grid, a pose that is not finite, off its track's
+            area or with its centre in a wall, or a wrong shape.
     """
     n = world.n_cars
     tid = world.track_id
@@ -91,6 +160,7 @@ def reset(
         base = np.asarray(poses, dtype=np.float64)
         if base.shape != (n, 3):
             raise ValueError(f"poses: expected shape ({n}, 3), got {base.shape}")
+        _check_on_tracks(world, base, "poses")
         base = base.copy()
     else:
         slot = np.zeros(n, np.int64) if slots is None else np.asarray(slots, np.int64)

@@ -286,6 +286,34 @@ def test_reset_options_poses_start_and_sensors() -> None:
     assert np.all(env.sensor_reaches == 50)
 
 
+def test_given_poses_must_stand_clear() -> None:
+    grid = [[50, 150, 90], [75, 125, 90], [50, 100, 90], [75, 75, 90]]  # classic's slots
+    env = arena.parallel_env(track="classic", n_cars=4)
+    _, infos = env.reset(options={"poses": grid})
+    assert infos["car_3"]["pos"] == (75.0, 75.0)
+
+    def moved(k: int, pose: list[object]) -> list[list[object]]:
+        return [pose if j == k else p for j, p in enumerate(grid)]
+
+    refused = {
+        "not finite": moved(0, [50, math.nan, 90]),
+        "is off track 'classic', which spans": moved(0, [-500, 3000, 90]),
+        r"car 0 at \(5, 150\) heading 90 degrees touches a wall": moved(0, [5, 150, 90]),
+        # the centre clear of the wall, a corner of the body (11.2 from it) across it
+        "car 2 at .* touches a wall": moved(2, [50, 10, 45]),
+        "car 0 at .* touches a wall": moved(0, [200, 102, 0]),  # centre in the box's top wall
+        r"car 1 at \(55, 150\) heading 90 degrees overlaps car 0": moved(1, [55, 150, 90]),
+        "numbers": moved(0, ["fast", 150, 90]),
+    }
+    for message, poses in refused.items():
+        with pytest.raises(ValueError, match=r"^options\['poses'\]: .*" + message):
+            env.reset(options={"poses": poses})
+    # Without collisions cars may share a pose: a time trial's cars drive through each other.
+    ghosts = arena.parallel_env(track="classic", n_cars=4, collisions=False)
+    _, infos = ghosts.reset(options={"poses": [grid[0]] * 4})
+    assert {i["pos"] for i in infos.values()} == {(50.0, 150.0)}
+
+
 def test_rangefinder_reads_free_distance() -> None:
     env = arena.parallel_env(track="oval", n_cars=1, observations="rangefinder")
     obs, _ = env.reset()

@@ -63,6 +63,10 @@ def test_aec_form_refuses_to_keep_finished_agents() -> None:
     with pytest.raises(ValueError, match=r"^keep_finished_agents: only the parallel form"):
         arena.env(track="oval", n_cars=2, keep_finished_agents=True)
     assert arena.env(track="oval", n_cars=2, keep_finished_agents=False) is not None
+    aec = arena.env("oval", 2)  # parallel_env's arguments, positional too
+    aec.reset(seed=0)
+    assert aec.possible_agents == ["car_0", "car_1"]
+    assert aec.unwrapped.track.name == "oval"
 
 
 def test_render_headless() -> None:

@@ -131,6 +131,13 @@ def test_bad_inputs_are_clear_errors(classic):
         reset(world, np.random.default_rng(0), slots=np.array([0, 9]))
     with pytest.raises(ValueError, match="poses"):
         reset(world, np.random.default_rng(0), poses=np.array([[200.0, 102.0, 0.0]] * 2))
+    with pytest.raises(ValueError, match=r"poses: car 1 has a pose that is not finite"):
+        reset(world, np.random.default_rng(0), poses=np.array([[50, 150, 0], [50, 150, np.inf]]))
+    with pytest.raises(ValueError, match=r"poses: car 0 at \(401, 150\) is off track 'classic'"):
+        reset(world, np.random.default_rng(0), poses=np.array([[401, 150, 0], [50, 150, 0]]))
+    # The core places cars against walls and on each other (the contact tests start so).
+    on_each_other = np.array([[50.0, 6.0, 0.0]] * 2)
+    assert reset(world, np.random.default_rng(0), poses=on_each_other).y.tolist() == [6.0, 6.0]
     with pytest.raises(ValueError, match="track_id"):
         make_world(classic, track_id=[0, 1])
 
