@@ -184,9 +184,12 @@ def compile_track(
         elif s > checkpoint_arc[-2]:
             start_arc[k] = s - lap_length
         else:
+            j = int(np.searchsorted(checkpoint_arc, s, side="right")) - 1
             raise CompileError(
                 f"start[{k}]",
-                "checkpoint 0 must be the first checkpoint ahead of every start slot",
+                "checkpoint 0 must be the first checkpoint ahead of every start slot, but the "
+                f"race line reaches ({x:g}, {y:g}) between checkpoints {j} and {j + 1}; if the "
+                "way between two checkpoints is blocked, the line doubles back",
             )
     _check_start_headings(line, start_poses)
     gates = _gates(aims, given_gates, line, sdf, cell, width, height)

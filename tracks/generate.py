@@ -158,7 +158,7 @@ def generate(
             track = io.from_data(doc, source="generated")
         except TrackError as e:
             if e.field in ("name", "size", "size[0]", "size[1]"):
-                raise
+                raise e.in_file("generate") from None
             last = e
             continue
         return _with_random_starts(track, doc)

@@ -340,7 +340,19 @@ def grid_slots(curve: Curve, n: int) -> tuple[StartSlot, ...]:
 
     The pole stands :data:`GRID_POLE_BEHIND` behind the line on the left half, the next car
     :data:`GRID_STEP` further back on the right half, and so on; every car faces along the line.
+
+    Raises:
+        TrackError: the grid would reach back half the lap or more (its last cars would be
+            nearer the finish ahead of them than behind).
     """
+    room = curve.length / 2 - GRID_POLE_BEHIND
+    fit = max(0, math.ceil(room / GRID_STEP))  # slot k fits where its back < half the lap
+    if n > fit:
+        raise TrackError(
+            "", "start.slots",
+            f"{n} slots make a grid {GRID_POLE_BEHIND + GRID_STEP * (n - 1):.0f} units long, "
+            f"more than half the lap ({curve.length:.0f} units) allows; at most {fit} fit",
+        )
     slots = []
     for k in range(n):
         p, normal, width = curve.at(curve.length - GRID_POLE_BEHIND - GRID_STEP * k)

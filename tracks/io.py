@@ -82,8 +82,8 @@ RANDOMIZE_KEYS = ("x", "y", "heading")
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader without aliases, without duplicate keys, with a depth limit, and reading
-    ``1e5`` as a number (as YAML 1.2 does)."""
+    """SafeLoader without aliases, merge keys or duplicate keys, with a depth limit, and
+    reading ``1e5`` as a number (as YAML 1.2 does)."""
 
     _depth = 0
 
@@ -108,6 +108,13 @@ class _Loader(yaml.SafeLoader):
     def construct_mapping(self, node: MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: set[tuple[str, str]] = set()
         for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":  # YAML 1.1's ``<<``, not in 1.2
+                raise ConstructorError(
+                    None,
+                    None,
+                    "merge keys (<<) are not allowed in track files; write the keys out",
+                    key_node.start_mark,
+                )
             if isinstance(key_node, ScalarNode):
                 key = (key_node.tag, key_node.value)
                 if key in seen:
@@ -175,6 +182,8 @@ def load_yaml(text: str, source: str) -> Any:
             tag = e.problem.split("tag", 1)[-1].strip(" '") if e.problem else ""
             tag = tag.replace("tag:yaml.org,2002:", "!!")
             reason = f"the tag {tag!r} is not allowed: track files hold plain values only"
+        elif reason == "but found another document":
+            reason = "a second YAML document starts here; a file holds one"
         line = f"line {mark.line + 1}" if mark is not None else ""
         raise TrackError(source, line, reason) from None
     except yaml.reader.ReaderError as e:
@@ -242,7 +251,8 @@ def _whole(value: Any, path: str, low: int, high: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise _wrong(path, "a whole number", value)
     if not low <= value <= high:
-        raise TrackError("", path, f"must be from {low} to {high}, got {value}")
+        shown = value if abs(value) < 10**15 else "a very large number"
+        raise TrackError("", path, f"must be from {low} to {high}, got {shown}")
     return value
 
 
@@ -264,7 +274,7 @@ def _mapping(
     prefix = f"{path}." if path else ""
     for key in value:
         if key not in keys:
-            shown = key if isinstance(key, str) else repr(key)
+            shown = key if isinstance(key, str) else yaml.safe_dump(key).split("\n")[0]
             close = difflib.get_close_matches(str(key), keys, n=1, cutoff=0.6)
             hint = f"; did you mean {close[0]!r}?" if close else f"; allowed: {', '.join(keys)}"
             raise TrackError("", f"{prefix}{shown}", f"unknown key{hint}")

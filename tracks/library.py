@@ -47,8 +47,10 @@ def bundled(name: str) -> Track:
 def load(name_or_path: str | Path) -> Track:
     """A bundled track by name, or a track file by path.
 
-    A string that names an existing file, contains a path separator or ends in ``.yaml`` /
-    ``.yml`` is read as a path; anything else is a bundled name.
+    A string that contains a path separator, ends in ``.yaml`` / ``.yml``, or names an existing
+    file and no bundled track is read as a path; anything else is a bundled name. A bundled
+    name wins over a file of the same name in the working folder, so ``"classic"`` means the
+    same track wherever it is run; write ``"./classic"`` for the file.
 
     Raises:
         TrackError: the track cannot be found or is not valid.

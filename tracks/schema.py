@@ -39,6 +39,11 @@ CAR_WIDTH = 10.0
 """Units; see :data:`CAR_LENGTH`."""
 
 
+def _printable(text: str) -> str:
+    """``text`` with its control characters escaped (a file name may hold a newline)."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class TrackError(ValueError):
     """A track that cannot be used, with the one-line reason.
 
@@ -58,7 +63,7 @@ class TrackError(ValueError):
 
     def __str__(self) -> str:
         parts = [self.file, self.field, self.reason] if self.field else [self.file, self.reason]
-        return ": ".join(parts)
+        return ": ".join(_printable(part) for part in parts)
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.file, self.field, self.reason))

@@ -84,6 +84,7 @@ def test_bad_options_are_track_errors(kwargs, field):
     with pytest.raises(TrackError) as info:
         tracks.generate(**kwargs)
     assert info.value.field == field
+    assert info.value.file == "generate"
 
 
 @pytest.mark.parametrize("size", [(2000, 360), (360, 2000), (900, 360)])

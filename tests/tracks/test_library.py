@@ -122,6 +122,22 @@ def test_load_by_path_and_by_name(tmp_path):
     assert tracks.load("oval") is tracks.load("oval"), "bundled tracks are parsed once"
 
 
+def test_a_bundled_name_wins_over_a_file_of_that_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "oval").write_text("name: x\n", encoding="utf-8")
+    (tmp_path / "mine").write_text(tracks.load("oval").to_yaml(), encoding="utf-8")
+    assert tracks.load("oval") is tracks.load("oval") and tracks.load("oval").source == "oval.yaml"
+    with pytest.raises(tracks.TrackError, match=r"^\./oval: size: required key is missing$"):
+        tracks.load("./oval")
+    assert tracks.load("mine") == tracks.load("oval"), "a file that is no bundled name is read"
+
+
+def test_an_error_is_one_line_whatever_the_name():
+    with pytest.raises(tracks.TrackError) as info:
+        tracks.load("oval\n")
+    assert str(info.value).startswith("oval\\n: ") and "\n" not in str(info.value)
+
+
 def test_unknown_name_suggests_one():
     with pytest.raises(tracks.TrackError, match="did you mean 'classic'"):
         tracks.load("clasic")

@@ -50,6 +50,8 @@ CASES: list[tuple[str, Any, str, str]] = [
     ("yaml syntax", "name: box\nsize: [400, 300\n", "line 3", "expected ','"),
     ("yaml bad indent", "name: box\n size: 3\n", "line 2", "mapping values"),
     ("duplicate key", "name: a\nname: b\n", "line 2", "appears twice"),
+    ("two documents", "name: a\n---\nname: b\n", "line 2", "a second YAML document starts"),
+    ("null key", "name: a\n~: 2\n", "null", "unknown key"),
     ("empty file", "", "", "empty"),
     ("not a mapping", "- 1\n- 2\n", "", "a track file is a mapping (key: value lines), got a list"),
     ("missing name", doc(WALLS_DOC, name=...), "name", "missing"),
@@ -378,7 +380,8 @@ CASES: list[tuple[str, Any, str, str]] = [
         "start past checkpoint 0",
         doc(WALLS_DOC, start=[[50, 150, 90], [150, 250, 0]]),
         "start[1]",
-        "checkpoint 0 must be the first checkpoint ahead",
+        "checkpoint 0 must be the first checkpoint ahead of every start slot, but the race "
+        "line reaches (150, 250) between checkpoints 0 and 1",
     ),
     (
         "start facing against the race",
@@ -395,6 +398,14 @@ CASES: list[tuple[str, Any, str, str]] = [
         "a whole number, got the number 4.0",
     ),
     ("generated grid does not fit", line(width=20), "start", "of the generated grid"),
+    (
+        "generated grid longer than half the lap",
+        doc(LINE_DOC, start={"slots": 40}),
+        "start.slots",
+        "40 slots make a grid 636 units long, more than half the lap",
+    ),
+    ("huge whole number", doc(WALLS_DOC, laps=10**400), "laps",
+     "must be from 1 to 1000, got a very large number"),
     ("radius zero", doc(WALLS_DOC, checkpoint_radius=0), "checkpoint_radius", "greater than 0"),
     ("radius bool", doc(WALLS_DOC, checkpoint_radius=False), "checkpoint_radius", "got false"),
     (

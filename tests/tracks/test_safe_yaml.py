@@ -57,6 +57,13 @@ def test_huge_text_and_huge_file_are_refused_unread(tmp_path):
         tracks.load(str(path))
 
 
+@pytest.mark.parametrize("key", ["<<", "!!merge <<"])
+def test_merge_keys_are_refused(key):
+    # YAML 1.1's merge key would set fields past the duplicate-key check; YAML 1.2 has none
+    with pytest.raises(TrackError, match=r"line 2: merge keys \(<<\) are not allowed"):
+        tracks.parse(f"name: a\n{key}: {{name: b}}\n")
+
+
 def test_deep_nesting_is_refused():
     deep = "name: " + "[" * (MAX_DEPTH + 5) + "]" * (MAX_DEPTH + 5) + "\n"
     with pytest.raises(TrackError, match="nested deeper than"):

@@ -68,9 +68,14 @@ def test_render_needs_a_track_and_a_picture(tmp_path, capsys):
         == 2
     )
     assert main(["tracks", "render", "classic", "--out", str(tmp_path / "x.nope")]) == 2
+    assert main(["tracks", "render", "classic", "--out", str(tmp_path)]) == 2
+    assert main(["tracks", "render", "classic", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 3
+    assert len(err) == 5
     assert "--out" in err[0] and "--scale" in err[1] and "x.nope" in err[2]
+    assert err[3] == f"{tmp_path}: is a folder; give the picture's file name, such " \
+        f"as {tmp_path / 'track.png'}"
+    assert err[4] == f"{tmp_path / 'x'}: a picture's name ends in its kind, such as .png"
 
 
 def test_render_to_paths_that_cannot_be_folders_is_one_line(tmp_path, capsys):

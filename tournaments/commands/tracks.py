@@ -140,6 +140,11 @@ def render(args: argparse.Namespace) -> int:
 def _save(image: Any, path: Path) -> None:
     from tracks.render import save_picture
 
+    if path.is_dir():
+        raise UserError(f"{path}: is a folder; give the picture's file name, such as "
+                        f"{path / 'track.png'}")
+    if not path.suffix:
+        raise UserError(f"{path}: a picture's name ends in its kind, such as .png")
     try:
         save_picture(image, path)
     except ValueError as e:  # Pillow: unknown picture format
