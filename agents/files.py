@@ -83,10 +83,12 @@ def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
     """Write ``driver`` to ``path`` atomically (a reader never sees half a file).
 
     Raises:
-        DriverFileError: ``driver.meta`` is not plain JSON (strings, finite numbers, booleans,
-            None, lists and string-keyed dicts).
+        DriverFileError: a gene is not finite, or ``driver.meta`` is not plain JSON (strings,
+            finite numbers, booleans, None, lists and string-keyed dicts).
     """
     target = Path(path)
+    if not np.all(np.isfinite(driver.genome)):
+        raise DriverFileError(target, "genome", "holds a NaN or infinite gene")
     try:
         text = json.dumps(_document(driver), indent=1, allow_nan=False)
     except (TypeError, ValueError) as err:

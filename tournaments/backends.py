@@ -191,6 +191,36 @@ def _ray_call(fn: Callable[[T], R], task: T) -> R:
     return fn(task)
 
 
+#: Seconds to wait for a cluster head to accept a connection before giving up.
+RAY_CONNECT_TIMEOUT = 5.0
+
+
+def _check_reachable(address: str) -> None:
+    """Refuse a ``HOST:PORT`` (or ``ray://HOST:PORT``) where nothing accepts a connection,
+    at once, instead of Ray's minutes of retries; ``auto`` is left to Ray.
+
+    Raises:
+        UserError: the address is not HOST:PORT, or nothing answers there.
+    """
+    if address == "auto":
+        return
+    where = address.removeprefix("ray://")
+    host, _, port = where.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UserError(f"--address {address}: expected auto or HOST:PORT")
+    import socket
+
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), RAY_CONNECT_TIMEOUT).close()
+    except OSError as err:
+        if isinstance(err, TimeoutError):
+            reason = f"no answer in {RAY_CONNECT_TIMEOUT:g} s"
+        else:
+            reason = err.strerror or type(err).__name__
+        raise UserError(f"--address {address}: nothing answers there ({reason}); is the Ray "
+                        "cluster's head running?") from None
+
+
 class RayBackend(Backend):
     """Tasks as Ray remote calls, one CPU each.
 
@@ -216,6 +246,8 @@ class RayBackend(Backend):
         self._ray = ray
         self._owned = False
         if not ray.is_initialized():
+            if address is not None:
+                _check_reachable(address)
             try:
                 if address is None:
                     ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)

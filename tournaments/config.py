@@ -533,7 +533,7 @@ def parse(text: str, source: str = "<string>", base: str | os.PathLike[str] | No
         folder = Path(base)
 
         def under(path: str) -> str:
-            return path if Path(path).is_absolute() else str(folder / path)
+            return path if Path(path).is_absolute() else os.path.normpath(folder / path)
 
         def track(entry: str) -> str:  # a bundled name stays a name
             return under(entry) if names_a_file(entry) else entry
@@ -552,7 +552,8 @@ def parse(text: str, source: str = "<string>", base: str | os.PathLike[str] | No
 
 def load(path: str | os.PathLike[str]) -> TournamentConfig:
     """The config of a tournament file; relative paths of track files and saved drivers are
-    taken from the file's folder.
+    taken from the file's folder and kept absolute (so a resumed tournament finds them from
+    any working folder).
 
     Raises:
         ConfigError: the file cannot be read or is not a valid tournament.
@@ -570,7 +571,7 @@ def load(path: str | os.PathLike[str]) -> TournamentConfig:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise ConfigError(source, "", "the file is not UTF-8 text") from None
-    return parse(text, source, base=Path(path).parent)
+    return parse(text, source, base=Path(path).absolute().parent)
 
 
 def default_text() -> str:

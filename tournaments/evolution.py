@@ -149,6 +149,28 @@ class _Strategy:
         self.history = np.array(state["history"], dtype=np.float64).reshape(-1, 2)
         self.rng = rng_from_state(state["rng"])
 
+    def _arrays(self) -> dict[str, FloatArray]:
+        """The arrays of the state that must be finite, by name."""
+        return {"best_genome": self.best_genome, "best_ever_genome": self.best_ever_genome}
+
+    def _check_loaded(self) -> None:
+        """Refuse a loaded state that this strategy could not have written (a damaged or
+        edited checkpoint), naming the field."""
+        g = self.controller.genome_size
+        if self.generation < 0:
+            raise ValueError(f"generation: {self.generation} is negative")
+        if self.history.shape[0] != self.generation:
+            raise ValueError(f"history: {self.history.shape[0]} generations, not the state's "
+                             f"{self.generation}")
+        for name in ("best_fitness", "best_ever_fitness"):
+            if math.isnan(getattr(self, name)):
+                raise ValueError(f"{name}: not a number")
+        for name, array in self._arrays().items():
+            if name.endswith("genome") and array.shape != (g,):
+                raise ValueError(f"{name}: shape {array.shape}, not ({g},)")
+            if not np.all(np.isfinite(array)):
+                raise ValueError(f"{name}: holds a NaN or infinite value")
+
     @staticmethod
     def _check_state(controller: Controller, state: State, algorithm: str) -> None:
         if _scalar(state.get("algorithm")) != algorithm:
@@ -239,7 +261,11 @@ class TruncationES(_Strategy):
             initial=np.asarray(state["population"], dtype=np.float64),
         )
         es._load_common(state)
+        es._check_loaded()
         return es
+
+    def _arrays(self) -> dict[str, FloatArray]:
+        return {**super()._arrays(), "population": self._population}
 
 
 class CMAES(_Strategy):
@@ -428,7 +454,23 @@ class CMAES(_Strategy):
         es._pending = np.array(state["pending"], dtype=np.float64).reshape(
             -1, controller.genome_size
         )
+        es._check_loaded()
         return es
+
+    def _arrays(self) -> dict[str, FloatArray]:
+        n = int(self._free.sum())
+        shapes = {"mean": (n,), "cov": (n,) if self.diagonal else (n, n),
+                  "eig_vectors": (n, n), "eig_values": (n,), "path_sigma": (n,),
+                  "path_cov": (n,)}
+        for name, shape in shapes.items():
+            if getattr(self, name).shape != shape:
+                raise ValueError(f"{name}: shape {getattr(self, name).shape}, not {shape}")
+        if not (math.isfinite(self.sigma) and self.sigma > 0):
+            raise ValueError(f"sigma: {self.sigma} is not a positive number")
+        return {**super()._arrays(), "mean": self.mean, "cov": self.cov,
+                "eig_vectors": self.eig_vectors, "eig_values": self.eig_values,
+                "path_sigma": self.path_sigma, "path_cov": self.path_cov,
+                "pending": self._pending}
 
 
 #: Strategies by the name in their state's ``algorithm``.

@@ -40,7 +40,6 @@ from tournaments import config as config_lib
 from tournaments.backends import Backend, SerialBackend
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
-from tournaments.evolution import load_state
 from tournaments.qualifying import EntrantSpec
 from tournaments.stages.common import (
     BASELINE,
@@ -63,7 +62,12 @@ from tournaments.stages.common import (
     write_json,
 )
 from tournaments.stages.evaluation import claims, evaluation_stage
-from tournaments.stages.evolution import EvolutionSpec, generalist_stage, specialist_stage
+from tournaments.stages.evolution import (
+    EvolutionSpec,
+    generalist_stage,
+    read_checkpoint,
+    specialist_stage,
+)
 from tournaments.stages.races import (
     TrackRacesTask,
     check_races,
@@ -249,7 +253,11 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
         sub = GENERALIST if label == GENERALIST else f"specialists/{label}"
         path = folder / sub / CHECKPOINT
         if path.is_file():
-            car_steps["evolution"] += int(load_state(path)["job_car_steps"])
+            state = read_checkpoint(path)
+            try:
+                car_steps["evolution"] += int(state["job_car_steps"])
+            except (KeyError, TypeError, ValueError) as err:
+                raise UserError(f"{path}: not a readable checkpoint ({err})") from None
         if (folder / sub / "selection.json").is_file():
             car_steps["evolution"] += int(read_json(folder / sub / "selection.json",
                                                     "car_steps")["car_steps"])

@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+import tracks as tracks_lib
+from tournaments.errors import UserError
 from tournaments.run import (
     CHECKPOINT,
     HISTORY,
@@ -35,7 +37,9 @@ from tournaments.run import (
     Algorithm,
     RunConfig,
     evolve,
+    load_checkpoint,
     read_history,
+    resolve_options,
 )
 
 #: The regimes of the table: command-line name -> column name.
@@ -200,6 +204,31 @@ def _finished(spec: RunSpec) -> dict[str, Any] | None:
         and summary.get("sigma0") == (want.sigma0 if want.algorithm == "cmaes" else None)
     )
     return summary if same else None
+
+
+def check_resumable(spec: RunSpec) -> None:
+    """A run already in ``spec.folder`` must be the one ``spec`` asks for, or fewer of its
+    generations (a resumed run extends them).
+
+    Raises:
+        UserError: one line naming the folder and the first setting that differs.
+    """
+    if not (Path(spec.folder) / CHECKPOINT).is_file():
+        return
+    try:
+        stored, _ = load_checkpoint(spec.folder)
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    want = spec.config
+    want = resolve_options(want, [tracks_lib.load(name) for name in want.tracks])
+    for name in RunConfig.__dataclass_fields__:
+        have, asked = getattr(stored, name), getattr(want, name)
+        if name == "generations" and have > asked:
+            raise UserError(f"{spec.folder}: the run has {have} generations, more than the "
+                            f"{asked} asked for; reproduce into another --out")
+        if name != "generations" and have != asked:
+            raise UserError(f"{spec.folder}: the run was made with {name} {have!r}, not "
+                            f"{asked!r}; reproduce into another --out")
 
 
 def run_one(spec: RunSpec) -> dict[str, Any]:
@@ -415,12 +444,15 @@ def reproduce_table1(
 
     Raises:
         FileExistsError: ``out`` holds runs and ``resume`` is off.
+        UserError: a run in ``out`` was made with other settings (:func:`check_resumable`).
     """
     folder = Path(out)
     if not resume and (folder / "runs").exists():
         raise FileExistsError(f"{folder}: already holds runs; add --resume to continue them")
     folder.mkdir(parents=True, exist_ok=True)
     specs = run_specs(config, folder)
+    for spec in specs:
+        check_resumable(spec)
     log(
         f"Table 1: {len(config.rows)} rows x {len(config.regimes)} regimes x {config.runs} runs "
         f"= {len(specs)} runs of {config.generations} x {config.population}, {config.jobs} at a "
@@ -443,6 +475,7 @@ __all__ = [
     "Row",
     "RunSpec",
     "TableConfig",
+    "check_resumable",
     "markdown",
     "reproduce_table1",
     "row",

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import io
 import json
 import math
@@ -27,7 +28,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -250,6 +251,15 @@ class _Run:
     car_steps: int
     wall_seconds: float
     best_per_track: list[float]
+    track_sha256: list[str]
+    """SHA-256 of each track's canonical text (:meth:`tracks.Track.to_yaml`), by the config's
+    order: a resumed run must drive the same tracks."""
+    started_in: str
+    """The working folder the run started in, where relative track paths were read."""
+
+
+def _track_sha256(track: tracks_lib.Track) -> str:
+    return hashlib.sha256(track.to_yaml().encode("utf-8")).hexdigest()
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -285,25 +295,79 @@ def _save_checkpoint(out: Path, config: RunConfig, es: TruncationES | CMAES, run
     state["run_car_steps"] = run.car_steps
     state["run_wall_seconds"] = run.wall_seconds
     state["run_best_per_track"] = np.asarray(run.best_per_track, dtype=np.float64)
+    state["run_tracks"] = {"sha256": run.track_sha256, "started_in": run.started_in}
     save_state(state, out / CHECKPOINT)
 
 
 def load_checkpoint(out: str | os.PathLike[str]) -> tuple[RunConfig, dict[str, Any]]:
-    """The config and the raw state of the checkpoint in run folder ``out``.
+    """The config and the raw state of the checkpoint in run folder ``out``, checked whole:
+    the strategy and the run's records rebuild from it and agree with the config.
 
     Raises:
         FileNotFoundError: there is no checkpoint.
-        ValueError: the checkpoint cannot be read (the message names the file).
+        ValueError: the checkpoint cannot be read or does not hold such a run (the message
+            names the file).
     """
-    path = Path(out) / CHECKPOINT
+    config, state, _ = _read_checkpoint(Path(out))
+    return config, state
+
+
+def _read_checkpoint(
+    folder: Path,
+) -> tuple[RunConfig, dict[str, Any], _Restored]:
+    """:func:`load_checkpoint`, with the run rebuilt: its controller, strategy, records and
+    tracks (each refused, naming the checkpoint, where it is not the track the run started
+    on)."""
+    path = folder / CHECKPOINT
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no checkpoint to resume from")
     try:
         state = load_state(path)
         config = RunConfig.from_json(state["run_config"])
-    except (OSError, KeyError, TypeError, ValueError) as err:
+        controller = make_controller(config)
+        es = strategy_from_state(controller, state)
+        if es.population != config.population:
+            raise ValueError(f"the strategy holds {es.population} individuals, the run "
+                             f"{config.population}")
+        started = state.get("run_tracks", {})  # absent from the checkpoints of older versions
+        run = _Run(
+            history=np.asarray(state["run_history"], dtype=np.float64)
+            .reshape(-1, len(HISTORY_COLUMNS)).tolist(),
+            car_steps=int(state["run_car_steps"]),
+            wall_seconds=float(state["run_wall_seconds"]),
+            best_per_track=np.asarray(state["run_best_per_track"], dtype=np.float64)
+            .reshape(-1).tolist(),
+            track_sha256=[str(h) for h in started.get("sha256", [])],
+            started_in=str(started.get("started_in", os.getcwd())),
+        )
+        if len(run.history) != es.generation:
+            raise ValueError(f"run_history: {len(run.history)} generations, not the "
+                             f"strategy's {es.generation}")
+        if run.track_sha256 and len(run.track_sha256) != len(config.tracks):
+            raise ValueError(f"run_tracks: {len(run.track_sha256)} fingerprints for "
+                             f"{len(config.tracks)} tracks")
+    except (OSError, KeyError, TypeError, ValueError, IndexError, AttributeError) as err:
         raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
-    return config, state
+    elsewhere = os.path.abspath(run.started_in) != os.getcwd()
+    hint = f"; the run started in {run.started_in}: resume it from there" if elsewhere else ""
+    loaded = []
+    for i, name in enumerate(config.tracks):
+        try:
+            track = tracks_lib.load(name)
+        except tracks_lib.TrackError as err:
+            raise ValueError(f"{path}: tracks[{i}]: {err}{hint}") from None
+        if run.track_sha256 and _track_sha256(track) != run.track_sha256[i]:
+            raise ValueError(f"{path}: tracks[{i}]: {name!r} is not the track the run started "
+                             f"on (the file changed, or another file of that name){hint}")
+        loaded.append(track)
+    return config, state, _Restored(controller, es, run, loaded)
+
+
+class _Restored(NamedTuple):
+    controller: Controller
+    es: TruncationES | CMAES
+    run: _Run
+    tracks: list[tracks_lib.Track]
 
 
 def _row(generation: int, fitness: np.ndarray, seconds: float) -> list[float]:
@@ -346,25 +410,17 @@ def evolve(
     folder = Path(out)
     evaluator = evaluator or SerialEvaluator()
     if resume:
-        stored, state = load_checkpoint(folder)
+        stored, _, (controller, es, run, loaded) = _read_checkpoint(folder)
         if config.generations > stored.generations:
             stored = dataclasses.replace(stored, generations=config.generations)
         config = stored
-        loaded = [tracks_lib.load(name) for name in config.tracks]
-        controller = make_controller(config)
-        es = strategy_from_state(controller, state)
-        run = _Run(
-            history=np.asarray(state["run_history"]).reshape(-1, len(HISTORY_COLUMNS)).tolist(),
-            car_steps=int(state["run_car_steps"]),
-            wall_seconds=float(state["run_wall_seconds"]),
-            best_per_track=np.asarray(state["run_best_per_track"]).reshape(-1).tolist(),
-        )
     else:
         loaded = [tracks_lib.load(name) for name in config.tracks]
         config = resolve_options(config, loaded)
         controller = make_controller(config)
         es = make_strategy(config, controller)
-        run = _Run(history=[], car_steps=0, wall_seconds=0.0, best_per_track=[])
+        run = _Run(history=[], car_steps=0, wall_seconds=0.0, best_per_track=[],
+                   track_sha256=[_track_sha256(t) for t in loaded], started_in=os.getcwd())
     folder.mkdir(parents=True, exist_ok=True)
 
     bar = None

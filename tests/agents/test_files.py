@@ -233,6 +233,15 @@ def test_unserialisable_meta_is_a_save_error(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_genome_that_is_not_finite_is_a_save_error(tmp_path: Path) -> None:
+    d = _trained("open-loop", {})
+    genome = d.genome.copy()
+    genome[3] = np.nan
+    with pytest.raises(DriverFileError, match=r"d\.json: genome: holds a NaN or infinite gene"):
+        save_driver(Driver(d.controller, genome, d.meta), tmp_path / "d.json")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_saved_files_get_the_mode_a_plain_open_gives(tmp_path: Path) -> None:
     """Atomic writes go through a private temporary file (mode 0600); the file they leave has
     the mode of any other file the process writes (0666 less the umask)."""

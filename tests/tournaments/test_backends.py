@@ -110,6 +110,19 @@ def test_bad_backend_arguments_are_one_line_errors():
             make_backend(name, jobs=2)
 
 
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed")
+def test_an_address_where_nothing_answers_is_refused_at_once():
+    import socket
+
+    with socket.socket() as s:  # a port that was free a moment ago: nothing listens there
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(UserError, match=f"--address 127.0.0.1:{port}: nothing answers there"):
+        make_backend("ray", address=f"127.0.0.1:{port}")
+    with pytest.raises(UserError, match="--address head: expected auto or HOST:PORT"):
+        make_backend("ray", address="head")
+
+
 def _tournament(tmp: Path, backend) -> Path:
     out = tmp / backend.name
     with backend:

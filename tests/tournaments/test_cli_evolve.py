@@ -109,6 +109,68 @@ def test_resume_with_other_settings(capsys: pytest.CaptureFixture[str], tmp_path
     _one_line_error(capsys, argv, "--resume")  # the folder already holds a run
 
 
+def _edited_checkpoint(src: Path, dst: Path, edit: dict[str, object]) -> None:
+    """A copy of ``src``'s checkpoint with its entries (or the ``run_config`` / ``rng`` of its
+    JSON) changed as ``edit`` says (``None``: removed)."""
+    with np.load(src / "checkpoint.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    nested = json.loads(str(arrays["__json__"]))
+    for key, value in edit.items():
+        target = nested if key in nested else arrays
+        if value is None:
+            del target[key]
+        else:
+            target[key] = value
+    arrays["__json__"] = np.asarray(json.dumps(nested))
+    dst.mkdir()
+    np.savez(dst / "checkpoint.npz", **arrays)  # type: ignore[arg-type]
+
+
+def test_a_damaged_checkpoint_is_one_line(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    run = tmp_path / "run"
+    assert main(["evolve", "--controller", "newtonian", "--generations", "2", *TINY,
+                 "--out", str(run)]) == 0
+    with np.load(run / "checkpoint.npz") as data:
+        population, config = data["population"], json.loads(str(data["__json__"]))["run_config"]
+    edits: list[tuple[dict[str, object], str]] = [
+        ({"generation": np.asarray(-5)}, "generation: -5 is negative"),
+        ({"rng": None}, "'rng'"),
+        ({"history": np.zeros(3)}, "cannot reshape"),
+        ({"run_config": {**config, "kind": "sensor"}}, "not sensor of size"),
+        ({"population": np.full_like(population, np.nan)}, "population: holds a NaN"),
+        ({"run_config": {**config, "population": 7}}, "holds 6 individuals, the run 7"),
+    ]
+    for i, (edit, match) in enumerate(edits):
+        folder = tmp_path / f"edited{i}"
+        _edited_checkpoint(run, folder, edit)
+        _one_line_error(capsys, ["evolve", "--resume", str(folder), "--generations", "3"],
+                        match)
+        assert not (folder / "history.csv").exists(), "nothing ran"
+
+
+def test_a_resumed_run_reads_the_tracks_it_started_on(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import tracks
+
+    first, other = tmp_path / "first", tmp_path / "other"
+    first.mkdir()
+    other.mkdir()
+    (first / "mine.yaml").write_text(tracks.load("oval").to_yaml(), encoding="utf-8")
+    (other / "mine.yaml").write_text(tracks.load("twisty").to_yaml(), encoding="utf-8")
+    monkeypatch.chdir(first)
+    assert main(["evolve", "--controller", "newtonian", "--tracks", "mine.yaml",
+                 "--generations", "1", *TINY, "--out", str(tmp_path / "run")]) == 0
+    monkeypatch.chdir(other)
+    _one_line_error(capsys, ["evolve", "--resume", str(tmp_path / "run"), "--generations", "2"],
+                    f"tracks[0]: 'mine.yaml' is not the track the run started on (the file "
+                    f"changed, or another file of that name); the run started in {first}")
+    monkeypatch.chdir(first)
+    assert main(["evolve", "--resume", str(tmp_path / "run"), "--generations", "2"]) == 0
+
+
 @pytest.mark.parametrize(
     ("argv", "match"),
     [

@@ -101,6 +101,9 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
         (["--drivers", "scripted", "scripted", "scripted", "scripted", "scripted"],
          "start slots"),
         (["--drivers", "scripted", "--steps", "0"], "--steps"),
+        (["--drivers", "scripted", "--record", "nowhere/r.npz"],
+         "nowhere/r.npz: cannot write (no folder nowhere)"),
+        (["--drivers", "scripted", "--record", "."], ".: cannot write (is a folder)"),
     ],
 )
 def test_race_bad_input_is_one_line_exit_2(

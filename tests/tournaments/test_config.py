@@ -83,7 +83,7 @@ def test_earlier_names_of_keys_are_read_as_the_current_ones():
     assert C.from_data(C.TournamentConfig().to_json()) == C.TournamentConfig()
 
 
-def test_files_load_with_paths_relative_to_them(tmp_path: Path):
+def test_files_load_with_paths_relative_to_them(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     sub = tmp_path / "sub"
     sub.mkdir()
     (sub / "t.yaml").write_text(
@@ -95,6 +95,11 @@ def test_files_load_with_paths_relative_to_them(tmp_path: Path):
     assert cfg.tracks.training == ("classic", str(sub / "mine" / "loop.yaml"))
     assert cfg.tracks.heldout == ("/abs/far.yaml",)
     assert cfg.races.tracks == (str(sub / "mine" / "loop.yaml"), "oval")
+    # A file named from the working folder still gives absolute paths, so a tournament
+    # resumed from another folder finds them.
+    (sub / "u.yaml").write_text("races: {drivers: [../old.json]}\n")
+    monkeypatch.chdir(sub)
+    assert C.load("u.yaml").races.drivers == (str(tmp_path / "old.json"),)
     with pytest.raises(C.ConfigError, match="no such file"):
         C.load(tmp_path / "missing.yaml")
     (tmp_path / "bin.yaml").write_bytes(b"\xff\xfe\x00")

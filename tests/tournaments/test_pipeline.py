@@ -271,6 +271,20 @@ def test_resuming_a_damaged_folder_names_the_file(
     assert err.startswith(f"{out}/") and message in err
 
 
+def test_a_finished_stage_with_a_damaged_checkpoint_names_it(
+    finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+):
+    """The generalist's driver is done, but the summary still counts its checkpoint's
+    car-steps: a damaged one is one line too."""
+    out = tmp_path / "copy"
+    shutil.copytree(finished, out)
+    (out / "summary.json").unlink()
+    _truncate(out / "generalist" / "checkpoint.npz")
+    code, _, err = _cli(["tournament", "--resume", str(out), "--quiet"], capsys)
+    assert code == 2 and err.strip().count("\n") == 0, err
+    assert err.startswith(f"{out / 'generalist' / 'checkpoint.npz'}: not a readable checkpoint")
+
+
 def test_a_missing_saved_driver_names_the_config_and_field(tmp_path: Path,
                                                            capsys: pytest.CaptureFixture[str]):
     (tmp_path / "t.yaml").write_text("races: {drivers: [nosuch.json]}\n")

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import pytest
 
 from tournaments.cli import main
+from tournaments.errors import UserError
 from tournaments.reproduce import ROWS, TableConfig, markdown, reproduce_table1
 
 TINY = {"runs": 2, "generations": 2, "population": 4, "steps": 20}
@@ -64,6 +66,13 @@ def test_tiny_table_schema_and_resume(tmp_path: Path) -> None:
     again = reproduce_table1(config, tmp_path, resume=True, log=lines.append)
     assert again == data
     assert any("8 of 8 runs already finished" in line for line in lines)
+    # Other settings in the same folder are refused before anything runs, not reported as run.
+    for changes, match in (({"population": TINY["population"] + 1}, "population"),
+                           ({"generations": TINY["generations"] - 1}, "more than the")):
+        other = dataclasses.replace(config, **changes)
+        with pytest.raises(UserError, match=f"seed-0: the run .*{match}"):
+            reproduce_table1(other, tmp_path, resume=True, log=lines.append)
+    assert json.loads((tmp_path / "table1.json").read_text()) == data
 
 
 def test_a_process_pool_gives_the_same_table(tmp_path: Path) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +28,9 @@ def register(subparsers: Any) -> None:
                    help="a bundled track name or a track file")
     p.add_argument("--drivers", required=True, nargs="+", metavar="FILE",
                    help="driver files (or 'scripted'), in grid order")
-    p.add_argument("--laps", type=int, help="race length in laps (default: the track's)")
+    p.add_argument("--laps", type=int,
+                   help="race length in laps (default: the track's; 0: no finish line, the "
+                        "race runs to the step limit)")
     p.add_argument("--steps", type=int,
                    help="step limit (default: 600 a lap)")
     p.add_argument("--start", choices=("fixed", "random"), default="fixed",
@@ -82,6 +85,9 @@ def race(args: argparse.Namespace) -> int:
     names = _names(list(args.drivers))
     r = Race(track, entrants, names, laps=args.laps, steps=args.steps,
              rng=np.random.default_rng(args.seed), start=args.start, scoring=args.scoring)
+    for path in (args.record, args.gif):
+        if path is not None:
+            check_writable(path)
     recorder = None
     if args.record is not None or args.gif is not None:
         recorder = ReplayRecorder(track, names, r.laps,
@@ -112,6 +118,18 @@ def race(args: argparse.Namespace) -> int:
         if path is not None:
             print(f"wrote {path}")
     return 0
+
+
+def check_writable(path: Path) -> None:
+    """Refuse, before any work, an output ``path`` that cannot be written: a folder, or in a
+    folder that is missing or not writable."""
+    folder = path.parent
+    if path.is_dir():
+        raise UserError(f"{path}: cannot write (is a folder)")
+    if not folder.is_dir():
+        raise UserError(f"{path}: cannot write (no folder {folder})")
+    if not os.access(folder, os.W_OK):
+        raise UserError(f"{path}: cannot write (the folder {folder} is not writable)")
 
 
 def write_output(save: Any, path: Path) -> None:

@@ -39,7 +39,8 @@ def register(subparsers: Any) -> None:
         help="Table 1: every controller under fixed and random starts",
         description="Evolve every row of the paper's Table 1 under both start regimes and "
         "write OUT/table1.md, OUT/table1.json, the fitness curves and trace pictures. "
-        "Runs are kept in OUT/runs/; --resume skips finished runs and continues the others.",
+        "Runs are kept in OUT/runs/; --resume skips finished runs and continues the others, "
+        "which must have the same settings (more --generations extends them).",
     )
     p.add_argument("--runs", type=int, default=10, help="runs per cell (default 10)")
     p.add_argument("--generations", type=int, default=100, help="generations (default 100)")

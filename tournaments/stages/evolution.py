@@ -41,6 +41,18 @@ from tournaments.stages.common import (
 )
 
 
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """The state in an evolution's checkpoint ``path``.
+
+    Raises:
+        UserError: the file cannot be read or is no such state (one line naming it).
+    """
+    try:
+        return load_state(path)
+    except (OSError, KeyError, TypeError, ValueError) as err:
+        raise UserError(f"{path}: not a readable checkpoint ({err})") from None
+
+
 @dataclass(frozen=True)
 class EvolutionSpec:
     """One evolution run of the tournament (the generalist, a specialist or a control)."""
@@ -109,8 +121,8 @@ class Evolution:
                             initial=initial)
 
     def _load(self, path: Path) -> None:
+        state = read_checkpoint(path)
         try:
-            state = load_state(path)
             self.es = strategy_from_state(self.controller, state)
             self.history = np.asarray(state["job_history"]).reshape(
                 -1, len(HISTORY_COLUMNS)).tolist()
@@ -118,7 +130,7 @@ class Evolution:
             self.car_steps = int(state["job_car_steps"])
             self.top = np.asarray(state["job_top"], dtype=np.float64).reshape(
                 -1, self.controller.genome_size)
-        except (OSError, KeyError, TypeError, ValueError) as err:
+        except (KeyError, TypeError, ValueError, IndexError) as err:
             raise UserError(f"{path}: not a readable checkpoint ({err})") from None
 
     @property
