@@ -357,8 +357,10 @@ def _read_checkpoint(
         except tracks_lib.TrackError as err:
             raise ValueError(f"{path}: tracks[{i}]: {err}{hint}") from None
         if run.track_sha256 and _track_sha256(track) != run.track_sha256[i]:
+            why = ("the file changed, or another file of that name" if
+                   tracks_lib.names_a_file(name) else "the bundled track changed since")
             raise ValueError(f"{path}: tracks[{i}]: {name!r} is not the track the run started "
-                             f"on (the file changed, or another file of that name){hint}")
+                             f"on ({why}){hint}")
         loaded.append(track)
     return config, state, _Restored(controller, es, run, loaded)
 
