@@ -307,7 +307,7 @@ class Driver:
         if isinstance(obs, np.ndarray | torch.Tensor):
             raise TypeError(
                 "Driver.act takes an observation with named fields (an object or a mapping), "
-                "not a flat vector"
+                "not a flat vector: in arena.parallel_env, give it env.observation_for(agent)"
             )
         return int(self.act_batch(_OneCar(obs))[0])
 

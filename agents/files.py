@@ -83,12 +83,17 @@ def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
     """Write ``driver`` to ``path`` atomically (a reader never sees half a file).
 
     Raises:
-        DriverFileError: a gene is not finite, or ``driver.meta`` is not plain JSON (strings,
+        DriverFileError: a gene is not finite or outside its legal range (which loading would
+            refuse), or ``driver.meta`` is not plain JSON (strings,
             finite numbers, booleans, None, lists and string-keyed dicts).
     """
     target = Path(path)
     if not np.all(np.isfinite(driver.genome)):
         raise DriverFileError(target, "genome", "holds a NaN or infinite gene")
+    moved = np.flatnonzero(driver.controller.clip(driver.genome[None])[0] != driver.genome)
+    if moved.size:  # loading refuses such a file; clip the genome first
+        raise DriverFileError(target, "genome", f"gene {int(moved[0])} lies outside its legal "
+                              "range (Controller.clip moves genes into it)")
     try:
         text = json.dumps(_document(driver), indent=1, allow_nan=False)
     except (TypeError, ValueError) as err:

@@ -1,7 +1,8 @@
 """The open-loop neural controller (section 5.1): a network fed only the time.
 
 Inputs ``[1, step / horizon]``: the constant 1 and the step number divided by the trial length
-(0 at the first step, 1 at the last of the paper's 500), 5 hidden tanh neurons, 2 outputs.
+(0 at the first step, 499/500 at the last of the paper's 500, which the paper rounds to "1 in
+the last"), 5 hidden tanh neurons, 2 outputs.
 """
 
 from __future__ import annotations

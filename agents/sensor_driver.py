@@ -11,7 +11,9 @@ Input vector, in this order (I entries):
 * opponent_m is the three values ``obs.opponents[:, m, :]`` of the m-th nearest opponent
   (M = ``n_opponents``, 0 in the paper); missing opponent columns read as 0.
 
-The paper's controller: 3 wall sensors, aim, 5 hidden neurons (I = 6).
+The paper's controller: 3 wall sensors and aim (I = 6), with 5 hidden neurons (the paper gives
+no hidden size for this network; 5 is the reference protocol of ``docs/rules.md``, as for its
+open-loop network).
 
 Genome layout: ``[MLP weights (see agents.mlp), angle genes (S,), reach genes (S,)]``. Sensor
 genes are normalised so that one gaussian step size fits all genes: angle = a * pi/2 with
@@ -171,6 +173,6 @@ class SensorDriver(NeuralController):
         if m:
             opp = np.asarray(obs.opponents)
             k = min(m, opp.shape[1])
-            x[:, at : at + 3 * k] = opp[:, :k].reshape(-1, 3 * k)
+            x[:, at : at + 3 * k] = opp[:, :k].reshape(opp.shape[0], 3 * k)
             x[:, at + 3 * k :] = 0.0
         return x

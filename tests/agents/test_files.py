@@ -239,7 +239,14 @@ def test_a_genome_that_is_not_finite_is_a_save_error(tmp_path: Path) -> None:
     genome[3] = np.nan
     with pytest.raises(DriverFileError, match=r"d\.json: genome: holds a NaN or infinite gene"):
         save_driver(Driver(d.controller, genome, d.meta), tmp_path / "d.json")
+    sensor = make_controller("sensor")
+    outside = np.zeros(sensor.genome_size)
+    outside[40] = 1.5  # a sensor gene, whose legal range is [0, 1]
+    with pytest.raises(DriverFileError, match=r"d\.json: genome: gene 40 lies outside its legal"):
+        save_driver(Driver(sensor, outside), tmp_path / "d.json")
     assert list(tmp_path.iterdir()) == []
+    save_driver(Driver(sensor, sensor.clip(outside[None])[0]), tmp_path / "d.json")
+    assert load_driver(tmp_path / "d.json").genome[40] == sensor.clip(outside[None])[0, 40]
 
 
 def test_saved_files_get_the_mode_a_plain_open_gives(tmp_path: Path) -> None:

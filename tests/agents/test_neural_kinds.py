@@ -61,6 +61,11 @@ def test_race_variant_reads_opponents_and_pads_missing_ones(make_obs) -> None:
     x = c.inputs(obs)
     np.testing.assert_array_equal(x[:, 10:13], obs.opponents[:, 0, :])
     np.testing.assert_array_equal(x[:, 13:], 0.0)
+    alone = make_obs(3, n_wall=7, n_opp=0)  # a car racing alone sees no opponent at all
+    assert alone.opponents.shape == (3, 0, 3)
+    x = c.inputs(alone)
+    np.testing.assert_array_equal(x[:, :10], c.inputs(obs)[:, :10])
+    np.testing.assert_array_equal(x[:, 10:], 0.0)
 
 
 def test_initial_sensors_and_their_legal_ranges() -> None:
