@@ -36,8 +36,10 @@ def _apart(world: World, unmoved: NDArray[np.float64], moved: NDArray[np.float64
     ``moved`` is ``unmoved`` plus offsets drawn in ``[lo, hi)`` (N, 3). While a pair of cars
     that can touch overlaps, the later car of each such pair draws new offsets, at most
     :data:`START_REDRAWS` times; then the cars of pairs that still overlap stand on their
-    unmoved poses (start slots never overlap), until none does. Without such pairs (time
-    trials, collisions off) ``moved`` is returned as it is and no more numbers are drawn.
+    unmoved poses (a track's start slots never overlap), until none does or only unmoved cars
+    do (cars given one slot, or poses on each other, as :func:`reset` allows). Without such
+    pairs (time trials, collisions off) ``moved`` is returned as it is and no more numbers are
+    drawn.
     """
     pairs = world.pairs
     if not len(pairs):
@@ -60,7 +62,10 @@ def _apart(world: World, unmoved: NDArray[np.float64], moved: NDArray[np.float64
     hit = clashing()
     while hit.size:
         both = np.unique(np.concatenate([a[hit], b[hit]]))
-        moved[both] = unmoved[both]
+        fresh = both[np.any(moved[both] != unmoved[both], axis=1)]
+        if not fresh.size:  # what still overlaps is unmoved: cars given the same slot or poses
+            break
+        moved[fresh] = unmoved[fresh]
         hit = clashing()
     return moved
 

@@ -162,6 +162,18 @@ def test_random_starts_never_put_two_cars_of_a_race_on_each_other():
         assert np.array_equal(s.x, again.x) and np.array_equal(s.heading, again.heading)
 
 
+def test_random_starts_of_cars_sharing_a_slot_end():
+    """Cars on one slot overlap however they are moved; after the redraws they stand on the
+    slot, as fixed starts would (the core allows such starts; the env refuses them)."""
+    import tracks
+
+    world = make_world(tracks.load("classic").compiled, race_id=np.zeros(8, np.int64),
+                       params=SimParams(collisions=True))
+    s = reset(world, np.random.default_rng(0), start="random", slots=np.zeros(8, np.int64))
+    fixed = reset(world, np.random.default_rng(0), start="fixed", slots=np.zeros(8, np.int64))
+    assert np.array_equal(s.x, fixed.x) and np.array_equal(s.heading, fixed.heading)
+
+
 def test_random_starts_of_time_trials_draw_one_offset_per_car():
     """Cars that cannot touch keep their first offsets: the draws of a time trial are one
     (N, 3) call, as evaluations (and their seeds) rely on."""
