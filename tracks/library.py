@@ -61,7 +61,9 @@ def load(name_or_path: str | Path) -> Track:
         raise TrackError(
             repr(name_or_path), "", "expected a bundled track name or the path of a track file"
         )
-    if names_a_file(name_or_path):
+    if names_a_file(name_or_path) or (
+        name_or_path not in names() and Path(name_or_path).exists()
+    ):  # a folder or another non-file of that name: the file reader says what it is
         return io.read_file(name_or_path)
     return bundled(name_or_path)
 

@@ -130,6 +130,9 @@ def test_a_bundled_name_wins_over_a_file_of_that_name(tmp_path, monkeypatch):
     with pytest.raises(tracks.TrackError, match=r"^\./oval: size: required key is missing$"):
         tracks.load("./oval")
     assert tracks.load("mine") == tracks.load("oval"), "a file that is no bundled name is read"
+    (tmp_path / "folder").mkdir()
+    with pytest.raises(tracks.TrackError, match=r"^folder: is a directory, not a track file$"):
+        tracks.load("folder")
 
 
 def test_an_error_is_one_line_whatever_the_name():
