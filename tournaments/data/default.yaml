@@ -1,8 +1,8 @@
 # The bundled default tournament: `racearena tournament` with no file runs this.
 # Every field is documented in docs/tournaments.md; a tournament file gives only what it
 # changes. The budget knobs (generations, population, trials, steps, laps, grids, bootstrap)
-# are sized so that the whole tournament runs in under 10 minutes on 2 cores with
-# `--backend process`; raise them for stronger drivers.
+# are sized so that the whole tournament runs in under a minute on 2 cores (31 to 37 s of
+# pipeline measured, on either backend); raise them for stronger drivers.
 name: default
 seed: 0
 scoring: gates            # progress along the track
