@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -208,8 +209,6 @@ def _check_reachable(address: str) -> None:
     host, _, port = where.rpartition(":")
     if not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise UserError(f"--address {address}: expected auto or HOST:PORT")
-    import socket
-
     try:
         socket.create_connection((host.strip("[]"), int(port)), RAY_CONNECT_TIMEOUT).close()
     except OSError as err:

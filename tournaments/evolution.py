@@ -457,7 +457,7 @@ class CMAES(_Strategy):
         es._check_loaded()
         return es
 
-    def _arrays(self) -> dict[str, FloatArray]:
+    def _check_loaded(self) -> None:
         n = int(self._free.sum())
         shapes = {"mean": (n,), "cov": (n,) if self.diagonal else (n, n),
                   "eig_vectors": (n, n), "eig_values": (n,), "path_sigma": (n,),
@@ -467,6 +467,9 @@ class CMAES(_Strategy):
                 raise ValueError(f"{name}: shape {getattr(self, name).shape}, not {shape}")
         if not (math.isfinite(self.sigma) and self.sigma > 0):
             raise ValueError(f"sigma: {self.sigma} is not a positive number")
+        super()._check_loaded()
+
+    def _arrays(self) -> dict[str, FloatArray]:
         return {**super()._arrays(), "mean": self.mean, "cov": self.cov,
                 "eig_vectors": self.eig_vectors, "eig_values": self.eig_values,
                 "path_sigma": self.path_sigma, "path_cov": self.path_cov,

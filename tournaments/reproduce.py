@@ -17,6 +17,7 @@ per row (mean over runs of the best fitness per generation, both regimes: the pa
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -221,7 +222,7 @@ def check_resumable(spec: RunSpec) -> None:
         raise UserError(str(err)) from None
     want = spec.config
     want = resolve_options(want, [tracks_lib.load(name) for name in want.tracks])
-    for name in RunConfig.__dataclass_fields__:
+    for name in (f.name for f in dataclasses.fields(RunConfig)):
         have, asked = getattr(stored, name), getattr(want, name)
         if name == "generations" and have > asked:
             raise UserError(f"{spec.folder}: the run has {have} generations, more than the "

@@ -48,7 +48,7 @@ def load(name_or_path: str | Path) -> Track:
     """A bundled track by name, or a track file by path.
 
     A string that contains a path separator, ends in ``.yaml`` / ``.yml``, or names an existing
-    file and no bundled track is read as a path; anything else is a bundled name. A bundled
+    path and no bundled track is read as a path; anything else is a bundled name. A bundled
     name wins over a file of the same name in the working folder, so ``"classic"`` means the
     same track wherever it is run; write ``"./classic"`` for the file.
 
@@ -61,17 +61,15 @@ def load(name_or_path: str | Path) -> Track:
         raise TrackError(
             repr(name_or_path), "", "expected a bundled track name or the path of a track file"
         )
-    if names_a_file(name_or_path) or (
-        name_or_path not in names() and Path(name_or_path).exists()
-    ):  # a folder or another non-file of that name: the file reader says what it is
+    if names_a_file(name_or_path):
         return io.read_file(name_or_path)
     return bundled(name_or_path)
 
 
 def names_a_file(text: str) -> bool:
     """Whether :func:`load` reads ``text`` as the path of a track file (not a bundled name):
-    it contains a path separator, ends in ``.yaml`` / ``.yml``, or names an existing file
-    that is not a bundled name."""
+    it contains a path separator, ends in ``.yaml`` / ``.yml``, or names something that exists
+    (a file, or a folder that the reader then names as such) and no bundled track."""
     if any(sep in text for sep in ("/", "\\")) or text.endswith((".yaml", ".yml")):
         return True
-    return text not in names() and Path(text).is_file()
+    return text not in names() and Path(text).exists()
