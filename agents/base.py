@@ -108,8 +108,10 @@ def as_torch(genomes: Genomes) -> torch.Tensor:
 
 
 def wrap_angle(angle: NDArray[Any]) -> FloatArray:
-    """Angles wrapped into [-pi, pi), radians."""
-    return np.asarray((np.asarray(angle, dtype=np.float64) + np.pi) % (2.0 * np.pi) - np.pi)
+    """Angles wrapped into [-pi, pi), radians: ``(a + pi) mod 2 pi - pi``, where a modulo
+    rounded up to 2 pi (for a tiny negative ``a + pi``) counts as 0."""
+    t = np.mod(np.asarray(angle, dtype=np.float64) + np.pi, 2.0 * np.pi)
+    return np.asarray(np.where(t == 2.0 * np.pi, 0.0, t) - np.pi)
 
 
 def encode_actions(drive: NDArray[Any], steer: NDArray[Any]) -> IntArray:

@@ -527,20 +527,16 @@ class RacingEnv(pettingzoo.ParallelEnv):
             for agent, a in actions.items():
                 i = index[agent]
                 if discrete:
-                    if type(a) is not int and not _integer(a):
+                    if (type(a) is not int and not _integer(a)) or not 0 <= a <= 8:
                         raise ValueError(f"a discrete action is an integer 0..8, not {a!r}")
-                elif np.shape(a) != (2,):
+                elif np.shape(a) != (2,) or np.iscomplexobj(a):
                     raise ValueError(f"a continuous action is (drive, steer), not {a!r}")
                 act[i] = a
         except KeyError:
             raise ValueError(f"actions: unknown agent {agent!r}") from None
         except (TypeError, ValueError) as err:
             raise ValueError(f"actions[{agent!r}]: {err}") from None
-        if discrete:
-            values = act.tolist()
-            if min(values) < 0 or max(values) > 8:
-                raise ValueError("actions: discrete actions must be in 0..8")
-        elif np.isnan(act).any():
+        if not discrete and np.isnan(act).any():
             raise ValueError("actions: a continuous action is NaN")
         if self._any_done:
             act[self._done] = self._neutral[self._done]
@@ -586,7 +582,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         Each state column becomes a Python list once (``tolist``: floats, ints and bools);
         the dicts pick from them. ``heading`` is wrapped into (-pi, pi] and turned into
         degrees with Python floats, the same IEEE operations, bit for bit, as
-        ``np.degrees(np.pi - np.mod(np.pi - heading, 2 * np.pi))``; ``rank`` is
+        ``np.degrees(arena.sensors.wrap_angle(heading))``; ``rank`` is
         :func:`arena.ranks` (counted in Python while no car has finished).
         """
         st = self._state
@@ -607,12 +603,14 @@ class RacingEnv(pettingzoo.ParallelEnv):
             rank = [top - bisect_right(ordered, p) for p in progress]
         step = int(st.step)
         pi, tau, degrees = math.pi, 2.0 * math.pi, math.degrees
+        turns = [(pi - h) % tau for h in heading]  # a modulo rounded up to tau counts as 0
+        wrapped = [degrees(pi - (0.0 if t == tau else t)) for t in turns]
         infos: dict[str, dict[str, Any]] = {}
         for a, i in zip(names, live, strict=True):
             infos[a] = {
                 "pos": (x[i], y[i]),
                 "vel": (vx[i], vy[i]),
-                "heading": degrees(pi - (pi - heading[i]) % tau),
+                "heading": wrapped[i],
                 "speed": speed[i],
                 "progress": progress[i],
                 "lap": lap[i],

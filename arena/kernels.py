@@ -198,10 +198,12 @@ def unpack(k):
 def wrap(a):
     """An angle wrapped into (-pi, pi]: ``pi - (pi - a) mod 2 pi``, the formula of
     :func:`arena.sensors.wrap_angle`, bit for bit (the modulo is skipped where it returns its
-    argument)."""
+    argument; where it rounds up to 2 pi, for a tiny negative ``pi - a``, it counts as 0)."""
     t = math.pi - a
     if not (0.0 <= t < 2.0 * math.pi):
         t = t % (2.0 * math.pi)
+        if t == 2.0 * math.pi:
+            t = 0.0
     return math.pi - t
 
 
@@ -1626,8 +1628,11 @@ def mlp_action(header, weights, row, x, hidden):
 @numba.njit(cache=True)
 def wrap_below(a):
     """An angle wrapped into [-pi, pi): ``(a + pi) mod 2 pi - pi``, the formula of
-    :func:`agents.base.wrap_angle`."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    :func:`agents.base.wrap_angle` (a modulo rounded up to 2 pi counts as 0)."""
+    t = (a + math.pi) % (2.0 * math.pi)
+    if t == 2.0 * math.pi:
+        t = 0.0
+    return t - math.pi
 
 
 @numba.njit(cache=True)

@@ -73,8 +73,10 @@ class Observation:
 
 
 def wrap_angle(a: NDArray[np.floating]) -> FloatArray:
-    """Angles wrapped into (-pi, pi]."""
-    return math.pi - np.mod(math.pi - a, 2.0 * math.pi)
+    """Angles wrapped into (-pi, pi], radians: ``pi - (pi - a) mod 2 pi``, where a modulo
+    rounded up to 2 pi (for a tiny negative ``pi - a``) counts as 0."""
+    t = np.mod(math.pi - a, 2.0 * math.pi)
+    return math.pi - np.where(t == 2.0 * math.pi, 0.0, t)
 
 
 def sensor_args(world: World) -> tuple[Any, ...]:

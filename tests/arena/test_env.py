@@ -81,8 +81,9 @@ def test_bad_options_are_one_line_errors() -> None:
     env.reset()
     with pytest.raises(ValueError, match="unknown agent"):
         env.step({"car_9": 7})
-    with pytest.raises(ValueError, match=r"0\.\.8"):
-        env.step({"car_0": 9})
+    for outside in (9, -1, 2**63, np.uint64(2**64 - 1)):  # too large for int64 too
+        with pytest.raises(ValueError, match=r"actions\['car_0'\]: .* 0\.\.8"):
+            env.step({"car_0": outside})
     for loose in (7.9, "7", True, np.array([7])):
         with pytest.raises(ValueError, match=r"actions\['car_0'\]: a discrete action is an int"):
             env.step({"car_0": loose})
@@ -104,8 +105,9 @@ def test_bad_continuous_actions_are_errors_naming_the_agent() -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match="NaN"):
         env.step({"car_0": np.array([1.0, np.nan], np.float32)})
-    with pytest.raises(ValueError, match=r"actions\['car_1'\]: a continuous action is"):
-        env.step({"car_1": 1.0})
+    for wrong in (1.0, np.array([1 + 5j, 0j])):  # complex: not in the Box, not cast silently
+        with pytest.raises(ValueError, match=r"actions\['car_1'\]: a continuous action is"):
+            env.step({"car_1": wrong})
     # A refused step leaves the episode as it was: the next good step is the first.
     _, _, _, _, infos = env.step({"car_0": np.array([1.0, 0.0]), "car_1": [1.0, 0.0]})
     assert infos["car_0"]["step"] == 1 and np.isfinite(infos["car_0"]["pos"]).all()
@@ -276,6 +278,9 @@ def test_reset_options_poses_start_and_sensors() -> None:
     _, infos = env.reset(options={"poses": [[300, 50, 0], [330, 50, 180]]})
     assert infos["car_0"]["pos"] == pytest.approx((300, 50))
     assert infos["car_1"]["heading"] == pytest.approx(180.0)
+    # Just past 180 degrees the modulo rounds up to a whole turn: still 180, never -180.
+    _, infos = env.reset(options={"poses": [[300, 50, 0], [330, 50, 180.00000000000003]]})
+    assert infos["car_1"]["heading"] == 180.0
     rand, rinfo = env.reset(seed=0, options={"start": "random"})
     assert not np.array_equal(rand["car_0"], fixed["car_0"]) or rinfo["car_0"]["heading"] != 0
     # Per-agent sensors for one episode; the next reset goes back to the constructor's.

@@ -17,6 +17,7 @@ import arena
 from agents.scripted import PurePursuitDriver
 from arena import WALL_SAMPLES, CarState
 from arena.env import INFO_FIELDS, RacingEnv
+from arena.sensors import wrap_angle
 
 
 def expected_observation(env: RacingEnv, i: int) -> np.ndarray:
@@ -37,7 +38,7 @@ def expected_observation(env: RacingEnv, i: int) -> np.ndarray:
 
 
 def expected_info(st: CarState, i: int) -> dict[str, Any]:
-    heading = np.degrees(np.pi - np.mod(np.pi - st.heading, 2 * np.pi))
+    heading = np.degrees(wrap_angle(st.heading))
     return {
         "pos": (float(st.x[i]), float(st.y[i])),
         "vel": (float(st.vx[i]), float(st.vy[i])),

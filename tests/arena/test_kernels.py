@@ -7,8 +7,17 @@ import math
 
 import numpy as np
 
+from agents.base import wrap_angle as agents_wrap_angle
 from arena import make_world, observe, ranks, reset, step, walls
-from arena.kernels import ACTION_THRESHOLD, OUTPUT_EDGE, level, output_level, tanh, wrap
+from arena.kernels import (
+    ACTION_THRESHOLD,
+    OUTPUT_EDGE,
+    level,
+    output_level,
+    tanh,
+    wrap,
+    wrap_below,
+)
 from arena.sensors import wrap_angle
 
 
@@ -20,7 +29,21 @@ def test_compiled_wrap_is_the_formula_bit_for_bit():
     got = np.array([wrap(float(a)) for a in angles])
     expected = wrap_angle(angles)
     np.testing.assert_array_equal(got, expected)
-    assert np.all(np.abs(got) <= math.pi)  # (-pi, pi] up to the rounding of the formula
+    assert np.all((got > -math.pi) & (got <= math.pi))
+    # pi - a is a tiny negative number: the modulo rounds up to 2 pi, which counts as 0.
+    assert wrap(math.pi + 4e-16) == math.pi
+    assert wrap_angle(np.array([math.pi + 4e-16]))[0] == math.pi
+
+
+def test_compiled_wrap_below_is_the_formula_bit_for_bit():
+    rng = np.random.default_rng(3)
+    edges = [0.0, -0.0, math.pi, -math.pi, 2 * math.pi, -2 * math.pi, 3 * math.pi, 1e-300]
+    angles = np.concatenate([edges, np.nextafter(edges, np.inf), np.nextafter(edges, -np.inf),
+                             [-math.pi - 4e-16], rng.uniform(-50.0, 50.0, 2000)])
+    got = np.array([wrap_below(float(a)) for a in angles])
+    np.testing.assert_array_equal(got, agents_wrap_angle(angles))
+    assert np.all((got >= -math.pi) & (got < math.pi))
+    assert wrap_below(-math.pi - 4e-16) == -math.pi
 
 
 def test_compiled_tanh_is_within_3e_16_of_the_library_one():
