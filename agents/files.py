@@ -26,7 +26,6 @@ import binascii
 import json
 import math
 import os
-import stat
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -36,6 +35,7 @@ import numpy as np
 from agents.atomic import write_text_atomic
 from agents.base import Driver
 from agents.registry import controller_from_options, names
+from tracks.files import UnreadableFileError, read_limited
 
 #: The ``format`` value of a driver file.
 FORMAT = "racearena-driver"
@@ -129,20 +129,9 @@ def _finite_float(text: str) -> float:
 def _parse(path: Path) -> dict[str, Any]:
     """The file's top-level JSON object."""
     try:
-        info = path.stat()
-    except OSError as err:
-        raise DriverFileError(path, "file", err.strerror or str(err)) from None
-    if stat.S_ISDIR(info.st_mode):
-        raise DriverFileError(path, "file", "is a directory, not a driver file")
-    if not stat.S_ISREG(info.st_mode):  # a pipe or a device: may never end
-        raise DriverFileError(path, "file", "not a regular file")
-    if info.st_size > MAX_FILE_BYTES:
-        raise DriverFileError(path, "file",
-                              f"{info.st_size} bytes, larger than {MAX_FILE_BYTES}")
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise DriverFileError(path, "file", err.strerror or str(err)) from None
+        raw = read_limited(path, "driver file", MAX_FILE_BYTES)
+    except UnreadableFileError as err:
+        raise DriverFileError(path, "file", str(err)) from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:

@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from tournaments.errors import UserError
+from tracks.files import UnreadableFileError, read_limited
 
 #: F1 points for places 1 to 10 (since 2010).
 F1_POINTS = (25, 18, 15, 12, 10, 8, 6, 4, 2, 1)
@@ -560,13 +561,9 @@ def load(path: str | os.PathLike[str]) -> TournamentConfig:
     """
     source = os.fspath(path)
     try:
-        raw = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(source, "", "no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(source, "", "is a directory, not a tournament file") from None
-    except OSError as err:
-        raise ConfigError(source, "", f"cannot read the file ({err.strerror or err})") from None
+        raw = read_limited(path, "tournament file", MAX_FILE_BYTES)
+    except UnreadableFileError as err:
+        raise ConfigError(source, "", str(err)) from None
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:

@@ -11,9 +11,7 @@ from __future__ import annotations
 import difflib
 import json
 import math
-import os
 import re
-import stat
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,6 +23,7 @@ from yaml.nodes import MappingNode, Node, ScalarNode
 
 from tracks import geometry
 from tracks.compiled import CompiledTrack, CompileError, compile_track
+from tracks.files import UnreadableFileError, read_limited
 from tracks.schema import (
     DEFAULT_CHECKPOINT_COUNT,
     DEFAULT_CHECKPOINT_RADIUS,
@@ -619,18 +618,9 @@ def read_file(path: str | Path) -> Track:
     """
     source = str(path)
     try:
-        if stat.S_ISFIFO(os.stat(path).st_mode):  # opening one waits for a writer, for ever
-            raise TrackError(source, "", "is a named pipe, not a track file")
-        with open(path, "rb") as f:
-            raw = f.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise TrackError(source, "", "no such file") from None
-    except IsADirectoryError:
-        raise TrackError(source, "", "is a directory, not a track file") from None
-    except OSError as e:
-        raise TrackError(source, "", f"cannot read the file ({e.strerror or e})") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise TrackError(source, "", f"the file is larger than {MAX_FILE_BYTES} bytes")
+        raw = read_limited(path, "track file", MAX_FILE_BYTES)
+    except UnreadableFileError as err:
+        raise TrackError(source, "", str(err)) from None
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 from pathlib import Path
 
@@ -105,6 +106,20 @@ def test_files_load_with_paths_relative_to_them(tmp_path: Path, monkeypatch: pyt
     (tmp_path / "bin.yaml").write_bytes(b"\xff\xfe\x00")
     with pytest.raises(C.ConfigError, match="not UTF-8"):
         C.load(tmp_path / "bin.yaml")
+
+
+def test_what_is_not_a_tournament_file_is_refused_in_one_line(tmp_path: Path) -> None:
+    (tmp_path / "dir.yaml").mkdir()
+    with pytest.raises(C.ConfigError, match=r"dir\.yaml: is a directory, not a tournament file$"):
+        C.load(tmp_path / "dir.yaml")
+    (tmp_path / "big.yaml").write_text("#" * (C.MAX_FILE_BYTES + 1))
+    too_big = f"big\\.yaml: the file is larger than {C.MAX_FILE_BYTES} bytes"
+    with pytest.raises(C.ConfigError, match=too_big):
+        C.load(tmp_path / "big.yaml")
+    if hasattr(os, "mkfifo"):  # reading a pipe nobody writes to would wait for ever
+        os.mkfifo(tmp_path / "pipe.yaml")
+        with pytest.raises(C.ConfigError, match=r"pipe\.yaml: is a named pipe, not a regular"):
+            C.load(tmp_path / "pipe.yaml")
 
 
 def test_quick_caps_budgets_and_keeps_the_rest():

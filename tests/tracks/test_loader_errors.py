@@ -479,7 +479,7 @@ def test_files_that_cannot_be_read(tmp_path):
         tracks.load(str(bad))
     if hasattr(os, "mkfifo"):  # reading a pipe nobody writes to would wait for ever
         os.mkfifo(tmp_path / "pipe.yaml")
-        with pytest.raises(TrackError, match=r"pipe\.yaml: is a named pipe, not a track file"):
+        with pytest.raises(TrackError, match=r"pipe\.yaml: is a named pipe, not a regular file"):
             tracks.load(str(tmp_path / "pipe.yaml"))
 
 
