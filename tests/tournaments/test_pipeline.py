@@ -165,6 +165,11 @@ def test_stop_after_and_resume(finished: Path, tmp_path: Path):
     run_tournament(cfg, out, progress=False, stop_after="specialists")
     assert (out / "drivers" / "specialist-oval.json").is_file()
     assert not (out / "evaluation.json").exists()
+    # As if the generalist had stopped between its last checkpoint and its history file: the
+    # resumed tournament rewrites the history from the checkpoint, then selects its driver.
+    history = out / "generalist" / "history.csv"
+    history.write_text("".join(history.read_text().splitlines(keepends=True)[:2]))
+    (out / "drivers" / "generalist.json").unlink()
     run_tournament(cfg, out, resume=True, progress=False)
     _same(finished, out)
 

@@ -132,6 +132,9 @@ class Evolution:
                 -1, self.controller.genome_size)
         except (KeyError, TypeError, ValueError, IndexError) as err:
             raise UserError(f"{path}: not a readable checkpoint ({err})") from None
+        # The history file follows the checkpoint: a run stopped between writing the two,
+        # after its last generation, is never saved again.
+        self.write_history()
 
     @property
     def done(self) -> bool:
@@ -165,7 +168,7 @@ class Evolution:
         self.save()
 
     def save(self) -> None:
-        """Write the checkpoint and the history (atomically)."""
+        """Write the checkpoint, then the history (each atomically)."""
         self.folder.mkdir(parents=True, exist_ok=True)
         state = self.es.state_dict()
         state["job_history"] = np.asarray(self.history, dtype=np.float64).reshape(
@@ -174,6 +177,10 @@ class Evolution:
         state["job_car_steps"] = self.car_steps
         state["job_top"] = self.top
         save_state(state, self.folder / CHECKPOINT)
+        self.write_history()
+
+    def write_history(self) -> None:
+        """Write ``history.csv`` (atomically) from the history in memory."""
         lines = [",".join(HISTORY_COLUMNS)]
         for row in self.history:
             lines.append(",".join([str(int(row[0])), str(int(row[1]))]
