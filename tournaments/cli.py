@@ -73,7 +73,16 @@ def _user_errors() -> tuple[type[Exception], ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``racearena`` with ``argv`` (default: the process's arguments); returns the exit
-    status."""
+    status (130 after Ctrl-C, at any moment: the commands' imports take seconds)."""
+    try:
+        return _run(argv)
+    except KeyboardInterrupt:
+        print("racearena: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _run(argv: Sequence[str] | None) -> int:
+    """:func:`main` without its handling of Ctrl-C."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -90,9 +99,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as e:  # a path the user gave: unwritable, not a folder, exists, disk full
         print(_os_error(e), file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("racearena: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
     return status
 
 

@@ -22,6 +22,7 @@ fitness is reported with.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -525,9 +526,11 @@ def save_state(state: State, path: str | os.PathLike[str]) -> Path:
         else:
             arrays[key] = np.asarray(value)
     arrays["__json__"] = np.asarray(json.dumps(nested))
-    return write_atomic(
-        target, lambda f: np.savez(f, **arrays), binary=True  # type: ignore[arg-type]
-    )
+    # The archive is built in memory, then written: interrupted (Ctrl-C) while building it,
+    # numpy's half-made zip file is never left open on a closed file.
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    return write_atomic(target, lambda f: f.write(buf.getvalue()), binary=True)
 
 
 def load_state(path: str | os.PathLike[str]) -> State:

@@ -40,6 +40,7 @@ from tournaments import config as config_lib
 from tournaments.backends import Backend, SerialBackend
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
+from tournaments.folders import check_new, exclusive
 from tournaments.qualifying import EntrantSpec
 from tournaments.stages.common import (
     BASELINE,
@@ -130,8 +131,9 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
     one checks them.
 
     Raises:
-        UserError: a new tournament in a folder that holds one, a resumed one without it, a
-            resumed one with a different configuration, or one whose input files changed.
+        UserError: a new tournament in a folder that holds one or other files, a resumed one
+            without it, a resumed one with a different configuration, or one whose input
+            files changed.
     """
     folder = Path(out)
     path = folder / CONFIG_FILE
@@ -144,9 +146,7 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
             raise UserError(" ".join(str(err).splitlines())) from None
         _check_inputs(stored, folder)
         return stored
-    if path.exists():
-        raise UserError(f"{folder}: already holds a tournament; continue it with --resume "
-                        f"{folder} or choose another --out")
+    check_new(folder, CONFIG_FILE, "tournament")
     folder.mkdir(parents=True, exist_ok=True)
     write_json(folder / INPUTS_FILE, {"sha256": _fingerprints(config)})
     write_json(path, config.to_json())
@@ -187,9 +187,15 @@ def run_tournament(
     where = source or str(folder / CONFIG_FILE)
     ts = load_tracks(config, where)
     check_races(config, ts, where)
-    if not resume:
-        prepare(config, folder)
-    backend = backend if backend is not None else SerialBackend()
+    with exclusive(folder):  # one process at a time writes the tournament
+        if not resume:
+            prepare(config, folder)
+        return _run_stages(config, folder, ts, backend or SerialBackend(), progress, stop_after)
+
+
+def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Backend,
+                progress: bool, stop_after: str | None) -> dict[str, Any]:
+    """The stages of :func:`run_tournament` into ``folder`` (prepared and locked)."""
     log = Log(progress)
     timings: dict[str, float] = {}
     previous = read_json(folder / SUMMARY_FILE) if (folder / SUMMARY_FILE).is_file() else {}

@@ -31,6 +31,7 @@ import numpy as np
 
 import tracks as tracks_lib
 from tournaments.errors import UserError
+from tournaments.folders import check_new, exclusive
 from tournaments.run import (
     CHECKPOINT,
     HISTORY,
@@ -445,12 +446,21 @@ def reproduce_table1(
 
     Raises:
         FileExistsError: ``out`` holds runs and ``resume`` is off.
+        UserError: a new reproduction in a folder that holds other files, or another
+            process writing to ``out`` (:mod:`tournaments.folders`).
         UserError: a run in ``out`` was made with other settings (:func:`check_resumable`).
     """
     folder = Path(out)
-    if not resume and (folder / "runs").exists():
-        raise FileExistsError(f"{folder}: already holds runs; add --resume to continue them")
-    folder.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        if (folder / "runs").exists():
+            raise FileExistsError(f"{folder}: already holds runs; add --resume to continue them")
+        check_new(folder, "runs", "reproduction")
+    with exclusive(folder):  # one process at a time writes the reproduction
+        return _reproduce(config, folder, log)
+
+
+def _reproduce(config: TableConfig, folder: Path, log: Callable[[str], None]) -> dict[str, Any]:
+    """The runs, table and pictures of :func:`reproduce_table1` into ``folder`` (locked)."""
     specs = run_specs(config, folder)
     for spec in specs:
         check_resumable(spec)

@@ -56,6 +56,7 @@ from tournaments.evolution import (
     save_state,
     strategy_from_state,
 )
+from tournaments.folders import check_new, exclusive
 from tournaments.progress import ProgressBar
 
 Algorithm = Literal["paper", "cmaes"]
@@ -408,6 +409,8 @@ def evolve(
         FileNotFoundError: ``resume`` without a checkpoint.
         ValueError: bad settings or an unreadable checkpoint; tracks.TrackError for a bad
             track file.
+        UserError: a new run in a folder that is not empty, or another process writing to
+            the folder (:mod:`tournaments.folders`).
     """
     folder = Path(out)
     evaluator = evaluator or SerialEvaluator()
@@ -417,41 +420,43 @@ def evolve(
             stored = dataclasses.replace(stored, generations=config.generations)
         config = stored
     else:
+        check_new(folder, CHECKPOINT, "run")
         loaded = [tracks_lib.load(name) for name in config.tracks]
         config = resolve_options(config, loaded)
         controller = make_controller(config)
         es = make_strategy(config, controller)
         run = _Run(history=[], car_steps=0, wall_seconds=0.0, best_per_track=[],
                    track_sha256=[_track_sha256(t) for t in loaded], started_in=os.getcwd())
-    folder.mkdir(parents=True, exist_ok=True)
-
-    bar = None
-    if progress:
-        label = f"{config.kind} {'+'.join(config.tracks)} {config.regime} seed {config.seed}"
-        bar = ProgressBar(config.generations, label=label)
-    try:
-        while es.generation < config.generations:
-            started = time.perf_counter()
-            generation = es.generation
-            genomes = es.ask()
-            fitness: Fitness = evaluator.evaluate([generation_task(config, genomes, generation)])[0]
-            es.tell(fitness.fitness)
-            best = int(np.argmax(fitness.fitness))
-            run.best_per_track = fitness.per_track[best].tolist()
-            run.car_steps += fitness.car_steps
-            seconds = time.perf_counter() - started
-            run.wall_seconds += seconds
-            run.history.append(_row(generation, fitness.fitness, seconds))
-            _save_checkpoint(folder, config, es, run)
+    with exclusive(folder):  # one process at a time writes the run
+        bar = None
+        if progress:
+            names = "+".join(config.tracks)
+            label = f"{config.kind} {names} {config.regime} seed {config.seed}"
+            bar = ProgressBar(config.generations, label=label)
+        try:
+            while es.generation < config.generations:
+                started = time.perf_counter()
+                generation = es.generation
+                genomes = es.ask()
+                task = generation_task(config, genomes, generation)
+                fitness: Fitness = evaluator.evaluate([task])[0]
+                es.tell(fitness.fitness)
+                best = int(np.argmax(fitness.fitness))
+                run.best_per_track = fitness.per_track[best].tolist()
+                run.car_steps += fitness.car_steps
+                seconds = time.perf_counter() - started
+                run.wall_seconds += seconds
+                run.history.append(_row(generation, fitness.fitness, seconds))
+                _save_checkpoint(folder, config, es, run)
+                if bar is not None:
+                    bar.update(es.generation, best=es.best_fitness, mean=run.history[-1][2])
+                if on_generation is not None:
+                    on_generation(es.generation)
+        finally:
             if bar is not None:
-                bar.update(es.generation, best=es.best_fitness, mean=run.history[-1][2])
-            if on_generation is not None:
-                on_generation(es.generation)
-    finally:
-        if bar is not None:
-            bar.close()
-    return _finish(folder, config, controller, es, run, loaded,
-                   getattr(evaluator, "device", "cpu"))
+                bar.close()
+        return _finish(folder, config, controller, es, run, loaded,
+                       getattr(evaluator, "device", "cpu"))
 
 
 def _finish(

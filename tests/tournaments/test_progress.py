@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from tournaments import cli
 from tournaments.cli import main
 from tournaments.progress import ProgressBar
 from tournaments.stages.common import Log
@@ -46,3 +47,18 @@ def test_a_command_whose_output_closes_ends_with_status_0(
 ) -> None:
     monkeypatch.setattr(sys, "stdout", _ClosedPipe())
     assert main(["tracks", "list"]) == 0
+
+
+@pytest.mark.parametrize("when", ["while the commands load", "while a command runs"])
+def test_ctrl_c_at_any_moment_is_one_line_and_status_130(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], when: str
+) -> None:
+    def interrupt(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    if when == "while the commands load":  # the imports take seconds
+        monkeypatch.setattr(cli, "build_parser", interrupt)
+    else:
+        monkeypatch.setattr("tracks.names", interrupt)
+    assert main(["tracks", "list"]) == 130
+    assert capsys.readouterr().err == "racearena: interrupted\n"

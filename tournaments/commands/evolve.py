@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from tournaments.errors import UserError
+from tournaments.folders import check_new
 
 CONTROLLERS = ("sensor", "newtonian", "open-loop", "action-sequence", "force-field")
 """Controller kinds the command evolves."""
@@ -143,11 +144,7 @@ def run(args: argparse.Namespace) -> int:
         if args.controller is None or args.out is None:
             raise UserError("racearena evolve: give --controller and --out (or --resume DIR)")
         folder = args.out
-        if (folder / CHECKPOINT).exists():
-            raise UserError(
-                f"{folder}: already holds a run; continue it with --resume {folder} "
-                "or choose another --out"
-            )
+        check_new(folder, CHECKPOINT, "run")  # before the tracks are read: at once
         names = given.get("tracks", ("classic",))
         for name in names:
             tracks.load(name)  # a bad track file is one TrackError line

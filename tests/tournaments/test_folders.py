@@ -1,0 +1,76 @@
+"""Output folders: a new run starts only in a new or empty folder, and one process at a time
+writes to a folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tournaments.cli import main
+from tournaments.errors import UserError
+from tournaments.folders import check_new, exclusive, leftovers
+
+LEFTOVER = ".checkpoint.npz.k2x9_q0a.tmp"  # what a run killed while writing leaves
+
+
+def test_a_new_run_needs_a_new_or_empty_folder(tmp_path: Path) -> None:
+    check_new(tmp_path / "missing", "checkpoint.npz", "run")
+    check_new(tmp_path, "checkpoint.npz", "run")  # empty
+    (tmp_path / LEFTOVER).write_bytes(b"PK")
+    check_new(tmp_path, "checkpoint.npz", "run")  # only a leftover: as empty
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(UserError, match=r"not empty, and holds no run; a new run needs a new"):
+        check_new(tmp_path, "checkpoint.npz", "run")
+    (tmp_path / "checkpoint.npz").write_bytes(b"")
+    held = f"{tmp_path}: already holds a run; continue it with --resume {tmp_path} or"
+    with pytest.raises(UserError, match=held):
+        check_new(tmp_path, "checkpoint.npz", "run")
+
+
+def test_one_process_at_a_time_and_leftovers_removed(tmp_path: Path) -> None:
+    folder = tmp_path / "run"
+    (folder / "sub").mkdir(parents=True)
+    for name in (LEFTOVER, f"sub/{LEFTOVER}", "mine.tmp", ".mine.tmp"):
+        (folder / name).write_text("x")
+    assert leftovers(folder) == [folder / LEFTOVER, folder / "sub" / LEFTOVER]
+    with exclusive(folder):
+        assert leftovers(folder) == []
+        assert (folder / "mine.tmp").exists() and (folder / ".mine.tmp").exists()
+        # Another descriptor of the folder is another holder, as another process would be.
+        with pytest.raises(UserError, match="another racearena process is writing to this"):
+            with exclusive(folder):
+                pass
+    with exclusive(folder):  # released
+        pass
+
+
+def test_the_commands_refuse_a_folder_of_other_files_and_leave_it_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "summary.json").write_text("precious")
+    evolve = ["evolve", "--controller", "sensor", "--generations", "1", "--population", "4",
+              "--steps", "20", "--quiet", "--out", str(mine)]
+    tournament = ["tournament", "--quick", "--quiet", "--out", str(mine)]
+    for argv in (evolve, tournament):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.strip().endswith("needs a new or empty --out") and len(err.splitlines()) == 1
+    assert sorted(p.name for p in mine.iterdir()) == ["summary.json"]
+    assert (mine / "summary.json").read_text() == "precious"
+
+
+def test_a_run_is_refused_while_another_process_writes_its_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    argv = ["evolve", "--controller", "sensor", "--generations", "1", "--population", "4",
+            "--steps", "20", "--quiet"]
+    assert main([*argv, "--out", str(out)]) == 0
+    capsys.readouterr()
+    with exclusive(out):
+        assert main(["evolve", "--resume", str(out), "--generations", "2", "--quiet"]) == 2
+    assert "another racearena process is writing" in capsys.readouterr().err
+    assert main(["evolve", "--resume", str(out), "--generations", "2", "--quiet"]) == 0

@@ -1,0 +1,81 @@
+"""Output folders of long runs (evolve, tournament, reproduce): a new run starts only in a
+new or empty folder, and one process at a time writes to a folder.
+
+The lock is an advisory ``flock`` on the folder itself (no lock file is left behind); the
+system drops it when the process ends, however it ends. Where ``fcntl`` is missing (Windows)
+runs are not locked.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from tournaments.errors import UserError
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not on POSIX
+    fcntl = None  # type: ignore[assignment]
+
+
+#: The temporary files of :func:`agents.atomic.write_atomic` (``.NAME.XXXXXXXX.tmp``), left
+#: behind only by a process killed while writing.
+_LEFTOVER = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp")
+
+
+def leftovers(folder: Path) -> list[Path]:
+    """The temporary files of interrupted atomic writes in ``folder`` and below."""
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.rglob(".*.tmp") if _LEFTOVER.fullmatch(p.name))
+
+
+def check_new(folder: Path, marker: str, what: str) -> None:
+    """Refuse to start a new run in ``folder`` unless it is missing or empty (leftovers of
+    interrupted writes aside).
+
+    Args:
+        folder: the run's folder.
+        marker: the file that shows the folder holds a run of this kind (``checkpoint.npz``).
+        what: the run's kind, for the messages (``"run"``, ``"tournament"``).
+
+    Raises:
+        UserError: the folder holds such a run (continue it with ``--resume``), or other
+            files, which a new run would overwrite or mix with its own.
+    """
+    if (folder / marker).exists():
+        raise UserError(f"{folder}: already holds a {what}; continue it with --resume {folder} "
+                        "or choose another --out")
+    if folder.is_dir() and any(not _LEFTOVER.fullmatch(p.name) for p in folder.iterdir()):
+        raise UserError(f"{folder}: not empty, and holds no {what}; a new {what} needs a new "
+                        "or empty --out")
+
+
+@contextmanager
+def exclusive(folder: Path) -> Iterator[None]:
+    """Hold the lock of ``folder`` (created if missing) while the block runs; the leftovers
+    of interrupted writes there are removed first.
+
+    Raises:
+        UserError: another process holds it (a run is writing there).
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    if fcntl is None:  # pragma: no cover - not on POSIX
+        yield
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise UserError(f"{folder}: another racearena process is writing to this folder; "
+                            "wait for it to end or choose another --out") from None
+        for path in leftovers(folder):
+            path.unlink(missing_ok=True)
+        yield
+    finally:
+        os.close(fd)  # closing the last descriptor drops the lock
