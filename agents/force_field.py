@@ -33,6 +33,10 @@ from agents.base import (
 )
 from arena.programs import field_program
 
+MAX_CELLS = 1_000_000
+"""The most cells a field may have (2 genes each): 1 unit a cell over 1000 x 1000, or the
+largest track (2000 x 2000) in cells of 2."""
+
 
 @dataclass(frozen=True)
 class ForceFieldParams:
@@ -50,6 +54,10 @@ class ForceFieldParams:
     def __post_init__(self) -> None:
         if not (self.width > 0.0 and self.height > 0.0 and self.cell > 0.0):
             raise ValueError("force-field: width, height and cell must be > 0")
+        cells = (self.width / self.cell) * (self.height / self.cell)
+        if not cells <= MAX_CELLS:
+            raise ValueError(f"force-field: width / cell x height / cell must be at most "
+                             f"{MAX_CELLS} cells, not {cells:.3g}")
         if not self.sigma >= 0.0:
             raise ValueError("force-field: sigma must be >= 0")
 

@@ -43,7 +43,11 @@ def _coerce(kind: str, name: str, expected: Any, value: Any) -> Any:
         ok = isinstance(value, int) and not isinstance(value, bool)
     elif expected is float:
         ok = isinstance(value, int | float) and not isinstance(value, bool)
-        value = float(value) if ok else value
+        if ok:
+            try:
+                value = float(value)
+            except OverflowError:
+                raise ValueError(f"{kind}: option {name} is beyond float64's range") from None
     else:  # pragma: no cover - every parameter field is bool, int or float
         raise TypeError(f"{kind}: option {name} has unsupported type {expected}")
     if not ok:
