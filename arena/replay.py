@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from PIL import Image
 
 import tracks as tracks_lib
+from arena.npz import read_npz
 from arena.render import Frame, Renderer, standings
 from arena.scoring import ranks
 from arena.state import CarState
@@ -49,6 +50,8 @@ GIF_COLOURS = 128
 """Palette size of GIFs."""
 TRAIL = 40
 """Steps of trail drawn behind each car."""
+MAX_BYTES = 1 << 30
+"""The largest replay read, bytes of arrays (about 2 million steps of 8 cars)."""
 
 
 class ReplayError(ValueError):
@@ -169,22 +172,19 @@ class Replay:
         """
         source = Path(path)
         try:
-            with np.load(source, allow_pickle=False) as data:
-                if set(data.files) != {"header", "states"}:
-                    raise ReplayError(source, "file", "not a replay: expected the arrays "
-                                      "'header' and 'states'")
-                raw = data["header"]
-                states = data["states"]
-        except ReplayError:
-            raise
-        except (OSError, ValueError) as err:
-            reason = getattr(err, "strerror", None) or str(err).splitlines()[0]
-            if isinstance(err, ValueError) and "pickle" in reason:  # numpy's guess for any
-                reason = "not an .npz archive"  # file that is not .npy or .npz
-            raise ReplayError(source, "file", f"not a replay file ({reason})") from None
+            data = read_npz(source, max_bytes=MAX_BYTES)
+        except OSError as err:
+            raise ReplayError(source, "file", f"not a replay file ({err.strerror or err})"
+                              ) from None
+        except ValueError as err:
+            raise ReplayError(source, "file", f"not a replay file ({err})") from None
+        if set(data) != {"header", "states"}:
+            raise ReplayError(source, "file", "not a replay: expected the arrays 'header' and "
+                              "'states'")
+        raw, states = data["header"], data["states"]
         try:
             header = json.loads(raw.astype(np.uint8).tobytes().decode("utf-8"))
-        except (UnicodeDecodeError, ValueError):
+        except (UnicodeDecodeError, ValueError, RecursionError):
             raise ReplayError(source, "header", "is not UTF-8 JSON") from None
         if not isinstance(header, dict) or header.get("format") != FORMAT:
             raise ReplayError(source, "header.format", f"must be {FORMAT!r}")
@@ -193,10 +193,18 @@ class Replay:
                               f"unsupported version {header.get('version')!r}")
         fields = header.get("fields")
         drivers = header.get("drivers")
-        if (states.ndim != 3 or states.dtype != np.float32 or not isinstance(fields, list)
-                or not isinstance(drivers, list) or states.shape[1:] != (len(drivers),
-                                                                         len(fields))):
+        for key, value in (("fields", fields), ("drivers", drivers)):
+            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                raise ReplayError(source, f"header.{key}", "must be a list of names")
+        assert isinstance(fields, list) and isinstance(drivers, list)
+        missing = [f for f in FIELDS if f not in fields]
+        if missing:
+            raise ReplayError(source, "header.fields", f"{missing[0]!r} is missing")
+        if (states.ndim != 3 or states.dtype != np.float32 or states.shape[0] < 1
+                or states.shape[1:] != (len(drivers), len(fields))):
             raise ReplayError(source, "states", "shape does not match the header")
+        if not np.isfinite(states).all():
+            raise ReplayError(source, "states", "holds a value that is not a finite number")
         try:
             track = tracks_lib.parse(str(header["track_yaml"]), source=f"{source}:track_yaml")
         except (KeyError, ValueError) as err:

@@ -26,8 +26,6 @@ import io
 import json
 import math
 import os
-import zipfile
-import zlib
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +34,7 @@ from numpy.typing import NDArray
 
 from agents.atomic import write_atomic
 from agents.base import Controller, FloatArray, Genomes, as_numpy
+from arena.npz import read_npz
 
 #: Magnitude of the fitness noise of the paper's fixed regime (uniform in [0, 1e-6)).
 PAPER_FITNESS_NOISE = 1e-6
@@ -66,6 +65,17 @@ def rng_from_state(state: dict[str, Any]) -> np.random.Generator:
 def _scalar(value: Any) -> Any:
     """A Python scalar from a scalar or a 0-d array (as read back from a file)."""
     return value.item() if isinstance(value, np.ndarray) else value
+
+
+#: The arrays of a strategy's state that hold genomes (clipped into their legal ranges).
+_GENOMES = ("best_genome", "best_ever_genome", "population", "pending")
+
+
+def legal_genomes(controller: Controller, genomes: NDArray[Any]) -> bool:
+    """Whether every genome of ``genomes`` (``(G,)`` or ``(P, G)``) lies in ``controller``'s
+    legal ranges (:meth:`Controller.clip` leaves it as it is)."""
+    rows = np.asarray(genomes, dtype=np.float64).reshape(-1, controller.genome_size)
+    return bool(np.array_equal(controller.clip(rows), rows))
 
 
 class _Strategy:
@@ -171,6 +181,8 @@ class _Strategy:
                 raise ValueError(f"{name}: shape {array.shape}, not ({g},)")
             if not np.all(np.isfinite(array)):
                 raise ValueError(f"{name}: holds a NaN or infinite value")
+            if name in _GENOMES and not legal_genomes(self.controller, array):
+                raise ValueError(f"{name}: a gene lies outside its legal range")
 
     @staticmethod
     def _check_state(controller: Controller, state: State, algorithm: str) -> None:
@@ -541,18 +553,13 @@ def load_state(path: str | os.PathLike[str]) -> State:
         ValueError: it is not such a state (damaged, or another kind of file).
         KeyError: a field is missing.
     """
+    state: State = dict(read_npz(path))
     try:
-        data = np.load(Path(path), allow_pickle=False)
-    except (zipfile.BadZipFile, EOFError, ValueError):
-        raise ValueError("not an .npz archive (damaged, or another kind of file)") from None
-    if not isinstance(data, np.lib.npyio.NpzFile):
-        raise ValueError("a single array, not an .npz archive of a state")
-    try:
-        with data:
-            state: State = {key: data[key] for key in data.files if key != "__json__"}
-            nested = json.loads(str(data["__json__"]))
-    except (zipfile.BadZipFile, EOFError, zlib.error):
-        raise ValueError("a damaged .npz archive") from None
+        nested = json.loads(str(state.pop("__json__")))
+    except (ValueError, RecursionError):
+        raise ValueError("__json__: not readable JSON") from None
+    if not isinstance(nested, dict):
+        raise ValueError("__json__: not a JSON object")
     for key in ("algorithm", "kind"):
         state[key] = str(state[key])
     state.update({k: _from_json(v) for k, v in nested.items()})

@@ -262,7 +262,7 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
             state = read_checkpoint(path)
             try:
                 car_steps["evolution"] += int(state["job_car_steps"])
-            except (KeyError, TypeError, ValueError) as err:
+            except (KeyError, TypeError, ValueError, OverflowError) as err:
                 raise UserError(f"{path}: not a readable checkpoint ({err})") from None
         if (folder / sub / "selection.json").is_file():
             car_steps["evolution"] += int(read_json(folder / sub / "selection.json",

@@ -344,10 +344,15 @@ def _read_checkpoint(
         if len(run.history) != es.generation:
             raise ValueError(f"run_history: {len(run.history)} generations, not the "
                              f"strategy's {es.generation}")
+        if not np.isfinite(run.history).all():
+            raise ValueError("run_history: holds a NaN or infinite value")
+        if not (run.car_steps >= 0 and 0.0 <= run.wall_seconds < math.inf):
+            raise ValueError("run_car_steps or run_wall_seconds: not a count or a time")
         if run.track_sha256 and len(run.track_sha256) != len(config.tracks):
             raise ValueError(f"run_tracks: {len(run.track_sha256)} fingerprints for "
                              f"{len(config.tracks)} tracks")
-    except (OSError, KeyError, TypeError, ValueError, IndexError, AttributeError) as err:
+    except (OSError, KeyError, TypeError, ValueError, IndexError, AttributeError,
+            OverflowError, RecursionError) as err:
         raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
     elsewhere = os.path.abspath(run.started_in) != os.getcwd()
     hint = f"; the run started in {run.started_in}: resume it from there" if elsewhere else ""

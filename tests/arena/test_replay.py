@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -76,3 +77,54 @@ def test_bad_files_are_refused(tmp_path: Path) -> None:
     np.savez(other, header=np.frombuffer(b'{"format": "x"}', np.uint8), states=np.zeros(1))
     with pytest.raises(ReplayError, match="format"):
         Replay.load(other)
+
+
+def _resaved(src: Path, dst: Path, *, header: dict | None = None,
+             states: np.ndarray | None = None) -> Path:
+    """A copy of replay ``src`` with its header or states replaced."""
+    replay = Replay.load(src)
+    text = json.dumps(header if header is not None else replay.header).encode()
+    np.savez_compressed(dst, header=np.frombuffer(text, np.uint8),
+                        states=replay.states if states is None else states)
+    return dst
+
+
+def test_damaged_or_odd_replays_are_one_line_errors(tmp_path: Path, recorded) -> None:
+    """Every way a file can be damaged is a ReplayError naming it: never a zip, zlib or
+    memory error, and never a replay that loads and then fails to draw."""
+    rec, _ = recorded
+    good = rec.save(tmp_path / "good.npz")
+    data = good.read_bytes()
+    flipped = bytearray(data)
+    flipped[len(data) // 3 : len(data) // 3 + 64] = bytes(64)
+    damaged = {"empty": b"", "truncated": data[: len(data) // 2], "flipped": bytes(flipped),
+               "zip-junk": b"PK\x03\x04" + bytes(100)}
+    for name, content in damaged.items():
+        path = tmp_path / f"{name}.npz"
+        path.write_bytes(content)
+        with pytest.raises(ReplayError, match=f"{name}\\.npz: file: not a replay file") as err:
+            Replay.load(path)
+        assert "\n" not in str(err.value)
+    # A member whose header declares 400 GB: refused before any memory is taken.
+    huge = tmp_path / "huge.npz"
+    with zipfile.ZipFile(huge, "w") as z:
+        with z.open("states.npy", "w") as f:
+            np.lib.format.write_array_header_1_0(
+                f, {"descr": "<f4", "fortran_order": False, "shape": (10**11,)})
+            f.write(bytes(64))
+        z.writestr("header.npy", b"")
+    with pytest.raises(ReplayError, match=r"member states\.npy is damaged: it declares"):
+        Replay.load(huge)
+    header = Replay.load(good).header
+    states = Replay.load(good).states
+    cases = [
+        ({**header, "drivers": [1, 2]}, None, "header.drivers: must be a list of names"),
+        ({**header, "fields": [f for f in FIELDS if f != "x"] + ["z"]}, None,
+         "header.fields: 'x' is missing"),
+        (None, states[:0], "states: shape does not match"),
+        (None, np.where(states == states[5, 0, 0], np.nan, states).astype(np.float32),
+         "states: holds a value that is not a finite number"),
+    ]
+    for i, (h, s, match) in enumerate(cases):
+        with pytest.raises(ReplayError, match=match):
+            Replay.load(_resaved(good, tmp_path / f"case{i}.npz", header=h, states=s))

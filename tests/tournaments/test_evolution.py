@@ -217,3 +217,20 @@ def test_evolution_improves_a_sensor_driver_on_a_toy_task() -> None:
     assert es.history[0, 0] == 0.0  # zero weights coast: never the wanted action
     assert es.best_ever_fitness > 0.8
     assert np.all(np.diff(es.history[:, 0]) >= 0.0)  # elitism on a noise-free fitness
+
+
+def test_a_loaded_state_with_illegal_genes_or_bad_json_is_refused(tmp_path: Path) -> None:
+    c = make_controller("sensor")  # sensor angles and reaches have legal ranges
+    es = TruncationES(c, population=4, rng=np.random.default_rng(0))
+    es.tell(np.arange(4.0))
+    state = es.state_dict()
+    state["population"] = state["population"].copy()
+    state["population"][1, -1] = 1e6  # a reach far past the largest
+    save_state(state, tmp_path / "s.npz")
+    with pytest.raises(ValueError, match="population: a gene lies outside its legal range"):
+        TruncationES.from_state_dict(c, load_state(tmp_path / "s.npz"))
+    arrays = dict(np.load(tmp_path / "s.npz"))
+    arrays["__json__"] = np.asarray("[" * 100_000 + "]" * 100_000)
+    np.savez(tmp_path / "deep.npz", **arrays)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="__json__: not readable JSON"):
+        load_state(tmp_path / "deep.npz")

@@ -21,7 +21,14 @@ from tournaments.batch import evaluate_groups
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
 from tournaments.evaluate import EvalTask, Fitness, task_rng
-from tournaments.evolution import CMAES, TruncationES, load_state, save_state, strategy_from_state
+from tournaments.evolution import (
+    CMAES,
+    TruncationES,
+    legal_genomes,
+    load_state,
+    save_state,
+    strategy_from_state,
+)
 from tournaments.progress import ProgressBar
 from tournaments.stages.common import (
     CHECKPOINT,
@@ -49,7 +56,7 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
     """
     try:
         return load_state(path)
-    except (OSError, KeyError, TypeError, ValueError) as err:
+    except (OSError, KeyError, TypeError, ValueError, OverflowError, RecursionError) as err:
         raise UserError(f"{path}: not a readable checkpoint ({err})") from None
 
 
@@ -130,7 +137,14 @@ class Evolution:
             self.car_steps = int(state["job_car_steps"])
             self.top = np.asarray(state["job_top"], dtype=np.float64).reshape(
                 -1, self.controller.genome_size)
-        except (KeyError, TypeError, ValueError, IndexError) as err:
+            n = len(self.spec.tracks)
+            if not 1 <= self.active <= n:
+                raise ValueError(f"job_active: {self.active} tracks, not 1..{n}")
+            if self.car_steps < 0 or not np.isfinite(self.history).all():
+                raise ValueError("job_car_steps or job_history: not a count or finite records")
+            if not legal_genomes(self.controller, self.top):
+                raise ValueError("job_top: a gene lies outside its legal range")
+        except (KeyError, TypeError, ValueError, IndexError, OverflowError) as err:
             raise UserError(f"{path}: not a readable checkpoint ({err})") from None
         # The history file follows the checkpoint: a run stopped between writing the two,
         # after its last generation, is never saved again.
