@@ -81,8 +81,8 @@ RANDOMIZE_KEYS = ("x", "y", "heading")
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader without aliases, merge keys or duplicate keys, with a depth limit, and
-    reading ``1e5`` as a number (as YAML 1.2 does)."""
+    """SafeLoader without tags, aliases, merge keys or duplicate keys, with a depth limit,
+    and reading ``1e5`` as a number (as YAML 1.2 does)."""
 
     _depth = 0
 
@@ -94,6 +94,16 @@ class _Loader(yaml.SafeLoader):
                 None,
                 "aliases (*name) are not allowed in track files; write the value out",
                 mark,
+            )
+        event = self.peek_event()
+        tag = getattr(event, "tag", None)
+        if tag not in (None, "!"):  # any explicit tag: !!python/..., !custom, even !!float
+            shown = tag.replace("tag:yaml.org,2002:", "!!")
+            raise ComposerError(
+                None,
+                None,
+                f"the tag {shown!r} is not allowed: track files hold plain values only",
+                event.start_mark,
             )
         self._depth += 1
         try:
@@ -149,11 +159,9 @@ _MAX_INT_DIGITS = 300
 
 
 def _construct_int(loader: yaml.SafeLoader, node: Node) -> int:
-    text = str(loader.construct_scalar(node)).replace("_", "")  # type: ignore[arg-type]
+    """An integer the resolver above matched (``[-+]?[0-9]+``; explicit tags are refused)."""
+    text = str(loader.construct_scalar(node))  # type: ignore[arg-type]
     digits = text.lstrip("+-")
-    if not digits.isdigit():  # an explicit !!int tag on other text
-        raise ConstructorError(None, None, f"{text!r} is not a decimal integer",
-                               node.start_mark)
     if len(digits) > _MAX_INT_DIGITS:
         return (-1 if text.startswith("-") else 1) * 10**_MAX_INT_DIGITS
     return int(text, 10)
@@ -177,11 +185,7 @@ def load_yaml(text: str, source: str) -> Any:
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         reason = e.problem or e.context or "not valid YAML"
-        if "could not determine a constructor" in reason:
-            tag = e.problem.split("tag", 1)[-1].strip(" '") if e.problem else ""
-            tag = tag.replace("tag:yaml.org,2002:", "!!")
-            reason = f"the tag {tag!r} is not allowed: track files hold plain values only"
-        elif reason == "but found another document":
+        if reason == "but found another document":
             reason = "a second YAML document starts here; a file holds one"
         line = f"line {mark.line + 1}" if mark is not None else ""
         raise TrackError(source, line, reason) from None

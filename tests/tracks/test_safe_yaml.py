@@ -57,10 +57,13 @@ def test_huge_text_and_huge_file_are_refused_unread(tmp_path):
         tracks.load(str(path))
 
 
-@pytest.mark.parametrize("key", ["<<", "!!merge <<"])
-def test_merge_keys_are_refused(key):
+@pytest.mark.parametrize(("key", "match"), [
+    ("<<", r"line 2: merge keys \(<<\) are not allowed"),
+    ("!!merge <<", r"line 2: the tag '!!merge' is not allowed"),
+])
+def test_merge_keys_are_refused(key, match):
     # YAML 1.1's merge key would set fields past the duplicate-key check; YAML 1.2 has none
-    with pytest.raises(TrackError, match=r"line 2: merge keys \(<<\) are not allowed"):
+    with pytest.raises(TrackError, match=match):
         tracks.parse(f"name: a\n{key}: {{name: b}}\n")
 
 
@@ -102,3 +105,19 @@ def test_numbers_are_read_as_yaml_1_2_reads_them(written: str, read: object) -> 
 def test_a_number_in_another_base_is_refused_by_its_field():
     with pytest.raises(TrackError, match=r'size\[0\]: expected a number, got the text "0x190"'):
         tracks.parse("name: a\nsize: [0x190, 300]\n")
+
+
+@pytest.mark.parametrize(("doc", "shown"), [
+    ("name: !!bool x\nsize: [400, 300]\n", "!!bool"),  # PyYAML: KeyError
+    ("name: !!timestamp abc\nsize: [400, 300]\n", "!!timestamp"),  # AttributeError
+    ("name: x\nsize: !!map [1]\n", "!!map"),  # TypeError
+    ("name: x\nsize: [!!float , 300]\n", "!!float"),  # IndexError
+    ("name: x\nsize: [!!float 5:00, !!int 3_00]\n", "!!float"),  # base 60: 300
+    ("name: x\nsize: [400, 300]\ncenterline: {width: !!int \u0661\u0662\u0663}\n", "!!int"),
+])
+def test_plain_tags_are_refused_too(doc: str, shown: str) -> None:
+    """A plain tag would read values as YAML 1.1 does (or fail inside PyYAML): one line."""
+    with pytest.raises(TrackError) as info:
+        tracks.parse(doc, source="t.yaml")
+    assert f"the tag '{shown}' is not allowed" in str(info.value)
+    assert str(info.value).startswith("t.yaml: line ")
