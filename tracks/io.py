@@ -408,6 +408,12 @@ def _start(value: Any, style: str) -> tuple[tuple[StartSlot, ...], int | None]:
 def _randomize(value: Any) -> Randomize:
     doc = _mapping(value, "randomize", RANDOMIZE_KEYS)
     ranges = {k: _range(doc[k], f"randomize.{k}") for k in RANDOMIZE_KEYS if k in doc}
+    if "heading" in ranges:
+        lo, hi = ranges["heading"]
+        if hi - lo > 360.0:  # wider covers the same headings (and its check takes for ever)
+            raise TrackError("", "randomize.heading",
+                             f"{lo:+g}..{hi:+g} degrees is more than a full turn; "
+                             "at most 360 degrees wide")
     return Randomize(**ranges)
 
 

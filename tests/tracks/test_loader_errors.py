@@ -422,6 +422,12 @@ CASES: list[tuple[str, Any, str, str]] = [
     ),
     ("randomize not a mapping", doc(WALLS_DOC, randomize=[1, 2]), "randomize", "a mapping"),
     (
+        "randomize more than a turn",  # its check would take one step per 2 degrees
+        doc(WALLS_DOC, randomize={"heading": [-200, 200]}),
+        "randomize.heading",
+        "-200..+200 degrees is more than a full turn; at most 360 degrees wide",  # as documented
+    ),
+    (
         "randomize moves a car into a wall",
         doc(WALLS_DOC, randomize={"x": [-30, 30]}),
         "randomize",
