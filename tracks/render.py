@@ -122,8 +122,12 @@ def _draw_checkpoints(
         label = f"{i} finish" if i == last else str(i)
         if cp.end is None:
             (x, y), r = cp.point, track.checkpoint_radius
-            box = to_pixels([(x - r, y - r), (x + r, y + r)], s)
-            draw.ellipse([box[0], box[1]], outline=colour, width=max(1, round(s)))
+            w, h = track.size
+            if r < max(math.hypot(x - cx, y - cy) for cx in (0, w) for cy in (0, h)):
+                # (A circle round the whole picture is not drawn: nothing of it would show,
+                # and Pillow takes minutes over a huge one.)
+                box = to_pixels([(x - r, y - r), (x + r, y + r)], s)
+                draw.ellipse([box[0], box[1]], outline=colour, width=max(1, round(s)))
             dot = to_pixels([(x - 2.5, y - 2.5), (x + 2.5, y + 2.5)], s)
             draw.ellipse([dot[0], dot[1]], fill=colour)
             at = (x, y - 8)

@@ -74,3 +74,26 @@ def test_every_checkpoint_is_marked(name):
             img.getpixel((int(px) + dx, int(py) + dy)) for dx in (-1, 0, 1) for dy in (-1, 0, 1)
         ]
         assert any(close(c, colour, tol=70) for c in near), (name, k)
+
+
+
+def test_a_circle_round_the_whole_picture_is_left_out(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Aim points whose radius holds the whole track draw no circle (nothing of it would show,
+    and Pillow takes minutes over one of a million units at scales below 1)."""
+    base = tracks.load("classic").to_yaml()
+    assert "checkpoint_radius: 30\n" in base
+    outlines: list[object] = []
+    ellipse = render.ImageDraw.ImageDraw.ellipse
+
+    def spy(self, xy, *args, **kwargs):
+        if kwargs.get("outline") is not None:
+            outlines.append(xy)
+        return ellipse(self, xy, *args, **kwargs)
+
+    monkeypatch.setattr(render.ImageDraw.ImageDraw, "ellipse", spy)
+    for radius, circles in ((30, 1), (500, 0), (1_000_000, 0)):  # 500: the diagonal
+        outlines.clear()
+        t = tracks.parse(base.replace("checkpoint_radius: 30\n",
+                                      f"checkpoint_radius: {radius}\n"))
+        render.render_track(t, scale=0.5)
+        assert len(outlines) == circles * sum(cp.end is None for cp in t.checkpoints), radius
