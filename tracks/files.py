@@ -25,16 +25,21 @@ def read_limited(path: str | os.PathLike[str], what: str, max_bytes: int) -> byt
     """
     try:
         mode = os.stat(path).st_mode
-        if stat.S_ISDIR(mode):
-            raise UnreadableFileError(f"is a directory, not a {what}")
-        if stat.S_ISFIFO(mode):  # opening one waits for a writer, for ever
-            raise UnreadableFileError(f"is a named pipe, not a regular file (a {what})")
-        if not stat.S_ISREG(mode):
-            raise UnreadableFileError(f"is a device or a socket, not a regular file (a {what})")
-        with open(path, "rb") as f:
-            raw = f.read(max_bytes + 1)
+    except ValueError:  # the only one os.stat raises: a NUL character in the name
+        raise UnreadableFileError("not a file name: it holds a NUL character") from None
     except FileNotFoundError:
         raise UnreadableFileError("no such file") from None
+    except OSError as err:
+        raise UnreadableFileError(f"cannot read the file ({err.strerror or err})") from None
+    if stat.S_ISDIR(mode):
+        raise UnreadableFileError(f"is a directory, not a {what}")
+    if stat.S_ISFIFO(mode):  # opening one waits for a writer, for ever
+        raise UnreadableFileError(f"is a named pipe, not a regular file (a {what})")
+    if not stat.S_ISREG(mode):
+        raise UnreadableFileError(f"is a device or a socket, not a regular file (a {what})")
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(max_bytes + 1)
     except OSError as err:
         raise UnreadableFileError(f"cannot read the file ({err.strerror or err})") from None
     if len(raw) > max_bytes:

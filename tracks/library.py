@@ -72,4 +72,9 @@ def names_a_file(text: str) -> bool:
     (a file, or a folder that the reader then names as such) and no bundled track."""
     if any(sep in text for sep in ("/", "\\")) or text.endswith((".yaml", ".yml")):
         return True
-    return text not in names() and Path(text).exists()
+    if text in names():
+        return False
+    try:
+        return Path(text).exists()
+    except (OSError, ValueError):  # too long a name, or a NUL in it: the reader says so
+        return True

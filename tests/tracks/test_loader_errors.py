@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import os
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -479,6 +480,11 @@ def test_files_that_cannot_be_read(tmp_path):
         tracks.load(str(tmp_path / "missing.yaml"))
     with pytest.raises(TrackError, match="is a directory"):
         tracks.load(str(tmp_path) + "/")
+    with pytest.raises(TrackError, match=r"cannot read the file \(File name too long\)"):
+        tracks.load("x" * 5000)
+    for nul in ("a\x00b.yaml", Path("a\x00b")):  # a tournament file can hold "\0"
+        with pytest.raises(TrackError, match="not a file name: it holds a NUL character"):
+            tracks.load(nul)
     bad = tmp_path / "latin1.yaml"
     bad.write_bytes(b"name: caf\xe9\n")
     with pytest.raises(TrackError, match=r"line 1: the file is not UTF-8 text"):
