@@ -113,7 +113,7 @@ def _check_inputs(config: TournamentConfig, folder: Path) -> None:
     path = folder / INPUTS_FILE
     if not path.is_file():  # a tournament started before the files were recorded
         return
-    started = read_json(path, "sha256")["sha256"]
+    started = read_json(path, sha256=dict)["sha256"]
     now = _fingerprints(config)
     for field, file in input_files(config):
         if file in started and started[file] != now.get(file):
@@ -198,7 +198,7 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
     """The stages of :func:`run_tournament` into ``folder`` (prepared and locked)."""
     log = Log(progress)
     timings: dict[str, float] = {}
-    previous = read_json(folder / SUMMARY_FILE) if (folder / SUMMARY_FILE).is_file() else {}
+    previous = _previous_summary(folder / SUMMARY_FILE)
 
     drivers: dict[str, Driver] = {}
     started = time.perf_counter()
@@ -247,6 +247,21 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
     return summary_data
 
 
+def _previous_summary(path: Path) -> dict[str, Any]:
+    """The timings of the sessions before this one (``{}`` for a new tournament).
+
+    Raises:
+        UserError: a damaged ``summary.json``, naming it.
+    """
+    if not path.is_file():
+        return {}
+    doc: dict[str, Any] = read_json(path, wall_seconds=(int, float), stage_seconds=dict)
+    times = [doc["wall_seconds"], *doc["stage_seconds"].values()]
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) and v >= 0 for v in times):
+        raise UserError(f"{path}: stage_seconds: not times in seconds; a damaged tournament file")
+    return doc
+
+
 def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Backend,
              timings: Mapping[str, float], previous: Mapping[str, Any], wall: float,
              drivers: Mapping[str, Driver]) -> dict[str, Any]:
@@ -265,18 +280,18 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
             except (KeyError, TypeError, ValueError, OverflowError) as err:
                 raise UserError(f"{path}: not a readable checkpoint ({err})") from None
         if (folder / sub / "selection.json").is_file():
-            car_steps["evolution"] += int(read_json(folder / sub / "selection.json",
-                                                    "car_steps")["car_steps"])
+            car_steps["evolution"] += read_json(folder / sub / "selection.json",
+                                                car_steps=int)["car_steps"]
     if (folder / EVALUATION_FILE).is_file():
-        evaluation = read_json(folder / EVALUATION_FILE, "car_steps", "claims")
-        car_steps["evaluation"] = int(evaluation["car_steps"])
+        evaluation = read_json(folder / EVALUATION_FILE, car_steps=int, claims=dict)
+        car_steps["evaluation"] = evaluation["car_steps"]
         claims_data = evaluation["claims"]
     else:
         claims_data = None
     for t in ts.raced:
         path = folder / RACES_DIR / f"{t}.json"
         if path.is_file():
-            car_steps["races"] += int(read_json(path, "car_steps")["car_steps"])
+            car_steps["races"] += read_json(path, car_steps=int)["car_steps"]
     total = float(sum(seconds.values()))
     return {
         "name": config.name,

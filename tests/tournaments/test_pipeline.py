@@ -9,7 +9,7 @@ import re
 import shutil
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import pytest
@@ -246,6 +246,13 @@ def _truncate(path: Path) -> None:
     path.write_bytes(path.read_bytes()[:100])
 
 
+def _edit(path: Path, edit: Callable[[Any], object]) -> None:
+    """Change the JSON document of ``path`` in place with ``edit``."""
+    doc = json.loads(path.read_text())
+    edit(doc)
+    path.write_text(json.dumps(doc))
+
+
 @pytest.mark.parametrize(("damage", "message"), [
     (lambda d: _truncate(d / "generalist" / "checkpoint.npz"),
      "generalist/checkpoint.npz: not a readable checkpoint (not an .npz archive"),
@@ -257,6 +264,22 @@ def _truncate(path: Path) -> None:
      "evaluation/generalist.json: laps: missing; a damaged tournament file"),
     (lambda d: (d / "config.json").write_text('{"name": "x",'),
      "config.json: not readable JSON"),
+    (lambda d: _edit(d / "evaluation" / "generalist.json",
+                     lambda doc: doc["laps"].update(classic=["x"])),
+     "evaluation/generalist.json: laps: ValueError could not convert string to float"),
+    (lambda d: (d / "evaluation" / "generalist.json").write_text('{"laps": NaN}'),
+     "evaluation/generalist.json: not readable JSON (NaN is not a number the tournament"),
+    (lambda d: (d / "evaluation" / "generalist.json").write_text("[" * 100_000),
+     "evaluation/generalist.json: not readable JSON (nested too deeply)"),
+    (lambda d: _edit(d / "races" / "oval.json", lambda doc: doc.update(races=5)),
+     "races/oval.json: races: int is not the type it holds; a damaged tournament file"),
+    (lambda d: _edit(d / "races" / "oval.json",
+                     lambda doc: doc["races"][0]["results"][0].pop("rank")),
+     "races/oval.json: races: KeyError 'rank'; a damaged tournament file"),
+    (lambda d: _edit(d / "generalist" / "selection.json", lambda doc: doc.update(car_steps="x")),
+     "generalist/selection.json: car_steps: str is not the type it holds"),
+    (lambda d: (d / "summary.json").write_text('{"wall_seconds": 1, "stage_seconds": [1]}'),
+     "summary.json: stage_seconds: list is not the type it holds"),
 ])
 def test_resuming_a_damaged_folder_names_the_file(
     finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],

@@ -53,24 +53,38 @@ def write_json(path: Path, data: Any) -> None:
     write_text(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
 
 
-def read_json(path: Path, *keys: str) -> Any:
-    """The JSON document of one of the tournament's files; with ``keys``, an object that holds
-    them.
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number the tournament writes")
+
+
+def read_json(path: Path, **fields: type | tuple[type, ...]) -> Any:
+    """The JSON document of one of the tournament's files; with ``fields``, an object that
+    holds them, each of its type (``car_steps=int``; a bool is not an int).
 
     Raises:
-        UserError: the file cannot be read, is not JSON, or lacks a key (damaged), naming it.
+        UserError: the file cannot be read, is not JSON (NaN and Infinity included), is
+            nested too deeply, or lacks a field or has it of another type (damaged), naming it.
     """
+    damaged = "a damaged tournament file"
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8"), parse_constant=_no_constant)
     except json.JSONDecodeError as err:
-        raise UserError(f"{path}: not readable JSON ({err.msg}, line {err.lineno}); a damaged "
-                        "tournament file") from None
+        raise UserError(f"{path}: not readable JSON ({err.msg}, line {err.lineno}); "
+                        f"{damaged}") from None
     except (OSError, UnicodeDecodeError) as err:
         reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
         raise UserError(f"{path}: cannot be read ({reason})") from None
-    for key in keys:
+    except ValueError as err:  # NaN or Infinity
+        raise UserError(f"{path}: not readable JSON ({err}); {damaged}") from None
+    except RecursionError:
+        raise UserError(f"{path}: not readable JSON (nested too deeply); {damaged}") from None
+    for key, kind in fields.items():
         if not isinstance(doc, dict) or key not in doc:
-            raise UserError(f"{path}: {key}: missing; a damaged tournament file")
+            raise UserError(f"{path}: {key}: missing; {damaged}")
+        value = doc[key]
+        if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
+            raise UserError(f"{path}: {key}: {type(value).__name__} is not the type it holds; "
+                            f"{damaged}")
     return doc
 
 

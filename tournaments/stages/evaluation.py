@@ -14,6 +14,7 @@ from agents.base import Driver
 from tournaments.backends import Backend
 from tournaments.batch import evaluate_groups
 from tournaments.config import TournamentConfig
+from tournaments.errors import UserError
 from tournaments.evaluate import EvalTask
 from tournaments.stages.common import (
     EVALUATION_FILE,
@@ -74,10 +75,16 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
             "laps": {t: per_trial[:, j].tolist() for j, t in enumerate(ts.names)},
             "car_steps": fit.car_steps,
         })
-    stored = {n: read_json(folder / f"{n}.json", "laps", "car_steps") for n in names}
+    stored = {n: read_json(folder / f"{n}.json", laps=dict, car_steps=int) for n in names}
     laps = {n: stored[n]["laps"] for n in names}
     car_steps = sum(int(stored[n]["car_steps"]) for n in names)
-    table = {n: {t: _stats(np.asarray(laps[n][t])) for t in ts.names} for n in names}
+    table = {}
+    for n in names:
+        try:
+            table[n] = {t: _stats(np.asarray(laps[n][t], dtype=np.float64)) for t in ts.names}
+        except (KeyError, TypeError, ValueError) as err:
+            raise UserError(f"{folder / f'{n}.json'}: laps: {type(err).__name__} {err}; a "
+                            "damaged tournament file") from None
     specialists = [n for n in names if n.startswith("specialist-")]
     scratch = [n for n in names if n.startswith("scratch-")]
 

@@ -190,7 +190,22 @@ def races_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend: Back
     finally:
         if bar is not None:
             bar.close()
-    return [read_json(folder / f"{t}.json", "track", "races", "car_steps") for t in ts.raced]
+    return [_read_races(folder / f"{t}.json", ts) for t in ts.raced]
+
+
+def _read_races(path: Path, ts: TrackSet) -> dict[str, Any]:
+    """A raced track's file, checked as the standings read it.
+
+    Raises:
+        UserError: a damaged file, naming it.
+    """
+    doc: dict[str, Any] = read_json(path, track=str, races=list, car_steps=int)
+    try:
+        race_records([doc], ts)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as err:
+        raise UserError(f"{path}: races: {type(err).__name__} {err}; a damaged tournament "
+                        "file") from None
+    return doc
 
 
 def _save_replay(path: Path, entry: str, result: Mapping[str, Any], states: NDArray[Any],
