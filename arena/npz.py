@@ -14,6 +14,12 @@ import numpy as np
 from numpy.lib import format as npy
 from numpy.typing import NDArray
 
+_MAX_RATIO = 1100
+"""More than deflate's largest ratio (about 1032): a member that declares more bytes than its
+compressed data can give is damaged (or a zip bomb)."""
+_SLACK = 1 << 16
+"""Bytes allowed beyond the ratio (headers of tiny members)."""
+
 
 def _header(f: Any, name: str) -> tuple[tuple[int, ...], np.dtype[Any]]:
     """The shape and dtype a member's ``.npy`` header declares."""
@@ -51,6 +57,9 @@ def read_npz(
                 name = info.filename
                 if not name.endswith(".npy"):
                     raise ValueError(f"member {name!r} is not an array")
+                if info.file_size > _MAX_RATIO * info.compress_size + _SLACK:
+                    raise ValueError(f"member {name} is damaged: {info.file_size} bytes cannot "
+                                     f"come from {info.compress_size} compressed ones")
                 with archive.open(info) as f:
                     shape, dtype = _header(f, name)
                 if dtype.hasobject:
