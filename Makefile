@@ -16,7 +16,8 @@ $(BIN)/racearena: pyproject.toml
 
 setup: $(BIN)/racearena
 
-demo: setup
+demo: setup  # a new demo each time: the last one's folder is replaced
+	rm -rf runs/demo
 	$(BIN)/racearena tournament --quick --out runs/demo
 
 test: setup

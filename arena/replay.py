@@ -173,8 +173,10 @@ class Replay:
         source = Path(path)
         try:
             data = read_npz(source, max_bytes=MAX_BYTES)
+        except FileNotFoundError:
+            raise ReplayError(source, "file", "no such file") from None
         except OSError as err:
-            raise ReplayError(source, "file", f"not a replay file ({err.strerror or err})"
+            raise ReplayError(source, "file", f"cannot read the file ({err.strerror or err})"
                               ) from None
         except ValueError as err:
             raise ReplayError(source, "file", f"not a replay file ({err})") from None

@@ -66,7 +66,7 @@ def test_bad_files_are_refused(tmp_path: Path) -> None:
     text.write_text("hello")
     with pytest.raises(ReplayError, match=r"notes.npz: file: not a replay file \(not an \.npz"):
         Replay.load(text)
-    with pytest.raises(ReplayError, match="not a replay"):
+    with pytest.raises(ReplayError, match=r"missing\.npz: file: no such file$"):
         Replay.load(tmp_path / "missing.npz")
     pickled = tmp_path / "pickled.npz"
     np.savez(pickled, header=np.array([{"format": "racearena-replay"}], dtype=object),

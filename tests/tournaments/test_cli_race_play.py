@@ -85,7 +85,7 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
     assert page.read_text(encoding="utf-8").count('class="racearena-replay"') == 1
     for argv, needle in (
         ([str(recorded), "--out", str(tmp_path / "r.avi")], "r.avi: the animation must end in"),
-        ([str(tmp_path / "none.npz")], "none.npz: file: not a replay file"),
+        ([str(tmp_path / "none.npz")], "none.npz: file: no such file"),
         ([str(recorded), "--every", "0"], "--every must be >= 1"),
     ):
         assert cli.main(["replay", *argv]) == 2
