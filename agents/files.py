@@ -24,7 +24,6 @@ from __future__ import annotations
 import base64
 import binascii
 import json
-import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -35,7 +34,7 @@ import numpy as np
 from agents.atomic import write_text_atomic
 from agents.base import Driver
 from agents.registry import controller_from_options, names
-from tracks.files import UnreadableFileError, read_limited
+from tracks.files import UnreadableFileError, read_limited, strict_json
 
 #: The ``format`` value of a driver file.
 FORMAT = "racearena-driver"
@@ -106,26 +105,6 @@ def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
         raise DriverFileError(target, "file", f"cannot write: {err.strerror or err}") from None
 
 
-def _reject_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not a number JSON allows")
-
-
-def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise ValueError(f"duplicate key {key!r}")
-        out[key] = value
-    return out
-
-
-def _finite_float(text: str) -> float:
-    value = float(text)
-    if not math.isfinite(value):
-        raise ValueError(f"{text} is beyond float64's range")
-    return value
-
-
 def _parse(path: Path) -> dict[str, Any]:
     """The file's top-level JSON object."""
     try:
@@ -139,10 +118,7 @@ def _parse(path: Path) -> dict[str, Any]:
             path, "file", "not a driver file: binary data, not UTF-8 JSON (pickle or torch file?)"
         ) from None
     try:
-        doc = json.loads(text, parse_constant=_reject_constant, parse_float=_finite_float,
-                         object_pairs_hook=_unique_keys)
-    except RecursionError:
-        raise DriverFileError(path, "file", "not a driver file: nested too deeply") from None
+        doc = strict_json(text)
     except ValueError as err:
         first = str(err).splitlines()[0] if str(err) else "invalid JSON"
         raise DriverFileError(path, "file", f"not a driver file: {first}") from None

@@ -534,7 +534,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
                 act[i] = a
         except KeyError:
             raise ValueError(f"actions: unknown agent {agent!r}") from None
-        except (TypeError, ValueError) as err:
+        except (TypeError, ValueError, OverflowError) as err:
             raise ValueError(f"actions[{agent!r}]: {err}") from None
         if not discrete and np.isnan(act).any():
             raise ValueError("actions: a continuous action is NaN")

@@ -14,6 +14,8 @@ import numpy as np
 from numpy.lib import format as npy
 from numpy.typing import NDArray
 
+from tracks.files import check_regular
+
 _MAX_RATIO = 1100
 """More than deflate's largest ratio (about 1032): a member that declares more bytes than its
 compressed data can give is damaged (or a zip bomb)."""
@@ -44,10 +46,13 @@ def read_npz(
             archive's own sizes).
 
     Raises:
+        tracks.files.UnreadableFileError: no such file, or not a regular file (a pipe would
+            be waited on for ever).
         OSError: the file cannot be opened.
         ValueError: not an ``.npz`` archive, a damaged one, a member that is not an array
             or holds Python objects, or arrays larger than ``max_bytes`` (one line).
     """
+    check_regular(path, "npz archive")
     arrays: dict[str, NDArray[Any]] = {}
     try:
         with zipfile.ZipFile(path) as archive:
@@ -74,8 +79,10 @@ def read_npz(
             for info in members:
                 with archive.open(info) as f:
                     arrays[info.filename[:-4]] = npy.read_array(f, allow_pickle=False)
-    except (zipfile.BadZipFile, EOFError, zlib.error, NotImplementedError, RuntimeError):
-        # RuntimeError: an encrypted member; NotImplementedError: an unknown compression
+    except (zipfile.BadZipFile, EOFError, zlib.error, NotImplementedError, RuntimeError,
+            OverflowError, MemoryError):
+        # RuntimeError: an encrypted member; NotImplementedError: an unknown compression;
+        # OverflowError: a dimension beyond int64 (of an empty array, which passes the sizes)
         raise ValueError("not an .npz archive, or a damaged one") from None
     except ValueError as err:  # a bad .npy header or short data, as numpy words it
         raise ValueError(" ".join(str(err).split())) from None

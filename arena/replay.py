@@ -36,6 +36,7 @@ from arena.npz import read_npz
 from arena.render import Frame, Renderer, standings
 from arena.scoring import ranks
 from arena.state import CarState
+from tracks.files import UnreadableFileError
 
 FORMAT = "racearena-replay"
 """The ``format`` value of a replay header."""
@@ -173,8 +174,8 @@ class Replay:
         source = Path(path)
         try:
             data = read_npz(source, max_bytes=MAX_BYTES)
-        except FileNotFoundError:
-            raise ReplayError(source, "file", "no such file") from None
+        except UnreadableFileError as err:  # no such file, a folder, a pipe
+            raise ReplayError(source, "file", str(err)) from None
         except OSError as err:
             raise ReplayError(source, "file", f"cannot read the file ({err.strerror or err})"
                               ) from None

@@ -56,13 +56,22 @@ def check_new(folder: Path, marker: str, what: str) -> None:
 
 
 @contextmanager
-def exclusive(folder: Path) -> Iterator[None]:
-    """Hold the lock of ``folder`` (created if missing) while the block runs; the leftovers
-    of interrupted writes there are removed first.
+def exclusive(folder: Path, new: tuple[str, str] | None = None) -> Iterator[None]:
+    """Hold the lock of ``folder`` (created if missing) while the block runs; once the folder
+    is locked (and, for a new run, checked again) the leftovers of interrupted writes there
+    are removed.
+
+    Args:
+        folder: the run's folder.
+        new: for a new run, the ``(marker, what)`` of :func:`check_new`: checked before the
+            folder is created and again under the lock (another process may have started a
+            run there in between).
 
     Raises:
-        UserError: another process holds it (a run is writing there).
+        UserError: another process holds it (a run is writing there), or :func:`check_new`'s.
     """
+    if new is not None:
+        check_new(folder, *new)
     folder.mkdir(parents=True, exist_ok=True)
     if fcntl is None:  # pragma: no cover - not on POSIX
         yield
@@ -74,6 +83,8 @@ def exclusive(folder: Path) -> Iterator[None]:
         except BlockingIOError:
             raise UserError(f"{folder}: another racearena process is writing to this folder; "
                             "wait for it to end or choose another --out") from None
+        if new is not None:
+            check_new(folder, *new)
         for path in leftovers(folder):
             path.unlink(missing_ok=True)
         yield

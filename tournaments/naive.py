@@ -462,7 +462,8 @@ class NaiveSim:
         """Signed angle from the heading to the due checkpoint, rad in (-pi, pi]."""
         ax, ay = self.track.aim_points[car.next_checkpoint]
         a = math.atan2(ay - car.y, ax - car.x) - car.heading
-        return math.pi - (math.pi - a) % (2.0 * math.pi)
+        t = (math.pi - a) % (2.0 * math.pi)
+        return math.pi - (0.0 if t == 2.0 * math.pi else t)  # a whole turn counts as 0
 
     def inputs(self, car: Car, driver: NaiveDriver) -> list[float]:
         """The sensor-based network's inputs ``[1, speed, wall_0 .. wall_{S-1}, aim]``."""

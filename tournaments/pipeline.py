@@ -36,6 +36,7 @@ from typing import Any
 
 import tracks as tracks_lib
 from agents.base import Driver
+from agents.files import MAX_FILE_BYTES as MAX_INPUT_BYTES  # drivers: the largest inputs
 from tournaments import config as config_lib
 from tournaments.backends import Backend, SerialBackend
 from tournaments.config import TournamentConfig
@@ -78,6 +79,7 @@ from tournaments.stages.races import (
     races_stage,
     standings_stage,
 )
+from tracks.files import UnreadableFileError, read_limited
 
 #: The stages, in order.
 STAGES = ("generalist", "specialists", "evaluation", "races", "standings", "report")
@@ -97,9 +99,9 @@ def _fingerprints(config: TournamentConfig) -> dict[str, str]:
     """SHA-256 of each of :func:`input_files`, by path (a file that cannot be read: empty)."""
     out = {}
     for _, path in input_files(config):
-        try:
-            out[path] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
-        except OSError:
+        try:  # a file replaced by a pipe or a device is unreadable, not waited on
+            out[path] = hashlib.sha256(read_limited(path, "file", MAX_INPUT_BYTES)).hexdigest()
+        except UnreadableFileError:
             out[path] = ""
     return out
 
@@ -148,8 +150,10 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
         return stored
     check_new(folder, CONFIG_FILE, "tournament")
     folder.mkdir(parents=True, exist_ok=True)
-    write_json(folder / INPUTS_FILE, {"sha256": _fingerprints(config)})
+    # The config first: a folder stopped between the two resumes (unchecked inputs), where
+    # inputs.json alone would make it neither new nor resumable.
     write_json(path, config.to_json())
+    write_json(folder / INPUTS_FILE, {"sha256": _fingerprints(config)})
     return config
 
 
@@ -187,7 +191,7 @@ def run_tournament(
     where = source or str(folder / CONFIG_FILE)
     ts = load_tracks(config, where)
     check_races(config, ts, where)
-    with exclusive(folder):  # one process at a time writes the tournament
+    with exclusive(folder, None if resume else (CONFIG_FILE, "tournament")):  # one at a time
         if not resume:
             prepare(config, folder)
         return _run_stages(config, folder, ts, backend or SerialBackend(), progress, stop_after)
@@ -257,7 +261,8 @@ def _previous_summary(path: Path) -> dict[str, Any]:
         return {}
     doc: dict[str, Any] = read_json(path, wall_seconds=(int, float), stage_seconds=dict)
     times = [doc["wall_seconds"], *doc["stage_seconds"].values()]
-    if not all(isinstance(v, int | float) and not isinstance(v, bool) and v >= 0 for v in times):
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) and 0 <= v < 1e12
+               for v in times):
         raise UserError(f"{path}: stage_seconds: not times in seconds; a damaged tournament file")
     return doc
 

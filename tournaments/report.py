@@ -17,7 +17,6 @@ from __future__ import annotations
 import base64
 import csv
 import html
-import json
 import os
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -30,6 +29,8 @@ from agents.atomic import write_text_atomic
 from arena.replay import Replay
 from arena.replay_html import PLAYER_CSS, PLAYER_SCRIPT, player
 from tournaments import config as config_lib
+from tournaments.errors import UserError
+from tournaments.stages.common import read_json
 
 #: The report's file name.
 REPORT_FILE = "report.html"
@@ -65,7 +66,12 @@ def _img(path: Path, alt: str, mime: str = "image/png") -> str:
 
 
 def _read(path: Path) -> Any:
-    return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+    """The JSON of one of the tournament's files (None when missing).
+
+    Raises:
+        UserError: a damaged file, naming it.
+    """
+    return read_json(path) if path.is_file() else None
 
 
 def _stat(s: Mapping[str, Any] | None) -> str:
@@ -80,7 +86,11 @@ def _history(path: Path) -> np.ndarray:
         return np.zeros((0, 7))
     with open(path, encoding="utf-8", newline="") as f:
         rows = list(csv.reader(f))[1:]
-    return np.array([[float(v) for v in r] for r in rows], dtype=np.float64).reshape(-1, 7)
+    try:
+        return np.array([[float(v) for v in r] for r in rows], dtype=np.float64).reshape(-1, 7)
+    except ValueError:
+        raise UserError(f"{path}: not a history file of 7 numbers a row; a damaged "
+                        "tournament file") from None
 
 
 def _claims(evaluation: Mapping[str, Any] | None) -> str:

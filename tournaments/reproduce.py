@@ -31,7 +31,7 @@ import numpy as np
 
 import tracks as tracks_lib
 from tournaments.errors import UserError
-from tournaments.folders import check_new, exclusive
+from tournaments.folders import exclusive
 from tournaments.run import (
     CHECKPOINT,
     HISTORY,
@@ -43,6 +43,7 @@ from tournaments.run import (
     read_history,
     resolve_options,
 )
+from tournaments.stages.common import read_json
 
 #: The regimes of the table: command-line name -> column name.
 REGIMES: dict[str, str] = {"fixed": "fixed", "random": "randomized"}
@@ -194,7 +195,9 @@ def _finished(spec: RunSpec) -> dict[str, Any] | None:
     path = Path(spec.folder) / SUMMARY
     if not path.is_file():
         return None
-    summary: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    summary = read_json(path)
+    if not isinstance(summary, dict):
+        raise UserError(f"{path}: not a run's summary (an object); a damaged run file")
     want = spec.config
     same = (
         summary.get("generations") == want.generations
@@ -451,11 +454,9 @@ def reproduce_table1(
         UserError: a run in ``out`` was made with other settings (:func:`check_resumable`).
     """
     folder = Path(out)
-    if not resume:
-        if (folder / "runs").exists():
-            raise FileExistsError(f"{folder}: already holds runs; add --resume to continue them")
-        check_new(folder, "runs", "reproduction")
-    with exclusive(folder):  # one process at a time writes the reproduction
+    if not resume and (folder / "runs").exists():
+        raise FileExistsError(f"{folder}: already holds runs; add --resume to continue them")
+    with exclusive(folder, None if resume else ("runs", "reproduction")):  # one at a time
         return _reproduce(config, folder, log)
 
 

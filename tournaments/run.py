@@ -280,11 +280,14 @@ def read_history(path: str | os.PathLike[str]) -> np.ndarray:
     """``history.csv`` as an array ``(generations, 6)`` in :data:`HISTORY_COLUMNS` order."""
     with open(path, encoding="utf-8", newline="") as f:
         rows = list(csv.reader(f))
+    wrong = ValueError(f"{path}: not a history file (columns {', '.join(HISTORY_COLUMNS)})")
     if not rows or tuple(rows[0]) != HISTORY_COLUMNS:
-        raise ValueError(f"{path}: not a history file (columns {', '.join(HISTORY_COLUMNS)})")
-    return np.array([[float(v) for v in row] for row in rows[1:]], dtype=np.float64).reshape(
-        -1, len(HISTORY_COLUMNS)
-    )
+        raise wrong
+    try:
+        return np.array([[float(v) for v in row] for row in rows[1:]],
+                        dtype=np.float64).reshape(-1, len(HISTORY_COLUMNS))
+    except ValueError:  # a value that is not a number, or a row of other length
+        raise wrong from None
 
 
 def _save_checkpoint(out: Path, config: RunConfig, es: TruncationES | CMAES, run: _Run) -> None:
@@ -313,15 +316,25 @@ def load_checkpoint(out: str | os.PathLike[str]) -> tuple[RunConfig, dict[str, A
     return config, state
 
 
+def _checkpoint_of(folder: Path) -> Path:
+    """The checkpoint of run folder ``folder``.
+
+    Raises:
+        FileNotFoundError: there is none.
+    """
+    path = folder / CHECKPOINT
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no checkpoint to resume from")
+    return path
+
+
 def _read_checkpoint(
     folder: Path,
 ) -> tuple[RunConfig, dict[str, Any], _Restored]:
     """:func:`load_checkpoint`, with the run rebuilt: its controller, strategy, records and
     tracks (each refused, naming the checkpoint, where it is not the track the run started
     on)."""
-    path = folder / CHECKPOINT
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no checkpoint to resume from")
+    path = _checkpoint_of(folder)
     try:
         state = load_state(path)
         config = RunConfig.from_json(state["run_config"])
@@ -420,19 +433,22 @@ def evolve(
     folder = Path(out)
     evaluator = evaluator or SerialEvaluator()
     if resume:
-        stored, _, (controller, es, run, loaded) = _read_checkpoint(folder)
-        if config.generations > stored.generations:
-            stored = dataclasses.replace(stored, generations=config.generations)
-        config = stored
+        _checkpoint_of(folder)  # at once: no folder is made (or locked) for a missing run
     else:
-        check_new(folder, CHECKPOINT, "run")
+        check_new(folder, CHECKPOINT, "run")  # before the tracks are read
         loaded = [tracks_lib.load(name) for name in config.tracks]
         config = resolve_options(config, loaded)
         controller = make_controller(config)
         es = make_strategy(config, controller)
         run = _Run(history=[], car_steps=0, wall_seconds=0.0, best_per_track=[],
                    track_sha256=[_track_sha256(t) for t in loaded], started_in=os.getcwd())
-    with exclusive(folder):  # one process at a time writes the run
+    # One process at a time writes the run; a resumed one reads its checkpoint under the lock.
+    with exclusive(folder, None if resume else (CHECKPOINT, "run")):
+        if resume:
+            stored, _, (controller, es, run, loaded) = _read_checkpoint(folder)
+            if config.generations > stored.generations:
+                stored = dataclasses.replace(stored, generations=config.generations)
+            config = stored
         bar = None
         if progress:
             names = "+".join(config.tracks)

@@ -1,27 +1,28 @@
 """Reading a file that a user names (a track, a driver, a tournament config): one regular
-file, capped in size, or one line that says why not."""
+file, capped in size, or one line that says why not; and JSON read strictly."""
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import stat
+from typing import Any
 
 
 class UnreadableFileError(ValueError):
     """The file cannot be read; the message is the reason, one line, without the path."""
 
 
-def read_limited(path: str | os.PathLike[str], what: str, max_bytes: int) -> bytes:
-    """The bytes of the regular file ``path``, at most ``max_bytes`` of them.
+def check_regular(path: str | os.PathLike[str], what: str) -> None:
+    """Refuse anything but an existing regular file (reading a pipe or a device may never end).
 
     Args:
         path: the file.
         what: what the file should be, for the messages (``"track file"``).
-        max_bytes: the largest size read, bytes.
 
     Raises:
-        UnreadableFileError: no such file, a directory, a pipe or a device (reading one may
-            never end), an OS error, or a file larger than ``max_bytes``.
+        UnreadableFileError: no such file, a directory, a pipe, a device, or an OS error.
     """
     try:
         mode = os.stat(path).st_mode
@@ -37,6 +38,21 @@ def read_limited(path: str | os.PathLike[str], what: str, max_bytes: int) -> byt
         raise UnreadableFileError(f"is a named pipe, not a regular file (a {what})")
     if not stat.S_ISREG(mode):
         raise UnreadableFileError(f"is a device or a socket, not a regular file (a {what})")
+
+
+def read_limited(path: str | os.PathLike[str], what: str, max_bytes: int) -> bytes:
+    """The bytes of the regular file ``path``, at most ``max_bytes`` of them.
+
+    Args:
+        path: the file.
+        what: what the file should be, for the messages (``"track file"``).
+        max_bytes: the largest size read, bytes.
+
+    Raises:
+        UnreadableFileError: no such file, a directory, a pipe or a device (reading one may
+            never end), an OS error, or a file larger than ``max_bytes``.
+    """
+    check_regular(path, what)
     try:
         with open(path, "rb") as f:
             raw = f.read(max_bytes + 1)
@@ -45,3 +61,38 @@ def read_limited(path: str | os.PathLike[str], what: str, max_bytes: int) -> byt
     if len(raw) > max_bytes:
         raise UnreadableFileError(f"the file is larger than {max_bytes} bytes")
     return raw
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number JSON allows")
+
+
+def _finite(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"{text} is beyond float64's range")
+    return value
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"duplicate key {key!r}")
+        out[key] = value
+    return out
+
+
+def strict_json(text: str) -> Any:
+    """The JSON document ``text``, strictly: no ``NaN`` or ``Infinity``, no number beyond
+    float64 (``1e400``), no key twice in an object.
+
+    Raises:
+        ValueError: the text is not such JSON (:class:`json.JSONDecodeError` for bad syntax,
+            with its position), or is nested too deeply; one line.
+    """
+    try:
+        return json.loads(text, parse_constant=_no_constant, parse_float=_finite,
+                          object_pairs_hook=_unique_keys)
+    except RecursionError:
+        raise ValueError("nested too deeply") from None

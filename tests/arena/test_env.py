@@ -108,6 +108,8 @@ def test_bad_continuous_actions_are_errors_naming_the_agent() -> None:
     for wrong in (1.0, np.array([1 + 5j, 0j])):  # complex: not in the Box, not cast silently
         with pytest.raises(ValueError, match=r"actions\['car_1'\]: a continuous action is"):
             env.step({"car_1": wrong})
+    with pytest.raises(ValueError, match=r"actions\['car_1'\]: int too large"):
+        env.step({"car_1": (10**400, 0.0)})  # beyond float64
     # A refused step leaves the episode as it was: the next good step is the first.
     _, _, _, _, infos = env.step({"car_0": np.array([1.0, 0.0]), "car_1": [1.0, 0.0]})
     assert infos["car_0"]["step"] == 1 and np.isfinite(infos["car_0"]["pos"]).all()

@@ -3,6 +3,7 @@ sizes that the archive cannot hold are refused before any memory is taken."""
 
 from __future__ import annotations
 
+import os
 import struct
 import zipfile
 from pathlib import Path
@@ -40,6 +41,16 @@ def test_pickles_strangers_and_impossible_sizes_are_refused(tmp_path: Path) -> N
     (tmp_path / "bomb.npz").write_bytes(bytes(data))
     with pytest.raises(ValueError, match=r"member a\.npy is damaged: 1000000000 bytes cannot"):
         read_npz(tmp_path / "bomb.npz")
+    # An empty array whose other dimension is beyond int64: no bytes, but numpy overflows.
+    with zipfile.ZipFile(tmp_path / "wide.npz", "w") as z, z.open("a.npy", "w") as f:
+        np.lib.format.write_array_header_1_0(
+            f, {"descr": "<f8", "fortran_order": False, "shape": (0, 2**64)})
+    with pytest.raises(ValueError, match=r"not an \.npz archive, or a damaged one"):
+        read_npz(tmp_path / "wide.npz")
+    if hasattr(os, "mkfifo"):  # opening a pipe nobody writes to would wait for ever
+        os.mkfifo(tmp_path / "pipe.npz")
+        with pytest.raises(ValueError, match="is a named pipe, not a regular file"):
+            read_npz(tmp_path / "pipe.npz")
     np.savez(tmp_path / "big.npz", a=np.zeros(1000))
     with pytest.raises(ValueError, match="its arrays hold more than 100 bytes"):
         read_npz(tmp_path / "big.npz", max_bytes=100)

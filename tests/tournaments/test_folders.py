@@ -49,8 +49,9 @@ def test_the_commands_refuse_a_folder_of_other_files_and_leave_it_alone(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     mine = tmp_path / "mine"
-    mine.mkdir()
+    (mine / "other").mkdir(parents=True)
     (mine / "summary.json").write_text("precious")
+    (mine / "other" / LEFTOVER).write_text("another run's, in flight")
     evolve = ["evolve", "--controller", "sensor", "--generations", "1", "--population", "4",
               "--steps", "20", "--quiet", "--out", str(mine)]
     tournament = ["tournament", "--quick", "--quiet", "--out", str(mine)]
@@ -58,8 +59,9 @@ def test_the_commands_refuse_a_folder_of_other_files_and_leave_it_alone(
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.strip().endswith("needs a new or empty --out") and len(err.splitlines()) == 1
-    assert sorted(p.name for p in mine.iterdir()) == ["summary.json"]
+    assert sorted(p.name for p in mine.iterdir()) == ["other", "summary.json"]
     assert (mine / "summary.json").read_text() == "precious"
+    assert (mine / "other" / LEFTOVER).exists()  # a refused folder is not cleaned either
 
 
 def test_a_run_is_refused_while_another_process_writes_its_folder(
@@ -72,5 +74,9 @@ def test_a_run_is_refused_while_another_process_writes_its_folder(
     capsys.readouterr()
     with exclusive(out):
         assert main(["evolve", "--resume", str(out), "--generations", "2", "--quiet"]) == 2
+    assert "another racearena process is writing" in capsys.readouterr().err
+    fresh = tmp_path / "fresh"
+    with exclusive(fresh):  # another process is starting a run there
+        assert main([*argv, "--out", str(fresh)]) == 2
     assert "another racearena process is writing" in capsys.readouterr().err
     assert main(["evolve", "--resume", str(out), "--generations", "2", "--quiet"]) == 0

@@ -250,7 +250,7 @@ def _edit(path: Path, edit: Callable[[Any], object]) -> None:
     """Change the JSON document of ``path`` in place with ``edit``."""
     doc = json.loads(path.read_text())
     edit(doc)
-    path.write_text(json.dumps(doc))
+    path.write_text(json.dumps(doc).replace('"__HUGE__"', "1e400"))
 
 
 @pytest.mark.parametrize(("damage", "message"), [
@@ -268,7 +268,7 @@ def _edit(path: Path, edit: Callable[[Any], object]) -> None:
                      lambda doc: doc["laps"].update(classic=["x"])),
      "evaluation/generalist.json: laps: ValueError could not convert string to float"),
     (lambda d: (d / "evaluation" / "generalist.json").write_text('{"laps": NaN}'),
-     "evaluation/generalist.json: not readable JSON (NaN is not a number the tournament"),
+     "evaluation/generalist.json: not readable JSON (NaN is not a number JSON allows)"),
     (lambda d: (d / "evaluation" / "generalist.json").write_text("[" * 100_000),
      "evaluation/generalist.json: not readable JSON (nested too deeply)"),
     (lambda d: _edit(d / "races" / "oval.json", lambda doc: doc.update(races=5)),
@@ -280,6 +280,11 @@ def _edit(path: Path, edit: Callable[[Any], object]) -> None:
      "generalist/selection.json: car_steps: str is not the type it holds"),
     (lambda d: (d / "summary.json").write_text('{"wall_seconds": 1, "stage_seconds": [1]}'),
      "summary.json: stage_seconds: list is not the type it holds"),
+    (lambda d: _edit(d / "evaluation" / "generalist.json",
+                     lambda doc: doc["laps"].update(classic=["__HUGE__"])),
+     "evaluation/generalist.json: not readable JSON (1e400 is beyond float64's range)"),
+    (lambda d: (d / "generalist" / "history.csv").write_text("generation,x\n1,a\n"),
+     "generalist/history.csv: not a history file of 7 numbers a row"),
 ])
 def test_resuming_a_damaged_folder_names_the_file(
     finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],

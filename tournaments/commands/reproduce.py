@@ -104,5 +104,7 @@ def table1(args: argparse.Namespace) -> int:
         raise UserError(str(err)) from None
     except OSError as err:
         raise UserError(f"{args.out}: cannot write ({err.strerror or err})") from None
+    except ValueError as err:  # a run's damaged history or checkpoint, naming the file
+        raise UserError(" ".join(str(err).splitlines())) from None
     print((args.out / "table1.md").read_text(encoding="utf-8"), end="")
     return 0

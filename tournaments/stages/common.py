@@ -19,6 +19,7 @@ from tournaments.config import ConfigError, TournamentConfig
 from tournaments.errors import UserError
 from tournaments.progress import ProgressBar, write
 from tournaments.race import SCRIPTED
+from tracks.files import strict_json
 
 FloatArray = NDArray[np.float64]
 
@@ -53,8 +54,6 @@ def write_json(path: Path, data: Any) -> None:
     write_text(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
 
 
-def _no_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not a number the tournament writes")
 
 
 def read_json(path: Path, **fields: type | tuple[type, ...]) -> Any:
@@ -62,22 +61,20 @@ def read_json(path: Path, **fields: type | tuple[type, ...]) -> Any:
     holds them, each of its type (``car_steps=int``; a bool is not an int).
 
     Raises:
-        UserError: the file cannot be read, is not JSON (NaN and Infinity included), is
+        UserError: the file cannot be read, is not JSON (NaN, Infinity and 1e400 included), is
             nested too deeply, or lacks a field or has it of another type (damaged), naming it.
     """
     damaged = "a damaged tournament file"
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"), parse_constant=_no_constant)
+        doc = strict_json(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as err:
         raise UserError(f"{path}: not readable JSON ({err.msg}, line {err.lineno}); "
                         f"{damaged}") from None
     except (OSError, UnicodeDecodeError) as err:
         reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
         raise UserError(f"{path}: cannot be read ({reason})") from None
-    except ValueError as err:  # NaN or Infinity
+    except ValueError as err:  # NaN, Infinity, 1e400, a key twice, or nested too deeply
         raise UserError(f"{path}: not readable JSON ({err}); {damaged}") from None
-    except RecursionError:
-        raise UserError(f"{path}: not readable JSON (nested too deeply); {damaged}") from None
     for key, kind in fields.items():
         if not isinstance(doc, dict) or key not in doc:
             raise UserError(f"{path}: {key}: missing; {damaged}")
