@@ -215,15 +215,16 @@ def _resample(dense: FloatArray, starts: NDArray[np.intp]) -> tuple[FloatArray, 
     closed = np.vstack([dense, dense[:1]])
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(closed, axis=0).T))])
     ends = np.append(starts[1:], len(dense))
-    out, idx, count = [], [], 0
+    spans, idx, count = [], [], 0
     for a, b in zip(starts, ends, strict=True):
         lo, hi = arc[a], arc[b]
         m = max(1, math.ceil((hi - lo) / SAMPLE_SPACING))
-        s = lo + (hi - lo) * np.arange(m) / m
-        out.append(np.stack([np.interp(s, arc, closed[:, 0]), np.interp(s, arc, closed[:, 1])], 1))
+        spans.append(lo + (hi - lo) * np.arange(m) / m)
         idx.append(count)
         count += m
-    return np.vstack(out), np.array(idx, dtype=np.intp)
+    s = np.concatenate(spans)  # one interpolation for all stretches (one per stretch: O(n^2))
+    return (np.stack([np.interp(s, arc, closed[:, 0]), np.interp(s, arc, closed[:, 1])], 1),
+            np.array(idx, dtype=np.intp))
 
 
 def sample_centerline(line: Centerline) -> Curve:
