@@ -36,6 +36,13 @@ from typing import Any, Literal
 from tournaments.errors import UserError
 from tracks.files import UnreadableFileError, read_limited
 
+MAX_POPULATION = 1_000_000
+"""The largest population of an evolution (a million sensor-network genomes: about 3 GB)."""
+MAX_STEPS = 100_000
+"""The longest trial of an evolution, steps (200 times the paper's; a trace keeps each)."""
+MAX_SIGMA0 = 1000.0
+"""The largest CMA-ES initial step, mutation units (larger overflows its updates)."""
+
 #: F1 points for places 1 to 10 (since 2010).
 F1_POINTS = (25, 18, 15, 12, 10, 8, 6, 4, 2, 1)
 #: Grid orders a heat can be raced with (see :mod:`tournaments.schedule`).
@@ -202,6 +209,10 @@ def _check_evolution(c: GeneralistConfig | SpecialistsConfig) -> None:
     _at_least(c, "generations", 1)
     _at_least(c, "trials", 1)
     _at_least(c, "steps", 1)
+    for name, high in (("population", MAX_POPULATION), ("steps", MAX_STEPS),
+                       ("sigma0", MAX_SIGMA0)):
+        if getattr(c, name) > high:
+            raise _FieldError(name, f"must be at most {high}, got {getattr(c, name)!r}")
     _at_least(c, "finalists", 1)
     if c.finalists > c.population:
         raise _FieldError("finalists", f"must be at most the population ({c.population}), got "

@@ -37,6 +37,7 @@ from agents.atomic import write_text_atomic
 from agents.base import Controller, Driver
 from agents.files import save_driver
 from agents.registry import controller_from_options
+from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS
 from tournaments.evaluate import (
     EvalTask,
     Evaluator,
@@ -129,20 +130,20 @@ class RunConfig:
             raise ValueError(f"algorithm must be 'paper' or 'cmaes', not {self.algorithm!r}")
         if self.generations < 1:
             raise ValueError(f"generations must be >= 1, got {self.generations}")
-        if self.population < 3:
-            raise ValueError(f"population must be >= 3, got {self.population}")
+        if not 3 <= self.population <= MAX_POPULATION:
+            raise ValueError(f"population must be 3..{MAX_POPULATION}, got {self.population}")
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
-        if self.steps < 1:
-            raise ValueError(f"steps must be >= 1, got {self.steps}")
+        if not 1 <= self.steps <= MAX_STEPS:
+            raise ValueError(f"steps must be 1..{MAX_STEPS}, got {self.steps}")
         if not 0 <= self.elite <= (self.population + 1) // 2:
             raise ValueError("elite must lie in 0..ceil(population / 2)")
         if self.trials is not None and self.trials < 1:
             raise ValueError(f"trials must be >= 1, got {self.trials}")
         if self.fitness_noise is not None and not self.fitness_noise >= 0.0:
             raise ValueError("fitness noise must be >= 0")
-        if not self.sigma0 > 0.0:
-            raise ValueError(f"sigma0 must be > 0, got {self.sigma0}")
+        if not 0.0 < self.sigma0 <= MAX_SIGMA0:
+            raise ValueError(f"sigma0 must be in (0, {MAX_SIGMA0:g}], got {self.sigma0}")
         if self.test_trials < 1:
             raise ValueError(f"test trials must be >= 1, got {self.test_trials}")
         if self.scoring is None:

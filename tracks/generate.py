@@ -134,6 +134,9 @@ def generate(
         raise TrackError("generate", "n_points", f"expected 4 <= low <= high, got {n_points}")
     if not (0 < width[0] <= width[1]):
         raise TrackError("generate", "width", f"expected 0 < low <= high, got {width}")
+    if not all(0 < side <= io.MAX_SIDE for side in size):  # nan and inf too, before any loop
+        raise TrackError("generate", "size", f"each side must be in (0, {io.MAX_SIDE:g}], got "
+                                             f"{size[0]:g} x {size[1]:g}")
     if min(size) < 4 * width[1] + 40:
         raise TrackError(
             "generate",

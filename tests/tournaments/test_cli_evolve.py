@@ -182,6 +182,12 @@ def test_a_resumed_run_reads_the_tracks_it_started_on(
         (["evolve", "--controller", "sensor", "--tracks", "nowhere-track"], "nowhere-track"),
         (["evolve", "--controller", "sensor", "--regime", "sometimes"], "--regime"),
         (["evolve", "--controller", "sensor", "--sigma0", "2"], "--sigma0"),
+        (["evolve", "--controller", "sensor", "--population", str(10**9)],
+         "--population must be 3..1000000, got 1000000000"),
+        (["evolve", "--controller", "sensor", "--steps", str(10**30)],
+         "--steps must be 1..100000, got a very large number"),
+        (["evolve", "--controller", "sensor", "--algorithm", "cmaes", "--sigma0", "inf"],
+         "sigma0 must be in (0, 1000], got inf"),
     ],
 )
 def test_bad_arguments(

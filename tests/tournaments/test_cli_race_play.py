@@ -87,6 +87,8 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
         ([str(recorded), "--out", str(tmp_path / "r.avi")], "r.avi: the animation must end in"),
         ([str(tmp_path / "none.npz")], "none.npz: file: no such file"),
         ([str(recorded), "--every", "0"], "--every must be >= 1"),
+        ([str(recorded), "--out", str(gif), "--fps", "0.001"], "--fps must be 0.1..1000"),
+        ([str(recorded), "--out", str(page), "--fps", "inf"], "--fps must be 0.1..1000, got inf"),
     ):
         assert cli.main(["replay", *argv]) == 2
         err = capsys.readouterr().err
@@ -103,7 +105,12 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
         (["--drivers", "scripted", "--steps", "0"], "--steps"),
         (["--drivers", "scripted", "--record", "nowhere/r.npz"],
          "nowhere/r.npz: cannot write (no folder nowhere)"),
-        (["--drivers", "scripted", "--record", "."], ".: cannot write (is a folder)"),
+        (["--drivers", "scripted", "--record", "dir.npz"], "dir.npz: cannot write (is a folder)"),
+        (["--drivers", "scripted", "--record", "BAD"], "BAD: a replay file ends in .npz"),
+        (["--drivers", "scripted", "--seed", "-1"], "racearena race: --seed must be >= 0"),
+        (["--drivers", "scripted", "--laps", "1001"], "--laps must be 0..1000, got 1001"),
+        (["--drivers", "scripted", "--laps", str(10**30)], "must be 0..1000, got a very large"),
+        (["--drivers", "scripted", "--steps", str(10**30)], "--steps must be 1..1000000"),
     ],
 )
 def test_race_bad_input_is_one_line_exit_2(
@@ -112,6 +119,7 @@ def test_race_bad_input_is_one_line_exit_2(
 ) -> None:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "BAD").write_bytes(b"\x80\x04pickle")
+    (tmp_path / "dir.npz").mkdir()
     rc = cli.main(["race", "--track", "classic", *argv])
     err = capsys.readouterr().err
     assert rc == 2 and needle in err

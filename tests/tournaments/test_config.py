@@ -47,6 +47,9 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
     ("text", "message"),
     [
         ("generalist: {population: 1}", "t.yaml: generalist.population: must be >= 3, got 1"),
+        ("generalist: {population: 1000000000}",
+         "t.yaml: generalist.population: must be at most 1000000, got 1000000000"),
+        ("specialists: {steps: 1000000}", "t.yaml: specialists.steps: must be at most 100000"),
         ("generalist: {population: 8, finalists: 9}",
          "t.yaml: generalist.finalists: must be at most the population (8), got 9"),
         ("standings: {points: []}",

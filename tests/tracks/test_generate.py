@@ -78,6 +78,11 @@ def test_options_are_respected():
         ({"seed": 1, "width": (0, 10)}, "width"),
         ({"seed": 1, "n_points": (3, 5)}, "n_points"),
         ({"seed": 1, "name": "Bad Name"}, "name"),
+        # Beyond the format's 2000 per side: refused before any point is made (1e9 grew
+        # memory without end, inf overflowed).
+        ({"seed": 1, "size": (1e9, 600)}, "size"),
+        ({"seed": 1, "size": (float("inf"), 600)}, "size"),
+        ({"seed": 1, "size": (float("nan"), 600)}, "size"),
     ],
 )
 def test_bad_options_are_track_errors(kwargs, field):

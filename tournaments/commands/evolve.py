@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 from typing import Any
 
+from tournaments.commands import check_range
+from tournaments.config import MAX_POPULATION, MAX_STEPS
 from tournaments.errors import UserError
 from tournaments.folders import check_new
 
@@ -86,17 +89,15 @@ def _given(args: argparse.Namespace) -> dict[str, Any]:
     return given
 
 
+#: The bounds of evolve's counts: a population or a trial beyond them would not fit in memory
+#: (a trial's trace keeps every step) or in the kernels' integers.
+COUNTS = {"generations": (1, math.inf), "population": (3, MAX_POPULATION), "seed": (0, math.inf),
+          "steps": (1, MAX_STEPS)}
+
+
 def _check_counts(args: argparse.Namespace) -> None:
-    checks = (
-        ("generations", 1),
-        ("population", 3),
-        ("seed", 0),
-        ("steps", 1),
-    )
-    for name, low in checks:
-        value = getattr(args, name)
-        if value is not None and value < low:
-            raise UserError(f"racearena evolve: --{name} must be >= {low}, got {value}")
+    for name, (low, high) in COUNTS.items():
+        check_range("evolve", name, getattr(args, name), low, high)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -20,6 +20,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from tournaments.commands import check_range
+from tournaments.commands.race import MAX_RACE_STEPS
 from tournaments.errors import UserError
 
 HUMAN = "you"
@@ -175,6 +177,9 @@ def play(args: argparse.Namespace) -> int:
 
     if args.steps < 1 or args.fps < 0 or not 0 < args.scale <= 8:
         raise UserError("racearena play: --steps must be >= 1, --fps >= 0, --scale in (0, 8]")
+    check_range("play", "steps", args.steps, 1, MAX_RACE_STEPS)
+    check_range("play", "fps", args.fps, 0, 1000)
+    check_range("play", "seed", args.seed, 0)
     track = tracks.load(args.track)
     against = [load_entrant(spec) for spec in args.against]
     if len(against) + 1 > len(track.start):

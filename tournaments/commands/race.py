@@ -8,10 +8,13 @@ import os
 from pathlib import Path
 from typing import Any
 
+from tournaments.commands import check_range
 from tournaments.errors import UserError
 
 #: Suffixes of the animations :meth:`arena.replay.Replay.save_video` writes.
 ANIMATION_SUFFIXES = (".gif", ".html", ".htm", ".mp4")
+MAX_RACE_STEPS = 1_000_000
+"""The longest --steps race (1000 laps of the paper's track at 600 steps a lap, and more)."""
 
 
 def register(subparsers: Any) -> None:
@@ -71,15 +74,18 @@ def race(args: argparse.Namespace) -> int:
     import tracks
     from arena.replay import ReplayRecorder
     from tournaments.race import Race, load_entrant, run_race
+    from tracks.io import MAX_LAPS
 
-    if args.laps is not None and args.laps < 0:
-        raise UserError(f"racearena race: --laps must be >= 0, got {args.laps}")
-    if args.steps is not None and args.steps < 1:
-        raise UserError(f"racearena race: --steps must be >= 1, got {args.steps}")
+    check_range("race", "laps", args.laps, 0, MAX_LAPS)
+    check_range("race", "steps", args.steps, 1, MAX_RACE_STEPS)
+    check_range("race", "seed", args.seed, 0)
     if args.gif_every < 1 or not 0 < args.gif_scale <= 8:
         raise UserError("racearena race: --gif-every must be >= 1 and --gif-scale in (0, 8]")
     if args.gif is not None and args.gif.suffix.lower() not in ANIMATION_SUFFIXES:
         raise UserError(f"{args.gif}: the animation must end in .gif, .html or .mp4")
+    if args.record is not None and args.record.suffix.lower() != ".npz":
+        raise UserError(f"{args.record}: a replay file ends in .npz (so it never takes the "
+                        "place of a driver, a track or the animation)")
     track = tracks.load(args.track)
     entrants = [load_entrant(spec) for spec in args.drivers]
     names = _names(list(args.drivers))

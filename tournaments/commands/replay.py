@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from tournaments.commands import check_range
 from tournaments.commands.race import ANIMATION_SUFFIXES, write_output
 from tournaments.errors import UserError
 
@@ -37,6 +38,7 @@ def replay(args: argparse.Namespace) -> int:
 
     if args.every < 1 or not 0 < args.scale <= 8 or not args.fps > 0:
         raise UserError("racearena replay: --every must be >= 1, --scale in (0, 8] and --fps > 0")
+    check_range("replay", "fps", args.fps, 0.1, 1000)  # a GIF frame lasts at most 65.535 s
     if args.out is not None and args.out.suffix.lower() not in ANIMATION_SUFFIXES:
         raise UserError(f"{args.out}: the animation must end in .gif, .html or .mp4")
     try:
