@@ -200,8 +200,9 @@ class SpecialistsConfig:
 
     def __post_init__(self) -> None:
         _check_evolution(self)
-        if not self.scratch_sigma0 > 0.0:
-            raise _FieldError("scratch_sigma0", f"must be > 0, got {self.scratch_sigma0!r}")
+        if not 0.0 < self.scratch_sigma0 <= MAX_SIGMA0:
+            raise _FieldError("scratch_sigma0", f"must lie in (0, {MAX_SIGMA0:g}], got "
+                                                f"{self.scratch_sigma0!r}")
 
 
 def _check_evolution(c: GeneralistConfig | SpecialistsConfig) -> None:
@@ -319,8 +320,8 @@ class ReportConfig:
         _at_least(self, "replay_every", 1)
         if not 0.0 < self.replay_scale <= 4.0:
             raise _FieldError("replay_scale", f"must lie in (0, 4], got {self.replay_scale!r}")
-        if not self.replay_fps > 0.0:
-            raise _FieldError("replay_fps", f"must be > 0, got {self.replay_fps!r}")
+        if not 0.1 <= self.replay_fps <= 1000.0:  # as racearena replay --fps
+            raise _FieldError("replay_fps", f"must lie in [0.1, 1000], got {self.replay_fps!r}")
 
 
 #: Keys read under their earlier names too: (section, earlier name) -> name.
