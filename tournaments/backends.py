@@ -35,6 +35,9 @@ from tournaments.evaluate import Device, EvalTask, Fitness, run_task
 T = TypeVar("T")
 R = TypeVar("R")
 
+MAX_JOBS = 1024
+"""The most workers ``--jobs`` asks for (of a local pool, or CPUs of a local Ray instance)."""
+
 BackendName = Literal["serial", "process", "ray", "cuda"]
 #: The backends by command-line name.
 BACKENDS: tuple[BackendName, ...] = ("serial", "process", "ray", "cuda")
@@ -297,8 +300,8 @@ def make_backend(name: str, *, jobs: int | None = None, address: str | None = No
     """
     if name not in BACKENDS:
         raise UserError(f"--backend: must be one of {', '.join(BACKENDS)}, got {name!r}")
-    if jobs is not None and jobs < 1:
-        raise UserError(f"--jobs: must be >= 1, got {jobs}")
+    if jobs is not None and not 1 <= jobs <= MAX_JOBS:
+        raise UserError(f"--jobs: must be 1..{MAX_JOBS}, got {jobs}")
     if jobs is not None and name in ("serial", "cuda"):
         raise UserError(f"--jobs: only with --backend process or ray ({name} has no workers)")
     if address is not None and name != "ray":

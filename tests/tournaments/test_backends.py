@@ -100,8 +100,9 @@ def test_backends_keep_the_order_and_speak_evaluator():
 def test_bad_backend_arguments_are_one_line_errors():
     with pytest.raises(UserError, match="--backend: must be one of"):
         make_backend("gpu")
-    with pytest.raises(UserError, match="--jobs: must be >= 1"):
-        make_backend("process", jobs=0)
+    for jobs in (0, 10**9):  # a billion workers was taken at its word (and reported)
+        with pytest.raises(UserError, match=f"--jobs: must be 1..1024, got {jobs}"):
+            make_backend("process", jobs=jobs)
     with pytest.raises(UserError, match="--address: only with --backend ray"):
         make_backend("process", address="auto")
     for name in ("serial", "cuda"):  # no workers to count: refused, not ignored

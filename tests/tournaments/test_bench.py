@@ -193,7 +193,10 @@ def test_a_missing_output_folder_is_one_line_and_exit_2(
     err = capsys.readouterr().err
     assert status == 2
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
-    assert "does not exist" in err
+    assert "cannot write (no folder" in err
+    status = main(["bench", "--quick", "--out", "/proc/bench.json"])  # refused before measuring
+    err = capsys.readouterr().err
+    assert status == 2 and err.startswith("/proc/bench.json: cannot write") and "bench:" not in err
 
 
 def test_gpu_script_is_valid_bash() -> None:

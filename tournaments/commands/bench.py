@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from tournaments.commands.race import check_writable
 from tournaments.errors import UserError
 
 
@@ -36,8 +37,8 @@ def bench(args: argparse.Namespace) -> int:
     """``racearena bench [--json] [--quick] [--out FILE]``."""
     from tournaments.bench import BenchConfig, format_table, run_bench
 
-    if args.out is not None and not args.out.parent.is_dir():
-        raise UserError(f"{args.out}: cannot write (folder {args.out.parent} does not exist)")
+    if args.out is not None:
+        check_writable(args.out)  # before the minutes of measuring
     config = BenchConfig.quick() if args.quick else BenchConfig()
 
     def progress(stage: str) -> None:

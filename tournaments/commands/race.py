@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -136,6 +137,11 @@ def check_writable(path: Path) -> None:
         raise UserError(f"{path}: cannot write (no folder {folder})")
     if not os.access(folder, os.W_OK):
         raise UserError(f"{path}: cannot write (the folder {folder} is not writable)")
+    try:  # what the permission bits do not tell (root, /proc, a read-only mount)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as err:
+        raise UserError(f"{path}: cannot write ({err.strerror or err})") from None
 
 
 def write_output(save: Any, path: Path) -> None:
