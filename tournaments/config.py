@@ -42,6 +42,8 @@ MAX_STEPS = 100_000
 """The longest trial of an evolution, steps (200 times the paper's; a trace keeps each)."""
 MAX_SIGMA0 = 1000.0
 """The largest CMA-ES initial step, mutation units (larger overflows its updates)."""
+MIN_FPS, MAX_FPS = 0.1, 1000.0
+"""Frames a second of a replay: a GIF frame lasts at most 65.535 s."""
 
 #: F1 points for places 1 to 10 (since 2010).
 F1_POINTS = (25, 18, 15, 12, 10, 8, 6, 4, 2, 1)
@@ -320,8 +322,9 @@ class ReportConfig:
         _at_least(self, "replay_every", 1)
         if not 0.0 < self.replay_scale <= 4.0:
             raise _FieldError("replay_scale", f"must lie in (0, 4], got {self.replay_scale!r}")
-        if not 0.1 <= self.replay_fps <= 1000.0:  # as racearena replay --fps
-            raise _FieldError("replay_fps", f"must lie in [0.1, 1000], got {self.replay_fps!r}")
+        if not MIN_FPS <= self.replay_fps <= MAX_FPS:  # as racearena replay --fps
+            raise _FieldError("replay_fps", f"must lie in [{MIN_FPS:g}, {MAX_FPS:g}], got "
+                                            f"{self.replay_fps!r}")
 
 
 #: Keys read under their earlier names too: (section, earlier name) -> name.

@@ -165,6 +165,20 @@ def test_play_headless_with_synthetic_keys() -> None:
     assert quit_early.frames == 6 and quit_early.steps == 5
 
 
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["--seed", "-1"], "racearena play: --seed must be >= 0, got -1"),
+    (["--steps", "0"], "racearena play: --steps must be 1..1000000, got 0"),
+    (["--fps", "5000"], "racearena play: --fps must be 0..1000, got 5000"),
+    (["--scale", "0"], "racearena play: --scale must be in (0, 8], got 0"),
+])
+def test_play_bad_numbers_are_one_line_exit_2(
+    capsys: pytest.CaptureFixture[str], argv: list[str], needle: str
+) -> None:
+    assert cli.main(["play", *argv]) == 2  # before any window opens
+    err = capsys.readouterr().err
+    assert err == needle + "\n"
+
+
 def test_play_bad_opponent_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     rc = cli.main(["play", "--track", "classic", "--against", "nobody.json"])
     assert rc == 2 and "nobody.json" in capsys.readouterr().err

@@ -22,6 +22,7 @@ import numpy as np
 
 from tournaments.commands import check_range
 from tournaments.commands.race import MAX_RACE_STEPS
+from tournaments.config import MAX_FPS
 from tournaments.errors import UserError
 
 HUMAN = "you"
@@ -175,10 +176,10 @@ def play(args: argparse.Namespace) -> int:
     from tournaments.commands.race import _names
     from tournaments.race import load_entrant
 
-    if args.steps < 1 or args.fps < 0 or not 0 < args.scale <= 8:
-        raise UserError("racearena play: --steps must be >= 1, --fps >= 0, --scale in (0, 8]")
+    if not 0 < args.scale <= 8:
+        raise UserError(f"racearena play: --scale must be in (0, 8], got {args.scale:g}")
     check_range("play", "steps", args.steps, 1, MAX_RACE_STEPS)
-    check_range("play", "fps", args.fps, 0, 1000)
+    check_range("play", "fps", args.fps, 0, MAX_FPS)  # 0: as fast as it goes
     check_range("play", "seed", args.seed, 0)
     track = tracks.load(args.track)
     against = [load_entrant(spec) for spec in args.against]

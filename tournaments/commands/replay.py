@@ -9,6 +9,7 @@ from typing import Any
 
 from tournaments.commands import check_range
 from tournaments.commands.race import ANIMATION_SUFFIXES, write_output
+from tournaments.config import MAX_FPS, MIN_FPS
 from tournaments.errors import UserError
 
 
@@ -36,9 +37,9 @@ def replay(args: argparse.Namespace) -> int:
     """``replay REPLAY [--out OUT]``: write the animation, or describe the replay."""
     from arena.replay import Replay, ReplayError
 
-    if args.every < 1 or not 0 < args.scale <= 8 or not args.fps > 0:
-        raise UserError("racearena replay: --every must be >= 1, --scale in (0, 8] and --fps > 0")
-    check_range("replay", "fps", args.fps, 0.1, 1000)  # a GIF frame lasts at most 65.535 s
+    if args.every < 1 or not 0 < args.scale <= 8:
+        raise UserError("racearena replay: --every must be >= 1 and --scale in (0, 8]")
+    check_range("replay", "fps", args.fps, MIN_FPS, MAX_FPS)
     if args.out is not None and args.out.suffix.lower() not in ANIMATION_SUFFIXES:
         raise UserError(f"{args.out}: the animation must end in .gif, .html or .mp4")
     try:
