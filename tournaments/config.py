@@ -35,6 +35,7 @@ from typing import Any, Literal
 
 from tournaments.errors import UserError
 from tracks.files import UnreadableFileError, read_limited
+from tracks.io import MAX_LAPS
 
 MAX_POPULATION = 1_000_000
 """The largest population of an evolution (a million sensor-network genomes: about 3 GB)."""
@@ -42,6 +43,13 @@ MAX_STEPS = 100_000
 """The longest trial of an evolution, steps (200 times the paper's; a trace keeps each)."""
 MAX_SIGMA0 = 1000.0
 """The largest CMA-ES initial step, mutation units (larger overflows its updates)."""
+MAX_RACE_STEPS = 1_000_000
+"""The longest race or qualifying lap, steps (1000 laps of the paper's track at 600 steps a
+lap, and more; a race's replay keeps every step)."""
+MAX_BOOTSTRAP = 100_000
+"""The most resamples of the standings' confidence intervals."""
+MAX_TRIALS = 10_000
+"""The most starts per driver and track of one evaluation (the paper: 3; every start is a car)."""
 MIN_FPS, MAX_FPS = 0.1, 1000.0
 """Frames a second of a replay: a GIF frame lasts at most 65.535 s."""
 
@@ -92,6 +100,12 @@ def _at_least(owner: Any, name: str, low: float) -> None:
     value = getattr(owner, name)
     if value < low:
         raise _FieldError(name, f"must be >= {low:g}, got {value!r}")
+
+
+def _at_most(owner: Any, name: str, high: float) -> None:
+    value = getattr(owner, name)
+    if value > high:
+        raise _FieldError(name, f"must be at most {high}, got {value!r}")
 
 
 def _unique(owner: Any, name: str) -> None:
@@ -212,15 +226,15 @@ def _check_evolution(c: GeneralistConfig | SpecialistsConfig) -> None:
     _at_least(c, "generations", 1)
     _at_least(c, "trials", 1)
     _at_least(c, "steps", 1)
+    _at_least(c, "selection_trials", 1)
     for name, high in (("population", MAX_POPULATION), ("steps", MAX_STEPS),
-                       ("sigma0", MAX_SIGMA0)):
-        if getattr(c, name) > high:
-            raise _FieldError(name, f"must be at most {high}, got {getattr(c, name)!r}")
+                       ("sigma0", MAX_SIGMA0), ("trials", MAX_TRIALS),
+                       ("selection_trials", MAX_TRIALS)):
+        _at_most(c, name, high)
     _at_least(c, "finalists", 1)
     if c.finalists > c.population:
         raise _FieldError("finalists", f"must be at most the population ({c.population}), got "
                                        f"{c.finalists}")
-    _at_least(c, "selection_trials", 1)
     if not c.sigma0 > 0.0:
         raise _FieldError("sigma0", f"must be > 0, got {c.sigma0!r}")
 
@@ -237,6 +251,8 @@ class EvaluationConfig:
     def __post_init__(self) -> None:
         _at_least(self, "trials", 1)
         _at_least(self, "steps", 1)
+        _at_most(self, "trials", MAX_TRIALS)
+        _at_most(self, "steps", MAX_STEPS)
 
 
 @dataclass(frozen=True)
@@ -273,6 +289,12 @@ class RacesConfig:
         _at_least(self, "steps_per_lap", 1)
         _at_least(self, "heat_size", 2)
         _at_least(self, "qualifying_steps", 1)
+        _at_most(self, "laps", MAX_LAPS)
+        _at_most(self, "qualifying_steps", MAX_RACE_STEPS)
+        if self.laps * self.steps_per_lap > MAX_RACE_STEPS:
+            raise _FieldError("steps_per_lap", f"laps x steps_per_lap must be at most "
+                                               f"{MAX_RACE_STEPS}, got {self.laps} x "
+                                               f"{self.steps_per_lap}")
         _unique(self, "tracks")
         if not self.grids:
             raise _FieldError("grids", "at least one grid order is needed")
@@ -297,6 +319,7 @@ class StandingsConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "points", tuple(self.points))
         _at_least(self, "bootstrap", 0)
+        _at_most(self, "bootstrap", MAX_BOOTSTRAP)
         if not 0.0 < self.confidence < 1.0:
             raise _FieldError("confidence", f"must lie in (0, 1), got {self.confidence!r}")
         if any(p < 0 for p in self.points):

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 import tracks as tracks_lib
+from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS
 from tournaments.errors import UserError
 from tournaments.folders import exclusive
 from tournaments.run import (
@@ -124,14 +125,18 @@ class TableConfig:
     """CMA-ES initial step size in mutation units (see :attr:`RunConfig.sigma0`)."""
 
     def __post_init__(self) -> None:
-        if self.runs < 1 or self.generations < 1 or self.population < 3 or self.steps < 1:
-            raise ValueError("runs and generations must be >= 1, population >= 3, steps >= 1")
+        if self.runs < 1 or self.generations < 1:
+            raise ValueError("runs and generations must be >= 1")
+        if not 3 <= self.population <= MAX_POPULATION:  # the bounds of every run's RunConfig
+            raise ValueError(f"population must be 3..{MAX_POPULATION}, got {self.population}")
+        if not 1 <= self.steps <= MAX_STEPS:
+            raise ValueError(f"steps must be 1..{MAX_STEPS}, got {self.steps}")
         if self.jobs < 1:
             raise ValueError(f"jobs must be >= 1, got {self.jobs}")
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
-        if not self.sigma0 > 0.0:
-            raise ValueError(f"sigma0 must be > 0, got {self.sigma0}")
+        if not 0.0 < self.sigma0 <= MAX_SIGMA0:
+            raise ValueError(f"sigma0 must be in (0, {MAX_SIGMA0:g}], got {self.sigma0}")
         for r in self.rows:
             row(r)
         if not self.rows or len(set(self.rows)) != len(self.rows):

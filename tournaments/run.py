@@ -37,7 +37,7 @@ from agents.atomic import write_text_atomic
 from agents.base import Controller, Driver
 from agents.files import save_driver
 from agents.registry import controller_from_options
-from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS
+from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS, MAX_TRIALS
 from tournaments.evaluate import (
     EvalTask,
     Evaluator,
@@ -138,14 +138,14 @@ class RunConfig:
             raise ValueError(f"steps must be 1..{MAX_STEPS}, got {self.steps}")
         if not 0 <= self.elite <= (self.population + 1) // 2:
             raise ValueError("elite must lie in 0..ceil(population / 2)")
-        if self.trials is not None and self.trials < 1:
-            raise ValueError(f"trials must be >= 1, got {self.trials}")
+        if self.trials is not None and not 1 <= self.trials <= MAX_TRIALS:
+            raise ValueError(f"trials must be 1..{MAX_TRIALS}, got {self.trials}")
         if self.fitness_noise is not None and not self.fitness_noise >= 0.0:
             raise ValueError("fitness noise must be >= 0")
         if not 0.0 < self.sigma0 <= MAX_SIGMA0:
             raise ValueError(f"sigma0 must be in (0, {MAX_SIGMA0:g}], got {self.sigma0}")
-        if self.test_trials < 1:
-            raise ValueError(f"test trials must be >= 1, got {self.test_trials}")
+        if not 1 <= self.test_trials <= MAX_TRIALS:
+            raise ValueError(f"test trials must be 1..{MAX_TRIALS}, got {self.test_trials}")
         if self.scoring is None:
             object.__setattr__(self, "scoring", default_scoring(self.tracks))
         elif self.scoring not in ("paper", "gates"):

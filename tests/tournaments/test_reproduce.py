@@ -121,6 +121,10 @@ def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         (["--rows", "steering-wheel"], "steering-wheel"),
         (["--regimes", "wet"], "wet"),
         (["--runs", "0"], "runs"),
+        (["--population", "2000000"],
+         "racearena reproduce: population must be 3..1000000, got 2000000"),
+        (["--steps", "1000000"], "racearena reproduce: steps must be 1..100000, got 1000000"),
+        (["--sigma0", "inf"], "racearena reproduce: sigma0 must be in (0, 1000], got inf"),
     ],
 )
 def test_cli_bad_arguments(

@@ -176,6 +176,8 @@ def test_options_follow_the_track_and_the_trial_length() -> None:
         ({"algorithm": "sgd"}, "algorithm"),
         ({"scoring": "laps"}, "scoring"),
         ({"tracks": ()}, "track"),
+        ({"trials": 10_001}, r"trials must be 1\.\.10000, got 10001"),
+        ({"test_trials": 10**12}, r"test trials must be 1\.\.10000, got 1000000000000"),
     ],
 )
 def test_bad_settings(changes: dict[str, object], match: str) -> None:

@@ -21,8 +21,7 @@ from typing import Any, Literal
 import numpy as np
 
 from tournaments.commands import check_range
-from tournaments.commands.race import MAX_RACE_STEPS
-from tournaments.config import MAX_FPS
+from tournaments.config import MAX_FPS, MAX_RACE_STEPS
 from tournaments.errors import UserError
 
 HUMAN = "you"

@@ -10,12 +10,11 @@ from pathlib import Path
 from typing import Any
 
 from tournaments.commands import check_range
+from tournaments.config import MAX_RACE_STEPS
 from tournaments.errors import UserError
 
 #: Suffixes of the animations :meth:`arena.replay.Replay.save_video` writes.
 ANIMATION_SUFFIXES = (".gif", ".html", ".htm", ".mp4")
-MAX_RACE_STEPS = 1_000_000
-"""The longest --steps race (1000 laps of the paper's track at 600 steps a lap, and more)."""
 
 
 def register(subparsers: Any) -> None:
