@@ -411,7 +411,8 @@ class _CoarseGraph:
                 raise CompileError(
                     f"checkpoints[{i}]",
                     f"cannot be reached from checkpoint {order[leg]} through the drivable area "
-                    f"(gaps narrower than a car, {CAR_WIDTH:g} units, do not count)",
+                    f"(only gaps a car fits through count: one {CAR_WIDTH:g} units wide, a car's "
+                    f"width, always does, one under about {CAR_WIDTH - GRAPH_CELL:g} never)",
                 )
             path = [dst]
             while path[-1] != src:

@@ -327,7 +327,8 @@ CASES: list[tuple[str, Any, str, str]] = [
                          [[195, 153], [205, 153], [205, 300], [195, 300]]])
         | {"checkpoints": [[50, 250], [300, 150], [50, 50]]},
         "checkpoints[1]",
-        "gaps narrower than a car, 10 units, do not count",
+        "only gaps a car fits through count: one 10 units wide, a car's width, always does, "
+        "one under about 8 never",
     ),
     (
         "checkpoints out of order on a line",
