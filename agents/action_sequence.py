@@ -16,12 +16,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.base import (
+    MAX_HORIZON,
     N_ACTIONS,
     Controller,
     FloatArray,
     Genomes,
     PolicyProgram,
     as_numpy,
+    check_option,
 )
 from arena.programs import sequence_program
 
@@ -36,7 +38,8 @@ class ActionSequenceParams:
     """Mutation changes a uniform number 0..max_changes of positions (the paper: 100)."""
 
     def __post_init__(self) -> None:
-        if self.length < 1 or not 0 <= self.max_changes <= self.length:
+        check_option("action-sequence", "length", self.length, 1, MAX_HORIZON)
+        if not 0 <= self.max_changes <= self.length:
             raise ValueError("action-sequence: length >= 1 and 0 <= max_changes <= length")
 
 

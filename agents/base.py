@@ -34,6 +34,31 @@ N_ACTIONS = 9
 #: The action "neutral drive, steer centre".
 NEUTRAL_ACTION = 4
 
+# The bounds of a controller's options, so that a driver or tournament file from others
+# cannot ask for a genome that does not fit in memory (the paper's are 5 to 7 hidden neurons,
+# 3 wall sensors, 500 steps and a mutation of 0.1).
+#: The most hidden neurons of a network.
+MAX_HIDDEN = 1000
+#: The most wall sensors of a sensor-based driver.
+MAX_WALL_SENSORS = 100
+#: The most opponents a sensor-based driver reads.
+MAX_OPPONENTS = 32
+#: The longest action sequence or open-loop horizon, steps.
+MAX_HORIZON = 1_000_000
+#: The largest mutation step, in units of a (normalised) gene.
+MAX_SIGMA = 1000.0
+
+
+def check_option(kind: str, name: str, value: float, low: float, high: float) -> None:
+    """Refuse option ``name`` of controller ``kind`` outside ``[low, high]`` (NaN too).
+
+    Raises:
+        ValueError: ``KIND: NAME must lie in LOW..HIGH, got VALUE``.
+    """
+    if not low <= value <= high:
+        span = "..".join(f"{b:g}" if isinstance(b, float) else str(b) for b in (low, high))
+        raise ValueError(f"{kind}: {name} must lie in {span}, got {value!r}")
+
 
 class Observation(Protocol):
     """What the arena's sensors return for N cars (read-only attributes, numpy arrays)."""

@@ -24,12 +24,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.base import (
+    MAX_SIGMA,
     Controller,
     FloatArray,
     Genomes,
     IntArray,
     PolicyProgram,
     as_numpy,
+    check_option,
 )
 from arena.programs import field_program
 
@@ -58,8 +60,7 @@ class ForceFieldParams:
         if not cells <= MAX_CELLS:
             raise ValueError(f"force-field: width / cell x height / cell must be at most "
                              f"{MAX_CELLS} cells, not {cells:.3g}")
-        if not self.sigma >= 0.0:
-            raise ValueError("force-field: sigma must be >= 0")
+        check_option("force-field", "sigma", self.sigma, 0.0, MAX_SIGMA)
 
     @property
     def nx(self) -> int:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.base import FloatArray, Observation
+from agents.base import MAX_HIDDEN, MAX_HORIZON, MAX_SIGMA, FloatArray, Observation, check_option
 from agents.mlp import MLP, NeuralController
 from arena.kernels import SOURCE_ONE, SOURCE_STEP
 
@@ -31,8 +31,9 @@ class OpenLoopParams:
     """Bias genes on hidden and output neurons (the paper: none besides the constant input)."""
 
     def __post_init__(self) -> None:
-        if self.hidden < 1 or self.horizon < 1 or not self.sigma >= 0.0:
-            raise ValueError("open-loop: hidden and horizon must be >= 1 and sigma >= 0")
+        check_option("open-loop", "hidden", self.hidden, 1, MAX_HIDDEN)
+        check_option("open-loop", "horizon", self.horizon, 1, MAX_HORIZON)
+        check_option("open-loop", "sigma", self.sigma, 0.0, MAX_SIGMA)
 
 
 class OpenLoopController(NeuralController):

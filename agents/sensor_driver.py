@@ -35,7 +35,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.base import FloatArray, Genomes, Observation, as_numpy
+from agents.base import (
+    MAX_HIDDEN,
+    MAX_OPPONENTS,
+    MAX_SIGMA,
+    MAX_WALL_SENSORS,
+    FloatArray,
+    Genomes,
+    Observation,
+    as_numpy,
+    check_option,
+)
 from agents.mlp import MLP, NeuralController
 from arena.kernels import (
     SOURCE_AIM,
@@ -74,14 +84,12 @@ class SensorDriverParams:
     """Bias genes on hidden and output neurons (the paper: none besides the constant input)."""
 
     def __post_init__(self) -> None:
-        for name, low in (("hidden", 1), ("n_wall_sensors", 0), ("n_opponents", 0)):
-            if getattr(self, name) < low:
-                raise ValueError(f"sensor: {name} must be >= {low}, got {getattr(self, name)}")
+        for name, low, high in (("hidden", 1, MAX_HIDDEN), ("n_wall_sensors", 0, MAX_WALL_SENSORS),
+                                ("n_opponents", 0, MAX_OPPONENTS), ("sigma", 0.0, MAX_SIGMA)):
+            check_option("sensor", name, getattr(self, name), low, high)
         if not 0.0 < self.max_reach < math.inf:
             raise ValueError(f"sensor: max_reach must be a finite number > 0, got "
                              f"{self.max_reach}")
-        if not 0.0 <= self.sigma < math.inf:
-            raise ValueError(f"sensor: sigma must be a finite number >= 0, got {self.sigma}")
         if not 0.0 <= self.initial_half_angle_deg <= 90.0:
             raise ValueError("sensor: initial_half_angle_deg must lie in [0, 90]")
         if not 0.0 <= self.initial_reach_fraction <= 1.0:

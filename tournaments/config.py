@@ -577,15 +577,19 @@ def parse(text: str, source: str = "<string>", base: str | os.PathLike[str] | No
         def track(entry: str) -> str:  # a bundled name stays a name
             return under(entry) if names_a_file(entry) else entry
 
-        config = dataclasses.replace(
-            config,
-            tracks=dataclasses.replace(
+        # One file spelled two ways (a.yaml, ./a.yaml) is the same track twice once resolved.
+        section = "tracks"
+        try:
+            tracks_config = dataclasses.replace(
                 config.tracks, training=tuple(track(t) for t in config.tracks.training),
-                heldout=tuple(track(t) for t in config.tracks.heldout)),
-            races=dataclasses.replace(
+                heldout=tuple(track(t) for t in config.tracks.heldout))
+            section = "races"
+            races_config = dataclasses.replace(
                 config.races, tracks=tuple(track(t) for t in config.races.tracks),
-                drivers=tuple(under(p) for p in config.races.drivers)),
-        )
+                drivers=tuple(under(p) for p in config.races.drivers))
+        except _FieldError as err:
+            raise ConfigError(source, f"{section}.{err.field}", err.reason) from None
+        config = dataclasses.replace(config, tracks=tracks_config, races=races_config)
     return config
 
 

@@ -126,6 +126,26 @@ def test_files_load_with_paths_relative_to_them(tmp_path: Path, monkeypatch: pyt
         C.load(tmp_path / "bin.yaml")
 
 
+@pytest.mark.parametrize(
+    ("text", "field", "reason"),
+    [
+        ("tracks: {training: [a.yaml, ./a.yaml]}", "tracks.training", "appears twice"),
+        ("tracks: {training: [a.yaml], heldout: [sub/../a.yaml]}", "tracks.heldout",
+         "is also a training track"),
+        ("races: {tracks: [classic, a.yaml, ./a.yaml]}", "races.tracks", "appears twice"),
+    ],
+)
+def test_one_file_spelled_two_ways_is_one_track(
+    tmp_path: Path, text: str, field: str, reason: str
+) -> None:
+    (tmp_path / "t.yaml").write_text(text)
+    with pytest.raises(C.ConfigError) as caught:
+        C.load(tmp_path / "t.yaml")
+    message = str(caught.value)
+    assert message.startswith(f"{tmp_path / 't.yaml'}: {field}: '{tmp_path / 'a.yaml'}'")
+    assert message.endswith(reason)
+
+
 def test_what_is_not_a_tournament_file_is_refused_in_one_line(tmp_path: Path) -> None:
     (tmp_path / "dir.yaml").mkdir()
     with pytest.raises(C.ConfigError, match=r"dir\.yaml: is a directory, not a tournament file$"):
