@@ -66,9 +66,10 @@ def _os_error(e: OSError) -> str:
 
 def _user_errors() -> tuple[type[Exception], ...]:
     from agents.files import DriverFileError
+    from arena.replay import ReplayError
     from tracks import TrackError
 
-    return (UserError, TrackError, DriverFileError)
+    return (UserError, TrackError, DriverFileError, ReplayError)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -97,6 +97,10 @@ def row(row_id: str) -> Row:
     raise ValueError(f"unknown row {row_id!r} (rows: {', '.join(ROW_IDS)})")
 
 
+#: The most runs of one cell (each run is a folder; the paper made 10).
+MAX_RUNS = 10_000
+
+
 @dataclass(frozen=True)
 class TableConfig:
     """What a reproduction runs."""
@@ -125,8 +129,10 @@ class TableConfig:
     """CMA-ES initial step size in mutation units (see :attr:`RunConfig.sigma0`)."""
 
     def __post_init__(self) -> None:
-        if self.runs < 1 or self.generations < 1:
-            raise ValueError("runs and generations must be >= 1")
+        if not 1 <= self.runs <= MAX_RUNS:
+            raise ValueError(f"runs must be 1..{MAX_RUNS}, got {self.runs}")
+        if self.generations < 1:
+            raise ValueError(f"generations must be >= 1, got {self.generations}")
         if not 3 <= self.population <= MAX_POPULATION:  # the bounds of every run's RunConfig
             raise ValueError(f"population must be 3..{MAX_POPULATION}, got {self.population}")
         if not 1 <= self.steps <= MAX_STEPS:
@@ -144,6 +150,19 @@ class TableConfig:
         bad = [r for r in self.regimes if r not in REGIMES]
         if bad or not self.regimes or len(set(self.regimes)) != len(self.regimes):
             raise ValueError(f"regimes: each of {', '.join(REGIMES)} at most once")
+
+
+def _run_history(path: Path, generations: int) -> np.ndarray:
+    """The best fitness of each generation of a finished run, ``(generations,)``.
+
+    Raises:
+        ValueError: the history is not that of a finished run, naming the file.
+    """
+    history = read_history(path)
+    if history.shape[0] != generations:
+        raise ValueError(f"{path}: holds {history.shape[0]} generations, not the run's "
+                         f"{generations}; a damaged run")
+    return history[:, 1]
 
 
 @dataclass(frozen=True)
@@ -395,7 +414,8 @@ def _pictures(
         reference = {}
         for regime in config.regimes:
             histories = [
-                read_history(folders[(r.id, regime, k)] / HISTORY)[:, 1] for k in range(config.runs)
+                _run_history(folders[(r.id, regime, k)] / HISTORY, config.generations)
+                for k in range(config.runs)
             ]
             name = "fixed starts" if regime == "fixed" else "random starts"
             curves[name] = np.stack(histories)
@@ -461,7 +481,10 @@ def reproduce_table1(
     folder = Path(out)
     if not resume and (folder / "runs").exists():
         raise FileExistsError(f"{folder}: already holds runs; add --resume to continue them")
-    with exclusive(folder, None if resume else ("runs", "reproduction")):  # one at a time
+    # --resume of a folder that holds no runs yet starts them, as a new reproduction would:
+    # only in a new or empty folder.
+    continued = resume and (folder / "runs").exists()
+    with exclusive(folder, None if continued else ("runs", "reproduction")):  # one at a time
         return _reproduce(config, folder, log)
 
 

@@ -59,6 +59,7 @@ from tournaments.evolution import (
 )
 from tournaments.folders import check_new, exclusive
 from tournaments.progress import ProgressBar
+from tracks.files import UnreadableFileError, read_limited
 
 Algorithm = Literal["paper", "cmaes"]
 
@@ -71,6 +72,8 @@ FITNESS_PLOT = "fitness.png"
 TRACE_PLOT = "trace.png"
 #: Columns of ``history.csv``.
 HISTORY_COLUMNS = ("generation", "best", "mean", "median", "worst", "seconds")
+#: The largest history file read, bytes (a row is under 200 bytes: a million generations).
+MAX_HISTORY_BYTES = 200_000_000
 #: Starts per individual and track under each regime (the paper: 1 fixed, mean of 3 random).
 REGIME_TRIALS: dict[str, int] = {"fixed": 1, "random": 3}
 #: Tags of the generators' seed sequences ``[seed, tag, generation]``.
@@ -278,10 +281,21 @@ def _history_csv(rows: Sequence[Sequence[float]]) -> str:
 
 
 def read_history(path: str | os.PathLike[str]) -> np.ndarray:
-    """``history.csv`` as an array ``(generations, 6)`` in :data:`HISTORY_COLUMNS` order."""
-    with open(path, encoding="utf-8", newline="") as f:
-        rows = list(csv.reader(f))
+    """``history.csv`` as an array ``(generations, 6)`` in :data:`HISTORY_COLUMNS` order.
+
+    Raises:
+        ValueError: ``PATH: reason`` in one line: not a regular file (a pipe, a directory,
+            missing), or not a history file.
+    """
     wrong = ValueError(f"{path}: not a history file (columns {', '.join(HISTORY_COLUMNS)})")
+    try:
+        raw = read_limited(path, "history file", MAX_HISTORY_BYTES)
+    except UnreadableFileError as err:
+        raise ValueError(f"{path}: {err}") from None
+    try:
+        rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
+    except (UnicodeDecodeError, csv.Error):
+        raise wrong from None
     if not rows or tuple(rows[0]) != HISTORY_COLUMNS:
         raise wrong
     try:

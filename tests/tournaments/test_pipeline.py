@@ -285,6 +285,8 @@ def _edit(path: Path, edit: Callable[[Any], object]) -> None:
      "evaluation/generalist.json: not readable JSON (1e400 is beyond float64's range)"),
     (lambda d: (d / "generalist" / "history.csv").write_text("generation,x\n1,a\n"),
      "generalist/history.csv: not a history file of 7 numbers a row"),
+    (lambda d: (d / "replays" / "oval.npz").write_bytes(bytes(range(100))),
+     "replays/oval.npz: file: not a replay file"),
 ])
 def test_resuming_a_damaged_folder_names_the_file(
     finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],

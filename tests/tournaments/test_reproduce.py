@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -73,6 +74,12 @@ def test_tiny_table_schema_and_resume(tmp_path: Path) -> None:
         with pytest.raises(UserError, match=f"seed-0: the run .*{match}"):
             reproduce_table1(other, tmp_path, resume=True, log=lines.append)
     assert json.loads((tmp_path / "table1.json").read_text()) == data
+    # --resume of a folder without runs starts them only where a new reproduction would.
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(UserError, match="other: not empty, and holds no reproduction"):
+        reproduce_table1(config, tmp_path / "other", resume=True, log=lines.append)
+    assert sorted(p.name for p in (tmp_path / "other").iterdir()) == ["notes.txt"]
 
 
 def test_a_process_pool_gives_the_same_table(tmp_path: Path) -> None:
@@ -114,13 +121,30 @@ def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     row = json.loads((tmp_path / "table1.json").read_text())["rows"][0]
     assert row["algorithm"] == "paper" and row["controller"] == "action-sequence"
 
+    # A finished run's damaged history is one line naming it, on --resume.
+    history = tmp_path / "runs" / "action-sequence" / "fixed" / "seed-0" / "history.csv"
+    whole = history.read_text()
+    for damage, message in (
+        (lambda: history.write_text(whole.splitlines()[0] + "\n"),
+         "holds 0 generations, not the run's 2; a damaged run"),
+        (lambda: os.mkfifo(history), "is a named pipe, not a regular file (a history file)"),
+        (lambda: None, "no such file"),
+    ):
+        history.unlink()
+        damage()
+        assert main([*argv, "--resume"]) == 2
+        err = capsys.readouterr().err.splitlines()
+        assert err[-1] == f"{history}: {message}" and "Traceback" not in str(err)
+
 
 @pytest.mark.parametrize(
     ("extra", "match"),
     [
         (["--rows", "steering-wheel"], "steering-wheel"),
         (["--regimes", "wet"], "wet"),
-        (["--runs", "0"], "runs"),
+        (["--runs", "0"], "racearena reproduce: runs must be 1..10000, got 0"),
+        (["--runs", "100000000"], "racearena reproduce: runs must be 1..10000, got 100000000"),
+        (["--generations", "0"], "racearena reproduce: generations must be >= 1, got 0"),
         (["--population", "2000000"],
          "racearena reproduce: population must be 3..1000000, got 2000000"),
         (["--steps", "1000000"], "racearena reproduce: steps must be 1..100000, got 1000000"),
