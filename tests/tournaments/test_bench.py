@@ -9,6 +9,7 @@ import contextlib
 import io
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -197,6 +198,11 @@ def test_a_missing_output_folder_is_one_line_and_exit_2(
     status = main(["bench", "--quick", "--out", "/proc/bench.json"])  # refused before measuring
     err = capsys.readouterr().err
     assert status == 2 and err.startswith("/proc/bench.json: cannot write") and "bench:" not in err
+    os.mkfifo(tmp_path / "pipe")  # opening it to write would wait for a reader for ever
+    status = main(["bench", "--quick", "--out", str(tmp_path / "pipe")])
+    err = capsys.readouterr().err
+    assert status == 2
+    assert err == f"{tmp_path / 'pipe'}: cannot write (is a named pipe, not a file)\n"
 
 
 def test_gpu_script_is_valid_bash() -> None:

@@ -127,11 +127,13 @@ def race(args: argparse.Namespace) -> int:
 
 
 def check_writable(path: Path) -> None:
-    """Refuse, before any work, an output ``path`` that cannot be written: a folder, or in a
-    folder that is missing or not writable."""
+    """Refuse, before any work, an output ``path`` that cannot be written: a folder, a named
+    pipe, or in a folder that is missing or not writable."""
     folder = path.parent
     if path.is_dir():
         raise UserError(f"{path}: cannot write (is a folder)")
+    if path.is_fifo():  # writing one waits for a reader, for ever
+        raise UserError(f"{path}: cannot write (is a named pipe, not a file)")
     if not folder.is_dir():
         raise UserError(f"{path}: cannot write (no folder {folder})")
     if not os.access(folder, os.W_OK):
