@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
+import signal
 import socket
 import threading
 import time
@@ -29,7 +30,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Literal, TypeVar
 
-from tournaments.errors import UserError
+from tournaments.errors import EXIT_INTERRUPTED, UserError
 from tournaments.evaluate import Device, EvalTask, Fitness, run_task
 
 T = TypeVar("T")
@@ -63,9 +64,26 @@ def _single_thread() -> None:
     numba.set_num_threads(1)
 
 
+def _leave_quietly(signum: int, frame: Any) -> None:
+    raise SystemExit(EXIT_INTERRUPTED)
+
+
+def quiet_on_interrupt() -> None:
+    """A worker process's Ctrl-C handler: leave without a traceback.
+
+    Ctrl-C reaches every process of the terminal's group, the workers too, whose default
+    KeyboardInterrupt prints a traceback each. Raised as ``SystemExit`` instead, it ends an
+    idle worker silently (``multiprocessing`` prints nothing for it) and a busy one's task,
+    which the main process, interrupted too, no longer waits for.
+    """
+    signal.signal(signal.SIGINT, _leave_quietly)
+
+
 def _start_worker(parent: int) -> None:
-    """A pool worker's set-up: one numba thread, and a watch on the parent process."""
+    """A pool worker's set-up: one numba thread, a watch on the parent process, and a quiet
+    Ctrl-C."""
     _single_thread()
+    quiet_on_interrupt()
     threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True,
                      name="racearena-orphan-watch").start()
 

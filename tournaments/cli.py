@@ -16,7 +16,7 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from tournaments.errors import UserError
+from tournaments.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UserError
 
 COMMANDS = (
     "tracks",
@@ -30,10 +30,6 @@ COMMANDS = (
 )
 """Modules of :mod:`tournaments.commands`, in the order ``--help`` lists them."""
 
-EXIT_OK = 0
-EXIT_USAGE = 2
-"""Bad arguments or bad input files."""
-EXIT_INTERRUPTED = 130
 
 
 class ArgumentParser(argparse.ArgumentParser):

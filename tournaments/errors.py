@@ -1,6 +1,12 @@
-"""Errors that the command line reports as one line and exit status 2."""
+"""Errors that the command line reports as one line and exit status 2, and its exit statuses."""
 
 from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+"""Bad arguments or bad input files."""
+EXIT_INTERRUPTED = 130
+"""Ctrl-C (128 + SIGINT, as shells report it)."""
 
 
 class UserError(Exception):

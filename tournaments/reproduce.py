@@ -276,7 +276,10 @@ def _run_indexed(item: tuple[int, RunSpec]) -> tuple[int, dict[str, Any]]:
 def _worker_init() -> None:
     import torch
 
+    from tournaments.backends import quiet_on_interrupt
+
     torch.set_num_threads(1)  # runs are the parallel unit; more threads would compete
+    quiet_on_interrupt()
 
 
 def _execute(

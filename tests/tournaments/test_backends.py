@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib.util
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -174,6 +176,41 @@ while len(multiprocessing.active_children()) < 2:
 print(" ".join(str(p.pid) for p in multiprocessing.active_children()), flush=True)
 time.sleep(120)
 """
+
+
+_CTRL_C = """
+import multiprocessing, sys, time
+from tournaments.backends import ProcessBackend
+backend = ProcessBackend(jobs=2)
+pool = backend._executor()
+busy = pool.submit(time.sleep, 120)
+pool.submit(time.sleep, 0).result()  # the other worker, idle after its task
+while len(multiprocessing.active_children()) < 2:
+    time.sleep(0.05)
+print(" ".join(str(p.pid) for p in multiprocessing.active_children()), flush=True)
+try:
+    busy.result()
+except KeyboardInterrupt:
+    backend.close()
+    sys.exit(130)
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc")
+def test_ctrl_c_ends_busy_and_idle_workers_without_a_traceback():
+    main = subprocess.Popen([sys.executable, "-c", _CTRL_C], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert main.stdout is not None
+        workers = [int(p) for p in main.stdout.readline().split()]
+        assert len(workers) == 2
+        os.killpg(main.pid, signal.SIGINT)  # as Ctrl-C: every process of the group
+        _, err = main.communicate(timeout=60)  # a liveness bound, not a speed claim
+        assert main.returncode == 130, err
+        assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+        assert not any(_alive(p) for p in workers)
+    finally:
+        main.kill()
 
 
 def _alive(pid: int) -> bool:
