@@ -22,16 +22,14 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
-import signal
 import socket
-import threading
-import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Literal, TypeVar
 
-from tournaments.errors import EXIT_INTERRUPTED, UserError
+from tournaments.errors import UserError
 from tournaments.evaluate import Device, EvalTask, Fitness, run_task
+from tournaments.workers import single_thread, start_worker
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -42,50 +40,6 @@ MAX_JOBS = 1024
 BackendName = Literal["serial", "process", "ray", "cuda"]
 #: The backends by command-line name.
 BACKENDS: tuple[BackendName, ...] = ("serial", "process", "ray", "cuda")
-
-
-#: Seconds between a worker's checks that the process that started it is still there.
-ORPHAN_CHECK_SECONDS = 1.0
-
-
-def _exit_when_orphaned(parent: int) -> None:
-    """Leave (status 1) once ``parent`` is no longer this process's parent: a main process
-    killed outright (SIGKILL) cannot stop its pool, whose workers would compute on for ever."""
-    while os.getppid() == parent:
-        time.sleep(ORPHAN_CHECK_SECONDS)
-    os._exit(1)
-
-
-def _single_thread() -> None:
-    """Workers are the parallel unit: numba threads inside them (the compiled trials spread
-    their cars over numba's threads) would compete for cores."""
-    import numba
-
-    numba.set_num_threads(1)
-
-
-def _leave_quietly(signum: int, frame: Any) -> None:
-    raise SystemExit(EXIT_INTERRUPTED)
-
-
-def quiet_on_interrupt() -> None:
-    """A worker process's Ctrl-C handler: leave without a traceback.
-
-    Ctrl-C reaches every process of the terminal's group, the workers too, whose default
-    KeyboardInterrupt prints a traceback each. Raised as ``SystemExit`` instead, it ends an
-    idle worker silently (``multiprocessing`` prints nothing for it) and a busy one's task,
-    which the main process, interrupted too, no longer waits for.
-    """
-    signal.signal(signal.SIGINT, _leave_quietly)
-
-
-def _start_worker(parent: int) -> None:
-    """A pool worker's set-up: one numba thread, a watch on the parent process, and a quiet
-    Ctrl-C."""
-    _single_thread()
-    quiet_on_interrupt()
-    threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True,
-                     name="racearena-orphan-watch").start()
 
 
 class Backend:
@@ -186,7 +140,7 @@ class ProcessBackend(Backend):
             self._pool = ProcessPoolExecutor(
                 max_workers=self._jobs,
                 mp_context=multiprocessing.get_context("spawn"),
-                initializer=_start_worker,
+                initializer=start_worker,
                 initargs=(os.getpid(),),
             )
         return self._pool
@@ -209,7 +163,7 @@ class ProcessBackend(Backend):
 
 def _ray_call(fn: Callable[[T], R], task: T) -> R:
     """Run one task on a Ray worker (numba on one thread there, as in the process pool)."""
-    _single_thread()
+    single_thread()
     return fn(task)
 
 

@@ -45,6 +45,7 @@ from tournaments.run import (
     resolve_options,
 )
 from tournaments.stages.common import read_json
+from tournaments.workers import start_worker
 
 #: The regimes of the table: command-line name -> column name.
 REGIMES: dict[str, str] = {"fixed": "fixed", "random": "randomized"}
@@ -273,15 +274,6 @@ def _run_indexed(item: tuple[int, RunSpec]) -> tuple[int, dict[str, Any]]:
     return item[0], run_one(item[1])
 
 
-def _worker_init() -> None:
-    import torch
-
-    from tournaments.backends import quiet_on_interrupt
-
-    torch.set_num_threads(1)  # runs are the parallel unit; more threads would compete
-    quiet_on_interrupt()
-
-
 def _execute(
     specs: Sequence[RunSpec], jobs: int, log: Callable[[str], None]
 ) -> dict[tuple[str, str, int], dict[str, Any]]:
@@ -311,7 +303,8 @@ def _execute(
             report(spec, run_one(spec))
         return results
     context = multiprocessing.get_context("spawn")
-    with context.Pool(min(jobs, len(todo)), initializer=_worker_init) as pool:
+    with context.Pool(min(jobs, len(todo)), initializer=start_worker,
+                      initargs=(os.getpid(),)) as pool:
         for i, summary in pool.imap_unordered(_run_indexed, list(enumerate(todo))):
             report(todo[i], summary)
     return results

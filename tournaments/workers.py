@@ -1,0 +1,68 @@
+"""The set-up of the worker processes of the process pools.
+
+This module imports the standard library only, so that a spawned worker reads it at once and
+is quiet on Ctrl-C before it imports anything slow (torch takes seconds): a Ctrl-C that comes
+while the workers start ends them without a traceback each.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from typing import Any
+
+from tournaments.errors import EXIT_INTERRUPTED
+
+#: Seconds between a worker's checks that the process that started it is still there.
+ORPHAN_CHECK_SECONDS = 1.0
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    """Leave (status 1) once ``parent`` is no longer this process's parent: a main process
+    killed outright (SIGKILL) cannot stop its pool, whose workers would compute on for ever."""
+    while os.getppid() == parent:
+        time.sleep(ORPHAN_CHECK_SECONDS)
+    os._exit(1)
+
+
+def single_thread() -> None:
+    """Workers are the parallel unit: numba threads inside them (the compiled trials spread
+    their cars over numba's threads) and torch's would compete for cores."""
+    import numba
+    import torch
+
+    numba.set_num_threads(1)
+    torch.set_num_threads(1)
+
+
+def _leave_quietly(signum: int, frame: Any) -> None:
+    raise SystemExit(EXIT_INTERRUPTED)
+
+
+def quiet_on_interrupt() -> None:
+    """A worker process's Ctrl-C handler: leave without a traceback.
+
+    Ctrl-C reaches every process of the terminal's group, the workers too, whose default
+    KeyboardInterrupt prints a traceback each. Raised as ``SystemExit`` instead, it ends an
+    idle worker silently (``multiprocessing`` prints nothing for it) and a busy one's task,
+    which the main process, interrupted too, no longer waits for.
+    """
+    signal.signal(signal.SIGINT, _leave_quietly)
+
+
+def start_worker(parent: int | None = None) -> None:
+    """A pool worker's set-up: a watch on the parent process ``parent`` (None: none), one
+    numba and torch thread, then a quiet Ctrl-C.
+
+    Ctrl-C is ignored while the set-up imports numba and torch: ``concurrent.futures`` logs
+    any exception of a worker's set-up with its traceback. The main process, interrupted,
+    then stops the worker as soon as its set-up is over.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent is not None:
+        threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True,
+                         name="racearena-orphan-watch").start()
+    single_thread()
+    quiet_on_interrupt()
