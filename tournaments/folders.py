@@ -68,8 +68,11 @@ def exclusive(folder: Path, new: tuple[str, str] | None = None) -> Iterator[None
             run there in between).
 
     Raises:
-        UserError: another process holds it (a run is writing there), or :func:`check_new`'s.
+        UserError: ``folder`` is a file, another process holds it (a run is writing there),
+            or :func:`check_new`'s.
     """
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"{folder}: not a folder; choose another --out")
     if new is not None:
         check_new(folder, *new)
     folder.mkdir(parents=True, exist_ok=True)

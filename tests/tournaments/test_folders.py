@@ -64,6 +64,24 @@ def test_the_commands_refuse_a_folder_of_other_files_and_leave_it_alone(
     assert (mine / "other" / LEFTOVER).exists()  # a refused folder is not cleaned either
 
 
+def test_an_out_that_is_a_file_is_one_line_and_left_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mine = tmp_path / "notes.txt"
+    mine.write_text("precious")
+    small = ["--generations", "1", "--population", "4", "--steps", "20"]
+    for argv in (["evolve", "--controller", "sensor", *small, "--quiet", "--out", str(mine)],
+                 ["evolve", "--resume", str(mine)],
+                 ["tournament", "--quick", "--quiet", "--out", str(mine)],
+                 ["reproduce", "table1", "--runs", "1", *small, "--out", str(mine)],
+                 ["reproduce", "table1", "--runs", "1", *small, "--resume", "--out", str(mine)]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err == f"{mine}: not a folder; choose another --out\n" or (
+            argv[1] == "--resume" and err.startswith(f"{mine}: ") and err.count("\n") == 1), err
+    assert mine.read_text() == "precious"
+
+
 def test_a_run_is_refused_while_another_process_writes_its_folder(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
