@@ -287,6 +287,8 @@ def _edit(path: Path, edit: Callable[[Any], object]) -> None:
      "generalist/history.csv: not a history file of 7 numbers a row"),
     (lambda d: (d / "replays" / "oval.npz").write_bytes(bytes(range(100))),
      "replays/oval.npz: file: not a replay file"),
+    (lambda d: (d / "report.html").mkdir(),  # named, not the folder or a temporary file
+     "report.html: cannot write the tournament (Is a directory)"),
 ])
 def test_resuming_a_damaged_folder_names_the_file(
     finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],

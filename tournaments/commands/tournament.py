@@ -94,8 +94,11 @@ def run(args: argparse.Namespace) -> int:
             summary = run_tournament(cfg, folder, resume=args.resume is not None,
                                      backend=backend, progress=not args.quiet,
                                      stop_after=args.stop_after, source=source)
-    except OSError as err:
-        raise UserError(f"{folder}: cannot write the tournament ({err.strerror or err})"
+    except OSError as err:  # the file it names (the target of a rename: a folder in a file's
+        # place), else the folder
+        named = [f for f in (err.filename2, err.filename) if isinstance(f, str)]
+        where = named[0] if named else folder
+        raise UserError(f"{where}: cannot write the tournament ({err.strerror or err})"
                         ) from None
     if args.json:
         print(json.dumps(summary, indent=2))
