@@ -31,7 +31,6 @@ COMMANDS = (
 """Modules of :mod:`tournaments.commands`, in the order ``--help`` lists them."""
 
 
-
 class ArgumentParser(argparse.ArgumentParser):
     """argparse, reporting a usage error as one line (``prog: error: message``), status 2."""
 
