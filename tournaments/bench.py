@@ -46,7 +46,6 @@ from __future__ import annotations
 import contextlib
 import copy
 import cProfile
-import importlib.metadata
 import io
 import math
 import os
@@ -73,6 +72,7 @@ from arena.env import parallel_env
 from arena.programs import PolicyProgram, drive
 from arena.state import CarState, World
 from arena.walls import BROAD_MARGIN_CELLS, CONTACT_SKIN, car_outline, sdf_nearest, wall_corners
+from tournaments.cli import package_version
 from tournaments.evaluate import (
     Device,
     EvalTask,
@@ -864,13 +864,6 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def _version(package: str) -> str:
-    try:
-        return importlib.metadata.version(package)
-    except importlib.metadata.PackageNotFoundError:
-        return "not installed"
-
-
 def _threading_layer() -> str:
     try:
         return str(numba.threading_layer())
@@ -895,7 +888,8 @@ def machine_info() -> dict[str, Any]:
         "numba": numba.__version__,
         "numba_threads": numba.get_num_threads(),
         "numba_threading_layer": _threading_layer(),
-        "torch": _version("torch"),
+        "torch": package_version("torch"),
+        "racearena": package_version(),
     }
 
 

@@ -38,12 +38,24 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
 
 
+def package_version(package: str = "racearena") -> str:
+    """The installed version of ``package`` (``"not installed"`` where it is not)."""
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
 def build_parser() -> ArgumentParser:
     """The parser of ``racearena`` with every command of :data:`COMMANDS` registered."""
     parser = ArgumentParser(
         prog="racearena",
         description="Simulated car racing on many tracks, and the evolution of its drivers.",
     )
+    parser.add_argument("--version", action="version",
+                        version=f"racearena {package_version()}")
     sub = parser.add_subparsers(
         dest="command", metavar="COMMAND", required=True, parser_class=ArgumentParser
     )

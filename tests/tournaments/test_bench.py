@@ -6,6 +6,7 @@ Wall-clock figures are never compared with limits here; only their presence and 
 from __future__ import annotations
 
 import contextlib
+import importlib.metadata
 import io
 import json
 import math
@@ -138,6 +139,7 @@ def test_json_has_every_key_and_positive_figures(quick_run: tuple[dict[str, Any]
     machine = result["machine"]
     assert machine["cpu"] and machine["usable_cores"] >= 1
     assert machine["numpy"] == np.__version__ and machine["numba"] and machine["torch"]
+    assert machine["racearena"] == importlib.metadata.version("racearena")
     assert machine["numba_threads"] >= 1 and machine["numba_threading_layer"]
     memory = result["memory"]
     _positive_finite(memory["step_loop_peak_bytes_per_car"], "step loop memory")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import os
 import shutil
@@ -116,6 +117,11 @@ def test_help_exits_0(capsys):
     assert main(["--help"]) == 0
     assert main(["tracks", "--help"]) == 0
     assert "validate" in capsys.readouterr().out
+
+
+def test_version_is_the_installed_distribution(capsys):
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out == f"racearena {importlib.metadata.version('racearena')}\n"
 
 
 def _racearena() -> list[str]:
