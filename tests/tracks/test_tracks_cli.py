@@ -50,6 +50,20 @@ def test_validate_good_and_bad(tmp_path, capsys):
     captured = capsys.readouterr()
     assert captured.out.splitlines() == [f"ok {good}", "ok classic"]
     assert captured.err == f"{bad}: start[1]: (200, 150) is not in the drivable area\n"
+    # --json: one list, in the files' order, on stdout only; the status as without it.
+    assert main(["tracks", "validate", str(good), str(bad), "classic", "--json"]) == 2
+    captured = capsys.readouterr()
+    report = json.loads(captured.out)
+    assert captured.err == ""
+    assert [(r["file"], r["ok"]) for r in report] == [(str(good), True), (str(bad), False),
+                                                      ("classic", True)]
+    assert report[1] == {"file": str(bad), "ok": False, "field": "start[1]",
+                         "error": f"{bad}: start[1]: (200, 150) is not in the drivable area"}
+    classic = tracks.load("classic")
+    assert report[2]["name"] == "classic" and report[2]["start_slots"] == len(classic.start)
+    assert report[2]["checkpoints"] == len(classic.checkpoints)
+    assert main(["tracks", "validate", str(good), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)[0]["ok"] is True
 
 
 def test_render_one_and_all(tmp_path, capsys):

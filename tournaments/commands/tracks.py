@@ -28,8 +28,15 @@ def register(subparsers: Any) -> None:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=list_tracks)
 
-    p = sub.add_parser("validate", help="check track files; prints 'ok FILE' or the problem")
+    p = sub.add_parser("validate", help="check track files; prints 'ok FILE' or the problem",
+                       description="Check track files: 'ok FILE' on stdout for each good one, "
+                       "the problem in one line on stderr for each bad one; exit status 2 "
+                       "if any is bad.")
     p.add_argument("files", nargs="+", metavar="FILE", help="track files (or bundled names)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON list instead: per file 'file', 'ok', and either the "
+                   "track's 'name', 'style', 'size', 'lap_length', 'checkpoints', "
+                   "'start_slots', 'description', or the problem's 'field' and 'error'")
     p.set_defaults(func=validate)
 
     p = sub.add_parser("render", help="draw a track as a picture (PNG)")
@@ -98,18 +105,28 @@ def list_tracks(args: argparse.Namespace) -> int:
 
 
 def validate(args: argparse.Namespace) -> int:
-    """``tracks validate FILE...``: ``ok FILE`` per good file, the error line per bad one."""
+    """``tracks validate FILE... [--json]``: ``ok FILE`` per good file, the error line per bad
+    one (or one JSON list of both)."""
     import tracks
 
     failed = 0
+    report: list[dict[str, Any]] = []
     for name in args.files:
         try:
-            tracks.load(name)
+            track = tracks.load(name)
         except tracks.TrackError as e:
             failed += 1
-            print(e, file=sys.stderr)
+            if args.json:
+                report.append({"file": name, "ok": False, "field": e.field, "error": str(e)})
+            else:
+                print(e, file=sys.stderr)
         else:
-            print(f"ok {name}")
+            if args.json:
+                report.append({"file": name, "ok": True, **_row(track)})
+            else:
+                print(f"ok {name}")
+    if args.json:
+        print(json.dumps(report, indent=2))
     return 2 if failed else 0
 
 
