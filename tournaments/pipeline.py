@@ -39,6 +39,7 @@ from agents.base import Driver
 from agents.files import MAX_FILE_BYTES as MAX_INPUT_BYTES  # drivers: the largest inputs
 from tournaments import config as config_lib
 from tournaments.backends import Backend, SerialBackend
+from tournaments.cli import package_version
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
 from tournaments.folders import check_new, exclusive
@@ -303,6 +304,7 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
         "seed": config.seed,
         "backend": backend.name,
         "workers": backend.workers,
+        "racearena": package_version(),
         "wall_seconds": float(previous.get("wall_seconds", 0.0)) + wall,
         "stage_seconds": seconds,
         "car_steps": car_steps,

@@ -37,6 +37,7 @@ from agents.atomic import write_text_atomic
 from agents.base import Controller, Driver
 from agents.files import save_driver
 from agents.registry import controller_from_options
+from tournaments.cli import package_version
 from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS, MAX_TRIALS
 from tournaments.evaluate import (
     EvalTask,
@@ -568,6 +569,7 @@ def _finish(
         "car_steps": run.car_steps,
         "car_steps_per_second": run.car_steps / wall if wall > 0 else math.inf,
         "device": device,
+        "racearena": package_version(),
         "best_driver": str(folder / BEST),
         "history": str(folder / HISTORY),
     }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 from pathlib import Path
 
@@ -61,6 +62,7 @@ def test_evolve_lesion_and_other_tracks(tmp_path: Path, capsys: pytest.CaptureFi
     assert summary["options"] == {"wall_sensors": False}
     assert summary["tracks"] == ["oval", "classic"] and summary["scoring"] == "gates"
     assert set(summary["best_per_track"]) == {"oval", "classic"}
+    assert summary["racearena"] == importlib.metadata.version("racearena")
 
 
 def test_progress_bar_on_stderr(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -4,6 +4,7 @@ at any point, the command line."""
 from __future__ import annotations
 
 import dataclasses
+import importlib.metadata
 import json
 import re
 import shutil
@@ -118,6 +119,7 @@ def test_outputs_and_their_schema(finished: Path):
     summary = json.loads((finished / "summary.json").read_text())
     assert set(summary["stage_seconds"]) == set(STAGES)
     assert summary["car_steps"]["evolution"] > 0 and summary["car_steps"]["races"] > 0
+    assert summary["racearena"] == importlib.metadata.version("racearena")
 
 
 class _Interrupted(Exception):
