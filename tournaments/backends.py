@@ -25,6 +25,7 @@ import os
 import socket
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Literal, TypeVar
 
 from tournaments.errors import UserError
@@ -150,7 +151,14 @@ class ProcessBackend(Backend):
         futures: list[Future[R]] = [pool.submit(fn, task) for task in tasks]
         try:
             for future in futures:
-                yield future.result()
+                try:
+                    result = future.result()
+                except BrokenProcessPool:  # a worker killed: by a signal, or out of memory
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    self._pool = None  # a broken pool takes no more work; the next starts anew
+                    raise UserError("--backend process: a worker process ended before its "
+                                    "task did (killed, or out of memory?)") from None
+                yield result
         finally:
             for future in futures:  # a no-op for the finished; frees the pool when left early
                 future.cancel()

@@ -38,16 +38,17 @@ def single_thread() -> None:
 
 
 def _leave_quietly(signum: int, frame: Any) -> None:
-    raise SystemExit(EXIT_INTERRUPTED)
+    os._exit(EXIT_INTERRUPTED)
 
 
 def quiet_on_interrupt() -> None:
-    """A worker process's Ctrl-C handler: leave without a traceback.
+    """A worker process's Ctrl-C handler: leave at once, without a traceback.
 
     Ctrl-C reaches every process of the terminal's group, the workers too, whose default
-    KeyboardInterrupt prints a traceback each. Raised as ``SystemExit`` instead, it ends an
-    idle worker silently (``multiprocessing`` prints nothing for it) and a busy one's task,
-    which the main process, interrupted too, no longer waits for.
+    KeyboardInterrupt prints a traceback each (and, raised inside ``multiprocessing``'s
+    queues, can leave them half read). The worker leaves at once instead, running no more
+    Python; the main process, interrupted too, stops the pool (a worker that ends alone, by
+    another's signal, is reported by the backend as one line).
     """
     signal.signal(signal.SIGINT, _leave_quietly)
 

@@ -183,17 +183,29 @@ import multiprocessing, sys, time
 from tournaments.backends import ProcessBackend
 backend = ProcessBackend(jobs=2)
 pool = backend._executor()
-busy = pool.submit(time.sleep, 120)
-pool.submit(time.sleep, 0).result()  # the other worker, idle after its task
-while len(multiprocessing.active_children()) < 2:
-    time.sleep(0.05)
-print(" ".join(str(p.pid) for p in multiprocessing.active_children()), flush=True)
 try:
+    busy = pool.submit(time.sleep, 120)
+    pool.submit(time.sleep, 0).result()  # the other worker, idle after its task
+    while len(multiprocessing.active_children()) < 2:
+        time.sleep(0.05)
+    print(" ".join(str(p.pid) for p in multiprocessing.active_children()), flush=True)
     busy.result()
-except KeyboardInterrupt:
+except KeyboardInterrupt:  # from the moment the test may send it
     backend.close()
     sys.exit(130)
 """
+
+
+def _interrupt_myself(_: object) -> None:
+    os.kill(os.getpid(), signal.SIGINT)  # as a Ctrl-C that reaches this worker alone
+    time.sleep(60)
+
+
+def test_a_worker_that_ends_alone_is_one_line_and_the_backend_recovers():
+    with ProcessBackend(jobs=1) as backend:
+        with pytest.raises(UserError, match="a worker process ended before its task did"):
+            backend.map(_interrupt_myself, [0])
+        assert backend.map(abs, [-3, 4]) == [3, 4]  # a new pool
 
 
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc")
