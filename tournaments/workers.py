@@ -53,17 +53,16 @@ def quiet_on_interrupt() -> None:
     signal.signal(signal.SIGINT, _leave_quietly)
 
 
-def start_worker(parent: int | None = None) -> None:
-    """A pool worker's set-up: a watch on the parent process ``parent`` (None: none), one
-    numba and torch thread, then a quiet Ctrl-C.
+def start_worker(parent: int) -> None:
+    """A pool worker's set-up: a watch on the parent process (pid ``parent``), one numba and
+    torch thread, then a quiet Ctrl-C.
 
     Ctrl-C is ignored while the set-up imports numba and torch: ``concurrent.futures`` logs
     any exception of a worker's set-up with its traceback. The main process, interrupted,
     then stops the worker as soon as its set-up is over.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if parent is not None:
-        threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True,
-                         name="racearena-orphan-watch").start()
+    threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True,
+                     name="racearena-orphan-watch").start()
     single_thread()
     quiet_on_interrupt()
