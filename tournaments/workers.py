@@ -1,8 +1,9 @@
 """The set-up of the worker processes of the process pools.
 
 This module imports the standard library only, so that a spawned worker reads it at once and
-is quiet on Ctrl-C before it imports anything slow (torch takes seconds): a Ctrl-C that comes
-while the workers start ends them without a traceback each.
+ignores Ctrl-C before it imports anything slow (torch takes seconds); once set up, a worker
+leaves at once on Ctrl-C. Either way no worker prints a traceback: the main process, which
+the Ctrl-C reaches too, stops the pool.
 """
 
 from __future__ import annotations
