@@ -7,10 +7,12 @@ edge clipped to the reference face gives the contact point (the middle of the to
 stretch, so a square head-on hit does not spin and an off-centre one does). :func:`apply`
 then applies an impulse along the normal at that point, equal and opposite on the two cars,
 with restitution ``car_restitution`` <= 1 (momentum is conserved, kinetic energy never grows),
-and moves each car half the depth apart. :func:`resolve` repeats this over the overlapping
-pairs one after the other (so each impulse sees the velocities the previous ones left), then
-pushes the moved cars out of walls, for up to ``contact_iterations`` passes. The pair loop is
-the compiled :func:`arena.kernels.resolve_cars` (a serial loop: races are small).
+and moves each car half the depth (and :data:`SEPARATION_SLOP`) apart. :func:`resolve` repeats
+this over the overlapping pairs one after the other (so each impulse sees the velocities the
+previous ones left), then pushes the moved cars out of walls, for up to
+``car_contact_iterations`` passes; a jam left after them moves on as one body
+(:func:`arena.kernels.move_jams`). The pair loop is the compiled
+:func:`arena.kernels.resolve_cars` (a serial loop: races are small).
 """
 
 from __future__ import annotations
@@ -31,9 +33,12 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntpArray = NDArray[np.intp]
 
-#: Cars are moved this much farther apart than the overlap, each (units), so touching is not
-#: overlapping after a step.
-SEPARATION_SLOP = 1e-6
+#: Cars are moved this much farther apart than the overlap, each (units): the gap of twice
+#: this lets a chain of cars pushing each other come apart in a few passes (with no gap, each
+#: pass only halves what the next car of the chain pushes back).
+SEPARATION_SLOP = 0.05
+#: Halvings of a jam's move in :func:`arena.kernels.move_jams` (the move is found to 1/256).
+JAM_BISECTIONS = 8
 #: A car counts as held by a wall when the push of a contact points into the wall's normal by
 #: more than this cosine.
 HELD_COSINE = 0.3
@@ -135,14 +140,16 @@ def resolve(
     as resolving rounds of pairs that share no car); then it pushes the moved cars out of
     walls. A car held against a wall (its wall normal opposes the push) does not yield: the
     other car makes the whole separation. Passes stop when nothing overlaps, at most
-    ``contact_iterations``. Cars that still overlap then (a jam of many cars pushing into a
-    corner) go back to where they were at the start of the step, keeping their new
-    velocities, and so do the cars that this makes them overlap, until nothing does: a step
-    never ends with two cars overlapping when it began with none.
+    ``car_contact_iterations``. Cars that still overlap then (a jam: cars wedged into a
+    narrowing, many cars pushing into a corner) go back to where they were at the start of
+    the step, and so do the cars that this makes them overlap, until nothing does; then each
+    group of them that touched shares its momentum and moves on from there as one body, as
+    far as it can without overlapping (:func:`arena.kernels.move_jams`). A step never ends
+    with two cars overlapping when it began with none.
 
     Args:
         world: the world (its pairs of cars that can touch, the car parameters).
-        start: (x, y, heading) (N,) at the start of the step.
+        start: (x, y, heading) (N,) at the start of the step (free of walls and overlaps).
         x, y, heading, vx, vy, omega: (N,) after the wall stage.
         wall_nx, wall_ny: (N,) normal of each car's last wall contact this step (0: none).
 

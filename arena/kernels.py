@@ -99,7 +99,9 @@ SPEED_SCALE = 26
 HEADING_SCALE = 27
 NEWTONIAN_SCALE = 28
 SDF_SLOPE = 29
-N_CONSTANTS = 30
+CAR_CONTACT_ITERATIONS = 30
+JAM_BISECTIONS = 31
+N_CONSTANTS = 32
 
 #: Rows of the float output block of :func:`step_kernel`.
 F_X, F_Y, F_VX, F_VY, F_HEADING, F_OMEGA, F_ARC, F_PROGRESS = range(8)
@@ -136,6 +138,8 @@ def car_constants(car: CarParams) -> FloatArray:
     k[MAX_SUBSTEP_TRAVEL] = car.max_substep_travel
     k[REACH] = car.half_diagonal
     k[CONTACT_ITERATIONS] = car.contact_iterations
+    k[CAR_CONTACT_ITERATIONS] = car.car_contact_iterations
+    k[JAM_BISECTIONS] = contacts.JAM_BISECTIONS
     k[CONTACT_SKIN] = walls.CONTACT_SKIN
     k[CONTACT_TOLERANCE] = walls.CONTACT_TOLERANCE
     k[BROAD_MARGIN_CELLS] = walls.BROAD_MARGIN_CELLS
@@ -188,6 +192,7 @@ def unpack(k):
         k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9],
         k[10], k[11], k[12], k[13], k[14], k[15], k[16], k[17], k[18], k[19],
         k[20], k[21], k[22], k[23], k[24], k[25], k[26], k[27], k[28], k[29],
+        k[30], k[31],
     )
 
 
@@ -873,19 +878,35 @@ def find_overlaps(kt, pairs, x, y, c, s, over):
 
 
 @numba.njit(cache=True)
+def find_root(root, i):
+    """The representative of car ``i``'s group in the union-find forest ``root`` (N,)."""
+    while root[i] != i:
+        i = root[i]
+    return i
+
+
+@numba.njit(cache=True)
+def join(root, a, b):
+    """Put cars ``a`` and ``b`` in one group (the smaller representative stands for it)."""
+    ra = find_root(root, a)
+    rb = find_root(root, b)
+    if ra != rb:
+        root[max(ra, rb)] = min(ra, rb)
+
+
+@numba.njit(cache=True)
 def resolve_cars(
     kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
     pairs, cars, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, touched, walled,
-    cos_h, sin_h, over, mark, moved,
+    cos_h, sin_h, over, mark, moved, root,
 ):
     """Every car-to-car contact of a step, in place (see :func:`arena.contacts.resolve`).
 
     Each pass resolves the overlapping pairs one after the other in the order of ``pairs``
     (each sees the velocities the ones before it left; pairs that share no car commute, so
     this is the order of rounds of pairs that share no car), then settles the moved cars
-    against walls. What still overlaps after ``contact_iterations`` passes goes back to its
-    pose at the start of the step, and so do the cars that this makes overlap, until nothing
-    does.
+    against walls. What still overlaps after ``car_contact_iterations`` passes is a jam, which
+    :func:`move_jams` moves as one body.
 
     Args:
         kt: the constants tuple; ox ... car_inv_cell: the wall geometry; pairs: (P, 2), the
@@ -894,7 +915,7 @@ def resolve_cars(
         x, y, h, vx, vy, om, wnx, wny: (N,) after the wall stage, updated in place.
         touched, walled: (N,) flags set in place (touched a car, pushed into a wall).
         cos_h, sin_h: (N,) scratch (the headings' cosines and sines); over: (>= P,) scratch;
-            mark: (N,) all False, left so; moved: (>= K,) scratch.
+            mark: (N,) all False, left so; moved: (>= K,) scratch; root: (N,) int scratch.
     """
     n_pairs = pairs.shape[0]
     if n_pairs == 0:
@@ -906,15 +927,19 @@ def resolve_cars(
     n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
     if n_over == 0:
         return
+    for j in range(cars.shape[0]):
+        root[cars[j]] = cars[j]
     hl, hw, held = kt[HALF_LENGTH], kt[HALF_WIDTH], kt[HELD_COSINE]
-    iterations = int(kt[CONTACT_ITERATIONS])
+    settle_passes = int(kt[CONTACT_ITERATIONS])
     reach_margin = kt[REACH] + kt[CONTACT_SKIN]
-    for _ in range(iterations):
+    for _ in range(int(kt[CAR_CONTACT_ITERATIONS])):
         if n_over == 0:
             break
         for q in range(n_over):
-            touched[pairs[over[q], 0]] = True
-            touched[pairs[over[q], 1]] = True
+            a, b = pairs[over[q], 0], pairs[over[q], 1]
+            touched[a] = True
+            touched[b] = True
+            join(root, a, b)
         for q in range(n_over):
             a, b = pairs[over[q], 0], pairs[over[q], 1]
             contact = box_contact_pair(
@@ -950,32 +975,139 @@ def resolve_cars(
                 continue
             x[c], y[c], vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car_call(
                 kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], corners,
-                track_id[c], x[c], y[c], h[c], vx[c], vy[c], om[c], iterations, True,
+                track_id[c], x[c], y[c], h[c], vx[c], vy[c], om[c], settle_passes, True,
             )
             if hit:
                 walled[c] = True
                 wnx[c], wny[c] = nx, ny
         n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
-    # Last resort: what still overlaps stays where it was (an overlap-free, wall-free pose).
-    back = mark  # all False again
-    n_back = 0
+    if n_over > 0:
+        move_jams(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+                  car_inv_cell, pairs, cars.shape[0], x0, y0, h0, x, y, h, vx, vy, om, wnx,
+                  wny, cos_h, sin_h, over, n_over, mark, moved, root)
+
+
+@numba.njit(cache=True)
+def place_jams(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+               pairs, x0, y0, h, vx, vy, om, x, y, cos_h, sin_h, over, jam, n_jam, group,
+               dx, dy, t):
+    """Put the ``n_jam`` cars ``jam`` at their start poses moved by ``t`` times their group's
+    displacement ``dx[group], dy[group]``, settled off walls (positions only); returns whether
+    no pair of ``pairs`` overlaps then."""
+    reach_margin = kt[REACH] + kt[CONTACT_SKIN]
+    for m in range(n_jam):
+        c = jam[m]
+        x[c] = x0[c] + t * dx[group[m]]
+        y[c] = y0[c] + t * dy[group[m]]
+        if t > 0.0 and sdf_nearest_point(
+            sdf, car_sdf_base[c], car_inv_cell[c], sdf_h, sdf_w, x[c], y[c]
+        ) < reach_margin + kt[BROAD_MARGIN_CELLS] / car_inv_cell[c]:
+            x[c], y[c], _, _, _, _, _, _, _ = settle_car_call(
+                kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], corners,
+                track_id[c], x[c], y[c], h[c], vx[c], vy[c], om[c],
+                int(kt[CONTACT_ITERATIONS]), False,
+            )
+    return find_overlaps(kt, pairs, x, y, cos_h, sin_h, over) == 0
+
+
+@numba.njit(cache=True)
+def move_jams(
+    kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    pairs, n_cars, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, cos_h, sin_h, over, n_over,
+    mark, moved, root,
+):
+    """The last resort of :func:`resolve_cars` for the ``n_over`` pairs ``over`` that still
+    overlap: each jam moves on as one body.
+
+    The cars of those pairs go back to their start poses, and so do the cars that this makes
+    overlap, until nothing does (the start poses are free of walls and, unless placed so by
+    hand, of overlaps). The cars put back that touched or overlapped each other during the
+    step form a group, which shares its momentum (a perfectly inelastic collision: momentum is kept,
+    kinetic energy falls) and moves from its start poses by its mean displacement, less what
+    of either points into the walls its cars were pressed against, so a jam slides along a
+    wall. If that overlaps anything, the move is halved ``JAM_BISECTIONS`` times to the
+    longest one that does not; with none, the group stays at its start poses.
+
+    Args: as for :func:`resolve_cars`; ``n_cars``: K, the most cars that can go back.
+    """
+    jam = moved  # the cars put back, in order
+    dx_end = np.empty(n_cars)
+    dy_end = np.empty(n_cars)
+    n_jam = 0
     while n_over > 0:
         fresh = 0
         for q in range(n_over):
+            join(root, pairs[over[q], 0], pairs[over[q], 1])
             for e in range(2):
                 c = pairs[over[q], e]
-                if not back[c]:
-                    back[c] = True
-                    moved[n_back] = c
-                    n_back += 1
+                if not mark[c]:
+                    mark[c] = True
+                    jam[n_jam] = c
+                    dx_end[n_jam] = x[c] - x0[c]
+                    dy_end[n_jam] = y[c] - y0[c]
+                    n_jam += 1
                     x[c], y[c], h[c] = x0[c], y0[c], h0[c]
                     cos_h[c], sin_h[c] = math.cos(h0[c]), math.sin(h0[c])
                     fresh += 1
         if fresh == 0:
             break  # the start poses overlapped already (a pile-up placed by hand)
         n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
-    for m in range(n_back):
-        back[moved[m]] = False
+    for m in range(n_jam):
+        mark[jam[m]] = False
+    # Groups: cars put back whose representatives agree; group[m] indexes the sums below.
+    group = np.empty(n_jam, np.int64)
+    head = np.empty(n_jam, np.int64)
+    gvx, gvy = np.zeros(n_jam), np.zeros(n_jam)
+    gdx, gdy = np.zeros(n_jam), np.zeros(n_jam)
+    size = np.zeros(n_jam)
+    n_groups = 0
+    for m in range(n_jam):
+        r = find_root(root, jam[m])
+        g = 0
+        while g < n_groups and head[g] != r:
+            g += 1
+        if g == n_groups:
+            head[g] = r
+            n_groups += 1
+        group[m] = g
+        c = jam[m]
+        gvx[g] += vx[c]
+        gvy[g] += vy[c]
+        gdx[g] += dx_end[m]
+        gdy[g] += dy_end[m]
+        size[g] += 1.0
+    for g in range(n_groups):
+        gvx[g] /= size[g]
+        gvy[g] /= size[g]
+        gdx[g] /= size[g]
+        gdy[g] /= size[g]
+    for m in range(n_jam):
+        c, g = jam[m], group[m]
+        nx, ny = wnx[c], wny[c]  # (0, 0) for a car that met no wall
+        into = gdx[g] * nx + gdy[g] * ny
+        if into < 0.0:
+            gdx[g] -= into * nx
+            gdy[g] -= into * ny
+        into = gvx[g] * nx + gvy[g] * ny
+        if into < 0.0:
+            gvx[g] -= into * nx
+            gvy[g] -= into * ny
+    for m in range(n_jam):
+        vx[jam[m]] = gvx[group[m]]
+        vy[jam[m]] = gvy[group[m]]
+    args = (kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+            pairs, x0, y0, h, vx, vy, om, x, y, cos_h, sin_h, over, jam, n_jam, group, gdx,
+            gdy)
+    if place_jams(*args, 1.0):
+        return
+    lo, hi = 0.0, 1.0
+    for _ in range(int(kt[JAM_BISECTIONS])):
+        t = 0.5 * (lo + hi)
+        if place_jams(*args, t):
+            lo = t
+        else:
+            hi = t
+    place_jams(*args, lo)
 
 
 @numba.njit(cache=True)
@@ -1018,7 +1150,7 @@ def resolve_kernel(
     resolve_cars(unpack(k), ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
                  car_inv_cell, pairs, np.arange(n), x0, y0, h0, x, y, h, vx, vy, om, wnx,
                  wny, touched, walled, np.empty(n), np.empty(n), np.empty(pairs.shape[0],
-                 np.int64), np.zeros(n, np.bool_), np.empty(n, np.int64))
+                 np.int64), np.zeros(n, np.bool_), np.empty(n, np.int64), np.empty(n, np.int64))
 
 
 # --- sensors --------------------------------------------------------------------------------
@@ -1484,7 +1616,7 @@ def step_kernel(
                      out_f[F_HEADING], out_f[F_VX], out_f[F_VY], out_f[F_OMEGA], wnx, wny,
                      out_b[B_CAR_CONTACT], walled, np.empty(n), np.empty(n),
                      np.empty(pairs.shape[0], np.int64), np.zeros(n, np.bool_),
-                     np.empty(n, np.int64))
+                     np.empty(n, np.int64), np.empty(n, np.int64))
         for i in range(n):
             out_b[B_WALL_CONTACT, i] = out_b[B_WALL_CONTACT, i] or walled[i]
     for i in range(n):
@@ -1910,6 +2042,7 @@ def races_kernel(
     wnx, wny = np.zeros(n), np.zeros(n)
     car_c, walled = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
     cos_h, sin_h, mark = np.empty(n), np.empty(n), np.zeros(n, np.bool_)
+    root = np.empty(n, np.int64)
     members_max = units.shape[1]
     for u in numba.prange(units.shape[0]):
         count = 0
@@ -1971,7 +2104,7 @@ def races_kernel(
                 walled[i] = False
             resolve_cars(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
                          car_inv_cell, pairs, cars, xs, ys, hs, x, y, h, vx, vy, om, wnx, wny,
-                         car_c, walled, cos_h, sin_h, over, mark, moved)
+                         car_c, walled, cos_h, sin_h, over, mark, moved, root)
             for m in range(count):
                 i = cars[m]
                 wall_now = touched[m] or walled[i]

@@ -65,7 +65,11 @@ class CarParams:
     """Largest gap between the points of the car's outline tested against the walls, units
     (the corners of walls are tested against the car's rectangle as well)."""
     contact_iterations: int = 6
-    """Most passes of car-to-car and wall resolution per step (crowded races need several)."""
+    """Most settling passes of a car against walls: for a car wedged between walls after its
+    move, and for a car another car pushed."""
+    car_contact_iterations: int = 20
+    """Most passes of car-to-car resolution per step (a chain of cars pushing each other needs
+    several; most contacts come apart in one or two)."""
 
     def __post_init__(self) -> None:
         for name in ("length", "width", "mass", "turning_radius", "max_substep_travel"):
@@ -82,7 +86,8 @@ class CarParams:
         for name in ("wall_restitution", "car_restitution"):
             _require(0 <= getattr(self, name) <= 1, f"CarParams.{name}", "must be in [0, 1]")
         _require(self.wall_friction >= 0, "CarParams.wall_friction", "must not be negative")
-        _require(self.contact_iterations >= 1, "CarParams.contact_iterations", "must be >= 1")
+        for name in ("contact_iterations", "car_contact_iterations"):
+            _require(getattr(self, name) >= 1, f"CarParams.{name}", "must be >= 1")
 
     @property
     def top_speed(self) -> float:

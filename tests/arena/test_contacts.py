@@ -7,6 +7,8 @@ import pytest
 import shapely
 from arena_support import car_polygons, kinetic_energy, state_polygons, wall_depth
 
+import tracks
+from agents.scripted import PurePursuitDriver
 from arena import CarParams, SimParams, make_world, reset, step
 from arena.contacts import box_contact, resolve
 
@@ -173,3 +175,41 @@ def test_cars_of_other_races_never_interact(open_box):
     assert moved[6].all() and not still[6].any()
     np.testing.assert_array_equal(still[0], args[0])
     np.testing.assert_array_equal(still[3], args[3])
+
+
+def test_a_jam_left_after_the_passes_moves_on_as_one_body(open_box):
+    # A chain of three cars, each faster than the one ahead, closes by a unit a gap: one pass
+    # cannot part it. The two cars still overlapping share their momentum and move on from
+    # their start poses by their mean displacement, as far as the front car lets them; before,
+    # they stayed where they started, so a chain pushed the same way every step never moved.
+    car = CarParams(car_contact_iterations=1)
+    world = make_world(open_box, race_id=np.zeros(3, int),
+                       params=SimParams(car=car, collisions=True))
+    x0, y0, h0 = np.array([500.0, 521.0, 542.0]), np.full(3, 500.0), np.zeros(3)
+    vx, zero = np.array([6.0, 4.0, 2.0]), np.zeros(3)
+    out = resolve(world, (x0, y0, h0), x0 + vx, y0, h0, vx, zero, zero, zero, zero)
+    polygons = car_polygons(out.x, out.y, out.heading)
+    assert shapely.area(shapely.intersection(polygons[[0, 0, 1]], polygons[[1, 2, 2]])).max() \
+        < 1e-9
+    assert out.touched.all()
+    assert out.x[1] - out.x[0] == pytest.approx(21.0, abs=1e-9)  # moved as one body
+    assert out.x[0] - x0[0] > 3.0  # and moved on (by 3.83 here)
+    assert out.x[2] - out.x[1] < 20.01  # up to the front car
+    assert out.vx[0] == out.vx[1]
+    np.testing.assert_allclose(_momentum(out.vx, out.vy), _momentum(vx, zero), atol=1e-9)
+    e0 = kinetic_energy(vx, zero, zero, CAR.mass, CAR.inertia)
+    assert kinetic_energy(out.vx, out.vy, out.omega, CAR.mass, CAR.inertia) <= e0 + 1e-9
+
+
+def test_scripted_cars_in_a_crowded_race_all_finish():
+    # Eight pure-pursuit cars on one line of `esses` push into each other all race long;
+    # every one finishes its lap (under the old last resort, five froze in a jam for good).
+    n = 8
+    world = make_world(tracks.load("esses").compiled, race_id=np.zeros(n, int), laps=1,
+                       params=SimParams(collisions=True))
+    state = reset(world, np.random.default_rng(0), slots=np.arange(n))
+    driver = PurePursuitDriver(world)
+    for _ in range(600):
+        state = step(world, state, driver.act(state))
+    assert state.car_hits.sum() > 50
+    assert state.finished.all()
