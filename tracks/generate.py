@@ -24,6 +24,11 @@ from tracks.schema import (
 )
 
 MAX_ATTEMPTS = 200
+"""Candidates tried before giving up (in practice a handful suffice)."""
+MAX_CONTROL_POINTS = 100
+"""Most control points of a generated track (more only crowd the largest area)."""
+MAX_SEED = 2**64 - 1
+"""Largest seed (the generated name and description hold it)."""
 RANDOMIZE_CHOICES = (
     Randomize(x=(-10.0, 10.0), y=(-10.0, 10.0), heading=(-30.0, 30.0)),
     Randomize(x=(-5.0, 5.0), y=(-5.0, 5.0), heading=(-15.0, 15.0)),
@@ -33,7 +38,6 @@ RANDOMIZE_CHOICES = (
 )
 """Randomised-start ranges a generated track gets: the widest that keeps every car a random
 start can place clear of the walls (none if even the last does not)."""
-"""Candidates tried before giving up (in practice a handful suffice)."""
 
 
 ELONGATED = 2.0
@@ -128,11 +132,17 @@ def generate(
     Raises:
         TrackError: the arguments cannot give a track (e.g. an area too small for the widths).
     """
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise TrackError("generate", "seed", f"expected a non-negative whole number, got {seed!r}")
-    if not (4 <= n_points[0] <= n_points[1]):
-        raise TrackError("generate", "n_points", f"expected 4 <= low <= high, got {n_points}")
-    if not (0 < width[0] <= width[1]):
+    if (isinstance(seed, bool) or not isinstance(seed, int | np.integer)
+            or not 0 <= seed <= MAX_SEED):
+        raise TrackError("generate", "seed", f"expected a whole number in 0..2**64-1, got "
+                                             f"{seed!r}")
+    size = _pair(size, "size", whole=False)
+    n_points = _pair(n_points, "n_points", whole=True)
+    width = _pair(width, "width", whole=False)
+    if not (4 <= n_points[0] <= n_points[1] <= MAX_CONTROL_POINTS):
+        raise TrackError("generate", "n_points",
+                         f"expected 4 <= low <= high <= {MAX_CONTROL_POINTS}, got {n_points}")
+    if not (0 < width[0] <= width[1] < math.inf):
         raise TrackError("generate", "width", f"expected 0 < low <= high, got {width}")
     if not all(0 < side <= io.MAX_SIDE for side in size):  # nan and inf too, before any loop
         raise TrackError("generate", "size", f"each side must be in (0, {io.MAX_SIDE:g}], got "
@@ -168,6 +178,22 @@ def generate(
     raise TrackError(
         "generate", "", f"no valid track in {MAX_ATTEMPTS} attempts for seed {seed} ({last})"
     )
+
+
+def _pair(value: Any, field: str, *, whole: bool) -> tuple[Any, Any]:
+    """``value`` as a (low, high) pair of numbers (whole numbers if ``whole``), or a
+    :class:`TrackError` naming ``field``."""
+    kinds = (int, np.integer) if whole else (int, float, np.integer, np.floating)
+    try:
+        items = tuple(value)
+    except TypeError:
+        items = ()
+    if len(items) != 2 or any(isinstance(v, bool) or not isinstance(v, kinds) for v in items):
+        what = "whole numbers" if whole else "numbers"
+        raise TrackError("generate", field, f"expected a pair of {what}, got {value!r}")
+    if whole:
+        return int(items[0]), int(items[1])
+    return float(items[0]), float(items[1])
 
 
 def _with_random_starts(track: Track, doc: dict[str, Any]) -> Track:

@@ -83,6 +83,16 @@ def test_options_are_respected():
         ({"seed": 1, "size": (1e9, 600)}, "size"),
         ({"seed": 1, "size": (float("inf"), 600)}, "size"),
         ({"seed": 1, "size": (float("nan"), 600)}, "size"),
+        # Shapes and bounds a Python caller can get wrong (the command line cannot).
+        ({"seed": 1, "size": (600,)}, "size"),
+        ({"seed": 1, "size": 600}, "size"),
+        ({"seed": 1, "size": ("600", 450)}, "size"),
+        ({"seed": 1, "width": (40, 50, 60)}, "width"),
+        ({"seed": 1, "width": (40, float("inf"))}, "width"),
+        ({"seed": 1, "n_points": (8, 14.5)}, "n_points"),
+        ({"seed": 1, "n_points": (True, 14)}, "n_points"),
+        ({"seed": 1, "n_points": (4, 10**7)}, "n_points"),
+        ({"seed": 2**64}, "seed"),
     ],
 )
 def test_bad_options_are_track_errors(kwargs, field):
