@@ -276,7 +276,30 @@ def sample_centerline(line: Centerline) -> Curve:
     edge = slice(None) if line.smooth else control
     half = (widths[edge] / 2)[:, None]
     left, right = pts[edge] + normals[edge] * half, pts[edge] - normals[edge] * half
-    return Curve(pts, widths, arc, length, control_arc, left, right)
+    curve = Curve(pts, widths, arc, length, control_arc, left, right)
+    _check_edges_run_forward(curve, pts[edge], arc[edge], widths[edge] / 2)
+    return curve
+
+
+def _check_edges_run_forward(
+    curve: Curve, centre: FloatArray, centre_arc: FloatArray, half_width: FloatArray
+) -> None:
+    """Raise if an edge runs backwards somewhere: a corner whose radius is less than half the
+    track width there folds its inner edge back (a loop, or a thin spike of wall where the loop
+    is too small to cross itself). ``centre`` (E, 2) are the centre-line points the edge
+    vertices are offset from, ``centre_arc`` (E,) their arc lengths and ``half_width`` (E,)
+    their half-widths, units."""
+    ahead = np.roll(centre, -1, axis=0) - centre
+    for edge in (curve.left, curve.right):
+        backwards = np.sum((np.roll(edge, -1, axis=0) - edge) * ahead, axis=1) < 0
+        if backwards.any():
+            k = int(np.argmax(backwards))
+            raise TrackError(
+                "",
+                f"centerline.points[{curve.control_of(float(centre_arc[k]))}]",
+                f"near {_where(edge[k])}: the track overlaps itself here: a corner tighter than "
+                f"half the track width ({half_width[k]:.3g}), so its inner edge folds back",
+            )
 
 
 def ribbon(curve: Curve, size: tuple[float, float]) -> Polygon:

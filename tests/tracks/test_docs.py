@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 import pytest
+from track_docs import LINE_DOC, WAIST, doc, text
 
 import tracks
 
@@ -45,6 +46,17 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
             "plain values only",
         ),
         ("name: a\nsise: [1, 2]\n", "sise: unknown key; did you mean 'size'?"),
+        (
+            text(doc(LINE_DOC, centerline={**LINE_DOC["centerline"], "width": 130})),
+            "centerline.points[1]: near (280.2, 179): the track overlaps itself here: a corner "
+            "tighter than half the track width (65), so its inner edge folds back",
+        ),
+        (
+            text(doc(LINE_DOC, centerline={"points": WAIST, "width": 40})),
+            "centerline.points[0]: near (175.9, 150): the track overlaps itself here: a corner "
+            "tighter than half the track width, or two parts of the track closer than their "
+            "widths",
+        ),
     ],
 )
 def test_documented_messages_are_the_loaders(text, message):

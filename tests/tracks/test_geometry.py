@@ -43,6 +43,53 @@ def test_ribbon_of_a_circle_is_an_annulus_of_the_width():
     assert inner.min() > 79.0 and inner.max() < 80.6
 
 
+@pytest.mark.parametrize("half_width", [95.0, 105.0, 150.0])
+def test_a_circle_is_a_track_only_while_its_radius_exceeds_half_the_width(half_width):
+    # Past half-width = radius the inner edge is a small circle run backwards: a simple ring
+    # inside the outer one, so only the direction of the edge tells the band has folded.
+    line = Centerline(circle(r=100.0, n=24, c=(300.0, 300.0)), 2 * half_width)
+    if half_width < 100.0:
+        curve = geometry.sample_centerline(line)
+        assert geometry.ribbon(curve, (600, 600)).area == pytest.approx(
+            math.pi * ((100 + half_width) ** 2 - (100 - half_width) ** 2), rel=2e-3
+        )
+        return
+    words = rf"tighter than half the track width \({half_width:g}\), so its inner edge folds back"
+    with pytest.raises(tracks.TrackError, match=r"centerline.points\[\d+\].*" + words):
+        geometry.sample_centerline(line)
+
+
+@pytest.mark.parametrize("half_width", [45.0, 55.0, 80.0])
+def test_a_square_is_a_track_only_while_its_sides_exceed_the_width(half_width):
+    # Straight sides of 100 with mitred corners: past half-width 50 the inner edge is a smaller
+    # square run backwards, again a simple ring inside the outer one.
+    square = ((250.0, 250.0), (150.0, 250.0), (150.0, 150.0), (250.0, 150.0))
+    line = Centerline(square, 2 * half_width, smooth=False)
+    if half_width < 50.0:
+        band = geometry.ribbon(geometry.sample_centerline(line), (400, 400))
+        assert band.area == pytest.approx((100 + 2 * half_width) ** 2 - (100 - 2 * half_width) ** 2)
+        return
+    with pytest.raises(tracks.TrackError, match="inner edge folds back"):
+        geometry.sample_centerline(line)
+
+
+def test_an_edge_that_folds_into_a_spike_is_refused():
+    # A hairpin widening through its apex: the inner edge runs about 10 units backwards
+    # without crossing itself, which used to leave a thin spike of wall inside the corner.
+    points = (
+        (300.0, 250.0),
+        (120.0, 250.0),
+        (60.0, 190.0),
+        (120.0, 130.0),
+        (300.0, 130.0),
+        (360.0, 190.0),
+    )
+    with pytest.raises(tracks.TrackError, match=r"centerline.points\[2\].*folds back"):
+        geometry.sample_centerline(Centerline(points, (40.0, 40.0, 80.0, 80.0, 40.0, 40.0)))
+    narrower = geometry.sample_centerline(Centerline(points, 40.0))
+    assert geometry.ribbon(narrower, (400, 400)).is_valid
+
+
 def test_left_edge_is_on_the_left_of_the_race_direction():
     # Clockwise on screen: going from the bottom towards the left, the car's left is outwards.
     curve = geometry.sample_centerline(Centerline(circle(), 40.0))

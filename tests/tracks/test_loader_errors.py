@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from track_docs import LINE_DOC, WALLS_DOC, doc, text
+from track_docs import LINE_DOC, WAIST, WALLS_DOC, doc, text
 
 import tracks
 from tracks import TrackError
@@ -209,15 +209,19 @@ CASES: list[tuple[str, Any, str, str]] = [
         "centerline.points[0]",
         "edge near (200, 305) lies outside the size area",
     ),
-    ("track too wide for a corner", line(width=130), "centerline.points", "overlaps itself"),
+    (
+        "track too wide for a corner",
+        line(width=130),
+        "centerline.points[1]",
+        "overlaps itself here: a corner tighter than half the track width (65), so its inner edge "
+        "folds back",
+    ),
     (
         "track closer than its width",
-        line(
-            points=[[60, 250], [340, 250], [340, 200], [80, 175], [340, 150], [340, 50], [60, 50]],
-            width=30,
-        ),
-        "centerline.points",
-        "overlaps itself",
+        line(points=WAIST, width=40),
+        "centerline.points[0]",
+        "overlaps itself here: a corner tighter than half the track width, or two parts of the "
+        "track closer than their widths",
     ),
     (
         "line turns back",

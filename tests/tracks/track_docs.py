@@ -47,6 +47,28 @@ LINE_DOC: dict[str, Any] = {
 """A valid centre-line track; checkpoints and start are generated."""
 
 
+WAIST = [
+    [200, 168],
+    [135, 180],
+    [80, 199],
+    [43, 190],
+    [30, 150],
+    [43, 110],
+    [80, 101],
+    [135, 120],
+    [200, 132],
+    [265, 120],
+    [320, 101],
+    [357, 110],
+    [370, 150],
+    [357, 190],
+    [320, 199],
+    [265, 180],
+]
+"""A peanut whose waist is 36 units across between centre lines: gentle corners, but a track
+40 wide overlaps itself there."""
+
+
 def doc(base: dict[str, Any], **changes: Any) -> dict[str, Any]:
     """A deep copy of ``base`` with top-level keys changed (a value of ``...`` deletes it)."""
     out = copy.deepcopy(base)
