@@ -44,3 +44,47 @@ def test_every_bundled_track_can_be_driven_round():
         if not f or s > m
     ]
     assert not late, f"no lap in time on {late}"
+
+
+def _against_the_walls():
+    # Four cars at rest on classic, each with its nose a unit from the outer wall: facing the
+    # left wall (square on and at 18 degrees), the top wall and the right wall.
+    world = make_world(tracks.load("classic").compiled, 4, laps=1)
+    poses = np.array(
+        [[11.0, 150.0, np.pi], [11.0, 150.0, 0.9 * np.pi], [150.0, 11.0, -np.pi / 2],
+         [389.0, 150.0, 0.0]]
+    )
+    return world, reset(world, np.random.default_rng(0), poses=poses)
+
+
+def test_a_car_with_its_nose_against_a_wall_backs_away_and_drives_on():
+    world, state = _against_the_walls()
+    driver = PurePursuitDriver(world)
+    p = driver.params
+    drives = []
+    for _ in range(400):
+        act = driver.act(state)
+        drives.append(act // 3)
+        state = step(world, state, act)
+    drives = np.array(drives)
+    # Pushing into the wall it stays below stuck_speed, so it backs away after stuck_steps
+    # steps, for reverse_steps steps, then drives forward again.
+    assert np.all(drives[: p.stuck_steps - 1] == 2)
+    assert np.all(drives[p.stuck_steps - 1 : p.stuck_steps - 1 + p.reverse_steps] == 0)
+    assert np.all(drives[p.stuck_steps - 1 + p.reverse_steps] == 2)
+    assert state.finished.all()  # without backing away none of them ever left its wall
+
+
+def test_the_stuck_counts_start_afresh_on_a_reset():
+    world, state = _against_the_walls()
+    driver = PurePursuitDriver(world)
+    for _ in range(driver.params.stuck_steps - 2):  # one step short of backing away
+        state = step(world, state, driver.act(state))
+    _, state = _against_the_walls()
+    drives = []
+    for _ in range(driver.params.stuck_steps - 1):
+        drives.append(driver.act(state) // 3)
+        drives.append(driver.act(state) // 3)  # asking twice in a step counts once
+        state = step(world, state, drives[-1] * 3 + 1)
+    assert np.all(np.array(drives) == 2)
+    assert np.all(driver.act(state) // 3 == 0)
