@@ -23,6 +23,7 @@ import dataclasses
 import multiprocessing
 import os
 import socket
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -34,6 +35,11 @@ from tournaments.workers import single_thread, start_worker
 
 T = TypeVar("T")
 R = TypeVar("R")
+
+INTERRUPT_GRACE = 0.5
+"""Seconds a process pool that lost a worker waits before reporting it: Ctrl-C reaches every
+process of the terminal's group, and the worker it ends may go before the main process hears
+it, which should then report the interrupt, not a lost worker."""
 
 MAX_JOBS = 1024
 """The most workers ``--jobs`` asks for (of a local pool, or CPUs of a local Ray instance)."""
@@ -156,6 +162,7 @@ class ProcessBackend(Backend):
                 except BrokenProcessPool:  # a worker killed: by a signal, or out of memory
                     pool.shutdown(wait=False, cancel_futures=True)
                     self._pool = None  # a broken pool takes no more work; the next starts anew
+                    time.sleep(INTERRUPT_GRACE)  # a Ctrl-C on its way is raised here
                     raise UserError("--backend process: a worker process ended before its "
                                     "task did (killed, or out of memory?)") from None
                 yield result

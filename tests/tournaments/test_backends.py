@@ -180,16 +180,20 @@ time.sleep(120)
 
 _CTRL_C = """
 import multiprocessing, sys, time
-from tournaments.backends import ProcessBackend
+from concurrent.futures.process import BrokenProcessPool
+from tournaments.backends import INTERRUPT_GRACE, ProcessBackend
 backend = ProcessBackend(jobs=2)
 pool = backend._executor()
 try:
-    busy = pool.submit(time.sleep, 120)
-    pool.submit(time.sleep, 0).result()  # the other worker, idle after its task
-    while len(multiprocessing.active_children()) < 2:
-        time.sleep(0.05)
-    print(" ".join(str(p.pid) for p in multiprocessing.active_children()), flush=True)
-    busy.result()
+    try:
+        busy = pool.submit(time.sleep, 120)
+        pool.submit(time.sleep, 0).result()  # the other worker, idle after its task
+        while len(multiprocessing.active_children()) < 2:
+            time.sleep(0.05)
+        print(" ".join(str(p.pid) for p in multiprocessing.active_children()), flush=True)
+        busy.result()
+    except BrokenProcessPool:  # the busy worker heard the Ctrl-C first: as the backend does
+        time.sleep(INTERRUPT_GRACE)
 except KeyboardInterrupt:  # from the moment the test may send it
     backend.close()
     sys.exit(130)
@@ -206,6 +210,34 @@ def test_a_worker_that_ends_alone_is_one_line_and_the_backend_recovers():
         with pytest.raises(UserError, match="a worker process ended before its task did"):
             backend.map(_interrupt_myself, [0])
         assert backend.map(abs, [-3, 4]) == [3, 4]  # a new pool
+
+
+_CTRL_C_AFTER_THE_WORKER = """
+import os, signal, subprocess, sys
+from tournaments.backends import ProcessBackend
+from tournaments.errors import UserError
+
+def task(_):  # the Ctrl-C ends this worker first and reaches the main process 0.1 s later
+    subprocess.Popen(["sh", "-c", f"sleep 0.1; kill -INT {os.getppid()}"])
+    os.kill(os.getpid(), signal.SIGINT)
+
+if __name__ == "__main__":
+    try:
+        with ProcessBackend(jobs=1) as backend:
+            backend.map(task, [0])
+    except KeyboardInterrupt:
+        sys.exit(130)
+    except UserError:
+        sys.exit(2)
+"""
+
+
+def test_a_ctrl_c_that_ends_a_worker_first_is_reported_as_the_interrupt(tmp_path: Path):
+    script = tmp_path / "ctrl_c.py"  # a file: spawned workers import the task from it
+    script.write_text(_CTRL_C_AFTER_THE_WORKER)
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path)
+    assert run.returncode == 130, run.stderr
 
 
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc")
