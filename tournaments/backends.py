@@ -25,7 +25,7 @@ import os
 import socket
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Literal, TypeVar
 
@@ -127,15 +127,18 @@ class ProcessBackend(Backend):
 
     Args:
         jobs: worker processes; default every core of this machine (``os.cpu_count()``).
+        option: the command-line option that chose the pool, which a lost worker's error
+            names.
     """
 
     name = "process"
 
-    def __init__(self, jobs: int | None = None) -> None:
+    def __init__(self, jobs: int | None = None, option: str = "--backend process") -> None:
         n = jobs if jobs is not None else (os.cpu_count() or 1)
         if n < 1:
             raise ValueError(f"jobs must be >= 1, got {n}")
         self._jobs = int(n)
+        self._option = option
         self._pool: ProcessPoolExecutor | None = None
 
     @property
@@ -153,19 +156,31 @@ class ProcessBackend(Backend):
         return self._pool
 
     def imap(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+        for _, result in self._results(fn, tasks, ordered=True):
+            yield result
+
+    def imap_unordered(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[tuple[int, R]]:
+        """``(k, fn(task k))`` for every task, yielded as each completes (for progress
+        reports on tasks of uneven length)."""
+        return self._results(fn, tasks, ordered=False)
+
+    def _results(
+        self, fn: Callable[[T], R], tasks: Iterable[T], *, ordered: bool
+    ) -> Iterator[tuple[int, R]]:
         pool = self._executor()
         futures: list[Future[R]] = [pool.submit(fn, task) for task in tasks]
+        index = {id(f): k for k, f in enumerate(futures)}
         try:
-            for future in futures:
+            for future in futures if ordered else as_completed(futures):
                 try:
                     result = future.result()
                 except BrokenProcessPool:  # a worker killed: by a signal, or out of memory
                     pool.shutdown(wait=False, cancel_futures=True)
                     self._pool = None  # a broken pool takes no more work; the next starts anew
                     time.sleep(INTERRUPT_GRACE)  # a Ctrl-C on its way is raised here
-                    raise UserError("--backend process: a worker process ended before its "
+                    raise UserError(f"{self._option}: a worker process ended before its "
                                     "task did (killed, or out of memory?)") from None
-                yield result
+                yield index[id(future)], result
         finally:
             for future in futures:  # a no-op for the finished; frees the pool when left early
                 future.cancel()

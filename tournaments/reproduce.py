@@ -5,7 +5,9 @@ of ``generations`` x ``population`` on ``classic`` with ``paper`` scoring; run k
 has seed ``seed + k``. A run lives in ``OUT/runs/ROW/REGIME/seed-K/`` with its own checkpoint,
 so an interrupted reproduction resumes run by run: finished runs are skipped, interrupted ones
 continue from their last generation. Runs are independent, so ``jobs > 1`` spreads them over a
-process pool (spawn context; each worker runs whole runs, deterministically).
+process pool (:class:`tournaments.backends.ProcessBackend`; each worker runs whole runs,
+deterministically; a worker that is killed ends the reproduction with one line, and it
+resumes from the runs' checkpoints).
 
 Outputs in ``OUT``: ``table1.md`` (ours beside the paper's, per cell: mean ± standard
 deviation over runs and the best run), ``table1.json`` (``{"rows": [{"controller",
@@ -19,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -30,6 +31,7 @@ from typing import Any
 import numpy as np
 
 import tracks as tracks_lib
+from tournaments.backends import ProcessBackend
 from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS
 from tournaments.errors import UserError
 from tournaments.folders import exclusive
@@ -45,7 +47,6 @@ from tournaments.run import (
     resolve_options,
 )
 from tournaments.stages.common import read_json
-from tournaments.workers import start_worker
 
 #: The regimes of the table: command-line name -> column name.
 REGIMES: dict[str, str] = {"fixed": "fixed", "random": "randomized"}
@@ -270,10 +271,6 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     return evolve(spec.config, spec.folder, resume=resume, progress=False)
 
 
-def _run_indexed(item: tuple[int, RunSpec]) -> tuple[int, dict[str, Any]]:
-    return item[0], run_one(item[1])
-
-
 def _execute(
     specs: Sequence[RunSpec], jobs: int, log: Callable[[str], None]
 ) -> dict[tuple[str, str, int], dict[str, Any]]:
@@ -302,10 +299,9 @@ def _execute(
         for spec in todo:
             report(spec, run_one(spec))
         return results
-    context = multiprocessing.get_context("spawn")
-    with context.Pool(min(jobs, len(todo)), initializer=start_worker,
-                      initargs=(os.getpid(),)) as pool:
-        for i, summary in pool.imap_unordered(_run_indexed, list(enumerate(todo))):
+    backend = ProcessBackend(jobs=min(jobs, len(todo)), option=f"--jobs {jobs}")
+    with backend:
+        for i, summary in backend.imap_unordered(run_one, todo):
             report(todo[i], summary)
     return results
 

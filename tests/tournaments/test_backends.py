@@ -210,6 +210,17 @@ def test_a_worker_that_ends_alone_is_one_line_and_the_backend_recovers():
         with pytest.raises(UserError, match="a worker process ended before its task did"):
             backend.map(_interrupt_myself, [0])
         assert backend.map(abs, [-3, 4]) == [3, 4]  # a new pool
+        with pytest.raises(UserError, match="a worker process ended before its task did"):
+            list(backend.imap_unordered(_interrupt_myself, [0]))
+        assert backend.map(abs, [-5]) == [5]
+
+
+def test_unordered_results_come_with_the_index_of_their_task():
+    tasks = [-3, 4, -1, 0, 7, -2]
+    with ProcessBackend(jobs=2) as backend:
+        got = list(backend.imap_unordered(abs, tasks))
+    assert sorted(k for k, _ in got) == list(range(len(tasks)))
+    assert all(result == abs(tasks[k]) for k, result in got)
 
 
 _CTRL_C_AFTER_THE_WORKER = """
