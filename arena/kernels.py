@@ -587,7 +587,6 @@ def substeps_car(
     """
     reach = kt[REACH]
     limit = kt[MAX_SUBSTEP_TRAVEL]
-    margin = reach + kt[CONTACT_SKIN] + kt[BROAD_MARGIN_CELLS] / inv
     passes = int(kt[PASSES_PER_SUBSTEP])
     remaining = 1.0
     touched = False
@@ -602,7 +601,7 @@ def substeps_car(
         remaining = 0.0 if dt >= remaining else remaining - dt
         unsettled = False
         # Only a car whose centre is within reach of a wall can touch one.
-        if sdf_nearest_point(sdf, base, inv, sdf_h, sdf_w, x, y) < margin:
+        if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x, y, 0.0, 0.0, 0.0):
             x, y, vx, vy, omega, hit, nx, ny, still = settle_car(
                 kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy,
                 omega, passes, True,
@@ -624,7 +623,8 @@ def substeps_car(
 @numba.njit(cache=True)
 def near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x, y, vx, vy, omega):
     """The broad phase: can the car touch a wall during the step? (The field is 1-Lipschitz,
-    so a car farther from every wall than the step carries its outline cannot.)"""
+    so a car farther from every wall than the step carries its outline cannot.) With zero
+    velocities: can the car touch a wall where it stands?"""
     reach = kt[REACH]
     margin = reach + kt[CONTACT_SKIN] + kt[BROAD_MARGIN_CELLS] / inv
     point_speed = length(vx, vy) + abs(omega) * reach
@@ -931,7 +931,6 @@ def resolve_cars(
         root[cars[j]] = cars[j]
     hl, hw, held = kt[HALF_LENGTH], kt[HALF_WIDTH], kt[HELD_COSINE]
     settle_passes = int(kt[CONTACT_ITERATIONS])
-    reach_margin = kt[REACH] + kt[CONTACT_SKIN]
     for _ in range(int(kt[CAR_CONTACT_ITERATIONS])):
         if n_over == 0:
             break
@@ -969,9 +968,8 @@ def resolve_cars(
         for m in range(n_moved):
             c = moved[m]
             mark[c] = False
-            # The broad phase of the sub-steps: a car this far from every wall cannot touch.
-            if sdf_nearest_point(sdf, car_sdf_base[c], car_inv_cell[c], sdf_h, sdf_w, x[c],
-                                 y[c]) >= reach_margin + kt[BROAD_MARGIN_CELLS] / car_inv_cell[c]:
+            if not near_wall(kt, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], x[c],
+                             y[c], 0.0, 0.0, 0.0):
                 continue
             x[c], y[c], vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car_call(
                 kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], corners,
@@ -994,14 +992,12 @@ def place_jams(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, c
     """Put the ``n_jam`` cars ``jam`` at their start poses moved by ``t`` times their group's
     displacement ``dx[group], dy[group]``, settled off walls (positions only); returns whether
     no pair of ``pairs`` overlaps then."""
-    reach_margin = kt[REACH] + kt[CONTACT_SKIN]
     for m in range(n_jam):
         c = jam[m]
         x[c] = x0[c] + t * dx[group[m]]
         y[c] = y0[c] + t * dy[group[m]]
-        if t > 0.0 and sdf_nearest_point(
-            sdf, car_sdf_base[c], car_inv_cell[c], sdf_h, sdf_w, x[c], y[c]
-        ) < reach_margin + kt[BROAD_MARGIN_CELLS] / car_inv_cell[c]:
+        if t > 0.0 and near_wall(kt, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], x[c],
+                                 y[c], 0.0, 0.0, 0.0):
             x[c], y[c], _, _, _, _, _, _, _ = settle_car_call(
                 kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], corners,
                 track_id[c], x[c], y[c], h[c], vx[c], vy[c], om[c],
