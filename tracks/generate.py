@@ -3,8 +3,9 @@
 Control points are placed by angle around the middle of the area (so the loop never crosses
 itself) at random distances, with random widths; the smooth curve through them gives corners of
 varied radius. A candidate that fails validation (a corner too tight for its width, a track
-too close to itself) is replaced by the next candidate from a generator derived from the same
-seed, so the same seed always gives the same track.
+too close to itself) or whose grid fits none of the random-start ranges is replaced by the
+next candidate from a generator derived from the same seed, so the same seed always gives the
+same track.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ RANDOMIZE_CHOICES = (
     Randomize(x=(-2.0, 2.0), y=(-2.0, 2.0), heading=(-5.0, 5.0)),
 )
 """Randomised-start ranges a generated track gets: the widest that keeps every car a random
-start can place clear of the walls (none if even the last does not)."""
+start can place clear of the walls (a candidate that not even the last fits is replaced)."""
 
 
 ELONGATED = 2.0
@@ -168,13 +169,15 @@ def generate(
             "start": {"slots": DEFAULT_START_SLOTS},
         }
         try:
-            track = io.from_data(doc, source="generated")
+            # Compiled once, with its random-start ranges: the distance grids cost the most.
+            ranges = _random_starts(io.from_data(doc, source="generated", compile=False))
+            if ranges is not None:
+                return io.from_data({**doc, "randomize": ranges}, source="generated")
+            last = TrackError("generated", "randomize", "no random-start ranges fit the grid")
         except TrackError as e:
             if e.field in ("name", "size", "size[0]", "size[1]"):
                 raise e.in_file("generate") from None
             last = e
-            continue
-        return _with_random_starts(track, doc)
     raise TrackError(
         "generate", "", f"no valid track in {MAX_ATTEMPTS} attempts for seed {seed} ({last})"
     )
@@ -196,14 +199,15 @@ def _pair(value: Any, field: str, *, whole: bool) -> tuple[Any, Any]:
     return float(items[0]), float(items[1])
 
 
-def _with_random_starts(track: Track, doc: dict[str, Any]) -> Track:
-    """The track with the first of :data:`RANDOMIZE_CHOICES` its slots allow (or as it is)."""
-    area = geometry.drivable_area(track)
+def _random_starts(track: Track) -> dict[str, list[float]] | None:
+    """The ``randomize`` document of the first of :data:`RANDOMIZE_CHOICES` the track's slots
+    allow (None if none does: the candidate is then replaced, so every generated track has
+    random starts)."""
+    area = track.drivable_area()
     for choice in RANDOMIZE_CHOICES:
         try:
             geometry.check_random_starts(area, track.start, choice)
         except TrackError:
             continue
-        ranges = {"x": list(choice.x), "y": list(choice.y), "heading": list(choice.heading)}
-        return io.from_data({**doc, "randomize": ranges}, source="generated")
-    return track
+        return {"x": list(choice.x), "y": list(choice.y), "heading": list(choice.heading)}
+    return None

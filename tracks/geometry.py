@@ -231,7 +231,8 @@ def sample_centerline(line: Centerline) -> Curve:
     """Sample a centre line as a closed curve about :data:`SAMPLE_SPACING` apart.
 
     Raises:
-        TrackError: two consecutive control points coincide, or a sharp corner turns back.
+        TrackError: two consecutive control points coincide, a sharp corner turns back, or an
+            edge runs backwards (a corner tighter than half the width there).
     """
     p = np.asarray(line.points, dtype=float)
     n = len(p)

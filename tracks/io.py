@@ -514,8 +514,8 @@ def _generated(path: str, what: str) -> Callable[[TrackError], TrackError]:
     return reword
 
 
-def _build(fields: dict[str, Any], source: str) -> Track:
-    """Materialise, check and compile a track from checked fields."""
+def _build(fields: dict[str, Any], source: str, compile: bool = True) -> Track:
+    """Materialise, check and (with ``compile``) compile a track from checked fields."""
     size = fields["size"]
     cache: dict[str, Any] = {}
     if fields["walls"] is not None:
@@ -552,7 +552,8 @@ def _build(fields: dict[str, Any], source: str) -> Track:
     try:
         geometry.check_placements(area, track.checkpoints, track.start, size,
                                    track.randomize)
-        cache["compiled"] = _compile(track, cache)
+        if compile:
+            cache["compiled"] = _compile(track, cache)
     except TrackError as e:
         for reword in rewords:
             e = reword(e)
@@ -593,14 +594,21 @@ def compile_checked(track: Track) -> CompiledTrack:
         raise e.in_file(track.source) from None
 
 
-def from_data(doc: Any, source: str = "<data>") -> Track:
+def from_data(doc: Any, source: str = "<data>", *, compile: bool = True) -> Track:
     """A validated track from already-loaded YAML data (mappings, lists, numbers, text).
+
+    Args:
+        doc: the document's data.
+        source: what error messages call the file.
+        compile: also compile it now (the distance grids, and the checks that need them:
+            every checkpoint reachable); with False that waits for the first use of
+            ``track.compiled``, which raises what compiling finds.
 
     Raises:
         TrackError: naming ``source``, the field and the reason.
     """
     try:
-        return _build(_fields(doc), source)
+        return _build(_fields(doc), source, compile)
     except TrackError as e:
         raise e.in_file(source) from None
 

@@ -113,3 +113,25 @@ def test_elongated_areas_give_valid_tracks_that_fill_them(size):
         assert t.centerline is not None
         along = np.array(t.centerline.points)[:, long_axis]
         assert np.ptp(along) > 0.75 * max(size)
+
+
+def test_a_candidate_that_no_random_start_ranges_fit_is_replaced(monkeypatch):
+    from tracks import geometry
+    from tracks.generate import RANDOMIZE_CHOICES
+
+    first = tracks.generate(seed=3)
+    checks = []
+    real = geometry.check_random_starts
+
+    def refuse_the_first_candidate(area, slots, ranges):
+        if ranges in RANDOMIZE_CHOICES:  # the generator's tries (loading checks the others)
+            checks.append(ranges)
+            if len(checks) <= len(RANDOMIZE_CHOICES):
+                raise tracks.TrackError("", "randomize", "touches a wall")
+        return real(area, slots, ranges)
+
+    monkeypatch.setattr(geometry, "check_random_starts", refuse_the_first_candidate)
+    replaced = tracks.generate(seed=3)
+    assert checks[: len(RANDOMIZE_CHOICES)] == list(RANDOMIZE_CHOICES)  # every one was tried
+    assert replaced.randomize in RANDOMIZE_CHOICES
+    assert replaced.centerline != first.centerline  # another candidate of the same seed

@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from track_docs import LINE_DOC, WAIST, WALLS_DOC, doc, text
 
@@ -509,3 +510,18 @@ def test_numbers_may_be_ints_floats_or_exponents():
     assert t.checkpoint_radius == 30.0
     t = tracks.parse(text(WALLS_DOC).replace("checkpoint_radius: 30", "checkpoint_radius: 3e1"))
     assert t.checkpoint_radius == 30.0
+
+
+def test_compiling_can_wait_for_first_use():
+    from tracks import io
+
+    eager = io.from_data(copy.deepcopy(LINE_DOC), source="ring.yaml")
+    lazy = io.from_data(copy.deepcopy(LINE_DOC), source="ring.yaml", compile=False)
+    assert "compiled" not in lazy._cache and lazy == eager
+    assert np.array_equal(lazy.compiled.sdf, eager.compiled.sdf)
+    cut_off = walls(obstacles=[[[195, 0], [205, 0], [205, 300], [195, 300]]]) | {
+        "checkpoints": [[50, 250], [300, 150], [50, 50]]
+    }
+    track = io.from_data(cut_off, source="cut.yaml", compile=False)  # the other checks pass
+    with pytest.raises(TrackError, match=r"^cut.yaml: checkpoints\[1\]: cannot be reached"):
+        _ = track.compiled
