@@ -88,3 +88,27 @@ def test_the_stuck_counts_start_afresh_on_a_reset():
         state = step(world, state, drives[-1] * 3 + 1)
     assert np.all(np.array(drives) == 2)
     assert np.all(driver.act(state) // 3 == 0)
+
+
+def test_full_grids_race_every_bundled_track_to_the_finish():
+    # Every track's own race: a full grid of scripted cars, collisions on, the track's laps.
+    # Knocked into walls and into each other, every car still finishes within the solo
+    # bound of every bundled track per lap (a driver that never backed away left one car
+    # of esses going round in circles against a wall).
+    names = tracks.names()
+    loaded = [tracks.load(n) for n in names]
+    grid = [len(t.start) for t in loaded]
+    track_id = np.repeat(np.arange(len(names)), grid)
+    laps = np.repeat([t.laps for t in loaded], grid)
+    world = make_world([t.compiled for t in loaded], track_id=track_id, race_id=track_id,
+                       laps=laps, params=SimParams(collisions=True))
+    slots = np.concatenate([np.arange(k) for k in grid])
+    state = reset(world, np.random.default_rng(0), slots=slots)
+    bound = laps * (np.repeat([t.lap_length for t in loaded], grid) / 3.0 + 100.0)
+    driver = PurePursuitDriver(world)
+    for _ in range(int(bound.max())):
+        state = step(world, state, driver.act(state))
+    assert state.car_hits.sum() > 1000  # they did race each other
+    late = {names[t] for t, done, s, b in zip(track_id, state.finished, state.finish_step, bound,
+                                              strict=True) if not done or s > b}
+    assert not late, f"cars late on {sorted(late)}"
