@@ -179,7 +179,8 @@ time.sleep(120)
 
 
 _CTRL_C = """
-import multiprocessing, sys, time
+import multiprocessing, signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, not as inherited
 from concurrent.futures.process import BrokenProcessPool
 from tournaments.backends import INTERRUPT_GRACE, ProcessBackend
 backend = ProcessBackend(jobs=2)
@@ -233,6 +234,7 @@ def task(_):  # the Ctrl-C ends this worker first and reaches the main process 0
     os.kill(os.getpid(), signal.SIGINT)
 
 if __name__ == "__main__":
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, not inherited
     try:
         with ProcessBackend(jobs=1) as backend:
             backend.map(task, [0])
