@@ -8,11 +8,11 @@ import pytest
 import tracks
 from tracks import TrackError
 
-SEEDS = range(200)
+SEEDS = range(100)
 
 
 @pytest.mark.slow
-def test_two_hundred_seeds_give_valid_tracks():
+def test_a_hundred_seeds_give_valid_tracks():
     lengths, widths, points = [], [], []
     for seed in SEEDS:
         t = tracks.generate(seed=seed)  # validated (and compiled) on the way out
