@@ -169,7 +169,7 @@ class ProcessBackend(Backend):
     ) -> Iterator[tuple[int, R]]:
         pool = self._executor()
         futures: list[Future[R]] = [pool.submit(fn, task) for task in tasks]
-        index = {id(f): k for k, f in enumerate(futures)}
+        index = {f: k for k, f in enumerate(futures)}
         try:
             for future in futures if ordered else as_completed(futures):
                 try:
@@ -180,7 +180,7 @@ class ProcessBackend(Backend):
                     time.sleep(INTERRUPT_GRACE)  # a Ctrl-C on its way is raised here
                     raise UserError(f"{self._option}: a worker process ended before its "
                                     "task did (killed, or out of memory?)") from None
-                yield index[id(future)], result
+                yield index[future], result
         finally:
             for future in futures:  # a no-op for the finished; frees the pool when left early
                 future.cancel()
