@@ -92,8 +92,12 @@ def _sensor_arrays(spec: Any, n: int, where: str) -> tuple[NDArray[np.float64], 
     """(angles (S,), reaches (S,)) from ``{"angles": [...], "reaches": [...]}``."""
     if not isinstance(spec, Mapping) or set(spec) != {"angles", "reaches"}:
         raise ValueError(f"{where}: must be a mapping with 'angles' and 'reaches'")
-    angles = np.asarray(spec["angles"], dtype=np.float64).reshape(-1)
-    reaches = np.asarray(spec["reaches"], dtype=np.float64).reshape(-1)
+    try:
+        angles = np.asarray(spec["angles"], dtype=np.float64).reshape(-1)
+        reaches = np.asarray(spec["reaches"], dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: angles and reaches must be lists of numbers, got "
+                         f"{spec['angles']!r} and {spec['reaches']!r}") from None
     if angles.shape != (n,) or reaches.shape != (n,):
         raise ValueError(f"{where}: this env's observation has {n} wall sensors; got "
                          f"{angles.size} angles and {reaches.size} reaches")
@@ -194,11 +198,18 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise ValueError(f"actions: must be 'discrete' or 'continuous', not {actions!r}")
         if start not in ("fixed", "random"):
             raise ValueError(f"start: must be 'fixed' or 'random', not {start!r}")
-        for value, name, low in ((max_steps, "max_steps", 1), (max_cycles, "max_cycles", 1),
-                                 (laps, "laps", 0), (n_opponents, "n_opponents", 0),
-                                 (trail_length, "trail_length", 0)):
+        if max_cycles is None:
+            _check_count(max_steps, "max_steps", 1)
+        for value, name, low in ((max_cycles, "max_cycles", 1), (laps, "laps", 0),
+                                 (n_opponents, "n_opponents", 0)):
             if value is not None:
                 _check_count(value, name, low)
+        _check_count(trail_length, "trail_length", 0)
+        if car is not None and not isinstance(car, CarParams):
+            raise ValueError(f"car: must be an arena.CarParams, got {car!r}")
+        if isinstance(names, str):
+            raise ValueError(f"names: expected a list of {n_cars} names, got the string "
+                             f"{names!r}")
         for flag, name in ((collisions, "collisions"),
                            (keep_finished_agents, "keep_finished_agents")):
             if not isinstance(flag, bool | np.bool_):
@@ -228,6 +239,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
             self.track.compiled, self.n_cars, race_id=np.zeros(self.n_cars, np.int64),
             laps=self.laps, params=params,
         )
+        if car is not None and car != CarParams():
+            self._check_grid_fits(car)
         self.possible_agents: list[str] = [f"car_{i}" for i in range(self.n_cars)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -318,6 +331,17 @@ class RacingEnv(pettingzoo.ParallelEnv):
             reaches[self._index[agent]] = r
         return angles, reaches
 
+    def _check_grid_fits(self, car: CarParams) -> None:
+        """Refuse a car model whose body, on the grid slots the env's cars start from, touches
+        a wall or another car (the track's grid is checked for the default car only)."""
+        grid = self.world.start_poses[0, : self.n_cars]
+        try:
+            check_clear(self.world, grid, "grid")
+        except ValueError as e:
+            raise ValueError(f"car: a {car.length:g} x {car.width:g} car does not fit the start "
+                             f"grid of track {self.track.name!r}: "
+                             f"{str(e).removeprefix('grid: ')}") from None
+
     def _layout(self) -> None:
         """Columns of the observation vector: its size D, where each sensor goes, a template.
 
@@ -373,6 +397,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
 
     @max_cycles.setter
     def max_cycles(self, value: int) -> None:
+        _check_count(value, "max_cycles", 1)
         self.max_steps = int(value)
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -402,6 +427,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
         """
         if seed is not None:
             self.np_random, self._np_random_seed = seeding.np_random(seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"options: must be a dict such as {{'start': 'random'}}, got "
+                             f"{options!r}")
         opts = dict(options or {})
         unknown = sorted(set(opts) - {"start", "poses", "sensors"})
         if unknown:
@@ -519,6 +547,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
             ValueError: an unknown agent, an action that does not fit one car's entry, or a
                 discrete action outside 0..8.
         """
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions: expected a dict {{agent: action}}, got "
+                             f"{type(actions).__name__}")
         index = self._index
         act = self._neutral.copy()
         discrete = act.ndim == 1
@@ -529,8 +560,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
                 if discrete:
                     if (type(a) is not int and not _integer(a)) or not 0 <= a <= 8:
                         raise ValueError(f"a discrete action is an integer 0..8, not {a!r}")
-                elif np.shape(a) != (2,) or np.iscomplexobj(a):
-                    raise ValueError(f"a continuous action is (drive, steer), not {a!r}")
+                elif np.shape(a) != (2,) or np.asarray(a).dtype.kind not in "iuf":
+                    raise ValueError(f"a continuous action is two numbers (drive, steer), "
+                                     f"not {a!r}")
                 act[i] = a
         except KeyError:
             raise ValueError(f"actions: unknown agent {agent!r}") from None

@@ -13,7 +13,7 @@ import arena
 import tracks
 from agents import Driver, SensorDriver, SensorDriverParams
 from agents.scripted import PurePursuitDriver
-from arena import ScoringParams, SimParams
+from arena import CarParams, ScoringParams, SimParams
 from arena.env import INFO_FIELDS, RacingEnv
 
 
@@ -76,6 +76,14 @@ def test_bad_options_are_one_line_errors() -> None:
         env.reset(options={"sensors": {"car_0": {"angles": [0.0], "reaches": [10.0]}}})
     with pytest.raises(ValueError, match="poses"):
         env.reset(options={"poses": [[50, 150, 90]]})
+    with pytest.raises(ValueError, match=r"^options: must be a dict"):
+        env.reset(options=["start"])  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^sensors: angles and reaches must be lists of num"):
+        arena.parallel_env(sensors={"angles": "ab", "reaches": "cd"})
+    with pytest.raises(ValueError, match=r"^names: expected a list of 2 names, got the string"):
+        arena.parallel_env(n_cars=2, names="ab")
+    with pytest.raises(ValueError, match=r"^max_cycles: must be an integer >= 1"):
+        env.max_cycles = -5
     with pytest.raises(RuntimeError, match="reset"):
         arena.parallel_env().step({})
     env.reset()
@@ -91,9 +99,11 @@ def test_bad_options_are_one_line_errors() -> None:
 
 
 @pytest.mark.parametrize(("option", "value"), [
-    ("n_cars", True), ("n_cars", 0), ("max_steps", 2.7), ("max_cycles", 0), ("laps", 2.5),
+    ("n_cars", True), ("n_cars", 0), ("max_steps", 2.7), ("max_steps", None),
+    ("max_cycles", 0), ("laps", 2.5),
     ("laps", -1), ("n_opponents", -3), ("trail_length", -1), ("collisions", "no"),
     ("keep_finished_agents", 1), ("render_scale", 0.0), ("render_scale", float("nan")),
+    ("car", "small"),
 ])
 def test_bad_constructor_arguments_name_the_argument(option: str, value: object) -> None:
     with pytest.raises(ValueError, match=f"^{option}: must be"):
@@ -105,14 +115,33 @@ def test_bad_continuous_actions_are_errors_naming_the_agent() -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match="NaN"):
         env.step({"car_0": np.array([1.0, np.nan], np.float32)})
-    for wrong in (1.0, np.array([1 + 5j, 0j])):  # complex: not in the Box, not cast silently
+    # Complex numbers, strings and booleans are not in the Box: refused, not cast silently.
+    for wrong in (1.0, np.array([1 + 5j, 0j]), np.array(["1", "-1"]), [True, False],
+                  (10**400, 0.0)):  # beyond float64
         with pytest.raises(ValueError, match=r"actions\['car_1'\]: a continuous action is"):
             env.step({"car_1": wrong})
-    with pytest.raises(ValueError, match=r"actions\['car_1'\]: int too large"):
-        env.step({"car_1": (10**400, 0.0)})  # beyond float64
+    for not_a_dict in ([[1.0, 0.0], [1.0, 0.0]], None):
+        with pytest.raises(ValueError, match=r"^actions: expected a dict"):
+            env.step(not_a_dict)  # type: ignore[arg-type]
     # A refused step leaves the episode as it was: the next good step is the first.
     _, _, _, _, infos = env.step({"car_0": np.array([1.0, 0.0]), "car_1": [1.0, 0.0]})
     assert infos["car_0"]["step"] == 1 and np.isfinite(infos["car_0"]["pos"]).all()
+
+
+def test_a_car_model_must_fit_the_start_grid() -> None:
+    """A larger car than the tracks are checked for is refused where its grid slots overlap
+    (cars given such slots would start interlocked), and accepted where they do not."""
+    with pytest.raises(ValueError, match=r"^car: a 50 x 25 car does not fit the start grid of "
+                                         r"track 'oval': car \d at .* overlaps car \d"):
+        arena.parallel_env(track="oval", n_cars=8, car=CarParams(length=50, width=25))
+    one = arena.parallel_env(track="oval", n_cars=1, car=CarParams(length=50, width=25))
+    one.reset(seed=0)  # a single car overlaps nothing
+    env = arena.parallel_env(track="oval", n_cars=8, car=CarParams(length=22, width=11))
+    for start in ("fixed", "random"):
+        env.reset(seed=1, options={"start": start})
+        for _ in range(20):
+            _, _, _, _, infos = env.step(dict.fromkeys(env.agents, 7))
+        assert all(i["speed"] > 1.0 for i in infos.values())  # every car got away
 
 
 def test_infos_describe_the_cars() -> None:
