@@ -12,7 +12,7 @@ arrays:
   laps, finished 0/1, finish step (-1 before), wall hits, car hits, rank, next checkpoint).
 
 :class:`ReplayRecorder` collects states as a race runs; :class:`Replay` reads a file and turns
-it into frames (:class:`arena.render.Renderer`), a GIF (Pillow) or an MP4 (only where
+it into frames (:class:`arena.render.Renderer`), a GIF (:mod:`arena.gif`) or an MP4 (only where
 ``imageio`` with ``imageio-ffmpeg`` is installed).
 """
 
@@ -22,16 +22,19 @@ import importlib.util
 import io
 import json
 import os
+import zipfile
+import zlib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.lib import format as npy
 from numpy.typing import NDArray
-from PIL import Image
 
 import tracks as tracks_lib
+from arena.gif import write_gif
 from arena.npz import read_npz
 from arena.render import Frame, Renderer, standings
 from arena.scoring import ranks
@@ -47,12 +50,12 @@ FIELDS = (
     "wall_hits", "car_hits", "rank", "next_checkpoint",
 )
 """State columns recorded per car and step."""
-GIF_COLOURS = 128
-"""Palette size of GIFs."""
 TRAIL = 40
 """Steps of trail drawn behind each car."""
 MAX_BYTES = 1 << 30
 """The largest replay read, bytes of arrays (about 2 million steps of 8 cars)."""
+MAX_HEADER_BYTES = 1 << 26
+"""The largest header :func:`is_replay` reads, bytes."""
 
 
 class ReplayError(ValueError):
@@ -60,6 +63,54 @@ class ReplayError(ValueError):
 
     def __init__(self, path: str | os.PathLike[str], field: str, reason: str) -> None:
         super().__init__(f"{os.fspath(path)}: {field}: {reason}")
+
+
+def _required(source: Path, header: dict[str, Any], key: str) -> Any:
+    """``header[key]``; a :class:`ReplayError` ``header.KEY: missing`` where it is not there."""
+    if key not in header:
+        raise ReplayError(source, f"header.{key}", "missing")
+    return header[key]
+
+
+def _shown(value: Any) -> str:
+    """A header value as an error shows it (short)."""
+    text = json.dumps(value)
+    return text if len(text) <= 40 else f"{text[:37]}..."
+
+
+def _check_counts(source: Path, header: dict[str, Any], recorded: int) -> None:
+    """Refuse a header whose ``laps`` is not a whole number in 0..:data:`tracks.io.MAX_LAPS` or
+    whose ``steps`` is not the ``recorded`` steps the states hold."""
+    from tracks.io import MAX_LAPS
+
+    for key, low, high in (("laps", 0, MAX_LAPS), ("steps", recorded, recorded)):
+        value = _required(source, header, key)
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ReplayError(source, f"header.{key}", f"must be a whole number, got "
+                              f"{_shown(value)}")
+        if not low <= value <= high:
+            span = f"{low}..{high}" if low != high else f"{recorded}, the steps the states hold"
+            raise ReplayError(source, f"header.{key}", f"must be {span}, got {value}")
+
+
+def is_replay(path: str | os.PathLike[str]) -> bool:
+    """``path`` is a regular file whose header says it is a racearena replay (of any version;
+    the states are not read): a file ``racearena race --record`` may replace."""
+    source = Path(path)
+    if not source.is_file():  # a pipe would be waited on for ever
+        return False
+    try:
+        with zipfile.ZipFile(source) as archive:
+            info = archive.getinfo("header.npy")
+            if info.file_size > MAX_HEADER_BYTES:
+                return False
+            with archive.open(info) as f:
+                raw = npy.read_array(f, allow_pickle=False)
+        header = json.loads(np.asarray(raw).astype(np.uint8).tobytes().decode("utf-8"))
+    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error,
+            NotImplementedError, RuntimeError, OverflowError, MemoryError, RecursionError):
+        return False
+    return isinstance(header, dict) and header.get("format") == FORMAT
 
 
 def state_row(state: CarState, rank: NDArray[np.integer] | None = None) -> NDArray[np.float32]:
@@ -194,8 +245,8 @@ class Replay:
         if header.get("version") != VERSION:
             raise ReplayError(source, "header.version",
                               f"unsupported version {header.get('version')!r}")
-        fields = header.get("fields")
-        drivers = header.get("drivers")
+        fields = _required(source, header, "fields")
+        drivers = _required(source, header, "drivers")
         for key, value in (("fields", fields), ("drivers", drivers)):
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
                 raise ReplayError(source, f"header.{key}", "must be a list of names")
@@ -208,10 +259,18 @@ class Replay:
             raise ReplayError(source, "states", "shape does not match the header")
         if not np.isfinite(states).all():
             raise ReplayError(source, "states", "holds a value that is not a finite number")
+        _check_counts(source, header, int(states.shape[0]) - 1)
+        track_yaml = _required(source, header, "track_yaml")
+        if not isinstance(track_yaml, str):
+            raise ReplayError(source, "header.track_yaml", "must be a track document (a string)")
         try:
-            track = tracks_lib.parse(str(header["track_yaml"]), source=f"{source}:track_yaml")
-        except (KeyError, ValueError) as err:
+            track = tracks_lib.parse(track_yaml, source=f"{source}:track_yaml")
+        except ValueError as err:
             raise ReplayError(source, "header.track_yaml", str(err)) from None
+        name = _required(source, header, "track")
+        if name != track.name:
+            raise ReplayError(source, "header.track", f"must be the name of the track in "
+                              f"track_yaml ({track.name!r}), got {_shown(name)}")
         return cls(header, states, track)
 
     def frames(
@@ -251,7 +310,8 @@ class Replay:
         self, path: str | os.PathLike[str], *, fps: float = 30.0, every: int = 2,
         scale: float = 1.5,
     ) -> Path:
-        """Write the race as an animated GIF (Pillow); returns the path.
+        """Write the race as an animated GIF (:func:`arena.gif.write_gif`: frame by frame, in
+        memory that does not grow with the race); returns the path.
 
         Args:
             path: the GIF to write.
@@ -259,17 +319,7 @@ class Replay:
             every: draw every ``every``-th step.
             scale: pixels per track unit.
         """
-        rgb = [Image.fromarray(f) for f in self.frames(scale=scale, every=every)]
-        # One palette from the first frame (every car, the track and the panel are in it)
-        # for all frames: several times faster than quantising each frame on its own.
-        palette = rgb[0].quantize(colors=GIF_COLOURS, method=Image.Quantize.MEDIANCUT)
-        frames = [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in rgb]
-        target = Path(path)
-        frames[0].save(
-            target, save_all=True, append_images=frames[1:], duration=round(1000 / fps),
-            loop=0, optimize=False,
-        )
-        return target
+        return write_gif(self.frames(scale=scale, every=every), path, fps=fps)
 
     def save_mp4(
         self, path: str | os.PathLike[str], *, fps: float = 30.0, every: int = 1,
@@ -337,6 +387,7 @@ __all__ = [
     "Replay",
     "ReplayError",
     "ReplayRecorder",
+    "is_replay",
     "mp4_available",
     "state_row",
 ]

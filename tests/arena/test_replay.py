@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import zipfile
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from PIL import Image
 
 import arena.sim
 import tracks
-from arena.replay import FIELDS, Replay, ReplayError, mp4_available
+from arena.replay import FIELDS, Replay, ReplayError, is_replay, mp4_available
 
 
 def test_round_trip_without_pickle(tmp_path: Path, recorded) -> None:
@@ -125,6 +126,42 @@ def test_damaged_or_odd_replays_are_one_line_errors(tmp_path: Path, recorded) ->
         (None, np.where(states == states[5, 0, 0], np.nan, states).astype(np.float32),
          "states: holds a value that is not a finite number"),
     ]
+    without = {k: v for k, v in header.items() if k != "track_yaml"}
+    cases += [
+        (without, None, r"header\.track_yaml: missing$"),
+        ({**header, "track_yaml": 5}, None, r"header\.track_yaml: must be a track document"),
+        ({**header, "laps": "x"}, None, r'header\.laps: must be a whole number, got "x"$'),
+        ({**header, "laps": True}, None, "header.laps: must be a whole number, got true"),
+        ({**header, "laps": 2.0}, None, r"header\.laps: must be a whole number, got 2\.0"),
+        ({**header, "laps": -1}, None, r"header\.laps: must be 0\.\.1000, got -1$"),
+        ({**header, "steps": -1}, None,
+         "header.steps: must be 60, the steps the states hold, got -1$"),
+        ({**header, "steps": 59}, None, "header.steps: must be 60, the steps the states hold"),
+        ({**header, "steps": None}, None, "header.steps: must be a whole number, got null"),
+        ({k: v for k, v in header.items() if k != "steps"}, None, r"header\.steps: missing$"),
+        ({**header, "track": 5}, None,
+         r"header\.track: must be the name of the track in track_yaml \('classic'\), got 5$"),
+        ({**header, "track": "oval"}, None, 'header.track: .*, got "oval"$'),
+        ({k: v for k, v in header.items() if k != "drivers"}, None, r"header\.drivers: missing"),
+    ]
     for i, (h, s, match) in enumerate(cases):
-        with pytest.raises(ReplayError, match=match):
-            Replay.load(_resaved(good, tmp_path / f"case{i}.npz", header=h, states=s))
+        path = tmp_path / f"case{i}.npz"
+        with pytest.raises(ReplayError, match=f"^{re.escape(str(path))}: {match}"):
+            Replay.load(_resaved(good, path, header=h, states=s))
+
+
+def test_is_replay_reads_only_the_header(tmp_path: Path, recorded) -> None:
+    rec, _ = recorded
+    good = rec.save(tmp_path / "good.npz")
+    assert is_replay(good)
+    older = tmp_path / "older.npz"  # another version, damaged states: still a replay
+    text = json.dumps({**Replay.load(good).header, "version": 0}).encode()
+    np.savez(older, header=np.frombuffer(text, np.uint8), states=np.zeros(3, np.float32))
+    assert is_replay(older)
+    (tmp_path / "notes.npz").write_text("hello")
+    np.savez(tmp_path / "checkpoint.npz", genomes=np.zeros(3))
+    np.savez(tmp_path / "json.npz", header=np.frombuffer(b'{"format": "x"}', np.uint8))
+    np.savez(tmp_path / "pickled.npz", header=np.array([{"format": "racearena-replay"}]))
+    (tmp_path / "folder.npz").mkdir()
+    for name in ("notes", "checkpoint", "json", "pickled", "folder", "missing"):
+        assert not is_replay(tmp_path / f"{name}.npz"), name

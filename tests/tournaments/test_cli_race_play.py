@@ -86,7 +86,13 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
     for argv, needle in (
         ([str(recorded), "--out", str(tmp_path / "r.avi")], "r.avi: the animation must end in"),
         ([str(tmp_path / "none.npz")], "none.npz: file: no such file"),
-        ([str(recorded), "--every", "0"], "--every must be >= 1"),
+        ([str(recorded), "--out", str(gif), "--every", "0"],
+         "racearena replay: --every must be >= 1, got 0"),
+        ([str(recorded), "--out", str(gif), "--scale", "1000"],
+         "racearena replay: --scale must be in (0, 8], got 1000"),
+        ([str(recorded), "--every", "3"], "racearena replay: --every applies only with --out"),
+        ([str(recorded), "--scale", "3"], "racearena replay: --scale applies only with --out"),
+        ([str(recorded), "--fps", "10"], "racearena replay: --fps applies only with --out"),
         ([str(recorded), "--out", str(gif), "--fps", "0.001"], "--fps must be 0.1..1000"),
         ([str(recorded), "--out", str(page), "--fps", "inf"], "--fps must be 0.1..1000, got inf"),
     ):
@@ -111,6 +117,16 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
         (["--drivers", "scripted", "--laps", "1001"], "--laps must be 0..1000, got 1001"),
         (["--drivers", "scripted", "--laps", str(10**30)], "must be 0..1000, got a very large"),
         (["--drivers", "scripted", "--steps", str(10**30)], "--steps must be 1..1000000"),
+        (["--drivers", "scripted", "--gif-every", "3"],
+         "racearena race: --gif-every applies only with --gif"),
+        (["--drivers", "scripted", "--gif-scale", "3"],
+         "racearena race: --gif-scale applies only with --gif"),
+        (["--drivers", "scripted", "--gif", "r.gif", "--gif-every", "0"],
+         "racearena race: --gif-every must be >= 1, got 0"),
+        (["--drivers", "scripted", "--gif", "r.gif", "--gif-scale", "1000"],
+         "racearena race: --gif-scale must be in (0, 8], got 1000"),
+        (["--drivers", "scripted", "--record", "checkpoint.npz"],
+         "checkpoint.npz: exists and is not a racearena replay; will not replace it"),
     ],
 )
 def test_race_bad_input_is_one_line_exit_2(
@@ -120,10 +136,52 @@ def test_race_bad_input_is_one_line_exit_2(
     monkeypatch.chdir(tmp_path)
     (tmp_path / "BAD").write_bytes(b"\x80\x04pickle")
     (tmp_path / "dir.npz").mkdir()
+    np.savez(tmp_path / "checkpoint.npz", genomes=np.zeros(3))
     rc = cli.main(["race", "--track", "classic", *argv])
     err = capsys.readouterr().err
     assert rc == 2 and needle in err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "r.gif").exists()
+    assert set(np.load(tmp_path / "checkpoint.npz")) == {"genomes"}  # left as it was
+
+
+def test_race_record_replaces_only_an_older_replay(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    recorded = tmp_path / "r.npz"
+    for steps in (10, 20):  # the second run replaces the first one's replay
+        assert cli.main(["race", "--track", "oval", "--drivers", "scripted", "--steps",
+                         str(steps), "--record", str(recorded)]) == 0
+        assert Replay.load(recorded).steps == steps
+    text = tmp_path / "notes.npz"
+    text.write_text("mine")
+    capsys.readouterr()
+    assert cli.main(["race", "--track", "oval", "--drivers", "scripted", "--steps", "10",
+                     "--record", str(text)]) == 2
+    assert "notes.npz: exists and is not a racearena replay" in capsys.readouterr().err
+    assert text.read_text() == "mine"
+
+
+def test_race_progress_on_stderr_quiet_and_json_clean(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tournaments.commands import race as race_cmd
+
+    argv = ["race", "--track", "oval", "--drivers", "scripted", "--laps", "1", "--json"]
+    assert cli.main(argv) == 0  # a short race: no progress at all
+    out, err = capsys.readouterr()
+    assert err == "" and json.loads(out)["track"] == "oval"
+    monkeypatch.setattr(race_cmd, "PROGRESS_AFTER", 0.0)  # as if the race were long
+    monkeypatch.setattr(race_cmd, "PROGRESS_EVERY", 0.0)
+    assert cli.main(argv) == 0
+    out, err = capsys.readouterr()
+    steps = json.loads(out)["steps"]  # stdout is the JSON alone
+    lines = err.splitlines()
+    assert lines and all(line.startswith("race oval: leader ") for line in lines)
+    assert lines[0].startswith("race oval: leader 0/1 laps, steps [")
+    assert f"leader 1/1 laps, steps [{'#' * 24}] {steps}/{steps}" in lines[-1]
+    assert cli.main([*argv, "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    assert err == "" and json.loads(out)["steps"] == steps
 
 
 def test_race_grid_order_and_finished_cars_coast() -> None:

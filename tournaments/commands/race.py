@@ -6,15 +6,25 @@ import argparse
 import json
 import os
 import tempfile
+import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tournaments.commands import check_range
 from tournaments.config import MAX_RACE_STEPS
 from tournaments.errors import UserError
 
+if TYPE_CHECKING:
+    from tournaments.race import Race
+
 #: Suffixes of the animations :meth:`arena.replay.Replay.save_video` writes.
 ANIMATION_SUFFIXES = (".gif", ".html", ".htm", ".mp4")
+#: Seconds a race runs before its progress shows on stderr (a short race prints none).
+PROGRESS_AFTER = 1.0
+#: Seconds between updates of the progress.
+PROGRESS_EVERY = 0.25
+#: Defaults of the animation options (``--gif-every``/``--gif-scale``, ``replay --every/--scale``).
+DEFAULT_EVERY, DEFAULT_SCALE = 2, 1.5
 
 
 def register(subparsers: Any) -> None:
@@ -47,11 +57,39 @@ def register(subparsers: Any) -> None:
     p.add_argument("--gif", type=Path, metavar="OUT",
                    help="write an animation of the race (.gif; .html, a page that plays it; "
                         ".mp4 with imageio-ffmpeg)")
-    p.add_argument("--gif-every", type=int, default=2, metavar="K",
-                   help="draw every K-th step in the animation (default 2)")
-    p.add_argument("--gif-scale", type=float, default=1.5, metavar="S",
-                   help="pixels per track unit of the animation (default 1.5)")
+    p.add_argument("--gif-every", type=int, metavar="K",
+                   help=f"draw every K-th step in the animation (default {DEFAULT_EVERY}; "
+                        "with --gif only)")
+    p.add_argument("--gif-scale", type=float, metavar="S",
+                   help=f"pixels per track unit of the animation (default {DEFAULT_SCALE}; "
+                        "with --gif only)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=race)
+
+
+def animation_options(command: str, every: tuple[str, int | None],
+                      scale: tuple[str, float | None], needs: str | None) -> tuple[int, float]:
+    """The ``every`` and ``scale`` of an animation, each given as ``(option, value or None)``;
+    ``needs`` is the option that writes the animation when it is missing (None when given).
+
+    Raises:
+        UserError: an option given without ``needs``, ``every`` below 1 or ``scale`` outside
+            (0, 8], naming only that option and its value.
+    """
+    for option, value in (every, scale):
+        if value is not None and needs is not None:
+            raise UserError(f"racearena {command}: --{option} applies only with --{needs}")
+    (every_option, k), (scale_option, s) = every, scale
+    check_range(command, every_option, k, 1)
+    if s is not None and not 0 < s <= 8:
+        raise UserError(f"racearena {command}: --{scale_option} must be in (0, 8], got "
+                        f"{_shown(s)}")
+    return (DEFAULT_EVERY if k is None else k), (DEFAULT_SCALE if s is None else s)
+
+
+def _shown(value: float) -> str:
+    text = f"{value:g}"
+    return text if len(text) <= 30 else "a very large number"
 
 
 def _names(specs: list[str]) -> list[str]:
@@ -79,8 +117,9 @@ def race(args: argparse.Namespace) -> int:
     check_range("race", "laps", args.laps, 0, MAX_LAPS)
     check_range("race", "steps", args.steps, 1, MAX_RACE_STEPS)
     check_range("race", "seed", args.seed, 0)
-    if args.gif_every < 1 or not 0 < args.gif_scale <= 8:
-        raise UserError("racearena race: --gif-every must be >= 1 and --gif-scale in (0, 8]")
+    every, scale = animation_options("race", ("gif-every", args.gif_every),
+                                     ("gif-scale", args.gif_scale),
+                                     None if args.gif is not None else "gif")
     if args.gif is not None and args.gif.suffix.lower() not in ANIMATION_SUFFIXES:
         raise UserError(f"{args.gif}: the animation must end in .gif, .html or .mp4")
     if args.record is not None and args.record.suffix.lower() != ".npz":
@@ -94,24 +133,32 @@ def race(args: argparse.Namespace) -> int:
     for path in (args.record, args.gif):
         if path is not None:
             check_writable(path)
+    if args.record is not None:
+        check_replaceable(args.record)
     recorder = None
     if args.record is not None or args.gif is not None:
         recorder = ReplayRecorder(track, names, r.laps,
                                   meta={"scoring": args.scoring, "start": args.start,
                                         "seed": args.seed})
 
+    progress = None if args.quiet else RaceProgress(r)
+
     def record(current: Race) -> None:
         if recorder is not None:
             recorder.add(current.state, current.ranks())
+        if progress is not None:
+            progress.update()
 
     result = run_race(r, record)
+    if progress is not None:
+        progress.close()
     if recorder is not None:
         replay = recorder.replay()
         if args.record is not None:
             write_output(lambda: replay.save(args.record), args.record)
         if args.gif is not None:
-            write_output(lambda: replay.save_video(args.gif, every=args.gif_every,
-                                             scale=args.gif_scale), args.gif)
+            write_output(lambda: replay.save_video(args.gif, every=every, scale=scale),
+                         args.gif)
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
         return 0
@@ -124,6 +171,56 @@ def race(args: argparse.Namespace) -> int:
         if path is not None:
             print(f"wrote {path}")
     return 0
+
+
+class RaceProgress:
+    """Steps done of the step limit and the leader's laps, on stderr
+    (:class:`tournaments.progress.ProgressBar`): shown once the race has run
+    :data:`PROGRESS_AFTER` seconds, so a short race prints nothing, and updated every
+    :data:`PROGRESS_EVERY` seconds, so the race runs at the same speed."""
+
+    def __init__(self, race: Race) -> None:
+        from tournaments.progress import ProgressBar
+
+        self.race = race
+        self.bar = ProgressBar(race.max_steps)  # draws nothing until updated
+        self._shown = False
+        self._next = time.perf_counter() + PROGRESS_AFTER
+
+    def update(self) -> None:
+        """Call after every step; draws now and then."""
+        now = time.perf_counter()
+        if now < self._next:
+            return
+        self._next = now + PROGRESS_EVERY
+        self._shown = True
+        self._draw()
+
+    def _draw(self) -> None:
+        race = self.race
+        laps = int(race.state.laps.max())
+        if race.laps > 0:  # a finished car coasting over the line makes no more laps
+            laps = min(laps, race.laps)
+        of = f"/{race.laps}" if race.laps > 0 else ""
+        self.bar.label = f"race {race.track.name}: leader {laps}{of} laps, steps"
+        self.bar.update(int(race.state.step))
+
+    def close(self) -> None:
+        """The last line (the steps run of the steps run, when the cars finished early)."""
+        if self._shown:
+            self.bar.total = max(int(self.race.state.step), 1)
+            self._draw()
+            self.bar.close()
+
+
+def check_replaceable(path: Path) -> None:
+    """Refuse a replay ``path`` that exists and is not a racearena replay (a checkpoint, say):
+    ``race --record`` replaces only an older replay."""
+    from arena.replay import is_replay
+
+    if path.exists() and not is_replay(path):
+        raise UserError(f"{path}: exists and is not a racearena replay; will not replace it "
+                        "(remove it or choose another --record)")
 
 
 def check_writable(path: Path) -> None:

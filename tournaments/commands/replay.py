@@ -8,7 +8,13 @@ from pathlib import Path
 from typing import Any
 
 from tournaments.commands import check_range
-from tournaments.commands.race import ANIMATION_SUFFIXES, write_output
+from tournaments.commands.race import (
+    ANIMATION_SUFFIXES,
+    DEFAULT_EVERY,
+    DEFAULT_SCALE,
+    animation_options,
+    write_output,
+)
 from tournaments.config import MAX_FPS, MIN_FPS
 from tournaments.errors import UserError
 
@@ -25,11 +31,11 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("replay", type=Path, metavar="REPLAY", help="the replay file (.npz)")
     p.add_argument("--out", type=Path, metavar="OUT", help="the animation or page to write")
-    p.add_argument("--every", type=int, default=2, metavar="K",
-                   help="draw every K-th step (default 2)")
-    p.add_argument("--scale", type=float, default=1.5, metavar="S",
-                   help="pixels per track unit (default 1.5)")
-    p.add_argument("--fps", type=float, default=30.0, help="frames a second (default 30)")
+    p.add_argument("--every", type=int, metavar="K",
+                   help=f"draw every K-th step (default {DEFAULT_EVERY}; with --out only)")
+    p.add_argument("--scale", type=float, metavar="S",
+                   help=f"pixels per track unit (default {DEFAULT_SCALE}; with --out only)")
+    p.add_argument("--fps", type=float, help="frames a second (default 30; with --out only)")
     p.set_defaults(func=replay)
 
 
@@ -37,8 +43,10 @@ def replay(args: argparse.Namespace) -> int:
     """``replay REPLAY [--out OUT]``: write the animation, or describe the replay."""
     from arena.replay import Replay, ReplayError
 
-    if args.every < 1 or not 0 < args.scale <= 8:
-        raise UserError("racearena replay: --every must be >= 1 and --scale in (0, 8]")
+    every, scale = animation_options("replay", ("every", args.every), ("scale", args.scale),
+                                     None if args.out is not None else "out")
+    if args.fps is not None and args.out is None:
+        raise UserError("racearena replay: --fps applies only with --out")
     check_range("replay", "fps", args.fps, MIN_FPS, MAX_FPS)
     if args.out is not None and args.out.suffix.lower() not in ANIMATION_SUFFIXES:
         raise UserError(f"{args.out}: the animation must end in .gif, .html or .mp4")
@@ -50,7 +58,8 @@ def replay(args: argparse.Namespace) -> int:
         print(f"{args.replay}: {recorded.track.name}, {recorded.steps} steps, "
               f"{recorded.header.get('laps')} laps, drivers: {', '.join(recorded.drivers)}")
         return 0
-    write_output(lambda: recorded.save_video(args.out, every=args.every, scale=args.scale,
-                                             fps=args.fps), args.out)
+    write_output(lambda: recorded.save_video(args.out, every=every, scale=scale,
+                                             fps=30.0 if args.fps is None else args.fps),
+                 args.out)
     print(f"wrote {args.out}")
     return 0
