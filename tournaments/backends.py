@@ -20,6 +20,7 @@ the same result, bit for bit, on every backend and with any number of workers.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import multiprocessing
 import os
 import socket
@@ -233,6 +234,8 @@ class RayBackend(Backend):
             ``"auto"`` joins the cluster this machine belongs to; ``"HOST:PORT"`` joins that
             cluster's head. Already connected (``ray.init`` called before): that connection.
         jobs: CPUs of a local instance (ignored when joining a cluster).
+        quiet: Ray logs warnings and errors only, not its INFO lines of starting or joining
+            an instance (``ray.init(logging_level=logging.WARNING)``).
 
     Raises:
         UserError: Ray is not installed, or the cluster cannot be reached.
@@ -240,7 +243,8 @@ class RayBackend(Backend):
 
     name = "ray"
 
-    def __init__(self, address: str | None = None, jobs: int | None = None) -> None:
+    def __init__(self, address: str | None = None, jobs: int | None = None,
+                 quiet: bool = False) -> None:
         try:
             import ray
         except ImportError:
@@ -252,11 +256,14 @@ class RayBackend(Backend):
         if not ray.is_initialized():
             if address is not None:
                 _check_reachable(address)
+            # Ray's own default level is INFO ("Started a local Ray instance.").
+            level = logging.WARNING if quiet else logging.INFO
             try:
                 if address is None:
-                    ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+                    ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False,
+                             logging_level=level)
                 else:
-                    ray.init(address=address, log_to_driver=False)
+                    ray.init(address=address, log_to_driver=False, logging_level=level)
             except (ConnectionError, RuntimeError, ValueError) as err:
                 where = address or "a local instance"
                 first = str(err).splitlines()[0] if str(err) else type(err).__name__
@@ -286,7 +293,8 @@ class RayBackend(Backend):
         self._owned = False
 
 
-def make_backend(name: str, *, jobs: int | None = None, address: str | None = None) -> Backend:
+def make_backend(name: str, *, jobs: int | None = None, address: str | None = None,
+                 quiet: bool = False) -> Backend:
     """The backend called ``name`` (``serial``, ``process``, ``ray`` or ``cuda``).
 
     Args:
@@ -294,6 +302,8 @@ def make_backend(name: str, *, jobs: int | None = None, address: str | None = No
         jobs: workers of the process pool, or CPUs of a local Ray instance (default: every
             core).
         address: the Ray cluster to join (``auto`` or ``HOST:PORT``); only with ``ray``.
+        quiet: no INFO lines from Ray on stderr (``--quiet``); only with ``ray`` does it
+            matter (the other backends print nothing themselves).
 
     Raises:
         UserError: an unknown name, ``jobs`` below 1 or with a backend that has no workers
@@ -314,7 +324,7 @@ def make_backend(name: str, *, jobs: int | None = None, address: str | None = No
         return ProcessBackend(jobs)
     if name == "cuda":
         return CudaBackend()
-    return RayBackend(address, jobs)
+    return RayBackend(address, jobs, quiet=quiet)
 
 
 __all__ = [

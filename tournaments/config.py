@@ -27,6 +27,7 @@ import difflib
 import os
 import re
 import typing
+import unicodedata
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -52,6 +53,8 @@ MAX_TRIALS = 10_000
 """The most starts per driver and track of one evaluation (the paper: 3; every start is a car)."""
 MIN_FPS, MAX_FPS = 0.1, 1000.0
 """Frames a second of a replay: a GIF frame lasts at most 65.535 s."""
+MAX_POINTS = 1_000_000
+"""The most points of one place in a race (sums over any number of races stay exact)."""
 
 #: F1 points for places 1 to 10 (since 2010).
 F1_POINTS = (25, 18, 15, 12, 10, 8, 6, 4, 2, 1)
@@ -59,6 +62,9 @@ F1_POINTS = (25, 18, 15, 12, 10, 8, 6, 4, 2, 1)
 GRID_ORDERS = ("qualifying", "reversed", "rotate")
 #: Tournament files larger than this are refused unread, bytes.
 MAX_FILE_BYTES = 1_000_000
+#: Entrant names of ``racearena race --drivers`` that are no file (``tournaments.race.SCRIPTED``):
+#: a tournament races the scripted baseline through ``races.baseline``, not ``races.drivers``.
+BUILTIN_DRIVERS = ("scripted",)
 #: Controller options the pipeline sets itself, per stage.
 MANAGED_OPTIONS = ("evolve_sensors",)
 
@@ -113,6 +119,14 @@ def _unique(owner: Any, name: str) -> None:
     for v in values:
         if values.count(v) > 1:
             raise _FieldError(name, f"{v!r} appears twice")
+
+
+def _control_character(text: str) -> str | None:
+    """The first control character or line separator of ``text`` (as ``U+000A``), or None."""
+    for c in text:
+        if unicodedata.category(c) in ("Cc", "Zl", "Zp"):
+            return f"U+{ord(c):04X}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -296,6 +310,11 @@ class RacesConfig:
                                                f"{MAX_RACE_STEPS}, got {self.laps} x "
                                                f"{self.steps_per_lap}")
         _unique(self, "tracks")
+        for i, d in enumerate(self.drivers):
+            if d in BUILTIN_DRIVERS:
+                raise _FieldError(f"drivers[{i}]", f"{d!r} is the built-in baseline, which "
+                                  "races.baseline enters (true by default); races.drivers "
+                                  f"lists saved driver files (a file named {d}: ./{d})")
         if not self.grids:
             raise _FieldError("grids", "at least one grid order is needed")
         _unique(self, "grids")
@@ -324,6 +343,10 @@ class StandingsConfig:
             raise _FieldError("confidence", f"must lie in (0, 1), got {self.confidence!r}")
         if any(p < 0 for p in self.points):
             raise _FieldError("points", "must not be negative")
+        for i, p in enumerate(self.points):
+            if p > MAX_POINTS:
+                shown = p if p < 10**30 else "a very large number"
+                raise _FieldError(f"points[{i}]", f"must be at most {MAX_POINTS}, got {shown}")
         if not self.points:
             raise _FieldError("points", "must give the points of at least the winner")
 
@@ -391,6 +414,10 @@ class TournamentConfig:
         object.__setattr__(self, "driver", dict(self.driver))
         if not self.name or not isinstance(self.name, str):
             raise _FieldError("name", "must be a non-empty text")
+        control = _control_character(self.name)
+        if control is not None:  # a line break would break the headings that show the name
+            raise _FieldError("name", f"must be one line without control characters, got "
+                                      f"{control} in {self.name[:30]!r}")
         _at_least(self, "seed", 0)
         for key in self.driver:
             if key in MANAGED_OPTIONS:

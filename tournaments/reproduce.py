@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -216,14 +217,28 @@ def run_specs(config: TableConfig, out: str | os.PathLike[str]) -> list[RunSpec]
     return specs
 
 
+#: What a finished run's summary must hold for the table: its numbers.
+_SUMMARY_NUMBERS = ("best_fitness", "test_fitness", "wall_seconds")
+
+
 def _finished(spec: RunSpec) -> dict[str, Any] | None:
-    """The run's summary if it has run all its generations with these settings, else None."""
+    """The run's summary if it has run all its generations with these settings, else None.
+
+    Raises:
+        UserError: the summary is damaged (not JSON, not an object, or without the numbers
+            the table reads), one line naming the file and what is wrong.
+    """
     path = Path(spec.folder) / SUMMARY
     if not path.is_file():
         return None
-    summary = read_json(path)
+    damaged = "a damaged run summary (remove it and --resume finishes the run again)"
+    try:
+        summary = read_json(path)
+    except UserError as err:  # read_json names tournament files; this is a run's
+        raise UserError(str(err).replace("a damaged tournament file", damaged)) from None
     if not isinstance(summary, dict):
-        raise UserError(f"{path}: not a run's summary (an object); a damaged run file")
+        raise UserError(f"{path}: holds a JSON {type(summary).__name__}, not an object; "
+                        f"{damaged}")
     want = spec.config
     same = (
         summary.get("generations") == want.generations
@@ -234,7 +249,17 @@ def _finished(spec: RunSpec) -> dict[str, Any] | None:
         and summary.get("steps") == want.steps
         and summary.get("sigma0") == (want.sigma0 if want.algorithm == "cmaes" else None)
     )
-    return summary if same else None
+    if not same:
+        return None
+    for key in _SUMMARY_NUMBERS:
+        value = summary.get(key)
+        if key not in summary:
+            raise UserError(f"{path}: {key}: missing; {damaged}")
+        if (isinstance(value, bool) or not isinstance(value, int | float)
+                or not math.isfinite(value)):
+            shown = repr(value) if isinstance(value, int | float) else type(value).__name__
+            raise UserError(f"{path}: {key}: {shown} is not a finite number; {damaged}")
+    return summary
 
 
 def check_resumable(spec: RunSpec) -> None:
@@ -242,9 +267,15 @@ def check_resumable(spec: RunSpec) -> None:
     generations (a resumed run extends them).
 
     Raises:
-        UserError: one line naming the folder and the first setting that differs.
+        UserError: one line naming the folder and the first setting that differs, or a file
+            where the run's folder (or a folder above it, up to ``runs``) should be.
     """
-    if not (Path(spec.folder) / CHECKPOINT).is_file():
+    folder = Path(spec.folder)
+    for path in (folder, *folder.parents[:3]):  # seed-K, REGIME, ROW, runs
+        if path.exists() and not path.is_dir():
+            raise UserError(f"{path}: not a folder, where the reproduction keeps its runs; "
+                            "move it away or reproduce into another --out")
+    if not (folder / CHECKPOINT).is_file():
         return
     try:
         stored, _ = load_checkpoint(spec.folder)
@@ -272,16 +303,14 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
 
 
 def _execute(
-    specs: Sequence[RunSpec], jobs: int, log: Callable[[str], None]
+    specs: Sequence[RunSpec],
+    jobs: int,
+    log: Callable[[str], None],
+    finished: dict[tuple[str, str, int], dict[str, Any]],
 ) -> dict[tuple[str, str, int], dict[str, Any]]:
-    results: dict[tuple[str, str, int], dict[str, Any]] = {}
-    todo = []
-    for spec in specs:
-        done = _finished(spec)
-        if done is not None:
-            results[(spec.row, spec.regime, spec.index)] = done
-        else:
-            todo.append(spec)
+    """Run the specs not in ``finished`` (the summaries of runs already done, by key)."""
+    results = dict(finished)
+    todo = [s for s in specs if (s.row, s.regime, s.index) not in results]
     if results:
         log(f"{len(results)} of {len(specs)} runs already finished; {len(todo)} to go")
     started = time.perf_counter()
@@ -458,7 +487,8 @@ def reproduce_table1(
         config: what to run.
         out: the output folder.
         resume: reuse the runs already in ``out`` (finished ones are skipped, interrupted
-            ones continue); without it, ``out`` must not hold runs yet.
+            ones continue), which must hold them; without it, ``out`` must not hold runs
+            yet.
         log: where progress lines go.
 
     Returns:
@@ -466,6 +496,7 @@ def reproduce_table1(
 
     Raises:
         FileExistsError: ``out`` holds runs and ``resume`` is off.
+        UserError: ``resume`` and ``out`` holds no runs (``out/runs`` is missing).
         UserError: a new reproduction in a folder that holds other files, or another
             process writing to ``out`` (:mod:`tournaments.folders`).
         UserError: a run in ``out`` was made with other settings (:func:`check_resumable`).
@@ -473,24 +504,29 @@ def reproduce_table1(
     folder = Path(out)
     if not resume and (folder / "runs").exists():
         raise FileExistsError(f"{folder}: already holds runs; add --resume to continue them")
-    # --resume of a folder that holds no runs yet starts them, as a new reproduction would:
-    # only in a new or empty folder.
-    continued = resume and (folder / "runs").exists()
-    with exclusive(folder, None if continued else ("runs", "reproduction")):  # one at a time
+    if resume and not (folder / "runs").exists():  # as evolve's and tournament's --resume
+        if folder.exists() and not folder.is_dir():
+            raise UserError(f"{folder}: not a folder; choose another --out")
+        raise UserError(f"{folder}: no run to resume (runs missing; is the folder right?)")
+    with exclusive(folder, None if resume else ("runs", "reproduction")):  # one at a time
         return _reproduce(config, folder, log)
 
 
 def _reproduce(config: TableConfig, folder: Path, log: Callable[[str], None]) -> dict[str, Any]:
     """The runs, table and pictures of :func:`reproduce_table1` into ``folder`` (locked)."""
     specs = run_specs(config, folder)
-    for spec in specs:
+    finished: dict[tuple[str, str, int], dict[str, Any]] = {}
+    for spec in specs:  # every run's files checked before anything runs or is logged
         check_resumable(spec)
+        done = _finished(spec)
+        if done is not None:
+            finished[(spec.row, spec.regime, spec.index)] = done
     log(
         f"Table 1: {len(config.rows)} rows x {len(config.regimes)} regimes x {config.runs} runs "
         f"= {len(specs)} runs of {config.generations} x {config.population}, {config.jobs} at a "
         "time"
     )
-    results = _execute(specs, config.jobs, log)
+    results = _execute(specs, config.jobs, log, finished)
     data = table(config, results)
     (folder / "table1.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
     (folder / "table1.md").write_text(markdown(data), encoding="utf-8")

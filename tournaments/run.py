@@ -344,6 +344,32 @@ def _checkpoint_of(folder: Path) -> Path:
     return path
 
 
+class _NotAnEvolveCheckpoint(ValueError):
+    """An archive that is not a checkpoint of an evolution run at all (another ``.npz``)."""
+
+
+def _evolve_state(path: Path) -> dict[str, Any]:
+    """The state :func:`_save_checkpoint` wrote to ``path``.
+
+    Raises:
+        _NotAnEvolveCheckpoint: the archive lacks what every such checkpoint holds (a race
+            replay, a tournament stage's checkpoint, another program's ``.npz``).
+        OSError, ValueError: :func:`load_state`'s.
+    """
+    try:
+        state = load_state(path)
+    except KeyError as err:  # the entries every strategy state has (__json__, kind, ...)
+        missing = err.args[0] if err.args else "?"
+        raise _NotAnEvolveCheckpoint(
+            f"not a checkpoint of racearena evolve (it has no {missing} entry; another .npz "
+            "file, such as a race replay?)") from None
+    if "run_config" not in state:
+        raise _NotAnEvolveCheckpoint(
+            "not a checkpoint of racearena evolve (it has no run_config entry; the state of "
+            "another kind of run, such as a tournament stage's?)")
+    return state
+
+
 def _read_checkpoint(
     folder: Path,
 ) -> tuple[RunConfig, dict[str, Any], _Restored]:
@@ -352,7 +378,7 @@ def _read_checkpoint(
     on)."""
     path = _checkpoint_of(folder)
     try:
-        state = load_state(path)
+        state = _evolve_state(path)
         config = RunConfig.from_json(state["run_config"])
         controller = make_controller(config)
         es = strategy_from_state(controller, state)
@@ -380,6 +406,8 @@ def _read_checkpoint(
         if run.track_sha256 and len(run.track_sha256) != len(config.tracks):
             raise ValueError(f"run_tracks: {len(run.track_sha256)} fingerprints for "
                              f"{len(config.tracks)} tracks")
+    except _NotAnEvolveCheckpoint as err:
+        raise ValueError(f"{path}: {err}") from None
     except (OSError, KeyError, TypeError, ValueError, IndexError, AttributeError,
             OverflowError, RecursionError) as err:
         raise ValueError(f"{path}: not a readable checkpoint ({err})") from None

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -124,6 +125,59 @@ def test_an_address_where_nothing_answers_is_refused_at_once():
         make_backend("ray", address=f"127.0.0.1:{port}")
     with pytest.raises(UserError, match="--address head: expected auto or HOST:PORT"):
         make_backend("ray", address="head")
+
+
+class _FakeRay:
+    """A stand-in for the ``ray`` module that records ``ray.init``'s arguments."""
+
+    def __init__(self, fail: bool = False) -> None:
+        self.inits: list[dict[str, object]] = []
+        self.fail = fail
+
+    def is_initialized(self) -> bool:
+        return False
+
+    def init(self, **kwargs: object) -> None:
+        self.inits.append(kwargs)
+        if self.fail:
+            raise RuntimeError("no Ray here")
+
+    def remote(self, **_: object) -> Callable[[Callable[..., object]], Callable[..., object]]:
+        return lambda fn: fn
+
+
+def test_quiet_starts_ray_without_its_info_lines(monkeypatch: pytest.MonkeyPatch):
+    """``ray.init`` logs "Started a local Ray instance." at INFO; quiet asks it for WARNING."""
+    import logging
+
+    fake = _FakeRay()
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    make_backend("ray", jobs=2, quiet=True)
+    make_backend("ray", address="auto", quiet=True)
+    make_backend("ray", jobs=2)
+    assert fake.inits == [
+        {"num_cpus": 2, "include_dashboard": False, "log_to_driver": False,
+         "logging_level": logging.WARNING},
+        {"address": "auto", "log_to_driver": False, "logging_level": logging.WARNING},
+        {"num_cpus": 2, "include_dashboard": False, "log_to_driver": False,
+         "logging_level": logging.INFO},
+    ]
+
+
+def test_tournament_quiet_reaches_ray(monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]):
+    import logging
+
+    from tournaments.cli import main
+
+    fake = _FakeRay(fail=True)
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    argv = ["tournament", "--quick", "--backend", "ray", "--jobs", "2", "--out"]
+    assert main([*argv, str(tmp_path / "t"), "--quiet"]) == 2
+    assert main([*argv, str(tmp_path / "u")]) == 2
+    assert [i["logging_level"] for i in fake.inits] == [logging.WARNING, logging.INFO]
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["--address a local instance: cannot start or join Ray (no Ray here)"] * 2
 
 
 def _tournament(tmp: Path, backend) -> Path:

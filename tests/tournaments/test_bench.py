@@ -207,6 +207,29 @@ def test_a_missing_output_folder_is_one_line_and_exit_2(
     assert err == f"{tmp_path / 'pipe'}: cannot write (is a named pipe, not a file)\n"
 
 
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full here")
+def test_an_out_that_refuses_writes_is_refused_before_measuring(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import tournaments.bench
+
+    def measured(*args: object, **kwargs: object) -> None:
+        raise AssertionError("measured before the --out check")
+
+    monkeypatch.setattr(tournaments.bench, "run_bench", measured)
+    status = main(["bench", "--quick", "--quiet", "--out", "/dev/full"])  # every write: ENOSPC
+    assert status == 2
+    assert capsys.readouterr().err == "/dev/full: cannot write (No space left on device)\n"
+    status = main(["bench", "--quick", "--quiet", "--out", str(tmp_path)])
+    assert status == 2 and capsys.readouterr().err == f"{tmp_path}: cannot write (is a folder)\n"
+    # An existing file is probed with an empty write: left as it was.
+    kept = tmp_path / "old.json"
+    kept.write_text("old")
+    with pytest.raises(AssertionError, match="measured"):
+        main(["bench", "--quick", "--quiet", "--out", str(kept)])
+    assert kept.read_text() == "old"
+
+
 def test_gpu_script_is_valid_bash() -> None:
     import subprocess
 

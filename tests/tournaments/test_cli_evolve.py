@@ -152,6 +152,41 @@ def test_a_damaged_checkpoint_is_one_line(
         assert not (folder / "history.csv").exists(), "nothing ran"
 
 
+def test_another_npz_is_not_an_evolve_checkpoint(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """A race replay (or any .npz) in a run's place, or a strategy state without the run's
+    config (a tournament stage's), is named as no checkpoint of evolve, not a raw KeyError."""
+    replay = tmp_path / "replay"
+    replay.mkdir()
+    np.savez(replay / "checkpoint.npz", header=np.asarray("{}"), states=np.zeros((2, 3)))
+    _one_line_error(capsys, ["evolve", "--resume", str(replay)],
+                    f"{replay / 'checkpoint.npz'}: not a checkpoint of racearena evolve (it has "
+                    "no __json__ entry; another .npz file, such as a race replay?)")
+    run = tmp_path / "run"
+    assert main(["evolve", "--controller", "newtonian", "--generations", "1", *TINY,
+                 "--out", str(run)]) == 0
+    _edited_checkpoint(run, tmp_path / "stage", {"run_config": None})
+    _one_line_error(capsys, ["evolve", "--resume", str(tmp_path / "stage")],
+                    "not a checkpoint of racearena evolve (it has no run_config entry; the "
+                    "state of another kind of run, such as a tournament stage's?)")
+
+
+def test_a_track_given_twice_is_refused(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import tracks
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.yaml").write_text(tracks.load("oval").to_yaml(), encoding="utf-8")
+    argv = ["evolve", "--controller", "newtonian", "--generations", "1", *TINY]
+    _one_line_error(capsys, [*argv, "--tracks", "classic,oval,classic", "--out", "a"],
+                    "racearena evolve: --tracks: 'classic' appears twice; give each track once")
+    _one_line_error(capsys, [*argv, "--tracks", "mine.yaml,./mine.yaml", "--out", "b"],
+                    "racearena evolve: --tracks: 'mine.yaml' and './mine.yaml' are one file")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
 def test_a_resumed_run_reads_the_tracks_it_started_on(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -87,6 +87,22 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
         ("standings: {confidence: 1.5}", "t.yaml: standings.confidence: must lie in (0, 1)"),
         ("report: {gif_every: 2, replay_every: 3}",
          "t.yaml: report.gif_every: the earlier name of report.replay_every: give one of the two"),
+        ("standings: {points: [99999999999999999999999999]}",
+         "t.yaml: standings.points[0]: must be at most 1000000, got 99999999999999999999999999"),
+        ("standings: {points: [25, 1000001]}",
+         "t.yaml: standings.points[1]: must be at most 1000000, got 1000001"),
+        ("standings: {points: [1" + "0" * 40 + "]}",
+         "t.yaml: standings.points[0]: must be at most 1000000, got a very large number"),
+        ('name: "a\\nb"',
+         "t.yaml: name: must be one line without control characters, got U+000A in 'a\\nb'"),
+        ('name: "tab\\there"', "t.yaml: name: must be one line without control characters, "
+                               "got U+0009"),
+        ('name: "line\\Lsep"', "t.yaml: name: must be one line without control characters, "
+                                "got U+2028"),
+        ("races: {drivers: [scripted]}",
+         "t.yaml: races.drivers[0]: 'scripted' is the built-in baseline, which races.baseline "
+         "enters (true by default); races.drivers lists saved driver files (a file named "
+         "scripted: ./scripted)"),
     ],
 )
 def test_errors_are_one_line_naming_file_and_field(text: str, message: str):
@@ -94,6 +110,21 @@ def test_errors_are_one_line_naming_file_and_field(text: str, message: str):
         C.parse(text, "t.yaml")
     assert str(info.value).startswith(message)
     assert "\n" not in str(info.value)
+
+
+def test_points_up_to_the_bound_and_names_of_one_line_are_accepted():
+    cfg = C.parse("name: Grand Prix — 2024 ✓\nstandings: {points: [1000000, 0]}", "t.yaml")
+    assert cfg.name == "Grand Prix — 2024 ✓" and cfg.standings.points == (1_000_000, 0)
+
+
+def test_the_builtin_baseline_is_refused_in_races_drivers_but_a_file_of_its_name_is_not(
+    tmp_path: Path,
+) -> None:
+    from tournaments.race import SCRIPTED
+
+    assert C.BUILTIN_DRIVERS == (SCRIPTED,)  # racearena race --drivers accepts these names
+    (tmp_path / "t.yaml").write_text("races: {drivers: [./scripted]}\n")
+    assert C.load(tmp_path / "t.yaml").races.drivers == (str(tmp_path / "scripted"),)
 
 
 def test_earlier_names_of_keys_are_read_as_the_current_ones():

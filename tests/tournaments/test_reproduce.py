@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -74,10 +75,10 @@ def test_tiny_table_schema_and_resume(tmp_path: Path) -> None:
         with pytest.raises(UserError, match=f"seed-0: the run .*{match}"):
             reproduce_table1(other, tmp_path, resume=True, log=lines.append)
     assert json.loads((tmp_path / "table1.json").read_text()) == data
-    # --resume of a folder without runs starts them only where a new reproduction would.
+    # --resume of a folder without runs is refused, as evolve's and tournament's are.
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("mine")
-    with pytest.raises(UserError, match="other: not empty, and holds no reproduction"):
+    with pytest.raises(UserError, match="other: no run to resume"):
         reproduce_table1(config, tmp_path / "other", resume=True, log=lines.append)
     assert sorted(p.name for p in (tmp_path / "other").iterdir()) == ["notes.txt"]
 
@@ -135,6 +136,41 @@ def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         assert main([*argv, "--resume"]) == 2
         err = capsys.readouterr().err.splitlines()
         assert err[-1] == f"{history}: {message}" and "Traceback" not in str(err)
+    history.write_text(whole)
+
+    # A damaged summary is one line (before anything is logged) naming it and what is wrong.
+    summary = history.parent / "summary.json"
+    good = json.loads(summary.read_text())
+    damaged = "a damaged run summary (remove it and --resume finishes the run again)"
+    for text, message in (
+        ("{bad", "not readable JSON (Expecting property name enclosed in double quotes, "
+                 f"line 1); {damaged}"),
+        ("[1]", f"holds a JSON list, not an object; {damaged}"),
+        (json.dumps({k: v for k, v in good.items() if k != "best_fitness"}),
+         f"best_fitness: missing; {damaged}"),
+        (json.dumps({**good, "test_fitness": "high"}),
+         f"test_fitness: str is not a finite number; {damaged}"),
+    ):
+        summary.write_text(text)
+        assert main([*argv, "--resume"]) == 2
+        assert capsys.readouterr().err == f"{summary}: {message}\n"
+    summary.unlink()  # as the message says: --resume finishes the run again
+    assert main([*argv, "--resume"]) == 0
+    assert json.loads(summary.read_text())["best_fitness"] == good["best_fitness"]
+    capsys.readouterr()
+
+    # A file where a run's folder (or a folder above it) should be is named.
+    for name in ("seed-file", "row-file"):
+        copy = tmp_path.parent / f"{tmp_path.name}-{name}"
+        shutil.copytree(tmp_path, copy)
+        where = copy / "runs" / "action-sequence"
+        where = where / "fixed" / "seed-0" if name == "seed-file" else where
+        shutil.rmtree(where)
+        where.write_text("not a folder")
+        assert main([*argv[:-1], str(copy), "--resume"]) == 2
+        assert capsys.readouterr().err == (
+            f"{where}: not a folder, where the reproduction keeps its runs; move it away or "
+            "reproduce into another --out\n")
 
 
 @pytest.mark.parametrize(
@@ -149,11 +185,43 @@ def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
          "racearena reproduce: population must be 3..1000000, got 2000000"),
         (["--steps", "1000000"], "racearena reproduce: steps must be 1..100000, got 1000000"),
         (["--sigma0", "inf"], "racearena reproduce: sigma0 must be in (0, 1000], got inf"),
+        (["--rows", ""], "racearena reproduce: --rows: unknown row ''"),
+        (["--regimes", ""], "racearena reproduce: --regimes: unknown regime ''"),
+        (["--sigma0", "3"], "racearena reproduce: --sigma0 applies to --algorithm cmaes only"),
+        (["--algorithm", "paper", "--sigma0", "1"],
+         "racearena reproduce: --sigma0 applies to --algorithm cmaes only"),
     ],
 )
 def test_cli_bad_arguments(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], match: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+    extra: list[str], match: str
 ) -> None:
+    import tournaments.reproduce
+
+    def ran(*args: object, **kwargs: object) -> None:
+        raise AssertionError("refused arguments ran the reproduction")
+
+    monkeypatch.setattr(tournaments.reproduce, "reproduce_table1", ran)
     assert main(["reproduce", "table1", "--out", str(tmp_path), *extra]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and match in err
+
+
+def test_cli_resume_of_no_reproduction_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["reproduce", "table1", "--rows", "action-sequence", "--regimes", "fixed",
+            "--runs", "1", "--generations", "1", "--population", "3", "--steps", "5",
+            "--resume", "--out"]
+    missing = tmp_path / "rep" / "missing"
+    assert main([*argv, str(missing)]) == 2
+    assert capsys.readouterr().err == (
+        f"{missing}: no run to resume (runs missing; is the folder right?)\n")
+    assert not (tmp_path / "rep").exists()
+    (tmp_path / "empty").mkdir()
+    assert main([*argv, str(tmp_path / "empty")]) == 2
+    assert "no run to resume" in capsys.readouterr().err
+    assert list((tmp_path / "empty").iterdir()) == []
+    (tmp_path / "file").write_text("x")
+    assert main([*argv, str(tmp_path / "file")]) == 2
+    assert capsys.readouterr().err == f"{tmp_path / 'file'}: not a folder; choose another --out\n"

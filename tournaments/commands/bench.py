@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -33,12 +34,34 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=bench)
 
 
+def check_out(path: Path) -> None:
+    """Refuse, before the minutes of measuring, a ``--out`` that cannot be written:
+    :func:`check_writable`'s checks of the path and its folder, and for a path that exists
+    (a file, a device such as ``/dev/full``) an empty write to it, which fails as a real one
+    would (a full disk, a read-only file or device) and leaves it as it is.
+
+    Raises:
+        UserError: ``PATH: cannot write (reason)``.
+    """
+    check_writable(path)
+    if not path.exists():
+        return  # the folder takes a new file (check_writable made one there)
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)  # neither created nor truncated
+        try:
+            os.write(fd, b"")
+        finally:
+            os.close(fd)
+    except OSError as err:
+        raise UserError(f"{path}: cannot write ({err.strerror or err})") from None
+
+
 def bench(args: argparse.Namespace) -> int:
     """``racearena bench [--json] [--quick] [--out FILE]``."""
     from tournaments.bench import BenchConfig, format_table, run_bench
 
     if args.out is not None:
-        check_writable(args.out)  # before the minutes of measuring
+        check_out(args.out)  # before the minutes of measuring
     config = BenchConfig.quick() if args.quick else BenchConfig()
 
     def progress(stage: str) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +37,8 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--no-aim-sensor", action="store_true", help="sensor kind without aim sensor")
     p.add_argument(
-        "--tracks", help="comma-separated bundled names or track files (default classic)"
+        "--tracks",
+        help="comma-separated bundled names or track files, each once (default classic)",
     )
     p.add_argument("--regime", choices=("fixed", "random"), help="start regime (default fixed)")
     p.add_argument("--generations", type=int, help="generations (default 100)")
@@ -70,9 +72,21 @@ def register(subparsers: Any) -> None:
 
 
 def _track_names(text: str) -> tuple[str, ...]:
+    """The names of ``--tracks``, each once (as a tournament file's tracks: a track given twice
+    would only weigh double in the fitness); one file spelled two ways is one track."""
+    from tracks.library import names_a_file
+
     names = tuple(part.strip() for part in text.split(","))
     if not names or any(not n for n in names):
         raise UserError(f"racearena evolve: --tracks: empty track name in {text!r}")
+    seen: dict[str, str] = {}
+    for name in names:
+        key = os.path.normpath(os.path.abspath(name)) if names_a_file(name) else name
+        if key in seen:
+            what = (f"{name!r} appears twice" if seen[key] == name
+                    else f"{seen[key]!r} and {name!r} are one file")
+            raise UserError(f"racearena evolve: --tracks: {what}; give each track once")
+        seen[key] = name
     return names
 
 

@@ -59,8 +59,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--sigma0",
         type=float,
-        default=3.0,
-        help="CMA-ES initial step size in units of the paper's mutation (default 3)",
+        help="CMA-ES initial step size in units of the paper's mutation (default 3; "
+        "with --algorithm cmaes only)",
     )
     p.add_argument("--seed", type=int, default=0, help="run k has seed SEED + k (default 0)")
     p.add_argument("--steps", type=int, default=500, help="steps of a trial (default 500)")
@@ -76,7 +76,7 @@ def table1(args: argparse.Namespace) -> int:
     """``racearena reproduce table1 ...``."""
     from tournaments.reproduce import ROW_IDS, TableConfig, reproduce_table1
 
-    rows = _names(args.rows, ROW_IDS, "rows") if args.rows else ROW_IDS
+    rows = _names(args.rows, ROW_IDS, "rows") if args.rows is not None else ROW_IDS
     regimes = _names(args.regimes, ("fixed", "random"), "regimes")
     cpus = os.cpu_count() or 1
     if args.jobs > cpus:
@@ -92,18 +92,22 @@ def table1(args: argparse.Namespace) -> int:
             seed=args.seed,
             steps=args.steps,
             jobs=args.jobs,
-            sigma0=args.sigma0,
+            sigma0=3.0 if args.sigma0 is None else args.sigma0,
         )
     except ValueError as err:
         raise UserError(f"racearena reproduce: {err}") from None
+    if args.sigma0 is not None and config.algorithm != "cmaes":  # as evolve's
+        raise UserError("racearena reproduce: --sigma0 applies to --algorithm cmaes only")
     try:
         reproduce_table1(
             config, args.out, resume=args.resume, log=lambda line: print(line, file=sys.stderr)
         )
     except FileExistsError as err:
         raise UserError(str(err)) from None
-    except OSError as err:
-        raise UserError(f"{args.out}: cannot write ({err.strerror or err})") from None
+    except OSError as err:  # the file it names (a file in a folder's place), else --out
+        named = [f for f in (err.filename2, err.filename) if isinstance(f, str)]
+        where = named[0] if named else args.out
+        raise UserError(f"{where}: cannot write ({err.strerror or err})") from None
     except ValueError as err:  # a run's damaged history or checkpoint, naming the file
         raise UserError(" ".join(str(err).splitlines())) from None
     print((args.out / "table1.md").read_text(encoding="utf-8"), end="")

@@ -88,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         folder = args.out
         cfg = _config(args)
     source = str(args.config) if args.config is not None and args.resume is None else None
-    backend = make_backend(args.backend, jobs=args.jobs, address=args.address)
+    backend = make_backend(args.backend, jobs=args.jobs, address=args.address,
+                           quiet=args.quiet)
     try:
         with backend:
             summary = run_tournament(cfg, folder, resume=args.resume is not None,
