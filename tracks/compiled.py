@@ -19,6 +19,7 @@ Two progress measures are compiled, one per scoring mode of ``rules.md``:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -191,7 +192,7 @@ def compile_track(
                 f"race line reaches ({x:g}, {y:g}) between checkpoints {j} and {j + 1}; if the "
                 "way between two checkpoints is blocked, the line doubles back",
             )
-    _check_start_headings(line, start_poses)
+    _check_start_headings(line, start_poses, [float(s[2]) for s in start])
     gates = _gates(aims, given_gates, line, sdf, cell, width, height)
     rand = np.asarray(randomize, dtype=float).reshape(3, 2).copy()
     rand[2] = np.deg2rad(rand[2])
@@ -473,9 +474,21 @@ class _CoarseGraph:
 FACING_LIMIT = 135.0
 
 
-def _check_start_headings(line: FloatArray, start_poses: FloatArray) -> None:
+def _heading_text(degrees: float) -> str:
+    """A heading as written (``270``), with its value in [0, 360) after it where that differs
+    (``-450 (270)``)."""
+    turned = degrees % 360.0
+    if turned == degrees:
+        return f"{degrees:.4g}"
+    return f"{degrees:.4g} ({turned:.4g})"
+
+
+def _check_start_headings(
+    line: FloatArray, start_poses: FloatArray, written: Sequence[float]
+) -> None:
     """Every slot faces along the race: within :data:`FACING_LIMIT` degrees of the race
-    line's direction at the point of the line nearest to it.
+    line's direction at the point of the line nearest to it. ``written`` holds the slots'
+    headings in degrees as the file gives them (for the message).
 
     Raises:
         CompileError: naming the first slot that faces against the race.
@@ -490,7 +503,7 @@ def _check_start_headings(line: FloatArray, start_poses: FloatArray) -> None:
         if abs(turn) > FACING_LIMIT:
             raise CompileError(
                 f"start[{k}]",
-                f"heading {np.degrees(heading) % 360:.4g} faces against the race, which runs "
+                f"heading {_heading_text(written[k])} faces against the race, which runs "
                 f"towards heading {along % 360:.4g} here (degrees, 0 = +x, 90 = down)",
             )
 

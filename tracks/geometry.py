@@ -565,6 +565,61 @@ def check_placements(
         check_random_starts(area, start, randomize)
 
 
+def _gaps(checkpoints: Sequence[Checkpoint]) -> list[tuple[float, int, int]]:
+    """``(distance, i, j)`` between the centres of each checkpoint ``i`` and the next ``j``,
+    the last with the first too."""
+    n = len(checkpoints)
+    return [
+        (math.dist(checkpoints[i].center, checkpoints[(i + 1) % n].center), i, (i + 1) % n)
+        for i in range(n)
+    ]
+
+
+def fitting_radius(checkpoints: Sequence[Checkpoint], radius: float) -> float:
+    """``radius``, or less where two consecutive checkpoints stand closer than twice it: half
+    their distance, rounded down to half units (so :func:`check_checkpoint_spacing` passes)."""
+    gap = min(d for d, _, _ in _gaps(checkpoints))
+    return min(radius, max(math.floor(gap) / 2, 0.5))
+
+
+def check_checkpoint_spacing(checkpoints: Sequence[Checkpoint], radius: float) -> None:
+    """Consecutive checkpoints (their centres, the last with the first too) at least
+    ``2 * radius`` apart.
+
+    The paper's scoring counts the due checkpoint (a gate by its middle) as reached when a car's
+    centre is closer than ``radius`` to it, one per step. Two circles of that radius round
+    points at least ``2 * radius`` apart do not overlap, so no car reaches two checkpoints in a
+    row without moving (with a larger radius a car standing still scores laps).
+
+    Raises:
+        TrackError: naming ``checkpoint_radius`` when every pair is too close (the radius is
+            at fault), else the first ``checkpoints[j]`` too close to the one before.
+    """
+    pairs = _gaps(checkpoints)
+    close = [pair for pair in pairs if pair[0] < 2 * radius]
+    if not close:
+        return
+    if len(close) == len(pairs):
+        d, i, j = min(pairs)
+        most = math.floor(d / 2 * 1000) / 1000
+        raise TrackError(
+            "",
+            "checkpoint_radius",
+            f"{radius:g} is more than half the distance between consecutive checkpoints "
+            f"(checkpoints {i} and {j} are {d:.4g} units apart), so a car standing "
+            f"still would reach them one after another; at most {most:g} here",
+        )
+    d, i, j = close[0]
+    before = f"checkpoint {i}" + (" (the finish line)" if j == 0 else "")
+    raise TrackError(
+        "",
+        f"checkpoints[{j}]",
+        f"is {d:.4g} units from {before}, less than twice checkpoint_radius ({radius:g}): a "
+        "car standing between them would reach both without moving; move them at least "
+        f"{2 * radius:g} apart or lower checkpoint_radius",
+    )
+
+
 def drivable_area(track: Track) -> Polygon | MultiPolygon:
     """The drivable area of a (valid) track."""
     if track.walls is not None:

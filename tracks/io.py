@@ -478,7 +478,7 @@ def _fields(doc: Any) -> dict[str, Any]:
     radius = (
         _positive(doc["checkpoint_radius"], "checkpoint_radius")
         if "checkpoint_radius" in doc
-        else DEFAULT_CHECKPOINT_RADIUS
+        else None  # the default, chosen in _build once the checkpoints are known
     )
     randomize = _randomize(doc["randomize"]) if "randomize" in doc else Randomize()
     laps = _whole(doc["laps"], "laps", 1, MAX_LAPS) if "laps" in doc else DEFAULT_LAPS
@@ -542,6 +542,11 @@ def _build(fields: dict[str, Any], source: str, compile: bool = True) -> Track:
             fields["checkpoints"] = geometry.even_gates(
                 curve, fields["checkpoint_count"], fields["start"]
             )
+    if fields["checkpoint_radius"] is None:
+        radius = DEFAULT_CHECKPOINT_RADIUS
+        if fields["checkpoint_count"] is not None:  # gates the loader placed: it fits them
+            radius = geometry.fitting_radius(fields["checkpoints"], radius)
+        fields["checkpoint_radius"] = radius
     rewords = []
     if fields["start_slots"] is not None:
         rewords.append(_generated("start", "slot {} of the generated grid"))
@@ -552,6 +557,7 @@ def _build(fields: dict[str, Any], source: str, compile: bool = True) -> Track:
     try:
         geometry.check_placements(area, track.checkpoints, track.start, size,
                                    track.randomize)
+        geometry.check_checkpoint_spacing(track.checkpoints, track.checkpoint_radius)
         if compile:
             cache["compiled"] = _compile(track, cache)
     except TrackError as e:
@@ -635,6 +641,9 @@ def read_file(path: str | Path) -> Track:
         TrackError: the file cannot be read or is not a valid track.
     """
     source = str(path)
+    if not source:  # os.stat("") says "no such file", which a message ": no such file" hides
+        raise TrackError('""', "", "the track name is empty; give a bundled track name or the "
+                                   "path of a track file")
     try:
         raw = read_limited(path, "track file", MAX_FILE_BYTES)
     except UnreadableFileError as err:

@@ -18,7 +18,7 @@ from PIL import Image, ImageDraw, ImageFont
 from shapely.geometry import MultiPolygon, Polygon
 
 from tracks.geometry import car_footprint
-from tracks.schema import CAR_LENGTH, CAR_WIDTH, Track
+from tracks.schema import CAR_LENGTH, CAR_WIDTH, Track, TrackError
 
 WALL = (62, 64, 70)
 """Colour of walls and of everything outside the boundary."""
@@ -42,6 +42,13 @@ PNG_COLOURS = 64
 """Palette size of saved PNG pictures."""
 SUPERSAMPLE = 2
 """Pictures are drawn this many times larger, then reduced (smooth edges)."""
+MAX_PICTURE_PIXELS = 40_000_000
+"""Most pixels (width x height) of a track picture: about 6300 x 6300, a 2000 x 2000 track at
+scale 3.16 (drawn :data:`SUPERSAMPLE` times larger first, such a picture takes about 1.2 GB of
+memory while it is drawn)."""
+MIN_PICTURE_SIDE = 16
+"""Fewest pixels along the shorter side of a picture that ``racearena tracks render`` draws
+(a smaller one shows nothing)."""
 
 
 def to_pixels(xy: ArrayLike, scale: float) -> list[tuple[float, float]]:
@@ -53,6 +60,45 @@ def to_pixels(xy: ArrayLike, scale: float) -> list[tuple[float, float]]:
 def picture_size(track: Track, scale: float) -> tuple[int, int]:
     """(width, height) in pixels of a picture of ``track`` at ``scale`` pixels per unit."""
     return (max(1, math.ceil(track.size[0] * scale)), max(1, math.ceil(track.size[1] * scale)))
+
+
+def _significant(x: float, up: bool) -> float:
+    """``x`` to 3 significant digits, rounded up or down."""
+    step = 10.0 ** (math.floor(math.log10(x)) - 2)
+    return (math.ceil(x / step) if up else math.floor(x / step)) * step
+
+
+def picture_problem(track: Track, scale: float, *, minimum: bool = True) -> str | None:
+    """Why a picture of ``track`` cannot be drawn at ``scale``, or None when it can.
+
+    The picture may have at most :data:`MAX_PICTURE_PIXELS` pixels and (with ``minimum``) at
+    least :data:`MIN_PICTURE_SIDE` pixels along its shorter side. The reason reads after the
+    scale, as in ``f"scale {scale:g} {reason}"``: ``"gives a picture of 16000 x 16000 pixels
+    (256 megapixels), more than the limit of 40 megapixels; at most 3.16 for this track
+    (2000 x 2000 units)"``.
+    """
+    if isinstance(scale, bool) or not isinstance(scale, int | float):
+        return f"is not a number ({type(scale).__name__})"
+    if not (math.isfinite(scale) and scale > 0):
+        return "is not a finite number above 0"
+    w, h = track.size
+    units = f"this track ({w:g} x {h:g} units)"
+    if max(w, h) * scale > 1e15:  # far beyond the limit (and ceil() of 1e300 is too long)
+        size = f"{w * scale:.3g} x {h * scale:.3g} pixels"
+    else:
+        width, height = picture_size(track, scale)
+        size = f"{width} x {height} pixels ({width * height / 1e6:.3g} megapixels)"
+        if width * height <= MAX_PICTURE_PIXELS:
+            if minimum and min(width, height) < MIN_PICTURE_SIDE:
+                low = _significant(MIN_PICTURE_SIDE / min(w, h), up=True)
+                return (f"gives a picture of {width} x {height} pixels, less than "
+                        f"{MIN_PICTURE_SIDE} pixels a side; at least {low:g} for {units}")
+            return None
+    high = _significant(math.sqrt(MAX_PICTURE_PIXELS / (w * h)), up=False)
+    while math.prod(picture_size(track, high)) > MAX_PICTURE_PIXELS:
+        high = _significant(high * 0.999, up=False)
+    return (f"gives a picture of {size}, more than the limit of "
+            f"{MAX_PICTURE_PIXELS / 1e6:g} megapixels; at most {high:g} for {units}")
 
 
 def _font(pixels: float) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
@@ -154,7 +200,14 @@ def draw_background(track: Track, scale: float = 2.0) -> Image.Image:
 
     Returns:
         An RGB picture of :func:`picture_size` pixels.
+
+    Raises:
+        TrackError: the picture would have more than :data:`MAX_PICTURE_PIXELS` pixels
+            (:func:`picture_problem`), or the scale is not a number above 0.
     """
+    problem = picture_problem(track, scale, minimum=False)
+    if problem is not None:
+        raise TrackError(track.source, "", f"scale {scale:g} {problem}")
     big = scale * SUPERSAMPLE
     size = picture_size(track, scale)
     img = Image.new("RGB", (size[0] * SUPERSAMPLE, size[1] * SUPERSAMPLE), WALL)
@@ -177,6 +230,9 @@ def render_track(track: Track, out: str | Path | None = None, *, scale: float = 
 
     Returns:
         The RGB picture, :func:`picture_size` pixels.
+
+    Raises:
+        TrackError: as :func:`draw_background`.
     """
     img = draw_background(track, scale)
     draw = ImageDraw.Draw(img)
@@ -205,4 +261,13 @@ def save_picture(img: Image.Image, out: str | Path) -> None:
         img.save(out)
 
 
-__all__ = ["draw_background", "picture_size", "render_track", "save_picture", "to_pixels"]
+__all__ = [
+    "MAX_PICTURE_PIXELS",
+    "MIN_PICTURE_SIDE",
+    "draw_background",
+    "picture_problem",
+    "picture_size",
+    "render_track",
+    "save_picture",
+    "to_pixels",
+]

@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 
 import pytest
-from track_docs import LINE_DOC, WAIST, doc, text
+from track_docs import LINE_DOC, WAIST, WALLS_DOC, doc, text
 
 import tracks
 
@@ -57,6 +57,30 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
             "tighter than half the track width, or two parts of the track closer than their "
             "widths",
         ),
+        (
+            text(doc(WALLS_DOC, checkpoint_radius=60)),
+            "checkpoints[2]: is 100 units from checkpoint 1, less than twice checkpoint_radius "
+            "(60): a car standing between them would reach both without moving; move them at "
+            "least 120 apart or lower checkpoint_radius",
+        ),
+        (
+            text(doc(WALLS_DOC, checkpoint_radius=40, checkpoints=[
+                [50, 175], [350, 250], [[300, 150], [400, 150]], [200, 60], [50, 100]])),
+            "checkpoints[0]: is 75 units from checkpoint 4 (the finish line), less than twice "
+            "checkpoint_radius (40): a car standing between them would reach both without "
+            "moving; move them at least 80 apart or lower checkpoint_radius",
+        ),
+        (
+            text(doc(WALLS_DOC, checkpoint_radius=1e9)),
+            "checkpoint_radius: 1e+09 is more than half the distance between consecutive "
+            "checkpoints (checkpoints 1 and 2 are 100 units apart), so a car standing still "
+            "would reach them one after another; at most 50 here",
+        ),
+        (
+            text(doc(WALLS_DOC, start=[[50, 150, 90], [75, 125, -450]])),
+            "start[1]: heading -450 (270) faces against the race, which runs towards heading 90 "
+            "here (degrees, 0 = +x, 90 = down)",
+        ),
     ],
 )
 def test_documented_messages_are_the_loaders(text, message):
@@ -64,3 +88,9 @@ def test_documented_messages_are_the_loaders(text, message):
         tracks.parse(text, source="mytrack.yaml")
     assert str(info.value) == f"mytrack.yaml: {message}"
     assert f"mytrack.yaml: {message}" in PAGE
+
+
+def test_documented_empty_name_message_is_the_loaders():
+    with pytest.raises(tracks.TrackError) as info:
+        tracks.load("")
+    assert f"\n{info.value}\n" in PAGE

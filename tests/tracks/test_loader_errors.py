@@ -396,6 +396,12 @@ CASES: list[tuple[str, Any, str, str]] = [
         "start[1]",
         "heading 270 faces against the race, which runs towards heading 90 here",
     ),
+    (
+        "start facing against the race, heading written beyond a turn",
+        doc(WALLS_DOC, start=[[50, 150, 90], [75, 125, -450]]),
+        "start[1]",
+        "heading -450 (270) faces against the race, which runs towards heading 90 here",
+    ),
     ("slots on walls", doc(WALLS_DOC, start={"slots": 4}), "start", "for centerline tracks"),
     ("slots zero", doc(LINE_DOC, start={"slots": 0}), "start.slots", "from 1 to 256"),
     (
@@ -414,6 +420,35 @@ CASES: list[tuple[str, Any, str, str]] = [
     ("huge whole number", doc(WALLS_DOC, laps=10**400), "laps",
      "must be from 1 to 1000, got a very large number"),
     ("radius zero", doc(WALLS_DOC, checkpoint_radius=0), "checkpoint_radius", "greater than 0"),
+    (
+        "radius holds every checkpoint",  # a car standing still would score laps
+        doc(WALLS_DOC, checkpoint_radius=1e9),
+        "checkpoint_radius",
+        "1e+09 is more than half the distance between consecutive checkpoints (checkpoints 1 "
+        "and 2 are 100 units apart), so a car standing still would reach them one after "
+        "another; at most 50 here",
+    ),
+    (
+        "aim points closer than twice the radius",
+        doc(WALLS_DOC, checkpoint_radius=60),
+        "checkpoints[2]",
+        "is 100 units from checkpoint 1, less than twice checkpoint_radius (60): a car "
+        "standing between them would reach both without moving; move them at least 120 apart",
+    ),
+    (
+        "finish closer than twice the radius to checkpoint 0",
+        doc(WALLS_DOC, checkpoint_radius=40,
+            checkpoints=[[50, 175], [350, 250], [[300, 150], [400, 150]], [200, 60], [50, 100]]),
+        "checkpoints[0]",
+        "is 75 units from checkpoint 4 (the finish line), less than twice checkpoint_radius (40)",
+    ),
+    (
+        "generated gates closer than twice a given radius",
+        doc(LINE_DOC, checkpoint_radius=30),
+        "checkpoints",
+        "gate 1 of the generated gates: is 59.62 units from checkpoint 0, less than twice "
+        "checkpoint_radius (30)",
+    ),
     ("radius bool", doc(WALLS_DOC, checkpoint_radius=False), "checkpoint_radius", "got false"),
     (
         "randomize order",
@@ -464,6 +499,34 @@ def test_each_check_names_field_and_reason(document, field, words):
     assert words in e.reason, str(e)
 
 
+def test_consecutive_checkpoints_may_stand_exactly_twice_the_radius_apart():
+    # checkpoints 1 and 2 are 100 apart: a car is closer than 50 to one of them at most
+    assert tracks.parse(text(doc(WALLS_DOC, checkpoint_radius=50))).checkpoint_radius == 50
+    error_of(doc(WALLS_DOC, checkpoint_radius=50.001))
+
+
+def test_every_bundled_track_keeps_its_checkpoints_twice_the_radius_apart():
+    for name in tracks.names():
+        t = tracks.load(name)
+        centres = [cp.center for cp in t.checkpoints]
+        after = centres[1:] + centres[:1]
+        gaps = [np.hypot(*np.subtract(a, b)) for a, b in zip(centres, after, strict=True)]
+        assert min(gaps) >= 2 * t.checkpoint_radius, name
+
+
+def test_the_default_radius_fits_generated_gates():
+    """Gates the loader places itself never make the file invalid: without checkpoint_radius,
+    the default 30 shrinks to half the closest pair's distance (rounded down to half units)."""
+    t = tracks.parse(text(LINE_DOC))  # gates 7 and 8 stand 58.79 apart, the closest
+    assert t.checkpoint_radius == 29
+    assert tracks.parse(t.to_yaml()) == t
+    wide = tracks.parse(text(doc(LINE_DOC, checkpoints={"count": 6})))
+    assert wide.checkpoint_radius == 30  # gates far enough apart keep the default
+    listed = doc(WALLS_DOC, checkpoint_radius=...)  # listed checkpoints: the default is 30
+    listed["checkpoints"] = [[50, 250], [50, 200], [350, 250], [200, 60], [50, 50]]
+    assert error_of(listed).field == "checkpoints[1]"
+
+
 def test_mapping_values_indicate_the_first_problem_line():
     e = error_of("name: box\nsize: [400, 300]\nwalls:\n  boundary: [[0, 0], [400, 0]\n")
     assert e.field.startswith("line ")
@@ -482,6 +545,11 @@ def test_field_path_names_the_exact_point_in_a_file(tmp_path):
 
 
 def test_files_that_cannot_be_read(tmp_path):
+    with pytest.raises(TrackError) as info:  # os.stat("") said ": no such file"
+        tracks.load("")
+    assert str(info.value) == (
+        '"": the track name is empty; give a bundled track name or the path of a track file'
+    )
     with pytest.raises(TrackError, match="no such file"):
         tracks.load(str(tmp_path / "missing.yaml"))
     with pytest.raises(TrackError, match="is a directory"):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -79,9 +81,10 @@ def test_every_checkpoint_is_marked(name):
 
 def test_a_circle_round_the_whole_picture_is_left_out(monkeypatch: pytest.MonkeyPatch) -> None:
     """Aim points whose radius holds the whole track draw no circle (nothing of it would show,
-    and Pillow takes minutes over one of a million units at scales below 1)."""
-    base = tracks.load("classic").to_yaml()
-    assert "checkpoint_radius: 30\n" in base
+    and Pillow takes minutes over one of a million units at scales below 1). The loader refuses
+    such radii now (consecutive checkpoints must stand twice the radius apart), but a Track
+    built in code is drawn too."""
+    classic = tracks.load("classic")
     outlines: list[object] = []
     ellipse = render.ImageDraw.ImageDraw.ellipse
 
@@ -93,7 +96,33 @@ def test_a_circle_round_the_whole_picture_is_left_out(monkeypatch: pytest.Monkey
     monkeypatch.setattr(render.ImageDraw.ImageDraw, "ellipse", spy)
     for radius, circles in ((30, 1), (500, 0), (1_000_000, 0)):  # 500: the diagonal
         outlines.clear()
-        t = tracks.parse(base.replace("checkpoint_radius: 30\n",
-                                      f"checkpoint_radius: {radius}\n"))
+        t = dataclasses.replace(classic, checkpoint_radius=radius)
         render.render_track(t, scale=0.5)
         assert len(outlines) == circles * sum(cp.end is None for cp in t.checkpoints), radius
+
+
+def test_pictures_are_capped_in_pixels():
+    """A 2000 x 2000 track at scale 8 would be 16000 x 16000 pixels (drawn at twice that: about
+    8 GB); every picture stops at MAX_PICTURE_PIXELS, before anything is drawn."""
+    assert render.MAX_PICTURE_PIXELS == 40_000_000 and render.MIN_PICTURE_SIDE == 16
+    big = dataclasses.replace(tracks.load("classic"), size=(2000.0, 2000.0))
+    assert render.picture_problem(big, 8) == (
+        "gives a picture of 16000 x 16000 pixels (256 megapixels), more than the limit of 40 "
+        "megapixels; at most 3.16 for this track (2000 x 2000 units)"
+    )
+    assert render.picture_problem(big, 3.16) is None  # 6320 x 6320: the largest shown
+    assert render.picture_problem(big, 3.17) is not None
+    assert "2e+303 x 2e+303 pixels" in str(render.picture_problem(big, 1e300))
+    for scale in (8, 1e300, float("inf"), float("nan"), 0, -1):
+        with pytest.raises(tracks.TrackError, match=r"^classic\.yaml: scale "):
+            render.draw_background(big, scale)
+
+
+def test_pictures_too_small_to_show_anything_are_a_problem():
+    classic = tracks.load("classic")
+    assert render.picture_problem(classic, 1e-9) == (
+        "gives a picture of 1 x 1 pixels, less than 16 pixels a side; at least 0.0534 for this "
+        "track (400 x 300 units)"
+    )
+    assert render.picture_problem(classic, 0.0534) is None  # 22 x 16
+    assert render.picture_problem(classic, 1e-9, minimum=False) is None

@@ -103,8 +103,51 @@ def test_render_to_paths_that_cannot_be_folders_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 3
     assert "--scale must be in (0, 8], got nan" in err[0]
-    assert err[1] == f"racearena: {file}: File exists"
-    assert err[2] == f"racearena: {file / 'sub'}: Not a directory"
+    assert err[1] == (f"racearena tracks render: --all {file}: is a file, not a folder; give "
+                      "the folder to draw the pictures into")  # was "{file}: File exists"
+    assert err[2] == (f"racearena tracks render: --all {file / 'sub'}: cannot make the folder "
+                      "(Not a directory)")
+    assert file.read_bytes() == b""
+
+
+def test_render_refuses_pictures_too_large_or_too_small(tmp_path, capsys):
+    from tracks.render import MAX_PICTURE_PIXELS  # (before the old code drew 16000 x 16000)
+
+    assert MAX_PICTURE_PIXELS == 40_000_000
+    big = tmp_path / "g.yaml"
+    big.write_text(text(doc(WALLS_DOC, size=[2000, 2000])), encoding="utf-8")
+    out = tmp_path / "big.png"
+    assert main(["tracks", "render", str(big), "--out", str(out), "--scale", "8"]) == 2
+    assert main(["tracks", "render", str(big), "--out", str(out), "--scale", "1e-9"]) == 2
+    assert main(["tracks", "render", "classic", "--out", str(out), "--scale", "0.05"]) == 2
+    assert main(["tracks", "render", "--all", str(tmp_path / "all"), "--scale", "0.01"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        f"racearena tracks render: {big}: --scale 8 gives a picture of 16000 x 16000 pixels "
+        "(256 megapixels), more than the limit of 40 megapixels; at most 3.16 for this track "
+        "(2000 x 2000 units)",
+        f"racearena tracks render: {big}: --scale 1e-09 gives a picture of 1 x 1 pixels, less "
+        "than 16 pixels a side; at least 0.008 for this track (2000 x 2000 units)",
+        "racearena tracks render: classic: --scale 0.05 gives a picture of 20 x 15 pixels, less "
+        "than 16 pixels a side; at least 0.0534 for this track (400 x 300 units)",
+        "racearena tracks render: chicane: --scale 0.01 gives a picture of 6 x 4 pixels, less "
+        "than 16 pixels a side; at least 0.04 for this track (600 x 400 units)",
+    ]
+    assert not out.exists() and not (tmp_path / "all").exists()
+    assert main(["tracks", "render", "classic", "--out", str(out), "--scale", "0.06"]) == 0
+    assert Image.open(out).size == (24, 18)
+
+
+def test_render_names_an_empty_track_argument(tmp_path, capsys):
+    out = str(tmp_path / "x.png")
+    assert main(["tracks", "render", "", "--out", out]) == 2
+    assert main(["tracks", "validate", ""]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == [  # was ": no such file"
+        "racearena tracks render: NAME|FILE is empty; give a bundled track name or the path "
+        "of a track file",
+        '"": the track name is empty; give a bundled track name or the path of a track file',
+    ]
 
 
 def test_generate_writes_the_generated_track(tmp_path, capsys):
@@ -115,6 +158,21 @@ def test_generate_writes_the_generated_track(tmp_path, capsys):
     assert main(["tracks", "generate", "--seed", "4", "--size", "800", "600", "--name", "g"]) == 0
     printed = capsys.readouterr().out
     assert tracks.parse(printed) == tracks.generate(seed=4, size=(800, 600), name="g")
+
+
+def test_generate_writes_only_yaml_files(tmp_path, capsys):
+    driver = tmp_path / "victim.json"
+    driver.write_text('{"kind": "driver"}', encoding="utf-8")
+    for name in ("victim.json", "x.png", "track", "track.yaml.bak"):
+        assert main(["tracks", "generate", "--seed", "3", "--out", str(tmp_path / name)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == (f"racearena tracks generate: --out {driver}: a track file's name ends in "
+                      ".yaml or .yml (such as track.yaml)")
+    assert len(err) == 4 and all("ends in .yaml or .yml" in line for line in err)
+    assert driver.read_text(encoding="utf-8") == '{"kind": "driver"}'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["victim.json"]
+    assert main(["tracks", "generate", "--seed", "3", "--out", str(tmp_path / "t.yml")]) == 0
+    assert tracks.load(str(tmp_path / "t.yml")) == tracks.generate(seed=3)
 
 
 def test_bad_input_is_one_line_and_status_2(capsys):

@@ -48,7 +48,8 @@ def register(subparsers: Any) -> None:
 
     p = sub.add_parser("generate", help="write a procedural track file")
     p.add_argument("--seed", type=int, required=True, help="non-negative integer seed")
-    p.add_argument("--out", type=Path, help="the YAML file to write (default: print it)")
+    p.add_argument("--out", type=Path,
+                   help="the track file to write, .yaml or .yml (default: print it)")
     p.add_argument(
         "--size",
         type=float,
@@ -139,19 +140,48 @@ def render(args: argparse.Namespace) -> int:
     if args.all is not None:
         if args.track is not None or args.out is not None:
             raise UserError("racearena tracks render: --all DIR takes no track and no --out")
-        args.all.mkdir(parents=True, exist_ok=True)
-        for name in tracks.names():
+        library = [(name, tracks.load(name)) for name in tracks.names()]
+        for name, track in library:
+            _check_scale(track, name, args.scale)
+        _make_folder(args.all)
+        for name, track in library:
             path = args.all / f"{name}.png"
-            _save(tracks.render_track(tracks.load(name), scale=args.scale), path)
+            _save(tracks.render_track(track, scale=args.scale), path)
             print(f"wrote {path}")
         return 0
     if args.track is None or args.out is None:
         raise UserError(
             "racearena tracks render: give NAME|FILE and --out PICTURE.png (or --all DIR)"
         )
-    _save(tracks.render_track(tracks.load(args.track), scale=args.scale), args.out)
+    if not args.track:
+        raise UserError("racearena tracks render: NAME|FILE is empty; give a bundled track "
+                        "name or the path of a track file")
+    track = tracks.load(args.track)
+    _check_scale(track, args.track, args.scale)
+    _save(tracks.render_track(track, scale=args.scale), args.out)
     print(f"wrote {args.out}")
     return 0
+
+
+def _check_scale(track: Any, label: str, scale: float) -> None:
+    """Refuse a ``--scale`` that gives ``track`` too large or too small a picture."""
+    from tracks.render import picture_problem
+
+    problem = picture_problem(track, scale)
+    if problem is not None:
+        raise UserError(f"racearena tracks render: {label}: --scale {scale:g} {problem}")
+
+
+def _make_folder(folder: Path) -> None:
+    """Make ``--all``'s folder (and its parents), or say in one line why it cannot be."""
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"racearena tracks render: --all {folder}: is a file, not a folder; "
+                        "give the folder to draw the pictures into")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"racearena tracks render: --all {folder}: cannot make the folder "
+                        f"({e.strerror or e})") from None
 
 
 def _save(image: Any, path: Path) -> None:
@@ -176,6 +206,9 @@ def generate(args: argparse.Namespace) -> int:
 
     if args.seed < 0:
         raise UserError(f"racearena tracks generate: --seed must be >= 0, got {args.seed}")
+    if args.out is not None and args.out.suffix.lower() not in (".yaml", ".yml"):
+        raise UserError(f"racearena tracks generate: --out {args.out}: a track file's name "
+                        "ends in .yaml or .yml (such as track.yaml)")
     track = tracks.generate(seed=args.seed, size=tuple(args.size), name=args.name)
     text = track.to_yaml()
     if args.out is None:
