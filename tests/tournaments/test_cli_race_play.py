@@ -95,6 +95,8 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
         ([str(recorded), "--fps", "10"], "racearena replay: --fps applies only with --out"),
         ([str(recorded), "--out", str(gif), "--fps", "0.001"], "--fps must be 0.1..1000"),
         ([str(recorded), "--out", str(page), "--fps", "inf"], "--fps must be 0.1..1000, got inf"),
+        ([str(recorded), "--out", str(gif), "--scale", "0.01"],
+         "racearena replay: --scale 0.01 gives a picture of 6 x 4 pixels, less than 16"),
     ):
         assert cli.main(["replay", *argv]) == 2
         err = capsys.readouterr().err
@@ -127,6 +129,8 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
          "racearena race: --gif-scale must be in (0, 8], got 1000"),
         (["--drivers", "scripted", "--record", "checkpoint.npz"],
          "checkpoint.npz: exists and is not a racearena replay; will not replace it"),
+        (["--drivers", "scripted", "--gif", "r.gif", "--gif-scale", "0.01"],
+         "racearena race: --gif-scale 0.01 gives a picture of 4 x 3 pixels, less than 16"),
     ],
 )
 def test_race_bad_input_is_one_line_exit_2(

@@ -87,6 +87,20 @@ def animation_options(command: str, every: tuple[str, int | None],
     return (DEFAULT_EVERY if k is None else k), (DEFAULT_SCALE if s is None else s)
 
 
+def check_picture(command: str, option: str, track: Any, scale: float) -> None:
+    """Refuse, before any racing or drawing, an animation scale whose frames of ``track``
+    would be too large or too small (:func:`tracks.render.picture_problem`).
+
+    Raises:
+        UserError: ``racearena COMMAND: --OPTION S gives a picture of ...``.
+    """
+    from tracks.render import picture_problem
+
+    problem = picture_problem(track, scale)
+    if problem is not None:
+        raise UserError(f"racearena {command}: --{option} {scale:g} {problem}")
+
+
 def _shown(value: float) -> str:
     text = f"{value:g}"
     return text if len(text) <= 30 else "a very large number"
@@ -126,6 +140,8 @@ def race(args: argparse.Namespace) -> int:
         raise UserError(f"{args.record}: a replay file ends in .npz (so it never takes the "
                         "place of a driver, a track or the animation)")
     track = tracks.load(args.track)
+    if args.gif is not None:
+        check_picture("race", "gif-scale", track, scale)
     entrants = [load_entrant(spec) for spec in args.drivers]
     names = _names(list(args.drivers))
     r = Race(track, entrants, names, laps=args.laps, steps=args.steps,

@@ -13,6 +13,7 @@ from tournaments.commands.race import (
     DEFAULT_EVERY,
     DEFAULT_SCALE,
     animation_options,
+    check_picture,
     write_output,
 )
 from tournaments.config import MAX_FPS, MIN_FPS
@@ -58,6 +59,7 @@ def replay(args: argparse.Namespace) -> int:
         print(f"{args.replay}: {recorded.track.name}, {recorded.steps} steps, "
               f"{recorded.header.get('laps')} laps, drivers: {', '.join(recorded.drivers)}")
         return 0
+    check_picture("replay", "scale", recorded.track, scale)
     write_output(lambda: recorded.save_video(args.out, every=every, scale=scale,
                                              fps=30.0 if args.fps is None else args.fps),
                  args.out)
