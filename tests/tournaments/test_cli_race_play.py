@@ -232,6 +232,9 @@ def test_play_headless_with_synthetic_keys() -> None:
     (["--steps", "0"], "racearena play: --steps must be 1..1000000, got 0"),
     (["--fps", "5000"], "racearena play: --fps must be 0..1000, got 5000"),
     (["--scale", "0"], "racearena play: --scale must be in (0, 8], got 0"),
+    (["--track", "classic", "--scale", "0.01"], "racearena play: --scale 0.01 gives a picture "
+     "of 4 x 3 pixels, less than 16 pixels a side; at least 0.0534 for this track (400 x 300 "
+     "units)"),
 ])
 def test_play_bad_numbers_are_one_line_exit_2(
     capsys: pytest.CaptureFixture[str], argv: list[str], needle: str

@@ -172,7 +172,7 @@ def play_game(
 def play(args: argparse.Namespace) -> int:
     """``play --track NAME [--against DRIVER...]``: the game; prints the fitness at the end."""
     import tracks
-    from tournaments.commands.race import _names
+    from tournaments.commands.race import _names, check_picture
     from tournaments.race import load_entrant
 
     if not 0 < args.scale <= 8:
@@ -181,6 +181,7 @@ def play(args: argparse.Namespace) -> int:
     check_range("play", "fps", args.fps, 0, MAX_FPS)  # 0: as fast as it goes
     check_range("play", "seed", args.seed, 0)
     track = tracks.load(args.track)
+    check_picture("play", "scale", track, args.scale)  # the window's size
     against = [load_entrant(spec) for spec in args.against]
     if len(against) + 1 > len(track.start):
         raise UserError(f"racearena play: track {track.name!r} has {len(track.start)} start "
