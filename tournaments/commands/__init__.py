@@ -1,10 +1,11 @@
 """Subcommands of ``racearena``: each module has ``register(subparsers)`` adding its parser and
 setting ``func`` (``args -> exit status``) as the parser default; :func:`check_range` is
-their one check of a number's bounds."""
+their one check of a number's bounds, :func:`check_picture` of a picture's scale."""
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from tournaments.errors import UserError
 
@@ -19,10 +20,27 @@ def check_range(command: str, option: str, value: float | None, low: float,
     """
     if value is None or low <= value <= high:
         return
-    span = f">= {_shown(low)}" if high == math.inf else f"{_shown(low)}..{_shown(high)}"
-    raise UserError(f"racearena {command}: --{option} must be {span}, got {_shown(value)}")
+    span = f">= {shown(low)}" if high == math.inf else f"{shown(low)}..{shown(high)}"
+    raise UserError(f"racearena {command}: --{option} must be {span}, got {shown(value)}")
 
 
-def _shown(value: float) -> str:
+def check_picture(command: str, option: str, track: Any, scale: float, label: str = "") -> None:
+    """Refuse, before any racing or drawing, a ``--option scale`` whose pictures of ``track``
+    would be too large or too small (:func:`tracks.render.picture_problem`); ``label`` (the
+    track as the user gave it) goes before the option in the message when given.
+
+    Raises:
+        UserError: ``racearena COMMAND: [LABEL: ]--OPTION S gives a picture of ...``.
+    """
+    from tracks.render import picture_problem
+
+    problem = picture_problem(track, scale)
+    if problem is not None:
+        where = f"{label}: " if label else ""
+        raise UserError(f"racearena {command}: {where}--{option} {scale:g} {problem}")
+
+
+def shown(value: float) -> str:
+    """A number as a message shows it: ``%g``, or "a very large number" past 30 characters."""
     text = f"{value:g}" if isinstance(value, float) else str(value)
     return text if len(text) <= 30 else "a very large number"

@@ -20,7 +20,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from tournaments.commands import check_range
+from tournaments.commands import check_picture, check_range
 from tournaments.config import MAX_FPS, MAX_RACE_STEPS
 from tournaments.errors import UserError
 
@@ -172,7 +172,7 @@ def play_game(
 def play(args: argparse.Namespace) -> int:
     """``play --track NAME [--against DRIVER...]``: the game; prints the fitness at the end."""
     import tracks
-    from tournaments.commands.race import _names, check_picture
+    from tournaments.commands.race import _names
     from tournaments.race import load_entrant
 
     if not 0 < args.scale <= 8:

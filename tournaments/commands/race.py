@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from tournaments.commands import check_range
+from tournaments.commands import check_picture, check_range, shown
 from tournaments.config import MAX_RACE_STEPS
 from tournaments.errors import UserError
 
@@ -83,27 +83,8 @@ def animation_options(command: str, every: tuple[str, int | None],
     check_range(command, every_option, k, 1)
     if s is not None and not 0 < s <= 8:
         raise UserError(f"racearena {command}: --{scale_option} must be in (0, 8], got "
-                        f"{_shown(s)}")
+                        f"{shown(s)}")
     return (DEFAULT_EVERY if k is None else k), (DEFAULT_SCALE if s is None else s)
-
-
-def check_picture(command: str, option: str, track: Any, scale: float) -> None:
-    """Refuse, before any racing or drawing, an animation scale whose frames of ``track``
-    would be too large or too small (:func:`tracks.render.picture_problem`).
-
-    Raises:
-        UserError: ``racearena COMMAND: --OPTION S gives a picture of ...``.
-    """
-    from tracks.render import picture_problem
-
-    problem = picture_problem(track, scale)
-    if problem is not None:
-        raise UserError(f"racearena {command}: --{option} {scale:g} {problem}")
-
-
-def _shown(value: float) -> str:
-    text = f"{value:g}"
-    return text if len(text) <= 30 else "a very large number"
 
 
 def _names(specs: list[str]) -> list[str]:

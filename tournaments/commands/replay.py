@@ -7,13 +7,12 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import check_range
+from tournaments.commands import check_picture, check_range
 from tournaments.commands.race import (
     ANIMATION_SUFFIXES,
     DEFAULT_EVERY,
     DEFAULT_SCALE,
     animation_options,
-    check_picture,
     write_output,
 )
 from tournaments.config import MAX_FPS, MIN_FPS

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from tournaments.commands import check_picture
 from tournaments.errors import UserError
 
 DEFAULT_SCALE = 2.0
@@ -142,7 +143,7 @@ def render(args: argparse.Namespace) -> int:
             raise UserError("racearena tracks render: --all DIR takes no track and no --out")
         library = [(name, tracks.load(name)) for name in tracks.names()]
         for name, track in library:
-            _check_scale(track, name, args.scale)
+            check_picture("tracks render", "scale", track, args.scale, name)
         _make_folder(args.all)
         for name, track in library:
             path = args.all / f"{name}.png"
@@ -157,19 +158,10 @@ def render(args: argparse.Namespace) -> int:
         raise UserError("racearena tracks render: NAME|FILE is empty; give a bundled track "
                         "name or the path of a track file")
     track = tracks.load(args.track)
-    _check_scale(track, args.track, args.scale)
+    check_picture("tracks render", "scale", track, args.scale, args.track)
     _save(tracks.render_track(track, scale=args.scale), args.out)
     print(f"wrote {args.out}")
     return 0
-
-
-def _check_scale(track: Any, label: str, scale: float) -> None:
-    """Refuse a ``--scale`` that gives ``track`` too large or too small a picture."""
-    from tracks.render import picture_problem
-
-    problem = picture_problem(track, scale)
-    if problem is not None:
-        raise UserError(f"racearena tracks render: {label}: --scale {scale:g} {problem}")
 
 
 def _make_folder(folder: Path) -> None:
