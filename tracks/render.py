@@ -207,7 +207,8 @@ def draw_background(track: Track, scale: float = 2.0) -> Image.Image:
     """
     problem = picture_problem(track, scale, minimum=False)
     if problem is not None:
-        raise TrackError(track.source, "", f"scale {scale:g} {problem}")
+        shown = f"{scale:g}" if isinstance(scale, int | float) else repr(scale)
+        raise TrackError(track.source, "", f"scale {shown} {problem}")
     big = scale * SUPERSAMPLE
     size = picture_size(track, scale)
     img = Image.new("RGB", (size[0] * SUPERSAMPLE, size[1] * SUPERSAMPLE), WALL)

@@ -113,9 +113,9 @@ def test_pictures_are_capped_in_pixels():
     assert render.picture_problem(big, 3.16) is None  # 6320 x 6320: the largest shown
     assert render.picture_problem(big, 3.17) is not None
     assert "2e+303 x 2e+303 pixels" in str(render.picture_problem(big, 1e300))
-    for scale in (8, 1e300, float("inf"), float("nan"), 0, -1):
+    for scale in (8, 1e300, float("inf"), float("nan"), 0, -1, "2"):
         with pytest.raises(tracks.TrackError, match=r"^classic\.yaml: scale "):
-            render.draw_background(big, scale)
+            render.draw_background(big, scale)  # type: ignore[arg-type]
 
 
 def test_pictures_too_small_to_show_anything_are_a_problem():
