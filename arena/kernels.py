@@ -2045,7 +2045,7 @@ def races_kernel(
         for m in range(members_max):
             if units[u, m] >= 0:
                 count += 1
-        cars = units[u, :count]
+        cars = units[u, :count].copy()  # writable like step_kernel's: one resolve_cars
         pairs = unit_pairs[pair_start[u]:pair_start[u + 1]]
         over = np.empty(pairs.shape[0], np.int64)
         moved = np.empty(count, np.int64)

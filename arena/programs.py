@@ -49,6 +49,13 @@ _EMPTY_F3 = np.zeros((0, 0, 3))
 _EMPTY_I = np.zeros(0, np.int64)
 
 
+def _unused(shape: tuple[int, ...], dtype: Any) -> NDArray[Any]:
+    """A read-only array of zeros for a field that a program kind does not use: read-only
+    like the fields it does use, so that every kind hands the kernels the same array types
+    and a second kind compiles nothing more (a minute a kernel on first use)."""
+    return kernels.frozen(np.zeros(shape, dtype), dtype)
+
+
 @dataclass(frozen=True, eq=False)
 class PolicyProgram:
     """How n individuals drive, as arrays (each kind: "driver programs" in :mod:`arena.kernels`).
@@ -143,9 +150,9 @@ def mlp_program(
         raise ValueError("program: newtonian inputs are numbered 0..6")
     if np.any(src[:, 0] == SOURCE_STEP) and not step_scale > 0.0:
         raise ValueError("program: step_scale must be > 0")
-    header = np.array([n_inputs, n_hidden, 2, int(biases)], np.int64)
+    header = kernels.frozen(np.array([n_inputs, n_hidden, 2, int(biases)]), np.int64)
     return PolicyProgram(
-        KIND_MLP, header, src, float(step_scale), w, np.zeros((w.shape[0], 0), np.int64)
+        KIND_MLP, header, src, float(step_scale), w, _unused((w.shape[0], 0), np.int64)
     )
 
 
@@ -155,9 +162,10 @@ def sequence_program(actions: NDArray[Any]) -> PolicyProgram:
     table = _frozen(actions, np.int64, 2, "actions")
     if table.size and (table.min() < 0 or table.max() > 8):
         raise ValueError("program: actions must be in 0..8")
-    header = np.array([table.shape[1]], np.int64)
+    header = kernels.frozen(np.array([table.shape[1]]), np.int64)
     return PolicyProgram(
-        KIND_SEQUENCE, header, np.zeros((0, 2), np.int64), 1.0, np.zeros((table.shape[0], 0)), table
+        KIND_SEQUENCE, header, _unused((0, 2), np.int64), 1.0,
+        _unused((table.shape[0], 0), np.float64), table,
     )
 
 
@@ -170,14 +178,10 @@ def field_program(fields: NDArray[Any], nx: int, ny: int, cell: float) -> Policy
             f"program: a field of {nx} x {ny} cells needs {2 * nx * ny} genes and a cell > 0, "
             f"got {w.shape[1]} and {cell}"
         )
-    header = np.array([nx, ny], np.int64)
+    header = kernels.frozen(np.array([nx, ny]), np.int64)
     return PolicyProgram(
-        KIND_FIELD,
-        header,
-        np.zeros((0, 2), np.int64),
-        float(cell),
-        w,
-        np.zeros((w.shape[0], 0), np.int64),
+        KIND_FIELD, header, _unused((0, 2), np.int64), float(cell), w,
+        _unused((w.shape[0], 0), np.int64),
     )
 
 

@@ -161,7 +161,7 @@ def paper_progress(
 
 def track_position(world: World, x: FloatArray, y: FloatArray) -> FloatArray:
     """(N,) ``track_position`` of the grid cell containing each car centre (NaN in a wall)."""
-    x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
+    x, y = kernels.frozen(x, np.float64), kernels.frozen(y, np.float64)  # one array type
     out = np.empty(x.shape[0])
     kernels.track_position_kernel(*_score_args_for(world, x.shape[0])[:5], x, y, out)
     return out

@@ -173,6 +173,33 @@ def test_read_only_or_writable_genes_and_sensors_compile_the_trial_once() -> Non
     _assert_same_state(*results)
 
 
+def test_every_program_kind_runs_the_kernels_compiled_for_the_first() -> None:
+    # A network, a sequence and a field fill the fields they do not use with arrays of the
+    # same types as those they use: after one kind has run, the others compile nothing more
+    # (each new set of argument types compiles a kernel again, about a minute on first use).
+    race_world = make_world(
+        tracks.load("grand-prix").compiled, 4, race_id=np.arange(4) // 2,
+        params=SimParams(collisions=True),
+    )
+    worlds = [_batch(["classic"], 4, "gates", seed=2),
+              (race_world, reset(race_world, np.random.default_rng(2), slots=np.arange(4) % 2))]
+    kernels = (k.trials_kernel, k.races_kernel, k.actions_kernel)
+    compiled = None
+    for kind in ("sensor", "action-sequence", "force-field", "open-loop"):
+        controller = make_controller(kind)
+        genomes = _population(controller, 2, np.random.default_rng(1))
+        program = controller.program(genomes)
+        individual = np.arange(4) % 2
+        angles, reaches = controller.sensor_spec(genomes)
+        for world, state in worlds:
+            drive(world, state, program, individual, angles[individual], reaches[individual], 3)
+            obs = observe(world, state, angles[individual], reaches[individual])
+            program_actions(program, individual, obs)
+        if compiled is None:
+            compiled = [len(kernel.signatures) for kernel in kernels]
+        assert [len(kernel.signatures) for kernel in kernels] == compiled, kind
+
+
 @pytest.mark.parametrize("races", [False, True])
 def test_compiled_runs_do_not_depend_on_the_number_of_threads(races) -> None:
     """Time trials (cars over threads) and races (races over threads), batches big enough to
