@@ -188,3 +188,21 @@ def test_bad_settings(changes: dict[str, object], match: str) -> None:
 def test_resume_without_a_checkpoint(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="checkpoint"):
         evolve(_tiny(), tmp_path, resume=True, progress=False)
+
+
+@pytest.mark.slow
+def test_the_papers_protocol_gives_its_main_finding(tmp_path: Path) -> None:
+    """The paper's section 5 at its full size (100 generations of 100 on ``classic``, fixed
+    start, its algorithm and scoring): the sensor-based network learns to race, at least as
+    well as the paper's mean (13.59), and far above the Newtonian network of the same budget
+    (the paper's 2.94; 10 seeds here gave 16.31 to 17.10 and at most 4.74, docs/reproduction.md).
+    """
+    best = {}
+    for kind in ("sensor", "newtonian"):
+        config = RunConfig(kind=kind, tracks=("classic",), regime="fixed", generations=100,
+                           population=100, seed=0)
+        summary = evolve(config, tmp_path / kind, progress=False)
+        assert summary["test_fitness"] == summary["best_fitness"]  # fixed start, no noise
+        best[kind] = summary["best_fitness"]
+    assert best["sensor"] >= 13.59  # about 2.7 laps of classic's 5 aim points in 500 steps
+    assert best["newtonian"] < 8.0 and best["sensor"] > 2 * best["newtonian"]
