@@ -25,17 +25,42 @@ def write_atomic(
     The folder is created if needed; the file gets the mode a plain ``open`` would give it;
     on any failure the temporary file is removed and ``path`` is left as it was.
     """
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        os.fchmod(fd, _new_file_mode())  # as any other file the run writes
+
+    def fill(tmp: Path) -> None:
         if binary:
-            with os.fdopen(fd, "wb") as fb:
+            with open(tmp, "wb") as fb:
                 write(fb)
         else:
-            with os.fdopen(fd, "w", encoding="utf-8") as ft:
+            with open(tmp, "w", encoding="utf-8") as ft:
                 write(ft)
+
+    return write_atomic_path(path, fill)
+
+
+def write_atomic_path(
+    path: str | os.PathLike[str], fill: Callable[[Path], object], *, suffix: str = ".tmp"
+) -> Path:
+    """Call ``fill(tmp)`` with the path of an empty temporary file beside ``path`` (for
+    writers that open their file by name, such as ffmpeg), then move it onto ``path``.
+
+    Args:
+        path: the file to write.
+        fill: writes the whole file at the path it is given.
+        suffix: the temporary file's suffix (a writer that picks its format by the name's
+            suffix needs it to end in that suffix).
+
+    The folder is created if needed; the file gets the mode a plain ``open`` would give it;
+    on any failure the temporary file is removed and ``path`` is left as it was.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+    try:
+        try:
+            os.fchmod(fd, _new_file_mode())  # as any other file the run writes
+        finally:
+            os.close(fd)
+        fill(Path(tmp))
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -24,7 +24,7 @@ import json
 import os
 import zipfile
 import zlib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -212,8 +212,9 @@ class Replay:
             buf, header=np.frombuffer(text, dtype=np.uint8),
             states=np.ascontiguousarray(self.states, dtype=np.float32),
         )
-        target.write_bytes(buf.getvalue())
-        return target
+        from agents.atomic import write_atomic  # the project's one atomic writer
+
+        return write_atomic(target, lambda f: f.write(buf.getvalue()), binary=True)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Replay:
@@ -274,7 +275,8 @@ class Replay:
         return cls(header, states, track)
 
     def frames(
-        self, *, scale: float = 2.0, every: int = 1, trail: int = TRAIL
+        self, *, scale: float = 2.0, every: int = 1, trail: int = TRAIL,
+        on_frame: Callable[[int, int], None] | None = None,
     ) -> Iterator[Frame]:
         """The race as frames, from the recorded states only.
 
@@ -282,6 +284,8 @@ class Replay:
             scale: pixels per track unit.
             every: draw every ``every``-th step (the last step is always drawn).
             trail: steps of trail behind each car.
+            on_frame: called with (frames drawn, frames in all) after each frame is drawn
+                (progress).
 
         Yields:
             ``(H, W, 3)`` uint8 frames.
@@ -297,35 +301,43 @@ class Replay:
         if steps[-1] != self.steps:
             steps.append(self.steps)
         xy = np.stack([x, y], axis=2)
-        for t in steps:
+        for done, t in enumerate(steps, 1):
             panel = standings(cols["rank"][t].astype(np.int64), cols["laps"][t],
                               cols["progress"][t], cols["finished"][t] > 0.5, self.drivers)
-            yield renderer.frame(
+            frame = renderer.frame(
                 x[t], y[t], heading[t], panel, trails=xy[max(0, t - trail) : t + 1],
                 next_checkpoint=cols["next_checkpoint"][t].astype(np.int64),
                 caption=f"{self.track.name}  step {t}/{self.steps}",
             )
+            if on_frame is not None:
+                on_frame(done, len(steps))
+            yield frame
 
     def save_gif(
         self, path: str | os.PathLike[str], *, fps: float = 30.0, every: int = 2,
-        scale: float = 1.5,
+        scale: float = 1.5, on_frame: Callable[[int, int], None] | None = None,
     ) -> Path:
         """Write the race as an animated GIF (:func:`arena.gif.write_gif`: frame by frame, in
-        memory that does not grow with the race); returns the path.
+        memory that does not grow with the race, written atomically); returns the path.
 
         Args:
             path: the GIF to write.
             fps: frames a second of the animation (of the drawn steps).
             every: draw every ``every``-th step.
             scale: pixels per track unit.
+            on_frame: progress, as in :meth:`frames`.
         """
-        return write_gif(self.frames(scale=scale, every=every), path, fps=fps)
+        return write_gif(self.frames(scale=scale, every=every, on_frame=on_frame), path,
+                         fps=fps)
 
     def save_mp4(
         self, path: str | os.PathLike[str], *, fps: float = 30.0, every: int = 1,
-        scale: float = 2.0,
+        scale: float = 2.0, on_frame: Callable[[int, int], None] | None = None,
     ) -> Path:
-        """Write the race as an MP4 video (needs ``imageio`` and ``imageio-ffmpeg``).
+        """Write the race as an MP4 video (needs ``imageio`` and ``imageio-ffmpeg``), into a
+        temporary file moved onto ``path`` once whole; returns the path.
+
+        Args: as :meth:`save_gif`.
 
         Raises:
             RuntimeError: ``imageio-ffmpeg`` is not installed.
@@ -335,12 +347,16 @@ class Replay:
                                "(pip install imageio imageio-ffmpeg); write a .gif instead")
         import imageio.v2 as imageio
 
-        target = Path(path)
-        writer: Any
-        with imageio.get_writer(target, fps=fps, macro_block_size=1) as writer:
-            for f in self.frames(scale=scale, every=every):
-                writer.append_data(f)
-        return target
+        from agents.atomic import write_atomic_path
+
+        def fill(tmp: Path) -> None:
+            writer: Any
+            with imageio.get_writer(tmp, fps=fps, macro_block_size=1) as writer:
+                for f in self.frames(scale=scale, every=every, on_frame=on_frame):
+                    writer.append_data(even_sides(f))
+
+        target = Path(path)  # ffmpeg picks the container by the name's suffix
+        return write_atomic_path(target, fill, suffix=f".tmp{target.suffix}")
 
     def save_html(
         self, path: str | os.PathLike[str], *, fps: float = 30.0, every: int = 1,
@@ -355,23 +371,35 @@ class Replay:
             every: show every ``every``-th step.
             scale: pixels per track unit.
         """
+        from agents.atomic import write_text_atomic
         from arena.replay_html import page
 
-        target = Path(path)
-        target.write_text(page(self, scale=scale, every=every, fps=fps), encoding="utf-8")
-        return target
+        return write_text_atomic(path, page(self, scale=scale, every=every, fps=fps))
 
-    def save_video(self, path: str | os.PathLike[str], **kwargs: Any) -> Path:
+    def save_video(
+        self, path: str | os.PathLike[str], *,
+        on_frame: Callable[[int, int], None] | None = None, **kwargs: Any,
+    ) -> Path:
         """Write a ``.gif`` (:meth:`save_gif`), ``.mp4`` (:meth:`save_mp4`) or ``.html`` page
-        (:meth:`save_html`) by suffix."""
+        (:meth:`save_html`) by suffix. ``on_frame`` reports the frames drawn of a GIF or MP4
+        (a page is drawn by the browser that plays it)."""
         suffix = Path(path).suffix.lower()
         if suffix == ".gif":
-            return self.save_gif(path, **kwargs)
+            return self.save_gif(path, on_frame=on_frame, **kwargs)
         if suffix == ".mp4":
-            return self.save_mp4(path, **kwargs)
+            return self.save_mp4(path, on_frame=on_frame, **kwargs)
         if suffix in (".html", ".htm"):
             return self.save_html(path, **kwargs)
         raise ValueError(f"{os.fspath(path)}: video must end in .gif, .mp4 or .html")
+
+
+def even_sides(frame: Frame) -> Frame:
+    """``frame`` (H, W, 3) with even sides, as H.264 video in yuv420p needs: an odd side gets
+    one more row or column, a copy of its last."""
+    h, w = frame.shape[:2]
+    if h % 2 == 0 and w % 2 == 0:
+        return frame
+    return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
 
 
 def mp4_available() -> bool:

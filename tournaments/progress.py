@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import TextIO
 
 
@@ -82,3 +83,66 @@ class ProgressBar:
         if self._open and not self._gone:
             write(self.stream, "\n")
         self._open = False
+
+
+class LateProgress:
+    """A :class:`ProgressBar` for work that is often short: drawn only once the work has run
+    ``after`` seconds (so short work prints nothing), then at most every ``every`` seconds (so
+    the work keeps its speed), and closed with its last state if it was ever drawn.
+
+    Args:
+        total: units of work in all.
+        label: printed before the bar.
+        after: seconds before the first line.
+        every: seconds between lines after it.
+        stream: where to draw (default: ``sys.stderr``).
+    """
+
+    def __init__(
+        self,
+        total: int,
+        *,
+        label: str = "",
+        after: float = 1.0,
+        every: float = 0.25,
+        stream: TextIO | None = None,
+    ) -> None:
+        self.bar = ProgressBar(total, label=label, stream=stream)
+        self.every = every
+        self.done = 0
+        self.shown = False
+        self._next = time.perf_counter() + after
+
+    def update(
+        self, done: int, total: int | None = None, *, label: str | Callable[[], str] | None = None
+    ) -> None:
+        """Record that ``done`` units are finished (of ``total``, when it changes); draws now
+        and then. ``label`` may be a function, called only when a line is drawn."""
+        self.done = done
+        if total is not None:
+            self.bar.total = max(int(total), 1)
+        now = time.perf_counter()
+        if now < self._next:
+            return
+        self._next = now + self.every
+        self.shown = True
+        self._draw(label)
+
+    def close(
+        self, done: int | None = None, *, total: int | None = None,
+        label: str | Callable[[], str] | None = None,
+    ) -> None:
+        """The last line (with ``total`` for work that ended early), if any line was drawn."""
+        if done is not None:
+            self.done = done
+        if not self.shown:
+            return
+        if total is not None:
+            self.bar.total = max(int(total), 1)
+        self._draw(label)
+        self.bar.close()
+
+    def _draw(self, label: str | Callable[[], str] | None) -> None:
+        if label is not None:
+            self.bar.label = label() if callable(label) else label
+        self.bar.update(self.done)

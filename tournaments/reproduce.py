@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 import tracks as tracks_lib
+from agents.atomic import write_text_atomic
 from tournaments.backends import ProcessBackend
 from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS
 from tournaments.errors import UserError
@@ -528,8 +529,8 @@ def _reproduce(config: TableConfig, folder: Path, log: Callable[[str], None]) ->
     )
     results = _execute(specs, config.jobs, log, finished)
     data = table(config, results)
-    (folder / "table1.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    (folder / "table1.md").write_text(markdown(data), encoding="utf-8")
+    write_text_atomic(folder / "table1.json", json.dumps(data, indent=2) + "\n")
+    write_text_atomic(folder / "table1.md", markdown(data))
     for path in _pictures(config, specs, results, folder):
         log(f"wrote {path}")
     log(f"wrote {folder / 'table1.md'} and {folder / 'table1.json'}")

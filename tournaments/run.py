@@ -268,10 +268,6 @@ def _track_sha256(track: tracks_lib.Track) -> str:
     return hashlib.sha256(track.to_yaml().encode("utf-8")).hexdigest()
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    write_text_atomic(path, text)
-
-
 def _history_csv(rows: Sequence[Sequence[float]]) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
@@ -536,7 +532,7 @@ def _finish(
     """Write history, best driver, pictures and summary of a finished run (``device``: where
     the generations' trials ran; the final test runs on the CPU)."""
     history = np.asarray(run.history, dtype=np.float64).reshape(-1, len(HISTORY_COLUMNS))
-    _write_atomic(folder / HISTORY, _history_csv(run.history))
+    write_text_atomic(folder / HISTORY, _history_csv(run.history))
     genome = es.best_genome
     test = _test_fitness(config, controller, genome, loaded)
     meta = {
@@ -603,7 +599,7 @@ def _finish(
     }
     if config.algorithm == "cmaes":
         summary["sigma0"] = config.sigma0
-    _write_atomic(folder / SUMMARY, json.dumps(summary, indent=2) + "\n")
+    write_text_atomic(folder / SUMMARY, json.dumps(summary, indent=2) + "\n")
     return summary
 
 

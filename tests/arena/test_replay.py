@@ -62,6 +62,88 @@ def test_mp4_needs_imageio_ffmpeg(tmp_path: Path, recorded) -> None:
         replay.save_video(tmp_path / "r.avi")
 
 
+def test_frames_report_progress_and_odd_sides_are_made_even(recorded) -> None:
+    from arena.replay import even_sides
+
+    seen: list[tuple[int, int]] = []
+    frames = list(recorded[0].replay().frames(scale=1.0, every=25,
+                                              on_frame=lambda d, t: seen.append((d, t))))
+    assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)] and len(frames) == 4
+    odd = np.arange(5 * 7 * 3, dtype=np.uint8).reshape(5, 7, 3)
+    even = even_sides(odd)
+    assert even.shape == (6, 8, 3)
+    np.testing.assert_array_equal(even[:5, :7], odd)
+    np.testing.assert_array_equal(even[5, :7], odd[4])  # the last row again
+    np.testing.assert_array_equal(even[:5, 7], odd[:, 6])  # the last column again
+    assert even_sides(even) is even
+
+
+class _Stop(Exception):
+    """Stands for a Ctrl-C while the animation is drawn."""
+
+
+def _stop_at(frame: int):
+    def on_frame(done: int, total: int) -> None:
+        if done == frame:
+            raise _Stop
+
+    return on_frame
+
+
+def test_every_replay_file_is_written_whole_or_not_at_all(
+    tmp_path: Path, recorded, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+    import types
+
+    import arena.replay as replay_module
+
+    replay = recorded[0].replay()
+    for name in ("r.gif", "r.mp4", "r.npz", "r.html"):
+        (tmp_path / name).write_text("before")
+    # An interruption half way through the frames leaves the older file as it was.
+    with pytest.raises(_Stop):
+        replay.save_gif(tmp_path / "r.gif", every=10, scale=1.0, on_frame=_stop_at(3))
+
+    written: list[Path] = []
+
+    class Writer:  # imageio's writer, as far as save_mp4 uses it
+        def __init__(self, path: Path, **options: object) -> None:
+            self.path, self.frames = Path(path), []
+            self.path.write_bytes(b"")  # ffmpeg opens its output at once
+
+        def __enter__(self) -> Writer:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            if exc[0] is None:
+                self.path.write_bytes(b"".join(f.tobytes() for f in self.frames))
+                written.append(self.path)
+
+        def append_data(self, frame: np.ndarray) -> None:
+            assert frame.shape[0] % 2 == 0 and frame.shape[1] % 2 == 0  # as H.264 needs
+            self.frames.append(frame)
+
+    fake = types.ModuleType("imageio.v2")
+    fake.get_writer = Writer  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "imageio", types.ModuleType("imageio"))
+    monkeypatch.setitem(sys.modules, "imageio.v2", fake)
+    monkeypatch.setattr(replay_module, "mp4_available", lambda: True)
+    with pytest.raises(_Stop):
+        replay.save_mp4(tmp_path / "r.mp4", every=10, scale=1.0, on_frame=_stop_at(3))
+    for name in ("r.gif", "r.mp4", "r.npz", "r.html"):
+        assert (tmp_path / name).read_text() == "before", name
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.gif", "r.html", "r.mp4", "r.npz"]
+
+    replay.save_mp4(tmp_path / "r.mp4", every=10, scale=1.0)
+    assert written[0].name.startswith(".r.mp4.") and written[0].suffix == ".mp4"  # ffmpeg's
+    assert (tmp_path / "r.mp4").stat().st_size > 100
+    replay.save(tmp_path / "r.npz")
+    replay.save_html(tmp_path / "r.html")
+    assert Replay.load(tmp_path / "r.npz").steps == replay.steps
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.gif", "r.html", "r.mp4", "r.npz"]
+
+
 def test_bad_files_are_refused(tmp_path: Path) -> None:
     text = tmp_path / "notes.npz"
     text.write_text("hello")

@@ -188,6 +188,28 @@ def test_race_progress_on_stderr_quiet_and_json_clean(
     assert err == "" and json.loads(out)["steps"] == steps
 
 
+def test_drawing_an_animation_shows_its_progress_unless_quiet(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tournaments.commands import race as race_cmd
+
+    gif, recorded = tmp_path / "r.gif", tmp_path / "r.npz"
+    argv = ["race", "--track", "oval", "--drivers", "scripted", "--steps", "40",
+            "--gif", str(gif), "--gif-every", "10", "--record", str(recorded)]
+    assert cli.main(argv) == 0  # drawn in less than a second: no progress
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(race_cmd, "PROGRESS_AFTER", 0.0)  # as if the drawing were long
+    monkeypatch.setattr(race_cmd, "PROGRESS_EVERY", 0.0)
+    for command in (argv, ["replay", str(recorded), "--out", str(gif), "--every", "10"]):
+        assert cli.main(command) == 0
+        lines = [line for line in capsys.readouterr().err.splitlines()
+                 if line.startswith("drawing r.gif: frames [")]
+        assert lines and lines[-1].startswith(f"drawing r.gif: frames [{'#' * 24}] 5/5")
+        assert lines[0].startswith("drawing r.gif: frames [") and " 1/5 " in lines[0]
+        assert cli.main([*command, "--quiet"]) == 0
+        assert capsys.readouterr().err == ""
+
+
 def test_race_grid_order_and_finished_cars_coast() -> None:
     track = tracks.load("oval")
     race = Race(track, [SCRIPTED, SCRIPTED], laps=1, rng=np.random.default_rng(0))

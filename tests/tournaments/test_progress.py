@@ -9,7 +9,7 @@ import pytest
 
 from tournaments import cli
 from tournaments.cli import main
-from tournaments.progress import ProgressBar
+from tournaments.progress import LateProgress, ProgressBar
 from tournaments.stages.common import Log
 
 
@@ -62,3 +62,26 @@ def test_ctrl_c_at_any_moment_is_one_line_and_status_130(
         monkeypatch.setattr("tracks.names", interrupt)
     assert main(["tracks", "list"]) == 130
     assert capsys.readouterr().err == "racearena: interrupted\n"
+
+
+def test_late_progress_stays_silent_for_short_work_and_ends_its_line_otherwise() -> None:
+    labels: list[int] = []
+
+    def label() -> str:
+        labels.append(1)
+        return "work"
+
+    quiet = io.StringIO()
+    short = LateProgress(10, after=60.0, stream=quiet)
+    for done in range(1, 11):
+        short.update(done, label=label)
+    short.close(total=10, label=label)
+    assert quiet.getvalue() == "" and not labels  # the label is made only for a line drawn
+
+    out = io.StringIO()
+    late = LateProgress(10, after=0.0, every=0.0, stream=out)
+    late.update(3, label=label)
+    late.close(7, total=7, label=label)  # the work ended early, at 7
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("work [") and " 3/10 " in lines[0]
+    assert lines[-1].startswith(f"work [{'#' * 24}] 7/7") and len(labels) == 2

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from agents.atomic import write_text_atomic
 from tournaments.commands.race import check_writable
 from tournaments.errors import UserError
 
@@ -72,7 +73,7 @@ def bench(args: argparse.Namespace) -> int:
     text = json.dumps(result, indent=2)
     if args.out is not None:
         try:
-            args.out.write_text(text + "\n", encoding="utf-8")
+            write_text_atomic(args.out, text + "\n")
         except OSError as err:
             raise UserError(f"{args.out}: cannot write ({err.strerror or err})") from None
     print(text if args.json else format_table(result))

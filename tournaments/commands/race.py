@@ -6,7 +6,7 @@ import argparse
 import json
 import os
 import tempfile
-import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -154,8 +154,9 @@ def race(args: argparse.Namespace) -> int:
         if args.record is not None:
             write_output(lambda: replay.save(args.record), args.record)
         if args.gif is not None:
-            write_output(lambda: replay.save_video(args.gif, every=every, scale=scale),
-                         args.gif)
+            on_frame = drawing_progress(args.gif, args.quiet)
+            write_output(lambda: replay.save_video(args.gif, every=every, scale=scale,
+                                                   on_frame=on_frame), args.gif)
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
         return 0
@@ -172,42 +173,51 @@ def race(args: argparse.Namespace) -> int:
 
 class RaceProgress:
     """Steps done of the step limit and the leader's laps, on stderr
-    (:class:`tournaments.progress.ProgressBar`): shown once the race has run
+    (:class:`tournaments.progress.LateProgress`): shown once the race has run
     :data:`PROGRESS_AFTER` seconds, so a short race prints nothing, and updated every
     :data:`PROGRESS_EVERY` seconds, so the race runs at the same speed."""
 
     def __init__(self, race: Race) -> None:
-        from tournaments.progress import ProgressBar
+        from tournaments.progress import LateProgress
 
         self.race = race
-        self.bar = ProgressBar(race.max_steps)  # draws nothing until updated
-        self._shown = False
-        self._next = time.perf_counter() + PROGRESS_AFTER
+        self.progress = LateProgress(race.max_steps, after=PROGRESS_AFTER, every=PROGRESS_EVERY)
 
     def update(self) -> None:
         """Call after every step; draws now and then."""
-        now = time.perf_counter()
-        if now < self._next:
-            return
-        self._next = now + PROGRESS_EVERY
-        self._shown = True
-        self._draw()
+        self.progress.update(int(self.race.state.step), label=self._label)
 
-    def _draw(self) -> None:
+    def _label(self) -> str:
         race = self.race
         laps = int(race.state.laps.max())
         if race.laps > 0:  # a finished car coasting over the line makes no more laps
             laps = min(laps, race.laps)
         of = f"/{race.laps}" if race.laps > 0 else ""
-        self.bar.label = f"race {race.track.name}: leader {laps}{of} laps, steps"
-        self.bar.update(int(race.state.step))
+        return f"race {race.track.name}: leader {laps}{of} laps, steps"
 
     def close(self) -> None:
         """The last line (the steps run of the steps run, when the cars finished early)."""
-        if self._shown:
-            self.bar.total = max(int(self.race.state.step), 1)
-            self._draw()
-            self.bar.close()
+        self.progress.close(total=int(self.race.state.step), label=self._label)
+
+
+def drawing_progress(path: Path, quiet: bool) -> Callable[[int, int], None] | None:
+    """The ``on_frame`` of :meth:`arena.replay.Replay.save_video` that shows, on stderr, the
+    frames drawn into ``path`` (as :class:`RaceProgress`: after :data:`PROGRESS_AFTER`
+    seconds), and ends its line with the last frame; None when ``quiet``."""
+    if quiet:
+        return None
+    from tournaments.progress import LateProgress
+
+    progress = LateProgress(1, label=f"drawing {path.name}: frames", after=PROGRESS_AFTER,
+                            every=PROGRESS_EVERY)
+
+    def on_frame(done: int, total: int) -> None:
+        if done < total:
+            progress.update(done, total)
+        else:
+            progress.close(done, total=total)
+
+    return on_frame
 
 
 def check_replaceable(path: Path) -> None:

@@ -13,6 +13,7 @@ from tournaments.commands.race import (
     DEFAULT_EVERY,
     DEFAULT_SCALE,
     animation_options,
+    drawing_progress,
     write_output,
 )
 from tournaments.config import MAX_FPS, MIN_FPS
@@ -36,6 +37,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--scale", type=float, metavar="S",
                    help=f"pixels per track unit (default {DEFAULT_SCALE}; with --out only)")
     p.add_argument("--fps", type=float, help="frames a second (default 30; with --out only)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress on stderr while a GIF or MP4 is drawn")
     p.set_defaults(func=replay)
 
 
@@ -59,8 +62,10 @@ def replay(args: argparse.Namespace) -> int:
               f"{recorded.header.get('laps')} laps, drivers: {', '.join(recorded.drivers)}")
         return 0
     check_picture("replay", "scale", recorded.track, scale)
+    on_frame = drawing_progress(args.out, args.quiet)
     write_output(lambda: recorded.save_video(args.out, every=every, scale=scale,
-                                             fps=30.0 if args.fps is None else args.fps),
+                                             fps=30.0 if args.fps is None else args.fps,
+                                             on_frame=on_frame),
                  args.out)
     print(f"wrote {args.out}")
     return 0

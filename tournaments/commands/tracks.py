@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from agents.atomic import write_text_atomic
 from tournaments.commands import check_picture
 from tournaments.errors import UserError
 
@@ -207,7 +208,7 @@ def generate(args: argparse.Namespace) -> int:
         sys.stdout.write(text)
         return 0
     try:
-        args.out.write_text(text, encoding="utf-8")
+        write_text_atomic(args.out, text)
     except OSError as e:
         raise UserError(f"{args.out}: cannot write the track ({e.strerror or e})") from None
     print(

@@ -4,7 +4,6 @@ all races."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -220,10 +219,7 @@ def _save_replay(path: Path, entry: str, result: Mapping[str, Any], states: NDAr
         "fields": list(FIELDS), "steps": int(states.shape[0]) - 1,
         "meta": {"heat": race["heat"], "grid_mode": race["grid_mode"]},
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.npz")
-    Replay(header, np.asarray(states, dtype=np.float32), track).save(tmp)
-    os.replace(tmp, path)
+    Replay(header, np.asarray(states, dtype=np.float32), track).save(path)  # atomically
 
 
 def race_records(track_results: Sequence[Mapping[str, Any]], ts: TrackSet) -> list[RaceRecord]:
