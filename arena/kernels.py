@@ -1204,38 +1204,6 @@ def newtonian_car(kt, width, height, x, y, vx, vy, heading, out, i):
 
 
 @numba.njit(cache=True)
-def wall_sensors_kernel(
-    k, mask, mask_h, mask_w, car_mask_base, car_inv_cell, x, y, heading, angles, reaches, out
-):
-    """:func:`wall_ray` for every (car, sensor) into ``out`` (N, S)."""
-    kt = unpack(k)
-    for i in range(angles.shape[0]):
-        base, inv = car_mask_base[i], car_inv_cell[i]
-        ch, sh = math.cos(heading[i]), math.sin(heading[i])
-        for j in range(angles.shape[1]):
-            ux, uy = ray_direction(ch, sh, math.cos(angles[i, j]), math.sin(angles[i, j]))
-            out[i, j] = wall_ray(kt, mask, base, inv, mask_h, mask_w, x[i], y[i], ux, uy,
-                                 reaches[i, j])
-
-
-@numba.njit(cache=True)
-def aim_kernel(aim_x, aim_y, car_cp_base, next_checkpoint, x, y, heading, out):
-    """:func:`aim_car` of every car's due checkpoint into ``out`` (N,)."""
-    for i in range(x.shape[0]):
-        at = car_cp_base[i] + next_checkpoint[i]
-        out[i] = aim_car(aim_x[at], aim_y[at], x[i], y[i], heading[i])
-
-
-@numba.njit(cache=True)
-def newtonian_kernel(k, car_size, x, y, vx, vy, heading, out):
-    """:func:`newtonian_car` of every car into ``out`` (N, 7)."""
-    kt = unpack(k)
-    for i in range(x.shape[0]):
-        newtonian_car(kt, car_size[i, 0], car_size[i, 1], x[i], y[i], vx[i], vy[i],
-                      heading[i], out, i)
-
-
-@numba.njit(cache=True)
 def opponents_car(groups, g, i, x, y, heading, vx, vy, taken, dist2, out, row):
     """The opponent sensors of car i in race row g into ``out[row]`` (M, 3): distance,
     bearing and closing speed of the M nearest cars of the race, nearest first (equal
@@ -1417,9 +1385,8 @@ def scoring_kernel(
     """One scoring stage over every car, into ``out_f`` (2, N) and ``out_i`` (2, N).
 
     ``what``: 0 :func:`advance_arc_car` (out_f[0]: arc); 1 :func:`gates_progress_car` of
-    ``arc`` (out_f[1]: progress); 2 both and the checkpoints (out_i: next checkpoint, passed;
-    out_f: arc, progress); 3 :func:`paper_car` (out_i: next checkpoint, passed; out_f[1]:
-    progress). Inputs a stage does not read may be empty.
+    ``arc`` (out_f[1]: progress); 3 :func:`paper_car` (out_i: next checkpoint, passed;
+    out_f[1]: progress). Inputs a stage does not read may be empty.
     """
     for i in range(out_f.shape[1]):
         cp_base, n_cp, lap, inv_lap = car_cp_base[i], car_n_cp[i], car_lap[i], car_inv_lap[i]
@@ -1439,19 +1406,6 @@ def scoring_kernel(
             progress = gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, a,
                                           start_arc[i])
             out_f[1, i] = progress
-            if what == 2:
-                done = int(max(floor(progress), 0.0))
-                out_i[0, i], out_i[1, i] = done % n_cp, done
-
-
-@numba.njit(cache=True)
-def finish_kernel(car_n_cp, race_laps, passed, finished, finish_step, step, laps, out_fin,
-                  out_step):
-    """:func:`finish_car` of every car into laps, finished, finish step (N,)."""
-    for i in range(passed.shape[0]):
-        laps[i], out_fin[i], out_step[i] = finish_car(
-            car_n_cp[i], race_laps[i], passed[i], finished[i], finish_step[i], step
-        )
 
 
 @numba.njit(cache=True)

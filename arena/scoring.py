@@ -197,51 +197,6 @@ def gates_progress(world: World, arc: FloatArray, start_arc: FloatArray) -> Floa
     return _score(world, 1, arc=arc, start_arc=start_arc)[0][1]
 
 
-def gates_update(
-    world: World, x: FloatArray, y: FloatArray, arc: FloatArray, start_arc: FloatArray
-) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
-    """Gates scoring after a move.
-
-    Returns:
-        next_checkpoint, checkpoints_passed, arc, progress (N,).
-    """
-    out_f, out_i = _score(world, 2, x=x, y=y, arc=arc, start_arc=start_arc)
-    return out_i[0], out_i[1], out_f[0], out_f[1]
-
-
-def finish(
-    world: World,
-    checkpoints_passed: IntArray,
-    finished: BoolArray,
-    finish_step: IntArray,
-    step: int,
-) -> tuple[IntArray, BoolArray, IntArray]:
-    """Laps, finished flags and finish steps after step number ``step``.
-
-    A car finishes when its laps reach its race's laps (races of 0 laps never finish); the
-    finish step is recorded once and the flag stays set.
-
-    Returns:
-        laps, finished, finish_step (N,).
-    """
-    n = world.n_cars
-    laps = np.empty(n, dtype=np.int64)
-    done = np.empty(n, dtype=bool)
-    at = np.empty(n, dtype=np.int64)
-    kernels.finish_kernel(
-        score_args(world)[_N_CHECKPOINTS],
-        kernels.frozen(world.laps, np.int64),
-        np.ascontiguousarray(checkpoints_passed, dtype=np.int64),
-        np.ascontiguousarray(finished, dtype=np.bool_),
-        np.ascontiguousarray(finish_step, dtype=np.int64),
-        int(step),
-        laps,
-        done,
-        at,
-    )
-    return laps, done, at
-
-
 def ranks(state: CarState, race_id: NDArray[np.integer] | None = None) -> IntArray:
     """(N,) rank of each car within its race (1 = best), competition ranking (1, 1, 3).
 
