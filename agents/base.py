@@ -139,11 +139,6 @@ def wrap_angle(angle: NDArray[Any]) -> FloatArray:
     return np.asarray(np.where(t == 2.0 * np.pi, 0.0, t) - np.pi)
 
 
-def encode_actions(drive: NDArray[Any], steer: NDArray[Any]) -> IntArray:
-    """Actions ``drive * 3 + steer`` (int64) from drive and steer in {0, 1, 2}, any shape."""
-    return np.asarray(drive, dtype=np.int64) * 3 + np.asarray(steer, dtype=np.int64)
-
-
 class Controller(ABC):
     """One kind of controller over a population of flat float64 genomes ``(n, G)``.
 

@@ -92,34 +92,6 @@ def box_contact(
     return out[0], out[1], out[2], out[3], out[4]
 
 
-def apply(
-    car: CarParams,
-    a: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
-    b: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
-    contact: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
-    share_a: FloatArray | float = 0.5,
-) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...]]:
-    """Impulse and separation of pairs of cars in contact.
-
-    Args:
-        car: the car (mass, inertia, restitution).
-        a: (x, y, vx, vy, omega) of the first cars, each (p,).
-        b: the same for the second cars.
-        contact: (depth, normal x, normal y, point x, point y) from :func:`box_contact`.
-        share_a: (p,) or scalar, the part of the separation the first car makes (the second
-            makes the rest); 0.5 splits it equally.
-
-    Returns:
-        The new (x, y, vx, vy, omega) of the first and of the second cars. Pairs with depth
-        <= 0 are unchanged; an impulse acts only while the cars close along the normal.
-    """
-    sa, sb, sc = (np.stack([kernels.floats(v) for v in part]) for part in (a, b, contact))
-    share = np.ascontiguousarray(np.broadcast_to(kernels.floats(share_a), sa.shape[1:]))
-    out = np.empty((10, sa.shape[1]))
-    kernels.apply_kernel(kernels.car_constants(car), sa, sb, sc, share, out)
-    return tuple(out[:5]), tuple(out[5:])
-
-
 def resolve(
     world: World,
     start: tuple[FloatArray, FloatArray, FloatArray],

@@ -668,26 +668,6 @@ def push_out_kernel(
 
 
 @numba.njit(cache=True)
-def settle_kernel(
-    k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
-    cars, x, y, heading, vx, vy, omega, passes, impulse, out, flags,
-):
-    """:func:`settle_car` over (n,) cars; ``out`` (7, n): x, y, vx, vy, omega, nx, ny;
-    ``flags`` (2, n): touched, still touching."""
-    kt = unpack(k)
-    for j in range(cars.shape[0]):
-        i = cars[j]
-        r = settle_car(
-            kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[i], car_inv_cell[i], corners,
-            track_id[i], x[j], y[j], heading[j], vx[j], vy[j], omega[j], passes, impulse,
-        )
-        out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = r[0], r[1], r[2], r[3], r[4]
-        flags[0, j] = r[5]
-        out[5, j], out[6, j] = r[6], r[7]
-        flags[1, j] = r[8]
-
-
-@numba.njit(cache=True)
 def move_kernel(
     k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
     x, y, heading, vx, vy, omega, out, touched,
@@ -820,7 +800,7 @@ def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb):
 
 @numba.njit(cache=True)
 def apply_pair(kt, xa, ya, vxa, vya, wa, xb, yb, vxb, vyb, wb, contact, share_a):
-    """Impulse and separation of one pair in contact (see :func:`arena.contacts.apply`).
+    """Impulse and separation of one pair in contact (``rules.md``, "Car to car").
 
     Returns:
         x, y, vx, vy, omega of A, then of B.
@@ -1121,19 +1101,6 @@ def box_depth_kernel(hl, hw, xa, ya, ha, xb, yb, hb, out):
     for q in range(xa.shape[0]):
         out[q] = box_depth_pair(hl, hw, xa[q], ya[q], math.cos(ha[q]), math.sin(ha[q]), xb[q],
                                 yb[q], math.cos(hb[q]), math.sin(hb[q]))
-
-
-@numba.njit(cache=True)
-def apply_kernel(k, a, b, contact, share_a, out):
-    """:func:`apply_pair` over (p,) pairs: ``a``, ``b`` (5, p) x, y, vx, vy, omega;
-    ``contact`` (5, p); ``share_a`` (p,); ``out`` (10, p): new A then new B."""
-    kt = unpack(k)
-    for q in range(a.shape[1]):
-        c = (contact[0, q], contact[1, q], contact[2, q], contact[3, q], contact[4, q])
-        r = apply_pair(kt, a[0, q], a[1, q], a[2, q], a[3, q], a[4, q],
-                       b[0, q], b[1, q], b[2, q], b[3, q], b[4, q], c, share_a[q])
-        for f in range(10):
-            out[f, q] = r[f]
 
 
 @numba.njit(cache=True)

@@ -36,12 +36,6 @@ IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
 
-def aim_point(world: World, next_checkpoint: IntArray) -> tuple[FloatArray, FloatArray]:
-    """(N,) x and (N,) y of each car's due aim point, units."""
-    at = world.car_cp_base + next_checkpoint
-    return world.aim_x[at], world.aim_y[at]
-
-
 def score_args(world: World) -> tuple[Any, ...]:
     """The world's scoring arrays as the scoring kernels take them, built once per world.
 

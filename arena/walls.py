@@ -278,50 +278,6 @@ def push_out(
     return out[0], out[1], out[2], out[3], out[4], hit, out[5], out[6]
 
 
-def settle(
-    world: World,
-    cars: IntpArray,
-    x: FloatArray,
-    y: FloatArray,
-    heading: FloatArray,
-    vx: FloatArray,
-    vy: FloatArray,
-    omega: FloatArray,
-    passes: int,
-    *,
-    impulse: bool = True,
-) -> tuple[
-    FloatArray,
-    FloatArray,
-    FloatArray,
-    FloatArray,
-    FloatArray,
-    BoolArray,
-    FloatArray,
-    FloatArray,
-    BoolArray,
-]:
-    """Repeat :func:`push_out` (with bounce) on the cars still touching, up to ``passes`` times.
-
-    Returns:
-        Like :func:`push_out`: x, y, vx, vy, omega, touched at all, and the last contact normal;
-        and (n,) True for cars that still touched in the last pass (not checked again).
-    """
-    idx = _index(world, cars)
-    out = np.empty((7, idx.shape[0]))
-    flags = np.empty((2, idx.shape[0]), dtype=bool)
-    kernels.settle_kernel(
-        *wall_args(world),
-        idx,
-        *(kernels.floats(a) for a in (x, y, heading, vx, vy, omega)),
-        int(passes),
-        bool(impulse),
-        out,
-        flags,
-    )
-    return out[0], out[1], out[2], out[3], out[4], flags[0], out[5], out[6], flags[1]
-
-
 def move(
     world: World,
     x: FloatArray,
