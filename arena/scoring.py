@@ -33,7 +33,6 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
 
 
 def score_args(world: World) -> tuple[Any, ...]:
@@ -64,8 +63,6 @@ def score_args(world: World) -> tuple[Any, ...]:
 
 #: Entries of :func:`score_args` that hold one value (a row for car_grid_max) per car.
 _PER_CAR = (2, 3, 4, 9, 10, 11, 12, 13)
-#: The entry holding car_n_checkpoints.
-_N_CHECKPOINTS = 11
 
 
 def _score_args_for(world: World, n: int) -> tuple[Any, ...]:
