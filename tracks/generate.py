@@ -178,8 +178,13 @@ def generate(
             if e.field in ("name", "size", "size[0]", "size[1]"):
                 raise e.in_file("generate") from None
             last = e
+    hint = ""
+    if last is not None and (last.field == "randomize" or last.field.startswith("start")):
+        hint = (f"; the two-wide start grid with random starts needs wider tracks than "
+                f"{width[0]:g} to {width[1]:g} (the default is 40 to 80)")
     raise TrackError(
-        "generate", "", f"no valid track in {MAX_ATTEMPTS} attempts for seed {seed} ({last})"
+        "generate", "",
+        f"no valid track in {MAX_ATTEMPTS} attempts for seed {seed} ({last}){hint}",
     )
 
 

@@ -135,3 +135,13 @@ def test_a_candidate_that_no_random_start_ranges_fit_is_replaced(monkeypatch):
     assert checks[: len(RANDOMIZE_CHOICES)] == list(RANDOMIZE_CHOICES)  # every one was tried
     assert replaced.randomize in RANDOMIZE_CHOICES
     assert replaced.centerline != first.centerline  # another candidate of the same seed
+
+
+def test_widths_too_narrow_for_the_start_grid_say_so():
+    # Two cars side by side a quarter of the width from the line, moved by random starts:
+    # 20 to 24 units leave no room, and the message says what to change.
+    with pytest.raises(TrackError, match=r"^generate: no valid track in 200 attempts for seed "
+                                         r"0 \(generated: (start|randomize).*\); the two-wide "
+                                         r"start grid with random starts needs wider tracks "
+                                         r"than 20 to 24 \(the default is 40 to 80\)$"):
+        tracks.generate(seed=0, width=(20, 24))

@@ -160,6 +160,24 @@ def test_generate_writes_the_generated_track(tmp_path, capsys):
     assert tracks.parse(printed) == tracks.generate(seed=4, size=(800, 600), name="g")
 
 
+def test_generate_takes_the_widths_and_control_points_and_names_the_option(capsys):
+    argv = ["tracks", "generate", "--seed", "5", "--width", "45", "60", "--points", "6", "9"]
+    assert main(argv) == 0
+    printed = tracks.parse(capsys.readouterr().out)
+    assert printed == tracks.generate(seed=5, width=(45, 60), n_points=(6, 9))
+    assert printed != tracks.generate(seed=5)
+    for options, line in (
+        (["--width", "60", "40"], "--width: expected 0 < low <= high, got (60.0, 40.0)"),
+        (["--points", "3", "5"], "--points: expected 4 <= low <= high <= 100, got (3, 5)"),
+        (["--size", "300", "300"], "--size: 300 x 300 is too small for widths up to 80 (each "
+                                   "side at least 360)"),
+        (["--width", "40", "110"], "--size: 600 x 450 is too small for widths up to 110"),
+    ):
+        assert main(["tracks", "generate", "--seed", "5", *options]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"racearena tracks generate: {line}") and err.count("\n") == 1
+
+
 def test_generate_writes_only_yaml_files(tmp_path, capsys):
     driver = tmp_path / "victim.json"
     driver.write_text('{"kind": "driver"}', encoding="utf-8")

@@ -60,6 +60,12 @@ def register(subparsers: Any) -> None:
         default=(600.0, 450.0),
         help="width and height in units (default 600 450)",
     )
+    p.add_argument("--width", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                   default=(40.0, 80.0),
+                   help="range of the track's width at each control point, in units "
+                        "(default 40 80)")
+    p.add_argument("--points", type=int, nargs=2, metavar=("LOW", "HIGH"), default=(8, 14),
+                   help="range of the number of control points (default 8 14)")
     p.add_argument("--name", help="track name (default generated-SEED)")
     p.set_defaults(func=generate)
 
@@ -193,8 +199,14 @@ def _save(image: Any, path: Path) -> None:
         raise UserError(f"{path}: cannot write the picture ({e.strerror or e})") from None
 
 
+#: The option of ``tracks generate`` behind each argument of :func:`tracks.generate`.
+_GENERATE_OPTIONS = {"size": "--size", "size[0]": "--size", "size[1]": "--size",
+                     "width": "--width", "n_points": "--points", "name": "--name"}
+
+
 def generate(args: argparse.Namespace) -> int:
-    """``tracks generate --seed N [--out FILE] [--size W H] [--name NAME]``."""
+    """``tracks generate --seed N [--out FILE] [--size W H] [--width LOW HIGH] [--points LOW
+    HIGH] [--name NAME]``."""
     import tracks
 
     if args.seed < 0:
@@ -202,7 +214,14 @@ def generate(args: argparse.Namespace) -> int:
     if args.out is not None and args.out.suffix.lower() not in (".yaml", ".yml"):
         raise UserError(f"racearena tracks generate: --out {args.out}: a track file's name "
                         "ends in .yaml or .yml (such as track.yaml)")
-    track = tracks.generate(seed=args.seed, size=tuple(args.size), name=args.name)
+    try:
+        track = tracks.generate(seed=args.seed, size=tuple(args.size), width=tuple(args.width),
+                                n_points=tuple(args.points), name=args.name)
+    except tracks.TrackError as e:
+        option = _GENERATE_OPTIONS.get(e.field)
+        if e.file != "generate" or option is None:
+            raise
+        raise UserError(f"racearena tracks generate: {option}: {e.reason}") from None
     text = track.to_yaml()
     if args.out is None:
         sys.stdout.write(text)
