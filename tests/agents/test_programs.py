@@ -173,28 +173,37 @@ def test_read_only_or_writable_genes_and_sensors_compile_the_trial_once() -> Non
     _assert_same_state(*results)
 
 
-def test_every_program_kind_runs_the_kernels_compiled_for_the_first() -> None:
+def test_every_program_kind_hands_the_kernels_the_same_array_types() -> None:
     # A network, a sequence and a field fill the fields they do not use with arrays of the
-    # same types as those they use: after one kind has run, the others compile nothing more
-    # (each new set of argument types compiles a kernel again, about a minute on first use).
+    # types of those they use (read-only, C-contiguous), so numba types every kind's program
+    # alike and a second kind compiles nothing more (about a minute a kernel on first use).
+    # The types, not the compiled signatures, are compared: earlier tests in this process may
+    # have compiled any signature already.
+    typed = {}
+    for kind in ("sensor", "action-sequence", "force-field", "open-loop"):
+        controller = make_controller(kind)
+        program = controller.program(_population(controller, 2, np.random.default_rng(1)))
+        typed[kind] = [numba.typeof(field) for field in program.fields]
+        assert all(not f.flags.writeable for f in program.fields if isinstance(f, np.ndarray))
+    assert len({tuple(types) for types in typed.values()}) == 1, typed
+    # And the kernels agree: a race and a time trial of each kind, then the same again,
+    # compile nothing the first kind did not.
     race_world = make_world(
         tracks.load("grand-prix").compiled, 4, race_id=np.arange(4) // 2,
         params=SimParams(collisions=True),
     )
     worlds = [_batch(["classic"], 4, "gates", seed=2),
               (race_world, reset(race_world, np.random.default_rng(2), slots=np.arange(4) % 2))]
-    kernels = (k.trials_kernel, k.races_kernel, k.actions_kernel)
+    kernels = (k.trials_kernel, k.races_kernel)
     compiled = None
-    for kind in ("sensor", "action-sequence", "force-field", "open-loop"):
+    for kind in typed:
         controller = make_controller(kind)
         genomes = _population(controller, 2, np.random.default_rng(1))
-        program = controller.program(genomes)
-        individual = np.arange(4) % 2
         angles, reaches = controller.sensor_spec(genomes)
+        individual = np.arange(4) % 2
         for world, state in worlds:
-            drive(world, state, program, individual, angles[individual], reaches[individual], 3)
-            obs = observe(world, state, angles[individual], reaches[individual])
-            program_actions(program, individual, obs)
+            drive(world, state, controller.program(genomes), individual, angles[individual],
+                  reaches[individual], 3)
         if compiled is None:
             compiled = [len(kernel.signatures) for kernel in kernels]
         assert [len(kernel.signatures) for kernel in kernels] == compiled, kind
