@@ -171,7 +171,8 @@ def test_race_progress_on_stderr_quiet_and_json_clean(
     from tournaments.commands import race as race_cmd
 
     argv = ["race", "--track", "oval", "--drivers", "scripted", "--laps", "1", "--json"]
-    assert cli.main(argv) == 0  # a short race: no progress at all
+    monkeypatch.setattr(race_cmd, "PROGRESS_AFTER", 60.0)  # a race shorter than that
+    assert cli.main(argv) == 0  # prints no progress at all
     out, err = capsys.readouterr()
     assert err == "" and json.loads(out)["track"] == "oval"
     monkeypatch.setattr(race_cmd, "PROGRESS_AFTER", 0.0)  # as if the race were long
@@ -196,7 +197,8 @@ def test_drawing_an_animation_shows_its_progress_unless_quiet(
     gif, recorded = tmp_path / "r.gif", tmp_path / "r.npz"
     argv = ["race", "--track", "oval", "--drivers", "scripted", "--steps", "40",
             "--gif", str(gif), "--gif-every", "10", "--record", str(recorded)]
-    assert cli.main(argv) == 0  # drawn in less than a second: no progress
+    monkeypatch.setattr(race_cmd, "PROGRESS_AFTER", 60.0)  # work shorter than that: silent
+    assert cli.main(argv) == 0  # (even on a first run that compiles the kernels)
     assert capsys.readouterr().err == ""
     monkeypatch.setattr(race_cmd, "PROGRESS_AFTER", 0.0)  # as if the drawing were long
     monkeypatch.setattr(race_cmd, "PROGRESS_EVERY", 0.0)
