@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.atomic import write_text_atomic
 from agents.base import Driver
 from agents.registry import controller_from_options, names
+from tracks.atomic import write_text_atomic
 from tracks.files import UnreadableFileError, read_limited, strict_json
 
 #: The ``format`` value of a driver file.

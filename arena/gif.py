@@ -19,6 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 from PIL import GifImagePlugin, Image, ImageChops
 
+from tracks.atomic import write_atomic
+
 #: Palette size of GIFs.
 GIF_COLOURS = 128
 
@@ -37,8 +39,6 @@ def write_gif(
     Raises:
         ValueError: no frames, or frames of different sizes.
     """
-    from agents.atomic import write_atomic  # the project's one atomic writer
-
     if not fps > 0:
         raise ValueError(f"fps: must be positive, got {fps}")
     delay = round(1000 / fps)

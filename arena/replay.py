@@ -39,6 +39,7 @@ from arena.npz import read_npz
 from arena.render import Frame, Renderer, standings
 from arena.scoring import ranks
 from arena.state import CarState
+from tracks.atomic import write_atomic, write_atomic_path, write_text_atomic
 from tracks.files import UnreadableFileError
 
 FORMAT = "racearena-replay"
@@ -212,8 +213,6 @@ class Replay:
             buf, header=np.frombuffer(text, dtype=np.uint8),
             states=np.ascontiguousarray(self.states, dtype=np.float32),
         )
-        from agents.atomic import write_atomic  # the project's one atomic writer
-
         return write_atomic(target, lambda f: f.write(buf.getvalue()), binary=True)
 
     @classmethod
@@ -347,8 +346,6 @@ class Replay:
                                "(pip install imageio imageio-ffmpeg); write a .gif instead")
         import imageio.v2 as imageio
 
-        from agents.atomic import write_atomic_path
-
         def fill(tmp: Path) -> None:
             writer: Any
             with imageio.get_writer(tmp, fps=fps, macro_block_size=1) as writer:
@@ -356,7 +353,7 @@ class Replay:
                     writer.append_data(even_sides(f))
 
         target = Path(path)  # ffmpeg picks the container by the name's suffix
-        return write_atomic_path(target, fill, suffix=f".tmp{target.suffix}")
+        return write_atomic_path(target, fill, keep_suffix=True)
 
     def save_html(
         self, path: str | os.PathLike[str], *, fps: float = 30.0, every: int = 1,
@@ -371,7 +368,6 @@ class Replay:
             every: show every ``every``-th step.
             scale: pixels per track unit.
         """
-        from agents.atomic import write_text_atomic
         from arena.replay_html import page
 
         return write_text_atomic(path, page(self, scale=scale, every=every, fps=fps))

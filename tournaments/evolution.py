@@ -32,9 +32,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.atomic import write_atomic
 from agents.base import Controller, FloatArray, Genomes, as_numpy
 from arena.npz import read_npz
+from tracks.atomic import write_atomic
 
 #: Magnitude of the fitness noise of the paper's fixed regime (uniform in [0, 1e-6)).
 PAPER_FITNESS_NOISE = 1e-6

@@ -9,12 +9,12 @@ runs are not locked.
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from tournaments.errors import UserError
+from tracks.atomic import LEFTOVER
 
 try:
     import fcntl
@@ -22,16 +22,13 @@ except ImportError:  # pragma: no cover - not on POSIX
     fcntl = None  # type: ignore[assignment]
 
 
-#: The temporary files of :func:`agents.atomic.write_atomic` (``.NAME.XXXXXXXX.tmp``), left
-#: behind only by a process killed while writing.
-_LEFTOVER = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp")
 
 
 def leftovers(folder: Path) -> list[Path]:
     """The temporary files of interrupted atomic writes in ``folder`` and below."""
     if not folder.is_dir():
         return []
-    return sorted(p for p in folder.rglob(".*.tmp") if _LEFTOVER.fullmatch(p.name))
+    return sorted(p for p in folder.rglob(".*.tmp*") if LEFTOVER.fullmatch(p.name))
 
 
 def check_new(folder: Path, marker: str, what: str) -> None:
@@ -50,7 +47,7 @@ def check_new(folder: Path, marker: str, what: str) -> None:
     if (folder / marker).exists():
         raise UserError(f"{folder}: already holds a {what}; continue it with --resume {folder} "
                         "or choose another --out")
-    if folder.is_dir() and any(not _LEFTOVER.fullmatch(p.name) for p in folder.iterdir()):
+    if folder.is_dir() and any(not LEFTOVER.fullmatch(p.name) for p in folder.iterdir()):
         raise UserError(f"{folder}: not empty, and holds no {what}; a new {what} needs a new "
                         "or empty --out")
 

@@ -23,17 +23,22 @@ from numpy.typing import NDArray
 from PIL import ImageDraw
 
 import tracks as tracks_lib
-from tracks.render import draw_background, to_pixels
+from tracks.atomic import write_atomic_path
+from tracks.render import draw_background, save_picture, to_pixels
 
 #: Colours of the traces of successive cars (RGB).
 TRACE_COLOURS = ((200, 30, 60), (30, 110, 200), (20, 150, 70), (150, 60, 180), (230, 140, 20))
 
 
-def _save(fig: Figure, out: str | os.PathLike[str]) -> Path:
+def save_figure(
+    fig: Figure, out: str | os.PathLike[str], *, dpi: int = 110, tight: bool = False
+) -> Path:
+    """Draw ``fig`` on the Agg canvas (its layout tightened with ``tight``) and write it to
+    ``out`` atomically (the format follows the suffix); returns the path."""
     FigureCanvasAgg(fig)
-    path = Path(out)
-    fig.savefig(path, dpi=110)
-    return path
+    if tight:
+        fig.tight_layout()
+    return write_atomic_path(out, lambda tmp: fig.savefig(tmp, dpi=dpi), keep_suffix=True)
 
 
 def fitness_plot(
@@ -66,7 +71,7 @@ def fitness_plot(
     if title:
         ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def curves_plot(
@@ -106,7 +111,7 @@ def curves_plot(
     if title:
         ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def trace_picture(
@@ -144,7 +149,7 @@ def trace_picture(
     if title:
         draw.text((4, 4), title, fill=(250, 250, 250))
     path = Path(out)
-    img.save(path)
+    save_picture(img, path)
     return path
 
 

@@ -25,12 +25,12 @@ from typing import Any
 import numpy as np
 
 import tracks as tracks_lib
-from agents.atomic import write_text_atomic
 from arena.replay import Replay
 from arena.replay_html import PLAYER_CSS, PLAYER_SCRIPT, player
 from tournaments import config as config_lib
 from tournaments.errors import UserError
 from tournaments.stages.common import read_json
+from tracks.atomic import write_text_atomic
 
 #: The report's file name.
 REPORT_FILE = "report.html"
@@ -183,18 +183,11 @@ def _standings_table(data: Mapping[str, Any] | None) -> str:
     return "<table>" + "".join(rows) + "</table>" + note
 
 
-def _figure_png(fig: Any, path: Path) -> Path:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    FigureCanvasAgg(fig)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    return path
-
-
 def _generalist_plot(history: np.ndarray, path: Path) -> Path:
     """Best and mean laps per generation, a dashed line where a track was added."""
     from matplotlib.figure import Figure
+
+    from tournaments.plots import save_figure
 
     fig = Figure(figsize=(6.4, 3.4))
     ax = fig.subplots()
@@ -209,12 +202,14 @@ def _generalist_plot(history: np.ndarray, path: Path) -> Path:
     ax.set_title("generalist; dashed: a track added (tracks in use)", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
-    return _figure_png(fig, path)
+    return save_figure(fig, path, dpi=100, tight=True)
 
 
 def _specialists_plot(curves: Mapping[str, np.ndarray], path: Path) -> Path:
     """Best laps per generation on the own track: mean over tracks, shaded range."""
     from matplotlib.figure import Figure
+
+    from tournaments.plots import save_figure
 
     fig = Figure(figsize=(6.4, 3.4))
     ax = fig.subplots()
@@ -227,7 +222,7 @@ def _specialists_plot(curves: Mapping[str, np.ndarray], path: Path) -> Path:
     ax.set_title("specialists from the generalist vs from scratch", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
-    return _figure_png(fig, path)
+    return save_figure(fig, path, dpi=100, tight=True)
 
 
 def _curves(folder: Path, cache: Path) -> str:

@@ -32,7 +32,6 @@ from typing import Any
 import numpy as np
 
 import tracks as tracks_lib
-from agents.atomic import write_text_atomic
 from tournaments.backends import ProcessBackend
 from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS
 from tournaments.errors import UserError
@@ -49,6 +48,7 @@ from tournaments.run import (
     resolve_options,
 )
 from tournaments.stages.common import read_json
+from tracks.atomic import write_text_atomic
 
 #: The regimes of the table: command-line name -> column name.
 REGIMES: dict[str, str] = {"fixed": "fixed", "random": "randomized"}

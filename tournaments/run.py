@@ -33,7 +33,6 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 
 import tracks as tracks_lib
-from agents.atomic import write_text_atomic
 from agents.base import Controller, Driver
 from agents.files import save_driver
 from agents.registry import controller_from_options
@@ -60,6 +59,7 @@ from tournaments.evolution import (
 )
 from tournaments.folders import check_new, exclusive
 from tournaments.progress import ProgressBar
+from tracks.atomic import write_text_atomic
 from tracks.files import UnreadableFileError, read_limited
 
 Algorithm = Literal["paper", "cmaes"]

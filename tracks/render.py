@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike
 from PIL import Image, ImageDraw, ImageFont
 from shapely.geometry import MultiPolygon, Polygon
 
+from tracks.atomic import write_atomic_path
 from tracks.geometry import car_footprint
 from tracks.schema import CAR_LENGTH, CAR_WIDTH, Track, TrackError
 
@@ -249,17 +250,24 @@ def render_track(track: Track, out: str | Path | None = None, *, scale: float = 
 
 
 def save_picture(img: Image.Image, out: str | Path) -> None:
-    """Save a picture; PNGs get a 64-colour palette (a third of the size, the same look).
+    """Save a picture atomically; PNGs get a 64-colour palette (a third of the size, the same
+    look).
 
     Raises:
         ValueError: the suffix names no picture format Pillow writes.
         OSError: the file cannot be written.
     """
-    if Path(out).suffix.lower() == ".png":
+    png = Path(out).suffix.lower() == ".png"
+    if png:
         img = img.quantize(colors=PNG_COLOURS, method=Image.Quantize.MEDIANCUT)
-        img.save(out, optimize=True)
-    else:
-        img.save(out)
+
+    def fill(tmp: Path) -> None:
+        if png:
+            img.save(tmp, optimize=True)
+        else:
+            img.save(tmp)
+
+    write_atomic_path(out, fill, keep_suffix=True)
 
 
 __all__ = [

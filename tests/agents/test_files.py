@@ -254,7 +254,7 @@ def test_saved_files_get_the_mode_a_plain_open_gives(tmp_path: Path) -> None:
     the mode of any other file the process writes (0666 less the umask)."""
     import stat
 
-    from agents.atomic import write_text_atomic
+    from tracks.atomic import write_text_atomic
 
     previous = os.umask(0o027)
     try:

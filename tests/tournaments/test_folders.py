@@ -12,6 +12,7 @@ from tournaments.errors import UserError
 from tournaments.folders import check_new, exclusive, leftovers
 
 LEFTOVER = ".checkpoint.npz.k2x9_q0a.tmp"  # what a run killed while writing leaves
+PICTURE_LEFTOVER = ".trace.png.0a1b2c3d.tmp.png"  # the same, of a writer that keeps the suffix
 
 
 def test_a_new_run_needs_a_new_or_empty_folder(tmp_path: Path) -> None:
@@ -31,12 +32,15 @@ def test_a_new_run_needs_a_new_or_empty_folder(tmp_path: Path) -> None:
 def test_one_process_at_a_time_and_leftovers_removed(tmp_path: Path) -> None:
     folder = tmp_path / "run"
     (folder / "sub").mkdir(parents=True)
-    for name in (LEFTOVER, f"sub/{LEFTOVER}", "mine.tmp", ".mine.tmp"):
+    for name in (LEFTOVER, f"sub/{LEFTOVER}", PICTURE_LEFTOVER, "mine.tmp", ".mine.tmp",
+                 ".mine.tmp.png"):
         (folder / name).write_text("x")
-    assert leftovers(folder) == [folder / LEFTOVER, folder / "sub" / LEFTOVER]
+    assert leftovers(folder) == sorted([folder / PICTURE_LEFTOVER, folder / LEFTOVER,
+                                        folder / "sub" / LEFTOVER])
     with exclusive(folder):
         assert leftovers(folder) == []
         assert (folder / "mine.tmp").exists() and (folder / ".mine.tmp").exists()
+        assert (folder / ".mine.tmp.png").exists()
         # Another descriptor of the folder is another holder, as another process would be.
         with pytest.raises(UserError, match="another racearena process is writing to this"):
             with exclusive(folder):

@@ -126,3 +126,34 @@ def test_pictures_too_small_to_show_anything_are_a_problem():
     )
     assert render.picture_problem(classic, 0.0534) is None  # 22 x 16
     assert render.picture_problem(classic, 1e-9, minimum=False) is None
+
+
+def test_a_picture_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from PIL import Image
+
+    out = tmp_path / "t.png"
+    out.write_bytes(b"before")
+    real_save = Image.Image.save
+    names = []
+
+    def interrupted(self, fp, *args, **kwargs):
+        real_save(self, fp, *args, **kwargs)  # the whole picture, at the temporary path
+        names.append(Path(fp).name)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Image.Image, "save", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        tracks.render_track(tracks.load("classic"), out, scale=0.5)
+    assert out.read_bytes() == b"before"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.png"]  # no temporary file left
+    # Pillow picks the format by the name's suffix, so the temporary name keeps it.
+    assert names[0].startswith(".t.png.") and names[0].endswith(".tmp.png")
+    monkeypatch.undo()
+    tracks.render_track(tracks.load("classic"), out, scale=0.5)
+    with Image.open(out) as img:
+        assert img.format == "PNG" and img.size == (200, 150)
+    with pytest.raises(ValueError, match="unknown file extension"):
+        render.save_picture(Image.new("RGB", (4, 4)), tmp_path / "t.nosuchformat")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.png"]

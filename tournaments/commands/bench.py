@@ -10,9 +10,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from agents.atomic import write_text_atomic
 from tournaments.commands.race import check_writable
 from tournaments.errors import UserError
+from tracks.atomic import write_text_atomic
 
 
 def register(subparsers: Any) -> None:

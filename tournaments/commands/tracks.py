@@ -8,9 +8,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from agents.atomic import write_text_atomic
 from tournaments.commands import check_picture
 from tournaments.errors import UserError
+from tracks.atomic import write_text_atomic
 
 DEFAULT_SCALE = 2.0
 """Pixels per track unit of ``tracks render``."""

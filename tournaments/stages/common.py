@@ -14,11 +14,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 import tracks as tracks_lib
-from agents.atomic import write_text_atomic
 from tournaments.config import ConfigError, TournamentConfig
 from tournaments.errors import UserError
 from tournaments.progress import ProgressBar, write
 from tournaments.race import SCRIPTED
+from tracks.atomic import write_text_atomic
 from tracks.files import strict_json
 
 FloatArray = NDArray[np.float64]

@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
+
+#: The names of the temporary files written here (``.NAME.XXXXXXXX.tmp``, or
+#: ``.NAME.XXXXXXXX.tmp.png`` with ``keep_suffix``), left behind only by a process killed while
+#: writing.
+LEFTOVER = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp(\.[^.]+)?")
 
 
 def _new_file_mode() -> int:
@@ -38,7 +44,7 @@ def write_atomic(
 
 
 def write_atomic_path(
-    path: str | os.PathLike[str], fill: Callable[[Path], object], *, suffix: str = ".tmp"
+    path: str | os.PathLike[str], fill: Callable[[Path], object], *, keep_suffix: bool = False
 ) -> Path:
     """Call ``fill(tmp)`` with the path of an empty temporary file beside ``path`` (for
     writers that open their file by name, such as ffmpeg), then move it onto ``path``.
@@ -46,14 +52,15 @@ def write_atomic_path(
     Args:
         path: the file to write.
         fill: writes the whole file at the path it is given.
-        suffix: the temporary file's suffix (a writer that picks its format by the name's
-            suffix needs it to end in that suffix).
+        keep_suffix: end the temporary file's name in the suffix of ``path`` too (``.tmp.png``),
+            for writers that pick the format by the name's suffix.
 
     The folder is created if needed; the file gets the mode a plain ``open`` would give it;
     on any failure the temporary file is removed and ``path`` is left as it was.
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
+    suffix = f".tmp{target.suffix}" if keep_suffix else ".tmp"
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
     try:
         try:
