@@ -24,7 +24,7 @@ def _names(text: str, known: tuple[str, ...], what: str) -> tuple[str, ...]:
 
 def register(subparsers: Any) -> None:
     """Add ``reproduce`` and its ``table1`` to the ``racearena`` parser."""
-    from tournaments.reproduce import ROW_IDS
+    from tournaments.table1 import ROW_IDS
 
     parser = subparsers.add_parser(
         "reproduce",
