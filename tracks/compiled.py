@@ -21,17 +21,20 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
 from numpy.typing import NDArray
-from scipy import ndimage
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 from shapely.geometry.base import BaseGeometry
 
 from tracks.schema import CAR_WIDTH
+
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
+
+# scipy is imported where it is used: importing it takes longer than the rest of the package,
+# and reading, checking or listing tracks without compiling them needs none of it.
 
 FloatArray = NDArray[np.float64]
 
@@ -233,25 +236,38 @@ def _lookup(grid: NDArray[Any], cell: float, x: float, y: float) -> float:
 def _distance_grids(
     drivable: BaseGeometry, width: float, height: float, cell: float
 ) -> tuple[NDArray[np.bool_], NDArray[np.float32]]:
-    """Wall mask and signed distance field of a drivable area on the grid."""
+    """Wall mask and signed distance field of a drivable area on the grid.
+
+    Which centres are drivable comes from the rows' even-odd rule (:mod:`tracks.raster`), with
+    the cells next to a wall (the exact band) checked by shapely's predicate; distances are
+    the grid's (from a Euclidean distance transform) beyond the band and exact within it.
+    """
+    from scipy import ndimage
+
+    from tracks import raster
+
     n_x, n_y = int(np.ceil(width / cell)), int(np.ceil(height / cell))
-    xs = (np.arange(n_x) + 0.5) * cell
-    ys = (np.arange(n_y) + 0.5) * cell
-    gx, gy = np.meshgrid(xs, ys)
-    inside = shapely.contains_xy(drivable, gx.ravel(), gy.ravel()).reshape(n_y, n_x)
-    # Pad with a ring of wall: everything outside the grid is wall.
-    padded = np.pad(inside, 1, constant_values=False)
-    to_wall = ndimage.distance_transform_edt(padded)[1:-1, 1:-1]
-    to_free = ndimage.distance_transform_edt(~padded)[1:-1, 1:-1]
-    approx = np.where(inside, to_wall - 0.5, -(to_free - 0.5)) * cell
-    near = np.abs(approx) < EXACT_BAND_CELLS * cell
-    edges = _wall_segments(drivable)
-    tree = shapely.STRtree(shapely.linestrings(edges.reshape(-1, 2, 2)))
-    pairs, dist = tree.query_nearest(
-        shapely.points(gx[near], gy[near]), return_distance=True, all_matches=False
-    )
-    exact = np.empty(int(near.sum()))
-    exact[pairs[0]] = dist
+    edges = np.ascontiguousarray(_wall_segments(drivable), dtype=np.float64)
+    inside = raster.inside_by_rows(edges, n_y, n_x, cell)
+
+    def approximate() -> tuple[FloatArray, NDArray[np.bool_]]:
+        # Pad with a ring of wall: everything outside the grid is wall.
+        padded = np.pad(inside, 1, constant_values=False)
+        to_wall = ndimage.distance_transform_edt(padded)[1:-1, 1:-1]
+        to_free = ndimage.distance_transform_edt(~padded)[1:-1, 1:-1]
+        approx = np.where(inside, to_wall - 0.5, -(to_free - 0.5)) * cell
+        return approx, np.abs(approx) < EXACT_BAND_CELLS * cell
+
+    approx, near = approximate()
+    iy, ix = np.nonzero(near)
+    exact_inside = shapely.contains_xy(drivable, (ix + 0.5) * cell, (iy + 0.5) * cell)
+    if not np.array_equal(exact_inside, inside[iy, ix]):  # a centre within rounding of a wall
+        inside[iy, ix] = exact_inside
+        approx, near = approximate()
+    # Within the band a centre is at most half a cell further from the walls than the grid's
+    # estimate (the wall passes between it and the nearest centre of the other side), so
+    # every segment it is nearest to lies within the reach.
+    exact = raster.distances_near(edges, near, cell, (EXACT_BAND_CELLS + 1.0) * cell)[near]
     approx[near] = np.where(inside[near], exact, -exact)
     return ~inside, approx.astype(np.float32)
 
@@ -353,6 +369,8 @@ class _CoarseGraph:
         self.edge_passable = self.edge_clearance >= PASS_CLEARANCE
 
     def _matrix(self, weights: FloatArray) -> csr_matrix:
+        from scipy.sparse import csr_matrix
+
         return csr_matrix((weights, (self.rows, self.cols)), shape=(self.n, self.n))
 
     def node_of(self, x: float, y: float) -> int:
@@ -383,6 +401,9 @@ class _CoarseGraph:
         Returns the line (P, 2) and, for each of the C + 1 visits (last, 0, 1, ..., C-2, back to
         last), the index of its vertex in the line (the closing visit is index P).
         """
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import dijkstra
+
         cost = self.lengths * (1.0 + WALL_AVERSION / np.maximum(self.edge_clearance, 0.5))
         m = self.edge_passable  # an edge too narrow for a car is no edge
         graph = csr_matrix((cost[m], (self.rows[m], self.cols[m])), shape=(self.n, self.n))
@@ -446,6 +467,8 @@ class _CoarseGraph:
         src_arc = samples[ok][first]
         coarse = np.full(self.free.shape, np.nan, dtype=np.float32)
         if len(src_nodes):
+            from scipy.sparse.csgraph import dijkstra
+
             _, _, sources = dijkstra(
                 self._matrix(self.lengths), directed=False, indices=src_nodes, min_only=True,
                 return_predecessors=True,

@@ -219,3 +219,72 @@ def test_race_line_search_stopped_early_finds_the_same_line():
     line, vertex = lines[0]
     leg = line[vertex[1]: vertex[2] + 1]
     assert np.abs(leg[:, 0] - 200).max() > 160
+
+
+def _shapely_grids(drivable, width: float, height: float, cell: float):
+    """The wall mask and distance field computed with shapely alone: every centre through
+    ``contains_xy``, every distance in the band through an STRtree's nearest segment."""
+    from scipy import ndimage
+
+    from tracks.compiled import EXACT_BAND_CELLS, _wall_segments
+
+    n_x, n_y = int(np.ceil(width / cell)), int(np.ceil(height / cell))
+    gx, gy = np.meshgrid((np.arange(n_x) + 0.5) * cell, (np.arange(n_y) + 0.5) * cell)
+    inside = shapely.contains_xy(drivable, gx.ravel(), gy.ravel()).reshape(n_y, n_x)
+    padded = np.pad(inside, 1, constant_values=False)
+    to_wall = ndimage.distance_transform_edt(padded)[1:-1, 1:-1]
+    to_free = ndimage.distance_transform_edt(~padded)[1:-1, 1:-1]
+    approx = np.where(inside, to_wall - 0.5, -(to_free - 0.5)) * cell
+    near = np.abs(approx) < EXACT_BAND_CELLS * cell
+    tree = shapely.STRtree(shapely.linestrings(_wall_segments(drivable).reshape(-1, 2, 2)))
+    _, dist = tree.query_nearest(shapely.points(gx[near], gy[near]), return_distance=True,
+                                 all_matches=False)
+    approx[near] = np.where(inside[near], dist, -dist)
+    return ~inside, approx.astype(np.float32)
+
+
+def _odd_areas():
+    """Areas whose walls pass through cell centres, slant, or hold a hole."""
+    yield box(0.5, 0.5, 99.5, 49.5).difference(box(20.5, 10.5, 40.5, 30)), 100.0, 50.0
+    yield shapely.Polygon([(0, 0), (100, 0), (100, 50), (50, 25.5), (0, 50)]), 100.0, 50.0
+    yield box(0, 0, 100, 50).difference(shapely.Polygon([(10, 10), (30, 10.5), (20, 40)])), \
+        100.0, 50.0
+    yield classic_area(), 400.0, 300.0
+
+
+@pytest.mark.parametrize("cell", [1.0, 0.7])
+def test_distance_grids_equal_shapely_bit_for_bit(cell):
+    """The compiled rows and band distances give exactly what shapely's predicates and
+    distances give, on walls through centres, slanted walls and holes."""
+    import tracks
+    from tracks.compiled import _distance_grids
+
+    areas = [*_odd_areas(), *((t.drivable_area(), *t.size) for t in
+                              (tracks.load("twisty"), tracks.generate(seed=3)))]
+    for area, width, height in areas:
+        mask, sdf = _distance_grids(area, width, height, cell)
+        want_mask, want_sdf = _shapely_grids(area, width, height, cell)
+        np.testing.assert_array_equal(mask, want_mask)
+        np.testing.assert_array_equal(sdf, want_sdf)
+
+
+def test_distance_grids_mend_a_centre_the_rows_got_wrong(monkeypatch):
+    """A centre the rows' even-odd rule puts on the wrong side of a wall (as rounding can,
+    within a hair of the wall) is checked again by shapely, and the grids come out right."""
+    from tracks import raster
+    from tracks.compiled import _distance_grids
+
+    area, width, height = next(_odd_areas())
+    rows = raster.inside_by_rows
+
+    def one_wrong(edges, n_y, n_x, cell):
+        inside = rows(edges, n_y, n_x, cell)
+        inside[0, 0] = not inside[0, 0]  # on the boundary's corner at (0.5, 0.5)
+        inside[10, 30] = not inside[10, 30]  # the centre (30.5, 10.5), on the hole's edge
+        return inside
+
+    monkeypatch.setattr(raster, "inside_by_rows", one_wrong)
+    mask, sdf = _distance_grids(area, width, height, 1.0)
+    want_mask, want_sdf = _shapely_grids(area, width, height, 1.0)
+    np.testing.assert_array_equal(mask, want_mask)
+    np.testing.assert_array_equal(sdf, want_sdf)
