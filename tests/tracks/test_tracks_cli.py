@@ -209,6 +209,25 @@ def test_help_exits_0(capsys):
     assert "validate" in capsys.readouterr().out
 
 
+def test_help_and_reading_tracks_import_no_simulator():
+    """`racearena --help` and a usage error answer at once: building the parser imports none
+    of the heavy libraries, and ``import tracks`` and checking a document without compiling
+    it leave out scipy, numba, torch and the simulator."""
+    probe = (
+        "import sys\n"
+        "from tournaments.cli import build_parser\n"
+        "build_parser()\n"
+        "import tracks\n"
+        "from tracks.io import from_data, load_yaml\n"
+        "from_data(load_yaml(sys.stdin.read(), 'x.yaml'), 'x.yaml', compile=False)\n"
+        "heavy = ('torch', 'numba', 'scipy', 'matplotlib', 'arena', 'agents', 'pettingzoo')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", probe], input=text(doc(WALLS_DOC)),
+                         capture_output=True, text=True, check=True)
+    assert run.stdout.strip() == "[]", run.stderr
+
+
 def test_version_is_the_installed_distribution(capsys):
     assert main(["--version"]) == 0
     assert capsys.readouterr().out == f"racearena {importlib.metadata.version('racearena')}\n"
