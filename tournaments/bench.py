@@ -721,9 +721,12 @@ def _env_loop(env: Any, rng: np.random.Generator, steps: int) -> int:
 def env_steps(config: BenchConfig) -> dict[str, Any]:
     """Calls of ``env.step`` per second: the PettingZoo API, ``env_cars`` cars on ``classic``
     (collisions on), random actions; an episode of 500 steps is reset when it ends, and the
-    resets are timed too."""
+    resets are timed too. One untimed step comes first (its kernels' first call loads them
+    from numba's cache, about 30 ms)."""
     env = parallel_env(track="classic", n_cars=config.env_cars)
     rng = np.random.default_rng(config.seed)
+    env.reset(seed=config.seed)
+    _env_loop(env, rng, 1)
     env.reset(seed=config.seed)
     clock = Clock()
     with clock.timing():
