@@ -419,13 +419,19 @@ def even_gates(curve: Curve, n: int, start: Sequence[StartSlot]) -> tuple[Checkp
 # Checks shared by both styles
 
 
-def car_footprint(slot: StartSlot) -> Polygon:
-    """The car's rectangle (CAR_LENGTH x CAR_WIDTH, centred on the slot, along its heading)."""
-    h = math.radians(slot.heading)
+def car_corners(x: float, y: float, heading: float) -> list[tuple[float, float]]:
+    """The four corners of a car (CAR_LENGTH x CAR_WIDTH) centred on (x, y) along ``heading``
+    (degrees), front left first, in order round the rectangle."""
+    h = math.radians(heading)
     c, s = math.cos(h), math.sin(h)
     half_l, half_w = CAR_LENGTH / 2, CAR_WIDTH / 2
     corners = [(half_l, half_w), (half_l, -half_w), (-half_l, -half_w), (-half_l, half_w)]
-    return Polygon([(slot.x + c * u - s * v, slot.y + s * u + c * v) for u, v in corners])
+    return [(x + c * u - s * v, y + s * u + c * v) for u, v in corners]
+
+
+def car_footprint(slot: StartSlot) -> Polygon:
+    """The car's rectangle (CAR_LENGTH x CAR_WIDTH, centred on the slot, along its heading)."""
+    return Polygon(car_corners(slot.x, slot.y, slot.heading))
 
 
 def _signed(v: float) -> str:
@@ -450,13 +456,15 @@ def swept_start(
     bulge = 0.5 * math.hypot(CAR_LENGTH, CAR_WIDTH) * (1.0 - math.cos(math.radians(step) / 2))
     out = []
     for j in range(steps):
-        cars = [
-            car_footprint(StartSlot(x=slot.x + dx, y=slot.y + dy, heading=slot.heading + h))
+        # The hull of the cars is the hull of their corners.
+        corners = [
+            corner
             for h in (lo + j * step, lo + (j + 1) * step)
             for dx in randomize.x
             for dy in randomize.y
+            for corner in car_corners(slot.x + dx, slot.y + dy, slot.heading + h)
         ]
-        hull = shapely.MultiPolygon(cars).convex_hull
+        hull = shapely.convex_hull(shapely.multipoints(corners))
         grown = hull.buffer(bulge + 1e-9) if bulge > 0 else hull
         out.append((lo + j * step, lo + (j + 1) * step, grown))
     return out
