@@ -38,7 +38,8 @@ import tracks as tracks_lib
 from agents.base import Driver
 from agents.files import MAX_FILE_BYTES as MAX_INPUT_BYTES  # drivers: the largest inputs
 from tournaments import config as config_lib
-from tournaments.backends import Backend, SerialBackend
+from tournaments import warmup
+from tournaments.backends import Backend, ProcessBackend, SerialBackend
 from tournaments.cli import package_version
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
@@ -222,34 +223,53 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
     def stop(name: str) -> bool:
         return stop_after == name
 
-    generalist = timed("generalist", lambda: generalist_stage(config, ts, folder, backend, log))
-    drivers[GENERALIST] = generalist
-    result: dict[str, Any] = {}
-    if not stop("generalist"):
-        drivers.update(timed("specialists", lambda: specialist_stage(
-            config, ts, folder, backend, log, generalist)))
-    if stop_after not in ("generalist", "specialists"):
-        result["evaluation"] = timed("evaluation", lambda: evaluation_stage(
-            config, ts, folder, backend, log, drivers))
-    field: list[EntrantSpec] = []
-    if stop_after not in ("generalist", "specialists", "evaluation"):
-        field = entrants(config, drivers)
-        track_results = timed("races", lambda: races_stage(config, ts, folder, backend, log,
-                                                           field))
-        if not stop("races"):
-            result["standings"] = timed("standings", lambda: standings_stage(
-                config, ts, folder, log, [e.name for e in field], track_results))
-        if stop_after not in ("races", "standings"):
-            from tournaments.report import write_report
+    racing = stop_after not in ("generalist", "specialists", "evaluation")
+    compiling = None  # the races' kernels, compiled meanwhile in another process
+    if racing and isinstance(backend, (SerialBackend, ProcessBackend)) and any(
+            not (folder / RACES_DIR / f"{t}.json").is_file() for t in ts.raced):
+        compiling = warmup.start(_races_warmup(config, ts))
+    try:
+        generalist = timed("generalist",
+                           lambda: generalist_stage(config, ts, folder, backend, log))
+        drivers[GENERALIST] = generalist
+        result: dict[str, Any] = {}
+        if not stop("generalist"):
+            drivers.update(timed("specialists", lambda: specialist_stage(
+                config, ts, folder, backend, log, generalist)))
+        if stop_after not in ("generalist", "specialists"):
+            result["evaluation"] = timed("evaluation", lambda: evaluation_stage(
+                config, ts, folder, backend, log, drivers))
+        field: list[EntrantSpec] = []
+        if racing:
+            field = entrants(config, drivers)
+            warmup.finish(compiling)
+            track_results = timed("races", lambda: races_stage(config, ts, folder, backend,
+                                                               log, field))
+            if not stop("races"):
+                result["standings"] = timed("standings", lambda: standings_stage(
+                    config, ts, folder, log, [e.name for e in field], track_results))
+            if stop_after not in ("races", "standings"):
+                from tournaments.report import write_report
 
-            # The report shows the summary written after the standings, which then gains
-            # the report's own time.
-            timed("report", lambda: write_report(folder, log=log))
+                # The report shows the summary written after the standings, which then gains
+                # the report's own time.
+                timed("report", lambda: write_report(folder, log=log))
+    finally:
+        warmup.stop(compiling)
     wall = time.perf_counter() - started
     summary_data = _summary(config, folder, ts, backend, timings, previous, wall, drivers)
     write_json(folder / SUMMARY_FILE, summary_data)
     log(f"done in {wall:.0f} s; outputs in {folder}")
     return summary_data
+
+
+def _races_warmup(config: TournamentConfig, ts: TrackSet) -> dict[str, Any]:
+    """The races of :func:`tournaments.warmup.start`: the first raced track, the tournament's
+    controller options and race settings."""
+    r = config.races
+    return {"track": ts.entry(ts.raced[0]), "options": dict(config.driver),
+            "baseline": r.baseline, "grids": list(r.grids), "collisions": r.collisions,
+            "scoring": config.scoring, "record": config.report.replays}
 
 
 def _previous_summary(path: Path) -> dict[str, Any]:

@@ -1,0 +1,81 @@
+"""The background compile of the races' kernels: started only where it helps, and its tiny
+races run from the task a tournament hands it."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tournaments import config as config_lib
+from tournaments import pipeline, warmup
+from tournaments.stages.common import load_tracks
+
+
+def _task() -> dict[str, Any]:
+    config = config_lib.quick(config_lib.default())
+    return pipeline._races_warmup(config, load_tracks(config))
+
+
+def test_the_task_names_the_tournaments_first_raced_track_and_settings() -> None:
+    config = config_lib.quick(config_lib.default())
+    task = pipeline._races_warmup(config, load_tracks(config))
+    assert task == {
+        "track": load_tracks(config).entry(load_tracks(config).raced[0]),
+        "options": dict(config.driver), "baseline": config.races.baseline,
+        "grids": list(config.races.grids), "collisions": config.races.collisions,
+        "scoring": config.scoring, "record": config.report.replays,
+    }
+
+
+def test_nothing_starts_with_a_warm_cache_or_one_core(monkeypatch: pytest.MonkeyPatch) -> None:
+    started: list[object] = []
+    monkeypatch.setattr(subprocess, "Popen", lambda *a, **k: started.append(a))
+    monkeypatch.setattr(warmup, "races_compiled", lambda: True)
+    assert warmup.start(_task()) is None
+    monkeypatch.setattr(warmup, "races_compiled", lambda: False)
+    monkeypatch.setattr(warmup, "usable_cores", lambda: 1)
+    assert warmup.start(_task()) is None
+    assert started == []
+    warmup.finish(None)
+    warmup.stop(None)
+
+
+def test_the_background_process_runs_the_tiny_races(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(warmup, "races_compiled", lambda: False)
+    monkeypatch.setattr(warmup, "usable_cores", lambda: 2)
+    process = warmup.start(_task())
+    assert process is not None
+    warmup.finish(process)
+    assert process.returncode == 0
+    # Without the scripted baseline, two copies of the driver race.
+    warmup.tiny_races({**_task(), "baseline": False, "scoring": "paper", "collisions": False,
+                       "record": False})
+
+
+def test_a_tournament_stops_the_background_process_when_it_ends(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A stage that fails (or Ctrl-C) ends the background process at once."""
+    calls: list[str] = []
+
+    class Process:
+        def __init__(self, task: dict[str, Any]) -> None:
+            calls.append(f"start {task['track']}")
+
+    monkeypatch.setattr(warmup, "start", Process)
+    monkeypatch.setattr(warmup, "finish", lambda p: calls.append("finish"))
+    monkeypatch.setattr(warmup, "stop", lambda p: calls.append("stop"))
+
+    def broken(*args: object) -> None:
+        calls.append("generalist")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pipeline, "generalist_stage", broken)
+    config = config_lib.quick(config_lib.default())
+    with pytest.raises(KeyboardInterrupt):
+        pipeline.run_tournament(config, tmp_path / "t", progress=False)
+    first = load_tracks(config).entry(load_tracks(config).raced[0])
+    assert calls == [f"start {first}", "generalist", "stop"]
