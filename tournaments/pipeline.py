@@ -224,6 +224,9 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
         return stop_after == name
 
     racing = stop_after not in ("generalist", "specialists", "evaluation")
+    note = warmup.first_run_note("trials_kernel", *(("step_kernel",) if racing else ()))
+    if note is not None:
+        log(note)
     compiling = None  # the races' kernels, compiled meanwhile in another process
     if racing and isinstance(backend, (SerialBackend, ProcessBackend)) and any(
             not (folder / RACES_DIR / f"{t}.json").is_file() for t in ts.raced):

@@ -35,15 +35,30 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def races_compiled() -> bool:
-    """Whether numba's cache holds a step kernel compiled from the current source (for any
-    argument types); True where that cannot be told, so that nothing is started then."""
+#: What a command prints before a run that compiles the kernels (see :func:`first_run_note`).
+FIRST_RUN_NOTE = ("compiling the simulator for this machine: the first run takes a minute or "
+                  "two longer, later ones load it from numba's cache")
+
+
+def cached(name: str) -> bool:
+    """Whether numba's cache holds the kernel ``name`` of :mod:`arena.kernels` compiled from
+    the current source (for any argument types); True where that cannot be told."""
     try:
         from arena import kernels
 
-        return bool(kernels.step_kernel._cache._cache_file._load_index())
+        return bool(getattr(kernels, name)._cache._cache_file._load_index())
     except Exception:  # numba's cache is laid out differently: assume it is warm
         return True
+
+
+def races_compiled() -> bool:
+    """Whether the races' step kernel is cached (:func:`cached`); nothing is started then."""
+    return cached("step_kernel")
+
+
+def first_run_note(*names: str) -> str | None:
+    """:data:`FIRST_RUN_NOTE` where a kernel of ``names`` is not cached, else None."""
+    return None if all(cached(n) for n in names) else FIRST_RUN_NOTE
 
 
 def tiny_races(task: dict[str, Any]) -> None:

@@ -21,3 +21,16 @@ def gpu_on_host(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     monkeypatch.setattr(gpu, "available", lambda: True)
     monkeypatch.setattr(gpu, "drive", on_host)
     return calls
+
+
+@pytest.fixture(autouse=True)
+def kernels_taken_as_cached(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
+                            ) -> None:
+    """Commands print the same and start no background compile whether or not numba's cache
+    is warm yet (a first run on a machine notes that it compiles, and a tournament compiles
+    its races in a second process: ``test_warmup.py`` tests both)."""
+    if request.module.__name__.endswith("test_warmup"):
+        return
+    from tournaments import warmup
+
+    monkeypatch.setattr(warmup, "cached", lambda name: True)

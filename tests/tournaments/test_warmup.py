@@ -79,3 +79,30 @@ def test_a_tournament_stops_the_background_process_when_it_ends(
         pipeline.run_tournament(config, tmp_path / "t", progress=False)
     first = load_tracks(config).entry(load_tracks(config).raced[0])
     assert calls == [f"start {first}", "generalist", "stop"]
+
+
+def test_an_empty_cache_is_told_apart(tmp_path: Path) -> None:
+    """Against an empty numba cache, the kernels read as not cached (so the cache's layout is
+    still the one :func:`tournaments.warmup.cached` reads); an unknown name reads as cached."""
+    import os
+    import sys
+
+    probe = ("from tournaments import warmup; "
+             "print(warmup.cached('trials_kernel'), warmup.races_compiled(), "
+             "warmup.first_run_note('step_kernel') == warmup.FIRST_RUN_NOTE)")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}, check=True)
+    assert run.stdout.split() == ["False", "False", "True"]
+    assert warmup.cached("no_such_kernel")
+
+
+def test_commands_say_when_a_run_compiles_first(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tournaments.commands import note_first_run
+
+    monkeypatch.setattr(warmup, "cached", lambda name: name != "step_kernel")
+    note_first_run("race", "step_kernel")
+    note_first_run("race", "step_kernel", quiet=True)
+    note_first_run("evolve", "trials_kernel")
+    assert capsys.readouterr().err == f"racearena race: {warmup.FIRST_RUN_NOTE}\n"

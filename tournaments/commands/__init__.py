@@ -1,10 +1,12 @@
 """Subcommands of ``racearena``: each module has ``register(subparsers)`` adding its parser and
 setting ``func`` (``args -> exit status``) as the parser default; :func:`check_range` is
-their one check of a number's bounds, :func:`check_picture` of a picture's scale."""
+their one check of a number's bounds, :func:`check_picture` of a picture's scale;
+:func:`note_first_run` says when a run will compile the kernels first."""
 
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
 
 from tournaments.errors import UserError
@@ -44,3 +46,14 @@ def shown(value: float) -> str:
     """A number as a message shows it: ``%g``, or "a very large number" past 30 characters."""
     text = f"{value:g}" if isinstance(value, float) else str(value)
     return text if len(text) <= 30 else "a very large number"
+
+
+def note_first_run(command: str, *kernels: str, quiet: bool = False) -> None:
+    """Tell, on stderr, that this run compiles the kernels ``kernels`` of
+    :mod:`arena.kernels` first (``racearena COMMAND: compiling ...``), where they are not in
+    numba's cache; nothing with ``quiet``."""
+    from tournaments.warmup import first_run_note
+
+    note = None if quiet else first_run_note(*kernels)
+    if note is not None:
+        print(f"racearena {command}: {note}", file=sys.stderr, flush=True)

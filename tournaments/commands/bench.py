@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from tournaments.commands import note_first_run
 from tournaments.commands.race import check_writable
 from tournaments.errors import UserError
 from tracks.atomic import write_text_atomic
@@ -69,6 +70,7 @@ def bench(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"bench: {stage}", file=sys.stderr, flush=True)
 
+    note_first_run("bench", "trials_kernel", "races_kernel", "step_kernel", quiet=args.quiet)
     result = run_bench(config, progress=progress, profile=args.profile)
     text = json.dumps(result, indent=2)
     if args.out is not None:

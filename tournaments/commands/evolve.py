@@ -9,7 +9,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import check_range
+from tournaments.commands import check_range, note_first_run
 from tournaments.config import MAX_POPULATION, MAX_STEPS
 from tournaments.errors import UserError
 from tournaments.folders import check_new
@@ -199,6 +199,7 @@ def run(args: argparse.Namespace) -> int:
                 f"{args.controller} genes are integers (use --algorithm paper)"
             )
     backend = make_backend(args.backend)
+    note_first_run("evolve", "trials_kernel", quiet=args.quiet)
     try:
         summary = evolve(config, folder, resume=args.resume is not None, evaluator=backend,
                          progress=not args.quiet)

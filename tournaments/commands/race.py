@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from tournaments.commands import check_picture, check_range, shown
+from tournaments.commands import check_picture, check_range, note_first_run, shown
 from tournaments.config import MAX_RACE_STEPS
 from tournaments.errors import UserError
 
@@ -138,6 +138,7 @@ def race(args: argparse.Namespace) -> int:
                                   meta={"scoring": args.scoring, "start": args.start,
                                         "seed": args.seed})
 
+    note_first_run("race", "step_kernel", quiet=args.quiet)
     progress = None if args.quiet else RaceProgress(r)
 
     def record(current: Race) -> None:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from tournaments.commands import note_first_run
 from tournaments.errors import UserError
 
 
@@ -98,6 +99,7 @@ def table1(args: argparse.Namespace) -> int:
         raise UserError(f"racearena reproduce: {err}") from None
     if args.sigma0 is not None and config.algorithm != "cmaes":  # as evolve's
         raise UserError("racearena reproduce: --sigma0 applies to --algorithm cmaes only")
+    note_first_run("reproduce", "trials_kernel")
     try:
         reproduce_table1(
             config, args.out, resume=args.resume, log=lambda line: print(line, file=sys.stderr)
