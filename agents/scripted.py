@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from arena.scoring import track_position
-from arena.sensors import wrap_angle
 from arena.state import CarState, World
 
 FloatArray = NDArray[np.float64]
@@ -79,73 +80,111 @@ class PurePursuitDriver:
             self._xy[k, : len(xy)] = xy
             self._dir[k, : len(xy)] = d
         self._width = width
+        self._xy_flat, self._dir_flat = self._xy.reshape(-1, 2), self._dir.reshape(-1)
+        self._track_id = _plain(world.track_id, np.int64)
+        self._lap_length = _plain(world.car_lap_length, np.float64)
+        self._tuning = np.array([p.lookahead, p.lookahead_per_speed, p.deadband,
+                                 p.corner_speed, p.straight_speed, p.brake_horizon,
+                                 p.sample_spacing, p.stuck_speed, float(p.stuck_steps),
+                                 float(p.reverse_steps)])
         n = world.n_cars
         self._slow = np.zeros(n, np.int64)  # steps in a row below stuck_speed
         self._backing = np.zeros(n, np.int64)  # steps of backing away left
         self._step = -1  # the step of the last state seen
-
-    def _sample(self, tid: NDArray[np.int64], s: FloatArray) -> NDArray[np.int64]:
-        """Flat index of the resampled point at arc ``s`` (wrapped) of each car's line."""
-        i = np.floor(s / self.params.sample_spacing).astype(np.int64) % self._n[tid]
-        return tid * self._width + i
-
-    def _count_stuck(self, state: CarState, speed: FloatArray) -> None:
-        """Advance the per-car stuck counters to ``state`` (once per step; a state that does not
-        follow the last one, such as a reset, starts them afresh)."""
-        if state.step == self._step:
-            return
-        if state.step != self._step + 1:
-            self._slow[:] = 0
-            self._backing[:] = 0
-        self._step = state.step
-        p = self.params
-        backing = self._backing > 0
-        self._backing[backing] -= 1
-        slow = ~backing & (speed < p.stuck_speed) & ~state.finished
-        self._slow = np.where(slow, self._slow + 1, 0)
-        stuck = self._slow >= p.stuck_steps
-        self._backing[stuck] = p.reverse_steps
-        self._slow[stuck] = 0
 
     def act(self, state: CarState) -> NDArray[np.int64]:
         """(N,) discrete actions 0..8 for the cars of ``state``.
 
         Call it once a step with the world's consecutive states: a car that has made no
         headway for ``stuck_steps`` steps (nose against a wall, or wedged among cars) backs
-        away for ``reverse_steps`` steps before driving on.
+        away for ``reverse_steps`` steps before driving on. A state that does not follow the
+        last one seen (a reset) starts the counts afresh; the same state again leaves them.
         """
-        p = self.params
         world = self.world
-        tid = world.track_id
-        s = track_position(world, state.x, state.y)
-        s = np.where(np.isnan(s), np.mod(state.arc, world.car_lap_length), s)
-        speed = np.hypot(state.vx, state.vy)
-        self._count_stuck(state, speed)
-        look = p.lookahead + p.lookahead_per_speed * speed
-        target = self._xy.reshape(-1, 2)[self._sample(tid, s + look)]
-        angle = wrap_angle(
-            np.arctan2(target[:, 1] - state.y, target[:, 0] - state.x) - state.heading
+        position = track_position(world, state.x, state.y)
+        if state.step != self._step:
+            if state.step != self._step + 1:
+                self._slow[:] = 0
+                self._backing[:] = 0
+            self._step = int(state.step)
+            count = True
+        else:
+            count = False
+        out = np.empty(state.n_cars, dtype=np.int64)
+        _pursuit_kernel(
+            self._tuning, self._xy_flat, self._dir_flat, self._n, self._width, self._track_id,
+            self._lap_length, position,
+            *(_plain(v, np.float64)
+              for v in (state.x, state.y, state.vx, state.vy, state.heading, state.arc)),
+            _plain(state.finished, np.bool_), count, self._slow, self._backing, out,
         )
-        steer = np.where(angle < -p.deadband, 0, np.where(angle > p.deadband, 2, 1))
+        return out
 
+
+def _plain(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
+    """``a`` as a writable C-contiguous array of ``dtype`` (itself when it is one): the kernel
+    sees one argument type, so it is compiled once."""
+    if a.dtype == dtype and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=dtype)
+
+
+@numba.njit(cache=True)
+def _wrap(a: float) -> float:
+    """An angle wrapped into (-pi, pi], as :func:`arena.sensors.wrap_angle`."""
+    t = (math.pi - a) % (2.0 * math.pi)
+    return math.pi - (0.0 if t == 2.0 * math.pi else t)
+
+
+@numba.njit(cache=True)
+def _pursuit_kernel(tuning, xy, dirs, n_points, width, track_id, lap_length, position,
+                    x, y, vx, vy, heading, arc, finished, count, slow, backing, out):
+    """Every car's action (``out``), and with ``count`` its stuck counts (``slow``,
+    ``backing``, updated in place) advanced one step; see :class:`PurePursuitDriver`.
+
+    ``tuning``: the :class:`PursuitParams` in their order; ``xy`` (T * width, 2) and ``dirs``
+    (T * width,) the tracks' resampled lines and their directions, ``n_points`` (T,) the
+    points of each; ``position`` (N,) each car's track position (NaN in a wall).
+    """
+    lookahead, per_speed, deadband, corner, straight, horizon_steps, spacing, stuck_speed = \
+        tuning[0], tuning[1], tuning[2], tuning[3], tuning[4], tuning[5], tuning[6], tuning[7]
+    stuck_steps, reverse_steps = int(tuning[8]), int(tuning[9])
+    for i in range(x.shape[0]):
+        t = track_id[i]
+        base, n = t * width, n_points[t]
+        s = position[i]
+        if math.isnan(s):
+            s = arc[i] % lap_length[i]
+        speed = math.hypot(vx[i], vy[i])
+        if count:
+            if backing[i] > 0:
+                backing[i] -= 1
+                slow[i] = 0
+            elif speed < stuck_speed and not finished[i]:
+                slow[i] += 1
+            else:
+                slow[i] = 0
+            if slow[i] >= stuck_steps:
+                backing[i] = reverse_steps
+                slow[i] = 0
+        k = base + math.floor((s + (lookahead + per_speed * speed)) / spacing) % n
+        angle = _wrap(math.atan2(xy[k, 1] - y[i], xy[k, 0] - x[i]) - heading[i])
+        steer = 0 if angle < -deadband else (2 if angle > deadband else 1)
         # The sharpest change of direction of the line within the braking horizon.
-        dirs = self._dir.reshape(-1)
-        here = dirs[self._sample(tid, s)]
-        horizon = p.brake_horizon * np.maximum(speed, 1.0)
-        turn = np.zeros_like(s)
+        here = dirs[base + math.floor(s / spacing) % n]
+        reach = horizon_steps * max(speed, 1.0)
+        turn = 0.0
         for frac in (0.25, 0.5, 0.75, 1.0):
-            ahead = dirs[self._sample(tid, s + frac * horizon)]
-            turn = np.maximum(turn, np.abs(wrap_angle(ahead - here)))
-        bend = np.clip(turn / (0.5 * math.pi), 0.0, 1.0)
-        limit = p.straight_speed + (p.corner_speed - p.straight_speed) * bend
-        heading_off = np.abs(angle) > 0.5 * math.pi
-        drive = np.where(speed > limit + 0.5, 0, np.where(speed > limit, 1, 2))
-        drive = np.where(heading_off, 2, drive)
-        # Backing away: a reversing car turns the other way, so steer away from the target.
-        backing = self._backing > 0
-        drive = np.where(backing, 0, drive)
-        steer = np.where(backing, 2 - steer, steer)
-        return (drive * 3 + steer).astype(np.int64)
+            ahead = dirs[base + math.floor((s + frac * reach) / spacing) % n]
+            turn = max(turn, abs(_wrap(ahead - here)))
+        bend = min(max(turn / (0.5 * math.pi), 0.0), 1.0)
+        limit = straight + (corner - straight) * bend
+        drive = 0 if speed > limit + 0.5 else (1 if speed > limit else 2)
+        if abs(angle) > 0.5 * math.pi:
+            drive = 2
+        if backing[i] > 0:  # a reversing car turns the other way: steer away from the target
+            drive, steer = 0, 2 - steer
+        out[i] = drive * 3 + steer
 
 
 def _direction(xy: FloatArray) -> FloatArray:

@@ -112,3 +112,67 @@ def test_full_grids_race_every_bundled_track_to_the_finish():
     late = {names[t] for t, done, s, b in zip(track_id, state.finished, state.finish_step, bound,
                                               strict=True) if not done or s > b}
     assert not late, f"cars late on {sorted(late)}"
+
+
+def _reference_actions(driver: PurePursuitDriver, state, slow, backing):
+    """The pure pursuit rules of the module's docstring written out with numpy, a whole batch
+    an operation (the driver's actions before its kernel); advances ``slow`` and ``backing``
+    one step in place, as the driver does once a step."""
+    from arena.scoring import track_position
+    from arena.sensors import wrap_angle
+
+    p, world = driver.params, driver.world
+    tid = world.track_id
+
+    def sample(s):
+        return tid * driver._width + np.floor(s / p.sample_spacing).astype(np.int64) % \
+            driver._n[tid]
+
+    s = track_position(world, state.x, state.y)
+    s = np.where(np.isnan(s), np.mod(state.arc, world.car_lap_length), s)
+    speed = np.hypot(state.vx, state.vy)
+    was_backing = backing > 0
+    backing[was_backing] -= 1
+    slow[:] = np.where(~was_backing & (speed < p.stuck_speed) & ~state.finished, slow + 1, 0)
+    stuck = slow >= p.stuck_steps
+    backing[stuck], slow[stuck] = p.reverse_steps, 0
+    target = driver._xy.reshape(-1, 2)[sample(s + (p.lookahead + p.lookahead_per_speed * speed))]
+    angle = wrap_angle(np.arctan2(target[:, 1] - state.y, target[:, 0] - state.x)
+                       - state.heading)
+    steer = np.where(angle < -p.deadband, 0, np.where(angle > p.deadband, 2, 1))
+    dirs = driver._dir.reshape(-1)
+    here, horizon = dirs[sample(s)], p.brake_horizon * np.maximum(speed, 1.0)
+    turn = np.zeros_like(s)
+    for frac in (0.25, 0.5, 0.75, 1.0):
+        turn = np.maximum(turn, np.abs(wrap_angle(dirs[sample(s + frac * horizon)] - here)))
+    limit = p.straight_speed + (p.corner_speed - p.straight_speed) * np.clip(
+        turn / (0.5 * np.pi), 0.0, 1.0)
+    drive = np.where(speed > limit + 0.5, 0, np.where(speed > limit, 1, 2))
+    drive = np.where(np.abs(angle) > 0.5 * np.pi, 2, drive)
+    drive, steer = np.where(backing > 0, 0, drive), np.where(backing > 0, 2 - steer, steer)
+    return drive * 3 + steer
+
+
+def test_the_compiled_driver_acts_as_its_rules_written_with_numpy():
+    """Bit for bit the same actions, racing with collisions on every bundled track from
+    random starts, and pushed against the walls (where it backs away)."""
+    names = tracks.names()
+    track_id = np.repeat(np.arange(len(names)), 4)
+    world = make_world([tracks.load(n).compiled for n in names], track_id=track_id,
+                       race_id=track_id, laps=1, params=SimParams(collisions=True))
+    state = reset(world, np.random.default_rng(0), slots=np.tile(np.arange(4), len(names)),
+                  start="random")
+    cases = [(world, state, 600), (*_against_the_walls(), 120)]
+    ended = []
+    for world, state, steps in cases:
+        driver = PurePursuitDriver(world)
+        slow, backing = np.zeros(world.n_cars, np.int64), np.zeros(world.n_cars, np.int64)
+        backed = 0
+        for _ in range(steps):
+            act = driver.act(state)
+            np.testing.assert_array_equal(act, _reference_actions(driver, state, slow, backing))
+            backed += int((backing > 0).sum())
+            state = step(world, state, act)
+        ended.append(int(state.finished.sum()))
+    assert ended[0] == len(names) * 4  # every race car finished its lap
+    assert backed > 0  # the walls' case did back away
