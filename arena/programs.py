@@ -16,6 +16,7 @@ Car ``i`` of a batch is driven by row ``individual[i]`` of the program's tables.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -99,9 +100,10 @@ class PolicyProgram:
         """``(kind, header, sources, scale, weights, table)``, as the kernels take them."""
         return (self.kind, self.header, self.sources, self.scale, self.weights, self.table)
 
-    @property
+    @functools.cached_property
     def n_wall_sensors(self) -> int:
-        """Wall sensors the program reads (one more than the highest wall argument)."""
+        """Wall sensors the program reads (one more than the highest wall argument; computed
+        once: every action of a step asks)."""
         walls = self.sources[self.sources[:, 0] == SOURCE_WALL, 1]
         return int(walls.max()) + 1 if walls.size else 0
 

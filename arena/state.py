@@ -12,6 +12,7 @@ pi / 2 = +y, so a growing heading turns the car clockwise on screen and the car'
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, TypeVar
@@ -318,12 +319,32 @@ def make_world(
     )
 
 
+#: :func:`_padded_sdf` of each track in use at its own size plus the padding (a world is
+#: built per race; the largest track of a world, and every track of a one-track world, is
+#: padded to its own size).
+_PADDED: weakref.WeakKeyDictionary[CompiledTrack, FloatArray] = weakref.WeakKeyDictionary()
+
+
 def _padded_sdf(track: CompiledTrack, shape: tuple[int, ...]) -> FloatArray:
-    """A track's signed distance field on a larger grid offset by ``SDF_PAD`` cells.
+    """A track's signed distance field on a larger grid offset by ``SDF_PAD`` cells
+    (read-only).
 
     Outside the track's own grid a cell holds the value of the nearest grid cell minus the
     distance to it: the field is 1-Lipschitz, so this never overstates the distance to walls.
     """
+    own = tuple(n + 2 * SDF_PAD for n in track.sdf.shape)
+    if tuple(shape) == own:
+        padded = _PADDED.get(track)
+        if padded is None:
+            padded = _pad_sdf(track, shape)
+            padded.setflags(write=False)
+            _PADDED[track] = padded
+        return padded
+    return _pad_sdf(track, shape)
+
+
+def _pad_sdf(track: CompiledTrack, shape: tuple[int, ...]) -> FloatArray:
+    """:func:`_padded_sdf`, computed."""
     h, w = track.sdf.shape
     j = np.arange(shape[1]) - SDF_PAD
     i = np.arange(shape[0]) - SDF_PAD

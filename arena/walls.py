@@ -27,6 +27,7 @@ helpers of :mod:`arena.kernels` (``push_out_car``, ``settle_car``, ``substeps_ca
 from __future__ import annotations
 
 import math
+import weakref
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -98,13 +99,28 @@ def outline(car: CarParams) -> FloatArray:
     return np.vstack(pts)
 
 
+#: :func:`wall_corners` of the tracks in use, each found once (a world is built per race).
+_CORNERS: weakref.WeakKeyDictionary[CompiledTrack, FloatArray] = weakref.WeakKeyDictionary()
+
+
 def wall_corners(track: CompiledTrack) -> FloatArray:
-    """(V, 2) the wall vertices of a track that point into the drivable area (convex corners).
+    """(V, 2) the wall vertices of a track that point into the drivable area (convex corners),
+    read-only (found once per track).
 
     A vertex of the wall outline qualifies when the drivable area occupies more than half the
     directions around it, i.e. the wall's angle there is below 180 - ``CORNER_MIN_TURN``
     degrees. Which side is wall is read from the signed distance field along the bisector.
     """
+    corners = _CORNERS.get(track)
+    if corners is None:
+        corners = _find_corners(track)
+        corners.setflags(write=False)
+        _CORNERS[track] = corners
+    return corners
+
+
+def _find_corners(track: CompiledTrack) -> FloatArray:
+    """:func:`wall_corners`, computed."""
     seg = np.asarray(track.segments, dtype=float)
     if len(seg) == 0:
         return np.zeros((0, 2))
