@@ -47,6 +47,23 @@ def test_classic_wall_corners_are_the_convex_ones(classic):
     assert corners == expected
 
 
+def test_a_tracks_corners_and_padded_field_are_found_once_and_shared_read_only():
+    """Worlds built again (one per race) share a track's corners and padded field, which
+    nobody can write; a world of tracks of other sizes pads the smaller one for itself."""
+    from arena.state import _pad_sdf
+
+    oval, big = tracks.load("oval").compiled, tracks.load("grand-prix").compiled
+    assert wall_corners(oval) is wall_corners(oval)
+    assert not wall_corners(oval).flags.writeable
+    a, b = make_world(oval, 2), make_world(oval, 2)
+    np.testing.assert_array_equal(a.sdf, b.sdf)
+    np.testing.assert_array_equal(a.sdf, _pad_sdf(oval, a.sdf_shape).reshape(-1))
+    mixed = make_world([oval, big], track_id=np.array([0, 1]))
+    fields = mixed.sdf.reshape(2, *mixed.sdf_shape)
+    np.testing.assert_array_equal(fields[0], _pad_sdf(oval, mixed.sdf_shape))
+    np.testing.assert_array_equal(fields[1], _pad_sdf(big, mixed.sdf_shape))
+
+
 def test_distance_field_is_exact_along_straight_walls(classic):
     world = make_world(classic, n_cars=1)
     px = np.array([[2.3, 50.0, 102.0, -0.7, 150.0]])
