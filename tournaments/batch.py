@@ -16,6 +16,7 @@ import dataclasses
 import json
 import math
 from collections.abc import Callable, Sequence
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -38,6 +39,23 @@ def select_observation(obs: Observation, cars: NDArray[np.intp], n_wall: int) ->
     picked = {f.name: getattr(obs, f.name)[cars] for f in dataclasses.fields(obs)}
     picked["wall"] = picked["wall"][:, :n_wall]
     return Observation(**picked)
+
+
+def _select_fields(obs: Observation, cars: NDArray[np.intp], n_wall: int,
+                   names: tuple[str, ...]) -> SimpleNamespace:
+    """:func:`select_observation` of only the fields ``names`` (what a driver program reads:
+    each field picked costs a copy every step)."""
+    picked = {name: getattr(obs, name)[cars] for name in names}
+    if "wall" in picked:
+        picked["wall"] = picked["wall"][:, :n_wall]
+    return SimpleNamespace(**picked)
+
+
+def _fields_read(policy: Any) -> tuple[str, ...] | None:
+    """The observation fields a bound driver program reads (``speed`` and its ``reads``);
+    None for another kind of policy, which gets the whole observation."""
+    reads = getattr(getattr(policy, "program", None), "reads", None)
+    return None if reads is None else ("speed", *sorted(reads))
 
 
 def controller_key(controller: Controller) -> str:
@@ -63,7 +81,7 @@ class CarPolicies:
         car = np.asarray(car_driver, dtype=np.int64)
         n = car.shape[0]
         keys = [controller_key(c) for c in controllers]
-        self._groups: list[tuple[Any, NDArray[np.intp], int]] = []
+        self._groups: list[tuple[Any, NDArray[np.intp], int, tuple[str, ...] | None]] = []
         widths = [c.n_wall_sensors for c in controllers]
         s_max = max(widths, default=0)
         self.angles = np.zeros((n, s_max))
@@ -88,7 +106,8 @@ class CarPolicies:
             s = controller.n_wall_sensors
             self.angles[cars, :s] = angles[individual]
             self.reaches[cars, :s] = reaches[individual]
-            self._groups.append((controller.bind(stack, individual), cars, s))
+            policy = controller.bind(stack, individual)
+            self._groups.append((policy, cars, s, _fields_read(policy)))
         self._n = n
 
     def act(self, world: World, state: Any) -> IntArray:
@@ -97,8 +116,13 @@ class CarPolicies:
         if self._groups:
             obs = observe(world, state, self.angles, self.reaches, self.n_opponents)
             whole = len(self._groups) == 1 and self._groups[0][1].size == self._n
-            for policy, cars, s in self._groups:
-                sub = obs if whole else select_observation(obs, cars, s)
+            for policy, cars, s, names in self._groups:
+                if whole:
+                    sub: Any = obs
+                elif names is None:
+                    sub = select_observation(obs, cars, s)
+                else:
+                    sub = _select_fields(obs, cars, s, names)
                 actions[cars] = policy.act(sub)
         return actions
 

@@ -29,17 +29,15 @@ import tracks as tracks_lib
 from agents.base import Driver
 from agents.files import load_driver
 from agents.scripted import PurePursuitDriver
-from arena import CarState, ScoringParams, SimParams, make_world, observe, ranks, reset, step
-from arena.sensors import Observation
+from arena import CarState, ScoringParams, SimParams, make_world, ranks, reset, step
 from arena.state import World
+from tournaments.batch import NEUTRAL, CarPolicies
 from tournaments.errors import UserError
 
 SCRIPTED = "scripted"
 """Entrant name of the built-in scripted baseline."""
 EXTERNAL = "external"
 """Entrant whose actions the caller passes to :meth:`Race.step` (e.g. a person)."""
-NEUTRAL = 4
-"""The action of a finished car: neutral drive, centre steering."""
 DEFAULT_STEPS_PER_LAP = 600
 """Default step limit per lap of a race (a good driver needs about 170 on ``classic``)."""
 
@@ -121,24 +119,6 @@ class RaceResult:
         }
 
 
-def _sub_observation(obs: Observation, cars: NDArray[np.intp], n_wall: int) -> Observation:
-    """The observation of some cars with the first ``n_wall`` wall sensors."""
-    return Observation(
-        speed=obs.speed[cars],
-        forward_speed=obs.forward_speed[cars],
-        wall=obs.wall[cars, :n_wall],
-        aim=obs.aim[cars],
-        newtonian=obs.newtonian[cars],
-        opponents=obs.opponents[cars],
-        step=obs.step[cars],
-        x=obs.x[cars],
-        y=obs.y[cars],
-        heading=obs.heading[cars],
-        vx=obs.vx[cars],
-        vy=obs.vy[cars],
-    )
-
-
 class Race:
     """A race in progress; :meth:`step` advances it, :meth:`result` reads the standings.
 
@@ -205,18 +185,11 @@ class Race:
         """Sensor tables and per-driver car groups, built once."""
         n = len(self.entrants)
         drivers = [(i, e) for i, e in enumerate(self.entrants) if isinstance(e, Driver)]
-        s_max = max((d.controller.n_wall_sensors for _, d in drivers), default=0)
-        self._angles = np.zeros((n, s_max))
-        self._reaches = np.zeros((n, s_max))
-        self._opponents = max(
-            (int(getattr(d.controller.params, "n_opponents", 0)) for _, d in drivers), default=0
-        )
-        self._groups: list[tuple[Driver, NDArray[np.intp], int]] = []
-        for i, d in drivers:
-            s = d.controller.n_wall_sensors
-            self._angles[i, :s] = d.sensor_angles
-            self._reaches[i, :s] = d.sensor_reaches
-            self._groups.append((d, np.array([i], dtype=np.intp), s))
+        car_driver = np.full(n, -1, dtype=np.int64)
+        for k, (i, _) in enumerate(drivers):
+            car_driver[i] = k
+        self._policies = CarPolicies([d.controller for _, d in drivers],
+                                     [d.genome for _, d in drivers], car_driver)
         scripted = [i for i, e in enumerate(self.entrants) if e == SCRIPTED]
         self._scripted = np.array(scripted, dtype=np.intp)
         self._pursuit = PurePursuitDriver(self.world) if scripted else None
@@ -239,11 +212,7 @@ class Race:
             external: actions of the :data:`EXTERNAL` cars, in car order; default neutral.
         """
         st = self.state
-        act = np.full(st.n_cars, NEUTRAL, dtype=np.int64)
-        if self._groups:
-            obs = observe(self.world, st, self._angles, self._reaches, self._opponents)
-            for driver, cars, s in self._groups:
-                act[cars] = driver.act_batch(_sub_observation(obs, cars, s))
+        act = self._policies.act(self.world, st)  # NEUTRAL for cars no driver file drives
         if self._pursuit is not None:
             act[self._scripted] = self._pursuit.act(st)[self._scripted]
         if external is not None and self._external.size:
