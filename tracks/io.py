@@ -12,6 +12,7 @@ import difflib
 import json
 import math
 import re
+import weakref
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -568,7 +569,22 @@ def _build(fields: dict[str, Any], source: str, compile: bool = True) -> Track:
     return track
 
 
+#: Compiled tracks by their document (:func:`dump`), for as long as anything holds them: a
+#: track read again in one process (a replay's copy of a bundled track, one file read twice)
+#: is compiled once. Equal documents describe equal tracks, and compiled tracks are read-only.
+_COMPILED: weakref.WeakValueDictionary[str, CompiledTrack] = weakref.WeakValueDictionary()
+
+
 def _compile(track: Track, cache: dict[str, Any]) -> CompiledTrack:
+    key = dump(track)
+    known = _COMPILED.get(key)
+    if known is None:
+        known = _compile_new(track, cache)
+        _COMPILED[key] = known
+    return known
+
+
+def _compile_new(track: Track, cache: dict[str, Any]) -> CompiledTrack:
     curve = cache.get("curve")
     try:
         return compile_track(

@@ -159,3 +159,23 @@ def test_random_starts_vary_and_keep_every_car_clear_of_the_walls(name):
         for dx, dy, dh in itertools.product(r.x, r.y, r.heading):
             moved = StartSlot(x=slot.x + dx, y=slot.y + dy, heading=slot.heading + dh)
             assert area.contains_properly(car_footprint(moved)), (slot, dx, dy, dh)
+
+
+def test_a_track_read_again_shares_its_compiled_arrays():
+    """One document compiles once per process while its compiled track is in use (a replay's
+    copy of a bundled track); another document compiles its own, and nothing is kept alive."""
+    import gc
+
+    from tracks import io
+
+    oval = tracks.load("oval")
+    again = tracks.parse(oval.to_yaml(), "copy.yaml")
+    assert again == oval and again.compiled is oval.compiled
+    wider = tracks.parse(oval.to_yaml().replace("width: 70", "width: 72"), "wider.yaml")
+    assert wider.compiled is not oval.compiled
+    assert wider.compiled.sdf.max() > oval.compiled.sdf.max()
+    key = wider.to_yaml()
+    assert key in io._COMPILED
+    del wider
+    gc.collect()
+    assert key not in io._COMPILED
