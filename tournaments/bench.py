@@ -877,8 +877,9 @@ def _threading_layer() -> str:
 def machine_info() -> dict[str, Any]:
     """CPU model, cores, load, the versions of Python, numpy, numba and torch, and numba's
     threads (the compiled time trials and races run on them) and threading layer."""
-    affinity = getattr(os, "sched_getaffinity", None)
-    usable = len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
+    from tournaments.warmup import usable_cores
+
+    usable = usable_cores()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     return {
         "cpu": _cpu_model(),
