@@ -14,20 +14,26 @@ batch. Actions are ``(N,)`` int64 in 0..8, ``drive * 3 + steer`` with drive 0 ba
 from __future__ import annotations
 
 import dataclasses
+import sys
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from typing import Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeGuard
 
 import numpy as np
-import torch
 from numpy.typing import NDArray
 
 from arena.programs import BoundProgram, PolicyProgram
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-#: Genomes as a numpy array or a torch tensor, ``(n, G)``.
-Genomes = FloatArray | torch.Tensor
+if TYPE_CHECKING:
+    import torch
+
+    #: Genomes as a numpy array or a torch tensor, ``(n, G)``.
+    Genomes = FloatArray | torch.Tensor
+else:
+    # torch is imported where a tensor is made (it takes seconds): nothing else needs it.
+    Genomes = Any
 
 #: Number of discrete actions, ``drive * 3 + steer``.
 N_ACTIONS = 9
@@ -115,15 +121,26 @@ class Policy(Protocol):
         """Actions ``(N,)`` int64 in 0..8 for the N cars of ``obs``."""
 
 
+def is_tensor(value: object) -> TypeGuard[torch.Tensor]:
+    """Whether ``value`` is a torch tensor (without importing torch: where it is not imported
+    yet, nothing can be one)."""
+    torch = sys.modules.get("torch")
+    return torch is not None and isinstance(value, torch.Tensor)
+
+
 def as_numpy(genomes: Genomes) -> FloatArray:
     """Genomes as a float64 numpy array (a view where possible)."""
-    if isinstance(genomes, torch.Tensor):
+    if is_tensor(genomes):
+        import torch
+
         return genomes.detach().cpu().to(torch.float64).numpy()
     return np.asarray(genomes, dtype=np.float64)
 
 
 def as_torch(genomes: Genomes) -> torch.Tensor:
     """Genomes as a float64 torch tensor (sharing memory with a numpy input where possible)."""
+    import torch
+
     if isinstance(genomes, torch.Tensor):
         return genomes.detach().to(torch.float64)
     array = np.ascontiguousarray(genomes, dtype=np.float64)
@@ -326,7 +343,7 @@ class Driver:
             obs: one car's observation: an object with the :class:`Observation` attributes or a
                 mapping with those keys, each with or without the leading car axis of length 1.
         """
-        if isinstance(obs, np.ndarray | torch.Tensor):
+        if isinstance(obs, np.ndarray) or is_tensor(obs):
             raise TypeError(
                 "Driver.act takes an observation with named fields (an object or a mapping), "
                 "not a flat vector: in arena.parallel_env, give it env.observation_for(agent)"

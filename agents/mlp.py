@@ -14,10 +14,9 @@ from __future__ import annotations
 
 from abc import abstractmethod
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 from numpy.typing import NDArray
 
 from agents.base import (
@@ -31,6 +30,9 @@ from agents.base import (
     as_torch,
 )
 from arena.programs import mlp_program
+
+if TYPE_CHECKING:
+    import torch
 
 #: Output activations beyond +-this threshold mean forward/backward (output 0) and
 #: right/left (output 1); section 3.
@@ -104,6 +106,8 @@ class MLP:
     @staticmethod
     def forward_layers(layers: Layers, x: torch.Tensor) -> torch.Tensor:
         """Outputs ``(n, B, O)`` of n networks for inputs ``x (n, B, I)``."""
+        import torch
+
         hidden = torch.bmm(x, layers.w1.transpose(1, 2))
         if layers.b1 is not None:
             hidden = hidden + layers.b1[:, None, :]
@@ -116,12 +120,16 @@ class MLP:
     def forward(self, genomes: Genomes, x: torch.Tensor | NDArray[Any]) -> torch.Tensor:
         """Outputs ``(n, B, O)`` of the population's networks for inputs ``x (n, B, I)``:
         individual k sees its own batch ``x[k]``."""
+        import torch
+
         xt = as_torch(x) if isinstance(x, np.ndarray) else x.to(torch.float64)
         return self.forward_layers(self.unpack(genomes), xt)
 
     def to_module(self, genome: NDArray[Any]) -> torch.nn.Module:
         """One individual's network ``(G,)`` as a plain ``nn.Sequential`` mapping ``(..., I)``
         inputs to ``(..., O)`` tanh outputs, in float64."""
+        import torch
+
         layers = self.unpack(np.asarray(genome, dtype=np.float64).reshape(1, -1))
         first = torch.nn.Linear(self.n_inputs, self.n_hidden, bias=self.biases)
         second = torch.nn.Linear(self.n_hidden, self.n_outputs, bias=self.biases)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
 import time
 from typing import Any
@@ -30,12 +31,14 @@ def _exit_when_orphaned(parent: int) -> None:
 
 def single_thread() -> None:
     """Workers are the parallel unit: numba threads inside them (the compiled trials spread
-    their cars over numba's threads) and torch's would compete for cores."""
+    their cars over numba's threads) and torch's, where torch is imported, would compete for
+    cores. (Nothing here imports torch, which takes seconds: only a tensor needs it.)"""
     import numba
-    import torch
 
     numba.set_num_threads(1)
-    torch.set_num_threads(1)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
 
 
 def _leave_quietly(signum: int, frame: Any) -> None:

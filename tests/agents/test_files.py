@@ -270,3 +270,30 @@ def test_saved_files_get_the_mode_a_plain_open_gives(tmp_path: Path) -> None:
     assert expected == 0o640
     assert stat.S_IMODE(Path(path).stat().st_mode) == expected
     assert stat.S_IMODE(text.stat().st_mode) == expected
+
+
+def test_loading_and_driving_a_saved_driver_imports_no_torch(tmp_path):
+    """torch (seconds to import) is needed only for tensors: loading drivers and racing them,
+    and a tournament's workers, never import it."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "d.json"
+    save_driver(Driver(make_controller("sensor"), np.zeros(make_controller("sensor")
+                                                           .genome_size)), path)
+    probe = (
+        "import sys\n"
+        "import numpy as np\n"
+        "import tournaments.pipeline, tournaments.workers\n"
+        "from agents import load_driver\n"
+        "import tracks\n"
+        "from tournaments.race import Race, run_race\n"
+        f"d = load_driver({str(path)!r})\n"
+        "run_race(Race(tracks.load('oval'), [d, 'scripted'], steps=5,\n"
+        "              rng=np.random.default_rng(0)))\n"
+        "tournaments.workers.single_thread()\n"
+        "print('torch' in sys.modules)\n"
+    )
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True)
+    assert run.stdout.split() == ["False"], run.stderr
