@@ -11,7 +11,8 @@ kernels instead of compiling them. Results do not change: the process only compi
 
 Nothing is shared but numba's cache, which numba writes atomically (a temporary file, then a
 rename). With one usable core, a warm cache, or a backend that runs its races elsewhere (Ray),
-nothing is started. The process is stopped if the tournament ends first.
+nothing is started. The process is stopped if the tournament ends first, and leaves by
+itself if the tournament's process is killed outright.
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ def start(task: dict[str, Any]) -> subprocess.Popen[bytes] | None:
         return None
     env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
     return subprocess.Popen(
-        [sys.executable, "-m", "tournaments.warmup", json.dumps(task)],
+        [sys.executable, "-m", "tournaments.warmup", str(os.getpid()), json.dumps(task)],
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
     )
 
@@ -120,8 +121,14 @@ def stop(process: subprocess.Popen[bytes] | None) -> None:
 
 
 def main(argv: Sequence[str]) -> int:
-    """``python -m tournaments.warmup TASK_JSON``: run :func:`tiny_races`."""
-    tiny_races(json.loads(argv[0]))
+    """``python -m tournaments.warmup PARENT_PID TASK_JSON``: run :func:`tiny_races`, set up
+    as a pool's worker is (:func:`tournaments.workers.start_worker`): it leaves quietly on
+    Ctrl-C, and within a second of its tournament's process (``PARENT_PID``) being killed
+    outright, even before it started."""
+    from tournaments.workers import start_worker
+
+    start_worker(int(argv[0]))
+    tiny_races(json.loads(argv[1]))
     return 0
 
 

@@ -106,3 +106,48 @@ def test_commands_say_when_a_run_compiles_first(
     note_first_run("race", "step_kernel", quiet=True)
     note_first_run("evolve", "trials_kernel")
     assert capsys.readouterr().err == f"racearena race: {warmup.FIRST_RUN_NOTE}\n"
+
+
+def _subreaper(on: bool) -> bool:
+    """Make this process the one orphans of its descendants are handed to (Linux), so that it
+    can read how they ended; False where that is not possible."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return libc.prctl(36, int(on), 0, 0, 0) == 0  # PR_SET_CHILD_SUBREAPER
+    except (OSError, AttributeError):
+        return False
+
+
+def test_the_background_process_leaves_when_its_tournament_is_killed() -> None:
+    """A tournament killed outright (SIGKILL) runs no clean-up: its background compile sees
+    that its parent is gone and leaves at once (status 1), before its tiny races are over
+    (which would end it with status 0)."""
+    import json
+    import os
+    import sys
+
+    if not _subreaper(True):
+        pytest.skip("needs Linux's PR_SET_CHILD_SUBREAPER to see how the process ended")
+    script = (
+        "import json, time\n"
+        "from tournaments import warmup\n"
+        "warmup.races_compiled = lambda: False\n"
+        "warmup.usable_cores = lambda: 2\n"
+        f"p = warmup.start(json.loads({json.dumps(json.dumps(_task()))}))\n"
+        "print(p.pid, flush=True)\n"
+        "time.sleep(600)\n"
+    )
+    main = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        assert main.stdout is not None
+        child = int(main.stdout.readline())
+        main.kill()  # SIGKILL at once: no clean-up runs in the tournament's process
+        main.wait()
+        _, status = os.waitpid(child, 0)  # handed to this process, the subreaper
+        assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 1
+    finally:
+        main.kill()
+        _subreaper(False)
