@@ -22,8 +22,6 @@ except ImportError:  # pragma: no cover - not on POSIX
     fcntl = None  # type: ignore[assignment]
 
 
-
-
 def leftovers(folder: Path) -> list[Path]:
     """The temporary files of interrupted atomic writes in ``folder`` and below."""
     if not folder.is_dir():

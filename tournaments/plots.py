@@ -70,8 +70,7 @@ def fitness_plot(
     ax.legend(loc="lower right")
     if title:
         ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    return save_figure(fig, out)
+    return save_figure(fig, out, tight=True)
 
 
 def curves_plot(
@@ -110,8 +109,7 @@ def curves_plot(
     ax.legend(loc="lower right", fontsize=8)
     if title:
         ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    return save_figure(fig, out)
+    return save_figure(fig, out, tight=True)
 
 
 def trace_picture(

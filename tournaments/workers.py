@@ -1,7 +1,7 @@
 """The set-up of the worker processes of the process pools.
 
 This module imports the standard library only, so that a spawned worker reads it at once and
-ignores Ctrl-C before it imports anything slow (torch takes seconds); once set up, a worker
+ignores Ctrl-C before it imports anything slow (numba takes a second); once set up, a worker
 leaves at once on Ctrl-C. Either way no worker prints a traceback: the main process, which
 the Ctrl-C reaches too, stops the pool.
 """
@@ -58,10 +58,10 @@ def quiet_on_interrupt() -> None:
 
 
 def start_worker(parent: int) -> None:
-    """A pool worker's set-up: a watch on the parent process (pid ``parent``), one numba and
-    torch thread, then a quiet Ctrl-C.
+    """A pool worker's set-up: a watch on the parent process (pid ``parent``), one numba (and
+    torch) thread, then a quiet Ctrl-C.
 
-    Ctrl-C is ignored while the set-up imports numba and torch: ``concurrent.futures`` logs
+    Ctrl-C is ignored while the set-up imports numba: ``concurrent.futures`` logs
     any exception of a worker's set-up with its traceback. The main process, interrupted,
     then stops the worker as soon as its set-up is over.
     """

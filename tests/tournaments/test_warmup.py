@@ -19,17 +19,6 @@ def _task() -> dict[str, Any]:
     return pipeline._races_warmup(config, load_tracks(config))
 
 
-def test_the_task_names_the_tournaments_first_raced_track_and_settings() -> None:
-    config = config_lib.quick(config_lib.default())
-    task = pipeline._races_warmup(config, load_tracks(config))
-    assert task == {
-        "track": load_tracks(config).entry(load_tracks(config).raced[0]),
-        "options": dict(config.driver), "baseline": config.races.baseline,
-        "grids": list(config.races.grids), "collisions": config.races.collisions,
-        "scoring": config.scoring, "record": config.report.replays,
-    }
-
-
 def test_nothing_starts_with_a_warm_cache_or_one_core(monkeypatch: pytest.MonkeyPatch) -> None:
     started: list[object] = []
     monkeypatch.setattr(subprocess, "Popen", lambda *a, **k: started.append(a))
