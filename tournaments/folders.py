@@ -39,9 +39,11 @@ def check_new(folder: Path, marker: str, what: str) -> None:
         what: the run's kind, for the messages (``"run"``, ``"tournament"``).
 
     Raises:
-        UserError: the folder holds such a run (continue it with ``--resume``), or other
-            files, which a new run would overwrite or mix with its own.
+        UserError: ``folder`` is a file, or it holds such a run (continue it with
+            ``--resume``), or other files, which a new run would overwrite or mix with its own.
     """
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"{folder}: not a folder; choose another --out")
     if (folder / marker).exists():
         raise UserError(f"{folder}: already holds a {what}; continue it with --resume {folder} "
                         "or choose another --out")
@@ -66,10 +68,10 @@ def exclusive(folder: Path, new: tuple[str, str] | None = None) -> Iterator[None
         UserError: ``folder`` is a file, another process holds it (a run is writing there),
             or :func:`check_new`'s.
     """
-    if folder.exists() and not folder.is_dir():
-        raise UserError(f"{folder}: not a folder; choose another --out")
     if new is not None:
         check_new(folder, *new)
+    elif folder.exists() and not folder.is_dir():
+        raise UserError(f"{folder}: not a folder; choose another --out")
     folder.mkdir(parents=True, exist_ok=True)
     if fcntl is None:  # pragma: no cover - not on POSIX
         yield

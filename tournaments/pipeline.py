@@ -190,6 +190,8 @@ def run_tournament(
         raise ValueError(f"stop_after must be one of {', '.join(STAGES)}")
     if resume:
         config = prepare(config, folder, resume=True)
+    else:
+        check_new(folder, CONFIG_FILE, "tournament")  # before the tracks are read: at once
     where = source or str(folder / CONFIG_FILE)
     ts = load_tracks(config, where)
     check_races(config, ts, where)
@@ -245,7 +247,7 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
         field: list[EntrantSpec] = []
         if racing:
             field = entrants(config, drivers)
-            warmup.finish(compiling)
+            warmup.finish(compiling, log=log)
             track_results = timed("races", lambda: races_stage(config, ts, folder, backend,
                                                                log, field))
             if not stop("races"):

@@ -21,7 +21,7 @@ import json
 import os
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 #: The longest the races stage waits for the background compile, seconds (it takes about 30).
@@ -103,10 +103,14 @@ def start(task: dict[str, Any]) -> subprocess.Popen[bytes] | None:
     )
 
 
-def finish(process: subprocess.Popen[bytes] | None, timeout: float = WAIT_SECONDS) -> None:
-    """Wait for the background compile to end (stopping it after ``timeout`` s)."""
+def finish(process: subprocess.Popen[bytes] | None, timeout: float = WAIT_SECONDS,
+           log: Callable[[str], None] | None = None) -> None:
+    """Wait for the background compile to end (stopping it after ``timeout`` s); ``log``
+    says so when it is still running."""
     if process is None:
         return
+    if log is not None and process.poll() is None:
+        log("waiting for the races' simulator to finish compiling (first run on this machine)")
     try:
         process.wait(timeout)
     except subprocess.TimeoutExpired:

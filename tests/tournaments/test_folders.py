@@ -27,6 +27,8 @@ def test_a_new_run_needs_a_new_or_empty_folder(tmp_path: Path) -> None:
     held = f"{tmp_path}: already holds a run; continue it with --resume {tmp_path} or"
     with pytest.raises(UserError, match=held):
         check_new(tmp_path, "checkpoint.npz", "run")
+    with pytest.raises(UserError, match=r"notes.txt: not a folder; choose another --out"):
+        check_new(tmp_path / "notes.txt", "checkpoint.npz", "run")
 
 
 def test_one_process_at_a_time_and_leftovers_removed(tmp_path: Path) -> None:

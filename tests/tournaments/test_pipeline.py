@@ -176,9 +176,17 @@ def test_stop_after_and_resume(finished: Path, tmp_path: Path):
     _same(finished, out)
 
 
-def test_folders_are_guarded(tmp_path: Path, finished: Path):
+def test_folders_are_guarded(tmp_path: Path, finished: Path,
+                             monkeypatch: pytest.MonkeyPatch):
     with pytest.raises(UserError, match="already holds a tournament"):
         prepare(C.TournamentConfig(), finished)
+    # A taken folder is refused at once, before the tracks are read and compiled.
+    def unread(*args: Any) -> None:
+        raise AssertionError("tracks read for a folder that holds a tournament")
+
+    monkeypatch.setattr("tournaments.pipeline.load_tracks", unread)
+    with pytest.raises(UserError, match="already holds a tournament"):
+        run_tournament(C.TournamentConfig(), finished, progress=False)
     with pytest.raises(UserError, match="no tournament to resume"):
         prepare(C.TournamentConfig(), tmp_path / "none", resume=True)
 

@@ -44,6 +44,28 @@ def test_the_background_process_runs_the_tiny_races(monkeypatch: pytest.MonkeyPa
                        "record": False})
 
 
+def test_waiting_for_the_compile_is_said_only_while_it_runs() -> None:
+    class Process:
+        def __init__(self, running: bool) -> None:
+            self.running = running
+
+        def poll(self) -> int | None:
+            return None if self.running else 0
+
+        def wait(self, timeout: float | None = None) -> int:
+            self.running = False
+            return 0
+
+    said: list[str] = []
+    warmup.finish(Process(running=False), log=said.append)  # type: ignore[arg-type]
+    assert said == []
+    running = Process(running=True)
+    warmup.finish(running, log=said.append)  # type: ignore[arg-type]
+    assert said == ["waiting for the races' simulator to finish compiling (first run on this "
+                    "machine)"]
+    assert not running.running
+
+
 def test_a_tournament_stops_the_background_process_when_it_ends(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -55,7 +77,7 @@ def test_a_tournament_stops_the_background_process_when_it_ends(
             calls.append(f"start {task['track']}")
 
     monkeypatch.setattr(warmup, "start", Process)
-    monkeypatch.setattr(warmup, "finish", lambda p: calls.append("finish"))
+    monkeypatch.setattr(warmup, "finish", lambda p, **k: calls.append("finish"))
     monkeypatch.setattr(warmup, "stop", lambda p: calls.append("stop"))
 
     def broken(*args: object) -> None:
