@@ -23,14 +23,14 @@ wall, and stops at the first point inside a wall.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from arena import kernels
-from arena.state import CarState, World
+from arena.state import CarState, World, assemble
 
 FloatArray = NDArray[np.float64]
 
@@ -70,6 +70,10 @@ class Observation:
     """(N,) velocity x, units / step."""
     vy: FloatArray
     """(N,) velocity y, units / step."""
+
+
+_OBSERVATION_FIELDS = tuple(f.name for f in fields(Observation))
+"""Observation's fields in declaration order, as :func:`observe` fills them."""
 
 
 def wrap_angle(a: NDArray[np.floating]) -> FloatArray:
@@ -150,17 +154,8 @@ def observe(
         newtonian,
         opponents,
     )
-    return Observation(
-        speed=block[0],
-        forward_speed=block[1],
-        wall=wall,
-        aim=block[2],
-        newtonian=newtonian,
-        opponents=opponents,
-        step=np.full(n, state.step, dtype=np.int64),
-        x=state.x,
-        y=state.y,
-        heading=state.heading,
-        vx=state.vx,
-        vy=state.vy,
-    )
+    return assemble(Observation, _OBSERVATION_FIELDS, (
+        block[0], block[1], wall, block[2], newtonian, opponents,
+        np.full(n, state.step, dtype=np.int64),
+        state.x, state.y, state.heading, state.vx, state.vy,
+    ))

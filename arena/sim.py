@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from arena import contacts, dynamics, kernels, render, scoring, walls
-from arena.state import CarState, World
+from arena.state import CarState, World, state_of
 
 StartMode = Literal["fixed", "random"]
 
@@ -282,6 +282,19 @@ def step(world: World, state: CarState, actions: NDArray[np.generic]) -> CarStat
     return state_from_rows(state, out_f, out_i, out_b, new_step)
 
 
+#: Where each array field of :class:`CarState` (declaration order, without the three starts)
+#: lies in a kernel's output rows: (block, row), block 0 the floats, 1 the ints, 2 the bools.
+_ROWS = tuple(
+    (block, getattr(kernels, name))
+    for block, name in (
+        (0, "F_X"), (0, "F_Y"), (0, "F_VX"), (0, "F_VY"), (0, "F_HEADING"), (0, "F_OMEGA"),
+        (1, "I_NEXT"), (1, "I_PASSED"), (0, "F_ARC"), (0, "F_PROGRESS"), (1, "I_LAPS"),
+        (2, "B_FINISHED"), (1, "I_FINISH_STEP"), (1, "I_WALL_HITS"), (1, "I_CAR_HITS"),
+        (2, "B_WALL_CONTACT"), (2, "B_CAR_CONTACT"),
+    )
+)
+
+
 def state_from_rows(
     state: CarState,
     out_f: NDArray[np.float64],
@@ -291,26 +304,7 @@ def state_from_rows(
 ) -> CarState:
     """The state a kernel wrote into its output rows (``arena.kernels.F_*``, ``I_*``,
     ``B_*``: (8, N) floats, (6, N) ints, (3, N) bools), with the starts of ``state``."""
-    return CarState(
-        x=out_f[kernels.F_X],
-        y=out_f[kernels.F_Y],
-        vx=out_f[kernels.F_VX],
-        vy=out_f[kernels.F_VY],
-        heading=out_f[kernels.F_HEADING],
-        omega=out_f[kernels.F_OMEGA],
-        next_checkpoint=out_i[kernels.I_NEXT],
-        checkpoints_passed=out_i[kernels.I_PASSED],
-        arc=out_f[kernels.F_ARC],
-        progress=out_f[kernels.F_PROGRESS],
-        laps=out_i[kernels.I_LAPS],
-        finished=out_b[kernels.B_FINISHED],
-        finish_step=out_i[kernels.I_FINISH_STEP],
-        wall_hits=out_i[kernels.I_WALL_HITS],
-        car_hits=out_i[kernels.I_CAR_HITS],
-        wall_contact=out_b[kernels.B_WALL_CONTACT],
-        car_contact=out_b[kernels.B_CAR_CONTACT],
-        start_x=state.start_x,
-        start_y=state.start_y,
-        start_arc=state.start_arc,
-        step=new_step,
-    )
+    blocks = (out_f, out_i, out_b)
+    rows = [blocks[block][row] for block, row in _ROWS]
+    rows += (state.start_x, state.start_y, state.start_arc)
+    return state_of(rows, new_step)

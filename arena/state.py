@@ -13,7 +13,7 @@ pi / 2 = +y, so a growing heading turns the car clockwise on screen and the car'
 from __future__ import annotations
 
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, TypeVar
 
@@ -101,6 +101,31 @@ class CarState:
 def array_fields() -> tuple[str, ...]:
     """Names of the (N,) array fields of :class:`CarState`, in declaration order."""
     return tuple(f.name for f in fields(CarState) if f.name != "step")
+
+
+def assemble(cls: type[T], names: Sequence[str], values: Iterable[Any]) -> T:
+    """An instance of the frozen dataclass ``cls`` whose fields ``names`` (every field) hold
+    ``values``: what ``cls(**dict(zip(names, values)))`` builds, in a third of the time.
+
+    A frozen dataclass's ``__init__`` sets its fields one ``object.__setattr__`` at a time:
+    for a :class:`CarState` about 6 us, a twentieth of an environment step of 4 cars, which
+    makes one every step. This fills the instance's dictionary at once; it is for classes
+    without ``__post_init__`` or slots, where nothing else is skipped. Unchecked: the caller
+    passes every field.
+    """
+    instance = object.__new__(cls)
+    instance.__dict__.update(zip(names, values, strict=True))
+    return instance
+
+
+_STATE_FIELDS = (*array_fields(), "step")
+
+
+def state_of(arrays: Sequence[Any], step: int) -> CarState:
+    """The :class:`CarState` of ``arrays``, its 20 (N,) array fields in declaration order
+    (:func:`array_fields`), at ``step``: ``CarState(*arrays, step=step)``, built with
+    :func:`assemble`."""
+    return assemble(CarState, _STATE_FIELDS, (*arrays, step))
 
 
 @dataclass(frozen=True, eq=False)

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from arena import CarState, ScoringParams, SimParams, make_world, reset, step
-from arena.state import array_fields
+from arena.sensors import Observation, observe
+from arena.state import array_fields, state_of
 
 # (track, race) of each car: a race of three and one of two on classic (colliding), a time
 # trial on classic and one on the open box, in an order that interleaves races and tracks.
@@ -108,6 +111,23 @@ def test_step_is_pure(classic):
         assert np.array_equal(getattr(state, name), value), name
     assert new.step == 1 and state.step == 0
     assert isinstance(new, CarState)
+
+
+def test_states_and_observations_are_built_as_their_dataclasses_build_them(classic):
+    """A step's state and its observation, made without the dataclasses' ``__init__``, are
+    what the constructors make: every field set, still frozen, and nothing skipped."""
+    world = make_world(classic, n_cars=3)
+    new = step(world, reset(world, np.random.default_rng(0)), np.array([7, 8, 6]))
+    seen = observe(world, new, np.zeros((3, 2)), np.full((3, 2), 50.0), 2)
+    for made, cls in ((new, CarState), (seen, Observation)):
+        assert not hasattr(cls, "__post_init__") and not hasattr(cls, "__slots__")
+        values = {f.name: getattr(made, f.name) for f in dataclasses.fields(cls)}
+        assert vars(made) == vars(cls(**values))  # the same fields, the same objects
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            made.x = made.y  # type: ignore[misc]
+    assert new.step == 1 and new.replace(step=5).step == 5
+    assert np.array_equal(seen.step, [1, 1, 1]) and seen.x is new.x
+    assert state_of([getattr(new, name) for name in array_fields()], 7).step == 7
 
 
 def test_continuous_actions_match_the_discrete_ones(classic):
