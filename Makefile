@@ -20,10 +20,10 @@ demo: setup  # a new demo each time: the last one's folder is replaced
 	rm -rf runs/demo
 	$(BIN)/racearena tournament --quick --out runs/demo
 
-test: setup
+test: setup  # the suite on every core (pytest-xdist); a bare `pytest` runs it in one process
 	$(BIN)/ruff check .
 	$(BIN)/mypy
-	$(BIN)/pytest
+	$(BIN)/pytest -n auto
 
 lint: setup
 	$(BIN)/ruff check .
