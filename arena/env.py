@@ -36,7 +36,7 @@ import tracks as tracks_lib
 from arena.params import CarParams, ScoringParams, SimParams
 from arena.render import Frame, Renderer, Window, standings
 from arena.scoring import ranks
-from arena.sensors import WALL_SAMPLES, Observation, observe
+from arena.sensors import WALL_SAMPLES, Observation, observe, wrap_angle
 from arena.sim import check_clear
 from arena.sim import reset as sim_reset
 from arena.sim import step as sim_step
@@ -66,6 +66,10 @@ INFO_FIELDS = (
     "rank", "wall_hits", "car_hits", "finished", "finish_step", "step",
 )
 """Keys of every agent's info dict (``docs/env.md``)."""
+STATE_FIELDS = ("x", "y", "vx", "vy", "heading", "omega", "progress", "finished")
+"""Each car's values in :meth:`RacingEnv.state`, in order: centre (units), velocity (units a
+step), heading (rad in (-pi, pi]), yaw rate (rad a step), progress (checkpoints), finished
+(0 or 1)."""
 
 
 def _check_count(value: Any, name: str, low: int) -> None:
@@ -264,6 +268,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
 
         self.observation_spaces = {a: self._make_obs_space() for a in self.possible_agents}
         self.action_spaces = {a: self._make_action_space() for a in self.possible_agents}
+        self.state_space = self._make_state_space()
         self.np_random, self._np_random_seed = seeding.np_random(None)
         self.render_scale = float(render_scale)
         self.trail_length = int(trail_length)
@@ -381,6 +386,18 @@ class RacingEnv(pettingzoo.ParallelEnv):
         high += [inf, pi, inf] * m
         return gymnasium.spaces.Box(
             np.array(low, np.float32), np.array(high, np.float32), dtype=np.float32
+        )
+
+    def _make_state_space(self) -> gymnasium.spaces.Box:
+        """(N * 8,) float32: every car's :data:`STATE_FIELDS`; the centre lies on the track,
+        inside [0, width] x [0, height] (the format keeps all geometry there)."""
+        inf, pi = np.inf, math.pi
+        low = [0.0, 0.0, -inf, -inf, -pi, -inf, -inf, 0.0]
+        high = [self.track.compiled.width, self.track.compiled.height, inf, inf, pi, inf, inf,
+                1.0]
+        return gymnasium.spaces.Box(
+            np.tile(np.array(low, np.float32), self.n_cars),
+            np.tile(np.array(high, np.float32), self.n_cars), dtype=np.float32,
         )
 
     def _make_action_space(self) -> gymnasium.spaces.Space[Any]:
@@ -680,6 +697,23 @@ class RacingEnv(pettingzoo.ParallelEnv):
         """(N, S) wall sensor reaches of the episode, units."""
         return self._car_reaches.copy()
 
+    def state(self) -> NDArray[np.float32]:
+        """The global state, for a centralised critic: every car, finished or not, after the
+        last step (PettingZoo's optional ``state()``, inside :attr:`state_space`).
+
+        Returns:
+            ``(N * 8,)`` float32: car i's :data:`STATE_FIELDS` at ``[8 i, 8 i + 8)``.
+
+        Raises:
+            RuntimeError: before the first :meth:`reset`.
+        """
+        if self._state is None:
+            raise RuntimeError("state: call reset() first")
+        st = self._state
+        columns = (st.x, st.y, st.vx, st.vy, wrap_angle(st.heading), st.omega, st.progress,
+                   st.finished)
+        return np.stack(columns, axis=1).astype(np.float32).reshape(-1)
+
     def observation_for(self, agent: str) -> dict[str, NDArray[np.float64]]:
         """``agent``'s sensor readings after the last step, with names, for saved drivers.
 
@@ -795,4 +829,4 @@ def _register() -> None:
 
 _register()
 
-__all__ = ["ENV_ID", "INFO_FIELDS", "RacingEnv", "env", "parallel_env"]
+__all__ = ["ENV_ID", "INFO_FIELDS", "STATE_FIELDS", "RacingEnv", "env", "parallel_env"]

@@ -16,7 +16,7 @@ import pytest
 import arena
 from agents.scripted import PurePursuitDriver
 from arena import WALL_SAMPLES, CarState
-from arena.env import INFO_FIELDS, RacingEnv
+from arena.env import INFO_FIELDS, STATE_FIELDS, RacingEnv
 from arena.sensors import wrap_angle
 
 
@@ -57,6 +57,20 @@ def expected_info(st: CarState, i: int) -> dict[str, Any]:
     }
 
 
+def check_state(env: RacingEnv) -> None:
+    """``env.state()``: every car's fields, in :data:`STATE_FIELDS` order, from the core's
+    state, as float32, inside ``state_space``."""
+    st, got = env.car_state, env.state()
+    assert got.dtype == np.float32 and got.shape == (env.n_cars * len(STATE_FIELDS),)
+    assert env.state_space.contains(got)
+    heading = wrap_angle(st.heading)
+    for i in range(env.n_cars):
+        want = [st.x[i], st.y[i], st.vx[i], st.vy[i], heading[i], st.omega[i], st.progress[i],
+                1.0 if st.finished[i] else 0.0]
+        car = got[len(STATE_FIELDS) * i: len(STATE_FIELDS) * (i + 1)]
+        assert car.tolist() == [float(np.float32(v)) for v in want], (i, car, want)
+
+
 def assert_identical(got: Any, want: Any) -> None:
     """Equal in value and in type (floats bit for bit, so 0.0 and -0.0 differ)."""
     assert type(got) is type(want), (got, want)
@@ -81,6 +95,7 @@ def check_episode(env: RacingEnv, seed: int, steps: int, scripted: bool = False)
     for a in env.agents:
         np.testing.assert_array_equal(obs[a], expected_observation(env, idx[a]), strict=True)
         assert infos[a] == expected_info(env.car_state, idx[a])
+    check_state(env)
     done_before = np.zeros(env.n_cars, dtype=bool)
     t = 0
     while env.agents and t < steps:
@@ -111,6 +126,7 @@ def check_episode(env: RacingEnv, seed: int, steps: int, scripted: bool = False)
             want = expected_info(st, i)
             for k in INFO_FIELDS:
                 assert_identical(infos[a][k], want[k])
+        check_state(env)
         done_before |= st.finished
         if t % 40 == 0:
             kept.append((obs, {a: o.copy() for a, o in obs.items()}))

@@ -16,12 +16,13 @@ from pettingzoo.test import (
     parallel_api_test,
     parallel_seed_test,
     render_test,
+    state_test,
 )
 from pettingzoo.utils.conversions import parallel_to_aec
 
 import arena
 import tracks
-from arena.env import ENV_ID, RacingEnv
+from arena.env import ENV_ID, STATE_FIELDS, RacingEnv
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
@@ -57,6 +58,22 @@ def test_parallel_api_in_every_configuration(options: dict) -> None:
 def test_aec_api() -> None:
     _quiet(api_test, parallel_to_aec(arena.parallel_env(track="classic", n_cars=4)),
            num_cycles=100)
+
+
+@pytest.mark.parametrize("track", ["classic", "grand-prix"])
+def test_pettingzoo_state_test(track: str) -> None:
+    """The global state (``state()``, ``state_space``) in both forms, PettingZoo's checks:
+    every state of 200 random steps inside its space, the AEC form's the parallel one's."""
+    parallel = arena.parallel_env(track=track, n_cars=4)
+    aec = arena.env(track=track, n_cars=4)
+    assert aec.state_space is aec.unwrapped.state_space
+    assert parallel.state_space.shape == (4 * len(STATE_FIELDS),)
+    with pytest.raises(RuntimeError, match=r"^state: call reset\(\) first"):
+        parallel.state()
+    with warnings.catch_warnings():  # speeds, yaw rates and progress are unbounded
+        warnings.filterwarnings("ignore", message=".*infinity")
+        state_test(aec, parallel, num_cycles=200)
+    np.testing.assert_array_equal(aec.state(), aec.unwrapped.state())
 
 
 def test_aec_form_refuses_to_keep_finished_agents() -> None:
