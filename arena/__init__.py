@@ -33,7 +33,9 @@ __all__ = [
     "step",
 ]
 
-# --- PettingZoo environment (arena/env.py), imported last: it builds on the core above ---
+# --- PettingZoo environment (arena/env.py) and many races of it at once (arena/vector_env.py),
+# imported last: they build on the core above ---
 from arena.env import RacingEnv, env, parallel_env
+from arena.vector_env import VectorRacingEnv, vector_env
 
-__all__ += ["RacingEnv", "env", "parallel_env"]
+__all__ += ["RacingEnv", "VectorRacingEnv", "env", "parallel_env", "vector_env"]

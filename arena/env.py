@@ -33,17 +33,16 @@ from numpy.typing import NDArray
 from pettingzoo.utils.conversions import parallel_to_aec
 
 import tracks as tracks_lib
+from arena.layout import OBSERVATION_SETS, ObservationLayout, ObservationSet
 from arena.params import CarParams, ScoringParams, SimParams
 from arena.render import Frame, Renderer, Window, standings
 from arena.scoring import ranks
-from arena.sensors import WALL_SAMPLES, Observation, observe, wrap_angle
+from arena.sensors import Observation, observe, wrap_angle
 from arena.sim import check_clear
 from arena.sim import reset as sim_reset
 from arena.sim import step as sim_step
 from arena.state import CarState, World, make_world
 
-ObservationSet = Literal["paper", "newtonian", "rangefinder"]
-"""Which sensors make the observation vector (see :class:`RacingEnv`)."""
 ActionKind = Literal["discrete", "continuous"]
 """``discrete``: the paper's 9 actions; ``continuous``: (drive, steer) in [-1, 1]."""
 
@@ -195,7 +194,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: must be None, 'human' or 'rgb_array', not "
                              f"{render_mode!r}")
-        if observations not in ("paper", "newtonian", "rangefinder"):
+        if observations not in OBSERVATION_SETS:
             raise ValueError(f"observations: must be 'paper', 'newtonian' or 'rangefinder', "
                              f"not {observations!r}")
         if actions not in ("discrete", "continuous"):
@@ -264,9 +263,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
             "sensors", fixed_count=False,
         )
         self.n_wall_sensors = int(self._angles.shape[1])
-        self._layout()
-
-        self.observation_spaces = {a: self._make_obs_space() for a in self.possible_agents}
+        self._layout = ObservationLayout(observations, self.n_wall_sensors, self.n_opponents,
+                                         self.n_cars)
+        self.observation_spaces = {a: self._layout.space() for a in self.possible_agents}
         self.action_spaces = {a: self._make_action_space() for a in self.possible_agents}
         self.state_space = self._make_state_space()
         self.np_random, self._np_random_seed = seeding.np_random(None)
@@ -346,47 +345,6 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise ValueError(f"car: a {car.length:g} x {car.width:g} car does not fit the start "
                              f"grid of track {self.track.name!r}: "
                              f"{str(e).removeprefix('grid: ')}") from None
-
-    def _layout(self) -> None:
-        """Columns of the observation vector: its size D, where each sensor goes, a template.
-
-        ``_at_*`` are index tuples of an (N, D) array (``(slice(None), column)``: every car's
-        column or columns), made once so that a step fills its array without building them;
-        ``_obs_template`` is (N, D) float32 with the bias column of 1 (the newtonian inputs
-        bring their own) and zeros where the sensors go.
-        """
-        s, m, n = self._angles.shape[1], self.n_opponents, self.n_cars
-        every = slice(None)
-        if self.observations == "newtonian":
-            self._dim = 7 + 3 * m
-            self._at_newtonian = (every, slice(0, 7))
-        else:
-            self._dim = 3 + s + 3 * m
-            self._at_speed = (every, 1)
-            if self.observations == "paper":
-                self._at_wall, self._at_aim = (every, slice(2, 2 + s)), (every, 2 + s)
-            else:
-                self._at_aim, self._at_wall = (every, 2), (every, slice(3, 3 + s))
-        self._at_opponents = (every, slice(self._dim - 3 * m, self._dim))
-        self._obs_template = np.zeros((n, self._dim), dtype=np.float32)
-        if self.observations != "newtonian":
-            self._obs_template[:, 0] = 1.0
-
-    def _make_obs_space(self) -> gymnasium.spaces.Box:
-        s, m, inf, pi = self._angles.shape[1], self.n_opponents, np.inf, math.pi
-        if self.observations == "paper":
-            low = [1.0, 0.0] + [0.0] * s + [-pi]
-            high = [1.0, inf] + [1.0] * s + [pi]
-        elif self.observations == "newtonian":
-            low, high = [1.0] + [-10.0] * 6, [1.0] + [10.0] * 6
-        else:
-            low = [1.0, 0.0, -pi] + [0.0] * s
-            high = [1.0, inf, pi] + [1.0] * s
-        low += [0.0, -pi, -inf] * m
-        high += [inf, pi, inf] * m
-        return gymnasium.spaces.Box(
-            np.array(low, np.float32), np.array(high, np.float32), dtype=np.float32
-        )
 
     def _make_state_space(self) -> gymnasium.spaces.Box:
         """(N * 8,) float32: every car's :data:`STATE_FIELDS`; the centre lies on the track,
@@ -596,9 +554,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
     ) -> dict[str, NDArray[np.float32]]:
         """Sense every car once; observations of the agents ``names`` (car indices ``live``).
 
-        Every call fills a new (N, D) float32 array (a copy of the template, then one
-        assignment per sensor, each cast from float64 once) and hands out its rows as views:
-        the rows of one step are never written again, and no two steps share memory.
+        Every call fills a new (N, D) float32 array (:meth:`arena.layout.ObservationLayout.fill`)
+        and hands out its rows as views: the rows of one step are never written again, and no
+        two steps share memory.
 
         Returns:
             ``{agent: (D,) float32}`` in the env's observation set.
@@ -607,19 +565,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         o = observe(self.world, self._state, self._car_angles, self._car_reaches,
                     self.n_opponents)
         self._obs = o
-        buf = self._obs_template.copy()
-        if self.observations == "newtonian":
-            buf[self._at_newtonian] = o.newtonian
-        else:
-            buf[self._at_speed] = o.speed
-            buf[self._at_aim] = o.aim
-            if self.observations == "paper":
-                buf[self._at_wall] = o.wall
-            else:
-                free = np.where(o.wall > 0, (1.0 / np.maximum(o.wall, 1e-12) - 1.0), 11.0)
-                buf[self._at_wall] = free * (1.0 / WALL_SAMPLES)
-        if self.n_opponents:
-            buf[self._at_opponents] = o.opponents.reshape(self.n_cars, -1)
+        buf = self._layout.fill(o)
         if live == self._all_cars:
             return dict(zip(names, buf, strict=True))
         rows = list(buf)

@@ -152,6 +152,10 @@ class BenchConfig:
     """Cars of the PettingZoo environment."""
     env_steps: int = 3000
     """Calls of ``env.step`` timed (episodes of 500 steps, reset when they end)."""
+    vector_envs: int = 256
+    """Races of the vector env, of ``env_cars`` cars each."""
+    vector_steps: int = 500
+    """Calls of the vector env's ``step`` timed (one episode of 500 steps)."""
     protocol_generations: int = 100
     """Generations of the paper's protocol."""
     protocol_population: int = 100
@@ -195,6 +199,8 @@ class BenchConfig:
             race_steps=40,  # enough for car-to-car contacts (the compiled races' hard part)
             race_repeats=2,
             env_steps=20,
+            vector_envs=2,
+            vector_steps=10,
             protocol_generations=2,
             protocol_population=4,
             protocol_steps=5,
@@ -741,6 +747,37 @@ def env_steps(config: BenchConfig) -> dict[str, Any]:
     }
 
 
+def vector_env_steps(config: BenchConfig) -> dict[str, Any]:
+    """Car-steps per second of :func:`arena.vector_env`: ``vector_envs`` races of ``env_cars``
+    cars on ``classic`` (collisions on), random actions, ``vector_steps`` calls of ``step``
+    (episodes of 500 steps, reset when they end, the resets timed too); one untimed step
+    first."""
+    from arena.vector_env import vector_env
+
+    env = vector_env(track="classic", n_envs=config.vector_envs, n_cars=config.env_cars)
+    rng = np.random.default_rng(config.seed)
+    shape = (config.vector_envs, config.env_cars)
+    env.reset(seed=config.seed)
+    env.step(rng.integers(0, 9, shape))
+    env.reset(seed=config.seed)
+    clock = Clock()
+    ended = False
+    with clock.timing():
+        for _ in range(config.vector_steps):
+            if ended:
+                env.reset()
+            _, _, terminations, truncations, _ = env.step(rng.integers(0, 9, shape))
+            ended = bool(truncations.all() or terminations.all())
+    car_steps = config.vector_steps * config.vector_envs * config.env_cars
+    return {
+        "races": config.vector_envs,
+        "cars": config.env_cars,
+        "steps": config.vector_steps,
+        **clock.rates(config.vector_steps, "vector_steps"),
+        **clock.rates(car_steps),
+    }
+
+
 # --- the paper's protocol -------------------------------------------------------------------
 
 
@@ -1122,6 +1159,8 @@ def _ratios(result: dict[str, Any], naive_rate: float) -> dict[str, Any]:
                 "time_trial_car_steps_per_second_by_tracks_1_thread"):
         out[key] = {k: v / naive_rate for k, v in result[key].items()}
     out["env_car_steps_per_second"] = result["env"]["car_steps_per_second"] / naive_rate
+    out["vector_env_car_steps_per_second"] = (result["vector_env_car_steps_per_second"]
+                                              / naive_rate)
     for key in ("paper_protocol", "paper_protocol_1_thread"):
         protocol = result[key]
         out[f"{key}_seconds"] = (protocol["car_steps"] / naive_rate) / protocol["seconds"]
@@ -1208,6 +1247,10 @@ def run_bench(
         env_result = env_steps(config)
     result["env_steps_per_second"] = env_result["env_steps_per_second"]
     result["env"] = env_result
+    with _stage(progress, "vector env"):
+        vector = vector_env_steps(config)
+    result["vector_env_car_steps_per_second"] = vector["car_steps_per_second"]
+    result["vector_env"] = vector
 
     with _stage(progress, "paper protocol"):
         protocol = paper_protocol(config)
@@ -1338,6 +1381,9 @@ def format_table(result: dict[str, Any]) -> str:
     env = result["env"]
     row(f"env, {env['cars']} cars (env steps)", *rates(env, "env_steps"),
         ratio["env_car_steps_per_second"], "env_steps_per_second")
+    vector = result["vector_env"]
+    row(f"  vector env, {vector['races']} x {vector['cars']} cars (car-steps)", *rates(vector),
+        ratio["vector_env_car_steps_per_second"])
     p = result["paper_protocol"]
     row(f"paper protocol {p['population']} x {p['generations']} (seconds)",
         f"{p['seconds']:.1f}", f"{p['cpu_seconds']:.1f}", ratio["paper_protocol_seconds"])
@@ -1414,5 +1460,6 @@ __all__ = [
     "sample_trials",
     "tile_batch",
     "time_trial",
+    "vector_env_steps",
     "work_per_car_step",
 ]

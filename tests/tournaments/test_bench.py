@@ -41,6 +41,7 @@ REQUIRED = (
     "race_car_steps_per_second",
     "race_step_loop_car_steps_per_second",
     "env_steps_per_second",
+    "vector_env_car_steps_per_second",
     "paper_protocol_seconds",
     "paper_protocol_paper_seconds",
     "naive_car_steps_per_second",
@@ -86,6 +87,7 @@ def test_json_has_every_key_and_positive_figures(quick_run: tuple[dict[str, Any]
     assert not any("torch" in key for key in result), "no torch thread figures any more"
     for key in ("time_trial_car_steps_per_second", "race_car_steps_per_second",
                 "race_step_loop_car_steps_per_second", "env_steps_per_second",
+                "vector_env_car_steps_per_second",
                 "paper_protocol_seconds", "naive_car_steps_per_second",
                 "peak_memory_bytes_per_car", "paper_protocol_speedup",
                 "time_trial_car_steps_per_second_1_thread", "race_car_steps_per_second_1_thread",
@@ -171,7 +173,8 @@ def test_out_file_holds_the_printed_object(quick_run: tuple[dict[str, Any], str,
 def test_the_table_names_every_figure(quick_run: tuple[dict[str, Any], str, Path]) -> None:
     result, _, _ = quick_run
     table = format_table(result)
-    for text in ("time trials", "races", "env", "paper protocol", "hand-written baseline",
+    for text in ("time trials", "races", "env", "vector env", "paper protocol",
+                 "hand-written baseline",
                  "peak memory", "machine limit", "cProfile", "1 numba thread", "step loop",
                  "bit for bit: yes"):
         assert text in table, text

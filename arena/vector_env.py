@@ -1,0 +1,251 @@
+"""Many races on one track stepped together, arrays in and arrays out, for learners that batch.
+
+``arena.vector_env(track="oval", n_envs=64, n_cars=4)`` returns a :class:`VectorRacingEnv`:
+``n_envs`` races of ``n_cars`` cars, each the race a :class:`arena.RacingEnv` with
+``keep_finished_agents=True`` runs, advanced by one call of the core a step for all of them.
+Where the PettingZoo env hands out a dict entry per agent, this one takes and gives arrays
+indexed ``[race, car]``: observations ``(E, N, D)``, rewards and flags ``(E, N)``.
+``docs/env.md`` ("Many races at once") has the reference.
+
+The races run in lockstep: an episode is ``max_steps`` steps of every race (or until every car
+of every race has finished), then :meth:`VectorRacingEnv.reset` starts the next one. A car that
+finishes coasts on as an obstacle, with reward 0 and its termination flag kept, as in the
+PettingZoo env with ``keep_finished_agents=True``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.utils import seeding
+from numpy.typing import NDArray
+
+import tracks as tracks_lib
+from arena.env import NEUTRAL_DISCRETE, RacingEnv
+from arena.layout import ObservationLayout
+from arena.scoring import ranks
+from arena.sensors import observe, wrap_angle
+from arena.sim import reset as sim_reset
+from arena.sim import step as sim_step
+from arena.state import CarState, make_world
+
+VectorResult = tuple[
+    NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_],
+    dict[str, NDArray[Any]],
+]
+"""What :meth:`VectorRacingEnv.step` returns: observations, rewards, terminations,
+truncations, infos."""
+
+
+class VectorRacingEnv:
+    """``n_envs`` races of ``n_cars`` cars on one track, stepped together.
+
+    Args:
+        track: a bundled track name, the path of a track file, or a :class:`tracks.Track`.
+        n_envs: E, the number of races.
+        n_cars: N, cars in each race; at most the track's start slots.
+        max_steps: steps of an episode.
+        **options: :class:`arena.RacingEnv`'s keyword arguments ``laps``, ``observations``,
+            ``actions``, ``scoring``, ``collisions``, ``start``, ``sensors`` (every car's, or
+            per agent name ``car_i``, the i-th car of every race), ``n_opponents`` and ``car``,
+            with their meanings and defaults (opponents are cars of the same race).
+
+    Raises:
+        ValueError: an argument :class:`arena.RacingEnv` refuses (with its message), or
+            ``n_envs`` not a positive integer.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": [], "name": "racing_vector_v0"}  # noqa: RUF012
+
+    def __init__(
+        self,
+        track: str | Path | tracks_lib.Track = "classic",
+        n_envs: int = 16,
+        n_cars: int = 4,
+        max_steps: int = 500,
+        **options: Any,
+    ) -> None:
+        unknown = sorted(set(options) - {"laps", "observations", "actions", "scoring",
+                                         "collisions", "start", "sensors", "n_opponents",
+                                         "car"})
+        if unknown:
+            raise TypeError(f"vector_env: unexpected keyword argument {unknown[0]!r}")
+        if type(n_envs) is bool or not isinstance(n_envs, int | np.integer) or n_envs < 1:
+            raise ValueError(f"n_envs: must be an integer >= 1, got {n_envs!r}")
+        # One race of the PettingZoo env checks every argument and fixes the spaces, the
+        # sensors and the rules; the vector env runs E copies of it.
+        race = RacingEnv(track, n_cars, max_steps, keep_finished_agents=True, **options)
+        self.track = race.track
+        self.n_envs, self.n_cars, self.max_steps = int(n_envs), race.n_cars, race.max_steps
+        self.laps, self.start = race.laps, race.start
+        self.observations, self.actions = race.observations, race.actions
+        self.n_opponents, self.n_wall_sensors = race.n_opponents, race.n_wall_sensors
+        e, n = self.n_envs, self.n_cars
+        self.world = make_world(
+            self.track.compiled, e * n, race_id=np.arange(e * n, dtype=np.int64) // n,
+            laps=self.laps, params=race.world.params,
+        )
+        self._race_id = self.world.race_id
+        self._angles = np.tile(race.sensor_angles, (e, 1))
+        self._reaches = np.tile(race.sensor_reaches, (e, 1))
+        self._layout = ObservationLayout(self.observations, self.n_wall_sensors,
+                                         self.n_opponents, e * n)
+        self.single_observation_space: gymnasium.spaces.Box = race.observation_space("car_0")
+        self.single_action_space: gymnasium.spaces.Space[Any] = race.action_space("car_0")
+        self._neutral: NDArray[Any] = (
+            np.full(e * n, NEUTRAL_DISCRETE, dtype=np.int64) if self.actions == "discrete"
+            else np.zeros((e * n, 2), dtype=np.float64)
+        )
+        self.np_random, self._np_random_seed = seeding.np_random(None)
+        self._state: CarState | None = None
+        self._ended = True
+
+    @property
+    def num_envs(self) -> int:
+        """E, the number of races (gymnasium's name)."""
+        return self.n_envs
+
+    @property
+    def car_state(self) -> CarState:
+        """The batched state of all E x N cars (race ``k``'s cars are rows ``k N .. k N + N - 1``).
+
+        Raises:
+            RuntimeError: before the first :meth:`reset`.
+        """
+        if self._state is None:
+            raise RuntimeError("car_state: call reset() first")
+        return self._state
+
+    def reset(self, seed: int | None = None, options: Mapping[str, Any] | None = None
+              ) -> tuple[NDArray[np.float32], dict[str, NDArray[Any]]]:
+        """Start an episode of every race: every car on its start slot.
+
+        Args:
+            seed: seeds the env's own generator (``self.np_random``), used by random starts;
+                None keeps its state.
+            options: ``{"start": "fixed" | "random"}`` for this episode (default: the env's).
+
+        Returns:
+            observations ``(E, N, D)`` float32 and infos (as :meth:`step`'s).
+        """
+        if seed is not None:
+            self.np_random, self._np_random_seed = seeding.np_random(seed)
+        if options is not None and (not isinstance(options, Mapping)
+                                    or set(options) - {"start"}):
+            raise ValueError(f"options: the vector env takes only {{'start': 'fixed' | "
+                             f"'random'}}, got {options!r}")
+        start = (options or {}).get("start", self.start)
+        if start not in ("fixed", "random"):
+            raise ValueError(f"options['start']: must be 'fixed' or 'random', not {start!r}")
+        e, n = self.n_envs, self.n_cars
+        self._state = sim_reset(self.world, self.np_random, start=start,
+                                slots=np.arange(e * n) % n)
+        self._ended = False
+        return self._observations(), self._infos()
+
+    def step(self, actions: Any) -> VectorResult:
+        """Advance every race one step.
+
+        Args:
+            actions: ``(E, N)`` integers 0..8 (``discrete``) or ``(E, N, 2)`` numbers in
+                [-1, 1] (``continuous``: drive, steer); finished cars' actions are ignored
+                (they coast).
+
+        Returns:
+            observations ``(E, N, D)`` float32; rewards ``(E, N)`` float64 (progress gained
+            this step, 0 once a car has finished); terminations ``(E, N)`` (the car has
+            completed its laps); truncations ``(E, N)`` (``max_steps`` reached: every car,
+            finished or not, as the PettingZoo env flags its kept agents); infos, each
+            ``(E, N)`` (``pos`` and ``vel`` ``(E, N, 2)``).
+
+        Raises:
+            RuntimeError: before :meth:`reset`, or after the episode ended.
+            ValueError: actions of the wrong shape or outside the action space.
+        """
+        if self._state is None or self._ended:
+            raise RuntimeError("step: the episode has ended (or not begun); call reset()")
+        before = self._state
+        state = sim_step(self.world, before, self._action_array(actions))
+        self._state = state
+        done_before = before.finished
+        gained = np.where(done_before, 0.0, state.progress - before.progress)
+        truncated = state.step >= self.max_steps
+        self._ended = truncated or bool(state.finished.all())
+        shape = (self.n_envs, self.n_cars)
+        terminations = state.finished.reshape(shape).copy()
+        truncations = np.full(shape, truncated)
+        return (self._observations(), gained.reshape(shape), terminations, truncations,
+                self._infos())
+
+    def _action_array(self, actions: Any) -> NDArray[Any]:
+        """(E N,) int64 or (E N, 2) float64 actions, finished cars' replaced by coasting."""
+        e, n = self.n_envs, self.n_cars
+        a = np.asarray(actions)
+        act: NDArray[Any]
+        if self.actions == "discrete":
+            if a.shape != (e, n) or a.dtype.kind not in "iu":
+                raise ValueError(f"actions: expected ({e}, {n}) integers 0..8, got "
+                                 f"{a.dtype} of shape {a.shape}")
+            act = a.reshape(-1).astype(np.int64)
+        else:
+            if a.shape != (e, n, 2) or a.dtype.kind not in "iuf":
+                raise ValueError(f"actions: expected ({e}, {n}, 2) numbers (drive, steer), "
+                                 f"got {a.dtype} of shape {a.shape}")
+            act = a.reshape(-1, 2).astype(np.float64)
+            if np.isnan(act).any():
+                raise ValueError("actions: a continuous action is NaN")
+        assert self._state is not None
+        done = self._state.finished
+        if done.any():
+            act[done] = self._neutral[done]
+        return act
+
+    def _observations(self) -> NDArray[np.float32]:
+        assert self._state is not None
+        o = observe(self.world, self._state, self._angles, self._reaches, self.n_opponents)
+        return self._layout.fill(o).reshape(self.n_envs, self.n_cars, -1)
+
+    def _infos(self) -> dict[str, NDArray[Any]]:
+        """The PettingZoo env's info fields as ``(E, N)`` arrays (``pos``, ``vel``:
+        ``(E, N, 2)``; ``heading`` in degrees, (-180, 180])."""
+        st = self._state
+        assert st is not None
+        shape = (self.n_envs, self.n_cars)
+        columns = {
+            "pos": np.stack([st.x, st.y], axis=1),
+            "vel": np.stack([st.vx, st.vy], axis=1),
+            "heading": np.degrees(wrap_angle(st.heading)),
+            "speed": np.hypot(st.vx, st.vy),
+            "progress": st.progress,
+            "lap": st.laps,
+            "checkpoint": st.next_checkpoint,
+            "checkpoints_passed": st.checkpoints_passed,
+            "rank": ranks(st, self._race_id),
+            "wall_hits": st.wall_hits,
+            "car_hits": st.car_hits,
+            "finished": st.finished,
+            "finish_step": st.finish_step,
+            "step": np.full(st.n_cars, st.step, dtype=np.int64),
+        }
+        return {k: v.reshape(*shape, *v.shape[1:]).copy() for k, v in columns.items()}
+
+    def close(self) -> None:
+        """Nothing to release (no window); for the usual env protocol."""
+
+
+def vector_env(
+    track: str | Path | tracks_lib.Track = "classic",
+    n_envs: int = 16,
+    n_cars: int = 4,
+    max_steps: int = 500,
+    **options: Any,
+) -> VectorRacingEnv:
+    """A :class:`VectorRacingEnv`: ``n_envs`` races of ``n_cars`` cars stepped together."""
+    return VectorRacingEnv(track, n_envs, n_cars, max_steps, **options)
+
+
+__all__ = ["VectorRacingEnv", "VectorResult", "vector_env"]

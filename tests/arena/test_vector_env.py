@@ -1,0 +1,129 @@
+"""The vector env: E races stepped together give, race by race, what E PettingZoo envs with
+``keep_finished_agents=True`` give for the same actions, bit for bit."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+import arena
+from agents.scripted import PurePursuitDriver
+from arena.env import INFO_FIELDS
+
+
+def _same(got: Any, want: Any, what: str) -> None:
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape, what
+    assert got.tobytes() == want.astype(got.dtype).tobytes(), what  # 0.0 and -0.0 differ
+    assert got.dtype.kind == want.dtype.kind, what
+
+
+def _check_race(k: int, out: tuple[Any, ...], env: arena.RacingEnv, single: tuple[Any, ...]
+                ) -> None:
+    """Race ``k`` of the vector env's step (or reset) against the PettingZoo env's."""
+    names = env.possible_agents
+    if len(out) == 2:  # reset: observations and infos
+        (obs, infos), (s_obs, s_infos) = out, single
+        rest: list[tuple[Any, Any, str]] = []
+    else:
+        obs, rewards, terms, truncs, infos = out
+        s_obs, s_rewards, s_terms, s_truncs, s_infos = single
+        rest = [(rewards[k], [s_rewards[a] for a in names], "rewards"),
+                (terms[k], [s_terms[a] for a in names], "terminations"),
+                (truncs[k], [s_truncs[a] for a in names], "truncations")]
+    assert list(s_obs) == names  # every car is kept
+    _same(obs[k], np.stack([s_obs[a] for a in names]), f"race {k}: observations")
+    for got, want, what in rest:
+        _same(got, np.array(want), f"race {k}: {what}")
+    assert list(infos) == list(INFO_FIELDS)
+    for field in INFO_FIELDS:
+        _same(infos[field][k], np.array([s_infos[a][field] for a in names]),
+              f"race {k}: infos[{field!r}]")
+
+
+@pytest.mark.parametrize("options", [
+    {"track": "oval", "laps": 1, "max_steps": 700},  # every car finishes: the episode ends
+    {"track": "classic", "observations": "rangefinder", "actions": "continuous",
+     "max_steps": 150},
+    {"track": "grand-prix", "observations": "newtonian", "scoring": "paper", "max_steps": 150},
+])
+def test_each_race_is_the_pettingzoo_envs_race(options: dict[str, Any]) -> None:
+    e, n = 3, 3
+    vector = arena.vector_env(n_envs=e, n_cars=n, **options)
+    singles = [arena.parallel_env(n_cars=n, keep_finished_agents=True, **options)
+               for _ in range(e)]
+    out = vector.reset(seed=1)
+    for k, env in enumerate(singles):
+        _check_race(k, out, env, env.reset(seed=1))
+    rng = np.random.default_rng(3)
+    pursuit = PurePursuitDriver(vector.world)
+    steps = 0
+    while True:
+        if vector.actions == "continuous":
+            actions: np.ndarray = rng.uniform(-1, 1, (e, n, 2))
+        else:  # race 0 drives round, the others at random
+            actions = rng.integers(0, 9, (e, n))
+            actions[0] = pursuit.act(vector.car_state)[:n]
+        out = vector.step(actions)
+        steps += 1
+        for k, env in enumerate(singles):
+            if not env.agents:  # every car of race k finished: it coasts on here
+                assert out[2][k].all() and out[1][k].tolist() == [0.0] * n
+                continue
+            single = env.step({a: actions[k][i] if vector.actions == "continuous"
+                               else int(actions[k][i]) for i, a in enumerate(env.agents)})
+            _check_race(k, out, env, single)
+        if not any(env.agents for env in singles):
+            break
+        assert steps < options["max_steps"]
+    with pytest.raises(RuntimeError, match=r"^step: the episode has ended"):
+        vector.step(actions)
+    assert steps == options["max_steps"]
+    if "laps" in options:  # race 0's cars all finished, coasting on to the end
+        assert vector.car_state.finished[:n].all() and not vector.car_state.finished[n:].all()
+
+
+def test_observations_stay_in_their_space_and_races_differ_from_random_starts() -> None:
+    vector = arena.vector_env("esses", n_envs=8, n_cars=4, max_steps=60, start="random")
+    obs, _ = vector.reset(seed=5)
+    again, _ = arena.vector_env("esses", n_envs=8, n_cars=4, start="random").reset(seed=5)
+    assert obs.shape == (8, 4, vector.single_observation_space.shape[0])
+    assert obs.tobytes() == again.tobytes()  # the same seed, the same starts
+    assert len({obs[k].tobytes() for k in range(8)}) == 8  # each race its own starts
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        obs, rewards, terms, truncs, _ = vector.step(rng.integers(0, 9, (8, 4)))
+        assert all(vector.single_observation_space.contains(o) for o in obs.reshape(32, -1))
+        assert rewards.dtype == np.float64 and terms.dtype == truncs.dtype == np.bool_
+    assert truncs.all()
+    fixed, _ = vector.reset(options={"start": "fixed"})
+    assert all(fixed[k].tobytes() == fixed[0].tobytes() for k in range(8))  # the same grid
+
+
+def test_bad_inputs_are_one_line_errors() -> None:
+    vector = arena.vector_env("oval", n_envs=2, n_cars=2)
+    with pytest.raises(RuntimeError, match=r"call reset\(\)"):
+        vector.step(np.zeros((2, 2), np.int64))
+    vector.reset(seed=0)
+    for bad, message in (
+        (np.zeros((2, 3), np.int64), r"^actions: expected \(2, 2\) integers 0..8, got int64 "
+                                     r"of shape \(2, 3\)"),
+        (np.zeros((2, 2)), r"^actions: expected \(2, 2\) integers"),
+        (np.full((2, 2), 9), r"^actions: discrete actions must be in 0..8"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            vector.step(bad)
+    continuous = arena.vector_env("oval", n_envs=2, n_cars=2, actions="continuous")
+    continuous.reset()
+    with pytest.raises(ValueError, match=r"^actions: a continuous action is NaN"):
+        continuous.step(np.full((2, 2, 2), np.nan))
+    with pytest.raises(ValueError, match=r"^options: the vector env takes only"):
+        vector.reset(options={"poses": []})
+    with pytest.raises(ValueError, match=r"^n_envs: must be an integer >= 1, got 0"):
+        arena.vector_env("oval", n_envs=0)
+    with pytest.raises(ValueError, match=r"^n_cars: 9 cars, but track 'oval' has only"):
+        arena.vector_env("oval", n_envs=2, n_cars=9)  # the PettingZoo env's own checks
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'keep_finished_agents'"):
+        arena.vector_env("oval", keep_finished_agents=False)
