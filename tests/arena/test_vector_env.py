@@ -48,6 +48,10 @@ def _check_race(k: int, out: tuple[Any, ...], env: arena.RacingEnv, single: tupl
     {"track": "classic", "observations": "rangefinder", "actions": "continuous",
      "max_steps": 150},
     {"track": "grand-prix", "observations": "newtonian", "scoring": "paper", "max_steps": 150},
+    {"track": "esses", "max_steps": 100, "n_opponents": 1, "sensors": {  # per car of a race
+        "car_0": {"angles": [-0.5, 0.5], "reaches": [80, 80]},
+        "car_1": {"angles": [-1.0, 0.0], "reaches": [30, 60]},
+        "car_2": {"angles": [0.2, 0.3], "reaches": [100, 20]}}},
 ])
 def test_each_race_is_the_pettingzoo_envs_race(options: dict[str, Any]) -> None:
     e, n = 3, 3
