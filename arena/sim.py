@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from arena import contacts, dynamics, kernels, render, scoring, walls
-from arena.state import CarState, World, state_of
+from arena.state import CarState, World, array_fields, state_of
 
 StartMode = Literal["fixed", "random"]
 
@@ -282,17 +282,21 @@ def step(world: World, state: CarState, actions: NDArray[np.generic]) -> CarStat
     return state_from_rows(state, out_f, out_i, out_b, new_step)
 
 
-#: Where each array field of :class:`CarState` (declaration order, without the three starts)
-#: lies in a kernel's output rows: (block, row), block 0 the floats, 1 the ints, 2 the bools.
-_ROWS = tuple(
-    (block, getattr(kernels, name))
-    for block, name in (
-        (0, "F_X"), (0, "F_Y"), (0, "F_VX"), (0, "F_VY"), (0, "F_HEADING"), (0, "F_OMEGA"),
-        (1, "I_NEXT"), (1, "I_PASSED"), (0, "F_ARC"), (0, "F_PROGRESS"), (1, "I_LAPS"),
-        (2, "B_FINISHED"), (1, "I_FINISH_STEP"), (1, "I_WALL_HITS"), (1, "I_CAR_HITS"),
-        (2, "B_WALL_CONTACT"), (2, "B_CAR_CONTACT"),
-    )
-)
+#: Where each array field of :class:`CarState` but the three starts lies in a kernel's output
+#: rows: (block, row), block 0 the floats, 1 the ints, 2 the bools.
+_ROW_OF = {
+    "x": (0, kernels.F_X), "y": (0, kernels.F_Y), "vx": (0, kernels.F_VX),
+    "vy": (0, kernels.F_VY), "heading": (0, kernels.F_HEADING), "omega": (0, kernels.F_OMEGA),
+    "next_checkpoint": (1, kernels.I_NEXT), "checkpoints_passed": (1, kernels.I_PASSED),
+    "arc": (0, kernels.F_ARC), "progress": (0, kernels.F_PROGRESS), "laps": (1, kernels.I_LAPS),
+    "finished": (2, kernels.B_FINISHED), "finish_step": (1, kernels.I_FINISH_STEP),
+    "wall_hits": (1, kernels.I_WALL_HITS), "car_hits": (1, kernels.I_CAR_HITS),
+    "wall_contact": (2, kernels.B_WALL_CONTACT), "car_contact": (2, kernels.B_CAR_CONTACT),
+}
+#: The same in the fields' declaration order, which :func:`arena.state.state_of` takes; the
+#: starts, copied from the state before, are the last three fields.
+_ROWS = tuple(_ROW_OF[name] for name in array_fields()[:-3])
+assert array_fields()[-3:] == ("start_x", "start_y", "start_arc")
 
 
 def state_from_rows(
