@@ -71,6 +71,7 @@ from arena import SimParams, make_world, observe, reset, step
 from arena.env import parallel_env
 from arena.programs import PolicyProgram, drive
 from arena.state import CarState, World
+from arena.vector_env import vector_env
 from arena.walls import BROAD_MARGIN_CELLS, CONTACT_SKIN, car_outline, sdf_nearest, wall_corners
 from tournaments.cli import package_version
 from tournaments.evaluate import (
@@ -752,8 +753,6 @@ def vector_env_steps(config: BenchConfig) -> dict[str, Any]:
     cars on ``classic`` (collisions on), random actions, ``vector_steps`` calls of ``step``
     (episodes of 500 steps, reset when they end, the resets timed too); one untimed step
     first."""
-    from arena.vector_env import vector_env
-
     env = vector_env(track="classic", n_envs=config.vector_envs, n_cars=config.env_cars)
     rng = np.random.default_rng(config.seed)
     shape = (config.vector_envs, config.env_cars)
