@@ -71,6 +71,14 @@ step), heading (rad in (-pi, pi]), yaw rate (rad a step), progress (checkpoints)
 (0 or 1)."""
 
 
+def state_rows(state: CarState) -> NDArray[np.float32]:
+    """Every car's :data:`STATE_FIELDS`: ``(N, 8)`` float32, heading wrapped into (-pi, pi]."""
+    st = state
+    columns = (st.x, st.y, st.vx, st.vy, wrap_angle(st.heading), st.omega, st.progress,
+               st.finished)
+    return np.stack(columns, axis=1).astype(np.float32)
+
+
 def _check_count(value: Any, name: str, low: int) -> None:
     """Raise ``ValueError`` naming ``name`` unless ``value`` is an integer >= ``low``."""
     if type(value) is bool or not isinstance(value, int | np.integer) or value < low:
@@ -655,10 +663,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         """
         if self._state is None:
             raise RuntimeError("state: call reset() first")
-        st = self._state
-        columns = (st.x, st.y, st.vx, st.vy, wrap_angle(st.heading), st.omega, st.progress,
-                   st.finished)
-        return np.stack(columns, axis=1).astype(np.float32).reshape(-1)
+        return state_rows(self._state).reshape(-1)
 
     def observation_for(self, agent: str) -> dict[str, NDArray[np.float64]]:
         """``agent``'s sensor readings after the last step, with names, for saved drivers.
@@ -775,4 +780,5 @@ def _register() -> None:
 
 _register()
 
-__all__ = ["ENV_ID", "INFO_FIELDS", "STATE_FIELDS", "RacingEnv", "env", "parallel_env"]
+__all__ = ["ENV_ID", "INFO_FIELDS", "STATE_FIELDS", "RacingEnv", "env", "parallel_env",
+           "state_rows"]

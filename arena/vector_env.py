@@ -25,7 +25,7 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 import tracks as tracks_lib
-from arena.env import NEUTRAL_DISCRETE, RacingEnv
+from arena.env import NEUTRAL_DISCRETE, RacingEnv, state_rows
 from arena.layout import ObservationLayout
 from arena.scoring import ranks
 from arena.sensors import observe, wrap_angle
@@ -96,6 +96,7 @@ class VectorRacingEnv:
                                          self.n_opponents, e * n)
         self.single_observation_space: gymnasium.spaces.Box = race.observation_space("car_0")
         self.single_action_space: gymnasium.spaces.Space[Any] = race.action_space("car_0")
+        self.single_state_space: gymnasium.spaces.Box = race.state_space
         self._neutral: NDArray[Any] = (
             np.full(e * n, NEUTRAL_DISCRETE, dtype=np.int64) if self.actions == "discrete"
             else np.zeros((e * n, 2), dtype=np.float64)
@@ -119,6 +120,15 @@ class VectorRacingEnv:
         if self._state is None:
             raise RuntimeError("car_state: call reset() first")
         return self._state
+
+    def state(self) -> NDArray[np.float32]:
+        """Each race's global state (the PettingZoo env's ``state()``): ``(E, N * 8)``
+        float32, race k's row inside :attr:`single_state_space`.
+
+        Raises:
+            RuntimeError: before the first :meth:`reset`.
+        """
+        return state_rows(self.car_state).reshape(self.n_envs, -1)
 
     def reset(self, seed: int | None = None, options: Mapping[str, Any] | None = None
               ) -> tuple[NDArray[np.float32], dict[str, NDArray[Any]]]:

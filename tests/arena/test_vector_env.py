@@ -20,8 +20,8 @@ def _same(got: Any, want: Any, what: str) -> None:
     assert got.dtype.kind == want.dtype.kind, what
 
 
-def _check_race(k: int, out: tuple[Any, ...], env: arena.RacingEnv, single: tuple[Any, ...]
-                ) -> None:
+def _check_race(vector: arena.VectorRacingEnv, k: int, out: tuple[Any, ...],
+                env: arena.RacingEnv, single: tuple[Any, ...]) -> None:
     """Race ``k`` of the vector env's step (or reset) against the PettingZoo env's."""
     names = env.possible_agents
     if len(out) == 2:  # reset: observations and infos
@@ -35,6 +35,7 @@ def _check_race(k: int, out: tuple[Any, ...], env: arena.RacingEnv, single: tupl
                 (truncs[k], [s_truncs[a] for a in names], "truncations")]
     assert list(s_obs) == names  # every car is kept
     _same(obs[k], np.stack([s_obs[a] for a in names]), f"race {k}: observations")
+    _same(vector.state()[k], env.state(), f"race {k}: state")
     for got, want, what in rest:
         _same(got, np.array(want), f"race {k}: {what}")
     assert list(infos) == list(INFO_FIELDS)
@@ -60,7 +61,7 @@ def test_each_race_is_the_pettingzoo_envs_race(options: dict[str, Any]) -> None:
                for _ in range(e)]
     out = vector.reset(seed=1)
     for k, env in enumerate(singles):
-        _check_race(k, out, env, env.reset(seed=1))
+        _check_race(vector, k, out, env, env.reset(seed=1))
     rng = np.random.default_rng(3)
     pursuit = PurePursuitDriver(vector.world)
     steps = 0
@@ -78,7 +79,7 @@ def test_each_race_is_the_pettingzoo_envs_race(options: dict[str, Any]) -> None:
                 continue
             single = env.step({a: actions[k][i] if vector.actions == "continuous"
                                else int(actions[k][i]) for i, a in enumerate(env.agents)})
-            _check_race(k, out, env, single)
+            _check_race(vector, k, out, env, single)
         if not any(env.agents for env in singles):
             break
         assert steps < options["max_steps"]
@@ -94,6 +95,7 @@ def test_observations_stay_in_their_space_and_races_differ_from_random_starts() 
     obs, _ = vector.reset(seed=5)
     again, _ = arena.vector_env("esses", n_envs=8, n_cars=4, start="random").reset(seed=5)
     assert obs.shape == (8, 4, vector.single_observation_space.shape[0])
+    assert all(vector.single_state_space.contains(row) for row in vector.state())
     assert obs.tobytes() == again.tobytes()  # the same seed, the same starts
     assert len({obs[k].tobytes() for k in range(8)}) == 8  # each race its own starts
     rng = np.random.default_rng(0)
