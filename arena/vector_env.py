@@ -57,6 +57,7 @@ class VectorRacingEnv:
     Raises:
         ValueError: an argument :class:`arena.RacingEnv` refuses (with its message), or
             ``n_envs`` not a positive integer.
+        TypeError: a keyword argument the vector env does not take.
     """
 
     metadata: dict[str, Any] = {"render_modes": [], "name": "racing_vector_v0"}  # noqa: RUF012
