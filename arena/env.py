@@ -79,6 +79,13 @@ def state_rows(state: CarState) -> NDArray[np.float32]:
     return np.stack(columns, axis=1).astype(np.float32)
 
 
+def started(state: CarState | None, what: str) -> CarState:
+    """``state``, or ``RuntimeError("WHAT: call reset() first")`` while it is None."""
+    if state is None:
+        raise RuntimeError(f"{what}: call reset() first")
+    return state
+
+
 def _check_count(value: Any, name: str, low: int) -> None:
     """Raise ``ValueError`` naming ``name`` unless ``value`` is an integer >= ``low``."""
     if type(value) is bool or not isinstance(value, int | np.integer) or value < low:
@@ -637,9 +644,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         Raises:
             RuntimeError: before the first :meth:`reset`.
         """
-        if self._state is None:
-            raise RuntimeError("car_state: call reset() first")
-        return self._state
+        return started(self._state, "car_state")
 
     @property
     def sensor_angles(self) -> NDArray[np.float64]:
@@ -661,9 +666,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         Raises:
             RuntimeError: before the first :meth:`reset`.
         """
-        if self._state is None:
-            raise RuntimeError("state: call reset() first")
-        return state_rows(self._state).reshape(-1)
+        return state_rows(started(self._state, "state")).reshape(-1)
 
     def observation_for(self, agent: str) -> dict[str, NDArray[np.float64]]:
         """``agent``'s sensor readings after the last step, with names, for saved drivers.
@@ -781,4 +784,4 @@ def _register() -> None:
 _register()
 
 __all__ = ["ENV_ID", "INFO_FIELDS", "STATE_FIELDS", "RacingEnv", "env", "parallel_env",
-           "state_rows"]
+           "started", "state_rows"]

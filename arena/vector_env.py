@@ -25,7 +25,7 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 import tracks as tracks_lib
-from arena.env import NEUTRAL_DISCRETE, RacingEnv, state_rows
+from arena.env import NEUTRAL_DISCRETE, RacingEnv, started, state_rows
 from arena.layout import ObservationLayout
 from arena.scoring import ranks
 from arena.sensors import observe, wrap_angle
@@ -118,9 +118,7 @@ class VectorRacingEnv:
         Raises:
             RuntimeError: before the first :meth:`reset`.
         """
-        if self._state is None:
-            raise RuntimeError("car_state: call reset() first")
-        return self._state
+        return started(self._state, "car_state")
 
     def state(self) -> NDArray[np.float32]:
         """Each race's global state (the PettingZoo env's ``state()``): ``(E, N * 8)``
