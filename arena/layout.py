@@ -19,6 +19,7 @@ from arena.sensors import WALL_SAMPLES, Observation
 ObservationSet = Literal["paper", "newtonian", "rangefinder"]
 """Which sensors make the observation vector (``docs/env.md``)."""
 OBSERVATION_SETS = ("paper", "newtonian", "rangefinder")
+"""The observation sets, as the envs' ``observations`` argument takes them."""
 
 
 class ObservationLayout:
