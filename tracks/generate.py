@@ -17,6 +17,7 @@ import numpy as np
 
 from tracks import geometry, io
 from tracks.schema import (
+    CAR_WIDTH,
     DEFAULT_CHECKPOINT_COUNT,
     DEFAULT_START_SLOTS,
     Randomize,
@@ -145,6 +146,16 @@ def generate(
                          f"expected 4 <= low <= high <= {MAX_CONTROL_POINTS}, got {n_points}")
     if not (0 < width[0] <= width[1] < math.inf):
         raise TrackError("generate", "width", f"expected 0 < low <= high, got {width}")
+    if width[1] < 2 * CAR_WIDTH:
+        # A grid slot stands a quarter of the local width off the centre line
+        # (geometry.grid_slots), so its car's side reaches width / 4 + CAR_WIDTH / 2 from the
+        # line: past the wall at width / 2 wherever the width is under 2 CAR_WIDTH.
+        raise TrackError(
+            "generate", "width",
+            f"{width[0]:g} to {width[1]:g}: the two-wide start grid puts each car a quarter "
+            f"of the width off the centre line, so a car {CAR_WIDTH:g} wide needs widths of "
+            f"at least {2 * CAR_WIDTH:g} (more with random starts; the default is 40 to 80)",
+        )
     if not all(0 < side <= io.MAX_SIDE for side in size):  # nan and inf too, before any loop
         raise TrackError("generate", "size", f"each side must be in (0, {io.MAX_SIDE:g}], got "
                                              f"{size[0]:g} x {size[1]:g}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -135,6 +137,23 @@ def test_a_candidate_that_no_random_start_ranges_fit_is_replaced(monkeypatch):
     assert checks[: len(RANDOMIZE_CHOICES)] == list(RANDOMIZE_CHOICES)  # every one was tried
     assert replaced.randomize in RANDOMIZE_CHOICES
     assert replaced.centerline != first.centerline  # another candidate of the same seed
+
+
+def test_widths_no_grid_fits_are_refused_before_any_attempt(monkeypatch):
+    # Under twice a car's width, the grid's cars (a quarter of the width off the line, half a
+    # car wide) reach past the wall: refused at once, with no candidate drawn.
+    gen = sys.modules["tracks.generate"]
+
+    def drawn(*args, **kwargs):
+        raise AssertionError("a candidate was drawn")
+
+    monkeypatch.setattr(gen, "_candidate", drawn)
+    with pytest.raises(TrackError, match=r"^generate: width: 12 to 19.9: the two-wide start "
+                                         r"grid puts each car a quarter of the width off the "
+                                         r"centre line, so a car 10 wide needs widths of at "
+                                         r"least 20 \(more with random starts; the default "
+                                         r"is 40 to 80\)$"):
+        tracks.generate(seed=0, width=(12, 19.9))
 
 
 def test_widths_too_narrow_for_the_start_grid_say_so():
