@@ -7,10 +7,12 @@ Where the PettingZoo env hands out a dict entry per agent, this one takes and gi
 indexed ``[race, car]``: observations ``(E, N, D)``, rewards and flags ``(E, N)``.
 ``docs/env.md`` ("Many races at once") has the reference.
 
-The races run in lockstep: an episode is ``max_steps`` steps of every race (or until every car
-of every race has finished), then :meth:`VectorRacingEnv.reset` starts the next one. A car that
-finishes coasts on as an obstacle, with reward 0 and its termination flag kept, as in the
-PettingZoo env with ``keep_finished_agents=True``.
+By default the races run in lockstep: an episode is ``max_steps`` steps of every race (or until
+every car of every race has finished), then :meth:`VectorRacingEnv.reset` starts the next one.
+With ``autoreset=True`` each race begins its next episode by itself, on the step after its own
+ended (gymnasium's "next step" autoreset). A car that finishes coasts on as an obstacle, with
+reward 0 and its termination flag kept, as in the PettingZoo env with
+``keep_finished_agents=True``.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from arena.scoring import ranks
 from arena.sensors import observe, wrap_angle
 from arena.sim import reset as sim_reset
 from arena.sim import step as sim_step
-from arena.state import CarState, make_world
+from arena.state import CarState, array_fields, make_world, state_of
 
 VectorResult = tuple[
     NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_],
@@ -49,6 +51,9 @@ class VectorRacingEnv:
         n_envs: E, the number of races.
         n_cars: N, cars in each race; at most the track's start slots.
         max_steps: steps of an episode.
+        autoreset: each race starts its next episode by itself, on the step after its
+            episode ends (its cars all finished, or its ``max_steps`` steps run); without it
+            the races run in lockstep until :meth:`reset`.
         **options: :class:`arena.RacingEnv`'s keyword arguments ``laps``, ``observations``,
             ``actions``, ``scoring``, ``collisions``, ``start``, ``sensors`` (every car's, or
             per agent name ``car_i``, the i-th car of every race), ``n_opponents`` and ``car``,
@@ -68,8 +73,12 @@ class VectorRacingEnv:
         n_envs: int = 16,
         n_cars: int = 4,
         max_steps: int = 500,
+        *,
+        autoreset: bool = False,
         **options: Any,
     ) -> None:
+        if not isinstance(autoreset, bool | np.bool_):
+            raise ValueError(f"autoreset: must be True or False, got {autoreset!r}")
         unknown = sorted(set(options) - {"laps", "observations", "actions", "scoring",
                                          "collisions", "start", "sensors", "n_opponents",
                                          "car"})
@@ -103,8 +112,16 @@ class VectorRacingEnv:
             else np.zeros((e * n, 2), dtype=np.float64)
         )
         self.np_random, self._np_random_seed = seeding.np_random(None)
+        self.autoreset = bool(autoreset)
         self._state: CarState | None = None
         self._ended = True
+        self._episode_start = self.start
+        # Per race: steps of its episode, the core's step count when it began (the state's
+        # ``step`` and ``finish_step`` count from the last reset()), and whether it starts a
+        # new episode on the next step (autoreset).
+        self._race_steps = np.zeros(e, np.int64)
+        self._began = np.zeros(e, np.int64)
+        self._pending = np.zeros(e, np.bool_)
 
     @property
     def num_envs(self) -> int:
@@ -150,11 +167,17 @@ class VectorRacingEnv:
         start = (options or {}).get("start", self.start)
         if start not in ("fixed", "random"):
             raise ValueError(f"options['start']: must be 'fixed' or 'random', not {start!r}")
-        e, n = self.n_envs, self.n_cars
-        self._state = sim_reset(self.world, self.np_random, start=start,
-                                slots=np.arange(e * n) % n)
+        self._episode_start = start
+        self._state = self._fresh()
         self._ended = False
+        self._race_steps[:], self._began[:], self._pending[:] = 0, 0, False
         return self._observations(), self._infos()
+
+    def _fresh(self) -> CarState:
+        """Every car at rest on its slot (random starts drawn for all), nothing scored."""
+        e, n = self.n_envs, self.n_cars
+        return sim_reset(self.world, self.np_random, start=self._episode_start,
+                         slots=np.arange(e * n) % n)
 
     def step(self, actions: Any) -> VectorResult:
         """Advance every race one step.
@@ -167,27 +190,44 @@ class VectorRacingEnv:
         Returns:
             observations ``(E, N, D)`` float32; rewards ``(E, N)`` float64 (progress gained
             this step, 0 once a car has finished); terminations ``(E, N)`` (the car has
-            completed its laps); truncations ``(E, N)`` (``max_steps`` reached: every car,
-            finished or not, as the PettingZoo env flags its kept agents); infos, each
-            ``(E, N)`` (``pos`` and ``vel`` ``(E, N, 2)``).
+            completed its laps); truncations ``(E, N)`` (the race's ``max_steps`` reached:
+            every car, finished or not, as the PettingZoo env flags its kept agents); infos,
+            each ``(E, N)`` (``pos`` and ``vel`` ``(E, N, 2)``; ``step`` and ``finish_step``
+            count the race's episode). With ``autoreset``, a race whose episode ended on the
+            last step gives its new episode's first observations and infos instead, rewards 0
+            and both flags False (its actions are ignored).
 
         Raises:
-            RuntimeError: before :meth:`reset`, or after the episode ended.
+            RuntimeError: before :meth:`reset`, or (without ``autoreset``) after the episode
+                ended.
             ValueError: actions of the wrong shape or outside the action space.
         """
         if self._state is None or self._ended:
             raise RuntimeError("step: the episode has ended (or not begun); call reset()")
+        e, n = self.n_envs, self.n_cars
         before = self._state
         state = sim_step(self.world, before, self._action_array(actions))
+        unscored = before.finished
+        self._race_steps += 1
+        if self._pending.any():  # these races begin again: the step's move of theirs is dropped
+            rows = np.repeat(self._pending, n)
+            fresh = self._fresh()
+            state = state_of([np.where(rows, getattr(fresh, name), getattr(state, name))
+                              for name in array_fields()], state.step)
+            unscored = unscored | rows
+            self._race_steps[self._pending] = 0
+            self._began[self._pending] = state.step
         self._state = state
-        done_before = before.finished
-        gained = np.where(done_before, 0.0, state.progress - before.progress)
-        truncated = state.step >= self.max_steps
-        self._ended = truncated or bool(state.finished.all())
-        shape = (self.n_envs, self.n_cars)
-        terminations = state.finished.reshape(shape).copy()
-        truncations = np.full(shape, truncated)
-        return (self._observations(), gained.reshape(shape), terminations, truncations,
+        gained = np.where(unscored, 0.0, state.progress - before.progress)
+        truncated = self._race_steps >= self.max_steps
+        done = truncated | state.finished.reshape(e, n).all(axis=1)
+        if self.autoreset:
+            self._pending = done
+        else:
+            self._ended = bool(done.all())
+        terminations = state.finished.reshape(e, n).copy()
+        truncations = np.repeat(truncated, n).reshape(e, n)
+        return (self._observations(), gained.reshape(e, n), terminations, truncations,
                 self._infos())
 
     def _action_array(self, actions: Any) -> NDArray[Any]:
@@ -224,6 +264,7 @@ class VectorRacingEnv:
         st = self._state
         assert st is not None
         shape = (self.n_envs, self.n_cars)
+        began = np.repeat(self._began, self.n_cars)
         columns = {
             "pos": np.stack([st.x, st.y], axis=1),
             "vel": np.stack([st.vx, st.vy], axis=1),
@@ -237,8 +278,8 @@ class VectorRacingEnv:
             "wall_hits": st.wall_hits,
             "car_hits": st.car_hits,
             "finished": st.finished,
-            "finish_step": st.finish_step,
-            "step": np.full(st.n_cars, st.step, dtype=np.int64),
+            "finish_step": np.where(st.finish_step >= 0, st.finish_step - began, -1),
+            "step": np.repeat(self._race_steps, self.n_cars),
         }
         return {k: v.reshape(*shape, *v.shape[1:]).copy() for k, v in columns.items()}
 

@@ -90,6 +90,53 @@ def test_each_race_is_the_pettingzoo_envs_race(options: dict[str, Any]) -> None:
         assert vector.car_state.finished[:n].all() and not vector.car_state.finished[n:].all()
 
 
+def test_with_autoreset_each_race_begins_again_as_a_reset_pettingzoo_env_does() -> None:
+    """Race 0 finishes its lap early and races 1 and 2 run out of steps later: each begins
+    its next episode on the step after its own ended, as its PettingZoo env reset then."""
+    e, n, options = 3, 3, {"track": "oval", "laps": 1, "max_steps": 260}
+    vector = arena.vector_env(n_envs=e, n_cars=n, autoreset=True, **options)
+    singles = [arena.parallel_env(n_cars=n, keep_finished_agents=True, **options)
+               for _ in range(e)]
+    out = vector.reset(seed=1)
+    for k, env in enumerate(singles):
+        _check_race(vector, k, out, env, env.reset(seed=1))
+    rng = np.random.default_rng(3)
+    pursuit = PurePursuitDriver(vector.world)
+    began = [[0] for _ in range(e)]  # the vector steps at which each race's episodes began
+    for t in range(1, 600):
+        actions = rng.integers(0, 9, (e, n))
+        actions[0] = pursuit.act(vector.car_state)[:n]
+        out = vector.step(actions)
+        for k, env in enumerate(singles):
+            if env.agents:
+                single = env.step({a: int(actions[k][i]) for i, a in enumerate(env.agents)})
+                _check_race(vector, k, out, env, single)
+            else:  # its episode ended on the last step: both begin again
+                obs, infos = env.reset()
+                zeros = (np.zeros(n), np.zeros(n, bool), np.zeros(n, bool))
+                for got, want in zip(out[1:4], zeros, strict=True):
+                    _same(got[k], want, f"race {k} at its new episode")
+                _check_race(vector, k, (out[0], out[4]), env, (obs, infos))
+                began[k].append(t)
+    assert began[1] == began[2] == [0, 261, 522]  # 260 steps, then the new episode's first
+    assert len(began[0]) >= 3 and began[0][1] < 261  # race 0 finished sooner, twice at least
+    assert (out[4]["step"] == np.array([t - b[-1] for b in began])[:, None]).all()
+
+
+def test_autoreset_draws_new_random_starts() -> None:
+    vector = arena.vector_env("esses", n_envs=4, n_cars=2, max_steps=30, start="random",
+                              autoreset=True)
+    first, _ = vector.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for t in range(1, 32):
+        obs, rewards, terms, truncs, infos = vector.step(rng.integers(0, 9, (4, 2)))
+        assert (infos["step"] == t % 31).all()
+        assert truncs.all() if t == 30 else not truncs.any()  # the 30th step ends them
+        assert all(vector.single_observation_space.contains(o) for o in obs.reshape(8, -1))
+    assert not rewards.any() and not terms.any()  # step 31: the new episodes' first
+    assert all(obs[k].tobytes() != first[k].tobytes() for k in range(4))  # new draws
+
+
 def test_observations_stay_in_their_space_and_races_differ_from_random_starts() -> None:
     vector = arena.vector_env("esses", n_envs=8, n_cars=4, max_steps=60, start="random")
     obs, _ = vector.reset(seed=5)
