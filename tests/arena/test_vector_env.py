@@ -44,8 +44,21 @@ def _check_race(vector: arena.VectorRacingEnv, k: int, out: tuple[Any, ...],
               f"race {k}: infos[{field!r}]")
 
 
+def _reset_side_by_side(e: int, n: int, options: dict[str, Any], autoreset: bool = False
+                        ) -> tuple[arena.VectorRacingEnv, list[arena.RacingEnv]]:
+    """A vector env of ``e`` races and ``e`` PettingZoo envs of the same race, all reset with
+    one seed, and their first observations and infos checked."""
+    vector = arena.vector_env(n_envs=e, n_cars=n, autoreset=autoreset, **options)
+    singles = [arena.parallel_env(n_cars=n, keep_finished_agents=True, **options)
+               for _ in range(e)]
+    out = vector.reset(seed=1)
+    for k, env in enumerate(singles):
+        _check_race(vector, k, out, env, env.reset(seed=1))
+    return vector, singles
+
+
 @pytest.mark.parametrize("options", [
-    {"track": "oval", "laps": 1, "max_steps": 700},  # every car finishes: the episode ends
+    {"track": "oval", "laps": 1, "max_steps": 700},  # race 0 finishes, then coasts to the end
     {"track": "classic", "observations": "rangefinder", "actions": "continuous",
      "max_steps": 150},
     {"track": "grand-prix", "observations": "newtonian", "scoring": "paper", "max_steps": 150},
@@ -56,12 +69,7 @@ def _check_race(vector: arena.VectorRacingEnv, k: int, out: tuple[Any, ...],
 ])
 def test_each_race_is_the_pettingzoo_envs_race(options: dict[str, Any]) -> None:
     e, n = 3, 3
-    vector = arena.vector_env(n_envs=e, n_cars=n, **options)
-    singles = [arena.parallel_env(n_cars=n, keep_finished_agents=True, **options)
-               for _ in range(e)]
-    out = vector.reset(seed=1)
-    for k, env in enumerate(singles):
-        _check_race(vector, k, out, env, env.reset(seed=1))
+    vector, singles = _reset_side_by_side(e, n, options)
     rng = np.random.default_rng(3)
     pursuit = PurePursuitDriver(vector.world)
     steps = 0
@@ -93,13 +101,9 @@ def test_each_race_is_the_pettingzoo_envs_race(options: dict[str, Any]) -> None:
 def test_with_autoreset_each_race_begins_again_as_a_reset_pettingzoo_env_does() -> None:
     """Race 0 finishes its lap early and races 1 and 2 run out of steps later: each begins
     its next episode on the step after its own ended, as its PettingZoo env reset then."""
-    e, n, options = 3, 3, {"track": "oval", "laps": 1, "max_steps": 260}
-    vector = arena.vector_env(n_envs=e, n_cars=n, autoreset=True, **options)
-    singles = [arena.parallel_env(n_cars=n, keep_finished_agents=True, **options)
-               for _ in range(e)]
-    out = vector.reset(seed=1)
-    for k, env in enumerate(singles):
-        _check_race(vector, k, out, env, env.reset(seed=1))
+    e, n = 3, 3
+    vector, singles = _reset_side_by_side(e, n, {"track": "oval", "laps": 1, "max_steps": 260},
+                                          autoreset=True)
     rng = np.random.default_rng(3)
     pursuit = PurePursuitDriver(vector.world)
     began = [[0] for _ in range(e)]  # the vector steps at which each race's episodes began
