@@ -79,6 +79,14 @@ def state_rows(state: CarState) -> NDArray[np.float32]:
     return np.stack(columns, axis=1).astype(np.float32)
 
 
+def neutral_actions(actions: ActionKind, n: int) -> NDArray[Any]:
+    """The actions of ``n`` coasting cars (neutral drive, centre steering): ``(n,)`` int64
+    discrete or ``(n, 2)`` float64 continuous."""
+    if actions == "discrete":
+        return np.full(n, NEUTRAL_DISCRETE, dtype=np.int64)
+    return np.zeros((n, 2), dtype=np.float64)
+
+
 def started(state: CarState | None, what: str) -> CarState:
     """``state``, or ``RuntimeError("WHAT: call reset() first")`` while it is None."""
     if state is None:
@@ -298,10 +306,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         # Per-step constants: every car's index in order, and the action array of a step in
         # which no car acts (copied, then filled, every step).
         self._all_cars = list(range(self.n_cars))
-        self._neutral: NDArray[Any] = (
-            np.full(self.n_cars, NEUTRAL_DISCRETE, dtype=np.int64) if actions == "discrete"
-            else np.zeros((self.n_cars, 2), dtype=np.float64)
-        )
+        self._neutral = neutral_actions(actions, self.n_cars)
 
     # --- construction helpers ---------------------------------------------------------------
 
@@ -783,5 +788,14 @@ def _register() -> None:
 
 _register()
 
-__all__ = ["ENV_ID", "INFO_FIELDS", "STATE_FIELDS", "RacingEnv", "env", "parallel_env",
-           "started", "state_rows"]
+__all__ = [
+    "ENV_ID",
+    "INFO_FIELDS",
+    "STATE_FIELDS",
+    "RacingEnv",
+    "env",
+    "neutral_actions",
+    "parallel_env",
+    "started",
+    "state_rows",
+]

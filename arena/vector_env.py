@@ -27,7 +27,7 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 import tracks as tracks_lib
-from arena.env import NEUTRAL_DISCRETE, RacingEnv, started, state_rows
+from arena.env import RacingEnv, neutral_actions, started, state_rows
 from arena.layout import ObservationLayout
 from arena.scoring import ranks
 from arena.sensors import observe, wrap_angle
@@ -107,10 +107,7 @@ class VectorRacingEnv:
         self.single_observation_space: gymnasium.spaces.Box = race.observation_space("car_0")
         self.single_action_space: gymnasium.spaces.Space[Any] = race.action_space("car_0")
         self.single_state_space: gymnasium.spaces.Box = race.state_space
-        self._neutral: NDArray[Any] = (
-            np.full(e * n, NEUTRAL_DISCRETE, dtype=np.int64) if self.actions == "discrete"
-            else np.zeros((e * n, 2), dtype=np.float64)
-        )
+        self._neutral = neutral_actions(self.actions, e * n)
         self.np_random, self._np_random_seed = seeding.np_random(None)
         self.autoreset = bool(autoreset)
         self._state: CarState | None = None

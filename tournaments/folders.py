@@ -29,6 +29,11 @@ def leftovers(folder: Path) -> list[Path]:
     return sorted(p for p in folder.rglob(".*.tmp*") if LEFTOVER.fullmatch(p.name))
 
 
+def _refuse_a_file(folder: Path) -> None:
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"{folder}: not a folder; choose another --out")
+
+
 def check_new(folder: Path, marker: str, what: str) -> None:
     """Refuse to start a new run in ``folder`` unless it is missing or empty (leftovers of
     interrupted writes aside).
@@ -42,8 +47,7 @@ def check_new(folder: Path, marker: str, what: str) -> None:
         UserError: ``folder`` is a file, or it holds such a run (continue it with
             ``--resume``), or other files, which a new run would overwrite or mix with its own.
     """
-    if folder.exists() and not folder.is_dir():
-        raise UserError(f"{folder}: not a folder; choose another --out")
+    _refuse_a_file(folder)
     if (folder / marker).exists():
         raise UserError(f"{folder}: already holds a {what}; continue it with --resume {folder} "
                         "or choose another --out")
@@ -70,8 +74,8 @@ def exclusive(folder: Path, new: tuple[str, str] | None = None) -> Iterator[None
     """
     if new is not None:
         check_new(folder, *new)
-    elif folder.exists() and not folder.is_dir():
-        raise UserError(f"{folder}: not a folder; choose another --out")
+    else:
+        _refuse_a_file(folder)
     folder.mkdir(parents=True, exist_ok=True)
     if fcntl is None:  # pragma: no cover - not on POSIX
         yield
