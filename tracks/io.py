@@ -22,6 +22,7 @@ from yaml.composer import ComposerError
 from yaml.constructor import ConstructorError
 from yaml.nodes import MappingNode, Node, ScalarNode
 
+from tracks import cache as track_cache
 from tracks import geometry
 from tracks.compiled import CompiledTrack, CompileError, compile_track
 from tracks.files import UnreadableFileError, read_limited
@@ -576,16 +577,23 @@ _COMPILED: weakref.WeakValueDictionary[str, CompiledTrack] = weakref.WeakValueDi
 
 
 def _compile(track: Track, cache: dict[str, Any]) -> CompiledTrack:
+    """The compiled track: one this process holds, else the disk cache's (:mod:`tracks.cache`),
+    else compiled now (and stored there)."""
     key = dump(track)
     known = _COMPILED.get(key)
     if known is None:
-        known = _compile_new(track, cache)
+        known = track_cache.load(key)
+        if known is None:
+            known = _compile_new(track, cache)
+            track_cache.store(key, known)
         _COMPILED[key] = known
     return known
 
 
 def _compile_new(track: Track, cache: dict[str, Any]) -> CompiledTrack:
     curve = cache.get("curve")
+    if curve is None and track.centerline is not None:
+        curve = geometry.sample_centerline(track.centerline)
     try:
         return compile_track(
             name=track.name,
@@ -608,8 +616,6 @@ def compile_checked(track: Track) -> CompiledTrack:
         TrackError: naming the track's source and the field to blame.
     """
     cache: dict[str, Any] = {"drivable": track.drivable_area()}
-    if track.centerline is not None:
-        cache["curve"] = geometry.sample_centerline(track.centerline)
     try:
         return _compile(track, cache)
     except TrackError as e:
