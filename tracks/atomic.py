@@ -64,9 +64,12 @@ def write_atomic_path(
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
     try:
         try:
-            os.fchmod(fd, _new_file_mode())  # as any other file the run writes
+            if hasattr(os, "fchmod"):  # as any other file the run writes
+                os.fchmod(fd, _new_file_mode())
         finally:
             os.close(fd)
+        if not hasattr(os, "fchmod"):  # Windows before Python 3.13
+            os.chmod(tmp, _new_file_mode())
         fill(Path(tmp))
         os.replace(tmp, target)
     except BaseException:

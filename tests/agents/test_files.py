@@ -249,13 +249,19 @@ def test_a_genome_that_is_not_finite_is_a_save_error(tmp_path: Path) -> None:
     assert load_driver(tmp_path / "d.json").genome[40] == sensor.clip(outside[None])[0, 40]
 
 
-def test_saved_files_get_the_mode_a_plain_open_gives(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fchmod", [True, False], ids=["fchmod", "no fchmod (Windows)"])
+def test_saved_files_get_the_mode_a_plain_open_gives(
+    tmp_path: Path, fchmod: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Atomic writes go through a private temporary file (mode 0600); the file they leave has
-    the mode of any other file the process writes (0666 less the umask)."""
+    the mode of any other file the process writes (0666 less the umask), also where the
+    system has no ``os.fchmod``."""
     import stat
 
     from tracks.atomic import write_text_atomic
 
+    if not fchmod:
+        monkeypatch.delattr(os, "fchmod")
     previous = os.umask(0o027)
     try:
         controller = make_controller("sensor")
