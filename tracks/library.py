@@ -31,7 +31,8 @@ def names() -> tuple[str, ...]:
 
 @functools.cache
 def bundled(name: str) -> Track:
-    """A bundled track by name (parsed and compiled once per process; tracks are immutable).
+    """A bundled track by name (parsed once per process, compiled once per machine: see
+    :mod:`tracks.cache`; tracks are immutable).
 
     Raises:
         TrackError: no bundled track has that name.

@@ -205,7 +205,7 @@ class Track:
 
     @property
     def compiled(self) -> CompiledTrack:
-        """The arrays the simulation reads (compiled once, cached)."""
+        """The arrays the simulation reads (compiled once, cached here and on disk)."""
         if "compiled" not in self._cache:
             from tracks import io
 
