@@ -42,6 +42,8 @@ from arena.sim import check_clear
 from arena.sim import reset as sim_reset
 from arena.sim import step as sim_step
 from arena.state import CarState, World, make_world
+from tracks.geometry import check_random_starts
+from tracks.schema import CAR_LENGTH, CAR_WIDTH
 
 ActionKind = Literal["discrete", "continuous"]
 """``discrete``: the paper's 9 actions; ``continuous``: (drive, steer) in [-1, 1]."""
@@ -265,8 +267,11 @@ class RacingEnv(pettingzoo.ParallelEnv):
             self.track.compiled, self.n_cars, race_id=np.zeros(self.n_cars, np.int64),
             laps=self.laps, params=params,
         )
+        self._random_starts_fit = False
         if car is not None and car != CarParams():
             self._check_grid_fits(car)
+        if self.start == "random":
+            self._check_random_starts_fit()
         self.possible_agents: list[str] = [f"car_{i}" for i in range(self.n_cars)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -366,6 +371,25 @@ class RacingEnv(pettingzoo.ParallelEnv):
                              f"grid of track {self.track.name!r}: "
                              f"{str(e).removeprefix('grid: ')}") from None
 
+    def _check_random_starts_fit(self) -> None:
+        """Refuse random starts that can put a car of this env's model against a wall (the
+        track's ``randomize`` ranges are checked for the default car's body only); checked
+        once, when random starts are first asked for."""
+        car = self.world.params.car
+        if self._random_starts_fit or (car.length, car.width) == (CAR_LENGTH, CAR_WIDTH):
+            return
+        try:
+            check_random_starts(self.track.drivable_area(), self.track.start[: self.n_cars],
+                                self.track.randomize, length=car.length, width=car.width)
+        except tracks_lib.TrackError as e:
+            where = e.reason.removesuffix("; narrow the ranges")
+            raise ValueError(f"car: a {car.length:g} x {car.width:g} car started at random on "
+                             f"track {self.track.name!r} can touch a wall ({where}); the "
+                             f"track's randomize ranges are for the {CAR_LENGTH:g} x "
+                             f"{CAR_WIDTH:g} default car: use start='fixed' or a smaller car"
+                             ) from None
+        self._random_starts_fit = True
+
     def _make_state_space(self) -> gymnasium.spaces.Box:
         """(N * 8,) float32: every car's :data:`STATE_FIELDS`; the centre lies on the track,
         inside [0, width] x [0, height] (the format keeps all geometry there)."""
@@ -434,6 +458,10 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise ValueError(f"options['start']: must be 'fixed' or 'random', not {start!r}")
         poses = None
         if opts.get("poses") is not None:
+            if opts.get("start") == "random":
+                raise ValueError("options: 'poses' place the cars exactly where given, so "
+                                 "'start': 'random' cannot move them; give one or the other")
+            start = "fixed"  # the poses as given, whatever the env's default start
             try:
                 poses = np.array(opts["poses"], dtype=np.float64)
             except (TypeError, ValueError) as e:
@@ -444,6 +472,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
                                  f"[x, y, heading_degrees], got shape {poses.shape}")
             poses[:, 2] = np.radians(poses[:, 2])
             check_clear(self.world, poses, "options['poses']")
+        elif start == "random":
+            self._check_random_starts_fit()
         if opts.get("sensors") is not None:
             self._car_angles, self._car_reaches = self._sensor_table(
                 opts["sensors"], self._angles, self._reaches, "options['sensors']",

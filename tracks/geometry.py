@@ -419,12 +419,15 @@ def even_gates(curve: Curve, n: int, start: Sequence[StartSlot]) -> tuple[Checkp
 # Checks shared by both styles
 
 
-def car_corners(x: float, y: float, heading: float) -> list[tuple[float, float]]:
-    """The four corners of a car (CAR_LENGTH x CAR_WIDTH) centred on (x, y) along ``heading``
-    (degrees), front left first, in order round the rectangle."""
+def car_corners(
+    x: float, y: float, heading: float, length: float = CAR_LENGTH, width: float = CAR_WIDTH
+) -> list[tuple[float, float]]:
+    """The four corners of a car (``length`` x ``width`` units, the default car's unless given)
+    centred on (x, y) along ``heading`` (degrees), front left first, in order round the
+    rectangle."""
     h = math.radians(heading)
     c, s = math.cos(h), math.sin(h)
-    half_l, half_w = CAR_LENGTH / 2, CAR_WIDTH / 2
+    half_l, half_w = length / 2, width / 2
     corners = [(half_l, half_w), (half_l, -half_w), (-half_l, -half_w), (-half_l, half_w)]
     return [(x + c * u - s * v, y + s * u + c * v) for u, v in corners]
 
@@ -439,7 +442,7 @@ def _signed(v: float) -> str:
 
 
 def swept_start(
-    slot: StartSlot, randomize: Randomize
+    slot: StartSlot, randomize: Randomize, length: float = CAR_LENGTH, width: float = CAR_WIDTH
 ) -> list[tuple[float, float, Polygon]]:
     """Polygons covering every car a random start can put on ``slot``, one for each step of
     the heading range: ``(the step's first and last heading offsets, polygon)``.
@@ -453,7 +456,7 @@ def swept_start(
     lo, hi = randomize.heading
     steps = max(1, math.ceil((hi - lo) / RANDOMIZE_HEADING_STEP))
     step = (hi - lo) / steps
-    bulge = 0.5 * math.hypot(CAR_LENGTH, CAR_WIDTH) * (1.0 - math.cos(math.radians(step) / 2))
+    bulge = 0.5 * math.hypot(length, width) * (1.0 - math.cos(math.radians(step) / 2))
     out = []
     for j in range(steps):
         # The hull of the cars is the hull of their corners.
@@ -462,7 +465,7 @@ def swept_start(
             for h in (lo + j * step, lo + (j + 1) * step)
             for dx in randomize.x
             for dy in randomize.y
-            for corner in car_corners(slot.x + dx, slot.y + dy, slot.heading + h)
+            for corner in car_corners(slot.x + dx, slot.y + dy, slot.heading + h, length, width)
         ]
         hull = shapely.convex_hull(shapely.multipoints(corners))
         grown = hull.buffer(bulge + 1e-9) if bulge > 0 else hull
@@ -471,9 +474,15 @@ def swept_start(
 
 
 def check_random_starts(
-    area: Polygon | MultiPolygon, start: Sequence[StartSlot], randomize: Randomize
+    area: Polygon | MultiPolygon,
+    start: Sequence[StartSlot],
+    randomize: Randomize,
+    *,
+    length: float = CAR_LENGTH,
+    width: float = CAR_WIDTH,
 ) -> None:
-    """Every car a random start can put on any slot stands clear of the walls.
+    """Every car (``length`` x ``width`` units, the default car's unless given) that a random
+    start can put on any slot stands clear of the walls.
 
     Raises:
         TrackError: naming ``randomize`` and the slot.
@@ -482,7 +491,7 @@ def check_random_starts(
         return
     shapely.prepare(area)
     for k, slot in enumerate(start):
-        for h_lo, h_hi, swept in swept_start(slot, randomize):
+        for h_lo, h_hi, swept in swept_start(slot, randomize, length, width):
             if not area.contains_properly(swept):
                 x_lo, x_hi = randomize.x
                 y_lo, y_hi = randomize.y

@@ -137,11 +137,11 @@ def test_a_car_model_must_fit_the_start_grid() -> None:
     one = arena.parallel_env(track="oval", n_cars=1, car=CarParams(length=50, width=25))
     one.reset(seed=0)  # a single car overlaps nothing
     env = arena.parallel_env(track="oval", n_cars=8, car=CarParams(length=22, width=11))
-    for start in ("fixed", "random"):
-        env.reset(seed=1, options={"start": start})
-        for _ in range(20):
-            _, _, _, _, infos = env.step(dict.fromkeys(env.agents, 7))
-        assert all(i["speed"] > 1.0 for i in infos.values())  # every car got away
+    env.reset(seed=1)
+    for _ in range(20):
+        _, _, _, _, infos = env.step(dict.fromkeys(env.agents, 7))
+    assert all(i["speed"] > 1.0 for i in infos.values())  # every car got away
+    # (random starts: test_a_car_model_must_fit_the_random_starts)
 
 
 def test_infos_describe_the_cars() -> None:
@@ -301,6 +301,48 @@ def test_saved_driver_scores_as_in_the_batched_core(tmp_path: Path) -> None:
         state = arena.step(world, state, d.act_batch(arena.observe(world, state, angles, reaches)))
     assert env_progress == float(state.progress[0])
     assert env_progress > 5.0
+
+
+def test_a_car_model_must_fit_the_random_starts() -> None:
+    """The tracks' random-start ranges keep the default car clear of walls; a larger car that
+    fits the grid but that a random start can put against a wall is refused when random starts
+    are asked for (by the constructor or a reset), before any car is placed."""
+    big = CarParams(length=30, width=14)
+    message = (r"^car: a 30 x 14 car started at random on track 'twisty' can touch a wall "
+               r"\(a car on start\[\d\] moved within x .* heading .* degrees touches a wall\); "
+               r"the track's randomize ranges are for the 20 x 10 default car: use "
+               r"start='fixed' or a smaller car$")
+    with pytest.raises(ValueError, match=message):
+        arena.parallel_env(track="twisty", n_cars=2, car=big, start="random")
+    env = arena.parallel_env(track="twisty", n_cars=2, car=big)  # fixed starts fit
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        env.reset(seed=0, options={"start": "random"})
+    env.reset(seed=0, options={"poses": [[s.x, s.y, s.heading] for s in env.track.start[:2]]})
+    # a car that random starts cannot push into a wall, on every seed tried
+    fits = arena.parallel_env(track="oval", n_cars=4, car=CarParams(length=22, width=11),
+                              start="random")
+    for seed in range(20):
+        fits.reset(seed=seed)
+        _, _, _, _, infos = fits.step(dict.fromkeys(fits.agents, 4))
+        assert all(i["wall_hits"] == 0 for i in infos.values())
+
+
+def test_given_poses_are_used_exactly_with_random_starts() -> None:
+    """Poses place the cars where given, also in an env whose default start is random; asking
+    for both in one reset is refused."""
+    grid = [[50, 150, 90], [75, 125, 90]]
+    env = arena.parallel_env(track="classic", n_cars=2, start="random")
+    for seed in range(5):
+        _, infos = env.reset(seed=seed, options={"poses": grid})
+        assert [[*i["pos"], i["heading"]] for i in infos.values()] == grid
+    _, infos = env.reset(seed=0)
+    assert infos["car_0"]["pos"] != (50.0, 150.0)  # without poses, random starts move the cars
+    with pytest.raises(ValueError, match=r"^options: 'poses' place the cars exactly where "
+                                         r"given, so 'start': 'random' cannot move them"):
+        env.reset(seed=0, options={"poses": grid, "start": "random"})
+    _, infos = env.reset(seed=0, options={"poses": grid, "start": "fixed"})
+    assert infos["car_1"]["pos"] == (75.0, 125.0)
 
 
 def test_reset_options_poses_start_and_sensors() -> None:

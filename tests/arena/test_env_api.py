@@ -70,6 +70,8 @@ def test_pettingzoo_state_test(track: str) -> None:
     assert parallel.state_space.shape == (4 * len(STATE_FIELDS),)
     with pytest.raises(RuntimeError, match=r"^state: call reset\(\) first"):
         parallel.state()
+    with pytest.raises(AssertionError, match=r"reset\(\) needs to be called before state"):
+        aec.state()  # PettingZoo's order-enforcing wrapper asks first (docs/env.md)
     with warnings.catch_warnings():  # speeds, yaw rates and progress are unbounded
         warnings.filterwarnings("ignore", message=".*infinity")
         state_test(aec, parallel, num_cycles=200)
