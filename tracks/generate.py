@@ -14,6 +14,7 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from tracks import geometry, io
 from tracks.schema import (
@@ -29,6 +30,8 @@ MAX_ATTEMPTS = 200
 """Candidates tried before giving up (seeds 0 to 999 need 5.6 on average, at most 40)."""
 MAX_CONTROL_POINTS = 100
 """Most control points of a generated track (more only crowd the largest area)."""
+SMOOTH_POINTS = 14
+"""Loops of more control points than this are smoothed more (:func:`_candidate`)."""
 MAX_SEED = 2**64 - 1
 """Largest seed (the generated name and description hold it)."""
 RANDOMIZE_CHOICES = (
@@ -47,13 +50,16 @@ ELONGATED = 2.0
 straights and two round ends) instead of an ellipse, whose ends would be too tight to drive."""
 
 
-def _stadium_points(rng: np.random.Generator, n: int, semi: np.ndarray) -> np.ndarray:
+def _stadium_points(
+    rng: np.random.Generator, n: int, semi: np.ndarray, jitter: float = 0.3, extra: int = 0
+) -> np.ndarray:
     """Control points round a stadium of half-sizes ``semi``, relative to its middle.
 
     The stadium's ends are half circles as wide as the area is broad. A round track of that
     breadth would get ``n`` points; the stadium gets as many per unit of length, evenly spread
-    with jitter, each moved in towards the middle of its straight or end by up to 0.3 of the
-    end's radius (neighbours' depths averaged, so the loop stays smooth).
+    with ``jitter`` (a fraction of their spacing), each moved in towards the middle of its
+    straight or end by up to 0.3 of the end's radius (neighbours' depths averaged, 2 +
+    ``extra`` times, so the loop stays smooth).
     """
     long_axis = int(np.argmax(semi))
     r = float(min(semi))
@@ -61,9 +67,9 @@ def _stadium_points(rng: np.random.Generator, n: int, semi: np.ndarray) -> np.nd
     cap = math.pi * r
     perimeter = 4 * half + 2 * cap
     count = max(n, round(n * perimeter / (2 * cap)))
-    s = ((np.arange(count) + rng.uniform(-0.3, 0.3, count)) / count % 1.0) * perimeter
+    s = ((np.arange(count) + rng.uniform(-jitter, jitter, count)) / count % 1.0) * perimeter
     depth = rng.uniform(0.0, 0.3 * r, count)
-    for _ in range(2):
+    for _ in range(2 + extra):
         depth = 0.5 * depth + 0.25 * (np.roll(depth, 1) + np.roll(depth, -1))
     out = np.empty((count, 2))
     for k, (arc, d) in enumerate(zip(s, depth, strict=True)):
@@ -82,6 +88,11 @@ def _stadium_points(rng: np.random.Generator, n: int, semi: np.ndarray) -> np.nd
     return out
 
 
+def _smoothed(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(n,) values around a loop, each averaged with its neighbours (weights 0.2, 0.6, 0.2)."""
+    return 0.6 * values + 0.2 * (np.roll(values, 1) + np.roll(values, -1))
+
+
 def _candidate(
     rng: np.random.Generator,
     size: tuple[float, float],
@@ -93,17 +104,26 @@ def _candidate(
     w, h = size
     margin = width[1] / 2 + 8.0
     semi = np.array([w / 2 - margin, h / 2 - margin]) * 1.08
+    # Past SMOOTH_POINTS control points, closer together, the jitter shrinks and the distances
+    # and widths are smoothed more, so that a loop of many points is no more crooked than one
+    # of few (at most SMOOTH_POINTS, the draws are as they always were).
+    extra = math.ceil((n / SMOOTH_POINTS) ** 2) - 1 if n > SMOOTH_POINTS else 0
+    jitter = 0.3 * min(1.0, SMOOTH_POINTS / n)
     # Angles evenly spread with jitter; distances as a fraction of the ellipse that fits.
-    angles = (np.arange(n) + rng.uniform(-0.3, 0.3, n)) * 2 * math.pi / n
+    angles = (np.arange(n) + rng.uniform(-jitter, jitter, n)) * 2 * math.pi / n
     fraction = rng.uniform(0.3, 1.0, n)
     # Neighbours not too different: a smoother loop has fewer impossible corners.
-    fraction = 0.6 * fraction + 0.2 * (np.roll(fraction, 1) + np.roll(fraction, -1))
+    for _ in range(1 + extra):
+        fraction = _smoothed(fraction)
     if max(semi) > ELONGATED * min(semi):
-        xy = _stadium_points(rng, n, semi / 1.08)
+        xy = _stadium_points(rng, n, semi / 1.08, jitter, extra)
     else:
         xy = np.stack([np.cos(angles), np.sin(angles)], 1) * semi * fraction[:, None]
     xy = np.round(xy + np.array([w / 2, h / 2]), 1)
-    widths = np.round(rng.uniform(width[0], width[1], len(xy)) * 2) / 2
+    widths = rng.uniform(width[0], width[1], len(xy))
+    for _ in range(extra):
+        widths = _smoothed(widths)
+    widths = np.round(widths * 2) / 2
     if rng.random() < 0.5:  # half the tracks run the other way round
         xy, widths = xy[::-1], widths[::-1]
     shift = int(rng.integers(n))  # the finish line at a random control point

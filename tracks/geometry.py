@@ -17,7 +17,6 @@ import shapely
 from numpy.typing import NDArray
 from shapely.geometry import LinearRing, MultiPolygon, Polygon
 from shapely.geometry import Point as ShapelyPoint
-from shapely.validation import explain_validity
 
 from tracks.schema import (
     CAR_LENGTH,
@@ -74,15 +73,26 @@ def ring_problem(points: Sequence[Point]) -> str | None:
     centred = xy - xy.mean(axis=0)
     if np.linalg.matrix_rank(centred, tol=1e-9 * max(1.0, float(np.abs(centred).max()))) < 2:
         return "the polygon has no area (its points lie on a line)"
-    ring = LinearRing(xy)
-    if not ring.is_simple:
-        return f"the polygon crosses itself{_near_self_intersection(Polygon(ring))}"
+    where = first_crossing(LinearRing(xy))
+    if where is not None:
+        return f"the polygon crosses itself near ({where[0]:.4g}, {where[1]:.4g})"
     return None
 
 
-def _near_self_intersection(polygon: Polygon) -> str:
-    m = re.search(r"\[([-0-9.e+]+) ([-0-9.e+]+)\]", explain_validity(polygon))
-    return f" near ({float(m[1]):.4g}, {float(m[2]):.4g})" if m else ""
+def first_crossing(ring: LinearRing) -> FloatArray | None:
+    """A point where a closed ring crosses or touches itself, or None if it is simple.
+
+    A ring is simple exactly when the polygon it bounds is valid; GEOS's validity check stops
+    at the first crossing, where ``is_simple`` finds every one (minutes for an edge that
+    crosses itself a million times).
+    """
+    reason = shapely.is_valid_reason(Polygon(ring))
+    if reason == "Valid Geometry":
+        return None
+    m = re.search(r"\[([-0-9.e+]+) ([-0-9.e+]+)\]", reason)
+    if m:
+        return np.array([float(m[1]), float(m[2])])
+    return np.asarray(ring.coords[0], dtype=float)  # pragma: no cover - GEOS always says where
 
 
 def outside_box(points: Sequence[Point], size: tuple[float, float]) -> int | None:
@@ -316,8 +326,8 @@ def ribbon(curve: Curve, size: tuple[float, float]) -> Polygon:
         "parts of the track closer than their widths"
     )
     for ring in (left, right):
-        if not ring.is_simple:
-            where = _self_crossing(ring)
+        where = first_crossing(ring)
+        if where is not None:
             raise TrackError(
                 "",
                 f"centerline.points[{curve.nearest_control(where)}]",
@@ -351,13 +361,6 @@ def ribbon(curve: Curve, size: tuple[float, float]) -> Polygon:
     if isinstance(simple, Polygon) and simple.is_valid and len(simple.interiors) == 1:
         return simple
     return band  # pragma: no cover - simplification keeps the topology
-
-
-def _self_crossing(ring: LinearRing) -> FloatArray:
-    m = re.search(r"\[([-0-9.e+]+) ([-0-9.e+]+)\]", explain_validity(Polygon(ring)))
-    if m:
-        return np.array([float(m[1]), float(m[2])])
-    return np.asarray(ring.coords[0], dtype=float)  # pragma: no cover - GEOS always says where
 
 
 def grid_slots(curve: Curve, n: int) -> tuple[StartSlot, ...]:

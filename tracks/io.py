@@ -119,7 +119,8 @@ class _Loader(yaml.SafeLoader):
     def construct_mapping(self, node: MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: set[tuple[str, str]] = set()
         for key_node, _ in node.value:
-            if key_node.tag == "tag:yaml.org,2002:merge":  # YAML 1.1's ``<<``, not in 1.2
+            if (isinstance(key_node, ScalarNode) and key_node.value == "<<"
+                    and key_node.style is None):  # YAML 1.1's merge key, not in 1.2
                 raise ConstructorError(
                     None,
                     None,
@@ -139,13 +140,19 @@ class _Loader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-# Numbers as YAML 1.2 reads them, not 1.1: ``040`` is 40 (not octal 32), and ``0x10``, ``0b1``,
-# ``1_000`` and ``1:30`` (base 60) are text, which the field checks refuse; ``1e5`` is a number.
-_NUMBER_TAGS = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
+# Plain scalars as YAML 1.2's core schema reads them, not 1.1: ``040`` is 40 (not octal 32), and
+# ``0x10``, ``0b1``, ``1_000`` and ``1:30`` (base 60) are text, which the field checks refuse;
+# ``1e5`` is a number; only ``true`` and ``false`` are booleans (``yes``, ``on`` are text); and
+# dates (``2024-01-01``), ``=`` and ``<<`` are text too (1.1's timestamps, value and merge keys).
+_YAML_11_TAGS = tuple(f"tag:yaml.org,2002:{t}"
+                      for t in ("int", "float", "bool", "timestamp", "value", "merge"))
 _Loader.yaml_implicit_resolvers = {
-    first: [(tag, rx) for tag, rx in resolvers if tag not in _NUMBER_TAGS]
+    first: [(tag, rx) for tag, rx in resolvers if tag not in _YAML_11_TAGS]
     for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
 }
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:bool", re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF")
+)
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:int", re.compile(r"^[-+]?[0-9]+$"), list("-+0123456789")
 )
@@ -189,6 +196,8 @@ def load_yaml(text: str, source: str) -> Any:
         reason = e.problem or e.context or "not valid YAML"
         if reason == "but found another document":
             reason = "a second YAML document starts here; a file holds one"
+        elif reason == "found character '\\t' that cannot start any token":
+            reason = "a tab here; the YAML reader takes tabs only inside quotes: use spaces"
         line = f"line {mark.line + 1}" if mark is not None else ""
         raise TrackError(source, line, reason) from None
     except yaml.reader.ReaderError as e:
@@ -253,6 +262,10 @@ def _positive(value: Any, path: str) -> float:
 
 
 def _whole(value: Any, path: str, low: int, high: int) -> int:
+    """A whole number, written as an integer or as a decimal with nothing after the point
+    (``3``, ``3.0``, ``3e0``)."""
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
     if isinstance(value, bool) or not isinstance(value, int):
         raise _wrong(path, "a whole number", value)
     if not low <= value <= high:
@@ -438,6 +451,8 @@ def _fields(doc: Any) -> dict[str, Any]:
     doc = _mapping(doc, "", TOP_KEYS, required=("name", "size"))
     if "format" in doc:
         version = doc["format"]
+        if isinstance(version, float) and version.is_integer():  # ``format: 1.0``
+            version = int(version)
         if isinstance(version, bool) or not isinstance(version, int):
             raise _wrong("format", "the whole number 1", version)
         if version != FORMAT_VERSION:

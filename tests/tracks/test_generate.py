@@ -71,6 +71,20 @@ def test_options_are_respected():
     assert all(50 <= w <= 60 for w in t.centerline.widths())
 
 
+@pytest.mark.parametrize(("size", "n"), [((600, 450), 20), ((600, 450), 50), ((600, 450), 100),
+                                       ((2000, 2000), 60), ((2000, 360), 50)])
+def test_many_control_points_give_valid_tracks(size, n):
+    """Loops of many control points (closer together) are smoothed more, so they fit as
+    often as loops of few: valid tracks with exactly n points, for every seed tried."""
+    for seed in range(3):
+        t = tracks.generate(seed=seed, size=size, n_points=(n, n))  # validated on the way out
+        assert t.centerline is not None
+        if size == (2000, 360):  # a stadium: as many points per unit of length as a round track
+            assert len(t.centerline.points) > n
+        else:
+            assert len(t.centerline.points) == n
+
+
 @pytest.mark.parametrize(
     ("kwargs", "field"),
     [

@@ -198,3 +198,28 @@ def test_swept_start_covers_every_car_a_random_start_can_place():
         car = geometry.car_footprint(moved)
         polygon = next(p for lo, hi, p in swept if lo <= dh <= hi)
         assert polygon.contains(car)
+
+
+def test_first_crossing_finds_a_crossing_exactly_when_a_ring_is_not_simple():
+    """The validity-based test agrees with shapely's is_simple: random rings (most of them
+    crossing themselves), a ring touching itself at a point, one folding back along itself."""
+    import numpy as np
+    from shapely.geometry import LinearRing, Point
+
+    rng = np.random.default_rng(0)
+    rings = [LinearRing(rng.uniform(0, 100, size=(int(rng.integers(4, 12)), 2)))
+             for _ in range(300)]
+    rings += [
+        LinearRing([(0, 0), (10, 0), (10, 10), (5, 0), (0, 10)]),  # touches itself at (5, 0)
+        LinearRing([(0, 0), (10, 0), (20, 0), (10, 0), (10, 10)]),  # back along itself
+        LinearRing([(0, 0), (10, 0), (10, 10), (0, 10)]),  # simple
+    ]
+    simple = 0
+    for ring in rings:
+        where = geometry.first_crossing(ring)
+        assert (where is None) == ring.is_simple
+        if where is None:
+            simple += 1
+        else:
+            assert ring.distance(Point(where)) < 1e-6  # the point lies on the ring
+    assert 20 < simple < len(rings) - 20  # both kinds were tried

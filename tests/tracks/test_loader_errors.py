@@ -405,10 +405,10 @@ CASES: list[tuple[str, Any, str, str]] = [
     ("slots on walls", doc(WALLS_DOC, start={"slots": 4}), "start", "for centerline tracks"),
     ("slots zero", doc(LINE_DOC, start={"slots": 0}), "start.slots", "from 1 to 256"),
     (
-        "slots float",
-        doc(LINE_DOC, start={"slots": 4.0}),
+        "slots not whole",
+        doc(LINE_DOC, start={"slots": 4.5}),
         "start.slots",
-        "a whole number, got the number 4.0",
+        "a whole number, got the number 4.5",
     ),
     ("generated grid does not fit", line(width=20), "start", "of the generated grid"),
     (

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from track_docs import WALLS_DOC, text
+from track_docs import WALLS_DOC, doc, text
 
 import tracks
 from tracks import TrackError
@@ -102,6 +102,47 @@ def test_numbers_are_read_as_yaml_1_2_reads_them(written: str, read: object) -> 
     assert value == read and type(value) is type(read)
 
 
+@pytest.mark.parametrize(("written", "read"), [
+    ("true", True), ("False", False), ("TRUE", True), ("yes", "yes"), ("No", "No"), ("on", "on"),
+    ("off", "off"), ("y", "y"), ("2024-01-01", "2024-01-01"), ("2024-13-45", "2024-13-45"),
+    ("2024-02-30", "2024-02-30"), ("2001-12-14t21:59:43.10-05:00", "2001-12-14t21:59:43.10-05:00"),
+    ("=", "="), ("<<", "<<"), ("~", None), ("null", None),
+])
+def test_other_scalars_are_read_as_yaml_1_2_reads_them(written: str, read: object) -> None:
+    """Only true and false are booleans (not 1.1's yes, no, on, off); dates and 1.1's value
+    and merge keys are text: never a date that cannot be built, or a value no field expects."""
+    value = load_yaml(f"a: {written}\n", "t.yaml")["a"]
+    assert value == read and type(value) is type(read)
+
+
+def _plain(document: dict, *values: str) -> str:
+    """The document's text with the given values written plain, unquoted (PyYAML's writer
+    quotes what YAML 1.1 would read as a date or a boolean)."""
+    out = text(document)
+    for v in values:
+        out = out.replace(f"'{v}'", v)
+        assert f": {v}\n" in out
+    return out
+
+
+def test_text_that_looks_like_a_date_names_and_describes_a_track():
+    for name in ("2024-13-45", "2024-01-01"):
+        t = tracks.parse(_plain(doc(WALLS_DOC, name=name), name))
+        assert t.name == name and tracks.parse(t.to_yaml()) == t
+    t = tracks.parse(_plain(doc(WALLS_DOC, description="2024-02-30"), "2024-02-30"))
+    assert t.description == "2024-02-30" and tracks.parse(t.to_yaml()) == t
+    with pytest.raises(TrackError, match=r"^t\.yaml: size\[0\]: expected a number, got the text "
+                                         r'"2024-01-32"'):
+        tracks.parse(text(WALLS_DOC).replace("- 400\n", "- 2024-01-32\n", 1), source="t.yaml")
+
+
+def test_whole_numbers_may_be_written_as_decimals():
+    t = tracks.parse(text(doc(WALLS_DOC, format=1.0, laps=2.0)))
+    assert t.laps == 2 and type(t.laps) is int
+    with pytest.raises(TrackError, match=r"^t\.yaml: format: this file is track format 2;"):
+        tracks.parse(text(doc(WALLS_DOC, format=2.0)), source="t.yaml")
+
+
 def test_a_number_in_another_base_is_refused_by_its_field():
     with pytest.raises(TrackError, match=r'size\[0\]: expected a number, got the text "0x190"'):
         tracks.parse("name: a\nsize: [0x190, 300]\n")
@@ -121,3 +162,11 @@ def test_plain_tags_are_refused_too(doc: str, shown: str) -> None:
         tracks.parse(doc, source="t.yaml")
     assert f"the tag '{shown}' is not allowed" in str(info.value)
     assert str(info.value).startswith("t.yaml: line ")
+
+
+@pytest.mark.parametrize("written", ["name:\tbox\n", "size: [400,\t300]\n", "name: box\t\n",
+                                     "name: box\t# a comment\n", "walls:\n\tboundary: []\n"])
+def test_a_tab_outside_quotes_says_so(written: str) -> None:
+    with pytest.raises(TrackError, match=r"^t\.yaml: line \d: a tab here; the YAML reader takes "
+                                         r"tabs only inside quotes: use spaces$"):
+        tracks.parse(written, source="t.yaml")
