@@ -9,6 +9,7 @@
 from tracks.generate import generate
 from tracks.io import parse
 from tracks.library import load, names, names_a_file
+from tracks.lint import lint
 from tracks.render import render_track
 from tracks.schema import Checkpoint, Randomize, StartSlot, Track, TrackError
 
@@ -19,6 +20,7 @@ __all__ = [
     "Track",
     "TrackError",
     "generate",
+    "lint",
     "load",
     "names",
     "names_a_file",

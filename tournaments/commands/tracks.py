@@ -114,8 +114,8 @@ def list_tracks(args: argparse.Namespace) -> int:
 
 
 def validate(args: argparse.Namespace) -> int:
-    """``tracks validate FILE... [--json]``: ``ok FILE`` per good file, the error line per bad
-    one (or one JSON list of both)."""
+    """``tracks validate FILE... [--json]``: ``ok FILE`` per good file (and a line per warning
+    of :func:`tracks.lint`, on stderr), the error line per bad one (or one JSON list of all)."""
     import tracks
 
     failed = 0
@@ -130,10 +130,13 @@ def validate(args: argparse.Namespace) -> int:
             else:
                 print(e, file=sys.stderr)
         else:
+            warnings = tracks.lint(track)
             if args.json:
-                report.append({"file": name, "ok": True, **_row(track)})
+                report.append({"file": name, "ok": True, **_row(track), "warnings": warnings})
             else:
                 print(f"ok {name}")
+                for warning in warnings:
+                    print(f"{name}: warning: {warning}", file=sys.stderr)
     if args.json:
         print(json.dumps(report, indent=2))
     return 2 if failed else 0

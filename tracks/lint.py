@@ -1,0 +1,99 @@
+"""Warnings about a valid track that is probably not what its author meant.
+
+A track that passes every check of the format can still surprise: a wall that blocks the way
+ahead (the race line then doubles back to reach the next checkpoint, and the lap runs twice
+along some corridors), checkpoints listed out of order (the same), a gate that does not reach
+across the track (progress is measured along the race line, so it still counts, but its
+picture misleads), or an aim-point radius too small for a car to pass within it. ``racearena tracks
+validate`` prints these under the file's ``ok`` line; none of them makes a track invalid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from shapely import STRtree
+from shapely.geometry import Point
+
+from tracks.schema import Track
+
+#: Two stretches of the race line this close (units) and running opposite ways double back.
+RETRACE_DISTANCE = 3.0
+#: ... when they lie at least this far apart along the line (units), so a bend is not one.
+RETRACE_SEPARATION = 60.0
+#: A gate end farther inside the drivable area than this (units), and than a quarter of the
+#: gate's length, does not reach a wall (one ending near a wall's corner does).
+GATE_REACH = 2.0
+#: Aim points with a smaller radius (units) are rarely passed close enough to count.
+SMALL_RADIUS = 2.0
+
+
+def lint(track: Track) -> list[str]:
+    """One-line warnings, each naming the field to look at; empty when none applies."""
+    found = []
+    retrace = _retrace(track)
+    if retrace is not None:
+        found.append(retrace)
+    found += _short_gates(track)
+    if (any(cp.end is None for cp in track.checkpoints)
+            and track.checkpoint_radius < SMALL_RADIUS):
+        found.append(
+            f"checkpoint_radius: {track.checkpoint_radius:g} is so small that a car rarely "
+            "passes that close to an aim point (paper scoring counts only those it does)"
+        )
+    return found
+
+
+def _retrace(track: Track) -> str | None:
+    """Where the race line runs back along itself, or None."""
+    compiled = track.compiled
+    p = np.asarray(compiled.reference_line)
+    q = np.roll(p, -1, axis=0)
+    step = q - p
+    length = np.hypot(step[:, 0], step[:, 1])
+    direction = step / np.maximum(length, 1e-12)[:, None]
+    arc = np.concatenate([[0.0], np.cumsum(length)[:-1]])
+    lap = float(length.sum())
+    segments = shapely.linestrings(np.stack([p, q], axis=1))
+    a, b = STRtree(segments).query(segments, predicate="dwithin", distance=RETRACE_DISTANCE)
+    apart = np.abs(arc[a] - arc[b])
+    apart = np.minimum(apart, lap - apart)
+    back = (apart > RETRACE_SEPARATION) & (np.einsum("ij,ij->i", direction[a],
+                                                     direction[b]) < -0.9)
+    if not back.any():
+        return None
+    first = int(a[back].min())
+    doubled = float(length[np.unique(a[back])].sum()) / 2
+    ahead = int(np.searchsorted(compiled.checkpoint_arc, arc[first], side="right"))
+    ahead = min(ahead, len(track.checkpoints) - 1)
+    before = (ahead - 1) % len(track.checkpoints)
+    x, y = p[first]
+    return (
+        f"checkpoints: the race line from checkpoint {before} to checkpoint {ahead} runs back "
+        f"along itself for {doubled:.0f} units, from near ({x:.0f}, {y:.0f}): is the way ahead "
+        "blocked by a wall, or are the checkpoints out of order?"
+    )
+
+
+def _short_gates(track: Track) -> list[str]:
+    """Gates with an end inside the drivable area, short of the walls."""
+    area = track.drivable_area()
+    edge = area.boundary
+    out = []
+    for i, cp in enumerate(track.checkpoints):
+        if cp.end is None:
+            continue
+        slack = max(GATE_REACH, 0.25 * float(np.hypot(cp.end[0] - cp.point[0],
+                                                      cp.end[1] - cp.point[1])))
+        for j, end in enumerate((cp.point, cp.end)):
+            at = Point(end)
+            inside = edge.distance(at)
+            if area.contains(at) and inside > slack:
+                out.append(
+                    f"checkpoints[{i}][{j}]: the gate's end ({end[0]:g}, {end[1]:g}) stops "
+                    f"{inside:.0f} units short of a wall; a gate reaches across the track "
+                    "(progress is measured along the race line, so it counts across the "
+                    "whole width all the same)"
+                )
+                break
+    return out
