@@ -172,6 +172,7 @@ def test_generate_takes_the_widths_and_control_points_and_names_the_option(capsy
         (["--size", "300", "300"], "--size: 300 x 300 is too small for widths up to 80 (each "
                                    "side at least 360)"),
         (["--width", "40", "110"], "--size: 600 x 450 is too small for widths up to 110"),
+        (["--seed", str(2**64)], f"--seed: expected a whole number in 0..2**64-1, got {2**64}"),
     ):
         assert main(["tracks", "generate", "--seed", "5", *options]) == 2
         err = capsys.readouterr().err

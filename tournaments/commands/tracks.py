@@ -45,7 +45,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("track", nargs="?", metavar="NAME|FILE", help="a bundled name or a track file")
     p.add_argument("--out", type=Path, help="the picture to write (e.g. track.png)")
     p.add_argument("--all", type=Path, metavar="DIR", help="draw every bundled track into DIR")
-    p.add_argument("--scale", type=float, default=DEFAULT_SCALE, help="pixels per track unit")
+    p.add_argument("--scale", type=float, default=DEFAULT_SCALE,
+                   help=f"pixels per track unit, up to 8 (default {DEFAULT_SCALE:g})")
     p.set_defaults(func=render)
 
     p = sub.add_parser("generate", help="write a procedural track file")
@@ -204,7 +205,8 @@ def _save(image: Any, path: Path) -> None:
 
 #: The option of ``tracks generate`` behind each argument of :func:`tracks.generate`.
 _GENERATE_OPTIONS = {"size": "--size", "size[0]": "--size", "size[1]": "--size",
-                     "width": "--width", "n_points": "--points", "name": "--name"}
+                     "width": "--width", "n_points": "--points", "name": "--name",
+                     "seed": "--seed"}
 
 
 def generate(args: argparse.Namespace) -> int:
