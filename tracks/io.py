@@ -526,7 +526,9 @@ def _generated(path: str, what: str) -> Callable[[TrackError], TrackError]:
         m = re.fullmatch(rf"{path}\[(\d+)\](.*)", e.field)
         if m is None:
             return e
-        return TrackError(e.file, path, f"{what.format(m[1])}: {e.reason}")
+        # the reason may name another generated element too ("touches the car on start[0]")
+        reason = re.sub(rf"\b{path}\[(\d+)\]", lambda n: what.format(n[1]), e.reason)
+        return TrackError(e.file, path, f"{what.format(m[1])}: {reason}")
 
     return reword
 

@@ -593,3 +593,17 @@ def test_compiling_can_wait_for_first_use():
     track = io.from_data(cut_off, source="cut.yaml", compile=False)  # the other checks pass
     with pytest.raises(TrackError, match=r"^cut.yaml: checkpoints\[1\]: cannot be reached"):
         _ = track.compiled
+
+
+def test_errors_on_generated_slots_and_gates_name_them_as_generated():
+    """A file that asks for a generated grid has no start list: an error names the slots of
+    the generated grid, also those its reason mentions."""
+    from tracks.io import _generated
+
+    reword = _generated("start", "slot {} of the generated grid")
+    e = reword(TrackError("t.yaml", "start[3]", "a car standing here touches the car on "
+                                                "start[2] (cars are 20 x 10)"))
+    assert str(e) == ("t.yaml: start: slot 3 of the generated grid: a car standing here touches "
+                      "the car on slot 2 of the generated grid (cars are 20 x 10)")
+    other = TrackError("t.yaml", "checkpoints[1]", "is not in the drivable area")
+    assert reword(other) is other
