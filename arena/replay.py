@@ -107,11 +107,23 @@ def is_replay(path: str | os.PathLike[str]) -> bool:
                 return False
             with archive.open(info) as f:
                 raw = npy.read_array(f, allow_pickle=False)
-        header = json.loads(np.asarray(raw).astype(np.uint8).tobytes().decode("utf-8"))
+        header = _header_json(raw)
     except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error,
             NotImplementedError, RuntimeError, OverflowError, MemoryError, RecursionError):
         return False
     return isinstance(header, dict) and header.get("format") == FORMAT
+
+
+def _header_json(raw: Any) -> Any:
+    """The JSON value of a replay's ``header`` array: (B,) uint8, as :meth:`Replay.save`
+    writes it.
+
+    Raises:
+        ValueError: another dtype or shape, bytes that are not UTF-8, or text not JSON.
+    """
+    if not isinstance(raw, np.ndarray) or raw.dtype != np.uint8 or raw.ndim != 1:
+        raise ValueError("the header is not an array of bytes")
+    return json.loads(raw.tobytes().decode("utf-8"))
 
 
 def state_row(state: CarState, rank: NDArray[np.integer] | None = None) -> NDArray[np.float32]:
@@ -237,8 +249,8 @@ class Replay:
                               "'states'")
         raw, states = data["header"], data["states"]
         try:
-            header = json.loads(raw.astype(np.uint8).tobytes().decode("utf-8"))
-        except (UnicodeDecodeError, ValueError, RecursionError):
+            header = _header_json(raw)
+        except (ValueError, RecursionError):  # UnicodeDecodeError and JSON's errors too
             raise ReplayError(source, "header", "is not UTF-8 JSON") from None
         if not isinstance(header, dict) or header.get("format") != FORMAT:
             raise ReplayError(source, "header.format", f"must be {FORMAT!r}")

@@ -82,6 +82,7 @@ def _user_errors() -> tuple[type[Exception], ...]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``racearena`` with ``argv`` (default: the process's arguments); returns the exit
     status (130 after Ctrl-C, at any moment: the commands' imports take seconds)."""
+    _escape_unprintable_output()
     try:
         return _run(argv)
     except KeyboardInterrupt:
@@ -108,6 +109,19 @@ def _run(argv: Sequence[str] | None) -> int:
         print(_os_error(e), file=sys.stderr)
         return EXIT_USAGE
     return status
+
+
+def _escape_unprintable_output() -> None:
+    """Print what the terminal's encoding cannot show as backslash escapes (as Python's stderr
+    already does) instead of failing: a file name of bytes that are not UTF-8 (``ok
+    f/\\udcff.yaml``), a driver's name in a replay made elsewhere."""
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None and getattr(stream, "errors", None) == "strict":
+            try:
+                reconfigure(errors="backslashreplace")
+            except (ValueError, OSError):  # pragma: no cover - a stream that cannot change
+                pass
 
 
 def _silence_closed_streams() -> None:

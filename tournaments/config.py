@@ -122,10 +122,14 @@ def _unique(owner: Any, name: str) -> None:
 
 
 def _control_character(text: str) -> str | None:
-    """The first control character or line separator of ``text`` (as ``U+000A``), or None."""
+    """The first control character, line separator or lone surrogate (``"\\ud800"`` in YAML:
+    no text, and no file can hold it) of ``text`` (as ``U+000A``), or None."""
     for c in text:
-        if unicodedata.category(c) in ("Cc", "Zl", "Zp"):
+        category = unicodedata.category(c)
+        if category in ("Cc", "Zl", "Zp"):
             return f"U+{ord(c):04X}"
+        if category == "Cs":
+            return f"U+{ord(c):04X} (a lone surrogate, not a character)"
     return None
 
 

@@ -26,7 +26,10 @@ def check_regular(path: str | os.PathLike[str], what: str) -> None:
     """
     try:
         mode = os.stat(path).st_mode
-    except ValueError:  # the only one os.stat raises: a NUL character in the name
+    except UnicodeEncodeError:  # a lone surrogate that no file name can hold
+        raise UnreadableFileError("not a file name: it holds a character that no file name "
+                                  "can (a lone surrogate)") from None
+    except ValueError:  # else the only one os.stat raises: a NUL character in the name
         raise UnreadableFileError("not a file name: it holds a NUL character") from None
     except FileNotFoundError:
         raise UnreadableFileError("no such file") from None

@@ -160,6 +160,19 @@ def test_bad_files_are_refused(tmp_path: Path) -> None:
     np.savez(other, header=np.frombuffer(b'{"format": "x"}', np.uint8), states=np.zeros(1))
     with pytest.raises(ReplayError, match="format"):
         Replay.load(other)
+    # A header of anything but bytes: structured, complex, two-dimensional, text.
+    text_bytes = np.frombuffer(b'{"format": "racearena-replay"}', np.uint8)
+    for kind, header in {
+        "structured": np.zeros(3, dtype=[("a", "u1"), ("b", "f4")]),
+        "complex": text_bytes.astype(np.complex64),
+        "2-D": text_bytes.reshape(1, -1),
+        "text": np.asarray('{"format": "racearena-replay"}'),
+    }.items():
+        odd = tmp_path / f"{kind}.npz"
+        np.savez(odd, header=header, states=np.zeros((1, 1, 1), np.float32))
+        with pytest.raises(ReplayError, match=r": header: is not UTF-8 JSON$"):
+            Replay.load(odd)
+        assert not is_replay(odd)
 
 
 def _resaved(src: Path, dst: Path, *, header: dict | None = None,

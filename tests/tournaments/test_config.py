@@ -99,6 +99,8 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
                                "got U+0009"),
         ('name: "line\\Lsep"', "t.yaml: name: must be one line without control characters, "
                                 "got U+2028"),
+        ('name: "x\\ud800y"', "t.yaml: name: must be one line without control characters, "
+                              "got U+D800 (a lone surrogate, not a character)"),
         ("races: {drivers: [scripted]}",
          "t.yaml: races.drivers[0]: 'scripted' is the built-in baseline, which races.baseline "
          "enters (true by default); races.drivers lists saved driver files (a file named "

@@ -559,6 +559,9 @@ def test_files_that_cannot_be_read(tmp_path):
     for nul in ("a\x00b.yaml", Path("a\x00b")):  # a tournament file can hold "\0"
         with pytest.raises(TrackError, match="not a file name: it holds a NUL character"):
             tracks.load(nul)
+    with pytest.raises(TrackError, match="not a file name: it holds a character that no file "
+                                         r"name can \(a lone surrogate\)"):
+        tracks.load("a\ud800b.yaml")  # "\ud800" in a tournament file's YAML
     bad = tmp_path / "latin1.yaml"
     bad.write_bytes(b"name: caf\xe9\n")
     with pytest.raises(TrackError, match=r"line 1: the file is not UTF-8 text"):

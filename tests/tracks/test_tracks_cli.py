@@ -258,3 +258,22 @@ def test_real_command_line_error_is_one_line_without_traceback(tmp_path):
     assert result.stderr.count("\n") == 1
     assert "Traceback" not in result.stderr
     assert result.stderr.startswith(f"{bad}: start[1]: ")
+
+
+def test_a_file_name_the_terminal_cannot_encode_is_printed_escaped(tmp_path, monkeypatch):
+    """A file name of bytes that are not UTF-8 (read with surrogate escapes) prints as a
+    backslash escape on a strict UTF-8 stdout, as on stderr, instead of failing."""
+    import io
+
+    from tracks.library import _data
+
+    if os.fsencode("\udcff") != b"\xff":  # pragma: no cover - not a POSIX file system
+        pytest.skip("file names here are not bytes")
+    odd = tmp_path / "\udcff.yaml"
+    with (_data() / "oval.yaml").open("rb") as src, open(odd, "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    raw = io.BytesIO()
+    strict = io.TextIOWrapper(raw, encoding="utf-8", errors="strict", write_through=True)
+    monkeypatch.setattr(sys, "stdout", strict)
+    assert main(["tracks", "validate", str(odd)]) == 0
+    assert raw.getvalue().decode("ascii") == f"ok {tmp_path}/\\udcff.yaml\n"
