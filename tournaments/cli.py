@@ -82,11 +82,18 @@ def _user_errors() -> tuple[type[Exception], ...]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``racearena`` with ``argv`` (default: the process's arguments); returns the exit
     status (130 after Ctrl-C, at any moment: the commands' imports take seconds)."""
+    from tournaments.commands import forget_resumable
+
     _escape_unprintable_output()
+    forget_resumable()
     try:
         return _run(argv)
     except KeyboardInterrupt:
-        print("racearena: interrupted", file=sys.stderr)
+        from tournaments.commands import resume_hint
+
+        hint = resume_hint()
+        print("racearena: interrupted" + (f"; continue with: {hint}" if hint else ""),
+              file=sys.stderr)
         return EXIT_INTERRUPTED
 
 

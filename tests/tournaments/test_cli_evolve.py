@@ -262,3 +262,28 @@ def test_cuda_backend_runs_the_generations_through_the_gpu_path(
     summary = json.loads((tmp_path / "gpu" / "summary.json").read_text())
     assert summary["device"] == "cuda"
     assert json.loads((tmp_path / "cpu" / "summary.json").read_text())["device"] == "cpu"
+
+
+@pytest.mark.parametrize("checkpointed", [True, False])
+def test_ctrl_c_says_how_to_continue(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                     monkeypatch: pytest.MonkeyPatch, checkpointed: bool) -> None:
+    """After Ctrl-C, the line says how to continue the run, once it has a checkpoint to
+    continue from (stopped before its first generation, it has none: run it again)."""
+    import tournaments.run as run_module
+
+    out = tmp_path / "my run"
+
+    def interrupted(config, folder, **_):
+        if checkpointed:
+            (Path(folder) / run_module.CHECKPOINT).write_bytes(b"")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run_module, "evolve", interrupted)
+    out.mkdir()
+    argv = ["evolve", "--controller", "sensor", "--tracks", "classic", "--out", str(out), *TINY]
+    assert main(argv) == 130
+    err = capsys.readouterr().err.splitlines()[-1]
+    if checkpointed:
+        assert err == f"racearena: interrupted; continue with: racearena evolve --resume '{out}'"
+    else:
+        assert err == "racearena: interrupted"

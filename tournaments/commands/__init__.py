@@ -1,12 +1,15 @@
 """Subcommands of ``racearena``: each module has ``register(subparsers)`` adding its parser and
 setting ``func`` (``args -> exit status``) as the parser default; :func:`check_range` is
 their one check of a number's bounds, :func:`check_picture` of a picture's scale;
-:func:`note_first_run` says when a run will compile the kernels first."""
+:func:`note_first_run` says when a run will compile the kernels first, :func:`resumable` how
+to continue a run that Ctrl-C stops."""
 
 from __future__ import annotations
 
 import math
+import shlex
 import sys
+from pathlib import Path
 from typing import Any
 
 from tournaments.errors import UserError
@@ -57,3 +60,33 @@ def note_first_run(command: str, *kernels: str, quiet: bool = False) -> None:
     note = None if quiet else first_run_note(*kernels)
     if note is not None:
         print(f"racearena {command}: {note}", file=sys.stderr, flush=True)
+
+
+#: ``(how to continue, the file that must exist for it to)`` of the run in progress.
+_resume: tuple[str, Path] | None = None
+
+
+def resumable(how: str, marker: Path) -> None:
+    """Record how the long run starting now continues after Ctrl-C (``racearena evolve --resume
+    DIR``), which :func:`resume_hint` gives once ``marker`` (its first checkpoint) exists."""
+    global _resume
+    _resume = (how, marker)
+
+
+def forget_resumable() -> None:
+    """No run in progress (each command line starts so)."""
+    global _resume
+    _resume = None
+
+
+def resume_hint() -> str | None:
+    """How to continue the interrupted run, or None (none recorded, or stopped before it had
+    anything to continue from)."""
+    if _resume is None or not _resume[1].exists():
+        return None
+    return _resume[0]
+
+
+def quoted(path: Path) -> str:
+    """``path`` as a shell reads it back."""
+    return shlex.quote(str(path))

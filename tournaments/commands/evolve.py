@@ -9,7 +9,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import check_range, note_first_run
+from tournaments.commands import check_range, note_first_run, quoted, resumable
 from tournaments.config import MAX_POPULATION, MAX_STEPS
 from tournaments.errors import UserError
 from tournaments.folders import check_new
@@ -137,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
             stored, _ = load_checkpoint(folder)
         except FileNotFoundError:
             raise UserError(
-                f"{folder}: no run to resume ({CHECKPOINT} missing; is the folder right?)"
+                f"{folder}: no run to resume ({CHECKPOINT} missing; is the folder right? A "
+                "run stopped before its first generation starts again with --out)"
             ) from None
         except ValueError as err:
             raise UserError(str(err)) from None
@@ -200,6 +201,7 @@ def run(args: argparse.Namespace) -> int:
             )
     backend = make_backend(args.backend)
     note_first_run("evolve", "trials_kernel", quiet=args.quiet)
+    resumable(f"racearena evolve --resume {quoted(folder)}", folder / CHECKPOINT)
     try:
         summary = evolve(config, folder, resume=args.resume is not None, evaluator=backend,
                          progress=not args.quiet)

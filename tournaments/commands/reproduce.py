@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import note_first_run
+from tournaments.commands import note_first_run, resumable
 from tournaments.errors import UserError
 
 
@@ -100,6 +100,7 @@ def table1(args: argparse.Namespace) -> int:
     if args.sigma0 is not None and config.algorithm != "cmaes":  # as evolve's
         raise UserError("racearena reproduce: --sigma0 applies to --algorithm cmaes only")
     note_first_run("reproduce", "trials_kernel")
+    resumable("the same command with --resume", args.out / "runs")
     try:
         reproduce_table1(
             config, args.out, resume=args.resume, log=lambda line: print(line, file=sys.stderr)

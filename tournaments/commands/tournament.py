@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from tournaments.commands import quoted, resumable
 from tournaments.errors import UserError
 
 STAGES = ("generalist", "specialists", "evaluation", "races", "standings", "report")
@@ -90,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     source = str(args.config) if args.config is not None and args.resume is None else None
     backend = make_backend(args.backend, jobs=args.jobs, address=args.address,
                            quiet=args.quiet)
+    resumable(f"racearena tournament --resume {quoted(folder)}", folder / CONFIG_FILE)
     try:
         with backend:
             summary = run_tournament(cfg, folder, resume=args.resume is not None,
