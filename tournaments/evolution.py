@@ -38,6 +38,9 @@ from tracks.atomic import write_atomic
 
 #: Magnitude of the fitness noise of the paper's fixed regime (uniform in [0, 1e-6)).
 PAPER_FITNESS_NOISE = 1e-6
+#: The largest CMA-ES step size a checkpoint may hold (gene-scale units; runs start at most
+#: at 1000, and steps far beyond would overflow the genes).
+MAX_LOADED_SIGMA = 1e9
 #: CMA-ES keeps a full covariance matrix up to this many free genes, a diagonal one beyond.
 FULL_COVARIANCE_MAX_GENES = 200
 
@@ -478,8 +481,17 @@ class CMAES(_Strategy):
         for name, shape in shapes.items():
             if getattr(self, name).shape != shape:
                 raise ValueError(f"{name}: shape {getattr(self, name).shape}, not {shape}")
-        if not (math.isfinite(self.sigma) and self.sigma > 0):
-            raise ValueError(f"sigma: {self.sigma} is not a positive number")
+        if not (math.isfinite(self.sigma) and 0 < self.sigma <= MAX_LOADED_SIGMA):
+            raise ValueError(f"sigma: {self.sigma:g} is not a step size (a number in (0, "
+                             f"{MAX_LOADED_SIGMA:g}])")
+        for name in shapes:
+            if not np.isfinite(getattr(self, name)).all():
+                raise ValueError(f"{name}: holds a NaN or infinite value")
+        variances = self.cov if self.diagonal else np.diag(self.cov)
+        if not ((self.eig_values > 0).all() and (variances > 0).all()
+                and (self.diagonal or np.allclose(self.cov, self.cov.T))):
+            raise ValueError("cov: not a covariance (its variances must be positive, its "
+                             "matrix symmetric)")
         super()._check_loaded()
 
     def _arrays(self) -> dict[str, FloatArray]:

@@ -404,7 +404,10 @@ def _read_checkpoint(
                              f"{len(config.tracks)} tracks")
     except _NotAnEvolveCheckpoint as err:
         raise ValueError(f"{path}: {err}") from None
-    except (OSError, KeyError, TypeError, ValueError, IndexError, AttributeError,
+    except KeyError as err:
+        raise ValueError(f"{path}: not a readable checkpoint (the field {err.args[0]!r} is "
+                         "missing)") from None
+    except (OSError, TypeError, ValueError, IndexError, AttributeError,
             OverflowError, RecursionError) as err:
         raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
     elsewhere = os.path.abspath(run.started_in) != os.getcwd()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -234,3 +235,32 @@ def test_a_loaded_state_with_illegal_genes_or_bad_json_is_refused(tmp_path: Path
     np.savez(tmp_path / "deep.npz", **arrays)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="__json__: not readable JSON"):
         load_state(tmp_path / "deep.npz")
+
+
+@pytest.mark.parametrize("diagonal", [False, True])
+def test_a_loaded_cma_es_state_must_hold_a_step_size_and_a_covariance(diagonal: bool) -> None:
+    """An edited checkpoint whose step size would overflow the genes, or whose covariance is
+    not one, is refused naming the field (it would fill the run with NaN genes)."""
+    controller = make_controller("newtonian")
+    es = CMAES(controller, population=6, rng=np.random.default_rng(0), diagonal=diagonal)
+    es.ask()
+    es.tell(np.arange(6.0))
+    good = es.state_dict()
+    assert strategy_from_state(controller, good).sigma == es.sigma
+    n = es.mean.size
+    asymmetric = np.eye(n)
+    asymmetric[0, 1] = 0.5
+    edits = {
+        "sigma": [(1e308, "sigma: 1e+308 is not a step size"), (0.0, "sigma: 0 is not"),
+                  (float("nan"), "sigma: nan is not")],
+        "mean": [(np.full(n, np.inf), "mean: holds a NaN or infinite value")],
+        "eig_values": [(-np.ones(n), "cov: not a covariance")],
+        "cov": [(-np.ones(n) if diagonal else -np.eye(n), "cov: not a covariance")],
+    }
+    if not diagonal:
+        edits["cov"].append((asymmetric, "cov: not a covariance"))
+    for name, cases in edits.items():
+        for value, message in cases:
+            state = {**good, name: value}
+            with pytest.raises(ValueError, match=f"^{re.escape(message)}"):
+                strategy_from_state(controller, state)

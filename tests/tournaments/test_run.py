@@ -206,3 +206,17 @@ def test_the_papers_protocol_gives_its_main_finding(tmp_path: Path) -> None:
         best[kind] = summary["best_fitness"]
     assert best["sensor"] >= 13.59  # about 2.7 laps of classic's 5 aim points in 500 steps
     assert best["newtonian"] < 8.0 and best["sensor"] > 2 * best["newtonian"]
+
+
+def test_a_checkpoint_missing_a_field_names_it(tmp_path: Path) -> None:
+    from tournaments.evolution import save_state
+    from tournaments.run import CHECKPOINT, load_checkpoint
+
+    evolve(_tiny(generations=2), tmp_path / "run", progress=False)
+    path = tmp_path / "run" / CHECKPOINT
+    state = load_state(path)
+    del state["run_car_steps"]
+    save_state(state, path)
+    with pytest.raises(ValueError, match=r"checkpoint\.npz: not a readable checkpoint \(the "
+                                         r"field 'run_car_steps' is missing\)$"):
+        load_checkpoint(tmp_path / "run")
