@@ -43,6 +43,8 @@ MAX_POPULATION = 1_000_000
 MAX_STEPS = 100_000
 """The longest trial of an evolution, steps (200 times the paper's; a trace keeps each)."""
 MAX_SIGMA0 = 1000.0
+#: The smallest ``report.replay_scale``, pixels a unit (a 400 x 300 track: 40 x 30 pixels).
+MIN_REPLAY_SCALE = 0.1
 """The largest CMA-ES initial step, mutation units (larger overflows its updates)."""
 MAX_RACE_STEPS = 1_000_000
 """The longest race or qualifying lap, steps (1000 laps of the paper's track at 600 steps a
@@ -370,8 +372,9 @@ class ReportConfig:
 
     def __post_init__(self) -> None:
         _at_least(self, "replay_every", 1)
-        if not 0.0 < self.replay_scale <= 4.0:
-            raise _FieldError("replay_scale", f"must lie in (0, 4], got {self.replay_scale!r}")
+        if not MIN_REPLAY_SCALE <= self.replay_scale <= 4.0:  # under it, a replay is a speck
+            raise _FieldError("replay_scale", f"must lie in [{MIN_REPLAY_SCALE:g}, 4], got "
+                                              f"{self.replay_scale!r}")
         if not MIN_FPS <= self.replay_fps <= MAX_FPS:  # as racearena replay --fps
             raise _FieldError("replay_fps", f"must lie in [{MIN_FPS:g}, {MAX_FPS:g}], got "
                                             f"{self.replay_fps!r}")

@@ -65,6 +65,8 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
          "t.yaml: races.qualifying_steps: must be at most 1000000"),
         ("standings: {bootstrap: 100001}", "t.yaml: standings.bootstrap: must be at most 100000"),
         ("report: {replay_fps: 0.001}", "t.yaml: report.replay_fps: must lie in [0.1, 1000]"),
+        ("report: {replay_scale: 1e-300}",
+         "t.yaml: report.replay_scale: must lie in [0.1, 4], got 1e-300"),
         ("generalist: {population: 8, finalists: 9}",
          "t.yaml: generalist.finalists: must be at most the population (8), got 9"),
         ("standings: {points: []}",
