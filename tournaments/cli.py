@@ -12,11 +12,19 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from typing import NoReturn
 
-from tournaments.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UserError
+from tournaments.errors import (
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TERMINATED,
+    EXIT_USAGE,
+    UserError,
+)
 
 COMMANDS = (
     "tracks",
@@ -79,22 +87,38 @@ def _user_errors() -> tuple[type[Exception], ...]:
     return (UserError, TrackError, DriverFileError, ReplayError)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as Ctrl-C's exception, so that a run stops as cleanly (its pool of
+    workers shut down, no half-written file) whichever signal stopped it."""
+
+
+def _terminate(signum: int, frame: object) -> NoReturn:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``racearena`` with ``argv`` (default: the process's arguments); returns the exit
-    status (130 after Ctrl-C, at any moment: the commands' imports take seconds)."""
+    status (130 after Ctrl-C, at any moment: the commands' imports take seconds; 143 after
+    SIGTERM, which stops a run the same way)."""
     from tournaments.commands import forget_resumable
 
     _escape_unprintable_output()
     forget_resumable()
+    on_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if on_main_thread else None
     try:
         return _run(argv)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
         from tournaments.commands import resume_hint
 
         hint = resume_hint()
-        print("racearena: interrupted" + (f"; continue with: {hint}" if hint else ""),
+        what = "terminated" if isinstance(stop, Terminated) else "interrupted"
+        print(f"racearena: {what}" + (f"; continue with: {hint}" if hint else ""),
               file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if isinstance(stop, Terminated) else EXIT_INTERRUPTED
+    finally:
+        if on_main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _run(argv: Sequence[str] | None) -> int:

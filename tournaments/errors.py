@@ -7,6 +7,8 @@ EXIT_USAGE = 2
 """Bad arguments or bad input files."""
 EXIT_INTERRUPTED = 130
 """Ctrl-C (128 + SIGINT, as shells report it)."""
+EXIT_TERMINATED = 143
+"""SIGTERM (128 + 15): ``kill``, a job scheduler's time limit, a container stopping."""
 
 
 class UserError(Exception):

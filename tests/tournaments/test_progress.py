@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import sys
+import time
 
 import pytest
 
@@ -62,6 +63,31 @@ def test_ctrl_c_at_any_moment_is_one_line_and_status_130(
         monkeypatch.setattr("tracks.names", interrupt)
     assert main(["tracks", "list"]) == 130
     assert capsys.readouterr().err == "racearena: interrupted\n"
+
+
+def test_sigterm_stops_a_command_as_ctrl_c_does_with_status_143(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """SIGTERM (kill, a scheduler's time limit) raises Ctrl-C's exception, so the command's
+    clean-up runs; the handler is the process's own again afterwards."""
+    import os
+    import signal
+
+    cleaned = []
+
+    def terminated(*args: object, **kwargs: object) -> None:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)  # the handler raises at the next bytecode
+        finally:
+            cleaned.append(True)
+
+    before = signal.getsignal(signal.SIGTERM)
+    monkeypatch.setattr("tracks.names", terminated)
+    assert main(["tracks", "list"]) == 143
+    assert capsys.readouterr().err == "racearena: terminated\n"
+    assert cleaned == [True]
+    assert signal.getsignal(signal.SIGTERM) is before
 
 
 def test_late_progress_stays_silent_for_short_work_and_ends_its_line_otherwise() -> None:
