@@ -83,13 +83,19 @@ if set(_KINDS.values()) != {"str", "float", "array"}:
 
 
 def folder() -> Path | None:
-    """The folder of the cache's entries, or None when ``RACEARENA_CACHE_DIR=off``."""
+    """The folder of the cache's entries, or None when ``RACEARENA_CACHE_DIR=off`` (or no
+    folder is named and the user has no home folder)."""
     value = os.environ.get(ENV)
     if value:
         if value.strip().lower() == "off":
             return None
         return Path(value).expanduser() / "tracks"
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    base = os.environ.get("XDG_CACHE_HOME")
+    if not base:
+        try:
+            base = str(Path.home() / ".cache")
+        except (RuntimeError, KeyError):  # no home folder to be found: no cache
+            return None
     return Path(base) / "racearena" / "tracks"
 
 
