@@ -35,12 +35,12 @@ from numpy.typing import NDArray
 
 import tracks as tracks_lib
 from arena.gif import write_gif
-from arena.npz import read_npz
 from arena.render import Frame, Renderer, standings
 from arena.scoring import ranks
 from arena.state import CarState
 from tracks.atomic import write_atomic, write_atomic_path, write_text_atomic
 from tracks.files import UnreadableFileError
+from tracks.npz import read_npz
 
 FORMAT = "racearena-replay"
 """The ``format`` value of a replay header."""

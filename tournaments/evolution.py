@@ -33,8 +33,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.base import Controller, FloatArray, Genomes, as_numpy
-from arena.npz import read_npz
 from tracks.atomic import write_atomic
+from tracks.npz import read_npz
 
 #: Magnitude of the fitness noise of the paper's fixed regime (uniform in [0, 1e-6)).
 PAPER_FITNESS_NOISE = 1e-6

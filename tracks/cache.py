@@ -11,7 +11,7 @@ about 0.5 MB for an 800 x 600 track) named by the SHA-256 of:
 
 so an edited track or compiler, or an upgraded numpy, scipy, shapely or numba, finds no entry
 and compiles afresh. The entry holds its document too, which must match on reading. Entries
-are written atomically (a reader never sees half a file), read with ``allow_pickle=False``
+are written atomically (a reader never sees half a file), read by :func:`tracks.npz.read_npz`
 (reading one runs no code), and checked field by field against :class:`CompiledTrack`'s
 dtypes and shapes; anything unreadable or unexpected is compiled again and written over. The
 least recently used entries are removed once the folder holds more than :data:`MAX_BYTES`.
@@ -31,7 +31,6 @@ import importlib.metadata
 import os
 import platform
 import sys
-import zipfile
 from pathlib import Path
 from typing import IO, Any
 
@@ -39,6 +38,7 @@ import numpy as np
 
 from tracks.atomic import write_atomic
 from tracks.compiled import CompiledTrack
+from tracks.npz import read_npz
 
 #: The environment variable naming the cache's parent folder (``off``: no cache).
 ENV = "RACEARENA_CACHE_DIR"
@@ -135,9 +135,8 @@ def load(document: str) -> CompiledTrack | None:
     if path is None or not path.is_file():
         return None
     try:
-        with np.load(path, allow_pickle=False) as entry:
-            stored = {name: entry[name] for name in entry.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        stored = read_npz(path)
+    except (OSError, ValueError):  # UnreadableFileError too: removed meanwhile
         return None
     compiled = _rebuild(stored, document)
     if compiled is not None:

@@ -218,6 +218,30 @@ def test_a_bad_entry_is_compiled_again_and_written_over(damage, cache_dir, compi
     assert entry.read_bytes() == good  # written over with what compiling gives
 
 
+def test_an_entry_damaged_anywhere_is_not_read(cache_dir):
+    """Random bytes written over 60 places of an entry (zip headers, the compressed grids:
+    zipfile's, zlib's and numpy's errors all arise): never an exception, and never a track
+    other than the one stored (zip's checksums see a changed member)."""
+    text, entry = _stored_entry(cache_dir)
+    good = entry.read_bytes()
+    document = _document(text)
+    stored = cache.load(document)
+    assert stored is not None
+    rng = np.random.default_rng(0)
+    unread = 0
+    for _ in range(60):
+        damaged = bytearray(good)
+        at = int(rng.integers(0, len(good) - 16))
+        damaged[at : at + 16] = rng.integers(0, 256, 16, dtype=np.uint8).tobytes()
+        entry.write_bytes(bytes(damaged))
+        read = cache.load(document)
+        if read is None:
+            unread += 1
+        else:
+            assert_same(stored, read)
+    assert unread > 50
+
+
 class _Trap:
     """Unpickling one of these records it: reading an entry must never get that far."""
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from arena.npz import read_npz
+from tracks.npz import read_npz
 
 
 def test_what_numpy_writes_reads_back(tmp_path: Path) -> None:

@@ -1,6 +1,7 @@
-"""Reading ``.npz`` archives that others made (replays, checkpoints) without trusting them:
-no pickle, every member's declared size checked against what the archive holds before any
-memory is taken, and every way a damaged archive fails turned into one :class:`ValueError`."""
+"""Reading ``.npz`` archives without trusting them (replays and checkpoints that others made,
+the compiled-track cache): no pickle, every member's declared size checked against what the
+archive holds before any memory is taken, and every way a damaged archive fails turned into
+one :class:`ValueError`."""
 
 from __future__ import annotations
 
