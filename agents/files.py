@@ -35,6 +35,7 @@ from agents.base import Driver
 from agents.registry import controller_from_options, names
 from tracks.atomic import write_text_atomic
 from tracks.files import UnreadableFileError, read_limited, strict_json
+from tracks.schema import printable
 
 #: The ``format`` value of a driver file.
 FORMAT = "racearena-driver"
@@ -51,10 +52,11 @@ _KEYS = ("format", "version", "kind", "options", "sensors", "genome", "meta")
 
 
 class DriverFileError(ValueError):
-    """A driver file that cannot be saved or loaded; ``str(e)`` is ``file: field: reason``."""
+    """A driver file that cannot be saved or loaded; ``str(e)`` is ``file: field: reason``,
+    control characters in the file's name escaped (``a\\x00b.json``)."""
 
     def __init__(self, path: str | os.PathLike[str], field: str, reason: str) -> None:
-        super().__init__(f"{os.fspath(path)}: {field}: {reason}")
+        super().__init__(f"{printable(os.fspath(path))}: {field}: {reason}")
         self.path = os.fspath(path)
         self.field = field
         self.reason = reason

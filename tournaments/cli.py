@@ -76,7 +76,16 @@ def _os_error(e: OSError) -> str:
     """One line for a file-system error: the file(s), then the reason."""
     reason = e.strerror or str(e) or type(e).__name__
     files = [str(f) for f in (e.filename, e.filename2) if f is not None]
-    return f"racearena: {' -> '.join(files)}: {reason}" if files else f"racearena: {reason}"
+    line = f"racearena: {' -> '.join(files)}: {reason}" if files else f"racearena: {reason}"
+    return _one_line(line)
+
+
+def _one_line(message: str) -> str:
+    """An error message on one line, a control character in it (a NUL or a newline in a file
+    name) escaped, so that what the terminal shows is what the file is called."""
+    from tracks.schema import printable
+
+    return printable(" ".join(message.splitlines()))
 
 
 def _user_errors() -> tuple[type[Exception], ...]:
@@ -131,7 +140,7 @@ def _run(argv: Sequence[str] | None) -> int:
     try:
         status: int = args.func(args)
     except _user_errors() as e:
-        print(" ".join(str(e).splitlines()) or type(e).__name__, file=sys.stderr)
+        print(_one_line(str(e)) or type(e).__name__, file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:  # e.g. `racearena tracks list | head`
         _silence_closed_streams()

@@ -39,8 +39,9 @@ CAR_WIDTH = 10.0
 """Units; see :data:`CAR_LENGTH`."""
 
 
-def _printable(text: str) -> str:
-    """``text`` with its control characters escaped (a file name may hold a newline)."""
+def printable(text: str) -> str:
+    """``text`` with its control characters escaped as Python writes them (a file name may
+    hold a newline or a NUL: ``"a\\x00b"``); printable text, backslashes too, is kept."""
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
@@ -63,7 +64,7 @@ class TrackError(ValueError):
 
     def __str__(self) -> str:
         parts = [self.file, self.field, self.reason] if self.field else [self.file, self.reason]
-        return ": ".join(_printable(part) for part in parts)
+        return ": ".join(printable(part) for part in parts)
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.file, self.field, self.reason))

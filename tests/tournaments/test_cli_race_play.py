@@ -149,6 +149,20 @@ def test_race_bad_input_is_one_line_exit_2(
     assert set(np.load(tmp_path / "checkpoint.npz")) == {"genomes"}  # left as it was
 
 
+@pytest.mark.parametrize("name", ["a\x00b.json", "a\nb.json", "a\x1b[2Jb.json"])
+def test_an_error_shows_control_characters_of_a_name_escaped(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    """A NUL, a newline or a terminal escape in a file name reaches the terminal as Python
+    writes it (``a\\x00b.json``), on one line, never raw."""
+    rc = cli.main(["race", "--track", "classic", "--drivers", str(tmp_path / name)])
+    err = capsys.readouterr().err
+    escaped = repr(name)[1:-1]
+    assert rc == 2 and f"{tmp_path / escaped}: file: " in err
+    assert err.endswith("\n") and err.count("\n") == 1
+    assert all(c.isprintable() for c in err[:-1])
+
+
 def test_race_record_replaces_only_an_older_replay(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     recorded = tmp_path / "r.npz"
