@@ -27,7 +27,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -52,22 +52,74 @@ def rng_state(rng: np.random.Generator) -> dict[str, Any]:
     return dict(rng.bit_generator.state)
 
 
-def rng_from_state(state: dict[str, Any]) -> np.random.Generator:
-    """A Generator that continues exactly where the one with this state stood."""
-    name = state["bit_generator"]
-    bit_generator_cls = getattr(np.random, name, None)
+def rng_from_state(state: Any) -> np.random.Generator:
+    """A Generator that continues exactly where the one with this state stood.
+
+    Raises:
+        ValueError: ``state`` is not the state of one of numpy's bit generators.
+    """
+    name = state.get("bit_generator") if isinstance(state, dict) else None
+    bit_generator_cls = getattr(np.random, name, None) if isinstance(name, str) else None
     if not isinstance(bit_generator_cls, type) or not issubclass(
         bit_generator_cls, np.random.BitGenerator
     ):
         raise ValueError(f"unknown bit generator {name!r}")
     bit_generator = bit_generator_cls()
-    bit_generator.state = state
+    try:
+        bit_generator.state = state
+    except (TypeError, ValueError, KeyError, OverflowError):
+        raise ValueError(f"not the state of a {name} bit generator") from None
     return np.random.Generator(bit_generator)
 
 
-def _scalar(value: Any) -> Any:
-    """A Python scalar from a scalar or a 0-d array (as read back from a file)."""
-    return value.item() if isinstance(value, np.ndarray) else value
+_Scalar = TypeVar("_Scalar", int, float, bool, str)
+
+#: The dtype kinds a state's scalar of each Python type may be stored as, and its name.
+_SCALAR_KINDS: dict[type, tuple[str, str]] = {
+    int: ("iu", "an integer"), float: ("iuf", "a real number"), bool: ("b", "true or false"),
+    str: ("U", "text"),
+}
+
+
+def state_scalar(state: State, key: str, kind: type[_Scalar]) -> _Scalar:
+    """``state[key]``, a Python scalar or a 0-d array as read back from a file, as ``kind``.
+
+    Raises:
+        KeyError: ``key`` is missing.
+        ValueError: it holds something else (an array, a bool where a number goes, text),
+            naming ``key``.
+    """
+    value = np.asarray(state[key])
+    kinds, what = _SCALAR_KINDS[kind]
+    if value.ndim != 0 or value.dtype.kind not in kinds:
+        shown = f"an array of shape {value.shape}" if value.ndim else f"{value.item()!r}"
+        raise ValueError(f"{key}: expected {what}, got {shown}")
+    return kind(value.item())
+
+
+def state_array(state: State, key: str, ndim: int | None = None) -> FloatArray:
+    """``state[key]`` as a new float64 array of real numbers (``ndim`` dimensions, if given).
+
+    Raises:
+        KeyError: ``key`` is missing.
+        ValueError: it is not an array of real numbers (of ``ndim`` dimensions), naming
+            ``key``.
+    """
+    value = np.asarray(state[key])
+    if value.dtype.kind not in "iuf":
+        raise ValueError(f"{key}: expected an array of real numbers, got dtype {value.dtype}")
+    if ndim is not None and value.ndim != ndim:
+        raise ValueError(f"{key}: expected an array of {ndim} dimensions, got shape "
+                         f"{value.shape}")
+    return value.astype(np.float64)
+
+
+def _state_rng(state: State) -> np.random.Generator:
+    """The generator of ``state["rng"]``; a :class:`ValueError` naming ``rng`` if it is none."""
+    try:
+        return rng_from_state(state["rng"])
+    except ValueError as err:
+        raise ValueError(f"rng: {err}") from None
 
 
 #: The arrays of a strategy's state that hold genomes (clipped into their legal ranges).
@@ -155,13 +207,13 @@ class _Strategy:
         }
 
     def _load_common(self, state: State) -> None:
-        self.generation = int(_scalar(state["generation"]))
-        self.best_fitness = float(_scalar(state["best_fitness"]))
-        self.best_genome = np.array(state["best_genome"], dtype=np.float64)
-        self.best_ever_fitness = float(_scalar(state["best_ever_fitness"]))
-        self.best_ever_genome = np.array(state["best_ever_genome"], dtype=np.float64)
-        self.history = np.array(state["history"], dtype=np.float64).reshape(-1, 2)
-        self.rng = rng_from_state(state["rng"])
+        self.generation = state_scalar(state, "generation", int)
+        self.best_fitness = state_scalar(state, "best_fitness", float)
+        self.best_genome = state_array(state, "best_genome", 1)
+        self.best_ever_fitness = state_scalar(state, "best_ever_fitness", float)
+        self.best_ever_genome = state_array(state, "best_ever_genome", 1)
+        self.history = state_array(state, "history", 2)
+        self.rng = _state_rng(state)
 
     def _arrays(self) -> dict[str, FloatArray]:
         """The arrays of the state that must be finite, by name."""
@@ -173,9 +225,9 @@ class _Strategy:
         g = self.controller.genome_size
         if self.generation < 0:
             raise ValueError(f"generation: {self.generation} is negative")
-        if self.history.shape[0] != self.generation:
-            raise ValueError(f"history: {self.history.shape[0]} generations, not the state's "
-                             f"{self.generation}")
+        if self.history.shape != (self.generation, 2):
+            raise ValueError(f"history: shape {self.history.shape}, not the state's "
+                             f"{self.generation} generations of 2 figures")
         for name in ("best_fitness", "best_ever_fitness"):
             if math.isnan(getattr(self, name)):
                 raise ValueError(f"{name}: not a number")
@@ -189,9 +241,9 @@ class _Strategy:
 
     @staticmethod
     def _check_state(controller: Controller, state: State, algorithm: str) -> None:
-        if _scalar(state.get("algorithm")) != algorithm:
+        if state_scalar(state, "algorithm", str) != algorithm:
             raise ValueError(f"state is of algorithm {state.get('algorithm')!r}, not {algorithm}")
-        if (_scalar(state["kind"]), int(_scalar(state["genome_size"]))) != (
+        if (state_scalar(state, "kind", str), state_scalar(state, "genome_size", int)) != (
             controller.kind,
             controller.genome_size,
         ):
@@ -270,11 +322,11 @@ class TruncationES(_Strategy):
         cls._check_state(controller, state, cls.algorithm)
         es = cls(
             controller,
-            population=int(_scalar(state["population_size"])),
-            elite=int(_scalar(state["elite"])),
-            rng=rng_from_state(state["rng"]),
-            fitness_noise=float(_scalar(state["fitness_noise"])),
-            initial=np.asarray(state["population"], dtype=np.float64),
+            population=state_scalar(state, "population_size", int),
+            elite=state_scalar(state, "elite", int),
+            rng=_state_rng(state),
+            fitness_noise=state_scalar(state, "fitness_noise", float),
+            initial=state_array(state, "population", 2),
         )
         es._load_common(state)
         es._check_loaded()
@@ -452,24 +504,21 @@ class CMAES(_Strategy):
         cls._check_state(controller, state, cls.algorithm)
         es = cls(
             controller,
-            population=int(_scalar(state["population_size"])),
-            rng=rng_from_state(state["rng"]),
-            sigma0=float(_scalar(state["sigma0"])),
-            mean=np.asarray(state["template"], dtype=np.float64),
-            diagonal=bool(_scalar(state["diagonal"])),
-            fitness_noise=float(_scalar(state["fitness_noise"])),
+            population=state_scalar(state, "population_size", int),
+            rng=_state_rng(state),
+            sigma0=state_scalar(state, "sigma0", float),
+            mean=state_array(state, "template", 1),
+            diagonal=state_scalar(state, "diagonal", bool),
+            fitness_noise=state_scalar(state, "fitness_noise", float),
         )
         es._load_common(state)
-        es.mean = np.array(state["mean"], dtype=np.float64)
-        es.sigma = float(_scalar(state["sigma"]))
-        es.cov = np.array(state["cov"], dtype=np.float64)
-        es.eig_vectors = np.array(state["eig_vectors"], dtype=np.float64)
-        es.eig_values = np.array(state["eig_values"], dtype=np.float64)
-        es.path_sigma = np.array(state["path_sigma"], dtype=np.float64)
-        es.path_cov = np.array(state["path_cov"], dtype=np.float64)
-        es._pending = np.array(state["pending"], dtype=np.float64).reshape(
-            -1, controller.genome_size
-        )
+        es.sigma = state_scalar(state, "sigma", float)
+        for name in ("mean", "cov", "eig_vectors", "eig_values", "path_sigma", "path_cov"):
+            setattr(es, name, state_array(state, name))
+        es._pending = state_array(state, "pending", 2)
+        if es._pending.shape[1:] != (controller.genome_size,):
+            raise ValueError(f"pending: shape {es._pending.shape}, not (k, "
+                             f"{controller.genome_size})")
         es._check_loaded()
         return es
 
@@ -508,11 +557,28 @@ STRATEGIES: dict[str, type[TruncationES] | type[CMAES]] = {
 }
 
 
-def strategy_from_state(controller: Controller, state: State) -> TruncationES | CMAES:
-    """Rebuild whichever strategy wrote ``state``."""
-    algorithm = _scalar(state.get("algorithm"))
+def strategy_from_state(
+    controller: Controller, state: State, population: int | None = None
+) -> TruncationES | CMAES:
+    """Rebuild whichever strategy wrote ``state``.
+
+    Args:
+        controller: the kind of the genomes (as when the state was written).
+        state: a :meth:`~TruncationES.state_dict` (of either strategy), perhaps read back.
+        population: the individuals a generation the state must hold, checked before
+            anything is allocated; None takes the state's.
+
+    Raises:
+        KeyError: a field is missing.
+        ValueError: the state is not one the strategy could have written (naming the field).
+    """
+    algorithm = state_scalar(state, "algorithm", str) if "algorithm" in state else None
     if algorithm not in STRATEGIES:
         raise ValueError(f"unknown algorithm {algorithm!r} in state")
+    held = state_scalar(state, "population_size", int)
+    if population is not None and held != population:
+        raise ValueError(f"population_size: the state holds {held} individuals, the run "
+                         f"{population}")
     return STRATEGIES[algorithm].from_state_dict(controller, state)
 
 

@@ -55,6 +55,8 @@ from tournaments.evolution import (
     TruncationES,
     load_state,
     save_state,
+    state_array,
+    state_scalar,
     strategy_from_state,
 )
 from tournaments.folders import check_new, exclusive
@@ -77,6 +79,10 @@ HISTORY_COLUMNS = ("generation", "best", "mean", "median", "worst", "seconds")
 MAX_HISTORY_BYTES = 200_000_000
 #: Starts per individual and track under each regime (the paper: 1 fixed, mean of 3 random).
 REGIME_TRIALS: dict[str, int] = {"fixed": 1, "random": 3}
+#: :class:`RunConfig`'s fields that hold text, and those that hold integers.
+_TEXT_FIELDS = ("kind", "regime", "algorithm", "scoring")
+_INTEGER_FIELDS = ("generations", "population", "seed", "steps", "elite", "trials",
+                   "test_trials")
 #: Tags of the generators' seed sequences ``[seed, tag, generation]``.
 _TAG_STRATEGY, _TAG_STARTS, _TAG_TEST, _TAG_TRACE = 0, 1, 2, 3
 
@@ -124,7 +130,8 @@ class RunConfig:
     +-0.3; from 1 (one paper mutation) most CMA-ES runs never leave that plateau."""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.kind, str) or not self.kind:
+        self._check_types()
+        if not self.kind:
             raise ValueError("controller kind must be a name")
         if not self.tracks:
             raise ValueError("tracks: at least one track is needed")
@@ -157,6 +164,33 @@ class RunConfig:
         object.__setattr__(self, "tracks", tuple(self.tracks))
         object.__setattr__(self, "options", dict(self.options))
 
+    def _check_types(self) -> None:
+        """Refuse a field of the wrong type (a count that is not an integer, a name that is
+        not text), as an edited checkpoint may hold; numpy scalars become Python ones."""
+        for f in dataclasses.fields(self):
+            name, value = f.name, getattr(self, f.name)
+            if value is None and name in ("trials", "fitness_noise", "scoring"):
+                continue
+            if name in _TEXT_FIELDS:
+                if not isinstance(value, str):
+                    raise ValueError(f"{name} must be text, got {value!r}")
+            elif name == "tracks":
+                if not (isinstance(value, list | tuple)
+                        and all(isinstance(t, str) for t in value)):
+                    raise ValueError(f"tracks must be a list of names, got {value!r}")
+            elif name == "options":
+                if not (isinstance(value, Mapping) and all(isinstance(k, str) for k in value)):
+                    raise ValueError(f"options must be a mapping of names, got {value!r}")
+            elif name in _INTEGER_FIELDS:
+                if isinstance(value, bool) or not isinstance(value, int | np.integer):
+                    raise ValueError(f"{name} must be an integer, got {value!r}")
+                object.__setattr__(self, name, int(value))
+            else:  # fitness_noise, sigma0
+                if isinstance(value, bool) or not isinstance(
+                        value, int | float | np.integer | np.floating):
+                    raise ValueError(f"{name} must be a real number, got {value!r}")
+                object.__setattr__(self, name, float(value))
+
     @property
     def scoring_mode(self) -> ScoringName:
         """The scoring mode (resolved)."""
@@ -182,10 +216,24 @@ class RunConfig:
         return data
 
     @classmethod
-    def from_json(cls, data: Mapping[str, Any]) -> RunConfig:
-        """The config :meth:`to_json` wrote."""
+    def from_json(cls, data: Any) -> RunConfig:
+        """The config :meth:`to_json` wrote (a field it lacks takes its default).
+
+        Raises:
+            ValueError: ``data`` is not such a config: not a mapping, an unknown field, or a
+                field :class:`RunConfig` refuses.
+        """
+        if not isinstance(data, Mapping):
+            raise ValueError(f"expected a mapping of fields, got {data!r:.60}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(str(k) for k in data if k not in names)
+        if unknown:
+            raise ValueError(f"unknown field {unknown[0]!r}")
+        if "kind" not in data:
+            raise ValueError("the field 'kind' is missing")
         values = dict(data)
-        values["tracks"] = tuple(values["tracks"])
+        if isinstance(values.get("tracks"), list):
+            values["tracks"] = tuple(values["tracks"])
         return cls(**values)
 
 
@@ -375,28 +423,39 @@ def _read_checkpoint(
     path = _checkpoint_of(folder)
     try:
         state = _evolve_state(path)
-        config = RunConfig.from_json(state["run_config"])
+        try:
+            config = RunConfig.from_json(state["run_config"])
+        except ValueError as err:
+            raise ValueError(f"run_config: {err}") from None
         controller = make_controller(config)
-        es = strategy_from_state(controller, state)
-        if es.population != config.population:
-            raise ValueError(f"the strategy holds {es.population} individuals, the run "
-                             f"{config.population}")
+        es = strategy_from_state(controller, state, config.population)
         started = state.get("run_tracks", {})  # absent from the checkpoints of older versions
+        if not (isinstance(started, dict) and isinstance(started.get("sha256", []), list)
+                and all(isinstance(h, str) for h in started.get("sha256", []))
+                and isinstance(started.get("started_in", ""), str)):
+            raise ValueError("run_tracks: not the fingerprints and folder of the run's tracks")
+        history = state_array(state, "run_history", 2)
+        best_per_track = state_array(state, "run_best_per_track", 1)
+        if history.shape[1:] != (len(HISTORY_COLUMNS),):
+            raise ValueError(f"run_history: shape {history.shape}, not (k, "
+                             f"{len(HISTORY_COLUMNS)})")
+        if best_per_track.size not in (0, len(config.tracks)):
+            raise ValueError(f"run_best_per_track: {best_per_track.size} figures for "
+                             f"{len(config.tracks)} tracks")
         run = _Run(
-            history=np.asarray(state["run_history"], dtype=np.float64)
-            .reshape(-1, len(HISTORY_COLUMNS)).tolist(),
-            car_steps=int(state["run_car_steps"]),
-            wall_seconds=float(state["run_wall_seconds"]),
-            best_per_track=np.asarray(state["run_best_per_track"], dtype=np.float64)
-            .reshape(-1).tolist(),
-            track_sha256=[str(h) for h in started.get("sha256", [])],
-            started_in=str(started.get("started_in", os.getcwd())),
+            history=history.tolist(),
+            car_steps=state_scalar(state, "run_car_steps", int),
+            wall_seconds=state_scalar(state, "run_wall_seconds", float),
+            best_per_track=best_per_track.tolist(),
+            track_sha256=list(started.get("sha256", [])),
+            started_in=started.get("started_in", os.getcwd()),
         )
         if len(run.history) != es.generation:
             raise ValueError(f"run_history: {len(run.history)} generations, not the "
                              f"strategy's {es.generation}")
-        if not np.isfinite(run.history).all():
-            raise ValueError("run_history: holds a NaN or infinite value")
+        if not (np.isfinite(history).all() and np.isfinite(best_per_track).all()):
+            raise ValueError("run_history or run_best_per_track: holds a NaN or infinite "
+                             "value")
         if not (run.car_steps >= 0 and 0.0 <= run.wall_seconds < math.inf):
             raise ValueError("run_car_steps or run_wall_seconds: not a count or a time")
         if run.track_sha256 and len(run.track_sha256) != len(config.tracks):

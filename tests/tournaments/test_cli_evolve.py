@@ -139,10 +139,11 @@ def test_a_damaged_checkpoint_is_one_line(
     edits: list[tuple[dict[str, object], str]] = [
         ({"generation": np.asarray(-5)}, "generation: -5 is negative"),
         ({"rng": None}, "'rng'"),
-        ({"history": np.zeros(3)}, "cannot reshape"),
+        ({"history": np.zeros(3)}, "history: expected an array of 2 dimensions, got shape (3,)"),
         ({"run_config": {**config, "kind": "sensor"}}, "not sensor of size"),
         ({"population": np.full_like(population, np.nan)}, "population: holds a NaN"),
-        ({"run_config": {**config, "population": 7}}, "holds 6 individuals, the run 7"),
+        ({"run_config": {**config, "population": 7}},
+         "population_size: the state holds 6 individuals, the run 7"),
     ]
     for i, (edit, match) in enumerate(edits):
         folder = tmp_path / f"edited{i}"

@@ -237,6 +237,59 @@ def test_a_loaded_state_with_illegal_genes_or_bad_json_is_refused(tmp_path: Path
         load_state(tmp_path / "deep.npz")
 
 
+@pytest.mark.parametrize("algorithm", ["truncation", "cmaes"])
+def test_a_state_field_of_the_wrong_type_is_refused_naming_it(algorithm: str) -> None:
+    """An edited or damaged state (a float count, text for numbers, a flat history, no
+    generator) is a ValueError naming the field, never Python's own TypeError."""
+    controller = make_controller("newtonian")
+    rng = np.random.default_rng(0)
+    es = (TruncationES(controller, population=6, rng=rng) if algorithm == "truncation"
+          else CMAES(controller, population=6, rng=rng))
+    es.ask()
+    es.tell(np.arange(6.0))
+    good = es.state_dict()
+    edits: list[tuple[str, object, str]] = [
+        ("generation", 1.5, "generation: expected an integer, got 1.5"),
+        ("generation", np.asarray(True), "generation: expected an integer, got True"),
+        ("best_fitness", "fast", "best_fitness: expected a real number, got 'fast'"),
+        ("best_fitness", np.zeros(2), "best_fitness: expected a real number, got an array "
+                                      "of shape (2,)"),
+        ("best_genome", np.asarray(["x"] * 7), "best_genome: expected an array of real "
+                                               "numbers, got dtype <U1"),
+        ("history", np.zeros(2), "history: expected an array of 2 dimensions, got shape (2,)"),
+        ("history", np.zeros((1, 3)), "history: shape (1, 3), not the state's 1 generations"),
+        ("kind", 7, "kind: expected text, got 7"),
+        ("rng", None, "rng: unknown bit generator None"),
+        ("rng", {"bit_generator": "PCG64", "state": None},
+         "rng: not the state of a PCG64 bit generator"),
+        ("population_size", 2**70, "population_size: expected an integer, got"),
+    ]
+    if algorithm == "truncation":
+        edits += [("elite", True, "elite: expected an integer, got True"),
+                  ("population", np.zeros(6),
+                   "population: expected an array of 2 dimensions")]
+    else:
+        edits += [("diagonal", 1, "diagonal: expected true or false, got 1"),
+                  ("sigma", 1j, "sigma: expected a real number, got 1j"),
+                  ("pending", np.zeros((1, 3)),
+                   f"pending: shape (1, 3), not (k, {controller.genome_size})")]
+    for name, value, message in edits:
+        with pytest.raises(ValueError, match=f"^{re.escape(message)}"):
+            strategy_from_state(controller, {**good, name: value})
+    assert strategy_from_state(controller, good, population=6).generation == 1
+
+
+def test_a_state_of_another_population_is_refused_before_it_is_built() -> None:
+    """The population a run expects is checked first: a state claiming 10**15 individuals is
+    one line, not an allocation of petabytes."""
+    controller = make_controller("newtonian")
+    es = CMAES(controller, population=6, rng=np.random.default_rng(0))
+    state = {**es.state_dict(), "population_size": 10**15}
+    with pytest.raises(ValueError, match=r"^population_size: the state holds "
+                                         r"1000000000000000 individuals, the run 6$"):
+        strategy_from_state(controller, state, population=6)
+
+
 @pytest.mark.parametrize("diagonal", [False, True])
 def test_a_loaded_cma_es_state_must_hold_a_step_size_and_a_covariance(diagonal: bool) -> None:
     """An edited checkpoint whose step size would overflow the genes, or whose covariance is

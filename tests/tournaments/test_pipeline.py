@@ -263,9 +263,25 @@ def _edit(path: Path, edit: Callable[[Any], object]) -> None:
     path.write_text(json.dumps(doc).replace('"__HUGE__"', "1e400"))
 
 
+def _edit_state(path: Path, **fields: object) -> None:
+    """Overwrite fields of the strategy state in checkpoint ``path``."""
+    from tournaments.evolution import load_state, save_state
+
+    save_state({**load_state(path), **fields}, path)
+
+
 @pytest.mark.parametrize(("damage", "message"), [
     (lambda d: _truncate(d / "generalist" / "checkpoint.npz"),
      "generalist/checkpoint.npz: not a readable checkpoint (not an .npz archive"),
+    (lambda d: _edit_state(d / "generalist" / "checkpoint.npz", job_history=np.zeros(7)),
+     "generalist/checkpoint.npz: not a readable checkpoint (job_history: expected an array "
+     "of 2 dimensions, got shape (7,))"),
+    (lambda d: _edit_state(d / "generalist" / "checkpoint.npz", job_active=1.5),
+     "generalist/checkpoint.npz: not a readable checkpoint (job_active: expected an integer, "
+     "got 1.5)"),
+    (lambda d: _edit_state(d / "generalist" / "checkpoint.npz", population_size=10**15),
+     "generalist/checkpoint.npz: not a readable checkpoint (population_size: the state "
+     "holds 1000000000000000 individuals, the run 5)"),
     (lambda d: (d / "drivers" / "generalist.json").write_text("garbage"),
      "drivers/generalist.json: file: not a driver file"),
     (lambda d: (d / "races" / "oval.json").write_text("garbage"),

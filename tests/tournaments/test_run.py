@@ -178,11 +178,35 @@ def test_options_follow_the_track_and_the_trial_length() -> None:
         ({"tracks": ()}, "track"),
         ({"trials": 10_001}, r"trials must be 1\.\.10000, got 10001"),
         ({"test_trials": 10**12}, r"test trials must be 1\.\.10000, got 1000000000000"),
+        ({"steps": 2.5}, r"^steps must be an integer, got 2\.5$"),
+        ({"generations": True}, r"^generations must be an integer, got True$"),
+        ({"sigma0": "3"}, r"^sigma0 must be a real number, got '3'$"),
+        ({"fitness_noise": 1j}, r"^fitness_noise must be a real number, got 1j$"),
+        ({"tracks": "classic"}, r"^tracks must be a list of names, got 'classic'$"),
+        ({"tracks": ("classic", 3)}, r"^tracks must be a list of names"),
+        ({"options": [1]}, r"^options must be a mapping of names, got \[1\]$"),
+        ({"regime": ["fixed"]}, r"^regime must be text, got \['fixed'\]$"),
     ],
 )
 def test_bad_settings(changes: dict[str, object], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         _tiny(**changes)
+
+
+def test_numpy_integers_and_floats_become_python_ones() -> None:
+    config = _tiny(steps=np.int64(60), sigma0=np.float32(2.5), trials=np.uint8(2))
+    assert (type(config.steps), type(config.sigma0), type(config.trials)) == (int, float, int)
+    assert json.loads(json.dumps(config.to_json()))["steps"] == 60
+
+
+@pytest.mark.parametrize(("data", "match"), [
+    (None, r"^expected a mapping of fields, got None$"),
+    ({"kind": "sensor", "speed": 3}, r"^unknown field 'speed'$"),
+    ({"tracks": ["classic"]}, r"^the field 'kind' is missing$"),
+])
+def test_a_config_from_json_that_is_not_one(data: object, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        RunConfig.from_json(data)
 
 
 def test_resume_without_a_checkpoint(tmp_path: Path) -> None:
@@ -206,6 +230,32 @@ def test_the_papers_protocol_gives_its_main_finding(tmp_path: Path) -> None:
         best[kind] = summary["best_fitness"]
     assert best["sensor"] >= 13.59  # about 2.7 laps of classic's 5 aim points in 500 steps
     assert best["newtonian"] < 8.0 and best["sensor"] > 2 * best["newtonian"]
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    ({"run_config": {**_tiny(generations=2).to_json(), "steps": 60.5}},
+     "run_config: steps must be an integer, got 60.5"),
+    ({"run_history": np.zeros(6)},
+     "run_history: expected an array of 2 dimensions, got shape (6,)"),
+    ({"run_best_per_track": np.zeros(3)}, "run_best_per_track: 3 figures for 1 tracks"),
+    ({"run_car_steps": np.asarray("many")}, "run_car_steps: expected an integer, got 'many'"),
+    ({"run_tracks": {"sha256": "ab"}},
+     "run_tracks: not the fingerprints and folder of the run's tracks"),
+])
+def test_a_checkpoint_field_of_the_wrong_kind_names_it(
+    tmp_path: Path, edit: dict[str, object], message: str
+) -> None:
+    """An edited checkpoint is one ValueError naming the field, before anything runs (a float
+    step count once escaped as a TypeError from the evaluation)."""
+    from tournaments.evolution import save_state
+    from tournaments.run import CHECKPOINT, load_checkpoint
+
+    evolve(_tiny(generations=2), tmp_path / "run", progress=False)
+    path = tmp_path / "run" / CHECKPOINT
+    save_state({**load_state(path), **edit}, path)
+    with pytest.raises(ValueError) as caught:
+        load_checkpoint(tmp_path / "run")
+    assert str(caught.value) == f"{path}: not a readable checkpoint ({message})"
 
 
 def test_a_checkpoint_missing_a_field_names_it(tmp_path: Path) -> None:

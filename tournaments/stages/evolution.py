@@ -27,6 +27,8 @@ from tournaments.evolution import (
     legal_genomes,
     load_state,
     save_state,
+    state_array,
+    state_scalar,
     strategy_from_state,
 )
 from tournaments.progress import ProgressBar
@@ -130,13 +132,19 @@ class Evolution:
     def _load(self, path: Path) -> None:
         state = read_checkpoint(path)
         try:
-            self.es = strategy_from_state(self.controller, state)
-            self.history = np.asarray(state["job_history"]).reshape(
-                -1, len(HISTORY_COLUMNS)).tolist()
-            self.active = int(state["job_active"])
-            self.car_steps = int(state["job_car_steps"])
-            self.top = np.asarray(state["job_top"], dtype=np.float64).reshape(
-                -1, self.controller.genome_size)
+            self.es = strategy_from_state(self.controller, state, self.spec.population)
+            history = state_array(state, "job_history", 2)
+            self.active = state_scalar(state, "job_active", int)
+            self.car_steps = state_scalar(state, "job_car_steps", int)
+            self.top = state_array(state, "job_top", 2)
+            if history.shape != (self.es.generation, len(HISTORY_COLUMNS)):
+                raise ValueError(f"job_history: shape {history.shape}, not the strategy's "
+                                 f"{self.es.generation} generations of "
+                                 f"{len(HISTORY_COLUMNS)} figures")
+            if self.top.shape[1:] != (self.controller.genome_size,):
+                raise ValueError(f"job_top: shape {self.top.shape}, not (k, "
+                                 f"{self.controller.genome_size})")
+            self.history = history.tolist()
             n = len(self.spec.tracks)
             if not 1 <= self.active <= n:
                 raise ValueError(f"job_active: {self.active} tracks, not 1..{n}")
