@@ -56,10 +56,16 @@ class ForceFieldParams:
     def __post_init__(self) -> None:
         if not (self.width > 0.0 and self.height > 0.0 and self.cell > 0.0):
             raise ValueError("force-field: width, height and cell must be > 0")
-        cells = (self.width / self.cell) * (self.height / self.cell)
-        if not cells <= MAX_CELLS:
-            raise ValueError(f"force-field: width / cell x height / cell must be at most "
-                             f"{MAX_CELLS} cells, not {cells:.3g}")
+        # The genome holds every cell a row or a column only touches (ceil): the count is
+        # nx * ny, each side checked alone first (an infinite ratio, 1e308 / 1e-308, has no
+        # ceiling; 1e12 x 1e-12 is 1e12 cells, not 1).
+        across = (self.width / self.cell, self.height / self.cell)
+        if not (all(side <= MAX_CELLS for side in across)
+                and math.ceil(across[0]) * math.ceil(across[1]) <= MAX_CELLS):
+            shown = " x ".join(f"{math.ceil(side):,}" if side <= MAX_CELLS else f"{side:.3g}"
+                               for side in across)
+            raise ValueError(f"force-field: ceil(width / cell) x ceil(height / cell) must be "
+                             f"at most {MAX_CELLS:,} cells, got {shown}")
         check_option("force-field", "sigma", self.sigma, 0.0, MAX_SIGMA)
 
     @property

@@ -162,6 +162,16 @@ def test_malformed_files_name_the_field(tmp_path: Path, edit, field: str, reason
     assert str(err.value).startswith(f"{path}: {field}: ")
 
 
+def test_a_force_field_beyond_the_cell_limit_names_the_options(tmp_path: Path) -> None:
+    """A field of 1e12 x 1e-12 cells of 1 unit has 2e12 genes (every cell a row touches):
+    refused by its options, before its genome is read."""
+    doc = json.loads(save_driver(_trained("force-field", {}), tmp_path / "ff.json").read_text())
+    doc["options"].update(width=1e12, height=1e-12, cell=1.0)
+    with pytest.raises(DriverFileError, match="at most 1,000,000 cells") as err:
+        load_driver(_write(tmp_path, doc))
+    assert err.value.field == "options"
+
+
 def test_bad_genes_are_refused(tmp_path: Path) -> None:
     doc = _doc(tmp_path)
     g = np.frombuffer(base64.b64decode(doc["genome"]["data"]), dtype="<f8").copy()

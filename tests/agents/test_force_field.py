@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -62,3 +64,20 @@ def test_gaussian_mutation_sigma() -> None:
     g = np.zeros((200, c.genome_size))
     delta = c.mutate(g, np.random.default_rng(0)) - g
     assert delta.std() == pytest.approx(0.1, rel=0.02)
+
+
+@pytest.mark.parametrize(
+    ("width", "height", "cell", "shown"),
+    [
+        (1e12, 1e-12, 1.0, "1e+12 x 1"),  # 1 cell by the ratios' product, 1e12 in the genome
+        (1000.5, 999.5, 1.0, "1,001 x 1,000"),  # rounded up: 1,001,000 cells
+        (1e308, 1e308, 1e-308, "inf x inf"),
+    ],
+)
+def test_the_cell_limit_counts_the_cells_of_the_genome(
+    width: float, height: float, cell: float, shown: str
+) -> None:
+    with pytest.raises(ValueError, match=re.escape(f"at most 1,000,000 cells, got {shown}")):
+        ForceFieldParams(width=width, height=height, cell=cell)
+    largest = ForceFieldController(ForceFieldParams(width=1000.0, height=999.5, cell=1.0))
+    assert largest.genome_size == 2 * 1_000_000
