@@ -43,18 +43,23 @@ def controls(actions: NDArray[np.generic]) -> tuple[FloatArray, FloatArray]:
         drive (N,), steer (N,), float64.
 
     Raises:
-        ValueError: a discrete action out of 0..8 or an array of another shape.
+        ValueError: a discrete action out of 0..8, a continuous one that is NaN or not a
+            number, or an array of another shape.
     """
     a = np.asarray(actions)
     if a.ndim == 2 and a.shape[1] == 2:
+        if a.dtype.kind not in "iuf":
+            raise ValueError(f"actions: expected numbers (drive, steer), got dtype {a.dtype}")
         c = np.clip(a.astype(np.float64, copy=False), -1.0, 1.0)
+        if np.isnan(c).any():
+            raise ValueError("actions: a continuous action is NaN")
         return c[:, 0], c[:, 1]
     if a.ndim != 1:
         raise ValueError(f"actions: expected shape (N,) or (N, 2), got {a.shape}")
     if a.dtype.kind == "f":
         if not np.array_equal(a, np.round(a)):
             raise ValueError("actions: discrete actions must be whole numbers 0..8")
-    elif a.dtype.kind not in "iub":
+    elif a.dtype.kind not in "iu":  # not bools: True would be action 1
         raise ValueError(f"actions: expected integers 0..8, got dtype {a.dtype}")
     ai = np.ascontiguousarray(a, dtype=np.int64)
     drive = np.empty(ai.shape[0])

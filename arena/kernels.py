@@ -714,35 +714,60 @@ def box_depth_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb):
 
 
 @numba.njit(cache=True)
-def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb):
+def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb, dx0, dy0):
     """Separating-axis contact of two car rectangles (see :func:`arena.contacts.box_contact`);
-    arguments as for :func:`box_depth_pair`.
+    arguments as for :func:`box_depth_pair`, and ``dx0, dy0``: B's centre less A's at the
+    start of the step (NaN: not known).
+
+    The normal is the axis along which the cars came together: of the axes on which they
+    were apart at the start of the step, the one whose gap closed last (where the overlap
+    began). So a car that closes by more than a side's overlap in one step (a rear-end or a
+    head-on hit at speed) is stopped along its way, not shifted sideways past the other. Cars
+    that overlapped on every axis at the start (or without ``dx0, dy0``) take the axis of
+    least overlap.
 
     Returns:
-        depth, normal x, y (unit, from A to B), contact point x, y.
+        depth (along the normal, > 0: overlapping), normal x, y (unit, from A to B), contact
+        point x, y.
     """
     dx, dy = xb - xa, yb - ya
     cos_d = abs(ca * cb + sa * sb)
     sin_d = abs(sa * cb - ca * sb)
     along = hl + hl * cos_d + hw * sin_d  # both half-extents on a forward axis
     across = hw + hl * sin_d + hw * cos_d  # on a sideways axis
-    # Axes: A forward, A right, B forward, B right; the least overlap gives the normal.
-    kk = 0
-    proj = dx * ca + dy * sa
-    depth = along - abs(proj)
-    axis_x, axis_y = ca, sa
-    p = dy * ca - dx * sa
-    o = across - abs(p)
-    if o < depth:
-        kk, proj, depth, axis_x, axis_y = 1, p, o, -sa, ca
-    p = dx * cb + dy * sb
-    o = along - abs(p)
-    if o < depth:
-        kk, proj, depth, axis_x, axis_y = 2, p, o, cb, sb
-    p = dy * cb - dx * sb
-    o = across - abs(p)
-    if o < depth:
-        kk, proj, depth, axis_x, axis_y = 3, p, o, -sb, cb
+    # Axes: A forward, A right, B forward, B right.
+    kk = -1
+    proj = depth = axis_x = axis_y = 0.0
+    entered = -1.0
+    if dx0 == dx0 and dy0 == dy0:  # swept: the axis of the last gap to close
+        for k in range(4):
+            ux, uy = ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb))[k]
+            extent = along if k % 2 == 0 else across
+            p0 = dx0 * ux + dy0 * uy
+            gap = abs(p0) - extent
+            if gap > 0.0:
+                toward = 1.0 if p0 >= 0.0 else -1.0
+                o = extent - toward * (dx * ux + dy * uy)  # overlap, seen from where B came
+                t = gap / (gap + o) if o > 0.0 else 2.0
+                if t > entered:
+                    kk, proj, depth, axis_x, axis_y, entered = k, p0, o, ux, uy, t
+    if kk < 0:  # the least overlap gives the normal
+        kk = 0
+        proj = dx * ca + dy * sa
+        depth = along - abs(proj)
+        axis_x, axis_y = ca, sa
+        p = dy * ca - dx * sa
+        o = across - abs(p)
+        if o < depth:
+            kk, proj, depth, axis_x, axis_y = 1, p, o, -sa, ca
+        p = dx * cb + dy * sb
+        o = along - abs(p)
+        if o < depth:
+            kk, proj, depth, axis_x, axis_y = 2, p, o, cb, sb
+        p = dy * cb - dx * sb
+        o = across - abs(p)
+        if o < depth:
+            kk, proj, depth, axis_x, axis_y = 3, p, o, -sb, cb
     sgn = 1.0 if proj >= 0.0 else -1.0
     nx, ny = axis_x * sgn, axis_y * sgn  # from A to B
 
@@ -838,6 +863,38 @@ def apply_pair(kt, xa, ya, vxa, vya, wa, xb, yb, vxb, vyb, wb, contact, share_a)
 
 
 @numba.njit(cache=True)
+def sweep_push(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+               c, x_from, y_from, x, y, h, vx, vy, om, wnx, wny, walled):
+    """Car ``c``, pushed by a contact from ``(x_from, y_from)`` to ``(x[c], y[c])``, moved
+    there in sub-steps of at most ``max_substep_travel`` that are each settled against the
+    walls (with their bounce), as the move of a step is: a push may be deeper than the
+    thinnest wall, and pushed straight there the car would be settled out on its far side.
+    A push that cannot reach a wall is left as it is. Updates ``x, y, vx, vy, om, wnx, wny,
+    walled`` (N,) at ``c`` in place."""
+    dx = x[c] - x_from
+    dy = y[c] - y_from
+    base, inv, t = car_sdf_base[c], car_inv_cell[c], track_id[c]
+    if (dx == 0.0 and dy == 0.0) or not near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x_from,
+                                                  y_from, dx, dy, 0.0):
+        return
+    n = max(1, math.ceil(length(dx, dy) / kt[MAX_SUBSTEP_TRAVEL]))
+    step_x, step_y = dx / n, dy / n
+    px, py = x_from, y_from
+    passes = int(kt[CONTACT_ITERATIONS])
+    for _ in range(n):
+        px += step_x
+        py += step_y
+        px, py, vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car_call(
+            kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, px, py, h[c], vx[c], vy[c],
+            om[c], passes, True,
+        )
+        if hit:
+            walled[c] = True
+            wnx[c], wny[c] = nx, ny
+    x[c], y[c] = px, py
+
+
+@numba.njit(cache=True)
 def find_overlaps(kt, pairs, x, y, c, s, over):
     """Write the indices of the overlapping pairs into ``over`` in order; returns their count.
 
@@ -922,7 +979,8 @@ def resolve_cars(
         for q in range(n_over):
             a, b = pairs[over[q], 0], pairs[over[q], 1]
             contact = box_contact_pair(
-                hl, hw, x[a], y[a], cos_h[a], sin_h[a], x[b], y[b], cos_h[b], sin_h[b]
+                hl, hw, x[a], y[a], cos_h[a], sin_h[a], x[b], y[b], cos_h[b], sin_h[b],
+                x0[b] - x0[a], y0[b] - y0[a],
             )
             nx, ny = contact[1], contact[2]
             held_a = wnx[a] * nx + wny[a] * ny > held
@@ -932,10 +990,15 @@ def resolve_cars(
                 share_a = 0.0  # A is held by a wall: B makes the whole separation
             elif held_b and not held_a:
                 share_a = 1.0
+            xa, ya, xb, yb = x[a], y[a], x[b], y[b]
             (x[a], y[a], vx[a], vy[a], om[a], x[b], y[b], vx[b], vy[b], om[b]) = apply_pair(
                 kt, x[a], y[a], vx[a], vy[a], om[a], x[b], y[b], vx[b], vy[b], om[b],
                 contact, share_a,
             )
+            for c, x_from, y_from in ((a, xa, ya), (b, xb, yb)):
+                sweep_push(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+                           car_inv_cell, c, x_from, y_from, x, y, h, vx, vy, om, wnx, wny,
+                           walled)
         # Cars pushed by other cars must not end in a wall.
         n_moved = 0
         for q in range(n_over):
@@ -1087,11 +1150,11 @@ def move_jams(
 
 
 @numba.njit(cache=True)
-def box_contact_kernel(hl, hw, xa, ya, ha, xb, yb, hb, out):
+def box_contact_kernel(hl, hw, xa, ya, ha, xb, yb, hb, dx0, dy0, out):
     """:func:`box_contact_pair` over (p,) pairs into ``out`` (5, p)."""
     for q in range(xa.shape[0]):
         r = box_contact_pair(hl, hw, xa[q], ya[q], math.cos(ha[q]), math.sin(ha[q]), xb[q],
-                             yb[q], math.cos(hb[q]), math.sin(hb[q]))
+                             yb[q], math.cos(hb[q]), math.sin(hb[q]), dx0[q], dy0[q])
         out[0, q], out[1, q], out[2, q], out[3, q], out[4, q] = r
 
 

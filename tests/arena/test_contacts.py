@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import shapely
 from arena_support import car_polygons, kinetic_energy, state_polygons, wall_depth
+from shapely.geometry import box
 
 import tracks
 from agents.scripted import PurePursuitDriver
@@ -163,6 +164,65 @@ def test_no_overlap_after_any_step_of_a_crowded_random_race(classic, classic_dri
         crossed |= bool(_overlaps(state, other).max() > 1.0)
     assert state.car_hits.sum() > 20
     assert crossed
+
+
+@pytest.mark.parametrize("offset", [0.0, 3.0, 5.0, 8.0])
+@pytest.mark.parametrize("head_on", [False, True])
+def test_a_fast_hit_stops_the_cars_along_their_way(open_box, offset, head_on):
+    """A rear-end or head-on hit at top speed, with the cars' centre lines ``offset`` apart:
+    they close by more than their sideways overlap in the step, and are stopped along their
+    way (momentum passed along it), never shifted sideways past each other."""
+    world = _pair_world(open_box)
+    poses = np.array([[400.0, 500.0, 0.0], [422.0, 500.0 + offset, np.pi if head_on else 0.0]])
+    state = reset(world, None, poses=poses)
+    state = state.replace(vx=np.array([7.0, -7.0 if head_on else 0.0]), vy=np.zeros(2))
+    actions = np.array([7, 7 if head_on else 4])  # full throttle; a coasting car ahead
+    p0 = _momentum(state.vx, state.vy)
+    state = step(world, state, actions)
+    assert state.car_hits.tolist() == [1, 1]
+    np.testing.assert_allclose(state.vy, 0.0, atol=1e-9)  # the impulse is along the way
+    if head_on:  # both thrown back (a corner hit turns some of it into spin)
+        assert state.vx[0] < 0.0 < state.vx[1]
+    else:  # the car ahead is pushed on, faster than the one behind: momentum passed over
+        assert state.vx[1] > max(state.vx[0], 2.0)
+        np.testing.assert_allclose(_momentum(state.vx, state.vy), p0, atol=1e-9)
+    for _ in range(6):
+        assert state.x[1] - state.x[0] > 10.0  # never alongside, never past
+        state = step(world, state, actions)
+
+
+def _crossed(walls, before, after):
+    """(N,) whether each car's centre went through a wall between two states."""
+    paths = shapely.linestrings(np.stack([np.stack([before.x, before.y], -1),
+                                          np.stack([after.x, after.y], -1)], 1))
+    return shapely.intersects(paths, walls)
+
+
+def test_a_push_never_takes_a_car_through_a_thin_wall(classic, classic_drivable):
+    """Cars pushed by other cars against the 5-unit top wall of classic's box (y 100 to 105):
+    a push may be deeper than half the wall, and must still leave the car on its own side,
+    out of the wall. 300 pairs at once, each its own race: overlapping at the start by up to
+    9.9 units across, or driving into each other at up to 7 units a step."""
+    n = 300
+    rng = np.random.default_rng(3)
+    world = make_world(classic, race_id=np.repeat(np.arange(n), 2),
+                       params=SimParams(collisions=True))
+    x = rng.uniform(130, 270, n)
+    ya = rng.uniform(88.0, 94.6, n)  # car A next to the wall, under its lower face
+    spawned = rng.random(n) < 0.5
+    yb = np.where(spawned, ya - rng.uniform(0.1, 9.9, n), ya - rng.uniform(10.5, 13.0, n))
+    poses = np.zeros((2 * n, 3))
+    poses[0::2] = np.stack([x, ya, rng.uniform(-0.05, 0.05, n)], -1)
+    poses[1::2] = np.stack([x + rng.uniform(-6, 6, n), yb, rng.uniform(-0.05, 0.05, n)], -1)
+    state = reset(world, None, poses=poses)
+    vy = np.zeros(2 * n)
+    vy[1::2] = rng.uniform(0.0, 7.0, n)  # B drives at A, towards the wall
+    before = state.replace(vy=vy)
+    after = step(world, before, np.full(2 * n, 4))
+    walls = box(0, 0, 400, 300).difference(classic_drivable)
+    assert after.car_hits.sum() > n
+    assert not _crossed(walls, before, after).any()
+    assert wall_depth(state_polygons(after), classic_drivable).max() <= 1e-3
 
 
 def test_cars_of_other_races_never_interact(open_box):

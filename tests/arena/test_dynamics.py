@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -28,9 +29,16 @@ def test_actions_map_to_drive_and_steer():
     np.testing.assert_array_equal(steer, [-0.5, 0.25])
 
 
-@pytest.mark.parametrize("bad", [np.array([9]), np.array([-1]), np.array([1.5]), np.zeros((2, 3))])
-def test_bad_actions_are_refused(bad):
-    with pytest.raises(ValueError, match="actions"):
+@pytest.mark.parametrize(("bad", "message"), [
+    (np.array([9]), "in 0..8"), (np.array([-1]), "in 0..8"), (np.array([1.5]), "whole"),
+    (np.zeros((2, 3)), "shape"), (np.array([True, False]), "integers 0..8, got dtype bool"),
+    (np.array([[np.nan, 0.0], [1.0, 0.0]]), "a continuous action is NaN"),
+    (np.array([[0.0, np.nan]]), "a continuous action is NaN"),
+    (np.array([[1j, 0.0]]), "expected numbers (drive, steer), got dtype complex128"),
+])
+def test_bad_actions_are_refused(bad, message):
+    """Also a NaN command, which would make the car's pose NaN (it passes np.clip)."""
+    with pytest.raises(ValueError, match=re.escape(message)):
         controls(bad)
 
 
