@@ -42,6 +42,11 @@ MAX_POPULATION = 1_000_000
 """The largest population of an evolution (a million sensor-network genomes: about 3 GB)."""
 MAX_STEPS = 100_000
 """The longest trial of an evolution, steps (200 times the paper's; a trace keeps each)."""
+MAX_GENERATION_GENES = 50_000_000
+"""The most genes one generation of an evolution holds (:func:`generation_genes`): 400 MB of
+float64, of which a strategy keeps a few copies (its population, the samples it hands out and
+their offspring). A million sensor drivers of the paper (46 genes) fit, and the paper's
+protocol (100 x 46) holds 10,000 times less."""
 MAX_SIGMA0 = 1000.0
 #: The smallest ``report.replay_scale``, pixels a unit (a 400 x 300 track: 40 x 30 pixels).
 MIN_REPLAY_SCALE = 0.1
@@ -57,6 +62,32 @@ MIN_FPS, MAX_FPS = 0.1, 1000.0
 """Frames a second of a replay: a GIF frame lasts at most 65.535 s."""
 MAX_POINTS = 1_000_000
 """The most points of one place in a race (sums over any number of races stay exact)."""
+
+def generation_genes(population: int, genome_size: int, algorithm: str) -> int:
+    """The genes a generation holds: ``population x genome_size``, plus ``genome_size ** 2``
+    under CMA-ES (``algorithm`` ``cmaes``), whose eigenvectors (and, up to
+    :data:`tournaments.evolution.FULL_COVARIANCE_MAX_GENES` genes, covariance) are square
+    matrices of the genes."""
+    square = genome_size * genome_size if algorithm == "cmaes" else 0
+    return population * genome_size + square
+
+
+def generation_genes_problem(population: int, genome_size: int, algorithm: str) -> str | None:
+    """Why a generation of ``population`` genomes of ``genome_size`` genes is refused (more
+    than :data:`MAX_GENERATION_GENES` genes, :func:`generation_genes`), or None when it fits;
+    checked before anything is allocated, by ``racearena evolve``, :func:`tournaments.run.evolve`,
+    ``racearena reproduce`` and a tournament's stages alike.
+
+    Returns:
+        ``"P x G genes [+ G^2 of CMA-ES] = N genes a generation, more than M"``, or None.
+    """
+    held = generation_genes(population, genome_size, algorithm)
+    if held <= MAX_GENERATION_GENES:
+        return None
+    square = f" + {genome_size:,}^2 of CMA-ES" if algorithm == "cmaes" else ""
+    return (f"{population:,} x {genome_size:,} genes{square} = {held:,} genes a generation, "
+            f"more than {MAX_GENERATION_GENES:,}")
+
 
 #: F1 points for places 1 to 10 (since 2010).
 F1_POINTS = (25, 18, 15, 12, 10, 8, 6, 4, 2, 1)
@@ -433,13 +464,19 @@ class TournamentConfig:
         from agents.registry import controller_from_options
 
         try:
-            controller_from_options("sensor", self.driver)
+            genes = controller_from_options("sensor", self.driver).genome_size
         except ValueError as err:
             reason = str(err).removeprefix("sensor: ")
             named = re.match(r"option (\w+) (.*)", reason)
             if named:
                 raise _FieldError(f"driver.{named[1]}", named[2]) from None
             raise _FieldError("driver", reason) from None
+        for name in ("generalist", "specialists"):
+            stage = getattr(self, name)
+            problem = generation_genes_problem(stage.population, genes, stage.algorithm)
+            if problem is not None:
+                raise _FieldError(f"{name}.population", f"{problem} ({genes:,} genes a driver "
+                                  "of the driver options); lower it")
 
     @property
     def race_tracks(self) -> tuple[str, ...]:

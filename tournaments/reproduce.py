@@ -33,7 +33,12 @@ import numpy as np
 
 import tracks as tracks_lib
 from tournaments.backends import ProcessBackend
-from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS
+from tournaments.config import (
+    MAX_POPULATION,
+    MAX_SIGMA0,
+    MAX_STEPS,
+    generation_genes_problem,
+)
 from tournaments.errors import UserError
 from tournaments.folders import exclusive
 from tournaments.run import (
@@ -44,6 +49,7 @@ from tournaments.run import (
     RunConfig,
     evolve,
     load_checkpoint,
+    make_controller,
     read_history,
     resolve_options,
 )
@@ -463,9 +469,28 @@ def reproduce_table1(
         return _reproduce(config, folder, log)
 
 
+def _check_genes(config: TableConfig, specs: Sequence[RunSpec]) -> None:
+    """Refuse, before any run starts, a reproduction one of whose runs would hold more genes
+    a generation than :data:`tournaments.config.MAX_GENERATION_GENES`.
+
+    Raises:
+        UserError: naming the row, ``--population`` and the figure.
+    """
+    track = [tracks_lib.load(config.track)]
+    for spec in specs:
+        controller = make_controller(resolve_options(spec.config, track))
+        problem = generation_genes_problem(config.population, controller.genome_size,
+                                           spec.config.algorithm)
+        if problem is not None:
+            raise UserError(f"racearena reproduce: row {spec.row} ({controller.kind}, "
+                            f"--steps {config.steps}): --population {config.population}: "
+                            f"{problem}")
+
+
 def _reproduce(config: TableConfig, folder: Path, log: Callable[[str], None]) -> dict[str, Any]:
     """The runs, table and pictures of :func:`reproduce_table1` into ``folder`` (locked)."""
     specs = run_specs(config, folder)
+    _check_genes(config, specs)
     finished: dict[tuple[str, str, int], dict[str, Any]] = {}
     for spec in specs:  # every run's files checked before anything runs or is logged
         check_resumable(spec)

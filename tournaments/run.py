@@ -37,7 +37,13 @@ from agents.base import Controller, Driver
 from agents.files import save_driver
 from agents.registry import controller_from_options
 from tournaments.cli import package_version
-from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS, MAX_TRIALS
+from tournaments.config import (
+    MAX_POPULATION,
+    MAX_SIGMA0,
+    MAX_STEPS,
+    MAX_TRIALS,
+    generation_genes_problem,
+)
 from tournaments.evaluate import (
     EvalTask,
     Evaluator,
@@ -263,7 +269,16 @@ def make_controller(config: RunConfig) -> Controller:
 
 
 def make_strategy(config: RunConfig, controller: Controller) -> TruncationES | CMAES:
-    """A fresh strategy of the run's algorithm, seeded from the run's seed."""
+    """A fresh strategy of the run's algorithm, seeded from the run's seed.
+
+    Raises:
+        ValueError: a generation would hold more genes than
+            :data:`tournaments.config.MAX_GENERATION_GENES` (checked before any is made).
+    """
+    problem = generation_genes_problem(config.population, controller.genome_size,
+                                       config.algorithm)
+    if problem is not None:
+        raise ValueError(f"population x genome size of {controller.kind}: {problem}")
     rng = task_rng((config.seed, _TAG_STRATEGY, 0))
     if config.algorithm == "cmaes":
         return CMAES(

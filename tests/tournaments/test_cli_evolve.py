@@ -288,3 +288,68 @@ def test_ctrl_c_says_how_to_continue(capsys: pytest.CaptureFixture[str], tmp_pat
         assert err == f"racearena: interrupted; continue with: racearena evolve --resume '{out}'"
     else:
         assert err == "racearena: interrupted"
+
+
+@pytest.fixture
+def no_population_allocated(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A run that got as far as making its generation 0 fails the test (and allocates
+    nothing): the refusals below must come first."""
+    from agents.base import Controller
+
+    def refuse(self: Controller, n: int, rng: np.random.Generator) -> np.ndarray:
+        raise AssertionError(f"a population of {n} x {self.genome_size} genes was made")
+
+    monkeypatch.setattr(Controller, "initial_population", refuse)
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--controller", "action-sequence", "--population", "1000000", "--steps", "100000"],
+         "--population 1000000 with --controller action-sequence (100,000 genes, one a step "
+         "of --steps 100000): 1,000,000 x 100,000 genes = 100,000,000,000 genes a "
+         "generation, more than 50,000,000; lower --population or --steps"),
+        (["--controller", "force-field", "--population", "1000000"],
+         "(600 genes, 2 a cell of 20 units over classic's 400 x 300): 1,000,000 x 600 genes "
+         "= 600,000,000 genes a generation"),
+        (["--controller", "newtonian", "--population", "1000000", "--algorithm", "cmaes"],
+         "1,000,000 x 63 genes + 63^2 of CMA-ES = 63,003,969 genes a generation"),
+    ],
+)
+def test_a_generation_beyond_the_gene_bound_is_refused_before_it_is_made(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, no_population_allocated: None,
+    argv: list[str], match: str
+) -> None:
+    out = tmp_path / "run"
+    _one_line_error(capsys, ["evolve", *argv, "--generations", "1", "--quiet", "--out",
+                             str(out)], match)
+    assert not out.exists()
+
+
+def test_the_gene_bound_holds_for_runs_from_python(no_population_allocated: None) -> None:
+    """:func:`tournaments.run.make_strategy` refuses what the command line does, so an
+    evolve() from Python or a reproduction never allocates it either."""
+    from tournaments.config import MAX_GENERATION_GENES, generation_genes
+    from tournaments.run import RunConfig, make_controller, make_strategy
+
+    config = RunConfig(kind="action-sequence", options={"length": 100_000, "max_changes": 100},
+                       population=1_000_000, steps=100_000)
+    with pytest.raises(ValueError, match="population x genome size of action-sequence: "
+                                         "1,000,000 x 100,000 genes"):
+        make_strategy(config, make_controller(config))
+    # The paper's protocol, the documented examples and a million paper sensor drivers fit.
+    assert generation_genes(100, 46, "paper") == 4_600
+    assert generation_genes(1_000_000, 46, "paper") <= MAX_GENERATION_GENES
+    assert generation_genes(100, 600, "cmaes") == 60_000 + 360_000
+
+
+def test_a_reproduction_beyond_the_gene_bound_is_refused_before_any_run(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, no_population_allocated: None
+) -> None:
+    out = tmp_path / "table"
+    _one_line_error(capsys, ["reproduce", "table1", "--runs", "1", "--generations", "1",
+                             "--population", "1000000", "--steps", "100000", "--out",
+                             str(out)],
+                    "--population 1000000: 1,000,000 x 63 genes = 63,000,000 genes a generation")
+    assert not (out / "runs").exists()
+

@@ -50,6 +50,12 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
         ("generalist: {population: 1000000000}",
          "t.yaml: generalist.population: must be at most 1000000, got 1000000000"),
         ("specialists: {steps: 1000000}", "t.yaml: specialists.steps: must be at most 100000"),
+        ("generalist: {population: 1000000, algorithm: paper}\ndriver: {hidden: 1000}",
+         "t.yaml: generalist.population: 1,000,000 x 8,006 genes = 8,006,000,000 genes a "
+         "generation, more than 50,000,000 (8,006 genes a driver of the driver options)"),
+        ("generalist: {algorithm: paper}\nspecialists: {population: 1000}\n"
+         "driver: {hidden: 1000, n_wall_sensors: 100}",
+         "t.yaml: specialists.population: 1,000 x 105,200 genes + 105,200^2 of CMA-ES = "),
         ("specialists: {scratch_sigma0: 1e300}",
          "t.yaml: specialists.scratch_sigma0: must lie in (0, 1000]"),
         ("generalist: {trials: 20000}", "t.yaml: generalist.trials: must be at most 10000"),

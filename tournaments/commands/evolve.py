@@ -114,6 +114,38 @@ def _check_counts(args: argparse.Namespace) -> None:
         check_range("evolve", name, getattr(args, name), low, high)
 
 
+def _check_genes(config: Any, loaded: list[Any]) -> None:
+    """Refuse, before anything is allocated, a run whose generation would hold more genes
+    than :data:`tournaments.config.MAX_GENERATION_GENES`, naming the options that set them.
+
+    Raises:
+        UserError: ``racearena evolve: --population P with --controller K (G genes: why):
+            P x G genes = N genes a generation, more than M; ...``.
+    """
+    from tournaments.config import generation_genes_problem
+    from tournaments.run import make_controller, resolve_options
+
+    resolved = resolve_options(config, loaded)
+    genes = make_controller(resolved).genome_size
+    problem = generation_genes_problem(config.population, genes, config.algorithm)
+    if problem is None:
+        return
+    options = dict(resolved.options)
+    lower = "--population"
+    if config.kind == "action-sequence":
+        why = f"{genes:,} genes, one a step of --steps {config.steps}"
+        lower = "--population or --steps"
+    elif config.kind == "force-field":
+        why = (f"{genes:,} genes, 2 a cell of {options.get('cell', 20.0):g} units over "
+               f"{loaded[0].name}'s {options['width']:g} x {options['height']:g}")
+    else:
+        why = f"{genes:,} genes"
+    if config.algorithm == "cmaes":
+        lower += " (or use --algorithm paper)"
+    raise UserError(f"racearena evolve: --population {config.population} with --controller "
+                    f"{config.kind} ({why}): {problem}; lower {lower}")
+
+
 def run(args: argparse.Namespace) -> int:
     """``racearena evolve ...``: parse, validate, run, report."""
     import tracks
@@ -162,8 +194,7 @@ def run(args: argparse.Namespace) -> int:
         folder = args.out
         check_new(folder, CHECKPOINT, "run")  # before the tracks are read: at once
         names = given.get("tracks", ("classic",))
-        for name in names:
-            tracks.load(name)  # a bad track file is one TrackError line
+        loaded = [tracks.load(name) for name in names]  # a bad track file: one TrackError line
         try:
             controller = cli_controller(
                 args.controller,
@@ -199,6 +230,7 @@ def run(args: argparse.Namespace) -> int:
                 f"racearena evolve: --algorithm cmaes needs real-valued genes; "
                 f"{args.controller} genes are integers (use --algorithm paper)"
             )
+        _check_genes(config, loaded)
     backend = make_backend(args.backend)
     note_first_run("evolve", "trials_kernel", quiet=args.quiet)
     resumable(f"racearena evolve --resume {quoted(folder)}", folder / CHECKPOINT)
