@@ -30,6 +30,7 @@ from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Literal, TypeVar
 
+from agents.base import Controller
 from tournaments.errors import UserError
 from tournaments.evaluate import Device, EvalTask, Fitness, run_task
 from tournaments.workers import single_thread, start_worker
@@ -293,6 +294,36 @@ class RayBackend(Backend):
         self._owned = False
 
 
+def cuda_problem(controller: Controller) -> tuple[str, str] | None:
+    """The option of ``controller`` whose drivers the CUDA device's time trials cannot run,
+    and why, or None when they fit: the scratch of :mod:`arena.gpu`'s kernel holds at most
+    ``arena.gpu.MAX_INPUTS`` network inputs, ``MAX_HIDDEN`` hidden neurons and ``MAX_RAYS``
+    wall sensors a car (limits read from there). Checked before a run on ``--backend cuda``
+    starts, so that it is refused by name instead of failing at its first evaluation.
+
+    Returns:
+        ``(option, reason)``, such as ``("hidden", "at most 64 hidden neurons ...")``.
+    """
+    from agents.mlp import NeuralController
+    from arena import gpu
+
+    device = "on the CUDA device (--backend cuda)"
+    rays = controller.n_wall_sensors
+    if rays > gpu.MAX_RAYS:
+        return "n_wall_sensors", f"at most {gpu.MAX_RAYS} wall sensors a car {device}, got {rays}"
+    if not isinstance(controller, NeuralController):
+        return None
+    hidden = controller.mlp.n_hidden
+    if hidden > gpu.MAX_HIDDEN:
+        return "hidden", f"at most {gpu.MAX_HIDDEN} hidden neurons {device}, got {hidden}"
+    inputs = controller.mlp.n_inputs
+    if inputs > gpu.MAX_INPUTS:
+        option = "n_opponents" if controller.options().get("n_opponents") else "n_wall_sensors"
+        return option, (f"the network reads {inputs} inputs with these options, at most "
+                        f"{gpu.MAX_INPUTS} {device}")
+    return None
+
+
 def make_backend(name: str, *, jobs: int | None = None, address: str | None = None,
                  quiet: bool = False) -> Backend:
     """The backend called ``name`` (``serial``, ``process``, ``ray`` or ``cuda``).
@@ -334,5 +365,6 @@ __all__ = [
     "ProcessBackend",
     "RayBackend",
     "SerialBackend",
+    "cuda_problem",
     "make_backend",
 ]

@@ -371,3 +371,46 @@ def test_cuda_backend_sends_every_evaluation_to_the_gpu_path(
     # Generations of the generalist (2) and the specialists (2 on each of 2 tracks), the
     # finalists' selection and the evaluation, at the least.
     assert len(calls) >= 2 + 2 * 2 + 2
+
+
+@pytest.mark.parametrize(
+    ("driver", "match"),
+    [
+        ("{hidden: 100}", "driver.hidden: at most 64 hidden neurons on the CUDA device "
+                          "(--backend cuda), got 100"),
+        ("{n_wall_sensors: 17}", "driver.n_wall_sensors: at most 16 wall sensors a car"),
+        ("{n_wall_sensors: 16, n_opponents: 5}",
+         "driver.n_opponents: the network reads 34 inputs with these options, at most 32"),
+    ],
+)
+def test_cuda_backend_refuses_driver_options_beyond_the_device_before_any_stage(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+    driver: str, match: str
+) -> None:
+    """Options a tournament file may give (1000 hidden neurons, 100 wall sensors) beyond the
+    scratch of arena.gpu's kernel are one line naming the file and the field, exit 2."""
+    from arena import gpu
+    from tournaments.cli import main
+
+    monkeypatch.setattr(gpu, "available", lambda: True)
+    config = tmp_path / "t.yaml"
+    config.write_text(f"driver: {driver}\ntracks: {{training: [oval], heldout: []}}\n")
+    out = tmp_path / "out"
+    assert main(["tournament", str(config), "--quick", "--backend", "cuda", "--quiet",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"{config}: {match}"), err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (out / "generalist").exists()
+
+
+def test_cuda_limits_are_read_from_arena_gpu(monkeypatch: pytest.MonkeyPatch) -> None:
+    from arena import gpu
+    from tournaments.backends import cuda_problem
+
+    sensor = make_controller("sensor")  # 6 inputs, 5 hidden neurons, 3 wall sensors
+    assert cuda_problem(sensor) is None
+    assert cuda_problem(make_controller("force-field")) is None
+    monkeypatch.setattr(gpu, "MAX_HIDDEN", 4)
+    assert cuda_problem(sensor) == ("hidden", "at most 4 hidden neurons on the CUDA device "
+                                              "(--backend cuda), got 5")

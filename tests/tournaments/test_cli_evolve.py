@@ -353,3 +353,23 @@ def test_a_reproduction_beyond_the_gene_bound_is_refused_before_any_run(
                     "--population 1000000: 1,000,000 x 63 genes = 63,000,000 genes a generation")
     assert not (out / "runs").exists()
 
+
+def test_cuda_backend_refuses_a_controller_beyond_the_device_before_the_run(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """evolve's controllers fit arena.gpu's kernel; where they would not (its limit lowered
+    here), the run is refused by name before it starts, fresh or resumed."""
+    from arena import gpu
+
+    monkeypatch.setattr(gpu, "available", lambda: True)
+    monkeypatch.setattr(gpu, "MAX_HIDDEN", 4)
+    out = tmp_path / "run"
+    _one_line_error(capsys, ["evolve", "--controller", "sensor", *TINY, "--backend", "cuda",
+                             "--out", str(out)],
+                    "racearena evolve: --backend cuda: --controller sensor: hidden: at most 4 "
+                    "hidden neurons on the CUDA device (--backend cuda), got 5")
+    assert not (out / "checkpoint.npz").exists()
+    assert main(["evolve", "--controller", "sensor", "--generations", "1", *TINY,
+                 "--out", str(out)]) == 0
+    _one_line_error(capsys, ["evolve", "--resume", str(out), "--generations", "2", "--quiet",
+                             "--backend", "cuda"], "--controller sensor: hidden: at most 4")

@@ -146,6 +146,23 @@ def _check_genes(config: Any, loaded: list[Any]) -> None:
                     f"{config.kind} ({why}): {problem}; lower {lower}")
 
 
+def _check_cuda(config: Any) -> None:
+    """Refuse, before the run starts, a controller whose time trials the CUDA device cannot
+    run (:func:`tournaments.backends.cuda_problem`).
+
+    Raises:
+        UserError: ``racearena evolve: --backend cuda: --controller KIND: OPTION: reason``.
+    """
+    from tournaments.backends import cuda_problem
+    from tournaments.run import make_controller
+
+    problem = cuda_problem(make_controller(config))
+    if problem is not None:
+        option, reason = problem
+        raise UserError(f"racearena evolve: --backend cuda: --controller {config.kind}: "
+                        f"{option}: {reason}")
+
+
 def run(args: argparse.Namespace) -> int:
     """``racearena evolve ...``: parse, validate, run, report."""
     import tracks
@@ -232,6 +249,8 @@ def run(args: argparse.Namespace) -> int:
             )
         _check_genes(config, loaded)
     backend = make_backend(args.backend)
+    if backend.device == "cuda":
+        _check_cuda(config if args.resume is None else stored)
     note_first_run("evolve", "trials_kernel", quiet=args.quiet)
     resumable(f"racearena evolve --resume {quoted(folder)}", folder / CHECKPOINT)
     try:

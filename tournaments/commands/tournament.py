@@ -60,6 +60,22 @@ def _config(args: argparse.Namespace) -> Any:
     return cfg
 
 
+def _check_cuda(cfg: Any, source: str) -> None:
+    """Refuse, before any stage runs, driver options whose evolutions' time trials the CUDA
+    device cannot run (:func:`tournaments.backends.cuda_problem`).
+
+    Raises:
+        UserError: ``SOURCE: driver.OPTION: reason``.
+    """
+    from agents.registry import controller_from_options
+    from tournaments.backends import cuda_problem
+
+    problem = cuda_problem(controller_from_options("sensor", dict(cfg.driver)))
+    if problem is not None:
+        option, reason = problem
+        raise UserError(f"{source}: driver.{option}: {reason}")
+
+
 def run(args: argparse.Namespace) -> int:
     """``racearena tournament ...``: parse, validate, run, report."""
     from tournaments import config as config_lib
@@ -91,6 +107,10 @@ def run(args: argparse.Namespace) -> int:
     source = str(args.config) if args.config is not None and args.resume is None else None
     backend = make_backend(args.backend, jobs=args.jobs, address=args.address,
                            quiet=args.quiet)
+    if backend.device == "cuda":
+        named = (folder / CONFIG_FILE if args.resume is not None else
+                 source if source is not None else "default.yaml")
+        _check_cuda(cfg, str(named))
     resumable(f"racearena tournament --resume {quoted(folder)}", folder / CONFIG_FILE)
     try:
         with backend:
