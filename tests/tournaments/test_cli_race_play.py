@@ -163,6 +163,25 @@ def test_an_error_shows_control_characters_of_a_name_escaped(
     assert all(c.isprintable() for c in err[:-1])
 
 
+def test_names_from_file_names_reach_the_tables_escaped(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A driver file named with a terminal escape is shown as Python writes it in the race's
+    table and in what replay says of its recording; --json keeps the name itself."""
+    d = _driver(tmp_path / "esc\x1b[31mred.json")
+    record = tmp_path / "r\x1b[0m.npz"
+    argv = ["race", "--track", "classic", "--drivers", str(d), "--steps", "5", "--quiet"]
+    assert cli.main([*argv, "--record", str(record)]) == 0
+    out = capsys.readouterr().out
+    assert "esc\\x1b[31mred" in out and f"wrote {tmp_path}/r\\x1b[0m.npz" in out
+    assert "\x1b" not in out
+    assert cli.main(["replay", str(record)]) == 0
+    out = capsys.readouterr().out
+    assert "drivers: esc\\x1b[31mred" in out and "\x1b" not in out
+    assert cli.main([*argv, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["results"][0]["driver"] == "esc\x1b[31mred"
+
+
 def test_race_record_replaces_only_an_older_replay(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     recorded = tmp_path / "r.npz"

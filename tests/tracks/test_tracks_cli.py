@@ -277,3 +277,12 @@ def test_a_file_name_the_terminal_cannot_encode_is_printed_escaped(tmp_path, mon
     monkeypatch.setattr(sys, "stdout", strict)
     assert main(["tracks", "validate", str(odd)]) == 0
     assert raw.getvalue().decode("ascii") == f"ok {tmp_path}/\\udcff.yaml\n"
+
+
+def test_validate_shows_a_terminal_escape_of_a_file_name_escaped(tmp_path, capsys):
+    good = tmp_path / "esc\x1b[31mred.yaml"
+    good.write_text(text(WALLS_DOC), encoding="utf-8")
+    assert main(["tracks", "validate", str(good)]) == 0
+    captured = capsys.readouterr()
+    assert "esc\\x1b[31mred.yaml" in captured.out
+    assert "\x1b" not in captured.out + captured.err

@@ -188,7 +188,9 @@ def play(args: argparse.Namespace) -> int:
                         f"slots, for you and {len(against)} opponents")
     outcome = play_game(track, against, _names(list(args.against)), steps=args.steps,
                         fps=args.fps, scale=args.scale, seed=args.seed)
+    from tracks.schema import printable
+
     print(f"your fitness: {outcome.fitness:.2f} after {outcome.steps} steps")
     for row in outcome.result.results:
-        print(f"{row.rank:>3}  {row.driver:<24} progress {row.progress:7.2f}")
+        print(f"{row.rank:>3}  {printable(row.driver):<24} progress {row.progress:7.2f}")
     return 0

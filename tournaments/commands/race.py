@@ -161,14 +161,17 @@ def race(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
         return 0
+    from tracks.schema import printable  # names from file names: a terminal escape, shown
+
     print(f"{result.track}: {result.steps} steps, {r.laps} laps")
     for row in result.results:
         finish = f"finished at step {row.finish_step}" if row.finish_step is not None else ""
-        print(f"{row.rank:>3}  {row.driver:<24} laps {row.laps}  progress {row.progress:7.2f}  "
-              f"walls {row.wall_hits:>3}  cars {row.car_hits:>3}  {finish}".rstrip())
+        print(f"{row.rank:>3}  {printable(row.driver):<24} laps {row.laps}  progress "
+              f"{row.progress:7.2f}  walls {row.wall_hits:>3}  cars {row.car_hits:>3}  "
+              f"{finish}".rstrip())
     for path in (args.record, args.gif):
         if path is not None:
-            print(f"wrote {path}")
+            print(f"wrote {printable(str(path))}")
     return 0
 
 

@@ -18,6 +18,7 @@ from tournaments.commands.race import (
 )
 from tournaments.config import MAX_FPS, MIN_FPS
 from tournaments.errors import UserError
+from tracks.schema import printable
 
 
 def register(subparsers: Any) -> None:
@@ -57,9 +58,10 @@ def replay(args: argparse.Namespace) -> int:
         recorded = Replay.load(args.replay)
     except ReplayError as err:
         raise UserError(str(err)) from None
-    if args.out is None:
-        print(f"{args.replay}: {recorded.track.name}, {recorded.steps} steps, "
-              f"{recorded.header.get('laps')} laps, drivers: {', '.join(recorded.drivers)}")
+    if args.out is None:  # the names come from files: a terminal escape in one is shown
+        print(printable(f"{args.replay}: {recorded.track.name}, {recorded.steps} steps, "
+                        f"{recorded.header.get('laps')} laps, drivers: "
+                        f"{', '.join(recorded.drivers)}"))
         return 0
     check_picture("replay", "scale", recorded.track, scale)
     on_frame = drawing_progress(args.out, args.quiet)
@@ -67,5 +69,5 @@ def replay(args: argparse.Namespace) -> int:
                                              fps=30.0 if args.fps is None else args.fps,
                                              on_frame=on_frame),
                  args.out)
-    print(f"wrote {args.out}")
+    print(f"wrote {printable(str(args.out))}")
     return 0

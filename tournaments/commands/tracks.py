@@ -11,6 +11,7 @@ from typing import Any
 from tournaments.commands import check_picture
 from tournaments.errors import UserError
 from tracks.atomic import write_text_atomic
+from tracks.schema import printable
 
 DEFAULT_SCALE = 2.0
 """Pixels per track unit of ``tracks render``."""
@@ -135,9 +136,9 @@ def validate(args: argparse.Namespace) -> int:
             if args.json:
                 report.append({"file": name, "ok": True, **_row(track), "warnings": warnings})
             else:
-                print(f"ok {name}")
+                print(f"ok {printable(name)}")  # a file name may hold a terminal escape
                 for warning in warnings:
-                    print(f"{name}: warning: {warning}", file=sys.stderr)
+                    print(printable(f"{name}: warning: {warning}"), file=sys.stderr)
     if args.json:
         print(json.dumps(report, indent=2))
     return 2 if failed else 0
