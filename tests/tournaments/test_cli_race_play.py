@@ -315,3 +315,33 @@ def test_play_without_a_display_is_exit_2(monkeypatch: pytest.MonkeyPatch,
     err = capsys.readouterr().err
     assert rc == 2
     assert err.strip().count("\n") == 0 and "no display" in err
+
+
+def test_race_warns_when_drivers_were_evolved_under_another_scoring(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A driver evolved with paper scoring (evolve's default on classic, in its meta) races
+    by default with gates, its aim sensor pointing elsewhere: said on stderr, in one line;
+    nothing with --scoring given or a driver evolved with gates."""
+    c = agents.SensorDriver()
+    paper = agents.save_driver(
+        agents.Driver(c, np.zeros(c.genome_size), {"scoring": "paper"}), tmp_path / "p.json")
+    gates = agents.save_driver(
+        agents.Driver(c, np.zeros(c.genome_size), {"scoring": "gates"}), tmp_path / "g.json")
+    argv = ["race", "--track", "classic", "--steps", "3", "--quiet", "--drivers"]
+    assert cli.main([*argv, str(gates), str(paper), "scripted"]) == 0
+    err = capsys.readouterr().err
+    assert err == ("racearena race: warning: p was evolved with paper scoring and this race "
+                   "scores with gates, so its aim sensor points at other aim points; add "
+                   "--scoring paper to race as evolved\n")
+    for more in (["--scoring", "gates"], ["--scoring", "paper"]):
+        assert cli.main([*argv, str(paper), *more]) == 0
+        assert capsys.readouterr().err == ""
+    assert cli.main([*argv, str(gates), "scripted", "--json"]) == 0
+    assert capsys.readouterr().err == ""
+    from tournaments.commands.race import scoring_warning
+
+    assert scoring_warning("play", [agents.load_driver(gates), SCRIPTED], ["g", "scripted"],
+                           "paper", None) == (
+        "racearena play: warning: g was evolved with gates scoring and this race scores with "
+        "paper, so its aim sensor points at other aim points")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -172,7 +173,7 @@ def play_game(
 def play(args: argparse.Namespace) -> int:
     """``play --track NAME [--against DRIVER...]``: the game; prints the fitness at the end."""
     import tracks
-    from tournaments.commands.race import _names
+    from tournaments.commands.race import _names, scoring_warning
     from tournaments.race import load_entrant
 
     if not 0 < args.scale <= 8:
@@ -186,6 +187,9 @@ def play(args: argparse.Namespace) -> int:
     if len(against) + 1 > len(track.start):
         raise UserError(f"racearena play: track {track.name!r} has {len(track.start)} start "
                         f"slots, for you and {len(against)} opponents")
+    warning = scoring_warning("play", against, _names(list(args.against)), "paper", None)
+    if warning is not None:  # play scores the paper's way, its fitness comparing with evolve's
+        print(warning, file=sys.stderr)
     outcome = play_game(track, against, _names(list(args.against)), steps=args.steps,
                         fps=args.fps, scale=args.scale, seed=args.seed)
     from tracks.schema import printable

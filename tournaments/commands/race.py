@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -48,8 +49,11 @@ def register(subparsers: Any) -> None:
                    help="step limit (default: 600 a lap)")
     p.add_argument("--start", choices=("fixed", "random"), default="fixed",
                    help="on the grid slots, or moved within the track's randomize ranges")
-    p.add_argument("--scoring", choices=("gates", "paper"), default="gates",
-                   help="progress along the track (gates) or the paper's aim points")
+    p.add_argument("--scoring", choices=("gates", "paper"),
+                   help="progress along the track (gates, the default) or the paper's aim "
+                        "points; the aim sensor points at the next aim point of the scoring, "
+                        "so a driver evolved with paper (evolve's default on classic) races "
+                        "as evolved with --scoring paper")
     p.add_argument("--seed", type=int, default=0, help="seed of random starts (default 0)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--record", type=Path, metavar="REPLAY",
@@ -100,6 +104,34 @@ def _names(specs: list[str]) -> list[str]:
     return names
 
 
+def scoring_warning(command: str, entrants: list[Any], names: list[str], scoring: str,
+                    match: str | None) -> str | None:
+    """The warning that drivers were evolved under another scoring than the race's, whose
+    aim sensor then points elsewhere (their ``meta`` ``scoring``), or None.
+
+    Args:
+        command: the command, for the message.
+        entrants: the race's entrants (drivers, or names of built-in ones).
+        names: their names, as the results show them.
+        scoring: the race's scoring.
+        match: how to race with the drivers' scoring (``--scoring paper``), if there is a way.
+    """
+    from agents.base import Driver
+    from tracks.schema import printable
+
+    other = [(name, e.meta["scoring"]) for name, e in zip(names, entrants, strict=True)
+             if isinstance(e, Driver) and e.meta.get("scoring") not in (None, scoring)
+             and isinstance(e.meta.get("scoring"), str)]
+    if not other:
+        return None
+    name, evolved = other[0]
+    more = f" (and {len(other) - 1} more)" if len(other) > 1 else ""
+    how = f"; add {match} to race as evolved" if match else ""
+    return printable(f"racearena {command}: warning: {name}{more} was evolved with {evolved} "
+                     f"scoring and this race scores with {scoring}, so its aim sensor points "
+                     f"at other aim points{how}")
+
+
 def race(args: argparse.Namespace) -> int:
     """``race --track T --drivers FILE...``: run the race, print the standings."""
     import numpy as np
@@ -125,6 +157,14 @@ def race(args: argparse.Namespace) -> int:
         check_picture("race", "gif-scale", track, scale)
     entrants = [load_entrant(spec) for spec in args.drivers]
     names = _names(list(args.drivers))
+    if args.scoring is None:  # the default, gates: said when the drivers were evolved otherwise
+        args.scoring = "gates"
+        evolved = {e.meta.get("scoring") for e in entrants if not isinstance(e, str)}
+        others = evolved & {"paper"}  # the one other scoring a race can take
+        warning = scoring_warning("race", entrants, names, "gates",
+                                  "--scoring paper" if others else None)
+        if warning is not None:
+            print(warning, file=sys.stderr)
     r = Race(track, entrants, names, laps=args.laps, steps=args.steps,
              rng=np.random.default_rng(args.seed), start=args.start, scoring=args.scoring)
     for path in (args.record, args.gif):
