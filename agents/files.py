@@ -80,6 +80,26 @@ def _document(driver: Driver) -> dict[str, Any]:
     }
 
 
+def _not_plain(value: Any, where: str = "meta") -> str | None:
+    """Where ``value`` is not plain JSON that reads back equal (a key that is not a string, a
+    tuple, which JSON writes as a list), or None; other values are left to ``json.dumps``."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if not isinstance(key, str):
+                return f"{where}: the key {key!r} is not a string"
+            problem = _not_plain(item, f"{where}.{key}")
+            if problem is not None:
+                return problem
+    elif isinstance(value, tuple):
+        return f"{where}: a tuple, which would read back as a list (give a list)"
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            problem = _not_plain(item, f"{where}[{i}]")
+            if problem is not None:
+                return problem
+    return None
+
+
 def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
     """Write ``driver`` to ``path`` atomically (a reader never sees half a file).
 
@@ -95,6 +115,9 @@ def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
     if moved.size:  # loading refuses such a file; clip the genome first
         raise DriverFileError(target, "genome", f"gene {int(moved[0])} lies outside its legal "
                               "range (Controller.clip moves genes into it)")
+    problem = _not_plain(driver.meta)
+    if problem is not None:
+        raise DriverFileError(target, "meta", f"not plain JSON ({problem})")
     try:
         text = json.dumps(_document(driver), indent=1, allow_nan=False)
     except (TypeError, ValueError) as err:

@@ -6,6 +6,7 @@ import base64
 import json
 import os
 import pickle
+import re
 from pathlib import Path
 
 import numpy as np
@@ -241,6 +242,26 @@ def test_unserialisable_meta_is_a_save_error(tmp_path: Path) -> None:
     with pytest.raises(DriverFileError, match="meta: not plain JSON"):
         save_driver(d, tmp_path / "d.json")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("meta", "reason"),
+    [
+        ({1: None}, "meta: the key 1 is not a string"),
+        ({"k": (1, 2)}, "meta.k: a tuple, which would read back as a list"),
+        ({"runs": [{"seed": 0}, {2: "x"}]}, "meta.runs[1]: the key 2 is not a string"),
+    ],
+)
+def test_meta_that_would_not_read_back_equal_is_a_save_error(
+    tmp_path: Path, meta: dict, reason: str
+) -> None:
+    d = _trained("open-loop", {})
+    with pytest.raises(DriverFileError, match=re.escape(f"meta: not plain JSON ({reason}")):
+        save_driver(Driver(d.controller, d.genome, meta), tmp_path / "d.json")
+    assert list(tmp_path.iterdir()) == []
+    plain = {"k": [1, 2], "nested": {"a": [None, True, 1.5, "x"]}}
+    saved = save_driver(Driver(d.controller, d.genome, plain), tmp_path / "d.json")
+    assert load_driver(saved).meta == plain
 
 
 def test_a_genome_that_is_not_finite_is_a_save_error(tmp_path: Path) -> None:
