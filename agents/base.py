@@ -277,7 +277,12 @@ class _OneCar:
         if name not in _FIELD_NDIM:
             raise AttributeError(name)
         src = self._source
-        value = src[name] if isinstance(src, Mapping) else getattr(src, name)
+        try:
+            value = src[name] if isinstance(src, Mapping) else getattr(src, name)
+        except (KeyError, AttributeError):
+            raise ValueError(f"observation: the field {name!r} is missing (an observation has "
+                             f"{', '.join(_FIELD_NDIM)}; a driver reads those it needs)"
+                             ) from None
         arr = np.asarray(value)
         if arr.ndim == _FIELD_NDIM[name] - 1:
             arr = arr[None]

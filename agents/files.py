@@ -25,6 +25,7 @@ import base64
 import binascii
 import json
 import os
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -49,6 +50,8 @@ MAX_FILE_BYTES = 64 * 1024 * 1024
 SENSOR_TOLERANCE = 1e-9
 
 _KEYS = ("format", "version", "kind", "options", "sensors", "genome", "meta")
+#: The white space ``genome.data`` may hold (ASCII only: any other character is refused).
+_BASE64_SPACE = re.compile(r"[ \t\r\n]+")
 
 
 class DriverFileError(ValueError):
@@ -137,7 +140,7 @@ def _parse(path: Path) -> dict[str, Any]:
     except UnreadableFileError as err:
         raise DriverFileError(path, "file", str(err)) from None
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # a byte order mark some editors write is read past
     except UnicodeDecodeError:
         raise DriverFileError(
             path, "file", "not a driver file: binary data, not UTF-8 JSON (pickle or torch file?)"
@@ -178,8 +181,8 @@ def _genome(path: Path, value: Any, expected: int) -> np.ndarray:
     data = value["data"]
     if not isinstance(data, str):
         raise DriverFileError(path, "genome.data", "must be a base64 string")
-    try:
-        raw = base64.b64decode(data.encode("ascii"), validate=True)
+    try:  # line breaks and spaces (base64's output wraps at 76 columns) are read past
+        raw = base64.b64decode(_BASE64_SPACE.sub("", data).encode("ascii"), validate=True)
     except (binascii.Error, UnicodeEncodeError):
         raise DriverFileError(path, "genome.data", "is not valid base64") from None
     if len(raw) != 8 * expected:

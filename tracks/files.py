@@ -77,6 +77,17 @@ def _finite(text: str) -> float:
     return value
 
 
+#: The most digits of an integer in a JSON file (Python's own limit on converting text).
+MAX_INT_DIGITS = 4300
+
+
+def _integer(text: str) -> int:
+    digits = len(text.lstrip("-"))
+    if digits > MAX_INT_DIGITS:
+        raise ValueError(f"an integer of {digits} digits (at most {MAX_INT_DIGITS})")
+    return int(text)
+
+
 def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in pairs:
@@ -88,7 +99,8 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 def strict_json(text: str) -> Any:
     """The JSON document ``text``, strictly: no ``NaN`` or ``Infinity``, no number beyond
-    float64 (``1e400``), no key twice in an object.
+    float64 (``1e400``), no integer of more than :data:`MAX_INT_DIGITS` digits, no key twice
+    in an object.
 
     Raises:
         ValueError: the text is not such JSON (:class:`json.JSONDecodeError` for bad syntax,
@@ -96,6 +108,6 @@ def strict_json(text: str) -> Any:
     """
     try:
         return json.loads(text, parse_constant=_no_constant, parse_float=_finite,
-                          object_pairs_hook=_unique_keys)
+                          parse_int=_integer, object_pairs_hook=_unique_keys)
     except RecursionError:
         raise ValueError("nested too deeply") from None

@@ -57,3 +57,13 @@ def test_wrong_genome_length_is_refused() -> None:
 def test_non_neural_kinds_have_no_torch_module(kind: str) -> None:
     with pytest.raises(TypeError, match="not neural"):
         _driver(kind).to_torch()
+
+
+def test_an_observation_without_a_field_the_driver_reads_names_it() -> None:
+    c = make_controller("sensor")
+    d = Driver(c, np.zeros(c.genome_size))
+    with pytest.raises(ValueError, match=r"observation: the field 'aim' is missing \(an "
+                                         r"observation has speed, wall, aim, "):
+        d.act({"speed": 1.0, "wall": [0.0, 0.0, 0.0]})
+    with pytest.raises(ValueError, match="the field 'wall' is missing"):
+        d.act(type("Obs", (), {"speed": 1.0})())

@@ -334,3 +334,25 @@ def test_loading_and_driving_a_saved_driver_imports_no_torch(tmp_path):
     run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True)
     assert run.stdout.split() == ["False"], run.stderr
+
+
+def test_a_byte_order_mark_and_wrapped_base64_are_read(tmp_path: Path) -> None:
+    """A UTF-8 BOM (some editors write one) and genes wrapped at 76 columns (GNU base64's
+    output) load as the file without them; other characters in the genes are still refused."""
+    driver = _trained("sensor", {})
+    doc = json.loads(save_driver(driver, tmp_path / "d.json").read_text())
+    data = doc["genome"]["data"]
+    doc["genome"]["data"] = "\n".join(data[i : i + 76] for i in range(0, len(data), 76)) + "\n"
+    path = tmp_path / "wrapped.json"
+    path.write_bytes(b"\xef\xbb\xbf" + json.dumps(doc, indent=1).encode("utf-8"))
+    np.testing.assert_array_equal(load_driver(path).genome, driver.genome)
+    doc["genome"]["data"] = data[:8] + "\x00" + data[8:]
+    with pytest.raises(DriverFileError, match=r"genome\.data: is not valid base64"):
+        load_driver(_write(tmp_path, doc))
+
+
+def test_an_integer_of_thousands_of_digits_is_our_own_one_line(tmp_path: Path) -> None:
+    path = tmp_path / "long.json"
+    path.write_text('{"format": "racearena-driver", "version": ' + "1" * 5000 + "}")
+    _file_error(path, r"long\.json: file: not a driver file: an integer of 5000 digits "
+                      r"\(at most 4300\)$")

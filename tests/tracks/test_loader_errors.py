@@ -610,3 +610,12 @@ def test_errors_on_generated_slots_and_gates_name_them_as_generated():
                       "the car on slot 2 of the generated grid (cars are 20 x 10)")
     other = TrackError("t.yaml", "checkpoints[1]", "is not in the drivable area")
     assert reword(other) is other
+
+
+def test_strict_json_refuses_an_integer_of_thousands_of_digits_in_its_own_words():
+    """Python's own refusal asks for sys.set_int_max_str_digits(); ours says what is wrong."""
+    from tracks.files import MAX_INT_DIGITS, strict_json
+
+    assert strict_json("-" + "9" * MAX_INT_DIGITS) == -int("9" * MAX_INT_DIGITS)
+    with pytest.raises(ValueError, match=r"^an integer of 5000 digits \(at most 4300\)$"):
+        strict_json('{"a": [' + "1" * 5000 + "]}")
