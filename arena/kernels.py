@@ -1518,13 +1518,17 @@ def move_car(kt, ox, oy, sdf, sdf_h, sdf_w, corners, t, base, inv, x, y, heading
 @numba.njit(cache=True, inline="always")
 def score_car(tpos, grid_w, grid_base, grid_max_x, grid_max_y, inv, aim_x, aim_y, cp_arc,
               c_max, cp_base, radius, n_cp, lap, inv_lap, race_laps, paper, x, y, arc,
-              next_checkpoint, passed, start_x, start_y, start_arc, finished, finish_step,
-              step):
-    """The scoring of one car at (x, y) after step number ``step``.
+              progress, next_checkpoint, passed, start_x, start_y, start_arc, finished,
+              finish_step, step):
+    """The scoring of one car at (x, y) after step number ``step``; ``arc`` ... ``finish_step``
+    are its scoring before the step. A car that has finished keeps the scoring of its finish
+    (pushed back by others, it would lose laps it completed).
 
     Returns:
         arc, progress, next checkpoint, checkpoints passed, laps, finished, finish step.
     """
+    if finished:
+        return arc, progress, next_checkpoint, passed, passed // n_cp, finished, finish_step
     s = cell_position(tpos, grid_w, grid_base, inv, grid_max_x, grid_max_y, x, y)
     new_arc = advance_arc_car(arc, s, lap, inv_lap)
     if paper:
@@ -1545,8 +1549,9 @@ def step_kernel(
     tpos, grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
     car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, pairs, paper,
     actions, drive, steer,
-    x, y, vx, vy, heading, omega, next_checkpoint, passed, arc, finished, finish_step,
-    wall_hits, car_hits, wall_contact, car_contact, start_x, start_y, start_arc, step,
+    x, y, vx, vy, heading, omega, next_checkpoint, passed, arc, progress, finished,
+    finish_step, wall_hits, car_hits, wall_contact, car_contact, start_x, start_y, start_arc,
+    step,
     out_f, out_i, out_b,
 ):
     """One whole step of every car (see :func:`arena.sim.step`): per car the dynamics and the
@@ -1600,15 +1605,15 @@ def step_kernel(
         for i in range(n):
             out_b[B_WALL_CONTACT, i] = out_b[B_WALL_CONTACT, i] or walled[i]
     for i in range(n):
-        new_arc, progress, nxt, done, laps, fin, fin_step = score_car(
+        new_arc, new_progress, nxt, done, laps, fin, fin_step = score_car(
             tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1],
             car_inv_cell[i], aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i],
             car_n_cp[i], car_lap[i], car_inv_lap[i], race_laps[i], paper,
-            out_f[F_X, i], out_f[F_Y, i], arc[i], next_checkpoint[i], passed[i], start_x[i],
-            start_y[i], start_arc[i], finished[i], finish_step[i], step,
+            out_f[F_X, i], out_f[F_Y, i], arc[i], progress[i], next_checkpoint[i], passed[i],
+            start_x[i], start_y[i], start_arc[i], finished[i], finish_step[i], step,
         )
         out_f[F_ARC, i] = new_arc
-        out_f[F_PROGRESS, i] = progress
+        out_f[F_PROGRESS, i] = new_progress
         out_i[I_NEXT, i] = nxt
         out_i[I_PASSED, i] = done
         out_i[I_LAPS, i] = laps
@@ -1966,7 +1971,7 @@ def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
         arc, progress, nxt, done, laps, fin, fin_step = score_car(
             tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1], inv,
             aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i], car_n_cp[i],
-            car_lap[i], car_inv_lap[i], race_laps[i], paper, x, y, arc, nxt, done,
+            car_lap[i], car_inv_lap[i], race_laps[i], paper, x, y, arc, progress, nxt, done,
             start_x[i], start_y[i], start_arc[i], fin, fin_step, step + 1,
         )
         still = (x == px and y == py and h == ph and vx == pvx and vy == pvy and om == pom
@@ -2092,8 +2097,8 @@ def races_kernel(
                     tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1],
                     car_inv_cell[i], aim_x, aim_y, cp_arc, c_max, car_cp_base[i],
                     car_radius[i], car_n_cp[i], car_lap[i], car_inv_lap[i], race_laps[i],
-                    paper, x[i], y[i], arc[m], nxt[m], done[m], start_x[i], start_y[i],
-                    start_arc[i], fin[m], fin_step[m], step + 1,
+                    paper, x[i], y[i], arc[m], progress[m], nxt[m], done[m], start_x[i],
+                    start_y[i], start_arc[i], fin[m], fin_step[m], step + 1,
                 )
                 w_hits[m] += wall_now and not w_contact[m]
                 c_hits[m] += car_c[i] and not c_contact[m]

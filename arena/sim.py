@@ -272,7 +272,8 @@ def step(world: World, state: CarState, actions: NDArray[np.generic]) -> CarStat
     bad = kernels.step_kernel(
         *step_args(world), discrete, drive, steer,
         state.x, state.y, state.vx, state.vy, state.heading, state.omega,
-        state.next_checkpoint, state.checkpoints_passed, state.arc, state.finished,
+        state.next_checkpoint, state.checkpoints_passed, state.arc, state.progress,
+        state.finished,
         state.finish_step, state.wall_hits, state.car_hits, state.wall_contact,
         state.car_contact, state.start_x, state.start_y, state.start_arc, new_step,
         out_f, out_i, out_b,

@@ -153,6 +153,36 @@ def test_a_race_finishes_at_the_last_checkpoint_of_the_last_lap(classic, mode):
     assert {s.finish_step[0] for s in trail[k:]} == {k + 1}
 
 
+@pytest.mark.parametrize("mode", ["paper", "gates"])
+def test_a_finished_car_keeps_the_scoring_of_its_finish(classic, mode):
+    """Driven on after its finish (towards the next aim point, in paper mode) or back over the
+    finish (gates mode; as a car pushed by others may be), a finished car keeps the laps,
+    checkpoints and progress it finished with, so a result never records fewer laps than the
+    race; the same car in a time trial changes its scoring so."""
+    results = []
+    for laps in (1, 0):
+        world = _world(classic, mode, n=1, laps=laps)
+        driver = PurePursuitDriver(world)
+        trail = _drive(world, reset(world, np.random.default_rng(0)), driver, 260)
+        key = [bool(s.finished[0]) if laps else s.laps[0] == 1 for s in trail]
+        done = trail[key.index(True)]
+        if mode == "paper":
+            after = _drive(world, done, driver, 40)
+        else:
+            after = _drive(world, done.replace(vx=done.vx * 0, vy=done.vy * 0), None, 60,
+                           action=1)
+        results.append((done, after))
+    (done, after), (lap, trial) = results
+    assert trial[-1].progress[0] != lap.progress[0]
+    if mode == "gates":
+        assert trial[-1].laps[0] == 0 and trial[-1].progress[0] < lap.progress[0] - 0.2
+    assert after[-1].x[0] != done.x[0] and after[-1].finished[0]
+    for s in after:
+        assert (s.laps[0], s.checkpoints_passed[0], s.next_checkpoint[0], s.progress[0],
+                s.finish_step[0]) == (1, done.checkpoints_passed[0], done.next_checkpoint[0],
+                                      done.progress[0], done.finish_step[0])
+
+
 def test_time_trials_never_finish(classic):
     world = _world(classic, "gates", n=1, laps=0)
     trail = _drive(world, reset(world, np.random.default_rng(0)), PurePursuitDriver(world), 260)
