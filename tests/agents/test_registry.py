@@ -55,8 +55,8 @@ def test_force_field_takes_the_track_size() -> None:
         ("sensor", {"max_reach": float("inf")}, "max_reach must be a finite number > 0"),
         ("open-loop", {"sigma": "0.1"}, "option sigma must be float"),
         ("sensor", {"max_reach": 10**400}, "option max_reach is beyond float64's range"),
-        ("force-field", {"width": 1e308, "cell": 1e-10}, "at most 1000000 cells, not inf"),
-        ("force-field", {"width": 2000, "height": 2000, "cell": 1}, "cells, not 4e\\+06"),
+        ("force-field", {"width": 1e308, "cell": 1e-10}, "at most 1,000,000 cells, got inf x "),
+        ("force-field", {"width": 2000, "height": 2000, "cell": 1}, "cells, got 2,000 x 2,000"),
     ],
 )
 def test_bad_options_are_one_line_errors(kind: str, options: dict, message: str) -> None:
