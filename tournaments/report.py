@@ -93,29 +93,39 @@ def _history(path: Path) -> np.ndarray:
                         "tournament file") from None
 
 
+def _mark(claim: Mapping[str, Any]) -> str:
+    """A claim's verdict: holds, does not hold, or not tested (and why)."""
+    if claim["holds"] is None:
+        why = claim.get("not_tested")
+        return f"<span class='muted'>not tested{f' ({_esc(why)})' if why else ''}</span>"
+    if claim["holds"]:
+        return "<span class='ok'>holds</span>"
+    return "<span class='no'>does not hold</span>"
+
+
 def _claims(evaluation: Mapping[str, Any] | None) -> str:
     if not evaluation:
         return "<p class='muted'>No evaluation yet.</p>"
     c = evaluation["claims"]
-
-    def mark(ok: bool) -> str:
-        return "<span class='ok'>holds</span>" if ok else "<span class='no'>does not hold</span>"
-
     s = c["specialist_beats_generalist"]
     g = c["generalist_beats_scratch_on_heldout"]
     laps = c["generalist_laps_on_heldout"]
     frac = "-" if s["fraction"] is None else f"{100 * s['fraction']:.0f}%"
+    beaten = [t for t, r in evaluation["tracks"].items()
+              if "specialist" in r and t not in s["tracks"]]
+    where = f"; not on {', '.join(map(_esc, beaten))}" if beaten else ""
     items = [
         f"Each specialist beats the generalist on its own track on at least 75% of the tracks: "
-        f"{len(s['tracks'])} of {s['of']} ({frac}) &mdash; {mark(s['holds'])}",
-        "The generalist beats the from-scratch specialists on the held-out tracks: "
-        + ", ".join(f"{_esc(t)} {'yes' if v else 'no'}" for t, v in g["tracks"].items())
-        + f" &mdash; {mark(g['holds'])}",
-        "The generalist drives laps on tracks it never saw: "
-        + ", ".join(f"{_esc(t)} {v:.2f} laps (a full lap in "
-                    f"{100 * laps.get('completed', {}).get(t, 0.0):.0f}% of the starts)"
-                    for t, v in laps["laps"].items())
-        + f" &mdash; {mark(laps['holds'])}",
+        f"{len(s['tracks'])} of {s['of']} ({frac}{where}) &mdash; {_mark(s)}",
+        "The generalist beats the from-scratch specialists on the held-out tracks"
+        + "".join(f"{': ' if k == 0 else ', '}{_esc(t)} {'yes' if v else 'no'}"
+                  for k, (t, v) in enumerate(g["tracks"].items()))
+        + f" &mdash; {_mark(g)}",
+        "The generalist drives laps on tracks it never saw"
+        + "".join(f"{': ' if k == 0 else ', '}{_esc(t)} {v:.2f} laps (a full lap in "
+                  f"{100 * laps.get('completed', {}).get(t, 0.0):.0f}% of the starts)"
+                  for k, (t, v) in enumerate(laps["laps"].items()))
+        + f" &mdash; {_mark(laps)}",
     ]
     return "<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul>"
 
@@ -130,6 +140,8 @@ def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
                     f"<td>{_stat(r.get('specialist'))}</td><td>{_stat(r.get('scratch'))}</td>"
                     "</tr>")
     def pooled(r: Mapping[str, Any], key: str) -> str:
+        if r.get(key) is None:  # no such drivers (no from-scratch controls)
+            return "-"
         best = r.get(f"{key}_best")
         tail = f", best {best['mean']:.2f}" if best else ""
         return f"{_stat(r.get(key))} <span class='muted'>all{tail}</span>"

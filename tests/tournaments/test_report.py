@@ -114,3 +114,51 @@ def test_the_report_can_be_rebuilt_and_copes_with_missing_stages(folder: Path, t
     run_tournament(C.parse(TINY, "t.yaml"), partial, progress=False, stop_after="evaluation")
     page = write_report(partial).read_text(encoding="utf-8")
     assert "No standings yet." in page and "Generalist versus specialists" in page
+
+
+def test_claims_without_controls_or_held_out_tracks_are_not_tested(tmp_path: Path):
+    out = tmp_path / "t"
+    text = TINY.replace("selection_trials: 1}\nevaluation", "selection_trials: 1,\n"
+                        "              scratch: false}\nevaluation")
+    run_tournament(C.parse(text, "t.yaml"), out, progress=False)
+    claims = json.loads((out / "evaluation.json").read_text())["claims"]
+    beats = claims["generalist_beats_scratch_on_heldout"]
+    assert beats == {"tracks": {}, "holds": None, "not_tested": "no from-scratch controls"}
+    assert claims["generalist_laps_on_heldout"]["holds"] in (True, False)
+    assert json.loads((out / "summary.json").read_text())["claims"] == claims
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert ("The generalist beats the from-scratch specialists on the held-out tracks &mdash; "
+            "<span class='muted'>not tested (no from-scratch controls)</span>") in page
+    # the held-out row's from-scratch cell is empty, not "- all"
+    assert "- <span class='muted'>all" not in page and "classic (held out)" in page
+
+
+def test_claims_without_held_out_tracks_are_not_tested():
+    from tournaments.stages.evaluation import claims
+
+    s = {"mean": 1.0, "completed": 1.0}
+    result = claims({"oval": {"generalist": s, "specialist": {**s, "mean": 2.0}}}, {})
+    assert result["specialist_beats_generalist"]["holds"] is True
+    for key in ("generalist_beats_scratch_on_heldout", "generalist_laps_on_heldout"):
+        assert result[key]["holds"] is None
+        assert result[key]["not_tested"] == "no held-out tracks"
+    page = _claims_html({"claims": result, "tracks": {"oval": {}}})
+    assert page.count("not tested (no held-out tracks)") == 2 and "does not hold" not in page
+
+
+def test_the_first_claim_names_the_tracks_where_it_fails():
+    from tournaments.stages.evaluation import claims
+
+    s = {"mean": 1.0, "completed": 1.0}
+    better, worse = {**s, "mean": 2.0}, {**s, "mean": 0.5}
+    training = {"oval": {"generalist": s, "specialist": better},
+                "classic": {"generalist": s, "specialist": worse},
+                "twisty": {"generalist": s, "specialist": worse}}
+    page = _claims_html({"claims": claims(training, {}), "tracks": training})
+    assert "1 of 3 (33%; not on classic, twisty) &mdash; <span class='no'>does not hold" in page
+
+
+def _claims_html(evaluation: dict[str, object]) -> str:
+    from tournaments.report import _claims
+
+    return _claims(evaluation)

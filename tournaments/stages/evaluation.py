@@ -28,6 +28,10 @@ from tournaments.stages.common import (
     write_json,
 )
 
+#: The first claim holds when the specialists beat the generalist on at least this fraction
+#: of the training tracks.
+SPECIALIST_TRACKS_FRACTION = 0.75
+
 
 def _stats(values: FloatArray) -> dict[str, float | int]:
     v = np.asarray(values, dtype=np.float64).reshape(-1)
@@ -128,7 +132,18 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
 
 
 def claims(training: Mapping[str, Any], heldout: Mapping[str, Any]) -> dict[str, Any]:
-    """What the tournament is meant to show, checked against the evaluation's means."""
+    """What the tournament is meant to show, checked against the evaluation's means.
+
+    Each claim's ``holds`` is True or False, or None when the tournament cannot test it (no
+    held-out tracks, no from-scratch controls), with ``not_tested`` saying why:
+
+    * ``specialist_beats_generalist``: a track's specialist beats the generalist when its mean
+      laps on the track are higher; holds on at least 75 % of the training tracks.
+    * ``generalist_beats_scratch_on_heldout``: on every held-out track the generalist's mean
+      is higher than the mean of every from-scratch control's trials pooled.
+    * ``generalist_laps_on_heldout``: the generalist's mean is at least 1 lap on every held-out
+      track.
+    """
     wins = [t for t, r in training.items()
             if "specialist" in r and r["specialist"]["mean"] > r["generalist"]["mean"]]
     compared = [t for t, r in training.items() if "specialist" in r]
@@ -137,18 +152,19 @@ def claims(training: Mapping[str, Any], heldout: Mapping[str, Any]) -> dict[str,
     laps = {t: r["generalist"]["mean"] for t, r in heldout.items()}
     completed = {t: r["generalist"]["completed"] for t, r in heldout.items()}
     fraction = len(wins) / len(compared) if compared else None
+    no_heldout = "no held-out tracks"
+
+    def claim(holds: bool | None, why: str, **fields: Any) -> dict[str, Any]:
+        return {**fields, "holds": holds, **({"not_tested": why} if holds is None else {})}
+
     return {
-        "specialist_beats_generalist": {
-            "tracks": wins, "of": len(compared), "fraction": fraction,
-            "holds": fraction is not None and fraction >= 0.75,
-        },
-        "generalist_beats_scratch_on_heldout": {
-            "tracks": beats, "holds": bool(beats) and all(beats.values()),
-        },
-        "generalist_laps_on_heldout": {
-            "laps": laps, "completed": completed,
-            "holds": bool(laps) and all(v >= 1.0 for v in laps.values()),
-        },
+        "specialist_beats_generalist": claim(
+            None if fraction is None else fraction >= SPECIALIST_TRACKS_FRACTION,
+            "no specialists", tracks=wins, of=len(compared), fraction=fraction),
+        "generalist_beats_scratch_on_heldout": claim(
+            all(beats.values()) if beats else None,
+            no_heldout if not heldout else "no from-scratch controls", tracks=beats),
+        "generalist_laps_on_heldout": claim(
+            all(v >= 1.0 for v in laps.values()) if laps else None, no_heldout,
+            laps=laps, completed=completed),
     }
-
-
