@@ -56,6 +56,7 @@ from tournaments.stages.common import (
     INPUTS_FILE,
     RACES_DIR,
     REPORT_FILE,
+    SELECTION,
     STANDINGS_FILE,
     STANDINGS_MD,
     SUMMARY_FILE,
@@ -310,8 +311,8 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
                 car_steps["evolution"] += int(state["job_car_steps"])
             except (KeyError, TypeError, ValueError, OverflowError) as err:
                 raise UserError(f"{path}: not a readable checkpoint ({err})") from None
-        if (folder / sub / "selection.json").is_file():
-            car_steps["evolution"] += read_json(folder / sub / "selection.json",
+        if (folder / sub / SELECTION).is_file():
+            car_steps["evolution"] += read_json(folder / sub / SELECTION,
                                                 car_steps=int)["car_steps"]
     if (folder / EVALUATION_FILE).is_file():
         evaluation = read_json(folder / EVALUATION_FILE, car_steps=int, claims=dict)

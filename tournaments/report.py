@@ -135,10 +135,12 @@ def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
         return ""
     rows = ["<tr><th class='name'>track</th><th>generalist</th><th>specialist</th>"
             "<th>from scratch</th></tr>"]
+    unchanged = evaluation.get("unchanged_specialists", [])
     for t, r in evaluation["tracks"].items():
+        same = " <span class='muted'>the generalist, unchanged*</span>" if t in unchanged else ""
         rows.append(f"<tr><td class='name'>{_esc(t)}</td><td>{_stat(r['generalist'])}</td>"
-                    f"<td>{_stat(r.get('specialist'))}</td><td>{_stat(r.get('scratch'))}</td>"
-                    "</tr>")
+                    f"<td>{_stat(r.get('specialist'))}{same}</td>"
+                    f"<td>{_stat(r.get('scratch'))}</td></tr>")
     def pooled(r: Mapping[str, Any], key: str) -> str:
         if r.get(key) is None:  # no such drivers (no from-scratch controls)
             return "-"
@@ -155,6 +157,11 @@ def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
             "On a training track: that track's specialist and from-scratch specialist; on a "
             "held-out track: every specialist and every from-scratch specialist pooled, and "
             "the best single one's mean.</p>")
+    if unchanged:
+        note += ("<p class='muted'>* The final selection of the specialist of "
+                 f"{', '.join(map(_esc, unchanged))} kept the generalist it started from: no "
+                 "evolved candidate did better on the selection's starts, so the two drive "
+                 "alike and their figures are the same.</p>")
     return "<table>" + "".join(rows) + "</table>" + note
 
 

@@ -122,6 +122,32 @@ def test_outputs_and_their_schema(finished: Path):
     assert summary["racearena"] == importlib.metadata.version("racearena")
 
 
+def test_the_final_selection_names_its_candidates(finished: Path):
+    generalist = load_driver(finished / "drivers" / "generalist.json")
+    unchanged = []
+    for folder in [finished / "generalist", *(finished / "specialists").iterdir()]:
+        selection = json.loads((folder / "selection.json").read_text())
+        names, winner = selection["candidates"], selection["winner"]
+        assert len(names) == len(selection["laps"]) and selection["selected"] == names[winner]
+        assert names[0].startswith("finalist 1") and any("best ever" in n for n in names)
+        driver = load_driver(finished / "drivers" / f"{folder.name}.json")
+        assert driver.meta["selected"] == names[winner]
+        if folder.name.startswith("specialist-"):  # started from the generalist
+            assert "generalist" in names[-1]
+            same = np.array_equal(driver.genome, generalist.genome)
+            assert selection["unchanged"] is driver.meta["unchanged"] is same
+            assert same is ("generalist" in names[winner])
+            if same:
+                unchanged.append(folder.name.removeprefix("specialist-"))
+        else:
+            assert "unchanged" not in selection and "generalist" not in " ".join(names)
+    ev = json.loads((finished / "evaluation.json").read_text())
+    assert ev["unchanged_specialists"] == unchanged == ["classic"]  # this tiny tournament's
+    page = (finished / "report.html").read_text(encoding="utf-8")
+    assert page.count("the generalist, unchanged*") == 1
+    assert "* The final selection of the specialist of classic kept the generalist" in page
+
+
 class _Interrupted(Exception):
     pass
 

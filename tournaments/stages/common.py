@@ -36,6 +36,7 @@ RACES_DIR = "races"
 REPLAYS_DIR = "replays"
 CHECKPOINT = "checkpoint.npz"
 HISTORY = "history.csv"
+SELECTION = "selection.json"
 #: Columns of an evolution's ``history.csv``.
 HISTORY_COLUMNS = ("generation", "tracks", "best", "mean", "median", "worst", "seconds")
 #: The name of the evolved generalist and the baseline in standings.
@@ -180,6 +181,7 @@ __all__ = [
     "RACES_DIR",
     "REPLAYS_DIR",
     "REPORT_FILE",
+    "SELECTION",
     "STANDINGS_FILE",
     "STANDINGS_MD",
     "SUMMARY_FILE",

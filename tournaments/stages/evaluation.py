@@ -114,6 +114,9 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
                 row[key] = p
                 row[f"{key}_best"] = max((table[n][t] for n in group), key=lambda s: s["mean"])
         heldout[t] = row
+    # A specialist whose final selection kept its starting genome drives as the generalist.
+    unchanged = [t for t in ts.training if f"specialist-{t}" in drivers and np.array_equal(
+        drivers[f"specialist-{t}"].genome, drivers[GENERALIST].genome)]
     data = {
         "unit": "laps: progress (checkpoints passed plus the fraction of the way to the next) "
                 "divided by the track's checkpoints per lap, after `steps` steps",
@@ -121,6 +124,7 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
         "trials": e.trials,
         "start": "random (the same starts for every driver)",
         "fixed_start_tracks": list(ts.fixed_starts),
+        "unchanged_specialists": unchanged,
         "tracks": training,
         "heldout": heldout,
         "drivers": table,

@@ -38,6 +38,7 @@ from tournaments.stages.common import (
     GENERALIST,
     HISTORY,
     HISTORY_COLUMNS,
+    SELECTION,
     TAG_SELECT,
     TAG_STARTS,
     TAG_STRATEGY,
@@ -100,6 +101,8 @@ class EvolutionSpec:
     """The tournament's seed."""
     start: FloatArray | None = field(default=None, compare=False)
     """(G,) the genome evolution starts from (None: the controller's initial one)."""
+    start_name: str = "generalist"
+    """What the final selection calls ``start``."""
 
 
 class Evolution:
@@ -209,17 +212,40 @@ class Evolution:
                                   + [repr(v) for v in row[2:]]))
         write_text(self.folder / HISTORY, "\n".join(lines) + "\n")
 
+    def _candidates(self) -> tuple[list[FloatArray], list[str]]:
+        """The final selection's candidates without repeats, and their names: ``finalist 1``
+        (the last generation's best) to ``finalist k``, ``best ever`` (of any generation) and
+        the starting genome's (``generalist``); a genome that is two of them is named by
+        both (``finalist 1 = best ever``)."""
+        rows = [(f"finalist {k + 1}", g) for k, g in enumerate(self.top)]
+        rows.append(("best ever", self.es.best_ever_genome))
+        if self.spec.start is not None:
+            rows.append((self.spec.start_name, np.asarray(self.spec.start)))
+        unique: list[FloatArray] = []
+        names: list[str] = []
+        for name, r in rows:
+            same = next((k for k, u in enumerate(unique) if np.array_equal(r, u)), None)
+            if same is None:
+                unique.append(np.asarray(r, dtype=np.float64))
+                names.append(name)
+            else:
+                names[same] += f" = {name}"
+        return unique, names
+
     def candidates(self) -> FloatArray:
         """(C, G) the final selection's candidates: the last generation's best, the best ever,
-        and the starting genome, without repeats."""
-        rows = [*self.top, self.es.best_ever_genome]
-        if self.spec.start is not None:
-            rows.append(np.asarray(self.spec.start))
-        unique: list[FloatArray] = []
-        for r in rows:
-            if not any(np.array_equal(r, u) for u in unique):
-                unique.append(np.asarray(r, dtype=np.float64))
-        return np.stack(unique)
+        and the starting genome, without repeats (:meth:`candidate_names` names them)."""
+        return np.stack(self._candidates()[0])
+
+    def candidate_names(self) -> list[str]:
+        """(C,) the names of :meth:`candidates`, in their order (``finalist 1``, ...,
+        ``best ever``, ``generalist``; ``finalist 1 = best ever`` for one genome that is
+        both)."""
+        return self._candidates()[1]
+
+    def unchanged(self, genome: FloatArray) -> bool:
+        """Whether ``genome`` is the one the run started from (the generalist, unchanged)."""
+        return self.spec.start is not None and np.array_equal(genome, self.spec.start)
 
     def selection(self) -> EvalTask:
         """The final selection: every candidate on every track of the run, fresh starts."""
@@ -259,15 +285,20 @@ def _finish(runs: Sequence[Evolution], backend: Backend, out: Path,
         laps = fit.laps
         winner = int(np.argmax(laps))
         genome = r.candidates()[winner]
+        names = r.candidate_names()
+        kept = {} if r.spec.start is None else {"unchanged": r.unchanged(genome)}
         info = {
             **meta(r),
             "selection_laps": float(laps[winner]),
             "candidates": len(laps),
+            "selected": names[winner],
+            **kept,
             "generations": r.es.generation,
             "tracks_in_use": [r.spec.tracks[i] for i in range(r.active)],
         }
-        write_json(r.folder / "selection.json", {"laps": laps.tolist(), "winner": winner,
-                                                  "car_steps": fit.car_steps})
+        write_json(r.folder / SELECTION, {
+            "candidates": names, "laps": laps.tolist(), "winner": winner,
+            "selected": names[winner], **kept, "car_steps": fit.car_steps})
         (out / DRIVERS_DIR).mkdir(parents=True, exist_ok=True)
         save_driver(Driver(r.controller, genome, info), out / DRIVERS_DIR / f"{r.spec.label}.json")
     return {r.spec.label: load_driver(out / DRIVERS_DIR / f"{r.spec.label}.json").meta
