@@ -206,8 +206,10 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
                 progress: bool, stop_after: str | None) -> dict[str, Any]:
     """The stages of :func:`run_tournament` into ``folder`` (prepared and locked)."""
     log = Log(progress)
-    timings: dict[str, float] = {}
-    previous = _previous_summary(folder / SUMMARY_FILE)
+    # Each stage's time, summed over the sessions that computed its results
+    # (:func:`_count_stage`); summary.json is rewritten after every stage and interruption.
+    seconds = dict(_previous_summary(folder / SUMMARY_FILE).get("stage_seconds", {}))
+    complete = _complete_stages(config, ts, folder)
 
     drivers: dict[str, Driver] = {}
     started = time.perf_counter()
@@ -215,11 +217,20 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
     def timed(name: str, fn: Callable[[], Any]) -> Any:
         log(f"stage {STAGES.index(name) + 1}/{len(STAGES)}: {name}")
         begun = time.perf_counter()
-        value = fn()
-        timings[name] = time.perf_counter() - begun
-        # After every stage, so that a session interrupted later still counts its time.
-        write_json(folder / SUMMARY_FILE, _summary(config, folder, ts, backend, timings,
-                                                   previous, time.perf_counter() - started,
+        try:
+            value = fn()
+        except BaseException:
+            # An interrupted stage keeps what it wrote, and the time it took to write it.
+            if name not in REDONE:
+                _count_stage(seconds, name, time.perf_counter() - begun, complete)
+                try:
+                    write_json(folder / SUMMARY_FILE, _summary(config, folder, ts, backend,
+                                                               seconds, drivers))
+                except (UserError, OSError):  # the interruption is what is reported
+                    pass
+            raise
+        _count_stage(seconds, name, time.perf_counter() - begun, complete)
+        write_json(folder / SUMMARY_FILE, _summary(config, folder, ts, backend, seconds,
                                                    drivers))
         return value
 
@@ -248,9 +259,12 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
         field: list[EntrantSpec] = []
         if racing:
             field = entrants(config, drivers)
-            warmup.finish(compiling, log=log)
-            track_results = timed("races", lambda: races_stage(config, ts, folder, backend,
-                                                               log, field))
+
+            def races() -> list[dict[str, Any]]:
+                warmup.finish(compiling, log=log)  # waiting for the kernels is the races'
+                return races_stage(config, ts, folder, backend, log, field)
+
+            track_results = timed("races", races)
             if not stop("races"):
                 result["standings"] = timed("standings", lambda: standings_stage(
                     config, ts, folder, log, [e.name for e in field], track_results))
@@ -262,11 +276,44 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
                 timed("report", lambda: write_report(folder, log=log))
     finally:
         warmup.stop(compiling)
-    wall = time.perf_counter() - started
-    summary_data = _summary(config, folder, ts, backend, timings, previous, wall, drivers)
+    summary_data = _summary(config, folder, ts, backend, seconds, drivers)
     write_json(folder / SUMMARY_FILE, summary_data)
-    log(f"done in {wall:.0f} s; outputs in {folder}")
+    log(f"done in {time.perf_counter() - started:.0f} s; outputs in {folder}")
     return summary_data
+
+
+#: Stages computed again by every session (from the results of the others), whose time is
+#: that of their last computation.
+REDONE = ("standings", "report")
+
+
+def _complete_stages(config: TournamentConfig, ts: TrackSet, folder: Path) -> set[str]:
+    """The stages of :data:`STAGES` but :data:`REDONE` whose results are all in ``folder``:
+    a session passes over them and adds nothing to their time."""
+    done = set()
+    labels = [f"{kind}-{t}" for t in ts.training
+              for kind in ("specialist", *(("scratch",) if config.specialists.scratch else ()))]
+    if (folder / DRIVERS_DIR / f"{GENERALIST}.json").is_file():
+        done.add("generalist")
+    if all((folder / DRIVERS_DIR / f"{n}.json").is_file() for n in labels):
+        done.add("specialists")
+    if (folder / EVALUATION_FILE).is_file():
+        done.add("evaluation")
+    if all((folder / RACES_DIR / f"{t}.json").is_file() for t in ts.raced):
+        done.add("races")
+    return done
+
+
+def _count_stage(seconds: dict[str, float], name: str, spent: float, complete: set[str]
+                 ) -> None:
+    """Count ``spent`` seconds of a session's stage ``name`` into ``seconds`` (the stages' times
+    summed over sessions): added to what earlier sessions spent on it, nothing when it was
+    complete before the session began, in place of the earlier time for a :data:`REDONE`
+    stage."""
+    if name in REDONE:
+        seconds[name] = spent
+    elif name not in complete:
+        seconds[name] = seconds.get(name, 0.0) + spent
 
 
 def _races_warmup(config: TournamentConfig, ts: TrackSet) -> dict[str, Any]:
@@ -295,12 +342,9 @@ def _previous_summary(path: Path) -> dict[str, Any]:
 
 
 def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Backend,
-             timings: Mapping[str, float], previous: Mapping[str, Any], wall: float,
-             drivers: Mapping[str, Driver]) -> dict[str, Any]:
-    """``summary.json``: timings per stage (summed over resumed sessions), car-steps, claims."""
-    seconds = dict(previous.get("stage_seconds", {}))
-    for k, v in timings.items():
-        seconds[k] = seconds.get(k, 0.0) + v
+             seconds: Mapping[str, float], drivers: Mapping[str, Driver]) -> dict[str, Any]:
+    """``summary.json``: time per stage (summed over sessions, :func:`_count_stage`) and in all,
+    car-steps, claims."""
     car_steps = {"evolution": 0, "evaluation": 0, "races": 0}
     for label in drivers:
         sub = GENERALIST if label == GENERALIST else f"specialists/{label}"
@@ -331,8 +375,8 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
         "backend": backend.name,
         "workers": backend.workers,
         "racearena": package_version(),
-        "wall_seconds": float(previous.get("wall_seconds", 0.0)) + wall,
-        "stage_seconds": seconds,
+        "wall_seconds": total,
+        "stage_seconds": dict(seconds),
         "car_steps": car_steps,
         "car_steps_per_second": (sum(car_steps.values()) / total) if total > 0 else None,
         "drivers": sorted(drivers),

@@ -367,7 +367,8 @@ def _facts(config: Mapping[str, Any], summary: Mapping[str, Any] | None) -> str:
     ]
     if summary:
         workers = int(summary["workers"])
-        lines.append(f"wall time {summary['wall_seconds']:.0f} s to the standings (this page "
+        spent = summary["wall_seconds"] - summary["stage_seconds"].get("report", 0.0)
+        lines.append(f"wall time {spent:.0f} s to the standings (this page "
                      f"aside; summary.json has the whole) on the {summary['backend']} backend "
                      f"({workers} worker{'' if workers == 1 else 's'})")
     return "<p class='muted'>" + "<br>".join(lines) + "</p>"

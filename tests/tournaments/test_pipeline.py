@@ -182,9 +182,31 @@ def test_an_interrupted_tournament_resumes_to_the_same_result(finished: Path, tm
     summary = run_tournament(cfg, out, resume=True, progress=False)
     _same(finished, out)
     if before:  # interrupted after the generalist: its session's time still counts
-        assert before["stage_seconds"]["generalist"] > 0
-        assert summary["wall_seconds"] > before["wall_seconds"]
-        assert summary["stage_seconds"]["generalist"] > before["stage_seconds"]["generalist"]
+        interrupted = {5: "specialists", 7: "evaluation", 9: "races"}[budget]
+        seconds, earlier = summary["stage_seconds"], before["stage_seconds"]
+        assert earlier["generalist"] > 0 and earlier[interrupted] > 0  # up to the interruption
+        assert seconds[interrupted] > earlier[interrupted]  # and the resumed session's added
+        assert seconds["generalist"] == earlier["generalist"]  # complete: not counted again
+        assert summary["wall_seconds"] == pytest.approx(sum(seconds.values()))
+
+
+def test_resuming_a_finished_stage_adds_no_time(tmp_path: Path):
+    cfg = _config(tmp_path)
+    out = tmp_path / "out"
+    first = run_tournament(cfg, out, progress=False, stop_after="races")
+    second = run_tournament(cfg, out, resume=True, progress=False)
+    third = run_tournament(cfg, out, resume=True, progress=False)
+    for summary in (first, second, third):
+        assert summary["wall_seconds"] == pytest.approx(sum(summary["stage_seconds"].values()))
+    computed = ("generalist", "specialists", "evaluation", "races")
+    for stage in computed:  # the resumes pass over the complete stages
+        assert first["stage_seconds"][stage] == second["stage_seconds"][stage] \
+            == third["stage_seconds"][stage]
+    # standings and report, computed again by every session, count their last computation
+    assert set(third["stage_seconds"]) == set(STAGES)
+    redone = sum(third["stage_seconds"][s] for s in ("standings", "report"))
+    assert third["wall_seconds"] == pytest.approx(
+        sum(first["stage_seconds"][s] for s in computed) + redone)
 
 
 def test_stop_after_and_resume(finished: Path, tmp_path: Path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 from typing import Any
 
@@ -112,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
                  source if source is not None else "default.yaml")
         _check_cuda(cfg, str(named))
     resumable(f"racearena tournament --resume {quoted(folder)}", folder / CONFIG_FILE)
+    begun = time.perf_counter()
     try:
         with backend:
             summary = run_tournament(cfg, folder, resume=args.resume is not None,
@@ -129,8 +131,9 @@ def run(args: argparse.Namespace) -> int:
         workers = summary["workers"]
         where = (f"{workers} worker{'s' if workers != 1 else ''}" if summary["backend"] != "serial"
                  else "this process")
-        print(f"{folder}: tournament done in {summary['wall_seconds']:.0f} s "
-              f"({summary['backend']}, {where}); see "
+        now = time.perf_counter() - begun
+        print(f"{folder}: tournament done: {summary['wall_seconds']:.0f} s of computing in "
+              f"all, {now:.0f} s this run ({summary['backend']}, {where}); see "
               f"{folder / 'report.html'}" if args.stop_after is None else
               f"{folder}: stopped after {args.stop_after}")
     return 0
