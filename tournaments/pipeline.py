@@ -76,6 +76,7 @@ from tournaments.stages.evolution import (
 from tournaments.stages.races import (
     TrackRacesTask,
     check_races,
+    entrant_sources,
     entrants,
     race_records,
     race_track,
@@ -259,15 +260,17 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
         field: list[EntrantSpec] = []
         if racing:
             field = entrants(config, drivers)
+            sources = entrant_sources(config, drivers)
 
             def races() -> list[dict[str, Any]]:
                 warmup.finish(compiling, log=log)  # waiting for the kernels is the races'
-                return races_stage(config, ts, folder, backend, log, field)
+                return races_stage(config, ts, folder, backend, log, field, sources)
 
             track_results = timed("races", races)
             if not stop("races"):
                 result["standings"] = timed("standings", lambda: standings_stage(
-                    config, ts, folder, log, [e.name for e in field], track_results))
+                    config, ts, folder, log, [e.name for e in field], track_results,
+                    sources))
             if stop_after not in ("races", "standings"):
                 from tournaments.report import write_report
 
@@ -399,6 +402,7 @@ __all__ = [
     "TrackSet",
     "check_races",
     "claims",
+    "entrant_sources",
     "entrants",
     "evaluation_stage",
     "generalist_stage",

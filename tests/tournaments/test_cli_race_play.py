@@ -49,6 +49,17 @@ def test_race_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert winner["laps"] == 1 and isinstance(winner["finish_step"], int)
 
 
+def test_race_json_maps_each_name_to_its_file(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    a, b = _driver(tmp_path / "e2" / "best.json"), _driver(tmp_path / "e3a" / "best.json")
+    rc = cli.main(["race", "--track", "oval", "--drivers", str(a), str(b), "scripted",
+                   "--steps", "20", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["drivers"] == {"best": str(a), "best#2": str(b), "scripted": "built-in"}
+    assert {r["driver"] for r in out["results"]} == set(out["drivers"])
+
+
 def test_race_record_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     replay, gif = tmp_path / "r.npz", tmp_path / "r.gif"
     rc = cli.main(["race", "--track", "classic", "--drivers", "scripted", "scripted",

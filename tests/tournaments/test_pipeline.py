@@ -74,7 +74,9 @@ def _strip(text: str) -> list[list[str]]:
 
 def _same(a: Path, b: Path) -> None:
     for name in RESULTS:
-        x, y = (a / name).read_text(), (b / name).read_text()
+        # the saved driver's file, which each test keeps in its own folder, named as "ROOT"
+        x = (a / name).read_text().replace(str(a.parent), "ROOT")
+        y = (b / name).read_text().replace(str(b.parent), "ROOT")
         if name.endswith(".csv"):
             assert _strip(x) == _strip(y), name
         else:
@@ -120,6 +122,38 @@ def test_outputs_and_their_schema(finished: Path):
     assert set(summary["stage_seconds"]) == set(STAGES)
     assert summary["car_steps"]["evolution"] > 0 and summary["car_steps"]["races"] > 0
     assert summary["racearena"] == importlib.metadata.version("racearena")
+
+
+def test_entrants_map_to_their_files(finished: Path, tmp_path: Path):
+    sources = {"generalist": "drivers/generalist.json",
+               "specialist-classic": "drivers/specialist-classic.json",
+               "specialist-oval": "drivers/specialist-oval.json",
+               "old": str(finished.parent / "old.json"), "scripted": "built-in"}
+    assert json.loads((finished / "standings.json").read_text())["drivers"] == sources
+    for track in ("oval", "twisty"):
+        assert json.loads((finished / "races" / f"{track}.json").read_text())["drivers"] \
+            == sources
+    assert f"`old`: {finished.parent / 'old.json'}" in (finished / "standings.md").read_text()
+    # Saved drivers race under their files' names, numbered when the name is taken.
+    from tournaments.stages.races import entrant_sources, entrants
+
+    cfg = _config(tmp_path)
+    files = [tmp_path / "e2" / "best.json", tmp_path / "e3a" / "best.json",
+             tmp_path / "generalist.json", tmp_path / "scripted.json"]
+    for path in files:
+        path.parent.mkdir(exist_ok=True)
+        shutil.copy(tmp_path / "old.json", path)
+    cfg = dataclasses.replace(cfg, races=dataclasses.replace(
+        cfg.races, drivers=tuple(map(str, files))))
+    drivers = {n: load_driver(finished / "drivers" / f"{n}.json")
+               for n in ("generalist", "specialist-classic", "scratch-classic")}
+    sources = entrant_sources(cfg, drivers)
+    assert sources == {"generalist": "drivers/generalist.json",
+                       "specialist-classic": "drivers/specialist-classic.json",
+                       "best": str(files[0]), "best#2": str(files[1]),
+                       "generalist#2": str(files[2]), "scripted#2": str(files[3]),
+                       "scripted": "built-in"}
+    assert [e.name for e in entrants(cfg, drivers)] == list(sources)
 
 
 def test_the_final_selection_names_its_candidates(finished: Path):

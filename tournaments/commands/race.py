@@ -138,7 +138,7 @@ def race(args: argparse.Namespace) -> int:
 
     import tracks
     from arena.replay import ReplayRecorder
-    from tournaments.race import Race, load_entrant, run_race
+    from tournaments.race import SCRIPTED, Race, load_entrant, run_race
     from tracks.io import MAX_LAPS
 
     check_range("race", "laps", args.laps, 0, MAX_LAPS)
@@ -198,8 +198,10 @@ def race(args: argparse.Namespace) -> int:
             on_frame = drawing_progress(args.gif, args.quiet)
             write_output(lambda: replay.save_video(args.gif, every=every, scale=scale,
                                                    on_frame=on_frame), args.gif)
-    if args.json:
-        print(json.dumps(result.to_json(), indent=2))
+    if args.json:  # drivers: each result's name -> the driver file it was given as
+        sources = {n: ("built-in" if spec == SCRIPTED else spec)
+                   for n, spec in zip(names, args.drivers, strict=True)}
+        print(json.dumps({**result.to_json(), "drivers": sources}, indent=2))
         return 0
     from tracks.schema import printable  # names from file names: a terminal escape, shown
 

@@ -31,6 +31,7 @@ from tournaments.schedule import summary, track_schedule
 from tournaments.stages.common import (
     BASELINE,
     CONFIG_FILE,
+    DRIVERS_DIR,
     RACES_DIR,
     REPLAYS_DIR,
     STANDINGS_FILE,
@@ -104,6 +105,31 @@ def race_track(task: TrackRacesTask) -> dict[str, Any]:
     }
 
 
+#: What :func:`entrant_sources` gives for the scripted baseline.
+BUILT_IN = "built-in"
+
+
+def _saved_names(config: TournamentConfig, taken: set[str]) -> list[tuple[str, str]]:
+    """``(name, path)`` of every saved driver of ``races.drivers``: its file's stem, with
+    ``#2``, ``#3``, ... added while the name is in ``taken`` (the names before it)."""
+    out = []
+    taken = set(taken)
+    for path in config.races.drivers:
+        base = Path(path).stem
+        name, k = base, 2
+        while name in taken:
+            name, k = f"{base}#{k}", k + 1
+        taken.add(name)
+        out.append((name, path))
+    return out
+
+
+def _own_names(config: TournamentConfig, drivers: Mapping[str, Driver]) -> list[str]:
+    """The tournament's own drivers that race: the generalist, the specialists (and the
+    from-scratch ones with ``races.scratch``)."""
+    return [n for n in drivers if not n.startswith("scratch-") or config.races.scratch]
+
+
 def entrants(config: TournamentConfig, drivers: Mapping[str, Driver]) -> list[EntrantSpec]:
     """Everyone racing: the generalist, the specialists, (the controls,) saved drivers, the
     baseline.
@@ -111,22 +137,27 @@ def entrants(config: TournamentConfig, drivers: Mapping[str, Driver]) -> list[En
     Raises:
         UserError: a saved driver file cannot be read (one line naming the file).
     """
-    out = [EntrantSpec.from_driver(n, d) for n, d in drivers.items()
-           if not n.startswith("scratch-") or config.races.scratch]
-    taken = {e.name for e in out} | {BASELINE}
-    for path in config.races.drivers:
+    out = [EntrantSpec.from_driver(n, drivers[n]) for n in _own_names(config, drivers)]
+    for name, path in _saved_names(config, {e.name for e in out} | {BASELINE}):
         try:
             d = load_driver(path)
         except DriverFileError as err:
             raise UserError(" ".join(str(err).splitlines())) from None
-        base = Path(path).stem
-        name, k = base, 2
-        while name in taken:
-            name, k = f"{base}#{k}", k + 1
-        taken.add(name)
         out.append(EntrantSpec.from_driver(name, d))
     if config.races.baseline:
         out.append(EntrantSpec(BASELINE))
+    return out
+
+
+def entrant_sources(config: TournamentConfig, drivers: Mapping[str, Driver]) -> dict[str, str]:
+    """Where each entrant of :func:`entrants` comes from, by name: the tournament's own driver
+    file (``drivers/<name>.json``, in its folder), a saved driver's file as ``races.drivers``
+    gives it, or :data:`BUILT_IN` for the scripted baseline."""
+    own = _own_names(config, drivers)
+    out = {n: f"{DRIVERS_DIR}/{n}.json" for n in own}
+    out.update(_saved_names(config, set(own) | {BASELINE}))
+    if config.races.baseline:
+        out[BASELINE] = BUILT_IN
     return out
 
 
@@ -159,8 +190,10 @@ def check_races(config: TournamentConfig, ts: TrackSet, source: str = CONFIG_FIL
 
 
 def races_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend: Backend, log: Log,
-                field: Sequence[EntrantSpec]) -> list[dict[str, Any]]:
-    """Stage 4: qualifying and races per track -> ``races/<track>.json``, replays."""
+                field: Sequence[EntrantSpec], sources: Mapping[str, str] | None = None
+                ) -> list[dict[str, Any]]:
+    """Stage 4: qualifying and races per track -> ``races/<track>.json`` (with ``sources``,
+    :func:`entrant_sources`, as its ``drivers``), replays."""
     r = config.races
     if len(field) != check_races(config, ts):  # pragma: no cover - the two counts agree
         raise ValueError("the entrants differ from the configuration's")
@@ -182,6 +215,8 @@ def races_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend: Back
             replay = result.pop("replay")
             if replay is not None:
                 _save_replay(out / REPLAYS_DIR / f"{t}.npz", ts.entry(t), result, replay, r.laps)
+            if sources is not None:
+                result["drivers"] = dict(sources)
             write_json(folder / f"{t}.json", result)
             done += 1
             if bar is not None:
@@ -237,9 +272,10 @@ def race_records(track_results: Sequence[Mapping[str, Any]], ts: TrackSet) -> li
 
 
 def standings_stage(config: TournamentConfig, ts: TrackSet, out: Path, log: Log,
-                    names: Sequence[str], track_results: Sequence[Mapping[str, Any]]
-                    ) -> dict[str, Any]:
-    """Stage 5: ``standings.json`` and ``standings.md``."""
+                    names: Sequence[str], track_results: Sequence[Mapping[str, Any]],
+                    sources: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """Stage 5: ``standings.json`` (with ``sources``, :func:`entrant_sources`, as its
+    ``drivers``) and ``standings.md``."""
     s = config.standings
     log(f"standings of {sum(len(t['races']) for t in track_results)} races "
         f"({s.bootstrap} bootstrap resamples)")
@@ -247,8 +283,15 @@ def standings_stage(config: TournamentConfig, ts: TrackSet, out: Path, log: Log,
                      bootstrap=s.bootstrap, confidence=s.confidence,
                      rng=task_rng((config.seed, TAG_BOOTSTRAP)))
     data["tracks"] = list(ts.raced)
+    text = markdown(data, f"Standings: {config.name}")
+    if sources is not None:
+        data["drivers"] = dict(sources)
+        saved = [(n, f) for n, f in sources.items()
+                 if f != BUILT_IN and not f.startswith(f"{DRIVERS_DIR}/")]
+        if saved:  # the names of saved drivers are their files' names, renamed when taken
+            text += "\nSaved drivers: " + "; ".join(f"`{n}`: {f}" for n, f in saved) + "\n"
     write_json(out / STANDINGS_FILE, data)
-    write_text(out / STANDINGS_MD, markdown(data, f"Standings: {config.name}"))
+    write_text(out / STANDINGS_MD, text)
     return data
 
 
