@@ -869,15 +869,15 @@ def sweep_push(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, c
     there in sub-steps of at most ``max_substep_travel`` that are each settled against the
     walls (with their bounce), as the move of a step is: a push may be deeper than the
     thinnest wall, and pushed straight there the car would be settled out on its far side.
-    A push that cannot reach a wall is left as it is. Updates ``x, y, vx, vy, om, wnx, wny,
-    walled`` (N,) at ``c`` in place."""
+    A push no longer than one sub-step, or that cannot reach a wall, is left as it is (the
+    settling of the pushed cars after the pass does what one sub-step would). Updates ``x, y,
+    vx, vy, om, wnx, wny, walled`` (N,) at ``c`` in place."""
     dx = x[c] - x_from
     dy = y[c] - y_from
+    n = math.ceil(length(dx, dy) / kt[MAX_SUBSTEP_TRAVEL])
     base, inv, t = car_sdf_base[c], car_inv_cell[c], track_id[c]
-    if (dx == 0.0 and dy == 0.0) or not near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x_from,
-                                                  y_from, dx, dy, 0.0):
+    if n <= 1 or not near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x_from, y_from, dx, dy, 0.0):
         return
-    n = max(1, math.ceil(length(dx, dy) / kt[MAX_SUBSTEP_TRAVEL]))
     step_x, step_y = dx / n, dy / n
     px, py = x_from, y_from
     passes = int(kt[CONTACT_ITERATIONS])
