@@ -111,6 +111,38 @@ def test_resume_with_other_settings(capsys: pytest.CaptureFixture[str], tmp_path
     _one_line_error(capsys, argv, "--resume")  # the folder already holds a run
 
 
+def test_resume_takes_every_setting_equal_to_the_stored_one(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    argv = ["evolve", "--controller", "sensor", "--algorithm", "cmaes", "--generations", "1",
+            *TINY, "--sigma0", "2", "--no-aim-sensor", "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    capsys.readouterr()
+    # Every setting the run was made with is accepted again, --out naming the folder too.
+    assert main(["evolve", "--resume", str(out), *argv[1:], "--generations", "2"]) == 0
+    resume = ["evolve", "--resume", str(out), "--quiet"]
+    checkpoint = out / "checkpoint.npz"
+    for given, message in [
+        (["--steps", "41"], "--steps: the run was made with 40, not 41"),
+        (["--sigma0", "2.5"], "--sigma0: the run was made with 2.0, not 2.5"),
+        (["--population", "5"], "--population: the run was made with 6, not 5"),
+        (["--controller", "newtonian"], "--controller: the run was made with sensor, not "
+                                        "newtonian"),
+        (["--tracks", "oval"], "--tracks: the run was made with classic, not oval"),
+        (["--no-wall-sensors"], "--no-wall-sensors: the run was made with wall sensors"),
+    ]:
+        _one_line_error(capsys, [*resume, *given], f"{checkpoint}: {message}")
+    _one_line_error(capsys, [*resume, "--out", str(tmp_path / "other")],
+                    f"racearena evolve: --out {tmp_path / 'other'} is not the --resume folder "
+                    f"{out}")
+    paper = tmp_path / "paper"
+    assert main(["evolve", "--controller", "sensor", "--generations", "1", *TINY, "--out",
+                 str(paper), "--quiet"]) == 0
+    _one_line_error(capsys, ["evolve", "--resume", str(paper), "--sigma0", "3"],
+                    "--sigma0: the run was made with --algorithm paper, and --sigma0 applies "
+                    "to cmaes only")
+
+
 def _edited_checkpoint(src: Path, dst: Path, edit: dict[str, object]) -> None:
     """A copy of ``src``'s checkpoint with its entries (or the ``run_config`` / ``rng`` of its
     JSON) changed as ``edit`` says (``None``: removed)."""

@@ -301,7 +301,18 @@ def test_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     assert "stage 1/6: generalist" in err and "generalist [" in err
     code, _, err = _cli(["tournament", "--resume", str(out), "--seed", "5", "--quiet"], capsys)
     assert code == 2 and err.strip().count("\n") == 0
-    assert "seed: the tournament was made with another value" in err
+    assert "config.json: seed: the tournament was made with 0, not 5; resume without" in err
+    (tmp_path / "t2.yaml").write_text(TINY.replace("generations: 3", "generations: 2"))
+    code, _, err = _cli(["tournament", str(tmp_path / "t2.yaml"), "--resume", str(out),
+                         "--quiet"], capsys)
+    assert code == 2 and err.strip().count("\n") == 0
+    assert "generalist.generations: the tournament was made with 3, not 2;" in err
+    code, _, err = _cli(["tournament", "--resume", str(out), "--out", str(tmp_path / "x"),
+                         "--stop-after", "generalist"], capsys)
+    assert code == 2 and f"--out {tmp_path / 'x'} is not the --resume folder {out}" in err
+    code, _, err = _cli(["tournament", "--resume", str(out), "--out", str(out), "--quiet",
+                         "--stop-after", "generalist"], capsys)
+    assert code == 0, err
     code, stdout, err = _cli(["tournament", "--resume", str(out), "--backend", "serial",
                               "--stop-after", "specialists", "--quiet"], capsys)
     assert code == 0 and "stopped after specialists" in stdout

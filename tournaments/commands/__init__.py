@@ -51,6 +51,19 @@ def shown(value: float) -> str:
     return text if len(text) <= 30 else "a very large number"
 
 
+def check_resume_out(command: str, out: Path | None, folder: Path) -> None:
+    """``--out`` with ``--resume DIR`` may only name DIR (the folder a resumed run writes).
+
+    Raises:
+        UserError: ``racearena COMMAND: --out OUT is not the --resume folder DIR; a resumed
+            run writes into DIR (give --out DIR or leave it out)``.
+    """
+    if out is not None and out.resolve() != folder.resolve():
+        raise UserError(f"racearena {command}: --out {out} is not the --resume folder "
+                        f"{folder}; a resumed run writes into {folder} (give --out {folder} "
+                        "or leave it out)")
+
+
 def note_first_run(command: str, *kernels: str, quiet: bool = False) -> None:
     """Tell, on stderr, that this run compiles the kernels ``kernels`` of
     :mod:`arena.kernels` first (``racearena COMMAND: compiling ...``), where they are not in

@@ -9,7 +9,13 @@ import os
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import check_range, note_first_run, quoted, resumable
+from tournaments.commands import (
+    check_range,
+    check_resume_out,
+    note_first_run,
+    quoted,
+    resumable,
+)
 from tournaments.config import MAX_POPULATION, MAX_STEPS
 from tournaments.errors import UserError
 from tournaments.folders import check_new
@@ -88,6 +94,43 @@ def _track_names(text: str) -> tuple[str, ...]:
             raise UserError(f"racearena evolve: --tracks: {what}; give each track once")
         seen[key] = name
     return names
+
+
+def _shown(value: Any) -> str:
+    """A setting as the command line gives it (``classic,oval``, ``cmaes``, ``3.0``)."""
+    if isinstance(value, tuple | list):
+        return ",".join(map(str, value))
+    return str(value)
+
+
+def _check_resumed(args: argparse.Namespace, given: dict[str, Any], stored: Any,
+                   checkpoint: Path) -> None:
+    """Every setting given again with ``--resume`` must be the stored one.
+
+    Raises:
+        UserError: ``CHECKPOINT: --OPTION: the run was made with STORED, not GIVEN``, for the
+            first setting that differs (``--sigma0`` with a run of the paper's algorithm:
+            that it applies to CMA-ES only, as for a new run).
+    """
+    options = dict(stored.options)
+    pairs: list[tuple[str, Any, Any]] = [
+        (name, stored.kind if name == "controller" else getattr(stored, name), given[name])
+        for name in _RESUMABLE if name in given]
+    if args.steps is not None:
+        pairs.append(("steps", stored.steps, args.steps))
+    if args.sigma0 is not None:
+        if stored.algorithm != "cmaes":
+            raise UserError(f"{checkpoint}: --sigma0: the run was made with --algorithm "
+                            f"{stored.algorithm}, and --sigma0 applies to cmaes only")
+        pairs.append(("sigma0", stored.sigma0, float(args.sigma0)))
+    for flag, option, what in (("no-wall-sensors", "wall_sensors", "wall sensors"),
+                               ("no-aim-sensor", "aim_sensor", "the aim sensor")):
+        if getattr(args, flag.replace("-", "_")) and options.get(option, True) is not False:
+            raise UserError(f"{checkpoint}: --{flag}: the run was made with {what}")
+    for name, have, want in pairs:
+        if have != want:
+            raise UserError(f"{checkpoint}: --{name}: the run was made with {_shown(have)}, "
+                            f"not {_shown(want)}")
 
 
 def _given(args: argparse.Namespace) -> dict[str, Any]:
@@ -174,14 +217,7 @@ def run(args: argparse.Namespace) -> int:
     given = _given(args)
     if args.resume is not None:
         folder = args.resume
-        if args.out is not None and args.out.resolve() != folder.resolve():
-            raise UserError("racearena evolve: --resume DIR writes into DIR; leave out --out")
-        fixed = (args.steps, args.sigma0)
-        if args.no_wall_sensors or args.no_aim_sensor or any(v is not None for v in fixed):
-            raise UserError(
-                "racearena evolve: --resume keeps the run's controller, steps and sigma0; "
-                "give only --generations to extend it"
-            )
+        check_resume_out("evolve", args.out, folder)
         try:
             stored, _ = load_checkpoint(folder)
         except FileNotFoundError:
@@ -191,13 +227,7 @@ def run(args: argparse.Namespace) -> int:
             ) from None
         except ValueError as err:
             raise UserError(str(err)) from None
-        for name in _RESUMABLE:
-            have = stored.kind if name == "controller" else getattr(stored, name)
-            if name in given and given[name] != have:
-                raise UserError(
-                    f"{folder / CHECKPOINT}: {name}: the run was made with {have!r}, "
-                    f"not {given[name]!r}"
-                )
+        _check_resumed(args, given, stored, folder / CHECKPOINT)
         generations = args.generations or stored.generations
         if generations < stored.generations:
             raise UserError(

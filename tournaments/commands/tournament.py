@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import quoted, resumable
+from tournaments.commands import check_resume_out, quoted, resumable
 from tournaments.errors import UserError
 
 STAGES = ("generalist", "specialists", "evaluation", "races", "standings", "report")
@@ -61,6 +61,14 @@ def _config(args: argparse.Namespace) -> Any:
     return cfg
 
 
+def _at(data: Any, path: str) -> str:
+    """The value at a field path of :func:`tournaments.config.differences` in a config's
+    JSON, as JSON (``null`` where one config lacks it)."""
+    for key in path.split("."):
+        data = data.get(key) if isinstance(data, dict) else None
+    return json.dumps(data)
+
+
 def _check_cuda(cfg: Any, source: str) -> None:
     """Refuse, before any stage runs, driver options whose evolutions' time trials the CUDA
     device cannot run (:func:`tournaments.backends.cuda_problem`).
@@ -85,19 +93,21 @@ def run(args: argparse.Namespace) -> int:
 
     if args.resume is not None:
         folder = args.resume
-        if args.out is not None and args.out.resolve() != folder.resolve():
-            raise UserError("racearena tournament: --resume DIR writes into DIR; leave out --out")
+        check_resume_out("tournament", args.out, folder)
         stored = prepare(config_lib.TournamentConfig(), folder, resume=True)
         differ: list[str] = []
+        given = stored
         if args.config is not None or args.quick:
-            differ = config_lib.differences(_config(args), stored)
+            given = _config(args)
+            differ = config_lib.differences(given, stored)
         elif args.seed is not None and args.seed != stored.seed:
+            given = config_lib.with_seed(stored, args.seed)
             differ = ["seed"]
         if differ:
+            have, want = (_at(c.to_json(), differ[0]) for c in (stored, given))
             raise UserError(
-                f"{folder / CONFIG_FILE}: {differ[0]}: the tournament was made with "
-                "another value; resume without CONFIG, --quick and --seed, or with the "
-                "same ones"
+                f"{folder / CONFIG_FILE}: {differ[0]}: the tournament was made with {have}, "
+                f"not {want}; resume without CONFIG, --quick and --seed, or with the same ones"
             )
         cfg = stored
     else:
