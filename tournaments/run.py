@@ -4,7 +4,8 @@
 
 * ``checkpoint.npz`` after every generation, atomically (a temporary file, then
   ``os.replace``): the strategy's state (population, generator) and the run's history;
-* ``history.csv``: generation, best, mean, median, worst, seconds;
+* ``history.csv`` after each checkpoint, atomically, from the checkpoint's history:
+  generation, best, mean, median, worst, seconds;
 * ``best.json``: the best individual of the last generation as a driver file
   (:func:`agents.save_driver`), with where and how it was trained in its ``meta``;
 * ``summary.json``: the settings, the best fitness, wall time and car-steps;
@@ -376,6 +377,9 @@ def _save_checkpoint(out: Path, config: RunConfig, es: TruncationES | CMAES, run
     state["run_best_per_track"] = np.asarray(run.best_per_track, dtype=np.float64)
     state["run_tracks"] = {"sha256": run.track_sha256, "started_in": run.started_in}
     save_state(state, out / CHECKPOINT)
+    # Then the history, so the folder shows the generations so far; a run stopped between
+    # the two rewrites it from the checkpoint when resumed (:func:`evolve`).
+    write_text_atomic(out / HISTORY, _history_csv(run.history))
 
 
 def load_checkpoint(out: str | os.PathLike[str]) -> tuple[RunConfig, dict[str, Any]]:
@@ -563,6 +567,7 @@ def evolve(
     with exclusive(folder, None if resume else (CHECKPOINT, "run")):
         if resume:
             stored, _, (controller, es, run, loaded) = _read_checkpoint(folder)
+            write_text_atomic(folder / HISTORY, _history_csv(run.history))  # as checkpointed
             if config.generations > stored.generations:
                 stored = dataclasses.replace(stored, generations=config.generations)
             config = stored
@@ -606,10 +611,10 @@ def _finish(
     loaded: Sequence[tracks_lib.Track],
     device: str = "cpu",
 ) -> dict[str, Any]:
-    """Write history, best driver, pictures and summary of a finished run (``device``: where
-    the generations' trials ran; the final test runs on the CPU)."""
+    """Write best driver, pictures and summary of a finished run (``device``: where the
+    generations' trials ran; the final test runs on the CPU); the history is written with
+    each checkpoint."""
     history = np.asarray(run.history, dtype=np.float64).reshape(-1, len(HISTORY_COLUMNS))
-    write_text_atomic(folder / HISTORY, _history_csv(run.history))
     genome = es.best_genome
     test = _test_fitness(config, controller, genome, loaded)
     meta = {

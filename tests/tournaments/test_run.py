@@ -59,7 +59,13 @@ def test_resume_equals_an_uninterrupted_run(tmp_path: Path, changes: dict[str, o
     with pytest.raises(Interrupt):
         evolve(config, tmp_path / "cut", progress=False, on_generation=_stop_after(3))
     assert not (tmp_path / "cut" / "summary.json").exists()
-    assert int(load_state(tmp_path / "cut" / "checkpoint.npz")["generation"]) == 3
+    cut = load_state(tmp_path / "cut" / "checkpoint.npz")
+    assert int(cut["generation"]) == 3
+    # The interrupted run's folder shows its history so far, as its checkpoint holds it.
+    so_far = read_history(tmp_path / "cut" / "history.csv")
+    np.testing.assert_array_equal(so_far, cut["run_history"])
+    np.testing.assert_array_equal(
+        so_far[:, :5], read_history(tmp_path / "whole" / "history.csv")[:3, :5])
     resumed = evolve(config, tmp_path / "cut", resume=True, progress=False)
 
     a = read_history(tmp_path / "whole" / "history.csv")
@@ -75,6 +81,16 @@ def test_resume_equals_an_uninterrupted_run(tmp_path: Path, changes: dict[str, o
     np.testing.assert_array_equal(sa[key], sb[key])
     for name in ("best_fitness", "test_fitness", "car_steps"):
         assert whole[name] == resumed[name]
+
+
+def test_a_resumed_run_writes_its_history_from_the_checkpoint(tmp_path: Path) -> None:
+    # As if stopped between the checkpoint and the history of its last generation.
+    evolve(_tiny(generations=3), tmp_path / "run", progress=False)
+    path = tmp_path / "run" / "history.csv"
+    whole = path.read_text()
+    path.write_text("".join(whole.splitlines(keepends=True)[:2]))
+    evolve(_tiny(generations=3), tmp_path / "run", resume=True, progress=False)
+    assert path.read_text() == whole
 
 
 def test_extending_a_finished_run_equals_a_longer_run(tmp_path: Path) -> None:
