@@ -20,14 +20,55 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
-from PIL import ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 import tracks as tracks_lib
 from tracks.atomic import write_atomic_path
 from tracks.render import draw_background, save_picture, to_pixels
 
+#: Letter size of a picture's title band (:func:`title_band`), pixels.
+TITLE_PIXELS = 14.0
+#: Colours of the title band and its text (RGB).
+TITLE_BACKGROUND, TITLE_TEXT = (40, 40, 46), (245, 245, 245)
 #: Colours of the traces of successive cars (RGB).
 TRACE_COLOURS = ((200, 30, 60), (30, 110, 200), (20, 150, 70), (150, 60, 180), (230, 140, 20))
+
+
+def _wrap(title: str, font: Any, width: float) -> list[str]:
+    """``title`` in lines at most ``width`` pixels wide, broken at spaces (a word wider than
+    that is a line of its own)."""
+    lines: list[str] = []
+    for word in title.split():
+        if lines and font.getlength(f"{lines[-1]} {word}") <= width:
+            lines[-1] += f" {word}"
+        else:
+            lines.append(word)
+    return lines
+
+
+def title_band(img: Image.Image, title: str, *, pixels: float = TITLE_PIXELS) -> Image.Image:
+    """``img`` under a dark band that holds ``title`` in letters ``pixels`` high, wrapped to
+    the picture's width: the whole title shows, however long, and covers nothing.
+
+    Args:
+        img: the picture, RGB.
+        title: the text.
+        pixels: the letters' size, pixels.
+
+    Returns:
+        A new RGB picture, as wide as ``img`` and taller by the band.
+    """
+    font = ImageFont.load_default(size=max(6, round(pixels)))
+    pad = max(3, round(pixels / 3))
+    lines = _wrap(title, font, img.width - 2 * pad)
+    step = round(pixels * 1.25)
+    band = 2 * pad + step * len(lines)
+    out = Image.new("RGB", (img.width, img.height + band), TITLE_BACKGROUND)
+    draw = ImageDraw.Draw(out)
+    for k, line in enumerate(lines):
+        draw.text((pad, pad + k * step), line, fill=TITLE_TEXT, font=font)
+    out.paste(img, (0, band))
+    return out
 
 
 def save_figure(
@@ -99,7 +140,8 @@ def curves_plot(
         mean = data.mean(axis=0)
         ax.plot(gens, mean, color=colour, label=f"{label} (mean of {data.shape[0]})")
         if data.shape[0] > 1:
-            ax.fill_between(gens, data.min(axis=0), data.max(axis=0), color=colour, alpha=0.15)
+            ax.fill_between(gens, data.min(axis=0), data.max(axis=0), color=colour, alpha=0.15,
+                            label=f"{label}: lowest to highest run")
         if reference and label in reference:
             ax.axhline(reference[label], color=colour, linestyle="--", linewidth=1.0)
     ax.set_xlabel("generation")
@@ -127,7 +169,8 @@ def trace_picture(
         xy: (steps + 1, K, 2) car centres every step, units.
         out: the picture to write (PNG).
         scale: pixels per track unit.
-        title: a line written in the top left corner.
+        title: written above the track in a band of its own, wrapped at spaces to the
+            picture's width (:func:`title_band`).
     """
     positions = np.asarray(xy, dtype=float)
     if positions.ndim != 3 or positions.shape[2] != 2:
@@ -145,10 +188,10 @@ def trace_picture(
         draw.ellipse((x0 - r, y0 - r, x0 + r, y0 + r), outline=colour, width=width)
         draw.rectangle((x1 - r, y1 - r, x1 + r, y1 + r), fill=colour)
     if title:
-        draw.text((4, 4), title, fill=(250, 250, 250))
+        img = title_band(img, title, pixels=max(TITLE_PIXELS, 6.0 * scale))
     path = Path(out)
     save_picture(img, path)
     return path
 
 
-__all__ = ["curves_plot", "fitness_plot", "trace_picture"]
+__all__ = ["curves_plot", "fitness_plot", "title_band", "trace_picture"]

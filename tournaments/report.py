@@ -225,22 +225,25 @@ def _generalist_plot(history: np.ndarray, path: Path) -> Path:
 
 
 def _specialists_plot(curves: Mapping[str, np.ndarray], path: Path) -> Path:
-    """Best laps per generation on the own track: mean over tracks, shaded range."""
+    """Best laps per generation on the own track: mean over tracks, and shaded (in the legend)
+    the range from the lowest run to the highest."""
     from matplotlib.figure import Figure
 
     from tournaments.plots import save_figure
 
-    fig = Figure(figsize=(6.4, 3.4))
+    fig = Figure(figsize=(8.0, 3.4))
     ax = fig.subplots()
     for (label, runs), colour in zip(curves.items(), ("#c81e3c", "#1e6ec8"), strict=False):
         gens = np.arange(runs.shape[1])
         ax.plot(gens, runs.mean(axis=0), color=colour, label=f"{label} (mean of {len(runs)})")
-        ax.fill_between(gens, runs.min(axis=0), runs.max(axis=0), color=colour, alpha=0.15)
+        ax.fill_between(gens, runs.min(axis=0), runs.max(axis=0), color=colour, alpha=0.15,
+                        label=f"{label}: lowest to\nhighest run")
     ax.set_xlabel("generation")
     ax.set_ylabel("best laps on the own track")
     ax.set_title("specialists from the generalist vs from scratch", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    # Beside the axes: inside, four entries would hide the curves.
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     return save_figure(fig, path, dpi=100, tight=True)
 
 
@@ -269,7 +272,9 @@ def _curves(folder: Path, cache: Path) -> str:
     if data:
         path = _specialists_plot(data, cache / "specialists-fitness.png")
         parts.append(f"<figure>{_img(path, 'specialist fitness')}<figcaption>Specialists and "
-                     "from-scratch controls: best laps per generation on their own track."
+                     "from-scratch controls: best laps per generation on their own track, the "
+                     "mean over the runs (one a training track) and, shaded, the range from the "
+                     "lowest run to the highest."
                      "</figcaption></figure>")
     return "".join(parts)
 
