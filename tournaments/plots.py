@@ -148,7 +148,7 @@ def curves_plot(
     ax.set_ylabel("best fitness (checkpoints)")
     ax.set_ylim(bottom=0.0)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="best", fontsize=8)  # four entries: where they hide the least
     if title:
         ax.set_title(title, fontsize=10)
     return save_figure(fig, out, tight=True)
