@@ -304,9 +304,10 @@ def _track_section(folder: Path, name: str, entry: str, cache: Path,
             rows.append(f"<tr><td>{pos}</td><td class='name'>{_esc(driver)}</td>"
                         f"<td>{step if step is not None else 'no lap'}</td></tr>")
         sched = races["schedule"]
-        side = (f"<div><table>{''.join(rows)}</table><p class='muted'>{sched['races']} races; "
-                f"every pair of entrants meets at least {sched['fewest_meetings']} times."
-                "</p></div>")
+        races_n, meets = sched["races"], sched["fewest_meetings"]
+        side = (f"<div><table>{''.join(rows)}</table><p class='muted'>{races_n} "
+                f"race{'' if races_n == 1 else 's'}; every pair of entrants meets at least "
+                f"{'once' if meets == 1 else f'{meets} times'}.</p></div>")
     return (f"<h3>{_esc(name)}</h3><div class='track'>{''.join(parts)}{side}</div>")
 
 

@@ -105,6 +105,22 @@ def test_the_report_shows_standings_evaluation_and_tracks(folder: Path):
     held = json.loads((folder / "evaluation.json").read_text())["heldout"]["classic"]
     assert f"all, best {held['specialist_best']['mean']:.2f}</span>" in page
     assert "generalist fitness" in page and "specialist fitness" in page
+    meets = json.loads((folder / "races" / "oval.json").read_text())["schedule"]
+    assert f"every pair of entrants meets at least {meets['fewest_meetings']} times." in page
+
+
+def test_the_report_says_once_for_one_meeting(folder: Path, tmp_path: Path):
+    import shutil
+
+    copy = tmp_path / "t"
+    shutil.copytree(folder, copy)
+    path = copy / "races" / "oval.json"
+    races = json.loads(path.read_text())
+    races["schedule"].update(races=1, fewest_meetings=1)
+    path.write_text(json.dumps(races))
+    page = write_report(copy).read_text(encoding="utf-8")
+    assert "1 race; every pair of entrants meets at least once." in page
+    assert "1 times" not in page and "1 races" not in page
 
 
 def test_the_report_can_be_rebuilt_and_copes_with_missing_stages(folder: Path, tmp_path: Path):
