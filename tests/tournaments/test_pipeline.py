@@ -156,6 +156,16 @@ def test_entrants_map_to_their_files(finished: Path, tmp_path: Path):
     assert [e.name for e in entrants(cfg, drivers)] == list(sources)
 
 
+def test_driver_files_record_their_scoring(finished: Path):
+    from tournaments.commands.race import scoring_warning
+
+    for path in (finished / "drivers").glob("*.json"):
+        driver = load_driver(path)
+        assert driver.meta["scoring"] == "gates", path.name  # the tournament's
+    warning = scoring_warning("race", [driver], [path.stem], "paper", None)
+    assert warning is not None and f"{path.stem} was evolved with gates scoring" in warning
+
+
 def test_the_final_selection_names_its_candidates(finished: Path):
     generalist = load_driver(finished / "drivers" / "generalist.json")
     unchanged = []

@@ -289,6 +289,7 @@ def _finish(runs: Sequence[Evolution], backend: Backend, out: Path,
         kept = {} if r.spec.start is None else {"unchanged": r.unchanged(genome)}
         info = {
             **meta(r),
+            "scoring": scoring_mode(r.spec.scoring),  # racearena race warns under another
             "selection_laps": float(laps[winner]),
             "candidates": len(laps),
             "selected": names[winner],
