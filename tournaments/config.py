@@ -63,6 +63,7 @@ MIN_FPS, MAX_FPS = 0.1, 1000.0
 MAX_POINTS = 1_000_000
 """The most points of one place in a race (sums over any number of races stay exact)."""
 
+
 def generation_genes(population: int, genome_size: int, algorithm: str) -> int:
     """The genes a generation holds: ``population x genome_size``, plus ``genome_size ** 2``
     under CMA-ES (``algorithm`` ``cmaes``), whose eigenvectors (and, up to
