@@ -514,7 +514,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
         Returns:
             observations, rewards (progress gained this step), terminations (the car completed
             its laps), truncations (``max_steps`` reached) and infos, keyed by the agents live
-            before the step.
+            before the step. Once every agent is done (``agents`` is empty) a step changes
+            nothing and returns five empty dicts, without an error (PettingZoo's wrappers may
+            step a finished env); :class:`arena.VectorRacingEnv` raises instead.
 
         Raises:
             RuntimeError: :meth:`reset` has not been called.
@@ -714,10 +716,17 @@ class RacingEnv(pettingzoo.ParallelEnv):
         Returns:
             speed, forward_speed, aim, step, x, y, heading, vx, vy as () arrays, wall (S,),
             newtonian (7,), opponents (M, 3), float64 (as :class:`arena.Observation`).
+
+        Raises:
+            RuntimeError: before the first :meth:`reset`.
+            ValueError: ``agent`` is not one of :attr:`possible_agents`.
         """
         if self._obs is None:
             raise RuntimeError("observation_for: call reset() first")
-        i = self._index[agent]
+        i = self._index.get(agent)
+        if i is None:
+            raise ValueError(f"observation_for: unknown agent {agent!r} (agents are car_0 .. "
+                             f"car_{self.n_cars - 1})")
         o = self._obs
         return {
             name: np.asarray(getattr(o, name)[i])

@@ -191,6 +191,17 @@ def test_truncation_at_max_steps() -> None:
         assert not any(terms.values())
     assert env.agents == []
     assert env.step({}) == ({}, {}, {}, {}, {})
+    state = env.state()
+    # a step of a finished episode changes nothing, whatever it is given (docs/env.md)
+    assert env.step({"car_0": 7, "car_1": 7}) == ({}, {}, {}, {}, {})
+    np.testing.assert_array_equal(env.state(), state)
+
+
+def test_observation_for_an_unknown_agent_names_the_agents() -> None:
+    env = arena.parallel_env(n_cars=2)
+    env.reset()
+    with pytest.raises(ValueError, match=r"unknown agent 'car_7' \(agents are car_0 .. car_1\)"):
+        env.observation_for("car_7")
 
 
 def _race_to_finish(env: RacingEnv) -> list:
