@@ -14,6 +14,9 @@ reaches). All randomness comes from one ``torch.Generator`` and the env's seed.
 from __future__ import annotations
 
 import argparse
+import ast
+import inspect
+import itertools
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -24,6 +27,7 @@ import torch
 from torch import nn
 
 import arena
+import tracks
 
 
 @dataclass(frozen=True)
@@ -31,9 +35,10 @@ class Config:
     """Training settings."""
 
     track: str = "oval"
-    """Track to learn on."""
+    """Track to learn on: a bundled name or a track file."""
     cars: int = 8
-    """Cars in the env (samples per step)."""
+    """Cars in the env (samples per step); at most the track's start slots (4 on classic), so
+    more are capped to them."""
     episode_steps: int = 500
     """Steps of an episode (truncation)."""
     horizon: int = 128
@@ -96,10 +101,25 @@ def _stack(obs: dict[str, np.ndarray], agents: Sequence[str]) -> torch.Tensor:
     return torch.from_numpy(np.stack([obs[a] for a in agents]))
 
 
+def field_docs() -> dict[str, str]:
+    """The docstring under each :class:`Config` field, on one line (for ``--help``)."""
+    (cls,) = ast.parse(inspect.getsource(Config)).body
+    assert isinstance(cls, ast.ClassDef)
+    body = cls.body
+    docs = {}
+    for field, doc in itertools.pairwise(body):
+        if (isinstance(field, ast.AnnAssign) and isinstance(field.target, ast.Name)
+                and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)):
+            docs[field.target.id] = " ".join(str(doc.value.value).replace("``", "").split())
+    return docs
+
+
 def make_env(cfg: Config) -> arena.RacingEnv:
-    """The training env: every car present every step, no collisions, no finish."""
+    """The training env: every car present every step, no collisions, no finish; ``cfg.cars``
+    cars, or the track's start slots where it has fewer."""
+    track = tracks.load(cfg.track)
     return arena.parallel_env(
-        track=cfg.track, n_cars=cfg.cars, max_steps=cfg.episode_steps,
+        track=track, n_cars=min(cfg.cars, len(track.start)), max_steps=cfg.episode_steps,
         observations="rangefinder", collisions=False, laps=0, n_opponents=0,
         keep_finished_agents=True,
     )
@@ -226,17 +246,23 @@ def train(cfg: Config, log: bool = True) -> tuple[Policy, list[dict[str, float]]
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: every :class:`Config` field is an option (``--episode-steps`` ...)."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    docs = field_docs()
     for f in fields(Config):
-        p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
+        p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default,
+                       help=docs[f.name].replace("%", "%%") + " (default: %(default)s)")
     p.add_argument("--out", help="save the trained policy's state_dict here (torch.save)")
     args = p.parse_args(argv)
     cfg = Config(**{f.name: getattr(args, f.name) for f in fields(Config)})
+    env = make_env(cfg)
+    checkpoints, cars = len(env.track.checkpoints), env.n_cars
+    if cars < cfg.cars:
+        print(f"{cfg.track} has {cars} start slots: training with {cars} cars, not "
+              f"{cfg.cars}", flush=True)
     torch.set_num_threads(1)
     policy, history = train(cfg)
-    checkpoints = len(arena.parallel_env(track=cfg.track, n_cars=1).track.checkpoints)
     greedy = evaluate(policy, cfg)
     print(f"trained {len(history)} updates, {int(history[-1]['env_steps'])} env steps "
-          f"({int(history[-1]['env_steps']) * cfg.cars} car steps) in "
+          f"({int(history[-1]['env_steps']) * cars} car steps) in "
           f"{history[-1]['seconds']:.0f} s")
     print(f"greedy episode: mean progress {greedy:.2f} = {greedy / checkpoints:.2f} laps "
           f"in {cfg.episode_steps} steps on {cfg.track}")

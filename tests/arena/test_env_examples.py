@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import sys
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+import pytest
 import torch
 from PIL import Image
 
@@ -47,3 +49,28 @@ def test_a_few_tiny_ppo_updates() -> None:
     for a, b in zip(policy.parameters(), again.parameters(), strict=True):
         assert torch.equal(a, b)
     assert np.isfinite(ppo.evaluate(policy, cfg))
+
+
+def test_ppo_caps_its_cars_at_the_start_slots(capsys) -> None:
+    ppo = _load("ppo_shared")
+    torch.set_num_threads(1)
+    cfg = ppo.Config(track="classic", horizon=8, updates=1, episode_steps=10, minibatches=2,
+                     epochs=1)
+    assert cfg.cars == 8 and ppo.make_env(cfg).n_cars == 4  # classic has 4 start slots
+    _, history = ppo.train(cfg, log=False)
+    assert history[-1]["env_steps"] == 8
+    assert ppo.main(["--track", "classic", "--updates", "1", "--horizon", "8",
+                     "--episode-steps", "10", "--minibatches", "2", "--epochs", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "classic has 4 start slots: training with 4 cars, not 8" in out
+    assert "(32 car steps)" in out
+
+
+def test_ppo_help_gives_each_config_field_its_docstring(capsys) -> None:
+    ppo = _load("ppo_shared")
+    with pytest.raises(SystemExit):
+        ppo.main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--lr LR Adam learning rate. (default: 0.0003)" in text
+    assert "--horizon HORIZON Env steps collected per update (horizon * cars samples)" in text
+    assert len(ppo.field_docs()) == len(dataclasses.fields(ppo.Config))
