@@ -19,6 +19,7 @@ Conventions:
 from __future__ import annotations
 
 import math
+import sys
 import warnings
 from bisect import bisect_right
 from collections.abc import Mapping, Sequence
@@ -102,12 +103,26 @@ def _check_count(value: Any, name: str, low: int) -> None:
         raise ValueError(f"{name}: must be an integer >= {low}, got {value!r}")
 
 
-def _integer(a: Any) -> bool:
-    """Whether ``a`` is an integer as ``Discrete`` spaces take them: a numpy integer, or a
-    0-d integer array (Python ints, but not bools, pass the caller's faster test)."""
+def _integer(a: Any) -> Any:
+    """``a`` as a discrete action, where it is an integer as ``Discrete`` spaces take them: a
+    numpy integer or 0-d integer array (as it is), or a 0-d integer torch tensor (as an int);
+    Python ints, but not bools, pass the caller's faster test.
+
+    Raises:
+        ValueError: ``a`` is not such an integer.
+    """
     if isinstance(a, np.integer):
-        return True
-    return isinstance(a, np.ndarray) and a.shape == () and np.issubdtype(a.dtype, np.integer)
+        return a
+    if isinstance(a, np.ndarray) and a.shape == () and np.issubdtype(a.dtype, np.integer):
+        return a
+    torch = sys.modules.get("torch")  # a tensor means torch is imported: never import it here
+    if torch is not None and isinstance(a, torch.Tensor):
+        if a.dim() == 0 and not (a.is_floating_point() or a.is_complex()
+                                 or a.dtype == torch.bool):
+            return int(a)
+        raise ValueError(f"a discrete action is an integer 0..8, not a torch tensor of shape "
+                         f"{tuple(a.shape)} and dtype {a.dtype}")
+    raise ValueError(f"a discrete action is an integer 0..8, not {a!r}")
 
 
 def _resolve_track(track: str | Path | tracks_lib.Track) -> tracks_lib.Track:
@@ -116,10 +131,27 @@ def _resolve_track(track: str | Path | tracks_lib.Track) -> tracks_lib.Track:
     return tracks_lib.load(track)
 
 
+_SENSOR_KEYS = ("angles", "reaches")
+
+
+def _sensor_keys(spec: Mapping[Any, Any], where: str) -> None:
+    """Raise ``ValueError`` naming the key that ``spec``, a sensor mapping, lacks or has over
+    ``{"angles": [...], "reaches": [...]}``."""
+    missing = [k for k in _SENSOR_KEYS if k not in spec]
+    if missing:
+        raise ValueError(f"{where}: {missing[0]!r} is missing: wall sensors are "
+                         f"{{'angles': [...], 'reaches': [...]}}")
+    extra = [k for k in spec if k not in _SENSOR_KEYS]
+    if extra:
+        raise ValueError(f"{where}: unknown key {extra[0]!r}: wall sensors are "
+                         f"{{'angles': [...], 'reaches': [...]}}")
+
+
 def _sensor_arrays(spec: Any, n: int, where: str) -> tuple[NDArray[np.float64], ...]:
     """(angles (S,), reaches (S,)) from ``{"angles": [...], "reaches": [...]}``."""
-    if not isinstance(spec, Mapping) or set(spec) != {"angles", "reaches"}:
+    if not isinstance(spec, Mapping):
         raise ValueError(f"{where}: must be a mapping with 'angles' and 'reaches'")
+    _sensor_keys(spec, where)
     try:
         angles = np.asarray(spec["angles"], dtype=np.float64).reshape(-1)
         reaches = np.asarray(spec["reaches"], dtype=np.float64).reshape(-1)
@@ -226,6 +258,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise ValueError(f"actions: must be 'discrete' or 'continuous', not {actions!r}")
         if start not in ("fixed", "random"):
             raise ValueError(f"start: must be 'fixed' or 'random', not {start!r}")
+        if scoring not in ("gates", "paper"):
+            raise ValueError(f"scoring: must be 'gates' or 'paper', not {scoring!r}")
         if max_cycles is None:
             _check_count(max_steps, "max_steps", 1)
         for value, name, low in ((max_cycles, "max_cycles", 1), (laps, "laps", 0),
@@ -336,7 +370,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
         if self.observations == "newtonian":
             raise ValueError(f"{where}: the 'newtonian' observation set has no wall sensors")
         s = angles.shape[1]
-        if set(spec) == {"angles", "reaches"}:
+        if "angles" in spec or "reaches" in spec:  # the all-cars form
+            _sensor_keys(spec, where)
             count = s if fixed_count else np.asarray(spec["angles"]).size
             a, r = _sensor_arrays(spec, count, where)
             return np.tile(a, (self.n_cars, 1)), np.tile(r, (self.n_cars, 1))
@@ -585,7 +620,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
             for agent, a in actions.items():
                 i = index[agent]
                 if discrete:
-                    if (type(a) is not int and not _integer(a)) or not 0 <= a <= 8:
+                    if type(a) is not int:  # the rare path: numpy and torch integers
+                        a = _integer(a)
+                    if not 0 <= a <= 8:
                         raise ValueError(f"a discrete action is an integer 0..8, not {a!r}")
                 elif np.shape(a) != (2,) or np.asarray(a).dtype.kind not in "iuf":
                     raise ValueError(f"a continuous action is two numbers (drive, steer), "

@@ -103,11 +103,41 @@ def test_bad_options_are_one_line_errors() -> None:
     ("max_cycles", 0), ("laps", 2.5),
     ("laps", -1), ("n_opponents", -3), ("trail_length", -1), ("collisions", "no"),
     ("keep_finished_agents", 1), ("render_scale", 0.0), ("render_scale", float("nan")),
-    ("car", "small"),
+    ("car", "small"), ("scoring", "progress"),
 ])
 def test_bad_constructor_arguments_name_the_argument(option: str, value: object) -> None:
     with pytest.raises(ValueError, match=f"^{option}: must be"):
         arena.parallel_env(**{"n_cars": 2, option: value})
+
+
+def test_an_all_cars_sensor_spec_names_its_missing_key() -> None:
+    """A mapping with "angles" or "reaches" is the all-cars form, not a map of agents."""
+    for spec, missing in (({"angles": [0.0]}, "reaches"), ({"reaches": [9.0]}, "angles")):
+        with pytest.raises(ValueError, match=f"^sensors: '{missing}' is missing: wall sensors "
+                                             r"are \{'angles': \[...\], 'reaches'"):
+            arena.parallel_env(n_cars=2, sensors=spec)
+    with pytest.raises(ValueError, match=r"^sensors: unknown key 'reach'"):
+        arena.parallel_env(n_cars=2, sensors={"angles": [0.0], "reaches": [9.0], "reach": 1})
+    env = arena.parallel_env(n_cars=2)
+    with pytest.raises(ValueError, match=r"^options\['sensors'\]\['car_1'\]: 'reaches' is miss"):
+        env.reset(options={"sensors": {"car_1": {"angles": [0.0, 0.1, 0.2]}}})
+
+
+def test_zero_dimensional_integer_tensors_are_discrete_actions() -> None:
+    import torch
+
+    env, same = arena.parallel_env(n_cars=2), arena.parallel_env(n_cars=2)
+    env.reset(seed=0)
+    same.reset(seed=0)
+    for _ in range(5):
+        got = env.step({"car_0": torch.tensor(7), "car_1": torch.tensor(3, dtype=torch.uint8)})
+        want = same.step({"car_0": 7, "car_1": 3})
+        assert got[1] == want[1] and got[4] == want[4]
+    for bad in (torch.tensor(7.0), torch.tensor([7]), torch.tensor(True)):
+        with pytest.raises(ValueError, match=r"^actions\['car_0'\]: a discrete action is an int"):
+            env.step({"car_0": bad})
+    with pytest.raises(ValueError, match=r"0\.\.8, not 9$"):
+        env.step({"car_0": torch.tensor(9)})
 
 
 def test_bad_continuous_actions_are_errors_naming_the_agent() -> None:
