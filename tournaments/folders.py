@@ -29,12 +29,18 @@ def leftovers(folder: Path) -> list[Path]:
     return sorted(p for p in folder.rglob(".*.tmp*") if LEFTOVER.fullmatch(p.name))
 
 
-def _refuse_a_file(folder: Path) -> None:
+def _out(python: bool) -> str:
+    """What the messages call the run's folder: the command line's ``--out``, or the folder
+    argument of a Python call."""
+    return "output folder" if python else "--out"
+
+
+def _refuse_a_file(folder: Path, python: bool = False) -> None:
     if folder.exists() and not folder.is_dir():
-        raise UserError(f"{folder}: not a folder; choose another --out")
+        raise UserError(f"{folder}: not a folder; choose another {_out(python)}")
 
 
-def check_new(folder: Path, marker: str, what: str) -> None:
+def check_new(folder: Path, marker: str, what: str, *, python: bool = False) -> None:
     """Refuse to start a new run in ``folder`` unless it is missing or empty (leftovers of
     interrupted writes aside).
 
@@ -42,22 +48,28 @@ def check_new(folder: Path, marker: str, what: str) -> None:
         folder: the run's folder.
         marker: the file that shows the folder holds a run of this kind (``checkpoint.npz``).
         what: the run's kind, for the messages (``"run"``, ``"tournament"``).
+        python: word the messages for a Python call (``resume=True``, the output folder)
+            instead of the command line (``--resume DIR``, ``--out``).
 
     Raises:
         UserError: ``folder`` is a file, or it holds such a run (continue it with
             ``--resume``), or other files, which a new run would overwrite or mix with its own.
     """
-    _refuse_a_file(folder)
+    _refuse_a_file(folder, python)
+    out = _out(python)
     if (folder / marker).exists():
-        raise UserError(f"{folder}: already holds a {what}; continue it with --resume {folder} "
-                        "or choose another --out")
+        resume = "resume=True" if python else f"--resume {folder}"
+        raise UserError(f"{folder}: already holds a {what}; continue it with {resume} or "
+                        f"choose another {out}")
     if folder.is_dir() and any(not LEFTOVER.fullmatch(p.name) for p in folder.iterdir()):
         raise UserError(f"{folder}: not empty, and holds no {what}; a new {what} needs a new "
-                        "or empty --out")
+                        f"or empty {out}")
 
 
 @contextmanager
-def exclusive(folder: Path, new: tuple[str, str] | None = None) -> Iterator[None]:
+def exclusive(
+    folder: Path, new: tuple[str, str] | None = None, *, python: bool = False
+) -> Iterator[None]:
     """Hold the lock of ``folder`` (created if missing) while the block runs; once the folder
     is locked (and, for a new run, checked again) the leftovers of interrupted writes there
     are removed.
@@ -67,15 +79,16 @@ def exclusive(folder: Path, new: tuple[str, str] | None = None) -> Iterator[None
         new: for a new run, the ``(marker, what)`` of :func:`check_new`: checked before the
             folder is created and again under the lock (another process may have started a
             run there in between).
+        python: word the messages for a Python call (:func:`check_new`).
 
     Raises:
         UserError: ``folder`` is a file, another process holds it (a run is writing there),
             or :func:`check_new`'s.
     """
     if new is not None:
-        check_new(folder, *new)
+        check_new(folder, *new, python=python)
     else:
-        _refuse_a_file(folder)
+        _refuse_a_file(folder, python)
     folder.mkdir(parents=True, exist_ok=True)
     if fcntl is None:  # pragma: no cover - not on POSIX
         yield
@@ -86,9 +99,9 @@ def exclusive(folder: Path, new: tuple[str, str] | None = None) -> Iterator[None
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             raise UserError(f"{folder}: another racearena process is writing to this folder; "
-                            "wait for it to end or choose another --out") from None
+                            f"wait for it to end or choose another {_out(python)}") from None
         if new is not None:
-            check_new(folder, *new)
+            check_new(folder, *new, python=python)
         for path in leftovers(folder):
             path.unlink(missing_ok=True)
         yield

@@ -129,12 +129,13 @@ def _check_inputs(config: TournamentConfig, folder: Path) -> None:
                             "files (restore it, or start a new tournament)")
 
 
-def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bool = False
-            ) -> TournamentConfig:
+def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bool = False,
+            command_line: bool = False) -> TournamentConfig:
     """The config to run in folder ``out``: written there for a new tournament; for a resumed
     one read from there (and ``config``, when given, must agree with it). A new tournament
     records the SHA-256 of the track and driver files it reads (``inputs.json``); a resumed
-    one checks them.
+    one checks them. With ``command_line`` the messages speak of ``racearena tournament``'s
+    options (``--resume DIR``, ``--out``), else of :func:`run_tournament`'s arguments.
 
     Raises:
         UserError: a new tournament in a folder that holds one or other files, a resumed one
@@ -152,7 +153,7 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
             raise UserError(" ".join(str(err).splitlines())) from None
         _check_inputs(stored, folder)
         return stored
-    check_new(folder, CONFIG_FILE, "tournament")
+    check_new(folder, CONFIG_FILE, "tournament", python=not command_line)
     folder.mkdir(parents=True, exist_ok=True)
     # The config first: a folder stopped between the two resumes (unchecked inputs), where
     # inputs.json alone would make it neither new nor resumable.
@@ -170,6 +171,7 @@ def run_tournament(
     progress: bool = True,
     stop_after: str | None = None,
     source: str | None = None,
+    command_line: bool = False,
 ) -> dict[str, Any]:
     """Run (or continue) a tournament into folder ``out``; returns ``summary.json``'s data.
 
@@ -182,6 +184,8 @@ def run_tournament(
         progress: stage messages and progress bars on stderr.
         stop_after: end after this stage (one of :data:`STAGES`; for tests and partial runs).
         source: what error messages call the configuration (default: ``DIR/config.json``).
+        command_line: word the folder's messages for ``racearena tournament`` (``--resume
+            DIR``, ``--out``) instead of for this call (``resume=True``, the output folder).
 
     Raises:
         UserError: bad configuration, tracks, driver files or folder (one line); a new
@@ -193,13 +197,15 @@ def run_tournament(
     if resume:
         config = prepare(config, folder, resume=True)
     else:
-        check_new(folder, CONFIG_FILE, "tournament")  # before the tracks are read: at once
+        # before the tracks are read: at once
+        check_new(folder, CONFIG_FILE, "tournament", python=not command_line)
     where = source or str(folder / CONFIG_FILE)
     ts = load_tracks(config, where)
     check_races(config, ts, where)
-    with exclusive(folder, None if resume else (CONFIG_FILE, "tournament")):  # one at a time
+    new = None if resume else (CONFIG_FILE, "tournament")
+    with exclusive(folder, new, python=not command_line):  # one at a time
         if not resume:
-            prepare(config, folder)
+            prepare(config, folder, command_line=command_line)
         return _run_stages(config, folder, ts, backend or SerialBackend(), progress, stop_after)
 
 

@@ -29,6 +29,12 @@ def test_a_new_run_needs_a_new_or_empty_folder(tmp_path: Path) -> None:
         check_new(tmp_path, "checkpoint.npz", "run")
     with pytest.raises(UserError, match=r"notes.txt: not a folder; choose another --out"):
         check_new(tmp_path / "notes.txt", "checkpoint.npz", "run")
+    # A Python call's words: its resume=True and its output folder, not the options
+    with pytest.raises(UserError, match=r"holds a run; continue it with resume=True or choose "
+                                        r"another output folder$"):
+        check_new(tmp_path, "checkpoint.npz", "run", python=True)
+    with pytest.raises(UserError, match=r"not a folder; choose another output folder$"):
+        check_new(tmp_path / "notes.txt", "checkpoint.npz", "run", python=True)
 
 
 def test_one_process_at_a_time_and_leftovers_removed(tmp_path: Path) -> None:

@@ -283,6 +283,23 @@ def test_folders_are_guarded(tmp_path: Path, finished: Path,
         prepare(C.TournamentConfig(), tmp_path / "none", resume=True)
 
 
+def test_a_taken_folder_is_refused_in_the_callers_words(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    (taken / "config.json").write_text("{}")
+    with pytest.raises(UserError) as err:
+        run_tournament(C.TournamentConfig(), taken, progress=False)
+    assert str(err.value) == (f"{taken}: already holds a tournament; continue it with "
+                              "resume=True or choose another output folder")
+    with pytest.raises(UserError, match=r"choose another output folder$"):
+        prepare(C.TournamentConfig(), taken)
+    assert main(["tournament", "--quick", "--quiet", "--out", str(taken)]) == 2
+    assert capsys.readouterr().err == (f"{taken}: already holds a tournament; continue it "
+                                       f"with --resume {taken} or choose another --out\n")
+
+
 def test_heats_must_fit_the_grid(tmp_path: Path):
     cfg = _config(tmp_path)
     cfg = C.from_data({**cfg.to_json(), "races": {**cfg.to_json()["races"], "heat_size": 6}})

@@ -128,7 +128,8 @@ def run(args: argparse.Namespace) -> int:
         with backend:
             summary = run_tournament(cfg, folder, resume=args.resume is not None,
                                      backend=backend, progress=not args.quiet,
-                                     stop_after=args.stop_after, source=source)
+                                     stop_after=args.stop_after, source=source,
+                                     command_line=True)
     except OSError as err:  # the file it names (the target of a rename: a folder in a file's
         # place), else the folder
         named = [f for f in (err.filename2, err.filename) if isinstance(f, str)]
