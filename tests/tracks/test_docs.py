@@ -81,6 +81,9 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
             "start[1]: heading -450 (270) faces against the race, which runs towards heading 90 "
             "here (degrees, 0 = +x, 90 = down)",
         ),
+        # 4.0 is a whole number (accepted); 4.5 is not
+        (text(doc(LINE_DOC, start={"slots": 4.5})),
+         "start.slots: expected a whole number, got the number 4.5"),
     ],
 )
 def test_documented_messages_are_the_loaders(text, message):
