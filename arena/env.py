@@ -751,8 +751,24 @@ class RacingEnv(pettingzoo.ParallelEnv):
         d.sensor_reaches}}}``).
 
         Returns:
-            speed, forward_speed, aim, step, x, y, heading, vx, vy as () arrays, wall (S,),
-            newtonian (7,), opponents (M, 3), float64 (as :class:`arena.Observation`).
+            ``agent``'s row of each :class:`arena.Observation` field, as numpy arrays:
+
+            * ``speed`` () float64, units a step; ``forward_speed`` () float64, units a step
+              along the heading (negative when reversing);
+            * ``wall`` (S,) float64: 1 / k for the first of 11 points inside a wall, 0 for
+              none;
+            * ``aim`` () float64: rad in (-pi, pi] from the heading to the due checkpoint,
+              negative on the left;
+            * ``newtonian`` (7,) float64: bias 1, x, y, vx, vy, speed, heading, each scaled
+              into [-10, 10];
+            * ``opponents`` (M, 3) float64: distance (units), bearing (rad, negative on the
+              left), closing speed (units a step) of the M nearest cars of the race;
+            * ``step`` () int64: steps since reset;
+            * ``x``, ``y`` () float64: the car's centre, units; ``vx``, ``vy`` () float64,
+              units a step;
+            * ``heading`` () float64: rad, not wrapped (it counts whole turns; 0 = +x, pi / 2
+              = down the screen). The infos give it in degrees in (-180, 180] and
+              :meth:`state` in rad in (-pi, pi].
 
         Raises:
             RuntimeError: before the first :meth:`reset`.

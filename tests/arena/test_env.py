@@ -110,6 +110,17 @@ def test_bad_constructor_arguments_name_the_argument(option: str, value: object)
         arena.parallel_env(**{"n_cars": 2, option: value})
 
 
+def test_observation_for_gives_the_documented_dtypes_and_heading_forms() -> None:
+    env = arena.parallel_env(track="classic", n_cars=1)
+    _, infos = env.reset(options={"poses": [[50, 150, 450]]})  # a turn and a quarter
+    o = env.observation_for("car_0")
+    assert o["step"].dtype == np.int64 and o["step"].shape == ()
+    assert all(v.dtype == np.float64 for k, v in o.items() if k != "step")
+    assert o["heading"] == pytest.approx(2.5 * math.pi)  # rad, not wrapped
+    assert infos["car_0"]["heading"] == pytest.approx(90.0)  # degrees in (-180, 180]
+    assert env.state()[4] == pytest.approx(math.pi / 2)  # rad in (-pi, pi]
+
+
 def test_an_all_cars_sensor_spec_names_its_missing_key() -> None:
     """A mapping with "angles" or "reaches" is the all-cars form, not a map of agents."""
     for spec, missing in (({"angles": [0.0]}, "reaches"), ({"reaches": [9.0]}, "angles")):
