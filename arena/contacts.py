@@ -2,14 +2,16 @@
 
 Only the pairs of :attr:`World.pairs` can touch (cars of the same race, collisions on). For
 each overlapping pair, :func:`box_contact` runs the separating axis test on the four axes of the
-two rectangles: the axis along which the cars came together during the step (the last of
-their gaps at the start of the step to close; else the axis of least overlap) gives the
+two rectangles: the axis along which the cars came together during the step (of the
+rectangles' axes at the start and at the end of the step, the last on which a gap at the
+start closed; else the axis of least overlap) gives the
 contact normal and depth, and the incident edge clipped to the reference face gives the
 contact point (the middle of the touching stretch, so a square head-on hit does not spin and
 an off-centre one does). An impulse along the normal at that point, equal and opposite on
 the two cars, with restitution ``car_restitution`` <= 1 (momentum is conserved, kinetic
 energy never grows), follows, and each car moves half the depth (and
-:data:`SEPARATION_SLOP`) apart, in wall-settled sub-steps where that can reach a wall.
+:data:`SEPARATION_SLOP`) apart; a car that the pushes of a pass carry more than a wall
+sub-step towards a wall makes the move again in wall-settled sub-steps.
 :func:`resolve` repeats this over the overlapping pairs one after the other (so each
 impulse sees the velocities the previous ones left), then pushes the moved cars out of
 walls, for up to ``car_contact_iterations`` passes; a jam left after them moves on as one body
@@ -75,22 +77,22 @@ def box_contact(
     xb: FloatArray,
     yb: FloatArray,
     hb: FloatArray,
-    start: tuple[FloatArray, FloatArray] | None = None,
+    start: tuple[FloatArray, ...] | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """Separating-axis contact between pairs of car rectangles.
 
     The normal is the axis of least overlap; given where the cars were at the start of the
-    step, it is the axis along which they came together: of the axes on which they were
-    apart then, the one whose gap closed last (pairs that overlapped on every axis take the
-    least overlap). A car that closes by more than a side's overlap in one step, as in a
-    rear-end or head-on hit at speed, is so stopped along its way instead of being shifted
-    sideways past the other.
+    step, it is the axis along which they came together: of the rectangles' axes at the start
+    and at the end, on which they were apart then, the one whose gap closed last (pairs that
+    overlapped on every axis take the least overlap). A car that closes by more than a side's
+    overlap in one step, as in a rear-end or head-on hit at speed, is so stopped along its
+    way instead of being shifted sideways past the other.
 
     Args:
         car: the car (its length and width).
         xa, ya, ha: (p,) centre and heading of the first car of each pair.
         xb, yb, hb: (p,) the same for the second car.
-        start: (dx, dy) (p,), the second car's centre less the first's at the start of the
+        start: ``(xa, ya, ha, xb, yb, hb)`` (p,) each, the pairs' poses at the start of the
             step; None: not known (the least overlap).
 
     Returns:
@@ -100,8 +102,12 @@ def box_contact(
     """
     arrays = [kernels.floats(a) for a in (xa, ya, ha, xb, yb, hb)]
     p = arrays[0].shape[0]
-    swept = (np.full(p, np.nan), np.full(p, np.nan)) if start is None else start
-    arrays += [np.broadcast_to(kernels.floats(a), (p,)) for a in swept]
+    if start is None:
+        swept = [np.full(p, np.nan), np.full(p, np.nan), np.zeros(p), np.zeros(p)]
+    else:
+        xa0, ya0, ha0, xb0, yb0, hb0 = (np.broadcast_to(kernels.floats(a), (p,)) for a in start)
+        swept = [xb0 - xa0, yb0 - ya0, ha0, hb0]
+    arrays += [np.ascontiguousarray(a) for a in swept]
     out = np.empty((5, p))
     kernels.box_contact_kernel(0.5 * car.length, 0.5 * car.width, *arrays, out)
     return out[0], out[1], out[2], out[3], out[4]

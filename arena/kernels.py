@@ -713,18 +713,28 @@ def box_depth_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb):
     return min(min(o1, o2), min(o3, o4))
 
 
+@numba.njit(cache=True, inline="always")
+def box_extent(hl, hw, ux, uy, c, s):
+    """Half the extent along the unit axis ``(ux, uy)`` of a car rectangle of heading
+    cosine and sine ``c, s``."""
+    return hl * abs(ux * c + uy * s) + hw * abs(uy * c - ux * s)
+
+
 @numba.njit(cache=True)
-def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb, dx0, dy0):
+def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb, dx0, dy0, ca0, sa0, cb0, sb0):
     """Separating-axis contact of two car rectangles (see :func:`arena.contacts.box_contact`);
     arguments as for :func:`box_depth_pair`, and ``dx0, dy0``: B's centre less A's at the
-    start of the step (NaN: not known).
+    start of the step (NaN: not known), ``ca0, sa0, cb0, sb0``: the cosines and sines of the
+    headings then.
 
-    The normal is the axis along which the cars came together: of the axes on which they
-    were apart at the start of the step, the one whose gap closed last (where the overlap
-    began). So a car that closes by more than a side's overlap in one step (a rear-end or a
-    head-on hit at speed) is stopped along its way, not shifted sideways past the other. Cars
-    that overlapped on every axis at the start (or without ``dx0, dy0``) take the axis of
-    least overlap.
+    The normal is the axis along which the cars came together: of the 8 axes of the two
+    rectangles at the start and at the end of the step, on which the cars were apart (or
+    just touching) at the start, the one whose gap closed last (where the overlap began;
+    each gap measured with the rectangles as they were at the start, each overlap as they
+    are at the end). So a car that closes by more than a side's overlap in one step (a
+    rear-end or a head-on hit at speed, also while turning) is stopped along its way, not
+    shifted sideways past the other. Cars that overlapped on every axis at the start (or
+    without ``dx0, dy0``) take the axis of least overlap.
 
     Returns:
         depth (along the normal, > 0: overlapping), normal x, y (unit, from A to B), contact
@@ -735,22 +745,27 @@ def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb, dx0, dy0):
     sin_d = abs(sa * cb - ca * sb)
     along = hl + hl * cos_d + hw * sin_d  # both half-extents on a forward axis
     across = hw + hl * sin_d + hw * cos_d  # on a sideways axis
-    # Axes: A forward, A right, B forward, B right.
+    # Axes: A forward, A right, B forward, B right (at the end; then at the start).
     kk = -1
     proj = depth = axis_x = axis_y = 0.0
     entered = -1.0
     if dx0 == dx0 and dy0 == dy0:  # swept: the axis of the last gap to close
-        for k in range(4):
-            ux, uy = ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb))[k]
-            extent = along if k % 2 == 0 else across
+        axes = ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb),
+                (ca0, sa0), (-sa0, ca0), (cb0, sb0), (-sb0, cb0))
+        for k in range(8):
+            ux, uy = axes[k]
             p0 = dx0 * ux + dy0 * uy
-            gap = abs(p0) - extent
-            if gap > 0.0:
+            gap = abs(p0) - (box_extent(hl, hw, ux, uy, ca0, sa0)
+                             + box_extent(hl, hw, ux, uy, cb0, sb0))
+            if gap >= 0.0:
                 toward = 1.0 if p0 >= 0.0 else -1.0
-                o = extent - toward * (dx * ux + dy * uy)  # overlap, seen from where B came
+                # The overlap at the end, seen from the side B came from.
+                o = (box_extent(hl, hw, ux, uy, ca, sa) + box_extent(hl, hw, ux, uy, cb, sb)
+                     - toward * (dx * ux + dy * uy))
                 t = gap / (gap + o) if o > 0.0 else 2.0
                 if t > entered:
                     kk, proj, depth, axis_x, axis_y, entered = k, p0, o, ux, uy, t
+        kk = kk % 4 if kk >= 0 else kk  # a start axis: the faces of the same rectangle
     if kk < 0:  # the least overlap gives the normal
         kk = 0
         proj = dx * ca + dy * sa
@@ -863,35 +878,42 @@ def apply_pair(kt, xa, ya, vxa, vya, wa, xb, yb, vxb, vyb, wb, contact, share_a)
 
 
 @numba.njit(cache=True)
-def sweep_push(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
-               c, x_from, y_from, x, y, h, vx, vy, om, wnx, wny, walled):
-    """Car ``c``, pushed by a contact from ``(x_from, y_from)`` to ``(x[c], y[c])``, moved
-    there in sub-steps of at most ``max_substep_travel`` that are each settled against the
-    walls (with their bounce), as the move of a step is: a push may be deeper than the
-    thinnest wall, and pushed straight there the car would be settled out on its far side.
-    A push no longer than one sub-step, or that cannot reach a wall, is left as it is (the
-    settling of the pushed cars after the pass does what one sub-step would). Updates ``x, y,
-    vx, vy, om, wnx, wny, walled`` (N,) at ``c`` in place."""
+def settle_pushed(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+                  car_inv_cell, c, x_from, y_from, x, y, h, vx, vy, om, wnx, wny, walled,
+                  passes):
+    """Car ``c``, pushed by the contacts of a pass from ``(x_from, y_from)`` to
+    ``(x[c], y[c])``, settled against the walls (with their bounce). A push longer than
+    ``max_substep_travel`` that can reach a wall is made again in sub-steps of at most that,
+    each settled, as the move of a step is: the pushes of a pass may add up to more than half
+    the thinnest wall, and a car pushed straight there would be settled out on its far side.
+    Updates ``x, y, vx, vy, om, wnx, wny, walled`` (N,) at ``c`` in place."""
     dx = x[c] - x_from
     dy = y[c] - y_from
-    n = math.ceil(length(dx, dy) / kt[MAX_SUBSTEP_TRAVEL])
     base, inv, t = car_sdf_base[c], car_inv_cell[c], track_id[c]
-    if n <= 1 or not near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x_from, y_from, dx, dy, 0.0):
-        return
-    step_x, step_y = dx / n, dy / n
-    px, py = x_from, y_from
-    passes = int(kt[CONTACT_ITERATIONS])
-    for _ in range(n):
-        px += step_x
-        py += step_y
-        px, py, vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car_call(
-            kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, px, py, h[c], vx[c], vy[c],
-            om[c], passes, True,
+    n = math.ceil(length(dx, dy) / kt[MAX_SUBSTEP_TRAVEL])
+    if n > 1 and near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x_from, y_from, dx, dy, 0.0):
+        step_x, step_y = dx / n, dy / n
+        px, py = x_from, y_from
+        for _ in range(n):
+            px += step_x
+            py += step_y
+            if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, px, py, 0.0, 0.0, 0.0):
+                px, py, vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car_call(
+                    kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, px, py, h[c],
+                    vx[c], vy[c], om[c], passes, True,
+                )
+                if hit:
+                    walled[c] = True
+                    wnx[c], wny[c] = nx, ny
+        x[c], y[c] = px, py
+    elif near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x[c], y[c], 0.0, 0.0, 0.0):
+        x[c], y[c], vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car_call(
+            kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x[c], y[c], h[c], vx[c],
+            vy[c], om[c], passes, True,
         )
         if hit:
             walled[c] = True
             wnx[c], wny[c] = nx, ny
-    x[c], y[c] = px, py
 
 
 @numba.njit(cache=True)
@@ -968,19 +990,30 @@ def resolve_cars(
         root[cars[j]] = cars[j]
     hl, hw, held = kt[HALF_LENGTH], kt[HALF_WIDTH], kt[HELD_COSINE]
     settle_passes = int(kt[CONTACT_ITERATIONS])
+    pass_x = np.empty(cars.shape[0])
+    pass_y = np.empty(cars.shape[0])
     for _ in range(int(kt[CAR_CONTACT_ITERATIONS])):
         if n_over == 0:
             break
+        n_moved = 0
         for q in range(n_over):
             a, b = pairs[over[q], 0], pairs[over[q], 1]
             touched[a] = True
             touched[b] = True
             join(root, a, b)
+            for e in range(2):
+                c = pairs[over[q], e]
+                if not mark[c]:
+                    mark[c] = True
+                    moved[n_moved] = c
+                    pass_x[n_moved], pass_y[n_moved] = x[c], y[c]
+                    n_moved += 1
         for q in range(n_over):
             a, b = pairs[over[q], 0], pairs[over[q], 1]
             contact = box_contact_pair(
                 hl, hw, x[a], y[a], cos_h[a], sin_h[a], x[b], y[b], cos_h[b], sin_h[b],
-                x0[b] - x0[a], y0[b] - y0[a],
+                x0[b] - x0[a], y0[b] - y0[a], math.cos(h0[a]), math.sin(h0[a]),
+                math.cos(h0[b]), math.sin(h0[b]),
             )
             nx, ny = contact[1], contact[2]
             held_a = wnx[a] * nx + wny[a] * ny > held
@@ -990,37 +1023,17 @@ def resolve_cars(
                 share_a = 0.0  # A is held by a wall: B makes the whole separation
             elif held_b and not held_a:
                 share_a = 1.0
-            xa, ya, xb, yb = x[a], y[a], x[b], y[b]
             (x[a], y[a], vx[a], vy[a], om[a], x[b], y[b], vx[b], vy[b], om[b]) = apply_pair(
                 kt, x[a], y[a], vx[a], vy[a], om[a], x[b], y[b], vx[b], vy[b], om[b],
                 contact, share_a,
             )
-            for c, x_from, y_from in ((a, xa, ya), (b, xb, yb)):
-                sweep_push(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
-                           car_inv_cell, c, x_from, y_from, x, y, h, vx, vy, om, wnx, wny,
-                           walled)
-        # Cars pushed by other cars must not end in a wall.
-        n_moved = 0
-        for q in range(n_over):
-            for e in range(2):
-                c = pairs[over[q], e]
-                if not mark[c]:
-                    mark[c] = True
-                    moved[n_moved] = c
-                    n_moved += 1
+        # Cars pushed by other cars must not end in a wall, nor pass through one.
         for m in range(n_moved):
             c = moved[m]
             mark[c] = False
-            if not near_wall(kt, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], x[c],
-                             y[c], 0.0, 0.0, 0.0):
-                continue
-            x[c], y[c], vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car_call(
-                kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], corners,
-                track_id[c], x[c], y[c], h[c], vx[c], vy[c], om[c], settle_passes, True,
-            )
-            if hit:
-                walled[c] = True
-                wnx[c], wny[c] = nx, ny
+            settle_pushed(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+                          car_inv_cell, c, pass_x[m], pass_y[m], x, y, h, vx, vy, om, wnx,
+                          wny, walled, settle_passes)
         n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
     if n_over > 0:
         move_jams(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
@@ -1150,11 +1163,13 @@ def move_jams(
 
 
 @numba.njit(cache=True)
-def box_contact_kernel(hl, hw, xa, ya, ha, xb, yb, hb, dx0, dy0, out):
+def box_contact_kernel(hl, hw, xa, ya, ha, xb, yb, hb, dx0, dy0, ha0, hb0, out):
     """:func:`box_contact_pair` over (p,) pairs into ``out`` (5, p)."""
     for q in range(xa.shape[0]):
         r = box_contact_pair(hl, hw, xa[q], ya[q], math.cos(ha[q]), math.sin(ha[q]), xb[q],
-                             yb[q], math.cos(hb[q]), math.sin(hb[q]), dx0[q], dy0[q])
+                             yb[q], math.cos(hb[q]), math.sin(hb[q]), dx0[q], dy0[q],
+                             math.cos(ha0[q]), math.sin(ha0[q]), math.cos(hb0[q]),
+                             math.sin(hb0[q]))
         out[0, q], out[1, q], out[2, q], out[3, q], out[4, q] = r
 
 

@@ -191,6 +191,44 @@ def test_a_fast_hit_stops_the_cars_along_their_way(open_box, offset, head_on):
         state = step(world, state, actions)
 
 
+@pytest.mark.parametrize(("gap", "turn"), [(0.0, 0.0), (0.1, 0.1), (0.5, -0.1), (0.1, -0.1)])
+def test_a_turning_or_flush_car_is_stopped_by_the_car_ahead(open_box, gap, turn):
+    """A car at top speed that steers as it runs into the car ahead (its yaw changes the
+    rectangles' extents by more than the gap) or that starts flush behind it (gap 0) is
+    stopped along its way too: the car ahead is pushed on, and stays ahead."""
+    world = _pair_world(open_box)
+    state = reset(world, None, poses=np.array([[400.0, 500.0, 0.0], [420.0 + gap, 504.0, 0.0]]))
+    state = state.replace(vx=np.array([7.0, 0.0]), omega=np.array([turn, 0.0]))
+    action = 8 if turn > 0 else 6 if turn < 0 else 7
+    for _ in range(3):
+        state = step(world, state, np.array([action, 4]))
+        c, s = np.cos(state.heading[0]), np.sin(state.heading[0])
+        dx, dy = state.x[1] - state.x[0], state.y[1] - state.y[0]
+        assert dx * c + dy * s > 15.0  # B stays ahead of A, in A's own frame
+    assert state.vx[1] > 3.0 and state.vx[0] < 3.5  # momentum passed on, A slowed
+
+
+def test_pushes_that_add_up_never_take_a_car_through_a_thin_wall(classic, classic_drivable):
+    """Three cars driving into one car under classic's 5-unit wall: each push of the pass is
+    a sub-step long, but together they carry the car 3.7 units towards the wall, past its
+    middle. It must stay on its own side."""
+    n = 4
+    world = make_world(classic, race_id=np.zeros(n, int), params=SimParams(collisions=True))
+    x0 = np.array([200.0, 189.9, 200.0, 210.1])
+    y0 = np.array([94.65, 79.35, 79.35, 79.35])
+    h0 = np.array([0.0, np.pi / 2, np.pi / 2, np.pi / 2])
+    vy = np.array([0.0, 2.65, 3.85, 5.05])  # the three overlap it by 2.35, 3.55, 4.75
+    zero = np.zeros(n)
+    out = resolve(world, (x0, y0, h0), x0, y0 + vy, h0, zero, vy, zero, zero, zero)
+    assert out.touched.all() and out.walled[0]
+    walls = box(0, 0, 400, 300).difference(classic_drivable)
+    before = reset(world, None, poses=np.stack([x0, y0, h0], 1))
+    after = before.replace(x=out.x, y=out.y)
+    assert not _crossed(walls, before, after).any()
+    assert out.y[0] < 95.0
+    assert wall_depth(car_polygons(out.x, out.y, out.heading), classic_drivable).max() <= 1e-3
+
+
 def _crossed(walls, before, after):
     """(N,) whether each car's centre went through a wall between two states."""
     paths = shapely.linestrings(np.stack([np.stack([before.x, before.y], -1),
