@@ -155,6 +155,10 @@ def reset(
         slots: (N,) start slot of each car on its track, pole = 0; default all 0 (time trials).
         poses: (N, 3) x, y (units), heading (rad) instead of slots; random offsets still apply.
 
+    Cars of a race placed on each other (one slot for several, overlapping poses) are pushed
+    apart by the contacts of the first steps; six or more on one spot can stay jammed there
+    for good. :func:`check_clear` refuses such poses, as the env does with its ``poses``.
+
     Raises:
         ValueError: a slot beyond its track's grid, a pose that is not finite, off its track's
             area or with its centre in a wall, or a wrong shape.
