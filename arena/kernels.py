@@ -964,8 +964,9 @@ def resolve_cars(
     Each pass resolves the overlapping pairs one after the other in the order of ``pairs``
     (each sees the velocities the ones before it left; pairs that share no car commute, so
     this is the order of rounds of pairs that share no car), then settles the moved cars
-    against walls. What still overlaps after ``car_contact_iterations`` passes is a jam, which
-    :func:`move_jams` moves as one body.
+    against walls (:func:`settle_pushed`, from where each stood before the pass). What still
+    overlaps after ``car_contact_iterations`` passes is a jam, which :func:`move_jams` moves
+    as one body.
 
     Args:
         kt: the constants tuple; ox ... car_inv_cell: the wall geometry; pairs: (P, 2), the
