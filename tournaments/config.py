@@ -66,11 +66,14 @@ MAX_POINTS = 1_000_000
 
 def generation_genes(population: int, genome_size: int, algorithm: str) -> int:
     """The genes a generation holds: ``population x genome_size``, plus ``genome_size ** 2``
-    under CMA-ES (``algorithm`` ``cmaes``), whose eigenvectors (and, up to
-    :data:`tournaments.evolution.FULL_COVARIANCE_MAX_GENES` genes, covariance) are square
-    matrices of the genes."""
-    square = genome_size * genome_size if algorithm == "cmaes" else 0
-    return population * genome_size + square
+    under CMA-ES (``algorithm`` ``cmaes``) with a full covariance (up to
+    :data:`tournaments.evolution.FULL_COVARIANCE_MAX_GENES` genes), whose covariance and
+    eigenvectors are square matrices of the genes; the separable variant beyond keeps vectors
+    only."""
+    from tournaments.evolution import FULL_COVARIANCE_MAX_GENES
+
+    full = algorithm == "cmaes" and genome_size <= FULL_COVARIANCE_MAX_GENES
+    return population * genome_size + (genome_size * genome_size if full else 0)
 
 
 def generation_genes_problem(population: int, genome_size: int, algorithm: str) -> str | None:
@@ -85,7 +88,7 @@ def generation_genes_problem(population: int, genome_size: int, algorithm: str) 
     held = generation_genes(population, genome_size, algorithm)
     if held <= MAX_GENERATION_GENES:
         return None
-    square = f" + {genome_size:,}^2 of CMA-ES" if algorithm == "cmaes" else ""
+    square = f" + {genome_size:,}^2 of CMA-ES" if held > population * genome_size else ""
     return (f"{population:,} x {genome_size:,} genes{square} = {held:,} genes a generation, "
             f"more than {MAX_GENERATION_GENES:,}")
 

@@ -392,7 +392,9 @@ class CMAES(_Strategy):
         self.mean = self._template[self._free] / self._scale
         self.sigma = float(sigma0)
         self.cov = np.ones(n) if self.diagonal else np.eye(n)
-        self.eig_vectors = np.eye(n)
+        # The eigenvectors (n, n) of a full covariance; the separable variant's are the axes,
+        # kept as an empty (0, 0) array (n x n of them would only take memory).
+        self.eig_vectors = np.zeros((0, 0)) if self.diagonal else np.eye(n)
         self.eig_values = np.ones(n)
         """Square roots of the covariance's eigenvalues (the axis lengths D)."""
         self.path_sigma = np.zeros(n)
@@ -515,6 +517,8 @@ class CMAES(_Strategy):
         es.sigma = state_scalar(state, "sigma", float)
         for name in ("mean", "cov", "eig_vectors", "eig_values", "path_sigma", "path_cov"):
             setattr(es, name, state_array(state, name))
+        if es.diagonal and es.eig_vectors.shape == (es.mean.size, es.mean.size):
+            es.eig_vectors = np.zeros((0, 0))  # the identity that earlier versions kept
         es._pending = state_array(state, "pending", 2)
         if es._pending.shape[1:] != (controller.genome_size,):
             raise ValueError(f"pending: shape {es._pending.shape}, not (k, "
@@ -525,7 +529,8 @@ class CMAES(_Strategy):
     def _check_loaded(self) -> None:
         n = int(self._free.sum())
         shapes = {"mean": (n,), "cov": (n,) if self.diagonal else (n, n),
-                  "eig_vectors": (n, n), "eig_values": (n,), "path_sigma": (n,),
+                  "eig_vectors": (0, 0) if self.diagonal else (n, n), "eig_values": (n,),
+                  "path_sigma": (n,),
                   "path_cov": (n,)}
         for name, shape in shapes.items():
             if getattr(self, name).shape != shape:

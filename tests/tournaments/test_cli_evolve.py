@@ -372,7 +372,8 @@ def test_the_gene_bound_holds_for_runs_from_python(no_population_allocated: None
     # The paper's protocol, the documented examples and a million paper sensor drivers fit.
     assert generation_genes(100, 46, "paper") == 4_600
     assert generation_genes(1_000_000, 46, "paper") <= MAX_GENERATION_GENES
-    assert generation_genes(100, 600, "cmaes") == 60_000 + 360_000
+    assert generation_genes(100, 150, "cmaes") == 15_000 + 22_500  # a full covariance
+    assert generation_genes(100, 600, "cmaes") == 60_000  # separable: vectors only
 
 
 def test_a_reproduction_beyond_the_gene_bound_is_refused_before_any_run(

@@ -279,6 +279,24 @@ def test_a_state_field_of_the_wrong_type_is_refused_naming_it(algorithm: str) ->
     assert strategy_from_state(controller, good, population=6).generation == 1
 
 
+def test_separable_cma_es_keeps_no_square_matrix_and_reads_older_states() -> None:
+    """Beyond 200 genes (a force field's 600) CMA-ES is separable: it keeps no n x n
+    eigenvectors (an empty array), and a state of an earlier version with their identity
+    reads back to the same search, bit for bit."""
+    controller = make_controller("force-field")
+    es = CMAES(controller, population=8, rng=np.random.default_rng(1))
+    assert es.diagonal and es.eig_vectors.shape == (0, 0)
+    for _ in range(2):
+        es.ask()
+        es.tell(np.random.default_rng(2).normal(size=8))
+    n = es.mean.size
+    older = {**es.state_dict(), "eig_vectors": np.eye(n)}
+    for state in (es.state_dict(), older):
+        again = strategy_from_state(controller, state)
+        assert again.eig_vectors.shape == (0, 0)
+        np.testing.assert_array_equal(again.ask(), es.ask())
+
+
 def test_a_state_of_another_population_is_refused_before_it_is_built() -> None:
     """The population a run expects is checked first: a state claiming 10**15 individuals is
     one line, not an allocation of petabytes."""
