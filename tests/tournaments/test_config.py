@@ -55,7 +55,10 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
          "generation, more than 50,000,000 (8,006 genes a driver of the driver options)"),
         ("generalist: {algorithm: paper}\nspecialists: {population: 1000}\n"
          "driver: {hidden: 1000, n_wall_sensors: 100}",
-         "t.yaml: specialists.population: 1,000 x 105,200 genes + 105,200^2 of CMA-ES = "),
+         "t.yaml: specialists.population: 1,000 x 105,200 genes = 105,200,000 genes a "
+         "generation"),
+        ("generalist: {population: 1000000}\ndriver: {hidden: 8}",
+         "t.yaml: generalist.population: 1,000,000 x 70 genes + 70^2 of CMA-ES = 70,004,900 "),
         ("specialists: {scratch_sigma0: 1e300}",
          "t.yaml: specialists.scratch_sigma0: must lie in (0, 1000]"),
         ("generalist: {trials: 20000}", "t.yaml: generalist.trials: must be at most 10000"),
