@@ -46,6 +46,10 @@ VERSION = 1
 ENCODING = "float64-le-base64"
 #: Larger files are refused before parsing, bytes.
 MAX_FILE_BYTES = 64 * 1024 * 1024
+#: Files of more JSON values (commas and opening brackets, counted before parsing) are
+#: refused: parsed, each small value takes tens of bytes, so 64 MiB of ``[],`` would take
+#: 1.5 GB. A file holds its genes as one base64 string, and its own values are a few hundred.
+MAX_JSON_VALUES = 1_000_000
 #: Tolerance when checking ``sensors`` against the genome (radians, units).
 SENSOR_TOLERANCE = 1e-9
 
@@ -125,6 +129,9 @@ def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
         text = json.dumps(_document(driver), indent=1, allow_nan=False)
     except (TypeError, ValueError) as err:
         raise DriverFileError(target, "meta", f"not plain JSON ({err})") from None
+    if _json_values(text.encode("utf-8")) > MAX_JSON_VALUES:  # loading would refuse it
+        raise DriverFileError(target, "meta", f"holds more than {MAX_JSON_VALUES:,} JSON "
+                              "values; keep it small")
     if target.is_dir():
         raise DriverFileError(target, "file", "is a directory; give a file name")
     try:
@@ -133,12 +140,22 @@ def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
         raise DriverFileError(target, "file", f"cannot write: {err.strerror or err}") from None
 
 
+def _json_values(raw: bytes) -> int:
+    """An upper bound of the JSON values in ``raw``: its commas and opening brackets, plus 1
+    (those inside strings counted too)."""
+    return raw.count(b",") + raw.count(b"[") + raw.count(b"{") + 1
+
+
 def _parse(path: Path) -> dict[str, Any]:
     """The file's top-level JSON object."""
     try:
         raw = read_limited(path, "driver file", MAX_FILE_BYTES)
     except UnreadableFileError as err:
         raise DriverFileError(path, "file", str(err)) from None
+    if _json_values(raw) > MAX_JSON_VALUES:
+        raise DriverFileError(path, "file", f"not a driver file: more than {MAX_JSON_VALUES:,} "
+                              "JSON values (a driver file holds its genes as one base64 "
+                              "string)")
     try:
         text = raw.decode("utf-8-sig")  # a byte order mark some editors write is read past
     except UnicodeDecodeError:

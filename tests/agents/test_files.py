@@ -230,6 +230,24 @@ def test_an_overflowing_number_in_a_field_is_refused(tmp_path: Path) -> None:
     _file_error(path, "beyond float64's range")
 
 
+def test_a_file_of_many_small_json_values_is_refused_before_parsing(tmp_path: Path) -> None:
+    """2,000,000 empty lists in meta (6 MB, which Python would hold in about 150 MB) are refused
+    unparsed; a meta of 10,000 values loads, and save_driver never writes what loading
+    refuses."""
+    from agents.files import MAX_JSON_VALUES
+
+    doc = _doc(tmp_path)
+    doc["meta"] = {"b": [[]] * (2 * MAX_JSON_VALUES)}
+    _file_error(_write(tmp_path, doc), "not a driver file: more than 1,000,000 JSON values")
+    doc["meta"] = {"b": list(range(10_000))}
+    assert load_driver(_write(tmp_path, doc)).meta == doc["meta"]
+    d = _trained("open-loop", {})
+    with pytest.raises(DriverFileError, match="meta: holds more than 1,000,000 JSON values"):
+        save_driver(Driver(d.controller, d.genome, {"b": [0] * MAX_JSON_VALUES}),
+                    tmp_path / "big.json")
+    assert not (tmp_path / "big.json").exists()
+
+
 def test_saving_onto_a_directory_is_a_driver_file_error(tmp_path: Path) -> None:
     (tmp_path / "d.json").mkdir()
     with pytest.raises(DriverFileError, match=r"d\.json: file: is a directory"):
