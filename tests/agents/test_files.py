@@ -231,7 +231,7 @@ def test_an_overflowing_number_in_a_field_is_refused(tmp_path: Path) -> None:
 
 
 def test_a_file_of_many_small_json_values_is_refused_before_parsing(tmp_path: Path) -> None:
-    """2,000,000 empty lists in meta (6 MB, which Python would hold in about 150 MB) are refused
+    """2,000,000 empty lists in meta (6 MB, which Python held in 139 MB more) are refused
     unparsed; a meta of 10,000 values loads, and save_driver never writes what loading
     refuses."""
     from agents.files import MAX_JSON_VALUES
