@@ -43,6 +43,7 @@ from tournaments.backends import Backend, ProcessBackend, SerialBackend
 from tournaments.cli import package_version
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
+from tournaments.evolution import state_scalar
 from tournaments.folders import check_new, exclusive
 from tournaments.qualifying import EntrantSpec
 from tournaments.stages.common import (
@@ -361,8 +362,11 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
         if path.is_file():
             state = read_checkpoint(path)
             try:
-                car_steps["evolution"] += int(state["job_car_steps"])
-            except (KeyError, TypeError, ValueError, OverflowError) as err:
+                car_steps["evolution"] += state_scalar(state, "job_car_steps", int)
+            except KeyError:
+                raise UserError(f"{path}: not a readable checkpoint (the field "
+                                "'job_car_steps' is missing)") from None
+            except ValueError as err:
                 raise UserError(f"{path}: not a readable checkpoint ({err})") from None
         if (folder / sub / SELECTION).is_file():
             car_steps["evolution"] += read_json(folder / sub / SELECTION,

@@ -159,10 +159,8 @@ def race(args: argparse.Namespace) -> int:
     names = _names(list(args.drivers))
     if args.scoring is None:  # the default, gates: said when the drivers were evolved otherwise
         args.scoring = "gates"
-        evolved = {e.meta.get("scoring") for e in entrants if not isinstance(e, str)}
-        others = evolved & {"paper"}  # the one other scoring a race can take
-        warning = scoring_warning("race", entrants, names, "gates",
-                                  "--scoring paper" if others else None)
+        # Paper is the one other scoring, so a driver warned of was evolved with it.
+        warning = scoring_warning("race", entrants, names, "gates", "--scoring paper")
         if warning is not None:
             print(warning, file=sys.stderr)
     r = Race(track, entrants, names, laps=args.laps, steps=args.steps,
