@@ -2,10 +2,12 @@
 
 :func:`evolve` runs a :class:`RunConfig` into a folder and writes there
 
-* ``checkpoint.npz`` after every generation, atomically (a temporary file, then
-  ``os.replace``): the strategy's state (population, generator) and the run's history;
-* ``history.csv`` after each checkpoint, atomically, from the checkpoint's history:
-  generation, best, mean, median, worst, seconds;
+* ``checkpoint.npz``, atomically (a temporary file, then ``os.replace``): the strategy's
+  state (population, generator) and the run's history, after the first and the last
+  generation, at most a second apart in between, and whenever the run is stopped
+  (:mod:`tournaments.checkpoints`);
+* ``history.csv`` with each checkpoint, its new rows appended (rewritten whole from the
+  checkpoint on resume): generation, best, mean, median, worst, seconds;
 * ``best.json``: the best individual of the last generation as a driver file
   (:func:`agents.save_driver`), with where and how it was trained in its ``meta``;
 * ``summary.json``: the settings, the best fitness, wall time and car-steps;
@@ -18,6 +20,7 @@ exactly what an uninterrupted one would and the two agree bit for bit.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import hashlib
@@ -37,6 +40,7 @@ import tracks as tracks_lib
 from agents.base import Controller, Driver
 from agents.files import save_driver
 from agents.registry import controller_from_options
+from tournaments.checkpoints import HistoryFile, Pacer
 from tournaments.cli import package_version
 from tournaments.config import (
     MAX_POPULATION,
@@ -332,15 +336,6 @@ def _track_sha256(track: tracks_lib.Track) -> str:
     return hashlib.sha256(track.to_yaml().encode("utf-8")).hexdigest()
 
 
-def _history_csv(rows: Sequence[Sequence[float]]) -> str:
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(HISTORY_COLUMNS)
-    for row in rows:
-        writer.writerow([int(row[0]), *(repr(float(v)) for v in row[1:])])
-    return buf.getvalue()
-
-
 def read_history(path: str | os.PathLike[str]) -> np.ndarray:
     """``history.csv`` as an array ``(generations, 6)`` in :data:`HISTORY_COLUMNS` order.
 
@@ -366,20 +361,47 @@ def read_history(path: str | os.PathLike[str]) -> np.ndarray:
         raise wrong from None
 
 
-def _save_checkpoint(out: Path, config: RunConfig, es: TruncationES | CMAES, run: _Run) -> None:
-    state = es.state_dict()
-    state["run_config"] = config.to_json()
-    state["run_history"] = np.asarray(run.history, dtype=np.float64).reshape(
-        -1, len(HISTORY_COLUMNS)
-    )
-    state["run_car_steps"] = run.car_steps
-    state["run_wall_seconds"] = run.wall_seconds
-    state["run_best_per_track"] = np.asarray(run.best_per_track, dtype=np.float64)
-    state["run_tracks"] = {"sha256": run.track_sha256, "started_in": run.started_in}
-    save_state(state, out / CHECKPOINT)
-    # Then the history, so the folder shows the generations so far; a run stopped between
-    # the two rewrites it from the checkpoint when resumed (:func:`evolve`).
-    write_text_atomic(out / HISTORY, _history_csv(run.history))
+class _Checkpoints:
+    """Writes a run's checkpoint and ``history.csv`` when due (:mod:`tournaments.checkpoints`):
+    after the first and the last generation, at most
+    :data:`tournaments.checkpoints.CHECKPOINT_SECONDS` apart in between, and on :meth:`flush`
+    (the run stopped)."""
+
+    def __init__(self, folder: Path, config: RunConfig, run: _Run) -> None:
+        self.folder = folder
+        self.config_json = config.to_json()
+        self.run = run
+        self.history = HistoryFile(folder / HISTORY, HISTORY_COLUMNS, 1)
+        self.pacer = Pacer()
+        self.pending: tuple[dict[str, Any], int] | None = None
+
+    def generation_done(self, es: TruncationES | CMAES, last: bool) -> None:
+        """Hold the state after the generation just told to ``es``; write it when due."""
+        run = self.run
+        state = es.state_dict()  # copies: later generations leave it as it is
+        state["run_config"] = self.config_json
+        state["run_car_steps"] = run.car_steps
+        state["run_wall_seconds"] = run.wall_seconds
+        state["run_best_per_track"] = np.asarray(run.best_per_track, dtype=np.float64)
+        state["run_tracks"] = {"sha256": run.track_sha256, "started_in": run.started_in}
+        self.pending = (state, len(run.history))  # the history only grows: its first rows
+        if last or self.pacer.due():
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the state held, if any: the checkpoint, then the history's new rows, so the
+        folder shows the generations so far; a run stopped between the two rewrites the
+        history from the checkpoint when resumed (:func:`evolve`)."""
+        if self.pending is None:
+            return
+        state, rows = self.pending
+        history = self.run.history[:rows]
+        state["run_history"] = np.asarray(history, dtype=np.float64).reshape(
+            -1, len(HISTORY_COLUMNS))
+        save_state(state, self.folder / CHECKPOINT)
+        self.pending = None
+        self.pacer.wrote()
+        self.history.extend(history)
 
 
 def load_checkpoint(out: str | os.PathLike[str]) -> tuple[RunConfig, dict[str, Any]]:
@@ -542,7 +564,8 @@ def evolve(
             an uninterrupted one would have).
         evaluator: the backend (default :class:`SerialEvaluator`).
         progress: draw a progress bar on stderr.
-        on_generation: called with the number of generations done after each checkpoint.
+        on_generation: called with the number of generations done after each generation
+            (its checkpoint is written when due, :mod:`tournaments.checkpoints`).
 
     Raises:
         FileNotFoundError: ``resume`` without a checkpoint.
@@ -567,10 +590,12 @@ def evolve(
     with exclusive(folder, None if resume else (CHECKPOINT, "run")):
         if resume:
             stored, _, (controller, es, run, loaded) = _read_checkpoint(folder)
-            write_text_atomic(folder / HISTORY, _history_csv(run.history))  # as checkpointed
             if config.generations > stored.generations:
                 stored = dataclasses.replace(stored, generations=config.generations)
             config = stored
+        checkpoints = _Checkpoints(folder, config, run)
+        if resume:  # as checkpointed
+            checkpoints.history.rewrite(run.history)
         bar = None
         if progress:
             names = "+".join(config.tracks)
@@ -590,11 +615,17 @@ def evolve(
                 seconds = time.perf_counter() - started
                 run.wall_seconds += seconds
                 run.history.append(_row(generation, fitness.fitness, seconds))
-                _save_checkpoint(folder, config, es, run)
+                checkpoints.generation_done(es, last=es.generation >= config.generations)
                 if bar is not None:
                     bar.update(es.generation, best=es.best_fitness, mean=run.history[-1][2])
                 if on_generation is not None:
                     on_generation(es.generation)
+        except BaseException:
+            # Whatever stopped the run (Ctrl-C, SIGTERM, an error), the generations it
+            # finished are kept; a failure to write them leaves the first error to be seen.
+            with contextlib.suppress(Exception):
+                checkpoints.flush()
+            raise
         finally:
             if bar is not None:
                 bar.close()

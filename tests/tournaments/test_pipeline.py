@@ -19,13 +19,15 @@ import tracks as tracks_lib
 from agents.base import Driver
 from agents.files import load_driver, save_driver
 from agents.registry import make_controller
+from tournaments import checkpoints
 from tournaments import config as C
 from tournaments.backends import SerialBackend
 from tournaments.cli import main
 from tournaments.config import ConfigError
 from tournaments.errors import UserError
+from tournaments.evolution import load_state
 from tournaments.pipeline import STAGES, prepare, run_tournament
-from tournaments.stages.common import load_tracks
+from tournaments.stages.common import HISTORY_COLUMNS, load_tracks
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -232,6 +234,25 @@ def test_an_interrupted_tournament_resumes_to_the_same_result(finished: Path, tm
         assert seconds[interrupted] > earlier[interrupted]  # and the resumed session's added
         assert seconds["generalist"] == earlier["generalist"]  # complete: not counted again
         assert summary["wall_seconds"] == pytest.approx(sum(seconds.values()))
+
+
+def test_an_interrupted_evolution_stage_keeps_its_generations(
+        finished: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    # Checkpoints paced an hour apart: on disk only the first generation, until the
+    # interruption writes the generations done (two of the generalist's three).
+    monkeypatch.setattr(checkpoints, "CHECKPOINT_SECONDS", 3600.0)
+    cfg = _config(tmp_path)
+    out = tmp_path / "out"
+    with pytest.raises(_Interrupted):
+        run_tournament(cfg, out, backend=_Flaky(2), progress=False)
+    state = load_state(out / "generalist" / "checkpoint.npz")
+    assert int(state["generation"]) == 2
+    history = (out / "generalist" / "history.csv").read_text().splitlines()
+    assert len(history) == 3 and history[0] == ",".join(HISTORY_COLUMNS)
+    np.testing.assert_array_equal(
+        [[float(v) for v in line.split(",")] for line in history[1:]], state["job_history"])
+    run_tournament(cfg, out, resume=True, progress=False)
+    _same(finished, out)
 
 
 def test_resuming_a_finished_stage_adds_no_time(tmp_path: Path):

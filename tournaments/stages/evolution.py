@@ -1,8 +1,9 @@
 """Stages 1 and 2: the generalist and the specialists, evolutions run in lock step, each
-checkpointed after every generation and ended by a final selection."""
+checkpointed as it goes (:mod:`tournaments.checkpoints`) and ended by a final selection."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -18,6 +19,7 @@ from agents.files import load_driver, save_driver
 from agents.registry import controller_from_options
 from tournaments.backends import Backend
 from tournaments.batch import evaluate_groups
+from tournaments.checkpoints import HistoryFile, Pacer
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
 from tournaments.evaluate import EvalTask, Fitness, task_rng
@@ -47,7 +49,6 @@ from tournaments.stages.common import (
     TrackSet,
     scoring_mode,
     write_json,
-    write_text,
 )
 
 
@@ -116,6 +117,11 @@ class Evolution:
         self.active = 1 if spec.incremental else len(spec.tracks)
         self.car_steps = 0
         self.top = np.zeros((0, self.controller.genome_size))
+        self.history_file = HistoryFile(folder / HISTORY, HISTORY_COLUMNS, 2)
+        self.pacer = Pacer()
+        self.pending: tuple[dict[str, Any], int] | None = None
+        """The state after the latest generation, until it is written (:meth:`save`), and
+        how many rows of the history go with it."""
         path = folder / CHECKPOINT
         if path.is_file():
             self._load(path)
@@ -159,7 +165,7 @@ class Evolution:
             raise UserError(f"{path}: not a readable checkpoint ({err})") from None
         # The history file follows the checkpoint: a run stopped between writing the two,
         # after its last generation, is never saved again.
-        self.write_history()
+        self.history_file.rewrite(self.history)
 
     @property
     def done(self) -> bool:
@@ -190,27 +196,28 @@ class Evolution:
         if (self.spec.incremental and self.active < len(self.spec.tracks)
                 and laps.max() >= self.spec.threshold):
             self.active += 1
-        self.save()
-
-    def save(self) -> None:
-        """Write the checkpoint, then the history (each atomically)."""
-        self.folder.mkdir(parents=True, exist_ok=True)
-        state = self.es.state_dict()
-        state["job_history"] = np.asarray(self.history, dtype=np.float64).reshape(
-            -1, len(HISTORY_COLUMNS))
+        state = self.es.state_dict()  # copies: later generations leave it as it is
         state["job_active"] = self.active
         state["job_car_steps"] = self.car_steps
         state["job_top"] = self.top
-        save_state(state, self.folder / CHECKPOINT)
-        self.write_history()
+        self.pending = (state, len(self.history))  # the history only grows: its first rows
+        if self.done or self.pacer.due():
+            self.save()
 
-    def write_history(self) -> None:
-        """Write ``history.csv`` (atomically) from the history in memory."""
-        lines = [",".join(HISTORY_COLUMNS)]
-        for row in self.history:
-            lines.append(",".join([str(int(row[0])), str(int(row[1]))]
-                                  + [repr(v) for v in row[2:]]))
-        write_text(self.folder / HISTORY, "\n".join(lines) + "\n")
+    def save(self) -> None:
+        """Write the state of the latest generation, if not yet written: the checkpoint
+        (atomically), then the history's new rows (:mod:`tournaments.checkpoints`)."""
+        if self.pending is None:
+            return
+        state, rows = self.pending
+        history = self.history[:rows]
+        state["job_history"] = np.asarray(history, dtype=np.float64).reshape(
+            -1, len(HISTORY_COLUMNS))
+        self.folder.mkdir(parents=True, exist_ok=True)
+        save_state(state, self.folder / CHECKPOINT)
+        self.pending = None
+        self.pacer.wrote()
+        self.history_file.extend(history)
 
     def _candidates(self) -> tuple[list[FloatArray], list[str]]:
         """The final selection's candidates without repeats, and their names: ``finalist 1``
@@ -261,19 +268,27 @@ def _evolve(
 ) -> None:
     """Advance every run to its last generation, one generation of all runs per round."""
     done = sum(r.es.generation for r in runs)
-    while True:
-        active = [r for r in runs if not r.done]
-        if not active:
-            return
-        started = time.perf_counter()
-        results = evaluate_groups(backend, [r.group() for r in active])
-        seconds = (time.perf_counter() - started) / len(active)
-        for r, fit in zip(active, results, strict=True):
-            r.tell(fit, seconds)
-        done += len(active)
-        if bar is not None:
-            best = max(r.history[-1][2] for r in active)
-            bar.update(done, best=best)
+    try:
+        while True:
+            active = [r for r in runs if not r.done]
+            if not active:
+                return
+            started = time.perf_counter()
+            results = evaluate_groups(backend, [r.group() for r in active])
+            seconds = (time.perf_counter() - started) / len(active)
+            for r, fit in zip(active, results, strict=True):
+                r.tell(fit, seconds)
+            done += len(active)
+            if bar is not None:
+                best = max(r.history[-1][2] for r in active)
+                bar.update(done, best=best)
+    except BaseException:
+        # Whatever stopped the runs (Ctrl-C, SIGTERM, an error), the generations they
+        # finished are kept; a failure to write them leaves the first error to be seen.
+        for r in runs:
+            with contextlib.suppress(Exception):
+                r.save()
+        raise
 
 
 def _finish(runs: Sequence[Evolution], backend: Backend, out: Path,
