@@ -8,6 +8,7 @@ command-line flags ``--no-wall-sensors`` / ``--no-aim-sensor`` onto the sensor k
 from __future__ import annotations
 
 import dataclasses
+import functools
 import typing
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -65,13 +66,22 @@ def make_controller(kind: str, **options: Any) -> Controller:
     return controller_from_options(kind, options)
 
 
+@functools.cache
+def _option_types(kind: str) -> tuple[dict[str, Any], frozenset[str]]:
+    """The type of each field of a kind's parameters, and their names: resolved once per
+    kind (``typing.get_type_hints`` compiles each annotation, about 0.6 ms a kind, and
+    evaluations build their controller from its options every generation)."""
+    params_cls = KINDS[kind][1]
+    return typing.get_type_hints(params_cls), frozenset(
+        f.name for f in dataclasses.fields(params_cls))
+
+
 def controller_from_options(kind: str, options: Mapping[str, Any]) -> Controller:
     """Like :func:`make_controller`, with the options as a mapping (as read from a file)."""
     if kind not in KINDS:
         raise ValueError(f"unknown controller kind {kind!r} (known: {', '.join(names())})")
     cls, params_cls = KINDS[kind]
-    hints = typing.get_type_hints(params_cls)
-    fields = {f.name for f in dataclasses.fields(params_cls)}
+    hints, fields = _option_types(kind)
     values = {}
     for name, value in options.items():
         if name not in fields:
