@@ -11,7 +11,7 @@ $(BIN)/racearena: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q $(TORCH)
-	$(BIN)/pip install -q -e '.[dev,play,ray]'
+	$(BIN)/pip install -q -e '.[dev,play,ray,rl]'
 	touch $@
 
 setup: $(BIN)/racearena

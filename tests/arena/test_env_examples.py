@@ -74,3 +74,26 @@ def test_ppo_help_gives_each_config_field_its_docstring(capsys) -> None:
     assert "--lr LR Adam learning rate. (default: 0.0003)" in text
     assert "--horizon HORIZON Env steps collected per update (horizon * cars samples)" in text
     assert len(ppo.field_docs()) == len(dataclasses.fields(ppo.Config))
+
+
+def test_sb3_ppo_through_supersuit(tmp_path: Path, capsys) -> None:
+    sb3 = _load("sb3_supersuit")
+    torch.set_num_threads(1)
+    cfg = sb3.Config(cars=2, copies=2, episode_steps=20, timesteps=128)
+    vec = sb3.vector_env(cfg)
+    assert vec.num_envs == 4  # every car of every copy is one sub-env
+    assert vec.observation_space.shape == sb3.make_env(cfg).observation_space("car_0").shape
+    ppo = {"n_steps": 32, "batch_size": 32, "n_epochs": 2}
+    model = sb3.train(cfg, log=False, **ppo)
+    again = sb3.train(cfg, log=False, **ppo)  # one seed, one result
+    for a, b in zip(model.policy.parameters(), again.policy.parameters(), strict=True):
+        assert torch.equal(a, b)
+    other = sb3.train(dataclasses.replace(cfg, seed=1), log=False, **ppo)
+    assert not all(torch.equal(a, b) for a, b in
+                   zip(model.policy.parameters(), other.policy.parameters(), strict=True))
+    assert np.isfinite(sb3.evaluate(model, cfg))
+    out = tmp_path / "policy.zip"
+    assert sb3.main(["--cars", "2", "--copies", "1", "--episode-steps", "10", "--timesteps",
+                     "64", "--out", str(out)]) == 0
+    assert "greedy episode: mean progress" in capsys.readouterr().out
+    assert out.is_file()
