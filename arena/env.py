@@ -36,7 +36,8 @@ from pettingzoo.utils.conversions import parallel_to_aec
 import tracks as tracks_lib
 from arena.layout import OBSERVATION_SETS, ObservationLayout, ObservationSet
 from arena.params import CarParams, ScoringParams, SimParams
-from arena.render import Frame, Renderer, Window, standings
+from arena.race_view import RENDER_FPS, RENDER_MODES, RaceView, push_trail
+from arena.render import Frame
 from arena.scoring import ranks
 from arena.sensors import Observation, observe, wrap_angle
 from arena.sim import check_clear
@@ -214,9 +215,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012 - PettingZoo reads it as a class attribute
-        "render_modes": ["human", "rgb_array"],
+        "render_modes": list(RENDER_MODES),
         "name": "racing_v0",
-        "render_fps": 30,
+        "render_fps": RENDER_FPS,
         "is_parallelizable": True,
     }
 
@@ -333,8 +334,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         self.np_random, self._np_random_seed = seeding.np_random(None)
         self.render_scale = float(render_scale)
         self.trail_length = int(trail_length)
-        self._renderer: Renderer | None = None
-        self._window: Window | None = None
+        self._view: RaceView | None = None
         self._state: CarState | None = None
         self._obs: Observation | None = None
         self._trail: NDArray[np.float64] | None = None
@@ -790,9 +790,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
     def _record_trail(self) -> None:
         if self._trail is None or self._state is None or self.trail_length < 1:
             return
-        self._trail = np.roll(self._trail, -1, axis=0)
-        self._trail[-1, :, 0] = self._state.x
-        self._trail[-1, :, 1] = self._state.y
+        self._trail = push_trail(self._trail, self._state.x, self._state.y)
 
     def render(self, *args: Any, **kwargs: Any) -> Frame | None:
         """A frame of the race (``rgb_array``), or show it in the window (``human``).
@@ -809,35 +807,20 @@ class RacingEnv(pettingzoo.ParallelEnv):
             return None
         if self._state is None:
             raise RuntimeError("render: call reset() first")
-        if self._renderer is None:
-            car = self.world.params.car
-            self._renderer = Renderer(self.track, self.n_cars, names=self.names,
-                                      scale=self.render_scale, car_length=car.length,
-                                      car_width=car.width)
-        st = self._state
-        panel = standings(ranks(st), st.laps, st.progress, st.finished, self.names)
-        frame = self._renderer.frame(
-            st.x, st.y, st.heading, panel, trails=self._trail,
-            next_checkpoint=st.next_checkpoint, caption=f"step {st.step}/{self.max_steps}",
-        )
-        if self.render_mode == "rgb_array":
-            return frame
-        if self._window is None:
-            self._window = Window(f"racearena: {self.track.name}",
-                                  fps=float(self.metadata["render_fps"]))
-        self._window.show(frame)
-        return None
+        if self._view is None:
+            self._view = RaceView(self.track, self.names, self.render_mode, self.render_scale,
+                                  self.world.params.car)
+        return self._view.render(self._state, self._trail,
+                                 f"step {self._state.step}/{self.max_steps}")
 
     def close(self) -> None:
         """Close the window, if one is open."""
-        if self._window is not None:
-            self._window.close()
-            self._window = None
+        if self._view is not None:
+            self._view.close()
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        state["_renderer"] = None
-        state["_window"] = None
+        state["_view"] = None  # made again on the next render()
         return state
 
 

@@ -29,6 +29,8 @@ from numpy.typing import NDArray
 import tracks as tracks_lib
 from arena.env import RacingEnv, neutral_actions, started, state_rows
 from arena.layout import ObservationLayout
+from arena.race_view import RENDER_FPS, RENDER_MODES, RaceView, push_trail
+from arena.render import Frame
 from arena.scoring import ranks
 from arena.sensors import observe, wrap_angle
 from arena.sim import reset as sim_reset
@@ -54,6 +56,11 @@ class VectorRacingEnv:
         autoreset: each race starts its next episode by itself, on the step after its
             episode ends (its cars all finished, or its ``max_steps`` steps run); without it
             the races run in lockstep until :meth:`reset`.
+        render_mode: None, ``"rgb_array"`` or ``"human"`` (a pygame window): what
+            :meth:`render` does with a race's frame.
+        render_scale: pixels per track unit of rendered frames.
+        trail_length: steps of trail drawn behind each car (every race's trails are kept
+            while a render mode is set).
         **options: :class:`arena.RacingEnv`'s keyword arguments ``laps``, ``observations``,
             ``actions``, ``scoring``, ``collisions``, ``start``, ``sensors`` (every car's, or
             per agent name ``car_i``, the i-th car of every race), ``n_opponents`` and ``car``,
@@ -65,7 +72,9 @@ class VectorRacingEnv:
         TypeError: a keyword argument the vector env does not take.
     """
 
-    metadata: dict[str, Any] = {"render_modes": [], "name": "racing_vector_v0"}  # noqa: RUF012
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": list(RENDER_MODES), "render_fps": RENDER_FPS, "name": "racing_vector_v0",
+    }
 
     def __init__(
         self,
@@ -75,6 +84,9 @@ class VectorRacingEnv:
         max_steps: int = 500,
         *,
         autoreset: bool = False,
+        render_mode: str | None = None,
+        render_scale: float = 2.0,
+        trail_length: int = 40,
         **options: Any,
     ) -> None:
         if not isinstance(autoreset, bool | np.bool_):
@@ -88,7 +100,12 @@ class VectorRacingEnv:
             raise ValueError(f"n_envs: must be an integer >= 1, got {n_envs!r}")
         # One race of the PettingZoo env checks every argument and fixes the spaces, the
         # sensors and the rules; the vector env runs E copies of it.
-        race = RacingEnv(track, n_cars, max_steps, keep_finished_agents=True, **options)
+        race = RacingEnv(track, n_cars, max_steps, render_mode, keep_finished_agents=True,
+                         render_scale=render_scale, trail_length=trail_length, **options)
+        self.render_mode, self.render_scale = race.render_mode, race.render_scale
+        self.trail_length = race.trail_length
+        self._view: RaceView | None = None
+        self._trail: NDArray[np.float64] | None = None
         self.track = race.track
         self.n_envs, self.n_cars, self.max_steps = int(n_envs), race.n_cars, race.max_steps
         self.laps, self.start = race.laps, race.start
@@ -168,6 +185,9 @@ class VectorRacingEnv:
         self._state = self._fresh()
         self._ended = False
         self._race_steps[:], self._began[:], self._pending[:] = 0, 0, False
+        if self.render_mode is not None:
+            self._trail = np.full((self.trail_length, self.n_envs * self.n_cars, 2), np.nan)
+            self._record_trail()
         return self._observations(), self._infos()
 
     def _fresh(self) -> CarState:
@@ -214,7 +234,10 @@ class VectorRacingEnv:
             unscored = unscored | rows
             self._race_steps[self._pending] = 0
             self._began[self._pending] = state.step
+            if self._trail is not None:  # a new episode's trail starts afresh
+                self._trail[:, rows] = np.nan
         self._state = state
+        self._record_trail()
         gained = np.where(unscored, 0.0, state.progress - before.progress)
         truncated = self._race_steps >= self.max_steps
         done = truncated | state.finished.reshape(e, n).all(axis=1)
@@ -280,8 +303,47 @@ class VectorRacingEnv:
         }
         return {k: v.reshape(*shape, *v.shape[1:]).copy() for k, v in columns.items()}
 
+    def _record_trail(self) -> None:
+        if self._trail is not None and self._state is not None and self.trail_length > 0:
+            self._trail = push_trail(self._trail, self._state.x, self._state.y)
+
+    def render(self, race: int = 0) -> Frame | None:
+        """A frame of race ``race`` (``rgb_array``), or show it in the window (``human``):
+        its cars, their trails, the checkpoints they are due at and the race's standings,
+        as the PettingZoo env draws its race.
+
+        Returns:
+            ``(H, W, 3)`` uint8 in ``rgb_array`` mode, else None.
+
+        Raises:
+            RuntimeError: before :meth:`reset`.
+            ValueError: ``race`` not one of 0 .. E - 1.
+        """
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass "
+                                  "render_mode='rgb_array' or 'human' to vector_env")
+            return None
+        state = started(self._state, "render")
+        e, n = self.n_envs, self.n_cars
+        if type(race) is bool or not isinstance(race, int | np.integer) or not 0 <= race < e:
+            raise ValueError(f"race: must be an integer 0..{e - 1}, got {race!r}")
+        rows = slice(int(race) * n, (int(race) + 1) * n)
+        if self._view is None:
+            self._view = RaceView(self.track, [f"car_{i}" for i in range(n)], self.render_mode,
+                                  self.render_scale, self.world.params.car)
+        trails = None if self._trail is None else self._trail[:, rows]
+        return self._view.render(state.select(rows), trails,
+                                 f"race {race}, step {self._race_steps[race]}/{self.max_steps}")
+
     def close(self) -> None:
-        """Nothing to release (no window); for the usual env protocol."""
+        """Close the window, if one is open."""
+        if self._view is not None:
+            self._view.close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_view"] = None  # made again on the next render()
+        return state
 
 
 def vector_env(

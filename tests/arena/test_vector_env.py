@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import pickle
 from typing import Any
 
 import numpy as np
@@ -184,3 +185,67 @@ def test_bad_inputs_are_one_line_errors() -> None:
         arena.vector_env("oval", n_envs=2, n_cars=9)  # the PettingZoo env's own checks
     with pytest.raises(TypeError, match=r"unexpected keyword argument 'keep_finished_agents'"):
         arena.vector_env("oval", keep_finished_agents=False)
+
+
+def test_a_rendered_race_is_the_pettingzoo_envs_picture() -> None:
+    # Race 1 of three against a PettingZoo env driven the same: the track part of the
+    # frames (cars, trails, due checkpoints) equal pixel for pixel; the panels differ in
+    # their caption only ("race 1, step 30/60" against "step 30/60").
+    e, n = 3, 3
+    options = {"track": "oval", "max_steps": 60, "trail_length": 12,
+               "render_mode": "rgb_array"}
+    vector, singles = _reset_side_by_side(e, n, options)
+    single = singles[1]
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        actions = rng.integers(0, 9, (e, n))
+        vector.step(actions)
+        for k, env in enumerate(singles):
+            env.step({a: int(actions[k][i]) for i, a in enumerate(env.agents)})
+    got, want = vector.render(1), single.render()
+    assert got is not None and want is not None
+    assert got.shape == want.shape and got.dtype == np.uint8
+    track_width = got.shape[1] - max(90, round(120 * single.render_scale))
+    np.testing.assert_array_equal(got[:, :track_width], want[:, :track_width])
+    assert not np.array_equal(got[:, track_width:], want[:, track_width:])  # the captions
+    assert not np.array_equal(vector.render(0), got)  # another race: another picture
+
+
+def test_vector_render_modes_and_refusals(monkeypatch: pytest.MonkeyPatch) -> None:
+    plain = arena.vector_env(n_envs=2, n_cars=2)
+    plain.reset(seed=0)
+    with pytest.warns(UserWarning, match="without a render_mode"):
+        assert plain.render() is None
+    vector = arena.vector_env(n_envs=2, n_cars=2, render_mode="rgb_array")
+    with pytest.raises(RuntimeError, match=r"^render: call reset\(\) first"):
+        vector.render()
+    vector.reset(seed=0)
+    for bad in (2, -1, 1.0, True):
+        with pytest.raises(ValueError, match=r"^race: must be an integer 0\.\.1"):
+            vector.render(bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^render_mode: must be None, 'human' or"):
+        arena.vector_env(n_envs=2, render_mode="ascii")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    human = arena.vector_env(n_envs=2, n_cars=2, render_mode="human")
+    human.reset(seed=0)
+    human.step(np.full((2, 2), 7))
+    assert human.render(1) is None
+    human.close()
+    assert arena.vector_env(n_envs=2).metadata["render_modes"] == ["human", "rgb_array"]
+
+
+def test_a_race_that_begins_again_begins_a_new_trail() -> None:
+    vector = arena.vector_env(track="oval", n_envs=2, n_cars=2, max_steps=3, autoreset=True,
+                              render_mode="rgb_array", trail_length=5)
+    vector.reset(seed=0)
+    drive = np.full((2, 2), 7)
+    for _ in range(4):  # three steps, then the step that begins each race again
+        vector.step(drive)
+    trail = vector._trail
+    assert trail is not None and trail.shape == (5, 4, 2)
+    assert np.isnan(trail[:-1]).all() and not np.isnan(trail[-1]).any()
+    np.testing.assert_array_equal(trail[-1, :, 0], vector.car_state.x)
+    vector.step(drive)
+    assert not np.isnan(vector._trail[-2:]).any()
+    again = pickle.loads(pickle.dumps(vector))
+    np.testing.assert_array_equal(again.render(0), vector.render(0))
