@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from pettingzoo.utils.conversions import parallel_to_aec
 
 import tracks as tracks_lib
+from arena.kernels import MAX_SENSOR_ANGLE
 from arena.layout import OBSERVATION_SETS, ObservationLayout, ObservationSet
 from arena.params import CarParams, ScoringParams, SimParams
 from arena.race_view import RENDER_FPS, RENDER_MODES, RaceView, push_trail
@@ -162,7 +163,7 @@ def _sensor_arrays(spec: Any, n: int, where: str) -> tuple[NDArray[np.float64], 
     if angles.shape != (n,) or reaches.shape != (n,):
         raise ValueError(f"{where}: this env's observation has {n} wall sensors; got "
                          f"{angles.size} angles and {reaches.size} reaches")
-    if not (np.all(np.isfinite(angles)) and np.all(np.abs(angles) <= math.pi / 2 + 1e-9)):
+    if not (np.all(np.isfinite(angles)) and np.all(np.abs(angles) <= MAX_SENSOR_ANGLE)):
         raise ValueError(f"{where}.angles: must be radians in [-pi/2, pi/2]")
     if not (np.all(np.isfinite(reaches)) and np.all(reaches >= 0)):
         raise ValueError(f"{where}.reaches: must be finite and not negative (units)")

@@ -109,6 +109,9 @@ F_X, F_Y, F_VX, F_VY, F_HEADING, F_OMEGA, F_ARC, F_PROGRESS = range(8)
 I_NEXT, I_PASSED, I_LAPS, I_FINISH_STEP, I_WALL_HITS, I_CAR_HITS = range(6)
 #: Rows of its bool output block.
 B_FINISHED, B_WALL_CONTACT, B_CAR_CONTACT = range(3)
+#: The largest wall sensor angle from the heading, rad: the forward half-plane, with room for
+#: the rounding of pi / 2 written in degrees or as a fraction.
+MAX_SENSOR_ANGLE = math.pi / 2 + 1e-9
 
 
 @functools.lru_cache(maxsize=64)
@@ -1304,8 +1307,14 @@ def observe_kernel(
 
     Outputs: speed, forward speed, aim (N,), wall (N, S), newtonian (N, 7), opponents
     (N, M, 3).
+
+    Returns:
+        -1, or ``i * S + j`` for the first wall sensor (car i, sensor j) whose angle lies
+        outside ``[-MAX_SENSOR_ANGLE, MAX_SENSOR_ANGLE]`` or whose reach is not a finite
+        number >= 0 (NaN included).
     """
     kt = unpack(k)
+    bad = -1
     for i in range(x.shape[0]):
         h = heading[i]
         ch, sh = math.cos(h), math.sin(h)
@@ -1313,6 +1322,9 @@ def observe_kernel(
         forward[i] = vx[i] * ch + vy[i] * sh
         base, inv = car_mask_base[i], car_inv_cell[i]
         for j in range(angles.shape[1]):
+            if bad < 0 and not (abs(angles[i, j]) <= MAX_SENSOR_ANGLE
+                                and 0.0 <= reaches[i, j] < np.inf):
+                bad = i * angles.shape[1] + j
             ux, uy = ray_direction(ch, sh, math.cos(angles[i, j]), math.sin(angles[i, j]))
             wall[i, j] = wall_ray(kt, mask, base, inv, mask_h, mask_w, x[i], y[i], ux, uy,
                                   reaches[i, j])
@@ -1324,6 +1336,7 @@ def observe_kernel(
         opponents_kernel(groups, car_group, x, y, heading, vx, vy, opponents)
     else:
         opponents[:] = 0.0
+    return bad
 
 
 # --- scoring --------------------------------------------------------------------------------

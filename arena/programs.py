@@ -34,7 +34,7 @@ from arena.kernels import (
     SOURCE_STEP,
     SOURCE_WALL,
 )
-from arena.sensors import sensor_args
+from arena.sensors import check_sensors, sensor_args
 from arena.sim import state_from_rows, step_args
 from arena.state import CarState, World
 
@@ -343,6 +343,7 @@ def trial_args(
             f"wall_angles: the program reads {program.n_wall_sensors} wall sensors, the cars "
             f"carry {angles.shape[1]}"
         )
+    check_sensors(angles, reaches)
     core, sensors = step_args(world), sensor_args(world)
     common = (*core[:-2], core[-1], *sensors[1:5], sensors[9])
     drivers = (*program.fields, ind, angles, reaches, int(steps))
@@ -405,7 +406,9 @@ def drive(
         :func:`program_actions` and :func:`arena.step` ``steps`` times.
 
     Raises:
-        ValueError: bad shapes, rows or steps.
+        ValueError: bad shapes, rows or steps, or wall sensors outside the forward
+            half-plane or with reaches that are not finite numbers >= 0
+            (:func:`arena.sensors.check_sensors`).
     """
     common, drivers, cars, starts = trial_args(world, state, program, individual,
                                                wall_angles, wall_reaches, steps)

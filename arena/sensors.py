@@ -83,6 +83,30 @@ def wrap_angle(a: NDArray[np.floating]) -> FloatArray:
     return math.pi - np.where(t == 2.0 * math.pi, 0.0, t)
 
 
+def check_sensors(angles: NDArray[np.float64], reaches: NDArray[np.float64]) -> None:
+    """Refuse wall sensors outside the forward half-plane (an angle beyond
+    ``arena.kernels.MAX_SENSOR_ANGLE``, pi / 2) or with a reach that is not a finite number
+    >= 0: a negative reach looks backwards.
+
+    Raises:
+        ValueError: naming the first such sensor, as :func:`refuse_sensor`.
+    """
+    ok = (np.abs(angles) <= kernels.MAX_SENSOR_ANGLE) & (reaches >= 0.0) & (reaches < np.inf)
+    if not ok.all():
+        refuse_sensor(angles, reaches, int(np.argmin(ok.reshape(-1))))
+
+
+def refuse_sensor(angles: NDArray[np.float64], reaches: NDArray[np.float64], bad: int) -> None:
+    """Raise the ``ValueError`` of the wall sensor at flat index ``bad`` of (N, S) ``angles``
+    and ``reaches``: car ``bad // S``, its sensor ``bad % S``."""
+    i, j = divmod(bad, angles.shape[1])
+    raise ValueError(
+        f"wall_angles, wall_reaches: car {i}, sensor {j}: angle {angles[i, j]!r} rad, reach "
+        f"{reaches[i, j]!r}: angles lie in [-pi/2, pi/2] and reaches are finite and not "
+        "negative (units)"
+    )
+
+
 def sensor_args(world: World) -> tuple[Any, ...]:
     """The world's sensor arrays as :func:`arena.kernels.observe_kernel` takes them.
 
@@ -123,7 +147,9 @@ def observe(
         n_opponents: M, the number of nearest opponents to report.
 
     Raises:
-        ValueError: the sensor arrays do not have shape (N, S).
+        ValueError: the sensor arrays do not have shape (N, S), or a sensor looks outside
+            the forward half-plane or has a reach that is not a finite number >= 0
+            (:func:`check_sensors`).
     """
     angles = np.ascontiguousarray(wall_angles, dtype=np.float64)
     reaches = np.ascontiguousarray(wall_reaches, dtype=np.float64)
@@ -137,7 +163,7 @@ def observe(
     wall = np.empty((n, angles.shape[1]))
     newtonian = np.empty((n, 7))
     opponents = np.empty((n, int(n_opponents), 3))
-    kernels.observe_kernel(
+    bad = kernels.observe_kernel(
         *sensor_args(world),
         state.x,
         state.y,
@@ -154,6 +180,8 @@ def observe(
         newtonian,
         opponents,
     )
+    if bad >= 0:
+        refuse_sensor(angles, reaches, bad)
     return assemble(Observation, _OBSERVATION_FIELDS, (
         block[0], block[1], wall, block[2], newtonian, opponents,
         np.full(n, state.step, dtype=np.int64),

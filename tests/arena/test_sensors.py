@@ -7,7 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from agents.registry import make_controller
 from arena import SimParams, make_world, observe, reset
+from arena.programs import drive
 
 
 def _at(world, poses, **fields):
@@ -90,3 +92,30 @@ def test_sensor_shapes_are_checked(classic):
     state = _at(world, [[50, 150, 0.0], [50, 150, 0.0]])
     with pytest.raises(ValueError, match="wall_angles"):
         observe(world, state, np.zeros((2, 3)), np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize("angle, reach", [
+    (0.0, -1.0),  # a negative reach would look backwards
+    (0.0, math.nan), (0.0, math.inf), (math.nan, 50.0),
+    (math.pi / 2 + 1e-6, 50.0), (-math.pi, 50.0),  # behind the forward half-plane
+])
+def test_sensors_outside_the_forward_half_plane_are_refused(classic, angle, reach):
+    world = make_world(classic, n_cars=2)
+    state = _at(world, [[50, 150, 0.0], [50, 150, 0.0]])
+    angles, reaches = np.zeros((2, 3)), np.full((2, 3), 50.0)
+    angles[1, 2], reaches[1, 2] = angle, reach
+    with pytest.raises(ValueError, match=r"^wall_angles, wall_reaches: car 1, sensor 2: angle "):
+        observe(world, state, angles, reaches)
+    # The compiled trials refuse them alike, before a step is driven.
+    controller = make_controller("sensor")
+    program = controller.program(np.zeros((1, controller.genome_size)))
+    with pytest.raises(ValueError, match=r"^wall_angles, wall_reaches: car 1, sensor 2: "):
+        drive(world, state, program, np.zeros(2, np.int64), angles, reaches, 5)
+
+
+def test_the_edges_of_the_sensor_ranges_are_accepted(classic):
+    world = make_world(classic, n_cars=1)
+    state = _at(world, [[50, 150, math.pi / 2]])
+    obs = observe(world, state, np.array([[-math.pi / 2, math.pi / 2, 0.0]]),
+                  np.array([[0.0, 100.0, 1e9]]))  # reach 0 sees its own centre: free
+    np.testing.assert_allclose(obs.wall[0, :2], [0.0, 1 / 6])
