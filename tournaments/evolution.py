@@ -160,8 +160,16 @@ class _Strategy:
         """Best fitness told in any generation."""
         self.best_ever_genome = np.zeros(g)
         """(G,) the individual with :attr:`best_ever_fitness`."""
-        self.history = np.zeros((0, 2))
-        """(generations, 2) best and mean fitness of each generation told."""
+        self._history = np.zeros((0, 2))  # rows [:generation] told; room to grow beyond
+
+    @property
+    def history(self) -> FloatArray:
+        """(generations, 2) best and mean fitness of each generation told (read-only: a view
+        of rows that are never written again, so the states of :meth:`state_dict` can share
+        it)."""
+        view = self._history[: self.generation]
+        view.flags.writeable = False
+        return view
 
     def _fitness(self, fitness: NDArray[Any]) -> FloatArray:
         f = np.asarray(fitness, dtype=np.float64)
@@ -186,8 +194,11 @@ class _Strategy:
         if self.best_fitness > self.best_ever_fitness:
             self.best_ever_fitness = self.best_fitness
             self.best_ever_genome = self.best_genome.copy()
-        row = np.array([[self.best_fitness, float(fitness.mean())]])
-        self.history = np.concatenate([self.history, row])
+        if self.generation == self._history.shape[0]:  # room for twice as many rows
+            grown = np.zeros((max(16, 2 * self.generation), 2))
+            grown[: self.generation] = self._history[: self.generation]
+            self._history = grown
+        self._history[self.generation] = (self.best_fitness, float(fitness.mean()))
         self.generation += 1
 
     def _common_state(self) -> State:
@@ -202,7 +213,7 @@ class _Strategy:
             "best_genome": self.best_genome.copy(),
             "best_ever_fitness": self.best_ever_fitness,
             "best_ever_genome": self.best_ever_genome.copy(),
-            "history": self.history.copy(),
+            "history": self.history,  # rows that never change: no copy
             "rng": rng_state(self.rng),
         }
 
@@ -212,7 +223,7 @@ class _Strategy:
         self.best_genome = state_array(state, "best_genome", 1)
         self.best_ever_fitness = state_scalar(state, "best_ever_fitness", float)
         self.best_ever_genome = state_array(state, "best_ever_genome", 1)
-        self.history = state_array(state, "history", 2)
+        self._history = np.array(state_array(state, "history", 2), dtype=np.float64)
         self.rng = _state_rng(state)
 
     def _arrays(self) -> dict[str, FloatArray]:
@@ -225,8 +236,8 @@ class _Strategy:
         g = self.controller.genome_size
         if self.generation < 0:
             raise ValueError(f"generation: {self.generation} is negative")
-        if self.history.shape != (self.generation, 2):
-            raise ValueError(f"history: shape {self.history.shape}, not the state's "
+        if self._history.shape != (self.generation, 2):
+            raise ValueError(f"history: shape {self._history.shape}, not the state's "
                              f"{self.generation} generations of 2 figures")
         for name in ("best_fitness", "best_ever_fitness"):
             if math.isnan(getattr(self, name)):

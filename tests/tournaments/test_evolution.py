@@ -335,3 +335,29 @@ def test_a_loaded_cma_es_state_must_hold_a_step_size_and_a_covariance(diagonal: 
             state = {**good, name: value}
             with pytest.raises(ValueError, match=f"^{re.escape(message)}"):
                 strategy_from_state(controller, state)
+
+
+@pytest.mark.parametrize("algorithm", ["paper", "cmaes"])
+def test_a_state_keeps_its_history_while_the_strategy_goes_on(algorithm: str) -> None:
+    c = make_controller("newtonian")
+    es: TruncationES | CMAES = (
+        TruncationES(c, population=6, rng=np.random.default_rng(0)) if algorithm == "paper"
+        else CMAES(c, population=6, rng=np.random.default_rng(0)))
+    fitness = np.random.default_rng(1).random((60, 6))
+    for f in fitness[:20]:
+        es.ask()
+        es.tell(f)
+    state = es.state_dict()
+    told = np.stack([[f.max(), f.mean()] for f in fitness])
+    for f in fitness[20:50]:  # the history's rows move to larger arrays twice meanwhile
+        es.ask()
+        es.tell(f)
+    np.testing.assert_array_equal(state["history"], told[:20])
+    np.testing.assert_array_equal(es.history, told[:50])
+    assert not es.history.flags.writeable  # the rows a state shares are never written
+    again = strategy_from_state(c, state, 6)
+    for f in fitness[20:]:
+        again.ask()
+        again.tell(f)
+    np.testing.assert_array_equal(again.history, told)
+    np.testing.assert_array_equal(state["history"], told[:20])
