@@ -819,11 +819,6 @@ class RacingEnv(pettingzoo.ParallelEnv):
         if self._view is not None:
             self._view.close()
 
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_view"] = None  # made again on the next render()
-        return state
-
 
 def parallel_env(
     track: str | Path | tracks_lib.Track = "classic",

@@ -340,11 +340,6 @@ class VectorRacingEnv:
         if self._view is not None:
             self._view.close()
 
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_view"] = None  # made again on the next render()
-        return state
-
 
 def vector_env(
     track: str | Path | tracks_lib.Track = "classic",
