@@ -7,6 +7,10 @@ collide during training (``collisions=False``), never finish (``laps=0``) and ev
 is truncated after ``--episode-steps``; the value of the last observation is bootstrapped
 there.
 
+With ``--actor driver`` the actor is racearena's own sensor driver network over the
+``paper`` observations (:class:`DriverActor`), and ``--driver OUT.json`` saves it as a driver
+file that ``racearena race`` and the tournaments' ``races.drivers`` take like an evolved one.
+
 Run ``python examples/ppo_shared.py --minutes 4`` (``docs/examples.md`` lists what it
 reaches). All randomness comes from one ``torch.Generator`` and the env's seed.
 """
@@ -17,15 +21,18 @@ import argparse
 import ast
 import inspect
 import itertools
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
+from typing import Any
 
 import gymnasium
 import numpy as np
 import torch
 from torch import nn
 
+import agents
 import arena
 import tracks
 
@@ -66,15 +73,63 @@ class Config:
     reward_scale: float = 10.0
     """Rewards (progress, about 0.05 a step) are multiplied by this."""
     hidden: int = 64
-    """Hidden units of the two layers."""
+    """Hidden units of the two layers (of the critic, and of the ``mlp`` actor)."""
+    actor: str = "mlp"
+    """The actor: ``mlp`` (two tanh layers over the ``rangefinder`` set, 9 logits) or
+    ``driver`` (racearena's sensor driver network over the ``paper`` set: a layer of
+    ``driver_hidden`` tanh neurons, two tanh outputs read as drive and steer levels;
+    ``--driver`` saves it as a driver file for ``racearena race``)."""
+    driver_hidden: int = 8
+    """Hidden neurons of the ``driver`` actor."""
+    driver_sensors: int = 5
+    """Wall sensors of the ``driver`` actor: spread evenly over +-60 degrees, 50 units."""
     seed: int = 0
     """Seed of the env and the torch generator."""
 
 
-class Policy(nn.Module):
-    """Actor and critic MLPs over the observation vector."""
+class DriverActor(nn.Module):
+    """racearena's sensor driver network as a policy over the 9 actions.
 
-    def __init__(self, n_obs: int, n_actions: int, hidden: int, gen: torch.Generator) -> None:
+    ``u = tanh(W2 tanh(W1 x + b1) + b2)``, two outputs: drive and steer. Each gives its 3
+    levels the logits ``beta * (-(u + 0.3), 0, u - 0.3)`` and an action's logit is the sum
+    of its drive's and its steer's (action = 3 drive + steer), so the most likely action is
+    the driver's own reading of ``u``: below -0.3 backward (left), above 0.3 forward (right),
+    else neutral (centre). ``beta`` (learnt, > 0) sets how sure the policy is; the driver
+    file keeps only the network.
+    """
+
+    def __init__(self, n_obs: int, hidden: int, gen: torch.Generator) -> None:
+        super().__init__()
+        self.first = nn.Linear(n_obs, hidden)
+        self.second = nn.Linear(hidden, 2)
+        nn.init.orthogonal_(self.first.weight, gain=1.0, generator=gen)
+        nn.init.orthogonal_(self.second.weight, gain=0.1, generator=gen)
+        nn.init.zeros_(self.first.bias)
+        nn.init.zeros_(self.second.bias)
+        self.log_beta = nn.Parameter(torch.tensor(math.log(5.0)))
+
+    def outputs(self, obs: torch.Tensor) -> torch.Tensor:
+        """The network's two tanh outputs ``(B, 2)``: drive, steer."""
+        return torch.tanh(self.second(torch.tanh(self.first(obs))))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Action logits ``(B, 9)``."""
+        u = self.outputs(obs)
+        zero = torch.zeros_like(u)
+        levels = torch.stack([-(u + THRESHOLD), zero, u - THRESHOLD], -1) * self.log_beta.exp()
+        return (levels[:, 0, :, None] + levels[:, 1, None, :]).reshape(-1, 9)
+
+
+#: Where a network output turns from neutral to a drive or steer level (the driver file's).
+THRESHOLD = 0.3
+
+
+class Policy(nn.Module):
+    """Actor and critic over the observation vector (the actor an MLP or a
+    :class:`DriverActor`)."""
+
+    def __init__(self, n_obs: int, n_actions: int, hidden: int, gen: torch.Generator,
+                 actor: str = "mlp", driver_hidden: int = 8) -> None:
         super().__init__()
 
         def mlp(out: int, gain: float) -> nn.Sequential:
@@ -89,7 +144,8 @@ class Policy(nn.Module):
             nn.init.orthogonal_(last.weight, gain=gain, generator=gen)
             return net
 
-        self.actor = mlp(n_actions, 0.01)
+        self.actor: nn.Module = (mlp(n_actions, 0.01) if actor == "mlp"
+                                 else DriverActor(n_obs, driver_hidden, gen))
         self.critic = mlp(1, 1.0)
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -114,15 +170,57 @@ def field_docs() -> dict[str, str]:
     return docs
 
 
+def driver_controller(cfg: Config) -> agents.SensorDriver:
+    """The sensor driver the ``driver`` actor is: its hidden neurons, wall sensors (spread over
+    +-60 degrees, reaching 50 units) and biases."""
+    controller = agents.make_controller(
+        "sensor", hidden=cfg.driver_hidden, n_wall_sensors=cfg.driver_sensors, biases=True,
+        initial_half_angle_deg=60.0)
+    assert isinstance(controller, agents.SensorDriver)
+    return controller
+
+
+def _driver_sensors(controller: agents.SensorDriver) -> tuple[np.ndarray, np.ndarray]:
+    """The sensor genes of the driver's initial genome, and its (S,) angles and reaches."""
+    genome = controller.initial_population(1, np.random.default_rng(0))
+    angles, reaches = controller.sensor_spec(genome)
+    return genome[0, controller.mlp.size:], np.stack([angles[0], reaches[0]])
+
+
 def make_env(cfg: Config) -> arena.RacingEnv:
     """The training env: every car present every step, no collisions, no finish; ``cfg.cars``
-    cars, or the track's start slots where it has fewer."""
+    cars, or the track's start slots where it has fewer. The ``mlp`` actor sees the
+    ``rangefinder`` set, the ``driver`` actor the ``paper`` set of its own wall sensors (the
+    sensor driver's input vector)."""
     track = tracks.load(cfg.track)
+    sensing: dict[str, Any] = {"observations": "rangefinder"}
+    if cfg.actor == "driver":
+        _, (angles, reaches) = _driver_sensors(driver_controller(cfg))
+        sensing = {"observations": "paper",
+                   "sensors": {"angles": angles.tolist(), "reaches": reaches.tolist()}}
+    elif cfg.actor != "mlp":
+        raise ValueError(f"actor: 'mlp' or 'driver', not {cfg.actor!r}")
     return arena.parallel_env(
         track=track, n_cars=min(cfg.cars, len(track.start)), max_steps=cfg.episode_steps,
-        observations="rangefinder", collisions=False, laps=0, n_opponents=0,
-        keep_finished_agents=True,
+        collisions=False, laps=0, n_opponents=0, keep_finished_agents=True, **sensing,
     )
+
+
+def to_driver(policy: Policy, cfg: Config, meta: dict[str, Any]) -> agents.Driver:
+    """The ``driver`` actor as a racearena driver: its weights and the env's wall sensors in
+    the sensor driver's genome (``docs/driver-format.md``). Its action is the actor's most
+    likely one."""
+    actor = policy.actor
+    if not isinstance(actor, DriverActor):
+        raise ValueError("only the driver actor (--actor driver) makes a driver file")
+    controller = driver_controller(cfg)
+    sensor_genes, _ = _driver_sensors(controller)
+    weights = [actor.first.weight, actor.first.bias, actor.second.weight, actor.second.bias]
+    genome = np.concatenate([w.detach().double().reshape(-1).numpy() for w in weights]
+                            + [sensor_genes])
+    scoring = make_env(cfg).world.params.scoring.mode
+    return agents.Driver(controller, genome, {"origin": "examples/ppo_shared.py",
+                                              "scoring": scoring, **meta})
 
 
 def evaluate(policy: Policy, cfg: Config, seed: int = 1000) -> float:
@@ -149,7 +247,7 @@ def train(cfg: Config, log: bool = True) -> tuple[Policy, list[dict[str, float]]
     space = env.action_space(agents[0])
     assert isinstance(space, gymnasium.spaces.Discrete)
     n_act = int(space.n)
-    policy = Policy(n_obs, n_act, cfg.hidden, gen)
+    policy = Policy(n_obs, n_act, cfg.hidden, gen, cfg.actor, cfg.driver_hidden)
     optim = torch.optim.Adam(policy.parameters(), lr=cfg.lr, eps=1e-5)
     n, horizon = len(agents), cfg.horizon
     buf_obs = torch.zeros(horizon, n, n_obs)
@@ -251,6 +349,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default,
                        help=docs[f.name].replace("%", "%%") + " (default: %(default)s)")
     p.add_argument("--out", help="save the trained policy's state_dict here (torch.save)")
+    p.add_argument("--driver", metavar="DRIVER.json",
+                   help="with --actor driver: save the actor as a racearena driver file")
     args = p.parse_args(argv)
     cfg = Config(**{f.name: getattr(args, f.name) for f in fields(Config)})
     env = make_env(cfg)
@@ -268,6 +368,13 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"in {cfg.episode_steps} steps on {cfg.track}")
     if args.out:
         torch.save(policy.state_dict(), args.out)
+    if args.driver:
+        driver = to_driver(policy, cfg, {"track": env.track.name,
+                                         "env_steps": int(history[-1]["env_steps"]),
+                                         "greedy_progress": greedy, "seed": cfg.seed})
+        agents.save_driver(driver, args.driver)
+        print(f"saved {args.driver}: race it with racearena race --track {cfg.track} "
+              f"--drivers {args.driver} scripted")
     return 0
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import importlib.util
 import sys
@@ -12,6 +13,9 @@ import numpy as np
 import pytest
 import torch
 from PIL import Image
+
+import agents
+from tournaments.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -97,3 +101,42 @@ def test_sb3_ppo_through_supersuit(tmp_path: Path, capsys) -> None:
                      "64", "--out", str(out)]) == 0
     assert "greedy episode: mean progress" in capsys.readouterr().out
     assert out.is_file()
+
+
+def test_the_ppo_driver_actor_becomes_a_driver_file_that_acts_as_it(tmp_path: Path) -> None:
+    ppo = _load("ppo_shared")
+    torch.set_num_threads(1)
+    cfg = ppo.Config(actor="driver", cars=2, horizon=16, updates=2, episode_steps=20,
+                     minibatches=2, epochs=1, driver_hidden=6, driver_sensors=4)
+    policy, history = ppo.train(cfg, log=False)
+    assert history[-1]["env_steps"] == 32
+    gen = torch.Generator().manual_seed(1)
+    with torch.no_grad():  # weights that use every level, not the small ones of the start
+        for p in policy.actor.parameters():
+            p.normal_(0.0, 1.0, generator=gen)
+    path = tmp_path / "ppo.json"
+    agents.save_driver(ppo.to_driver(policy, cfg, {"note": "test"}), path)
+    driver = agents.load_driver(path)
+    assert driver.kind == "sensor" and driver.meta["origin"] == "examples/ppo_shared.py"
+    env = ppo.make_env(dataclasses.replace(cfg, episode_steps=300))  # the driver's sensors
+    np.testing.assert_array_equal(driver.sensor_angles, env.sensor_angles[0])
+    actor = copy.deepcopy(policy.actor).double()
+    pursuit = agents.PurePursuitDriver(env.world)
+    env.reset(seed=2)
+    seen = set()
+    for _ in range(150):  # round the track (the scripted driver's way); every car, each step
+        for agent in env.agents:
+            o = env.observation_for(agent)
+            x = np.concatenate([[1.0, float(o["speed"])], o["wall"], [float(o["aim"])]])
+            with torch.no_grad():
+                greedy = int(actor(torch.from_numpy(x)[None]).argmax())
+            assert driver.act(o) == greedy  # the policy's most likely action
+            seen.add(greedy)
+        moves = pursuit.act(env.car_state)
+        env.step({a: int(moves[i]) for i, a in enumerate(env.agents)})
+    # Every level of both outputs came up: drive (action // 3) and steer (action % 3).
+    assert {a // 3 for a in seen} == {a % 3 for a in seen} == {0, 1, 2}
+    with pytest.raises(ValueError, match="only the driver actor"):
+        ppo.to_driver(ppo.train(dataclasses.replace(cfg, actor="mlp"), log=False)[0], cfg, {})
+    assert main(["race", "--track", "oval", "--drivers", str(path), "scripted", "--laps", "1",
+                 "--quiet"]) == 0
