@@ -64,6 +64,7 @@ from tournaments.evolution import (
     CMAES,
     PAPER_FITNESS_NOISE,
     TruncationES,
+    legal_genomes,
     load_state,
     save_state,
     state_array,
@@ -139,6 +140,10 @@ class RunConfig:
     """CMA-ES only: initial step size in units of the kind's mutation (0.1 per weight), so 3
     is 0.3 a weight. A network of zero weights outputs "neutral, centre" until its outputs pass
     +-0.3; from 1 (one paper mutation) most CMA-ES runs never leave that plateau."""
+    start: tuple[float, ...] | None = None
+    """The genome evolution starts from (a saved driver's, ``racearena evolve --start``): the
+    whole first generation of the paper's algorithm, CMA-ES's first mean; None: the kind's
+    initial population (zero weights)."""
 
     def __post_init__(self) -> None:
         self._check_types()
@@ -180,7 +185,7 @@ class RunConfig:
         not text), as an edited checkpoint may hold; numpy scalars become Python ones."""
         for f in dataclasses.fields(self):
             name, value = f.name, getattr(self, f.name)
-            if value is None and name in ("trials", "fitness_noise", "scoring"):
+            if value is None and name in ("trials", "fitness_noise", "scoring", "start"):
                 continue
             if name in _TEXT_FIELDS:
                 if not isinstance(value, str):
@@ -192,6 +197,12 @@ class RunConfig:
             elif name == "options":
                 if not (isinstance(value, Mapping) and all(isinstance(k, str) for k in value)):
                     raise ValueError(f"options must be a mapping of names, got {value!r}")
+            elif name == "start":
+                if not (isinstance(value, list | tuple | np.ndarray) and all(
+                        isinstance(v, int | float | np.integer | np.floating)
+                        and not isinstance(v, bool) and math.isfinite(v) for v in value)):
+                    raise ValueError("start must be a list of finite numbers (a genome)")
+                object.__setattr__(self, name, tuple(float(v) for v in value))
             elif name in _INTEGER_FIELDS:
                 if isinstance(value, bool) or not isinstance(value, int | np.integer):
                     raise ValueError(f"{name} must be an integer, got {value!r}")
@@ -224,6 +235,7 @@ class RunConfig:
         data = dataclasses.asdict(self)
         data["tracks"] = list(self.tracks)
         data["options"] = dict(self.options)
+        data["start"] = None if self.start is None else list(self.start)
         return data
 
     @classmethod
@@ -278,12 +290,20 @@ def make_strategy(config: RunConfig, controller: Controller) -> TruncationES | C
 
     Raises:
         ValueError: a generation would hold more genes than
-            :data:`tournaments.config.MAX_GENERATION_GENES` (checked before any is made).
+            :data:`tournaments.config.MAX_GENERATION_GENES` (checked before any is made), or
+            a ``start`` genome that is not one of the controller's.
     """
     problem = generation_genes_problem(config.population, controller.genome_size,
                                        config.algorithm)
     if problem is not None:
         raise ValueError(f"population x genome size of {controller.kind}: {problem}")
+    start = None if config.start is None else np.array(config.start, dtype=np.float64)
+    if start is not None:
+        if start.shape != (controller.genome_size,):
+            raise ValueError(f"start: {start.size} genes, but a {controller.kind} driver of "
+                             f"these options has {controller.genome_size}")
+        if not legal_genomes(controller, start[None]):
+            raise ValueError("start: a gene lies outside its legal range")
     rng = task_rng((config.seed, _TAG_STRATEGY, 0))
     if config.algorithm == "cmaes":
         return CMAES(
@@ -292,6 +312,7 @@ def make_strategy(config: RunConfig, controller: Controller) -> TruncationES | C
             rng=rng,
             sigma0=config.sigma0,
             fitness_noise=config.noise,
+            mean=start,
         )
     return TruncationES(
         controller,
@@ -299,6 +320,7 @@ def make_strategy(config: RunConfig, controller: Controller) -> TruncationES | C
         elite=config.elite,
         rng=rng,
         fitness_noise=config.noise,
+        initial=None if start is None else np.tile(start, (config.population, 1)),
     )
 
 
@@ -659,6 +681,7 @@ def _finish(
         "algorithm": config.algorithm,
         "population": config.population,
         "steps": config.steps,
+        "start": "initial" if config.start is None else "genome",
     }
     driver = Driver(controller, genome, meta)
     save_driver(driver, folder / BEST)
@@ -696,6 +719,7 @@ def _finish(
         "scoring": config.scoring_mode,
         "steps": config.steps,
         "trials": config.n_trials,
+        "start": "initial" if config.start is None else "genome",
         "best_fitness": es.best_fitness,
         "best_per_track": dict(zip(config.tracks, run.best_per_track, strict=True)),
         "best_ever_fitness": es.best_ever_fitness,

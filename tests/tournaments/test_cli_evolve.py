@@ -9,7 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import agents
+import tracks
 from tournaments.cli import main
+from tournaments.evaluate import evaluate
 from tournaments.run import read_history
 
 TINY = ["--population", "6", "--steps", "40", "--seed", "1", "--quiet"]
@@ -406,3 +409,64 @@ def test_cuda_backend_refuses_a_controller_beyond_the_device_before_the_run(
                  "--out", str(out)]) == 0
     _one_line_error(capsys, ["evolve", "--resume", str(out), "--generations", "2", "--quiet",
                              "--backend", "cuda"], "--controller sensor: hidden: at most 4")
+
+
+def _driver_file(folder: Path, kind: str = "sensor", seed: int = 0, **options: object) -> Path:
+    controller = agents.make_controller(kind, **options)
+    genes = np.random.default_rng(seed).normal(0.0, 1.0, (1, controller.genome_size))
+    path = folder / f"{kind}-{seed}.json"
+    agents.save_driver(agents.Driver(controller, controller.clip(genes)[0], {}), path)
+    return path
+
+
+def test_evolve_starts_from_a_driver_file(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    start = _driver_file(tmp_path, hidden=4, n_wall_sensors=2, biases=True)
+    out = tmp_path / "run"
+    argv = ["evolve", "--start", str(start), "--tracks", "oval", "--generations", "3", *TINY]
+    assert main([*argv, "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["start"] == "genome" and summary["controller"] == "sensor"
+    assert summary["options"]["hidden"] == 4 and summary["options"]["biases"] is True
+    # Generation 0 is the start six times over: one fitness, the start driver's own.
+    history = read_history(out / "history.csv")
+    driver = agents.load_driver(start)
+    alone = evaluate(driver.controller, driver.genome[None], [tracks.load("oval")], trials=1,
+                     start="fixed", steps=40, scoring="gates",
+                     rng=np.random.default_rng(0)).fitness[0]  # fixed: no draws
+    assert history[0, 1] == history[0, 4] == alone  # best and worst
+    best = agents.load_driver(out / "best.json")
+    assert best.meta["start"] == "genome"
+    assert best.controller.options() == driver.controller.options()
+    # Resumed with the same --start; another is refused, naming it.
+    assert main(["evolve", "--resume", str(out), "--start", str(start), "--generations", "4",
+                 "--quiet"]) == 0
+    capsys.readouterr()
+    other = _driver_file(tmp_path, seed=1, hidden=4, n_wall_sensors=2, biases=True)
+    _one_line_error(capsys, ["evolve", "--resume", str(out), "--start", str(other)],
+                    f"--start: the run was not started from {other}")
+    # A plain run records that it started from the kind's initial population.
+    plain = tmp_path / "plain"
+    assert main(["evolve", "--controller", "newtonian", "--generations", "1", *TINY, "--out",
+                 str(plain), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["start"] == "initial"
+    _one_line_error(capsys, ["evolve", "--resume", str(plain), "--start", str(start)],
+                    "--start: the run was not started from")
+
+
+def test_evolve_start_refusals(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    start = _driver_file(tmp_path)
+    out = str(tmp_path / "run")
+    _one_line_error(capsys, ["evolve", "--start", str(start), "--controller", "newtonian",
+                             "--out", out], "--controller newtonian, but --start")
+    _one_line_error(capsys, ["evolve", "--start", str(start), "--no-aim-sensor", "--out", out],
+                    "--no-aim-sensor with --start")
+    broken = tmp_path / "broken.json"
+    broken.write_text("{")
+    _one_line_error(capsys, ["evolve", "--start", str(broken), "--out", out],
+                    f"racearena evolve: --start: {broken}")
+    _one_line_error(capsys, ["evolve", "--start", str(tmp_path / "none.json"), "--out", out],
+                    "none.json")
+    sequence = _driver_file(tmp_path, "action-sequence", length=40, max_changes=10)
+    _one_line_error(capsys, ["evolve", "--start", str(sequence), "--algorithm", "cmaes",
+                             "--out", out], "action-sequence genes are integers")

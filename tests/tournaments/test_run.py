@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -18,6 +20,8 @@ from tournaments.run import (
     RunConfig,
     default_scoring,
     evolve,
+    make_controller,
+    make_strategy,
     read_history,
     resolve_options,
 )
@@ -286,3 +290,27 @@ def test_a_checkpoint_missing_a_field_names_it(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"checkpoint\.npz: not a readable checkpoint \(the "
                                          r"field 'run_car_steps' is missing\)$"):
         load_checkpoint(tmp_path / "run")
+
+
+def test_a_start_genome_is_the_first_generation_and_the_first_mean() -> None:
+    config = _tiny(options={"hidden": 3})
+    controller = make_controller(config)
+    genome = controller.clip(np.random.default_rng(4).normal(
+        size=(1, controller.genome_size)))[0]
+    started = dataclasses.replace(config, start=tuple(genome))
+    np.testing.assert_array_equal(make_strategy(started, controller).ask(),
+                                  np.tile(genome, (config.population, 1)))
+    cmaes = dataclasses.replace(started, algorithm="cmaes")
+    np.testing.assert_array_equal(make_strategy(cmaes, controller).state_dict()["template"],
+                                  genome)  # the mean it starts from, in genes
+    assert RunConfig.from_json(started.to_json()) == started
+    assert json.loads(json.dumps(started.to_json()))["start"] == list(genome)
+    with pytest.raises(ValueError, match=r"^start: 3 genes, but a sensor driver of these "):
+        make_strategy(dataclasses.replace(config, start=(0.0, 0.0, 0.0)), controller)
+    illegal = genome.copy()
+    illegal[-1] = 5.0  # a reach gene beyond 1
+    with pytest.raises(ValueError, match=r"^start: a gene lies outside its legal range"):
+        make_strategy(dataclasses.replace(config, start=tuple(illegal)), controller)
+    for bad in ([0.0, math.nan], "0,1", [True, 1.0]):
+        with pytest.raises(ValueError, match=r"^start must be a list of finite numbers"):
+            dataclasses.replace(config, start=bad)

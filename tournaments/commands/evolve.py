@@ -62,6 +62,13 @@ def register(subparsers: Any) -> None:
         type=float,
         help="CMA-ES initial step size in units of the paper's mutation (default 3)",
     )
+    p.add_argument(
+        "--start",
+        type=Path,
+        metavar="DRIVER.json",
+        help="start from a saved driver: its kind, options and genome (the whole first "
+        "generation of the paper's algorithm, the first mean of CMA-ES)",
+    )
     p.add_argument("--out", type=Path, help="the run's folder")
     p.add_argument(
         "--resume",
@@ -206,6 +213,47 @@ def _check_cuda(config: Any) -> None:
                         f"{option}: {reason}")
 
 
+def _start_driver(args: argparse.Namespace) -> Any:
+    """The driver of ``--start`` (None without it), checked against the other settings.
+
+    Raises:
+        UserError: the file cannot be read as a driver (its one line), ``--controller`` names
+            another kind, or a lesion flag is given (the file sets the controller's options).
+    """
+    if args.start is None:
+        return None
+    from agents.files import load_driver
+
+    try:
+        driver = load_driver(args.start)
+    except ValueError as err:
+        raise UserError(f"racearena evolve: --start: {err}") from None
+    if args.controller is not None and args.controller != driver.kind:
+        raise UserError(f"racearena evolve: --controller {args.controller}, but --start "
+                        f"{args.start} is a {driver.kind} driver; leave out --controller")
+    for flag in ("no-wall-sensors", "no-aim-sensor"):
+        if getattr(args, flag.replace("-", "_")):
+            raise UserError(f"racearena evolve: --{flag} with --start: the driver file sets "
+                            "the controller's options")
+    return driver
+
+
+def _check_start(driver: Any, stored: Any, checkpoint: Path, start: Path) -> None:
+    """``--start`` given again with ``--resume`` must be the driver the run started from.
+
+    Raises:
+        UserError: ``CHECKPOINT: --start: the run was not started from START`` (another kind,
+            other options or another genome, or no start at all).
+    """
+    if driver is None:
+        return
+    same = (stored.start is not None and driver.kind == stored.kind
+            and driver.controller.options() == dict(stored.options)
+            and tuple(float(g) for g in driver.genome) == stored.start)
+    if not same:
+        raise UserError(f"{checkpoint}: --start: the run was not started from {start}")
+
+
 def run(args: argparse.Namespace) -> int:
     """``racearena evolve ...``: parse, validate, run, report."""
     import tracks
@@ -215,6 +263,7 @@ def run(args: argparse.Namespace) -> int:
 
     _check_counts(args)
     given = _given(args)
+    start = _start_driver(args)
     if args.resume is not None:
         folder = args.resume
         check_resume_out("evolve", args.out, folder)
@@ -228,6 +277,7 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as err:
             raise UserError(str(err)) from None
         _check_resumed(args, given, stored, folder / CHECKPOINT)
+        _check_start(start, stored, folder / CHECKPOINT, args.start)
         generations = args.generations or stored.generations
         if generations < stored.generations:
             raise UserError(
@@ -236,28 +286,34 @@ def run(args: argparse.Namespace) -> int:
             )
         config = RunConfig(kind=stored.kind, tracks=stored.tracks, generations=generations)
     else:
-        if args.controller is None or args.out is None:
-            raise UserError("racearena evolve: give --controller and --out (or --resume DIR)")
+        if (args.controller is None and start is None) or args.out is None:
+            raise UserError("racearena evolve: give --controller (or --start DRIVER.json) and "
+                            "--out (or --resume DIR)")
         folder = args.out
         check_new(folder, CHECKPOINT, "run")  # before the tracks are read: at once
         names = given.get("tracks", ("classic",))
         loaded = [tracks.load(name) for name in names]  # a bad track file: one TrackError line
         try:
-            controller = cli_controller(
-                args.controller,
-                no_wall_sensors=args.no_wall_sensors,
-                no_aim_sensor=args.no_aim_sensor,
-            )
-            config = RunConfig(
-                kind=args.controller,
-                options={
+            if start is not None:
+                controller = start.controller
+                kind, options = start.kind, controller.options()
+            else:
+                controller = cli_controller(
+                    args.controller,
+                    no_wall_sensors=args.no_wall_sensors,
+                    no_aim_sensor=args.no_aim_sensor,
+                )
+                kind, options = args.controller, {
                     k: v
                     for k, v in (
                         ("wall_sensors", False if args.no_wall_sensors else None),
                         ("aim_sensor", False if args.no_aim_sensor else None),
                     )
                     if v is not None
-                },
+                }
+            config = RunConfig(
+                kind=kind,
+                options=options,
                 tracks=names,
                 regime=given.get("regime", "fixed"),
                 generations=args.generations or 100,
@@ -267,6 +323,7 @@ def run(args: argparse.Namespace) -> int:
                 scoring=given.get("scoring"),
                 steps=args.steps or 500,
                 sigma0=3.0 if args.sigma0 is None else args.sigma0,
+                start=None if start is None else tuple(float(g) for g in start.genome),
             )
         except ValueError as err:
             raise UserError(f"racearena evolve: {err}") from None
@@ -275,7 +332,7 @@ def run(args: argparse.Namespace) -> int:
         if config.algorithm == "cmaes" and controller.integer_genome:
             raise UserError(
                 f"racearena evolve: --algorithm cmaes needs real-valued genes; "
-                f"{args.controller} genes are integers (use --algorithm paper)"
+                f"{kind} genes are integers (use --algorithm paper)"
             )
         _check_genes(config, loaded)
     backend = make_backend(args.backend)
