@@ -13,6 +13,9 @@ history than on its cars. So a run
   lost machine) loses work, at most that long;
 * appends the new rows to ``history.csv`` after each checkpoint (:class:`HistoryFile`), and
   rewrites it whole from the checkpoint when it resumes, so the two always agree.
+
+:class:`PacedCheckpoint` does both for ``racearena evolve`` (:func:`tournaments.run.evolve`)
+and the tournaments' evolutions (:mod:`tournaments.stages.evolution`).
 """
 
 from __future__ import annotations
@@ -21,7 +24,11 @@ import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
+import numpy as np
+
+from tournaments.evolution import save_state
 from tracks.atomic import write_text_atomic
 
 #: The longest a running evolution goes without writing its checkpoint, seconds of wall time.
@@ -63,6 +70,7 @@ class HistoryFile:
     def __init__(self, path: Path, columns: Sequence[str], integers: int) -> None:
         self.path = path
         self.header = ",".join(columns)
+        self.columns = len(columns)
         self.integers = integers
         self.rows = 0
         """How many rows the file holds."""
@@ -86,3 +94,42 @@ class HistoryFile:
         with open(self.path, "a", encoding="utf-8") as f:
             f.write(text)
         self.rows = len(rows)
+
+
+class PacedCheckpoint:
+    """A run's checkpoint and history file, written as :class:`Pacer` says.
+
+    :meth:`hold` takes the state after each generation (its arrays copies that later
+    generations leave as they are) with the run's history rows so far, and writes it when due
+    or when it is the last; :meth:`flush` writes what is held (the run stopped). A write is
+    the checkpoint (atomically, :func:`tournaments.evolution.save_state`, the history rows in
+    its entry ``history_key``), then the history file's new rows.
+    """
+
+    def __init__(self, path: Path, history: HistoryFile, history_key: str) -> None:
+        self.path = path
+        self.history = history
+        self.history_key = history_key
+        self.pacer = Pacer()
+        self._pending: tuple[dict[str, Any], Sequence[Sequence[float]], int] | None = None
+
+    def hold(self, state: dict[str, Any], rows: Sequence[Sequence[float]], last: bool) -> None:
+        """Hold ``state`` and the first ``len(rows)`` of ``rows`` (a list that only grows);
+        write them now if due or ``last``."""
+        self._pending = (state, rows, len(rows))
+        if last or self.pacer.due():
+            self.flush()
+
+    def flush(self) -> None:
+        """Write what is held, if anything."""
+        if self._pending is None:
+            return
+        state, rows, n = self._pending
+        done = rows[:n]
+        state[self.history_key] = np.asarray(done, dtype=np.float64).reshape(
+            n, self.history.columns)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        save_state(state, self.path)
+        self._pending = None
+        self.pacer.wrote()
+        self.history.extend(done)

@@ -40,7 +40,7 @@ import tracks as tracks_lib
 from agents.base import Controller, Driver
 from agents.files import save_driver
 from agents.registry import controller_from_options
-from tournaments.checkpoints import HistoryFile, Pacer
+from tournaments.checkpoints import HistoryFile, PacedCheckpoint
 from tournaments.cli import package_version
 from tournaments.config import (
     MAX_POPULATION,
@@ -66,7 +66,6 @@ from tournaments.evolution import (
     TruncationES,
     legal_genomes,
     load_state,
-    save_state,
     state_array,
     state_scalar,
     strategy_from_state,
@@ -390,12 +389,10 @@ class _Checkpoints:
     (the run stopped)."""
 
     def __init__(self, folder: Path, config: RunConfig, run: _Run) -> None:
-        self.folder = folder
         self.config_json = config.to_json()
         self.run = run
         self.history = HistoryFile(folder / HISTORY, HISTORY_COLUMNS, 1)
-        self.pacer = Pacer()
-        self.pending: tuple[dict[str, Any], int] | None = None
+        self.writer = PacedCheckpoint(folder / CHECKPOINT, self.history, "run_history")
 
     def generation_done(self, es: TruncationES | CMAES, last: bool) -> None:
         """Hold the state after the generation just told to ``es``; write it when due."""
@@ -406,24 +403,12 @@ class _Checkpoints:
         state["run_wall_seconds"] = run.wall_seconds
         state["run_best_per_track"] = np.asarray(run.best_per_track, dtype=np.float64)
         state["run_tracks"] = {"sha256": run.track_sha256, "started_in": run.started_in}
-        self.pending = (state, len(run.history))  # the history only grows: its first rows
-        if last or self.pacer.due():
-            self.flush()
+        self.writer.hold(state, run.history, last)
 
     def flush(self) -> None:
-        """Write the state held, if any: the checkpoint, then the history's new rows, so the
-        folder shows the generations so far; a run stopped between the two rewrites the
-        history from the checkpoint when resumed (:func:`evolve`)."""
-        if self.pending is None:
-            return
-        state, rows = self.pending
-        history = self.run.history[:rows]
-        state["run_history"] = np.asarray(history, dtype=np.float64).reshape(
-            -1, len(HISTORY_COLUMNS))
-        save_state(state, self.folder / CHECKPOINT)
-        self.pending = None
-        self.pacer.wrote()
-        self.history.extend(history)
+        """Write the state held, if any (a run stopped between the checkpoint and the history
+        rewrites the history from the checkpoint when resumed, :func:`evolve`)."""
+        self.writer.flush()
 
 
 def load_checkpoint(out: str | os.PathLike[str]) -> tuple[RunConfig, dict[str, Any]]:

@@ -76,7 +76,7 @@ def _count_writes(monkeypatch: pytest.MonkeyPatch) -> list[int]:
         written.append(int(state["generation"]))
         return save(state, path)
 
-    monkeypatch.setattr("tournaments.run.save_state", counting)
+    monkeypatch.setattr("tournaments.checkpoints.save_state", counting)
     return written
 
 

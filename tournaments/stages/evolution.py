@@ -19,7 +19,7 @@ from agents.files import load_driver, save_driver
 from agents.registry import controller_from_options
 from tournaments.backends import Backend
 from tournaments.batch import evaluate_groups
-from tournaments.checkpoints import HistoryFile, Pacer
+from tournaments.checkpoints import HistoryFile, PacedCheckpoint
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
 from tournaments.evaluate import EvalTask, Fitness, task_rng
@@ -28,7 +28,6 @@ from tournaments.evolution import (
     TruncationES,
     legal_genomes,
     load_state,
-    save_state,
     state_array,
     state_scalar,
     strategy_from_state,
@@ -118,10 +117,7 @@ class Evolution:
         self.car_steps = 0
         self.top = np.zeros((0, self.controller.genome_size))
         self.history_file = HistoryFile(folder / HISTORY, HISTORY_COLUMNS, 2)
-        self.pacer = Pacer()
-        self.pending: tuple[dict[str, Any], int] | None = None
-        """The state after the latest generation, until it is written (:meth:`save`), and
-        how many rows of the history go with it."""
+        self.writer = PacedCheckpoint(folder / CHECKPOINT, self.history_file, "job_history")
         path = folder / CHECKPOINT
         if path.is_file():
             self._load(path)
@@ -200,24 +196,12 @@ class Evolution:
         state["job_active"] = self.active
         state["job_car_steps"] = self.car_steps
         state["job_top"] = self.top
-        self.pending = (state, len(self.history))  # the history only grows: its first rows
-        if self.done or self.pacer.due():
-            self.save()
+        self.writer.hold(state, self.history, self.done)
 
     def save(self) -> None:
         """Write the state of the latest generation, if not yet written: the checkpoint
         (atomically), then the history's new rows (:mod:`tournaments.checkpoints`)."""
-        if self.pending is None:
-            return
-        state, rows = self.pending
-        history = self.history[:rows]
-        state["job_history"] = np.asarray(history, dtype=np.float64).reshape(
-            -1, len(HISTORY_COLUMNS))
-        self.folder.mkdir(parents=True, exist_ok=True)
-        save_state(state, self.folder / CHECKPOINT)
-        self.pending = None
-        self.pacer.wrote()
-        self.history_file.extend(history)
+        self.writer.flush()
 
     def _candidates(self) -> tuple[list[FloatArray], list[str]]:
         """The final selection's candidates without repeats, and their names: ``finalist 1``
