@@ -35,6 +35,7 @@ from torch import nn
 import agents
 import arena
 import tracks
+from agents.mlp import ACTION_THRESHOLD
 
 
 @dataclass(frozen=True)
@@ -116,12 +117,9 @@ class DriverActor(nn.Module):
         """Action logits ``(B, 9)``."""
         u = self.outputs(obs)
         zero = torch.zeros_like(u)
-        levels = torch.stack([-(u + THRESHOLD), zero, u - THRESHOLD], -1) * self.log_beta.exp()
+        t = ACTION_THRESHOLD  # the driver file's 0.3
+        levels = torch.stack([-(u + t), zero, u - t], -1) * self.log_beta.exp()
         return (levels[:, 0, :, None] + levels[:, 1, None, :]).reshape(-1, 9)
-
-
-#: Where a network output turns from neutral to a drive or steer level (the driver file's).
-THRESHOLD = 0.3
 
 
 class Policy(nn.Module):
