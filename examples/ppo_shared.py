@@ -88,6 +88,10 @@ class Config:
     """Seed of the env and the torch generator."""
 
 
+#: The actors :class:`Policy` can have.
+ACTORS = ("mlp", "driver")
+
+
 class DriverActor(nn.Module):
     """racearena's sensor driver network as a policy over the 9 actions.
 
@@ -196,7 +200,7 @@ def make_env(cfg: Config) -> arena.RacingEnv:
         _, (angles, reaches) = _driver_sensors(driver_controller(cfg))
         sensing = {"observations": "paper",
                    "sensors": {"angles": angles.tolist(), "reaches": reaches.tolist()}}
-    elif cfg.actor != "mlp":
+    elif cfg.actor not in ACTORS:
         raise ValueError(f"actor: 'mlp' or 'driver', not {cfg.actor!r}")
     return arena.parallel_env(
         track=track, n_cars=min(cfg.cars, len(track.start)), max_steps=cfg.episode_steps,
@@ -344,13 +348,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     docs = field_docs()
     for f in fields(Config):
+        choices = ACTORS if f.name == "actor" else None
         p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default,
+                       choices=choices,
                        help=docs[f.name].replace("%", "%%") + " (default: %(default)s)")
     p.add_argument("--out", help="save the trained policy's state_dict here (torch.save)")
     p.add_argument("--driver", metavar="DRIVER.json",
                    help="with --actor driver: save the actor as a racearena driver file")
     args = p.parse_args(argv)
     cfg = Config(**{f.name: getattr(args, f.name) for f in fields(Config)})
+    if args.driver and cfg.actor != "driver":
+        p.error("--driver saves the driver actor: give --actor driver")
     env = make_env(cfg)
     checkpoints, cars = len(env.track.checkpoints), env.n_cars
     if cars < cfg.cars:

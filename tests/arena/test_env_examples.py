@@ -138,5 +138,8 @@ def test_the_ppo_driver_actor_becomes_a_driver_file_that_acts_as_it(tmp_path: Pa
     assert {a // 3 for a in seen} == {a % 3 for a in seen} == {0, 1, 2}
     with pytest.raises(ValueError, match="only the driver actor"):
         ppo.to_driver(ppo.train(dataclasses.replace(cfg, actor="mlp"), log=False)[0], cfg, {})
+    with pytest.raises(SystemExit) as stop:  # refused before any training
+        ppo.main(["--driver", str(tmp_path / "no.json"), "--updates", "1"])
+    assert stop.value.code == 2 and not (tmp_path / "no.json").exists()
     assert main(["race", "--track", "oval", "--drivers", str(path), "scripted", "--laps", "1",
                  "--quiet"]) == 0
