@@ -470,3 +470,19 @@ def test_evolve_start_refusals(tmp_path: Path, capsys: pytest.CaptureFixture[str
     sequence = _driver_file(tmp_path, "action-sequence", length=40, max_changes=10)
     _one_line_error(capsys, ["evolve", "--start", str(sequence), "--algorithm", "cmaes",
                              "--out", out], "action-sequence genes are integers")
+
+
+def test_evolve_start_warns_of_a_driver_of_another_scoring(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    controller = agents.make_controller("sensor")
+    path = tmp_path / "gates.json"
+    agents.save_driver(agents.Driver(controller, np.zeros(controller.genome_size),
+                                     {"scoring": "gates"}), path)
+    argv = ["evolve", "--start", str(path), "--generations", "1", *TINY]  # classic: paper
+    assert main([*argv, "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert err == ("racearena evolve: warning: gates.json was evolved with gates scoring and "
+                   "this run scores with paper, so its aim sensor points at other aim points; "
+                   "add --scoring gates to evolve as evolved\n")
+    assert main([*argv, "--scoring", "gates", "--out", str(tmp_path / "b")]) == 0
+    assert capsys.readouterr().err == ""

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -335,6 +336,13 @@ def run(args: argparse.Namespace) -> int:
                 f"{kind} genes are integers (use --algorithm paper)"
             )
         _check_genes(config, loaded)
+        if start is not None and args.scoring is None:  # said as racearena race says it
+            from tournaments.commands.race import scoring_warning
+
+            warning = scoring_warning("evolve", [start], [args.start.name], config.scoring_mode,
+                                      f"--scoring {start.meta.get('scoring')}", where="run")
+            if warning is not None:
+                print(warning, file=sys.stderr)
     backend = make_backend(args.backend)
     if backend.device == "cuda":
         _check_cuda(config if args.resume is None else stored)

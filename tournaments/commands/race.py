@@ -105,9 +105,9 @@ def _names(specs: list[str]) -> list[str]:
 
 
 def scoring_warning(command: str, entrants: list[Any], names: list[str], scoring: str,
-                    match: str | None) -> str | None:
-    """The warning that drivers were evolved under another scoring than the race's, whose
-    aim sensor then points elsewhere (their ``meta`` ``scoring``), or None.
+                    match: str | None, where: str = "race") -> str | None:
+    """The warning that drivers were evolved under another scoring than the race's (or the
+    run's), whose aim sensor then points elsewhere (their ``meta`` ``scoring``), or None.
 
     Args:
         command: the command, for the message.
@@ -115,6 +115,7 @@ def scoring_warning(command: str, entrants: list[Any], names: list[str], scoring
         names: their names, as the results show them.
         scoring: the race's scoring.
         match: how to race with the drivers' scoring (``--scoring paper``), if there is a way.
+        where: what scores (``race``, or ``run`` for an evolution that starts from them).
     """
     from agents.base import Driver
     from tracks.schema import printable
@@ -126,10 +127,10 @@ def scoring_warning(command: str, entrants: list[Any], names: list[str], scoring
         return None
     name, evolved = other[0]
     more = f" (and {len(other) - 1} more)" if len(other) > 1 else ""
-    how = f"; add {match} to race as evolved" if match else ""
+    how = f"; add {match} to {command} as evolved" if match else ""
     return printable(f"racearena {command}: warning: {name}{more} was evolved with {evolved} "
-                     f"scoring and this race scores with {scoring}, so its aim sensor points "
-                     f"at other aim points{how}")
+                     f"scoring and this {where} scores with {scoring}, so its aim sensor "
+                     f"points at other aim points{how}")
 
 
 def race(args: argparse.Namespace) -> int:
