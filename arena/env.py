@@ -279,6 +279,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
             if not isinstance(flag, bool | np.bool_):
                 raise ValueError(f"{name}: must be True or False, got {flag!r}")
         if not (isinstance(render_scale, int | float | np.number)
+                and not isinstance(render_scale, bool | np.bool_)
                 and math.isfinite(render_scale) and render_scale > 0):
             raise ValueError(f"render_scale: must be a positive number of pixels a unit, got "
                              f"{render_scale!r}")

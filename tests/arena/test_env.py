@@ -103,6 +103,7 @@ def test_bad_options_are_one_line_errors() -> None:
     ("max_cycles", 0), ("laps", 2.5),
     ("laps", -1), ("n_opponents", -3), ("trail_length", -1), ("collisions", "no"),
     ("keep_finished_agents", 1), ("render_scale", 0.0), ("render_scale", float("nan")),
+    ("render_scale", True), ("trail_length", True),
     ("car", "small"), ("scoring", "progress"),
 ])
 def test_bad_constructor_arguments_name_the_argument(option: str, value: object) -> None:
