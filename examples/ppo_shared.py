@@ -25,6 +25,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import gymnasium
@@ -240,8 +241,40 @@ def evaluate(policy: Policy, cfg: Config, seed: int = 1000) -> float:
     return float(total.mean())
 
 
+def check(cfg: Config) -> None:
+    """Refuse settings that cannot train (one line naming the option).
+
+    Raises:
+        ValueError: a count below its least value, a rate out of its range, a minibatch of
+            fewer than 2 samples (whose advantages cannot be normalised), or a bad track.
+    """
+    for name, low in (("cars", 1), ("episode_steps", 1), ("horizon", 1), ("updates", 1),
+                      ("epochs", 1), ("minibatches", 1), ("hidden", 1), ("driver_hidden", 1),
+                      ("driver_sensors", 0), ("seed", 0)):
+        if getattr(cfg, name) < low:
+            raise ValueError(f"--{name.replace('_', '-')}: at least {low}, got "
+                             f"{getattr(cfg, name)}")
+    for name, low, high in (("minutes", 0.0, math.inf), ("lr", 0.0, math.inf),
+                            ("clip", 0.0, math.inf), ("gamma", 0.0, 1.0), ("lam", 0.0, 1.0)):
+        if not low < getattr(cfg, name) <= high:
+            raise ValueError(f"--{name}: in ({low:g}, {high:g}], got {getattr(cfg, name)}")
+    for name in ("entropy", "value_coef", "reward_scale"):
+        if not 0.0 <= getattr(cfg, name) < math.inf:
+            raise ValueError(f"--{name.replace('_', '-')}: a number >= 0, got "
+                             f"{getattr(cfg, name)}")
+    samples = cfg.horizon * make_env(cfg).n_cars  # the track's start slots may cap the cars
+    if samples // cfg.minibatches < 2:
+        raise ValueError(f"--minibatches: {cfg.minibatches} minibatches of the {samples} "
+                         "samples of an update leave fewer than 2 in one")
+
+
 def train(cfg: Config, log: bool = True) -> tuple[Policy, list[dict[str, float]]]:
-    """Train a shared policy; returns it and one log row per update."""
+    """Train a shared policy; returns it and one log row per update.
+
+    Raises:
+        ValueError: settings :func:`check` refuses.
+    """
+    check(cfg)
     gen = torch.Generator().manual_seed(cfg.seed)
     env = make_env(cfg)
     agents = env.possible_agents
@@ -343,6 +376,13 @@ def train(cfg: Config, log: bool = True) -> tuple[Policy, list[dict[str, float]]
     return policy, history
 
 
+def writable(path: str) -> bool:
+    """Whether ``path`` names a file that can be written: its folder exists and it is not a
+    folder itself (checked before training, so a run is not lost at the end)."""
+    target = Path(path)
+    return target.parent.is_dir() and not target.is_dir()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: every :class:`Config` field is an option (``--episode-steps`` ...)."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -359,6 +399,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     cfg = Config(**{f.name: getattr(args, f.name) for f in fields(Config)})
     if args.driver and cfg.actor != "driver":
         p.error("--driver saves the driver actor: give --actor driver")
+    for flag, path in (("--out", args.out), ("--driver", args.driver)):
+        if path is not None and not writable(path):
+            p.error(f"{flag} {path}: not a file that can be written (is its folder there?)")
+    try:
+        check(cfg)
+    except (ValueError, tracks.TrackError) as err:
+        p.error(str(err))
     env = make_env(cfg)
     checkpoints, cars = len(env.track.checkpoints), env.n_cars
     if cars < cfg.cars:

@@ -19,6 +19,7 @@ import argparse
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -67,14 +68,35 @@ def vector_env(cfg: Config) -> Any:
     return vec
 
 
+def check(cfg: Config) -> None:
+    """Refuse settings that cannot train (one line naming the option).
+
+    Raises:
+        ValueError: a count below its least value, or a bad track.
+    """
+    for name, low in (("cars", 1), ("copies", 1), ("episode_steps", 1), ("timesteps", 1),
+                      ("seed", 0)):
+        if getattr(cfg, name) < low:
+            raise ValueError(f"--{name.replace('_', '-')}: at least {low}, got "
+                             f"{getattr(cfg, name)}")
+    make_env(cfg)
+
+
 def train(cfg: Config, log: bool = True, **ppo: Any) -> PPO:
-    """PPO (SB3's defaults but for ``ppo``) for ``cfg.timesteps`` samples."""
+    """PPO (SB3's defaults but for ``ppo``) for at least ``cfg.timesteps`` samples (SB3 trains
+    whole rollouts: ``model.num_timesteps`` says how many).
+
+    Raises:
+        ValueError: settings :func:`check` refuses.
+    """
+    check(cfg)
     set_random_seed(cfg.seed)
     model = PPO("MlpPolicy", vector_env(cfg), verbose=0, **ppo)
     started = time.perf_counter()
     model.learn(total_timesteps=cfg.timesteps)
     if log:
-        print(f"trained {cfg.timesteps:,} samples in {time.perf_counter() - started:.1f} s")
+        print(f"trained {model.num_timesteps:,} samples (whole rollouts of every car; "
+              f"--timesteps {cfg.timesteps:,}) in {time.perf_counter() - started:.1f} s")
     return model
 
 
@@ -107,13 +129,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     cfg = Config(track=args.track, cars=args.cars, copies=args.copies,
                  episode_steps=args.episode_steps, timesteps=args.timesteps, seed=args.seed)
+    out = None if args.out is None else Path(args.out).with_suffix(".zip")  # as SB3 saves it
+    if out is not None and (not out.parent.is_dir() or out.is_dir() or Path(args.out).is_dir()):
+        p.error(f"--out {args.out}: not a file that can be written (is its folder there?)")
+    try:
+        check(cfg)
+    except (ValueError, tracks.TrackError) as err:
+        p.error(str(err))
+    cars = make_env(cfg).n_cars
+    if cars < cfg.cars:
+        print(f"{cfg.track} has {cars} start slots: training with {cars} cars, not "
+              f"{cfg.cars}", flush=True)
     torch.set_num_threads(1)
     model = train(cfg)
     print(f"greedy episode: mean progress {evaluate(model, cfg):.2f} "
           f"({cfg.episode_steps} steps, {cfg.track})")
-    if args.out:
-        model.save(args.out)
-        print(f"saved {args.out}")
+    if out is not None:
+        model.save(out)
+        print(f"saved {out}")
     return 0
 
 

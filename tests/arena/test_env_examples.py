@@ -143,3 +143,23 @@ def test_the_ppo_driver_actor_becomes_a_driver_file_that_acts_as_it(tmp_path: Pa
     assert stop.value.code == 2 and not (tmp_path / "no.json").exists()
     assert main(["race", "--track", "oval", "--drivers", str(path), "scripted", "--laps", "1",
                  "--quiet"]) == 0
+
+
+@pytest.mark.parametrize("script, argv, message", [
+    ("ppo_shared", ["--minibatches", "128", "--horizon", "16"],
+     "--minibatches: 128 minibatches of the 128 samples of an update leave fewer than 2"),
+    ("ppo_shared", ["--updates", "0"], "--updates: at least 1, got 0"),
+    ("ppo_shared", ["--lr", "-1"], "--lr: in (0, inf], got -1.0"),
+    ("ppo_shared", ["--track", "nosuch"], "nosuch: no bundled track"),
+    ("ppo_shared", ["--actor", "driver", "--driver", "{tmp}"], "not a file that can be written"),
+    ("sb3_supersuit", ["--copies", "0"], "--copies: at least 1, got 0"),
+    ("sb3_supersuit", ["--cars", "0"], "--cars: at least 1, got 0"),
+    ("sb3_supersuit", ["--out", "{tmp}"], "not a file that can be written"),
+])
+def test_the_examples_refuse_bad_settings_before_training(
+        tmp_path: Path, capsys, script: str, argv: list[str], message: str) -> None:
+    module = _load(script)
+    with pytest.raises(SystemExit) as stop:
+        module.main([a.replace("{tmp}", str(tmp_path)) for a in argv])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and message in err and "Traceback" not in err
