@@ -101,9 +101,11 @@ class PacedCheckpoint:
 
     :meth:`hold` takes the state after each generation (its arrays copies that later
     generations leave as they are) with the run's history rows so far, and writes it when due
-    or when it is the last; :meth:`flush` writes what is held (the run stopped). A write is
-    the checkpoint (atomically, :func:`tournaments.evolution.save_state`, the history rows in
-    its entry ``history_key``), then the history file's new rows.
+    or when it is the last; :meth:`flush` writes what is held. A write is the checkpoint
+    (atomically, :func:`tournaments.evolution.save_state`, the history rows in its entry
+    ``history_key``), then the history file's new rows; when the run is stopped,
+    ``flush(whole=True)`` writes the history file whole instead, as the last checkpoint has
+    it, so the two agree wherever the stop fell (even between the two writes).
     """
 
     def __init__(self, path: Path, history: HistoryFile, history_key: str) -> None:
@@ -112,6 +114,7 @@ class PacedCheckpoint:
         self.history_key = history_key
         self.pacer = Pacer()
         self._pending: tuple[dict[str, Any], Sequence[Sequence[float]], int] | None = None
+        self._written: tuple[Sequence[Sequence[float]], int] | None = None
 
     def hold(self, state: dict[str, Any], rows: Sequence[Sequence[float]], last: bool) -> None:
         """Hold ``state`` and the first ``len(rows)`` of ``rows`` (a list that only grows);
@@ -120,16 +123,20 @@ class PacedCheckpoint:
         if last or self.pacer.due():
             self.flush()
 
-    def flush(self) -> None:
-        """Write what is held, if anything."""
-        if self._pending is None:
-            return
-        state, rows, n = self._pending
-        done = rows[:n]
-        state[self.history_key] = np.asarray(done, dtype=np.float64).reshape(
-            n, self.history.columns)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        save_state(state, self.path)
-        self._pending = None
-        self.pacer.wrote()
-        self.history.extend(done)
+    def flush(self, whole: bool = False) -> None:
+        """Write what is held, if anything; with ``whole`` (the run stopped), then the
+        history file whole (atomically) as the last checkpoint written has it."""
+        if self._pending is not None:
+            state, rows, n = self._pending
+            state[self.history_key] = np.asarray(rows[:n], dtype=np.float64).reshape(
+                n, self.history.columns)
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            save_state(state, self.path)
+            self._written = (rows, n)
+            self._pending = None
+            self.pacer.wrote()
+            if not whole:
+                self.history.extend(rows[:n])
+        if whole and self._written is not None:
+            rows, n = self._written
+            self.history.rewrite(rows[:n])

@@ -284,6 +284,37 @@ def make_controller(config: RunConfig) -> Controller:
     return controller_from_options(config.kind, dict(config.options))
 
 
+#: The largest start gene CMA-ES takes, in units of the kind's mutation step: its updates
+#: square the genes' deviations, which beyond about 1e154 overflow to infinity.
+MAX_CMAES_START = 1e150
+
+
+def start_genome(config: RunConfig, controller: Controller) -> np.ndarray | None:
+    """The run's ``start`` as a ``(G,)`` genome of ``controller`` (None without one).
+
+    Raises:
+        ValueError: ``start: ...``: not as many genes as the controller's, a gene outside its
+            legal range, or (CMA-ES) a gene beyond :data:`MAX_CMAES_START` mutation steps.
+    """
+    if config.start is None:
+        return None
+    start = np.array(config.start, dtype=np.float64)
+    if start.shape != (controller.genome_size,):
+        raise ValueError(f"start: {start.size} genes, but a {controller.kind} driver of "
+                         f"these options has {controller.genome_size}")
+    if not legal_genomes(controller, start[None]):
+        raise ValueError("start: a gene lies outside its legal range")
+    if config.algorithm == "cmaes":
+        limit = MAX_CMAES_START * controller.gene_scale()  # frozen genes (scale 0) aside
+        beyond = np.flatnonzero((limit > 0) & ~(np.abs(start) <= limit))
+        if beyond.size:
+            i = int(beyond[0])
+            raise ValueError(f"start: gene {i} is {start[i]:.3g}, beyond the {limit[i]:.3g} "
+                             f"({MAX_CMAES_START:g} mutation steps) that CMA-ES's arithmetic "
+                             "takes; use --algorithm paper")
+    return start
+
+
 def make_strategy(config: RunConfig, controller: Controller) -> TruncationES | CMAES:
     """A fresh strategy of the run's algorithm, seeded from the run's seed.
 
@@ -296,13 +327,7 @@ def make_strategy(config: RunConfig, controller: Controller) -> TruncationES | C
                                        config.algorithm)
     if problem is not None:
         raise ValueError(f"population x genome size of {controller.kind}: {problem}")
-    start = None if config.start is None else np.array(config.start, dtype=np.float64)
-    if start is not None:
-        if start.shape != (controller.genome_size,):
-            raise ValueError(f"start: {start.size} genes, but a {controller.kind} driver of "
-                             f"these options has {controller.genome_size}")
-        if not legal_genomes(controller, start[None]):
-            raise ValueError("start: a gene lies outside its legal range")
+    start = start_genome(config, controller)
     rng = task_rng((config.seed, _TAG_STRATEGY, 0))
     if config.algorithm == "cmaes":
         return CMAES(
@@ -405,10 +430,10 @@ class _Checkpoints:
         state["run_tracks"] = {"sha256": run.track_sha256, "started_in": run.started_in}
         self.writer.hold(state, run.history, last)
 
-    def flush(self) -> None:
-        """Write the state held, if any (a run stopped between the checkpoint and the history
-        rewrites the history from the checkpoint when resumed, :func:`evolve`)."""
-        self.writer.flush()
+    def stopped(self) -> None:
+        """The run stopped: write the state held, if any, and the history file whole as the
+        checkpoint has it."""
+        self.writer.flush(whole=True)
 
 
 def load_checkpoint(out: str | os.PathLike[str]) -> tuple[RunConfig, dict[str, Any]]:
@@ -631,7 +656,7 @@ def evolve(
             # Whatever stopped the run (Ctrl-C, SIGTERM, an error), the generations it
             # finished are kept; a failure to write them leaves the first error to be seen.
             with contextlib.suppress(Exception):
-                checkpoints.flush()
+                checkpoints.stopped()
             raise
         finally:
             if bar is not None:

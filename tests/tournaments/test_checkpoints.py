@@ -127,3 +127,26 @@ def test_a_stopped_run_keeps_every_generation_it_finished(
     assert resumed["best_fitness"] == whole["best_fitness"]
     np.testing.assert_array_equal(read_history(out / "history.csv")[:, :5],
                                   read_history(tmp_path / "whole" / "history.csv")[:, :5])
+
+
+def test_a_stop_between_the_checkpoint_and_its_history_rows_leaves_them_agreeing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Ctrl-C after the third checkpoint is written, before its row is appended.
+    monkeypatch.setattr(checkpoints, "CHECKPOINT_SECONDS", 0.0)
+    extend = HistoryFile.extend
+    calls = []
+
+    def interrupted(self: HistoryFile, rows: Any) -> None:
+        calls.append(len(rows))
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        extend(self, rows)
+
+    monkeypatch.setattr(HistoryFile, "extend", interrupted)
+    out = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        evolve(_tiny(), out, progress=False)
+    state = load_state(out / "checkpoint.npz")
+    assert int(state["generation"]) == 3
+    np.testing.assert_array_equal(read_history(out / "history.csv"), state["run_history"])

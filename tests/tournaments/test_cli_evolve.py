@@ -486,3 +486,34 @@ def test_evolve_start_warns_of_a_driver_of_another_scoring(
                    "add --scoring gates to evolve as evolved\n")
     assert main([*argv, "--scoring", "gates", "--out", str(tmp_path / "b")]) == 0
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("kind, options, scoring", [
+    ("sensor", {"aim_sensor": False}, "gates"),  # no aim sensor: nothing points elsewhere
+    ("force-field", {}, "gates"),
+    ("sensor", {}, "bogus"),  # not a scoring: no advice to use it
+])
+def test_evolve_start_warns_only_of_an_aim_sensor_of_another_scoring(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str,
+        options: dict[str, object], scoring: str) -> None:
+    controller = agents.make_controller(kind, **options)
+    path = tmp_path / "d.json"
+    genome = controller.clip(np.zeros((1, controller.genome_size)))[0]
+    agents.save_driver(agents.Driver(controller, genome, {"scoring": scoring}), path)
+    assert main(["evolve", "--start", str(path), "--generations", "1", *TINY, "--out",
+                 str(tmp_path / "run")]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_a_cmaes_start_beyond_its_arithmetic_is_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    controller = agents.make_controller("sensor")
+    genome = np.zeros(controller.genome_size)
+    genome[0] = 1.7e308  # legal for a weight, but CMA-ES squares it
+    path = tmp_path / "huge.json"
+    agents.save_driver(agents.Driver(controller, genome, {}), path)
+    _one_line_error(capsys, ["evolve", "--start", str(path), "--algorithm", "cmaes",
+                             "--out", str(tmp_path / "run")],
+                    f"racearena evolve: --start {path}: start: gene 0 is 1.7e+308, beyond the "
+                    "1e+149 (1e+150 mutation steps) that CMA-ES's arithmetic takes; use "
+                    "--algorithm paper")

@@ -183,7 +183,9 @@ def _check_genes(config: Any, loaded: list[Any]) -> None:
         return
     options = dict(resolved.options)
     lower = "--population"
-    if config.kind == "action-sequence":
+    if config.kind == "action-sequence" and config.start is not None:  # the file's length
+        why = f"{genes:,} genes, one a step of its {options['length']:,} steps"
+    elif config.kind == "action-sequence":
         why = f"{genes:,} genes, one a step of --steps {config.steps}"
         lower = "--population or --steps"
     elif config.kind == "force-field":
@@ -336,16 +338,23 @@ def run(args: argparse.Namespace) -> int:
                 f"{kind} genes are integers (use --algorithm paper)"
             )
         _check_genes(config, loaded)
-        if start is not None and args.scoring is None:  # said as racearena race says it
-            from tournaments.commands.race import scoring_warning
+        if start is not None:
+            from tournaments.run import make_controller, resolve_options, start_genome
 
-            warning = scoring_warning("evolve", [start], [args.start.name], config.scoring_mode,
-                                      f"--scoring {start.meta.get('scoring')}", where="run")
-            if warning is not None:
-                print(warning, file=sys.stderr)
+            try:
+                start_genome(config, make_controller(resolve_options(config, loaded)))
+            except ValueError as err:
+                raise UserError(f"racearena evolve: --start {args.start}: {err}") from None
     backend = make_backend(args.backend)
     if backend.device == "cuda":
         _check_cuda(config if args.resume is None else stored)
+    if start is not None and args.resume is None and args.scoring is None:  # as race says it
+        from tournaments.commands.race import scoring_warning
+
+        warning = scoring_warning("evolve", [start], [args.start.name], config.scoring_mode,
+                                  f"--scoring {start.meta.get('scoring')}", where="run")
+        if warning is not None:
+            print(warning, file=sys.stderr)
     note_first_run("evolve", "trials_kernel", quiet=args.quiet)
     resumable(f"racearena evolve --resume {quoted(folder)}", folder / CHECKPOINT)
     try:

@@ -120,9 +120,11 @@ def scoring_warning(command: str, entrants: list[Any], names: list[str], scoring
     from agents.base import Driver
     from tracks.schema import printable
 
+    # Only a driver whose aim sensor is on senses where the scoring's aim points are.
     other = [(name, e.meta["scoring"]) for name, e in zip(names, entrants, strict=True)
-             if isinstance(e, Driver) and e.meta.get("scoring") not in (None, scoring)
-             and isinstance(e.meta.get("scoring"), str)]
+             if isinstance(e, Driver) and e.meta.get("scoring") in ("paper", "gates")
+             and e.meta["scoring"] != scoring
+             and getattr(e.controller.params, "aim_sensor", False) is True]
     if not other:
         return None
     name, evolved = other[0]

@@ -198,10 +198,10 @@ class Evolution:
         state["job_top"] = self.top
         self.writer.hold(state, self.history, self.done)
 
-    def save(self) -> None:
-        """Write the state of the latest generation, if not yet written: the checkpoint
-        (atomically), then the history's new rows (:mod:`tournaments.checkpoints`)."""
-        self.writer.flush()
+    def stopped(self) -> None:
+        """The run stopped: write the state of the latest generation, if not yet written, and
+        the history file whole as the checkpoint has it (:mod:`tournaments.checkpoints`)."""
+        self.writer.flush(whole=True)
 
     def _candidates(self) -> tuple[list[FloatArray], list[str]]:
         """The final selection's candidates without repeats, and their names: ``finalist 1``
@@ -271,7 +271,7 @@ def _evolve(
         # finished are kept; a failure to write them leaves the first error to be seen.
         for r in runs:
             with contextlib.suppress(Exception):
-                r.save()
+                r.stopped()
         raise
 
 
