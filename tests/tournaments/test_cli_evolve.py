@@ -517,3 +517,23 @@ def test_a_cmaes_start_beyond_its_arithmetic_is_one_line(
                     f"racearena evolve: --start {path}: start: gene 0 is 1.7e+308, beyond the "
                     "1e+149 (1e+150 mutation steps) that CMA-ES's arithmetic takes; use "
                     "--algorithm paper")
+
+
+@pytest.mark.parametrize("kind, options, argv, said", [
+    ("action-sequence", {"length": 30, "max_changes": 5}, ["--steps", "40"],
+     "is an action sequence of 30 steps and the trials run 40 (--steps), the rest neutral"),
+    ("open-loop", {"horizon": 30}, ["--steps", "40"],
+     "reads the time over a horizon of 30 steps and the trials run 40 (--steps)"),
+    ("force-field", {"width": 400.0, "height": 300.0}, ["--steps", "40", "--tracks", "oval"],
+     "covers 400 x 300 units and oval is "),
+])
+def test_evolve_start_says_which_options_of_the_file_stand(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str,
+        options: dict[str, object], argv: list[str], said: str) -> None:
+    path = _driver_file(tmp_path, kind, **options)
+    tiny = [a for a in TINY if a not in ("--steps", "40")]
+    assert main(["evolve", "--start", str(path), "--generations", "1", *tiny, *argv,
+                 "--out", str(tmp_path / "run")]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith(f"racearena evolve: warning: {path.name} {said}")
+    assert err.endswith(": the file's options stand\n") and err.count("\n") == 1

@@ -241,6 +241,40 @@ def _start_driver(args: argparse.Namespace) -> Any:
     return driver
 
 
+def _start_warnings(args: argparse.Namespace, driver: Any, config: Any,
+                    loaded: list[Any]) -> list[str]:
+    """What a new run from ``--start`` keeps of the file that the other settings would have
+    set otherwise: its scoring (when ``--scoring`` is not given; as ``racearena race`` says
+    it), an action sequence's length and an open-loop network's horizon against ``--steps``,
+    a force field's extent against the first track's."""
+    from tournaments.commands.race import scoring_warning
+    from tracks.schema import printable
+
+    warnings = []
+    if args.scoring is None:
+        warning = scoring_warning("evolve", [driver], [args.start.name], config.scoring_mode,
+                                  f"--scoring {driver.meta.get('scoring')}", where="run")
+        if warning is not None:
+            warnings.append(warning)
+    options, name = driver.controller.options(), printable(args.start.name)
+    said = None
+    if driver.kind == "action-sequence" and options["length"] != config.steps:
+        said = (f"is an action sequence of {options['length']} steps and the trials run "
+                f"{config.steps} (--steps)" + (", the rest neutral" if options["length"] <
+                                               config.steps else ""))
+    elif driver.kind == "open-loop" and options["horizon"] != config.steps:
+        said = (f"reads the time over a horizon of {options['horizon']} steps and the trials "
+                f"run {config.steps} (--steps)")
+    elif driver.kind == "force-field":
+        width, height = (float(v) for v in loaded[0].size)
+        if (options["width"], options["height"]) != (width, height):
+            said = (f"covers {options['width']:g} x {options['height']:g} units and "
+                    f"{printable(loaded[0].name)} is {width:g} x {height:g}")
+    if said is not None:
+        warnings.append(f"racearena evolve: warning: {name} {said}: the file's options stand")
+    return warnings
+
+
 def _check_start(driver: Any, stored: Any, checkpoint: Path, start: Path) -> None:
     """``--start`` given again with ``--resume`` must be the driver the run started from.
 
@@ -348,12 +382,8 @@ def run(args: argparse.Namespace) -> int:
     backend = make_backend(args.backend)
     if backend.device == "cuda":
         _check_cuda(config if args.resume is None else stored)
-    if start is not None and args.resume is None and args.scoring is None:  # as race says it
-        from tournaments.commands.race import scoring_warning
-
-        warning = scoring_warning("evolve", [start], [args.start.name], config.scoring_mode,
-                                  f"--scoring {start.meta.get('scoring')}", where="run")
-        if warning is not None:
+    if start is not None and args.resume is None:
+        for warning in _start_warnings(args, start, config, loaded):
             print(warning, file=sys.stderr)
     note_first_run("evolve", "trials_kernel", quiet=args.quiet)
     resumable(f"racearena evolve --resume {quoted(folder)}", folder / CHECKPOINT)
