@@ -356,3 +356,20 @@ def test_race_warns_when_drivers_were_evolved_under_another_scoring(
                            "paper", None) == (
         "racearena play: warning: g was evolved with gates scoring and this race scores with "
         "paper, so its aim sensor points at other aim points")
+
+
+def test_a_race_no_car_finished_in_the_default_limit_says_so(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    controller = agents.make_controller("sensor")
+    still = tmp_path / "still.json"  # zero weights: it never moves
+    agents.save_driver(agents.Driver(controller, np.zeros(controller.genome_size), {}), still)
+    argv = ["race", "--track", "oval", "--drivers", str(still), "--laps", "1", "--quiet"]
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    assert err == ("racearena race: warning: no car finished its 1 lap in the 600 steps of "
+                   "the default limit (600 a lap); give --steps for a longer race\n")
+    assert cli.main([*argv, "--steps", "50"]) == 0  # a limit of one's own: not warned of
+    assert capsys.readouterr().err == ""
+    assert cli.main(["race", "--track", "oval", "--drivers", "scripted", "--laps", "1",
+                     "--quiet"]) == 0  # a car finished
+    assert capsys.readouterr().err == ""

@@ -141,7 +141,7 @@ def race(args: argparse.Namespace) -> int:
 
     import tracks
     from arena.replay import ReplayRecorder
-    from tournaments.race import SCRIPTED, Race, load_entrant, run_race
+    from tournaments.race import DEFAULT_STEPS_PER_LAP, SCRIPTED, Race, load_entrant, run_race
     from tracks.io import MAX_LAPS
 
     check_range("race", "laps", args.laps, 0, MAX_LAPS)
@@ -191,6 +191,11 @@ def race(args: argparse.Namespace) -> int:
     result = run_race(r, record)
     if progress is not None:
         progress.close()
+    if r.laps > 0 and not r.state.finished.any() and args.steps is None:
+        print(f"racearena race: warning: no car finished its {r.laps} lap"
+              f"{'s' if r.laps != 1 else ''} in the {r.max_steps} steps of the default limit "
+              f"({DEFAULT_STEPS_PER_LAP} a lap); give --steps for a longer race",
+              file=sys.stderr)
     if recorder is not None:
         replay = recorder.replay()
         if args.record is not None:
