@@ -165,7 +165,7 @@ def generate(
         raise TrackError("generate", "n_points",
                          f"expected 4 <= low <= high <= {MAX_CONTROL_POINTS}, got {n_points}")
     if not (0 < width[0] <= width[1] < math.inf):
-        raise TrackError("generate", "width", f"expected 0 < low <= high, got {width}")
+        raise TrackError("generate", "width", f"expected finite 0 < low <= high, got {width}")
     if width[1] < 2 * CAR_WIDTH:
         # A grid slot stands a quarter of the local width off the centre line
         # (geometry.grid_slots), so its car's side reaches width / 4 + CAR_WIDTH / 2 from the

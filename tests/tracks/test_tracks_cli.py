@@ -167,12 +167,13 @@ def test_generate_takes_the_widths_and_control_points_and_names_the_option(capsy
     assert printed == tracks.generate(seed=5, width=(45, 60), n_points=(6, 9))
     assert printed != tracks.generate(seed=5)
     for options, line in (
-        (["--width", "60", "40"], "--width: expected 0 < low <= high, got (60.0, 40.0)"),
+        (["--width", "60", "40"], "--width: expected finite 0 < low <= high, got (60.0, 40.0)"),
         (["--points", "3", "5"], "--points: expected 4 <= low <= high <= 100, got (3, 5)"),
         (["--size", "300", "300"], "--size: 300 x 300 is too small for widths up to 80 (each "
                                    "side at least 360)"),
         (["--width", "40", "110"], "--size: 600 x 450 is too small for widths up to 110"),
         (["--seed", str(2**64)], f"--seed: expected a whole number in 0..2**64-1, got {2**64}"),
+        (["--width", "30", "30"], "no valid track in 200 attempts for seed 5"),  # no option
     ):
         assert main(["tracks", "generate", "--seed", "5", *options]) == 2
         err = capsys.readouterr().err

@@ -224,10 +224,11 @@ def generate(args: argparse.Namespace) -> int:
         track = tracks.generate(seed=args.seed, size=tuple(args.size), width=tuple(args.width),
                                 n_points=tuple(args.points), name=args.name)
     except tracks.TrackError as e:
-        option = _GENERATE_OPTIONS.get(e.field)
-        if e.file != "generate" or option is None:
+        if e.file != "generate":
             raise
-        raise UserError(f"racearena tracks generate: {option}: {e.reason}") from None
+        option = _GENERATE_OPTIONS.get(e.field)
+        where = f"{option}: " if option is not None else (f"{e.field}: " if e.field else "")
+        raise UserError(f"racearena tracks generate: {where}{e.reason}") from None
     text = track.to_yaml()
     if args.out is None:
         sys.stdout.write(text)
