@@ -268,7 +268,9 @@ class Replay:
         missing = [f for f in FIELDS if f not in fields]
         if missing:
             raise ReplayError(source, "header.fields", f"{missing[0]!r} is missing")
-        if (states.ndim != 3 or states.dtype != np.float32 or states.shape[0] < 1
+        if states.dtype != np.float32:
+            raise ReplayError(source, "states", f"must be float32, not {states.dtype}")
+        if (states.ndim != 3 or states.shape[0] < 1
                 or states.shape[1:] != (len(drivers), len(fields))):
             raise ReplayError(source, "states", "shape does not match the header")
         if not np.isfinite(states).all():

@@ -467,8 +467,9 @@ def _fields(doc: Any) -> dict[str, Any]:
         raise TrackError(
             "",
             "name",
-            f"{json.dumps(name[:40])} is not a track name: use lower-case letters, "
-            "digits, '-' and '_', starting with a letter or digit (at most 64)",
+            f"{json.dumps(name[:40])}{'...' if len(name) > 40 else ''} is not a track name "
+            f"({len(name)} characters): use lower-case letters, digits, '-' and '_', starting "
+            "with a letter or digit (at most 64)",
         )
     description = _text(doc.get("description", ""), "description")
     if not description.isprintable() or len(description) > 300:

@@ -218,6 +218,7 @@ def test_damaged_or_odd_replays_are_one_line_errors(tmp_path: Path, recorded) ->
         ({**header, "fields": [f for f in FIELDS if f != "x"] + ["z"]}, None,
          "header.fields: 'x' is missing"),
         (None, states[:0], "states: shape does not match"),
+        (None, states.astype(np.float64), "states: must be float32, not float64$"),
         (None, np.where(states == states[5, 0, 0], np.nan, states).astype(np.float32),
          "states: holds a value that is not a finite number"),
     ]

@@ -619,3 +619,10 @@ def test_strict_json_refuses_an_integer_of_thousands_of_digits_in_its_own_words(
     assert strict_json("-" + "9" * MAX_INT_DIGITS) == -int("9" * MAX_INT_DIGITS)
     with pytest.raises(ValueError, match=r"^an integer of 5000 digits \(at most 4300\)$"):
         strict_json('{"a": [' + "1" * 5000 + "]}")
+
+
+def test_a_long_bad_name_is_shown_cut_with_its_length():
+    name = "x" * 65
+    e = error_of(doc(WALLS_DOC, name=name))
+    assert e.field == "name"
+    assert e.reason.startswith(f'"{"x" * 40}"... is not a track name (65 characters)')
