@@ -56,6 +56,17 @@ def _where(p: Sequence[float] | FloatArray) -> str:
     return f"({p[0]:.4g}, {p[1]:.4g})"
 
 
+def exact_point(p: Sequence[float] | FloatArray) -> str:
+    """A point of a file as ``(x, y)``, each coordinate as short as ``:g`` writes it where that
+    is the value itself, else in full (``300.0000000001``, which ``:g`` would show as the
+    ``300`` it lies beyond)."""
+    def one(v: float) -> str:
+        short = f"{float(v):g}"
+        return short if float(short) == float(v) else repr(float(v))
+
+    return f"({one(p[0])}, {one(p[1])})"
+
+
 # ---------------------------------------------------------------------------------------------
 # Polygons (walls tracks)
 
@@ -119,7 +130,7 @@ def check_walls(walls: Walls, size: tuple[float, float]) -> None:
             raise TrackError("", path, problem)
         j = outside_box(pts, size)
         if j is not None:
-            raise TrackError("", f"{path}[{j}]", f"{_where(pts[j])} lies outside {box}")
+            raise TrackError("", f"{path}[{j}]", f"{exact_point(pts[j])} lies outside {box}")
     boundary = Polygon(walls.boundary)
     for i, obstacle in enumerate(walls.obstacles):
         if not boundary.covers(Polygon(obstacle)):
@@ -530,7 +541,7 @@ def check_placements(
                     raise TrackError(
                         "",
                         f"checkpoints[{i}][{j}]",
-                        f"{_where(p)} lies outside the size area [0, {size[0]:g}] x "
+                        f"{exact_point(p)} lies outside the size area [0, {size[0]:g}] x "
                         f"[0, {size[1]:g}]",
                     )
             if not area.contains(ShapelyPoint(cp.center)):

@@ -550,7 +550,7 @@ def _build(fields: dict[str, Any], source: str, compile: bool = True) -> Track:
             raise TrackError(
                 "",
                 f"centerline.points[{j}]",
-                f"({points[j][0]:g}, {points[j][1]:g}) lies outside the size area "
+                f"{geometry.exact_point(points[j])} lies outside the size area "
                 f"[0, {size[0]:g}] x [0, {size[1]:g}]",
             )
         curve = geometry.sample_centerline(fields["centerline"])

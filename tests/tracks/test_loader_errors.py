@@ -626,3 +626,11 @@ def test_a_long_bad_name_is_shown_cut_with_its_length():
     e = error_of(doc(WALLS_DOC, name=name))
     assert e.field == "name"
     assert e.reason.startswith(f'"{"x" * 40}"... is not a track name (65 characters)')
+
+
+def test_a_point_just_outside_the_size_is_shown_in_full():
+    e = error_of(walls(boundary=[[0, 0], [400, 0], [400, 300], [0, 300.0000000001]]))
+    assert e.field == "walls.boundary[3]"
+    assert e.reason.startswith("(0, 300.0000000001) lies outside the size area [0, 400] x")
+    e = error_of(walls(boundary=[[0, 0], [400, 0], [400, 300], [-2.5, 300]]))
+    assert e.reason.startswith("(-2.5, 300) lies outside")  # exact values stay short
