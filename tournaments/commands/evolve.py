@@ -284,9 +284,11 @@ def _check_start(driver: Any, stored: Any, checkpoint: Path, start: Path) -> Non
     """
     if driver is None:
         return
+    import numpy as np
+
     same = (stored.start is not None and driver.kind == stored.kind
             and driver.controller.options() == dict(stored.options)
-            and tuple(float(g) for g in driver.genome) == stored.start)
+            and np.array_equal(driver.genome, stored.start))
     if not same:
         raise UserError(f"{checkpoint}: --start: the run was not started from {start}")
 
@@ -360,7 +362,7 @@ def run(args: argparse.Namespace) -> int:
                 scoring=given.get("scoring"),
                 steps=args.steps or 500,
                 sigma0=3.0 if args.sigma0 is None else args.sigma0,
-                start=None if start is None else tuple(float(g) for g in start.genome),
+                start=None if start is None else start.genome,  # a tuple of floats in it
             )
         except ValueError as err:
             raise UserError(f"racearena evolve: {err}") from None
