@@ -21,6 +21,7 @@ from __future__ import annotations
 import importlib.util
 import io
 import json
+import math
 import os
 import zipfile
 import zlib
@@ -94,6 +95,27 @@ def _check_counts(source: Path, header: dict[str, Any], recorded: int) -> None:
         if not low <= value <= high:
             span = f"{low}..{high}" if low != high else f"{recorded}, the steps the states hold"
             raise ReplayError(source, f"header.{key}", f"must be {span}, got {value}")
+
+
+def _check_whole_columns(source: Path, states: NDArray[np.float32], fields: list[str],
+                         n_checkpoints: int) -> None:
+    """Refuse a recorded count outside what a race can give: ``laps``, ``wall_hits`` and
+    ``car_hits`` whole and >= 0, ``finished`` 0 or 1, ``finish_step`` whole and >= -1 (not
+    bounded by the recorded steps: a recorder may skip steps), ``rank`` whole in 1..N and
+    ``next_checkpoint`` whole in 0..C-1 (what the drawings index by). ``states``:
+    (T + 1, N, F) float32, finite."""
+    n_cars = states.shape[1]
+    spans = {"laps": (0, math.inf), "wall_hits": (0, math.inf), "car_hits": (0, math.inf),
+             "finished": (0, 1), "finish_step": (-1, math.inf), "rank": (1, n_cars),
+             "next_checkpoint": (0, n_checkpoints - 1)}
+    for name, (low, high) in spans.items():
+        column = states[:, :, fields.index(name)]
+        bad = (column != np.floor(column)) | (column < low) | (column > high)
+        if bad.any():
+            t, car = (int(v) for v in np.argwhere(bad)[0])
+            span = f">= {low}" if high == math.inf else f"in {low}..{high}"
+            raise ReplayError(source, "states", f"{name} of car {car} at step {t} must be a "
+                              f"whole number {span}, got {float(column[t, car]):g}")
 
 
 def is_replay(path: str | os.PathLike[str]) -> bool:
@@ -287,6 +309,7 @@ class Replay:
         if name != track.name:
             raise ReplayError(source, "header.track", f"must be the name of the track in "
                               f"track_yaml ({track.name!r}), got {_shown(name)}")
+        _check_whole_columns(source, states, fields, len(track.checkpoints))
         return cls(header, states, track)
 
     def frames(

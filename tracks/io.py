@@ -27,6 +27,7 @@ from tracks import geometry
 from tracks.compiled import CompiledTrack, CompileError, compile_track
 from tracks.files import UnreadableFileError, read_limited
 from tracks.schema import (
+    CAR_WIDTH,
     DEFAULT_CHECKPOINT_COUNT,
     DEFAULT_CHECKPOINT_RADIUS,
     DEFAULT_LAPS,
@@ -49,6 +50,8 @@ MAX_DEPTH = 16
 """Deepest nesting of lists and mappings a track file may use (format 1 needs 4)."""
 MAX_SIDE = 2000.0
 """Largest width or height, units (the compiled grid has one cell per unit)."""
+MIN_WIDTH = 1.0
+"""Narrowest centre-line width, units: one cell of the compiled grid (a car is 10 wide)."""
 MAX_COORDINATE = 1e9
 """Numbers larger than this in magnitude are refused before any arithmetic."""
 MAX_CHECKPOINTS = 1000
@@ -261,6 +264,16 @@ def _positive(value: Any, path: str) -> float:
     return x
 
 
+def _width(value: Any, path: str) -> float:
+    """A centre-line width: above 0, and at least :data:`MIN_WIDTH` (a band narrower than a
+    grid cell compiles to nothing a car could drive on)."""
+    x = _positive(value, path)
+    if x < MIN_WIDTH:
+        raise TrackError("", path, f"{x:g} is narrower than {MIN_WIDTH:g} unit, one cell of the "
+                                   f"compiled grid (a car is {CAR_WIDTH:g} wide)")
+    return x
+
+
 def _whole(value: Any, path: str, low: int, high: int) -> int:
     """A whole number, written as an integer or as a decimal with nothing after the point
     (``3``, ``3.0``, ``3e0``)."""
@@ -359,11 +372,11 @@ def _centerline(value: Any) -> Centerline:
                 "centerline.width",
                 f"expected one width per point ({len(points)}), got {len(raw)}",
             )
-        width = tuple(_positive(w, f"centerline.width[{i}]") for i, w in enumerate(raw))
+        width = tuple(_width(w, f"centerline.width[{i}]") for i, w in enumerate(raw))
     elif isinstance(raw, bool) or not isinstance(raw, int | float):
         raise _wrong("centerline.width", "a number or a list of numbers", raw)
     else:
-        width = _positive(raw, "centerline.width")
+        width = _width(raw, "centerline.width")
     smooth = doc.get("smooth", True)
     if not isinstance(smooth, bool):
         raise _wrong("centerline.smooth", "true or false", smooth)

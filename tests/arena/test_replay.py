@@ -222,6 +222,24 @@ def test_damaged_or_odd_replays_are_one_line_errors(tmp_path: Path, recorded) ->
         (None, np.where(states == states[5, 0, 0], np.nan, states).astype(np.float32),
          "states: holds a value that is not a finite number"),
     ]
+    def changed(field: str, value: float, car: int = 1, step: int = 7) -> np.ndarray:
+        out = states.copy()
+        out[step, car, FIELDS.index(field)] = value
+        return out
+
+    # classic has 5 checkpoints; the race has 2 cars
+    cases += [
+        (None, changed("rank", 3), "states: rank of car 1 at step 7 must be a whole number in "
+         r"1\.\.2, got 3$"),
+        (None, changed("rank", 1.5), r"states: rank .* got 1\.5$"),
+        (None, changed("next_checkpoint", 5, car=0, step=0), "states: next_checkpoint of car 0 "
+         r"at step 0 must be a whole number in 0\.\.4, got 5$"),
+        (None, changed("next_checkpoint", 1e30), r"states: next_checkpoint .* got 1e\+30$"),
+        (None, changed("finished", 0.5), r"states: finished .* in 0\.\.1, got 0\.5$"),
+        (None, changed("finish_step", -2), "states: finish_step .* whole number >= -1, got -2$"),
+        (None, changed("wall_hits", -1), "states: wall_hits .* whole number >= 0, got -1$"),
+        (None, changed("laps", 0.25), r"states: laps .* got 0\.25$"),
+    ]
     without = {k: v for k, v in header.items() if k != "track_yaml"}
     cases += [
         (without, None, r"header\.track_yaml: missing$"),

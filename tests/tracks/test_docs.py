@@ -81,6 +81,10 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
             "start[1]: heading -450 (270) faces against the race, which runs towards heading 90 "
             "here (degrees, 0 = +x, 90 = down)",
         ),
+        # a positive width too thin for a grid cell is refused at the width, not at the gates
+        (text(doc(LINE_DOC, centerline={**LINE_DOC["centerline"], "width": 0.5})),
+         "centerline.width: 0.5 is narrower than 1 unit, one cell of the compiled grid (a car "
+         "is 10 wide)"),
         # 4.0 is a whole number (accepted); 4.5 is not
         (text(doc(LINE_DOC, start={"slots": 4.5})),
          "start.slots: expected a whole number, got the number 4.5"),
