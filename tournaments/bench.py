@@ -713,15 +713,29 @@ def races(config: BenchConfig) -> dict[str, Any]:
 # --- the environment ------------------------------------------------------------------------
 
 
+#: Steps of random actions :func:`_env_loop` draws at once.
+ENV_ACTION_BLOCK = 500
+
+
 def _env_loop(env: Any, rng: np.random.Generator, steps: int) -> int:
-    """``steps`` calls of ``env.step`` with random actions; returns the resets done."""
+    """``steps`` calls of ``env.step`` with random discrete actions; returns the resets done.
+
+    The actions are drawn :data:`ENV_ACTION_BLOCK` steps at a time, one for every car, and
+    handed out as Python ints: one ``rng.integers`` call a step would add numpy's call
+    overhead (about 8 us, a tenth of a step of 4 cars) to what is measured of the env.
+    Agents live on a step take the first of that step's draws, in ``env.agents`` order.
+    """
     resets = 0
-    for _ in range(steps):
+    n_cars = len(env.possible_agents)
+    block: list[list[int]] = []
+    for t in range(steps):
         if not env.agents:
             env.reset()
             resets += 1
-        draws = rng.integers(0, 9, len(env.agents)).tolist()
-        env.step(dict(zip(env.agents, draws, strict=True)))
+        if t % ENV_ACTION_BLOCK == 0:
+            block = rng.integers(0, 9, (min(ENV_ACTION_BLOCK, steps - t), n_cars)).tolist()
+        agents = env.agents
+        env.step(dict(zip(agents, block[t % ENV_ACTION_BLOCK][: len(agents)], strict=True)))
     return resets
 
 

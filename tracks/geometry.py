@@ -47,6 +47,19 @@ GRID_STEP = 16.0
 """Units along the line between consecutive slots of the staggered grid (32 per side)."""
 GRID_MARGIN = 20.0
 """Units kept free of generated checkpoints behind the last start slot."""
+MIN_WALL_THICKNESS = 3.0
+"""Thinnest wall, units. The simulation sees walls in a grid of 1-unit cells (a cell is wall
+where its centre is) and checks a car against them every 1.25 units of travel (``SimParams``'
+default ``max_substep_travel``): a wall under 1 unit may hold no cell centre, and a car's corner
+that reaches past the middle of a wall under 2.5 units is pushed out on its far side. At 3 units
+cars fired at a wall at every angle and speed stay out of it."""
+THIN_WALL_LENGTH = 4.0
+"""Longest piece of wall thinner than :data:`MIN_WALL_THICKNESS` a track may have, units: a
+corner's tip (a corner of about 40 degrees or wider) or a small post, never a thin wall between
+two parts of the track."""
+_THIN_SLIVER = 0.05
+"""Units eroded off the thin parts before they are measured, dropping the slivers that
+rounding leaves along straight walls."""
 _NEAR = 1e-9
 RANDOMIZE_HEADING_STEP = 2.0
 """Degrees between the headings at which the randomised starts' sweep is checked."""
@@ -516,6 +529,58 @@ def check_random_starts(
                     f"y {_signed(y_lo)}..{_signed(y_hi)}, heading {_signed(round(h_lo, 2))}.."
                     f"{_signed(round(h_hi, 2))} degrees touches a wall; narrow the ranges",
                 )
+
+
+def thin_wall(area: Polygon | MultiPolygon, size: tuple[float, float]
+              ) -> tuple[FloatArray, float] | None:
+    """The longest piece of wall thinner than :data:`MIN_WALL_THICKNESS` and longer than
+    :data:`THIN_WALL_LENGTH`: ``(point (2,) on it, its length)`` in units, None where there is
+    none.
+
+    The walls are everything outside ``area`` (beyond the ``size`` area too, where the grid
+    is wall). Their thin parts are what an opening (erode, then dilate, by half the minimum
+    thickness) takes away: the pieces no disc of that thickness inside the walls reaches. Each
+    piece is measured by its minimum rotated rectangle; a right-angled corner leaves a piece
+    under a unit long, a wall 0.5 thick and 200 long a piece of 200 x 0.5.
+    """
+    pad = 2.0 * MIN_WALL_THICKNESS
+    outside = shapely.box(-pad, -pad, size[0] + pad, size[1] + pad).difference(area)
+    r = MIN_WALL_THICKNESS / 2 - 0.01  # a wall exactly the minimum survives the opening
+    thin = outside.difference(outside.buffer(-r).buffer(r)).buffer(-_THIN_SLIVER)
+    worst: tuple[FloatArray, float] | None = None
+    for piece in shapely.get_parts(thin):
+        if piece.is_empty:
+            continue
+        corners = np.asarray(piece.minimum_rotated_rectangle.exterior.coords)
+        length = float(np.hypot(*np.diff(corners[:3], axis=0).T).max()) + 2 * _THIN_SLIVER
+        if length > THIN_WALL_LENGTH and (worst is None or length > worst[1]):
+            worst = (np.asarray(piece.representative_point().coords[0], dtype=float), length)
+    return worst
+
+
+def thin_wall_reason(where: FloatArray, length: float) -> str:
+    """The reason a :func:`thin_wall` gives a track's error."""
+    return (f"near {_where(where)}: the wall is under {MIN_WALL_THICKNESS:g} units thick "
+            f"for about {length:.0f} units, where cars could drive into it or through it; "
+            f"make it at least {MIN_WALL_THICKNESS:g} thick, or blunt the corner, so that no "
+            f"thinner piece is over {THIN_WALL_LENGTH:g} long")
+
+
+def check_wall_thickness(walls: Walls, area: Polygon | MultiPolygon,
+                         size: tuple[float, float]) -> None:
+    """Refuse a walls track with a :func:`thin_wall`, naming the polygon nearest to it.
+
+    Raises:
+        TrackError: naming ``walls.boundary`` or ``walls.obstacles[i]``.
+    """
+    found = thin_wall(area, size)
+    if found is None:
+        return
+    where = ShapelyPoint(found[0])
+    rings = [("walls.boundary", walls.boundary)] + [
+        (f"walls.obstacles[{i}]", o) for i, o in enumerate(walls.obstacles)]
+    path = min(rings, key=lambda item: LinearRing(item[1]).distance(where))[0]
+    raise TrackError("", path, thin_wall_reason(*found))
 
 
 def check_placements(

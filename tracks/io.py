@@ -556,6 +556,7 @@ def _build(fields: dict[str, Any], source: str, compile: bool = True) -> Track:
         area = geometry.walls_area(fields["walls"])
         if area.is_empty:
             raise TrackError("", "walls.obstacles", "the obstacles leave nothing to drive on")
+        geometry.check_wall_thickness(fields["walls"], area, size)
     else:
         points = fields["centerline"].points
         j = geometry.outside_box(points, size)
@@ -568,6 +569,10 @@ def _build(fields: dict[str, Any], source: str, compile: bool = True) -> Track:
             )
         curve = geometry.sample_centerline(fields["centerline"])
         area = geometry.ribbon(curve, size)
+        thin = geometry.thin_wall(area, size)
+        if thin is not None:
+            raise TrackError("", f"centerline.points[{curve.nearest_control(thin[0])}]",
+                             geometry.thin_wall_reason(*thin))
         cache["curve"] = curve
         if fields["start_slots"] is not None:
             fields["start"] = geometry.grid_slots(curve, fields["start_slots"])

@@ -103,6 +103,68 @@ def test_no_tunnelling_through_the_thinnest_wall(classic, classic_drivable, spee
     assert (state.wall_hits >= 1).mean() > 0.9  # they did reach the wall
 
 
+def _bar_track(thickness: float, degrees: float) -> tracks.Track:
+    """A 400 x 300 box holding one bar 200 long and ``thickness`` thick, centred at (200,
+    150) and turned ``degrees`` from the x axis."""
+
+    a = math.radians(degrees)
+    u, v = np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])
+    c = np.array([200.0, 150.0])
+    bar = [c - 100 * u - thickness / 2 * v, c + 100 * u - thickness / 2 * v,
+           c + 100 * u + thickness / 2 * v, c - 100 * u + thickness / 2 * v]
+    text = (
+        "format: 1\nname: bar\nsize: [400, 300]\nwalls:\n"
+        "  boundary: [[10, 10], [390, 10], [390, 290], [10, 290]]\n"
+        f"  obstacles: [[{', '.join(f'[{float(x)!r}, {float(y)!r}]' for x, y in bar)}]]\n"
+        "checkpoints: [[40, 150], [200, 30], [360, 150], [200, 270]]\n"
+        "start: [[40, 200, -90]]\n"
+    )
+    return tracks.parse(text, source="bar.yaml")
+
+
+@pytest.mark.parametrize("degrees", [0.0, 10.0, 22.5, 45.0, 90.0])
+def test_no_tunnelling_through_a_wall_of_the_least_thickness_the_loader_takes(degrees):
+    """A bar exactly MIN_WALL_THICKNESS thick, straight or slanted, keeps 2,000 cars fired at
+    it from both sides out of itself: random offsets along it, headings up to 80 degrees off
+    square, speeds up to twice top speed, spin and random controls. No body reaches in (a bar
+    under 2.5 units lets corners reach its middle), no centre's path crosses it."""
+    from tracks.geometry import MIN_WALL_THICKNESS
+
+    track = _bar_track(MIN_WALL_THICKNESS, degrees)
+    drivable = track.drivable_area()
+    bar = shapely.Polygon(track.walls.obstacles[0])
+    a = math.radians(degrees)
+    along, normal = np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])
+    n, rng = 2000, np.random.default_rng(3)
+    side = rng.choice([-1.0, 1.0], n)
+    gap = rng.uniform(11.5, 16.0, n) + MIN_WALL_THICKNESS / 2  # clear of the bar at any heading
+    xy = [200.0, 150.0] + rng.uniform(-60, 60, n)[:, None] * along + (side * gap)[:, None] * normal
+    heading = np.arctan2(-side * normal[1], -side * normal[0]) + rng.uniform(-1.4, 1.4, n)
+    world = make_world(track.compiled, n_cars=n)
+    state = reset(world, rng, poses=np.stack([xy[:, 0], xy[:, 1], heading], axis=1))
+    speed = rng.uniform(0.5, 2.0 * CAR.top_speed, n)
+    state = state.replace(vx=speed * np.cos(heading), vy=speed * np.sin(heading),
+                          omega=rng.uniform(-0.3, 0.3, n))
+    for _ in range(6):
+        before = state
+        state = step(world, state, rng.integers(0, 9, n))
+        assert wall_depth(state_polygons(state), drivable).max() <= TOLERANCE
+        paths = shapely.linestrings(np.stack(
+            [np.stack([before.x, state.x], 1), np.stack([before.y, state.y], 1)], axis=2))
+        assert not shapely.intersects(paths, bar).any()
+    assert (state.wall_hits >= 1).mean() > 0.5  # most did reach the bar
+
+
+def test_the_loader_refuses_a_wall_cars_would_pass():
+    """Half the least thickness is refused, naming the obstacle: on the grid it would hold no
+    cell centre at all."""
+    from tracks.geometry import MIN_WALL_THICKNESS
+
+    with pytest.raises(tracks.TrackError, match=r"^bar\.yaml: walls\.obstacles\[0\]: near "
+                       r"\(200, 150\): the wall is under 3 units thick for about 200 units"):
+        _bar_track(MIN_WALL_THICKNESS / 2, 0.0)
+
+
 @pytest.mark.parametrize("name", tracks.names())
 def test_no_tunnelling_on_any_bundled_track(name):
     # From every start slot, cars fired at twice top speed in 16 directions, spinning, with

@@ -81,6 +81,19 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
             "start[1]: heading -450 (270) faces against the race, which runs towards heading 90 "
             "here (degrees, 0 = +x, 90 = down)",
         ),
+        # two straights 40 wide whose centres are 40.5 apart: half a unit of wall between them
+        (text({"name": "u", "size": [400, 300], "start": {"slots": 1}, "centerline": {
+            "points": [[40, 40], [360, 40], [360, 260], [260, 260], [260, 80.5], [40, 80.5]],
+            "width": 40, "smooth": False}}),
+         "centerline.points[1]: near (280.2, 60.5): the wall is under 3 units thick for about "
+         "221 units, where cars could drive into it or through it; make it at least 3 thick, "
+         "or blunt the corner, so that no thinner piece is over 4 long"),
+        # the protrusion from the top wall, 2 units thick instead of 10
+        (text(doc(WALLS_DOC, walls={**WALLS_DOC["walls"], "obstacles": [
+            WALLS_DOC["walls"]["obstacles"][0], [[199, 0], [201, 0], [201, 40], [199, 40]]]})),
+         "walls.obstacles[1]: near (200, 20.19): the wall is under 3 units thick for about 40 "
+         "units, where cars could drive into it or through it; make it at least 3 thick, or "
+         "blunt the corner, so that no thinner piece is over 4 long"),
         # a positive width too thin for a grid cell is refused at the width, not at the gates
         (text(doc(LINE_DOC, centerline={**LINE_DOC["centerline"], "width": 0.5})),
          "centerline.width: 0.5 is narrower than 1 unit, one cell of the compiled grid (a car "
