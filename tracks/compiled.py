@@ -119,12 +119,18 @@ CheckpointSpec = Point2 | tuple[Point2, Point2]
 GRAPH_CELL = 2.0
 #: Distances below this many cells of a wall are computed exactly rather than from the grid.
 EXACT_BAND_CELLS = 3.0
-#: A car's centre stays half its width from every wall, so the race line (and with it the test
-#: that each checkpoint can be driven to from the one before) runs only through graph cells
-#: whose clearance (the least over the cell's grid points) is at least this, units: half the
-#: car's width less the slack of measuring at grid points. A gap narrower than about 8 units
-#: blocks the line; a gap as wide as the car (10) never does.
-PASS_CLEARANCE = CAR_WIDTH / 2 - 1.5
+#: A car 10 wide is kept 0.3 units off every wall (``arena.walls.CONTACT_SKIN``), so it
+#: drives through a gap of about 10.6 units (it squeezes through from about 10.5) and its
+#: centre stays about 5.3 from the walls. The race line (and with it the test that each
+#: checkpoint can be driven to from the one before) runs only through graph cells whose
+#: clearance (the least over the cell's grid points) is at least this, units. Measured at
+#: grid points, beyond ``EXACT_BAND_CELLS`` of a wall in whole cells, a gap's clearance comes
+#: out 0.5 to 2 units under that of its middle, depending on where it lies on the grid: every
+#: gap under DRIVE_GAP_NEVER blocks the line, every straight one of DRIVE_GAP_ALWAYS or more
+#: lets it through (both measured over the grid's alignments, tests/tracks).
+PASS_CLEARANCE = CAR_WIDTH / 2 - 0.4
+DRIVE_GAP_NEVER = 11.0
+DRIVE_GAP_ALWAYS = 13.1
 
 
 def compile_track(
@@ -433,8 +439,9 @@ class _CoarseGraph:
                 raise CompileError(
                     f"checkpoints[{i}]",
                     f"cannot be reached from checkpoint {order[leg]} through the drivable area "
-                    f"(only gaps a car fits through count: one {CAR_WIDTH:g} units wide, a car's "
-                    f"width, always does, one under about {CAR_WIDTH - GRAPH_CELL:g} never)",
+                    f"(only gaps a car can drive through count: a car is {CAR_WIDTH:g} wide and "
+                    f"keeps off the walls, so a gap under {DRIVE_GAP_NEVER:g} units never does, "
+                    f"a straight one of {DRIVE_GAP_ALWAYS:g} always does)",
                 )
             path = [dst]
             while path[-1] != src:

@@ -332,8 +332,16 @@ CASES: list[tuple[str, Any, str, str]] = [
                          [[195, 153], [205, 153], [205, 300], [195, 300]]])
         | {"checkpoints": [[50, 250], [300, 150], [50, 50]]},
         "checkpoints[1]",
-        "only gaps a car fits through count: one 10 units wide, a car's width, always does, "
-        "one under about 8 never",
+        "only gaps a car can drive through count: a car is 10 wide and keeps off the walls, so "
+        "a gap under 11 units never does, a straight one of 13.1 always does",
+    ),
+    (
+        "checkpoint beyond a gap as wide as a car",  # 10 units: the car keeps 0.3 off each side
+        walls(obstacles=[[[195, 0], [205, 0], [205, 145], [195, 145]],
+                         [[195, 155], [205, 155], [205, 300], [195, 300]]])
+        | {"checkpoints": [[50, 250], [300, 150], [50, 50]]},
+        "checkpoints[1]",
+        "cannot be reached from checkpoint 0",
     ),
     (
         "checkpoints out of order on a line",
@@ -497,6 +505,56 @@ def test_each_check_names_field_and_reason(document, field, words):
     if field:
         assert e.field == field or e.field.startswith(field), (str(e), field)
     assert words in e.reason, str(e)
+
+
+def _slit(low: float, gap: float) -> dict[str, Any]:
+    """WALLS_DOC's ring cut in two by a wall at x 195..205 with a slit from y ``low`` to
+    ``low + gap``: the way from checkpoint 0 to 1 is through the slit or nowhere."""
+    return walls(obstacles=[[[195, 0], [205, 0], [205, low], [195, low]],
+                            [[195, low + gap], [205, low + gap], [205, 300], [195, 300]]]) | {
+        "checkpoints": [[50, 250], [300, 150], [50, 50]], "laps": 1,
+        "start": [[50, 150, 90]], "randomize": {"x": [0, 0], "y": [0, 0], "heading": [0, 0]}}
+
+
+def _line_passes_slit(low: float, gap: float) -> bool:
+    """Whether a row of race-line cells (PASS_CLEARANCE) runs through the slit."""
+    from tracks.compiled import PASS_CLEARANCE, _CoarseGraph, _distance_grids
+    from tracks.io import from_data
+
+    track = from_data(_slit(low, gap), source="slit.yaml", compile=False)
+    _, sdf = _distance_grids(track.drivable_area(), 400.0, 300.0, 1.0)
+    graph = _CoarseGraph(sdf, 1.0)
+    return bool((graph.clearance[:, 97:103] >= PASS_CLEARANCE).all(axis=1).any())
+
+
+def test_the_documented_gaps_block_or_pass_the_line_wherever_they_lie_on_the_grid():
+    """Under DRIVE_GAP_NEVER (more than the 10.6 a car needs) no slit lets the race line
+    through, at any of 32 alignments to the grid; at DRIVE_GAP_ALWAYS every one does."""
+    from tracks.compiled import DRIVE_GAP_ALWAYS, DRIVE_GAP_NEVER
+
+    offsets = np.arange(0.0, 2.0, 1 / 16)
+    assert not any(_line_passes_slit(140.0 + o, DRIVE_GAP_NEVER) for o in offsets)
+    assert all(_line_passes_slit(140.0 + o, DRIVE_GAP_ALWAYS) for o in offsets)
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.5, 1.25])
+def test_a_car_drives_the_line_through_a_gap_the_loader_takes(offset):
+    """A ring round a box, a wall hanging from the top border leaving a gap of
+    DRIVE_GAP_ALWAYS above the box: the race line takes the gap, and the scripted driver,
+    following it, completes the lap."""
+    from tournaments.race import Race, run_race
+    from tracks.compiled import DRIVE_GAP_ALWAYS
+
+    bottom = 80.0 - offset - DRIVE_GAP_ALWAYS
+    document = walls(boundary=[[0, 0], [400, 0], [400, 300], [0, 300]], obstacles=[
+        [[80, 80 - offset], [320, 80 - offset], [320, 220], [80, 220]],
+        [[195, 0], [205, 0], [205, bottom], [195, bottom]]]) | {
+        "checkpoints": [[40, 150], [120, 40], [280, 40], [360, 150], [200, 260]], "laps": 1,
+        "start": [[40, 200, -90]], "randomize": {"x": [0, 0], "y": [0, 0], "heading": [0, 0]}}
+    track = tracks.parse(text(document), source="gap.yaml")
+    race = Race(track, ["scripted"], ["a"], steps=600, rng=np.random.default_rng(0))
+    run_race(race, lambda r: None)
+    assert bool(race.state.finished[0])
 
 
 def test_consecutive_checkpoints_may_stand_exactly_twice_the_radius_apart():
