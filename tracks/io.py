@@ -24,7 +24,7 @@ from yaml.nodes import MappingNode, Node, ScalarNode
 
 from tracks import cache as track_cache
 from tracks import geometry
-from tracks.compiled import CompiledTrack, CompileError, compile_track
+from tracks.compiled import DRIVE_GAP_NEVER, CompiledTrack, CompileError, compile_track
 from tracks.files import UnreadableFileError, read_limited
 from tracks.schema import (
     CAR_WIDTH,
@@ -50,8 +50,9 @@ MAX_DEPTH = 16
 """Deepest nesting of lists and mappings a track file may use (format 1 needs 4)."""
 MAX_SIDE = 2000.0
 """Largest width or height, units (the compiled grid has one cell per unit)."""
-MIN_WIDTH = 1.0
-"""Narrowest centre-line width, units: one cell of the compiled grid (a car is 10 wide)."""
+MIN_WIDTH = DRIVE_GAP_NEVER
+"""Narrowest centre-line width, units: a car 10 wide, kept off the walls, needs about 10.6,
+and the race line takes no gap under this (:data:`tracks.compiled.DRIVE_GAP_NEVER`)."""
 MAX_COORDINATE = 1e9
 """Numbers larger than this in magnitude are refused before any arithmetic."""
 MAX_CHECKPOINTS = 1000
@@ -265,12 +266,12 @@ def _positive(value: Any, path: str) -> float:
 
 
 def _width(value: Any, path: str) -> float:
-    """A centre-line width: above 0, and at least :data:`MIN_WIDTH` (a band narrower than a
-    grid cell compiles to nothing a car could drive on)."""
+    """A centre-line width: above 0, and at least :data:`MIN_WIDTH`, which a car can drive."""
     x = _positive(value, path)
     if x < MIN_WIDTH:
-        raise TrackError("", path, f"{x:g} is narrower than {MIN_WIDTH:g} unit, one cell of the "
-                                   f"compiled grid (a car is {CAR_WIDTH:g} wide)")
+        raise TrackError("", path, f"{x:g} is narrower than a car can drive through (a car is "
+                                   f"{CAR_WIDTH:g} wide and keeps off the walls: at least "
+                                   f"{MIN_WIDTH:g})")
     return x
 
 

@@ -94,10 +94,10 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
          "walls.obstacles[1]: near (200, 20.19): the wall is under 3 units thick for about 40 "
          "units, where cars could drive into it or through it; make it at least 3 thick, or "
          "blunt the corner, so that no thinner piece is over 4 long"),
-        # a positive width too thin for a grid cell is refused at the width, not at the gates
-        (text(doc(LINE_DOC, centerline={**LINE_DOC["centerline"], "width": 0.5})),
-         "centerline.width: 0.5 is narrower than 1 unit, one cell of the compiled grid (a car "
-         "is 10 wide)"),
+        # a positive width no car can drive is refused at the width, not at the generated gates
+        (text(doc(LINE_DOC, centerline={**LINE_DOC["centerline"], "width": 8})),
+         "centerline.width: 8 is narrower than a car can drive through (a car is 10 wide and "
+         "keeps off the walls: at least 11)"),
         # 4.0 is a whole number (accepted); 4.5 is not
         (text(doc(LINE_DOC, start={"slots": 4.5})),
          "start.slots: expected a whole number, got the number 4.5"),
