@@ -23,7 +23,6 @@ numbers. :func:`quick` caps them for a run of about a minute.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import os
 import re
 import typing
@@ -37,6 +36,7 @@ from typing import Any, Literal
 from tournaments.errors import UserError
 from tracks.files import UnreadableFileError, read_limited
 from tracks.io import MAX_LAPS
+from tracks.schema import closest
 
 MAX_POPULATION = 1_000_000
 """The largest population of an evolution (a million sensor-network genomes: about 3 GB)."""
@@ -580,8 +580,8 @@ def _section(cls: type[Any], data: Any, path: str) -> Any:
     values: dict[str, Any] = {}
     for key, value in data.items():
         if key not in names:
-            close = difflib.get_close_matches(str(key), names, n=1, cutoff=0.6)
-            hint = f"did you mean {close[0]!r}?" if close else f"allowed: {', '.join(names)}"
+            close = closest(str(key), names)
+            hint = f"did you mean {close!r}?" if close else f"allowed: {', '.join(names)}"
             raise ConfigError("", f"{prefix}{key}", f"unknown key; {hint}")
         values[key] = _value(hints[key], value, f"{prefix}{key}")
     try:

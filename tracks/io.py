@@ -8,7 +8,6 @@ field path (``walls.obstacles[1][3]``) and the reason.
 
 from __future__ import annotations
 
-import difflib
 import json
 import math
 import re
@@ -42,6 +41,7 @@ from tracks.schema import (
     Track,
     TrackError,
     Walls,
+    closest,
 )
 
 MAX_FILE_BYTES = 1_000_000
@@ -307,8 +307,8 @@ def _mapping(
     for key in value:
         if key not in keys:
             shown = key if isinstance(key, str) else yaml.safe_dump(key).split("\n")[0]
-            close = difflib.get_close_matches(str(key), keys, n=1, cutoff=0.6)
-            hint = f"; did you mean {close[0]!r}?" if close else f"; allowed: {', '.join(keys)}"
+            close = closest(str(key), keys)
+            hint = f"; did you mean {close!r}?" if close else f"; allowed: {', '.join(keys)}"
             raise TrackError("", f"{prefix}{shown}", f"unknown key{hint}")
     for key in required:
         if key not in value:

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import difflib
 import functools
 from importlib import resources
 from pathlib import Path
 
 from tracks import io
-from tracks.schema import Track, TrackError
+from tracks.schema import Track, TrackError, closest
 
 _SUFFIX = ".yaml"
 
@@ -38,8 +37,8 @@ def bundled(name: str) -> Track:
         TrackError: no bundled track has that name.
     """
     if name not in names():
-        close = difflib.get_close_matches(name, names(), n=1, cutoff=0.5)
-        hint = f"did you mean {close[0]!r}?" if close else "see `racearena tracks list`"
+        close = closest(name, names(), cutoff=0.5)
+        hint = f"did you mean {close!r}?" if close else "see `racearena tracks list`"
         raise TrackError(name, "", f"no bundled track or track file of that name; {hint}")
     text = (_data() / f"{name}{_SUFFIX}").read_text(encoding="utf-8")
     return io.parse(text, source=f"{name}{_SUFFIX}")

@@ -10,6 +10,8 @@ back. Coordinates are track units in screen convention (x right, y down); headin
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -37,6 +39,14 @@ CAR_LENGTH = 20.0
 """Units; the car footprint used to check start slots (the arena's car is about this size)."""
 CAR_WIDTH = 10.0
 """Units; see :data:`CAR_LENGTH`."""
+
+
+def closest(word: str, choices: Sequence[str], cutoff: float = 0.6) -> str | None:
+    """The choice most like ``word`` (``difflib``'s ratio of at least ``cutoff``, compared
+    without regard to case, so ``NAME`` finds ``name``), None for none."""
+    lowered = {c.lower(): c for c in reversed(choices)}  # the first of equal lowerings wins
+    close = difflib.get_close_matches(word.lower(), list(lowered), n=1, cutoff=cutoff)
+    return lowered[close[0]] if close else None
 
 
 def printable(text: str) -> str:

@@ -82,6 +82,8 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
          "t.yaml: standings.points: must give the points of at least the winner"),
         ("generalist: {populaton: 3}",
          "t.yaml: generalist.populaton: unknown key; did you mean 'population'?"),
+        ("Generalist: {population: 3}",
+         "t.yaml: Generalist: unknown key; did you mean 'generalist'?"),
         ("races: {grids: [foo]}",
          "t.yaml: races.grids[0]: must be one of qualifying, reversed, rotate, got 'foo'"),
         ("driver: {hidden: x}", "t.yaml: driver.hidden: must be int, got 'x'"),

@@ -141,9 +141,10 @@ def test_an_error_is_one_line_whatever_the_name():
     assert str(info.value).startswith("oval\\n: ") and "\n" not in str(info.value)
 
 
-def test_unknown_name_suggests_one():
+@pytest.mark.parametrize("name", ["clasic", "CLASSIC", "Clasic"])
+def test_unknown_name_suggests_one(name):
     with pytest.raises(tracks.TrackError, match="did you mean 'classic'"):
-        tracks.load("clasic")
+        tracks.load(name)
 
 
 @pytest.mark.parametrize("name", tracks.names())
