@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 from PIL import Image
@@ -55,6 +56,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--render", metavar="OUT.gif", help="write the episode as a GIF")
     args = p.parse_args(argv)
+    for flag, value, low in (("--cars", args.cars, 1), ("--steps", args.steps, 1),
+                             ("--seed", args.seed, 0)):
+        if value < low:
+            p.error(f"{flag}: at least {low}, got {value}")
+    if args.render is not None:
+        out = Path(args.render)
+        if out.suffix.lower() != ".gif" or not out.parent.is_dir() or out.is_dir():
+            p.error(f"--render {args.render}: not a .gif file that can be written (is its "
+                    "folder there?)")
+    try:  # the track, and that it has a start slot for every car
+        arena.parallel_env(track=args.track, n_cars=args.cars, max_steps=args.steps).close()
+    except ValueError as err:  # tracks.TrackError is one
+        p.error(str(err))
     returns = run(args.track, args.cars, args.steps, args.seed, args.render)
     for agent, value in returns.items():
         print(f"{agent}: return (progress) {value:.3f}")

@@ -26,6 +26,7 @@ import numpy as np
 import supersuit as ss
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import set_random_seed
 
 import arena
@@ -92,6 +93,9 @@ def train(cfg: Config, log: bool = True, **ppo: Any) -> PPO:
     check(cfg)
     set_random_seed(cfg.seed)
     model = PPO("MlpPolicy", vector_env(cfg), verbose=0, **ppo)
+    # A logger that writes nothing: SB3's own, at verbose=0, makes an empty folder in the
+    # temporary directory at every learn().
+    model.set_logger(Logger(folder=None, output_formats=[]))
     started = time.perf_counter()
     model.learn(total_timesteps=cfg.timesteps)
     if log:

@@ -155,6 +155,12 @@ def test_the_ppo_driver_actor_becomes_a_driver_file_that_acts_as_it(tmp_path: Pa
     ("sb3_supersuit", ["--copies", "0"], "--copies: at least 1, got 0"),
     ("sb3_supersuit", ["--cars", "0"], "--cars: at least 1, got 0"),
     ("sb3_supersuit", ["--out", "{tmp}"], "not a file that can be written"),
+    ("random_agent", ["--track", "nothere"], "nothere: no bundled track"),
+    ("random_agent", ["--cars", "0"], "--cars: at least 1, got 0"),
+    ("random_agent", ["--cars", "9"], "n_cars: 9 cars, but track 'classic' has only 4 start"),
+    ("random_agent", ["--steps", "0"], "--steps: at least 1, got 0"),
+    ("random_agent", ["--render", "{tmp}/no/x.gif"], "not a .gif file that can be written"),
+    ("random_agent", ["--render", "{tmp}/x.png"], "not a .gif file that can be written"),
 ])
 def test_the_examples_refuse_bad_settings_before_training(
         tmp_path: Path, capsys, script: str, argv: list[str], message: str) -> None:
