@@ -209,7 +209,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
             reward 0) until the episode ends, for SuperSuit and Stable-Baselines3, which
             need every agent every step.
         car: the car model; default :class:`arena.CarParams()`.
-        max_cycles: PettingZoo's name for ``max_steps`` (overrides it when given).
+        max_cycles: PettingZoo's name for ``max_steps`` (given with another ``max_steps`` than
+            the default, a ``ValueError``).
         render_scale: pixels per track unit of rendered frames.
         trail_length: steps of trail drawn behind each car.
         names: who drives each car, for the standings panel; default the agent names.
@@ -264,6 +265,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise ValueError(f"scoring: must be 'gates' or 'paper', not {scoring!r}")
         if max_cycles is None:
             _check_count(max_steps, "max_steps", 1)
+        elif max_steps != 500 and max_steps != max_cycles:  # 500: the default, left as it is
+            raise ValueError(f"max_cycles: {max_cycles!r}, but max_steps {max_steps!r}: they are "
+                             "one setting (max_cycles is PettingZoo's name); give one")
         for value, name, low in ((max_cycles, "max_cycles", 1), (laps, "laps", 0),
                                  (n_opponents, "n_opponents", 0)):
             if value is not None:

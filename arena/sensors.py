@@ -101,8 +101,9 @@ def refuse_sensor(angles: NDArray[np.float64], reaches: NDArray[np.float64], bad
     and ``reaches``: car ``bad // S``, its sensor ``bad % S``."""
     i, j = divmod(bad, angles.shape[1])
     raise ValueError(
-        f"wall_angles, wall_reaches: car {i}, sensor {j}: angle {angles[i, j]!r} rad, reach "
-        f"{reaches[i, j]!r}: angles lie in [-pi/2, pi/2] and reaches are finite and not "
+        f"wall_angles, wall_reaches: car {i}, sensor {j}: angle {float(angles[i, j])!r} rad, "
+        f"reach {float(reaches[i, j])!r}: angles lie in [-pi/2, pi/2] and reaches are finite "
+        "and not "
         "negative (units)"
     )
 

@@ -313,9 +313,17 @@ def _track_section(folder: Path, name: str, entry: str, cache: Path,
 
 def write_report(folder: str | os.PathLike[str], *,
                  log: Callable[[str], None] | None = None) -> Path:
-    """Build ``report.html`` from the tournament in ``folder``; returns its path."""
+    """Build ``report.html`` from the tournament in ``folder``; returns its path.
+
+    Raises:
+        ValueError: ``folder`` holds no tournament (no ``config.json`` of one: a missing
+            folder, or an ``evolve`` run's).
+    """
     root = Path(folder)
-    config = _read(root / "config.json") or {}
+    config = _read(root / "config.json")
+    if not isinstance(config, dict) or not {"tracks", "generalist", "races"} <= set(config):
+        raise ValueError(f"{root}: not a tournament folder (its config.json is missing or not "
+                         "a tournament's)")
     evaluation = _read(root / "evaluation.json")
     standings = _read(root / "standings.json")
     summary = _read(root / "summary.json")

@@ -109,6 +109,10 @@ def test_max_cycles_alias() -> None:
     assert env.max_steps == 7
     env.max_cycles = 9
     assert env.max_steps == 9
+    assert arena.parallel_env(max_steps=7, max_cycles=7).max_steps == 7  # the same setting
+    with pytest.raises(ValueError, match=r"^max_cycles: 20, but max_steps 10: they are one "
+                       r"setting \(max_cycles is PettingZoo's name\); give one$"):
+        arena.parallel_env(max_steps=10, max_cycles=20)
 
 
 def test_registered_with_pettingzoo() -> None:

@@ -113,6 +113,18 @@ def test_sensors_outside_the_forward_half_plane_are_refused(classic, angle, reac
         drive(world, state, program, np.zeros(2, np.int64), angles, reaches, 5)
 
 
+def test_a_refused_sensor_shows_its_numbers_as_python_writes_them(classic):
+    """As docs/rules.md shows it: ``angle 3.14 rad, reach 50.0``, not numpy's reprs."""
+    world = make_world(classic, n_cars=2)
+    state = _at(world, [[50, 150, 0.0], [50, 150, 0.0]])
+    angles, reaches = np.zeros((2, 3)), np.full((2, 3), 50.0)
+    angles[1, 2] = 3.14
+    with pytest.raises(ValueError) as info:
+        observe(world, state, angles, reaches)
+    assert str(info.value).startswith(
+        "wall_angles, wall_reaches: car 1, sensor 2: angle 3.14 rad, reach 50.0: angles lie")
+
+
 def test_the_edges_of_the_sensor_ranges_are_accepted(classic):
     world = make_world(classic, n_cars=1)
     state = _at(world, [[50, 150, math.pi / 2]])

@@ -132,6 +132,19 @@ def test_the_report_can_be_rebuilt_and_copes_with_missing_stages(folder: Path, t
     assert "No standings yet." in page and "Generalist versus specialists" in page
 
 
+def test_a_folder_that_holds_no_tournament_is_refused_and_left_as_it_was(tmp_path: Path):
+    missing = tmp_path / "nothere"
+    with pytest.raises(ValueError, match="nothere: not a tournament folder"):
+        write_report(missing)
+    assert not missing.exists()
+    run = tmp_path / "run"  # an evolve run's folder: its config.json is a RunConfig
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"kind": "sensor", "generations": 3}))
+    with pytest.raises(ValueError, match="run: not a tournament folder"):
+        write_report(run)
+    assert sorted(p.name for p in run.iterdir()) == ["config.json"]
+
+
 def test_claims_without_controls_or_held_out_tracks_are_not_tested(tmp_path: Path):
     out = tmp_path / "t"
     text = TINY.replace("selection_trials: 1}\nevaluation", "selection_trials: 1,\n"
