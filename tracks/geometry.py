@@ -541,7 +541,7 @@ def thin_wall(area: Polygon | MultiPolygon, size: tuple[float, float]
     is wall). Their thin parts are what an opening (erode, then dilate, by half the minimum
     thickness) takes away: the pieces no disc of that thickness inside the walls reaches. Each
     piece is measured by its minimum rotated rectangle; a right-angled corner leaves a piece
-    under a unit long, a wall 0.5 thick and 200 long a piece of 200 x 0.5.
+    about 1.3 units long, a wall 0.5 thick and 200 long a piece of 200 x 0.5.
     """
     pad = 2.0 * MIN_WALL_THICKNESS
     outside = shapely.box(-pad, -pad, size[0] + pad, size[1] + pad).difference(area)
