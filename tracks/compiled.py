@@ -125,12 +125,13 @@ EXACT_BAND_CELLS = 3.0
 #: checkpoint can be driven to from the one before) runs only through graph cells whose
 #: clearance (the least over the cell's grid points) is at least this, units. Measured at
 #: grid points, beyond ``EXACT_BAND_CELLS`` of a wall in whole cells, a gap's clearance comes
-#: out 0.5 to 2 units under that of its middle, depending on where it lies on the grid: every
-#: gap under DRIVE_GAP_NEVER blocks the line, every straight one of DRIVE_GAP_ALWAYS or more
-#: lets it through (both measured over the grid's alignments, tests/tracks).
+#: out 0.5 to 2 units under that of its middle, depending on where it lies on the grid and
+#: how it is turned: every gap under DRIVE_GAP_NEVER blocks the line, and every gap of
+#: DRIVE_GAP_ALWAYS or more lets it through (measured over the grid's alignments, for slits
+#: in walls and corridors, square to the grid and slanted 5 to 45 degrees; tests/tracks).
 PASS_CLEARANCE = CAR_WIDTH / 2 - 0.4
 DRIVE_GAP_NEVER = 11.0
-DRIVE_GAP_ALWAYS = 13.1
+DRIVE_GAP_ALWAYS = 13.5
 
 
 def compile_track(
@@ -441,7 +442,7 @@ class _CoarseGraph:
                     f"cannot be reached from checkpoint {order[leg]} through the drivable area "
                     f"(only gaps a car can drive through count: a car is {CAR_WIDTH:g} wide and "
                     f"keeps off the walls, so a gap under {DRIVE_GAP_NEVER:g} units never does, "
-                    f"a straight one of {DRIVE_GAP_ALWAYS:g} always does)",
+                    f"one of {DRIVE_GAP_ALWAYS:g} always does)",
                 )
             path = [dst]
             while path[-1] != src:

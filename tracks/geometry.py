@@ -55,11 +55,15 @@ that reaches past the middle of a wall under 2.5 units is pushed out on its far 
 cars fired at a wall at every angle and speed stay out of it."""
 THIN_WALL_LENGTH = 4.0
 """Longest piece of wall thinner than :data:`MIN_WALL_THICKNESS` a track may have, units: a
-corner's tip (a corner of about 40 degrees or wider) or a small post, never a thin wall between
-two parts of the track."""
-_THIN_SLIVER = 0.05
-"""Units eroded off the thin parts before they are measured, dropping the slivers that
-rounding leaves along straight walls."""
+corner's tip (a corner of about 40 degrees or wider) or a short stub of a thicker wall, never a
+thin wall between two parts of the track. A car's corner may reach about half a unit into a
+corner of 40 to 60 degrees (its centre never crosses); from 90 degrees on, not at all."""
+MIN_POST_WIDTH = 1.5
+"""Narrowest a wall standing on its own (a post) may be, units, where it is widest: a 1.5-unit
+post holds cell centres that stop cars at every angle, a 1-unit one lets some through."""
+_THIN_SLIVER = 1e-6
+"""Units eroded off the thin parts before they are measured, parting the slivers of rounding
+left along straight walls from the corners they join."""
 _NEAR = 1e-9
 RANDOMIZE_HEADING_STEP = 2.0
 """Degrees between the headings at which the randomised starts' sweep is checked."""
@@ -532,38 +536,53 @@ def check_random_starts(
 
 
 def thin_wall(area: Polygon | MultiPolygon, size: tuple[float, float]
-              ) -> tuple[FloatArray, float] | None:
-    """The longest piece of wall thinner than :data:`MIN_WALL_THICKNESS` and longer than
-    :data:`THIN_WALL_LENGTH`: ``(point (2,) on it, its length)`` in units, None where there is
-    none.
+              ) -> tuple[FloatArray, str] | None:
+    """Where a wall is too thin for the simulation to keep cars out of it: ``(point (2,) on
+    it, why)``, None where no wall is.
 
     The walls are everything outside ``area`` (beyond the ``size`` area too, where the grid
-    is wall). Their thin parts are what an opening (erode, then dilate, by half the minimum
-    thickness) takes away: the pieces no disc of that thickness inside the walls reaches. Each
-    piece is measured by its minimum rotated rectangle; a right-angled corner leaves a piece
-    about 1.3 units long, a wall 0.5 thick and 200 long a piece of 200 x 0.5.
+    is wall). Their thin parts are what an opening (erode, then dilate, by half of
+    :data:`MIN_WALL_THICKNESS`) takes away: the pieces no disc of that thickness inside the
+    walls reaches. A piece is too thin when it is longer than :data:`THIN_WALL_LENGTH` (its
+    minimum rotated rectangle's longer side; a right-angled corner leaves one about 1.3 long,
+    a wall 0.5 thick and 200 long one of 200), or when it stands on its own, touching no
+    thicker wall, and is nowhere :data:`MIN_POST_WIDTH` across. The longest is reported.
     """
     pad = 2.0 * MIN_WALL_THICKNESS
     outside = shapely.box(-pad, -pad, size[0] + pad, size[1] + pad).difference(area)
     r = MIN_WALL_THICKNESS / 2 - 0.01  # a wall exactly the minimum survives the opening
-    thin = outside.difference(outside.buffer(-r).buffer(r)).buffer(-_THIN_SLIVER)
-    worst: tuple[FloatArray, float] | None = None
-    for piece in shapely.get_parts(thin):
-        if piece.is_empty:
-            continue
-        corners = np.asarray(piece.minimum_rotated_rectangle.exterior.coords)
-        length = float(np.hypot(*np.diff(corners[:3], axis=0).T).max()) + 2 * _THIN_SLIVER
-        if length > THIN_WALL_LENGTH and (worst is None or length > worst[1]):
-            worst = (np.asarray(piece.representative_point().coords[0], dtype=float), length)
-    return worst
+    thick = outside.buffer(-r).buffer(r)
+    thin = outside.difference(thick).buffer(-_THIN_SLIVER)
+    parts = np.asarray(shapely.get_parts(thin))
+    parts = parts[~shapely.is_empty(parts)]
+    if not len(parts):
+        return None
+    rects = shapely.get_coordinates(shapely.minimum_rotated_rectangle(parts)).reshape(
+        len(parts), -1, 2)[:, :3]  # a rectangle's first three corners: its two sides
+    length = np.hypot(*np.diff(rects, axis=1).transpose(2, 0, 1)).max(axis=1) + 2 * _THIN_SLIVER
+    long = length > THIN_WALL_LENGTH + 4 * _THIN_SLIVER
+    post = np.zeros(len(parts), dtype=bool)
+    alone = np.flatnonzero(~long)
+    shapely.prepare(thick)  # a prepared intersects: a tenth of the time of the distances
+    alone = alone[~shapely.intersects(thick, shapely.buffer(parts[alone], 4 * _THIN_SLIVER,
+                                                            quad_segs=1))]
+    post[alone] = shapely.is_empty(shapely.buffer(parts[alone], -(MIN_POST_WIDTH / 2 - 0.01)))
+    bad = np.flatnonzero(long | post)
+    if not len(bad):
+        return None
+    k = int(bad[np.argmax(length[bad])])
+    shown = f"{length[k]:.0f}" if length[k] >= 10 else f"{length[k]:.1f}"
+    why = (f"the post is nowhere {MIN_POST_WIDTH:g} units across" if post[k] else
+           f"the wall is under {MIN_WALL_THICKNESS:g} units thick for about {shown} units")
+    return np.asarray(shapely.get_coordinates(parts[k].representative_point())[0]), why
 
 
-def thin_wall_reason(where: FloatArray, length: float) -> str:
+def thin_wall_reason(where: FloatArray, why: str) -> str:
     """The reason a :func:`thin_wall` gives a track's error."""
-    return (f"near {_where(where)}: the wall is under {MIN_WALL_THICKNESS:g} units thick "
-            f"for about {length:.0f} units, where cars could drive into it or through it; "
-            f"make it at least {MIN_WALL_THICKNESS:g} thick, or blunt the corner, so that no "
-            f"thinner piece is over {THIN_WALL_LENGTH:g} long")
+    return (f"near {_where(where)}: {why}, where cars could drive into it or through it; "
+            f"make walls at least {MIN_WALL_THICKNESS:g} thick (a thinner piece at most "
+            f"{THIN_WALL_LENGTH:g} long, a post at least {MIN_POST_WIDTH:g} across), or blunt "
+            f"a sharp corner")
 
 
 def check_wall_thickness(walls: Walls, area: Polygon | MultiPolygon,

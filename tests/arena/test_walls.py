@@ -165,6 +165,53 @@ def test_the_loader_refuses_a_wall_cars_would_pass():
         _bar_track(MIN_WALL_THICKNESS / 2, 0.0)
 
 
+def _post_track(width: float, length: float) -> tracks.Track:
+    """A 400 x 300 box holding one post, ``length`` along x and ``width`` along y, centred at
+    (200, 150)."""
+    x0, x1, y0, y1 = 200 - length / 2, 200 + length / 2, 150 - width / 2, 150 + width / 2
+    text = (
+        "format: 1\nname: post\nsize: [400, 300]\nwalls:\n"
+        "  boundary: [[10, 10], [390, 10], [390, 290], [10, 290]]\n"
+        f"  obstacles: [[[{x0!r}, {y0!r}], [{x1!r}, {y0!r}], [{x1!r}, {y1!r}], [{x0!r}, {y1!r}]]]\n"
+        "checkpoints: [[40, 150], [200, 30], [360, 150], [200, 270]]\n"
+        "start: [[40, 200, -90]]\n"
+    )
+    return tracks.parse(text, source="post.yaml")
+
+
+def test_a_post_of_the_least_width_the_loader_takes_stops_cars():
+    """A post MIN_POST_WIDTH across and 4 long (the longest thin piece allowed): 1,000 cars
+    fired at it from every side at up to twice top speed never reach into it."""
+    from tracks.geometry import MIN_POST_WIDTH, THIN_WALL_LENGTH
+
+    track = _post_track(MIN_POST_WIDTH, THIN_WALL_LENGTH)
+    drivable = track.drivable_area()
+    n, rng = 1000, np.random.default_rng(1)
+    towards = rng.uniform(0, 2 * math.pi, n)  # from the post out to where the car starts
+    gap = rng.uniform(13.0, 18.0, n)
+    x, y = 200 + gap * np.cos(towards), 150 + gap * np.sin(towards)
+    heading = towards + math.pi + rng.uniform(-0.5, 0.5, n)
+    world = make_world(track.compiled, n_cars=n)
+    state = reset(world, rng, poses=np.stack([x, y, heading], axis=1))
+    speed = rng.uniform(0.5, 2.0 * CAR.top_speed, n)
+    state = state.replace(vx=speed * np.cos(heading), vy=speed * np.sin(heading))
+    for _ in range(6):
+        state = step(world, state, rng.integers(0, 9, n))
+        assert wall_depth(state_polygons(state), drivable).max() <= TOLERANCE
+    assert (state.wall_hits >= 1).mean() > 0.2  # a good part of them did hit it
+
+
+@pytest.mark.parametrize(("width", "length", "reason"), [
+    (0.08, 200.0, "the wall is under 3 units thick for about 200 units"),  # no cell holds it
+    (1.0, 4.0, "the post is nowhere 1.5 units across"),
+    (0.5, 0.5, "the post is nowhere 1.5 units across"),
+])
+def test_the_loader_refuses_slivers_and_posts_cars_would_pass(width, length, reason):
+    with pytest.raises(tracks.TrackError, match=rf"^post\.yaml: walls\.obstacles\[0\]: near "
+                       rf"\(200, 150\): {reason}"):
+        _post_track(width, length)
+
+
 @pytest.mark.parametrize("name", tracks.names())
 def test_no_tunnelling_on_any_bundled_track(name):
     # From every start slot, cars fired at twice top speed in 16 directions, spinning, with

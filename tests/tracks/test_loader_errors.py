@@ -4,6 +4,7 @@ in one line."""
 from __future__ import annotations
 
 import copy
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -336,7 +337,7 @@ CASES: list[tuple[str, Any, str, str]] = [
         | {"checkpoints": [[50, 250], [300, 150], [50, 50]]},
         "checkpoints[1]",
         "only gaps a car can drive through count: a car is 10 wide and keeps off the walls, so "
-        "a gap under 11 units never does, a straight one of 13.1 always does",
+        "a gap under 11 units never does, one of 13.5 always does",
     ),
     (
         "checkpoint beyond a gap as wide as a car",  # 10 units: the car keeps 0.3 off each side
@@ -538,6 +539,37 @@ def test_the_documented_gaps_block_or_pass_the_line_wherever_they_lie_on_the_gri
     offsets = np.arange(0.0, 2.0, 1 / 16)
     assert not any(_line_passes_slit(140.0 + o, DRIVE_GAP_NEVER) for o in offsets)
     assert all(_line_passes_slit(140.0 + o, DRIVE_GAP_ALWAYS) for o in offsets)
+
+
+@pytest.mark.parametrize("degrees", [10.0, 15.0])
+@pytest.mark.parametrize("offset", [(0.3, 1.1), (1.7, 0.6), (0.9, 1.9)])
+def test_a_slanted_corridor_of_drive_gap_always_carries_the_line(degrees, offset):
+    """A square ring whose top side narrows to a corridor DRIVE_GAP_ALWAYS wide and 160 long,
+    all turned by ``degrees`` and shifted by ``offset``: the race line runs through the
+    corridor (it does not double back the other way round). At 15 degrees a corridor of 13.3
+    did double back."""
+    from tracks.compiled import DRIVE_GAP_ALWAYS
+
+    a = math.radians(degrees)
+    turn = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    centre = np.array([350.0, 350.0]) + offset
+
+    def placed(points):
+        return [[float(v) for v in np.round(turn @ np.array(p, float) + centre, 4)]
+                for p in points]
+
+    g = DRIVE_GAP_ALWAYS
+    document = {
+        "name": "corridor", "size": [700, 700],
+        "walls": {"boundary": placed([(-200, -200), (-80, -200), (-80, -100 - g),
+                                      (80, -100 - g), (80, -200), (200, -200), (200, 200),
+                                      (-200, 200)]),
+                  "obstacles": [placed([(-100, -100), (100, -100), (100, 100), (-100, 100)])]},
+        "checkpoints": placed([(-150, -150), (150, -150), (150, 150), (-150, 150)]),
+        "start": [[*placed([(-150, 60)])[0], (270.0 + degrees) % 360]],
+    }
+    track = tracks.parse(text(document), source="corridor.yaml")
+    assert not [w for w in tracks.lint(track) if "runs back along itself" in w]
 
 
 @pytest.mark.parametrize("offset", [0.0, 0.5, 1.25])
