@@ -535,7 +535,9 @@ def _check_start_headings(
             raise CompileError(
                 f"start[{k}]",
                 f"heading {_heading_text(written[k])} faces against the race, which runs "
-                f"towards heading {along % 360:.4g} here (degrees, 0 = +x, 90 = down)",
+                f"towards heading {along % 360:.4g} here (degrees, 0 = +x, 90 = down; where "
+                f"the way ahead is blocked, by a wall or a gap under {DRIVE_GAP_NEVER:g} "
+                f"units, the race runs the other way round)",
             )
 
 

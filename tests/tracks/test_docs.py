@@ -79,7 +79,8 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
         (
             text(doc(WALLS_DOC, start=[[50, 150, 90], [75, 125, -450]])),
             "start[1]: heading -450 (270) faces against the race, which runs towards heading 90 "
-            "here (degrees, 0 = +x, 90 = down)",
+            "here (degrees, 0 = +x, 90 = down; where the way ahead is blocked, by a wall or a "
+            "gap under 11 units, the race runs the other way round)",
         ),
         # two straights 40 wide whose centres are 40.5 apart: half a unit of wall between them
         (text({"name": "u", "size": [400, 300], "start": {"slots": 1}, "centerline": {
