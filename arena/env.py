@@ -53,6 +53,8 @@ ActionKind = Literal["discrete", "continuous"]
 
 ENV_ID = "racearena/Racing-v0"
 """The id of the environment in PettingZoo's registry (``pettingzoo.make``)."""
+DEFAULT_MAX_STEPS = 500
+"""Steps after which every live car is truncated, unless ``max_steps`` says otherwise."""
 DEFAULT_WALL_ANGLES = (-math.pi / 4, 0.0, math.pi / 4)
 """Wall sensors of the ``paper`` set unless given: -45, 0 and 45 degrees, rad."""
 DEFAULT_WALL_REACH = 50.0
@@ -190,7 +192,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
     Args:
         track: a bundled track name, the path of a track file, or a :class:`tracks.Track`.
         n_cars: number of cars; at most the track's start slots.
-        max_steps: steps after which every live car is truncated.
+        max_steps: steps after which every live car is truncated (None: 500).
         render_mode: None, ``"rgb_array"`` or ``"human"`` (a pygame window).
         laps: race length; a car that completes it terminates. Default: the track's laps;
             0: no finish.
@@ -209,8 +211,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
             reward 0) until the episode ends, for SuperSuit and Stable-Baselines3, which
             need every agent every step.
         car: the car model; default :class:`arena.CarParams()`.
-        max_cycles: PettingZoo's name for ``max_steps`` (given with another ``max_steps`` than
-            the default, a ``ValueError``).
+        max_cycles: PettingZoo's name for ``max_steps`` (give one of the two; both, unless
+            equal, are a ``ValueError``).
         render_scale: pixels per track unit of rendered frames.
         trail_length: steps of trail drawn behind each car.
         names: who drives each car, for the standings panel; default the agent names.
@@ -227,7 +229,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         self,
         track: str | Path | tracks_lib.Track = "classic",
         n_cars: int = 4,
-        max_steps: int = 500,
+        max_steps: int | None = None,
         render_mode: str | None = None,
         *,
         laps: int | None = None,
@@ -263,11 +265,13 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise ValueError(f"start: must be 'fixed' or 'random', not {start!r}")
         if scoring not in ("gates", "paper"):
             raise ValueError(f"scoring: must be 'gates' or 'paper', not {scoring!r}")
-        if max_cycles is None:
-            _check_count(max_steps, "max_steps", 1)
-        elif max_steps != 500 and max_steps != max_cycles:  # 500: the default, left as it is
+        if max_cycles is not None and max_steps is not None and max_steps != max_cycles:
             raise ValueError(f"max_cycles: {max_cycles!r}, but max_steps {max_steps!r}: they are "
                              "one setting (max_cycles is PettingZoo's name); give one")
+        if max_steps is None:
+            max_steps = DEFAULT_MAX_STEPS
+        if max_cycles is None:
+            _check_count(max_steps, "max_steps", 1)
         for value, name, low in ((max_cycles, "max_cycles", 1), (laps, "laps", 0),
                                  (n_opponents, "n_opponents", 0)):
             if value is not None:
@@ -636,7 +640,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
                 act[i] = a
         except KeyError:
             raise ValueError(f"actions: unknown agent {agent!r}") from None
-        except (TypeError, ValueError, OverflowError) as err:
+        except (TypeError, ValueError, OverflowError, RuntimeError) as err:
+            # RuntimeError: a torch tensor that needs grad (give it .detach())
             raise ValueError(f"actions[{agent!r}]: {err}") from None
         if not discrete and np.isnan(act).any():
             raise ValueError("actions: a continuous action is NaN")
@@ -828,7 +833,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
 def parallel_env(
     track: str | Path | tracks_lib.Track = "classic",
     n_cars: int = 4,
-    max_steps: int = 500,
+    max_steps: int | None = None,
     render_mode: str | None = None,
     **options: Any,
 ) -> RacingEnv:

@@ -68,13 +68,15 @@ class ObservationLayout:
     def space(self) -> gymnasium.spaces.Box:
         """The ``Box`` of one car's vector, ``(D,)`` float32."""
         s, m, inf, pi = self.n_wall_sensors, self.n_opponents, np.inf, math.pi
+        # The bias column is always 1; its bounds admit 0 too, so that the all-zero vectors
+        # of padding wrappers (SuperSuit's black_death, frame_stack) lie in the space.
         if self.observations == "paper":
-            low = [1.0, 0.0] + [0.0] * s + [-pi]
+            low = [0.0, 0.0] + [0.0] * s + [-pi]
             high = [1.0, inf] + [1.0] * s + [pi]
         elif self.observations == "newtonian":
-            low, high = [1.0] + [-10.0] * 6, [1.0] + [10.0] * 6
+            low, high = [0.0] + [-10.0] * 6, [1.0] + [10.0] * 6
         else:
-            low = [1.0, 0.0, -pi] + [0.0] * s
+            low = [0.0, 0.0, -pi] + [0.0] * s
             high = [1.0, inf, pi] + [1.0] * s
         low += [0.0, -pi, -inf] * m
         high += [inf, pi, inf] * m

@@ -102,6 +102,7 @@ class VectorRacingEnv:
         # sensors and the rules; the vector env runs E copies of it.
         race = RacingEnv(track, n_cars, max_steps, render_mode, keep_finished_agents=True,
                          render_scale=render_scale, trail_length=trail_length, **options)
+        self._race = race  # checks random starts asked for in reset, as it does its own
         self.render_mode, self.render_scale = race.render_mode, race.render_scale
         self.trail_length = race.trail_length
         self._view: RaceView | None = None
@@ -181,6 +182,8 @@ class VectorRacingEnv:
         start = (options or {}).get("start", self.start)
         if start not in ("fixed", "random"):
             raise ValueError(f"options['start']: must be 'fixed' or 'random', not {start!r}")
+        if start == "random":
+            self._race._check_random_starts_fit()
         self._episode_start = start
         self._state = self._fresh()
         self._ended = False
@@ -253,13 +256,21 @@ class VectorRacingEnv:
     def _action_array(self, actions: Any) -> NDArray[Any]:
         """(E N,) int64 or (E N, 2) float64 actions, finished cars' replaced by coasting."""
         e, n = self.n_envs, self.n_cars
-        a = np.asarray(actions)
+        try:  # a ragged list, a torch tensor that needs grad or of a dtype numpy lacks
+            a = np.asarray(actions)
+        except (TypeError, ValueError, RuntimeError) as err:
+            raise ValueError(f"actions: not an array of numbers "
+                             f"({str(err).splitlines()[0] if str(err) else type(err).__name__})"
+                             ) from None
         act: NDArray[Any]
         if self.actions == "discrete":
             if a.shape != (e, n) or a.dtype.kind not in "iu":
                 raise ValueError(f"actions: expected ({e}, {n}) integers 0..8, got "
                                  f"{a.dtype} of shape {a.shape}")
             act = a.reshape(-1).astype(np.int64)
+            if act.size and (act.min() < 0 or act.max() > 8 or a.max() > 8):
+                raise ValueError("actions: discrete actions must be in 0..8 (finished cars' "
+                                 "too, though they coast)")
         else:
             if a.shape != (e, n, 2) or a.dtype.kind not in "iuf":
                 raise ValueError(f"actions: expected ({e}, {n}, 2) numbers (drive, steer), "

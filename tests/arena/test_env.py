@@ -99,7 +99,7 @@ def test_bad_options_are_one_line_errors() -> None:
 
 
 @pytest.mark.parametrize(("option", "value"), [
-    ("n_cars", True), ("n_cars", 0), ("max_steps", 2.7), ("max_steps", None),
+    ("n_cars", True), ("n_cars", 0), ("max_steps", 2.7), ("max_steps", "500"),
     ("max_cycles", 0), ("laps", 2.5),
     ("laps", -1), ("n_opponents", -3), ("trail_length", -1), ("collisions", "no"),
     ("keep_finished_agents", 1), ("render_scale", 0.0), ("render_scale", float("nan")),
@@ -372,6 +372,13 @@ def test_a_car_model_must_fit_the_random_starts() -> None:
     with pytest.raises(ValueError, match=message):
         env.reset(seed=0, options={"start": "random"})
     env.reset(seed=0, options={"poses": [[s.x, s.y, s.heading] for s in env.track.start[:2]]})
+    # the vector env alike, in its constructor and in a reset that asks for random starts
+    with pytest.raises(ValueError, match=message):
+        arena.vector_env(track="twisty", n_envs=3, n_cars=2, car=big, start="random")
+    vec = arena.vector_env(track="twisty", n_envs=3, n_cars=2, car=big)
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        vec.reset(seed=0, options={"start": "random"})
     # a car that random starts cannot push into a wall, on every seed tried
     fits = arena.parallel_env(track="oval", n_cars=4, car=CarParams(length=22, width=11),
                               start="random")

@@ -113,6 +113,25 @@ def test_max_cycles_alias() -> None:
     with pytest.raises(ValueError, match=r"^max_cycles: 20, but max_steps 10: they are one "
                        r"setting \(max_cycles is PettingZoo's name\); give one$"):
         arena.parallel_env(max_steps=10, max_cycles=20)
+    with pytest.raises(ValueError, match=r"^max_cycles: 200, but max_steps 500"):
+        arena.parallel_env(max_steps=500, max_cycles=200)  # the default's value, given
+    assert arena.parallel_env().max_steps == arena.parallel_env(max_steps=None).max_steps == 500
+
+
+@pytest.mark.parametrize("observations", ["paper", "newtonian", "rangefinder"])
+def test_padding_wrappers_zeros_lie_in_the_observation_space(observations: str) -> None:
+    """SuperSuit's black_death (a finished car's observation) and frame_stack (the frames
+    before the first) write all-zero vectors: the bias column's bounds admit them."""
+    supersuit = pytest.importorskip("supersuit")
+    env = arena.parallel_env(track="oval", n_cars=2, observations=observations, laps=1)
+    space = env.observation_space("car_0")
+    assert space.contains(np.zeros(space.shape, np.float32))
+    stacked = supersuit.frame_stack_v1(arena.parallel_env(track="oval", n_cars=2,
+                                                          observations=observations), 3)
+    obs, _ = stacked.reset(seed=0)
+    assert all(stacked.observation_space(a).contains(o) for a, o in obs.items())
+    obs, _ = env.reset(seed=0)
+    assert all(o[0] == 1.0 for o in obs.values())  # the bias itself is still 1
 
 
 def test_registered_with_pettingzoo() -> None:

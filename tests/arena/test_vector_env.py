@@ -173,10 +173,17 @@ def test_bad_inputs_are_one_line_errors() -> None:
     ):
         with pytest.raises(ValueError, match=message):
             vector.step(bad)
+    with pytest.raises(ValueError, match=r"^actions: not an array of numbers \(setting an "):
+        vector.step([[7, 7], [7]])  # ragged
     continuous = arena.vector_env("oval", n_envs=2, n_cars=2, actions="continuous")
     continuous.reset()
     with pytest.raises(ValueError, match=r"^actions: a continuous action is NaN"):
         continuous.step(np.full((2, 2, 2), np.nan))
+    import torch
+
+    with pytest.raises(ValueError, match=r"^actions: not an array of numbers \(Can't call "
+                       r"numpy\(\) on Tensor that requires grad"):
+        continuous.step(torch.zeros((2, 2, 2), requires_grad=True))
     with pytest.raises(ValueError, match=r"^options: the vector env takes only"):
         vector.reset(options={"poses": []})
     with pytest.raises(ValueError, match=r"^n_envs: must be an integer >= 1, got 0"):
@@ -185,6 +192,23 @@ def test_bad_inputs_are_one_line_errors() -> None:
         arena.vector_env("oval", n_envs=2, n_cars=9)  # the PettingZoo env's own checks
     with pytest.raises(TypeError, match=r"unexpected keyword argument 'keep_finished_agents'"):
         arena.vector_env("oval", keep_finished_agents=False)
+
+
+def test_a_finished_cars_action_is_checked_though_it_coasts() -> None:
+    """As the PettingZoo env with keep_finished_agents checks a finished car's action."""
+    vector = arena.vector_env("oval", n_envs=1, n_cars=2, laps=1, max_steps=2000)
+    vector.reset(seed=0)
+    driver = PurePursuitDriver(vector.world)
+    while not vector.car_state.finished.any():
+        vector.step(driver.act(vector.car_state).reshape(1, 2))
+    actions = np.full((1, 2), 99)
+    actions[0, ~vector.car_state.finished] = 7
+    with pytest.raises(ValueError, match=r"^actions: discrete actions must be in 0\.\.8"):
+        vector.step(actions)
+    parallel = arena.parallel_env(track="oval", n_cars=1, laps=1, keep_finished_agents=True)
+    with pytest.raises(ValueError, match=r"^actions\['car_0'\]: .*not 99"):
+        parallel.reset(seed=0)
+        parallel.step({"car_0": 99})
 
 
 def test_a_rendered_race_is_the_pettingzoo_envs_picture() -> None:
