@@ -129,6 +129,18 @@ def _integer(a: Any) -> Any:
     raise ValueError(f"a discrete action is an integer 0..8, not {a!r}")
 
 
+def episode_rng(seed: Any) -> tuple[np.random.Generator, int]:
+    """gymnasium's ``seeding.np_random(seed)`` for a reset's ``seed``: a Python or numpy
+    integer >= 0 (gymnasium itself refuses numpy integers and negatives with its own error).
+
+    Raises:
+        ValueError: another seed.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed: must be an integer >= 0 or None, got {seed!r}")
+    return seeding.np_random(int(seed))
+
+
 def _resolve_track(track: str | Path | tracks_lib.Track) -> tracks_lib.Track:
     if isinstance(track, tracks_lib.Track):
         return track
@@ -490,7 +502,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
             observations and infos of every agent.
         """
         if seed is not None:
-            self.np_random, self._np_random_seed = seeding.np_random(seed)
+            self.np_random, self._np_random_seed = episode_rng(seed)
         if options is not None and not isinstance(options, Mapping):
             raise ValueError(f"options: must be a dict such as {{'start': 'random'}}, got "
                              f"{options!r}")

@@ -27,7 +27,7 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 import tracks as tracks_lib
-from arena.env import RacingEnv, neutral_actions, started, state_rows
+from arena.env import RacingEnv, episode_rng, neutral_actions, started, state_rows
 from arena.layout import ObservationLayout
 from arena.race_view import RENDER_FPS, RENDER_MODES, RaceView, push_trail
 from arena.render import Frame
@@ -174,7 +174,7 @@ class VectorRacingEnv:
             observations ``(E, N, D)`` float32 and infos (as :meth:`step`'s).
         """
         if seed is not None:
-            self.np_random, self._np_random_seed = seeding.np_random(seed)
+            self.np_random, self._np_random_seed = episode_rng(seed)
         if options is not None and (not isinstance(options, Mapping)
                                     or set(options) - {"start"}):
             raise ValueError(f"options: the vector env takes only {{'start': 'fixed' | "

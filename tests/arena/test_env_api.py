@@ -134,6 +134,20 @@ def test_padding_wrappers_zeros_lie_in_the_observation_space(observations: str) 
     assert all(o[0] == 1.0 for o in obs.values())  # the bias itself is still 1
 
 
+def test_reset_takes_numpy_integer_seeds_and_refuses_others_in_one_line() -> None:
+    env, vector = arena.parallel_env(track="oval", n_cars=2), arena.vector_env("oval", n_envs=2)
+    for e in (env, vector):
+        first = e.reset(seed=3, options={"start": "random"})[0]
+        again = e.reset(seed=np.int64(3), options={"start": "random"})[0]
+        if isinstance(first, dict):
+            assert all(np.array_equal(first[a], again[a]) for a in first)
+        else:
+            assert np.array_equal(first, again)
+        for bad in (-1, 2.5, True, "3"):
+            with pytest.raises(ValueError, match=r"^seed: must be an integer >= 0 or None, "):
+                e.reset(seed=bad)
+
+
 def test_registered_with_pettingzoo() -> None:
     assert hasattr(pettingzoo, "make")
     par = pettingzoo.make("parallel", ENV_ID, track="oval", n_cars=2)
