@@ -277,15 +277,17 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise ValueError(f"start: must be 'fixed' or 'random', not {start!r}")
         if scoring not in ("gates", "paper"):
             raise ValueError(f"scoring: must be 'gates' or 'paper', not {scoring!r}")
-        if max_cycles is not None and max_steps is not None and max_steps != max_cycles:
-            raise ValueError(f"max_cycles: {max_cycles!r}, but max_steps {max_steps!r}: they are "
-                             "one setting (max_cycles is PettingZoo's name); give one")
+        if max_steps is not None:
+            _check_count(max_steps, "max_steps", 1)
+        if max_cycles is not None:
+            _check_count(max_cycles, "max_cycles", 1)
+            if max_steps is not None and max_steps != max_cycles:
+                raise ValueError(f"max_cycles: {int(max_cycles)}, but max_steps "
+                                 f"{int(max_steps)}: they are one setting (max_cycles is "
+                                 "PettingZoo's name); give one")
         if max_steps is None:
             max_steps = DEFAULT_MAX_STEPS
-        if max_cycles is None:
-            _check_count(max_steps, "max_steps", 1)
-        for value, name, low in ((max_cycles, "max_cycles", 1), (laps, "laps", 0),
-                                 (n_opponents, "n_opponents", 0)):
+        for value, name, low in ((laps, "laps", 0), (n_opponents, "n_opponents", 0)):
             if value is not None:
                 _check_count(value, name, low)
         _check_count(trail_length, "trail_length", 0)

@@ -132,6 +132,10 @@ EXACT_BAND_CELLS = 3.0
 PASS_CLEARANCE = CAR_WIDTH / 2 - 0.4
 DRIVE_GAP_NEVER = 11.0
 DRIVE_GAP_ALWAYS = 13.5
+#: How far (graph cells) a checkpoint may lie from the nearest cell the race line may take.
+#: 2 cells served a clearance of 3.5; with PASS_CLEARANCE, 3 let a checkpoint stand as near a
+#: wall as before (from about 1.2 units; measured on WALLS_DOC of tests/tracks).
+NODE_REACH_CELLS = 3.0
 
 
 def compile_track(
@@ -382,7 +386,7 @@ class _CoarseGraph:
 
     def node_of(self, x: float, y: float) -> int:
         """Nearest passable node to a point (the point's own cell when it is passable), within
-        2 cells; -1 for none."""
+        NODE_REACH_CELLS cells; -1 for none."""
         cy = _cell(y, self.cell, self.free.shape[0])
         cx = _cell(x, self.cell, self.free.shape[1])
         if self.passable[cy, cx]:
@@ -390,7 +394,7 @@ class _CoarseGraph:
         d = (self.iy - y / self.cell + 0.5) ** 2 + (self.ix - x / self.cell + 0.5) ** 2
         d[~self.passable[self.iy, self.ix]] = np.inf
         j = int(np.argmin(d))
-        if d[j] > 4.0:
+        if d[j] > NODE_REACH_CELLS**2:
             return -1
         return j
 
@@ -536,8 +540,8 @@ def _check_start_headings(
                 f"start[{k}]",
                 f"heading {_heading_text(written[k])} faces against the race, which runs "
                 f"towards heading {along % 360:.4g} here (degrees, 0 = +x, 90 = down; where "
-                f"the way ahead is blocked, by a wall or a gap under {DRIVE_GAP_NEVER:g} "
-                f"units, the race runs the other way round)",
+                f"the way ahead is blocked, by a wall or a gap under {DRIVE_GAP_ALWAYS:g} "
+                f"units, the race may run the other way round)",
             )
 
 

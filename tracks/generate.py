@@ -166,6 +166,10 @@ def generate(
                          f"expected 4 <= low <= high <= {MAX_CONTROL_POINTS}, got {n_points}")
     if not (0 < width[0] <= width[1] < math.inf):
         raise TrackError("generate", "width", f"expected finite 0 < low <= high, got {width}")
+    if width[0] < io.MIN_WIDTH:
+        raise TrackError("generate", "width", f"{width[0]:g} to {width[1]:g}: a track is at "
+                         f"least {io.MIN_WIDTH:g} wide (a car is {CAR_WIDTH:g} wide and keeps "
+                         f"off the walls)")
     if width[1] < 2 * CAR_WIDTH:
         # A grid slot stands a quarter of the local width off the centre line
         # (geometry.grid_slots), so its car's side reaches width / 4 + CAR_WIDTH / 2 from the

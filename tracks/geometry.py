@@ -58,9 +58,15 @@ THIN_WALL_LENGTH = 4.0
 corner's tip (a corner of about 40 degrees or wider) or a short stub of a thicker wall, never a
 thin wall between two parts of the track. A car's corner may reach about half a unit into a
 corner of 40 to 60 degrees (its centre never crosses); from 90 degrees on, not at all."""
-MIN_POST_WIDTH = 1.5
-"""Narrowest a wall standing on its own (a post) may be, units, where it is widest: a 1.5-unit
-post holds cell centres that stop cars at every angle, a 1-unit one lets some through."""
+MIN_POST_WIDTH = 6.0
+"""Narrowest a post (a wall standing on its own, touching no other, under
+:data:`POST_LENGTH` long) may be, units, where it is widest. The cars' outlines are tested
+against the walls' corners and the corners against the outlines' points, 2.5 units apart, so
+a round post (no corners) can slip between the points: of 2,000 cars fired at round posts, 39
+swallowed one 3 across, one 4 across reached 0.13 units into them, one 6 across none."""
+POST_LENGTH = 10.0
+"""A wall standing on its own shorter than this (its minimum rotated rectangle's longer side,
+units) is a post; a longer one (a bar, an island) is held to :data:`MIN_WALL_THICKNESS`."""
 _THIN_SLIVER = 1e-6
 """Units eroded off the thin parts before they are measured, parting the slivers of rounding
 left along straight walls from the corners they join."""
@@ -541,40 +547,52 @@ def thin_wall(area: Polygon | MultiPolygon, size: tuple[float, float]
     it, why)``, None where no wall is.
 
     The walls are everything outside ``area`` (beyond the ``size`` area too, where the grid
-    is wall). Their thin parts are what an opening (erode, then dilate, by half of
-    :data:`MIN_WALL_THICKNESS`) takes away: the pieces no disc of that thickness inside the
-    walls reaches. A piece is too thin when it is longer than :data:`THIN_WALL_LENGTH` (its
-    minimum rotated rectangle's longer side; a right-angled corner leaves one about 1.3 long,
-    a wall 0.5 thick and 200 long one of 200), or when it stands on its own, touching no
-    thicker wall, and is nowhere :data:`MIN_POST_WIDTH` across. The longest is reported.
+    is wall). A post (a wall standing on its own, under :data:`POST_LENGTH` long) is too thin
+    when it is nowhere :data:`MIN_POST_WIDTH` across. Elsewhere the thin parts are what an
+    opening (erode, then dilate, by half of :data:`MIN_WALL_THICKNESS`) takes away: the pieces
+    no disc of that thickness inside the walls reaches; a piece is too thin when it is longer than
+    :data:`THIN_WALL_LENGTH` (its minimum rotated rectangle's longer side: a right-angled corner
+    leaves one about 1.3 long, a wall 0.5 thick and 200 long one of 200). The first post, else
+    the longest piece, is reported, at the point of it nearest its rectangle's middle.
     """
     pad = 2.0 * MIN_WALL_THICKNESS
     outside = shapely.box(-pad, -pad, size[0] + pad, size[1] + pad).difference(area)
+    walls = np.asarray(shapely.get_parts(outside))
+    # The wall around everything holds the padding's corner; every other part stands alone.
+    alone = walls[~shapely.intersects_xy(walls, -pad, -pad)]
+    posts = alone[_longer_sides(alone) < POST_LENGTH]
+    narrow = posts[shapely.is_empty(shapely.buffer(posts, -(MIN_POST_WIDTH / 2 - 0.01)))]
+    if len(narrow):
+        return (_middle_of(narrow[0]), f"the post (a wall on its own, under {POST_LENGTH:g} "
+                f"long) is nowhere {MIN_POST_WIDTH:g} units across")
     r = MIN_WALL_THICKNESS / 2 - 0.01  # a wall exactly the minimum survives the opening
-    thick = outside.buffer(-r).buffer(r)
-    thin = outside.difference(thick).buffer(-_THIN_SLIVER)
+    thin = outside.difference(outside.buffer(-r).buffer(r)).buffer(-_THIN_SLIVER)
     parts = np.asarray(shapely.get_parts(thin))
     parts = parts[~shapely.is_empty(parts)]
     if not len(parts):
         return None
-    rects = shapely.get_coordinates(shapely.minimum_rotated_rectangle(parts)).reshape(
-        len(parts), -1, 2)[:, :3]  # a rectangle's first three corners: its two sides
-    length = np.hypot(*np.diff(rects, axis=1).transpose(2, 0, 1)).max(axis=1) + 2 * _THIN_SLIVER
-    long = length > THIN_WALL_LENGTH + 4 * _THIN_SLIVER
-    post = np.zeros(len(parts), dtype=bool)
-    alone = np.flatnonzero(~long)
-    shapely.prepare(thick)  # a prepared intersects: a tenth of the time of the distances
-    alone = alone[~shapely.intersects(thick, shapely.buffer(parts[alone], 4 * _THIN_SLIVER,
-                                                            quad_segs=1))]
-    post[alone] = shapely.is_empty(shapely.buffer(parts[alone], -(MIN_POST_WIDTH / 2 - 0.01)))
-    bad = np.flatnonzero(long | post)
-    if not len(bad):
+    length = _longer_sides(parts) + 2 * _THIN_SLIVER
+    k = int(np.argmax(length))
+    if length[k] <= THIN_WALL_LENGTH + 4 * _THIN_SLIVER:
         return None
-    k = int(bad[np.argmax(length[bad])])
     shown = f"{length[k]:.0f}" if length[k] >= 10 else f"{length[k]:.1f}"
-    why = (f"the post is nowhere {MIN_POST_WIDTH:g} units across" if post[k] else
-           f"the wall is under {MIN_WALL_THICKNESS:g} units thick for about {shown} units")
-    return np.asarray(shapely.get_coordinates(parts[k].representative_point())[0]), why
+    return (_middle_of(parts[k]),
+            f"the wall is under {MIN_WALL_THICKNESS:g} units thick for about {shown} units")
+
+
+def _longer_sides(pieces: NDArray[np.object_]) -> FloatArray:
+    """(P,) the longer side of each piece's minimum rotated rectangle, units."""
+    if not len(pieces):
+        return np.zeros(0)
+    rects = shapely.get_coordinates(shapely.minimum_rotated_rectangle(pieces)).reshape(
+        len(pieces), -1, 2)[:, :3]  # a rectangle's first three corners: its two sides
+    return np.hypot(*np.diff(rects, axis=1).transpose(2, 0, 1)).max(axis=1)
+
+
+def _middle_of(piece: shapely.Geometry) -> FloatArray:
+    """(2,) the point of ``piece`` nearest the middle of its minimum rotated rectangle."""
+    middle = shapely.centroid(shapely.minimum_rotated_rectangle(piece))
+    return np.asarray(shapely.get_coordinates(shapely.shortest_line(piece, middle))[0])
 
 
 def thin_wall_reason(where: FloatArray, why: str) -> str:

@@ -15,7 +15,7 @@ import shapely
 from shapely import STRtree
 from shapely.geometry import Point
 
-from tracks.compiled import DRIVE_GAP_NEVER
+from tracks.compiled import DRIVE_GAP_ALWAYS
 from tracks.schema import Track
 
 #: Two stretches of the race line this close (units) and running opposite ways double back.
@@ -72,8 +72,8 @@ def _retrace(track: Track) -> str | None:
     return (
         f"checkpoints: the race line from checkpoint {before} to checkpoint {ahead} runs back "
         f"along itself for {doubled:.0f} units, from near ({x:.0f}, {y:.0f}): is the way ahead "
-        f"blocked by a wall or a gap too narrow for a car (under {DRIVE_GAP_NEVER:g} units), or "
-        "are the checkpoints out of order?"
+        f"blocked by a wall or a gap too narrow for the race line (under {DRIVE_GAP_ALWAYS:g} "
+        "units), or are the checkpoints out of order?"
     )
 
 

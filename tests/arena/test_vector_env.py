@@ -205,10 +205,16 @@ def test_a_finished_cars_action_is_checked_though_it_coasts() -> None:
     actions[0, ~vector.car_state.finished] = 7
     with pytest.raises(ValueError, match=r"^actions: discrete actions must be in 0\.\.8"):
         vector.step(actions)
-    parallel = arena.parallel_env(track="oval", n_cars=1, laps=1, keep_finished_agents=True)
-    with pytest.raises(ValueError, match=r"^actions\['car_0'\]: .*not 99"):
-        parallel.reset(seed=0)
-        parallel.step({"car_0": 99})
+    parallel = arena.parallel_env(track="oval", n_cars=2, laps=1, keep_finished_agents=True,
+                                  max_steps=2000)
+    parallel.reset(seed=0)
+    pursuit = PurePursuitDriver(parallel.world)
+    while not parallel.car_state.finished.any():
+        parallel.step(dict(zip(parallel.agents, pursuit.act(parallel.car_state).tolist(),
+                               strict=True)))
+    done = int(np.flatnonzero(parallel.car_state.finished)[0])
+    with pytest.raises(ValueError, match=rf"^actions\['car_{done}'\]: .*not 99"):
+        parallel.step({f"car_{done}": 99, f"car_{1 - done}": 7})
 
 
 def test_a_rendered_race_is_the_pettingzoo_envs_picture() -> None:

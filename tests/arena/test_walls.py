@@ -165,50 +165,62 @@ def test_the_loader_refuses_a_wall_cars_would_pass():
         _bar_track(MIN_WALL_THICKNESS / 2, 0.0)
 
 
-def _post_track(width: float, length: float) -> tracks.Track:
-    """A 400 x 300 box holding one post, ``length`` along x and ``width`` along y, centred at
-    (200, 150)."""
-    x0, x1, y0, y1 = 200 - length / 2, 200 + length / 2, 150 - width / 2, 150 + width / 2
+def _post_track(width: float, length: float | None = None,
+                centre: tuple[float, float] = (200.0, 150.0)) -> tracks.Track:
+    """A 400 x 300 box holding one post at ``centre``: a rectangle ``length`` along x and
+    ``width`` along y, or without ``length`` a 64-gon ``width`` across (round: no corners)."""
+    if length is None:
+        post = np.asarray(shapely.Point(centre).buffer(width / 2, quad_segs=16).exterior.coords)
+        points = [(float(x), float(y)) for x, y in post[:-1]]
+    else:
+        (cx, cy), w, h = centre, length / 2, width / 2
+        points = [(cx - w, cy - h), (cx + w, cy - h), (cx + w, cy + h), (cx - w, cy + h)]
     text = (
         "format: 1\nname: post\nsize: [400, 300]\nwalls:\n"
         "  boundary: [[10, 10], [390, 10], [390, 290], [10, 290]]\n"
-        f"  obstacles: [[[{x0!r}, {y0!r}], [{x1!r}, {y0!r}], [{x1!r}, {y1!r}], [{x0!r}, {y1!r}]]]\n"
+        f"  obstacles: [[{', '.join(f'[{x!r}, {y!r}]' for x, y in points)}]]\n"
         "checkpoints: [[40, 150], [200, 30], [360, 150], [200, 270]]\n"
         "start: [[40, 200, -90]]\n"
     )
     return tracks.parse(text, source="post.yaml")
 
 
-def test_a_post_of_the_least_width_the_loader_takes_stops_cars():
-    """A post MIN_POST_WIDTH across and 4 long (the longest thin piece allowed): 1,000 cars
-    fired at it from every side at up to twice top speed never reach into it."""
-    from tracks.geometry import MIN_POST_WIDTH, THIN_WALL_LENGTH
+@pytest.mark.parametrize("round_post", [True, False])
+def test_a_post_of_the_least_width_the_loader_takes_stops_cars(round_post):
+    """A post MIN_POST_WIDTH across, round (no corners for the cars' outlines to meet) or
+    square, off the grid's cell centres: 2,000 cars fired at it from every side at up to twice
+    top speed never reach into it. (A round post 3 across let 39 in, one 4 across 0.13 deep.)"""
+    from tracks.geometry import MIN_POST_WIDTH
 
-    track = _post_track(MIN_POST_WIDTH, THIN_WALL_LENGTH)
+    centre = (200.3, 150.2)
+    track = _post_track(MIN_POST_WIDTH, None if round_post else MIN_POST_WIDTH, centre)
     drivable = track.drivable_area()
-    n, rng = 1000, np.random.default_rng(1)
+    n, rng = 2000, np.random.default_rng(1)
     towards = rng.uniform(0, 2 * math.pi, n)  # from the post out to where the car starts
-    gap = rng.uniform(13.0, 18.0, n)
-    x, y = 200 + gap * np.cos(towards), 150 + gap * np.sin(towards)
+    gap = rng.uniform(13.0, 18.0, n) + MIN_POST_WIDTH / 2
+    x, y = centre[0] + gap * np.cos(towards), centre[1] + gap * np.sin(towards)
     heading = towards + math.pi + rng.uniform(-0.5, 0.5, n)
     world = make_world(track.compiled, n_cars=n)
     state = reset(world, rng, poses=np.stack([x, y, heading], axis=1))
     speed = rng.uniform(0.5, 2.0 * CAR.top_speed, n)
     state = state.replace(vx=speed * np.cos(heading), vy=speed * np.sin(heading))
+    post = shapely.Polygon(track.walls.obstacles[0])
     for _ in range(6):
         state = step(world, state, rng.integers(0, 9, n))
         assert wall_depth(state_polygons(state), drivable).max() <= TOLERANCE
+        assert not shapely.intersects(state_polygons(state), post).any()
     assert (state.wall_hits >= 1).mean() > 0.2  # a good part of them did hit it
 
 
 @pytest.mark.parametrize(("width", "length", "reason"), [
     (0.08, 200.0, "the wall is under 3 units thick for about 200 units"),  # no cell holds it
-    (1.0, 4.0, "the post is nowhere 1.5 units across"),
-    (0.5, 0.5, "the post is nowhere 1.5 units across"),
+    (1.0, 4.0, r"the post \(a wall on its own, under 10 long\) is nowhere 6 units across"),
+    (0.5, 0.5, r"the post \(a wall on its own, under 10 long\) is nowhere 6 units across"),
+    (4.0, None, r"the post \(a wall on its own, under 10 long\) is nowhere 6 units across"),
 ])
 def test_the_loader_refuses_slivers_and_posts_cars_would_pass(width, length, reason):
     with pytest.raises(tracks.TrackError, match=rf"^post\.yaml: walls\.obstacles\[0\]: near "
-                       rf"\(200, 150\): {reason}"):
+                       rf"\(\d+(\.\d+)?, \d+(\.\d+)?\): {reason}"):
         _post_track(width, length)
 
 

@@ -80,22 +80,22 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
             text(doc(WALLS_DOC, start=[[50, 150, 90], [75, 125, -450]])),
             "start[1]: heading -450 (270) faces against the race, which runs towards heading 90 "
             "here (degrees, 0 = +x, 90 = down; where the way ahead is blocked, by a wall or a "
-            "gap under 11 units, the race runs the other way round)",
+            "gap under 13.5 units, the race may run the other way round)",
         ),
         # two straights 40 wide whose centres are 40.5 apart: half a unit of wall between them
         (text({"name": "u", "size": [400, 300], "start": {"slots": 1}, "centerline": {
             "points": [[40, 40], [360, 40], [360, 260], [260, 260], [260, 80.5], [40, 80.5]],
             "width": 40, "smooth": False}}),
-         "centerline.points[1]: near (280.1, 60.72): the wall is under 3 units thick for about "
+         "centerline.points[4]: near (170.7, 60.5): the wall is under 3 units thick for about "
          "221 units, where cars could drive into it or through it; make walls at least 3 "
-         "thick (a thinner piece at most 4 long, a post at least 1.5 across), or blunt a sharp "
+         "thick (a thinner piece at most 4 long, a post at least 6 across), or blunt a sharp "
          "corner"),
         # the protrusion from the top wall, 2 units thick instead of 10
         (text(doc(WALLS_DOC, walls={**WALLS_DOC["walls"], "obstacles": [
             WALLS_DOC["walls"]["obstacles"][0], [[199, 0], [201, 0], [201, 40], [199, 40]]]})),
-         "walls.obstacles[1]: near (200, 20.19): the wall is under 3 units thick for about 40 "
+         "walls.obstacles[1]: near (200, 20): the wall is under 3 units thick for about 40 "
          "units, where cars could drive into it or through it; make walls at least 3 thick (a "
-         "thinner piece at most 4 long, a post at least 1.5 across), or blunt a sharp corner"),
+         "thinner piece at most 4 long, a post at least 6 across), or blunt a sharp corner"),
         # a positive width no car can drive is refused at the width, not at the generated gates
         (text(doc(LINE_DOC, centerline={**LINE_DOC["centerline"], "width": 8})),
          "centerline.width: 8 is narrower than a car can drive through (a car is 10 wide and "

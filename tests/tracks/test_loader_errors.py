@@ -592,6 +592,16 @@ def test_a_car_drives_the_line_through_a_gap_the_loader_takes(offset):
     assert bool(race.state.finished[0])
 
 
+def test_a_checkpoint_may_stand_as_near_a_wall_as_before_the_wider_race_line_clearance():
+    """1.2 units from the border loads (as with the clearance of 3.5); 1.0 does not."""
+    near = copy.deepcopy(WALLS_DOC)
+    near["checkpoints"][0] = [1.2, 250]
+    tracks.parse(text(near), source="near.yaml")
+    near["checkpoints"][0] = [1.0, 250]
+    with pytest.raises(TrackError, match=r"checkpoints\[0\]: is too close to a wall"):
+        tracks.parse(text(near), source="near.yaml")
+
+
 def test_consecutive_checkpoints_may_stand_exactly_twice_the_radius_apart():
     # checkpoints 1 and 2 are 100 apart: a car is closer than 50 to one of them at most
     assert tracks.parse(text(doc(WALLS_DOC, checkpoint_radius=50))).checkpoint_radius == 50
