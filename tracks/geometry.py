@@ -584,9 +584,16 @@ def _longer_sides(pieces: NDArray[np.object_]) -> FloatArray:
     """(P,) the longer side of each piece's minimum rotated rectangle, units."""
     if not len(pieces):
         return np.zeros(0)
-    rects = shapely.get_coordinates(shapely.minimum_rotated_rectangle(pieces)).reshape(
-        len(pieces), -1, 2)[:, :3]  # a rectangle's first three corners: its two sides
-    return np.hypot(*np.diff(rects, axis=1).transpose(2, 0, 1)).max(axis=1)
+    rects = shapely.minimum_rotated_rectangle(pieces)
+    if (shapely.get_num_coordinates(rects) != 5).any():  # a piece without area: a segment
+
+        def longest(rect: shapely.Geometry) -> float:
+            c = shapely.get_coordinates(rect)
+            return float(np.hypot(*np.diff(c, axis=0).T).max()) if len(c) > 1 else 0.0
+
+        return np.array([longest(r) for r in rects])
+    corners = shapely.get_coordinates(rects).reshape(len(pieces), 5, 2)[:, :3]
+    return np.hypot(*np.diff(corners, axis=1).transpose(2, 0, 1)).max(axis=1)
 
 
 def _middle_of(piece: shapely.Geometry) -> FloatArray:

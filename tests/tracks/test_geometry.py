@@ -223,3 +223,16 @@ def test_first_crossing_finds_a_crossing_exactly_when_a_ring_is_not_simple():
         else:
             assert ring.distance(Point(where)) < 1e-6  # the point lies on the ring
     assert 20 < simple < len(rings) - 20  # both kinds were tried
+
+
+def test_longer_sides_of_pieces_with_and_without_area():
+    """The measure thin walls are judged by: a rectangle's longer side, a segment's length."""
+    import shapely
+
+    from tracks.geometry import _longer_sides
+
+    with_area = np.array([shapely.box(0, 0, 4, 1), shapely.box(0, 0, 2, 7)])
+    np.testing.assert_allclose(_longer_sides(with_area), [4.0, 7.0])
+    mixed = np.array([shapely.box(0, 0, 4, 1), shapely.LineString([(0, 0), (3, 4)])])
+    np.testing.assert_allclose(_longer_sides(mixed), [4.0, 5.0])
+    assert _longer_sides(np.array([], dtype=object)).shape == (0,)
