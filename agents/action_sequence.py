@@ -24,6 +24,7 @@ from agents.base import (
     PolicyProgram,
     as_numpy,
     check_option,
+    check_params,
 )
 from arena.programs import sequence_program
 
@@ -38,6 +39,7 @@ class ActionSequenceParams:
     """Mutation changes a uniform number 0..max_changes of positions (the paper: 100)."""
 
     def __post_init__(self) -> None:
+        check_params("action-sequence", self)
         check_option("action-sequence", "length", self.length, 1, MAX_HORIZON)
         if not 0 <= self.max_changes <= self.length:
             raise ValueError("action-sequence: length >= 1 and 0 <= max_changes <= length")

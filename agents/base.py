@@ -14,7 +14,9 @@ batch. Actions are ``(N,)`` int64 in 0..8, ``drive * 3 + steer`` with drive 0 ba
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
+import typing
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeGuard
@@ -55,6 +57,15 @@ MAX_HORIZON = 1_000_000
 MAX_SIGMA = 1000.0
 
 
+def shown(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters (a 4,000-digit number from a file stays one
+    short line in a message)."""
+    if isinstance(value, int) and value.bit_length() > 128:  # repr may refuse 4,300 digits
+        return "a very large integer"
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def check_option(kind: str, name: str, value: float, low: float, high: float) -> None:
     """Refuse option ``name`` of controller ``kind`` outside ``[low, high]`` (NaN too).
 
@@ -63,7 +74,51 @@ def check_option(kind: str, name: str, value: float, low: float, high: float) ->
     """
     if not low <= value <= high:
         span = "..".join(f"{b:g}" if isinstance(b, float) else str(b) for b in (low, high))
-        raise ValueError(f"{kind}: {name} must lie in {span}, got {value!r}")
+        raise ValueError(f"{kind}: {name} must lie in {span}, got {shown(value)}")
+
+
+@functools.cache
+def _field_types(params_cls: Any) -> tuple[tuple[str, Any], ...]:
+    """(name, type) of each field of a parameter dataclass, resolved once per class
+    (``typing.get_type_hints`` compiles every annotation, about 0.6 ms a class)."""
+    hints = typing.get_type_hints(params_cls)
+    return tuple((f.name, hints[f.name]) for f in dataclasses.fields(params_cls))
+
+
+def _typed(kind: str, name: str, expected: Any, value: Any) -> Any:
+    """``value`` as the field type ``expected`` (bool, int or float) wants it: numpy scalars
+    become Python ones and ints are accepted for floats; nothing else is converted."""
+    if expected is bool:
+        ok = isinstance(value, bool | np.bool_)
+    elif expected is int:
+        ok = isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+    elif expected is float:
+        ok = (isinstance(value, int | float | np.integer | np.floating)
+              and not isinstance(value, bool | np.bool_))
+    else:  # pragma: no cover - every parameter field is bool, int or float
+        raise TypeError(f"{kind}: option {name} has unsupported type {expected}")
+    if not ok:
+        raise ValueError(f"{kind}: option {name} must be {expected.__name__}, got "
+                         f"{shown(value)}")
+    try:
+        return expected(value)
+    except OverflowError:
+        raise ValueError(f"{kind}: option {name} is beyond float64's range") from None
+
+
+def check_params(kind: str, params: Any) -> None:
+    """Check every field of a frozen parameter dataclass against its type, in place: what
+    its ``__post_init__`` calls first, so ``SensorDriverParams(hidden=5.5)`` is refused as
+    ``make_controller("sensor", hidden=5.5)`` is, and ``hidden=np.int64(6)`` is stored as the
+    Python int 6 (a driver file holds plain JSON).
+
+    Raises:
+        ValueError: ``KIND: option NAME must be int, got 5.5`` (or bool, or float).
+    """
+    params_cls: Any = type(params)
+    for name, expected in _field_types(params_cls):
+        value = getattr(params, name)
+        object.__setattr__(params, name, _typed(kind, name, expected, value))
 
 
 class Observation(Protocol):
@@ -288,6 +343,10 @@ class _OneCar:
             arr = arr[None]
         if arr.ndim != _FIELD_NDIM[name] or arr.shape[0] != 1:
             raise ValueError(f"observation field {name!r} has shape {arr.shape}: not one car")
+        if arr.dtype.kind not in "iuf":
+            raise ValueError(f"observation field {name!r} holds {arr.dtype} values, not numbers")
+        if not np.isfinite(arr).all():  # a network would decode a NaN as full reverse
+            raise ValueError(f"observation field {name!r} holds a NaN or infinite value")
         return arr
 
 
@@ -298,6 +357,9 @@ class Driver:
         controller: the kind and its parameters.
         genome: ``(G,)`` the individual's genes.
         meta: where and how it was trained (for example track, regime, fitness, seed).
+
+    Raises:
+        ValueError: the genome has the wrong number of genes, or a NaN or infinite one.
     """
 
     def __init__(
@@ -312,6 +374,9 @@ class Driver:
                 f"{controller.kind}: genome has {flat.size} genes, expected "
                 f"{controller.genome_size}"
             )
+        bad = np.flatnonzero(~np.isfinite(flat))
+        if bad.size:
+            raise ValueError(f"{controller.kind}: genome: gene {int(bad[0])} is NaN or infinite")
         flat.setflags(write=False)
         self.controller = controller
         self.genome = flat

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import Driver
-from agents.registry import controller_from_options, names
+from agents.registry import KINDS, controller_from_options, names
 from tracks.atomic import write_text_atomic
 from tracks.files import UnreadableFileError, read_limited, strict_json
 from tracks.schema import printable
@@ -111,13 +111,19 @@ def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
     """Write ``driver`` to ``path`` atomically (a reader never sees half a file).
 
     Raises:
-        DriverFileError: a gene is not finite or outside its legal range (which loading would
-            refuse), or ``driver.meta`` is not plain JSON (strings,
-            finite numbers, booleans, None, lists and string-keyed dicts).
+        DriverFileError: the controller is not the class of a kind of
+            :mod:`agents.registry` (loading could not rebuild it), a gene lies outside its
+            legal range (which loading would refuse), or ``driver.meta`` is not
+            plain JSON (strings, finite numbers, booleans, None, lists and string-keyed
+            dicts).
     """
     target = Path(path)
-    if not np.all(np.isfinite(driver.genome)):
-        raise DriverFileError(target, "genome", "holds a NaN or infinite gene")
+    saved_class = KINDS[driver.kind][0] if driver.kind in KINDS else None
+    if type(driver.controller) is not saved_class:  # loading builds the kind's own class
+        raise DriverFileError(
+            target, "kind", f"a {type(driver.controller).__name__} cannot be saved: a driver "
+            f"file holds one of the kinds {', '.join(names())} and loads as that kind's own "
+            "class (a subclass would drive as its base)")
     moved = np.flatnonzero(driver.controller.clip(driver.genome[None])[0] != driver.genome)
     if moved.size:  # loading refuses such a file; clip the genome first
         raise DriverFileError(target, "genome", f"gene {int(moved[0])} lies outside its legal "

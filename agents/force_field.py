@@ -32,6 +32,7 @@ from agents.base import (
     PolicyProgram,
     as_numpy,
     check_option,
+    check_params,
 )
 from arena.programs import field_program
 
@@ -54,6 +55,7 @@ class ForceFieldParams:
     """Standard deviation of the gaussian mutation of every gene (the paper: 0.1)."""
 
     def __post_init__(self) -> None:
+        check_params("force-field", self)
         if not (self.width > 0.0 and self.height > 0.0 and self.cell > 0.0):
             raise ValueError("force-field: width, height and cell must be > 0")
         # The genome holds every cell a row or a column only touches (ceil): the count is

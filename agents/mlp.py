@@ -145,8 +145,9 @@ class MLP:
 
 def decode_outputs(outputs: torch.Tensor) -> torch.Tensor:
     """Actions (int64, shape ``(...)``) from network outputs ``(..., 2)``: output 0 is drive
-    and output 1 steer, each < -0.3 -> 0, > 0.3 -> 2, else 1; action = drive * 3 + steer."""
-    level = (outputs > ACTION_THRESHOLD).long() - (outputs < -ACTION_THRESHOLD).long() + 1
+    and output 1 steer, each > 0.3 -> 2, >= -0.3 -> 1, else 0 (a NaN too, as the compiled
+    core decodes it); action = drive * 3 + steer."""
+    level = (outputs > ACTION_THRESHOLD).long() + (outputs >= -ACTION_THRESHOLD).long()
     return level[..., 0] * 3 + level[..., 1]
 
 

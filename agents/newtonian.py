@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.base import MAX_HIDDEN, MAX_SIGMA, FloatArray, Observation, check_option
+from agents.base import MAX_HIDDEN, MAX_SIGMA, FloatArray, Observation, check_option, check_params
 from agents.mlp import MLP, NeuralController
 from arena.kernels import SOURCE_NEWTONIAN
 
@@ -31,6 +31,7 @@ class NewtonianParams:
     """Bias genes on hidden and output neurons (the paper: none besides the constant input)."""
 
     def __post_init__(self) -> None:
+        check_params("newtonian", self)
         check_option("newtonian", "hidden", self.hidden, 1, MAX_HIDDEN)
         check_option("newtonian", "sigma", self.sigma, 0.0, MAX_SIGMA)
 

@@ -12,7 +12,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.base import MAX_HIDDEN, MAX_HORIZON, MAX_SIGMA, FloatArray, Observation, check_option
+from agents.base import (
+    MAX_HIDDEN,
+    MAX_HORIZON,
+    MAX_SIGMA,
+    FloatArray,
+    Observation,
+    check_option,
+    check_params,
+)
 from agents.mlp import MLP, NeuralController
 from arena.kernels import SOURCE_ONE, SOURCE_STEP
 
@@ -31,6 +39,7 @@ class OpenLoopParams:
     """Bias genes on hidden and output neurons (the paper: none besides the constant input)."""
 
     def __post_init__(self) -> None:
+        check_params("open-loop", self)
         check_option("open-loop", "hidden", self.hidden, 1, MAX_HIDDEN)
         check_option("open-loop", "horizon", self.horizon, 1, MAX_HORIZON)
         check_option("open-loop", "sigma", self.sigma, 0.0, MAX_SIGMA)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import typing
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -35,27 +34,6 @@ def names() -> list[str]:
     return sorted(KINDS)
 
 
-def _coerce(kind: str, name: str, expected: Any, value: Any) -> Any:
-    """``value`` checked against a dataclass field type (bool, int or float); ints are accepted
-    for floats, nothing else is converted."""
-    if expected is bool:
-        ok = isinstance(value, bool)
-    elif expected is int:
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif expected is float:
-        ok = isinstance(value, int | float) and not isinstance(value, bool)
-        if ok:
-            try:
-                value = float(value)
-            except OverflowError:
-                raise ValueError(f"{kind}: option {name} is beyond float64's range") from None
-    else:  # pragma: no cover - every parameter field is bool, int or float
-        raise TypeError(f"{kind}: option {name} has unsupported type {expected}")
-    if not ok:
-        raise ValueError(f"{kind}: option {name} must be {expected.__name__}, got {value!r}")
-    return value
-
-
 def make_controller(kind: str, **options: Any) -> Controller:
     """A controller of ``kind`` with its parameters' defaults overridden by ``options``.
 
@@ -67,13 +45,9 @@ def make_controller(kind: str, **options: Any) -> Controller:
 
 
 @functools.cache
-def _option_types(kind: str) -> tuple[dict[str, Any], frozenset[str]]:
-    """The type of each field of a kind's parameters, and their names: resolved once per
-    kind (``typing.get_type_hints`` compiles each annotation, about 0.6 ms a kind, and
-    evaluations build their controller from its options every generation)."""
-    params_cls = KINDS[kind][1]
-    return typing.get_type_hints(params_cls), frozenset(
-        f.name for f in dataclasses.fields(params_cls))
+def _option_names(kind: str) -> frozenset[str]:
+    """The names of a kind's options (its parameter dataclass's fields)."""
+    return frozenset(f.name for f in dataclasses.fields(KINDS[kind][1]))
 
 
 def controller_from_options(kind: str, options: Mapping[str, Any]) -> Controller:
@@ -81,15 +55,13 @@ def controller_from_options(kind: str, options: Mapping[str, Any]) -> Controller
     if kind not in KINDS:
         raise ValueError(f"unknown controller kind {kind!r} (known: {', '.join(names())})")
     cls, params_cls = KINDS[kind]
-    hints, fields = _option_types(kind)
-    values = {}
-    for name, value in options.items():
+    fields = _option_names(kind)
+    for name in options:
         if name not in fields:
             raise ValueError(
                 f"{kind}: unknown option {name!r} (known: {', '.join(sorted(fields))})"
             )
-        values[name] = _coerce(kind, name, hints[name], value)
-    return cls(params_cls(**values))
+    return cls(params_cls(**options))  # the parameters check their own types and ranges
 
 
 def cli_controller(

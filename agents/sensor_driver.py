@@ -45,6 +45,7 @@ from agents.base import (
     Observation,
     as_numpy,
     check_option,
+    check_params,
 )
 from agents.mlp import MLP, NeuralController
 from arena.kernels import (
@@ -84,6 +85,7 @@ class SensorDriverParams:
     """Bias genes on hidden and output neurons (the paper: none besides the constant input)."""
 
     def __post_init__(self) -> None:
+        check_params("sensor", self)
         for name, low, high in (("hidden", 1, MAX_HIDDEN), ("n_wall_sensors", 0, MAX_WALL_SENSORS),
                                 ("n_opponents", 0, MAX_OPPONENTS), ("sigma", 0.0, MAX_SIGMA)):
             check_option("sensor", name, getattr(self, name), low, high)

@@ -36,6 +36,13 @@ def test_act_takes_one_car_as_batch_scalars_or_mapping(make_obs) -> None:
         d.act(obs)
     with pytest.raises(TypeError, match="not a flat vector"):
         d.act(np.zeros(6))
+    one = {f: getattr(obs, f)[0] for f in obs.__dataclass_fields__}
+    for field, value, reason in (("speed", np.nan, "a NaN or infinite value"),
+                                 ("wall", [0.0, np.inf, 0.0], "a NaN or infinite value"),
+                                 ("aim", "0.1", "<U3 values, not numbers"),
+                                 ("speed", True, "bool values, not numbers")):
+        with pytest.raises(ValueError, match=f"^observation field '{field}' holds {reason}$"):
+            d.act({**one, field: value})
 
 
 def test_sensor_spec_and_meta() -> None:

@@ -282,12 +282,12 @@ def test_meta_that_would_not_read_back_equal_is_a_save_error(
     assert load_driver(saved).meta == plain
 
 
-def test_a_genome_that_is_not_finite_is_a_save_error(tmp_path: Path) -> None:
+def test_a_genome_that_is_not_finite_or_not_legal_cannot_be_saved(tmp_path: Path) -> None:
     d = _trained("open-loop", {})
     genome = d.genome.copy()
     genome[3] = np.nan
-    with pytest.raises(DriverFileError, match=r"d\.json: genome: holds a NaN or infinite gene"):
-        save_driver(Driver(d.controller, genome, d.meta), tmp_path / "d.json")
+    with pytest.raises(ValueError, match=r"^open-loop: genome: gene 3 is NaN or infinite$"):
+        Driver(d.controller, genome, d.meta)  # no such driver to save
     sensor = make_controller("sensor")
     outside = np.zeros(sensor.genome_size)
     outside[40] = 1.5  # a sensor gene, whose legal range is [0, 1]
@@ -374,3 +374,14 @@ def test_an_integer_of_thousands_of_digits_is_our_own_one_line(tmp_path: Path) -
     path.write_text('{"format": "racearena-driver", "version": ' + "1" * 5000 + "}")
     _file_error(path, r"long\.json: file: not a driver file: an integer of 5000 digits "
                       r"\(at most 4300\)$")
+
+
+def test_a_controller_that_loading_could_not_rebuild_is_not_saved(tmp_path: Path) -> None:
+    class Wider(SensorDriver):  # a subclass would load back as a plain SensorDriver
+        pass
+
+    d = _trained("sensor", {})
+    with pytest.raises(DriverFileError, match=r"d\.json: kind: a Wider cannot be saved: a "
+                       r"driver file holds one of the kinds action-sequence, "):
+        save_driver(Driver(Wider(), d.genome), tmp_path / "d.json")
+    assert list(tmp_path.iterdir()) == []

@@ -11,6 +11,7 @@ import torch
 from agents import make_controller
 from agents.base import Driver
 from agents.mlp import MLP, decode_outputs, decode_outputs_numpy
+from arena import kernels
 
 
 def test_size_and_layout_match_the_documented_order() -> None:
@@ -59,11 +60,16 @@ def test_decoding_follows_the_paper_thresholds() -> None:
     assert decode_outputs(out).tolist() == [8, 0, 4, 5, 7, 1]
 
 
-def test_numpy_and_torch_decoding_agree_at_and_around_the_thresholds() -> None:
-    edges = np.array([-1.0, -0.3000001, -0.3, -0.2999999, 0.0, 0.2999999, 0.3, 0.3000001, 1.0])
+def test_numpy_torch_and_kernel_decoding_agree_at_and_around_the_thresholds() -> None:
+    edges = np.array([-1.0, -0.3000001, -0.3, -0.2999999, 0.0, 0.2999999, 0.3, 0.3000001, 1.0,
+                      np.nan])
     out = np.stack(np.meshgrid(edges, edges), axis=-1).reshape(-1, 2)
-    np.testing.assert_array_equal(decode_outputs_numpy(out), decode_outputs(torch.from_numpy(out)))
-    assert sorted(set(decode_outputs_numpy(out).tolist())) == list(range(9))
+    actions = decode_outputs_numpy(out)
+    np.testing.assert_array_equal(actions, decode_outputs(torch.from_numpy(out)))
+    compiled = [kernels.level(drive) * 3 + kernels.level(steer) for drive, steer in out]
+    np.testing.assert_array_equal(actions, compiled)
+    assert sorted(set(actions.tolist())) == list(range(9))
+    assert decode_outputs_numpy(np.array([[np.nan, np.nan]])).tolist() == [0]  # level 0 each
 
 
 @pytest.mark.parametrize("kind", ["sensor", "newtonian", "open-loop"])

@@ -2,9 +2,20 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from agents import SensorDriver, cli_controller, make_controller, names
+from agents import (
+    ActionSequenceParams,
+    ForceFieldParams,
+    NewtonianParams,
+    OpenLoopParams,
+    SensorDriver,
+    SensorDriverParams,
+    cli_controller,
+    make_controller,
+    names,
+)
 
 
 def test_names_are_the_command_line_kinds() -> None:
@@ -57,9 +68,35 @@ def test_force_field_takes_the_track_size() -> None:
         ("sensor", {"max_reach": 10**400}, "option max_reach is beyond float64's range"),
         ("force-field", {"width": 1e308, "cell": 1e-10}, "at most 1,000,000 cells, got inf x "),
         ("force-field", {"width": 2000, "height": 2000, "cell": 1}, "cells, got 2,000 x 2,000"),
+        ("sensor", {"hidden": True}, "option hidden must be int, got True"),
+        ("sensor", {"hidden": 10**5000}, "hidden must lie in 1..1000, got a very large integer$"),
+        ("sensor", {"hidden": "5" * 100}, r"must be int, got '5{36}\.\.\.$"),  # 40 characters
     ],
 )
 def test_bad_options_are_one_line_errors(kind: str, options: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message) as err:
         make_controller(kind, **options)
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("params", "field"),
+    [(SensorDriverParams, "hidden"), (SensorDriverParams, "n_wall_sensors"),
+     (NewtonianParams, "hidden"), (OpenLoopParams, "horizon"), (ActionSequenceParams, "length")],
+)
+def test_parameter_dataclasses_check_types_as_make_controller_does(params: type,
+                                                                   field: str) -> None:
+    with pytest.raises(ValueError, match=f"option {field} must be int, got 5.5$"):
+        params(**{field: 5.5})
+    with pytest.raises(ValueError, match=f"option {field} must be int, got True$"):
+        params(**{field: True})
+
+
+def test_numpy_scalars_become_python_options() -> None:
+    c = make_controller("sensor", hidden=np.int64(6), max_reach=np.float32(80),
+                        wall_sensors=np.bool_(False))
+    assert c.options()["hidden"] == 6 and type(c.options()["hidden"]) is int
+    assert type(c.options()["max_reach"]) is float and type(c.options()["wall_sensors"]) is bool
+    assert c.genome_size == make_controller("sensor", hidden=6, wall_sensors=False).genome_size
+    field = ForceFieldParams(width=np.int32(400))
+    assert field.width == 400.0 and type(field.width) is float
