@@ -105,6 +105,11 @@ def start_poses(
     return base
 
 
+def default_scoring(track_names: Sequence[str]) -> ScoringName:
+    """``paper`` when the only track is ``classic`` (the reproduction), ``gates`` otherwise."""
+    return "paper" if tuple(track_names) == ("classic",) else "gates"
+
+
 def _check_options(trials: int, start: str, steps: int, scoring: str) -> None:
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
@@ -117,13 +122,17 @@ def _check_options(trials: int, start: str, steps: int, scoring: str) -> None:
 
 
 def _genomes(controller: Controller, genomes: Genomes) -> FloatArray:
-    """Genomes as a contiguous float64 array, checked to be ``(n, G)``."""
+    """Genomes as a contiguous float64 array, checked to be ``(n, G)`` and finite."""
     g = np.ascontiguousarray(as_numpy(genomes))
     if g.ndim != 2 or g.shape[1] != controller.genome_size:
         raise ValueError(
             f"{controller.kind}: genomes must have shape (n, {controller.genome_size}), "
             f"got {g.shape}"
         )
+    finite = np.isfinite(g).all(axis=1)
+    if not finite.all():  # the core would drive it, as the kernels decode a NaN, without a word
+        raise ValueError(f"{controller.kind}: genome row {int(np.flatnonzero(~finite)[0])} "
+                         "holds a NaN or infinite gene")
     return g
 
 
@@ -193,7 +202,7 @@ def evaluate(
     trials: int = 1,
     start: StartRegime = "fixed",
     steps: int = DEFAULT_STEPS,
-    scoring: ScoringName = "paper",
+    scoring: ScoringName | None = None,
     rng: np.random.Generator,
     device: Device = "cpu",
 ) -> Fitness:
@@ -207,7 +216,9 @@ def evaluate(
         start: ``"fixed"``: the track's pole slot; ``"random"``: the pole slot moved within the
             track's ``randomize`` ranges, the same K poses for every individual.
         steps: steps of each trial (the paper: 500).
-        scoring: ``"paper"`` (aim points, the reproduction) or ``"gates"`` (along the track).
+        scoring: ``"paper"`` (aim points, the reproduction) or ``"gates"`` (along the track);
+            None: :func:`default_scoring` of the tracks' names (``paper`` on ``classic``
+            alone, ``gates`` otherwise, as ``racearena evolve`` chooses).
         rng: the source of the random starts (one draw of (K, T, 3) offsets; unused when
             ``start="fixed"``).
         device: ``"cuda"``: the trials run on the CUDA device (:mod:`arena.gpu`; the same
@@ -219,9 +230,11 @@ def evaluate(
     Raises:
         ValueError: bad shapes or options.
     """
-    _check_options(trials, start, steps, scoring)
     if not tracks:
         raise ValueError("at least one track is needed")
+    if scoring is None:
+        scoring = default_scoring([t.name for t in tracks])
+    _check_options(trials, start, steps, scoring)
     g = _genomes(controller, genomes)
     n = g.shape[0]
     n_tracks = len(tracks)
@@ -256,14 +269,17 @@ def trace(
     trials: int = 1,
     start: StartRegime = "fixed",
     steps: int = DEFAULT_STEPS,
-    scoring: ScoringName = "paper",
+    scoring: ScoringName | None = None,
     rng: np.random.Generator,
 ) -> Trace:
     """Where one individual drives on ``track``: the positions of ``trials`` cars every step.
 
     The starts are drawn exactly as :func:`evaluate` draws them (one track), so a trace with
-    the same ``rng`` state shows the trials that fitness was measured on.
+    the same ``rng`` state shows the trials that fitness was measured on; ``scoring`` is as
+    :func:`evaluate`'s (None: ``paper`` on ``classic``, ``gates`` elsewhere).
     """
+    if scoring is None:
+        scoring = default_scoring([track.name])
     _check_options(trials, start, steps, scoring)
     g = _genomes(controller, np.asarray(genome, dtype=np.float64).reshape(1, -1))
     individual = np.zeros(trials, dtype=np.int64)
@@ -304,8 +320,8 @@ class EvalTask:
     """``fixed`` or ``random`` starts."""
     steps: int = DEFAULT_STEPS
     """Steps of each trial."""
-    scoring: ScoringName = "paper"
-    """``paper`` or ``gates``."""
+    scoring: ScoringName | None = None
+    """``paper`` or ``gates``; None: :func:`default_scoring` of the loaded tracks' names."""
     device: Device = "cpu"
     """Where the trials run: ``cpu`` (the compiled core) or ``cuda`` (:mod:`arena.gpu`)."""
 

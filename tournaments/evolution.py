@@ -1,11 +1,14 @@
 """Evolution strategies over a controller's genomes: the paper's algorithm and CMA-ES.
 
-Both strategies have the same ask/tell interface and are pure given their numpy Generator::
+Both strategies have the same ask/tell interface and are pure given their numpy Generator
+(``evaluate`` is :func:`tournaments.evaluate.evaluate`; ``docs/evolution.md`` shows a fitness
+of one's own)::
 
     es = TruncationES(controller, population=100, elite=2, rng=np.random.default_rng(seed))
     for _ in range(generations):
         genomes = es.ask()                    # (population, G)
-        es.tell(evaluate(genomes))            # fitness (population,), higher is better
+        fitness = evaluate(controller, genomes, [track], rng=rng).fitness
+        es.tell(fitness)                      # (population,), higher is better; any fitness
 
 ``state_dict()`` returns plain arrays, scalars and the bit generator's state;
 ``from_state_dict`` rebuilds the strategy so that a resumed run equals an uninterrupted one bit

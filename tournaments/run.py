@@ -56,6 +56,7 @@ from tournaments.evaluate import (
     ScoringName,
     SerialEvaluator,
     StartRegime,
+    default_scoring,
     evaluate,
     task_rng,
     trace,
@@ -96,11 +97,6 @@ _INTEGER_FIELDS = ("generations", "population", "seed", "steps", "elite", "trial
                    "test_trials")
 #: Tags of the generators' seed sequences ``[seed, tag, generation]``.
 _TAG_STRATEGY, _TAG_STARTS, _TAG_TEST, _TAG_TRACE = 0, 1, 2, 3
-
-
-def default_scoring(track_names: Sequence[str]) -> ScoringName:
-    """``paper`` when the only track is ``classic`` (the reproduction), ``gates`` otherwise."""
-    return "paper" if tuple(track_names) == ("classic",) else "gates"
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,8 @@ from test_env import aim_follower
 import agents
 import arena
 import arena.replay
+import tracks
+from tournaments.evaluate import evaluate
 
 PAGE = (Path(__file__).resolve().parents[2] / "docs" / "env.md").read_text(encoding="utf-8")
 SNIPPETS = re.findall(r"```python\n(.*?)```", PAGE, flags=re.DOTALL)
@@ -53,6 +55,12 @@ def test_a_saved_driver_races_under_its_own_scoring(
 ) -> None:
     ns = _run(_snippet('agents.load_driver("best.json")'), tmp_path, monkeypatch)
     assert ns["env"].world.params.scoring.mode == "paper"
+    # what it prints is the driver's fitness, as evaluate measures it: 500 steps, no finish
+    d = ns["d"]
+    fitness = evaluate(d.controller, d.genome[None], [tracks.load("classic")],
+                       rng=np.random.default_rng(0)).fitness[0]
+    assert ns["env"].car_state.step == 500 and ns["infos"]["car_0"]["progress"] == fitness
+    assert fitness > 2.0  # it drove
 
 
 def test_the_random_loop_repeats(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -186,3 +188,29 @@ def test_bad_arguments() -> None:
         evaluate(c, np.zeros((2, c.genome_size)), [CLASSIC], start="moving", rng=rng)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="track"):
         evaluate(c, np.zeros((2, c.genome_size)), [], rng=rng)
+    nan = np.zeros((3, c.genome_size))
+    nan[2, 5] = np.nan
+    with pytest.raises(ValueError, match=r"^sensor: genome row 2 holds a NaN or infinite gene$"):
+        evaluate(c, nan, [CLASSIC], rng=rng)
+
+
+@pytest.mark.parametrize(("track", "scoring"), [(CLASSIC, "paper"), (OVAL, "gates")])
+def test_scoring_defaults_to_paper_on_classic_alone_and_gates_elsewhere(track, scoring) -> None:
+    c = make_controller("sensor")
+    genomes = _population(c, 6, seed=3)
+    kwargs = dict(steps=120, rng=np.random.default_rng(0))
+    chosen = evaluate(c, genomes, [track], scoring=scoring, **kwargs).fitness
+    other = evaluate(c, genomes, [track], scoring="gates" if scoring == "paper" else "paper",
+                     **kwargs).fitness
+    assert not np.array_equal(chosen, other)  # the two scorings tell these drivers apart
+    np.testing.assert_array_equal(evaluate(c, genomes, [track], **kwargs).fitness, chosen)
+    np.testing.assert_array_equal(evaluate(c, genomes, [CLASSIC, track], **kwargs).fitness,
+                                  evaluate(c, genomes, [CLASSIC, track], scoring="gates",
+                                           **kwargs).fitness)
+    shown = trace(c, genomes[0], track, **kwargs).progress
+    np.testing.assert_array_equal(shown, trace(c, genomes[0], track, scoring=scoring,
+                                               **kwargs).progress)
+    task = EvalTask(kind="sensor", options={}, genomes=genomes, tracks=(track.name,), seed=(0,),
+                    steps=120)
+    np.testing.assert_array_equal(run_task(task).fitness,
+                                  run_task(dataclasses.replace(task, scoring=scoring)).fitness)
