@@ -288,8 +288,10 @@ def _check_evolution(c: GeneralistConfig | SpecialistsConfig) -> None:
         _at_most(c, name, high)
     _at_least(c, "finalists", 1)
     if c.finalists > c.population:
+        default = next(f.default for f in dataclasses.fields(c) if f.name == "finalists")
+        hint = " (the default; give finalists too)" if c.finalists == default else ""
         raise _FieldError("finalists", f"must be at most the population ({c.population}), got "
-                                       f"{c.finalists}")
+                                       f"{c.finalists}{hint}")
     if not c.sigma0 > 0.0:
         raise _FieldError("sigma0", f"must be > 0, got {c.sigma0!r}")
 
@@ -471,8 +473,8 @@ class TournamentConfig:
             genes = controller_from_options("sensor", self.driver).genome_size
         except ValueError as err:
             reason = str(err).removeprefix("sensor: ")
-            named = re.match(r"option (\w+) (.*)", reason)
-            if named:
+            named = re.match(r"(?:option )?(\w+) (must .*|is beyond .*)", reason)
+            if named and named[1] in self.driver:
                 raise _FieldError(f"driver.{named[1]}", named[2]) from None
             raise _FieldError("driver", reason) from None
         for name in ("generalist", "specialists"):

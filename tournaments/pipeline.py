@@ -82,6 +82,7 @@ from tournaments.stages.races import (
     race_records,
     race_track,
     races_stage,
+    saved_scoring_warning,
     standings_stage,
 )
 from tracks.files import UnreadableFileError, read_limited
@@ -115,11 +116,16 @@ def _check_inputs(config: TournamentConfig, folder: Path) -> None:
     """A resumed tournament reads the files it started with, or it says which changed.
 
     Raises:
-        UserError: a track or driver file differs from the one the tournament started with.
+        UserError: a track or driver file differs from the one the tournament started with,
+            or ``inputs.json`` is missing from a folder where stages ran.
     """
     path = folder / INPUTS_FILE
-    if not path.is_file():  # a tournament started before the files were recorded
-        return
+    if not path.is_file():
+        if {p.name for p in folder.iterdir()} <= {CONFIG_FILE}:  # stopped between the writes
+            write_json(path, {"sha256": _fingerprints(config)})  # nothing read them yet
+            return
+        raise UserError(f"{path}: missing, so the track and driver files the tournament read "
+                        "cannot be checked; restore it, or start a new tournament")
     started = read_json(path, sha256=dict)["sha256"]
     now = _fingerprints(config)
     for field, file in input_files(config):
@@ -156,8 +162,8 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
         return stored
     check_new(folder, CONFIG_FILE, "tournament", python=not command_line)
     folder.mkdir(parents=True, exist_ok=True)
-    # The config first: a folder stopped between the two resumes (unchecked inputs), where
-    # inputs.json alone would make it neither new nor resumable.
+    # The config first: a folder stopped between the two resumes and records its inputs
+    # then, where inputs.json alone would make it neither new nor resumable.
     write_json(path, config.to_json())
     write_json(folder / INPUTS_FILE, {"sha256": _fingerprints(config)})
     return config
@@ -245,6 +251,9 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
     def stop(name: str) -> bool:
         return stop_after == name
 
+    warning = saved_scoring_warning(config)
+    if warning is not None:
+        log.warning(warning)
     racing = stop_after not in ("generalist", "specialists", "evaluation")
     note = warmup.first_run_note("trials_kernel", *(("step_kernel",) if racing else ()))
     if note is not None:
@@ -354,7 +363,8 @@ def _previous_summary(path: Path) -> dict[str, Any]:
 def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Backend,
              seconds: Mapping[str, float], drivers: Mapping[str, Driver]) -> dict[str, Any]:
     """``summary.json``: time per stage (summed over sessions, :func:`_count_stage`) and in all,
-    car-steps, claims."""
+    car-steps, claims, the outputs written so far and whether they are all there
+    (``complete``: false after ``--stop-after`` or an interruption)."""
     car_steps = {"evolution": 0, "evaluation": 0, "races": 0}
     for label in drivers:
         sub = GENERALIST if label == GENERALIST else f"specialists/{label}"
@@ -382,8 +392,12 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
         if path.is_file():
             car_steps["races"] += read_json(path, car_steps=int)["car_steps"]
     total = float(sum(seconds.values()))
+    files = {"evaluation": EVALUATION_FILE, "standings": STANDINGS_FILE,
+             "standings_md": STANDINGS_MD, "report": REPORT_FILE}
+    written = {key: name for key, name in files.items() if (folder / name).is_file()}
     return {
         "name": config.name,
+        "complete": written == files,
         "seed": config.seed,
         "backend": backend.name,
         "workers": backend.workers,
@@ -394,10 +408,8 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
         "car_steps_per_second": (sum(car_steps.values()) / total) if total > 0 else None,
         "drivers": sorted(drivers),
         "claims": claims_data,
-        "outputs": {
-            "evaluation": EVALUATION_FILE, "standings": STANDINGS_FILE,
-            "standings_md": STANDINGS_MD, "report": REPORT_FILE,
-            "drivers": sorted(f"{DRIVERS_DIR}/{n}.json" for n in drivers),
+        "outputs": {  # those written so far
+            **written, "drivers": sorted(f"{DRIVERS_DIR}/{n}.json" for n in drivers),
         },
     }
 

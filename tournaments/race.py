@@ -33,6 +33,7 @@ from arena import CarState, ScoringParams, SimParams, make_world, ranks, reset, 
 from arena.state import World
 from tournaments.batch import NEUTRAL, CarPolicies
 from tournaments.errors import UserError
+from tracks.schema import printable
 
 SCRIPTED = "scripted"
 """Entrant name of the built-in scripted baseline."""
@@ -63,6 +64,34 @@ def entrant_name(spec: str | Path) -> str:
     """The name a result shows for an entrant given as ``spec``: the file's stem, or the name."""
     text = str(spec)
     return text if text in (SCRIPTED, EXTERNAL) else Path(text).stem
+
+
+def scoring_warning(command: str, entrants: list[Any], names: list[str], scoring: str,
+                    match: str | None, where: str = "race") -> str | None:
+    """The warning that drivers were evolved under another scoring than the race's (or the
+    run's), whose aim sensor then points elsewhere (their ``meta`` ``scoring``), or None.
+
+    Args:
+        command: the command, for the message.
+        entrants: the race's entrants (drivers, or names of built-in ones).
+        names: their names, as the results show them.
+        scoring: the race's scoring.
+        match: how to race with the drivers' scoring (``--scoring paper``), if there is a way.
+        where: what scores (``race``, or ``run`` for an evolution that starts from them).
+    """
+    # Only a driver whose aim sensor is on senses where the scoring's aim points are.
+    other = [(name, e.meta["scoring"]) for name, e in zip(names, entrants, strict=True)
+             if isinstance(e, Driver) and e.meta.get("scoring") in ("paper", "gates")
+             and e.meta["scoring"] != scoring
+             and getattr(e.controller.params, "aim_sensor", False) is True]
+    if not other:
+        return None
+    name, evolved = other[0]
+    more = f" (and {len(other) - 1} more)" if len(other) > 1 else ""
+    how = f"; add {match} to {command} as evolved" if match else ""
+    return printable(f"racearena {command}: warning: {name}{more} was evolved with {evolved} "
+                     f"scoring and this {where} scores with {scoring}, so its aim sensor "
+                     f"points at other aim points{how}")
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ bootstrap confidence intervals.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -131,6 +131,7 @@ def standings(
     bootstrap: int = 200,
     confidence: float = 0.95,
     rng: np.random.Generator,
+    on_resample: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """The standings as JSON-ready data, best first by rating ordinal.
 
@@ -141,6 +142,8 @@ def standings(
         bootstrap: resamples of the races for the intervals (0: no intervals).
         confidence: coverage of the intervals.
         rng: the resampling's source.
+        on_resample: called with (resamples done, bootstrap) after each resample (each
+            rates every race again).
 
     Returns:
         ``{"model", "races", "bootstrap", "confidence", "points", "entrants": [...]}``; each
@@ -162,6 +165,8 @@ def standings(
             absent = f["races"] == 0
             for k in CI_FIGURES:
                 draws[k][b] = np.where(absent, np.nan, f[k])
+            if on_resample is not None:
+                on_resample(b + 1, bootstrap)
         for k in CI_FIGURES:
             col = draws[k]
             ok = ~np.all(np.isnan(col), axis=0)
@@ -207,15 +212,23 @@ def _fmt(value: Any, digits: int) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
+def brackets_note(data: Mapping[str, Any]) -> str:
+    """What the brackets of the standings' tables are (``brackets: 95% bootstrap intervals
+    over 200 resamples of the races``), or that there are none."""
+    if not data["bootstrap"] or not data["races"]:
+        return "no brackets: no bootstrap resamples"
+    pct = round(100 * float(data["confidence"]))
+    return (f"brackets: {pct}% bootstrap intervals over {data['bootstrap']} resamples of the "
+            "races")
+
+
 def markdown(data: Mapping[str, Any], title: str = "Standings") -> str:
     """``standings.md``: the standings of :func:`standings` as a Markdown table."""
-    pct = round(100 * float(data["confidence"]))
     lines = [
         f"# {title}",
         "",
         f"{data['races']} races; rating: {data['model']} (ordered by mu - 3 sigma); points "
-        f"{'-'.join(str(p) for p in data['points'])}; brackets: {pct}% bootstrap intervals "
-        f"over {data['bootstrap']} resamples of the races.",
+        f"{'-'.join(str(p) for p in data['points'])}; {brackets_note(data)}.",
         "",
         "| # | entrant | rating mu | ordinal | points | points/race | wins | podiums | races "
         "| mean progress (laps) | wall hits/race | car hits/race |",

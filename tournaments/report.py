@@ -29,6 +29,7 @@ from arena.replay import Replay
 from arena.replay_html import PLAYER_CSS, PLAYER_SCRIPT, player
 from tournaments import config as config_lib
 from tournaments.errors import UserError
+from tournaments.ratings import brackets_note
 from tournaments.stages.common import read_json
 from tracks.atomic import write_text_atomic
 
@@ -194,11 +195,11 @@ def _standings_table(data: Mapping[str, Any] | None) -> str:
             f"<td>{_num(r['mean_progress'], 2)}{_band(r, 'mean_progress', 2)}</td>"
             f"<td>{_num(r['wall_hits_per_race'], 1)}</td><td>{_num(r['car_hits_per_race'], 1)}"
             "</td></tr>")
-    pct = round(100 * float(data["confidence"]))
+    brackets = brackets_note(data)
     note = (f"<p class='muted'>{data['races']} races on {len(data.get('tracks', []))} tracks. "
             f"Rating: {_esc(data['model'])}, ordered by mu &minus; 3 sigma. Points "
-            f"{'-'.join(str(p) for p in data['points'])}. Brackets: {pct}% bootstrap intervals "
-            f"over {data['bootstrap']} resamples of the races.</p>")
+            f"{'-'.join(str(p) for p in data['points'])}. "
+            f"{_esc(brackets[0].upper() + brackets[1:])}.</p>")
     return "<table>" + "".join(rows) + "</table>" + note
 
 

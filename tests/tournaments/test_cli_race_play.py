@@ -82,12 +82,12 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     recorded = tmp_path / "r.npz"
     assert cli.main(["race", "--track", "oval", "--drivers", "scripted", "scripted",
-                     "--steps", "30", "--record", str(recorded)]) == 0
+                     "--steps", "30", "--laps", "1", "--record", str(recorded)]) == 0
     capsys.readouterr()
     assert cli.main(["replay", str(recorded)]) == 0
+    assert Replay.load(recorded).header["laps"] == 1
     assert capsys.readouterr().out.strip() == (
-        f"{recorded}: oval, 30 steps, {Replay.load(recorded).header['laps']} laps, drivers: "
-        "scripted, scripted#2")
+        f"{recorded}: oval, 30 steps, 1 lap, drivers: scripted, scripted#2")
     gif, page = tmp_path / "r.gif", tmp_path / "r.html"
     assert cli.main(["replay", str(recorded), "--out", str(gif), "--every", "10"]) == 0
     assert cli.main(["replay", str(recorded), "--out", str(page), "--scale", "0.5"]) == 0
@@ -350,7 +350,7 @@ def test_race_warns_when_drivers_were_evolved_under_another_scoring(
         assert capsys.readouterr().err == ""
     assert cli.main([*argv, str(gates), "scripted", "--json"]) == 0
     assert capsys.readouterr().err == ""
-    from tournaments.commands.race import scoring_warning
+    from tournaments.race import scoring_warning
 
     assert scoring_warning("play", [agents.load_driver(gates), SCRIPTED], ["g", "scripted"],
                            "paper", None) == (

@@ -27,6 +27,7 @@ from tournaments.config import ConfigError
 from tournaments.errors import UserError
 from tournaments.evolution import load_state
 from tournaments.pipeline import STAGES, prepare, run_tournament
+from tournaments.stages import evaluation as evaluation_stage
 from tournaments.stages.common import HISTORY_COLUMNS, load_tracks
 
 T = TypeVar("T")
@@ -159,13 +160,28 @@ def test_entrants_map_to_their_files(finished: Path, tmp_path: Path):
 
 
 def test_driver_files_record_their_scoring(finished: Path):
-    from tournaments.commands.race import scoring_warning
+    from tournaments.race import scoring_warning
 
     for path in (finished / "drivers").glob("*.json"):
         driver = load_driver(path)
         assert driver.meta["scoring"] == "gates", path.name  # the tournament's
     warning = scoring_warning("race", [driver], [path.stem], "paper", None)
     assert warning is not None and f"{path.stem} was evolved with gates scoring" in warning
+
+
+def test_a_saved_driver_evolved_with_the_other_scoring_is_warned_of(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    cfg = _config(tmp_path)
+    old = load_driver(tmp_path / "old.json")
+    save_driver(Driver(old.controller, old.genome, {"scoring": "paper"}), tmp_path / "old.json")
+    run_tournament(cfg, tmp_path / "out", progress=True, stop_after="generalist")
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == (f"racearena tournament: warning: {tmp_path / 'old.json'} was evolved "
+                        "with paper scoring and this tournament scores with gates, so its aim "
+                        "sensor points at other aim points")
+    save_driver(Driver(old.controller, old.genome, {"scoring": "gates"}), tmp_path / "old.json")
+    run_tournament(cfg, tmp_path / "again", progress=True, stop_after="generalist")
+    assert "warning" not in capsys.readouterr().err
 
 
 def test_the_final_selection_names_its_candidates(finished: Path):
@@ -255,12 +271,47 @@ def test_an_interrupted_evolution_stage_keeps_its_generations(
     _same(finished, out)
 
 
+def test_an_interrupted_evaluation_keeps_its_finished_rounds(
+        finished: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    # One driver a round: 7 tasks of evolution, then one task a driver; interrupted after 2.
+    monkeypatch.setattr(evaluation_stage, "ROUND_CAR_STEPS", 1)
+    cfg = _config(tmp_path)
+    out = tmp_path / "out"
+    with pytest.raises(_Interrupted):
+        run_tournament(cfg, out, backend=_Flaky(9), progress=False)
+    kept = sorted(p.name for p in (out / "evaluation").iterdir())
+    assert kept == ["generalist.json", "specialist-classic.json"]
+    assert not (out / "evaluation.json").exists()
+    run_tournament(cfg, out, resume=True, backend=_Flaky(100), progress=False)
+    _same(finished, out)
+
+
+def test_evaluation_rounds_hold_enough_work() -> None:
+
+    class Task:
+        def __init__(self, cars: int) -> None:
+            self.cars, self.steps = cars, 1_000
+
+    rounds = evaluation_stage._rounds([Task(c) for c in (6_000, 4_000, 20_000, 1, 2)])
+    assert [list(r) for r in rounds] == [[0, 1], [2], [3, 4]]  # 10 M, 20 M, the rest
+    assert evaluation_stage._rounds([]) == []
+
+
 def test_resuming_a_finished_stage_adds_no_time(tmp_path: Path):
     cfg = _config(tmp_path)
     out = tmp_path / "out"
     first = run_tournament(cfg, out, progress=False, stop_after="races")
+    assert first["complete"] is False and set(first["outputs"]) == {"evaluation", "drivers"}
     second = run_tournament(cfg, out, resume=True, progress=False)
     third = run_tournament(cfg, out, resume=True, progress=False)
+    assert second["complete"] is True and second["outputs"] == {
+        "evaluation": "evaluation.json", "standings": "standings.json",
+        "standings_md": "standings.md", "report": "report.html",
+        "drivers": [f"drivers/{n}.json" for n in ("generalist", "scratch-classic",
+                                                 "scratch-oval", "specialist-classic",
+                                                 "specialist-oval")]}
+    assert all((out / f).is_file() for f in [*list(second["outputs"].values())[:4],
+                                             *second["outputs"]["drivers"]])
     for summary in (first, second, third):
         assert summary["wall_seconds"] == pytest.approx(sum(summary["stage_seconds"].values()))
     computed = ("generalist", "specialists", "evaluation", "races")
@@ -355,6 +406,14 @@ def test_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
                          "--quiet"], capsys)
     assert code == 2 and err.strip().count("\n") == 0
     assert "generalist.generations: the tournament was made with 3, not 2;" in err
+    (tmp_path / "t3.yaml").write_text(TINY.replace("generations: 3", "generations: 2")
+                                      .replace("name: tiny", "name: tiny2")
+                                      .replace("bootstrap: 10", "bootstrap: 11"))
+    code, _, err = _cli(["tournament", str(tmp_path / "t3.yaml"), "--resume", str(out),
+                         "--quiet"], capsys)
+    assert code == 2 and err.strip().count("\n") == 0
+    assert ("generalist.generations: the tournament was made with 3, not 2 (and 2 more: name, "
+            "standings.bootstrap); resume without") in err
     code, _, err = _cli(["tournament", "--resume", str(out), "--out", str(tmp_path / "x"),
                          "--stop-after", "generalist"], capsys)
     assert code == 2 and f"--out {tmp_path / 'x'} is not the --resume folder {out}" in err
@@ -526,3 +585,20 @@ def test_a_resumed_tournament_reads_the_files_it_started_with(tmp_path: Path):
     track.write_bytes(track_text)
     run_tournament(cfg, out, resume=True, progress=False, stop_after="specialists")
     assert (out / "drivers" / "specialist-oval.json").is_file()
+    inputs = (out / "inputs.json").read_bytes()
+    (out / "inputs.json").unlink()  # with it gone, a changed file could no longer be seen
+    with pytest.raises(UserError, match=r"inputs.json: missing, so the track and driver files "
+                                        r"the tournament read cannot be checked; restore it"):
+        run_tournament(cfg, out, resume=True, progress=False)
+    (out / "inputs.json").write_bytes(inputs)
+    run_tournament(cfg, out, resume=True, progress=False, stop_after="specialists")
+
+
+def test_a_tournament_stopped_before_it_recorded_its_inputs_records_them(tmp_path: Path):
+    cfg = _config(tmp_path)
+    out = tmp_path / "out"
+    prepare(cfg, out)
+    recorded = (out / "inputs.json").read_bytes()
+    (out / "inputs.json").unlink()  # as if stopped between config.json and inputs.json
+    prepare(cfg, out, resume=True)
+    assert (out / "inputs.json").read_bytes() == recorded

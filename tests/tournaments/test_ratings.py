@@ -63,8 +63,11 @@ def test_custom_points_and_places_beyond_the_list():
 def test_bootstrap_intervals():
     races = [_race(["a", "b", "c"]) if k % 3 else _race(["b", "c", "a"]) for k in range(12)]
     one = standings(races, ["a", "b", "c"], bootstrap=100, rng=np.random.default_rng(4))
-    again = standings(races, ["a", "b", "c"], bootstrap=100, rng=np.random.default_rng(4))
-    assert one == again
+    calls: list[tuple[int, int]] = []
+    again = standings(races, ["a", "b", "c"], bootstrap=100, rng=np.random.default_rng(4),
+                      on_resample=lambda done, total: calls.append((done, total)))
+    assert one == again  # progress reports change nothing
+    assert calls == [(k, 100) for k in range(1, 101)]
     rows = {r["name"]: r for r in one["entrants"]}
     for row in rows.values():
         for key, (lo, hi) in row["ci"].items():
@@ -88,3 +91,7 @@ def test_unknown_entrants_are_refused_and_markdown_lists_everyone():
     text = markdown(data, "T")
     assert text.startswith("# T\n")
     assert "| 1 | a |" in text and "| 2 | b |" in text
+    assert "brackets: 95% bootstrap intervals over 10 resamples of the races." in text
+    bare = markdown(standings([_race(["a", "b"])], ["a", "b"], bootstrap=0,
+                              rng=np.random.default_rng(0)), "T")
+    assert "; no brackets: no bootstrap resamples." in bare and "[" not in bare

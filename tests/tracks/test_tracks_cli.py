@@ -195,6 +195,19 @@ def test_generate_writes_only_yaml_files(tmp_path, capsys):
     assert tracks.load(str(tmp_path / "t.yml")) == tracks.generate(seed=3)
 
 
+def test_generate_replaces_another_track_only_with_force(tmp_path, capsys):
+    mine = tmp_path / "mine.yaml"
+    mine.write_text(tracks.load("oval").to_yaml(), encoding="utf-8")
+    assert main(["tracks", "generate", "--seed", "1", "--out", str(mine)]) == 2
+    assert capsys.readouterr().err == (f"{mine}: exists and holds another track (a track file "
+                                       "may be someone's work, or a tournament's input); add "
+                                       "--force to replace it\n")
+    assert tracks.load(str(mine)) == tracks.load("oval")
+    for argv in (["--force"], []):  # replaced; then the same track again needs no --force
+        assert main(["tracks", "generate", "--seed", "1", "--out", str(mine), *argv]) == 0
+        assert tracks.load(str(mine)) == tracks.generate(seed=1)
+
+
 def test_bad_input_is_one_line_and_status_2(capsys):
     assert main(["tracks", "generate", "--seed", "-3"]) == 2
     assert main(["tracks", "validate"]) == 2

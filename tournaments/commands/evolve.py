@@ -247,7 +247,7 @@ def _start_warnings(args: argparse.Namespace, driver: Any, config: Any,
     set otherwise: its scoring (when ``--scoring`` is not given; as ``racearena race`` says
     it), an action sequence's length and an open-loop network's horizon against ``--steps``,
     a force field's extent against the first track's."""
-    from tournaments.commands.race import scoring_warning
+    from tournaments.race import scoring_warning
     from tracks.schema import printable
 
     warnings = []

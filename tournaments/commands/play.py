@@ -173,8 +173,8 @@ def play_game(
 def play(args: argparse.Namespace) -> int:
     """``play --track NAME [--against DRIVER...]``: the game; prints the fitness at the end."""
     import tracks
-    from tournaments.commands.race import _names, scoring_warning
-    from tournaments.race import load_entrant
+    from tournaments.commands.race import _names
+    from tournaments.race import load_entrant, scoring_warning
 
     if not 0 < args.scale <= 8:
         raise UserError(f"racearena play: --scale must be in (0, 8], got {args.scale:g}")

@@ -104,44 +104,20 @@ def _names(specs: list[str]) -> list[str]:
     return names
 
 
-def scoring_warning(command: str, entrants: list[Any], names: list[str], scoring: str,
-                    match: str | None, where: str = "race") -> str | None:
-    """The warning that drivers were evolved under another scoring than the race's (or the
-    run's), whose aim sensor then points elsewhere (their ``meta`` ``scoring``), or None.
-
-    Args:
-        command: the command, for the message.
-        entrants: the race's entrants (drivers, or names of built-in ones).
-        names: their names, as the results show them.
-        scoring: the race's scoring.
-        match: how to race with the drivers' scoring (``--scoring paper``), if there is a way.
-        where: what scores (``race``, or ``run`` for an evolution that starts from them).
-    """
-    from agents.base import Driver
-    from tracks.schema import printable
-
-    # Only a driver whose aim sensor is on senses where the scoring's aim points are.
-    other = [(name, e.meta["scoring"]) for name, e in zip(names, entrants, strict=True)
-             if isinstance(e, Driver) and e.meta.get("scoring") in ("paper", "gates")
-             and e.meta["scoring"] != scoring
-             and getattr(e.controller.params, "aim_sensor", False) is True]
-    if not other:
-        return None
-    name, evolved = other[0]
-    more = f" (and {len(other) - 1} more)" if len(other) > 1 else ""
-    how = f"; add {match} to {command} as evolved" if match else ""
-    return printable(f"racearena {command}: warning: {name}{more} was evolved with {evolved} "
-                     f"scoring and this {where} scores with {scoring}, so its aim sensor "
-                     f"points at other aim points{how}")
-
-
 def race(args: argparse.Namespace) -> int:
     """``race --track T --drivers FILE...``: run the race, print the standings."""
     import numpy as np
 
     import tracks
     from arena.replay import ReplayRecorder
-    from tournaments.race import DEFAULT_STEPS_PER_LAP, SCRIPTED, Race, load_entrant, run_race
+    from tournaments.race import (
+        DEFAULT_STEPS_PER_LAP,
+        SCRIPTED,
+        Race,
+        load_entrant,
+        run_race,
+        scoring_warning,
+    )
     from tracks.io import MAX_LAPS
 
     check_range("race", "laps", args.laps, 0, MAX_LAPS)

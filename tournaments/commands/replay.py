@@ -59,8 +59,9 @@ def replay(args: argparse.Namespace) -> int:
     except ReplayError as err:
         raise UserError(str(err)) from None
     if args.out is None:  # the names come from files: a terminal escape in one is shown
+        laps = recorded.header.get("laps")
         print(printable(f"{args.replay}: {recorded.track.name}, {recorded.steps} steps, "
-                        f"{recorded.header.get('laps')} laps, drivers: "
+                        f"{laps} lap{'' if laps == 1 else 's'}, drivers: "
                         f"{', '.join(recorded.drivers)}"))
         return 0
     check_picture("replay", "scale", recorded.track, scale)

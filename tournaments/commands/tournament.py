@@ -105,9 +105,12 @@ def run(args: argparse.Namespace) -> int:
             differ = ["seed"]
         if differ:
             have, want = (_at(c.to_json(), differ[0]) for c in (stored, given))
+            more = (f" (and {len(differ) - 1} more: {', '.join(differ[1:4])}"
+                    f"{', ...' if len(differ) > 4 else ''})" if len(differ) > 1 else "")
             raise UserError(
                 f"{folder / CONFIG_FILE}: {differ[0]}: the tournament was made with {have}, "
-                f"not {want}; resume without CONFIG, --quick and --seed, or with the same ones"
+                f"not {want}{more}; resume without CONFIG, --quick and --seed, or with the "
+                "same ones"
             )
         cfg = stored
     else:

@@ -69,6 +69,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--points", type=int, nargs=2, metavar=("LOW", "HIGH"), default=(8, 14),
                    help="range of the number of control points (default 8 14)")
     p.add_argument("--name", help="track name (default generated-SEED)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an --out file that holds another track")
     p.set_defaults(func=generate)
 
 
@@ -204,6 +206,14 @@ def _save(image: Any, path: Path) -> None:
         raise UserError(f"{path}: cannot write the picture ({e.strerror or e})") from None
 
 
+def _read_or_none(path: Path) -> str | None:
+    """The text of ``path``, None where it cannot be read as UTF-8 text."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
 #: The option of ``tracks generate`` behind each argument of :func:`tracks.generate`.
 _GENERATE_OPTIONS = {"size": "--size", "size[0]": "--size", "size[1]": "--size",
                      "width": "--width", "n_points": "--points", "name": "--name",
@@ -211,8 +221,9 @@ _GENERATE_OPTIONS = {"size": "--size", "size[0]": "--size", "size[1]": "--size",
 
 
 def generate(args: argparse.Namespace) -> int:
-    """``tracks generate --seed N [--out FILE] [--size W H] [--width LOW HIGH] [--points LOW
-    HIGH] [--name NAME]``."""
+    """``tracks generate --seed N [--out FILE [--force]] [--size W H] [--width LOW HIGH]
+    [--points LOW HIGH] [--name NAME]``; an ``--out`` file that holds anything but this track
+    is replaced only with ``--force``."""
     import tracks
 
     if args.seed < 0:
@@ -233,6 +244,9 @@ def generate(args: argparse.Namespace) -> int:
     if args.out is None:
         sys.stdout.write(text)
         return 0
+    if args.out.is_file() and not args.force and _read_or_none(args.out) != text:
+        raise UserError(f"{args.out}: exists and holds another track (a track file may be "
+                        "someone's work, or a tournament's input); add --force to replace it")
     try:
         write_text_atomic(args.out, text)
     except OSError as e:

@@ -96,6 +96,11 @@ class Log:
         if self.enabled:
             self.enabled = write(sys.stderr, f"tournament: {text}\n")
 
+    def warning(self, text: str) -> None:
+        """A line that is its own message (``racearena tournament: warning: ...``)."""
+        if self.enabled:
+            self.enabled = write(sys.stderr, f"{text}\n")
+
     def bar(self, total: int, label: str) -> ProgressBar | None:
         return ProgressBar(total, label=label) if self.enabled else None
 

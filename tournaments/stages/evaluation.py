@@ -31,6 +31,9 @@ from tournaments.stages.common import (
 #: The first claim holds when the specialists beat the generalist on at least this fraction
 #: of the training tracks.
 SPECIALIST_TRACKS_FRACTION = 0.75
+#: Car-steps of the evaluation between two saves of its drivers' results: about 3 s on two
+#: cores, and the whole stage of the default tournament in one round.
+ROUND_CAR_STEPS = 10_000_000
 
 
 def _stats(values: FloatArray) -> dict[str, float | int]:
@@ -40,6 +43,22 @@ def _stats(values: FloatArray) -> dict[str, float | int]:
     return {"mean": float(v.mean()), "std": std, "sem": std / math.sqrt(n) if n else 0.0,
             "min": float(v.min()), "max": float(v.max()), "n": n,
             "completed": float(np.mean(v >= 1.0)) if n else 0.0}
+
+
+def _rounds(groups: Sequence[EvalTask]) -> list[range]:
+    """The drivers' tasks in consecutive rounds of at least :data:`ROUND_CAR_STEPS` of work
+    (the last may hold less), so that an interrupted evaluation keeps its finished rounds and
+    the bar moves; the fitness does not depend on the rounds (every task draws its own
+    starts from its seed)."""
+    rounds, first, work = [], 0, 0
+    for i, g in enumerate(groups):
+        work += g.cars * g.steps
+        if work >= ROUND_CAR_STEPS:
+            rounds.append(range(first, i + 1))
+            first, work = i + 1, 0
+    if first < len(groups):
+        rounds.append(range(first, len(groups)))
+    return rounds
 
 
 def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend: Backend,
@@ -58,27 +77,27 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
     ]
     log(f"evaluation: {len(names)} drivers x {len(ts.names)} tracks x {e.trials} starts")
     if ts.fixed_starts:
-        log(f"evaluation: {', '.join(ts.fixed_starts)} give no randomize ranges: every start "
-            "there is the pole, so its trials repeat one start")
-    bar = log.bar(1, "evaluation") if todo else None
-
-    def tick(done: int, total: int) -> None:
-        if bar is not None:
-            bar.total = total
-            bar.update(done)
-
+        one = len(ts.fixed_starts) == 1
+        log(f"evaluation: {', '.join(ts.fixed_starts)} {'gives' if one else 'give'} no "
+            f"randomize ranges: every start there is the pole, so {'its' if one else 'their'} "
+            "trials repeat one start")
+    checkpoints = np.array([ts.checkpoints[t] for t in ts.names], dtype=np.float64)
+    bar = log.bar(len(todo), "evaluation") if todo else None
+    done = 0
     try:
-        results = evaluate_groups(backend, groups, on_task=tick)
+        for part in _rounds(groups):  # each round's drivers saved before the next begins
+            for fit in evaluate_groups(backend, [groups[i] for i in part]):
+                per_trial = fit.per_trial[0] / checkpoints
+                write_json(folder / f"{todo[done]}.json", {
+                    "laps": {t: per_trial[:, j].tolist() for j, t in enumerate(ts.names)},
+                    "car_steps": fit.car_steps,
+                })
+                done += 1
+            if bar is not None:
+                bar.update(done)
     finally:
         if bar is not None:
             bar.close()
-    checkpoints = np.array([ts.checkpoints[t] for t in ts.names], dtype=np.float64)
-    for n, fit in zip(todo, results, strict=True):
-        per_trial = fit.per_trial[0] / checkpoints
-        write_json(folder / f"{n}.json", {
-            "laps": {t: per_trial[:, j].tolist() for j, t in enumerate(ts.names)},
-            "car_steps": fit.car_steps,
-        })
     stored = {n: read_json(folder / f"{n}.json", laps=dict, car_steps=int) for n in names}
     laps = {n: stored[n]["laps"] for n in names}
     car_steps = sum(int(stored[n]["car_steps"]) for n in names)

@@ -19,6 +19,7 @@ from tournaments.backends import Backend
 from tournaments.config import ConfigError, TournamentConfig
 from tournaments.errors import UserError
 from tournaments.evaluate import task_rng
+from tournaments.progress import LateProgress
 from tournaments.qualifying import (
     EntrantSpec,
     HeatsTask,
@@ -26,6 +27,7 @@ from tournaments.qualifying import (
     qualify,
     run_heats,
 )
+from tournaments.race import scoring_warning
 from tournaments.ratings import Placing, RaceRecord, markdown, standings
 from tournaments.schedule import summary, track_schedule
 from tournaments.stages.common import (
@@ -189,6 +191,15 @@ def check_races(config: TournamentConfig, ts: TrackSet, source: str = CONFIG_FIL
     return n
 
 
+def saved_scoring_warning(config: TournamentConfig) -> str | None:
+    """The warning that saved drivers of ``races.drivers`` were evolved with the other scoring
+    than the tournament's (:func:`tournaments.race.scoring_warning`), or None."""
+    paths = list(config.races.drivers)
+    drivers = [load_driver(path) for path in paths]  # read before (check_races)
+    return scoring_warning("tournament", drivers, paths, scoring_mode(config.scoring), None,
+                           where="tournament")
+
+
 def races_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend: Backend, log: Log,
                 field: Sequence[EntrantSpec], sources: Mapping[str, str] | None = None
                 ) -> list[dict[str, Any]]:
@@ -279,9 +290,15 @@ def standings_stage(config: TournamentConfig, ts: TrackSet, out: Path, log: Log,
     s = config.standings
     log(f"standings of {sum(len(t['races']) for t in track_results)} races "
         f"({s.bootstrap} bootstrap resamples)")
-    data = standings(race_records(track_results, ts), names, points=s.points,
-                     bootstrap=s.bootstrap, confidence=s.confidence,
-                     rng=task_rng((config.seed, TAG_BOOTSTRAP)))
+    progress = LateProgress(s.bootstrap, label="bootstrap") if log.enabled else None
+    try:
+        data = standings(race_records(track_results, ts), names, points=s.points,
+                         bootstrap=s.bootstrap, confidence=s.confidence,
+                         rng=task_rng((config.seed, TAG_BOOTSTRAP)),
+                         on_resample=None if progress is None else progress.update)
+    finally:
+        if progress is not None:
+            progress.close()
     data["tracks"] = list(ts.raced)
     text = markdown(data, f"Standings: {config.name}")
     if sources is not None:
