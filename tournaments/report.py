@@ -30,7 +30,7 @@ from arena.replay_html import PLAYER_CSS, PLAYER_SCRIPT, player
 from tournaments import config as config_lib
 from tournaments.errors import UserError
 from tournaments.ratings import brackets_note
-from tournaments.stages.common import read_json
+from tournaments.stages.common import fixed_starts_note, read_json
 from tracks.atomic import write_text_atomic
 
 #: The report's file name.
@@ -163,6 +163,9 @@ def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
                  f"{', '.join(map(_esc, unchanged))} kept the generalist it started from: no "
                  "evolved candidate did better on the selection's starts, so the two drive "
                  "alike and their figures are the same.</p>")
+    fixed = evaluation.get("fixed_start_tracks", [])
+    if fixed:
+        note += f"<p class='muted'>Starts: {_esc(fixed_starts_note(fixed))}.</p>"
     return "<table>" + "".join(rows) + "</table>" + note
 
 

@@ -123,6 +123,25 @@ def test_the_report_says_once_for_one_meeting(folder: Path, tmp_path: Path):
     assert "1 times" not in page and "1 races" not in page
 
 
+def test_the_report_names_tracks_whose_starts_are_all_the_pole(folder: Path, tmp_path: Path):
+    import shutil
+
+    page = (folder / "report.html").read_text(encoding="utf-8")
+    assert "no randomize ranges" not in page
+    copy = tmp_path / "t"
+    shutil.copytree(folder, copy)
+    path = copy / "evaluation.json"
+    evaluation = json.loads(path.read_text())
+    for names, line in ((["oval"], "Starts: oval gives no randomize ranges: every start there "
+                                   "is the pole, so its trials repeat one start."),
+                        (["oval", "classic"], "Starts: oval, classic give no randomize ranges: "
+                                              "every start there is the pole, so their trials "
+                                              "repeat one start.")):
+        evaluation["fixed_start_tracks"] = names
+        path.write_text(json.dumps(evaluation))
+        assert line in write_report(copy).read_text(encoding="utf-8")
+
+
 def test_the_report_can_be_rebuilt_and_copes_with_missing_stages(folder: Path, tmp_path: Path):
     before = write_report(folder).read_bytes()
     assert write_report(folder).read_bytes() == before

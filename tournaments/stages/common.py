@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -103,6 +103,13 @@ class Log:
 
     def bar(self, total: int, label: str) -> ProgressBar | None:
         return ProgressBar(total, label=label) if self.enabled else None
+
+
+def fixed_starts_note(names: Sequence[str]) -> str:
+    """What the evaluation says of tracks without ``randomize`` ranges (non-empty ``names``)."""
+    one = len(names) == 1
+    return (f"{', '.join(names)} {'gives' if one else 'give'} no randomize ranges: every start "
+            f"there is the pole, so {'its' if one else 'their'} trials repeat one start")
 
 
 def scoring_mode(name: str) -> Any:

@@ -23,6 +23,7 @@ from tournaments.stages.common import (
     FloatArray,
     Log,
     TrackSet,
+    fixed_starts_note,
     read_json,
     scoring_mode,
     write_json,
@@ -77,10 +78,7 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
     ]
     log(f"evaluation: {len(names)} drivers x {len(ts.names)} tracks x {e.trials} starts")
     if ts.fixed_starts:
-        one = len(ts.fixed_starts) == 1
-        log(f"evaluation: {', '.join(ts.fixed_starts)} {'gives' if one else 'give'} no "
-            f"randomize ranges: every start there is the pole, so {'its' if one else 'their'} "
-            "trials repeat one start")
+        log(f"evaluation: {fixed_starts_note(ts.fixed_starts)}")
     checkpoints = np.array([ts.checkpoints[t] for t in ts.names], dtype=np.float64)
     bar = log.bar(len(todo), "evaluation") if todo else None
     done = 0
