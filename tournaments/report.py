@@ -216,10 +216,15 @@ def _generalist_plot(history: np.ndarray, path: Path) -> Path:
     ax = fig.subplots()
     ax.plot(history[:, 0], history[:, 2], color="#c81e3c", label="best")
     ax.plot(history[:, 0], history[:, 3], color="#1e6ec8", label="mean")
+    span = max(float(history[-1, 0] - history[0, 0]), 1.0)
+    last, row = -np.inf, 0  # labels within 4% of the width of each other go a row lower
     for g, now, before in zip(history[1:, 0], history[1:, 1], history[:-1, 1], strict=True):
         if now != before:
             ax.axvline(g, color="#888", linestyle="--", linewidth=0.8)
-            ax.text(g, ax.get_ylim()[1], f" {int(now)}", va="top", fontsize=7, color="#555")
+            row = row + 1 if g - last < 0.04 * span else 0
+            last = g
+            ax.text(g, 1.0 - 0.07 * (row % 8), f" {int(now)}", va="top", fontsize=7,
+                    color="#555", transform=ax.get_xaxis_transform())
     ax.set_xlabel("generation")
     ax.set_ylabel("laps (mean over tracks in use)")
     ax.set_title("generalist; dashed: a track added (tracks in use)", fontsize=9)
