@@ -177,7 +177,8 @@ def test_tournament_quiet_reaches_ray(monkeypatch: pytest.MonkeyPatch, tmp_path:
     assert main([*argv, str(tmp_path / "u")]) == 2
     assert [i["logging_level"] for i in fake.inits] == [logging.WARNING, logging.INFO]
     err = capsys.readouterr().err.splitlines()
-    assert err == ["--address a local instance: cannot start or join Ray (no Ray here)"] * 2
+    assert err == ["racearena tournament: --address a local instance: cannot start or join Ray "
+                   "(no Ray here)"] * 2
 
 
 def _tournament(tmp: Path, backend) -> Path:

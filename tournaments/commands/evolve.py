@@ -381,7 +381,10 @@ def run(args: argparse.Namespace) -> int:
                 start_genome(config, make_controller(resolve_options(config, loaded)))
             except ValueError as err:
                 raise UserError(f"racearena evolve: --start {args.start}: {err}") from None
-    backend = make_backend(args.backend)
+    try:
+        backend = make_backend(args.backend)
+    except UserError as err:  # its options, named as the other commands' are
+        raise UserError(f"racearena evolve: {err}") from None
     if backend.device == "cuda":
         _check_cuda(config if args.resume is None else stored)
     if start is not None and args.resume is None:

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import note_first_run, resumable
+from tournaments.commands import check_range, note_first_run, resumable
 from tournaments.errors import UserError
 
 
@@ -75,10 +76,13 @@ def register(subparsers: Any) -> None:
 
 def table1(args: argparse.Namespace) -> int:
     """``racearena reproduce table1 ...``."""
-    from tournaments.reproduce import ROW_IDS, TableConfig, reproduce_table1
+    from tournaments.commands.evolve import COUNTS
+    from tournaments.reproduce import MAX_RUNS, ROW_IDS, TableConfig, reproduce_table1
 
     rows = _names(args.rows, ROW_IDS, "rows") if args.rows is not None else ROW_IDS
     regimes = _names(args.regimes, ("fixed", "random"), "regimes")
+    for name, (low, high) in {**COUNTS, "runs": (1, MAX_RUNS), "jobs": (1, math.inf)}.items():
+        check_range("reproduce", name, getattr(args, name), low, high)  # evolve's bounds
     cpus = os.cpu_count() or 1
     if args.jobs > cpus:
         raise UserError(f"racearena reproduce: --jobs {args.jobs} is more than the {cpus} CPUs")

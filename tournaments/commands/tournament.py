@@ -119,8 +119,11 @@ def run(args: argparse.Namespace) -> int:
         folder = args.out
         cfg = _config(args)
     source = str(args.config) if args.config is not None and args.resume is None else None
-    backend = make_backend(args.backend, jobs=args.jobs, address=args.address,
-                           quiet=args.quiet)
+    try:
+        backend = make_backend(args.backend, jobs=args.jobs, address=args.address,
+                               quiet=args.quiet)
+    except UserError as err:  # its options, named as the other commands' are
+        raise UserError(f"racearena tournament: {err}") from None
     if backend.device == "cuda":
         named = (folder / CONFIG_FILE if args.resume is not None else
                  source if source is not None else "default.yaml")
