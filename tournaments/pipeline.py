@@ -152,6 +152,8 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
     folder = Path(out)
     path = folder / CONFIG_FILE
     if resume:
+        if folder.exists() and not folder.is_dir():
+            raise UserError(f"{folder}: not a folder, so it holds no tournament to resume")
         if not path.is_file():
             raise UserError(f"{folder}: no tournament to resume ({CONFIG_FILE} missing)")
         try:

@@ -353,6 +353,10 @@ def test_folders_are_guarded(tmp_path: Path, finished: Path,
         run_tournament(C.TournamentConfig(), finished, progress=False)
     with pytest.raises(UserError, match="no tournament to resume"):
         prepare(C.TournamentConfig(), tmp_path / "none", resume=True)
+    (tmp_path / "t.yaml").write_text("name: x\n")
+    with pytest.raises(UserError, match="t.yaml: not a folder, so it holds no tournament to "
+                                        "resume$"):
+        prepare(C.TournamentConfig(), tmp_path / "t.yaml", resume=True)
 
 
 def test_a_taken_folder_is_refused_in_the_callers_words(
