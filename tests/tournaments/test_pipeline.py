@@ -228,6 +228,15 @@ class _Flaky(SerialBackend):
             yield fn(task)
 
 
+def _interrupted(tmp_path: Path, budget: int) -> tuple[C.TournamentConfig, Path]:
+    """The tiny tournament in ``tmp_path / "out"``, interrupted after ``budget`` tasks."""
+    cfg = _config(tmp_path)
+    out = tmp_path / "out"
+    with pytest.raises(_Interrupted):
+        run_tournament(cfg, out, backend=_Flaky(budget), progress=False)
+    return cfg, out
+
+
 @pytest.mark.parametrize("budget", [1, 5, 7, 9])
 def test_an_interrupted_tournament_resumes_to_the_same_result(finished: Path, tmp_path: Path,
                                                               budget: int):
@@ -235,10 +244,7 @@ def test_an_interrupted_tournament_resumes_to_the_same_result(finished: Path, tm
     # selection of the specialists, the evaluation, one per raced track. Interrupted after
     # 1: in the generalist; 5: in the specialists; 7: before the evaluation; 9: between
     # the raced tracks.
-    cfg = _config(tmp_path)
-    out = tmp_path / "out"
-    with pytest.raises(_Interrupted):
-        run_tournament(cfg, out, backend=_Flaky(budget), progress=False)
+    cfg, out = _interrupted(tmp_path, budget)
     assert not (out / "report.html").exists()
     before = json.loads((out / "summary.json").read_text()) if budget > 4 else {}
     summary = run_tournament(cfg, out, resume=True, progress=False)
@@ -257,10 +263,7 @@ def test_an_interrupted_evolution_stage_keeps_its_generations(
     # Checkpoints paced an hour apart: on disk only the first generation, until the
     # interruption writes the generations done (two of the generalist's three).
     monkeypatch.setattr(checkpoints, "CHECKPOINT_SECONDS", 3600.0)
-    cfg = _config(tmp_path)
-    out = tmp_path / "out"
-    with pytest.raises(_Interrupted):
-        run_tournament(cfg, out, backend=_Flaky(2), progress=False)
+    cfg, out = _interrupted(tmp_path, 2)
     state = load_state(out / "generalist" / "checkpoint.npz")
     assert int(state["generation"]) == 2
     history = (out / "generalist" / "history.csv").read_text().splitlines()
@@ -275,10 +278,7 @@ def test_an_interrupted_evaluation_keeps_its_finished_rounds(
         finished: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     # One driver a round: 7 tasks of evolution, then one task a driver; interrupted after 2.
     monkeypatch.setattr(evaluation_stage, "ROUND_CAR_STEPS", 1)
-    cfg = _config(tmp_path)
-    out = tmp_path / "out"
-    with pytest.raises(_Interrupted):
-        run_tournament(cfg, out, backend=_Flaky(9), progress=False)
+    cfg, out = _interrupted(tmp_path, 9)
     kept = sorted(p.name for p in (out / "evaluation").iterdir())
     assert kept == ["generalist.json", "specialist-classic.json"]
     assert not (out / "evaluation.json").exists()
@@ -354,8 +354,8 @@ def test_folders_are_guarded(tmp_path: Path, finished: Path,
     with pytest.raises(UserError, match="no tournament to resume"):
         prepare(C.TournamentConfig(), tmp_path / "none", resume=True)
     (tmp_path / "t.yaml").write_text("name: x\n")
-    with pytest.raises(UserError, match="t.yaml: not a folder, so it holds no tournament to "
-                                        "resume$"):
+    with pytest.raises(UserError, match=r"t\.yaml: not a folder, so it holds no tournament "
+                                        r"to resume$"):
         prepare(C.TournamentConfig(), tmp_path / "t.yaml", resume=True)
 
 
