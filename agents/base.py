@@ -60,7 +60,8 @@ MAX_SIGMA = 1000.0
 def shown(value: Any, limit: int = 40) -> str:
     """``repr(value)`` cut to ``limit`` characters (a 4,000-digit number from a file stays one
     short line in a message)."""
-    if isinstance(value, int) and value.bit_length() > 128:  # repr may refuse 4,300 digits
+    if isinstance(value, int) and value.bit_length() > 128:  # over 39 digits (repr refuses
+        # 4,300 and more)
         return "a very large integer"
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
@@ -85,23 +86,32 @@ def _field_types(params_cls: Any) -> tuple[tuple[str, Any], ...]:
     return tuple((f.name, hints[f.name]) for f in dataclasses.fields(params_cls))
 
 
-def _typed(kind: str, name: str, expected: Any, value: Any) -> Any:
-    """``value`` as the field type ``expected`` (bool, int or float) wants it: numpy scalars
-    become Python ones and ints are accepted for floats; nothing else is converted."""
-    if expected is bool:
-        ok = isinstance(value, bool | np.bool_)
-    elif expected is int:
-        ok = isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
-    elif expected is float:
-        ok = (isinstance(value, int | float | np.integer | np.floating)
-              and not isinstance(value, bool | np.bool_))
-    else:  # pragma: no cover - every parameter field is bool, int or float
-        raise TypeError(f"{kind}: option {name} has unsupported type {expected}")
+def plain_scalar(value: Any, expected: type) -> Any:
+    """``value`` as the Python ``bool``, ``int`` or ``float`` that ``expected`` is, numpy
+    scalars converted (``np.int64(6)`` -> ``6``); an int is a float too, a bool no number.
+
+    Raises:
+        TypeError: ``value`` is not such a scalar.
+        OverflowError: an int beyond float64's range, for a float.
+    """
+    number = isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+    ok = {bool: isinstance(value, bool | np.bool_), int: number,
+          float: number or isinstance(value, float | np.floating)}.get(expected)
+    if ok is None:  # pragma: no cover - the callers' fields are bool, int or float
+        raise TypeError(f"unsupported type {expected}")
     if not ok:
-        raise ValueError(f"{kind}: option {name} must be {expected.__name__}, got "
-                         f"{shown(value)}")
+        raise TypeError(f"not a {expected.__name__}")
+    return expected(value)
+
+
+def _typed(kind: str, name: str, expected: Any, value: Any) -> Any:
+    """``value`` as the field type ``expected`` (bool, int or float) wants it
+    (:func:`plain_scalar`), or a one-line error naming the kind and the option."""
     try:
-        return expected(value)
+        return plain_scalar(value, expected)
+    except TypeError:
+        raise ValueError(f"{kind}: option {name} must be {expected.__name__}, got "
+                         f"{shown(value)}") from None
     except OverflowError:
         raise ValueError(f"{kind}: option {name} is beyond float64's range") from None
 

@@ -289,7 +289,8 @@ def _check_evolution(c: GeneralistConfig | SpecialistsConfig) -> None:
     _at_least(c, "finalists", 1)
     if c.finalists > c.population:
         default = next(f.default for f in dataclasses.fields(c) if f.name == "finalists")
-        hint = " (the default; give finalists too)" if c.finalists == default else ""
+        hint = f"; the default finalists is {default}: give finalists too" if (
+            c.finalists == default) else ""
         raise _FieldError("finalists", f"must be at most the population ({c.population}), got "
                                        f"{c.finalists}{hint}")
     if not c.sigma0 > 0.0:

@@ -217,8 +217,8 @@ def evaluate(
             track's ``randomize`` ranges, the same K poses for every individual.
         steps: steps of each trial (the paper: 500).
         scoring: ``"paper"`` (aim points, the reproduction) or ``"gates"`` (along the track);
-            None: :func:`default_scoring` of the tracks' names (``paper`` on ``classic``
-            alone, ``gates`` otherwise, as ``racearena evolve`` chooses).
+            None: :func:`default_scoring` of the tracks' names (``paper`` when the one
+            track is named ``classic``, ``gates`` otherwise).
         rng: the source of the random starts (one draw of (K, T, 3) offsets; unused when
             ``start="fixed"``).
         device: ``"cuda"``: the trials run on the CUDA device (:mod:`arena.gpu`; the same

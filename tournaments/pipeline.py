@@ -116,16 +116,11 @@ def _check_inputs(config: TournamentConfig, folder: Path) -> None:
     """A resumed tournament reads the files it started with, or it says which changed.
 
     Raises:
-        UserError: a track or driver file differs from the one the tournament started with,
-            or ``inputs.json`` is missing from a folder where stages ran.
+        UserError: a track or driver file differs from the one the tournament started with.
     """
     path = folder / INPUTS_FILE
-    if not path.is_file():
-        if {p.name for p in folder.iterdir()} <= {CONFIG_FILE}:  # stopped between the writes
-            write_json(path, {"sha256": _fingerprints(config)})  # nothing read them yet
-            return
-        raise UserError(f"{path}: missing, so the track and driver files the tournament read "
-                        "cannot be checked; restore it, or start a new tournament")
+    if not path.is_file():  # recorded anew, with a warning, by run_tournament
+        return
     started = read_json(path, sha256=dict)["sha256"]
     now = _fingerprints(config)
     for field, file in input_files(config):
@@ -164,8 +159,8 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
         return stored
     check_new(folder, CONFIG_FILE, "tournament", python=not command_line)
     folder.mkdir(parents=True, exist_ok=True)
-    # The config first: a folder stopped between the two resumes and records its inputs
-    # then, where inputs.json alone would make it neither new nor resumable.
+    # The config first: a folder stopped between the two resumes (and records its inputs
+    # then), where inputs.json alone would make it neither new nor resumable.
     write_json(path, config.to_json())
     write_json(folder / INPUTS_FILE, {"sha256": _fingerprints(config)})
     return config
@@ -215,6 +210,12 @@ def run_tournament(
     with exclusive(folder, new, python=not command_line):  # one at a time
         if not resume:
             prepare(config, folder, command_line=command_line)
+        elif not (folder / INPUTS_FILE).is_file():  # stopped before it was written, or lost
+            Log(progress).warning(
+                f"racearena tournament: warning: {folder / INPUTS_FILE}: missing, so whether "
+                "the track and driver files changed since the tournament started cannot be "
+                "told; it goes on with them as they are now, recorded anew")
+            write_json(folder / INPUTS_FILE, {"sha256": _fingerprints(config)})
         return _run_stages(config, folder, ts, backend or SerialBackend(), progress, stop_after)
 
 

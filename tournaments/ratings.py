@@ -215,7 +215,9 @@ def _fmt(value: Any, digits: int) -> str:
 def brackets_note(data: Mapping[str, Any]) -> str:
     """What the brackets of the standings' tables are (``brackets: 95% bootstrap intervals
     over 200 resamples of the races``), or that there are none."""
-    if not data["bootstrap"] or not data["races"]:
+    if not data["races"]:
+        return "no brackets: no races"
+    if not data["bootstrap"]:
         return "no brackets: no bootstrap resamples"
     pct = round(100 * float(data["confidence"]))
     return (f"brackets: {pct}% bootstrap intervals over {data['bootstrap']} resamples of the "

@@ -37,7 +37,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 
 import tracks as tracks_lib
-from agents.base import Controller, Driver
+from agents.base import Controller, Driver, plain_scalar
 from agents.files import save_driver
 from agents.registry import controller_from_options
 from tournaments.checkpoints import HistoryFile, PacedCheckpoint
@@ -199,14 +199,15 @@ class RunConfig:
                     raise ValueError("start must be a list of finite numbers (a genome)")
                 object.__setattr__(self, name, tuple(float(v) for v in value))
             elif name in _INTEGER_FIELDS:
-                if isinstance(value, bool) or not isinstance(value, int | np.integer):
-                    raise ValueError(f"{name} must be an integer, got {value!r}")
-                object.__setattr__(self, name, int(value))
+                try:
+                    object.__setattr__(self, name, plain_scalar(value, int))
+                except TypeError:
+                    raise ValueError(f"{name} must be an integer, got {value!r}") from None
             else:  # fitness_noise, sigma0
-                if isinstance(value, bool) or not isinstance(
-                        value, int | float | np.integer | np.floating):
-                    raise ValueError(f"{name} must be a real number, got {value!r}")
-                object.__setattr__(self, name, float(value))
+                try:
+                    object.__setattr__(self, name, plain_scalar(value, float))
+                except (TypeError, OverflowError):
+                    raise ValueError(f"{name} must be a real number, got {value!r}") from None
 
     @property
     def scoring_mode(self) -> ScoringName:

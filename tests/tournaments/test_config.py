@@ -90,7 +90,7 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
         ("driver: {hidden: -3}", "t.yaml: driver.hidden: must lie in 1..1000, got -3"),
         ("driver: {max_reach: 0}", "t.yaml: driver.max_reach: must be a finite number > 0"),
         ("generalist: {population: 3}", "t.yaml: generalist.finalists: must be at most the "
-         "population (3), got 4 (the default; give finalists too)"),
+         "population (3), got 4; the default finalists is 4: give finalists too"),
         ("driver: {evolve_sensors: true}", "t.yaml: driver.evolve_sensors: is set by each stage"),
         ("tracks: {training: [a, a]}", "t.yaml: tracks.training: 'a' appears twice"),
         ("tracks: {training: [a], heldout: [a]}",

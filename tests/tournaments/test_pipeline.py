@@ -292,9 +292,14 @@ def test_evaluation_rounds_hold_enough_work() -> None:
         def __init__(self, cars: int) -> None:
             self.cars, self.steps = cars, 1_000
 
-    rounds = evaluation_stage._rounds([Task(c) for c in (6_000, 4_000, 20_000, 1, 2)])
+    tasks = [Task(c) for c in (6_000, 4_000, 20_000, 1, 2)]
+    rounds = evaluation_stage._rounds(tasks, 1)
     assert [list(r) for r in rounds] == [[0, 1], [2], [3, 4]]  # 10 M, 20 M, the rest
-    assert evaluation_stage._rounds([]) == []
+    # two workers: at least 20 M and two drivers a round, so that both have work
+    assert [list(r) for r in evaluation_stage._rounds(tasks, 2)] == [[0, 1, 2], [3, 4]]
+    assert [list(r) for r in evaluation_stage._rounds([Task(10**5)] * 5, 3)] == [
+        [0, 1, 2], [3, 4]]  # 100 M each, but three drivers for three workers
+    assert evaluation_stage._rounds([], 1) == []
 
 
 def test_resuming_a_finished_stage_adds_no_time(tmp_path: Path):
@@ -589,20 +594,24 @@ def test_a_resumed_tournament_reads_the_files_it_started_with(tmp_path: Path):
     track.write_bytes(track_text)
     run_tournament(cfg, out, resume=True, progress=False, stop_after="specialists")
     assert (out / "drivers" / "specialist-oval.json").is_file()
-    inputs = (out / "inputs.json").read_bytes()
-    (out / "inputs.json").unlink()  # with it gone, a changed file could no longer be seen
-    with pytest.raises(UserError, match=r"inputs.json: missing, so the track and driver files "
-                                        r"the tournament read cannot be checked; restore it"):
-        run_tournament(cfg, out, resume=True, progress=False)
-    (out / "inputs.json").write_bytes(inputs)
-    run_tournament(cfg, out, resume=True, progress=False, stop_after="specialists")
 
 
-def test_a_tournament_stopped_before_it_recorded_its_inputs_records_them(tmp_path: Path):
+def test_a_tournament_without_its_inputs_record_says_so_and_records_them(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    """As after a stop between config.json and inputs.json (or a lost inputs.json): a
+    resume cannot tell whether the files changed, says so, and records them as they are."""
     cfg = _config(tmp_path)
     out = tmp_path / "out"
     prepare(cfg, out)
     recorded = (out / "inputs.json").read_bytes()
-    (out / "inputs.json").unlink()  # as if stopped between config.json and inputs.json
-    prepare(cfg, out, resume=True)
+    (out / "inputs.json").unlink()
+    (out / ".inputs.json.abcd1234.tmp").write_text("{")  # an interrupted write's leftover
+    run_tournament(cfg, out, resume=True, progress=True, stop_after="generalist")
+    first = capsys.readouterr().err.splitlines()[0]
+    assert first == (f"racearena tournament: warning: {out / 'inputs.json'}: missing, so "
+                     "whether the track and driver files changed since the tournament "
+                     "started cannot be told; it goes on with them as they are now, recorded "
+                     "anew")
     assert (out / "inputs.json").read_bytes() == recorded
+    run_tournament(cfg, out, resume=True, progress=True, stop_after="generalist")
+    assert "warning" not in capsys.readouterr().err

@@ -95,3 +95,5 @@ def test_unknown_entrants_are_refused_and_markdown_lists_everyone():
     bare = markdown(standings([_race(["a", "b"])], ["a", "b"], bootstrap=0,
                               rng=np.random.default_rng(0)), "T")
     assert "; no brackets: no bootstrap resamples." in bare and "[" not in bare
+    none = markdown(standings([], ["a", "b"], bootstrap=10, rng=np.random.default_rng(0)), "T")
+    assert "0 races;" in none and "; no brackets: no races." in none

@@ -199,7 +199,7 @@ def test_generate_replaces_another_track_only_with_force(tmp_path, capsys):
     mine = tmp_path / "mine.yaml"
     mine.write_text(tracks.load("oval").to_yaml(), encoding="utf-8")
     assert main(["tracks", "generate", "--seed", "1", "--out", str(mine)]) == 2
-    assert capsys.readouterr().err == (f"{mine}: exists and holds another track (a track file "
+    assert capsys.readouterr().err == (f"{mine}: exists and is not this track (a track file "
                                        "may be someone's work, or a tournament's input); add "
                                        "--force to replace it\n")
     assert tracks.load(str(mine)) == tracks.load("oval")

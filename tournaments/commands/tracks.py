@@ -70,7 +70,7 @@ def register(subparsers: Any) -> None:
                    help="range of the number of control points (default 8 14)")
     p.add_argument("--name", help="track name (default generated-SEED)")
     p.add_argument("--force", action="store_true",
-                   help="replace an --out file that holds another track")
+                   help="replace an --out file that holds something else")
     p.set_defaults(func=generate)
 
 
@@ -245,7 +245,7 @@ def generate(args: argparse.Namespace) -> int:
         sys.stdout.write(text)
         return 0
     if args.out.is_file() and not args.force and _read_or_none(args.out) != text:
-        raise UserError(f"{args.out}: exists and holds another track (a track file may be "
+        raise UserError(f"{args.out}: exists and is not this track (a track file may be "
                         "someone's work, or a tournament's input); add --force to replace it")
     try:
         write_text_atomic(args.out, text)

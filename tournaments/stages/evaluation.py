@@ -32,8 +32,8 @@ from tournaments.stages.common import (
 #: The first claim holds when the specialists beat the generalist on at least this fraction
 #: of the training tracks.
 SPECIALIST_TRACKS_FRACTION = 0.75
-#: Car-steps of the evaluation between two saves of its drivers' results: about 3 s on two
-#: cores, and the whole stage of the default tournament in one round.
+#: Car-steps a worker of the evaluation between two saves of its drivers' results: about 3 s
+#: on two cores, and the whole stage of the default tournament in one round.
 ROUND_CAR_STEPS = 10_000_000
 
 
@@ -46,15 +46,16 @@ def _stats(values: FloatArray) -> dict[str, float | int]:
             "completed": float(np.mean(v >= 1.0)) if n else 0.0}
 
 
-def _rounds(groups: Sequence[EvalTask]) -> list[range]:
-    """The drivers' tasks in consecutive rounds of at least :data:`ROUND_CAR_STEPS` of work
-    (the last may hold less), so that an interrupted evaluation keeps its finished rounds and
-    the bar moves; the fitness does not depend on the rounds (every task draws its own
-    starts from its seed)."""
+def _rounds(groups: Sequence[EvalTask], workers: int) -> list[range]:
+    """The drivers' tasks in consecutive rounds, each of at least ``workers`` drivers and
+    :data:`ROUND_CAR_STEPS` of work a worker (the last may hold less): an interrupted
+    evaluation keeps its finished rounds, and every round can keep every worker busy (a
+    driver is one individual, which no worker shares). The fitness does not depend on the
+    rounds: every task draws its own starts from its seed."""
     rounds, first, work = [], 0, 0
     for i, g in enumerate(groups):
         work += g.cars * g.steps
-        if work >= ROUND_CAR_STEPS:
+        if work >= ROUND_CAR_STEPS * workers and i + 1 - first >= workers:
             rounds.append(range(first, i + 1))
             first, work = i + 1, 0
     if first < len(groups):
@@ -81,18 +82,20 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
         log(f"evaluation: {fixed_starts_note(ts.fixed_starts)}")
     checkpoints = np.array([ts.checkpoints[t] for t in ts.names], dtype=np.float64)
     bar = log.bar(len(todo), "evaluation") if todo else None
-    done = 0
+    done = 0  # drivers saved
     try:
-        for part in _rounds(groups):  # each round's drivers saved before the next begins
-            for fit in evaluate_groups(backend, [groups[i] for i in part]):
+        for part in _rounds(groups, max(1, int(backend.workers))):
+            def tick(batches: int, of: int, before: int = done, part: range = part) -> None:
+                if bar is not None:  # drivers done, as far as the round's batches tell
+                    bar.update(before + len(part) * batches // of)
+
+            for fit in evaluate_groups(backend, [groups[i] for i in part], on_task=tick):
                 per_trial = fit.per_trial[0] / checkpoints
                 write_json(folder / f"{todo[done]}.json", {
                     "laps": {t: per_trial[:, j].tolist() for j, t in enumerate(ts.names)},
                     "car_steps": fit.car_steps,
                 })
-                done += 1
-            if bar is not None:
-                bar.update(done)
+                done += 1  # each round's drivers saved before the next round begins
     finally:
         if bar is not None:
             bar.close()
