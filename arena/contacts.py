@@ -128,11 +128,11 @@ def resolve(
     """Resolve every car-to-car contact of the step (and the wall contacts that this causes).
 
     Each pass finds the overlapping pairs (separating axis test) and resolves them one after
-    the other in the order of :attr:`World.pairs`, so each impulse sees the velocities the
-    previous ones left (pairs that share no car do not affect each other, so this is the same
-    as resolving rounds of pairs that share no car); then it pushes the moved cars out of
-    walls. A car held against a wall (its wall normal opposes the push) does not yield: the
-    other car makes the whole separation. Passes stop when nothing overlaps, at most
+    the other in the order of :attr:`World.pairs` (lexicographic in the car indices), so each
+    impulse sees the velocities the previous ones left and, with three or more cars in
+    contact, the order of the cars matters (``docs/rules.md``, "Crowds"); then it pushes the
+    moved cars out of walls. A car held against a wall (its wall normal opposes the push) does
+    not yield: the other car makes the whole separation. Passes stop when nothing overlaps, at most
     ``car_contact_iterations``. Cars that still overlap then (a jam: cars wedged into a
     narrowing, many cars pushing into a corner) go back to where they were at the start of
     the step, and so do the cars that this makes them overlap, until nothing does; then each

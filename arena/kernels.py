@@ -964,9 +964,9 @@ def resolve_cars(
 ):
     """Every car-to-car contact of a step, in place (see :func:`arena.contacts.resolve`).
 
-    Each pass resolves the overlapping pairs one after the other in the order of ``pairs``
-    (each sees the velocities the ones before it left; pairs that share no car commute, so
-    this is the order of rounds of pairs that share no car), then settles the moved cars
+    Each pass resolves the overlapping pairs one after the other in the order of ``pairs``,
+    lexicographic in the car indices (each sees the velocities the ones before it left, so
+    with three or more cars in contact the order of the cars matters), then settles the moved cars
     against walls (:func:`settle_pushed`, from where each stood before the pass). What still
     overlaps after ``car_contact_iterations`` passes is a jam, which :func:`move_jams` moves
     as one body.

@@ -311,3 +311,46 @@ def test_scripted_cars_in_a_crowded_race_all_finish():
         state = step(world, state, driver.act(state))
     assert state.car_hits.sum() > 50
     assert state.finished.all()
+
+
+def test_two_cars_come_out_the_same_whichever_index_each_has(open_box):
+    """The sequential solver's order shows only with three or more cars in contact
+    (docs/rules.md, "Crowds")."""
+    rng = np.random.default_rng(5)
+    world = _pair_world(open_box)
+    checked = 0
+    for _ in range(60):
+        a = np.array([500.0, 500.0, rng.uniform(-np.pi, np.pi)])
+        angle, gap = rng.uniform(-np.pi, np.pi), rng.uniform(12.0, 22.0)
+        b = np.array([500 + gap * np.cos(angle), 500 + gap * np.sin(angle),
+                      rng.uniform(-np.pi, np.pi)])
+        speed = rng.uniform(2.0, 7.0, 2)
+        poses = np.stack([a, b])
+        vel = np.stack([speed * np.cos(poses[:, 2]), speed * np.sin(poses[:, 2])], axis=1)
+        runs = []
+        for order in ([0, 1], [1, 0]):
+            start = reset(world, np.random.default_rng(0), poses=poses[order])
+            start = start.replace(vx=vel[order, 0].copy(), vy=vel[order, 1].copy())
+            after = step(world, start, np.full(2, 7))
+            back = np.argsort(order)
+            runs.append((np.stack([after.x, after.y, after.heading, after.vx, after.vy,
+                                   after.omega])[:, back], after.car_hits[back]))
+        np.testing.assert_array_equal(runs[0][0], runs[1][0])
+        checked += int(runs[0][1].sum() > 0)
+    assert checked >= 10  # enough of them touched
+
+
+def test_three_cars_in_one_contact_depend_on_their_order(open_box):
+    """A car at rest struck from both sides at once: the pair resolved first bounces
+    harder, so the middle car is pushed away from the lower-indexed striker."""
+    world = make_world(open_box, race_id=[0, 0, 0], params=SimParams(collisions=True))
+    poses = np.array([[478.0, 500.0, 0.0], [500.0, 500.0, 0.0], [522.0, 500.0, np.pi]])
+    vx = np.array([7.0, 0.0, -7.0])
+    middle = {}
+    for order in ([0, 1, 2], [2, 1, 0]):
+        start = reset(world, np.random.default_rng(0), poses=poses[order])
+        after = step(world, start.replace(vx=vx[order].copy()), np.full(3, 4))
+        middle[order[0]] = after.vx[1]
+        np.testing.assert_allclose(after.vx.sum(), 0.0, atol=1e-12)  # momentum kept
+    assert middle[0] > 0.1 and middle[2] < -0.1  # away from car 0, then from car 2
+    assert middle[0] == -middle[2]  # the same hit, mirrored
