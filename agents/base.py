@@ -57,11 +57,11 @@ MAX_HORIZON = 1_000_000
 MAX_SIGMA = 1000.0
 
 
-def shown(value: Any, limit: int = 40) -> str:
-    """``repr(value)`` cut to ``limit`` characters (a 4,000-digit number from a file stays one
-    short line in a message)."""
-    if isinstance(value, int) and value.bit_length() > 128:  # over 39 digits (repr refuses
-        # 4,300 and more)
+def short_repr(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters, and "a very large integer" for an int of
+    more than 128 bits (39 digits; repr refuses 4,300 and more), so that a value from a file
+    stays one short line in a message."""
+    if isinstance(value, int) and value.bit_length() > 128:
         return "a very large integer"
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
@@ -75,7 +75,7 @@ def check_option(kind: str, name: str, value: float, low: float, high: float) ->
     """
     if not low <= value <= high:
         span = "..".join(f"{b:g}" if isinstance(b, float) else str(b) for b in (low, high))
-        raise ValueError(f"{kind}: {name} must lie in {span}, got {shown(value)}")
+        raise ValueError(f"{kind}: {name} must lie in {span}, got {short_repr(value)}")
 
 
 @functools.cache
@@ -111,7 +111,7 @@ def _typed(kind: str, name: str, expected: Any, value: Any) -> Any:
         return plain_scalar(value, expected)
     except TypeError:
         raise ValueError(f"{kind}: option {name} must be {expected.__name__}, got "
-                         f"{shown(value)}") from None
+                         f"{short_repr(value)}") from None
     except OverflowError:
         raise ValueError(f"{kind}: option {name} is beyond float64's range") from None
 

@@ -159,8 +159,9 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
         return stored
     check_new(folder, CONFIG_FILE, "tournament", python=not command_line)
     folder.mkdir(parents=True, exist_ok=True)
-    # The config first: a folder stopped between the two resumes (and records its inputs
-    # then), where inputs.json alone would make it neither new nor resumable.
+    # The config first: a folder stopped between the two is resumed (and its inputs recorded
+    # then, by run_tournament), where inputs.json alone would make it neither new nor
+    # resumable.
     write_json(path, config.to_json())
     write_json(folder / INPUTS_FILE, {"sha256": _fingerprints(config)})
     return config
