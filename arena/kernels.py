@@ -585,12 +585,17 @@ def substeps_car(
 ):
     """The sub-stepped move of one car near a wall; each sub-step follows its own speed.
 
+    A car that its settling against the walls leaves inside one (pushed from wall to wall, in
+    a pocket about as deep as the car is long) stays where it started the step, at rest: its
+    start was clear of the walls.
+
     Returns:
         x, y, heading, vx, vy, omega, touched a wall, the last contact normal x, y.
     """
     reach = kt[REACH]
     limit = kt[MAX_SUBSTEP_TRAVEL]
     passes = int(kt[PASSES_PER_SUBSTEP])
+    x0, y0, heading0 = x, y, heading
     remaining = 1.0
     touched = False
     unsettled = False
@@ -614,13 +619,29 @@ def substeps_car(
             if hit:
                 wnx, wny = nx, ny
     if unsettled:  # wedged between walls: settle it before the step ends
-        x, y, vx, vy, omega, hit, nx, ny, _ = settle_car_call(
+        x, y, vx, vy, omega, hit, nx, ny, still = settle_car_call(
             kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
             int(kt[CONTACT_ITERATIONS]), True,
         )
         if hit:
             wnx, wny = nx, ny
+        if still and wall_depth_call(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x,
+                                     y, heading) > kt[CONTACT_TOLERANCE]:
+            x, y, heading, vx, vy, omega = x0, y0, heading0, 0.0, 0.0, 0.0
     return x, y, heading, vx, vy, omega, touched, wnx, wny
+
+
+@numba.njit(cache=True)
+def wall_depth_call(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading):
+    """How far the car reaches into a wall as :func:`push_out_car` measures it (its push out
+    less the skin it keeps), units; 0 or less: not at all. A call, for the rare car still
+    touching after it was settled."""
+    c = math.cos(heading)
+    s = math.sin(heading)
+    out_x, out_y, _, _, _, hit, _, _ = push_out_car(
+        kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, c, s, 0.0, 0.0, 0.0, False,
+    )
+    return length(out_x - x, out_y - y) - kt[CONTACT_SKIN] if hit else 0.0
 
 
 @numba.njit(cache=True)

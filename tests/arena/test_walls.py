@@ -155,6 +155,49 @@ def test_no_tunnelling_through_a_wall_of_the_least_thickness_the_loader_takes(de
     assert (state.wall_hits >= 1).mean() > 0.5  # most did reach the bar
 
 
+def test_a_pocket_one_car_long_keeps_cars_out_of_its_walls():
+    """A wall ending 20 units (the car's length) short of the border leaves a pocket that a
+    car driven in end first cannot fit: pushed from wall to wall, it ended steps a corner up
+    to 0.35 into one here (81 car-steps). A car that its settling leaves inside a wall, as
+    the distance field reads it, now stays where it started the step; what is left is the
+    field's own error near a wall's corner, under a quarter of a cell (0.17 in 37 car-steps
+    here). And no car is stuck for good."""
+    text = ("format: 1\nname: pocket\nsize: [320, 200]\nwalls:\n"
+            "  boundary: [[0, 0], [320, 0], [320, 200], [0, 200]]\n"
+            "  obstacles: [[[100, 20], [103, 20], [103, 180], [100, 180]]]\n"
+            "checkpoints: [[50, 100], [160, 190], [300, 100], [160, 10]]\n"
+            "checkpoint_radius: 20\nstart: [[30, 30, 0]]\n")
+    track = tracks.parse(text, source="pocket.yaml")
+    drivable = track.drivable_area()
+    rng = np.random.default_rng(3)
+    angle = rng.uniform(0.0, 2.0 * np.pi, 3000)  # about the wall's two ends, towards them
+    end = np.where(rng.random(3000) < 0.5, 180.0, 20.0)
+    distance = rng.uniform(14.0, 40.0, 3000)
+    x, y = 101.5 + distance * np.cos(angle), end + distance * np.sin(angle)
+    heading = angle + np.pi + rng.uniform(-0.4, 0.4, 3000)
+    bodies = shapely.buffer(car_polygons(x, y, heading), CONTACT_SKIN)
+    clear = shapely.covered_by(bodies, drivable)
+    x, y, heading = x[clear], y[clear], heading[clear]
+    n = x.size
+    world = make_world(track.compiled, n_cars=n)
+    state = reset(world, rng, poses=np.stack([x, y, heading], axis=1))
+    worst = 0.0
+    for speed in (5.0, 7.0, 40.0):
+        state = reset(world, rng, poses=np.stack([x, y, heading], axis=1))
+        state = state.replace(vx=speed * np.cos(heading), vy=speed * np.sin(heading))
+        for _ in range(25):
+            state = step(world, state, np.full(n, 7))
+            worst = max(worst, float(wall_depth(state_polygons(state), drivable).max()))
+    assert worst < 0.25
+    wedged, moved = state, np.zeros(n)
+    for action in range(9):  # none is stuck for good: some action held for 30 steps frees it
+        state = wedged
+        for _ in range(30):
+            state = step(world, state, np.full(n, action))
+        moved = np.maximum(moved, np.hypot(state.x - wedged.x, state.y - wedged.y))
+    assert moved.min() > 5.0
+
+
 def test_the_loader_refuses_a_wall_cars_would_pass():
     """Half the least thickness is refused, naming the obstacle: on the grid it would hold no
     cell centre at all."""
