@@ -586,8 +586,9 @@ def substeps_car(
     """The sub-stepped move of one car near a wall; each sub-step follows its own speed.
 
     A car that its settling against the walls leaves inside one (pushed from wall to wall, in
-    a pocket about as deep as the car is long) stays where it started the step, at rest: its
-    start was clear of the walls.
+    a pocket about as deep as the car is long) stays where it started the step, at rest, when
+    that start was clear of the walls (a car that started the step in one, placed so or left
+    there by other cars' pushes, moves on as before, to work its way out).
 
     Returns:
         x, y, heading, vx, vy, omega, touched a wall, the last contact normal x, y.
@@ -625,9 +626,13 @@ def substeps_car(
         )
         if hit:
             wnx, wny = nx, ny
-        if still and wall_depth_call(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x,
-                                     y, heading) > kt[CONTACT_TOLERANCE]:
+        tolerance = kt[CONTACT_TOLERANCE]
+        if (still and wall_depth_call(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x,
+                                      y, heading) > tolerance
+                and wall_depth_call(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x0,
+                                    y0, heading0) <= tolerance):
             x, y, heading, vx, vy, omega = x0, y0, heading0, 0.0, 0.0, 0.0
+            wnx = wny = 0.0  # no wall holds it there
     return x, y, heading, vx, vy, omega, touched, wnx, wny
 
 

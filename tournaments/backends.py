@@ -120,7 +120,7 @@ class CudaBackend(SerialBackend):
         from arena import gpu  # numba's CUDA target, loaded only when asked for
 
         if not gpu.available():
-            raise UserError("racearena: --backend cuda: no CUDA device here "
+            raise UserError("--backend cuda: no CUDA device here "
                             "(numba.cuda.is_available() is False)")
 
 

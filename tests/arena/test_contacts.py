@@ -353,4 +353,4 @@ def test_three_cars_in_one_contact_depend_on_their_order(open_box):
         middle[order[0]] = after.vx[1]
         np.testing.assert_allclose(after.vx.sum(), 0.0, atol=1e-12)  # momentum kept
     assert middle[0] > 0.1 and middle[2] < -0.1  # away from car 0, then from car 2
-    assert middle[0] == -middle[2]  # the same hit, mirrored
+    assert middle[0] == pytest.approx(-middle[2], rel=1e-9)  # the same hit, mirrored

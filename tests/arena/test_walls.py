@@ -158,7 +158,7 @@ def test_no_tunnelling_through_a_wall_of_the_least_thickness_the_loader_takes(de
 def test_a_pocket_one_car_long_keeps_cars_out_of_its_walls():
     """A wall ending 20 units (the car's length) short of the border leaves a pocket that a
     car driven in end first cannot fit: pushed from wall to wall, it ended steps a corner up
-    to 0.35 into one here (81 car-steps). A car that its settling leaves inside a wall, as
+    to 0.43 into one here (81 car-steps). A car that its settling leaves inside a wall, as
     the distance field reads it, now stays where it started the step; what is left is the
     field's own error near a wall's corner, under a quarter of a cell (0.17 in 37 car-steps
     here). And no car is stuck for good."""
@@ -180,7 +180,6 @@ def test_a_pocket_one_car_long_keeps_cars_out_of_its_walls():
     x, y, heading = x[clear], y[clear], heading[clear]
     n = x.size
     world = make_world(track.compiled, n_cars=n)
-    state = reset(world, rng, poses=np.stack([x, y, heading], axis=1))
     worst = 0.0
     for speed in (5.0, 7.0, 40.0):
         state = reset(world, rng, poses=np.stack([x, y, heading], axis=1))

@@ -260,7 +260,7 @@ def test_a_resumed_run_reads_the_tracks_it_started_on(
         (["evolve", "--controller", "sensor", "--steps", str(10**30)],
          "--steps must be 1..100000, got a very large number"),
         (["evolve", "--controller", "sensor", "--algorithm", "cmaes", "--sigma0", "inf"],
-         "sigma0 must be in (0, 1000], got inf"),
+         "racearena evolve: --sigma0 must be in (0, 1000], got inf"),
     ],
 )
 def test_bad_arguments(

@@ -606,8 +606,8 @@ def test_a_tournament_without_its_inputs_record_says_so_and_records_them(
     recorded = (out / "inputs.json").read_bytes()
     (out / "inputs.json").unlink()
     (out / ".inputs.json.abcd1234.tmp").write_text("{")  # an interrupted write's leftover
-    run_tournament(cfg, out, resume=True, progress=True, stop_after="generalist")
-    first = capsys.readouterr().err.splitlines()[0]
+    run_tournament(cfg, out, resume=True, progress=False, stop_after="generalist")
+    first = capsys.readouterr().err.splitlines()[0]  # a warning, even without progress
     assert first == (f"racearena tournament: warning: {out / 'inputs.json'}: missing, so "
                      "whether the track and driver files changed since the tournament "
                      "started cannot be told; it goes on with them as they are now, recorded "

@@ -184,7 +184,7 @@ def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         (["--population", "2000000"],
          "racearena reproduce: --population must be 3..1000000, got 2000000"),
         (["--steps", "1000000"], "racearena reproduce: --steps must be 1..100000, got 1000000"),
-        (["--sigma0", "inf"], "racearena reproduce: sigma0 must be in (0, 1000], got inf"),
+        (["--sigma0", "inf"], "racearena reproduce: --sigma0 must be in (0, 1000], got inf"),
         (["--jobs", "0"], "racearena reproduce: --jobs must be >= 1, got 0"),
         (["--seed", "-1"], "racearena reproduce: --seed must be >= 0, got -1"),
         (["--rows", ""], "racearena reproduce: --rows: unknown row ''"),

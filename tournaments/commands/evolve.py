@@ -16,8 +16,9 @@ from tournaments.commands import (
     note_first_run,
     quoted,
     resumable,
+    shown,
 )
-from tournaments.config import MAX_POPULATION, MAX_STEPS
+from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS
 from tournaments.errors import UserError
 from tournaments.folders import check_new
 
@@ -160,9 +161,21 @@ COUNTS = {"generations": (1, math.inf), "population": (3, MAX_POPULATION), "seed
           "steps": (1, MAX_STEPS)}
 
 
+def check_sigma0(command: str, sigma0: float | None) -> None:
+    """Refuse ``--sigma0`` outside (0, :data:`MAX_SIGMA0`] (NaN too); None passes.
+
+    Raises:
+        UserError: ``racearena COMMAND: --sigma0 must be in (0, 1000], got S``.
+    """
+    if sigma0 is not None and not 0.0 < sigma0 <= MAX_SIGMA0:
+        raise UserError(f"racearena {command}: --sigma0 must be in (0, {MAX_SIGMA0:g}], got "
+                        f"{shown(sigma0)}")
+
+
 def _check_counts(args: argparse.Namespace) -> None:
     for name, (low, high) in COUNTS.items():
         check_range("evolve", name, getattr(args, name), low, high)
+    check_sigma0("evolve", args.sigma0)
 
 
 def _check_genes(config: Any, loaded: list[Any]) -> None:

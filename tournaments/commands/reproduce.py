@@ -76,13 +76,14 @@ def register(subparsers: Any) -> None:
 
 def table1(args: argparse.Namespace) -> int:
     """``racearena reproduce table1 ...``."""
-    from tournaments.commands.evolve import COUNTS
+    from tournaments.commands.evolve import COUNTS, check_sigma0
     from tournaments.reproduce import MAX_RUNS, ROW_IDS, TableConfig, reproduce_table1
 
     rows = _names(args.rows, ROW_IDS, "rows") if args.rows is not None else ROW_IDS
     regimes = _names(args.regimes, ("fixed", "random"), "regimes")
     for name, (low, high) in {**COUNTS, "runs": (1, MAX_RUNS), "jobs": (1, math.inf)}.items():
         check_range("reproduce", name, getattr(args, name), low, high)  # evolve's bounds
+    check_sigma0("reproduce", args.sigma0)
     cpus = os.cpu_count() or 1
     if args.jobs > cpus:
         raise UserError(f"racearena reproduce: --jobs {args.jobs} is more than the {cpus} CPUs")

@@ -97,9 +97,9 @@ class Log:
             self.enabled = write(sys.stderr, f"tournament: {text}\n")
 
     def warning(self, text: str) -> None:
-        """A line that is its own message (``racearena tournament: warning: ...``)."""
-        if self.enabled:
-            self.enabled = write(sys.stderr, f"{text}\n")
+        """A line that is its own message (``racearena tournament: warning: ...``), written
+        with or without progress: ``--quiet`` silences progress, not warnings."""
+        write(sys.stderr, f"{text}\n")
 
     def bar(self, total: int, label: str) -> ProgressBar | None:
         return ProgressBar(total, label=label) if self.enabled else None
