@@ -331,12 +331,14 @@ _FIELD_NDIM = {
 }
 
 
-class _OneCar:
-    """A one-car observation (attributes or a mapping, with or without the car axis) seen as a
-    batch of one."""
+class _CheckedFields:
+    """An observation (attributes or a mapping) whose fields are checked as a driver reads
+    them: numbers, finite, and, for ``one_car``, one car with or without the car axis (seen
+    as a batch of one). The program checks a batch's shapes itself."""
 
-    def __init__(self, source: Any) -> None:
+    def __init__(self, source: Any, one_car: bool) -> None:
         self._source = source
+        self._one_car = one_car
 
     def __getattr__(self, name: str) -> NDArray[Any]:
         if name not in _FIELD_NDIM:
@@ -349,10 +351,11 @@ class _OneCar:
                              f"{', '.join(_FIELD_NDIM)}; a driver reads those it needs)"
                              ) from None
         arr = np.asarray(value)
-        if arr.ndim == _FIELD_NDIM[name] - 1:
-            arr = arr[None]
-        if arr.ndim != _FIELD_NDIM[name] or arr.shape[0] != 1:
-            raise ValueError(f"observation field {name!r} has shape {arr.shape}: not one car")
+        if self._one_car:
+            if arr.ndim == _FIELD_NDIM[name] - 1:
+                arr = arr[None]
+            if arr.ndim != _FIELD_NDIM[name] or arr.shape[0] != 1:
+                raise ValueError(f"observation field {name!r} has shape {arr.shape}: not one car")
         if arr.dtype.kind not in "iuf":
             raise ValueError(f"observation field {name!r} holds {arr.dtype} values, not numbers")
         if not np.isfinite(arr).all():  # a network would decode a NaN as full reverse
@@ -411,8 +414,20 @@ class Driver:
         return self._reaches.copy()
 
     def act_batch(self, obs: Observation) -> IntArray:
-        """Actions ``(N,)`` int64 for N cars all driven by this driver."""
-        n_cars = np.asarray(obs.speed).shape[0]
+        """Actions ``(N,)`` int64 for N cars all driven by this driver.
+
+        Args:
+            obs: the N cars' observation (an :class:`Observation`, or any object or mapping
+                with its fields, each with the leading car axis).
+
+        Raises:
+            ValueError: a field the driver reads is missing, of the wrong shape, not numbers,
+                or holds a NaN or infinite value.
+        """
+        return self._act_checked(_CheckedFields(obs, one_car=False))
+
+    def _act_checked(self, obs: _CheckedFields) -> IntArray:
+        n_cars = obs.speed.shape[0]
         individual = np.zeros(n_cars, dtype=np.int64)
         return self.controller.act(self.genome[None], individual, obs)
 
@@ -428,7 +443,7 @@ class Driver:
                 "Driver.act takes an observation with named fields (an object or a mapping), "
                 "not a flat vector: in arena.parallel_env, give it env.observation_for(agent)"
             )
-        return int(self.act_batch(_OneCar(obs))[0])
+        return int(self._act_checked(_CheckedFields(obs, one_car=True))[0])
 
     def to_torch(self) -> torch.nn.Module:
         """The network as a plain ``torch.nn.Module`` from the input vector ``(..., I)`` to the

@@ -224,6 +224,12 @@ def brackets_note(data: Mapping[str, Any]) -> str:
             "races")
 
 
+def _md_cell(text: object) -> str:
+    """``text`` as one Markdown table cell: a ``|`` (which would end the cell) is escaped and a
+    line break is a space; the rest is left as written, for the file is read as text too."""
+    return " ".join(str(text).replace("|", "\\|").splitlines())
+
+
 def markdown(data: Mapping[str, Any], title: str = "Standings") -> str:
     """``standings.md``: the standings of :func:`standings` as a Markdown table."""
     lines = [
@@ -238,7 +244,7 @@ def markdown(data: Mapping[str, Any], title: str = "Standings") -> str:
     ]
     for row in data["entrants"]:
         lines.append(
-            f"| {row['place']} | {row['name']} | {row['mu']:.2f}{_ci(row, 'mu', 1)} "
+            f"| {row['place']} | {_md_cell(row['name'])} | {row['mu']:.2f}{_ci(row, 'mu', 1)} "
             f"| {row['ordinal']:.2f} | {row['points']} "
             f"| {_fmt(row['points_per_race'], 2)}{_ci(row, 'points_per_race', 1)} "
             f"| {row['wins']} | {row['podiums']} | {row['races']} "

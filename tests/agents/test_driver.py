@@ -45,6 +45,25 @@ def test_act_takes_one_car_as_batch_scalars_or_mapping(make_obs) -> None:
             d.act({**one, field: value})
 
 
+def test_act_batch_checks_the_fields_it_reads(make_obs) -> None:
+    import dataclasses
+
+    d = _driver()
+    obs = make_obs(5, seed=2)
+    wall = np.array(obs.wall, dtype=np.float64)
+    wall[3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"^observation field 'wall' holds a NaN or infinite"):
+        d.act_batch(dataclasses.replace(obs, wall=wall))
+    fields = {f: getattr(obs, f) for f in obs.__dataclass_fields__}
+    with pytest.raises(ValueError, match=r"^observation field 'speed' holds <U1 values"):
+        d.act_batch({**fields, "speed": np.array(["a"] * 5)})
+    np.testing.assert_array_equal(d.act_batch(fields), d.act_batch(obs))
+    # a field the driver does not read is not looked at
+    newtonian = np.full_like(np.asarray(obs.newtonian, dtype=np.float64), np.inf)
+    np.testing.assert_array_equal(
+        d.act_batch(dataclasses.replace(obs, newtonian=newtonian)), d.act_batch(obs))
+
+
 def test_sensor_spec_and_meta() -> None:
     d = _driver()
     assert d.kind == "sensor"

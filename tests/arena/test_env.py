@@ -323,9 +323,9 @@ def test_paper_observation_is_the_sensor_drivers_input_vector() -> None:
 
 
 def arena_obs_one(env: RacingEnv, agent: str):
-    from agents.base import _OneCar
+    from agents.base import _CheckedFields
 
-    return _OneCar(env.observation_for(agent))
+    return _CheckedFields(env.observation_for(agent), one_car=True)
 
 
 def test_opponent_sensors_see_the_other_car() -> None:

@@ -83,6 +83,18 @@ def test_bootstrap_intervals():
     assert top["name"] == "a" and top["ci"]["win_rate"] == [1.0, 1.0]
 
 
+def test_markdown_keeps_a_name_with_a_bar_in_its_cell():
+    names = ["a|b", "c\nd"]
+    text = markdown(standings([_race(names)], names, bootstrap=0,
+                              rng=np.random.default_rng(0)), "T")
+    rows = [line for line in text.splitlines() if line.startswith("| 1 ") or
+            line.startswith("| 2 ")]
+    assert rows[0].startswith("| 1 | a\\|b | ") and rows[1].startswith("| 2 | c d | ")
+    header = next(line for line in text.splitlines() if line.startswith("| # "))
+    unescaped = [r.replace("\\|", "") for r in rows]
+    assert all(r.count("|") == header.count("|") for r in unescaped)
+
+
 def test_unknown_entrants_are_refused_and_markdown_lists_everyone():
     with pytest.raises(ValueError, match="unknown entrant 'x'"):
         standings([_race(["a", "x"])], ["a"], rng=np.random.default_rng(0))
