@@ -305,6 +305,12 @@ class RacingEnv(pettingzoo.ParallelEnv):
                 and math.isfinite(render_scale) and render_scale > 0):
             raise ValueError(f"render_scale: must be a positive number of pixels a unit, got "
                              f"{render_scale!r}")
+        if render_mode is not None:  # refused now, not at the first frame hours later
+            from tracks.render import picture_problem
+
+            problem = picture_problem(self.track, float(render_scale), minimum=False)
+            if problem is not None:
+                raise ValueError(f"render_scale: {float(render_scale):g} {problem}")
         self.n_cars = int(n_cars)
         self.max_steps = int(max_cycles if max_cycles is not None else max_steps)
         self.render_mode = render_mode

@@ -78,6 +78,9 @@ class CarParams:
         for name in ("drag", "motor_forward", "motor_backward", "grip", "max_yaw_change"):
             _require(getattr(self, name) >= 0, f"CarParams.{name}", "must not be negative")
         _require(self.drag > 0, "CarParams.drag", "must be positive (it sets the top speed)")
+        _require(self.motor_forward > 0, "CarParams.motor_forward",
+                 "must be positive (it sets the top speed, by which the speed sensors are "
+                 "scaled)")
         _require(
             0 <= self.slip_threshold < math.pi / 2,
             "CarParams.slip_threshold",

@@ -148,4 +148,7 @@ def test_params_are_validated():
         CarParams(mass=0)
     with pytest.raises(ValueError, match=r"CarParams\.wall_restitution"):
         CarParams(wall_restitution=1.5)
+    with pytest.raises(ValueError, match=r"CarParams\.motor_forward: must be positive \(it sets "
+                       r"the top speed"):
+        CarParams(motor_forward=0.0)
     assert CarParams().inertia == pytest.approx(10 * (400 + 100) / 12)

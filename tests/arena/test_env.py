@@ -111,6 +111,17 @@ def test_bad_constructor_arguments_name_the_argument(option: str, value: object)
         arena.parallel_env(**{"n_cars": 2, option: value})
 
 
+def test_a_render_scale_too_large_for_the_track_is_refused_when_built() -> None:
+    # 20 pixels a unit on classic (400 x 300) would be 8000 x 6000 pixels, over the limit
+    for make in (lambda **kw: arena.parallel_env(track="classic", n_cars=2, **kw),
+                 lambda **kw: arena.vector_env(track="classic", n_envs=2, n_cars=2, **kw)):
+        with pytest.raises(ValueError, match=r"^render_scale: 20 gives a picture of 8000 x 6000 "
+                           r"pixels .*; at most 18\.2 for this track \(400 x 300 units\)$"):
+            make(render_mode="rgb_array", render_scale=20)
+        make(render_mode="rgb_array", render_scale=18.2)
+        make(render_scale=20)  # without rendering there is no picture to size
+
+
 def test_observation_for_gives_the_documented_dtypes_and_heading_forms() -> None:
     env = arena.parallel_env(track="classic", n_cars=1)
     _, infos = env.reset(options={"poses": [[50, 150, 450]]})  # a turn and a quarter
