@@ -12,7 +12,7 @@ Input vector, in this order (I entries):
   (M = ``n_opponents``, 0 in the paper); missing opponent columns read as 0.
 
 The paper's controller: 3 wall sensors and aim (I = 6), with 5 hidden neurons (the paper gives
-no hidden size for this network; 5 is the reference protocol of ``docs/rules.md``, as for its
+no hidden size for this network; 5 is this project's choice, the size the paper gives its
 open-loop network).
 
 Genome layout: ``[MLP weights (see agents.mlp), angle genes (S,), reach genes (S,)]``. Sensor
@@ -62,7 +62,7 @@ class SensorDriverParams:
     """Parameters of the sensor-based neural controller."""
 
     hidden: int = 5
-    """Hidden neurons (5, as in the reference protocol of ``rules.md``)."""
+    """Hidden neurons (5: the paper gives no size for this network; this project's choice)."""
     n_wall_sensors: int = 3
     """Wall sensors when ``wall_sensors`` is on (the paper: 3)."""
     wall_sensors: bool = True

@@ -7,7 +7,8 @@ of :mod:`arena.kernels` (which :func:`arena.sim.step` calls directly).
 car's centre is within ``checkpoint_radius`` of it; then ``checkpoints_passed`` grows by one and
 the one after becomes due. ``progress = passed + clip(1 - d(car, next) / d(ref, next), 0, 1)``
 with straight-line distances, ``ref`` the previous aim point (the car's start for the first
-leg). The glitch of section 7.2 is kept: getting closer to an aim point through a wall counts.
+leg). Getting closer to an aim point through a wall counts, so a partial analogue of the
+glitch of section 7.2 is kept (``rules.md``, "Scoring").
 
 ``gates`` (the default): the car's position along the reference line is the track's
 ``track_position`` (the geodesically nearest point of the line), unwrapped step by step into
