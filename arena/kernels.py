@@ -1396,8 +1396,12 @@ def raw_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, u):
     """Checkpoint count of arc ``u``, with the finish line (arc 0) as progress 0."""
     m = floor(u * inv_lap)
     r = u - m * lap
-    if r >= lap:
-        r = 0.0  # rounding of a value just below a whole lap
+    if r >= lap:  # u * inv_lap rounded just below a whole number: u is m + 1 laps or more
+        r -= lap
+        m += 1
+    elif r < 0.0:  # rounded just above it
+        r += lap
+        m -= 1
     j = 0  # checkpoints at or behind r, 0..C-1 (the padding lies past the lap)
     for c in range(c_max):
         if cp_arc[cp_base + c] <= r:

@@ -433,8 +433,12 @@ class NaiveSim:
         lap = t.lap_length
         m = math.floor(arc / lap)
         r = arc - m * lap
-        if r >= lap:
-            r = 0.0
+        if r >= lap:  # arc / lap rounded just below a whole number
+            r -= lap
+            m += 1
+        elif r < 0.0:
+            r += lap
+            m -= 1
         j = bisect.bisect_right(t.checkpoint_arc, r)
         hi = t.checkpoint_arc[j]
         lo = t.checkpoint_arc[j - 1] if j > 0 else 0.0

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from arena_support import CLASSIC_AIMS
 
+import tracks
 from agents.scripted import PurePursuitDriver
 from arena import ScoringParams, SimParams, make_world, ranks, reset, step
 from arena.scoring import advance_arc, gates_progress, paper_progress, track_position
@@ -76,6 +77,26 @@ def test_gates_progress_knots(classic):
     # Behind the start, legs count back: the finish line is half the first leg behind.
     assert at(0.0) == pytest.approx(-a0[0] / cp[0])
     assert at(cp[-2] - lap) == pytest.approx(at(0.0) - 1.0)
+
+
+@pytest.mark.parametrize("name", tracks.names())
+def test_gates_progress_at_a_whole_number_of_laps_counts_them(name):
+    """At m laps exactly (a car in the finish line's cell, whose track position is 0) progress
+    is m * C: on chicane, esses and others ``m * lap * (1 / lap)`` rounds to just under m,
+    and that read as m - 1 laps, a whole lap lost for the step."""
+    from tournaments.naive import NaiveSim, NaiveTrack
+
+    track = tracks.load(name).compiled
+    world = _world(track, "gates")
+    lap, n_cp = track.lap_length, len(track.checkpoint_arc)
+    a0 = np.array([track.start_arc[0]])
+    laps = np.arange(1, 12)
+    got = gates_progress(world, laps * lap, np.repeat(a0, laps.size))
+    np.testing.assert_allclose(got, laps * n_cp, rtol=0, atol=1e-9)
+    ahead = gates_progress(world, laps * lap + 1e-9, np.repeat(a0, laps.size))
+    assert np.all(ahead >= got)
+    naive = NaiveSim(NaiveTrack(track))
+    assert [naive.raw_progress(float(m * lap)) for m in laps] == pytest.approx(laps * n_cp)
 
 
 def test_track_position_unwraps_across_the_finish(classic):
