@@ -207,6 +207,8 @@ def run_tournament(
     where = source or str(folder / CONFIG_FILE)
     ts = load_tracks(config, where)
     check_races(config, ts, where)
+    for warning in ts.warnings:
+        Log(progress).warning(f"racearena tournament: warning: {warning}")
     new = None if resume else (CONFIG_FILE, "tournament")
     with exclusive(folder, new, python=not command_line):  # one at a time
         if not resume:

@@ -5,7 +5,8 @@ ahead (the race line then doubles back to reach the next checkpoint, and the lap
 along some corridors), checkpoints listed out of order (the same), a gate that does not reach
 across the track (progress is measured along the race line, so it still counts, but its
 picture misleads), or an aim-point radius too small for a car to pass within it. ``racearena tracks
-validate`` prints these under the file's ``ok`` line; none of them makes a track invalid.
+validate`` prints these under the file's ``ok`` line, and the commands that race or evolve on
+a track file print them as warnings; none of them makes a track invalid.
 """
 
 from __future__ import annotations
@@ -73,7 +74,9 @@ def _retrace(track: Track) -> str | None:
         f"checkpoints: the race line from checkpoint {before} to checkpoint {ahead} runs back "
         f"along itself for {doubled:.0f} units, from near ({x:.0f}, {y:.0f}): is the way ahead "
         f"blocked by a wall or a gap too narrow for the race line (under {DRIVE_GAP_ALWAYS:g} "
-        "units), or are the checkpoints out of order?"
+        "units), or are the checkpoints out of order? (there gates scoring may take a car for "
+        "one on the other way, counting checkpoints early or taking them back; paper scoring "
+        "is not affected)"
     )
 
 

@@ -373,3 +373,45 @@ def test_a_race_no_car_finished_in_the_default_limit_says_so(
     assert cli.main(["race", "--track", "oval", "--drivers", "scripted", "--laps", "1",
                      "--quiet"]) == 0  # a car finished
     assert capsys.readouterr().err == ""
+
+
+_DOUBLED = """name: doubled
+size: [300, 300]
+walls:
+  boundary: [[0, 0], [300, 0], [300, 300], [0, 300]]
+  obstacles:
+    - [[80, 80], [220, 80], [220, 220], [80, 220]]
+    - [[0, 150], [80, 150], [80, 155], [0, 155]]
+checkpoints: [[40, 40], [260, 40], [260, 260], [40, 260]]
+start:
+  - [30, 190, 270]
+  - [55, 205, 270]
+  - [30, 220, 270]
+  - [55, 235, 270]
+"""
+
+
+def test_race_and_evolve_warn_of_what_validate_warns_of_a_track_file(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A wall across the way ahead makes the race line double back (tracks.lint): the
+    commands that race or evolve on the file say so on stderr, and that random starts on a
+    track without ranges all start on the pole; a bundled track warns of nothing."""
+    path = tmp_path / "doubled.yaml"
+    path.write_text(_DOUBLED)
+    (lint,) = tracks.lint(tracks.load(str(path)))
+    fixed = ("doubled gives no randomize ranges: every start there is the pole, so its trials "
+             "repeat one start")
+    argv = ["race", "--track", str(path), "--drivers", "scripted", "--steps", "3", "--quiet"]
+    assert cli.main(argv) == 0
+    assert capsys.readouterr().err == f"racearena race: warning: {path}: {lint}\n"
+    assert cli.main([*argv, "--start", "random"]) == 0
+    assert capsys.readouterr().err == (f"racearena race: warning: {path}: {lint}\n"
+                                       f"racearena race: warning: {path}: {fixed}\n")
+    assert cli.main(["evolve", "--controller", "open-loop", "--tracks", str(path), "--regime",
+                     "random", "--generations", "1", "--population", "4", "--quiet", "--out",
+                     str(tmp_path / "run")]) == 0
+    assert capsys.readouterr().err == (f"racearena evolve: warning: {path}: {lint}\n"
+                                       f"racearena evolve: warning: {path}: {fixed}\n")
+    assert cli.main(["race", "--track", "oval", "--drivers", "scripted", "--steps", "3",
+                     "--start", "random", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""

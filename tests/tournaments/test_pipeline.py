@@ -461,6 +461,23 @@ def test_tracks_without_randomize_ranges_are_named(tmp_path: Path):
     assert load_tracks(C.TournamentConfig()).fixed_starts == ()
 
 
+def test_a_tournament_warns_of_what_validate_warns_of_its_track_files(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]):
+    """A track file whose race line doubles back (tracks.lint) is warned of before the
+    stages, under --quiet too."""
+    from test_cli_race_play import _DOUBLED
+
+    path = tmp_path / "doubled.yaml"
+    path.write_text(_DOUBLED)
+    cfg = C.from_data({"tracks": {"training": ["classic", str(path)], "heldout": ["oval"]}})
+    (lint,) = tracks_lib.lint(tracks_lib.load(str(path)))
+    assert load_tracks(cfg).warnings == (f"{path}: {lint}",)
+    assert load_tracks(C.TournamentConfig()).warnings == ()
+    monkeypatch.setattr("tournaments.pipeline._run_stages", lambda *args: {})
+    run_tournament(cfg, tmp_path / "t", progress=False)
+    assert capsys.readouterr().err == f"racearena tournament: warning: {path}: {lint}\n"
+
+
 def _truncate(path: Path) -> None:
     path.write_bytes(path.read_bytes()[:100])
 

@@ -45,6 +45,20 @@ def check_picture(command: str, option: str, track: Any, scale: float, label: st
         raise UserError(f"racearena {command}: {where}--{option} {scale:g} {problem}")
 
 
+def track_warnings(command: str, entry: str, track: Any, random_start: bool) -> list[str]:
+    """``racearena COMMAND: warning: ENTRY: ...`` lines about a track as given (``entry``):
+    what ``racearena tracks validate`` warns of it (:func:`tracks.lint`), and, where the run
+    asks for random starts (``random_start``), that the track gives no ranges to draw them
+    from."""
+    from tournaments.stages.common import fixed_starts_note, random_starts
+    from tracks.lint import lint
+
+    found = [f"{entry}: {w}" for w in lint(track)]
+    if random_start and not random_starts(track):
+        found.append(f"{entry}: {fixed_starts_note([track.name])}")
+    return [f"racearena {command}: warning: {w}" for w in found]
+
+
 def shown(value: float) -> str:
     """A number as a message shows it: ``%g``, or "a very large number" past 30 characters."""
     text = f"{value:g}" if isinstance(value, float) else str(value)

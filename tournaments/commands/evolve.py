@@ -17,6 +17,7 @@ from tournaments.commands import (
     quoted,
     resumable,
     shown,
+    track_warnings,
 )
 from tournaments.config import MAX_POPULATION, MAX_SIGMA0, MAX_STEPS
 from tournaments.errors import UserError
@@ -403,6 +404,10 @@ def run(args: argparse.Namespace) -> int:
     if start is not None and args.resume is None:
         for warning in _start_warnings(args, start, config, loaded):
             print(warning, file=sys.stderr)
+    if args.resume is None:
+        for name, track in zip(names, loaded, strict=True):
+            for warning in track_warnings("evolve", name, track, config.regime == "random"):
+                print(warning, file=sys.stderr)
     note_first_run("evolve", "trials_kernel", quiet=args.quiet)
     resumable(f"racearena evolve --resume {quoted(folder)}", folder / CHECKPOINT)
     try:

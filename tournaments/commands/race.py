@@ -11,7 +11,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from tournaments.commands import check_picture, check_range, note_first_run, shown
+from tournaments.commands import (
+    check_picture,
+    check_range,
+    note_first_run,
+    shown,
+    track_warnings,
+)
 from tournaments.config import MAX_RACE_STEPS
 from tournaments.errors import UserError
 
@@ -132,6 +138,8 @@ def race(args: argparse.Namespace) -> int:
         raise UserError(f"{args.record}: a replay file ends in .npz (so it never takes the "
                         "place of a driver, a track or the animation)")
     track = tracks.load(args.track)
+    for line in track_warnings("race", args.track, track, args.start == "random"):
+        print(line, file=sys.stderr)
     if args.gif is not None:
         check_picture("race", "gif-scale", track, scale)
     entrants = [load_entrant(spec) for spec in args.drivers]
@@ -187,7 +195,7 @@ def race(args: argparse.Namespace) -> int:
         return 0
     from tracks.schema import printable  # names from file names: a terminal escape, shown
 
-    print(f"{result.track}: {result.steps} steps, {r.laps} laps")
+    print(f"{result.track}: {result.steps} steps, {r.laps} lap{'' if r.laps == 1 else 's'}")
     for row in result.results:
         finish = f"finished at step {row.finish_step}" if row.finish_step is not None else ""
         print(f"{row.rank:>3}  {printable(row.driver):<24} laps {row.laps}  progress "

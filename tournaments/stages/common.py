@@ -112,6 +112,12 @@ def fixed_starts_note(names: Sequence[str]) -> str:
             f"there is the pole, so {'its' if one else 'their'} trials repeat one start")
 
 
+def random_starts(track: Any) -> bool:
+    """Whether a :class:`tracks.Track`'s ``randomize`` ranges move a random start at all."""
+    r = track.randomize
+    return not (r.x[0] == r.x[1] and r.y[0] == r.y[1] and r.heading[0] == r.heading[1])
+
+
 def scoring_mode(name: str) -> Any:
     """The simulation's scoring mode of a config's ``scoring``."""
     return "paper" if name == "paper" else "gates"
@@ -137,6 +143,8 @@ class TrackSet:
     """Start slots of each track."""
     fixed_starts: tuple[str, ...] = ()
     """Names of the tracks without ``randomize`` ranges, whose random starts are all the pole."""
+    warnings: tuple[str, ...] = ()
+    """What :func:`tracks.lint` says of the tracks, ``ENTRY: ...`` lines."""
 
     def entry(self, name: str) -> str:
         """The config entry (name or file) of a track."""
@@ -155,6 +163,7 @@ def load_tracks(config: TournamentConfig, source: str = "") -> TrackSet:
     checkpoints: dict[str, int] = {}
     slots: dict[str, int] = {}
     fixed: list[str] = []
+    found: list[str] = []
 
     def add(entry: str, where: str) -> str:
         try:
@@ -169,16 +178,16 @@ def load_tracks(config: TournamentConfig, source: str = "") -> TrackSet:
         names.append(t.name)
         checkpoints[t.name] = len(t.compiled.aim_points)
         slots[t.name] = len(t.start)
-        r = t.randomize
-        if r.x[0] == r.x[1] and r.y[0] == r.y[1] and r.heading[0] == r.heading[1]:
+        if not random_starts(t):
             fixed.append(t.name)
+        found.extend(f"{entry}: {w}" for w in tracks_lib.lint(t))
         return t.name
 
     training = [add(e, f"tracks.training[{i}]") for i, e in enumerate(config.tracks.training)]
     heldout = [add(e, f"tracks.heldout[{i}]") for i, e in enumerate(config.tracks.heldout)]
     raced = [add(e, f"races.tracks[{i}]") for i, e in enumerate(config.race_tracks)]
     return TrackSet(tuple(entries), tuple(names), tuple(training), tuple(heldout),
-                    tuple(raced), checkpoints, slots, tuple(fixed))
+                    tuple(raced), checkpoints, slots, tuple(fixed), tuple(found))
 
 
 __all__ = [
@@ -207,6 +216,7 @@ __all__ = [
     "Log",
     "TrackSet",
     "load_tracks",
+    "random_starts",
     "read_json",
     "scoring_mode",
     "write_json",
