@@ -102,8 +102,8 @@ def device_name() -> str | None:
 
 def trials_gpu(
     k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
-    tpos, grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
-    car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper,
+    tpos, grid_w, planes, plane, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max,
+    car_cp_base, car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper,
     mask, mask_h, mask_w, car_mask_base, car_size,
     kind, header, sources, scale, weights, table, individual, angles, reaches, steps,
     x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0, finished0,
@@ -117,9 +117,9 @@ def trials_gpu(
     if i >= x0.shape[0]:
         return
     world = (ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell, tpos,
-             grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
-             car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper, mask, mask_h, mask_w,
-             car_mask_base, car_size)
+             grid_w, planes, plane, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max,
+             car_cp_base, car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper, mask,
+             mask_h, mask_w, car_mask_base, car_size)
     drivers = (kind, header, sources, scale, weights, table, individual, angles, reaches, steps)
     cars = (x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0,
             finished0, finish_step0, wall_hits0, car_hits0, wall_contact0, start_x, start_y,

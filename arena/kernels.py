@@ -1367,10 +1367,21 @@ def observe_kernel(
 
 # --- scoring --------------------------------------------------------------------------------
 
+#: A track position that moves farther than this along the line (units) in one step is taken
+#: for the car's cell seen from another pass of the line, where the track has another pass
+#: there (``tracks.compiled.PASS_SEPARATION / 2``; a car moves at most a few units a step).
+PASS_JUMP = 30.0
+#: On a track whose race line passes by itself, a car's track position that would move
+#: farther than this in one step (units) stays where it was: the car has left the route, for
+#: example skipping a stretch the line runs along there and back, and counts no checkpoint
+#: for it (a car's position moves up to about 100 units at a sharp inside corner).
+PASS_LEAP = 150.0
+
 
 @numba.njit(cache=True)
 def cell_position(tpos, grid_w, base, inv, gmax_x, gmax_y, x, y):
-    """``track_position`` of the grid cell containing (x, y) on a car's track (NaN in walls)."""
+    """``track_position`` of the grid cell containing (x, y) on a car's track (NaN in walls):
+    of the grid at ``base`` (a track's first, or ``plane`` further on one of its others)."""
     ix = min(max(int(x * inv), 0), gmax_x)
     iy = min(max(int(y * inv), 0), gmax_y)
     return float(tpos[base + iy * grid_w + ix])
@@ -1383,6 +1394,43 @@ def advance_arc_car(arc, s, lap, inv_lap):
     old = arc - floor(arc * inv_lap) * lap
     delta = 0.0 if math.isnan(s) else s - old
     return arc + (delta - rint(delta * inv_lap) * lap)
+
+
+@numba.njit(cache=True)
+def track_arc_car(tpos, grid, base, inv, gmax_x, gmax_y, x, y, arc, lap, inv_lap):
+    """The unwrapped reference-line position of a car that moved to (x, y) from ``arc``: the
+    cell's ``track_position`` when that moves it on by at most :data:`PASS_JUMP`. Otherwise,
+    where the track's line passes by the cell more than once (``grid`` = (row length,
+    ``planes``, ``plane``): the other passes' positions in the ``planes - 1`` grids after it,
+    ``plane`` values apart, as :attr:`arena.World.track_position` holds them): the pass that
+    moves it on the least, by at most :data:`PASS_JUMP` (it keeps its pass, and turns where
+    the line turns back on itself); without one, a short move back (it reverses); without
+    that, the pass nearest along the line, unless even that moves it more than
+    :data:`PASS_LEAP`: then ``arc`` stays (the car has left the route)."""
+    grid_w, planes, plane = grid
+    new_arc = advance_arc_car(arc, cell_position(tpos, grid_w, base, inv, gmax_x, gmax_y, x,
+                                                 y), lap, inv_lap)
+    move = new_arc - arc
+    if planes == 1 or 0.0 <= move <= PASS_JUMP:
+        return new_arc
+    if math.isnan(cell_position(tpos, grid_w, base + plane, inv, gmax_x, gmax_y, x, y)):
+        return new_arc  # the car's track has no other passes (or the cell is a wall)
+    ahead, ahead_arc = math.inf, new_arc  # the pass a short move on, the least
+    best, nearest = abs(move), new_arc  # the pass nearest along the line
+    for p in range(1, planes):
+        s = cell_position(tpos, grid_w, base + p * plane, inv, gmax_x, gmax_y, x, y)
+        if s >= 0.0:
+            other = advance_arc_car(arc, s, lap, inv_lap)
+            d = other - arc
+            if 0.0 <= d < ahead and d <= PASS_JUMP:
+                ahead, ahead_arc = d, other
+            if abs(d) < best:
+                best, nearest = abs(d), other
+    if ahead <= PASS_JUMP:
+        return ahead_arc
+    if -PASS_JUMP <= move < 0.0:
+        return new_arc  # a short move back, no pass running on
+    return arc if best > PASS_LEAP else nearest  # off the route: its place stays
 
 
 @numba.njit(cache=True)
@@ -1458,22 +1506,24 @@ def finish_car(n_cp, race_laps, passed, finished, finish_step, step):
 
 
 @numba.njit(cache=True)
-def track_position_kernel(tpos, grid_w, car_grid_base, car_grid_max, car_inv_cell, x, y, out):
-    """:func:`cell_position` of every car's centre into ``out`` (N,)."""
+def track_position_kernel(tpos, grid_w, planes, plane, car_grid_base, car_grid_max,
+                          car_inv_cell, p, x, y, out):
+    """:func:`cell_position` of every car's centre into ``out`` (N,), from grid ``p`` of the
+    car's track's ``planes`` (0: ``track_position``; 1 on: ``track_position_alt``)."""
     for i in range(x.shape[0]):
-        out[i] = cell_position(tpos, grid_w, car_grid_base[i], car_inv_cell[i],
+        out[i] = cell_position(tpos, grid_w, car_grid_base[i] + p * plane, car_inv_cell[i],
                                car_grid_max[i, 0], car_grid_max[i, 1], x[i], y[i])
 
 
 @numba.njit(cache=True)
 def scoring_kernel(
-    tpos, grid_w, car_grid_base, car_grid_max, car_inv_cell, aim_x, aim_y, cp_arc, c_max,
-    car_cp_base, car_radius, car_n_cp, car_lap, car_inv_lap,
+    tpos, grid_w, planes, plane, car_grid_base, car_grid_max, car_inv_cell, aim_x, aim_y,
+    cp_arc, c_max, car_cp_base, car_radius, car_n_cp, car_lap, car_inv_lap,
     what, x, y, arc, start_arc, next_checkpoint, passed, start_x, start_y, out_f, out_i,
 ):
     """One scoring stage over every car, into ``out_f`` (2, N) and ``out_i`` (2, N).
 
-    ``what``: 0 :func:`advance_arc_car` (out_f[0]: arc); 1 :func:`gates_progress_car` of
+    ``what``: 0 :func:`track_arc_car` (out_f[0]: arc); 1 :func:`gates_progress_car` of
     ``arc`` (out_f[1]: progress); 3 :func:`paper_car` (out_i: next checkpoint, passed;
     out_f[1]: progress). Inputs a stage does not read may be empty.
     """
@@ -1487,9 +1537,9 @@ def scoring_kernel(
             continue
         a = arc[i]
         if what != 1:
-            s = cell_position(tpos, grid_w, car_grid_base[i], car_inv_cell[i],
-                              car_grid_max[i, 0], car_grid_max[i, 1], x[i], y[i])
-            a = advance_arc_car(a, s, lap, inv_lap)
+            a = track_arc_car(tpos, (grid_w, planes, plane), car_grid_base[i],
+                              car_inv_cell[i], car_grid_max[i, 0], car_grid_max[i, 1], x[i],
+                              y[i], a, lap, inv_lap)
             out_f[0, i] = a
         if what != 0:
             progress = gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, a,
@@ -1575,21 +1625,22 @@ def move_car(kt, ox, oy, sdf, sdf_h, sdf_w, corners, t, base, inv, x, y, heading
 
 
 @numba.njit(cache=True, inline="always")
-def score_car(tpos, grid_w, grid_base, grid_max_x, grid_max_y, inv, aim_x, aim_y, cp_arc,
+def score_car(tpos, grid, grid_base, grid_max_x, grid_max_y, inv, aim_x, aim_y, cp_arc,
               c_max, cp_base, radius, n_cp, lap, inv_lap, race_laps, paper, x, y, arc,
               progress, next_checkpoint, passed, start_x, start_y, start_arc, finished,
               finish_step, step):
     """The scoring of one car at (x, y) after step number ``step``; ``arc`` ... ``finish_step``
-    are its scoring before the step. A car that has finished keeps the scoring of its finish
-    (pushed back by others, it would lose laps it completed).
+    are its scoring before the step; ``grid``: (row length, planes, plane) of ``tpos`` (see
+    :func:`track_arc_car`). A car that has finished keeps the scoring of its finish (pushed
+    back by others, it would lose laps it completed).
 
     Returns:
         arc, progress, next checkpoint, checkpoints passed, laps, finished, finish step.
     """
     if finished:
         return arc, progress, next_checkpoint, passed, passed // n_cp, finished, finish_step
-    s = cell_position(tpos, grid_w, grid_base, inv, grid_max_x, grid_max_y, x, y)
-    new_arc = advance_arc_car(arc, s, lap, inv_lap)
+    new_arc = track_arc_car(tpos, grid, grid_base, inv, grid_max_x, grid_max_y, x, y, arc,
+                            lap, inv_lap)
     if paper:
         nxt, done, progress = paper_car(aim_x, aim_y, cp_base, n_cp, radius, x, y,
                                         next_checkpoint, passed, start_x, start_y)
@@ -1605,8 +1656,8 @@ def score_car(tpos, grid_w, grid_base, grid_max_x, grid_max_y, inv, aim_x, aim_y
 @numba.njit(cache=True)
 def step_kernel(
     k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
-    tpos, grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
-    car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, pairs, paper,
+    tpos, grid_w, planes, plane, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max,
+    car_cp_base, car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, pairs, paper,
     actions, drive, steer,
     x, y, vx, vy, heading, omega, next_checkpoint, passed, arc, progress, finished,
     finish_step, wall_hits, car_hits, wall_contact, car_contact, start_x, start_y, start_arc,
@@ -1665,9 +1716,9 @@ def step_kernel(
             out_b[B_WALL_CONTACT, i] = out_b[B_WALL_CONTACT, i] or walled[i]
     for i in range(n):
         new_arc, new_progress, nxt, done, laps, fin, fin_step = score_car(
-            tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1],
-            car_inv_cell[i], aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i],
-            car_n_cp[i], car_lap[i], car_inv_lap[i], race_laps[i], paper,
+            tpos, (grid_w, planes, plane), car_grid_base[i], car_grid_max[i, 0],
+            car_grid_max[i, 1], car_inv_cell[i], aim_x, aim_y, cp_arc, c_max, car_cp_base[i],
+            car_radius[i], car_n_cp[i], car_lap[i], car_inv_lap[i], race_laps[i], paper,
             out_f[F_X, i], out_f[F_Y, i], arc[i], progress[i], next_checkpoint[i], passed[i],
             start_x[i], start_y[i], start_arc[i], finished[i], finish_step[i], step,
         )
@@ -1938,8 +1989,8 @@ def opponent_slots(sources):
 @numba.njit(cache=True, parallel=True)
 def trials_kernel(
     k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
-    tpos, grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
-    car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper,
+    tpos, grid_w, planes, plane, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max,
+    car_cp_base, car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper,
     mask, mask_h, mask_w, car_mask_base, car_size,
     kind, header, sources, scale, weights, table, individual, angles, reaches, steps,
     x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0, finished0,
@@ -1960,9 +2011,9 @@ def trials_kernel(
     """
     kt = unpack(k)
     world = (ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell, tpos,
-             grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
-             car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper, mask, mask_h, mask_w,
-             car_mask_base, car_size)
+             grid_w, planes, plane, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max,
+             car_cp_base, car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper, mask,
+             mask_h, mask_w, car_mask_base, car_size)
     drivers = (kind, header, sources, scale, weights, table, individual, angles, reaches, steps)
     cars = (x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0,
             finished0, finish_step0, wall_hits0, car_hits0, wall_contact0, start_x, start_y,
@@ -1991,9 +2042,9 @@ def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
     cosines and sines (S,) (any contents: each is written before it is read).
     """
     (ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell, tpos, grid_w,
-     car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base, car_radius,
-     car_n_cp, car_lap, car_inv_lap, race_laps, paper, mask, mask_h, mask_w, car_mask_base,
-     car_size) = world
+     planes, plane, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
+     car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper, mask, mask_h, mask_w,
+     car_mask_base, car_size) = world
     kind, header, sources, scale, weights, table, individual, angles, reaches, steps = drivers
     (x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0, finished0,
      finish_step0, wall_hits0, car_hits0, wall_contact0, start_x, start_y, start_arc,
@@ -2028,9 +2079,10 @@ def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
             om, d, s,
         )
         arc, progress, nxt, done, laps, fin, fin_step = score_car(
-            tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1], inv,
-            aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i], car_n_cp[i],
-            car_lap[i], car_inv_lap[i], race_laps[i], paper, x, y, arc, progress, nxt, done,
+            tpos, (grid_w, planes, plane), car_grid_base[i], car_grid_max[i, 0],
+            car_grid_max[i, 1], inv, aim_x, aim_y, cp_arc, c_max, car_cp_base[i], car_radius[i],
+            car_n_cp[i], car_lap[i], car_inv_lap[i], race_laps[i], paper, x, y, arc, progress,
+            nxt, done,
             start_x[i], start_y[i], start_arc[i], fin, fin_step, step + 1,
         )
         still = (x == px and y == py and h == ph and vx == pvx and vy == pvy and om == pom
@@ -2054,8 +2106,8 @@ def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
 @numba.njit(cache=True, parallel=True)
 def races_kernel(
     k, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
-    tpos, grid_w, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
-    car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper,
+    tpos, grid_w, planes, plane, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max,
+    car_cp_base, car_radius, car_n_cp, car_lap, car_inv_lap, race_laps, paper,
     mask, mask_h, mask_w, car_mask_base, car_size, units, unit_pairs, pair_start,
     kind, header, sources, scale, weights, table, individual, angles, reaches, steps,
     x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0, finished0,
@@ -2153,11 +2205,11 @@ def races_kernel(
                 i = cars[m]
                 wall_now = touched[m] or walled[i]
                 arc[m], progress[m], nxt[m], done[m], laps[m], fin[m], fin_step[m] = score_car(
-                    tpos, grid_w, car_grid_base[i], car_grid_max[i, 0], car_grid_max[i, 1],
-                    car_inv_cell[i], aim_x, aim_y, cp_arc, c_max, car_cp_base[i],
-                    car_radius[i], car_n_cp[i], car_lap[i], car_inv_lap[i], race_laps[i],
-                    paper, x[i], y[i], arc[m], progress[m], nxt[m], done[m], start_x[i],
-                    start_y[i], start_arc[i], fin[m], fin_step[m], step + 1,
+                    tpos, (grid_w, planes, plane), car_grid_base[i], car_grid_max[i, 0],
+                    car_grid_max[i, 1], car_inv_cell[i], aim_x, aim_y, cp_arc, c_max,
+                    car_cp_base[i], car_radius[i], car_n_cp[i], car_lap[i], car_inv_lap[i],
+                    race_laps[i], paper, x[i], y[i], arc[m], progress[m], nxt[m], done[m],
+                    start_x[i], start_y[i], start_arc[i], fin[m], fin_step[m], step + 1,
                 )
                 w_hits[m] += wall_now and not w_contact[m]
                 c_hits[m] += car_c[i] and not c_contact[m]

@@ -39,14 +39,17 @@ IntArray = NDArray[np.int64]
 def score_args(world: World) -> tuple[Any, ...]:
     """The world's scoring arrays as the scoring kernels take them, built once per world.
 
-    ``(track_position, grid_w, car_grid_base, car_grid_max, car_inv_cell, aim_x, aim_y,
-    checkpoint_arc, Cmax, car_cp_base, car_radius, car_n_checkpoints, car_lap_length,
-    car_inv_lap)``: a car's knots (:attr:`World.car_knots`) are 0 and its track's
-    ``checkpoint_arc``, read from the latter.
+    ``(track_position, grid_w, planes, plane, car_grid_base, car_grid_max, car_inv_cell,
+    aim_x, aim_y, checkpoint_arc, Cmax, car_cp_base, car_radius, car_n_checkpoints,
+    car_lap_length, car_inv_lap)``: ``planes`` grids of ``plane`` values a track
+    (:attr:`World.track_planes`); a car's knots (:attr:`World.car_knots`) are 0 and its
+    track's ``checkpoint_arc``, read from the latter.
     """
     return world.derived("score_args", lambda: (
         kernels.frozen(world.track_position, np.float32),
         int(world.grid_shape[1]),
+        int(world.track_planes),
+        int(world.grid_shape[0] * world.grid_shape[1]),
         kernels.frozen(world.car_grid_base, np.int64),
         kernels.frozen(world.car_grid_max, np.int64),
         kernels.frozen(world.car_inv_cell, np.float64),
@@ -63,7 +66,7 @@ def score_args(world: World) -> tuple[Any, ...]:
 
 
 #: Entries of :func:`score_args` that hold one value (a row for car_grid_max) per car.
-_PER_CAR = (2, 3, 4, 9, 10, 11, 12, 13)
+_PER_CAR = (4, 5, 6, 11, 12, 13, 14, 15)
 
 
 def _score_args_for(world: World, n: int) -> tuple[Any, ...]:
@@ -151,12 +154,36 @@ def paper_progress(
     return out_i[0], out_i[1], out_f[1]
 
 
-def track_position(world: World, x: FloatArray, y: FloatArray) -> FloatArray:
-    """(N,) ``track_position`` of the grid cell containing each car centre (NaN in a wall)."""
+def track_position(world: World, x: FloatArray, y: FloatArray, plane: int = 0) -> FloatArray:
+    """(N,) ``track_position`` of the grid cell containing each car centre (NaN in a wall),
+    or with ``plane`` p >= 1 that of grid p - 1 of ``track_position_alt`` (NaN where it holds
+    none, and for p >= :attr:`World.track_planes`)."""
     x, y = kernels.frozen(x, np.float64), kernels.frozen(y, np.float64)  # one array type
     out = np.empty(x.shape[0])
-    kernels.track_position_kernel(*_score_args_for(world, x.shape[0])[:5], x, y, out)
+    if plane >= world.track_planes:
+        out.fill(np.nan)
+        return out
+    kernels.track_position_kernel(*_score_args_for(world, x.shape[0])[:7], plane, x, y, out)
     return out
+
+
+def start_position(world: World, x: FloatArray, y: FloatArray, heading: FloatArray
+                   ) -> FloatArray:
+    """(N,) the track positions of cars placed at (x, y) facing ``heading`` (rad) to start a
+    race (NaN in a wall): where the race line passes by a car's cell more than once, the pass
+    chosen as :func:`tracks.compiled.start_position` chooses it (on the way to checkpoint 0,
+    running the way the car faces)."""
+    s = track_position(world, x, y)
+    if world.track_planes == 1:
+        return s
+    from tracks.compiled import start_position as choose
+
+    others = np.stack([track_position(world, x, y, p) for p in range(1, world.track_planes)])
+    for i in np.flatnonzero(np.isfinite(others).any(axis=0) & np.isfinite(s)):
+        t = world.tracks[int(world.track_id[i])]
+        s[i] = choose([s[i], *others[:, i]], float(heading[i]), t.checkpoint_arc,
+                      t.reference_line, t.reference_arc, t.lap_length)
+    return s
 
 
 def unwrap_start(world: World, s: FloatArray) -> FloatArray:
@@ -170,7 +197,8 @@ def unwrap_start(world: World, s: FloatArray) -> FloatArray:
 
 
 def advance_arc(world: World, arc: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
-    """Unwrapped reference-line position after a move (a step moves far less than half a lap).
+    """Unwrapped reference-line position after a move (a step moves far less than half a lap):
+    of the cell's track positions (its other passes' too), the one nearest along the line.
 
     Args:
         world: the world.

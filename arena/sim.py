@@ -194,7 +194,7 @@ def reset(
     elif start != "fixed":
         raise ValueError(f"start: must be 'fixed' or 'random', not {start!r}")
     x, y, heading = base[:, 0], base[:, 1], base[:, 2]
-    s = scoring.track_position(world, x, y)
+    s = scoring.start_position(world, x, y, heading)
     if np.any(np.isnan(s)):
         i = int(np.flatnonzero(np.isnan(s))[0])
         raise ValueError(f"poses: car {i} at ({x[i]:g}, {y[i]:g}) is inside a wall")
@@ -235,8 +235,8 @@ def step_args(world: World) -> tuple[Any, ...]:
         score = scoring.score_args(world)
         return (
             *walls.wall_args(world),
-            *score[:4],  # without car_inv_cell, which comes with the walls
-            *score[5:],
+            *score[:6],  # without car_inv_cell, which comes with the walls
+            *score[7:],
             kernels.frozen(world.laps, np.int64),
             contacts.pair_args(world),
             world.params.scoring.mode == "paper",

@@ -155,9 +155,14 @@ class World:
     ``SDF_PAD`` cells around it (cell (ix, iy) of the track is at (ix + SDF_PAD, iy + SDF_PAD))
     extended beyond the grid by ``d(nearest cell) - distance to it``, a lower bound of the true
     distance that is exact along a straight border wall; flattened."""
+    track_planes: int
+    """P = 1 + the most ``track_position_alt`` grids of a track (1 when no race line passes
+    by one place twice)."""
     track_position: NDArray[np.float32]
-    """(T * Hmax * Wmax,) every track's ``track_position`` (NaN in walls), float32 as
-    compiled, flattened."""
+    """(T * P * Hmax * Wmax,) every track's ``track_position`` (NaN in walls) followed by P - 1
+    grids of its ``track_position_alt``: for a track whose line passes by itself, its other
+    passes' positions, -1 in a drivable cell without one (and in every grid beyond its own);
+    NaN everywhere for a track without; float32 as compiled, flattened."""
     wall_mask: NDArray[np.bool_]
     """(T * (Hmax + 2) * (Wmax + 2),) wall masks with a ring of wall around each grid and wall
     wherever a track is smaller than the padded size, flattened."""
@@ -174,7 +179,7 @@ class World:
     randomize: FloatArray
     """(T, 3, 2) low, high offsets of x, y (units) and heading (rad) for random starts."""
     car_grid_base: IntArray
-    """(N,) offset of the car's track in ``track_position``."""
+    """(N,) offset of the car's track (its first grid) in ``track_position``."""
     car_sdf_base: IntArray
     """(N,) offset of the car's track in ``sdf``."""
     car_mask_base: IntArray
@@ -271,7 +276,8 @@ def make_world(
     h_max = max(t.sdf.shape[0] for t in track_tuple)
     w_max = max(t.sdf.shape[1] for t in track_tuple)
     sdf = np.empty((t_count, h_max + 2 * SDF_PAD, w_max + 2 * SDF_PAD))
-    tpos = np.full((t_count, h_max, w_max), np.nan, dtype=np.float32)
+    planes = 1 + max(t.track_position_alt.shape[0] for t in track_tuple)
+    tpos = np.full((t_count, planes, h_max, w_max), np.nan, dtype=np.float32)
     mask = np.ones((t_count, h_max + 2, w_max + 2), dtype=bool)
     c_max = max(len(t.aim_points) for t in track_tuple)
     aims = np.full((t_count, c_max, 2), FAR)
@@ -287,7 +293,12 @@ def make_world(
         if h < 2 or w < 2:
             raise ValueError(f"tracks[{k}]: grid must be at least 2 x 2 cells")
         sdf[k] = _padded_sdf(t, sdf.shape[1:])
-        tpos[k, :h, :w] = t.track_position
+        tpos[k, 0, :h, :w] = t.track_position
+        if t.track_position_alt.shape[0]:  # -1: a drivable cell with no other pass
+            none = np.where(np.isfinite(t.track_position), -1.0, np.nan)
+            tpos[k, 1:, :h, :w] = none
+            alt = t.track_position_alt
+            tpos[k, 1 : 1 + alt.shape[0], :h, :w] = np.where(np.isfinite(alt), alt, none)
         mask[k, 1 : h + 1, 1 : w + 1] = t.wall_mask
         c = len(t.aim_points)
         aims[k, :c] = t.aim_points
@@ -316,6 +327,7 @@ def make_world(
         laps=lap_arr,
         params=params,
         grid_shape=(h_max, w_max),
+        track_planes=planes,
         sdf_shape=(int(sdf.shape[1]), int(sdf.shape[2])),
         sdf=sdf.reshape(-1),
         track_position=tpos.reshape(-1),
@@ -326,7 +338,7 @@ def make_world(
         checkpoint_arc=cp_arc.reshape(-1),
         start_poses=starts,
         randomize=rand,
-        car_grid_base=tid * (h_max * w_max),
+        car_grid_base=tid * (planes * h_max * w_max),
         car_sdf_base=tid * (sdf.shape[1] * sdf.shape[2]),
         car_mask_base=tid * ((h_max + 2) * (w_max + 2)),
         car_cp_base=tid * c_max,

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from arena.kernels import PASS_JUMP, PASS_LEAP
 from arena.params import CarParams, ScoringMode
 from arena.state import SDF_PAD
 from arena.walls import (
@@ -38,7 +39,7 @@ from arena.walls import (
     PASSES_PER_SUBSTEP,
     wall_corners,
 )
-from tracks.compiled import CompiledTrack
+from tracks.compiled import CompiledTrack, start_position
 
 #: Samples along a wall sensor's ray (the paper's 11).
 SAMPLES = 11
@@ -80,6 +81,8 @@ class NaiveTrack:
         self.mask += [[True, *mask[i], True] for i in range(h)]
         self.mask.append([True] * self.mask_w)
         self.track_position = track.track_position.astype(np.float64).tolist()
+        self.other_positions = [g.astype(np.float64).tolist() for g in track.track_position_alt]
+        self.compiled = track
         self.aim_points = [(float(p[0]), float(p[1])) for p in track.aim_points]
         self.radius = float(track.checkpoint_radius)
         self.checkpoint_arc = [float(a) for a in track.checkpoint_arc]
@@ -102,6 +105,11 @@ class Car:
         s = position_on_track(track, x, y)
         if math.isnan(s):
             raise ValueError(f"poses: ({x:g}, {y:g}) is inside a wall")
+        others = other_positions_on_track(track, x, y)
+        if others:  # the race line passes by more than once: the pass it starts on
+            s = start_position([s, *others], heading, track.compiled.checkpoint_arc,
+                               track.compiled.reference_line, track.compiled.reference_arc,
+                               track.lap_length)
         self.start_arc = s if s < track.checkpoint_arc[0] else s - track.lap_length
         self.arc = self.start_arc
         self.next_checkpoint = 0
@@ -156,6 +164,14 @@ def position_on_track(track: NaiveTrack, x: float, y: float) -> float:
     ix = min(max(int(x * track.inv_cell), 0), track.width - 1)
     iy = min(max(int(y * track.inv_cell), 0), track.height - 1)
     return track.track_position[iy][ix]
+
+
+def other_positions_on_track(track: NaiveTrack, x: float, y: float) -> list[float]:
+    """The ``track_position_alt`` values of the cell containing (x, y) (other passes of the
+    race line by it), NaN left out."""
+    ix = min(max(int(x * track.inv_cell), 0), track.width - 1)
+    iy = min(max(int(y * track.inv_cell), 0), track.height - 1)
+    return [g[iy][ix] for g in track.other_positions if not math.isnan(g[iy][ix])]
 
 
 def distance_nearest(track: NaiveTrack, x: float, y: float) -> float:
@@ -399,7 +415,21 @@ class NaiveSim:
         if math.isnan(s):
             s = old
         half = 0.5 * lap
-        car.arc = car.arc + ((s - old + half) % lap - half)
+        delta = (s - old + half) % lap - half
+        if (t.other_positions and not 0.0 <= delta <= PASS_JUMP
+                and not math.isnan(position_on_track(t, car.x, car.y))):
+            ahead, nearest = math.inf, delta  # the least of a short move on; the nearest
+            for other in other_positions_on_track(t, car.x, car.y):
+                d = (other - old + half) % lap - half
+                if 0.0 <= d < ahead and d <= PASS_JUMP:
+                    ahead = d
+                if abs(d) < abs(nearest):
+                    nearest = d
+            if ahead <= PASS_JUMP:
+                delta = ahead
+            elif not -PASS_JUMP <= delta < 0.0:  # not a short move back: the nearest pass
+                delta = nearest if abs(nearest) <= PASS_LEAP else 0.0  # else off the route
+        car.arc = car.arc + delta
         if self.scoring == "paper":
             ax, ay = t.aim_points[car.next_checkpoint]
             if math.hypot(ax - car.x, ay - car.y) < t.radius:

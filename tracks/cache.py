@@ -58,6 +58,7 @@ _ARRAYS: dict[str, tuple[np.dtype[Any], int]] = {
     "reference_arc": (np.dtype(np.float64), 1),
     "checkpoint_arc": (np.dtype(np.float64), 1),
     "track_position": (np.dtype(np.float32), 2),
+    "track_position_alt": (np.dtype(np.float32), 3),
     "start_poses": (np.dtype(np.float64), 2),
     "start_arc": (np.dtype(np.float64), 1),
     "randomize": (np.dtype(np.float64), 2),
@@ -173,6 +174,8 @@ def _rebuild(stored: dict[str, np.ndarray], document: str) -> CompiledTrack | No
         else:
             return None
     if len({fields[g].shape for g in _GRIDS}) != 1:
+        return None
+    if fields["track_position_alt"].shape[1:] != fields["track_position"].shape:
         return None
     return CompiledTrack(**fields)
 

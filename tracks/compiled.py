@@ -19,7 +19,7 @@ Two progress measures are compiled, one per scoring mode of ``rules.md``:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -86,6 +86,12 @@ class CompiledTrack:
     track_position: NDArray[np.float32]
     """(H, W) arc length in [0, lap_length) of the geodesically nearest reference-line point;
     NaN in walls."""
+    track_position_alt: NDArray[np.float32]
+    """(A, H, W) where the race line passes twice or more close by (a corridor it runs along
+    both ways, a crossing), the arc of the geodesically nearest point of another pass, as near
+    as the nearest within ``PASS_TOLERANCE``; NaN elsewhere. A = 0 for a line that never comes
+    back near itself. The simulation reads of these and ``track_position`` the one nearest along
+    the line to where the car was (``rules.md``, "Scoring")."""
     start_poses: FloatArray
     """(K, 3) start grid, pole first: x, y (units), heading (radians, 0 = +x, pi/2 = +y)."""
     start_arc: FloatArray
@@ -132,6 +138,17 @@ EXACT_BAND_CELLS = 3.0
 PASS_CLEARANCE = CAR_WIDTH / 2 - 0.4
 DRIVE_GAP_NEVER = 11.0
 DRIVE_GAP_ALWAYS = 13.5
+#: Two points of the race line closer than this (units) and farther apart along it than
+#: PASS_SEPARATION (units) show a line that passes by one place twice: for such a line, each
+#: cell keeps the nearest point of every pass by it (``track_position_alt``).
+PASS_RADIUS = 10.0
+PASS_SEPARATION = 60.0
+#: Another pass counts for a cell when its geodesic distance is within this of the nearest's,
+#: and within PASS_REACH (units).
+PASS_TOLERANCE = 50.0
+PASS_REACH = 80.0
+#: Most passes kept by one place, the nearest's included (the farthest others are left out).
+MAX_PASSES = 4
 #: How far (graph cells) a checkpoint may lie from the nearest cell the race line may take.
 #: 2 cells served a clearance of 3.5; with PASS_CLEARANCE, 3 let a checkpoint stand as near a
 #: wall as before (from about 1.2 units; measured on WALLS_DOC of tests/tracks).
@@ -186,14 +203,17 @@ def compile_track(
     else:
         given = np.asarray(reference_line, dtype=float)
         line, arc, lap_length, checkpoint_arc = _orient_line(given, aims)
-    position = graph.track_position(line, arc, lap_length, wall_mask.shape)
+    position, alternates = graph.track_position(line, arc, lap_length, wall_mask.shape)
     start_poses = np.array([[s[0], s[1], np.deg2rad(s[2])] for s in start], dtype=float)
     start_poses = start_poses.reshape(-1, 3)
     start_arc = np.empty(len(start_poses))
     for k, (x, y, _) in enumerate(start_poses):
-        s = float(position[_cell(y, cell, position.shape[0]), _cell(x, cell, position.shape[1])])
+        iy, ix = _cell(y, cell, position.shape[0]), _cell(x, cell, position.shape[1])
+        s = float(position[iy, ix])
         if not np.isfinite(s):
             raise CompileError(f"start[{k}]", f"({x:g}, {y:g}) is not in the drivable area")
+        s = start_position([s, *alternates[:, iy, ix]], start_poses[k, 2], checkpoint_arc, line,
+                           arc, lap_length)
         if s < checkpoint_arc[0]:
             start_arc[k] = s
         elif s > checkpoint_arc[-2]:
@@ -210,7 +230,8 @@ def compile_track(
     gates = _gates(aims, given_gates, line, sdf, cell, width, height)
     rand = np.asarray(randomize, dtype=float).reshape(3, 2).copy()
     rand[2] = np.deg2rad(rand[2])
-    arrays = [wall_mask, sdf, segments, aims, gates, line, arc, checkpoint_arc, position]
+    arrays = [wall_mask, sdf, segments, aims, gates, line, arc, checkpoint_arc, position,
+              alternates]
     arrays += [start_poses, start_arc, rand]
     for a in arrays:
         a.setflags(write=False)
@@ -230,10 +251,29 @@ def compile_track(
         lap_length=lap_length,
         checkpoint_arc=checkpoint_arc,
         track_position=position,
+        track_position_alt=alternates,
         start_poses=start_poses,
         start_arc=start_arc,
         randomize=rand,
     )
+
+
+def start_position(candidates: Sequence[float], heading: float, checkpoint_arc: FloatArray,
+                   line: FloatArray, arc: FloatArray, lap: float) -> float:
+    """Of a start's track positions (its cell's ``track_position``, then those of the line's
+    other passes by it, NaN for none), the first on the way to checkpoint 0 (before it, or
+    past the second-to-last checkpoint) whose line runs the way the car faces (``heading``,
+    radians, within 90 degrees), else the first on the way, else the first."""
+    on_way = [float(a) for a in candidates
+              if np.isfinite(a) and (a < checkpoint_arc[0] or a > checkpoint_arc[-2])]
+    closed = np.vstack([line, line[:1]])
+    closed_arc = np.append(arc, lap)
+    for a in on_way:
+        ahead = [np.interp((a + d) % lap, closed_arc, closed[:, k]) for d in (-2.0, 2.0)
+                 for k in (0, 1)]
+        if (ahead[2] - ahead[0]) * np.cos(heading) + (ahead[3] - ahead[1]) * np.sin(heading) > 0:
+            return a
+    return on_way[0] if on_way else float(candidates[0])
 
 
 def _cell(v: float, cell: float, n: int) -> int:
@@ -465,8 +505,10 @@ class _CoarseGraph:
 
     def track_position(
         self, line: FloatArray, arc: FloatArray, lap: float, shape: tuple[int, ...]
-    ) -> NDArray[np.float32]:
-        """Arc of the geodesically nearest line point for every fine cell; NaN off the graph."""
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """For every fine cell, the arc of the geodesically nearest line point (NaN off the
+        graph), and the ``(A, ...)`` arcs of other passes as near (see
+        :attr:`CompiledTrack.track_position_alt`)."""
         closed = np.vstack([line, line[:1]])
         closed_arc = np.append(arc, lap)
         samples = np.arange(0.0, lap, self.cell * 0.5)
@@ -475,23 +517,85 @@ class _CoarseGraph:
         cy = np.clip((ys / self.cell).astype(np.intp), 0, self.free.shape[0] - 1)
         cx = np.clip((xs / self.cell).astype(np.intp), 0, self.free.shape[1] - 1)
         ok = self.free[cy, cx]
-        src_nodes, first = np.unique(self.index[cy[ok], cx[ok]], return_index=True)
-        src_arc = samples[ok][first]
-        coarse = np.full(self.free.shape, np.nan, dtype=np.float32)
+        nodes = self.index[cy[ok], cx[ok]]
+        label, dist = self._nearest(nodes, samples[ok])
+        coarse = [label]
+        if _passes_twice(xs[ok], ys[ok], samples[ok], lap):
+            heading = np.arctan2(np.gradient(ys), np.gradient(xs))  # (S,) along the line
+            coarse += self._other_passes(nodes, samples[ok], lap, label, dist,
+                                         lambda a: heading[np.rint(a / (self.cell * 0.5))
+                                                           .astype(np.intp) % len(samples)])
+        grids = [self._fine(c, shape) for c in coarse]
+        alternates = np.stack(grids[1:]) if len(grids) > 1 else np.zeros((0, *shape), np.float32)
+        return grids[0], np.ascontiguousarray(alternates, dtype=np.float32)
+
+    def _nearest(self, nodes: NDArray[np.intp], arcs: FloatArray,
+                 limit: float = np.inf) -> tuple[FloatArray, FloatArray]:
+        """Per coarse cell (free cells; NaN and inf elsewhere, and beyond ``limit`` units):
+        the arc of the geodesically nearest of the line points ``arcs`` standing in graph
+        ``nodes``, and its distance."""
+        src_nodes, first = np.unique(nodes, return_index=True)
+        src_arc = arcs[first]
+        label = np.full(self.free.shape, np.nan)
+        dist = np.full(self.free.shape, np.inf)
         if len(src_nodes):
             from scipy.sparse.csgraph import dijkstra
 
-            _, _, sources = dijkstra(
+            d, _, sources = dijkstra(
                 self._matrix(self.lengths), directed=False, indices=src_nodes, min_only=True,
-                return_predecessors=True,
+                return_predecessors=True, limit=limit,
             )
-            label = np.full(self.n, np.nan)
+            flat = np.full(self.n, np.nan)
             reached = sources >= 0
             lookup = np.full(self.n, np.nan)
             lookup[src_nodes] = src_arc
-            label[reached] = lookup[sources[reached]]
-            coarse[self.free] = label
-        fine = np.repeat(np.repeat(coarse, self.k, axis=0), self.k, axis=1)
+            flat[reached] = lookup[sources[reached]]
+            label[self.free] = flat
+            dist[self.free] = d
+        return label, dist
+
+    def _other_passes(self, nodes: NDArray[np.intp], arcs: FloatArray, lap: float,
+                      label: FloatArray, dist: FloatArray,
+                      heading: Callable[[FloatArray], FloatArray]) -> list[FloatArray]:
+        """Coarse grids of the other passes of the line by each cell: the line is cut into
+        pieces PASS_SEPARATION / 2 long, each labels the cells within PASS_REACH of it (no
+        farther than PASS_TOLERANCE beyond the nearest point, ``dist``), and of the labels
+        of other passes than the nearest's (``label``) and than each other's, the nearest of
+        each pass is kept, at most MAX_PASSES - 1 a cell. Two labels are of other passes when
+        they lie more than PASS_SEPARATION apart along the line, or run opposite ways there
+        (the two sides of a turn the line makes back on itself); ``heading`` gives the line's
+        direction (radians) at arcs."""
+        def other_pass(a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
+            d = np.abs(a - b)
+            return (np.minimum(d, lap - d) > PASS_SEPARATION) | (
+                np.cos(heading(a) - heading(b)) < -0.5)
+
+        slot_arc = np.full((MAX_PASSES - 1, *label.shape), np.nan)
+        slot_dist = np.full((MAX_PASSES - 1, *label.shape), np.inf)
+        piece = PASS_SEPARATION / 2
+        for start in np.arange(0.0, lap, piece):
+            mine = (arcs >= start) & (arcs < start + piece)
+            if not mine.any():
+                continue
+            other, other_dist = self._nearest(nodes[mine], arcs[mine], PASS_REACH)
+            near = np.isfinite(other) & (other_dist <= dist + PASS_TOLERANCE)
+            near[near] &= other_pass(other[near], label[near])
+            placed = ~near
+            for k in range(MAX_PASSES - 1):  # the pass's slot: nearer replaces farther
+                same = ~placed & np.isfinite(slot_arc[k])
+                same[same] &= ~other_pass(slot_arc[k][same], other[same])
+                better = same & (other_dist < slot_dist[k])
+                slot_arc[k][better], slot_dist[k][better] = other[better], other_dist[better]
+                placed |= same
+            for k in range(MAX_PASSES - 1):  # a pass not seen before: a free slot
+                free = ~placed & np.isnan(slot_arc[k])
+                slot_arc[k][free], slot_dist[k][free] = other[free], other_dist[free]
+                placed |= free
+        return [g for g in slot_arc if np.isfinite(g).any()]
+
+    def _fine(self, coarse: FloatArray, shape: tuple[int, ...]) -> NDArray[np.float32]:
+        """A coarse grid of arcs on the fine grid of ``shape`` (float32)."""
+        fine = np.repeat(np.repeat(coarse.astype(np.float32), self.k, axis=0), self.k, axis=1)
         out = np.full(shape, np.nan, dtype=np.float32)
         h, w = min(shape[0], fine.shape[0]), min(shape[1], fine.shape[1])
         out[:h, :w] = fine[:h, :w]
@@ -501,6 +605,18 @@ class _CoarseGraph:
         if w < shape[1]:
             out[:, w:] = out[:, w - 1 : w]
         return out
+
+
+def _passes_twice(xs: FloatArray, ys: FloatArray, arcs: FloatArray, lap: float) -> bool:
+    """Whether the line comes back near itself: two of its points closer than PASS_RADIUS and
+    farther apart along it than PASS_SEPARATION."""
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(np.stack([xs, ys], 1)).query_pairs(PASS_RADIUS, output_type="ndarray")
+    if len(pairs) == 0:
+        return False
+    apart = np.abs(arcs[pairs[:, 0]] - arcs[pairs[:, 1]])
+    return bool((np.minimum(apart, lap - apart) > PASS_SEPARATION).any())
 
 
 #: The most a start slot's heading may differ from the race line's direction at the line's

@@ -74,9 +74,7 @@ def _retrace(track: Track) -> str | None:
         f"checkpoints: the race line from checkpoint {before} to checkpoint {ahead} runs back "
         f"along itself for {doubled:.0f} units, from near ({x:.0f}, {y:.0f}): is the way ahead "
         f"blocked by a wall or a gap too narrow for the race line (under {DRIVE_GAP_ALWAYS:g} "
-        "units), or are the checkpoints out of order? (there gates scoring may take a car for "
-        "one on the other way, counting checkpoints early or taking them back; paper scoring "
-        "is not affected)"
+        "units), or are the checkpoints out of order?"
     )
 
 

@@ -55,6 +55,51 @@ def open_track() -> CompiledTrack:
     )
 
 
+#: A U of corridors 80 wide round a block standing on the top wall, raced out and back: down
+#: the left arm, along the bottom and up the right arm to checkpoint 2, then back the same way
+#: to the finish across the left arm. The race line runs along every corridor twice.
+OUT_AND_BACK = """format: 1
+name: out-and-back
+size: [300, 300]
+walls:
+  boundary: [[0, 0], [300, 0], [300, 300], [0, 300]]
+  obstacles:
+    - [[80, 0], [220, 0], [220, 220], [80, 220]]
+checkpoints:
+  - [40, 260]
+  - [260, 260]
+  - [260, 40]
+  - [[0, 100], [80, 100]]
+checkpoint_radius: 25
+start:
+  - [40, 130, 90]
+  - [40, 160, 90]
+laps: 1
+"""
+
+#: A square ring round an island, its first two checkpoints listed in the wrong order: the
+#: race line runs east along the top to checkpoint 0 at the top right, back west to
+#: checkpoint 1 at the top left, then east again and round the ring.
+SWAPPED_RING = """format: 1
+name: swapped-ring
+size: [300, 300]
+walls:
+  boundary: [[0, 0], [300, 0], [300, 300], [0, 300]]
+  obstacles:
+    - [[80, 80], [220, 80], [220, 220], [80, 220]]
+checkpoints:
+  - [260, 40]
+  - [40, 40]
+  - [[220, 150], [300, 150]]
+  - [150, 260]
+  - [[0, 150], [80, 150]]
+checkpoint_radius: 25
+start:
+  - [30, 165, 270]
+laps: 1
+"""
+
+
 def car_polygons(
     x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: float = 20.0, width: float = 10.0
 ) -> np.ndarray:

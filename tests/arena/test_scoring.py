@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 import pytest
-from arena_support import CLASSIC_AIMS
+from arena_support import CLASSIC_AIMS, OUT_AND_BACK, SWAPPED_RING
 
 import tracks
 from agents.scripted import PurePursuitDriver
 from arena import ScoringParams, SimParams, make_world, ranks, reset, step
+from arena.kernels import PASS_JUMP
 from arena.scoring import advance_arc, gates_progress, paper_progress, track_position
 
 
@@ -234,3 +236,110 @@ def test_random_starts_stay_within_the_ranges(classic):
     np.testing.assert_array_equal(fixed.x, 50.0)
     np.testing.assert_array_equal(fixed.progress, 0.0)
     np.testing.assert_array_equal(fixed.arc, classic.start_arc[0])
+
+
+@pytest.mark.parametrize("name", tracks.names())
+def test_no_bundled_race_line_passes_by_itself(name):
+    """So the rules for other passes of the line never apply on a bundled track."""
+    assert tracks.load(name).compiled.track_position_alt.shape[0] == 0
+
+
+def _along(points, spacing=5.0):
+    """(M, 2) points every ``spacing`` units along the polyline ``points``, its ends kept."""
+    out = [np.asarray(points[0], float)]
+    for a, b in itertools.pairwise(np.asarray(points, float)):
+        n = int(np.ceil(np.hypot(*(b - a)) / spacing))
+        out += [a + (b - a) * k / n for k in range(1, n + 1)]
+    return np.array(out)
+
+
+def _drive_arcs(world, arc, xy):
+    """The unwrapped arcs of a car moved through the points ``xy`` (M, 2) from ``arc``."""
+    out = []
+    for x, y in xy:
+        arc = advance_arc(world, arc, np.array([x]), np.array([y]))
+        out.append(float(arc[0]))
+    return np.array(out)
+
+
+def test_out_and_back_keeps_the_pass_the_car_is_on():
+    """Every corridor of the out-and-back U is raced both ways, so a cell's nearest point of
+    the race line lies on either pass: read alone, the track position leaps between them (a
+    lap's worth of progress gained or lost in one step). The car keeps the pass it is on,
+    5 units at a time, out and back (turned at the dead end, on the way back), and its start
+    takes the pass it faces along."""
+    track = tracks.parse(OUT_AND_BACK, source="out-and-back.yaml").compiled
+    assert track.track_position_alt.shape[0] >= 1
+    world = _world(track, "gates")
+    cp = track.checkpoint_arc
+    out = _along([(40, 130), (40, 250), (250, 250), (250, 40)])  # a little inside the line
+    back = _along([(250, 40), (250, 250), (40, 250), (40, 90)])[1:]
+    lap = track.lap_length
+    table = track_position(world, out[:, 0], out[:, 1])
+    leaps = np.abs((np.diff(table) + lap / 2) % lap - lap / 2)
+    assert leaps.max() > 300  # the nearest pass alone: the other way round
+    start = reset(world, np.random.default_rng(0), poses=np.array([[40.0, 130.0, np.pi / 2]]))
+    arcs = _drive_arcs(world, start.arc, np.vstack([out[1:], back]))
+    moves = np.diff(np.concatenate([start.arc, arcs]))
+    # 5 units a step, give or take the grid; past an inside corner of the U its nearest point
+    # of the line moves on at once, by up to 60, as on any track; where the way back meets
+    # the way out again at the finish, it may read the way out up to PASS_JUMP early
+    assert moves.min() > -PASS_JUMP and moves.max() < 80.0
+    turn = len(out) - 2
+    assert arcs[turn] == pytest.approx(cp[2], abs=10.0)  # the way out's end: checkpoint 2
+    progress = gates_progress(world, arcs, np.repeat(start.arc, arcs.size))
+    assert np.all(np.diff(progress[: turn + 1]) >= 0)
+    assert progress[turn] == pytest.approx(3.0, abs=0.05)
+    assert 4.0 <= progress[-1] < 4.1  # back across the finish: one lap
+    # Facing up the left arm the same place is on the way back, behind the finish line.
+    facing_up = reset(world, np.random.default_rng(0),
+                      poses=np.array([[40.0, 130.0, -np.pi / 2]]))
+    assert start.arc[0] == pytest.approx(30.0, abs=4.0)
+    assert facing_up.arc[0] == pytest.approx(-30.0, abs=4.0)
+
+
+def test_a_car_off_a_route_that_doubles_back_counts_no_checkpoint_it_skips():
+    """On the ring with its first two checkpoints swapped the route runs east along the top,
+    back west, then east again; a scripted car drives round the ring instead, skipping the
+    spur: its place on the lap stays (it would have leapt to the right corridor's, counting
+    checkpoints 0 and 1, and finished a lap in 142 steps, 8.7 units a step against a top
+    speed of 7). Every checkpoint counted was one the car had reached."""
+    track = tracks.parse(SWAPPED_RING, source="swapped-ring.yaml").compiled
+    world = _world(track, "gates", laps=1)
+    state = reset(world, np.random.default_rng(0))
+    driver = PurePursuitDriver(world)
+    aims = track.aim_points
+    for _ in range(600):
+        before = state
+        state = step(world, state, driver.act(state))
+        if state.checkpoints_passed[0] > before.checkpoints_passed[0]:
+            due = aims[before.next_checkpoint[0]]
+            assert math.hypot(state.x[0] - due[0], state.y[0] - due[1]) < 40.0
+    assert not state.finished[0]
+    assert state.checkpoints_passed[0] <= 1
+
+
+def test_the_naive_baseline_reads_the_passes_as_the_core_does():
+    """Cars driven at random on the out-and-back U, the core against the one-car-at-a-time
+    baseline (tournaments.naive): the same arcs and progress, step by step."""
+    from tournaments.naive import Car, NaiveSim, NaiveTrack
+
+    track = tracks.parse(OUT_AND_BACK, source="out-and-back.yaml").compiled
+    n = 16
+    world = _world(track, "gates", n=n)
+    poses = np.array([[40.0, 130.0, np.pi / 2], [40.0, 130.0, -np.pi / 2]] * (n // 2))
+    state = reset(world, np.random.default_rng(0), poses=poses)
+    naive_track = NaiveTrack(track)
+    sim = NaiveSim(naive_track)
+    cars = [Car(naive_track, *map(float, poses[i])) for i in range(n)]
+    np.testing.assert_allclose([c.arc for c in cars], state.arc)
+    rng = np.random.default_rng(1)
+    for k in range(300):
+        actions = rng.choice([7, 7, 8, 6, 7, 1, 4], size=n)
+        state = step(world, state, actions)
+        for car, a in zip(cars, actions, strict=True):
+            sim.step(car, int(a))
+        for field in ("x", "y", "arc", "progress"):
+            np.testing.assert_allclose([getattr(c, field) for c in cars], getattr(state, field),
+                                       rtol=0, atol=1e-9, err_msg=f"{field} at step {k + 1}")
+    assert np.ptp(state.arc) > 100  # the cars spread out along the way

@@ -43,10 +43,7 @@ def test_a_wall_across_the_way_ahead():
     assert warning.startswith("checkpoints: the race line from checkpoint 3 to checkpoint 0 "
                               "runs back along itself for ")
     assert warning.endswith("is the way ahead blocked by a wall or a gap too narrow for the "
-                            "race line (under 13.5 units), or are the checkpoints out of order? "
-                            "(there gates scoring may take a car for one on the other way, "
-                            "counting checkpoints early or taking them back; paper scoring is "
-                            "not affected)")
+                            "race line (under 13.5 units), or are the checkpoints out of order?")
     doubled = float(warning.split(" for ")[1].split(" units")[0])
     assert 400 < doubled < 700  # most of the ring's three open sides, there and back
 
