@@ -1396,7 +1396,7 @@ def advance_arc_car(arc, s, lap, inv_lap):
     return arc + (delta - rint(delta * inv_lap) * lap)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def track_arc_car(tpos, grid, base, inv, gmax_x, gmax_y, x, y, arc, lap, inv_lap):
     """The unwrapped reference-line position of a car that moved to (x, y) from ``arc``: the
     cell's ``track_position`` when that moves it on by at most :data:`PASS_JUMP`. Otherwise,
