@@ -19,7 +19,7 @@ Two progress measures are compiled, one per scoring mode of ``rules.md``:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -207,13 +207,15 @@ def compile_track(
     start_poses = np.array([[s[0], s[1], np.deg2rad(s[2])] for s in start], dtype=float)
     start_poses = start_poses.reshape(-1, 3)
     start_arc = np.empty(len(start_poses))
+    passes: dict[int, float] = {}  # slot -> its pass's arc, where the line passes it twice
     for k, (x, y, _) in enumerate(start_poses):
         iy, ix = _cell(y, cell, position.shape[0]), _cell(x, cell, position.shape[1])
         s = float(position[iy, ix])
         if not np.isfinite(s):
             raise CompileError(f"start[{k}]", f"({x:g}, {y:g}) is not in the drivable area")
-        s = start_position([s, *alternates[:, iy, ix]], start_poses[k, 2], checkpoint_arc, line,
-                           arc, lap_length)
+        if np.isfinite(alternates[:, iy, ix]).any():
+            s = passes[k] = start_position([s, *alternates[:, iy, ix]], start_poses[k, 2],
+                                           checkpoint_arc, line, arc, lap_length)
         if s < checkpoint_arc[0]:
             start_arc[k] = s
         elif s > checkpoint_arc[-2]:
@@ -226,7 +228,7 @@ def compile_track(
                 f"race line reaches ({x:g}, {y:g}) between checkpoints {j} and {j + 1}; if the "
                 "way between two checkpoints is blocked, the line doubles back",
             )
-    _check_start_headings(line, start_poses, [float(s[2]) for s in start])
+    _check_start_headings(line, start_poses, [float(s[2]) for s in start], passes)
     gates = _gates(aims, given_gates, line, sdf, cell, width, height)
     rand = np.asarray(randomize, dtype=float).reshape(3, 2).copy()
     rand[2] = np.deg2rad(rand[2])
@@ -274,6 +276,21 @@ def start_position(candidates: Sequence[float], heading: float, checkpoint_arc: 
         if (ahead[2] - ahead[0]) * np.cos(heading) + (ahead[3] - ahead[1]) * np.sin(heading) > 0:
             return a
     return on_way[0] if on_way else float(candidates[0])
+
+
+def narrow_way(track: CompiledTrack) -> tuple[int, float, float] | None:
+    """The first leg of ``track`` whose race line goes the long way round because the short
+    way passes a gap too narrow for it: (the leg's checkpoint, x, y) as
+    :meth:`_CoarseGraph.narrow_way` finds them (leg i runs from checkpoint i - 1, the finish
+    for i = 0, to checkpoint i), or None."""
+    graph = _CoarseGraph(track.sdf, track.cell)
+    knots = np.concatenate([[0.0], track.checkpoint_arc])
+    for i in range(len(track.aim_points)):
+        found = graph.narrow_way(track.aim_points[i - 1], track.aim_points[i],
+                                 float(knots[i + 1] - knots[i]))
+        if found is not None:
+            return (i, *found)
+    return None
 
 
 def _cell(v: float, cell: float, n: int) -> int:
@@ -437,6 +454,35 @@ class _CoarseGraph:
         if d[j] > NODE_REACH_CELLS**2:
             return -1
         return j
+
+    def narrow_way(self, a: FloatArray, b: FloatArray, leg: float
+                   ) -> tuple[float, float] | None:
+        """Where the way from ``a`` to ``b`` (the race line's, ``leg`` units long) would be
+        shorter through a gap too narrow for the line: (x, y) of the least clearance on it,
+        or None when no way through such gaps is shorter by a fifth. Searched as
+        :meth:`race_line` searches, every free cell allowed."""
+        from scipy.sparse.csgraph import dijkstra
+
+        src, dst = self.node_of(*a), self.node_of(*b)
+        if src < 0 or dst < 0 or src == dst:
+            return None
+        cost = self.lengths * (1.0 + WALL_AVERSION / np.maximum(self.edge_clearance, 0.5))
+        _, pred = dijkstra(self._matrix(cost), directed=False, indices=src,
+                           return_predecessors=True)
+        if pred[dst] < 0:
+            return None
+        path = [dst]
+        while path[-1] != src:
+            path.append(int(pred[path[-1]]))
+        nodes = np.array(path[::-1])
+        xy = self.centre(nodes)
+        if float(np.hypot(*np.diff(xy, axis=0).T).sum()) > 0.8 * leg:
+            return None
+        clear = self.clearance[self.iy[nodes], self.ix[nodes]]
+        k = int(np.argmin(clear))
+        if clear[k] >= PASS_CLEARANCE:
+            return None
+        return float(xy[k, 0]), float(xy[k, 1])
 
     def centre(self, nodes: NDArray[np.intp]) -> FloatArray:
         return np.stack([(self.ix[nodes] + 0.5) * self.cell, (self.iy[nodes] + 0.5) * self.cell], 1)
@@ -635,18 +681,22 @@ def _heading_text(degrees: float) -> str:
 
 
 def _check_start_headings(
-    line: FloatArray, start_poses: FloatArray, written: Sequence[float]
+    line: FloatArray, start_poses: FloatArray, written: Sequence[float],
+    passes: Mapping[int, float] | None = None,
 ) -> None:
     """Every slot faces along the race: within :data:`FACING_LIMIT` degrees of the race
-    line's direction at the point of the line nearest to it. ``written`` holds the slots'
-    headings in degrees as the file gives them (for the message).
+    line's direction at the point of the line nearest to it (or, for a slot in ``passes``,
+    which the line passes more than once, at the arc of the pass it starts on). ``written``
+    holds the slots' headings in degrees as the file gives them (for the message).
 
     Raises:
         CompileError: naming the first slot that faces against the race.
     """
     ring = shapely.LineString(np.vstack([line, line[:1]]))
     for k, (x, y, heading) in enumerate(start_poses):
-        at = ring.project(shapely.Point(x, y))
+        at = (passes or {}).get(k)
+        if at is None:
+            at = ring.project(shapely.Point(x, y))
         a = np.asarray(ring.interpolate(at - 2.0).coords)[0]
         b = np.asarray(ring.interpolate(at + 2.0).coords)[0]
         along = np.degrees(np.arctan2(b[1] - a[1], b[0] - a[0]))

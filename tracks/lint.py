@@ -16,7 +16,7 @@ import shapely
 from shapely import STRtree
 from shapely.geometry import Point
 
-from tracks.compiled import DRIVE_GAP_ALWAYS
+from tracks.compiled import DRIVE_GAP_ALWAYS, narrow_way
 from tracks.schema import Track
 
 #: Two stretches of the race line this close (units) and running opposite ways double back.
@@ -70,12 +70,17 @@ def _retrace(track: Track) -> str | None:
     ahead = min(ahead, len(track.checkpoints) - 1)
     before = (ahead - 1) % len(track.checkpoints)
     x, y = p[first]
-    return (
-        f"checkpoints: the race line from checkpoint {before} to checkpoint {ahead} runs back "
-        f"along itself for {doubled:.0f} units, from near ({x:.0f}, {y:.0f}): is the way ahead "
-        f"blocked by a wall or a gap too narrow for the race line (under {DRIVE_GAP_ALWAYS:g} "
-        "units), or are the checkpoints out of order?"
-    )
+    start = (f"checkpoints: the race line from checkpoint {before} to checkpoint {ahead} runs "
+             f"back along itself for {doubled:.0f} units, from near ({x:.0f}, {y:.0f})")
+    narrow = narrow_way(compiled)
+    if narrow is not None:
+        leg, gx, gy = narrow
+        return (f"{start}: the way from checkpoint {(leg - 1) % len(track.checkpoints)} to "
+                f"checkpoint {leg} is shorter through a gap near ({gx:.0f}, {gy:.0f}) too "
+                f"narrow for the race line (under {DRIVE_GAP_ALWAYS:g} units): widen it, or "
+                "are the checkpoints out of order?")
+    return (f"{start}: is the way ahead blocked by a wall or a gap too narrow for the race "
+            f"line (under {DRIVE_GAP_ALWAYS:g} units), or are the checkpoints out of order?")
 
 
 def _short_gates(track: Track) -> list[str]:

@@ -288,3 +288,33 @@ def test_distance_grids_mend_a_centre_the_rows_got_wrong(monkeypatch):
     want_mask, want_sdf = _shapely_grids(area, width, height, 1.0)
     np.testing.assert_array_equal(mask, want_mask)
     np.testing.assert_array_equal(sdf, want_sdf)
+
+
+def test_a_grid_where_the_line_passes_twice_starts_on_the_pass_it_faces():
+    """A ring whose top corridor a post narrows to 12.5 units (the race line needs 13.5):
+    from checkpoint 0 at the top left the line goes back down past the grid and round the
+    other way, so the grid's corridor is raced down (to checkpoint 1) and up (to the finish).
+    The grid faces up: it starts on the way to the finish, behind it, and is not refused as
+    lying between checkpoints 0 and 1 or facing against the race."""
+    import tracks
+
+    text = """name: narrowed
+size: [300, 300]
+walls:
+  boundary: [[0, 0], [300, 0], [300, 300], [0, 300]]
+  obstacles:
+    - [[80, 80], [220, 80], [220, 220], [80, 220]]
+    - [[140, 0], [160, 0], [160, 67.5], [140, 67.5]]
+checkpoints:
+  - [40, 40]
+  - [260, 40]
+  - [[220, 150], [300, 150]]
+  - [150, 260]
+  - [[0, 150], [80, 150]]
+checkpoint_radius: 25
+start: [[30, 165, 270], [55, 185, 270], [30, 205, 270], [55, 225, 270]]
+"""
+    compiled = tracks.parse(text, source="narrowed.yaml").compiled
+    assert compiled.track_position_alt.shape[0] >= 1
+    assert np.all(compiled.start_arc < 0.0)  # behind the finish line, on the last leg
+    assert np.all(compiled.start_arc > compiled.checkpoint_arc[-2] - compiled.lap_length)

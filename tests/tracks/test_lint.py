@@ -48,6 +48,19 @@ def test_a_wall_across_the_way_ahead():
     assert 400 < doubled < 700  # most of the ring's three open sides, there and back
 
 
+def test_a_gap_too_narrow_for_the_race_line_is_named():
+    """A wall across the left corridor that leaves a 12-unit gap (the line needs 13.5): the
+    line goes the long way round, and the warning says where the short way is too narrow."""
+    narrow = "    - [[12, 150], [80, 150], [80, 155], [12, 155]]\n"
+    (warning,) = tracks.lint(ring(more=narrow))
+    at = warning.split("shorter through a gap near (")[1].split(")")[0]
+    x, y = (float(v) for v in at.split(", "))
+    assert 0 <= x <= 14 and 145 <= y <= 160  # the gap: x 0 to 12, y 150 to 155
+    assert warning.endswith("too narrow for the race line (under 13.5 units): widen it, or "
+                            "are the checkpoints out of order?")
+    assert "the way from checkpoint 3 to checkpoint 0 is shorter" in warning
+
+
 def test_checkpoints_out_of_order():
     (warning,) = tracks.lint(ring("[[40, 40], [260, 260], [260, 40], [40, 260]]"))
     assert warning.startswith("checkpoints: the race line from checkpoint ")
