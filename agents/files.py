@@ -36,7 +36,7 @@ from agents.base import Driver
 from agents.registry import KINDS, controller_from_options, names
 from tracks.atomic import write_text_atomic
 from tracks.files import UnreadableFileError, read_limited, strict_json
-from tracks.schema import printable
+from tracks.schema import TrackError, printable
 
 #: The ``format`` value of a driver file.
 FORMAT = "racearena-driver"
@@ -54,6 +54,10 @@ MAX_JSON_VALUES = 1_000_000
 SENSOR_TOLERANCE = 1e-9
 
 _KEYS = ("format", "version", "kind", "options", "sensors", "genome", "meta")
+#: Top-level keys of a track file (``docs/track-format.md``) that no driver file has.
+_TRACK_KEYS = ("walls", "centerline", "checkpoints")
+#: The reason given for a track file passed as a driver.
+_A_TRACK = "a track file, not a driver file (give it as a track, such as race --track)"
 #: The white space ``genome.data`` may hold (ASCII only: any other character is refused).
 _BASE64_SPACE = re.compile(r"[ \t\r\n]+")
 
@@ -171,13 +175,33 @@ def _parse(path: Path) -> dict[str, Any]:
     try:
         doc = strict_json(text)
     except ValueError as err:
+        if _is_track(_yaml_or_none(text)):
+            raise DriverFileError(path, "file", _A_TRACK) from None
         first = str(err).splitlines()[0] if str(err) else "invalid JSON"
         raise DriverFileError(path, "file", f"not a driver file: {first}") from None
     if not isinstance(doc, dict):
         raise DriverFileError(path, "file", "not a driver file: the top level is not an object")
+    if doc.get("format") != FORMAT and _is_track(doc):  # a track written as JSON
+        raise DriverFileError(path, "file", _A_TRACK)
     if doc.get("format") != FORMAT:
         raise DriverFileError(path, "format", f"must be {FORMAT!r}, got {doc.get('format')!r}")
     return doc
+
+
+def _yaml_or_none(text: str) -> Any:
+    """The YAML document ``text`` as the track loader reads it (safely, at most 1 MB), None
+    where it is not one."""
+    from tracks.io import load_yaml
+
+    try:
+        return load_yaml(text, "")
+    except TrackError:
+        return None
+
+
+def _is_track(doc: Any) -> bool:
+    """Whether ``doc`` is a mapping with a track's keys (a track file given as a driver)."""
+    return isinstance(doc, dict) and any(key in doc for key in _TRACK_KEYS)
 
 
 def _numbers(path: Path, field: str, value: Any, length: int) -> np.ndarray:

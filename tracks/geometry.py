@@ -103,7 +103,10 @@ def ring_problem(points: Sequence[Point]) -> str | None:
     step = np.hypot(*np.diff(closed, axis=0).T)
     if np.any(step <= _NEAR):
         i = int(np.argmax(step <= _NEAR))
-        return f"points {i} and {(i + 1) % len(xy)} are the same point {_where(xy[i])}"
+        problem = f"points {i} and {(i + 1) % len(xy)} are the same point {_where(xy[i])}"
+        if i == len(xy) - 1:  # the first point written again at the end
+            problem += "; a polygon closes itself, so leave the last point out"
+        return problem
     centred = xy - xy.mean(axis=0)
     if np.linalg.matrix_rank(centred, tol=1e-9 * max(1.0, float(np.abs(centred).max()))) < 2:
         return "the polygon has no area (its points lie on a line)"
@@ -283,7 +286,10 @@ def sample_centerline(line: Centerline) -> Curve:
     chord = np.hypot(*(np.roll(p, -1, axis=0) - p).T)
     if np.any(chord <= _NEAR):
         i = int(np.argmax(chord <= _NEAR))
-        raise TrackError("", f"centerline.points[{(i + 1) % n}]", f"is the same point as point {i}")
+        reason = f"is the same point as point {i}"
+        if i == n - 1:  # the first point written again at the end
+            reason += "; the line closes itself, so leave the last point out"
+        raise TrackError("", f"centerline.points[{(i + 1) % n}]", reason)
     if line.smooth:
         # Dense first (about 4 samples a unit of chord), then even spacing along the curve.
         dense, starts = _catmull_rom(p, np.maximum(8, np.ceil(chord * 4)).astype(np.intp))
@@ -425,19 +431,34 @@ def grid_slots(curve: Curve, n: int) -> tuple[StartSlot, ...]:
     return tuple(slots)
 
 
-def even_gates(curve: Curve, n: int, start: Sequence[StartSlot]) -> tuple[Checkpoint, ...]:
-    """``n`` gates across the ribbon, evenly along the line, the last at the finish line.
-
-    When the start grid reaches further back than the even spacing, the first ``n - 1`` gates
-    share the line in front of the grid (so checkpoint 0 is the first one ahead of every car).
-    """
+def _reserved(curve: Curve, start: Sequence[StartSlot]) -> float:
+    """Units of line before the finish kept free of gates: back to the start slot farthest
+    behind it (within half the lap; a slot further round counts as ahead of the finish) and
+    :data:`GRID_MARGIN` more."""
     behind = 0.0
     for slot in start:
         s = float(curve.arc[int(np.argmin(np.hypot(*(curve.points - (slot.x, slot.y)).T)))])
         back = (curve.length - s) % curve.length
         if back < curve.length / 2:
             behind = max(behind, back)
-    reserved = behind + GRID_MARGIN if start else 0.0
+    return behind + GRID_MARGIN if start else 0.0
+
+
+def _gate_spacing(length: float, n: int, reserved: float) -> float:
+    """The shortest arc between consecutive gates of :func:`even_gates` (the finish and gate 0
+    too), units: the even spacing, or where that is shorter than ``reserved``, the rest of the
+    lap shared by ``n - 1`` gates."""
+    even = length / n
+    return even if even >= reserved else (length - reserved) / (n - 1)
+
+
+def even_gates(curve: Curve, n: int, start: Sequence[StartSlot]) -> tuple[Checkpoint, ...]:
+    """``n`` gates across the ribbon, evenly along the line, the last at the finish line.
+
+    When the start grid reaches further back than the even spacing, the first ``n - 1`` gates
+    share the line in front of the grid (so checkpoint 0 is the first one ahead of every car).
+    """
+    reserved = _reserved(curve, start)
     even = curve.length / n
     if even >= reserved:
         arcs = [even * (i + 1) for i in range(n)]
@@ -720,6 +741,63 @@ def fitting_radius(checkpoints: Sequence[Checkpoint], radius: float) -> float:
     their distance, rounded down to half units (so :func:`check_checkpoint_spacing` passes)."""
     gap = min(d for d, _, _ in _gaps(checkpoints))
     return min(radius, max(math.floor(gap) / 2, 0.5))
+
+
+def most_gates(curve: Curve, start: Sequence[StartSlot], gap: float, below: int) -> int:
+    """The largest count under ``below`` of :func:`even_gates` whose consecutive centres (the
+    finish and gate 0 too) all stand at least ``gap`` apart; 0 where not even 2 do.
+
+    A straight line between two centres is never longer than the arc between them, so only
+    counts whose arc spacing reaches ``gap`` are placed and measured.
+    """
+    reserved = _reserved(curve, start)
+    for n in range(below - 1, 1, -1):
+        if _gate_spacing(curve.length, n, reserved) < gap:
+            continue
+        if min(d for d, _, _ in _gaps(even_gates(curve, n, start))) >= gap:
+            return n
+    return 0
+
+
+def check_generated_gates(
+    curve: Curve, start: Sequence[StartSlot], gates: Sequence[Checkpoint], radius: float | None
+) -> None:
+    """Refuse a count of generated gates (:func:`even_gates`) too large for the lap, naming the
+    most that fit: consecutive centres under :data:`MIN_CHECKPOINT_GAP` apart (the check of
+    :func:`check_placements`), or, where the file gives ``radius``, under twice it (that of
+    :func:`check_checkpoint_spacing`, which speaks alone where the radius is too large for
+    every pair and for any count).
+
+    Raises:
+        TrackError: naming ``checkpoints.count``, or ``checkpoints`` for the radius.
+    """
+    n = len(gates)
+    gaps = _gaps(gates)
+    d, i, j = min(gaps)
+    pair = "the finish line and gate 0" if j == 0 else f"gates {i} and {j}"
+    if d < MIN_CHECKPOINT_GAP:
+        most = most_gates(curve, start, MIN_CHECKPOINT_GAP, n)
+        raise TrackError(
+            "", "checkpoints.count",
+            f"{n} gates do not fit this lap of {curve.length:.0f} units: {pair} would stand "
+            f"{d:.3g} units apart, and consecutive checkpoints must be at least "
+            f"{MIN_CHECKPOINT_GAP:g} apart; at most {most} fit",
+        )
+    if radius is None or d >= 2 * radius:
+        return
+    most = most_gates(curve, start, 2 * radius, n)
+    if most < 2 and all(g < 2 * radius for g, _, _ in gaps):
+        return  # the radius alone is at fault, and check_checkpoint_spacing names it
+    fewer = f"give fewer gates (at most {most} at this radius) or " if most >= 2 else ""
+    finish = {n - 1: " (the finish line)"}
+    raise TrackError(
+        "", "checkpoints",
+        f"gate {j} of the generated gates{finish.get(j, '')}: is {d:.4g} units from gate "
+        f"{i}{finish.get(i, '')}, less than twice "
+        f"checkpoint_radius ({radius:g}): a car standing between them would reach both "
+        f"without moving; {fewer}lower checkpoint_radius to at most "
+        f"{math.floor(d / 2 * 1000) / 1000:g}",
+    )
 
 
 def check_checkpoint_spacing(checkpoints: Sequence[Checkpoint], radius: float) -> None:

@@ -80,6 +80,10 @@ TOP_KEYS = (
 WALLS_KEYS = ("boundary", "obstacles")
 CENTERLINE_KEYS = ("points", "width", "smooth")
 RANDOMIZE_KEYS = ("x", "y", "heading")
+DRIVER_FORMAT = "racearena-driver"
+"""The ``format`` of a driver file (``agents.files.FORMAT``; tracks import nothing of agents)."""
+DRIVER_KEYS = ("version", "kind", "options", "sensors", "genome")
+"""Top-level keys of a driver file that no track file has."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -202,6 +206,8 @@ def load_yaml(text: str, source: str) -> Any:
             reason = "a second YAML document starts here; a file holds one"
         elif reason == "found character '\\t' that cannot start any token":
             reason = "a tab here; the YAML reader takes tabs only inside quotes: use spaces"
+        elif reason.startswith("expected <block end>, but found") and mark is not None:
+            reason += f" ({_indentation_hint(text, mark.line)})"  # a block ends early
         line = f"line {mark.line + 1}" if mark is not None else ""
         raise TrackError(source, line, reason) from None
     except yaml.reader.ReaderError as e:
@@ -215,6 +221,17 @@ def load_yaml(text: str, source: str) -> Any:
         raise TrackError(source, "", f"not valid YAML ({type(e).__name__})") from None
     except (ValueError, OverflowError) as e:  # a scalar YAML resolves but Python cannot build
         raise TrackError(source, "", f"a value cannot be read: {str(e)[:100]}") from None
+
+
+def _indentation_hint(text: str, line: int) -> str:
+    """Where to look for the indentation mistake that ends a block at 0-based ``line``: that
+    line and the nearest line above it that holds more than a comment."""
+    lines = text.splitlines()
+    above = next((i for i in range(min(line, len(lines)) - 1, -1, -1)
+                  if lines[i].strip() and not lines[i].lstrip().startswith("#")), None)
+    if above is None:
+        return f"check the indentation of line {line + 1}"
+    return f"check the indentation of lines {above + 1} and {line + 1}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -462,6 +479,11 @@ def _fields(doc: Any) -> dict[str, Any]:
         raise TrackError(
             "", "", "the file is empty; a track needs at least name, size, and walls or centerline"
         )
+    if isinstance(doc, dict) and (
+        doc.get("format") == DRIVER_FORMAT or sum(key in doc for key in DRIVER_KEYS) >= 2
+    ):
+        raise TrackError("", "", "a driver file, not a track file (give it as a driver, such "
+                                 "as race --drivers)")
     doc = _mapping(doc, "", TOP_KEYS, required=("name", "size"))
     if "format" in doc:
         version = doc["format"]
@@ -581,6 +603,8 @@ def _build(fields: dict[str, Any], source: str, compile: bool = True) -> Track:
             fields["checkpoints"] = geometry.even_gates(
                 curve, fields["checkpoint_count"], fields["start"]
             )
+            geometry.check_generated_gates(curve, fields["start"], fields["checkpoints"],
+                                           fields["checkpoint_radius"])
     if fields["checkpoint_radius"] is None:
         radius = DEFAULT_CHECKPOINT_RADIUS
         if fields["checkpoint_count"] is not None:  # gates the loader placed: it fits them

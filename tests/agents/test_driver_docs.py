@@ -39,6 +39,19 @@ def test_the_documented_message_is_the_loaders(
     assert message and str(info.value) == message[1]
 
 
+def test_the_documented_track_file_message_is_the_loaders(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import tracks
+
+    monkeypatch.chdir(tmp_path)
+    Path("t.yaml").write_text(tracks.load("oval").to_yaml(), encoding="utf-8")
+    with pytest.raises(agents.DriverFileError) as info:
+        agents.load_driver("t.yaml")
+    message = re.search(r"\(`(t\.yaml: file: [^`]+)`\)", " ".join(PAGE.split()))
+    assert message and str(info.value) == message[1]
+
+
 def test_the_snippets_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     writing, reading = re.findall(r"```python\n(.*?)```", PAGE, re.S)

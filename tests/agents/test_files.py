@@ -221,6 +221,25 @@ def test_what_is_not_a_driver_file_is_refused_in_one_line(tmp_path: Path) -> Non
         _file_error(tmp_path / "pipe.json", "not a regular file")
 
 
+def test_a_track_file_given_as_a_driver_says_so(tmp_path: Path) -> None:
+    """A track file was refused as JSON that does not parse (``Expecting value: line 1 column
+    1``), or, written as JSON, for its format: the message says what the file is instead."""
+    import tracks
+
+    track = tmp_path / "t.yaml"
+    track.write_text(tracks.load("oval").to_yaml())
+    as_json = tmp_path / "t.json"
+    as_json.write_text(json.dumps({"name": "box", "size": [400, 300], "centerline": {}}))
+    for path in (track, as_json):
+        with pytest.raises(DriverFileError) as err:
+            load_driver(path)
+        assert str(err.value) == (f"{path}: file: a track file, not a driver file (give it as "
+                                  "a track, such as race --track)")
+    notes = tmp_path / "notes.yaml"  # YAML with none of a track's keys: not a driver file
+    notes.write_text("title: my notes\n")
+    _file_error(notes, "not a driver file: Expecting value")
+
+
 def test_an_overflowing_number_in_a_field_is_refused(tmp_path: Path) -> None:
     doc = _doc(tmp_path)
     path = tmp_path / "inf.json"

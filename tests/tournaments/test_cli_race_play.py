@@ -96,6 +96,8 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
     assert page.read_text(encoding="utf-8").count('class="racearena-replay"') == 1
     for argv, needle in (
         ([str(recorded), "--out", str(tmp_path / "r.avi")], "r.avi: the animation must end in"),
+        ([str(recorded), "--out", str(tmp_path / "nowhere" / "r.gif")],  # was made
+         f"r.gif: cannot write (no folder {tmp_path / 'nowhere'})"),
         ([str(tmp_path / "none.npz")], "none.npz: file: no such file"),
         ([str(recorded), "--out", str(gif), "--every", "0"],
          "racearena replay: --every must be >= 1, got 0"),
@@ -112,6 +114,7 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
         assert cli.main(["replay", *argv]) == 2
         err = capsys.readouterr().err
         assert needle in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "nowhere").exists()
 
 
 @pytest.mark.parametrize(

@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 from track_docs import LINE_DOC, WAIST, WALLS_DOC, doc, text
 
@@ -40,12 +41,18 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
     [
         ("name: box\nsize: [400, 300\n", "line 3: expected ',' or ']', but got '<stream end>'"),
         ("name: a\nname: b\n", "line 2: the key 'name' appears twice"),
+        ("name: box\nsize: [400, 300]\nwalls:\n  boundary: [[0, 0], [400, 0], [0, 300]]\n"
+         "checkpoints:\n  - [50, 50]\n   - [60, 60]\n",
+         "line 7: expected <block end>, but found '<block sequence start>' (check the "
+         "indentation of lines 6 and 7)"),
         (
             "name: !!python/object/apply:os.system [ls]\n",
             "line 1: the tag '!!python/object/apply:os.system' is not allowed: track files hold "
             "plain values only",
         ),
         ("name: a\nsise: [1, 2]\n", "sise: unknown key; did you mean 'size'?"),
+        ('{"format": "racearena-driver", "version": 1, "kind": "sensor"}',
+         "a driver file, not a track file (give it as a driver, such as race --drivers)"),
         (
             text(doc(LINE_DOC, centerline={**LINE_DOC["centerline"], "width": 130})),
             "centerline.points[1]: near (280.2, 179): the track overlaps itself here: a corner "
@@ -100,6 +107,25 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
         (text(doc(LINE_DOC, centerline={**LINE_DOC["centerline"], "width": 8})),
          "centerline.width: 8 is narrower than a car can drive through (a car is 10 wide and "
          "keeps off the walls: at least 11)"),
+        # the first point written again at the end of a polygon, and of a centre line
+        (text(doc(WALLS_DOC, walls={**WALLS_DOC["walls"], "boundary": [
+            [0, 0], [400, 0], [400, 300], [0, 300], [0, 0]]})),
+         "walls.boundary: points 4 and 0 are the same point (0, 0); a polygon closes itself, "
+         "so leave the last point out"),
+        (text(doc(LINE_DOC, centerline={**LINE_DOC["centerline"], "points": [
+            *LINE_DOC["centerline"]["points"], [200, 250]]})),
+         "centerline.points[0]: is the same point as point 8; the line closes itself, so leave "
+         "the last point out"),
+        # more generated gates than the lap holds, and generated gates too close for the radius
+        (text(doc(LINE_DOC, checkpoints={"count": 200})),
+         "checkpoints.count: 200 gates do not fit this lap of 808 units: gates 36 and 37 would "
+         "stand 3.34 units apart, and consecutive checkpoints must be at least 5 apart; at most "
+         "133 fit"),
+        (text(doc(LINE_DOC, checkpoint_radius=30)),
+         "checkpoints: gate 8 of the generated gates: is 58.79 units from gate 7, less than "
+         "twice checkpoint_radius (30): a car standing between them would reach both without "
+         "moving; give fewer gates (at most 11 at this radius) or lower checkpoint_radius to "
+         "at most 29.396"),
         # 4.0 is a whole number (accepted); 4.5 is not
         (text(doc(LINE_DOC, start={"slots": 4.5})),
          "start.slots: expected a whole number, got the number 4.5"),
@@ -110,6 +136,46 @@ def test_documented_messages_are_the_loaders(text, message):
         tracks.parse(text, source="mytrack.yaml")
     assert str(info.value) == f"mytrack.yaml: {message}"
     assert f"mytrack.yaml: {message}" in PAGE
+
+
+def test_generated_gates_crowd_ahead_of_the_start_as_documented():
+    """my-loop's six-slot grid is longer than its even spacing (84 units): nine gates share
+    the rest of the lap; so do the gates ahead of a slot listed 200 units behind point 0."""
+    import math
+
+    from tracks import geometry
+
+    block = next(b for b in re.findall(r"```yaml\n(.*?)```", PAGE, re.S) if "my-loop" in b)
+    assert "# ten gates: the last at point 0, nine evenly ahead of the grid" in block
+    gaps = [d for d, _, _ in geometry._gaps(tracks.parse(block).checkpoints)]
+    others = gaps[:8] + gaps[9:]
+    assert gaps[8] > 105 > 85 > max(others) and max(others) - min(others) < 5
+    curve = geometry.sample_centerline(tracks.parse(text(LINE_DOC)).centerline)
+    p, normal, _ = curve.at(curve.length - 200)
+    slot = [float(p[0]), float(p[1]), math.degrees(math.atan2(normal[0], -normal[1]))]
+    gaps = [d for d, _, _ in geometry._gaps(tracks.parse(text(doc(LINE_DOC, start=[slot])))
+                                            .checkpoints)]
+    assert gaps[-2] > 175 > 55 > max(gaps[:-2] + gaps[-1:])
+
+
+def test_the_documented_swing_of_a_smooth_line_is_measured():
+    from tracks import geometry
+    from tracks.schema import Centerline
+
+    corners = [[100, 80], [300, 80], [300, 220], [100, 220]]
+    assert f"`points: {corners}`" in " ".join(PAGE.split())
+    curve = geometry.sample_centerline(Centerline(tuple(map(tuple, corners)), 30.0, True))
+    top = curve.points[curve.points[:, 1] < 150]
+    middle = top[np.argmin(abs(top[:, 0] - 200))]
+    assert 80 - middle[1] == pytest.approx(22.8, abs=0.05) and abs(middle[0] - 200) < 1.5
+    assert 100 - curve.points[:, 0].min() == pytest.approx(19, abs=0.1)
+    with pytest.raises(tracks.TrackError, match=r"start\[0\]: \(200, 80\) is not in the "
+                                                "drivable area"):
+        tracks.parse(text({"name": "r", "size": [400, 300], "centerline": {
+            "points": corners, "width": 30}, "start": [[200, 80, 0]]}))
+    held = geometry.sample_centerline(Centerline(
+        ((100, 80), (200, 80), (300, 80), (300, 220), (200, 220), (100, 220)), 30.0, True))
+    assert 80 - held.points[:, 1].min() == pytest.approx(8, abs=0.05)
 
 
 def test_documented_empty_name_message_is_the_loaders():

@@ -4,8 +4,10 @@ in one line."""
 from __future__ import annotations
 
 import copy
+import json
 import math
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +54,12 @@ def test_valid_examples_parse():
 CASES: list[tuple[str, Any, str, str]] = [
     ("yaml syntax", "name: box\nsize: [400, 300\n", "line 3", "expected ','"),
     ("yaml bad indent", "name: box\n size: 3\n", "line 2", "mapping values"),
+    ("yaml key indented too far", "name: box\nwalls:\n  boundary: []\n   obstacles: []\n",
+     "line 4", "expected <block end>, but found '<block mapping start>' (check the indentation "
+     "of lines 3 and 4)"),
+    ("yaml item indented too little, after a comment",
+     "checkpoints:\n  - [1, 2]\n  # the next one\n\n - [3, 4]\n", "line 5",
+     "(check the indentation of lines 2 and 5)"),
     ("duplicate key", "name: a\nname: b\n", "line 2", "appears twice"),
     ("two documents", "name: a\n---\nname: b\n", "line 2", "a second YAML document starts"),
     ("null key", "name: a\n~: 2\n", "null", "unknown key"),
@@ -133,6 +141,13 @@ CASES: list[tuple[str, Any, str, str]] = [
         walls(obstacles=[[[100, 100], [100, 100], [300, 100], [300, 200]]]),
         "walls.obstacles[0]",
         "the same point",
+    ),
+    (
+        "polygon repeats its first point at the end",
+        walls(obstacles=[[[100, 100], [300, 100], [300, 200], [100, 200], [100, 100]]]),
+        "walls.obstacles[0]",
+        "points 4 and 0 are the same point (100, 100); a polygon closes itself, so leave the "
+        "last point out",
     ),
     (
         "polygon flat",
@@ -455,11 +470,31 @@ CASES: list[tuple[str, Any, str, str]] = [
         "is 75 units from checkpoint 4 (the finish line), less than twice checkpoint_radius (40)",
     ),
     (
-        "generated gates closer than twice a given radius",
+        "generated gates closer than twice a given radius",  # said "move them at least 60 apart"
         doc(LINE_DOC, checkpoint_radius=30),
         "checkpoints",
-        "gate 1 of the generated gates: is 59.62 units from checkpoint 0, less than twice "
-        "checkpoint_radius (30)",
+        "gate 8 of the generated gates: is 58.79 units from gate 7, less than twice "
+        "checkpoint_radius (30): a car standing between them would reach both without moving; "
+        "give fewer gates (at most 11 at this radius) or lower checkpoint_radius to at most "
+        "29.396",
+    ),
+    (
+        "generated gates no count spaces for the radius",  # across a thin loop from the finish
+        {"name": "thin", "size": [600, 200], "centerline": {
+            "points": [[300, 50], [550, 50], [550, 150], [50, 150], [50, 50]], "width": 40,
+            "smooth": False}, "start": [[260, 150, 180]], "checkpoints": {"count": 3},
+         "checkpoint_radius": 60},
+        "checkpoints",
+        "gate 2 of the generated gates (the finish line): is 102 units from gate 1, less than "
+        "twice checkpoint_radius (60): a car standing between them would reach both without "
+        "moving; lower checkpoint_radius to at most 50.99",
+    ),
+    (
+        "more generated gates than the lap holds",  # said "gate 1 ...: is within 5 units of ..."
+        doc(LINE_DOC, checkpoints={"count": 200}),
+        "checkpoints.count",
+        "200 gates do not fit this lap of 808 units: gates 36 and 37 would stand 3.34 units "
+        "apart, and consecutive checkpoints must be at least 5 apart; at most 133 fit",
     ),
     ("radius bool", doc(WALLS_DOC, checkpoint_radius=False), "checkpoint_radius", "got false"),
     (
@@ -630,6 +665,22 @@ def test_the_default_radius_fits_generated_gates():
     assert error_of(listed).field == "checkpoints[1]"
 
 
+def test_the_most_generated_gates_named_fit_and_one_more_does_not():
+    """The count an error names is the largest the loader takes, with a short or a long grid
+    (whose gates share the rest of the lap) and with a checkpoint_radius given."""
+    for changes in ({}, {"start": {"slots": 1}}, {"checkpoint_radius": 30},
+                    {"checkpoint_radius": 12, "start": {"slots": 20}}):
+        e = error_of(doc(LINE_DOC, checkpoints={"count": 1000}, **changes))
+        most = int(re.search(r"at most (\d+) fit", e.reason)[1])
+        if "checkpoint_radius" in changes:  # gates under 5 apart are named first; then these
+            e = error_of(doc(LINE_DOC, checkpoints={"count": most}, **changes))
+            most = int(re.search(r"at most (\d+) at this radius", e.reason)[1])
+        track = tracks.parse(text(doc(LINE_DOC, checkpoints={"count": most}, **changes)))
+        assert len(track.checkpoints) == most
+        assert error_of(doc(LINE_DOC, checkpoints={"count": most + 1}, **changes)).field == (
+            e.field)
+
+
 def test_mapping_values_indicate_the_first_problem_line():
     e = error_of("name: box\nsize: [400, 300]\nwalls:\n  boundary: [[0, 0], [400, 0]\n")
     assert e.field.startswith("line ")
@@ -737,3 +788,16 @@ def test_a_point_just_outside_the_size_is_shown_in_full():
     assert e.reason.startswith("(0, 300.0000000001) lies outside the size area [0, 400] x")
     e = error_of(walls(boundary=[[0, 0], [400, 0], [400, 300], [-2.5, 300]]))
     assert e.reason.startswith("(-2.5, 300) lies outside")  # exact values stay short
+
+
+def test_a_driver_file_given_as_a_track_says_so():
+    """A driver file (JSON, which YAML reads) was refused for its first key, ``version``, as
+    unknown to a track: the message says what the file is instead."""
+    driver = {"format": "racearena-driver", "version": 1, "kind": "sensor", "options": {},
+              "sensors": {}, "genome": {}, "meta": {}}
+    reason = "a driver file, not a track file (give it as a driver, such as race --drivers)"
+    for document in (driver, {k: v for k, v in driver.items() if k != "format"}):
+        e = error_of(json.dumps(document), source="d.json")
+        assert (e.field, e.reason) == ("", reason)
+    # a track with one key a driver file has is still a track with an unknown key
+    assert error_of(doc(WALLS_DOC, kind="ring")).field == "kind"

@@ -110,6 +110,21 @@ def test_render_to_paths_that_cannot_be_folders_is_one_line(tmp_path, capsys):
     assert file.read_bytes() == b""
 
 
+def test_render_and_generate_refuse_a_missing_folder_as_race_does(tmp_path, capsys):
+    missing = tmp_path / "no" / "such"
+    picture, track = missing / "r.png", missing / "t.yaml"
+    assert main(["tracks", "render", "classic", "--out", str(picture)]) == 2
+    assert main(["tracks", "generate", "--seed", "1", "--out", str(track)]) == 2
+    assert capsys.readouterr().err.splitlines() == [  # both were written, the folders made
+        f"{picture}: cannot write (no folder {missing})",
+        f"{track}: cannot write (no folder {missing})",
+    ]
+    assert list(tmp_path.iterdir()) == []
+    # --all DIR is a folder to draw into, made as evolve makes its --out folder
+    assert main(["tracks", "render", "--all", str(missing), "--scale", "0.1"]) == 0
+    assert sorted(p.stem for p in missing.glob("*.png")) == list(tracks.names())
+
+
 def test_render_refuses_pictures_too_large_or_too_small(tmp_path, capsys):
     from tracks.render import MAX_PICTURE_PIXELS  # (before the old code drew 16000 x 16000)
 

@@ -13,6 +13,7 @@ from tournaments.commands.race import (
     DEFAULT_EVERY,
     DEFAULT_SCALE,
     animation_options,
+    check_writable,
     drawing_progress,
     write_output,
 )
@@ -65,6 +66,7 @@ def replay(args: argparse.Namespace) -> int:
                         f"{', '.join(recorded.drivers)}"))
         return 0
     check_picture("replay", "scale", recorded.track, scale)
+    check_writable(args.out)  # before drawing; a missing folder is refused, not made
     on_frame = drawing_progress(args.out, args.quiet)
     write_output(lambda: recorded.save_video(args.out, every=every, scale=scale,
                                              fps=30.0 if args.fps is None else args.fps,

@@ -173,6 +173,7 @@ def render(args: argparse.Namespace) -> int:
                         "name or the path of a track file")
     track = tracks.load(args.track)
     check_picture("tracks render", "scale", track, args.scale, args.track)
+    _check_picture_path(args.out)
     _save(tracks.render_track(track, scale=args.scale), args.out)
     print(f"wrote {args.out}")
     return 0
@@ -190,14 +191,23 @@ def _make_folder(folder: Path) -> None:
                         f"({e.strerror or e})") from None
 
 
-def _save(image: Any, path: Path) -> None:
-    from tracks.render import save_picture
+def _check_picture_path(path: Path) -> None:
+    """Refuse, before drawing, a ``--out`` that is a folder, has no suffix, or cannot be
+    written (:func:`tournaments.commands.race.check_writable`: a missing folder is refused,
+    not made)."""
+    from tournaments.commands.race import check_writable
 
     if path.is_dir():
         raise UserError(f"{path}: is a folder; give the picture's file name, such as "
                         f"{path / 'track.png'}")
     if not path.suffix:
         raise UserError(f"{path}: a picture's name ends in its kind, such as .png")
+    check_writable(path)
+
+
+def _save(image: Any, path: Path) -> None:
+    from tracks.render import save_picture
+
     try:
         save_picture(image, path)
     except ValueError as e:  # Pillow: unknown picture format
@@ -231,6 +241,10 @@ def generate(args: argparse.Namespace) -> int:
     if args.out is not None and args.out.suffix.lower() not in (".yaml", ".yml"):
         raise UserError(f"racearena tracks generate: --out {args.out}: a track file's name "
                         "ends in .yaml or .yml (such as track.yaml)")
+    if args.out is not None:
+        from tournaments.commands.race import check_writable
+
+        check_writable(args.out)  # a missing folder is refused, not made
     try:
         track = tracks.generate(seed=args.seed, size=tuple(args.size), width=tuple(args.width),
                                 n_points=tuple(args.points), name=args.name)
