@@ -82,6 +82,10 @@ class PurePursuitDriver:
         self._width = width
         self._xy_flat, self._dir_flat = self._xy.reshape(-1, 2), self._dir.reshape(-1)
         self._track_id = _plain(world.track_id, np.int64)
+        #: (N,) cars on a track whose race line passes by itself: they steer from their own
+        #: pass (their ``arc``), not from the nearest point of the line.
+        self._passes = np.array([t.track_position_alt.shape[0] > 0 for t in world.tracks],
+                                dtype=bool)[world.track_id]
         self._lap_length = _plain(world.car_lap_length, np.float64)
         self._tuning = np.array([p.lookahead, p.lookahead_per_speed, p.deadband,
                                  p.corner_speed, p.straight_speed, p.brake_horizon,
@@ -102,6 +106,9 @@ class PurePursuitDriver:
         """
         world = self.world
         position = track_position(world, state.x, state.y)
+        if self._passes.any():  # a line that passes by itself: the car's own pass
+            lap = world.car_lap_length[self._passes]
+            position[self._passes] = np.asarray(state.arc)[self._passes] % lap
         if state.step != self._step:
             if state.step != self._step + 1:
                 self._slow[:] = 0

@@ -158,12 +158,16 @@ def track_position(world: World, x: FloatArray, y: FloatArray, plane: int = 0) -
     """(N,) ``track_position`` of the grid cell containing each car centre (NaN in a wall),
     or with ``plane`` p >= 1 that of grid p - 1 of ``track_position_alt`` (NaN where it holds
     none, and for p >= :attr:`World.track_planes`)."""
+    if plane < 0:
+        raise ValueError(f"plane: must be >= 0, got {plane}")
     x, y = kernels.frozen(x, np.float64), kernels.frozen(y, np.float64)  # one array type
     out = np.empty(x.shape[0])
     if plane >= world.track_planes:
         out.fill(np.nan)
         return out
     kernels.track_position_kernel(*_score_args_for(world, x.shape[0])[:7], plane, x, y, out)
+    if plane > 0:
+        out[out < 0.0] = np.nan  # the world's -1: a cell without another pass
     return out
 
 

@@ -159,18 +159,23 @@ def drivers_from_genomes(
 # --- the track's fields, one point at a time ---------------------------------------------------
 
 
-def position_on_track(track: NaiveTrack, x: float, y: float) -> float:
-    """``track_position`` of the cell containing (x, y); NaN in a wall."""
+def _grid_cell(track: NaiveTrack, x: float, y: float) -> tuple[int, int]:
+    """(iy, ix) of the grid cell containing (x, y), clipped into the grid."""
     ix = min(max(int(x * track.inv_cell), 0), track.width - 1)
     iy = min(max(int(y * track.inv_cell), 0), track.height - 1)
+    return iy, ix
+
+
+def position_on_track(track: NaiveTrack, x: float, y: float) -> float:
+    """``track_position`` of the cell containing (x, y); NaN in a wall."""
+    iy, ix = _grid_cell(track, x, y)
     return track.track_position[iy][ix]
 
 
 def other_positions_on_track(track: NaiveTrack, x: float, y: float) -> list[float]:
     """The ``track_position_alt`` values of the cell containing (x, y) (other passes of the
     race line by it), NaN left out."""
-    ix = min(max(int(x * track.inv_cell), 0), track.width - 1)
-    iy = min(max(int(y * track.inv_cell), 0), track.height - 1)
+    iy, ix = _grid_cell(track, x, y)
     return [g[iy][ix] for g in track.other_positions if not math.isnan(g[iy][ix])]
 
 

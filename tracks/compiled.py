@@ -263,19 +263,26 @@ def compile_track(
 def start_position(candidates: Sequence[float], heading: float, checkpoint_arc: FloatArray,
                    line: FloatArray, arc: FloatArray, lap: float) -> float:
     """Of a start's track positions (its cell's ``track_position``, then those of the line's
-    other passes by it, NaN for none), the first on the way to checkpoint 0 (before it, or
-    past the second-to-last checkpoint) whose line runs the way the car faces (``heading``,
-    radians, within 90 degrees), else the first on the way, else the first."""
-    on_way = [float(a) for a in candidates
-              if np.isfinite(a) and (a < checkpoint_arc[0] or a > checkpoint_arc[-2])]
+    other passes by it, NaN for none), the first whose line runs the way the car faces
+    (``heading``, radians, within 90 degrees) and that is on the way to checkpoint 0 (before
+    it, or past the second-to-last checkpoint); else the first it faces along; else the
+    first on the way; else the first."""
     closed = np.vstack([line, line[:1]])
     closed_arc = np.append(arc, lap)
-    for a in on_way:
+
+    def faces(a: float) -> bool:
         ahead = [np.interp((a + d) % lap, closed_arc, closed[:, k]) for d in (-2.0, 2.0)
                  for k in (0, 1)]
-        if (ahead[2] - ahead[0]) * np.cos(heading) + (ahead[3] - ahead[1]) * np.sin(heading) > 0:
-            return a
-    return on_way[0] if on_way else float(candidates[0])
+        return bool((ahead[2] - ahead[0]) * np.cos(heading)
+                    + (ahead[3] - ahead[1]) * np.sin(heading) > 0)
+
+    found = [float(a) for a in candidates if np.isfinite(a)]
+    on_way = [a for a in found if a < checkpoint_arc[0] or a > checkpoint_arc[-2]]
+    facing = [a for a in found if faces(a)]
+    for choice in ([a for a in on_way if a in facing], facing, on_way, found):
+        if choice:
+            return choice[0]
+    return float(candidates[0])
 
 
 def narrow_way(track: CompiledTrack) -> tuple[int, float, float] | None:
@@ -441,6 +448,18 @@ class _CoarseGraph:
 
         return csr_matrix((weights, (self.rows, self.cols)), shape=(self.n, self.n))
 
+    def aversion_cost(self) -> FloatArray:
+        """(E,) each edge's cost for the race line: its length, more near walls."""
+        return self.lengths * (1.0 + WALL_AVERSION / np.maximum(self.edge_clearance, 0.5))
+
+    @staticmethod
+    def path(pred: NDArray[np.intp], src: int, dst: int) -> NDArray[np.intp]:
+        """The nodes from ``src`` to ``dst`` along a search's predecessors ``pred``."""
+        nodes = [dst]
+        while nodes[-1] != src:
+            nodes.append(int(pred[nodes[-1]]))
+        return np.array(nodes[::-1])
+
     def node_of(self, x: float, y: float) -> int:
         """Nearest passable node to a point (the point's own cell when it is passable), within
         NODE_REACH_CELLS cells; -1 for none."""
@@ -466,15 +485,11 @@ class _CoarseGraph:
         src, dst = self.node_of(*a), self.node_of(*b)
         if src < 0 or dst < 0 or src == dst:
             return None
-        cost = self.lengths * (1.0 + WALL_AVERSION / np.maximum(self.edge_clearance, 0.5))
-        _, pred = dijkstra(self._matrix(cost), directed=False, indices=src,
+        _, pred = dijkstra(self._matrix(self.aversion_cost()), directed=False, indices=src,
                            return_predecessors=True)
         if pred[dst] < 0:
             return None
-        path = [dst]
-        while path[-1] != src:
-            path.append(int(pred[path[-1]]))
-        nodes = np.array(path[::-1])
+        nodes = self.path(pred, src, dst)
         xy = self.centre(nodes)
         if float(np.hypot(*np.diff(xy, axis=0).T).sum()) > 0.8 * leg:
             return None
@@ -501,7 +516,7 @@ class _CoarseGraph:
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import dijkstra
 
-        cost = self.lengths * (1.0 + WALL_AVERSION / np.maximum(self.edge_clearance, 0.5))
+        cost = self.aversion_cost()
         m = self.edge_passable  # an edge too narrow for a car is no edge
         graph = csr_matrix((cost[m], (self.rows[m], self.cols[m])), shape=(self.n, self.n))
         order = [len(aims) - 1, *range(len(aims))]
@@ -534,10 +549,7 @@ class _CoarseGraph:
                     f"keeps off the walls, so a gap under {DRIVE_GAP_NEVER:g} units never does, "
                     f"one of {DRIVE_GAP_ALWAYS:g} always does)",
                 )
-            path = [dst]
-            while path[-1] != src:
-                path.append(int(pred[path[-1]]))
-            xy = self.centre(np.array(path[::-1]))
+            xy = self.centre(self.path(pred, src, dst))
             xy[0], xy[-1] = aims[order[leg]], aims[order[leg + 1]]
             if len(xy) < 2:  # both checkpoints in one cell of the graph
                 xy = np.vstack([aims[order[leg]], aims[order[leg + 1]]])
@@ -603,41 +615,64 @@ class _CoarseGraph:
     def _other_passes(self, nodes: NDArray[np.intp], arcs: FloatArray, lap: float,
                       label: FloatArray, dist: FloatArray,
                       heading: Callable[[FloatArray], FloatArray]) -> list[FloatArray]:
-        """Coarse grids of the other passes of the line by each cell: the line is cut into
-        pieces PASS_SEPARATION / 2 long, each labels the cells within PASS_REACH of it (no
-        farther than PASS_TOLERANCE beyond the nearest point, ``dist``), and of the labels
-        of other passes than the nearest's (``label``) and than each other's, the nearest of
-        each pass is kept, at most MAX_PASSES - 1 a cell. Two labels are of other passes when
-        they lie more than PASS_SEPARATION apart along the line, or run opposite ways there
-        (the two sides of a turn the line makes back on itself); ``heading`` gives the line's
-        direction (radians) at arcs."""
-        def other_pass(a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
-            d = np.abs(a - b)
-            return (np.minimum(d, lap - d) > PASS_SEPARATION) | (
-                np.cos(heading(a) - heading(b)) < -0.5)
-
-        slot_arc = np.full((MAX_PASSES - 1, *label.shape), np.nan)
-        slot_dist = np.full((MAX_PASSES - 1, *label.shape), np.inf)
+        """Coarse grids of the other passes of the line by each cell. The line is cut into
+        pieces PASS_SEPARATION / 2 long, each labelling the cells within PASS_REACH of it
+        (and within PASS_TOLERANCE of the nearest point's distance ``dist``). At a cell, the
+        pieces that reach it one after the other along the line, the line running the same
+        way (``heading``: its direction, radians, at arcs; it turns back at a checkpoint it
+        runs out and back to), make one pass. Of every pass but the nearest point's (whose
+        arc is ``label``), the nearest point is kept, nearest passes first, at most
+        MAX_PASSES - 1 a cell."""
         piece = PASS_SEPARATION / 2
-        for start in np.arange(0.0, lap, piece):
+        n_cells = label.size
+        most = 2 * MAX_PASSES  # passes tracked a cell (more are left out)
+        run_arc = np.full((most, n_cells), np.nan)
+        run_dist = np.full((most, n_cells), np.inf)
+        nearest = np.zeros((most, n_cells), dtype=bool)  # the run holding ``label``
+        runs = np.zeros(n_cells, dtype=np.intp)
+        current = np.full(n_cells, -1)  # the run the last piece added to; -1: none
+        last = np.full(n_cells, np.nan)  # its label
+        first_reached = np.zeros(n_cells, dtype=bool)
+        home = np.floor(label.reshape(-1) / piece)  # the piece of the nearest point
+        cells = np.arange(n_cells)
+        for j, start in enumerate(np.arange(0.0, lap, piece)):
             mine = (arcs >= start) & (arcs < start + piece)
-            if not mine.any():
-                continue
-            other, other_dist = self._nearest(nodes[mine], arcs[mine], PASS_REACH)
-            near = np.isfinite(other) & (other_dist <= dist + PASS_TOLERANCE)
-            near[near] &= other_pass(other[near], label[near])
-            placed = ~near
-            for k in range(MAX_PASSES - 1):  # the pass's slot: nearer replaces farther
-                same = ~placed & np.isfinite(slot_arc[k])
-                same[same] &= ~other_pass(slot_arc[k][same], other[same])
-                better = same & (other_dist < slot_dist[k])
-                slot_arc[k][better], slot_dist[k][better] = other[better], other_dist[better]
-                placed |= same
-            for k in range(MAX_PASSES - 1):  # a pass not seen before: a free slot
-                free = ~placed & np.isnan(slot_arc[k])
-                slot_arc[k][free], slot_dist[k][free] = other[free], other_dist[free]
-                placed |= free
-        return [g for g in slot_arc if np.isfinite(g).any()]
+            other, other_dist = np.full(n_cells, np.nan), np.full(n_cells, np.inf)
+            if mine.any():
+                grids = self._nearest(nodes[mine], arcs[mine], PASS_REACH)
+                other, other_dist = grids[0].reshape(-1), grids[1].reshape(-1)
+            reached = np.isfinite(other) & (other_dist <= dist.reshape(-1) + PASS_TOLERANCE)
+            on = reached & (current >= 0)
+            on[on] &= np.cos(heading(other[on]) - heading(last[on])) > -0.5
+            new = reached & ~on & (runs < most)
+            current[new] = runs[new]
+            runs[new] += 1
+            current[reached & ~on & ~new] = -1  # a cell with too many passes: left out
+            if j == 0:
+                first_reached = reached.copy()
+            take = reached & (current >= 0)
+            c, r = cells[take], current[take]
+            better = other_dist[take] < run_dist[r, c]
+            run_arc[r[better], c[better]] = other[take][better]
+            run_dist[r[better], c[better]] = other_dist[take][better]
+            nearest[r, c] |= home[take] == j
+            last[take] = other[take]
+            current[~reached] = -1
+        # The line closes: a pass through the finish is one run, not two.
+        wrap = first_reached & (current > 0)
+        wrap[wrap] &= np.cos(heading(last[wrap]) - heading(run_arc[0, wrap])) > -0.5
+        c, r = cells[wrap], current[wrap]
+        closer = run_dist[r, c] < run_dist[0, c]
+        run_arc[0, c[closer]] = run_arc[r, c][closer]
+        run_dist[0, c[closer]] = run_dist[r, c][closer]
+        nearest[0, c] |= nearest[r, c]
+        run_dist[r, c] = np.inf
+        run_dist[nearest] = np.inf
+        order = np.argsort(run_dist, axis=0, kind="stable")[: MAX_PASSES - 1]
+        kept_arc = np.take_along_axis(run_arc, order, axis=0)
+        kept_dist = np.take_along_axis(run_dist, order, axis=0)
+        kept = np.where(np.isfinite(kept_dist), kept_arc, np.nan)
+        return [g.reshape(label.shape) for g in kept if np.isfinite(g).any()]
 
     def _fine(self, coarse: FloatArray, shape: tuple[int, ...]) -> NDArray[np.float32]:
         """A coarse grid of arcs on the fine grid of ``shape`` (float32)."""

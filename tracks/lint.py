@@ -75,10 +75,10 @@ def _retrace(track: Track) -> str | None:
     narrow = narrow_way(compiled)
     if narrow is not None:
         leg, gx, gy = narrow
-        return (f"{start}: the way from checkpoint {(leg - 1) % len(track.checkpoints)} to "
-                f"checkpoint {leg} is shorter through a gap near ({gx:.0f}, {gy:.0f}) too "
-                f"narrow for the race line (under {DRIVE_GAP_ALWAYS:g} units): widen it, or "
-                "are the checkpoints out of order?")
+        return (f"{start}, for the way from checkpoint {(leg - 1) % len(track.checkpoints)} "
+                f"to checkpoint {leg} would be shorter through a gap near ({gx:.0f}, {gy:.0f}) "
+                f"too narrow for the race line (under {DRIVE_GAP_ALWAYS:g} units), so the line "
+                "goes the other way round: widen the gap, or are the checkpoints out of order?")
     return (f"{start}: is the way ahead blocked by a wall or a gap too narrow for the race "
             f"line (under {DRIVE_GAP_ALWAYS:g} units), or are the checkpoints out of order?")
 

@@ -296,27 +296,37 @@ def test_out_and_back_keeps_the_pass_the_car_is_on():
                       poses=np.array([[40.0, 130.0, -np.pi / 2]]))
     assert start.arc[0] == pytest.approx(30.0, abs=4.0)
     assert facing_up.arc[0] == pytest.approx(-30.0, abs=4.0)
+    # Mid-lap on the bottom, east is the way out (about 270) and west the way back (about
+    # 904, past the second-to-last checkpoint: on the way to checkpoint 0).
+    mid = reset(_world(track, "gates", n=2), np.random.default_rng(0),
+                poses=np.array([[150.0, 260.0, 0.0], [150.0, 260.0, np.pi]]))
+    np.testing.assert_allclose(mid.arc, [270.0 - lap, 904.0 - lap], atol=6.0)
 
 
-def test_a_car_off_a_route_that_doubles_back_counts_no_checkpoint_it_skips():
+def test_the_scripted_driver_races_a_route_that_doubles_back():
     """On the ring with its first two checkpoints swapped the route runs east along the top,
-    back west, then east again; a scripted car drives round the ring instead, skipping the
-    spur: its place on the lap stays (it would have leapt to the right corridor's, counting
-    checkpoints 0 and 1, and finished a lap in 142 steps, 8.7 units a step against a top
-    speed of 7). Every checkpoint counted was one the car had reached."""
+    back west, then east again. Read from the nearest point of the line, a scripted car
+    drove round the ring instead and its place leapt to the right corridor's, counting
+    checkpoints 0 and 1: a lap in 142 steps, 8.7 units a step against a top speed of 7. Every
+    checkpoint counted now is one the car came near since the one before, and no lap is
+    faster than the lap at top speed."""
     track = tracks.parse(SWAPPED_RING, source="swapped-ring.yaml").compiled
     world = _world(track, "gates", laps=1)
     state = reset(world, np.random.default_rng(0))
     driver = PurePursuitDriver(world)
     aims = track.aim_points
+    closest = math.inf  # to the checkpoint due, since the last one counted
     for _ in range(600):
         before = state
         state = step(world, state, driver.act(state))
+        due = aims[before.next_checkpoint[0]]
+        closest = min(closest, math.hypot(state.x[0] - due[0], state.y[0] - due[1]))
         if state.checkpoints_passed[0] > before.checkpoints_passed[0]:
-            due = aims[before.next_checkpoint[0]]
-            assert math.hypot(state.x[0] - due[0], state.y[0] - due[1]) < 40.0
-    assert not state.finished[0]
-    assert state.checkpoints_passed[0] <= 1
+            assert closest < 40.0
+            closest = math.inf
+        if state.finished[0]:
+            break
+    assert state.finish_step[0] >= track.lap_length / world.params.car.top_speed
 
 
 def test_the_naive_baseline_reads_the_passes_as_the_core_does():
@@ -327,7 +337,10 @@ def test_the_naive_baseline_reads_the_passes_as_the_core_does():
     track = tracks.parse(OUT_AND_BACK, source="out-and-back.yaml").compiled
     n = 16
     world = _world(track, "gates", n=n)
-    poses = np.array([[40.0, 130.0, np.pi / 2], [40.0, 130.0, -np.pi / 2]] * (n // 2))
+    poses = np.array([[40.0, 130.0, np.pi / 2], [40.0, 130.0, -np.pi / 2],
+                      [150.0, 260.0, 0.0], [150.0, 260.0, np.pi], [260.0, 150.0, np.pi / 2],
+                      [250.0, 100.0, -np.pi / 2], [30.0, 200.0, np.pi / 2],
+                      [120.0, 250.0, 0.3]] * (n // 8))
     state = reset(world, np.random.default_rng(0), poses=poses)
     naive_track = NaiveTrack(track)
     sim = NaiveSim(naive_track)
@@ -343,3 +356,71 @@ def test_the_naive_baseline_reads_the_passes_as_the_core_does():
             np.testing.assert_allclose([getattr(c, field) for c in cars], getattr(state, field),
                                        rtol=0, atol=1e-9, err_msg=f"{field} at step {k + 1}")
     assert np.ptp(state.arc) > 100  # the cars spread out along the way
+
+
+@pytest.mark.parametrize("offset", [-25.0, -10.0, 10.0, 25.0])
+def test_a_car_beside_the_line_keeps_its_pass_lap_after_lap(offset):
+    """On the swapped ring the line runs along the top three times. A car driven along the
+    line `offset` units to its side, round two laps 5 units at a time, stays within 40 units
+    of its true place on the lap: each cell keeps the nearest point of every pass by it."""
+    track = tracks.parse(SWAPPED_RING, source="swapped-ring.yaml").compiled
+    world = _world(track, "gates")
+    line, lap = np.vstack([track.reference_line, track.reference_line[:1]]), track.lap_length
+    arcs_line = np.append(track.reference_arc, lap)
+    along = np.arange(0.0, 2 * lap, 5.0)
+    at = along % lap
+    x, y = np.interp(at, arcs_line, line[:, 0]), np.interp(at, arcs_line, line[:, 1])
+    ahead = (at + 2.0) % lap
+    dx = np.interp(ahead, arcs_line, line[:, 0]) - x
+    dy = np.interp(ahead, arcs_line, line[:, 1]) - y
+    norm = np.hypot(dx, dy)
+    px, py = x - dy / norm * offset, y + dx / norm * offset  # to the line's side
+    start = reset(world, np.random.default_rng(0), poses=np.array([[x[0], y[0], 0.0]]))
+    arc = start.arc
+    worst = 0.0
+    for k in range(1, along.size):
+        arc = advance_arc(world, arc, px[k : k + 1], py[k : k + 1])
+        truth = start.arc[0] + along[k]
+        worst = max(worst, abs(float(arc[0]) - truth))
+    assert worst < 40.0
+
+
+def test_the_scripted_driver_races_out_and_back():
+    """It steers from its own pass (its arc), so at the U's dead end it turns back with the
+    line and finishes the lap, no faster than the lap at top speed, every checkpoint counted
+    near it (it circled at the dead end steering from the nearest point of the line)."""
+    track = tracks.parse(OUT_AND_BACK, source="out-and-back.yaml").compiled
+    world = _world(track, "gates", laps=1)
+    state = reset(world, np.random.default_rng(0))
+    driver = PurePursuitDriver(world)
+    for _ in range(600):
+        before = state
+        state = step(world, state, driver.act(state))
+        if state.checkpoints_passed[0] > before.checkpoints_passed[0]:
+            due = track.aim_points[before.next_checkpoint[0]]
+            assert math.hypot(state.x[0] - due[0], state.y[0] - due[1]) < 45.0
+        if state.finished[0]:
+            break
+    assert state.finished[0]
+    assert state.finish_step[0] >= track.lap_length / world.params.car.top_speed
+
+
+def test_a_car_off_a_route_that_doubles_back_counts_no_checkpoint_it_skips():
+    """Moved round the swapped ring instead of back along its top (east along the top, then
+    down the right corridor, round the bottom and up to the finish), a car's place on the lap
+    stays where it left the route: it counts neither checkpoint 0, whose turn it never made,
+    nor those after it. Read from the nearest point alone it finished the lap."""
+    track = tracks.parse(SWAPPED_RING, source="swapped-ring.yaml").compiled
+    world = _world(track, "gates")
+    ring = _along([(30, 165), (40, 40), (240, 40), (260, 150), (240, 260), (40, 260),
+                   (40, 140)])
+    start = reset(world, np.random.default_rng(0), poses=np.array([[30.0, 165.0, -np.pi / 2]]))
+    arcs = _drive_arcs(world, start.arc, ring[1:])
+    progress = gates_progress(world, arcs, np.repeat(start.arc, arcs.size))
+    assert progress.max() < 1.0
+    gone = int(np.argmax((ring[1:, 0] > 220.0) & (ring[1:, 1] > 100.0)))  # down the right
+    assert np.ptp(arcs[gone:]) < 10.0  # its place stays from there on
+    lap = track.lap_length
+    alone = track_position(world, ring[:, 0], ring[:, 1])
+    moves = (np.diff(alone) + lap / 2) % lap - lap / 2
+    assert moves.sum() > lap - 60.0  # the nearest point alone: most of a lap

@@ -56,9 +56,10 @@ def test_a_gap_too_narrow_for_the_race_line_is_named():
     at = warning.split("shorter through a gap near (")[1].split(")")[0]
     x, y = (float(v) for v in at.split(", "))
     assert 0 <= x <= 14 and 145 <= y <= 160  # the gap: x 0 to 12, y 150 to 155
-    assert warning.endswith("too narrow for the race line (under 13.5 units): widen it, or "
-                            "are the checkpoints out of order?")
-    assert "the way from checkpoint 3 to checkpoint 0 is shorter" in warning
+    assert warning.endswith("too narrow for the race line (under 13.5 units), so the line "
+                            "goes the other way round: widen the gap, or are the checkpoints "
+                            "out of order?")
+    assert ", for the way from checkpoint 3 to checkpoint 0 would be shorter" in warning
 
 
 def test_checkpoints_out_of_order():
