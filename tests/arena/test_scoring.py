@@ -238,6 +238,14 @@ def test_random_starts_stay_within_the_ranges(classic):
     np.testing.assert_array_equal(fixed.arc, classic.start_arc[0])
 
 
+def test_a_jump_to_another_pass_is_half_their_least_separation():
+    """The scoring's PASS_JUMP is half the separation along the line by which the compiled
+    track tells two passes apart (so a jump within it never reaches another pass)."""
+    from tracks.compiled import PASS_SEPARATION
+
+    assert PASS_JUMP == PASS_SEPARATION / 2
+
+
 @pytest.mark.parametrize("name", tracks.names())
 def test_no_bundled_race_line_passes_by_itself(name):
     """So the rules for other passes of the line never apply on a bundled track."""
