@@ -34,6 +34,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
 
 from agents.base import Controller, FloatArray, Genomes, as_numpy
 from tracks.atomic import write_atomic
@@ -41,9 +42,10 @@ from tracks.npz import read_npz
 
 #: Magnitude of the fitness noise of the paper's fixed regime (uniform in [0, 1e-6)).
 PAPER_FITNESS_NOISE = 1e-6
-#: The largest CMA-ES step size a checkpoint may hold (gene-scale units; runs start at most
-#: at 1000, and steps far beyond would overflow the genes).
-MAX_LOADED_SIGMA = 1e9
+#: The largest CMA-ES step size (gene-scale units): ``tell`` caps the step there (on a fitness
+#: that keeps rising along a line it would grow without end and overflow the genes), and a
+#: checkpoint may hold no more.
+MAX_SIGMA = 1e9
 #: CMA-ES keeps a full covariance matrix up to this many free genes, a diagonal one beyond.
 FULL_COVARIANCE_MAX_GENES = 200
 
@@ -364,7 +366,8 @@ class CMAES(_Strategy):
         controller: a kind with real-valued genes (not action sequences).
         population: lambda, samples per generation; mu = population // 2 parents.
         rng: the only source of randomness.
-        sigma0: initial step size in gene-scale units (1: about one paper mutation).
+        sigma0: initial step size in gene-scale units (1: about one paper mutation), at most
+            :data:`MAX_SIGMA`, where :meth:`tell` caps the step.
         mean: initial mean genome ``(G,)`` (default: the controller's initial individual).
         diagonal: force the separable variant (True) or the full one (False); None chooses by
             the number of free genes.
@@ -387,8 +390,8 @@ class CMAES(_Strategy):
         super().__init__(controller, population, rng, fitness_noise)
         if controller.integer_genome:
             raise ValueError(f"CMA-ES needs real genes; {controller.kind} genes are integers")
-        if not sigma0 > 0.0:
-            raise ValueError("sigma0 must be > 0")
+        if not 0.0 < sigma0 <= MAX_SIGMA:
+            raise ValueError(f"sigma0 must be > 0 and at most {MAX_SIGMA:g}")
         scale = np.asarray(controller.gene_scale(), dtype=np.float64)
         self._free = scale > 0.0
         n = int(self._free.sum())
@@ -433,8 +436,14 @@ class CMAES(_Strategy):
         self.damps = 1.0 + 2.0 * max(0.0, math.sqrt((mueff - 1.0) / (n + 1.0)) - 1.0) + self.cs
         self.chi_n = math.sqrt(n) * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n))
 
+    @threadpool_limits.wrap(limits=1, user_api="blas")
     def ask(self) -> FloatArray:
-        """Sample (once per generation) and return the genomes ``(population, G)`` to evaluate."""
+        """Sample (once per generation) and return the genomes ``(population, G)`` to evaluate.
+
+        The linear algebra here and in :meth:`tell` runs on one BLAS thread: OpenBLAS splits a
+        product of 100 or more genes over its threads in a way that changes the last bits, so
+        a seed's run would otherwise depend on the machine's core count and BLAS settings.
+        """
         if self._pending.shape[0] == 0:
             z = self.rng.standard_normal((self.population, self.n))
             if self.diagonal:
@@ -447,6 +456,7 @@ class CMAES(_Strategy):
             self._pending = self.controller.clip(genomes)
         return self._pending.copy()
 
+    @threadpool_limits.wrap(limits=1, user_api="blas")
     def tell(self, fitness: NDArray[Any]) -> None:
         """Fitness ``(population,)`` of the genomes :meth:`ask` returned; updates the search."""
         if self._pending.shape[0] == 0:
@@ -486,7 +496,8 @@ class CMAES(_Strategy):
             values, vectors = np.linalg.eigh(self.cov)
             self.eig_values = np.sqrt(np.maximum(values, 1e-300))
             self.eig_vectors = vectors
-        self.sigma *= math.exp(min(1.0, (cs / self.damps) * (norm_ps / self.chi_n - 1.0)))
+        step = math.exp(min(1.0, (cs / self.damps) * (norm_ps / self.chi_n - 1.0)))
+        self.sigma = min(self.sigma * step, MAX_SIGMA)
         self._pending = np.zeros((0, self.controller.genome_size))
 
     @property
@@ -549,9 +560,9 @@ class CMAES(_Strategy):
         for name, shape in shapes.items():
             if getattr(self, name).shape != shape:
                 raise ValueError(f"{name}: shape {getattr(self, name).shape}, not {shape}")
-        if not (math.isfinite(self.sigma) and 0 < self.sigma <= MAX_LOADED_SIGMA):
+        if not (math.isfinite(self.sigma) and 0 < self.sigma <= MAX_SIGMA):
             raise ValueError(f"sigma: {self.sigma:g} is not a step size (a number in (0, "
-                             f"{MAX_LOADED_SIGMA:g}])")
+                             f"{MAX_SIGMA:g}])")
         for name in shapes:
             if not np.isfinite(getattr(self, name)).all():
                 raise ValueError(f"{name}: holds a NaN or infinite value")

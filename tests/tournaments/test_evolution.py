@@ -8,11 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import threadpoolctl
 
 from agents import make_controller
 from agents.base import Controller
 from tournaments.evolution import (
     CMAES,
+    MAX_SIGMA,
     PAPER_FITNESS_NOISE,
     TruncationES,
     load_state,
@@ -361,3 +363,33 @@ def test_a_state_keeps_its_history_while_the_strategy_goes_on(algorithm: str) ->
         again.tell(f)
     np.testing.assert_array_equal(again.history, told)
     np.testing.assert_array_equal(state["history"], told[:20])
+
+
+def test_cma_es_is_the_same_run_on_any_number_of_blas_threads() -> None:
+    """OpenBLAS splits products of 100 or more genes over its threads in a way that changes
+    the last bits; the strategy's linear algebra runs on one thread whatever the caller set."""
+    controller = make_controller("sensor", hidden=16)  # 134 free genes, a full covariance
+    target = np.random.default_rng(3).uniform(-0.5, 0.5, controller.genome_size)
+    runs = []
+    for threads in (1, 2):
+        with threadpoolctl.threadpool_limits(limits=threads, user_api="blas"):
+            es = CMAES(controller, population=40, rng=np.random.default_rng(4))
+            _run(es, target, 8)
+        assert not es.diagonal
+        runs.append((es.ask(), es.cov))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
+def test_cma_es_caps_its_step_and_reloads_its_own_state() -> None:
+    """On a fitness rising without end along one gene the step grows to MAX_SIGMA and stays
+    there; the state saved then loads again (a checkpoint it wrote is never refused)."""
+    controller = make_controller("newtonian", hidden=1)
+    es = CMAES(controller, population=20, rng=np.random.default_rng(0))
+    for _ in range(100):
+        genomes = es.ask()
+        es.tell(genomes[:, 0])
+    assert es.sigma == MAX_SIGMA
+    assert strategy_from_state(controller, es.state_dict()).sigma == MAX_SIGMA
+    with pytest.raises(ValueError, match=r"^sigma0 must be > 0 and at most 1e\+09$"):
+        CMAES(controller, rng=np.random.default_rng(0), sigma0=2 * MAX_SIGMA)

@@ -92,10 +92,16 @@ def test_outputs_and_their_schema(finished: Path):
     for row in ev["tracks"].values():
         assert set(row) == {"generalist", "specialist", "scratch"}
     assert {"generalist", "specialist", "scratch"} <= set(ev["heldout"]["twisty"])
-    for value in [*ev["tracks"]["oval"].values(), ev["heldout"]["twisty"]["scratch"]]:
-        assert set(value) == {"mean", "std", "sem", "min", "max", "n", "completed"}
+    keys = {"mean", "std", "sem", "min", "max", "n", "completed"}
+    pooled = ev["heldout"]["twisty"]["scratch"]
+    for value in [*ev["tracks"]["oval"].values(), pooled]:
+        assert set(value) == (keys | {"drivers"} if value is pooled else keys)
         assert value["min"] <= value["mean"] <= value["max"]
-    assert ev["heldout"]["twisty"]["scratch"]["n"] == 2 * ev["trials"]  # two controls pooled
+    assert pooled["n"] == 2 * ev["trials"] and pooled["drivers"] == 2  # two controls pooled
+    # the pooled error is that of the two drivers' means (they drove from the same starts)
+    means = [ev["drivers"][f"scratch-{t}"]["twisty"]["mean"] for t in ("classic", "oval")]
+    assert pooled["mean"] == pytest.approx(np.mean(means))
+    assert pooled["sem"] == pytest.approx(abs(means[0] - means[1]) / 2)
     assert "laps" in ev["unit"] and set(ev["claims"]) == {
         "specialist_beats_generalist", "generalist_beats_scratch_on_heldout",
         "generalist_laps_on_heldout"}

@@ -113,9 +113,16 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
     scratch = [n for n in names if n.startswith("scratch-")]
 
     def pooled(group: Sequence[str], track: str) -> dict[str, float | int] | None:
+        """The group's trials on ``track`` pooled, but for ``sem``: every driver drove from
+        the same starts, so the trials are not independent, and the standard error is that
+        of the ``drivers``' means."""
         if not group:
             return None
-        return _stats(np.concatenate([np.asarray(laps[n][track]) for n in group]))
+        stats = _stats(np.concatenate([np.asarray(laps[n][track]) for n in group]))
+        if len(group) > 1:
+            stats["sem"] = _stats(np.array([np.mean(laps[n][track]) for n in group]))["sem"]
+        stats["drivers"] = len(group)
+        return stats
 
     training = {}
     for t in ts.training:
