@@ -17,7 +17,6 @@ import numpy as np
 
 from agents.base import (
     MAX_HORIZON,
-    N_ACTIONS,
     Controller,
     FloatArray,
     Genomes,
@@ -26,6 +25,7 @@ from agents.base import (
     check_option,
     check_params,
 )
+from arena.dynamics import N_ACTIONS
 from arena.programs import sequence_program
 
 

@@ -37,10 +37,6 @@ else:
     # torch is imported where a tensor is made (it takes seconds): nothing else needs it.
     Genomes = Any
 
-#: Number of discrete actions, ``drive * 3 + steer``.
-N_ACTIONS = 9
-#: The action "neutral drive, steer centre".
-NEUTRAL_ACTION = 4
 
 # The bounds of a controller's options, so that a driver or tournament file from others
 # cannot ask for a genome that does not fit in memory (the paper's are 5 to 7 hidden neurons,
@@ -212,13 +208,6 @@ def as_torch(genomes: Genomes) -> torch.Tensor:
     if not array.flags.writeable:
         array = array.copy()  # torch cannot share read-only memory
     return torch.from_numpy(array)
-
-
-def wrap_angle(angle: NDArray[Any]) -> FloatArray:
-    """Angles wrapped into [-pi, pi), radians: ``(a + pi) mod 2 pi - pi``, where a modulo
-    rounded up to 2 pi (for a tiny negative ``a + pi``) counts as 0."""
-    t = np.mod(np.asarray(angle, dtype=np.float64) + np.pi, 2.0 * np.pi)
-    return np.asarray(np.where(t == 2.0 * np.pi, 0.0, t) - np.pi)
 
 
 class Controller(ABC):

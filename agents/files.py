@@ -36,7 +36,7 @@ from agents.base import Driver
 from agents.registry import KINDS, controller_from_options, names
 from tracks.atomic import write_text_atomic
 from tracks.files import UnreadableFileError, read_limited, strict_json
-from tracks.schema import TrackError, printable
+from tracks.schema import FileFieldError, TrackError
 
 #: The ``format`` value of a driver file.
 FORMAT = "racearena-driver"
@@ -62,15 +62,8 @@ _A_TRACK = "a track file, not a driver file (give it as a track, such as race --
 _BASE64_SPACE = re.compile(r"[ \t\r\n]+")
 
 
-class DriverFileError(ValueError):
-    """A driver file that cannot be saved or loaded; ``str(e)`` is ``file: field: reason``,
-    control characters in the file's name escaped (``a\\x00b.json``)."""
-
-    def __init__(self, path: str | os.PathLike[str], field: str, reason: str) -> None:
-        super().__init__(f"{printable(os.fspath(path))}: {field}: {reason}")
-        self.path = os.fspath(path)
-        self.field = field
-        self.reason = reason
+class DriverFileError(FileFieldError):
+    """A driver file that cannot be saved or loaded (see :class:`FileFieldError`)."""
 
 
 def _document(driver: Driver) -> dict[str, Any]:

@@ -29,19 +29,17 @@ from agents.base import (
     as_numpy,
     as_torch,
 )
+from arena.kernels import ACTION_THRESHOLD
 from arena.programs import mlp_program
 
 if TYPE_CHECKING:
     import torch
 
-#: Output activations beyond +-this threshold mean forward/backward (output 0) and
-#: right/left (output 1); section 3.
-ACTION_THRESHOLD = 0.3
 
 
 @dataclass(frozen=True)
 class Layers:
-    """A population's (or a batch of cars') weights, unpacked from flat genomes."""
+    """A population's weights, unpacked from flat genomes."""
 
     w1: torch.Tensor
     """(n, H, I) input -> hidden weights."""
@@ -52,14 +50,6 @@ class Layers:
     b2: torch.Tensor | None
     """(n, O) output biases, or None without biases."""
 
-    def select(self, index: torch.Tensor) -> Layers:
-        """The layers of rows ``index`` (K,) (for example the individual driving each car)."""
-        return Layers(
-            w1=self.w1[index],
-            b1=None if self.b1 is None else self.b1[index],
-            w2=self.w2[index],
-            b2=None if self.b2 is None else self.b2[index],
-        )
 
 
 class MLP:

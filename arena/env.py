@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from pettingzoo.utils.conversions import parallel_to_aec
 
 import tracks as tracks_lib
-from arena.kernels import MAX_SENSOR_ANGLE
+from arena.kernels import MAX_SENSOR_ANGLE, NEUTRAL
 from arena.layout import OBSERVATION_SETS, ObservationLayout, ObservationSet
 from arena.params import CarParams, ScoringParams, SimParams
 from arena.race_view import RENDER_FPS, RENDER_MODES, RaceView, push_trail
@@ -65,8 +65,6 @@ RANGEFINDER_REACH = 100.0
 """Reach of every rangefinder ray, units."""
 DEFAULT_OPPONENTS = 2
 """Nearest opponents sensed when a race has more than one car."""
-NEUTRAL_DISCRETE = 4
-"""The action of a car without an action (neutral drive, centre steering)."""
 INFO_FIELDS = (
     "pos", "vel", "heading", "speed", "progress", "lap", "checkpoint", "checkpoints_passed",
     "rank", "wall_hits", "car_hits", "finished", "finish_step", "step",
@@ -90,7 +88,7 @@ def neutral_actions(actions: ActionKind, n: int) -> NDArray[Any]:
     """The actions of ``n`` coasting cars (neutral drive, centre steering): ``(n,)`` int64
     discrete or ``(n, 2)`` float64 continuous."""
     if actions == "discrete":
-        return np.full(n, NEUTRAL_DISCRETE, dtype=np.int64)
+        return np.full(n, NEUTRAL, dtype=np.int64)
     return np.zeros((n, 2), dtype=np.float64)
 
 

@@ -31,7 +31,7 @@ nothing there. The exceptions are :func:`trials_kernel` and :func:`races_kernel`
 whole steps: each opens one parallel region per call (not per step) and spreads the cars (time
 trials) or the races over numba's threads; those are independent, so the result does not
 depend on the number of threads. A ``prange`` over the cars of every step was measured and
-dropped: on the shared 2-core build machine the second thread waited for a core at every
+dropped: on a shared 2-core machine the second thread waited for a core at every
 parallel region (``docs/performance.md``). Process-pool backends set one numba thread per
 worker.
 """
@@ -48,12 +48,16 @@ from numba.core.extending import overload
 from numpy.typing import NDArray
 
 from arena.params import CarParams
-from arena.state import SDF_PAD
 
 if TYPE_CHECKING:
     from arena.state import World
 
 FloatArray = NDArray[np.float64]
+
+#: Cells of signed distance added around every track's grid, so that a car's outline pushed a
+#: little beyond the border still reads a correct (conservative) distance. The kernels compile
+#: it in, so it lives here: a cached kernel notices a change to its own module only.
+SDF_PAD = 4
 
 
 def frozen(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
@@ -1780,7 +1784,8 @@ ACTION_THRESHOLD = 0.3
 """Network outputs beyond +-this mean forward/backward (output 0), right/left (output 1)."""
 
 NEUTRAL = 4
-"""The action of an exhausted action sequence: neutral drive, steer centre."""
+"""The action "neutral drive, steer centre" (drive 1 * 3 + steer 1): an exhausted action
+sequence's, and a car's that no policy drives."""
 
 
 @numba.njit(cache=True)
@@ -1854,8 +1859,8 @@ def mlp_action(header, weights, row, x, hidden):
 
 @numba.njit(cache=True)
 def wrap_below(a):
-    """An angle wrapped into [-pi, pi): ``(a + pi) mod 2 pi - pi``, the formula of
-    :func:`agents.base.wrap_angle` (a modulo rounded up to 2 pi counts as 0)."""
+    """An angle wrapped into [-pi, pi): ``(a + pi) mod 2 pi - pi`` (a modulo rounded up to
+    2 pi counts as 0)."""
     t = (a + math.pi) % (2.0 * math.pi)
     if t == 2.0 * math.pi:
         t = 0.0

@@ -7,8 +7,9 @@ checkpoint it is due at, the cars as rotated rectangles with a dark nose (so the
 visible), and a panel of standings to the right of the track. Frames are ``(H, W, 3)`` uint8
 arrays. Nothing here runs unless a frame is asked for.
 
-:class:`Window` shows frames in a pygame window (the ``human`` render mode); pygame is imported
-only when a window opens.
+:class:`Window` shows frames in a pygame window (the ``human`` render mode), and
+:class:`KeyboardWindow` also reads the arrow keys (``racearena play``); pygame is imported only
+when a window opens.
 """
 
 from __future__ import annotations
@@ -348,9 +349,83 @@ class Window:
             self._screen = None
 
 
+class NoWindowError(RuntimeError):
+    """pygame cannot open a window (no display, or a video driver that shows nothing)."""
+
+
+class KeyboardWindow:
+    """A pygame window that shows frames and turns the arrow keys held into the paper's action:
+    a person's driver.
+
+    Up drives forward, down backward (neither or both: neutral), left and right steer. Keys
+    are read from pygame's event queue only (not the keyboard state), so a test can drive it
+    headless (``SDL_VIDEODRIVER=dummy``) by posting ``KEYDOWN`` / ``KEYUP`` events.
+
+    Args:
+        size: (width, height) of the window, pixels.
+        title: its caption.
+        fps: frames a second :meth:`show` waits for (0: no waiting).
+
+    Raises:
+        ImportError: pygame is not installed.
+        NoWindowError: no window can be shown (see :func:`open_window`).
+    """
+
+    def __init__(self, size: tuple[int, int], title: str, fps: float = 30.0) -> None:
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        import pygame
+
+        self._pg = pygame
+        try:
+            self._screen = open_window(pygame, size, title)
+        except pygame.error as err:
+            raise NoWindowError(str(err)) from None
+        self._clock = pygame.time.Clock()
+        self.fps = fps
+        self._held: set[int] = set()
+
+    def poll(self, any_key_quits: bool = False) -> bool:
+        """Read the events since the last call; True when the person ends the game: the window
+        closed, Escape, or with ``any_key_quits`` any key pressed."""
+        pg, quits = self._pg, False
+        for event in pg.event.get():
+            if event.type == pg.QUIT:
+                quits = True
+            elif event.type == pg.KEYDOWN:
+                quits = quits or event.key == pg.K_ESCAPE or any_key_quits
+                self._held.add(event.key)
+            elif event.type == pg.KEYUP:
+                self._held.discard(event.key)
+        return quits
+
+    def action(self) -> int:
+        """The paper's action (``drive * 3 + steer``) of the arrow keys held."""
+        pg, held = self._pg, self._held
+        up, down = pg.K_UP in held, pg.K_DOWN in held
+        left, right = pg.K_LEFT in held, pg.K_RIGHT in held
+        drive = 2 if up and not down else 0 if down and not up else 1
+        steer = 0 if left and not right else 2 if right and not left else 1
+        return drive * 3 + steer
+
+    def show(self, frame: Frame) -> None:
+        """Show ``frame`` ``(H, W, 3)``, then wait for the next frame's time."""
+        pg = self._pg
+        surface = pg.surfarray.make_surface(np.ascontiguousarray(frame.transpose(1, 0, 2)))
+        self._screen.blit(surface, (0, 0))
+        pg.display.flip()
+        if self.fps > 0:
+            self._clock.tick(self.fps)
+
+    def close(self) -> None:
+        """Close the window."""
+        self._pg.display.quit()
+
+
 __all__ = [
     "PALETTE",
     "Frame",
+    "KeyboardWindow",
+    "NoWindowError",
     "Renderer",
     "Standing",
     "Window",

@@ -42,7 +42,7 @@ from arena.state import CarState
 from tracks.atomic import write_atomic, write_atomic_path, write_text_atomic
 from tracks.files import UnreadableFileError
 from tracks.npz import read_npz
-from tracks.schema import printable
+from tracks.schema import FileFieldError
 
 FORMAT = "racearena-replay"
 """The ``format`` value of a replay header."""
@@ -61,12 +61,8 @@ MAX_HEADER_BYTES = 1 << 26
 """The largest header :func:`is_replay` reads, bytes."""
 
 
-class ReplayError(ValueError):
-    """A replay file that cannot be read or written; ``str(e)`` is ``file: field: reason``,
-    control characters in the file's name escaped (``a\\x00b.json``)."""
-
-    def __init__(self, path: str | os.PathLike[str], field: str, reason: str) -> None:
-        super().__init__(f"{printable(os.fspath(path))}: {field}: {reason}")
+class ReplayError(FileFieldError):
+    """A replay file that cannot be read or written (see :class:`FileFieldError`)."""
 
 
 def _required(source: Path, header: dict[str, Any], key: str) -> Any:

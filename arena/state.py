@@ -20,6 +20,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from arena.kernels import SDF_PAD
 from arena.params import SimParams
 from tracks.compiled import CompiledTrack
 
@@ -31,9 +32,6 @@ BoolArray = NDArray[np.bool_]
 
 #: Padding value for wall corners of tracks with fewer corners than the most: far from any car.
 FAR = 1.0e9
-#: Cells of signed distance added around every track's grid, so that a car's outline pushed a
-#: little beyond the border still reads a correct (conservative) distance.
-SDF_PAD = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,7 +131,7 @@ class World:
     """The tracks, the cars' tracks and races, the parameters, and stacked per-track arrays.
 
     Build it with :func:`make_world`. Shapes: N cars, T tracks, grids padded to (Hmax, Wmax),
-    checkpoints to Cmax, wall corners to Vmax, P colliding pairs.
+    checkpoints to Cmax, wall corners to Vmax, K colliding pairs, P track position planes.
     """
 
     tracks: tuple[CompiledTrack, ...]
@@ -204,7 +202,7 @@ class World:
     car_size: FloatArray
     """(N, 2) width, height of the car's track, units."""
     pairs: NDArray[np.intp]
-    """(P, 2) every pair of cars that can touch (same race, collisions on), i < j."""
+    """(K, 2) every pair of cars that can touch (same race, collisions on), i < j."""
     race_groups: NDArray[np.intp]
     """(R, G) the cars of each race with more than one car, padded with -1 (collisions on)."""
     car_group: NDArray[np.intp]

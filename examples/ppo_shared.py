@@ -36,7 +36,7 @@ from torch import nn
 import agents
 import arena
 import tracks
-from agents.mlp import ACTION_THRESHOLD
+from arena.kernels import ACTION_THRESHOLD
 
 
 @dataclass(frozen=True)

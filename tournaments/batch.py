@@ -24,12 +24,11 @@ from numpy.typing import NDArray
 
 from agents.base import Controller, IntArray
 from arena import observe
+from arena.kernels import NEUTRAL
 from arena.sensors import Observation
 from arena.state import World
 from tournaments.evaluate import Device, EvalTask, Fitness, run_task
 
-#: The action of a car no policy drives: neutral drive, centre steering.
-NEUTRAL = 4
 #: Fewest cars worth a task of their own when splitting work over workers.
 MIN_CARS_PER_TASK = 64
 

@@ -70,7 +70,7 @@ from agents.sensor_driver import SensorDriver
 from arena import SimParams, make_world, observe, reset, step
 from arena.env import parallel_env
 from arena.programs import PolicyProgram, drive
-from arena.state import CarState, World
+from arena.state import CarState, World, array_fields
 from arena.vector_env import vector_env
 from arena.walls import BROAD_MARGIN_CELLS, CONTACT_SKIN, car_outline, sdf_nearest, wall_corners
 from tournaments.cli import package_version
@@ -83,6 +83,7 @@ from tournaments.evaluate import (
     start_poses,
 )
 from tournaments.naive import Car, NaiveSim, NaiveTrack, drivers_from_genomes
+from tracks.compiled import CompiledTrack
 
 #: The paper's time for one 100 x 100 evolution of sensor-based drivers (4 min 22 s, Java 1.4.2
 #: on a 933 MHz iBook G4; its discussion section), seconds.
@@ -97,8 +98,6 @@ TARGETS = {
 #: Floating-point operations charged for one transcendental function (sin, cos, atan2, tanh,
 #: the square root of hypot), the usual cost of a vectorised polynomial evaluation.
 TRANSCENDENTAL_FLOPS = 20
-#: Fields of :class:`arena.CarState` (each (N,), 8 bytes a car).
-STATE_FIELDS = 21
 
 
 @dataclass(frozen=True)
@@ -1008,6 +1007,13 @@ def flop_rates(config: BenchConfig) -> dict[str, float]:
 # --- the work of a car-step -----------------------------------------------------------------------
 
 
+def state_bytes_per_car(track: CompiledTrack) -> int:
+    """Bytes of one car's :class:`arena.CarState` arrays, as the core holds them (float64
+    and int64 fields 8 bytes, flags 1)."""
+    state = reset(make_world(track, 1), np.random.default_rng(0))
+    return sum(getattr(state, name).itemsize for name in array_fields())
+
+
 def work_per_car_step(
     n_sensors: int,
     n_hidden: int,
@@ -1015,6 +1021,7 @@ def work_per_car_step(
     wall_corners: int,
     near_wall_fraction: float,
     substeps_per_near_car: float,
+    state_bytes: int,
 ) -> dict[str, Any]:
     """Floating-point operations and bytes of one time-trial car-step, counted from the code
     (``docs/performance.md`` shows the arithmetic); a transcendental counts
@@ -1034,6 +1041,7 @@ def work_per_car_step(
         wall_corners: V convex wall corners of the track tested against the car.
         near_wall_fraction: fraction of car-steps that take the sub-stepped wall path.
         substeps_per_near_car: sub-steps (each with a contact test) of such a car.
+        state_bytes: bytes of a car's state (:func:`state_bytes_per_car`).
 
     Returns:
         ``{"flops": {part: flops}, "bytes": {part: bytes}, "flops_total", "bytes_streamed",
@@ -1057,7 +1065,7 @@ def work_per_car_step(
     }
     line = 64  # bytes of a cache line
     streamed = {
-        "state read and written": 2 * STATE_FIELDS * 8,
+        "state read and written": 2 * state_bytes,
         "network weights": (n_hidden * n_in + 2 * n_hidden) * 8,
         "sensor table": 2 * n_sensors * 8,
         "per-car world entries": 10 * 8,
@@ -1093,6 +1101,7 @@ def machine_limit(config: BenchConfig, sample: TrialSample, cores: int) -> dict[
         wall_corners=int(wall_corners(track.compiled).shape[0]),
         near_wall_fraction=sample.near_wall_fraction,
         substeps_per_near_car=sample.substeps_per_near_car,
+        state_bytes=state_bytes_per_car(track.compiled),
     )
     compute = rates["blas_flops_per_second"] / work["flops_total"]
     memory_bound = bandwidth / work["bytes_streamed"]

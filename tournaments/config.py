@@ -35,8 +35,9 @@ from typing import Any, Literal
 
 from tournaments.errors import UserError
 from tracks.files import UnreadableFileError, read_limited
+from tracks.io import MAX_FILE_BYTES as YAML_MAX_BYTES
 from tracks.io import MAX_LAPS
-from tracks.schema import closest
+from tracks.schema import FileFieldError, closest, describe_value
 
 MAX_POPULATION = 1_000_000
 """The largest population of an evolution (a million sensor-network genomes: about 3 GB)."""
@@ -48,9 +49,9 @@ float64, of which a strategy keeps a few copies (its population, the samples it 
 their offspring). A million sensor drivers of the paper (46 genes) fit, and the paper's
 protocol (100 x 46) holds 10,000 times less."""
 MAX_SIGMA0 = 1000.0
-#: The smallest ``report.replay_scale``, pixels a unit (a 400 x 300 track: 40 x 30 pixels).
-MIN_REPLAY_SCALE = 0.1
 """The largest CMA-ES initial step, mutation units (larger overflows its updates)."""
+MIN_REPLAY_SCALE = 0.1
+"""The smallest ``report.replay_scale``, pixels a unit (a 400 x 300 track: 40 x 30 pixels)."""
 MAX_RACE_STEPS = 1_000_000
 """The longest race or qualifying lap, steps (1000 laps of the paper's track at 600 steps a
 lap, and more; a race's replay keeps every step)."""
@@ -97,8 +98,8 @@ def generation_genes_problem(population: int, genome_size: int, algorithm: str) 
 F1_POINTS = (25, 18, 15, 12, 10, 8, 6, 4, 2, 1)
 #: Grid orders a heat can be raced with (see :mod:`tournaments.schedule`).
 GRID_ORDERS = ("qualifying", "reversed", "rotate")
-#: Tournament files larger than this are refused unread, bytes.
-MAX_FILE_BYTES = 1_000_000
+#: Tournament files larger than this are refused unread, bytes (the YAML loader's limit).
+MAX_FILE_BYTES = YAML_MAX_BYTES
 #: Entrant names of ``racearena race --drivers`` that are no file (``tournaments.race.SCRIPTED``):
 #: a tournament races the scripted baseline through ``races.baseline``, not ``races.drivers``.
 BUILTIN_DRIVERS = ("scripted",)
@@ -107,27 +108,11 @@ MANAGED_OPTIONS = ("evolve_sensors",)
 
 Algorithm = Literal["paper", "cmaes"]
 Scheme = Literal["incremental", "all"]
-Start = Literal["fixed", "random"]
 
 
-class ConfigError(UserError, ValueError):
-    """A tournament configuration that cannot be used; ``str(e)`` is ``file: field: reason``."""
-
-    def __init__(self, file: str, field: str, reason: str) -> None:
-        self.file = file
-        """The file (or ``<data>``)."""
-        self.field = field
-        """The field path, such as ``generalist.population`` (empty: the whole file)."""
-        self.reason = " ".join(reason.split())
-        """What is wrong, on one line."""
-        super().__init__(str(self))
-
-    def __str__(self) -> str:
-        parts = [p for p in (self.file, self.field) if p]
-        return ": ".join([*parts, self.reason])
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (type(self), (self.file, self.field, self.reason))
+class ConfigError(UserError, FileFieldError):
+    """A tournament configuration that cannot be used (see :class:`FileFieldError`): ``file``
+    is the file or ``<data>``, ``field`` a path such as ``generalist.population``."""
 
 
 class _FieldError(ValueError):
@@ -508,22 +493,6 @@ def _lists(value: Any) -> Any:
 # --- loading ---------------------------------------------------------------------------------
 
 
-def _kind(value: Any) -> str:
-    if value is None:
-        return "nothing (null)"
-    if isinstance(value, bool):
-        return f"{str(value).lower()} (a boolean)"
-    if isinstance(value, int | float):
-        return f"the number {value!r}"
-    if isinstance(value, str):
-        return f"the text {value[:30]!r}"
-    if isinstance(value, list):
-        return f"a list of {len(value)}"
-    if isinstance(value, dict):
-        return "a mapping"
-    return f"a {type(value).__name__}"
-
-
 def _value(hint: Any, value: Any, path: str) -> Any:
     """``value`` checked against a field's type hint (no conversion beyond int -> float)."""
     origin = typing.get_origin(hint)
@@ -533,39 +502,40 @@ def _value(hint: Any, value: Any, path: str) -> Any:
         choices = typing.get_args(hint)
         if value not in choices or isinstance(value, bool):
             raise ConfigError("", path, f"must be one of {', '.join(map(str, choices))}, "
-                              f"got {_kind(value)}")
+                              f"got {describe_value(value)}")
         return value
     if origin is tuple:
         (item, _) = typing.get_args(hint)
         if not isinstance(value, list):
-            raise ConfigError("", path, f"expected a list, got {_kind(value)}")
+            raise ConfigError("", path, f"expected a list, got {describe_value(value)}")
         return tuple(_value(item, v, f"{path}[{i}]") for i, v in enumerate(value))
     if origin in (Mapping, dict) or hint is Mapping:
         if not isinstance(value, dict):
-            raise ConfigError("", path, f"expected a mapping, got {_kind(value)}")
+            raise ConfigError("", path, f"expected a mapping, got {describe_value(value)}")
         for k, v in value.items():
             if not isinstance(k, str):
-                raise ConfigError("", path, f"keys must be text, got {_kind(k)}")
+                raise ConfigError("", path, f"keys must be text, got {describe_value(k)}")
             if not isinstance(v, bool | int | float | str):
-                raise ConfigError("", f"{path}.{k}", f"expected a plain value, got {_kind(v)}")
+                raise ConfigError("", f"{path}.{k}",
+                                  f"expected a plain value, got {describe_value(v)}")
         return dict(value)
     if hint is bool:
         if not isinstance(value, bool):
-            raise ConfigError("", path, f"expected true or false, got {_kind(value)}")
+            raise ConfigError("", path, f"expected true or false, got {describe_value(value)}")
         return value
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError("", path, f"expected a whole number, got {_kind(value)}")
+            raise ConfigError("", path, f"expected a whole number, got {describe_value(value)}")
         return value
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError("", path, f"expected a number, got {_kind(value)}")
+            raise ConfigError("", path, f"expected a number, got {describe_value(value)}")
         if value != value or value in (float("inf"), float("-inf")):
             raise ConfigError("", path, f"expected a finite number, got {value!r}")
         return float(value)
     if hint is str:
         if not isinstance(value, str):
-            raise ConfigError("", path, f"expected a text, got {_kind(value)}")
+            raise ConfigError("", path, f"expected a text, got {describe_value(value)}")
         return value
     raise TypeError(f"{path}: unsupported field type {hint!r}")  # pragma: no cover
 
@@ -576,7 +546,8 @@ def _section(cls: type[Any], data: Any, path: str) -> Any:
         data = {}
     if not isinstance(data, dict):
         what = "a tournament file" if not path else path
-        raise ConfigError("", path, f"{what} is a mapping (key: value lines), got {_kind(data)}")
+        raise ConfigError("", path,
+                          f"{what} is a mapping (key: value lines), got {describe_value(data)}")
     hints = typing.get_type_hints(cls)
     names = [f.name for f in dataclasses.fields(cls)]
     prefix = f"{path}." if path else ""
@@ -638,10 +609,8 @@ def parse(text: str, source: str = "<string>", base: str | os.PathLike[str] | No
     from tracks.library import names_a_file
     from tracks.schema import TrackError
 
-    if len(text) > MAX_FILE_BYTES:
-        raise ConfigError(source, "", f"the file is larger than {MAX_FILE_BYTES} bytes")
     try:
-        data = load_yaml(text, source)
+        data = load_yaml(text, source)  # refuses a text over tracks.io.MAX_FILE_BYTES
     except TrackError as err:
         raise ConfigError(source, err.field, err.reason.replace("track files",
                                                                "tournament files")) from None

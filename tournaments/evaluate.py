@@ -166,8 +166,7 @@ def _drive(
     for _ in range(steps):
         obs = observe(world, state, car_angles, car_reaches)
         state = step(world, state, policy.act(obs))
-        if record is not None:
-            record.append(state)
+        record.append(state)
     return state
 
 

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from arena.kernels import PASS_JUMP, PASS_LEAP
+from arena.kernels import ACTION_THRESHOLD, PASS_JUMP, PASS_LEAP, SDF_PAD
 from arena.params import CarParams, ScoringMode
-from arena.state import SDF_PAD
+from arena.sensors import WALL_SAMPLES
 from arena.walls import (
     BROAD_MARGIN_CELLS,
     CONTACT_SKIN,
@@ -40,11 +40,6 @@ from arena.walls import (
     wall_corners,
 )
 from tracks.compiled import CompiledTrack, start_position
-
-#: Samples along a wall sensor's ray (the paper's 11).
-SAMPLES = 11
-#: Output activations beyond +-this mean forward/backward and right/left (the paper's 0.3).
-THRESHOLD = 0.3
 
 
 class NaiveTrack:
@@ -485,12 +480,12 @@ class NaiveSim:
         """``1 / k`` for the first of the 11 points along the ray inside a wall, else 0."""
         t = self.track
         theta = car.heading + angle
-        step = reach * (t.inv_cell / SAMPLES)
+        step = reach * (t.inv_cell / WALL_SAMPLES)
         dx = math.cos(theta) * step
         dy = math.sin(theta) * step
         gx0 = car.x * t.inv_cell + 1.0
         gy0 = car.y * t.inv_cell + 1.0
-        for k in range(1, SAMPLES + 1):
+        for k in range(1, WALL_SAMPLES + 1):
             gx = min(max(dx * k + gx0, 0.0), t.mask_w - 1)
             gy = min(max(dy * k + gy0, 0.0), t.mask_h - 1)
             if t.mask[int(gy)][int(gx)]:
@@ -519,7 +514,7 @@ class NaiveSim:
         levels = []
         for row in driver.w2:
             out = math.tanh(sum(w * v for w, v in zip(row, hidden, strict=True)))
-            levels.append(2 if out > THRESHOLD else (0 if out < -THRESHOLD else 1))
+            levels.append(2 if out > ACTION_THRESHOLD else (0 if out < -ACTION_THRESHOLD else 1))
         return levels[0] * 3 + levels[1]
 
     def run(self, cars: Sequence[Car], drivers: Sequence[NaiveDriver], steps: int) -> None:

@@ -46,6 +46,7 @@ from tournaments.errors import UserError
 from tournaments.evolution import state_scalar
 from tournaments.folders import check_new, exclusive
 from tournaments.qualifying import EntrantSpec
+from tournaments.stages import STAGES
 from tournaments.stages.common import (
     BASELINE,
     CHECKPOINT,
@@ -86,9 +87,6 @@ from tournaments.stages.races import (
     standings_stage,
 )
 from tracks.files import UnreadableFileError, read_limited
-
-#: The stages, in order.
-STAGES = ("generalist", "specialists", "evaluation", "races", "standings", "report")
 
 
 def input_files(config: TournamentConfig) -> list[tuple[str, str]]:

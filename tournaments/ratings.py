@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from tournaments.config import F1_POINTS
 
-#: Initial rating of every entrant (openskill's defaults).
+#: Initial rating of every entrant, mu and sigma (openskill's defaults).
 MU0 = 25.0
 SIGMA0 = 25.0 / 3.0
 
@@ -62,7 +62,7 @@ def plackett_luce(races: Sequence[RaceRecord], names: Sequence[str]) -> dict[str
     """Openskill Plackett-Luce ratings after the races in order: name -> (mu, sigma)."""
     from openskill.models import PlackettLuce
 
-    model = PlackettLuce()
+    model = PlackettLuce(mu=MU0, sigma=SIGMA0)
     ratings = {n: model.rating(name=n) for n in names}
     for race in races:
         if len(race.placings) < 2:
@@ -201,15 +201,35 @@ def _num(x: float) -> float | None:
     return None if np.isnan(x) else float(x)
 
 
-def _ci(row: Mapping[str, Any], key: str, digits: int) -> str:
+#: The standings table's column headings (``standings.md`` and the report).
+STANDINGS_COLUMNS = ("#", "entrant", "rating mu", "ordinal", "points", "points/race", "wins",
+                     "podiums", "races", "mean progress (laps)", "wall hits/race",
+                     "car hits/race")
+
+
+def _band(row: Mapping[str, Any], key: str, digits: int) -> str:
     band = row.get("ci", {}).get(key)
     if not band or band[0] is None:
         return ""
-    return f" [{band[0]:.{digits}f}, {band[1]:.{digits}f}]"
+    return f"[{band[0]:.{digits}f}, {band[1]:.{digits}f}]"
 
 
 def _fmt(value: Any, digits: int) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
+
+
+def standings_cells(row: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """An entrant's row of the standings (of :func:`standings`) as ``(value, bracket)`` texts,
+    one per :data:`STANDINGS_COLUMNS` (``bracket``: ``[low, high]``, or empty)."""
+    return [
+        (str(row["place"]), ""), (str(row["name"]), ""),
+        (f"{row['mu']:.2f}", _band(row, "mu", 1)), (f"{row['ordinal']:.2f}", ""),
+        (str(row["points"]), ""),
+        (_fmt(row["points_per_race"], 2), _band(row, "points_per_race", 1)),
+        (str(row["wins"]), ""), (str(row["podiums"]), ""), (str(row["races"]), ""),
+        (_fmt(row["mean_progress"], 2), _band(row, "mean_progress", 2)),
+        (_fmt(row["wall_hits_per_race"], 1), ""), (_fmt(row["car_hits_per_race"], 1), ""),
+    ]
 
 
 def brackets_note(data: Mapping[str, Any]) -> str:
@@ -238,19 +258,13 @@ def markdown(data: Mapping[str, Any], title: str = "Standings") -> str:
         f"{data['races']} races; rating: {data['model']} (ordered by mu - 3 sigma); points "
         f"{'-'.join(str(p) for p in data['points'])}; {brackets_note(data)}.",
         "",
-        "| # | entrant | rating mu | ordinal | points | points/race | wins | podiums | races "
-        "| mean progress (laps) | wall hits/race | car hits/race |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| " + " | ".join(STANDINGS_COLUMNS) + " |",
+        "|" + "---|" * len(STANDINGS_COLUMNS),
     ]
     for row in data["entrants"]:
-        lines.append(
-            f"| {row['place']} | {_md_cell(row['name'])} | {row['mu']:.2f}{_ci(row, 'mu', 1)} "
-            f"| {row['ordinal']:.2f} | {row['points']} "
-            f"| {_fmt(row['points_per_race'], 2)}{_ci(row, 'points_per_race', 1)} "
-            f"| {row['wins']} | {row['podiums']} | {row['races']} "
-            f"| {_fmt(row['mean_progress'], 2)}{_ci(row, 'mean_progress', 2)} "
-            f"| {_fmt(row['wall_hits_per_race'], 1)} | {_fmt(row['car_hits_per_race'], 1)} |"
-        )
+        cells = [_md_cell(f"{value} {band}" if band else value)
+                 for value, band in standings_cells(row)]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -258,9 +272,11 @@ __all__ = [
     "CI_FIGURES",
     "MU0",
     "SIGMA0",
+    "STANDINGS_COLUMNS",
     "Placing",
     "RaceRecord",
     "markdown",
     "plackett_luce",
     "standings",
+    "standings_cells",
 ]

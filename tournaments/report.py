@@ -29,12 +29,17 @@ from arena.replay import Replay
 from arena.replay_html import PLAYER_CSS, PLAYER_SCRIPT, player
 from tournaments import config as config_lib
 from tournaments.errors import UserError
-from tournaments.ratings import brackets_note
-from tournaments.stages.common import fixed_starts_note, read_json
+from tournaments.ratings import STANDINGS_COLUMNS, brackets_note, standings_cells
+from tournaments.stages.common import (
+    CONFIG_FILE,
+    EVALUATION_FILE,
+    REPORT_FILE,
+    STANDINGS_FILE,
+    SUMMARY_FILE,
+    fixed_starts_note,
+    read_json,
+)
 from tracks.atomic import write_text_atomic
-
-#: The report's file name.
-REPORT_FILE = "report.html"
 
 _CSS = """
 body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2em auto;
@@ -156,8 +161,8 @@ def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
     note = (f"<p class='muted'>Mean laps &plusmn; standard error over {evaluation['trials']} "
             f"random starts of {evaluation['steps']} steps (the same starts for every driver). "
             "On a training track: that track's specialist and from-scratch specialist; on a "
-            "held-out track: every specialist and every from-scratch specialist pooled, and "
-            "the best single one's mean.</p>")
+            "held-out track: every specialist and every from-scratch specialist pooled (the "
+            "standard error over their means), and the best single one's mean.</p>")
     if unchanged:
         note += ("<p class='muted'>* The final selection of the specialist of "
                  f"{', '.join(map(_esc, unchanged))} kept the generalist it started from: no "
@@ -169,35 +174,19 @@ def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
     return "<table>" + "".join(rows) + "</table>" + note
 
 
-def _band(row: Mapping[str, Any], key: str, digits: int) -> str:
-    band = row.get("ci", {}).get(key)
-    if not band or band[0] is None:
-        return ""
-    return f" <span class='muted'>[{band[0]:.{digits}f}, {band[1]:.{digits}f}]</span>"
-
-
-def _num(value: Any, digits: int) -> str:
-    return "-" if value is None else f"{value:.{digits}f}"
-
-
 def _standings_table(data: Mapping[str, Any] | None) -> str:
     if not data:
         return "<p class='muted'>No standings yet.</p>"
-    head = ("<tr><th>#</th><th class='name'>entrant</th><th>rating mu</th><th>ordinal</th>"
-            "<th>points</th><th>points/race</th><th>wins</th><th>podiums</th><th>races</th>"
-            "<th>progress (laps)</th><th>wall hits/race</th><th>car hits/race</th></tr>")
-    rows = [head]
+    name = STANDINGS_COLUMNS.index("entrant")
+    rows = ["<tr>" + "".join(f"<th class='name'>{h}</th>" if k == name else f"<th>{h}</th>"
+                             for k, h in enumerate(STANDINGS_COLUMNS)) + "</tr>"]
     for r in data["entrants"]:
-        cls = " class='best'" if r["place"] == 1 else ""
-        rows.append(
-            f"<tr{cls}><td>{r['place']}</td><td class='name'>{_esc(r['name'])}</td>"
-            f"<td>{r['mu']:.2f}{_band(r, 'mu', 1)}</td><td>{r['ordinal']:.2f}</td>"
-            f"<td>{r['points']}</td>"
-            f"<td>{_num(r['points_per_race'], 2)}{_band(r, 'points_per_race', 1)}</td>"
-            f"<td>{r['wins']}</td><td>{r['podiums']}</td><td>{r['races']}</td>"
-            f"<td>{_num(r['mean_progress'], 2)}{_band(r, 'mean_progress', 2)}</td>"
-            f"<td>{_num(r['wall_hits_per_race'], 1)}</td><td>{_num(r['car_hits_per_race'], 1)}"
-            "</td></tr>")
+        cells = []
+        for k, (value, band) in enumerate(standings_cells(r)):
+            text = _esc(value) + (f" <span class='muted'>{band}</span>" if band else "")
+            cells.append(f"<td class='name'>{text}</td>" if k == name else f"<td>{text}</td>")
+        best = " class='best'" if r["place"] == 1 else ""
+        rows.append(f"<tr{best}>" + "".join(cells) + "</tr>")
     brackets = brackets_note(data)
     note = (f"<p class='muted'>{data['races']} races on {len(data.get('tracks', []))} tracks. "
             f"Rating: {_esc(data['model'])}, ordered by mu &minus; 3 sigma. Points "
@@ -329,13 +318,13 @@ def write_report(folder: str | os.PathLike[str], *,
             folder, or an ``evolve`` run's).
     """
     root = Path(folder)
-    config = _read(root / "config.json")
+    config = _read(root / CONFIG_FILE)
     if not isinstance(config, dict) or not {"tracks", "generalist", "races"} <= set(config):
         raise ValueError(f"{root}: not a tournament folder (its config.json is missing or not "
                          "a tournament's)")
-    evaluation = _read(root / "evaluation.json")
-    standings = _read(root / "standings.json")
-    summary = _read(root / "summary.json")
+    evaluation = _read(root / EVALUATION_FILE)
+    standings = _read(root / STANDINGS_FILE)
+    summary = _read(root / SUMMARY_FILE)
     cache = root / "plots"
     cache.mkdir(parents=True, exist_ok=True)
     training = list(config.get("tracks", {}).get("training", []))

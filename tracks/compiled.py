@@ -118,8 +118,6 @@ class CompileError(ValueError):
         self.reason = reason
 
 
-Point2 = tuple[float, float]
-CheckpointSpec = Point2 | tuple[Point2, Point2]
 
 #: Cell size of the graph on which race lines and track positions are computed, units.
 GRAPH_CELL = 2.0

@@ -42,6 +42,7 @@ from tracks.schema import (
     TrackError,
     Walls,
     closest,
+    describe_value,
 )
 
 MAX_FILE_BYTES = 1_000_000
@@ -238,27 +239,8 @@ def _indentation_hint(text: str, line: int) -> str:
 # Field checks. Each takes the value and its field path and returns a checked Python value.
 
 
-def _kind(value: Any) -> str:
-    if value is None:
-        return "nothing (null)"
-    if isinstance(value, bool):
-        return f"{str(value).lower()} (a boolean)"
-    if isinstance(value, float):
-        return f"the number {value!r}"
-    if isinstance(value, int):
-        return f"the number {value}" if abs(value) < 10**15 else "a very large number"
-    if isinstance(value, str):
-        shown = value if len(value) <= 30 else value[:27] + "..."
-        return f"the text {json.dumps(shown)}"
-    if isinstance(value, list):
-        return f"a list of {len(value)}"
-    if isinstance(value, dict):
-        return "a mapping"
-    return f"a {type(value).__name__}"
-
-
 def _wrong(path: str, expected: str, value: Any) -> TrackError:
-    return TrackError("", path, f"expected {expected}, got {_kind(value)}")
+    return TrackError("", path, f"expected {expected}, got {describe_value(value)}")
 
 
 def _number(value: Any, path: str) -> float:
@@ -317,7 +299,7 @@ def _mapping(
     if not isinstance(value, dict):
         if not path:
             raise TrackError(
-                "", "", f"a track file is a mapping (key: value lines), got {_kind(value)}"
+                "", "", f"a track file is a mapping (key: value lines), got {describe_value(value)}"
             )
         raise _wrong(path, "a mapping (key: value lines)", value)
     prefix = f"{path}." if path else ""
@@ -713,7 +695,8 @@ def parse(text: str, source: str = "<string>") -> Track:
         TrackError: the first problem found, as one line naming ``source``, field and reason.
     """
     if not isinstance(text, str):
-        raise TrackError(source, "", f"expected the text of a YAML document, got {_kind(text)}")
+        raise TrackError(source, "",
+                         f"expected the text of a YAML document, got {describe_value(text)}")
     return from_data(load_yaml(text, source), source)
 
 

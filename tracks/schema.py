@@ -11,6 +11,8 @@ back. Coordinates are track units in screen convention (x right, y down); headin
 from __future__ import annotations
 
 import difflib
+import json
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
@@ -55,17 +57,39 @@ def printable(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
-class TrackError(ValueError):
-    """A track that cannot be used, with the one-line reason.
+def describe_value(value: Any) -> str:
+    """What ``value`` read from a file is, for an error message: ``the number 3``, ``the text
+    "abc"`` (cut at 30 characters), ``a list of 2``, ``a very large number``..."""
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, bool):
+        return f"{str(value).lower()} (a boolean)"
+    if isinstance(value, float):
+        return f"the number {value!r}"
+    if isinstance(value, int):
+        return f"the number {value}" if abs(value) < 10**15 else "a very large number"
+    if isinstance(value, str):
+        shown = value if len(value) <= 30 else value[:27] + "..."
+        return f"the text {json.dumps(shown)}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a mapping"
+    return f"a {type(value).__name__}"
+
+
+class FileFieldError(ValueError):
+    """A file that cannot be used: which file, which field, and the one-line reason.
 
     ``str(e)`` is ``"{file}: {field}: {reason}"``, or ``"{file}: {reason}"`` when the problem
-    concerns the whole file (``field`` empty). YAML syntax errors name the line as the field
-    (``"line 7"``).
+    concerns the whole file (``field`` empty), control characters escaped (``a\\x00b.yaml``).
+    The base of the errors of track, tournament, driver and replay files; it pickles (a
+    worker process may raise one).
     """
 
-    def __init__(self, file: str, field: str, reason: str) -> None:
-        self.file = file
-        """The file the track came from (a path, a bundled name, or ``"<string>"``)."""
+    def __init__(self, file: str | os.PathLike[str], field: str, reason: str) -> None:
+        self.file = os.fspath(file)
+        """The file (a path, a bundled name, or ``"<string>"``)."""
         self.field = field
         """Field path such as ``walls.obstacles[1][3]``, ``line 7``, or ``""``."""
         self.reason = " ".join(reason.split())
@@ -78,6 +102,12 @@ class TrackError(ValueError):
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.file, self.field, self.reason))
+
+
+class TrackError(FileFieldError):
+    """A track that cannot be used (see :class:`FileFieldError`); ``file`` is a path, a
+    bundled name or ``"<string>"``, and YAML syntax errors name the line as the field
+    (``"line 7"``)."""
 
     def in_file(self, file: str) -> TrackError:
         """The same error, naming ``file``."""

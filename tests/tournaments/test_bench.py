@@ -28,12 +28,13 @@ from tournaments.bench import (
     numba_threads,
     same_state,
     sample_trials,
+    state_bytes_per_car,
     tile_batch,
     work_per_car_step,
 )
 from tournaments.cli import main
 
-#: Keys of the JSON object the issue asks for.
+#: Keys of the JSON object that docs/performance.md documents and scripts read.
 REQUIRED = (
     "time_trial_car_steps_per_second",
     "time_trial_car_steps_per_second_by_batch",
@@ -243,18 +244,27 @@ def test_gpu_script_is_valid_bash() -> None:
 
 def test_work_per_car_step_counts_as_documented() -> None:
     t = TRANSCENDENTAL_FLOPS
-    far = work_per_car_step(3, 5, 24, 10, near_wall_fraction=0.0, substeps_per_near_car=3.0)
+    far = work_per_car_step(3, 5, 24, 10, near_wall_fraction=0.0, substeps_per_near_car=3.0,
+                            state_bytes=139)
     # The network of the paper's driver: 5 x 6 and 2 x 5 multiply-adds, 7 tanh, decoding.
     assert far["flops"]["network"] == 2 * 5 * 6 + 2 * 2 * 5 + 7 * t + 10
     # 33 ray samples of 13 operations, and per ray the angle, step and its cos and sin.
     assert far["flops"]["wall sensors"] == 3 * (8 + 2 * t) + 33 * 13
     assert far["flops"]["walls, near (mean over all car-steps)"] == 0.0
     # State read and written, 40 weights, 6 sensor genes, 10 world entries, 8 bytes each.
-    assert far["bytes_streamed"] == 2 * 21 * 8 + 40 * 8 + 6 * 8 + 10 * 8
+    assert far["bytes_streamed"] == 2 * 139 + 40 * 8 + 6 * 8 + 10 * 8
     assert far["flops_total"] == pytest.approx(sum(far["flops"].values()))
-    near = work_per_car_step(3, 5, 24, 10, near_wall_fraction=0.5, substeps_per_near_car=2.0)
+    near = work_per_car_step(3, 5, 24, 10, near_wall_fraction=0.5, substeps_per_near_car=2.0,
+                             state_bytes=139)
     push_out = 24 * 42 + 10 * 14 + 60 + 2 * t
     assert near["flops_total"] - far["flops_total"] == pytest.approx(1.0 * (20 + t + push_out))
+
+
+def test_a_cars_state_is_eleven_reals_six_counts_and_three_flags() -> None:
+    """x, y, vx, vy, heading, omega, arc, progress, start x, y and arc in float64; next
+    checkpoint, checkpoints passed, laps, finish step, wall and car hits in int64; finished
+    and the two contact flags as booleans."""
+    assert state_bytes_per_car(tracks.load("classic").compiled) == 11 * 8 + 6 * 8 + 3 * 1
 
 
 def test_bench_genomes_are_seeded_and_in_range() -> None:

@@ -158,6 +158,16 @@ def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main([*argv, "--resume"]) == 0
     assert json.loads(summary.read_text())["best_fitness"] == good["best_fitness"]
     capsys.readouterr()
+    # --resume DIR, as evolve's and tournament's, names the folder without --out.
+    table = (tmp_path / "table1.json").read_text()
+    assert main([*argv[:-2], "--resume", str(tmp_path)]) == 0
+    assert (tmp_path / "table1.json").read_text() == table
+    assert main([*argv[:-2], "--out", "elsewhere", "--resume", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.endswith(
+        f"--out elsewhere is not the --resume folder {tmp_path}; a resumed run writes into "
+        f"{tmp_path} (give --out {tmp_path} or leave it out)\n")
+    assert main(argv[:-2]) == 2
+    assert capsys.readouterr().err == "racearena reproduce: give --out DIR (or --resume DIR)\n"
 
     # A file where a run's folder (or a folder above it) should be is named.
     for name in ("seed-file", "row-file"):

@@ -168,8 +168,8 @@ def test_widths_no_grid_fits_are_refused_before_any_attempt(monkeypatch):
                                          r"least 20 \(more with random starts; the default "
                                          r"is 40 to 80\)$"):
         tracks.generate(seed=0, width=(12, 19.9))
-    # a low end under the least width of a track: refused at once too (it used to narrow the
-    # candidates drawn to those that happened to stay above it)
+    # a low end under the least width of a track: refused at once too (not by narrowing the
+    # candidates drawn to those that happen to stay above it)
     with pytest.raises(TrackError, match=r"^generate: width: 5 to 60: a track is at least 11 "
                                          r"wide \(a car is 10 wide and keeps off the walls\)$"):
         tracks.generate(seed=0, width=(5, 60))

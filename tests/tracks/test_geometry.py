@@ -75,7 +75,7 @@ def test_a_square_is_a_track_only_while_its_sides_exceed_the_width(half_width):
 
 def test_an_edge_that_folds_into_a_spike_is_refused():
     # A hairpin widening through its apex: the inner edge runs about 10 units backwards
-    # without crossing itself, which used to leave a thin spike of wall inside the corner.
+    # without crossing itself, which would leave a thin spike of wall inside the corner.
     points = (
         (300.0, 250.0),
         (120.0, 250.0),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import pickle
+from pathlib import Path
 
 import pytest
 
@@ -64,3 +65,18 @@ def test_style_and_kinds_of_checkpoint():
     aim = tracks.load("classic").checkpoints[0]
     assert not aim.is_gate and aim.center == aim.point == aim.as_compile_input() == (50.0, 250.0)
     assert tracks.load("oval").style == "centerline"
+
+
+def test_every_file_error_names_file_field_and_reason_and_pickles() -> None:
+    """Track, tournament, driver and replay file errors share one form, and a worker process
+    can send one back (pickling rebuilds it from its file, field and reason)."""
+    from agents.files import DriverFileError
+    from arena.replay import ReplayError
+    from tournaments.config import ConfigError
+
+    for cls in (TrackError, ConfigError, DriverFileError, ReplayError):
+        err = cls(Path("a\x00b.yaml"), "laps", "must be\n  a whole number")
+        assert str(err) == "a\\x00b.yaml: laps: must be a whole number"
+        again = pickle.loads(pickle.dumps(err))
+        assert type(again) is cls and str(again) == str(err) and again.field == "laps"
+        assert str(cls("f.json", "", "not JSON")) == "f.json: not JSON"

@@ -126,7 +126,7 @@ def test_render_and_generate_refuse_a_missing_folder_as_race_does(tmp_path, caps
 
 
 def test_render_refuses_pictures_too_large_or_too_small(tmp_path, capsys):
-    from tracks.render import MAX_PICTURE_PIXELS  # (before the old code drew 16000 x 16000)
+    from tracks.render import MAX_PICTURE_PIXELS  # (a 16000 x 16000 picture is refused)
 
     assert MAX_PICTURE_PIXELS == 40_000_000
     big = tmp_path / "g.yaml"

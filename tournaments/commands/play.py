@@ -1,19 +1,19 @@
 """``racearena play``: a person drives a car with the arrow keys, against saved drivers.
 
 Up drives forward, down backward (neither or both: neutral), left and right steer; Escape or
-closing the window ends the game. The person's car starts on pole, the opponents behind it in
-the order given. The score shown is the paper's fitness (aim-point progress, ``paper``
-scoring) after the paper's 500 steps, so it compares with the fitness of evolved drivers.
+closing the window ends the game (:class:`arena.render.KeyboardWindow` reads the keys). The
+person's car starts on pole, the opponents behind it in the order given. The score shown is the
+paper's fitness (aim-point progress, ``paper`` scoring) after the paper's 500 steps, so it
+compares with the fitness of evolved drivers.
 
-:func:`play_game` is the game loop; it reads key presses from pygame's event queue only (not
-the keyboard state), so a test can drive it headless (``SDL_VIDEODRIVER=dummy``) by posting
-``KEYDOWN`` / ``KEYUP`` events from ``on_frame`` for a fixed number of ``frames``.
+:func:`play_game` is the game loop; its window reads key presses from pygame's event queue
+only (not the keyboard state), so a test can drive it headless (``SDL_VIDEODRIVER=dummy``) by
+posting ``KEYDOWN`` / ``KEYUP`` events from ``on_frame`` for a fixed number of ``frames``.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -63,24 +63,6 @@ class PlayResult:
     """The race's :class:`tournaments.race.RaceResult`."""
 
 
-def _pygame() -> Any:
-    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-    try:
-        import pygame
-    except ImportError:
-        raise UserError("racearena play needs pygame: pip install 'racearena[play]'") from None
-    return pygame
-
-
-def _action(held: set[int], pg: Any) -> int:
-    """The paper's action (``drive * 3 + steer``) from the arrow keys held."""
-    up, down = pg.K_UP in held, pg.K_DOWN in held
-    left, right = pg.K_LEFT in held, pg.K_RIGHT in held
-    drive = 2 if up and not down else 0 if down and not up else 1
-    steer = 0 if left and not right else 2 if right and not left else 1
-    return drive * 3 + steer
-
-
 def play_game(
     track: Any,
     against: Sequence[Any] = (),
@@ -112,10 +94,9 @@ def play_game(
     Raises:
         UserError: pygame is missing or no window can be opened.
     """
-    from arena.render import Renderer, open_window, standings
+    from arena.render import KeyboardWindow, NoWindowError, Renderer, standings
     from tournaments.race import EXTERNAL, Race
 
-    pg = _pygame()
     opp_names = list(names) if names is not None else [f"car_{i + 1}" for i in
                                                         range(len(against))]
     all_names = [HUMAN, *opp_names]
@@ -123,12 +104,12 @@ def play_game(
                 rng=np.random.default_rng(seed), scoring=scoring)
     renderer = Renderer(track, len(all_names), names=all_names, scale=scale)
     try:
-        screen = open_window(pg, renderer.size,
-                             f"racearena: {track.name} (arrows drive, Esc quits)")
-    except pg.error as err:
+        window = KeyboardWindow(renderer.size,
+                                f"racearena: {track.name} (arrows drive, Esc quits)", fps)
+    except ImportError:
+        raise UserError("racearena play needs pygame: pip install 'racearena[play]'") from None
+    except NoWindowError as err:
         raise UserError(f"racearena play: cannot open a window: {err}") from None
-    clock = pg.time.Clock()
-    held: set[int] = set()
     trail = np.full((40, len(all_names), 2), np.nan)
     shown = 0
     quit_game = False
@@ -136,36 +117,23 @@ def play_game(
         while not quit_game and (frames is None or shown < frames):
             if on_frame is not None:
                 on_frame(shown)
-            for event in pg.event.get():
-                if event.type == pg.QUIT:
-                    quit_game = True
-                elif event.type == pg.KEYDOWN:
-                    if event.key == pg.K_ESCAPE or (race.done and frames is None):
-                        quit_game = True
-                    held.add(event.key)
-                elif event.type == pg.KEYUP:
-                    held.discard(event.key)
+            quit_game = window.poll(any_key_quits=race.done and frames is None)
             if not race.done and not quit_game:
-                race.step([_action(held, pg)])
+                race.step([window.action()])
             st = race.state
             trail = np.roll(trail, -1, axis=0)
             trail[-1] = np.stack([st.x, st.y], axis=1)
             caption = f"fitness {st.progress[0]:.2f}  step {st.step}/{steps}"
             if race.done:
                 caption += "  (done: any key)"
-            frame = renderer.frame(
+            window.show(renderer.frame(
                 st.x, st.y, st.heading,
                 standings(race.ranks(), st.laps, st.progress, st.finished, all_names),
                 trails=trail, next_checkpoint=st.next_checkpoint, caption=caption,
-            )
-            surface = pg.surfarray.make_surface(np.ascontiguousarray(frame.transpose(1, 0, 2)))
-            screen.blit(surface, (0, 0))
-            pg.display.flip()
+            ))
             shown += 1
-            if fps > 0:
-                clock.tick(fps)
     finally:
-        pg.display.quit()
+        window.close()
     st = race.state
     return PlayResult(float(st.progress[0]), int(st.step), shown, race.result())
 

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import check_range, note_first_run, resumable
+from tournaments.commands import check_range, check_resume_out, note_first_run, resumable
 from tournaments.errors import UserError
 
 
@@ -69,8 +69,10 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--jobs", type=int, default=1, help="runs at a time in worker processes (default 1)"
     )
-    p.add_argument("--out", type=Path, required=True, help="the output folder")
-    p.add_argument("--resume", action="store_true", help="continue the runs already in --out")
+    p.add_argument("--out", type=Path, help="the output folder (required but with --resume DIR)")
+    p.add_argument("--resume", nargs="?", type=Path, const=True, metavar="DIR",
+                   help="continue the runs already in --out, or in DIR as evolve's and "
+                   "tournament's --resume DIR (the other options as they were)")
     p.set_defaults(func=table1)
 
 
@@ -79,6 +81,11 @@ def table1(args: argparse.Namespace) -> int:
     from tournaments.commands.evolve import COUNTS, check_sigma0
     from tournaments.reproduce import MAX_RUNS, ROW_IDS, TableConfig, reproduce_table1
 
+    if isinstance(args.resume, Path):
+        check_resume_out("reproduce", args.out, args.resume)
+        args.out = args.resume
+    if args.out is None:
+        raise UserError("racearena reproduce: give --out DIR (or --resume DIR)")
     rows = _names(args.rows, ROW_IDS, "rows") if args.rows is not None else ROW_IDS
     regimes = _names(args.regimes, ("fixed", "random"), "regimes")
     for name, (low, high) in {**COUNTS, "runs": (1, MAX_RUNS), "jobs": (1, math.inf)}.items():
@@ -107,9 +114,8 @@ def table1(args: argparse.Namespace) -> int:
     note_first_run("reproduce", "trials_kernel")
     resumable("the same command with --resume", args.out / "runs")
     try:
-        reproduce_table1(
-            config, args.out, resume=args.resume, log=lambda line: print(line, file=sys.stderr)
-        )
+        reproduce_table1(config, args.out, resume=args.resume is not None,
+                         log=lambda line: print(line, file=sys.stderr))
     except FileExistsError as err:
         raise UserError(str(err)) from None
     except OSError as err:  # the file it names (a file in a folder's place), else --out

@@ -11,9 +11,7 @@ from typing import Any
 
 from tournaments.commands import check_resume_out, quoted, resumable
 from tournaments.errors import UserError
-
-STAGES = ("generalist", "specialists", "evaluation", "races", "standings", "report")
-"""The pipeline's stages (as :data:`tournaments.pipeline.STAGES`)."""
+from tournaments.stages import STAGES
 
 
 def register(subparsers: Any) -> None:

@@ -100,9 +100,8 @@ class EvolutionSpec:
     seed: int
     """The tournament's seed."""
     start: FloatArray | None = field(default=None, compare=False)
-    """(G,) the genome evolution starts from (None: the controller's initial one)."""
-    start_name: str = "generalist"
-    """What the final selection calls ``start``."""
+    """(G,) the genome evolution starts from (None: the controller's initial one; the final
+    selection calls it ``generalist``)."""
 
 
 class Evolution:
@@ -211,7 +210,7 @@ class Evolution:
         rows = [(f"finalist {k + 1}", g) for k, g in enumerate(self.top)]
         rows.append(("best ever", self.es.best_ever_genome))
         if self.spec.start is not None:
-            rows.append((self.spec.start_name, np.asarray(self.spec.start)))
+            rows.append(("generalist", np.asarray(self.spec.start)))
         unique: list[FloatArray] = []
         names: list[str] = []
         for name, r in rows:
