@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 
-from agents.base import wrap_angle as agents_wrap_angle
 from arena import make_world, observe, ranks, reset, step, walls
 from arena.kernels import (
     ACTION_THRESHOLD,
@@ -41,7 +40,8 @@ def test_compiled_wrap_below_is_the_formula_bit_for_bit():
     angles = np.concatenate([edges, np.nextafter(edges, np.inf), np.nextafter(edges, -np.inf),
                              [-math.pi - 4e-16], rng.uniform(-50.0, 50.0, 2000)])
     got = np.array([wrap_below(float(a)) for a in angles])
-    np.testing.assert_array_equal(got, agents_wrap_angle(angles))
+    t = np.mod(angles + np.pi, 2.0 * np.pi)  # (a + pi) mod 2 pi - pi, 2 pi counting as 0
+    np.testing.assert_array_equal(got, np.where(t == 2.0 * np.pi, 0.0, t) - np.pi)
     assert np.all((got >= -math.pi) & (got < math.pi))
     assert wrap_below(-math.pi - 4e-16) == -math.pi
 
