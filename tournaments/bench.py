@@ -34,7 +34,7 @@ same state bit for bit (``matches_step_loop``).
   loop);
 * the machine's limit: memory bandwidth, floating-point rates and numpy's cost per call,
   measured here, over the work of one car-step counted from the code
-  (:func:`work_per_car_step`).
+  (:mod:`tournaments.bench_limit`); the table it prints is :mod:`tournaments.bench_table`'s.
 
 Drivers: :func:`bench_genomes` builds a population like one in the middle of an evolution run
 (a hand-set network that drives towards the next checkpoint and brakes before walls, plus one
@@ -49,10 +49,8 @@ import cProfile
 import io
 import math
 import os
-import platform
 import pstats
 import tempfile
-import threading
 import time
 import tracemalloc
 from collections.abc import Callable, Iterator, Sequence
@@ -70,10 +68,10 @@ from agents.sensor_driver import SensorDriver
 from arena import SimParams, make_world, observe, reset, step
 from arena.env import parallel_env
 from arena.programs import PolicyProgram, drive
-from arena.state import CarState, World, array_fields
+from arena.state import CarState, World
 from arena.vector_env import vector_env
-from arena.walls import BROAD_MARGIN_CELLS, CONTACT_SKIN, car_outline, sdf_nearest, wall_corners
-from tournaments.cli import package_version
+from arena.walls import BROAD_MARGIN_CELLS, CONTACT_SKIN, sdf_nearest
+from tournaments.bench_limit import machine_info, machine_limit
 from tournaments.evaluate import (
     Device,
     EvalTask,
@@ -83,7 +81,6 @@ from tournaments.evaluate import (
     start_poses,
 )
 from tournaments.naive import Car, NaiveSim, NaiveTrack, drivers_from_genomes
-from tracks.compiled import CompiledTrack
 
 #: The paper's time for one 100 x 100 evolution of sensor-based drivers (4 min 22 s, Java 1.4.2
 #: on a 933 MHz iBook G4; its discussion section), seconds.
@@ -95,9 +92,6 @@ TARGETS = {
     "env_steps_per_second": 1.0e4,
     "paper_protocol_speedup": 100.0,
 }
-#: Floating-point operations charged for one transcendental function (sin, cos, atan2, tanh,
-#: the square root of hypot), the usual cost of a vectorised polynomial evaluation.
-TRANSCENDENTAL_FLOPS = 20
 
 
 @dataclass(frozen=True)
@@ -905,221 +899,6 @@ def memory(sample: TrialSample, config: BenchConfig) -> dict[str, Any]:
     }
 
 
-# --- the machine ------------------------------------------------------------------------------
-
-
-def _cpu_model() -> str:
-    with contextlib.suppress(OSError), open("/proc/cpuinfo", encoding="utf-8") as f:
-        for line in f:
-            if line.lower().startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    return platform.processor() or platform.machine()
-
-
-def _threading_layer() -> str:
-    try:
-        return str(numba.threading_layer())
-    except ValueError:  # no parallel kernel has run yet
-        return "not started"
-
-
-def machine_info() -> dict[str, Any]:
-    """CPU model, cores, load, the versions of Python, numpy, numba and torch, and numba's
-    threads (the compiled time trials and races run on them) and threading layer."""
-    from tournaments.warmup import usable_cores
-
-    usable = usable_cores()
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
-    return {
-        "cpu": _cpu_model(),
-        "cores": os.cpu_count(),
-        "usable_cores": usable,
-        "load_average_1min": load,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "numba_threads": numba.get_num_threads(),
-        "numba_threading_layer": _threading_layer(),
-        "torch": package_version("torch"),
-        "racearena": package_version(),
-    }
-
-
-def _best_time(fn: Callable[[], Any], repeats: int) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        started = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - started)
-    return best
-
-
-def memory_bandwidth(n_bytes: int, threads: int) -> float:
-    """Bytes per second read plus written by ``threads`` threads each copying an array of
-    ``n_bytes`` (numpy releases the GIL for the copy), best of 5."""
-    pairs = [(np.ones(n_bytes // 8), np.empty(n_bytes // 8)) for _ in range(threads)]
-
-    def copy_all() -> None:
-        workers = [threading.Thread(target=np.copyto, args=(b, a)) for a, b in pairs]
-        for w in workers:
-            w.start()
-        for w in workers:
-            w.join()
-
-    copy_all()
-    return 2.0 * threads * (n_bytes // 8) * 8 / _best_time(copy_all, 5)
-
-
-def elementwise_pass(n: int, repeats: int) -> float:
-    """Seconds of one numpy ``multiply`` of two float64 arrays of n into a third (best)."""
-    x, y = np.random.default_rng(0).random((2, n))
-    z = np.empty(n)
-
-    def many() -> None:
-        for _ in range(repeats):
-            np.multiply(x, y, out=z)
-
-    return _best_time(many, 3) / repeats
-
-
-def flop_rates(config: BenchConfig) -> dict[str, float]:
-    """Floating-point rates of this machine as numpy reaches them.
-
-    Returns:
-        ``blas_flops_per_second``: a float64 matrix product (all cores, vector FMA: near the
-        machine's peak); ``numpy_elementwise_flops_per_second``: ``multiply`` of two float64
-        arrays of 10,000 (in cache) into a third, one core; ``numpy_call_seconds``: one
-        ufunc call on a single element (numpy's fixed cost per operation).
-    """
-    rng = np.random.default_rng(0)
-    k = config.matmul_size
-    a, b = rng.random((k, k)), rng.random((k, k))
-    blas = 2.0 * k**3 / _best_time(lambda: a @ b, 3)
-    n = 10_000
-    return {
-        "blas_flops_per_second": blas,
-        "numpy_elementwise_flops_per_second": n / elementwise_pass(n, config.elementwise_repeats),
-        "numpy_call_seconds": elementwise_pass(1, config.elementwise_repeats),
-    }
-
-
-# --- the work of a car-step -----------------------------------------------------------------------
-
-
-def state_bytes_per_car(track: CompiledTrack) -> int:
-    """Bytes of one car's :class:`arena.CarState` arrays, as the core holds them (float64
-    and int64 fields 8 bytes, flags 1)."""
-    state = reset(make_world(track, 1), np.random.default_rng(0))
-    return sum(getattr(state, name).itemsize for name in array_fields())
-
-
-def work_per_car_step(
-    n_sensors: int,
-    n_hidden: int,
-    outline_points: int,
-    wall_corners: int,
-    near_wall_fraction: float,
-    substeps_per_near_car: float,
-    state_bytes: int,
-) -> dict[str, Any]:
-    """Floating-point operations and bytes of one time-trial car-step, counted from the code
-    (``docs/performance.md`` shows the arithmetic); a transcendental counts
-    :data:`TRANSCENDENTAL_FLOPS`.
-
-    ``bytes_streamed`` is the least a fused implementation must move through memory: the
-    car's state read and written, its network's weights and sensor table, its per-car world
-    entries. ``bytes_gathered`` counts the cache lines of grid cells it touches (sensor
-    samples, distance field, track position, aim points, and the outline's distance lookups
-    near walls); the grids of a track (under 2 MB) stay in cache, so these cost latency, not
-    bandwidth. A numpy implementation moves far more: every temporary array.
-
-    Args:
-        n_sensors: S wall sensors per car.
-        n_hidden: H hidden neurons (inputs I = S + 3).
-        outline_points: P points of the car's outline tested against the distance field.
-        wall_corners: V convex wall corners of the track tested against the car.
-        near_wall_fraction: fraction of car-steps that take the sub-stepped wall path.
-        substeps_per_near_car: sub-steps (each with a contact test) of such a car.
-        state_bytes: bytes of a car's state (:func:`state_bytes_per_car`).
-
-    Returns:
-        ``{"flops": {part: flops}, "bytes": {part: bytes}, "flops_total", "bytes_streamed",
-        "bytes_gathered"}``.
-    """
-    t = TRANSCENDENTAL_FLOPS
-    n_in = n_sensors + 3
-    samples = 11 * n_sensors
-    # One contact test (push_out): per outline point, rotation 6, bilinear distance and
-    # gradient 30, weights and sums 6; per wall corner 14; the impulse 60; cos and sin.
-    push_out = outline_points * 42 + wall_corners * 14 + 60 + 2 * t
-    near = near_wall_fraction * substeps_per_near_car
-    flops = {
-        "dynamics": 40 + 2 * t,
-        "move, broad phase": 20 + t,
-        "walls, near (mean over all car-steps)": near * (20 + t + push_out),
-        "scoring (paper) and arc": 60 + 3 * t,
-        "wall sensors": n_sensors * (8 + 2 * t) + samples * 13,
-        "aim, speed and newtonian inputs": 35 + 4 * t,
-        "network": 2 * n_hidden * n_in + 2 * 2 * n_hidden + (n_hidden + 2) * t + 10,
-    }
-    line = 64  # bytes of a cache line
-    streamed = {
-        "state read and written": 2 * state_bytes,
-        "network weights": (n_hidden * n_in + 2 * n_hidden) * 8,
-        "sensor table": 2 * n_sensors * 8,
-        "per-car world entries": 10 * 8,
-    }
-    gathered = {
-        "sensor samples, distance, track position, aim points": (samples + 1 + 1 + 3) * line,
-        "walls, near (mean over all car-steps)": near * outline_points * 2 * line,
-    }
-    return {
-        "flops": flops,
-        "bytes": {**streamed, **gathered},
-        "flops_total": float(sum(flops.values())),
-        "bytes_streamed": float(sum(streamed.values())),
-        "bytes_gathered": float(sum(gathered.values())),
-    }
-
-
-def machine_limit(config: BenchConfig, sample: TrialSample, cores: int) -> dict[str, Any]:
-    """What this machine could do at best, from measured rates over counted work.
-
-    The compute bound divides the BLAS rate (all cores) by the flops of a car-step; the memory
-    bound divides the memory bandwidth (all cores) by the bytes a car-step must stream. The
-    limit is the smaller. The numpy bound divides the elementwise rate of one core, times the
-    cores, by the same flops: numpy at its best, every operation over a whole batch in cache.
-    """
-    rates = flop_rates(config)
-    bandwidth = memory_bandwidth(config.bandwidth_bytes, cores)
-    track = tracks_lib.load("classic")
-    work = work_per_car_step(
-        n_sensors=sample.controller.n_wall_sensors,
-        n_hidden=sample.controller.mlp.n_hidden,
-        outline_points=int(car_outline(make_world(track.compiled, 1)).shape[0]),
-        wall_corners=int(wall_corners(track.compiled).shape[0]),
-        near_wall_fraction=sample.near_wall_fraction,
-        substeps_per_near_car=sample.substeps_per_near_car,
-        state_bytes=state_bytes_per_car(track.compiled),
-    )
-    compute = rates["blas_flops_per_second"] / work["flops_total"]
-    memory_bound = bandwidth / work["bytes_streamed"]
-    return {
-        **rates,
-        "memory_bandwidth_bytes_per_second": bandwidth,
-        "bandwidth_threads": cores,
-        "near_wall_fraction": sample.near_wall_fraction,
-        "substeps_per_near_car": sample.substeps_per_near_car,
-        "work": work,
-        "compute_bound_car_steps_per_second": compute,
-        "memory_bound_car_steps_per_second": memory_bound,
-        "limit_car_steps_per_second": min(compute, memory_bound),
-        "numpy_bound_car_steps_per_second": rates["numpy_elementwise_flops_per_second"] * cores
-        / work["flops_total"],
-    }
-
-
 # --- profiles ---------------------------------------------------------------------------------
 
 
@@ -1343,116 +1122,6 @@ def run_bench(
     return result
 
 
-# --- the table --------------------------------------------------------------------------------
-
-
-def _rate(v: float) -> str:
-    if v >= 1e6:
-        return f"{v / 1e6:.2f} M"
-    if v >= 1e3:
-        return f"{v / 1e3:.1f} k"
-    return f"{v:.1f}"
-
-
-def format_table(result: dict[str, Any]) -> str:
-    """The human-readable table of a :func:`run_bench` result: every figure per wall-clock
-    second and per CPU second, its ratio to the hand-written baseline and its target."""
-    ratio = result["ratio_to_naive"]
-    targets = result["targets"]
-    m = result["machine"]
-    lines = [
-        f"machine: {m['cpu']}, {m['usable_cores']} cores, load {m['load_average_1min']:.1f} "
-        f"-> {m['load_average_1min_end']:.1f}; python {m['python']}, numpy {m['numpy']}, "
-        f"numba {m['numba']} ({m['numba_threads']} threads, {m['numba_threading_layer']})",
-        "",
-        f"{'figure':<44}{'per s':>10}{'per CPU s':>11}{'x naive':>9}  target",
-    ]
-
-    def row(name: str, value: str, cpu: str = "", x: float | None = None,
-            key: str | None = None) -> None:
-        x_text = f"{x:.1f}" if x is not None else ""
-        t_text = ""
-        if key is not None:
-            t = targets[key]
-            t_text = f"{_rate(t['target'])} {'met' if t['met'] else 'missed'}"
-        lines.append(f"{name:<44}{value:>10}{cpu:>11}{x_text:>9}  {t_text}".rstrip())
-
-    def rates(d: dict[str, Any], name: str = "car_steps") -> tuple[str, str]:
-        return _rate(d[f"{name}_per_second"]), _rate(d[f"{name}_per_cpu_second"])
-
-    tt = result["time_trial"]
-    row(f"time trials, {tt['drivers']} x {tt['starts']} cars (car-steps)", *rates(tt),
-        ratio["time_trial_car_steps_per_second"], "time_trial_car_steps_per_second")
-    row("  the same, 1 numba thread", *rates(result["time_trial_1_thread"]),
-        ratio["time_trial_car_steps_per_second_1_thread"])
-    pool = result["process_backend"]
-    if pool.get("available"):
-        serial = _rate(pool["serial_car_steps_per_second"])
-        row(f"  process pool, {pool['jobs']} workers (serial {serial})",
-            _rate(pool["process_car_steps_per_second"]), "",
-            ratio["process_car_steps_per_second"])
-    else:
-        lines.append(f"  process pool: {pool['note']}")
-    race = result["race"]
-    row(f"races, {race['races']} x {race['race_size']} cars (car-steps)", *rates(race),
-        ratio["race_car_steps_per_second"], "race_car_steps_per_second")
-    row("  the same, 1 numba thread", *rates(result["race_1_thread"]),
-        ratio["race_car_steps_per_second_1_thread"])
-    row("  the step loop", *rates(race, "step_loop_car_steps"),
-        ratio["race_step_loop_car_steps_per_second"])
-    env = result["env"]
-    row(f"env, {env['cars']} cars (env steps)", *rates(env, "env_steps"),
-        ratio["env_car_steps_per_second"], "env_steps_per_second")
-    vector = result["vector_env"]
-    row(f"  vector env, {vector['races']} x {vector['cars']} cars (car-steps)", *rates(vector),
-        ratio["vector_env_car_steps_per_second"])
-    p = result["paper_protocol"]
-    row(f"paper protocol {p['population']} x {p['generations']} (seconds)",
-        f"{p['seconds']:.1f}", f"{p['cpu_seconds']:.1f}", ratio["paper_protocol_seconds"])
-    t = targets["paper_protocol_speedup"]
-    row("  speed-up over the paper's 262 s", f"{t['measured']:.1f}x",
-        f"{PAPER_PROTOCOL_SECONDS / p['cpu_seconds']:.1f}x", None, "paper_protocol_speedup")
-    p1 = result["paper_protocol_1_thread"]
-    row("  the same, 1 numba thread (seconds)", f"{p1['seconds']:.1f}",
-        f"{p1['cpu_seconds']:.1f}", ratio["paper_protocol_1_thread_seconds"])
-    row("hand-written baseline (car-steps)", *rates(result["naive"]), 1.0)
-    mem = result["memory"]
-    row(f"peak memory a car at {mem['cars']} cars (bytes)",
-        f"{result['peak_memory_bytes_per_car']:.0f}")
-    row("  the step loop (bytes)", f"{mem['step_loop_peak_bytes_per_car']:.0f}")
-    for title, key in (("batch size", "time_trials_by_batch"),
-                       ("tracks in one batch", "time_trials_by_tracks")):
-        one = result[f"{key}_1_thread"]
-        lines += ["", f"time trials by {title}, car-steps per second (wall clock):",
-                  f"{'':>8}{'compiled':>11}{'1 thread':>11}{'step loop':>12}"
-                  f"{'core alone':>12}{'act alone':>11}"]
-        for k, d in result[key].items():
-            lines.append(f"{k:>8}{_rate(d['car_steps_per_second']):>11}"
-                         f"{_rate(one[k]['car_steps_per_second']):>11}"
-                         f"{_rate(d['step_loop_car_steps_per_second']):>12}"
-                         f"{_rate(d['core_car_steps_per_second']):>12}"
-                         f"{_rate(d['policy_car_steps_per_second']):>11}")
-    same = "yes" if result["compiled_matches_step_loop"] else "NO (a bug: see the rows)"
-    lim = result["limit"]
-    work = lim["work"]
-    lines += [
-        "",
-        f"compiled path equals the step loop, bit for bit: {same}",
-        "",
-        f"machine limit {_rate(lim['limit_car_steps_per_second'])} car-steps/s (compute "
-        f"{_rate(lim['compute_bound_car_steps_per_second'])}, memory "
-        f"{_rate(lim['memory_bound_car_steps_per_second'])}; {work['flops_total']:.0f} flops "
-        f"and {work['bytes_streamed']:.0f} bytes a car-step);",
-        f"numpy at best {_rate(lim['numpy_bound_car_steps_per_second'])}; the time trials "
-        f"reach {100 * lim['fraction_of_limit']:.1f} % of the limit, the best batch "
-        f"({lim['best_cars']} cars) {100 * lim['best_fraction_of_limit']:.1f} %",
-        f"bench took {result['seconds']:.0f} s",
-    ]
-    for name, text in result.get("profile", {}).items():
-        lines += ["", f"cProfile, {name}:", text]
-    return "\n".join(lines)
-
-
 __all__ = [
     "PAPER_PROTOCOL_SECONDS",
     "TARGETS",
@@ -1464,12 +1133,7 @@ __all__ = [
     "batch_series",
     "bench_genomes",
     "env_steps",
-    "flop_rates",
-    "format_table",
-    "machine_info",
-    "machine_limit",
     "memory",
-    "memory_bandwidth",
     "naive",
     "numba_threads",
     "paper_protocol",
@@ -1483,5 +1147,4 @@ __all__ = [
     "tile_batch",
     "time_trial",
     "vector_env_steps",
-    "work_per_car_step",
 ]

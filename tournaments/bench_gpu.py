@@ -30,12 +30,12 @@ from tournaments.bench import (
     BenchConfig,
     TrialSample,
     batch_series,
-    machine_info,
     numba_threads,
     sample_trials,
     tile_batch,
     time_trial,
 )
+from tournaments.bench_limit import machine_info
 from tournaments.evaluate import Device
 
 

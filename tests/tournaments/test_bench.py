@@ -20,18 +20,16 @@ import pytest
 import tracks
 from agents.registry import make_controller
 from tournaments.bench import (
-    TRANSCENDENTAL_FLOPS,
     BenchConfig,
     batch_rate,
     bench_genomes,
-    format_table,
     numba_threads,
     same_state,
     sample_trials,
-    state_bytes_per_car,
     tile_batch,
-    work_per_car_step,
 )
+from tournaments.bench_limit import TRANSCENDENTAL_FLOPS, state_bytes_per_car, work_per_car_step
+from tournaments.bench_table import format_table
 from tournaments.cli import main
 
 #: Keys of the JSON object that docs/performance.md documents and scripts read.

@@ -60,7 +60,8 @@ def check_out(path: Path) -> None:
 
 def bench(args: argparse.Namespace) -> int:
     """``racearena bench [--json] [--quick] [--out FILE]``."""
-    from tournaments.bench import BenchConfig, format_table, run_bench
+    from tournaments.bench import BenchConfig, run_bench
+    from tournaments.bench_table import format_table
 
     if args.out is not None:
         check_out(args.out)  # before the minutes of measuring
