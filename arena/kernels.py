@@ -34,6 +34,11 @@ depend on the number of threads. A ``prange`` over the cars of every step was me
 dropped: on a shared 2-core machine the second thread waited for a core at every
 parallel region (``docs/performance.md``). Process-pool backends set one numba thread per
 worker.
+
+The file's sections, in order: the constant vector, shared helpers, dynamics, walls, car to
+car, sensors, scoring, the whole step, and the driver programs with the time trials and races
+that run them. It stays one file: a cached kernel is recompiled when its own module changes,
+not when a helper it calls in another module does.
 """
 
 from __future__ import annotations

@@ -243,13 +243,12 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
                 _count_stage(seconds, name, time.perf_counter() - begun, complete)
                 try:
                     write_json(folder / SUMMARY_FILE, _summary(config, folder, ts, backend,
-                                                               seconds, drivers))
+                                                               seconds))
                 except (UserError, OSError):  # the interruption is what is reported
                     pass
             raise
         _count_stage(seconds, name, time.perf_counter() - begun, complete)
-        write_json(folder / SUMMARY_FILE, _summary(config, folder, ts, backend, seconds,
-                                                   drivers))
+        write_json(folder / SUMMARY_FILE, _summary(config, folder, ts, backend, seconds))
         return value
 
     def stop(name: str) -> bool:
@@ -299,7 +298,7 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
                 timed("report", lambda: write_report(folder, log=log))
     finally:
         warmup.stop(compiling)
-    summary_data = _summary(config, folder, ts, backend, seconds, drivers)
+    summary_data = _summary(config, folder, ts, backend, seconds)
     write_json(folder / SUMMARY_FILE, summary_data)
     log(f"done in {time.perf_counter() - started:.0f} s; outputs in {folder}")
     return summary_data
@@ -310,12 +309,18 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
 REDONE = ("standings", "report")
 
 
+def _specialist_labels(config: TournamentConfig, ts: TrackSet) -> list[str]:
+    """The drivers of the specialists stage: ``specialist-<track>`` (and ``scratch-<track>``)
+    of every training track."""
+    return [f"{kind}-{t}" for t in ts.training
+            for kind in ("specialist", *(("scratch",) if config.specialists.scratch else ()))]
+
+
 def _complete_stages(config: TournamentConfig, ts: TrackSet, folder: Path) -> set[str]:
     """The stages of :data:`STAGES` but :data:`REDONE` whose results are all in ``folder``:
     a session passes over them and adds nothing to their time."""
     done = set()
-    labels = [f"{kind}-{t}" for t in ts.training
-              for kind in ("specialist", *(("scratch",) if config.specialists.scratch else ()))]
+    labels = _specialist_labels(config, ts)
     if (folder / DRIVERS_DIR / f"{GENERALIST}.json").is_file():
         done.add("generalist")
     if all((folder / DRIVERS_DIR / f"{n}.json").is_file() for n in labels):
@@ -365,10 +370,13 @@ def _previous_summary(path: Path) -> dict[str, Any]:
 
 
 def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Backend,
-             seconds: Mapping[str, float], drivers: Mapping[str, Driver]) -> dict[str, Any]:
+             seconds: Mapping[str, float]) -> dict[str, Any]:
     """``summary.json``: time per stage (summed over sessions, :func:`_count_stage`) and in all,
-    car-steps, claims, the outputs written so far and whether they are all there
-    (``complete``: false after ``--stop-after`` or an interruption)."""
+    car-steps, claims, the main result files in the folder and whether they are all there
+    (``complete``: false after ``--stop-after`` or an interruption), all read from the folder
+    (a session that stops early leaves the summary of a later stage as it was)."""
+    drivers = [n for n in (GENERALIST, *_specialist_labels(config, ts))
+               if (folder / DRIVERS_DIR / f"{n}.json").is_file()]
     car_steps = {"evolution": 0, "evaluation": 0, "races": 0}
     for label in drivers:
         sub = GENERALIST if label == GENERALIST else f"specialists/{label}"
@@ -412,7 +420,7 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
         "car_steps_per_second": (sum(car_steps.values()) / total) if total > 0 else None,
         "drivers": sorted(drivers),
         "claims": claims_data,
-        "outputs": {  # those written so far
+        "outputs": {  # the main result files written so far
             **written, "drivers": sorted(f"{DRIVERS_DIR}/{n}.json" for n in drivers),
         },
     }

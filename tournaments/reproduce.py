@@ -56,6 +56,7 @@ from tournaments.run import (
 from tournaments.stages.common import read_json
 from tournaments.table1 import REGIMES, ROW_IDS, ROWS, Row, row
 from tracks.atomic import write_text_atomic
+from tracks.files import UnreadableFileError, read_limited, strict_json
 
 #: The most runs of one cell (each run is a folder; the paper made 10).
 MAX_RUNS = 10_000
@@ -431,6 +432,74 @@ def _pictures(
     return written
 
 
+#: The file of a reproduction's settings (its :class:`TableConfig` but ``jobs``), which
+#: ``--resume`` reads back.
+SETTINGS_FILE = "settings.json"
+#: Settings a resumed reproduction may change: more generations extend its runs.
+RESUME_MAY_CHANGE = ("generations", "jobs")
+
+
+def _settings(config: TableConfig) -> dict[str, Any]:
+    return {f.name: list(v) if isinstance(v := getattr(config, f.name), tuple) else v
+            for f in dataclasses.fields(config) if f.name != "jobs"}
+
+
+def saved_settings(folder: str | os.PathLike[str]) -> TableConfig | None:
+    """The settings a reproduction in ``folder`` was started with (``jobs`` 1), or None where it
+    kept none (an older one).
+
+    Raises:
+        UserError: the settings file is damaged, naming it.
+    """
+    path = Path(folder) / SETTINGS_FILE
+    if not path.exists():
+        return None
+    damaged = "a damaged reproduction file (remove it and give every option again)"
+    try:
+        doc = strict_json(read_limited(path, "settings file", 1_000_000).decode("utf-8"))
+        if not isinstance(doc, dict):
+            raise ValueError(f"holds a JSON {type(doc).__name__}, not an object")
+        values: dict[str, Any] = {}
+        for name, default in _settings(TableConfig()).items():
+            value = doc.get(name)
+            kind = (int, float) if isinstance(default, float) else type(default)
+            if (not isinstance(value, kind) or isinstance(value, bool)
+                    or (isinstance(value, list) and not all(isinstance(v, str) for v in value))):
+                what = {int: "a whole number", float: "a number", str: "a text"}.get(
+                    type(default), "a list of texts")
+                raise ValueError(f"{name}: missing or not {what}")
+            values[name] = tuple(value) if isinstance(value, list) else value
+        config = TableConfig(**values)
+        if config.algorithm not in ("paper", "cmaes"):
+            raise ValueError(f"algorithm: {config.algorithm!r} is neither paper nor cmaes")
+    except (UnreadableFileError, OSError, UnicodeDecodeError) as err:
+        raise UserError(f"{path}: cannot be read ({err})") from None
+    except (ValueError, TypeError) as err:  # not JSON, or not the settings of a table
+        raise UserError(f"{path}: {' '.join(str(err).split())}; {damaged}") from None
+    return config
+
+
+def _shown(value: Any) -> str:
+    """A setting as the command line writes it (``sensor-based,no-aim-sensor``, ``3``)."""
+    if isinstance(value, list):
+        return ",".join(value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _check_settings(config: TableConfig, folder: Path) -> None:
+    """Refuse to resume the reproduction in ``folder`` with other settings than it was started
+    with (but :data:`RESUME_MAY_CHANGE`)."""
+    saved_config = saved_settings(folder)
+    if saved_config is None:
+        return
+    saved = _settings(saved_config)
+    for name, value in _settings(config).items():
+        if name not in RESUME_MAY_CHANGE and saved[name] != value:
+            raise UserError(f"{folder}: the reproduction there was started with {name} "
+                            f"{_shown(saved[name])}, not {_shown(value)}; leave --{name} out "
+                            "to keep it, or reproduce into another --out")
+
+
 def reproduce_table1(
     config: TableConfig,
     out: str | os.PathLike[str],
@@ -456,7 +525,9 @@ def reproduce_table1(
         UserError: ``resume`` and ``out`` holds no runs (``out/runs`` is missing).
         UserError: a new reproduction in a folder that holds other files, or another
             process writing to ``out`` (:mod:`tournaments.folders`).
-        UserError: a run in ``out`` was made with other settings (:func:`check_resumable`).
+        UserError: a run in ``out`` was made with other settings (:func:`check_resumable`),
+            or, with ``resume``, the reproduction was started with other settings than
+            ``config`` (but :data:`RESUME_MAY_CHANGE`; kept in :data:`SETTINGS_FILE`).
     """
     folder = Path(out)
     if not resume and (folder / "runs").exists():
@@ -466,6 +537,8 @@ def reproduce_table1(
             raise UserError(f"{folder}: not a folder; choose another --out")
         raise UserError(f"{folder}: no run to resume (runs missing; is the folder right?)")
     with exclusive(folder, None if resume else ("runs", "reproduction")):  # one at a time
+        if resume:
+            _check_settings(config, folder)
         return _reproduce(config, folder, log)
 
 
@@ -491,6 +564,8 @@ def _reproduce(config: TableConfig, folder: Path, log: Callable[[str], None]) ->
     """The runs, table and pictures of :func:`reproduce_table1` into ``folder`` (locked)."""
     specs = run_specs(config, folder)
     _check_genes(config, specs)
+    (folder / "runs").mkdir(exist_ok=True)  # the settings come with the runs, never alone
+    write_text_atomic(folder / SETTINGS_FILE, json.dumps(_settings(config), indent=2) + "\n")
     finished: dict[tuple[str, str, int], dict[str, Any]] = {}
     for spec in specs:  # every run's files checked before anything runs or is logged
         check_resumable(spec)
@@ -525,5 +600,6 @@ __all__ = [
     "row",
     "run_one",
     "run_specs",
+    "saved_settings",
     "table",
 ]

@@ -349,6 +349,13 @@ def test_stop_after_and_resume(finished: Path, tmp_path: Path):
     (out / "drivers" / "generalist.json").unlink()
     run_tournament(cfg, out, resume=True, progress=False)
     _same(finished, out)
+    # Stopping a finished tournament early again leaves its summary's contents as they were.
+    before = json.loads((out / "summary.json").read_text())
+    run_tournament(cfg, out, resume=True, progress=False, stop_after="generalist")
+    after = json.loads((out / "summary.json").read_text())
+    assert len(before["drivers"]) == 5 and before["complete"]
+    for key in ("drivers", "car_steps", "outputs", "complete", "claims"):
+        assert after[key] == before[key], key
 
 
 def test_folders_are_guarded(tmp_path: Path, finished: Path,

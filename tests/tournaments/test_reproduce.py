@@ -12,7 +12,7 @@ import pytest
 
 from tournaments.cli import main
 from tournaments.errors import UserError
-from tournaments.reproduce import ROWS, TableConfig, markdown, reproduce_table1
+from tournaments.reproduce import ROWS, TableConfig, markdown, reproduce_table1, saved_settings
 
 TINY = {"runs": 2, "generations": 2, "population": 4, "steps": 20}
 
@@ -68,13 +68,30 @@ def test_tiny_table_schema_and_resume(tmp_path: Path) -> None:
     again = reproduce_table1(config, tmp_path, resume=True, log=lines.append)
     assert again == data
     assert any("8 of 8 runs already finished" in line for line in lines)
-    # Other settings in the same folder are refused before anything runs, not reported as run.
-    for changes, match in (({"population": TINY["population"] + 1}, "population"),
-                           ({"generations": TINY["generations"] - 1}, "more than the")):
+    # Other settings in the same folder are refused before anything runs, not reported as run:
+    # those the reproduction keeps in settings.json, and fewer generations than its runs have.
+    assert saved_settings(tmp_path) == dataclasses.replace(config, jobs=1)
+    population = TINY["population"]
+    for changes, match in (
+        ({"population": population + 1}, f"^{tmp_path}: the reproduction there was started "
+         f"with population {population}, not {population + 1}; leave --population out to keep "
+         "it, or reproduce into another --out$"),
+        ({"rows": ("sensor-based",)}, "started with rows sensor-based,force-field, not "
+         "sensor-based;"),
+        ({"generations": TINY["generations"] - 1}, "seed-0: the run .*more than the"),
+    ):
         other = dataclasses.replace(config, **changes)
-        with pytest.raises(UserError, match=f"seed-0: the run .*{match}"):
+        with pytest.raises(UserError, match=match):
             reproduce_table1(other, tmp_path, resume=True, log=lines.append)
     assert json.loads((tmp_path / "table1.json").read_text()) == data
+    settings = (tmp_path / "settings.json").read_text()
+    for text, reason in (("[]", "holds a JSON list, not an object"),
+                         (settings.replace('"seed": 0', '"seed": true'),
+                          "seed: missing or not a whole number")):
+        (tmp_path / "settings.json").write_text(text)
+        with pytest.raises(UserError, match=f"settings.json: {reason}; a damaged reproduction"):
+            saved_settings(tmp_path)
+    (tmp_path / "settings.json").write_text(settings)
     # --resume of a folder without runs is refused, as evolve's and tournament's are.
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("mine")
@@ -162,6 +179,10 @@ def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     table = (tmp_path / "table1.json").read_text()
     assert main([*argv[:-2], "--resume", str(tmp_path)]) == 0
     assert (tmp_path / "table1.json").read_text() == table
+    # The options left out are those the reproduction was started with, not the defaults.
+    assert main(["reproduce", "table1", "--resume", str(tmp_path)]) == 0
+    assert (tmp_path / "table1.json").read_text() == table
+    assert "1 rows x 1 regimes x 1 runs = 1 runs of 2 x 4" in capsys.readouterr().err
     assert main([*argv[:-2], "--out", "elsewhere", "--resume", str(tmp_path)]) == 2
     assert capsys.readouterr().err.endswith(
         f"--out elsewhere is not the --resume folder {tmp_path}; a resumed run writes into "

@@ -9,7 +9,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import check_range, check_resume_out, note_first_run, resumable
+from tournaments.commands import (
+    check_range,
+    check_resume_out,
+    note_first_run,
+    quoted,
+    resumable,
+)
 from tournaments.errors import UserError
 
 
@@ -44,18 +50,17 @@ def register(subparsers: Any) -> None:
         "Runs are kept in OUT/runs/; --resume skips finished runs and continues the others, "
         "which must have the same settings (more --generations extends them).",
     )
-    p.add_argument("--runs", type=int, default=10, help="runs per cell (default 10)")
-    p.add_argument("--generations", type=int, default=100, help="generations (default 100)")
-    p.add_argument("--population", type=int, default=100, help="population (default 100)")
+    p.add_argument("--runs", type=int, help="runs per cell (default 10)")
+    p.add_argument("--generations", type=int, help="generations (default 100)")
+    p.add_argument("--population", type=int, help="population (default 100)")
     p.add_argument(
         "--rows",
         help=f"comma-separated rows (default all: {','.join(ROW_IDS)})",
     )
-    p.add_argument("--regimes", default="fixed,random", help="comma-separated regimes")
+    p.add_argument("--regimes", help="comma-separated regimes (default fixed,random)")
     p.add_argument(
         "--algorithm",
         choices=("paper", "cmaes"),
-        default="paper",
         help="paper (default) or cmaes; action sequences always use the paper's algorithm",
     )
     p.add_argument(
@@ -64,30 +69,44 @@ def register(subparsers: Any) -> None:
         help="CMA-ES initial step size in units of the paper's mutation (default 3; "
         "with --algorithm cmaes only)",
     )
-    p.add_argument("--seed", type=int, default=0, help="run k has seed SEED + k (default 0)")
-    p.add_argument("--steps", type=int, default=500, help="steps of a trial (default 500)")
+    p.add_argument("--seed", type=int, help="run k has seed SEED + k (default 0)")
+    p.add_argument("--steps", type=int, help="steps of a trial (default 500)")
     p.add_argument(
         "--jobs", type=int, default=1, help="runs at a time in worker processes (default 1)"
     )
     p.add_argument("--out", type=Path, help="the output folder (required but with --resume DIR)")
     p.add_argument("--resume", nargs="?", type=Path, const=True, metavar="DIR",
-                   help="continue the runs already in --out, or in DIR as evolve's and "
-                   "tournament's --resume DIR (the other options as they were)")
+                   help="continue the reproduction in --out, or in DIR as evolve's and "
+                   "tournament's --resume DIR, with the options it was started with (more "
+                   "--generations extends its runs; --jobs may change)")
     p.set_defaults(func=table1)
 
 
 def table1(args: argparse.Namespace) -> int:
     """``racearena reproduce table1 ...``."""
     from tournaments.commands.evolve import COUNTS, check_sigma0
-    from tournaments.reproduce import MAX_RUNS, ROW_IDS, TableConfig, reproduce_table1
+    from tournaments.reproduce import (
+        MAX_RUNS,
+        ROW_IDS,
+        TableConfig,
+        reproduce_table1,
+        saved_settings,
+    )
 
     if isinstance(args.resume, Path):
         check_resume_out("reproduce", args.out, args.resume)
         args.out = args.resume
     if args.out is None:
         raise UserError("racearena reproduce: give --out DIR (or --resume DIR)")
-    rows = _names(args.rows, ROW_IDS, "rows") if args.rows is not None else ROW_IDS
-    regimes = _names(args.regimes, ("fixed", "random"), "regimes")
+    # An option left out takes the resumed reproduction's setting, else the default.
+    saved = saved_settings(args.out) if args.resume is not None else None
+    defaults = TableConfig() if saved is None else saved
+    for name in ("runs", "generations", "population", "algorithm", "seed", "steps"):
+        if getattr(args, name) is None:
+            setattr(args, name, getattr(defaults, name))
+    rows = _names(args.rows, ROW_IDS, "rows") if args.rows is not None else defaults.rows
+    regimes = (_names(args.regimes, ("fixed", "random"), "regimes") if args.regimes is not None
+               else defaults.regimes)
     for name, (low, high) in {**COUNTS, "runs": (1, MAX_RUNS), "jobs": (1, math.inf)}.items():
         check_range("reproduce", name, getattr(args, name), low, high)  # evolve's bounds
     check_sigma0("reproduce", args.sigma0)
@@ -105,14 +124,14 @@ def table1(args: argparse.Namespace) -> int:
             seed=args.seed,
             steps=args.steps,
             jobs=args.jobs,
-            sigma0=3.0 if args.sigma0 is None else args.sigma0,
+            sigma0=defaults.sigma0 if args.sigma0 is None else args.sigma0,
         )
     except ValueError as err:
         raise UserError(f"racearena reproduce: {err}") from None
     if args.sigma0 is not None and config.algorithm != "cmaes":  # as evolve's
         raise UserError("racearena reproduce: --sigma0 applies to --algorithm cmaes only")
     note_first_run("reproduce", "trials_kernel")
-    resumable("the same command with --resume", args.out / "runs")
+    resumable(f"racearena reproduce table1 --resume {quoted(args.out)}", args.out / "runs")
     try:
         reproduce_table1(config, args.out, resume=args.resume is not None,
                          log=lambda line: print(line, file=sys.stderr))
