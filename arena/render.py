@@ -225,12 +225,28 @@ class Renderer:
             draw.text((x0, y), caption, fill=PANEL_TEXT, font=self._font)
             y += self._line
         box = max(6, round(4 * self.scale))
+        right = self._track_size[0] + self._panel - max(2, round(2 * self.scale))
         for row in standings:
             draw.rectangle((x0, y + 2, x0 + box, y + 2 + box), fill=car_colour(row.car))
-            flag = "*" if row.finished else " "
-            text = f"{row.rank}{flag} {row.name[:12]}  L{row.laps} {row.progress:.2f}"
+            head = f"{row.rank}{'*' if row.finished else ' '} "
+            tail = f"  L{row.laps} {row.progress:.2f}"
+            room = right - (x0 + box + 4) - self._font.getlength(head + tail)
+            text = head + self._fit(row.name, room) + tail
             draw.text((x0 + box + 4, y), text, fill=PANEL_TEXT, font=self._font)
             y += self._line
+
+    def _fit(self, name: str, room: float) -> str:
+        """``name``, or where it is wider than ``room`` pixels its start and (longer) end
+        around an ellipsis (``spe…classic-reverse``): the ends tell the pipeline's drivers
+        apart (``specialist-classic``, ``specialist-chicane``)."""
+        if self._font.getlength(name) <= room:
+            return name
+        for keep in range(len(name) - 1, 2, -1):
+            first = keep // 3
+            short = name[:first] + "\u2026" + name[len(name) - (keep - first):]
+            if self._font.getlength(short) <= room:
+                return short
+        return name[:1] + "\u2026" + name[-2:]
 
 
 def standings(

@@ -40,7 +40,27 @@ def _refuse_a_file(folder: Path, python: bool = False) -> None:
         raise UserError(f"{folder}: not a folder; choose another {_out(python)}")
 
 
-def check_new(folder: Path, marker: str, what: str, *, python: bool = False) -> None:
+def _busy(folder: Path, python: bool) -> UserError:
+    return UserError(f"{folder}: another racearena process is writing to this folder; wait for "
+                     f"it to end or choose another {_out(python)}")
+
+
+def _locked_elsewhere(folder: Path) -> bool:
+    """Another process holds ``folder``'s lock (never true where runs are not locked)."""
+    if fcntl is None or not folder.is_dir():  # pragma: no cover - not on POSIX
+        return False
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
+def check_new(folder: Path, marker: str, what: str, *, python: bool = False,
+              held_lock: bool = False) -> None:
     """Refuse to start a new run in ``folder`` unless it is missing or empty (leftovers of
     interrupted writes aside).
 
@@ -50,13 +70,18 @@ def check_new(folder: Path, marker: str, what: str, *, python: bool = False) -> 
         what: the run's kind, for the messages (``"run"``, ``"tournament"``).
         python: word the messages for a Python call (``resume=True``, the output folder)
             instead of the command line (``--resume DIR``, ``--out``).
+        held_lock: the caller holds the folder's lock (:func:`exclusive`); without it, a run
+            that another process is writing is refused as busy, not as one to continue.
 
     Raises:
         UserError: ``folder`` is a file, or it holds such a run (continue it with
-            ``--resume``), or other files, which a new run would overwrite or mix with its own.
+            ``--resume``, or another process is writing it), or other files, which a new run
+            would overwrite or mix with its own.
     """
     _refuse_a_file(folder, python)
     out = _out(python)
+    if (folder / marker).exists() and not held_lock and _locked_elsewhere(folder):
+        raise _busy(folder, python)  # its run is not one to continue yet
     if (folder / marker).exists():
         resume = "resume=True" if python else f"--resume {folder}"
         raise UserError(f"{folder}: already holds a {what}; continue it with {resume} or "
@@ -98,10 +123,9 @@ def exclusive(
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise UserError(f"{folder}: another racearena process is writing to this folder; "
-                            f"wait for it to end or choose another {_out(python)}") from None
+            raise _busy(folder, python) from None
         if new is not None:
-            check_new(folder, *new, python=python)
+            check_new(folder, *new, python=python, held_lock=True)
         for path in leftovers(folder):
             path.unlink(missing_ok=True)
         yield

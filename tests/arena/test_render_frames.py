@@ -184,3 +184,17 @@ def test_open_window_treats_pygames_silent_fallback_as_no_display(
     assert open_window(_FakePygame("offscreen"), (40, 30), "t") == "screen (40, 30)"
     monkeypatch.delenv("SDL_VIDEODRIVER")
     assert open_window(_FakePygame("x11"), (40, 30), "t") == "screen (40, 30)"
+
+
+def test_a_long_name_keeps_its_start_and_its_end_in_the_panel() -> None:
+    """At scale 1 the panel cuts the pipeline's long names in the middle, so that two
+    specialists stay apart; at scale 2 they fit whole."""
+    names = ["specialist-classic", "specialist-chicane", "generalist"]
+    small = Renderer(tracks.load("classic"), 3, names=names, scale=1.0)
+    room = 60.0
+    cut = [small._fit(n, room) for n in names]
+    assert cut[0] != cut[1] and all(small._font.getlength(c) <= room for c in cut)
+    assert cut[0].startswith("spec") and cut[0].endswith("classic") and "\u2026" in cut[0]
+    assert cut[2] == "generalist"
+    assert Renderer(tracks.load("classic"), 3, names=names, scale=2.0)._fit(names[0], 200.0) \
+        == names[0]

@@ -53,6 +53,13 @@ def test_one_process_at_a_time_and_leftovers_removed(tmp_path: Path) -> None:
         with pytest.raises(UserError, match="another racearena process is writing to this"):
             with exclusive(folder):
                 pass
+        # A run another process is writing is busy, not one to continue with --resume.
+        (folder / "checkpoint.npz").write_text("x")
+        with pytest.raises(UserError, match=r"run: another racearena process is writing to this "
+                                            r"folder; wait for it to end or choose another --out"):
+            check_new(folder, "checkpoint.npz", "run")
+    with pytest.raises(UserError, match="already holds a run; continue it with --resume"):
+        check_new(folder, "checkpoint.npz", "run")  # released
     with exclusive(folder):  # released
         pass
 

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import check_resume_out, quoted, resumable
+from tournaments.commands import check_range, check_resume_out, quoted, resumable
 from tournaments.errors import UserError
 from tournaments.stages import STAGES
 
@@ -89,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
     from tournaments.backends import make_backend
     from tournaments.pipeline import CONFIG_FILE, prepare, run_tournament
 
+    check_range("tournament", "seed", args.seed, 0)
     if args.resume is not None:
         folder = args.resume
         check_resume_out("tournament", args.out, folder)
