@@ -380,9 +380,11 @@ def _facts(config: Mapping[str, Any], summary: Mapping[str, Any] | None) -> str:
     if summary:
         workers = int(summary["workers"])
         spent = summary["wall_seconds"] - summary["stage_seconds"].get("report", 0.0)
+        where = ("one process, its compiled trials on numba's threads" if summary["backend"] ==
+                 "serial" else f"{workers} worker{'' if workers == 1 else 's'}")
         lines.append(f"wall time {spent:.0f} s to the standings (this page "
                      f"aside; summary.json has the whole) on the {summary['backend']} backend "
-                     f"({workers} worker{'' if workers == 1 else 's'})")
+                     f"({where})")
     return "<p class='muted'>" + "<br>".join(lines) + "</p>"
 
 

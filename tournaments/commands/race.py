@@ -195,10 +195,13 @@ def race(args: argparse.Namespace) -> int:
         return 0
     from tracks.schema import printable  # names from file names: a terminal escape, shown
 
-    print(f"{result.track}: {result.steps} steps, {r.laps} lap{'' if r.laps == 1 else 's'}")
+    length = (f"{r.laps} lap{'' if r.laps == 1 else 's'}" if r.laps else
+              "no finish line (laps 0)")
+    print(f"{result.track}: {result.steps} steps, {length}")
+    digits = len(str(max((row.laps for row in result.results), default=0)))
     for row in result.results:
         finish = f"finished at step {row.finish_step}" if row.finish_step is not None else ""
-        print(f"{row.rank:>3}  {printable(row.driver):<24} laps {row.laps}  progress "
+        print(f"{row.rank:>3}  {printable(row.driver):<24} laps {row.laps:>{digits}}  progress "
               f"{row.progress:7.2f}  walls {row.wall_hits:>3}  cars {row.car_hits:>3}  "
               f"{finish}".rstrip())
     for path in (args.record, args.gif):
