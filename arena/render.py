@@ -146,6 +146,7 @@ class Renderer:
         centres = [cp.center for cp in track.checkpoints]
         self._checkpoints = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
         self._background = _background(track, self.scale)
+        self._fitted: dict[tuple[str, int], str] = {}
 
     @property
     def size(self) -> tuple[int, int]:
@@ -238,8 +239,15 @@ class Renderer:
     def _fit(self, name: str, room: float) -> str:
         """``name``, or where it is wider than ``room`` pixels its start and (longer) end
         around an ellipsis (``spe…classic-reverse``): the ends tell the pipeline's drivers
-        apart (``specialist-classic``, ``specialist-chicane``)."""
-        if self._font.getlength(name) <= room:
+        apart (``specialist-classic``, ``specialist-chicane``). Remembered per name and room,
+        so a frame measures no text twice."""
+        key = (name, round(room))
+        if key not in self._fitted:
+            self._fitted[key] = self._shortened(name, room)
+        return self._fitted[key]
+
+    def _shortened(self, name: str, room: float) -> str:
+        if len(name) <= 4 or self._font.getlength(name) <= room:
             return name
         for keep in range(len(name) - 1, 2, -1):
             first = keep // 3
@@ -300,6 +308,16 @@ def open_window(pygame: Any, size: tuple[int, int], title: str) -> Any:
     return screen
 
 
+def present(pygame: Any, screen: Any, clock: Any, frame: Frame, fps: float) -> None:
+    """Draw ``frame`` ``(H, W, 3)`` on pygame's ``screen``, show it, and with ``fps`` > 0 wait
+    on ``clock`` for the next frame's time."""
+    surface = pygame.surfarray.make_surface(np.ascontiguousarray(frame.transpose(1, 0, 2)))
+    screen.blit(surface, (0, 0))
+    pygame.display.flip()
+    if fps > 0:
+        clock.tick(fps)
+
+
 class Window:
     """A pygame window that shows frames (the ``human`` render mode).
 
@@ -350,11 +368,7 @@ class Window:
         import pygame
 
         pygame.event.pump()
-        surface = pygame.surfarray.make_surface(np.ascontiguousarray(frame.transpose(1, 0, 2)))
-        self._screen.blit(surface, (0, 0))
-        pygame.display.flip()
-        if self.fps > 0:
-            self._clock.tick(self.fps)
+        present(pygame, self._screen, self._clock, frame, self.fps)
 
     def close(self) -> None:
         """Close the window (if one is open)."""
@@ -425,12 +439,7 @@ class KeyboardWindow:
 
     def show(self, frame: Frame) -> None:
         """Show ``frame`` ``(H, W, 3)``, then wait for the next frame's time."""
-        pg = self._pg
-        surface = pg.surfarray.make_surface(np.ascontiguousarray(frame.transpose(1, 0, 2)))
-        self._screen.blit(surface, (0, 0))
-        pg.display.flip()
-        if self.fps > 0:
-            self._clock.tick(self.fps)
+        present(self._pg, self._screen, self._clock, frame, self.fps)
 
     def close(self) -> None:
         """Close the window."""
@@ -448,5 +457,6 @@ __all__ = [
     "car_colour",
     "car_corners",
     "open_window",
+    "present",
     "standings",
 ]

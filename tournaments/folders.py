@@ -50,8 +50,8 @@ def _locked_elsewhere(folder: Path) -> bool:
     if fcntl is None or not folder.is_dir():  # pragma: no cover - not on POSIX
         return False
     fd = os.open(folder, os.O_RDONLY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    try:  # a shared lock, so that two processes probing at once do not see each other
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
     except BlockingIOError:
         return True
     finally:

@@ -245,10 +245,12 @@ def check_resumable(spec: RunSpec) -> None:
         have, asked = getattr(stored, name), getattr(want, name)
         if name == "generations" and have > asked:
             raise UserError(f"{spec.folder}: the run has {have} generations, more than the "
-                            f"{asked} asked for; reproduce into another --out")
+                            f"{asked} asked for; give the settings the reproduction was made "
+                            "with, or reproduce into another --out")
         if name != "generations" and have != asked:
             raise UserError(f"{spec.folder}: the run was made with {name} {have!r}, not "
-                            f"{asked!r}; reproduce into another --out")
+                            f"{asked!r}; give the settings the reproduction was made with, or "
+                            "reproduce into another --out")
 
 
 def run_one(spec: RunSpec) -> dict[str, Any]:
@@ -479,6 +481,23 @@ def saved_settings(folder: str | os.PathLike[str]) -> TableConfig | None:
     return config
 
 
+def settings_of_runs(folder: str | os.PathLike[str]) -> TableConfig | None:
+    """What ``folder/runs`` shows of a reproduction that kept no settings (one started before
+    they were kept): its rows, regimes, runs and first seed from its run folders
+    (``runs/ROW/REGIME/seed-K``), the other settings the defaults; None where it holds no run.
+    """
+    runs = Path(folder) / "runs"
+    rows = tuple(r for r in ROW_IDS if (runs / r).is_dir())
+    regimes = tuple(g for g in REGIMES if any((runs / r / g).is_dir() for r in rows))
+    seeds = sorted(int(p.name[5:]) for r in rows for g in regimes if (runs / r / g).is_dir()
+                   for p in (runs / r / g).iterdir()
+                   if p.is_dir() and p.name.startswith("seed-") and p.name[5:].isdigit())
+    if not seeds:
+        return None
+    runs_count = min(seeds[-1] - seeds[0] + 1, MAX_RUNS)
+    return TableConfig(rows=rows, regimes=regimes, runs=runs_count, seed=seeds[0])
+
+
 def _shown(value: Any) -> str:
     """A setting as the command line writes it (``sensor-based,no-aim-sensor``, ``3``)."""
     if isinstance(value, list):
@@ -564,14 +583,15 @@ def _reproduce(config: TableConfig, folder: Path, log: Callable[[str], None]) ->
     """The runs, table and pictures of :func:`reproduce_table1` into ``folder`` (locked)."""
     specs = run_specs(config, folder)
     _check_genes(config, specs)
-    (folder / "runs").mkdir(exist_ok=True)  # the settings come with the runs, never alone
-    write_text_atomic(folder / SETTINGS_FILE, json.dumps(_settings(config), indent=2) + "\n")
     finished: dict[tuple[str, str, int], dict[str, Any]] = {}
     for spec in specs:  # every run's files checked before anything runs or is logged
         check_resumable(spec)
         done = _finished(spec)
         if done is not None:
             finished[(spec.row, spec.regime, spec.index)] = done
+    # Kept once the runs there agree with them, and with the runs, never alone.
+    (folder / "runs").mkdir(exist_ok=True)
+    write_text_atomic(folder / SETTINGS_FILE, json.dumps(_settings(config), indent=2) + "\n")
     log(
         f"Table 1: {len(config.rows)} rows x {len(config.regimes)} regimes x {config.runs} runs "
         f"= {len(specs)} runs of {config.generations} x {config.population}, {config.jobs} at a "
@@ -601,5 +621,6 @@ __all__ = [
     "run_one",
     "run_specs",
     "saved_settings",
+    "settings_of_runs",
     "table",
 ]

@@ -82,7 +82,8 @@ class FileFieldError(ValueError):
     """A file that cannot be used: which file, which field, and the one-line reason.
 
     ``str(e)`` is ``"{file}: {field}: {reason}"``, or ``"{file}: {reason}"`` when the problem
-    concerns the whole file (``field`` empty), control characters escaped (``a\\x00b.yaml``).
+    concerns the whole file (``field`` empty; an empty ``file``, not yet known, is left out
+    too), control characters escaped (``a\\x00b.yaml``).
     The base of the errors of track, tournament, driver and replay files; it pickles (a
     worker process may raise one).
     """
@@ -97,10 +98,11 @@ class FileFieldError(ValueError):
         super().__init__(str(self))
 
     def __str__(self) -> str:
-        parts = [self.file, self.field, self.reason] if self.field else [self.file, self.reason]
+        parts = [part for part in (self.file, self.field) if part] + [self.reason]
         return ": ".join(printable(part) for part in parts)
 
     def __reduce__(self) -> tuple[Any, ...]:
+        # A subclass keeps this three-argument form, or pickles itself.
         return (type(self), (self.file, self.field, self.reason))
 
 

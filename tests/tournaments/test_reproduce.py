@@ -12,7 +12,14 @@ import pytest
 
 from tournaments.cli import main
 from tournaments.errors import UserError
-from tournaments.reproduce import ROWS, TableConfig, markdown, reproduce_table1, saved_settings
+from tournaments.reproduce import (
+    ROWS,
+    TableConfig,
+    markdown,
+    reproduce_table1,
+    saved_settings,
+    settings_of_runs,
+)
 
 TINY = {"runs": 2, "generations": 2, "population": 4, "steps": 20}
 
@@ -84,6 +91,7 @@ def test_tiny_table_schema_and_resume(tmp_path: Path) -> None:
         with pytest.raises(UserError, match=match):
             reproduce_table1(other, tmp_path, resume=True, log=lines.append)
     assert json.loads((tmp_path / "table1.json").read_text()) == data
+    assert saved_settings(tmp_path) == dataclasses.replace(config, jobs=1)  # kept as they were
     settings = (tmp_path / "settings.json").read_text()
     for text, reason in (("[]", "holds a JSON list, not an object"),
                          (settings.replace('"seed": 0', '"seed": true'),
@@ -183,6 +191,18 @@ def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["reproduce", "table1", "--resume", str(tmp_path)]) == 0
     assert (tmp_path / "table1.json").read_text() == table
     assert "1 rows x 1 regimes x 1 runs = 1 runs of 2 x 4" in capsys.readouterr().err
+    # A reproduction that kept no settings takes its rows, regimes, runs and seed from its run
+    # folders; the run's own check names a setting that differs from its defaults.
+    (tmp_path / "settings.json").unlink()
+    assert settings_of_runs(tmp_path) == TableConfig(rows=("action-sequence",),
+                                                     regimes=("fixed",), runs=1, seed=0)
+    assert main(["reproduce", "table1", "--resume", str(tmp_path)]) == 2
+    assert "the run was made with options {'length': 20" in capsys.readouterr().err
+    assert not (tmp_path / "settings.json").exists()
+    assert main(["reproduce", "table1", "--resume", str(tmp_path), "--generations", "2",
+                 "--population", "4", "--steps", "20", "--algorithm", "cmaes"]) == 0
+    assert (tmp_path / "table1.json").read_text() == table
+    assert saved_settings(tmp_path) is not None
     assert main([*argv[:-2], "--out", "elsewhere", "--resume", str(tmp_path)]) == 2
     assert capsys.readouterr().err.endswith(
         f"--out elsewhere is not the --resume folder {tmp_path}; a resumed run writes into "

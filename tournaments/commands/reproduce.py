@@ -91,6 +91,7 @@ def table1(args: argparse.Namespace) -> int:
         TableConfig,
         reproduce_table1,
         saved_settings,
+        settings_of_runs,
     )
 
     if isinstance(args.resume, Path):
@@ -98,8 +99,11 @@ def table1(args: argparse.Namespace) -> int:
         args.out = args.resume
     if args.out is None:
         raise UserError("racearena reproduce: give --out DIR (or --resume DIR)")
-    # An option left out takes the resumed reproduction's setting, else the default.
-    saved = saved_settings(args.out) if args.resume is not None else None
+    # An option left out takes the resumed reproduction's setting (or, where it kept none, what
+    # its run folders show), else the default.
+    saved = None
+    if args.resume is not None:
+        saved = saved_settings(args.out) or settings_of_runs(args.out)
     defaults = TableConfig() if saved is None else saved
     for name in ("runs", "generations", "population", "algorithm", "seed", "steps"):
         if getattr(args, name) is None:
@@ -131,7 +135,8 @@ def table1(args: argparse.Namespace) -> int:
     if args.sigma0 is not None and config.algorithm != "cmaes":  # as evolve's
         raise UserError("racearena reproduce: --sigma0 applies to --algorithm cmaes only")
     note_first_run("reproduce", "trials_kernel")
-    resumable(f"racearena reproduce table1 --resume {quoted(args.out)}", args.out / "runs")
+    jobs = f" --jobs {args.jobs}" if args.jobs > 1 else ""  # the one setting not kept
+    resumable(f"racearena reproduce table1 --resume {quoted(args.out)}{jobs}", args.out / "runs")
     try:
         reproduce_table1(config, args.out, resume=args.resume is not None,
                          log=lambda line: print(line, file=sys.stderr))
