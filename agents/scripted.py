@@ -138,7 +138,9 @@ def _plain(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
 
 @numba.njit(cache=True)
 def _wrap(a: float) -> float:
-    """An angle wrapped into (-pi, pi], as :func:`arena.sensors.wrap_angle`."""
+    """An angle wrapped into (-pi, pi], as :func:`arena.sensors.wrap_angle` (a copy of
+    :func:`arena.kernels.wrap`'s result: a cached kernel here would not notice a change to a
+    helper in that module)."""
     t = (math.pi - a) % (2.0 * math.pi)
     return math.pi - (0.0 if t == 2.0 * math.pi else t)
 
