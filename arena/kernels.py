@@ -1524,6 +1524,12 @@ def track_position_kernel(tpos, grid_w, planes, plane, car_grid_base, car_grid_m
                                car_grid_max[i, 0], car_grid_max[i, 1], x[i], y[i])
 
 
+#: The stages :func:`scoring_kernel` runs (its ``what``).
+SCORE_ARC = 0
+SCORE_PROGRESS = 1
+SCORE_PAPER = 2
+
+
 @numba.njit(cache=True)
 def scoring_kernel(
     tpos, grid_w, planes, plane, car_grid_base, car_grid_max, car_inv_cell, aim_x, aim_y,
@@ -1532,25 +1538,26 @@ def scoring_kernel(
 ):
     """One scoring stage over every car, into ``out_f`` (2, N) and ``out_i`` (2, N).
 
-    ``what``: 0 :func:`track_arc_car` (out_f[0]: arc); 1 :func:`gates_progress_car` of
-    ``arc`` (out_f[1]: progress); 3 :func:`paper_car` (out_i: next checkpoint, passed;
-    out_f[1]: progress). Inputs a stage does not read may be empty.
+    ``what``: :data:`SCORE_ARC`, :func:`track_arc_car` (out_f[0]: arc); :data:`SCORE_PROGRESS`,
+    :func:`gates_progress_car` of ``arc`` (out_f[1]: progress); :data:`SCORE_PAPER`,
+    :func:`paper_car` (out_i: next checkpoint, passed; out_f[1]: progress). Inputs a stage does
+    not read may be empty.
     """
     for i in range(out_f.shape[1]):
         cp_base, n_cp, lap, inv_lap = car_cp_base[i], car_n_cp[i], car_lap[i], car_inv_lap[i]
-        if what == 3:
+        if what == SCORE_PAPER:
             out_i[0, i], out_i[1, i], out_f[1, i] = paper_car(
                 aim_x, aim_y, cp_base, n_cp, car_radius[i], x[i], y[i], next_checkpoint[i],
                 passed[i], start_x[i], start_y[i],
             )
             continue
         a = arc[i]
-        if what != 1:
+        if what == SCORE_ARC:
             a = track_arc_car(tpos, (grid_w, planes, plane), car_grid_base[i],
                               car_inv_cell[i], car_grid_max[i, 0], car_grid_max[i, 1], x[i],
                               y[i], a, lap, inv_lap)
             out_f[0, i] = a
-        if what != 0:
+        else:
             progress = gates_progress_car(cp_arc, cp_base, c_max, n_cp, lap, inv_lap, a,
                                           start_arc[i])
             out_f[1, i] = progress

@@ -143,7 +143,7 @@ def paper_progress(
     """
     out_f, out_i = _score(
         world,
-        3,
+        kernels.SCORE_PAPER,
         x=x,
         y=y,
         next_checkpoint=next_checkpoint,
@@ -209,7 +209,7 @@ def advance_arc(world: World, arc: FloatArray, x: FloatArray, y: FloatArray) -> 
         arc: (N,) unwrapped position before the move, units.
         x, y: (N,) car centres after the move.
     """
-    return _score(world, 0, x=x, y=y, arc=arc)[0][0]
+    return _score(world, kernels.SCORE_ARC, x=x, y=y, arc=arc)[0][0]
 
 
 def gates_progress(world: World, arc: FloatArray, start_arc: FloatArray) -> FloatArray:
@@ -218,7 +218,7 @@ def gates_progress(world: World, arc: FloatArray, start_arc: FloatArray) -> Floa
     The first leg runs linearly from the start (0) to checkpoint 0 (1); past it, every leg
     between two checkpoints counts 1; behind the start, legs count back from 0.
     """
-    return _score(world, 1, arc=arc, start_arc=start_arc)[0][1]
+    return _score(world, kernels.SCORE_PROGRESS, arc=arc, start_arc=start_arc)[0][1]
 
 
 def ranks(state: CarState, race_id: NDArray[np.integer] | None = None) -> IntArray:
