@@ -283,7 +283,7 @@ def _track_section(folder: Path, name: str, entry: str, cache: Path,
     track = tracks_lib.load(entry)
     picture = cache / f"track-{name}.png"
     if not picture.is_file():
-        tracks_lib.render_track(track, picture, scale=0.6)
+        tracks_lib.render_track(track, picture, scale=1.0)  # one pixel a unit: labels clear
     parts = [f"<figure>{_img(picture, name)}<figcaption>{_esc(name)}</figcaption></figure>"]
     replay_path = folder / "replays" / f"{name}.npz"
     if report.replays and replay_path.is_file():
