@@ -238,7 +238,7 @@ class Renderer:
 
     def _fit(self, name: str, room: float) -> str:
         """``name``, or where it is wider than ``room`` pixels its start and (longer) end
-        around an ellipsis (``spe…classic-reverse``): the ends tell the pipeline's drivers
+        around an ellipsis (``spec…st-classic``): the ends tell the pipeline's drivers
         apart (``specialist-classic``, ``specialist-chicane``). Remembered per name and room,
         so a frame measures no text twice."""
         key = (name, round(room))

@@ -441,7 +441,7 @@ class CMAES(_Strategy):
         """Sample (once per generation) and return the genomes ``(population, G)`` to evaluate.
 
         The linear algebra here and in :meth:`tell` runs on one BLAS thread: OpenBLAS splits a
-        product of 100 or more genes over its threads in a way that changes the last bits, so
+        product of about 100 genes or more over its threads in a way that changes the last bits, so
         a seed's run would otherwise depend on the machine's core count and BLAS settings.
         """
         if self._pending.shape[0] == 0:
