@@ -150,8 +150,11 @@ def race(args: argparse.Namespace) -> int:
         warning = scoring_warning("race", entrants, names, "gates", "--scoring paper")
         if warning is not None:
             print(warning, file=sys.stderr)
-    r = Race(track, entrants, names, laps=args.laps, steps=args.steps,
-             rng=np.random.default_rng(args.seed), start=args.start, scoring=args.scoring)
+    try:
+        r = Race(track, entrants, names, laps=args.laps, steps=args.steps,
+                 rng=np.random.default_rng(args.seed), start=args.start, scoring=args.scoring)
+    except UserError as err:  # "race: 5 drivers, but ...", said as the command says the rest
+        raise UserError(f"racearena {err}") from None
     for path in (args.record, args.gif):
         if path is not None:
             check_writable(path)
