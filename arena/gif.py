@@ -4,8 +4,9 @@ Pillow's own writer (``Image.save(..., save_all=True)``) keeps every frame until
 long race at a large scale needed gigabytes. :func:`write_gif` streams instead, with Pillow's
 GIF encoder for each frame: one palette for the whole animation (taken from the first frame,
 which holds the track, every car and the panel), each frame cut to the rectangle that changed
-since the one before, and a frame equal to the one before merged into it (its time added).
-At most two frames are held at once.
+since the one before, its pixels that did not change left transparent (the frame before shows
+through, and the runs of one index compress well), and a frame equal to the one before merged
+into it (its time added). At most three frames are held at once.
 """
 
 from __future__ import annotations
@@ -21,8 +22,11 @@ from PIL import GifImagePlugin, Image, ImageChops
 
 from tracks.atomic import write_atomic
 
-#: Palette size of GIFs.
+#: Palette size of GIFs: colours of the pictures, and one more index that stands for "as the
+#: frame before" (:data:`UNCHANGED`).
 GIF_COLOURS = 128
+#: The palette index of a pixel left as the frame before showed it (transparent).
+UNCHANGED = GIF_COLOURS - 1
 
 
 def write_gif(
@@ -51,14 +55,18 @@ def _stream(frames: Iterable[NDArray[np.uint8]], out: IO[bytes], delay: int,
     """Write the whole GIF of ``frames`` into ``out``, each shown ``delay`` ms."""
     palette: Image.Image | None = None
     held: Image.Image | None = None  # the frame to write next, before its delay is known
-    held_box = (0, 0, 0, 0)
+    shown: Image.Image | None = None  # the last frame written: what a viewer shows
     held_delay = 0
     for rgb in frames:
         picture = Image.fromarray(np.ascontiguousarray(rgb), "RGB")
         if palette is None:
-            palette = picture.quantize(colors=GIF_COLOURS, method=Image.Quantize.MEDIANCUT)
-            header, _ = GifImagePlugin.getheader(palette.copy(),
-                                                 info={"loop": 0, "duration": delay})
+            # Quantised to the pictures' colours alone, so that no pixel takes UNCHANGED.
+            palette = picture.quantize(colors=UNCHANGED, method=Image.Quantize.MEDIANCUT)
+            colours = (palette.getpalette() or [])[: 3 * UNCHANGED]
+            table = colours + [0] * (3 * GIF_COLOURS - len(colours))
+            whole = palette.copy()
+            whole.putpalette(table)
+            header, _ = GifImagePlugin.getheader(whole, info={"loop": 0, "duration": delay})
             out.write(b"".join(header))
         elif held is not None and picture.size != held.size:
             raise ValueError(f"{target}: frames of {held.size} and {picture.size} pixels in "
@@ -66,23 +74,34 @@ def _stream(frames: Iterable[NDArray[np.uint8]], out: IO[bytes], delay: int,
         # Each pixel takes its nearest palette colour (the median cut's own picture moves
         # some to their box's mean).
         frame = picture.quantize(palette=palette, dither=Image.Dither.NONE)
-        if held is None:
-            held, held_box, held_delay = frame, (0, 0, *frame.size), delay
-            continue
-        box = ImageChops.subtract_modulo(frame, held).getbbox(alpha_only=False)
-        if box is None:  # the same picture: the one before shows for longer
+        if held is not None and ImageChops.subtract_modulo(frame, held).getbbox(
+                alpha_only=False) is None:  # the same picture: the one before shows longer
             held_delay += delay
             continue
-        _write_frame(out, held, held_box, held_delay)
-        held, held_box, held_delay = frame, box, delay
+        if held is not None:
+            _write_frame(out, held, shown, held_delay)
+            shown = held
+        held, held_delay = frame, delay
     if held is None:
         raise ValueError(f"{target}: a GIF needs at least one frame")
-    _write_frame(out, held, held_box, held_delay)
+    _write_frame(out, held, shown, held_delay)
     out.write(b";")  # the GIF trailer
 
 
-def _write_frame(out: IO[bytes], frame: Image.Image, box: tuple[int, int, int, int],
+def _write_frame(out: IO[bytes], frame: Image.Image, shown: Image.Image | None,
                  delay: int) -> None:
-    """Append one frame, cut to ``box`` (left, top, right, bottom pixels), shown ``delay`` ms."""
-    part = frame if box == (0, 0, *frame.size) else frame.crop(box)
-    out.write(b"".join(GifImagePlugin.getdata(part, offset=box[:2], duration=delay)))
+    """Append one frame, shown ``delay`` ms: whole (the first), else cut to the rectangle
+    where it differs from ``shown``, the frame before, with the pixels equal to that frame's
+    :data:`UNCHANGED`."""
+    if shown is None:
+        out.write(b"".join(GifImagePlugin.getdata(frame, duration=delay)))
+        return
+    box = ImageChops.subtract_modulo(frame, shown).getbbox(alpha_only=False)
+    assert box is not None  # equal frames were merged
+    part = np.array(frame.crop(box))
+    part[part == np.asarray(shown.crop(box))] = UNCHANGED
+    cut = Image.fromarray(part, "P")
+    colours = (frame.getpalette() or [])[: 3 * UNCHANGED]
+    cut.putpalette(colours + [0] * (3 * GIF_COLOURS - len(colours)))
+    out.write(b"".join(GifImagePlugin.getdata(cut, offset=box[:2], duration=delay,
+                                              transparency=UNCHANGED, disposal=1)))

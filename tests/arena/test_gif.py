@@ -94,3 +94,26 @@ def test_memory_does_not_grow_with_the_frames(tmp_path: Path) -> None:
     assert peaks[300] - peaks[30] < 20_000  # KiB
     with Image.open(tmp_path / "300.gif") as gif:
         assert gif.n_frames == 300
+
+
+def test_pixels_that_stay_are_left_transparent(tmp_path: Path) -> None:
+    """Two squares moving at opposite corners of a speckled picture: each frame's changed
+    rectangle is nearly the whole picture, yet only the squares' pixels are written again,
+    so ten frames take less than twice the room of one; every frame reads back as drawn."""
+    rng = np.random.default_rng(3)
+    colours = rng.integers(0, 256, (48, 3), dtype=np.uint8)
+    field = colours[rng.integers(0, 48, (60, 80))]
+    frames = []
+    for k in range(10):
+        f = field.copy()
+        f[2:8, 2 + k : 8 + k] = (255, 0, 0)
+        f[52:58, 70 - k : 76 - k] = (0, 0, 255)
+        frames.append(f)
+    one = write_gif(frames[:1], tmp_path / "one.gif").stat().st_size
+    ten = write_gif(frames, tmp_path / "ten.gif")
+    assert ten.stat().st_size < 2 * one
+    with Image.open(ten) as gif:
+        assert gif.n_frames == 10
+        for k, want in enumerate(frames):
+            gif.seek(k)
+            np.testing.assert_array_equal(np.asarray(gif.convert("RGB")), want)
