@@ -154,7 +154,8 @@ def race(args: argparse.Namespace) -> int:
         r = Race(track, entrants, names, laps=args.laps, steps=args.steps,
                  rng=np.random.default_rng(args.seed), start=args.start, scoring=args.scoring)
     except UserError as err:  # "race: 5 drivers, but ...", said as the command says the rest
-        raise UserError(f"racearena {err}") from None
+        text = str(err)
+        raise UserError(f"racearena {text}" if text.startswith("race: ") else text) from None
     for path in (args.record, args.gif):
         if path is not None:
             check_writable(path)
