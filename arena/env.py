@@ -31,7 +31,8 @@ import numpy as np
 import pettingzoo
 from gymnasium.utils import seeding
 from numpy.typing import NDArray
-from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 import tracks as tracks_lib
 from arena.kernels import MAX_SENSOR_ANGLE, NEUTRAL
@@ -405,8 +406,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
             return np.tile(a, (self.n_cars, 1)), np.tile(r, (self.n_cars, 1))
         unknown = [a for a in spec if a not in self._index]
         if unknown:
-            raise ValueError(f"{where}: unknown agent {unknown[0]!r} (agents are car_0 .. "
-                             f"car_{self.n_cars - 1})")
+            raise ValueError(self._unknown_agent(where, unknown[0]))
         if not fixed_count:
             first = next(iter(spec.values()))
             count = np.asarray(first["angles"]).size if isinstance(first, Mapping) else s
@@ -483,12 +483,30 @@ class RacingEnv(pettingzoo.ParallelEnv):
         self.max_steps = int(value)
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
-        """The observation space of ``agent`` (the same object every call)."""
-        return self.observation_spaces[agent]
+        """The observation space of ``agent`` (the same object every call).
+
+        Raises:
+            ValueError: ``agent`` is not one of :attr:`possible_agents`.
+        """
+        space = self.observation_spaces.get(agent)
+        if space is None:
+            raise ValueError(self._unknown_agent("observation_space", agent))
+        return space
 
     def action_space(self, agent: str) -> gymnasium.spaces.Space[Any]:
-        """The action space of ``agent`` (the same object every call)."""
-        return self.action_spaces[agent]
+        """The action space of ``agent`` (the same object every call).
+
+        Raises:
+            ValueError: ``agent`` is not one of :attr:`possible_agents`.
+        """
+        space = self.action_spaces.get(agent)
+        if space is None:
+            raise ValueError(self._unknown_agent("action_space", agent))
+        return space
+
+    def _unknown_agent(self, where: str, agent: Any) -> str:
+        """The message for an agent name that is not one of :attr:`possible_agents`."""
+        return f"{where}: unknown agent {agent!r} (agents are car_0 .. car_{self.n_cars - 1})"
 
     def reset(
         self, seed: int | None = None, options: Mapping[str, Any] | None = None
@@ -657,7 +675,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
                                      f"not {a!r}")
                 act[i] = a
         except KeyError:
-            raise ValueError(f"actions: unknown agent {agent!r}") from None
+            raise ValueError(self._unknown_agent("actions", agent)) from None
         except (TypeError, ValueError, OverflowError, RuntimeError) as err:
             # RuntimeError: a torch tensor that needs grad (give it .detach())
             raise ValueError(f"actions[{agent!r}]: {err}") from None
@@ -807,8 +825,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
             raise RuntimeError("observation_for: call reset() first")
         i = self._index.get(agent)
         if i is None:
-            raise ValueError(f"observation_for: unknown agent {agent!r} (agents are car_0 .. "
-                             f"car_{self.n_cars - 1})")
+            raise ValueError(self._unknown_agent("observation_for", agent))
         o = self._obs
         return {
             name: np.asarray(getattr(o, name)[i])
@@ -871,7 +888,46 @@ def env(*args: Any, **kwargs: Any) -> Any:
     if kwargs.get("keep_finished_agents"):
         raise ValueError("keep_finished_agents: only the parallel form keeps finished cars "
                          "(the AEC form removes an agent when it finishes); use parallel_env")
-    return parallel_to_aec(parallel_env(*args, **kwargs))
+    return OrderEnforcingWrapper(RacingAEC(parallel_env(*args, **kwargs)))
+
+
+class RacingAEC(parallel_to_aec_wrapper):
+    """PettingZoo's AEC form of a :class:`RacingEnv` (what ``parallel_to_aec`` wraps it in),
+    checking each action at its own agent's turn.
+
+    The plain wrapper keeps the actions of a cycle and hands them to the parallel step at the
+    cycle's last agent, so a bad action would be refused there, in another agent's turn, and
+    then at every later turn, as it stays kept. Here :meth:`step` refuses it at once (as
+    :meth:`RacingEnv.step` would, in one line naming the agent), and keeps nothing.
+    """
+
+    env: RacingEnv
+
+    def step(self, action: Any) -> None:
+        """Take ``action`` for :attr:`agent_selection` (None for an agent that is done).
+
+        Raises:
+            ValueError: an action outside the agent's action space (nothing changes).
+        """
+        agent = self.agent_selection
+        if not (self.terminations[agent] or self.truncations[agent]):
+            self.env._action_array({agent: action})  # its checks alone
+        super().step(action)
+
+    def observe(self, agent: str) -> Any:
+        """``agent``'s observation after the last step.
+
+        Raises:
+            ValueError: an agent with no observation (not one of :attr:`possible_agents`,
+                or removed at an earlier step).
+        """
+        try:
+            return super().observe(agent)
+        except KeyError:
+            if agent in self.env.possible_agents:
+                raise ValueError(f"observe: agent {agent!r} has no observation: it left the "
+                                 f"race at an earlier step") from None
+            raise ValueError(self.env._unknown_agent("observe", agent)) from None
 
 
 def _register() -> None:

@@ -283,7 +283,8 @@ def step(world: World, state: CarState, actions: NDArray[np.generic]) -> CarStat
         out_f, out_i, out_b,
     )
     if bad >= 0:
-        raise ValueError(f"actions: discrete actions must be in 0..{dynamics.N_ACTIONS - 1}")
+        raise ValueError(f"actions[{bad}]: discrete actions must be in "
+                         f"0..{dynamics.N_ACTIONS - 1}, got {int(discrete[bad])}")
     return state_from_rows(state, out_f, out_i, out_b, new_step)
 
 

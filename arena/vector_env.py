@@ -268,6 +268,13 @@ class VectorRacingEnv:
                 raise ValueError(f"actions: expected ({e}, {n}) integers 0..8, got "
                                  f"{a.dtype} of shape {a.shape}")
             act = a.reshape(-1).astype(np.int64)
+            # Every car's, a finished car's too though it coasts (a uint64 beyond int64 comes
+            # out negative, so it is caught too).
+            outside = (act < 0) | (act > 8)
+            if outside.any():
+                race, car = divmod(int(np.argmax(outside)), n)
+                raise ValueError(f"actions[{race}, {car}]: discrete actions must be in 0..8, "
+                                 f"got {a[race, car]}")
         else:
             if a.shape != (e, n, 2) or a.dtype.kind not in "iuf":
                 raise ValueError(f"actions: expected ({e}, {n}, 2) numbers (drive, steer), "
@@ -278,11 +285,6 @@ class VectorRacingEnv:
         assert self._state is not None
         done = self._state.finished
         if done.any():
-            # The core checks the live cars' actions; a finished car's, replaced here, would
-            # pass unseen (a uint64 beyond int64 comes out negative, so it is caught too).
-            if self.actions == "discrete" and ((act[done] < 0) | (act[done] > 8)).any():
-                raise ValueError("actions: discrete actions must be in 0..8 (finished cars' "
-                                 "too, though they coast)")
             act[done] = self._neutral[done]
         return act
 

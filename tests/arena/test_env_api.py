@@ -22,6 +22,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import arena
 import tracks
+from agents.scripted import PurePursuitDriver
 from arena.env import ENV_ID, STATE_FIELDS, RacingEnv
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -56,8 +57,54 @@ def test_parallel_api_in_every_configuration(options: dict) -> None:
 
 
 def test_aec_api() -> None:
-    _quiet(api_test, parallel_to_aec(arena.parallel_env(track="classic", n_cars=4)),
-           num_cycles=100)
+    _quiet(api_test, arena.env(track="classic", n_cars=4), num_cycles=100)
+    # PettingZoo's own wrapper of the parallel form passes too.
+    _quiet(api_test, parallel_to_aec(arena.parallel_env(track="oval", n_cars=2)), num_cycles=50)
+
+
+def test_aec_form_refuses_a_bad_action_in_its_own_turn_and_keeps_nothing() -> None:
+    """The plain wrapper would refuse car_0's bad action in car_1's turn, and again ever after."""
+    aec = arena.env(track="oval", n_cars=2)
+    parallel = arena.parallel_env(track="oval", n_cars=2)
+    aec.reset(seed=0)
+    parallel.reset(seed=0)
+    for bad, shown in ((9, "9"), (-1, "-1"), (1.5, "1.5"), ("7", "'7'"), (None, "None")):
+        with pytest.raises(ValueError, match=rf"^actions\['car_0'\]: .*{shown}"):
+            aec.step(bad)
+        assert aec.agent_selection == "car_0"
+    for actions in ({"car_0": 7, "car_1": 6}, {"car_0": 8, "car_1": 7}):
+        for agent in ("car_0", "car_1"):
+            assert aec.agent_selection == agent
+            aec.step(actions[agent])
+        observations, rewards, *_ = parallel.step(actions)
+        for agent in actions:
+            np.testing.assert_array_equal(aec.observe(agent), observations[agent])
+            assert aec.rewards[agent] == rewards[agent]
+    aec.step(7)  # car_0's turn: accepted
+    with pytest.raises(ValueError, match=r"^actions\['car_1'\]: a discrete action is an "
+                       r"integer 0\.\.8, not array"):
+        aec.step(np.zeros(2))  # car_1's, in a discrete env
+
+
+def test_aec_form_observe_names_the_agent_it_has_no_observation_of() -> None:
+    aec = arena.env(track="oval", n_cars=2, laps=1, max_steps=2000)
+    aec.reset(seed=0)
+    driver = PurePursuitDriver(aec.unwrapped.world)
+    with pytest.raises(ValueError, match=r"^observe: unknown agent 'car_7' \(agents are car_0 "
+                       r"\.\. car_1\)$"):
+        aec.observe("car_7")
+    while len(aec.agents) == 2:
+        actions = driver.act(aec.unwrapped.car_state)
+        agent = aec.agent_selection
+        done = aec.terminations[agent] or aec.truncations[agent]
+        aec.step(None if done else int(actions[int(agent[-1])]))
+    (gone,) = set(aec.possible_agents) - set(aec.agents)
+    (left,) = aec.agents
+    aec.step(7)  # the next step of the car left: the finished one's last observation goes
+    assert aec.agent_selection == left
+    with pytest.raises(ValueError, match=rf"^observe: agent '{gone}' has no observation: it left "
+                       r"the race at an earlier step$"):
+        aec.observe(gone)
 
 
 @pytest.mark.parametrize("track", ["classic", "grand-prix"])
@@ -90,7 +137,7 @@ def test_aec_form_refuses_to_keep_finished_agents() -> None:
 
 def test_render_headless() -> None:
     def make(render_mode=None):
-        return parallel_to_aec(arena.parallel_env(n_cars=2, render_mode=render_mode))
+        return arena.env(n_cars=2, render_mode=render_mode)
 
     render_test(make)
 

@@ -147,6 +147,9 @@ def test_bad_inputs_are_clear_errors(classic):
     state = reset(world, np.random.default_rng(0))
     with pytest.raises(ValueError, match="actions"):
         step(world, state, np.array([7]))
+    with pytest.raises(ValueError, match=r"^actions\[1\]: discrete actions must be in 0\.\.8, "
+                       r"got 9$"):
+        step(world, state, np.array([7, 9]))
     with pytest.raises(ValueError, match="slots"):
         reset(world, np.random.default_rng(0), slots=np.array([0, 9]))
     with pytest.raises(ValueError, match="poses"):

@@ -169,7 +169,9 @@ def test_bad_inputs_are_one_line_errors() -> None:
         (np.zeros((2, 3), np.int64), r"^actions: expected \(2, 2\) integers 0..8, got int64 "
                                      r"of shape \(2, 3\)"),
         (np.zeros((2, 2)), r"^actions: expected \(2, 2\) integers"),
-        (np.full((2, 2), 9), r"^actions: discrete actions must be in 0..8"),
+        (np.full((2, 2), 9), r"^actions\[0, 0\]: discrete actions must be in 0..8, got 9$"),
+        (np.array([[7, 7], [7, -1]]), r"^actions\[1, 1\]: .* got -1$"),  # race 1, car 1
+        (np.array([[7, 7], [2**63 + 5, 7]], np.uint64), rf"^actions\[1, 0\]: .* got {2**63 + 5}$"),
     ):
         with pytest.raises(ValueError, match=message):
             vector.step(bad)
@@ -203,7 +205,9 @@ def test_a_finished_cars_action_is_checked_though_it_coasts() -> None:
         vector.step(driver.act(vector.car_state).reshape(1, 2))
     actions = np.full((1, 2), 99)
     actions[0, ~vector.car_state.finished] = 7
-    with pytest.raises(ValueError, match=r"^actions: discrete actions must be in 0\.\.8"):
+    done = int(np.flatnonzero(vector.car_state.finished)[0])
+    with pytest.raises(ValueError, match=rf"^actions\[0, {done}\]: discrete actions must be in "
+                       r"0\.\.8, got 99$"):
         vector.step(actions)
     parallel = arena.parallel_env(track="oval", n_cars=2, laps=1, keep_finished_agents=True,
                                   max_steps=2000)
