@@ -43,6 +43,7 @@ from tracks.schema import (
     Walls,
     closest,
     describe_value,
+    quoted,
 )
 
 MAX_FILE_BYTES = 1_000_000
@@ -485,7 +486,7 @@ def _fields(doc: Any) -> dict[str, Any]:
         raise TrackError(
             "",
             "name",
-            f"{json.dumps(name[:40])}{'...' if len(name) > 40 else ''} is not a track name "
+            f"{quoted(name[:40])}{'...' if len(name) > 40 else ''} is not a track name "
             f"({len(name)} characters): use lower-case letters, digits, '-' and '_', starting "
             "with a letter or digit (at most 64)",
         )

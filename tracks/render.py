@@ -41,6 +41,9 @@ ARROW_SPACING = 70.0
 """Units along the reference line between race-direction arrows."""
 PNG_COLOURS = 64
 """Palette size of saved PNG pictures."""
+KEY_COLOURS = (WALL, ROAD, EDGE, ARROW, AIM, GATE, FINISH, CAR)
+"""The colours the pictures' key names: every saved PNG's palette holds them exactly, so that
+no picture, however many gates or however much wall it shows, merges two of them."""
 SUPERSAMPLE = 2
 """Pictures are drawn this many times larger, then reduced (smooth edges)."""
 MAX_PICTURE_PIXELS = 40_000_000
@@ -181,15 +184,27 @@ def _draw_checkpoints(
         else:
             draw.line(to_pixels([cp.point, cp.end], s), fill=colour, width=max(2, round(2 * s)))
             at = cp.center
-        draw.text(
-            to_pixels([at], s)[0],
-            label,
-            fill=colour,
-            font=font,
-            anchor="mb",
-            stroke_width=max(1, round(s)),
-            stroke_fill=ROAD,
-        )
+        stroke = max(1, round(s))
+        xy = _inside(draw, to_pixels([at], s)[0], label, font, stroke)
+        draw.text(xy, label, fill=colour, font=font, anchor="mb", stroke_width=stroke,
+                  stroke_fill=ROAD)
+
+
+def _inside(
+    draw: ImageDraw.ImageDraw,
+    xy: tuple[float, float],
+    label: str,
+    font: ImageFont.ImageFont | ImageFont.FreeTypeFont,
+    stroke: int,
+) -> tuple[float, float]:
+    """Where to anchor (middle, bottom) ``label`` near ``xy`` so that all of it lies inside
+    the picture (a label at an edge of the track moves in, not off the picture)."""
+    width, height = draw.im.size
+    left, top, right, bottom = draw.textbbox(xy, label, font=font, anchor="mb",
+                                             stroke_width=stroke)
+    dx = max(0.0, -left) - max(0.0, right - width)
+    dy = max(0.0, -top) - max(0.0, bottom - height)
+    return xy[0] + dx, xy[1] + dy
 
 
 def draw_background(track: Track, scale: float = 2.0) -> Image.Image:
@@ -222,8 +237,19 @@ def draw_background(track: Track, scale: float = 2.0) -> Image.Image:
     return img.resize(size, Image.Resampling.LANCZOS)
 
 
+def title_height(scale: float) -> int:
+    """Pixels of the title band above a :func:`render_track` picture drawn at ``scale``."""
+    _, top, _, bottom = _font(max(9.0, 11 * scale)).getbbox("Hg")
+    return math.ceil(bottom - top) + 2 * _pad(scale)
+
+
+def _pad(scale: float) -> int:
+    return max(2, round(2 * scale))
+
+
 def render_track(track: Track, out: str | Path | None = None, *, scale: float = 2.0) -> Image.Image:
-    """A picture of ``track`` with its name, size and lap length as a title.
+    """A picture of ``track`` with its name, size and lap length as a title, in a band of
+    :func:`title_height` pixels above the track (so that it hides nothing of it).
 
     Args:
         track: the track.
@@ -231,19 +257,27 @@ def render_track(track: Track, out: str | Path | None = None, *, scale: float = 
         scale: pixels per track unit.
 
     Returns:
-        The RGB picture, :func:`picture_size` pixels.
+        The RGB picture: :func:`picture_size` pixels wide, its height and the title's high;
+        the track's (0, 0) at pixel (0, :func:`title_height`).
 
     Raises:
         TrackError: as :func:`draw_background`.
     """
-    img = draw_background(track, scale)
+    track_picture = draw_background(track, scale)
+    band = title_height(scale)
+    img = Image.new("RGB", (track_picture.width, track_picture.height + band), WALL)
+    img.paste(track_picture, (0, band))
     draw = ImageDraw.Draw(img)
-    font = _font(max(9.0, 11 * scale))
-    title = f"{track.name}  {track.size[0]:g} x {track.size[1]:g}  lap {track.lap_length:.0f}"
-    pad = max(2, round(2 * scale))
-    box = draw.textbbox((pad, pad), title, font=font)
-    draw.rectangle((box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad), fill=WALL)
-    draw.text((pad, pad), title, fill=CAR, font=font)
+    pad = _pad(scale)
+    room = img.width - 2 * pad
+    size = max(9.0, 11 * scale)
+    name_size = f"{track.name}  {track.size[0]:g} x {track.size[1]:g}"
+    # In a small picture, smaller letters (to 6 pixels), then without the lap, the size.
+    for title in (f"{name_size}  lap {track.lap_length:.0f}", name_size, track.name):
+        font = _font(min(size, size * room / max(draw.textlength(title, font=_font(size)), 1)))
+        if draw.textlength(title, font=font) <= room:
+            break
+    draw.text((pad, band / 2), title, fill=CAR, font=font, anchor="lm")
     if out is not None:
         save_picture(img, out)
     return img
@@ -259,7 +293,7 @@ def save_picture(img: Image.Image, out: str | Path) -> None:
     """
     png = Path(out).suffix.lower() == ".png"
     if png:
-        img = img.quantize(colors=PNG_COLOURS, method=Image.Quantize.MEDIANCUT)
+        img = _paletted(img)
 
     def fill(tmp: Path) -> None:
         if png:
@@ -270,6 +304,27 @@ def save_picture(img: Image.Image, out: str | Path) -> None:
     write_atomic_path(out, fill, keep_suffix=True)
 
 
+def _paletted(img: Image.Image) -> Image.Image:
+    """``img`` with at most :data:`PNG_COLOURS` colours: :data:`KEY_COLOURS` exactly, and the
+    rest (edges, blends, cars' colours) from a median cut; each pixel takes the nearest."""
+    rgb = img.convert("RGB")
+    cut = rgb.quantize(colors=PNG_COLOURS - len(KEY_COLOURS), method=Image.Quantize.MEDIANCUT)
+    used = np.unique(np.asarray(cut))
+    found = np.asarray(cut.getpalette() or [], dtype=np.int64).reshape(-1, 3)[used]
+    palette = np.vstack([np.asarray(KEY_COLOURS, dtype=np.int64), found])
+    pixels = np.asarray(rgb, dtype=np.int64)
+    packed = (pixels[..., 0] << 16) | (pixels[..., 1] << 8) | pixels[..., 2]
+    colours, inverse = np.unique(packed.ravel(), return_inverse=True)
+    nearest = np.empty(colours.size, dtype=np.uint8)
+    for at in range(0, colours.size, 4096):  # (colours, palette) distances a block at a time
+        c = colours[at:at + 4096, None]
+        rgb_c = np.stack([(c >> 16) & 255, (c >> 8) & 255, c & 255], axis=-1)
+        nearest[at:at + 4096] = ((rgb_c - palette[None]) ** 2).sum(-1).argmin(1)
+    out = Image.frombytes("P", rgb.size, nearest[inverse.ravel()].tobytes())
+    out.putpalette(palette.ravel().tolist())
+    return out
+
+
 __all__ = [
     "MAX_PICTURE_PIXELS",
     "MIN_PICTURE_SIDE",
@@ -278,5 +333,6 @@ __all__ = [
     "picture_size",
     "render_track",
     "save_picture",
+    "title_height",
     "to_pixels",
 ]

@@ -57,6 +57,12 @@ def printable(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
+def quoted(text: str) -> str:
+    """``text`` in double quotes as JSON writes it, letters of any script as they are
+    (``"piñata"``); a text with a character that does not print is written all in escapes."""
+    return json.dumps(text, ensure_ascii=not text.isprintable())
+
+
 def describe_value(value: Any) -> str:
     """What ``value`` read from a file is, for an error message: ``the number 3``, ``the text
     "abc"`` (cut at 30 characters), ``a list of 2``, ``a very large number``..."""
@@ -70,7 +76,7 @@ def describe_value(value: Any) -> str:
         return f"the number {value}" if abs(value) < 10**15 else "a very large number"
     if isinstance(value, str):
         shown = value if len(value) <= 30 else value[:27] + "..."
-        return f"the text {json.dumps(shown)}"
+        return f"the text {quoted(shown)}"
     if isinstance(value, list):
         return f"a list of {len(value)}"
     if isinstance(value, dict):

@@ -14,6 +14,7 @@ import tracks
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 PAGE = (DOCS / "track-format.md").read_text(encoding="utf-8")
+MY_LOOP = next(b for b in re.findall(r"```yaml\n(.*?)```", PAGE, re.S) if "name: my-loop" in b)
 
 
 def test_worked_examples_are_valid_tracks():
@@ -126,6 +127,16 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
          "twice checkpoint_radius (30): a car standing between them would reach both without "
          "moving; give fewer gates (at most 11 at this radius) or lower checkpoint_radius to "
          "at most 29.396"),
+        # a 12-wide corridor round a ring: a car's width fits, not with the skin it keeps
+        ("name: near\nsize: [300, 200]\nwalls:\n  boundary: [[0, 0], [300, 0], [300, 200], "
+         "[0, 200]]\n  obstacles: [[[12, 12], [288, 12], [288, 188], [12, 188]]]\n"
+         "checkpoints: [[150, 6], [294, 100], [150, 194], [[0, 100], [12, 100]]]\n"
+         "start: [[6, 80, 90]]\n",
+         "checkpoints[3]: is too close to a wall to be driven to (a car is 10 wide)"),
+        # the worked example my-loop with more slots than half its lap holds
+        (re.sub(r"slots: \d+", "slots: 27", MY_LOOP),
+         "start.slots: 27 slots make a grid 428 units long, more than half the lap (840 units) "
+         "allows; at most 26 fit"),
         # 4.0 is a whole number (accepted); 4.5 is not
         (text(doc(LINE_DOC, start={"slots": 4.5})),
          "start.slots: expected a whole number, got the number 4.5"),

@@ -11,7 +11,7 @@ from shapely.geometry import Point
 
 import tracks
 from tracks.geometry import car_footprint, drivable_area
-from tracks.render import picture_size
+from tracks.render import picture_size, title_height
 from tracks.schema import StartSlot
 
 NAMES = tracks.names()
@@ -54,7 +54,8 @@ def test_bundled_track_renders(name, tmp_path):
     t = tracks.load(name)
     out = tmp_path / f"{name}.png"
     img = tracks.render_track(t, out, scale=1.0)
-    assert img.size == picture_size(t, 1.0) == (math.ceil(t.size[0]), math.ceil(t.size[1]))
+    assert picture_size(t, 1.0) == (math.ceil(t.size[0]), math.ceil(t.size[1]))
+    assert img.size == (picture_size(t, 1.0)[0], picture_size(t, 1.0)[1] + title_height(1.0))
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

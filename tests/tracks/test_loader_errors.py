@@ -782,6 +782,17 @@ def test_a_long_bad_name_is_shown_cut_with_its_length():
     assert e.reason.startswith(f'"{"x" * 40}"... is not a track name (65 characters)')
 
 
+def test_names_and_texts_in_any_script_are_shown_as_written():
+    e = error_of(doc(WALLS_DOC, name="piñata"))
+    assert e.reason.startswith('"piñata" is not a track name (6 characters)')
+    e = error_of(doc(WALLS_DOC, name="トラック"))
+    assert e.reason.startswith('"トラック" is not a track name (4 characters)')
+    e = error_of(doc(WALLS_DOC, name="a\u202eb"))  # a character that does not print: escapes
+    assert e.reason.startswith('"a\\u202eb" is not a track name')
+    e = error_of(doc(WALLS_DOC, size=[400, "ü"]))
+    assert (e.field, e.reason) == ("size[1]", 'expected a number, got the text "ü"')
+
+
 def test_a_point_just_outside_the_size_is_shown_in_full():
     e = error_of(walls(boundary=[[0, 0], [400, 0], [400, 300], [0, 300.0000000001]]))
     assert e.field == "walls.boundary[3]"

@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from PIL import Image
 
 import tracks
 from tracks import render
@@ -53,8 +54,69 @@ def test_start_grid_and_pole_are_drawn():
 def test_render_track_writes_the_picture(tmp_path):
     out = tmp_path / "t.png"
     img = tracks.render_track(tracks.load("twisty"), out, scale=1.5)
-    assert img.size == (600, 450)
+    assert img.size == (600, 450 + render.title_height(1.5))
     assert out.stat().st_size > 1000
+
+
+def test_the_title_band_lies_above_the_track_and_hides_nothing():
+    t = tracks.load("classic")
+    band = render.title_height(2.0)
+    assert 20 <= band <= 40
+    img = tracks.render_track(t, scale=2.0)
+    np.testing.assert_array_equal(np.asarray(img)[band:], np.asarray(render.draw_background(t)))
+    title = np.asarray(img)[:band]
+    assert (title == render.CAR).all(-1).any()  # the title's letters, on wall colour
+    assert (title == render.WALL).all(-1).mean() > 0.5
+
+
+@pytest.mark.parametrize("scale", [1.0, 4.0])
+def test_a_title_too_wide_for_a_small_picture_is_made_to_fit(scale):
+    # "tiny  80 x 60  lap 183" is wider than 80 pixels in 11-pixel letters.
+    img = np.asarray(tracks.render_track(tracks.parse(TINY), scale=scale))
+    band = img[: render.title_height(scale)]
+    letters = np.flatnonzero((np.abs(band.astype(int) - render.CAR) < 60).all(-1).any(0))
+    assert letters.size and letters.max() < img.shape[1] - 1  # the last letter ends inside
+
+
+TINY = """
+name: tiny
+size: [80, 60]
+walls:
+  boundary: [[0, 0], [80, 0], [80, 60], [0, 60]]
+  obstacles: [[[25, 20], [55, 20], [55, 40], [25, 40]]]
+checkpoints: [[67, 50], [67, 10], [12, 10], [[0, 30], [25, 30]]]
+checkpoint_radius: 8
+start: [[12.5, 45, 90]]
+"""
+
+
+def test_labels_at_the_edges_move_inside_the_picture():
+    # The finish gate's centre lies 12.5 units from the left edge: its label "3 finish",
+    # centred there, would start left of the picture.
+    img = np.asarray(render.draw_background(tracks.parse(TINY), scale=4.0))
+    red = (np.abs(img.astype(int) - render.FINISH) < 40).all(-1)
+    assert red[:, 0].any()  # the gate starts at the wall
+    label_rows = red[: 4 * 28]  # above the gate (y 30, 2 units wide): the label
+    columns = np.flatnonzero(label_rows.any(0))
+    # Centred on the gate, the label would start left of the picture, its red at column 0;
+    # moved in, it starts just inside, its outline (road colour) first.
+    assert 1 <= columns.min() <= 10
+
+
+def test_saved_pngs_keep_every_key_colour_exactly(tmp_path):
+    """A long track with many gates: a median cut of the picture alone merged the finish's red,
+    the gates' orange and the pole's nose into one brown."""
+    t = tracks.generate(seed=1, size=(2000, 400))
+    out = tmp_path / "long.png"
+    img = tracks.render_track(t, out, scale=1.0)
+    with Image.open(out) as saved:
+        assert saved.mode == "P" and len(saved.getpalette()) // 3 <= render.PNG_COLOURS
+        got = np.asarray(saved.convert("RGB"))
+    for colour in (render.WALL, render.ROAD, render.GATE, render.FINISH, render.CAR):
+        assert (got == colour).all(-1).any(), colour
+    # Each pixel takes the nearest palette colour: few move, and not far.
+    error = np.abs(got.astype(int) - np.asarray(img, dtype=int)).max(-1)
+    assert error.mean() < 1 and (error <= 16).mean() > 0.99
 
 
 def test_to_pixels_scales_positions():
@@ -153,7 +215,7 @@ def test_a_picture_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
     monkeypatch.undo()
     tracks.render_track(tracks.load("classic"), out, scale=0.5)
     with Image.open(out) as img:
-        assert img.format == "PNG" and img.size == (200, 150)
+        assert img.format == "PNG" and img.size == (200, 150 + render.title_height(0.5))
     with pytest.raises(ValueError, match="unknown file extension"):
         render.save_picture(Image.new("RGB", (4, 4)), tmp_path / "t.nosuchformat")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.png"]

@@ -16,6 +16,7 @@ from track_docs import WALLS_DOC, doc, text
 
 import tracks
 from tournaments.cli import main
+from tracks.render import title_height
 
 BAD = text(doc(WALLS_DOC, start=[[50, 150, 90], [200, 150, 90]]))
 
@@ -69,7 +70,7 @@ def test_validate_good_and_bad(tmp_path, capsys):
 def test_render_one_and_all(tmp_path, capsys):
     out = tmp_path / "classic.png"
     assert main(["tracks", "render", "classic", "--out", str(out), "--scale", "1"]) == 0
-    assert Image.open(out).size == (400, 300)
+    assert Image.open(out).size == (400, 300 + title_height(1.0))  # the title above the track
     folder = tmp_path / "all"
     assert main(["tracks", "render", "--all", str(folder), "--scale", "0.5"]) == 0
     assert sorted(p.stem for p in folder.glob("*.png")) == list(tracks.names())
@@ -150,7 +151,7 @@ def test_render_refuses_pictures_too_large_or_too_small(tmp_path, capsys):
     ]
     assert not out.exists() and not (tmp_path / "all").exists()
     assert main(["tracks", "render", "classic", "--out", str(out), "--scale", "0.06"]) == 0
-    assert Image.open(out).size == (24, 18)
+    assert Image.open(out).size == (24, 18 + title_height(0.06))
 
 
 def test_render_names_an_empty_track_argument(tmp_path, capsys):
@@ -193,6 +194,14 @@ def test_generate_takes_the_widths_and_control_points_and_names_the_option(capsy
         assert main(["tracks", "generate", "--seed", "5", *options]) == 2
         err = capsys.readouterr().err
         assert err.startswith(f"racearena tracks generate: {line}") and err.count("\n") == 1
+
+
+def test_generate_refuses_force_without_out(capsys):
+    assert main(["tracks", "generate", "--seed", "2", "--force"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err == ("racearena tracks generate: --force replaces an --out file; without "
+                            "--out the track goes to standard output\n")
 
 
 def test_generate_writes_only_yaml_files(tmp_path, capsys):

@@ -238,6 +238,9 @@ def generate(args: argparse.Namespace) -> int:
 
     if args.seed < 0:
         raise UserError(f"racearena tracks generate: --seed must be >= 0, got {args.seed}")
+    if args.force and args.out is None:
+        raise UserError("racearena tracks generate: --force replaces an --out file; without "
+                        "--out the track goes to standard output")
     if args.out is not None and args.out.suffix.lower() not in (".yaml", ".yml"):
         raise UserError(f"racearena tracks generate: --out {args.out}: a track file's name "
                         "ends in .yaml or .yml (such as track.yaml)")
