@@ -220,7 +220,11 @@ def test_a_track_given_twice_is_refused(
                     "racearena evolve: --tracks: 'classic' appears twice; give each track once")
     _one_line_error(capsys, [*argv, "--tracks", "mine.yaml,./mine.yaml", "--out", "b"],
                     "racearena evolve: --tracks: 'mine.yaml' and './mine.yaml' are one file")
-    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    (tmp_path / "r,1.yaml").write_text(tracks.load("oval").to_yaml(), encoding="utf-8")
+    _one_line_error(capsys, [*argv, "--tracks", "r,1.yaml", "--out", "c"],
+                    "racearena evolve: --tracks: 'r,1.yaml' is a file, but --tracks is a list "
+                    "split at commas ('r', '1.yaml'); rename the file without commas")
+    assert not any((tmp_path / out).exists() for out in "abc")
 
 
 def test_a_resumed_run_reads_the_tracks_it_started_on(

@@ -93,6 +93,10 @@ def _track_names(text: str) -> tuple[str, ...]:
     from tracks.library import names_a_file
 
     names = tuple(part.strip() for part in text.split(","))
+    if len(names) > 1 and os.path.isfile(text):
+        raise UserError(f"racearena evolve: --tracks: {text!r} is a file, but --tracks is a "
+                        f"list split at commas ({', '.join(map(repr, names))}); rename the file "
+                        "without commas")
     if not names or any(not n for n in names):
         raise UserError(f"racearena evolve: --tracks: empty track name in {text!r}")
     seen: dict[str, str] = {}
