@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 import shapely
 from shapely import STRtree
-from shapely.geometry import Point
+from shapely.geometry import LineString, Point
+from shapely.geometry.base import BaseGeometry
 
 from tracks.compiled import DRIVE_GAP_ALWAYS, narrow_way
 from tracks.schema import Track
@@ -26,6 +27,9 @@ RETRACE_SEPARATION = 60.0
 #: A gate end farther inside the drivable area than this (units), and than a quarter of the
 #: gate's length, does not reach a wall (one ending near a wall's corner does).
 GATE_REACH = 2.0
+#: A gate whose line meets the walls this many times farther apart than the line across it
+#: (through its middle) runs along the way, not across it.
+GATE_ALONG_RATIO = 2.0
 #: Aim points with a smaller radius (units) are rarely passed close enough to count.
 SMALL_RADIUS = 2.0
 
@@ -83,13 +87,37 @@ def _retrace(track: Track) -> str | None:
             f"line (under {DRIVE_GAP_ALWAYS:g} units), or are the checkpoints out of order?")
 
 
+def _chord(area: BaseGeometry, centre: np.ndarray, direction: np.ndarray, reach: float) -> float:
+    """Length (units) of the straight piece of the drivable ``area`` through ``centre`` along
+    ``direction`` (a unit vector): from wall to wall."""
+    line = LineString([centre - direction * reach, centre + direction * reach])
+    pieces = line.intersection(area)
+    parts = getattr(pieces, "geoms", [pieces])
+    at = Point(centre)
+    return max((float(p.length) for p in parts if p.distance(at) < 1e-6), default=0.0)
+
+
 def _short_gates(track: Track) -> list[str]:
-    """Gates with an end inside the drivable area, short of the walls."""
+    """Gates that run along the race instead of across it, and gates with an end inside the
+    drivable area, short of the walls."""
     area = track.drivable_area()
     edge = area.boundary
+    reach = 2.0 * float(np.hypot(*track.size))
     out = []
     for i, cp in enumerate(track.checkpoints):
         if cp.end is None:
+            continue
+        gate = np.subtract(cp.end, cp.point, dtype=float)
+        gate /= max(float(np.hypot(*gate)), 1e-12)
+        centre = np.asarray(cp.center, dtype=float)
+        along = _chord(area, centre, gate, reach)
+        across = _chord(area, centre, np.array([-gate[1], gate[0]]), reach)
+        if along > GATE_ALONG_RATIO * across:
+            out.append(
+                f"checkpoints[{i}]: the gate runs along the way, not across it: from wall to "
+                f"wall its line is {along:.0f} units long here, the line across it "
+                f"{across:.0f}; a gate reaches across the track"
+            )
             continue
         slack = max(GATE_REACH, 0.25 * float(np.hypot(cp.end[0] - cp.point[0],
                                                       cp.end[1] - cp.point[1])))

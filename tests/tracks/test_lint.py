@@ -70,15 +70,26 @@ def test_checkpoints_out_of_order():
 def test_a_gate_short_of_the_walls():
     across = "[[40, 40], [[220, 150], [300, 150]], [260, 260], [40, 260]]"
     assert tracks.lint(ring(across)) == []
-    along = "[[40, 40], [[250, 100], [250, 200]], [260, 260], [40, 260]]"
-    assert tracks.lint(ring(along)) == [
-        "checkpoints[1][0]: the gate's end (250, 100) stops 30 units short of a wall; a gate "
+    stub = "[[40, 40], [[250, 150], [270, 150]], [260, 260], [40, 260]]"
+    assert tracks.lint(ring(stub)) == [
+        "checkpoints[1][0]: the gate's end (250, 150) stops 30 units short of a wall; a gate "
         "reaches across the track (progress is measured along the race line, so it counts "
         "across the whole width all the same)"
     ]
-    stub = "[[40, 40], [[250, 150], [270, 150]], [260, 260], [40, 260]]"
-    (warning,) = tracks.lint(ring(stub))
-    assert warning.startswith("checkpoints[1][0]: the gate's end (250, 150) stops 30 units")
+    slanted = "[[40, 40], [[230, 130], [290, 170]], [260, 260], [40, 260]]"
+    assert tracks.lint(ring(slanted)) == []  # 34 degrees off across, from wall to wall
+
+
+def test_a_gate_along_the_way_instead_of_across_it():
+    """Named as such, not as a gate whose ends stop short of the walls beside it."""
+    along = "[[40, 40], [[250, 100], [250, 200]], [260, 260], [40, 260]]"  # down the corridor
+    assert tracks.lint(ring(along)) == [
+        "checkpoints[1]: the gate runs along the way, not across it: from wall to wall its "
+        "line is 300 units long here, the line across it 80; a gate reaches across the track"
+    ]
+    finish_along = "[[40, 40], [260, 40], [260, 260], [[40, 120], [40, 150]]]"
+    (warning,) = tracks.lint(ring(finish_along))
+    assert warning.startswith("checkpoints[3]: the gate runs along the way")
 
 
 def test_an_aim_point_radius_too_small_to_pass_within():
