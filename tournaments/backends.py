@@ -31,7 +31,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Literal, TypeVar
 
 from agents.base import Controller
-from tournaments.errors import UserError
+from tournaments.errors import UserError, WorkerLost
 from tournaments.evaluate import Device, EvalTask, Fitness, run_task
 from tournaments.workers import single_thread, start_worker
 
@@ -42,6 +42,8 @@ INTERRUPT_GRACE = 0.5
 """Seconds a process pool that lost a worker waits before reporting it: Ctrl-C reaches every
 process of the terminal's group, and the worker it ends may go before the main process hears
 it, which should then report the interrupt, not a lost worker."""
+WORKER_STOP_SECONDS = 5.0
+"""Most seconds to wait for each stopped worker process to end."""
 
 MAX_JOBS = 1024
 """The most workers ``--jobs`` asks for (of a local pool, or CPUs of a local Ray instance)."""
@@ -91,7 +93,7 @@ class Backend:
     def __enter__(self) -> Backend:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
         self.close()
 
 
@@ -180,8 +182,8 @@ class ProcessBackend(Backend):
                     pool.shutdown(wait=False, cancel_futures=True)
                     self._pool = None  # a broken pool takes no more work; the next starts anew
                     time.sleep(INTERRUPT_GRACE)  # a Ctrl-C on its way is raised here
-                    raise UserError(f"{self._option}: a worker process ended before its "
-                                    "task did (killed, or out of memory?)") from None
+                    raise WorkerLost(f"{self._option}: a worker process ended before its "
+                                     "task did (killed, or out of memory?)") from None
                 yield index[future], result
         finally:
             for future in futures:  # a no-op for the finished; frees the pool when left early
@@ -191,6 +193,29 @@ class ProcessBackend(Backend):
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        """Leaving on an exception (Ctrl-C, SIGTERM, an error), stop the workers at once:
+        waiting for them would wait for their tasks (a reproduction's whole runs), and a
+        SIGTERM or Ctrl-C sent to this process alone does not reach them."""
+        if exc_type is not None:
+            self.stop_workers()
+        self.close()
+
+    def stop_workers(self) -> None:
+        """End the pool's worker processes (SIGTERM) with their tasks unfinished, and the
+        pool with them (a task's results are its return value and the files it wrote
+        atomically, which a stopped worker leaves whole or unwritten)."""
+        if self._pool is None:
+            return
+        processes = list((getattr(self._pool, "_processes", None) or {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            if process.is_alive():
+                process.terminate()
+        for process in processes:
+            process.join(timeout=WORKER_STOP_SECONDS)
+        self._pool = None
 
 
 def _ray_call(fn: Callable[[T], R], task: T) -> R:

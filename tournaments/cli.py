@@ -19,11 +19,13 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from tournaments.errors import (
+    EXIT_HUNG_UP,
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_TERMINATED,
     EXIT_USAGE,
     UserError,
+    WorkerLost,
 )
 
 COMMANDS = (
@@ -101,33 +103,54 @@ class Terminated(KeyboardInterrupt):
     workers shut down, no half-written file) whichever signal stopped it."""
 
 
+class HungUp(Terminated):
+    """SIGHUP (the terminal closed), stopping a run as SIGTERM does."""
+
+
 def _terminate(signum: int, frame: object) -> NoReturn:
-    raise Terminated
+    raise HungUp if signum == signal.SIGHUP else Terminated
+
+
+def _catch_stops() -> list[tuple[int, object]]:
+    """Raise SIGTERM and SIGHUP as :class:`Terminated` (SIGHUP only where nothing, such as
+    ``nohup``, set its handling already); returns each signal's previous handling."""
+    previous: list[tuple[int, object]] = [(signal.SIGTERM, signal.signal(signal.SIGTERM,
+                                                                          _terminate))]
+    hang_up = getattr(signal, "SIGHUP", None)  # none on Windows
+    if hang_up is not None and signal.getsignal(hang_up) == signal.SIG_DFL:
+        previous.append((hang_up, signal.signal(hang_up, _terminate)))
+    return previous
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``racearena`` with ``argv`` (default: the process's arguments); returns the exit
     status (130 after Ctrl-C, at any moment: the commands' imports take seconds; 143 after
-    SIGTERM, which stops a run the same way)."""
+    SIGTERM and 129 after SIGHUP, which stop a run the same way)."""
     from tournaments.commands import forget_resumable
 
     _escape_unprintable_output()
     forget_resumable()
     on_main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate) if on_main_thread else None
+    previous = _catch_stops() if on_main_thread else []
     try:
         return _run(argv)
     except KeyboardInterrupt as stop:
         from tournaments.commands import resume_hint
 
         hint = resume_hint()
-        what = "terminated" if isinstance(stop, Terminated) else "interrupted"
-        print(f"racearena: {what}" + (f"; continue with: {hint}" if hint else ""),
-              file=sys.stderr)
+        what = ("hung up" if isinstance(stop, HungUp)
+                else "terminated" if isinstance(stop, Terminated) else "interrupted")
+        try:
+            print(f"racearena: {what}" + (f"; continue with: {hint}" if hint else ""),
+                  file=sys.stderr)
+        except OSError:  # the terminal is gone
+            pass
+        if isinstance(stop, HungUp):
+            return EXIT_HUNG_UP
         return EXIT_TERMINATED if isinstance(stop, Terminated) else EXIT_INTERRUPTED
     finally:
-        if on_main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handling in previous:
+            signal.signal(signum, handling)  # type: ignore[arg-type]
 
 
 def _run(argv: Sequence[str] | None) -> int:
@@ -140,7 +163,13 @@ def _run(argv: Sequence[str] | None) -> int:
     try:
         status: int = args.func(args)
     except _user_errors() as e:
-        print(_one_line(str(e)) or type(e).__name__, file=sys.stderr)
+        line = _one_line(str(e)) or type(e).__name__
+        if isinstance(e, WorkerLost):
+            from tournaments.commands import resume_hint
+
+            hint = resume_hint()
+            line += f"; continue with: {hint}" if hint else ""
+        print(line, file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:  # e.g. `racearena tracks list | head`
         _silence_closed_streams()

@@ -9,6 +9,8 @@ EXIT_INTERRUPTED = 130
 """Ctrl-C (128 + SIGINT, as shells report it)."""
 EXIT_TERMINATED = 143
 """SIGTERM (128 + 15): ``kill``, a job scheduler's time limit, a container stopping."""
+EXIT_HUNG_UP = 129
+"""SIGHUP (128 + 1): the terminal or the ssh session closed."""
 
 
 class UserError(Exception):
@@ -17,3 +19,8 @@ class UserError(Exception):
     ``str(e)`` is the one line the command prints; library code raises it (or a subclass, or
     :class:`tracks.TrackError`) for anything the user can fix.
     """
+
+
+class WorkerLost(UserError):
+    """A worker process ended before its task did (killed, or out of memory): the run stops
+    as after Ctrl-C, and the line says how to continue it."""

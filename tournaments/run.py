@@ -738,8 +738,8 @@ def _finish(
         "car_steps_per_second": run.car_steps / wall if wall > 0 else math.inf,
         "device": device,
         "racearena": package_version(),
-        "best_driver": str(folder / BEST),
-        "history": str(folder / HISTORY),
+        "best_driver": BEST,  # names in the run's folder, wherever it was run from
+        "history": HISTORY,
     }
     if config.algorithm == "cmaes":
         summary["sigma0"] = config.sigma0

@@ -256,6 +256,29 @@ except KeyboardInterrupt:  # from the moment the test may send it
 """
 
 
+def test_leaving_on_an_exception_stops_the_workers_in_their_tasks():
+    """A SIGTERM or Ctrl-C sent to the main process alone (``kill PID``) does not reach the
+    workers: leaving the backend on it stops them, instead of waiting for their tasks (a
+    reproduction's whole runs; here 20 s sleeps)."""
+    import multiprocessing
+
+    backend = ProcessBackend(jobs=2)
+    before = set(multiprocessing.active_children())
+    with pytest.raises(KeyboardInterrupt), backend:
+        pool = backend._executor()
+        futures = [pool.submit(time.sleep, 20) for _ in range(3)]
+        while len(set(multiprocessing.active_children()) - before) < 2:
+            time.sleep(0.05)
+        workers = list(set(multiprocessing.active_children()) - before)
+        while not any(f.running() for f in futures):
+            time.sleep(0.05)
+        raise KeyboardInterrupt
+    assert not any(p.is_alive() for p in workers)
+    assert not any(f.done() and not f.cancelled() and f.exception(timeout=0) is None
+                   for f in futures)  # no task ran to its end
+    assert backend.map(abs, [-2]) == [2]  # a new pool, should the backend be used again
+
+
 def _interrupt_myself(_: object) -> None:
     os.kill(os.getpid(), signal.SIGINT)  # as a Ctrl-C that reaches this worker alone
     time.sleep(60)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -327,6 +328,68 @@ def test_ctrl_c_says_how_to_continue(capsys: pytest.CaptureFixture[str], tmp_pat
         assert err == f"racearena: interrupted; continue with: racearena evolve --resume '{out}'"
     else:
         assert err == "racearena: interrupted"
+
+
+@pytest.mark.parametrize(("stop", "status", "what"), [
+    ("Terminated", 143, "terminated"), ("HungUp", 129, "hung up")])
+def test_sigterm_and_sighup_say_how_to_continue_a_folder_named_like_an_option(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    stop: str, status: int, what: str,
+) -> None:
+    import tournaments.cli as cli
+    import tournaments.run as run_module
+
+    def stopped(config, folder, **_):
+        (Path(folder) / run_module.CHECKPOINT).write_bytes(b"")
+        raise getattr(cli, stop)
+
+    monkeypatch.setattr(run_module, "evolve", stopped)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "-run").mkdir()
+    argv = ["evolve", "--controller", "sensor", "--tracks", "classic", "--out=-run", *TINY]
+    assert main(argv) == status
+    err = capsys.readouterr().err.splitlines()[-1]
+    assert err == f"racearena: {what}; continue with: racearena evolve --resume ./-run"
+
+
+def test_a_lost_worker_says_how_to_continue(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    import tournaments.run as run_module
+    from tournaments.errors import WorkerLost
+
+    def lost(config, folder, **_):
+        (Path(folder) / run_module.CHECKPOINT).write_bytes(b"")
+        raise WorkerLost("--backend process: a worker process ended before its task did")
+
+    monkeypatch.setattr(run_module, "evolve", lost)
+    out = tmp_path / "run"
+    out.mkdir()
+    argv = ["evolve", "--controller", "sensor", "--tracks", "classic", "--out", str(out), *TINY]
+    assert main(argv) == 2
+    assert capsys.readouterr().err == (
+        "--backend process: a worker process ended before its task did; continue with: "
+        f"racearena evolve --resume {out}\n")
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="no SIGHUP")
+def test_sighup_is_caught_only_where_nothing_set_its_handling(monkeypatch) -> None:
+    import tournaments.cli as cli
+
+    seen = {}
+
+    def run(argv):
+        seen["hup"] = signal.getsignal(signal.SIGHUP)
+        return 0
+
+    monkeypatch.setattr(cli, "_run", run)
+    for before in (signal.SIG_IGN, signal.SIG_DFL):  # as nohup leaves it, and as a shell does
+        previous = signal.signal(signal.SIGHUP, before)
+        try:
+            assert cli.main([]) == 0
+            assert (seen["hup"] is before) == (before is signal.SIG_IGN)
+            assert signal.getsignal(signal.SIGHUP) is before  # put back
+        finally:
+            signal.signal(signal.SIGHUP, previous)
 
 
 @pytest.fixture

@@ -7,6 +7,7 @@ import dataclasses
 import importlib.metadata
 import json
 import re
+import shlex
 import shutil
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -444,7 +445,12 @@ def test_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     assert code == 0, err
     code, stdout, err = _cli(["tournament", "--resume", str(out), "--backend", "serial",
                               "--stop-after", "specialists", "--quiet"], capsys)
-    assert code == 0 and "stopped after specialists" in stdout
+    again = f"racearena tournament --resume {shlex.quote(str(out))}"
+    assert code == 0 and stdout.endswith(f"stopped after specialists; continue with: {again}\n")
+    code, stdout, err = _cli(["tournament", "--resume", str(out), "--backend", "process",
+                              "--jobs", "1", "--stop-after", "specialists", "--quiet"], capsys)
+    assert code == 0, err
+    assert stdout.endswith(f"{again} --backend process --jobs 1\n")  # where it ran, again
     (tmp_path / "bad.yaml").write_text("generalist: {population: 1}\n")
     code, _, err = _cli(["tournament", str(tmp_path / "bad.yaml"), "--out",
                          str(tmp_path / "b")], capsys)

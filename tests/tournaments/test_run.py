@@ -157,7 +157,9 @@ def test_tiny_evolve_improves_and_writes_every_output(tmp_path: Path) -> None:
     with open(tmp_path / "history.csv", newline="") as f:
         assert tuple(next(csv.reader(f))) == HISTORY_COLUMNS
 
-    driver = agents.load_driver(tmp_path / "best.json")
+    # The files by their names in the run folder: the summary is the same wherever it ran.
+    assert (summary["best_driver"], summary["history"]) == ("best.json", "history.csv")
+    driver = agents.load_driver(tmp_path / summary["best_driver"])
     assert driver.kind == "sensor"
     assert driver.meta["tracks"] == ["classic"] and driver.meta["regime"] == "fixed"
     assert driver.meta["fitness"] == summary["best_fitness"]

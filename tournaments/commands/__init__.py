@@ -115,5 +115,7 @@ def resume_hint() -> str | None:
 
 
 def quoted(path: Path) -> str:
-    """``path`` as a shell reads it back."""
-    return shlex.quote(str(path))
+    """``path`` as a shell, then the command's options, read it back (``./-run`` for a name
+    that starts with '-', which would read as an option)."""
+    text = str(path)
+    return shlex.quote(f"./{text}" if text.startswith("-") else text)

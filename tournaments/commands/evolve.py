@@ -422,9 +422,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
+        best = folder / summary["best_driver"]
         print(
             f"{folder}: best fitness {summary['best_fitness']:.2f} after "
             f"{summary['generations']} generations ({summary['wall_seconds']:.1f} s, "
-            f"{summary['car_steps_per_second']:.0f} car-steps/s); driver {summary['best_driver']}"
+            f"{summary['car_steps_per_second']:.0f} car-steps/s); driver {best}"
         )
     return 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import time
 from pathlib import Path
 from typing import Any
@@ -127,7 +128,12 @@ def run(args: argparse.Namespace) -> int:
         named = (folder / CONFIG_FILE if args.resume is not None else
                  source if source is not None else "default.yaml")
         _check_cuda(cfg, str(named))
-    resumable(f"racearena tournament --resume {quoted(folder)}", folder / CONFIG_FILE)
+    # Where the work ran is not kept with the tournament: the hint gives it again.
+    runs_on = "".join(f" {option} {shlex.quote(str(value))}" for option, value in (
+        ("--backend", None if args.backend == "serial" else args.backend),
+        ("--address", args.address), ("--jobs", args.jobs)) if value is not None)
+    again = f"racearena tournament --resume {quoted(folder)}{runs_on}"
+    resumable(again, folder / CONFIG_FILE)
     begun = time.perf_counter()
     try:
         with backend:
@@ -151,5 +157,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"{folder}: tournament done: {summary['wall_seconds']:.0f} s of computing in "
               f"all, {now:.0f} s this run ({summary['backend']}, {where}); see "
               f"{folder / 'report.html'}" if args.stop_after is None else
-              f"{folder}: stopped after {args.stop_after}")
+              f"{folder}: stopped after {args.stop_after}; continue with: {again}")
     return 0
