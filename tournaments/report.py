@@ -9,7 +9,7 @@ picture, the qualifying order and a race.
 
 The page is built from the tournament's folder alone (``config.json``, ``evaluation.json``,
 ``standings.json``, ``races/``, ``replays/``, the evolution histories), so it can be rebuilt
-at any time with :func:`write_report`. Pictures are cached next to it in ``plots/``.
+at any time with :func:`write_report`. Its pictures are written next to it in ``plots/``.
 """
 
 from __future__ import annotations
@@ -281,9 +281,8 @@ def _track_section(folder: Path, name: str, entry: str, cache: Path,
                    report: config_lib.ReportConfig
                    ) -> str:
     track = tracks_lib.load(entry)
-    picture = cache / f"track-{name}.png"
-    if not picture.is_file():
-        tracks_lib.render_track(track, picture, scale=1.0)  # one pixel a unit: labels clear
+    picture = cache / f"track-{name}.png"  # drawn again each time: a tenth of a second
+    tracks_lib.render_track(track, picture, scale=1.0)  # one pixel a unit: labels clear
     parts = [f"<figure>{_img(picture, name)}<figcaption>{_esc(name)}</figcaption></figure>"]
     replay_path = folder / "replays" / f"{name}.npz"
     if report.replays and replay_path.is_file():

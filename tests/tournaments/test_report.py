@@ -145,6 +145,10 @@ def test_the_report_names_tracks_whose_starts_are_all_the_pole(folder: Path, tmp
 def test_the_report_can_be_rebuilt_and_copes_with_missing_stages(folder: Path, tmp_path: Path):
     before = write_report(folder).read_bytes()
     assert write_report(folder).read_bytes() == before
+    picture = next((folder / "plots").glob("track-*.png"))
+    whole = picture.read_bytes()
+    picture.write_bytes(whole[:3000])  # a damaged picture is drawn again, not embedded
+    assert write_report(folder).read_bytes() == before and picture.read_bytes() == whole
     partial = tmp_path / "partial"
     run_tournament(C.parse(TINY, "t.yaml"), partial, progress=False, stop_after="evaluation")
     page = write_report(partial).read_text(encoding="utf-8")
