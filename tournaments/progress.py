@@ -54,21 +54,31 @@ class ProgressBar:
         self._open = False
         self._gone = False  # the reader left: draw nothing more
         self._started = time.perf_counter()
+        self._first: tuple[int, float] | None = None  # (done, when) at the first update
 
     def line(self, done: int, **figures: float) -> str:
-        """The text of the bar after ``done`` units, with ``figures`` as ``name value``."""
+        """The text of the bar after ``done`` units, with ``figures`` as ``name value``, the
+        seconds since it began and, once the work has gone on since the first update (a
+        resumed run begins part done; the first unit often compiles), the seconds left at
+        the rate since then."""
         fraction = min(max(done / self.total, 0.0), 1.0)
         filled = round(fraction * self.width)
         bar = "#" * filled + "-" * (self.width - filled)
         parts = [f"{self.label} " if self.label else "", f"[{bar}] {done}/{self.total}"]
         parts += [f"  {name} {value:.2f}" for name, value in figures.items()]
-        parts.append(f"  {time.perf_counter() - self._started:.0f}s")
+        now = time.perf_counter()
+        parts.append(f"  {now - self._started:.0f}s")
+        if self._first is not None and self._first[0] < done < self.total:
+            rate = (done - self._first[0]) / max(now - self._first[1], 1e-9)
+            parts.append(f" (about {(self.total - done) / rate:.0f}s left)")
         return "".join(parts)
 
     def update(self, done: int, **figures: float) -> None:
         """Show that ``done`` units are finished, with figures such as ``best=`` and ``mean=``."""
         if self._gone:
             return
+        if self._first is None:
+            self._first = (done, time.perf_counter())
         text = self.line(done, **figures)
         now = time.perf_counter()
         if self._tty:

@@ -29,10 +29,29 @@ def test_a_bar_draws_lines_then_stops_quietly_when_its_reader_goes() -> None:
     bar = ProgressBar(4, label="run", stream=out, log_interval=0.0)
     bar.update(2, best=1.5)
     assert out.getvalue().startswith("run [############------------] 2/4  best 1.50")
+    assert "left" not in out.getvalue()  # nothing yet to measure a rate over
     gone = ProgressBar(4, stream=_ClosedPipe(), log_interval=0.0)
     for done in range(1, 5):
         gone.update(done)  # no BrokenPipeError: the work goes on
     gone.close()
+
+
+def test_a_bar_says_how_long_is_left_at_the_rate_since_its_first_update(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import tournaments.progress as progress
+
+    clock = iter([0.0, 100.0, 102.0, 102.0, 106.0, 106.0, 110.0, 110.0])
+    monkeypatch.setattr(progress.time, "perf_counter", lambda: next(clock))
+    out = io.StringIO()
+    bar = ProgressBar(600, stream=out, log_interval=0.0)  # made at 0 s
+    bar.update(500)  # resumed at 500 of 600, at 100 s: no rate yet
+    bar.update(502)  # 2 more in 6 s: 98 left at 3 s each
+    bar.update(600)  # done: nothing left to say
+    lines = out.getvalue().splitlines()
+    assert lines[0].endswith("500/600  102s")
+    assert lines[1].endswith("502/600  106s (about 294s left)")
+    assert lines[2].endswith("600/600  110s")
 
 
 def test_the_log_falls_silent_when_stderr_closes(monkeypatch: pytest.MonkeyPatch) -> None:
