@@ -488,9 +488,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
         Raises:
             ValueError: ``agent`` is not one of :attr:`possible_agents`.
         """
-        space = self.observation_spaces.get(agent)
-        if space is None:
-            raise ValueError(self._unknown_agent("observation_space", agent))
+        space: gymnasium.spaces.Box = self._space(self.observation_spaces, agent,
+                                                   "observation_space")
         return space
 
     def action_space(self, agent: str) -> gymnasium.spaces.Space[Any]:
@@ -499,9 +498,13 @@ class RacingEnv(pettingzoo.ParallelEnv):
         Raises:
             ValueError: ``agent`` is not one of :attr:`possible_agents`.
         """
-        space = self.action_spaces.get(agent)
+        return self._space(self.action_spaces, agent, "action_space")
+
+    def _space(self, spaces: Mapping[str, Any], agent: str, where: str) -> Any:
+        """``spaces[agent]``; a one-line error naming ``where`` for an unknown agent."""
+        space = spaces.get(agent)
         if space is None:
-            raise ValueError(self._unknown_agent("action_space", agent))
+            raise ValueError(self._unknown_agent(where, agent))
         return space
 
     def _unknown_agent(self, where: str, agent: Any) -> str:
