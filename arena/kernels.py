@@ -1116,8 +1116,9 @@ def move_jams(
     step form a group, which shares its momentum (a perfectly inelastic collision: momentum is kept,
     kinetic energy falls) and moves from its start poses by its mean displacement, less what
     of either points into the walls its cars were pressed against, so a jam slides along a
-    wall. If that overlaps anything, the move is halved ``JAM_BISECTIONS`` times to the
-    longest one that does not; with none, the group stays at its start poses.
+    wall. If that overlaps anything, the move of the race's jams is halved ``JAM_BISECTIONS``
+    times to the longest one that does not; with none, they stay at their start poses. Each
+    race does so on its own, so the races of one batch never change one another.
 
     Args: as for :func:`resolve_cars`; ``n_cars``: K, the most cars that can go back.
     """
@@ -1186,19 +1187,44 @@ def move_jams(
     for m in range(n_jam):
         vx[jam[m]] = gvx[group[m]]
         vy[jam[m]] = gvy[group[m]]
-    args = (kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
-            pairs, x0, y0, h, vx, vy, om, x, y, cos_h, sin_h, over, jam, n_jam, group, gdx,
-            gdy)
-    if place_jams(*args, 1.0):
-        return
-    lo, hi = 0.0, 1.0
-    for _ in range(int(kt[JAM_BISECTIONS])):
-        t = 0.5 * (lo + hi)
-        if place_jams(*args, t):
-            lo = t
-        else:
-            hi = t
-    place_jams(*args, lo)
+    # Each race finds its jams' move on its own: races never touch one another, so a jam
+    # blocked in one race must not shorten another race's. A race is a connected set of
+    # ``pairs`` (every two cars of a race are a pair); with one race this is one search.
+    race = np.arange(x.shape[0])
+    for q in range(pairs.shape[0]):
+        join(race, pairs[q, 0], pairs[q, 1])
+    placed = np.zeros(n_jam, np.bool_)
+    race_jam = np.empty(n_jam, np.int64)
+    race_group = np.empty(n_jam, np.int64)
+    race_pairs = np.empty_like(pairs)
+    for first in range(n_jam):
+        if placed[first]:
+            continue
+        r = find_root(race, jam[first])
+        k = 0
+        for m in range(first, n_jam):
+            if not placed[m] and find_root(race, jam[m]) == r:
+                placed[m] = True
+                race_jam[k], race_group[k] = jam[m], group[m]
+                k += 1
+        n_pairs = 0
+        for q in range(pairs.shape[0]):
+            if find_root(race, pairs[q, 0]) == r:
+                race_pairs[n_pairs, 0], race_pairs[n_pairs, 1] = pairs[q, 0], pairs[q, 1]
+                n_pairs += 1
+        args = (kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+                race_pairs[:n_pairs], x0, y0, h, vx, vy, om, x, y, cos_h, sin_h, over, race_jam,
+                k, race_group, gdx, gdy)
+        if place_jams(*args, 1.0):
+            continue
+        lo, hi = 0.0, 1.0
+        for _ in range(int(kt[JAM_BISECTIONS])):
+            t = 0.5 * (lo + hi)
+            if place_jams(*args, t):
+                lo = t
+            else:
+                hi = t
+        place_jams(*args, lo)
 
 
 @numba.njit(cache=True)

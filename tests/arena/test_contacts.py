@@ -299,6 +299,31 @@ def test_a_jam_left_after_the_passes_moves_on_as_one_body(open_box):
     assert kinetic_energy(out.vx, out.vy, out.omega, CAR.mass, CAR.inertia) <= e0 + 1e-9
 
 
+def test_a_jam_in_one_race_leaves_the_jams_of_the_other_races_of_the_batch_alone(open_box):
+    # Race 0 is the chain above, whose jam moves only as far as its front car lets it; race
+    # 1 jams all three of its cars, free to move on by their mean displacement (4.33). Once
+    # one shared search halved both moves, and race 1's cars moved 3.61 in the batch.
+    car = CarParams(car_contact_iterations=1)
+
+    def resolved(race_id, x0, y0, vx):
+        world = make_world(open_box, race_id=race_id, params=SimParams(car=car, collisions=True))
+        h0, zero = np.zeros(len(x0)), np.zeros(len(x0))
+        return resolve(world, (x0, y0, h0), x0 + vx, y0, h0, vx, zero, zero, zero, zero)
+
+    chain = np.array([500.0, 521.0, 542.0])
+    blocked, free = np.array([6.0, 4.0, 2.0]), np.array([6.0, 4.0, 3.0])
+    batch = resolved(np.repeat([0, 1], 3), np.r_[chain, chain], np.repeat([500.0, 700.0], 3),
+                     np.r_[blocked, free])
+    alone = [resolved(np.zeros(3, int), chain, np.full(3, y), v)
+             for y, v in ((500.0, blocked), (700.0, free))]
+    np.testing.assert_allclose(alone[1].x - chain, 13 / 3, rtol=1e-12)  # moved on in full
+    assert alone[0].x[0] - chain[0] < 13 / 3  # cut short
+    for field in ("x", "y", "heading", "vx", "vy", "omega"):
+        got = getattr(batch, field)
+        np.testing.assert_array_equal(got[:3], getattr(alone[0], field))
+        np.testing.assert_array_equal(got[3:], getattr(alone[1], field))
+
+
 def test_scripted_cars_in_a_crowded_race_all_finish():
     # Eight pure-pursuit cars on one line of `esses` push into each other all race long;
     # every one finishes its lap (under the old last resort, five froze in a jam for good).
