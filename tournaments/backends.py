@@ -215,6 +215,9 @@ class ProcessBackend(Backend):
                 process.terminate()
         for process in processes:
             process.join(timeout=WORKER_STOP_SECONDS)
+            if process.is_alive():  # deaf to SIGTERM (stuck in a system call): SIGKILL
+                process.kill()
+                process.join(timeout=WORKER_STOP_SECONDS)
         self._pool = None
 
 

@@ -250,6 +250,22 @@ def _md_cell(text: object) -> str:
     return " ".join(str(text).replace("|", "\\|").splitlines())
 
 
+def same_drivers_note(data: Mapping[str, Any], same: Sequence[str]) -> str | None:
+    """What the ratings of entrants that drive alike (``same``: the generalist and the
+    specialists that kept it) say of the races' noise, or None for fewer than two of them
+    among the entrants: ``"specialist-chicane and specialist-twisty drive as the generalist
+    ...: their ratings, mu 20.30 to 29.00, ..."``."""
+    rows = [r for r in data["entrants"] if r["name"] in same]
+    if len(rows) < 2:
+        return None
+    copies = [r["name"] for r in rows if r["name"] != same[0]]
+    mus = [r["mu"] for r in rows]
+    return (f"{' and '.join(copies)} {'drives' if len(copies) == 1 else 'drive'} as "
+            f"the {same[0]} (the final selection kept it): their ratings, mu {min(mus):.2f} to "
+            f"{max(mus):.2f}, differ by the races' chance alone (grid slots, whom they meet), "
+            "a measure of how far apart two ratings must be to tell drivers apart")
+
+
 def markdown(data: Mapping[str, Any], title: str = "Standings") -> str:
     """``standings.md``: the standings of :func:`standings` as a Markdown table."""
     lines = [
@@ -277,6 +293,7 @@ __all__ = [
     "RaceRecord",
     "markdown",
     "plackett_luce",
+    "same_drivers_note",
     "standings",
     "standings_cells",
 ]

@@ -29,13 +29,19 @@ from arena.replay import Replay
 from arena.replay_html import PLAYER_CSS, PLAYER_SCRIPT, player
 from tournaments import config as config_lib
 from tournaments.errors import UserError
-from tournaments.ratings import STANDINGS_COLUMNS, brackets_note, standings_cells
+from tournaments.ratings import (
+    STANDINGS_COLUMNS,
+    brackets_note,
+    same_drivers_note,
+    standings_cells,
+)
 from tournaments.stages.common import (
     CONFIG_FILE,
     EVALUATION_FILE,
     REPORT_FILE,
     STANDINGS_FILE,
     SUMMARY_FILE,
+    drivers_alike,
     fixed_starts_note,
     read_json,
 )
@@ -120,13 +126,18 @@ def _claims(evaluation: Mapping[str, Any] | None) -> str:
     beaten = [t for t, r in evaluation["tracks"].items()
               if "specialist" in r and t not in s["tracks"]]
     where = f"; not on {', '.join(map(_esc, beaten))}" if beaten else ""
+    training = list(evaluation["tracks"])
+    trained = evaluation.get("generalist_trained_on", training)
+    if len(trained) < len(training):
+        where += (f"; the generalist trained on {len(trained)} of the {len(training)} "
+                  f"({', '.join(map(_esc, trained))}), never on the others")
     items = [
         f"Each specialist beats the generalist on its own track on at least 75% of the tracks: "
-        f"{len(s['tracks'])} of {s['of']} ({frac}{where}) &mdash; {_mark(s)}",
+        f"{len(s['tracks'])} of {s['of']} ({frac}{where}) &mdash; {_mark(s)}{_noise(s)}",
         "The generalist beats the from-scratch specialists on the held-out tracks"
         + "".join(f"{': ' if k == 0 else ', '}{_esc(t)} {'yes' if v else 'no'}"
                   for k, (t, v) in enumerate(g["tracks"].items()))
-        + f" &mdash; {_mark(g)}",
+        + f" &mdash; {_mark(g)}{_noise(g)}",
         "The generalist drives laps on tracks it never saw"
         + "".join(f"{': ' if k == 0 else ', '}{_esc(t)} {v:.2f} laps (a full lap in "
                   f"{100 * laps.get('completed', {}).get(t, 0.0):.0f}% of the starts)"
@@ -134,6 +145,17 @@ def _claims(evaluation: Mapping[str, Any] | None) -> str:
         + f" &mdash; {_mark(laps)}",
     ]
     return "<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul>"
+
+
+def _noise(claim: Mapping[str, Any]) -> str:
+    """Which of a claim's comparisons lie within two standard errors (none: empty)."""
+    close = [(t, claim["margins"][t]) for t in claim.get("within_noise", [])]
+    if claim["holds"] is None or not close:
+        return ""
+    shown = ", ".join(f"{_esc(t)} {m['difference']:+.2f} &plusmn; {m['sem']:.2f}"
+                      for t, m in close)
+    return (f" <span class='muted'>(within two standard errors on {shown}: as much this "
+            "seed's chance as a finding)</span>")
 
 
 def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
@@ -174,7 +196,8 @@ def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
     return "<table>" + "".join(rows) + "</table>" + note
 
 
-def _standings_table(data: Mapping[str, Any] | None) -> str:
+def _standings_table(data: Mapping[str, Any] | None,
+                     evaluation: Mapping[str, Any] | None) -> str:
     if not data:
         return "<p class='muted'>No standings yet.</p>"
     name = STANDINGS_COLUMNS.index("entrant")
@@ -192,6 +215,9 @@ def _standings_table(data: Mapping[str, Any] | None) -> str:
             f"Rating: {_esc(data['model'])}, ordered by mu &minus; 3 sigma. Points "
             f"{'-'.join(str(p) for p in data['points'])}. "
             f"{_esc(brackets[0].upper() + brackets[1:])}.</p>")
+    alike = same_drivers_note(data, drivers_alike(evaluation))
+    if alike is not None:
+        note += f"<p class='muted'>{_esc(alike[0].upper() + alike[1:])}.</p>"
     return "<table>" + "".join(rows) + "</table>" + note
 
 
@@ -349,7 +375,7 @@ def write_report(folder: str | os.PathLike[str], *,
 <h2>What it shows</h2>
 {_claims(evaluation)}
 <h2>Standings</h2>
-{_standings_table(standings)}
+{_standings_table(standings, evaluation)}
 <h2>Generalist versus specialists</h2>
 {_evaluation_table(evaluation)}
 <h2>Fitness</h2>

@@ -273,6 +273,8 @@ def test_leaving_on_an_exception_stops_the_workers_in_their_tasks():
         while not any(f.running() for f in futures):
             time.sleep(0.05)
         raise KeyboardInterrupt
+    for p in workers:
+        p.join(timeout=10)  # a liveness bound, not a speed claim: shorter than the tasks
     assert not any(p.is_alive() for p in workers)
     assert not any(f.done() and not f.cancelled() and f.exception(timeout=0) is None
                    for f in futures)  # no task ran to its end

@@ -175,7 +175,8 @@ def test_claims_without_controls_or_held_out_tracks_are_not_tested(tmp_path: Pat
     run_tournament(C.parse(text, "t.yaml"), out, progress=False)
     claims = json.loads((out / "evaluation.json").read_text())["claims"]
     beats = claims["generalist_beats_scratch_on_heldout"]
-    assert beats == {"tracks": {}, "holds": None, "not_tested": "no from-scratch controls"}
+    assert beats == {"tracks": {}, "margins": {}, "within_noise": [], "holds": None,
+                     "not_tested": "no from-scratch controls"}
     assert claims["generalist_laps_on_heldout"]["holds"] in (True, False)
     assert json.loads((out / "summary.json").read_text())["claims"] == claims
     page = (out / "report.html").read_text(encoding="utf-8")
@@ -188,7 +189,7 @@ def test_claims_without_controls_or_held_out_tracks_are_not_tested(tmp_path: Pat
 def test_claims_without_held_out_tracks_are_not_tested():
     from tournaments.stages.evaluation import claims
 
-    s = {"mean": 1.0, "completed": 1.0}
+    s = {"mean": 1.0, "sem": 0.1, "completed": 1.0}
     result = claims({"oval": {"generalist": s, "specialist": {**s, "mean": 2.0}}}, {})
     assert result["specialist_beats_generalist"]["holds"] is True
     for key in ("generalist_beats_scratch_on_heldout", "generalist_laps_on_heldout"):
@@ -201,13 +202,54 @@ def test_claims_without_held_out_tracks_are_not_tested():
 def test_the_first_claim_names_the_tracks_where_it_fails():
     from tournaments.stages.evaluation import claims
 
-    s = {"mean": 1.0, "completed": 1.0}
+    s = {"mean": 1.0, "sem": 0.1, "completed": 1.0}
     better, worse = {**s, "mean": 2.0}, {**s, "mean": 0.5}
     training = {"oval": {"generalist": s, "specialist": better},
                 "classic": {"generalist": s, "specialist": worse},
                 "twisty": {"generalist": s, "specialist": worse}}
     page = _claims_html({"claims": claims(training, {}), "tracks": training})
     assert "1 of 3 (33%; not on classic, twisty) &mdash; <span class='no'>does not hold" in page
+
+
+def test_claims_give_their_margins_and_name_those_within_the_noise():
+    from tournaments.stages.evaluation import claims
+
+    def s(mean: float, sem: float) -> dict[str, float]:
+        return {"mean": mean, "sem": sem, "completed": 1.0}
+
+    training = {"oval": {"generalist": s(1.0, 0.03), "specialist": s(1.5, 0.04)},  # 0.5 +- 0.05
+                "twisty": {"generalist": s(1.0, 0.3), "specialist": s(1.5, 0.4)}}  # 0.5 +- 0.5
+    heldout = {"slalom": {"generalist": s(0.44, 0.133), "scratch": s(0.43, 0.198)}}
+    result = claims(training, heldout)
+    first = result["specialist_beats_generalist"]
+    assert first["holds"] is True and first["within_noise"] == ["twisty"]
+    assert first["margins"]["oval"] == {"difference": 0.5, "sem": pytest.approx(0.05)}
+    second = result["generalist_beats_scratch_on_heldout"]
+    assert second["holds"] is True and second["within_noise"] == ["slalom"]
+    assert second["margins"]["slalom"]["difference"] == pytest.approx(0.01)
+    assert second["margins"]["slalom"]["sem"] == pytest.approx(0.2385, abs=1e-4)
+    page = _claims_html({"claims": result, "tracks": training,
+                         "generalist_trained_on": ["oval"]})
+    assert ("2 of 2 (100%; the generalist trained on 1 of the 2 (oval), never on the others) "
+            "&mdash; <span class='ok'>holds</span> <span class='muted'>(within two standard "
+            "errors on twisty +0.50 &plusmn; 0.50: as much this seed's chance as a finding)"
+            "</span>") in page
+    assert "slalom +0.01 &plusmn; 0.24" in page
+
+
+def test_identical_drivers_ratings_measure_the_noise():
+    from tournaments.ratings import same_drivers_note
+
+    data = {"entrants": [{"name": "specialist-chicane", "mu": 29.0},
+                         {"name": "scripted", "mu": 25.0},
+                         {"name": "generalist", "mu": 20.3},
+                         {"name": "specialist-twisty", "mu": 22.41}]}
+    note = same_drivers_note(data, ["generalist", "specialist-chicane", "specialist-twisty"])
+    assert note is not None and note.startswith(
+        "specialist-chicane and specialist-twisty drive as the generalist (the final selection "
+        "kept it): their ratings, mu 20.30 to 29.00, differ by the races' chance alone")
+    assert same_drivers_note(data, ["generalist"]) is None
+    assert same_drivers_note(data, ["generalist", "specialist-oval"]) is None  # not racing
 
 
 def _claims_html(evaluation: dict[str, object]) -> str:

@@ -105,6 +105,14 @@ class Log:
         return ProgressBar(total, label=label) if self.enabled else None
 
 
+def drivers_alike(evaluation: Mapping[str, Any] | None) -> list[str]:
+    """The generalist and the specialists whose final selection kept it (they drive alike),
+    from an ``evaluation.json``'s ``unchanged_specialists``; the generalist alone without
+    one."""
+    kept = (evaluation or {}).get("unchanged_specialists", [])
+    return [GENERALIST, *(f"specialist-{t}" for t in kept)]
+
+
 def fixed_starts_note(names: Sequence[str]) -> str:
     """What the evaluation says of tracks without ``randomize`` ranges (non-empty ``names``)."""
     one = len(names) == 1
@@ -215,6 +223,8 @@ __all__ = [
     "FloatArray",
     "Log",
     "TrackSet",
+    "drivers_alike",
+    "fixed_starts_note",
     "load_tracks",
     "random_starts",
     "read_json",

@@ -32,6 +32,9 @@ from tournaments.stages.common import (
 #: The first claim holds when the specialists beat the generalist on at least this fraction
 #: of the training tracks.
 SPECIALIST_TRACKS_FRACTION = 0.75
+#: A claim's comparison on a track is within the noise when its difference is at most this
+#: many standard errors.
+NOISE_SEMS = 2.0
 #: Car-steps a worker of the evaluation between two saves of its drivers' results: about 3 s
 #: on two cores, and the whole stage of the default tournament in one round.
 ROUND_CAR_STEPS = 10_000_000
@@ -152,6 +155,10 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
         "start": "random (the same starts for every driver)",
         "fixed_start_tracks": list(ts.fixed_starts),
         "unchanged_specialists": unchanged,
+        # The incremental scheme adds a track once the generalist drives well enough: with a
+        # small budget it may never reach some of the training tracks.
+        "generalist_trained_on": list(drivers[GENERALIST].meta.get("tracks_in_use",
+                                                                   ts.training)),
         "tracks": training,
         "heldout": heldout,
         "drivers": table,
@@ -174,6 +181,12 @@ def claims(training: Mapping[str, Any], heldout: Mapping[str, Any]) -> dict[str,
       is higher than the mean of every from-scratch control's trials pooled.
     * ``generalist_laps_on_heldout``: the generalist's mean is at least 1 lap on every held-out
       track.
+
+    The two comparisons give each track's ``margins``: the ``difference`` of the means
+    (specialist less generalist; generalist less the pooled controls) and its standard error
+    ``sem`` (the two sides' standard errors combined), and list in ``within_noise`` the tracks
+    where the difference is within two standard errors, where the verdict is one seed's chance
+    as much as a finding.
     """
     wins = [t for t, r in training.items()
             if "specialist" in r and r["specialist"]["mean"] > r["generalist"]["mean"]]
@@ -188,13 +201,24 @@ def claims(training: Mapping[str, Any], heldout: Mapping[str, Any]) -> dict[str,
     def claim(holds: bool | None, why: str, **fields: Any) -> dict[str, Any]:
         return {**fields, "holds": holds, **({"not_tested": why} if holds is None else {})}
 
+    def margins(pairs: Mapping[str, tuple[Mapping[str, Any], Mapping[str, Any]]]
+                ) -> dict[str, Any]:
+        """``margins`` and ``within_noise`` of (higher-is-the-claim, other) stats per track."""
+        out = {t: {"difference": a["mean"] - b["mean"],
+                   "sem": math.hypot(a["sem"], b["sem"])} for t, (a, b) in pairs.items()}
+        return {"margins": out, "within_noise": [
+            t for t, m in out.items() if abs(m["difference"]) <= NOISE_SEMS * m["sem"]]}
+
     return {
         "specialist_beats_generalist": claim(
             None if fraction is None else fraction >= SPECIALIST_TRACKS_FRACTION,
-            "no specialists", tracks=wins, of=len(compared), fraction=fraction),
+            "no specialists", tracks=wins, of=len(compared), fraction=fraction,
+            **margins({t: (training[t]["specialist"], training[t]["generalist"])
+                       for t in compared})),
         "generalist_beats_scratch_on_heldout": claim(
             all(beats.values()) if beats else None,
-            no_heldout if not heldout else "no from-scratch controls", tracks=beats),
+            no_heldout if not heldout else "no from-scratch controls", tracks=beats,
+            **margins({t: (heldout[t]["generalist"], heldout[t]["scratch"]) for t in beats})),
         "generalist_laps_on_heldout": claim(
             all(v >= 1.0 for v in laps.values()) if laps else None, no_heldout,
             laps=laps, completed=completed),

@@ -28,12 +28,13 @@ from tournaments.qualifying import (
     run_heats,
 )
 from tournaments.race import scoring_warning
-from tournaments.ratings import Placing, RaceRecord, markdown, standings
+from tournaments.ratings import Placing, RaceRecord, markdown, same_drivers_note, standings
 from tournaments.schedule import summary, track_schedule
 from tournaments.stages.common import (
     BASELINE,
     CONFIG_FILE,
     DRIVERS_DIR,
+    EVALUATION_FILE,
     RACES_DIR,
     REPLAYS_DIR,
     STANDINGS_FILE,
@@ -42,6 +43,7 @@ from tournaments.stages.common import (
     TAG_SCHEDULE,
     Log,
     TrackSet,
+    drivers_alike,
     read_json,
     scoring_mode,
     write_json,
@@ -94,8 +96,8 @@ def race_track(task: TrackRacesTask) -> dict[str, Any]:
          "results": [{**c.to_json(), "grid": c.grid} for c in res.results]}
         for sr, res in zip(schedule, heats.races, strict=True)
     ]
-    car_steps = sum(len(sr.grid) * res.steps for sr, res in zip(schedule, heats.races,
-                                                                 strict=True))
+    car_steps = sum(lap.steps for lap in q.laps) + sum(  # a lap is a race of one car
+        len(sr.grid) * res.steps for sr, res in zip(schedule, heats.races, strict=True))
     return {
         "track": q.track,
         "qualifying": q.to_json(),
@@ -301,6 +303,11 @@ def standings_stage(config: TournamentConfig, ts: TrackSet, out: Path, log: Log,
             progress.close()
     data["tracks"] = list(ts.raced)
     text = markdown(data, f"Standings: {config.name}")
+    evaluation = out / EVALUATION_FILE
+    alike = same_drivers_note(data, drivers_alike(
+        read_json(evaluation) if evaluation.is_file() else None))
+    if alike is not None:
+        text += f"\n{alike[0].upper()}{alike[1:]}.\n"
     if sources is not None:
         data["drivers"] = dict(sources)
         saved = [(n, f) for n, f in sources.items()
