@@ -6,8 +6,10 @@ bootstrap confidence intervals.
   conservative mu - 3 sigma that orders the standings.
 * Points: ``points[rank - 1]`` per race (F1's 25-18-15-12-10-8-6-4-2-1 by default); cars that
   tie share the place and each scores its points.
-* Wins (rank 1), podiums (rank <= 3), mean progress in laps (checkpoints passed divided by the
-  track's checkpoints per lap, so tracks weigh the same), finishes, wall and car hits per race.
+* Wins (rank 1), podiums (rank <= 3), mean progress in laps (progress, checkpoints passed plus
+  the fraction of the way to the next, divided by the track's checkpoints per lap, so tracks
+  weigh the same; a finisher's is its progress at the step it finished, a little past the
+  finish line), finishes, wall and car hits per race.
 * Confidence intervals: percentile intervals of a bootstrap over races: the schedule's races
   are resampled with replacement (kept in schedule order) and every figure recomputed,
   the rating included; an entrant absent from a resample does not count for it.
