@@ -42,7 +42,9 @@ class ActionSequenceParams:
         check_params("action-sequence", self)
         check_option("action-sequence", "length", self.length, 1, MAX_HORIZON)
         if not 0 <= self.max_changes <= self.length:
-            raise ValueError("action-sequence: length >= 1 and 0 <= max_changes <= length")
+            raise ValueError(f"action-sequence: max_changes must be 0 .. length ({self.length}), "
+                             f"got {self.max_changes} (its default is 100, the paper's: give "
+                             "it with a length under 100)")
 
 
 class ActionSequenceController(Controller):

@@ -163,7 +163,8 @@ def _parse(path: Path) -> dict[str, Any]:
         text = raw.decode("utf-8-sig")  # a byte order mark some editors write is read past
     except UnicodeDecodeError:
         raise DriverFileError(
-            path, "file", "not a driver file: binary data, not UTF-8 JSON (pickle or torch file?)"
+            path, "file", "not a driver file: not UTF-8 text (binary data, such as a pickle or "
+            "torch file, or text in another encoding)"
         ) from None
     try:
         doc = strict_json(text)
@@ -280,6 +281,11 @@ def load_driver(path: str | os.PathLike[str]) -> Driver:
     s = controller.n_wall_sensors
     for field, actual in (("angles", driver.sensor_angles), ("reaches", driver.sensor_reaches)):
         given = _numbers(source, f"sensors.{field}", sensors[field], s)
-        if not np.allclose(given, actual, rtol=0.0, atol=SENSOR_TOLERANCE):
-            raise DriverFileError(source, f"sensors.{field}", "does not match the genome")
+        off = np.flatnonzero(~(np.abs(np.asarray(given) - actual) <= SENSOR_TOLERANCE))
+        if off.size:
+            j = int(off[0])
+            raise DriverFileError(
+                source, f"sensors.{field}",
+                f"does not match the genome: [{j}] is {float(given[j])!r}, the genome gives "
+                f"{float(actual[j])!r} (they must agree within {SENSOR_TOLERANCE:g})")
     return driver

@@ -251,7 +251,8 @@ def _actions(program: PolicyProgram, ind: IntArray, speed: FloatArray, obs: Any)
         wall2 = _observed(obs, "wall", (n, -1))
         if wall2.shape[1] < program.n_wall_sensors:
             raise ValueError(
-                f"observation: wall must be (N, {program.n_wall_sensors}), got {wall2.shape}"
+                f"observation: wall must be (N, {program.n_wall_sensors} or more: the first "
+                f"are the driver's), got {wall2.shape}"
             )
     if "aim" in reads:
         aim = _observed(obs, "aim", (n,))

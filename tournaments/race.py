@@ -54,6 +54,8 @@ def load_entrant(spec: str | Path) -> Entrant:
     """
     if str(spec) == SCRIPTED:
         return SCRIPTED
+    if not str(spec):
+        raise UserError('"": the driver name is empty; give a driver file or \'scripted\'')
     try:
         return load_driver(spec)
     except ValueError as err:

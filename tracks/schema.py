@@ -84,12 +84,28 @@ def describe_value(value: Any) -> str:
     return f"a {type(value).__name__}"
 
 
+#: Most characters of a file error's field and reason: longer ones (a value from the file
+#: shown whole, a key of a million letters) lose their middle, so that the line stays a line.
+MAX_FIELD_CHARS = 200
+MAX_REASON_CHARS = 600
+
+
+def _cut(text: str, most: int) -> str:
+    """``text``, its middle left out (``"ab ...[1000 characters]... yz"``) when longer than
+    ``most`` characters."""
+    if len(text) <= most:
+        return text
+    keep = most // 2 - 20
+    return f"{text[:keep]} ...[{len(text) - 2 * keep} characters]... {text[-keep:]}"
+
+
 class FileFieldError(ValueError):
     """A file that cannot be used: which file, which field, and the one-line reason.
 
     ``str(e)`` is ``"{file}: {field}: {reason}"``, or ``"{file}: {reason}"`` when the problem
     concerns the whole file (``field`` empty; an empty ``file``, not yet known, is left out
-    too), control characters escaped (``a\\x00b.yaml``).
+    too), control characters escaped (``a\\x00b.yaml``), a field or reason longer than
+    :data:`MAX_FIELD_CHARS` or :data:`MAX_REASON_CHARS` cut in the middle.
     The base of the errors of track, tournament, driver and replay files; it pickles (a
     worker process may raise one).
     """
@@ -97,9 +113,9 @@ class FileFieldError(ValueError):
     def __init__(self, file: str | os.PathLike[str], field: str, reason: str) -> None:
         self.file = os.fspath(file)
         """The file (a path, a bundled name, or ``"<string>"``)."""
-        self.field = field
+        self.field = _cut(field, MAX_FIELD_CHARS)
         """Field path such as ``walls.obstacles[1][3]``, ``line 7``, or ``""``."""
-        self.reason = " ".join(reason.split())
+        self.reason = _cut(" ".join(reason.split()), MAX_REASON_CHARS)
         """What is wrong, on one line."""
         super().__init__(str(self))
 

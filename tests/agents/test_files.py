@@ -148,7 +148,8 @@ def _write(tmp_path: Path, doc: object) -> Path:
         (
             lambda d: d["sensors"]["reaches"].__setitem__(0, 99.0),
             "sensors.reaches",
-            "does not match",
+            r"does not match the genome: \[0\] is 99.0, the genome gives [\d.]+ \(they must "
+            r"agree within 1e-09\)$",
         ),
         (lambda d: d.update(meta=[1]), "meta", "must be an object"),
     ],
@@ -161,6 +162,19 @@ def test_malformed_files_name_the_field(tmp_path: Path, edit, field: str, reason
         load_driver(path)
     assert err.value.field == field
     assert str(err.value).startswith(f"{path}: {field}: ")
+
+
+def test_values_and_keys_of_megabytes_are_shown_cut_in_one_short_line(tmp_path: Path) -> None:
+    for edit, field in ((lambda d: d.update(kind="k" * 5_000_000), "kind"),
+                        (lambda d: d.update({"x" * 1_000_000: 1}), "x" * 80)):
+        doc = _doc(tmp_path)
+        edit(doc)
+        path = _write(tmp_path, doc)
+        with pytest.raises(DriverFileError) as err:
+            load_driver(path)
+        line = str(err.value)
+        assert len(line) < 1000 and "\n" not in line and line.startswith(f"{path}: {field}")
+        assert re.search(r" \.\.\.\[\d+ characters\]\.\.\. ", line)
 
 
 def test_a_force_field_beyond_the_cell_limit_names_the_options(tmp_path: Path) -> None:
@@ -197,6 +211,12 @@ def test_not_json_and_missing_files(tmp_path: Path) -> None:
         assert err.value.field == "file"
     with pytest.raises(DriverFileError, match="file: "):
         load_driver(tmp_path / "missing.json")
+    # JSON text in Latin-1: not UTF-8 text, which is not to say a pickle
+    (tmp_path / "x.json").write_bytes('{"meta": {"by": "Zoë"}}'.encode("latin-1"))
+    with pytest.raises(DriverFileError, match=r"file: not a driver file: not UTF-8 text "
+                       r"\(binary data, such as a pickle or torch file, or text in another "
+                       r"encoding\)$"):
+        load_driver(tmp_path / "x.json")
 
 
 def _file_error(path: Path, reason: str) -> None:

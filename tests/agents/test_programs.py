@@ -308,7 +308,8 @@ def test_programs_refuse_bad_input(make_obs) -> None:
     program = controller.program(np.zeros((2, controller.genome_size)))
     with pytest.raises(ValueError, match="individual"):
         program_actions(program, np.array([0, 2]), make_obs(2))
-    with pytest.raises(ValueError, match=r"wall must be \(N, 3\)"):
+    with pytest.raises(ValueError, match=r"wall must be \(N, 3 or more: the first are the "
+                       r"driver's\)"):
         program_actions(program, np.zeros(2, np.int64), make_obs(2, n_wall=2))
     with pytest.raises(ValueError, match="steps"):
         world, state = _batch(["classic"], 2, "gates", seed=0)

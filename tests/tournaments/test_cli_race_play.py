@@ -298,6 +298,28 @@ def test_play_headless_with_synthetic_keys() -> None:
     assert quit_early.frames == 6 and quit_early.steps == 5
 
 
+def test_an_empty_driver_name_is_named_so(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["race", "--track", "classic", "--drivers", "", "scripted"]) == 2
+    assert capsys.readouterr().err == ('"": the driver name is empty; give a driver file or '
+                                       "'scripted'\n")
+
+
+def test_play_starts_on_the_grid_or_at_random_as_asked(monkeypatch: pytest.MonkeyPatch) -> None:
+    import tournaments.race as race_module
+
+    seen: list[tuple[str, float]] = []
+
+    def started(*args, start="fixed", rng=None, **kwargs):
+        seen.append((start, rng.random()))  # the race's generator, as its seed made it
+        raise KeyboardInterrupt  # the game itself is not needed
+
+    monkeypatch.setattr(race_module, "Race", started)
+    for argv in ([], ["--start", "random", "--seed", "3"], ["--start", "random"]):
+        assert cli.main(["play", "--track", "oval", *argv]) == 130
+    assert [start for start, _ in seen] == ["fixed", "random", "random"]
+    assert seen[1][1] != seen[2][1] and seen[0][1] == seen[2][1]  # seed 3, then the default 0
+
+
 @pytest.mark.parametrize(("argv", "needle"), [
     (["--seed", "-1"], "racearena play: --seed must be >= 0, got -1"),
     (["--steps", "0"], "racearena play: --steps must be 1..1000000, got 0"),

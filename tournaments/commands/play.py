@@ -45,7 +45,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--steps", type=int, default=500, help="steps of the game (default 500)")
     p.add_argument("--fps", type=float, default=30.0, help="steps a second (default 30)")
     p.add_argument("--scale", type=float, default=2.0, help="pixels per track unit")
-    p.add_argument("--seed", type=int, default=0, help="seed (random starts only)")
+    p.add_argument("--start", choices=("fixed", "random"), default="fixed",
+                   help="on the grid slots, or moved within the track's randomize ranges")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of random starts (default 0)")
     p.set_defaults(func=play)
 
 
@@ -73,6 +76,7 @@ def play_game(
     fps: float = 30.0,
     scale: float = 2.0,
     seed: int = 0,
+    start: Literal["fixed", "random"] = "fixed",
     scoring: Literal["paper", "gates"] = "paper",
     on_frame: Callable[[int], None] | None = None,
 ) -> PlayResult:
@@ -87,7 +91,9 @@ def play_game(
             a key is pressed, or the window is closed.
         fps: frames (= steps) a second; 0 runs as fast as possible.
         scale: pixels per track unit.
-        seed: seed of the race's generator.
+        seed: seed of the race's generator (random starts).
+        start: ``"fixed"`` (the grid's slots) or ``"random"`` (moved within the track's
+            ``randomize`` ranges).
         scoring: ``"paper"`` (the paper's fitness, default) or ``"gates"``.
         on_frame: called with the frame number before each frame's events are read.
 
@@ -101,7 +107,7 @@ def play_game(
                                                         range(len(against))]
     all_names = [HUMAN, *opp_names]
     race = Race(track, [EXTERNAL, *against], all_names, laps=0, steps=steps,
-                rng=np.random.default_rng(seed), scoring=scoring)
+                rng=np.random.default_rng(seed), start=start, scoring=scoring)
     renderer = Renderer(track, len(all_names), names=all_names, scale=scale)
     try:
         window = KeyboardWindow(renderer.size,
@@ -159,7 +165,7 @@ def play(args: argparse.Namespace) -> int:
     if warning is not None:  # play scores the paper's way, its fitness comparing with evolve's
         print(warning, file=sys.stderr)
     outcome = play_game(track, against, _names(list(args.against)), steps=args.steps,
-                        fps=args.fps, scale=args.scale, seed=args.seed)
+                        fps=args.fps, scale=args.scale, seed=args.seed, start=args.start)
     from tracks.schema import printable
 
     print(f"your fitness: {outcome.fitness:.2f} after {outcome.steps} steps")
