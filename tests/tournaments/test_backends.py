@@ -260,18 +260,14 @@ def test_leaving_on_an_exception_stops_the_workers_in_their_tasks():
     """A SIGTERM or Ctrl-C sent to the main process alone (``kill PID``) does not reach the
     workers: leaving the backend on it stops them, instead of waiting for their tasks (a
     reproduction's whole runs; here 20 s sleeps)."""
-    import multiprocessing
-
     backend = ProcessBackend(jobs=2)
-    before = set(multiprocessing.active_children())
     with pytest.raises(KeyboardInterrupt), backend:
         pool = backend._executor()
         futures = [pool.submit(time.sleep, 20) for _ in range(3)]
-        while len(set(multiprocessing.active_children()) - before) < 2:
-            time.sleep(0.05)
-        workers = list(set(multiprocessing.active_children()) - before)
         while not any(f.running() for f in futures):
             time.sleep(0.05)
+        workers = list(pool._processes.values())  # type: ignore[attr-defined]
+        assert workers
         raise KeyboardInterrupt
     for p in workers:
         p.join(timeout=10)  # a liveness bound, not a speed claim: shorter than the tasks
