@@ -683,7 +683,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
             # RuntimeError: a torch tensor that needs grad (give it .detach())
             raise ValueError(f"actions[{agent!r}]: {err}") from None
         if not discrete and np.isnan(act).any():
-            raise ValueError("actions: a continuous action is NaN")
+            car = int(np.flatnonzero(np.isnan(act).any(axis=1))[0])
+            raise ValueError(f"actions[{self.possible_agents[car]!r}]: a continuous action is "
+                             "NaN")
         if self._any_done:
             act[self._done] = self._neutral[self._done]
         return act

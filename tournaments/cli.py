@@ -108,7 +108,7 @@ class HungUp(Terminated):
 
 
 def _terminate(signum: int, frame: object) -> NoReturn:
-    raise HungUp if signum == signal.SIGHUP else Terminated
+    raise HungUp if signum == getattr(signal, "SIGHUP", None) else Terminated
 
 
 def _catch_stops() -> list[tuple[int, object]]:

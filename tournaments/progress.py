@@ -19,7 +19,7 @@ def write(stream: TextIO, text: str) -> bool:
     try:
         stream.write(text)
         stream.flush()
-    except (BrokenPipeError, ValueError):  # ValueError: the stream was closed
+    except (OSError, ValueError):  # a closed pipe or stream; EIO: the terminal hung up
         return False
     return True
 

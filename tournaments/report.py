@@ -271,12 +271,12 @@ def _specialists_plot(curves: Mapping[str, np.ndarray], path: Path) -> Path:
     return save_figure(fig, path, dpi=100, tight=True)
 
 
-def _curves(folder: Path, cache: Path) -> str:
+def _curves(folder: Path, plots: Path) -> str:
     """Fitness curves: the generalist's run, and the specialists against the controls."""
     parts = []
     gen = _history(folder / "generalist" / "history.csv")
     if gen.shape[0]:
-        path = _generalist_plot(gen, cache / "generalist-fitness.png")
+        path = _generalist_plot(gen, plots / "generalist-fitness.png")
         parts.append(f"<figure>{_img(path, 'generalist fitness')}<figcaption>Generalist: "
                      "fitness is the mean laps over the training tracks in use.</figcaption>"
                      "</figure>")
@@ -294,7 +294,7 @@ def _curves(folder: Path, cache: Path) -> str:
             n = min(len(x) for x in v)
             data[k] = np.stack([x[:n] for x in v])
     if data:
-        path = _specialists_plot(data, cache / "specialists-fitness.png")
+        path = _specialists_plot(data, plots / "specialists-fitness.png")
         parts.append(f"<figure>{_img(path, 'specialist fitness')}<figcaption>Specialists and "
                      "from-scratch controls: best laps per generation on their own track, the "
                      "mean over the runs (one a training track) and, shaded, the range from the "
@@ -303,11 +303,11 @@ def _curves(folder: Path, cache: Path) -> str:
     return "".join(parts)
 
 
-def _track_section(folder: Path, name: str, entry: str, cache: Path,
+def _track_section(folder: Path, name: str, entry: str, plots: Path,
                    report: config_lib.ReportConfig
                    ) -> str:
     track = tracks_lib.load(entry)
-    picture = cache / f"track-{name}.png"  # drawn again each time: a tenth of a second
+    picture = plots / f"track-{name}.png"  # drawn again each time: a tenth of a second
     tracks_lib.render_track(track, picture, scale=1.0)  # one pixel a unit: labels clear
     parts = [f"<figure>{_img(picture, name)}<figcaption>{_esc(name)}</figcaption></figure>"]
     replay_path = folder / "replays" / f"{name}.npz"
@@ -350,8 +350,8 @@ def write_report(folder: str | os.PathLike[str], *,
     evaluation = _read(root / EVALUATION_FILE)
     standings = _read(root / STANDINGS_FILE)
     summary = _read(root / SUMMARY_FILE)
-    cache = root / "plots"
-    cache.mkdir(parents=True, exist_ok=True)
+    plots = root / "plots"
+    plots.mkdir(parents=True, exist_ok=True)
     training = list(config.get("tracks", {}).get("training", []))
     heldout = list(config.get("tracks", {}).get("heldout", []))
     raced = list(config.get("races", {}).get("tracks", [])) or training + heldout
@@ -364,7 +364,7 @@ def write_report(folder: str | os.PathLike[str], *,
     for entry in raced:
         if log is not None:
             log(f"report: {names[entry]}")
-        sections.append(_track_section(root, names[entry], entry, cache, report))
+        sections.append(_track_section(root, names[entry], entry, plots, report))
     title = f"racearena tournament: {config.get('name', root.name)}"
     facts = _facts(config, summary)
     page = f"""<!DOCTYPE html>
@@ -379,7 +379,7 @@ def write_report(folder: str | os.PathLike[str], *,
 <h2>Generalist versus specialists</h2>
 {_evaluation_table(evaluation)}
 <h2>Fitness</h2>
-{_curves(root, cache)}
+{_curves(root, plots)}
 <h2>Tracks and races</h2>
 {''.join(sections)}
 <script>{PLAYER_SCRIPT}</script>

@@ -43,7 +43,7 @@ from tracks.schema import (
     Walls,
     closest,
     describe_value,
-    quoted,
+    json_quoted,
 )
 
 MAX_FILE_BYTES = 1_000_000
@@ -486,7 +486,7 @@ def _fields(doc: Any) -> dict[str, Any]:
         raise TrackError(
             "",
             "name",
-            f"{quoted(name[:40])}{'...' if len(name) > 40 else ''} is not a track name "
+            f"{json_quoted(name[:40])}{'...' if len(name) > 40 else ''} is not a track name "
             f"({len(name)} characters): use lower-case letters, digits, '-' and '_', starting "
             "with a letter or digit (at most 64)",
         )

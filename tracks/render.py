@@ -306,22 +306,28 @@ def save_picture(img: Image.Image, out: str | Path) -> None:
 
 def _paletted(img: Image.Image) -> Image.Image:
     """``img`` with at most :data:`PNG_COLOURS` colours: :data:`KEY_COLOURS` exactly, and the
-    rest (edges, blends, cars' colours) from a median cut; each pixel takes the nearest."""
+    rest (edges, blends, cars' colours) from a median cut.
+
+    Pillow maps each pixel to a near palette colour (its search is approximate: a key
+    colour's pixels could take a median-cut colour a level or two off), then every pixel of
+    a key colour is given that colour's entry.
+    """
     rgb = img.convert("RGB")
     cut = rgb.quantize(colors=PNG_COLOURS - len(KEY_COLOURS), method=Image.Quantize.MEDIANCUT)
     used = np.unique(np.asarray(cut))
     found = np.asarray(cut.getpalette() or [], dtype=np.int64).reshape(-1, 3)[used]
-    palette = np.vstack([np.asarray(KEY_COLOURS, dtype=np.int64), found])
-    pixels = np.asarray(rgb, dtype=np.int64)
-    packed = (pixels[..., 0] << 16) | (pixels[..., 1] << 8) | pixels[..., 2]
-    colours, inverse = np.unique(packed.ravel(), return_inverse=True)
-    nearest = np.empty(colours.size, dtype=np.uint8)
-    for at in range(0, colours.size, 4096):  # (colours, palette) distances a block at a time
-        c = colours[at:at + 4096, None]
-        rgb_c = np.stack([(c >> 16) & 255, (c >> 8) & 255, c & 255], axis=-1)
-        nearest[at:at + 4096] = ((rgb_c - palette[None]) ** 2).sum(-1).argmin(1)
-    out = Image.frombytes("P", rgb.size, nearest[inverse.ravel()].tobytes())
-    out.putpalette(palette.ravel().tolist())
+    colours = [int(c) for c in np.asarray(KEY_COLOURS, dtype=np.int64).ravel()] + [
+        int(c) for c in found.ravel()]
+    n = len(colours) // 3
+    palette = Image.new("P", (1, 1))
+    palette.putpalette(colours + colours[:3] * (256 - n))  # the rest: copies of entry 0
+    index = np.array(rgb.quantize(palette=palette, dither=Image.Dither.NONE))
+    index[index >= n] = 0  # a copy of entry 0 is entry 0
+    pixels = np.asarray(rgb)
+    for k, (r, g, b) in enumerate(KEY_COLOURS):
+        index[(pixels[..., 0] == r) & (pixels[..., 1] == g) & (pixels[..., 2] == b)] = k
+    out = Image.frombytes("P", rgb.size, index.tobytes())
+    out.putpalette(colours)
     return out
 
 

@@ -57,7 +57,7 @@ def printable(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
-def quoted(text: str) -> str:
+def json_quoted(text: str) -> str:
     """``text`` in double quotes as JSON writes it, letters of any script as they are
     (``"piñata"``); a text with a character that does not print is written all in escapes."""
     return json.dumps(text, ensure_ascii=not text.isprintable())
@@ -76,7 +76,7 @@ def describe_value(value: Any) -> str:
         return f"the number {value}" if abs(value) < 10**15 else "a very large number"
     if isinstance(value, str):
         shown = value if len(value) <= 30 else value[:27] + "..."
-        return f"the text {quoted(shown)}"
+        return f"the text {json_quoted(shown)}"
     if isinstance(value, list):
         return f"a list of {len(value)}"
     if isinstance(value, dict):

@@ -86,6 +86,18 @@ def test_aec_form_refuses_a_bad_action_in_its_own_turn_and_keeps_nothing() -> No
         aec.step(np.zeros(2))  # car_1's, in a discrete env
 
 
+def test_a_nan_action_is_refused_naming_its_agent_in_both_forms() -> None:
+    parallel = arena.parallel_env(track="oval", n_cars=2, actions="continuous")
+    parallel.reset(seed=0)
+    with pytest.raises(ValueError, match=r"^actions\['car_1'\]: a continuous action is NaN$"):
+        parallel.step({"car_0": np.zeros(2), "car_1": np.array([np.nan, 0.0])})
+    aec = arena.env(track="oval", n_cars=2, actions="continuous")
+    aec.reset(seed=0)
+    with pytest.raises(ValueError, match=r"^actions\['car_0'\]: a continuous action is NaN$"):
+        aec.step(np.array([0.0, np.nan]))
+    aec.step(np.zeros(2, np.float32))  # car_0's turn again, and taken
+
+
 def test_aec_form_observe_names_the_agent_it_has_no_observation_of() -> None:
     aec = arena.env(track="oval", n_cars=2, laps=1, max_steps=2000)
     aec.reset(seed=0)

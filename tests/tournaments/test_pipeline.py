@@ -604,6 +604,21 @@ def test_a_missing_saved_driver_names_the_config_and_field(tmp_path: Path,
     assert not (tmp_path / "x").exists()
 
 
+def test_the_tracks_the_generalist_trained_on_are_named_by_their_names(tmp_path: Path):
+    cfg = _config(tmp_path)
+    track = tmp_path / "loop.yaml"
+    track.write_text(tracks_lib.load("oval").to_yaml().replace("name: oval", "name: loop"))
+    cfg = dataclasses.replace(  # the file first: the generalist trains on it from the start
+        cfg, tracks=dataclasses.replace(cfg.tracks, training=(str(track), "classic")),
+        races=dataclasses.replace(cfg.races, tracks=()))
+    out = tmp_path / "out"
+    run_tournament(cfg, out, progress=False, stop_after="evaluation")
+    evaluation = json.loads((out / "evaluation.json").read_text())
+    assert list(evaluation["tracks"]) == ["loop", "classic"]
+    trained = evaluation["generalist_trained_on"]
+    assert trained[0] == "loop" and set(trained) <= {"loop", "classic"}  # not the file's path
+
+
 def test_a_resumed_tournament_reads_the_files_it_started_with(tmp_path: Path):
     """The SHA-256 of every track file and saved driver is kept in inputs.json; a resumed
     tournament whose files changed or went says which, and runs once they are back."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import io
 import sys
 import time
@@ -34,6 +35,29 @@ def test_a_bar_draws_lines_then_stops_quietly_when_its_reader_goes() -> None:
     for done in range(1, 5):
         gone.update(done)  # no BrokenPipeError: the work goes on
     gone.close()
+
+
+class _HungUpTerminal(io.StringIO):
+    """A terminal that closed (the ssh session ended): writes fail with EIO."""
+
+    def write(self, text: str) -> int:
+        raise OSError(errno.EIO, "Input/output error")
+
+
+def test_a_bar_on_a_terminal_that_hung_up_stops_quietly() -> None:
+    """So that the hang-up stops the run as SIGTERM does, not as an error writing."""
+    bar = ProgressBar(4, stream=_HungUpTerminal(), log_interval=0.0)
+    bar.update(1)
+    bar.close()
+
+
+def test_sigterm_is_terminated_where_there_is_no_sighup(monkeypatch: pytest.MonkeyPatch) -> None:
+    import signal
+
+    monkeypatch.delattr(signal, "SIGHUP", raising=False)
+    with pytest.raises(cli.Terminated) as stop:
+        cli._terminate(signal.SIGTERM, None)
+    assert not isinstance(stop.value, cli.HungUp)
 
 
 def test_a_bar_says_how_long_is_left_at_the_rate_since_its_first_update(
