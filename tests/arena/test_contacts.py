@@ -324,6 +324,37 @@ def test_a_jam_in_one_race_leaves_the_jams_of_the_other_races_of_the_batch_alone
         np.testing.assert_array_equal(got[3:], getattr(alone[1], field))
 
 
+def test_crowded_races_come_out_the_same_in_a_batch_as_alone():
+    """Races jam (one pass a step leaves many), and each race of a batch moves on as it
+    would alone, bit for bit: races never touch one another."""
+    track = tracks.load("esses").compiled
+    params = SimParams(car=CarParams(car_contact_iterations=1), collisions=True)
+    n, races, steps = 8, 3, 150
+
+    def run(race_id: np.ndarray, seeds: list[int]) -> np.ndarray:
+        world = make_world(track, race_id=race_id, laps=1, params=params)
+        slots = np.concatenate([np.arange(n)] * len(seeds))
+        state = reset(world, np.random.default_rng(0), slots=slots)
+        driver = PurePursuitDriver(world)
+        rngs = [np.random.default_rng(s) for s in seeds]
+        poses = []
+        for _ in range(steps):
+            actions = np.asarray(driver.act(state)).copy()
+            for k, rng in enumerate(rngs):  # each race's own noise: the same alone
+                noisy = rng.random(n) < 0.3
+                actions[k * n:(k + 1) * n] = np.where(noisy, rng.integers(0, 9, n),
+                                                      actions[k * n:(k + 1) * n])
+            state = step(world, state, actions.astype(np.int64))
+            poses.append(np.stack([state.x, state.y, state.heading, state.vx, state.vy]))
+        return np.array(poses)
+
+    seeds = [10, 11, 12]
+    batch = run(np.repeat(np.arange(races), n), seeds)
+    for k, seed in enumerate(seeds):
+        np.testing.assert_array_equal(batch[:, :, k * n:(k + 1) * n],
+                                      run(np.zeros(n, int), [seed]))
+
+
 def test_scripted_cars_in_a_crowded_race_all_finish():
     # Eight pure-pursuit cars on one line of `esses` push into each other all race long;
     # every one finishes its lap (under the old last resort, five froze in a jam for good).
