@@ -14,7 +14,7 @@ import tracks
 from agents import SensorDriverParams, make_controller
 from agents.base import Controller
 from agents.mlp import decode_outputs
-from arena import SimParams, make_world, observe, reset, step
+from arena import CarParams, SimParams, make_world, observe, reset, step
 from arena import kernels as k
 from arena.programs import (
     drive,
@@ -317,12 +317,14 @@ def test_programs_refuse_bad_input(make_obs) -> None:
 
 
 @pytest.mark.parametrize(
-    ("kind", "options"),
-    [("sensor", {"n_wall_sensors": 7, "hidden": 8, "n_opponents": 2}), ("force-field", {})],
+    ("kind", "options", "passes"),
+    [("sensor", {"n_wall_sensors": 7, "hidden": 8, "n_opponents": 2}, None),
+     ("force-field", {}, None), ("force-field", {}, 1)],
 )
-def test_compiled_races_equal_the_step_loop_bit_for_bit(kind, options) -> None:
+def test_compiled_races_equal_the_step_loop_bit_for_bit(kind, options, passes) -> None:
     """Races of 4 on grand-prix from the grid, interleaved car order, collisions on, and cars
-    alone in their race too: contacts, opponents and scoring as the step loop gives them."""
+    alone in their race too: contacts, opponents and scoring as the step loop gives them
+    (with one contact pass a step, the races jam, each as it would alone)."""
     controller = make_controller(kind, **options)
     genomes = _population(controller, 6, np.random.default_rng(12))
     n = 26
@@ -336,7 +338,8 @@ def test_compiled_races_equal_the_step_loop_bit_for_bit(kind, options) -> None:
         tracks.load("grand-prix").compiled,
         n,
         race_id=race_id,
-        params=SimParams(collisions=True),
+        params=SimParams(collisions=True) if passes is None else SimParams(
+            car=CarParams(car_contact_iterations=passes), collisions=True),
     )
     state = reset(world, np.random.default_rng(13), slots=slot)
     individual = np.arange(n) % 6
