@@ -314,7 +314,7 @@ def _paletted(img: Image.Image) -> Image.Image:
     """
     rgb = img.convert("RGB")
     cut = rgb.quantize(colors=PNG_COLOURS - len(KEY_COLOURS), method=Image.Quantize.MEDIANCUT)
-    used = np.unique(np.asarray(cut))
+    used = np.flatnonzero(np.bincount(np.asarray(cut).ravel(), minlength=256))
     found = np.asarray(cut.getpalette() or [], dtype=np.int64).reshape(-1, 3)[used]
     colours = [int(c) for c in np.asarray(KEY_COLOURS, dtype=np.int64).ravel()] + [
         int(c) for c in found.ravel()]
