@@ -257,8 +257,8 @@ def render_track(track: Track, out: str | Path | None = None, *, scale: float = 
         scale: pixels per track unit.
 
     Returns:
-        The RGB picture: :func:`picture_size` pixels wide, its height and the title's high;
-        the track's (0, 0) at pixel (0, :func:`title_height`).
+        The RGB picture: :func:`picture_size` wide, and as high as that size and the title
+        band together; the track's (0, 0) at pixel (0, :func:`title_height`).
 
     Raises:
         TrackError: as :func:`draw_background`.
@@ -316,8 +316,7 @@ def _paletted(img: Image.Image) -> Image.Image:
     cut = rgb.quantize(colors=PNG_COLOURS - len(KEY_COLOURS), method=Image.Quantize.MEDIANCUT)
     used = np.flatnonzero(np.bincount(np.asarray(cut).ravel(), minlength=256))
     found = np.asarray(cut.getpalette() or [], dtype=np.int64).reshape(-1, 3)[used]
-    colours = [int(c) for c in np.asarray(KEY_COLOURS, dtype=np.int64).ravel()] + [
-        int(c) for c in found.ravel()]
+    colours = [c for colour in KEY_COLOURS for c in colour] + found.ravel().tolist()
     n = len(colours) // 3
     palette = Image.new("P", (1, 1))
     palette.putpalette(colours + colours[:3] * (256 - n))  # the rest: copies of entry 0

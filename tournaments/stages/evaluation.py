@@ -157,7 +157,7 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
         "unchanged_specialists": unchanged,
         # The incremental scheme adds a track once the generalist drives well enough: with a
         # small budget it may never reach some of the training tracks.
-        "generalist_trained_on": [ts.names[ts.entries.index(e)] if e in ts.entries else e
+        "generalist_trained_on": [dict(zip(ts.entries, ts.names, strict=True)).get(e, e)
                                   for e in drivers[GENERALIST].meta.get("tracks_in_use",
                                                                         ts.training)],
         "tracks": training,
