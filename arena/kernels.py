@@ -64,6 +64,12 @@ FloatArray = NDArray[np.float64]
 #: it in, so it lives here: a cached kernel notices a change to its own module only.
 SDF_PAD = 4
 
+#: The most sub-steps of one car's move in a step (:func:`substeps_car`): up to 4096 x
+#: ``max_substep_travel`` (5,120 units a step by default, 700 times a car's top speed) a move
+#: is checked against the walls all along; a faster one, which only a state set by hand can
+#: hold, ends its step in one last sub-step, through any wall.
+MAX_SUBSTEPS = 4096
+
 
 def frozen(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
     """A read-only C-contiguous view (or copy) of ``a``: kernels see one array type."""
@@ -599,6 +605,10 @@ def substeps_car(
     that start was clear of the walls (a car that started the step in one, placed so or left
     there by other cars' pushes, moves on as before, to work its way out).
 
+    A step has at most :data:`MAX_SUBSTEPS` sub-steps, the last one taking what is left of
+    the step: no car reaches such speeds (7 units a step at most, with pushes a little more),
+    but a state set by hand may hold any speed or spin, and must still end its step.
+
     Returns:
         x, y, heading, vx, vy, omega, touched a wall, the last contact normal x, y.
     """
@@ -610,9 +620,14 @@ def substeps_car(
     touched = False
     unsettled = False
     wnx = wny = 0.0
+    substeps = 0
     while remaining > 0.0:
         speed = length(vx, vy) + abs(omega) * reach
-        dt = min(remaining, limit / max(speed, 1e-12))
+        substeps += 1
+        if substeps >= MAX_SUBSTEPS:  # only a hand-set speed or spin gets here: end the step
+            dt = remaining
+        else:
+            dt = min(remaining, limit / max(speed, 1e-12))
         x += vx * dt
         y += vy * dt
         heading += omega * dt
@@ -774,6 +789,11 @@ def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb, dx0, dy0, ca0, sa0,
     shifted sideways past the other. Cars that overlapped on every axis at the start (or
     without ``dx0, dy0``) take the axis of least overlap.
 
+    Where an axis of A and one of B tie (cars of the same heading have the same axes), the
+    car with the lower centre (x, then y) owns it, so the contact does not depend on which
+    index each car has: the rectangle that owns the axis is the reference whose face the
+    contact point is clipped to.
+
     Returns:
         depth (along the normal, > 0: overlapping), normal x, y (unit, from A to B), contact
         point x, y.
@@ -787,6 +807,7 @@ def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb, dx0, dy0, ca0, sa0,
     kk = -1
     proj = depth = axis_x = axis_y = 0.0
     entered = -1.0
+    a_owns_ties = xa < xb or (xa == xb and ya < yb)
     if dx0 == dx0 and dy0 == dy0:  # swept: the axis of the last gap to close
         axes = ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb),
                 (ca0, sa0), (-sa0, ca0), (cb0, sb0), (-sb0, cb0))
@@ -801,7 +822,8 @@ def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb, dx0, dy0, ca0, sa0,
                 o = (box_extent(hl, hw, ux, uy, ca, sa) + box_extent(hl, hw, ux, uy, cb, sb)
                      - toward * (dx * ux + dy * uy))
                 t = gap / (gap + o) if o > 0.0 else 2.0
-                if t > entered:
+                if t > entered or (t == entered and (k % 4 < 2) == a_owns_ties
+                                   and (kk % 4 < 2) != a_owns_ties):
                     kk, proj, depth, axis_x, axis_y, entered = k, p0, o, ux, uy, t
         kk = kk % 4 if kk >= 0 else kk  # a start axis: the faces of the same rectangle
     if kk < 0:  # the least overlap gives the normal
@@ -815,11 +837,11 @@ def box_contact_pair(hl, hw, xa, ya, ca, sa, xb, yb, cb, sb, dx0, dy0, ca0, sa0,
             kk, proj, depth, axis_x, axis_y = 1, p, o, -sa, ca
         p = dx * cb + dy * sb
         o = along - abs(p)
-        if o < depth:
+        if o < depth or (o == depth and not a_owns_ties):
             kk, proj, depth, axis_x, axis_y = 2, p, o, cb, sb
         p = dy * cb - dx * sb
         o = across - abs(p)
-        if o < depth:
+        if o < depth or (o == depth and not a_owns_ties and kk < 2):
             kk, proj, depth, axis_x, axis_y = 3, p, o, -sb, cb
     sgn = 1.0 if proj >= 0.0 else -1.0
     nx, ny = axis_x * sgn, axis_y * sgn  # from A to B

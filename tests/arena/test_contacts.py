@@ -371,15 +371,18 @@ def test_scripted_cars_in_a_crowded_race_all_finish():
 
 def test_two_cars_come_out_the_same_whichever_index_each_has(open_box):
     """The sequential solver's order shows only with three or more cars in contact
-    (docs/rules.md, "Crowds")."""
+    (docs/rules.md, "Crowds"): also when the two cars' headings are equal, opposite or at a
+    right angle, so that an axis of one is an axis of the other (cars on a grid, or that
+    drove straight)."""
     rng = np.random.default_rng(5)
     world = _pair_world(open_box)
     checked = 0
-    for _ in range(60):
+    for case in range(120):
         a = np.array([500.0, 500.0, rng.uniform(-np.pi, np.pi)])
         angle, gap = rng.uniform(-np.pi, np.pi), rng.uniform(12.0, 22.0)
-        b = np.array([500 + gap * np.cos(angle), 500 + gap * np.sin(angle),
-                      rng.uniform(-np.pi, np.pi)])
+        turn = (None, 0.0, np.pi, np.pi / 2)[case % 4]
+        heading_b = rng.uniform(-np.pi, np.pi) if turn is None else a[2] + turn
+        b = np.array([500 + gap * np.cos(angle), 500 + gap * np.sin(angle), heading_b])
         speed = rng.uniform(2.0, 7.0, 2)
         poses = np.stack([a, b])
         vel = np.stack([speed * np.cos(poses[:, 2]), speed * np.sin(poses[:, 2])], axis=1)
@@ -393,7 +396,7 @@ def test_two_cars_come_out_the_same_whichever_index_each_has(open_box):
                                    after.omega])[:, back], after.car_hits[back]))
         np.testing.assert_array_equal(runs[0][0], runs[1][0])
         checked += int(runs[0][1].sum() > 0)
-    assert checked >= 10  # enough of them touched
+    assert checked >= 40  # enough of them touched
 
 
 def test_three_cars_in_one_contact_depend_on_their_order(open_box):

@@ -307,6 +307,22 @@ def _square_hit(world, x0, heading, speed):
     return move(world, x, y, h, vx, vy, np.zeros(n))
 
 
+def test_a_hand_set_speed_or_spin_beyond_any_car_still_ends_its_step(open_box):
+    """A state set by hand may hold any speed or spin: the move ends after ``MAX_SUBSTEPS``
+    sub-steps, the last taking what is left of the step (a speed whose square overflows, a
+    spin whose sub-step is below the rounding of the step's remainder, and a speed that
+    bounces from wall to wall without end once sub-stepped, all once never returned)."""
+    world = make_world(open_box, n_cars=4)
+    x0 = np.full(4, 500.0)
+    vx = np.array([1e155, 1e150, 0.0, 0.0])
+    omega = np.array([0.0, 0.0, 1e17, math.inf])
+    x, _y, h, *_ = move(world, x0, x0.copy(), np.zeros(4), vx, np.zeros(4), omega)
+    assert x[0] == pytest.approx(1e155, rel=1e-9)  # the last sub-step went the whole way
+    # x[1]: bounced between the walls, then wherever its last sub-step left it.
+    assert x[2] == x[3] == 500.0  # spinning on the spot, far from any wall
+    assert h[2] == pytest.approx(1e17, rel=1e-9)
+
+
 def test_square_hit_reverses_normal_velocity_with_restitution_and_no_spin(open_box):
     world = make_world(open_box, n_cars=1)
     # Heading +x, 3 units short of touching the wall at x = 1000, at 6 units a step.
