@@ -96,7 +96,7 @@ _TEXT_FIELDS = ("kind", "regime", "algorithm", "scoring")
 _INTEGER_FIELDS = ("generations", "population", "seed", "steps", "elite", "trials",
                    "test_trials")
 #: Tags of the generators' seed sequences ``[seed, tag, generation]``.
-_TAG_STRATEGY, _TAG_STARTS, _TAG_TEST, _TAG_TRACE = 0, 1, 2, 3
+_TAG_STRATEGY, _TAG_STARTS, _TAG_TEST, _TAG_TRACE, _TAG_SELECT = 0, 1, 2, 3, 4
 
 
 @dataclass(frozen=True)
@@ -368,11 +368,15 @@ class _Run:
     car_steps: int
     wall_seconds: float
     best_per_track: list[float]
+    """Per-track fitness of the last generation's best, as evaluated."""
     track_sha256: list[str]
     """SHA-256 of each track's canonical text (:meth:`tracks.Track.to_yaml`), by the config's
     order: a resumed run must drive the same tracks."""
     started_in: str
     """The working folder the run started in, where relative track paths were read."""
+    best_ever_per_track: list[float] = field(default_factory=list)
+    """Per-track fitness of the best of every generation, as evaluated (empty in a run
+    resumed from an older checkpoint, which did not keep it)."""
 
 
 def _track_sha256(track: tracks_lib.Track) -> str:
@@ -424,6 +428,8 @@ class _Checkpoints:
         state["run_car_steps"] = run.car_steps
         state["run_wall_seconds"] = run.wall_seconds
         state["run_best_per_track"] = np.asarray(run.best_per_track, dtype=np.float64)
+        state["run_best_ever_per_track"] = np.asarray(run.best_ever_per_track,
+                                                      dtype=np.float64)
         state["run_tracks"] = {"sha256": run.track_sha256, "started_in": run.started_in}
         self.writer.hold(state, run.history, last)
 
@@ -506,12 +512,16 @@ def _read_checkpoint(
             raise ValueError("run_tracks: not the fingerprints and folder of the run's tracks")
         history = state_array(state, "run_history", 2)
         best_per_track = state_array(state, "run_best_per_track", 1)
+        best_ever_per_track = (state_array(state, "run_best_ever_per_track", 1)
+                               if "run_best_ever_per_track" in state else np.zeros(0))
         if history.shape[1:] != (len(HISTORY_COLUMNS),):
             raise ValueError(f"run_history: shape {history.shape}, not (k, "
                              f"{len(HISTORY_COLUMNS)})")
-        if best_per_track.size not in (0, len(config.tracks)):
-            raise ValueError(f"run_best_per_track: {best_per_track.size} figures for "
-                             f"{len(config.tracks)} tracks")
+        for name, figures in (("run_best_per_track", best_per_track),
+                              ("run_best_ever_per_track", best_ever_per_track)):
+            if figures.size not in (0, len(config.tracks)):
+                raise ValueError(f"{name}: {figures.size} figures for "
+                                 f"{len(config.tracks)} tracks")
         run = _Run(
             history=history.tolist(),
             car_steps=state_scalar(state, "run_car_steps", int),
@@ -519,13 +529,15 @@ def _read_checkpoint(
             best_per_track=best_per_track.tolist(),
             track_sha256=list(started.get("sha256", [])),
             started_in=started.get("started_in", os.getcwd()),
+            best_ever_per_track=best_ever_per_track.tolist(),
         )
         if len(run.history) != es.generation:
             raise ValueError(f"run_history: {len(run.history)} generations, not the "
                              f"strategy's {es.generation}")
-        if not (np.isfinite(history).all() and np.isfinite(best_per_track).all()):
-            raise ValueError("run_history or run_best_per_track: holds a NaN or infinite "
-                             "value")
+        if not (np.isfinite(history).all() and np.isfinite(best_per_track).all()
+                and np.isfinite(best_ever_per_track).all()):
+            raise ValueError("run_history, run_best_per_track or run_best_ever_per_track: "
+                             "holds a NaN or infinite value")
         if not (run.car_steps >= 0 and 0.0 <= run.wall_seconds < math.inf):
             raise ValueError("run_car_steps or run_wall_seconds: not a count or a time")
         if run.track_sha256 and len(run.track_sha256) != len(config.tracks):
@@ -637,9 +649,12 @@ def evolve(
                 genomes = es.ask()
                 task = generation_task(config, genomes, generation)
                 fitness: Fitness = evaluator.evaluate([task])[0]
+                best_ever = es.best_ever_fitness
                 es.tell(fitness.fitness)
                 best = int(np.argmax(fitness.fitness))
                 run.best_per_track = fitness.per_track[best].tolist()
+                if es.best_ever_fitness > best_ever:
+                    run.best_ever_per_track = run.best_per_track
                 run.car_steps += fitness.car_steps
                 seconds = time.perf_counter() - started
                 run.wall_seconds += seconds
@@ -675,13 +690,14 @@ def _finish(
     generations' trials ran; the final test runs on the CPU); the history is written with
     each checkpoint."""
     history = np.asarray(run.history, dtype=np.float64).reshape(-1, len(HISTORY_COLUMNS))
-    genome = es.best_genome
+    choice = _final_choice(config, controller, es, run, loaded)
+    genome = choice.genome
     test = _test_fitness(config, controller, genome, loaded)
     meta = {
         "tracks": list(config.tracks),
         "regime": config.regime,
         "scoring": config.scoring_mode,
-        "fitness": es.best_fitness,
+        "fitness": choice.fitness,
         "test_fitness": test,
         "seed": config.seed,
         "generation": es.generation - 1,
@@ -727,8 +743,9 @@ def _finish(
         "steps": config.steps,
         "trials": config.n_trials,
         "start": "initial" if config.start is None else "genome",
-        "best_fitness": es.best_fitness,
-        "best_per_track": dict(zip(config.tracks, run.best_per_track, strict=True)),
+        "best_fitness": choice.fitness,
+        "best_per_track": dict(zip(config.tracks, choice.per_track, strict=True)),
+        "best_from": choice.source,
         "best_ever_fitness": es.best_ever_fitness,
         "final_mean_fitness": float(history[-1, 2]),
         "test_fitness": test,
@@ -741,10 +758,67 @@ def _finish(
         "best_driver": BEST,  # names in the run's folder, wherever it was run from
         "history": HISTORY,
     }
+    if choice.selection is not None:
+        summary["final_selection"] = choice.selection
     if config.algorithm == "cmaes":
         summary["sigma0"] = config.sigma0
     write_text_atomic(folder / SUMMARY, json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+class _Choice(NamedTuple):
+    """The driver a finished run keeps (:func:`_final_choice`)."""
+
+    genome: np.ndarray
+    fitness: float
+    """Its fitness as evaluated in its generation."""
+    per_track: list[float]
+    source: str
+    """``"last generation"`` or ``"best ever"``."""
+    selection: dict[str, Any] | None
+    """The final selection's candidates and fresh fitness, where there was one."""
+
+
+def _final_choice(
+    config: RunConfig,
+    controller: Controller,
+    es: TruncationES | CMAES,
+    run: _Run,
+    loaded: Sequence[tracks_lib.Track],
+) -> _Choice:
+    """The driver a finished run keeps: the last generation's best, and with CMA-ES the
+    better of it and the best of every generation on fresh starts.
+
+    The paper's algorithm is elitist: its two best are kept unmutated and evaluated again
+    each generation, so the last generation's best is the run's answer. CMA-ES keeps no
+    individual from one generation to the next, so its best of all generations may be better
+    than its last generation's; that score was the luckiest of many under random starts, so
+    both are evaluated again, from the fixed start or on ``test_trials`` fresh random starts
+    (seeded apart from the test's), and the better is kept (the last on a tie).
+    """
+    last = _Choice(es.best_genome, es.best_fitness, run.best_per_track, "last generation", None)
+    if config.algorithm != "cmaes" or np.array_equal(es.best_genome, es.best_ever_genome):
+        return last
+    random = config.regime == "random"
+    fit = evaluate(
+        controller,
+        np.stack([es.best_genome, es.best_ever_genome]),
+        loaded,
+        trials=config.test_trials if random else 1,
+        start=config.regime,
+        steps=config.steps,
+        scoring=config.scoring_mode,
+        rng=task_rng((config.seed, _TAG_SELECT, 0)),
+    )
+    selection = {
+        "candidates": ["last generation", "best ever"],
+        "fitness": [float(f) for f in fit.fitness],
+        "trials": config.test_trials if random else 1,
+    }
+    if not fit.fitness[1] > fit.fitness[0]:
+        return last._replace(selection=selection)
+    per_track = run.best_ever_per_track or fit.per_track[1].tolist()
+    return _Choice(es.best_ever_genome, es.best_ever_fitness, per_track, "best ever", selection)
 
 
 def _test_fitness(

@@ -54,7 +54,9 @@ def _tiny(**changes: object) -> RunConfig:
 
 @pytest.mark.parametrize(
     "changes",
-    [{"regime": "random"}, {"regime": "fixed", "algorithm": "cmaes"}],
+    # seed 1: the CMA-ES run keeps a best of an earlier generation (its per-track score
+    # goes through the checkpoint)
+    [{"regime": "random"}, {"regime": "fixed", "algorithm": "cmaes", "seed": 1}],
     ids=["paper-random", "cmaes-fixed"],
 )
 def test_resume_equals_an_uninterrupted_run(tmp_path: Path, changes: dict[str, object]) -> None:
@@ -83,8 +85,31 @@ def test_resume_equals_an_uninterrupted_run(tmp_path: Path, changes: dict[str, o
     sb = load_state(tmp_path / "cut" / "checkpoint.npz")
     key = "population" if config.algorithm == "paper" else "mean"
     np.testing.assert_array_equal(sa[key], sb[key])
-    for name in ("best_fitness", "test_fitness", "car_steps"):
+    for name in ("best_fitness", "best_per_track", "best_from", "test_fitness", "car_steps"):
         assert whole[name] == resumed[name]
+    if config.algorithm == "cmaes":
+        assert whole["best_from"] == "best ever"
+
+
+def test_a_cmaes_run_keeps_its_best_of_every_generation_where_it_beats_the_last(
+        tmp_path: Path) -> None:
+    """CMA-ES is not elitist: under fixed starts (no luck) its best of all generations is
+    kept, with its own score; the paper's algorithm keeps its last generation's best."""
+    config = _tiny(regime="fixed", algorithm="cmaes", generations=8, steps=100, seed=1)
+    summary = evolve(config, tmp_path / "cmaes", progress=False)
+    bests = read_history(tmp_path / "cmaes" / "history.csv")[:, 1]
+    assert bests.max() > bests[-1]  # this run's best came before its last generation
+    assert summary["best_from"] == "best ever"
+    assert summary["best_fitness"] == summary["best_ever_fitness"] == bests.max()
+    assert summary["test_fitness"] == summary["best_fitness"]  # the same start, no luck
+    assert summary["final_selection"]["fitness"] == [bests[-1], bests.max()]
+    assert summary["best_per_track"]["classic"] == summary["best_fitness"]
+    kept = agents.load_driver(tmp_path / "cmaes" / "best.json")
+    assert kept.meta["fitness"] == summary["best_fitness"]
+    paper = evolve(dataclasses.replace(config, algorithm="paper"), tmp_path / "paper",
+                   progress=False)
+    assert paper["best_from"] == "last generation" and "final_selection" not in paper
+    assert paper["best_fitness"] == read_history(tmp_path / "paper" / "history.csv")[-1, 1]
 
 
 def test_a_resumed_run_writes_its_history_from_the_checkpoint(tmp_path: Path) -> None:

@@ -423,8 +423,11 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     else:
         best = folder / summary["best_driver"]
+        trials = summary["test_trials"]
+        fresh = (f", {summary['test_fitness']:.2f} on {trials} fresh starts" if trials > 1
+                 else "")
         print(
-            f"{folder}: best fitness {summary['best_fitness']:.2f} after "
+            f"{folder}: best fitness {summary['best_fitness']:.2f}{fresh} after "
             f"{summary['generations']} generations ({summary['wall_seconds']:.1f} s, "
             f"{summary['car_steps_per_second']:.0f} car-steps/s); driver {best}"
         )
