@@ -299,7 +299,7 @@ def _stats(values: Sequence[float]) -> dict[str, float]:
     a = np.asarray(values, dtype=np.float64)
     return {
         "mean": float(a.mean()),
-        "std": float(a.std(ddof=1)) if a.size > 1 else 0.0,
+        "std": float(a.std(ddof=1)) if a.size > 1 else math.nan,  # one run: no spread
         "best": float(a.max()),
         "worst": float(a.min()),
     }
@@ -325,7 +325,7 @@ def table(
             test = [results[(r.id, regime, k)]["test_fitness"] for k in range(config.runs)]
             stats = _stats(best)
             entry[column] = stats["mean"]
-            entry[f"{column}_std"] = stats["std"]
+            entry[f"{column}_std"] = None if math.isnan(stats["std"]) else stats["std"]
             entry[f"{column}_best"] = stats["best"]
             entry[f"{column}_worst"] = stats["worst"]
             entry[f"{column}_test"] = _stats(test)["mean"]
@@ -342,6 +342,7 @@ def table(
         "steps": config.steps,
         "algorithm": config.algorithm,
         "seeds": [config.seed + k for k in range(config.runs)],
+        "test_trials": max(int(s.get("test_trials", 1)) for s in results.values()),
         "track": config.track,
         "scoring": "paper",
         **({"sigma0": config.sigma0} if config.algorithm == "cmaes" else {}),
@@ -351,16 +352,23 @@ def table(
 def markdown(data: dict[str, Any]) -> str:
     """``table1.md``: ours (mean ± std over runs, best run in brackets) beside the paper's."""
     regimes = [c for c in ("fixed", "randomized") if any(c in r for r in data["rows"])]
+    trials = data.get("test_trials", 100)
     header = ["Controller"]
     for column in regimes:
         header += [f"{column.capitalize()}: ours", f"{column.capitalize()}: paper"]
+        if column == "randomized":
+            header.insert(-1, f"Randomized: ours, {trials} fresh starts")
     lines = [
         f"Table 1 reproduced: mean best fitness of {data['runs']} runs of "
         f"{data['generations']} generations x {data['population']} individuals on "
         f"{data['track']} ({data['steps']} steps, {data['scoring']} scoring, algorithm "
         f"{data['algorithm']}"
         + (f", initial step {data['sigma0']:g} mutations" if "sigma0" in data else "")
-        + "). Ours: mean ± standard deviation over runs [best run].",
+        + "). Ours: mean ± standard deviation over runs [best run]"
+        + (f"; fresh starts: each run's best driver driven again from {trials} new random "
+           "starts, the mean over runs, without the luck of the 3 starts it was selected on"
+           if "randomized" in regimes else "")
+        + ".",
         "",
         "| " + " | ".join(header) + " |",
         "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|",
@@ -369,8 +377,12 @@ def markdown(data: dict[str, Any]) -> str:
         label = r["label"] + (" (paper algorithm)" if r["algorithm"] != data["algorithm"] else "")
         cells = [label]
         for column in regimes:
-            ours = f"{r[column]:.2f} ± {r[column + '_std']:.2f} [{r[column + '_best']:.2f}]"
+            std = r[column + "_std"]
+            spread = "n/a" if std is None else f"{std:.2f}"
+            ours = f"{r[column]:.2f} ± {spread} [{r[column + '_best']:.2f}]"
             cells += [ours, f"{r['paper_' + column]:.2f}"]
+            if column == "randomized":
+                cells.insert(-1, f"{r['randomized_test']:.2f}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -38,6 +38,15 @@ def test_the_papers_numbers_are_table_1() -> None:
     assert [r.trace_figure for r in ROWS if r.trace_figure] == [5, 7, 10]
 
 
+def test_one_run_has_no_spread(tmp_path: Path) -> None:
+    """A standard deviation over one run is undefined: null in the JSON, n/a in the table."""
+    config = TableConfig(rows=("newtonian",), regimes=("random",),  # type: ignore[arg-type]
+                         **{**TINY, "runs": 1})
+    data = reproduce_table1(config, tmp_path, log=lambda _: None)
+    assert data["rows"][0]["randomized_std"] is None
+    assert " ± n/a [" in (tmp_path / "table1.md").read_text()
+
+
 def test_tiny_table_schema_and_resume(tmp_path: Path) -> None:
     config = TableConfig(rows=("sensor-based", "force-field"), **TINY)  # type: ignore[arg-type]
     lines: list[str] = []
@@ -61,6 +70,9 @@ def test_tiny_table_schema_and_resume(tmp_path: Path) -> None:
     assert sensor["fixed"] == pytest.approx(sum(summaries) / 2)
     text = (tmp_path / "table1.md").read_text()
     assert text == markdown(data) and "| Sensor-based |" in text and "13.59" in text
+    # the fresh-start test of the random column stands beside it, before the paper's
+    assert f"Randomized: ours, {data['test_trials']} fresh starts | Randomized: paper" in text
+    assert f"| {sensor['randomized_test']:.2f} | 12.40 |" in text
     for name in (
         "figure9-sensor-based.png",
         "figure4-force-field.png",
