@@ -366,8 +366,8 @@ def make_backend(name: str, *, jobs: int | None = None, address: str | None = No
 
     Raises:
         UserError: an unknown name, ``jobs`` below 1 or with a backend that has no workers
-            (``serial``, ``cuda``), an address without Ray, Ray missing, or ``cuda`` without a
-            CUDA device.
+            (``serial``, ``cuda``) or with ``address``, an address without Ray, Ray missing,
+            or ``cuda`` without a CUDA device.
     """
     if name not in BACKENDS:
         raise UserError(f"--backend: must be one of {', '.join(BACKENDS)}, got {name!r}")
@@ -377,6 +377,9 @@ def make_backend(name: str, *, jobs: int | None = None, address: str | None = No
         raise UserError(f"--jobs: only with --backend process or ray ({name} has no workers)")
     if address is not None and name != "ray":
         raise UserError("--address: only with --backend ray")
+    if address is not None and jobs is not None:
+        raise UserError("--jobs: not with --address (a cluster has the CPUs its nodes were "
+                        "started with, ray start --num-cpus)")
     if name == "serial":
         return SerialBackend()
     if name == "process":

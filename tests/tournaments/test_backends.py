@@ -108,6 +108,8 @@ def test_bad_backend_arguments_are_one_line_errors():
             make_backend("process", jobs=jobs)
     with pytest.raises(UserError, match="--address: only with --backend ray"):
         make_backend("process", address="auto")
+    with pytest.raises(UserError, match="--jobs: not with --address"):  # was ignored
+        make_backend("ray", jobs=2, address="auto")
     for name in ("serial", "cuda"):  # no workers to count: refused, not ignored
         refused = f"--jobs: only with --backend process or ray \\({name}"
         with pytest.raises(UserError, match=refused):

@@ -426,12 +426,13 @@ def test_race_and_evolve_warn_of_what_validate_warns_of_a_track_file(
     (lint,) = tracks.lint(tracks.load(str(path)))
     fixed = ("doubled gives no randomize ranges: every start there is the pole, so its trials "
              "repeat one start")
+    grid = "doubled gives no randomize ranges: random starts there are its grid slots exactly"
     argv = ["race", "--track", str(path), "--drivers", "scripted", "--steps", "3", "--quiet"]
     assert cli.main(argv) == 0
     assert capsys.readouterr().err == f"racearena race: warning: {path}: {lint}\n"
     assert cli.main([*argv, "--start", "random"]) == 0
     assert capsys.readouterr().err == (f"racearena race: warning: {path}: {lint}\n"
-                                       f"racearena race: warning: {path}: {fixed}\n")
+                                       f"racearena race: warning: {path}: {grid}\n")
     assert cli.main(["evolve", "--controller", "open-loop", "--tracks", str(path), "--regime",
                      "random", "--generations", "1", "--population", "4", "--quiet", "--out",
                      str(tmp_path / "run")]) == 0

@@ -154,8 +154,13 @@ def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         str(tmp_path),
     ]
     assert main(argv) == 0
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
     assert "| Action sequence (paper algorithm) |" in out and "2.23" in out
+    assert "wrote" in captured.err  # the progress lines
+    assert main(["reproduce", "table1", "--resume", str(tmp_path), "--quiet"]) == 0
+    quiet = capsys.readouterr()
+    assert quiet.err == "" and quiet.out == out  # the same table, no progress
     row = json.loads((tmp_path / "table1.json").read_text())["rows"][0]
     assert row["algorithm"] == "paper" and row["controller"] == "action-sequence"
 

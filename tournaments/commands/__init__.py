@@ -49,13 +49,16 @@ def track_warnings(command: str, entry: str, track: Any, random_start: bool) -> 
     """``racearena COMMAND: warning: ENTRY: ...`` lines about a track as given (``entry``):
     what ``racearena tracks validate`` warns of it (:func:`tracks.lint`), and, where the run
     asks for random starts (``random_start``), that the track gives no ranges to draw them
-    from."""
+    from (a race's cars then start on their grid slots exactly, a time trial's on the
+    pole)."""
     from tournaments.stages.common import fixed_starts_note, random_starts
     from tracks.lint import lint
 
     found = [f"{entry}: {w}" for w in lint(track)]
     if random_start and not random_starts(track):
-        found.append(f"{entry}: {fixed_starts_note([track.name])}")
+        note = (f"{track.name} gives no randomize ranges: random starts there are its grid "
+                "slots exactly" if command == "race" else fixed_starts_note([track.name]))
+        found.append(f"{entry}: {note}")
     return [f"racearena {command}: warning: {w}" for w in found]
 
 

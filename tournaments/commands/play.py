@@ -43,8 +43,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--against", nargs="*", default=[], metavar="DRIVER",
                    help="driver files (or 'scripted') to race against")
     p.add_argument("--steps", type=int, default=500, help="steps of the game (default 500)")
-    p.add_argument("--fps", type=float, default=30.0, help="steps a second (default 30)")
-    p.add_argument("--scale", type=float, default=2.0, help="pixels per track unit")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="steps a second (default 30; 0: as fast as it goes)")
+    p.add_argument("--scale", type=float, default=2.0, help="pixels per track unit (default 2)")
     p.add_argument("--start", choices=("fixed", "random"), default="fixed",
                    help="on the grid slots, or moved within the track's randomize ranges")
     p.add_argument("--seed", type=int, default=0,

@@ -52,7 +52,7 @@ def register(subparsers: Any) -> None:
                    help="race length in laps (default: the track's; 0: no finish line, the "
                         "race runs to the step limit)")
     p.add_argument("--steps", type=int,
-                   help="step limit (default: 600 a lap)")
+                   help="step limit (default: 600 a lap, and 600 with --laps 0)")
     p.add_argument("--start", choices=("fixed", "random"), default="fixed",
                    help="on the grid slots, or moved within the track's randomize ranges")
     p.add_argument("--scoring", choices=("gates", "paper"),

@@ -79,6 +79,8 @@ def register(subparsers: Any) -> None:
                    help="continue the reproduction in --out, or in DIR as evolve's and "
                    "tournament's --resume DIR, with the options it was started with (more "
                    "--generations extends its runs; --jobs may change)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines on stderr (a line a run; the table is still printed)")
     p.set_defaults(func=table1)
 
 
@@ -134,12 +136,13 @@ def table1(args: argparse.Namespace) -> int:
         raise UserError(f"racearena reproduce: {err}") from None
     if args.sigma0 is not None and config.algorithm != "cmaes":  # as evolve's
         raise UserError("racearena reproduce: --sigma0 applies to --algorithm cmaes only")
-    note_first_run("reproduce", "trials_kernel")
+    note_first_run("reproduce", "trials_kernel", quiet=args.quiet)
     jobs = f" --jobs {args.jobs}" if args.jobs > 1 else ""  # the one setting not kept
     resumable(f"racearena reproduce table1 --resume {quoted(args.out)}{jobs}", args.out / "runs")
     try:
         reproduce_table1(config, args.out, resume=args.resume is not None,
-                         log=lambda line: print(line, file=sys.stderr))
+                         log=(lambda line: None) if args.quiet
+                         else (lambda line: print(line, file=sys.stderr)))
     except FileExistsError as err:
         raise UserError(str(err)) from None
     except OSError as err:  # the file it names (a file in a folder's place), else --out
