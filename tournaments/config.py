@@ -233,7 +233,8 @@ class SpecialistsConfig:
     alone with its sensors evolving, and a from-scratch specialist as the control."""
 
     scratch: bool = True
-    """Also evolve a from-scratch specialist per track, with the same budget."""
+    """Also evolve a from-scratch specialist per track, with the same stage-2 budget (the
+    specialist also inherits the generalist's run)."""
     algorithm: Algorithm = "cmaes"
     """``cmaes`` or ``paper``, for both kinds of specialist."""
     population: int = 32
@@ -321,9 +322,9 @@ class RacesConfig:
     baseline: bool = True
     """The scripted baseline (pure pursuit along the reference line) races too."""
     scratch: bool = False
-    """The from-scratch specialists race too."""
+    """The from-scratch specialists race too (they must be evolved: ``specialists.scratch``)."""
     drivers: tuple[str, ...] = ()
-    """Saved driver files that race too (paths, relative to the tournament file)."""
+    """Saved driver files that race too, each once (paths, relative to the tournament file)."""
 
     def __post_init__(self) -> None:
         for name in ("tracks", "grids", "drivers"):
@@ -339,6 +340,7 @@ class RacesConfig:
                                                f"{MAX_RACE_STEPS}, got {self.laps} x "
                                                f"{self.steps_per_lap}")
         _unique(self, "tracks")
+        _unique(self, "drivers")  # one file spelled two ways is caught once resolved (parse)
         for i, d in enumerate(self.drivers):
             if d in BUILTIN_DRIVERS:
                 raise _FieldError(f"drivers[{i}]", f"{d!r} is the built-in baseline, which "
@@ -424,7 +426,7 @@ class TournamentConfig:
     driver: Mapping[str, Any] = field(default_factory=dict)
     """Options of the sensor controller (``hidden``, ``n_wall_sensors``, ``max_reach``,
     ``sigma``, ...; see :class:`agents.SensorDriverParams`); ``evolve_sensors`` is set by
-    each stage."""
+    each stage, and ``sigma`` must be above 0 (else every gene is frozen)."""
     tracks: TracksConfig = field(default_factory=TracksConfig)
     """Training and held-out tracks."""
     generalist: GeneralistConfig = field(default_factory=GeneralistConfig)
@@ -449,20 +451,11 @@ class TournamentConfig:
             raise _FieldError("name", f"must be one line without control characters, got "
                                       f"{control} in {self.name[:30]!r}")
         _at_least(self, "seed", 0)
-        for key in self.driver:
-            if key in MANAGED_OPTIONS:
-                raise _FieldError(f"driver.{key}", "is set by each stage (frozen in the "
-                                  "generalist, evolving in the specialists)")
-        from agents.registry import controller_from_options
-
-        try:
-            genes = controller_from_options("sensor", self.driver).genome_size
-        except ValueError as err:
-            reason = str(err).removeprefix("sensor: ")
-            named = re.match(r"(?:option )?(\w+) (must .*|is beyond .*)", reason)
-            if named and named[1] in self.driver:
-                raise _FieldError(f"driver.{named[1]}", named[2]) from None
-            raise _FieldError("driver", reason) from None
+        genes = _check_driver(self.driver)
+        if self.races.scratch and not self.specialists.scratch:
+            raise _FieldError("races.scratch", "the from-scratch specialists race only when "
+                              "they are evolved: give specialists.scratch: true, or leave "
+                              "races.scratch out")
         for name in ("generalist", "specialists"):
             stage = getattr(self, name)
             problem = generation_genes_problem(stage.population, genes, stage.algorithm)
@@ -480,6 +473,41 @@ class TournamentConfig:
         data = dataclasses.asdict(self)
         data["driver"] = dict(self.driver)
         return _lists(data)
+
+
+def _check_driver(options: Mapping[str, Any]) -> int:
+    """Check a tournament's ``driver`` options; returns the genes of a driver made with them.
+
+    Raises:
+        _FieldError: an unknown option (with the closest known name), one the stages set
+            themselves (:data:`MANAGED_OPTIONS`), a value the controller refuses, or options
+            under which every gene is frozen.
+    """
+    from agents.registry import KINDS, controller_from_options
+
+    params = KINDS["sensor"][1]
+    known = [f.name for f in dataclasses.fields(params) if f.name not in MANAGED_OPTIONS]
+    for key in options:
+        if key in MANAGED_OPTIONS:
+            raise _FieldError(f"driver.{key}", "is set by each stage (frozen in the "
+                              "generalist, evolving in the specialists)")
+        if key not in known:
+            close = closest(key, known)
+            hint = f"did you mean {close!r}?" if close else f"allowed: {', '.join(known)}"
+            raise _FieldError(f"driver.{key}", f"unknown option; {hint}")
+    try:  # the generalist's driver, whose sensor genes are frozen: the fewest free genes
+        controller = controller_from_options("sensor", {**options, "evolve_sensors": False})
+    except ValueError as err:
+        reason = str(err).removeprefix("sensor: ")
+        named = re.match(r"(?:option )?(\w+) (must .*|is beyond .*)", reason)
+        if named and named[1] in options:
+            raise _FieldError(f"driver.{named[1]}", named[2]) from None
+        raise _FieldError("driver", reason) from None
+    if not any(scale > 0.0 for scale in controller.gene_scale()):
+        # Every gene's mutation is ``sigma`` (the network always has weights), so sigma 0
+        # leaves an evolution nothing to change.
+        raise _FieldError("driver.sigma", "must be above 0 (every gene would be frozen)")
+    return int(controller.genome_size)
 
 
 def _lists(value: Any) -> Any:

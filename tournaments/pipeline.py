@@ -7,7 +7,8 @@ Stages (``docs/tournaments.md`` has the details):
    tracks in use (progress / checkpoints per lap, so every track weighs the same), random
    starts, ``gates`` scoring; tracks added one by one (``incremental``) or all at once.
 2. **Specialists**: per training track, evolution on that track alone from the generalist with
-   the sensors evolving; and from-scratch specialists with the same budget as the control.
+   the sensors evolving; and from-scratch specialists with the same stage-2 budget as the
+   control (the specialists also inherit the generalist's run).
    Evolutions run in lock step, one evaluation task per run and generation.
 3. **Evaluation**: every driver on every track, common random starts ->
    ``evaluation.json`` (laps).
@@ -28,6 +29,7 @@ whether it was interrupted or not and on whatever backend.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import time
 from collections.abc import Callable, Mapping
@@ -110,16 +112,44 @@ def _fingerprints(config: TournamentConfig) -> dict[str, str]:
     return out
 
 
+def config_fingerprint(config: TournamentConfig) -> str:
+    """SHA-256 (hex) of the canonical text of ``config``'s ``config.json`` (its JSON with
+    sorted keys and no spaces), so that a changed value changes it and a changed layout of
+    the file does not."""
+    text = json.dumps(config.to_json(), sort_keys=True, separators=(",", ":"),
+                      ensure_ascii=False, allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _inputs_record(config: TournamentConfig) -> dict[str, Any]:
+    """``inputs.json``: the SHA-256 of the input files (``sha256``, :func:`_fingerprints`)
+    and of the configuration (``config_sha256``, :func:`config_fingerprint`)."""
+    return {"sha256": _fingerprints(config), "config_sha256": config_fingerprint(config)}
+
+
 def _check_inputs(config: TournamentConfig, folder: Path) -> None:
-    """A resumed tournament reads the files it started with, or it says which changed.
+    """A resumed tournament runs the configuration and reads the files it started with, or it
+    says which changed (a folder whose ``inputs.json`` predates the configuration's SHA-256
+    has its files checked only).
 
     Raises:
-        UserError: a track or driver file differs from the one the tournament started with.
+        UserError: ``config.json`` or a track or driver file differs from the one the
+            tournament started with.
     """
     path = folder / INPUTS_FILE
     if not path.is_file():  # recorded anew, with a warning, by run_tournament
         return
-    started = read_json(path, sha256=dict)["sha256"]
+    record = read_json(path, sha256=dict)
+    recorded = record.get("config_sha256")
+    if recorded is not None and not isinstance(recorded, str):
+        raise UserError(f"{path}: config_sha256: {type(recorded).__name__} is not the type it "
+                        "holds; a damaged tournament file")
+    if recorded is not None and recorded != config_fingerprint(config):
+        raise UserError(f"{folder / CONFIG_FILE}: differs from the configuration the "
+                        f"tournament started with (its SHA-256 in {INPUTS_FILE}); a resumed "
+                        "tournament runs the configuration it started with (restore the "
+                        "file, or start a new tournament with the new configuration)")
+    started = record["sha256"]
     now = _fingerprints(config)
     for field, file in input_files(config):
         if file in started and started[file] != now.get(file):
@@ -133,14 +163,15 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
             command_line: bool = False) -> TournamentConfig:
     """The config to run in folder ``out``: written there for a new tournament; for a resumed
     one read from there (and ``config``, when given, must agree with it). A new tournament
-    records the SHA-256 of the track and driver files it reads (``inputs.json``); a resumed
-    one checks them. With ``command_line`` the messages speak of ``racearena tournament``'s
-    options (``--resume DIR``, ``--out``), else of :func:`run_tournament`'s arguments.
+    records the SHA-256 of its configuration and of the track and driver files it reads
+    (``inputs.json``); a resumed one checks them. With ``command_line`` the messages speak of
+    ``racearena tournament``'s options (``--resume DIR``, ``--out``), else of
+    :func:`run_tournament`'s arguments.
 
     Raises:
         UserError: a new tournament in a folder that holds one or other files, a resumed one
-            without it, a resumed one with a different configuration, or one whose input
-            files changed.
+            without it, a resumed one with a different configuration, or one whose
+            ``config.json`` or input files changed.
     """
     folder = Path(out)
     path = folder / CONFIG_FILE
@@ -161,7 +192,7 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
     # then, by run_tournament), where inputs.json alone would make it neither new nor
     # resumable.
     write_json(path, config.to_json())
-    write_json(folder / INPUTS_FILE, {"sha256": _fingerprints(config)})
+    write_json(folder / INPUTS_FILE, _inputs_record(config))
     return config
 
 
@@ -214,9 +245,9 @@ def run_tournament(
         elif not (folder / INPUTS_FILE).is_file():  # stopped before it was written, or lost
             Log(progress).warning(
                 f"racearena tournament: warning: {folder / INPUTS_FILE}: missing, so whether "
-                "the track and driver files changed since the tournament started cannot be "
-                "told; it goes on with them as they are now, recorded anew")
-            write_json(folder / INPUTS_FILE, {"sha256": _fingerprints(config)})
+                f"{CONFIG_FILE} and the track and driver files changed since the tournament "
+                "started cannot be told; it goes on with them as they are now, recorded anew")
+            write_json(folder / INPUTS_FILE, _inputs_record(config))
         return _run_stages(config, folder, ts, backend or SerialBackend(), progress, stop_after)
 
 

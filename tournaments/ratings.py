@@ -204,20 +204,32 @@ def _num(x: float) -> float | None:
 
 
 #: The standings table's column headings (``standings.md`` and the report).
-STANDINGS_COLUMNS = ("#", "entrant", "rating mu", "ordinal", "points", "points/race", "wins",
-                     "podiums", "races", "mean progress (laps)", "wall hits/race",
-                     "car hits/race")
+STANDINGS_COLUMNS = ("#", "entrant", "rating mu", "sigma", "ordinal", "points", "points/race",
+                     "wins", "podiums", "races", "finish rate (%)", "mean progress (laps)",
+                     "wall hits/race", "car hits/race")
+
+
+def fixed(value: float, digits: int) -> str:
+    """``value`` with ``digits`` decimals; one that rounds to zero without a minus sign
+    (``0.00``, not ``-0.00``)."""
+    text = f"{value:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0.0 else text
 
 
 def _band(row: Mapping[str, Any], key: str, digits: int) -> str:
     band = row.get("ci", {}).get(key)
     if not band or band[0] is None:
         return ""
-    return f"[{band[0]:.{digits}f}, {band[1]:.{digits}f}]"
+    return f"[{fixed(band[0], digits)}, {fixed(band[1], digits)}]"
 
 
 def _fmt(value: Any, digits: int) -> str:
-    return "-" if value is None else f"{value:.{digits}f}"
+    return "-" if value is None else fixed(value, digits)
+
+
+def _percent(rate: float | None) -> str:
+    """A rate (0 to 1) as a whole percentage, ``-`` for none."""
+    return "-" if rate is None else f"{100.0 * rate:.0f}"
 
 
 def standings_cells(row: Mapping[str, Any]) -> list[tuple[str, str]]:
@@ -225,13 +237,36 @@ def standings_cells(row: Mapping[str, Any]) -> list[tuple[str, str]]:
     one per :data:`STANDINGS_COLUMNS` (``bracket``: ``[low, high]``, or empty)."""
     return [
         (str(row["place"]), ""), (str(row["name"]), ""),
-        (f"{row['mu']:.2f}", _band(row, "mu", 1)), (f"{row['ordinal']:.2f}", ""),
+        (fixed(row["mu"], 2), _band(row, "mu", 1)), (fixed(row["sigma"], 2), ""),
+        (fixed(row["ordinal"], 2), ""),
         (str(row["points"]), ""),
         (_fmt(row["points_per_race"], 2), _band(row, "points_per_race", 1)),
         (str(row["wins"]), ""), (str(row["podiums"]), ""), (str(row["races"]), ""),
+        (_percent(row["finish_rate"]), ""),
         (_fmt(row["mean_progress"], 2), _band(row, "mean_progress", 2)),
         (_fmt(row["wall_hits_per_race"], 1), ""), (_fmt(row["car_hits_per_race"], 1), ""),
     ]
+
+
+def rating_note(data: Mapping[str, Any]) -> str:
+    """What the rating columns of the standings' tables are and how the tables are ordered:
+    ``rating: openskill PlackettLuce (mu, and sigma its uncertainty), ordered by the ordinal,
+    mu - 3 sigma, a conservative rating``."""
+    return (f"rating: {data['model']} (mu, and sigma its uncertainty), ordered by the ordinal, "
+            "mu - 3 sigma, a conservative rating")
+
+
+def plural(count: int, noun: str) -> str:
+    """``1 race``, ``2 races``: a count and its noun (an ``s`` added for any count but 1)."""
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
+def races_count(data: Mapping[str, Any]) -> str:
+    """How many races the standings rate, and on how many tracks where they say (``12 races
+    on 3 tracks``)."""
+    tracks = data.get("tracks")
+    where = "" if tracks is None else f" on {plural(len(tracks), 'track')}"
+    return plural(int(data["races"]), "race") + where
 
 
 def brackets_note(data: Mapping[str, Any]) -> str:
@@ -255,17 +290,19 @@ def _md_cell(text: object) -> str:
 def same_drivers_note(data: Mapping[str, Any], same: Sequence[str]) -> str | None:
     """What the ratings of entrants that drive alike (``same``: the generalist and the
     specialists that kept it) say of the races' noise, or None for fewer than two of them
-    among the entrants: ``"specialist-chicane and specialist-twisty drive as the generalist
-    ...: their ratings, mu 20.30 to 29.00, ..."``."""
+    among the entrants: ``"Drivers alike: specialist-chicane and specialist-twisty drive as the
+    generalist ...: their ratings, mu 20.30 to 29.00, ..."`` (a sentence that keeps the
+    names' spelling)."""
     rows = [r for r in data["entrants"] if r["name"] in same]
     if len(rows) < 2:
         return None
     copies = [r["name"] for r in rows if r["name"] != same[0]]
     mus = [r["mu"] for r in rows]
-    return (f"{' and '.join(copies)} {'drives' if len(copies) == 1 else 'drive'} as "
-            f"the {same[0]} (the final selection kept it): their ratings, mu {min(mus):.2f} to "
-            f"{max(mus):.2f}, differ by the races' chance alone (grid slots, whom they meet), "
-            "a measure of how far apart two ratings must be to tell drivers apart")
+    return (f"Drivers alike: {' and '.join(copies)} {'drives' if len(copies) == 1 else 'drive'}"
+            f" as the {same[0]} (the final selection kept it): their ratings, mu "
+            f"{fixed(min(mus), 2)} to {fixed(max(mus), 2)}, differ by the races' chance alone "
+            "(grid slots, whom they meet), a measure of how far apart two ratings must be to "
+            "tell drivers apart")
 
 
 def markdown(data: Mapping[str, Any], title: str = "Standings") -> str:
@@ -273,7 +310,7 @@ def markdown(data: Mapping[str, Any], title: str = "Standings") -> str:
     lines = [
         f"# {title}",
         "",
-        f"{data['races']} races; rating: {data['model']} (ordered by mu - 3 sigma); points "
+        f"{races_count(data)}; {rating_note(data)}; points "
         f"{'-'.join(str(p) for p in data['points'])}; {brackets_note(data)}.",
         "",
         "| " + " | ".join(STANDINGS_COLUMNS) + " |",
@@ -293,8 +330,13 @@ __all__ = [
     "STANDINGS_COLUMNS",
     "Placing",
     "RaceRecord",
+    "brackets_note",
+    "fixed",
     "markdown",
     "plackett_luce",
+    "plural",
+    "races_count",
+    "rating_note",
     "same_drivers_note",
     "standings",
     "standings_cells",

@@ -32,6 +32,10 @@ from tournaments.errors import UserError
 from tournaments.ratings import (
     STANDINGS_COLUMNS,
     brackets_note,
+    fixed,
+    plural,
+    races_count,
+    rating_note,
     same_drivers_note,
     standings_cells,
 )
@@ -44,6 +48,7 @@ from tournaments.stages.common import (
     drivers_alike,
     fixed_starts_note,
     read_json,
+    saved_drivers_note,
 )
 from tracks.atomic import write_text_atomic
 
@@ -89,7 +94,7 @@ def _read(path: Path) -> Any:
 def _stat(s: Mapping[str, Any] | None) -> str:
     if not s:
         return "-"
-    return f"{s['mean']:.2f} &plusmn; {s['sem']:.2f}"
+    return f"{fixed(s['mean'], 2)} &plusmn; {fixed(s['sem'], 2)}"
 
 
 def _history(path: Path) -> np.ndarray:
@@ -139,7 +144,7 @@ def _claims(evaluation: Mapping[str, Any] | None) -> str:
                   for k, (t, v) in enumerate(g["tracks"].items()))
         + f" &mdash; {_mark(g)}{_noise(g)}",
         "The generalist drives laps on tracks it never saw"
-        + "".join(f"{': ' if k == 0 else ', '}{_esc(t)} {v:.2f} laps (a full lap in "
+        + "".join(f"{': ' if k == 0 else ', '}{_esc(t)} {fixed(v, 2)} laps (a full lap in "
                   f"{100 * laps.get('completed', {}).get(t, 0.0):.0f}% of the starts)"
                   for k, (t, v) in enumerate(laps["laps"].items()))
         + f" &mdash; {_mark(laps)}",
@@ -173,15 +178,16 @@ def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
         if r.get(key) is None:  # no such drivers (no from-scratch controls)
             return "-"
         best = r.get(f"{key}_best")
-        tail = f", best {best['mean']:.2f}" if best else ""
+        tail = f", best {fixed(best['mean'], 2)}" if best else ""
         return f"{_stat(r.get(key))} <span class='muted'>all{tail}</span>"
 
     for t, r in evaluation["heldout"].items():
         rows.append(f"<tr><td class='name'>{_esc(t)} (held out)</td>"
                     f"<td>{_stat(r['generalist'])}</td><td>{pooled(r, 'specialist')}</td>"
                     f"<td>{pooled(r, 'scratch')}</td></tr>")
-    note = (f"<p class='muted'>Mean laps &plusmn; standard error over {evaluation['trials']} "
-            f"random starts of {evaluation['steps']} steps (the same starts for every driver). "
+    note = (f"<p class='muted'>Mean laps &plusmn; standard error over "
+            f"{plural(evaluation['trials'], 'random start')} of "
+            f"{plural(evaluation['steps'], 'step')} (the same starts for every driver). "
             "On a training track: that track's specialist and from-scratch specialist; on a "
             "held-out track: every specialist and every from-scratch specialist pooled (the "
             "standard error over their means), and the best single one's mean.</p>")
@@ -190,9 +196,9 @@ def _evaluation_table(evaluation: Mapping[str, Any] | None) -> str:
                  f"{', '.join(map(_esc, unchanged))} kept the generalist it started from: no "
                  "evolved candidate did better on the selection's starts, so the two drive "
                  "alike and their figures are the same.</p>")
-    fixed = evaluation.get("fixed_start_tracks", [])
-    if fixed:
-        note += f"<p class='muted'>Starts: {_esc(fixed_starts_note(fixed))}.</p>"
+    fixed_tracks = evaluation.get("fixed_start_tracks", [])
+    if fixed_tracks:
+        note += f"<p class='muted'>Starts: {_esc(fixed_starts_note(fixed_tracks))}.</p>"
     return "<table>" + "".join(rows) + "</table>" + note
 
 
@@ -210,15 +216,21 @@ def _standings_table(data: Mapping[str, Any] | None,
             cells.append(f"<td class='name'>{text}</td>" if k == name else f"<td>{text}</td>")
         best = " class='best'" if r["place"] == 1 else ""
         rows.append(f"<tr{best}>" + "".join(cells) + "</tr>")
-    brackets = brackets_note(data)
-    note = (f"<p class='muted'>{data['races']} races on {len(data.get('tracks', []))} tracks. "
-            f"Rating: {_esc(data['model'])}, ordered by mu &minus; 3 sigma. Points "
-            f"{'-'.join(str(p) for p in data['points'])}. "
-            f"{_esc(brackets[0].upper() + brackets[1:])}.</p>")
+    return "<table>" + "".join(rows) + "</table>" + _standings_notes(data, evaluation)
+
+
+def _standings_notes(data: Mapping[str, Any], evaluation: Mapping[str, Any] | None) -> str:
+    """The paragraphs under the standings table: what its columns and brackets are, the
+    ratings of drivers alike, and the files the saved drivers came from."""
+    notes = [f"{races_count(data)}; {rating_note(data)}; points "
+             f"{'-'.join(str(p) for p in data['points'])}; {brackets_note(data)}."]
     alike = same_drivers_note(data, drivers_alike(evaluation))
     if alike is not None:
-        note += f"<p class='muted'>{_esc(alike[0].upper() + alike[1:])}.</p>"
-    return "<table>" + "".join(rows) + "</table>" + note
+        notes.append(f"{alike}.")
+    saved = saved_drivers_note(data.get("drivers") or {}, code=str)
+    if saved is not None:  # no full stop after a file's path
+        notes.append(saved)
+    return "".join(f"<p class='muted'>{_esc(n)}</p>" for n in notes)
 
 
 def _generalist_plot(history: np.ndarray, path: Path) -> Path:
@@ -366,7 +378,7 @@ def write_report(folder: str | os.PathLike[str], *,
             log(f"report: {names[entry]}")
         sections.append(_track_section(root, names[entry], entry, plots, report))
     title = f"racearena tournament: {config.get('name', root.name)}"
-    facts = _facts(config, summary)
+    facts = _facts(config, summary, names)
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{_esc(title)}</title>
 <style>{_CSS}{PLAYER_CSS}</style></head><body>
@@ -388,19 +400,30 @@ def write_report(folder: str | os.PathLike[str], *,
     return write_text_atomic(root / REPORT_FILE, page)
 
 
-def _facts(config: Mapping[str, Any], summary: Mapping[str, Any] | None) -> str:
+def _track_list(entries: list[str], names: Mapping[str, str]) -> str:
+    """Tracks as the tables name them, a track file's path in brackets after its name
+    (``classic, generated-7 (/runs/gen7.yaml)``); ``none`` for no tracks."""
+    shown = [f"{_esc(names[e])} ({_esc(e)})" if tracks_lib.names_a_file(e) else _esc(names[e])
+             for e in entries]
+    return ", ".join(shown) or "none"
+
+
+def _facts(config: Mapping[str, Any], summary: Mapping[str, Any] | None,
+           names: Mapping[str, str]) -> str:
+    """The page's header: seed, scoring, tracks (``names``: config entry -> track name), the
+    evolutions' budgets and the wall time."""
     tr = config.get("tracks", {})
     g, s = config.get("generalist", {}), config.get("specialists", {})
     lines = [
         f"seed {config.get('seed')}, scoring {_esc(config.get('scoring'))}",
-        "training tracks: " + ", ".join(map(_esc, tr.get("training", []))),
-        "held-out tracks: " + ", ".join(map(_esc, tr.get("heldout", []))),
+        "training tracks: " + _track_list(list(tr.get("training", [])), names),
+        "held-out tracks: " + _track_list(list(tr.get("heldout", [])), names),
         f"generalist: {_esc(g.get('algorithm'))}, {_esc(g.get('scheme'))} scheme, population "
-        f"{g.get('population')} x {g.get('generations')} generations, random starts "
-        f"{g.get('trials')} per track, trials of {g.get('steps')} steps",
+        f"{g.get('population')} x {plural(g.get('generations'), 'generation')}, random starts "
+        f"{g.get('trials')} per track, trials of {plural(g.get('steps'), 'step')}",
         f"specialists: {_esc(s.get('algorithm'))}, population {s.get('population')} x "
-        f"{s.get('generations')} generations, random starts {s.get('trials')}, trials of "
-        f"{s.get('steps')} steps",
+        f"{plural(s.get('generations'), 'generation')}, random starts {s.get('trials')}, "
+        f"trials of {plural(s.get('steps'), 'step')}",
     ]
     if summary:
         workers = int(summary["workers"])

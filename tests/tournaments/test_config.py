@@ -122,6 +122,15 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
          "t.yaml: races.drivers[0]: 'scripted' is the built-in baseline, which races.baseline "
          "enters (true by default); races.drivers lists saved driver files (a file named "
          "scripted: ./scripted)"),
+        ("driver: {sigma: 0}", "t.yaml: driver.sigma: must be above 0 (every gene would be "
+                               "frozen)"),
+        ("driver: {sigma: 0, wall_sensors: false}", "t.yaml: driver.sigma: must be above 0"),
+        ("driver: {hiden: 3}", "t.yaml: driver.hiden: unknown option; did you mean 'hidden'?"),
+        ("driver: {Sigma: 0.2}", "t.yaml: driver.Sigma: unknown option; did you mean 'sigma'?"),
+        ("races: {scratch: true}\nspecialists: {scratch: false}",
+         "t.yaml: races.scratch: the from-scratch specialists race only when they are evolved: "
+         "give specialists.scratch: true, or leave races.scratch out"),
+        ("races: {drivers: [a.json, a.json]}", "t.yaml: races.drivers: 'a.json' appears twice"),
     ],
 )
 def test_errors_are_one_line_naming_file_and_field(text: str, message: str):
@@ -129,6 +138,20 @@ def test_errors_are_one_line_naming_file_and_field(text: str, message: str):
         C.parse(text, "t.yaml")
     assert str(info.value).startswith(message)
     assert "\n" not in str(info.value)
+
+
+def test_an_unknown_driver_option_lists_only_the_options_a_file_may_give():
+    with pytest.raises(C.ConfigError) as info:
+        C.parse("driver: {zzzzzz: 1}", "t.yaml")
+    message = str(info.value)
+    assert message.startswith("t.yaml: driver.zzzzzz: unknown option; allowed: hidden, ")
+    assert "sigma" in message and "evolve_sensors" not in message  # set by each stage
+
+
+def test_driver_options_that_leave_genes_free_are_accepted():
+    for text in ("driver: {sigma: 0.05}", "driver: {wall_sensors: false}",
+                 "races: {scratch: true}"):
+        C.parse(text, "t.yaml")
 
 
 def test_points_up_to_the_bound_and_names_of_one_line_are_accepted():
@@ -183,9 +206,10 @@ def test_files_load_with_paths_relative_to_them(tmp_path: Path, monkeypatch: pyt
         ("tracks: {training: [a.yaml], heldout: [sub/../a.yaml]}", "tracks.heldout",
          "is also a training track"),
         ("races: {tracks: [classic, a.yaml, ./a.yaml]}", "races.tracks", "appears twice"),
+        ("races: {drivers: [a.yaml, sub/../a.yaml]}", "races.drivers", "appears twice"),
     ],
 )
-def test_one_file_spelled_two_ways_is_one_track(
+def test_one_file_spelled_two_ways_is_one_file(
     tmp_path: Path, text: str, field: str, reason: str
 ) -> None:
     (tmp_path / "t.yaml").write_text(text)

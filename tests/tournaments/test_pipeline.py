@@ -29,7 +29,7 @@ from tournaments.errors import UserError
 from tournaments.evolution import load_state
 from tournaments.pipeline import STAGES, prepare, run_tournament
 from tournaments.stages import evaluation as evaluation_stage
-from tournaments.stages.common import HISTORY_COLUMNS, load_tracks
+from tournaments.stages.common import HISTORY_COLUMNS, TrackSet, load_tracks
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -144,6 +144,8 @@ def test_entrants_map_to_their_files(finished: Path, tmp_path: Path):
         assert json.loads((finished / "races" / f"{track}.json").read_text())["drivers"] \
             == sources
     assert f"`old`: {finished.parent / 'old.json'}" in (finished / "standings.md").read_text()
+    page = (finished / "report.html").read_text(encoding="utf-8")
+    assert f"Saved drivers: old: {finished.parent / 'old.json'}</p>" in page
     # Saved drivers race under their files' names, numbered when the name is taken.
     from tournaments.stages.races import entrant_sources, entrants
 
@@ -660,9 +662,91 @@ def test_a_tournament_without_its_inputs_record_says_so_and_records_them(
     run_tournament(cfg, out, resume=True, progress=False, stop_after="generalist")
     first = capsys.readouterr().err.splitlines()[0]  # a warning, even without progress
     assert first == (f"racearena tournament: warning: {out / 'inputs.json'}: missing, so "
-                     "whether the track and driver files changed since the tournament "
-                     "started cannot be told; it goes on with them as they are now, recorded "
-                     "anew")
+                     "whether config.json and the track and driver files changed since the "
+                     "tournament started cannot be told; it goes on with them as they are "
+                     "now, recorded anew")
     assert (out / "inputs.json").read_bytes() == recorded
     run_tournament(cfg, out, resume=True, progress=True, stop_after="generalist")
     assert "warning" not in capsys.readouterr().err
+
+
+def test_a_resumed_tournament_runs_the_configuration_it_started_with(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    """inputs.json keeps the SHA-256 of config.json's canonical text: a hand-edited value is
+    refused on resume, a file laid out anew is not, and a folder from before the fingerprint
+    resumes as it did."""
+    cfg = _config(tmp_path)
+    out = tmp_path / "out"
+    run_tournament(cfg, out, progress=False, stop_after="generalist")
+    path = out / "config.json"
+    original = path.read_text()
+    doc = json.loads(original)
+    doc["generalist"]["generations"] += 1
+    path.write_text(json.dumps(doc))
+    code, _, err = _cli(["tournament", "--resume", str(out), "--quiet"], capsys)
+    assert code == 2 and err.count("\n") == 1, err
+    assert err.startswith(f"{path}: differs from the configuration the tournament started "
+                          "with (its SHA-256 in inputs.json); a resumed tournament runs")
+    with pytest.raises(UserError, match="differs from the configuration"):
+        run_tournament(cfg, out, resume=True, progress=False)
+    assert not (out / "drivers" / "specialist-oval.json").exists()  # nothing computed
+    path.write_text(json.dumps(json.loads(original), indent=4, sort_keys=True))  # same values
+    run_tournament(cfg, out, resume=True, progress=False, stop_after="generalist")
+    inputs = out / "inputs.json"
+    record = json.loads(inputs.read_text())
+    assert set(record) == {"sha256", "config_sha256"}
+    inputs.write_text(json.dumps({"sha256": record["sha256"]}))  # an earlier folder's record
+    path.write_text(json.dumps(doc))
+    run_tournament(cfg, out, resume=True, progress=False, stop_after="generalist")
+
+
+def test_stopping_after_the_report_says_the_tournament_is_done(
+        finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    out = tmp_path / "copy"
+    shutil.copytree(finished, out)
+    code, stdout, err = _cli(["tournament", "--resume", str(out), "--quiet",
+                              "--stop-after", "report"], capsys)
+    assert code == 0, err
+    assert stdout.startswith(f"{out}: tournament done: ") and "stopped" not in stdout
+
+
+def test_quick_without_config_on_resume_says_it_means_the_default(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    _config(tmp_path)
+    out = tmp_path / "q"
+    code, _, err = _cli(["tournament", str(tmp_path / "t.yaml"), "--quick", "--quiet",
+                         "--out", str(out), "--stop-after", "generalist"], capsys)
+    assert code == 0, err
+    code, _, err = _cli(["tournament", "--resume", str(out), "--quick", "--quiet"], capsys)
+    assert code == 2 and err.count("\n") == 1, err
+    assert err.startswith(f"{out / 'config.json'}: ")
+    assert err.rstrip().endswith(
+        "; without CONFIG, --quick is the bundled default tournament's small budget: pass "
+        "this tournament's CONFIG again with --quick to resume it, or resume without CONFIG "
+        "and --quick")
+    code, _, err = _cli(["tournament", str(tmp_path / "t.yaml"), "--resume", str(out),
+                         "--quick", "--quiet", "--stop-after", "generalist"], capsys)
+    assert code == 0, err
+
+
+def test_a_config_that_freezes_every_gene_is_refused_before_anything_is_written(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    (tmp_path / "DS.yaml").write_text("driver: {sigma: 0}\n"
+                                      "tracks: {training: [oval], heldout: []}\n")
+    code, _, err = _cli(["tournament", str(tmp_path / "DS.yaml"), "--quick", "--out",
+                         str(tmp_path / "o")], capsys)
+    assert code == 2
+    assert err == (f"{tmp_path / 'DS.yaml'}: driver.sigma: must be above 0 (every gene would "
+                   "be frozen)\n")
+    assert not (tmp_path / "o").exists()
+
+
+def test_heats_larger_than_a_grid_of_one_slot_say_slot_once():
+    from tournaments.stages.races import check_races
+
+    cfg = C.parse("tracks: {training: [oval], heldout: []}\nraces: {heat_size: 2}", "t.yaml")
+    ts = TrackSet(entries=("oval",), names=("oval",), training=("oval",), heldout=(),
+                  raced=("oval",), checkpoints={"oval": 10}, start_slots={"oval": 1})
+    with pytest.raises(ConfigError, match=r"races.heat_size: 2 cars, but track 'oval' has only "
+                                          r"1 start slot$"):
+        check_races(cfg, ts, "t.yaml")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from openskill.models import PlackettLuce
@@ -109,3 +111,40 @@ def test_unknown_entrants_are_refused_and_markdown_lists_everyone():
     assert "; no brackets: no bootstrap resamples." in bare and "[" not in bare
     none = markdown(standings([], ["a", "b"], bootstrap=10, rng=np.random.default_rng(0)), "T")
     assert "0 races;" in none and "; no brackets: no races." in none
+
+
+def _cells(data: dict[str, Any], name: str) -> dict[str, str]:
+    """An entrant's standings row as heading -> cell text (value without its bracket)."""
+    from tournaments.ratings import STANDINGS_COLUMNS, standings_cells
+
+    row = next(r for r in data["entrants"] if r["name"] == name)
+    return {h: v for h, (v, _) in zip(STANDINGS_COLUMNS, standings_cells(row), strict=True)}
+
+
+def test_the_table_gives_sigma_and_the_finish_rate_and_says_what_orders_it():
+    races = [_race(["a", "b", "c"]), _race(["b", "a", "c"]), _race(["a", "c", "b"])]
+    data = standings(races, ["a", "b", "c"], bootstrap=0, rng=np.random.default_rng(0))
+    rows = {r["name"]: r for r in data["entrants"]}
+    a, b = _cells(data, "a"), _cells(data, "b")
+    assert a["sigma"] == f"{rows['a']['sigma']:.2f}"
+    assert a["finish rate (%)"] == "67" and b["finish rate (%)"] == "33"  # won 2 of 3, 1 of 3
+    text = markdown(data, "T")
+    header = next(line for line in text.splitlines() if line.startswith("| # "))
+    assert "| rating mu | sigma | ordinal |" in header and "| finish rate (%) |" in header
+    assert "3 races; rating: openskill PlackettLuce (mu, and sigma its uncertainty), ordered " \
+           "by the ordinal, mu - 3 sigma, a conservative rating;" in text
+    assert _cells(standings([], ["a", "b"], bootstrap=0, rng=np.random.default_rng(0)),
+                  "a")["finish rate (%)"] == "-"  # no races: no rate
+
+
+def test_counts_are_singular_for_one_and_negative_zero_prints_as_zero():
+    from tournaments.ratings import fixed, plural, races_count
+
+    assert races_count({"races": 2, "tracks": ["oval"]}) == "2 races on 1 track"
+    assert races_count({"races": 1, "tracks": ["oval", "slalom"]}) == "1 race on 2 tracks"
+    assert races_count({"races": 0}) == "0 races" and plural(1, "start slot") == "1 start slot"
+    assert fixed(-0.0, 2) == "0.00" and fixed(-0.004, 2) == "0.00" and fixed(-0.006, 2) == "-0.01"
+    backwards = _race(["a", "b"], progress=-0.001)  # the winner ends a hair behind the line
+    data = standings([backwards], ["a", "b"], bootstrap=0, rng=np.random.default_rng(0))
+    assert _cells(data, "a")["mean progress (laps)"] == "0.00"
+    assert "1 race;" in markdown(data, "T")

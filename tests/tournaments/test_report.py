@@ -105,6 +105,9 @@ def test_the_report_shows_standings_evaluation_and_tracks(folder: Path):
     held = json.loads((folder / "evaluation.json").read_text())["heldout"]["classic"]
     assert f"all, best {held['specialist_best']['mean']:.2f}</span>" in page
     assert "generalist fitness" in page and "specialist fitness" in page
+    assert "<th>sigma</th>" in page and "<th>finish rate (%)</th>" in page
+    assert "ordered by the ordinal, mu - 3 sigma" in page
+    assert "training tracks: oval<br>held-out tracks: classic<br>" in page
     meets = json.loads((folder / "races" / "oval.json").read_text())["schedule"]
     assert f"every pair of entrants meets at least {meets['fewest_meetings']} times." in page
 
@@ -246,8 +249,9 @@ def test_identical_drivers_ratings_measure_the_noise():
                          {"name": "specialist-twisty", "mu": 22.41}]}
     note = same_drivers_note(data, ["generalist", "specialist-chicane", "specialist-twisty"])
     assert note is not None and note.startswith(
-        "specialist-chicane and specialist-twisty drive as the generalist (the final selection "
-        "kept it): their ratings, mu 20.30 to 29.00, differ by the races' chance alone")
+        "Drivers alike: specialist-chicane and specialist-twisty drive as the generalist (the "
+        "final selection kept it): their ratings, mu 20.30 to 29.00, differ by the races' "
+        "chance alone")
     assert same_drivers_note(data, ["generalist"]) is None
     assert same_drivers_note(data, ["generalist", "specialist-oval"]) is None  # not racing
 
@@ -256,3 +260,57 @@ def _claims_html(evaluation: dict[str, object]) -> str:
     from tournaments.report import _claims
 
     return _claims(evaluation)
+
+
+def test_the_header_names_tracks_as_the_tables_do_with_their_files():
+    from tournaments.report import _facts
+
+    config = {"tracks": {"training": ["oval", "/runs/gen7.yaml"], "heldout": []},
+              "generalist": {"population": 4, "generations": 1, "trials": 1, "steps": 40}}
+    names = {"oval": "oval", "/runs/gen7.yaml": "generated-7"}
+    page = _facts(config, None, names)
+    assert "training tracks: oval, generated-7 (/runs/gen7.yaml)<br>" in page
+    assert "held-out tracks: none<br>" in page
+    assert "population 4 x 1 generation, random starts 1 per track, trials of 40 steps" in page
+
+
+def test_a_negative_zero_reads_as_zero():
+    from tournaments.report import _evaluation_table
+
+    s = {"mean": -0.001, "sem": 0.1, "completed": 0.0}
+    page = _evaluation_table({"tracks": {"oval": {"generalist": s}}, "heldout": {},
+                              "trials": 2, "steps": 40})
+    assert "<td>0.00 &plusmn; 0.10</td>" in page and "-0.00" not in page
+    assert "over 2 random starts of 40 steps" in page
+
+
+def test_the_standings_notes_keep_names_as_spelled_and_name_the_saved_drivers(tmp_path: Path):
+    """standings.md and the report give the same notes: drivers alike and saved drivers."""
+    from tournaments.report import _standings_notes
+    from tournaments.stages.common import BUILT_IN, Log, TrackSet
+    from tournaments.stages.races import standings_stage
+
+    ts = TrackSet(entries=("oval",), names=("oval",), training=("oval",), heldout=(),
+                  raced=("oval",), checkpoints={"oval": 10}, start_slots={"oval": 4})
+    names = ["generalist", "specialist-oval", "best", "scripted"]
+    results = [{"driver": n, "rank": k + 1, "progress": 10.0 - k, "finish_step": None,
+                "wall_hits": 0, "car_hits": 0} for k, n in enumerate(names)]
+    sources = {"generalist": "drivers/generalist.json",
+               "specialist-oval": "drivers/specialist-oval.json",
+               "best": "/runs/e1/best.json", "scripted": BUILT_IN}
+    evaluation = {"unchanged_specialists": ["oval"]}
+    (tmp_path / "evaluation.json").write_text(json.dumps(evaluation))
+    config = C.parse("tracks: {training: [oval], heldout: []}\nstandings: {bootstrap: 0}",
+                     "t.yaml")
+    data = standings_stage(config, ts, tmp_path, Log(False), names,
+                           [{"track": "oval", "races": [{"results": results}]}], sources)
+    text = (tmp_path / "standings.md").read_text()
+    alike = "Drivers alike: specialist-oval drives as the generalist (the final selection"
+    assert alike in text and "Specialist-oval" not in text
+    assert text.endswith("\nSaved drivers: `best`: /runs/e1/best.json\n")
+    assert text.splitlines()[2].startswith("1 race on 1 track; rating: ")
+    page = _standings_notes(json.loads((tmp_path / "standings.json").read_text()), evaluation)
+    assert alike in page and "Specialist-oval" not in page
+    assert "<p class='muted'>Saved drivers: best: /runs/e1/best.json</p>" in page
+    assert "<p class='muted'>1 race on 1 track; rating: " in page
+    assert [r["name"] for r in data["entrants"]] == names  # in the order they finished

@@ -68,6 +68,21 @@ def _at(data: Any, path: str) -> str:
     return json.dumps(data)
 
 
+def _differs_message(args: argparse.Namespace, path: Path, stored: Any, given: Any,
+                     differ: list[str]) -> str:
+    """Why ``--resume`` refuses a CONFIG, ``--quick`` or ``--seed`` that disagrees with the
+    stored configuration ``path``: the first field that differs, with both values; and, for
+    ``--quick`` without CONFIG, that the comparison was with the bundled default."""
+    have, want = (_at(c.to_json(), differ[0]) for c in (stored, given))
+    more = (f" (and {len(differ) - 1} more: {', '.join(differ[1:4])}"
+            f"{', ...' if len(differ) > 4 else ''})" if len(differ) > 1 else "")
+    how = ("without CONFIG, --quick is the bundled default tournament's small budget: pass "
+           "this tournament's CONFIG again with --quick to resume it, or resume without "
+           "CONFIG and --quick" if args.config is None and args.quick else
+           "resume without CONFIG, --quick and --seed, or with the same ones")
+    return f"{path}: {differ[0]}: the tournament was made with {have}, not {want}{more}; {how}"
+
+
 def _check_cuda(cfg: Any, source: str) -> None:
     """Refuse, before any stage runs, driver options whose evolutions' time trials the CUDA
     device cannot run (:func:`tournaments.backends.cuda_problem`).
@@ -104,14 +119,7 @@ def run(args: argparse.Namespace) -> int:
             given = config_lib.with_seed(stored, args.seed)
             differ = ["seed"]
         if differ:
-            have, want = (_at(c.to_json(), differ[0]) for c in (stored, given))
-            more = (f" (and {len(differ) - 1} more: {', '.join(differ[1:4])}"
-                    f"{', ...' if len(differ) > 4 else ''})" if len(differ) > 1 else "")
-            raise UserError(
-                f"{folder / CONFIG_FILE}: {differ[0]}: the tournament was made with {have}, "
-                f"not {want}{more}; resume without CONFIG, --quick and --seed, or with the "
-                "same ones"
-            )
+            raise UserError(_differs_message(args, folder / CONFIG_FILE, stored, given, differ))
         cfg = stored
     else:
         if args.out is None:
@@ -156,6 +164,6 @@ def run(args: argparse.Namespace) -> int:
         now = time.perf_counter() - begun
         print(f"{folder}: tournament done: {summary['wall_seconds']:.0f} s of computing in "
               f"all, {now:.0f} s this run ({summary['backend']}, {where}); see "
-              f"{folder / 'report.html'}" if args.stop_after is None else
-              f"{folder}: stopped after {args.stop_after}; continue with: {again}")
+              f"{folder / 'report.html'}" if args.stop_after is None or summary["complete"]
+              else f"{folder}: stopped after {args.stop_after}; continue with: {again}")
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,6 +42,8 @@ HISTORY_COLUMNS = ("generation", "tracks", "best", "mean", "median", "worst", "s
 #: The name of the evolved generalist and the baseline in standings.
 GENERALIST = "generalist"
 BASELINE = SCRIPTED
+#: The source of the scripted baseline in an entrants' source map (it has no file).
+BUILT_IN = "built-in"
 #: Tags of the seed sequences ``[seed, tag, ...]``, one per kind of random draw.
 TAG_STRATEGY, TAG_STARTS, TAG_SELECT, TAG_EVAL, TAG_SCHEDULE, TAG_BOOTSTRAP = range(6)
 
@@ -111,6 +113,20 @@ def drivers_alike(evaluation: Mapping[str, Any] | None) -> list[str]:
     one."""
     kept = (evaluation or {}).get("unchanged_specialists", [])
     return [GENERALIST, *(f"specialist-{t}" for t in kept)]
+
+
+def saved_drivers_note(sources: Mapping[str, str],
+                       code: Callable[[str], str] = lambda name: f"`{name}`") -> str | None:
+    """What the saved drivers of ``races.drivers`` race as, from an entrants' source map
+    (``standings.json``'s ``drivers``: name -> file), or None when none raced:
+    ``"Saved drivers: `best`: /runs/e1/best.json; `best#2`: /runs/e2/best.json"`` (their
+    names are their files' names, renamed when taken); ``code`` writes a name (Markdown code
+    by default)."""
+    saved = [(n, f) for n, f in sources.items()
+             if f != BUILT_IN and not f.startswith(f"{DRIVERS_DIR}/")]
+    if not saved:
+        return None
+    return "Saved drivers: " + "; ".join(f"{code(n)}: {f}" for n, f in saved)
 
 
 def fixed_starts_note(names: Sequence[str]) -> str:
@@ -200,6 +216,7 @@ def load_tracks(config: TournamentConfig, source: str = "") -> TrackSet:
 
 __all__ = [
     "BASELINE",
+    "BUILT_IN",
     "CHECKPOINT",
     "CONFIG_FILE",
     "DRIVERS_DIR",
@@ -228,6 +245,7 @@ __all__ = [
     "load_tracks",
     "random_starts",
     "read_json",
+    "saved_drivers_note",
     "scoring_mode",
     "write_json",
     "write_text",

@@ -16,6 +16,7 @@ from tournaments.batch import evaluate_groups
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
 from tournaments.evaluate import EvalTask
+from tournaments.ratings import plural
 from tournaments.stages.common import (
     EVALUATION_FILE,
     GENERALIST,
@@ -80,7 +81,8 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
                  steps=e.steps, scoring=scoring_mode(config.scoring))
         for n in todo
     ]
-    log(f"evaluation: {len(names)} drivers x {len(ts.names)} tracks x {e.trials} starts")
+    log(f"evaluation: {plural(len(names), 'driver')} x {plural(len(ts.names), 'track')} x "
+        f"{plural(e.trials, 'start')}")
     if ts.fixed_starts:
         log(f"evaluation: {fixed_starts_note(ts.fixed_starts)}")
     checkpoints = np.array([ts.checkpoints[t] for t in ts.names], dtype=np.float64)

@@ -33,6 +33,7 @@ from tournaments.evolution import (
     strategy_from_state,
 )
 from tournaments.progress import ProgressBar
+from tournaments.ratings import plural
 from tournaments.stages.common import (
     CHECKPOINT,
     DRIVERS_DIR,
@@ -357,7 +358,7 @@ def specialist_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
     if todo:
         runs = [Evolution(sp, out / "specialists" / sp.label) for sp in todo]
         total = s.generations * len(runs)
-        bar = log.bar(total, f"specialists ({len(runs)} runs)")
+        bar = log.bar(total, f"specialists ({plural(len(runs), 'run')})")
         try:
             _evolve(runs, backend, bar, total)
         finally:

@@ -28,10 +28,18 @@ from tournaments.qualifying import (
     run_heats,
 )
 from tournaments.race import scoring_warning
-from tournaments.ratings import Placing, RaceRecord, markdown, same_drivers_note, standings
+from tournaments.ratings import (
+    Placing,
+    RaceRecord,
+    markdown,
+    plural,
+    same_drivers_note,
+    standings,
+)
 from tournaments.schedule import summary, track_schedule
 from tournaments.stages.common import (
     BASELINE,
+    BUILT_IN,
     CONFIG_FILE,
     DRIVERS_DIR,
     EVALUATION_FILE,
@@ -45,6 +53,7 @@ from tournaments.stages.common import (
     TrackSet,
     drivers_alike,
     read_json,
+    saved_drivers_note,
     scoring_mode,
     write_json,
     write_text,
@@ -107,10 +116,6 @@ def race_track(task: TrackRacesTask) -> dict[str, Any]:
         "replay": heats.replay,
         "car_steps": car_steps,
     }
-
-
-#: What :func:`entrant_sources` gives for the scripted baseline.
-BUILT_IN = "built-in"
 
 
 def _saved_names(config: TournamentConfig, taken: set[str]) -> list[tuple[str, str]]:
@@ -181,15 +186,15 @@ def check_races(config: TournamentConfig, ts: TrackSet, source: str = CONFIG_FIL
     n = (1 + len(ts.training) * (2 if r.scratch and config.specialists.scratch else 1)
          + len(r.drivers) + int(r.baseline))
     if n < 2:
-        raise ConfigError(source, "races", f"{n} entrant; races need at least 2")
+        raise ConfigError(source, "races", f"{plural(n, 'entrant')}; races need at least 2")
     size = min(r.heat_size, n)
     for t in ts.raced:
         if size > ts.start_slots[t]:
             heats = (f"{size} cars" if size == r.heat_size
                      else f"{r.heat_size}: heats of all {size} entrants")
             raise ConfigError(source, "races.heat_size",
-                              f"{heats}, but track {t!r} has only {ts.start_slots[t]} "
-                              "start slots")
+                              f"{heats}, but track {t!r} has only "
+                              f"{plural(ts.start_slots[t], 'start slot')}")
     return n
 
 
@@ -290,8 +295,8 @@ def standings_stage(config: TournamentConfig, ts: TrackSet, out: Path, log: Log,
     """Stage 5: ``standings.json`` (with ``sources``, :func:`entrant_sources`, as its
     ``drivers``) and ``standings.md``."""
     s = config.standings
-    log(f"standings of {sum(len(t['races']) for t in track_results)} races "
-        f"({s.bootstrap} bootstrap resamples)")
+    log(f"standings of {plural(sum(len(t['races']) for t in track_results), 'race')} "
+        f"({plural(s.bootstrap, 'bootstrap resample')})")
     progress = LateProgress(s.bootstrap, label="bootstrap") if log.enabled else None
     try:
         data = standings(race_records(track_results, ts), names, points=s.points,
@@ -307,13 +312,12 @@ def standings_stage(config: TournamentConfig, ts: TrackSet, out: Path, log: Log,
     alike = same_drivers_note(data, drivers_alike(
         read_json(evaluation) if evaluation.is_file() else None))
     if alike is not None:
-        text += f"\n{alike[0].upper()}{alike[1:]}.\n"
+        text += f"\n{alike}.\n"
     if sources is not None:
         data["drivers"] = dict(sources)
-        saved = [(n, f) for n, f in sources.items()
-                 if f != BUILT_IN and not f.startswith(f"{DRIVERS_DIR}/")]
-        if saved:  # the names of saved drivers are their files' names, renamed when taken
-            text += "\nSaved drivers: " + "; ".join(f"`{n}`: {f}" for n, f in saved) + "\n"
+        saved = saved_drivers_note(sources)
+        if saved is not None:
+            text += f"\n{saved}\n"
     write_json(out / STANDINGS_FILE, data)
     write_text(out / STANDINGS_MD, text)
     return data
