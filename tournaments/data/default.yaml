@@ -26,7 +26,7 @@ generalist:
   selection_trials: 6
 
 specialists:
-  scratch: true           # from-scratch specialists as the control, same budget
+  scratch: true           # from-scratch specialists as the control, same stage-2 budget
   algorithm: cmaes
   population: 32
   generations: 40
