@@ -247,14 +247,24 @@ class Renderer:
         return self._fitted[key]
 
     def _shortened(self, name: str, room: float) -> str:
+        """The longest shortening of ``name`` that fits (a text's width grows with the
+        characters it keeps, so a bisection finds it: a name from a file of others may be
+        any length, and measuring every shortening of it took minutes)."""
         if len(name) <= 4 or self._font.getlength(name) <= room:
             return name
-        for keep in range(len(name) - 1, 2, -1):
+
+        def short(keep: int) -> str:
             first = keep // 3
-            short = name[:first] + "\u2026" + name[len(name) - (keep - first):]
-            if self._font.getlength(short) <= room:
-                return short
-        return name[:1] + "\u2026" + name[-2:]
+            return name[:first] + "\u2026" + name[len(name) - (keep - first):]
+
+        low, high = 2, len(name) - 1  # short(low) stands in when nothing fits; short(high) is
+        while low < high:  # the longest; find the most characters kept that fit
+            middle = (low + high + 1) // 2
+            if self._font.getlength(short(middle)) <= room:
+                low = middle
+            else:
+                high = middle - 1
+        return short(low) if low > 2 else name[:1] + "\u2026" + name[-2:]
 
 
 def standings(

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
+import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -56,11 +58,15 @@ def write_atomic_path(
             for writers that pick the format by the name's suffix.
 
     The folder is created if needed; the file gets the mode a plain ``open`` would give it;
-    on any failure the temporary file is removed and ``path`` is left as it was.
+    on any failure the temporary file is removed and ``path`` is left as it was. A device
+    (``/dev/null``, a terminal) is written through, not replaced by a file: the temporary file
+    is then made in the system's temporary folder and copied to it whole.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
     suffix = f".tmp{target.suffix}" if keep_suffix else ".tmp"
+    if is_device(target):
+        return _write_through(target, fill, suffix)
+    target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
     try:
         try:
@@ -75,6 +81,28 @@ def write_atomic_path(
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return target
+
+
+def is_device(path: Path) -> bool:
+    """Whether ``path`` names a character or block device (``/dev/null``, a terminal)."""
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return False
+    return stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+
+
+def _write_through(target: Path, fill: Callable[[Path], object], suffix: str) -> Path:
+    """:func:`write_atomic_path` for a device: filled in full first, then copied to it."""
+    fd, tmp = tempfile.mkstemp(suffix=suffix)
+    os.close(fd)
+    try:
+        fill(Path(tmp))
+        with open(tmp, "rb") as source, open(target, "wb") as device:
+            shutil.copyfileobj(source, device)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
     return target
 
 

@@ -366,6 +366,25 @@ def test_saved_files_get_the_mode_a_plain_open_gives(
     assert stat.S_IMODE(text.stat().st_mode) == expected
 
 
+@pytest.mark.skipif(os.name != "posix", reason="devices as files are POSIX's")
+def test_an_atomic_write_to_a_device_writes_through_it(tmp_path: Path) -> None:
+    """A device (``/dev/null``) named as an output is written, not replaced by a file (as
+    root, a rename over it would have replaced the machine's /dev/null)."""
+    import stat
+
+    from tracks.atomic import write_atomic_path, write_text_atomic
+
+    if os.geteuid() == 0:  # a device of its own: nothing outside the test is at stake
+        device = tmp_path / "null"
+        os.mknod(device, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+    else:  # its folder /dev is not writable: a rename there would fail
+        device = Path("/dev/null")
+    assert write_text_atomic(device, "discarded") == device
+    assert write_atomic_path(device, lambda tmp: tmp.write_bytes(b"x"), keep_suffix=True)
+    assert stat.S_ISCHR(device.stat().st_mode)
+    assert not [p for p in tmp_path.iterdir() if p.name != "null"]  # no temporary file left
+
+
 def test_loading_and_driving_a_saved_driver_imports_no_torch(tmp_path):
     """torch (seconds to import) is needed only for tensors: loading drivers and racing them,
     and a tournament's workers, never import it."""

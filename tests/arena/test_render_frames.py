@@ -198,3 +198,26 @@ def test_a_long_name_keeps_its_start_and_its_end_in_the_panel() -> None:
     assert cut[2] == "generalist"
     assert Renderer(tracks.load("classic"), 3, names=names, scale=2.0)._fit(names[0], 200.0) \
         == names[0]
+
+
+def test_a_name_is_cut_to_the_most_characters_that_fit_whatever_its_length() -> None:
+    """The cut keeps as many characters as fit, found by bisection: the same as trying every
+    length from the longest down, and quick for a name of any length (a replay's names come
+    from others' files; one of 10,000 characters took minutes a frame)."""
+    r = Renderer(tracks.load("classic"), 2, names=["a", "b"], scale=1.0)
+
+    def every_length(name: str, room: float) -> str:
+        if len(name) <= 4 or r._font.getlength(name) <= room:
+            return name
+        for keep in range(len(name) - 1, 2, -1):
+            short = name[:keep // 3] + "\u2026" + name[len(name) - (keep - keep // 3):]
+            if r._font.getlength(short) <= room:
+                return short
+        return name[:1] + "\u2026" + name[-2:]
+
+    for name in ("specialist-classic", "scratch-oval-reverse", "W" * 30 + "i" * 30, "a" * 50):
+        for room in (5.0, 20.0, 45.0, 80.0, 150.0):
+            assert r._shortened(name, room) == every_length(name, room), (name, room)
+    long = "a" * 100_000
+    cut = r._shortened(long, 80.0)
+    assert r._font.getlength(cut) <= 80.0 < r._font.getlength(cut.replace("\u2026", "a\u2026"))

@@ -224,12 +224,19 @@ def test_an_out_that_refuses_writes_is_refused_before_measuring(
     assert capsys.readouterr().err == "/dev/full: cannot write (No space left on device)\n"
     status = main(["bench", "--quick", "--quiet", "--out", str(tmp_path)])
     assert status == 2 and capsys.readouterr().err == f"{tmp_path}: cannot write (is a folder)\n"
-    # An existing file is probed with an empty write: left as it was.
-    kept = tmp_path / "old.json"
-    kept.write_text("old")
+    # An existing file is replaced only when it holds an earlier result, else refused.
+    kept = tmp_path / "best.json"
+    kept.write_text('{"genome": [1, 2]}')
+    assert main(["bench", "--quick", "--quiet", "--out", str(kept)]) == 2
+    assert capsys.readouterr().err == (
+        f"{kept}: holds something other than a bench result, which --out would replace; "
+        "give another --out, or remove the file first\n")
+    assert kept.read_text() == '{"genome": [1, 2]}'
+    earlier = tmp_path / "bench.json"  # probed with an empty write: left as it was
+    earlier.write_text('{"time_trial_car_steps_per_second": 1.0}')
     with pytest.raises(AssertionError, match="measured"):
-        main(["bench", "--quick", "--quiet", "--out", str(kept)])
-    assert kept.read_text() == "old"
+        main(["bench", "--quick", "--quiet", "--out", str(earlier)])
+    assert earlier.read_text() == '{"time_trial_car_steps_per_second": 1.0}'
 
 
 def test_gpu_script_is_valid_bash() -> None:

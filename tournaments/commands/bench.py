@@ -48,6 +48,9 @@ def check_out(path: Path) -> None:
     check_writable(path)
     if not path.exists():
         return  # the folder takes a new file (check_writable made one there)
+    if path.is_file() and path.stat().st_size > 0 and not _holds_bench_result(path):
+        raise UserError(f"{path}: holds something other than a bench result, which --out "
+                        "would replace; give another --out, or remove the file first")
     try:
         fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)  # neither created nor truncated
         try:
@@ -56,6 +59,22 @@ def check_out(path: Path) -> None:
             os.close(fd)
     except OSError as err:
         raise UserError(f"{path}: cannot write ({err.strerror or err})") from None
+
+
+def _holds_bench_result(path: Path) -> bool:
+    """Whether the file at ``path`` is an earlier ``racearena bench --out`` (a JSON object
+    with the headline key), which ``--out`` may replace."""
+    try:
+        with open(path, "rb") as f:
+            data = json.loads(f.read(BENCH_FILE_BYTES + 1))
+    except (OSError, ValueError):  # unreadable, not JSON or not UTF-8, or cut at the limit
+        return False
+    return isinstance(data, dict) and "time_trial_car_steps_per_second" in data
+
+
+#: The largest file ``--out`` takes for an earlier bench result (bytes; one is about 30 kB,
+#: 200 kB with ``--profile``).
+BENCH_FILE_BYTES = 10_000_000
 
 
 def bench(args: argparse.Namespace) -> int:

@@ -275,12 +275,17 @@ def check_replaceable(path: Path) -> None:
 
 def check_writable(path: Path) -> None:
     """Refuse, before any work, an output ``path`` that cannot be written: a folder, a named
-    pipe, or in a folder that is missing or not writable."""
+    pipe, or in a folder that is missing or not writable (a device, ``/dev/null``, is written
+    through, whatever its folder)."""
+    from tracks.atomic import is_device
+
     folder = path.parent
     if path.is_dir():
         raise UserError(f"{path}: cannot write (is a folder)")
     if path.is_fifo():  # writing one waits for a reader, for ever
         raise UserError(f"{path}: cannot write (is a named pipe, not a file)")
+    if is_device(path):
+        return
     if not folder.is_dir():
         raise UserError(f"{path}: cannot write (no folder {folder})")
     if not os.access(folder, os.W_OK):

@@ -242,22 +242,53 @@ def races_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend: Back
     finally:
         if bar is not None:
             bar.close()
-    return [_read_races(folder / f"{t}.json", ts) for t in ts.raced]
+    names = {e.name for e in field}
+    return [_read_races(folder / f"{t}.json", ts, names) for t in ts.raced]
 
 
-def _read_races(path: Path, ts: TrackSet) -> dict[str, Any]:
-    """A raced track's file, checked as the standings read it.
+def _read_races(path: Path, ts: TrackSet, names: set[str]) -> dict[str, Any]:
+    """A raced track's file, checked as the standings and the report read it (``names``: the
+    entrants).
 
     Raises:
-        UserError: a damaged file, naming it.
+        UserError: a damaged file, naming it and the field.
     """
-    doc: dict[str, Any] = read_json(path, track=str, races=list, car_steps=int)
+    damaged = "a damaged tournament file"
+    doc: dict[str, Any] = read_json(path, track=str, races=list, car_steps=int,
+                                    qualifying=dict, schedule=dict)
     try:
-        race_records([doc], ts)
+        records = race_records([doc], ts)
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as err:
-        raise UserError(f"{path}: races: {type(err).__name__} {err}; a damaged tournament "
-                        "file") from None
+        raise UserError(f"{path}: races: {type(err).__name__} {err}; {damaged}") from None
+    strangers = sorted({p.driver for r in records for p in r.placings} - names)
+    if strangers:
+        raise UserError(f"{path}: races: {strangers[0]!r} is not an entrant; {damaged}")
+    problem = _report_parts_problem(doc["qualifying"], doc["schedule"], names)
+    if problem is not None:
+        raise UserError(f"{path}: {problem}; {damaged}")
     return doc
+
+
+def _count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _report_parts_problem(qualifying: Mapping[str, Any], schedule: Mapping[str, Any],
+                          names: set[str]) -> str | None:
+    """What is wrong with a raced track's ``qualifying`` and ``schedule``, as the report
+    shows them (the grid order, each entrant's lap, the counts), or None."""
+    order, laps = qualifying.get("order"), qualifying.get("laps")
+    if not (isinstance(order, list) and isinstance(laps, list)
+            and all(isinstance(row, dict) for row in laps)):
+        return "qualifying: not its order and laps"
+    lap_of = {row.get("driver"): row.get("finish_step") for row in laps}
+    if not (set(order) <= names and set(order) <= set(lap_of)):
+        return "qualifying: an entrant in its order without a lap, or not an entrant"
+    if not all(step is None or _count(step) for step in lap_of.values()):
+        return "qualifying: laps: a finish_step that is not a step"
+    if not (_count(schedule.get("races")) and _count(schedule.get("fewest_meetings"))):
+        return "schedule: races or fewest_meetings not a count"
+    return None
 
 
 def _save_replay(path: Path, entry: str, result: Mapping[str, Any], states: NDArray[Any],
