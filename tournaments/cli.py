@@ -153,11 +153,27 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signum, handling)  # type: ignore[arg-type]
 
 
+def _command_parser(parser: argparse.ArgumentParser,
+                    words: Sequence[str]) -> argparse.ArgumentParser:
+    """The parser of the (sub)command that ``words`` name (``racearena tracks render``'s for
+    ``["tracks", "render", ...]``), ``parser`` itself for none."""
+    for word in words:
+        commands = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if not commands:
+            break
+        if word in commands[0].choices:
+            parser = commands[0].choices[word]
+    return parser
+
+
 def _run(argv: Sequence[str] | None) -> int:
     """:func:`main` without its handling of Ctrl-C."""
     parser = build_parser()
+    words = list(sys.argv[1:] if argv is None else argv)
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(words)
+        if extra:  # said by the command they were given to, with its usage
+            _command_parser(parser, words).error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as e:  # --help, or a usage error already printed
         return e.code if isinstance(e.code, int) else EXIT_USAGE
     try:

@@ -24,6 +24,20 @@ def write(stream: TextIO, text: str) -> bool:
     return True
 
 
+def _duration(seconds: float) -> str:
+    """Seconds as a person reads a wait: ``42s``, ``17 min``, ``3.5 h``, ``12 days``, or
+    ``over a year``."""
+    if seconds < 600:
+        return f"{seconds:.0f}s"
+    if seconds < 3 * 3600:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 2 * 86400:
+        return f"{seconds / 3600:.1f} h"
+    if seconds < 365 * 86400:
+        return f"{seconds / 86400:.0f} days"
+    return "over a year"
+
+
 class ProgressBar:
     """Progress of ``total`` units of work (generations, runs).
 
@@ -70,7 +84,7 @@ class ProgressBar:
         parts.append(f"  {now - self._started:.0f}s")
         if self._first is not None and self._first[0] < done < self.total:
             rate = (done - self._first[0]) / max(now - self._first[1], 1e-9)
-            parts.append(f" (about {(self.total - done) / rate:.0f}s left)")
+            parts.append(f" (about {_duration((self.total - done) / rate)} left)")
         return "".join(parts)
 
     def update(self, done: int, **figures: float) -> None:

@@ -14,7 +14,15 @@ from typing import IO, Any
 #: The names of the temporary files written here (``.NAME.XXXXXXXX.tmp``, or
 #: ``.NAME.XXXXXXXX.tmp.png`` with ``keep_suffix``), left behind only by a process killed while
 #: writing.
-LEFTOVER = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp(\.[^.]+)?")
+LEFTOVER = re.compile(r"\.(?P<target>.+)\.[a-z0-9_]{8}\.tmp(\.[^.]+)?")
+
+
+def target_of(path: str | os.PathLike[str]) -> Path:
+    """The file a temporary file of this module's stands for (``out/.config.json.1vouyxy6.tmp``
+    -> ``out/config.json``); any other path as it is."""
+    p = Path(path)
+    found = LEFTOVER.fullmatch(p.name)
+    return p.with_name(found["target"]) if found else p
 
 
 def _new_file_mode() -> int:

@@ -163,6 +163,20 @@ def test_race_bad_input_is_one_line_exit_2(
     assert set(np.load(tmp_path / "checkpoint.npz")) == {"genomes"}  # left as it was
 
 
+@pytest.mark.parametrize("argv", [["bench", "--bogus"],
+                                  ["race", "--track", "oval", "--drivers", "scripted", "--bogus"],
+                                  ["tracks", "render", "classic", "--bogus", "x"]])
+def test_an_unknown_option_is_said_by_its_command(
+        argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    """``racearena bench --bogus`` names ``racearena bench``, in one line (argparse named the
+    top-level command, which has no such options to look up)."""
+    command = " ".join(argv[:2] if argv[0] == "tracks" else argv[:1])
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    extra = "--bogus x" if argv[0] == "tracks" else "--bogus"
+    assert err == f"racearena {command}: error: unrecognized arguments: {extra} (see --help)\n"
+
+
 @pytest.mark.parametrize("name", ["a\x00b.json", "a\nb.json", "a\x1b[2Jb.json"])
 def test_an_error_shows_control_characters_of_a_name_escaped(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str

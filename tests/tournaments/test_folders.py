@@ -117,3 +117,18 @@ def test_a_run_is_refused_while_another_process_writes_its_folder(
         assert main([*argv, "--out", str(fresh)]) == 2
     assert "another racearena process is writing" in capsys.readouterr().err
     assert main(["evolve", "--resume", str(out), "--generations", "2", "--quiet"]) == 0
+
+
+def test_a_failed_write_names_the_file_not_its_temporary_one(tmp_path: Path) -> None:
+    """An error while writing ``config.json`` atomically names ``config.json``, not the
+    temporary file it was being written as."""
+    from tournaments.commands import failed_path
+    from tracks.atomic import target_of
+
+    assert target_of(tmp_path / LEFTOVER) == tmp_path / "checkpoint.npz"
+    assert target_of(tmp_path / PICTURE_LEFTOVER) == tmp_path / "trace.png"
+    for name in ("mine.tmp", ".mine.tmp", "config.json"):
+        assert target_of(tmp_path / name) == tmp_path / name
+    denied = PermissionError(13, "Permission denied", str(tmp_path / ".config.json.1vouyxy6.tmp"))
+    assert failed_path(denied, tmp_path / "out") == tmp_path / "config.json"
+    assert failed_path(OSError(28, "No space left on device"), tmp_path) == tmp_path

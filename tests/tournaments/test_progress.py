@@ -78,6 +78,13 @@ def test_a_bar_says_how_long_is_left_at_the_rate_since_its_first_update(
     assert lines[2].endswith("600/600  110s")
 
 
+def test_a_long_wait_is_said_in_the_units_a_person_reads() -> None:
+    from tournaments.progress import _duration
+
+    assert [_duration(s) for s in (42.4, 599.0, 1020.0, 5.4 * 3600, 12 * 86400, 1e30)] == [
+        "42s", "599s", "17 min", "5.4 h", "12 days", "over a year"]  # not 30 digits of seconds
+
+
 def test_the_log_falls_silent_when_stderr_closes(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(sys, "stderr", _ClosedPipe())
     log = Log(enabled=True)

@@ -111,6 +111,14 @@ def test_render_to_paths_that_cannot_be_folders_is_one_line(tmp_path, capsys):
     assert file.read_bytes() == b""
 
 
+def test_render_all_into_an_empty_name_is_refused(tmp_path, capsys, monkeypatch):
+    """``--all ''`` drew every picture into the current folder."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["tracks", "render", "--all", ""]) == 2
+    assert capsys.readouterr().err == "racearena tracks render: --all: an empty folder name\n"
+    assert not list(tmp_path.iterdir())
+
+
 def test_render_and_generate_refuse_a_missing_folder_as_race_does(tmp_path, capsys):
     missing = tmp_path / "no" / "such"
     picture, track = missing / "r.png", missing / "t.yaml"

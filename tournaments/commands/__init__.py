@@ -62,6 +62,15 @@ def track_warnings(command: str, entry: str, track: Any, random_start: bool) -> 
     return [f"racearena {command}: warning: {w}" for w in found]
 
 
+def failed_path(err: OSError, default: Path) -> Path:
+    """The file an :class:`OSError` of writing names (the target of a rename first: a folder
+    in a file's place), a temporary file as the file it stands for; else ``default``."""
+    from tracks.atomic import target_of
+
+    named = [f for f in (err.filename2, err.filename) if isinstance(f, str)]
+    return target_of(named[0]) if named else default
+
+
 def shown(value: float) -> str:
     """A number as a message shows it: ``%g``, or "a very large number" past 30 characters."""
     text = f"{value:g}" if isinstance(value, float) else str(value)

@@ -12,6 +12,7 @@ from typing import Any
 from tournaments.commands import (
     check_range,
     check_resume_out,
+    failed_path,
     note_first_run,
     quoted,
     resumable,
@@ -146,9 +147,8 @@ def table1(args: argparse.Namespace) -> int:
     except FileExistsError as err:
         raise UserError(str(err)) from None
     except OSError as err:  # the file it names (a file in a folder's place), else --out
-        named = [f for f in (err.filename2, err.filename) if isinstance(f, str)]
-        where = named[0] if named else args.out
-        raise UserError(f"{where}: cannot write ({err.strerror or err})") from None
+        raise UserError(f"{failed_path(err, args.out)}: cannot write ({err.strerror or err})"
+                        ) from None
     except ValueError as err:  # a run's damaged history or checkpoint, naming the file
         raise UserError(" ".join(str(err).splitlines())) from None
     print((args.out / "table1.md").read_text(encoding="utf-8"), end="")

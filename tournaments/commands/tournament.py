@@ -10,7 +10,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import check_range, check_resume_out, quoted, resumable
+from tournaments.commands import (
+    check_range,
+    check_resume_out,
+    failed_path,
+    quoted,
+    resumable,
+)
 from tournaments.errors import UserError
 from tournaments.stages import STAGES
 
@@ -149,12 +155,9 @@ def run(args: argparse.Namespace) -> int:
                                      backend=backend, progress=not args.quiet,
                                      stop_after=args.stop_after, source=source,
                                      command_line=True)
-    except OSError as err:  # the file it names (the target of a rename: a folder in a file's
-        # place), else the folder
-        named = [f for f in (err.filename2, err.filename) if isinstance(f, str)]
-        where = named[0] if named else folder
-        raise UserError(f"{where}: cannot write the tournament ({err.strerror or err})"
-                        ) from None
+    except OSError as err:  # the file it names, else the folder
+        raise UserError(f"{failed_path(err, folder)}: cannot write the tournament "
+                        f"({err.strerror or err})") from None
     if args.json:
         print(json.dumps(summary, indent=2))
     else:

@@ -45,7 +45,7 @@ def register(subparsers: Any) -> None:
     p = sub.add_parser("render", help="draw a track as a picture (PNG)")
     p.add_argument("track", nargs="?", metavar="NAME|FILE", help="a bundled name or a track file")
     p.add_argument("--out", type=Path, help="the picture to write (e.g. track.png)")
-    p.add_argument("--all", type=Path, metavar="DIR", help="draw every bundled track into DIR")
+    p.add_argument("--all", metavar="DIR", help="draw every bundled track into DIR")
     p.add_argument("--scale", type=float, default=DEFAULT_SCALE,
                    help=f"pixels per track unit, up to 8 (default {DEFAULT_SCALE:g})")
     p.set_defaults(func=render)
@@ -153,14 +153,17 @@ def render(args: argparse.Namespace) -> int:
     if not 0 < args.scale <= 8:  # NaN too
         raise UserError(f"racearena tracks render: --scale must be in (0, 8], got {args.scale:g}")
     if args.all is not None:
+        if not args.all:  # Path("") would be the current folder
+            raise UserError("racearena tracks render: --all: an empty folder name")
         if args.track is not None or args.out is not None:
             raise UserError("racearena tracks render: --all DIR takes no track and no --out")
+        folder = Path(args.all)
         library = [(name, tracks.load(name)) for name in tracks.names()]
         for name, track in library:
             check_picture("tracks render", "scale", track, args.scale, name)
-        _make_folder(args.all)
+        _make_folder(folder)
         for name, track in library:
-            path = args.all / f"{name}.png"
+            path = folder / f"{name}.png"
             _save(tracks.render_track(track, scale=args.scale), path)
             print(f"wrote {path}")
         return 0
