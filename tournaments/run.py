@@ -799,21 +799,12 @@ def _final_choice(
     last = _Choice(es.best_genome, es.best_fitness, run.best_per_track, "last generation", None)
     if config.algorithm != "cmaes" or np.array_equal(es.best_genome, es.best_ever_genome):
         return last
-    random = config.regime == "random"
-    fit = evaluate(
-        controller,
-        np.stack([es.best_genome, es.best_ever_genome]),
-        loaded,
-        trials=config.test_trials if random else 1,
-        start=config.regime,
-        steps=config.steps,
-        scoring=config.scoring_mode,
-        rng=task_rng((config.seed, _TAG_SELECT, 0)),
-    )
+    fit = _fresh(config, controller, np.stack([es.best_genome, es.best_ever_genome]), loaded,
+                 _TAG_SELECT)
     selection = {
         "candidates": ["last generation", "best ever"],
         "fitness": [float(f) for f in fit.fitness],
-        "trials": config.test_trials if random else 1,
+        "trials": config.test_trials if config.regime == "random" else 1,
     }
     if not fit.fitness[1] > fit.fitness[0]:
         return last._replace(selection=selection)
@@ -829,18 +820,24 @@ def _test_fitness(
 ) -> float:
     """Fitness of the final best driver without ranking noise: the fixed start, or the mean
     over :attr:`RunConfig.test_trials` fresh random starts."""
+    return float(_fresh(config, controller, genome[None], loaded, _TAG_TEST).fitness[0])
+
+
+def _fresh(config: RunConfig, controller: Controller, genomes: np.ndarray,
+           loaded: Sequence[tracks_lib.Track], tag: int) -> Fitness:
+    """``genomes`` (n, G) driven again without ranking noise: from the fixed start, or on
+    :attr:`RunConfig.test_trials` random starts of their own (seed sequence ``tag``)."""
     random = config.regime == "random"
-    result = evaluate(
+    return evaluate(
         controller,
-        genome[None],
+        genomes,
         loaded,
         trials=config.test_trials if random else 1,
         start=config.regime,
         steps=config.steps,
         scoring=config.scoring_mode,
-        rng=task_rng((config.seed, _TAG_TEST, 0)),
+        rng=task_rng((config.seed, tag, 0)),
     )
-    return float(result.fitness[0])
 
 
 __all__ = [
