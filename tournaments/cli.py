@@ -172,7 +172,7 @@ def _run(argv: Sequence[str] | None) -> int:
     words = list(sys.argv[1:] if argv is None else argv)
     try:
         args, extra = parser.parse_known_args(words)
-        if extra:  # said by the command they were given to, with its usage
+        if extra:  # said in one line by the command they were given to
             _command_parser(parser, words).error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as e:  # --help, or a usage error already printed
         return e.code if isinstance(e.code, int) else EXIT_USAGE

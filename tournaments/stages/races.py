@@ -270,6 +270,7 @@ def _read_races(path: Path, ts: TrackSet, names: set[str]) -> dict[str, Any]:
 
 
 def _count(value: Any) -> bool:
+    """Whether ``value`` is a JSON whole number (not a bool)."""
     return isinstance(value, int) and not isinstance(value, bool)
 
 
