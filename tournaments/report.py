@@ -315,6 +315,20 @@ def _curves(folder: Path, plots: Path) -> str:
     return "".join(parts)
 
 
+def _race_caption(races: Mapping[str, Any], name: str) -> str:
+    """The caption of a track's replay: which race it is and how it ended (``Heat 1 on oval,
+    grid qualifying: 1 specialist-oval (finished at step 237), 2 generalist (246), 3 ...``)."""
+    race = races["races"][races["recorded"]]
+    placed: list[str] = []
+    for r in sorted(race["results"], key=lambda r: r["rank"]):
+        step = r["finish_step"]
+        how = "no finish" if step is None else (f"finished at step {step}" if not placed
+                                                 else str(step))
+        placed.append(f"{r['rank']} {_esc(r['driver'])} ({how})")
+    return (f"Heat {int(race['heat']) + 1} on {_esc(name)}, grid {_esc(race['grid_mode'])}: "
+            + ", ".join(placed))
+
+
 def _track_section(folder: Path, name: str, entry: str, plots: Path,
                    report: config_lib.ReportConfig
                    ) -> str:
@@ -322,13 +336,14 @@ def _track_section(folder: Path, name: str, entry: str, plots: Path,
     picture = plots / f"track-{name}.png"  # drawn again each time: a tenth of a second
     tracks_lib.render_track(track, picture, scale=1.0)  # one pixel a unit: labels clear
     parts = [f"<figure>{_img(picture, name)}<figcaption>{_esc(name)}</figcaption></figure>"]
+    races = _read(folder / "races" / f"{name}.json")
     replay_path = folder / "replays" / f"{name}.npz"
     if report.replays and replay_path.is_file():
         replay = Replay.load(replay_path)
         shown = player(replay, scale=report.replay_scale, every=report.replay_every,
                        fps=report.replay_fps)
-        parts.append(f"<figure>{shown}<figcaption>a race on {_esc(name)}</figcaption></figure>")
-    races = _read(folder / "races" / f"{name}.json")
+        caption = _race_caption(races, name) if races else f"a race on {_esc(name)}"
+        parts.append(f"<figure>{shown}<figcaption>{caption}</figcaption></figure>")
     side = ""
     if races:
         q = races["qualifying"]

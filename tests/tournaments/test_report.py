@@ -112,6 +112,23 @@ def test_the_report_shows_standings_evaluation_and_tracks(folder: Path):
     assert f"every pair of entrants meets at least {meets['fewest_meetings']} times." in page
 
 
+def test_a_replay_says_which_race_it_is_and_how_it_ended(folder: Path):
+    """The caption of a track's replay gives its heat, its grid and the finishing order of
+    the race recorded (``races/<track>.json``), not just the track."""
+    page = (folder / "report.html").read_text(encoding="utf-8")
+    races = json.loads((folder / "races" / "oval.json").read_text())
+    race = races["races"][races["recorded"]]
+    order = sorted(race["results"], key=lambda r: r["rank"])
+    first = order[0]
+    how = ("no finish" if first["finish_step"] is None
+           else f"finished at step {first['finish_step']}")
+    assert (f"<figcaption>Heat {race['heat'] + 1} on oval, grid {race['grid_mode']}: "
+            f"1 {first['driver']} ({how}), ") in page
+    caption = page.split(f"Heat {race['heat'] + 1} on oval")[1].split("</figcaption>")[0]
+    assert [part.split(" ")[1] for part in caption.split(": ", 1)[1].split(", ")] == [
+        r["driver"] for r in order]
+
+
 def test_the_report_says_once_for_one_meeting(folder: Path, tmp_path: Path):
     import shutil
 
