@@ -196,7 +196,26 @@ def standings(
         "confidence": confidence,
         "points": list(points),
         "entrants": entrants,
+        "head_to_head": head_to_head(races, [names[i] for i in order]),
     }
+
+
+def head_to_head(races: Sequence[RaceRecord], names: Sequence[str]
+                 ) -> dict[str, dict[str, dict[str, int]]]:
+    """How each pair of entrants fared in the races both were in: ``{a: {b: {"ahead": n,
+    "met": m}}}``, ``a`` placed ahead of ``b`` (a lower rank; a tie counts for neither) in
+    ``n`` of the ``m`` races they met in; pairs that never met are left out, and the rows
+    and columns keep the order of ``names``."""
+    ahead = {a: dict.fromkeys(names, 0) for a in names}
+    met = {a: dict.fromkeys(names, 0) for a in names}
+    for race in races:
+        for p in race.placings:
+            for q in race.placings:
+                if p.driver != q.driver:
+                    met[p.driver][q.driver] += 1
+                    ahead[p.driver][q.driver] += int(p.rank < q.rank)
+    return {a: {b: {"ahead": ahead[a][b], "met": met[a][b]} for b in names if met[a][b]}
+            for a in names}
 
 
 def _num(x: float) -> float | None:
@@ -323,8 +342,46 @@ def markdown(data: Mapping[str, Any], title: str = "Standings") -> str:
     return "\n".join(lines) + "\n"
 
 
+def head_to_head_markdown(data: Mapping[str, Any]) -> str:
+    """``standings.md``'s section ``## Head to head`` (:func:`head_to_head_cells`), or ``""``
+    for standings without it."""
+    table = head_to_head_cells(data)
+    if not table:
+        return ""
+    lines = ["## Head to head", "", f"{HEAD_TO_HEAD_NOTE}.", "",
+             "| " + " | ".join(table[0]) + " |", "|" + "---|" * len(table[0])]
+    lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in table[1:]]
+    return "\n".join(lines) + "\n"
+
+
+#: What a cell of the head-to-head table is.
+HEAD_TO_HEAD_NOTE = ("Each cell: the races the row's entrant finished ahead of the column's, "
+                     "of the races both were in (a tie counts for neither); columns by place "
+                     "in the standings")
+
+
+def head_to_head_cells(data: Mapping[str, Any]) -> list[list[str]]:
+    """The head-to-head table of :func:`standings`' data, heading first (``#``, ``entrant``,
+    then one column per place), ``ahead/met`` in each cell, ``-`` on the diagonal and empty
+    for a pair that never met; no rows where the data has no ``head_to_head``."""
+    h2h = data.get("head_to_head")
+    if not h2h:
+        return []
+    names = [row["name"] for row in data["entrants"]]
+    rows = [["#", "entrant", *(str(k) for k in range(1, len(names) + 1))]]
+    for k, a in enumerate(names, start=1):
+        cells = []
+        for b in names:
+            pair = h2h.get(a, {}).get(b)
+            cells.append("-" if a == b else "" if pair is None
+                         else f"{pair['ahead']}/{pair['met']}")
+        rows.append([str(k), a, *cells])
+    return rows
+
+
 __all__ = [
     "CI_FIGURES",
+    "HEAD_TO_HEAD_NOTE",
     "MU0",
     "SIGMA0",
     "STANDINGS_COLUMNS",
@@ -332,6 +389,9 @@ __all__ = [
     "RaceRecord",
     "brackets_note",
     "fixed",
+    "head_to_head",
+    "head_to_head_cells",
+    "head_to_head_markdown",
     "markdown",
     "plackett_luce",
     "plural",

@@ -30,9 +30,11 @@ from arena.replay_html import PLAYER_CSS, PLAYER_SCRIPT, player
 from tournaments import config as config_lib
 from tournaments.errors import UserError
 from tournaments.ratings import (
+    HEAD_TO_HEAD_NOTE,
     STANDINGS_COLUMNS,
     brackets_note,
     fixed,
+    head_to_head_cells,
     plural,
     races_count,
     rating_note,
@@ -216,7 +218,24 @@ def _standings_table(data: Mapping[str, Any] | None,
             cells.append(f"<td class='name'>{text}</td>" if k == name else f"<td>{text}</td>")
         best = " class='best'" if r["place"] == 1 else ""
         rows.append(f"<tr{best}>" + "".join(cells) + "</tr>")
-    return "<table>" + "".join(rows) + "</table>" + _standings_notes(data, evaluation)
+    return ("<table>" + "".join(rows) + "</table>" + _standings_notes(data, evaluation)
+            + _head_to_head_table(data))
+
+
+def _head_to_head_table(data: Mapping[str, Any]) -> str:
+    """Who finished ahead of whom (:func:`tournaments.ratings.head_to_head_cells`), or
+    nothing for standings without it."""
+    table = head_to_head_cells(data)
+    if not table:
+        return ""
+    rows = ["<tr>" + "".join(f"<th class='name'>{h}</th>" if k == 1 else f"<th>{h}</th>"
+                             for k, h in enumerate(table[0])) + "</tr>"]
+    for row in table[1:]:
+        rows.append("<tr>" + "".join(f"<td class='name'>{_esc(c)}</td>" if k == 1
+                                     else f"<td>{_esc(c)}</td>" for k, c in enumerate(row))
+                    + "</tr>")
+    return (f"<h3>Head to head</h3><table>{''.join(rows)}</table>"
+            f"<p class='muted'>{_esc(HEAD_TO_HEAD_NOTE)}.</p>")
 
 
 def _standings_notes(data: Mapping[str, Any], evaluation: Mapping[str, Any] | None) -> str:

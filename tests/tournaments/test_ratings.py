@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 from openskill.models import PlackettLuce
 
-from tournaments.ratings import Placing, RaceRecord, markdown, plackett_luce, standings
+from tournaments.ratings import (
+    Placing,
+    RaceRecord,
+    head_to_head,
+    head_to_head_markdown,
+    markdown,
+    plackett_luce,
+    standings,
+)
 
 
 def _race(order: list[str], ranks: list[int] | None = None, track: str = "oval",
@@ -33,6 +41,26 @@ def test_ratings_are_openskill_plackett_luce_in_race_order():
     for n in "abc":
         assert got[n] == pytest.approx((r[n].mu, r[n].sigma), rel=1e-12)
     assert got["a"][0] > got["b"][0] > got["c"][0]
+
+
+def test_head_to_head_counts_who_finished_ahead_in_the_races_both_were_in():
+    races = [_race(["a", "b", "c"]), _race(["b", "a"]), _race(["a", "b"], [1, 1])]
+    h2h = head_to_head(races, ["a", "b", "c", "d"])
+    assert h2h["a"] == {"b": {"ahead": 1, "met": 3}, "c": {"ahead": 1, "met": 1}}
+    assert h2h["b"] == {"a": {"ahead": 1, "met": 3}, "c": {"ahead": 1, "met": 1}}
+    assert h2h["c"] == {"a": {"ahead": 0, "met": 1}, "b": {"ahead": 0, "met": 1}}
+    assert h2h["d"] == {}  # never raced: met no one
+    data = standings(races, ["a", "b", "c", "d"], bootstrap=0, rng=np.random.default_rng(0))
+    assert data["head_to_head"] == h2h
+    order = [row["name"] for row in data["entrants"]]
+    assert list(data["head_to_head"]) == order  # rows in the order of the standings
+    text = head_to_head_markdown(data)
+    assert text.startswith("## Head to head\n") and "| # | entrant | 1 | 2 | 3 | 4 |" in text
+    start = f"| {order.index('a') + 1} | a |"
+    row_a = next(line for line in text.splitlines() if line.startswith(start))
+    cells = row_a.split(" | ")[2:]
+    assert cells[order.index("b")] == "1/3" and cells[order.index("a")] == "-"
+    assert cells[order.index("d")].strip(" |") == ""  # never met
 
 
 def test_points_wins_podiums_progress_and_hits():

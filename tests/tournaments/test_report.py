@@ -110,6 +110,11 @@ def test_the_report_shows_standings_evaluation_and_tracks(folder: Path):
     assert "training tracks: oval<br>held-out tracks: classic<br>" in page
     meets = json.loads((folder / "races" / "oval.json").read_text())["schedule"]
     assert f"every pair of entrants meets at least {meets['fewest_meetings']} times." in page
+    first, second = (row["name"] for row in standings["entrants"][:2])
+    pair = standings["head_to_head"][first][second]
+    assert "<h3>Head to head</h3>" in page
+    assert (f"<td class='name'>{first}</td><td>-</td><td>{pair['ahead']}/{pair['met']}</td>"
+            in page)
 
 
 def test_a_replay_says_which_race_it_is_and_how_it_ended(folder: Path):
@@ -324,7 +329,7 @@ def test_the_standings_notes_keep_names_as_spelled_and_name_the_saved_drivers(tm
     text = (tmp_path / "standings.md").read_text()
     alike = "Drivers alike: specialist-oval drives as the generalist (the final selection"
     assert alike in text and "Specialist-oval" not in text
-    assert text.endswith("\nSaved drivers: `best`: /runs/e1/best.json\n")
+    assert "\nSaved drivers: `best`: /runs/e1/best.json\n\n## Head to head\n" in text
     assert text.splitlines()[2].startswith("1 race on 1 track; rating: ")
     page = _standings_notes(json.loads((tmp_path / "standings.json").read_text()), evaluation)
     assert alike in page and "Specialist-oval" not in page

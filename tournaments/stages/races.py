@@ -31,6 +31,7 @@ from tournaments.race import scoring_warning
 from tournaments.ratings import (
     Placing,
     RaceRecord,
+    head_to_head_markdown,
     markdown,
     plural,
     same_drivers_note,
@@ -350,6 +351,9 @@ def standings_stage(config: TournamentConfig, ts: TrackSet, out: Path, log: Log,
         saved = saved_drivers_note(sources)
         if saved is not None:
             text += f"\n{saved}\n"
+    versus = head_to_head_markdown(data)
+    if versus:
+        text += f"\n{versus}"
     write_json(out / STANDINGS_FILE, data)
     write_text(out / STANDINGS_MD, text)
     return data
