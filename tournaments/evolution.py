@@ -352,6 +352,13 @@ class TruncationES(_Strategy):
         return {**super()._arrays(), "population": self._population}
 
 
+def _flat(fitness: FloatArray) -> bool:
+    """Whether the best of ``fitness`` and its ``ceil(0.1 + lambda / 4)``-th best are equal (a
+    plateau: the ranking that steers the search is noise)."""
+    k = min(fitness.shape[0], math.ceil(0.1 + fitness.shape[0] / 4.0))
+    return bool(np.partition(fitness, -k)[-k] == fitness.max())
+
+
 class CMAES(_Strategy):
     """(mu/mu_w, lambda) CMA-ES (Hansen's tutorial, 2016) for real-valued genomes, maximising.
 
@@ -497,6 +504,8 @@ class CMAES(_Strategy):
             self.eig_values = np.sqrt(np.maximum(values, 1e-300))
             self.eig_vectors = vectors
         step = math.exp(min(1.0, (cs / self.damps) * (norm_ps / self.chi_n - 1.0)))
+        if _flat(f):  # Hansen's rule: a plateau as wide as the best quarter, step out of it
+            step *= math.exp(0.2 + cs / self.damps)
         self.sigma = min(self.sigma * step, MAX_SIGMA)
         self._pending = np.zeros((0, self.controller.genome_size))
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -379,6 +380,26 @@ def test_cma_es_is_the_same_run_on_any_number_of_blas_threads() -> None:
         runs.append((es.ask(), es.cov))
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
+def test_cma_es_steps_out_of_a_plateau() -> None:
+    """Where the best and the ceil(0.1 + lambda / 4)-th best fitness are equal, the step
+    grows by exp(0.2 + cs / damps) on top of its path-length rule (Hansen's flat-fitness
+    rule): a run of all-zero networks, which score 0 until an output passes +-0.3, leaves the
+    plateau instead of wandering on it."""
+    controller = make_controller("sensor")
+    for fitness, flat in ((lambda g: np.zeros(len(g)), True),  # every individual scores 0
+                          (lambda g: np.r_[1.0, np.zeros(len(g) - 1)], False),  # one stands out
+                          (lambda g: -np.abs(g).sum(axis=1), False)):
+        es = CMAES(controller, population=20, rng=np.random.default_rng(1), sigma0=1.0)
+        for _ in range(5):
+            before = es.sigma
+            es.tell(fitness(es.ask()))
+            path = float(np.linalg.norm(es.path_sigma))
+            expected = math.exp(min(1.0, es.cs / es.damps * (path / es.chi_n - 1.0)))
+            if flat:
+                expected *= math.exp(0.2 + es.cs / es.damps)
+            assert es.sigma == pytest.approx(before * expected, rel=1e-12)
 
 
 def test_cma_es_caps_its_step_and_reloads_its_own_state() -> None:
