@@ -134,7 +134,8 @@ class RunConfig:
     sigma0: float = 3.0
     """CMA-ES only: initial step size in units of the kind's mutation (0.1 per weight), so 3
     is 0.3 a weight. A network of zero weights outputs "neutral, centre" until its outputs pass
-    +-0.3; from 1 (one paper mutation) most CMA-ES runs never leave that plateau."""
+    +-0.3; from 1 (one paper mutation) a run starts on that plateau of fitness 0, which the
+    flat-fitness rule of :class:`tournaments.evolution.CMAES` steps out of."""
     start: tuple[float, ...] | None = None
     """The genome evolution starts from (a saved driver's, ``racearena evolve --start``): the
     whole first generation of the paper's algorithm, CMA-ES's first mean; None: the kind's
