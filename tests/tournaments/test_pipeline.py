@@ -28,6 +28,7 @@ from tournaments.config import ConfigError
 from tournaments.errors import UserError
 from tournaments.evolution import load_state
 from tournaments.pipeline import STAGES, prepare, run_tournament
+from tournaments.report import write_report
 from tournaments.stages import evaluation as evaluation_stage
 from tournaments.stages.common import HISTORY_COLUMNS, TrackSet, load_tracks
 
@@ -193,7 +194,7 @@ def test_a_saved_driver_evolved_with_the_other_scoring_is_warned_of(
     assert "warning" not in capsys.readouterr().err
 
 
-def test_the_final_selection_names_its_candidates(finished: Path):
+def test_the_final_selection_names_its_candidates(finished: Path, tmp_path: Path):
     generalist = load_driver(finished / "drivers" / "generalist.json")
     unchanged = []
     for folder in [finished / "generalist", *(finished / "specialists").iterdir()]:
@@ -213,8 +214,15 @@ def test_the_final_selection_names_its_candidates(finished: Path):
         else:
             assert "unchanged" not in selection and "generalist" not in " ".join(names)
     ev = json.loads((finished / "evaluation.json").read_text())
-    assert ev["unchanged_specialists"] == unchanged == ["classic"]  # this tiny tournament's
+    assert ev["unchanged_specialists"] == unchanged
     page = (finished / "report.html").read_text(encoding="utf-8")
+    assert page.count("the generalist, unchanged*") == len(unchanged)
+    # A specialist that kept the generalist is marked in the report (whatever this tiny
+    # tournament's kept, its evaluation is told here that classic's did).
+    copy = tmp_path / "copy"
+    shutil.copytree(finished, copy)
+    (copy / "evaluation.json").write_text(json.dumps({**ev, "unchanged_specialists": ["classic"]}))
+    page = write_report(copy).read_text(encoding="utf-8")
     assert page.count("the generalist, unchanged*") == 1
     assert "* The final selection of the specialist of classic kept the generalist" in page
 
