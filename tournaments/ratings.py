@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tournaments.config import F1_POINTS
+from tournaments.wording import fixed, plural
 
 #: Initial rating of every entrant, mu and sigma (openskill's defaults).
 MU0 = 25.0
@@ -228,13 +229,6 @@ STANDINGS_COLUMNS = ("#", "entrant", "rating mu", "sigma", "ordinal", "points", 
                      "wall hits/race", "car hits/race")
 
 
-def fixed(value: float, digits: int) -> str:
-    """``value`` with ``digits`` decimals; one that rounds to zero without a minus sign
-    (``0.00``, not ``-0.00``)."""
-    text = f"{value:.{digits}f}"
-    return text[1:] if text.startswith("-") and float(text) == 0.0 else text
-
-
 def _band(row: Mapping[str, Any], key: str, digits: int) -> str:
     band = row.get("ci", {}).get(key)
     if not band or band[0] is None:
@@ -273,11 +267,6 @@ def rating_note(data: Mapping[str, Any]) -> str:
     mu - 3 sigma, a conservative rating``."""
     return (f"rating: {data['model']} (mu, and sigma its uncertainty), ordered by the ordinal, "
             "mu - 3 sigma, a conservative rating")
-
-
-def plural(count: int, noun: str) -> str:
-    """``1 race``, ``2 races``: a count and its noun (an ``s`` added for any count but 1)."""
-    return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
 def races_count(data: Mapping[str, Any]) -> str:
@@ -388,13 +377,11 @@ __all__ = [
     "Placing",
     "RaceRecord",
     "brackets_note",
-    "fixed",
     "head_to_head",
     "head_to_head_cells",
     "head_to_head_markdown",
     "markdown",
     "plackett_luce",
-    "plural",
     "races_count",
     "rating_note",
     "same_drivers_note",

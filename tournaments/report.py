@@ -33,9 +33,7 @@ from tournaments.ratings import (
     HEAD_TO_HEAD_NOTE,
     STANDINGS_COLUMNS,
     brackets_note,
-    fixed,
     head_to_head_cells,
-    plural,
     races_count,
     rating_note,
     same_drivers_note,
@@ -52,6 +50,7 @@ from tournaments.stages.common import (
     read_json,
     saved_drivers_note,
 )
+from tournaments.wording import fixed, plural
 from tracks.atomic import write_text_atomic
 
 _CSS = """
@@ -374,8 +373,8 @@ def _track_section(folder: Path, name: str, entry: str, plots: Path,
                         f"<td>{step if step is not None else 'no lap'}</td></tr>")
         sched = races["schedule"]
         races_n, meets = sched["races"], sched["fewest_meetings"]
-        side = (f"<div><table>{''.join(rows)}</table><p class='muted'>{races_n} "
-                f"race{'' if races_n == 1 else 's'}; every pair of entrants meets at least "
+        side = (f"<div><table>{''.join(rows)}</table><p class='muted'>"
+                f"{plural(races_n, 'race')}; every pair of entrants meets at least "
                 f"{'once' if meets == 1 else f'{meets} times'}.</p></div>")
     return (f"<h3>{_esc(name)}</h3><div class='track'>{''.join(parts)}{side}</div>")
 
@@ -463,7 +462,7 @@ def _facts(config: Mapping[str, Any], summary: Mapping[str, Any] | None,
         workers = int(summary["workers"])
         spent = summary["wall_seconds"] - summary["stage_seconds"].get("report", 0.0)
         where = ("one process, its compiled trials on numba's threads" if summary["backend"] ==
-                 "serial" else f"{workers} worker{'' if workers == 1 else 's'}")
+                 "serial" else plural(workers, 'worker'))
         lines.append(f"wall time {spent:.0f} s to the standings (this page "
                      f"aside; summary.json has the whole) on the {summary['backend']} backend "
                      f"({where})")

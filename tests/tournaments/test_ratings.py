@@ -166,7 +166,8 @@ def test_the_table_gives_sigma_and_the_finish_rate_and_says_what_orders_it():
 
 
 def test_counts_are_singular_for_one_and_negative_zero_prints_as_zero():
-    from tournaments.ratings import fixed, plural, races_count
+    from tournaments.ratings import races_count
+    from tournaments.wording import fixed, plural
 
     assert races_count({"races": 2, "tracks": ["oval"]}) == "2 races on 1 track"
     assert races_count({"races": 1, "tracks": ["oval", "slalom"]}) == "1 race on 2 tracks"

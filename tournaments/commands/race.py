@@ -20,6 +20,7 @@ from tournaments.commands import (
 )
 from tournaments.config import MAX_RACE_STEPS
 from tournaments.errors import UserError
+from tournaments.wording import plural
 
 if TYPE_CHECKING:
     from tournaments.race import Race
@@ -199,7 +200,7 @@ def race(args: argparse.Namespace) -> int:
         return 0
     from tracks.schema import printable  # names from file names: a terminal escape, shown
 
-    length = (f"{r.laps} lap{'' if r.laps == 1 else 's'}" if r.laps else
+    length = (plural(r.laps, 'lap') if r.laps else
               "no finish line (laps 0)")
     print(f"{result.track}: {result.steps} steps, {length}")
     digits = len(str(max((row.laps for row in result.results), default=0)))

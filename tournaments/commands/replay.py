@@ -19,6 +19,7 @@ from tournaments.commands.race import (
 )
 from tournaments.config import MAX_FPS, MIN_FPS
 from tournaments.errors import UserError
+from tournaments.wording import plural
 from tracks.schema import printable
 
 
@@ -60,9 +61,9 @@ def replay(args: argparse.Namespace) -> int:
     except ReplayError as err:
         raise UserError(str(err)) from None
     if args.out is None:  # the names come from files: a terminal escape in one is shown
-        laps = recorded.header.get("laps")
+        laps = int(recorded.header["laps"])  # checked by Replay.load
         print(printable(f"{args.replay}: {recorded.track.name}, {recorded.steps} steps, "
-                        f"{laps} lap{'' if laps == 1 else 's'}, drivers: "
+                        f"{plural(laps, 'lap')}, drivers: "
                         f"{', '.join(recorded.drivers)}"))
         return 0
     check_picture("replay", "scale", recorded.track, scale)

@@ -19,6 +19,7 @@ from tournaments.commands import (
 )
 from tournaments.errors import UserError
 from tournaments.stages import STAGES
+from tournaments.wording import plural
 
 
 def register(subparsers: Any) -> None:
@@ -162,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     else:
         workers = summary["workers"]
-        where = (f"{workers} worker{'s' if workers != 1 else ''}" if summary["backend"] != "serial"
+        where = (plural(workers, 'worker') if summary["backend"] != "serial"
                  else "this process")
         now = time.perf_counter() - begun
         print(f"{folder}: tournament done: {summary['wall_seconds']:.0f} s of computing in "

@@ -16,7 +16,6 @@ from tournaments.batch import evaluate_groups
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
 from tournaments.evaluate import EvalTask
-from tournaments.ratings import plural
 from tournaments.stages.common import (
     EVALUATION_FILE,
     GENERALIST,
@@ -29,6 +28,7 @@ from tournaments.stages.common import (
     scoring_mode,
     write_json,
 )
+from tournaments.wording import plural
 
 #: The first claim holds when the specialists beat the generalist on at least this fraction
 #: of the training tracks.

@@ -33,7 +33,6 @@ from tournaments.evolution import (
     strategy_from_state,
 )
 from tournaments.progress import ProgressBar
-from tournaments.ratings import plural
 from tournaments.stages.common import (
     CHECKPOINT,
     DRIVERS_DIR,
@@ -50,6 +49,7 @@ from tournaments.stages.common import (
     scoring_mode,
     write_json,
 )
+from tournaments.wording import plural
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:

@@ -33,7 +33,6 @@ from tournaments.ratings import (
     RaceRecord,
     head_to_head_markdown,
     markdown,
-    plural,
     same_drivers_note,
     standings,
 )
@@ -59,6 +58,7 @@ from tournaments.stages.common import (
     write_json,
     write_text,
 )
+from tournaments.wording import plural
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,18 @@
+"""How counts and figures are written in messages, tables and reports."""
+
+from __future__ import annotations
+
+
+def plural(count: int, noun: str) -> str:
+    """``1 race``, ``2 races``: a count and its noun (an ``s`` added for any count but 1)."""
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
+def fixed(value: float, digits: int) -> str:
+    """``value`` with ``digits`` decimals; one that rounds to zero without a minus sign
+    (``0.00``, not ``-0.00``)."""
+    text = f"{value:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0.0 else text
+
+
+__all__ = ["fixed", "plural"]
