@@ -204,7 +204,10 @@ def _numbers(path: Path, field: str, value: Any, length: int) -> np.ndarray:
     )
     if not ok or len(value) != length:
         raise DriverFileError(path, field, f"must be a list of {length} numbers")
-    return np.asarray(value, dtype=np.float64)
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except OverflowError:  # an integer of hundreds of digits, beyond any float
+        raise DriverFileError(path, field, "holds a number beyond float64's range") from None
 
 
 def _genome(path: Path, value: Any, expected: int) -> np.ndarray:

@@ -269,6 +269,19 @@ def test_an_overflowing_number_in_a_field_is_refused(tmp_path: Path) -> None:
     _file_error(path, "beyond float64's range")
 
 
+@pytest.mark.parametrize("field", ["angles", "reaches"])
+def test_an_integer_beyond_float64_in_the_sensors_names_the_field(tmp_path: Path,
+                                                                   field: str) -> None:
+    """JSON integers of hundreds of digits parse (Python's limit is 4300), but no float holds
+    one: the sensors' lists say so in one line, as any other bad field does."""
+    doc = _doc(tmp_path)
+    doc["sensors"][field][0] = int("9" * 400)
+    with pytest.raises(DriverFileError) as err:
+        load_driver(_write(tmp_path, doc))
+    assert err.value.field == f"sensors.{field}"
+    assert str(err.value).endswith("holds a number beyond float64's range")
+
+
 def test_a_file_of_many_small_json_values_is_refused_before_parsing(tmp_path: Path) -> None:
     """2,000,000 empty lists in meta (6 MB, which Python held in 139 MB more) are refused
     unparsed; a meta of 10,000 values loads, and save_driver never writes what loading
