@@ -337,7 +337,8 @@ class _CheckedFields:
             value = src[name] if isinstance(src, Mapping) else getattr(src, name)
         except (KeyError, AttributeError):
             raise ValueError(f"observation: the field {name!r} is missing (an observation has "
-                             f"{', '.join(_FIELD_NDIM)}; a driver reads those it needs)"
+                             f"{', '.join(_FIELD_NDIM)}; a driver reads speed, which counts the "
+                             "cars, and those of the others it needs)"
                              ) from None
         arr = np.asarray(value)
         if self._one_car:

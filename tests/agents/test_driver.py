@@ -93,3 +93,8 @@ def test_an_observation_without_a_field_the_driver_reads_names_it() -> None:
         d.act({"speed": 1.0, "wall": [0.0, 0.0, 0.0]})
     with pytest.raises(ValueError, match="the field 'wall' is missing"):
         d.act(type("Obs", (), {"speed": 1.0})())
+    sequence = _driver("action-sequence")  # reads step, and speed to count the cars
+    assert sequence.act({"step": 3, "speed": 0.0}) == int(sequence.genome[3])
+    with pytest.raises(ValueError, match=r"the field 'speed' is missing .*a driver reads speed, "
+                                         r"which counts the cars"):
+        sequence.act({"step": 3})
