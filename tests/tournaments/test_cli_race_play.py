@@ -334,6 +334,23 @@ def test_play_starts_on_the_grid_or_at_random_as_asked(monkeypatch: pytest.Monke
     assert seen[1][1] != seen[2][1] and seen[0][1] == seen[2][1]  # seed 3, then the default 0
 
 
+def test_play_names_an_opponent_file_called_you_apart_from_the_person(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import tournaments.race as race_module
+
+    seen: list[list[str]] = []
+
+    def started(track, entrants, names, **kwargs):
+        seen.append(list(names))
+        raise KeyboardInterrupt  # the game itself is not needed
+
+    monkeypatch.setattr(race_module, "Race", started)
+    you = str(_driver(tmp_path / "you.json"))
+    assert cli.main(["play", "--track", "oval", "--against", you, you, "scripted"]) == 130
+    assert seen == [["you", "you#2", "you#3", "scripted"]]
+
+
 @pytest.mark.parametrize(("argv", "needle"), [
     (["--seed", "-1"], "racearena play: --seed must be >= 0, got -1"),
     (["--steps", "0"], "racearena play: --steps must be 1..1000000, got 0"),

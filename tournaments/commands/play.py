@@ -162,10 +162,11 @@ def play(args: argparse.Namespace) -> int:
     if len(against) + 1 > len(track.start):
         raise UserError(f"racearena play: track {track.name!r} has {len(track.start)} start "
                         f"slots, for you and {len(against)} opponents")
-    warning = scoring_warning("play", against, _names(list(args.against)), "paper", None)
+    opponents = _names(list(args.against), reserved=(HUMAN,))
+    warning = scoring_warning("play", against, opponents, "paper", None)
     if warning is not None:  # play scores the paper's way, its fitness comparing with evolve's
         print(warning, file=sys.stderr)
-    outcome = play_game(track, against, _names(list(args.against)), steps=args.steps,
+    outcome = play_game(track, against, opponents, steps=args.steps,
                         fps=args.fps, scale=args.scale, seed=args.seed, start=args.start)
     from tracks.schema import printable
 

@@ -98,14 +98,16 @@ def animation_options(command: str, every: tuple[str, int | None],
     return (DEFAULT_EVERY if k is None else k), (DEFAULT_SCALE if s is None else s)
 
 
-def _names(specs: list[str]) -> list[str]:
+def _names(specs: list[str], reserved: tuple[str, ...] = ()) -> list[str]:
+    """The entrants' names, each unique: a name taken already (or ``reserved``, such as the
+    person's car in ``play``) gets ``#2``, ``#3``, ..."""
     from tournaments.race import entrant_name
 
     names: list[str] = []
     for spec in specs:
         base = entrant_name(spec)
         name, k = base, 2
-        while name in names:
+        while name in names or name in reserved:
             name, k = f"{base}#{k}", k + 1
         names.append(name)
     return names
