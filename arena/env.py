@@ -173,9 +173,13 @@ def _sensor_arrays(spec: Any, n: int, where: str) -> tuple[NDArray[np.float64], 
     except (TypeError, ValueError):
         raise ValueError(f"{where}: angles and reaches must be lists of numbers, got "
                          f"{spec['angles']!r} and {spec['reaches']!r}") from None
-    if angles.shape != (n,) or reaches.shape != (n,):
-        raise ValueError(f"{where}: this env's observation has {n} wall sensors; got "
-                         f"{angles.size} angles and {reaches.size} reaches")
+    if angles.size != reaches.size:
+        raise ValueError(f"{where}: {angles.size} angles but {reaches.size} reaches; give one "
+                         "reach per angle")
+    if angles.shape != (n,):
+        sensors = "1 wall sensor" if n == 1 else f"{n} wall sensors"
+        raise ValueError(f"{where}: this env's observation has {sensors}; got "
+                         f"{angles.size} angles and reaches")
     if not (np.all(np.isfinite(angles)) and np.all(np.abs(angles) <= MAX_SENSOR_ANGLE)):
         raise ValueError(f"{where}.angles: must be radians in [-pi/2, pi/2]")
     if not (np.all(np.isfinite(reaches)) and np.all(reaches >= 0)):
@@ -342,6 +346,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
         self.names = list(names) if names is not None else list(self.possible_agents)
         if len(self.names) != self.n_cars:
             raise ValueError(f"names: expected {self.n_cars} names, got {len(self.names)}")
+        for i, name in enumerate(self.names):  # here, not at the first frame that shows them
+            if not isinstance(name, str):
+                raise ValueError(f"names[{i}]: must be a string, got {name!r}")
 
         if observations == "rangefinder":
             fan = np.radians(np.linspace(-90.0, 90.0, RANGEFINDER_RAYS))

@@ -82,6 +82,15 @@ def test_bad_options_are_one_line_errors() -> None:
         arena.parallel_env(sensors={"angles": "ab", "reaches": "cd"})
     with pytest.raises(ValueError, match=r"^names: expected a list of 2 names, got the string"):
         arena.parallel_env(n_cars=2, names="ab")
+    with pytest.raises(ValueError, match=r"^names\[1\]: must be a string, got None$"):
+        arena.parallel_env(n_cars=2, names=["", None])
+    with pytest.raises(ValueError, match=r"^sensors: 1 angles but 2 reaches; give one reach "
+                                         r"per angle$"):
+        arena.parallel_env(sensors={"angles": [0], "reaches": [1, 1]})
+    with pytest.raises(ValueError, match=r"^options\['sensors'\]\['car_0'\]: this env's "
+                                         r"observation has 3 wall sensors; got 1 angles and "
+                                         r"reaches$"):
+        env.reset(options={"sensors": {"car_0": {"angles": [0.0], "reaches": [10.0]}}})
     with pytest.raises(ValueError, match=r"^max_cycles: must be an integer >= 1"):
         env.max_cycles = -5
     with pytest.raises(RuntimeError, match="reset"):
