@@ -110,6 +110,20 @@ def test_track_position_unwraps_across_the_finish(classic):
     assert s < 50 and new == pytest.approx(classic.lap_length + s)
 
 
+def test_the_inside_of_a_sharp_turn_of_the_line_leaps_ahead(classic):
+    """docs/rules.md, "Scoring": 4.4 units of driving on the inside of classic's last corner
+    take a car's track position from 41 units before the finish to 36 past it, a lap done
+    with the car's centre 52 units from the finish aim point."""
+    world = _world(classic, "gates")
+    x, y = np.array([90.6, 86.2]), np.array([87.2, 87.5])
+    before = track_position(world, x[:1], y[:1])[0]
+    moved = math.hypot(x[1] - x[0], y[1] - y[0])
+    arc = advance_arc(world, np.array([before]), x[1:], y[1:])[0]
+    assert moved == pytest.approx(4.41, abs=0.01)
+    assert arc - before == pytest.approx(77.4, abs=0.1) and arc > classic.lap_length
+    assert math.hypot(x[1] - CLASSIC_AIMS[-1][0], y[1] - CLASSIC_AIMS[-1][1]) > 50
+
+
 def _drive(world, state, driver, steps, action=None):
     out = []
     for _ in range(steps):
