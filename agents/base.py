@@ -350,6 +350,9 @@ class _CheckedFields:
             raise ValueError(f"observation field {name!r} holds {arr.dtype} values, not numbers")
         if not np.isfinite(arr).all():  # a network would decode a NaN as full reverse
             raise ValueError(f"observation field {name!r} holds a NaN or infinite value")
+        if name == "step" and not (np.all(arr >= 0) and np.all(arr == np.floor(arr))):
+            raise ValueError(f"observation field 'step' holds {arr.reshape(-1).tolist()[:4]}: "
+                             "steps are whole numbers from 0")
         return arr
 
 

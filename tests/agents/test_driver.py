@@ -98,3 +98,8 @@ def test_an_observation_without_a_field_the_driver_reads_names_it() -> None:
     with pytest.raises(ValueError, match=r"the field 'speed' is missing .*a driver reads speed, "
                                          r"which counts the cars"):
         sequence.act({"step": 3})
+    for step in (-1, 2.5):  # the sequence would read a position that no step has
+        with pytest.raises(ValueError, match=rf"^observation field 'step' holds \[{step}\]: "
+                                             r"steps are whole numbers from 0$"):
+            sequence.act({"step": step, "speed": 0.0})
+    assert sequence.act({"step": 7.0, "speed": 0.0}) == int(sequence.genome[7])
