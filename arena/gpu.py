@@ -82,21 +82,47 @@ class GpuUnavailable(RuntimeError):
     """No CUDA device (or no numba CUDA target) on this machine."""
 
 
-def available() -> bool:
-    """Whether numba sees a CUDA device (or runs its CUDA simulator)."""
+def unavailable_reason() -> str | None:
+    """Why time trials cannot run on a CUDA device here, in one line (None: they can).
+
+    A device needs numba's CUDA target, a CUDA driver that numba sees, and libNVVM, with which
+    numba compiles the kernel (without it a device is seen but nothing compiles). numba's
+    CUDA simulator (``NUMBA_ENABLE_CUDASIM=1``) cannot run the kernel: its helpers are the CPU
+    core's compiled functions, which take no simulated arrays.
+    """
     if cuda is None:
-        return False
+        return "no CUDA target in this numba"
+    from numba import config
+
+    if config.ENABLE_CUDASIM:
+        return ("numba's CUDA simulator (NUMBA_ENABLE_CUDASIM) cannot run the kernel, whose "
+                "helpers are the CPU core's compiled functions")
     try:
-        return bool(cuda.is_available())
-    except Exception:  # a broken driver install reads as no device
-        return False
+        if not cuda.is_available():
+            return "no CUDA device: numba.cuda.is_available() is False"
+    except Exception as e:  # a broken driver install reads as no device
+        return f"no CUDA device: numba.cuda.is_available() raised {type(e).__name__}"
+    try:
+        from numba.cuda.cudadrv import nvvm
+    except ImportError:  # a CUDA target laid out otherwise: its first compile will say
+        return None
+    has_nvvm = getattr(nvvm, "is_available", None)
+    if has_nvvm is not None and not has_nvvm():
+        return ("no libNVVM, which numba compiles CUDA kernels with (a CUDA toolkit, or the "
+                "nvidia-cuda-nvcc wheel with CUDA_HOME; docs/performance.md, \"A GPU\")")
+    return None
+
+
+def available() -> bool:
+    """Whether time trials can run on a CUDA device here (:func:`unavailable_reason`)."""
+    return unavailable_reason() is None
 
 
 def device_name() -> str | None:
     """The CUDA device's name, or None without one."""
     if not available():
         return None
-    name = getattr(cuda.current_context().device, "name", None) or "numba's CUDA simulator"
+    name = getattr(cuda.current_context().device, "name", None) or "CUDA device"
     return name.decode() if isinstance(name, bytes) else str(name)
 
 
@@ -193,7 +219,7 @@ def _to_device(value: Any) -> Any:
 
 def _check(world: World, program: PolicyProgram, wall_angles: NDArray[Any]) -> None:
     if not available():
-        raise GpuUnavailable("no CUDA device: numba.cuda.is_available() is False")
+        raise GpuUnavailable(unavailable_reason() or "no CUDA device")
     _check_trial(world, program, wall_angles)
 
 
@@ -279,4 +305,5 @@ __all__ = [
     "drive_on_host",
     "launch",
     "run_on_host",
+    "unavailable_reason",
 ]

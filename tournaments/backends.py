@@ -122,8 +122,7 @@ class CudaBackend(SerialBackend):
         from arena import gpu  # numba's CUDA target, loaded only when asked for
 
         if not gpu.available():
-            raise UserError("--backend cuda: no CUDA device here "
-                            "(numba.cuda.is_available() is False)")
+            raise UserError(f"--backend cuda: {gpu.unavailable_reason() or 'no CUDA device'}")
 
 
 class ProcessBackend(Backend):

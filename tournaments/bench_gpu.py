@@ -2,9 +2,12 @@
 
 ``python -m tournaments.bench_gpu [OUT.json] [--quick]`` (what ``scripts/gpu_bench.sh`` runs)
 measures the GPU at 10^4 to 10^6 cars (:attr:`GpuBenchConfig.sizes`) and the compiled CPU
-trials (:func:`tournaments.bench.batch_series`) at the same sizes, on the cars of
-``racearena bench``'s sampled trials (sensor-based drivers on ``classic``, paper scoring),
-and writes one JSON object. Without a CUDA device it says so and measures the CPU alone.
+trials (:func:`tournaments.bench.batch_series`) at 10^4 and 10^5 cars
+(:attr:`GpuBenchConfig.cpu_sizes`), on the cars of ``racearena bench``'s sampled trials
+(sensor-based drivers on ``classic``, paper scoring), and writes one JSON object. Without a
+usable CUDA device it says why (:func:`arena.gpu.unavailable_reason`) and measures the CPU
+alone; a GPU measurement that fails is written down as ``gpu_error`` and the CPU measured
+all the same, so the file is always written.
 """
 
 from __future__ import annotations
@@ -37,6 +40,10 @@ from tournaments.bench import (
 )
 from tournaments.bench_limit import machine_info
 from tournaments.evaluate import Device
+
+GPU_KEYS = ("gpu_time_trial_car_steps_per_second_by_batch", "gpu_time_trials_by_batch",
+            "gpu_evaluation_car_steps_per_second_by_drivers", "gpu_evaluations")
+"""The device's figures in :func:`run`'s JSON: null where they were not measured."""
 
 
 @dataclass(frozen=True)
@@ -111,6 +118,9 @@ def gpu_rate(batch: Batch, config: GpuBenchConfig, runner: Runner) -> dict[str, 
     inputs already on the device, to the end of the last car), the pass over the snapshots
     repeated until ``min_seconds``; and one pass end to end (inputs copied to the device and
     the results back, the first launch's compile excluded).
+
+    (Each launch allocates its output blocks on the device, inside the kernel's time: about
+    140 bytes a car, small beside the trial's work.)
 
     Returns:
         ``{"cars", "steps", "repeats", "kernel_seconds", "car_steps_per_second"`` (kernel),
@@ -208,20 +218,24 @@ def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None
         "cuda_device": gpu.device_name(),
         "config": {"sizes": list(config.sizes), "steps": config.steps,
                    "check_cars": config.check_cars, "cpu_sizes": list(config.cpu_sizes)},
+        **dict.fromkeys(GPU_KEYS),
     }
     if runner is not None:
-        series = gpu_series(sample, config, runner)
-        result["gpu_time_trial_car_steps_per_second_by_batch"] = {
-            k: v["car_steps_per_second"] for k, v in series.items()}
-        result["gpu_time_trials_by_batch"] = series
-        if runner.device == "cuda":
-            gpu_eval = evaluations(config, bench, "cuda")
-            result["gpu_evaluation_car_steps_per_second_by_drivers"] = {
-                k: v["car_steps_per_second"] for k, v in gpu_eval.items()}
-            result["gpu_evaluations"] = gpu_eval
+        try:
+            series = gpu_series(sample, config, runner)
+            result["gpu_time_trial_car_steps_per_second_by_batch"] = {
+                k: v["car_steps_per_second"] for k, v in series.items()}
+            result["gpu_time_trials_by_batch"] = series
+            if runner.device == "cuda":
+                gpu_eval = evaluations(config, bench, "cuda")
+                result["gpu_evaluation_car_steps_per_second_by_drivers"] = {
+                    k: v["car_steps_per_second"] for k, v in gpu_eval.items()}
+                result["gpu_evaluations"] = gpu_eval
+        except Exception as e:  # a compile or launch failure: the CPU series still come
+            first = (str(e).strip().splitlines() or [""])[0]
+            result["gpu_error"] = f"{type(e).__name__}: {first}"[:500]
     else:
-        result["gpu_time_trial_car_steps_per_second_by_batch"] = None
-        result["note"] = "no CUDA device: CPU figures only"
+        result["note"] = f"{gpu.unavailable_reason() or 'no CUDA device'}: CPU figures only"
     cpu = batch_series(sample, config.cpu_sizes, bench)
     with numba_threads(1):
         cpu_1 = batch_series(sample, config.cpu_sizes, bench)
@@ -239,7 +253,8 @@ def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Write :func:`run`'s JSON to the given path (default ``gpu_bench.json``)."""
+    """Write :func:`run`'s JSON to the given path (default ``gpu_bench.json``); exit status 1
+    where the GPU measurement failed (the file written all the same)."""
     parser = argparse.ArgumentParser(prog="python -m tournaments.bench_gpu",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("out", nargs="?", default="gpu_bench.json")
@@ -247,8 +262,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     config = GpuBenchConfig.quick() if args.quick else GpuBenchConfig()
     bench = BenchConfig.quick() if args.quick else BenchConfig()
-    print(f"bench_gpu: CUDA device: {gpu.device_name() or 'none'}", file=sys.stderr)
+    print(f"bench_gpu: CUDA device: {gpu.device_name() or gpu.unavailable_reason()}",
+          file=sys.stderr)
     result = run(config, bench)
+    if "gpu_error" in result:
+        print(f"bench_gpu: the GPU measurement failed: {result['gpu_error']}", file=sys.stderr)
     with open(args.out, "w", encoding="utf-8") as f:
         json.dump(result, f, indent=2)
         f.write("\n")
@@ -263,7 +281,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"bench_gpu: {key[:3].upper()} evaluation of {drivers} drivers x 3 starts: "
                   f"{rate / 1e6:.2f} M car-steps/s", file=sys.stderr)
     print(f"bench_gpu: wrote {args.out}", file=sys.stderr)
-    return 0
+    return 1 if "gpu_error" in result else 0
 
 
 if __name__ == "__main__":

@@ -110,7 +110,10 @@ def default_scoring(track_names: Sequence[str]) -> ScoringName:
     return "paper" if tuple(track_names) == ("classic",) else "gates"
 
 
-def _check_options(trials: int, start: str, steps: int, scoring: str) -> None:
+def _check_options(trials: int, start: str, steps: int, scoring: str,
+                   device: str = "cpu") -> None:
+    if device not in ("cpu", "cuda"):
+        raise ValueError(f"device must be 'cpu' or 'cuda', not {device!r}")
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
     if start not in ("fixed", "random"):
@@ -233,7 +236,7 @@ def evaluate(
         raise ValueError("at least one track is needed")
     if scoring is None:
         scoring = default_scoring([t.name for t in tracks])
-    _check_options(trials, start, steps, scoring)
+    _check_options(trials, start, steps, scoring, device)
     g = _genomes(controller, genomes)
     n = g.shape[0]
     n_tracks = len(tracks)

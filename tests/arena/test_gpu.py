@@ -71,6 +71,29 @@ def test_without_a_device_drive_says_so(monkeypatch):
     assert gpu.device_name() is None
 
 
+@pytest.mark.skipif(gpu.cuda is None, reason="a numba without its CUDA target")
+def test_what_keeps_trials_off_a_device_is_said(monkeypatch):
+    """No device, numba's simulator, or a device without libNVVM (seen, but nothing compiles):
+    each is unavailable, with its reason, and drive says it."""
+    import numba
+    from numba.cuda.cudadrv import nvvm
+
+    monkeypatch.setattr(gpu.cuda, "is_available", lambda: False)
+    assert not gpu.available()
+    assert gpu.unavailable_reason() == "no CUDA device: numba.cuda.is_available() is False"
+    monkeypatch.setattr(gpu.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(nvvm, "is_available", lambda: False)
+    assert not gpu.available() and gpu.unavailable_reason().startswith("no libNVVM, which")
+    world, state, program, individual, angles, reaches = _trial("sensor", "paper")
+    with pytest.raises(gpu.GpuUnavailable, match=r"^no libNVVM"):
+        gpu.drive(world, state, program, individual, angles, reaches, 5)
+    monkeypatch.setattr(nvvm, "is_available", lambda: True)
+    assert gpu.available() and gpu.unavailable_reason() is None
+    monkeypatch.setattr(numba.config, "ENABLE_CUDASIM", 1)
+    assert not gpu.available()
+    assert gpu.unavailable_reason().startswith("numba's CUDA simulator (NUMBA_ENABLE_CUDASIM)")
+
+
 def test_races_and_oversized_drivers_are_refused(monkeypatch):
     monkeypatch.setattr(gpu, "available", lambda: True)
     rng = np.random.default_rng(0)

@@ -352,7 +352,32 @@ def test_gpu_bench_code_paths_run_on_the_host() -> None:
     evals = result["cpu_evaluation_car_steps_per_second_by_drivers"]
     assert set(evals) == {str(n) for n in config.evaluation_drivers}
     assert all(v > 0 for v in evals.values())
-    assert "gpu_evaluations" not in result  # whole evaluations are timed on a device only
+    assert result["gpu_evaluations"] is None  # whole evaluations are timed on a device only
+    assert "gpu_error" not in result
+
+
+def test_a_failing_gpu_measurement_is_written_down_beside_the_cpu_figures(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A device whose kernel does not compile (no libNVVM, say) still leaves a file with
+    the CPU figures and the error, and the exit status says it failed."""
+    import dataclasses
+
+    from tournaments import bench_gpu
+
+    def no_compile(args, n_cars):
+        raise RuntimeError("libNVVM cannot be found\nsecond line")
+
+    broken = dataclasses.replace(bench_gpu.host_runner(), launch=no_compile)
+    monkeypatch.setattr(bench_gpu.gpu, "available", lambda: True)
+    monkeypatch.setattr(bench_gpu.gpu, "device_name", lambda: "a test device")
+    monkeypatch.setattr(bench_gpu, "device_runner", lambda: broken)
+    out = tmp_path / "gpu.json"
+    assert bench_gpu.main([str(out), "--quick"]) == 1
+    result = json.loads(out.read_text())
+    assert result["gpu_error"] == "RuntimeError: libNVVM cannot be found"
+    assert all(result[k] is None for k in bench_gpu.GPU_KEYS)
+    assert all(v > 0 for v in result["cpu_time_trial_car_steps_per_second_by_batch"].values())
 
 
 def test_the_headline_evaluation_runs_on_the_gpu_path(gpu_on_host: list[int]) -> None:
@@ -375,10 +400,11 @@ def test_gpu_bench_without_a_device_writes_cpu_figures(
     from tournaments import bench_gpu
 
     monkeypatch.setattr(gpu, "available", lambda: False)
+    monkeypatch.setattr(gpu, "unavailable_reason", lambda: "no CUDA device: a test's reason")
     out = tmp_path / "gpu.json"
     assert bench_gpu.main([str(out), "--quick"]) == 0
     result = json.loads(out.read_text())
     assert result["cuda_available"] is False and result["cuda_device"] is None
-    assert result["gpu_time_trial_car_steps_per_second_by_batch"] is None
-    assert "no CUDA device" in result["note"]
+    assert all(result[k] is None for k in bench_gpu.GPU_KEYS)
+    assert result["note"] == "no CUDA device: a test's reason: CPU figures only"
     assert all(v > 0 for v in result["cpu_time_trial_car_steps_per_second_by_batch"].values())

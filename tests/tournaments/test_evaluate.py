@@ -188,6 +188,8 @@ def test_bad_arguments() -> None:
         evaluate(c, np.zeros((2, c.genome_size)), [CLASSIC], start="moving", rng=rng)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="track"):
         evaluate(c, np.zeros((2, c.genome_size)), [], rng=rng)
+    with pytest.raises(ValueError, match=r"^device must be 'cpu' or 'cuda', not 'gpu'$"):
+        evaluate(c, np.zeros((2, c.genome_size)), [CLASSIC], device="gpu", rng=rng)  # type: ignore[arg-type]
     nan = np.zeros((3, c.genome_size))
     nan[2, 5] = np.nan
     with pytest.raises(ValueError, match=r"^sensor: genome row 2 holds a NaN or infinite gene$"):
