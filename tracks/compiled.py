@@ -136,6 +136,10 @@ EXACT_BAND_CELLS = 3.0
 PASS_CLEARANCE = CAR_WIDTH / 2 - 0.4
 DRIVE_GAP_NEVER = 11.0
 DRIVE_GAP_ALWAYS = 13.5
+#: What the messages of unreachable checkpoints and start slots say of gaps.
+_DRIVE_GAPS = (f"only gaps a car can drive through count: a car is {CAR_WIDTH:g} wide and keeps "
+               f"off the walls, so a gap under {DRIVE_GAP_NEVER:g} units never does, one of "
+               f"{DRIVE_GAP_ALWAYS:g} always does")
 #: Two points of the race line closer than this (units) and farther apart along it than
 #: PASS_SEPARATION (units) show a line that passes by one place twice: for such a line, each
 #: cell keeps the nearest point of every pass by it (``track_position_alt``).
@@ -204,6 +208,14 @@ def compile_track(
     position, alternates = graph.track_position(line, arc, lap_length, wall_mask.shape)
     start_poses = np.array([[s[0], s[1], np.deg2rad(s[2])] for s in start], dtype=float)
     start_poses = start_poses.reshape(-1, 3)
+    if reference_line is None:  # the race line keeps to gaps a car drives: so must the starts
+        for k, (x, y, _) in enumerate(start_poses):
+            if not graph.connected((x, y), aims[0]):
+                raise CompileError(
+                    f"start[{k}]",
+                    f"checkpoint 0 cannot be reached from ({x:g}, {y:g}) through the drivable "
+                    f"area ({_DRIVE_GAPS})",
+                )
     start_arc = np.empty(len(start_poses))
     passes: dict[int, float] = {}  # slot -> its pass's arc, where the line passes it twice
     for k, (x, y, _) in enumerate(start_poses):
@@ -440,6 +452,7 @@ class _CoarseGraph:
         # within the slack of PASS_CLEARANCE).
         self.passable = free & (clearance >= PASS_CLEARANCE)
         self.edge_passable = self.edge_clearance >= PASS_CLEARANCE
+        self._parts: NDArray[np.int32] | None = None  # connected() finds them when first asked
 
     def _matrix(self, weights: FloatArray) -> csr_matrix:
         from scipy.sparse import csr_matrix
@@ -497,6 +510,24 @@ class _CoarseGraph:
             return None
         return float(xy[k, 0]), float(xy[k, 1])
 
+    def connected(self, a: Sequence[float] | FloatArray, b: Sequence[float] | FloatArray
+                  ) -> bool:
+        """Whether a car can drive from point ``a`` to point ``b``: both have a passable node
+        (:meth:`node_of`) and a path of passable edges joins them (the edges
+        :meth:`race_line` takes)."""
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        src, dst = self.node_of(*a), self.node_of(*b)
+        if src < 0 or dst < 0:
+            return False
+        if self._parts is None:
+            m = self.edge_passable
+            matrix = csr_matrix((self.lengths[m], (self.rows[m], self.cols[m])),
+                                shape=(self.n, self.n))
+            self._parts = connected_components(matrix, directed=False)[1]
+        return bool(self._parts[src] == self._parts[dst])
+
     def centre(self, nodes: NDArray[np.intp]) -> FloatArray:
         return np.stack([(self.ix[nodes] + 0.5) * self.cell, (self.iy[nodes] + 0.5) * self.cell], 1)
 
@@ -543,9 +574,7 @@ class _CoarseGraph:
                 raise CompileError(
                     f"checkpoints[{i}]",
                     f"cannot be reached from checkpoint {order[leg]} through the drivable area "
-                    f"(only gaps a car can drive through count: a car is {CAR_WIDTH:g} wide and "
-                    f"keeps off the walls, so a gap under {DRIVE_GAP_NEVER:g} units never does, "
-                    f"one of {DRIVE_GAP_ALWAYS:g} always does)",
+                    f"({_DRIVE_GAPS})",
                 )
             xy = self.centre(self.path(pred, src, dst))
             xy[0], xy[-1] = aims[order[leg]], aims[order[leg + 1]]

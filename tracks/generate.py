@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tracks import geometry, io
+from tracks.geometry import exact_number as _exact
 from tracks.schema import (
     CAR_WIDTH,
     DEFAULT_CHECKPOINT_COUNT,
@@ -45,6 +46,8 @@ RANDOMIZE_CHOICES = (
 start can place clear of the walls (a candidate that not even the last fits is replaced)."""
 
 
+AREA_MARGIN = 40.0
+"""Units each side of the area holds beyond four times the widest width (:func:`generate`)."""
 ELONGATED = 2.0
 """Areas whose loop would be longer than this many times its breadth get a stadium (two
 straights and two round ends) instead of an ellipse, whose ends would be too tight to drive."""
@@ -147,7 +150,9 @@ def generate(
     Args:
         seed: non-negative integer seed.
         size: (width, height) of the area, units.
-        n_points: inclusive range of the number of control points.
+        n_points: inclusive range of the number of control points. Each candidate draws it
+            evenly, but candidates with more points are replaced more often, so tracks lean
+            to the low end of the range (``docs/track-format.md``); ``(n, n)`` fixes it.
         width: range of the track width at each control point, units.
         name: the track's name; default ``generated-{seed}``.
 
@@ -166,29 +171,36 @@ def generate(
                          f"expected 4 <= low <= high <= {MAX_CONTROL_POINTS}, got {n_points}")
     if not (0 < width[0] <= width[1] < math.inf):
         raise TrackError("generate", "width", f"expected finite 0 < low <= high, got {width}")
+    widths = f"{_exact(width[0])} to {_exact(width[1])}"
     if width[0] < io.MIN_WIDTH:
-        raise TrackError("generate", "width", f"{width[0]:g} to {width[1]:g}: a track is at "
-                         f"least {io.MIN_WIDTH:g} wide (a car is {CAR_WIDTH:g} wide and keeps "
-                         f"off the walls)")
+        raise TrackError("generate", "width", f"{widths}: a track is at least {io.MIN_WIDTH:g} "
+                         f"wide (a car is {CAR_WIDTH:g} wide and keeps off the walls)")
     if width[1] < 2 * CAR_WIDTH:
         # A grid slot stands a quarter of the local width off the centre line
         # (geometry.grid_slots), so its car's side reaches width / 4 + CAR_WIDTH / 2 from the
         # line: past the wall at width / 2 wherever the width is under 2 CAR_WIDTH.
         raise TrackError(
             "generate", "width",
-            f"{width[0]:g} to {width[1]:g}: the two-wide start grid puts each car a quarter "
-            f"of the width off the centre line, so a car {CAR_WIDTH:g} wide needs widths of "
-            f"at least {2 * CAR_WIDTH:g} (more with random starts; the default is 40 to 80)",
+            f"{widths}: the two-wide start grid puts each car a quarter of the width off the "
+            f"centre line, so a car {CAR_WIDTH:g} wide needs widths of at least "
+            f"{2 * CAR_WIDTH:g} (more with random starts; the default is 40 to 80)",
+        )
+    if _least_side(width[1]) > io.MAX_SIDE:  # no size holds them (inf for the widest floats)
+        raise TrackError(
+            "generate", "width",
+            f"{widths}: each side of the area must be at least 4 times the widest width plus "
+            f"{AREA_MARGIN:g}, and a side is at most {io.MAX_SIDE:g}, so the widest width is "
+            f"at most {_exact((io.MAX_SIDE - AREA_MARGIN) / 4)}",
         )
     if not all(0 < side <= io.MAX_SIDE for side in size):  # nan and inf too, before any loop
         raise TrackError("generate", "size", f"each side must be in (0, {io.MAX_SIDE:g}], got "
-                                             f"{size[0]:g} x {size[1]:g}")
-    if min(size) < 4 * width[1] + 40:
+                                             f"{_exact(size[0])} x {_exact(size[1])}")
+    if min(size) < _least_side(width[1]):
         raise TrackError(
             "generate",
             "size",
-            f"{size[0]:g} x {size[1]:g} is too small for widths up to "
-            f"{width[1]:g} (each side at least {4 * width[1] + 40:g})",
+            f"{_exact(size[0])} x {_exact(size[1])} is too small for widths up to "
+            f"{_exact(width[1])} (each side at least {_exact(_least_side(width[1]))})",
         )
     track_name = f"generated-{seed}" if name is None else name
     last: TrackError | None = None
@@ -216,11 +228,16 @@ def generate(
     hint = ""
     if last is not None and (last.field == "randomize" or last.field.startswith("start")):
         hint = (f"; the two-wide start grid with random starts needs wider tracks than "
-                f"{width[0]:g} to {width[1]:g} (the default is 40 to 80)")
+                f"{widths} (the default is 40 to 80)")
     raise TrackError(
         "generate", "",
         f"no valid track in {MAX_ATTEMPTS} attempts for seed {seed} ({last}){hint}",
     )
+
+
+def _least_side(widest: float) -> float:
+    """The shortest side of an area that holds a generated loop of widths up to ``widest``."""
+    return 4 * widest + AREA_MARGIN
 
 
 def _pair(value: Any, field: str, *, whole: bool) -> tuple[Any, Any]:

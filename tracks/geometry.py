@@ -68,8 +68,11 @@ POST_LENGTH = 10.0
 """A wall standing on its own shorter than this (its minimum rotated rectangle's longer side,
 units) is a post; a longer one (a bar, an island) is held to :data:`MIN_WALL_THICKNESS`."""
 _THIN_SLIVER = 1e-6
-"""Units eroded off the thin parts before they are measured, parting the slivers of rounding
-left along straight walls from the corners they join."""
+"""Units of the thin parts next to the thick walls left out before the parts are measured:
+the slivers of rounding that the opening leaves along straight walls, which would join the
+corners they run between into one long piece. A thin wall loses only its ends where it
+meets a thicker one, however thin it is (eroding the parts instead would erase a wall under
+twice this thick)."""
 _NEAR = 1e-9
 RANDOMIZE_HEADING_STEP = 2.0
 """Degrees between the headings at which the randomised starts' sweep is checked."""
@@ -79,15 +82,22 @@ def _where(p: Sequence[float] | FloatArray) -> str:
     return f"({p[0]:.4g}, {p[1]:.4g})"
 
 
-def exact_point(p: Sequence[float] | FloatArray) -> str:
-    """A point of a file as ``(x, y)``, each coordinate as short as ``:g`` writes it where that
-    is the value itself, else in full (``300.0000000001``, which ``:g`` would show as the
-    ``300`` it lies beyond)."""
-    def one(v: float) -> str:
-        short = f"{float(v):g}"
-        return short if float(short) == float(v) else repr(float(v))
+def exact_number(v: float, sign: bool = False) -> str:
+    """A number of a file as short as ``:g`` writes it where that is the value itself (``2000``,
+    ``1e+09``, ``-2.5``), else in full, as Python's ``repr`` does (``2000.0001``, which ``:g``
+    would show as the ``2000`` it lies beyond); with ``sign``, a ``+`` before a number that is
+    not negative, as ``:+g`` writes it."""
+    short = f"{float(v):+g}" if sign else f"{float(v):g}"
+    if float(short) == float(v):
+        return short
+    full = repr(float(v))
+    return f"+{full}" if sign and not full.startswith("-") else full
 
-    return f"({one(p[0])}, {one(p[1])})"
+
+def exact_point(p: Sequence[float] | FloatArray) -> str:
+    """A point of a file as ``(x, y)``, each coordinate as :func:`exact_number` writes it
+    (``300.0000000001``, which ``:g`` would show as the ``300`` it lies beyond)."""
+    return f"({exact_number(p[0])}, {exact_number(p[1])})"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -147,7 +157,7 @@ def check_walls(walls: Walls, size: tuple[float, float]) -> None:
         TrackError: naming ``walls.boundary`` or ``walls.obstacles[i]`` (and the point).
     """
     w, h = size
-    box = f"the size area [0, {w:g}] x [0, {h:g}]"
+    box = f"the size area [0, {exact_number(w)}] x [0, {exact_number(h)}]"
     for path, pts in [("walls.boundary", walls.boundary)] + [
         (f"walls.obstacles[{i}]", o) for i, o in enumerate(walls.obstacles)
     ]:
@@ -202,7 +212,8 @@ class Curve:
     """(P,) arc length of each control point."""
     left: FloatArray
     """(E, 2) the left edge in race direction, a closed ring (E = N for a smooth line; for
-    straight segments, one mitred corner per control point)."""
+    straight segments, one mitred corner per control point where the line turns: see
+    :func:`_corner_points`)."""
     right: FloatArray
     """(E, 2) the right edge, likewise."""
 
@@ -322,14 +333,86 @@ def sample_centerline(line: Centerline) -> Curve:
         np.append(control_arc, length),
         np.append(widths_at_control, widths_at_control[0]),
     )
-    # A smooth line offsets every sample; straight segments offset only their corners (samples
-    # inside a segment would fold back near a sharp corner's inside).
-    edge = slice(None) if line.smooth else control
-    half = (widths[edge] / 2)[:, None]
-    left, right = pts[edge] + normals[edge] * half, pts[edge] - normals[edge] * half
+    if line.smooth:  # every sample offset along its mitre
+        half = (widths / 2)[:, None]
+        left, right = pts + normals * half, pts - normals * half
+        curve = Curve(pts, widths, arc, length, control_arc, left, right)
+        _check_edges_run_forward(curve, pts, arc, widths / 2)
+        return curve
+    # Straight segments offset only their corners (samples inside a segment would fold back
+    # near a sharp corner's inside), and a point on the straight between two corners is none:
+    # its offset would stand inside the inset of a sharp corner next to it, behind the
+    # corner's own.
+    corner = _corner_points(p, widths_at_control / 2)
+    centre, half_width = p[corner], widths_at_control[corner] / 2
+    chord = np.roll(centre, -1, axis=0) - centre
+    after = np.stack([chord[:, 1], -chord[:, 0]], 1) / np.hypot(*chord.T)[:, None]
+    before = np.roll(after, 1, axis=0)
+    mitre = (before + after) / (1.0 + np.sum(before * after, axis=1))[:, None]
+    left = centre + mitre * half_width[:, None]
+    right = centre - mitre * half_width[:, None]
     curve = Curve(pts, widths, arc, length, control_arc, left, right)
-    _check_edges_run_forward(curve, pts[edge], arc[edge], widths[edge] / 2)
+    _check_edges_run_forward(curve, centre, control_arc[corner], half_width)
     return curve
+
+
+def _corner_points(p: FloatArray, half_width: FloatArray) -> NDArray[np.intp]:
+    """Indices, in order, of the control points ``p`` (P, 2) of a line of straight segments
+    that make corners of its edges: every point but those on the straight between the corners
+    either side of them, within ``EDGE_TOLERANCE / 2`` of it and with half-widths
+    (``half_width``, (P,)) within as much of the even change between the corners' (so that
+    leaving them out moves the edges by at most :data:`EDGE_TOLERANCE`).
+
+    From the point farthest off the line between its neighbours (a corner), each straight is
+    run on as far as it takes every point passed within the tolerance of it (the directions
+    from its first corner within which each point passed stays close enough, and likewise the
+    slopes of the half-width, narrow down as it goes: one pass round the loop).
+    """
+    n = len(p)
+    tol = EDGE_TOLERANCE / 2
+    ahead, behind = np.roll(p, -1, axis=0) - p, np.roll(p, 1, axis=0) - p
+    span = ahead - behind
+    off = np.abs(span[:, 0] * behind[:, 1] - span[:, 1] * behind[:, 0]) / np.maximum(
+        np.hypot(*span.T), _NEAR)
+    first = int(np.argmax(off))
+    corners = [first]
+    start = first
+    angle, slope = [-math.inf, math.inf], [-math.inf, math.inf]
+    farthest, reference = 0.0, None
+    for k in range(first + 1, first + n):
+        j, end = k % n, (k + 1) % n
+        # Would the straight from ``start`` reach past j to the next point, taking j in?
+        d_j, d_end = (max(float(np.hypot(*(p[i] - p[start]))), _NEAR) for i in (j, end))
+        angle_j, slope_j, reference_j = list(angle), list(slope), reference
+        if d_j > tol:
+            if reference_j is None:
+                reference_j = math.atan2(*(p[j] - p[start])[::-1])
+            a = _turn(math.atan2(*(p[j] - p[start])[::-1]) - reference_j)
+            spread = math.asin(tol / d_j)
+            angle_j = [max(angle_j[0], a - spread), min(angle_j[1], a + spread)]
+        rise = float(half_width[j] - half_width[start])
+        slope_j = [max(slope_j[0], (rise - tol) / d_j), min(slope_j[1], (rise + tol) / d_j)]
+        fits = d_end >= max(farthest, d_j) and slope_j[0] <= float(
+            half_width[end] - half_width[start]) / d_end <= slope_j[1]
+        if fits and reference_j is not None:
+            a_end = _turn(math.atan2(*(p[end] - p[start])[::-1]) - reference_j)
+            fits = angle_j[0] <= a_end <= angle_j[1]
+        if fits:
+            angle, slope, reference = angle_j, slope_j, reference_j
+            farthest = max(farthest, d_j)
+            continue
+        corners.append(j)
+        start = j
+        angle, slope = [-math.inf, math.inf], [-math.inf, math.inf]
+        farthest, reference = 0.0, None
+    if len(corners) < 3:  # pragma: no cover - a closed loop wider than the tolerance
+        corners = list(range(first, first + n))
+    return np.sort(np.array(corners, dtype=np.intp) % n)
+
+
+def _turn(a: float) -> float:
+    """An angle difference in (-pi, pi], radians."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def _check_edges_run_forward(
@@ -393,7 +476,7 @@ def ribbon(curve: Curve, size: tuple[float, float]) -> Polygon:
             "",
             f"centerline.points[{curve.nearest_control(where)}]",
             f"the track edge near {_where(where)} lies outside the size area "
-            f"[0, {size[0]:g}] x [0, {size[1]:g}]",
+            f"[0, {exact_number(size[0])}] x [0, {exact_number(size[1])}]",
         )
     # Fewer vertices where the edges are nearly straight: the compiled distance field costs
     # time in proportion to them, and the edges move by at most EDGE_TOLERANCE.
@@ -587,7 +670,8 @@ def thin_wall(area: Polygon | MultiPolygon, size: tuple[float, float]
         return (_middle_of(narrow[0]), f"the post (a wall on its own, under {POST_LENGTH:g} "
                 f"long) is nowhere {MIN_POST_WIDTH:g} units across")
     r = MIN_WALL_THICKNESS / 2 - 0.01  # a wall exactly the minimum survives the opening
-    thin = outside.difference(outside.buffer(-r).buffer(r)).buffer(-_THIN_SLIVER)
+    opened = outside.buffer(-r).buffer(r)
+    thin = outside.difference(opened).difference(opened.buffer(_THIN_SLIVER))
     parts = np.asarray(shapely.get_parts(thin))
     parts = parts[~shapely.is_empty(parts)]
     if not len(parts):
@@ -671,8 +755,8 @@ def check_placements(
                     raise TrackError(
                         "",
                         f"checkpoints[{i}][{j}]",
-                        f"{exact_point(p)} lies outside the size area [0, {size[0]:g}] x "
-                        f"[0, {size[1]:g}]",
+                        f"{exact_point(p)} lies outside the size area "
+                        f"[0, {exact_number(size[0])}] x [0, {exact_number(size[1])}]",
                     )
             if not area.contains(ShapelyPoint(cp.center)):
                 raise TrackError(
@@ -794,9 +878,9 @@ def check_generated_gates(
         "", "checkpoints",
         f"gate {j} of the generated gates{finish.get(j, '')}: is {d:.4g} units from gate "
         f"{i}{finish.get(i, '')}, less than twice "
-        f"checkpoint_radius ({radius:g}): a car standing between them would reach both "
-        f"without moving; {fewer}lower checkpoint_radius to at most "
-        f"{math.floor(d / 2 * 1000) / 1000:g}",
+        f"checkpoint_radius ({exact_number(radius)}): a car standing between them would reach "
+        f"both without moving; {fewer}lower checkpoint_radius to at most "
+        f"{exact_number(math.floor(d / 2 * 1000) / 1000)}",
     )
 
 
@@ -823,18 +907,19 @@ def check_checkpoint_spacing(checkpoints: Sequence[Checkpoint], radius: float) -
         raise TrackError(
             "",
             "checkpoint_radius",
-            f"{radius:g} is more than half the distance between consecutive checkpoints "
-            f"(checkpoints {i} and {j} are {d:.4g} units apart), so a car standing "
-            f"still would reach them one after another; at most {most:g} here",
+            f"{exact_number(radius)} is more than half the distance between consecutive "
+            f"checkpoints (checkpoints {i} and {j} are {d:.4g} units apart), so a car standing "
+            f"still would reach them one after another; at most {exact_number(most)} here",
         )
     d, i, j = close[0]
     before = f"checkpoint {i}" + (" (the finish line)" if j == 0 else "")
     raise TrackError(
         "",
         f"checkpoints[{j}]",
-        f"is {d:.4g} units from {before}, less than twice checkpoint_radius ({radius:g}): a "
-        "car standing between them would reach both without moving; move them at least "
-        f"{2 * radius:g} apart or lower checkpoint_radius",
+        f"is {d:.4g} units from {before}, less than twice checkpoint_radius "
+        f"({exact_number(radius)}): a car standing between them would reach both without "
+        f"moving; move them at least {exact_number(2 * radius)} apart or lower "
+        "checkpoint_radius",
     )
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import unicodedata
 import weakref
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -63,6 +64,8 @@ MAX_SLOTS = 256
 """Most start slots a track may have."""
 MAX_LAPS = 1000
 """Longest default race."""
+MAX_DESCRIPTION = 300
+"""Most characters of a description."""
 NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*")
 """What a track name looks like."""
 
@@ -241,6 +244,11 @@ def _indentation_hint(text: str, line: int) -> str:
 # Field checks. Each takes the value and its field path and returns a checked Python value.
 
 
+_exact = geometry.exact_number
+"""A number as the file gives it: short where ``:g`` writes it exactly, else in full (a limit
+message never says ``2000 is larger than the limit 2000`` of 2000.0001)."""
+
+
 def _wrong(path: str, expected: str, value: Any) -> TrackError:
     return TrackError("", path, f"expected {expected}, got {describe_value(value)}")
 
@@ -255,14 +263,14 @@ def _number(value: Any, path: str) -> float:
     if not math.isfinite(value):
         raise TrackError("", path, f"expected a finite number, got {value}")
     if abs(value) > MAX_COORDINATE:
-        raise TrackError("", path, f"{value:g} is too large (at most {MAX_COORDINATE:g})")
+        raise TrackError("", path, f"{_exact(value)} is too large (at most {MAX_COORDINATE:g})")
     return float(value)
 
 
 def _positive(value: Any, path: str) -> float:
     x = _number(value, path)
     if x <= 0:
-        raise TrackError("", path, f"must be greater than 0, got {x:g}")
+        raise TrackError("", path, f"must be greater than 0, got {_exact(x)}")
     return x
 
 
@@ -270,9 +278,9 @@ def _width(value: Any, path: str) -> float:
     """A centre-line width: above 0, and at least :data:`MIN_WIDTH`, which a car can drive."""
     x = _positive(value, path)
     if x < MIN_WIDTH:
-        raise TrackError("", path, f"{x:g} is narrower than a car can drive through (a car is "
-                                   f"{CAR_WIDTH:g} wide and keeps off the walls: at least "
-                                   f"{MIN_WIDTH:g})")
+        raise TrackError("", path, f"{_exact(x)} is narrower than a car can drive through (a "
+                                   f"car is {CAR_WIDTH:g} wide and keeps off the walls: at "
+                                   f"least {MIN_WIDTH:g})")
     return x
 
 
@@ -307,7 +315,12 @@ def _mapping(
     prefix = f"{path}." if path else ""
     for key in value:
         if key not in keys:
-            shown = key if isinstance(key, str) else yaml.safe_dump(key).split("\n")[0]
+            if not isinstance(key, str):
+                shown = yaml.safe_dump(key).split("\n")[0]
+            elif not key or key.strip() != key or ":" in key or not key.isprintable():
+                shown = json_quoted(key)  # "" or " x" would leave the field blank or unclear
+            else:
+                shown = key
             close = closest(str(key), keys)
             hint = f"; did you mean {close!r}?" if close else f"; allowed: {', '.join(keys)}"
             raise TrackError("", f"{prefix}{shown}", f"unknown key{hint}")
@@ -337,7 +350,7 @@ def _range(value: Any, path: str) -> Range:
         raise TrackError("", path, f"a range is [low, high]: expected 2 numbers, got {len(items)}")
     low, high = _number(items[0], f"{path}[0]"), _number(items[1], f"{path}[1]")
     if low > high:
-        raise TrackError("", path, f"low {low:g} is greater than high {high:g}")
+        raise TrackError("", path, f"low {_exact(low)} is greater than high {_exact(high)}")
     return (low, high)
 
 
@@ -348,7 +361,8 @@ def _size(value: Any) -> tuple[float, float]:
     w, h = _positive(items[0], "size[0]"), _positive(items[1], "size[1]")
     for i, side in enumerate((w, h)):
         if side > MAX_SIDE:
-            raise TrackError("", f"size[{i}]", f"{side:g} is larger than the limit {MAX_SIDE:g}")
+            raise TrackError("", f"size[{i}]",
+                             f"{_exact(side)} is larger than the limit {MAX_SIDE:g}")
     return (w, h)
 
 
@@ -442,7 +456,8 @@ def _randomize(value: Any) -> Randomize:
         lo, hi = ranges["heading"]
         if hi - lo > 360.0:  # wider covers the same headings (and its check takes for ever)
             raise TrackError("", "randomize.heading",
-                             f"{lo:+g}..{hi:+g} degrees is more than a full turn; "
+                             f"{_exact(lo, sign=True)}..{_exact(hi, sign=True)} degrees is more "
+                             "than a full turn; "
                              "at most 360 degrees wide")
     return Randomize(**ranges)
 
@@ -455,6 +470,34 @@ def _text(value: Any, path: str) -> str:
                                          "value in quotes, such as \"2024\" or \"on\"")
         raise error
     return value
+
+
+#: Characters a description may hold beyond those Python prints (``str.isprintable``): the
+#: zero-width non-joiner and joiner, which join letters of some scripts and the emoji of a
+#: sequence. Spaces of every kind (Unicode's category Zs) are allowed too.
+_JOINERS = frozenset("\u200c\u200d")
+_LINE_BREAKS = frozenset("\n\r\x0b\x0c\x85")
+_KINDS = {"Cc": "a control character", "Cs": "a surrogate", "Co": "a private-use character",
+          "Cn": "an unassigned code point"}
+
+
+def _refused_character(text: str) -> str | None:
+    """The first character of ``text`` a description may not hold, as ``N is U+XXXX (its
+    name)`` (N counting from 1), or None. Refused: control characters (line breaks and tabs
+    among them), line and paragraph separators, format characters other than the two
+    joiners (a right-to-left override, U+202E, would show a terminal's text reordered),
+    private-use and unassigned code points."""
+    for i, c in enumerate(text):
+        if c.isprintable() or c in _JOINERS or unicodedata.category(c) == "Zs":
+            continue
+        if c in _LINE_BREAKS:
+            what = "a line break"
+        elif c == "\t":
+            what = "a tab"
+        else:
+            what = unicodedata.name(c, "") or _KINDS.get(unicodedata.category(c), "a character")
+        return f"{i + 1} is U+{ord(c):04X} ({what})"
+    return None
 
 
 def _fields(doc: Any) -> dict[str, Any]:
@@ -492,8 +535,15 @@ def _fields(doc: Any) -> dict[str, Any]:
             "with a letter or digit (at most 64)",
         )
     description = _text(doc.get("description", ""), "description")
-    if not description.isprintable() or len(description) > 300:
-        raise TrackError("", "description", "must be one line of at most 300 printable characters")
+    refused = _refused_character(description)
+    if refused is not None:
+        raise TrackError("", "description", f"character {refused}: a description is one line "
+                         f"of at most {MAX_DESCRIPTION} printable characters (spaces of every "
+                         "kind and the zero-width joiners U+200C and U+200D among them, no "
+                         "control or format characters)")
+    if len(description) > MAX_DESCRIPTION:
+        raise TrackError("", "description", f"must be one line of at most {MAX_DESCRIPTION} "
+                         f"printable characters, got {len(description)}")
     size = _size(doc["size"])
     has_walls, has_line = "walls" in doc, "centerline" in doc
     if has_walls == has_line:
@@ -572,7 +622,7 @@ def _build(fields: dict[str, Any], source: str, compile: bool = True) -> Track:
                 "",
                 f"centerline.points[{j}]",
                 f"{geometry.exact_point(points[j])} lies outside the size area "
-                f"[0, {size[0]:g}] x [0, {size[1]:g}]",
+                f"[0, {_exact(size[0])}] x [0, {_exact(size[1])}]",
             )
         curve = geometry.sample_centerline(fields["centerline"])
         area = geometry.ribbon(curve, size)

@@ -137,6 +137,24 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
         (re.sub(r"slots: \d+", "slots: 27", MY_LOOP),
          "start.slots: 27 slots make a grid 428 units long, more than half the lap (840 units) "
          "allows; at most 26 fit"),
+        # a description holding a line break: the character is named
+        (text(doc(WALLS_DOC, description="a ring\nround")),
+         "description: character 7 is U+000A (a line break): a description is one line of at "
+         "most 300 printable characters (spaces of every kind and the zero-width joiners U+200C "
+         "and U+200D among them, no control or format characters)"),
+        # a slot in a box whose only way out is an 8-unit gap
+        (text({"name": "pocket", "size": [400, 300], "walls": {
+            "boundary": [[0, 0], [400, 0], [400, 300], [0, 300]], "obstacles": [
+                [[100, 100], [300, 100], [300, 105], [100, 105]],
+                [[100, 195], [300, 195], [300, 200], [100, 200]],
+                [[100, 105], [105, 105], [105, 195], [100, 195]],
+                [[295, 105], [300, 105], [300, 146], [295, 146]],
+                [[295, 154], [300, 154], [300, 195], [295, 195]]]},
+            "checkpoints": [[350, 50], [50, 50], [50, 250], [350, 250]],
+            "start": [[200, 150, 270]]}),
+         "start[0]: checkpoint 0 cannot be reached from (200, 150) through the drivable area "
+         "(only gaps a car can drive through count: a car is 10 wide and keeps off the walls, "
+         "so a gap under 11 units never does, one of 13.5 always does)"),
         # 4.0 is a whole number (accepted); 4.5 is not
         (text(doc(LINE_DOC, start={"slots": 4.5})),
          "start.slots: expected a whole number, got the number 4.5"),
@@ -193,3 +211,20 @@ def test_documented_empty_name_message_is_the_loaders():
     with pytest.raises(tracks.TrackError) as info:
         tracks.load("")
     assert f"\n{info.value}\n" in PAGE
+
+
+@pytest.mark.slow
+def test_the_documented_counts_of_generated_control_points_are_measured():
+    """The generator draws the count evenly, but replaces more of the candidates with many
+    points: the page gives the counts of seeds 0 to 199 (not "8 to 14" evenly)."""
+    from collections import Counter
+
+    said = " ".join(PAGE.split())
+    m = re.search(r"of seeds 0 to 199 with the defaults, (.*?) \((\S+) on average\)", said)
+    assert m, "the page gives the counts"
+    documented = {int(points): int(seeds) for seeds, points in
+                  re.findall(r"(\d+) ha(?:ve|s) (\d+)", m[1])}
+    counts = Counter(len(tracks.generate(seed=s).centerline.points) for s in range(200))
+    assert documented == dict(counts)
+    assert float(m[2]) == pytest.approx(sum(k * v for k, v in counts.items()) / 200, abs=0.05)
+    assert "`--points N N` (`n_points=(N, N)`) fixes the count" in said

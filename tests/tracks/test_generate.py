@@ -183,3 +183,36 @@ def test_widths_too_narrow_for_the_start_grid_say_so():
                                          r"start grid with random starts needs wider tracks "
                                          r"than 20 to 24 \(the default is 40 to 80\)$"):
         tracks.generate(seed=0, width=(20, 24))
+
+
+@pytest.mark.parametrize(("width", "shown"), [((600, 600), "600 to 600"),
+                                               ((1e308, 1e308), "1e+308 to 1e+308"),
+                                               ((40, 490.0001), "40 to 490.0001")])
+def test_widths_no_area_holds_are_refused_naming_the_width(width, shown, monkeypatch):
+    """Widths over 490 need a side over 2000: the message blamed the size (``each side at
+    least 2440``, ``at least inf``), which no size could satisfy."""
+    monkeypatch.setattr(sys.modules["tracks.generate"], "_candidate", None)  # none is drawn
+    for size in ((600, 450), (2000, 2000)):
+        with pytest.raises(TrackError) as info:
+            tracks.generate(seed=1, width=width, size=size)
+        assert str(info.value) == (
+            f"generate: width: {shown}: each side of the area must be at least 4 times the "
+            "widest width plus 40, and a side is at most 2000, so the widest width is at most "
+            "490")
+
+
+def test_the_widest_width_an_area_holds_is_left_to_the_size():
+    with pytest.raises(TrackError) as info:
+        tracks.generate(seed=1, width=(40, 490))
+    assert str(info.value) == ("generate: size: 600 x 450 is too small for widths up to 490 "
+                               "(each side at least 2000)")
+
+
+def test_sizes_and_widths_beyond_their_limits_are_shown_in_full():
+    with pytest.raises(TrackError) as info:
+        tracks.generate(seed=1, size=(2000.0001, 600))
+    assert str(info.value) == "generate: size: each side must be in (0, 2000], got 2000.0001 x 600"
+    with pytest.raises(TrackError) as info:
+        tracks.generate(seed=1, width=(10.9999999, 60))
+    assert str(info.value) == ("generate: width: 10.9999999 to 60: a track is at least 11 wide "
+                               "(a car is 10 wide and keeps off the walls)")

@@ -236,3 +236,70 @@ def test_longer_sides_of_pieces_with_and_without_area():
     mixed = np.array([shapely.box(0, 0, 4, 1), shapely.LineString([(0, 0), (3, 4)])])
     np.testing.assert_allclose(_longer_sides(mixed), [4.0, 5.0])
     assert _longer_sides(np.array([], dtype=object)).shape == (0,)
+
+
+#: A hexagon of straights 40 wide with a sharp corner (63 degrees) at (300, 250); point 0,
+#: the finish, stands on the bottom straight.
+SHARP = [(200.0, 250.0), (300.0, 250.0), (350.0, 150.0), (300.0, 50.0), (100.0, 50.0),
+         (50.0, 150.0), (100.0, 250.0)]
+
+
+def _sharp(points) -> tracks.Track:
+    return tracks.parse("name: sharp\nsize: [400, 300]\ncenterline:\n  points: "
+                        f"{[list(p) for p in points]}\n  width: 40\n  smooth: false\n"
+                        "start: {slots: 4}\n")
+
+
+@pytest.mark.parametrize("extra", [
+    [(295.0, 250.0)],  # 5 units before the corner, inside its inner inset (12.4)
+    [(285.0, 250.0)],  # 15 before: outside it
+    [(290.0, 250.0), (295.0, 250.0), (299.0, 250.0)],
+    [(300.0 + 5 / math.sqrt(5), 250.0 - 10 / math.sqrt(5))],  # 5 after the corner
+    [(302.0, 246.0)],  # 4.5 after it, written in whole numbers
+])
+def test_a_point_on_a_straight_next_to_a_sharp_corner_leaves_the_band_as_it_is(extra):
+    """With ``smooth: false`` a point on a straight within the inset of a corner next to it
+    offset its edge vertex past the corner's, so the edge ran backwards: the band, the same
+    as without the point, was refused as overlapping itself."""
+    base = _sharp(SHARP)
+    before = [p for p in extra if p[0] <= 300]
+    points = [SHARP[0], *before, SHARP[1], *[p for p in extra if p[0] > 300], *SHARP[2:]]
+    t = _sharp(points)
+    assert t.lap_length == pytest.approx(base.lap_length, rel=1e-12)
+    assert t.drivable_area().area == pytest.approx(base.drivable_area().area, rel=1e-12)
+    curve = geometry.sample_centerline(t.centerline)
+    again = geometry.sample_centerline(base.centerline)
+    assert np.allclose(curve.left, again.left, atol=1e-9)
+    assert np.allclose(curve.right, again.right, atol=1e-9)
+    assert np.allclose([c.center for c in t.checkpoints], [c.center for c in base.checkpoints],
+                       rtol=0, atol=1e-9)
+
+
+def test_a_point_on_a_straight_whose_width_keeps_the_edges_straight_is_no_corner():
+    points = [SHARP[0], (295.0, 250.0), *SHARP[1:]]
+    even = geometry.sample_centerline(Centerline(tuple(points), (40.0,) * 8, smooth=False))
+    assert len(even.left) == 6  # the corners only: points 0 and 1 stand on the straight
+    with pytest.raises(tracks.TrackError) as info:  # a width of its own there is a corner
+        geometry.sample_centerline(Centerline(tuple(points), (40.0, 44.0, *(40.0,) * 6),
+                                              smooth=False))
+    assert str(info.value) == (
+        "centerline.points[1]: near (295, 228): the track overlaps itself here: a corner tighter "
+        "than half the track width (22), so its inner edge folds back")
+
+
+@pytest.mark.parametrize(("points", "message"), [
+    # two corners of 45 degrees 10 apart, their insets 8.3 each: too tight for 40
+    ([(100.0, 250.0), (300.0, 250.0), (310.0, 240.0), (310.0, 50.0), (100.0, 50.0)],
+     "centerline.points[1]: near (291.7, 230): the track overlaps itself here: a corner "
+     "tighter than half the track width (20), so its inner edge folds back"),
+    # a bend of 1 degree 5 units before the sharp corner: a corner (its inset, 0.17, and the
+    # sharp corner's, 12.4, overlap), not a point on the straight
+    ([SHARP[0], (300.0 - 5 * math.cos(math.radians(1)), 250.0 - 5 * math.sin(math.radians(1))),
+      *SHARP[1:]],
+     "centerline.points[1]: near (295.2, 229.9): the track overlaps itself here: a corner "
+     "tighter than half the track width (20), so its inner edge folds back"),
+])
+def test_corners_closer_than_their_insets_still_fold_the_edge(points, message):
+    with pytest.raises(tracks.TrackError) as info:
+        geometry.sample_centerline(Centerline(tuple(points), 40.0, smooth=False))
+    assert str(info.value) == message

@@ -812,3 +812,169 @@ def test_a_driver_file_given_as_a_track_says_so():
         assert (e.field, e.reason) == ("", reason)
     # a track with one key a driver file has is still a track with an unknown key
     assert error_of(doc(WALLS_DOC, kind="ring")).field == "kind"
+
+
+#: A ring round a square island, with room for a wall above the island (``_thin``).
+_RING: dict[str, Any] = {
+    "name": "thin", "size": [300, 300],
+    "walls": {"boundary": [[0, 0], [300, 0], [300, 300], [0, 300]],
+              "obstacles": [[[80, 80], [220, 80], [220, 220], [80, 220]]]},
+    "checkpoints": [[40, 40], [260, 40], [[220, 150], [300, 150]], [150, 260],
+                    [[0, 150], [80, 150]]],
+    "checkpoint_radius": 25, "start": [[30, 165, 270]],
+}
+
+
+def _thin(kind: str, thickness: float) -> dict[str, Any]:
+    """``_RING`` with a wall ``thickness`` units thick: a bar 100 long standing alone above the
+    island, a fin 50 long from the top wall, or a spike of the boundary itself as long."""
+    d = copy.deepcopy(_RING)
+    t = thickness
+    if kind == "bar":
+        d["walls"]["obstacles"].append([[100, 30], [200, 30], [200, 30 + t], [100, 30 + t]])
+    elif kind == "fin":
+        d["walls"]["obstacles"].append([[150, 0], [150 + t, 0], [150 + t, 50], [150, 50]])
+    else:
+        d["walls"]["boundary"] = [[0, 0], [150, 0], [150, 50], [150 + t, 50], [150 + t, 0],
+                                  [300, 0], [300, 300], [0, 300]]
+    return d
+
+
+@pytest.mark.parametrize("thickness", [3e-6, 2e-6, 1e-6, 1e-7, 5e-8])
+@pytest.mark.parametrize(("kind", "field", "where", "length"), [
+    ("bar", "walls.obstacles[1]", "(150, 30)", 100),
+    ("fin", "walls.obstacles[1]", "(150, 25)", 50),
+    ("spike", "walls.boundary", "(150, 25)", 50),
+])
+def test_a_wall_of_any_thickness_under_the_least_is_refused(kind, field, where, length,
+                                                            thickness):
+    """Walls under about 2e-6 thick were let through (measuring the thin parts eroded them
+    away, and cars drove through them: no cell of the grid holds them)."""
+    e = error_of(_thin(kind, thickness))
+    assert (e.field, e.reason) == (
+        field,
+        f"near {where}: the wall is under 3 units thick for about {length} units, where cars "
+        "could drive into it or through it; make walls at least 3 thick (a thinner piece at "
+        "most 4 long, a post at least 6 across), or blunt a sharp corner")
+
+
+def test_a_wall_too_thin_to_have_an_area_says_so():
+    e = error_of(_thin("bar", 1e-8))
+    assert (e.field, e.reason) == ("walls.obstacles[1]",
+                                   "the polygon has no area (its points lie on a line)")
+
+
+def _pocket(gap: float | None) -> dict[str, Any]:
+    """A box of 5-thick walls from (100, 100) to (300, 200) with a start slot inside it and
+    the checkpoints outside: its right wall has a gap of ``gap`` units at y 150, or none."""
+    right = ([[[295, 105], [300, 105], [300, 195], [295, 195]]] if gap is None else
+             [[[295, 105], [300, 105], [300, 150 - gap / 2], [295, 150 - gap / 2]],
+              [[295, 150 + gap / 2], [300, 150 + gap / 2], [300, 195], [295, 195]]])
+    return {
+        "name": "pocket", "size": [400, 300],
+        "walls": {"boundary": [[0, 0], [400, 0], [400, 300], [0, 300]], "obstacles": [
+            [[100, 100], [300, 100], [300, 105], [100, 105]],
+            [[100, 195], [300, 195], [300, 200], [100, 200]],
+            [[100, 105], [105, 105], [105, 195], [100, 195]], *right]},
+        "checkpoints": [[350, 50], [50, 50], [50, 250], [350, 250]],
+        "start": [[200, 150, 270]],
+    }
+
+
+@pytest.mark.parametrize("gap", [None, 8, 10])
+def test_a_start_slot_no_car_can_drive_out_of_is_refused(gap):
+    """A slot in a box whose way out is narrower than a car was accepted (the track positions
+    fill through any gap); one in a closed box was said to be off the drivable area."""
+    e = error_of(_pocket(gap))
+    assert (e.field, e.reason) == (
+        "start[0]",
+        "checkpoint 0 cannot be reached from (200, 150) through the drivable area (only gaps a "
+        "car can drive through count: a car is 10 wide and keeps off the walls, so a gap under "
+        "11 units never does, one of 13.5 always does)")
+
+
+def test_a_start_slot_behind_a_gap_a_car_drives_through_is_taken():
+    t = tracks.parse(text(_pocket(20)))
+    assert len(t.compiled.start_arc) == 1
+
+
+@pytest.mark.parametrize(("document", "field", "reason"), [
+    (doc(WALLS_DOC, size=[2000.0001, 300]), "size[0]", "2000.0001 is larger than the limit 2000"),
+    (doc(WALLS_DOC, size=[5000.0, 300]), "size[0]", "5000 is larger than the limit 2000"),
+    (doc(WALLS_DOC, randomize={"x": [5.0000001, 5]}), "randomize.x",
+     "low 5.0000001 is greater than high 5"),
+    (doc(WALLS_DOC, randomize={"heading": [-180, 180.0000001]}), "randomize.heading",
+     "-180..+180.0000001 degrees is more than a full turn; at most 360 degrees wide"),
+    (line(width=10.9999999), "centerline.width",
+     "10.9999999 is narrower than a car can drive through (a car is 10 wide and keeps off the "
+     "walls: at least 11)"),
+    (doc(WALLS_DOC, start=[[50, 150.5, 1000000000.5]]), "start[0][2]",
+     "1000000000.5 is too large (at most 1e+09)"),
+    (doc(WALLS_DOC, checkpoint_radius=50.0001), "checkpoints[2]",
+     "is 100 units from checkpoint 1, less than twice checkpoint_radius (50.0001): a car "
+     "standing between them would reach both without moving; move them at least 100.0002 "
+     "apart or lower checkpoint_radius"),
+    (doc(WALLS_DOC, size=[400.00001, 300], walls={**WALLS_DOC["walls"], "boundary": [
+        [0, 0], [400.5, 0], [400, 300], [0, 300]]}), "walls.boundary[1]",
+     "(400.5, 0) lies outside the size area [0, 400.00001] x [0, 300]"),
+])
+def test_numbers_compared_with_a_limit_are_shown_in_full(document, field, reason):
+    """``:g`` wrote 2000.0001 as 2000, so that the message said 2000 was larger than 2000."""
+    e = error_of(document)
+    assert (e.field, e.reason) == (field, reason)
+
+
+@pytest.mark.parametrize("description", [
+    "a\u00a0b",  # a no-break space
+    "a\u3000b\u2003c\u202fd",  # an ideographic space, an em space, a narrow no-break space
+    "\U0001f469\u200d\U0001f4bb coder",  # an emoji sequence, joined by U+200D
+    "\u0645\u06cc\u200c\u062e\u0648\u0627\u0647\u0645",  # Persian, with a zero-width non-joiner
+])
+def test_a_description_may_hold_spaces_of_every_kind_and_the_joiners(description):
+    t = tracks.parse(text(doc(WALLS_DOC, description=description)))
+    assert t.description == description
+    assert tracks.parse(t.to_yaml()) == t
+
+
+@pytest.mark.parametrize(("description", "refused"), [
+    ("two\nlines", "character 4 is U+000A (a line break)"),
+    ("a\tb", "character 2 is U+0009 (a tab)"),
+    ("abc\u202edcba", "character 4 is U+202E (RIGHT-TO-LEFT OVERRIDE)"),
+    ("a\u2028b", "character 2 is U+2028 (LINE SEPARATOR)"),
+    ("a\u2029b", "character 2 is U+2029 (PARAGRAPH SEPARATOR)"),
+    ("soft\u00adhyphen", "character 5 is U+00AD (SOFT HYPHEN)"),
+    ("\ufeffbom", "character 1 is U+FEFF (ZERO WIDTH NO-BREAK SPACE)"),
+    ("a\x07", "character 2 is U+0007 (a control character)"),
+    ("private \ue000", "character 9 is U+E000 (a private-use character)"),
+])
+def test_a_description_names_the_character_it_refuses(description, refused):
+    e = error_of(doc(WALLS_DOC, description=description))
+    assert (e.field, e.reason) == (
+        "description",
+        f"{refused}: a description is one line of at most 300 printable characters (spaces of "
+        "every kind and the zero-width joiners U+200C and U+200D among them, no control or "
+        "format characters)")
+
+
+def test_a_description_too_long_says_how_long():
+    e = error_of(doc(WALLS_DOC, description="x" * 301))
+    assert (e.field, e.reason) == (
+        "description", "must be one line of at most 300 printable characters, got 301")
+
+
+_TOP_KEYS = ("format, name, description, size, walls, centerline, checkpoints, "
+             "checkpoint_radius, start, randomize, laps")
+
+
+@pytest.mark.parametrize(("document", "field", "reason"), [
+    (doc(WALLS_DOC, **{"": 3}), '""', f"unknown key; allowed: {_TOP_KEYS}"),
+    (doc(WALLS_DOC, **{" name": 3}), '" name"', "unknown key; did you mean 'name'?"),
+    (doc(WALLS_DOC, **{"a: b": 3}), '"a: b"', f"unknown key; allowed: {_TOP_KEYS}"),
+    (walls(**{"": []}), 'walls.""', "unknown key; allowed: boundary, obstacles"),
+    (doc(WALLS_DOC, randomize={"": [0, 1]}), 'randomize.""', "unknown key; allowed: x, y, heading"),
+    (doc(LINE_DOC, checkpoints={"": 4}), 'checkpoints.""', "unknown key; allowed: count"),
+])
+def test_an_empty_or_blank_key_is_named_in_quotes(document, field, reason):
+    """``"": 3`` gave ``t.yaml: unknown key; ...``, naming no field."""
+    e = error_of(document)
+    assert (e.field, e.reason) == (field, reason)

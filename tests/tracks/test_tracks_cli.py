@@ -196,6 +196,11 @@ def test_generate_takes_the_widths_and_control_points_and_names_the_option(capsy
         (["--size", "300", "300"], "--size: 300 x 300 is too small for widths up to 80 (each "
                                    "side at least 360)"),
         (["--width", "40", "110"], "--size: 600 x 450 is too small for widths up to 110"),
+        # no size holds widths over 490: the widths are at fault
+        (["--width", "600", "600"], "--width: 600 to 600: each side of the area must be at "
+                                    "least 4 times the widest width plus 40, and a side is at "
+                                    "most 2000, so the widest width is at most 490\n"),
+        (["--width", "1e308", "1e308"], "--width: 1e+308 to 1e+308: each side of the area"),
         (["--seed", str(2**64)], f"--seed: expected a whole number in 0..2**64-1, got {2**64}"),
         (["--width", "30", "30"], "no valid track in 200 attempts for seed 5"),  # no option
     ):
