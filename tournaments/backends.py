@@ -23,7 +23,9 @@ import dataclasses
 import logging
 import multiprocessing
 import os
+import signal
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -286,6 +288,7 @@ class RayBackend(Backend):
                 _check_reachable(address)
             # Ray's own default level is INFO ("Started a local Ray instance.").
             level = logging.WARNING if quiet else logging.INFO
+            kept = _stop_handlers()
             try:
                 if address is None:
                     ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False,
@@ -296,6 +299,12 @@ class RayBackend(Backend):
                 where = address or "a local instance"
                 first = str(err).splitlines()[0] if str(err) else type(err).__name__
                 raise UserError(f"--address {where}: cannot start or join Ray ({first})") from None
+            finally:
+                # ray.init sets its own SIGTERM handler (sys.exit with the signal's number,
+                # after a stack dump): racearena's stops the run as Ctrl-C does, saying how
+                # to continue it.
+                for signum, handler in kept:
+                    signal.signal(signum, handler)
             self._owned = True
         self._remote: Any = ray.remote(num_cpus=1)(_ray_call)
 
@@ -306,10 +315,17 @@ class RayBackend(Backend):
     def imap(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
         fn_ref = self._ray.put(fn)
         refs = [self._remote.remote(fn_ref, task) for task in tasks]
+        lost = _lost_work_errors(self._ray)
         done = 0
         try:
             for ref in refs:
-                yield self._ray.get(ref)
+                try:
+                    result = self._ray.get(ref)
+                except lost as err:  # beyond Ray's retries: a task's own error passes as it is
+                    raise WorkerLost(f"--backend ray: a worker ended before its task did "
+                                     f"({type(err).__name__}: killed, out of memory, or its "
+                                     "node lost?)") from None
+                yield result
                 done += 1
         finally:
             for ref in refs[done + 1 :]:  # left early (an error or an interrupt)
@@ -319,6 +335,25 @@ class RayBackend(Backend):
         if self._owned and self._ray.is_initialized():
             self._ray.shutdown()
         self._owned = False
+
+
+def _stop_handlers() -> list[tuple[int, Any]]:
+    """The handlers of the signals that stop a run (SIGINT, SIGTERM, SIGHUP), to put back
+    where a library sets its own; none off the main thread, where none can be set."""
+    if threading.current_thread() is not threading.main_thread():
+        return []
+    names = ("SIGINT", "SIGTERM", "SIGHUP")  # SIGHUP: none on Windows
+    kept = [(getattr(signal, n), signal.getsignal(getattr(signal, n)))
+            for n in names if hasattr(signal, n)]
+    return [(signum, handler) for signum, handler in kept if handler is not None]
+
+
+def _lost_work_errors(ray: Any) -> tuple[type[BaseException], ...]:
+    """Ray's exceptions for a task whose worker, node or result was lost (Ray retries such a
+    task a few times first); not :class:`ray.exceptions.RayTaskError`, the task's own error."""
+    found = (getattr(getattr(ray, "exceptions", None), name, None) for name in
+             ("WorkerCrashedError", "NodeDiedError", "LocalRayletDiedError", "ObjectLostError"))
+    return tuple(c for c in found if isinstance(c, type) and issubclass(c, BaseException))
 
 
 def cuda_problem(controller: Controller) -> tuple[str, str] | None:

@@ -19,7 +19,7 @@ from agents.registry import make_controller
 from tournaments import config as C
 from tournaments.backends import ProcessBackend, SerialBackend, make_backend
 from tournaments.batch import evaluate_groups, merge, run_groups, split
-from tournaments.errors import UserError
+from tournaments.errors import UserError, WorkerLost
 from tournaments.evaluate import EvalTask, evaluate, task_rng
 from tournaments.pipeline import run_tournament
 
@@ -146,6 +146,64 @@ class _FakeRay:
 
     def remote(self, **_: object) -> Callable[[Callable[..., object]], Callable[..., object]]:
         return lambda fn: fn
+
+
+def test_starting_ray_keeps_racearenas_stop_handlers(monkeypatch: pytest.MonkeyPatch):
+    """ray.init puts its own SIGTERM handler in (a stack dump, then exit status 15, no line
+    saying how to continue): the backend puts the one it found back."""
+    def mine(signum: int, frame: object) -> None:  # pragma: no cover - never called
+        pass
+
+    class Grabbing(_FakeRay):
+        def init(self, **kwargs: object) -> None:
+            super().init(**kwargs)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as Ray's own handler would
+
+    previous = signal.signal(signal.SIGTERM, mine)
+    try:
+        monkeypatch.setitem(sys.modules, "ray", Grabbing())
+        make_backend("ray", jobs=2)
+        assert signal.getsignal(signal.SIGTERM) is mine
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_ray_worker_lost_beyond_its_retries_is_one_line(monkeypatch: pytest.MonkeyPatch):
+    """Ray's errors of lost work become WorkerLost (one line, with how to continue); a task's
+    own error passes as it is."""
+    import types
+
+    class Crashed(Exception):
+        pass
+
+    class Lost(_FakeRay):
+        exceptions = types.SimpleNamespace(WorkerCrashedError=Crashed)
+
+        def put(self, value: object) -> object:
+            return value
+
+        def remote(self, **_: object):  # type: ignore[override]
+            return lambda fn: types.SimpleNamespace(remote=lambda f, task: (f, task))
+
+        def get(self, ref: tuple[Callable[[int], int], int]) -> int:
+            fn, task = ref
+            if task == 2:
+                raise Crashed("The worker died unexpectedly")
+            return fn(task)
+
+        def cancel(self, ref: object) -> None:
+            pass
+
+    monkeypatch.setitem(sys.modules, "ray", Lost())
+    backend = make_backend("ray", jobs=2)
+    results = backend.imap(lambda k: 10 * k, [0, 1, 2, 3])
+    assert [next(results), next(results)] == [0, 10]
+    with pytest.raises(WorkerLost, match=r"^--backend ray: a worker ended before its task did "
+                                         r"\(Crashed: killed, out of memory, or its node "
+                                         r"lost\?\)$"):
+        next(results)
+    with pytest.raises(ZeroDivisionError):
+        list(backend.imap(lambda k: 1 // k, [0]))
 
 
 def test_quiet_starts_ray_without_its_info_lines(monkeypatch: pytest.MonkeyPatch):
@@ -305,7 +363,7 @@ def test_unordered_results_come_with_the_index_of_their_task():
 _CTRL_C_AFTER_THE_WORKER = """
 import os, signal, subprocess, sys
 from tournaments.backends import ProcessBackend
-from tournaments.errors import UserError
+from tournaments.errors import UserError, WorkerLost
 
 def task(_):  # the Ctrl-C ends this worker first and reaches the main process 0.1 s later
     subprocess.Popen(["sh", "-c", f"sleep 0.1; kill -INT {os.getppid()}"])
