@@ -277,6 +277,13 @@ def races_count(data: Mapping[str, Any]) -> str:
     return plural(int(data["races"]), "race") + where
 
 
+def standings_note(data: Mapping[str, Any]) -> str:
+    """The sentence under a standings table (``standings.md`` and the report): the races, the
+    rating and its order, the points and the brackets."""
+    return (f"{races_count(data)}; {rating_note(data)}; points "
+            f"{'-'.join(str(p) for p in data['points'])}; {brackets_note(data)}.")
+
+
 def brackets_note(data: Mapping[str, Any]) -> str:
     """What the brackets of the standings' tables are (``brackets: 95% bootstrap intervals
     over 200 resamples of the races``), or that there are none."""
@@ -318,8 +325,7 @@ def markdown(data: Mapping[str, Any], title: str = "Standings") -> str:
     lines = [
         f"# {title}",
         "",
-        f"{races_count(data)}; {rating_note(data)}; points "
-        f"{'-'.join(str(p) for p in data['points'])}; {brackets_note(data)}.",
+        standings_note(data),
         "",
         "| " + " | ".join(STANDINGS_COLUMNS) + " |",
         "|" + "---|" * len(STANDINGS_COLUMNS),
@@ -387,4 +393,5 @@ __all__ = [
     "same_drivers_note",
     "standings",
     "standings_cells",
+    "standings_note",
 ]

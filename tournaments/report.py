@@ -32,12 +32,10 @@ from tournaments.errors import UserError
 from tournaments.ratings import (
     HEAD_TO_HEAD_NOTE,
     STANDINGS_COLUMNS,
-    brackets_note,
     head_to_head_cells,
-    races_count,
-    rating_note,
     same_drivers_note,
     standings_cells,
+    standings_note,
 )
 from tournaments.stages.common import (
     CONFIG_FILE,
@@ -240,8 +238,7 @@ def _head_to_head_table(data: Mapping[str, Any]) -> str:
 def _standings_notes(data: Mapping[str, Any], evaluation: Mapping[str, Any] | None) -> str:
     """The paragraphs under the standings table: what its columns and brackets are, the
     ratings of drivers alike, and the files the saved drivers came from."""
-    notes = [f"{races_count(data)}; {rating_note(data)}; points "
-             f"{'-'.join(str(p) for p in data['points'])}; {brackets_note(data)}."]
+    notes = [standings_note(data)]
     alike = same_drivers_note(data, drivers_alike(evaluation))
     if alike is not None:
         notes.append(f"{alike}.")
