@@ -40,10 +40,11 @@ def test_the_map_is_the_identity_inside_and_quadratic_at_the_bounds(bounds_scrip
     assert np.max(np.abs(np.diff(image))) <= np.diff(walk)[0] * (1 + 1e-9)
 
 
-def test_both_variants_run_and_the_transform_evaluates_legal_genomes(bounds_script) -> None:
-    clipped = bounds_script.one_run("clip", 0, "fixed", 3.0, generations=2, population=6)
-    moved = bounds_script.one_run("transform", 0, "fixed", 3.0, generations=2, population=6)
-    assert clipped["best_fitness"] >= 0.0 and moved["best_fitness"] >= 0.0
+def test_both_variants_repeat_and_the_transform_evaluates_legal_genomes(bounds_script) -> None:
+    for bounds in ("clip", "transform"):  # each a whole evolve run, the same for its seed
+        runs = [bounds_script.one_run(bounds, 0, "fixed", 3.0, generations=2, population=6)
+                for _ in range(2)]
+        assert runs[0] == runs[1] and runs[0]["bounds"] == bounds
     from agents import make_controller
 
     c = make_controller("sensor")
