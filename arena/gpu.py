@@ -5,7 +5,8 @@ CPU core's own per-car trial (its sensors and its program's action, its move wit
 contacts and its scoring, step after step), which numba compiles for the CUDA target from the
 same Python source, so every rule has one implementation. The kernel only gives each thread
 its car's scratch in local memory (at most :data:`MAX_INPUTS` network inputs,
-:data:`MAX_HIDDEN` hidden neurons and :data:`MAX_RAYS` wall sensors).
+:data:`MAX_HIDDEN` hidden neurons, :data:`MAX_RAYS` wall sensors and :data:`MAX_OUTLINE`
+outline points).
 
 Without a GPU, :func:`run_on_host` runs the kernel's own source on the CPU, one thread after
 another, with the CPU-compiled helpers: it equals :func:`arena.programs.drive` bit for bit,
@@ -30,6 +31,7 @@ from numpy.typing import NDArray
 try:  # numba's CUDA target
     from numba import cuda
     from numba import float64 as _f8
+    from numba import int64 as _i8
 except ImportError:  # a numba built without it
     cuda = None
 
@@ -37,6 +39,7 @@ from arena import kernels as K
 from arena.programs import PolicyProgram, output_rows, trial_args
 from arena.sim import state_from_rows
 from arena.state import CarState, World
+from arena.walls import car_outline
 
 MAX_INPUTS = 32
 """Network inputs a GPU car can read (its local scratch)."""
@@ -44,6 +47,8 @@ MAX_HIDDEN = 64
 """Hidden neurons of a GPU car's network."""
 MAX_RAYS = 16
 """Wall sensors a GPU car carries."""
+MAX_OUTLINE = 64
+"""Points of the car's outline tested against the walls (``arena.walls.outline``)."""
 THREADS_PER_BLOCK = 128
 """Cars (threads) per block of the launch."""
 
@@ -156,7 +161,8 @@ def trials_gpu(
         opp[0, 0, f] = 0.0
     scratch = (cuda.local.array(MAX_INPUTS, _f8), cuda.local.array(MAX_HIDDEN, _f8),
                cuda.local.array((1, 7), _f8), opp, cuda.local.array(MAX_RAYS, _f8),
-               cuda.local.array(MAX_RAYS, _f8))
+               cuda.local.array(MAX_RAYS, _f8), cuda.local.array(MAX_OUTLINE, _i8),
+               cuda.local.array((4, MAX_OUTLINE), _f8))
     K.trial_car(K.unpack(k), world, drivers, cars, i, scratch, out_f, out_i, out_b)
 
 
@@ -178,7 +184,10 @@ class _HostThread:
         return self.index
 
     def array(self, shape: Any, dtype: Any) -> NDArray[Any]:
-        return np.full(shape, np.nan)  # uninitialised scratch, as on the device
+        """Uninitialised scratch, as on the device: NaN, or the least int64."""
+        if dtype is _f8:
+            return np.full(shape, np.nan)
+        return np.full(shape, np.iinfo(np.int64).min)
 
 
 def run_on_host(args: tuple[Any, ...], n_cars: int) -> tuple[Any, Any, Any]:
@@ -236,6 +245,10 @@ def _check_trial(world: World, program: PolicyProgram, wall_angles: NDArray[Any]
     rays = np.asarray(wall_angles).shape[-1]
     if rays > MAX_RAYS:
         raise ValueError(f"arena.gpu: at most {MAX_RAYS} wall sensors a car, got {rays}")
+    points = car_outline(world).shape[0]
+    if points > MAX_OUTLINE:
+        raise ValueError(f"arena.gpu: at most {MAX_OUTLINE} outline points a car, got {points} "
+                         "(a larger car or a smaller perimeter_spacing)")
 
 
 def device_args(

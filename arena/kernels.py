@@ -14,9 +14,10 @@ Parameters reach the kernels at run time as one float64 vector (:func:`car_const
 indexed by the constants below), never as compiled-in globals: a cached kernel
 (``cache=True``) does not notice a changed constant in another module, a run-time vector
 always holds the current values. Inside a kernel the vector becomes a tuple of floats
-(:func:`unpack`), and helpers take arrays one by one, never in tuples: numba counts
-references of every array handed to a function that is not inlined, and a tuple of arrays
-made each such call cost tens of atomic operations.
+(:func:`unpack`). numba counts references of every array handed to a function that is
+not inlined (an atomic increment on the way in and a decrement on the way out, per array and
+call), so the helpers a car-step calls are inlined (below), and the rarer ones compiled as
+calls take their arrays one by one or in small tuples.
 
 For the same reason the helpers of a car's step (its program's action, its move with the wall
 contacts, its scoring) are inlined into their callers by numba (``inline="always"``): as calls
@@ -45,7 +46,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numba
 import numpy as np
@@ -53,9 +54,6 @@ from numba.core.extending import overload
 from numpy.typing import NDArray
 
 from arena.params import CarParams
-
-if TYPE_CHECKING:
-    from arena.state import World
 
 FloatArray = NDArray[np.float64]
 
@@ -113,10 +111,9 @@ MAX_REACH = 25
 SPEED_SCALE = 26
 HEADING_SCALE = 27
 NEWTONIAN_SCALE = 28
-SDF_SLOPE = 29
-CAR_CONTACT_ITERATIONS = 30
-JAM_BISECTIONS = 31
-N_CONSTANTS = 32
+CAR_CONTACT_ITERATIONS = 29
+JAM_BISECTIONS = 30
+N_CONSTANTS = 31
 
 #: Rows of the float output block of :func:`step_kernel`.
 F_X, F_Y, F_VX, F_VY, F_HEADING, F_OMEGA, F_ARC, F_PROGRESS = range(8)
@@ -172,35 +169,6 @@ def car_constants(car: CarParams) -> FloatArray:
     k[NEWTONIAN_SCALE] = sensors.NEWTONIAN_SCALE
     k.setflags(write=False)
     return k
-
-
-def world_constants(world: World) -> FloatArray:
-    """:func:`car_constants` of the world's car with the world's :func:`sdf_slope`, cached in
-    the world."""
-    def build() -> FloatArray:
-        k = car_constants(world.params.car).copy()
-        k[SDF_SLOPE] = sdf_slope(world)
-        k.setflags(write=False)
-        return k
-
-    return world.derived("constants", build)
-
-
-def sdf_slope(world: World) -> float:
-    """The steepest slope of the world's distance fields along x or y: the largest difference
-    of two neighbouring grid values over the cell side, over every track (units per unit).
-
-    The bilinear field changes between two points by at most this times ``|dx| + |dy|``
-    (inside the grid, where it interpolates), which :func:`substeps_car` uses to skip outline
-    tests that cannot find a contact.
-    """
-    h, w = world.sdf_shape
-    slope = 0.0
-    for track, grid in zip(world.tracks, world.sdf.reshape(-1, h, w), strict=True):
-        steepest = max(float(np.abs(np.diff(grid, axis=0)).max(initial=0.0)),
-                       float(np.abs(np.diff(grid, axis=1)).max(initial=0.0)))
-        slope = max(slope, steepest / track.cell)
-    return slope
 
 
 @numba.njit(cache=True)
@@ -369,29 +337,16 @@ def sdf_distance_point(sdf, base, inv, h, stride, px, py):
     return top + ty * (bottom - top)
 
 
-@numba.njit(cache=True)
-def sdf_distance_bounded(sdf, base, inv, h, stride, px, py, climb, floor_value):
-    """:func:`sdf_distance_point` at (px, py), or a lower bound of it above ``floor_value``.
-
-    Where the point's value interpolates its cell's four corner values (``0 <= tx, ty <=
-    1``), it is at least the lowest of them, hence at least the first corner's value less
-    ``climb`` (how much the field can change from one corner to the opposite one: 2 cells of
-    :func:`sdf_slope`). When that bound lies above ``floor_value`` it is returned without
-    reading the other three corners.
-    """
-    fx = px * inv + (SDF_PAD - 0.5)
-    fy = py * inv + (SDF_PAD - 0.5)
-    ix = grid_index(fx, stride - 2)
-    iy = grid_index(fy, h - 2)
-    tx, ty = fx - ix, fy - iy
-    i00 = np.uint64(base + iy * stride + ix)  # unsigned: no wraparound test
-    d00 = sdf[i00]
-    lower = d00 - climb
-    if lower > floor_value + 1e-9 and 0.0 <= tx <= 1.0 and 0.0 <= ty <= 1.0:
-        return lower
-    d10 = sdf[i00 + np.uint64(1)]
-    d01 = sdf[i00 + np.uint64(stride)]
-    d11 = sdf[i00 + np.uint64(stride + 1)]
+@numba.njit(cache=True, inline="always")
+def bilinear_at(sdf, i00, stride, tx, ty):
+    """The bilinear value across the cell whose first corner is ``sdf[i00]`` (row length
+    ``stride``) at fractions ``tx, ty``: :func:`sdf_distance_point` of a point whose cell and
+    fractions are known."""
+    i = np.uint64(i00)  # unsigned: no wraparound test
+    d00 = sdf[i]
+    d10 = sdf[i + np.uint64(1)]
+    d01 = sdf[i + np.uint64(stride)]
+    d11 = sdf[i + np.uint64(stride + 1)]
     top = d00 + tx * (d10 - d00)
     bottom = d01 + tx * (d11 - d01)
     return top + ty * (bottom - top)
@@ -409,15 +364,25 @@ def sdf_bilinear_point(sdf, base, inv, h, stride, px, py):
     return dist, grad_x, grad_y
 
 
+@numba.njit(cache=True)
+def outline_scratch(ox, oy):
+    """The ``outline`` the wall contacts take: the car's outline points ``ox, oy`` (P,) in
+    its frame, and room for one car's points where it stands, their cells (P,) int64 and
+    places (4, P) (the fractions across the cell, then the offsets from the centre). One per
+    thread: a car's contact test writes the room."""
+    return ox, oy, np.empty(ox.shape[0], np.int64), np.empty((4, ox.shape[0]))
+
+
 @numba.njit(cache=True, inline="always")
 def push_out_car(
-    kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, c, s, vx, vy, omega, impulse
+    kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, c, s, vx, vy, omega, impulse
 ):
     """One car's deepest wall contact, resolved once (see :func:`arena.walls.push_out`).
 
     Args:
         kt: the constants tuple.
-        ox, oy: (P,) the outline points in the car's frame.
+        outline: the outline points (P,) x and y in the car's frame, and room for the
+            points' cells (P,) int64 and their places (4, P) (:func:`outline_scratch`).
         sdf, sdf_h, sdf_w: the padded distance fields and their shape.
         base, inv: the car's offset in ``sdf`` and 1 / cell of its track.
         corners, t: (T, V, 2) the walls' convex corners, and the car's track.
@@ -428,52 +393,38 @@ def push_out_car(
         x, y, vx, vy, omega, contact found, normal x, y (0 without contact).
     """
     skin = kt[CONTACT_SKIN]
+    ox, oy, cell, place = outline
+    n_points = ox.shape[0]
     # Outline points against the distance field: the deepest one, and the penetration-
-    # weighted centre of the points in the skin (a square hit acts through the middle).
-    # A point whose value is bounded away above the skin cannot touch: its lower bound
-    # stands in for its value, with the same result (only points in the skin count, and the
-    # deepest point matters only when it is in the skin).
-    climb = 2.0 * kt[SDF_SLOPE] / inv
-    # Along the outline, the field at a point is at least the previous point's (bound of its)
-    # value less the slope times how far apart they are in x plus y (at most sqrt 2 times
-    # their distance in x plus y in the car's frame), while both lie where the field
-    # interpolates: a point bounded that way above the skin is not read.
-    chain = math.sqrt(2.0) * kt[SDF_SLOPE] * (1.0 + 1e-9)
-    x_top = (sdf_w - 1.0) / inv - (SDF_PAD - 0.5) / inv
-    y_top = (sdf_h - 1.0) / inv - (SDF_PAD - 0.5) / inv
-    x_low = -(SDF_PAD - 0.5) / inv
+    # weighted centre of the points in the skin (a square hit acts through the middle). The
+    # points' cells are found in one pass of their own, which the compiler vectorises (no
+    # branch, no load), before the field is read: turning a position into a cell is most of
+    # the cost of a point, and one point's reads do not wait on the next one's conversions.
+    for p in range(n_points):
+        rx = c * ox[p] - s * oy[p]
+        ry = s * ox[p] + c * oy[p]
+        fx = (x + rx) * inv + (SDF_PAD - 0.5)
+        fy = (y + ry) * inv + (SDF_PAD - 0.5)
+        ix = grid_index(fx, sdf_w - 2)
+        iy = grid_index(fy, sdf_h - 2)
+        cell[p] = base + iy * sdf_w + ix
+        place[0, p] = fx - ix
+        place[1, p] = fy - iy
+        place[2, p] = rx
+        place[3, p] = ry
     best = 0.0
     deepest = 0
     w_sum = w_rx = w_ry = 0.0
-    d = -np.inf
-    # Every outline point lies within reach of the centre (the half diagonal, with a margin
-    # for the rounding of the rotation): a centre that far inside the region puts them all in.
-    r_in = kt[REACH] * (1.0 + 1e-9) + 1e-6
-    all_inside = (x_low + 1e-9 + r_in <= x <= x_top - 1e-9 - r_in
-                  and x_low + 1e-9 + r_in <= y <= y_top - 1e-9 - r_in)
-    was_inside = False
-    for p in range(ox.shape[0]):
-        rx = c * ox[p] - s * oy[p]
-        ry = s * ox[p] + c * oy[p]
-        px, py = x + rx, y + ry
-        inside = all_inside or (x_low + 1e-9 <= px <= x_top - 1e-9
-                                and x_low + 1e-9 <= py <= y_top - 1e-9)
-        bound = -np.inf
-        if p > 0 and was_inside and inside:
-            bound = d - chain * (abs(ox[p] - ox[p - 1]) + abs(oy[p] - oy[p - 1]))
-        if bound > skin + 1e-9:
-            d = bound
-        else:
-            d = sdf_distance_bounded(sdf, base, inv, sdf_h, sdf_w, px, py, climb, skin)
-        was_inside = inside
+    for p in range(n_points):
+        d = bilinear_at(sdf, cell[p], sdf_w, place[0, p], place[1, p])
         if p == 0 or d < best:
             best = d
             deepest = p
         if not d >= skin:  # a point out of the skin adds weight 0 (NaN adds as it would)
             w = max(skin - d, 0.0)
             w_sum += w
-            w_rx += w * rx
-            w_ry += w * ry
+            w_rx += w * place[2, p]
+            w_ry += w * place[3, p]
     depth_p = skin - best
 
     # Wall corners inside the rectangle: depth to the nearest face, normal = that face's.
@@ -511,8 +462,7 @@ def push_out_car(
         px, py = dx_j, dy_j
     else:
         # The field's gradient at the deepest point is the wall normal.
-        rx = c * ox[deepest] - s * oy[deepest]
-        ry = s * ox[deepest] + c * oy[deepest]
+        rx, ry = place[2, deepest], place[3, deepest]
         _, nx, ny = sdf_bilinear_point(sdf, base, inv, sdf_h, sdf_w, x + rx, y + ry)
         norm = length(nx, ny)
         if norm < 1e-9:  # a vanishing gradient (never seen in practice): towards the centre
@@ -554,7 +504,7 @@ def push_out_car(
 
 @numba.njit(cache=True, inline="always")
 def settle_car(
-    kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
+    kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
     passes, impulse,
 ):
     """:func:`push_out_car` repeated while the car touches, at most ``passes`` times.
@@ -572,7 +522,7 @@ def settle_car(
         if not close:
             break
         x, y, vx, vy, omega, hit, nx, ny = push_out_car(
-            kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, c, s, vx, vy, omega,
+            kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, c, s, vx, vy, omega,
             impulse,
         )
         close = hit
@@ -584,19 +534,19 @@ def settle_car(
 
 @numba.njit(cache=True)
 def settle_car_call(
-    kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
+    kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
     passes, impulse,
 ):
     """:func:`settle_car` as a call, for the rarer settlings (a car wedged between walls, a
     car another pushed towards a wall): one compiled copy shared by every kernel instead of
     one inlined in each, which would only lengthen the compile."""
-    return settle_car(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx,
+    return settle_car(kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx,
                       vy, omega, passes, impulse)
 
 
 @numba.njit(cache=True, inline="always")
 def substeps_car(
-    kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega
+    kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega
 ):
     """The sub-stepped move of one car near a wall; each sub-step follows its own speed.
 
@@ -636,7 +586,7 @@ def substeps_car(
         # Only a car whose centre is within reach of a wall can touch one.
         if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x, y, 0.0, 0.0, 0.0):
             x, y, vx, vy, omega, hit, nx, ny, still = settle_car(
-                kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy,
+                kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy,
                 omega, passes, True,
             )
             touched = touched or hit
@@ -645,15 +595,15 @@ def substeps_car(
                 wnx, wny = nx, ny
     if unsettled:  # wedged between walls: settle it before the step ends
         x, y, vx, vy, omega, hit, nx, ny, still = settle_car_call(
-            kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
+            kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading, vx, vy, omega,
             int(kt[CONTACT_ITERATIONS]), True,
         )
         if hit:
             wnx, wny = nx, ny
         tolerance = kt[CONTACT_TOLERANCE]
-        if (still and wall_depth_call(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x,
+        if (still and wall_depth_call(kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x,
                                       y, heading) > tolerance
-                and wall_depth_call(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x0,
+                and wall_depth_call(kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x0,
                                     y0, heading0) <= tolerance):
             x, y, heading, vx, vy, omega = x0, y0, heading0, 0.0, 0.0, 0.0
             wnx = wny = 0.0  # no wall holds it there
@@ -661,14 +611,14 @@ def substeps_car(
 
 
 @numba.njit(cache=True)
-def wall_depth_call(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading):
+def wall_depth_call(kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, heading):
     """How far the car reaches into a wall as :func:`push_out_car` measures it (its push out
     less the skin it keeps), units; 0 or less: not at all. A call, for the rare car still
     touching after it was settled."""
     c = math.cos(heading)
     s = math.sin(heading)
     out_x, out_y, _, _, _, hit, _, _ = push_out_car(
-        kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, c, s, 0.0, 0.0, 0.0, False,
+        kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y, c, s, 0.0, 0.0, 0.0, False,
     )
     return length(out_x - x, out_y - y) - kt[CONTACT_SKIN] if hit else 0.0
 
@@ -708,10 +658,11 @@ def push_out_kernel(
 ):
     """:func:`push_out_car` over (n,) cars; ``out`` (7, n): x, y, vx, vy, omega, nx, ny."""
     kt = unpack(k)
+    outline = outline_scratch(ox, oy)
     for j in range(cars.shape[0]):
         i = cars[j]
         r = push_out_car(
-            kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[i], car_inv_cell[i], corners,
+            kt, outline, sdf, sdf_h, sdf_w, car_sdf_base[i], car_inv_cell[i], corners,
             track_id[i], x[j], y[j], math.cos(heading[j]), math.sin(heading[j]), vx[j], vy[j],
             omega[j], impulse,
         )
@@ -728,10 +679,11 @@ def move_kernel(
     """The move of every car (see :func:`arena.walls.move`); ``out`` (8, N): x, y, heading,
     vx, vy, omega, nx, ny."""
     kt = unpack(k)
+    outline = outline_scratch(ox, oy)
     for i in range(x.shape[0]):
         base, inv = car_sdf_base[i], car_inv_cell[i]
         if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x[i], y[i], vx[i], vy[i], omega[i]):
-            r = substeps_car(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, track_id[i],
+            r = substeps_car(kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, track_id[i],
                              x[i], y[i], heading[i], vx[i], vy[i], omega[i])
             out[0, i], out[1, i], out[2, i], out[3, i], out[4, i], out[5, i] = r[:6]
             touched[i] = r[6]
@@ -938,7 +890,7 @@ def apply_pair(kt, xa, ya, vxa, vya, wa, xb, yb, vxb, vyb, wb, contact, share_a)
 
 
 @numba.njit(cache=True)
-def settle_pushed(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+def settle_pushed(kt, outline, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
                   car_inv_cell, c, x_from, y_from, x, y, h, vx, vy, om, wnx, wny, walled,
                   passes):
     """Car ``c``, pushed by the contacts of a pass from ``(x_from, y_from)`` to
@@ -959,7 +911,7 @@ def settle_pushed(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base
             py += step_y
             if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, px, py, 0.0, 0.0, 0.0):
                 px, py, vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car_call(
-                    kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, px, py, h[c],
+                    kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, px, py, h[c],
                     vx[c], vy[c], om[c], passes, True,
                 )
                 if hit:
@@ -968,7 +920,7 @@ def settle_pushed(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base
         x[c], y[c] = px, py
     elif near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x[c], y[c], 0.0, 0.0, 0.0):
         x[c], y[c], vx[c], vy[c], om[c], hit, nx, ny, _ = settle_car_call(
-            kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x[c], y[c], h[c], vx[c],
+            kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x[c], y[c], h[c], vx[c],
             vy[c], om[c], passes, True,
         )
         if hit:
@@ -1015,7 +967,7 @@ def join(root, a, b):
 
 @numba.njit(cache=True)
 def resolve_cars(
-    kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    kt, outline, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
     pairs, cars, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, touched, walled,
     cos_h, sin_h, over, mark, moved, root,
 ):
@@ -1029,8 +981,9 @@ def resolve_cars(
     as one body.
 
     Args:
-        kt: the constants tuple; ox ... car_inv_cell: the wall geometry; pairs: (P, 2), the
-            pairs of cars that can touch; cars: (K,) every car of those pairs.
+        kt: the constants tuple; outline ... car_inv_cell: the wall geometry (``outline``:
+            :func:`outline_scratch`, whose room is written); pairs: (P, 2), the pairs of cars
+            that can touch; cars: (K,) every car of those pairs.
         x0, y0, h0: (N,) poses at the start of the step.
         x, y, h, vx, vy, om, wnx, wny: (N,) after the wall stage, updated in place.
         touched, walled: (N,) flags set in place (touched a car, pushed into a wall).
@@ -1092,18 +1045,18 @@ def resolve_cars(
         for m in range(n_moved):
             c = moved[m]
             mark[c] = False
-            settle_pushed(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+            settle_pushed(kt, outline, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
                           car_inv_cell, c, pass_x[m], pass_y[m], x, y, h, vx, vy, om, wnx,
                           wny, walled, settle_passes)
         n_over = find_overlaps(kt, pairs, x, y, cos_h, sin_h, over)
     if n_over > 0:
-        move_jams(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+        move_jams(kt, outline, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
                   car_inv_cell, pairs, cars.shape[0], x0, y0, h0, x, y, h, vx, vy, om, wnx,
                   wny, cos_h, sin_h, over, n_over, mark, moved, root)
 
 
 @numba.njit(cache=True)
-def place_jams(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+def place_jams(kt, outline, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
                pairs, x0, y0, h, vx, vy, om, x, y, cos_h, sin_h, over, jam, n_jam, group,
                dx, dy, t):
     """Put the ``n_jam`` cars ``jam`` at their start poses moved by ``t`` times their group's
@@ -1116,7 +1069,7 @@ def place_jams(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, c
         if t > 0.0 and near_wall(kt, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], x[c],
                                  y[c], 0.0, 0.0, 0.0):
             x[c], y[c], _, _, _, _, _, _, _ = settle_car_call(
-                kt, ox, oy, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], corners,
+                kt, outline, sdf, sdf_h, sdf_w, car_sdf_base[c], car_inv_cell[c], corners,
                 track_id[c], x[c], y[c], h[c], vx[c], vy[c], om[c],
                 int(kt[CONTACT_ITERATIONS]), False,
             )
@@ -1125,7 +1078,7 @@ def place_jams(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, c
 
 @numba.njit(cache=True)
 def move_jams(
-    kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+    kt, outline, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
     pairs, n_cars, x0, y0, h0, x, y, h, vx, vy, om, wnx, wny, cos_h, sin_h, over, n_over,
     mark, moved, root,
 ):
@@ -1234,7 +1187,7 @@ def move_jams(
             if find_root(race, pairs[q, 0]) == r:
                 race_pairs[n_pairs, 0], race_pairs[n_pairs, 1] = pairs[q, 0], pairs[q, 1]
                 n_pairs += 1
-        args = (kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
+        args = (kt, outline, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell,
                 race_pairs[:n_pairs], x0, y0, h, vx, vy, om, x, y, cos_h, sin_h, over, race_jam,
                 k, race_group, gdx, gdy)
         if place_jams(*args, 1.0):
@@ -1275,10 +1228,11 @@ def resolve_kernel(
 ):
     """:func:`resolve_cars` from the constant vector."""
     n = x.shape[0]
-    resolve_cars(unpack(k), ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
-                 car_inv_cell, pairs, np.arange(n), x0, y0, h0, x, y, h, vx, vy, om, wnx,
-                 wny, touched, walled, np.empty(n), np.empty(n), np.empty(pairs.shape[0],
-                 np.int64), np.zeros(n, np.bool_), np.empty(n, np.int64), np.empty(n, np.int64))
+    resolve_cars(unpack(k), outline_scratch(ox, oy), sdf, sdf_h, sdf_w, corners, track_id,
+                 car_sdf_base, car_inv_cell, pairs, np.arange(n), x0, y0, h0, x, y, h, vx, vy,
+                 om, wnx, wny, touched, walled, np.empty(n), np.empty(n),
+                 np.empty(pairs.shape[0], np.int64), np.zeros(n, np.bool_),
+                 np.empty(n, np.int64), np.empty(n, np.int64))
 
 
 # --- sensors --------------------------------------------------------------------------------
@@ -1672,7 +1626,7 @@ def ranks_kernel(finished, finish_step, progress, race_id, out):
 
 
 @numba.njit(cache=True, inline="always")
-def move_car(kt, ox, oy, sdf, sdf_h, sdf_w, corners, t, base, inv, x, y, heading, c, s, vx,
+def move_car(kt, outline, sdf, sdf_h, sdf_w, corners, t, base, inv, x, y, heading, c, s, vx,
              vy, omega, drive, steer):
     """The dynamics and the move of one car with its wall contacts (sub-stepped near a wall);
     ``c``, ``s``: the cosine and sine of its heading.
@@ -1683,7 +1637,7 @@ def move_car(kt, ox, oy, sdf, sdf_h, sdf_w, corners, t, base, inv, x, y, heading
     """
     nvx, nvy, nom = accelerate_car(kt, vx, vy, c, s, omega, drive, steer)
     if near_wall(kt, sdf, sdf_h, sdf_w, base, inv, x, y, nvx, nvy, nom):
-        return substeps_car(kt, ox, oy, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y,
+        return substeps_car(kt, outline, sdf, sdf_h, sdf_w, base, inv, corners, t, x, y,
                             heading, nvx, nvy, nom)
     return x + nvx, y + nvy, heading + nom, nvx, nvy, nom, False, 0.0, 0.0
 
@@ -1743,6 +1697,7 @@ def step_kernel(
         -1, or the index of the first discrete action outside 0..8 (nothing is computed).
     """
     kt = unpack(k)
+    outline = outline_scratch(ox, oy)
     n = x.shape[0]
     discrete = actions.shape[0] == n and n > 0
     if discrete:
@@ -1758,7 +1713,7 @@ def step_kernel(
         else:
             d, s = drive[i], steer[i]
         nx_, ny_, nh, nvx, nvy, nom, touched, wx, wy = move_car(
-            kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id[i], car_sdf_base[i],
+            kt, outline, sdf, sdf_h, sdf_w, corners, track_id[i], car_sdf_base[i],
             car_inv_cell[i], x[i], y[i], heading[i], math.cos(heading[i]),
             math.sin(heading[i]), vx[i], vy[i], omega[i], d, s,
         )
@@ -1770,7 +1725,7 @@ def step_kernel(
         out_b[B_CAR_CONTACT, i] = False
     if race:
         walled = np.zeros(n, np.bool_)
-        resolve_cars(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+        resolve_cars(kt, outline, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
                      car_inv_cell, pairs, np.arange(n), x, y, heading, out_f[F_X], out_f[F_Y],
                      out_f[F_HEADING], out_f[F_VX], out_f[F_VY], out_f[F_OMEGA], wnx, wny,
                      out_b[B_CAR_CONTACT], walled, np.empty(n), np.empty(n),
@@ -2091,8 +2046,9 @@ def trials_kernel(
         opp = np.zeros((1, 0, 3))  # no opponents in a time trial
         cos_a = np.empty(n_rays)
         sin_a = np.empty(n_rays)
-        trial_car(kt, world, drivers, cars, i, (x_in, hidden, newt, opp, cos_a, sin_a), out_f,
-                  out_i, out_b)
+        _, _, cell, place = outline_scratch(ox, oy)
+        trial_car(kt, world, drivers, cars, i, (x_in, hidden, newt, opp, cos_a, sin_a, cell,
+                                                place), out_f, out_i, out_b)
 
 
 @numba.njit(cache=True, inline="always")
@@ -2103,8 +2059,9 @@ def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
     ``world``, ``drivers`` and ``cars``: :func:`trials_kernel`'s arguments in its order, in
     three tuples (the world's arrays and constants; the program, rows, sensors and steps; the
     cars' state, starts and first step number); ``scratch``: the car's network inputs (I,),
-    hidden neurons (H,), Newtonian inputs (1, 7), opponents (1, M, 3, zeros) and its sensors'
-    cosines and sines (S,) (any contents: each is written before it is read).
+    hidden neurons (H,), Newtonian inputs (1, 7), opponents (1, M, 3, zeros), its sensors'
+    cosines and sines (S,), and room for its outline points' cells (P,) int64 and places
+    (4, P) (:func:`outline_scratch`) (any contents: each is written before it is read).
     """
     (ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell, tpos, grid_w,
      planes, plane, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
@@ -2114,7 +2071,8 @@ def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
     (x0, y0, vx0, vy0, heading0, omega0, next0, passed0, arc0, progress0, laps0, finished0,
      finish_step0, wall_hits0, car_hits0, wall_contact0, start_x, start_y, start_arc,
      step0) = cars
-    x_in, hidden, newt, opp, cos_a, sin_a = scratch
+    x_in, hidden, newt, opp, cos_a, sin_a, cell, place = scratch
+    outline = (ox, oy, cell, place)
     need_newtonian = reads_source(sources, SOURCE_NEWTONIAN)
     timeless = kind == KIND_FIELD or (kind == KIND_MLP and not reads_source(sources, SOURCE_STEP))
     for j in range(angles.shape[1]):
@@ -2140,7 +2098,7 @@ def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
         pnxt, pdone, parc, pprog, plaps, pfin, pfin_step = (nxt, done, arc, progress, laps,
                                                             fin, fin_step)
         x, y, h, vx, vy, om, touched, _, _ = move_car(
-            kt, ox, oy, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, ch, sh, vx, vy,
+            kt, outline, sdf, sdf_h, sdf_w, corners, t_id, base, inv, x, y, h, ch, sh, vx, vy,
             om, d, s,
         )
         arc, progress, nxt, done, laps, fin, fin_step = score_car(
@@ -2223,6 +2181,7 @@ def races_kernel(
         opp = np.zeros((1, n_opp, 3))
         cos_a = np.empty((count, n_rays))
         sin_a = np.empty((count, n_rays))
+        outline = outline_scratch(ox, oy)
         nxt = next0[cars].copy()
         done = passed0[cars].copy()
         arc = arc0[cars].copy()
@@ -2257,13 +2216,13 @@ def races_kernel(
                 d, s = decode_action(acts[m])
                 xs[i], ys[i], hs[i] = x[i], y[i], h[i]
                 x[i], y[i], h[i], vx[i], vy[i], om[i], touched[m], wnx[i], wny[i] = move_car(
-                    kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id[i], car_sdf_base[i],
+                    kt, outline, sdf, sdf_h, sdf_w, corners, track_id[i], car_sdf_base[i],
                     car_inv_cell[i], x[i], y[i], h[i], math.cos(h[i]), math.sin(h[i]), vx[i],
                     vy[i], om[i], d, s,
                 )
                 car_c[i] = False
                 walled[i] = False
-            resolve_cars(kt, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
+            resolve_cars(kt, outline, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base,
                          car_inv_cell, pairs, cars, xs, ys, hs, x, y, h, vx, vy, om, wnx, wny,
                          car_c, walled, cos_h, sin_h, over, mark, moved, root)
             for m in range(count):

@@ -115,7 +115,7 @@ def sensor_args(world: World) -> tuple[Any, ...]:
     car_cp_base, car_size, race_groups, car_group)``, built once per world.
     """
     return world.derived("sensor_args", lambda: (
-        kernels.world_constants(world),
+        kernels.car_constants(world.params.car),
         kernels.frozen(world.wall_mask, np.bool_),
         int(world.grid_shape[0] + 2),
         int(world.grid_shape[1] + 2),

@@ -173,14 +173,14 @@ def wall_args(world: World) -> tuple[Any, ...]:
     """The wall geometry as the wall kernels take it, built once per world.
 
     ``(constants, ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell)``:
-    the constant vector (:func:`arena.kernels.world_constants`), the outline points (P,) in
+    the constant vector (:func:`arena.kernels.car_constants`), the outline points (P,) in
     the car's frame, and the world's arrays.
     """
     def build() -> tuple[Any, ...]:
         pts = car_outline(world)
         h, w = world.sdf_shape
         return (
-            kernels.world_constants(world),
+            kernels.car_constants(world.params.car),
             kernels.frozen(pts[:, 0], np.float64),
             kernels.frozen(pts[:, 1], np.float64),
             kernels.frozen(world.sdf, np.float64),

@@ -367,23 +367,20 @@ def test_wider_sensor_programs_read_their_opponent_inputs_as_zero_in_time_trials
     assert sources[2:7, 1].tolist() == [0, 1, 2, 3, 4]
 
 
-def test_bounded_field_reads_never_overstate_and_are_exact_near_walls() -> None:
+def test_field_read_from_a_known_cell_is_the_bilinear_value_bit_for_bit() -> None:
+    """The wall contacts find every outline point's cell and fractions first, then read the
+    field there: the same value as reading the point, on and off the grid."""
     world = make_world(
         [tracks.load(n).compiled for n in ("classic", "grand-prix")], track_id=[0, 1]
     )
     h, w = world.sdf_shape
-    climb = 2.0 * k.sdf_slope(world)
     rng = np.random.default_rng(11)
-    checked = exact = 0
     for car in range(2):
         base, inv = int(world.car_sdf_base[car]), float(world.car_inv_cell[car])
         size = world.car_size[car]
-        for px, py in rng.uniform(0.0, 1.0, (4000, 2)) * size:
-            value = k.sdf_distance_point(world.sdf, base, inv, h, w, px, py)
-            bound = k.sdf_distance_bounded(world.sdf, base, inv, h, w, px, py, climb, 0.3)
-            assert bound <= value + 1e-12
-            checked += 1
-            if value < 0.3:
-                assert bound == value
-                exact += 1
-    assert checked == 8000 and exact > 100
+        for px, py in rng.uniform(-0.1, 1.1, (4000, 2)) * size:
+            fx = px * inv + (k.SDF_PAD - 0.5)
+            fy = py * inv + (k.SDF_PAD - 0.5)
+            ix, iy = k.grid_index(fx, w - 2), k.grid_index(fy, h - 2)
+            value = k.bilinear_at(world.sdf, base + iy * w + ix, w, fx - ix, fy - iy)
+            assert value == k.sdf_distance_point(world.sdf, base, inv, h, w, px, py)

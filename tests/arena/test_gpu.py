@@ -11,8 +11,9 @@ import tracks
 from agents.registry import make_controller
 from agents.sensor_driver import SensorDriver
 from arena import SimParams, gpu, make_world, reset
-from arena.params import ScoringParams
+from arena.params import CarParams, ScoringParams
 from arena.programs import drive
+from arena.walls import car_outline
 from tournaments.bench import bench_genomes, same_state
 
 STEPS = 70
@@ -113,6 +114,14 @@ def test_races_and_oversized_drivers_are_refused(monkeypatch):
     trial = make_world([track], track_id=np.zeros(2, np.int64))
     with pytest.raises(ValueError, match="hidden neurons"):
         gpu.drive(trial, reset(trial, rng), wide.program(genomes), individual,
+                  angles[individual], reaches[individual], 5)
+    fine = make_world([track], track_id=np.zeros(2, np.int64),
+                      params=SimParams(car=CarParams(perimeter_spacing=0.5)))
+    assert car_outline(fine).shape[0] > gpu.MAX_OUTLINE
+    genomes = controller.initial_population(1, rng)
+    angles, reaches = controller.sensor_spec(genomes)
+    with pytest.raises(ValueError, match=f"at most {gpu.MAX_OUTLINE} outline points"):
+        gpu.drive(fine, reset(fine, rng), controller.program(genomes), individual,
                   angles[individual], reaches[individual], 5)
 
 
