@@ -162,7 +162,7 @@ def trials_gpu(
     scratch = (cuda.local.array(MAX_INPUTS, _f8), cuda.local.array(MAX_HIDDEN, _f8),
                cuda.local.array((1, 7), _f8), opp, cuda.local.array(MAX_RAYS, _f8),
                cuda.local.array(MAX_RAYS, _f8), cuda.local.array(MAX_OUTLINE, _i8),
-               cuda.local.array((4, MAX_OUTLINE), _f8))
+               cuda.local.array((2, MAX_OUTLINE), _f8))
     K.trial_car(K.unpack(k), world, drivers, cars, i, scratch, out_f, out_i, out_b)
 
 

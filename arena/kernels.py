@@ -367,10 +367,10 @@ def sdf_bilinear_point(sdf, base, inv, h, stride, px, py):
 @numba.njit(cache=True)
 def outline_scratch(ox, oy):
     """The ``outline`` the wall contacts take: the car's outline points ``ox, oy`` (P,) in
-    its frame, and room for one car's points where it stands, their cells (P,) int64 and
-    places (4, P) (the fractions across the cell, then the offsets from the centre). One per
-    thread: a car's contact test writes the room."""
-    return ox, oy, np.empty(ox.shape[0], np.int64), np.empty((4, ox.shape[0]))
+    its frame, and room for one car's points where it stands: their cells (P,) int64 and
+    their places across those cells (2, P) (the fractions in x and y). One per thread: a
+    car's contact test writes the room."""
+    return ox, oy, np.empty(ox.shape[0], np.int64), np.empty((2, ox.shape[0]))
 
 
 @numba.njit(cache=True, inline="always")
@@ -382,7 +382,7 @@ def push_out_car(
     Args:
         kt: the constants tuple.
         outline: the outline points (P,) x and y in the car's frame, and room for the
-            points' cells (P,) int64 and their places (4, P) (:func:`outline_scratch`).
+            points' cells (P,) int64 and their places (2, P) (:func:`outline_scratch`).
         sdf, sdf_h, sdf_w: the padded distance fields and their shape.
         base, inv: the car's offset in ``sdf`` and 1 / cell of its track.
         corners, t: (T, V, 2) the walls' convex corners, and the car's track.
@@ -410,8 +410,6 @@ def push_out_car(
         cell[p] = base + iy * sdf_w + ix
         place[0, p] = fx - ix
         place[1, p] = fy - iy
-        place[2, p] = rx
-        place[3, p] = ry
     best = 0.0
     deepest = 0
     w_sum = w_rx = w_ry = 0.0
@@ -423,8 +421,8 @@ def push_out_car(
         if not d >= skin:  # a point out of the skin adds weight 0 (NaN adds as it would)
             w = max(skin - d, 0.0)
             w_sum += w
-            w_rx += w * place[2, p]
-            w_ry += w * place[3, p]
+            w_rx += w * (c * ox[p] - s * oy[p])
+            w_ry += w * (s * ox[p] + c * oy[p])
     depth_p = skin - best
 
     # Wall corners inside the rectangle: depth to the nearest face, normal = that face's.
@@ -462,7 +460,8 @@ def push_out_car(
         px, py = dx_j, dy_j
     else:
         # The field's gradient at the deepest point is the wall normal.
-        rx, ry = place[2, deepest], place[3, deepest]
+        rx = c * ox[deepest] - s * oy[deepest]
+        ry = s * ox[deepest] + c * oy[deepest]
         _, nx, ny = sdf_bilinear_point(sdf, base, inv, sdf_h, sdf_w, x + rx, y + ry)
         norm = length(nx, ny)
         if norm < 1e-9:  # a vanishing gradient (never seen in practice): towards the centre
@@ -2061,7 +2060,7 @@ def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
     cars' state, starts and first step number); ``scratch``: the car's network inputs (I,),
     hidden neurons (H,), Newtonian inputs (1, 7), opponents (1, M, 3, zeros), its sensors'
     cosines and sines (S,), and room for its outline points' cells (P,) int64 and places
-    (4, P) (:func:`outline_scratch`) (any contents: each is written before it is read).
+    (2, P) (:func:`outline_scratch`) (any contents: each is written before it is read).
     """
     (ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell, tpos, grid_w,
      planes, plane, car_grid_base, car_grid_max, aim_x, aim_y, cp_arc, c_max, car_cp_base,
