@@ -25,7 +25,6 @@ import multiprocessing
 import os
 import signal
 import socket
-import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -288,7 +287,9 @@ class RayBackend(Backend):
                 _check_reachable(address)
             # Ray's own default level is INFO ("Started a local Ray instance.").
             level = logging.WARNING if quiet else logging.INFO
-            kept = _stop_handlers()
+            from tournaments.cli import stop_handlers
+
+            kept = stop_handlers()
             try:
                 if address is None:
                     ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False,
@@ -335,17 +336,6 @@ class RayBackend(Backend):
         if self._owned and self._ray.is_initialized():
             self._ray.shutdown()
         self._owned = False
-
-
-def _stop_handlers() -> list[tuple[int, Any]]:
-    """The handlers of the signals that stop a run (SIGINT, SIGTERM, SIGHUP), to put back
-    where a library sets its own; none off the main thread, where none can be set."""
-    if threading.current_thread() is not threading.main_thread():
-        return []
-    names = ("SIGINT", "SIGTERM", "SIGHUP")  # SIGHUP: none on Windows
-    kept = [(getattr(signal, n), signal.getsignal(getattr(signal, n)))
-            for n in names if hasattr(signal, n)]
-    return [(signum, handler) for signum, handler in kept if handler is not None]
 
 
 def _lost_work_errors(ray: Any) -> tuple[type[BaseException], ...]:

@@ -16,7 +16,7 @@ import signal
 import sys
 import threading
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from tournaments.errors import (
     EXIT_HUNG_UP,
@@ -111,30 +111,54 @@ def _terminate(signum: int, frame: object) -> NoReturn:
     raise HungUp if signum == getattr(signal, "SIGHUP", None) else Terminated
 
 
-def _catch_stops() -> list[tuple[int, object]]:
+def _catch_stops() -> None:
     """Raise SIGTERM and SIGHUP as :class:`Terminated` (SIGHUP only where nothing, such as
-    ``nohup``, set its handling already); returns each signal's previous handling."""
-    previous: list[tuple[int, object]] = [(signal.SIGTERM, signal.signal(signal.SIGTERM,
-                                                                          _terminate))]
+    ``nohup``, set its handling already)."""
+    signal.signal(signal.SIGTERM, _terminate)
     hang_up = getattr(signal, "SIGHUP", None)  # none on Windows
     if hang_up is not None and signal.getsignal(hang_up) == signal.SIG_DFL:
-        previous.append((hang_up, signal.signal(hang_up, _terminate)))
-    return previous
+        signal.signal(hang_up, _terminate)
+
+
+def stop_handlers() -> list[tuple[int, Any]]:
+    """The handlers of the signals that stop a run (SIGINT, SIGTERM, SIGHUP), to put back
+    where a library sets its own, or when :func:`main` returns; none off the main thread,
+    where none can be set."""
+    if threading.current_thread() is not threading.main_thread():
+        return []
+    names = ("SIGINT", "SIGTERM", "SIGHUP")  # SIGHUP: none on Windows
+    kept = [(getattr(signal, n), signal.getsignal(getattr(signal, n)))
+            for n in names if hasattr(signal, n)]
+    return [(signum, handler) for signum, handler in kept if handler is not None]
+
+
+def _ignore_stops(signals: Sequence[tuple[int, Any]]) -> None:
+    """Ignore the stop ``signals`` from now on: a stop is under way, and a second signal would
+    interrupt its message, or the interpreter's exit, with a traceback."""
+    for signum, _ in signals:
+        signal.signal(signum, signal.SIG_IGN)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``racearena`` with ``argv`` (default: the process's arguments); returns the exit
     status (130 after Ctrl-C, at any moment: the commands' imports take seconds; 143 after
-    SIGTERM and 129 after SIGHUP, which stop a run the same way)."""
+    SIGTERM and 129 after SIGHUP, which stop a run the same way). Once a stop has begun to
+    end the command, further stops are ignored; the signals' handling is put back as it was
+    when ``main`` returns, except after a stop of the process's own command (``argv`` None),
+    which exits next."""
     from tournaments.commands import forget_resumable
 
     _escape_unprintable_output()
     forget_resumable()
-    on_main_thread = threading.current_thread() is threading.main_thread()
-    previous = _catch_stops() if on_main_thread else []
+    previous = stop_handlers()
+    if previous:  # on the main thread
+        _catch_stops()
+    stopped = False
     try:
         return _run(argv)
     except KeyboardInterrupt as stop:
+        stopped = True
+        _ignore_stops(previous)
         from tournaments.commands import resume_hint
 
         hint = resume_hint()
@@ -149,8 +173,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_HUNG_UP
         return EXIT_TERMINATED if isinstance(stop, Terminated) else EXIT_INTERRUPTED
     finally:
-        for signum, handling in previous:
-            signal.signal(signum, handling)  # type: ignore[arg-type]
+        if not (stopped and argv is None):
+            for signum, handling in previous:
+                signal.signal(signum, handling)
 
 
 def _command_parser(parser: argparse.ArgumentParser,

@@ -140,6 +140,56 @@ def test_sigterm_stops_a_command_as_ctrl_c_does_with_status_143(
     assert signal.getsignal(signal.SIGTERM) is before
 
 
+@pytest.mark.parametrize("second", ["SIGTERM", "SIGINT"])
+def test_a_second_stop_while_the_first_ends_the_command_is_ignored(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], second: str
+) -> None:
+    """A second signal while the stop's message is made (a double Ctrl-C, a scheduler's
+    repeated SIGTERM) changes nothing: one line, status 143; the handlers are put back."""
+    import os
+    import signal
+
+    import tournaments.commands
+
+    def terminated(*args: object, **kwargs: object) -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)
+
+    def hint_under_fire() -> None:
+        os.kill(os.getpid(), getattr(signal, second))
+        time.sleep(0.2)  # a handler would raise here
+        return None
+
+    before = {name: signal.getsignal(getattr(signal, name)) for name in ("SIGINT", "SIGTERM")}
+    monkeypatch.setattr("tracks.names", terminated)
+    monkeypatch.setattr(tournaments.commands, "resume_hint", hint_under_fire)
+    assert main(["tracks", "list"]) == 143
+    assert capsys.readouterr().err == "racearena: terminated\n"
+    assert {n: signal.getsignal(getattr(signal, n)) for n in before} == before
+
+
+def test_after_a_stop_the_process_command_leaves_further_stops_ignored(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``racearena`` itself (no argv given) exits right after a stop: a signal during the
+    interpreter's exit would print a traceback, or kill it with another status."""
+    import signal
+
+    def interrupt(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    kept = cli.stop_handlers()
+    monkeypatch.setattr(sys, "argv", ["racearena", "tracks", "list"])
+    monkeypatch.setattr("tracks.names", interrupt)
+    try:
+        assert main() == 130
+        assert all(signal.getsignal(signum) == signal.SIG_IGN for signum, _ in kept)
+    finally:
+        for signum, handler in kept:
+            signal.signal(signum, handler)
+    assert capsys.readouterr().err == "racearena: interrupted\n"
+
+
 def test_late_progress_stays_silent_for_short_work_and_ends_its_line_otherwise() -> None:
     labels: list[int] = []
 
