@@ -411,19 +411,20 @@ def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Back
     car_steps = {"evolution": 0, "evaluation": 0, "races": 0}
     for label in drivers:
         sub = GENERALIST if label == GENERALIST else f"specialists/{label}"
-        path = folder / sub / CHECKPOINT
-        if path.is_file():
-            state = read_checkpoint(path)
-            try:
-                car_steps["evolution"] += state_scalar(state, "job_car_steps", int)
-            except KeyError:
-                raise UserError(f"{path}: not a readable checkpoint (the field "
-                                "'job_car_steps' is missing)") from None
-            except ValueError as err:
-                raise UserError(f"{path}: not a readable checkpoint ({err})") from None
-        if (folder / sub / SELECTION).is_file():
-            car_steps["evolution"] += read_json(folder / sub / SELECTION,
-                                                car_steps=int)["car_steps"]
+        path, selection = folder / sub / CHECKPOINT, folder / sub / SELECTION
+        for needed in (path, selection):  # the run's car-steps are counted from them
+            if not needed.is_file():
+                raise UserError(f"{needed}: missing, though {DRIVERS_DIR}/{label}.json is "
+                                "there; a damaged tournament file")
+        state = read_checkpoint(path)
+        try:
+            car_steps["evolution"] += state_scalar(state, "job_car_steps", int)
+        except KeyError:
+            raise UserError(f"{path}: not a readable checkpoint (the field "
+                            "'job_car_steps' is missing)") from None
+        except ValueError as err:
+            raise UserError(f"{path}: not a readable checkpoint ({err})") from None
+        car_steps["evolution"] += read_json(selection, car_steps=int)["car_steps"]
     if (folder / EVALUATION_FILE).is_file():
         evaluation = read_json(folder / EVALUATION_FILE, car_steps=int, claims=dict)
         car_steps["evaluation"] = evaluation["car_steps"]

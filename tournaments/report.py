@@ -40,6 +40,7 @@ from tournaments.ratings import (
 from tournaments.stages.common import (
     CONFIG_FILE,
     EVALUATION_FILE,
+    HISTORY_COLUMNS,
     REPORT_FILE,
     STANDINGS_FILE,
     SUMMARY_FILE,
@@ -97,16 +98,24 @@ def _stat(s: Mapping[str, Any] | None) -> str:
 
 
 def _history(path: Path) -> np.ndarray:
-    """(generations, columns) of an evolution's ``history.csv`` (empty when missing)."""
+    """(generations, columns) of an evolution's ``history.csv`` (:data:`HISTORY_COLUMNS`).
+
+    Raises:
+        UserError: a missing file, or one without that header and a generation or more.
+    """
+    damaged = f"{path}: not a history file of {len(HISTORY_COLUMNS)} numbers a row"
     if not path.is_file():
-        return np.zeros((0, 7))
+        raise UserError(f"{path}: missing, though its run finished; a damaged tournament file")
     with open(path, encoding="utf-8", newline="") as f:
-        rows = list(csv.reader(f))[1:]
+        rows = list(csv.reader(f))
+    if not rows or tuple(rows[0]) != HISTORY_COLUMNS or len(rows) < 2:
+        raise UserError(f"{damaged} under the header {','.join(HISTORY_COLUMNS)}; a damaged "
+                        "tournament file")
     try:
-        return np.array([[float(v) for v in r] for r in rows], dtype=np.float64).reshape(-1, 7)
+        return np.array([[float(v) for v in r] for r in rows[1:]],
+                        dtype=np.float64).reshape(-1, len(HISTORY_COLUMNS))
     except ValueError:
-        raise UserError(f"{path}: not a history file of 7 numbers a row; a damaged "
-                        "tournament file") from None
+        raise UserError(f"{damaged}; a damaged tournament file") from None
 
 
 def _mark(claim: Mapping[str, Any]) -> str:

@@ -576,6 +576,10 @@ def _edit_state(path: Path, **fields: object) -> None:
      "evaluation/generalist.json: not readable JSON (1e400 is beyond float64's range)"),
     (lambda d: (d / "generalist" / "history.csv").write_text("generation,x\n1,a\n"),
      "generalist/history.csv: not a history file of 7 numbers a row"),
+    (lambda d: (d / "generalist" / "history.csv").write_text("garbage\n"),
+     "generalist/history.csv: not a history file of 7 numbers a row under the header"),
+    (lambda d: (d / "specialists" / "specialist-oval" / "history.csv").unlink(),
+     "specialists/specialist-oval/history.csv: missing, though its run finished"),
     (lambda d: (d / "replays" / "oval.npz").write_bytes(bytes(range(100))),
      "replays/oval.npz: file: not a replay file"),
     (lambda d: (d / "report.html").mkdir(),  # named, not the folder or a temporary file
@@ -611,6 +615,41 @@ def test_a_finished_stage_with_a_damaged_checkpoint_names_it(
     code, _, err = _cli(["tournament", "--resume", str(out), "--quiet"], capsys)
     assert code == 2 and err.strip().count("\n") == 0, err
     assert err.startswith(f"{out / 'generalist' / 'checkpoint.npz'}: not a readable checkpoint")
+
+
+@pytest.mark.parametrize("lost", ["generalist/checkpoint.npz",
+                                  "specialists/specialist-oval/selection.json"])
+def test_a_finished_run_whose_counted_files_are_lost_names_them(
+    finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], lost: str,
+):
+    """The summary counts a finished run's car-steps from its checkpoint and selection: one
+    lost is named, not counted as none."""
+    out = tmp_path / "copy"
+    shutil.copytree(finished, out)
+    (out / "summary.json").unlink()
+    (out / lost).unlink()
+    code, _, err = _cli(["tournament", "--resume", str(out), "--quiet"], capsys)
+    assert code == 2 and err.strip().count("\n") == 0, err
+    driver = lost.split("/")[-2]
+    assert err.startswith(f"{out / lost}: missing, though drivers/{driver}.json is there")
+
+
+def test_lost_replays_are_raced_again_on_resume(finished: Path, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]):
+    """A replay lost from a finished tournament is recorded again by a resume (the same seed
+    races the track the same way), not left out of the report."""
+    out = tmp_path / "copy"
+    shutil.copytree(finished, out)
+    shutil.rmtree(out / "replays")
+    (out / "report.html").unlink()
+    code, _, err = _cli(["tournament", "--resume", str(out), "--quiet"], capsys)
+    assert code == 0, err
+    for old in sorted((finished / "replays").iterdir()):
+        assert (out / "replays" / old.name).read_bytes() == old.read_bytes(), old.name
+    races = sorted((finished / "races").iterdir())
+    assert [(out / "races" / r.name).read_text() for r in races] == [r.read_text() for r in races]
+    report = (out / "report.html").read_text()
+    assert report.count("<figure") == (finished / "report.html").read_text().count("<figure")
 
 
 def test_a_missing_saved_driver_names_the_config_and_field(tmp_path: Path,

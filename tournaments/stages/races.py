@@ -217,7 +217,10 @@ def races_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend: Back
     if len(field) != check_races(config, ts):  # pragma: no cover - the two counts agree
         raise ValueError("the entrants differ from the configuration's")
     folder = out / RACES_DIR
-    todo = [t for t in ts.raced if not (folder / f"{t}.json").is_file()]
+    # A track is raced again when its results are missing, or its replay where replays are
+    # wanted (a lost file: the replay is written first): the same seed races it the same way.
+    todo = [t for t in ts.raced if not (folder / f"{t}.json").is_file()
+            or (config.report.replays and not (out / REPLAYS_DIR / f"{t}.npz").is_file())]
     tasks = [
         TrackRacesTask(
             track=ts.entry(t), entrants=tuple(field), heat_size=r.heat_size, grids=r.grids,
