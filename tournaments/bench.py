@@ -972,10 +972,14 @@ def _ratios(result: dict[str, Any], naive_rate: float) -> dict[str, Any]:
 
 
 def _targets(result: dict[str, Any]) -> dict[str, Any]:
+    """Each target of :data:`TARGETS` with its measured value and whether it is met; not
+    judged (``met`` None) at sizes other than the bench's own (``--quick``), whose figures are
+    not the ones the targets are for."""
     out = {}
     for key, target in TARGETS.items():
         value = float(result[key])
-        out[key] = {"target": target, "measured": value, "met": bool(value >= target)}
+        met = None if result["quick"] else bool(value >= target)
+        out[key] = {"target": target, "measured": value, "met": met}
     return out
 
 

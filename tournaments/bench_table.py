@@ -30,6 +30,9 @@ def format_table(result: dict[str, Any]) -> str:
         "",
         f"{'figure':<44}{'per s':>10}{'per CPU s':>11}{'x naive':>9}  target",
     ]
+    if result["quick"]:
+        lines[1:1] = ["quick: tiny sizes, to check that the bench runs; the figures mean little "
+                      "and no target is judged"]
 
     def row(name: str, value: str, cpu: str = "", x: float | None = None,
             key: str | None = None) -> None:
@@ -37,7 +40,8 @@ def format_table(result: dict[str, Any]) -> str:
         t_text = ""
         if key is not None:
             t = targets[key]
-            t_text = f"{_rate(t['target'])} {'met' if t['met'] else 'missed'}"
+            verdict = "not judged" if t["met"] is None else "met" if t["met"] else "missed"
+            t_text = f"{_rate(t['target'])} {verdict}"
         lines.append(f"{name:<44}{value:>10}{cpu:>11}{x_text:>9}  {t_text}".rstrip())
 
     def rates(d: dict[str, Any], name: str = "car_steps") -> tuple[str, str]:

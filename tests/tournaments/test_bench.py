@@ -20,7 +20,9 @@ import pytest
 import tracks
 from agents.registry import make_controller
 from tournaments.bench import (
+    TARGETS,
     BenchConfig,
+    _targets,
     batch_rate,
     bench_genomes,
     numba_threads,
@@ -178,7 +180,25 @@ def test_the_table_names_every_figure(quick_run: tuple[dict[str, Any], str, Path
                  "bit for bit: yes"):
         assert text in table, text
     assert "torch" not in table
-    assert table.count("missed") + table.count("met") >= 4
+    # Quick sizes are not the ones the targets are for: each is shown, none judged.
+    assert result["quick"] and "no target is judged" in table
+    assert table.count("not judged") == len(result["targets"]) == 4
+    assert all(t["met"] is None and t["measured"] > 0 for t in result["targets"].values())
+
+
+def test_targets_are_judged_at_the_bench_sizes(
+    quick_run: tuple[dict[str, Any], str, Path],
+) -> None:
+    result, _, _ = quick_run
+    full = {**result, "quick": False}
+    full["time_trial_car_steps_per_second"] = TARGETS["time_trial_car_steps_per_second"] / 2
+    full["race_car_steps_per_second"] = TARGETS["race_car_steps_per_second"] * 2
+    full["targets"] = _targets(full)
+    assert full["targets"]["time_trial_car_steps_per_second"]["met"] is False
+    assert full["targets"]["race_car_steps_per_second"]["met"] is True
+    table = format_table(full)
+    assert "no target is judged" not in table and "not judged" not in table
+    assert table.count(" met") + table.count(" missed") >= 4
 
 
 def test_profiles_name_the_arena(quick_run: tuple[dict[str, Any], str, Path]) -> None:
