@@ -475,6 +475,10 @@ class TournamentConfig:
         return _lists(data)
 
 
+#: How a wrong type of a driver option is said, as the file's other fields say it.
+_EXPECTED = {"int": "a whole number", "float": "a number", "bool": "true or false"}
+
+
 def _check_driver(options: Mapping[str, Any]) -> int:
     """Check a tournament's ``driver`` options; returns the genes of a driver made with them.
 
@@ -501,6 +505,11 @@ def _check_driver(options: Mapping[str, Any]) -> int:
         reason = str(err).removeprefix("sensor: ")
         named = re.match(r"(?:option )?(\w+) (must .*|is beyond .*)", reason)
         if named and named[1] in options:
+            # Said as the file's other fields say a wrong type.
+            typed = re.fullmatch(r"must be (int|float|bool), got .*", named[2])
+            if typed:
+                raise _FieldError(f"driver.{named[1]}", f"expected {_EXPECTED[typed[1]]}, got "
+                                  f"{describe_value(options[named[1]])}") from None
             raise _FieldError(f"driver.{named[1]}", named[2]) from None
         raise _FieldError("driver", reason) from None
     if not any(scale > 0.0 for scale in controller.gene_scale()):
@@ -581,6 +590,8 @@ def _section(cls: type[Any], data: Any, path: str) -> Any:
     prefix = f"{path}." if path else ""
     values: dict[str, Any] = {}
     for key, value in data.items():
+        if not isinstance(key, str):  # YAML's null, 1 or true as a key
+            raise ConfigError("", path, f"keys must be text, got {describe_value(key)}")
         if key not in names:
             close = closest(str(key), names)
             hint = f"did you mean {close!r}?" if close else f"allowed: {', '.join(names)}"

@@ -151,7 +151,7 @@ def _claims(evaluation: Mapping[str, Any] | None) -> str:
         + "".join(f"{': ' if k == 0 else ', '}{_esc(t)} {'yes' if v else 'no'}"
                   for k, (t, v) in enumerate(g["tracks"].items()))
         + f" &mdash; {_mark(g)}{_noise(g)}",
-        "The generalist drives laps on tracks it never saw"
+        "The generalist drives laps on the held-out tracks, which it never trained on"
         + "".join(f"{': ' if k == 0 else ', '}{_esc(t)} {fixed(v, 2)} laps (a full lap in "
                   f"{100 * laps.get('completed', {}).get(t, 0.0):.0f}% of the starts)"
                   for k, (t, v) in enumerate(laps["laps"].items()))
@@ -333,7 +333,7 @@ def _curves(folder: Path, plots: Path) -> str:
         path = _specialists_plot(data, plots / "specialists-fitness.png")
         parts.append(f"<figure>{_img(path, 'specialist fitness')}<figcaption>Specialists and "
                      "from-scratch controls: best laps per generation on their own track, the "
-                     "mean over the runs (one a training track) and, shaded, the range from the "
+                     "mean over the runs (one per training track) and, shaded, the range from the "
                      "lowest run to the highest."
                      "</figcaption></figure>")
     return "".join(parts)

@@ -177,6 +177,24 @@ def test_an_unknown_option_is_said_by_its_command(
     assert err == f"racearena {command}: error: unrecognized arguments: {extra} (see --help)\n"
 
 
+@pytest.mark.parametrize("argv", [["tournament", "--quick", "--out", ""],
+                                  ["tournament", "--resume", ""],
+                                  ["evolve", "--out", "", "--generations", "1"],
+                                  ["bench", "--quick", "--out", ""],
+                                  ["race", "--track", "oval", "--record", ""],
+                                  ["replay", ""]])
+def test_an_empty_path_is_refused_not_taken_as_the_current_folder(
+        argv: list[str], capsys: pytest.CaptureFixture[str], tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    option = argv[argv.index("") - 1] if argv[argv.index("") - 1].startswith("--") else "REPLAY"
+    assert err == (f"racearena {argv[0]}: error: argument {option}: an empty path; name a "
+                   "file or folder (see --help)\n")
+    assert not any(tmp_path.iterdir())
+
+
 @pytest.mark.parametrize("name", ["a\x00b.json", "a\nb.json", "a\x1b[2Jb.json"])
 def test_an_error_shows_control_characters_of_a_name_escaped(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str

@@ -86,7 +86,10 @@ def test_an_empty_file_is_the_default_and_ints_are_numbers():
          "t.yaml: Generalist: unknown key; did you mean 'generalist'?"),
         ("races: {grids: [foo]}",
          "t.yaml: races.grids[0]: must be one of qualifying, reversed, rotate, got 'foo'"),
-        ("driver: {hidden: x}", "t.yaml: driver.hidden: must be int, got 'x'"),
+        ("driver: {hidden: x}", 't.yaml: driver.hidden: expected a whole number, got the text "x"'),
+        ("driver: {sigma: true}", "t.yaml: driver.sigma: expected a number, got true (a boolean)"),
+        ("null: 3", "t.yaml: keys must be text, got nothing (null)"),
+        ("races: {1: 3}", "t.yaml: races: keys must be text, got the number 1"),
         ("driver: {hidden: -3}", "t.yaml: driver.hidden: must lie in 1..1000, got -3"),
         ("driver: {max_reach: 0}", "t.yaml: driver.max_reach: must be a finite number > 0"),
         ("generalist: {population: 3}", "t.yaml: generalist.finalists: must be at most the "

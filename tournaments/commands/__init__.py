@@ -6,6 +6,7 @@ to continue a run that Ctrl-C stops."""
 
 from __future__ import annotations
 
+import argparse
 import math
 import shlex
 import sys
@@ -13,6 +14,14 @@ from pathlib import Path
 from typing import Any
 
 from tournaments.errors import UserError
+
+
+def path_arg(text: str) -> Path:
+    """A path given on the command line (argparse's ``type``): an empty one is refused, where
+    ``Path("")`` would mean the current folder."""
+    if not text:
+        raise argparse.ArgumentTypeError("an empty path; name a file or folder")
+    return Path(text)
 
 
 def check_range(command: str, option: str, value: float | None, low: float,

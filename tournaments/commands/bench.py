@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import note_first_run
+from tournaments.commands import note_first_run, path_arg
 from tournaments.commands.race import check_writable
 from tournaments.errors import UserError
 from tracks.atomic import write_text_atomic
@@ -28,7 +28,8 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--quick", action="store_true", help="tiny sizes (checks the code paths)")
-    p.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON object to FILE")
+    p.add_argument("--out", type=path_arg, metavar="FILE",
+                   help="also write the JSON object to FILE")
     p.add_argument("--profile", action="store_true",
                    help="add cProfile tables of the time trials at 300 and 10,000 cars and of "
                    "the environment")

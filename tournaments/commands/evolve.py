@@ -14,6 +14,7 @@ from tournaments.commands import (
     check_range,
     check_resume_out,
     note_first_run,
+    path_arg,
     quoted,
     resumable,
     shown,
@@ -67,15 +68,15 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--start",
-        type=Path,
+        type=path_arg,
         metavar="DRIVER.json",
         help="start from a saved driver: its kind, options and genome (the whole first "
         "generation of the paper's algorithm, the first mean of CMA-ES)",
     )
-    p.add_argument("--out", type=Path, help="the run's folder")
+    p.add_argument("--out", type=path_arg, help="the run's folder")
     p.add_argument(
         "--resume",
-        type=Path,
+        type=path_arg,
         metavar="DIR",
         help="continue the interrupted run in DIR (--generations may extend it)",
     )

@@ -15,6 +15,7 @@ from tournaments.commands import (
     check_picture,
     check_range,
     note_first_run,
+    path_arg,
     shown,
     track_warnings,
 )
@@ -63,9 +64,9 @@ def register(subparsers: Any) -> None:
                         "as evolved with --scoring paper")
     p.add_argument("--seed", type=int, default=0, help="seed of random starts (default 0)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
-    p.add_argument("--record", type=Path, metavar="REPLAY",
+    p.add_argument("--record", type=path_arg, metavar="REPLAY",
                    help="write a replay file (.npz) of the race")
-    p.add_argument("--gif", type=Path, metavar="OUT",
+    p.add_argument("--gif", type=path_arg, metavar="OUT",
                    help="write an animation of the race (.gif; .html, a page that plays it; "
                         ".mp4 with imageio-ffmpeg)")
     p.add_argument("--gif-every", type=int, metavar="K",

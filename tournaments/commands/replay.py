@@ -4,10 +4,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
-from tournaments.commands import check_picture, check_range
+from tournaments.commands import check_picture, check_range, path_arg
 from tournaments.commands.race import (
     ANIMATION_SUFFIXES,
     DEFAULT_EVERY,
@@ -33,8 +32,8 @@ def register(subparsers: Any) -> None:
         ".html (a page with play, pause, a step slider and speeds) or .mp4 (with "
         "imageio-ffmpeg). Without --out, print what the file holds.",
     )
-    p.add_argument("replay", type=Path, metavar="REPLAY", help="the replay file (.npz)")
-    p.add_argument("--out", type=Path, metavar="OUT", help="the animation or page to write")
+    p.add_argument("replay", type=path_arg, metavar="REPLAY", help="the replay file (.npz)")
+    p.add_argument("--out", type=path_arg, metavar="OUT", help="the animation or page to write")
     p.add_argument("--every", type=int, metavar="K",
                    help=f"draw every K-th step (default {DEFAULT_EVERY}; with --out only)")
     p.add_argument("--scale", type=float, metavar="S",

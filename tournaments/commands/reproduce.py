@@ -14,6 +14,7 @@ from tournaments.commands import (
     check_resume_out,
     failed_path,
     note_first_run,
+    path_arg,
     quoted,
     resumable,
 )
@@ -75,8 +76,9 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--jobs", type=int, default=1, help="runs at a time in worker processes (default 1)"
     )
-    p.add_argument("--out", type=Path, help="the output folder (required but with --resume DIR)")
-    p.add_argument("--resume", nargs="?", type=Path, const=True, metavar="DIR",
+    p.add_argument("--out", type=path_arg,
+                   help="the output folder (required but with --resume DIR)")
+    p.add_argument("--resume", nargs="?", type=path_arg, const=True, metavar="DIR",
                    help="continue the reproduction in --out, or in DIR as evolve's and "
                    "tournament's --resume DIR, with the options it was started with (more "
                    "--generations extends its runs; --jobs may change)")

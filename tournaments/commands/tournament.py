@@ -14,6 +14,7 @@ from tournaments.commands import (
     check_range,
     check_resume_out,
     failed_path,
+    path_arg,
     quoted,
     resumable,
 )
@@ -33,10 +34,10 @@ def register(subparsers: Any) -> None:
         "baseline, ratings and a self-contained report.html, all in --out DIR. Without "
         "CONFIG, the bundled default tournament.",
     )
-    p.add_argument("config", nargs="?", type=Path, metavar="CONFIG.yaml",
+    p.add_argument("config", nargs="?", type=path_arg, metavar="CONFIG.yaml",
                    help="the tournament file (default: the bundled default)")
-    p.add_argument("--out", type=Path, metavar="DIR", help="the tournament's folder")
-    p.add_argument("--resume", type=Path, metavar="DIR",
+    p.add_argument("--out", type=path_arg, metavar="DIR", help="the tournament's folder")
+    p.add_argument("--resume", type=path_arg, metavar="DIR",
                    help="continue the interrupted tournament in DIR")
     p.add_argument("--quick", action="store_true",
                    help="the same tournament on a small budget (seconds)")

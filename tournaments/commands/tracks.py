@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from tournaments.commands import check_picture
+from tournaments.commands import check_picture, path_arg
 from tournaments.errors import UserError
 from tracks.atomic import write_text_atomic
 from tracks.schema import printable
@@ -44,7 +44,7 @@ def register(subparsers: Any) -> None:
 
     p = sub.add_parser("render", help="draw a track as a picture (PNG)")
     p.add_argument("track", nargs="?", metavar="NAME|FILE", help="a bundled name or a track file")
-    p.add_argument("--out", type=Path, help="the picture to write (e.g. track.png)")
+    p.add_argument("--out", type=path_arg, help="the picture to write (e.g. track.png)")
     p.add_argument("--all", metavar="DIR", help="draw every bundled track into DIR")
     p.add_argument("--scale", type=float, default=DEFAULT_SCALE,
                    help=f"pixels per track unit, up to 8 (default {DEFAULT_SCALE:g})")
@@ -52,7 +52,7 @@ def register(subparsers: Any) -> None:
 
     p = sub.add_parser("generate", help="write a procedural track file")
     p.add_argument("--seed", type=int, required=True, help="non-negative integer seed")
-    p.add_argument("--out", type=Path,
+    p.add_argument("--out", type=path_arg,
                    help="the track file to write, .yaml or .yml (default: print it)")
     p.add_argument(
         "--size",
