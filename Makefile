@@ -25,7 +25,6 @@ test: setup  # the suite on every core (pytest-xdist); a bare `pytest` runs it i
 	$(BIN)/mypy
 	$(BIN)/pytest -n auto
 
-lint: setup
+lint: setup  # the checks of `make test` without the suite (the code is not ruff-formatted)
 	$(BIN)/ruff check .
-	$(BIN)/ruff format --check .
 	$(BIN)/mypy

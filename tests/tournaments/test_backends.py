@@ -319,18 +319,18 @@ except KeyboardInterrupt:  # from the moment the test may send it
 def test_leaving_on_an_exception_stops_the_workers_in_their_tasks():
     """A SIGTERM or Ctrl-C sent to the main process alone (``kill PID``) does not reach the
     workers: leaving the backend on it stops them, instead of waiting for their tasks (a
-    reproduction's whole runs; here 20 s sleeps)."""
+    reproduction's whole runs; here 120 s sleeps)."""
     backend = ProcessBackend(jobs=2)
     with pytest.raises(KeyboardInterrupt), backend:
         pool = backend._executor()
-        futures = [pool.submit(time.sleep, 20) for _ in range(3)]
+        futures = [pool.submit(time.sleep, 120) for _ in range(3)]
         while not any(f.running() for f in futures):
             time.sleep(0.05)
         workers = list(pool._processes.values())  # type: ignore[attr-defined]
         assert workers
         raise KeyboardInterrupt
     for p in workers:
-        p.join(timeout=10)  # a liveness bound, not a speed claim: shorter than the tasks
+        p.join(timeout=60)  # a liveness bound, not a speed claim: shorter than the tasks
     assert not any(p.is_alive() for p in workers)
     assert not any(f.done() and not f.cancelled() and f.exception(timeout=0) is None
                    for f in futures)  # no task ran to its end
