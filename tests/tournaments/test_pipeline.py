@@ -634,6 +634,23 @@ def test_a_finished_run_whose_counted_files_are_lost_names_them(
     assert err.startswith(f"{out / lost}: missing, though drivers/{driver}.json is there")
 
 
+def test_a_resumed_evaluation_counts_every_driver_in_its_bar(
+    finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+):
+    """As the races' bar does: a resume that evaluates one driver of N shows N of N at the
+    end, not 1 of 1."""
+    out = tmp_path / "copy"
+    shutil.copytree(finished, out)
+    for name in ("evaluation.json", "standings.json", "summary.json", "report.html"):
+        (out / name).unlink()
+    evaluated = sorted((out / "evaluation").iterdir())
+    evaluated[0].unlink()
+    code, _, err = _cli(["tournament", "--resume", str(out)], capsys)
+    assert code == 0, err
+    bars = [line for line in err.splitlines() if line.startswith("evaluation [")]
+    assert bars and bars[-1].split()[2] == f"{len(evaluated)}/{len(evaluated)}", bars
+
+
 def test_lost_replays_are_raced_again_on_resume(finished: Path, tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]):
     """A replay lost from a finished tournament is recorded again by a resume (the same seed

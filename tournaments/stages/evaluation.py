@@ -86,13 +86,17 @@ def evaluation_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
     if ts.fixed_starts:
         log(f"evaluation: {fixed_starts_note(ts.fixed_starts)}")
     checkpoints = np.array([ts.checkpoints[t] for t in ts.names], dtype=np.float64)
-    bar = log.bar(len(todo), "evaluation") if todo else None
+    # The bar counts every driver, those a resumed tournament evaluated before among them.
+    bar = log.bar(len(names), "evaluation") if todo else None
+    earlier = len(names) - len(todo)
+    if bar is not None and earlier:
+        bar.update(earlier)
     done = 0  # drivers saved
     try:
         for part in _rounds(groups, max(1, int(backend.workers))):
             def tick(batches: int, of: int, before: int = done, part: range = part) -> None:
                 if bar is not None:  # drivers done, as far as the round's batches tell
-                    bar.update(before + len(part) * batches // of)
+                    bar.update(earlier + before + len(part) * batches // of)
 
             for fit in evaluate_groups(backend, [groups[i] for i in part], on_task=tick):
                 per_trial = fit.per_trial[0] / checkpoints
