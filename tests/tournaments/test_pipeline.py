@@ -799,6 +799,11 @@ def test_quick_without_config_on_resume_says_it_means_the_default(
         "this tournament's CONFIG again with --quick to resume it, or resume without CONFIG "
         "and --quick")
     code, _, err = _cli(["tournament", str(tmp_path / "t.yaml"), "--resume", str(out),
+                         "--quiet"], capsys)  # the CONFIG without the --quick it was made with
+    assert code == 2 and err.count("\n") == 1, err
+    assert err.rstrip().endswith("; the tournament was made from CONFIG with --quick: add "
+                                 "--quick, or resume without CONFIG")
+    code, _, err = _cli(["tournament", str(tmp_path / "t.yaml"), "--resume", str(out),
                          "--quick", "--quiet", "--stop-after", "generalist"], capsys)
     assert code == 0, err
 
