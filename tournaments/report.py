@@ -275,7 +275,8 @@ def _generalist_plot(history: np.ndarray, path: Path) -> Path:
             row = row + 1 if g - last < 0.04 * span else 0
             last = g
             ax.text(g, 1.0 - 0.07 * (row % 8), f" {int(now)}", va="top", fontsize=7,
-                    color="#555", transform=ax.get_xaxis_transform())
+                    color="#555", transform=ax.get_xaxis_transform(), zorder=3,
+                    bbox={"facecolor": "white", "edgecolor": "none", "pad": 0.3})  # over lines
     ax.set_xlabel("generation")
     ax.set_ylabel("laps (mean over tracks in use)")
     ax.set_title("generalist; dashed: a track added (tracks in use)", fontsize=9)
