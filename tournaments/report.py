@@ -312,19 +312,16 @@ def _curves(folder: Path, plots: Path) -> str:
     """Fitness curves: the generalist's run, and the specialists against the controls."""
     parts = []
     gen = _history(folder / "generalist" / "history.csv")
-    if gen.shape[0]:
-        path = _generalist_plot(gen, plots / "generalist-fitness.png")
-        parts.append(f"<figure>{_img(path, 'generalist fitness')}<figcaption>Generalist: "
-                     "fitness is the mean laps over the training tracks in use.</figcaption>"
-                     "</figure>")
+    path = _generalist_plot(gen, plots / "generalist-fitness.png")
+    parts.append(f"<figure>{_img(path, 'generalist fitness')}<figcaption>Generalist: "
+                 "fitness is the mean laps over the training tracks in use.</figcaption>"
+                 "</figure>")
     curves: dict[str, list[np.ndarray]] = {"specialist": [], "from scratch": []}
     spec_dir = folder / "specialists"
     if spec_dir.is_dir():
         for sub in sorted(spec_dir.iterdir()):
-            h = _history(sub / "history.csv")
-            if h.shape[0]:
-                key = "specialist" if sub.name.startswith("specialist-") else "from scratch"
-                curves[key].append(h[:, 2])
+            key = "specialist" if sub.name.startswith("specialist-") else "from scratch"
+            curves[key].append(_history(sub / "history.csv")[:, 2])
     data = {}
     for k, v in curves.items():
         if v:
