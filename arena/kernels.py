@@ -305,6 +305,21 @@ def accelerate_kernel(k, vx, vy, heading, omega, drive, steer, out):
 
 
 @numba.njit(cache=True)
+def state_problem(car_n_cp, next_checkpoint, x, y, vx, vy, heading, omega):
+    """The first car whose state the kernels cannot read, and why: ``(i, 1)`` a dynamics
+    value that is not finite, ``(i, 2)`` a next checkpoint outside ``0..car_n_cp[i] - 1``;
+    ``(-1, 0)`` for none. All (N,)."""
+    for i in range(x.shape[0]):
+        if not (math.isfinite(x[i]) and math.isfinite(y[i]) and math.isfinite(vx[i])
+                and math.isfinite(vy[i]) and math.isfinite(heading[i])
+                and math.isfinite(omega[i])):
+            return i, 1
+        if next_checkpoint[i] < 0 or next_checkpoint[i] >= car_n_cp[i]:
+            return i, 2
+    return -1, 0
+
+
+@numba.njit(cache=True)
 def sdf_nearest_point(sdf, base, inv, h, w, x, y):
     """Signed distance of the padded-grid cell containing (x, y) (no interpolation)."""
     ix = grid_index(x * inv + SDF_PAD, w - 1)

@@ -36,7 +36,7 @@ from arena.kernels import (
 )
 from arena.sensors import check_sensors, sensor_args
 from arena.sim import state_from_rows, step_args
-from arena.state import CarState, World
+from arena.state import CarState, World, check_state
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -326,8 +326,10 @@ def trial_args(
         the step number), in the kernels' order.
 
     Raises:
-        ValueError: bad shapes, rows or steps.
+        ValueError: bad shapes, rows or steps; a state the world cannot drive
+            (:func:`arena.state.check_state`).
     """
+    check_state(world, state)
     n = state.n_cars
     if steps < 0:
         raise ValueError(f"drive: steps must be >= 0, got {steps}")

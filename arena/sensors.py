@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from arena import kernels
-from arena.state import CarState, World, assemble
+from arena.state import CarState, World, assemble, check_state
 
 FloatArray = NDArray[np.float64]
 
@@ -152,6 +152,7 @@ def observe(
             the forward half-plane or has a reach that is not a finite number >= 0
             (:func:`check_sensors`).
     """
+    check_state(world, state)
     angles = np.ascontiguousarray(wall_angles, dtype=np.float64)
     reaches = np.ascontiguousarray(wall_reaches, dtype=np.float64)
     n = state.n_cars

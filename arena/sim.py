@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from arena import contacts, dynamics, kernels, render, scoring, walls
-from arena.state import CarState, World, array_fields, state_of
+from arena.state import CarState, World, array_fields, check_state, state_of
 
 StartMode = Literal["fixed", "random"]
 
@@ -258,8 +258,10 @@ def step(world: World, state: CarState, actions: NDArray[np.generic]) -> CarStat
         The cars after the step (a new state).
 
     Raises:
-        ValueError: actions of the wrong shape or out of range.
+        ValueError: actions of the wrong shape or out of range; a state the world cannot step
+            (:func:`arena.state.check_state`).
     """
+    check_state(world, state)
     n = state.n_cars
     a = np.asarray(actions)
     if a.shape[:1] != (n,):

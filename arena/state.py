@@ -20,7 +20,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from arena.kernels import SDF_PAD
+from arena.kernels import SDF_PAD, state_problem
 from arena.params import SimParams
 from tracks.compiled import CompiledTrack
 
@@ -81,6 +81,20 @@ class CarState:
     step: int = 0
     """Steps since reset."""
 
+    def __post_init__(self) -> None:
+        """Every array field holds one value a car, of one count N (a state made by hand,
+        :meth:`replace` or :meth:`select`; the core's own steps are built consistent,
+        :func:`state_of`): the kernels read N values of each.
+
+        Raises:
+            ValueError: a field of another shape, naming it.
+        """
+        n = np.shape(self.x)
+        for name in array_fields():
+            shape = np.shape(getattr(self, name))
+            if len(shape) != 1 or shape != n:
+                raise ValueError(f"state.{name}: expected shape {n} as state.x, got {shape}")
+
     @property
     def n_cars(self) -> int:
         """Number of cars N."""
@@ -96,6 +110,33 @@ class CarState:
         return replace(self, **changes)
 
 
+def check_state(world: World, state: CarState) -> None:
+    """Refuse a state the world's kernels cannot read: another number of cars, a dynamics
+    value that is not a finite number (the kernels would spread it), or a next checkpoint
+    its car's track does not have (the kernels would read outside its aim points). Cheap:
+    one compiled pass over the cars (:func:`arena.kernels.state_problem`), about a
+    microsecond for a few cars.
+
+    Raises:
+        ValueError: naming the field and the car.
+    """
+    if state.x.shape[0] != world.track_id.shape[0]:
+        raise ValueError(f"state: {state.n_cars} cars, but the world has {world.n_cars} "
+                         "(a state of another world?)")
+    car, problem = state_problem(world.car_n_checkpoints, state.next_checkpoint, state.x,
+                                 state.y, state.vx, state.vy, state.heading, state.omega)
+    if problem == 1:
+        fields = ("x", "y", "vx", "vy", "heading", "omega")
+        bad = next(f for f in fields if not np.isfinite(getattr(state, f)[car]))
+        raise ValueError(f"state.{bad}[{car}]: {getattr(state, bad)[car]} is not a finite "
+                         "number")
+    if problem == 2:
+        track = world.tracks[int(world.track_id[car])]
+        raise ValueError(f"state.next_checkpoint[{car}]: {int(state.next_checkpoint[car])} is "
+                         f"not a checkpoint of track {track.name!r} (0.."
+                         f"{int(world.car_n_checkpoints[car]) - 1})")
+
+
 def array_fields() -> tuple[str, ...]:
     """Names of the (N,) array fields of :class:`CarState`, in declaration order."""
     return tuple(f.name for f in fields(CarState) if f.name != "step")
@@ -107,9 +148,9 @@ def assemble(cls: type[T], names: Sequence[str], values: Iterable[Any]) -> T:
 
     A frozen dataclass's ``__init__`` sets its fields one ``object.__setattr__`` at a time:
     for a :class:`CarState` about 6 us, a twentieth of an environment step of 4 cars, which
-    makes one every step. This fills the instance's dictionary at once; it is for classes
-    without ``__post_init__`` or slots, where nothing else is skipped. Unchecked: the caller
-    passes every field.
+    makes one every step. This fills the instance's dictionary at once, without the class's
+    ``__post_init__`` (its checks), for values the caller built consistent; not for classes
+    with slots. Unchecked: the caller passes every field.
     """
     instance = object.__new__(cls)
     instance.__dict__.update(zip(names, values, strict=True))
@@ -266,6 +307,15 @@ def make_world(
         raise ValueError(f"track_id, race_id: must have shape ({n},)")
     if n and (tid.min() < 0 or tid.max() >= len(track_tuple)):
         raise ValueError(f"track_id: must be in 0..{len(track_tuple) - 1}")
+    if n:  # the cars of a race share its track: two tracks share no space
+        order = np.lexsort((tid, rid))
+        split = (rid[order][1:] == rid[order][:-1]) & (tid[order][1:] != tid[order][:-1])
+        if split.any():
+            k = int(np.flatnonzero(split)[0])
+            race, a, b = rid[order][k], tid[order][k], tid[order][k + 1]
+            raise ValueError(f"race_id, track_id: race {race} has cars on track {a} "
+                             f"({track_tuple[a].name!r}) and on track {b} "
+                             f"({track_tuple[b].name!r}); a race is on one track")
     lap_arr = np.broadcast_to(np.asarray(laps, np.int64), (n,)).copy()
     if np.any(lap_arr < 0):
         raise ValueError("laps: must not be negative")

@@ -128,8 +128,9 @@ def test_races_and_oversized_drivers_are_refused(monkeypatch):
 def test_an_empty_trial_launches_nothing(monkeypatch):
     monkeypatch.setattr(gpu, "available", lambda: True)
     monkeypatch.setattr(gpu, "launch", None)  # a launch would fail
-    world, state, program, _, angles, reaches = _trial("sensor", "paper")
-    empty = state.select(np.zeros(0, np.int64))
+    _, _, program, _, angles, reaches = _trial("sensor", "paper")
+    world = make_world([tracks.load("classic").compiled], track_id=np.zeros(0, np.int64))
+    empty = reset(world, np.random.default_rng(0))
     out = gpu.drive(world, empty, program, np.zeros(0, np.int64), angles[:0], reaches[:0], 9)
     assert out.n_cars == 0 and out.step == 9
 

@@ -115,12 +115,13 @@ def test_step_is_pure(classic):
 
 def test_states_and_observations_are_built_as_their_dataclasses_build_them(classic):
     """A step's state and its observation, made without the dataclasses' ``__init__``, are
-    what the constructors make: every field set, still frozen, and nothing skipped."""
+    what the constructors make: every field set, still frozen, and nothing skipped but the
+    state's check of its fields' shapes (its ``__post_init__`` changes nothing)."""
     world = make_world(classic, n_cars=3)
     new = step(world, reset(world, np.random.default_rng(0)), np.array([7, 8, 6]))
     seen = observe(world, new, np.zeros((3, 2)), np.full((3, 2), 50.0), 2)
     for made, cls in ((new, CarState), (seen, Observation)):
-        assert not hasattr(cls, "__post_init__") and not hasattr(cls, "__slots__")
+        assert not hasattr(cls, "__slots__")
         values = {f.name: getattr(made, f.name) for f in dataclasses.fields(cls)}
         assert vars(made) == vars(cls(**values))  # the same fields, the same objects
         with pytest.raises(dataclasses.FrozenInstanceError):
