@@ -284,7 +284,8 @@ def make_world(
     """Build a world: stack the tracks' arrays and precompute every car's offsets and pairs.
 
     Args:
-        tracks: one compiled track or a sequence of them (indexed by ``track_id``).
+        tracks: one compiled track or a sequence of them (indexed by ``track_id``); a loaded
+            :class:`tracks.Track` stands for its ``compiled``.
         n_cars: N; may be left out when ``track_id`` or ``race_id`` is given.
         track_id: (N,) track of each car; default all 0.
         race_id: (N,) race of each car; default: every car in a race of its own (time trial).
@@ -296,9 +297,12 @@ def make_world(
     """
     from arena.walls import wall_corners
 
-    track_tuple = (tracks,) if isinstance(tracks, CompiledTrack) else tuple(tracks)
+    track_tuple = _compiled_tracks(tracks)
     if not track_tuple:
         raise ValueError("tracks: at least one track is needed")
+    if not isinstance(params if params is not None else SimParams(), SimParams):
+        raise ValueError(f"params: a SimParams (SimParams(car=CarParams(...)) for a car's "
+                         f"parameters), got {type(params).__name__}")
     params = params if params is not None else SimParams()
     n = _count(n_cars, track_id, race_id)
     tid = np.zeros(n, np.int64) if track_id is None else np.asarray(track_id, np.int64)
@@ -436,6 +440,22 @@ def _pad_sdf(track: CompiledTrack, shape: tuple[int, ...]) -> FloatArray:
     jc, ic = np.clip(j, 0, w - 1), np.clip(i, 0, h - 1)
     dist = np.hypot((i - ic)[:, None], (j - jc)[None, :]) * track.cell
     return track.sdf.astype(np.float64)[np.ix_(ic, jc)] - dist
+
+
+def _compiled_tracks(tracks: Any) -> tuple[CompiledTrack, ...]:
+    """``make_world``'s tracks as compiled tracks: a loaded ``tracks.Track`` stands for its
+    ``compiled``; anything else is refused by name."""
+    one = isinstance(tracks, CompiledTrack) or hasattr(tracks, "compiled")
+    given = (tracks,) if one or isinstance(tracks, str) else tuple(tracks)
+    out = []
+    for k, t in enumerate(given):
+        t = getattr(t, "compiled", t)
+        if not isinstance(t, CompiledTrack):
+            where = "tracks" if len(given) == 1 else f"tracks[{k}]"
+            raise ValueError(f"{where}: a track (tracks.load(name), or its .compiled), got "
+                             f"{type(t).__name__} {t!r:.40}")
+        out.append(t)
+    return tuple(out)
 
 
 def _count(n_cars: int | None, *ids: Any) -> int:

@@ -84,3 +84,22 @@ def test_a_race_is_on_one_track():
         make_world(pair, track_id=[0, 1], race_id=[0, 0], params=SimParams(collisions=True))
     w = make_world(pair, track_id=[0, 1, 1], race_id=[0, 1, 1], params=SimParams(collisions=True))
     assert w.pairs.tolist() == [[1, 2]]
+
+
+def test_a_loaded_track_stands_for_its_compiled_one_and_other_things_are_named():
+    classic = tracks.load("classic")
+    loaded = make_world([classic, tracks.load("oval")], track_id=[0, 1, 1])
+    compiled = make_world([classic.compiled, tracks.load("oval").compiled], track_id=[0, 1, 1])
+    assert [t.name for t in loaded.tracks] == ["classic", "oval"]
+    a = reset(loaded, np.random.default_rng(1), start="random")
+    b = reset(compiled, np.random.default_rng(1), start="random")
+    assert _step(loaded, a).x.tolist() == _step(compiled, b).x.tolist()
+    with pytest.raises(ValueError, match=r"^tracks: a track \(tracks\.load\(name\), or its "
+                                         r"\.compiled\), got str 'classic'$"):
+        make_world("classic", 2)
+    with pytest.raises(ValueError, match=r"^tracks\[1\]: a track .*got str 'oval'$"):
+        make_world([classic, "oval"], track_id=[0, 1])
+    from arena.params import CarParams
+
+    with pytest.raises(ValueError, match=r"^params: a SimParams .*got CarParams$"):
+        make_world(classic, 2, params=CarParams())  # type: ignore[arg-type]
