@@ -120,7 +120,7 @@ def check_state(world: World, state: CarState) -> None:
     Raises:
         ValueError: naming the field and the car.
     """
-    if state.x.shape[0] != world.track_id.shape[0]:
+    if len(state.x) != len(world.track_id):
         raise ValueError(f"state: {state.n_cars} cars, but the world has {world.n_cars} "
                          "(a state of another world?)")
     car, problem = state_problem(world.car_n_checkpoints, state.next_checkpoint, state.x,
@@ -300,10 +300,10 @@ def make_world(
     track_tuple = _compiled_tracks(tracks)
     if not track_tuple:
         raise ValueError("tracks: at least one track is needed")
-    if not isinstance(params if params is not None else SimParams(), SimParams):
+    params = params if params is not None else SimParams()
+    if not isinstance(params, SimParams):
         raise ValueError(f"params: a SimParams (SimParams(car=CarParams(...)) for a car's "
                          f"parameters), got {type(params).__name__}")
-    params = params if params is not None else SimParams()
     n = _count(n_cars, track_id, race_id)
     tid = np.zeros(n, np.int64) if track_id is None else np.asarray(track_id, np.int64)
     rid = np.arange(n, dtype=np.int64) if race_id is None else np.asarray(race_id, np.int64)
