@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
@@ -199,7 +200,7 @@ def _time_trial_world(
 def evaluate(
     controller: Controller,
     genomes: Genomes,
-    tracks: Sequence[tracks_lib.Track],
+    tracks: Sequence[tracks_lib.Track | str | os.PathLike[str]],
     *,
     trials: int = 1,
     start: StartRegime = "fixed",
@@ -213,7 +214,8 @@ def evaluate(
     Args:
         controller: the kind of every individual.
         genomes: (n, G) the population.
-        tracks: the T tracks every individual drives on.
+        tracks: the T tracks every individual drives on (a bundled name or a track file's
+            path stands for its loaded track).
         trials: K starts per individual and track (the paper: 1 fixed, 3 random).
         start: ``"fixed"``: the track's pole slot; ``"random"``: the pole slot moved within the
             track's ``randomize`` ranges, the same K poses for every individual.
@@ -232,6 +234,7 @@ def evaluate(
     Raises:
         ValueError: bad shapes or options.
     """
+    tracks = _loaded_tracks(tracks)
     if not tracks:
         raise ValueError("at least one track is needed")
     if scoring is None:
@@ -261,6 +264,27 @@ def evaluate(
         per_trial=progress,
         car_steps=int(world.n_cars * steps),
     )
+
+
+def _loaded_tracks(tracks: Any) -> list[tracks_lib.Track]:
+    """``evaluate``'s tracks, a bundled name or a track file's path standing for its loaded
+    track (:func:`tracks.load`); anything else is refused by name.
+
+    Raises:
+        ValueError: a single name where a list belongs, or neither a track nor a name.
+    """
+    if isinstance(tracks, (str, os.PathLike)):
+        raise ValueError(f"tracks: a list of tracks or names, got the single {tracks!r}; "
+                         f"give [{str(tracks)!r}]")
+    out = []
+    for k, t in enumerate(tracks):
+        if isinstance(t, (str, os.PathLike)):
+            t = tracks_lib.load(t if isinstance(t, str) else os.fspath(t))
+        elif not isinstance(t, tracks_lib.Track):
+            raise ValueError(f"tracks[{k}]: a track (tracks.load(name)) or its name, got "
+                             f"{type(t).__name__}")
+        out.append(t)
+    return out
 
 
 def trace(

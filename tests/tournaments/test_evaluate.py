@@ -11,6 +11,7 @@ import tracks
 from agents import make_controller
 from agents.base import Controller
 from arena import make_world, observe, reset, step
+from tournaments.bench import bench_genomes
 from tournaments.evaluate import (
     EvalTask,
     SerialEvaluator,
@@ -216,3 +217,21 @@ def test_scoring_defaults_to_paper_on_classic_alone_and_gates_elsewhere(track, s
                     steps=120)
     np.testing.assert_array_equal(run_task(task).fitness,
                                   run_task(dataclasses.replace(task, scoring=scoring)).fitness)
+
+
+def test_tracks_may_be_given_by_name_and_anything_else_is_named() -> None:
+    controller = make_controller("sensor")
+    genomes = bench_genomes(controller, 4, np.random.default_rng(0))
+    by_name = evaluate(controller, genomes, ["classic", "oval"], trials=2, start="random",
+                       steps=120, rng=np.random.default_rng(3))
+    loaded = evaluate(controller, genomes, [tracks.load("classic"), tracks.load("oval")],
+                      trials=2, start="random", steps=120, rng=np.random.default_rng(3))
+    assert by_name.per_trial.tolist() == loaded.per_trial.tolist()
+    assert by_name.fitness.max() > 0  # drivers that drive: the comparison means something
+    with pytest.raises(ValueError, match=r"^tracks: a list of tracks or names, got the single "
+                                         r"'classic'; give \['classic'\]$"):
+        evaluate(controller, genomes, "classic", rng=np.random.default_rng(0))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^tracks\[1\]: a track \(tracks\.load\(name\)\) or "
+                                         r"its name, got CompiledTrack$"):
+        evaluate(controller, genomes, [tracks.load("classic"), tracks.load("oval").compiled],
+                 rng=np.random.default_rng(0))  # type: ignore[list-item]
