@@ -188,6 +188,9 @@ def reset(
             )
         base = base.copy()
     if start == "random":
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng: a numpy Generator (np.random.default_rng(seed)) for random "
+                             f"starts, got {type(rng).__name__}")
         lo = world.randomize[tid, :, 0]
         hi = world.randomize[tid, :, 1]
         base = _apart(world, base, base + (lo + rng.random((n, 3)) * (hi - lo)), lo, hi, rng)

@@ -103,3 +103,10 @@ def test_a_loaded_track_stands_for_its_compiled_one_and_other_things_are_named()
 
     with pytest.raises(ValueError, match=r"^params: a SimParams .*got CarParams$"):
         make_world(classic, 2, params=CarParams())  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("rng", [0, None])
+def test_random_starts_need_a_generator(world, rng):
+    with pytest.raises(ValueError, match=r"^rng: a numpy Generator \(np\.random\.default_rng"):
+        reset(world, rng, start="random")
+    assert reset(world, rng).n_cars == 6  # fixed starts draw nothing
