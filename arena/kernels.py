@@ -248,6 +248,21 @@ def grid_index(v, top):
     return min(max(int(v), 0), top)
 
 
+@numba.njit(cache=True)
+def state_problem(car_n_cp, next_checkpoint, x, y, vx, vy, heading, omega):
+    """The first car whose state the kernels cannot read, and why: ``(i, 1)`` a dynamics
+    value that is not finite, ``(i, 2)`` a next checkpoint outside ``0..car_n_cp[i] - 1``;
+    ``(-1, 0)`` for none. All (N,)."""
+    for i in range(x.shape[0]):
+        if not (math.isfinite(x[i]) and math.isfinite(y[i]) and math.isfinite(vx[i])
+                and math.isfinite(vy[i]) and math.isfinite(heading[i])
+                and math.isfinite(omega[i])):
+            return i, 1
+        if next_checkpoint[i] < 0 or next_checkpoint[i] >= car_n_cp[i]:
+            return i, 2
+    return -1, 0
+
+
 # --- dynamics -------------------------------------------------------------------------------
 
 
@@ -302,21 +317,6 @@ def accelerate_kernel(k, vx, vy, heading, omega, drive, steer, out):
 
 
 # --- walls ----------------------------------------------------------------------------------
-
-
-@numba.njit(cache=True)
-def state_problem(car_n_cp, next_checkpoint, x, y, vx, vy, heading, omega):
-    """The first car whose state the kernels cannot read, and why: ``(i, 1)`` a dynamics
-    value that is not finite, ``(i, 2)`` a next checkpoint outside ``0..car_n_cp[i] - 1``;
-    ``(-1, 0)`` for none. All (N,)."""
-    for i in range(x.shape[0]):
-        if not (math.isfinite(x[i]) and math.isfinite(y[i]) and math.isfinite(vx[i])
-                and math.isfinite(vy[i]) and math.isfinite(heading[i])
-                and math.isfinite(omega[i])):
-            return i, 1
-        if next_checkpoint[i] < 0 or next_checkpoint[i] >= car_n_cp[i]:
-            return i, 2
-    return -1, 0
 
 
 @numba.njit(cache=True)
@@ -412,8 +412,8 @@ def push_out_car(
     n_points = ox.shape[0]
     # Outline points against the distance field: the deepest one, and the penetration-
     # weighted centre of the points in the skin (a square hit acts through the middle). The
-    # points' cells are found in one pass of their own, which the compiler vectorises (no
-    # branch, no load), before the field is read: turning a position into a cell is most of
+    # points' cells are found in one pass of their own, with no branch and no load, which
+    # LLVM can vectorise, before the field is read: turning a position into a cell is most of
     # the cost of a point, and one point's reads do not wait on the next one's conversions.
     for p in range(n_points):
         rx = c * ox[p] - s * oy[p]
