@@ -322,8 +322,8 @@ _FIELD_NDIM = {
 
 class _CheckedFields:
     """An observation (attributes or a mapping) whose fields are checked as a driver reads
-    them: numbers, finite, and, for ``one_car``, one car with or without the car axis (seen
-    as a batch of one). The program checks a batch's shapes itself."""
+    them: numbers and, for ``one_car``, one car with or without the car axis (seen as a batch
+    of one). The program checks a batch's shapes, and that every value is finite, itself."""
 
     def __init__(self, source: Any, one_car: bool) -> None:
         self._source = source
@@ -348,8 +348,6 @@ class _CheckedFields:
                 raise ValueError(f"observation field {name!r} has shape {arr.shape}: not one car")
         if arr.dtype.kind not in "iuf":
             raise ValueError(f"observation field {name!r} holds {arr.dtype} values, not numbers")
-        if not np.isfinite(arr).all():  # a network would decode a NaN as full reverse
-            raise ValueError(f"observation field {name!r} holds a NaN or infinite value")
         if name == "step" and not (np.all(arr >= 0) and np.all(arr == np.floor(arr))):
             raise ValueError(f"observation field 'step' holds {arr.reshape(-1).tolist()[:4]}: "
                              "steps are whole numbers from 0")

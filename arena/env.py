@@ -37,7 +37,7 @@ from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 import tracks as tracks_lib
 from arena.kernels import MAX_SENSOR_ANGLE, NEUTRAL
 from arena.layout import OBSERVATION_SETS, ObservationLayout, ObservationSet
-from arena.params import CarParams, ScoringParams, SimParams
+from arena.params import CarParams, ScoringParams, SimParams, whole_number
 from arena.race_view import RENDER_FPS, RENDER_MODES, RaceView, push_trail
 from arena.render import Frame
 from arena.scoring import ranks
@@ -98,12 +98,6 @@ def started(state: CarState | None, what: str) -> CarState:
     if state is None:
         raise RuntimeError(f"{what}: call reset() first")
     return state
-
-
-def _check_count(value: Any, name: str, low: int) -> None:
-    """Raise ``ValueError`` naming ``name`` unless ``value`` is an integer >= ``low``."""
-    if type(value) is bool or not isinstance(value, int | np.integer) or value < low:
-        raise ValueError(f"{name}: must be an integer >= {low}, got {value!r}")
 
 
 def _integer(a: Any) -> Any:
@@ -264,7 +258,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
     ) -> None:
         self.track = _resolve_track(track)
         n_slots = len(self.track.start)
-        _check_count(n_cars, "n_cars", 1)
+        whole_number(n_cars, "n_cars", 1)
         if n_cars > n_slots:
             raise ValueError(f"n_cars: {n_cars} cars, but track {self.track.name!r} has only "
                              f"{n_slots} start slots")
@@ -281,9 +275,9 @@ class RacingEnv(pettingzoo.ParallelEnv):
         if scoring not in ("gates", "paper"):
             raise ValueError(f"scoring: must be 'gates' or 'paper', not {scoring!r}")
         if max_steps is not None:
-            _check_count(max_steps, "max_steps", 1)
+            whole_number(max_steps, "max_steps", 1)
         if max_cycles is not None:
-            _check_count(max_cycles, "max_cycles", 1)
+            whole_number(max_cycles, "max_cycles", 1)
             if max_steps is not None and max_steps != max_cycles:
                 raise ValueError(f"max_cycles: {int(max_cycles)}, but max_steps "
                                  f"{int(max_steps)}: they are one setting (max_cycles is "
@@ -292,8 +286,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
             max_steps = DEFAULT_MAX_STEPS
         for value, name, low in ((laps, "laps", 0), (n_opponents, "n_opponents", 0)):
             if value is not None:
-                _check_count(value, name, low)
-        _check_count(trail_length, "trail_length", 0)
+                whole_number(value, name, low)
+        whole_number(trail_length, "trail_length", 0)
         if car is not None and not isinstance(car, CarParams):
             raise ValueError(f"car: must be an arena.CarParams, got {car!r}")
         if isinstance(names, str):
@@ -486,7 +480,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
 
     @max_cycles.setter
     def max_cycles(self, value: int) -> None:
-        _check_count(value, "max_cycles", 1)
+        whole_number(value, "max_cycles", 1)
         self.max_steps = int(value)
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:

@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+import numpy as np
+
 ScoringMode = Literal["paper", "gates"]
 """``paper``: the paper's aim points and fitness (glitch included); ``gates``: progress along
 the track's reference line, measured through the drivable area."""
@@ -21,6 +23,20 @@ the track's reference line, measured through the drivable area."""
 def _require(ok: bool, name: str, reason: str) -> None:
     if not ok:
         raise ValueError(f"{name}: {reason}")
+
+
+def whole_number(value: object, name: str, low: int = 0) -> int:
+    """``value`` as an int, refused by ``name`` unless it is an integer ``>= low``.
+
+    Python and numpy integers pass; a bool, a float (even ``2.0``) or a text does not, so a
+    fractional count is never silently truncated.
+
+    Raises:
+        ValueError: ``"<name>: must be an integer >= <low>, got <value>"``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+        raise ValueError(f"{name}: must be an integer >= {low}, got {value!r}")
+    return int(value)
 
 
 @dataclass(frozen=True)

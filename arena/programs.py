@@ -34,6 +34,7 @@ from arena.kernels import (
     SOURCE_STEP,
     SOURCE_WALL,
 )
+from arena.params import whole_number
 from arena.sensors import check_sensors, sensor_args
 from arena.sim import state_from_rows, step_args
 from arena.state import CarState, World, check_state
@@ -200,11 +201,14 @@ def _individual(program: PolicyProgram, individual: NDArray[Any], n_cars: int) -
 
 
 def _observed(obs: Any, name: str, shape: tuple[int, ...]) -> FloatArray:
-    """``obs.<name>`` as float64, checked against ``shape`` (-1: any length)."""
+    """``obs.<name>`` as float64, checked against ``shape`` (-1: any length) and to be
+    finite."""
     a = np.ascontiguousarray(getattr(obs, name), dtype=np.float64)
     if a.ndim != len(shape) or any(s not in (-1, d) for s, d in zip(shape, a.shape, strict=True)):
         want = ", ".join("M" if s == -1 else str(s) for s in shape)
         raise ValueError(f"observation: {name} must be ({want}), got {a.shape}")
+    if not np.isfinite(a).all():  # the kernels would decode a NaN as an action, without a word
+        raise ValueError(f"observation: {name} holds a NaN or infinite value")
     return a
 
 
@@ -215,7 +219,8 @@ def program_actions(program: PolicyProgram, individual: NDArray[Any], obs: Any) 
     over the cars); only the fields the program needs are read.
 
     Raises:
-        ValueError: an observation field of the wrong shape, or bad rows.
+        ValueError: an observation field of the wrong shape or with a NaN or infinite value,
+            or bad rows.
     """
     speed = _observed(obs, "speed", (-1,))
     return _actions(program, _individual(program, individual, speed.shape[0]), speed, obs)
@@ -331,8 +336,7 @@ def trial_args(
     """
     check_state(world, state)
     n = state.n_cars
-    if steps < 0:
-        raise ValueError(f"drive: steps must be >= 0, got {steps}")
+    steps = whole_number(steps, "drive: steps")
     ind = _individual(program, individual, n)
     angles = kernels.frozen(wall_angles, np.float64)
     reaches = kernels.frozen(wall_reaches, np.float64)

@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from arena import kernels
+from arena.params import whole_number
 from arena.state import CarState, World, assemble, check_state
 
 FloatArray = NDArray[np.float64]
@@ -153,6 +154,7 @@ def observe(
             (:func:`check_sensors`).
     """
     check_state(world, state)
+    n_opponents = whole_number(n_opponents, "n_opponents")
     angles = np.ascontiguousarray(wall_angles, dtype=np.float64)
     reaches = np.ascontiguousarray(wall_reaches, dtype=np.float64)
     n = state.n_cars
@@ -164,7 +166,7 @@ def observe(
     block = np.empty((3, n))  # speed, forward speed, aim
     wall = np.empty((n, angles.shape[1]))
     newtonian = np.empty((n, 7))
-    opponents = np.empty((n, int(n_opponents), 3))
+    opponents = np.empty((n, n_opponents, 3))
     bad = kernels.observe_kernel(
         *sensor_args(world),
         state.x,

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 import tracks as tracks_lib
 from arena.env import RacingEnv, episode_rng, neutral_actions, started, state_rows
 from arena.layout import ObservationLayout
+from arena.params import whole_number
 from arena.race_view import RENDER_FPS, RENDER_MODES, RaceView, push_trail
 from arena.render import Frame
 from arena.scoring import ranks
@@ -96,8 +97,7 @@ class VectorRacingEnv:
                                          "car"})
         if unknown:
             raise TypeError(f"vector_env: unexpected keyword argument {unknown[0]!r}")
-        if type(n_envs) is bool or not isinstance(n_envs, int | np.integer) or n_envs < 1:
-            raise ValueError(f"n_envs: must be an integer >= 1, got {n_envs!r}")
+        whole_number(n_envs, "n_envs", 1)
         # One race of the PettingZoo env checks every argument and fixes the spaces, the
         # sensors and the rules; the vector env runs E copies of it.
         race = RacingEnv(track, n_cars, max_steps, render_mode, keep_finished_agents=True,

@@ -40,6 +40,7 @@ import tracks as tracks_lib
 from agents.base import Controller, FloatArray, Genomes, as_numpy
 from agents.registry import controller_from_options
 from arena import ScoringParams, SimParams, make_world, observe, reset, step
+from arena.params import whole_number
 from arena.programs import drive
 from arena.state import CarState, World
 
@@ -115,12 +116,10 @@ def _check_options(trials: int, start: str, steps: int, scoring: str,
                    device: str = "cpu") -> None:
     if device not in ("cpu", "cuda"):
         raise ValueError(f"device must be 'cpu' or 'cuda', not {device!r}")
-    if trials < 1:
-        raise ValueError(f"trials must be >= 1, got {trials}")
+    whole_number(trials, "trials", 1)
     if start not in ("fixed", "random"):
         raise ValueError(f"start must be 'fixed' or 'random', not {start!r}")
-    if steps < 0:
-        raise ValueError(f"steps must be >= 0, got {steps}")
+    whole_number(steps, "steps")
     if scoring not in ("paper", "gates"):
         raise ValueError(f"scoring must be 'paper' or 'gates', not {scoring!r}")
 

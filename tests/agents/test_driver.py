@@ -37,9 +37,10 @@ def test_act_takes_one_car_as_batch_scalars_or_mapping(make_obs) -> None:
     with pytest.raises(TypeError, match="not a flat vector"):
         d.act(np.zeros(6))
     one = {f: getattr(obs, f)[0] for f in obs.__dataclass_fields__}
-    for field, value, reason in (("speed", np.nan, "a NaN or infinite value"),
-                                 ("wall", [0.0, np.inf, 0.0], "a NaN or infinite value"),
-                                 ("aim", "0.1", "<U3 values, not numbers"),
+    for field, value in (("speed", np.nan), ("wall", [0.0, np.inf, 0.0])):
+        with pytest.raises(ValueError, match=f"^observation: {field} holds a NaN or infinite"):
+            d.act({**one, field: value})
+    for field, value, reason in (("aim", "0.1", "<U3 values, not numbers"),
                                  ("speed", True, "bool values, not numbers")):
         with pytest.raises(ValueError, match=f"^observation field '{field}' holds {reason}$"):
             d.act({**one, field: value})
@@ -52,7 +53,7 @@ def test_act_batch_checks_the_fields_it_reads(make_obs) -> None:
     obs = make_obs(5, seed=2)
     wall = np.array(obs.wall, dtype=np.float64)
     wall[3, 1] = np.nan
-    with pytest.raises(ValueError, match=r"^observation field 'wall' holds a NaN or infinite"):
+    with pytest.raises(ValueError, match=r"^observation: wall holds a NaN or infinite"):
         d.act_batch(dataclasses.replace(obs, wall=wall))
     fields = {f: getattr(obs, f) for f in obs.__dataclass_fields__}
     with pytest.raises(ValueError, match=r"^observation field 'speed' holds <U1 values"):
