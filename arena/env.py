@@ -102,14 +102,17 @@ def started(state: CarState | None, what: str) -> CarState:
 
 def _integer(a: Any) -> Any:
     """``a`` as a discrete action, where it is an integer as ``Discrete`` spaces take them: a
-    numpy integer or 0-d integer array (as it is), or a 0-d integer torch tensor (as an int);
-    Python ints, but not bools, pass the caller's faster test.
+    numpy integer or 0-d integer array (as it is), a subclass of int such as an ``IntEnum``
+    member or a 0-d integer torch tensor (as an int); Python ints pass the caller's faster
+    test; bools are refused.
 
     Raises:
         ValueError: ``a`` is not such an integer.
     """
     if isinstance(a, np.integer):
         return a
+    if isinstance(a, int) and not isinstance(a, bool):  # an int subclass: an IntEnum member
+        return int(a)
     if isinstance(a, np.ndarray) and a.shape == () and np.issubdtype(a.dtype, np.integer):
         return a
     torch = sys.modules.get("torch")  # a tensor means torch is imported: never import it here
@@ -162,8 +165,10 @@ def _sensor_arrays(spec: Any, n: int, where: str) -> tuple[NDArray[np.float64], 
         raise ValueError(f"{where}: must be a mapping with 'angles' and 'reaches'")
     _sensor_keys(spec, where)
     try:
-        angles = np.asarray(spec["angles"], dtype=np.float64).reshape(-1)
-        reaches = np.asarray(spec["reaches"], dtype=np.float64).reshape(-1)
+        angles = np.asarray(spec["angles"], dtype=np.float64)
+        reaches = np.asarray(spec["reaches"], dtype=np.float64)
+        if angles.ndim != 1 or reaches.ndim != 1:  # nested, or one number: not one flat list
+            raise ValueError
     except (TypeError, ValueError):
         raise ValueError(f"{where}: angles and reaches must be lists of numbers, got "
                          f"{spec['angles']!r} and {spec['reaches']!r}") from None
@@ -652,12 +657,13 @@ class RacingEnv(pettingzoo.ParallelEnv):
     def _action_array(self, actions: Mapping[str, Any]) -> NDArray[Any]:
         """(N,) int64 discrete or (N, 2) float64 continuous actions of every car.
 
-        Cars without an action, and finished cars whatever they are given, coast (neutral
-        drive, centre steering).
+        Cars without an action, and finished cars whatever they are given (``None``, as
+        PettingZoo's AEC form gives a done agent, included), coast (neutral drive, centre
+        steering).
 
         Raises:
-            ValueError: an unknown agent, an action that does not fit one car's entry, or a
-                discrete action outside 0..8.
+            ValueError: an unknown agent, an action of a car still racing that does not fit one
+                car's entry, or a discrete action outside 0..8.
         """
         if not isinstance(actions, Mapping):
             raise ValueError(f"actions: expected a dict {{agent: action}}, got "
@@ -665,10 +671,13 @@ class RacingEnv(pettingzoo.ParallelEnv):
         index = self._index
         act = self._neutral.copy()
         discrete = act.ndim == 1
+        done = self._done if self._any_done else None
         agent: Any = None
         try:
             for agent, a in actions.items():
                 i = index[agent]
+                if done is not None and done[i]:
+                    continue  # a finished car coasts whatever it is given (None included)
                 if discrete:
                     if type(a) is not int:  # the rare path: numpy and torch integers
                         a = _integer(a)
@@ -687,8 +696,6 @@ class RacingEnv(pettingzoo.ParallelEnv):
             car = int(np.flatnonzero(np.isnan(act).any(axis=1))[0])
             raise ValueError(f"actions[{self.possible_agents[car]!r}]: a continuous action is "
                              "NaN")
-        if self._any_done:
-            act[self._done] = self._neutral[self._done]
         return act
 
     def _observations(

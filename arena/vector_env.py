@@ -204,8 +204,8 @@ class VectorRacingEnv:
 
         Args:
             actions: ``(E, N)`` integers 0..8 (``discrete``) or ``(E, N, 2)`` numbers in
-                [-1, 1] (``continuous``: drive, steer); finished cars' actions are ignored
-                (they coast).
+                [-1, 1] (``continuous``: drive, steer); finished cars coast, whatever action
+                of the space they are given.
 
         Returns:
             observations ``(E, N, D)`` float32; rewards ``(E, N)`` float64 (progress gained

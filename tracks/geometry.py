@@ -636,12 +636,16 @@ def check_random_starts(
             if not area.contains_properly(swept):
                 x_lo, x_hi = randomize.x
                 y_lo, y_hi = randomize.y
+                lo, hi = randomize.heading
+                of_range = ("" if (h_lo, h_hi) == (lo, hi)
+                            else f" (of its range {_signed(lo)}..{_signed(hi)})")
                 raise TrackError(
                     "",
                     "randomize",
                     f"a car on start[{k}] moved within x {_signed(x_lo)}..{_signed(x_hi)}, "
                     f"y {_signed(y_lo)}..{_signed(y_hi)}, heading {_signed(round(h_lo, 2))}.."
-                    f"{_signed(round(h_hi, 2))} degrees touches a wall; narrow the ranges",
+                    f"{_signed(round(h_hi, 2))} degrees{of_range} touches a wall; narrow the "
+                    "ranges",
                 )
 
 

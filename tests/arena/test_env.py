@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 import math
 from pathlib import Path
 
@@ -80,6 +81,10 @@ def test_bad_options_are_one_line_errors() -> None:
         env.reset(options=["start"])  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^sensors: angles and reaches must be lists of num"):
         arena.parallel_env(sensors={"angles": "ab", "reaches": "cd"})
+    for nested in ({"angles": [[0.0, 0.5, -0.5]], "reaches": [[50, 50, 50]]},
+                   {"angles": 0.0, "reaches": 50.0}):  # never flattened: one flat list each
+        with pytest.raises(ValueError, match=r"^sensors: angles and reaches must be lists of"):
+            arena.parallel_env(sensors=nested)
     with pytest.raises(ValueError, match=r"^names: expected a list of 2 names, got the string"):
         arena.parallel_env(n_cars=2, names="ab")
     with pytest.raises(ValueError, match=r"^names\[1\]: must be a string, got None$"):
@@ -105,6 +110,15 @@ def test_bad_options_are_one_line_errors() -> None:
         with pytest.raises(ValueError, match=r"actions\['car_0'\]: a discrete action is an int"):
             env.step({"car_0": loose})
     assert set(env.step({"car_0": np.int64(7), "car_1": np.array(4)})[0]) == {"car_0", "car_1"}
+
+    class Pedal(enum.IntEnum):  # an int subclass, as gymnasium's Discrete takes it
+        FULL = 7
+
+    twin = arena.parallel_env(n_cars=2)
+    twin.reset()
+    twin.step({"car_0": 7, "car_1": 4})
+    a, b = env.step({"car_0": Pedal.FULL}), twin.step({"car_0": 7})
+    np.testing.assert_array_equal(a[0]["car_0"], b[0]["car_0"], strict=True)
 
 
 @pytest.mark.parametrize(("option", "value"), [
@@ -382,7 +396,8 @@ def test_a_car_model_must_fit_the_random_starts() -> None:
     are asked for (by the constructor or a reset), before any car is placed."""
     big = CarParams(length=30, width=14)
     message = (r"^car: a 30 x 14 car started at random on track 'twisty' can touch a wall "
-               r"\(a car on start\[\d\] moved within x .* heading .* degrees touches a wall\); "
+               r"\(a car on start\[\d\] moved within x .* heading .* degrees \(of its range "
+               r"-5\.\.\+5\) touches a wall\); "
                r"the track's randomize ranges are for the 20 x 10 default car: use "
                r"start='fixed' or a smaller car$")
     with pytest.raises(ValueError, match=message):

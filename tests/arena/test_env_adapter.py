@@ -180,3 +180,11 @@ def test_a_finished_cars_action_is_ignored() -> None:
     b = twin.step({"car_1": 7})
     np.testing.assert_array_equal(a[0]["car_0"], b[0]["car_0"], strict=True)
     assert a[1:] == b[1:]
+    # Whatever it is given: None (as PettingZoo's AEC form gives a done agent), or junk.
+    for junk in (None, 99, "x", [1.0, 2.0]):
+        a = env.step({"car_0": junk, "car_1": 3})
+        b = twin.step({"car_1": 3})
+        np.testing.assert_array_equal(a[0]["car_0"], b[0]["car_0"], strict=True)
+        assert a[1:] == b[1:]
+    with pytest.raises(ValueError, match=r"^actions\['car_1'\]: a discrete action"):
+        env.step({"car_1": None})  # a car still racing is held to the space

@@ -197,7 +197,8 @@ def test_bad_inputs_are_one_line_errors() -> None:
 
 
 def test_a_finished_cars_action_is_checked_though_it_coasts() -> None:
-    """As the PettingZoo env with keep_finished_agents checks a finished car's action."""
+    """An array of actions has no None for a finished car: every entry is held to the space
+    (the PettingZoo env's dict may leave a finished car out, or give it anything)."""
     vector = arena.vector_env("oval", n_envs=1, n_cars=2, laps=1, max_steps=2000)
     vector.reset(seed=0)
     driver = PurePursuitDriver(vector.world)
@@ -209,16 +210,6 @@ def test_a_finished_cars_action_is_checked_though_it_coasts() -> None:
     with pytest.raises(ValueError, match=rf"^actions\[0, {done}\]: discrete actions must be in "
                        r"0\.\.8, got 99$"):
         vector.step(actions)
-    parallel = arena.parallel_env(track="oval", n_cars=2, laps=1, keep_finished_agents=True,
-                                  max_steps=2000)
-    parallel.reset(seed=0)
-    pursuit = PurePursuitDriver(parallel.world)
-    while not parallel.car_state.finished.any():
-        parallel.step(dict(zip(parallel.agents, pursuit.act(parallel.car_state).tolist(),
-                               strict=True)))
-    done = int(np.flatnonzero(parallel.car_state.finished)[0])
-    with pytest.raises(ValueError, match=rf"^actions\['car_{done}'\]: .*not 99"):
-        parallel.step({f"car_{done}": 99, f"car_{1 - done}": 7})
 
 
 def test_a_rendered_race_is_the_pettingzoo_envs_picture() -> None:

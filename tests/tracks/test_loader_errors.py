@@ -527,7 +527,9 @@ CASES: list[tuple[str, Any, str, str]] = [
         "randomize turns a car into a wall",
         doc(WALLS_DOC, start=[[50, 150, 90], [92, 150, 90]], randomize={"heading": [-60, 60]}),
         "randomize",
-        "a car on start[1] moved within x +0..+0, y +0..+0, heading",
+        # the first 2-degree step found touching, said within the whole range
+        "a car on start[1] moved within x +0..+0, y +0..+0, heading -60..-58 degrees (of its "
+        "range -60..+60) touches a wall; narrow the ranges",
     ),
     ("laps zero", doc(WALLS_DOC, laps=0), "laps", "from 1 to 1000, got 0"),
     ("laps float", doc(WALLS_DOC, laps=2.5), "laps", "a whole number, got the number 2.5"),
