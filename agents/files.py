@@ -84,21 +84,29 @@ def _document(driver: Driver) -> dict[str, Any]:
     }
 
 
-def _not_plain(value: Any, where: str = "meta") -> str | None:
+#: The deepest nesting of lists and dicts in a saved ``meta`` (loading's JSON parser refuses
+#: a document nested near Python's recursion limit, about 1,000 deep).
+MAX_META_DEPTH = 100
+
+
+def _not_plain(value: Any, where: str = "meta", depth: int = 0) -> str | None:
     """Where ``value`` is not plain JSON that reads back equal (a key that is not a string, a
-    tuple, which JSON writes as a list), or None; other values are left to ``json.dumps``."""
+    tuple, which JSON writes as a list, nesting deeper than :data:`MAX_META_DEPTH`), or None;
+    other values are left to ``json.dumps``."""
+    if isinstance(value, dict | list) and depth >= MAX_META_DEPTH:
+        return f"meta: nested more than {MAX_META_DEPTH} deep"
     if isinstance(value, dict):
         for key, item in value.items():
             if not isinstance(key, str):
                 return f"{where}: the key {key!r} is not a string"
-            problem = _not_plain(item, f"{where}.{key}")
+            problem = _not_plain(item, f"{where}.{key}", depth + 1)
             if problem is not None:
                 return problem
     elif isinstance(value, tuple):
         return f"{where}: a tuple, which would read back as a list (give a list)"
     elif isinstance(value, list):
         for i, item in enumerate(value):
-            problem = _not_plain(item, f"{where}[{i}]")
+            problem = _not_plain(item, f"{where}[{i}]", depth + 1)
             if problem is not None:
                 return problem
     return None
@@ -149,12 +157,24 @@ def _json_values(raw: bytes) -> int:
     return raw.count(b",") + raw.count(b"[") + raw.count(b"{") + 1
 
 
+def _folder_hint(path: Path) -> str:
+    """Where a folder given as a driver holds one: an evolve run's ``best.json``, a
+    tournament's ``drivers/``; else nothing."""
+    if not path.is_dir():
+        return ""
+    if (path / "best.json").is_file():
+        return f" (its driver is {path / 'best.json'})"
+    if (path / "drivers").is_dir():
+        return f" (its drivers are in {path / 'drivers'})"
+    return ""
+
+
 def _parse(path: Path) -> dict[str, Any]:
     """The file's top-level JSON object."""
     try:
         raw = read_limited(path, "driver file", MAX_FILE_BYTES)
     except UnreadableFileError as err:
-        raise DriverFileError(path, "file", str(err)) from None
+        raise DriverFileError(path, "file", f"{err}{_folder_hint(path)}") from None
     if _json_values(raw) > MAX_JSON_VALUES:
         raise DriverFileError(path, "file", f"not a driver file: more than {MAX_JSON_VALUES:,} "
                               "JSON values (a driver file holds its genes as one base64 "
@@ -169,7 +189,9 @@ def _parse(path: Path) -> dict[str, Any]:
     try:
         doc = strict_json(text)
     except ValueError as err:
-        if _is_track(_yaml_or_none(text)):
+        # The YAML parser is pure Python (seconds for a megabyte): only text that names a
+        # track's key is parsed.
+        if any(key in text for key in _TRACK_KEYS) and _is_track(_yaml_or_none(text)):
             raise DriverFileError(path, "file", _A_TRACK) from None
         first = str(err).splitlines()[0] if str(err) else "invalid JSON"
         raise DriverFileError(path, "file", f"not a driver file: {first}") from None

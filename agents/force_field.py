@@ -68,6 +68,9 @@ class ForceFieldParams:
                                for side in across)
             raise ValueError(f"force-field: ceil(width / cell) x ceil(height / cell) must be "
                              f"at most {MAX_CELLS:,} cells, got {shown}")
+        if self.nx < 1 or self.ny < 1:  # a ratio that underflows to 0 (1e-320 / 1e10)
+            raise ValueError(f"force-field: ceil(width / cell) x ceil(height / cell) must be "
+                             f"at least 1 cell, got {self.nx} x {self.ny}")
         check_option("force-field", "sigma", self.sigma, 0.0, MAX_SIGMA)
 
     @property

@@ -89,11 +89,12 @@ def scoring_warning(command: str, entrants: list[Any], names: list[str], scoring
     if not other:
         return None
     name, evolved = other[0]
-    more = f" (and {len(other) - 1} more)" if len(other) > 1 else ""
+    more, was, sensor = ((f" (and {len(other) - 1} more)", "were", "their aim sensors point")
+                         if len(other) > 1 else ("", "was", "its aim sensor points"))
     how = f"; add {match} to {command} as evolved" if match else ""
-    return printable(f"racearena {command}: warning: {name}{more} was evolved with {evolved} "
-                     f"scoring and this {where} scores with {scoring}, so its aim sensor "
-                     f"points at other aim points{how}")
+    return printable(f"racearena {command}: warning: {name}{more} {was} evolved with {evolved} "
+                     f"scoring and this {where} scores with {scoring}, so {sensor} at other "
+                     f"aim points{how}")
 
 
 @dataclass(frozen=True)

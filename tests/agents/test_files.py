@@ -185,6 +185,12 @@ def test_a_force_field_beyond_the_cell_limit_names_the_options(tmp_path: Path) -
     with pytest.raises(DriverFileError, match="at most 1,000,000 cells") as err:
         load_driver(_write(tmp_path, doc))
     assert err.value.field == "options"
+    # A ratio that underflows to no cell at all, with its empty genome, is refused as well.
+    doc["options"].update(width=400.0, height=1e-320, cell=1e10)
+    doc["genome"].update(size=0, data="")
+    with pytest.raises(DriverFileError, match=r"at least 1 cell, got 1 x 0$") as err:
+        load_driver(_write(tmp_path, doc))
+    assert err.value.field == "options"
 
 
 def test_bad_genes_are_refused(tmp_path: Path) -> None:
@@ -227,7 +233,14 @@ def _file_error(path: Path, reason: str) -> None:
 
 def test_what_is_not_a_driver_file_is_refused_in_one_line(tmp_path: Path) -> None:
     (tmp_path / "dir.json").mkdir()
-    _file_error(tmp_path / "dir.json", "is a directory")
+    _file_error(tmp_path / "dir.json", r"is a directory, not a driver file$")
+    run = tmp_path / "run"  # an evolve run's folder, a tournament's: where their drivers are
+    run.mkdir()
+    save_driver(_trained("open-loop", {}), run / "best.json")
+    _file_error(run, re.escape(f"is a directory, not a driver file (its driver is "
+                               f"{run / 'best.json'})"))
+    (tmp_path / "t" / "drivers").mkdir(parents=True)
+    _file_error(tmp_path / "t", re.escape(f"(its drivers are in {tmp_path / 't' / 'drivers'})"))
     deep = tmp_path / "deep.json"
     deep.write_text("[" * 200_000 + "]" * 200_000)
     _file_error(deep, "nested too deeply")
@@ -332,6 +345,29 @@ def test_meta_that_would_not_read_back_equal_is_a_save_error(
     plain = {"k": [1, 2], "nested": {"a": [None, True, 1.5, "x"]}}
     saved = save_driver(Driver(d.controller, d.genome, plain), tmp_path / "d.json")
     assert load_driver(saved).meta == plain
+
+
+def test_meta_nested_deeper_than_loading_reads_is_a_save_error(tmp_path: Path) -> None:
+    """Nesting near the recursion limit wrote a file that loading refused (or was a bare
+    RecursionError): the depth is bounded, well below either."""
+    d = _trained("open-loop", {})
+
+    def nested(depth: int) -> dict:
+        meta: dict = {}
+        inner = meta
+        for _ in range(depth - 1):
+            inner["a"] = {}
+            inner = inner["a"]
+        return meta
+
+    for depth in (101, 1000, 5000):
+        with pytest.raises(DriverFileError, match=r"meta: not plain JSON \(meta: nested more "
+                                                  r"than 100 deep\)$"):
+            save_driver(Driver(d.controller, d.genome, nested(depth)), tmp_path / "d.json")
+    assert list(tmp_path.iterdir()) == []
+    deepest = nested(100)
+    assert load_driver(save_driver(Driver(d.controller, d.genome, deepest),
+                                   tmp_path / "d.json")).meta == deepest
 
 
 def test_a_genome_that_is_not_finite_or_not_legal_cannot_be_saved(tmp_path: Path) -> None:

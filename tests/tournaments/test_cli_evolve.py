@@ -525,7 +525,9 @@ def test_evolve_start_refusals(tmp_path: Path, capsys: pytest.CaptureFixture[str
     start = _driver_file(tmp_path)
     out = str(tmp_path / "run")
     _one_line_error(capsys, ["evolve", "--start", str(start), "--controller", "newtonian",
-                             "--out", out], "--controller newtonian, but --start")
+                             "--out", out],
+                    f"--controller newtonian, but --start {start} is a driver of kind sensor; "
+                    "leave out --controller")
     _one_line_error(capsys, ["evolve", "--start", str(start), "--no-aim-sensor", "--out", out],
                     "--no-aim-sensor with --start")
     broken = tmp_path / "broken.json"

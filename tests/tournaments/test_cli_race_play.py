@@ -430,6 +430,10 @@ def test_race_warns_when_drivers_were_evolved_under_another_scoring(
                            "paper", None) == (
         "racearena play: warning: g was evolved with gates scoring and this race scores with "
         "paper, so its aim sensor points at other aim points")
+    g = agents.load_driver(gates)
+    assert scoring_warning("play", [g, g, g], ["a", "b", "c"], "paper", None) == (
+        "racearena play: warning: a (and 2 more) were evolved with gates scoring and this race "
+        "scores with paper, so their aim sensors point at other aim points")
 
 
 def test_a_race_no_car_finished_in_the_default_limit_says_so(

@@ -252,7 +252,7 @@ def _start_driver(args: argparse.Namespace) -> Any:
         raise UserError(f"racearena evolve: --start: {err}") from None
     if args.controller is not None and args.controller != driver.kind:
         raise UserError(f"racearena evolve: --controller {args.controller}, but --start "
-                        f"{args.start} is a {driver.kind} driver; leave out --controller")
+                        f"{args.start} is a driver of kind {driver.kind}; leave out --controller")
     for flag in ("no-wall-sensors", "no-aim-sensor"):
         if getattr(args, flag.replace("-", "_")):
             raise UserError(f"racearena evolve: --{flag} with --start: the driver file sets "
