@@ -543,7 +543,7 @@ class _CoarseGraph:
         last), the index of its vertex in the line (the closing visit is index P).
         """
         from scipy.sparse import csr_matrix
-        from scipy.sparse.csgraph import dijkstra
+        from scipy.sparse.csgraph import connected_components, dijkstra
 
         cost = self.aversion_cost()
         m = self.edge_passable  # an edge too narrow for a car is no edge
@@ -552,8 +552,16 @@ class _CoarseGraph:
         nodes = [self.node_of(*aims[i]) for i in order]
         for i, nd in zip(order, nodes, strict=True):
             if nd < 0:
-                raise CompileError(f"checkpoints[{i}]", f"is too close to a wall to be driven "
-                                   f"to (a car is {CAR_WIDTH:g} wide)")
+                raise CompileError(f"checkpoints[{i}]", f"({aims[i][0]:g}, {aims[i][1]:g}) is "
+                                   f"too close to a wall to be driven to (a car is "
+                                   f"{CAR_WIDTH:g} wide)")
+        # The first checkpoint cut off from checkpoint 0 is the one named (the legs below run
+        # from the last checkpoint, which would blame checkpoint 0 for a cut-off last one).
+        _, part = connected_components(graph, directed=False)
+        cut_off = [i for i in range(len(aims)) if part[nodes[i + 1]] != part[nodes[1]]]
+        if cut_off:
+            raise CompileError(f"checkpoints[{cut_off[0]}]", f"cannot be reached from "
+                               f"checkpoint 0 through the drivable area ({_DRIVE_GAPS})")
         pieces: list[FloatArray] = []
         vertex = [0]
         # Each leg's search first stops at a cost that a path up to three times the straight

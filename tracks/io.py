@@ -112,7 +112,9 @@ class _Loader(yaml.SafeLoader):
             )
         event = self.peek_event()
         tag = getattr(event, "tag", None)
-        if tag not in (None, "!"):  # any explicit tag: !!python/..., !custom, even !!float
+        # Any explicit tag: !!python/..., !custom, even !!float, and the bare "!" (YAML reads
+        # "! 3" as the text "3", PyYAML as the number).
+        if tag is not None:
             shown = tag.replace("tag:yaml.org,2002:", "!!")
             raise ComposerError(
                 None,
@@ -208,6 +210,20 @@ def load_yaml(text: str, source: str) -> Any:
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         reason = e.problem or e.context or "not valid YAML"
+        opened = e.context_mark.line + 1 if e.context_mark is not None else None
+        if e.context == "while scanning a simple key" and e.context_mark is not None:
+            # PyYAML finds the missing ':' on the next line; the key is on this one.
+            mark = e.context_mark
+            reason = ("a key without its ':' (write 'key: value', a space after the colon)"
+                      if reason == "could not find expected ':'" else reason)
+        elif (e.context == "while scanning a quoted scalar" and e.context_mark is not None
+              and reason == "found unexpected end of stream"):
+            mark = e.context_mark  # not the end of the file: where the quote opens
+            reason = "a quoted text starts here and is never closed"
+        elif (e.context in ("while parsing a flow sequence", "while parsing a flow mapping")
+              and opened is not None and mark is not None and opened != mark.line + 1):
+            bracket = "[" if e.context.endswith("sequence") else "{"
+            reason += f" (is the '{bracket}' of line {opened} closed?)"
         if reason == "but found another document":
             reason = "a second YAML document starts here; a file holds one"
         elif reason == "found character '\\t' that cannot start any token":
@@ -511,8 +527,7 @@ def _fields(doc: Any) -> dict[str, Any]:
     ):
         raise TrackError("", "", "a driver file, not a track file (give it as a driver, such "
                                  "as race --drivers)")
-    doc = _mapping(doc, "", TOP_KEYS, required=("name", "size"))
-    if "format" in doc:
+    if isinstance(doc, dict) and "format" in doc:  # first: a later format has other keys
         version = doc["format"]
         if isinstance(version, float) and version.is_integer():  # ``format: 1.0``
             version = int(version)
@@ -525,14 +540,15 @@ def _fields(doc: Any) -> dict[str, Any]:
                 f"this file is track format {version}; this version reads format "
                 f"{FORMAT_VERSION} only",
             )
+    doc = _mapping(doc, "", TOP_KEYS, required=("name", "size"))
     name = _text(doc["name"], "name")
     if not NAME_PATTERN.fullmatch(name) or len(name) > 64:
         raise TrackError(
             "",
             "name",
             f"{json_quoted(name[:40])}{'...' if len(name) > 40 else ''} is not a track name "
-            f"({len(name)} characters): use lower-case letters, digits, '-' and '_', starting "
-            "with a letter or digit (at most 64)",
+            f"({len(name)} character{'' if len(name) == 1 else 's'}): use lower-case letters, "
+            "digits, '-' and '_', starting with a letter or digit (at most 64)",
         )
     description = _text(doc.get("description", ""), "description")
     refused = _refused_character(description)

@@ -97,6 +97,15 @@ def _chord(area: BaseGeometry, centre: np.ndarray, direction: np.ndarray, reach:
     return max((float(p.length) for p in parts if p.distance(at) < 1e-6), default=0.0)
 
 
+def _gate(track: Track, i: int, end: int | None = None) -> str:
+    """The field of gate ``i`` (its ``end``, 0 or 1) as the file has it: gates the loader
+    placed along a centre line (``checkpoints: {count: ...}``) by their number, as its errors
+    name them."""
+    if track.checkpoint_count is not None:
+        return f"checkpoints: gate {i} of the generated gates"
+    return f"checkpoints[{i}]" + ("" if end is None else f"[{end}]")
+
+
 def _short_gates(track: Track) -> list[str]:
     """Gates that run along the race instead of across it, and gates with an end inside the
     drivable area, short of the walls."""
@@ -114,7 +123,7 @@ def _short_gates(track: Track) -> list[str]:
         across = _chord(area, centre, np.array([-gate[1], gate[0]]), reach)
         if along > GATE_ALONG_RATIO * across:
             out.append(
-                f"checkpoints[{i}]: the gate runs along the way, not across it: from wall to "
+                f"{_gate(track, i)}: the gate runs along the way, not across it: from wall to "
                 f"wall its line is {along:.0f} units long here, the line across it "
                 f"{across:.0f}; a gate reaches across the track"
             )
@@ -126,7 +135,7 @@ def _short_gates(track: Track) -> list[str]:
             inside = edge.distance(at)
             if area.contains(at) and inside > slack:
                 out.append(
-                    f"checkpoints[{i}][{j}]: the gate's end ({end[0]:g}, {end[1]:g}) stops "
+                    f"{_gate(track, i, j)}: the gate's end ({end[0]:g}, {end[1]:g}) stops "
                     f"{inside:.0f} units short of a wall; a gate reaches across the track "
                     "(progress is measured along the race line, so it counts across the "
                     "whole width all the same)"

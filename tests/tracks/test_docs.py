@@ -40,8 +40,13 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("name: box\nsize: [400, 300\n", "line 3: expected ',' or ']', but got '<stream end>'"),
+        ("name: box\nsize: [400, 300\n",
+         "line 3: expected ',' or ']', but got '<stream end>' (is the '[' of line 2 closed?)"),
         ("name: a\nname: b\n", "line 2: the key 'name' appears twice"),
+        ("name: a\nsize: [1, 2]\nlaps: 1\nlaps:3\nx: 1\n",  # PyYAML finds it on line 5
+         "line 4: a key without its ':' (write 'key: value', a space after the colon)"),
+        ('name: a\nsize: [1, 2]\ndescription: "a ring\nlaps: 3\n',  # not the end of the file
+         "line 3: a quoted text starts here and is never closed"),
         ("name: box\nsize: [400, 300]\nwalls:\n  boundary: [[0, 0], [400, 0], [0, 300]]\n"
          "checkpoints:\n  - [50, 50]\n   - [60, 60]\n",
          "line 7: expected <block end>, but found '<block sequence start>' (check the "
@@ -132,7 +137,7 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
          "[0, 200]]\n  obstacles: [[[12, 12], [288, 12], [288, 188], [12, 188]]]\n"
          "checkpoints: [[150, 6], [294, 100], [150, 194], [[0, 100], [12, 100]]]\n"
          "start: [[6, 80, 90]]\n",
-         "checkpoints[3]: is too close to a wall to be driven to (a car is 10 wide)"),
+         "checkpoints[3]: (6, 100) is too close to a wall to be driven to (a car is 10 wide)"),
         # the worked example my-loop with more slots than half its lap holds
         (re.sub(r"slots: \d+", "slots: 27", MY_LOOP),
          "start.slots: 27 slots make a grid 428 units long, more than half the lap (840 units) "

@@ -80,6 +80,20 @@ def test_a_gate_short_of_the_walls():
     assert tracks.lint(ring(slanted)) == []  # 34 degrees off across, from wall to wall
 
 
+def test_generated_gates_are_named_by_their_number():
+    """A centre line's gates are not in its file: a warning names them as its errors do."""
+    square = tracks.parse(
+        "name: sq\nsize: [400, 400]\ncenterline:\n  points: [[100, 100], [300, 100], "
+        "[300, 300], [100, 300]]\n  width: 60\n  smooth: false\ncheckpoints: {count: 12}\n",
+        source="sq.yaml")
+    warnings = tracks.lint(square)
+    assert warnings and all(w.startswith("checkpoints: gate ") for w in warnings)
+    assert warnings[-1] == (
+        "checkpoints: gate 11 of the generated gates: the gate's end (100, 130) stops 30 units "
+        "short of a wall; a gate reaches across the track (progress is measured along the race "
+        "line, so it counts across the whole width all the same)")
+
+
 def test_a_gate_along_the_way_instead_of_across_it():
     """Named as such, not as a gate whose ends stop short of the walls beside it."""
     along = "[[40, 40], [[250, 100], [250, 200]], [260, 260], [40, 260]]"  # down the corridor

@@ -346,6 +346,13 @@ CASES: list[tuple[str, Any, str, str]] = [
         "cannot be reached from checkpoint 0",
     ),
     (
+        "the last checkpoint unreachable",  # named itself, not checkpoint 0 from it
+        walls(obstacles=[[[0, 145], [400, 145], [400, 155], [0, 155]]])
+        | {"checkpoints": [[150, 50], [250, 100], [150, 250]], "start": [[100, 50, 0]]},
+        "checkpoints[2]",
+        "cannot be reached from checkpoint 0",
+    ),
+    (
         "checkpoint beyond a gap narrower than a car",  # a 6-unit slit in the dividing wall
         walls(obstacles=[[[195, 0], [205, 0], [205, 147], [195, 147]],
                          [[195, 153], [205, 153], [205, 300], [195, 300]]])
@@ -635,7 +642,7 @@ def test_a_checkpoint_may_stand_as_near_a_wall_as_before_the_wider_race_line_cle
     near["checkpoints"][0] = [1.2, 250]
     tracks.parse(text(near), source="near.yaml")
     near["checkpoints"][0] = [1.0, 250]
-    with pytest.raises(TrackError, match=r"checkpoints\[0\]: is too close to a wall"):
+    with pytest.raises(TrackError, match=r"checkpoints\[0\]: \(1, 250\) is too close to a wall"):
         tracks.parse(text(near), source="near.yaml")
 
 

@@ -143,6 +143,16 @@ def test_whole_numbers_may_be_written_as_decimals():
         tracks.parse(text(doc(WALLS_DOC, format=2.0)), source="t.yaml")
 
 
+def test_a_later_format_is_named_before_its_keys_are_judged():
+    """A format 2 file may have keys format 1 lacks, and lack keys it has: its version is
+    what is wrong with it here."""
+    for later in ("format: 2\nname: future\nsize: [400, 300]\nsurface: ice\n",
+                  "format: 2\nsize: [400, 300]\n"):
+        with pytest.raises(TrackError, match=r"^t\.yaml: format: this file is track format 2; "
+                                             r"this version reads format 1 only$"):
+            tracks.parse(later, source="t.yaml")
+
+
 def test_a_number_in_another_base_is_refused_by_its_field():
     with pytest.raises(TrackError, match=r'size\[0\]: expected a number, got the text "0x190"'):
         tracks.parse("name: a\nsize: [0x190, 300]\n")
@@ -155,6 +165,7 @@ def test_a_number_in_another_base_is_refused_by_its_field():
     ("name: x\nsize: [!!float , 300]\n", "!!float"),  # IndexError
     ("name: x\nsize: [!!float 5:00, !!int 3_00]\n", "!!float"),  # base 60: 300
     ("name: x\nsize: [400, 300]\ncenterline: {width: !!int \u0661\u0662\u0663}\n", "!!int"),
+    ("name: x\nsize: [! 400, 300]\n", "!"),  # the non-specific tag: a text to YAML 1.2
 ])
 def test_plain_tags_are_refused_too(doc: str, shown: str) -> None:
     """A plain tag would read values as YAML 1.1 does (or fail inside PyYAML): one line."""
