@@ -564,19 +564,25 @@ class _CoarseGraph:
                                f"checkpoint 0 through the drivable area ({_DRIVE_GAPS})")
         pieces: list[FloatArray] = []
         vertex = [0]
-        # Each leg's search first stops at a cost that a path up to three times the straight
-        # distance (plus 4 cells) cannot exceed; it runs on to the whole graph only when that
-        # found no path. Within its limit a stopped search settles the same nodes in the same
-        # order as a full one, so the path is the same.
+        # Each leg's search stops at a cost limit, first twice the least the straight distance
+        # (plus 4 cells) can cost, then doubled until the search reaches the next checkpoint
+        # or passes what a path three times as long could cost next to the walls, then on the
+        # whole graph. Within its limit a stopped search settles the same nodes in the same
+        # order as a full one, so the path is the same; a tight limit settles far fewer of
+        # them on a large open track (a whole search a leg took minutes for 1,000 legs).
+        cheapest = float(np.min(cost[m] / self.lengths[m])) if m.any() else 1.0  # per unit
         longest = 1.0 + WALL_AVERSION / 0.5  # the most an edge costs per unit of length
         for leg in range(len(aims)):
             src, dst = nodes[leg], nodes[leg + 1]
             apart = aims[order[leg + 1]] - aims[order[leg]]
-            reach = 3.0 * float(np.hypot(apart[0], apart[1])) + 4.0 * self.cell
-            _, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True,
-                               limit=longest * reach if stop_early else np.inf)
-            if stop_early and dst != src and pred[dst] < 0:
-                _, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True)
+            reach = float(np.hypot(apart[0], apart[1])) + 4.0 * self.cell
+            limit = 2.0 * cheapest * reach if stop_early else np.inf
+            while True:
+                _, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True,
+                                   limit=limit)
+                if dst == src or pred[dst] >= 0 or limit == np.inf:
+                    break
+                limit = 2.0 * limit if limit < 3.0 * longest * reach else np.inf
             if dst != src and pred[dst] < 0:
                 i = order[leg + 1]
                 raise CompileError(
