@@ -97,6 +97,38 @@ def scoring_warning(command: str, entrants: list[Any], names: list[str], scoring
                      f"aim points{how}")
 
 
+def fit_problem(driver: Driver, steps: int, runs: str, track: tracks_lib.Track) -> str | None:
+    """What a driver's file fixes that does not fit a run of ``steps`` steps on ``track``, or
+    None: an action sequence's length or an open-loop network's time horizon against the
+    steps, a force field's extent against the track's.
+
+    Args:
+        runs: how the run's steps are said (``"the trials run 500 (--steps)"``).
+    """
+    options = driver.controller.options()
+    if driver.kind == "action-sequence" and options["length"] != steps:
+        return (f"is an action sequence of {options['length']} steps and {runs}"
+                + (", the rest neutral" if options["length"] < steps else ""))
+    if driver.kind == "open-loop" and options["horizon"] != steps:
+        return f"reads the time over a horizon of {options['horizon']} steps and {runs}"
+    if driver.kind == "force-field":
+        width, height = (float(v) for v in track.size)
+        if (options["width"], options["height"]) != (width, height):
+            return (f"covers {options['width']:g} x {options['height']:g} units and "
+                    f"{printable(track.name)} is {width:g} x {height:g}")
+    return None
+
+
+def fit_warnings(command: str, entrants: Sequence[Any], names: Sequence[str], steps: int,
+                 track: tracks_lib.Track) -> list[str]:
+    """One warning line for each driver of a race that its file does not fit
+    (:func:`fit_problem`), as ``racearena <command>`` says it."""
+    return [f"racearena {command}: warning: {printable(name)} {problem}"
+            for entrant, name in zip(entrants, names, strict=True) if isinstance(entrant, Driver)
+            and (problem := fit_problem(entrant, steps, f"the race runs up to {steps}", track))
+            is not None]
+
+
 @dataclass(frozen=True)
 class CarResult:
     """One car's result."""

@@ -224,7 +224,9 @@ def load_yaml(text: str, source: str) -> Any:
               and opened is not None and mark is not None and opened != mark.line + 1):
             bracket = "[" if e.context.endswith("sequence") else "{"
             reason += f" (is the '{bracket}' of line {opened} closed?)"
-        if reason == "but found another document":
+        if reason == "found unhashable key":
+            reason = "a list or a mapping as a key; keys are words (name: ...)"
+        elif reason == "but found another document":
             reason = "a second YAML document starts here; a file holds one"
         elif reason == "found character '\\t' that cannot start any token":
             reason = "a tab here; the YAML reader takes tabs only inside quotes: use spaces"
@@ -475,6 +477,11 @@ def _randomize(value: Any) -> Randomize:
                              f"{_exact(lo, sign=True)}..{_exact(hi, sign=True)} degrees is more "
                              "than a full turn; "
                              "at most 360 degrees wide")
+        if max(abs(lo), abs(hi)) > 360.0:  # 1e9 degrees is a turn of 280, said obscurely
+            raise TrackError("", "randomize.heading",
+                             f"{_exact(lo, sign=True)}..{_exact(hi, sign=True)} degrees: the "
+                             "offsets turn the car from its slot's heading, within -360..+360 "
+                             "degrees")
     return Randomize(**ranges)
 
 

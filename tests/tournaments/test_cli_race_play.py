@@ -436,6 +436,27 @@ def test_race_warns_when_drivers_were_evolved_under_another_scoring(
         "scores with paper, so their aim sensors point at other aim points")
 
 
+def test_race_warns_of_drivers_whose_files_do_not_fit_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """As evolve --start says it: a force field made for another extent, an action sequence
+    shorter than the race; nothing for drivers that fit."""
+    field = agents.make_controller("force-field")  # 400 x 300, classic's extent
+    sequence = agents.make_controller("action-sequence", length=50, max_changes=5)
+    ff = agents.save_driver(agents.Driver(field, np.zeros(field.genome_size)), tmp_path / "ff.json")
+    seq = agents.save_driver(agents.Driver(sequence, np.full(sequence.genome_size, 7.0)),
+                             tmp_path / "seq.json")
+    argv = ["race", "--steps", "60", "--quiet", "--scoring", "gates", "--drivers", str(ff),
+            str(seq)]
+    assert cli.main([*argv, "--track", "grand-prix"]) == 0
+    assert capsys.readouterr().err.splitlines() == [
+        "racearena race: warning: ff covers 400 x 300 units and grand-prix is 800 x 600",
+        "racearena race: warning: seq is an action sequence of 50 steps and the race runs up "
+        "to 60, the rest neutral"]
+    assert cli.main([*argv[:2], "50", *argv[3:], "--track", "classic"]) == 0
+    assert capsys.readouterr().err == ""
+
+
 def test_a_race_no_car_finished_in_the_default_limit_says_so(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     controller = agents.make_controller("sensor")

@@ -43,6 +43,8 @@ def test_every_bundled_track_is_in_the_gallery_and_the_table():
         ("name: box\nsize: [400, 300\n",
          "line 3: expected ',' or ']', but got '<stream end>' (is the '[' of line 2 closed?)"),
         ("name: a\nname: b\n", "line 2: the key 'name' appears twice"),
+        ("name: a\n? [a, b]\n: 3\n", "line 2: a list or a mapping as a key; keys are words "
+         "(name: ...)"),
         ("name: a\nsize: [1, 2]\nlaps: 1\nlaps:3\nx: 1\n",  # PyYAML finds it on line 5
          "line 4: a key without its ':' (write 'key: value', a space after the colon)"),
         ('name: a\nsize: [1, 2]\ndescription: "a ring\nlaps: 3\n',  # not the end of the file

@@ -524,6 +524,13 @@ CASES: list[tuple[str, Any, str, str]] = [
         "-200..+200 degrees is more than a full turn; at most 360 degrees wide",  # as documented
     ),
     (
+        "randomize turns by more than turns",
+        doc(WALLS_DOC, randomize={"heading": [1e9, 1e9]}),
+        "randomize.heading",
+        "+1e+09..+1e+09 degrees: the offsets turn the car from its slot's heading, within "
+        "-360..+360 degrees",
+    ),
+    (
         "randomize moves a car into a wall",
         doc(WALLS_DOC, randomize={"x": [-30, 30]}),
         "randomize",

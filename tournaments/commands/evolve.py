@@ -266,7 +266,7 @@ def _start_warnings(args: argparse.Namespace, driver: Any, config: Any,
     set otherwise: its scoring (when ``--scoring`` is not given; as ``racearena race`` says
     it), an action sequence's length and an open-loop network's horizon against ``--steps``,
     a force field's extent against the first track's."""
-    from tournaments.race import scoring_warning
+    from tournaments.race import fit_problem, scoring_warning
     from tracks.schema import printable
 
     warnings = []
@@ -275,20 +275,9 @@ def _start_warnings(args: argparse.Namespace, driver: Any, config: Any,
                                   f"--scoring {driver.meta.get('scoring')}", where="run")
         if warning is not None:
             warnings.append(warning)
-    options, name = driver.controller.options(), printable(args.start.name)
-    said = None
-    if driver.kind == "action-sequence" and options["length"] != config.steps:
-        said = (f"is an action sequence of {options['length']} steps and the trials run "
-                f"{config.steps} (--steps)" + (", the rest neutral" if options["length"] <
-                                               config.steps else ""))
-    elif driver.kind == "open-loop" and options["horizon"] != config.steps:
-        said = (f"reads the time over a horizon of {options['horizon']} steps and the trials "
-                f"run {config.steps} (--steps)")
-    elif driver.kind == "force-field":
-        width, height = (float(v) for v in loaded[0].size)
-        if (options["width"], options["height"]) != (width, height):
-            said = (f"covers {options['width']:g} x {options['height']:g} units and "
-                    f"{printable(loaded[0].name)} is {width:g} x {height:g}")
+    name = printable(args.start.name)
+    said = fit_problem(driver, config.steps, f"the trials run {config.steps} (--steps)",
+                       loaded[0])
     if said is not None:
         warnings.append(f"racearena evolve: warning: {name} {said}: the file's options stand")
     return warnings

@@ -149,7 +149,7 @@ def play(args: argparse.Namespace) -> int:
     """``play --track NAME [--against DRIVER...]``: the game; prints the fitness at the end."""
     import tracks
     from tournaments.commands.race import _names
-    from tournaments.race import load_entrant, scoring_warning
+    from tournaments.race import fit_warnings, load_entrant, scoring_warning
 
     if not 0 < args.scale <= 8:
         raise UserError(f"racearena play: --scale must be in (0, 8], got {args.scale:g}")
@@ -166,6 +166,8 @@ def play(args: argparse.Namespace) -> int:
     warning = scoring_warning("play", against, opponents, "paper", None)
     if warning is not None:  # play scores the paper's way, its fitness comparing with evolve's
         print(warning, file=sys.stderr)
+    for line in fit_warnings("play", against, opponents, args.steps, track):
+        print(line, file=sys.stderr)
     outcome = play_game(track, against, opponents, steps=args.steps,
                         fps=args.fps, scale=args.scale, seed=args.seed, start=args.start)
     from tracks.schema import printable

@@ -124,6 +124,7 @@ def race(args: argparse.Namespace) -> int:
         DEFAULT_STEPS_PER_LAP,
         SCRIPTED,
         Race,
+        fit_warnings,
         load_entrant,
         run_race,
         scoring_warning,
@@ -160,6 +161,8 @@ def race(args: argparse.Namespace) -> int:
     except UserError as err:  # "race: 5 drivers, but ...", said as the command says the rest
         text = str(err)
         raise UserError(f"racearena {text}" if text.startswith("race: ") else text) from None
+    for line in fit_warnings("race", entrants, names, r.max_steps, track):
+        print(line, file=sys.stderr)
     for path in (args.record, args.gif):
         if path is not None:
             check_writable(path)
