@@ -428,7 +428,7 @@ class CMAES(_Strategy):
     def _set_constants(self, n: int) -> None:
         lam = self.population
         mu = lam // 2
-        w = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
+        w = np.log((lam + 1) / 2) - np.log(np.arange(1, mu + 1))  # Hansen's, odd lam too
         self.weights = w / w.sum()
         mueff = 1.0 / float(np.sum(self.weights**2))
         self.mu, self.n, self.mueff = mu, n, mueff

@@ -17,6 +17,7 @@ bootstrap confidence intervals.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -242,7 +243,7 @@ def _fmt(value: Any, digits: int) -> str:
 
 def _percent(rate: float | None) -> str:
     """A rate (0 to 1) as a whole percentage, ``-`` for none."""
-    return "-" if rate is None else f"{100.0 * rate:.0f}"
+    return "-" if rate is None else f"{math.floor(100.0 * rate + 0.5)}"  # 12.5 reads 13
 
 
 def standings_cells(row: Mapping[str, Any]) -> list[tuple[str, str]]:

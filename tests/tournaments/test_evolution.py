@@ -414,3 +414,16 @@ def test_cma_es_caps_its_step_and_reloads_its_own_state() -> None:
     assert strategy_from_state(controller, es.state_dict()).sigma == MAX_SIGMA
     with pytest.raises(ValueError, match=r"^sigma0 must be > 0 and at most 1e\+09$"):
         CMAES(controller, rng=np.random.default_rng(0), sigma0=2 * MAX_SIGMA)
+
+
+@pytest.mark.parametrize("population", [12, 25])
+def test_cmaes_recombination_weights_are_hansens(population: int) -> None:
+    """w_i proportional to ln((lambda + 1) / 2) - ln i over the mu = lambda // 2 best, summing
+    to 1: for an odd lambda too (ln(mu + 1/2) differs there)."""
+    es = CMAES(make_controller("open-loop"), population=population,
+               rng=np.random.default_rng(0))
+    mu = population // 2
+    raw = np.log((population + 1) / 2) - np.log(np.arange(1, mu + 1))
+    np.testing.assert_allclose(es.weights, raw / raw.sum(), rtol=1e-15)
+    assert es.weights[-1] > 0 and es.weights.sum() == pytest.approx(1.0, abs=1e-15)
+

@@ -163,6 +163,9 @@ def test_the_table_gives_sigma_and_the_finish_rate_and_says_what_orders_it():
            "by the ordinal, mu - 3 sigma, a conservative rating;" in text
     assert _cells(standings([], ["a", "b"], bootstrap=0, rng=np.random.default_rng(0)),
                   "a")["finish rate (%)"] == "-"  # no races: no rate
+    from tournaments.ratings import _percent
+
+    assert [_percent(r) for r in (6 / 48, 1 / 200, 0.0, 1.0)] == ["13", "1", "0", "100"]  # half up
 
 
 def test_counts_are_singular_for_one_and_negative_zero_prints_as_zero():
