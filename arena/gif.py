@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from PIL import GifImagePlugin, Image, ImageChops
 
 from tracks.atomic import write_atomic
+from tracks.files import ANIMATION_MARK
 
 #: Palette size of GIFs: colours of the pictures, and one more index that stands for "as the
 #: frame before" (:data:`UNCHANGED`).
@@ -68,6 +69,7 @@ def _stream(frames: Iterable[NDArray[np.uint8]], out: IO[bytes], delay: int,
             whole.putpalette(table)
             header, _ = GifImagePlugin.getheader(whole, info={"loop": 0, "duration": delay})
             out.write(b"".join(header))
+            out.write(b"\x21\xfe" + bytes([len(ANIMATION_MARK)]) + ANIMATION_MARK + b"\x00")
         elif held is not None and picture.size != held.size:
             raise ValueError(f"{target}: frames of {held.size} and {picture.size} pixels in "
                              "one GIF")

@@ -40,7 +40,7 @@ from arena.render import Frame, Renderer, standings
 from arena.scoring import ranks
 from arena.state import CarState
 from tracks.atomic import write_atomic, write_atomic_path, write_text_atomic
-from tracks.files import UnreadableFileError
+from tracks.files import ANIMATION_MARK, UnreadableFileError
 from tracks.npz import read_npz
 from tracks.schema import FileFieldError
 
@@ -383,7 +383,8 @@ class Replay:
 
         def fill(tmp: Path) -> None:
             writer: Any
-            with imageio.get_writer(tmp, fps=fps, macro_block_size=1) as writer:
+            with imageio.get_writer(tmp, fps=fps, macro_block_size=1, output_params=[
+                    "-metadata", f"comment={ANIMATION_MARK.decode()}"]) as writer:
                 for f in self.frames(scale=scale, every=every, on_frame=on_frame):
                     writer.append_data(even_sides(f))
 

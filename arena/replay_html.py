@@ -27,6 +27,7 @@ import numpy as np
 from arena.params import CarParams
 from arena.render import NOSE, PANEL_BACKGROUND, PANEL_TEXT, car_colour
 from arena.replay import TRAIL
+from tracks.files import ANIMATION_MARK
 from tracks.render import draw_background
 
 if TYPE_CHECKING:
@@ -225,7 +226,8 @@ def page(replay: Replay, *, scale: float = 1.5, every: int = 1, fps: float = 30.
     """A whole page of one player of ``replay``."""
     title = html.escape(f"racearena replay: {replay.track.name}")
     return (
-        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{title}</title>'
+        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f'<meta name="generator" content="{ANIMATION_MARK.decode()}"><title>{title}</title>'
         f"<style>body {{ margin: 1.5em; }}{PLAYER_CSS}</style></head><body><h1 "
         f'style="font: 600 1.2em system-ui, sans-serif">{title}</h1>'
         f"{player(replay, scale=scale, every=every, fps=fps)}<script>{PLAYER_SCRIPT}</script>"

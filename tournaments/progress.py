@@ -1,12 +1,14 @@
 """A small progress bar on stderr for long work: done / total, a bar, and named figures.
 
-On a terminal the bar is redrawn in place (carriage return); elsewhere (logs, pipes, tests) it
+On a terminal the bar is redrawn in place (carriage return), cut to the terminal's width so
+that it stays one row; elsewhere (logs, pipes, tests) it
 prints one line at most every ``log_interval`` seconds, and always the last one, so logs stay
 short. No dependency beyond the standard library.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -22,6 +24,15 @@ def write(stream: TextIO, text: str) -> bool:
     except (OSError, ValueError):  # a closed pipe or stream; EIO: the terminal hung up
         return False
     return True
+
+
+def _columns(stream: TextIO) -> int:
+    """The width of the terminal ``stream`` draws on, in characters (80 where it cannot be
+    told)."""
+    try:
+        return os.get_terminal_size(stream.fileno()).columns or 80
+    except (AttributeError, OSError, ValueError):
+        return 80
 
 
 def _duration(seconds: float) -> str:
@@ -95,7 +106,10 @@ class ProgressBar:
             self._first = (done, time.perf_counter())
         text = self.line(done, **figures)
         now = time.perf_counter()
-        if self._tty:
+        if self._tty:  # one row: a line wrapped past the width would leave a row a redraw
+            columns = _columns(self.stream)
+            if len(text) >= columns:
+                text = text[: max(columns - 2, 0)] + "~"  # the last column unused: no wrap
             self._gone = not write(self.stream, "\r" + text + "\x1b[K")
             self._open = True
         elif done >= self.total or now - self._last_log >= self.log_interval:

@@ -63,10 +63,15 @@ def start_worker(parent: int) -> None:
 
     Ctrl-C is ignored while the set-up imports numba: ``concurrent.futures`` logs
     any exception of a worker's set-up with its traceback. The main process, interrupted,
-    then stops the worker as soon as its set-up is over.
+    then stops the worker as soon as its set-up is over. A worker whose SIGINT came ignored
+    (the main process started with ``cmd &`` from a script, under ``trap '' INT``, by a
+    scheduler) keeps ignoring it, as the main process does: a Ctrl-C to the group then stops
+    neither.
     """
+    inherited = signal.getsignal(signal.SIGINT)  # a spawned process inherits only SIG_IGN
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True,
                      name="racearena-orphan-watch").start()
     single_thread()
-    quiet_on_interrupt()
+    if inherited is not signal.SIG_IGN:
+        quiet_on_interrupt()

@@ -111,3 +111,28 @@ def strict_json(text: str) -> Any:
                           parse_int=_integer, object_pairs_hook=_unique_keys)
     except RecursionError:
         raise ValueError("nested too deeply") from None
+
+
+#: Written into every animation racearena makes (a GIF comment, an HTML page's generator, an
+#: MP4's comment), so that a later one replaces it and nothing else.
+ANIMATION_MARK = b"racearena animation"
+#: Written into every PNG picture racearena draws (its Software text), for the same reason.
+PICTURE_MARK = b"racearena picture"
+#: Bytes read from each end of a file to find a mark (an MP4 keeps its metadata at its end).
+_MARK_WINDOW = 1 << 16
+
+
+def holds_mark(path: str | os.PathLike[str], mark: bytes) -> bool:
+    """Whether the regular file ``path`` holds ``mark`` in its first or last 64 KiB (a file
+    racearena wrote, and may write again)."""
+    try:
+        with open(path, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                return False
+            head = f.read(_MARK_WINDOW)
+            size = os.fstat(f.fileno()).st_size
+            f.seek(max(size - _MARK_WINDOW, 0))
+            tail = f.read(_MARK_WINDOW)
+    except OSError:
+        return False
+    return mark in head or mark in tail

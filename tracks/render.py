@@ -15,9 +15,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 from PIL import Image, ImageDraw, ImageFont
+from PIL.PngImagePlugin import PngInfo
 from shapely.geometry import MultiPolygon, Polygon
 
 from tracks.atomic import write_atomic_path
+from tracks.files import PICTURE_MARK
 from tracks.geometry import car_footprint
 from tracks.schema import CAR_LENGTH, CAR_WIDTH, Track, TrackError
 
@@ -297,7 +299,9 @@ def save_picture(img: Image.Image, out: str | Path) -> None:
 
     def fill(tmp: Path) -> None:
         if png:
-            img.save(tmp, optimize=True)
+            info = PngInfo()
+            info.add_text("Software", PICTURE_MARK.decode())
+            img.save(tmp, optimize=True, pnginfo=info)
         else:
             img.save(tmp)
 

@@ -406,6 +406,37 @@ def test_ctrl_c_ends_busy_and_idle_workers_without_a_traceback():
         main.kill()
 
 
+_IGNORED_CTRL_C = """
+import multiprocessing, signal, sys, time
+assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN  # inherited, as under trap '' INT
+from tournaments.backends import ProcessBackend
+with ProcessBackend(jobs=1) as backend:
+    pool = backend._executor()
+    pool.submit(time.sleep, 0).result()  # the worker is set up
+    print(multiprocessing.active_children()[0].pid, flush=True)
+    assert pool.submit(time.sleep, 1.0).result() is None  # through the Ctrl-C
+print("done", flush=True)
+"""
+
+
+def test_a_ctrl_c_ignored_by_the_main_process_is_ignored_by_its_workers():
+    """Started with SIGINT ignored (``cmd &`` from a script, ``trap '' INT``), the main process
+    carries on through a Ctrl-C to its group: so do its workers, whose own quiet exit would
+    otherwise end the run as a lost worker."""
+    main = subprocess.Popen([sys.executable, "-c", _IGNORED_CTRL_C], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        assert main.stdout is not None
+        worker = int(main.stdout.readline())
+        os.killpg(main.pid, signal.SIGINT)  # as Ctrl-C: every process of the group
+        out, err = main.communicate(timeout=60)  # a liveness bound, not a speed claim
+        assert main.returncode == 0 and out == "done\n", err
+        assert not _alive(worker)  # closed with the pool, not by the signal
+    finally:
+        main.kill()
+
+
 def _alive(pid: int) -> bool:
     try:
         status = Path(f"/proc/{pid}/status").read_text()

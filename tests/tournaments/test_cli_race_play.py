@@ -244,6 +244,41 @@ def test_race_record_replaces_only_an_older_replay(tmp_path: Path,
     assert text.read_text() == "mine"
 
 
+def test_animations_and_pictures_replace_only_their_own_kind(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A tournament's report.html, a page or a picture of the user's is never replaced by
+    race --gif, replay --out or tracks render --out; what they wrote before is."""
+    race = ["race", "--track", "oval", "--drivers", "scripted", "--steps", "10", "--quiet"]
+    recorded = tmp_path / "r.npz"
+    for suffix in (".gif", ".html"):
+        animation = tmp_path / f"race{suffix}"
+        for _ in range(2):  # the second replaces the first
+            assert cli.main([*race, "--gif", str(animation), "--record", str(recorded)]) == 0
+        assert cli.main(["replay", str(recorded), "--out", str(animation), "--quiet"]) == 0
+    picture = tmp_path / "oval.png"
+    for _ in range(2):
+        assert cli.main(["tracks", "render", "oval", "--out", str(picture)]) == 0
+    capsys.readouterr()
+    report = tmp_path / "report.html"
+    report.write_text("<html>the tournament's report</html>")
+    mine = tmp_path / "mine.png"
+    mine.write_bytes((tmp_path / "race.gif").read_bytes())  # an animation is no picture
+    for argv, path, option in (
+            ([*race, "--gif", str(report)], report, "an animation racearena made; will not "
+             "replace it (remove it or choose another --gif)"),
+            (["replay", str(recorded), "--out", str(report)], report, "an animation"),
+            (["tracks", "render", "oval", "--out", str(mine)], mine, "a picture racearena "
+             "made; will not replace it (remove it or choose another --out)")):
+        before = path.read_bytes()
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err
+        assert err == f"{path}: exists and is not {option}\n" or (
+            err.startswith(f"{path}: exists and is not {option}") and err.count("\n") == 1)
+        assert path.read_bytes() == before
+    assert cli.main(["replay", str(recorded), "--out", str(tmp_path)]) == 2  # a folder
+    assert capsys.readouterr().err == f"{tmp_path}: cannot write (is a folder)\n"
+
+
 def test_race_progress_on_stderr_quiet_and_json_clean(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

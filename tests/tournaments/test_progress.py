@@ -51,6 +51,30 @@ def test_a_bar_on_a_terminal_that_hung_up_stops_quietly() -> None:
     bar.close()
 
 
+@pytest.mark.skipif(not hasattr(__import__("os"), "openpty"), reason="needs a pty")
+def test_a_bar_on_a_terminal_stays_within_its_width() -> None:
+    """A line as wide as the terminal or wider wraps, and every redraw then leaves a row."""
+    import fcntl
+    import os
+    import struct
+    import termios
+
+    master, slave = os.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 40, 0, 0))  # 40 columns
+    with os.fdopen(slave, "w") as terminal:
+        bar = ProgressBar(600, label="sensor classic fixed seed 0", stream=terminal)
+        bar.update(392, best=7.17, mean=5.32)
+        drawn = os.read(master, 1000).decode()
+        bar.update(393, best=7.2)
+        again = os.read(master, 1000).decode()
+    os.close(master)
+    for text in (drawn, again):
+        assert text.startswith("\r") and text.endswith("\x1b[K")
+        shown = text[1:-3]
+        assert len(shown) == 39 and shown.endswith("~"), repr(text)  # the last column free
+    assert drawn[1:-4] == "sensor classic fixed seed 0 [" + "#" * 9  # its start, as it was
+
+
 def test_sigterm_is_terminated_where_there_is_no_sighup(monkeypatch: pytest.MonkeyPatch) -> None:
     import signal
 

@@ -22,6 +22,7 @@ from tournaments.commands import (
 from tournaments.config import MAX_RACE_STEPS
 from tournaments.errors import UserError
 from tournaments.wording import plural
+from tracks.files import ANIMATION_MARK
 
 if TYPE_CHECKING:
     from tournaments.race import Race
@@ -137,6 +138,8 @@ def race(args: argparse.Namespace) -> int:
     every, scale = animation_options("race", ("gif-every", args.gif_every),
                                      ("gif-scale", args.gif_scale),
                                      None if args.gif is not None else "gif")
+    if args.gif is not None and args.gif.is_dir():
+        raise UserError(f"{args.gif}: cannot write (is a folder)")
     if args.gif is not None and args.gif.suffix.lower() not in ANIMATION_SUFFIXES:
         raise UserError(f"{args.gif}: the animation must end in .gif, .html or .mp4")
     if args.record is not None and args.record.suffix.lower() != ".npz":
@@ -168,6 +171,8 @@ def race(args: argparse.Namespace) -> int:
             check_writable(path)
     if args.record is not None:
         check_replaceable(args.record)
+    if args.gif is not None:
+        check_own_output(args.gif, ANIMATION_MARK, "an animation", "--gif")
     recorder = None
     if args.record is not None or args.gif is not None:
         recorder = ReplayRecorder(track, names, r.laps,
@@ -278,6 +283,18 @@ def check_replaceable(path: Path) -> None:
     if path.exists() and not is_replay(path):
         raise UserError(f"{path}: exists and is not a racearena replay; will not replace it "
                         "(remove it or choose another --record)")
+
+
+def check_own_output(path: Path, mark: bytes, what: str, option: str) -> None:
+    """Refuse an output ``path`` that exists and is not ``what`` racearena made (its ``mark``,
+    :func:`tracks.files.holds_mark`, missing): a tournament's report, a page or picture of the
+    user's own, is never replaced by an animation or a picture."""
+    from tracks.atomic import is_device
+    from tracks.files import holds_mark
+
+    if path.exists() and not is_device(path) and not holds_mark(path, mark):
+        raise UserError(f"{path}: exists and is not {what} racearena made; will not replace "
+                        f"it (remove it or choose another {option})")
 
 
 def check_writable(path: Path) -> None:

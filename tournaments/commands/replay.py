@@ -12,6 +12,7 @@ from tournaments.commands.race import (
     DEFAULT_EVERY,
     DEFAULT_SCALE,
     animation_options,
+    check_own_output,
     check_writable,
     drawing_progress,
     write_output,
@@ -19,6 +20,7 @@ from tournaments.commands.race import (
 from tournaments.config import MAX_FPS, MIN_FPS
 from tournaments.errors import UserError
 from tournaments.wording import plural
+from tracks.files import ANIMATION_MARK
 from tracks.schema import printable
 
 
@@ -53,6 +55,8 @@ def replay(args: argparse.Namespace) -> int:
     if args.fps is not None and args.out is None:
         raise UserError("racearena replay: --fps applies only with --out")
     check_range("replay", "fps", args.fps, MIN_FPS, MAX_FPS)
+    if args.out is not None and args.out.is_dir():
+        raise UserError(f"{args.out}: cannot write (is a folder)")
     if args.out is not None and args.out.suffix.lower() not in ANIMATION_SUFFIXES:
         raise UserError(f"{args.out}: the animation must end in .gif, .html or .mp4")
     try:
@@ -67,6 +71,7 @@ def replay(args: argparse.Namespace) -> int:
         return 0
     check_picture("replay", "scale", recorded.track, scale)
     check_writable(args.out)  # before drawing; a missing folder is refused, not made
+    check_own_output(args.out, ANIMATION_MARK, "an animation", "--out")
     on_frame = drawing_progress(args.out, args.quiet)
     write_output(lambda: recorded.save_video(args.out, every=every, scale=scale,
                                              fps=30.0 if args.fps is None else args.fps,

@@ -198,7 +198,8 @@ def _check_picture_path(path: Path) -> None:
     """Refuse, before drawing, a ``--out`` that is a folder, has no suffix, or cannot be
     written (:func:`tournaments.commands.race.check_writable`: a missing folder is refused,
     not made)."""
-    from tournaments.commands.race import check_writable
+    from tournaments.commands.race import check_own_output, check_writable
+    from tracks.files import PICTURE_MARK
 
     if path.is_dir():
         raise UserError(f"{path}: is a folder; give the picture's file name, such as "
@@ -206,6 +207,7 @@ def _check_picture_path(path: Path) -> None:
     if not path.suffix:
         raise UserError(f"{path}: a picture's name ends in its kind, such as .png")
     check_writable(path)
+    check_own_output(path, PICTURE_MARK, "a picture", "--out")
 
 
 def _save(image: Any, path: Path) -> None:
