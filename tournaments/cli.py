@@ -203,7 +203,23 @@ def _run(argv: Sequence[str] | None) -> int:
         return e.code if isinstance(e.code, int) else EXIT_USAGE
     try:
         status: int = args.func(args)
-    except _user_errors() as e:
+    except Exception as e:  # a stop (KeyboardInterrupt) is no Exception: it reaches main as is
+        return _failed(e)
+    return status
+
+
+def _failed(e: Exception) -> int:
+    """The exit status of a command that raised ``e``, its line printed; ``e`` raised again
+    where it is no error of the user's.
+
+    Raises:
+        KeyboardInterrupt: a stop that ``e`` wraps (Python turns a Ctrl-C inside a class's
+            ``__set_name__``, as importing matplotlib runs it, into a RuntimeError).
+    """
+    stop = _stop_within(e)
+    if stop is not None:
+        raise stop from None
+    if isinstance(e, _user_errors()):  # imported only now: never while a stop interrupts
         line = _one_line(str(e)) or type(e).__name__
         if isinstance(e, WorkerLost):
             from tournaments.commands import resume_hint
@@ -212,13 +228,25 @@ def _run(argv: Sequence[str] | None) -> int:
             line += f"; continue with: {hint}" if hint else ""
         print(line, file=sys.stderr)
         return EXIT_USAGE
-    except BrokenPipeError:  # e.g. `racearena tracks list | head`
+    if isinstance(e, BrokenPipeError):  # e.g. `racearena tracks list | head`
         _silence_closed_streams()
         return EXIT_OK
-    except OSError as e:  # a path the user gave: unwritable, not a folder, exists, disk full
+    if isinstance(e, OSError):  # a path the user gave: unwritable, not a folder, exists, full
         print(_os_error(e), file=sys.stderr)
         return EXIT_USAGE
-    return status
+    raise e
+
+
+def _stop_within(e: BaseException) -> KeyboardInterrupt | None:
+    """The stop among the causes and contexts of ``e``, or None."""
+    seen: set[int] = set()
+    cause: BaseException | None = e
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None
 
 
 def _escape_unprintable_output() -> None:

@@ -139,6 +139,44 @@ def test_ctrl_c_at_any_moment_is_one_line_and_status_130(
     assert capsys.readouterr().err == "racearena: interrupted\n"
 
 
+def test_a_ctrl_c_that_python_wraps_in_another_error_is_still_the_interrupt(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A Ctrl-C inside a class's __set_name__ (importing matplotlib runs many) reaches the
+    command as a RuntimeError whose cause is the KeyboardInterrupt: a stop, not a crash."""
+    def wrapped(*args: object, **kwargs: object) -> None:
+        class Owner:
+            class Attribute:
+                def __set_name__(self, owner: type, name: str) -> None:
+                    raise KeyboardInterrupt
+
+            made = type("Made", (), {"x": Attribute()})
+
+    monkeypatch.setattr("tracks.names", wrapped)
+    with pytest.raises(RuntimeError) as raised:  # as Python gives it
+        wrapped()
+    assert isinstance(raised.value.__cause__ or raised.value.__context__, KeyboardInterrupt)
+    assert main(["tracks", "list"]) == 130
+    assert capsys.readouterr().err == "racearena: interrupted\n"
+
+
+def test_a_ctrl_c_while_a_command_loads_its_error_types_is_the_interrupt(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The user-error types are imported only for an error: a Ctrl-C that left an import half
+    done never makes main import again (an AttributeError and a traceback before)."""
+    def interrupt(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    def broken() -> tuple[type[Exception], ...]:
+        raise AttributeError("partially initialized module 'gymnasium' has no attribute")
+
+    monkeypatch.setattr("tracks.names", interrupt)
+    monkeypatch.setattr(cli, "_user_errors", broken)
+    assert main(["tracks", "list"]) == 130
+    assert capsys.readouterr().err == "racearena: interrupted\n"
+
+
 def test_sigterm_stops_a_command_as_ctrl_c_does_with_status_143(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
