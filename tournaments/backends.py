@@ -34,7 +34,7 @@ from typing import Any, Literal, TypeVar
 from agents.base import Controller
 from tournaments.errors import UserError, WorkerLost
 from tournaments.evaluate import Device, EvalTask, Fitness, run_task
-from tournaments.workers import single_thread, start_worker
+from tournaments.workers import ctrl_c_blocked, single_thread, start_worker
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -172,7 +172,8 @@ class ProcessBackend(Backend):
         self, fn: Callable[[T], R], tasks: Iterable[T], *, ordered: bool
     ) -> Iterator[tuple[int, R]]:
         pool = self._executor()
-        futures: list[Future[R]] = [pool.submit(fn, task) for task in tasks]
+        with ctrl_c_blocked():  # the workers a submit spawns start so (start_worker)
+            futures: list[Future[R]] = [pool.submit(fn, task) for task in tasks]
         index = {f: k for k, f in enumerate(futures)}
         try:
             for future in futures if ordered else as_completed(futures):

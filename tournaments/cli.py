@@ -10,12 +10,13 @@ Problems the user can fix (:class:`tournaments.errors.UserError`, :class:`tracks
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import signal
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any, NoReturn
 
 from tournaments.errors import (
@@ -130,6 +131,20 @@ def stop_handlers() -> list[tuple[int, Any]]:
     kept = [(getattr(signal, n), signal.getsignal(getattr(signal, n)))
             for n in names if hasattr(signal, n)]
     return [(signum, handler) for signum, handler in kept if handler is not None]
+
+
+@contextlib.contextmanager
+def stops_held() -> Iterator[None]:
+    """Ignore stops while a stop's own work is done (the generations a stopped run finished
+    written down), the handlers put back after: a second Ctrl-C or SIGTERM then never cuts
+    that writing short. Off the main thread, nothing changes."""
+    held = stop_handlers()
+    _ignore_stops(held)
+    try:
+        yield
+    finally:
+        for signum, handling in held:
+            signal.signal(signum, handling)
 
 
 def _ignore_stops(signals: Sequence[tuple[int, Any]]) -> None:

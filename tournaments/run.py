@@ -41,7 +41,7 @@ from agents.base import Controller, Driver, plain_scalar
 from agents.files import save_driver
 from agents.registry import controller_from_options
 from tournaments.checkpoints import HistoryFile, PacedCheckpoint
-from tournaments.cli import package_version
+from tournaments.cli import package_version, stops_held
 from tournaments.config import (
     MAX_POPULATION,
     MAX_SIGMA0,
@@ -668,7 +668,7 @@ def evolve(
         except BaseException:
             # Whatever stopped the run (Ctrl-C, SIGTERM, an error), the generations it
             # finished are kept; a failure to write them leaves the first error to be seen.
-            with contextlib.suppress(Exception):
+            with stops_held(), contextlib.suppress(Exception):
                 checkpoints.stopped()
             raise
         finally:

@@ -8,11 +8,13 @@ the Ctrl-C reaches too, stops the pool.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from typing import Any
 
 from tournaments.errors import EXIT_INTERRUPTED
@@ -57,6 +59,23 @@ def quiet_on_interrupt() -> None:
     signal.signal(signal.SIGINT, _leave_quietly)
 
 
+@contextlib.contextmanager
+def ctrl_c_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread meanwhile: a worker process spawned from it starts with
+    SIGINT blocked (a mask survives the exec), so that a Ctrl-C during its start-up, before
+    :func:`start_worker` can leave quietly, waits for it instead of printing a traceback
+    from inside ``multiprocessing``. This process still hears it, through its other
+    threads or as soon as the block ends. Where signals cannot be blocked, nothing changes."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
 def start_worker(parent: int) -> None:
     """A pool worker's set-up: a watch on the parent process (pid ``parent``), one numba (and
     torch) thread, then a quiet Ctrl-C.
@@ -75,3 +94,5 @@ def start_worker(parent: int) -> None:
     single_thread()
     if inherited is not signal.SIG_IGN:
         quiet_on_interrupt()
+    if hasattr(signal, "pthread_sigmask"):  # a Ctrl-C held since the spawn arrives now
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})

@@ -437,6 +437,30 @@ def test_a_ctrl_c_ignored_by_the_main_process_is_ignored_by_its_workers():
         main.kill()
 
 
+_CTRL_C_AT_A_WORKERS_START = """
+import multiprocessing, os, signal
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+from tournaments.backends import ProcessBackend
+with ProcessBackend(jobs=1) as backend:
+    pool = backend._executor()
+    from tournaments.workers import ctrl_c_blocked
+    with ctrl_c_blocked():  # as the backend submits
+        future = pool.submit(abs, -2)  # spawns the worker
+    os.kill(multiprocessing.active_children()[0].pid, signal.SIGINT)  # while it starts
+    print(future.result(), flush=True)
+"""
+
+
+def test_a_ctrl_c_while_a_worker_starts_is_no_traceback(tmp_path: Path):
+    """Spawned with SIGINT blocked, a worker never hears a Ctrl-C of its start-up inside
+    multiprocessing's bootstrap (a traceback each before): it is held until the set-up,
+    which ignores it (the main process, interrupted too, stops the pool)."""
+    run = subprocess.run([sys.executable, "-c", _CTRL_C_AT_A_WORKERS_START],
+                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert "Traceback" not in run.stderr and "KeyboardInterrupt" not in run.stderr, run.stderr
+    assert run.returncode == 0 and run.stdout == "2\n", run.stderr
+
+
 def _alive(pid: int) -> bool:
     try:
         status = Path(f"/proc/{pid}/status").read_text()

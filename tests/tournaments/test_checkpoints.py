@@ -129,6 +129,45 @@ def test_a_stopped_run_keeps_every_generation_it_finished(
                                   read_history(tmp_path / "whole" / "history.csv")[:, :5])
 
 
+def test_a_second_ctrl_c_while_a_stopped_run_writes_down_its_generations_is_ignored(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The generations a stopped run finished are written whole even when another Ctrl-C
+    arrives meanwhile (it cut the write short before, and the work of the last second was
+    lost); Ctrl-C works again after."""
+    import os
+    import signal
+    import time
+
+    monkeypatch.setattr(checkpoints, "CHECKPOINT_SECONDS", 3600.0)
+    save = strategies.save_state
+    before = signal.getsignal(signal.SIGINT)
+
+    def interrupted_while_saving(state: dict[str, Any], path: Path) -> Path:
+        if int(state["generation"]) > 1:  # the stop's own checkpoint
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # where the second stop would be raised
+        return save(state, path)
+
+    monkeypatch.setattr("tournaments.checkpoints.save_state", interrupted_while_saving)
+
+    def hook(done: int) -> None:
+        if done == 4:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "cut"
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            evolve(_tiny(), out, progress=False, on_generation=hook)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, before)
+    state = load_state(out / "checkpoint.npz")
+    assert int(state["generation"]) == 4
+    np.testing.assert_array_equal(read_history(out / "history.csv"), state["run_history"])
+
+
 def test_a_stop_between_the_checkpoint_and_its_history_rows_leaves_them_agreeing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

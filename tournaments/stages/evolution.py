@@ -20,6 +20,7 @@ from agents.registry import controller_from_options
 from tournaments.backends import Backend
 from tournaments.batch import evaluate_groups
 from tournaments.checkpoints import HistoryFile, PacedCheckpoint
+from tournaments.cli import stops_held
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
 from tournaments.evaluate import EvalTask, Fitness, task_rng
@@ -269,9 +270,10 @@ def _evolve(
     except BaseException:
         # Whatever stopped the runs (Ctrl-C, SIGTERM, an error), the generations they
         # finished are kept; a failure to write them leaves the first error to be seen.
-        for r in runs:
-            with contextlib.suppress(Exception):
-                r.stopped()
+        with stops_held():
+            for r in runs:
+                with contextlib.suppress(Exception):
+                    r.stopped()
         raise
 
 
