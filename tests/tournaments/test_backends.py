@@ -342,7 +342,16 @@ def _interrupt_myself(_: object) -> None:
     time.sleep(60)
 
 
-def test_a_worker_that_ends_alone_is_one_line_and_the_backend_recovers():
+@pytest.fixture
+def ctrl_c_heard():
+    """SIGINT handled as in a terminal (pytest-xdist's workers ignore it, and so would the
+    pools they start, as a process started with SIGINT ignored does)."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+def test_a_worker_that_ends_alone_is_one_line_and_the_backend_recovers(ctrl_c_heard):
     with ProcessBackend(jobs=1) as backend:
         with pytest.raises(UserError, match="a worker process ended before its task did"):
             backend.map(_interrupt_myself, [0])

@@ -330,6 +330,28 @@ def test_ctrl_c_says_how_to_continue(capsys: pytest.CaptureFixture[str], tmp_pat
         assert err == "racearena: interrupted"
 
 
+def test_ctrl_c_of_an_extension_says_to_extend_it_again(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A resume that runs a finished run on to more generations, stopped before it wrote one
+    of them, is continued with its --generations again (without them the run ends at once)."""
+    import tournaments.run as run_module
+
+    out = tmp_path / "run"
+    assert main(["evolve", "--controller", "sensor", "--generations", "1", *TINY, "--out",
+                 str(out), "--quiet"]) == 0
+
+    def interrupted(config, folder, **_):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run_module, "evolve", interrupted)
+    capsys.readouterr()
+    assert main(["evolve", "--resume", str(out), "--generations", "3", "--quiet"]) == 130
+    assert capsys.readouterr().err.splitlines()[-1] == (
+        f"racearena: interrupted; continue with: racearena evolve --resume {out} "
+        "--generations 3")
+
+
 @pytest.mark.parametrize(("stop", "status", "what"), [
     ("Terminated", 143, "terminated"), ("HungUp", 129, "hung up")])
 def test_sigterm_and_sighup_say_how_to_continue_a_folder_named_like_an_option(

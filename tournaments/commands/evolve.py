@@ -403,7 +403,10 @@ def run(args: argparse.Namespace) -> int:
             for warning in track_warnings("evolve", name, track, config.regime == "random"):
                 print(warning, file=sys.stderr)
     note_first_run("evolve", "trials_kernel", quiet=args.quiet)
-    resumable(f"racearena evolve --resume {quoted(folder)}", folder / CHECKPOINT)
+    # A resume that extends the run says so again: without it, the run would end where it was.
+    more = (f" --generations {args.generations}"
+            if args.resume is not None and args.generations is not None else "")
+    resumable(f"racearena evolve --resume {quoted(folder)}{more}", folder / CHECKPOINT)
     try:
         summary = evolve(config, folder, resume=args.resume is not None, evaluator=backend,
                          progress=not args.quiet)
