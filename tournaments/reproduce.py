@@ -55,6 +55,7 @@ from tournaments.run import (
 )
 from tournaments.stages.common import read_json
 from tournaments.table1 import REGIMES, ROW_IDS, ROWS, Row, row
+from tournaments.wording import plural
 from tracks.atomic import write_text_atomic
 from tracks.files import UnreadableFileError, read_limited, strict_json
 
@@ -272,7 +273,7 @@ def _execute(
     results = dict(finished)
     todo = [s for s in specs if (s.row, s.regime, s.index) not in results]
     if results:
-        log(f"{len(results)} of {len(specs)} runs already finished; {len(todo)} to go")
+        log(f"{len(results)} of {plural(len(specs), 'run')} already finished; {len(todo)} to go")
     started = time.perf_counter()
 
     def report(spec: RunSpec, summary: dict[str, Any]) -> None:
@@ -359,7 +360,7 @@ def markdown(data: dict[str, Any]) -> str:
         if column == "randomized":
             header.insert(-1, f"Randomized: ours, {trials} fresh starts")
     lines = [
-        f"Table 1 reproduced: mean best fitness of {data['runs']} runs of "
+        f"Table 1 reproduced: mean best fitness of {plural(int(data['runs']), 'run')} of "
         f"{data['generations']} generations x {data['population']} individuals on "
         f"{data['track']} ({data['steps']} steps, {data['scoring']} scoring, algorithm "
         f"{data['algorithm']}"
@@ -414,7 +415,7 @@ def _pictures(
             curves[name] = np.stack(histories)
             reference[name] = r.paper_fixed if regime == "fixed" else r.paper_randomized
         path = out / f"figure{r.figure}-{r.id}.png"
-        title = f"{r.label}: best fitness, mean of {config.runs} runs (dashed: the paper)"
+        title = f"{r.label}: best fitness, mean of {plural(config.runs, 'run')} (dashed: the paper)"
         written.append(plots.curves_plot(curves, path, title=title, reference=reference))
         regime = "fixed" if "fixed" in config.regimes else config.regimes[0]
         scores = [results[(r.id, regime, k)]["best_fitness"] for k in range(config.runs)]
@@ -605,9 +606,9 @@ def _reproduce(config: TableConfig, folder: Path, log: Callable[[str], None]) ->
     (folder / "runs").mkdir(exist_ok=True)
     write_text_atomic(folder / SETTINGS_FILE, json.dumps(_settings(config), indent=2) + "\n")
     log(
-        f"Table 1: {len(config.rows)} rows x {len(config.regimes)} regimes x {config.runs} runs "
-        f"= {len(specs)} runs of {config.generations} x {config.population}, {config.jobs} at a "
-        "time"
+        f"Table 1: {plural(len(config.rows), 'row')} x {plural(len(config.regimes), 'regime')} "
+        f"x {plural(config.runs, 'run')} = {plural(len(specs), 'run')} of {config.generations} x "
+        f"{config.population}, {config.jobs} at a time"
     )
     results = _execute(specs, config.jobs, log, finished)
     data = table(config, results)

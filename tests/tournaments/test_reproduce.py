@@ -207,7 +207,7 @@ def test_cli_table1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # The options left out are those the reproduction was started with, not the defaults.
     assert main(["reproduce", "table1", "--resume", str(tmp_path)]) == 0
     assert (tmp_path / "table1.json").read_text() == table
-    assert "1 rows x 1 regimes x 1 runs = 1 runs of 2 x 4" in capsys.readouterr().err
+    assert "1 row x 1 regime x 1 run = 1 run of 2 x 4" in capsys.readouterr().err
     # A reproduction that kept no settings takes its rows, regimes, runs and seed from its run
     # folders; the run's own check names a setting that differs from its defaults.
     (tmp_path / "settings.json").unlink()
