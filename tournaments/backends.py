@@ -390,9 +390,9 @@ def make_backend(name: str, *, jobs: int | None = None, address: str | None = No
             matter (the other backends print nothing themselves).
 
     Raises:
-        UserError: an unknown name, ``jobs`` below 1 or with a backend that has no workers
-            (``serial``, ``cuda``) or with ``address``, an address without Ray, Ray missing,
-            or ``cuda`` without a CUDA device.
+        UserError: an unknown name, ``jobs`` below 1, beyond the CPUs for the process pool, or
+            with a backend that has no workers (``serial``, ``cuda``) or with ``address``, an
+            address without Ray, Ray missing, or ``cuda`` without a CUDA device.
     """
     if name not in BACKENDS:
         raise UserError(f"--backend: must be one of {', '.join(BACKENDS)}, got {name!r}")
@@ -408,6 +408,9 @@ def make_backend(name: str, *, jobs: int | None = None, address: str | None = No
     if name == "serial":
         return SerialBackend()
     if name == "process":
+        cpus = os.cpu_count() or 1
+        if jobs is not None and jobs > cpus:  # more would share cores, and be counted as many
+            raise UserError(f"--jobs: {jobs} is more than the {cpus} CPUs (a worker a core)")
         return ProcessBackend(jobs)
     if name == "cuda":
         return CudaBackend()

@@ -106,6 +106,9 @@ def test_bad_backend_arguments_are_one_line_errors():
     for jobs in (0, 10**9):  # a billion workers was taken at its word (and reported)
         with pytest.raises(UserError, match=f"--jobs: must be 1..1024, got {jobs}"):
             make_backend("process", jobs=jobs)
+    cpus = os.cpu_count() or 1
+    with pytest.raises(UserError, match=rf"^--jobs: {cpus + 1} is more than the {cpus} CPUs"):
+        make_backend("process", jobs=cpus + 1)  # taken, and reported as that many workers
     with pytest.raises(UserError, match="--address: only with --backend ray"):
         make_backend("process", address="auto")
     with pytest.raises(UserError, match="--jobs: not with --address"):  # was ignored
