@@ -126,9 +126,9 @@ def holds_mark(path: str | os.PathLike[str], mark: bytes) -> bool:
     """Whether the regular file ``path`` holds ``mark`` in its first or last 64 KiB (a file
     racearena wrote, and may write again)."""
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):  # opening a named pipe would wait
+            return False
         with open(path, "rb") as f:
-            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
-                return False
             head = f.read(_MARK_WINDOW)
             size = os.fstat(f.fileno()).st_size
             f.seek(max(size - _MARK_WINDOW, 0))
