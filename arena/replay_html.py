@@ -128,7 +128,8 @@ PLAYER_SCRIPT = """
         owed += (now - last) / 1000 * data.fps * Number(speed.value);
         var ahead = Math.floor(owed);
         owed -= ahead;
-        if (ahead > 0) { k = k + ahead >= frames ? 0 : k + ahead; draw(); }
+        // The last frame (the finish) always shows before the replay starts again.
+        if (ahead > 0) { k = k === frames - 1 ? 0 : Math.min(k + ahead, frames - 1); draw(); }
       }
       last = now;
       window.requestAnimationFrame(tick);
