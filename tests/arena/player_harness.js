@@ -1,9 +1,9 @@
 // Runs arena.replay_html's player script on a fake page (no browser) and prints, as JSON, what
 // it drew: per drawn frame the step label, the standings' lines and the cars' polygons.
-// Usage: node player_harness.js PLAYER_HTML_FILE SCRIPT_FILE FRAMES
+// Usage: node player_harness.js PLAYER_HTML_FILE SCRIPT_FILE FRAMES [SPEED]
 "use strict";
 const fs = require("fs");
-const [playerFile, scriptFile, framesArg] = process.argv.slice(2);
+const [playerFile, scriptFile, framesArg, speedArg] = process.argv.slice(2);
 const markup = fs.readFileSync(playerFile, "utf8");
 const json = markup.match(/<script type="application\/json">([\s\S]*?)<\/script>/)[1];
 
@@ -38,7 +38,7 @@ const parts = {
   canvas,
   input: element("input"),
   button: element("button"),
-  select: Object.assign(element("select"), { value: "1" }),
+  select: Object.assign(element("select"), { value: speedArg || "1" }),
   ".step": element("span"),
   ol: element("ol"),
 };

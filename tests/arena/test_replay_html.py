@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import base64
 import io
+import itertools
 import json
 import re
 import shutil
@@ -60,6 +61,23 @@ def test_names_reach_the_page_as_text(recorded, tmp_path: Path) -> None:
 
 
 @pytest.mark.skipif(shutil.which("node") is None, reason="needs node to run the player")
+@pytest.mark.skipif(shutil.which("node") is None, reason="needs node to run the player")
+def test_a_player_that_jumps_frames_still_shows_the_finish(recorded, tmp_path: Path) -> None:
+    """At 7 times the speed each animation frame moves 7 steps on: the last (the finish) is
+    shown before the replay starts again, whichever step a jump would pass it from."""
+    replay = recorded[0].replay()
+    (tmp_path / "player.html").write_text(player(replay, scale=1.0, every=2, fps=32.0))
+    (tmp_path / "player.js").write_text(PLAYER_SCRIPT)
+    run = subprocess.run(
+        ["node", str(HARNESS), str(tmp_path / "player.html"), str(tmp_path / "player.js"), "12",
+         "7"], capture_output=True, text=True, timeout=60, check=True)
+    labels = [d["label"] for d in json.loads(run.stdout)["drawn"][:-1]]  # the slider's last
+    steps = [int(label.split()[1]) for label in labels]
+    again = steps.index(0, 1)  # where it starts again
+    assert steps[again - 1] == 60 and steps[:again] == sorted(steps[:again])
+    assert all(b - a == 14 for a, b in itertools.pairwise(steps[: again - 1]))  # 7 x every 2
+
+
 def test_the_player_draws_what_the_frames_draw(recorded, tmp_path: Path) -> None:
     replay = recorded[0].replay()
     scale, every = 1.0, 2
