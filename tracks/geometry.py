@@ -674,8 +674,12 @@ def thin_wall(area: Polygon | MultiPolygon, size: tuple[float, float]
         return (_middle_of(narrow[0]), f"the post (a wall on its own, under {POST_LENGTH:g} "
                 f"long) is nowhere {MIN_POST_WIDTH:g} units across")
     r = MIN_WALL_THICKNESS / 2 - 0.01  # a wall exactly the minimum survives the opening
-    opened = outside.buffer(-r).buffer(r)
-    thin = outside.difference(opened).difference(opened.buffer(_THIN_SLIVER))
+    # Wall by wall: the walls are apart, so the opening of all is the walls' openings together
+    # (a disc inside the walls lies inside one of them), and a wall's own opening is all that
+    # can reach into it. Buffering the whole at once took a minute for 20,000 posts.
+    opened = shapely.buffer(shapely.buffer(walls, -r), r)
+    thin = shapely.difference(shapely.difference(walls, opened),
+                              shapely.buffer(opened, _THIN_SLIVER))
     parts = np.asarray(shapely.get_parts(thin))
     parts = parts[~shapely.is_empty(parts)]
     if not len(parts):
