@@ -123,10 +123,13 @@ def fit_warnings(command: str, entrants: Sequence[Any], names: Sequence[str], st
                  track: tracks_lib.Track) -> list[str]:
     """One warning line for each driver of a race that its file does not fit
     (:func:`fit_problem`), as ``racearena <command>`` says it."""
-    return [f"racearena {command}: warning: {printable(name)} {problem}"
-            for entrant, name in zip(entrants, names, strict=True) if isinstance(entrant, Driver)
-            and (problem := fit_problem(entrant, steps, f"the race runs up to {steps}", track))
-            is not None]
+    lines = []
+    for entrant, name in zip(entrants, names, strict=True):
+        if isinstance(entrant, Driver):
+            problem = fit_problem(entrant, steps, f"the race runs up to {steps}", track)
+            if problem is not None:
+                lines.append(f"racearena {command}: warning: {printable(name)} {problem}")
+    return lines
 
 
 @dataclass(frozen=True)

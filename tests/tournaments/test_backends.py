@@ -450,16 +450,18 @@ def test_a_ctrl_c_ignored_by_the_main_process_is_ignored_by_its_workers():
 
 
 _CTRL_C_AT_A_WORKERS_START = """
-import multiprocessing, os, signal
+import multiprocessing, os, signal, threading, time
 signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
 from tournaments.backends import ProcessBackend
 with ProcessBackend(jobs=1) as backend:
-    pool = backend._executor()
-    from tournaments.workers import ctrl_c_blocked
-    with ctrl_c_blocked():  # as the backend submits
-        future = pool.submit(abs, -2)  # spawns the worker
+    got = []
+    work = threading.Thread(target=lambda: got.extend(backend.map(abs, [-2])))
+    work.start()  # the backend's own submit spawns the worker
+    while not multiprocessing.active_children():
+        time.sleep(0.001)
     os.kill(multiprocessing.active_children()[0].pid, signal.SIGINT)  # while it starts
-    print(future.result(), flush=True)
+    work.join()
+    print(got[0], flush=True)
 """
 
 
