@@ -136,7 +136,8 @@ class _Loader(yaml.SafeLoader):
         seen: set[tuple[str, str]] = set()
         for key_node, _ in node.value:
             if (isinstance(key_node, ScalarNode) and key_node.value == "<<"
-                    and key_node.style is None):  # YAML 1.1's merge key, not in 1.2
+                    and not key_node.style):  # YAML 1.1's merge key, not in 1.2 (plain: None
+                # from PyYAML's parser, "" from libyaml's)
                 raise ConstructorError(
                     None,
                     None,
@@ -195,6 +196,37 @@ def _construct_int(loader: yaml.SafeLoader, node: Node) -> int:
 _Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 
 
+def _fast_loader() -> type[_Loader] | None:
+    """:class:`_Loader` reading its events from libyaml (about 4 times faster on a large file;
+    the composing, and so every check above, stays :class:`_Loader`'s own), or None where
+    PyYAML was built without libyaml."""
+    if not yaml.__with_libyaml__:  # pragma: no cover
+        return None
+    from yaml.composer import Composer
+    from yaml.constructor import SafeConstructor
+    from yaml.cyaml import CParser  # type: ignore[attr-defined]
+    from yaml.resolver import Resolver
+
+    class FastLoader(CParser, _Loader):
+        def __init__(self, stream: str) -> None:
+            CParser.__init__(self, stream)
+            Composer.__init__(self)
+            SafeConstructor.__init__(self)
+            Resolver.__init__(self)
+
+        get_single_node = Composer.get_single_node
+        compose_document = Composer.compose_document
+
+    return FastLoader
+
+
+_FAST_LOADER = _fast_loader()
+#: Characters on which libyaml and PyYAML's own reader disagree (libyaml takes a tab between
+#: tokens, ``1?`` as a text, a byte-order mark or a Unicode line break mid-file): a text with
+#: one is read by PyYAML alone, so that it is refused or read as it always was.
+_READERS_DIFFER = re.compile("[\t?\x85\u2028\u2029\ufeff]")
+
+
 def load_yaml(text: str, source: str) -> Any:
     """Plain data from YAML text, safely: no tags (so nothing runs), no aliases, no duplicate
     keys, at most ``MAX_FILE_BYTES``; the project's one YAML loader (track files and
@@ -205,6 +237,11 @@ def load_yaml(text: str, source: str) -> Any:
     """
     if len(text) > MAX_FILE_BYTES:
         raise TrackError(source, "", f"the file is larger than {MAX_FILE_BYTES} bytes")
+    if _FAST_LOADER is not None and not _READERS_DIFFER.search(text):
+        try:
+            return yaml.load(text, Loader=_FAST_LOADER)
+        except (yaml.YAMLError, ValueError, OverflowError):
+            pass  # read again below, for PyYAML's own account of where and what
     try:
         return yaml.load(text, Loader=_Loader)
     except yaml.MarkedYAMLError as e:

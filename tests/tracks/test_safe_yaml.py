@@ -181,3 +181,43 @@ def test_a_tab_outside_quotes_says_so(written: str) -> None:
     with pytest.raises(TrackError, match=r"^t\.yaml: line \d: a tab here; the YAML reader takes "
                                          r"tabs only inside quotes: use spaces$"):
         tracks.parse(written, source="t.yaml")
+
+
+def _read_by_pyyaml_alone(text: str) -> object:
+    """What ``load_yaml`` gives (or the error it raises) with libyaml's reader taken away."""
+    import tracks.io
+
+    fast, tracks.io._FAST_LOADER = tracks.io._FAST_LOADER, None
+    try:
+        return load_yaml(text, "t.yaml")
+    except TrackError as err:
+        return str(err)
+    finally:
+        tracks.io._FAST_LOADER = fast
+
+
+def test_libyaml_reads_every_file_as_pyyaml_does() -> None:
+    # Bundled tracks with a few characters changed at random: libyaml's reader (the fast one)
+    # must give the same data, or the same one-line error, as PyYAML's own on every one.
+    import random
+
+    from tracks import library
+    from tracks.io import _FAST_LOADER
+
+    if _FAST_LOADER is None:
+        pytest.skip("PyYAML is built without libyaml here")
+    rng = random.Random(7)
+    originals = [(library._data() / f"{name}.yaml").read_text() for name in library.names()]
+    marks = list(":#{}[],&*!|>'\"%@`-? \n\t\\\r") + ["\ufeff", "\u2028", "\x85", "\x00", "1e5"]
+    for _ in range(400):
+        text = rng.choice(originals)
+        for _ in range(rng.randint(1, 3)):
+            at, mark, how = rng.randrange(len(text)), rng.choice(marks), rng.random()
+            text = (text[:at] + mark + text[at + 1:] if how < 0.4
+                    else text[:at] + mark + text[at:] if how < 0.8
+                    else text[:at] + text[at + 1:])
+        try:
+            read: object = load_yaml(text, "t.yaml")
+        except TrackError as err:
+            read = str(err)
+        assert repr(read) == repr(_read_by_pyyaml_alone(text)), text
