@@ -172,9 +172,11 @@ class SensorDriver(NeuralController):
         at = 2
         if self._s:
             wall = np.asarray(obs.wall)
-            if wall.ndim != 2 or wall.shape[1] != self._s:
-                raise ValueError(f"sensor: obs.wall must be (N, {self._s}), got {wall.shape}")
-            x[:, at : at + self._s] = wall
+            if wall.ndim != 2 or wall.shape[1] < self._s:
+                # as the compiled programs read it (arena.programs.program_actions)
+                raise ValueError(f"sensor: obs.wall must be (N, {self._s} or more: the first "
+                                 f"are the driver's), got {wall.shape}")
+            x[:, at : at + self._s] = wall[:, : self._s]
             at += self._s
         if self.params.aim_sensor:
             x[:, at] = obs.aim

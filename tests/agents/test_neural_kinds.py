@@ -39,6 +39,13 @@ def test_sensor_inputs_in_documented_order(make_obs) -> None:
     np.testing.assert_array_equal(
         c.inputs(obs), [[1, 1.5, 0, 0.5, 1, -0.3], [1, 6.0, 0.25, 0, 0, 0.2]]
     )
+    # A wider wall reading (another driver's sensors) gives its first columns, as the
+    # compiled program reads it; a narrower one is refused.
+    wide = make_obs(2, speed=[1.5, 6.0], wall=[[0, 0.5, 1, 0.9], [0.25, 0, 0, 0.9]],
+                    aim=[-0.3, 0.2])
+    np.testing.assert_array_equal(c.inputs(wide), c.inputs(obs))
+    with pytest.raises(ValueError, match=r"obs.wall must be \(N, 3 or more"):
+        c.inputs(make_obs(2, n_wall=2))
 
 
 def test_lesions_remove_their_inputs_and_genes(make_obs) -> None:
