@@ -36,7 +36,7 @@ except ImportError:  # a numba built without it
     cuda = None
 
 from arena import kernels as K
-from arena.programs import PolicyProgram, output_rows, trial_args
+from arena.programs import PolicyProgram, check_steps_out, output_rows, trial_args
 from arena.sim import state_from_rows
 from arena.state import CarState, World
 from arena.walls import car_outline
@@ -210,13 +210,18 @@ def drive_on_host(
     wall_angles: NDArray[Any],
     wall_reaches: NDArray[Any],
     steps: int,
+    *,
+    steps_out: NDArray[np.int64] | None = None,
 ) -> CarState:
     """:func:`drive` with the kernel run on the host (:func:`run_on_host`): the same checks,
     no device; bit for bit :func:`arena.programs.drive`. Slow; for tests."""
     _check_trial(world, program, wall_angles)
     common, drivers, cars, starts = trial_args(world, state, program, individual,
                                                wall_angles, wall_reaches, steps)
+    check_steps_out(steps_out, state.n_cars)
     out_f, out_i, out_b = run_on_host((*common, *drivers, *cars, *starts), state.n_cars)
+    if steps_out is not None:
+        steps_out[:] = out_i[K.I_STEPS]
     return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
 
 
@@ -275,7 +280,7 @@ def device_args(
 
 def launch(args: tuple[Any, ...], n_cars: int) -> tuple[Any, Any, Any]:
     """Run the kernel on :func:`device_args` for ``n_cars`` cars; returns the device output
-    blocks float (8, n), int (6, n), bool (3, n) (the launch is asynchronous)."""
+    blocks float (8, n), int (7, n), bool (3, n) (the launch is asynchronous)."""
     out = tuple(cuda.device_array(a.shape, a.dtype) for a in output_rows(n_cars))
     blocks = max(1, -(-n_cars // THREADS_PER_BLOCK))
     _kernel()[blocks, THREADS_PER_BLOCK](*args, *out)
@@ -290,6 +295,8 @@ def drive(
     wall_angles: NDArray[Any],
     wall_reaches: NDArray[Any],
     steps: int,
+    *,
+    steps_out: NDArray[np.int64] | None = None,
 ) -> CarState:
     """:func:`arena.programs.drive` of a time trial on the CUDA device.
 
@@ -303,9 +310,12 @@ def drive(
     if state.n_cars == 0:  # nothing to launch: the same checks, no thread to run
         _check(world, program, wall_angles)
         return drive_on_host(world, state, program, individual, wall_angles, wall_reaches,
-                             steps)
+                             steps, steps_out=steps_out)
     args = device_args(world, state, program, individual, wall_angles, wall_reaches, steps)
+    check_steps_out(steps_out, state.n_cars)
     out_f, out_i, out_b = (a.copy_to_host() for a in launch(args, state.n_cars))
+    if steps_out is not None:
+        steps_out[:] = out_i[K.I_STEPS]
     return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
 
 

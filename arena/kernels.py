@@ -119,6 +119,9 @@ N_CONSTANTS = 31
 F_X, F_Y, F_VX, F_VY, F_HEADING, F_OMEGA, F_ARC, F_PROGRESS = range(8)
 #: Rows of its int output block.
 I_NEXT, I_PASSED, I_LAPS, I_FINISH_STEP, I_WALL_HITS, I_CAR_HITS = range(6)
+#: The int block of :func:`trials_kernel` and :func:`races_kernel` has one row more: the steps
+#: each car was simulated (a time-trial car at a fixed point stops early, :func:`trial_car`).
+I_STEPS = 6
 #: Rows of its bool output block.
 B_FINISHED, B_WALL_CONTACT, B_CAR_CONTACT = range(3)
 #: The largest wall sensor angle from the heading, rad: the forward half-plane, with room for
@@ -2037,11 +2040,12 @@ def trials_kernel(
 
     Cars are independent, so the loop over cars runs on numba's threads and the result does
     not depend on their number. The state arrays ``*0`` (N,) are read, the outputs ``out_f``
-    (8, N), ``out_i`` (6, N) and ``out_b`` (3, N) (rows ``F_*``, ``I_*``, ``B_*``) written.
+    (8, N), ``out_i`` (7, N) and ``out_b`` (3, N) (rows ``F_*``, ``I_*``, ``B_*``) written.
 
     A car whose step left its whole state as it was (at rest, no new contact), driven by a
     program whose action depends on the state alone (not on the step number), would repeat
-    that step to the end: its trial stops there, with the same result.
+    that step to the end: its trial stops there, with the same result (row ``I_STEPS`` counts
+    the steps it was simulated).
     """
     kt = unpack(k)
     world = (ox, oy, sdf, sdf_h, sdf_w, corners, track_id, car_sdf_base, car_inv_cell, tpos,
@@ -2098,8 +2102,10 @@ def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
         finish_step0[i]
     progress, laps = progress0[i], laps0[i]
     hits, contact = wall_hits0[i], wall_contact0[i]
+    simulated = 0
     for t in range(steps):
         step = step0 + t
+        simulated = t + 1
         ch, sh = math.cos(h), math.sin(h)
         a = program_action_car(
             kt, kind, header, sources, scale, weights, table, row, step,
@@ -2135,7 +2141,7 @@ def trial_car(kt, world, drivers, cars, i, scratch, out_f, out_i, out_b):
     out_f[F_ARC, i], out_f[F_PROGRESS, i] = arc, progress
     out_i[I_NEXT, i], out_i[I_PASSED, i], out_i[I_LAPS, i] = nxt, done, laps
     out_i[I_FINISH_STEP, i], out_i[I_WALL_HITS, i] = fin_step, hits
-    out_i[I_CAR_HITS, i] = car_hits0[i]
+    out_i[I_CAR_HITS, i], out_i[I_STEPS, i] = car_hits0[i], simulated
     out_b[B_FINISHED, i], out_b[B_WALL_CONTACT, i] = fin, contact
     out_b[B_CAR_CONTACT, i] = False
 
@@ -2261,5 +2267,6 @@ def races_kernel(
             out_i[I_NEXT, i], out_i[I_PASSED, i], out_i[I_LAPS, i] = nxt[m], done[m], laps[m]
             out_i[I_FINISH_STEP, i] = fin_step[m]
             out_i[I_WALL_HITS, i], out_i[I_CAR_HITS, i] = w_hits[m], c_hits[m]
+            out_i[I_STEPS, i] = steps
             out_b[B_FINISHED, i] = fin[m]
             out_b[B_WALL_CONTACT, i], out_b[B_CAR_CONTACT, i] = w_contact[m], c_contact[m]

@@ -377,9 +377,9 @@ def trial_args(
 
 
 def output_rows(n: int) -> tuple[FloatArray, IntArray, NDArray[np.bool_]]:
-    """The compiled trials' and races' output blocks for n cars: float (8, n), int (6, n)
-    and bool (3, n), rows ``arena.kernels.F_*``, ``I_*`` and ``B_*``."""
-    return (np.empty((8, n)), np.empty((6, n), dtype=np.int64),
+    """The compiled trials' and races' output blocks for n cars: float (8, n), int (7, n)
+    and bool (3, n), rows ``arena.kernels.F_*``, ``I_*`` (and ``I_STEPS``) and ``B_*``."""
+    return (np.empty((8, n)), np.empty((kernels.I_STEPS + 1, n), dtype=np.int64),
             np.empty((3, n), dtype=np.bool_))
 
 
@@ -391,6 +391,8 @@ def drive(
     wall_angles: NDArray[Any],
     wall_reaches: NDArray[Any],
     steps: int,
+    *,
+    steps_out: NDArray[np.int64] | None = None,
 ) -> CarState:
     """``steps`` steps of every car, driven by ``program``, in one compiled call.
 
@@ -406,6 +408,10 @@ def drive(
         wall_angles: (N, S) each car's wall sensor angles from the heading, rad.
         wall_reaches: (N, S) their reaches, units.
         steps: steps to run (>= 0).
+        steps_out: (N,) int64, if given, filled with the steps each car was simulated:
+            ``steps``, or fewer for a time-trial car that reached a fixed point (at rest, its
+            action a function of its state alone), whose later steps would each leave it as
+            it is and are skipped (:func:`arena.kernels.trial_car`).
 
     Returns:
         The cars after the last step (a new state), equal bit for bit to stepping
@@ -413,13 +419,14 @@ def drive(
         :func:`program_actions` and :func:`arena.step` ``steps`` times.
 
     Raises:
-        ValueError: bad shapes, rows or steps, or wall sensors outside the forward
+        ValueError: bad shapes, rows, steps or ``steps_out``, or wall sensors outside the forward
             half-plane or with reaches that are not finite numbers >= 0
             (:func:`arena.sensors.check_sensors`).
     """
     common, drivers, cars, starts = trial_args(world, state, program, individual,
                                                wall_angles, wall_reaches, steps)
     n = state.n_cars
+    check_steps_out(steps_out, n)
     out_f, out_i, out_b = output_rows(n)
     units = race_units(world) if world.pairs.shape[0] else None
     # Threads take chunks of a few cars (or races) at a time, so that costly and cheap
@@ -439,12 +446,29 @@ def drive(
     finally:
         numba.set_parallel_chunksize(previous)
         numba.set_num_threads(threads)
+    if steps_out is not None:
+        steps_out[:] = out_i[kernels.I_STEPS]
     return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
+
+
+def check_steps_out(steps_out: NDArray[np.int64] | None, n_cars: int) -> None:
+    """``drive``'s ``steps_out``: None or an (N,) int64 array.
+
+    Raises:
+        ValueError: anything else.
+    """
+    if steps_out is not None and (not isinstance(steps_out, np.ndarray)
+                                  or steps_out.dtype != np.int64
+                                  or steps_out.shape != (n_cars,)):
+        got = (f"{steps_out.dtype} {steps_out.shape}" if isinstance(steps_out, np.ndarray)
+               else type(steps_out).__name__)
+        raise ValueError(f"steps_out: expected an int64 array of shape ({n_cars},), got {got}")
 
 
 __all__ = [
     "BoundProgram",
     "PolicyProgram",
+    "check_steps_out",
     "drive",
     "field_program",
     "mlp_program",

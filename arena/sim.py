@@ -318,7 +318,7 @@ def state_from_rows(
     new_step: int,
 ) -> CarState:
     """The state a kernel wrote into its output rows (``arena.kernels.F_*``, ``I_*``,
-    ``B_*``: (8, N) floats, (6, N) ints, (3, N) bools), with the starts of ``state``."""
+    ``B_*``: (8, N) floats, (6, N) ints or more, (3, N) bools), with the starts of ``state``."""
     blocks = (out_f, out_i, out_b)
     rows = [blocks[block][row] for block, row in _ROWS]
     rows += (state.start_x, state.start_y, state.start_arc)

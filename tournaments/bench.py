@@ -338,9 +338,10 @@ def time_trial(config: BenchConfig, device: Device = "cpu") -> dict[str, Any]:
 
     Returns:
         ``{"cars", "drivers", "starts", "steps", "repeats", "seconds", "cpu_seconds",
-        "car_steps_per_second", "car_steps_per_cpu_second"`` (over every repeat),
-        ``"car_steps_per_second_min", "car_steps_per_second_max"`` (single repeats),
-        ``"mean_progress"}``.
+        "car_steps_per_second", "car_steps_per_cpu_second"`` (over every repeat, of the
+        car-steps simulated), ``"simulated_fraction"`` (of cars x steps x repeats: cars at a
+        fixed point stop early), ``"car_steps_per_second_min", "car_steps_per_second_max"``
+        (single repeats), ``"mean_progress"}``.
     """
     controller = _sensor_controller()
     rng = np.random.default_rng(config.seed)
@@ -370,6 +371,7 @@ def time_trial(config: BenchConfig, device: Device = "cpu") -> dict[str, Any]:
         "steps": config.trial_steps,
         "repeats": len(singles),
         **clock.rates(car_steps),
+        "simulated_fraction": car_steps / (drivers * starts * config.trial_steps * len(singles)),
         "car_steps_per_second_min": min(singles),
         "car_steps_per_second_max": max(singles),
         "mean_progress": progress,
@@ -494,10 +496,12 @@ def tile_batch(sample: TrialSample, n_cars: int, n_tracks: int | None = None) ->
     )
 
 
-def _drive(batch: Batch, state: CarState, steps: int) -> CarState:
-    """``steps`` steps of the batch from ``state`` in one compiled call."""
+def _drive(batch: Batch, state: CarState, steps: int,
+           steps_out: NDArray[np.int64] | None = None) -> CarState:
+    """``steps`` steps of the batch from ``state`` in one compiled call (``steps_out``: as
+    :func:`arena.programs.drive`'s)."""
     return drive(batch.world, state, batch.program, batch.individual, batch.angles,
-                 batch.reaches, steps)
+                 batch.reaches, steps, steps_out=steps_out)
 
 
 def _step_loop(batch: Batch, state: CarState, steps: int) -> tuple[CarState, float, float]:
@@ -533,8 +537,10 @@ def batch_rate(batch: Batch, config: BenchConfig) -> dict[str, Any]:
     Returns:
         ``{"cars", "steps"`` (timed steps of one pass), ``"repeats"`` (compiled passes),
         ``"seconds", "cpu_seconds", "car_steps_per_second", "car_steps_per_cpu_second"``
-        (compiled), ``"step_loop_seconds", "step_loop_cpu_seconds",
-        "step_loop_car_steps_per_second", "step_loop_car_steps_per_cpu_second"``,
+        (compiled, of the car-steps it simulated), ``"simulated_fraction"`` (of cars x steps x
+        repeats: cars at a fixed point skip the rest of their window),
+        ``"step_loop_seconds", "step_loop_cpu_seconds", "step_loop_car_steps_per_second",
+        "step_loop_car_steps_per_cpu_second"``,
         ``"core_car_steps_per_second"`` (the loop's observe + step alone, wall clock),
         ``"policy_car_steps_per_second"`` (the loop's ``act`` alone), ``"matches_step_loop"``
         (both end every window in the same state, bit for bit)``}``.
@@ -549,9 +555,14 @@ def batch_rate(batch: Batch, config: BenchConfig) -> dict[str, Any]:
     repeats = max(1, -(-config.compiled_car_steps // work))
     compiled = Clock()
     ends: list[CarState] = []
+    simulated = np.zeros(n, np.int64)
+    compiled_work = 0  # less than repeats x work where cars at a fixed point stop early
     with compiled.timing():
         for _ in range(repeats):
-            ends = [_drive(batch, state, window) for state in batch.states]
+            ends = []
+            for state in batch.states:
+                ends.append(_drive(batch, state, window, simulated))
+                compiled_work += int(simulated.sum())
     loop = Clock()
     core = policy = 0.0
     matches = True
@@ -565,7 +576,8 @@ def batch_rate(batch: Batch, config: BenchConfig) -> dict[str, Any]:
         "cars": n,
         "steps": window * len(batch.states),
         "repeats": repeats,
-        **compiled.rates(work * repeats),
+        **compiled.rates(compiled_work),
+        "simulated_fraction": compiled_work / (work * repeats),
         **{f"step_loop_{k}": v for k, v in loop_rates.items()},
         "core_car_steps_per_second": work / max(core, 1e-12),
         "policy_car_steps_per_second": work / max(policy, 1e-12),
@@ -618,9 +630,8 @@ def process_pool(config: BenchConfig, jobs: int) -> dict[str, Any]:
                         scoring="paper")
 
     tasks = [task(k, config.process_steps) for k in range(n_tasks)]
-    car_steps = n_tasks * drivers * starts * config.process_steps
     started = time.perf_counter()
-    SerialBackend().evaluate(tasks)
+    car_steps = sum(f.car_steps for f in SerialBackend().evaluate(tasks))  # those simulated
     serial = car_steps / (time.perf_counter() - started)
     with ProcessBackend(jobs) as pool:
         pool.evaluate([task(k, 2) for k in range(jobs)])  # start and warm the workers
@@ -794,7 +805,9 @@ def paper_protocol(config: BenchConfig) -> dict[str, Any]:
     Returns:
         ``{"seconds"`` (the whole call: generations, best driver, pictures, summary),
         ``"evolution_seconds"`` (the generations alone, as the run records them),
-        ``"generations", "population", "steps", "car_steps", "best_fitness"}``.
+        ``"generations", "population", "steps", "car_steps"`` (simulated),
+        ``"trial_car_steps"`` (generations x population x steps: what a loop without the
+        compiled trials' skip of cars at a fixed point simulates), ``"best_fitness"}``.
     """
     from tournaments.run import RunConfig, evolve
 
@@ -814,6 +827,7 @@ def paper_protocol(config: BenchConfig) -> dict[str, Any]:
         "population": run.population,
         "steps": run.steps,
         "car_steps": int(summary["car_steps"]),
+        "trial_car_steps": run.generations * run.population * run.steps,
         "best_fitness": float(summary["best_fitness"]),
     }
 
@@ -947,7 +961,8 @@ def _rates(rows: dict[str, dict[str, Any]], key: str = "car_steps_per_second"
 
 def _ratios(result: dict[str, Any], naive_rate: float) -> dict[str, Any]:
     """Every throughput divided by the hand-written baseline's (car-steps per car-step); the
-    protocol's: the time the baseline would need for its car-steps over the time it took."""
+    protocol's: the time the baseline would need for its car-steps (all of them: it skips
+    none) over the time it took."""
     out: dict[str, Any] = {}
     for key in ("time_trial_car_steps_per_second", "time_trial_car_steps_per_second_1_thread",
                 "race_car_steps_per_second", "race_car_steps_per_second_1_thread",
@@ -964,7 +979,7 @@ def _ratios(result: dict[str, Any], naive_rate: float) -> dict[str, Any]:
                                               / naive_rate)
     for key in ("paper_protocol", "paper_protocol_1_thread"):
         protocol = result[key]
-        out[f"{key}_seconds"] = (protocol["car_steps"] / naive_rate) / protocol["seconds"]
+        out[f"{key}_seconds"] = (protocol["trial_car_steps"] / naive_rate) / protocol["seconds"]
     pool = result["process_backend"]
     if pool.get("available"):
         out["process_car_steps_per_second"] = pool["process_car_steps_per_second"] / naive_rate

@@ -25,6 +25,7 @@ import numpy as np
 
 import tracks as tracks_lib
 from arena import gpu, make_world
+from arena.kernels import I_STEPS
 from arena.programs import drive, trial_args
 from arena.sim import state_from_rows
 from arena.state import CarState, World
@@ -147,12 +148,13 @@ def gpu_rate(batch: Batch, config: GpuBenchConfig, runner: Runner) -> dict[str, 
         repeats += 1
     start = time.perf_counter()
     ends = []
+    work = 0  # car-steps simulated by a pass (cars at a fixed point stop early), as each repeat
     for state in batch.states:
         out = runner.launch(runner.place(batch, state, steps), n)
         rows = [runner.fetch(a) for a in out]
         ends.append(state_from_rows(state, rows[0], rows[1], rows[2], state.step + steps))
+        work += int(rows[1][I_STEPS].sum())
     end_to_end = time.perf_counter() - start
-    work = n * steps * len(batch.states)
     checked = min(n, config.check_cars)
     pick = np.arange(checked)
     first = batch.states[0].select(pick)

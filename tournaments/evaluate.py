@@ -65,7 +65,9 @@ class Fitness:
     per_trial: FloatArray
     """(n, K, T) progress of every trial, checkpoints."""
     car_steps: int
-    """Car-steps simulated (cars x steps)."""
+    """Car-steps simulated: cars x steps, less the steps skipped of cars at a fixed point (at
+    rest, driven by a program that reads no step number; ``steps_out`` of
+    :func:`arena.programs.drive`)."""
 
     @property
     def laps(self) -> FloatArray:
@@ -148,29 +150,38 @@ def _drive(
     steps: int,
     record: list[CarState] | None = None,
     device: Device = "cpu",
-) -> CarState:
+) -> tuple[CarState, int]:
     """Run ``steps`` steps of every car; car i is driven by genome row ``individual[i]``.
 
     Without ``record``, the whole trial runs in one compiled call
     (:func:`arena.programs.drive`, or :func:`arena.gpu.drive` on ``device="cuda"``); with it,
     one step at a time, appending each state. Both give the same states bit for bit on the CPU.
+
+    Returns:
+        The cars after the last step, and the car-steps simulated (the compiled call skips
+        the steps of a car at a fixed point: ``steps_out`` of :func:`arena.programs.drive`).
     """
     angles, reaches = controller.sensor_spec(genomes)
     car_angles = np.ascontiguousarray(angles[individual])
     car_reaches = np.ascontiguousarray(reaches[individual])
     if record is None:
         program = controller.program(genomes)
+        simulated = np.zeros(state.n_cars, np.int64)
         if device == "cuda":
             from arena import gpu  # numba's CUDA target, loaded only when asked for
 
-            return gpu.drive(world, state, program, individual, car_angles, car_reaches, steps)
-        return drive(world, state, program, individual, car_angles, car_reaches, steps)
+            state = gpu.drive(world, state, program, individual, car_angles, car_reaches,
+                              steps, steps_out=simulated)
+        else:
+            state = drive(world, state, program, individual, car_angles, car_reaches, steps,
+                          steps_out=simulated)
+        return state, int(simulated.sum())
     policy = controller.bind(genomes, individual)
     for _ in range(steps):
         obs = observe(world, state, car_angles, car_reaches)
         state = step(world, state, policy.act(obs))
         record.append(state)
-    return state
+    return state, state.n_cars * steps
 
 
 _WORLDS: dict[tuple[Any, ...], tuple[tuple[tracks_lib.Track, ...], World]] = {}
@@ -252,7 +263,7 @@ def evaluate(
         offsets = np.tile(drawn.reshape(per_individual, 3), (n, 1))
     poses = start_poses(world, track_of_car, offsets)
     state = reset(world, rng, start="fixed", poses=poses)
-    state = _drive(controller, g, individual, world, state, steps, device=device)
+    state, car_steps = _drive(controller, g, individual, world, state, steps, device=device)
     progress = state.progress.reshape(n, trials, n_tracks)
     per_track = progress.mean(axis=1)
     checkpoints = np.array([len(t.compiled.aim_points) for t in tracks], dtype=np.float64)
@@ -261,7 +272,7 @@ def evaluate(
         per_track=per_track,
         per_track_laps=per_track / checkpoints,
         per_trial=progress,
-        car_steps=int(world.n_cars * steps),
+        car_steps=car_steps,
     )
 
 
@@ -313,7 +324,7 @@ def trace(
     offsets = rng.random((trials, 3)) if start == "random" else None
     state = reset(world, rng, poses=start_poses(world, track_of_car, offsets))
     states = [state]
-    final = _drive(controller, g, individual, world, state, steps, record=states)
+    final, _ = _drive(controller, g, individual, world, state, steps, record=states)
     return Trace(
         xy=np.stack([np.stack([s.x, s.y], axis=1) for s in states]),
         heading=np.stack([s.heading for s in states]),

@@ -118,11 +118,27 @@ def test_cars_that_come_to_rest_end_as_the_step_loop_ends_them(kind, options) ->
     angles, reaches = controller.sensor_spec(genomes)
     a, r = angles[individual], reaches[individual]
     program = controller.program(genomes)
-    fast = drive(world, state, program, individual, a, r, 150)
-    _assert_same_state(fast, _stepwise(world, state, program, individual, a, r, 150))
+    simulated = np.full(12, -1, np.int64)
+    fast = drive(world, state, program, individual, a, r, 150, steps_out=simulated)
+    states = [state]
+    for _ in range(150):
+        states.append(_stepwise(world, states[-1], program, individual, a, r, 1))
+    _assert_same_state(fast, states[-1])
     assert np.any(fast.progress[1::2] != 0.0)
     if kind in ("sensor", "newtonian"):  # zero networks: neutral and centre, at rest
         np.testing.assert_array_equal(fast.progress[::2], 0.0)
+    # The steps simulated: up to the first one that left the car as it was, where its program
+    # reads no step number (a sequence: once its table is played), else all of them.
+    moving = ("x", "y", "heading", "vx", "vy", "omega", "next_checkpoint",
+              "checkpoints_passed", "arc", "progress", "laps", "finished", "finish_step",
+              "wall_contact")
+    played = options.get("length", 0)
+    expected = [next((j for j in range(1, 151) if j - 1 >= played and all(
+        getattr(states[j], f)[i] == getattr(states[j - 1], f)[i] for f in moving)), 150)
+        for i in range(12)]
+    np.testing.assert_array_equal(simulated, expected)
+    if kind in ("sensor", "newtonian"):  # at rest after their first step, which moved nothing
+        np.testing.assert_array_equal(simulated[::2], 1)
 
 
 def _sensor_trial(n_cars: int) -> tuple[Controller, np.ndarray, World, CarState, np.ndarray]:
@@ -314,6 +330,13 @@ def test_programs_refuse_bad_input(make_obs) -> None:
     with pytest.raises(ValueError, match="steps"):
         world, state = _batch(["classic"], 2, "gates", seed=0)
         drive(world, state, program, np.zeros(2, np.int64), np.zeros((2, 3)), np.zeros((2, 3)), -1)
+    world, state = _batch(["classic"], 2, "gates", seed=0)
+    for wrong, shown in ((np.zeros(3, np.int64), r"int64 \(3,\)"),
+                         (np.zeros(2, np.int32), r"int32 \(2,\)"), ([0, 0], "list")):
+        with pytest.raises(ValueError, match=r"steps_out: expected an int64 array of shape "
+                           rf"\(2,\), got {shown}"):
+            drive(world, state, program, np.zeros(2, np.int64), np.zeros((2, 3)),
+                  np.zeros((2, 3)), 5, steps_out=wrong)
 
 
 @pytest.mark.parametrize(
@@ -352,6 +375,9 @@ def test_compiled_races_equal_the_step_loop_bit_for_bit(kind, options, passes) -
     _assert_same_state(fast, slow)
     assert fast.car_hits.sum() > 0 and fast.wall_hits.sum() > 0
     _assert_same_state(drive(world, state, program, individual, a, r, 0), state)
+    simulated = np.zeros(n, np.int64)
+    drive(world, state, program, individual, a, r, 20, steps_out=simulated)
+    np.testing.assert_array_equal(simulated, 20)  # races skip no step
 
 
 def test_wider_sensor_programs_read_their_opponent_inputs_as_zero_in_time_trials() -> None:

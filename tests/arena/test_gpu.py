@@ -48,10 +48,14 @@ def _trial(kind: str, scoring: str, n_cars: int = 6, seed: int = 3):
 @pytest.mark.parametrize("scoring", ["paper", "gates"])
 def test_kernel_source_on_host_equals_the_core(kind, scoring):
     world, state, program, individual, angles, reaches = _trial(kind, scoring)
-    core = drive(world, state, program, individual, angles, reaches, STEPS)
-    host = gpu.drive_on_host(world, state, program, individual, angles, reaches, STEPS)
+    core_steps = np.zeros(state.n_cars, np.int64)
+    host_steps = np.full(state.n_cars, -1, np.int64)
+    core = drive(world, state, program, individual, angles, reaches, STEPS, steps_out=core_steps)
+    host = gpu.drive_on_host(world, state, program, individual, angles, reaches, STEPS,
+                             steps_out=host_steps)
     assert same_state(host, core)
     assert core.step == host.step == STEPS
+    np.testing.assert_array_equal(host_steps, core_steps)  # the same cars stop as early
     # The cars went somewhere: the comparison is not of standing cars alone.
     assert np.abs(core.x - state.x).max() > 1.0
 

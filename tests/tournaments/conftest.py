@@ -14,9 +14,9 @@ def gpu_on_host(monkeypatch: pytest.MonkeyPatch) -> list[int]:
 
     calls: list[int] = []
 
-    def on_host(world, state, *args):  # type: ignore[no-untyped-def]
+    def on_host(world, state, *args, **kwargs):  # type: ignore[no-untyped-def]
         calls.append(state.n_cars)
-        return gpu.drive_on_host(world, state, *args)
+        return gpu.drive_on_host(world, state, *args, **kwargs)
 
     monkeypatch.setattr(gpu, "available", lambda: True)
     monkeypatch.setattr(gpu, "drive", on_host)

@@ -120,6 +120,7 @@ def test_json_has_every_key_and_positive_figures(quick_run: tuple[dict[str, Any]
                 _positive_finite(row[figure], f"{key}[{k}] {figure}")
             assert row["repeats"] >= 1 and row["steps"] >= len(config.snapshot_steps)
             assert row["matches_step_loop"] is True, f"{key}[{k}]"
+            assert 0 < row["simulated_fraction"] <= 1, f"{key}[{k}]"  # fixed points skipped
             # The loop's time is the core's plus act's (plus the loop itself).
             loop_time = 1 / row["step_loop_car_steps_per_second"]
             assert loop_time >= 1 / row["core_car_steps_per_second"], k
@@ -130,6 +131,11 @@ def test_json_has_every_key_and_positive_figures(quick_run: tuple[dict[str, Any]
         assert race["matches_step_loop"] is True, key
         assert race["car_hits_per_car"] > 0, "the quick races must reach car contacts"
     assert result["compiled_matches_step_loop"] is True
+    assert 0 < result["time_trial"]["simulated_fraction"] <= 1
+    for key in ("paper_protocol", "paper_protocol_1_thread"):
+        protocol = result[key]
+        assert 0 < protocol["car_steps"] <= protocol["trial_car_steps"] == (
+            protocol["generations"] * protocol["population"] * protocol["steps"])
     ratios = result["ratio_to_naive"]
     _positive_finite(ratios["time_trial_car_steps_per_second"], "ratio")
     for k, v in ratios["time_trial_car_steps_per_second_by_batch"].items():

@@ -38,11 +38,15 @@ def test_batch_of_n_equals_n_batches_of_one(start: str, trials: int) -> None:
     genomes = _population(c, 4, seed=1)
     kwargs = {"trials": trials, "start": start, "steps": 60, "scoring": "paper"}
     batch = evaluate(c, genomes, [CLASSIC], rng=np.random.default_rng(5), **kwargs)
+    ones = []
     for i in range(4):
         one = evaluate(c, genomes[i : i + 1], [CLASSIC], rng=np.random.default_rng(5), **kwargs)
         np.testing.assert_array_equal(one.per_trial[0], batch.per_trial[i])
+        ones.append(one.car_steps)
     assert batch.fitness.shape == (4,) and batch.per_trial.shape == (4, trials, 1)
-    assert batch.car_steps == 4 * trials * 60
+    # Cars at rest stop early (tests/agents/test_programs.py counts them against the step
+    # loop); a car's count is its own, whatever the batch.
+    assert batch.car_steps == sum(ones) <= 4 * trials * 60
     assert np.any(batch.fitness > 0.0)
 
 

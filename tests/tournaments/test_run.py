@@ -176,7 +176,9 @@ def test_tiny_evolve_improves_and_writes_every_output(tmp_path: Path) -> None:
         assert key in summary, key
     assert summary["controller"] == "sensor" and summary["tracks"] == ["classic"]
     assert summary["scoring"] == "paper" and summary["algorithm"] == "paper"
-    assert summary["car_steps"] == 8 * 20 * 1 * 200
+    # At least a step a car a trial, at most all 200 (cars at rest stop early: the zero
+    # networks of generation 0 after one step each)
+    assert 8 * 20 * 1 < summary["car_steps"] <= 8 * 20 * 1 * 200
     # Fixed starts: the best driver scores its fitness again, without the ranking noise.
     assert summary["test_fitness"] == summary["best_fitness"]
     with open(tmp_path / "history.csv", newline="") as f:

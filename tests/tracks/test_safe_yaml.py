@@ -208,7 +208,7 @@ def test_libyaml_reads_every_file_as_pyyaml_does() -> None:
         pytest.skip("PyYAML is built without libyaml here")
     rng = random.Random(7)
     originals = [(library._data() / f"{name}.yaml").read_text() for name in library.names()]
-    marks = list(":#{}[],&*!|>'\"%@`-? \n\t\\\r") + ["\ufeff", "\u2028", "\x85", "\x00", "1e5"]
+    marks = [*":#{}[],&*!|>'\"%@`-? \n\t\\\r", "\ufeff", "\u2028", "\x85", "\x00", "1e5"]
     for _ in range(400):
         text = rng.choice(originals)
         for _ in range(rng.randint(1, 3)):
