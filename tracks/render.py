@@ -285,25 +285,47 @@ def render_track(track: Track, out: str | Path | None = None, *, scale: float = 
     return img
 
 
+#: Pillow's save options that write :data:`tracks.files.PICTURE_MARK` into a picture of each
+#: format racearena writes (PNG: a ``Software`` text), so that it may replace it later.
+_MARKED_BY: dict[str, dict[str, bytes | str]] = {
+    "PNG": {},
+    "JPEG": {"comment": PICTURE_MARK},
+    "GIF": {"comment": PICTURE_MARK},
+    "WEBP": {"xmp": PICTURE_MARK},
+    "TIFF": {"description": PICTURE_MARK.decode()},
+}
+PICTURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".gif", ".webp", ".tif", ".tiff")
+"""The suffixes of the pictures :func:`save_picture` writes."""
+
+
+def picture_format(out: str | Path) -> str | None:
+    """Pillow's name of the format of a picture named ``out`` (``PNG``, ``JPEG``, ...), None
+    where :func:`save_picture` writes no such picture."""
+    suffix = Path(out).suffix.lower()
+    return Image.registered_extensions().get(suffix) if suffix in PICTURE_SUFFIXES else None
+
+
 def save_picture(img: Image.Image, out: str | Path) -> None:
-    """Save a picture atomically; PNGs get a 64-colour palette (a third of the size, the same
-    look).
+    """Save a picture atomically, marked as racearena's (:data:`tracks.files.PICTURE_MARK`);
+    PNGs get a 64-colour palette (a third of the size, the same look).
 
     Raises:
-        ValueError: the suffix names no picture format Pillow writes.
+        ValueError: the suffix is none of :data:`PICTURE_SUFFIXES`.
         OSError: the file cannot be written.
     """
-    png = Path(out).suffix.lower() == ".png"
-    if png:
+    kind = picture_format(out)
+    if kind is None:
+        raise ValueError(f"pictures are {', '.join(PICTURE_SUFFIXES)} files")
+    if kind == "PNG":
         img = _paletted(img)
 
     def fill(tmp: Path) -> None:
-        if png:
+        if kind == "PNG":
             info = PngInfo()
             info.add_text("Software", PICTURE_MARK.decode())
-            img.save(tmp, optimize=True, pnginfo=info)
+            img.save(tmp, format=kind, optimize=True, pnginfo=info)
         else:
-            img.save(tmp)
+            img.save(tmp, format=kind, **_MARKED_BY[kind])
 
     write_atomic_path(out, fill, keep_suffix=True)
 
@@ -337,7 +359,9 @@ def _paletted(img: Image.Image) -> Image.Image:
 __all__ = [
     "MAX_PICTURE_PIXELS",
     "MIN_PICTURE_SIDE",
+    "PICTURE_SUFFIXES",
     "draw_background",
+    "picture_format",
     "picture_problem",
     "picture_size",
     "render_track",

@@ -255,10 +255,16 @@ def test_animations_and_pictures_replace_only_their_own_kind(
         for _ in range(2):  # the second replaces the first
             assert cli.main([*race, "--gif", str(animation), "--record", str(recorded)]) == 0
         assert cli.main(["replay", str(recorded), "--out", str(animation), "--quiet"]) == 0
-    picture = tmp_path / "oval.png"
-    for _ in range(2):
-        assert cli.main(["tracks", "render", "oval", "--out", str(picture)]) == 0
+    for suffix in (".png", ".jpg", ".gif", ".webp", ".tif"):  # every kind it writes is marked
+        picture = tmp_path / f"oval{suffix}"
+        for _ in range(2):
+            assert cli.main(["tracks", "render", "oval", "--out", str(picture)]) == 0, suffix
     capsys.readouterr()
+    assert cli.main(["tracks", "render", "oval", "--out", str(tmp_path / "oval.bmp")]) == 2
+    assert capsys.readouterr().err == (
+        f"{tmp_path / 'oval.bmp'}: cannot write this kind of picture; use .png (or .jpg, "
+        ".jpeg, .gif, .webp, .tif, .tiff)\n")
+    assert not (tmp_path / "oval.bmp").exists()
     report = tmp_path / "report.html"
     report.write_text("<html>the tournament's report</html>")
     mine = tmp_path / "mine.png"

@@ -216,6 +216,6 @@ def test_a_picture_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
     tracks.render_track(tracks.load("classic"), out, scale=0.5)
     with Image.open(out) as img:
         assert img.format == "PNG" and img.size == (200, 150 + render.title_height(0.5))
-    with pytest.raises(ValueError, match="unknown file extension"):
+    with pytest.raises(ValueError, match=r"pictures are \.png, \.jpg, .* files"):
         render.save_picture(Image.new("RGB", (4, 4)), tmp_path / "t.nosuchformat")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.png"]

@@ -200,12 +200,16 @@ def _check_picture_path(path: Path) -> None:
     not made)."""
     from tournaments.commands.race import check_own_output, check_writable
     from tracks.files import PICTURE_MARK
+    from tracks.render import PICTURE_SUFFIXES, picture_format
 
     if path.is_dir():
         raise UserError(f"{path}: is a folder; give the picture's file name, such as "
                         f"{path / 'track.png'}")
     if not path.suffix:
         raise UserError(f"{path}: a picture's name ends in its kind, such as .png")
+    if picture_format(path) is None:
+        raise UserError(f"{path}: cannot write this kind of picture; use .png (or "
+                        f"{', '.join(PICTURE_SUFFIXES[1:])})")
     check_writable(path)
     check_own_output(path, PICTURE_MARK, "a picture", "--out")
 
@@ -215,8 +219,8 @@ def _save(image: Any, path: Path) -> None:
 
     try:
         save_picture(image, path)
-    except ValueError as e:  # Pillow: unknown picture format
-        raise UserError(f"{path}: cannot write this kind of picture ({e}); use .png") from None
+    except ValueError as e:  # not a picture format (refused before drawing: tests call it)
+        raise UserError(f"{path}: cannot write this kind of picture ({e})") from None
     except OSError as e:
         raise UserError(f"{path}: cannot write the picture ({e.strerror or e})") from None
 
