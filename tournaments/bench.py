@@ -331,10 +331,11 @@ def time_trial(config: BenchConfig, device: Device = "cpu") -> dict[str, Any]:
     """Car-steps per second of a fitness evaluation of a paper-style generation.
 
     ``n_drivers`` bench drivers x ``headline_batch / n_drivers`` random starts on ``classic``,
-    ``trial_steps`` steps, paper scoring, through :func:`tournaments.evaluate.evaluate` (world
-    building, the driver program, reset, and the whole trial in one
-    :func:`arena.programs.drive` call on numba's threads, or :func:`arena.gpu.drive` with
-    ``device="cuda"``), timed ``headline_repeats`` times from the same starts.
+    ``trial_steps`` steps, paper scoring, through :func:`tournaments.evaluate.evaluate` (the
+    driver program, reset, and the whole trial in one :func:`arena.programs.drive` call on
+    numba's threads, or :func:`arena.gpu.drive` with ``device="cuda"``; the world, which
+    ``evaluate`` keeps, is built in the first repeat only), timed ``headline_repeats`` times
+    from the same starts.
 
     Returns:
         ``{"cars", "drivers", "starts", "steps", "repeats", "seconds", "cpu_seconds",
