@@ -121,10 +121,36 @@ def config_fingerprint(config: TournamentConfig) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def _inputs_record(config: TournamentConfig) -> dict[str, Any]:
+def _inputs_record(config: TournamentConfig, device: str) -> dict[str, Any]:
     """``inputs.json``: the SHA-256 of the input files (``sha256``, :func:`_fingerprints`)
-    and of the configuration (``config_sha256``, :func:`config_fingerprint`)."""
-    return {"sha256": _fingerprints(config), "config_sha256": config_fingerprint(config)}
+    and of the configuration (``config_sha256``, :func:`config_fingerprint`), and where the
+    evolutions' and evaluation's trials run (``device``: ``cpu`` or ``cuda``)."""
+    return {"sha256": _fingerprints(config), "config_sha256": config_fingerprint(config),
+            "device": device}
+
+
+def _check_device(folder: Path, device: str, command_line: bool) -> None:
+    """A resumed tournament's trials run where it started them (the CUDA device rounds
+    otherwise than the CPU: a tournament continued on the other would be neither's); a folder
+    whose ``inputs.json`` predates the record is not checked.
+
+    Raises:
+        UserError: it started on the other device.
+    """
+    started = read_json(folder / INPUTS_FILE, sha256=dict).get("device")
+    if started is None or started == device:
+        return
+    if started not in ("cpu", "cuda"):
+        raise UserError(f"{folder / INPUTS_FILE}: device: {started!r} is neither 'cpu' nor "
+                        "'cuda'; a damaged tournament file")
+    how = ("--backend cuda" if started == "cuda" else "a CPU backend (serial, process or ray)")
+    if not command_line:
+        how = ("a backend on the CUDA device (CudaBackend)" if started == "cuda"
+               else "a CPU backend (SerialBackend, ProcessBackend or RayBackend)")
+    raise UserError(f"{folder}: the tournament started on the {started.upper()} and would go "
+                    f"on on the {device.upper()}, which rounds otherwise: resume it with "
+                    f"{how} (the same seed gives the same tournament only on one), or start a "
+                    "new tournament")
 
 
 def _check_inputs(config: TournamentConfig, folder: Path) -> None:
@@ -160,7 +186,7 @@ def _check_inputs(config: TournamentConfig, folder: Path) -> None:
 
 
 def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bool = False,
-            command_line: bool = False) -> TournamentConfig:
+            command_line: bool = False, device: str = "cpu") -> TournamentConfig:
     """The config to run in folder ``out``: written there for a new tournament; for a resumed
     one read from there (and ``config``, when given, must agree with it). A new tournament
     records the SHA-256 of its configuration and of the track and driver files it reads
@@ -192,7 +218,7 @@ def prepare(config: TournamentConfig, out: str | os.PathLike[str], *, resume: bo
     # then, by run_tournament), where inputs.json alone would make it neither new nor
     # resumable.
     write_json(path, config.to_json())
-    write_json(folder / INPUTS_FILE, _inputs_record(config))
+    write_json(folder / INPUTS_FILE, _inputs_record(config, device))
     return config
 
 
@@ -239,16 +265,19 @@ def run_tournament(
     for warning in ts.warnings:
         Log(progress).warning(f"racearena tournament: warning: {warning}")
     new = None if resume else (CONFIG_FILE, "tournament")
+    backend = backend or SerialBackend()
     with exclusive(folder, new, python=not command_line):  # one at a time
         if not resume:
-            prepare(config, folder, command_line=command_line)
+            prepare(config, folder, command_line=command_line, device=backend.device)
         elif not (folder / INPUTS_FILE).is_file():  # stopped before it was written, or lost
             Log(progress).warning(
                 f"racearena tournament: warning: {folder / INPUTS_FILE}: missing, so whether "
                 f"{CONFIG_FILE} and the track and driver files changed since the tournament "
                 "started cannot be told; it goes on with them as they are now, recorded anew")
-            write_json(folder / INPUTS_FILE, _inputs_record(config))
-        return _run_stages(config, folder, ts, backend or SerialBackend(), progress, stop_after)
+            write_json(folder / INPUTS_FILE, _inputs_record(config, backend.device))
+        else:
+            _check_device(folder, backend.device, command_line)
+        return _run_stages(config, folder, ts, backend, progress, stop_after)
 
 
 def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Backend,

@@ -49,6 +49,7 @@ from tournaments.config import (
     MAX_TRIALS,
     generation_genes_problem,
 )
+from tournaments.errors import UserError
 from tournaments.evaluate import (
     EvalTask,
     Evaluator,
@@ -378,6 +379,9 @@ class _Run:
     best_ever_per_track: list[float] = field(default_factory=list)
     """Per-track fitness of the best of every generation, as evaluated (empty in a run
     resumed from an older checkpoint, which did not keep it)."""
+    device: str | None = None
+    """Where its generations' trials ran (``cpu`` or ``cuda``; None in a run resumed from an
+    older checkpoint, which did not keep it)."""
 
 
 def _track_sha256(track: tracks_lib.Track) -> str:
@@ -432,6 +436,8 @@ class _Checkpoints:
         state["run_best_ever_per_track"] = np.asarray(run.best_ever_per_track,
                                                       dtype=np.float64)
         state["run_tracks"] = {"sha256": run.track_sha256, "started_in": run.started_in}
+        if run.device is not None:
+            state["run_device"] = run.device
         self.writer.hold(state, run.history, last)
 
     def stopped(self) -> None:
@@ -531,7 +537,11 @@ def _read_checkpoint(
             track_sha256=list(started.get("sha256", [])),
             started_in=started.get("started_in", os.getcwd()),
             best_ever_per_track=best_ever_per_track.tolist(),
+            device=(state_scalar(state, "run_device", str) if "run_device" in state
+                    else None),
         )
+        if run.device not in (None, "cpu", "cuda"):
+            raise ValueError(f"run_device: {run.device!r} is neither 'cpu' nor 'cuda'")
         if len(run.history) != es.generation:
             raise ValueError(f"run_history: {len(run.history)} generations, not the "
                              f"strategy's {es.generation}")
@@ -614,10 +624,12 @@ def evolve(
         ValueError: bad settings or an unreadable checkpoint; tracks.TrackError for a bad
             track file.
         UserError: a new run in a folder that is not empty, or another process writing to
-            the folder (:mod:`tournaments.folders`).
+            the folder (:mod:`tournaments.folders`); a resumed run whose generations ran on
+            the other device (the CPU or the CUDA device, ``evaluator.device``).
     """
     folder = Path(out)
     evaluator = evaluator or SerialEvaluator()
+    device = getattr(evaluator, "device", "cpu")
     if resume:
         _checkpoint_of(folder)  # at once: no folder is made (or locked) for a missing run
     else:
@@ -627,11 +639,13 @@ def evolve(
         controller = make_controller(config)
         es = make_strategy(config, controller)
         run = _Run(history=[], car_steps=0, wall_seconds=0.0, best_per_track=[],
-                   track_sha256=[_track_sha256(t) for t in loaded], started_in=os.getcwd())
+                   track_sha256=[_track_sha256(t) for t in loaded], started_in=os.getcwd(),
+                   device=device)
     # One process at a time writes the run; a resumed one reads its checkpoint under the lock.
     with exclusive(folder, None if resume else (CHECKPOINT, "run")):
         if resume:
             stored, _, (controller, es, run, loaded) = _read_checkpoint(folder)
+            _check_device(folder, run, device)
             if config.generations > stored.generations:
                 stored = dataclasses.replace(stored, generations=config.generations)
             config = stored
@@ -674,8 +688,24 @@ def evolve(
         finally:
             if bar is not None:
                 bar.close()
-        return _finish(folder, config, controller, es, run, loaded,
-                       getattr(evaluator, "device", "cpu"))
+        return _finish(folder, config, controller, es, run, loaded, device)
+
+
+def _check_device(folder: Path, run: _Run, device: str) -> None:
+    """A resumed run's trials run where its first generations ran: the CUDA device rounds
+    otherwise than the CPU, so a run continued on the other would be neither's.
+
+    Raises:
+        UserError: the run's generations so far ran on the other one.
+    """
+    if run.device is None or run.device == device or not run.history:
+        return
+    backend = {"cpu": "serial", "cuda": "cuda"}
+    raise UserError(
+        f"{folder}: its {len(run.history)} generations so far ran on the {run.device.upper()} "
+        f"and these would run on the {device.upper()}, which rounds otherwise: resume it with "
+        f"--backend {backend.get(run.device, run.device)} (the same seed gives the same run "
+        "only on one), or start a new run")
 
 
 def _finish(

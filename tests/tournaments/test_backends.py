@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import signal
 import subprocess
@@ -522,6 +523,31 @@ def test_cuda_backend_sends_every_evaluation_to_the_gpu_path(
     # Generations of the generalist (2) and the specialists (2 on each of 2 tracks), the
     # finalists' selection and the evaluation, at the least.
     assert len(calls) >= 2 + 2 * 2 + 2
+
+
+def test_a_tournament_resumes_only_on_the_device_it_started_on(
+    tmp_path: Path, gpu_on_host: list[int]
+) -> None:
+    """Begun on the CPU, a tournament goes on on any CPU backend (the same results) but not
+    on the CUDA device, and begun there only there; a folder from before the record resumes
+    anywhere."""
+    config = C.parse(TINY, "tiny.yaml")
+    out = tmp_path / "t"
+    run_tournament(config, out, backend=SerialBackend(), progress=False, stop_after="generalist")
+    assert json.loads((out / "inputs.json").read_text())["device"] == "cpu"
+    with pytest.raises(UserError, match=(
+            "the tournament started on the CPU and would go on on the CUDA, which rounds "
+            r"otherwise: resume it with a CPU backend \(SerialBackend, ProcessBackend or ")):
+        run_tournament(config, out, resume=True, backend=make_backend("cuda"), progress=False,
+                       stop_after="specialists")
+    with ProcessBackend(jobs=1) as pool:
+        run_tournament(config, out, resume=True, backend=pool, progress=False,
+                       stop_after="specialists")
+    record = json.loads((out / "inputs.json").read_text())
+    del record["device"]  # as an older version wrote it
+    (out / "inputs.json").write_text(json.dumps(record))
+    run_tournament(config, out, resume=True, backend=make_backend("cuda"), progress=False,
+                   stop_after="evaluation")
 
 
 @pytest.mark.parametrize(

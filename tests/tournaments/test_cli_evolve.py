@@ -305,6 +305,30 @@ def test_cuda_backend_runs_the_generations_through_the_gpu_path(
     assert json.loads((tmp_path / "cpu" / "summary.json").read_text())["device"] == "cpu"
 
 
+def test_a_run_resumes_only_on_the_device_it_started_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], gpu_on_host: list[int]
+) -> None:
+    """The device rounds otherwise than the CPU: a run begun on one and extended on the other
+    would be neither's, so it is refused in one line (the run left as it was); extended where
+    it began, it goes on."""
+    argv = ["evolve", "--controller", "sensor", "--generations", "2", *TINY]
+    for device, backend, other in (("CPU", "serial", "cuda"), ("CUDA", "cuda", "serial")):
+        out = tmp_path / device
+        assert main([*argv, "--backend", backend, "--out", str(out)]) == 0
+        before = (out / "checkpoint.npz").read_bytes()
+        assert main(["evolve", "--resume", str(out), "--generations", "3", "--quiet",
+                     "--backend", other]) == 2
+        assert capsys.readouterr().err == (
+            f"{out}: its 2 generations so far ran on the {device} and these would run on the "
+            f"{'CUDA' if device == 'CPU' else 'CPU'}, which rounds otherwise: resume it with "
+            f"--backend {backend} (the same seed gives the same run only on one), or start a "
+            "new run\n")
+        assert (out / "checkpoint.npz").read_bytes() == before
+        assert main(["evolve", "--resume", str(out), "--generations", "3", "--quiet",
+                     "--backend", backend]) == 0
+        assert len(read_history(out / "history.csv")) == 3
+
+
 @pytest.mark.parametrize("checkpointed", [True, False])
 def test_ctrl_c_says_how_to_continue(capsys: pytest.CaptureFixture[str], tmp_path: Path,
                                      monkeypatch: pytest.MonkeyPatch, checkpointed: bool) -> None:

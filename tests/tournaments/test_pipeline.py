@@ -768,7 +768,7 @@ def test_a_resumed_tournament_runs_the_configuration_it_started_with(
     run_tournament(cfg, out, resume=True, progress=False, stop_after="generalist")
     inputs = out / "inputs.json"
     record = json.loads(inputs.read_text())
-    assert set(record) == {"sha256", "config_sha256"}
+    assert set(record) == {"sha256", "config_sha256", "device"}
     inputs.write_text(json.dumps({"sha256": record["sha256"]}))  # an earlier folder's record
     path.write_text(json.dumps(doc))
     run_tournament(cfg, out, resume=True, progress=False, stop_after="generalist")
