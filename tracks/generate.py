@@ -52,6 +52,11 @@ ELONGATED = 2.0
 """Areas whose loop would be longer than this many times its breadth get a stadium (two
 straights and two round ends) instead of an ellipse, whose ends would be too tight to drive."""
 
+CROWDED = 0.45
+"""Mean track width over the ellipse's shorter half-axis past which control points are drawn
+nearer the ellipse (at most 0.45, the default widths' ratio in the smallest area they fit,
+every draw is as it always was)."""
+
 
 def _stadium_points(
     rng: np.random.Generator, n: int, semi: np.ndarray, jitter: float = 0.3, extra: int = 0
@@ -115,6 +120,12 @@ def _candidate(
     # Angles evenly spread with jitter; distances as a fraction of the ellipse that fits.
     angles = (np.arange(n) + rng.uniform(-jitter, jitter, n)) * 2 * math.pi / n
     fraction = rng.uniform(0.3, 1.0, n)
+    # A track wide for its area gets its points nearer the ellipse (the same draws, rescaled),
+    # since a point drawn far in makes a corner tighter than half its width.
+    crowding = float(np.mean(width)) / float(min(semi))
+    if crowding > CROWDED:
+        least = min(0.9, 0.3 + (crowding - CROWDED) * 3)
+        fraction = least + (fraction - 0.3) * (1.0 - least) / 0.7
     # Neighbours not too different: a smoother loop has fewer impossible corners.
     for _ in range(1 + extra):
         fraction = _smoothed(fraction)

@@ -216,3 +216,41 @@ def test_sizes_and_widths_beyond_their_limits_are_shown_in_full():
         tracks.generate(seed=1, width=(10.9999999, 60))
     assert str(info.value) == ("generate: width: 10.9999999 to 60: a track is at least 11 wide "
                                "(a car is 10 wide and keeps off the walls)")
+
+
+@pytest.mark.parametrize(("size", "width"), [((360, 360), (80, 80)), ((450, 450), (102.5, 102.5)),
+                                             ((1000, 1000), (240, 240))])
+def test_tracks_wide_for_their_area_are_generated(size, width):
+    """At the narrowest area their widths allow, wide tracks draw their points nearer the
+    ellipse (a point far in makes a corner tighter than half the width): every seed tried
+    gives a valid track."""
+    for seed in range(8):
+        t = tracks.generate(seed=seed, size=size, width=width)  # validated on the way out
+        assert t.centerline is not None
+        assert all(w == width[0] for w in t.centerline.widths())
+
+
+@pytest.mark.parametrize(("size", "width", "crowded"), [((600, 450), (40, 80), False),
+                                                        ((360, 360), (40, 80), False),
+                                                        ((360, 360), (80, 80), True),
+                                                        ((1000, 1000), (240, 240), True)])
+def test_control_points_keep_off_the_middle_as_the_track_widens(size, width, crowded):
+    """Each point of an ellipse loop is the drawn fraction of the ellipse (rounded to 0.1
+    unit): drawn from 0.3 up for the default widths and any area they fit, from at least
+    min(0.9, 0.3 + 3 (crowding - 0.45)) when the mean width is over 0.45 of the shorter
+    half-axis (the crowding)."""
+    from tracks.generate import _candidate
+
+    w, h = size
+    semi = (np.array([w, h]) / 2 - (width[1] / 2 + 8)) * 1.08
+    crowding = np.mean(width) / semi.min()
+    assert (crowding > 0.45) == crowded
+    least = min(0.9, 0.3 + 3 * (crowding - 0.45)) if crowded else 0.3
+    fractions = []
+    for seed in range(40):
+        doc = _candidate(np.random.default_rng([seed, 0]), (w, h), (8, 14), width)
+        xy = np.array(doc["points"]) - np.array([w / 2, h / 2])
+        fractions.extend(np.hypot(*(xy / semi).T))
+    low = min(fractions)
+    assert max(fractions) <= 1.0 + 1e-3
+    assert least - 1e-3 <= low < least + 0.1, "as far in as the least fraction, and no further"
