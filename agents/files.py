@@ -144,11 +144,11 @@ def save_driver(driver: Driver, path: str | os.PathLike[str]) -> Path:
         raise DriverFileError(target, "meta", f"holds more than {MAX_JSON_VALUES:,} JSON "
                               "values; keep it small")
     if target.is_dir():
-        raise DriverFileError(target, "file", "is a directory; give a file name")
+        raise DriverFileError(target, "", "is a directory; give a file name")
     try:
         return write_text_atomic(target, text + "\n")
     except OSError as err:
-        raise DriverFileError(target, "file", f"cannot write: {err.strerror or err}") from None
+        raise DriverFileError(target, "", f"cannot write: {err.strerror or err}") from None
 
 
 def _json_values(raw: bytes) -> int:
@@ -174,16 +174,16 @@ def _parse(path: Path) -> dict[str, Any]:
     try:
         raw = read_limited(path, "driver file", MAX_FILE_BYTES)
     except UnreadableFileError as err:
-        raise DriverFileError(path, "file", f"{err}{_folder_hint(path)}") from None
+        raise DriverFileError(path, "", f"{err}{_folder_hint(path)}") from None
     if _json_values(raw) > MAX_JSON_VALUES:
-        raise DriverFileError(path, "file", f"not a driver file: more than {MAX_JSON_VALUES:,} "
+        raise DriverFileError(path, "", f"not a driver file: more than {MAX_JSON_VALUES:,} "
                               "JSON values (a driver file holds its genes as one base64 "
                               "string)")
     try:
         text = raw.decode("utf-8-sig")  # a byte order mark some editors write is read past
     except UnicodeDecodeError:
         raise DriverFileError(
-            path, "file", "not a driver file: not UTF-8 text (binary data, such as a pickle or "
+            path, "", "not a driver file: not UTF-8 text (binary data, such as a pickle or "
             "torch file, or text in another encoding)"
         ) from None
     try:
@@ -192,13 +192,13 @@ def _parse(path: Path) -> dict[str, Any]:
         # The YAML parser is pure Python (seconds for a megabyte): only text that names a
         # track's key is parsed.
         if any(key in text for key in _TRACK_KEYS) and _is_track(_yaml_or_none(text)):
-            raise DriverFileError(path, "file", _A_TRACK) from None
+            raise DriverFileError(path, "", _A_TRACK) from None
         first = str(err).splitlines()[0] if str(err) else "invalid JSON"
-        raise DriverFileError(path, "file", f"not a driver file: {first}") from None
+        raise DriverFileError(path, "", f"not a driver file: {first}") from None
     if not isinstance(doc, dict):
-        raise DriverFileError(path, "file", "not a driver file: the top level is not an object")
+        raise DriverFileError(path, "", "not a driver file: the top level is not an object")
     if doc.get("format") != FORMAT and _is_track(doc):  # a track written as JSON
-        raise DriverFileError(path, "file", _A_TRACK)
+        raise DriverFileError(path, "", _A_TRACK)
     if doc.get("format") != FORMAT:
         raise DriverFileError(path, "format", f"must be {FORMAT!r}, got {doc.get('format')!r}")
     return doc

@@ -258,14 +258,14 @@ class Replay:
         try:
             data = read_npz(source, max_bytes=MAX_BYTES)
         except UnreadableFileError as err:  # no such file, a folder, a pipe
-            raise ReplayError(source, "file", str(err)) from None
+            raise ReplayError(source, "", str(err)) from None
         except OSError as err:
-            raise ReplayError(source, "file", f"cannot read the file ({err.strerror or err})"
+            raise ReplayError(source, "", f"cannot read the file ({err.strerror or err})"
                               ) from None
         except ValueError as err:
-            raise ReplayError(source, "file", f"not a replay file ({err})") from None
+            raise ReplayError(source, "", f"not a replay file ({err})") from None
         if set(data) != {"header", "states"}:
-            raise ReplayError(source, "file", "not a replay: expected the arrays 'header' and "
+            raise ReplayError(source, "", "not a replay: expected the arrays 'header' and "
                               "'states'")
         raw, states = data["header"], data["states"]
         try:

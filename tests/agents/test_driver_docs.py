@@ -48,7 +48,7 @@ def test_the_documented_track_file_message_is_the_loaders(
     Path("t.yaml").write_text(tracks.load("oval").to_yaml(), encoding="utf-8")
     with pytest.raises(agents.DriverFileError) as info:
         agents.load_driver("t.yaml")
-    message = re.search(r"\(`(t\.yaml: file: [^`]+)`\)", " ".join(PAGE.split()))
+    message = re.search(r"\(`(t\.yaml: [^`]+)`\)", " ".join(PAGE.split()))
     assert message and str(info.value) == message[1]
 
 

@@ -91,7 +91,7 @@ def test_pickle_is_refused_and_runs_nothing(tmp_path: Path) -> None:
     path.write_bytes(pickle.dumps(_Touch(marker)))
     assert pickle.loads(path.read_bytes()) is None and marker.exists()  # the payload is live
     marker.unlink()
-    assert _assert_refused(path, marker).field == "file"
+    assert _assert_refused(path, marker).field == ""
 
 
 def test_python_tagged_yaml_is_refused_and_runs_nothing(tmp_path: Path) -> None:
@@ -101,7 +101,7 @@ def test_python_tagged_yaml_is_refused_and_runs_nothing(tmp_path: Path) -> None:
     yaml.unsafe_load(path.read_text())  # the payload is live
     assert marker.exists()
     marker.rmdir()
-    assert _assert_refused(path, marker).field == "file"
+    assert _assert_refused(path, marker).field == ""
 
 
 def test_torch_save_file_is_refused_and_runs_nothing(tmp_path: Path) -> None:
@@ -214,12 +214,12 @@ def test_not_json_and_missing_files(tmp_path: Path) -> None:
         (tmp_path / "x.json").write_text(text)
         with pytest.raises(DriverFileError) as err:
             load_driver(tmp_path / "x.json")
-        assert err.value.field == "file"
-    with pytest.raises(DriverFileError, match="file: "):
+        assert err.value.field == ""
+    with pytest.raises(DriverFileError, match=r"missing\.json: no such file"):
         load_driver(tmp_path / "missing.json")
     # JSON text in Latin-1: not UTF-8 text, which is not to say a pickle
     (tmp_path / "x.json").write_bytes('{"meta": {"by": "Zoë"}}'.encode("latin-1"))
-    with pytest.raises(DriverFileError, match=r"file: not a driver file: not UTF-8 text "
+    with pytest.raises(DriverFileError, match=r"x\.json: not a driver file: not UTF-8 text "
                        r"\(binary data, such as a pickle or torch file, or text in another "
                        r"encoding\)$"):
         load_driver(tmp_path / "x.json")
@@ -228,7 +228,7 @@ def test_not_json_and_missing_files(tmp_path: Path) -> None:
 def _file_error(path: Path, reason: str) -> None:
     with pytest.raises(DriverFileError, match=reason) as err:
         load_driver(path)
-    assert err.value.field == "file" and "\n" not in str(err.value)
+    assert err.value.field == "" and "\n" not in str(err.value)
 
 
 def test_what_is_not_a_driver_file_is_refused_in_one_line(tmp_path: Path) -> None:
@@ -266,7 +266,7 @@ def test_a_track_file_given_as_a_driver_says_so(tmp_path: Path) -> None:
     for path in (track, as_json):
         with pytest.raises(DriverFileError) as err:
             load_driver(path)
-        assert str(err.value) == (f"{path}: file: a track file, not a driver file (give it as "
+        assert str(err.value) == (f"{path}: a track file, not a driver file (give it as "
                                   "a track, such as race --track)")
     notes = tmp_path / "notes.yaml"  # YAML with none of a track's keys: not a driver file
     notes.write_text("title: my notes\n")
@@ -315,7 +315,7 @@ def test_a_file_of_many_small_json_values_is_refused_before_parsing(tmp_path: Pa
 
 def test_saving_onto_a_directory_is_a_driver_file_error(tmp_path: Path) -> None:
     (tmp_path / "d.json").mkdir()
-    with pytest.raises(DriverFileError, match=r"d\.json: file: is a directory"):
+    with pytest.raises(DriverFileError, match=r"d\.json: is a directory"):
         save_driver(_trained("open-loop", {}), tmp_path / "d.json")
 
 
@@ -479,7 +479,7 @@ def test_a_byte_order_mark_and_wrapped_base64_are_read(tmp_path: Path) -> None:
 def test_an_integer_of_thousands_of_digits_is_our_own_one_line(tmp_path: Path) -> None:
     path = tmp_path / "long.json"
     path.write_text('{"format": "racearena-driver", "version": ' + "1" * 5000 + "}")
-    _file_error(path, r"long\.json: file: not a driver file: an integer of 5000 digits "
+    _file_error(path, r"long\.json: not a driver file: an integer of 5000 digits "
                       r"\(at most 4300\)$")
 
 

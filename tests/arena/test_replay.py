@@ -147,9 +147,9 @@ def test_every_replay_file_is_written_whole_or_not_at_all(
 def test_bad_files_are_refused(tmp_path: Path) -> None:
     text = tmp_path / "notes.npz"
     text.write_text("hello")
-    with pytest.raises(ReplayError, match=r"notes.npz: file: not a replay file \(not an \.npz"):
+    with pytest.raises(ReplayError, match=r"notes.npz: not a replay file \(not an \.npz"):
         Replay.load(text)
-    with pytest.raises(ReplayError, match=r"missing\.npz: file: no such file$"):
+    with pytest.raises(ReplayError, match=r"missing\.npz: no such file$"):
         Replay.load(tmp_path / "missing.npz")
     pickled = tmp_path / "pickled.npz"
     np.savez(pickled, header=np.array([{"format": "racearena-replay"}], dtype=object),
@@ -198,7 +198,7 @@ def test_damaged_or_odd_replays_are_one_line_errors(tmp_path: Path, recorded) ->
     for name, content in damaged.items():
         path = tmp_path / f"{name}.npz"
         path.write_bytes(content)
-        with pytest.raises(ReplayError, match=f"{name}\\.npz: file: not a replay file") as err:
+        with pytest.raises(ReplayError, match=f"{name}\\.npz: not a replay file") as err:
             Replay.load(path)
         assert "\n" not in str(err.value)
     # A member whose header declares 400 GB: refused before any memory is taken.

@@ -98,7 +98,7 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
         ([str(recorded), "--out", str(tmp_path / "r.avi")], "r.avi: the animation must end in"),
         ([str(recorded), "--out", str(tmp_path / "nowhere" / "r.gif")],  # was made
          f"r.gif: cannot write (no folder {tmp_path / 'nowhere'})"),
-        ([str(tmp_path / "none.npz")], "none.npz: file: no such file"),
+        ([str(tmp_path / "none.npz")], "none.npz: no such file"),
         ([str(recorded), "--out", str(gif), "--every", "0"],
          "racearena replay: --every must be >= 1, got 0"),
         ([str(recorded), "--out", str(gif), "--scale", "1000"],
@@ -120,8 +120,8 @@ def test_replay_turns_a_replay_file_into_animations(tmp_path: Path,
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["--drivers", "missing.json"], "missing.json: file:"),
-        (["--drivers", "BAD"], "BAD: file:"),
+        (["--drivers", "missing.json"], "missing.json: no such file"),
+        (["--drivers", "BAD"], "BAD: not a driver file"),
         (["--drivers", "scripted", "scripted", "scripted", "scripted", "scripted"],
          "racearena race: 5 drivers, but track 'classic' has only 4 start slots"),
         (["--drivers", "scripted", "--steps", "0"], "--steps"),
@@ -204,7 +204,7 @@ def test_an_error_shows_control_characters_of_a_name_escaped(
     rc = cli.main(["race", "--track", "classic", "--drivers", str(tmp_path / name)])
     err = capsys.readouterr().err
     escaped = repr(name)[1:-1]
-    assert rc == 2 and f"{tmp_path / escaped}: file: " in err
+    assert rc == 2 and f"{tmp_path / escaped}: " in err
     assert err.endswith("\n") and err.count("\n") == 1
     assert all(c.isprintable() for c in err[:-1])
 

@@ -538,7 +538,7 @@ def _edit_state(path: Path, **fields: object) -> None:
      "generalist/checkpoint.npz: not a readable checkpoint (population_size: the state "
      "holds 1000000000000000 individuals, the run 5)"),
     (lambda d: (d / "drivers" / "generalist.json").write_text("garbage"),
-     "drivers/generalist.json: file: not a driver file"),
+     "drivers/generalist.json: not a driver file"),
     (lambda d: (d / "races" / "oval.json").write_text("garbage"),
      "races/oval.json: not readable JSON (Expecting value, line 1)"),
     (lambda d: (d / "evaluation" / "generalist.json").write_text("{}"),
@@ -581,7 +581,7 @@ def _edit_state(path: Path, **fields: object) -> None:
     (lambda d: (d / "specialists" / "specialist-oval" / "history.csv").unlink(),
      "specialists/specialist-oval/history.csv: missing, though its run finished"),
     (lambda d: (d / "replays" / "oval.npz").write_bytes(bytes(range(100))),
-     "replays/oval.npz: file: not a replay file"),
+     "replays/oval.npz: not a replay file"),
     (lambda d: (d / "report.html").mkdir(),  # named, not the folder or a temporary file
      "report.html: cannot write the tournament (Is a directory)"),
 ])
@@ -676,7 +676,7 @@ def test_a_missing_saved_driver_names_the_config_and_field(tmp_path: Path,
                          str(tmp_path / "x")], capsys)
     assert code == 2 and err.strip().count("\n") == 0
     assert err.startswith(f"{tmp_path / 't.yaml'}: races.drivers[0]: "
-                          f"{tmp_path / 'nosuch.json'}: file: ")  # resolved from the config
+                          f"{tmp_path / 'nosuch.json'}: no such file")  # resolved from the config
     assert not (tmp_path / "x").exists()
 
 
