@@ -54,8 +54,8 @@ straights and two round ends) instead of an ellipse, whose ends would be too tig
 
 CROWDED = 0.45
 """Mean track width over the ellipse's shorter half-axis past which control points are drawn
-nearer the ellipse (at most 0.45, the default widths' ratio in the smallest area they fit,
-every draw is as it always was)."""
+nearer the ellipse. At most 0.45 every draw is as it always was: the default widths give
+0.31 in the default area and 0.42 in the smallest area they fit."""
 
 
 def _stadium_points(
