@@ -36,8 +36,13 @@ except ImportError:  # a numba built without it
     cuda = None
 
 from arena import kernels as K
-from arena.programs import PolicyProgram, check_steps_out, output_rows, trial_args
-from arena.sim import state_from_rows
+from arena.programs import (
+    PolicyProgram,
+    check_steps_out,
+    output_rows,
+    trial_args,
+    trial_state,
+)
 from arena.state import CarState, World
 from arena.walls import car_outline
 
@@ -219,10 +224,8 @@ def drive_on_host(
     common, drivers, cars, starts = trial_args(world, state, program, individual,
                                                wall_angles, wall_reaches, steps)
     check_steps_out(steps_out, state.n_cars)
-    out_f, out_i, out_b = run_on_host((*common, *drivers, *cars, *starts), state.n_cars)
-    if steps_out is not None:
-        steps_out[:] = out_i[K.I_STEPS]
-    return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
+    rows = run_on_host((*common, *drivers, *cars, *starts), state.n_cars)
+    return trial_state(state, rows, steps, steps_out)
 
 
 def _to_device(value: Any) -> Any:
@@ -314,9 +317,7 @@ def drive(
     args = device_args(world, state, program, individual, wall_angles, wall_reaches, steps)
     check_steps_out(steps_out, state.n_cars)
     out_f, out_i, out_b = (a.copy_to_host() for a in launch(args, state.n_cars))
-    if steps_out is not None:
-        steps_out[:] = out_i[K.I_STEPS]
-    return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
+    return trial_state(state, (out_f, out_i, out_b), steps, steps_out)
 
 
 __all__ = [

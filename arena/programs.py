@@ -446,6 +446,19 @@ def drive(
     finally:
         numba.set_parallel_chunksize(previous)
         numba.set_num_threads(threads)
+    return trial_state(state, (out_f, out_i, out_b), steps, steps_out)
+
+
+def trial_state(
+    state: CarState,
+    rows: tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.bool_]],
+    steps: int,
+    steps_out: NDArray[np.int64] | None,
+) -> CarState:
+    """The state ``steps`` steps after ``state``, read from a compiled trial's or race's
+    output ``rows`` (:func:`output_rows`); ``steps_out`` (passed by :func:`check_steps_out`),
+    if given, filled with each car's simulated steps (row ``I_STEPS``)."""
+    out_f, out_i, out_b = rows
     if steps_out is not None:
         steps_out[:] = out_i[kernels.I_STEPS]
     return state_from_rows(state, out_f, out_i, out_b, state.step + int(steps))
@@ -477,4 +490,5 @@ __all__ = [
     "race_units",
     "sequence_program",
     "trial_args",
+    "trial_state",
 ]
