@@ -45,8 +45,6 @@ else:
 MAX_HIDDEN = 1000
 #: The most wall sensors of a sensor-based driver.
 MAX_WALL_SENSORS = 100
-#: The most opponents a sensor-based driver reads.
-MAX_OPPONENTS = 32
 #: The longest action sequence or open-loop horizon, steps.
 MAX_HORIZON = 1_000_000
 #: The largest mutation step, in units of a (normalised) gene.

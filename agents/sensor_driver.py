@@ -37,7 +37,6 @@ from numpy.typing import NDArray
 
 from agents.base import (
     MAX_HIDDEN,
-    MAX_OPPONENTS,
     MAX_SIGMA,
     MAX_WALL_SENSORS,
     FloatArray,
@@ -55,6 +54,7 @@ from arena.kernels import (
     SOURCE_SPEED,
     SOURCE_WALL,
 )
+from arena.sensors import MAX_OPPONENTS
 
 
 @dataclass(frozen=True)

@@ -38,15 +38,16 @@ import tracks as tracks_lib
 from arena.kernels import MAX_SENSOR_ANGLE, NEUTRAL
 from arena.layout import OBSERVATION_SETS, ObservationLayout, ObservationSet
 from arena.params import CarParams, ScoringParams, SimParams, whole_number
-from arena.race_view import RENDER_FPS, RENDER_MODES, RaceView, push_trail
+from arena.race_view import MAX_TRAIL, RENDER_FPS, RENDER_MODES, RaceView, push_trail
 from arena.render import Frame
 from arena.scoring import ranks
-from arena.sensors import Observation, observe, wrap_angle
+from arena.sensors import MAX_OPPONENTS, Observation, observe, wrap_angle
 from arena.sim import check_clear
 from arena.sim import reset as sim_reset
 from arena.sim import step as sim_step
 from arena.state import CarState, World, make_world
 from tracks.geometry import check_random_starts
+from tracks.io import MAX_LAPS
 from tracks.schema import CAR_LENGTH, CAR_WIDTH
 
 ActionKind = Literal["discrete", "continuous"]
@@ -208,8 +209,8 @@ class RacingEnv(pettingzoo.ParallelEnv):
         n_cars: number of cars; at most the track's start slots.
         max_steps: steps after which every live car is truncated (None: 500).
         render_mode: None, ``"rgb_array"`` or ``"human"`` (a pygame window).
-        laps: race length; a car that completes it terminates. Default: the track's laps;
-            0: no finish.
+        laps: race length, 0 to 1000 laps (``tracks.io.MAX_LAPS``); a car that completes it
+            terminates. Default: the track's laps; 0: no finish.
         observations: the observation set.
         actions: ``"discrete"`` (``Discrete(9)``, ``drive * 3 + steer``) or ``"continuous"``
             (``Box(-1, 1, (2,))``: drive, steer; steer < 0 turns left).
@@ -220,7 +221,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         sensors: wall sensors of every car ``{"angles": [...], "reaches": [...]}`` (radians
             from the heading, negative = left; units), or ``{agent: {...}}`` per car; the
             number of sensors fixes the observation's size.
-        n_opponents: M, opponents in the observation (default as above).
+        n_opponents: M, opponents in the observation, at most 32 (default as above).
         keep_finished_agents: keep finished cars in ``agents`` (with ``terminations`` True and
             reward 0) until the episode ends, for SuperSuit and Stable-Baselines3, which
             need every agent every step.
@@ -228,7 +229,7 @@ class RacingEnv(pettingzoo.ParallelEnv):
         max_cycles: PettingZoo's name for ``max_steps`` (give one of the two; both, unless
             equal, are a ``ValueError``).
         render_scale: pixels per track unit of rendered frames.
-        trail_length: steps of trail drawn behind each car.
+        trail_length: steps of trail drawn behind each car, at most 10,000.
         names: who drives each car, for the standings panel; default the agent names.
     """
 
@@ -289,10 +290,11 @@ class RacingEnv(pettingzoo.ParallelEnv):
                                  "PettingZoo's name); give one")
         if max_steps is None:
             max_steps = DEFAULT_MAX_STEPS
-        for value, name, low in ((laps, "laps", 0), (n_opponents, "n_opponents", 0)):
+        for value, name, high in ((laps, "laps", MAX_LAPS), (n_opponents, "n_opponents",
+                                                            MAX_OPPONENTS)):
             if value is not None:
-                whole_number(value, name, low)
-        whole_number(trail_length, "trail_length", 0)
+                whole_number(value, name, 0, high)
+        whole_number(trail_length, "trail_length", 0, MAX_TRAIL)
         if car is not None and not isinstance(car, CarParams):
             raise ValueError(f"car: must be an arena.CarParams, got {car!r}")
         if isinstance(names, str):

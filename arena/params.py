@@ -25,18 +25,24 @@ def _require(ok: bool, name: str, reason: str) -> None:
         raise ValueError(f"{name}: {reason}")
 
 
-def whole_number(value: object, name: str, low: int = 0) -> int:
-    """``value`` as an int, refused by ``name`` unless it is an integer ``>= low``.
+def whole_number(value: object, name: str, low: int = 0, high: int | None = None) -> int:
+    """``value`` as an int, refused by ``name`` unless it is an integer ``>= low`` (and
+    ``<= high`` where one is given).
 
     Python and numpy integers pass; a bool, a float (even ``2.0``) or a text does not, so a
     fractional count is never silently truncated.
 
     Raises:
-        ValueError: ``"<name>: must be an integer >= <low>, got <value>"``.
+        ValueError: ``"<name>: must be an integer >= <low>, got <value>"``, or with a ``high``
+            ``"<name>: must be an integer in <low>..<high>, got <value>"``.
     """
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+    whole = not isinstance(value, bool) and isinstance(value, int | np.integer)
+    if high is not None:
+        if not whole or not low <= value <= high:  # type: ignore[operator]
+            raise ValueError(f"{name}: must be an integer in {low}..{high}, got {value!r}")
+    elif not whole or value < low:  # type: ignore[operator]
         raise ValueError(f"{name}: must be an integer >= {low}, got {value!r}")
-    return int(value)
+    return int(value)  # type: ignore[call-overload]
 
 
 @dataclass(frozen=True)

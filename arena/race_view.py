@@ -26,6 +26,8 @@ from tracks.schema import Track
 RENDER_MODES = ("human", "rgb_array")
 #: Frames a second of the ``human`` window.
 RENDER_FPS = 30
+#: The longest trail drawn behind a car, steps.
+MAX_TRAIL = 10_000
 
 
 def push_trail(trail: NDArray[np.float64], x: NDArray[Any], y: NDArray[Any]

@@ -41,6 +41,8 @@ WALL_SAMPLES = 11
 MAX_REACH = 10_000.0
 #: Scale of the Newtonian inputs (the paper: range -10 to 10).
 NEWTONIAN_SCALE = 10.0
+#: The most opponents an observation reports (a race has at most a few dozen cars).
+MAX_OPPONENTS = 32
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,7 +156,7 @@ def observe(
             (:func:`check_sensors`).
     """
     check_state(world, state)
-    n_opponents = whole_number(n_opponents, "n_opponents")
+    n_opponents = whole_number(n_opponents, "n_opponents", 0, MAX_OPPONENTS)
     angles = np.ascontiguousarray(wall_angles, dtype=np.float64)
     reaches = np.ascontiguousarray(wall_reaches, dtype=np.float64)
     n = state.n_cars

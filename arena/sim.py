@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from arena import contacts, dynamics, kernels, render, scoring, walls
 from arena.state import CarState, World, array_fields, check_state, state_of
+from tracks.compiled import GRAPH_CELL
 
 StartMode = Literal["fixed", "random"]
 
@@ -161,7 +162,9 @@ def reset(
 
     Raises:
         ValueError: a slot beyond its track's grid, a pose that is not finite, off its track's
-            area or with its centre in a wall, or a wrong shape.
+            area or with its centre in a wall (read on the track's progress grid of
+            ``GRAPH_CELL`` = 2-unit cells, so a centre within a cell of a wall counts too: no car
+            stands there clear of the wall), or a wrong shape.
     """
     n = world.n_cars
     tid = world.track_id
@@ -200,7 +203,9 @@ def reset(
     s = scoring.start_position(world, x, y, heading)
     if np.any(np.isnan(s)):
         i = int(np.flatnonzero(np.isnan(s))[0])
-        raise ValueError(f"poses: car {i} at ({x[i]:g}, {y[i]:g}) is inside a wall")
+        raise ValueError(f"poses: car {i} at ({x[i]:g}, {y[i]:g}) has its centre in a wall or "
+                         f"within a cell of one (the track's progress grid has "
+                         f"{GRAPH_CELL:g}-unit cells)")
     start_arc = scoring.unwrap_start(world, s)
     zeros_i = np.zeros(n, np.int64)
     return CarState(

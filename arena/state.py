@@ -12,6 +12,7 @@ pi / 2 = +y, so a growing heading turns the car clockwise on screen and the car'
 
 from __future__ import annotations
 
+import reprlib
 import weakref
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, fields, replace
@@ -23,6 +24,7 @@ from numpy.typing import NDArray
 from arena.kernels import SDF_PAD, state_problem
 from arena.params import SimParams
 from tracks.compiled import CompiledTrack
+from tracks.io import MAX_LAPS
 
 T = TypeVar("T")
 
@@ -289,7 +291,8 @@ def make_world(
         n_cars: N; may be left out when ``track_id`` or ``race_id`` is given.
         track_id: (N,) track of each car; default all 0.
         race_id: (N,) race of each car; default: every car in a race of its own (time trial).
-        laps: race length in laps, one for all or (N,) per car; 0 = no finish.
+        laps: race length in laps (whole numbers, at most ``tracks.io.MAX_LAPS`` = 1000), one
+            for all or (N,) per car; 0 = no finish.
         params: simulation parameters; default :class:`SimParams()`.
 
     Raises:
@@ -320,9 +323,12 @@ def make_world(
             raise ValueError(f"race_id, track_id: race {race} has cars on track {a} "
                              f"({track_tuple[a].name!r}) and on track {b} "
                              f"({track_tuple[b].name!r}); a race is on one track")
-    lap_arr = np.broadcast_to(np.asarray(laps, np.int64), (n,)).copy()
-    if np.any(lap_arr < 0):
-        raise ValueError("laps: must not be negative")
+    lap_in = np.asarray(laps)  # ints beyond int64 come as unsigned or objects, floats as floats
+    if lap_in.dtype.kind not in "iu" or (lap_in.size and not 0 <= lap_in.min() <= lap_in.max()
+                                          <= MAX_LAPS):
+        raise ValueError(f"laps: must be whole numbers in 0..{MAX_LAPS}, got "
+                         f"{reprlib.repr(laps)}")
+    lap_arr = np.broadcast_to(lap_in.astype(np.int64), (n,)).copy()
 
     t_count = len(track_tuple)
     h_max = max(t.sdf.shape[0] for t in track_tuple)

@@ -35,12 +35,12 @@ def trial() -> tuple:
     return world, state, controller, genomes
 
 
-def test_observe_refuses_a_fractional_or_negative_opponent_count(trial) -> None:
+def test_observe_refuses_a_fractional_negative_or_huge_opponent_count(trial) -> None:
     world, state, _, _ = trial
     angles = np.zeros((2, 1))
     reaches = np.full((2, 1), 50.0)
-    for bad in (-1, 1.5):
-        with pytest.raises(ValueError, match=r"^n_opponents: must be an integer >= 0"):
+    for bad in (-1, 1.5, 33, 2**63):
+        with pytest.raises(ValueError, match=r"^n_opponents: must be an integer in 0\.\.32, got "):
             observe(world, state, angles, reaches, n_opponents=bad)
     assert observe(world, state, angles, reaches, n_opponents=np.int64(2)).opponents.shape \
         == (2, 2, 3)

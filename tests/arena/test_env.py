@@ -98,6 +98,11 @@ def test_bad_options_are_one_line_errors() -> None:
         env.reset(options={"sensors": {"car_0": {"angles": [0.0], "reaches": [10.0]}}})
     with pytest.raises(ValueError, match=r"^max_cycles: must be an integer >= 1"):
         env.max_cycles = -5
+    for name, high, bad in (("laps", 1000, 1001), ("laps", 1000, 2**63), ("laps", 1000, -1),
+                            ("n_opponents", 32, 33), ("trail_length", 10000, 10**12)):
+        with pytest.raises(ValueError, match=rf"^{name}: must be an integer in 0\.\.{high}, "
+                                             rf"got {bad}$"):
+            arena.parallel_env(**{name: bad})
     with pytest.raises(RuntimeError, match="reset"):
         arena.parallel_env().step({})
     env.reset()

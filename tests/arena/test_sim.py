@@ -153,8 +153,15 @@ def test_bad_inputs_are_clear_errors(classic):
         step(world, state, np.array([7, 9]))
     with pytest.raises(ValueError, match="slots"):
         reset(world, np.random.default_rng(0), slots=np.array([0, 9]))
-    with pytest.raises(ValueError, match="poses"):
+    with pytest.raises(ValueError, match=r"^poses: car 0 at \(200, 102\) has its centre in a "
+                       r"wall or within a cell of one \(the track's progress grid has 2-unit "
+                       r"cells\)$"):
         reset(world, np.random.default_rng(0), poses=np.array([[200.0, 102.0, 0.0]] * 2))
+    # Just off the box's left wall (x 100 to 105): the progress grid reads that cell as wall.
+    with pytest.raises(ValueError, match=r"car 1 at \(105\.2, 175\) has its centre in a wall"):
+        reset(world, np.random.default_rng(0), poses=np.array([[50, 150, 0], [105.2, 175, 0]]))
+    assert reset(world, np.random.default_rng(0),
+                 poses=np.array([[50, 150, 0], [107.5, 175, 0]])).x[1] == 107.5
     with pytest.raises(ValueError, match=r"poses: car 1 has a pose that is not finite"):
         reset(world, np.random.default_rng(0), poses=np.array([[50, 150, 0], [50, 150, np.inf]]))
     with pytest.raises(ValueError, match=r"poses: car 0 at \(401, 150\) is off track 'classic'"):
@@ -164,6 +171,11 @@ def test_bad_inputs_are_clear_errors(classic):
     assert reset(world, np.random.default_rng(0), poses=on_each_other).y.tolist() == [6.0, 6.0]
     with pytest.raises(ValueError, match="track_id"):
         make_world(classic, track_id=[0, 1])
+    for laps in (-1, 1001, 2**63, 2**64, 2.0, True, [1, 2.5]):  # never truncated or wrapped
+        with pytest.raises(ValueError, match=r"^laps: must be whole numbers in 0\.\.1000, got "):
+            make_world(classic, n_cars=2, laps=laps)
+    assert make_world(classic, n_cars=2, laps=np.array([0, 1000], np.uint16)).laps.tolist() \
+        == [0, 1000]
 
 
 def test_random_starts_never_put_two_cars_of_a_race_on_each_other():

@@ -190,6 +190,9 @@ def test_bad_inputs_are_one_line_errors() -> None:
         vector.reset(options={"poses": []})
     with pytest.raises(ValueError, match=r"^n_envs: must be an integer >= 1, got 0"):
         arena.vector_env("oval", n_envs=0)
+    with pytest.raises(ValueError, match=r"^laps: must be an integer in 0\.\.1000, got "
+                                         r"9223372036854775808$"):
+        arena.vector_env("oval", n_envs=2, laps=2**63)
     with pytest.raises(ValueError, match=r"^n_cars: 9 cars, but track 'oval' has only"):
         arena.vector_env("oval", n_envs=2, n_cars=9)  # the PettingZoo env's own checks
     with pytest.raises(TypeError, match=r"unexpected keyword argument 'keep_finished_agents'"):
