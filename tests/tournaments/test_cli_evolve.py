@@ -225,7 +225,24 @@ def test_a_track_given_twice_is_refused(
     _one_line_error(capsys, [*argv, "--tracks", "r,1.yaml", "--out", "c"],
                     "racearena evolve: --tracks: 'r,1.yaml' is a file, but --tracks is a list "
                     "split at commas ('r', '1.yaml'); rename the file without commas")
-    assert not any((tmp_path / out).exists() for out in "abc")
+    # A file's copy, or a file of a bundled track's name: one track, by the name it loads as.
+    _one_line_error(capsys, [*argv, "--tracks", "classic,oval,mine.yaml", "--out", "d"],
+                    "racearena evolve: --tracks: 'mine.yaml' is a second track named 'oval' "
+                    "(after 'oval'); give each track once")
+    assert not any((tmp_path / out).exists() for out in "abcd")
+
+
+def test_a_track_file_named_classic_is_scored_as_classic(tmp_path: Path) -> None:
+    """The default scoring follows the name the only track loads as: paper for classic's
+    file, given by its path, as for the bundled name."""
+    import tracks
+
+    (tmp_path / "mine.yaml").write_text(tracks.load("classic").to_yaml(), encoding="utf-8")
+    for name, scoring in ((str(tmp_path / "mine.yaml"), "paper"), ("oval", "gates")):
+        out = tmp_path / f"run-{scoring}"
+        assert main(["evolve", "--controller", "newtonian", "--generations", "1", *TINY,
+                     "--tracks", name, "--out", str(out)]) == 0
+        assert json.loads((out / "summary.json").read_text())["scoring"] == scoring
 
 
 def test_a_resumed_run_reads_the_tracks_it_started_on(

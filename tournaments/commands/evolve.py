@@ -111,6 +111,23 @@ def _track_names(text: str) -> tuple[str, ...]:
     return names
 
 
+def _check_track_names(names: tuple[str, ...], loaded: list[Any]) -> None:
+    """Refuse two ``--tracks`` that load as tracks of one name (a file and its copy, or a
+    bundled track and a file of its name), as a tournament file's tracks are refused.
+
+    Raises:
+        UserError: ``racearena evolve: --tracks: 'b.yaml' is a second track named 'oval'
+            (after 'oval'); give each track once``.
+    """
+    first: dict[str, str] = {}
+    for name, track in zip(names, loaded, strict=True):
+        if track.name in first:
+            raise UserError(f"racearena evolve: --tracks: {name!r} is a second track named "
+                            f"{track.name!r} (after {first[track.name]!r}); give each track "
+                            "once")
+        first[track.name] = name
+
+
 def _shown(value: Any) -> str:
     """A setting as the command line gives it (``classic,oval``, ``cmaes``, ``3.0``)."""
     if isinstance(value, tuple | list):
@@ -306,6 +323,7 @@ def run(args: argparse.Namespace) -> int:
     import tracks
     from agents.registry import cli_controller
     from tournaments.backends import make_backend
+    from tournaments.evaluate import default_scoring
     from tournaments.run import CHECKPOINT, RunConfig, evolve, load_checkpoint
 
     _check_counts(args)
@@ -340,6 +358,7 @@ def run(args: argparse.Namespace) -> int:
         check_new(folder, CHECKPOINT, "run")  # before the tracks are read: at once
         names = given.get("tracks", ("classic",))
         loaded = [tracks.load(name) for name in names]  # a bad track file: one TrackError line
+        _check_track_names(names, loaded)
         try:
             if start is not None:
                 controller = start.controller
@@ -367,7 +386,7 @@ def run(args: argparse.Namespace) -> int:
                 population=given.get("population", 100),
                 seed=given.get("seed", 0),
                 algorithm=given.get("algorithm", "paper"),
-                scoring=given.get("scoring"),
+                scoring=given.get("scoring") or default_scoring([t.name for t in loaded]),
                 steps=args.steps or 500,
                 sigma0=3.0 if args.sigma0 is None else args.sigma0,
                 start=None if start is None else start.genome,  # a tuple of floats in it
