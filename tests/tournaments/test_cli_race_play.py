@@ -58,6 +58,12 @@ def test_race_json_maps_each_name_to_its_file(tmp_path: Path,
     out = json.loads(capsys.readouterr().out)
     assert out["drivers"] == {"best": str(a), "best#2": str(b), "scripted": "built-in"}
     assert {r["driver"] for r in out["results"]} == set(out["drivers"])
+    # The baseline keeps its name, given after a file of that name or not (as in a tournament).
+    c = _driver(tmp_path / "scripted.json")
+    assert cli.main(["race", "--track", "oval", "--drivers", str(c), "scripted", "scripted",
+                     "--steps", "20", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["drivers"] == {
+        "scripted#3": str(c), "scripted": "built-in", "scripted#2": "built-in"}
 
 
 def test_race_record_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -101,18 +101,24 @@ def animation_options(command: str, every: tuple[str, int | None],
 
 
 def _names(specs: list[str], reserved: tuple[str, ...] = ()) -> list[str]:
-    """The entrants' names, each unique: a name taken already (or ``reserved``, such as the
-    person's car in ``play``) gets ``#2``, ``#3``, ..."""
-    from tournaments.race import entrant_name
+    """The entrants' names, each unique, by the tournament's rule: the built-in baseline keeps
+    ``scripted`` (a second one ``scripted#2``), and a file whose name is taken (by the
+    baseline, ``reserved`` such as the person's car in ``play``, or an earlier file) gets
+    ``#2``, ``#3``, ... in the order given."""
+    from tournaments.race import SCRIPTED, entrant_name
 
-    names: list[str] = []
-    for spec in specs:
-        base = entrant_name(spec)
+    taken = set(reserved)
+    names: dict[int, str] = {}
+    built_in = [i for i, spec in enumerate(specs) if spec == SCRIPTED]
+    files = [i for i, spec in enumerate(specs) if spec != SCRIPTED]
+    for i in built_in + files:
+        base = entrant_name(specs[i])
         name, k = base, 2
-        while name in names or name in reserved:
+        while name in taken:
             name, k = f"{base}#{k}", k + 1
-        names.append(name)
-    return names
+        taken.add(name)
+        names[i] = name
+    return [names[i] for i in range(len(specs))]
 
 
 def race(args: argparse.Namespace) -> int:
