@@ -74,13 +74,31 @@ def _significant(x: float, up: bool) -> float:
     return (math.ceil(x / step) if up else math.floor(x / step)) * step
 
 
-def picture_problem(track: Track, scale: float, *, minimum: bool = True) -> str | None:
+def _megapixels(pixels: int) -> str:
+    """``pixels`` in megapixels to 3 significant digits, or as many more as tell it from the
+    limit (``40.0061``, not ``40``, for a picture just over it)."""
+    digits = 3
+    while (pixels != MAX_PICTURE_PIXELS and digits < 12
+           and float(f"{pixels / 1e6:.{digits}g}") == MAX_PICTURE_PIXELS / 1e6):
+        digits += 1
+    return f"{pixels / 1e6:.{digits}g}"
+
+
+def _picture_pixels(track: Track, scale: float, titled: bool) -> tuple[int, int]:
+    """(width, height) of the picture at ``scale``, with the title band when ``titled``."""
+    width, height = picture_size(track, scale)
+    return width, height + (title_height(scale) if titled else 0)
+
+
+def picture_problem(track: Track, scale: float, *, minimum: bool = True,
+                    titled: bool = False) -> str | None:
     """Why a picture of ``track`` cannot be drawn at ``scale``, or None when it can.
 
-    The picture may have at most :data:`MAX_PICTURE_PIXELS` pixels and (with ``minimum``) at
-    least :data:`MIN_PICTURE_SIDE` pixels along its shorter side. The reason reads after the
-    scale, as in ``f"scale {scale:g} {reason}"``: ``"gives a picture of 16000 x 16000 pixels
-    (256 megapixels), more than the limit of 40 megapixels; at most 3.16 for this track
+    The picture (with ``titled``, the track and :func:`render_track`'s title band above it)
+    may have at most :data:`MAX_PICTURE_PIXELS` pixels and (with ``minimum``) at least
+    :data:`MIN_PICTURE_SIDE` pixels along the track's shorter side. The reason reads after
+    the scale, as in ``f"scale {scale:g} {reason}"``: ``"gives a picture of 16000 x 16000
+    pixels (256 megapixels), more than the limit of 40 megapixels; at most 3.16 for this track
     (2000 x 2000 units)"``.
     """
     if isinstance(scale, bool) or not isinstance(scale, int | float):
@@ -92,16 +110,17 @@ def picture_problem(track: Track, scale: float, *, minimum: bool = True) -> str 
     if max(w, h) * scale > 1e15:  # far beyond the limit (and ceil() of 1e300 is too long)
         size = f"{w * scale:.3g} x {h * scale:.3g} pixels"
     else:
-        width, height = picture_size(track, scale)
-        size = f"{width} x {height} pixels ({width * height / 1e6:.3g} megapixels)"
+        width, height = _picture_pixels(track, scale, titled)
+        size = f"{width} x {height} pixels ({_megapixels(width * height)} megapixels)"
         if width * height <= MAX_PICTURE_PIXELS:
-            if minimum and min(width, height) < MIN_PICTURE_SIDE:
+            track_width, track_height = picture_size(track, scale)
+            if minimum and min(track_width, track_height) < MIN_PICTURE_SIDE:
                 low = _significant(MIN_PICTURE_SIDE / min(w, h), up=True)
-                return (f"gives a picture of {width} x {height} pixels, less than "
+                return (f"gives a picture of {track_width} x {track_height} pixels, less than "
                         f"{MIN_PICTURE_SIDE} pixels a side; at least {low:g} for {units}")
             return None
     high = _significant(math.sqrt(MAX_PICTURE_PIXELS / (w * h)), up=False)
-    while math.prod(picture_size(track, high)) > MAX_PICTURE_PIXELS:
+    while math.prod(_picture_pixels(track, high, titled)) > MAX_PICTURE_PIXELS:
         high = _significant(high * 0.999, up=False)
     return (f"gives a picture of {size}, more than the limit of "
             f"{MAX_PICTURE_PIXELS / 1e6:g} megapixels; at most {high:g} for {units}")
@@ -263,8 +282,11 @@ def render_track(track: Track, out: str | Path | None = None, *, scale: float = 
         band together; the track's (0, 0) at pixel (0, :func:`title_height`).
 
     Raises:
-        TrackError: as :func:`draw_background`.
+        TrackError: as :func:`draw_background`, the title band counted in the pixels.
     """
+    problem = picture_problem(track, scale, minimum=False, titled=True)
+    if problem is not None:
+        raise TrackError(track.source, "", f"scale {scale:g} {problem}")
     track_picture = draw_background(track, scale)
     band = title_height(scale)
     img = Image.new("RGB", (track_picture.width, track_picture.height + band), WALL)

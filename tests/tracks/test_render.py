@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -174,6 +175,18 @@ def test_pictures_are_capped_in_pixels():
     )
     assert render.picture_problem(big, 3.16) is None  # 6320 x 6320: the largest shown
     assert render.picture_problem(big, 3.17) is not None
+    # Just over the limit, the megapixels are told from it (not "40 megapixels, more than 40").
+    assert "6325 x 6325 pixels (40.01 megapixels)" in str(render.picture_problem(big, 3.1622))
+    # render_track's picture counts its title band: 43 rows above the track at scale 3.16.
+    assert render.picture_problem(big, 3.16, titled=True) == (
+        "gives a picture of 6320 x 6363 pixels (40.2 megapixels), more than the limit of 40 "
+        "megapixels; at most 3.15 for this track (2000 x 2000 units)")
+    assert render.picture_problem(big, 3.15, titled=True) is None
+    assert math.prod(render.picture_size(big, 3.15)) + 6300 * render.title_height(3.15) \
+        <= render.MAX_PICTURE_PIXELS
+    with pytest.raises(tracks.TrackError, match=r"^classic\.yaml: scale 3\.16 gives a picture "
+                                                r"of 6320 x 6363 pixels"):
+        render.render_track(big, scale=3.16)
     assert "2e+303 x 2e+303 pixels" in str(render.picture_problem(big, 1e300))
     for scale in (8, 1e300, float("inf"), float("nan"), 0, -1, "2"):
         with pytest.raises(tracks.TrackError, match=r"^classic\.yaml: scale "):

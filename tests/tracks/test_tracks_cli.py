@@ -147,8 +147,8 @@ def test_render_refuses_pictures_too_large_or_too_small(tmp_path, capsys):
     assert main(["tracks", "render", "--all", str(tmp_path / "all"), "--scale", "0.01"]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err == [
-        f"racearena tracks render: {big}: --scale 8 gives a picture of 16000 x 16000 pixels "
-        "(256 megapixels), more than the limit of 40 megapixels; at most 3.16 for this track "
+        f"racearena tracks render: {big}: --scale 8 gives a picture of 16000 x 16112 pixels "
+        "(258 megapixels), more than the limit of 40 megapixels; at most 3.15 for this track "
         "(2000 x 2000 units)",
         f"racearena tracks render: {big}: --scale 1e-09 gives a picture of 1 x 1 pixels, less "
         "than 16 pixels a side; at least 0.008 for this track (2000 x 2000 units)",

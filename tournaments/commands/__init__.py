@@ -38,17 +38,19 @@ def check_range(command: str, option: str, value: float | None, low: float,
     raise UserError(f"racearena {command}: --{option} must be {span}, got {shown(value)}")
 
 
-def check_picture(command: str, option: str, track: Any, scale: float, label: str = "") -> None:
+def check_picture(command: str, option: str, track: Any, scale: float, label: str = "",
+                  titled: bool = False) -> None:
     """Refuse, before any racing or drawing, a ``--option scale`` whose pictures of ``track``
-    would be too large or too small (:func:`tracks.render.picture_problem`); ``label`` (the
-    track as the user gave it) goes before the option in the message when given.
+    (with ``titled``, :func:`tracks.render.render_track`'s, title band included) would be too
+    large or too small (:func:`tracks.render.picture_problem`); ``label`` (the track as the
+    user gave it) goes before the option in the message when given.
 
     Raises:
         UserError: ``racearena COMMAND: [LABEL: ]--OPTION S gives a picture of ...``.
     """
     from tracks.render import picture_problem
 
-    problem = picture_problem(track, scale)
+    problem = picture_problem(track, scale, titled=titled)
     if problem is not None:
         where = f"{label}: " if label else ""
         raise UserError(f"racearena {command}: {where}--{option} {scale:g} {problem}")

@@ -160,7 +160,7 @@ def render(args: argparse.Namespace) -> int:
         folder = Path(args.all)
         library = [(name, tracks.load(name)) for name in tracks.names()]
         for name, track in library:
-            check_picture("tracks render", "scale", track, args.scale, name)
+            check_picture("tracks render", "scale", track, args.scale, name, titled=True)
         _make_folder(folder)
         for name, track in library:
             path = folder / f"{name}.png"
@@ -175,7 +175,7 @@ def render(args: argparse.Namespace) -> int:
         raise UserError("racearena tracks render: NAME|FILE is empty; give a bundled track "
                         "name or the path of a track file")
     track = tracks.load(args.track)
-    check_picture("tracks render", "scale", track, args.scale, args.track)
+    check_picture("tracks render", "scale", track, args.scale, args.track, titled=True)
     _check_picture_path(args.out)
     _save(tracks.render_track(track, scale=args.scale), args.out)
     print(f"wrote {args.out}")
