@@ -28,6 +28,7 @@ whether it was interrupted or not and on whatever backend.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -42,7 +43,7 @@ from agents.files import MAX_FILE_BYTES as MAX_INPUT_BYTES  # drivers: the large
 from tournaments import config as config_lib
 from tournaments import warmup
 from tournaments.backends import Backend, ProcessBackend, SerialBackend
-from tournaments.cli import package_version
+from tournaments.cli import package_version, stops_held
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
 from tournaments.evolution import state_scalar
@@ -285,9 +286,13 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
     """The stages of :func:`run_tournament` into ``folder`` (prepared and locked)."""
     log = Log(progress)
     # Each stage's time, summed over the sessions that computed its results
-    # (:func:`_count_stage`); summary.json is rewritten after every stage and interruption.
-    seconds = dict(_previous_summary(folder / SUMMARY_FILE).get("stage_seconds", {}))
+    # (:func:`_stage_seconds`); summary.json is rewritten after every stage and interruption.
+    before = dict(_previous_summary(folder / SUMMARY_FILE).get("stage_seconds", {}))
     complete = _complete_stages(config, ts, folder)
+    session: dict[str, float] = {}  # this session's seconds of each stage it ran
+
+    def summary() -> dict[str, Any]:
+        return _summary(config, folder, ts, backend, _stage_seconds(before, session, complete))
 
     drivers: dict[str, Driver] = {}
     started = time.perf_counter()
@@ -297,18 +302,17 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
         begun = time.perf_counter()
         try:
             value = fn()
+            session[name] = time.perf_counter() - begun  # one store: counted once, or not yet
+            write_json(folder / SUMMARY_FILE, summary())
         except BaseException:
-            # An interrupted stage keeps what it wrote, and the time it took to write it.
-            if name not in REDONE:
-                _count_stage(seconds, name, time.perf_counter() - begun, complete)
-                try:
-                    write_json(folder / SUMMARY_FILE, _summary(config, folder, ts, backend,
-                                                               seconds))
-                except (UserError, OSError):  # the interruption is what is reported
-                    pass
+            # An interrupted stage keeps what it wrote, and the time it took to write it; a
+            # stage stopped after it ended, before its summary was written, its whole time.
+            if name not in REDONE and name not in session:
+                session[name] = time.perf_counter() - begun
+            if name in session:
+                with stops_held(), contextlib.suppress(UserError, OSError):
+                    write_json(folder / SUMMARY_FILE, summary())  # the stop is what is told
             raise
-        _count_stage(seconds, name, time.perf_counter() - begun, complete)
-        write_json(folder / SUMMARY_FILE, _summary(config, folder, ts, backend, seconds))
         return value
 
     def stop(name: str) -> bool:
@@ -358,7 +362,7 @@ def _run_stages(config: TournamentConfig, folder: Path, ts: TrackSet, backend: B
                 timed("report", lambda: write_report(folder, log=log))
     finally:
         warmup.stop(compiling)
-    summary_data = _summary(config, folder, ts, backend, seconds)
+    summary_data = summary()
     write_json(folder / SUMMARY_FILE, summary_data)
     log(f"done in {time.perf_counter() - started:.0f} s; outputs in {folder}")
     return summary_data
@@ -392,16 +396,18 @@ def _complete_stages(config: TournamentConfig, ts: TrackSet, folder: Path) -> se
     return done
 
 
-def _count_stage(seconds: dict[str, float], name: str, spent: float, complete: set[str]
-                 ) -> None:
-    """Count ``spent`` seconds of a session's stage ``name`` into ``seconds`` (the stages' times
-    summed over sessions): added to what earlier sessions spent on it, nothing when it was
-    complete before the session began, in place of the earlier time for a :data:`REDONE`
-    stage."""
-    if name in REDONE:
-        seconds[name] = spent
-    elif name not in complete:
-        seconds[name] = seconds.get(name, 0.0) + spent
+def _stage_seconds(before: Mapping[str, float], session: Mapping[str, float],
+                   complete: set[str]) -> dict[str, float]:
+    """The stages' times summed over sessions: ``before`` (the earlier sessions') with this
+    session's ``session`` seconds of each stage added, nothing for a stage complete before the
+    session began, in place of the earlier time for a :data:`REDONE` stage."""
+    seconds = dict(before)
+    for name, spent in session.items():
+        if name in REDONE:
+            seconds[name] = spent
+        elif name not in complete:
+            seconds[name] = before.get(name, 0.0) + spent
+    return seconds
 
 
 def _races_warmup(config: TournamentConfig, ts: TrackSet) -> dict[str, Any]:
@@ -431,7 +437,7 @@ def _previous_summary(path: Path) -> dict[str, Any]:
 
 def _summary(config: TournamentConfig, folder: Path, ts: TrackSet, backend: Backend,
              seconds: Mapping[str, float]) -> dict[str, Any]:
-    """``summary.json``: time per stage (summed over sessions, :func:`_count_stage`) and in all,
+    """``summary.json``: time per stage (summed over sessions, :func:`_stage_seconds`) and in all,
     car-steps, claims, the main result files in the folder and whether they are all there
     (``complete``: false after ``--stop-after`` or an interruption), all read from the folder
     (a session that stops early leaves the summary of a later stage as it was)."""

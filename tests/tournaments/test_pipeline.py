@@ -275,6 +275,34 @@ def test_an_interrupted_tournament_resumes_to_the_same_result(finished: Path, tm
         assert summary["wall_seconds"] == pytest.approx(sum(seconds.values()))
 
 
+def test_a_stop_after_a_stage_ended_keeps_its_time(finished: Path, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch):
+    """A stop that lands as a stage's summary is written (its results all on disk) still
+    counts the stage's time: a resumed session passes over the stage and adds nothing."""
+    from tournaments import pipeline
+
+    written = pipeline.write_json
+    summaries: list[Path] = []
+
+    def stopped_once(path: Path, data: Any) -> None:
+        if path.name == "summary.json":
+            summaries.append(path)
+            if len(summaries) == 1:  # the generalist's, its driver written
+                raise _Interrupted
+        written(path, data)
+
+    monkeypatch.setattr(pipeline, "write_json", stopped_once)
+    cfg = _config(tmp_path)
+    out = tmp_path / "out"
+    with pytest.raises(_Interrupted):
+        run_tournament(cfg, out, progress=False)
+    before = json.loads((out / "summary.json").read_text())["stage_seconds"]
+    assert list(before) == ["generalist"] and before["generalist"] > 0
+    summary = run_tournament(cfg, out, resume=True, progress=False)
+    _same(finished, out)
+    assert summary["stage_seconds"]["generalist"] == before["generalist"]
+
+
 def test_an_interrupted_evolution_stage_keeps_its_generations(
         finished: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     # Checkpoints paced an hour apart: on disk only the first generation, until the
