@@ -17,7 +17,6 @@ bootstrap confidence intervals.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -59,6 +58,21 @@ class RaceRecord:
     """Where it was raced."""
     placings: tuple[Placing, ...]
     """One per car."""
+
+    def __post_init__(self) -> None:
+        """Refuse ranks that no race gives: each car's rank is 1 + the cars placed ahead of it
+        (ties share a rank: 1, 1, 3), and one driver races once.
+
+        Raises:
+            ValueError: ``ranks [0, 1]: not the competition ranks of a race`` and the like.
+        """
+        ranks = [p.rank for p in self.placings]
+        if any(r != 1 + sum(o < r for o in ranks) for r in ranks):
+            raise ValueError(f"ranks {ranks}: not the competition ranks of a race (1 + the "
+                             "cars ahead; ties share a rank)")
+        drivers = [p.driver for p in self.placings]
+        if len(set(drivers)) != len(drivers):
+            raise ValueError(f"drivers {drivers}: a driver in the race twice")
 
 
 def plackett_luce(races: Sequence[RaceRecord], names: Sequence[str]) -> dict[str, tuple[float,
@@ -241,9 +255,11 @@ def _fmt(value: Any, digits: int) -> str:
     return "-" if value is None else fixed(value, digits)
 
 
-def _percent(rate: float | None) -> str:
-    """A rate (0 to 1) as a whole percentage, ``-`` for none."""
-    return "-" if rate is None else f"{math.floor(100.0 * rate + 0.5)}"  # 12.5 reads 13
+def _percent(part: float, whole: float) -> str:
+    """``part`` of ``whole`` as a whole percentage rounded half up (1 of 8, 12.5 %, reads 13;
+    23 of 40 reads 58, which ``100 * 0.575`` in floats would not), ``-`` for a whole of 0."""
+    part, whole = int(part), int(whole)  # counts
+    return "-" if whole == 0 else f"{(200 * part + whole) // (2 * whole)}"
 
 
 def standings_cells(row: Mapping[str, Any]) -> list[tuple[str, str]]:
@@ -256,7 +272,7 @@ def standings_cells(row: Mapping[str, Any]) -> list[tuple[str, str]]:
         (str(row["points"]), ""),
         (_fmt(row["points_per_race"], 2), _band(row, "points_per_race", 1)),
         (str(row["wins"]), ""), (str(row["podiums"]), ""), (str(row["races"]), ""),
-        (_percent(row["finish_rate"]), ""),
+        (_percent(row["finishes"], row["races"]), ""),
         (_fmt(row["mean_progress"], 2), _band(row, "mean_progress", 2)),
         (_fmt(row["wall_hits_per_race"], 1), ""), (_fmt(row["car_hits_per_race"], 1), ""),
     ]

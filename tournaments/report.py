@@ -165,7 +165,8 @@ def _noise(claim: Mapping[str, Any]) -> str:
     close = [(t, claim["margins"][t]) for t in claim.get("within_noise", [])]
     if claim["holds"] is None or not close:
         return ""
-    shown = ", ".join(f"{_esc(t)} {m['difference']:+.2f} &plusmn; {m['sem']:.2f}"
+    shown = ", ".join(f"{_esc(t)} {fixed(m['difference'], 2, sign=True)} &plusmn; "
+                      f"{fixed(m['sem'], 2)}"
                       for t, m in close)
     return (f" <span class='muted'>(within two standard errors on {shown}: as much this "
             "seed's chance as a finding)</span>")

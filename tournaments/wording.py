@@ -8,11 +8,14 @@ def plural(count: int, noun: str) -> str:
     return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
-def fixed(value: float, digits: int) -> str:
-    """``value`` with ``digits`` decimals; one that rounds to zero without a minus sign
-    (``0.00``, not ``-0.00``)."""
+def fixed(value: float, digits: int, sign: bool = False) -> str:
+    """``value`` with ``digits`` decimals (with ``sign``, a ``+`` before a positive one: a
+    difference); one that rounds to zero without a sign (``0.00``, not ``-0.00`` or
+    ``+0.00``)."""
     text = f"{value:.{digits}f}"
-    return text[1:] if text.startswith("-") and float(text) == 0.0 else text
+    if float(text) == 0.0:
+        return text.lstrip("-")
+    return f"+{text}" if sign and value > 0 else text
 
 
 __all__ = ["fixed", "plural"]

@@ -588,6 +588,10 @@ def _edit_state(path: Path, **fields: object) -> None:
     (lambda d: _edit(d / "races" / "oval.json",
                      lambda doc: doc["races"][0]["results"][0].update(driver="ghost")),
      "races/oval.json: races: 'ghost' is not an entrant; a damaged tournament file"),
+    (lambda d: _edit(d / "races" / "oval.json",
+                     lambda doc: [c.update(rank=0) for c in doc["races"][0]["results"]]),
+     "races/oval.json: races: ValueError ranks [0, 0, 0]: not the competition ranks of a race (1 "
+     "+ the cars ahead; ties share a rank); a damaged tournament file"),
     (lambda d: _edit(d / "races" / "oval.json", lambda doc: doc["qualifying"].update(laps=[])),
      "races/oval.json: qualifying: an entrant in its order without a lap, or not an entrant"),
     (lambda d: _edit(d / "races" / "oval.json", lambda doc: doc.update(qualifying=[1])),

@@ -165,7 +165,8 @@ def test_the_table_gives_sigma_and_the_finish_rate_and_says_what_orders_it():
                   "a")["finish rate (%)"] == "-"  # no races: no rate
     from tournaments.ratings import _percent
 
-    assert [_percent(r) for r in (6 / 48, 1 / 200, 0.0, 1.0)] == ["13", "1", "0", "100"]  # half up
+    counts = ((6, 48), (1, 200), (0, 3), (3, 3), (23, 40), (57, 200), (1, 3), (2, 3))
+    assert [_percent(*c) for c in counts] == ["13", "1", "0", "100", "58", "29", "33", "67"]
 
 
 def test_counts_are_singular_for_one_and_negative_zero_prints_as_zero():
@@ -176,6 +177,8 @@ def test_counts_are_singular_for_one_and_negative_zero_prints_as_zero():
     assert races_count({"races": 1, "tracks": ["oval", "slalom"]}) == "1 race on 2 tracks"
     assert races_count({"races": 0}) == "0 races" and plural(1, "start slot") == "1 start slot"
     assert fixed(-0.0, 2) == "0.00" and fixed(-0.004, 2) == "0.00" and fixed(-0.006, 2) == "-0.01"
+    signed = [fixed(v, 2, sign=True) for v in (0.0, -0.004, 0.004, 0.006, -0.006, 1.5)]
+    assert signed == ["0.00", "0.00", "0.00", "+0.01", "-0.01", "+1.50"]  # a difference
     backwards = _race(["a", "b"], progress=-0.001)  # the winner ends a hair behind the line
     data = standings([backwards], ["a", "b"], bootstrap=0, rng=np.random.default_rng(0))
     assert _cells(data, "a")["mean progress (laps)"] == "0.00"
