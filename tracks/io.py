@@ -308,22 +308,28 @@ def _wrong(path: str, expected: str, value: Any) -> TrackError:
     return TrackError("", path, f"expected {expected}, got {describe_value(value)}")
 
 
-def _number(value: Any, path: str) -> float:
+def _number(value: Any, path: str, most: float | None = None) -> float:
+    """A number of the file as a float, refused by ``path`` unless it is finite, at most
+    :data:`MAX_COORDINATE` in size and (where the field has one) at most ``most``."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _wrong(path, "a number", value)
-    if isinstance(value, int):
-        if abs(value) > MAX_COORDINATE:
-            raise TrackError("", path, f"the number is too large (at most {MAX_COORDINATE:g})")
-        return float(value)
-    if not math.isfinite(value):
+    if isinstance(value, float) and not math.isfinite(value):
         raise TrackError("", path, f"expected a finite number, got {value}")
+    if isinstance(value, int):
+        shown = str(value) if abs(value) < 10**15 else "a very large number"
+    else:
+        shown = _exact(value)
+    if most is not None and value > most:  # the field's own limit, before the file's
+        raise TrackError("", path, f"{shown} is larger than the limit {most:g}")
     if abs(value) > MAX_COORDINATE:
-        raise TrackError("", path, f"{_exact(value)} is too large (at most {MAX_COORDINATE:g})")
+        raise TrackError("", path, f"{shown} is out of range for any track (a track's sides are "
+                                   f"at most {MAX_SIDE:g} units; no number in its file may "
+                                   f"pass {MAX_COORDINATE:g})")
     return float(value)
 
 
-def _positive(value: Any, path: str) -> float:
-    x = _number(value, path)
+def _positive(value: Any, path: str, most: float | None = None) -> float:
+    x = _number(value, path, most)
     if x <= 0:
         raise TrackError("", path, f"must be greater than 0, got {_exact(x)}")
     return x
@@ -413,12 +419,7 @@ def _size(value: Any) -> tuple[float, float]:
     items = _list(value, "size", "[width, height]")
     if len(items) != 2:
         raise TrackError("", "size", f"expected [width, height] (2 numbers), got {len(items)}")
-    w, h = _positive(items[0], "size[0]"), _positive(items[1], "size[1]")
-    for i, side in enumerate((w, h)):
-        if side > MAX_SIDE:
-            raise TrackError("", f"size[{i}]",
-                             f"{_exact(side)} is larger than the limit {MAX_SIDE:g}")
-    return (w, h)
+    return (_positive(items[0], "size[0]", MAX_SIDE), _positive(items[1], "size[1]", MAX_SIDE))
 
 
 def _walls(value: Any) -> Walls:
@@ -654,11 +655,12 @@ def _generated(path: str, what: str) -> Callable[[TrackError], TrackError]:
     """Re-word an error on a generated element so it names the key the file actually has."""
 
     def reword(e: TrackError) -> TrackError:
+        # the reason may name a generated element too ("touches the car on start[0]", "a car
+        # on start[0] moved within" of randomize)
+        reason = re.sub(rf"\b{path}\[(\d+)\]", lambda n: what.format(n[1]), e.reason)
         m = re.fullmatch(rf"{path}\[(\d+)\](.*)", e.field)
         if m is None:
-            return e
-        # the reason may name another generated element too ("touches the car on start[0]")
-        reason = re.sub(rf"\b{path}\[(\d+)\]", lambda n: what.format(n[1]), e.reason)
+            return e if reason == e.reason else TrackError(e.file, e.field, reason)
         return TrackError(e.file, path, f"{what.format(m[1])}: {reason}")
 
     return reword

@@ -121,11 +121,17 @@ def _short_gates(track: Track) -> list[str]:
         centre = np.asarray(cp.center, dtype=float)
         along = _chord(area, centre, gate, reach)
         across = _chord(area, centre, np.array([-gate[1], gate[0]]), reach)
+        placed = ""  # what to change where the loader placed the gate on a sharp bend
+        if track.checkpoint_count is not None:
+            placed = ("; the finish is at the line's first point: list the points from one off "
+                      "the bend" if i == len(track.checkpoints) - 1 else
+                      "; the loader placed it on a bend: ask for another number of gates "
+                      "(checkpoints: {count: N}), or list them")
         if along > GATE_ALONG_RATIO * across:
             out.append(
                 f"{_gate(track, i)}: the gate runs along the way, not across it: from wall to "
                 f"wall its line is {along:.0f} units long here, the line across it "
-                f"{across:.0f}; a gate reaches across the track"
+                f"{across:.0f}; a gate reaches across the track{placed}"
             )
             continue
         slack = max(GATE_REACH, 0.25 * float(np.hypot(cp.end[0] - cp.point[0],
@@ -138,7 +144,7 @@ def _short_gates(track: Track) -> list[str]:
                     f"{_gate(track, i, j)}: the gate's end ({end[0]:g}, {end[1]:g}) stops "
                     f"{inside:.0f} units short of a wall; a gate reaches across the track "
                     "(progress is measured along the race line, so it counts across the "
-                    "whole width all the same)"
+                    f"whole width all the same){placed}"
                 )
                 break
     return out

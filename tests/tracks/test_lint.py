@@ -91,7 +91,9 @@ def test_generated_gates_are_named_by_their_number():
     assert warnings[-1] == (
         "checkpoints: gate 11 of the generated gates: the gate's end (100, 130) stops 30 units "
         "short of a wall; a gate reaches across the track (progress is measured along the race "
-        "line, so it counts across the whole width all the same)")
+        "line, so it counts across the whole width all the same); the finish is at the line's "
+        "first point: list the points from one off the bend")
+    assert all(w.endswith("(checkpoints: {count: N}), or list them") for w in warnings[:-1])
 
 
 def test_a_gate_along_the_way_instead_of_across_it():

@@ -780,6 +780,15 @@ def test_errors_on_generated_slots_and_gates_name_them_as_generated():
                       "the car on slot 2 of the generated grid (cars are 20 x 10)")
     other = TrackError("t.yaml", "checkpoints[1]", "is not in the drivable area")
     assert reword(other) is other
+    # A randomize range too wide for a generated grid, as the loader says it.
+    ring = "\n".join(["name: x", "size: [400, 300]", "centerline:",
+                      "  points: [[100, 80], [300, 80], [300, 220], [100, 220]]", "  width: 30",
+                      "randomize: {x: [-40, 40]}", ""])
+    with pytest.raises(TrackError) as caught:
+        tracks.parse(ring, source="r.yaml")
+    assert str(caught.value) == (
+        "r.yaml: randomize: a car on slot 0 of the generated grid moved within x -40..+40, "
+        "y +0..+0, heading +0..+0 degrees touches a wall; narrow the ranges")
 
 
 def test_strict_json_refuses_an_integer_of_thousands_of_digits_in_its_own_words():
@@ -925,7 +934,12 @@ def test_a_start_slot_behind_a_gap_a_car_drives_through_is_taken():
      "10.9999999 is narrower than a car can drive through (a car is 10 wide and keeps off the "
      "walls: at least 11)"),
     (doc(WALLS_DOC, start=[[50, 150.5, 1000000000.5]]), "start[0][2]",
-     "1000000000.5 is too large (at most 1e+09)"),
+     "1000000000.5 is out of range for any track (a track's sides are at most 2000 units; no "
+     "number in its file may pass 1e+09)"),
+    (doc(WALLS_DOC, size=[1e10, 300]), "size[0]", "1e+10 is larger than the limit 2000"),
+    (doc(WALLS_DOC, size=[300, 10**10]), "size[1]", "10000000000 is larger than the limit 2000"),
+    (doc(WALLS_DOC, size=[-1e10, 300]), "size[0]", "-1e+10 is out of range for any track (a "
+     "track's sides are at most 2000 units; no number in its file may pass 1e+09)"),
     (doc(WALLS_DOC, checkpoint_radius=50.0001), "checkpoints[2]",
      "is 100 units from checkpoint 1, less than twice checkpoint_radius (50.0001): a car "
      "standing between them would reach both without moving; move them at least 100.0002 "

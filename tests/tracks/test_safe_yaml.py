@@ -79,10 +79,12 @@ def test_deep_nesting_is_refused():
 def test_control_characters_and_huge_integers_are_errors():
     with pytest.raises(TrackError, match=r"line 2: character #x0007 is not allowed"):
         tracks.parse("name: a\nsize: [1\x07, 2]\n")
-    with pytest.raises(TrackError, match=r"size\[0\]: the number is too large"):
+    with pytest.raises(TrackError, match=r"size\[0\]: a very large number is larger than the "
+                       r"limit 2000$"):
         tracks.parse("name: a\nsize: [" + "9" * 5000 + ", 2]\n")
-    with pytest.raises(TrackError, match=r"size\[0\]: the number is too large"):
-        tracks.parse("name: a\nsize: [" + "9" * 30 + ", 2]\n")
+    with pytest.raises(TrackError, match=r"size\[1\]: a very large number is out of range "
+                       r"for any track"):
+        tracks.parse("name: a\nsize: [2, -" + "9" * 30 + "]\n")
 
 
 def test_non_text_input_is_an_error():
