@@ -36,13 +36,12 @@ def whole_number(value: object, name: str, low: int = 0, high: int | None = None
         ValueError: ``"<name>: must be an integer >= <low>, got <value>"``, or with a ``high``
             ``"<name>: must be an integer in <low>..<high>, got <value>"``.
     """
-    whole = not isinstance(value, bool) and isinstance(value, int | np.integer)
-    if high is not None:
-        if not whole or not low <= value <= high:  # type: ignore[operator]
-            raise ValueError(f"{name}: must be an integer in {low}..{high}, got {value!r}")
-    elif not whole or value < low:  # type: ignore[operator]
-        raise ValueError(f"{name}: must be an integer >= {low}, got {value!r}")
-    return int(value)  # type: ignore[call-overload]
+    number = (None if isinstance(value, bool) or not isinstance(value, int | np.integer)
+              else int(value))
+    if number is None or number < low or (high is not None and number > high):
+        span = f">= {low}" if high is None else f"in {low}..{high}"
+        raise ValueError(f"{name}: must be an integer {span}, got {value!r}")
+    return number
 
 
 @dataclass(frozen=True)
