@@ -19,6 +19,7 @@ Two progress measures are compiled, one per scoring mode of ``rules.md``:
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -459,6 +460,20 @@ class _CoarseGraph:
 
         return csr_matrix((weights, (self.rows, self.cols)), shape=(self.n, self.n))
 
+    @functools.cached_property
+    def length_matrix(self) -> csr_matrix:
+        """The graph weighted by the edges' lengths, each edge both ways (so that a search
+        takes it as directed, without transposing it each time), built once: each of a long
+        line's pieces searches it, and building it anew took most of the time on a large
+        track."""
+        one_way = self._matrix(self.lengths)
+        return (one_way + one_way.T).tocsr()
+
+    @functools.cached_property
+    def aversion_matrix(self) -> csr_matrix:
+        """The graph weighted by :meth:`aversion_cost`, built once."""
+        return self._matrix(self.aversion_cost())
+
     def aversion_cost(self) -> FloatArray:
         """(E,) each edge's cost for the race line: its length, more near walls."""
         return self.lengths * (1.0 + WALL_AVERSION / np.maximum(self.edge_clearance, 0.5))
@@ -496,7 +511,7 @@ class _CoarseGraph:
         src, dst = self.node_of(*a), self.node_of(*b)
         if src < 0 or dst < 0 or src == dst:
             return None
-        _, pred = dijkstra(self._matrix(self.aversion_cost()), directed=False, indices=src,
+        _, pred = dijkstra(self.aversion_matrix, directed=False, indices=src,
                            return_predecessors=True)
         if pred[dst] < 0:
             return None
@@ -641,7 +656,7 @@ class _CoarseGraph:
             from scipy.sparse.csgraph import dijkstra
 
             d, _, sources = dijkstra(
-                self._matrix(self.lengths), directed=False, indices=src_nodes, min_only=True,
+                self.length_matrix, directed=True, indices=src_nodes, min_only=True,
                 return_predecessors=True, limit=limit,
             )
             flat = np.full(self.n, np.nan)
