@@ -260,7 +260,8 @@ class RayBackend(Backend):
     """Tasks as Ray remote calls, one CPU each.
 
     Args:
-        address: ``None`` starts a local Ray instance with ``jobs`` CPUs (or every core);
+        address: ``None`` starts a local Ray instance of its own with ``jobs`` CPUs (or every
+            core), even where a cluster runs on this machine;
             ``"auto"`` joins the cluster this machine belongs to; ``"HOST:PORT"`` joins that
             cluster's head. Already connected (``ray.init`` called before): that connection.
         jobs: CPUs of a local instance (ignored when joining a cluster).
@@ -292,9 +293,9 @@ class RayBackend(Backend):
 
             kept = stop_handlers()
             try:
-                if address is None:
-                    ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False,
-                             logging_level=level)
+                if address is None:  # an instance of its own, though a cluster runs here
+                    ray.init(address="local", num_cpus=jobs, include_dashboard=False,
+                             log_to_driver=False, logging_level=level)
                 else:
                     ray.init(address=address, log_to_driver=False, logging_level=level)
             except (ConnectionError, RuntimeError, ValueError) as err:

@@ -220,10 +220,10 @@ def test_quiet_starts_ray_without_its_info_lines(monkeypatch: pytest.MonkeyPatch
     make_backend("ray", address="auto", quiet=True)
     make_backend("ray", jobs=2)
     assert fake.inits == [
-        {"num_cpus": 2, "include_dashboard": False, "log_to_driver": False,
+        {"address": "local", "num_cpus": 2, "include_dashboard": False, "log_to_driver": False,
          "logging_level": logging.WARNING},
         {"address": "auto", "log_to_driver": False, "logging_level": logging.WARNING},
-        {"num_cpus": 2, "include_dashboard": False, "log_to_driver": False,
+        {"address": "local", "num_cpus": 2, "include_dashboard": False, "log_to_driver": False,
          "logging_level": logging.INFO},
     ]
 
@@ -274,7 +274,7 @@ def test_ray_gives_the_serial_tournament(serial_run: Path, tmp_path: Path):
 
     from tournaments.backends import RayBackend
 
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         backend = RayBackend()
         assert backend.workers == 2
