@@ -20,6 +20,17 @@ from arena.kernels import (
 from arena.sensors import wrap_angle
 
 
+def test_the_constant_tuple_is_the_constant_vector():
+    """``unpack`` reads every constant once and nothing past the vector's end (run as Python,
+    which checks the bounds that compiled code does not)."""
+    from arena import CarParams
+    from arena.kernels import N_CONSTANTS, car_constants, unpack
+
+    k = car_constants(CarParams())
+    assert k.shape == (N_CONSTANTS,)
+    assert unpack.py_func(k) == tuple(k.tolist())
+
+
 def test_compiled_wrap_is_the_formula_bit_for_bit():
     rng = np.random.default_rng(0)
     edges = [0.0, -0.0, math.pi, -math.pi, 2 * math.pi, -2 * math.pi, 3 * math.pi, 1e-300]
