@@ -15,8 +15,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -66,6 +68,10 @@ class GpuBenchConfig:
     starts of 500 steps each, at these populations), on the device and on the CPU."""
     evaluation_repeats: int = 3
     """Evaluations timed at each population."""
+    budget_seconds: float = 240.0
+    """Most seconds of the GPU series: a batch that the rate of the one before predicts would
+    end beyond it is skipped (and said so), so that a slow device leaves its smaller batches'
+    figures rather than none."""
 
     @classmethod
     def quick(cls) -> GpuBenchConfig:
@@ -186,8 +192,37 @@ def _world_of(batch: Batch, n_cars: int) -> World:
 
 def gpu_series(sample: TrialSample, config: GpuBenchConfig, runner: Runner
                ) -> dict[str, dict[str, Any]]:
-    """:func:`gpu_rate` at every size of ``config.sizes``, keyed by the size as text."""
-    return {str(n): gpu_rate(tile_batch(sample, n), config, runner) for n in config.sizes}
+    """:func:`gpu_rate` at every size of ``config.sizes``, keyed by the size as text; a size
+    that the kernel rate of the size before predicts would end past ``config.budget_seconds``
+    is ``{"cars", "skipped"}`` instead (its two timed passes, at that rate)."""
+    started = time.perf_counter()
+    out: dict[str, dict[str, Any]] = {}
+    rate = None
+    for n in config.sizes:
+        work = n * config.steps * len(sample.states)  # a pass: every snapshot's steps
+        if rate is not None:
+            predicted = 2.0 * work / rate
+            if time.perf_counter() - started + predicted > config.budget_seconds:
+                out[str(n)] = {"cars": n, "skipped": f"about {predicted:.0f} s predicted, "
+                               f"past the budget of {config.budget_seconds:g} s"}
+                continue
+        out[str(n)] = gpu_rate(tile_batch(sample, n), config, runner)
+        rate = out[str(n)]["car_steps_per_second"]
+    return out
+
+
+def _rates(series: dict[str, dict[str, Any]]) -> dict[str, float]:
+    """The car-steps per second of each measured batch (skipped ones left out)."""
+    return {k: v["car_steps_per_second"] for k, v in series.items()
+            if "car_steps_per_second" in v}
+
+
+def _device_name() -> str | None:
+    """The device's name; None without one, or where even asking fails (a driver error)."""
+    try:
+        return gpu.device_name()
+    except Exception:  # the measurement reports the device's failure itself
+        return None
 
 
 def evaluations(config: GpuBenchConfig, bench: BenchConfig, device: Device
@@ -205,53 +240,88 @@ def evaluations(config: GpuBenchConfig, bench: BenchConfig, device: Device
     return out
 
 
-def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None
-        ) -> dict[str, Any]:
+def _versions() -> dict[str, Any]:
+    """numba's and numba-cuda's versions, and the CUDA driver's and runtime's where a device
+    answers (what decides whether the kernel compiles there)."""
+    from importlib import metadata
+
+    found: dict[str, Any] = {}
+    for package in ("numba", "numba-cuda"):
+        try:
+            found[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            found[package] = None
+    try:
+        from numba import cuda
+
+        found["cuda_driver"] = list(cuda.cudadrv.driver.driver.get_version())
+        found["cuda_runtime"] = list(cuda.runtime.get_version())
+    except Exception:  # no device, or a numba without these: the versions above stand
+        pass
+    return found
+
+
+def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None,
+        save: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """The GPU series (when a device is there, or ``runner`` is given) and the CPU series
-    beside it, as one JSON-ready dict."""
+    beside it, as one JSON-ready dict, given to ``save`` as each part ends (so that a run
+    stopped at its time limit keeps what it measured)."""
     started = time.perf_counter()
+    keep = save or (lambda result: None)
     sample = sample_trials([tracks_lib.load("classic")], bench.n_drivers,
                            max(1, bench.headline_batch // bench.n_drivers), bench, "paper")
     if runner is None and gpu.available():
         runner = device_runner()
     result: dict[str, Any] = {
         "machine": machine_info(),
+        "versions": _versions(),
         "cuda_available": gpu.available(),
-        "cuda_device": gpu.device_name(),
+        "cuda_device": _device_name(),
         "config": {"sizes": list(config.sizes), "steps": config.steps,
-                   "check_cars": config.check_cars, "cpu_sizes": list(config.cpu_sizes)},
+                   "check_cars": config.check_cars, "cpu_sizes": list(config.cpu_sizes),
+                   "budget_seconds": config.budget_seconds},
         **dict.fromkeys(GPU_KEYS),
     }
+    keep(result)
     if runner is not None:
         try:
             series = gpu_series(sample, config, runner)
-            result["gpu_time_trial_car_steps_per_second_by_batch"] = {
-                k: v["car_steps_per_second"] for k, v in series.items()}
+            result["gpu_time_trial_car_steps_per_second_by_batch"] = _rates(series)
             result["gpu_time_trials_by_batch"] = series
+            keep(result)
             if runner.device == "cuda":
                 gpu_eval = evaluations(config, bench, "cuda")
-                result["gpu_evaluation_car_steps_per_second_by_drivers"] = {
-                    k: v["car_steps_per_second"] for k, v in gpu_eval.items()}
+                result["gpu_evaluation_car_steps_per_second_by_drivers"] = _rates(gpu_eval)
                 result["gpu_evaluations"] = gpu_eval
         except Exception as e:  # a compile or launch failure: the CPU series still come
             first = (str(e).strip().splitlines() or [""])[0]
             result["gpu_error"] = f"{type(e).__name__}: {first}"[:500]
+            result["gpu_traceback"] = traceback.format_exc()[-20_000:]  # numba's whole say
     else:
         result["note"] = f"{gpu.unavailable_reason() or 'no CUDA device'}: CPU figures only"
+    keep(result)
     cpu = batch_series(sample, config.cpu_sizes, bench)
     with numba_threads(1):
         cpu_1 = batch_series(sample, config.cpu_sizes, bench)
-    result["cpu_time_trial_car_steps_per_second_by_batch"] = {
-        k: v["car_steps_per_second"] for k, v in cpu.items()}
-    result["cpu_time_trial_car_steps_per_second_by_batch_1_thread"] = {
-        k: v["car_steps_per_second"] for k, v in cpu_1.items()}
+    result["cpu_time_trial_car_steps_per_second_by_batch"] = _rates(cpu)
+    result["cpu_time_trial_car_steps_per_second_by_batch_1_thread"] = _rates(cpu_1)
     result["cpu_time_trials_by_batch"] = cpu
+    keep(result)
     cpu_eval = evaluations(config, bench, "cpu")
-    result["cpu_evaluation_car_steps_per_second_by_drivers"] = {
-        k: v["car_steps_per_second"] for k, v in cpu_eval.items()}
+    result["cpu_evaluation_car_steps_per_second_by_drivers"] = _rates(cpu_eval)
     result["cpu_evaluations"] = cpu_eval
     result["seconds"] = time.perf_counter() - started
+    keep(result)
     return result
+
+
+def _write(path: str, result: dict[str, Any]) -> None:
+    """``result`` as JSON at ``path``, replacing the file whole (never half written)."""
+    part = f"{path}.part"
+    with open(part, "w", encoding="utf-8") as f:
+        json.dump(result, f, indent=2)
+        f.write("\n")
+    os.replace(part, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -261,17 +331,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("out", nargs="?", default="gpu_bench.json")
     parser.add_argument("--quick", action="store_true", help="tiny sizes (seconds)")
+    parser.add_argument("--require-gpu", action="store_true",
+                        help="exit status 1 where no CUDA device is usable (the file written "
+                             "all the same): on the GPU machine, a missing device is a failure")
     args = parser.parse_args(argv)
     config = GpuBenchConfig.quick() if args.quick else GpuBenchConfig()
     bench = BenchConfig.quick() if args.quick else BenchConfig()
-    print(f"bench_gpu: CUDA device: {gpu.device_name() or gpu.unavailable_reason()}",
-          file=sys.stderr)
-    result = run(config, bench)
+    print(f"bench_gpu: CUDA device: {_device_name() or gpu.unavailable_reason()}; "
+          f"{_versions()}", file=sys.stderr)
+    result = run(config, bench, save=lambda r: _write(args.out, r))
     if "gpu_error" in result:
+        print(result.get("gpu_traceback", ""), file=sys.stderr)
         print(f"bench_gpu: the GPU measurement failed: {result['gpu_error']}", file=sys.stderr)
-    with open(args.out, "w", encoding="utf-8") as f:
-        json.dump(result, f, indent=2)
-        f.write("\n")
+    for cars, row in (result["gpu_time_trials_by_batch"] or {}).items():
+        if "skipped" in row:
+            print(f"bench_gpu: GPU {cars} cars skipped: {row['skipped']}", file=sys.stderr)
     rates = result["gpu_time_trial_car_steps_per_second_by_batch"] or {}
     for cars, rate in rates.items():
         print(f"bench_gpu: GPU {cars} cars: {rate / 1e6:.1f} M car-steps/s", file=sys.stderr)
@@ -283,6 +357,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"bench_gpu: {key[:3].upper()} evaluation of {drivers} drivers x 3 starts: "
                   f"{rate / 1e6:.2f} M car-steps/s", file=sys.stderr)
     print(f"bench_gpu: wrote {args.out}", file=sys.stderr)
+    if args.require_gpu and not result["cuda_available"]:
+        print(f"bench_gpu: no CUDA device ({result.get('note')}), and --require-gpu",
+              file=sys.stderr)
+        return 1
     return 1 if "gpu_error" in result else 0
 
 

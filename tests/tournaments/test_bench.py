@@ -402,6 +402,7 @@ def test_a_failing_gpu_measurement_is_written_down_beside_the_cpu_figures(
     assert bench_gpu.main([str(out), "--quick"]) == 1
     result = json.loads(out.read_text())
     assert result["gpu_error"] == "RuntimeError: libNVVM cannot be found"
+    assert "libNVVM cannot be found\nsecond line" in result["gpu_traceback"]  # the whole say
     assert all(result[k] is None for k in bench_gpu.GPU_KEYS)
     assert all(v > 0 for v in result["cpu_time_trial_car_steps_per_second_by_batch"].values())
 
@@ -434,3 +435,26 @@ def test_gpu_bench_without_a_device_writes_cpu_figures(
     assert all(result[k] is None for k in bench_gpu.GPU_KEYS)
     assert result["note"] == "no CUDA device: a test's reason: CPU figures only"
     assert all(v > 0 for v in result["cpu_time_trial_car_steps_per_second_by_batch"].values())
+    # On the GPU machine a missing device fails the run (its file written all the same).
+    assert bench_gpu.main([str(tmp_path / "required.json"), "--quick", "--require-gpu"]) == 1
+    assert json.loads((tmp_path / "required.json").read_text())["cuda_available"] is False
+
+
+def test_a_batch_predicted_past_the_budget_is_skipped_and_said(monkeypatch) -> None:
+    """A slow device leaves the figures of its smaller batches: the larger one, predicted past
+    the budget by the rate before it, is skipped, and each part is saved as it ends."""
+    import dataclasses
+
+    from tournaments import bench_gpu
+
+    config = dataclasses.replace(bench_gpu.GpuBenchConfig.quick(), sizes=(3, 1_000_000),
+                                 budget_seconds=1.0)
+    saved: list[dict] = []
+    result = bench_gpu.run(config, BenchConfig.quick(), bench_gpu.host_runner(),
+                           save=lambda r: saved.append(json.loads(json.dumps(r))))
+    series = result["gpu_time_trials_by_batch"]
+    assert series["1000000"]["cars"] == 1_000_000
+    assert series["1000000"]["skipped"].endswith("s predicted, past the budget of 1 s")
+    assert set(result["gpu_time_trial_car_steps_per_second_by_batch"]) == {"3"}
+    assert saved[0]["gpu_time_trials_by_batch"] is None  # before anything was measured
+    assert saved[1]["gpu_time_trials_by_batch"] == series and saved[-1] == result
