@@ -955,9 +955,11 @@ def profile_env(config: BenchConfig, top: int = 15) -> str:
 # --- everything -------------------------------------------------------------------------------
 
 
-def _rates(rows: dict[str, dict[str, Any]], key: str = "car_steps_per_second"
-           ) -> dict[str, float]:
-    return {k: float(v[key]) for k, v in rows.items()}
+def rates_of(rows: dict[str, dict[str, Any]], key: str = "car_steps_per_second"
+             ) -> dict[str, float]:
+    """``key`` of every row that measured it (a row skipped, without it, left out), by the
+    row's name."""
+    return {k: float(v[key]) for k, v in rows.items() if key in v}
 
 
 def _ratios(result: dict[str, Any], naive_rate: float) -> dict[str, Any]:
@@ -1041,8 +1043,8 @@ def run_bench(
     sizes = sorted({*config.batch_sizes, config.headline_batch, config.memory_cars})
     with _stage(progress, f"time trials by batch size, {sizes[0]} to {sizes[-1]} cars"):
         by_batch = batch_series(sample, sizes, config)
-    result["time_trial_car_steps_per_second_by_batch"] = _rates(by_batch)
-    result["time_trial_step_loop_car_steps_per_second_by_batch"] = _rates(
+    result["time_trial_car_steps_per_second_by_batch"] = rates_of(by_batch)
+    result["time_trial_step_loop_car_steps_per_second_by_batch"] = rates_of(
         by_batch, "step_loop_car_steps_per_second")
     result["time_trials_by_batch"] = by_batch
 
@@ -1052,7 +1054,7 @@ def run_bench(
         loaded = [tracks_lib.load(n) for n in names[: max(counts)]]
         multi = sample_trials(loaded, config.track_sample_drivers, 1, config, "gates")
         by_tracks = _track_series(multi, counts, config)
-    result["time_trial_car_steps_per_second_by_tracks"] = _rates(by_tracks)
+    result["time_trial_car_steps_per_second_by_tracks"] = rates_of(by_tracks)
     result["time_trials_by_tracks"] = by_tracks
 
     with _stage(progress, f"time trials through the process pool, {cores} workers"):
@@ -1089,9 +1091,9 @@ def run_bench(
         protocol_1 = paper_protocol(config)
     result["time_trial_car_steps_per_second_1_thread"] = headline_1["car_steps_per_second"]
     result["time_trial_1_thread"] = headline_1
-    result["time_trial_car_steps_per_second_by_batch_1_thread"] = _rates(by_batch_1)
+    result["time_trial_car_steps_per_second_by_batch_1_thread"] = rates_of(by_batch_1)
     result["time_trials_by_batch_1_thread"] = by_batch_1
-    result["time_trial_car_steps_per_second_by_tracks_1_thread"] = _rates(by_tracks_1)
+    result["time_trial_car_steps_per_second_by_tracks_1_thread"] = rates_of(by_tracks_1)
     result["time_trials_by_tracks_1_thread"] = by_tracks_1
     result["race_car_steps_per_second_1_thread"] = race_1["car_steps_per_second"]
     result["race_1_thread"] = race_1
@@ -1161,6 +1163,7 @@ __all__ = [
     "profile_batch",
     "profile_env",
     "races",
+    "rates_of",
     "run_bench",
     "same_state",
     "sample_trials",

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import sys
 import time
 import traceback
@@ -37,12 +36,14 @@ from tournaments.bench import (
     TrialSample,
     batch_series,
     numba_threads,
+    rates_of,
     sample_trials,
     tile_batch,
     time_trial,
 )
 from tournaments.bench_limit import machine_info
 from tournaments.evaluate import Device
+from tracks.atomic import write_text_atomic
 
 GPU_KEYS = ("gpu_time_trial_car_steps_per_second_by_batch", "gpu_time_trials_by_batch",
             "gpu_evaluation_car_steps_per_second_by_drivers", "gpu_evaluations")
@@ -211,12 +212,6 @@ def gpu_series(sample: TrialSample, config: GpuBenchConfig, runner: Runner
     return out
 
 
-def _rates(series: dict[str, dict[str, Any]]) -> dict[str, float]:
-    """The car-steps per second of each measured batch (skipped ones left out)."""
-    return {k: v["car_steps_per_second"] for k, v in series.items()
-            if "car_steps_per_second" in v}
-
-
 def _device_name() -> str | None:
     """The device's name; None without one, or where even asking fails (a driver error)."""
     try:
@@ -262,7 +257,7 @@ def _versions() -> dict[str, Any]:
 
 
 def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None,
-        save: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+        save: Callable[[dict[str, Any]], object] | None = None) -> dict[str, Any]:
     """The GPU series (when a device is there, or ``runner`` is given) and the CPU series
     beside it, as one JSON-ready dict, given to ``save`` as each part ends (so that a run
     stopped at its time limit keeps what it measured)."""
@@ -286,12 +281,12 @@ def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None
     if runner is not None:
         try:
             series = gpu_series(sample, config, runner)
-            result["gpu_time_trial_car_steps_per_second_by_batch"] = _rates(series)
+            result["gpu_time_trial_car_steps_per_second_by_batch"] = rates_of(series)
             result["gpu_time_trials_by_batch"] = series
             keep(result)
             if runner.device == "cuda":
                 gpu_eval = evaluations(config, bench, "cuda")
-                result["gpu_evaluation_car_steps_per_second_by_drivers"] = _rates(gpu_eval)
+                result["gpu_evaluation_car_steps_per_second_by_drivers"] = rates_of(gpu_eval)
                 result["gpu_evaluations"] = gpu_eval
         except Exception as e:  # a compile or launch failure: the CPU series still come
             first = (str(e).strip().splitlines() or [""])[0]
@@ -303,25 +298,16 @@ def run(config: GpuBenchConfig, bench: BenchConfig, runner: Runner | None = None
     cpu = batch_series(sample, config.cpu_sizes, bench)
     with numba_threads(1):
         cpu_1 = batch_series(sample, config.cpu_sizes, bench)
-    result["cpu_time_trial_car_steps_per_second_by_batch"] = _rates(cpu)
-    result["cpu_time_trial_car_steps_per_second_by_batch_1_thread"] = _rates(cpu_1)
+    result["cpu_time_trial_car_steps_per_second_by_batch"] = rates_of(cpu)
+    result["cpu_time_trial_car_steps_per_second_by_batch_1_thread"] = rates_of(cpu_1)
     result["cpu_time_trials_by_batch"] = cpu
     keep(result)
     cpu_eval = evaluations(config, bench, "cpu")
-    result["cpu_evaluation_car_steps_per_second_by_drivers"] = _rates(cpu_eval)
+    result["cpu_evaluation_car_steps_per_second_by_drivers"] = rates_of(cpu_eval)
     result["cpu_evaluations"] = cpu_eval
     result["seconds"] = time.perf_counter() - started
     keep(result)
     return result
-
-
-def _write(path: str, result: dict[str, Any]) -> None:
-    """``result`` as JSON at ``path``, replacing the file whole (never half written)."""
-    part = f"{path}.part"
-    with open(part, "w", encoding="utf-8") as f:
-        json.dump(result, f, indent=2)
-        f.write("\n")
-    os.replace(part, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -339,7 +325,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench = BenchConfig.quick() if args.quick else BenchConfig()
     print(f"bench_gpu: CUDA device: {_device_name() or gpu.unavailable_reason()}; "
           f"{_versions()}", file=sys.stderr)
-    result = run(config, bench, save=lambda r: _write(args.out, r))
+    result = run(config, bench,  # the file rewritten whole as each part ends
+                 save=lambda r: write_text_atomic(args.out, json.dumps(r, indent=2) + "\n"))
     if "gpu_error" in result:
         print(result.get("gpu_traceback", ""), file=sys.stderr)
         print(f"bench_gpu: the GPU measurement failed: {result['gpu_error']}", file=sys.stderr)
