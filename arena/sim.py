@@ -157,8 +157,9 @@ def reset(
         poses: (N, 3) x, y (units), heading (rad) instead of slots; random offsets still apply.
 
     Cars of a race placed on each other (one slot for several, overlapping poses) are pushed
-    apart by the contacts of the first steps; six or more on one spot can stay jammed there
-    for good. :func:`check_clear` refuses such poses, as the env does with its ``poses``.
+    apart by the contacts of the first steps, but a stack may stay jammed there for good: six
+    or more on one spot on a wide track, three already in a corridor 36 units wide
+    (``twisty``). :func:`check_clear` refuses such poses, as the env does with its ``poses``.
 
     Raises:
         ValueError: a slot beyond its track's grid, a pose that is not finite, off its track's
