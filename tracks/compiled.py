@@ -455,19 +455,23 @@ class _CoarseGraph:
         self.edge_passable = self.edge_clearance >= PASS_CLEARANCE
         self._parts: NDArray[np.int32] | None = None  # connected() finds them when first asked
 
-    def _matrix(self, weights: FloatArray) -> csr_matrix:
+    def _matrix(self, weights: FloatArray, edges: NDArray[np.bool_] | None = None
+                ) -> csr_matrix:
+        """The graph of ``edges`` (default all) weighted by ``weights`` (E,), each edge both
+        ways, so that a search takes it as directed: scipy's undirected search transposes the
+        matrix on every call, which took most of a track's compile time when a long line's
+        pieces, or a thousand legs, each searched it."""
         from scipy.sparse import csr_matrix
 
-        return csr_matrix((weights, (self.rows, self.cols)), shape=(self.n, self.n))
+        keep = slice(None) if edges is None else edges
+        one_way = csr_matrix((weights[keep], (self.rows[keep], self.cols[keep])),
+                             shape=(self.n, self.n))
+        return (one_way + one_way.T).tocsr()
 
     @functools.cached_property
     def length_matrix(self) -> csr_matrix:
-        """The graph weighted by the edges' lengths, each edge both ways (so that a search
-        takes it as directed, without transposing it each time), built once: each of a long
-        line's pieces searches it, and building it anew took most of the time on a large
-        track."""
-        one_way = self._matrix(self.lengths)
-        return (one_way + one_way.T).tocsr()
+        """The graph weighted by the edges' lengths, built once."""
+        return self._matrix(self.lengths)
 
     @functools.cached_property
     def aversion_matrix(self) -> csr_matrix:
@@ -511,7 +515,7 @@ class _CoarseGraph:
         src, dst = self.node_of(*a), self.node_of(*b)
         if src < 0 or dst < 0 or src == dst:
             return None
-        _, pred = dijkstra(self.aversion_matrix, directed=False, indices=src,
+        _, pred = dijkstra(self.aversion_matrix, directed=True, indices=src,
                            return_predecessors=True)
         if pred[dst] < 0:
             return None
@@ -530,16 +534,13 @@ class _CoarseGraph:
         """Whether a car can drive from point ``a`` to point ``b``: both have a passable node
         (:meth:`node_of`) and a path of passable edges joins them (the edges
         :meth:`race_line` takes)."""
-        from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import connected_components
 
         src, dst = self.node_of(*a), self.node_of(*b)
         if src < 0 or dst < 0:
             return False
         if self._parts is None:
-            m = self.edge_passable
-            matrix = csr_matrix((self.lengths[m], (self.rows[m], self.cols[m])),
-                                shape=(self.n, self.n))
+            matrix = self._matrix(self.lengths, self.edge_passable)
             self._parts = connected_components(matrix, directed=False)[1]
         return bool(self._parts[src] == self._parts[dst])
 
@@ -557,12 +558,11 @@ class _CoarseGraph:
         Returns the line (P, 2) and, for each of the C + 1 visits (last, 0, 1, ..., C-2, back to
         last), the index of its vertex in the line (the closing visit is index P).
         """
-        from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import connected_components, dijkstra
 
         cost = self.aversion_cost()
         m = self.edge_passable  # an edge too narrow for a car is no edge
-        graph = csr_matrix((cost[m], (self.rows[m], self.cols[m])), shape=(self.n, self.n))
+        graph = self._matrix(cost, m)
         order = [len(aims) - 1, *range(len(aims))]
         nodes = [self.node_of(*aims[i]) for i in order]
         for i, nd in zip(order, nodes, strict=True):
@@ -593,7 +593,7 @@ class _CoarseGraph:
             reach = float(np.hypot(apart[0], apart[1])) + 4.0 * self.cell
             limit = 2.0 * cheapest * reach if stop_early else np.inf
             while True:
-                _, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True,
+                _, pred = dijkstra(graph, directed=True, indices=src, return_predecessors=True,
                                    limit=limit)
                 if dst == src or pred[dst] >= 0 or limit == np.inf:
                     break
