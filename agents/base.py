@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from arena.programs import BoundProgram, PolicyProgram
+from tracks.schema import short_repr
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -49,16 +50,6 @@ MAX_WALL_SENSORS = 100
 MAX_HORIZON = 1_000_000
 #: The largest mutation step, in units of a (normalised) gene.
 MAX_SIGMA = 1000.0
-
-
-def short_repr(value: Any, limit: int = 40) -> str:
-    """``repr(value)`` cut to ``limit`` characters, and "a very large integer" for an int of
-    more than 128 bits (39 digits; repr refuses 4,300 and more), so that a value from a file
-    stays one short line in a message."""
-    if isinstance(value, int) and value.bit_length() > 128:
-        return "a very large integer"
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def check_option(kind: str, name: str, value: float, low: float, high: float) -> None:

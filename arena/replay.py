@@ -40,7 +40,7 @@ from arena.render import Frame, Renderer, standings
 from arena.scoring import ranks
 from arena.state import CarState
 from tracks.atomic import write_atomic, write_atomic_path, write_text_atomic
-from tracks.files import ANIMATION_MARK, UnreadableFileError
+from tracks.files import ANIMATION_MARK, UnreadableFileError, strict_json
 from tracks.npz import read_npz
 from tracks.schema import FileFieldError
 
@@ -139,11 +139,18 @@ def _header_json(raw: Any) -> Any:
     writes it.
 
     Raises:
-        ValueError: another dtype or shape, bytes that are not UTF-8, or text not JSON.
+        UnicodeDecodeError: bytes that are not UTF-8.
+        ValueError: another dtype or shape, or text that is not strict JSON
+            (:func:`tracks.files.strict_json`: a key twice, NaN or Infinity); its message
+            follows the word "header".
     """
     if not isinstance(raw, np.ndarray) or raw.dtype != np.uint8 or raw.ndim != 1:
-        raise ValueError("the header is not an array of bytes")
-    return json.loads(raw.tobytes().decode("utf-8"))
+        raise ValueError("is not an array of bytes (UTF-8 JSON)")
+    text = raw.tobytes().decode("utf-8")
+    try:
+        return strict_json(text)
+    except ValueError as err:
+        raise ValueError(f"is not strict JSON ({err})") from None
 
 
 def state_row(state: CarState, rank: NDArray[np.integer] | None = None) -> NDArray[np.float32]:
@@ -270,13 +277,15 @@ class Replay:
         raw, states = data["header"], data["states"]
         try:
             header = _header_json(raw)
-        except (ValueError, RecursionError):  # UnicodeDecodeError and JSON's errors too
-            raise ReplayError(source, "header", "is not UTF-8 JSON") from None
+        except UnicodeDecodeError:
+            raise ReplayError(source, "header", "is not UTF-8 text") from None
+        except ValueError as err:
+            raise ReplayError(source, "header", str(err)) from None
         if not isinstance(header, dict) or header.get("format") != FORMAT:
             raise ReplayError(source, "header.format", f"must be {FORMAT!r}")
         if header.get("version") != VERSION:
             raise ReplayError(source, "header.version",
-                              f"unsupported version {header.get('version')!r}")
+                              f"unsupported version {_shown(header.get('version'))}")
         fields = _required(source, header, "fields")
         drivers = _required(source, header, "drivers")
         for key, value in (("fields", fields), ("drivers", drivers)):

@@ -37,7 +37,7 @@ from tournaments.errors import UserError
 from tracks.files import UnreadableFileError, read_limited
 from tracks.io import MAX_FILE_BYTES as YAML_MAX_BYTES
 from tracks.io import MAX_LAPS
-from tracks.schema import FileFieldError, closest, describe_value
+from tracks.schema import FileFieldError, closest, describe_value, short_repr
 
 MAX_POPULATION = 1_000_000
 """The largest population of an evolution (a million sensor-network genomes: about 3 GB)."""
@@ -127,20 +127,20 @@ class _FieldError(ValueError):
 def _at_least(owner: Any, name: str, low: float) -> None:
     value = getattr(owner, name)
     if value < low:
-        raise _FieldError(name, f"must be >= {low:g}, got {value!r}")
+        raise _FieldError(name, f"must be >= {low:g}, got {short_repr(value)}")
 
 
 def _at_most(owner: Any, name: str, high: float) -> None:
     value = getattr(owner, name)
     if value > high:
-        raise _FieldError(name, f"must be at most {high}, got {value!r}")
+        raise _FieldError(name, f"must be at most {high}, got {short_repr(value)}")
 
 
 def _unique(owner: Any, name: str) -> None:
     values = list(getattr(owner, name))
     for v in values:
         if values.count(v) > 1:
-            raise _FieldError(name, f"{v!r} appears twice")
+            raise _FieldError(name, f"{short_repr(v, 300)} appears twice")
 
 
 def _control_character(text: str) -> str | None:
@@ -182,7 +182,7 @@ class TracksConfig:
         _unique(self, "heldout")
         both = [t for t in self.heldout if t in self.training]
         if both:
-            raise _FieldError("heldout", f"{both[0]!r} is also a training track")
+            raise _FieldError("heldout", f"{short_repr(both[0], 300)} is also a training track")
 
     @property
     def all(self) -> tuple[str, ...]:
@@ -352,7 +352,7 @@ class RacesConfig:
         for i, g in enumerate(self.grids):
             if g not in GRID_ORDERS:
                 raise _FieldError(f"grids[{i}]", f"must be one of {', '.join(GRID_ORDERS)}, "
-                                  f"got {g!r}")
+                                  f"got {short_repr(g)}")
 
 
 @dataclass(frozen=True)

@@ -76,6 +76,7 @@ from tournaments.folders import check_new, exclusive
 from tournaments.progress import ProgressBar
 from tracks.atomic import write_text_atomic
 from tracks.files import UnreadableFileError, read_limited
+from tracks.schema import short_repr
 
 Algorithm = Literal["paper", "cmaes"]
 
@@ -149,9 +150,11 @@ class RunConfig:
         if not self.tracks:
             raise ValueError("tracks: at least one track is needed")
         if self.regime not in REGIME_TRIALS:
-            raise ValueError(f"regime must be 'fixed' or 'random', not {self.regime!r}")
+            raise ValueError("regime must be 'fixed' or 'random', not "
+                             f"{short_repr(self.regime)}")
         if self.algorithm not in ("paper", "cmaes"):
-            raise ValueError(f"algorithm must be 'paper' or 'cmaes', not {self.algorithm!r}")
+            raise ValueError("algorithm must be 'paper' or 'cmaes', not "
+                             f"{short_repr(self.algorithm)}")
         if self.generations < 1:
             raise ValueError(f"generations must be >= 1, got {self.generations}")
         if not 3 <= self.population <= MAX_POPULATION:
@@ -173,7 +176,7 @@ class RunConfig:
         if self.scoring is None:
             object.__setattr__(self, "scoring", default_scoring(self.tracks))
         elif self.scoring not in ("paper", "gates"):
-            raise ValueError(f"scoring must be 'paper' or 'gates', not {self.scoring!r}")
+            raise ValueError(f"scoring must be 'paper' or 'gates', not {short_repr(self.scoring)}")
         object.__setattr__(self, "tracks", tuple(self.tracks))
         object.__setattr__(self, "options", dict(self.options))
 
@@ -186,14 +189,14 @@ class RunConfig:
                 continue
             if name in _TEXT_FIELDS:
                 if not isinstance(value, str):
-                    raise ValueError(f"{name} must be text, got {value!r}")
+                    raise ValueError(f"{name} must be text, got {short_repr(value)}")
             elif name == "tracks":
                 if not (isinstance(value, list | tuple)
                         and all(isinstance(t, str) for t in value)):
-                    raise ValueError(f"tracks must be a list of names, got {value!r}")
+                    raise ValueError(f"tracks must be a list of names, got {short_repr(value)}")
             elif name == "options":
                 if not (isinstance(value, Mapping) and all(isinstance(k, str) for k in value)):
-                    raise ValueError(f"options must be a mapping of names, got {value!r}")
+                    raise ValueError(f"options must be a mapping of names, got {short_repr(value)}")
             elif name == "start":
                 if not (isinstance(value, list | tuple | np.ndarray) and all(
                         isinstance(v, int | float | np.integer | np.floating)
@@ -204,12 +207,14 @@ class RunConfig:
                 try:
                     object.__setattr__(self, name, plain_scalar(value, int))
                 except TypeError:
-                    raise ValueError(f"{name} must be an integer, got {value!r}") from None
+                    raise ValueError(f"{name} must be an integer, got "
+                                     f"{short_repr(value)}") from None
             else:  # fitness_noise, sigma0
                 try:
                     object.__setattr__(self, name, plain_scalar(value, float))
                 except (TypeError, OverflowError):
-                    raise ValueError(f"{name} must be a real number, got {value!r}") from None
+                    raise ValueError(f"{name} must be a real number, got "
+                                     f"{short_repr(value)}") from None
 
     @property
     def scoring_mode(self) -> ScoringName:
@@ -249,7 +254,7 @@ class RunConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(str(k) for k in data if k not in names)
         if unknown:
-            raise ValueError(f"unknown field {unknown[0]!r}")
+            raise ValueError(f"unknown field {short_repr(unknown[0])}")
         if "kind" not in data:
             raise ValueError("the field 'kind' is missing")
         values = dict(data)
@@ -541,7 +546,7 @@ def _read_checkpoint(
                     else None),
         )
         if run.device not in (None, "cpu", "cuda"):
-            raise ValueError(f"run_device: {run.device!r} is neither 'cpu' nor 'cuda'")
+            raise ValueError(f"run_device: {short_repr(run.device)} is neither 'cpu' nor 'cuda'")
         if len(run.history) != es.generation:
             raise ValueError(f"run_history: {len(run.history)} generations, not the "
                              f"strategy's {es.generation}")
@@ -557,8 +562,8 @@ def _read_checkpoint(
     except _NotAnEvolveCheckpoint as err:
         raise ValueError(f"{path}: {err}") from None
     except KeyError as err:
-        raise ValueError(f"{path}: not a readable checkpoint (the field {err.args[0]!r} is "
-                         "missing)") from None
+        raise ValueError(f"{path}: not a readable checkpoint (the field "
+                         f"{short_repr(err.args[0])} is missing)") from None
     except (OSError, TypeError, ValueError, IndexError, AttributeError,
             OverflowError, RecursionError) as err:
         raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
@@ -573,8 +578,8 @@ def _read_checkpoint(
         if run.track_sha256 and _track_sha256(track) != run.track_sha256[i]:
             why = ("the file changed, or another file of that name" if
                    tracks_lib.names_a_file(name) else "the bundled track changed since")
-            raise ValueError(f"{path}: tracks[{i}]: {name!r} is not the track the run started "
-                             f"on ({why}){hint}")
+            raise ValueError(f"{path}: tracks[{i}]: {short_repr(name)} is not the track the "
+                             f"run started on ({why}){hint}")
         loaded.append(track)
     return config, state, _Restored(controller, es, run, loaded)
 

@@ -9,6 +9,8 @@ import os
 import stat
 from typing import Any
 
+from tracks.schema import short_repr
+
 
 class UnreadableFileError(ValueError):
     """The file cannot be read; the message is the reason, one line, without the path."""
@@ -92,7 +94,7 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in pairs:
         if key in out:
-            raise ValueError(f"duplicate key {key!r}")
+            raise ValueError(f"duplicate key {short_repr(key)}")
         out[key] = value
     return out
 

@@ -828,6 +828,9 @@ def read_file(path: str | Path) -> Track:
         raw = read_limited(path, "track file", MAX_FILE_BYTES)
     except UnreadableFileError as err:
         raise TrackError(source, "", str(err)) from None
+    if raw.startswith(b"PK\x03\x04"):  # an .npz: a replay or a checkpoint
+        raise TrackError(source, "", "a zip archive (a replay or a checkpoint), not a track "
+                                     "file: a track is YAML text")
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:

@@ -63,6 +63,16 @@ def json_quoted(text: str) -> str:
     return json.dumps(text, ensure_ascii=not text.isprintable())
 
 
+def short_repr(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters, and "a very large integer" for an int of
+    more than 128 bits (39 digits; repr refuses 4,300 and more), so that a value from a file
+    stays one short line in a message."""
+    if isinstance(value, int) and value.bit_length() > 128:
+        return "a very large integer"
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def describe_value(value: Any) -> str:
     """What ``value`` read from a file is, for an error message: ``the number 3``, ``the text
     "abc"`` (cut at 30 characters), ``a list of 2``, ``a very large number``..."""

@@ -170,7 +170,22 @@ def test_bad_files_are_refused(tmp_path: Path) -> None:
     }.items():
         odd = tmp_path / f"{kind}.npz"
         np.savez(odd, header=header, states=np.zeros((1, 1, 1), np.float32))
-        with pytest.raises(ReplayError, match=r": header: is not UTF-8 JSON$"):
+        with pytest.raises(ReplayError, match=r": header: is not an array of bytes"):
+            Replay.load(odd)
+        assert not is_replay(odd)
+    # Bytes that are not UTF-8, and JSON that is not strict: one line naming what is wrong.
+    for kind, raw, match in [
+        ("latin", b'{"format": "caf\xe9"}', r"header: is not UTF-8 text$"),
+        ("twice", b'{"laps": 3, "laps": 7}',
+         r"header: is not strict JSON \(duplicate key 'laps'\)$"),
+        ("nan", b'{"laps": NaN}',
+         r"header: is not strict JSON \(NaN is not a number JSON allows\)$"),
+        ("syntax", b'{"laps": ', r"header: is not strict JSON \(Expecting value: line 1"),
+    ]:
+        odd = tmp_path / f"{kind}.npz"
+        np.savez(odd, header=np.frombuffer(raw, np.uint8),
+                 states=np.zeros((1, 1, 1), np.float32))
+        with pytest.raises(ReplayError, match=match):
             Replay.load(odd)
         assert not is_replay(odd)
 

@@ -736,6 +736,11 @@ def test_files_that_cannot_be_read(tmp_path):
     bad.write_bytes(b"name: caf\xe9\n")
     with pytest.raises(TrackError, match=r"line 1: the file is not UTF-8 text"):
         tracks.load(str(bad))
+    archive = tmp_path / "replay.npz"  # given where a track goes
+    np.savez(archive, header=np.zeros(3, np.uint8))
+    with pytest.raises(TrackError, match=r"replay\.npz: a zip archive \(a replay or a "
+                                         r"checkpoint\), not a track file: a track is YAML text$"):
+        tracks.load(str(archive))
     if hasattr(os, "mkfifo"):  # reading a pipe nobody writes to would wait for ever
         os.mkfifo(tmp_path / "pipe.yaml")
         with pytest.raises(TrackError, match=r"pipe\.yaml: is a named pipe, not a regular file"):
