@@ -43,6 +43,7 @@ from arena import ScoringParams, SimParams, make_world, observe, reset, step
 from arena.params import whole_number
 from arena.programs import drive
 from arena.state import CarState, World
+from tracks.seeds import seeded_rng
 
 StartRegime = Literal["fixed", "random"]
 ScoringName = Literal["paper", "gates"]
@@ -378,8 +379,9 @@ class EvalTask:
 
 
 def task_rng(seed: Sequence[int]) -> np.random.Generator:
-    """The generator of a task's random starts: a SeedSequence of the seed's integers."""
-    return np.random.default_rng(np.random.SeedSequence([int(s) for s in seed]))
+    """The generator of a task's random starts: :func:`tracks.seeds.seeded_rng` of the seed's
+    integers (the user's seed, then the stream's tags)."""
+    return seeded_rng(seed)
 
 
 @functools.lru_cache(maxsize=64)

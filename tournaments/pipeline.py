@@ -22,8 +22,8 @@ The stages live in :mod:`tournaments.stages`; this module runs them in order.
 Checkpoints: every evolution writes its strategy state after every generation; each driver
 file, evaluation of a driver and track of races is written once done (atomically). A resumed
 tournament skips what is on disk and continues the rest, and since every random draw comes
-from ``SeedSequence([seed, stage tag, run, generation])`` the result is the same, bit for bit,
-whether it was interrupted or not and on whatever backend.
+from ``seeded_rng((seed, stage tag, run, generation))`` (:mod:`tracks.seeds`) the result is the
+same, bit for bit, whether it was interrupted or not and on whatever backend.
 """
 
 from __future__ import annotations

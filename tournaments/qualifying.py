@@ -29,6 +29,7 @@ from arena import ScoringParams, SimParams, make_world, ranks, reset, step
 from arena.replay import state_row
 from tournaments.batch import CarPolicies
 from tournaments.race import NEUTRAL, SCRIPTED, CarResult, Entrant, RaceResult
+from tracks.seeds import seeded_rng
 
 FloatArray = NDArray[np.float64]
 
@@ -130,7 +131,7 @@ def run_heats(task: HeatsTask) -> HeatsResult:
     n = entrant_of_car.shape[0]
     params = SimParams(scoring=ScoringParams(mode=task.scoring), collisions=task.collisions)
     world = make_world(track.compiled, n, race_id=race_of_car, laps=task.laps, params=params)
-    rng = np.random.default_rng(np.random.SeedSequence([int(s) for s in task.seed]))
+    rng = seeded_rng(task.seed)
     state = reset(world, rng, start=task.start, slots=slot)
 
     built = [e.entrant() for e in task.entrants]

@@ -13,8 +13,8 @@
 * ``summary.json``: the settings, the best fitness, wall time and car-steps;
 * ``fitness.png`` (best and mean per generation) and ``trace.png`` (the best driver's path).
 
-Randomness: the strategy's generator is seeded from ``SeedSequence([seed, 0, 0])`` and
-generation g's random starts from ``SeedSequence([seed, 1, g])``, so that a resumed run draws
+Randomness: the strategy's generator is seeded from ``(seed, 0, 0)`` and generation g's random
+starts from ``(seed, 1, g)`` (:func:`tracks.seeds.seeded_rng`), so that a resumed run draws
 exactly what an uninterrupted one would and the two agree bit for bit.
 """
 

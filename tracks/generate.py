@@ -26,6 +26,7 @@ from tracks.schema import (
     Track,
     TrackError,
 )
+from tracks.seeds import seeded_rng
 
 MAX_ATTEMPTS = 200
 """Candidates tried before giving up (seeds 0 to 999 need 5.6 on average, at most 40)."""
@@ -216,7 +217,7 @@ def generate(
     track_name = f"generated-{seed}" if name is None else name
     last: TrackError | None = None
     for attempt in range(MAX_ATTEMPTS):
-        rng = np.random.default_rng([int(seed), attempt])
+        rng = seeded_rng((seed, attempt))
         doc = {
             "format": 1,
             "name": track_name,
