@@ -28,10 +28,17 @@ from tracks.schema import (
 )
 from tracks.seeds import seeded_rng
 
-MAX_ATTEMPTS = 200
-"""Candidates tried before giving up (seeds 0 to 999 need 5.6 on average, at most 40)."""
+MAX_ATTEMPTS = 1000
+"""Candidates tried before giving up (with the defaults, seeds 0 to 999 need 5.6 on average,
+at most 40; a fixed count of 12 to 14 points, or of 4, 17 to 52 on average and 200 or more
+for about 2 seeds in 100)."""
+NARROW_ATTEMPTS = 200
+"""Candidates after which a seed gives up when most of them failed for want of width (their
+start grid or random starts did not fit: about 4 in 5 at a constant width of 32 or 33, 1 in
+200 with the defaults): wider tracks are needed, not more draws."""
 MAX_CONTROL_POINTS = 100
-"""Most control points of a generated track (more only crowd the largest area)."""
+"""Most control points asked for (``n_points``; more only crowd the largest area). A stadium
+gets as many per unit of length as a round track of its breadth, so more in all."""
 SMOOTH_POINTS = 14
 """Loops of more control points than this are smoothed more (:func:`_candidate`)."""
 MAX_SEED = 2**64 - 1
@@ -216,7 +223,13 @@ def generate(
         )
     track_name = f"generated-{seed}" if name is None else name
     last: TrackError | None = None
+    narrow = 0  # candidates whose start grid or random starts did not fit
+    last_narrow: TrackError | None = None
+    attempts = 0
     for attempt in range(MAX_ATTEMPTS):
+        if attempt >= NARROW_ATTEMPTS and 2 * narrow > attempt:
+            break
+        attempts = attempt + 1
         rng = seeded_rng((seed, attempt))
         doc = {
             "format": 1,
@@ -232,18 +245,23 @@ def generate(
             ranges = _random_starts(io.from_data(doc, source="generated", compile=False))
             if ranges is not None:
                 return io.from_data({**doc, "randomize": ranges}, source="generated")
-            last = TrackError("generated", "randomize", "no random-start ranges fit the grid")
+            failed = TrackError("generated", "randomize", "no random-start ranges fit the grid")
         except TrackError as e:
             if e.field in ("name", "size", "size[0]", "size[1]"):
                 raise e.in_file("generate") from None
-            last = e
-    hint = ""
-    if last is not None and (last.field == "randomize" or last.field.startswith("start")):
+            failed = e
+        last = failed
+        if failed.field == "randomize" or failed.field.startswith("start"):
+            narrow, last_narrow = narrow + 1, failed
+    if 2 * narrow > attempts:
+        last = last_narrow
         hint = (f"; the two-wide start grid with random starts needs wider tracks than "
                 f"{widths} (the default is 40 to 80)")
+    else:
+        hint = "; every candidate's loop folded back on itself: try another seed or options"
     raise TrackError(
         "generate", "",
-        f"no valid track in {MAX_ATTEMPTS} attempts for seed {seed} ({last}){hint}",
+        f"no valid track in {attempts} attempts for seed {seed} ({last}){hint}",
     )
 
 
@@ -256,10 +274,8 @@ def _pair(value: Any, field: str, *, whole: bool) -> tuple[Any, Any]:
     """``value`` as a (low, high) pair of numbers (whole numbers if ``whole``), or a
     :class:`TrackError` naming ``field``."""
     kinds = (int, np.integer) if whole else (int, float, np.integer, np.floating)
-    try:
-        items = tuple(value)
-    except TypeError:
-        items = ()
+    # An ordered pair only: a set's order is arbitrary (it would swap width and height).
+    items = tuple(value) if isinstance(value, list | tuple | np.ndarray) else ()
     if len(items) != 2 or any(isinstance(v, bool) or not isinstance(v, kinds) for v in items):
         what = "whole numbers" if whole else "numbers"
         raise TrackError("generate", field, f"expected a pair of {what}, got {value!r}")

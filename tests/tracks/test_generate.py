@@ -109,6 +109,7 @@ def test_many_control_points_give_valid_tracks(size, n):
         ({"seed": 1, "n_points": (True, 14)}, "n_points"),
         ({"seed": 1, "n_points": (4, 10**7)}, "n_points"),
         ({"seed": 2**64}, "seed"),
+        ({"seed": 1, "size": {600, 450}}, "size"),  # a set's order is arbitrary
     ],
 )
 def test_bad_options_are_track_errors(kwargs, field):
@@ -183,6 +184,30 @@ def test_widths_too_narrow_for_the_start_grid_say_so():
                                          r"start grid with random starts needs wider tracks "
                                          r"than 20 to 24 \(the default is 40 to 80\)$"):
         tracks.generate(seed=0, width=(20, 24))
+
+
+def test_widths_just_too_narrow_say_so_whatever_the_last_candidate_failed_on():
+    # At 32 units four candidates in five fail for want of width; seed 0's 200th fails on a
+    # corner, which the message once gave alone, without asking for wider tracks.
+    with pytest.raises(TrackError, match=r"^generate: no valid track in 200 attempts for seed "
+                                         r"0 \(generated: (start|randomize).*\); the two-wide "
+                                         r"start grid with random starts needs wider tracks "
+                                         r"than 32 to 32 \(the default is 40 to 80\)$"):
+        tracks.generate(seed=0, width=(32, 32))
+
+
+@pytest.mark.parametrize(("seed", "n"), [(56, 14), (272, 14), (303, 4)])
+def test_fixed_counts_that_rarely_fit_still_give_a_track(seed, n, monkeypatch):
+    """These seeds' first 200 candidates all fold back on themselves (12 to 14 points, or 4,
+    fit least often); a seed tries up to MAX_ATTEMPTS while its failures are of shape."""
+    from tracks.generate import NARROW_ATTEMPTS
+
+    t = tracks.generate(seed=seed, n_points=(n, n))
+    assert t.centerline is not None and len(t.centerline.points) == n
+    monkeypatch.setattr(sys.modules["tracks.generate"], "MAX_ATTEMPTS", NARROW_ATTEMPTS)
+    with pytest.raises(TrackError, match=f"no valid track in {NARROW_ATTEMPTS} attempts for "
+                                         f"seed {seed} .*: try another seed or options$"):
+        tracks.generate(seed=seed, n_points=(n, n))
 
 
 @pytest.mark.parametrize(("width", "shown"), [((600, 600), "600 to 600"),
