@@ -19,15 +19,17 @@ the same result, bit for bit, on every backend and with any number of workers.
 
 from __future__ import annotations
 
+import concurrent.futures.process
 import dataclasses
 import logging
 import multiprocessing
 import os
 import signal
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import Future, InvalidStateError, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Literal, TypeVar
 
@@ -126,6 +128,34 @@ class CudaBackend(SerialBackend):
             raise UserError(f"--backend cuda: {gpu.unavailable_reason() or 'no CUDA device'}")
 
 
+def _quiet_pool_race(args: threading.ExceptHookArgs) -> None:
+    """``threading.excepthook`` less one known race of CPython's process pool (gh-107219:
+    newer pools ignore the error, 3.11.7's does not): workers gone at once (a Ctrl-C to the
+    whole group, each worker leaving quietly) make the pool's manager thread mark every
+    pending task failed while this process, stopping, cancels them; a cancelled task refuses
+    to be marked, and the thread's InvalidStateError was printed with its traceback under the
+    stop's one line (4 of 7 group Ctrl-Cs during races did so). The stop itself ends the
+    workers (:meth:`ProcessBackend.stop_workers`); every other thread's error is told as
+    before."""
+    manager = getattr(concurrent.futures.process, "_ExecutorManagerThread", None)
+    if (args.exc_type is not None and issubclass(args.exc_type, InvalidStateError)
+            and manager is not None and isinstance(args.thread, manager)):
+        return
+    _told_before(args)
+
+
+_told_before = threading.excepthook
+"""The hook :func:`_quiet_pool_race` hands every other error to."""
+
+
+def _install_quiet_pool_race() -> None:
+    """Put :func:`_quiet_pool_race` in place, once (a pool is being started)."""
+    global _told_before
+    if threading.excepthook is not _quiet_pool_race:
+        _told_before = threading.excepthook
+        threading.excepthook = _quiet_pool_race
+
+
 class ProcessBackend(Backend):
     """A local pool of worker processes (``spawn`` start method).
 
@@ -151,6 +181,7 @@ class ProcessBackend(Backend):
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:  # started on first use, so an idle backend costs nothing
+            _install_quiet_pool_race()
             self._pool = ProcessPoolExecutor(
                 max_workers=self._jobs,
                 mp_context=multiprocessing.get_context("spawn"),

@@ -591,3 +591,35 @@ def test_cuda_limits_are_read_from_arena_gpu(monkeypatch: pytest.MonkeyPatch) ->
     monkeypatch.setattr(gpu, "MAX_HIDDEN", 4)
     assert cuda_problem(sensor) == ("hidden", "at most 4 hidden neurons on the CUDA device "
                                               "(--backend cuda), got 5")
+
+
+def test_the_pools_cancelled_task_race_is_not_told_and_other_thread_errors_are(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The process pool's manager thread, marking tasks failed as the workers vanish while
+    this process cancels them (gh-107219), raises InvalidStateError: that one is dropped;
+    the same error in another thread, or another error in that thread, reaches the hook the
+    process had."""
+    import concurrent.futures.process as pool_module
+    import threading
+    from concurrent.futures import InvalidStateError
+
+    from tournaments import backends
+
+    told: list[type[BaseException] | None] = []
+    monkeypatch.setattr(backends, "_told_before", backends._told_before)  # put back after
+    monkeypatch.setattr(threading, "excepthook", lambda args: told.append(args.exc_type))
+    backends._install_quiet_pool_race()
+    assert threading.excepthook is backends._quiet_pool_race
+    backends._install_quiet_pool_race()  # once: not wrapped round itself
+    manager = object.__new__(pool_module._ExecutorManagerThread)
+    other = threading.Thread(target=print)
+
+    def raised(error: BaseException, thread: threading.Thread) -> None:
+        threading.excepthook(threading.ExceptHookArgs([type(error), error, None, thread]))
+
+    raised(InvalidStateError("CANCELLED: <Future state=cancelled>"), manager)
+    assert told == []
+    raised(InvalidStateError("CANCELLED"), other)
+    raised(OSError("a pipe broke"), manager)
+    assert told == [InvalidStateError, OSError]

@@ -230,6 +230,38 @@ def test_a_second_stop_while_the_first_ends_the_command_is_ignored(
     assert {n: signal.getsignal(getattr(signal, n)) for n in before} == before
 
 
+def test_a_burst_of_stops_raises_once_and_the_stop_s_work_runs_whole(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The signals right behind a stop's first (three Ctrl-C within a millisecond, Ctrl-C then
+    SIGTERM) land before any clean-up can switch the handlers off: the handler itself ignores
+    them, so the clean-up (a run writing the generations it finished) is not cut short."""
+    import os
+    import signal
+
+    cleaned = []
+
+    def burst(*args: object, **kwargs: object) -> None:
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)  # the handler raises at the next bytecode
+        finally:  # the clean-up's first lines, under the rest of the burst
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.2)  # a handler would raise here
+            cleaned.append(True)
+
+    before = {name: signal.getsignal(getattr(signal, name)) for name in ("SIGINT", "SIGTERM")}
+    monkeypatch.setattr("tracks.names", burst)
+    assert main(["tracks", "list"]) == 130
+    assert capsys.readouterr().err == "racearena: interrupted\n"
+    assert cleaned == [True]
+    assert {n: signal.getsignal(getattr(signal, n)) for n in before} == before
+    # The next command is stopped by its first signal again, and ignores the rest of its burst.
+    assert main(["tracks", "list"]) == 130
+    assert cleaned == [True, True]
+
+
 def test_after_a_stop_the_process_command_leaves_further_stops_ignored(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
