@@ -550,6 +550,9 @@ def _read_checkpoint(
         if len(run.history) != es.generation:
             raise ValueError(f"run_history: {len(run.history)} generations, not the "
                              f"strategy's {es.generation}")
+        if es.generation > config.generations:
+            raise ValueError(f"run_config: generations {config.generations} is fewer than the "
+                             f"{es.generation} the strategy has run")
         if not (np.isfinite(history).all() and np.isfinite(best_per_track).all()
                 and np.isfinite(best_ever_per_track).all()):
             raise ValueError("run_history, run_best_per_track or run_best_ever_per_track: "

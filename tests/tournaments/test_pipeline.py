@@ -840,6 +840,31 @@ def test_quick_without_config_on_resume_says_it_means_the_default(
     assert code == 0, err
 
 
+def test_a_resume_that_differs_only_in_its_seed_or_quick_says_what_to_give(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    """The bundled default made with --quick --seed 2, resumed with --quick alone: the seed
+    is what differs (the message asked for a CONFIG the tournament never had); a CONFIG
+    made with --quick --seed 1, resumed with the CONFIG alone: add both."""
+    out = tmp_path / "d"
+    code, _, err = _cli(["tournament", "--quick", "--seed", "2", "--quiet", "--out", str(out),
+                         "--stop-after", "generalist"], capsys)
+    assert code == 0, err
+    code, _, err = _cli(["tournament", "--resume", str(out), "--quick", "--quiet"], capsys)
+    assert code == 2 and err.count("\n") == 1, err
+    assert err == (f"{out / 'config.json'}: seed: the tournament was made with 2, not 0; give "
+                   "--seed 2, or resume without CONFIG, --quick and --seed\n")
+    _config(tmp_path)
+    out = tmp_path / "c"
+    code, _, err = _cli(["tournament", str(tmp_path / "t.yaml"), "--quick", "--seed", "1",
+                         "--quiet", "--out", str(out), "--stop-after", "generalist"], capsys)
+    assert code == 0, err
+    code, _, err = _cli(["tournament", str(tmp_path / "t.yaml"), "--resume", str(out),
+                         "--quiet"], capsys)
+    assert code == 2 and err.count("\n") == 1, err
+    assert err.rstrip().endswith("; the tournament was made from CONFIG with --quick --seed 1: "
+                                 "add --quick --seed 1, or resume without CONFIG")
+
+
 def test_a_config_that_freezes_every_gene_is_refused_before_anything_is_written(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     (tmp_path / "DS.yaml").write_text("driver: {sigma: 0}\n"

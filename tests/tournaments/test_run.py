@@ -284,6 +284,8 @@ def test_the_papers_protocol_gives_its_main_finding(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("edit", "message"), [
     ({"run_config": {**_tiny(generations=2).to_json(), "steps": 60.5}},
      "run_config: steps must be an integer, got 60.5"),
+    ({"run_config": {**_tiny(generations=2).to_json(), "generations": 1}},
+     "run_config: generations 1 is fewer than the 2 the strategy has run"),
     ({"run_config": {**_tiny(generations=2).to_json(), "population": [6] * 1000}},
      "run_config: population must be an integer, got [6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, ..."),
     ({"run_history": np.zeros(6)},

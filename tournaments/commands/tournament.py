@@ -79,21 +79,26 @@ def _at(data: Any, path: str) -> str:
 def _differs_message(args: argparse.Namespace, path: Path, stored: Any, given: Any,
                      differ: list[str]) -> str:
     """Why ``--resume`` refuses a CONFIG, ``--quick`` or ``--seed`` that disagrees with the
-    stored configuration ``path``: the first field that differs, with both values; and, for
-    ``--quick`` without CONFIG, that the comparison was with the bundled default; for CONFIG
-    without the ``--quick`` it was made with, to add it."""
+    stored configuration ``path``: the first field that differs, with both values; and what
+    to give: the seed it was made with where only the seed differs; for ``--quick`` without
+    CONFIG, that the comparison was with the bundled default; for CONFIG without the
+    ``--quick`` it was made with, to add it (and its seed)."""
     from tournaments import config as config_lib
 
     have, want = (_at(c.to_json(), differ[0]) for c in (stored, given))
     more = (f" (and {len(differ) - 1} more: {', '.join(differ[1:4])}"
             f"{', ...' if len(differ) > 4 else ''})" if len(differ) > 1 else "")
-    if args.config is None and args.quick:
+    seed = f" --seed {stored.seed}" if given.seed != stored.seed else ""
+    if differ == ["seed"]:
+        how = f"give --seed {stored.seed}, or resume without CONFIG, --quick and --seed"
+    elif args.config is None and args.quick:
         how = ("without CONFIG, --quick is the bundled default tournament's small budget: pass "
                "this tournament's CONFIG again with --quick to resume it, or resume without "
                "CONFIG and --quick")
-    elif not args.quick and not config_lib.differences(config_lib.quick(given), stored):
-        how = ("the tournament was made from CONFIG with --quick: add --quick, or resume "
-               "without CONFIG")
+    elif not args.quick and not config_lib.differences(
+            config_lib.with_seed(config_lib.quick(given), stored.seed), stored):
+        how = (f"the tournament was made from CONFIG with --quick{seed}: add --quick{seed}, or "
+               "resume without CONFIG")
     else:
         how = "resume without CONFIG, --quick and --seed, or with the same ones"
     return f"{path}: {differ[0]}: the tournament was made with {have}, not {want}{more}; {how}"
