@@ -461,7 +461,8 @@ def test_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     assert "stage 1/6: generalist" in err and "generalist [" in err
     code, _, err = _cli(["tournament", "--resume", str(out), "--seed", "5", "--quiet"], capsys)
     assert code == 2 and err.strip().count("\n") == 0
-    assert "config.json: seed: the tournament was made with 0, not 5; resume without" in err
+    assert "config.json: seed: the tournament was made with 0, not 5; give --seed 0, or resume " \
+               "without" in err
     (tmp_path / "t2.yaml").write_text(TINY.replace("generations: 3", "generations: 2"))
     code, _, err = _cli(["tournament", str(tmp_path / "t2.yaml"), "--resume", str(out),
                          "--quiet"], capsys)
