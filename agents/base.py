@@ -427,7 +427,9 @@ class Driver:
 
     def to_torch(self) -> torch.nn.Module:
         """The network as a plain ``torch.nn.Module`` from the input vector ``(..., I)`` to the
-        two tanh outputs ``(..., 2)`` (drive, steer), for neural kinds.
+        two tanh outputs ``(..., 2)`` (drive, steer), for neural kinds, in float64 as the core
+        computes it: the env's float32 observation goes in as
+        ``torch.from_numpy(obs).double()``.
 
         Raises:
             TypeError: the kind is not a neural network.

@@ -775,12 +775,13 @@ class RacingEnv(pettingzoo.ParallelEnv):
 
     @property
     def car_state(self) -> CarState:
-        """The batched state of every car (:class:`arena.CarState`) after the last step.
+        """The batched state of every car (:class:`arena.CarState`) after the last step, a
+        copy (editing it leaves the race as it was).
 
         Raises:
             RuntimeError: before the first :meth:`reset`.
         """
-        return started(self._state, "car_state")
+        return started(self._state, "car_state").copy()
 
     @property
     def sensor_angles(self) -> NDArray[np.float64]:

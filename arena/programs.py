@@ -110,9 +110,10 @@ class PolicyProgram:
 
 
 def _frozen(a: NDArray[Any], dtype: Any, ndim: int, what: str) -> NDArray[Any]:
-    """``a`` as a read-only C-contiguous array (:func:`arena.kernels.frozen`): whether a
-    caller's array is writable must not compile the kernels once more."""
-    array = kernels.frozen(a, dtype)
+    """``a`` as a read-only C-contiguous array of the program's own (a copy: a caller editing
+    its population in place afterwards leaves the program as it was; whether the caller's
+    array is writable must not compile the kernels once more, :func:`arena.kernels.frozen`)."""
+    array = kernels.frozen(np.array(a, dtype=dtype), dtype)
     if array.ndim != ndim:
         raise ValueError(f"program: {what} must have {ndim} dimensions, got {array.shape}")
     return array
@@ -189,7 +190,7 @@ def field_program(fields: NDArray[Any], nx: int, ny: int, cell: float) -> Policy
 
 
 def _individual(program: PolicyProgram, individual: NDArray[Any], n_cars: int) -> IntArray:
-    ind = kernels.frozen(individual, np.int64)
+    ind = kernels.frozen(np.array(individual, np.int64), np.int64)  # its own copy
     if ind.shape != (n_cars,):
         raise ValueError(f"individual: expected shape ({n_cars},), got {ind.shape}")
     if n_cars and (ind.min() < 0 or ind.max() >= program.n_individuals):

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from arena import kernels
+from arena.state import id_array
 
 if TYPE_CHECKING:
     from arena.state import CarState, World
@@ -232,7 +233,7 @@ def ranks(state: CarState, race_id: NDArray[np.integer] | None = None) -> IntArr
         race_id: (N,) race of each car; default: all in one race.
     """
     n = state.progress.shape[0]
-    rid = np.zeros(n, np.int64) if race_id is None else np.asarray(race_id, dtype=np.int64)
+    rid = np.zeros(n, np.int64) if race_id is None else id_array(race_id, "race_id", n)
     out = np.empty(n, dtype=np.int64)
     kernels.ranks_kernel(
         np.ascontiguousarray(state.finished, dtype=np.bool_),

@@ -188,8 +188,8 @@ def observe(
     )
     if bad >= 0:
         refuse_sensor(angles, reaches, bad)
+    pose = np.stack([state.x, state.y, state.heading, state.vx, state.vy])  # not the state's
     return assemble(Observation, _OBSERVATION_FIELDS, (
         block[0], block[1], wall, block[2], newtonian, opponents,
-        np.full(n, state.step, dtype=np.int64),
-        state.x, state.y, state.heading, state.vx, state.vy,
+        np.full(n, state.step, dtype=np.int64), *pose,
     ))

@@ -111,6 +111,10 @@ class CarState:
         """A copy with some fields replaced (arrays are not copied)."""
         return replace(self, **changes)
 
+    def copy(self) -> CarState:
+        """A copy with arrays of its own: editing them leaves this state as it was."""
+        return replace(self, **{name: getattr(self, name).copy() for name in array_fields()})
+
 
 def check_state(world: World, state: CarState) -> None:
     """Refuse a state the world's kernels cannot read: another number of cars, a dynamics
@@ -274,6 +278,22 @@ class World:
         return state
 
 
+def id_array(value: Sequence[int] | NDArray[Any], name: str, n: int) -> IntArray:
+    """(N,) int64 ids (a car's track, race or genome row) from ``value``, refused by ``name``
+    unless it holds ``n`` whole numbers, none negative (a float array is refused, not
+    truncated: race 1.5 is no race).
+
+    Raises:
+        ValueError: ``"<name>: must be (n,) whole numbers >= 0, got ..."``.
+    """
+    ids = np.asarray(value)
+    if ids.dtype == np.bool_ or (ids.dtype.kind not in "iu" and ids.size) or ids.shape != (n,) \
+            or (ids.size and ids.min() < 0):
+        raise ValueError(f"{name}: must be ({n},) whole numbers >= 0, got "
+                         f"{reprlib.repr(value)}")
+    return ids.astype(np.int64)
+
+
 def make_world(
     tracks: CompiledTrack | Sequence[CompiledTrack],
     n_cars: int | None = None,
@@ -308,10 +328,8 @@ def make_world(
         raise ValueError(f"params: a SimParams (SimParams(car=CarParams(...)) for a car's "
                          f"parameters), got {type(params).__name__}")
     n = _count(n_cars, track_id, race_id)
-    tid = np.zeros(n, np.int64) if track_id is None else np.asarray(track_id, np.int64)
-    rid = np.arange(n, dtype=np.int64) if race_id is None else np.asarray(race_id, np.int64)
-    if tid.shape != (n,) or rid.shape != (n,):
-        raise ValueError(f"track_id, race_id: must have shape ({n},)")
+    tid = np.zeros(n, np.int64) if track_id is None else id_array(track_id, "track_id", n)
+    rid = np.arange(n, dtype=np.int64) if race_id is None else id_array(race_id, "race_id", n)
     if n and (tid.min() < 0 or tid.max() >= len(track_tuple)):
         raise ValueError(f"track_id: must be in 0..{len(track_tuple) - 1}")
     if n:  # the cars of a race share its track: two tracks share no space

@@ -145,12 +145,13 @@ class VectorRacingEnv:
 
     @property
     def car_state(self) -> CarState:
-        """The batched state of all E x N cars (race ``k``'s cars are rows ``k N .. k N + N - 1``).
+        """The batched state of all E x N cars (race ``k``'s cars are rows ``k N .. k N + N - 1``),
+        a copy (editing it leaves the races as they were).
 
         Raises:
             RuntimeError: before the first :meth:`reset`.
         """
-        return started(self._state, "car_state")
+        return started(self._state, "car_state").copy()
 
     def state(self) -> NDArray[np.float32]:
         """Each race's global state (the PettingZoo env's ``state()``): ``(E, N * 8)``

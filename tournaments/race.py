@@ -30,9 +30,11 @@ from agents.base import Driver
 from agents.files import load_driver
 from agents.scripted import PurePursuitDriver
 from arena import CarState, ScoringParams, SimParams, make_world, ranks, reset, step
+from arena.params import whole_number
 from arena.state import World
 from tournaments.batch import NEUTRAL, CarPolicies
 from tournaments.errors import UserError
+from tracks.io import MAX_LAPS
 from tracks.schema import printable
 
 SCRIPTED = "scripted"
@@ -190,7 +192,7 @@ class Race:
     """A race in progress; :meth:`step` advances it, :meth:`result` reads the standings.
 
     Args:
-        track: the track.
+        track: the track, or a bundled track's name or a track file's path.
         entrants: one per car, in grid order.
         names: who drives each car (results and pictures); default ``car_0`` ...
         laps: race length; default the track's laps.
@@ -202,12 +204,14 @@ class Race:
         collisions: cars are solid to each other.
 
     Raises:
-        UserError: more entrants than the track has start slots, or none.
+        UserError: more entrants than the track has start slots, or none; laps or steps that
+            are not whole numbers >= 0.
+        TrackError: a track name or file that does not load.
     """
 
     def __init__(
         self,
-        track: tracks_lib.Track,
+        track: tracks_lib.Track | str | Path,
         entrants: Sequence[Entrant],
         names: Sequence[str] | None = None,
         *,
@@ -218,6 +222,8 @@ class Race:
         scoring: Literal["paper", "gates"] = "gates",
         collisions: bool = True,
     ) -> None:
+        if not isinstance(track, tracks_lib.Track):
+            track = tracks_lib.load(track)
         n = len(entrants)
         if n == 0:
             raise UserError("race: at least one driver is needed")
@@ -233,14 +239,12 @@ class Race:
         self.names = list(names) if names is not None else [f"car_{i}" for i in range(n)]
         if len(self.names) != n:
             raise UserError(f"race: {len(self.names)} names for {n} drivers")
-        self.laps = track.laps if laps is None else int(laps)
-        if self.laps < 0:
-            raise UserError(f"race: laps must not be negative, got {self.laps}")
-        self.max_steps = (
-            DEFAULT_STEPS_PER_LAP * max(self.laps, 1) if steps is None else int(steps)
-        )
-        if self.max_steps < 0:
-            raise UserError(f"race: steps must not be negative, got {self.max_steps}")
+        try:  # a fraction is refused, not truncated
+            self.laps = track.laps if laps is None else whole_number(laps, "laps", 0, MAX_LAPS)
+            self.max_steps = (DEFAULT_STEPS_PER_LAP * max(self.laps, 1) if steps is None
+                              else whole_number(steps, "steps"))
+        except ValueError as err:
+            raise UserError(f"race: {err}") from None
         params = SimParams(scoring=ScoringParams(mode=scoring), collisions=collisions)
         self.world: World = make_world(
             track.compiled, n, race_id=np.zeros(n, np.int64), laps=self.laps, params=params

@@ -410,3 +410,34 @@ def test_field_read_from_a_known_cell_is_the_bilinear_value_bit_for_bit() -> Non
             ix, iy = k.grid_index(fx, w - 2), k.grid_index(fy, h - 2)
             value = k.bilinear_at(world.sdf, base + iy * w + ix, w, fx - ix, fy - iy)
             assert value == k.sdf_distance_point(world.sdf, base, inv, h, w, px, py)
+
+
+@pytest.mark.parametrize(("kind", "options"), KINDS)
+def test_a_bound_policy_keeps_its_genomes_whatever_the_caller_does_to_them(kind, options):
+    """``bind`` builds the policy once: editing the population or the car-to-individual map
+    in place afterwards (as an evolution loop reusing its arrays would) changes nothing. A
+    force field once kept a view of the caller's genomes and drove by the edited ones."""
+    controller = make_controller(kind, **options)
+    rng = np.random.default_rng(2)
+    genomes = _population(controller, 3, rng)
+    individual = np.array([0, 1, 2, 0, 1, 2])
+    world, state = _batch(["classic", "oval"], 3, "gates", seed=5)
+    angles, reaches = controller.sensor_spec(genomes)
+    obs = observe(world, state, angles[individual], reaches[individual], 2)
+    policy = controller.bind(genomes, individual)
+    before = policy.act(obs)
+    genomes[:] = 0.0
+    individual[:] = 1
+    np.testing.assert_array_equal(policy.act(obs), before)
+
+
+def test_an_observation_holds_its_own_pose_arrays() -> None:
+    """Editing an observation's x (a policy working in place) leaves the state, and so the
+    next step, as they were."""
+    world, state = _batch(["classic"], 2, "gates", seed=1)
+    obs = observe(world, state, np.zeros((2, 0)), np.zeros((2, 0)))
+    x = state.x.copy()
+    for name in ("x", "y", "heading", "vx", "vy"):
+        getattr(obs, name)[:] += 25.0
+    np.testing.assert_array_equal(state.x, x)
+    np.testing.assert_array_equal(obs.x, x + 25.0)

@@ -237,6 +237,15 @@ def test_ranks_finishers_first_then_progress_with_ties(classic):
     race = np.array([0, 0, 0, 0, 0, 0, 1, 1, 1])
     assert ranks(state, race).tolist() == [2, 1, 4, 4, 6, 3, 1, 2, 2]
     assert ranks(state).tolist() == [3, 1, 5, 5, 7, 4, 1, 8, 8]
+    # Race ids of another length were read past their end (ranks that changed run to run),
+    # and fractions truncated: refused, as make_world refuses them.
+    for bad in (race[:2], race.tolist() * 2, race + 0.5, race - 1, race.astype(bool)):
+        with pytest.raises(ValueError, match=r"^race_id: must be \(9,\) whole numbers >= 0"):
+            ranks(state, bad)
+        if len(bad) == 9:  # another length is refused for not matching n_cars
+            with pytest.raises(ValueError, match=r"^race_id: must be \(9,\) whole numbers"):
+                make_world(classic, n_cars=9, race_id=bad)
+    assert ranks(state, race.astype(np.int32)).tolist() == ranks(state, race).tolist()
 
 
 def test_random_starts_stay_within_the_ranges(classic):

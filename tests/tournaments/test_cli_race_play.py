@@ -15,6 +15,7 @@ import agents
 import tracks
 from arena.replay import Replay
 from tournaments import cli
+from tournaments.errors import UserError
 from tournaments.race import SCRIPTED, Race, run_race
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -562,3 +563,18 @@ def test_race_and_evolve_warn_of_what_validate_warns_of_a_track_file(
     assert cli.main(["race", "--track", "oval", "--drivers", "scripted", "--steps", "3",
                      "--start", "random", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_a_race_from_python_takes_a_track_name_and_refuses_fractional_lengths() -> None:
+    """``Race("oval", ...)`` loads the track, as the env and evaluate take names; laps and
+    steps that are not whole numbers are refused, not truncated."""
+    import numpy as np
+
+    race = Race("oval", [SCRIPTED, SCRIPTED], rng=np.random.default_rng(0), laps=1)
+    assert race.track.name == "oval" and race.laps == 1
+    for lengths, message in [({"laps": 1.7}, "race: laps: must be an integer in 0..1000, got 1.7"),
+                             ({"steps": 2.5}, "race: steps: must be an integer >= 0, got 2.5"),
+                             ({"laps": -1}, "race: laps: must be an integer in 0..1000, got -1")]:
+        with pytest.raises(UserError) as caught:
+            Race("oval", [SCRIPTED], rng=np.random.default_rng(0), **lengths)
+        assert str(caught.value) == message
