@@ -127,7 +127,8 @@ def test_states_and_observations_are_built_as_their_dataclasses_build_them(class
         with pytest.raises(dataclasses.FrozenInstanceError):
             made.x = made.y  # type: ignore[misc]
     assert new.step == 1 and new.replace(step=5).step == 5
-    assert np.array_equal(seen.step, [1, 1, 1]) and seen.x is new.x
+    assert np.array_equal(seen.step, [1, 1, 1])
+    assert np.array_equal(seen.x, new.x) and not np.shares_memory(seen.x, new.x)  # its own
     assert state_of([getattr(new, name) for name in array_fields()], 7).step == 7
 
 
