@@ -578,3 +578,14 @@ def test_a_race_from_python_takes_a_track_name_and_refuses_fractional_lengths() 
         with pytest.raises(UserError) as caught:
             Race("oval", [SCRIPTED], rng=np.random.default_rng(0), **lengths)
         assert str(caught.value) == message
+
+
+def test_a_value_just_beyond_its_range_is_shown_as_it_was_given() -> None:
+    """``%g`` shows 1000.0001 as the 1000 it lies beyond: the message gives it in full."""
+    from tournaments.commands import check_range
+
+    with pytest.raises(UserError) as caught:
+        check_range("replay", "fps", 1000.0001, 0.1, 1000.0)
+    assert str(caught.value) == "racearena replay: --fps must be 0.1..1000, got 1000.0001"
+    with pytest.raises(UserError, match=r"--steps must be 1\.\.1000000, got 0$"):
+        check_range("race", "steps", 0, 1, 1_000_000)

@@ -83,8 +83,12 @@ def failed_path(err: OSError, default: Path) -> Path:
 
 
 def shown(value: float) -> str:
-    """A number as a message shows it: ``%g``, or "a very large number" past 30 characters."""
-    text = f"{value:g}" if isinstance(value, float) else str(value)
+    """A number as a message shows it: as short as ``%g`` where that is the value itself, else
+    in full (``2000.0001``, which ``%g`` shows as the 2000 it lies beyond:
+    :func:`tracks.geometry.exact_number`), or "a very large number" past 30 characters."""
+    from tracks.geometry import exact_number
+
+    text = exact_number(value) if isinstance(value, float) else str(value)
     return text if len(text) <= 30 else "a very large number"
 
 
