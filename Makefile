@@ -2,7 +2,8 @@
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-# The CPU build of torch that pip takes from this machine's disk; any other request downloads CUDA.
+# The CPU build of torch (pip takes it from a local wheel where one is there); any other version
+# downloads a CUDA build.
 TORCH := torch==2.13.0
 
 .PHONY: setup demo test lint

@@ -101,14 +101,6 @@ class CompiledTrack:
     randomize: FloatArray
     """(3, 2) low, high offsets for x, y (units) and heading (radians) of randomised starts."""
 
-    def cell_of(
-        self, x: NDArray[Any], y: NDArray[Any]
-    ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-        """Grid indices (iy, ix) of positions, clipped into the grid. x, y: (N,) units."""
-        ix = np.clip((np.asarray(x) / self.cell).astype(np.intp), 0, self.wall_mask.shape[1] - 1)
-        iy = np.clip((np.asarray(y) / self.cell).astype(np.intp), 0, self.wall_mask.shape[0] - 1)
-        return iy, ix
-
 
 class CompileError(ValueError):
     """A track that cannot be compiled; ``field`` is the format-1 field path to blame."""

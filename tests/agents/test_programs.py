@@ -415,8 +415,8 @@ def test_field_read_from_a_known_cell_is_the_bilinear_value_bit_for_bit() -> Non
 @pytest.mark.parametrize(("kind", "options"), KINDS)
 def test_a_bound_policy_keeps_its_genomes_whatever_the_caller_does_to_them(kind, options):
     """``bind`` builds the policy once: editing the population or the car-to-individual map
-    in place afterwards (as an evolution loop reusing its arrays would) changes nothing. A
-    force field once kept a view of the caller's genomes and drove by the edited ones."""
+    in place afterwards (as an evolution loop reusing its arrays would) changes nothing: the
+    program holds copies, not views of the caller's arrays."""
     controller = make_controller(kind, **options)
     rng = np.random.default_rng(2)
     genomes = _population(controller, 3, rng)

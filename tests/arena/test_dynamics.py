@@ -72,7 +72,8 @@ def test_reverse_top_speed():
     vx, vy, omega = _one(0), _one(0), _one(0)
     for _ in range(300):
         vx, vy, omega = accelerate(CAR, vx, vy, _one(0), omega, _one(-1), _one(0))
-    assert vx[0] == pytest.approx(-CAR.motor_backward / CAR.drag, rel=1e-9)
+    assert vx[0] == pytest.approx(-CAR.reverse_top_speed, rel=1e-9)
+    assert CAR.reverse_top_speed == pytest.approx(3.5)  # half the top speed (rules.md)
     assert vy[0] == 0.0
 
 

@@ -192,7 +192,7 @@ def _reachable_numpy(fn, seen: set[str]) -> set[str]:
 def test_the_kernel_reaches_only_numpy_the_device_compiles():
     """numba's CUDA target has no np.floor, np.rint, np.sign or allocation: the helpers the
     kernel reaches call arena.kernels.floor, rint and sign instead (given to the device by
-    arena.gpu). This machine has no CUDA compiler; the check is on the source."""
+    arena.gpu). The check reads the source, so it runs where no CUDA compiler is."""
     seen: set[str] = set()
     used = _reachable_numpy(gpu.trials_gpu, seen)
     assert {"move_car", "push_out_car", "score_car", "program_action_car", "mlp_action",

@@ -237,8 +237,8 @@ def test_ranks_finishers_first_then_progress_with_ties(classic):
     race = np.array([0, 0, 0, 0, 0, 0, 1, 1, 1])
     assert ranks(state, race).tolist() == [2, 1, 4, 4, 6, 3, 1, 2, 2]
     assert ranks(state).tolist() == [3, 1, 5, 5, 7, 4, 1, 8, 8]
-    # Race ids of another length were read past their end (ranks that changed run to run),
-    # and fractions truncated: refused, as make_world refuses them.
+    # Race ids of another length (which the kernel would read past their end), fractions and
+    # negatives are refused, as make_world refuses them.
     for bad in (race[:2], race.tolist() * 2, race + 0.5, race - 1, race.astype(bool)):
         with pytest.raises(ValueError, match=r"^race_id: must be \(9,\) whole numbers >= 0"):
             ranks(state, bad)

@@ -844,8 +844,8 @@ def test_quick_without_config_on_resume_says_it_means_the_default(
 def test_a_resume_that_differs_only_in_its_seed_or_quick_says_what_to_give(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     """The bundled default made with --quick --seed 2, resumed with --quick alone: the seed
-    is what differs (the message asked for a CONFIG the tournament never had); a CONFIG
-    made with --quick --seed 1, resumed with the CONFIG alone: add both."""
+    is what differs, and no CONFIG is asked for; a CONFIG made with --quick --seed 1,
+    resumed with the CONFIG alone: add both."""
     out = tmp_path / "d"
     code, _, err = _cli(["tournament", "--quick", "--seed", "2", "--quiet", "--out", str(out),
                          "--stop-after", "generalist"], capsys)

@@ -188,7 +188,7 @@ def test_widths_too_narrow_for_the_start_grid_say_so():
 
 def test_widths_just_too_narrow_say_so_whatever_the_last_candidate_failed_on():
     # At 32 units four candidates in five fail for want of width; seed 0's 200th fails on a
-    # corner, which the message once gave alone, without asking for wider tracks.
+    # corner: the message gives a width failure and asks for wider tracks all the same.
     with pytest.raises(TrackError, match=r"^generate: no valid track in 200 attempts for seed "
                                          r"0 \(generated: (start|randomize).*\); the two-wide "
                                          r"start grid with random starts needs wider tracks "

@@ -248,9 +248,7 @@ class Evolution:
                         scoring=scoring_mode(s.scoring))
 
 
-def _evolve(
-    runs: Sequence[Evolution], backend: Backend, bar: ProgressBar | None, total: int
-) -> None:
+def _evolve(runs: Sequence[Evolution], backend: Backend, bar: ProgressBar | None) -> None:
     """Advance every run to its last generation, one generation of all runs per round."""
     done = sum(r.es.generation for r in runs)
     try:
@@ -334,7 +332,7 @@ def generalist_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
         run = Evolution(spec, out / GENERALIST)
         bar = log.bar(g.generations, "generalist")
         try:
-            _evolve([run], backend, bar, g.generations)
+            _evolve([run], backend, bar)
         finally:
             if bar is not None:
                 bar.close()
@@ -362,7 +360,7 @@ def specialist_stage(config: TournamentConfig, ts: TrackSet, out: Path, backend:
         total = s.generations * len(runs)
         bar = log.bar(total, f"specialists ({plural(len(runs), 'run')})")
         try:
-            _evolve(runs, backend, bar, total)
+            _evolve(runs, backend, bar)
         finally:
             if bar is not None:
                 bar.close()
