@@ -35,7 +35,7 @@ try:  # numba's CUDA target
 except ImportError:  # a numba built without it
     cuda = None
 
-from arena import kernels as K
+from arena import kernels
 from arena.programs import (
     PolicyProgram,
     check_steps_out,
@@ -76,9 +76,9 @@ def _register_device_math() -> None:
             return -1.0
         return x
 
-    overload(K.floor, target="cuda")(lambda x: lambda x: libdevice.floor(x))
-    overload(K.rint, target="cuda")(lambda x: lambda x: libdevice.rint(x))
-    overload(K.sign, target="cuda")(lambda x: device_sign)
+    overload(kernels.floor, target="cuda")(lambda x: lambda x: libdevice.floor(x))
+    overload(kernels.rint, target="cuda")(lambda x: lambda x: libdevice.rint(x))
+    overload(kernels.sign, target="cuda")(lambda x: device_sign)
 
 
 if cuda is not None:
@@ -168,7 +168,7 @@ def trials_gpu(
                cuda.local.array((1, 7), _f8), opp, cuda.local.array(MAX_RAYS, _f8),
                cuda.local.array(MAX_RAYS, _f8), cuda.local.array(MAX_OUTLINE, _i8),
                cuda.local.array((2, MAX_OUTLINE), _f8))
-    K.trial_car(K.unpack(k), world, drivers, cars, i, scratch, out_f, out_i, out_b)
+    kernels.trial_car(kernels.unpack(k), world, drivers, cars, i, scratch, out_f, out_i, out_b)
 
 
 @functools.cache
@@ -247,7 +247,7 @@ def _check_trial(world: World, program: PolicyProgram, wall_angles: NDArray[Any]
                          "touch (races run on the CPU, arena.drive)")
     header = np.asarray(program.header)
     n_inputs = int(np.asarray(program.sources).shape[0])
-    if program.kind == K.KIND_MLP and (n_inputs > MAX_INPUTS or int(header[1]) > MAX_HIDDEN):
+    if program.kind == kernels.KIND_MLP and (n_inputs > MAX_INPUTS or int(header[1]) > MAX_HIDDEN):
         raise ValueError(f"arena.gpu: networks of at most {MAX_INPUTS} inputs and "
                          f"{MAX_HIDDEN} hidden neurons, got {n_inputs} and {int(header[1])}")
     rays = np.asarray(wall_angles).shape[-1]

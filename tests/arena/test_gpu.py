@@ -175,7 +175,7 @@ def _reachable_numpy(fn, seen: set[str]) -> set[str]:
         if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
             if node.value.id == "np":
                 used.add(node.attr)
-            elif node.value.id == "K" and node.attr not in seen:
+            elif node.value.id == "kernels" and node.attr not in seen:
                 seen.add(node.attr)
                 helper = getattr(kernels, node.attr)
                 if callable(helper) and hasattr(helper, "py_func"):
