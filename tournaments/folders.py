@@ -16,6 +16,11 @@ from pathlib import Path
 from tournaments.errors import UserError
 from tracks.atomic import LEFTOVER
 
+CHECKPOINT = "checkpoint.npz"
+"""An evolution's checkpoint in its folder (evolve's run folder, a tournament stage's)."""
+HISTORY = "history.csv"
+"""An evolution's per-generation figures in its folder."""
+
 try:
     import fcntl
 except ImportError:  # pragma: no cover - not on POSIX

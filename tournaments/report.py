@@ -40,8 +40,10 @@ from tournaments.ratings import (
 from tournaments.stages.common import (
     CONFIG_FILE,
     EVALUATION_FILE,
-    HISTORY_COLUMNS,
+    GENERALIST,
+    HISTORY,
     REPORT_FILE,
+    STAGE_HISTORY_COLUMNS,
     STANDINGS_FILE,
     SUMMARY_FILE,
     drivers_alike,
@@ -98,22 +100,22 @@ def _stat(s: Mapping[str, Any] | None) -> str:
 
 
 def _history(path: Path) -> np.ndarray:
-    """(generations, columns) of an evolution's ``history.csv`` (:data:`HISTORY_COLUMNS`).
+    """(generations, columns) of an evolution's ``history.csv`` (:data:`STAGE_HISTORY_COLUMNS`).
 
     Raises:
         UserError: a missing file, or one without that header and a generation or more.
     """
-    damaged = f"{path}: not a history file of {len(HISTORY_COLUMNS)} numbers a row"
+    damaged = f"{path}: not a history file of {len(STAGE_HISTORY_COLUMNS)} numbers a row"
     if not path.is_file():
         raise UserError(f"{path}: missing, though its run finished; a damaged tournament file")
     with open(path, encoding="utf-8", newline="") as f:
         rows = list(csv.reader(f))
-    if not rows or tuple(rows[0]) != HISTORY_COLUMNS or len(rows) < 2:
-        raise UserError(f"{damaged} under the header {','.join(HISTORY_COLUMNS)}; a damaged "
+    if not rows or tuple(rows[0]) != STAGE_HISTORY_COLUMNS or len(rows) < 2:
+        raise UserError(f"{damaged} under the header {','.join(STAGE_HISTORY_COLUMNS)}; a damaged "
                         "tournament file")
     try:
         return np.array([[float(v) for v in r] for r in rows[1:]],
-                        dtype=np.float64).reshape(-1, len(HISTORY_COLUMNS))
+                        dtype=np.float64).reshape(-1, len(STAGE_HISTORY_COLUMNS))
     except ValueError:
         raise UserError(f"{damaged}; a damaged tournament file") from None
 
@@ -312,7 +314,7 @@ def _specialists_plot(curves: Mapping[str, np.ndarray], path: Path) -> Path:
 def _curves(folder: Path, plots: Path) -> str:
     """Fitness curves: the generalist's run, and the specialists against the controls."""
     parts = []
-    gen = _history(folder / "generalist" / "history.csv")
+    gen = _history(folder / GENERALIST / HISTORY)
     path = _generalist_plot(gen, plots / "generalist-fitness.png")
     parts.append(f"<figure>{_img(path, 'generalist fitness')}<figcaption>Generalist: "
                  "fitness is the mean laps over the training tracks in use.</figcaption>"
@@ -322,7 +324,7 @@ def _curves(folder: Path, plots: Path) -> str:
     if spec_dir.is_dir():
         for sub in sorted(spec_dir.iterdir()):
             key = "specialist" if sub.name.startswith("specialist-") else "from scratch"
-            curves[key].append(_history(sub / "history.csv")[:, 2])
+            curves[key].append(_history(sub / HISTORY)[:, 2])
     data = {}
     for k, v in curves.items():
         if v:
@@ -409,7 +411,7 @@ def write_report(folder: str | os.PathLike[str], *,
     for entry in [*training, *heldout, *raced]:
         names.setdefault(entry, tracks_lib.load(entry).name)
     report = config_lib.from_data({"report": config.get("report", {})},
-                                  str(root / "config.json")).report
+                                  str(root / CONFIG_FILE)).report
     sections = []
     for entry in raced:
         if log is not None:

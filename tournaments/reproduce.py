@@ -42,6 +42,7 @@ from tournaments.config import (
 from tournaments.errors import UserError
 from tournaments.folders import exclusive
 from tournaments.run import (
+    BEST,
     CHECKPOINT,
     HISTORY,
     SUMMARY,
@@ -420,7 +421,7 @@ def _pictures(
         regime = "fixed" if "fixed" in config.regimes else config.regimes[0]
         scores = [results[(r.id, regime, k)]["best_fitness"] for k in range(config.runs)]
         k_best = int(np.argmax(scores))
-        driver = agents.load_driver(folders[(r.id, regime, k_best)] / "best.json")
+        driver = agents.load_driver(folders[(r.id, regime, k_best)] / BEST)
         run_config = next(
             s.config for s in specs if (s.row, s.regime, s.index) == (r.id, regime, k_best)
         )
@@ -450,6 +451,8 @@ def _pictures(
 #: The file of a reproduction's settings (its :class:`TableConfig` but ``jobs``), which
 #: ``--resume`` reads back.
 SETTINGS_FILE = "settings.json"
+#: The reproduced table, as a script reads it and as a person does.
+TABLE_JSON, TABLE_MD = "table1.json", "table1.md"
 #: Settings a resumed reproduction may change: more generations extend its runs.
 RESUME_MAY_CHANGE = ("generations", "jobs")
 
@@ -612,11 +615,11 @@ def _reproduce(config: TableConfig, folder: Path, log: Callable[[str], None]) ->
     )
     results = _execute(specs, config.jobs, log, finished)
     data = table(config, results)
-    write_text_atomic(folder / "table1.json", json.dumps(data, indent=2) + "\n")
-    write_text_atomic(folder / "table1.md", markdown(data))
+    write_text_atomic(folder / TABLE_JSON, json.dumps(data, indent=2) + "\n")
+    write_text_atomic(folder / TABLE_MD, markdown(data))
     for path in _pictures(config, specs, results, folder):
         log(f"wrote {path}")
-    log(f"wrote {folder / 'table1.md'} and {folder / 'table1.json'}")
+    log(f"wrote {folder / TABLE_MD} and {folder / TABLE_JSON}")
     return data
 
 

@@ -72,7 +72,7 @@ from tournaments.evolution import (
     state_scalar,
     strategy_from_state,
 )
-from tournaments.folders import check_new, exclusive
+from tournaments.folders import CHECKPOINT, HISTORY, check_new, exclusive
 from tournaments.progress import ProgressBar
 from tracks.atomic import write_text_atomic
 from tracks.files import UnreadableFileError, read_limited
@@ -81,8 +81,6 @@ from tracks.schema import short_repr
 Algorithm = Literal["paper", "cmaes"]
 
 #: File names inside a run's folder.
-CHECKPOINT = "checkpoint.npz"
-HISTORY = "history.csv"
 SUMMARY = "summary.json"
 BEST = "best.json"
 FITNESS_PLOT = "fitness.png"

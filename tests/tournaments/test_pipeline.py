@@ -30,7 +30,7 @@ from tournaments.evolution import load_state
 from tournaments.pipeline import STAGES, prepare, run_tournament
 from tournaments.report import write_report
 from tournaments.stages import evaluation as evaluation_stage
-from tournaments.stages.common import HISTORY_COLUMNS, TrackSet, load_tracks
+from tournaments.stages.common import STAGE_HISTORY_COLUMNS, TrackSet, load_tracks
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -312,7 +312,7 @@ def test_an_interrupted_evolution_stage_keeps_its_generations(
     state = load_state(out / "generalist" / "checkpoint.npz")
     assert int(state["generation"]) == 2
     history = (out / "generalist" / "history.csv").read_text().splitlines()
-    assert len(history) == 3 and history[0] == ",".join(HISTORY_COLUMNS)
+    assert len(history) == 3 and history[0] == ",".join(STAGE_HISTORY_COLUMNS)
     np.testing.assert_array_equal(
         [[float(v) for v in line.split(",")] for line in history[1:]], state["job_history"])
     run_tournament(cfg, out, resume=True, progress=False)

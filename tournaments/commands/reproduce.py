@@ -93,6 +93,7 @@ def table1(args: argparse.Namespace) -> int:
     from tournaments.reproduce import (
         MAX_RUNS,
         ROW_IDS,
+        TABLE_MD,
         TableConfig,
         reproduce_table1,
         saved_settings,
@@ -153,5 +154,5 @@ def table1(args: argparse.Namespace) -> int:
                         ) from None
     except ValueError as err:  # a run's damaged history or checkpoint, naming the file
         raise UserError(" ".join(str(err).splitlines())) from None
-    print((args.out / "table1.md").read_text(encoding="utf-8"), end="")
+    print((args.out / TABLE_MD).read_text(encoding="utf-8"), end="")
     return 0

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 import tracks as tracks_lib
 from tournaments.config import ConfigError, TournamentConfig
 from tournaments.errors import UserError
+from tournaments.folders import CHECKPOINT, HISTORY
 from tournaments.progress import ProgressBar, write
 from tournaments.race import SCRIPTED
 from tracks.atomic import write_text_atomic
@@ -34,11 +35,9 @@ INPUTS_FILE = "inputs.json"
 DRIVERS_DIR = "drivers"
 RACES_DIR = "races"
 REPLAYS_DIR = "replays"
-CHECKPOINT = "checkpoint.npz"
-HISTORY = "history.csv"
 SELECTION = "selection.json"
 #: Columns of an evolution's ``history.csv``.
-HISTORY_COLUMNS = ("generation", "tracks", "best", "mean", "median", "worst", "seconds")
+STAGE_HISTORY_COLUMNS = ("generation", "tracks", "best", "mean", "median", "worst", "seconds")
 #: The name of the evolved generalist and the baseline in standings.
 GENERALIST = "generalist"
 BASELINE = SCRIPTED
@@ -223,11 +222,11 @@ __all__ = [
     "EVALUATION_FILE",
     "GENERALIST",
     "HISTORY",
-    "HISTORY_COLUMNS",
     "RACES_DIR",
     "REPLAYS_DIR",
     "REPORT_FILE",
     "SELECTION",
+    "STAGE_HISTORY_COLUMNS",
     "STANDINGS_FILE",
     "STANDINGS_MD",
     "SUMMARY_FILE",

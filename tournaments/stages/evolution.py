@@ -39,8 +39,8 @@ from tournaments.stages.common import (
     DRIVERS_DIR,
     GENERALIST,
     HISTORY,
-    HISTORY_COLUMNS,
     SELECTION,
+    STAGE_HISTORY_COLUMNS,
     TAG_SELECT,
     TAG_STARTS,
     TAG_STRATEGY,
@@ -117,7 +117,7 @@ class Evolution:
         self.active = 1 if spec.incremental else len(spec.tracks)
         self.car_steps = 0
         self.top = np.zeros((0, self.controller.genome_size))
-        self.history_file = HistoryFile(folder / HISTORY, HISTORY_COLUMNS, 2)
+        self.history_file = HistoryFile(folder / HISTORY, STAGE_HISTORY_COLUMNS, 2)
         self.writer = PacedCheckpoint(folder / CHECKPOINT, self.history_file, "job_history")
         path = folder / CHECKPOINT
         if path.is_file():
@@ -143,10 +143,10 @@ class Evolution:
             self.active = state_scalar(state, "job_active", int)
             self.car_steps = state_scalar(state, "job_car_steps", int)
             self.top = state_array(state, "job_top", 2)
-            if history.shape != (self.es.generation, len(HISTORY_COLUMNS)):
+            if history.shape != (self.es.generation, len(STAGE_HISTORY_COLUMNS)):
                 raise ValueError(f"job_history: shape {history.shape}, not the strategy's "
                                  f"{self.es.generation} generations of "
-                                 f"{len(HISTORY_COLUMNS)} figures")
+                                 f"{len(STAGE_HISTORY_COLUMNS)} figures")
             if self.top.shape[1:] != (self.controller.genome_size,):
                 raise ValueError(f"job_top: shape {self.top.shape}, not (k, "
                                  f"{self.controller.genome_size})")
