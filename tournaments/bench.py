@@ -67,6 +67,7 @@ from agents.registry import make_controller
 from agents.sensor_driver import SensorDriver
 from arena import SimParams, make_world, observe, reset, step
 from arena.env import parallel_env
+from arena.params import ScoringMode
 from arena.programs import PolicyProgram, drive
 from arena.state import CarState, World
 from arena.vector_env import vector_env
@@ -75,7 +76,6 @@ from tournaments.bench_limit import machine_info, machine_limit
 from tournaments.evaluate import (
     Device,
     EvalTask,
-    ScoringName,
     evaluate,
     sim_params,
     start_poses,
@@ -393,7 +393,7 @@ class TrialSample:
     """(n, G) the drivers."""
     individual: NDArray[np.int64]
     """(M,) the driver of each sampled car."""
-    scoring: ScoringName
+    scoring: ScoringMode
     """Scoring of the trials."""
     states: tuple[CarState, ...]
     """The cars at each of the snapshot steps."""
@@ -409,7 +409,7 @@ def sample_trials(
     drivers: int,
     starts: int,
     config: BenchConfig,
-    scoring: ScoringName,
+    scoring: ScoringMode,
 ) -> TrialSample:
     """Run whole time trials once (laid out as :func:`tournaments.evaluate.evaluate` lays them
     out: car c is driver ``c // (starts * T)`` on track ``c % T``, random starts shared by all

@@ -40,13 +40,12 @@ import tracks as tracks_lib
 from agents.base import Controller, FloatArray, Genomes, as_numpy
 from agents.registry import controller_from_options
 from arena import ScoringParams, SimParams, make_world, observe, reset, step
-from arena.params import whole_number
+from arena.params import ScoringMode, whole_number
 from arena.programs import drive
+from arena.sim import StartMode
 from arena.state import CarState, World
 from tracks.seeds import seeded_rng
 
-StartRegime = Literal["fixed", "random"]
-ScoringName = Literal["paper", "gates"]
 Device = Literal["cpu", "cuda"]
 
 #: Steps of a fitness trial (the paper: 500).
@@ -91,7 +90,7 @@ class Trace:
     """(K,) wall contacts begun during the trial."""
 
 
-def sim_params(scoring: ScoringName) -> SimParams:
+def sim_params(scoring: ScoringMode) -> SimParams:
     """Time-trial simulation parameters: the default car, collisions off, ``scoring``."""
     return SimParams(scoring=ScoringParams(mode=scoring), collisions=False)
 
@@ -110,7 +109,7 @@ def start_poses(
     return base
 
 
-def default_scoring(track_names: Sequence[str]) -> ScoringName:
+def default_scoring(track_names: Sequence[str]) -> ScoringMode:
     """``paper`` when the only track is ``classic`` (the reproduction), ``gates`` otherwise."""
     return "paper" if tuple(track_names) == ("classic",) else "gates"
 
@@ -190,7 +189,7 @@ _MAX_WORLDS = 8
 
 
 def _time_trial_world(
-    tracks: tuple[tracks_lib.Track, ...], copies: int, scoring: ScoringName
+    tracks: tuple[tracks_lib.Track, ...], copies: int, scoring: ScoringMode
 ) -> World:
     """The world of ``copies`` cars on each of ``tracks`` (car c on track ``c % T``), built
     once and kept (a world is read-only; an evolution asks for the same one every
@@ -214,9 +213,9 @@ def evaluate(
     tracks: Sequence[tracks_lib.Track | str | os.PathLike[str]],
     *,
     trials: int = 1,
-    start: StartRegime = "fixed",
+    start: StartMode = "fixed",
     steps: int = DEFAULT_STEPS,
-    scoring: ScoringName | None = None,
+    scoring: ScoringMode | None = None,
     rng: np.random.Generator,
     device: Device = "cpu",
 ) -> Fitness:
@@ -304,9 +303,9 @@ def trace(
     track: tracks_lib.Track,
     *,
     trials: int = 1,
-    start: StartRegime = "fixed",
+    start: StartMode = "fixed",
     steps: int = DEFAULT_STEPS,
-    scoring: ScoringName | None = None,
+    scoring: ScoringMode | None = None,
     rng: np.random.Generator,
 ) -> Trace:
     """Where one individual drives on ``track``: the positions of ``trials`` cars every step.
@@ -353,11 +352,11 @@ class EvalTask:
     """Entropy of the random starts' generator (for example (run seed, tag, generation))."""
     trials: int = 1
     """Starts per individual and track."""
-    start: StartRegime = "fixed"
+    start: StartMode = "fixed"
     """``fixed`` or ``random`` starts."""
     steps: int = DEFAULT_STEPS
     """Steps of each trial."""
-    scoring: ScoringName | None = None
+    scoring: ScoringMode | None = None
     """``paper`` or ``gates``; None: :func:`default_scoring` of the loaded tracks' names."""
     device: Device = "cpu"
     """Where the trials run: ``cpu`` (the compiled core) or ``cuda`` (:mod:`arena.gpu`)."""

@@ -40,6 +40,8 @@ import tracks as tracks_lib
 from agents.base import Controller, Driver, plain_scalar
 from agents.files import save_driver
 from agents.registry import controller_from_options
+from arena.params import ScoringMode
+from arena.sim import StartMode
 from tournaments.checkpoints import HistoryFile, PacedCheckpoint
 from tournaments.cli import package_version, stops_held
 from tournaments.config import (
@@ -54,9 +56,7 @@ from tournaments.evaluate import (
     EvalTask,
     Evaluator,
     Fitness,
-    ScoringName,
     SerialEvaluator,
-    StartRegime,
     default_scoring,
     evaluate,
     task_rng,
@@ -109,7 +109,7 @@ class RunConfig:
     """The kind's options (fields of its parameter dataclass); see :func:`resolve_options`."""
     tracks: tuple[str, ...] = ("classic",)
     """Bundled track names or track files; fitness is the mean over them."""
-    regime: StartRegime = "fixed"
+    regime: StartMode = "fixed"
     """``fixed`` starts (plus the tiny fitness noise) or ``random`` starts."""
     generations: int = 100
     """Generations to evolve (the paper: 100)."""
@@ -119,7 +119,7 @@ class RunConfig:
     """Seed of every random draw of the run."""
     algorithm: Algorithm = "paper"
     """``paper``: truncation selection with elitism (section 2.3); ``cmaes``: CMA-ES."""
-    scoring: ScoringName | None = None
+    scoring: ScoringMode | None = None
     """``paper`` or ``gates``; None chooses :func:`default_scoring` of the tracks."""
     steps: int = 500
     """Steps of a fitness trial (the paper: 500)."""
@@ -215,7 +215,7 @@ class RunConfig:
                                      f"{short_repr(value)}") from None
 
     @property
-    def scoring_mode(self) -> ScoringName:
+    def scoring_mode(self) -> ScoringMode:
         """The scoring mode (resolved)."""
         return "paper" if self.scoring == "paper" else "gates"
 
