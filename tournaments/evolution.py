@@ -596,6 +596,39 @@ STRATEGIES: dict[str, type[TruncationES] | type[CMAES]] = {
 }
 
 
+def new_strategy(
+    controller: Controller,
+    algorithm: str,
+    *,
+    population: int,
+    rng: np.random.Generator,
+    start: NDArray[Any] | None = None,
+    elite: int = 2,
+    sigma0: float = 1.0,
+    fitness_noise: float = 0.0,
+) -> TruncationES | CMAES:
+    """A fresh strategy: ``"cmaes"``'s :class:`CMAES` (its first mean ``start``), else the
+    paper's :class:`TruncationES` (its whole first generation ``start``, tiled; ``elite``
+    kept as they are each generation).
+
+    Args:
+        controller: the kind of the genomes.
+        algorithm: ``"paper"`` or ``"cmaes"``.
+        population: individuals a generation.
+        rng: the strategy's only source of randomness.
+        start: (G,) a genome to start from, or None for the kind's initial population.
+        elite: truncation only: the best kept unchanged.
+        sigma0: CMA-ES only: the first step size, in units of a gene's range.
+        fitness_noise: the ranking noise's magnitude (``TruncationES``'s, ``CMAES``'s).
+    """
+    if algorithm == "cmaes":
+        return CMAES(controller, population=population, rng=rng, sigma0=sigma0,
+                     fitness_noise=fitness_noise, mean=start)
+    return TruncationES(controller, population=population, elite=elite, rng=rng,
+                        fitness_noise=fitness_noise,
+                        initial=None if start is None else np.tile(start, (population, 1)))
+
+
 def strategy_from_state(
     controller: Controller, state: State, population: int | None = None
 ) -> TruncationES | CMAES:

@@ -68,6 +68,7 @@ from tournaments.evolution import (
     TruncationES,
     legal_genomes,
     load_state,
+    new_strategy,
     state_array,
     state_scalar,
     strategy_from_state,
@@ -330,24 +331,9 @@ def make_strategy(config: RunConfig, controller: Controller) -> TruncationES | C
     if problem is not None:
         raise ValueError(f"population x genome size of {controller.kind}: {problem}")
     start = start_genome(config, controller)
-    rng = task_rng((config.seed, _TAG_STRATEGY, 0))
-    if config.algorithm == "cmaes":
-        return CMAES(
-            controller,
-            population=config.population,
-            rng=rng,
-            sigma0=config.sigma0,
-            fitness_noise=config.noise,
-            mean=start,
-        )
-    return TruncationES(
-        controller,
-        population=config.population,
-        elite=config.elite,
-        rng=rng,
-        fitness_noise=config.noise,
-        initial=None if start is None else np.tile(start, (config.population, 1)),
-    )
+    return new_strategy(controller, config.algorithm, population=config.population,
+                        rng=task_rng((config.seed, _TAG_STRATEGY, 0)), start=start,
+                        elite=config.elite, sigma0=config.sigma0, fitness_noise=config.noise)
 
 
 def generation_task(config: RunConfig, genomes: np.ndarray, generation: int) -> EvalTask:

@@ -29,6 +29,7 @@ from tournaments.evolution import (
     TruncationES,
     legal_genomes,
     load_state,
+    new_strategy,
     state_array,
     state_scalar,
     strategy_from_state,
@@ -127,13 +128,9 @@ class Evolution:
 
     def _fresh(self) -> TruncationES | CMAES:
         s = self.spec
-        rng = task_rng((s.seed, TAG_STRATEGY, s.index))
-        if s.algorithm == "cmaes":
-            return CMAES(self.controller, population=s.population, rng=rng, sigma0=s.sigma0,
-                         mean=s.start)
-        initial = None if s.start is None else np.tile(s.start, (s.population, 1))
-        return TruncationES(self.controller, population=s.population, elite=2, rng=rng,
-                            initial=initial)
+        return new_strategy(self.controller, s.algorithm, population=s.population,
+                            rng=task_rng((s.seed, TAG_STRATEGY, s.index)), start=s.start,
+                            sigma0=s.sigma0)
 
     def _load(self, path: Path) -> None:
         state = read_checkpoint(path)
