@@ -47,15 +47,10 @@ BUILT_IN = "built-in"
 TAG_STRATEGY, TAG_STARTS, TAG_SELECT, TAG_EVAL, TAG_SCHEDULE, TAG_BOOTSTRAP = range(6)
 
 
-def write_text(path: Path, text: str) -> None:
-    """Write a file atomically (a temporary file, then ``os.replace``)."""
-    write_text_atomic(path, text)
-
-
 def write_json(path: Path, data: Any) -> None:
-    write_text(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
-
-
+    """Write ``data`` to ``path`` as strict JSON (no NaN), atomically
+    (:func:`tracks.atomic.write_text_atomic`)."""
+    write_text_atomic(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
 
 
 def read_json(path: Path, **fields: type | tuple[type, ...]) -> Any:
@@ -247,5 +242,4 @@ __all__ = [
     "saved_drivers_note",
     "scoring_mode",
     "write_json",
-    "write_text",
 ]

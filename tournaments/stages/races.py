@@ -56,9 +56,9 @@ from tournaments.stages.common import (
     saved_drivers_note,
     scoring_mode,
     write_json,
-    write_text,
 )
 from tournaments.wording import plural
+from tracks.atomic import write_text_atomic
 
 
 @dataclass(frozen=True, eq=False)
@@ -358,7 +358,7 @@ def standings_stage(config: TournamentConfig, ts: TrackSet, out: Path, log: Log,
     if versus:
         text += f"\n{versus}"
     write_json(out / STANDINGS_FILE, data)
-    write_text(out / STANDINGS_MD, text)
+    write_text_atomic(out / STANDINGS_MD, text)
     return data
 
 
