@@ -176,24 +176,17 @@ def test_widths_no_grid_fits_are_refused_before_any_attempt(monkeypatch):
         tracks.generate(seed=0, width=(5, 60))
 
 
-def test_widths_too_narrow_for_the_start_grid_say_so():
+@pytest.mark.parametrize(("width", "shown"), [((20, 24), "20 to 24"), ((32, 32), "32 to 32")])
+def test_widths_too_narrow_for_the_start_grid_say_so(width, shown):
     # Two cars side by side a quarter of the width from the line, moved by random starts:
-    # 20 to 24 units leave no room, and the message says what to change.
+    # 20 to 24 units leave no room, and the message says what to change. At 32 four
+    # candidates in five fail for want of width and seed 0's 200th on a corner: the message
+    # gives a width failure and asks for wider tracks all the same.
     with pytest.raises(TrackError, match=r"^generate: no valid track in 200 attempts for seed "
                                          r"0 \(generated: (start|randomize).*\); the two-wide "
                                          r"start grid with random starts needs wider tracks "
-                                         r"than 20 to 24 \(the default is 40 to 80\)$"):
-        tracks.generate(seed=0, width=(20, 24))
-
-
-def test_widths_just_too_narrow_say_so_whatever_the_last_candidate_failed_on():
-    # At 32 units four candidates in five fail for want of width; seed 0's 200th fails on a
-    # corner: the message gives a width failure and asks for wider tracks all the same.
-    with pytest.raises(TrackError, match=r"^generate: no valid track in 200 attempts for seed "
-                                         r"0 \(generated: (start|randomize).*\); the two-wide "
-                                         r"start grid with random starts needs wider tracks "
-                                         r"than 32 to 32 \(the default is 40 to 80\)$"):
-        tracks.generate(seed=0, width=(32, 32))
+                                         f"than {shown} \\(the default is 40 to 80\\)$"):
+        tracks.generate(seed=0, width=width)
 
 
 @pytest.mark.parametrize(("seed", "n"), [(56, 14), (272, 14), (303, 4)])
