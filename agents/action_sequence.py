@@ -68,7 +68,7 @@ class ActionSequenceController(Controller):
         return np.clip(np.rint(as_numpy(genomes)), 0.0, N_ACTIONS - 1.0)
 
     def mutate(self, genomes: Genomes, rng: np.random.Generator) -> FloatArray:
-        g = self.clip(genomes)
+        g = self.clip(self.genomes_array(genomes))
         n, length = g.shape
         changes = rng.integers(0, self.params.max_changes + 1, size=n)
         order = np.argsort(rng.random((n, length)), axis=1)

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeGuard
 import numpy as np
 from numpy.typing import NDArray
 
+from arena.params import whole_number
 from arena.programs import BoundProgram, PolicyProgram
 from tracks.schema import short_repr
 
@@ -231,11 +232,12 @@ class Controller(ABC):
         """The generation-0 population ``(n, G)``; the paper's kinds start from zeros.
 
         Args:
-            n: number of individuals.
+            n: number of individuals, a whole number >= 0 (else a ValueError).
             rng: unused by the paper's kinds (all individuals start equal); kept for kinds
                 with random initialisation.
         """
         del rng
+        n = whole_number(n, "n")  # 2.5 or -1 would reach numpy as a TypeError
         return np.zeros((n, self.genome_size), dtype=np.float64)
 
     @abstractmethod
@@ -280,13 +282,22 @@ class Controller(ABC):
         """Actions ``(N,)`` int64 for N cars; car i is driven by genome row ``individual[i]``."""
         return self.bind(genomes, individual).act(obs)
 
+    def genomes_array(self, genomes: Genomes) -> FloatArray:
+        """``genomes`` (a numpy array, a tensor or nested lists) as a float64 array ``(n, G)``
+        (a view where possible, :func:`as_numpy`).
+
+        Raises:
+            ValueError: another shape: ``KIND: genomes must have shape (n, G), got SHAPE``.
+        """
+        array = as_numpy(genomes)
+        if array.ndim != 2 or array.shape[1] != self.genome_size:
+            raise ValueError(f"{self.kind}: genomes must have shape (n, {self.genome_size}), "
+                             f"got {array.shape}")
+        return array
+
     def _check(self, genomes: Genomes, individual: NDArray[Any]) -> tuple[int, IntArray]:
         """Validate shapes; returns (n, individual as int64)."""
-        shape = tuple(genomes.shape)
-        if len(shape) != 2 or shape[1] != self.genome_size:
-            raise ValueError(
-                f"{self.kind}: genomes must have shape (n, {self.genome_size}), got {shape}"
-            )
+        shape = self.genomes_array(genomes).shape
         ind = np.asarray(individual, dtype=np.int64).reshape(-1)
         if ind.size and (ind.min() < 0 or ind.max() >= shape[0]):
             raise ValueError(f"{self.kind}: individual indices must lie in 0..{shape[0] - 1}")

@@ -100,7 +100,7 @@ class ForceFieldController(Controller):
         return np.full(self.genome_size, self.params.sigma, dtype=np.float64)
 
     def mutate(self, genomes: Genomes, rng: np.random.Generator) -> FloatArray:
-        g = as_numpy(genomes)
+        g = self.genomes_array(genomes)
         return g + rng.standard_normal(g.shape) * self.params.sigma
 
     def cell_index(self, x: NDArray[Any], y: NDArray[Any]) -> IntArray:

@@ -181,7 +181,7 @@ class NeuralController(Controller):
 
     def mutate(self, genomes: Genomes, rng: np.random.Generator) -> FloatArray:
         """Add gaussian noise (standard deviation :meth:`gene_scale`) to every gene, then clip."""
-        g = as_numpy(genomes)
+        g = self.genomes_array(genomes)
         noise = rng.standard_normal(g.shape) * self.gene_scale()
         return self.clip(g + noise)
 

@@ -128,8 +128,7 @@ class SensorDriver(NeuralController):
         return self._s
 
     def initial_population(self, n: int, rng: np.random.Generator) -> FloatArray:
-        del rng
-        g = np.zeros((n, self.genome_size), dtype=np.float64)
+        g = super().initial_population(n, rng)
         if self._s:
             half = self.params.initial_half_angle_deg / 90.0
             angles = np.linspace(-half, half, self._s) if self._s > 1 else np.zeros(1)

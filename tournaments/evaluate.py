@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import tracks as tracks_lib
-from agents.base import Controller, FloatArray, Genomes, as_numpy
+from agents.base import Controller, FloatArray, Genomes
 from agents.registry import controller_from_options
 from arena import ScoringParams, SimParams, make_world, observe, reset, step
 from arena.params import ScoringMode, whole_number
@@ -114,13 +114,16 @@ def default_scoring(track_names: Sequence[str]) -> ScoringMode:
     return "paper" if tuple(track_names) == ("classic",) else "gates"
 
 
-def _check_options(trials: int, start: str, steps: int, scoring: str,
+def _check_options(trials: int, start: str, steps: int, scoring: str, rng: object,
                    device: str = "cpu") -> None:
     if device not in ("cpu", "cuda"):
         raise ValueError(f"device must be 'cpu' or 'cuda', not {device!r}")
     whole_number(trials, "trials", 1)
     if start not in ("fixed", "random"):
         raise ValueError(f"start must be 'fixed' or 'random', not {start!r}")
+    if start == "random" and not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng: a numpy Generator (np.random.default_rng(seed)) for random "
+                         f"starts, got {type(rng).__name__}")
     whole_number(steps, "steps")
     if scoring not in ("paper", "gates"):
         raise ValueError(f"scoring must be 'paper' or 'gates', not {scoring!r}")
@@ -128,12 +131,7 @@ def _check_options(trials: int, start: str, steps: int, scoring: str,
 
 def _genomes(controller: Controller, genomes: Genomes) -> FloatArray:
     """Genomes as a contiguous float64 array, checked to be ``(n, G)`` and finite."""
-    g = np.ascontiguousarray(as_numpy(genomes))
-    if g.ndim != 2 or g.shape[1] != controller.genome_size:
-        raise ValueError(
-            f"{controller.kind}: genomes must have shape (n, {controller.genome_size}), "
-            f"got {g.shape}"
-        )
+    g = np.ascontiguousarray(controller.genomes_array(genomes))
     finite = np.isfinite(g).all(axis=1)
     if not finite.all():  # the core would drive it, as the kernels decode a NaN, without a word
         raise ValueError(f"{controller.kind}: genome row {int(np.flatnonzero(~finite)[0])} "
@@ -249,7 +247,7 @@ def evaluate(
         raise ValueError("at least one track is needed")
     if scoring is None:
         scoring = default_scoring([t.name for t in tracks])
-    _check_options(trials, start, steps, scoring, device)
+    _check_options(trials, start, steps, scoring, rng, device)
     g = _genomes(controller, genomes)
     n = g.shape[0]
     n_tracks = len(tracks)
@@ -316,7 +314,7 @@ def trace(
     """
     if scoring is None:
         scoring = default_scoring([track.name])
-    _check_options(trials, start, steps, scoring)
+    _check_options(trials, start, steps, scoring, rng)
     g = _genomes(controller, np.asarray(genome, dtype=np.float64).reshape(1, -1))
     individual = np.zeros(trials, dtype=np.int64)
     track_of_car = np.zeros(trials, dtype=np.int64)

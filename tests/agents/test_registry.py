@@ -100,3 +100,25 @@ def test_numpy_scalars_become_python_options() -> None:
     assert c.genome_size == make_controller("sensor", hidden=6, wall_sensors=False).genome_size
     field = ForceFieldParams(width=np.int32(400))
     assert field.width == 400.0 and type(field.width) is float
+
+
+@pytest.mark.parametrize("kind", ["sensor", "newtonian", "open-loop", "action-sequence",
+                                  "force-field"])
+def test_a_population_of_the_wrong_shape_or_size_is_one_line(kind: str) -> None:
+    """Genomes of another width are refused by ``mutate`` as ``bind`` refuses them (numpy's
+    broadcast error, or none at all, before); nested lists pass as arrays do; a count of
+    individuals must be a whole number."""
+    controller = make_controller(kind)
+    rng = np.random.default_rng(0)
+    wrong = np.zeros((4, 3))
+    shape = rf"^{kind}: genomes must have shape \(n, {controller.genome_size}\), got \(4, 3\)$"
+    with pytest.raises(ValueError, match=shape):
+        controller.mutate(wrong, rng)
+    with pytest.raises(ValueError, match=shape):
+        controller.bind(wrong, np.zeros(2, np.int64))
+    genomes = controller.initial_population(2, rng)
+    assert controller.mutate(genomes.tolist(), rng).shape == genomes.shape
+    controller.bind(genomes.tolist(), np.array([0, 1, 1]))
+    for count in (-1, 2.5, True):
+        with pytest.raises(ValueError, match=r"^n: must be an integer >= 0, got "):
+            controller.initial_population(count, rng)  # type: ignore[arg-type]

@@ -193,6 +193,10 @@ def test_bad_arguments() -> None:
         evaluate(c, np.zeros((2, c.genome_size)), [CLASSIC], start="moving", rng=rng)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="track"):
         evaluate(c, np.zeros((2, c.genome_size)), [], rng=rng)
+    with pytest.raises(ValueError, match=r"^rng: a numpy Generator .* for random starts, got "
+                                         r"NoneType$"):
+        evaluate(c, np.zeros((2, c.genome_size)), [CLASSIC], start="random",
+                 rng=None)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^device must be 'cpu' or 'cuda', not 'gpu'$"):
         evaluate(c, np.zeros((2, c.genome_size)), [CLASSIC], device="gpu", rng=rng)  # type: ignore[arg-type]
     nan = np.zeros((3, c.genome_size))
