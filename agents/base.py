@@ -389,6 +389,16 @@ class Driver:
         self._angles = angles[0]
         self._reaches = reaches[0]
 
+    def __repr__(self) -> str:
+        """``Driver(sensor, 46 genes, 3 wall sensors, meta: track, fitness)``."""
+        parts = [self.kind, f"{self.genome.size} genes"]
+        if self._angles.size:
+            parts.append(f"{self._angles.size} wall sensors")
+        if self.meta:
+            parts.append("meta: " + ", ".join(map(str, list(self.meta)[:6]))
+                         + (", ..." if len(self.meta) > 6 else ""))
+        return f"Driver({', '.join(parts)})"
+
     @property
     def kind(self) -> str:
         """The controller kind's registry name."""

@@ -104,3 +104,13 @@ def test_an_observation_without_a_field_the_driver_reads_names_it() -> None:
                                              r"steps are whole numbers from 0$"):
             sequence.act({"step": step, "speed": 0.0})
     assert sequence.act({"step": 7.0, "speed": 0.0}) == int(sequence.genome[7])
+
+
+def test_a_driver_says_what_it_is() -> None:
+    sensor = make_controller("sensor")
+    genome = sensor.initial_population(1, np.random.default_rng(0))[0]
+    assert repr(Driver(sensor, genome, meta={"track": "classic", "fitness": 3.2})) == (
+        f"Driver(sensor, {sensor.genome_size} genes, 3 wall sensors, meta: track, fitness)")
+    open_loop = make_controller("open-loop")
+    assert repr(Driver(open_loop, np.zeros(open_loop.genome_size))) == (
+        f"Driver(open-loop, {open_loop.genome_size} genes)")
