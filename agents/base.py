@@ -169,7 +169,12 @@ class Policy(Protocol):
     """A population bound to the cars of one batch: call :meth:`act` once per step."""
 
     def act(self, obs: Observation) -> IntArray:
-        """Actions ``(N,)`` int64 in 0..8 for the N cars of ``obs``."""
+        """Actions ``(N,)`` int64 in 0..8 for the N cars of ``obs``.
+
+        A driver of S wall sensors reads the first S columns of ``obs.wall`` (an observation
+        of more, as a wider env gives, passes; of fewer is refused), and an opponent it
+        senses that ``obs.opponents`` lacks reads as zeros (none near).
+        """
 
 
 def is_tensor(value: object) -> TypeGuard[torch.Tensor]:
@@ -437,7 +442,8 @@ class Driver:
 
         Args:
             obs: one car's observation: an object with the :class:`Observation` attributes or a
-                mapping with those keys, each with or without the leading car axis of length 1.
+                mapping with those keys, each with or without the leading car axis of length 1
+                (its wall sensors read as :meth:`Policy.act` reads them: the first S).
         """
         if isinstance(obs, np.ndarray) or is_tensor(obs):
             raise TypeError(
