@@ -148,7 +148,7 @@ def play_game(
 def play(args: argparse.Namespace) -> int:
     """``play --track NAME [--against DRIVER...]``: the game; prints the fitness at the end."""
     import tracks
-    from tournaments.commands.race import _names
+    from tournaments.commands.race import entrant_names
     from tournaments.race import fit_warnings, load_entrant, scoring_warning
 
     if not 0 < args.scale <= 8:
@@ -162,7 +162,7 @@ def play(args: argparse.Namespace) -> int:
     if len(against) + 1 > len(track.start):
         raise UserError(f"racearena play: track {track.name!r} has {len(track.start)} start "
                         f"slots, for you and {len(against)} opponents")
-    opponents = _names(list(args.against), reserved=(HUMAN,))
+    opponents = entrant_names(list(args.against), reserved=(HUMAN,))
     warning = scoring_warning("play", against, opponents, "paper", None)
     if warning is not None:  # play scores the paper's way, its fitness comparing with evolve's
         print(warning, file=sys.stderr)

@@ -100,7 +100,7 @@ def animation_options(command: str, every: tuple[str, int | None],
     return (DEFAULT_EVERY if k is None else k), (DEFAULT_SCALE if s is None else s)
 
 
-def _names(specs: list[str], reserved: tuple[str, ...] = ()) -> list[str]:
+def entrant_names(specs: list[str], reserved: tuple[str, ...] = ()) -> list[str]:
     """The entrants' names, each unique, by the tournament's rule: the built-in baseline keeps
     ``scripted`` (a second one ``scripted#2``), and a file whose name is taken (by the
     baseline, ``reserved`` such as the person's car in ``play``, or an earlier file) gets
@@ -157,7 +157,7 @@ def race(args: argparse.Namespace) -> int:
     if args.gif is not None:
         check_picture("race", "gif-scale", track, scale)
     entrants = [load_entrant(spec) for spec in args.drivers]
-    names = _names(list(args.drivers))
+    names = entrant_names(list(args.drivers))
     if args.scoring is None:  # the default, gates: said when the drivers were evolved otherwise
         args.scoring = "gates"
         # Paper is the one other scoring, so a driver warned of was evolved with it.
