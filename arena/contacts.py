@@ -176,7 +176,8 @@ def resolve(
 
 
 def pair_args(world: World) -> NDArray[np.int64]:
-    """The world's pairs as int64, read-only, built once per world."""
+    """(K, 2) the world's pairs of cars that can touch (car indices), int64, read-only, built
+    once per world."""
     return world.derived("pairs", lambda: kernels.frozen(world.pairs, np.int64))
 
 

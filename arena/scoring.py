@@ -192,7 +192,8 @@ def start_position(world: World, x: FloatArray, y: FloatArray, heading: FloatArr
 
 
 def unwrap_start(world: World, s: FloatArray) -> FloatArray:
-    """Start arcs: track positions unwrapped so that checkpoint 0 is the first one due.
+    """(N,) start arcs, units: the track positions ``s`` (N,) of the cars' starts, unwrapped so
+    that checkpoint 0 is the first one due.
 
     A position before checkpoint 0 stays; one past the second-to-last checkpoint (a grid
     behind the finish line) becomes negative; anywhere else it counts a lap back, so the car

@@ -165,7 +165,8 @@ def _sdf_bilinear_one(track: CompiledTrack, x: float, y: float) -> float:
 
 
 def car_outline(world: World) -> FloatArray:
-    """The world's car outline (:func:`outline`), computed once per world."""
+    """(P, 2) the world's car outline (:func:`outline`: body-frame points, units), computed
+    once per world."""
     return world.derived("outline", lambda: kernels.frozen(outline(world.params.car), np.float64))
 
 
