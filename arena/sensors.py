@@ -188,8 +188,9 @@ def observe(
     )
     if bad >= 0:
         refuse_sensor(angles, reaches, bad)
-    pose = np.stack([state.x, state.y, state.heading, state.vx, state.vy])  # not the state's
     return assemble(Observation, _OBSERVATION_FIELDS, (
         block[0], block[1], wall, block[2], newtonian, opponents,
-        np.full(n, state.step, dtype=np.int64), *pose,
+        np.full(n, state.step, dtype=np.int64),
+        # copies: a policy editing its observation in place leaves the state as it was
+        state.x.copy(), state.y.copy(), state.heading.copy(), state.vx.copy(), state.vy.copy(),
     ))

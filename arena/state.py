@@ -279,19 +279,18 @@ class World:
 
 
 def id_array(value: Sequence[int] | NDArray[Any], name: str, n: int) -> IntArray:
-    """(N,) int64 ids (a car's track, race or genome row) from ``value``, refused by ``name``
-    unless it holds ``n`` whole numbers, none negative (a float array is refused, not
-    truncated: race 1.5 is no race).
+    """(N,) int64 ids (a car's track or race) from ``value``, refused by ``name`` unless it
+    holds ``n`` whole numbers (a float array is refused, not truncated: race 1.5 is no race).
+    An int64 array of that shape is returned as it is (a step's cost: ``ranks`` checks its
+    ids every step of an env).
 
     Raises:
-        ValueError: ``"<name>: must be (n,) whole numbers >= 0, got ..."``.
+        ValueError: ``"<name>: must be (n,) whole numbers, got ..."``.
     """
     ids = np.asarray(value)
-    if ids.dtype == np.bool_ or (ids.dtype.kind not in "iu" and ids.size) or ids.shape != (n,) \
-            or (ids.size and ids.min() < 0):
-        raise ValueError(f"{name}: must be ({n},) whole numbers >= 0, got "
-                         f"{reprlib.repr(value)}")
-    return ids.astype(np.int64)
+    if ids.shape != (n,) or ids.dtype == np.bool_ or (ids.dtype.kind not in "iu" and n):
+        raise ValueError(f"{name}: must be ({n},) whole numbers, got {reprlib.repr(value)}")
+    return ids.astype(np.int64, copy=False)
 
 
 def make_world(

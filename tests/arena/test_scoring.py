@@ -237,10 +237,10 @@ def test_ranks_finishers_first_then_progress_with_ties(classic):
     race = np.array([0, 0, 0, 0, 0, 0, 1, 1, 1])
     assert ranks(state, race).tolist() == [2, 1, 4, 4, 6, 3, 1, 2, 2]
     assert ranks(state).tolist() == [3, 1, 5, 5, 7, 4, 1, 8, 8]
-    # Race ids of another length (which the kernel would read past their end), fractions and
-    # negatives are refused, as make_world refuses them.
-    for bad in (race[:2], race.tolist() * 2, race + 0.5, race - 1, race.astype(bool)):
-        with pytest.raises(ValueError, match=r"^race_id: must be \(9,\) whole numbers >= 0"):
+    # Race ids of another length (which the kernel would read past their end) and fractions
+    # are refused, as make_world refuses them.
+    for bad in (race[:2], race.tolist() * 2, race + 0.5, race.astype(bool)):
+        with pytest.raises(ValueError, match=r"^race_id: must be \(9,\) whole numbers"):
             ranks(state, bad)
         if len(bad) == 9:  # another length is refused for not matching n_cars
             with pytest.raises(ValueError, match=r"^race_id: must be \(9,\) whole numbers"):
