@@ -236,18 +236,23 @@ def test_a_burst_of_stops_raises_once_and_the_stop_s_work_runs_whole(
     """The signals right behind a stop's first (three Ctrl-C within a millisecond, Ctrl-C then
     SIGTERM) land before any clean-up can switch the handlers off: the handler itself ignores
     them, so the clean-up (a run writing the generations it finished) is not cut short."""
-    import os
     import signal
+    import threading
 
     cleaned = []
 
+    def send(signum: int) -> None:
+        # To this thread, not the process: a process's second pending signal may go to another
+        # thread, whose handler then runs whenever that thread next runs (after this test).
+        signal.pthread_kill(threading.get_ident(), signum)
+
     def burst(*args: object, **kwargs: object) -> None:
         try:
-            os.kill(os.getpid(), signal.SIGINT)
+            send(signal.SIGINT)
             time.sleep(5)  # the handler raises at the next bytecode
         finally:  # the clean-up's first lines, under the rest of the burst
-            os.kill(os.getpid(), signal.SIGINT)
-            os.kill(os.getpid(), signal.SIGTERM)
+            send(signal.SIGINT)
+            send(signal.SIGTERM)
             time.sleep(0.2)  # a handler would raise here
             cleaned.append(True)
 
