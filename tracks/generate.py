@@ -258,7 +258,7 @@ def generate(
         hint = (f"; the two-wide start grid with random starts needs wider tracks than "
                 f"{widths} (the default is 40 to 80)")
     else:
-        hint = "; every candidate's loop folded back on itself: try another seed or options"
+        hint = "; another seed, or other points or widths, may give one"
     raise TrackError(
         "generate", "",
         f"no valid track in {attempts} attempts for seed {seed} ({last}){hint}",

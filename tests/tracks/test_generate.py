@@ -199,7 +199,8 @@ def test_fixed_counts_that_rarely_fit_still_give_a_track(seed, n, monkeypatch):
     assert t.centerline is not None and len(t.centerline.points) == n
     monkeypatch.setattr(sys.modules["tracks.generate"], "MAX_ATTEMPTS", NARROW_ATTEMPTS)
     with pytest.raises(TrackError, match=f"no valid track in {NARROW_ATTEMPTS} attempts for "
-                                         f"seed {seed} .*: try another seed or options$"):
+                                         f"seed {seed} .*; another seed, or other points or "
+                                         "widths, may give one$"):
         tracks.generate(seed=seed, n_points=(n, n))
 
 
