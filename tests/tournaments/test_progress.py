@@ -256,15 +256,19 @@ def test_a_burst_of_stops_raises_once_and_the_stop_s_work_runs_whole(
             time.sleep(0.2)  # a handler would raise here
             cleaned.append(True)
 
-    before = {name: signal.getsignal(getattr(signal, name)) for name in ("SIGINT", "SIGTERM")}
-    monkeypatch.setattr("tracks.names", burst)
-    assert main(["tracks", "list"]) == 130
-    assert capsys.readouterr().err == "racearena: interrupted\n"
-    assert cleaned == [True]
-    assert {n: signal.getsignal(getattr(signal, n)) for n in before} == before
-    # The next command is stopped by its first signal again, and ignores the rest of its burst.
-    assert main(["tracks", "list"]) == 130
-    assert cleaned == [True, True]
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        before = {n: signal.getsignal(getattr(signal, n)) for n in ("SIGINT", "SIGTERM")}
+        monkeypatch.setattr("tracks.names", burst)
+        assert main(["tracks", "list"]) == 130
+        assert capsys.readouterr().err == "racearena: interrupted\n"
+        assert cleaned == [True]
+        assert {n: signal.getsignal(getattr(signal, n)) for n in before} == before
+        # The next command is stopped by its first signal again, and ignores the rest.
+        assert main(["tracks", "list"]) == 130
+        assert cleaned == [True, True]
+    finally:
+        signal.signal(signal.SIGINT, inherited)
 
 
 def test_after_a_stop_the_process_command_leaves_further_stops_ignored(
