@@ -190,7 +190,7 @@ def field_program(fields: NDArray[Any], nx: int, ny: int, cell: float) -> Policy
 
 
 def _individual(program: PolicyProgram, individual: NDArray[Any], n_cars: int) -> IntArray:
-    ind = kernels.frozen(np.array(individual, np.int64), np.int64)  # its own copy
+    ind = kernels.frozen(individual, np.int64)
     if ind.shape != (n_cars,):
         raise ValueError(f"individual: expected shape ({n_cars},), got {ind.shape}")
     if n_cars and (ind.min() < 0 or ind.max() >= program.n_individuals):
@@ -232,7 +232,7 @@ class BoundProgram:
     ``individual[i]``; :meth:`act` once per step."""
 
     def __init__(self, program: PolicyProgram, individual: NDArray[Any]) -> None:
-        ind = np.asarray(individual, dtype=np.int64).reshape(-1)
+        ind = np.array(individual, dtype=np.int64).reshape(-1)  # its own: the caller's may change
         self.program = program
         self.individual = _individual(program, ind, ind.shape[0])
 
