@@ -23,6 +23,8 @@ import concurrent.futures.process
 import dataclasses
 import logging
 import multiprocessing
+import multiprocessing.connection
+import multiprocessing.process
 import os
 import signal
 import socket
@@ -243,14 +245,25 @@ class ProcessBackend(Backend):
         processes = list((getattr(self._pool, "_processes", None) or {}).values())
         self._pool.shutdown(wait=False, cancel_futures=True)
         for process in processes:
-            if process.is_alive():
+            if not process_ended(process):
                 process.terminate()
         for process in processes:
-            process.join(timeout=WORKER_STOP_SECONDS)
-            if process.is_alive():  # deaf to SIGTERM (stuck in a system call): SIGKILL
+            if not process_ended(process, WORKER_STOP_SECONDS):  # deaf to SIGTERM: SIGKILL
                 process.kill()
-                process.join(timeout=WORKER_STOP_SECONDS)
+                process_ended(process, WORKER_STOP_SECONDS)
         self._pool = None
+
+
+def process_ended(process: multiprocessing.process.BaseProcess, timeout: float = 0.0) -> bool:
+    """Whether a worker process has ended, waiting up to ``timeout`` seconds: its sentinel
+    (the pipe it holds open while it lives) is closed. Not ``is_alive()``: the pool's own
+    thread may reap the process first, and ``is_alive()`` then reads ``waitpid``'s "no such
+    child" as alive (a worker stopped under load read so in 1 of 10 tries)."""
+    try:
+        sentinel = process.sentinel
+    except ValueError:  # closed: the pool joined and closed it
+        return True
+    return bool(multiprocessing.connection.wait([sentinel], timeout))
 
 
 def _ray_call(fn: Callable[[T], R], task: T) -> R:

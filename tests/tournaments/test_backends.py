@@ -18,7 +18,7 @@ import pytest
 import tracks
 from agents.registry import make_controller
 from tournaments import config as C
-from tournaments.backends import ProcessBackend, SerialBackend, make_backend
+from tournaments.backends import ProcessBackend, SerialBackend, make_backend, process_ended
 from tournaments.batch import evaluate_groups, merge, run_groups, split
 from tournaments.errors import UserError, WorkerLost
 from tournaments.evaluate import EvalTask, evaluate, task_rng
@@ -333,9 +333,8 @@ def test_leaving_on_an_exception_stops_the_workers_in_their_tasks():
         workers = list(pool._processes.values())  # type: ignore[attr-defined]
         assert workers
         raise KeyboardInterrupt
-    for p in workers:
-        p.join(timeout=60)  # a liveness bound, not a speed claim: shorter than the tasks
-    assert not any(p.is_alive() for p in workers)
+    # 60 s: a liveness bound, not a speed claim, shorter than the tasks
+    assert all(process_ended(p, 60) for p in workers)
     assert not any(f.done() and not f.cancelled() and f.exception(timeout=0) is None
                    for f in futures)  # no task ran to its end
     assert backend.map(abs, [-2]) == [2]  # a new pool, should the backend be used again
