@@ -375,12 +375,6 @@ class EvalTask:
         return dataclasses.replace(self, genomes=self.genomes[a:b])
 
 
-def task_rng(seed: Sequence[int]) -> np.random.Generator:
-    """The generator of a task's random starts: :func:`tracks.seeds.seeded_rng` of the seed's
-    integers (the user's seed, then the stream's tags)."""
-    return seeded_rng(seed)
-
-
 @functools.lru_cache(maxsize=64)
 def _load_track(name: str) -> tracks_lib.Track:
     return tracks_lib.load(name)
@@ -400,7 +394,7 @@ def run_task(task: EvalTask) -> Fitness:
         start=task.start,
         steps=task.steps,
         scoring=task.scoring,
-        rng=task_rng(task.seed),
+        rng=seeded_rng(task.seed),
         device=task.device,
     )
 
@@ -432,6 +426,5 @@ __all__ = [
     "run_task",
     "sim_params",
     "start_poses",
-    "task_rng",
     "trace",
 ]

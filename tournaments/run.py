@@ -59,7 +59,6 @@ from tournaments.evaluate import (
     SerialEvaluator,
     default_scoring,
     evaluate,
-    task_rng,
     trace,
 )
 from tournaments.evolution import (
@@ -78,6 +77,7 @@ from tournaments.progress import ProgressBar
 from tracks.atomic import write_text_atomic
 from tracks.files import UnreadableFileError, read_limited
 from tracks.schema import short_repr
+from tracks.seeds import seeded_rng
 
 Algorithm = Literal["paper", "cmaes"]
 
@@ -332,7 +332,7 @@ def make_strategy(config: RunConfig, controller: Controller) -> TruncationES | C
         raise ValueError(f"population x genome size of {controller.kind}: {problem}")
     start = start_genome(config, controller)
     return new_strategy(controller, config.algorithm, population=config.population,
-                        rng=task_rng((config.seed, _TAG_STRATEGY, 0)), start=start,
+                        rng=seeded_rng((config.seed, _TAG_STRATEGY, 0)), start=start,
                         elite=config.elite, sigma0=config.sigma0, fitness_noise=config.noise)
 
 
@@ -744,7 +744,7 @@ def _finish(
         start=config.regime,
         steps=config.steps,
         scoring=config.scoring_mode,
-        rng=task_rng((config.seed, _TAG_TRACE, 0)),
+        rng=seeded_rng((config.seed, _TAG_TRACE, 0)),
     )
     plots.trace_picture(
         loaded[0],
@@ -859,7 +859,7 @@ def _fresh(config: RunConfig, controller: Controller, genomes: np.ndarray,
         start=config.regime,
         steps=config.steps,
         scoring=config.scoring_mode,
-        rng=task_rng((config.seed, tag, 0)),
+        rng=seeded_rng((config.seed, tag, 0)),
     )
 
 

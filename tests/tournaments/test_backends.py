@@ -21,8 +21,9 @@ from tournaments import config as C
 from tournaments.backends import ProcessBackend, SerialBackend, make_backend, process_ended
 from tournaments.batch import evaluate_groups, merge, run_groups, split
 from tournaments.errors import UserError, WorkerLost
-from tournaments.evaluate import EvalTask, evaluate, task_rng
+from tournaments.evaluate import EvalTask, evaluate
 from tournaments.pipeline import run_tournament
+from tracks.seeds import seeded_rng
 
 TINY = """
 name: tiny
@@ -62,7 +63,7 @@ def test_each_group_gets_what_evaluate_gives_it_from_its_own_seed():
     for g, fit in zip(groups, together, strict=True):
         alone = evaluate(make_controller("sensor", **g.options), g.genomes,
                          [tracks.load(t) for t in g.tracks], trials=g.trials, start="random",
-                         steps=60, scoring="gates", rng=task_rng(g.seed))
+                         steps=60, scoring="gates", rng=seeded_rng(g.seed))
         np.testing.assert_array_equal(fit.per_trial, alone.per_trial)
         np.testing.assert_array_equal(fit.per_track_laps, alone.per_track_laps)
         assert fit.car_steps == alone.car_steps

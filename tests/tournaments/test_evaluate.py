@@ -18,9 +18,9 @@ from tournaments.evaluate import (
     evaluate,
     run_task,
     sim_params,
-    task_rng,
     trace,
 )
+from tracks.seeds import seeded_rng
 
 CLASSIC = tracks.load("classic")
 OVAL = tracks.load("oval")
@@ -176,7 +176,7 @@ def test_tasks_run_as_direct_calls() -> None:
     )
     [via_backend] = SerialEvaluator().evaluate([task])
     direct = evaluate(
-        c, genomes, [CLASSIC], trials=2, start="random", steps=40, rng=task_rng((7, 1, 3))
+        c, genomes, [CLASSIC], trials=2, start="random", steps=40, rng=seeded_rng((7, 1, 3))
     )
     np.testing.assert_array_equal(via_backend.per_trial, direct.per_trial)
     np.testing.assert_array_equal(run_task(task).fitness, direct.fitness)

@@ -23,7 +23,7 @@ from tournaments.checkpoints import HistoryFile, PacedCheckpoint
 from tournaments.cli import stops_held
 from tournaments.config import TournamentConfig
 from tournaments.errors import UserError
-from tournaments.evaluate import EvalTask, Fitness, task_rng
+from tournaments.evaluate import EvalTask, Fitness
 from tournaments.evolution import (
     CMAES,
     TruncationES,
@@ -52,6 +52,7 @@ from tournaments.stages.common import (
     write_json,
 )
 from tournaments.wording import plural
+from tracks.seeds import seeded_rng
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
@@ -129,7 +130,7 @@ class Evolution:
     def _fresh(self) -> TruncationES | CMAES:
         s = self.spec
         return new_strategy(self.controller, s.algorithm, population=s.population,
-                            rng=task_rng((s.seed, TAG_STRATEGY, s.index)), start=s.start,
+                            rng=seeded_rng((s.seed, TAG_STRATEGY, s.index)), start=s.start,
                             sigma0=s.sigma0)
 
     def _load(self, path: Path) -> None:

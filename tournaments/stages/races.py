@@ -18,7 +18,6 @@ from agents.files import DriverFileError, load_driver
 from tournaments.backends import Backend
 from tournaments.config import ConfigError, TournamentConfig
 from tournaments.errors import UserError
-from tournaments.evaluate import task_rng
 from tournaments.progress import LateProgress
 from tournaments.qualifying import (
     EntrantSpec,
@@ -59,6 +58,7 @@ from tournaments.stages.common import (
 )
 from tournaments.wording import plural
 from tracks.atomic import write_text_atomic
+from tracks.seeds import seeded_rng
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,7 +94,7 @@ def race_track(task: TrackRacesTask) -> dict[str, Any]:
     q = qualify(QualifyingTask(task.track, task.entrants, steps=task.qualifying_steps,
                                scoring=scoring_mode(task.scoring)))
     names = [e.name for e in task.entrants]
-    schedule = track_schedule(q.track, q.order, task.heat_size, task.grids, task_rng(task.seed))
+    schedule = track_schedule(q.track, q.order, task.heat_size, task.grids, seeded_rng(task.seed))
     record = next((k for k, r in enumerate(schedule) if 0 in r.grid), 0) if task.record else None
     heats = run_heats(HeatsTask(
         track=task.track, entrants=task.entrants, grids=tuple(r.grid for r in schedule),
@@ -337,7 +337,7 @@ def standings_stage(config: TournamentConfig, ts: TrackSet, out: Path, log: Log,
     try:
         data = standings(race_records(track_results, ts), names, points=s.points,
                          bootstrap=s.bootstrap, confidence=s.confidence,
-                         rng=task_rng((config.seed, TAG_BOOTSTRAP)),
+                         rng=seeded_rng((config.seed, TAG_BOOTSTRAP)),
                          on_resample=None if progress is None else progress.update)
     finally:
         if progress is not None:
