@@ -10,6 +10,9 @@ yaw rate. In the car's frame (forward ``(cos h, sin h)``, right ``(-sin h, cos h
 * steering: the yaw rate moves towards ``steer * v_forward / turning_radius`` by at most
   ``max_yaw_change`` a step, so a car standing still does not turn and a reversing car turns
   the other way, as a real one does;
+* spins: a hit that spins the car faster than full lock turns it at its forward speed, by
+  more than ``spin_threshold``, makes its tyres slide: the yaw rate then moves by at most
+  ``spin_recovery`` a step, so a bad crash can turn the car round;
 * tyres: below the slip threshold the tyres roll and remove all sideways velocity; above it
   the car slides and they remove at most ``grip / mass`` a step (under-steer at speed).
 

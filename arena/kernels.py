@@ -113,7 +113,9 @@ HEADING_SCALE = 27
 NEWTONIAN_SCALE = 28
 CAR_CONTACT_ITERATIONS = 29
 JAM_BISECTIONS = 30
-N_CONSTANTS = 31
+SPIN_RECOVERY = 31
+SPIN_THRESHOLD = 32
+N_CONSTANTS = 33
 
 #: Rows of the float output block of :func:`step_kernel`.
 F_X, F_Y, F_VX, F_VY, F_HEADING, F_OMEGA, F_ARC, F_PROGRESS = range(8)
@@ -158,6 +160,8 @@ def car_constants(car: CarParams) -> FloatArray:
     k[CONTACT_ITERATIONS] = car.contact_iterations
     k[CAR_CONTACT_ITERATIONS] = car.car_contact_iterations
     k[JAM_BISECTIONS] = contacts.JAM_BISECTIONS
+    k[SPIN_RECOVERY] = car.spin_recovery
+    k[SPIN_THRESHOLD] = car.spin_threshold
     k[CONTACT_SKIN] = walls.CONTACT_SKIN
     k[CONTACT_TOLERANCE] = walls.CONTACT_TOLERANCE
     k[BROAD_MARGIN_CELLS] = walls.BROAD_MARGIN_CELLS
@@ -181,7 +185,7 @@ def unpack(k):
         k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9],
         k[10], k[11], k[12], k[13], k[14], k[15], k[16], k[17], k[18], k[19],
         k[20], k[21], k[22], k[23], k[24], k[25], k[26], k[27], k[28], k[29],
-        k[30],
+        k[30], k[31], k[32],
     )
 
 
@@ -283,6 +287,8 @@ def accelerate_car(kt, vx, vy, c, s, omega, drive, steer):
     v_lat = vy * c - vx * s
     target = steer * v_fwd * kt[INV_TURNING_RADIUS]
     limit = kt[MAX_YAW_CHANGE]
+    if abs(omega) > abs(v_fwd) * kt[INV_TURNING_RADIUS] + kt[SPIN_THRESHOLD]:
+        limit = kt[SPIN_RECOVERY]  # spinning past what the tyres hold: they slide
     new_omega = omega + min(max(target - omega, -limit), limit)
     force = drive * (kt[MOTOR_FORWARD] if drive > 0.0 else kt[MOTOR_BACKWARD])
     inv_m = kt[INV_MASS]

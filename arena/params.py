@@ -65,6 +65,14 @@ class CarParams:
     standing still does not turn; units."""
     max_yaw_change: float = 0.1
     """The most the yaw rate moves towards the steering's target in one step, rad / step^2."""
+    spin_threshold: float = 0.2
+    """How much faster than full lock turns it at its forward speed
+    (``|v_forward| / turning_radius``) a car may spin and its tyres still hold, rad / step:
+    within it the steering's law applies; past it (only a hit spins a car so) they slide."""
+    spin_recovery: float = 0.02
+    """The most the yaw rate moves towards the steering's target in one step while the car
+    spins past ``spin_threshold`` and its tyres slide, rad / step^2. Below
+    ``max_yaw_change``, so a hard hit can spin the car round."""
     grip: float = 2.0
     """Sliding tyre traction: once the car slides, the tyres remove at most ``grip / mass``
     units a step of its sideways velocity (a force)."""
@@ -98,6 +106,9 @@ class CarParams:
         _require(self.perimeter_spacing > 0, "CarParams.perimeter_spacing", "must be positive")
         for name in ("drag", "motor_forward", "motor_backward", "grip", "max_yaw_change"):
             _require(getattr(self, name) >= 0, f"CarParams.{name}", "must not be negative")
+        _require(self.spin_threshold >= 0, "CarParams.spin_threshold", "must not be negative")
+        _require(self.spin_recovery > 0, "CarParams.spin_recovery",
+                 "must be positive (at 0 a spin from a hit would never end)")
         _require(self.drag > 0, "CarParams.drag", "must be positive (it sets the top speed)")
         _require(self.motor_forward > 0, "CarParams.motor_forward",
                  "must be positive (it sets the top speed, by which the speed sensors are "

@@ -252,7 +252,10 @@ class NaiveSim:
         v_fwd = car.vx * c + car.vy * s
         v_lat = car.vy * c - car.vx * s
         target = steer * v_fwd * (1.0 / p.turning_radius)
-        change = min(max(target - car.omega, -p.max_yaw_change), p.max_yaw_change)
+        limit = p.max_yaw_change
+        if abs(car.omega) > abs(v_fwd) * (1.0 / p.turning_radius) + p.spin_threshold:
+            limit = p.spin_recovery  # a spin from a hit, past what the tyres hold
+        change = min(max(target - car.omega, -limit), limit)
         omega = car.omega + change
         force = drive * (p.motor_forward if drive > 0.0 else p.motor_backward)
         inv_m = 1.0 / p.mass

@@ -206,7 +206,8 @@ def test_a_finished_car_keeps_the_scoring_of_its_finish(classic, mode):
         if mode == "paper":
             after = _drive(world, done, driver, 40)
         else:
-            after = _drive(world, done.replace(vx=done.vx * 0, vy=done.vy * 0), None, 60,
+            after = _drive(world, done.replace(vx=done.vx * 0, vy=done.vy * 0,
+                                                omega=done.omega * 0), None, 60,
                            action=1)
         results.append((done, after))
     (done, after), (lap, trial) = results

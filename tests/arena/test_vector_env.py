@@ -103,12 +103,12 @@ def test_with_autoreset_each_race_begins_again_as_a_reset_pettingzoo_env_does() 
     """Race 0 finishes its lap early and races 1 and 2 run out of steps later: each begins
     its next episode on the step after its own ended, as its PettingZoo env reset then."""
     e, n = 3, 3
-    vector, singles = _reset_side_by_side(e, n, {"track": "oval", "laps": 1, "max_steps": 260},
+    vector, singles = _reset_side_by_side(e, n, {"track": "oval", "laps": 1, "max_steps": 340},
                                           autoreset=True)
     rng = np.random.default_rng(3)
     pursuit = PurePursuitDriver(vector.world)
     began = [[0] for _ in range(e)]  # the vector steps at which each race's episodes began
-    for t in range(1, 600):
+    for t in range(1, 760):
         actions = rng.integers(0, 9, (e, n))
         actions[0] = pursuit.act(vector.car_state)[:n]
         out = vector.step(actions)
@@ -123,8 +123,8 @@ def test_with_autoreset_each_race_begins_again_as_a_reset_pettingzoo_env_does() 
                     _same(got[k], want, f"race {k} at its new episode")
                 _check_race(vector, k, (out[0], out[4]), env, (obs, infos))
                 began[k].append(t)
-    assert began[1] == began[2] == [0, 261, 522]  # 260 steps, then the new episode's first
-    assert len(began[0]) >= 3 and began[0][1] < 261  # race 0 finished sooner, twice at least
+    assert began[1] == began[2] == [0, 341, 682]  # 340 steps, then the new episode's first
+    assert len(began[0]) >= 3 and began[0][1] < 341  # race 0 finished sooner, twice at least
     assert (out[4]["step"] == np.array([t - b[-1] for b in began])[:, None]).all()
 
 

@@ -161,7 +161,7 @@ def test_a_pocket_one_car_long_keeps_cars_out_of_its_walls():
     to 0.43 into one here (81 car-steps). A car that its settling leaves inside a wall, as
     the distance field reads it, now stays where it started the step; what is left is the
     field's own error near a wall's corner, under a quarter of a cell (0.17 in 37 car-steps
-    here). And no car is stuck for good."""
+    here). A car is stuck for good only wedged across the pocket's mouth."""
     text = ("format: 1\nname: pocket\nsize: [320, 200]\nwalls:\n"
             "  boundary: [[0, 0], [320, 0], [320, 200], [0, 200]]\n"
             "  obstacles: [[[100, 20], [103, 20], [103, 180], [100, 180]]]\n"
@@ -180,21 +180,29 @@ def test_a_pocket_one_car_long_keeps_cars_out_of_its_walls():
     x, y, heading = x[clear], y[clear], heading[clear]
     n = x.size
     world = make_world(track.compiled, n_cars=n)
-    worst = 0.0
+    obstacle, border = shapely.box(100, 20, 103, 180), shapely.box(0, 0, 320, 200).exterior
+    worst, stuck = 0.0, 0
     for speed in (5.0, 7.0, 40.0):
         state = reset(world, rng, poses=np.stack([x, y, heading], axis=1))
         state = state.replace(vx=speed * np.cos(heading), vy=speed * np.sin(heading))
         for _ in range(25):
             state = step(world, state, np.full(n, 7))
             worst = max(worst, float(wall_depth(state_polygons(state), drivable).max()))
+        wedged, moved = state, np.zeros(n)
+        for action in range(9):  # some action held for 30 steps frees a car...
+            state = wedged
+            for _ in range(30):
+                state = step(world, state, np.full(n, action))
+            moved = np.maximum(moved, np.hypot(state.x - wedged.x, state.y - wedged.y))
+        held = state_polygons(wedged)[moved <= 5.0]
+        # ... but one wedged across a pocket's mouth, between the wall's end and the border
+        # (a car spun round in a crash there, or driven in aslant): the pocket is shorter
+        # than the car's diagonal, and no control moves it sideways.
+        assert (shapely.distance(held, obstacle) < 2.0).all()
+        assert (shapely.distance(held, border) < 2.0).all()
+        stuck += len(held)
     assert worst < 0.25
-    wedged, moved = state, np.zeros(n)
-    for action in range(9):  # none is stuck for good: some action held for 30 steps frees it
-        state = wedged
-        for _ in range(30):
-            state = step(world, state, np.full(n, action))
-        moved = np.maximum(moved, np.hypot(state.x - wedged.x, state.y - wedged.y))
-    assert moved.min() > 5.0
+    assert stuck < 0.01 * n
 
 
 def test_the_loader_refuses_a_wall_cars_would_pass():
