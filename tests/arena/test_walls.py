@@ -196,7 +196,7 @@ def test_a_pocket_one_car_long_keeps_cars_out_of_its_walls():
             moved = np.maximum(moved, np.hypot(state.x - wedged.x, state.y - wedged.y))
         held = state_polygons(wedged)[moved <= 5.0]
         # ... but one wedged across a pocket's mouth, between the wall's end and the border
-        # (a car spun round in a crash there, or driven in aslant): the pocket is shorter
+        # (driven in aslant, or turned there by a crash): the pocket is shorter
         # than the car's diagonal, and no control moves it sideways.
         assert (shapely.distance(held, obstacle) < 2.0).all()
         assert (shapely.distance(held, border) < 2.0).all()
