@@ -160,7 +160,7 @@ def test_a_pocket_one_car_long_keeps_cars_out_of_its_walls():
     car driven in end first cannot fit: pushed from wall to wall, it ended steps a corner up
     to 0.43 into one here (81 car-steps). A car that its settling leaves inside a wall, as
     the distance field reads it, now stays where it started the step; what is left is the
-    field's own error near a wall's corner, under a quarter of a cell (0.17 in 37 car-steps
+    field's own error near a wall's corner, under a quarter of a cell (0.17 in 36 car-steps
     here). A car is stuck for good only wedged across the pocket's mouth."""
     text = ("format: 1\nname: pocket\nsize: [320, 200]\nwalls:\n"
             "  boundary: [[0, 0], [320, 0], [320, 200], [0, 200]]\n"
