@@ -121,3 +121,26 @@ def test_the_naive_baseline_spins_as_the_core_does(open_box):
         assert car.heading == pytest.approx(float(state.heading[0]), abs=1e-12)
     # Spinning past what the tyres hold all along: spin_recovery a step came off.
     assert car.omega == pytest.approx(0.45 - 10 * CAR.spin_recovery)
+
+
+def test_a_car_that_slid_into_a_wall_leaves_it_spinning_past_what_its_tyres_hold(open_box):
+    """At top speed, 35 degrees into the bottom wall, sliding 30 degrees off its heading and
+    turning at full lock: the hit sends it off spinning past the hold, and off the wall the
+    spin comes out at spin_recovery a step (the car coasts, steering straight)."""
+    world = make_world(open_box, n_cars=1)
+    way, slip = np.radians(35.0), np.radians(30.0)
+    state = reset(world, None, poses=np.array([[500.0, 975.0, way + slip]]))
+    state = state.replace(vx=CAR.top_speed * np.cos([way]), vy=CAR.top_speed * np.sin([way]),
+                          omega=np.array([CAR.top_speed / CAR.turning_radius]))
+    spinning = 0
+    for _ in range(40):
+        before = state
+        state = step(world, state, np.array([4]))
+        c, s = np.cos(before.heading[0]), np.sin(before.heading[0])
+        v_forward = before.vx[0] * c + before.vy[0] * s
+        past = abs(before.omega[0]) > abs(v_forward) / CAR.turning_radius + CAR.spin_threshold
+        if past and before.wall_hits[0] and not (before.wall_contact[0] or state.wall_contact[0]):
+            change = abs(before.omega[0]) - abs(state.omega[0])
+            assert change == pytest.approx(CAR.spin_recovery, abs=1e-12)
+            spinning += 1
+    assert spinning >= 2
